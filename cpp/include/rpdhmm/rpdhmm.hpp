@@ -1,0 +1,6 @@
+// rpdhmm/rpdhmm.hpp - everything of the rpdhmm C++ library.
+#pragma once
+
+#include "rpdhmm/check.hpp"
+#include "rpdhmm/delta.hpp"
+#include "rpdhmm/fwd.hpp"

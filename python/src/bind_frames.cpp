@@ -1,0 +1,9 @@
+#include "bindings.hpp"
+
+namespace rpdhmm {
+namespace python {
+
+void bind_frames(py::module_& m) { (void)m; }
+
+}  // namespace python
+}  // namespace rpdhmm

@@ -1,0 +1,30 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One executable per header area; each file is listed here by its owner.
+set(RPDHMM_CPP_TESTS
+  test_delta
+)
+foreach(name IN LISTS RPDHMM_CPP_TESTS)
+  add_executable(${name} ${name}.cpp)
+  target_link_libraries(${name} PRIVATE rpdhmm::rpdhmm GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endforeach()
+
+if(TARGET rpdhmm_cholmod AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_cholmod.cpp)
+  add_executable(test_cholmod test_cholmod.cpp)
+  target_link_libraries(test_cholmod PRIVATE rpdhmm::cholmod GTest::gtest GTest::gtest_main)
+  gtest_discover_tests(test_cholmod DISCOVERY_TIMEOUT 60)
+endif()
+
+# The installed package works for an outside project: install this build into
+# a fresh prefix, then configure, build and run tests/packaging against it.
+add_test(NAME packaging.find_package_consumer
+  COMMAND ${CMAKE_COMMAND}
+    -DRPDHMM_BUILD_DIR=${PROJECT_BINARY_DIR}
+    -DCONSUMER_SOURCE_DIR=${PROJECT_SOURCE_DIR}/tests/packaging
+    -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/packaging
+    -DCMAKE_GENERATOR=${CMAKE_GENERATOR}
+    -DCONFIG=$<CONFIG>
+    -P ${PROJECT_SOURCE_DIR}/tests/packaging/run_consumer.cmake)
+set_tests_properties(packaging.find_package_consumer PROPERTIES TIMEOUT 300)
