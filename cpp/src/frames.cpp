@@ -1,1 +1,432 @@
-// (filled in by its owner)
+#include "rpdhmm/frames.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+
+#include "rpdhmm/check.hpp"
+
+namespace rpdhmm {
+namespace {
+
+// Window sums c_k = sum_tau w^(k)(tau): how much of a translation reaches block k.
+VectorXd window_sums(const DeltaWindows& windows) {
+  VectorXd c(windows.count());
+  for (Index k = 0; k < windows.count(); ++k) {
+    double s = 0.0;
+    for (double w : windows.window(k)) s += w;
+    c(k) = s;
+  }
+  return c;
+}
+
+bool is_static_window(const DeltaWindows& windows, Index k) {
+  const auto& w = windows.window(k);
+  return w.size() == 1 && w[0] == 1.0;
+}
+
+void check_point(const VectorCRef& p, Index m, const char* function, const char* argument) {
+  RPDHMM_CHECK_ARG(p.size() == m, function, argument, "a point with " << m << " coordinates",
+                   p.size() << " coordinates");
+  for (Index i = 0; i < m; ++i)
+    RPDHMM_CHECK_ARG(std::isfinite(p(i)), function, argument, "finite coordinates",
+                     "a NaN or infinite value at index " << i);
+}
+
+void check_frame(const Frame& frame, const char* function) {
+  const Index m = frame.R.rows();
+  RPDHMM_CHECK_ARG((m == 2 || m == 3) && frame.R.cols() == m && frame.origin.size() == m, function,
+                   "frame", "a frame with a 2x2 or 3x3 R and a matching origin",
+                   "R of shape " << detail::shape_str(frame.R.rows(), frame.R.cols())
+                                 << " and an origin of " << frame.origin.size() << " entries");
+  RPDHMM_CHECK_ARG(
+      frame.valid, function, "frame", "a valid frame",
+      "a degenerate " << frame_type_name(frame.type) << " candidate (" << frame.why << ")");
+}
+
+// Number of delta orders K of a (rows x K*m) feature matrix, checked.
+Index feature_orders(const MatrixCRef& a, Index m, const DeltaWindows& windows,
+                     const char* function, const char* argument) {
+  const Index K = windows.count();
+  RPDHMM_CHECK_ARG(a.cols() == K * m, function, argument,
+                   K * m << " columns (K = " << K << " windows x m = " << m << ")",
+                   a.cols() << " columns");
+  RPDHMM_CHECK_FINITE(a, function, argument);
+  return K;
+}
+
+// Rows [(frame, k)] of a row-major F x K*m matrix seen as (F*K) x m.
+using BlockRows = Eigen::Map<const RowMatrixXd>;
+using BlockRowsOut = Eigen::Map<RowMatrixXd>;
+
+// out^(k) = R^T (in^(k) - c_k o) for every frame, written into `out` (F x K*m).
+void apply_to_intrinsic(const Frame& frame, const MatrixCRef& in, const VectorXd& c, double* out) {
+  const Index m = frame.dim(), K = c.size(), F = in.rows();
+  // A Ref to a row-major matrix may still carry an outer stride; copy once then.
+  RowMatrixXd dense;
+  const double* src = in.data();
+  if (in.outerStride() != in.cols()) {
+    dense = in;
+    src = dense.data();
+  }
+  BlockRows rows(src, F * K, m);
+  BlockRowsOut res(out, F * K, m);
+  res.noalias() = rows * frame.R;
+  const Eigen::RowVectorXd shift = frame.origin.transpose() * frame.R;
+  for (Index k = 0; k < K; ++k) {
+    if (c(k) == 0.0) continue;
+    for (Index i = 0; i < F; ++i) res.row(i * K + k) -= c(k) * shift;
+  }
+}
+
+void check_type_arguments(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
+                          const VectorCRef& center, const char* function) {
+  const Index m = x_first.size();
+  RPDHMM_CHECK_ARG(m == 2 || m == 3, function, "x_first", "a point with 2 or 3 coordinates",
+                   m << " coordinates");
+  check_point(x_first, m, function, "x_first");
+  if (frame_needs_reference(type)) check_point(x_ref, m, function, "x_ref");
+  if (type == FrameType::C4) check_point(center, m, function, "center");
+}
+
+// The frame of a checked candidate.
+Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
+                  const VectorCRef& center) {
+  const Index m = x_first.size();
+  Frame f;
+  f.type = type;
+  f.R = RowMatrixXd::Identity(m, m);
+  switch (type) {
+    case FrameType::C1: {
+      f.origin = x_ref;
+      // Strictly negative: a start exactly above the reference is not flipped.
+      if (x_first(0) - x_ref(0) < 0.0) f.R(0, 0) = -1.0;
+      break;
+    }
+    case FrameType::C2: {
+      f.origin = x_ref;
+      const VectorXd d = x_first - x_ref;
+      const double scale = std::max(x_first.cwiseAbs().maxCoeff(), x_ref.cwiseAbs().maxCoeff());
+      const double tol = kDegenerateTolerance * scale;
+      const double dist = d.norm();
+      if (!(dist > tol)) {
+        f.valid = false;
+        f.why = "the reference coincides with the trajector's first position";
+        break;
+      }
+      const VectorXd e1 = d / dist;
+      if (m == 2) {
+        f.R(0, 0) = e1(0);
+        f.R(1, 0) = e1(1);
+        f.R(0, 1) = -e1(1);
+        f.R(1, 1) = e1(0);
+      } else {
+        // e2 = e1 x (z x e1) / |.| = (z - (z.e1) e1) / |.|; z x e1 = (-e1_y, e1_x, 0) is
+        // exact, so the horizontal distance decides degeneracy without cancellation.
+        const double horizontal = std::hypot(d(0), d(1));
+        if (!(horizontal > tol)) {
+          f.valid = false;
+          f.why =
+              "the reference lies on the vertical (z) line through the trajector's first "
+              "position";
+          break;
+        }
+        const Eigen::Vector3d a = e1;
+        const Eigen::Vector3d zxe1(-a(1), a(0), 0.0);
+        const Eigen::Vector3d e2 = a.cross(zxe1).normalized();
+        const Eigen::Vector3d e3 = a.cross(e2);
+        for (Index i = 0; i < 3; ++i) {
+          f.R(i, 0) = a(i);
+          f.R(i, 1) = e2(i);
+          f.R(i, 2) = e3(i);
+        }
+      }
+      break;
+    }
+    case FrameType::C3:
+      f.origin = x_first;
+      break;
+    case FrameType::C4:
+      f.origin = center;
+      break;
+  }
+  return f;
+}
+
+// Positive-definite check and inverse of one (symmetric) covariance block.
+RowMatrixXd spd_inverse(const RowMatrixXd& S, Index s, const char* function, const char* argument) {
+  const Eigen::LLT<RowMatrixXd> llt(S);
+  RPDHMM_CHECK_ARG(llt.info() == Eigen::Success, function, argument,
+                   "positive-definite covariances", "block " << s << " not positive definite");
+  RowMatrixXd P = llt.solve(RowMatrixXd::Identity(S.rows(), S.cols()));
+  return 0.5 * (P + P.transpose());
+}
+
+void check_model(const MatrixCRef& means, const MatrixCRef& covars, Index m,
+                 const DeltaWindows& windows, const char* function) {
+  feature_orders(means, m, windows, function, "means");
+  const Index N = means.rows(), D = means.cols();
+  RPDHMM_CHECK_ARG(N >= 1, function, "means", "at least one state", "0 rows");
+  RPDHMM_CHECK_ARG(covars.cols() == D && covars.rows() == N * D, function, "covars",
+                   N << " blocks of " << D << "x" << D << " (one per state of 'means')",
+                   "a block column of shape " << detail::shape_str(covars.rows(), covars.cols()));
+  RPDHMM_CHECK_FINITE(covars, function, "covars");
+  for (Index s = 0; s < N; ++s) {
+    const auto S = covars.middleRows(s * D, D);
+    const double scale = S.cwiseAbs().maxCoeff();
+    const double asym = (S - S.transpose()).cwiseAbs().maxCoeff();
+    RPDHMM_CHECK_ARG(asym <= 1e-10 * scale, function, "covars", "symmetric covariances",
+                     "block " << s << " with max |S - S^T| = " << asym);
+  }
+}
+
+}  // namespace
+
+const char* frame_type_name(FrameType type) {
+  switch (type) {
+    case FrameType::C1:
+      return "C1";
+    case FrameType::C2:
+      return "C2";
+    case FrameType::C3:
+      return "C3";
+    case FrameType::C4:
+      return "C4";
+  }
+  return "unknown";
+}
+
+FrameType parse_frame_type(const std::string& name) {
+  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4})
+    if (name == frame_type_name(t)) return t;
+  RPDHMM_CHECK_ARG(false, "make_frame", "type", "one of 'C1', 'C2', 'C3', 'C4'",
+                   "'" << name << "'");
+  return FrameType::C3;
+}
+
+bool frame_needs_reference(FrameType type) {
+  return type == FrameType::C1 || type == FrameType::C2;
+}
+
+Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
+                 const VectorCRef& center) {
+  check_type_arguments(type, x_first, x_ref, center, "make_frame");
+  return build_frame(type, x_first, x_ref, center);
+}
+
+std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
+                                    const MatrixCRef& candidates, const VectorCRef& center) {
+  const Index m = x_first.size();
+  RPDHMM_CHECK_ARG(candidates.cols() == m && candidates.rows() >= 1, "candidate_frames",
+                   "candidates", "a (C, " << m << ") array of reference points with C >= 1",
+                   "shape " << detail::shape_str(candidates.rows(), candidates.cols()));
+  RPDHMM_CHECK_FINITE(candidates, "candidate_frames", "candidates");
+  std::vector<Frame> frames;
+  frames.reserve(static_cast<size_t>(candidates.rows()));
+  for (Index c = 0; c < candidates.rows(); ++c) {
+    const VectorXd ref = candidates.row(c).transpose();
+    check_type_arguments(type, x_first, ref, center, "candidate_frames");
+    frames.push_back(build_frame(type, x_first, ref, center));
+  }
+  return frames;
+}
+
+RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points) {
+  check_frame(frame, "to_intrinsic");
+  const Index m = frame.dim();
+  RPDHMM_CHECK_ARG(points.cols() == m, "to_intrinsic", "x", "a (T, " << m << ") array",
+                   "shape " << detail::shape_str(points.rows(), points.cols()));
+  RPDHMM_CHECK_FINITE(points, "to_intrinsic", "x");
+  return (points.rowwise() - frame.origin.transpose()) * frame.R;
+}
+
+RowMatrixXd to_world(const Frame& frame, const MatrixCRef& points) {
+  check_frame(frame, "to_world");
+  const Index m = frame.dim();
+  RPDHMM_CHECK_ARG(points.cols() == m, "to_world", "x", "a (T, " << m << ") array",
+                   "shape " << detail::shape_str(points.rows(), points.cols()));
+  RPDHMM_CHECK_FINITE(points, "to_world", "x");
+  RowMatrixXd out = points * frame.R.transpose();
+  out.rowwise() += frame.origin.transpose();
+  return out;
+}
+
+RowMatrixXd features_to_intrinsic(const Frame& frame, const MatrixCRef& features,
+                                  const DeltaWindows& windows) {
+  check_frame(frame, "features_to_intrinsic");
+  feature_orders(features, frame.dim(), windows, "features_to_intrinsic", "features");
+  RowMatrixXd out(features.rows(), features.cols());
+  apply_to_intrinsic(frame, features, window_sums(windows), out.data());
+  return out;
+}
+
+RowMatrixXd features_to_world(const Frame& frame, const MatrixCRef& features,
+                              const DeltaWindows& windows) {
+  check_frame(frame, "features_to_world");
+  const Index m = frame.dim();
+  const Index K = feature_orders(features, m, windows, "features_to_world", "features");
+  const VectorXd c = window_sums(windows);
+  RowMatrixXd out(features.rows(), features.cols());
+  for (Index k = 0; k < K; ++k) {
+    out.middleCols(k * m, m).noalias() = features.middleCols(k * m, m) * frame.R.transpose();
+    if (c(k) != 0.0) out.middleCols(k * m, m).rowwise() += c(k) * frame.origin.transpose();
+  }
+  return out;
+}
+
+CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_features,
+                                     const VectorCRef& x_first, const MatrixCRef& candidates,
+                                     const VectorCRef& center, const DeltaWindows& windows) {
+  const std::vector<Frame> frames = candidate_frames(type, x_first, candidates, center);
+  const Index m = x_first.size();
+  feature_orders(world_features, m, windows, "candidate_features", "features");
+  const Index F = world_features.rows(), D = world_features.cols();
+  RPDHMM_CHECK_ARG(F >= 1, "candidate_features", "features", "at least one feature frame",
+                   "0 rows");
+  const VectorXd c = window_sums(windows);
+  CandidateFeatures out;
+  const Index C = static_cast<Index>(frames.size());
+  out.features.resize(C * F, D);
+  out.valid.resize(static_cast<size_t>(C));
+  out.why.resize(static_cast<size_t>(C));
+  for (Index j = 0; j < C; ++j) {
+    const Frame& f = frames[static_cast<size_t>(j)];
+    out.valid[static_cast<size_t>(j)] = f.valid;
+    out.why[static_cast<size_t>(j)] = f.why;
+    if (f.valid)
+      apply_to_intrinsic(f, world_features, c, out.features.data() + j * F * D);
+    else
+      out.features.middleRows(j * F, F).setZero();
+  }
+  return out;
+}
+
+const char* anchoring_name(Anchoring a) { return a == Anchoring::Origin ? "origin" : "paper"; }
+
+Anchoring parse_anchoring(const std::string& name) {
+  if (name == "origin") return Anchoring::Origin;
+  RPDHMM_CHECK_ARG(name == "paper", "model_to_world", "anchoring", "'origin' or 'paper'",
+                   "'" << name << "'");
+  return Anchoring::Paper;
+}
+
+const char* start_pin_name(StartPin p) {
+  switch (p) {
+    case StartPin::Frame:
+      return "frame";
+    case StartPin::State:
+      return "state";
+    case StartPin::None:
+      return "none";
+  }
+  return "unknown";
+}
+
+StartPin parse_start_pin(const std::string& name) {
+  for (StartPin p : {StartPin::Frame, StartPin::State, StartPin::None})
+    if (name == start_pin_name(p)) return p;
+  RPDHMM_CHECK_ARG(false, "pin_start", "pin", "'frame', 'state' or 'none'", "'" << name << "'");
+  return StartPin::None;
+}
+
+WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const MatrixCRef& covars,
+                          const DeltaWindows& windows, Anchoring anchoring,
+                          const VectorCRef& x_traj) {
+  check_frame(frame, "model_to_world");
+  const Index m = frame.dim();
+  check_model(means, covars, m, windows, "model_to_world");
+  const Index N = means.rows(), K = windows.count(), D = K * m;
+  VectorXd t = frame.origin;
+  if (anchoring == Anchoring::Paper) {
+    RPDHMM_CHECK_ARG(is_static_window(windows, 0), "model_to_world", "windows",
+                     "window 0 to be the static window (1) for anchoring='paper'",
+                     "a window of length " << windows.window(0).size());
+    check_point(x_traj, m, "model_to_world", "x_traj");
+    t = x_traj - frame.R * means.row(0).head(m).transpose();
+  }
+  const VectorXd c = window_sums(windows);
+  WorldModel out;
+  out.means.resize(N, D);
+  out.covars.resize(N * D, D);
+  RowMatrixXd B = RowMatrixXd::Zero(D, D);  // I_K (x) R
+  for (Index k = 0; k < K; ++k) B.block(k * m, k * m, m, m) = frame.R;
+  for (Index s = 0; s < N; ++s) {
+    for (Index k = 0; k < K; ++k) {
+      out.means.row(s).segment(k * m, m).noalias() =
+          means.row(s).segment(k * m, m) * frame.R.transpose();
+      if (c(k) != 0.0) out.means.row(s).segment(k * m, m) += c(k) * t.transpose();
+    }
+    const RowMatrixXd S = B * covars.middleRows(s * D, D) * B.transpose();
+    out.covars.middleRows(s * D, D) = 0.5 * (S + S.transpose());
+  }
+  return out;
+}
+
+GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
+                          const IndexVectorCRef& durations, const VectorCRef& x_traj,
+                          const DeltaWindows& windows, StartPin pin, double eps) {
+  const Index m = x_traj.size();
+  RPDHMM_CHECK_ARG(m == 2 || m == 3, "pin_start", "x_traj", "a point with 2 or 3 coordinates",
+                   m << " coordinates");
+  check_point(x_traj, m, "pin_start", "x_traj");
+  check_model(means, covars, m, windows, "pin_start");
+  const Index N = means.rows(), D = means.cols();
+  RPDHMM_CHECK_ARG(durations.size() == N, "pin_start", "durations",
+                   N << " state durations (one per state)", durations.size() << " entries");
+  Index F = 0;
+  for (Index s = 0; s < N; ++s) {
+    RPDHMM_CHECK_ARG(durations(s) >= 1, "pin_start", "durations",
+                     "durations >= 1 (every state visited, eq. 9)",
+                     durations(s) << " for state " << s);
+    F += durations(s);
+  }
+  if (pin != StartPin::None) {
+    RPDHMM_CHECK_ARG(std::isfinite(eps) && eps > 0.0, "pin_start", "eps",
+                     "a finite position variance eps > 0", eps);
+    RPDHMM_CHECK_ARG(is_static_window(windows, 0), "pin_start", "windows",
+                     "window 0 to be the static window (1) to pin the start position",
+                     "a window of length " << windows.window(0).size());
+  }
+
+  GenerationInput out;
+  const Index Np = pin == StartPin::Frame ? N + 1 : N;
+  out.means.resize(Np, D);
+  out.covars.resize(Np * D, D);
+  out.precisions.resize(Np * D, D);
+  out.means.topRows(N) = means;
+  out.covars.topRows(N * D) = covars;
+  if (pin != StartPin::None) {
+    const Index target = pin == StartPin::Frame ? N : 0;
+    out.means.row(target) = means.row(0);
+    out.means.row(target).head(m) = x_traj.transpose();
+    auto S = out.covars.middleRows(target * D, D);
+    S = covars.topRows(D);
+    S.topRows(m).setZero();
+    S.leftCols(m).setZero();
+    S.topLeftCorner(m, m).diagonal().setConstant(eps);
+  }
+  for (Index s = 0; s < Np; ++s)
+    out.precisions.middleRows(s * D, D) =
+        spd_inverse(out.covars.middleRows(s * D, D), s, "pin_start", "covars");
+
+  out.state_index.resize(F);
+  Index i = 0;
+  for (Index s = 0; s < N; ++s)
+    for (Index r = 0; r < durations(s); ++r) out.state_index(i++) = s;
+  if (pin == StartPin::Frame) out.state_index(0) = N;
+  out.num_positions = F + 2 * windows.max_half_width();
+  return out;
+}
+
+GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
+                                 const MatrixCRef& covars, const IndexVectorCRef& durations,
+                                 const VectorCRef& x_traj, const DeltaWindows& windows,
+                                 Anchoring anchoring, StartPin pin, double eps) {
+  check_frame(frame, "generation_input");
+  check_point(x_traj, frame.dim(), "generation_input", "x_traj");
+  const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
+  return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
+}
+
+}  // namespace rpdhmm

@@ -3,4 +3,5 @@
 
 #include "rpdhmm/check.hpp"
 #include "rpdhmm/delta.hpp"
+#include "rpdhmm/frames.hpp"
 #include "rpdhmm/fwd.hpp"

@@ -1,0 +1,197 @@
+// rpdhmm/frames.hpp - intrinsic coordinate systems C1-C4 (paper Sec. III-B)
+// and the transformation of a trained model to the world (Sec. IV, eq. 12-15).
+//
+// A frame maps a world point p to intrinsic coordinates p' = R^T (p - o) for an
+// origin o and an orthogonal m x m matrix R whose columns are the intrinsic
+// axes written in world coordinates (m = 2 or 3). Velocities, accelerations
+// and every other delta parameter use R alone. The four types of the paper,
+// built from the trajector's first position x_1 (x(0) in training, the current
+// position x_traj in generation), a reference point x_r and the workspace
+// centre x_center:
+//
+//   C1  o = x_r; camera axes, except that the first (x) axis is inverted when
+//       the first coordinate of x_1 - x_r is negative, so that every sample
+//       starts on the +x side. R = diag(-1, 1[, 1]) or I (det -1 or +1).
+//   C2  o = x_r; first axis e1 = (x_1 - x_r) / |x_1 - x_r|.
+//       m = 2: e2 = e1 turned by +90 degrees, (-e1_y, e1_x); det R = +1.
+//       m = 3: the world vertical is the third axis z (x, y horizontal, as
+//       for a table seen from above with z up); e2 is z made orthogonal to
+//       e1, e2 = (z - (z.e1) e1) / |...|, and e3 = e1 x e2 so det R = +1.
+//       Degenerate when x_r = x_1, and in 3-D also when x_1 - x_r is
+//       vertical (e2 undefined).
+//   C3  o = x_1; camera axes (R = I).
+//   C4  o = x_center; camera axes (R = I).
+//
+// A degenerate candidate is not an error: make_frame returns a Frame with
+// valid = false and the reason in `why` (R = I and o = x_r, so nothing is NaN);
+// transforms refuse an invalid frame with std::invalid_argument. A point counts
+// as coinciding when the distance is at most kDegenerateTolerance times the
+// larger coordinate magnitude of the two points.
+//
+// Feature vectors xi_t = [Delta^(0) x_t, ..., Delta^(K-1) x_t] (K blocks of m,
+// see delta.hpp) transform as xi'^(k) = R^T (xi^(k) - c_k o) with
+// c_k = sum_tau w^(k)(tau): translation reaches only windows that do not sum
+// to zero. For the paper's windows c = (1, 0, 0): o is subtracted from the
+// static block only and the transform is (I_K (x) R^T) on what remains.
+// Because every R is orthogonal the transforms preserve volume, so
+// log-likelihoods in different frames are comparable (Sec. III-B).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "rpdhmm/delta.hpp"
+#include "rpdhmm/fwd.hpp"
+
+namespace rpdhmm {
+
+/// The paper's intrinsic coordinate system types (Sec. III-B).
+enum class FrameType { C1 = 1, C2 = 2, C3 = 3, C4 = 4 };
+
+/// "C1" .. "C4".
+const char* frame_type_name(FrameType type);
+/// The type named "C1" .. "C4"; throws std::invalid_argument otherwise.
+FrameType parse_frame_type(const std::string& name);
+/// Whether the type has an estimated reference point (C1, C2); C3 and C4 do
+/// not (their origins are x_1 and x_center).
+bool frame_needs_reference(FrameType type);
+
+/// Relative distance below which two points coincide for make_frame.
+constexpr double kDegenerateTolerance = 1e-9;
+
+/// One intrinsic coordinate system: p' = R^T (p - origin).
+struct Frame {
+  FrameType type = FrameType::C3;
+  /// m x m orthogonal; column j is intrinsic axis j in world coordinates.
+  RowMatrixXd R;
+  /// The origin o in world coordinates (m entries).
+  VectorXd origin;
+  /// False for a degenerate candidate (see `why`).
+  bool valid = true;
+  /// Empty when valid; otherwise why the candidate defines no frame.
+  std::string why;
+
+  Index dim() const { return R.rows(); }
+};
+
+/// The frame of `type` for the trajector's first position `x_first`, the
+/// reference point `x_ref` (C1, C2; ignored by C3 and C4) and the workspace
+/// centre `center` (C4; ignored by the others). An argument that is not needed
+/// may be empty (size 0). m = x_first.size() must be 2 or 3; throws
+/// std::invalid_argument for a wrong size or a non-finite entry. A degenerate
+/// C2 candidate gives valid = false, never an exception.
+Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
+                 const VectorCRef& center);
+
+/// The frames of `type` for every row of `candidates` (C x m), as make_frame.
+std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
+                                    const MatrixCRef& candidates, const VectorCRef& center);
+
+/// Positions (T x m) from world to intrinsic coordinates: rows p^T -> (p - o)^T R.
+RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points);
+/// Positions (T x m) from intrinsic to world coordinates: rows p'^T -> p'^T R^T + o^T.
+RowMatrixXd to_world(const Frame& frame, const MatrixCRef& points);
+
+/// Feature vectors (F x K*m, blocks as in DeltaWindows::features) from world to
+/// intrinsic coordinates: xi'^(k) = R^T (xi^(k) - c_k o). Equal to the features
+/// of the intrinsic trajectory.
+RowMatrixXd features_to_intrinsic(const Frame& frame, const MatrixCRef& features,
+                                  const DeltaWindows& windows);
+/// The inverse of features_to_intrinsic: xi^(k) = R xi'^(k) + c_k o.
+RowMatrixXd features_to_world(const Frame& frame, const MatrixCRef& features,
+                              const DeltaWindows& windows);
+
+/// Intrinsic features of one trajectory in many candidate frames, from its
+/// world features (F x K*m) computed once: the frames of `type` for every row
+/// of `candidates` (C x m). Result (C*F) x K*m, rows [c*F, (c+1)*F) for
+/// candidate c; rows of an invalid candidate are zero and valid[c] is false.
+/// For C3 and C4 every block is the same frame's features. This is the learner's
+/// inner loop (eq. 8 scores each demonstration in every candidate frame).
+struct CandidateFeatures {
+  RowMatrixXd features;
+  std::vector<bool> valid;
+  std::vector<std::string> why;
+};
+CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_features,
+                                     const VectorCRef& x_first, const MatrixCRef& candidates,
+                                     const VectorCRef& center, const DeltaWindows& windows);
+
+/// Where the translation of a model goes when it is moved to the world
+/// (SPEC 6.2).
+enum class Anchoring {
+  /// Position means R mu^(0)(s) + o, with o the frame's origin (x_r for C1/C2,
+  /// x_traj for C3, x_center for C4): the model keeps its learned placement
+  /// relative to the reference. The default.
+  Origin,
+  /// The paper's eq. 12: R (mu^(0)(s) - mu^(0)(1)) + x_traj, state 1 placed at
+  /// the trajector. Equal to Origin for C3 when mu^(0)(1) = 0.
+  Paper,
+};
+/// "origin" / "paper"; parse throws std::invalid_argument on another name.
+const char* anchoring_name(Anchoring a);
+Anchoring parse_anchoring(const std::string& name);
+
+/// Which feature frames the start constraint (eq. 15) holds at x_traj.
+enum class StartPin {
+  /// Only feature frame 0: an extra pinned state (index N) is used for that
+  /// frame; the rest of state 1 keeps its learned parameters. The default.
+  Frame,
+  /// The paper's eq. 15: every frame of state 1 (state 1 itself is pinned).
+  State,
+  /// No start constraint.
+  None,
+};
+/// "frame" / "state" / "none"; parse throws std::invalid_argument on another name.
+const char* start_pin_name(StartPin p);
+StartPin parse_start_pin(const std::string& name);
+
+/// State means and full covariances of a model in world coordinates.
+struct WorldModel {
+  RowMatrixXd means;   ///< N x K*m
+  RowMatrixXd covars;  ///< (N*K*m) x K*m block column
+};
+
+/// Move a model trained in `frame` to the world (eq. 12-14): delta means
+/// R mu^(k)(s) (eq. 13), each full K*m x K*m covariance as
+/// (I_K (x) R) Sigma(s) (I_K (x) R)^T (eq. 14, including the cross-covariances
+/// between delta orders), and the position means as `anchoring` says; `x_traj`
+/// is used by Anchoring::Paper only (may be empty otherwise). In general the
+/// translation t = o (Origin) or t = x_traj - R mu^(0)(1) (Paper) enters block
+/// k as c_k t. Paper anchoring needs window 0 to be the static window (1).
+WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const MatrixCRef& covars,
+                          const DeltaWindows& windows, Anchoring anchoring,
+                          const VectorCRef& x_traj);
+
+/// What the trajectory generator takes (eq. 9, 24): state parameters, state
+/// precisions and, for every feature frame, the state it is drawn from.
+struct GenerationInput {
+  RowMatrixXd means;       ///< N' x K*m state means
+  RowMatrixXd covars;      ///< (N'*K*m) x K*m state covariances
+  RowMatrixXd precisions;  ///< (N'*K*m) x K*m, the inverses of covars
+  /// F = sum_s d_s entries: feature frame i uses state state_index[i].
+  Eigen::Matrix<Index, Eigen::Dynamic, 1> state_index;
+  /// T = F + 2L', the number of positions of the generated trajectory.
+  Index num_positions = 0;
+};
+
+/// The state sequence of eq. 9 (state s repeated durations[s] times) with the
+/// start pin of eq. 15 applied to world state parameters: position mean x_traj,
+/// position covariance eps*I, position/delta cross-covariances 0, the delta
+/// blocks of state 1 kept. StartPin::Frame appends the pinned state as state N
+/// and uses it for feature frame 0 only (N' = N + 1); StartPin::State replaces
+/// state 1 (N' = N); StartPin::None leaves the model as it is. Window 0 must
+/// be the static window (1) unless the pin is None. Every covariance must be
+/// symmetric positive definite; precisions are computed here.
+GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
+                          const IndexVectorCRef& durations, const VectorCRef& x_traj,
+                          const DeltaWindows& windows, StartPin pin, double eps);
+
+/// model_to_world followed by pin_start: the generator's input for a model
+/// trained in intrinsic coordinates, in the scene of `frame` (built with
+/// make_frame from x_first = x_traj).
+GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
+                                 const MatrixCRef& covars, const IndexVectorCRef& durations,
+                                 const VectorCRef& x_traj, const DeltaWindows& windows,
+                                 Anchoring anchoring, StartPin pin, double eps);
+
+}  // namespace rpdhmm

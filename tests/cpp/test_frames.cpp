@@ -1,0 +1,316 @@
+#include "rpdhmm/frames.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <Eigen/LU>
+#include <functional>
+#include <limits>
+#include <random>
+#include <string>
+
+using rpdhmm::Anchoring;
+using rpdhmm::DeltaWindows;
+using rpdhmm::Frame;
+using rpdhmm::FrameType;
+using rpdhmm::Index;
+using rpdhmm::RowMatrixXd;
+using rpdhmm::StartPin;
+using rpdhmm::VectorXd;
+
+namespace {
+
+VectorXd vec(std::initializer_list<double> v) {
+  VectorXd out(static_cast<Index>(v.size()));
+  Index i = 0;
+  for (double x : v) out(i++) = x;
+  return out;
+}
+
+const VectorXd kNone;
+
+RowMatrixXd random_matrix(Index rows, Index cols, std::mt19937& gen, double scale = 1.0) {
+  std::normal_distribution<double> n(0.0, scale);
+  RowMatrixXd a(rows, cols);
+  for (Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
+  return a;
+}
+
+// A random symmetric positive-definite D x D matrix.
+RowMatrixXd random_spd(Index D, std::mt19937& gen) {
+  const RowMatrixXd A = random_matrix(D, D, gen);
+  return A * A.transpose() + RowMatrixXd::Identity(D, D);
+}
+
+std::string message_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "no exception";
+}
+
+}  // namespace
+
+TEST(Frames, TypeNamesRoundTrip) {
+  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4})
+    EXPECT_EQ(rpdhmm::parse_frame_type(rpdhmm::frame_type_name(t)), t);
+  EXPECT_NE(message_of([] { rpdhmm::parse_frame_type("C5"); }).find("argument 'type'"),
+            std::string::npos);
+  EXPECT_TRUE(rpdhmm::frame_needs_reference(FrameType::C1));
+  EXPECT_FALSE(rpdhmm::frame_needs_reference(FrameType::C4));
+  EXPECT_EQ(rpdhmm::parse_anchoring("paper"), Anchoring::Paper);
+  EXPECT_EQ(rpdhmm::parse_start_pin("state"), StartPin::State);
+  EXPECT_THROW(rpdhmm::parse_start_pin("first"), std::invalid_argument);
+}
+
+TEST(Frames, C1FlipsOnlyWhenTheStartIsOnTheNegativeSide) {
+  const VectorXd x1 = vec({100, 60});
+  const Frame flipped = rpdhmm::make_frame(FrameType::C1, x1, vec({200, 50}), kNone);
+  ASSERT_TRUE(flipped.valid);
+  EXPECT_EQ(flipped.R(0, 0), -1.0);
+  EXPECT_EQ(flipped.R(1, 1), 1.0);
+  EXPECT_EQ(flipped.origin, vec({200, 50}));
+  const RowMatrixXd p = rpdhmm::to_intrinsic(flipped, x1.transpose());
+  EXPECT_GT(p(0, 0), 0.0);
+  const Frame kept = rpdhmm::make_frame(FrameType::C1, x1, vec({40, 70}), kNone);
+  EXPECT_TRUE(kept.R.isIdentity(0.0));
+  // A reference at the start itself: no flip, the frame is C3's.
+  const Frame same = rpdhmm::make_frame(FrameType::C1, x1, x1, kNone);
+  const Frame c3 = rpdhmm::make_frame(FrameType::C3, x1, kNone, kNone);
+  EXPECT_TRUE(same.valid);
+  EXPECT_EQ(same.R, c3.R);
+  EXPECT_EQ(same.origin, c3.origin);
+  // 3-D: the first axis flips, the vertical stays.
+  const Frame f3 = rpdhmm::make_frame(FrameType::C1, vec({0, 1, 2}), vec({1, 0, 0}), kNone);
+  EXPECT_EQ(f3.R(0, 0), -1.0);
+  EXPECT_EQ(f3.R(2, 2), 1.0);
+}
+
+TEST(Frames, C2IsARotationWhoseFirstAxisPointsAtTheStart2D) {
+  const VectorXd x1 = vec({100, 60}), xr = vec({200, 50});
+  const Frame f = rpdhmm::make_frame(FrameType::C2, x1, xr, kNone);
+  ASSERT_TRUE(f.valid) << f.why;
+  EXPECT_NEAR(f.R.determinant(), 1.0, 1e-14);
+  EXPECT_TRUE((f.R.transpose() * f.R).isIdentity(1e-14));
+  const RowMatrixXd p = rpdhmm::to_intrinsic(f, x1.transpose());
+  EXPECT_NEAR(p(0, 0), (x1 - xr).norm(), 1e-12);
+  EXPECT_NEAR(p(0, 1), 0.0, 1e-12);
+}
+
+TEST(Frames, C2In3DUsesTheVerticalAsSecondAxis) {
+  std::mt19937 gen(3);
+  for (int trial = 0; trial < 20; ++trial) {
+    const VectorXd x1 = random_matrix(3, 1, gen, 5.0), xr = random_matrix(3, 1, gen, 5.0);
+    const Frame f = rpdhmm::make_frame(FrameType::C2, x1, xr, kNone);
+    ASSERT_TRUE(f.valid) << f.why;
+    EXPECT_NEAR(f.R.determinant(), 1.0, 1e-12);
+    EXPECT_TRUE((f.R.transpose() * f.R).isIdentity(1e-12));
+    const VectorXd e1 = (x1 - xr).normalized();
+    EXPECT_TRUE(f.R.col(0).isApprox(e1, 1e-12));
+    // e2 lies in the plane of e1 and z, on the upper side.
+    EXPECT_GT(f.R(2, 1), 0.0);
+    const Eigen::Vector3d e2 = f.R.col(1), z(0, 0, 1), a = e1;
+    EXPECT_NEAR(e2.dot(a.cross(z)), 0.0, 1e-12);
+  }
+}
+
+TEST(Frames, DegenerateC2CandidatesAreReportedNotThrown) {
+  const Frame same = rpdhmm::make_frame(FrameType::C2, vec({3, 4}), vec({3, 4}), kNone);
+  EXPECT_FALSE(same.valid);
+  EXPECT_NE(same.why.find("coincides"), std::string::npos);
+  EXPECT_TRUE(same.R.allFinite());
+  const Frame vertical = rpdhmm::make_frame(FrameType::C2, vec({1, 2, 5}), vec({1, 2, -1}), kNone);
+  EXPECT_FALSE(vertical.valid);
+  EXPECT_NE(vertical.why.find("vertical"), std::string::npos);
+  const std::string msg =
+      message_of([&] { rpdhmm::to_intrinsic(vertical, RowMatrixXd::Zero(2, 3)); });
+  EXPECT_NE(msg.find("argument 'frame'"), std::string::npos) << msg;
+  // Close but distinct points still make a frame.
+  EXPECT_TRUE(rpdhmm::make_frame(FrameType::C2, vec({3, 4}), vec({3, 4 + 1e-6}), kNone).valid);
+}
+
+TEST(Frames, WorldIntrinsicWorldIsTheIdentity) {
+  std::mt19937 gen(11);
+  for (Index m : {2, 3}) {
+    const VectorXd x1 = random_matrix(m, 1, gen, 50.0), xr = random_matrix(m, 1, gen, 50.0),
+                   c = random_matrix(m, 1, gen, 50.0);
+    const RowMatrixXd x = random_matrix(17, m, gen, 30.0);
+    for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4}) {
+      const Frame f = rpdhmm::make_frame(t, x1, xr, c);
+      ASSERT_TRUE(f.valid);
+      const RowMatrixXd back = rpdhmm::to_world(f, rpdhmm::to_intrinsic(f, x));
+      EXPECT_LT((back - x).cwiseAbs().maxCoeff(), 1e-12) << rpdhmm::frame_type_name(t);
+    }
+  }
+}
+
+TEST(Frames, FeatureTransformEqualsFeaturesOfTheTransformedTrajectory) {
+  std::mt19937 gen(5);
+  // Includes a window that does not sum to zero, so translation reaches it too.
+  const DeltaWindows w({{1.0}, {-0.5, 0.0, 0.5}, {0.25, -0.5, 0.25}, {0.25, 0.5, 0.25}});
+  for (Index m : {2, 3}) {
+    const RowMatrixXd x = random_matrix(12, m, gen, 20.0);
+    const VectorXd xr = random_matrix(m, 1, gen, 20.0);
+    const Frame f = rpdhmm::make_frame(FrameType::C2, x.row(0).transpose(), xr, kNone);
+    const RowMatrixXd expect = w.features(rpdhmm::to_intrinsic(f, x));
+    const RowMatrixXd got = rpdhmm::features_to_intrinsic(f, w.features(x), w);
+    EXPECT_LT((got - expect).cwiseAbs().maxCoeff(), 1e-11);
+    const RowMatrixXd back = rpdhmm::features_to_world(f, got, w);
+    EXPECT_LT((back - w.features(x)).cwiseAbs().maxCoeff(), 1e-11);
+  }
+}
+
+TEST(Frames, CandidateFeaturesMatchOneFrameAtATime) {
+  std::mt19937 gen(8);
+  const auto w = DeltaWindows::standard();
+  const RowMatrixXd x = random_matrix(9, 2, gen, 20.0);
+  RowMatrixXd cands = random_matrix(4, 2, gen, 20.0);
+  cands.row(2) = x.row(0);  // degenerate for C2
+  const VectorXd center = vec({160, 120});
+  const RowMatrixXd xi = w.features(x);
+  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4}) {
+    const auto cf = rpdhmm::candidate_features(t, xi, x.row(0).transpose(), cands, center, w);
+    ASSERT_EQ(cf.features.rows(), 4 * xi.rows());
+    for (Index c = 0; c < 4; ++c) {
+      const Frame f = rpdhmm::make_frame(t, x.row(0).transpose(), cands.row(c).transpose(), center);
+      ASSERT_EQ(cf.valid[static_cast<size_t>(c)], f.valid);
+      if (!f.valid) {
+        EXPECT_TRUE(cf.features.middleRows(c * xi.rows(), xi.rows()).isZero(0.0));
+        continue;
+      }
+      const RowMatrixXd one = rpdhmm::features_to_intrinsic(f, xi, w);
+      EXPECT_LT((cf.features.middleRows(c * xi.rows(), xi.rows()) - one).cwiseAbs().maxCoeff(),
+                1e-12);
+    }
+  }
+}
+
+TEST(Frames, ModelToWorldRotatesEveryBlockAndAnchors) {
+  std::mt19937 gen(13);
+  const auto w = DeltaWindows::standard();
+  const Index m = 3, D = 9, N = 4;
+  const RowMatrixXd means = random_matrix(N, D, gen, 10.0);
+  RowMatrixXd covars(N * D, D);
+  for (Index s = 0; s < N; ++s) covars.middleRows(s * D, D) = random_spd(D, gen);
+  const VectorXd x1 = vec({1, 2, 3}), xr = vec({4, -1, 2});
+  const Frame f = rpdhmm::make_frame(FrameType::C2, x1, xr, kNone);
+  RowMatrixXd B = RowMatrixXd::Zero(D, D);
+  for (Index k = 0; k < 3; ++k) B.block(k * m, k * m, m, m) = f.R;
+  const auto origin = rpdhmm::model_to_world(f, means, covars, w, Anchoring::Origin, kNone);
+  const auto paper = rpdhmm::model_to_world(f, means, covars, w, Anchoring::Paper, x1);
+  for (Index s = 0; s < N; ++s) {
+    VectorXd mu = B * means.row(s).transpose();
+    VectorXd mu_origin = mu, mu_paper = mu;
+    mu_origin.head(m) += xr;
+    mu_paper.head(m) += x1 - f.R * means.row(0).head(m).transpose();
+    EXPECT_LT((origin.means.row(s).transpose() - mu_origin).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_LT((paper.means.row(s).transpose() - mu_paper).cwiseAbs().maxCoeff(), 1e-12);
+    const RowMatrixXd S = B * covars.middleRows(s * D, D) * B.transpose();
+    EXPECT_LT((origin.covars.middleRows(s * D, D) - S).cwiseAbs().maxCoeff(), 1e-12);
+  }
+  // Paper anchoring puts state 1's position mean at the trajector.
+  EXPECT_LT((paper.means.row(0).head(m).transpose() - x1).cwiseAbs().maxCoeff(), 1e-12);
+}
+
+TEST(Frames, PinStartFrameAndState) {
+  std::mt19937 gen(17);
+  const auto w = DeltaWindows::standard();
+  const Index D = 6, N = 3;
+  const RowMatrixXd means = random_matrix(N, D, gen, 10.0);
+  RowMatrixXd covars(N * D, D);
+  for (Index s = 0; s < N; ++s) covars.middleRows(s * D, D) = random_spd(D, gen);
+  Eigen::Matrix<Index, Eigen::Dynamic, 1> dur(3);
+  dur << 2, 3, 1;
+  const VectorXd xt = vec({5, 7});
+  const double eps = 1e-3;
+
+  const auto fr = rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::Frame, eps);
+  ASSERT_EQ(fr.means.rows(), N + 1);
+  ASSERT_EQ(fr.state_index.size(), 6);
+  EXPECT_EQ(fr.num_positions, 8);
+  const Index expect_index[] = {3, 0, 1, 1, 1, 2};
+  for (Index i = 0; i < 6; ++i) EXPECT_EQ(fr.state_index(i), expect_index[i]);
+  EXPECT_EQ(fr.means.topRows(N), means);  // the learned states are untouched
+  EXPECT_EQ(fr.means.row(N).head(2), xt.transpose());
+  EXPECT_EQ(fr.means.row(N).tail(4), means.row(0).tail(4));
+  const RowMatrixXd S = fr.covars.middleRows(N * D, D);
+  EXPECT_TRUE(S.topLeftCorner(2, 2).isApprox(eps * RowMatrixXd::Identity(2, 2)));
+  EXPECT_TRUE(S.topRightCorner(2, 4).isZero(0.0));
+  EXPECT_TRUE(S.bottomLeftCorner(4, 2).isZero(0.0));
+  EXPECT_EQ(S.bottomRightCorner(4, 4), covars.topRows(D).bottomRightCorner(4, 4));
+  for (Index s = 0; s <= N; ++s) {
+    const RowMatrixXd I = fr.precisions.middleRows(s * D, D) * fr.covars.middleRows(s * D, D);
+    EXPECT_TRUE(I.isIdentity(1e-9)) << s;
+  }
+
+  const auto st = rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::State, eps);
+  ASSERT_EQ(st.means.rows(), N);
+  EXPECT_EQ(st.state_index(0), 0);
+  EXPECT_EQ(st.state_index(1), 0);
+  EXPECT_EQ(st.means.row(0), fr.means.row(N));
+  EXPECT_EQ(st.covars.topRows(D), fr.covars.bottomRows(D));
+  EXPECT_EQ(st.means.bottomRows(N - 1), means.bottomRows(N - 1));
+
+  const auto none = rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::None, 0.0);
+  EXPECT_EQ(none.means, means);
+  EXPECT_EQ(none.covars, covars);
+}
+
+TEST(Frames, BadInputIsRefusedWithTheArgumentsName) {
+  const auto w = DeltaWindows::standard();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  auto has = [](const std::string& msg, const char* what) {
+    return msg.find(what) != std::string::npos;
+  };
+  EXPECT_TRUE(has(message_of([&] {
+                    rpdhmm::make_frame(FrameType::C1, vec({1, nan}), vec({0, 0}), kNone);
+                  }),
+                  "argument 'x_first'"));
+  EXPECT_TRUE(has(message_of([&] {
+                    rpdhmm::make_frame(FrameType::C2, vec({1, 2}), kNone, kNone);
+                  }),
+                  "argument 'x_ref'"));
+  EXPECT_TRUE(has(message_of([&] {
+                    rpdhmm::make_frame(FrameType::C4, vec({1, 2}), kNone, vec({1}));
+                  }),
+                  "argument 'center'"));
+  EXPECT_TRUE(has(message_of([&] {
+                    rpdhmm::make_frame(FrameType::C3, vec({1, 2, 3, 4}), kNone, kNone);
+                  }),
+                  "2 or 3 coordinates"));
+  const Frame f = rpdhmm::make_frame(FrameType::C3, vec({1, 2}), kNone, kNone);
+  EXPECT_TRUE(
+      has(message_of([&] { rpdhmm::to_intrinsic(f, RowMatrixXd::Zero(3, 3)); }), "argument 'x'"));
+  const RowMatrixXd means = RowMatrixXd::Zero(2, 6);
+  RowMatrixXd covars(12, 6);
+  covars << RowMatrixXd::Identity(6, 6), RowMatrixXd::Identity(6, 6);
+  Eigen::Matrix<Index, Eigen::Dynamic, 1> dur(2);
+  dur << 2, 0;
+  const VectorXd xt = vec({0, 0});
+  EXPECT_TRUE(
+      has(message_of([&] { rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::Frame, 1e-4); }),
+          "argument 'durations'"));
+  dur << 2, 2;
+  EXPECT_TRUE(
+      has(message_of([&] { rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::Frame, 0.0); }),
+          "argument 'eps'"));
+  EXPECT_TRUE(has(message_of([&] {
+                    rpdhmm::pin_start(means, covars.topRows(6), dur, xt, w, StartPin::Frame, 1e-4);
+                  }),
+                  "argument 'covars'"));
+  RowMatrixXd indefinite = covars;
+  indefinite(7, 1) = -1.0;  // block 1, diagonal entry (1, 1)
+  EXPECT_TRUE(has(
+      message_of([&] { rpdhmm::pin_start(means, indefinite, dur, xt, w, StartPin::None, 0.0); }),
+      "not positive definite"));
+  RowMatrixXd asym = covars;
+  asym(0, 1) = 0.5;
+  EXPECT_TRUE(
+      has(message_of([&] { rpdhmm::model_to_world(f, means, asym, w, Anchoring::Origin, kNone); }),
+          "symmetric"));
+  EXPECT_TRUE(
+      has(message_of([&] { rpdhmm::model_to_world(f, means, covars, w, Anchoring::Paper, kNone); }),
+          "argument 'x_traj'"));
+}
