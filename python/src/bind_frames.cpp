@@ -1,9 +1,173 @@
+// Bindings for rpdhmm/frames.hpp. Types, anchorings and pins cross as their
+// names ("C1", "origin", "frame"); absent points as empty arrays.
+#include "rpdhmm/frames.hpp"
+
 #include "bindings.hpp"
 
 namespace rpdhmm {
 namespace python {
 
-void bind_frames(py::module_& m) { (void)m; }
+namespace {
+
+py::dict generation_dict(GenerationInput&& g) {
+  const Index D = g.means.cols();
+  py::dict out;
+  out["means"] = std::move(g.means);
+  out["covars"] = to_block_array(g.covars, D);
+  out["precisions"] = to_block_array(g.precisions, D);
+  out["state_index"] = std::move(g.state_index);
+  out["num_positions"] = g.num_positions;
+  return out;
+}
+
+}  // namespace
+
+void bind_frames(py::module_& m) {
+  py::class_<Frame>(m, "Frame",
+                    "An intrinsic coordinate system (paper Sec. III-B): p' = R^T (p - origin).")
+      .def_property_readonly(
+          "type", [](const Frame& f) { return std::string(frame_type_name(f.type)); },
+          "'C1', 'C2', 'C3' or 'C4'.")
+      .def_property_readonly(
+          "R", [](const Frame& f) { return f.R; },
+          "(m, m) orthogonal matrix; column j is intrinsic axis j in world coordinates.")
+      .def_property_readonly(
+          "origin", [](const Frame& f) { return f.origin; }, "The origin o in world coordinates.")
+      .def_property_readonly(
+          "valid", [](const Frame& f) { return f.valid; },
+          "False for a degenerate candidate (see why).")
+      .def_property_readonly(
+          "why", [](const Frame& f) { return f.why; }, "Why the candidate is degenerate, or ''.")
+      .def_property_readonly("dim", &Frame::dim, "m, the number of coordinates.")
+      .def("__repr__",
+           [](const Frame& f) {
+             std::string s = "Frame(type='" + std::string(frame_type_name(f.type)) +
+                             "', R=" + py::repr(py::cast(f.R)).cast<std::string>() +
+                             ", origin=" + py::repr(py::cast(f.origin)).cast<std::string>();
+             if (!f.valid)
+               s += ", valid=False, why=" + py::repr(py::str(f.why)).cast<std::string>();
+             return s + ")";
+           })
+      .def(py::pickle(
+          [](const Frame& f) {
+            return py::make_tuple(std::string(frame_type_name(f.type)), f.R, f.origin, f.valid,
+                                  f.why);
+          },
+          [](py::tuple t) {
+            RPDHMM_CHECK_ARG(t.size() == 5, "Frame", "state", "a 5-tuple",
+                             "a tuple of " << t.size());
+            Frame f;
+            f.type = parse_frame_type(t[0].cast<std::string>());
+            f.R = t[1].cast<RowMatrixXd>();
+            f.origin = t[2].cast<VectorXd>();
+            f.valid = t[3].cast<bool>();
+            f.why = t[4].cast<std::string>();
+            return f;
+          }));
+
+  m.def(
+      "make_frame",
+      [](const std::string& type, const VectorCRef& x_first, const VectorCRef& x_ref,
+         const VectorCRef& center) {
+        return make_frame(parse_frame_type(type), x_first, x_ref, center);
+      },
+      py::arg("type"), py::arg("x_first"), py::arg("x_ref"), py::arg("center"),
+      "The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty.");
+
+  m.def(
+      "candidate_frames",
+      [](const std::string& type, const VectorCRef& x_first, const MatrixCRef& candidates,
+         const VectorCRef& center) {
+        return candidate_frames(parse_frame_type(type), x_first, candidates, center);
+      },
+      py::arg("type"), py::arg("x_first"), py::arg("candidates"), py::arg("center"),
+      "One frame per row of candidates (C, m).");
+
+  m.def("to_intrinsic", &to_intrinsic, py::arg("frame"), py::arg("x"),
+        "(T, m) positions, world -> intrinsic: (p - o)^T R.");
+  m.def("to_world", &to_world, py::arg("frame"), py::arg("x"),
+        "(T, m) positions, intrinsic -> world: p'^T R^T + o^T.");
+  m.def("features_to_intrinsic", &features_to_intrinsic, py::arg("frame"), py::arg("features"),
+        py::arg("windows"), "(F, K*m) features, world -> intrinsic: R^T (xi^(k) - c_k o).");
+  m.def("features_to_world", &features_to_world, py::arg("frame"), py::arg("features"),
+        py::arg("windows"), "(F, K*m) features, intrinsic -> world: R xi'^(k) + c_k o.");
+
+  m.def(
+      "candidate_features",
+      [](const std::string& type, const MatrixCRef& features, const VectorCRef& x_first,
+         const MatrixCRef& candidates, const VectorCRef& center, const DeltaWindows& windows) {
+        const FrameType t = parse_frame_type(type);
+        CandidateFeatures cf;
+        {
+          py::gil_scoped_release release;
+          cf = candidate_features(t, features, x_first, candidates, center, windows);
+        }
+        const Index C = candidates.rows(), F = features.rows(), D = features.cols();
+        py::array_t<double> out({C, F, D});
+        std::copy(cf.features.data(), cf.features.data() + cf.features.size(), out.mutable_data());
+        py::array_t<bool> valid(C);
+        for (Index c = 0; c < C; ++c) valid.mutable_at(c) = cf.valid[static_cast<size_t>(c)];
+        return py::make_tuple(out, valid, cf.why);
+      },
+      py::arg("type"), py::arg("features"), py::arg("x_first"), py::arg("candidates"),
+      py::arg("center"), py::arg("windows"),
+      "Intrinsic features in every candidate frame: ((C, F, K*m), valid (C,), why [C]).");
+
+  m.def(
+      "model_to_world",
+      [](const Frame& frame, const MatrixCRef& means, const DoubleArray& covars,
+         const DeltaWindows& windows, const std::string& anchoring, const VectorCRef& x_traj) {
+        const Anchoring a = parse_anchoring(anchoring);
+        const auto S = block_stack(covars, "model_to_world", "covars", means.cols());
+        WorldModel w;
+        {
+          py::gil_scoped_release release;
+          w = model_to_world(frame, means, S, windows, a, x_traj);
+        }
+        const Index D = w.means.cols();
+        return py::make_tuple(std::move(w.means), to_block_array(w.covars, D));
+      },
+      py::arg("frame"), py::arg("means"), py::arg("covars"), py::arg("windows"),
+      py::arg("anchoring"), py::arg("x_traj"),
+      "Model means (N, K*m) and covariances (N, K*m, K*m) to the world (eq. 12-14).");
+
+  m.def(
+      "pin_start",
+      [](const MatrixCRef& means, const DoubleArray& covars, const IndexVectorCRef& durations,
+         const VectorCRef& x_traj, const DeltaWindows& windows, const std::string& pin,
+         double eps) {
+        const StartPin p = parse_start_pin(pin);
+        const auto S = block_stack(covars, "pin_start", "covars", means.cols());
+        GenerationInput g;
+        {
+          py::gil_scoped_release release;
+          g = pin_start(means, S, durations, x_traj, windows, p, eps);
+        }
+        return generation_dict(std::move(g));
+      },
+      py::arg("means"), py::arg("covars"), py::arg("durations"), py::arg("x_traj"),
+      py::arg("windows"), py::arg("pin"), py::arg("eps"),
+      "State sequence (eq. 9) and start pin (eq. 15) of world state parameters.");
+
+  m.def(
+      "generation_input",
+      [](const Frame& frame, const MatrixCRef& means, const DoubleArray& covars,
+         const IndexVectorCRef& durations, const VectorCRef& x_traj, const DeltaWindows& windows,
+         const std::string& anchoring, const std::string& pin, double eps) {
+        const Anchoring a = parse_anchoring(anchoring);
+        const StartPin p = parse_start_pin(pin);
+        const auto S = block_stack(covars, "generation_input", "covars", means.cols());
+        GenerationInput g;
+        {
+          py::gil_scoped_release release;
+          g = generation_input(frame, means, S, durations, x_traj, windows, a, p, eps);
+        }
+        return generation_dict(std::move(g));
+      },
+      py::arg("frame"), py::arg("means"), py::arg("covars"), py::arg("durations"),
+      py::arg("x_traj"), py::arg("windows"), py::arg("anchoring"), py::arg("pin"), py::arg("eps"),
+      "model_to_world followed by pin_start (eq. 9, 12-15).");
+}
 
 }  // namespace python
 }  // namespace rpdhmm

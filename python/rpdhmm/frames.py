@@ -1,0 +1,469 @@
+"""Intrinsic coordinate systems C1-C4 (paper Sec. III-B) and moving a model to
+the world for generation (Sec. IV, eq. 9, 12-15).
+
+A frame maps a world point ``p`` to ``p' = Rᵀ (p - o)``; velocities and
+accelerations use ``R`` alone. ``R`` is orthogonal and its columns are the
+intrinsic axes in world coordinates. With ``x_1`` the trajector's first
+position (``x(0)`` of a demonstration, the current position ``x_traj`` when
+generating), ``x_r`` a reference point and ``x_center`` the workspace centre:
+
+====  ===========  ==========================================================
+type  origin o     axes
+====  ===========  ==========================================================
+C1    x_r          camera axes; the first axis is inverted when the first
+                   coordinate of ``x_1 - x_r`` is negative (strictly), so every
+                   sample starts on the +x side: ``R = diag(-1, 1[, 1])`` or I
+C2    x_r          first axis ``e1`` from x_r toward x_1. m = 2: the second
+                   axis is ``e1`` turned by +90°, ``(-e1_y, e1_x)`` (det +1).
+                   m = 3: the world vertical is the third coordinate z; the
+                   second axis is z made orthogonal to e1, and the third is
+                   ``e1 × e2`` (det +1)
+C3    x_1          camera axes
+C4    x_center     camera axes
+====  ===========  ==========================================================
+
+A C2 candidate with ``x_r = x_1`` (or, in 3-D, with ``x_1 - x_r`` vertical)
+defines no frame: :func:`make_frame` returns a :class:`Frame` with
+``valid=False`` and the reason in ``why`` instead of raising, so a learner can
+skip it; the transforms refuse such a frame. Two points coincide when their
+distance is at most 1e-9 times their larger coordinate magnitude.
+
+On a feature vector ``ξ = [x, Δ¹x, Δ²x]`` the transform is ``(I_K ⊗ Rᵀ)`` after
+subtracting ``o`` from the static block only; in general block k loses
+``c_k o`` with ``c_k = Σ_τ wᵏ(τ)``, the sum of its window, so any windows work.
+
+Generation (SPEC §6): :func:`generation_input` builds the frame from the
+trajector's current position, moves the model to the world
+(:func:`model_to_world`, eq. 12-14), pins the start (:func:`pin_start`,
+eq. 15) and expands the states along their durations (eq. 9). Its result holds
+the state means, covariances, precisions and the state of every feature frame,
+ready for the trajectory generator (eq. 24).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any, Union
+
+import numpy as np
+
+from . import _core
+from ._validation import _describe, as_array, fail
+from .delta import DeltaWindows, as_windows
+
+__all__ = [
+    "ANCHORINGS",
+    "FRAME_TYPES",
+    "START_PINS",
+    "CandidateFeatures",
+    "Frame",
+    "FrameType",
+    "GenerationInput",
+    "candidate_features",
+    "candidate_frames",
+    "candidate_validity",
+    "features_to_intrinsic",
+    "features_to_world",
+    "generation_input",
+    "make_frame",
+    "model_to_world",
+    "pin_start",
+    "to_intrinsic",
+    "to_world",
+]
+
+
+class FrameType(str, Enum):
+    """The paper's intrinsic coordinate system types; equal to their names."""
+
+    C1 = "C1"  #: translated camera frame at the reference, x flipped toward the start
+    C2 = "C2"  #: frame at the reference, x axis toward the trajector's start
+    C3 = "C3"  #: translated camera frame at the trajector's start
+    C4 = "C4"  #: translated camera frame at the workspace centre
+
+    def __str__(self) -> str:
+        return self.value
+
+    @property
+    def needs_reference(self) -> bool:
+        """Whether a reference point is estimated (C1, C2) or fixed (C3, C4)."""
+        return self in (FrameType.C1, FrameType.C2)
+
+
+#: Type names accepted wherever a frame type is asked for.
+FRAME_TYPES: tuple[str, ...] = tuple(t.value for t in FrameType)
+#: Where the translation goes in :func:`model_to_world` (SPEC §6.2).
+ANCHORINGS: tuple[str, ...] = ("origin", "paper")
+#: Which feature frames :func:`pin_start` holds at the start (eq. 15).
+START_PINS: tuple[str, ...] = ("frame", "state", "none")
+
+#: An intrinsic coordinate system: ``type``, ``R`` (m, m), ``origin`` (m,),
+#: ``valid``, ``why`` and ``dim``. Made by :func:`make_frame`; picklable.
+Frame = _core.Frame
+
+Windows = Union[DeltaWindows, Sequence[Sequence[float]], None]
+_NONE = np.empty(0)
+
+
+def _frame_type(value: Any, function: str) -> FrameType:
+    if isinstance(value, FrameType):
+        return value
+    if not isinstance(value, str):
+        fail(function, "type", "one of 'C1', 'C2', 'C3', 'C4'", _describe(value), TypeError)
+    if value not in FRAME_TYPES:
+        fail(function, "type", "one of 'C1', 'C2', 'C3', 'C4'", repr(value))
+    return FrameType(value)
+
+
+def _choice(value: Any, choices: tuple[str, ...], function: str, argument: str) -> str:
+    want = "one of " + ", ".join(repr(c) for c in choices)
+    if not isinstance(value, str):
+        fail(function, argument, want, _describe(value), TypeError)
+    if value not in choices:
+        fail(function, argument, want, repr(value))
+    return value
+
+
+def _point(value: Any, function: str, argument: str, m: int | None = None) -> np.ndarray:
+    p = as_array(value, function, argument, ndim=1)
+    if m is None and p.shape[0] not in (2, 3):
+        fail(function, argument, "a point with 2 or 3 coordinates", f"shape {p.shape}")
+    if m is not None and p.shape[0] != m:
+        fail(function, argument, f"a point with {m} coordinates", f"shape {p.shape}")
+    return p
+
+
+def _center(type_: FrameType, center, m: int, function: str) -> np.ndarray:
+    if center is None:
+        if type_ is FrameType.C4:
+            fail(function, "center", "the workspace centre for C4", "None")
+        return _NONE
+    return _point(center, function, "center", m)
+
+
+def _scene(type_: FrameType, x_first, x_ref, center, function: str, first: str = "x_first"):
+    x1 = _point(x_first, function, first)
+    m = x1.shape[0]
+    if x_ref is None:
+        if type_.needs_reference:
+            fail(function, "x_ref", f"a reference point for {type_.value}", "None")
+        ref = _NONE
+    else:
+        ref = _point(x_ref, function, "x_ref", m)
+    return x1, ref, _center(type_, center, m, function)
+
+
+def _check_frame(frame: Any, function: str) -> None:
+    if not isinstance(frame, Frame):
+        fail(function, "frame", "a Frame (see make_frame)", _describe(frame), TypeError)
+
+
+def _points(x: Any, frame: Frame, function: str, argument: str = "x") -> np.ndarray:
+    arr = as_array(x, function, argument, ndim=(1, 2))
+    if arr.shape[-1] != frame.dim:
+        fail(function, argument, f"(T, {frame.dim}) positions or one point of {frame.dim}",
+             f"shape {arr.shape}")
+    return arr
+
+
+def _positive(value: Any, function: str, argument: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        fail(function, argument, "a positive real number", _describe(value), TypeError)
+    v = float(value)
+    if not np.isfinite(v) or v <= 0.0:
+        fail(function, argument, "a finite number > 0", repr(value))
+    return v
+
+
+def _model(means: Any, covars: Any, m: int, w: DeltaWindows, function: str):
+    mu = as_array(means, function, "means", ndim=2)
+    D = w.count * m
+    if mu.shape[1] != D or mu.shape[0] < 1:
+        fail(function, "means", f"(N, {D}) state means (K = {w.count} windows x m = {m})",
+             f"shape {mu.shape}")
+    cv = as_array(covars, function, "covars", ndim=3)
+    if cv.shape != (mu.shape[0], D, D):
+        fail(function, "covars", f"shape {(mu.shape[0], D, D)} (one per state of 'means')",
+             f"shape {cv.shape}")
+    return mu, cv
+
+
+def _durations(value: Any, n: int, function: str) -> np.ndarray:
+    if isinstance(value, (str, bytes)):
+        fail(function, "durations", "an array of integers", _describe(value), TypeError)
+    d = np.asarray(value)
+    if d.dtype == object or d.dtype.kind not in "iuf":
+        fail(function, "durations", "an array of integers", _describe(d), TypeError)
+    if d.ndim != 1 or d.shape[0] != n:
+        fail(function, "durations", f"{n} state durations (one per state)", f"shape {d.shape}")
+    if d.dtype.kind == "f" and not np.all(np.isfinite(d) & (d == np.round(d))):
+        fail(function, "durations", "whole numbers of frames", str(d))
+    d = d.astype(np.int64)
+    if np.any(d < 1):
+        s = int(np.argmax(d < 1))
+        fail(function, "durations", "durations >= 1 (every state visited, eq. 9)",
+             f"{d[s]} for state {s}")
+    return d
+
+
+def make_frame(type: str, x_first, x_ref=None, center=None) -> Frame:
+    """The intrinsic coordinate system of ``type`` (Sec. III-B).
+
+    ``x_first`` is the trajector's first position (``x(0)`` in training,
+    ``x_traj`` in generation); ``x_ref`` the reference point (needed by C1 and
+    C2); ``center`` the workspace centre (needed by C4). m = 2 or 3. A
+    degenerate C2 candidate gives ``valid=False`` and a reason in ``why``.
+    """
+    t = _frame_type(type, "make_frame")
+    x1, ref, c = _scene(t, x_first, x_ref, center, "make_frame")
+    return _core.make_frame(t.value, x1, ref, c)
+
+
+def candidate_frames(type: str, x_first, candidates, center=None) -> list[Frame]:
+    """One frame per row of ``candidates`` (C, m), the reference points O_R of
+    eq. 7; degenerate ones have ``valid=False``."""
+    t = _frame_type(type, "candidate_frames")
+    x1 = _point(x_first, "candidate_frames", "x_first")
+    cands = _candidates(candidates, x1.shape[0], "candidate_frames")
+    c = _center(t, center, x1.shape[0], "candidate_frames")
+    return _core.candidate_frames(t.value, x1, cands, c)
+
+
+def _candidates(value: Any, m: int, function: str) -> np.ndarray:
+    cands = as_array(value, function, "candidates", ndim=2)
+    if cands.shape[1] != m or cands.shape[0] < 1:
+        fail(function, "candidates", f"a (C, {m}) array of reference points with C >= 1",
+             f"shape {cands.shape}")
+    return cands
+
+
+def candidate_validity(type: str, x_first, candidates, center=None):
+    """Which candidate references define a frame: ``(valid, why)`` with
+    ``valid`` a (C,) bool array and ``why`` the reasons ('' where valid)."""
+    frames = candidate_frames(type, x_first, candidates, center)
+    return np.array([f.valid for f in frames], dtype=bool), [f.why for f in frames]
+
+
+def to_intrinsic(x, frame: Frame) -> np.ndarray:
+    """World positions (T, m) or one point (m,) in ``frame``: ``Rᵀ (p - o)``."""
+    _check_frame(frame, "to_intrinsic")
+    arr = _points(x, frame, "to_intrinsic")
+    out = _core.to_intrinsic(frame, np.atleast_2d(arr))
+    return out.reshape(arr.shape)
+
+
+def to_world(x, frame: Frame) -> np.ndarray:
+    """Intrinsic positions (T, m) or one point (m,) back to the world: ``R p' + o``."""
+    _check_frame(frame, "to_world")
+    arr = _points(x, frame, "to_world")
+    out = _core.to_world(frame, np.atleast_2d(arr))
+    return out.reshape(arr.shape)
+
+
+def _features(xi: Any, m: int, w: DeltaWindows, function: str, argument: str = "features"):
+    arr = as_array(xi, function, argument, ndim=2)
+    if arr.shape[1] != w.count * m or arr.shape[0] < 1:
+        fail(function, argument,
+             f"(F, {w.count * m}) features (K = {w.count} windows x m = {m}), F >= 1",
+             f"shape {arr.shape}")
+    return arr
+
+
+def features_to_intrinsic(features, frame: Frame, windows: Windows = None) -> np.ndarray:
+    """World features (F, K·m) in ``frame``: block k becomes ``Rᵀ(ξᵏ - c_k o)``,
+    which equals the features of the intrinsic trajectory."""
+    _check_frame(frame, "features_to_intrinsic")
+    w = as_windows(windows)
+    xi = _features(features, frame.dim, w, "features_to_intrinsic")
+    return _core.features_to_intrinsic(frame, xi, w)
+
+
+def features_to_world(features, frame: Frame, windows: Windows = None) -> np.ndarray:
+    """Intrinsic features (F, K·m) back to the world: ``R ξ'ᵏ + c_k o``."""
+    _check_frame(frame, "features_to_world")
+    w = as_windows(windows)
+    xi = _features(features, frame.dim, w, "features_to_world")
+    return _core.features_to_world(frame, xi, w)
+
+
+@dataclass(frozen=True)
+class CandidateFeatures:
+    """Intrinsic features of one trajectory in every candidate frame."""
+
+    #: (C, F, K·m); zero for an invalid candidate
+    features: np.ndarray
+    #: (C,) bool: whether candidate c defines a frame
+    valid: np.ndarray
+    #: reason per candidate, '' where valid
+    why: list
+
+
+def candidate_features(
+    features, type: str, x_first, candidates, center=None, windows: Windows = None
+) -> CandidateFeatures:
+    """Intrinsic features of a trajectory for every candidate reference.
+
+    ``features`` are the world features (F, K·m) of the trajectory, computed
+    once (:func:`rpdhmm.features`); ``candidates`` (C, m) the reference points
+    (eq. 7); ``x_first`` the trajector's first position. For C3 and C4 the
+    references do not enter and every block is the same. Runs without the GIL.
+    """
+    t = _frame_type(type, "candidate_features")
+    w = as_windows(windows)
+    x1 = _point(x_first, "candidate_features", "x_first")
+    m = x1.shape[0]
+    xi = _features(features, m, w, "candidate_features")
+    cands = _candidates(candidates, m, "candidate_features")
+    c = _center(t, center, m, "candidate_features")
+    out, valid, why = _core.candidate_features(t.value, xi, x1, cands, c, w)
+    return CandidateFeatures(out, valid, list(why))
+
+
+def model_to_world(
+    means,
+    covars,
+    frame: Frame,
+    anchoring: str = "origin",
+    x_traj=None,
+    windows: Windows = None,
+):
+    """Move HMM state parameters trained in ``frame`` to the world (eq. 12-14).
+
+    ``means`` (N, K·m) and ``covars`` (N, K·m, K·m) are the intrinsic state
+    means and full covariances. Delta means become ``R μᵏ`` (eq. 13) and each
+    covariance ``(I_K ⊗ R) Σ (I_K ⊗ R)ᵀ`` (eq. 14, cross-covariances between
+    delta orders included). Position means:
+
+    - ``anchoring="origin"`` (default): ``R μ⁰(s) + o`` with the frame's
+      origin o (x_r for C1/C2, x_traj for C3, x_center for C4);
+    - ``anchoring="paper"``: the paper's eq. 12, ``R (μ⁰(s) - μ⁰(1)) + x_traj``
+      (needs ``x_traj``), which places state 1 on the trajector.
+
+    Returns ``(means, covars)`` in world coordinates.
+    """
+    _check_frame(frame, "model_to_world")
+    a = _choice(anchoring, ANCHORINGS, "model_to_world", "anchoring")
+    w = as_windows(windows)
+    mu, cv = _model(means, covars, frame.dim, w, "model_to_world")
+    if x_traj is None:
+        if a == "paper":
+            fail("model_to_world", "x_traj", "the trajector's position for anchoring='paper'",
+                 "None")
+        xt = _NONE
+    else:
+        xt = _point(x_traj, "model_to_world", "x_traj", frame.dim)
+    return _core.model_to_world(frame, mu, cv, w, a, xt)
+
+
+@dataclass(frozen=True)
+class GenerationInput:
+    """The generator's state-indexed input (eq. 9, 24).
+
+    Feature frame i (of F = Σ d_s) is drawn from state ``state_index[i]``; the
+    generated trajectory has ``num_positions`` = F + 2L' positions. With
+    ``pin="frame"`` the pinned start is an extra last state (index N) used by
+    feature frame 0 only.
+    """
+
+    #: (N', K·m) state means in world coordinates
+    means: np.ndarray
+    #: (N', K·m, K·m) state covariances
+    covars: np.ndarray
+    #: (N', K·m, K·m) their inverses
+    precisions: np.ndarray
+    #: (F,) int64: the state of every feature frame
+    state_index: np.ndarray
+    #: T = F + 2L'
+    num_positions: int
+    #: the frame the model was moved from (None when built from world parameters)
+    frame: Frame | None = None
+
+    @property
+    def num_feature_frames(self) -> int:
+        return int(self.state_index.shape[0])
+
+    def frame_means(self) -> np.ndarray:
+        """(F, K·m): the mean of every feature frame."""
+        return self.means[self.state_index]
+
+    def frame_precisions(self) -> np.ndarray:
+        """(F, K·m, K·m): the precision of every feature frame."""
+        return self.precisions[self.state_index]
+
+    def frame_covars(self) -> np.ndarray:
+        """(F, K·m, K·m): the covariance of every feature frame."""
+        return self.covars[self.state_index]
+
+
+def _generation(d: dict, frame: Frame | None) -> GenerationInput:
+    return GenerationInput(d["means"], d["covars"], d["precisions"], d["state_index"],
+                           int(d["num_positions"]), frame)
+
+
+def pin_start(
+    means,
+    covars,
+    durations,
+    x_traj,
+    pin: str = "frame",
+    eps: float = 1e-4,
+    windows: Windows = None,
+) -> GenerationInput:
+    """Expand world state parameters along their durations (eq. 9) and pin the
+    start (eq. 15).
+
+    The pinned parameters keep state 1's delta blocks and set the position mean
+    to ``x_traj``, the position covariance to ``eps·I`` (squared world units)
+    and the position/delta cross-covariances to 0, so the precision stays
+    positive definite. ``pin="frame"`` (default) pins feature frame 0 only,
+    through an extra state N, and the rest of state 1 keeps its learned
+    parameters; ``pin="state"`` is the paper's: every frame of state 1;
+    ``pin="none"`` applies no constraint.
+    """
+    p = _choice(pin, START_PINS, "pin_start", "pin")
+    w = as_windows(windows)
+    xt = _point(x_traj, "pin_start", "x_traj")
+    mu, cv = _model(means, covars, xt.shape[0], w, "pin_start")
+    d = _durations(durations, mu.shape[0], "pin_start")
+    e = _positive(eps, "pin_start", "eps") if p != "none" else 1.0
+    return _generation(_core.pin_start(mu, cv, d, xt, w, p, e), None)
+
+
+def generation_input(
+    means,
+    covars,
+    durations,
+    type: str,
+    x_traj,
+    x_ref=None,
+    center=None,
+    anchoring: str = "origin",
+    pin: str = "frame",
+    eps: float = 1e-4,
+    windows: Windows = None,
+) -> GenerationInput:
+    """The generator's input for a model trained in intrinsic coordinates.
+
+    ``means`` (N, K·m), ``covars`` (N, K·m, K·m) and ``durations`` (N,) are the
+    model (state durations of eq. 9, each >= 1); the scene gives the trajector's
+    current position ``x_traj``, the reference ``x_ref`` (C1, C2) and the
+    workspace centre ``center`` (C4). Builds ``make_frame(type, x_traj, x_ref,
+    center)``, moves the model to the world (:func:`model_to_world`, eq. 12-14)
+    and pins the start (:func:`pin_start`, eq. 15). A degenerate frame raises
+    ``ValueError``.
+    """
+    t = _frame_type(type, "generation_input")
+    a = _choice(anchoring, ANCHORINGS, "generation_input", "anchoring")
+    p = _choice(pin, START_PINS, "generation_input", "pin")
+    w = as_windows(windows)
+    xt, ref, c = _scene(t, x_traj, x_ref, center, "generation_input", "x_traj")
+    frame = _core.make_frame(t.value, xt, ref, c)
+    if not frame.valid:
+        fail("generation_input", "x_ref", f"a reference that defines a {t.value} frame",
+             f"a degenerate one ({frame.why})")
+    mu, cv = _model(means, covars, xt.shape[0], w, "generation_input")
+    d = _durations(durations, mu.shape[0], "generation_input")
+    e = _positive(eps, "generation_input", "eps") if p != "none" else 1.0
+    return _generation(_core.generation_input(frame, mu, cv, d, xt, w, a, p, e), frame)
