@@ -56,28 +56,47 @@ Index feature_orders(const MatrixCRef& a, Index m, const DeltaWindows& windows,
   return K;
 }
 
-// Rows [(frame, k)] of a row-major F x K*m matrix seen as (F*K) x m.
-using BlockRows = Eigen::Map<const RowMatrixXd>;
-using BlockRowsOut = Eigen::Map<RowMatrixXd>;
+// Every m-block of every row: out^(k) = (in^(k) - c_k pre) A + c_k post, as row
+// vectors. Fixed-size for m = 2, 3 (the inner loop of the learner's scoring).
+template <int M>
+void affine_blocks(const MatrixCRef& in, const RowMatrixXd& A, const VectorXd& pre,
+                   const VectorXd& post, const VectorXd& c, double* out) {
+  using Row = Eigen::Matrix<double, 1, M>;
+  const Eigen::Matrix<double, M, M> a = A;
+  const Row p = pre.transpose(), q = post.transpose();
+  const Index K = c.size(), F = in.rows();
+  for (Index i = 0; i < F; ++i) {
+    const double* src = in.data() + i * in.outerStride();
+    double* dst = out + i * K * M;
+    for (Index k = 0; k < K; ++k) {
+      const Eigen::Map<const Row> x(src + k * M);
+      Eigen::Map<Row> y(dst + k * M);
+      if (c(k) == 0.0)
+        y.noalias() = x * a;
+      else
+        y.noalias() = (x - c(k) * p) * a + c(k) * q;
+    }
+  }
+}
+
+// The affine map above for a frame of dimension 2 or 3, into a new matrix.
+RowMatrixXd affine_features(const MatrixCRef& in, const RowMatrixXd& A, const VectorXd& pre,
+                            const VectorXd& post, const VectorXd& c) {
+  RowMatrixXd out(in.rows(), in.cols());
+  if (A.rows() == 2)
+    affine_blocks<2>(in, A, pre, post, c, out.data());
+  else
+    affine_blocks<3>(in, A, pre, post, c, out.data());
+  return out;
+}
 
 // out^(k) = R^T (in^(k) - c_k o) for every frame, written into `out` (F x K*m).
 void apply_to_intrinsic(const Frame& frame, const MatrixCRef& in, const VectorXd& c, double* out) {
-  const Index m = frame.dim(), K = c.size(), F = in.rows();
-  // A Ref to a row-major matrix may still carry an outer stride; copy once then.
-  RowMatrixXd dense;
-  const double* src = in.data();
-  if (in.outerStride() != in.cols()) {
-    dense = in;
-    src = dense.data();
-  }
-  BlockRows rows(src, F * K, m);
-  BlockRowsOut res(out, F * K, m);
-  res.noalias() = rows * frame.R;
-  const Eigen::RowVectorXd shift = frame.origin.transpose() * frame.R;
-  for (Index k = 0; k < K; ++k) {
-    if (c(k) == 0.0) continue;
-    for (Index i = 0; i < F; ++i) res.row(i * K + k) -= c(k) * shift;
-  }
+  const VectorXd zero = VectorXd::Zero(frame.dim());
+  if (frame.dim() == 2)
+    affine_blocks<2>(in, frame.R, frame.origin, zero, c, out);
+  else
+    affine_blocks<3>(in, frame.R, frame.origin, zero, c, out);
 }
 
 void check_type_arguments(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
@@ -238,7 +257,7 @@ RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points) {
   RPDHMM_CHECK_ARG(points.cols() == m, "to_intrinsic", "x", "a (T, " << m << ") array",
                    "shape " << detail::shape_str(points.rows(), points.cols()));
   RPDHMM_CHECK_FINITE(points, "to_intrinsic", "x");
-  return (points.rowwise() - frame.origin.transpose()) * frame.R;
+  return affine_features(points, frame.R, frame.origin, VectorXd::Zero(m), VectorXd::Ones(1));
 }
 
 RowMatrixXd to_world(const Frame& frame, const MatrixCRef& points) {
@@ -247,9 +266,8 @@ RowMatrixXd to_world(const Frame& frame, const MatrixCRef& points) {
   RPDHMM_CHECK_ARG(points.cols() == m, "to_world", "x", "a (T, " << m << ") array",
                    "shape " << detail::shape_str(points.rows(), points.cols()));
   RPDHMM_CHECK_FINITE(points, "to_world", "x");
-  RowMatrixXd out = points * frame.R.transpose();
-  out.rowwise() += frame.origin.transpose();
-  return out;
+  return affine_features(points, frame.R.transpose(), VectorXd::Zero(m), frame.origin,
+                         VectorXd::Ones(1));
 }
 
 RowMatrixXd features_to_intrinsic(const Frame& frame, const MatrixCRef& features,
@@ -265,14 +283,9 @@ RowMatrixXd features_to_world(const Frame& frame, const MatrixCRef& features,
                               const DeltaWindows& windows) {
   check_frame(frame, "features_to_world");
   const Index m = frame.dim();
-  const Index K = feature_orders(features, m, windows, "features_to_world", "features");
-  const VectorXd c = window_sums(windows);
-  RowMatrixXd out(features.rows(), features.cols());
-  for (Index k = 0; k < K; ++k) {
-    out.middleCols(k * m, m).noalias() = features.middleCols(k * m, m) * frame.R.transpose();
-    if (c(k) != 0.0) out.middleCols(k * m, m).rowwise() += c(k) * frame.origin.transpose();
-  }
-  return out;
+  feature_orders(features, m, windows, "features_to_world", "features");
+  return affine_features(features, frame.R.transpose(), VectorXd::Zero(m), frame.origin,
+                         window_sums(windows));
 }
 
 CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_features,

@@ -103,10 +103,11 @@ void bind_frames(py::module_& m) {
           cf = candidate_features(t, features, x_first, candidates, center, windows);
         }
         const Index C = candidates.rows(), F = features.rows(), D = features.cols();
-        py::array_t<double> out({C, F, D});
-        std::copy(cf.features.data(), cf.features.data() + cf.features.size(), out.mutable_data());
+        // Moving the Eigen result hands its buffer to NumPy without a copy.
+        py::array out = py::cast(std::move(cf.features));
         py::array_t<bool> valid(C);
         for (Index c = 0; c < C; ++c) valid.mutable_at(c) = cf.valid[static_cast<size_t>(c)];
+        out = out.attr("reshape")(C, F, D);
         return py::make_tuple(out, valid, cf.why);
       },
       py::arg("type"), py::arg("features"), py::arg("x_first"), py::arg("candidates"),
