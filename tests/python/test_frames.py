@@ -8,6 +8,7 @@ import pickle
 
 import numpy as np
 import pytest
+
 import rpdhmm
 from rpdhmm import frames as fr
 from rpdhmm.delta import STANDARD_WINDOWS
