@@ -1,0 +1,1423 @@
+"""Execute generated trajectories on a robot arm (SPEC §8).
+
+The paper generates object trajectories in the 320 x 240 image plane of a
+fixed camera recorded at 30 frame/s, and a Mitsubishi PA-10 (7 DOF) executes
+them (Sugiura, Iwahashi, Kashioka, IROS 2011, Sec. II-B; the camera-to-world
+transformation is fixed). This module is the robot side of that pipeline:
+
+1. :func:`load_robot` -- the PA-10 (URDF shipped with rpdhmm) or, with the
+   optional ``example-robot-data`` package, a Franka Panda or a UR5.
+2. :class:`Calibration` -- the fixed map from image coordinates (pixels, y up,
+   SPEC §1) to metres in the robot base frame: a plane (scale, origin, axes,
+   plane height) or a full 4x4 homogeneous transform for 3-D data; stored as
+   JSON (:func:`load_calibration`, :func:`save_calibration`).
+3. :func:`solve_ik` / :func:`solve_ik_trajectory` -- inverse kinematics with
+   Pinocchio: tool position plus a fixed tool orientation (gripper pointing
+   down by default), damped least squares with error-scaled
+   (Levenberg-Marquardt) damping and a step cap, joint limits enforced at
+   every iterate, a null-space pull toward a rest posture, warm starts along
+   a trajectory and an explicit per-waypoint :class:`IKStatus`.
+4. :func:`check_velocity` -- joint velocities of the 30 frame/s trajectory
+   against the velocity limits, with a uniform slow-down when they exceed.
+5. :func:`plan_trajectory` -- all of the above for one image trajectory,
+   returning a :class:`JointTrajectory` that saves to CSV / NPZ and plots.
+
+A :class:`Robot` owns one ``pinocchio.Data``; use one :class:`Robot` per
+thread.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import importlib.metadata
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
+
+try:
+    import pinocchio as pin
+except ImportError as exc:  # pragma: no cover - exercised only without pin
+    raise ImportError(
+        "rpdhmm.robot needs Pinocchio: pip install pin"
+    ) from exc
+
+from rpdhmm import robots as _robots
+
+__all__ = [
+    "ROBOT_NAMES",
+    "RobotDataMissingError",
+    "Robot",
+    "load_robot",
+    "Calibration",
+    "default_calibration",
+    "load_calibration",
+    "save_calibration",
+    "gripper_down",
+    "IKStatus",
+    "IKOptions",
+    "IKResult",
+    "TrajectoryIK",
+    "solve_ik",
+    "solve_ik_trajectory",
+    "check_workspace",
+    "VelocityCheck",
+    "check_velocity",
+    "JointTrajectory",
+    "plan_trajectory",
+    "save_trajectory_csv",
+    "load_trajectory_csv",
+    "save_trajectory_npz",
+    "load_trajectory_npz",
+    "plot_joints",
+    "plot_tool_path",
+]
+
+#: Robots :func:`load_robot` knows. ``pa10`` ships with rpdhmm; the others
+#: come from the optional ``example-robot-data`` package.
+ROBOT_NAMES = ("pa10", "panda", "ur5")
+
+#: Frame rate of the paper's recordings and generated trajectories (Sec. II-B).
+DEFAULT_FPS = 30.0
+
+
+# ---------------------------------------------------------------------------
+# input checking
+# ---------------------------------------------------------------------------
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, np.ndarray):
+        return f"array of shape {value.shape} and dtype {value.dtype}"
+    return f"{type(value).__name__} {value!r}"[:200]
+
+
+def _float_array(name: str, value: Any) -> np.ndarray:
+    if isinstance(value, (str, bytes)) or value is None:
+        raise TypeError(f"{name}: expected an array of numbers, got {_describe(value)}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(
+            f"{name}: expected an array of numbers, got {_describe(value)}"
+        ) from exc
+    return arr
+
+
+def _check_finite(name: str, arr: np.ndarray) -> None:
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))
+        raise ValueError(
+            f"{name}: expected finite values, got NaN or inf at index "
+            f"{tuple(int(i) for i in bad[0])} (of {len(bad)} non-finite entries)"
+        )
+
+
+def _vector(name: str, value: Any, size: int) -> np.ndarray:
+    arr = _float_array(name, value)
+    if arr.shape != (size,):
+        raise ValueError(f"{name}: expected shape ({size},), got shape {arr.shape}")
+    _check_finite(name, arr)
+    return arr
+
+
+def _points(name: str, value: Any, dims: Sequence[int]) -> np.ndarray:
+    arr = _float_array(name, value)
+    if arr.ndim != 2 or arr.shape[1] not in dims or arr.shape[0] < 1:
+        want = " or ".join(f"(T, {d})" for d in dims)
+        raise ValueError(f"{name}: expected shape {want} with T >= 1, got shape {arr.shape}")
+    _check_finite(name, arr)
+    return arr
+
+
+def _rotation(name: str, value: Any) -> np.ndarray:
+    arr = _float_array(name, value)
+    if arr.shape != (3, 3):
+        raise ValueError(f"{name}: expected a 3x3 rotation matrix, got shape {arr.shape}")
+    _check_finite(name, arr)
+    err = np.abs(arr.T @ arr - np.eye(3)).max()
+    if err > 1e-6 or np.linalg.det(arr) < 0:
+        raise ValueError(
+            f"{name}: expected a rotation matrix (R^T R = I within 1e-6, det +1), "
+            f"got |R^T R - I|max = {err:.3g}, det = {np.linalg.det(arr):.6g}"
+        )
+    # re-orthonormalise so that tolerances below 1e-6 rad stay meaningful
+    u, _, vt = np.linalg.svd(arr)
+    return u @ vt
+
+
+def _positive(name: str, value: Any, *, integer: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name}: expected a positive number, got {_describe(value)}")
+    if integer and int(value) != value:
+        raise TypeError(f"{name}: expected a positive integer, got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
+    return float(value)
+
+
+def _nonnegative(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name}: expected a number >= 0, got {_describe(value)}")
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+# ---------------------------------------------------------------------------
+# robots
+# ---------------------------------------------------------------------------
+
+
+class RobotDataMissingError(ImportError):
+    """An optional robot model package is not installed."""
+
+
+@dataclass(eq=False)
+class Robot:
+    """A fixed-base serial arm ready for inverse kinematics.
+
+    Attributes:
+        name: robot name (``"pa10"``, ``"panda"``, ``"ur5"`` or the URDF's).
+        model, data: the Pinocchio model and its (single) data.
+        tool_frame: name of the tool frame; ``tool_frame_id`` its index.
+        joint_names: the ``nq`` actuated joints, in configuration order.
+        lower, upper: joint position limits [rad] (from the URDF).
+        velocity_limits: joint speed limits [rad/s].
+        rest: rest posture [rad], the target of the IK null-space pull.
+        source: where the URDF came from.
+    """
+
+    name: str
+    model: Any
+    data: Any
+    tool_frame: str
+    tool_frame_id: int
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity_limits: np.ndarray
+    rest: np.ndarray
+    source: str
+    reach: float = field(init=False)
+    base_point: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.base_point, self.reach = _reach_bound(self.model, self.tool_frame_id)
+
+    @property
+    def nq(self) -> int:
+        return int(self.model.nq)
+
+    def check_configuration(self, q: Any, name: str = "q") -> np.ndarray:
+        """Return ``q`` as a float vector of length ``nq`` or raise ValueError."""
+        return _vector(name, q, self.nq)
+
+    def within_limits(self, q: Any) -> bool:
+        """True when ``q`` lies inside the position limits (inclusive)."""
+        q = self.check_configuration(q)
+        return bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+
+    def tool_pose(self, q: Any) -> np.ndarray:
+        """Forward kinematics: 4x4 pose of the tool frame in the base frame."""
+        q = self.check_configuration(q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return np.array(self.data.oMf[self.tool_frame_id].homogeneous)
+
+    def tool_position(self, q: Any) -> np.ndarray:
+        """Forward kinematics: tool frame origin [m] in the base frame."""
+        return self.tool_pose(q)[:3, 3].copy()
+
+    def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
+        """Uniform random configuration inside the limits shrunk by ``margin`` rad."""
+        lo, hi = self.lower + margin, self.upper - margin
+        return rng.uniform(lo, hi)
+
+
+def _reach_bound(model: Any, tool_frame_id: int) -> tuple[np.ndarray, float]:
+    """Origin of the first joint and an upper bound of the tool's distance to it.
+
+    The bound is the sum of the lengths of the joint placements after the
+    first joint plus the tool frame's offset from its joint: no configuration
+    can put the tool farther away from the first joint's origin.
+    """
+    data = model.createData()
+    pin.forwardKinematics(model, data, pin.neutral(model))
+    base = np.array(data.oMi[1].translation)
+    length = sum(
+        float(np.linalg.norm(model.jointPlacements[j].translation))
+        for j in range(2, model.njoints)
+    )
+    frame = model.frames[tool_frame_id]
+    length += float(np.linalg.norm(frame.placement.translation))
+    return base, length
+
+
+# rest postures: the PA-10's puts the tool at (0.657, 0, 0.226) m pointing
+# straight down (upper arm 45 deg forward, elbow 90 deg, wrist 45 deg);
+# the Panda's is example-robot-data's SRDF "default" state; the UR5's is the
+# usual "tool down" home posture.
+_PA10_REST = np.array([0.0, np.pi / 4, 0.0, np.pi / 2, 0.0, np.pi / 4, 0.0])
+_PANDA_REST = np.array([0.0, -0.785398, 0.0, -2.35619, 0.0, 1.5707, 0.785398])
+_UR5_REST = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
+
+_ERD_FILES = {
+    "panda": ("robots/panda_description/urdf/panda.urdf", "panda_hand_tcp", _PANDA_REST),
+    "ur5": ("robots/ur_description/urdf/ur5_robot.urdf", "tool0", _UR5_REST),
+}
+
+
+def _example_robot_data_urdf(name: str) -> Path:
+    """Path of a URDF inside the installed ``example-robot-data`` package.
+
+    The package (versions 5 and 6 on PyPI) installs its models under
+    ``cmeel.prefix/share/example-robot-data``; the loader module of
+    ``example-robot-data-loaders`` is not needed.
+    """
+    suffix = _ERD_FILES[name][0]
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as exc:
+        raise RobotDataMissingError(
+            f"robot {name!r} needs the optional package example-robot-data; "
+            "install it with: pip install example-robot-data "
+            "(or pip install 'rpdhmm[robots]')"
+        ) from exc
+    for f in dist.files or ():
+        if str(f).replace("\\", "/").endswith(suffix):
+            path = Path(dist.locate_file(f))
+            if path.is_file():
+                return path
+    raise RobotDataMissingError(
+        f"robot {name!r}: example-robot-data {dist.version} is installed but holds no "
+        f"file ending in {suffix!r}; reinstall it with: "
+        "pip install --force-reinstall example-robot-data"
+    )
+
+
+def _limits_vector(name: str, value: Any, nq: int) -> np.ndarray:
+    arr = _float_array(name, value)
+    if arr.ndim == 0:
+        arr = np.full(nq, float(arr))
+    if arr.shape != (nq,):
+        raise ValueError(f"{name}: expected a number or shape ({nq},), got shape {arr.shape}")
+    _check_finite(name, arr)
+    if np.any(arr <= 0):
+        raise ValueError(f"{name}: expected positive values, got {arr.tolist()}")
+    return arr
+
+
+def _make_robot(
+    name: str,
+    model: Any,
+    tool_frame: str,
+    rest: np.ndarray,
+    source: str,
+    velocity_limits: Any,
+) -> Robot:
+    if model.nq != model.nv:
+        raise ValueError(
+            f"robot {name!r}: expected only revolute/prismatic joints (nq == nv), "
+            f"got nq = {model.nq}, nv = {model.nv}"
+        )
+    if not model.existFrame(tool_frame):
+        frames = [f.name for f in model.frames]
+        raise ValueError(f"robot {name!r}: no frame named {tool_frame!r}; frames are {frames}")
+    lower = np.array(model.lowerPositionLimit, dtype=float)
+    upper = np.array(model.upperPositionLimit, dtype=float)
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
+        raise ValueError(
+            f"robot {name!r}: expected finite position limits with lower < upper, "
+            f"got lower {lower.tolist()}, upper {upper.tolist()}"
+        )
+    if velocity_limits is None:
+        vel = np.array(model.velocityLimit, dtype=float)
+        if not np.all(np.isfinite(vel) & (vel > 0)):
+            raise ValueError(
+                f"robot {name!r}: the URDF gives no usable velocity limits "
+                f"({vel.tolist()}); pass velocity_limits="
+            )
+    else:
+        vel = _limits_vector("velocity_limits", velocity_limits, model.nq)
+    rest = np.clip(np.asarray(rest, dtype=float), lower, upper)
+    names = tuple(model.names[j] for j in range(1, model.njoints))
+    return Robot(
+        name=name,
+        model=model,
+        data=model.createData(),
+        tool_frame=tool_frame,
+        tool_frame_id=int(model.getFrameId(tool_frame)),
+        joint_names=names,
+        lower=lower,
+        upper=upper,
+        velocity_limits=vel,
+        rest=rest,
+        source=source,
+    )
+
+
+def load_robot(
+    name: str = "pa10",
+    *,
+    velocity_limits: Any = None,
+    rest: Any = None,
+    tool_offset: float = 0.0,
+) -> Robot:
+    """Load an arm for inverse kinematics.
+
+    Args:
+        name: ``"pa10"`` (the URDF shipped with rpdhmm, see ``docs/robot.md``),
+            ``"panda"`` or ``"ur5"`` (from the optional ``example-robot-data``
+            package; the Panda's finger joints are locked).
+        velocity_limits: joint speed limits [rad/s], a number or one per
+            joint; default the URDF's (PA-10: 180 deg/s, the Choreonoid/OpenHRP
+            model's value).
+        rest: rest posture for the IK null-space pull (default per robot).
+        tool_offset: distance [m] from the robot's tool frame to a tool
+            centre point along the tool z axis (e.g. a gripper's length). When
+            non-zero, a frame ``"tcp"`` is added and used as the tool frame.
+
+    Raises:
+        TypeError / ValueError: unknown name or bad arguments.
+        RobotDataMissingError (an ImportError): ``panda``/``ur5`` without
+            example-robot-data installed.
+    """
+    if not isinstance(name, str):
+        raise TypeError(f"name: expected one of {ROBOT_NAMES}, got {_describe(name)}")
+    key = name.strip().lower()
+    if key not in ROBOT_NAMES:
+        raise ValueError(f"name: expected one of {ROBOT_NAMES}, got {name!r}")
+    tool_offset = _nonnegative("tool_offset", tool_offset)
+
+    if key == "pa10":
+        model = pin.buildModelFromXML(_robots.urdf_text(_robots.PA10_URDF))
+        tool, default_rest, source = "tool0", _PA10_REST, f"rpdhmm/robots/{_robots.PA10_URDF}"
+    else:
+        path = _example_robot_data_urdf(key)
+        model = pin.buildModelFromUrdf(str(path))
+        _, tool, default_rest = _ERD_FILES[key]
+        source = str(path)
+        if key == "panda":
+            locked = [model.getJointId(j) for j in ("panda_finger_joint1", "panda_finger_joint2")]
+            model = pin.buildReducedModel(model, locked, pin.neutral(model))
+
+    if tool_offset > 0:
+        base = model.frames[model.getFrameId(tool)]
+        placement = base.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, tool_offset]))
+        model.addFrame(
+            pin.Frame("tcp", base.parentJoint, model.getFrameId(tool), placement, pin.FrameType.OP_FRAME)
+        )
+        tool = "tcp"
+
+    if rest is None:
+        rest_q = default_rest
+    else:
+        rest_q = _vector("rest", rest, model.nq)
+        lo, hi = np.asarray(model.lowerPositionLimit), np.asarray(model.upperPositionLimit)
+        if np.any(rest_q < lo) or np.any(rest_q > hi):
+            raise ValueError(
+                f"rest: expected a posture inside the joint limits [{lo.tolist()}, "
+                f"{hi.tolist()}], got {rest_q.tolist()}"
+            )
+    return _make_robot(key, model, tool, rest_q, source, velocity_limits)
+
+
+# ---------------------------------------------------------------------------
+# image -> robot calibration
+# ---------------------------------------------------------------------------
+
+_CALIBRATION_FORMAT = "rpdhmm.calibration"
+_CALIBRATION_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class Calibration:
+    """The fixed map from data coordinates to the robot base frame.
+
+    The paper's camera is fixed, so one transformation takes camera
+    coordinates to world coordinates (Sec. II-B). Data coordinates are image
+    pixels with y pointing up (SPEC §1), or any 3-D unit for 3-D data.
+
+    Two forms:
+
+    * **plane** (``transform is None``): pixel ``(u, v)`` goes to
+      ``origin + scale * (u * x_axis + v * y_axis)``; a third data coordinate
+      ``w`` adds ``scale * w * (x_axis x y_axis)``. ``origin`` [m] is where
+      pixel (0, 0) lands, ``x_axis`` / ``y_axis`` are the orthonormal robot
+      directions of the image's +x / +y, ``scale`` is metres per pixel. With
+      horizontal axes the plane is a table top at ``plane_height`` = origin z.
+    * **transform**: ``robot = transform @ [x, y, z, 1]`` with a 4x4
+      homogeneous (affine) matrix; 2-D data use ``z = 0``.
+
+    The default (:func:`default_calibration`) puts the 320 x 240 image on a
+    0.48 m x 0.36 m table region 0.10 m above the PA-10's base, from 0.35 m to
+    0.71 m in front of it and centred left-right; image +y points away from
+    the robot and image +x to the robot's right (-y). Every corner is
+    reachable with the gripper pointing down (``check_workspace``).
+
+    JSON (``save_calibration``)::
+
+        {"format": "rpdhmm.calibration", "version": 1, "kind": "plane",
+         "scale_m_per_px": 0.0015, "origin_m": [0.35, 0.24, 0.1],
+         "image_x_axis": [0, -1, 0], "image_y_axis": [1, 0, 0],
+         "image_size_px": [320, 240]}
+        {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
+         "matrix": [[...], [...], [...], [0, 0, 0, 1]],
+         "image_size_px": [320, 240]}
+    """
+
+    scale: float = 0.0015
+    origin: tuple[float, float, float] = (0.35, 0.24, 0.10)
+    x_axis: tuple[float, float, float] = (0.0, -1.0, 0.0)
+    y_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    transform: np.ndarray | None = None
+    image_size: tuple[float, float] = (320.0, 240.0)
+
+    def __post_init__(self) -> None:
+        size = _vector("image_size", self.image_size, 2)
+        if np.any(size <= 0):
+            raise ValueError(f"image_size: expected two positive numbers, got {size.tolist()}")
+        object.__setattr__(self, "image_size", (float(size[0]), float(size[1])))
+        if self.transform is not None:
+            m = _float_array("transform", self.transform)
+            if m.shape != (4, 4):
+                raise ValueError(f"transform: expected a 4x4 homogeneous matrix, got shape {m.shape}")
+            _check_finite("transform", m)
+            if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
+                raise ValueError(
+                    f"transform: expected last row [0, 0, 0, 1], got {m[3].tolist()}"
+                )
+            if abs(np.linalg.det(m[:3, :3])) < 1e-15:
+                raise ValueError("transform: expected an invertible 3x3 linear part, got a singular one")
+            m = m.copy()
+            m.setflags(write=False)
+            object.__setattr__(self, "transform", m)
+            return
+        scale = _positive("scale", self.scale)
+        origin = _vector("origin", self.origin, 3)
+        xa = _vector("x_axis", self.x_axis, 3)
+        ya = _vector("y_axis", self.y_axis, 3)
+        for nm, a in (("x_axis", xa), ("y_axis", ya)):
+            if abs(np.linalg.norm(a) - 1.0) > 1e-6:
+                raise ValueError(f"{nm}: expected a unit vector, got norm {np.linalg.norm(a):.6g}")
+        if abs(float(xa @ ya)) > 1e-6:
+            raise ValueError(
+                f"x_axis, y_axis: expected orthogonal axes, got dot product {float(xa @ ya):.3g}"
+            )
+        object.__setattr__(self, "scale", scale)
+        object.__setattr__(self, "origin", tuple(float(v) for v in origin))
+        object.__setattr__(self, "x_axis", tuple(float(v) for v in xa))
+        object.__setattr__(self, "y_axis", tuple(float(v) for v in ya))
+
+    @property
+    def kind(self) -> str:
+        """``"plane"`` or ``"transform"``."""
+        return "plane" if self.transform is None else "transform"
+
+    @property
+    def plane_height(self) -> float:
+        """Height [m] of the image plane's origin in the robot base frame."""
+        return float(self.matrix[2, 3])
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """The map as a 4x4 homogeneous matrix (either form)."""
+        if self.transform is not None:
+            return np.array(self.transform)
+        xa, ya = np.array(self.x_axis), np.array(self.y_axis)
+        m = np.eye(4)
+        m[:3, 0] = self.scale * xa
+        m[:3, 1] = self.scale * ya
+        m[:3, 2] = self.scale * np.cross(xa, ya)
+        m[:3, 3] = self.origin
+        return m
+
+    def to_robot(self, points: Any) -> np.ndarray:
+        """Map data points, shape (T, 2) or (T, 3), to robot positions (T, 3) [m]."""
+        p = _points("points", points, (2, 3))
+        if p.shape[1] == 2:
+            p = np.hstack([p, np.zeros((len(p), 1))])
+        m = self.matrix
+        return p @ m[:3, :3].T + m[:3, 3]
+
+    def to_image(self, positions: Any) -> np.ndarray:
+        """Inverse map: robot positions (T, 3) [m] to data coordinates (T, 3)."""
+        p = _points("positions", positions, (3,))
+        m = self.matrix
+        return np.linalg.solve(m[:3, :3], (p - m[:3, 3]).T).T
+
+    def workspace_corners(self) -> np.ndarray:
+        """Robot positions (4, 3) of the image corners (0,0), (W,0), (W,H), (0,H)."""
+        w, h = self.image_size
+        return self.to_robot([[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]])
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document for this calibration."""
+        doc: dict[str, Any] = {"format": _CALIBRATION_FORMAT, "version": _CALIBRATION_VERSION}
+        if self.transform is None:
+            doc.update(
+                kind="plane",
+                scale_m_per_px=self.scale,
+                origin_m=list(self.origin),
+                image_x_axis=list(self.x_axis),
+                image_y_axis=list(self.y_axis),
+            )
+        else:
+            doc.update(kind="transform", matrix=np.asarray(self.transform).tolist())
+        doc["image_size_px"] = list(self.image_size)
+        return doc
+
+    @classmethod
+    def from_dict(cls, doc: Any, *, where: str = "calibration") -> "Calibration":
+        """Build from the JSON document written by :meth:`to_dict`."""
+        if not isinstance(doc, dict):
+            raise ValueError(f"{where}: expected a JSON object, got {type(doc).__name__}")
+        if doc.get("format") != _CALIBRATION_FORMAT:
+            raise ValueError(
+                f"{where}: expected \"format\": \"{_CALIBRATION_FORMAT}\", got {doc.get('format')!r}"
+            )
+        if doc.get("version") != _CALIBRATION_VERSION:
+            raise ValueError(
+                f"{where}: expected \"version\": {_CALIBRATION_VERSION}, got {doc.get('version')!r}"
+            )
+        kind = doc.get("kind")
+        required = {
+            "plane": ("scale_m_per_px", "origin_m", "image_x_axis", "image_y_axis"),
+            "transform": ("matrix",),
+        }
+        if kind not in required:
+            raise ValueError(f"{where}: expected \"kind\" \"plane\" or \"transform\", got {kind!r}")
+        allowed = {"format", "version", "kind", "image_size_px", *required[kind]}
+        missing = [k for k in required[kind] if k not in doc]
+        unknown = sorted(set(doc) - allowed)
+        if missing:
+            raise ValueError(f"{where}: kind {kind!r} expects keys {list(required[kind])}, missing {missing}")
+        if unknown:
+            raise ValueError(f"{where}: unexpected keys {unknown}; allowed are {sorted(allowed)}")
+        size = doc.get("image_size_px", (320.0, 240.0))
+        try:
+            if kind == "plane":
+                return cls(
+                    scale=doc["scale_m_per_px"],
+                    origin=tuple(doc["origin_m"]),
+                    x_axis=tuple(doc["image_x_axis"]),
+                    y_axis=tuple(doc["image_y_axis"]),
+                    image_size=tuple(size),
+                )
+            return cls(transform=np.asarray(doc["matrix"], dtype=float), image_size=tuple(size))
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{where}: {exc}") from exc
+
+
+def default_calibration() -> Calibration:
+    """The default image-to-PA-10 calibration (see :class:`Calibration`)."""
+    return Calibration()
+
+
+def save_calibration(calibration: Calibration, path: str | Path) -> None:
+    """Write a calibration as JSON (format in :class:`Calibration`)."""
+    if not isinstance(calibration, Calibration):
+        raise TypeError(f"calibration: expected a Calibration, got {_describe(calibration)}")
+    Path(path).write_text(json.dumps(calibration.to_dict(), indent=2) + "\n", encoding="utf-8")
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """Read a calibration JSON file; ValueError says what is wrong with it."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: expected a JSON calibration file, got invalid JSON ({exc})") from exc
+    return Calibration.from_dict(doc, where=str(path))
+
+
+# ---------------------------------------------------------------------------
+# inverse kinematics
+# ---------------------------------------------------------------------------
+
+
+def gripper_down(yaw: float = 0.0) -> np.ndarray:
+    """Tool orientation with the tool z axis pointing straight down.
+
+    ``yaw`` [rad] turns the tool about the vertical; at 0 the tool x axis
+    points along the base's -x (toward the robot), which is the PA-10 rest
+    posture's orientation.
+    """
+    if isinstance(yaw, bool) or not isinstance(yaw, (int, float, np.integer, np.floating)):
+        raise TypeError(f"yaw: expected a number [rad], got {_describe(yaw)}")
+    if not math.isfinite(yaw):
+        raise ValueError(f"yaw: expected a finite angle, got {yaw!r}")
+    c, s = math.cos(yaw), math.sin(yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ np.diag([-1.0, 1.0, -1.0])
+
+
+class IKStatus(enum.Enum):
+    """Outcome of one inverse-kinematics solve."""
+
+    #: position and orientation residuals within tolerance
+    CONVERGED = "converged"
+    #: iteration budget used up while still making progress
+    MAX_ITERATIONS = "max_iterations"
+    #: no progress for ``IKOptions.stall_iterations`` iterations (local
+    #: minimum, typically against joint limits or outside the workspace)
+    STALLED = "stalled"
+    #: the target is farther from the first joint than the arm's total
+    #: length: provably unreachable, no iteration was run
+    OUT_OF_REACH = "out_of_reach"
+
+
+@dataclass(frozen=True)
+class IKOptions:
+    """Parameters of the damped least-squares solver (see :func:`solve_ik`).
+
+    Attributes:
+        max_iterations: iterations per attempt.
+        position_tolerance: converged when the tool position error [m] and
+        orientation_tolerance: the orientation error [rad] are both below.
+        orientation_weight: metres per radian weighting the orientation rows.
+        damping: constant part ``lambda_0`` of the damping.
+        error_damping: factor of the error-scaled part (``lambda = lambda_0 +
+            error_damping * E``, ``E`` the weighted squared error / 2).
+        max_step: cap on the largest joint change per iteration [rad].
+        posture_gain: null-space pull toward the rest posture per iteration
+            (fraction of the remaining gap; 0 disables it).
+        posture_threshold: the pull acts while the weighted task error
+            exceeds this [m]; closer to the target only the task is solved.
+        stall_iterations: iterations without a 1e-3 relative improvement
+            that end the attempt as STALLED.
+    """
+
+    max_iterations: int = 200
+    position_tolerance: float = 1e-7
+    orientation_tolerance: float = 1e-6
+    orientation_weight: float = 0.3
+    damping: float = 1e-8
+    error_damping: float = 1.0
+    max_step: float = 0.3
+    posture_gain: float = 0.1
+    posture_threshold: float = 1e-4
+    stall_iterations: int = 30
+
+    def __post_init__(self) -> None:
+        _positive("max_iterations", self.max_iterations, integer=True)
+        _positive("stall_iterations", self.stall_iterations, integer=True)
+        for nm in ("position_tolerance", "orientation_tolerance", "orientation_weight", "max_step"):
+            _positive(nm, getattr(self, nm))
+        for nm in ("damping", "error_damping", "posture_gain", "posture_threshold"):
+            _nonnegative(nm, getattr(self, nm))
+        if self.posture_gain > 1:
+            raise ValueError(f"posture_gain: expected a value in [0, 1], got {self.posture_gain!r}")
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Solution of one IK problem.
+
+    ``q`` is always inside the joint limits; when ``status`` is not
+    CONVERGED it is the best configuration found and the residuals say how far
+    the tool is from the target.
+    """
+
+    q: np.ndarray
+    status: IKStatus
+    position_error: float
+    orientation_error: float
+    iterations: int
+    attempts: int = 1
+
+    @property
+    def converged(self) -> bool:
+        return self.status is IKStatus.CONVERGED
+
+
+def _resolve_orientation(orientation: Any) -> np.ndarray | None:
+    if orientation is None:
+        return None
+    if isinstance(orientation, str):
+        if orientation != "down":
+            raise ValueError(
+                f"orientation: expected 'down', None (position only) or a 3x3 rotation, "
+                f"got {orientation!r}"
+            )
+        return gripper_down()
+    return _rotation("orientation", orientation)
+
+
+def _ik_attempt(
+    robot: Robot,
+    p_target: np.ndarray,
+    r_target: np.ndarray | None,
+    q0: np.ndarray,
+    opt: IKOptions,
+) -> IKResult:
+    """One damped least-squares run from q0 (see :func:`solve_ik`)."""
+    model, data, fid = robot.model, robot.data, robot.tool_frame_id
+    lower, upper, rest = robot.lower, robot.upper, robot.rest
+    nq = robot.nq
+    w = opt.orientation_weight
+    full = r_target is not None
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    err = np.empty(6 if full else 3)
+    q = np.minimum(np.maximum(q0, lower), upper)
+    best_q, best_pos, best_rot = q, math.inf, math.inf
+    best_cost = math.inf
+    since_best = 0
+    it = 0
+    max_step2 = opt.max_step * opt.max_step
+    clipped = True
+    while True:
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, fid)
+        o_m_f = data.oMf[fid]
+        jac = pin.getFrameJacobian(model, data, fid, lwa)
+        e_pos = p_target - o_m_f.translation
+        pos_err = math.sqrt(float(e_pos @ e_pos))
+        err[:3] = e_pos
+        if full:
+            e_rot = pin.log3(r_target @ o_m_f.rotation.T)
+            rot_err = math.sqrt(float(e_rot @ e_rot))
+            err[3:] = w * e_rot
+            jac[3:] *= w
+        else:
+            rot_err = 0.0
+            jac = jac[:3]
+        cost = 0.5 * (pos_err * pos_err + w * w * rot_err * rot_err)
+        if cost < best_cost * (1.0 - 1e-3):
+            since_best = 0
+        else:
+            since_best += 1
+        if cost < best_cost:
+            best_cost, best_q, best_pos, best_rot = cost, q, pos_err, rot_err
+        if pos_err <= opt.position_tolerance and rot_err <= opt.orientation_tolerance:
+            return IKResult(q, IKStatus.CONVERGED, pos_err, rot_err, it)
+        if it >= opt.max_iterations:
+            status = IKStatus.MAX_ITERATIONS
+            break
+        if since_best >= opt.stall_iterations:
+            status = IKStatus.STALLED
+            break
+        it += 1
+        # Levenberg-Marquardt step with error-scaled damping (Sugihara 2011):
+        # (J^T J + lambda I) dq = J^T e, lambda = lambda_0 + c E. The posture
+        # pull z enters as dq = z + (J^T J + lambda I)^-1 J^T (e - J z): the
+        # task undoes z's effect on the tool, which leaves z's component in
+        # the null space of J. Below posture_threshold the pull stops and
+        # the last steps are plain damped Newton steps (quadratic
+        # convergence, no leak of the pull through near-singular directions).
+        lam = opt.damping + opt.error_damping * cost
+        if opt.posture_gain > 0 and math.sqrt(2.0 * cost) > opt.posture_threshold:
+            z = opt.posture_gain * (rest - q)
+            rhs_err = err - jac @ z
+        else:
+            z = None
+            rhs_err = err
+        dq = _lm_step(jac, rhs_err, lam)
+        if z is not None:
+            dq += z
+        if clipped:
+            # joints held at a limit and pushed outward leave the problem
+            pushed = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))
+            if pushed.any():
+                dq = _frozen_step(jac, err, lam, z, q, dq, pushed, lower, upper)
+        if float(dq @ dq) > max_step2:
+            step = float(np.abs(dq).max())
+            if step > opt.max_step:
+                dq *= opt.max_step / step
+        q_raw = q + dq
+        q = np.minimum(np.maximum(q_raw, lower), upper)
+        clipped = bool((q != q_raw).any())
+    return IKResult(best_q, status, best_pos, best_rot, it)
+
+
+def _frozen_step(jac, err, lam, z, q, dq, pushed, lower, upper) -> np.ndarray:
+    """Re-solve the step with the joints in ``pushed`` fixed (active set)."""
+    nq = len(q)
+    free = ~pushed
+    for _ in range(nq):
+        dq = np.zeros(nq)
+        if not free.any():
+            break
+        jf = jac[:, free]
+        if z is None:
+            dq[free] = _lm_step(jf, err, lam)
+        else:
+            dq[free] = _lm_step(jf, err - jf @ z[free], lam) + z[free]
+        pushed = free & (((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0)))
+        if not pushed.any():
+            break
+        free &= ~pushed
+    return dq
+
+
+def _lm_step(jac: np.ndarray, err: np.ndarray, lam: float) -> np.ndarray:
+    """Solve (J^T J + lam I) dq = J^T err (Cholesky; lstsq if not SPD)."""
+    n = jac.shape[1]
+    h = jac.T @ jac
+    h.flat[:: n + 1] += lam
+    g = jac.T @ err
+    _, x, info = _dposv(h, g)
+    if info != 0:
+        x = np.linalg.lstsq(h, g, rcond=None)[0]
+    return x
+
+
+def _out_of_reach(robot: Robot, p_target: np.ndarray) -> bool:
+    return float(np.linalg.norm(p_target - robot.base_point)) > robot.reach * (1.0 + 1e-9)
+
+
+def _better(a: IKResult, b: IKResult | None, opt: IKOptions) -> bool:
+    if b is None:
+        return True
+    if a.converged != b.converged:
+        return a.converged
+    w = opt.orientation_weight
+    return (a.position_error**2 + (w * a.orientation_error) ** 2) < (
+        b.position_error**2 + (w * b.orientation_error) ** 2
+    )
+
+
+def solve_ik(
+    robot: Robot,
+    position: Any,
+    orientation: Any = "down",
+    *,
+    q0: Any = None,
+    options: IKOptions | None = None,
+    restarts: int = 0,
+    seed: int | None = 0,
+) -> IKResult:
+    """Inverse kinematics for one tool pose.
+
+    Solves for ``q`` with ``tool_position(q) = position`` and the tool
+    rotation equal to ``orientation`` by damped least squares: each iteration
+    takes the Levenberg-Marquardt step ``(J^T J + lambda I) dq = J^T e +
+    lambda z`` with error-scaled damping ``lambda = lambda_0 + c E``
+    (Sugihara, "Solvability-unconcerned inverse kinematics by the
+    Levenberg-Marquardt method", IEEE T-RO 2011) where ``z`` pulls toward
+    ``robot.rest`` in the null space, caps the step, and projects onto the
+    joint limits (joints at a limit pushed outward are frozen for that step).
+    Every iterate is inside the limits.
+
+    Args:
+        robot: from :func:`load_robot`.
+        position: target tool position, shape (3,) [m], base frame.
+        orientation: ``"down"`` (:func:`gripper_down`), a 3x3 rotation, or
+            ``None`` for position-only IK.
+        q0: initial configuration (default ``robot.rest``).
+        options: solver parameters.
+        restarts: extra attempts from random in-limit configurations when
+            the first one does not converge; the best result is returned.
+        seed: seed of the restart generator (``None``: fresh entropy).
+
+    Returns:
+        :class:`IKResult` (check ``status``; never raises on unreachable).
+    """
+    if not isinstance(robot, Robot):
+        raise TypeError(f"robot: expected a Robot from load_robot, got {_describe(robot)}")
+    p_target = _vector("position", position, 3)
+    r_target = _resolve_orientation(orientation)
+    opt = IKOptions() if options is None else options
+    if not isinstance(opt, IKOptions):
+        raise TypeError(f"options: expected IKOptions, got {_describe(opt)}")
+    if isinstance(restarts, bool) or not isinstance(restarts, (int, np.integer)) or restarts < 0:
+        raise ValueError(f"restarts: expected an integer >= 0, got {restarts!r}")
+    q_init = robot.rest if q0 is None else robot.check_configuration(q0, "q0")
+    return _solve_one(robot, p_target, r_target, q_init, opt, int(restarts), seed)
+
+
+def _solve_one(robot, p_target, r_target, q_init, opt, restarts, seed) -> IKResult:
+    if _out_of_reach(robot, p_target):
+        q = np.clip(q_init, robot.lower, robot.upper)
+        pose = robot.tool_pose(q)
+        rot_err = 0.0 if r_target is None else float(np.linalg.norm(pin.log3(r_target @ pose[:3, :3].T)))
+        return IKResult(q, IKStatus.OUT_OF_REACH, float(np.linalg.norm(p_target - pose[:3, 3])), rot_err, 0, 0)
+    best = _ik_attempt(robot, p_target, r_target, q_init, opt)
+    attempts = 1
+    if not best.converged and restarts:
+        rng = np.random.default_rng(seed)
+        for _ in range(restarts):
+            res = _ik_attempt(robot, p_target, r_target, robot.random_configuration(rng), opt)
+            attempts += 1
+            if _better(res, best, opt):
+                best = res
+            if best.converged:
+                break
+    if attempts == 1:
+        return best
+    return dataclasses.replace(best, attempts=attempts)
+
+
+@dataclass(frozen=True)
+class TrajectoryIK:
+    """IK along a trajectory: one row per waypoint.
+
+    Attributes:
+        q: (T, nq) joint positions, always inside the limits.
+        status: per-waypoint :class:`IKStatus`.
+        position_error: (T,) tool position residual [m].
+        orientation_error: (T,) tool orientation residual [rad].
+        iterations: (T,) iterations used (summed over attempts).
+        targets: (T, 3) target tool positions [m].
+    """
+
+    q: np.ndarray
+    status: tuple[IKStatus, ...]
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    iterations: np.ndarray
+    targets: np.ndarray
+
+    @property
+    def converged(self) -> np.ndarray:
+        """(T,) bool, True where the waypoint converged."""
+        return np.array([s is IKStatus.CONVERGED for s in self.status], dtype=bool)
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(self.converged.all())
+
+    @property
+    def failed_waypoints(self) -> np.ndarray:
+        """Indices of waypoints that did not converge."""
+        return np.flatnonzero(~self.converged)
+
+
+def solve_ik_trajectory(
+    robot: Robot,
+    positions: Any,
+    orientation: Any = "down",
+    *,
+    q_start: Any = None,
+    options: IKOptions | None = None,
+    start_restarts: int = 16,
+    seed: int | None = 0,
+) -> TrajectoryIK:
+    """IK for every waypoint of a tool path, warm-started along the path.
+
+    Waypoint 0 starts from ``q_start`` (default ``robot.rest``) with up to
+    ``start_restarts`` random restarts; waypoint t starts from the solution
+    of waypoint t-1, so the null-space pull toward the rest posture and the
+    small steps between 30 frame/s samples keep the joint path continuous.
+    A waypoint that fails is retried from the last converged solution and
+    from the rest posture; it stays flagged in ``status`` either way.
+
+    Args:
+        positions: (T, 3) tool positions [m] in the base frame.
+        orientation: as in :func:`solve_ik` (fixed along the path).
+    """
+    if not isinstance(robot, Robot):
+        raise TypeError(f"robot: expected a Robot from load_robot, got {_describe(robot)}")
+    targets = _points("positions", positions, (3,))
+    r_target = _resolve_orientation(orientation)
+    opt = IKOptions() if options is None else options
+    if not isinstance(opt, IKOptions):
+        raise TypeError(f"options: expected IKOptions, got {_describe(opt)}")
+    if isinstance(start_restarts, bool) or not isinstance(start_restarts, (int, np.integer)) or start_restarts < 0:
+        raise ValueError(f"start_restarts: expected an integer >= 0, got {start_restarts!r}")
+    q_prev = robot.rest if q_start is None else robot.check_configuration(q_start, "q_start")
+    t_len = len(targets)
+    qs = np.empty((t_len, robot.nq))
+    status: list[IKStatus] = []
+    pos_err = np.empty(t_len)
+    rot_err = np.empty(t_len)
+    iters = np.empty(t_len, dtype=int)
+    last_good: np.ndarray | None = None
+    for t in range(t_len):
+        if t == 0:
+            res = _solve_one(robot, targets[0], r_target, q_prev, opt, int(start_restarts), seed)
+            total_it = res.iterations
+        else:
+            res = _solve_one(robot, targets[t], r_target, q_prev, opt, 0, None)
+            total_it = res.iterations
+            if not res.converged and res.status is not IKStatus.OUT_OF_REACH:
+                for alt in (last_good, robot.rest):
+                    if alt is None:
+                        continue
+                    cand = _ik_attempt(robot, targets[t], r_target, alt, opt)
+                    total_it += cand.iterations
+                    if _better(cand, res, opt):
+                        res = cand
+                    if res.converged:
+                        break
+        qs[t] = res.q
+        status.append(res.status)
+        pos_err[t] = res.position_error
+        rot_err[t] = res.orientation_error
+        iters[t] = total_it
+        q_prev = res.q
+        if res.converged:
+            last_good = res.q
+    return TrajectoryIK(qs, tuple(status), pos_err, rot_err, iters, targets)
+
+
+def check_workspace(
+    robot: Robot,
+    calibration: Calibration | None = None,
+    orientation: Any = "down",
+    *,
+    options: IKOptions | None = None,
+    restarts: int = 16,
+) -> list[IKResult]:
+    """IK for the four image corners and the image centre.
+
+    Returns the five :class:`IKResult` (corners in the order of
+    :meth:`Calibration.workspace_corners`, then the centre); all CONVERGED
+    means the calibrated workspace is reachable with that tool orientation.
+    """
+    cal = default_calibration() if calibration is None else calibration
+    if not isinstance(cal, Calibration):
+        raise TypeError(f"calibration: expected a Calibration, got {_describe(cal)}")
+    w, h = cal.image_size
+    points = np.vstack([cal.workspace_corners(), cal.to_robot([[w / 2, h / 2]])])
+    return [solve_ik(robot, p, orientation, options=options, restarts=restarts) for p in points]
+
+
+# ---------------------------------------------------------------------------
+# timing
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class VelocityCheck:
+    """Joint speeds of a sampled trajectory against the limits.
+
+    Velocities are the finite differences between consecutive samples, i.e.
+    the speeds of the piecewise-linear joint path through them.
+
+    Attributes:
+        times: (T,) sample times [s] after scaling (``factor`` x nominal).
+        velocities: (T-1, nq) segment velocities [rad/s] after scaling.
+        limits: (nq,) the speed limits used [rad/s].
+        peak_ratio: max over joints and segments of |qdot| / limit at the
+            nominal frame rate (> 1: the limits were exceeded).
+        factor: time stretch applied (1: none); the scaled trajectory peaks at
+            ``margin`` x the limit.
+    """
+
+    times: np.ndarray
+    velocities: np.ndarray
+    limits: np.ndarray
+    peak_ratio: float
+    factor: float
+
+    @property
+    def exceeded(self) -> bool:
+        """True when the nominal timing violated a limit."""
+        return self.peak_ratio > 1.0
+
+
+def check_velocity(
+    q: Any,
+    velocity_limits: Any,
+    *,
+    fps: float = DEFAULT_FPS,
+    margin: float = 1.0,
+) -> VelocityCheck:
+    """Check joint speeds at ``fps`` and slow the trajectory down if needed.
+
+    The generated trajectory has the demonstrations' 30 frame/s timing
+    (Sec. II-B). When a joint would exceed ``margin`` x its limit, every
+    sample time is multiplied by one factor (uniform time scaling, the path
+    is unchanged) so that the fastest joint runs exactly at ``margin`` x its
+    limit.
+
+    Args:
+        q: (T, nq) joint positions.
+        velocity_limits: (nq,) or a number [rad/s] (e.g. ``robot.velocity_limits``).
+        fps: nominal sample rate [1/s].
+        margin: fraction of the limits to use, in (0, 1].
+    """
+    q = _float_array("q", q)
+    if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] < 1:
+        raise ValueError(f"q: expected shape (T, nq) with T >= 1, got shape {q.shape}")
+    _check_finite("q", q)
+    limits = _limits_vector("velocity_limits", velocity_limits, q.shape[1])
+    fps = _positive("fps", fps)
+    margin = _positive("margin", margin)
+    if margin > 1:
+        raise ValueError(f"margin: expected a value in (0, 1], got {margin!r}")
+    dt = 1.0 / fps
+    qdot = np.diff(q, axis=0) / dt
+    peak = float((np.abs(qdot) / limits).max()) if len(qdot) else 0.0
+    factor = max(1.0, peak / margin)
+    times = np.arange(len(q)) * dt * factor
+    return VelocityCheck(times, qdot / factor, limits, peak, factor)
+
+
+# ---------------------------------------------------------------------------
+# the whole pipeline and its outputs
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JointTrajectory:
+    """A timed joint trajectory that executes an image-plane trajectory.
+
+    Attributes:
+        robot_name, joint_names: which robot and joints the columns are.
+        times: (T,) [s], after any slow-down (``time_scale``).
+        q: (T, nq) joint positions [rad] (always inside ``lower``/``upper``).
+        targets: (T, 3) target tool positions [m]; ``tool_positions`` the
+            reached ones (forward kinematics of ``q``).
+        status, position_error, orientation_error, iterations: per-waypoint
+            IK outcome (see :class:`TrajectoryIK`).
+        lower, upper, velocity_limits: the robot's limits.
+        time_scale: the slow-down factor from :func:`check_velocity` (1: none).
+        peak_velocity_ratio: max |qdot| / limit at the nominal frame rate.
+    """
+
+    robot_name: str
+    joint_names: tuple[str, ...]
+    times: np.ndarray
+    q: np.ndarray
+    targets: np.ndarray
+    tool_positions: np.ndarray
+    status: tuple[IKStatus, ...]
+    position_error: np.ndarray
+    orientation_error: np.ndarray
+    iterations: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity_limits: np.ndarray
+    time_scale: float
+    peak_velocity_ratio: float
+
+    @property
+    def converged(self) -> np.ndarray:
+        return np.array([s is IKStatus.CONVERGED for s in self.status], dtype=bool)
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(self.converged.all())
+
+    @property
+    def within_limits(self) -> bool:
+        return bool(np.all(self.q >= self.lower) and np.all(self.q <= self.upper))
+
+    def velocities(self) -> np.ndarray:
+        """(T-1, nq) segment velocities [rad/s] at ``times``."""
+        return np.diff(self.q, axis=0) / np.diff(self.times)[:, None]
+
+
+def plan_trajectory(
+    robot: Robot,
+    points: Any,
+    calibration: Calibration | None = None,
+    *,
+    fps: float = DEFAULT_FPS,
+    orientation: Any = "down",
+    q_start: Any = None,
+    options: IKOptions | None = None,
+    velocity_margin: float = 1.0,
+) -> JointTrajectory:
+    """Turn a generated image trajectory into a timed joint trajectory.
+
+    ``points`` is a generated trajectory x_1..x_T (SPEC §6, shape (T, 2) in
+    pixels or (T, 3)) sampled at ``fps``; it is mapped to the robot with
+    ``calibration`` (default :func:`default_calibration`), solved with
+    :func:`solve_ik_trajectory` and timed with :func:`check_velocity`.
+    Unreachable waypoints are flagged in ``status``; nothing is dropped.
+    """
+    cal = default_calibration() if calibration is None else calibration
+    if not isinstance(cal, Calibration):
+        raise TypeError(f"calibration: expected a Calibration, got {_describe(cal)}")
+    targets = cal.to_robot(points)
+    ik = solve_ik_trajectory(robot, targets, orientation, q_start=q_start, options=options)
+    timing = check_velocity(ik.q, robot.velocity_limits, fps=fps, margin=velocity_margin)
+    tool = np.array([robot.tool_position(q) for q in ik.q])
+    return JointTrajectory(
+        robot_name=robot.name,
+        joint_names=robot.joint_names,
+        times=timing.times,
+        q=ik.q,
+        targets=ik.targets,
+        tool_positions=tool,
+        status=ik.status,
+        position_error=ik.position_error,
+        orientation_error=ik.orientation_error,
+        iterations=ik.iterations,
+        lower=robot.lower.copy(),
+        upper=robot.upper.copy(),
+        velocity_limits=robot.velocity_limits.copy(),
+        time_scale=timing.factor,
+        peak_velocity_ratio=timing.peak_ratio,
+    )
+
+
+def _check_traj(traj: Any) -> JointTrajectory:
+    if not isinstance(traj, JointTrajectory):
+        raise TypeError(f"trajectory: expected a JointTrajectory, got {_describe(traj)}")
+    return traj
+
+
+def save_trajectory_csv(traj: JointTrajectory, path: str | Path) -> None:
+    """Write ``time`` and one column per joint (header = joint names), %.17g."""
+    traj = _check_traj(traj)
+    header = ",".join(("time",) + tuple(traj.joint_names))
+    table = np.column_stack([traj.times, traj.q])
+    np.savetxt(Path(path), table, delimiter=",", header=header, comments="", fmt="%.17g")
+
+
+def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Read a CSV written by :func:`save_trajectory_csv`: ``(times, q, joint_names)``."""
+    path = Path(path)
+    with path.open(encoding="utf-8") as fh:
+        header = fh.readline().strip().split(",")
+    if len(header) < 2 or header[0] != "time":
+        raise ValueError(
+            f"{path}: expected a header 'time,<joint>,...', got {','.join(header)!r}"
+        )
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise ValueError(f"{path}: expected {len(header)} numeric columns per row ({exc})") from exc
+    if table.shape[1] != len(header):
+        raise ValueError(f"{path}: expected {len(header)} columns, got {table.shape[1]}")
+    _check_finite(str(path), table)
+    return table[:, 0].copy(), table[:, 1:].copy(), tuple(header[1:])
+
+
+_NPZ_ARRAYS = (
+    "times", "q", "targets", "tool_positions", "position_error",
+    "orientation_error", "iterations", "lower", "upper", "velocity_limits",
+)
+
+
+def save_trajectory_npz(traj: JointTrajectory, path: str | Path) -> None:
+    """Write every field of a :class:`JointTrajectory` to an ``.npz`` file."""
+    traj = _check_traj(traj)
+    arrays = {k: np.asarray(getattr(traj, k)) for k in _NPZ_ARRAYS}
+    np.savez(
+        Path(path),
+        robot_name=np.array(traj.robot_name),
+        joint_names=np.array(traj.joint_names),
+        status=np.array([s.value for s in traj.status]),
+        time_scale=np.array(traj.time_scale),
+        peak_velocity_ratio=np.array(traj.peak_velocity_ratio),
+        **arrays,
+    )
+
+
+def load_trajectory_npz(path: str | Path) -> JointTrajectory:
+    """Read a file written by :func:`save_trajectory_npz`."""
+    path = Path(path)
+    with np.load(path, allow_pickle=False) as f:
+        need = set(_NPZ_ARRAYS) | {"robot_name", "joint_names", "status", "time_scale", "peak_velocity_ratio"}
+        missing = sorted(need - set(f.files))
+        if missing:
+            raise ValueError(f"{path}: expected a trajectory .npz with {sorted(need)}, missing {missing}")
+        try:
+            status = tuple(IKStatus(str(s)) for s in f["status"])
+        except ValueError as exc:
+            raise ValueError(f"{path}: unknown IK status ({exc})") from exc
+        return JointTrajectory(
+            robot_name=str(f["robot_name"]),
+            joint_names=tuple(str(n) for n in f["joint_names"]),
+            status=status,
+            time_scale=float(f["time_scale"]),
+            peak_velocity_ratio=float(f["peak_velocity_ratio"]),
+            **{k: np.array(f[k]) for k in _NPZ_ARRAYS},
+        )
+
+
+def _figure(**kw):
+    # the object-oriented API renders with Agg and never touches pyplot's
+    # global backend
+    from matplotlib.figure import Figure
+
+    return Figure(**kw)
+
+
+def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
+    """Joint angles over time, one panel per joint, with the position limits.
+
+    Non-converged waypoints are marked. Returns the matplotlib Figure and
+    writes it to ``path`` when given (format from the suffix, e.g. .png).
+    """
+    traj = _check_traj(traj)
+    nq = len(traj.joint_names)
+    ncols = 2 if nq > 3 else 1
+    nrows = -(-nq // ncols)
+    fig = _figure(figsize=(10, 1.9 * nrows + 0.8), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
+    bad = ~traj.converged
+    deg = np.rad2deg
+    for j in range(nrows * ncols):
+        ax = axes[j // ncols][j % ncols]
+        if j >= nq:
+            ax.set_visible(False)
+            continue
+        ax.plot(traj.times, deg(traj.q[:, j]), color="C0", label="joint angle")
+        ax.axhline(deg(traj.lower[j]), color="C3", ls="--", lw=1, label="limits")
+        ax.axhline(deg(traj.upper[j]), color="C3", ls="--", lw=1)
+        if bad.any():
+            ax.plot(traj.times[bad], deg(traj.q[bad, j]), "x", color="C3", label="IK not converged")
+        span = deg(traj.upper[j] - traj.lower[j])
+        lo_v, hi_v = deg(traj.q[:, j].min()), deg(traj.q[:, j].max())
+        pad = max(0.1 * (hi_v - lo_v), 0.02 * span, 1.0)
+        ax.set_ylim(max(deg(traj.lower[j]), lo_v) - pad - 0.05 * span,
+                    min(deg(traj.upper[j]), hi_v) + pad + 0.05 * span)
+        ax.set_ylabel(f"{traj.joint_names[j]} [deg]")
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+        ax.text(0.01, 0.95, f"limits ±{deg(traj.upper[j]):.0f}°" if np.isclose(traj.lower[j], -traj.upper[j])
+                else f"limits [{deg(traj.lower[j]):.0f}°, {deg(traj.upper[j]):.0f}°]",
+                transform=ax.transAxes, va="top", fontsize=8, color="C3")
+    axes[0][0].legend(loc="lower right", fontsize=8)
+    fig.suptitle(
+        f"{traj.robot_name}: joint trajectory ({len(traj.times)} waypoints, "
+        f"time scale x{traj.time_scale:.2f}, peak |qdot|/limit {traj.peak_velocity_ratio:.2f} at nominal rate)"
+    )
+    if path is not None:
+        fig.savefig(Path(path), dpi=110)
+    return fig
+
+
+def plot_tool_path(traj: JointTrajectory, path: str | Path | None = None):
+    """Tool path against the target path: top view, side view, residual.
+
+    Returns the matplotlib Figure and writes it to ``path`` when given.
+    """
+    traj = _check_traj(traj)
+    fig = _figure(figsize=(13, 4.2), layout="constrained")
+    ax_top, ax_side, ax_err = fig.subplots(1, 3)
+    tg, tp = traj.targets, traj.tool_positions
+    bad = ~traj.converged
+    for ax, (i, j), title in (
+        (ax_top, (0, 1), "top view"),
+        (ax_side, (0, 2), "side view"),
+    ):
+        ax.plot(tg[:, i], tg[:, j], "-", color="C1", lw=3, alpha=0.5, label="target path")
+        ax.plot(tp[:, i], tp[:, j], "-", color="C0", lw=1.2, label="tool path (FK of IK)")
+        ax.plot(tg[0, i], tg[0, j], "o", color="C2", label="start")
+        if bad.any():
+            ax.plot(tg[bad, i], tg[bad, j], "x", color="C3", label="IK not converged")
+        ax.set_xlabel("x [m] (forward)")
+        ax.set_ylabel("y [m] (left)" if j == 1 else "z [m] (up)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    ax_top.legend(fontsize=8, loc="best")
+    err_mm = np.maximum(traj.position_error * 1e3, 1e-12)
+    ax_err.semilogy(traj.times, err_mm, color="C0", label="position residual")
+    ax_err.semilogy(traj.times, np.maximum(np.rad2deg(traj.orientation_error), 1e-12) ,
+                    color="C4", label="orientation residual [deg]")
+    ax_err.axhline(1.0, color="C3", ls="--", lw=1, label="1 mm")
+    ax_err.set_xlabel("time [s]")
+    ax_err.set_ylabel("residual [mm] / [deg]")
+    ax_err.set_title("IK residual per waypoint")
+    ax_err.grid(alpha=0.3, which="both")
+    ax_err.legend(fontsize=8)
+    fig.suptitle(
+        f"{traj.robot_name}: tool path vs target ({int(traj.converged.sum())}/{len(traj.status)} "
+        f"waypoints converged, max residual {traj.position_error.max() * 1e3:.2g} mm)"
+    )
+    if path is not None:
+        fig.savefig(Path(path), dpi=110)
+    return fig
