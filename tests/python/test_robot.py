@@ -1,0 +1,509 @@
+"""Tests of rpdhmm.robot (SPEC §8): PA-10 model, calibration, IK, timing, IO."""
+
+from __future__ import annotations
+
+import csv
+import importlib.metadata
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rpdhmm.robot import (
+    Calibration,
+    IKOptions,
+    IKStatus,
+    JointTrajectory,
+    Robot,
+    RobotDataMissingError,
+    check_velocity,
+    check_workspace,
+    default_calibration,
+    gripper_down,
+    load_calibration,
+    load_robot,
+    load_trajectory_csv,
+    load_trajectory_npz,
+    plan_trajectory,
+    plot_joints,
+    plot_tool_path,
+    save_calibration,
+    save_trajectory_csv,
+    save_trajectory_npz,
+    solve_ik,
+    solve_ik_trajectory,
+)
+
+SEED = 20110925  # IROS 2011 opening day
+REPO = Path(__file__).resolve().parents[2]
+
+# The published modified-DH table of the PA-10 (docs/robot.md, set A):
+# alpha_{i-1}, a_{i-1}, d_i per joint (Craig's convention).
+DH_ALPHA = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2])
+DH_A = np.zeros(7)
+DH_D = np.array([0.317, 0.0, 0.450, 0.0, 0.480, 0.0, 0.070])
+LIMITS_DEG = np.array([177.0, 94.0, 174.0, 137.0, 255.0, 165.0, 255.0])
+
+
+def dh_forward(q: np.ndarray) -> np.ndarray:
+    """Flange pose from the modified-DH product, numpy only."""
+    t = np.eye(4)
+    for alpha, a, d, theta in zip(DH_ALPHA, DH_A, DH_D, q):
+        ca, sa, ct, st = math.cos(alpha), math.sin(alpha), math.cos(theta), math.sin(theta)
+        link = np.array(
+            [
+                [ct, -st, 0.0, a],
+                [st * ca, ct * ca, -sa, -sa * d],
+                [st * sa, ct * sa, ca, ca * d],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
+        t = t @ link
+    return t
+
+
+def rotation_angle(r: np.ndarray) -> float:
+    return math.acos(max(-1.0, min(1.0, (np.trace(r) - 1.0) / 2.0)))
+
+
+@pytest.fixture(scope="module")
+def pa10() -> Robot:
+    return load_robot("pa10")
+
+
+def place_on_arc(frames: int = 75) -> np.ndarray:
+    """A synthetic place-on motion in pixels: lift, arc over, come down."""
+    s = np.linspace(0.0, 1.0, frames)
+    s = 0.5 - 0.5 * np.cos(np.pi * s)  # smooth start and stop
+    start, end = np.array([60.0, 50.0]), np.array([250.0, 90.0])
+    pts = start + (end - start) * s[:, None]
+    pts[:, 1] += 120.0 * np.sin(np.pi * s)
+    return pts
+
+
+# --------------------------------------------------------------------------
+# the PA-10 model
+# --------------------------------------------------------------------------
+
+
+def test_pa10_fk_equals_modified_dh_product(pa10):
+    rng = np.random.default_rng(SEED)
+    qs = [np.zeros(7)] + [pa10.random_configuration(rng) for _ in range(300)]
+    for q in qs:
+        np.testing.assert_allclose(pa10.tool_pose(q), dh_forward(q), atol=1e-12, rtol=0)
+
+
+def test_pa10_known_postures(pa10):
+    # straight up: the flange sits at the sum of the link lengths
+    np.testing.assert_allclose(pa10.tool_position(np.zeros(7)), [0, 0, 1.317], atol=1e-15)
+    q = np.zeros(7)
+    q[1] = np.pi / 2  # S2 tilts the arm forward to the horizontal
+    np.testing.assert_allclose(pa10.tool_position(q), [1.0, 0, 0.317], atol=1e-12)
+    # the rest posture points the tool straight down
+    r = pa10.tool_pose(pa10.rest)[:3, :3]
+    assert rotation_angle(r @ gripper_down().T) < 1e-12
+
+
+def test_pa10_limits_and_names(pa10):
+    assert pa10.joint_names == ("S1", "S2", "S3", "E1", "E2", "W1", "W2")
+    np.testing.assert_allclose(pa10.upper, np.deg2rad(LIMITS_DEG), rtol=1e-15)
+    np.testing.assert_allclose(pa10.lower, -np.deg2rad(LIMITS_DEG), rtol=1e-15)
+    np.testing.assert_allclose(pa10.velocity_limits, np.pi)
+    assert pa10.tool_frame == "tool0"
+    assert pa10.reach == pytest.approx(1.0)
+    slow = load_robot("pa10", velocity_limits=1.0)
+    np.testing.assert_allclose(slow.velocity_limits, 1.0)
+
+
+def test_tool_offset_adds_tcp_frame(pa10):
+    tcp = load_robot("pa10", tool_offset=0.2)
+    assert tcp.tool_frame == "tcp"
+    q = np.random.default_rng(SEED).uniform(pa10.lower, pa10.upper)
+    flange = pa10.tool_pose(q)
+    np.testing.assert_allclose(tcp.tool_position(q), flange[:3, 3] + 0.2 * flange[:3, 2], atol=1e-12)
+
+
+def test_kdl_fixture_matches_urdf(pa10):
+    """The committed fixture of tests/kdl must be FK of the shipped URDF."""
+    path = REPO / "tests" / "kdl" / "pa10_fk_fixture.csv"
+    rows = [r for r in csv.reader(l for l in path.read_text().splitlines() if not l.startswith("#"))]
+    header, body = rows[0], np.array(rows[1:], dtype=float)
+    assert header[:7] == list(pa10.joint_names)
+    assert len(body) >= 50
+    for row in body:
+        pose = pa10.tool_pose(row[:7])
+        np.testing.assert_allclose(row[7:10], pose[:3, 3], atol=1e-15)
+        np.testing.assert_allclose(row[10:19].reshape(3, 3), pose[:3, :3], atol=1e-15)
+
+
+# --------------------------------------------------------------------------
+# inverse kinematics
+# --------------------------------------------------------------------------
+
+
+def test_ik_reaches_500_random_full_poses(pa10):
+    """Position + the sampled pose's own orientation, from the rest posture."""
+    rng = np.random.default_rng(SEED)
+    first_try = 0
+    for _ in range(500):
+        q_true = pa10.random_configuration(rng)
+        target = pa10.tool_pose(q_true)
+        res = solve_ik(pa10, target[:3, 3], target[:3, :3], restarts=8)
+        assert res.status is IKStatus.CONVERGED, (q_true, res)
+        assert np.all(res.q >= pa10.lower) and np.all(res.q <= pa10.upper)
+        reached = dh_forward(res.q)  # checked with the independent DH model
+        assert np.linalg.norm(reached[:3, 3] - target[:3, 3]) <= 1e-6
+        assert rotation_angle(reached[:3, :3] @ target[:3, :3].T) <= 1e-5
+        first_try += res.attempts == 1
+    assert first_try >= 475  # restarts are the exception, not the rule
+
+
+def test_ik_position_only(pa10):
+    rng = np.random.default_rng(SEED + 1)
+    for _ in range(50):
+        target = pa10.tool_position(pa10.random_configuration(rng))
+        res = solve_ik(pa10, target, orientation=None, restarts=4)
+        assert res.converged
+        assert np.linalg.norm(dh_forward(res.q)[:3, 3] - target) <= 1e-6
+        assert res.orientation_error == 0.0
+
+
+def test_ik_respects_limits_from_outside_start(pa10):
+    q0 = pa10.rest.copy()
+    q0[[1, 3]] = 2.5  # S2 and E1 beyond their limits
+    target = pa10.tool_position(pa10.rest)
+    res = solve_ik(pa10, target, q0=q0)
+    assert res.converged
+    assert np.all(res.q >= pa10.lower) and np.all(res.q <= pa10.upper)
+    res = solve_ik(pa10, target, q0=pa10.upper + 1.0, restarts=8)  # outside every limit
+    assert res.converged
+    assert np.all(res.q >= pa10.lower) and np.all(res.q <= pa10.upper)
+
+
+def test_ik_is_deterministic_and_prefers_rest(pa10):
+    target = default_calibration().to_robot([[160.0, 120.0]])[0]
+    a = solve_ik(pa10, target)
+    b = solve_ik(pa10, target)
+    np.testing.assert_array_equal(a.q, b.q)
+    # the null-space pull keeps the solution near the rest posture
+    assert np.abs(a.q - pa10.rest).max() < np.deg2rad(45)
+
+
+def test_default_workspace_reachable_gripper_down(pa10):
+    results = check_workspace(pa10)
+    assert len(results) == 5
+    for res in results:
+        assert res.status is IKStatus.CONVERGED
+        assert res.position_error <= 1e-6
+
+
+def test_unreachable_targets_are_flagged(pa10):
+    far = solve_ik(pa10, [2.0, 0.0, 0.3])
+    assert far.status is IKStatus.OUT_OF_REACH and not far.converged
+    assert far.position_error > 0.9 and far.iterations == 0
+    # inside the reach bound of 1.0 m, but the wrist centre 0.07 m above a
+    # gripper-down target would be 0.953 m from the shoulder (max 0.93 m)
+    edge = solve_ik(pa10, [0.95, 0.0, 0.317], restarts=2)
+    assert edge.status in (IKStatus.STALLED, IKStatus.MAX_ITERATIONS)
+    assert edge.position_error > 1e-3
+    assert np.all(edge.q >= pa10.lower) and np.all(edge.q <= pa10.upper)
+    # the reported residual is the true one
+    assert edge.position_error == pytest.approx(
+        np.linalg.norm(pa10.tool_position(edge.q) - [0.95, 0.0, 0.317]), rel=1e-9
+    )
+
+
+def test_trajectory_flags_exactly_the_unreachable_part(pa10):
+    xs = np.linspace(0.5, 1.1, 61)
+    targets = np.column_stack([xs, np.zeros_like(xs), np.full_like(xs, 0.317)])
+    ik = solve_ik_trajectory(pa10, targets)
+    wrist_dist = np.hypot(xs, 0.07)  # wrist centre to shoulder, gripper down
+    reachable = wrist_dist < 0.93 - 1e-3
+    unreachable = wrist_dist > 0.93 + 1e-9
+    assert ik.converged[reachable].all()
+    assert not ik.converged[unreachable].any()
+    assert np.all(ik.position_error[unreachable] > 1e-4)
+    assert np.all(ik.q >= pa10.lower) and np.all(ik.q <= pa10.upper)
+    assert set(ik.failed_waypoints) >= set(np.flatnonzero(unreachable))
+
+
+def test_place_on_arc_tracks_target(pa10):
+    points = place_on_arc(75)
+    traj = plan_trajectory(pa10, points)
+    assert isinstance(traj, JointTrajectory)
+    assert traj.all_converged
+    assert np.all(traj.q >= pa10.lower) and np.all(traj.q <= pa10.upper)
+    # the tool path, by independent DH forward kinematics, within 1 mm
+    tool = np.array([dh_forward(q)[:3, 3] for q in traj.q])
+    np.testing.assert_allclose(tool, traj.tool_positions, atol=1e-12)
+    assert np.linalg.norm(tool - traj.targets, axis=1).max() <= 1e-3
+    assert traj.position_error.max() <= 1e-6
+    np.testing.assert_allclose(traj.targets, default_calibration().to_robot(points), atol=1e-15)
+    # the gripper stays pointing down
+    for q in traj.q:
+        assert rotation_angle(dh_forward(q)[:3, :3] @ gripper_down().T) <= 1e-5
+    # continuous joint path (no configuration flips between frames)
+    assert np.abs(np.diff(traj.q, axis=0)).max() < np.deg2rad(3)
+    assert traj.time_scale == 1.0
+    np.testing.assert_allclose(traj.times, np.arange(75) / 30.0)
+
+
+def test_closed_path_returns_to_its_configuration(pa10):
+    """Warm start + null-space pull: a loop ends where it started."""
+    t = np.linspace(0, 2 * np.pi, 90)
+    pts = np.column_stack([160 + 80 * np.cos(t), 120 + 60 * np.sin(t)])
+    ik = solve_ik_trajectory(pa10, default_calibration().to_robot(np.vstack([pts, pts])))
+    assert ik.all_converged
+    np.testing.assert_allclose(ik.q[89], ik.q[0], atol=np.deg2rad(2))
+    np.testing.assert_allclose(ik.q[179], ik.q[90], atol=np.deg2rad(0.5))
+
+
+# --------------------------------------------------------------------------
+# timing
+# --------------------------------------------------------------------------
+
+
+def test_velocity_known_answer():
+    q = np.zeros((31, 2))
+    q[:, 0] = np.linspace(0.0, 2.0, 31)  # 2 rad in 1 s at 30 frame/s
+    chk = check_velocity(q, [1.0, 1.0], fps=30.0)
+    assert chk.exceeded and chk.peak_ratio == pytest.approx(2.0)
+    assert chk.factor == pytest.approx(2.0)
+    assert chk.times[-1] == pytest.approx(2.0)
+    assert np.abs(chk.velocities).max() == pytest.approx(1.0)
+    ok = check_velocity(q, 4.0)
+    assert not ok.exceeded and ok.factor == 1.0
+    assert ok.times[-1] == pytest.approx(1.0)
+    margin = check_velocity(q, 4.0, margin=0.25)
+    assert margin.factor == pytest.approx(2.0)
+
+
+def test_fast_trajectory_is_slowed_down(pa10):
+    points = place_on_arc(12)  # the arc in 0.4 s: too fast for 0.5 rad/s joints
+    slow = load_robot("pa10", velocity_limits=0.5)
+    traj = plan_trajectory(slow, points)
+    assert traj.all_converged
+    assert traj.peak_velocity_ratio > 1.0
+    assert traj.time_scale == pytest.approx(traj.peak_velocity_ratio)
+    ratio = np.abs(traj.velocities()) / slow.velocity_limits
+    assert ratio.max() == pytest.approx(1.0, rel=1e-9)
+    np.testing.assert_allclose(traj.times, np.arange(12) / 30.0 * traj.time_scale)
+
+
+# --------------------------------------------------------------------------
+# calibration
+# --------------------------------------------------------------------------
+
+
+def test_default_calibration_geometry():
+    cal = default_calibration()
+    corners = cal.workspace_corners()
+    np.testing.assert_allclose(
+        corners, [[0.35, 0.24, 0.1], [0.35, -0.24, 0.1], [0.71, -0.24, 0.1], [0.71, 0.24, 0.1]], atol=1e-12
+    )
+    assert cal.plane_height == pytest.approx(0.1)
+    pts = np.array([[10.0, 20.0], [300.0, 7.0]])
+    np.testing.assert_allclose(cal.to_image(cal.to_robot(pts))[:, :2], pts, atol=1e-9)
+    # 3-D data: the third coordinate goes up (x_axis cross y_axis)
+    np.testing.assert_allclose(cal.to_robot([[0.0, 0.0, 100.0]])[0], [0.35, 0.24, 0.25], atol=1e-12)
+
+
+def test_calibration_json_round_trip(tmp_path):
+    plane = Calibration(scale=0.002, origin=(0.4, 0.1, 0.05), x_axis=(0, -1, 0), y_axis=(0, 0, 1))
+    rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    m = np.eye(4)
+    m[:3, :3] = 0.001 * rot
+    m[:3, 3] = [0.5, 0.0, 0.2]
+    full = Calibration(transform=m, image_size=(640, 480))
+    for cal in (plane, full):
+        path = tmp_path / f"{cal.kind}.json"
+        save_calibration(cal, path)
+        back = load_calibration(path)
+        assert back.kind == cal.kind
+        np.testing.assert_array_equal(back.matrix, cal.matrix)
+        assert back.image_size == cal.image_size
+        assert json.loads(path.read_text())["format"] == "rpdhmm.calibration"
+    np.testing.assert_allclose(full.to_robot([[100.0, 0.0, 0.0]])[0], [0.5, 0.1, 0.2])
+
+
+@pytest.mark.parametrize(
+    "doc, match",
+    [
+        ({"format": "other"}, "format"),
+        ({"format": "rpdhmm.calibration", "version": 2}, "version"),
+        ({"format": "rpdhmm.calibration", "version": 1, "kind": "cube"}, "kind"),
+        ({"format": "rpdhmm.calibration", "version": 1, "kind": "plane"}, "missing"),
+        (
+            {"format": "rpdhmm.calibration", "version": 1, "kind": "plane", "scale_m_per_px": 0.001,
+             "origin_m": [0, 0, 0], "image_x_axis": [1, 0, 0], "image_y_axis": [1, 0, 0]},
+            "orthogonal",
+        ),
+        (
+            {"format": "rpdhmm.calibration", "version": 1, "kind": "plane", "scale_m_per_px": -1,
+             "origin_m": [0, 0, 0], "image_x_axis": [1, 0, 0], "image_y_axis": [0, 1, 0]},
+            "positive",
+        ),
+        (
+            {"format": "rpdhmm.calibration", "version": 1, "kind": "plane", "scale_m_per_px": 0.001,
+             "origin_m": [0, 0], "image_x_axis": [1, 0, 0], "image_y_axis": [0, 1, 0]},
+            r"shape \(3,\)",
+        ),
+        (
+            {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
+             "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]]},
+            "last row",
+        ),
+        (
+            {"format": "rpdhmm.calibration", "version": 1, "kind": "transform", "matrix": [[1, 0], [0, 1]]},
+            "4x4",
+        ),
+        (
+            {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
+             "matrix": np.eye(4).tolist(), "colour": "red"},
+            "unexpected",
+        ),
+    ],
+)
+def test_bad_calibration_files(tmp_path, doc, match):
+    path = tmp_path / "cal.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match=match):
+        load_calibration(path)
+
+
+def test_calibration_not_json(tmp_path):
+    path = tmp_path / "cal.json"
+    path.write_text("scale: 0.001\n")
+    with pytest.raises(ValueError, match="JSON"):
+        load_calibration(path)
+
+
+# --------------------------------------------------------------------------
+# bad inputs
+# --------------------------------------------------------------------------
+
+
+def test_bad_inputs_raise_with_expected_and_got(pa10):
+    with pytest.raises(ValueError, match=r"expected one of .*got 'kuka'"):
+        load_robot("kuka")
+    with pytest.raises(TypeError, match="expected one of"):
+        load_robot(7)
+    with pytest.raises(ValueError, match="velocity_limits"):
+        load_robot("pa10", velocity_limits=[1.0, 2.0])
+    with pytest.raises(ValueError, match="rest"):
+        load_robot("pa10", rest=np.full(7, 10.0))
+    with pytest.raises(ValueError, match=r"expected shape \(3,\), got shape \(2,\)"):
+        solve_ik(pa10, [0.5, 0.0])
+    with pytest.raises(ValueError, match="NaN"):
+        solve_ik(pa10, [0.5, np.nan, 0.2])
+    with pytest.raises(TypeError, match="array of numbers"):
+        solve_ik(pa10, "here")
+    with pytest.raises(ValueError, match="rotation"):
+        solve_ik(pa10, [0.5, 0.0, 0.2], orientation=np.ones((3, 3)))
+    with pytest.raises(ValueError, match="orientation"):
+        solve_ik(pa10, [0.5, 0.0, 0.2], orientation="up")
+    with pytest.raises(ValueError, match=r"q0: expected shape \(7,\)"):
+        solve_ik(pa10, [0.5, 0.0, 0.2], q0=np.zeros(6))
+    with pytest.raises(TypeError, match="Robot"):
+        solve_ik("pa10", [0.5, 0.0, 0.2])
+    with pytest.raises(ValueError, match=r"\(T, 2\) or \(T, 3\)"):
+        plan_trajectory(pa10, np.zeros((10, 4)))
+    with pytest.raises(ValueError, match=r"\(T, 3\)"):
+        solve_ik_trajectory(pa10, np.zeros(3))
+    with pytest.raises(ValueError, match="NaN"):
+        check_velocity(np.full((3, 7), np.nan), pa10.velocity_limits)
+    with pytest.raises(ValueError, match="fps"):
+        check_velocity(np.zeros((3, 7)), pa10.velocity_limits, fps=0)
+    with pytest.raises(ValueError, match="max_iterations"):
+        IKOptions(max_iterations=0)
+    with pytest.raises(TypeError, match="JointTrajectory"):
+        save_trajectory_csv(np.zeros((3, 7)), "x.csv")
+
+
+# --------------------------------------------------------------------------
+# outputs
+# --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def arc_traj(pa10):
+    return plan_trajectory(pa10, place_on_arc(60))
+
+
+def test_csv_round_trip(tmp_path, arc_traj):
+    path = tmp_path / "traj.csv"
+    save_trajectory_csv(arc_traj, path)
+    assert path.read_text().splitlines()[0] == "time,S1,S2,S3,E1,E2,W1,W2"
+    times, q, names = load_trajectory_csv(path)
+    np.testing.assert_array_equal(times, arc_traj.times)
+    np.testing.assert_array_equal(q, arc_traj.q)
+    assert names == arc_traj.joint_names
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,S1\n0,1\n")
+    with pytest.raises(ValueError, match="header"):
+        load_trajectory_csv(bad)
+
+
+def test_npz_round_trip(tmp_path, arc_traj):
+    path = tmp_path / "traj.npz"
+    save_trajectory_npz(arc_traj, path)
+    back = load_trajectory_npz(path)
+    for f in ("times", "q", "targets", "tool_positions", "position_error", "orientation_error",
+              "iterations", "lower", "upper", "velocity_limits"):
+        np.testing.assert_array_equal(getattr(back, f), getattr(arc_traj, f))
+    assert back.status == arc_traj.status
+    assert back.joint_names == arc_traj.joint_names and back.robot_name == "pa10"
+    assert back.time_scale == arc_traj.time_scale
+
+
+def test_plots_render_with_labelled_axes(tmp_path, arc_traj):
+    for fn, name in ((plot_joints, "joints.png"), (plot_tool_path, "path.png")):
+        fig = fn(arc_traj, tmp_path / name)
+        assert (tmp_path / name).stat().st_size > 10_000
+        for ax in fig.axes:
+            if ax.get_visible():
+                assert ax.get_xlabel() and ax.get_ylabel(), (name, ax)
+
+
+# --------------------------------------------------------------------------
+# optional arms from example-robot-data
+# --------------------------------------------------------------------------
+
+
+def _have_example_robot_data() -> bool:
+    try:
+        importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+needs_erd = pytest.mark.skipif(
+    not _have_example_robot_data(), reason="example-robot-data not installed (pip install example-robot-data)"
+)
+
+
+@needs_erd
+@pytest.mark.parametrize("name, nq, tool", [("panda", 7, "panda_hand_tcp"), ("ur5", 6, "tool0")])
+def test_other_arms_ik(name, nq, tool):
+    robot = load_robot(name)
+    assert robot.nq == nq and robot.tool_frame == tool
+    rng = np.random.default_rng(SEED)
+    for _ in range(40):
+        target = robot.tool_pose(robot.random_configuration(rng))
+        res = solve_ik(robot, target[:3, 3], target[:3, :3], restarts=30)
+        assert res.converged, res
+        assert np.linalg.norm(robot.tool_position(res.q) - target[:3, 3]) <= 1e-6
+        assert np.all(res.q >= robot.lower) and np.all(res.q <= robot.upper)
+
+
+def test_missing_example_robot_data_says_what_to_install(monkeypatch):
+    def missing(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(importlib.metadata, "distribution", missing)
+    with pytest.raises(RobotDataMissingError, match="pip install example-robot-data") as info:
+        load_robot("ur5")
+    assert isinstance(info.value, ImportError)
