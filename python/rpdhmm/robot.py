@@ -38,7 +38,11 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _dposv
+
+try:  # LAPACK's Cholesky solve without numpy.linalg's per-call overhead
+    from scipy.linalg.lapack import dposv as _dposv
+except ImportError:  # pragma: no cover - scipy is optional
+    _dposv = None
 
 try:
     import pinocchio as pin
@@ -756,60 +760,94 @@ def _resolve_orientation(orientation: Any) -> np.ndarray | None:
     return _rotation("orientation", orientation)
 
 
+class _Eval:
+    """Forward kinematics, Jacobian and task error of one configuration."""
+
+    __slots__ = ("q", "p", "rot", "jac")
+
+    def __init__(self, robot: Robot, q: np.ndarray):
+        model, data, fid = robot.model, robot.data, robot.tool_frame_id
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, fid)
+        # copies: oMf's translation/rotation are views into data, which the
+        # next evaluation overwrites
+        pose = data.oMf[fid].homogeneous
+        self.q = q
+        self.p = pose[:3, 3]
+        self.rot = pose[:3, :3]
+        self.jac = pin.getFrameJacobian(model, data, fid, _LWA)
+
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+# internal outcome of one attempt: (status, final evaluation, position
+# error, orientation error, iterations); the evaluation carries q
+_Attempt = tuple
+
+
 def _ik_attempt(
     robot: Robot,
     p_target: np.ndarray,
     r_target: np.ndarray | None,
-    q0: np.ndarray,
+    start: np.ndarray | _Eval,
     opt: IKOptions,
     allow_wrap: bool = True,
-) -> IKResult:
-    """One damped least-squares run from q0 (see :func:`solve_ik`).
+) -> _Attempt:
+    """One damped least-squares run (see :func:`solve_ik`).
 
-    With ``allow_wrap``, joints whose range spans more than a full turn may
-    jump by 2 pi (single poses only: along a trajectory that would be a
-    full-turn jump between waypoints).
+    ``start`` is a configuration or the final evaluation of a previous run
+    (a warm start along a trajectory reuses its kinematics). With
+    ``allow_wrap``, joints whose range spans a full turn may jump by 2 pi
+    (single poses only: along a trajectory that would be a full turn between
+    two waypoints).
     """
-    model, data, fid = robot.model, robot.data, robot.tool_frame_id
     lower, upper, rest = robot.lower, robot.upper, robot.rest
-    nq = robot.nq
     w = opt.orientation_weight
     full = r_target is not None
-    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-    err = np.empty(6 if full else 3)
-    q = np.minimum(np.maximum(q0, lower), upper)
-    best_q, best_pos, best_rot = q, math.inf, math.inf
+    if full:
+        wcol = np.array([[1.0], [1.0], [1.0], [w], [w], [w]])
+    gain = opt.posture_gain
+    tol_p, tol_r = opt.position_tolerance, opt.orientation_tolerance
+    pull_cost = 0.5 * opt.posture_threshold * opt.posture_threshold
+    max_step2 = opt.max_step * opt.max_step
+    full_turn = robot.full_turn
+    wrap = allow_wrap and bool(full_turn.any())
+    eye = np.eye(robot.nq)
+    if isinstance(start, _Eval):
+        ev = start
+        clipped = True
+    else:
+        q = np.minimum(np.maximum(start, lower), upper)
+        ev = _Eval(robot, q)
+        clipped = True
+    best = None
     best_cost = math.inf
     since_best = 0
     it = 0
-    max_step2 = opt.max_step * opt.max_step
-    wrap = robot.full_turn if allow_wrap and robot.full_turn.any() else None
-    clipped = True
     while True:
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, fid)
-        o_m_f = data.oMf[fid]
-        jac = pin.getFrameJacobian(model, data, fid, lwa)
-        e_pos = p_target - o_m_f.translation
-        pos_err = math.sqrt(float(e_pos @ e_pos))
-        err[:3] = e_pos
+        q = ev.q
+        # ndarray.dot: for these tiny arrays it is several microseconds
+        # faster than the @ operator
+        e_pos = p_target - ev.p
+        pos2 = float(e_pos.dot(e_pos))
         if full:
-            e_rot = pin.log3(r_target @ o_m_f.rotation.T)
-            rot_err = math.sqrt(float(e_rot @ e_rot))
-            err[3:] = w * e_rot
-            jac[3:] *= w
+            e_rot = pin.log3(r_target.dot(ev.rot.T))
+            rot2 = float(e_rot.dot(e_rot))
+            err = np.concatenate((e_pos, w * e_rot))
+            jac = ev.jac * wcol
         else:
-            rot_err = 0.0
-            jac = jac[:3]
-        cost = 0.5 * (pos_err * pos_err + w * w * rot_err * rot_err)
+            rot2 = 0.0
+            err = e_pos
+            jac = ev.jac[:3]
+        cost = 0.5 * (pos2 + w * w * rot2)
         if cost < best_cost * (1.0 - 1e-3):
             since_best = 0
         else:
             since_best += 1
         if cost < best_cost:
-            best_cost, best_q, best_pos, best_rot = cost, q, pos_err, rot_err
-        if pos_err <= opt.position_tolerance and rot_err <= opt.orientation_tolerance:
-            return IKResult(q, IKStatus.CONVERGED, pos_err, rot_err, it)
+            best_cost, best, best_pos2, best_rot2 = cost, ev, pos2, rot2
+        if pos2 <= tol_p * tol_p and rot2 <= tol_r * tol_r:
+            return IKStatus.CONVERGED, ev, math.sqrt(pos2), math.sqrt(rot2), it
         if it >= opt.max_iterations:
             status = IKStatus.MAX_ITERATIONS
             break
@@ -825,43 +863,42 @@ def _ik_attempt(
         # the last steps are plain damped Newton steps (quadratic
         # convergence, no leak of the pull through near-singular directions).
         lam = opt.damping + opt.error_damping * cost
-        if opt.posture_gain > 0 and math.sqrt(2.0 * cost) > opt.posture_threshold:
-            z = opt.posture_gain * (rest - q)
-            rhs_err = err - jac @ z
+        if gain > 0 and cost > pull_cost:
+            z = gain * (rest - q)
+            dq = _lm_step(jac, err - jac.dot(z), lam, eye) + z
         else:
             z = None
-            rhs_err = err
-        dq = _lm_step(jac, rhs_err, lam)
-        if z is not None:
-            dq += z
+            dq = _lm_step(jac, err, lam, eye)
         if clipped:
             # joints held at a limit and pushed outward leave the problem
             pushed = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))
             if pushed.any():
-                dq = _frozen_step(jac, err, lam, z, q, dq, pushed, lower, upper)
-        if float(dq @ dq) > max_step2:
+                dq = _frozen_step(jac, err, lam, z, q, pushed, lower, upper)
+        if float(dq.dot(dq)) > max_step2:
             step = float(np.abs(dq).max())
             if step > opt.max_step:
                 dq *= opt.max_step / step
         q_raw = q + dq
         q = np.minimum(np.maximum(q_raw, lower), upper)
         clipped = bool((q != q_raw).any())
-        if clipped and wrap is not None:
+        if clipped and wrap:
             # a joint whose range spans a full turn can continue through
             # the limit as q -/+ 2 pi: the same tool pose, inside the range
-            over = wrap & (q_raw > upper) & (q_raw - _TWO_PI >= lower)
-            under = wrap & (q_raw < lower) & (q_raw + _TWO_PI <= upper)
+            over = full_turn & (q_raw > upper) & (q_raw - _TWO_PI >= lower)
+            under = full_turn & (q_raw < lower) & (q_raw + _TWO_PI <= upper)
             if over.any() or under.any():
                 q_raw = q_raw - _TWO_PI * over + _TWO_PI * under
                 q = np.minimum(np.maximum(q_raw, lower), upper)
                 clipped = bool((q != q_raw).any())
-    return IKResult(best_q, status, best_pos, best_rot, it)
+        ev = _Eval(robot, q)
+    return status, best, math.sqrt(best_pos2), math.sqrt(best_rot2), it
 
 
-def _frozen_step(jac, err, lam, z, q, dq, pushed, lower, upper) -> np.ndarray:
+def _frozen_step(jac, err, lam, z, q, pushed, lower, upper) -> np.ndarray:
     """Re-solve the step with the joints in ``pushed`` fixed (active set)."""
     nq = len(q)
     free = ~pushed
+    dq = np.zeros(nq)
     for _ in range(nq):
         dq = np.zeros(nq)
         if not free.any():
@@ -878,31 +915,36 @@ def _frozen_step(jac, err, lam, z, q, dq, pushed, lower, upper) -> np.ndarray:
     return dq
 
 
-def _lm_step(jac: np.ndarray, err: np.ndarray, lam: float) -> np.ndarray:
-    """Solve (J^T J + lam I) dq = J^T err (Cholesky; lstsq if not SPD)."""
-    n = jac.shape[1]
-    h = jac.T @ jac
-    h.flat[:: n + 1] += lam
-    g = jac.T @ err
-    _, x, info = _dposv(h, g)
-    if info != 0:
-        x = np.linalg.lstsq(h, g, rcond=None)[0]
-    return x
+def _lm_step(jac: np.ndarray, err: np.ndarray, lam: float, eye: np.ndarray | None = None) -> np.ndarray:
+    """Solve (J^T J + lam I) dq = J^T err (Cholesky; fallbacks if not SPD)."""
+    h = jac.T.dot(jac)
+    h += lam * (np.eye(h.shape[0]) if eye is None or eye.shape != h.shape else eye)
+    g = err.dot(jac)
+    if _dposv is not None:
+        _, x, info = _dposv(h, g)
+        if info == 0:
+            return x
+    try:
+        return np.linalg.solve(h, g)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(h, g, rcond=None)[0]
 
 
 def _out_of_reach(robot: Robot, p_target: np.ndarray) -> bool:
     return float(np.linalg.norm(p_target - robot.base_point)) > robot.reach * (1.0 + 1e-9)
 
 
-def _better(a: IKResult, b: IKResult | None, opt: IKOptions) -> bool:
+def _attempt_cost(a: _Attempt, opt: IKOptions) -> float:
+    return a[2] ** 2 + (opt.orientation_weight * a[3]) ** 2
+
+
+def _better(a: _Attempt, b: _Attempt | None, opt: IKOptions) -> bool:
     if b is None:
         return True
-    if a.converged != b.converged:
-        return a.converged
-    w = opt.orientation_weight
-    return (a.position_error**2 + (w * a.orientation_error) ** 2) < (
-        b.position_error**2 + (w * b.orientation_error) ** 2
-    )
+    a_ok, b_ok = a[0] is IKStatus.CONVERGED, b[0] is IKStatus.CONVERGED
+    if a_ok != b_ok:
+        return a_ok
+    return _attempt_cost(a, opt) < _attempt_cost(b, opt)
 
 
 def solve_ik(
@@ -919,13 +961,14 @@ def solve_ik(
 
     Solves for ``q`` with ``tool_position(q) = position`` and the tool
     rotation equal to ``orientation`` by damped least squares: each iteration
-    takes the Levenberg-Marquardt step ``(J^T J + lambda I) dq = J^T e +
-    lambda z`` with error-scaled damping ``lambda = lambda_0 + c E``
-    (Sugihara, "Solvability-unconcerned inverse kinematics by the
-    Levenberg-Marquardt method", IEEE T-RO 2011) where ``z`` pulls toward
-    ``robot.rest`` in the null space, caps the step, and projects onto the
+    takes the Levenberg-Marquardt step ``(J^T J + lambda I) dq = J^T e`` with
+    error-scaled damping ``lambda = lambda_0 + c E`` (Sugihara,
+    "Solvability-unconcerned inverse kinematics by the Levenberg-Marquardt
+    method", IEEE T-RO 27(5), 2011), adds a pull toward ``robot.rest`` in
+    the null space of the Jacobian, caps the step, and projects onto the
     joint limits (joints at a limit pushed outward are frozen for that step).
-    Every iterate is inside the limits.
+    Every iterate is inside the limits. Errors: position in the base frame,
+    orientation as the rotation vector ``log(R_target R^T)``.
 
     Args:
         robot: from :func:`load_robot`.
@@ -948,24 +991,40 @@ def solve_ik(
         raise TypeError(f"robot: expected a Robot from load_robot, got {_describe(robot)}")
     p_target = _vector("position", position, 3)
     r_target = _resolve_orientation(orientation)
+    opt = _check_options(options)
+    restarts = _count("restarts", restarts)
+    q_init = robot.rest if q0 is None else robot.check_configuration(q0, "q0")
+    return _solve_one(robot, p_target, r_target, q_init, opt, restarts, seed)
+
+
+def _check_options(options: Any) -> IKOptions:
     opt = IKOptions() if options is None else options
     if not isinstance(opt, IKOptions):
         raise TypeError(f"options: expected IKOptions, got {_describe(opt)}")
-    if isinstance(restarts, bool) or not isinstance(restarts, (int, np.integer)) or restarts < 0:
-        raise ValueError(f"restarts: expected an integer >= 0, got {restarts!r}")
-    q_init = robot.rest if q0 is None else robot.check_configuration(q0, "q0")
-    return _solve_one(robot, p_target, r_target, q_init, opt, int(restarts), seed)
+    return opt
 
 
-def _solve_one(robot, p_target, r_target, q_init, opt, restarts, seed, allow_wrap=True) -> IKResult:
+def _count(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{name}: expected an integer >= 0, got {value!r}")
+    return int(value)
+
+
+def _out_of_reach_result(robot, p_target, r_target, q_init) -> IKResult:
+    q = np.minimum(np.maximum(q_init, robot.lower), robot.upper)
+    pose = robot.tool_pose(q)
+    rot_err = 0.0 if r_target is None else float(np.linalg.norm(pin.log3(r_target @ pose[:3, :3].T)))
+    pos_err = float(np.linalg.norm(p_target - pose[:3, 3]))
+    return IKResult(q, IKStatus.OUT_OF_REACH, pos_err, rot_err, 0, 0)
+
+
+def _solve_one(robot, p_target, r_target, q_init, opt, restarts, seed) -> IKResult:
     if _out_of_reach(robot, p_target):
-        q = np.clip(q_init, robot.lower, robot.upper)
-        pose = robot.tool_pose(q)
-        rot_err = 0.0 if r_target is None else float(np.linalg.norm(pin.log3(r_target @ pose[:3, :3].T)))
-        return IKResult(q, IKStatus.OUT_OF_REACH, float(np.linalg.norm(p_target - pose[:3, 3])), rot_err, 0, 0)
-    best = _ik_attempt(robot, p_target, r_target, q_init, opt, allow_wrap)
+        return _out_of_reach_result(robot, p_target, r_target, q_init)
+    best = _ik_attempt(robot, p_target, r_target, q_init, opt)
     attempts = 1
-    if not best.converged and restarts:
+    iterations = best[4]
+    if best[0] is not IKStatus.CONVERGED and restarts:
         # the rest-posture pull can steer into a branch where the target
         # needs a joint beyond its limit: restart without it, first from q0,
         # then from random in-limit configurations
@@ -973,15 +1032,15 @@ def _solve_one(robot, p_target, r_target, q_init, opt, restarts, seed, allow_wra
         rng = np.random.default_rng(seed)
         for k in range(restarts):
             start = q_init if (k == 0 and free_opt is not opt) else robot.random_configuration(rng)
-            res = _ik_attempt(robot, p_target, r_target, start, free_opt, allow_wrap)
+            res = _ik_attempt(robot, p_target, r_target, start, free_opt)
             attempts += 1
+            iterations += res[4]
             if _better(res, best, opt):
                 best = res
-            if best.converged:
+            if best[0] is IKStatus.CONVERGED:
                 break
-    if attempts == 1:
-        return best
-    return dataclasses.replace(best, attempts=attempts)
+    status, ev, pos_err, rot_err, _ = best
+    return IKResult(ev.q.copy(), status, pos_err, rot_err, iterations, attempts)
 
 
 @dataclass(frozen=True)
@@ -1031,14 +1090,15 @@ def solve_ik_trajectory(
 ) -> TrajectoryIK:
     """IK for every waypoint of a tool path, warm-started along the path.
 
-    Waypoint 0 starts from ``q_start`` (default ``robot.rest``) with up to
-    ``start_restarts`` random restarts; waypoint t starts from the solution
-    of waypoint t-1, so the null-space pull toward the rest posture and the
-    small steps between 30 frame/s samples keep the joint path continuous.
-    A waypoint that fails is retried from the last converged solution and
-    stays flagged in ``status``. After waypoint 0 no joint may wrap by 2 pi
-    (that would be a full turn between two frames), so joints at a limit stay
-    there and the waypoints that would need more are reported.
+    Waypoint 0 is solved as by :func:`solve_ik` from ``q_start`` (default
+    ``robot.rest``) with up to ``start_restarts`` restarts; waypoint t starts
+    from the solution of waypoint t-1 (reusing its kinematics), so the
+    null-space pull toward the rest posture and the small steps between
+    30 frame/s samples keep the joint path continuous and repeatable. A
+    waypoint that fails is retried from the last converged solution and stays
+    flagged in ``status``. After waypoint 0 no joint may wrap by 2 pi (a full
+    turn between two frames): joints at a limit stay there and the waypoints
+    that would need more are reported.
 
     Args:
         positions: (T, 3) tool positions [m] in the base frame.
@@ -1048,40 +1108,44 @@ def solve_ik_trajectory(
         raise TypeError(f"robot: expected a Robot from load_robot, got {_describe(robot)}")
     targets = _points("positions", positions, (3,))
     r_target = _resolve_orientation(orientation)
-    opt = IKOptions() if options is None else options
-    if not isinstance(opt, IKOptions):
-        raise TypeError(f"options: expected IKOptions, got {_describe(opt)}")
-    if isinstance(start_restarts, bool) or not isinstance(start_restarts, (int, np.integer)) or start_restarts < 0:
-        raise ValueError(f"start_restarts: expected an integer >= 0, got {start_restarts!r}")
-    q_prev = robot.rest if q_start is None else robot.check_configuration(q_start, "q_start")
+    opt = _check_options(options)
+    start_restarts = _count("start_restarts", start_restarts)
+    q_start = robot.rest if q_start is None else robot.check_configuration(q_start, "q_start")
     t_len = len(targets)
     qs = np.empty((t_len, robot.nq))
     status: list[IKStatus] = []
     pos_err = np.empty(t_len)
     rot_err = np.empty(t_len)
-    iters = np.empty(t_len, dtype=int)
-    last_good: np.ndarray | None = None
-    for t in range(t_len):
-        if t == 0:
-            res = _solve_one(robot, targets[0], r_target, q_prev, opt, int(start_restarts), seed)
-            total_it = res.iterations
-        else:
-            res = _solve_one(robot, targets[t], r_target, q_prev, opt, 0, None, allow_wrap=False)
-            total_it = res.iterations
-            if not res.converged and res.status is not IKStatus.OUT_OF_REACH and last_good is not None \
-                    and last_good is not q_prev:
-                cand = _ik_attempt(robot, targets[t], r_target, last_good, opt, allow_wrap=False)
-                total_it += cand.iterations
-                if _better(cand, res, opt):
-                    res = cand
-        qs[t] = res.q
-        status.append(res.status)
-        pos_err[t] = res.position_error
-        rot_err[t] = res.orientation_error
-        iters[t] = total_it
-        q_prev = res.q
-        if res.converged:
-            last_good = res.q
+    iters = np.zeros(t_len, dtype=int)
+    far = np.linalg.norm(targets - robot.base_point, axis=1) > robot.reach * (1.0 + 1e-9)
+
+    first = _solve_one(robot, targets[0], r_target, q_start, opt, start_restarts, seed)
+    qs[0] = first.q
+    status.append(first.status)
+    pos_err[0], rot_err[0], iters[0] = first.position_error, first.orientation_error, first.iterations
+    prev = _Eval(robot, first.q)
+    last_good = prev if first.converged else None
+    for t in range(1, t_len):
+        if far[t]:
+            res = _out_of_reach_result(robot, targets[t], r_target, prev.q)
+            qs[t] = res.q
+            status.append(res.status)
+            pos_err[t], rot_err[t] = res.position_error, res.orientation_error
+            continue
+        att = _ik_attempt(robot, targets[t], r_target, prev, opt, allow_wrap=False)
+        total_it = att[4]
+        if att[0] is not IKStatus.CONVERGED and last_good is not None and last_good is not prev:
+            cand = _ik_attempt(robot, targets[t], r_target, last_good, opt, allow_wrap=False)
+            total_it += cand[4]
+            if _better(cand, att, opt):
+                att = cand
+        st, ev, pe, re, _ = att
+        qs[t] = ev.q
+        status.append(st)
+        pos_err[t], rot_err[t], iters[t] = pe, re, total_it
+        prev = ev
+        if st is IKStatus.CONVERGED:
+            last_good = ev
     return TrajectoryIK(qs, tuple(status), pos_err, rot_err, iters, targets)
 
 

@@ -227,6 +227,11 @@ def test_trajectory_flags_exactly_the_unreachable_part(pa10):
     assert np.all(ik.position_error[unreachable] > 1e-4)
     assert np.all(ik.q >= pa10.lower) and np.all(ik.q <= pa10.upper)
     assert set(ik.failed_waypoints) >= set(np.flatnonzero(unreachable))
+    # every reported residual is the true one of the returned configuration
+    for q, target, err, rot in zip(ik.q, targets, ik.position_error, ik.orientation_error):
+        pose = dh_forward(q)
+        assert err == pytest.approx(np.linalg.norm(pose[:3, 3] - target), rel=1e-9, abs=1e-15)
+        assert rot == pytest.approx(rotation_angle(pose[:3, :3] @ gripper_down().T), rel=1e-6, abs=1e-7)
 
 
 def test_place_on_arc_tracks_target(pa10):
