@@ -768,10 +768,9 @@ class _Eval:
     def __init__(self, robot: Robot, q: np.ndarray):
         model, data, fid = robot.model, robot.data, robot.tool_frame_id
         pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacement(model, data, fid)
-        # copies: oMf's translation/rotation are views into data, which the
-        # next evaluation overwrites
-        pose = data.oMf[fid].homogeneous
+        # a copy (data.oMf[fid].translation would be a view into data, which
+        # the next evaluation overwrites)
+        pose = pin.updateFramePlacement(model, data, fid).homogeneous
         self.q = q
         self.p = pose[:3, 3]
         self.rot = pose[:3, :3]
@@ -833,12 +832,8 @@ def _ik_attempt(
         if full:
             e_rot = pin.log3(r_target.dot(ev.rot.T))
             rot2 = float(e_rot.dot(e_rot))
-            err = np.concatenate((e_pos, w * e_rot))
-            jac = ev.jac * wcol
         else:
             rot2 = 0.0
-            err = e_pos
-            jac = ev.jac[:3]
         cost = 0.5 * (pos2 + w * w * rot2)
         if cost < best_cost * (1.0 - 1e-3):
             since_best = 0
@@ -855,6 +850,12 @@ def _ik_attempt(
             status = IKStatus.STALLED
             break
         it += 1
+        if full:
+            err = np.concatenate((e_pos, w * e_rot))
+            jac = ev.jac * wcol
+        else:
+            err = e_pos
+            jac = ev.jac[:3]
         # Levenberg-Marquardt step with error-scaled damping (Sugihara 2011):
         # (J^T J + lambda I) dq = J^T e, lambda = lambda_0 + c E. The posture
         # pull z enters as dq = z + (J^T J + lambda I)^-1 J^T (e - J z): the
@@ -880,7 +881,7 @@ def _ik_attempt(
                 dq *= opt.max_step / step
         q_raw = q + dq
         q = np.minimum(np.maximum(q_raw, lower), upper)
-        clipped = bool((q != q_raw).any())
+        clipped = q.tobytes() != q_raw.tobytes()  # cheaper than (q != q_raw).any()
         if clipped and wrap:
             # a joint whose range spans a full turn can continue through
             # the limit as q -/+ 2 pi: the same tool pose, inside the range
