@@ -31,7 +31,6 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import contextlib  # noqa: E402
-import math  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -45,7 +44,6 @@ except ImportError:  # running from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
 
 import pinocchio as pin  # noqa: E402
-
 from rpdhmm.robot import (  # noqa: E402
     default_calibration,
     gripper_down,
@@ -75,7 +73,9 @@ def _arc(frames: int) -> np.ndarray:
     return pts
 
 
-def _peer_dls(robot, target: pin.SE3, q0: np.ndarray, dt: float, eps: float = 1e-7, it_max: int = 1000):
+def _peer_dls(
+    robot, target: pin.SE3, q0: np.ndarray, dt: float, eps: float = 1e-7, it_max: int = 1000
+):
     """Pinocchio example's DLS loop on the tool frame (no joint limits)."""
     model, data, fid = robot.model, robot.data, robot.tool_frame_id
     q = q0.copy()
@@ -131,7 +131,9 @@ def _run(quick: bool) -> str:
     targets = cal.to_robot(_arc(100))
     first = solve_ik_trajectory(robot, targets)
     q_first = first.q[0]
-    traj_med, traj_min, traj_cpu, ik = _time(lambda: solve_ik_trajectory(robot, targets, q_start=q_first), repeats)
+    traj_med, traj_min, traj_cpu, ik = _time(
+        lambda: solve_ik_trajectory(robot, targets, q_start=q_first), repeats
+    )
     assert ik.all_converged, "benchmark trajectory must be reachable"
     it_per_wp = float(ik.iterations.mean())
 
@@ -180,7 +182,7 @@ def _run(quick: bool) -> str:
     ours_ms = min(traj_med, traj_cpu) * 1e3
     verdict = "meets" if ours_ms <= TARGET_MS_PER_100 else "misses"
     try:
-        load = ", load average %.2f %.2f %.2f" % os.getloadavg()
+        load = ", load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
     except OSError:
         load = ""
     lines = [
@@ -209,15 +211,20 @@ def _run(quick: bool) -> str:
         + " and ".join(f"{cpu / traj_cpu:.1f}x (DT = {dt:g})" for dt, _, _, cpu, _, _ in peer_rows)
         + " rpdhmm's CPU time on the same waypoints.",
         "",
-        f"| {n_poses} single poses from the rest posture | median ms | converged | joint-limit violations |",
+        f"| {n_poses} single poses from the rest posture | median ms | converged | "
+        "joint-limit violations |",
         "|---|---|---|---|",
         f"| rpdhmm `solve_ik`, first attempt | – | {first_ok}/{n_poses} | 0 |",
         f"| rpdhmm `solve_ik`, up to 8 restarts | {np.median(single_times) * 1e3:.2f} "
-        f"(p90 {np.percentile(single_times, 90) * 1e3:.2f}, median {int(np.median(iters))} iterations) | "
+        f"(p90 {np.percentile(single_times, 90) * 1e3:.2f}, "
+        f"median {int(np.median(iters))} iterations) | "
         f"{final_ok}/{n_poses} | 0 |",
     ]
     for dt, med, ok, viol in peer_single:
-        lines.append(f"| Pinocchio example DLS, DT = {dt:g} | {med * 1e3:.2f} | {ok}/{n_poses} | {viol} of the converged |")
+        lines.append(
+            f"| Pinocchio example DLS, DT = {dt:g} | {med * 1e3:.2f} | {ok}/{n_poses} | "
+            f"{viol} of the converged |"
+        )
     lines.append("")
     return "\n".join(lines)
 

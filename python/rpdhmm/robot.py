@@ -33,9 +33,10 @@ import enum
 import importlib.metadata
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -47,39 +48,37 @@ except ImportError:  # pragma: no cover - scipy is optional
 try:
     import pinocchio as pin
 except ImportError as exc:  # pragma: no cover - exercised only without pin
-    raise ImportError(
-        "rpdhmm.robot needs Pinocchio: pip install pin"
-    ) from exc
+    raise ImportError("rpdhmm.robot needs Pinocchio: pip install pin") from exc
 
 from rpdhmm import robots as _robots
 
 __all__ = [
     "ROBOT_NAMES",
-    "RobotDataMissingError",
-    "Robot",
-    "load_robot",
     "Calibration",
-    "default_calibration",
-    "load_calibration",
-    "save_calibration",
-    "gripper_down",
-    "IKStatus",
     "IKOptions",
     "IKResult",
+    "IKStatus",
+    "JointTrajectory",
+    "Robot",
+    "RobotDataMissingError",
     "TrajectoryIK",
-    "solve_ik",
-    "solve_ik_trajectory",
-    "check_workspace",
     "VelocityCheck",
     "check_velocity",
-    "JointTrajectory",
-    "plan_trajectory",
-    "save_trajectory_csv",
+    "check_workspace",
+    "default_calibration",
+    "gripper_down",
+    "load_calibration",
+    "load_robot",
     "load_trajectory_csv",
-    "save_trajectory_npz",
     "load_trajectory_npz",
+    "plan_trajectory",
     "plot_joints",
     "plot_tool_path",
+    "save_calibration",
+    "save_trajectory_csv",
+    "save_trajectory_npz",
+    "solve_ik",
+    "solve_ik_trajectory",
 ]
 
 #: Robots :func:`load_robot` knows. ``pa10`` ships with rpdhmm; the others
@@ -109,9 +108,7 @@ def _float_array(name: str, value: Any) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise TypeError(
-            f"{name}: expected an array of numbers, got {_describe(value)}"
-        ) from exc
+        raise TypeError(f"{name}: expected an array of numbers, got {_describe(value)}") from exc
     return arr
 
 
@@ -261,8 +258,7 @@ def _reach_bound(model: Any, tool_frame_id: int) -> tuple[np.ndarray, float]:
     pin.forwardKinematics(model, data, pin.neutral(model))
     base = np.array(data.oMi[1].translation)
     length = sum(
-        float(np.linalg.norm(model.jointPlacements[j].translation))
-        for j in range(2, model.njoints)
+        float(np.linalg.norm(model.jointPlacements[j].translation)) for j in range(2, model.njoints)
     )
     frame = model.frames[tool_frame_id]
     length += float(np.linalg.norm(frame.placement.translation))
@@ -421,7 +417,9 @@ def load_robot(
         base = model.frames[model.getFrameId(tool)]
         placement = base.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, tool_offset]))
         model.addFrame(
-            pin.Frame("tcp", base.parentJoint, model.getFrameId(tool), placement, pin.FrameType.OP_FRAME)
+            pin.Frame(
+                "tcp", base.parentJoint, model.getFrameId(tool), placement, pin.FrameType.OP_FRAME
+            )
         )
         tool = "tcp"
 
@@ -497,14 +495,16 @@ class Calibration:
         if self.transform is not None:
             m = _float_array("transform", self.transform)
             if m.shape != (4, 4):
-                raise ValueError(f"transform: expected a 4x4 homogeneous matrix, got shape {m.shape}")
+                raise ValueError(
+                    f"transform: expected a 4x4 homogeneous matrix, got shape {m.shape}"
+                )
             _check_finite("transform", m)
             if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
-                raise ValueError(
-                    f"transform: expected last row [0, 0, 0, 1], got {m[3].tolist()}"
-                )
+                raise ValueError(f"transform: expected last row [0, 0, 0, 1], got {m[3].tolist()}")
             if abs(np.linalg.det(m[:3, :3])) < 1e-15:
-                raise ValueError("transform: expected an invertible 3x3 linear part, got a singular one")
+                raise ValueError(
+                    "transform: expected an invertible 3x3 linear part, got a singular one"
+                )
             m = m.copy()
             m.setflags(write=False)
             object.__setattr__(self, "transform", m)
@@ -584,17 +584,17 @@ class Calibration:
         return doc
 
     @classmethod
-    def from_dict(cls, doc: Any, *, where: str = "calibration") -> "Calibration":
+    def from_dict(cls, doc: Any, *, where: str = "calibration") -> Calibration:
         """Build from the JSON document written by :meth:`to_dict`."""
         if not isinstance(doc, dict):
             raise ValueError(f"{where}: expected a JSON object, got {type(doc).__name__}")
         if doc.get("format") != _CALIBRATION_FORMAT:
             raise ValueError(
-                f"{where}: expected \"format\": \"{_CALIBRATION_FORMAT}\", got {doc.get('format')!r}"
+                f'{where}: expected "format": "{_CALIBRATION_FORMAT}", got {doc.get("format")!r}'
             )
         if doc.get("version") != _CALIBRATION_VERSION:
             raise ValueError(
-                f"{where}: expected \"version\": {_CALIBRATION_VERSION}, got {doc.get('version')!r}"
+                f'{where}: expected "version": {_CALIBRATION_VERSION}, got {doc.get("version")!r}'
             )
         kind = doc.get("kind")
         required = {
@@ -602,12 +602,14 @@ class Calibration:
             "transform": ("matrix",),
         }
         if kind not in required:
-            raise ValueError(f"{where}: expected \"kind\" \"plane\" or \"transform\", got {kind!r}")
+            raise ValueError(f'{where}: expected "kind" "plane" or "transform", got {kind!r}')
         allowed = {"format", "version", "kind", "image_size_px", *required[kind]}
         missing = [k for k in required[kind] if k not in doc]
         unknown = sorted(set(doc) - allowed)
         if missing:
-            raise ValueError(f"{where}: kind {kind!r} expects keys {list(required[kind])}, missing {missing}")
+            raise ValueError(
+                f"{where}: kind {kind!r} expects keys {list(required[kind])}, missing {missing}"
+            )
         if unknown:
             raise ValueError(f"{where}: unexpected keys {unknown}; allowed are {sorted(allowed)}")
         size = doc.get("image_size_px", (320.0, 240.0))
@@ -643,7 +645,9 @@ def load_calibration(path: str | Path) -> Calibration:
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: expected a JSON calibration file, got invalid JSON ({exc})") from exc
+        raise ValueError(
+            f"{path}: expected a JSON calibration file, got invalid JSON ({exc})"
+        ) from exc
     return Calibration.from_dict(doc, where=str(path))
 
 
@@ -763,7 +767,7 @@ def _resolve_orientation(orientation: Any) -> np.ndarray | None:
 class _Eval:
     """Forward kinematics, Jacobian and task error of one configuration."""
 
-    __slots__ = ("q", "p", "rot", "jac")
+    __slots__ = ("jac", "p", "q", "rot")
 
     def __init__(self, robot: Robot, q: np.ndarray):
         model, data, fid = robot.model, robot.data, robot.tool_frame_id
@@ -916,7 +920,9 @@ def _frozen_step(jac, err, lam, z, q, pushed, lower, upper) -> np.ndarray:
     return dq
 
 
-def _lm_step(jac: np.ndarray, err: np.ndarray, lam: float, eye: np.ndarray | None = None) -> np.ndarray:
+def _lm_step(
+    jac: np.ndarray, err: np.ndarray, lam: float, eye: np.ndarray | None = None
+) -> np.ndarray:
     """Solve (J^T J + lam I) dq = J^T err (Cholesky; fallbacks if not SPD)."""
     h = jac.T.dot(jac)
     h += lam * (np.eye(h.shape[0]) if eye is None or eye.shape != h.shape else eye)
@@ -1014,7 +1020,9 @@ def _count(name: str, value: Any) -> int:
 def _out_of_reach_result(robot, p_target, r_target, q_init) -> IKResult:
     q = np.minimum(np.maximum(q_init, robot.lower), robot.upper)
     pose = robot.tool_pose(q)
-    rot_err = 0.0 if r_target is None else float(np.linalg.norm(pin.log3(r_target @ pose[:3, :3].T)))
+    rot_err = (
+        0.0 if r_target is None else float(np.linalg.norm(pin.log3(r_target @ pose[:3, :3].T)))
+    )
     pos_err = float(np.linalg.norm(p_target - pose[:3, 3]))
     return IKResult(q, IKStatus.OUT_OF_REACH, pos_err, rot_err, 0, 0)
 
@@ -1123,7 +1131,11 @@ def solve_ik_trajectory(
     first = _solve_one(robot, targets[0], r_target, q_start, opt, start_restarts, seed)
     qs[0] = first.q
     status.append(first.status)
-    pos_err[0], rot_err[0], iters[0] = first.position_error, first.orientation_error, first.iterations
+    pos_err[0], rot_err[0], iters[0] = (
+        first.position_error,
+        first.orientation_error,
+        first.iterations,
+    )
     prev = _Eval(robot, first.q)
     last_good = prev if first.converged else None
     for t in range(1, t_len):
@@ -1353,7 +1365,7 @@ def _check_traj(traj: Any) -> JointTrajectory:
 def save_trajectory_csv(traj: JointTrajectory, path: str | Path) -> None:
     """Write ``time`` and one column per joint (header = joint names), %.17g."""
     traj = _check_traj(traj)
-    header = ",".join(("time",) + tuple(traj.joint_names))
+    header = ",".join(("time", *tuple(traj.joint_names)))
     table = np.column_stack([traj.times, traj.q])
     np.savetxt(Path(path), table, delimiter=",", header=header, comments="", fmt="%.17g")
 
@@ -1364,9 +1376,7 @@ def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple
     with path.open(encoding="utf-8") as fh:
         header = fh.readline().strip().split(",")
     if len(header) < 2 or header[0] != "time":
-        raise ValueError(
-            f"{path}: expected a header 'time,<joint>,...', got {','.join(header)!r}"
-        )
+        raise ValueError(f"{path}: expected a header 'time,<joint>,...', got {','.join(header)!r}")
     try:
         table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except ValueError as exc:
@@ -1378,8 +1388,16 @@ def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple
 
 
 _NPZ_ARRAYS = (
-    "times", "q", "targets", "tool_positions", "position_error",
-    "orientation_error", "iterations", "lower", "upper", "velocity_limits",
+    "times",
+    "q",
+    "targets",
+    "tool_positions",
+    "position_error",
+    "orientation_error",
+    "iterations",
+    "lower",
+    "upper",
+    "velocity_limits",
 )
 
 
@@ -1402,10 +1420,18 @@ def load_trajectory_npz(path: str | Path) -> JointTrajectory:
     """Read a file written by :func:`save_trajectory_npz`."""
     path = Path(path)
     with np.load(path, allow_pickle=False) as f:
-        need = set(_NPZ_ARRAYS) | {"robot_name", "joint_names", "status", "time_scale", "peak_velocity_ratio"}
+        need = set(_NPZ_ARRAYS) | {
+            "robot_name",
+            "joint_names",
+            "status",
+            "time_scale",
+            "peak_velocity_ratio",
+        }
         missing = sorted(need - set(f.files))
         if missing:
-            raise ValueError(f"{path}: expected a trajectory .npz with {sorted(need)}, missing {missing}")
+            raise ValueError(
+                f"{path}: expected a trajectory .npz with {sorted(need)}, missing {missing}"
+            )
         try:
             status = tuple(IKStatus(str(s)) for s in f["status"])
         except ValueError as exc:
@@ -1455,18 +1481,29 @@ def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
         span = deg(traj.upper[j] - traj.lower[j])
         lo_v, hi_v = deg(traj.q[:, j].min()), deg(traj.q[:, j].max())
         pad = max(0.1 * (hi_v - lo_v), 0.02 * span, 1.0)
-        ax.set_ylim(max(deg(traj.lower[j]), lo_v) - pad - 0.05 * span,
-                    min(deg(traj.upper[j]), hi_v) + pad + 0.05 * span)
+        ax.set_ylim(
+            max(deg(traj.lower[j]), lo_v) - pad - 0.05 * span,
+            min(deg(traj.upper[j]), hi_v) + pad + 0.05 * span,
+        )
         ax.set_ylabel(f"{traj.joint_names[j]} [deg]")
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
-        ax.text(0.01, 0.95, f"limits ±{deg(traj.upper[j]):.0f}°" if np.isclose(traj.lower[j], -traj.upper[j])
-                else f"limits [{deg(traj.lower[j]):.0f}°, {deg(traj.upper[j]):.0f}°]",
-                transform=ax.transAxes, va="top", fontsize=8, color="C3")
+        ax.text(
+            0.01,
+            0.95,
+            f"limits ±{deg(traj.upper[j]):.0f}°"
+            if np.isclose(traj.lower[j], -traj.upper[j])
+            else f"limits [{deg(traj.lower[j]):.0f}°, {deg(traj.upper[j]):.0f}°]",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=8,
+            color="C3",
+        )
     axes[0][0].legend(loc="lower right", fontsize=8)
     fig.suptitle(
         f"{traj.robot_name}: joint trajectory ({len(traj.times)} waypoints, "
-        f"time scale x{traj.time_scale:.2f}, peak |qdot|/limit {traj.peak_velocity_ratio:.2f} at nominal rate)"
+        f"time scale x{traj.time_scale:.2f}, peak |qdot|/limit "
+        f"{traj.peak_velocity_ratio:.2f} at the nominal rate)"
     )
     if path is not None:
         fig.savefig(Path(path), dpi=110)
@@ -1500,8 +1537,12 @@ def plot_tool_path(traj: JointTrajectory, path: str | Path | None = None):
     ax_top.legend(fontsize=8, loc="best")
     err_mm = np.maximum(traj.position_error * 1e3, 1e-12)
     ax_err.semilogy(traj.times, err_mm, color="C0", label="position residual")
-    ax_err.semilogy(traj.times, np.maximum(np.rad2deg(traj.orientation_error), 1e-12) ,
-                    color="C4", label="orientation residual [deg]")
+    ax_err.semilogy(
+        traj.times,
+        np.maximum(np.rad2deg(traj.orientation_error), 1e-12),
+        color="C4",
+        label="orientation residual [deg]",
+    )
     ax_err.axhline(1.0, color="C3", ls="--", lw=1, label="1 mm")
     ax_err.set_xlabel("time [s]")
     ax_err.set_ylabel("residual [mm] / [deg]")

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from rpdhmm.robot import (
     Calibration,
     IKOptions,
@@ -122,13 +121,17 @@ def test_tool_offset_adds_tcp_frame(pa10):
     assert tcp.tool_frame == "tcp"
     q = np.random.default_rng(SEED).uniform(pa10.lower, pa10.upper)
     flange = pa10.tool_pose(q)
-    np.testing.assert_allclose(tcp.tool_position(q), flange[:3, 3] + 0.2 * flange[:3, 2], atol=1e-12)
+    np.testing.assert_allclose(
+        tcp.tool_position(q), flange[:3, 3] + 0.2 * flange[:3, 2], atol=1e-12
+    )
 
 
 def test_kdl_fixture_matches_urdf(pa10):
     """The committed fixture of tests/kdl must be FK of the shipped URDF."""
     path = REPO / "tests" / "kdl" / "pa10_fk_fixture.csv"
-    rows = [r for r in csv.reader(l for l in path.read_text().splitlines() if not l.startswith("#"))]
+    rows = [
+        r for r in csv.reader(ln for ln in path.read_text().splitlines() if not ln.startswith("#"))
+    ]
     header, body = rows[0], np.array(rows[1:], dtype=float)
     assert header[:7] == list(pa10.joint_names)
     assert len(body) >= 50
@@ -231,7 +234,9 @@ def test_trajectory_flags_exactly_the_unreachable_part(pa10):
     for q, target, err, rot in zip(ik.q, targets, ik.position_error, ik.orientation_error):
         pose = dh_forward(q)
         assert err == pytest.approx(np.linalg.norm(pose[:3, 3] - target), rel=1e-9, abs=1e-15)
-        assert rot == pytest.approx(rotation_angle(pose[:3, :3] @ gripper_down().T), rel=1e-6, abs=1e-7)
+        assert rot == pytest.approx(
+            rotation_angle(pose[:3, :3] @ gripper_down().T), rel=1e-6, abs=1e-7
+        )
 
 
 def test_place_on_arc_tracks_target(pa10):
@@ -306,7 +311,9 @@ def test_default_calibration_geometry():
     cal = default_calibration()
     corners = cal.workspace_corners()
     np.testing.assert_allclose(
-        corners, [[0.35, 0.24, 0.1], [0.35, -0.24, 0.1], [0.71, -0.24, 0.1], [0.71, 0.24, 0.1]], atol=1e-12
+        corners,
+        [[0.35, 0.24, 0.1], [0.35, -0.24, 0.1], [0.71, -0.24, 0.1], [0.71, 0.24, 0.1]],
+        atol=1e-12,
     )
     assert cal.plane_height == pytest.approx(0.1)
     pts = np.array([[10.0, 20.0], [300.0, 7.0]])
@@ -341,32 +348,67 @@ def test_calibration_json_round_trip(tmp_path):
         ({"format": "rpdhmm.calibration", "version": 1, "kind": "cube"}, "kind"),
         ({"format": "rpdhmm.calibration", "version": 1, "kind": "plane"}, "missing"),
         (
-            {"format": "rpdhmm.calibration", "version": 1, "kind": "plane", "scale_m_per_px": 0.001,
-             "origin_m": [0, 0, 0], "image_x_axis": [1, 0, 0], "image_y_axis": [1, 0, 0]},
+            {
+                "format": "rpdhmm.calibration",
+                "version": 1,
+                "kind": "plane",
+                "scale_m_per_px": 0.001,
+                "origin_m": [0, 0, 0],
+                "image_x_axis": [1, 0, 0],
+                "image_y_axis": [1, 0, 0],
+            },
             "orthogonal",
         ),
         (
-            {"format": "rpdhmm.calibration", "version": 1, "kind": "plane", "scale_m_per_px": -1,
-             "origin_m": [0, 0, 0], "image_x_axis": [1, 0, 0], "image_y_axis": [0, 1, 0]},
+            {
+                "format": "rpdhmm.calibration",
+                "version": 1,
+                "kind": "plane",
+                "scale_m_per_px": -1,
+                "origin_m": [0, 0, 0],
+                "image_x_axis": [1, 0, 0],
+                "image_y_axis": [0, 1, 0],
+            },
             "positive",
         ),
         (
-            {"format": "rpdhmm.calibration", "version": 1, "kind": "plane", "scale_m_per_px": 0.001,
-             "origin_m": [0, 0], "image_x_axis": [1, 0, 0], "image_y_axis": [0, 1, 0]},
+            {
+                "format": "rpdhmm.calibration",
+                "version": 1,
+                "kind": "plane",
+                "scale_m_per_px": 0.001,
+                "origin_m": [0, 0],
+                "image_x_axis": [1, 0, 0],
+                "image_y_axis": [0, 1, 0],
+            },
             r"shape \(3,\)",
         ),
         (
-            {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
-             "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]]},
+            {
+                "format": "rpdhmm.calibration",
+                "version": 1,
+                "kind": "transform",
+                "matrix": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1]],
+            },
             "last row",
         ),
         (
-            {"format": "rpdhmm.calibration", "version": 1, "kind": "transform", "matrix": [[1, 0], [0, 1]]},
+            {
+                "format": "rpdhmm.calibration",
+                "version": 1,
+                "kind": "transform",
+                "matrix": [[1, 0], [0, 1]],
+            },
             "4x4",
         ),
         (
-            {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
-             "matrix": np.eye(4).tolist(), "colour": "red"},
+            {
+                "format": "rpdhmm.calibration",
+                "version": 1,
+                "kind": "transform",
+                "matrix": np.eye(4).tolist(),
+                "colour": "red",
+            },
             "unexpected",
         ),
     ],
@@ -455,8 +497,18 @@ def test_npz_round_trip(tmp_path, arc_traj):
     path = tmp_path / "traj.npz"
     save_trajectory_npz(arc_traj, path)
     back = load_trajectory_npz(path)
-    for f in ("times", "q", "targets", "tool_positions", "position_error", "orientation_error",
-              "iterations", "lower", "upper", "velocity_limits"):
+    for f in (
+        "times",
+        "q",
+        "targets",
+        "tool_positions",
+        "position_error",
+        "orientation_error",
+        "iterations",
+        "lower",
+        "upper",
+        "velocity_limits",
+    ):
         np.testing.assert_array_equal(getattr(back, f), getattr(arc_traj, f))
     assert back.status == arc_traj.status
     assert back.joint_names == arc_traj.joint_names and back.robot_name == "pa10"
@@ -486,7 +538,8 @@ def _have_example_robot_data() -> bool:
 
 
 needs_erd = pytest.mark.skipif(
-    not _have_example_robot_data(), reason="example-robot-data not installed (pip install example-robot-data)"
+    not _have_example_robot_data(),
+    reason="example-robot-data not installed (pip install example-robot-data)",
 )
 
 

@@ -8,11 +8,11 @@ Sec. II-B). See ``docs/robot.md`` for the parameter set it follows.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
-from typing import Iterator
 
-__all__ = ["PA10_URDF", "urdf_text", "urdf_path"]
+__all__ = ["PA10_URDF", "urdf_path", "urdf_text"]
 
 #: Resource name of the PA-10 URDF inside this package.
 PA10_URDF = "pa10.urdf"
