@@ -464,15 +464,17 @@ class Calibration:
       homogeneous (affine) matrix; 2-D data use ``z = 0``.
 
     The default (:func:`default_calibration`) puts the 320 x 240 image on a
-    0.48 m x 0.36 m table region 0.10 m above the PA-10's base, from 0.35 m to
-    0.71 m in front of it and centred left-right; image +y points away from
+    0.48 m x 0.36 m table region 0.10 m above the PA-10's base, from 0.42 m to
+    0.78 m in front of it and centred left-right; image +y points away from
     the robot and image +x to the robot's right (-y). Every corner is
-    reachable with the gripper pointing down (``check_workspace``).
+    reachable with the gripper pointing down (``check_workspace``), with the
+    wrist centre at least 0.10 m inside full stretch and the elbow at least
+    14 degrees from its fold limit (``docs/robot.md``).
 
     JSON (``save_calibration``)::
 
         {"format": "rpdhmm.calibration", "version": 1, "kind": "plane",
-         "scale_m_per_px": 0.0015, "origin_m": [0.35, 0.24, 0.1],
+         "scale_m_per_px": 0.0015, "origin_m": [0.42, 0.24, 0.1],
          "image_x_axis": [0, -1, 0], "image_y_axis": [1, 0, 0],
          "image_size_px": [320, 240]}
         {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
@@ -481,7 +483,7 @@ class Calibration:
     """
 
     scale: float = 0.0015
-    origin: tuple[float, float, float] = (0.35, 0.24, 0.10)
+    origin: tuple[float, float, float] = (0.42, 0.24, 0.10)
     x_axis: tuple[float, float, float] = (0.0, -1.0, 0.0)
     y_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     transform: np.ndarray | None = None
@@ -1499,7 +1501,8 @@ def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
             fontsize=8,
             color="C3",
         )
-    axes[0][0].legend(loc="lower right", fontsize=8)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=9)
     fig.suptitle(
         f"{traj.robot_name}: joint trajectory ({len(traj.times)} waypoints, "
         f"time scale x{traj.time_scale:.2f}, peak |qdot|/limit "

@@ -200,6 +200,17 @@ def test_default_workspace_reachable_gripper_down(pa10):
     for res in results:
         assert res.status is IKStatus.CONVERGED
         assert res.position_error <= 1e-6
+    # well inside: with the gripper down the wrist centre sits 0.07 m above
+    # the target; shoulder-wrist distance 0.45 + 0.48 at full stretch and
+    # sqrt(0.45^2 + 0.48^2 + 2 0.45 0.48 cos 137 deg) at the elbow's limit
+    cal = default_calibration()
+    w, h = cal.image_size
+    edge = cal.to_robot([[0, 0], [w, 0], [w, h], [0, h], [w / 2, 0], [w / 2, h]])
+    wrist = edge + [0.0, 0.0, 0.07]
+    dist = np.linalg.norm(wrist - [0.0, 0.0, 0.317], axis=1)
+    fold = math.sqrt(0.45**2 + 0.48**2 + 2 * 0.45 * 0.48 * math.cos(np.deg2rad(137 - 14)))
+    assert dist.max() <= 0.93 - 0.10
+    assert dist.min() >= fold
 
 
 def test_unreachable_targets_are_flagged(pa10):
@@ -312,14 +323,14 @@ def test_default_calibration_geometry():
     corners = cal.workspace_corners()
     np.testing.assert_allclose(
         corners,
-        [[0.35, 0.24, 0.1], [0.35, -0.24, 0.1], [0.71, -0.24, 0.1], [0.71, 0.24, 0.1]],
+        [[0.42, 0.24, 0.1], [0.42, -0.24, 0.1], [0.78, -0.24, 0.1], [0.78, 0.24, 0.1]],
         atol=1e-12,
     )
     assert cal.plane_height == pytest.approx(0.1)
     pts = np.array([[10.0, 20.0], [300.0, 7.0]])
     np.testing.assert_allclose(cal.to_image(cal.to_robot(pts))[:, :2], pts, atol=1e-9)
     # 3-D data: the third coordinate goes up (x_axis cross y_axis)
-    np.testing.assert_allclose(cal.to_robot([[0.0, 0.0, 100.0]])[0], [0.35, 0.24, 0.25], atol=1e-12)
+    np.testing.assert_allclose(cal.to_robot([[0.0, 0.0, 100.0]])[0], [0.42, 0.24, 0.25], atol=1e-12)
 
 
 def test_calibration_json_round_trip(tmp_path):
