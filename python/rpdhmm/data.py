@@ -1,0 +1,1116 @@
+"""Data model and dataset files for reference-point-dependent trajectory HMMs.
+
+The objects of the paper's Sec. III (Sugiura, Iwahashi, Kashioka, IROS 2011):
+
+* :class:`Scene` -- named objects with positions ``x in R^m`` (m = 2: image
+  pixels, y up; m = 3 works too) and the workspace centre ``x_center``.
+* :class:`Demonstration` -- one training sample ``V = (Xi, O_S)`` of eq. 1:
+  the verb (motion label), the trajector id, its trajectory
+  ``x_1 .. x_T`` (a T x m array) and the scene at the start.
+* :class:`GenerationRequest` -- a verb, a scene, a trajector and a reference
+  to generate a motion for (Sec. IV, eq. 10-11).
+* :class:`GroundTruth` -- the true intrinsic-frame type and reference of a
+  demonstration, kept apart from the demonstrations for evaluation.
+
+Convention for the trajector.  The trajector is one of the scene's objects and
+its position in the scene *is* ``x(0)``, the first row of the trajectory.  The
+static objects ``O_S`` of eq. 1 are the scene's other objects
+(:attr:`Demonstration.static_objects`), and the reference-point candidates of
+eq. 7 are ``O_R = O_S + {x(0)} + {x_center}``
+(:meth:`Demonstration.reference_candidates`), named by the object ids plus the
+reserved names ``"x0"`` and ``"center"``.  No object may use a reserved name.
+
+Files (documented in ``docs/dataset_format.md``): a dataset is a directory
+with ``manifest.json``, one CSV file per trajectory and, optionally,
+``ground_truth.json``.  Writing then reading gives back exactly the same
+floating-point values.  Every write is atomic (temporary file or directory,
+then rename), so a reader never sees a half-written file.
+
+Every invalid input raises :class:`DataError` (a ``ValueError``) or
+:class:`DataTypeError` (also a ``TypeError``) whose message names the file
+(when there is one), the demonstration and the field, what was expected and
+what was found.  The parts are also available as attributes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import secrets
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Iterable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "DATASET_FORMAT",
+    "DATASET_VERSION",
+    "DEFAULT_CENTER",
+    "FRAME_TYPES",
+    "GROUND_TRUTH_FORMAT",
+    "GROUND_TRUTH_VERSION",
+    "RESERVED_REFERENCES",
+    "SCENE_FORMAT",
+    "SCENE_VERSION",
+    "DataError",
+    "DataTypeError",
+    "Demonstration",
+    "GenerationRequest",
+    "GroundTruth",
+    "Scene",
+    "load_dataset",
+    "load_ground_truth",
+    "load_scene",
+    "read_trajectory_csv",
+    "save_dataset",
+    "save_ground_truth",
+    "save_scene",
+    "take_per_verb",
+    "write_trajectory_csv",
+]
+
+DATASET_FORMAT = "rpdhmm-dataset"
+DATASET_VERSION = 1
+SCENE_FORMAT = "rpdhmm-scene"
+SCENE_VERSION = 1
+GROUND_TRUTH_FORMAT = "rpdhmm-ground-truth"
+GROUND_TRUTH_VERSION = 1
+
+MANIFEST_NAME = "manifest.json"
+GROUND_TRUTH_NAME = "ground_truth.json"
+TRAJECTORY_DIR = "trajectories"
+
+#: Image centre of the paper's 320 x 240 camera, the default ``x_center`` for m = 2.
+DEFAULT_CENTER = (160.0, 120.0)
+#: Names of the two reference-point candidates that are not objects (eq. 7).
+RESERVED_REFERENCES = ("x0", "center")
+#: Intrinsic coordinate-system types of Sec. III-B.
+FRAME_TYPES = ("C1", "C2", "C3", "C4")
+#: CSV headers for m = 2 and m = 3.
+_CSV_HEADERS = {2: ("x", "y"), 3: ("x", "y", "z")}
+_AXIS_COUNTS = (2, 3)
+# The trajector's scene position may differ from x(0) by rounding only.
+_X0_ATOL = 1e-6
+_X0_RTOL = 1e-9
+_NUMBER_RE = re.compile(r"^[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?$")
+_SAFE_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
+
+
+# --------------------------------------------------------------------------- errors
+
+
+class DataError(ValueError):
+    """Invalid data.  ``file``, ``demonstration`` and ``field`` say where."""
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        demonstration: str | None = None,
+        field: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.file = file
+        self.demonstration = demonstration
+        self.field = field
+
+
+class DataTypeError(DataError, TypeError):
+    """A value of the wrong Python type was passed to a constructor."""
+
+
+def _where(owner: str, field_name: str | None) -> str:
+    return f"{owner}: field {field_name!r}" if field_name else owner
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _fail(
+    owner: str,
+    field_name: str | None,
+    expected: str,
+    got: Any,
+    *,
+    demonstration: str | None = None,
+    type_error: bool = False,
+    got_is_text: bool = False,
+) -> DataError:
+    got_text = got if got_is_text else _short(got)
+    cls = DataTypeError if type_error else DataError
+    return cls(
+        f"{_where(owner, field_name)}: expected {expected}, got {got_text}",
+        demonstration=demonstration,
+        field=field_name,
+    )
+
+
+def _in_file(err: DataError, file: Path | str, demonstration: str | None = None) -> DataError:
+    """The same error, with the file name in front (always a ValueError)."""
+    demo = err.demonstration if err.demonstration is not None else demonstration
+    prefix = f"{file}: "
+    if demo is not None and f"{demo!r}" not in str(err):
+        prefix += f"demonstration {demo!r}: "
+    return DataError(prefix + str(err), file=str(file), demonstration=demo, field=err.field)
+
+
+# --------------------------------------------------------------------------- validation helpers
+
+
+def _check_str(value: Any, owner: str, field_name: str, demonstration: str | None = None) -> str:
+    if not isinstance(value, str):
+        raise _fail(owner, field_name, "a string", value, demonstration=demonstration, type_error=True)
+    if not value or value != value.strip():
+        raise _fail(
+            owner,
+            field_name,
+            "a non-empty string without leading or trailing white space",
+            value,
+            demonstration=demonstration,
+        )
+    return value
+
+
+def _as_vector(
+    value: Any,
+    owner: str,
+    field_name: str,
+    *,
+    m: int | None = None,
+    demonstration: str | None = None,
+) -> np.ndarray:
+    """A read-only float64 position of length m (2 or 3) with finite entries."""
+    expected = f"a position of {m} finite numbers" if m else "a position of 2 or 3 finite numbers"
+    if isinstance(value, (str, bytes, bool)) or value is None:
+        raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
+    try:
+        items = list(value)
+    except TypeError:
+        raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True) from None
+    for item in items:
+        if isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
+            raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
+    arr = np.array(items, dtype=np.float64)
+    if arr.ndim != 1 or (m is not None and arr.shape[0] != m) or (m is None and arr.shape[0] not in _AXIS_COUNTS):
+        raise _fail(owner, field_name, expected, f"{arr.shape[0]} numbers {_short(items)}",
+                    demonstration=demonstration, got_is_text=True)
+    if not np.all(np.isfinite(arr)):
+        raise _fail(owner, field_name, expected, value, demonstration=demonstration)
+    arr.setflags(write=False)
+    return arr
+
+
+def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | None) -> np.ndarray:
+    field_name = "trajectory"
+    expected = f"a T x {m} array (T >= 1) of finite numbers" if m else "a T x m array (T >= 1, m = 2 or 3) of finite numbers"
+    if isinstance(value, (str, bytes)) or value is None:
+        raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise _fail(owner, field_name, expected, f"{type(value).__name__} ({exc})",
+                    demonstration=demonstration, type_error=True, got_is_text=True) from None
+    if raw.dtype == np.bool_ or not (np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)):
+        raise _fail(owner, field_name, expected, f"an array of dtype {raw.dtype}",
+                    demonstration=demonstration, type_error=True, got_is_text=True)
+    arr = np.array(raw, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[0] < 1 or (m is not None and arr.shape[1] != m) or (
+        m is None and arr.shape[1] not in _AXIS_COUNTS
+    ):
+        raise _fail(owner, field_name, expected, f"an array of shape {arr.shape}",
+                    demonstration=demonstration, got_is_text=True)
+    bad = np.argwhere(~np.isfinite(arr))
+    if bad.size:
+        t, k = bad[0]
+        raise _fail(owner, field_name, expected, f"{float(arr[t, k])!r} at frame {t}, axis {k}",
+                    demonstration=demonstration, got_is_text=True)
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_object_id(obj_id: Any, owner: str, field_name: str, demonstration: str | None = None) -> str:
+    _check_str(obj_id, owner, field_name, demonstration)
+    if obj_id in RESERVED_REFERENCES:
+        raise _fail(
+            owner,
+            field_name,
+            f"an object id other than the reserved reference names {RESERVED_REFERENCES}",
+            obj_id,
+            demonstration=demonstration,
+        )
+    return obj_id
+
+
+# --------------------------------------------------------------------------- Scene
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Named objects at their positions plus the workspace centre.
+
+    Parameters
+    ----------
+    objects:
+        Mapping object id (non-empty string, not ``"x0"`` or ``"center"``) to
+        its position, a sequence of m = 2 or 3 finite numbers; at least one
+        object, all of the same m.  Kept in the given order, read-only.
+    center:
+        ``x_center`` of eq. 7.  Defaults to the image centre (160, 120) when
+        m = 2; must be given when m = 3.
+    """
+
+    objects: Mapping[str, np.ndarray]
+    center: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        objects, center = _scene_parts(self.objects, self.center, "Scene", None)
+        object.__setattr__(self, "objects", MappingProxyType(objects))
+        object.__setattr__(self, "center", center)
+
+    @property
+    def m(self) -> int:
+        """Dimension of the positions (2 or 3)."""
+        return int(self.center.shape[0])  # type: ignore[union-attr]
+
+    @property
+    def ids(self) -> tuple[str, ...]:
+        """Object ids in their order."""
+        return tuple(self.objects)
+
+    def __getitem__(self, obj_id: str) -> np.ndarray:
+        try:
+            return self.objects[obj_id]
+        except KeyError:
+            raise KeyError(f"Scene has no object {obj_id!r}; objects are {list(self.objects)}") from None
+
+    def __contains__(self, obj_id: object) -> bool:
+        return obj_id in self.objects
+
+    def __len__(self) -> int:
+        return len(self.objects)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scene):
+            return NotImplemented
+        return (
+            set(self.objects) == set(other.objects)
+            and all(np.array_equal(self.objects[k], other.objects[k]) for k in self.objects)
+            and np.array_equal(self.center, other.center)  # type: ignore[arg-type]
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def replace_object(self, obj_id: str, position: Any) -> "Scene":
+        """A copy with one object (existing or new) at ``position``."""
+        objects = dict(self.objects)
+        objects[obj_id] = position
+        return Scene(objects, self.center)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready ``{"objects": {id: [..]}, "center": [..]}`` with exact floats."""
+        return {
+            "objects": {k: [float(v) for v in p] for k, p in self.objects.items()},
+            "center": [float(v) for v in self.center],  # type: ignore[union-attr]
+        }
+
+
+def _scene_parts(
+    objects: Any, center: Any, owner: str, demonstration: str | None
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Validated objects and centre of a scene; errors name ``owner`` and the field."""
+    if not isinstance(objects, Mapping):
+        raise _fail(owner, "objects", "a mapping from object id to position", objects,
+                    demonstration=demonstration, type_error=True)
+    if len(objects) == 0:
+        raise _fail(owner, "objects", "at least one object", "an empty mapping",
+                    demonstration=demonstration, got_is_text=True)
+    checked: dict[str, np.ndarray] = {}
+    m: int | None = None
+    for obj_id, pos in objects.items():
+        _check_object_id(obj_id, owner, "objects", demonstration)
+        vec = _as_vector(pos, owner, f"objects.{obj_id}", m=m, demonstration=demonstration)
+        m = vec.shape[0] if m is None else m
+        checked[obj_id] = vec
+    assert m is not None
+    if center is None:
+        if m != 2:
+            raise _fail(owner, "center", f"a centre of {m} numbers for this m = {m} scene (the default (160, 120) exists only for m = 2)",
+                        None, demonstration=demonstration)
+        center = DEFAULT_CENTER
+    return checked, _as_vector(center, owner, "center", m=m, demonstration=demonstration)
+
+
+def _scene_with_owner(objects: Any, center: Any, owner: str, demonstration: str | None) -> Scene:
+    objects, center = _scene_parts(objects, center, owner, demonstration)
+    return Scene(objects, center)
+
+
+# --------------------------------------------------------------------------- Demonstration
+
+
+def _demo_owner(demo_id: str | None) -> str:
+    return f"Demonstration {demo_id!r}" if demo_id is not None else "Demonstration"
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstration:
+    """One training sample ``V = (Xi, O_S)`` (eq. 1).
+
+    Parameters
+    ----------
+    verb:
+        The motion label, e.g. ``"place-on"``.
+    trajector:
+        Id of the moved object.
+    trajectory:
+        ``x_1 .. x_T`` as a T x m array (T >= 1, m = 2 or 3), finite values;
+        stored as a read-only float64 copy.
+    scene:
+        The objects at the start.  The trajector is one of them and its
+        position *is* ``x(0) = trajectory[0]``: if the scene omits the
+        trajector it is added at ``x(0)``; if it lists it, the position must
+        equal ``x(0)`` up to rounding (1e-6 px) and is then set to ``x(0)``
+        exactly.  The other objects are the static objects ``O_S``.
+    id:
+        Name of the demonstration (needed to save it in a dataset).
+    """
+
+    verb: str
+    trajector: str
+    trajectory: np.ndarray
+    scene: Scene
+    id: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.id is not None:
+            _check_str(self.id, "Demonstration", "id", None)
+        demo = self.id
+        owner = _demo_owner(demo)
+        _check_str(self.verb, owner, "verb", demo)
+        _check_object_id(self.trajector, owner, "trajector", demo)
+        if not isinstance(self.scene, Scene):
+            raise _fail(owner, "scene", "a Scene", self.scene, demonstration=demo, type_error=True)
+        traj = _as_trajectory(self.trajectory, owner, self.scene.m, demo)
+        x0 = traj[0]
+        if self.trajector in self.scene.objects:
+            given = self.scene.objects[self.trajector]
+            if not np.allclose(given, x0, rtol=_X0_RTOL, atol=_X0_ATOL):
+                raise _fail(
+                    owner,
+                    f"objects.{self.trajector}",
+                    f"the trajector's position to equal the first trajectory row x(0) = {x0.tolist()}",
+                    given.tolist(),
+                    demonstration=demo,
+                )
+        scene = self.scene
+        if self.trajector not in scene.objects or not np.array_equal(scene.objects[self.trajector], x0):
+            scene = scene.replace_object(self.trajector, x0)
+        object.__setattr__(self, "trajectory", traj)
+        object.__setattr__(self, "scene", scene)
+
+    @property
+    def T(self) -> int:
+        """Number of frames."""
+        return int(self.trajectory.shape[0])
+
+    @property
+    def m(self) -> int:
+        """Dimension of the positions."""
+        return int(self.trajectory.shape[1])
+
+    @property
+    def x0(self) -> np.ndarray:
+        """The trajector's first position ``x(0)``."""
+        return self.trajectory[0]
+
+    @property
+    def center(self) -> np.ndarray:
+        """``x_center`` of the scene."""
+        return self.scene.center  # type: ignore[return-value]
+
+    @property
+    def static_objects(self) -> dict[str, np.ndarray]:
+        """``O_S``: the scene's objects other than the trajector, in order."""
+        return {k: v for k, v in self.scene.objects.items() if k != self.trajector}
+
+    def reference_candidates(self) -> dict[str, np.ndarray]:
+        """``O_R = O_S + {x(0)} + {x_center}`` of eq. 7, keyed by id, ``"x0"``, ``"center"``."""
+        cands = self.static_objects
+        cands["x0"] = self.x0
+        cands["center"] = self.center
+        return cands
+
+    def reference_point(self, reference: str) -> np.ndarray:
+        """Position of a candidate of :meth:`reference_candidates` by name."""
+        cands = self.reference_candidates()
+        if reference not in cands:
+            raise _fail(
+                _demo_owner(self.id),
+                "reference",
+                f"one of {list(cands)}",
+                reference,
+                demonstration=self.id,
+            )
+        return cands[reference]
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Demonstration):
+            return NotImplemented
+        return (
+            self.id == other.id
+            and self.verb == other.verb
+            and self.trajector == other.trajector
+            and np.array_equal(self.trajectory, other.trajectory)
+            and self.scene == other.scene
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+# --------------------------------------------------------------------------- GenerationRequest
+
+
+@dataclass(frozen=True, eq=False)
+class GenerationRequest:
+    """What to generate (Sec. IV): ``(verb, trajector, reference)`` in a scene.
+
+    ``reference`` is the id of a scene object other than the trajector, or
+    ``"x0"`` (the trajector's current position), ``"center"``, or ``None``
+    when the verb's frame needs none (C3/C4).  ``id`` may name the test
+    demonstration the generated trajectory is to be compared with (eq. 16).
+    """
+
+    verb: str
+    scene: Scene
+    trajector: str
+    reference: str | None = None
+    id: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.id is not None:
+            _check_str(self.id, "GenerationRequest", "id", None)
+        owner = f"GenerationRequest {self.id!r}" if self.id is not None else "GenerationRequest"
+        _check_str(self.verb, owner, "verb", self.id)
+        if not isinstance(self.scene, Scene):
+            raise _fail(owner, "scene", "a Scene", self.scene, demonstration=self.id, type_error=True)
+        _check_object_id(self.trajector, owner, "trajector", self.id)
+        if self.trajector not in self.scene.objects:
+            raise _fail(owner, "trajector", f"one of the scene's objects {list(self.scene.objects)}",
+                        self.trajector, demonstration=self.id)
+        if self.reference is not None:
+            _check_str(self.reference, owner, "reference", self.id)
+            allowed = [k for k in self.scene.objects if k != self.trajector] + list(RESERVED_REFERENCES)
+            if self.reference not in allowed:
+                raise _fail(owner, "reference", f"None or one of {allowed}", self.reference, demonstration=self.id)
+
+    @property
+    def x_traj(self) -> np.ndarray:
+        """The trajector's current position."""
+        return self.scene.objects[self.trajector]
+
+    @property
+    def reference_point(self) -> np.ndarray | None:
+        """Position of the reference, or None."""
+        if self.reference is None:
+            return None
+        if self.reference == "x0":
+            return self.x_traj
+        if self.reference == "center":
+            return self.scene.center
+        return self.scene.objects[self.reference]
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, GenerationRequest):
+            return NotImplemented
+        return (
+            self.verb == other.verb
+            and self.scene == other.scene
+            and self.trajector == other.trajector
+            and self.reference == other.reference
+            and self.id == other.id
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+# --------------------------------------------------------------------------- GroundTruth
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """True intrinsic-frame type and reference of one demonstration.
+
+    Canonical pairs only (SPEC §4, equivalent frames): C3 has reference
+    ``"x0"``, C4 has ``"center"``, C1 an object id (C1 at x(0) is C3, C1 at
+    the centre is C4), C2 an object id or ``"center"`` (C2 at x(0) is
+    degenerate).  Unpacks as ``frame_type, reference = truth``.
+    """
+
+    frame_type: str
+    reference: str
+
+    def __post_init__(self) -> None:
+        owner = "GroundTruth"
+        if not isinstance(self.frame_type, str) or self.frame_type not in FRAME_TYPES:
+            raise _fail(owner, "type", f"one of {FRAME_TYPES}", self.frame_type,
+                        type_error=not isinstance(self.frame_type, str))
+        _check_str(self.reference, owner, "reference")
+        fixed = {"C3": "x0", "C4": "center"}
+        if self.frame_type in fixed and self.reference != fixed[self.frame_type]:
+            raise _fail(owner, "reference", f"{fixed[self.frame_type]!r} for type {self.frame_type}", self.reference)
+        if self.frame_type == "C1" and self.reference in RESERVED_REFERENCES:
+            raise _fail(owner, "reference", "an object id for type C1 (C1 at 'x0' is C3, at 'center' is C4)",
+                        self.reference)
+        if self.frame_type == "C2" and self.reference == "x0":
+            raise _fail(owner, "reference", "an object id or 'center' for type C2 (C2 at 'x0' is degenerate)",
+                        self.reference)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter((self.frame_type, self.reference))
+
+
+# --------------------------------------------------------------------------- subsets
+
+
+def take_per_verb(demos: Iterable[Demonstration], n: int) -> list[Demonstration]:
+    """The first ``n`` demonstrations of every verb, in their order.
+
+    With the demonstrator's TA-9 this gives TA-n (Table I), and TA-2 is a
+    subset of TA-3 and so on.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+        raise _fail("take_per_verb", "n", "an integer >= 1", n, type_error=True)
+    if n < 1:
+        raise _fail("take_per_verb", "n", "an integer >= 1", n)
+    counts: dict[str, int] = {}
+    out = []
+    for d in demos:
+        c = counts.get(d.verb, 0)
+        if c < n:
+            out.append(d)
+        counts[d.verb] = c + 1
+    return out
+
+
+# --------------------------------------------------------------------------- low-level IO
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+class _JsonObject(dict):
+    """A JSON object that remembers keys that appeared more than once."""
+
+    duplicates: tuple[str, ...] = ()
+
+
+def _object_pairs(pairs: list[tuple[str, Any]]) -> _JsonObject:
+    obj = _JsonObject()
+    dups = []
+    for k, v in pairs:
+        if k in obj:
+            dups.append(k)
+        obj[k] = v
+    obj.duplicates = tuple(dups)
+    return obj
+
+
+def _read_json(path: Path, what: str) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no {what} file here") from None
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: expected UTF-8 text, got undecodable bytes ({exc})", file=str(path)) from None
+    try:
+        # NaN and Infinity are parsed so that validation can name the field they are in.
+        return json.loads(text, object_pairs_hook=_object_pairs)
+    except json.JSONDecodeError as exc:
+        raise DataError(
+            f"{path}: line {exc.lineno} column {exc.colno}: expected valid JSON, got an error: {exc.msg}",
+            file=str(path),
+        ) from None
+
+
+def _json_dumps(obj: Any, indent: int = 0) -> str:
+    """JSON with lists of numbers on one line; floats written with repr (exact)."""
+    pad = "  " * indent
+    inner = "  " * (indent + 1)
+    if isinstance(obj, dict):
+        if not obj:
+            return "{}"
+        items = [f"{inner}{json.dumps(k)}: {_json_dumps(v, indent + 1)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + pad + "}"
+    if isinstance(obj, (list, tuple)):
+        if all(isinstance(v, (int, float, str, bool)) or v is None for v in obj):
+            return "[" + ", ".join(json.dumps(v, allow_nan=False) for v in obj) + "]"
+        items = [inner + _json_dumps(v, indent + 1) for v in obj]
+        return "[\n" + ",\n".join(items) + "\n" + pad + "]"
+    return json.dumps(obj, allow_nan=False)
+
+
+def _check_header(doc: Any, path: Path, fmt: str, version: int, allowed: Sequence[str]) -> None:
+    if not isinstance(doc, dict):
+        raise DataError(f"{path}: expected a JSON object at the top level, got {type(doc).__name__}", file=str(path))
+    if doc.duplicates:
+        raise DataError(f"{path}: field {doc.duplicates[0]!r}: expected each key once, got it twice",
+                        file=str(path), field=doc.duplicates[0])
+    if doc.get("format") != fmt:
+        raise DataError(f"{path}: field 'format': expected {fmt!r}, got {_short(doc.get('format'))}",
+                        file=str(path), field="format")
+    ver = doc.get("version")
+    if isinstance(ver, bool) or not isinstance(ver, int) or ver != version:
+        raise DataError(
+            f"{path}: field 'version': expected {version} (the version this library reads), got {_short(ver)}",
+            file=str(path),
+            field="version",
+        )
+    unknown = [k for k in doc if k not in allowed]
+    if unknown:
+        raise DataError(f"{path}: field {unknown[0]!r}: expected only the fields {list(allowed)}, got an unknown field",
+                        file=str(path), field=unknown[0])
+
+
+def write_trajectory_csv(path: str | os.PathLike, trajectory: Any) -> None:
+    """Write a T x m trajectory as CSV (header ``x,y`` or ``x,y,z``), atomically.
+
+    Values are written with ``repr`` precision, so :func:`read_trajectory_csv`
+    returns exactly the same array.
+    """
+    path = Path(path)
+    traj = _as_trajectory(trajectory, f"{path}", None, None)
+    _atomic_write_text(path, _trajectory_csv_text(traj))
+
+
+def _trajectory_csv_text(traj: np.ndarray) -> str:
+    lines = [",".join(_CSV_HEADERS[traj.shape[1]])]
+    lines.extend(",".join(repr(float(v)) for v in row) for row in traj)
+    return "\n".join(lines) + "\n"
+
+
+def read_trajectory_csv(
+    path: str | os.PathLike, *, m: int | None = None, demonstration: str | None = None
+) -> np.ndarray:
+    """Read a trajectory CSV: header ``x,y`` (or ``x,y,z``), then one row per frame.
+
+    Blank lines are skipped, a UTF-8 byte-order mark is accepted.  Numbers are
+    plain decimals (``12``, ``-3.5``, ``1e-05``).  ``m`` requires a dimension;
+    ``demonstration`` is named in errors.  Returns a read-only T x m array.
+    """
+    path = Path(path)
+    demo_part = f"demonstration {demonstration!r}: " if demonstration is not None else ""
+
+    def err(field_name: str, message: str) -> DataError:
+        return DataError(f"{path}: {demo_part}field {field_name!r}: {message}", file=str(path),
+                         demonstration=demonstration, field=field_name)
+
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: {demo_part}trajectory file not found") from None
+    except UnicodeDecodeError as exc:
+        raise err("trajectory", f"expected UTF-8 text, got undecodable bytes ({exc})") from None
+    lines = [(i + 1, ln.strip()) for i, ln in enumerate(text.splitlines()) if ln.strip()]
+    if not lines:
+        raise err("trajectory", "expected a header line 'x,y' or 'x,y,z', got an empty file")
+    lineno, header = lines[0]
+    cols = tuple(c.strip() for c in header.split(","))
+    dims = {v: k for k, v in _CSV_HEADERS.items()}
+    if cols not in dims:
+        raise err("trajectory", f"line {lineno}: expected the header 'x,y' or 'x,y,z', got {header!r}")
+    dim = dims[cols]
+    if m is not None and dim != m:
+        raise err("trajectory", f"line {lineno}: expected the header {','.join(_CSV_HEADERS[m])!r} "
+                  f"(the scene has m = {m}), got {header!r}")
+    rows = []
+    for lineno, line in lines[1:]:
+        cells = [c.strip() for c in line.split(",")]
+        if len(cells) != dim or not all(_NUMBER_RE.match(c) for c in cells):
+            raise err("trajectory", f"line {lineno}: expected {dim} comma-separated decimal numbers "
+                      f"({header}), got {line!r}")
+        vals = [float(c) for c in cells]
+        if not all(math.isfinite(v) for v in vals):
+            raise err("trajectory", f"line {lineno}: expected finite numbers, got {line!r}")
+        rows.append(vals)
+    if not rows:
+        raise err("trajectory", "expected at least one frame after the header, got none")
+    arr = np.array(rows, dtype=np.float64)
+    arr.setflags(write=False)
+    return arr
+
+
+# --------------------------------------------------------------------------- scene files
+
+
+def save_scene(path: str | os.PathLike, scene: Scene) -> None:
+    """Write a scene as JSON (``{"format": "rpdhmm-scene", "version": 1, "objects", "center"}``)."""
+    if not isinstance(scene, Scene):
+        raise _fail("save_scene", "scene", "a Scene", scene, type_error=True)
+    doc = {"format": SCENE_FORMAT, "version": SCENE_VERSION, **scene.to_dict()}
+    _atomic_write_text(Path(path), _json_dumps(doc) + "\n")
+
+
+def load_scene(path: str | os.PathLike) -> Scene:
+    """Read a scene JSON file written by :func:`save_scene` or by hand.
+
+    ``center`` may be omitted for m = 2 (image centre (160, 120)).
+    """
+    path = Path(path)
+    doc = _read_json(path, "scene")
+    _check_header(doc, path, SCENE_FORMAT, SCENE_VERSION, ("format", "version", "description", "objects", "center"))
+    objects = _objects_field(doc, path, None, "objects")
+    try:
+        return _scene_with_owner(objects, doc.get("center"), "scene", None)
+    except DataError as exc:
+        raise _in_file(exc, path) from None
+
+
+def _objects_field(entry: dict, path: Path, demo: str | None, name: str) -> dict:
+    if name not in entry:
+        raise _in_file(_fail("scene" if demo is None else _demo_owner(demo), name,
+                             "a JSON object {id: [x, y(, z)]}", "no such field", demonstration=demo,
+                             got_is_text=True), path)
+    objects = entry[name]
+    if not isinstance(objects, dict):
+        raise _in_file(_fail("scene" if demo is None else _demo_owner(demo), name,
+                             "a JSON object {id: [x, y(, z)]}", objects, demonstration=demo), path)
+    if objects.duplicates:
+        dup = objects.duplicates[0]
+        raise _in_file(_fail("scene" if demo is None else _demo_owner(demo), f"{name}.{dup}",
+                             "unique object ids", f"{dup!r} twice", demonstration=demo, got_is_text=True), path)
+    return objects
+
+
+# --------------------------------------------------------------------------- datasets
+
+_DEMO_FIELDS = ("id", "verb", "trajector", "objects", "center", "trajectory")
+_DEMO_REQUIRED = ("id", "verb", "trajector", "objects", "trajectory")
+
+
+def _trajectory_name(index: int, demo_id: str, used: set[str]) -> str:
+    stem = demo_id if _SAFE_NAME_RE.match(demo_id) else f"demo-{index:04d}"
+    name = f"{TRAJECTORY_DIR}/{stem}.csv"
+    k = 1
+    while name.lower() in used:
+        k += 1
+        name = f"{TRAJECTORY_DIR}/{stem}-{k}.csv"
+    used.add(name.lower())
+    return name
+
+
+def _check_demos_for_saving(demos: Any, where: str) -> list[Demonstration]:
+    if isinstance(demos, Demonstration) or not isinstance(demos, Iterable):
+        raise _fail(where, "demos", "a sequence of Demonstration", demos, type_error=True)
+    demos = list(demos)
+    ids: dict[str, int] = {}
+    m = None
+    for i, d in enumerate(demos):
+        if not isinstance(d, Demonstration):
+            raise _fail(where, f"demos[{i}]", "a Demonstration", d, type_error=True)
+        if d.id is None:
+            raise _fail(where, f"demos[{i}].id", "a demonstration id (to name it in the manifest)", None)
+        if d.id in ids:
+            raise _fail(where, f"demos[{i}].id", f"unique ids, but demos[{ids[d.id]}] has the same one",
+                        d.id, demonstration=d.id)
+        ids[d.id] = i
+        if m is None:
+            m = d.m
+        elif d.m != m:
+            raise _fail(where, f"demos[{i}].trajectory", f"m = {m} like the first demonstration",
+                        f"m = {d.m}", demonstration=d.id, got_is_text=True)
+    return demos
+
+
+def _check_truth_for_saving(truth: Any, demos: Sequence[Demonstration] | None, where: str) -> dict[str, GroundTruth]:
+    if not isinstance(truth, Mapping):
+        raise _fail(where, "ground_truth", "a mapping demonstration id -> GroundTruth", truth, type_error=True)
+    by_id = {d.id: d for d in demos} if demos is not None else None
+    out = {}
+    for demo_id, gt in truth.items():
+        if isinstance(gt, tuple) and not isinstance(gt, GroundTruth):
+            gt = GroundTruth(*gt)
+        if not isinstance(gt, GroundTruth):
+            raise _fail(where, f"ground_truth.{demo_id}", "a GroundTruth", gt, demonstration=demo_id,
+                        type_error=True)
+        if by_id is not None:
+            if demo_id not in by_id:
+                raise _fail(where, "ground_truth", "ids of the dataset's demonstrations", demo_id,
+                            demonstration=demo_id)
+            _check_truth_reference(gt, by_id[demo_id], where)
+        out[demo_id] = gt
+    return out
+
+
+def _check_truth_reference(gt: GroundTruth, demo: Demonstration, where: str) -> None:
+    allowed = list(demo.static_objects) + list(RESERVED_REFERENCES)
+    if gt.reference not in allowed:
+        raise _fail(f"{where}: demonstration {demo.id!r}", "reference", f"one of the demonstration's reference candidates {allowed}",
+                    gt.reference, demonstration=demo.id)
+
+
+def _truth_doc(truth: Mapping[str, GroundTruth]) -> dict:
+    return {
+        "format": GROUND_TRUTH_FORMAT,
+        "version": GROUND_TRUTH_VERSION,
+        "demonstrations": {k: {"type": g.frame_type, "reference": g.reference} for k, g in truth.items()},
+    }
+
+
+def save_dataset(
+    path_dir: str | os.PathLike,
+    demos: Iterable[Demonstration],
+    *,
+    ground_truth: Mapping[str, GroundTruth] | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write demonstrations as a dataset directory; returns the manifest path.
+
+    Layout: ``manifest.json``, ``trajectories/<id>.csv`` (ids that are not
+    safe file names get ``demo-NNNN.csv``) and, when ``ground_truth`` is
+    given, ``ground_truth.json``.  Every demonstration needs a unique id and
+    all must share m.  The directory is written whole under a temporary name
+    next to ``path_dir`` and then renamed into place, so ``path_dir`` is never
+    half-written.  An existing non-empty ``path_dir`` is replaced entirely
+    when ``overwrite`` is true, otherwise ``FileExistsError`` is raised.
+    """
+    demos = _check_demos_for_saving(demos, "save_dataset")
+    truth = _check_truth_for_saving(ground_truth, demos, "save_dataset") if ground_truth is not None else None
+    target = Path(path_dir)
+    if target.exists():
+        if not target.is_dir():
+            raise FileExistsError(f"{target}: exists and is not a directory")
+        if any(target.iterdir()) and not overwrite:
+            raise FileExistsError(f"{target}: directory is not empty (pass overwrite=True to replace it)")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
+    os.mkdir(tmp)
+    try:
+        (tmp / TRAJECTORY_DIR).mkdir()
+        used: set[str] = set()
+        entries = []
+        for i, d in enumerate(demos):
+            rel = _trajectory_name(i, d.id, used)  # type: ignore[arg-type]
+            with open(tmp / rel, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write(_trajectory_csv_text(d.trajectory))
+            scene = d.scene.to_dict()
+            entries.append(
+                {
+                    "id": d.id,
+                    "verb": d.verb,
+                    "trajector": d.trajector,
+                    "objects": scene["objects"],
+                    "center": scene["center"],
+                    "trajectory": rel,
+                }
+            )
+        manifest = {"format": DATASET_FORMAT, "version": DATASET_VERSION, "demonstrations": entries}
+        with open(tmp / MANIFEST_NAME, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(_json_dumps(manifest) + "\n")
+        if truth is not None:
+            with open(tmp / GROUND_TRUTH_NAME, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write(_json_dumps(_truth_doc(truth)) + "\n")
+        _swap_directory(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return target / MANIFEST_NAME
+
+
+def _swap_directory(tmp: Path, target: Path) -> None:
+    if target.exists() and not any(target.iterdir()):
+        target.rmdir()
+    if not target.exists():
+        os.rename(tmp, target)
+        return
+    backup = target.parent / f".{target.name}.{secrets.token_hex(6)}.old"
+    os.rename(target, backup)
+    try:
+        os.rename(tmp, target)
+    except BaseException:
+        os.rename(backup, target)
+        raise
+    shutil.rmtree(backup, ignore_errors=True)
+
+
+def _resolve_trajectory_path(root: Path, rel: Any, manifest: Path, demo: str) -> Path:
+    owner = _demo_owner(demo)
+    expected = "a relative path (with '/') to a CSV file inside the dataset directory"
+    if not isinstance(rel, str) or not rel:
+        raise _in_file(_fail(owner, "trajectory", expected, rel, demonstration=demo), manifest)
+    parts = rel.replace("\\", "/").split("/")
+    if rel.startswith(("/", "\\")) or re.match(r"^[A-Za-z]:", rel) or any(p in ("", ".", "..") for p in parts):
+        raise _in_file(_fail(owner, "trajectory", expected, rel, demonstration=demo), manifest)
+    return root.joinpath(*parts)
+
+
+def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
+    """Read and validate a dataset directory; returns the demonstrations in manifest order.
+
+    ``center`` may be omitted for m = 2, and the trajector may be omitted
+    from ``objects`` (it is then placed at the first trajectory row).  Errors
+    name the file, the demonstration and the field.
+    """
+    root = Path(path_dir)
+    manifest = root / MANIFEST_NAME
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: not a dataset directory")
+    doc = _read_json(manifest, "dataset manifest")
+    _check_header(doc, manifest, DATASET_FORMAT, DATASET_VERSION, ("format", "version", "description", "demonstrations"))
+    entries = doc.get("demonstrations")
+    if not isinstance(entries, list):
+        raise DataError(f"{manifest}: field 'demonstrations': expected a list of demonstration objects, "
+                        f"got {_short(entries)}", file=str(manifest), field="demonstrations")
+    demos: list[Demonstration] = []
+    seen: dict[str, int] = {}
+    m_first: tuple[int, str] | None = None
+    for i, entry in enumerate(entries):
+        label = f"#{i}"
+        if not isinstance(entry, dict):
+            raise DataError(f"{manifest}: demonstration {label}: expected a JSON object, got {_short(entry)}",
+                            file=str(manifest), demonstration=label)
+        demo_id = entry.get("id")
+        if not isinstance(demo_id, str) or not demo_id or demo_id != demo_id.strip():
+            raise DataError(f"{manifest}: demonstration {label}: field 'id': expected a non-empty string, "
+                            f"got {_short(demo_id)}", file=str(manifest), demonstration=label, field="id")
+        owner = f"demonstration {demo_id!r} ({label})"
+        if entry.duplicates:
+            dup = entry.duplicates[0]
+            raise DataError(f"{manifest}: {owner}: field {dup!r}: expected each key once, got it twice",
+                            file=str(manifest), demonstration=demo_id, field=dup)
+        if demo_id in seen:
+            raise DataError(f"{manifest}: {owner}: field 'id': expected unique ids, got the id of "
+                            f"demonstration #{seen[demo_id]} again", file=str(manifest), demonstration=demo_id,
+                            field="id")
+        seen[demo_id] = i
+        for key in entry:
+            if key not in _DEMO_FIELDS:
+                raise DataError(f"{manifest}: {owner}: field {key!r}: expected only the fields {list(_DEMO_FIELDS)}, "
+                                f"got an unknown field", file=str(manifest), demonstration=demo_id, field=key)
+        for key in _DEMO_REQUIRED:
+            if key not in entry:
+                raise DataError(f"{manifest}: {owner}: field {key!r}: expected it, got no such field",
+                                file=str(manifest), demonstration=demo_id, field=key)
+        for key in ("verb", "trajector"):
+            value = entry[key]
+            if not isinstance(value, str) or not value or value != value.strip():
+                raise DataError(f"{manifest}: {owner}: field {key!r}: expected a non-empty string, got {_short(value)}",
+                                file=str(manifest), demonstration=demo_id, field=key)
+        objects = _objects_field(entry, manifest, demo_id, "objects")
+        traj_in_objects = entry["trajector"] in objects
+        m_scene = None
+        if objects:
+            try:
+                _, center = _scene_parts(objects, entry.get("center"), _demo_owner(demo_id), demo_id)
+            except DataError as exc:
+                raise _in_file(exc, manifest, demo_id) from None
+            m_scene = int(center.shape[0])
+        csv_path = _resolve_trajectory_path(root, entry["trajectory"], manifest, demo_id)
+        try:
+            traj = read_trajectory_csv(csv_path, m=m_scene, demonstration=demo_id)
+        except FileNotFoundError:
+            raise DataError(f"{manifest}: {owner}: field 'trajectory': expected an existing CSV file, "
+                            f"got {entry['trajectory']!r} ({csv_path} does not exist)", file=str(manifest),
+                            demonstration=demo_id, field="trajectory") from None
+        try:
+            all_objects = dict(objects)
+            if not traj_in_objects:
+                all_objects[entry["trajector"]] = traj[0].tolist()
+            scene = _scene_with_owner(all_objects, entry.get("center"), _demo_owner(demo_id), demo_id)
+            demo = Demonstration(entry["verb"], entry["trajector"], traj, scene, id=demo_id)
+        except DataError as exc:
+            raise _in_file(exc, manifest, demo_id) from None
+        if m_first is None:
+            m_first = (demo.m, demo_id)
+        elif demo.m != m_first[0]:
+            raise DataError(f"{manifest}: {owner}: field 'objects': expected m = {m_first[0]} like demonstration "
+                            f"{m_first[1]!r}, got m = {demo.m}", file=str(manifest), demonstration=demo_id,
+                            field="objects")
+        demos.append(demo)
+    return demos
+
+
+def save_ground_truth(
+    path_dir: str | os.PathLike,
+    truth: Mapping[str, GroundTruth],
+    demos: Sequence[Demonstration] | None = None,
+) -> Path:
+    """Write ``ground_truth.json`` into an existing dataset directory, atomically.
+
+    The ids and references are checked against ``demos`` (default: the
+    dataset's manifest).  Returns the file path.
+    """
+    root = Path(path_dir)
+    if demos is None:
+        demos = load_dataset(root)
+    truth = _check_truth_for_saving(truth, list(demos), "save_ground_truth")
+    path = root / GROUND_TRUTH_NAME
+    _atomic_write_text(path, _json_dumps(_truth_doc(truth)) + "\n")
+    return path
+
+
+def load_ground_truth(
+    path_dir: str | os.PathLike, demos: Sequence[Demonstration] | None = None
+) -> dict[str, GroundTruth]:
+    """Read ``ground_truth.json`` of a dataset: demonstration id -> :class:`GroundTruth`.
+
+    Ids must be demonstrations of the dataset (``demos``, default: its
+    manifest) and each reference one of that demonstration's candidates.  It
+    may cover a subset of the demonstrations.  Raises ``FileNotFoundError``
+    when the dataset has no ground truth.
+    """
+    root = Path(path_dir)
+    path = root / GROUND_TRUTH_NAME
+    doc = _read_json(path, "ground truth")
+    _check_header(doc, path, GROUND_TRUTH_FORMAT, GROUND_TRUTH_VERSION,
+                  ("format", "version", "description", "demonstrations"))
+    if demos is None:
+        demos = load_dataset(root)
+    by_id = {d.id: d for d in demos}
+    entries = doc.get("demonstrations")
+    if not isinstance(entries, dict):
+        raise DataError(f"{path}: field 'demonstrations': expected a JSON object {{id: {{type, reference}}}}, "
+                        f"got {_short(entries)}", file=str(path), field="demonstrations")
+    if entries.duplicates:
+        dup = entries.duplicates[0]
+        raise DataError(f"{path}: demonstration {dup!r}: expected each id once, got it twice",
+                        file=str(path), demonstration=dup, field="demonstrations")
+    out = {}
+    for demo_id, item in entries.items():
+        if demo_id not in by_id:
+            raise DataError(f"{path}: demonstration {demo_id!r}: field 'id': expected an id of the dataset's "
+                            f"demonstrations, got an unknown id", file=str(path), demonstration=demo_id, field="id")
+        if not isinstance(item, dict) or set(item) != {"type", "reference"} or item.duplicates:
+            raise DataError(f"{path}: demonstration {demo_id!r}: field 'demonstrations.{demo_id}': expected an object "
+                            f"with exactly the fields 'type' and 'reference', got {_short(item)}",
+                            file=str(path), demonstration=demo_id, field=f"demonstrations.{demo_id}")
+        try:
+            gt = GroundTruth(item["type"], item["reference"])
+            _check_truth_reference(gt, by_id[demo_id], "GroundTruth")
+        except DataError as exc:
+            raise _in_file(exc, path, demo_id) from None
+        out[demo_id] = gt
+    return out

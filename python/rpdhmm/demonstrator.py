@@ -1,0 +1,663 @@
+"""A seeded stand-in for the paper's human demonstrator (Subject A, Sec. V-A).
+
+The paper's recordings are not public, so this module simulates a person who
+moves objects on a desk seen by a fixed 320 x 240 camera (image plane, pixels,
+y up, 30 frames/s) for the seven verbs of the experiment.  It is the
+project's default data: :func:`make_experiment` builds the training sets
+TA-2 .. TA-9 and the test set RA-5 of Table I, with the true intrinsic frame
+and reference of every demonstration kept apart for evaluation.
+
+The motions
+-----------
+Every verb carries its invariant in the frame the paper found for it
+(Table II, :data:`NATURAL_FRAME`), and varies in everything else:
+
+``place-on`` (C1)
+    An arc (lift, carry, descend from above) that ends resting on top of the
+    landmark: ``landmark + (0, ON_TOP_OFFSET)`` (the two objects' half
+    heights), a few pixels of spread.  The start is anywhere on the desk, on
+    either side of the landmark and at another image height.
+``jump-over`` (C1)
+    Rises, passes over the landmark ``JUMP_APEX`` pixels above it and lands
+    on the far side ``JUMP_LANDING`` pixels from it, at its image height.
+``move-closer`` (C2)
+    Slides along the line joining trajector and landmark, whatever its
+    direction, and stops ``CLOSER_DISTANCE`` pixels from the landmark (a fixed
+    distance, not a fraction of the start distance: with a fraction, C3 beats
+    C2).
+``move-away`` (C2)
+    Leaves along that line; the end distance varies widely (40-130 px added),
+    as the paper notes for its subject.
+``raise`` (C3)
+    Lifts by ``RAISE_HEIGHT`` pixels with a small sideways drift.
+``put-down`` (C3)
+    The object starts held in the air ``PUT_DOWN_HEIGHT`` pixels above its
+    resting place (the height a person carries it at) and is lowered by that
+    amount onto the desk.  The desk is seen at an angle, so "the table" is
+    at a different image height for every placement: the end point is not
+    fixed in the camera frame (C4), nor relative to any other object (C1,
+    C2), only relative to the start (C3).
+``rotate`` (C3)
+    The object is turned in place; its centre draws a small loop (radius
+    ``ROTATE_RADIUS``) that begins and ends at the start, lifted a little.
+
+Human variability: minimum-jerk (bell-shaped) speed along a smooth path, with
+the peak moved a little early or late; a few still frames at each end;
+durations from about 1 to 3 s, longer for longer paths; arc heights, bows,
+sideways drift and end points vary by a few pixels; the measured positions
+carry tracking noise of ``noise_px`` pixels (default 1.5) standard deviation,
+correlated from frame to frame (AR(1), 0.85) like a tracker that smooths its
+estimate over a few frames.
+
+Scenes: 2 to 4 objects (one trajector, the others landmark candidates; TA-9
+averages 28/9 = 3.1 objects per scene like the paper's), resting on the desk
+region ``DESK`` at different image heights.  Distractors are placed (i) near
+the middle of the motion's path, (ii) on the other side of the trajector from
+the landmark, and (iii) anywhere on the desk; none overlaps another object or
+lies on the path.  The landmark is on the left of the trajector in about half
+of the scenes.  Every trajectory stays inside the image.
+
+Determinism: every result is a function of the seed; randomness comes from
+``numpy.random.Generator`` objects only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Iterable, Mapping, NamedTuple, Sequence
+
+import numpy as np
+
+from .data import (
+    DEFAULT_CENTER,
+    Demonstration,
+    GenerationRequest,
+    GroundTruth,
+    Scene,
+    save_dataset,
+    take_per_verb,
+)
+
+__all__ = [
+    "CLOSER_DISTANCE",
+    "DESK",
+    "FRAME_RATE",
+    "IMAGE_SIZE",
+    "JUMP_APEX",
+    "JUMP_LANDING",
+    "LANDMARK_VERBS",
+    "NATURAL_FRAME",
+    "ON_TOP_OFFSET",
+    "PUT_DOWN_HEIGHT",
+    "RAISE_HEIGHT",
+    "ROTATE_RADIUS",
+    "TABLE_I",
+    "VERBS",
+    "DataSetSpec",
+    "Demonstrator",
+    "Experiment",
+    "Sample",
+    "make_experiment",
+]
+
+#: The seven motion labels of the experiment (Sec. V-A).
+VERBS = ("jump-over", "move-away", "move-closer", "place-on", "put-down", "raise", "rotate")
+#: The intrinsic-frame type selected for each verb in the paper (Table II).
+NATURAL_FRAME: Mapping[str, str] = MappingProxyType(
+    {
+        "jump-over": "C1",
+        "move-away": "C2",
+        "move-closer": "C2",
+        "place-on": "C1",
+        "put-down": "C3",
+        "raise": "C3",
+        "rotate": "C3",
+    }
+)
+#: Verbs that refer to a landmark (frames C1 and C2).
+LANDMARK_VERBS = frozenset(v for v in VERBS if NATURAL_FRAME[v] in ("C1", "C2"))
+
+#: Camera image (width, height) in pixels; y points up.
+IMAGE_SIZE = (320, 240)
+#: Frames per second of the camera.
+FRAME_RATE = 30.0
+#: Where objects rest: ((x_min, x_max), (y_min, y_max)), the desk seen at an angle.
+DESK = ((30.0, 290.0), (30.0, 140.0))
+#: place-on ends this far above the landmark (the two objects' half heights), px.
+ON_TOP_OFFSET = 24.0
+#: jump-over passes this far above the landmark, px.
+JUMP_APEX = 48.0
+#: jump-over lands this far beyond the landmark, px.
+JUMP_LANDING = 50.0
+#: move-closer stops at this distance from the landmark, px.
+CLOSER_DISTANCE = 34.0
+#: raise lifts by this height, px.
+RAISE_HEIGHT = 52.0
+#: put-down lowers by this height, px (the object starts held this high).
+PUT_DOWN_HEIGHT = 48.0
+#: Radius of the loop drawn by the centre of a rotated object, px.
+ROTATE_RADIUS = 8.5
+
+_MIN_FRAMES = 31  # > 1 s at 30 frames/s
+_MAX_FRAMES = 89  # < 3 s
+_BORDER = 2.0  # every (noisy) point keeps this far from the image border
+_OBJECT_GAP = 28.0  # distance between object centres (objects are ~24 px wide)
+_PATH_GAP = 20.0  # distance of a distractor from the clean path
+_ATTEMPTS = 200
+_NOISE_CORRELATION = 0.85  # the tracker smooths its estimate over a few frames
+_TA_COUNTS = (2, 3, 3, 3, 3, 3, 3, 4, 4)  # 28 objects in 9 scenes: 3.1 on average
+_COUNT_PROBS = {2: 0.2, 3: 0.5, 4: 0.3}  # mean 3.1
+
+
+@dataclass(frozen=True)
+class DataSetSpec:
+    """One row of Table I."""
+
+    name: str
+    subject: str
+    n_labels: int
+    n_per_label: int
+
+
+#: Table I: training sets TA-2 .. TA-9 and test set RA-5.
+TABLE_I: tuple[DataSetSpec, ...] = tuple(DataSetSpec(f"TA-{n}", "A", 7, n) for n in range(2, 10)) + (
+    DataSetSpec("RA-5", "A", 7, 5),
+)
+
+
+class Sample(NamedTuple):
+    """A demonstration with what is kept apart: its true frame and a request to generate it."""
+
+    demonstration: Demonstration
+    truth: GroundTruth
+    request: GenerationRequest
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def _bezier(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, n: int = 200) -> np.ndarray:
+    u = np.linspace(0.0, 1.0, n)[:, None]
+    return (1 - u) ** 3 * p0 + 3 * (1 - u) ** 2 * u * p1 + 3 * (1 - u) * u**2 * p2 + u**3 * p3
+
+
+def _min_jerk(tau: np.ndarray) -> np.ndarray:
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+
+
+def _rot(v: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+
+
+def _path_length(path: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1)))
+
+
+def _room_along(origin: np.ndarray, u: np.ndarray, margin: float) -> float:
+    """Largest t with origin + t u inside the image shrunk by ``margin``."""
+    lo = np.array([margin, margin])
+    hi = np.array(IMAGE_SIZE, dtype=float) - margin
+    t = math.inf
+    for k in range(2):
+        if u[k] > 1e-12:
+            t = min(t, (hi[k] - origin[k]) / u[k])
+        elif u[k] < -1e-12:
+            t = min(t, (lo[k] - origin[k]) / u[k])
+    return t
+
+
+def _inside(points: np.ndarray, margin: float) -> bool:
+    w, h = IMAGE_SIZE
+    return bool(
+        np.all(points[:, 0] >= margin)
+        and np.all(points[:, 0] <= w - margin)
+        and np.all(points[:, 1] >= margin)
+        and np.all(points[:, 1] <= h - margin)
+    )
+
+
+def _on_desk(p: np.ndarray) -> bool:
+    (x0, x1), (y0, y1) = DESK
+    return x0 <= p[0] <= x1 and y0 <= p[1] <= y1
+
+
+# --------------------------------------------------------------------------- the simulated person
+
+
+class Demonstrator:
+    """A simulated human demonstrator on a 320 x 240 image plane.
+
+    Parameters
+    ----------
+    seed:
+        Anything ``numpy.random.default_rng`` accepts (int, SeedSequence or a
+        Generator, which is then shared).  Calls advance the generator, so the
+        n-th call of a method is a function of the seed.
+    noise_px:
+        Standard deviation of the measurement (tracking) noise, pixels (>= 0);
+        the noise is correlated from frame to frame (AR(1), coefficient 0.85).
+    """
+
+    def __init__(self, seed: Any = 0, *, noise_px: float = 1.5) -> None:
+        if isinstance(noise_px, bool) or not isinstance(noise_px, (int, float)) or not (
+            math.isfinite(noise_px) and noise_px >= 0
+        ):
+            raise ValueError(f"Demonstrator: field 'noise_px': expected a finite number >= 0, got {noise_px!r}")
+        self.rng = np.random.default_rng(seed)
+        self.noise_px = float(noise_px)
+
+    # ------------------------------------------------------------------ checks
+
+    @staticmethod
+    def _check_verb(verb: Any, where: str) -> str:
+        if verb not in VERBS:
+            raise ValueError(f"{where}: field 'verb': expected one of {VERBS}, got {verb!r}")
+        return verb
+
+    @staticmethod
+    def _check_count(n_objects: Any, verb: str, where: str) -> None:
+        low = 2 if verb in LANDMARK_VERBS else 1
+        if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) or not (
+            low <= n_objects <= 6
+        ):
+            raise ValueError(
+                f"{where}: field 'n_objects': expected an integer from {low} to 6 for {verb!r} "
+                f"(trajector included), got {n_objects!r}"
+            )
+
+    # ------------------------------------------------------------------ motions
+
+    def _motion_path(self, verb: str, p: np.ndarray, lm: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
+        """A dense clean path (K x 2) from ``p`` for one draw of the person's variability."""
+        if verb == "place-on":
+            assert lm is not None
+            end = lm + np.array([rng.normal(0.0, 1.5), ON_TOP_OFFSET + rng.normal(0.0, 1.5)])
+            # Lift clear of both objects, carry, come down onto the landmark from above.
+            lift = rng.uniform(20.0, 40.0)
+            above = rng.uniform(32.0, 46.0)
+            p1 = np.array([p[0] + rng.uniform(0.05, 0.25) * (end[0] - p[0]), max(p[1], end[1]) + lift])
+            p2 = end + np.array([rng.normal(0.0, 3.0), above])
+            return _bezier(p, p1, p2, end)
+        if verb == "jump-over":
+            assert lm is not None
+            side = 1.0 if p[0] >= lm[0] else -1.0
+            apex = lm + np.array([rng.normal(0.0, 3.0), JUMP_APEX + rng.normal(0.0, 2.5)])
+            end = lm + np.array([-side * (JUMP_LANDING + rng.normal(0.0, 2.5)), rng.normal(0.0, 2.0)])
+            h1 = rng.uniform(0.3, 0.5) * abs(apex[0] - p[0])
+            h2 = rng.uniform(0.3, 0.5) * abs(end[0] - apex[0])
+            rise = rng.uniform(0.3, 0.6) * max(apex[1] - p[1], 10.0)
+            fall = rng.uniform(0.3, 0.6) * (apex[1] - end[1])
+            first = _bezier(p, p + np.array([0.0, rise]), apex + np.array([side * h1, 0.0]), apex)
+            second = _bezier(apex, apex - np.array([side * h2, 0.0]), end + np.array([0.0, fall]), end)
+            return np.vstack([first, second[1:]])
+        if verb in ("move-closer", "move-away"):
+            assert lm is not None
+            d = p - lm
+            dist = float(np.linalg.norm(d))
+            u = _rot(d / dist, rng.normal(0.0, math.radians(3.0)))
+            if verb == "move-closer":
+                end = lm + (CLOSER_DISTANCE + rng.normal(0.0, 2.0)) * u
+            else:
+                room = _room_along(lm, u, _BORDER + 6.0) - dist
+                if room < 40.0:
+                    raise _NoRoom()
+                end = lm + (dist + rng.uniform(40.0, min(130.0, room))) * u
+            s = np.linspace(0.0, 1.0, 200)[:, None]
+            line = p + s * (end - p)
+            normal = np.array([-(end - p)[1], (end - p)[0]]) / max(np.linalg.norm(end - p), 1e-9)
+            bump = np.sin(np.pi * s) * (rng.uniform(2.0, 10.0) * np.array([0.0, 1.0]) + rng.normal(0.0, 3.0) * normal)
+            return line + bump
+        if verb in ("raise", "put-down"):
+            if verb == "raise":
+                end = p + np.array([rng.normal(0.0, 3.0), RAISE_HEIGHT + rng.normal(0.0, 2.5)])
+            else:
+                end = p + np.array([rng.normal(0.0, 3.0), -(PUT_DOWN_HEIGHT + rng.normal(0.0, 2.5))])
+            dy = end[1] - p[1]
+            bow = rng.normal(0.0, 3.0)
+            p1 = p + np.array([bow, dy * rng.uniform(0.25, 0.4)])
+            p2 = end + np.array([bow, -dy * rng.uniform(0.25, 0.4)])
+            return _bezier(p, p1, p2, end)
+        if verb == "rotate":
+            radius = ROTATE_RADIUS * rng.uniform(0.85, 1.15)
+            phi = math.pi / 2 + rng.normal(0.0, math.radians(15.0))
+            squash = rng.uniform(0.8, 1.0)
+            theta = np.linspace(0.0, 2.0 * np.pi, 200)
+            # Loop in a frame whose first axis points from the start to the loop centre.
+            a = np.cos(theta)
+            b = np.sin(theta) * squash
+            local = np.stack([1.0 - a, b], axis=1) * radius
+            loop = np.array([_rot(q, phi) for q in local])
+            closing = rng.normal(0.0, 1.0, size=2)
+            return p + loop + (theta / (2 * np.pi))[:, None] * closing
+        raise AssertionError(verb)
+
+    def _timing(self, verb: str, path: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Frames along ``path``: still frames, minimum-jerk speed, still frames."""
+        length = _path_length(path)
+        base = 1.35 if verb == "rotate" else 0.85
+        seconds = base + 0.0045 * length + rng.normal(0.0, 0.12)
+        n0, n1 = (int(k) for k in rng.integers(0, 4, size=2))
+        moving = int(np.clip(round(seconds * FRAME_RATE), _MIN_FRAMES - n0 - n1, _MAX_FRAMES - n0 - n1))
+        tau = np.linspace(0.0, 1.0, moving) ** rng.uniform(0.85, 1.15)
+        s = _min_jerk(tau) * length
+        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        frames = np.stack([np.interp(s, cum, path[:, k]) for k in range(2)], axis=1)
+        return np.vstack([np.repeat(frames[:1], n0, axis=0), frames, np.repeat(frames[-1:], n1, axis=0)])
+
+    def _draw(
+        self, verb: str, p: np.ndarray, lm: np.ndarray | None, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """(clean path, noisy frames) inside the image, or None for this draw."""
+        try:
+            path = self._motion_path(verb, p, lm, rng)
+        except _NoRoom:
+            return None
+        frames = self._timing(verb, path, rng)
+        if self.noise_px > 0:
+            frames = frames + _tracking_noise(frames.shape, self.noise_px, rng)
+        if not _inside(frames, _BORDER):
+            return None
+        return path, frames
+
+    # ------------------------------------------------------------------ public API
+
+    def demonstrate(
+        self,
+        verb: str,
+        scene: Scene,
+        trajector: str,
+        landmark: str | None = None,
+        *,
+        id: str | None = None,
+    ) -> Demonstration:
+        """Perform ``verb`` on ``trajector`` (relative to ``landmark``) in ``scene``.
+
+        ``landmark`` is required for the C1/C2 verbs and must be ``None`` for
+        the C3 verbs.  The scene must be 2-D.  The returned demonstration's
+        scene has the trajector at the first measured frame ``x(0)``.  Raises
+        ``ValueError`` if the placement leaves no room for the motion inside
+        the image.
+        """
+        where = "Demonstrator.demonstrate"
+        self._check_verb(verb, where)
+        if not isinstance(scene, Scene):
+            raise TypeError(f"{where}: field 'scene': expected a Scene, got {type(scene).__name__}")
+        if scene.m != 2:
+            raise ValueError(f"{where}: field 'scene': expected a 2-D scene (the image plane), got m = {scene.m}")
+        if trajector not in scene.objects:
+            raise ValueError(f"{where}: field 'trajector': expected one of {list(scene.objects)}, got {trajector!r}")
+        if verb in LANDMARK_VERBS:
+            others = [k for k in scene.objects if k != trajector]
+            if landmark not in others:
+                raise ValueError(
+                    f"{where}: field 'landmark': expected one of {others} for {verb!r} "
+                    f"({NATURAL_FRAME[verb]}, needs a landmark), got {landmark!r}"
+                )
+            lm = scene.objects[landmark]
+            if np.linalg.norm(scene.objects[trajector] - lm) < 1.0:
+                raise ValueError(f"{where}: field 'landmark': expected an object apart from the trajector, "
+                                 f"got {landmark!r} at the trajector's position")
+        else:
+            if landmark is not None:
+                raise ValueError(
+                    f"{where}: field 'landmark': expected None for {verb!r} ({NATURAL_FRAME[verb]}, "
+                    f"relative to the trajector's start), got {landmark!r}"
+                )
+            lm = None
+        p = np.array(scene.objects[trajector], dtype=float)
+        for _ in range(_ATTEMPTS):
+            drawn = self._draw(verb, p, lm, self.rng)
+            if drawn is not None:
+                frames = drawn[1]
+                return Demonstration(verb, trajector, frames, scene.replace_object(trajector, frames[0]), id=id)
+        raise ValueError(
+            f"{where}: verb {verb!r}, trajector {trajector!r}, landmark {landmark!r}: expected a placement "
+            f"that leaves room for the motion inside the {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} image, "
+            f"got none in {_ATTEMPTS} attempts"
+        )
+
+    def scene(
+        self, verb: str, n_objects: int | None = None, *, side: int | None = None
+    ) -> tuple[Scene, str, str | None]:
+        """A scene suited to ``verb``: ``(scene, trajector id, landmark id or None)``.
+
+        ``n_objects`` (trajector included; default 2, 3 or 4 with mean 3.1)
+        and ``side`` (+1: the trajector starts to the right of the landmark,
+        -1: to the left; default random; ignored by the C3 verbs).  Object
+        ids are ``obj1 .. objN`` in random order.
+        """
+        where = "Demonstrator.scene"
+        self._check_verb(verb, where)
+        rng = self.rng
+        if n_objects is None:
+            n_objects = int(rng.choice(list(_COUNT_PROBS), p=list(_COUNT_PROBS.values())))
+        self._check_count(n_objects, verb, where)
+        if side is not None and side not in (1, -1):
+            raise ValueError(f"{where}: field 'side': expected +1, -1 or None, got {side!r}")
+        for _ in range(_ATTEMPTS):
+            placed = self._place(verb, n_objects, side, rng)
+            if placed is not None:
+                break
+        else:
+            raise AssertionError("scene placement failed")  # pragma: no cover - geometry leaves ample room
+        p, lm, distractors = placed
+        names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
+        objects: dict[str, np.ndarray] = {}
+        traj_id = names[0]
+        positions = [p] + ([lm] if lm is not None else []) + distractors
+        for name, pos in sorted(zip(names, positions), key=lambda t: int(t[0][3:])):
+            objects[name] = pos
+        lm_id = names[1] if lm is not None else None
+        return Scene(objects, DEFAULT_CENTER), traj_id, lm_id
+
+    def sample(
+        self,
+        verb: str,
+        n_objects: int | None = None,
+        *,
+        side: int | None = None,
+        id: str | None = None,
+    ) -> Sample:
+        """A new scene and a demonstration in it, with its truth and generation request."""
+        scene, traj, lm = self.scene(verb, n_objects, side=side)
+        demo = self.demonstrate(verb, scene, traj, lm, id=id)
+        frame = NATURAL_FRAME[verb]
+        truth = GroundTruth(frame, lm if lm is not None else "x0")
+        request = GenerationRequest(verb, demo.scene, traj, lm, id=id)
+        return Sample(demo, truth, request)
+
+    # ------------------------------------------------------------------ placement
+
+    def _place(
+        self, verb: str, n_objects: int, side: int | None, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray | None, list[np.ndarray]] | None:
+        (x_lo, x_hi), (y_lo, y_hi) = DESK
+        sgn = float(side if side is not None else rng.choice([-1, 1]))
+        lm: np.ndarray | None = None
+        if verb in LANDMARK_VERBS:
+            lm = np.array([rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)])
+            if verb == "place-on":
+                p = lm + np.array([sgn * rng.uniform(50.0, 150.0), rng.uniform(-45.0, 45.0)])
+            elif verb == "jump-over":
+                p = lm + np.array([sgn * rng.uniform(45.0, 110.0), rng.uniform(-30.0, 30.0)])
+            else:
+                alpha = rng.uniform(-math.radians(50.0), math.radians(50.0))
+                u = np.array([sgn * math.cos(alpha), math.sin(alpha)])
+                dist = rng.uniform(70.0, 160.0) if verb == "move-closer" else rng.uniform(35.0, 70.0)
+                p = lm + dist * u
+                if verb == "move-away" and _room_along(lm, u, _BORDER + 6.0) < dist + 90.0:
+                    return None
+        elif verb == "put-down":
+            rest = np.array([rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)])
+            p = rest + np.array([0.0, PUT_DOWN_HEIGHT])
+        else:
+            p = np.array([rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)])
+        if verb != "put-down" and not _on_desk(p):
+            return None
+        drawn = self._draw(verb, p, lm, rng)
+        if drawn is None:
+            return None
+        path = drawn[0]
+        if not _inside(path, _BORDER + 4.0):
+            return None
+        taken = [p] + ([lm] if lm is not None else [])
+        if verb == "put-down":
+            taken.append(path[-1])  # the resting place stays free
+        distractors: list[np.ndarray] = []
+        for k in range(n_objects - len(taken) + (1 if verb == "put-down" else 0)):
+            q = self._distractor(k, verb, p, lm, path, taken, rng)
+            if q is None:
+                return None
+            distractors.append(q)
+            taken.append(q)
+        return p, lm, distractors
+
+    def _distractor(
+        self,
+        kind: int,
+        verb: str,
+        p: np.ndarray,
+        lm: np.ndarray | None,
+        path: np.ndarray,
+        taken: Sequence[np.ndarray],
+        rng: np.random.Generator,
+    ) -> np.ndarray | None:
+        (x_lo, x_hi), (y_lo, y_hi) = DESK
+
+        def ok(q: np.ndarray) -> bool:
+            return (
+                _on_desk(q)
+                and all(np.linalg.norm(q - t) >= _OBJECT_GAP for t in taken)
+                and float(np.min(np.linalg.norm(path - q, axis=1))) >= _PATH_GAP
+            )
+
+        for attempt in range(_ATTEMPTS):
+            if kind == 0 and attempt < _ATTEMPTS // 2:
+                # Near the middle of the path.
+                mid = path[int(rng.uniform(0.3, 0.7) * (len(path) - 1))]
+                ang = rng.uniform(0.0, 2.0 * math.pi)
+                q = mid + rng.uniform(_PATH_GAP + 4.0, 50.0) * np.array([math.cos(ang), math.sin(ang)])
+                q[1] = min(max(q[1], y_lo), y_hi)
+            elif kind == 1 and attempt < _ATTEMPTS // 2:
+                # On the other side of the trajector from the landmark.
+                away = (1.0 if p[0] >= lm[0] else -1.0) if lm is not None else float(rng.choice([-1, 1]))
+                q = p + np.array([away * rng.uniform(35.0, 110.0), rng.uniform(-40.0, 40.0)])
+            else:
+                q = np.array([rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)])
+            if ok(q):
+                return q
+        return None
+
+
+def _tracking_noise(shape: tuple[int, ...], sigma: float, rng: np.random.Generator) -> np.ndarray:
+    """Stationary AR(1) noise, correlation ``_NOISE_CORRELATION`` between frames, std ``sigma``."""
+    rho = _NOISE_CORRELATION
+    white = rng.normal(0.0, sigma, size=shape)
+    out = np.empty(shape)
+    out[0] = white[0]
+    gain = math.sqrt(1.0 - rho * rho)
+    for t in range(1, shape[0]):
+        out[t] = rho * out[t - 1] + gain * white[t]
+    return out
+
+
+class _NoRoom(Exception):
+    """A drawn motion would leave the image."""
+
+
+# --------------------------------------------------------------------------- the experiment
+
+
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    """The paper's data sets (Table I) drawn from the demonstrator.
+
+    Attributes
+    ----------
+    seed:
+        The seed it was made from.
+    ta9:
+        TA-9: nine demonstrations per verb, verb by verb in :data:`VERBS`
+        order.  :meth:`training` gives TA-L.
+    test:
+        RA-5: five demonstrations per verb in new placements.
+    requests:
+        One :class:`GenerationRequest` per RA-5 demonstration (same id, its
+        scene, trajector and true landmark, or ``None`` for C3 verbs), to
+        generate and compare with eq. 16.
+    truth:
+        Demonstration id -> :class:`GroundTruth` (true type and reference:
+        an object id, or ``"x0"`` for C3) for TA-9 and RA-5, kept apart.
+    """
+
+    seed: int
+    ta9: tuple[Demonstration, ...]
+    test: tuple[Demonstration, ...]
+    requests: tuple[GenerationRequest, ...]
+    truth: Mapping[str, GroundTruth]
+
+    def training(self, n: int) -> list[Demonstration]:
+        """TA-n: the first ``n`` (1..9) demonstrations of every verb of TA-9."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 9:
+            raise ValueError(f"Experiment.training: field 'n': expected an integer from 1 to 9, got {n!r}")
+        return take_per_verb(self.ta9, int(n))
+
+    def by_verb(self, demos: Iterable[Demonstration]) -> dict[str, list[Demonstration]]:
+        """Group demonstrations by verb, in :data:`VERBS` order."""
+        out: dict[str, list[Demonstration]] = {v: [] for v in VERBS}
+        for d in demos:
+            out.setdefault(d.verb, []).append(d)
+        return out
+
+    def save(self, path_dir: Any, *, overwrite: bool = False) -> None:
+        """Write ``<path_dir>/TA-9`` and ``<path_dir>/RA-5`` datasets, each with its ground truth.
+
+        TA-L is the first L demonstrations of every verb of ``TA-9`` in
+        manifest order (:func:`rpdhmm.data.take_per_verb`).
+        """
+        from pathlib import Path
+
+        root = Path(path_dir)
+        for name, demos in (("TA-9", self.ta9), ("RA-5", self.test)):
+            truth = {d.id: self.truth[d.id] for d in demos}  # type: ignore[index]
+            save_dataset(root / name, demos, ground_truth=truth, overwrite=overwrite)
+
+
+def make_experiment(seed: int = 0, *, noise_px: float = 1.5) -> Experiment:
+    """Draw TA-9 and RA-5 (Table I) from the demonstrator, deterministically per ``seed``.
+
+    Each (set, verb) pair has its own random stream, so TA-9 of one verb does
+    not change when another verb's design changes.  TA-9 scenes of a verb have
+    2, 3 (six times) or 4 (twice) objects in random order (3.1 on average)
+    and the landmark on each side of the trajector at least four times.
+    Demonstration ids: ``TA-<verb>-01 .. 09``, ``RA-<verb>-1 .. 5``.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"make_experiment: field 'seed': expected an integer >= 0, got {seed!r}")
+    ta9: list[Demonstration] = []
+    test: list[Demonstration] = []
+    requests: list[GenerationRequest] = []
+    truth: dict[str, GroundTruth] = {}
+    for set_code, (prefix, count, fmt) in enumerate((("TA", 9, "{:02d}"), ("RA", 5, "{:d}"))):
+        for v_index, verb in enumerate(VERBS):
+            rng = np.random.default_rng(np.random.SeedSequence([int(seed), set_code, v_index]))
+            person = Demonstrator(rng, noise_px=noise_px)
+            if prefix == "TA":
+                counts = list(rng.permutation(_TA_COUNTS))
+                sides = list(rng.permutation([1] * 5 + [-1] * 4) * rng.choice([-1, 1]))
+            else:
+                counts = [int(c) for c in rng.choice(list(_COUNT_PROBS), size=count, p=list(_COUNT_PROBS.values()))]
+                sides = list(rng.permutation([1, 1, -1, -1, int(rng.choice([-1, 1]))]))
+            for i in range(count):
+                demo_id = f"{prefix}-{verb}-" + fmt.format(i + 1)
+                smp = person.sample(verb, int(counts[i]), side=int(sides[i]), id=demo_id)
+                truth[demo_id] = smp.truth
+                if prefix == "TA":
+                    ta9.append(smp.demonstration)
+                else:
+                    test.append(smp.demonstration)
+                    requests.append(smp.request)
+    return Experiment(int(seed), tuple(ta9), tuple(test), tuple(requests), MappingProxyType(truth))
