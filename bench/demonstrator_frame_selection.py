@@ -31,7 +31,6 @@ import warnings
 
 import numpy as np
 from hmmlearn.hmm import GaussianHMM
-
 from rpdhmm.demonstrator import NATURAL_FRAME, VERBS, make_experiment
 
 TYPES = ("C1", "C2", "C3", "C4")

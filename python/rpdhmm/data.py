@@ -40,10 +40,11 @@ import os
 import re
 import secrets
 import shutil
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Iterable, Iterator, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -308,7 +309,7 @@ class Scene:
 
     __hash__ = None  # type: ignore[assignment]
 
-    def replace_object(self, obj_id: str, position: Any) -> "Scene":
+    def replace_object(self, obj_id: str, position: Any) -> Scene:
         """A copy with one object (existing or new) at ``position``."""
         objects = dict(self.objects)
         objects[obj_id] = position

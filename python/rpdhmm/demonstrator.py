@@ -64,9 +64,11 @@ Determinism: every result is a function of the seed; randomness comes from
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Iterable, Mapping, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -442,7 +444,10 @@ class Demonstrator:
             if placed is not None:
                 break
         else:
-            raise AssertionError("scene placement failed")  # pragma: no cover - geometry leaves ample room
+            raise ValueError(
+                f"{where}: field 'n_objects': expected a number of objects that fits on the desk for "
+                f"{verb!r}, got {n_objects} (no placement found in {_ATTEMPTS} attempts)"
+            )
         p, lm, distractors = placed
         names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
         objects: dict[str, np.ndarray] = {}
@@ -618,8 +623,6 @@ class Experiment:
         TA-L is the first L demonstrations of every verb of ``TA-9`` in
         manifest order (:func:`rpdhmm.data.take_per_verb`).
         """
-        from pathlib import Path
-
         root = Path(path_dir)
         for name, demos in (("TA-9", self.ta9), ("RA-5", self.test)):
             truth = {d.id: self.truth[d.id] for d in demos}  # type: ignore[index]

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from rpdhmm import data
 from rpdhmm.data import (
     DataError,
@@ -240,7 +239,7 @@ def test_docs_example_loads(tmp_path):
     blocks = doc.split("```")
     files = {}
     for i in range(1, len(blocks), 2):
-        head, _, body = blocks[i].partition("\n")
+        _, _, body = blocks[i].partition("\n")
         first, _, rest = body.partition("\n")
         if first.startswith("# file: "):
             files[first[len("# file: "):].strip()] = rest

@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-
 from rpdhmm.data import GroundTruth, load_dataset, load_ground_truth
 from rpdhmm.demonstrator import (
     CLOSER_DISTANCE,
@@ -115,7 +114,7 @@ def searched_spread(kind, demos):
         for _ in range(10):
             changed = False
             for i, d in enumerate(demos):
-                def cost(r, i=i):
+                def cost(r, i=i, refs=refs):
                     return spread([in_frame(kind, dd, r if j == i else refs[j]) for j, dd in enumerate(demos)])
                 pick = min(cands[i], key=cost)
                 if pick != refs[i]:
