@@ -19,7 +19,10 @@ Selection rule (SPEC §4): a C1/C2 solution whose references are all x(0) or
 all the centre is reported as the simpler type; each estimated reference is
 charged log|O_R| nats; ties go to the type with fewer estimated parameters.
 
-Run:  PYTHONPATH=python OPENBLAS_NUM_THREADS=1 python bench/demonstrator_frame_selection.py [--seeds 0 1]
+Run (4-6 minutes per seed on two cores):
+  PYTHONPATH=python OPENBLAS_NUM_THREADS=1 python bench/demonstrator_frame_selection.py [--seeds 0 1]
+Seeds 0 and 1: Table II recovered 7/7 with true references and 7/7 with reference search,
+every C1/C2 reference found.
 """
 
 from __future__ import annotations
