@@ -1,0 +1,564 @@
+"""Learning reference-point-dependent trajectory HMMs (paper Sec. III-C, eq. 8-9).
+
+For one verb with demonstrations ``V_1 .. V_L`` the learner solves eq. 8,
+
+    (λ, k, r) = argmax_{λ,k,r} Σ_l log P(C_k(x_{r_l}) Ξ_l ; λ),
+
+over the frame type ``k`` (C1-C4, :mod:`rpdhmm.frames`), one reference point
+``r_l`` per demonstration among ``O_R = O_S ∪ {x(0)} ∪ {x_center}`` (eq. 7)
+and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
+
+1. **References, per type** (coordinate ascent). C3 and C4 have no reference
+   to estimate. For C1 and C2, from each of several deterministic starts
+   (per demonstration: the object nearest the end point; nearest the path;
+   nearest the start), fit λ for the current references, re-pick every
+   ``r_l`` as the candidate whose intrinsic trajectory λ scores best, and
+   repeat until no ``r_l`` changes. The start with the highest likelihood
+   is kept. The search uses ``search_states`` states.
+2. **Type.** Types are compared by average log-likelihood per frame. Two
+   rules keep the comparison honest (SPEC §4):
+
+   - *equivalence*: C1 with every reference at ``x(0)`` *is* C3 (the flip
+     never fires), and a C1/C2 solution whose references are all ``x(0)`` or
+     all ``x_center`` reduces to the simpler type; it is reported as that
+     type and not as a candidate of its own;
+   - *description length*: each estimated reference costs ``log |O_R_l|``
+     nats, subtracted from the total log-likelihood before dividing by the
+     number of frames (the *penalised* score). Ties go to the type with
+     fewer estimated parameters (C3, C4, then C1, C2).
+
+   Both the raw and the penalised scores are reported (the paper's Fig. 6).
+3. **State count** by leave-one-out cross-validation over ``state_counts``
+   ({6, 10, 14, 18} as in the paper): train on L-1 demonstrations with their
+   chosen references, score the held-out one at its best reference, average
+   per frame. With L = 1 the smallest count is used.
+4. **Refit** on all L demonstrations with the chosen count; Viterbi durations
+   averaged over the demonstrations give the generation state sequence
+   (eq. 9).
+
+Every (verb, type) search and every (verb, state count, fold) fit is an
+independent job submitted to a :class:`concurrent.futures.Executor`
+(anything with ``submit(fn, *args)`` returning futures with ``result()``, so
+a ``dask.distributed.Client`` works too). The default is a process pool
+with one worker per core, each worker's kernels single-threaded.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from ._validation import fail
+from .data import Demonstration
+from .delta import STANDARD_WINDOWS, as_windows
+
+__all__ = [
+    "FRAME_TYPES",
+    "LearnerConfig",
+    "TypeScore",
+    "VerbReport",
+    "fit_verb",
+    "learn",
+]
+
+#: The intrinsic coordinate system types (Sec. III-B), in tie-break order.
+FRAME_TYPES = ("C3", "C4", "C1", "C2")
+_ESTIMATES_REFERENCE = {"C1": True, "C2": True, "C3": False, "C4": False}
+#: Reference names for the two non-object candidates of eq. 7.
+X0, CENTER = "x0", "center"
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Settings of the learner (defaults follow the paper where it says)."""
+
+    #: Candidate state counts for leave-one-out selection (Sec. V-A).
+    state_counts: tuple[int, ...] = (6, 10, 14, 18)
+    #: State count used while searching references and types.
+    search_states: int = 10
+    #: Types to consider.
+    types: tuple[str, ...] = ("C1", "C2", "C3", "C4")
+    #: Delta windows (eq. 4-6).
+    windows: tuple[tuple[float, ...], ...] = STANDARD_WINDOWS
+    #: "full" or "diagonal" state covariances.
+    covariance_type: str = "full"
+    #: Allow the left-to-right HMM to skip one state.
+    allow_skip: bool = False
+    #: Relative covariance floor (see rpdhmm.hmm).
+    covar_floor: float = 1e-3
+    #: EM iterations and tolerance (nats per frame).
+    n_iter: int = 30
+    tol: float = 1e-4
+    #: Maximum rounds of the reference coordinate ascent per start.
+    max_ascent: int = 10
+    #: Charge log |O_R| nats per estimated reference (SPEC §4).
+    description_length: bool = True
+
+    def __post_init__(self) -> None:
+        counts = tuple(self.state_counts)
+        if not counts or any(
+            isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1 for n in counts
+        ):
+            fail("LearnerConfig", "state_counts", "a non-empty list of integers >= 1",
+                 repr(self.state_counts))
+        object.__setattr__(self, "state_counts", tuple(int(n) for n in counts))
+        bad = [t for t in self.types if t not in _ESTIMATES_REFERENCE]
+        if bad or not self.types:
+            fail("LearnerConfig", "types", "a non-empty subset of ('C1', 'C2', 'C3', 'C4')",
+                 repr(self.types))
+        if self.covariance_type not in ("full", "diagonal"):
+            fail("LearnerConfig", "covariance_type", "'full' or 'diagonal'",
+                 repr(self.covariance_type))
+        if not (self.covar_floor >= 0 and math.isfinite(self.covar_floor)):
+            fail("LearnerConfig", "covar_floor", "a finite number >= 0", repr(self.covar_floor))
+        as_windows(self.windows)
+
+
+@dataclass
+class TypeScore:
+    """The outcome of the reference search for one frame type (Fig. 6)."""
+
+    type: str
+    #: Average log-likelihood per frame (raw).
+    loglik_per_frame: float
+    #: The same after the description-length charge of the references.
+    penalised_per_frame: float
+    #: Chosen reference of every demonstration (object id, "x0" or "center").
+    references: list[str]
+    #: The simpler type this solution is equivalent to, or None.
+    reduces_to: str | None = None
+    #: Why the type could not be fitted, or None.
+    error: str | None = None
+
+
+@dataclass
+class VerbReport:
+    """What the learner found for one verb."""
+
+    verb: str
+    n_demonstrations: int
+    type_scores: dict[str, TypeScore]
+    chosen_type: str
+    references: list[str]
+    demonstration_ids: list[str | None]
+    #: state count -> mean held-out log-likelihood per frame.
+    cv_scores: dict[int, float]
+    n_states: int
+    seconds: float = 0.0
+
+
+# ----------------------------------------------------------------------------- job functions
+# Top-level functions so that process pools and dask can ship them.
+
+
+@dataclass
+class _Prepared:
+    """One demonstration reduced to what the kernels need."""
+
+    id: str | None
+    features: np.ndarray  # world features, F x K*m
+    x0: np.ndarray
+    center: np.ndarray
+    names: list[str]  # candidate names: static objects..., "x0", "center"
+    positions: np.ndarray  # C x m
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.features.shape[0])
+
+
+def _prepare(demo: Demonstration, windows) -> _Prepared:
+    cands = demo.reference_candidates()
+    names = list(cands)
+    positions = np.array([cands[n] for n in names], dtype=float)
+    w = as_windows(windows)
+    if demo.T < 2 * w.max_half_width + 1:
+        fail("learn", "demonstrations",
+             f"trajectories of at least {2 * w.max_half_width + 1} frames",
+             f"{demo.T} frames in demonstration {demo.id!r}")
+    return _Prepared(demo.id, w.features(demo.trajectory), demo.x0.copy(), demo.center.copy(),
+                     names, positions)
+
+
+def _candidate_features(kind: str, p: _Prepared, windows) -> tuple[list[np.ndarray], list[bool]]:
+    """Intrinsic features of ``p`` in the frame of every candidate (C1/C2), or
+    the single frame of C3/C4 (a list of one)."""
+    from .frames import candidate_features
+
+    if not _ESTIMATES_REFERENCE[kind]:
+        ref = p.x0 if kind == "C3" else p.center
+        cf = candidate_features(p.features, kind, p.x0, ref[None, :], p.center, windows)
+        return [cf.features[0]], [bool(cf.valid[0])]
+    cf = candidate_features(p.features, kind, p.x0, p.positions, p.center, windows)
+    return list(cf.features), [bool(v) for v in cf.valid]
+
+
+def _fixed_reference_name(kind: str) -> str:
+    return X0 if kind == "C3" else CENTER
+
+
+def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig):
+    from .hmm import LeftToRightHMM
+
+    model = LeftToRightHMM(
+        n_states, "full" if cfg.covariance_type == "full" else "diag",
+        allow_skip=cfg.allow_skip, n_iter=cfg.n_iter, tol=cfg.tol, covar_floor=cfg.covar_floor,
+        n_threads=1,
+    )
+    return model.fit(np.concatenate(sequences), [len(x) for x in sequences])
+
+
+def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
+    return model.score_sequences(np.concatenate(sequences), [len(x) for x in sequences])
+
+
+def _min_frames(n_states: int, cfg: LearnerConfig) -> int:
+    """Shortest sequence an N-state left-to-right model can end in state N on."""
+    return n_states if not cfg.allow_skip else 1 + n_states // 2
+
+
+def _starts(prepared: Sequence[_Prepared]) -> list[list[int]]:
+    """Deterministic starting references for C1/C2 (indices into each
+    demonstration's candidates), one list per rule: the static object nearest
+    the end point; nearest the path; nearest the start; the one the trajector
+    approaches most (start distance minus end distance); the one it leaves most."""
+    rules = 5
+    picks: list[list[int]] = [[] for _ in range(rules)]
+    for p in prepared:
+        n_static = len(p.names) - 2
+        if n_static == 0:  # no objects: x0 then centre are the only candidates
+            for lst in picks:
+                lst.append(len(p.names) - 1)
+            continue
+        m = p.x0.shape[0]
+        path = p.features[:, :m]
+        objs = p.positions[:n_static]
+        d_end = np.linalg.norm(objs - path[-1], axis=1)
+        d_path = np.min(np.linalg.norm(objs[:, None, :] - path[None, :, :], axis=2), axis=1)
+        d_start = np.linalg.norm(objs - p.x0, axis=1)
+        for lst, key in zip(picks, (d_end, d_path, d_start, d_end - d_start, d_start - d_end)):
+            lst.append(int(np.argmin(key)))
+    unique: list[list[int]] = []
+    for s in picks:
+        if s not in unique:
+            unique.append(s)
+    return unique
+
+
+def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> TypeScore:
+    """Step 1 for one type: the best references and their likelihood."""
+    n_frames = sum(p.n_frames for p in prepared)
+    try:
+        cand = [_candidate_features(kind, p, cfg.windows) for p in prepared]
+        if not _ESTIMATES_REFERENCE[kind]:
+            seqs = [c[0][0] for c in cand]
+            if not all(c[1][0] for c in cand):
+                raise ValueError("a demonstration has no valid frame of this type")
+            params = _hmm_fit(seqs, cfg.search_states, cfg)
+            total = float(np.sum(_hmm_scores(params, seqs)))
+            refs = [_fixed_reference_name(kind)] * len(prepared)
+            per = total / n_frames
+            return TypeScore(kind, per, per, refs)
+        ascended: list[list[int]] = []
+        for start in _starts(prepared):
+            r = [s if cand[l][1][s] else _first_valid(cand[l][1]) for l, s in enumerate(start)]
+            for _ in range(cfg.max_ascent):
+                params = _hmm_fit(_at(cand, r), cfg.search_states, cfg)
+                new_r, _ = _repick(params, cand)
+                if new_r == r:
+                    break
+                r = new_r
+            if r not in ascended:
+                ascended.append(r)
+        best: tuple[float, list[int]] | None = None
+        for r0 in ascended:
+            r = _polish(r0, cand, cfg)
+            params = _hmm_fit(_at(cand, r), cfg.search_states, cfg)
+            total = float(np.sum(_hmm_scores(params, _at(cand, r))))
+            if best is None or total > best[0]:
+                best = (total, r)
+        assert best is not None
+        total, r = best
+        refs = [prepared[l].names[r[l]] for l in range(len(prepared))]
+        penalty = sum(math.log(len(p.names)) for p in prepared) if cfg.description_length else 0.0
+        score = TypeScore(kind, total / n_frames, (total - penalty) / n_frames, refs)
+        if all(x == X0 for x in refs):
+            score.reduces_to = "C3"
+        elif all(x == CENTER for x in refs):
+            score.reduces_to = "C4"
+        return score
+    except ValueError as err:
+        return TypeScore(kind, -math.inf, -math.inf, [], error=str(err))
+
+
+def _at(cand, r: Sequence[int]) -> list[np.ndarray]:
+    """Each demonstration's intrinsic features at its chosen candidate."""
+    return [cand[l][0][r[l]] for l in range(len(cand))]
+
+
+def _polish(r: list[int], cand, cfg: LearnerConfig) -> list[int]:
+    """Leave-one-out re-picking: each demonstration's reference is re-chosen
+    under a model fitted on the *other* demonstrations, until none changes.
+
+    Plain coordinate ascent can settle with a wrong reference that the model,
+    fitted with it, explains well enough; a model that has not seen the
+    demonstration cannot be bent toward its wrong reference.
+    """
+    L = len(cand)
+    if L < 2:
+        return r
+    r = list(r)
+    for _ in range(cfg.max_ascent):
+        changed = False
+        for l in range(L):
+            others = [cand[j][0][r[j]] for j in range(L) if j != l]
+            params = _hmm_fit(others, cfg.search_states, cfg)
+            new, _ = _repick(params, [cand[l]])
+            if new[0] != r[l]:
+                r[l] = new[0]
+                changed = True
+        if not changed:
+            break
+    return r
+
+
+def _first_valid(valid: Sequence[bool]) -> int:
+    for i, v in enumerate(valid):
+        if v:
+            return i
+    raise ValueError("a demonstration has no valid reference candidate")
+
+
+def _repick(params, cand) -> tuple[list[int], float]:
+    """Every demonstration's best candidate under ``params`` and the total."""
+    flat, owner = [], []
+    for l, (feats, valid) in enumerate(cand):
+        for c, (f, ok) in enumerate(zip(feats, valid)):
+            if ok:
+                flat.append(f)
+                owner.append((l, c))
+    scores = _hmm_scores(params, flat)
+    best = [(-math.inf, -1)] * len(cand)
+    for (l, c), s in zip(owner, scores):
+        if s > best[l][0]:
+            best[l] = (float(s), c)
+    return [c for _, c in best], float(sum(s for s, _ in best))
+
+
+def _fold_score(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
+                held_out: int, cfg: LearnerConfig) -> tuple[float, int]:
+    """Step 3, one fold: held-out log-likelihood (at its best reference) and frames."""
+    train = [
+        _sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared) if l != held_out
+    ]
+    params = _hmm_fit(train, n_states, cfg)
+    feats, valid = _candidate_features(kind, prepared[held_out], cfg.windows)
+    seqs = [f for f, ok in zip(feats, valid) if ok]
+    scores = _hmm_scores(params, seqs)
+    return float(np.max(scores)), prepared[held_out].n_frames
+
+
+def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig) -> np.ndarray:
+    from .frames import candidate_features
+
+    point = p.positions[p.names.index(ref)]
+    cf = candidate_features(p.features, kind, p.x0, point[None, :], p.center, cfg.windows)
+    if not cf.valid[0]:
+        raise ValueError(f"reference {ref!r} defines no {kind} frame for demonstration {p.id!r}")
+    return cf.features[0]
+
+
+def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
+           cfg: LearnerConfig):
+    seqs = [_sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared)]
+    return _hmm_fit(seqs, n_states, cfg)
+
+
+# ----------------------------------------------------------------------------- orchestration
+
+
+def _default_executor() -> Executor:
+    return ProcessPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 8)),
+                               initializer=_limit_threads)
+
+
+def _limit_threads() -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:
+        pass
+
+
+class _Serial(Executor):
+    """Runs every job at once in the calling thread."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        from concurrent.futures import Future
+
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except BaseException as err:
+            fut.set_exception(err)
+        return fut
+
+
+def _choose(scores: Mapping[str, TypeScore]) -> str:
+    order = {k: i for i, k in enumerate(FRAME_TYPES)}
+    usable = [s for s in scores.values() if s.reduces_to is None and s.error is None]
+    if not usable:
+        errors = "; ".join(f"{s.type}: {s.error or 'reduces to ' + str(s.reduces_to)}"
+                           for s in scores.values())
+        raise ValueError(f"rpdhmm.learn: no frame type could be fitted ({errors})")
+    return max(usable, key=lambda s: (round(s.penalised_per_frame, 9), -order[s.type])).type
+
+
+def fit_verb(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
+             executor: Executor | str | None = "serial"):
+    """Learn one verb from its demonstrations (all of the same verb)."""
+    models, reports = learn(demos, config=config, executor=executor)
+    (verb,) = models
+    return models[verb], reports[verb]
+
+
+def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
+          executor: Executor | str | None = None):
+    """Learn every verb in ``demos`` (eq. 8-9); returns ``(models, reports)``,
+    two dicts keyed by verb: :class:`rpdhmm.model.VerbModel` and
+    :class:`VerbReport`.
+
+    ``executor``: a :class:`concurrent.futures.Executor` (or a
+    ``dask.distributed.Client``) to run the independent jobs on; ``None``
+    makes a process pool for the call; ``"serial"`` runs them in this thread.
+    """
+    from .model import VerbModel
+
+    cfg = config or LearnerConfig()
+    demos = list(demos)
+    if not demos:
+        fail("learn", "demonstrations", "at least one Demonstration", "an empty list")
+    for i, d in enumerate(demos):
+        if not isinstance(d, Demonstration):
+            fail("learn", "demonstrations", "Demonstration objects",
+                 f"{type(d).__name__} at position {i}", TypeError)
+    by_verb: dict[str, list[Demonstration]] = {}
+    for d in demos:
+        by_verb.setdefault(d.verb, []).append(d)
+    for verb, ds in by_verb.items():
+        if len({d.m for d in ds}) != 1:
+            fail("learn", "demonstrations", "one dimension m per verb",
+                 f"several for verb {verb!r}")
+
+    own = executor is None
+    ex: Executor = _default_executor() if own else (_Serial() if executor == "serial" else executor)
+    try:
+        return _learn(by_verb, cfg, ex, VerbModel)
+    finally:
+        if own:
+            ex.shutdown()
+
+
+def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
+    t0 = {v: time.perf_counter() for v in by_verb}
+    prepared = {v: [_prepare(d, cfg.windows) for d in ds] for v, ds in by_verb.items()}
+    short = {
+        v: min(p.n_frames for p in ps) for v, ps in prepared.items()
+    }
+    for v, n in short.items():
+        if n < _min_frames(cfg.search_states, cfg):
+            fail("learn", "demonstrations",
+                 f"at least {_min_frames(cfg.search_states, cfg)} feature frames per trajectory "
+                 f"for {cfg.search_states} states", f"{n} in a demonstration of {v!r}")
+    # Step 1-2: one job per (verb, type).
+    type_jobs = {
+        (v, k): ex.submit(_search_type, k, prepared[v], cfg) for v in by_verb for k in cfg.types
+    }
+    type_scores = {v: {k: type_jobs[(v, k)].result() for k in cfg.types} for v in by_verb}
+    chosen = {v: _choose(type_scores[v]) for v in by_verb}
+    # Step 3: one job per (verb, state count, fold).
+    cv_jobs = {}
+    for v in by_verb:
+        L = len(prepared[v])
+        if L < 2:
+            continue
+        refs = type_scores[v][chosen[v]].references
+        for n in cfg.state_counts:
+            if n > short[v] and not cfg.allow_skip:
+                continue
+            for l in range(L):
+                cv_jobs[(v, n, l)] = ex.submit(_fold_score, chosen[v], prepared[v], refs, n, l, cfg)
+    cv_scores: dict[str, dict[int, float]] = {v: {} for v in by_verb}
+    for v in by_verb:
+        for n in cfg.state_counts:
+            keys = [key for key in cv_jobs if key[0] == v and key[1] == n]
+            if not keys:
+                continue
+            parts = [cv_jobs[key].result() for key in keys]
+            cv_scores[v][n] = sum(s for s, _ in parts) / sum(f for _, f in parts)
+    n_states = {
+        v: (max(cv_scores[v], key=lambda n: (cv_scores[v][n], -n)) if cv_scores[v]
+            else min(n for n in cfg.state_counts if n <= short[v]) if any(
+                n <= short[v] for n in cfg.state_counts) else cfg.search_states)
+        for v in by_verb
+    }
+    # Step 4: refit on all.
+    refit_jobs = {
+        v: ex.submit(_refit, chosen[v], prepared[v], type_scores[v][chosen[v]].references,
+                     n_states[v], cfg)
+        for v in by_verb
+    }
+    models, reports = {}, {}
+    for v in by_verb:
+        hmm = refit_jobs[v].result()
+        refs = type_scores[v][chosen[v]].references
+        reports[v] = VerbReport(
+            verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
+            chosen_type=chosen[v], references=list(refs),
+            demonstration_ids=[p.id for p in prepared[v]], cv_scores=cv_scores[v],
+            n_states=n_states[v], seconds=time.perf_counter() - t0[v],
+        )
+        models[v] = VerbModel(
+            verb=v, type=chosen[v], hmm=hmm, windows=tuple(tuple(w) for w in cfg.windows),
+            training=report_dict(reports[v]),
+        )
+    return models, reports
+
+
+def report_dict(report: VerbReport) -> dict[str, Any]:
+    """A :class:`VerbReport` as plain data (JSON-ready)."""
+    return {
+        "n_demonstrations": report.n_demonstrations,
+        "chosen_type": report.chosen_type,
+        "references": list(report.references),
+        "demonstration_ids": list(report.demonstration_ids),
+        "type_scores": {
+            k: {
+                "loglik_per_frame": s.loglik_per_frame,
+                "penalised_per_frame": s.penalised_per_frame,
+                "references": list(s.references),
+                "reduces_to": s.reduces_to,
+                "error": s.error,
+            }
+            for k, s in report.type_scores.items()
+        },
+        "cv_scores": {str(n): v for n, v in report.cv_scores.items()},
+        "n_states": report.n_states,
+        "seconds": report.seconds,
+    }
+
+
+def with_config(config: LearnerConfig, **changes: Any) -> LearnerConfig:
+    """A copy of ``config`` with some fields changed (validated again)."""
+    return replace(config, **changes)
+

@@ -1,0 +1,386 @@
+"""Trained verbs: generation in new scenes, recognition, and the model file.
+
+A :class:`VerbModel` is what the learner (:mod:`rpdhmm.learner`) produces
+for one verb: the frame type, the left-to-right HMM trained in that
+intrinsic frame, the generation durations (eq. 9) and the delta windows. A
+:class:`Model` holds several verbs and is saved as one JSON file.
+
+Generation (Sec. IV, eq. 10-15, 24): build the frame of the verb's type from
+the trajector's current position and the reference, move the HMM to the world
+(eq. 12-14; ``anchoring``), pin the start (eq. 15; ``pin``), expand the states
+along the durations and solve eq. 24 (:mod:`rpdhmm.generator`).
+
+Recognition: for every verb and every reference candidate of the scene, the
+observed trajectory is put into that candidate's frame and scored by the
+verb's HMM; pairs are ranked by log-likelihood per frame (the paper's
+recognition, its ref. [9]).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._validation import as_trajectory, fail
+from .data import Scene
+from .delta import as_windows
+
+__all__ = [
+    "MODEL_FORMAT",
+    "MODEL_VERSION",
+    "Generated",
+    "Model",
+    "ModelFormatError",
+    "Recognition",
+    "VerbModel",
+]
+
+MODEL_FORMAT = "rpdhmm-model"
+MODEL_VERSION = 1
+_REFERENCE_FREE = {"C3": "x0", "C4": "center"}
+
+
+class ModelFormatError(ValueError):
+    """A model file that cannot be read: not a model, another version, or damaged."""
+
+
+@dataclass
+class Generated:
+    """A generated trajectory and its uncertainty (eq. 24)."""
+
+    #: (T, m) the maximum-likelihood trajectory x̂
+    trajectory: np.ndarray
+    #: (T, m, m) covariance of each position, diagonal blocks of (Wᵀ P W)⁻¹
+    covariance: np.ndarray
+    #: (K, T, m) trajectories drawn from N(x̂, (Wᵀ P W)⁻¹); K may be 0
+    samples: np.ndarray
+    verb: str = ""
+    reference: str | None = None
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """One (verb, reference) hypothesis for an observed trajectory."""
+
+    verb: str
+    reference: str
+    #: forward log-likelihood per feature frame
+    loglik_per_frame: float
+
+
+@dataclass
+class VerbModel:
+    """One learned verb (eq. 8-9)."""
+
+    verb: str
+    #: "C1" .. "C4"
+    type: str
+    #: the HMM in the intrinsic frame (rpdhmm.hmm.LeftToRightHMM, fitted)
+    hmm: Any
+    windows: tuple[tuple[float, ...], ...]
+    #: what the learner found: references of the training demonstrations, scores, ...
+    training: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_states(self) -> int:
+        return int(self.hmm.means_.shape[0])
+
+    @property
+    def dim(self) -> int:
+        """m, the dimension of a position."""
+        return int(self.hmm.means_.shape[1]) // len(self.windows)
+
+    @property
+    def durations(self) -> np.ndarray:
+        """d_i of eq. 9 (integers), the generation state sequence's durations."""
+        return self.hmm.generation_durations()
+
+    def _full_covars(self) -> np.ndarray:
+        c = np.asarray(self.hmm.covars_)
+        if c.ndim == 2:
+            return np.stack([np.diag(v) for v in c])
+        return c
+
+    def _reference_point(self, scene: Scene, trajector: str, reference: str | None,
+                         function: str) -> tuple[np.ndarray | None, str | None]:
+        if self.type in _REFERENCE_FREE:
+            return None, _REFERENCE_FREE[self.type]
+        if reference is None:
+            fail(function, "reference", f"a reference object id (verb {self.verb!r} has type "
+                 f"{self.type} and refers to a landmark)", "None")
+        if reference == "center":
+            return np.asarray(scene.center, dtype=float), reference
+        if reference == trajector or reference == "x0":
+            fail(function, "reference", "an object other than the trajector",
+                 f"{reference!r} (the trajector itself defines no {self.type} frame)")
+        if reference not in scene.objects:
+            fail(function, "reference", f"one of the scene's objects {list(scene.objects)}",
+                 repr(reference))
+        return np.asarray(scene.objects[reference], dtype=float), reference
+
+    def generate(self, scene: Scene, trajector: str, reference: str | None = None, *,
+                 anchoring: str = "origin", pin: str = "frame", eps: float = 1e-4,
+                 samples: int = 0, seed: int | None = None) -> Generated:
+        """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
+
+        ``reference``: the landmark's object id (C1, C2; ``"center"`` is also a
+        candidate of eq. 7); ignored for C3 and C4. ``anchoring`` "origin"
+        (default) or "paper" (eq. 12); ``pin`` "frame" (default), "state" (the
+        paper's eq. 15) or "none"; ``eps`` the pinned position variance.
+        ``samples`` trajectories are drawn from the trajectory distribution.
+        """
+        from .frames import generation_input
+        from .generator import TrajectoryDistribution
+
+        fn = "generate"
+        if not isinstance(scene, Scene):
+            fail(fn, "scene", "a rpdhmm.Scene", type(scene).__name__, TypeError)
+        if trajector not in scene.objects:
+            fail(fn, "trajector", f"one of the scene's objects {list(scene.objects)}",
+                 repr(trajector))
+        if scene.m != self.dim:
+            fail(fn, "scene", f"positions of dimension {self.dim} (the model's)",
+                 f"dimension {scene.m}")
+        x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
+        x_traj = np.asarray(scene.objects[trajector], dtype=float)
+        gi = generation_input(
+            self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
+            x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
+            windows=self.windows,
+        )
+        dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
+                                                  self.windows)
+        draws = dist.sample(samples, seed) if samples else np.zeros((0,) + dist.mean.shape)
+        return Generated(np.array(dist.mean), dist.covariance_blocks(), draws, self.verb,
+                         ref_name)
+
+    def candidates(self, scene: Scene, trajector: str) -> dict[str, np.ndarray]:
+        """Reference candidates of eq. 7 in ``scene`` for this verb's type."""
+        if self.type in _REFERENCE_FREE:
+            name = _REFERENCE_FREE[self.type]
+            point = scene.objects[trajector] if name == "x0" else scene.center
+            return {name: np.asarray(point, dtype=float)}
+        out = {k: np.asarray(v, dtype=float) for k, v in scene.objects.items() if k != trajector}
+        out["center"] = np.asarray(scene.center, dtype=float)
+        return out
+
+    def score_references(self, scene: Scene, trajector: str,
+                         trajectory: np.ndarray) -> dict[str, float]:
+        """Log-likelihood per feature frame of ``trajectory`` in the frame of each
+        reference candidate (invalid candidates are left out)."""
+        from .frames import candidate_features
+
+        w = as_windows(self.windows)
+        x = as_trajectory(trajectory, "recognize", "trajectory", m=self.dim,
+                          min_frames=2 * w.max_half_width + max(1, self.n_states))
+        cands = self.candidates(scene, trajector)
+        names = list(cands)
+        xi = w.features(x)
+        cf = candidate_features(xi, self.type, x[0], np.array([cands[n] for n in names]),
+                                scene.center, w)
+        keep = [i for i, ok in enumerate(cf.valid) if ok]
+        if not keep:
+            return {}
+        seqs = [cf.features[i] for i in keep]
+        ll = self.hmm.score_sequences(np.concatenate(seqs), [len(s) for s in seqs])
+        return {names[i]: float(v) / xi.shape[0] for i, v in zip(keep, ll)}
+
+    # ------------------------------------------------------------------ file form
+    def to_dict(self) -> dict[str, Any]:
+        h = self.hmm
+        return {
+            "verb": self.verb,
+            "type": self.type,
+            "windows": [list(w) for w in self.windows],
+            "hmm": {
+                "params": h.get_params(),
+                "means": np.asarray(h.means_).tolist(),
+                "covars": np.asarray(h.covars_).tolist(),
+                "transmat": np.asarray(h.transmat_).tolist(),
+                "durations": np.asarray(h.durations_).tolist(),
+            },
+            "training": _jsonable(self.training),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str = "model") -> VerbModel:
+        from .hmm import LeftToRightHMM
+
+        try:
+            h = d["hmm"]
+            hmm = LeftToRightHMM.from_params(
+                np.asarray(h["means"], dtype=float), np.asarray(h["covars"], dtype=float),
+                np.asarray(h["transmat"], dtype=float),
+                **{k: v for k, v in h["params"].items() if k != "n_states"},
+            )
+            hmm.durations_ = np.asarray(h["durations"], dtype=float)
+            windows = tuple(tuple(float(c) for c in w) for w in d["windows"])
+            as_windows(windows)
+            verb, kind = str(d["verb"]), str(d["type"])
+        except (KeyError, TypeError) as err:
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: missing or malformed field "
+                                   f"{err}") from None
+        except ValueError as err:
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: {err}") from None
+        if kind not in ("C1", "C2", "C3", "C4"):
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'type': expected one of "
+                                   f"C1..C4, got {kind!r}")
+        if hmm.durations_.shape != (hmm.means_.shape[0],):
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'durations': expected "
+                                   f"{hmm.means_.shape[0]} values, got {hmm.durations_.shape}")
+        return cls(verb, kind, hmm, windows, dict(d.get("training", {})))
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+class Model:
+    """Several learned verbs, saved together as one JSON file."""
+
+    def __init__(self, verbs: Mapping[str, VerbModel] | Iterable[VerbModel]):
+        items = list(verbs.values()) if isinstance(verbs, Mapping) else list(verbs)
+        self.verbs: dict[str, VerbModel] = {}
+        for v in items:
+            if not isinstance(v, VerbModel):
+                fail("Model", "verbs", "VerbModel objects", type(v).__name__, TypeError)
+            if v.verb in self.verbs:
+                fail("Model", "verbs", "one model per verb", f"two for {v.verb!r}")
+            self.verbs[v.verb] = v
+
+    def __getitem__(self, verb: str) -> VerbModel:
+        if verb not in self.verbs:
+            fail("Model", "verb", f"one of {sorted(self.verbs)}", repr(verb))
+        return self.verbs[verb]
+
+    def __contains__(self, verb: object) -> bool:
+        return verb in self.verbs
+
+    def __iter__(self):
+        return iter(self.verbs)
+
+    def __len__(self) -> int:
+        return len(self.verbs)
+
+    def generate(self, scene: Scene, verb: str, trajector: str, reference: str | None = None,
+                 **kwargs: Any) -> Generated:
+        """:meth:`VerbModel.generate` of ``verb``."""
+        if verb not in self.verbs:
+            fail("generate", "verb", f"one of the model's verbs {sorted(self.verbs)}", repr(verb))
+        return self.verbs[verb].generate(scene, trajector, reference, **kwargs)
+
+    def recognize(self, scene: Scene, trajectory: np.ndarray,
+                  trajector: str | None = None) -> list[Recognition]:
+        """(verb, reference) pairs ranked by log-likelihood per frame, best first.
+
+        ``trajector``: the moved object's id; by default the scene object
+        nearest the trajectory's first position.
+        """
+        fn = "recognize"
+        if not isinstance(scene, Scene):
+            fail(fn, "scene", "a rpdhmm.Scene", type(scene).__name__, TypeError)
+        x = as_trajectory(trajectory, fn, "trajectory", m=scene.m)
+        if trajector is None:
+            ids = list(scene.objects)
+            if not ids:
+                fail(fn, "scene", "at least one object (the trajector)", "an empty scene")
+            d = [float(np.linalg.norm(np.asarray(scene.objects[i]) - x[0])) for i in ids]
+            trajector = ids[int(np.argmin(d))]
+        elif trajector not in scene.objects:
+            fail(fn, "trajector", f"one of the scene's objects {list(scene.objects)}",
+                 repr(trajector))
+        scene = scene.replace_object(trajector, x[0])
+        out = []
+        for name, vm in self.verbs.items():
+            for ref, s in vm.score_references(scene, trajector, x).items():
+                out.append(Recognition(name, ref, s))
+        out.sort(key=lambda r: -r.loglik_per_frame if math.isfinite(r.loglik_per_frame)
+                 else math.inf)
+        return out
+
+    # ------------------------------------------------------------------ files
+    def to_dict(self) -> dict[str, Any]:
+        from . import __version__
+
+        return {
+            "format": MODEL_FORMAT,
+            "version": MODEL_VERSION,
+            "rpdhmm": __version__,
+            "verbs": [v.to_dict() for v in self.verbs.values()],
+        }
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the model as JSON (atomically: a temporary file, then a rename).
+        Floats are written at full precision, so load(save(m)) is exact."""
+        path = Path(path)
+        text = json.dumps(self.to_dict(), allow_nan=False)
+        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+        try:
+            tmp.write_text(text, encoding="utf-8")
+            os.replace(tmp, path)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Model:
+        """Read a model file; another format, a newer version or a damaged file
+        raises :class:`ModelFormatError` naming the file and the problem."""
+        path = Path(path)
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: no such file") from None
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: not a JSON model file "
+                                   f"({err})") from None
+        if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: field 'format': expected "
+                                   f"{MODEL_FORMAT!r}, got {_field(doc, 'format')}")
+        version = doc.get("version")
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: field 'version': expected an "
+                                   f"integer >= 1, got {version!r}")
+        if version > MODEL_VERSION:
+            raise ModelFormatError(
+                f"rpdhmm.load_model: {path}: field 'version': this rpdhmm reads model files "
+                f"up to version {MODEL_VERSION}, got version {version} (written by rpdhmm "
+                f"{doc.get('rpdhmm', 'unknown')}; upgrade rpdhmm to read it)")
+        verbs = doc.get("verbs")
+        if not isinstance(verbs, list) or not verbs:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: field 'verbs': expected a "
+                                   f"non-empty list, got {_field(doc, 'verbs')}")
+        models = []
+        for i, v in enumerate(verbs):
+            if not isinstance(v, dict):
+                raise ModelFormatError(f"rpdhmm.load_model: {path}: verbs[{i}]: expected an "
+                                       f"object, got {type(v).__name__}")
+            models.append(VerbModel.from_dict(v, where=f"{path}: verbs[{i}]"))
+        try:
+            return cls(models)
+        except ValueError as err:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: {err}") from None
+
+
+def _field(doc: Any, name: str) -> str:
+    if not isinstance(doc, dict):
+        return f"a JSON {type(doc).__name__}"
+    return repr(doc.get(name))[:80] if name in doc else "nothing (field missing)"
