@@ -157,7 +157,7 @@ class VerbModel:
         )
         dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
                                                   self.windows)
-        draws = dist.sample(samples, seed) if samples else np.zeros((0,) + dist.mean.shape)
+        draws = dist.sample(samples, seed if samples else 0)
         return Generated(np.array(dist.mean), dist.covariance_blocks(), draws, self.verb,
                          ref_name)
 
