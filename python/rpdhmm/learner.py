@@ -384,6 +384,13 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
 # ----------------------------------------------------------------------------- orchestration
 
 
+def _timed(fn, *args):
+    """Run a job and report how long it took (its share of a verb's learning time)."""
+    t = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t
+
+
 def _default_executor() -> Executor:
     return ProcessPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 8)),
                                initializer=_limit_threads)
@@ -470,7 +477,13 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
 
 
 def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
-    t0 = {v: time.perf_counter() for v in by_verb}
+    seconds = {v: 0.0 for v in by_verb}
+
+    def collect(fut, v):
+        out, dt = fut.result()
+        seconds[v] += dt
+        return out
+
     prepared = {v: [_prepare(d, cfg.windows) for d in ds] for v, ds in by_verb.items()}
     short = {
         v: min(p.n_frames for p in ps) for v, ps in prepared.items()
@@ -482,9 +495,10 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
                  f"for {cfg.search_states} states", f"{n} in a demonstration of {v!r}")
     # Step 1-2: one job per (verb, type).
     type_jobs = {
-        (v, k): ex.submit(_search_type, k, prepared[v], cfg) for v in by_verb for k in cfg.types
+        (v, k): ex.submit(_timed, _search_type, k, prepared[v], cfg)
+        for v in by_verb for k in cfg.types
     }
-    type_scores = {v: {k: type_jobs[(v, k)].result() for k in cfg.types} for v in by_verb}
+    type_scores = {v: {k: collect(type_jobs[(v, k)], v) for k in cfg.types} for v in by_verb}
     chosen = {v: _choose(type_scores[v]) for v in by_verb}
     # Step 3: one job per (verb, state count, fold).
     cv_jobs = {}
@@ -497,14 +511,15 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             if n > short[v] and not cfg.allow_skip:
                 continue
             for l in range(L):
-                cv_jobs[(v, n, l)] = ex.submit(_fold_score, chosen[v], prepared[v], refs, n, l, cfg)
+                cv_jobs[(v, n, l)] = ex.submit(_timed, _fold_score, chosen[v], prepared[v], refs,
+                                               n, l, cfg)
     cv_scores: dict[str, dict[int, float]] = {v: {} for v in by_verb}
     for v in by_verb:
         for n in cfg.state_counts:
             keys = [key for key in cv_jobs if key[0] == v and key[1] == n]
             if not keys:
                 continue
-            parts = [cv_jobs[key].result() for key in keys]
+            parts = [collect(cv_jobs[key], v) for key in keys]
             cv_scores[v][n] = sum(s for s, _ in parts) / sum(f for _, f in parts)
     n_states = {
         v: (max(cv_scores[v], key=lambda n: (cv_scores[v][n], -n)) if cv_scores[v]
@@ -514,19 +529,19 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     }
     # Step 4: refit on all.
     refit_jobs = {
-        v: ex.submit(_refit, chosen[v], prepared[v], type_scores[v][chosen[v]].references,
-                     n_states[v], cfg)
+        v: ex.submit(_timed, _refit, chosen[v], prepared[v],
+                     type_scores[v][chosen[v]].references, n_states[v], cfg)
         for v in by_verb
     }
     models, reports = {}, {}
     for v in by_verb:
-        hmm = refit_jobs[v].result()
+        hmm = collect(refit_jobs[v], v)
         refs = type_scores[v][chosen[v]].references
         reports[v] = VerbReport(
             verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
             chosen_type=chosen[v], references=list(refs),
             demonstration_ids=[p.id for p in prepared[v]], cv_scores=cv_scores[v],
-            n_states=n_states[v], seconds=time.perf_counter() - t0[v],
+            n_states=n_states[v], seconds=seconds[v],
         )
         models[v] = VerbModel(
             verb=v, type=chosen[v], hmm=hmm, windows=tuple(tuple(w) for w in cfg.windows),

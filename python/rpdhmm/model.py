@@ -117,9 +117,11 @@ class VerbModel:
                  f"{self.type} and refers to a landmark)", "None")
         if reference == "center":
             return np.asarray(scene.center, dtype=float), reference
-        if reference == trajector or reference == "x0":
-            fail(function, "reference", "an object other than the trajector",
-                 f"{reference!r} (the trajector itself defines no {self.type} frame)")
+        if reference in ("x0", trajector):
+            if self.type == "C2":
+                fail(function, "reference", "an object other than the trajector",
+                     f"{reference!r} (a C2 frame needs a reference away from the trajector)")
+            return np.asarray(scene.objects[trajector], dtype=float), "x0"
         if reference not in scene.objects:
             fail(function, "reference", f"one of the scene's objects {list(scene.objects)}",
                  repr(reference))
@@ -130,8 +132,9 @@ class VerbModel:
                  samples: int = 0, seed: int | None = None) -> Generated:
         """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
 
-        ``reference``: the landmark's object id (C1, C2; ``"center"`` is also a
-        candidate of eq. 7); ignored for C3 and C4. ``anchoring`` "origin"
+        ``reference``: the landmark's object id for C1 and C2 (the other
+        candidates of eq. 7 are ``"center"`` and, for C1, ``"x0"``, the
+        trajector's own position); ignored for C3 and C4. ``anchoring`` "origin"
         (default) or "paper" (eq. 12); ``pin`` "frame" (default), "state" (the
         paper's eq. 15) or "none"; ``eps`` the pinned position variance.
         ``samples`` trajectories are drawn from the trajectory distribution.

@@ -1,0 +1,173 @@
+"""Acceptance of the method on the embedded demonstrator (fixed seed)."""
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import rpdhmm
+from rpdhmm.experiment import format_results, run_experiment
+from rpdhmm.learner import LearnerConfig, learn
+
+SEED = 0
+
+
+@pytest.fixture(scope="module")
+def experiment():
+    return rpdhmm.make_experiment(SEED)
+
+
+@pytest.fixture(scope="module")
+def results(experiment):
+    return run_experiment(seed=SEED, experiment=experiment, executor="serial")
+
+
+def test_table_ii_is_recovered_on_ta9(results):
+    assert results.table2 == dict(rpdhmm.NATURAL_FRAME)
+
+
+def test_references_of_landmark_verbs_are_found(results):
+    right, total = results.reference_counts
+    assert total == 4 * sum(range(4, 10))  # 4 landmark verbs, L = 4 .. 9
+    assert results.reference_accuracy >= 0.95, (right, total)
+
+
+def test_generation_error_falls_with_more_demonstrations(results):
+    for verb in ("place-on", "jump-over", "move-closer", "move-away"):
+        assert results.D[verb][9] < results.D[verb][2], (verb, results.D[verb])
+
+
+def test_recognition_on_ra5(results):
+    assert results.recognition_accuracy >= 0.90
+
+
+def test_every_variant_is_measured(results):
+    for verb, d in results.D_variants.items():
+        assert set(d) == {"origin/frame", "origin/state", "paper/frame", "paper/state"}
+        assert all(math.isfinite(v) and v >= 0 for v in d.values()), verb
+    text = format_results(results)
+    assert "| place-on |" in text and "L=9" in text
+
+
+def test_report_carries_fig6_scores(results):
+    rep = results.reports[9]["place-on"]
+    assert set(rep.type_scores) == {"C1", "C2", "C3", "C4"}
+    for s in rep.type_scores.values():
+        assert s.penalised_per_frame <= s.loglik_per_frame + 1e-12
+    assert set(rep.cv_scores) <= {6, 10, 14, 18} and rep.n_states in rep.cv_scores
+    assert len(rep.references) == 9
+
+
+def test_c1_with_every_reference_at_x0_is_reported_as_c3(results):
+    # SPEC §4: for a C3 verb, C1's best solution uses x(0) and is the same frame.
+    for verb in ("raise", "put-down", "rotate"):
+        s = results.reports[9][verb].type_scores["C1"]
+        if all(r == "x0" for r in s.references):
+            assert s.reduces_to == "C3"
+        assert results.reports[9][verb].chosen_type == "C3"
+
+
+def test_model_file_round_trips_exactly(results, tmp_path):
+    model = results.models[9]
+    path = tmp_path / "model.json"
+    model.save(path)
+    again = rpdhmm.Model.load(path)
+    assert list(again) == list(model)
+    for verb in model:
+        a, b = model[verb], again[verb]
+        assert a.type == b.type and a.windows == b.windows
+        np.testing.assert_array_equal(a.hmm.means_, b.hmm.means_)
+        np.testing.assert_array_equal(a.hmm.covars_, b.hmm.covars_)
+        np.testing.assert_array_equal(a.hmm.transmat_, b.hmm.transmat_)
+        np.testing.assert_array_equal(a.durations, b.durations)
+
+
+def test_newer_or_foreign_model_files_are_refused(tmp_path):
+    import json
+
+    p = tmp_path / "m.json"
+    p.write_text(json.dumps({"format": "rpdhmm-model", "version": 99, "verbs": []}))
+    with pytest.raises(rpdhmm.ModelFormatError, match="version 99"):
+        rpdhmm.Model.load(p)
+    p.write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(rpdhmm.ModelFormatError, match="format"):
+        rpdhmm.Model.load(p)
+    p.write_text("{ not json")
+    with pytest.raises(rpdhmm.ModelFormatError, match="not a JSON"):
+        rpdhmm.Model.load(p)
+
+
+def test_generation_api(results, experiment):
+    model = results.models[9]
+    req = next(r for r in experiment.requests if r.verb == "place-on")
+    g = model.generate(req.scene, "place-on", req.trajector, req.reference, samples=3, seed=1)
+    T, m = g.trajectory.shape
+    assert m == 2 and g.covariance.shape == (T, 2, 2) and g.samples.shape == (3, T, 2)
+    np.testing.assert_allclose(g.trajectory[1], req.scene.objects[req.trajector], atol=0.5)
+    for anchoring in ("origin", "paper"):
+        for pin in ("frame", "state"):
+            g2 = model.generate(req.scene, "place-on", req.trajector, req.reference,
+                                anchoring=anchoring, pin=pin)
+            assert np.all(np.isfinite(g2.trajectory))
+
+
+def test_generation_errors_name_the_problem(results, experiment):
+    model = results.models[9]
+    req = next(r for r in experiment.requests if r.verb == "move-closer")
+    with pytest.raises(ValueError, match="argument 'verb'"):
+        model.generate(req.scene, "fly", req.trajector, req.reference)
+    with pytest.raises(ValueError, match="argument 'trajector'"):
+        model.generate(req.scene, "move-closer", "nobody", req.reference)
+    with pytest.raises(ValueError, match="argument 'reference'"):
+        model.generate(req.scene, "move-closer", req.trajector, "nothing")
+    with pytest.raises(ValueError, match="argument 'reference'"):
+        model.generate(req.scene, "move-closer", req.trajector, req.trajector)
+    # a C2 reference on top of the trajector is a degenerate frame
+    scene = req.scene.replace_object(req.reference, req.scene.objects[req.trajector])
+    with pytest.raises(ValueError, match="degenerate"):
+        model.generate(scene, "move-closer", req.trajector, req.reference)
+
+
+def test_recognition_ranks_and_refuses_short_trajectories(results, experiment):
+    model = results.models[9]
+    demo = next(d for d in experiment.test if d.verb == "jump-over")
+    ranked = model.recognize(demo.scene, demo.trajectory, demo.trajector)
+    assert ranked[0].verb == "jump-over"
+    scores = [r.loglik_per_frame for r in ranked]
+    assert scores == sorted(scores, reverse=True)
+    with pytest.raises(ValueError, match="frames"):
+        model.recognize(demo.scene, demo.trajectory[:4], demo.trajector)
+
+
+def test_any_executor_gives_the_same_model(experiment):
+    demos = [d for d in experiment.training(4) if d.verb == "move-closer"]
+    cfg = LearnerConfig(state_counts=(6, 10))
+    m1, r1 = learn(demos, cfg, executor="serial")
+    with ThreadPoolExecutor(2) as ex:
+        m2, r2 = learn(demos, cfg, executor=ex)
+    assert r1["move-closer"].references == r2["move-closer"].references
+    np.testing.assert_array_equal(m1["move-closer"].hmm.means_, m2["move-closer"].hmm.means_)
+
+
+def test_dask_client_works_as_executor(experiment):
+    distributed = pytest.importorskip("dask.distributed")
+    demos = [d for d in experiment.training(3) if d.verb == "raise"]
+    cfg = LearnerConfig(state_counts=(6,))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        models, reports = learn(demos, cfg, executor=client)
+    ref, _ = learn(demos, cfg, executor="serial")
+    np.testing.assert_array_equal(models["raise"].hmm.means_, ref["raise"].hmm.means_)
+
+
+def test_bad_learner_input():
+    with pytest.raises(ValueError, match="at least one Demonstration"):
+        learn([])
+    with pytest.raises(TypeError, match="Demonstration objects"):
+        learn([object()], executor="serial")
+    with pytest.raises(ValueError, match="state_counts"):
+        LearnerConfig(state_counts=())
+    with pytest.raises(ValueError, match="types"):
+        LearnerConfig(types=("C9",))
