@@ -22,3 +22,6 @@ run(${CMAKE_COMMAND} --build "${WORK_DIR}/build" --config ${CONFIG})
 find_program(consumer NAMES consumer PATHS "${WORK_DIR}/build" "${WORK_DIR}/build/${CONFIG}"
              NO_DEFAULT_PATH REQUIRED)
 run("${consumer}")
+find_program(example NAMES generate PATHS "${WORK_DIR}/build" "${WORK_DIR}/build/${CONFIG}"
+             NO_DEFAULT_PATH REQUIRED)
+run("${example}")
