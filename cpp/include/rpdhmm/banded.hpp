@@ -1,0 +1,119 @@
+// rpdhmm/banded.hpp - symmetric positive definite block-banded matrices and
+// their block Cholesky factor: the solver behind trajectory generation (eq. 24).
+//
+// The system W^T P W of eq. 24 couples position t only with positions
+// t - 2L' .. t + 2L': it is block-banded with m x m blocks and block bandwidth
+// b = 2L'. Its Cholesky factor L (A = L L^T) is lower block-banded with the
+// same bandwidth, so factor, solves, sampling and the diagonal blocks of A^-1
+// all cost O(n b^2 m^3) time and O(n b m^2) memory for n block rows, instead
+// of O((n m)^3) and O((n m)^2) for a dense matrix. Block sizes 1, 2 and 3 run
+// on fixed-size kernels; any other size works through a dynamic one.
+#pragma once
+
+#include <memory>
+
+#include "rpdhmm/fwd.hpp"
+
+namespace rpdhmm {
+
+/// A symmetric matrix of n x n blocks, each m x m, with block (i, j) = 0 when
+/// |i - j| > b. Only the lower band is stored: for block row i the blocks
+/// (i, i - d), d = 0..b, each as a row-major m x m array; slots with i - d < 0
+/// exist in storage and are unused.
+class BlockBandedMatrix {
+ public:
+  /// An empty (0 x 0) matrix.
+  BlockBandedMatrix() = default;
+  /// n x n blocks of size m x m and block bandwidth b, all zero (or left
+  /// uninitialised when `zero` is false: the caller then writes every block).
+  BlockBandedMatrix(Index blocks, Index block_size, Index bandwidth, bool zero = true);
+
+  BlockBandedMatrix(BlockBandedMatrix&&) noexcept = default;
+  BlockBandedMatrix& operator=(BlockBandedMatrix&&) noexcept = default;
+  BlockBandedMatrix(const BlockBandedMatrix& other);
+  BlockBandedMatrix& operator=(const BlockBandedMatrix& other);
+
+  /// n: the number of block rows.
+  Index blocks() const { return n_; }
+  /// m: the size of a block.
+  Index block_size() const { return m_; }
+  /// b: the block bandwidth.
+  Index bandwidth() const { return b_; }
+
+  /// Block (i, i - d) as a row-major m x m array, 0 <= d <= b.
+  double* block(Index i, Index d) { return data_.get() + (i * (b_ + 1) + d) * m_ * m_; }
+  const double* block(Index i, Index d) const {
+    return data_.get() + (i * (b_ + 1) + d) * m_ * m_;
+  }
+  /// The same block as an Eigen view.
+  Eigen::Map<RowMatrixXd> block_view(Index i, Index d) { return {block(i, d), m_, m_}; }
+  Eigen::Map<const RowMatrixXd> block_view(Index i, Index d) const {
+    return {block(i, d), m_, m_};
+  }
+
+  /// The full symmetric (n m) x (n m) matrix; for tests and small problems.
+  RowMatrixXd to_dense() const;
+  /// A dense row-major matrix's band (entries outside the band are ignored).
+  static BlockBandedMatrix from_dense(const MatrixCRef& a, Index block_size, Index bandwidth);
+
+ private:
+  Index n_ = 0, m_ = 0, b_ = 0;
+  std::unique_ptr<double[]> data_;
+};
+
+/// The block Cholesky factorisation A = L L^T of a symmetric positive definite
+/// BlockBandedMatrix; L is lower block-banded with A's bandwidth and is kept in
+/// A's storage (diagonal blocks lower triangular).
+///
+/// A pivot p_j of the scalar Cholesky recursion is accepted when
+/// p_j > tolerance * A_jj: a smaller one means that A is singular to working
+/// precision (for eq. 24, that the windows and precisions do not determine
+/// some position, e.g. delta windows without a static window).
+class BlockBandedCholesky {
+ public:
+  /// Relative pivot tolerance used by default.
+  static constexpr double kDefaultTolerance = 1e-11;
+
+  /// An empty factor (of a 0 x 0 matrix).
+  BlockBandedCholesky() = default;
+
+  /// Factor `a` (consumed) in O(n b^2 m^3) time. Check info() before use.
+  explicit BlockBandedCholesky(BlockBandedMatrix a, double tolerance = kDefaultTolerance);
+
+  /// Factor block rows [begin, end) of `a` in place, given that rows < begin
+  /// hold L already and rows >= begin hold A. Returns the first block row whose
+  /// pivot fails the tolerance, or -1. Lets a caller interleave assembly and
+  /// factorisation block by block (cache-friendly for long trajectories).
+  static Index factor_rows(BlockBandedMatrix& a, Index begin, Index end,
+                           double tolerance = kDefaultTolerance);
+  /// Forward substitution L y = r for block rows [begin, end) of r (n x m
+  /// row-major, in place), given rows < begin of r already solved.
+  static void forward_rows(const BlockBandedMatrix& l, Index begin, Index end, double* r);
+  /// Adopt an already factored L (e.g. from factor_rows over all rows).
+  static BlockBandedCholesky from_factor(BlockBandedMatrix l);
+
+  /// -1 on success, else the block row where factorisation stopped.
+  Index info() const { return info_; }
+  /// The factor L.
+  const BlockBandedMatrix& factor() const { return l_; }
+
+  /// Solve A x = r in place; r has n*m entries (an n x m row-major array).
+  void solve_in_place(double* r) const;
+  /// Solve L y = r in place.
+  void solve_lower_in_place(double* r) const;
+  /// Solve L^T x = y in place. With y ~ N(0, I), x ~ N(0, A^-1).
+  void solve_upper_in_place(double* y) const;
+
+  /// The n diagonal m x m blocks of A^-1 as an (n m) x m block column, by the
+  /// selected-inverse recursion of Takahashi et al. on L: with S = A^-1,
+  /// S L = L^-T gives, for j = i + b .. i,
+  ///   S_ji = (delta_ji L_ii^-T - sum_{k=i+1}^{i+b} S_jk L_ki) L_ii^-1,
+  /// which needs only S's band. O(n b^2 m^3) time, O(b^2 m^2) extra memory.
+  RowMatrixXd inverse_diagonal_blocks() const;
+
+ private:
+  BlockBandedMatrix l_;
+  Index info_ = -1;
+};
+
+}  // namespace rpdhmm

@@ -1,0 +1,145 @@
+// rpdhmm/generator.hpp - maximum-likelihood trajectory generation (paper
+// Appendix, eq. 17-24).
+//
+// Given a Gaussian over the feature vector xi_i at each feature frame i
+// (mean mu_i, precision P_i = Sigma_i^-1, both over the K*m entries of
+// [Delta^(0) x, ..., Delta^(K-1) x]), the trajectory x (T x m) that maximises
+// N(W x; mu, P^-1) solves (eq. 24)
+//   W^T P W x = W^T P mu,
+// where W (eq. 22) is the feature operator of DeltaWindows and P is
+// block-diagonal with the F blocks P_i. Feature frame i covers positions
+// i .. i + 2L' (it is position t = L' + i, eq. 19-21), so T = F + 2L'.
+//
+// W^T P W has m x m blocks and block bandwidth 2L'. It is assembled in band
+// storage (never as a dense or T m x T m matrix) and factored by the block
+// Cholesky of banded.hpp, interleaved block row by block row with the
+// assembly: O(T L'^2 K^2 m^3) time and O(T L' m^2) memory. The same factor
+// gives the trajectory covariance (W^T P W)^-1 (its diagonal blocks) and
+// samples x ~ N(x_hat, (W^T P W)^-1).
+//
+// Means and precisions come either per feature frame or per HMM state with a
+// state index q_i (eq. 9 expanded along the durations), so a trajectory of a
+// million frames needs only the N state Gaussians and F indices.
+#pragma once
+
+#include <cstdint>
+
+#include "rpdhmm/banded.hpp"
+#include "rpdhmm/delta.hpp"
+#include "rpdhmm/fwd.hpp"
+
+namespace rpdhmm {
+
+/// How precisions are given.
+enum class PrecisionForm {
+  /// A full (K m) x (K m) block per frame or state, stacked as a (count*K*m) x (K*m)
+  /// block column; each block must be symmetric positive definite.
+  kFull,
+  /// The diagonal only: one row of K*m entries per frame or state, all > 0.
+  kDiagonal,
+};
+
+namespace detail {
+
+/// A validated, non-owning view of the generator's input (the arrays must
+/// outlive it). Built by check_gaussians; shared by the banded and the CHOLMOD
+/// generators.
+struct GaussianView {
+  Index frames = 0;   ///< F, feature frames
+  Index sources = 0;  ///< number of distinct Gaussians: F (per frame) or N (states)
+  Index dim = 0;      ///< m
+  Index features = 0; ///< K*m
+  PrecisionForm form = PrecisionForm::kFull;
+  const double* means = nullptr;
+  Index means_stride = 0;
+  const double* precisions = nullptr;
+  Index precisions_stride = 0;
+  const Index* state_index = nullptr;  ///< null for per-frame input
+
+  /// The Gaussian used at feature frame i.
+  Index source(Index i) const { return state_index ? state_index[i] : i; }
+  /// Mean of Gaussian s (K*m entries).
+  const double* mean(Index s) const { return means + s * means_stride; }
+  /// Row r of the precision of Gaussian s (full form) or its diagonal (r = 0).
+  const double* precision_row(Index s, Index r) const {
+    return precisions + (form == PrecisionForm::kFull ? (s * features + r) : s) * precisions_stride;
+  }
+};
+
+/// Check means/precisions against the windows and return the view. With
+/// `state_index` null the input is per frame (arguments 'means',
+/// 'precisions'), else per state (arguments 'state_means',
+/// 'state_precisions', 'state_index'). Throws std::invalid_argument naming
+/// `function` and the argument on a wrong shape, a non-finite value, a
+/// precision that is not symmetric positive definite (full: Cholesky per
+/// block; diagonal: every entry > 0), an empty input or an index out of range.
+GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
+                             const MatrixCRef& means, const MatrixCRef& precisions,
+                             PrecisionForm form, const IndexVectorCRef* state_index);
+
+/// The error raised when W^T P W is not positive definite to working precision.
+[[noreturn]] void throw_singular(const char* function, const GaussianView& g, Index position);
+
+}  // namespace detail
+
+/// The linear system of eq. 24 for one state sequence, assembled and factored
+/// once (O(T K^2 L'^2 m^3) time, O(T L' m^2) memory); mean(), covariance_blocks()
+/// and sample() then reuse the factor.
+class TrajectorySystem {
+ public:
+  /// An empty system (no positions).
+  TrajectorySystem() = default;
+
+  /// Per-frame input: `means` F x (K m), row i the mean of xi at feature frame
+  /// i (position L' + i); `precisions` F blocks of (K m) x (K m) as an
+  /// (F K m) x (K m) block column (kFull) or F x (K m) (kDiagonal).
+  TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,
+                   const MatrixCRef& precisions, PrecisionForm form);
+
+  /// State-indexed input: N state means (N x K m) and precisions (N blocks or
+  /// N x K m), and the state of every feature frame, `state_index` (length F,
+  /// values in [0, N)). Assembly costs O(N K^2 L'^2 m^2) for the states plus
+  /// O(L'^2 m^2) per frame.
+  TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& state_means,
+                   const MatrixCRef& state_precisions, PrecisionForm form,
+                   const IndexVectorCRef& state_index);
+
+  /// T = F + 2L', the number of positions.
+  Index num_positions() const { return mean_.rows(); }
+  /// m, the dimension of a position.
+  Index dim() const { return mean_.cols(); }
+
+  /// x_hat, the solution of eq. 24 (T x m). O(1): solved at construction.
+  const RowMatrixXd& mean() const { return mean_; }
+
+  /// The T diagonal m x m blocks of the trajectory covariance (W^T P W)^-1
+  /// as a (T m) x m block column, by the selected inverse of the banded
+  /// factor. O(T L'^2 m^3).
+  RowMatrixXd covariance_blocks() const { return chol_.inverse_diagonal_blocks(); }
+
+  /// n trajectories drawn from N(x_hat, (W^T P W)^-1) as x_hat + L^-T z with
+  /// z ~ N(0, I): an (n T) x m array, draw k in rows [k T, (k+1) T).
+  /// Deterministic for a given seed on every platform: std::mt19937_64 and a
+  /// Box-Muller transform of 53-bit uniforms. O(n T L' m^2).
+  RowMatrixXd sample(Index n, std::uint64_t seed) const;
+
+  /// The block Cholesky factor of W^T P W.
+  const BlockBandedCholesky& cholesky() const { return chol_; }
+
+ private:
+  TrajectorySystem(const char* function, const DeltaWindows& windows,
+                   const detail::GaussianView& g);
+  BlockBandedCholesky chol_;
+  RowMatrixXd mean_;
+};
+
+/// One-shot eq. 24 with per-frame input (see TrajectorySystem): x_hat, T x m.
+RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means,
+                 const MatrixCRef& precisions, PrecisionForm form);
+
+/// One-shot eq. 24 with state-indexed input (see TrajectorySystem): x_hat, T x m.
+RowMatrixXd mlpg_states(const DeltaWindows& windows, const MatrixCRef& state_means,
+                        const MatrixCRef& state_precisions, PrecisionForm form,
+                        const IndexVectorCRef& state_index);
+
+}  // namespace rpdhmm

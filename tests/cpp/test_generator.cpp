@@ -1,0 +1,301 @@
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <random>
+#include <string>
+
+#include "rpdhmm/banded.hpp"
+#include "rpdhmm/generator.hpp"
+
+using rpdhmm::BlockBandedCholesky;
+using rpdhmm::BlockBandedMatrix;
+using rpdhmm::DeltaWindows;
+using rpdhmm::Index;
+using rpdhmm::PrecisionForm;
+using rpdhmm::RowMatrixXd;
+using rpdhmm::TrajectorySystem;
+using IndexVector = Eigen::Matrix<Index, Eigen::Dynamic, 1>;
+
+namespace {
+
+RowMatrixXd random_matrix(std::mt19937_64& gen, Index rows, Index cols) {
+  std::normal_distribution<double> n;
+  RowMatrixXd a(rows, cols);
+  for (Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
+  return a;
+}
+
+// d x d SPD with eigenvalues roughly in [0.5, 5].
+RowMatrixXd random_spd(std::mt19937_64& gen, Index d) {
+  const RowMatrixXd a = random_matrix(gen, d, d);
+  return (a * a.transpose() / static_cast<double>(d) + 0.5 * RowMatrixXd::Identity(d, d)).eval();
+}
+
+// A random SPD block-banded matrix (diagonally dominant by blocks).
+RowMatrixXd random_banded_spd(std::mt19937_64& gen, Index n, Index m, Index b) {
+  RowMatrixXd a = RowMatrixXd::Zero(n * m, n * m);
+  for (Index i = 0; i < n; ++i)
+    for (Index d = 1; d <= std::min(b, i); ++d) {
+      const RowMatrixXd blk = 0.3 * random_matrix(gen, m, m);
+      a.block(i * m, (i - d) * m, m, m) = blk;
+      a.block((i - d) * m, i * m, m, m) = blk.transpose();
+    }
+  for (Index i = 0; i < n; ++i)
+    a.block(i * m, i * m, m, m) += random_spd(gen, m) + 2.0 * b * RowMatrixXd::Identity(m, m);
+  return a;
+}
+
+// The dense W of eq. 22, (F K m) x (T m), built column by column from features().
+RowMatrixXd dense_w(const DeltaWindows& w, Index T, Index m) {
+  const Index F = w.num_feature_frames(T), Km = w.count() * m;
+  RowMatrixXd W(F * Km, T * m);
+  for (Index p = 0; p < T; ++p)
+    for (Index r = 0; r < m; ++r) {
+      RowMatrixXd e = RowMatrixXd::Zero(T, m);
+      e(p, r) = 1.0;
+      const RowMatrixXd xi = w.features(e);
+      W.col(p * m + r) = Eigen::Map<const Eigen::VectorXd>(xi.data(), xi.size());
+    }
+  return W;
+}
+
+struct Problem {
+  RowMatrixXd means, precisions, dense_p;  // dense_p: the (F K m)^2 block diagonal P
+};
+
+Problem random_problem(std::mt19937_64& gen, Index F, Index Km, PrecisionForm form) {
+  Problem p;
+  p.means = random_matrix(gen, F, Km);
+  p.dense_p = RowMatrixXd::Zero(F * Km, F * Km);
+  if (form == PrecisionForm::kFull) {
+    p.precisions.resize(F * Km, Km);
+    for (Index i = 0; i < F; ++i) {
+      p.precisions.middleRows(i * Km, Km) = random_spd(gen, Km);
+      p.dense_p.block(i * Km, i * Km, Km, Km) = p.precisions.middleRows(i * Km, Km);
+    }
+  } else {
+    p.precisions = (random_matrix(gen, F, Km).array().abs() + 0.2).matrix();
+    for (Index i = 0; i < F; ++i)
+      p.dense_p.block(i * Km, i * Km, Km, Km) = p.precisions.row(i).transpose().asDiagonal();
+  }
+  return p;
+}
+
+RowMatrixXd dense_solution(const DeltaWindows& w, const Problem& p, Index T, Index m) {
+  const RowMatrixXd W = dense_w(w, T, m);
+  const RowMatrixXd A = W.transpose() * p.dense_p * W;
+  const Eigen::VectorXd mu = Eigen::Map<const Eigen::VectorXd>(p.means.data(), p.means.size());
+  const Eigen::VectorXd x = A.llt().solve(W.transpose() * p.dense_p * mu);
+  return Eigen::Map<const RowMatrixXd>(x.data(), T, m);
+}
+
+double rel_err(const RowMatrixXd& a, const RowMatrixXd& b) {
+  return (a - b).norm() / std::max(1e-300, b.norm());
+}
+
+template <typename F>
+std::string message_of(F&& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "(no exception)";
+}
+
+}  // namespace
+
+TEST(Banded, CholeskySolveAndInverseMatchDense) {
+  std::mt19937_64 gen(1);
+  for (Index m : {1, 2, 3, 4})
+    for (Index b : {0, 1, 2, 4})
+      for (Index n : {1, 2, 5, 17}) {
+        const RowMatrixXd A = random_banded_spd(gen, n, m, b);
+        const BlockBandedMatrix band = BlockBandedMatrix::from_dense(A, m, b);
+        ASSERT_LT(rel_err(band.to_dense(), A), 1e-15);
+        const BlockBandedCholesky chol(band);
+        ASSERT_EQ(chol.info(), -1) << "m=" << m << " b=" << b << " n=" << n;
+        const RowMatrixXd r = random_matrix(gen, n, m);
+        RowMatrixXd x = r;
+        chol.solve_in_place(x.data());
+        const Eigen::VectorXd xd =
+            A.llt().solve(Eigen::Map<const Eigen::VectorXd>(r.data(), r.size()));
+        EXPECT_LT((Eigen::Map<const Eigen::VectorXd>(x.data(), x.size()) - xd).norm(),
+                  1e-12 * xd.norm())
+            << "m=" << m << " b=" << b << " n=" << n;
+        const RowMatrixXd inv = A.inverse();
+        const RowMatrixXd blocks = chol.inverse_diagonal_blocks();
+        for (Index i = 0; i < n; ++i)
+          EXPECT_LT(rel_err(blocks.middleRows(i * m, m), inv.block(i * m, i * m, m, m)), 1e-12)
+              << "m=" << m << " b=" << b << " n=" << n << " block " << i;
+        // L L^T reproduces A.
+        const RowMatrixXd L = chol.factor().to_dense().triangularView<Eigen::Lower>();
+        EXPECT_LT(rel_err(L * L.transpose(), A), 1e-13);
+      }
+}
+
+TEST(Banded, ReportsTheFirstRowThatIsNotPositiveDefinite) {
+  RowMatrixXd A(3, 3);
+  A << 2, -1, 0, -1, 2, -1, 0, -1, -5;
+  const BlockBandedCholesky chol(BlockBandedMatrix::from_dense(A, 1, 1));
+  EXPECT_EQ(chol.info(), 2);
+  // A singular path Laplacian: the last pivot vanishes.
+  RowMatrixXd Lap = RowMatrixXd::Zero(6, 6);
+  for (Index i = 0; i < 5; ++i) {
+    Lap(i, i) += 1;
+    Lap(i + 1, i + 1) += 1;
+    Lap(i, i + 1) = Lap(i + 1, i) = -1;
+  }
+  EXPECT_EQ(BlockBandedCholesky(BlockBandedMatrix::from_dense(Lap, 1, 1)).info(), 5);
+}
+
+class GeneratorVsDense : public ::testing::TestWithParam<std::tuple<int, int, bool, bool>> {};
+
+TEST_P(GeneratorVsDense, SolutionAndCovarianceEqualTheDenseOnes) {
+  const auto [m, T, full, per_state] = GetParam();
+  const DeltaWindows w = DeltaWindows::standard();
+  const Index Km = 3 * m, F = w.num_feature_frames(T);
+  const PrecisionForm form = full ? PrecisionForm::kFull : PrecisionForm::kDiagonal;
+  std::mt19937_64 gen(100 + 7 * m + T + full + 2 * per_state);
+  Problem frame_problem;
+  TrajectorySystem sys;
+  if (per_state) {
+    const Index N = 4;
+    const Problem states = random_problem(gen, N, Km, form);
+    IndexVector q(F);
+    for (Index i = 0; i < F; ++i) q[i] = (i * N) / F;
+    // The same input written out per frame, for the dense reference.
+    frame_problem.means.resize(F, Km);
+    frame_problem.dense_p = RowMatrixXd::Zero(F * Km, F * Km);
+    for (Index i = 0; i < F; ++i) {
+      frame_problem.means.row(i) = states.means.row(q[i]);
+      frame_problem.dense_p.block(i * Km, i * Km, Km, Km) =
+          states.dense_p.block(q[i] * Km, q[i] * Km, Km, Km);
+    }
+    sys = TrajectorySystem(w, states.means, states.precisions, form, q);
+  } else {
+    frame_problem = random_problem(gen, F, Km, form);
+    sys = TrajectorySystem(w, frame_problem.means, frame_problem.precisions, form);
+  }
+  const RowMatrixXd ref = dense_solution(w, frame_problem, T, m);
+  ASSERT_EQ(sys.mean().rows(), T);
+  ASSERT_EQ(sys.mean().cols(), m);
+  EXPECT_LT(rel_err(sys.mean(), ref), 1e-10);
+
+  const RowMatrixXd W = dense_w(w, T, m);
+  const RowMatrixXd cov = (W.transpose() * frame_problem.dense_p * W).inverse();
+  const RowMatrixXd blocks = sys.covariance_blocks();
+  for (Index t = 0; t < T; ++t)
+    EXPECT_LT(rel_err(blocks.middleRows(t * m, m), cov.block(t * m, t * m, m, m)), 1e-10)
+        << "position " << t;
+}
+
+INSTANTIATE_TEST_SUITE_P(Sizes, GeneratorVsDense,
+                         ::testing::Combine(::testing::Values(1, 2, 3),
+                                            ::testing::Values(3, 4, 9, 40),
+                                            ::testing::Bool(), ::testing::Bool()));
+
+TEST(Generator, LongWindowsMatchTheDenseSolution) {
+  const DeltaWindows w({{1.0}, {-0.2, -0.1, 0.0, 0.1, 0.2}, {0.1, 0.0, -0.2, 0.0, 0.1}, {1.0, -2.0, 1.0}});
+  std::mt19937_64 gen(3);
+  for (Index m : {1, 2, 3, 5}) {
+    const Index T = 31, F = w.num_feature_frames(T), Km = w.count() * m;
+    const Problem p = random_problem(gen, F, Km, PrecisionForm::kFull);
+    const TrajectorySystem sys(w, p.means, p.precisions, PrecisionForm::kFull);
+    EXPECT_LT(rel_err(sys.mean(), dense_solution(w, p, T, m)), 1e-10) << "m=" << m;
+  }
+}
+
+TEST(Generator, StaticWindowOnlyGivesBackTheMeans) {
+  const DeltaWindows w(std::vector<std::vector<double>>{{1.0}});
+  std::mt19937_64 gen(4);
+  const Problem p = random_problem(gen, 25, 3, PrecisionForm::kFull);
+  const RowMatrixXd x = rpdhmm::mlpg(w, p.means, p.precisions, PrecisionForm::kFull);
+  EXPECT_LT(rel_err(x, p.means), 1e-13);
+}
+
+TEST(Generator, SamplesAreDeterministicPerSeedAndCentred) {
+  const DeltaWindows w = DeltaWindows::standard();
+  std::mt19937_64 gen(5);
+  const Problem p = random_problem(gen, 20, 6, PrecisionForm::kFull);
+  const TrajectorySystem sys(w, p.means, p.precisions, PrecisionForm::kFull);
+  const RowMatrixXd a = sys.sample(3, 42), b = sys.sample(3, 42), c = sys.sample(3, 43);
+  ASSERT_EQ(a.rows(), 3 * 22);
+  EXPECT_EQ(a, b);
+  EXPECT_GT((a - c).norm(), 1e-3);
+  EXPECT_EQ(sys.sample(0, 1).rows(), 0);
+  // The mean of many draws approaches x_hat within a few standard errors.
+  const Index n = 4000;
+  const RowMatrixXd many = sys.sample(n, 7);
+  RowMatrixXd avg = RowMatrixXd::Zero(22, 2);
+  for (Index k = 0; k < n; ++k) avg += many.middleRows(k * 22, 22);
+  avg /= static_cast<double>(n);
+  const RowMatrixXd blocks = sys.covariance_blocks();
+  for (Index t = 0; t < 22; ++t)
+    for (Index j = 0; j < 2; ++j)
+      EXPECT_LT(std::abs(avg(t, j) - sys.mean()(t, j)),
+                5.0 * std::sqrt(blocks(t * 2 + j, j) / static_cast<double>(n)));
+}
+
+TEST(Generator, SingularSystemIsReported) {
+  const DeltaWindows w({{-0.5, 0.0, 0.5}, {0.25, -0.5, 0.25}});  // no static window
+  std::mt19937_64 gen(6);
+  for (Index T : {5, 200, 20000}) {
+    const RowMatrixXd means = random_matrix(gen, T - 2, 4);
+    const RowMatrixXd prec = (random_matrix(gen, T - 2, 4).array().abs() + 0.2).matrix();
+    const std::string msg =
+        message_of([&] { rpdhmm::mlpg(w, means, prec, PrecisionForm::kDiagonal); });
+    EXPECT_NE(msg.find("rpdhmm.mlpg: argument 'precisions'"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("singular"), std::string::npos) << msg;
+  }
+}
+
+TEST(Generator, BadInputNamesTheArgument) {
+  const DeltaWindows w = DeltaWindows::standard();
+  std::mt19937_64 gen(8);
+  const Problem p = random_problem(gen, 10, 6, PrecisionForm::kFull);
+  const auto full = PrecisionForm::kFull, diag = PrecisionForm::kDiagonal;
+  auto expect = [](const std::string& msg, const std::string& arg, const std::string& words) {
+    EXPECT_NE(msg.find("argument '" + arg + "'"), std::string::npos) << msg;
+    EXPECT_NE(msg.find(words), std::string::npos) << msg;
+  };
+  expect(message_of([&] { rpdhmm::mlpg(w, RowMatrixXd(10, 5), p.precisions, full); }), "means",
+         "K = 3 windows");
+  expect(message_of([&] { rpdhmm::mlpg(w, RowMatrixXd(0, 6), RowMatrixXd(0, 6), full); }),
+         "means", "F >= 1");
+  expect(message_of([&] { rpdhmm::mlpg(w, p.means, p.precisions.topRows(54), full); }),
+         "precisions", "10 blocks of 6 x 6");
+  expect(message_of([&] { rpdhmm::mlpg(w, p.means, RowMatrixXd::Ones(9, 6), diag); }),
+         "precisions", "10 x 6");
+  RowMatrixXd bad = p.means;
+  bad(4, 2) = std::numeric_limits<double>::infinity();
+  expect(message_of([&] { rpdhmm::mlpg(w, bad, p.precisions, full); }), "means", "row 4");
+  RowMatrixXd np = p.precisions;
+  np.block(18, 0, 6, 6) = -RowMatrixXd::Identity(6, 6);
+  expect(message_of([&] { rpdhmm::mlpg(w, p.means, np, full); }), "precisions",
+         "block 3, which is not positive definite");
+  RowMatrixXd asym = p.precisions;
+  asym(1, 0) += 0.5;
+  expect(message_of([&] { rpdhmm::mlpg(w, p.means, asym, full); }), "precisions", "symmetric");
+  RowMatrixXd nanp = p.precisions;
+  nanp(7, 1) = std::numeric_limits<double>::quiet_NaN();
+  expect(message_of([&] { rpdhmm::mlpg(w, p.means, nanp, full); }), "precisions", "block 1");
+  RowMatrixXd zd = RowMatrixXd::Ones(10, 6);
+  zd(2, 3) = 0.0;
+  expect(message_of([&] { rpdhmm::mlpg(w, p.means, zd, diag); }), "precisions", "> 0");
+
+  const RowMatrixXd sm = p.means.topRows(3), sp = p.precisions.topRows(18);
+  IndexVector q(5);
+  q << 0, 1, 2, 3, 1;
+  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, q); }), "state_index",
+         "[0, 3)");
+  q[3] = -1;
+  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, q); }), "state_index",
+         "-1 at frame 3");
+  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, IndexVector(0)); }),
+         "state_index", "at least one");
+  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp.topRows(12), full, q); }),
+         "state_precisions", "3 blocks");
+  const TrajectorySystem sys(w, p.means, p.precisions, full);
+  expect(message_of([&] { sys.sample(-1, 0); }), "n", ">= 0");
+}
