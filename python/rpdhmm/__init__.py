@@ -9,12 +9,22 @@ from __future__ import annotations
 
 from . import _core
 from .delta import STANDARD_WINDOWS, DeltaWindows, features
+from .generator import (
+    TrajectoryDistribution,
+    mlpg,
+    mlpg_states,
+    precisions_from_covariances,
+)
 
 __version__: str = _core.__version__
 
 __all__ = [
     "STANDARD_WINDOWS",
     "DeltaWindows",
+    "TrajectoryDistribution",
     "__version__",
     "features",
+    "mlpg",
+    "mlpg_states",
+    "precisions_from_covariances",
 ]

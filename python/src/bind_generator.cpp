@@ -1,9 +1,200 @@
+// Bindings for rpdhmm/generator.hpp and rpdhmm/cholmod_generator.hpp.
+//
+// Argument shapes are checked here (with the GIL held), then the kernels run
+// with the GIL released. Precisions arrive as (count, K m, K m) for full
+// blocks or (count, K m) for diagonals; `diagonal` says which.
+#include <cstdint>
+#include <utility>
+#include <vector>
+
 #include "bindings.hpp"
+#include "rpdhmm/generator.hpp"
+#ifdef RPDHMM_HAS_CHOLMOD
+#include "rpdhmm/cholmod_generator.hpp"
+#endif
 
 namespace rpdhmm {
 namespace python {
+namespace {
 
-void bind_generator(py::module_& m) { (void)m; }
+using IndexArray = py::array_t<Index, py::array::c_style | py::array::forcecast>;
+using ConstMap = Eigen::Map<const RowMatrixXd>;
+
+ConstMap matrix_of(const DoubleArray& a, const char* function, const char* argument) {
+  RPDHMM_CHECK_ARG(a.ndim() == 2, function, argument, "a 2-D array", "shape " << shape_of(a));
+  return ConstMap(a.data(), a.shape(0), a.shape(1));
+}
+
+ConstMap precisions_of(const DoubleArray& a, bool diagonal, const char* function,
+                       const char* argument) {
+  if (diagonal) return matrix_of(a, function, argument);
+  return block_stack(a, function, argument);
+}
+
+Eigen::Map<const Eigen::Matrix<Index, Eigen::Dynamic, 1>> index_of(const IndexArray& a,
+                                                                   const char* function) {
+  RPDHMM_CHECK_ARG(a.ndim() == 1, function, "state_index", "a 1-D array of state indices",
+                   "shape " << shape_of(a));
+  return {a.data(), a.shape(0)};
+}
+
+PrecisionForm form_of(bool diagonal) {
+  return diagonal ? PrecisionForm::kDiagonal : PrecisionForm::kFull;
+}
+
+// A NumPy array of the given shape that owns `m`'s buffer (no copy).
+py::array_t<double> adopt(RowMatrixXd&& m, std::vector<py::ssize_t> shape) {
+  if (m.size() == 0) return py::array_t<double>(shape);
+  auto* owner = new RowMatrixXd(std::move(m));
+  py::capsule free_owner(owner, [](void* p) { delete static_cast<RowMatrixXd*>(p); });
+  return py::array_t<double>(shape, owner->data(), free_owner);
+}
+
+py::array_t<double> trajectory(RowMatrixXd&& x) {
+  const py::ssize_t T = x.rows(), m = x.cols();
+  return adopt(std::move(x), {T, m});
+}
+
+TrajectorySystem system_from_frames(const DeltaWindows& w, const DoubleArray& means,
+                                    const DoubleArray& precisions, bool diagonal) {
+  const auto mu = matrix_of(means, "mlpg", "means");
+  const auto p = precisions_of(precisions, diagonal, "mlpg", "precisions");
+  py::gil_scoped_release release;
+  return TrajectorySystem(w, mu, p, form_of(diagonal));
+}
+
+TrajectorySystem system_from_states(const DeltaWindows& w, const DoubleArray& means,
+                                    const DoubleArray& precisions, const IndexArray& index,
+                                    bool diagonal) {
+  const auto mu = matrix_of(means, "mlpg_states", "state_means");
+  const auto p = precisions_of(precisions, diagonal, "mlpg_states", "state_precisions");
+  const auto q = index_of(index, "mlpg_states");
+  py::gil_scoped_release release;
+  return TrajectorySystem(w, mu, p, form_of(diagonal), q);
+}
+
+}  // namespace
+
+void bind_generator(py::module_& m) {
+  py::class_<TrajectorySystem>(
+      m, "TrajectorySystem",
+      "The system W^T P W x = W^T P mu of eq. 24, assembled and factored once "
+      "(block-banded Cholesky).")
+      .def_static("from_frames", &system_from_frames, py::arg("windows"), py::arg("means"),
+                  py::arg("precisions"), py::arg("diagonal"),
+                  "Per-frame input: means (F, K m); precisions (F, K m, K m), or (F, K m) "
+                  "with diagonal=True.")
+      .def_static("from_states", &system_from_states, py::arg("windows"),
+                  py::arg("state_means"), py::arg("state_precisions"), py::arg("state_index"),
+                  py::arg("diagonal"),
+                  "State-indexed input: state means (N, K m), precisions (N, K m, K m) or "
+                  "(N, K m), and the state of each feature frame (F,).")
+      .def_property_readonly("num_positions", &TrajectorySystem::num_positions,
+                             "T = F + 2L'.")
+      .def_property_readonly("dim", &TrajectorySystem::dim, "m.")
+      .def_property_readonly(
+          "mean",
+          [](const TrajectorySystem& s) {
+            py::array_t<double> out({s.num_positions(), s.dim()});
+            std::copy(s.mean().data(), s.mean().data() + s.mean().size(), out.mutable_data());
+            return out;
+          },
+          "x_hat, the solution of eq. 24, (T, m).")
+      .def(
+          "covariance_blocks",
+          [](const TrajectorySystem& s) {
+            RowMatrixXd blocks;
+            {
+              py::gil_scoped_release release;
+              blocks = s.covariance_blocks();
+            }
+            const py::ssize_t T = s.num_positions(), d = s.dim();
+            return adopt(std::move(blocks), {T, d, d});
+          },
+          "Diagonal m x m blocks of (W^T P W)^-1, (T, m, m).")
+      .def(
+          "sample",
+          [](const TrajectorySystem& s, Index n, std::uint64_t seed) {
+            RowMatrixXd draws;
+            {
+              py::gil_scoped_release release;
+              draws = s.sample(n, seed);
+            }
+            const py::ssize_t T = s.num_positions(), d = s.dim();
+            return adopt(std::move(draws), {static_cast<py::ssize_t>(n), T, d});
+          },
+          py::arg("n"), py::arg("seed"),
+          "n draws from N(x_hat, (W^T P W)^-1), (n, T, m); deterministic per seed.");
+
+  m.def(
+      "mlpg",
+      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
+         bool diagonal) {
+        const auto mu = matrix_of(means, "mlpg", "means");
+        const auto p = precisions_of(precisions, diagonal, "mlpg", "precisions");
+        RowMatrixXd x;
+        {
+          py::gil_scoped_release release;
+          x = mlpg(w, mu, p, form_of(diagonal));
+        }
+        return trajectory(std::move(x));
+      },
+      py::arg("windows"), py::arg("means"), py::arg("precisions"), py::arg("diagonal"),
+      "Eq. 24 with per-frame input, banded Cholesky; returns (T, m).");
+  m.def(
+      "mlpg_states",
+      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
+         const IndexArray& index, bool diagonal) {
+        const auto mu = matrix_of(means, "mlpg_states", "state_means");
+        const auto p = precisions_of(precisions, diagonal, "mlpg_states", "state_precisions");
+        const auto q = index_of(index, "mlpg_states");
+        RowMatrixXd x;
+        {
+          py::gil_scoped_release release;
+          x = mlpg_states(w, mu, p, form_of(diagonal), q);
+        }
+        return trajectory(std::move(x));
+      },
+      py::arg("windows"), py::arg("state_means"), py::arg("state_precisions"),
+      py::arg("state_index"), py::arg("diagonal"),
+      "Eq. 24 with state-indexed input, banded Cholesky; returns (T, m).");
+
+#ifdef RPDHMM_HAS_CHOLMOD
+  m.def(
+      "cholmod_mlpg",
+      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
+         bool diagonal) {
+        const auto mu = matrix_of(means, "cholmod_mlpg", "means");
+        const auto p = precisions_of(precisions, diagonal, "cholmod_mlpg", "precisions");
+        RowMatrixXd x;
+        {
+          py::gil_scoped_release release;
+          x = cholmod_mlpg(w, mu, p, form_of(diagonal));
+        }
+        return trajectory(std::move(x));
+      },
+      py::arg("windows"), py::arg("means"), py::arg("precisions"), py::arg("diagonal"),
+      "Eq. 24 with per-frame input by CHOLMOD; returns (T, m).");
+  m.def(
+      "cholmod_mlpg_states",
+      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
+         const IndexArray& index, bool diagonal) {
+        const auto mu = matrix_of(means, "cholmod_mlpg_states", "state_means");
+        const auto p =
+            precisions_of(precisions, diagonal, "cholmod_mlpg_states", "state_precisions");
+        const auto q = index_of(index, "cholmod_mlpg_states");
+        RowMatrixXd x;
+        {
+          py::gil_scoped_release release;
+          x = cholmod_mlpg_states(w, mu, p, form_of(diagonal), q);
+        }
+        return trajectory(std::move(x));
+      },
+      py::arg("windows"), py::arg("state_means"), py::arg("state_precisions"),
+      py::arg("state_index"), py::arg("diagonal"),
+      "Eq. 24 with state-indexed input by CHOLMOD; returns (T, m).");
+#endif
+}
 
 }  // namespace python
 }  // namespace rpdhmm
