@@ -42,14 +42,17 @@ Index factor_rows_impl(BlockBandedMatrix& a, Index begin, Index end, double tol)
   Block<M> s(m, m), l(m, m);
   for (Index t = begin; t < end; ++t) {
     const Index dmax = std::min(b, t);
-    // Off-diagonal blocks, farthest first: L_t,t-d = (A_t,t-d - sum_{e>d} L_t,t-e L_t-d,t-e^T) L_t-d,t-d^-T.
+    // Off-diagonal blocks, farthest first: L_t,t-d = (A_t,t-d - sum_{e>d} L_t,t-e L_t-d,t-e^T)
+    // L_t-d,t-d^-T.
     for (Index d = dmax; d >= 1; --d) {
       BlockMap<M> x(a.block(t, d), m, m);
       for (Index e = d + 1; e <= dmax; ++e)
         x.noalias() -= CBlockMap<M>(a.block(t, e), m, m) *
                        CBlockMap<M>(a.block(t - d, e - d), m, m).transpose();
       CBlockMap<M> ldd(a.block(t - d, 0), m, m);
-      ldd.transpose().template triangularView<Eigen::Upper>().template solveInPlace<Eigen::OnTheRight>(x);
+      ldd.transpose()
+          .template triangularView<Eigen::Upper>()
+          .template solveInPlace<Eigen::OnTheRight>(x);
     }
     // Diagonal block: Cholesky of the Schur complement, pivot by pivot.
     BlockMap<M> diag(a.block(t, 0), m, m);
@@ -100,8 +103,12 @@ void backward_impl(const BlockBandedMatrix& l, double* y) {
     x = yt;
     const Index dmax = std::min(b, n - 1 - t);
     for (Index d = 1; d <= dmax; ++d)
-      x.noalias() -= CBlockMap<M>(l.block(t + d, d), m, m).transpose() * VecMap<M>(y + (t + d) * m, m);
-    CBlockMap<M>(l.block(t, 0), m, m).transpose().template triangularView<Eigen::Upper>().solveInPlace(x);
+      x.noalias() -=
+          CBlockMap<M>(l.block(t + d, d), m, m).transpose() * VecMap<M>(y + (t + d) * m, m);
+    CBlockMap<M>(l.block(t, 0), m, m)
+        .transpose()
+        .template triangularView<Eigen::Upper>()
+        .solveInPlace(x);
     yt = x;
   }
 }
@@ -184,7 +191,8 @@ struct InverseDiagonal {
 BlockBandedMatrix::BlockBandedMatrix(Index blocks, Index block_size, Index bandwidth, bool zero)
     : n_(blocks), m_(block_size), b_(bandwidth) {
   const Index size = n_ * (b_ + 1) * m_ * m_;
-  data_.reset(zero ? new double[static_cast<size_t>(size)]() : new double[static_cast<size_t>(size)]);
+  data_.reset(zero ? new double[static_cast<size_t>(size)]()
+                   : new double[static_cast<size_t>(size)]);
 }
 
 BlockBandedMatrix::BlockBandedMatrix(const BlockBandedMatrix& other)

@@ -45,8 +45,9 @@ class Common {
   template <typename P>
   P* checked(P* p, const char* call) {
     check(call);
-    if (!p) throw std::runtime_error(std::string("rpdhmm.") + function_ + ": CHOLMOD " + call +
-                                     " returned nothing");
+    if (!p)
+      throw std::runtime_error(std::string("rpdhmm.") + function_ + ": CHOLMOD " + call +
+                               " returned nothing");
     return p;
   }
 
@@ -105,7 +106,8 @@ RowMatrixXd solve(const char* function, const DeltaWindows& w, const detail::Gau
       for (Index tau = -w.half_width(k); tau <= w.half_width(k); ++tau) {
         const double v = w.coefficient(k, tau);
         if (v == 0.0) continue;
-        for (Index j = 0; j < m; ++j) add_entry(wt.p, i * Km + k * m + j, (i + lp + tau) * m + j, v);
+        for (Index j = 0; j < m; ++j)
+          add_entry(wt.p, i * Km + k * m + j, (i + lp + tau) * m + j, v);
       }
   Sparse W{c.checked(cholmod_l_triplet_to_sparse(wt.p, wt.p->nnz, c.get()), "triplet_to_sparse"),
            c};
@@ -116,9 +118,9 @@ RowMatrixXd solve(const char* function, const DeltaWindows& w, const detail::Gau
                                                   CHOLMOD_REAL, c.get()),
                        "allocate_triplet"),
              c};
-  Dense mu{c.checked(cholmod_l_allocate_dense(rows, 1, rows, CHOLMOD_REAL, c.get()),
-                     "allocate_dense"),
-           c};
+  Dense mu{
+      c.checked(cholmod_l_allocate_dense(rows, 1, rows, CHOLMOD_REAL, c.get()), "allocate_dense"),
+      c};
   auto* mux = static_cast<double*>(mu.p->x);
   for (Index i = 0; i < F; ++i) {
     const Index s = g.source(i);
@@ -152,10 +154,10 @@ RowMatrixXd solve(const char* function, const DeltaWindows& w, const detail::Gau
   const char* prec_arg = g.state_index ? "state_precisions" : "precisions";
   if (c.get()->status == CHOLMOD_NOT_POSDEF || L.p->minor < L.p->n) {
     cholmod_last_error.clear();
-    RPDHMM_CHECK_ARG(false, function, prec_arg,
-                     "windows and precisions that make W^T P W (eq. 24) positive definite",
-                     "a matrix that is not positive definite (CHOLMOD stopped at column "
-                         << L.p->minor << ")");
+    RPDHMM_CHECK_ARG(
+        false, function, prec_arg,
+        "windows and precisions that make W^T P W (eq. 24) positive definite",
+        "a matrix that is not positive definite (CHOLMOD stopped at column " << L.p->minor << ")");
   }
   c.check("factorize");
   const double rcond = cholmod_l_rcond(L.p, c.get());
@@ -171,8 +173,7 @@ RowMatrixXd solve(const char* function, const DeltaWindows& w, const detail::Gau
 
 RowMatrixXd cholmod_mlpg(const DeltaWindows& windows, const MatrixCRef& means,
                          const MatrixCRef& precisions, PrecisionForm form) {
-  const auto g =
-      detail::check_gaussians("cholmod_mlpg", windows, means, precisions, form, nullptr);
+  const auto g = detail::check_gaussians("cholmod_mlpg", windows, means, precisions, form, nullptr);
   return solve("cholmod_mlpg", windows, g);
 }
 

@@ -60,9 +60,9 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
       for (Index i = 0; i < Km; ++i)
         for (Index j = 0; j < Km; ++j) {
           const double v = blk(i, j);
-          RPDHMM_CHECK_ARG(std::isfinite(v), function, a_prec, "finite values",
-                           "a NaN or infinite value in block " << s << " at (" << i << ", " << j
-                                                               << ")");
+          RPDHMM_CHECK_ARG(
+              std::isfinite(v), function, a_prec, "finite values",
+              "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
           scale = std::max(scale, std::abs(v));
           work[static_cast<size_t>(i * Km + j)] = v;
         }
@@ -70,8 +70,8 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
         for (Index j = 0; j < i; ++j)
           RPDHMM_CHECK_ARG(std::abs(blk(i, j) - blk(j, i)) <= 1e-10 * scale, function, a_prec,
                            "symmetric blocks",
-                           "block " << s << " with entries (" << i << ", " << j << ") = "
-                                    << blk(i, j) << " and (" << j << ", " << i
+                           "block " << s << " with entries (" << i << ", " << j
+                                    << ") = " << blk(i, j) << " and (" << j << ", " << i
                                     << ") = " << blk(j, i));
       RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
                        "positive definite blocks (precisions are inverse covariances)",
@@ -117,12 +117,12 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
 }
 
 void throw_singular(const char* function, const GaussianView& g, Index position) {
-  RPDHMM_CHECK_ARG(false, function, g.state_index ? "state_precisions" : "precisions",
-                   "windows and precisions that make W^T P W (eq. 24) positive definite, so "
-                   "that every position is determined (e.g. a static window with positive "
-                   "precision)",
-                   "a singular system (position " << position
-                                                   << " is not determined to working precision)");
+  RPDHMM_CHECK_ARG(
+      false, function, g.state_index ? "state_precisions" : "precisions",
+      "windows and precisions that make W^T P W (eq. 24) positive definite, so "
+      "that every position is determined (e.g. a static window with positive "
+      "precision)",
+      "a singular system (position " << position << " is not determined to working precision)");
 }
 
 }  // namespace detail
@@ -142,11 +142,16 @@ using Vec = Eigen::Matrix<double, M, 1>;
 class Assembler {
  public:
   Assembler(const DeltaWindows& w, const detail::GaussianView& g)
-      : g_(g), m_(g.dim), K_(w.count()), Km_(g.features), lp_(w.max_half_width()),
+      : g_(g),
+        m_(g.dim),
+        K_(w.count()),
+        Km_(g.features),
+        lp_(w.max_half_width()),
         span_(2 * lp_ + 1) {
     coef_.resize(static_cast<size_t>(span_ * K_));
     for (Index a = 0; a < span_; ++a)
-      for (Index k = 0; k < K_; ++k) coef_[static_cast<size_t>(a * K_ + k)] = w.coefficient(k, a - lp_);
+      for (Index k = 0; k < K_; ++k)
+        coef_[static_cast<size_t>(a * K_ + k)] = w.coefficient(k, a - lp_);
     pairs_ = span_ * (span_ + 1) / 2;
     size_ = pairs_ * m_ * m_ + span_ * m_;
     q_.resize(static_cast<size_t>(span_ * m_ * Km_));
@@ -228,8 +233,7 @@ class Assembler {
     const double* o = contrib;
     for (Index a = 0; a < span_; ++a)
       for (Index c = 0; c <= a; ++c, o += m * m)
-        Eigen::Map<Block<M>>(band.block(i + a, a - c), m, m) +=
-            Eigen::Map<const Block<M>>(o, m, m);
+        Eigen::Map<Block<M>>(band.block(i + a, a - c), m, m) += Eigen::Map<const Block<M>>(o, m, m);
     const double* h = contrib + pairs_ * m * m;
     for (Index a = 0; a < span_; ++a)
       Eigen::Map<Vec<M>>(rhs + (i + a) * m, m) += Eigen::Map<const Vec<M>>(h + a * m, m);
@@ -246,8 +250,8 @@ class Assembler {
 // Assemble, factor and forward-solve in chunks of feature frames, so that each
 // block row is factored while still in cache; then back-substitute.
 template <int M>
-void assemble_and_solve(const char* function, const DeltaWindows& w,
-                        const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x) {
+void assemble_and_solve(const char* function, const DeltaWindows& w, const detail::GaussianView& g,
+                        BlockBandedMatrix& band, RowMatrixXd& x) {
   Assembler as(w, g);
   const Index m = g.dim, b = as.bandwidth(), F = g.frames, T = F + b;
   band = BlockBandedMatrix(T, m, b, false);
@@ -256,7 +260,8 @@ void assemble_and_solve(const char* function, const DeltaWindows& w,
   Index zeroed = 0;
   auto zero_until = [&](Index end) {
     if (end <= zeroed) return;
-    std::memset(band.block(zeroed, 0), 0, sizeof(double) * static_cast<size_t>((end - zeroed) * row_size));
+    std::memset(band.block(zeroed, 0), 0,
+                sizeof(double) * static_cast<size_t>((end - zeroed) * row_size));
     std::memset(x.data() + zeroed * m, 0, sizeof(double) * static_cast<size_t>((end - zeroed) * m));
     zeroed = end;
   };
@@ -338,7 +343,8 @@ TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& win
 TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,
                                    const MatrixCRef& precisions, PrecisionForm form)
     : TrajectorySystem("mlpg", windows,
-                       detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr)) {}
+                       detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr)) {
+}
 
 TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& state_means,
                                    const MatrixCRef& state_precisions, PrecisionForm form,
@@ -368,8 +374,8 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
   return out;
 }
 
-RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means,
-                 const MatrixCRef& precisions, PrecisionForm form) {
+RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means, const MatrixCRef& precisions,
+                 PrecisionForm form) {
   return TrajectorySystem(windows, means, precisions, form).mean();
 }
 

@@ -84,13 +84,11 @@ void bind_generator(py::module_& m) {
                   py::arg("precisions"), py::arg("diagonal"),
                   "Per-frame input: means (F, K m); precisions (F, K m, K m), or (F, K m) "
                   "with diagonal=True.")
-      .def_static("from_states", &system_from_states, py::arg("windows"),
-                  py::arg("state_means"), py::arg("state_precisions"), py::arg("state_index"),
-                  py::arg("diagonal"),
+      .def_static("from_states", &system_from_states, py::arg("windows"), py::arg("state_means"),
+                  py::arg("state_precisions"), py::arg("state_index"), py::arg("diagonal"),
                   "State-indexed input: state means (N, K m), precisions (N, K m, K m) or "
                   "(N, K m), and the state of each feature frame (F,).")
-      .def_property_readonly("num_positions", &TrajectorySystem::num_positions,
-                             "T = F + 2L'.")
+      .def_property_readonly("num_positions", &TrajectorySystem::num_positions, "T = F + 2L'.")
       .def_property_readonly("dim", &TrajectorySystem::dim, "m.")
       .def_property_readonly(
           "mean",

@@ -28,8 +28,8 @@ RowMatrixXd random_spd_stack(std::mt19937_64& gen, Index count, Index d) {
   RowMatrixXd out(count * d, d);
   for (Index s = 0; s < count; ++s) {
     const RowMatrixXd a = random_matrix(gen, d, d);
-    out.middleRows(s * d, d) = a * a.transpose() / static_cast<double>(d) +
-                               0.3 * RowMatrixXd::Identity(d, d);
+    out.middleRows(s * d, d) =
+        a * a.transpose() / static_cast<double>(d) + 0.3 * RowMatrixXd::Identity(d, d);
   }
   return out;
 }

@@ -192,11 +192,12 @@ TEST_P(GeneratorVsDense, SolutionAndCovarianceEqualTheDenseOnes) {
 
 INSTANTIATE_TEST_SUITE_P(Sizes, GeneratorVsDense,
                          ::testing::Combine(::testing::Values(1, 2, 3),
-                                            ::testing::Values(3, 4, 9, 40),
-                                            ::testing::Bool(), ::testing::Bool()));
+                                            ::testing::Values(3, 4, 9, 40), ::testing::Bool(),
+                                            ::testing::Bool()));
 
 TEST(Generator, LongWindowsMatchTheDenseSolution) {
-  const DeltaWindows w({{1.0}, {-0.2, -0.1, 0.0, 0.1, 0.2}, {0.1, 0.0, -0.2, 0.0, 0.1}, {1.0, -2.0, 1.0}});
+  const DeltaWindows w(
+      {{1.0}, {-0.2, -0.1, 0.0, 0.1, 0.2}, {0.1, 0.0, -0.2, 0.0, 0.1}, {1.0, -2.0, 1.0}});
   std::mt19937_64 gen(3);
   for (Index m : {1, 2, 3, 5}) {
     const Index T = 31, F = w.num_feature_frames(T), Km = w.count() * m;
@@ -261,12 +262,12 @@ TEST(Generator, BadInputNamesTheArgument) {
   };
   expect(message_of([&] { rpdhmm::mlpg(w, RowMatrixXd(10, 5), p.precisions, full); }), "means",
          "K = 3 windows");
-  expect(message_of([&] { rpdhmm::mlpg(w, RowMatrixXd(0, 6), RowMatrixXd(0, 6), full); }),
-         "means", "F >= 1");
+  expect(message_of([&] { rpdhmm::mlpg(w, RowMatrixXd(0, 6), RowMatrixXd(0, 6), full); }), "means",
+         "F >= 1");
   expect(message_of([&] { rpdhmm::mlpg(w, p.means, p.precisions.topRows(54), full); }),
          "precisions", "10 blocks of 6 x 6");
-  expect(message_of([&] { rpdhmm::mlpg(w, p.means, RowMatrixXd::Ones(9, 6), diag); }),
-         "precisions", "10 x 6");
+  expect(message_of([&] { rpdhmm::mlpg(w, p.means, RowMatrixXd::Ones(9, 6), diag); }), "precisions",
+         "10 x 6");
   RowMatrixXd bad = p.means;
   bad(4, 2) = std::numeric_limits<double>::infinity();
   expect(message_of([&] { rpdhmm::mlpg(w, bad, p.precisions, full); }), "means", "row 4");
@@ -287,13 +288,12 @@ TEST(Generator, BadInputNamesTheArgument) {
   const RowMatrixXd sm = p.means.topRows(3), sp = p.precisions.topRows(18);
   IndexVector q(5);
   q << 0, 1, 2, 3, 1;
-  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, q); }), "state_index",
-         "[0, 3)");
+  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, q); }), "state_index", "[0, 3)");
   q[3] = -1;
   expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, q); }), "state_index",
          "-1 at frame 3");
-  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, IndexVector(0)); }),
-         "state_index", "at least one");
+  expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp, full, IndexVector(0)); }), "state_index",
+         "at least one");
   expect(message_of([&] { rpdhmm::mlpg_states(w, sm, sp.topRows(12), full, q); }),
          "state_precisions", "3 blocks");
   const TrajectorySystem sys(w, p.means, p.precisions, full);

@@ -42,14 +42,10 @@ class BlockBandedMatrix {
 
   /// Block (i, i - d) as a row-major m x m array, 0 <= d <= b.
   double* block(Index i, Index d) { return data_.get() + (i * (b_ + 1) + d) * m_ * m_; }
-  const double* block(Index i, Index d) const {
-    return data_.get() + (i * (b_ + 1) + d) * m_ * m_;
-  }
+  const double* block(Index i, Index d) const { return data_.get() + (i * (b_ + 1) + d) * m_ * m_; }
   /// The same block as an Eigen view.
   Eigen::Map<RowMatrixXd> block_view(Index i, Index d) { return {block(i, d), m_, m_}; }
-  Eigen::Map<const RowMatrixXd> block_view(Index i, Index d) const {
-    return {block(i, d), m_, m_};
-  }
+  Eigen::Map<const RowMatrixXd> block_view(Index i, Index d) const { return {block(i, d), m_, m_}; }
 
   /// The full symmetric (n m) x (n m) matrix; for tests and small problems.
   RowMatrixXd to_dense() const;

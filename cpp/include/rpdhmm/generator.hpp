@@ -45,10 +45,10 @@ namespace detail {
 /// outlive it). Built by check_gaussians; shared by the banded and the CHOLMOD
 /// generators.
 struct GaussianView {
-  Index frames = 0;   ///< F, feature frames
-  Index sources = 0;  ///< number of distinct Gaussians: F (per frame) or N (states)
-  Index dim = 0;      ///< m
-  Index features = 0; ///< K*m
+  Index frames = 0;    ///< F, feature frames
+  Index sources = 0;   ///< number of distinct Gaussians: F (per frame) or N (states)
+  Index dim = 0;       ///< m
+  Index features = 0;  ///< K*m
   PrecisionForm form = PrecisionForm::kFull;
   const double* means = nullptr;
   Index means_stride = 0;
@@ -134,8 +134,8 @@ class TrajectorySystem {
 };
 
 /// One-shot eq. 24 with per-frame input (see TrajectorySystem): x_hat, T x m.
-RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means,
-                 const MatrixCRef& precisions, PrecisionForm form);
+RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means, const MatrixCRef& precisions,
+                 PrecisionForm form);
 
 /// One-shot eq. 24 with state-indexed input (see TrajectorySystem): x_hat, T x m.
 RowMatrixXd mlpg_states(const DeltaWindows& windows, const MatrixCRef& state_means,
