@@ -3,12 +3,41 @@
 Learn object-manipulation verbs ("place-on", "jump-over", "raise", ...) from a
 few demonstrations and generate smooth trajectories for new object placements
 (Sugiura, Iwahashi, Kashioka, IROS 2011).
+
+The paper's concepts each live in the module named after them:
+:mod:`rpdhmm.delta` (delta windows, eq. 3-6), :mod:`rpdhmm.hmm` (the
+left-to-right HMM, eq. 8-9), :mod:`rpdhmm.frames` (intrinsic coordinate
+systems C1-C4 and the transformation to the world, eq. 12-15),
+:mod:`rpdhmm.generator` (maximum-likelihood trajectory generation, eq. 24),
+:mod:`rpdhmm.learner` (type, reference and state-count selection, eq. 8),
+:mod:`rpdhmm.demonstrator` (the embedded stand-in for the paper's subject)
+and :mod:`rpdhmm.robot` (the PA-10 arm, imported on first use because it
+needs Pinocchio).
 """
 
 from __future__ import annotations
 
 from . import _core
+from .data import (
+    DataError,
+    DataTypeError,
+    Demonstration,
+    GenerationRequest,
+    GroundTruth,
+    Scene,
+    load_dataset,
+    load_ground_truth,
+    load_scene,
+    read_trajectory_csv,
+    save_dataset,
+    save_ground_truth,
+    save_scene,
+    take_per_verb,
+    write_trajectory_csv,
+)
 from .delta import STANDARD_WINDOWS, DeltaWindows, features
+from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Demonstrator, Experiment, make_experiment
+from .evaluation import generation_error, resample
 from .frames import (
     FRAME_TYPES,
     Frame,
@@ -22,23 +51,72 @@ from .frames import (
     to_intrinsic,
     to_world,
 )
+from .generator import TrajectoryDistribution, mlpg, mlpg_states, precisions_from_covariances
+from .hmm import LeftToRightHMM
+from .learner import LearnerConfig, VerbReport, learn
+from .model import Generated, Model, ModelFormatError, Recognition, VerbModel
 
 __version__: str = _core.__version__
 
+
+def __getattr__(name: str):
+    if name == "robot":  # needs Pinocchio: imported on first use
+        import importlib
+
+        return importlib.import_module(".robot", __name__)
+    raise AttributeError(f"module 'rpdhmm' has no attribute {name!r}")
+
+
 __all__ = [
     "FRAME_TYPES",
+    "NATURAL_FRAME",
     "STANDARD_WINDOWS",
+    "TABLE_I",
+    "VERBS",
+    "DataError",
+    "DataTypeError",
     "DeltaWindows",
+    "Demonstration",
+    "Demonstrator",
+    "Experiment",
     "Frame",
     "FrameType",
+    "Generated",
     "GenerationInput",
+    "GenerationRequest",
+    "GroundTruth",
+    "LearnerConfig",
+    "LeftToRightHMM",
+    "Model",
+    "ModelFormatError",
+    "Recognition",
+    "Scene",
+    "TrajectoryDistribution",
+    "VerbModel",
+    "VerbReport",
     "__version__",
     "candidate_features",
     "features",
+    "generation_error",
     "generation_input",
+    "learn",
+    "load_dataset",
+    "load_ground_truth",
+    "load_scene",
+    "make_experiment",
     "make_frame",
+    "mlpg",
+    "mlpg_states",
     "model_to_world",
     "pin_start",
+    "precisions_from_covariances",
+    "read_trajectory_csv",
+    "resample",
+    "save_dataset",
+    "save_ground_truth",
+    "save_scene",
+    "take_per_verb",
     "to_intrinsic",
     "to_world",
+    "write_trajectory_csv",
 ]

@@ -5,6 +5,7 @@ include(GoogleTest)
 set(RPDHMM_CPP_TESTS
   test_delta
   test_frames
+  test_generator
 )
 foreach(name IN LISTS RPDHMM_CPP_TESTS)
   add_executable(${name} ${name}.cpp)
