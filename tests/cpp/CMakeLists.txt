@@ -4,6 +4,7 @@ include(GoogleTest)
 # One executable per header area; each file is listed here by its owner.
 set(RPDHMM_CPP_TESTS
   test_delta
+  test_hmm
 )
 foreach(name IN LISTS RPDHMM_CPP_TESTS)
   add_executable(${name} ${name}.cpp)

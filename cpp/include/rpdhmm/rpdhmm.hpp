@@ -4,3 +4,4 @@
 #include "rpdhmm/check.hpp"
 #include "rpdhmm/delta.hpp"
 #include "rpdhmm/fwd.hpp"
+#include "rpdhmm/hmm.hpp"

@@ -1,0 +1,390 @@
+#include "rpdhmm/hmm.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+
+#include <cmath>
+#include <functional>
+#include <limits>
+#include <random>
+#include <string>
+
+using rpdhmm::CovarianceType;
+using rpdhmm::ForwardAlgorithm;
+using rpdhmm::HmmParams;
+using rpdhmm::Index;
+using rpdhmm::IndexVector;
+using rpdhmm::RowMatrixXd;
+using rpdhmm::VectorXd;
+
+namespace {
+
+const double kNegInf = -std::numeric_limits<double>::infinity();
+
+RowMatrixXd random_matrix(Index rows, Index cols, std::mt19937& gen, double scale = 1.0) {
+  std::normal_distribution<double> n(0.0, scale);
+  RowMatrixXd a(rows, cols);
+  for (Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
+  return a;
+}
+
+HmmParams random_model(Index N, Index D, CovarianceType type, bool skip, bool end,
+                       std::mt19937& gen) {
+  std::uniform_real_distribution<double> u(0.2, 0.8);
+  HmmParams p;
+  p.covariance_type = type;
+  p.allow_skip = skip;
+  p.end_in_last_state = end;
+  p.means = random_matrix(N, D, gen);
+  if (type == CovarianceType::kFull) {
+    p.covars.resize(N * D, D);
+    for (Index i = 0; i < N; ++i) {
+      const RowMatrixXd a = random_matrix(D, D, gen, 0.5);
+      p.covars.middleRows(i * D, D) = a * a.transpose() + 0.3 * RowMatrixXd::Identity(D, D);
+    }
+  } else {
+    p.covars = (random_matrix(N, D, gen, 0.5).array().square() + 0.3).matrix();
+  }
+  p.transitions.setZero(N, 3);
+  for (Index i = 0; i < N; ++i) {
+    if (i == N - 1) {
+      p.transitions(i, 0) = 1.0;
+    } else if (skip && i + 2 < N) {
+      const double a = u(gen), b = u(gen), c = u(gen), s = a + b + c;
+      p.transitions.row(i) << a / s, b / s, c / s;
+    } else {
+      const double a = u(gen);
+      p.transitions.row(i) << a, 1.0 - a, 0.0;
+    }
+  }
+  return p;
+}
+
+double log_gauss(const HmmParams& p, Index i, const RowMatrixXd& X, Index t) {
+  const Index D = p.dim();
+  Eigen::MatrixXd S(D, D);
+  if (p.covariance_type == CovarianceType::kFull)
+    S = p.covars.middleRows(i * D, D);
+  else
+    S = p.covars.row(i).transpose().asDiagonal();
+  const Eigen::VectorXd d = (X.row(t) - p.means.row(i)).transpose();
+  const double q = d.dot(S.ldlt().solve(d));
+  return -0.5 * (D * std::log(2 * M_PI) + std::log(S.determinant()) + q);
+}
+
+double log_trans(const HmmParams& p, Index i, Index j) {
+  const Index k = j - i;
+  if (k < 0 || k > 2) return kNegInf;
+  const double a = p.transitions(i, k);
+  return a > 0 ? std::log(a) : kNegInf;
+}
+
+// Every state path: log-sum and max of log P(X, q).
+void brute_force(const HmmParams& p, const RowMatrixXd& X, double* sum, double* best,
+                 std::vector<Index>* best_path) {
+  const Index N = p.n_states(), T = X.rows();
+  std::vector<Index> q(static_cast<size_t>(T), 0);
+  double mx = kNegInf;
+  std::vector<double> terms;
+  std::function<void(Index, double)> rec = [&](Index t, double lp) {
+    if (lp == kNegInf) return;
+    if (t == T) {
+      if (p.end_in_last_state && q[T - 1] != N - 1) return;
+      terms.push_back(lp);
+      if (lp > mx) {
+        mx = lp;
+        *best_path = q;
+      }
+      return;
+    }
+    for (Index j = 0; j < N; ++j) {
+      if (t == 0 && j != 0) continue;
+      const double tr = t == 0 ? 0.0 : log_trans(p, q[t - 1], j);
+      q[t] = j;
+      rec(t + 1, lp + tr + log_gauss(p, j, X, t));
+    }
+  };
+  rec(0, 0.0);
+  *best = mx;
+  double s = 0.0;
+  for (double v : terms) s += std::exp(v - mx);
+  *sum = mx + std::log(s);
+}
+
+IndexVector lengths_of(std::initializer_list<Index> l) {
+  IndexVector v(static_cast<Index>(l.size()));
+  Index k = 0;
+  for (Index x : l) v[k++] = x;
+  return v;
+}
+
+std::string message_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "no exception";
+}
+
+}  // namespace
+
+TEST(Hmm, MinSequenceLength) {
+  EXPECT_EQ(rpdhmm::min_sequence_length(5, false, true), 5);
+  EXPECT_EQ(rpdhmm::min_sequence_length(5, true, true), 3);  // 1 -> 3 -> 5
+  EXPECT_EQ(rpdhmm::min_sequence_length(4, true, true), 3);  // 1 -> 3 -> 4
+  EXPECT_EQ(rpdhmm::min_sequence_length(5, false, false), 1);
+  EXPECT_EQ(rpdhmm::min_sequence_length(1, false, true), 1);
+}
+
+TEST(Hmm, ForwardAndViterbiEqualBruteForce) {
+  std::mt19937 gen(11);
+  int cases = 0;
+  for (const auto type : {CovarianceType::kFull, CovarianceType::kDiagonal})
+    for (const bool skip : {false, true})
+      for (const bool end : {true, false})
+        for (Index N = 1; N <= 4; ++N)
+          for (Index T = rpdhmm::min_sequence_length(N, skip, end); T <= 7; T += 2) {
+            const Index D = 2 + (N % 2);
+            const HmmParams p = random_model(N, D, type, skip, end, gen);
+            const RowMatrixXd X = random_matrix(T, D, gen);
+            double sum = 0, best = 0;
+            std::vector<Index> path;
+            brute_force(p, X, &sum, &best, &path);
+            const IndexVector len = lengths_of({T});
+            for (const auto alg : {ForwardAlgorithm::kScaled, ForwardAlgorithm::kLog}) {
+              const VectorXd ll = rpdhmm::log_likelihoods(p, X, len, 1, alg);
+              EXPECT_NEAR(ll[0], sum, 1e-10 * std::abs(sum)) << N << " " << T << " " << skip;
+              const auto post = rpdhmm::posteriors(p, X, len, 1, alg);
+              EXPECT_NEAR(post.log_likelihoods[0], sum, 1e-10 * std::abs(sum));
+              for (Index t = 0; t < T; ++t)
+                EXPECT_NEAR(post.posteriors.row(t).sum(), 1.0, 1e-12);
+            }
+            const auto al = rpdhmm::viterbi(p, X, len);
+            EXPECT_NEAR(al.log_likelihoods[0], best, 1e-10 * std::abs(best));
+            for (Index t = 0; t < T; ++t) EXPECT_EQ(al.states[t], path[t]);
+            EXPECT_EQ(al.durations.sum(), T);
+            ++cases;
+          }
+  EXPECT_GT(cases, 40);
+}
+
+TEST(Hmm, ScaledFallsBackToLogSpaceOnOutliers) {
+  std::mt19937 gen(5);
+  HmmParams p = random_model(6, 3, CovarianceType::kFull, false, true, gen);
+  for (Index i = 0; i < 6; ++i) p.means(i, 0) = 10.0 * i;
+  RowMatrixXd X = random_matrix(60, 3, gen);
+  for (Index t = 0; t < 60; ++t) X(t, 0) += 10.0 * (t / 10);
+  X(30, 0) = 1e4;  // every state explains this frame with a density far below 1e-250
+  X(31, 1) = -3e3;
+  const IndexVector len = lengths_of({60});
+  const VectorXd a = rpdhmm::log_likelihoods(p, X, len, 1, ForwardAlgorithm::kScaled);
+  const VectorXd b = rpdhmm::log_likelihoods(p, X, len, 1, ForwardAlgorithm::kLog);
+  EXPECT_NEAR(a[0], b[0], 1e-10 * std::abs(b[0]));
+  const auto pa = rpdhmm::posteriors(p, X, len, 1, ForwardAlgorithm::kScaled);
+  const auto pb = rpdhmm::posteriors(p, X, len, 1, ForwardAlgorithm::kLog);
+  EXPECT_LT((pa.posteriors - pb.posteriors).cwiseAbs().maxCoeff(), 1e-10);
+
+  // Frame 0 can only be in state 1, whose density there is ~e^-800 of state
+  // 2's: the scaled recursion underflows and log space must take over.
+  HmmParams w;
+  w.covariance_type = CovarianceType::kDiagonal;
+  w.means = RowMatrixXd::Zero(2, 1);
+  w.covars.resize(2, 1);
+  w.covars << 1.0, 1e4;
+  w.transitions.resize(2, 3);
+  w.transitions << 0.5, 0.5, 0.0, 1.0, 0.0, 0.0;
+  RowMatrixXd y(3, 1);
+  y << 40.0, 1.0, 2.0;
+  double sum = 0, best = 0;
+  std::vector<Index> path;
+  brute_force(w, y, &sum, &best, &path);
+  const IndexVector ly = lengths_of({3});
+  EXPECT_NEAR(rpdhmm::log_likelihoods(w, y, ly)[0], sum, 1e-10 * std::abs(sum));
+  const auto py = rpdhmm::posteriors(w, y, ly);
+  EXPECT_NEAR(py.log_likelihoods[0], sum, 1e-10 * std::abs(sum));
+  EXPECT_NEAR(py.posteriors(0, 0), 1.0, 1e-12);
+  EXPECT_TRUE(py.posteriors.allFinite());
+}
+
+TEST(Hmm, EmNeverDecreasesAndIsThreadIndependent) {
+  std::mt19937 gen(3);
+  const Index N = 5, D = 3;
+  std::vector<Index> lens = {40, 55, 31, 70, 48, 66, 38};
+  Index total = 0;
+  for (Index l : lens) total += l;
+  RowMatrixXd X(total, D);
+  Index row = 0;
+  std::normal_distribution<double> n(0.0, 0.3);
+  for (Index T : lens)
+    for (Index t = 0; t < T; ++t, ++row) {
+      const double s = static_cast<double>(t) / T;
+      X.row(row) << std::sin(3 * s) + n(gen), s * s + n(gen), n(gen);
+    }
+  IndexVector len(static_cast<Index>(lens.size()));
+  for (size_t i = 0; i < lens.size(); ++i) len[static_cast<Index>(i)] = lens[i];
+  for (const auto type : {CovarianceType::kFull, CovarianceType::kDiagonal}) {
+    const HmmParams init = rpdhmm::uniform_segmentation(X, len, N, type, true, true, 1e-3);
+    rpdhmm::EmOptions o;
+    o.n_iter = 25;
+    o.tol = -std::numeric_limits<double>::infinity();
+    const auto r1 = rpdhmm::fit_em(init, X, len, o);
+    ASSERT_EQ(r1.log_likelihoods.size(), 26u);
+    EXPECT_EQ(r1.n_iter, 25);
+    EXPECT_FALSE(r1.converged);
+    for (size_t k = 1; k < r1.log_likelihoods.size(); ++k)
+      EXPECT_GE(r1.log_likelihoods[k],
+                r1.log_likelihoods[k - 1] - 1e-9 * std::abs(r1.log_likelihoods[k - 1]));
+    o.n_threads = 3;
+    const auto r3 = rpdhmm::fit_em(init, X, len, o);
+    for (size_t k = 0; k < r1.log_likelihoods.size(); ++k)
+      EXPECT_NEAR(r1.log_likelihoods[k], r3.log_likelihoods[k],
+                  1e-12 * std::abs(r1.log_likelihoods[k]));
+    EXPECT_LE((r1.params.means - r3.params.means).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_LE((r1.params.covars - r3.params.covars).cwiseAbs().maxCoeff(), 1e-12);
+    // The last history entry is the likelihood of the returned model.
+    const double score = rpdhmm::log_likelihoods(r1.params, X, len).sum();
+    EXPECT_NEAR(score, r1.log_likelihoods.back(), 1e-10 * std::abs(score));
+    o.tol = 1e-3;
+    o.n_iter = 500;
+    const auto rc = rpdhmm::fit_em(init, X, len, o);
+    EXPECT_TRUE(rc.converged);
+    EXPECT_LT(rc.n_iter, 500);
+  }
+}
+
+TEST(Hmm, EighteenStatesFromTwoSequencesStayPositiveDefinite) {
+  std::mt19937 gen(9);
+  const Index D = 6;
+  const IndexVector len = lengths_of({30, 34});
+  const RowMatrixXd X = random_matrix(64, D, gen);
+  const HmmParams init =
+      rpdhmm::uniform_segmentation(X, len, 18, CovarianceType::kFull, false, true, 1e-3);
+  const auto r = rpdhmm::fit_em(init, X, len);
+  for (Index i = 0; i < 18; ++i) {
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(r.params.covars.middleRows(i * D, D));
+    EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0) << "state " << i;
+  }
+}
+
+TEST(Hmm, CovarianceFloorIsRelativeToFeatureVariance) {
+  HmmParams p;
+  p.means = RowMatrixXd::Zero(1, 2);
+  p.covars.resize(2, 2);
+  p.covars << 4.0, 4.0, 4.0, 4.0;  // singular
+  p.transitions = RowMatrixXd::Zero(1, 3);
+  p.transitions(0, 0) = 1.0;
+  VectorXd v(2);
+  v << 100.0, 1.0;
+  rpdhmm::apply_covariance_floor(p, v, 0.01);
+  Eigen::MatrixXd S = p.covars;
+  const Eigen::MatrixXd C = Eigen::VectorXd(v.cwiseSqrt().cwiseInverse()).asDiagonal() * S *
+                            Eigen::VectorXd(v.cwiseSqrt().cwiseInverse()).asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(C);
+  EXPECT_NEAR(eig.eigenvalues().minCoeff(), 0.01, 1e-12);
+  // A covariance that satisfies the floor is left unchanged.
+  HmmParams q = p;
+  q.covars << 5.0, 0.1, 0.1, 2.0;
+  const RowMatrixXd before = q.covars;
+  rpdhmm::apply_covariance_floor(q, v, 0.01);
+  EXPECT_EQ(q.covars, before);
+  HmmParams d = p;
+  d.covariance_type = CovarianceType::kDiagonal;
+  d.covars.resize(1, 2);
+  d.covars << 0.5, 0.5;
+  rpdhmm::apply_covariance_floor(d, v, 0.01);
+  EXPECT_DOUBLE_EQ(d.covars(0, 0), 1.0);
+  EXPECT_DOUBLE_EQ(d.covars(0, 1), 0.5);
+}
+
+TEST(Hmm, EmptyStatesKeepTheirParameters) {
+  std::mt19937 gen(1);
+  // State 1 has self-loop 1: states 2 and 3 are never reached without an end constraint.
+  HmmParams p = random_model(3, 2, CovarianceType::kFull, false, false, gen);
+  p.transitions.row(0) << 1.0, 0.0, 0.0;
+  const RowMatrixXd X = random_matrix(20, 2, gen);
+  rpdhmm::EmOptions o;
+  o.n_iter = 3;
+  o.covar_floor = 0.0;
+  const auto r = rpdhmm::fit_em(p, X, lengths_of({20}), o);
+  EXPECT_EQ(r.params.means.row(2), p.means.row(2));
+  EXPECT_EQ(r.params.covars.middleRows(4, 2), p.covars.middleRows(4, 2));
+  EXPECT_TRUE(r.params.means.allFinite() && r.params.covars.allFinite());
+}
+
+TEST(Hmm, DurationsFromViterbi) {
+  // Well separated states: the alignment is the segmentation of the data.
+  HmmParams p;
+  p.covariance_type = CovarianceType::kDiagonal;
+  p.means.resize(3, 1);
+  p.means << 0.0, 10.0, 20.0;
+  p.covars = RowMatrixXd::Ones(3, 1);
+  p.transitions.resize(3, 3);
+  p.transitions << 0.8, 0.2, 0, 0.8, 0.2, 0, 1, 0, 0;
+  RowMatrixXd X(12, 1);
+  X << 0, 0, 0, 10, 10, 20, 0, 0, 10, 10, 10, 20;
+  const auto al = rpdhmm::viterbi(p, X, lengths_of({6, 6}));
+  EXPECT_EQ(al.durations.row(0), (rpdhmm::RowMatrixXi(1, 3) << 3, 2, 1).finished());
+  EXPECT_EQ(al.durations.row(1), (rpdhmm::RowMatrixXi(1, 3) << 2, 3, 1).finished());
+  const VectorXd d = rpdhmm::average_durations(al.durations);
+  EXPECT_DOUBLE_EQ(d[0], 2.5);
+  EXPECT_DOUBLE_EQ(d[1], 2.5);
+  EXPECT_DOUBLE_EQ(d[2], 1.0);
+}
+
+TEST(Hmm, LongSequenceHasFiniteLikelihood) {
+  std::mt19937 gen(2);
+  const HmmParams p = random_model(10, 6, CovarianceType::kFull, false, true, gen);
+  const Index T = 200000;
+  const RowMatrixXd X = random_matrix(T, 6, gen);
+  const VectorXd ll = rpdhmm::log_likelihoods(p, X, lengths_of({T}));
+  EXPECT_TRUE(std::isfinite(ll[0]));
+  EXPECT_LT(ll[0], 0.0);
+}
+
+TEST(Hmm, BadInputIsRejectedWithClearMessages) {
+  std::mt19937 gen(4);
+  const HmmParams p = random_model(4, 2, CovarianceType::kFull, false, true, gen);
+  const RowMatrixXd X = random_matrix(10, 2, gen);
+  auto ll = [&](const HmmParams& q, const RowMatrixXd& x, const IndexVector& len) {
+    return message_of([&] { rpdhmm::log_likelihoods(q, x, len); });
+  };
+  EXPECT_NE(ll(p, X, lengths_of({7, 3})).find("sequences of at least 4 frames"),
+            std::string::npos);
+  EXPECT_NE(ll(p, X, lengths_of({7, 3})).find("3 frames in sequence 1"), std::string::npos);
+  EXPECT_NE(ll(p, X, lengths_of({5, 4})).find("sum to len(X) = 10"), std::string::npos);
+  EXPECT_NE(ll(p, X, lengths_of({})).find("argument 'lengths'"), std::string::npos);
+  EXPECT_NE(ll(p, random_matrix(10, 3, gen), lengths_of({10})).find("D = 2"), std::string::npos);
+  RowMatrixXd Xn = X;
+  Xn(6, 1) = std::nan("");
+  EXPECT_NE(ll(p, Xn, lengths_of({10})).find("row 6"), std::string::npos);
+  HmmParams q = p;
+  q.covars.middleRows(2, 2) << 1.0, 2.0, 2.0, 1.0;
+  EXPECT_NE(ll(q, X, lengths_of({10})).find("not positive definite for state 1"),
+            std::string::npos);
+  q = p;
+  q.transitions(1, 2) = 0.1;
+  q.transitions(1, 0) -= 0.1;
+  EXPECT_NE(ll(q, X, lengths_of({10})).find("skips not allowed"), std::string::npos);
+  q = p;
+  q.transitions(0, 0) += 0.5;
+  EXPECT_NE(ll(q, X, lengths_of({10})).find("sum to 1"), std::string::npos);
+  q = p;
+  q.means.resize(0, 2);
+  EXPECT_NE(ll(q, X, lengths_of({10})).find("n_states >= 1"), std::string::npos);
+  EXPECT_NE(message_of([&] {
+              rpdhmm::uniform_segmentation(X, lengths_of({10}), 0, CovarianceType::kFull, false,
+                                           true, 1e-3);
+            }).find("argument 'n_states'"),
+            std::string::npos);
+  rpdhmm::EmOptions o;
+  o.covar_floor = -1.0;
+  EXPECT_NE(message_of([&] { rpdhmm::fit_em(p, X, lengths_of({10}), o); }).find("covar_floor"),
+            std::string::npos);
+  // A skip model scores shorter sequences: 1 -> 3 -> 4 in 3 frames.
+  q = random_model(4, 2, CovarianceType::kFull, true, true, gen);
+  EXPECT_EQ(ll(q, X, lengths_of({7, 3})), "no exception");
+}
