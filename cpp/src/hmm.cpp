@@ -27,8 +27,10 @@ constexpr double kMinOccupancy = 1e-10;
 // Frame posteriors at or below this are left out of the M-step sums (their
 // contribution is below the rounding of the sums).
 constexpr double kNegligiblePosterior = 1e-15;
-// Frames per block of the emission products.
+// Frames per block of emissions in the streaming passes.
 constexpr Index kChunk = 128;
+// States per register block of the emission kernel.
+constexpr Index kStateBlock = 4;
 // Sequences are reduced in at most this many fixed blocks (independent of threads).
 constexpr Index kMaxBlocks = 64;
 
@@ -80,6 +82,25 @@ inline double log_sum_exp3(double a, double b, double c) {
 }
 
 inline double safe_log(double p) { return p > 0.0 ? std::log(p) : kNegInf; }
+
+// Sum of per-frame log offsets and log scale factors, taking one logarithm
+// per ~1e50 of accumulated scale instead of one per frame. Scales lie in
+// [kMinScale, 1], so the running product never leaves the normal range.
+class LogScaleSum {
+ public:
+  void add(double log_offset, double scale) {
+    offsets_ += log_offset;
+    product_ *= scale;
+    if (product_ < 1e-50) {
+      logs_ += std::log(product_);
+      product_ = 1.0;
+    }
+  }
+  double value() const { return offsets_ + (logs_ + std::log(product_)); }
+
+ private:
+  double offsets_ = 0.0, logs_ = 0.0, product_ = 1.0;
+};
 
 // The sequences of X: offsets[l] is the first row of sequence l.
 struct Sequences {
@@ -156,8 +177,10 @@ struct Prepared {
   Index N = 0, D = 0;
   bool full = true, end = true;
   RowMatrixXd means;
-  Eigen::MatrixXd wt;       // D x (N*D): block i is W_i^T
-  Eigen::RowVectorXd bias;  // 1 x (N*D): block i is (W_i mu_i)^T
+  // W_i(k, l) for l <= k at wt[(k*D + l)*Np + i] and (W_i mu_i)(k) at
+  // bias[k*Np + i], so that the inner loops run over blocks of states.
+  std::vector<double> wt, bias, log_norm_padded;
+  Index padded_states = 0;  // N rounded up to a multiple of kStateBlock
   VectorXd log_norm;        // -0.5 (D log 2 pi + log det Sigma_i)
   std::vector<double> stay, next, skip;     // size N + 2, zero padded
   std::vector<double> lstay, lnext, lskip;  // their logs
@@ -171,8 +194,11 @@ Prepared prepare(const HmmParams& p, const char* function) {
   m.end = p.end_in_last_state;
   m.means = p.means;
   const Index N = m.N, D = m.D;
-  m.wt.setZero(D, N * D);
-  m.bias.setZero(N * D);
+  const Index Np = (N + kStateBlock - 1) / kStateBlock * kStateBlock;
+  m.padded_states = Np;
+  m.wt.assign(static_cast<size_t>(D * D * Np), 0.0);
+  m.bias.assign(static_cast<size_t>(D * Np), 0.0);
+  m.log_norm_padded.assign(static_cast<size_t>(Np), 0.0);
   m.log_norm.resize(N);
   Eigen::LLT<Eigen::MatrixXd> llt(D);
   for (Index i = 0; i < N; ++i) {
@@ -202,9 +228,13 @@ Prepared prepare(const HmmParams& p, const char* function) {
       w = var.array().rsqrt().matrix().asDiagonal();
       log_det = var.array().log().sum();
     }
-    m.wt.middleCols(i * D, D) = w.transpose();
-    m.bias.segment(i * D, D) = (w * p.means.row(i).transpose()).transpose();
+    const Eigen::VectorXd wmu = w * p.means.row(i).transpose();
+    for (Index k = 0; k < D; ++k) {
+      m.bias[k * Np + i] = wmu[k];
+      for (Index l = 0; l <= k; ++l) m.wt[(k * D + l) * Np + i] = w(k, l);
+    }
     m.log_norm[i] = -0.5 * (static_cast<double>(D) * kLog2Pi + log_det);
+    m.log_norm_padded[i] = m.log_norm[i];
   }
   const size_t n = static_cast<size_t>(N) + 2;
   m.stay.assign(n, 0.0);
@@ -264,6 +294,56 @@ AccumulateFn accumulate_for(Index D) {
   }
 }
 
+// log b_i(x_t) = log_norm_i - |W_i x_t - W_i mu_i|^2 / 2 for T frames into
+// out (T x N); W_i is lower triangular (diagonal for diagonal covariances).
+// The inner loops run over the states; D is a compile-time constant for the
+// common sizes. `work` holds padded_states doubles.
+using EmissionFn = void (*)(const Prepared&, const double* x, Index stride, Index T,
+                            double* work, double* out);
+
+template <int DS, bool Full>
+void emissions_frames(const Prepared& m, const double* x, Index stride, Index T, double* work,
+                      double* out) {
+  using Block = Eigen::Array<double, kStateBlock, 1>;
+  using CMap = Eigen::Map<const Block>;
+  const Index D = DS > 0 ? DS : m.D, N = m.N, Np = m.padded_states;
+  const double* wt = m.wt.data();
+  const double* bias = m.bias.data();
+  const double* log_norm = m.log_norm_padded.data();
+  double* row = work;  // Np values
+  for (Index t = 0; t < T; ++t) {
+    const double* xt = x + t * stride;
+    for (Index i = 0; i < Np; i += kStateBlock) {
+      Block q = Block::Zero();
+      for (Index k = 0; k < D; ++k) {
+        Block z = -CMap(bias + k * Np + i);
+        for (Index l = Full ? 0 : k; l <= k; ++l) z += CMap(wt + (k * D + l) * Np + i) * xt[l];
+        q += z.square();
+      }
+      Eigen::Map<Block>(row + i) = CMap(log_norm + i) - 0.5 * q;
+    }
+    std::copy(row, row + N, out + t * N);
+  }
+}
+
+template <bool Full>
+EmissionFn emissions_for_dim(Index D) {
+  switch (D) {
+    case 3:
+      return &emissions_frames<3, Full>;
+    case 6:
+      return &emissions_frames<6, Full>;
+    case 9:
+      return &emissions_frames<9, Full>;
+    default:
+      return &emissions_frames<0, Full>;
+  }
+}
+
+EmissionFn emissions_for(const Prepared& m) {
+  return m.full ? emissions_for_dim<true>(m.D) : emissions_for_dim<false>(m.D);
+}
+
 // Per-thread workspace and the kernels on one sequence.
 class Worker {
  public:
@@ -271,7 +351,8 @@ class Worker {
   void set_model(const Prepared& m) { m_ = &m; }
 
   explicit Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m.D)) {
-    z_.resize(kChunk, m.N * m.D);
+    z_.assign(static_cast<size_t>(m.padded_states), 0.0);
+    emit_ = emissions_for(m);
     beta_.assign(static_cast<size_t>(m.N) + 2, 0.0);
     tmp_.assign(static_cast<size_t>(m.N) + 2, 0.0);
     gamma_.assign(static_cast<size_t>(m.N), 0.0);
@@ -380,26 +461,9 @@ class Worker {
     if (inv_c_.size() < static_cast<size_t>(T)) inv_c_.resize(static_cast<size_t>(T));
   }
 
-  // log b_i(x_t) for T frames into out (T x N): |W_i x - W_i mu_i|^2 by products of kChunk frames.
+  // log b_i(x_t) for T frames into out (T x N).
   void emissions(const double* x, Index stride, Index T, double* out) {
-    const Index N = m_->N, D = m_->D;
-    using Strided = Eigen::Map<const RowMatrixXd, 0, Eigen::OuterStride<>>;
-    for (Index t0 = 0; t0 < T; t0 += kChunk) {
-      const Index c = std::min(kChunk, T - t0);
-      const Strided xc(x + t0 * stride, c, D, Eigen::OuterStride<>(stride));
-      auto z = z_.topRows(c);
-      z.noalias() = xc * m_->wt;
-      z.rowwise() -= m_->bias;
-      for (Index k = 0; k < c; ++k) {
-        const double* zr = z_.data() + k * N * D;
-        double* o = out + (t0 + k) * N;
-        for (Index i = 0; i < N; ++i) {
-          double q = 0.0;
-          for (Index d = 0; d < D; ++d) q += zr[i * D + d] * zr[i * D + d];
-          o[i] = m_->log_norm[i] - 0.5 * q;
-        }
-      }
-    }
+    emit_(*m_, x, stride, T, z_.data(), out);
   }
 
   // One scaled forward step: e (log b of the frame) becomes exp(e - max e);
@@ -408,7 +472,8 @@ class Worker {
     const Index N = m_->N;
     double mx = e[0];
     for (Index j = 1; j < N; ++j) mx = std::max(mx, e[j]);
-    for (Index j = 0; j < N; ++j) e[j] = std::exp(e[j] - mx);
+    Eigen::Map<Eigen::ArrayXd> ev(e, N);
+    ev = (ev - mx).exp();  // Eigen's vectorised exp
     *log_offset = mx;
     const double* st = m_->stay.data();
     const double* nx = m_->next.data();
@@ -468,7 +533,7 @@ class Worker {
     row_b_.assign(static_cast<size_t>(N), 0.0);
     double* prev = nullptr;
     double* cur = row_a_.data();
-    double total = 0.0;
+    LogScaleSum total;
     for (Index t0 = 0; t0 < T; t0 += kChunk) {
       const Index c = std::min(kChunk, T - t0);
       emissions(x + t0 * stride, stride, c, chunk_e_.data());
@@ -480,7 +545,7 @@ class Worker {
           double offset = 0.0;
           const double s = scaled_step(prev, e, cur, &offset);
           if (s == 0.0) return false;
-          total += offset + std::log(s);
+          total.add(offset, s);
         }
         prev = cur;
         cur = (cur == row_a_.data()) ? row_b_.data() : row_a_.data();
@@ -489,7 +554,7 @@ class Worker {
     const double fin = final_log_likelihood(prev, log_space);
     if (!log_space) {
       if (m_->end && !(prev[N - 1] >= kMinScale)) return false;
-      *ll = total + fin;
+      *ll = total.value() + fin;
     } else {
       *ll = fin;
     }
@@ -499,7 +564,7 @@ class Worker {
   // Scaled forward storing every alpha; e_ holds log b on entry and b / max b on exit.
   bool forward_scaled(Index T, double* ll) {
     const Index N = m_->N;
-    double total = 0.0;
+    LogScaleSum total;
     for (Index t = 0; t < T; ++t) {
       double offset = 0.0;
       const double s =
@@ -507,11 +572,11 @@ class Worker {
                       &offset);
       if (s == 0.0) return false;
       inv_c_[t] = 1.0 / s;
-      total += offset + std::log(s);
+      total.add(offset, s);
     }
     const double* last = a_.data() + (T - 1) * N;
     if (m_->end && !(last[N - 1] >= kMinScale)) return false;
-    *ll = total + final_log_likelihood(last, false);
+    *ll = total.value() + final_log_likelihood(last, false);
     return true;
   }
 
@@ -609,7 +674,8 @@ class Worker {
 
   const Prepared* m_;
   AccumulateFn acc_;
-  RowMatrixXd z_;
+  EmissionFn emit_;
+  std::vector<double> z_;
   std::vector<double> e_, a_, inv_c_, chunk_e_, row_a_, row_b_, beta_, tmp_, gamma_;
   std::vector<uint8_t> back_;
   Stats scratch_;

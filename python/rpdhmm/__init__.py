@@ -9,12 +9,15 @@ from __future__ import annotations
 
 from . import _core
 from .delta import STANDARD_WINDOWS, DeltaWindows, features
+from .hmm import EMResult, LeftToRightHMM
 
 __version__: str = _core.__version__
 
 __all__ = [
     "STANDARD_WINDOWS",
     "DeltaWindows",
+    "EMResult",
+    "LeftToRightHMM",
     "__version__",
     "features",
 ]
