@@ -6,6 +6,7 @@ set(RPDHMM_CPP_TESTS
   test_delta
   test_frames
   test_generator
+  test_hmm
 )
 foreach(name IN LISTS RPDHMM_CPP_TESTS)
   add_executable(${name} ${name}.cpp)

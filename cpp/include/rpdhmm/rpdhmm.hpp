@@ -5,3 +5,4 @@
 #include "rpdhmm/delta.hpp"
 #include "rpdhmm/frames.hpp"
 #include "rpdhmm/fwd.hpp"
+#include "rpdhmm/hmm.hpp"
