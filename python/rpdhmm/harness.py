@@ -1,0 +1,385 @@
+"""Evaluation harness: leave-one-out on external data sets, the demonstrator's
+experiment, and the baseline table.
+
+Any method with the interface of :class:`rpdhmm.baselines.GivenFrameMethod`
+plugs in:
+
+* ``fit(demos, references)`` -- one verb's demonstrations and, for a
+  given-frame peer, their true references.  A method whose class attribute
+  ``estimates_references`` is true gets ``references=None`` (it must find
+  them) and reports its choice, one name per training demonstration, through
+  ``chosen_references()``; the harness scores the fraction equal to the truth.
+* ``generate(scene, trajector, reference, n_frames)`` -- the world trajectory
+  for a held-out scene.  The harness passes the true reference of the
+  held-out demonstration (the paper's generation request names it, Sec. IV);
+  with ``reference_at_generation="none"`` an estimating method gets ``None``
+  and picks one itself.
+
+A method is passed as a class or zero-argument factory (called once per fit)
+or as an unfitted instance (deep-copied once per fit), so folds never share
+state.
+
+The error is the generation error D of eq. 16 (pixels), after resampling the
+generated trajectory to the held-out one's length.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._validation import _describe, fail
+from .baselines import DMPMethod, MeanMethod, MissingDependencyError, TPGMMMethod
+from .data import Demonstration, GroundTruth
+from .demonstrator import VERBS, Experiment, make_experiment
+from .evaluation import generation_error
+from .external import DATA_SETS, PLACEMENTS, load_external
+
+__all__ = [
+    "DEFAULT_PEERS",
+    "EvaluationResult",
+    "baseline_table",
+    "default_data_dir",
+    "demonstrator_experiment",
+    "external_leave_one_out",
+    "leave_one_out",
+    "main",
+    "train_and_test",
+]
+
+#: The given-frame peers of the table: column name -> class.
+DEFAULT_PEERS: Mapping[str, Callable[[], Any]] = {"TP-GMM": TPGMMMethod, "DMP": DMPMethod, "mean": MeanMethod}
+_GENERATION_REFERENCES = ("true", "none")
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """The errors of one method on one set of held-out demonstrations.
+
+    ``errors[k]`` is D (eq. 16, pixels) of the held-out demonstration
+    ``ids[k]``.  For a method that estimates references, ``chosen`` holds,
+    per fit, the references it chose for its training demonstrations and
+    ``reference_accuracy`` the fraction of them equal to the true reference
+    (over all fits); both are ``None`` for a given-frame peer.
+    """
+
+    method: str
+    ids: tuple[str, ...]
+    errors: np.ndarray
+    chosen: tuple[tuple[str, ...], ...] | None
+    reference_accuracy: float | None
+    seconds: float
+
+    @property
+    def mean(self) -> float:
+        """The mean D over the held-out demonstrations."""
+        return float(np.mean(self.errors))
+
+
+def _new_method(method: Any) -> Any:
+    if isinstance(method, type) or not hasattr(method, "fit"):
+        if not callable(method):
+            fail("leave_one_out", "method", "a method class, a factory or an unfitted method",
+                 _describe(method), TypeError)
+        return method()
+    return copy.deepcopy(method)
+
+
+def _method_name(method: Any) -> str:
+    return str(getattr(method, "name", type(method).__name__))
+
+
+def _truth_reference(truth: Mapping[str, Any], demo: Demonstration, fn: str) -> str:
+    if demo.id not in truth:
+        fail(fn, "truth", f"a ground truth for demonstration {demo.id!r}", "none")
+    gt = truth[demo.id]
+    if isinstance(gt, GroundTruth):
+        return gt.reference
+    if isinstance(gt, str):
+        return gt
+    fail(fn, f"truth[{demo.id!r}]", "a GroundTruth or a reference name", _describe(gt), TypeError)
+    raise AssertionError  # unreachable: fail raises
+
+
+def _check_demos(demos: Any, fn: str, argument: str, minimum: int) -> list[Demonstration]:
+    if isinstance(demos, (str, bytes, Demonstration)) or not isinstance(demos, Sequence):
+        fail(fn, argument, "a sequence of Demonstration", _describe(demos), TypeError)
+    demos = list(demos)
+    if len(demos) < minimum:
+        fail(fn, argument, f"at least {minimum} demonstrations", str(len(demos)))
+    for k, d in enumerate(demos):
+        if not isinstance(d, Demonstration):
+            fail(fn, f"{argument}[{k}]", "a Demonstration", _describe(d), TypeError)
+        if d.id is None:
+            fail(fn, f"{argument}[{k}]", "a demonstration with an id (to find its ground truth)", "id None")
+    return demos
+
+
+def _fit(method: Any, train: list[Demonstration], truth: Mapping[str, Any], fn: str):
+    """Fit a fresh copy; returns (model, chosen references or None, hits, count)."""
+    model = _new_method(method)
+    true_refs = [_truth_reference(truth, d, fn) for d in train]
+    if getattr(model, "estimates_references", False):
+        model.fit(train, None)
+        chosen = tuple(str(r) for r in model.chosen_references())
+        if len(chosen) != len(train):
+            fail(fn, "method", f"chosen_references() with {len(train)} names (one per training demonstration)",
+                 f"{len(chosen)}")
+        hits = sum(c == t for c, t in zip(chosen, true_refs))
+        return model, chosen, hits
+    model.fit(train, true_refs)
+    return model, None, 0
+
+
+def _generate(model: Any, demo: Demonstration, reference: str | None, fn: str) -> float:
+    out = np.asarray(model.generate(demo.scene, demo.trajector, reference, demo.T))
+    if out.ndim != 2 or out.shape[1] != demo.m:
+        fail(fn, "method", f"generate() returning a (n_frames, {demo.m}) trajectory", f"shape {out.shape}")
+    return generation_error(demo.trajectory, out)
+
+
+def _generation_reference(mode: str, model: Any, demo: Demonstration, truth, fn: str) -> str | None:
+    if mode == "true" or not getattr(model, "estimates_references", False):
+        return _truth_reference(truth, demo, fn)
+    return None
+
+
+def leave_one_out(
+    demos: Sequence[Demonstration],
+    truth: Mapping[str, Any],
+    method: Any,
+    *,
+    reference_at_generation: str = "true",
+) -> EvaluationResult:
+    """For every demonstration l: fit ``method`` on the others, generate for
+    l's scene and trajector, and measure D (eq. 16) against l's trajectory.
+
+    ``truth`` maps demonstration ids to :class:`GroundTruth` (or reference
+    names).  See the module docstring for ``method`` and
+    ``reference_at_generation`` (``"true"`` or ``"none"``).
+    """
+    fn = "leave_one_out"
+    demos = _check_demos(demos, fn, "demos", 2)
+    if reference_at_generation not in _GENERATION_REFERENCES:
+        fail(fn, "reference_at_generation", f"one of {_GENERATION_REFERENCES}", repr(reference_at_generation))
+    start = time.perf_counter()
+    errors, chosen_all = [], []
+    hits = total = 0
+    name = None
+    for l, held in enumerate(demos):
+        train = demos[:l] + demos[l + 1:]
+        model, chosen, h = _fit(method, train, truth, fn)
+        name = _method_name(model)
+        if chosen is not None:
+            chosen_all.append(chosen)
+            hits += h
+            total += len(chosen)
+        ref = _generation_reference(reference_at_generation, model, held, truth, fn)
+        errors.append(_generate(model, held, ref, fn))
+    return EvaluationResult(
+        str(name), tuple(d.id for d in demos), np.array(errors),  # type: ignore[misc]
+        tuple(chosen_all) if chosen_all else None, hits / total if total else None,
+        time.perf_counter() - start,
+    )
+
+
+def train_and_test(
+    train: Sequence[Demonstration],
+    test: Sequence[Demonstration],
+    truth: Mapping[str, Any],
+    method: Any,
+    *,
+    reference_at_generation: str = "true",
+) -> EvaluationResult:
+    """Fit ``method`` once on ``train`` and measure D on every ``test``
+    demonstration (its scene, trajector and true reference)."""
+    fn = "train_and_test"
+    train = _check_demos(train, fn, "train", 1)
+    test = _check_demos(test, fn, "test", 1)
+    if reference_at_generation not in _GENERATION_REFERENCES:
+        fail(fn, "reference_at_generation", f"one of {_GENERATION_REFERENCES}", repr(reference_at_generation))
+    start = time.perf_counter()
+    model, chosen, hits = _fit(method, train, truth, fn)
+    errors = [_generate(model, d, _generation_reference(reference_at_generation, model, d, truth, fn), fn)
+              for d in test]
+    return EvaluationResult(
+        _method_name(model), tuple(d.id for d in test), np.array(errors),  # type: ignore[misc]
+        (chosen,) if chosen is not None else None, hits / len(chosen) if chosen is not None else None,
+        time.perf_counter() - start,
+    )
+
+
+def demonstrator_experiment(
+    method: Any,
+    *,
+    experiment: Experiment | None = None,
+    seed: int = 0,
+    n_train: int = 9,
+    verbs: Sequence[str] = VERBS,
+) -> dict[str, EvaluationResult]:
+    """The demonstrator's experiment (Sec. V-VI): per verb, train on TA-n
+    (default TA-9) and generate on RA-5 with the true landmark (``"x0"`` for
+    the C3 verbs).  ``experiment`` defaults to ``make_experiment(seed)``."""
+    exp = experiment if experiment is not None else make_experiment(seed)
+    train = exp.by_verb(exp.training(n_train))
+    test = exp.by_verb(exp.test)
+    out = {}
+    for verb in verbs:
+        if verb not in train or not train[verb] or not test.get(verb):
+            fail("demonstrator_experiment", "verbs", f"verbs of the experiment {list(train)}", repr(verb))
+        out[verb] = train_and_test(train[verb], test[verb], exp.truth, method)
+    return out
+
+
+def external_leave_one_out(
+    method: Any,
+    data_dir: str | Path,
+    *,
+    names: Sequence[str] = DATA_SETS,
+    placement: str = "easy",
+    seed: int = 0,
+    reference_at_generation: str = "true",
+) -> dict[str, EvaluationResult]:
+    """Leave-one-out on every external data set of ``names``
+    (:func:`rpdhmm.external.load_external`)."""
+    out = {}
+    for name in names:
+        es = load_external(name, data_dir, placement=placement, seed=seed)
+        out[name] = leave_one_out(list(es.demonstrations), es.truth, method,
+                                  reference_at_generation=reference_at_generation)
+    return out
+
+
+# --------------------------------------------------------------------------- the table
+
+
+def default_data_dir() -> Path | None:
+    """``$RPDHMM_SHARED/data`` if set, else ``../shared/data`` from the
+    working directory, if it exists."""
+    env = os.environ.get("RPDHMM_SHARED")
+    for cand in ([Path(env) / "data"] if env else []) + [Path.cwd().parent / "shared" / "data"]:
+        if cand.is_dir():
+            return cand
+    return None
+
+
+def _cell(value: float | None, fmt: str = "{:.2f}") -> str:
+    return "—" if value is None else fmt.format(value)
+
+
+def _pct(value: float | None) -> str:
+    return "—" if value is None else f"{100.0 * value:.1f} %"
+
+
+def baseline_table(
+    data_dir: str | Path | None = None,
+    *,
+    seed: int = 0,
+    peers: Mapping[str, Any] | None = None,
+    estimators: Mapping[str, Any] | None = None,
+    names: Sequence[str] = DATA_SETS,
+    include_demonstrator: bool = True,
+) -> str:
+    """The baseline table as markdown: rows = external data set (leave-one-out)
+    and demonstrator verb (TA-9 -> RA-5), columns = the given-frame ``peers``
+    (default TP-GMM, DMP, mean; mean D in px) and, for every method of
+    ``estimators`` (name -> method that estimates references, e.g. rpdhmm),
+    D and the fraction of training demonstrations whose chosen reference is
+    the true one, for the easy and the hard placement.  Without estimators
+    an empty ``rpdhmm`` slot is printed.  External data sets are skipped when
+    ``data_dir`` is None.
+    """
+    start = time.perf_counter()
+    peers = dict(DEFAULT_PEERS if peers is None else peers)
+    notes = []
+    usable = {}
+    for col, method in peers.items():
+        try:
+            _new_method(method)
+        except MissingDependencyError as err:
+            notes.append(f"{col} not run: {err}")
+            continue
+        usable[col] = method
+    est = dict(estimators) if estimators else {}
+    slot_names = list(est) if est else ["rpdhmm"]
+    header = ["data set / verb", "L"] + list(usable)
+    for e in slot_names:
+        header += [f"{e} D (easy / hard)", f"{e} true ref. (easy / hard)"]
+    rows = []
+
+    def est_cells(results: Sequence[EvaluationResult | None]) -> list[str]:
+        ds = " / ".join(_cell(r.mean if r else None) for r in results)
+        acc = " / ".join(_pct(r.reference_accuracy if r else None) for r in results)
+        return [ds, acc]
+
+    if data_dir is not None:
+        for name in names:
+            sets = {p: load_external(name, data_dir, placement=p, seed=seed) for p in PLACEMENTS}
+            easy = sets["easy"]
+            demos = list(easy.demonstrations)
+            row = [name, str(len(demos))]
+            for method in usable.values():
+                row.append(_cell(leave_one_out(demos, easy.truth, method).mean))
+            for e in slot_names:
+                if e in est:
+                    row += est_cells([leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e])
+                                      for p in PLACEMENTS])
+                else:
+                    row += ["—", "—"]
+            rows.append(row)
+    else:
+        notes.append("external data sets not run: no data folder (pass --data or set RPDHMM_SHARED)")
+    if include_demonstrator:
+        exp = make_experiment(seed)
+        per_peer = {col: demonstrator_experiment(m, experiment=exp) for col, m in usable.items()}
+        per_est = {e: demonstrator_experiment(m, experiment=exp) for e, m in est.items()}
+        for verb in VERBS:
+            row = [f"demonstrator {verb}", str(len(exp.by_verb(exp.training(9))[verb]))]
+            row += [_cell(per_peer[col][verb].mean) for col in usable]
+            for e in slot_names:
+                if e in per_est:
+                    r = per_est[e][verb]
+                    row += [_cell(r.mean), _pct(r.reference_accuracy)]
+                else:
+                    row += ["—", "—"]
+            rows.append(row)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    notes.insert(0, "D = generation error (eq. 16), px, mean over held-out demonstrations. External data "
+                 "sets: leave-one-out (L = demonstrations), peers given the true reference (start frame + "
+                 "reference frame, C2 axes) on the easy placement (distractors do not enter a given-frame "
+                 "peer). Demonstrator: TA-9 -> RA-5 per verb, true landmark ('x0' for C3 verbs). "
+                 f"Seed {seed}; {time.perf_counter() - start:.1f} s.")
+    return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print :func:`baseline_table` (``python -m rpdhmm.baselines``)."""
+    parser = argparse.ArgumentParser(prog="python -m rpdhmm.baselines",
+                                     description="Print the given-frame baseline table (markdown).")
+    parser.add_argument("--data", type=Path, default=None,
+                        help="folder with the external data sets (default: $RPDHMM_SHARED/data or "
+                             "../shared/data)")
+    parser.add_argument("--seed", type=int, default=0, help="distractor and demonstrator seed (default 0)")
+    parser.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
+                        help="external data sets to run")
+    parser.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
+    args = parser.parse_args(argv)
+    data = args.data if args.data is not None else default_data_dir()
+    if data is not None and not Path(data).is_dir():
+        parser.error(f"--data {data}: not a directory")
+    print(baseline_table(data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
