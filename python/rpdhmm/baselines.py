@@ -65,11 +65,11 @@ from .frames import Frame, make_frame, to_intrinsic, to_world
 
 __all__ = [
     "REFERENCE_TYPES",
+    "TPGMM",
     "DMPMethod",
     "GivenFrameMethod",
     "MeanMethod",
     "MissingDependencyError",
-    "TPGMM",
     "TPGMMMethod",
     "gmr",
     "peer_frames",
@@ -104,8 +104,12 @@ def product_of_gaussians(means: Any, covariances: Any) -> tuple[np.ndarray, np.n
     if mu.ndim < 2 or mu.shape[-2] < 1:
         fail("product_of_gaussians", "means", "a (P, D) array with P >= 1", f"shape {mu.shape}")
     if cov.shape != mu.shape + mu.shape[-1:]:
-        fail("product_of_gaussians", "covariances",
-             f"shape {mu.shape + mu.shape[-1:]} (one D x D matrix per mean)", f"shape {cov.shape}")
+        fail(
+            "product_of_gaussians",
+            "covariances",
+            f"shape {mu.shape + mu.shape[-1:]} (one D x D matrix per mean)",
+            f"shape {cov.shape}",
+        )
     try:
         prec = np.linalg.inv(cov)
         prec_sum = prec.sum(axis=-3)
@@ -146,7 +150,12 @@ def gmr(
         fail(fn, "covariances", f"shape {(K, D, D)}", f"shape {cov.shape}")
     ins = [int(i) for i in in_dims]
     if not ins or len(set(ins)) != len(ins) or any(i < 0 or i >= D for i in ins) or len(ins) >= D:
-        fail(fn, "in_dims", f"distinct input dimensions in 0..{D - 1}, fewer than D = {D}", str(in_dims))
+        fail(
+            fn,
+            "in_dims",
+            f"distinct input dimensions in 0..{D - 1}, fewer than D = {D}",
+            str(in_dims),
+        )
     outs = [i for i in range(D) if i not in ins]
     x = as_array(inputs, fn, "inputs", ndim=(1, 2))
     if x.ndim == 1:
@@ -164,7 +173,9 @@ def gmr(
     z = np.linalg.solve(chol[:, None], diff[..., None])[..., 0]
     logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
     with np.errstate(divide="ignore"):
-        logp = np.log(pi)[:, None] - 0.5 * (np.sum(z * z, axis=2) + logdet[:, None] + len(ins) * _LOG_2PI)
+        logp = np.log(pi)[:, None] - 0.5 * (
+            np.sum(z * z, axis=2) + logdet[:, None] + len(ins) * _LOG_2PI
+        )
     logp -= logp.max(axis=0, keepdims=True)
     h = np.exp(logp)
     h /= h.sum(axis=0, keepdims=True)  # (K, n)
@@ -173,7 +184,9 @@ def gmr(
     cond_mu = mu[:, None, outs] + np.einsum("koi,kni->kno", gain, diff)
     cond_cov = s_oo - np.einsum("koi,kpi->kop", gain, s_oi)
     out_mu = np.einsum("kn,kno->no", h, cond_mu)
-    second = np.einsum("kn,kop->nop", h, cond_cov) + np.einsum("kn,kno,knp->nop", h, cond_mu, cond_mu)
+    second = np.einsum("kn,kop->nop", h, cond_cov) + np.einsum(
+        "kn,kno,knp->nop", h, cond_mu, cond_mu
+    )
     out_cov = second - np.einsum("no,np->nop", out_mu, out_mu)
     return out_mu, 0.5 * (out_cov + np.swapaxes(out_cov, 1, 2))
 
@@ -181,7 +194,9 @@ def gmr(
 # --------------------------------------------------------------------------- TP-GMM
 
 
-def _check_frame_pair(value: Any, m: int | None, fn: str, argument: str) -> tuple[np.ndarray, np.ndarray]:
+def _check_frame_pair(
+    value: Any, m: int | None, fn: str, argument: str
+) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(value, Frame):
         A, b = np.asarray(value.R, dtype=float), np.asarray(value.origin, dtype=float)
     else:
@@ -193,8 +208,12 @@ def _check_frame_pair(value: Any, m: int | None, fn: str, argument: str) -> tupl
         b = as_array(b_raw, fn, f"{argument}.b", ndim=1)
     mm = b.shape[0] if m is None else m
     if b.shape != (mm,) or A.shape != (mm, mm):
-        fail(fn, argument, f"A of shape ({mm}, {mm}) and b of shape ({mm},)",
-             f"A {A.shape}, b {b.shape}")
+        fail(
+            fn,
+            argument,
+            f"A of shape ({mm}, {mm}) and b of shape ({mm},)",
+            f"A {A.shape}, b {b.shape}",
+        )
     if not np.isfinite(np.linalg.cond(A)) or np.linalg.cond(A) > 1e12:
         fail(fn, f"{argument}.A", "an invertible matrix", "a singular one")
     return A, b
@@ -202,8 +221,13 @@ def _check_frame_pair(value: Any, m: int | None, fn: str, argument: str) -> tupl
 
 def _check_frame_lists(frames: Any, n: int | None, P: int | None, m: int, fn: str):
     if isinstance(frames, (str, bytes)) or not isinstance(frames, Sequence):
-        fail(fn, "frames", "a sequence (one per demonstration) of sequences of frames (A, b)",
-             _describe(frames), TypeError)
+        fail(
+            fn,
+            "frames",
+            "a sequence (one per demonstration) of sequences of frames (A, b)",
+            _describe(frames),
+            TypeError,
+        )
     if n is not None and len(frames) != n:
         fail(fn, "frames", f"{n} frame lists (one per trajectory)", f"{len(frames)}")
     out = []
@@ -221,7 +245,9 @@ def _log_gauss_batch(data: np.ndarray, means: np.ndarray, covs: np.ndarray) -> n
     """log N(data[j] | means[j, i], covs[j, i]) as (P, K, n) for data (P, n, D)."""
     chol = np.linalg.cholesky(covs)  # (P, K, D, D)
     inv_chol = np.linalg.inv(chol)
-    z = inv_chol @ np.swapaxes(data, -1, -2)[:, None] - (inv_chol @ means[..., None])  # (P, K, D, n)
+    z = inv_chol @ np.swapaxes(data, -1, -2)[:, None] - (
+        inv_chol @ means[..., None]
+    )  # (P, K, D, n)
     logdet = np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(axis=-1)  # (P, K)
     D = data.shape[-1]
     return -0.5 * (np.sum(z * z, axis=-2) + D * _LOG_2PI) - logdet[..., None]
@@ -249,8 +275,9 @@ class TPGMM:
     ``converged_``.
     """
 
-    def __init__(self, n_components: int = 8, *, reg: float = 1e-3, max_iter: int = 100,
-                 tol: float = 1e-4) -> None:
+    def __init__(
+        self, n_components: int = 8, *, reg: float = 1e-3, max_iter: int = 100, tol: float = 1e-4
+    ) -> None:
         self.n_components = check_positive_int(n_components, "TPGMM", "n_components")
         self.reg = _positive_float(reg, "TPGMM", "reg")
         self.max_iter = check_positive_int(max_iter, "TPGMM", "max_iter")
@@ -263,9 +290,14 @@ class TPGMM:
         (``frames[n]`` the P frames ``(A, b)`` of trajectory n, same P for all).
         Returns self."""
         fn = "TPGMM.fit"
-        if isinstance(trajectories, (str, bytes, np.ndarray)) or not isinstance(trajectories, Sequence) \
-                or len(trajectories) < 1:
-            fail(fn, "trajectories", "a non-empty sequence of (T, m) arrays", _describe(trajectories))
+        if (
+            isinstance(trajectories, (str, bytes, np.ndarray))
+            or not isinstance(trajectories, Sequence)
+            or len(trajectories) < 1
+        ):
+            fail(
+                fn, "trajectories", "a non-empty sequence of (T, m) arrays", _describe(trajectories)
+            )
         trajs = []
         for k, x in enumerate(trajectories):
             m = trajs[0].shape[1] if trajs else None
@@ -282,8 +314,8 @@ class TPGMM:
         for x, frs in zip(trajs, fl):
             T = x.shape[0]
             for j, (A, b) in enumerate(frs):
-                data[j, row:row + T, 0] = np.linspace(0.0, 1.0, T)
-                data[j, row:row + T, 1:] = np.linalg.solve(A, (x - b).T).T
+                data[j, row : row + T, 0] = np.linspace(0.0, 1.0, T)
+                data[j, row : row + T, 1:] = np.linalg.solve(A, (x - b).T).T
             row += T
         self._fit_data(data)
         self.dim_ = m
@@ -309,7 +341,7 @@ class TPGMM:
         for i in range(K):
             idx = np.flatnonzero(label == i)
             if idx.size < 2:  # few points: take the nearest in time
-                idx = order[int(i * n / K): max(int((i + 1) * n / K), int(i * n / K) + 2)]
+                idx = order[int(i * n / K) : max(int((i + 1) * n / K), int(i * n / K) + 2)]
             priors[i] = idx.size
             for j in range(P):
                 seg = data[j, idx]
@@ -318,8 +350,9 @@ class TPGMM:
         priors /= priors.sum()
         prev = -np.inf
         converged = False
-        it = 0
-        for it in range(1, self.max_iter + 1):
+        n_iter = 0
+        while n_iter < self.max_iter:
+            n_iter += 1
             logp = np.log(priors)[:, None] + _log_gauss_batch(data, means, covs).sum(axis=0)
             top = logp.max(axis=0)
             lse = top + np.log(np.exp(logp - top).sum(axis=0))
@@ -341,7 +374,7 @@ class TPGMM:
         self.means_ = means
         self.covariances_ = 0.5 * (covs + np.swapaxes(covs, -1, -2))
         self.log_likelihood_ = ll
-        self.n_iter_ = it
+        self.n_iter_ = n_iter
         self.converged_ = converged
 
     # -- reproduction
@@ -369,8 +402,7 @@ class TPGMM:
             covs[:, j] = At @ self.covariances_[j] @ At.T
         return product_of_gaussians(mus, covs)
 
-    def predict(self, frames: Sequence[Any], n_frames: int, *,
-                return_covariance: bool = False):
+    def predict(self, frames: Sequence[Any], n_frames: int, *, return_covariance: bool = False):
         """The trajectory of ``n_frames`` positions (phase 0 .. 1) for new
         frames (the P frames ``(A, b)`` of the new situation), by GMR on t.
         With ``return_covariance`` also the (n_frames, m, m) covariances."""
@@ -392,7 +424,9 @@ def _positive_float(value: Any, fn: str, argument: str) -> float:
 # --------------------------------------------------------------------------- frames from scenes
 
 
-def reference_position(scene: Scene, trajector: str, reference: str, fn: str = "reference_position") -> np.ndarray:
+def reference_position(
+    scene: Scene, trajector: str, reference: str, fn: str = "reference_position"
+) -> np.ndarray:
     """Position of a reference-point candidate (eq. 7) in ``scene``: an object
     id other than the trajector, ``"x0"`` (the trajector) or ``"center"``."""
     if not isinstance(scene, Scene):
@@ -423,12 +457,18 @@ def peer_frames(x_first: Any, x_ref: Any, reference_type: str = "C2") -> tuple[F
     return start, ref
 
 
-def time_normalised_mean(trajectories: Sequence[np.ndarray], n_samples: int | None = None) -> np.ndarray:
+def time_normalised_mean(
+    trajectories: Sequence[np.ndarray], n_samples: int | None = None
+) -> np.ndarray:
     """The mean of trajectories resampled to a common length on normalised
     time (default: the rounded mean length)."""
     if not trajectories:
         fail("time_normalised_mean", "trajectories", "at least one trajectory", "none")
-    n = n_samples if n_samples is not None else int(round(np.mean([len(x) for x in trajectories])))
+    n = (
+        n_samples
+        if n_samples is not None
+        else round(float(np.mean([len(x) for x in trajectories])))
+    )
     n = max(int(n), 2)
     return np.mean([resample(x, n) for x in trajectories], axis=0)
 
@@ -456,7 +496,9 @@ class GivenFrameMethod(Protocol):
 
     def fit(self, demos: Sequence[Demonstration], references: Sequence[str] | None) -> Any: ...
 
-    def generate(self, scene: Scene, trajector: str, reference: str | None, n_frames: int) -> np.ndarray: ...
+    def generate(
+        self, scene: Scene, trajector: str, reference: str | None, n_frames: int
+    ) -> np.ndarray: ...
 
 
 class _GivenFrame:
@@ -467,15 +509,26 @@ class _GivenFrame:
 
     def __init__(self, reference_type: str = "C2") -> None:
         if reference_type not in REFERENCE_TYPES:
-            fail(type(self).__name__, "reference_type", f"one of {REFERENCE_TYPES}", repr(reference_type))
+            fail(
+                type(self).__name__,
+                "reference_type",
+                f"one of {REFERENCE_TYPES}",
+                repr(reference_type),
+            )
         self.reference_type = reference_type
 
     def _fn(self, what: str) -> str:
         return f"{type(self).__name__}.{what}"
 
-    def _check_fit(self, demos: Any, references: Any) -> tuple[list[Demonstration], list[np.ndarray]]:
+    def _check_fit(
+        self, demos: Any, references: Any
+    ) -> tuple[list[Demonstration], list[np.ndarray]]:
         fn = self._fn("fit")
-        if isinstance(demos, (str, bytes, Demonstration)) or not isinstance(demos, Sequence) or not demos:
+        if (
+            isinstance(demos, (str, bytes, Demonstration))
+            or not isinstance(demos, Sequence)
+            or not demos
+        ):
             fail(fn, "demos", "a non-empty sequence of Demonstration", _describe(demos))
         for k, d in enumerate(demos):
             if not isinstance(d, Demonstration):
@@ -485,20 +538,41 @@ class _GivenFrame:
             if d.m != demos[0].m:
                 fail(fn, f"demos[{k}]", f"m = {demos[0].m} like demos[0]", f"m = {d.m}")
             if d.verb != demos[0].verb:
-                fail(fn, f"demos[{k}]", f"the verb {demos[0].verb!r} of demos[0] (one motion per model)",
-                     repr(d.verb))
+                fail(
+                    fn,
+                    f"demos[{k}]",
+                    f"the verb {demos[0].verb!r} of demos[0] (one motion per model)",
+                    repr(d.verb),
+                )
         if references is None:
-            fail(fn, "references", "the true reference of every demonstration (a given-frame peer "
-                 "does not estimate them)", "None")
-        if isinstance(references, (str, bytes)) or not isinstance(references, Sequence) \
-                or len(references) != len(demos):
-            fail(fn, "references", f"{len(demos)} reference names (one per demonstration)",
-                 _describe(references))
+            fail(
+                fn,
+                "references",
+                "the true reference of every demonstration (a given-frame peer "
+                "does not estimate them)",
+                "None",
+            )
+        if (
+            isinstance(references, (str, bytes))
+            or not isinstance(references, Sequence)
+            or len(references) != len(demos)
+        ):
+            fail(
+                fn,
+                "references",
+                f"{len(demos)} reference names (one per demonstration)",
+                _describe(references),
+            )
         points = []
         for k, (d, r) in enumerate(zip(demos, references)):
             cands = d.reference_candidates()
             if not isinstance(r, str) or r not in cands:
-                fail(fn, f"references[{k}]", f"one of demonstration {d.id!r}'s candidates {list(cands)}", repr(r))
+                fail(
+                    fn,
+                    f"references[{k}]",
+                    f"one of demonstration {d.id!r}'s candidates {list(cands)}",
+                    repr(r),
+                )
             points.append(np.asarray(cands[r]))
         return list(demos), points
 
@@ -507,7 +581,12 @@ class _GivenFrame:
         if not hasattr(self, "dim_"):
             fail(fn, "self", f"a fitted {type(self).__name__} (call fit first)", "an unfitted one")
         if reference is None:
-            fail(fn, "reference", "the true reference (a given-frame peer does not estimate it)", "None")
+            fail(
+                fn,
+                "reference",
+                "the true reference (a given-frame peer does not estimate it)",
+                "None",
+            )
         n = check_positive_int(n_frames, fn, "n_frames", 2)
         x_ref = reference_position(scene, trajector, reference, fn)
         if scene.m != self.dim_:
@@ -532,20 +611,31 @@ class TPGMMMethod(_GivenFrame):
 
     name = "TP-GMM"
 
-    def __init__(self, n_components: int = 8, *, reference_type: str = "C2", reg: float = 1e-3,
-                 max_iter: int = 100, tol: float = 1e-4) -> None:
+    def __init__(
+        self,
+        n_components: int = 8,
+        *,
+        reference_type: str = "C2",
+        reg: float = 1e-3,
+        max_iter: int = 100,
+        tol: float = 1e-4,
+    ) -> None:
         super().__init__(reference_type)
         self.model = TPGMM(n_components, reg=reg, max_iter=max_iter, tol=tol)
 
     def fit(self, demos: Sequence[Demonstration], references: Sequence[str] | None) -> TPGMMMethod:
         demos, points = self._check_fit(demos, references)
-        frames = [[(f.R, f.origin) for f in peer_frames(d.x0, p, self.reference_type)]
-                  for d, p in zip(demos, points)]
+        frames = [
+            [(f.R, f.origin) for f in peer_frames(d.x0, p, self.reference_type)]
+            for d, p in zip(demos, points)
+        ]
         self.model.fit([d.trajectory for d in demos], frames)
         self.dim_ = demos[0].m
         return self
 
-    def generate(self, scene: Scene, trajector: str, reference: str | None, n_frames: int) -> np.ndarray:
+    def generate(
+        self, scene: Scene, trajector: str, reference: str | None, n_frames: int
+    ) -> np.ndarray:
         _, frames, n = self._scene_frames(scene, trajector, reference, n_frames)
         return self.model.predict([(f.R, f.origin) for f in frames], n)
 
@@ -562,7 +652,9 @@ class MeanMethod(_GivenFrame):
         self.dim_ = demos[0].m
         return self
 
-    def generate(self, scene: Scene, trajector: str, reference: str | None, n_frames: int) -> np.ndarray:
+    def generate(
+        self, scene: Scene, trajector: str, reference: str | None, n_frames: int
+    ) -> np.ndarray:
         _, (_, ref), n = self._scene_frames(scene, trajector, reference, n_frames)
         return to_world(resample(self.mean_, n), ref)
 
@@ -603,8 +695,12 @@ class DMPMethod(_GivenFrame):
         mean = time_normalised_mean(self._local_trajectories(demos, points, 1))
         n = mean.shape[0]
         t = np.linspace(0.0, 1.0, n)
-        dmp = DMP(n_dims=mean.shape[1], execution_time=1.0, dt=1.0 / (n - 1),
-                  n_weights_per_dim=self.n_weights)
+        dmp = DMP(
+            n_dims=mean.shape[1],
+            execution_time=1.0,
+            dt=1.0 / (n - 1),
+            n_weights_per_dim=self.n_weights,
+        )
         dmp.imitate(t, mean)
         self.dmp_ = dmp
         self.goal_ = mean[-1].copy()
@@ -612,7 +708,9 @@ class DMPMethod(_GivenFrame):
         self.dim_ = demos[0].m
         return self
 
-    def generate(self, scene: Scene, trajector: str, reference: str | None, n_frames: int) -> np.ndarray:
+    def generate(
+        self, scene: Scene, trajector: str, reference: str | None, n_frames: int
+    ) -> np.ndarray:
         x_first, (_, ref), n = self._scene_frames(scene, trajector, reference, n_frames)
         start = to_intrinsic(x_first, ref)
         self.dmp_.configure(start_y=start, goal_y=self.goal_)

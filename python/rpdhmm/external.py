@@ -126,8 +126,12 @@ NEAR_PATH_GAP = 6.0
 _NEAR_OBJECT_GAP = 12.0
 _ATTEMPTS = 5000
 _SET_CODES = {name: k for k, name in enumerate(DATA_SETS)}
-_VERBS = {"reach_target": "reach-target", "tp_hmm_reg": "tp-hmm-reg",
-          "kltpgmm_dch": "kltpgmm-dch", "kltpgmm_izq": "kltpgmm-izq"}
+_VERBS = {
+    "reach_target": "reach-target",
+    "tp_hmm_reg": "tp-hmm-reg",
+    "kltpgmm_dch": "kltpgmm-dch",
+    "kltpgmm_izq": "kltpgmm-izq",
+}
 
 
 class RawDemo(NamedTuple):
@@ -148,8 +152,14 @@ def _read_reach_target(root: Path) -> list[RawDemo]:
     path = root / "pbdlib_python_tp_demos" / "reach_target_nopickle.npz"
     with np.load(path) as z:
         n = int(z["n_demos"])
-        return [RawDemo(np.array(z[f"x_{i}"], dtype=float), np.array(z[f"b_{i}"][0, 1], dtype=float),
-                        f"reach_target[{i}]") for i in range(n)]
+        return [
+            RawDemo(
+                np.array(z[f"x_{i}"], dtype=float),
+                np.array(z[f"b_{i}"][0, 1], dtype=float),
+                f"reach_target[{i}]",
+            )
+            for i in range(n)
+        ]
 
 
 def _read_tp_hmm_reg(root: Path) -> list[RawDemo]:
@@ -173,8 +183,13 @@ def _read_kltpgmm(root: Path, side: str) -> list[RawDemo]:
     while (folder / f"sample{k}_Data.txt.gz").is_file():
         data = np.loadtxt(folder / f"sample{k}_Data.txt.gz", delimiter=",")
         b2 = np.loadtxt(folder / f"sample{k}_frame2_b.txt.gz", delimiter=",")
-        out.append(RawDemo(np.ascontiguousarray(data[1:3].T), np.array(b2[1:3, 0], dtype=float),
-                           f"datos{side}/sample{k}"))
+        out.append(
+            RawDemo(
+                np.ascontiguousarray(data[1:3].T),
+                np.array(b2[1:3, 0], dtype=float),
+                f"datos{side}/sample{k}",
+            )
+        )
         k += 1
     if not out:
         raise FileNotFoundError(f"{folder}: no sample<k>_Data.txt.gz files")
@@ -206,7 +221,9 @@ class WorkspaceMap:
     offset: tuple[float, float]
 
     @classmethod
-    def fit(cls, points: np.ndarray, size: Sequence[float] = IMAGE_SIZE, margin: float = MARGIN) -> WorkspaceMap:
+    def fit(
+        cls, points: np.ndarray, size: Sequence[float] = IMAGE_SIZE, margin: float = MARGIN
+    ) -> WorkspaceMap:
         """The map that fits the bounding box of ``points`` (n, 2) into the
         image of ``size`` shrunk by ``margin``, centred, aspect ratio kept."""
         pts = np.asarray(points, dtype=float)
@@ -258,13 +275,22 @@ def place_distractors(
     for _ in range(_ATTEMPTS):
         if len(placed) == count:
             break
-        q = np.array([easy_rng.uniform(OBJECT_BORDER, w - OBJECT_BORDER),
-                      easy_rng.uniform(OBJECT_BORDER, h - OBJECT_BORDER)])
-        if (_min_dist(q, traj) >= EASY_CLEARANCE and np.linalg.norm(q - tgt) >= EASY_CLEARANCE
-                and _min_dist(q, np.array(placed).reshape(-1, 2)) >= EASY_CLEARANCE):
+        q = np.array(
+            [
+                easy_rng.uniform(OBJECT_BORDER, w - OBJECT_BORDER),
+                easy_rng.uniform(OBJECT_BORDER, h - OBJECT_BORDER),
+            ]
+        )
+        if (
+            _min_dist(q, traj) >= EASY_CLEARANCE
+            and np.linalg.norm(q - tgt) >= EASY_CLEARANCE
+            and _min_dist(q, np.array(placed).reshape(-1, 2)) >= EASY_CLEARANCE
+        ):
             placed.append(q)
     if len(placed) < count:
-        raise RuntimeError(f"place_distractors: found room for {len(placed)} of {count} easy distractors")
+        raise RuntimeError(
+            f"place_distractors: found room for {len(placed)} of {count} easy distractors"
+        )
     if placement == "easy":
         return placed
     lo, hi = NEAR_RADIUS
@@ -272,8 +298,11 @@ def place_distractors(
         angle = near_rng.uniform(0.0, 2.0 * math.pi)
         radius = near_rng.uniform(lo, hi)
         q = tgt + radius * np.array([math.cos(angle), math.sin(angle)])
-        if (_inside(q, OBJECT_BORDER) and _min_dist(q, traj) >= NEAR_PATH_GAP
-                and _min_dist(q, np.array(placed)) >= _NEAR_OBJECT_GAP):
+        if (
+            _inside(q, OBJECT_BORDER)
+            and _min_dist(q, traj) >= NEAR_PATH_GAP
+            and _min_dist(q, np.array(placed)) >= _NEAR_OBJECT_GAP
+        ):
             return [*placed, q]
     raise RuntimeError("place_distractors: found no room for the distractor near the target")
 
@@ -307,7 +336,9 @@ class ExternalSet:
         return len(self.demonstrations)
 
 
-def make_scenes(name: str, raw: Sequence[RawDemo], *, placement: str = "easy", seed: int = 0) -> ExternalSet:
+def make_scenes(
+    name: str, raw: Sequence[RawDemo], *, placement: str = "easy", seed: int = 0
+) -> ExternalSet:
     """Scale ``raw`` demonstrations of data set ``name`` to the image and
     place distractors (module docstring)."""
     if name not in DATA_SETS:
@@ -325,30 +356,50 @@ def make_scenes(name: str, raw: Sequence[RawDemo], *, placement: str = "easy", s
     for k, r in enumerate(raw):
         traj = wmap(r.trajectory)
         target = wmap(r.target)
-        easy_seq, near_seq, order_seq = np.random.SeedSequence([int(seed), _SET_CODES[name], k]).spawn(3)
-        distractors = place_distractors(traj, target, placement, np.random.default_rng(easy_seq),
-                                        np.random.default_rng(near_seq))
+        easy_seq, near_seq, order_seq = np.random.SeedSequence(
+            [int(seed), _SET_CODES[name], k]
+        ).spawn(3)
+        distractors = place_distractors(
+            traj,
+            target,
+            placement,
+            np.random.default_rng(easy_seq),
+            np.random.default_rng(near_seq),
+        )
         objects = [(TARGET, target)] + [(f"obj{i + 1}", q) for i, q in enumerate(distractors)]
         order = np.random.default_rng(order_seq).permutation(len(objects))
         scene_objects = {objects[i][0]: objects[i][1].tolist() for i in order}
         scene_objects[TRAJECTOR] = traj[0].tolist()
         demo_id = f"{name}-{k + 1:02d}"
-        demos.append(Demonstration(_VERBS[name], TRAJECTOR, traj, Scene(scene_objects, DEFAULT_CENTER),
-                                   id=demo_id))
+        demos.append(
+            Demonstration(
+                _VERBS[name], TRAJECTOR, traj, Scene(scene_objects, DEFAULT_CENTER), id=demo_id
+            )
+        )
         truth[demo_id] = GroundTruth(frame_type, TARGET)
-    return ExternalSet(name, placement, int(seed), tuple(demos), MappingProxyType(truth), wmap,
-                       tuple(r.source for r in raw))
+    return ExternalSet(
+        name,
+        placement,
+        int(seed),
+        tuple(demos),
+        MappingProxyType(truth),
+        wmap,
+        tuple(r.source for r in raw),
+    )
 
 
-def load_external(name: str, data_dir: str | Path, *, placement: str = "easy", seed: int = 0) -> ExternalSet:
+def load_external(
+    name: str, data_dir: str | Path, *, placement: str = "easy", seed: int = 0
+) -> ExternalSet:
     """Read data set ``name`` (:data:`DATA_SETS`) from ``data_dir`` (the
     folder holding ``pbdlib_python_tp_demos`` and ``kltpgmm_tp_demos``) and
     make it into scenes with the given distractor ``placement``."""
     return make_scenes(name, read_raw(name, data_dir), placement=placement, seed=seed)
 
 
-def frame_spread(demos: Sequence[Demonstration], references: Sequence[str], frame_type: str,
-                 n_samples: int = 100) -> float:
+def frame_spread(
+    demos: Sequence[Demonstration], references: Sequence[str], frame_type: str, n_samples: int = 100
+) -> float:
     """How much the demonstrations differ in a frame: the mean over normalised
     time of the RMS distance to the mean trajectory, with every demonstration
     resampled to ``n_samples`` and expressed in its ``frame_type`` frame at its

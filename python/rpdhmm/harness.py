@@ -57,7 +57,11 @@ __all__ = [
 ]
 
 #: The given-frame peers of the table: column name -> class.
-DEFAULT_PEERS: Mapping[str, Callable[[], Any]] = {"TP-GMM": TPGMMMethod, "DMP": DMPMethod, "mean": MeanMethod}
+DEFAULT_PEERS: Mapping[str, Callable[[], Any]] = {
+    "TP-GMM": TPGMMMethod,
+    "DMP": DMPMethod,
+    "mean": MeanMethod,
+}
 _GENERATION_REFERENCES = ("true", "none")
 
 
@@ -88,8 +92,13 @@ class EvaluationResult:
 def _new_method(method: Any) -> Any:
     if isinstance(method, type) or not hasattr(method, "fit"):
         if not callable(method):
-            fail("leave_one_out", "method", "a method class, a factory or an unfitted method",
-                 _describe(method), TypeError)
+            fail(
+                "leave_one_out",
+                "method",
+                "a method class, a factory or an unfitted method",
+                _describe(method),
+                TypeError,
+            )
         return method()
     return copy.deepcopy(method)
 
@@ -120,7 +129,12 @@ def _check_demos(demos: Any, fn: str, argument: str, minimum: int) -> list[Demon
         if not isinstance(d, Demonstration):
             fail(fn, f"{argument}[{k}]", "a Demonstration", _describe(d), TypeError)
         if d.id is None:
-            fail(fn, f"{argument}[{k}]", "a demonstration with an id (to find its ground truth)", "id None")
+            fail(
+                fn,
+                f"{argument}[{k}]",
+                "a demonstration with an id (to find its ground truth)",
+                "id None",
+            )
     return demos
 
 
@@ -132,8 +146,12 @@ def _fit(method: Any, train: list[Demonstration], truth: Mapping[str, Any], fn: 
         model.fit(train, None)
         chosen = tuple(str(r) for r in model.chosen_references())
         if len(chosen) != len(train):
-            fail(fn, "method", f"chosen_references() with {len(train)} names (one per training demonstration)",
-                 f"{len(chosen)}")
+            fail(
+                fn,
+                "method",
+                f"chosen_references() with {len(train)} names (one per training demonstration)",
+                f"{len(chosen)}",
+            )
         hits = sum(c == t for c, t in zip(chosen, true_refs))
         return model, chosen, hits
     model.fit(train, true_refs)
@@ -143,7 +161,12 @@ def _fit(method: Any, train: list[Demonstration], truth: Mapping[str, Any], fn: 
 def _generate(model: Any, demo: Demonstration, reference: str | None, fn: str) -> float:
     out = np.asarray(model.generate(demo.scene, demo.trajector, reference, demo.T))
     if out.ndim != 2 or out.shape[1] != demo.m:
-        fail(fn, "method", f"generate() returning a (n_frames, {demo.m}) trajectory", f"shape {out.shape}")
+        fail(
+            fn,
+            "method",
+            f"generate() returning a (n_frames, {demo.m}) trajectory",
+            f"shape {out.shape}",
+        )
     return generation_error(demo.trajectory, out)
 
 
@@ -170,13 +193,18 @@ def leave_one_out(
     fn = "leave_one_out"
     demos = _check_demos(demos, fn, "demos", 2)
     if reference_at_generation not in _GENERATION_REFERENCES:
-        fail(fn, "reference_at_generation", f"one of {_GENERATION_REFERENCES}", repr(reference_at_generation))
+        fail(
+            fn,
+            "reference_at_generation",
+            f"one of {_GENERATION_REFERENCES}",
+            repr(reference_at_generation),
+        )
     start = time.perf_counter()
     errors, chosen_all = [], []
     hits = total = 0
     name = None
     for l, held in enumerate(demos):
-        train = demos[:l] + demos[l + 1:]
+        train = demos[:l] + demos[l + 1 :]
         model, chosen, h = _fit(method, train, truth, fn)
         name = _method_name(model)
         if chosen is not None:
@@ -186,8 +214,11 @@ def leave_one_out(
         ref = _generation_reference(reference_at_generation, model, held, truth, fn)
         errors.append(_generate(model, held, ref, fn))
     return EvaluationResult(
-        str(name), tuple(d.id for d in demos), np.array(errors),  # type: ignore[misc]
-        tuple(chosen_all) if chosen_all else None, hits / total if total else None,
+        str(name),
+        tuple(d.id for d in demos),
+        np.array(errors),  # type: ignore[misc]
+        tuple(chosen_all) if chosen_all else None,
+        hits / total if total else None,
         time.perf_counter() - start,
     )
 
@@ -206,14 +237,24 @@ def train_and_test(
     train = _check_demos(train, fn, "train", 1)
     test = _check_demos(test, fn, "test", 1)
     if reference_at_generation not in _GENERATION_REFERENCES:
-        fail(fn, "reference_at_generation", f"one of {_GENERATION_REFERENCES}", repr(reference_at_generation))
+        fail(
+            fn,
+            "reference_at_generation",
+            f"one of {_GENERATION_REFERENCES}",
+            repr(reference_at_generation),
+        )
     start = time.perf_counter()
     model, chosen, hits = _fit(method, train, truth, fn)
-    errors = [_generate(model, d, _generation_reference(reference_at_generation, model, d, truth, fn), fn)
-              for d in test]
+    errors = [
+        _generate(model, d, _generation_reference(reference_at_generation, model, d, truth, fn), fn)
+        for d in test
+    ]
     return EvaluationResult(
-        _method_name(model), tuple(d.id for d in test), np.array(errors),  # type: ignore[misc]
-        (chosen,) if chosen is not None else None, hits / len(chosen) if chosen is not None else None,
+        _method_name(model),
+        tuple(d.id for d in test),
+        np.array(errors),  # type: ignore[misc]
+        (chosen,) if chosen is not None else None,
+        hits / len(chosen) if chosen is not None else None,
         time.perf_counter() - start,
     )
 
@@ -235,7 +276,12 @@ def demonstrator_experiment(
     out = {}
     for verb in verbs:
         if verb not in train or not train[verb] or not test.get(verb):
-            fail("demonstrator_experiment", "verbs", f"verbs of the experiment {list(train)}", repr(verb))
+            fail(
+                "demonstrator_experiment",
+                "verbs",
+                f"verbs of the experiment {list(train)}",
+                repr(verb),
+            )
         out[verb] = train_and_test(train[verb], test[verb], exp.truth, method)
     return out
 
@@ -254,8 +300,12 @@ def external_leave_one_out(
     out = {}
     for name in names:
         es = load_external(name, data_dir, placement=placement, seed=seed)
-        out[name] = leave_one_out(list(es.demonstrations), es.truth, method,
-                                  reference_at_generation=reference_at_generation)
+        out[name] = leave_one_out(
+            list(es.demonstrations),
+            es.truth,
+            method,
+            reference_at_generation=reference_at_generation,
+        )
     return out
 
 
@@ -311,7 +361,7 @@ def baseline_table(
         usable[col] = method
     est = dict(estimators) if estimators else {}
     slot_names = list(est) if est else ["rpdhmm"]
-    header = ["data set / verb", "L"] + list(usable)
+    header = ["data set / verb", "L", *usable]
     for e in slot_names:
         header += [f"{e} D (easy / hard)", f"{e} true ref. (easy / hard)"]
     rows = []
@@ -331,13 +381,19 @@ def baseline_table(
                 row.append(_cell(leave_one_out(demos, easy.truth, method).mean))
             for e in slot_names:
                 if e in est:
-                    row += est_cells([leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e])
-                                      for p in PLACEMENTS])
+                    row += est_cells(
+                        [
+                            leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e])
+                            for p in PLACEMENTS
+                        ]
+                    )
                 else:
                     row += ["—", "—"]
             rows.append(row)
     else:
-        notes.append("external data sets not run: no data folder (pass --data or set RPDHMM_SHARED)")
+        notes.append(
+            "external data sets not run: no data folder (pass --data or set RPDHMM_SHARED)"
+        )
     if include_demonstrator:
         exp = make_experiment(seed)
         per_peer = {col: demonstrator_experiment(m, experiment=exp) for col, m in usable.items()}
@@ -354,30 +410,49 @@ def baseline_table(
             rows.append(row)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
-    notes.insert(0, "D = generation error (eq. 16), px, mean over held-out demonstrations. External data "
-                 "sets: leave-one-out (L = demonstrations), peers given the true reference (start frame + "
-                 "reference frame, C2 axes) on the easy placement (distractors do not enter a given-frame "
-                 "peer). Demonstrator: TA-9 -> RA-5 per verb, true landmark ('x0' for C3 verbs). "
-                 f"Seed {seed}; {time.perf_counter() - start:.1f} s.")
+    notes.insert(
+        0,
+        "D = generation error (eq. 16), px, mean over held-out demonstrations. External data "
+        "sets: leave-one-out (L = demonstrations), peers given the true reference (start frame + "
+        "reference frame, C2 axes) on the easy placement (distractors do not enter a given-frame "
+        "peer). Demonstrator: TA-9 -> RA-5 per verb, true landmark ('x0' for C3 verbs). "
+        f"Seed {seed}; {time.perf_counter() - start:.1f} s.",
+    )
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print :func:`baseline_table` (``python -m rpdhmm.baselines``)."""
-    parser = argparse.ArgumentParser(prog="python -m rpdhmm.baselines",
-                                     description="Print the given-frame baseline table (markdown).")
-    parser.add_argument("--data", type=Path, default=None,
-                        help="folder with the external data sets (default: $RPDHMM_SHARED/data or "
-                             "../shared/data)")
-    parser.add_argument("--seed", type=int, default=0, help="distractor and demonstrator seed (default 0)")
-    parser.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
-                        help="external data sets to run")
+    parser = argparse.ArgumentParser(
+        prog="python -m rpdhmm.baselines",
+        description="Print the given-frame baseline table (markdown).",
+    )
+    parser.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="folder with the external data sets (default: $RPDHMM_SHARED/data or ../shared/data)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="distractor and demonstrator seed (default 0)"
+    )
+    parser.add_argument(
+        "--sets",
+        nargs="+",
+        choices=DATA_SETS,
+        default=list(DATA_SETS),
+        help="external data sets to run",
+    )
     parser.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
     args = parser.parse_args(argv)
     data = args.data if args.data is not None else default_data_dir()
     if data is not None and not Path(data).is_dir():
         parser.error(f"--data {data}: not a directory")
-    print(baseline_table(data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator))
+    print(
+        baseline_table(
+            data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator
+        )
+    )
     return 0
 
 
