@@ -35,6 +35,9 @@ __all__ = ["ExperimentResults", "format_results", "run_experiment"]
 
 #: Verbs that refer to a landmark (their reference is estimated).
 LANDMARK_TYPES = ("C1", "C2")
+#: For a request without a landmark: the non-object candidate of eq. 7 a
+#: C1 or C2 model can still use.
+REFERENCE_FREE_FALLBACK = {"C1": "x0", "C2": "center"}
 
 
 @dataclass
@@ -79,8 +82,7 @@ def request_reference(model: Model, verb: str, reference: str | None) -> str | N
     centre for C2)."""
     if reference is not None:
         return reference
-    kind = model[verb].type
-    return {"C1": "x0", "C2": "center"}.get(kind)
+    return REFERENCE_FREE_FALLBACK.get(model[verb].type)
 
 
 def _mean_D(model: Model, exp: Experiment, verb: str, **kwargs: Any) -> float:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import functools
 import os
 import sys
 import time
@@ -63,6 +64,53 @@ DEFAULT_PEERS: Mapping[str, Callable[[], Any]] = {
     "mean": MeanMethod,
 }
 _GENERATION_REFERENCES = ("true", "none")
+
+
+class RpdhmmMethod:
+    """rpdhmm itself in the harness: it is given no references and estimates
+    the type and every reference (eq. 8); at generation it gets the request's
+    reference like the peers (the paper's request names the landmark).
+
+    ``config``: a :class:`rpdhmm.learner.LearnerConfig`; ``anchoring`` and
+    ``pin`` as for :meth:`rpdhmm.model.VerbModel.generate`.
+    """
+
+    name = "rpdhmm"
+    estimates_references = True
+
+    def __init__(self, config: Any = None, *, anchoring: str = "origin", pin: str = "frame"):
+        self.config = config
+        self.anchoring = anchoring
+        self.pin = pin
+        self._model = None
+        self._report = None
+
+    def fit(self, demos: Sequence[Demonstration], references: Sequence[str] | None = None):
+        from .learner import learn
+
+        verbs = {d.verb for d in demos}
+        if len(verbs) != 1:
+            fail("RpdhmmMethod.fit", "demos", "demonstrations of one verb", f"verbs {sorted(verbs)}")
+        models, reports = learn(list(demos), config=self.config, executor="serial")
+        (verb,) = verbs
+        self._model, self._report = models[verb], reports[verb]
+        return self
+
+    def chosen_references(self) -> list[str]:
+        if self._report is None:
+            fail("RpdhmmMethod.chosen_references", "self", "a fitted method", "an unfitted one")
+        return list(self._report.references)
+
+    def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
+        from .experiment import REFERENCE_FREE_FALLBACK
+
+        if self._model is None:
+            fail("RpdhmmMethod.generate", "self", "a fitted method", "an unfitted one")
+        if reference is None or reference not in scene.objects:
+            reference = REFERENCE_FREE_FALLBACK.get(self._model.type, reference)
+        out = self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
+                                   pin=self.pin)
+        return out.trajectory
 
 
 @dataclass(frozen=True)
@@ -330,6 +378,15 @@ def _pct(value: float | None) -> str:
     return "—" if value is None else f"{100.0 * value:.1f} %"
 
 
+#: The methods that estimate references themselves: rpdhmm as built (start
+#: pinned on the first frame) and the paper's plain method (whole first state
+#: pinned, eq. 15).
+DEFAULT_ESTIMATORS: Mapping[str, Callable[[], Any]] = {
+    "rpdhmm": RpdhmmMethod,
+    "rpdhmm plain": functools.partial(RpdhmmMethod, pin="state"),
+}
+
+
 def baseline_table(
     data_dir: str | Path | None = None,
     *,
@@ -359,7 +416,7 @@ def baseline_table(
             notes.append(f"{col} not run: {err}")
             continue
         usable[col] = method
-    est = dict(estimators) if estimators else {}
+    est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
     slot_names = list(est) if est else ["rpdhmm"]
     header = ["data set / verb", "L", *usable]
     for e in slot_names:

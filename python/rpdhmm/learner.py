@@ -31,7 +31,10 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
 3. **State count** by leave-one-out cross-validation over ``state_counts``
    ({6, 10, 14, 18} as in the paper): train on L-1 demonstrations with their
    chosen references, score the held-out one at its best reference, average
-   per frame. With L = 1 the smallest count is used.
+   per frame. With L = 1 the smallest count is used. The folds of the chosen
+   count have re-picked every demonstration's reference under a model that
+   has not seen it: those become the final references (a last leave-one-out
+   polish at the chosen count, for free).
 4. **Refit** on all L demonstrations with the chosen count; Viterbi durations
    averaged over the demonstrations give the generation state sequence
    (eq. 9).
@@ -353,16 +356,20 @@ def _repick(params, cand) -> tuple[list[int], float]:
 
 
 def _fold_score(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
-                held_out: int, cfg: LearnerConfig) -> tuple[float, int]:
-    """Step 3, one fold: held-out log-likelihood (at its best reference) and frames."""
+                held_out: int, cfg: LearnerConfig) -> tuple[float, int, str]:
+    """Step 3, one fold: the held-out demonstration's log-likelihood at its
+    best reference under a model of the others, its frames, and that reference."""
     train = [
         _sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared) if l != held_out
     ]
     params = _hmm_fit(train, n_states, cfg)
-    feats, valid = _candidate_features(kind, prepared[held_out], cfg.windows)
-    seqs = [f for f, ok in zip(feats, valid) if ok]
-    scores = _hmm_scores(params, seqs)
-    return float(np.max(scores)), prepared[held_out].n_frames
+    p = prepared[held_out]
+    feats, valid = _candidate_features(kind, p, cfg.windows)
+    keep = [c for c, ok in enumerate(valid) if ok]
+    scores = _hmm_scores(params, [feats[c] for c in keep])
+    best = int(np.argmax(scores))
+    name = p.names[keep[best]] if _ESTIMATES_REFERENCE[kind] else _fixed_reference_name(kind)
+    return float(scores[best]), p.n_frames, name
 
 
 def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig) -> np.ndarray:
@@ -514,29 +521,36 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
                 cv_jobs[(v, n, l)] = ex.submit(_timed, _fold_score, chosen[v], prepared[v], refs,
                                                n, l, cfg)
     cv_scores: dict[str, dict[int, float]] = {v: {} for v in by_verb}
+    cv_refs: dict[tuple[str, int], list[str]] = {}
     for v in by_verb:
         for n in cfg.state_counts:
             keys = [key for key in cv_jobs if key[0] == v and key[1] == n]
             if not keys:
                 continue
             parts = [collect(cv_jobs[key], v) for key in keys]
-            cv_scores[v][n] = sum(s for s, _ in parts) / sum(f for _, f in parts)
+            cv_scores[v][n] = sum(s for s, _, _ in parts) / sum(f for _, f, _ in parts)
+            cv_refs[(v, n)] = [r for _, _, r in parts]
     n_states = {
         v: (max(cv_scores[v], key=lambda n: (cv_scores[v][n], -n)) if cv_scores[v]
             else min(n for n in cfg.state_counts if n <= short[v]) if any(
                 n <= short[v] for n in cfg.state_counts) else cfg.search_states)
         for v in by_verb
     }
+    # The folds of the chosen count re-picked every held-out reference under a
+    # model of the others: those are the final references (a last leave-one-out
+    # polish at the chosen state count, at no extra cost).
+    final_refs = {
+        v: cv_refs.get((v, n_states[v]), type_scores[v][chosen[v]].references) for v in by_verb
+    }
     # Step 4: refit on all.
     refit_jobs = {
-        v: ex.submit(_timed, _refit, chosen[v], prepared[v],
-                     type_scores[v][chosen[v]].references, n_states[v], cfg)
+        v: ex.submit(_timed, _refit, chosen[v], prepared[v], final_refs[v], n_states[v], cfg)
         for v in by_verb
     }
     models, reports = {}, {}
     for v in by_verb:
         hmm = collect(refit_jobs[v], v)
-        refs = type_scores[v][chosen[v]].references
+        refs = final_refs[v]
         reports[v] = VerbReport(
             verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
             chosen_type=chosen[v], references=list(refs),
