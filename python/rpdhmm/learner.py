@@ -96,9 +96,15 @@ class LearnerConfig:
     allow_skip: bool = False
     #: Relative covariance floor (see rpdhmm.hmm).
     covar_floor: float = 1e-3
-    #: EM iterations and tolerance (nats per frame).
+    #: EM iterations and tolerance (nats per frame) of the final fit.
     n_iter: int = 30
     tol: float = 1e-4
+    #: The same for the fits of the reference search and the cross-validation
+    #: folds (steps 1-3), which only rank candidates and state counts. Folds
+    #: always start from uniform segmentation, never from a model that has
+    #: seen the held-out demonstration.
+    search_n_iter: int = 15
+    search_tol: float = 1e-3
     #: Maximum rounds of the reference coordinate ascent per start.
     max_ascent: int = 10
     #: Charge log |O_R| nats per estimated reference (SPEC §4).
@@ -207,15 +213,18 @@ def _fixed_reference_name(kind: str) -> str:
     return X0 if kind == "C3" else CENTER
 
 
-def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig):
+def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
+             init: Any = None, search: bool = False):
+    """EM on ``sequences``: from uniform segmentation, or from ``init`` (a
+    fitted model of nearly the same data: the search's warm starts)."""
     from .hmm import LeftToRightHMM
 
     model = LeftToRightHMM(
         n_states, "full" if cfg.covariance_type == "full" else "diag",
-        allow_skip=cfg.allow_skip, n_iter=cfg.n_iter, tol=cfg.tol, covar_floor=cfg.covar_floor,
-        n_threads=1,
+        allow_skip=cfg.allow_skip, n_iter=cfg.search_n_iter if search else cfg.n_iter,
+        tol=cfg.search_tol if search else cfg.tol, covar_floor=cfg.covar_floor, n_threads=1,
     )
-    return model.fit(np.concatenate(sequences), [len(x) for x in sequences])
+    return model.fit(np.concatenate(sequences), [len(x) for x in sequences], init=init)
 
 
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
@@ -269,20 +278,21 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             refs = [_fixed_reference_name(kind)] * len(prepared)
             per = total / n_frames
             return TypeScore(kind, per, per, refs)
-        ascended: list[list[int]] = []
+        ascended: list[tuple[list[int], Any]] = []
         for start in _starts(prepared):
             r = [s if cand[l][1][s] else _first_valid(cand[l][1]) for l, s in enumerate(start)]
+            params = None
             for _ in range(cfg.max_ascent):
-                params = _hmm_fit(_at(cand, r), cfg.search_states, cfg)
+                params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=params, search=True)
                 new_r, _ = _repick(params, cand)
                 if new_r == r:
                     break
                 r = new_r
-            if r not in ascended:
-                ascended.append(r)
+            if all(r != a for a, _ in ascended):
+                ascended.append((r, params))
         best: tuple[float, list[int]] | None = None
-        for r0 in ascended:
-            r = _polish(r0, cand, cfg)
+        for r0, model0 in ascended:
+            r = _polish(r0, cand, cfg, model0)
             params = _hmm_fit(_at(cand, r), cfg.search_states, cfg)
             total = float(np.sum(_hmm_scores(params, _at(cand, r))))
             if best is None or total > best[0]:
@@ -306,13 +316,15 @@ def _at(cand, r: Sequence[int]) -> list[np.ndarray]:
     return [cand[l][0][r[l]] for l in range(len(cand))]
 
 
-def _polish(r: list[int], cand, cfg: LearnerConfig) -> list[int]:
+def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None) -> list[int]:
     """Leave-one-out re-picking: each demonstration's reference is re-chosen
     under a model fitted on the *other* demonstrations, until none changes.
 
     Plain coordinate ascent can settle with a wrong reference that the model,
     fitted with it, explains well enough; a model that has not seen the
-    demonstration cannot be bent toward its wrong reference.
+    demonstration cannot be bent toward its wrong reference. The fits start
+    from ``model`` (fitted on all demonstrations, when given), which EM then
+    moves away from the left-out one.
     """
     L = len(cand)
     if L < 2:
@@ -322,7 +334,7 @@ def _polish(r: list[int], cand, cfg: LearnerConfig) -> list[int]:
         changed = False
         for l in range(L):
             others = [cand[j][0][r[j]] for j in range(L) if j != l]
-            params = _hmm_fit(others, cfg.search_states, cfg)
+            params = _hmm_fit(others, cfg.search_states, cfg, init=model, search=True)
             new, _ = _repick(params, [cand[l]])
             if new[0] != r[l]:
                 r[l] = new[0]
@@ -362,7 +374,7 @@ def _fold_score(kind: str, prepared: list[_Prepared], refs: list[str], n_states:
     train = [
         _sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared) if l != held_out
     ]
-    params = _hmm_fit(train, n_states, cfg)
+    params = _hmm_fit(train, n_states, cfg, search=True)
     p = prepared[held_out]
     feats, valid = _candidate_features(kind, p, cfg.windows)
     keep = [c for c, ok in enumerate(valid) if ok]
