@@ -1,0 +1,213 @@
+"""Learning one verb: rpdhmm against the same pipeline built from hmmlearn + numpy.
+
+The full selection of the learner (every type, references by coordinate
+ascent with leave-one-out polishing, state count by leave-one-out over
+{6, 10, 14, 18}, refit) on TA-9 of the demonstrator, per verb and for all
+seven verbs:
+
+- rpdhmm in one process (``executor="serial"``) and with the default
+  executor (a process pool, one worker per core);
+- the same pipeline, the same decisions, with hmmlearn's GaussianHMM
+  (``implementation="scaling"``, its faster one; left-to-right, initialised
+  by uniform segmentation as rpdhmm does) for every fit and score, and numpy
+  for the frame transforms: what a user would otherwise write. It runs in
+  one process with BLAS pinned to one thread.
+
+Run: ``python bench/bench_learner.py [--quick]`` or through ``bench/run.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+NAME = "learner"
+
+
+@contextlib.contextmanager
+def _hmmlearn_backend():
+    """Swap the learner's HMM fits, scores and frame transforms for hmmlearn
+    and numpy, keeping every decision of the pipeline the same."""
+    from hmmlearn.hmm import GaussianHMM
+
+    import rpdhmm.learner as learner
+
+    def init_params(X, lengths, n):
+        D = X.shape[1]
+        means = np.zeros((n, D))
+        covars = np.zeros((n, D, D))
+        seg = np.concatenate([np.floor(np.arange(T) * n / T).astype(int) for T in lengths])
+        var = X.var(axis=0)
+        for i in range(n):
+            xs = X[seg == i]
+            means[i] = xs.mean(axis=0)
+            covars[i] = np.cov(xs.T, bias=True) + np.diag(1e-3 * var)
+        d = np.bincount(seg, minlength=n) / len(lengths)
+        trans = np.zeros((n, n))
+        for i in range(n - 1):
+            trans[i, i] = d[i] / (d[i] + 1)
+            trans[i, i + 1] = 1 - trans[i, i]
+        trans[-1, -1] = 1.0
+        return means, covars, trans
+
+    class Fitted:
+        def __init__(self, m):
+            self.m = m
+
+        def score_sequences(self, X, lengths):
+            out, start = [], 0
+            for T in lengths:
+                out.append(self.m.score(X[start:start + T]))
+                start += T
+            return np.array(out)
+
+    def fit(sequences, n_states, cfg, init=None, search=False):
+        X = np.concatenate(sequences)
+        lengths = [len(s) for s in sequences]
+        m = GaussianHMM(n_states, "full", n_iter=cfg.search_n_iter if search else cfg.n_iter,
+                        tol=(cfg.search_tol if search else cfg.tol) * len(X),
+                        init_params="", params="stmc", implementation="scaling",
+                        min_covar=1e-6)
+        if init is not None:
+            m.startprob_, m.transmat_ = init.m.startprob_, init.m.transmat_
+            m.means_, m.covars_ = init.m.means_, init.m.covars_
+        else:
+            means, covars, trans = init_params(X, lengths, n_states)
+            start = np.zeros(n_states)
+            start[0] = 1.0
+            m.startprob_, m.transmat_, m.means_, m.covars_ = start, trans, means, covars
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            m.fit(X, lengths)
+        return Fitted(m)
+
+    def scores(model, sequences):
+        return model.score_sequences(np.concatenate(sequences), [len(s) for s in sequences])
+
+    def candidate_features(features, kind, x_first, candidates, center=None, windows=None):
+        from types import SimpleNamespace
+
+        m = len(x_first)
+        out, valid = [], []
+        for c in np.atleast_2d(candidates):
+            if kind == "C1":
+                o, R = c, np.eye(m)
+                if x_first[0] - c[0] < 0:
+                    R[0, 0] = -1.0
+            elif kind == "C2":
+                o = c
+                e1 = x_first - c
+                nrm = np.linalg.norm(e1)
+                if nrm < 1e-9:
+                    out.append(np.zeros_like(features))
+                    valid.append(False)
+                    continue
+                e1 = e1 / nrm
+                R = np.column_stack([e1, [-e1[1], e1[0]]])
+            elif kind == "C3":
+                o, R = x_first, np.eye(m)
+            else:
+                o, R = center, np.eye(m)
+            f = features.copy()
+            f[:, :m] -= o
+            out.append(np.hstack([f[:, k * m:(k + 1) * m] @ R for k in range(3)]))
+            valid.append(True)
+        return SimpleNamespace(features=np.array(out), valid=np.array(valid))
+
+    import rpdhmm.frames as frames
+
+    saved = (learner._hmm_fit, learner._hmm_scores, frames.candidate_features)
+    learner._hmm_fit, learner._hmm_scores = fit, scores
+    frames.candidate_features = candidate_features
+    try:
+        yield
+    finally:
+        learner._hmm_fit, learner._hmm_scores, frames.candidate_features = saved
+
+
+def _time(fn, repeat):
+    best = np.inf
+    out = None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t)
+    return best, out
+
+
+def run(quick: bool = False) -> str:
+    from threadpoolctl import threadpool_limits
+
+    import rpdhmm
+    from rpdhmm.learner import learn
+
+    exp = rpdhmm.make_experiment(0)
+    ta9 = exp.training(9)
+    by_verb = exp.by_verb(ta9)
+    verbs = list(by_verb)[:2] if quick else list(by_verb)
+    repeat = 1 if quick else 3
+    rows = []
+    tot = {"serial": 0.0, "peer": 0.0}
+    agree = True
+    with threadpool_limits(1):
+        for verb in verbs:
+            demos = by_verb[verb]
+            t_ours, (m_ours, r_ours) = _time(lambda d=demos: learn(d, executor="serial"), repeat)
+            with _hmmlearn_backend():
+                t_peer, (m_peer, r_peer) = _time(lambda d=demos: learn(d, executor="serial"), 1)
+            same = (r_ours[verb].chosen_type == r_peer[verb].chosen_type
+                    and r_ours[verb].references == r_peer[verb].references)
+            agree &= same
+            tot["serial"] += t_ours
+            tot["peer"] += t_peer
+            rows.append((verb, t_ours, t_peer, r_ours[verb].chosen_type,
+                         r_peer[verb].chosen_type, same))
+        demos = [d for d in ta9 if d.verb in verbs]
+        t_pool, _ = _time(lambda: learn(demos), repeat)
+    lines = [
+        "### Learning one verb from TA-9 (types, references, state count by leave-one-out, "
+        "refit)",
+        "",
+        "Peer: the same pipeline with hmmlearn 'scaling' GaussianHMM fits and numpy frames, "
+        "one process, BLAS pinned to 1 thread. rpdhmm 'serial' is one process; 'pool' is the "
+        "default executor (one process per core) learning all verbs at once.",
+        "",
+        "| verb | rpdhmm serial (s) | hmmlearn pipeline (s) | ratio | type (rpdhmm / peer) |",
+        "|---|---|---|---|---|",
+    ]
+    for verb, a, b, ka, kb, same in rows:
+        lines.append(f"| {verb} | {a:.3f} | {b:.2f} | {b / a:.0f}x | {ka} / {kb}"
+                     f"{'' if same else ' (references differ)'} |")
+    n = len(verbs)
+    lines += [
+        f"| all {n} (sum) | {tot['serial']:.2f} | {tot['peer']:.1f} | "
+        f"{tot['peer'] / tot['serial']:.0f}x | |",
+        "",
+        f"- rpdhmm per verb, one process: {tot['serial'] / n:.3f} s; with the default executor "
+        f"(all {n} verbs in one call, {os.cpu_count()} cores): {t_pool:.2f} s, "
+        f"{t_pool / n:.3f} s per verb. Target: <= 0.1 s per verb; paper: 9.8 s per verb "
+        "(quad-core 2.66 GHz).",
+        f"- Both pipelines chose the same types and references: {'yes' if agree else 'no'}.",
+        f"- Best of {repeat} runs for rpdhmm, 1 run for the peer.",
+    ]
+    text = "\n".join(lines)
+    print(text)
+    return text
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="two verbs, one repetition")
+    args = ap.parse_args(argv)
+    run(args.quick)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
