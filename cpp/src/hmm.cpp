@@ -177,8 +177,10 @@ struct Prepared {
   Index N = 0, D = 0;
   bool full = true, end = true;
   RowMatrixXd means;
-  // W_i(k, l) for l <= k at wt[(k*D + l)*Np + i] and (W_i mu_i)(k) at
-  // bias[k*Np + i], so that the inner loops run over blocks of states.
+  // For state i = blk * kStateBlock + u: W_i(k, l), l <= k, at
+  // wt[((blk*D + k)*D + l)*kStateBlock + u] and (W_i mu_i)(k) at
+  // bias[(blk*D + k)*kStateBlock + u], so the kernel reads each block of
+  // states contiguously.
   std::vector<double> wt, bias, log_norm_padded;
   Index padded_states = 0;  // N rounded up to a multiple of kStateBlock
   VectorXd log_norm;        // -0.5 (D log 2 pi + log det Sigma_i)
@@ -230,8 +232,9 @@ Prepared prepare(const HmmParams& p, const char* function) {
     }
     const Eigen::VectorXd wmu = w * p.means.row(i).transpose();
     for (Index k = 0; k < D; ++k) {
-      m.bias[k * Np + i] = wmu[k];
-      for (Index l = 0; l <= k; ++l) m.wt[(k * D + l) * Np + i] = w(k, l);
+      const Index blk = i / kStateBlock, u = i % kStateBlock;
+      m.bias[(blk * D + k) * kStateBlock + u] = wmu[k];
+      for (Index l = 0; l <= k; ++l) m.wt[((blk * D + k) * D + l) * kStateBlock + u] = w(k, l);
     }
     m.log_norm[i] = -0.5 * (static_cast<double>(D) * kLog2Pi + log_det);
     m.log_norm_padded[i] = m.log_norm[i];
@@ -294,35 +297,36 @@ AccumulateFn accumulate_for(Index D) {
   }
 }
 
-// log b_i(x_t) = log_norm_i - |W_i x_t - W_i mu_i|^2 / 2 for T frames into
-// out (T x N); W_i is lower triangular (diagonal for diagonal covariances).
-// The inner loops run over the states; D is a compile-time constant for the
-// common sizes. `work` holds padded_states doubles.
-using EmissionFn = void (*)(const Prepared&, const double* x, Index stride, Index T,
+// log b_i(x) = log_norm_i - |W_i x - W_i mu_i|^2 / 2 of one frame for the
+// states of blocks [block_begin, block_end) (kStateBlock states each) into
+// out[i]; W_i is lower triangular (diagonal for diagonal covariances). The
+// inner loops run over a block of states; D is a compile-time constant for
+// the common sizes. `work` holds kStateBlock doubles.
+using EmissionFn = void (*)(const Prepared&, const double* x, Index block_begin, Index block_end,
                             double* work, double* out);
 
 template <int DS, bool Full>
-void emissions_frames(const Prepared& m, const double* x, Index stride, Index T, double* work,
-                      double* out) {
+void emissions_frame(const Prepared& m, const double* x, Index block_begin, Index block_end,
+                     double* work, double* out) {
   using Block = Eigen::Array<double, kStateBlock, 1>;
   using CMap = Eigen::Map<const Block>;
-  const Index D = DS > 0 ? DS : m.D, N = m.N, Np = m.padded_states;
-  const double* wt = m.wt.data();
-  const double* bias = m.bias.data();
-  const double* log_norm = m.log_norm_padded.data();
-  double* row = work;  // Np values
-  for (Index t = 0; t < T; ++t) {
-    const double* xt = x + t * stride;
-    for (Index i = 0; i < Np; i += kStateBlock) {
-      Block q = Block::Zero();
-      for (Index k = 0; k < D; ++k) {
-        Block z = -CMap(bias + k * Np + i);
-        for (Index l = Full ? 0 : k; l <= k; ++l) z += CMap(wt + (k * D + l) * Np + i) * xt[l];
-        q += z.square();
-      }
-      Eigen::Map<Block>(row + i) = CMap(log_norm + i) - 0.5 * q;
+  constexpr Index B = kStateBlock;
+  const Index D = DS > 0 ? DS : m.D, N = m.N;
+  for (Index blk = block_begin; blk < block_end; ++blk) {
+    const double* w = m.wt.data() + blk * D * D * B;
+    const double* bias = m.bias.data() + blk * D * B;
+    Block q = Block::Zero();
+    for (Index k = 0; k < D; ++k) {
+      Block z = -CMap(bias + k * B);
+      for (Index l = Full ? 0 : k; l <= k; ++l) z += CMap(w + (k * D + l) * B) * x[l];
+      q += z.square();
     }
-    std::copy(row, row + N, out + t * N);
+    const Index i = blk * B;
+    double* o = i + B <= N ? out + i : work;
+    Eigen::Map<Block> ob(o);
+    ob = CMap(m.log_norm_padded.data() + i) - 0.5 * q;
+    if (o == work)
+      for (Index u = 0; i + u < N; ++u) out[i + u] = work[u];
   }
 }
 
@@ -330,13 +334,13 @@ template <bool Full>
 EmissionFn emissions_for_dim(Index D) {
   switch (D) {
     case 3:
-      return &emissions_frames<3, Full>;
+      return &emissions_frame<3, Full>;
     case 6:
-      return &emissions_frames<6, Full>;
+      return &emissions_frame<6, Full>;
     case 9:
-      return &emissions_frames<9, Full>;
+      return &emissions_frame<9, Full>;
     default:
-      return &emissions_frames<0, Full>;
+      return &emissions_frame<0, Full>;
   }
 }
 
@@ -379,9 +383,8 @@ class Worker {
     ensure(T);
     Stats* acc = stats ? &scratch_ : nullptr;
     if (algorithm == ForwardAlgorithm::kScaled) {
-      emissions(x, stride, T, e_.data());
       double ll = 0.0;
-      if (forward_scaled(T, &ll)) {
+      if (forward_scaled(x, stride, T, &ll)) {
         if (acc) acc->reset(N, m_->D, m_->full);
         if (backward_scaled(x, stride, T, acc, gamma_out)) {
           if (stats) stats->add(scratch_);
@@ -461,37 +464,52 @@ class Worker {
     if (inv_c_.size() < static_cast<size_t>(T)) inv_c_.resize(static_cast<size_t>(T));
   }
 
-  // log b_i(x_t) for T frames into out (T x N).
+  // log b_i(x_t) of every state for T frames into out (T x N).
   void emissions(const double* x, Index stride, Index T, double* out) {
-    emit_(*m_, x, stride, T, z_.data(), out);
+    const Index blocks = m_->padded_states / kStateBlock;
+    for (Index t = 0; t < T; ++t) emit_(*m_, x + t * stride, 0, blocks, z_.data(), out + t * m_->N);
   }
 
-  // One scaled forward step: e (log b of the frame) becomes exp(e - max e);
-  // cur = normalised (prev A) .* that; returns the scale (0 for t = 0 handled by caller).
-  double scaled_step(const double* prev, double* e, double* cur, double* log_offset) const {
+  // One scaled forward step for frame x: cur = (prev A) .* B / c, returning
+  // the scale c (0 when it falls below kMinScale). Only the states with
+  // predicted mass (prev A)_j > 0 matter: their emissions are computed, the
+  // offset is the largest of their log-densities, and e receives
+  // B_j = b_j(x) / e^offset for them and 0 for the others (whose value cannot
+  // reach any posterior: every path into them has probability 0).
+  double scaled_step(const double* prev, const double* x, double* e, double* cur,
+                     double* log_offset) {
     const Index N = m_->N;
-    double mx = e[0];
-    for (Index j = 1; j < N; ++j) mx = std::max(mx, e[j]);
-    Eigen::Map<Eigen::ArrayXd> ev(e, N);
-    ev = (ev - mx).exp();  // Eigen's vectorised exp
-    *log_offset = mx;
     const double* st = m_->stay.data();
     const double* nx = m_->next.data();
     const double* sk = m_->skip.data();
+    Index lo = 0, hi = 0;
     if (prev == nullptr) {
-      cur[0] = e[0];
+      cur[0] = 1.0;
       for (Index j = 1; j < N; ++j) cur[j] = 0.0;
     } else {
-      cur[0] = prev[0] * st[0] * e[0];
-      if (N > 1) cur[1] = (prev[1] * st[1] + prev[0] * nx[0]) * e[1];
+      cur[0] = prev[0] * st[0];
+      if (N > 1) cur[1] = prev[1] * st[1] + prev[0] * nx[0];
       for (Index j = 2; j < N; ++j)
-        cur[j] = (prev[j] * st[j] + prev[j - 1] * nx[j - 1] + prev[j - 2] * sk[j - 2]) * e[j];
+        cur[j] = prev[j] * st[j] + prev[j - 1] * nx[j - 1] + prev[j - 2] * sk[j - 2];
+      lo = 0;
+      while (lo < N && !(cur[lo] > 0.0)) ++lo;
+      if (lo == N) return 0.0;
+      hi = N - 1;
+      while (!(cur[hi] > 0.0)) --hi;
     }
+    emit_(*m_, x, lo / kStateBlock, hi / kStateBlock + 1, z_.data(), e);
+    double mx = e[lo];
+    for (Index j = lo + 1; j <= hi; ++j) mx = std::max(mx, e[j]);
+    *log_offset = mx;
+    for (Index j = 0; j < lo; ++j) e[j] = 0.0;
+    for (Index j = hi + 1; j < N; ++j) e[j] = 0.0;
+    Eigen::Map<Eigen::ArrayXd> ev(e + lo, hi - lo + 1);
+    ev = (ev - mx).exp();  // Eigen's vectorised exp
     double c = 0.0;
-    for (Index j = 0; j < N; ++j) c += cur[j];
+    for (Index j = lo; j <= hi; ++j) c += (cur[j] *= e[j]);
     if (!(c >= kMinScale) || !std::isfinite(c)) return 0.0;
     const double ic = 1.0 / c;
-    for (Index j = 0; j < N; ++j) cur[j] *= ic;
+    for (Index j = lo; j <= hi; ++j) cur[j] *= ic;
     return c;
   }
 
@@ -536,14 +554,14 @@ class Worker {
     LogScaleSum total;
     for (Index t0 = 0; t0 < T; t0 += kChunk) {
       const Index c = std::min(kChunk, T - t0);
-      emissions(x + t0 * stride, stride, c, chunk_e_.data());
+      if (log_space) emissions(x + t0 * stride, stride, c, chunk_e_.data());
       for (Index k = 0; k < c; ++k) {
         double* e = chunk_e_.data() + k * N;
         if (log_space) {
           log_step(prev, e, cur);
         } else {
           double offset = 0.0;
-          const double s = scaled_step(prev, e, cur, &offset);
+          const double s = scaled_step(prev, x + (t0 + k) * stride, e, cur, &offset);
           if (s == 0.0) return false;
           total.add(offset, s);
         }
@@ -561,15 +579,14 @@ class Worker {
     return true;
   }
 
-  // Scaled forward storing every alpha; e_ holds log b on entry and b / max b on exit.
-  bool forward_scaled(Index T, double* ll) {
+  // Scaled forward storing every alpha in a_ and the scaled emissions B in e_.
+  bool forward_scaled(const double* x, Index stride, Index T, double* ll) {
     const Index N = m_->N;
     LogScaleSum total;
     for (Index t = 0; t < T; ++t) {
       double offset = 0.0;
-      const double s =
-          scaled_step(t ? a_.data() + (t - 1) * N : nullptr, e_.data() + t * N, a_.data() + t * N,
-                      &offset);
+      const double s = scaled_step(t ? a_.data() + (t - 1) * N : nullptr, x + t * stride,
+                                   e_.data() + t * N, a_.data() + t * N, &offset);
       if (s == 0.0) return false;
       inv_c_[t] = 1.0 / s;
       total.add(offset, s);

@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-
 import rpdhmm
 from rpdhmm.delta import STANDARD_WINDOWS, as_windows, features
 

@@ -1,0 +1,228 @@
+"""Benchmark of the left-to-right Gaussian HMM (SPEC §3) against hmmlearn.
+
+Both libraries run in the same process on identical data and identical
+initial parameters, in the configuration where they compute the same thing:
+full covariances, paths may end in any state, no covariance floor (hmmlearn:
+``covars_prior=0``, ``init_params=""``, ``params="stmc"``, so the zeros of the
+left-to-right transition matrix stay fixed), tolerance off. The printed
+log-likelihoods of the fitted models must agree.
+
+* Whole fit: 9 sequences of 90-110 frames of 6-D features (smooth 2-D
+  trajectories with noise, ``[x, Δx, Δ²x]``), N ∈ {6, 10, 14, 18}, 20 EM
+  iterations; rpdhmm's time includes its final likelihood pass and the
+  Viterbi durations (eq. 9).
+* Per EM iteration at 1e3, 1e4, 1e5 frames (100-frame sequences), N = 10:
+  fit time divided by the number of iterations.
+
+hmmlearn runs both implementations ("scaling" and "log"); ratios are against
+the faster one. BLAS/OpenMP threads are pinned to 1 (environment before numpy
+is imported, and threadpoolctl). rpdhmm runs on 1 and on 2 threads (threads
+over sequences). Times are wall-clock medians over repeats; the machine's load
+average is printed with the results, since other processes share the cores.
+
+Targets: >= 20x hmmlearn's faster implementation per EM iteration at 1e5
+frames (N = 10) and on the whole 9 x 100 fit; <= 0.3 µs per frame per EM
+iteration on one core at N = 10.
+
+    python bench/bench_hmm.py [--quick]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+try:
+    import rpdhmm  # noqa: F401
+except ImportError:  # running from a source checkout
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
+
+from rpdhmm import LeftToRightHMM, features  # noqa: E402
+
+SEED = 20110925
+TARGET_RATIO = 20.0
+TARGET_US_PER_FRAME = 0.3
+
+
+def _data(rng: np.random.Generator, n_seq: int, length=(90, 111)):
+    """Smooth 2-D trajectories (arcs with varied amplitude, timing and noise)
+    turned into 6-D features."""
+    xs, lengths = [], []
+    for _ in range(n_seq):
+        T = int(rng.integers(*length))
+        s = np.linspace(0.0, 1.0, T + 2) ** rng.uniform(0.8, 1.25)
+        end = np.array([120.0, 10.0]) + rng.normal(0.0, 8.0, 2)
+        height = 60.0 + rng.normal(0.0, 6.0)
+        traj = np.outer(s, end)
+        traj[:, 1] += height * np.sin(np.pi * s)
+        traj += rng.normal(0.0, 0.7, traj.shape)
+        xs.append(features(traj))
+        lengths.append(T)
+    return np.concatenate(xs), np.array(lengths)
+
+
+def _initial(X, lengths, n_states):
+    """Uniform segmentation (rpdhmm's initialisation), no floor: the shared start."""
+    return LeftToRightHMM(n_states, end_in_last_state=False, n_iter=0, covar_floor=0.0).fit(
+        X, lengths)
+
+
+def _ours(init, n_iter, n_threads):
+    return LeftToRightHMM(init.n_states, end_in_last_state=False, n_iter=n_iter, tol=-np.inf,
+                          covar_floor=0.0, n_threads=n_threads)
+
+
+def _hmmlearn(init, n_iter, implementation):
+    from hmmlearn import hmm
+
+    h = hmm.GaussianHMM(init.n_states, "full", n_iter=n_iter, tol=-np.inf, init_params="",
+                        params="stmc", covars_prior=0.0, covars_weight=1.0, min_covar=0.0,
+                        implementation=implementation)
+    h.startprob_ = init.startprob_.copy()
+    h.transmat_ = init.transmat_.copy()
+    h.means_ = init.means_.copy()
+    h.covars_ = init.covars_.copy()
+    return h
+
+
+def _fit_ours(init, n_iter, n_threads, X, lengths):
+    return _ours(init, n_iter, n_threads).fit(X, lengths, init=init)
+
+
+def _fit_ref(init, n_iter, implementation, X, lengths):
+    return _hmmlearn(init, n_iter, implementation).fit(X, lengths)
+
+
+def _median_time(repeats, fn, *args):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn(*args)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
+
+
+def _blas_limits():
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return None
+    return threadpool_limits(1)
+
+
+def run(quick: bool = False) -> str:
+    """Run the benchmark; return a markdown section."""
+    try:
+        import hmmlearn
+    except ImportError:
+        return "## Left-to-right HMM\n\nhmmlearn is not installed; nothing to compare.\n"
+    limits = _blas_limits()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return _run(quick, hmmlearn.__version__)
+    finally:
+        if limits is not None:
+            limits.restore_original_limits()
+
+
+def _run(quick: bool, hmmlearn_version: str) -> str:
+    rng = np.random.default_rng(SEED)
+    repeats = 3 if quick else 7
+    lines = []
+    out = lines.append
+
+    # --- whole fit, 9 x ~100 frames -------------------------------------------------
+    X, lengths = _data(rng, 9)
+    n_iter = 20
+    out(f"### Whole fit: 9 sequences, {len(X)} frames, D = 6, full, {n_iter} EM iterations\n")
+    out("| N | hmmlearn scaling | hmmlearn log | rpdhmm 1 thread | rpdhmm 2 threads "
+        "| ratio (1 thread) | log-likelihood rpdhmm | hmmlearn | rel. diff |")
+    out("|---|---|---|---|---|---|---|---|---|")
+    fit_ratios = {}
+    for n in (6, 10, 14, 18):
+        init = _initial(X, lengths, n)
+        r_ref, r_ours = max(1, repeats // 2), repeats * 3
+        t_sc, h_sc = _median_time(r_ref, _fit_ref, init, n_iter, "scaling", X, lengths)
+        t_lg, _ = _median_time(r_ref, _fit_ref, init, n_iter, "log", X, lengths)
+        t1, m1 = _median_time(r_ours, _fit_ours, init, n_iter, 1, X, lengths)
+        t2, _ = _median_time(r_ours, _fit_ours, init, n_iter, 2, X, lengths)
+        ll_ours, ll_ref = m1.score(X, lengths), h_sc.score(X, lengths)
+        ratio = min(t_sc, t_lg) / t1
+        fit_ratios[n] = ratio
+        out(f"| {n} | {t_sc * 1e3:.1f} ms | {t_lg * 1e3:.1f} ms | {t1 * 1e3:.2f} ms "
+            f"| {t2 * 1e3:.2f} ms | {ratio:.0f}x | {ll_ours:.6f} | {ll_ref:.6f} "
+            f"| {abs(ll_ours - ll_ref) / abs(ll_ref):.1e} |")
+
+    # --- per EM iteration ---------------------------------------------------------
+    n = 10
+    out(f"\n### Per EM iteration, N = {n}, full, 100-frame sequences\n")
+    out("| frames | hmmlearn scaling | hmmlearn log | rpdhmm 1 thread | rpdhmm 2 threads "
+        "| ratio (1 thread) | µs/frame/iter rpdhmm 1 thread | rel. diff of log-likelihood |")
+    out("|---|---|---|---|---|---|---|---|")
+    iter_ratio, us_per_frame = None, None
+    for total in (1_000, 10_000, 100_000):
+        Xs, ls = _data(rng, total // 100, length=(100, 101))
+        init = _initial(Xs, ls, n)
+        k_ref = 2 if total >= 100_000 else (3 if quick else 5)
+        k_ours = 5 if total >= 100_000 else 20
+        reps = 1 if total >= 100_000 else max(1, repeats // 2)
+        t_sc, h_sc = _median_time(reps, _fit_ref, init, k_ref, "scaling", Xs, ls)
+        t_lg, _ = _median_time(reps, _fit_ref, init, k_ref, "log", Xs, ls)
+        t1, _ = _median_time(repeats, _fit_ours, init, k_ours, 1, Xs, ls)
+        t2, _ = _median_time(repeats, _fit_ours, init, k_ours, 2, Xs, ls)
+        same = _fit_ours(init, k_ref, 1, Xs, ls)
+        ll_ours, ll_ref = same.score(Xs, ls), h_sc.score(Xs, ls)
+        per_sc, per_lg = t_sc / k_ref, t_lg / k_ref
+        per1, per2 = t1 / k_ours, t2 / k_ours
+        ratio = min(per_sc, per_lg) / per1
+        us = per1 / len(Xs) * 1e6
+        if total == 100_000:
+            iter_ratio, us_per_frame = ratio, us
+        out(f"| {len(Xs)} | {per_sc * 1e3:.2f} ms | {per_lg * 1e3:.2f} ms | {per1 * 1e3:.3f} ms "
+            f"| {per2 * 1e3:.3f} ms | {ratio:.0f}x | {us:.3f} "
+            f"| {abs(ll_ours - ll_ref) / abs(ll_ref):.1e} |")
+
+    load = ""
+    if hasattr(os, "getloadavg"):
+        load = ", load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
+    ok = lambda c: "met" if c else "NOT met"  # noqa: E731
+    head = [
+        "## Left-to-right HMM (EM) vs hmmlearn\n",
+        f"hmmlearn {hmmlearn_version}, numpy {np.__version__}, Python "
+        f"{platform.python_version()}, {os.cpu_count()} cores{load}. BLAS threads pinned to 1 "
+        "(threadpoolctl). Same data, same initial parameters, floor off, paths ending anywhere, "
+        f"tolerance off; medians of repeats. {'Quick run. ' if quick else ''}"
+        "rpdhmm's fit time includes a final likelihood pass and the Viterbi durations; "
+        "per-iteration times are fit time / iterations.\n",
+        f"- Per EM iteration at 1e5 frames, N = 10: {iter_ratio:.0f}x the faster hmmlearn "
+        f"(target >= {TARGET_RATIO:.0f}x: {ok(iter_ratio >= TARGET_RATIO)}); "
+        f"{us_per_frame:.3f} µs per frame per iteration on one thread "
+        f"(target <= {TARGET_US_PER_FRAME}: {ok(us_per_frame <= TARGET_US_PER_FRAME)}).",
+        "- Whole 9 x 100 fit: "
+        + ", ".join(f"N = {k}: {v:.0f}x" for k, v in fit_ratios.items())
+        + f" (target >= {TARGET_RATIO:.0f}x: {ok(min(fit_ratios.values()) >= TARGET_RATIO)}).\n",
+    ]
+    return "\n".join(head + lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description="Left-to-right HMM benchmark against hmmlearn")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    args = ap.parse_args()
+    print(run(args.quick))
+
+
+if __name__ == "__main__":
+    main()

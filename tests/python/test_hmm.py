@@ -1,0 +1,341 @@
+import itertools
+import pickle
+
+import numpy as np
+import pytest
+from rpdhmm import LeftToRightHMM
+from rpdhmm.hmm import FORMAT_VERSION
+
+
+def _trajectories(rng, n_seq, length_range=(40, 80), dim=6, noise=0.05):
+    """Smooth curves with noise, features [x, Δx, Δ²x] like the paper's."""
+    from rpdhmm import features
+
+    xs, lengths = [], []
+    for _ in range(n_seq):
+        T = int(rng.integers(*length_range))
+        s = np.linspace(0.0, 1.0, T + 2)
+        m = dim // 3
+        curve = np.stack([np.sin(np.pi * s * (1 + 0.3 * k)) * (1 + 0.1 * rng.normal())
+                          + (k + 1) * s for k in range(m)], axis=1)
+        curve += noise * rng.normal(size=curve.shape)
+        xs.append(features(curve))
+        lengths.append(T)
+    return np.concatenate(xs), np.array(lengths)
+
+
+def _random_model(rng, n, d, covariance_type, allow_skip, end_in_last_state=True):
+    means = rng.normal(size=(n, d))
+    if covariance_type == "full":
+        a = rng.normal(size=(n, d, d)) * 0.5
+        covars = a @ a.transpose(0, 2, 1) + 0.3 * np.eye(d)
+    else:
+        covars = rng.uniform(0.3, 1.5, size=(n, d))
+    transmat = np.zeros((n, n))
+    for i in range(n):
+        if i == n - 1:
+            transmat[i, i] = 1.0
+        elif allow_skip and i + 2 < n:
+            p = rng.uniform(0.2, 1.0, size=3)
+            transmat[i, i:i + 3] = p / p.sum()
+        else:
+            a = rng.uniform(0.2, 0.8)
+            transmat[i, i:i + 2] = (a, 1 - a)
+    return LeftToRightHMM.from_params(means, covars, transmat, covariance_type=covariance_type,
+                                      allow_skip=allow_skip,
+                                      end_in_last_state=end_in_last_state)
+
+
+def _log_gauss(x, mean, cov):
+    d = x - mean
+    cov = np.diag(cov) if cov.ndim == 1 else cov
+    _, logdet = np.linalg.slogdet(cov)
+    return -0.5 * (len(x) * np.log(2 * np.pi) + logdet + d @ np.linalg.solve(cov, d))
+
+
+def _brute_force(model, X):
+    """log-sum and max over every state path, and the best path."""
+    n, T = model.n_states, len(X)
+    logb = np.array([[_log_gauss(X[t], model.means_[i], model.covars_[i]) for i in range(n)]
+                     for t in range(T)])
+    with np.errstate(divide="ignore"):
+        loga = np.log(model.transmat_)
+    scores, paths = [], []
+    for rest in itertools.product(range(n), repeat=T - 1):
+        q = (0, *rest)
+        if model.end_in_last_state and q[-1] != n - 1:
+            continue
+        lp = logb[0, 0] + sum(loga[q[t - 1], q[t]] + logb[t, q[t]] for t in range(1, T))
+        if np.isfinite(lp):
+            scores.append(lp)
+            paths.append(q)
+    scores = np.array(scores)
+    best = int(np.argmax(scores))
+    return np.logaddexp.reduce(scores), scores[best], np.array(paths[best])
+
+
+@pytest.mark.parametrize("covariance_type", ["full", "diag"])
+@pytest.mark.parametrize("allow_skip", [False, True])
+@pytest.mark.parametrize("end_in_last_state", [True, False])
+def test_forward_and_viterbi_equal_brute_force(rng, covariance_type, allow_skip,
+                                               end_in_last_state):
+    for n in range(1, 5):
+        model = _random_model(rng, n, 2, covariance_type, allow_skip, end_in_last_state)
+        for T in range(model._min_length(), 8, 2):
+            X = rng.normal(size=(T, 2))
+            total, best, path = _brute_force(model, X)
+            for algorithm in ("forward", "forward-log"):
+                ll = model.score_sequences(X, algorithm=algorithm)
+                np.testing.assert_allclose(ll, [total], rtol=1e-10)
+            logp, states = model.decode(X)
+            np.testing.assert_allclose(logp, best, rtol=1e-10)
+            np.testing.assert_array_equal(states, path)
+            np.testing.assert_allclose(model.score_sequences(X, algorithm="viterbi"), [best],
+                                       rtol=1e-10)
+            post = model.predict_proba(X)
+            np.testing.assert_allclose(post.sum(axis=1), 1.0, atol=1e-12)
+
+
+def test_posteriors_equal_brute_force_marginals(rng):
+    model = _random_model(rng, 3, 2, "full", True)
+    X = rng.normal(size=(6, 2))
+    n, T = 3, 6
+    logb = np.array([[_log_gauss(X[t], model.means_[i], model.covars_[i]) for i in range(n)]
+                     for t in range(T)])
+    with np.errstate(divide="ignore"):
+        loga = np.log(model.transmat_)
+    marg = np.zeros((T, n))
+    for rest in itertools.product(range(n), repeat=T - 1):
+        q = (0, *rest)
+        if q[-1] != n - 1:
+            continue
+        lp = logb[0, 0] + sum(loga[q[t - 1], q[t]] + logb[t, q[t]] for t in range(1, T))
+        for t in range(T):
+            marg[t, q[t]] += np.exp(lp)
+    marg /= marg.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(model.predict_proba(X), marg, atol=1e-12)
+
+
+@pytest.mark.parametrize("covariance_type", ["full", "diag"])
+def test_em_never_decreases_and_posteriors_sum_to_one(rng, covariance_type):
+    X, lengths = _trajectories(rng, 6)
+    model = LeftToRightHMM(8, covariance_type, allow_skip=True, n_iter=30, tol=-np.inf)
+    model.fit(X, lengths)
+    h = model.em_result_.log_likelihoods
+    assert h.shape == (31,) and model.em_result_.n_iter == 30
+    assert not model.em_result_.converged
+    assert np.all(np.diff(h) >= -1e-9 * np.abs(h[:-1]))
+    assert h[-1] > h[0]
+    np.testing.assert_allclose(model.score(X, lengths), h[-1], rtol=1e-12)
+    post = model.predict_proba(X, lengths)
+    np.testing.assert_allclose(post.sum(axis=1), 1.0, atol=1e-10)
+
+
+def test_convergence_is_reported(rng):
+    X, lengths = _trajectories(rng, 4)
+    model = LeftToRightHMM(5, n_iter=500, tol=1e-3).fit(X, lengths)
+    r = model.em_result_
+    assert r.converged and 0 < r.n_iter < 500
+    assert len(r.log_likelihoods) == r.n_iter + 1
+    assert (r.log_likelihoods[-1] - r.log_likelihoods[-2]) / len(X) < 1e-3
+
+
+def test_matches_hmmlearn_after_1_and_10_iterations(rng):
+    hmm = pytest.importorskip("hmmlearn.hmm")
+    X, lengths = _trajectories(rng, 9, (90, 110))
+    n = 6
+    # Left-to-right initial parameters from a uniform segmentation, floor off.
+    init = LeftToRightHMM(n, end_in_last_state=False, n_iter=0, covar_floor=0.0)
+    init.fit(X, lengths)
+    for n_iter in (1, 10):
+        ref = hmm.GaussianHMM(n, "full", n_iter=n_iter, tol=-np.inf, init_params="",
+                              params="stmc", covars_prior=0.0, covars_weight=1.0,
+                              min_covar=0.0, implementation="scaling")
+        ref.startprob_ = init.startprob_.copy()
+        ref.transmat_ = init.transmat_.copy()
+        ref.means_ = init.means_.copy()
+        ref.covars_ = init.covars_.copy()
+        ref.fit(X, lengths)
+        ours = LeftToRightHMM(n, end_in_last_state=False, n_iter=n_iter, tol=-np.inf,
+                              covar_floor=0.0).fit(X, lengths, init=init)
+        np.testing.assert_allclose(ours.score(X, lengths), ref.score(X, lengths), rtol=1e-6)
+        np.testing.assert_allclose(ours.means_, ref.means_, rtol=1e-5, atol=1e-8)
+        np.testing.assert_allclose(ours.transmat_, ref.transmat_, rtol=1e-5, atol=1e-10)
+        np.testing.assert_allclose(ours.covars_, ref.covars_, rtol=1e-5, atol=1e-8)
+        # hmmlearn's history holds the likelihoods before each M-step, as ours does.
+        np.testing.assert_allclose(ours.em_result_.log_likelihoods[:-1], ref.monitor_.history,
+                                   rtol=1e-6)
+
+
+def test_eighteen_states_from_two_sequences_stay_positive_definite(rng):
+    X, lengths = _trajectories(rng, 2, (95, 105))
+    model = LeftToRightHMM(18).fit(X, lengths)
+    assert np.all(np.linalg.eigvalsh(model.covars_) > 0)
+    assert np.all(model.durations_ >= 1)
+    assert np.isfinite(model.score(X, lengths))
+
+
+def test_covariance_floor_is_relative_to_feature_variance(rng):
+    X, lengths = _trajectories(rng, 2, (95, 105))
+    floor = 1e-2
+    model = LeftToRightHMM(18, covar_floor=floor).fit(X, lengths)
+    s = 1.0 / np.sqrt(X.var(axis=0))
+    scaled = s[None, :, None] * model.covars_ * s[None, None, :]
+    assert np.linalg.eigvalsh(scaled).min() >= floor * (1 - 1e-9)
+    diag = LeftToRightHMM(18, "diag", covar_floor=floor).fit(X, lengths)
+    assert np.all(diag.covars_ >= floor * X.var(axis=0) * (1 - 1e-12))
+
+
+def test_one_million_frames_have_a_finite_likelihood(rng):
+    T = 1_000_000
+    X = np.repeat(rng.normal(size=(10, 6)), T // 10, axis=0) + rng.normal(size=(T, 6))
+    model = LeftToRightHMM(10, n_iter=2, tol=-np.inf).fit(X)
+    ll = model.score_sequences(X)
+    assert ll.shape == (1,) and np.isfinite(ll[0])
+    np.testing.assert_allclose(ll[0], model.em_result_.log_likelihoods[-1], rtol=1e-12)
+    assert np.isfinite(model.score_sequences(X, algorithm="viterbi")[0])
+
+
+def test_durations_are_mean_viterbi_durations(rng):
+    means = np.array([[0.0], [10.0], [20.0]])
+    model = LeftToRightHMM.from_params(means, np.ones((3, 1)),
+                                       [[0.8, 0.2, 0], [0, 0.8, 0.2], [0, 0, 1]],
+                                       covariance_type="diag")
+    X = np.array([0, 0, 0, 10, 10, 20, 0, 0, 10, 10, 10, 20, 0, 10, 20, 20], float)[:, None]
+    lengths = [6, 6, 4]
+    np.testing.assert_array_equal(model.viterbi_durations(X, lengths),
+                                  [[3, 2, 1], [2, 3, 1], [1, 1, 2]])
+    fitted = LeftToRightHMM(3, "diag", n_iter=0).fit(X, lengths, init=model)
+    np.testing.assert_allclose(fitted.durations_, [2.0, 2.0, 4 / 3])
+    np.testing.assert_array_equal(fitted.generation_durations(), [2, 2, 1])
+    np.testing.assert_array_equal(fitted.state_sequence(), [0, 0, 1, 1, 2])
+
+
+def test_result_does_not_depend_on_threads(rng):
+    X, lengths = _trajectories(rng, 13)
+    a = LeftToRightHMM(7, n_iter=15, tol=-np.inf, n_threads=1).fit(X, lengths)
+    b = LeftToRightHMM(7, n_iter=15, tol=-np.inf, n_threads=3).fit(X, lengths)
+    np.testing.assert_allclose(a.em_result_.log_likelihoods, b.em_result_.log_likelihoods,
+                               rtol=1e-12)
+    np.testing.assert_allclose(a.means_, b.means_, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.covars_, b.covars_, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.transmat_, b.transmat_, rtol=1e-12, atol=1e-12)
+    b.n_threads = -1
+    np.testing.assert_allclose(a.score_sequences(X, lengths), b.score_sequences(X, lengths),
+                               rtol=1e-12)
+
+
+def test_warm_start_and_init_continue_em(rng):
+    X, lengths = _trajectories(rng, 5)
+    full = LeftToRightHMM(6, n_iter=10, tol=-np.inf).fit(X, lengths)
+    half = LeftToRightHMM(6, n_iter=5, tol=-np.inf, warm_start=True).fit(X, lengths)
+    half.fit(X, lengths)
+    np.testing.assert_allclose(half.means_, full.means_, rtol=1e-10, atol=1e-12)
+    again = LeftToRightHMM(6, n_iter=5, tol=-np.inf).fit(X, lengths)
+    again = LeftToRightHMM(6, n_iter=5, tol=-np.inf).fit(X, lengths, init=again)
+    np.testing.assert_allclose(again.covars_, full.covars_, rtol=1e-10, atol=1e-12)
+
+
+def test_sklearn_clone_and_params():
+    base = pytest.importorskip("sklearn.base")
+    model = LeftToRightHMM(14, "diag", allow_skip=True, n_iter=7, covar_floor=1e-2)
+    clone = base.clone(model)
+    assert clone.get_params() == model.get_params()
+    assert clone is not model
+    clone.set_params(n_states=6)
+    assert clone.n_states == 6 and model.n_states == 14
+    assert "n_states" in repr(model) or "14" in repr(model)
+    with pytest.raises(ValueError, match="unknown parameter"):
+        model.set_params(n_components=3)
+
+
+def test_pickle_and_save_load_round_trip(rng, tmp_path):
+    X, lengths = _trajectories(rng, 3)
+    model = LeftToRightHMM(5, allow_skip=True, n_iter=5).fit(X, lengths)
+    for other in (pickle.loads(pickle.dumps(model)), None):
+        if other is None:
+            path = tmp_path / "model.npz"
+            model.save(path)
+            other = LeftToRightHMM.load(path)
+        assert other.get_params() == model.get_params()
+        for name in ("startprob_", "transmat_", "means_", "covars_", "durations_"):
+            np.testing.assert_array_equal(getattr(other, name), getattr(model, name))
+        np.testing.assert_array_equal(other.em_result_.log_likelihoods,
+                                      model.em_result_.log_likelihoods)
+        assert other.score(X, lengths) == model.score(X, lengths)
+
+
+def test_load_refuses_newer_or_foreign_files(tmp_path, rng):
+    X, lengths = _trajectories(rng, 2)
+    model = LeftToRightHMM(4, n_iter=2).fit(X, lengths)
+    path = tmp_path / "m.npz"
+    model.save(path)
+    data = dict(np.load(path))
+    data["format_version"] = np.array(FORMAT_VERSION + 1)
+    np.savez(tmp_path / "newer.npz", **data)
+    with pytest.raises(ValueError, match="newer rpdhmm"):
+        LeftToRightHMM.load(tmp_path / "newer.npz")
+    np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
+    with pytest.raises(ValueError, match=r"written by LeftToRightHMM\.save"):
+        LeftToRightHMM.load(tmp_path / "foreign.npz")
+
+
+@pytest.mark.parametrize(
+    ("make", "exc", "words"),
+    [
+        (lambda X, L: LeftToRightHMM(0).fit(X, L), ValueError,
+         "'n_states': expected an integer >= 1"),
+        (lambda X, L: LeftToRightHMM(2.5).fit(X, L), TypeError, "'n_states'"),
+        (lambda X, L: LeftToRightHMM(4, "spherical").fit(X, L), ValueError, "'full' or 'diag'"),
+        (lambda X, L: LeftToRightHMM(4).fit(X, [10, 10]), ValueError, r"sum to len\(X\) = 30"),
+        (lambda X, L: LeftToRightHMM(4).fit(X, [27, 3]), ValueError,
+         "at least 4 frames .* 3 frames in sequence 1"),
+        (lambda X, L: LeftToRightHMM(4).fit(X, [30, 0]), ValueError, "positive lengths"),
+        (lambda X, L: LeftToRightHMM(4).fit(X, [[15, 15]]), ValueError, "1-D array"),
+        (lambda X, L: LeftToRightHMM(4).fit(X, [15.5, 14.5]), TypeError, "integer sequence"),
+        (lambda X, L: LeftToRightHMM(4).fit(X[:, 0], L), ValueError, "2-D array"),
+        (lambda X, L: LeftToRightHMM(4).fit(np.where(np.arange(30)[:, None] == 7, np.nan, X), L),
+         ValueError, "finite values"),
+        (lambda X, L: LeftToRightHMM(4).fit(X.astype(str), L), TypeError, "real numbers"),
+        (lambda X, L: LeftToRightHMM(4, covar_floor=-1).fit(X, L), ValueError, "covar_floor"),
+        (lambda X, L: LeftToRightHMM(4, tol=np.nan).fit(X, L), ValueError, "'tol'"),
+        (lambda X, L: LeftToRightHMM(4, n_threads=0).fit(X, L), ValueError, "'n_threads'"),
+        (lambda X, L: LeftToRightHMM(4, n_iter=-1).fit(X, L), ValueError, "'n_iter'"),
+        (lambda X, L: LeftToRightHMM(4).fit(np.ones((30, 2)), L), ValueError,
+         "feature that varies"),
+    ],
+)
+def test_bad_input_is_refused_with_clear_messages(rng, make, exc, words):
+    X = rng.normal(size=(30, 2))
+    with pytest.raises(exc, match=words) as info:
+        make(X, [15, 15])
+    assert str(info.value).startswith("rpdhmm.")
+
+
+def test_bad_models_and_scoring_input_are_refused(rng):
+    model = _random_model(rng, 4, 2, "full", False)
+    X = rng.normal(size=(10, 2))
+    with pytest.raises(ValueError, match=r"'X': expected a \(T, 2\) array"):
+        model.score(rng.normal(size=(10, 3)))
+    with pytest.raises(ValueError, match="at least 4 frames"):
+        model.score(X[:3])
+    with pytest.raises(ValueError, match="'algorithm'"):
+        model.score_sequences(X, algorithm="backward")
+    bad = model.covars_.copy()
+    bad[2] = [[1.0, 2.0], [2.0, 1.0]]
+    with pytest.raises(ValueError, match="not positive definite for state 2"):
+        LeftToRightHMM.from_params(model.means_, bad, model.transmat_)
+    tm = model.transmat_.copy()
+    tm[0, 2], tm[0, 0] = 0.1, tm[0, 0] - 0.1
+    with pytest.raises(ValueError, match=r"transmat\[0, 2\]"):
+        LeftToRightHMM.from_params(model.means_, model.covars_, tm)
+    tm = model.transmat_.copy()
+    tm[1, 1] += 0.3
+    with pytest.raises(ValueError, match="sum to 1"):
+        LeftToRightHMM.from_params(model.means_, model.covars_, tm)
+    with pytest.raises(ValueError, match=r"shape \(4, 2, 2\)"):
+        LeftToRightHMM.from_params(model.means_, model.covars_[:3], model.transmat_)
+    with pytest.raises(AttributeError, match="not fitted"):
+        LeftToRightHMM(3).score(X)
+    skip = _random_model(rng, 4, 2, "full", True)
+    assert np.isfinite(skip.score(X[:3]))  # 1 -> 3 -> 4
