@@ -105,12 +105,19 @@ def _fit_ref(init, n_iter, implementation, X, lengths):
 
 
 def _median_time(repeats, fn, *args):
-    times = []
+    """Median wall-clock time of fn(*args) and its last result."""
+    return _median_times(repeats, fn, *args)[0::2]
+
+
+def _median_times(repeats, fn, *args):
+    """Median wall-clock and process CPU times of fn(*args), and its last result."""
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn(*args)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(wall)), float(np.median(cpu)), out
 
 
 def _blas_limits():
@@ -169,7 +176,8 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
     n = 10
     out(f"\n### Per EM iteration, N = {n}, full, 100-frame sequences\n")
     out("| frames | hmmlearn scaling | hmmlearn log | rpdhmm 1 thread | rpdhmm 2 threads "
-        "| ratio (1 thread) | µs/frame/iter rpdhmm 1 thread | rel. diff of log-likelihood |")
+        "| ratio (1 thread) | µs/frame/iter rpdhmm 1 thread, wall (CPU) "
+        "| rel. diff of log-likelihood |")
     out("|---|---|---|---|---|---|---|---|")
     iter_ratio, us_per_frame = None, None
     for total in (1_000, 10_000, 100_000):
@@ -180,18 +188,18 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         reps = 1 if total >= 100_000 else max(1, repeats // 2)
         t_sc, h_sc = _median_time(reps, _fit_ref, init, k_ref, "scaling", Xs, ls)
         t_lg, _ = _median_time(reps, _fit_ref, init, k_ref, "log", Xs, ls)
-        t1, _ = _median_time(repeats, _fit_ours, init, k_ours, 1, Xs, ls)
+        t1, c1, _ = _median_times(repeats, _fit_ours, init, k_ours, 1, Xs, ls)
         t2, _ = _median_time(repeats, _fit_ours, init, k_ours, 2, Xs, ls)
         same = _fit_ours(init, k_ref, 1, Xs, ls)
         ll_ours, ll_ref = same.score(Xs, ls), h_sc.score(Xs, ls)
         per_sc, per_lg = t_sc / k_ref, t_lg / k_ref
         per1, per2 = t1 / k_ours, t2 / k_ours
         ratio = min(per_sc, per_lg) / per1
-        us = per1 / len(Xs) * 1e6
+        us, us_cpu = per1 / len(Xs) * 1e6, c1 / k_ours / len(Xs) * 1e6
         if total == 100_000:
-            iter_ratio, us_per_frame = ratio, us
+            iter_ratio, us_per_frame = ratio, us_cpu
         out(f"| {len(Xs)} | {per_sc * 1e3:.2f} ms | {per_lg * 1e3:.2f} ms | {per1 * 1e3:.3f} ms "
-            f"| {per2 * 1e3:.3f} ms | {ratio:.0f}x | {us:.3f} "
+            f"| {per2 * 1e3:.3f} ms | {ratio:.0f}x | {us:.3f} ({us_cpu:.3f} CPU) "
             f"| {abs(ll_ours - ll_ref) / abs(ll_ref):.1e} |")
 
     load = ""
@@ -205,10 +213,12 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         "(threadpoolctl). Same data, same initial parameters, floor off, paths ending anywhere, "
         f"tolerance off; medians of repeats. {'Quick run. ' if quick else ''}"
         "rpdhmm's fit time includes a final likelihood pass and the Viterbi durations; "
-        "per-iteration times are fit time / iterations.\n",
+        "per-iteration times are fit time / iterations. The per-frame figure uses process CPU "
+        "time (one thread), which waiting for a busy core does not inflate; wall times are in "
+        "the table.\n",
         f"- Per EM iteration at 1e5 frames, N = 10: {iter_ratio:.0f}x the faster hmmlearn "
         f"(target >= {TARGET_RATIO:.0f}x: {ok(iter_ratio >= TARGET_RATIO)}); "
-        f"{us_per_frame:.3f} µs per frame per iteration on one thread "
+        f"{us_per_frame:.3f} µs per frame per iteration on one thread, process CPU time "
         f"(target <= {TARGET_US_PER_FRAME}: {ok(us_per_frame <= TARGET_US_PER_FRAME)}).",
         "- Whole 9 x 100 fit: "
         + ", ".join(f"N = {k}: {v:.0f}x" for k, v in fit_ratios.items())
