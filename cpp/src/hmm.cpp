@@ -152,10 +152,10 @@ Sequences check_model_sequences(const HmmParams& p, const MatrixCRef& X,
 
 // Sufficient statistics of one or more sequences.
 struct Stats {
-  VectorXd occupancy;   // N
-  RowMatrixXd first;    // N x D: sum gamma (x - mu)
-  RowMatrixXd second;   // full: (N*D) x D, diagonal: N x D; sum gamma (x - mu)(x - mu)^T
-  RowMatrixXd trans;    // N x 3: expected transition counts
+  VectorXd occupancy;  // N
+  RowMatrixXd first;   // N x D: sum gamma (x - mu)
+  RowMatrixXd second;  // full: (N*D) x D, diagonal: N x D; sum gamma (x - mu)(x - mu)^T
+  RowMatrixXd trans;   // N x 3: expected transition counts
 
   void reset(Index N, Index D, bool full) {
     occupancy.setZero(N);
@@ -182,8 +182,8 @@ struct Prepared {
   // bias[(blk*D + k)*kStateBlock + u], so the kernel reads each block of
   // states contiguously.
   std::vector<double> wt, bias, log_norm_padded;
-  Index padded_states = 0;  // N rounded up to a multiple of kStateBlock
-  VectorXd log_norm;        // -0.5 (D log 2 pi + log det Sigma_i)
+  Index padded_states = 0;                  // N rounded up to a multiple of kStateBlock
+  VectorXd log_norm;                        // -0.5 (D log 2 pi + log det Sigma_i)
   std::vector<double> stay, next, skip;     // size N + 2, zero padded
   std::vector<double> lstay, lnext, lskip;  // their logs
 };
@@ -214,19 +214,19 @@ Prepared prepare(const HmmParams& p, const char* function) {
         ok = (diag.array() > 0.0).all() && diag.allFinite();
         if (ok) log_det = 2.0 * diag.array().log().sum();
       }
-      RPDHMM_CHECK_ARG(ok, function, "covars", "symmetric positive definite covariances",
-                       "a covariance that is not positive definite for state "
-                           << i << (function == std::string("fit_em")
-                                        ? " after an M-step (raise covar_floor)"
-                                        : ""));
+      RPDHMM_CHECK_ARG(
+          ok, function, "covars", "symmetric positive definite covariances",
+          "a covariance that is not positive definite for state "
+              << i
+              << (function == std::string("fit_em") ? " after an M-step (raise covar_floor)" : ""));
       w = llt.matrixL().solve(Eigen::MatrixXd::Identity(D, D));
     } else {
       const Eigen::RowVectorXd var = p.covars.row(i);
-      RPDHMM_CHECK_ARG((var.array() > 0.0).all(), function, "covars", "positive variances",
-                       "a variance <= 0 for state "
-                           << i << (function == std::string("fit_em")
-                                        ? " after an M-step (raise covar_floor)"
-                                        : ""));
+      RPDHMM_CHECK_ARG(
+          (var.array() > 0.0).all(), function, "covars", "positive variances",
+          "a variance <= 0 for state "
+              << i
+              << (function == std::string("fit_em") ? " after an M-step (raise covar_floor)" : ""));
       w = var.array().rsqrt().matrix().asDiagonal();
       log_det = var.array().log().sum();
     }
@@ -751,8 +751,8 @@ void check_param_values(const HmmParams& p, const char* function);
 
 void check_em_options(const EmOptions& o) {
   RPDHMM_CHECK_ARG(o.n_iter >= 0, "fit_em", "n_iter", "an integer >= 0", o.n_iter);
-  RPDHMM_CHECK_ARG(!std::isnan(o.tol) && o.tol < std::numeric_limits<double>::infinity(),
-                   "fit_em", "tol", "a number (or -inf to run all iterations)", o.tol);
+  RPDHMM_CHECK_ARG(!std::isnan(o.tol) && o.tol < std::numeric_limits<double>::infinity(), "fit_em",
+                   "tol", "a number (or -inf to run all iterations)", o.tol);
   RPDHMM_CHECK_ARG(std::isfinite(o.covar_floor) && o.covar_floor >= 0.0, "fit_em", "covar_floor",
                    "a finite number >= 0", o.covar_floor);
 }
@@ -802,16 +802,16 @@ void check_param_values(const HmmParams& p, const char* function) {
                        "an asymmetry of " << asym << " in state " << i);
     }
   }
-  RPDHMM_CHECK_ARG(p.transitions.rows() == N && p.transitions.cols() == 3, function,
-                   "transitions", "an (N, 3) array [stay, next, skip] with N = " << N,
+  RPDHMM_CHECK_ARG(p.transitions.rows() == N && p.transitions.cols() == 3, function, "transitions",
+                   "an (N, 3) array [stay, next, skip] with N = " << N,
                    "shape " << detail::shape_str(p.transitions.rows(), p.transitions.cols()));
   RPDHMM_CHECK_FINITE(p.transitions, function, "transitions");
   for (Index i = 0; i < N; ++i) {
     const auto r = p.transitions.row(i);
     RPDHMM_CHECK_ARG((r.array() >= 0.0).all(), function, "transitions",
                      "non-negative probabilities", "a negative entry in row " << i);
-    RPDHMM_CHECK_ARG(std::abs(r.sum() - 1.0) <= 1e-6, function, "transitions",
-                     "rows that sum to 1", "a sum of " << r.sum() << " in row " << i);
+    RPDHMM_CHECK_ARG(std::abs(r.sum() - 1.0) <= 1e-6, function, "transitions", "rows that sum to 1",
+                     "a sum of " << r.sum() << " in row " << i);
     RPDHMM_CHECK_ARG(i + 1 < N || r(1) == 0.0, function, "transitions",
                      "no transition out of the last state", "a(" << i << ", next) = " << r(1));
     RPDHMM_CHECK_ARG((p.allow_skip && i + 2 < N) || r(2) == 0.0, function, "transitions",
@@ -888,8 +888,8 @@ Alignment viterbi(const HmmParams& params, const MatrixCRef& X, const IndexVecto
 }
 
 VectorXd average_durations(const RowMatrixXi& durations) {
-  RPDHMM_CHECK_ARG(durations.rows() >= 1 && durations.cols() >= 1, "average_durations",
-                   "durations", "a (sequences, N) array with at least one row",
+  RPDHMM_CHECK_ARG(durations.rows() >= 1 && durations.cols() >= 1, "average_durations", "durations",
+                   "a (sequences, N) array with at least one row",
                    "shape " << detail::shape_str(durations.rows(), durations.cols()));
   return durations.cast<double>().colwise().mean().transpose();
 }
@@ -1024,9 +1024,9 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
     run_estep(m, X, seq, workers, ForwardAlgorithm::kScaled, last, &blocks, ll);
     double sum = 0.0;
     for (Index l = 0; l < ll.size(); ++l) {
-      RPDHMM_CHECK_ARG(ll[l] > kNegInf, "fit_em", "X", "sequences with an admissible state path",
-                       "sequence " << l << " with probability 0 under the model of iteration "
-                                   << it);
+      RPDHMM_CHECK_ARG(
+          ll[l] > kNegInf, "fit_em", "X", "sequences with an admissible state path",
+          "sequence " << l << " with probability 0 under the model of iteration " << it);
       sum += ll[l];
     }
     r.log_likelihoods.push_back(sum);

@@ -79,7 +79,7 @@ py::array_t<std::int64_t> index_matrix(const RowMatrixXi& m) {
   return out;
 }
 
-#define RPDHMM_PARAM_ARGS                                                                   \
+#define RPDHMM_PARAM_ARGS                                                                  \
   py::arg("means"), py::arg("covars"), py::arg("transitions"), py::arg("covariance_type"), \
       py::arg("allow_skip"), py::arg("end_in_last_state")
 
@@ -98,8 +98,8 @@ void bind_hmm(py::module_& m) {
       "hmm_check_params",
       [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
          const std::string& type, bool skip, bool end, const std::string& function) {
-        const HmmParams p = params_of(means, covars, transitions, type, skip, end,
-                                      function.c_str());
+        const HmmParams p =
+            params_of(means, covars, transitions, type, skip, end, function.c_str());
         check_params(p, function.c_str());
       },
       RPDHMM_PARAM_ARGS, py::arg("function"),
@@ -186,7 +186,9 @@ void bind_hmm(py::module_& m) {
 
   m.def(
       "hmm_feature_variances",
-      [](const DoubleArray& X) { return feature_variances(matrix_of(X, "feature_variances", "X")); },
+      [](const DoubleArray& X) {
+        return feature_variances(matrix_of(X, "feature_variances", "X"));
+      },
       py::arg("X"), "Per-feature variances of X (the covariance floor's reference).");
 
   m.def(

@@ -160,8 +160,7 @@ TEST(Hmm, ForwardAndViterbiEqualBruteForce) {
               EXPECT_NEAR(ll[0], sum, 1e-10 * std::abs(sum)) << N << " " << T << " " << skip;
               const auto post = rpdhmm::posteriors(p, X, len, 1, alg);
               EXPECT_NEAR(post.log_likelihoods[0], sum, 1e-10 * std::abs(sum));
-              for (Index t = 0; t < T; ++t)
-                EXPECT_NEAR(post.posteriors.row(t).sum(), 1.0, 1e-12);
+              for (Index t = 0; t < T; ++t) EXPECT_NEAR(post.posteriors.row(t).sum(), 1.0, 1e-12);
             }
             const auto al = rpdhmm::viterbi(p, X, len);
             EXPECT_NEAR(al.log_likelihoods[0], best, 1e-10 * std::abs(best));
@@ -355,8 +354,7 @@ TEST(Hmm, BadInputIsRejectedWithClearMessages) {
   auto ll = [&](const HmmParams& q, const RowMatrixXd& x, const IndexVector& len) {
     return message_of([&] { rpdhmm::log_likelihoods(q, x, len); });
   };
-  EXPECT_NE(ll(p, X, lengths_of({7, 3})).find("sequences of at least 4 frames"),
-            std::string::npos);
+  EXPECT_NE(ll(p, X, lengths_of({7, 3})).find("sequences of at least 4 frames"), std::string::npos);
   EXPECT_NE(ll(p, X, lengths_of({7, 3})).find("3 frames in sequence 1"), std::string::npos);
   EXPECT_NE(ll(p, X, lengths_of({5, 4})).find("sum to len(X) = 10"), std::string::npos);
   EXPECT_NE(ll(p, X, lengths_of({})).find("argument 'lengths'"), std::string::npos);
