@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["as_array", "as_trajectory", "check_positive_int", "fail"]
+__all__ = ["as_array", "as_trajectory", "fail", "check_positive_int"]
 
 
 def fail(function: str, argument: str, expected: str, got: str, exc: type = ValueError):

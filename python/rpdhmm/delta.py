@@ -17,7 +17,7 @@ import numpy as np
 from . import _core
 from ._validation import as_trajectory, fail
 
-__all__ = ["STANDARD_WINDOWS", "DeltaWindows", "as_windows", "features"]
+__all__ = ["DeltaWindows", "STANDARD_WINDOWS", "as_windows", "features"]
 
 DeltaWindows = _core.DeltaWindows
 

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 import rpdhmm
 from rpdhmm.delta import STANDARD_WINDOWS, as_windows, features
 
