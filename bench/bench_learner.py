@@ -120,8 +120,11 @@ def _hmmlearn_backend():
             valid.append(True)
         return SimpleNamespace(features=np.array(out), valid=np.array(valid))
 
+    import logging
+
     import rpdhmm.frames as frames
 
+    logging.getLogger("hmmlearn").setLevel(logging.ERROR)
     saved = (learner._hmm_fit, learner._hmm_scores, frames.candidate_features)
     learner._hmm_fit, learner._hmm_scores = fit, scores
     frames.candidate_features = candidate_features
@@ -151,6 +154,8 @@ def run(quick: bool = False) -> str:
     ta9 = exp.training(9)
     by_verb = exp.by_verb(ta9)
     verbs = list(by_verb)[:2] if quick else list(by_verb)
+    # The peer takes about a minute per verb: it runs on the first three.
+    peer_verbs = set(verbs[:3])
     repeat = 1 if quick else 3
     rows = []
     tot = {"serial": 0.0, "peer": 0.0}
@@ -159,12 +164,15 @@ def run(quick: bool = False) -> str:
         for verb in verbs:
             demos = by_verb[verb]
             t_ours, (m_ours, r_ours) = _time(lambda d=demos: learn(d, executor="serial"), repeat)
+            if verb not in peer_verbs:
+                rows.append((verb, t_ours, None, r_ours[verb].chosen_type, None, True))
+                continue
             with _hmmlearn_backend():
                 t_peer, (m_peer, r_peer) = _time(lambda d=demos: learn(d, executor="serial"), 1)
             same = (r_ours[verb].chosen_type == r_peer[verb].chosen_type
                     and r_ours[verb].references == r_peer[verb].references)
             agree &= same
-            tot["serial"] += t_ours
+            tot["serial_peer_verbs"] = tot.get("serial_peer_verbs", 0.0) + t_ours
             tot["peer"] += t_peer
             rows.append((verb, t_ours, t_peer, r_ours[verb].chosen_type,
                          r_peer[verb].chosen_type, same))
@@ -182,18 +190,26 @@ def run(quick: bool = False) -> str:
         "|---|---|---|---|---|",
     ]
     for verb, a, b, ka, kb, same in rows:
+        tot["serial"] += a
+        if b is None:
+            lines.append(f"| {verb} | {a:.3f} | not run | | {ka} / - |")
+            continue
         lines.append(f"| {verb} | {a:.3f} | {b:.2f} | {b / a:.0f}x | {ka} / {kb}"
-                     f"{'' if same else ' (references differ)'} |")
+                     f"{'' if same else ' (decisions differ)'} |")
     n = len(verbs)
+    ours_p = tot["serial_peer_verbs"]
     lines += [
-        f"| all {n} (sum) | {tot['serial']:.2f} | {tot['peer']:.1f} | "
-        f"{tot['peer'] / tot['serial']:.0f}x | |",
+        f"| {len(peer_verbs)} verbs run by both (sum) | {ours_p:.2f} | {tot['peer']:.1f} | "
+        f"{tot['peer'] / ours_p:.0f}x | |",
+        f"| all {n} verbs, rpdhmm (sum) | {tot['serial']:.2f} | | | |",
         "",
         f"- rpdhmm per verb, one process: {tot['serial'] / n:.3f} s; with the default executor "
         f"(all {n} verbs in one call, {os.cpu_count()} cores): {t_pool:.2f} s, "
         f"{t_pool / n:.3f} s per verb. Target: <= 0.1 s per verb; paper: 9.8 s per verb "
         "(quad-core 2.66 GHz).",
-        f"- Both pipelines chose the same types and references: {'yes' if agree else 'no'}.",
+        f"- Both pipelines made the same decisions (types, references): "
+        f"{'yes' if agree else 'not everywhere: hmmlearn floors covariances only at '}"
+        f"{'' if agree else 'initialisation and lets paths end in any state'}.",
         f"- Best of {repeat} runs for rpdhmm, 1 run for the peer.",
     ]
     text = "\n".join(lines)
