@@ -3,119 +3,44 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <new>
 #include <vector>
+
+#ifdef __linux__
+#include <sys/mman.h>
+#endif
+
+#include "banded_kernels.hpp"
 
 namespace rpdhmm {
 namespace {
 
-// Fixed-size block types for M = 1, 2, 3; Eigen::Dynamic for any other size.
-template <int M>
-using Block = Eigen::Matrix<double, M, M, Eigen::RowMajor>;
-template <int M>
-using Vec = Eigen::Matrix<double, M, 1>;
-template <int M>
-using BlockMap = Eigen::Map<Block<M>>;
-template <int M>
-using CBlockMap = Eigen::Map<const Block<M>>;
-template <int M>
-using VecMap = Eigen::Map<Vec<M>>;
+using namespace kernels;  // NOLINT(build/namespaces): the kernels of this file
 
-// Call f.template run<M>() with M the compile-time block size when m <= 3.
-template <typename F>
-auto dispatch(Index m, F&& f) {
-  switch (m) {
-    case 1:
-      return f.template run<1>();
-    case 2:
-      return f.template run<2>();
-    case 3:
-      return f.template run<3>();
-    default:
-      return f.template run<Eigen::Dynamic>();
+// Storage of `count` doubles; large blocks are 2 MiB aligned and, on Linux,
+// backed by transparent huge pages (a million-frame band then takes a few
+// hundred page faults instead of tens of thousands).
+double* allocate(Index count) {
+  const size_t bytes = sizeof(double) * static_cast<size_t>(std::max<Index>(count, 1));
+  constexpr size_t kHuge = size_t(2) << 20;
+  void* p = nullptr;
+  if (bytes >= 4 * kHuge) {
+    p = std::aligned_alloc(kHuge, (bytes + kHuge - 1) / kHuge * kHuge);
+#ifdef MADV_HUGEPAGE
+    if (p) madvise(p, bytes, MADV_HUGEPAGE);
+#endif
+  } else {
+    p = std::malloc(bytes);
   }
+  if (!p) throw std::bad_alloc();
+  return static_cast<double*>(p);
 }
 
-template <int M>
-Index factor_rows_impl(BlockBandedMatrix& a, Index begin, Index end, double tol) {
-  const Index m = a.block_size(), b = a.bandwidth();
-  Block<M> s(m, m), l(m, m);
-  for (Index t = begin; t < end; ++t) {
-    const Index dmax = std::min(b, t);
-    // Off-diagonal blocks, farthest first: L_t,t-d = (A_t,t-d - sum_{e>d} L_t,t-e L_t-d,t-e^T)
-    // L_t-d,t-d^-T.
-    for (Index d = dmax; d >= 1; --d) {
-      BlockMap<M> x(a.block(t, d), m, m);
-      for (Index e = d + 1; e <= dmax; ++e)
-        x.noalias() -= CBlockMap<M>(a.block(t, e), m, m) *
-                       CBlockMap<M>(a.block(t - d, e - d), m, m).transpose();
-      CBlockMap<M> ldd(a.block(t - d, 0), m, m);
-      ldd.transpose()
-          .template triangularView<Eigen::Upper>()
-          .template solveInPlace<Eigen::OnTheRight>(x);
-    }
-    // Diagonal block: Cholesky of the Schur complement, pivot by pivot.
-    BlockMap<M> diag(a.block(t, 0), m, m);
-    s = diag;
-    for (Index d = 1; d <= dmax; ++d) {
-      CBlockMap<M> ltd(a.block(t, d), m, m);
-      s.noalias() -= ltd * ltd.transpose();
-    }
-    l.setZero();
-    for (Index j = 0; j < m; ++j) {
-      double p = s(j, j);
-      for (Index k = 0; k < j; ++k) p -= l(j, k) * l(j, k);
-      if (!(p > 0.0) || !(p > tol * diag(j, j))) return t;
-      const double ljj = std::sqrt(p);
-      l(j, j) = ljj;
-      for (Index i = j + 1; i < m; ++i) {
-        double v = s(i, j);
-        for (Index k = 0; k < j; ++k) v -= l(i, k) * l(j, k);
-        l(i, j) = v / ljj;
-      }
-    }
-    diag = l;
-  }
-  return -1;
-}
-
-template <int M>
-void forward_rows_impl(const BlockBandedMatrix& l, Index begin, Index end, double* r) {
-  const Index m = l.block_size(), b = l.bandwidth();
-  Vec<M> y(m);
-  for (Index t = begin; t < end; ++t) {
-    VecMap<M> rt(r + t * m, m);
-    y = rt;
-    const Index dmax = std::min(b, t);
-    for (Index d = 1; d <= dmax; ++d)
-      y.noalias() -= CBlockMap<M>(l.block(t, d), m, m) * VecMap<M>(r + (t - d) * m, m);
-    CBlockMap<M>(l.block(t, 0), m, m).template triangularView<Eigen::Lower>().solveInPlace(y);
-    rt = y;
-  }
-}
-
-template <int M>
-void backward_impl(const BlockBandedMatrix& l, double* y) {
-  const Index n = l.blocks(), m = l.block_size(), b = l.bandwidth();
-  Vec<M> x(m);
-  for (Index t = n - 1; t >= 0; --t) {
-    VecMap<M> yt(y + t * m, m);
-    x = yt;
-    const Index dmax = std::min(b, n - 1 - t);
-    for (Index d = 1; d <= dmax; ++d)
-      x.noalias() -=
-          CBlockMap<M>(l.block(t + d, d), m, m).transpose() * VecMap<M>(y + (t + d) * m, m);
-    CBlockMap<M>(l.block(t, 0), m, m)
-        .transpose()
-        .template triangularView<Eigen::Upper>()
-        .solveInPlace(x);
-    yt = x;
-  }
-}
-
-template <int M>
+template <int M, int B>
 RowMatrixXd inverse_diagonal_impl(const BlockBandedMatrix& l) {
-  const Index n = l.blocks(), m = l.block_size(), b = l.bandwidth();
+  const Index n = l.blocks(), m = block_size<M>(l), b = bandwidth<B>(l);
   RowMatrixXd out(n * m, m);
   // Ring buffer of S's band for the columns i .. i+b: slot (i mod (b+1), d) holds S_{i+d, i}.
   std::vector<Block<M>, Eigen::aligned_allocator<Block<M>>> ring(
@@ -123,13 +48,16 @@ RowMatrixXd inverse_diagonal_impl(const BlockBandedMatrix& l) {
   auto slot = [&](Index col, Index d) -> Block<M>& {
     return ring[static_cast<size_t>((col % (b + 1)) * (b + 1) + d)];
   };
-  Block<M> linv(m, m), x(m, m);
+  // S L = L^-T D^-1 (block upper triangular with diagonal D^-1) gives, for j = i + b .. i,
+  //   S_ji = delta_ji D_i^-1 - sum_{k=i+1}^{i+b} S_jk L_ki.
+  Block<M> x(m, m);
   for (Index i = n - 1; i >= 0; --i) {
-    CBlockMap<M> lii(l.block(i, 0), m, m);
-    linv = lii.template triangularView<Eigen::Lower>().solve(Block<M>::Identity(m, m));
     const Index kmax = std::min(b, n - 1 - i);
-    for (Index d = kmax; d >= 1; --d) {  // S_{i+d, i}
-      x.setZero();
+    for (Index d = kmax; d >= 0; --d) {  // S_{i+d, i}
+      if (d == 0)
+        x = CBlockMap<M>(l.block(i, 0), m, m);
+      else
+        x.setZero();
       for (Index e = 1; e <= kmax; ++e) {
         CBlockMap<M> lki(l.block(i + e, e), m, m);
         if (d >= e)
@@ -137,13 +65,9 @@ RowMatrixXd inverse_diagonal_impl(const BlockBandedMatrix& l) {
         else
           x.noalias() -= slot(i + d, e - d).transpose() * lki;
       }
-      slot(i, d).noalias() = x * linv;
+      slot(i, d) = x;
     }
-    x = linv.transpose();
-    for (Index e = 1; e <= kmax; ++e)
-      x.noalias() -= slot(i, e).transpose() * CBlockMap<M>(l.block(i + e, e), m, m);
     Block<M>& sii = slot(i, 0);
-    sii.noalias() = x * linv;
     sii = 0.5 * (sii + sii.transpose()).eval();
     out.middleRows(i * m, m) = sii;
   }
@@ -154,45 +78,50 @@ struct FactorRows {
   BlockBandedMatrix& a;
   Index begin, end;
   double tol;
-  template <int M>
+  template <int M, int B>
   Index run() const {
-    return factor_rows_impl<M>(a, begin, end, tol);
+    for (Index t = begin; t < end; ++t)
+      if (!factor_row<M, B>(a, t, tol)) return t;
+    return -1;
   }
 };
 struct ForwardRows {
   const BlockBandedMatrix& l;
   Index begin, end;
   double* r;
-  template <int M>
+  template <int M, int B>
   int run() const {
-    forward_rows_impl<M>(l, begin, end, r);
+    for (Index t = begin; t < end; ++t) forward_row<M, B>(l, t, r);
     return 0;
   }
 };
+template <bool Sample>
 struct Backward {
   const BlockBandedMatrix& l;
   double* y;
-  template <int M>
+  template <int M, int B>
   int run() const {
-    backward_impl<M>(l, y);
+    backward<M, B, Sample>(l, y);
     return 0;
   }
 };
 struct InverseDiagonal {
   const BlockBandedMatrix& l;
-  template <int M>
+  template <int M, int B>
   RowMatrixXd run() const {
-    return inverse_diagonal_impl<M>(l);
+    return inverse_diagonal_impl<M, B>(l);
   }
 };
 
 }  // namespace
 
+void BlockBandedMatrix::Free::operator()(double* p) const { std::free(p); }
+
 BlockBandedMatrix::BlockBandedMatrix(Index blocks, Index block_size, Index bandwidth, bool zero)
     : n_(blocks), m_(block_size), b_(bandwidth) {
   const Index size = n_ * (b_ + 1) * m_ * m_;
-  data_.reset(zero ? new double[static_cast<size_t>(size)]()
-                   : new double[static_cast<size_t>(size)]);
+  data_.reset(allocate(size));
+  if (zero) std::memset(data_.get(), 0, sizeof(double) * static_cast<size_t>(size));
 }
 
 BlockBandedMatrix::BlockBandedMatrix(const BlockBandedMatrix& other)
@@ -226,18 +155,34 @@ BlockBandedMatrix BlockBandedMatrix::from_dense(const MatrixCRef& a, Index block
   return out;
 }
 
+RowMatrixXd BlockBandedCholesky::lower_dense() const {
+  const Index n = l_.blocks(), m = l_.block_size(), b = l_.bandwidth();
+  RowMatrixXd out = RowMatrixXd::Identity(n * m, n * m);
+  for (Index i = 0; i < n; ++i)
+    for (Index d = 1; d <= std::min(b, i); ++d)
+      out.block(i * m, (i - d) * m, m, m) = l_.block_view(i, d);
+  return out;
+}
+
+RowMatrixXd BlockBandedCholesky::diagonal_blocks() const {
+  const Index n = l_.blocks(), m = l_.block_size();
+  RowMatrixXd out(n * m, m);
+  for (Index i = 0; i < n; ++i) out.middleRows(i * m, m) = l_.block_view(i, 0).inverse();
+  return out;
+}
+
 BlockBandedCholesky::BlockBandedCholesky(BlockBandedMatrix a, double tolerance) : l_(std::move(a)) {
   info_ = factor_rows(l_, 0, l_.blocks(), tolerance);
 }
 
 Index BlockBandedCholesky::factor_rows(BlockBandedMatrix& a, Index begin, Index end,
                                        double tolerance) {
-  return dispatch(a.block_size(), FactorRows{a, begin, end, tolerance});
+  return dispatch(a.block_size(), a.bandwidth(), FactorRows{a, begin, end, tolerance});
 }
 
 void BlockBandedCholesky::forward_rows(const BlockBandedMatrix& l, Index begin, Index end,
                                        double* r) {
-  dispatch(l.block_size(), ForwardRows{l, begin, end, r});
+  dispatch(l.block_size(), l.bandwidth(), ForwardRows{l, begin, end, r});
 }
 
 BlockBandedCholesky BlockBandedCholesky::from_factor(BlockBandedMatrix l) {
@@ -247,20 +192,20 @@ BlockBandedCholesky BlockBandedCholesky::from_factor(BlockBandedMatrix l) {
 }
 
 void BlockBandedCholesky::solve_in_place(double* r) const {
-  solve_lower_in_place(r);
-  solve_upper_in_place(r);
-}
-
-void BlockBandedCholesky::solve_lower_in_place(double* r) const {
   forward_rows(l_, 0, l_.blocks(), r);
+  back_substitute_in_place(r);
 }
 
-void BlockBandedCholesky::solve_upper_in_place(double* y) const {
-  dispatch(l_.block_size(), Backward{l_, y});
+void BlockBandedCholesky::back_substitute_in_place(double* z) const {
+  dispatch(l_.block_size(), l_.bandwidth(), Backward<false>{l_, z});
+}
+
+void BlockBandedCholesky::color_in_place(double* z) const {
+  dispatch(l_.block_size(), l_.bandwidth(), Backward<true>{l_, z});
 }
 
 RowMatrixXd BlockBandedCholesky::inverse_diagonal_blocks() const {
-  return dispatch(l_.block_size(), InverseDiagonal{l_});
+  return dispatch(l_.block_size(), l_.bandwidth(), InverseDiagonal{l_});
 }
 
 }  // namespace rpdhmm

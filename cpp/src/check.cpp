@@ -10,8 +10,8 @@ const char* version() { return RPDHMM_VERSION_STRING; }
 
 namespace detail {
 
-void throw_invalid_argument(const char* function, const char* argument,
-                            const std::string& expected, const std::string& got) {
+void throw_invalid_argument(const char* function, const char* argument, const std::string& expected,
+                            const std::string& got) {
   std::string msg = "rpdhmm.";
   msg += function;
   msg += ": argument '";

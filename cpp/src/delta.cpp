@@ -10,7 +10,8 @@ DeltaWindows DeltaWindows::standard() {
   return DeltaWindows({{1.0}, {-0.5, 0.0, 0.5}, {0.25, -0.5, 0.25}});
 }
 
-DeltaWindows::DeltaWindows(std::vector<std::vector<double>> windows) : windows_(std::move(windows)) {
+DeltaWindows::DeltaWindows(std::vector<std::vector<double>> windows)
+    : windows_(std::move(windows)) {
   RPDHMM_CHECK_ARG(!windows_.empty(), "DeltaWindows", "windows", "at least one window",
                    "an empty list");
   for (size_t k = 0; k < windows_.size(); ++k) {

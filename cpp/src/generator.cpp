@@ -6,6 +6,7 @@
 #include <random>
 #include <vector>
 
+#include "banded_kernels.hpp"
 #include "rpdhmm/check.hpp"
 
 namespace rpdhmm {
@@ -129,11 +130,6 @@ void throw_singular(const char* function, const GaussianView& g, Index position)
 
 namespace {
 
-template <int M>
-using Block = Eigen::Matrix<double, M, M, Eigen::RowMajor>;
-template <int M>
-using Vec = Eigen::Matrix<double, M, 1>;
-
 // Assembles W^T P W and W^T P mu (eq. 24) in band storage. Feature frame i
 // touches positions i + a, a = 0..2L'; its window matrices are A_a = c_a (x) I_m
 // with c_a[k] = w^(k)(a - L'), so its block (i + a, i + c) is
@@ -226,17 +222,12 @@ class Assembler {
     }
   }
 
-  // Add a contribution at feature frame i.
-  template <int M>
-  void add(const double* contrib, Index i, BlockBandedMatrix& band, double* rhs) const {
-    const Index m = m_;
-    const double* o = contrib;
-    for (Index a = 0; a < span_; ++a)
-      for (Index c = 0; c <= a; ++c, o += m * m)
-        Eigen::Map<Block<M>>(band.block(i + a, a - c), m, m) += Eigen::Map<const Block<M>>(o, m, m);
-    const double* h = contrib + pairs_ * m * m;
-    for (Index a = 0; a < span_; ++a)
-      Eigen::Map<Vec<M>>(rhs + (i + a) * m, m) += Eigen::Map<const Vec<M>>(h + a * m, m);
+  // Block (a, c <= a) and right-hand side h_a of a contribution.
+  const double* pair_block(const double* contrib, Index a, Index c) const {
+    return contrib + (a * (a + 1) / 2 + c) * m_ * m_;
+  }
+  const double* rhs(const double* contrib, Index a) const {
+    return contrib + (pairs_ * m_ + a) * m_;
   }
 
  private:
@@ -247,68 +238,93 @@ class Assembler {
   std::vector<double> coef_, q_, pmu_;
 };
 
-// Assemble, factor and forward-solve in chunks of feature frames, so that each
-// block row is factored while still in cache; then back-substitute.
-template <int M>
-void assemble_and_solve(const char* function, const DeltaWindows& w, const detail::GaussianView& g,
-                        BlockBandedMatrix& band, RowMatrixXd& x) {
+// Spans 2L' + 1 up to this size gather through a stack array.
+constexpr Index kMaxUnrolledSpan = 8;
+
+// Assemble, factor and forward-solve block row by block row. Row t gathers
+// its blocks from the feature frames that touch it,
+//   A_t,t-d = sum_{a=d}^{2L'} [frame t-a](a, a-d),   r_t = sum_a [frame t-a] h_a,
+// and is factored while in cache: the band is written once, never zeroed or
+// scattered into. Per-frame contributions live in a ring of 2L'+1 slots.
+template <int M, int B>
+void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
+                              const detail::GaussianView& g, BlockBandedMatrix& band,
+                              RowMatrixXd& x) {
+  using kernels::Block;
+  using kernels::BlockMap;
+  using kernels::CBlockMap;
+  using kernels::CVecMap;
+  using kernels::Layout;
+  using kernels::Vec;
   Assembler as(w, g);
-  const Index m = g.dim, b = as.bandwidth(), F = g.frames, T = F + b;
+  const Index m = M == Eigen::Dynamic ? g.dim : M;
+  const Index b = B == Eigen::Dynamic ? as.bandwidth() : B;
+  const Index F = g.frames, T = F + b, csize = as.contribution_size();
   band = BlockBandedMatrix(T, m, b, false);
   x.resize(T, m);
-  const Index row_size = (b + 1) * m * m;
-  Index zeroed = 0;
-  auto zero_until = [&](Index end) {
-    if (end <= zeroed) return;
-    std::memset(band.block(zeroed, 0), 0,
-                sizeof(double) * static_cast<size_t>((end - zeroed) * row_size));
-    std::memset(x.data() + zeroed * m, 0, sizeof(double) * static_cast<size_t>((end - zeroed) * m));
-    zeroed = end;
+
+  const bool per_state = g.state_index != nullptr;
+  std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
+  if (per_state)
+    for (Index s = 0; s < g.sources; ++s) as.contribution(s, store.data() + s * csize);
+  auto source = [&](Index i) -> const double* {
+    return store.data() + (per_state ? g.state_index[i] : i % (b + 1)) * csize;
   };
 
-  const Index csize = as.contribution_size();
-  std::vector<double> contrib;
-  const bool per_state = g.state_index != nullptr;
-  if (per_state) {
-    contrib.resize(static_cast<size_t>(g.sources * csize));
-    for (Index s = 0; s < g.sources; ++s) as.contribution(s, contrib.data() + s * csize);
-  } else {
-    contrib.resize(static_cast<size_t>(csize));
-  }
-
-  constexpr Index kChunk = 256;
-  Index factored = 0;
-  for (Index i0 = 0; i0 < F; i0 += kChunk) {
-    const Index i1 = std::min(F, i0 + kChunk);
-    zero_until(std::min(T, i1 + b));
-    for (Index i = i0; i < i1; ++i) {
-      const double* c;
-      if (per_state) {
-        c = contrib.data() + g.state_index[i] * csize;
-      } else {
-        as.contribution(i, contrib.data());
-        c = contrib.data();
-      }
-      as.add<M>(c, i, band, x.data());
+  // Gather row t from the frames t - a, a in [amin, amax]; `amax` is a
+  // std::integral_constant in the steady state (all 2L' + 1 frames present and
+  // a compile-time bandwidth), so that the loops unroll.
+  const Layout lay{(b + 1) * m * m, m * m};
+  auto gather = [&](Index t, Index amin, auto amax) {
+    const double* src[kMaxUnrolledSpan];
+    const double* const* srcp = src;
+    std::vector<const double*> src_dynamic;
+    if (Index(amax) < kMaxUnrolledSpan) {
+      for (Index a = amin; a <= Index(amax); ++a) src[a] = source(t - a);
+    } else {
+      src_dynamic.resize(static_cast<size_t>(Index(amax) + 1));
+      for (Index a = amin; a <= Index(amax); ++a)
+        src_dynamic[static_cast<size_t>(a)] = source(t - a);
+      srcp = src_dynamic.data();
     }
-    // Block row t receives its last term from feature frame t.
-    const Index done = i1 == F ? T : i1;
-    const Index bad = BlockBandedCholesky::factor_rows(band, factored, done);
-    if (bad >= 0) detail::throw_singular(function, g, bad);
-    BlockBandedCholesky::forward_rows(band, factored, done, x.data());
-    factored = done;
+    double* row = band.block(0, 0) + t * lay.row;
+    for (Index d = 0; d <= Index(amax); ++d) {
+      Block<M> acc = Block<M>::Zero(m, m);
+      for (Index a = std::max(d, amin); a <= Index(amax); ++a)
+        acc += CBlockMap<M>(as.pair_block(srcp[a], a, a - d), m, m);
+      BlockMap<M>(row + d * lay.sq, m, m) = acc;
+    }
+    Vec<M> r = Vec<M>::Zero(m);
+    for (Index a = amin; a <= Index(amax); ++a) r += CVecMap<M>(as.rhs(srcp[a], a), m);
+    Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
+  };
+  for (Index t = 0; t < T; ++t) {
+    if (!per_state && t < F) as.contribution(t, store.data() + (t % (b + 1)) * csize);
+    const Index amin = std::max<Index>(0, t - F + 1);
+    bool steady = false;
+    if constexpr (B != Eigen::Dynamic) {
+      if (t >= B && amin == 0) {
+        gather(t, 0, std::integral_constant<Index, B>{});
+        steady = true;
+      }
+    }
+    if (!steady) gather(t, amin, std::min(b, t));
+    if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance))
+      detail::throw_singular(function, g, t);
+    kernels::forward_row<M, B>(band, t, x.data());
   }
 }
 
-struct AssembleAndSolve {
+struct AssembleAndFactor {
   const char* function;
   const DeltaWindows& w;
   const detail::GaussianView& g;
   BlockBandedMatrix& band;
   RowMatrixXd& x;
-  template <int M>
-  void run() const {
-    assemble_and_solve<M>(function, w, g, band, x);
+  template <int M, int B>
+  int run() const {
+    assemble_and_factor_impl<M, B>(function, w, g, band, x);
+    return 0;
   }
 };
 
@@ -319,25 +335,34 @@ double uniform_open(std::mt19937_64& gen) {
 
 }  // namespace
 
+namespace {
+
+// Assemble and factor eq. 24 and forward-solve its right-hand side: `band`
+// receives the factor, `x` the solution of L y = W^T P mu.
+void assemble_and_factor(const char* function, const DeltaWindows& windows,
+                         const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x) {
+  kernels::dispatch(g.dim, 2 * windows.max_half_width(),
+                    AssembleAndFactor{function, windows, g, band, x});
+}
+
+// x_hat of eq. 24; the factor is released on return.
+RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
+                         const detail::GaussianView& g) {
+  BlockBandedMatrix band;
+  RowMatrixXd x;
+  assemble_and_factor(function, windows, g, band, x);
+  BlockBandedCholesky::from_factor(std::move(band)).back_substitute_in_place(x.data());
+  return x;
+}
+
+}  // namespace
+
 TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& windows,
                                    const detail::GaussianView& g) {
   BlockBandedMatrix band;
-  const AssembleAndSolve job{function, windows, g, band, mean_};
-  switch (g.dim) {
-    case 1:
-      job.run<1>();
-      break;
-    case 2:
-      job.run<2>();
-      break;
-    case 3:
-      job.run<3>();
-      break;
-    default:
-      job.run<Eigen::Dynamic>();
-  }
+  assemble_and_factor(function, windows, g, band, mean_);
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
-  chol_.solve_upper_in_place(mean_.data());
+  chol_.back_substitute_in_place(mean_.data());
 }
 
 TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,
@@ -368,7 +393,7 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
     if (i + 1 < size) z[i + 1] = r * std::sin(theta);
   }
   for (Index k = 0; k < n; ++k) {
-    chol_.solve_upper_in_place(out.data() + k * T * m);
+    chol_.color_in_place(out.data() + k * T * m);
     out.middleRows(k * T, T) += mean_;
   }
   return out;
@@ -376,13 +401,16 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
 
 RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means, const MatrixCRef& precisions,
                  PrecisionForm form) {
-  return TrajectorySystem(windows, means, precisions, form).mean();
+  return solve_system("mlpg", windows,
+                      detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr));
 }
 
 RowMatrixXd mlpg_states(const DeltaWindows& windows, const MatrixCRef& state_means,
                         const MatrixCRef& state_precisions, PrecisionForm form,
                         const IndexVectorCRef& state_index) {
-  return TrajectorySystem(windows, state_means, state_precisions, form, state_index).mean();
+  return solve_system("mlpg_states", windows,
+                      detail::check_gaussians("mlpg_states", windows, state_means, state_precisions,
+                                              form, &state_index));
 }
 
 }  // namespace rpdhmm

@@ -97,9 +97,8 @@ def _check_state_index(state_index: Any, function: str, num_states: int) -> np.n
         fail(function, "state_index", "a 1-D array of integers", f"shape {q.shape}")
     if q.size == 0:
         fail(function, "state_index", "at least one feature frame", "an empty array")
-    bad = np.flatnonzero((q < 0) | (q >= num_states))
-    if bad.size:
-        i = int(bad[0])
+    if q.min() < 0 or q.max() >= num_states:
+        i = int(np.flatnonzero((q < 0) | (q >= num_states))[0])
         fail(function, "state_index", f"state indices in [0, {num_states})",
              f"{int(q[i])} at frame {i}")
     return np.ascontiguousarray(q, dtype=np.int64)

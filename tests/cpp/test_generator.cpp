@@ -128,9 +128,11 @@ TEST(Banded, CholeskySolveAndInverseMatchDense) {
         for (Index i = 0; i < n; ++i)
           EXPECT_LT(rel_err(blocks.middleRows(i * m, m), inv.block(i * m, i * m, m, m)), 1e-12)
               << "m=" << m << " b=" << b << " n=" << n << " block " << i;
-        // L L^T reproduces A.
-        const RowMatrixXd L = chol.factor().to_dense().triangularView<Eigen::Lower>();
-        EXPECT_LT(rel_err(L * L.transpose(), A), 1e-13);
+        // L D L^T reproduces A.
+        const RowMatrixXd L = chol.lower_dense(), Dblocks = chol.diagonal_blocks();
+        RowMatrixXd D = RowMatrixXd::Zero(n * m, n * m);
+        for (Index i = 0; i < n; ++i) D.block(i * m, i * m, m, m) = Dblocks.middleRows(i * m, m);
+        EXPECT_LT(rel_err(L * D * L.transpose(), A), 1e-13);
       }
 }
 

@@ -1,9 +1,10 @@
 // rpdhmm/banded.hpp - symmetric positive definite block-banded matrices and
-// their block Cholesky factor: the solver behind trajectory generation (eq. 24).
+// their block LDL^T (Cholesky) factor: the solver behind trajectory generation
+// (eq. 24).
 //
 // The system W^T P W of eq. 24 couples position t only with positions
 // t - 2L' .. t + 2L': it is block-banded with m x m blocks and block bandwidth
-// b = 2L'. Its Cholesky factor L (A = L L^T) is lower block-banded with the
+// b = 2L'. Its factor L (A = L D L^T) is lower block-banded with the
 // same bandwidth, so factor, solves, sampling and the diagonal blocks of A^-1
 // all cost O(n b^2 m^3) time and O(n b m^2) memory for n block rows, instead
 // of O((n m)^3) and O((n m)^2) for a dense matrix. Block sizes 1, 2 and 3 run
@@ -53,18 +54,25 @@ class BlockBandedMatrix {
   static BlockBandedMatrix from_dense(const MatrixCRef& a, Index block_size, Index bandwidth);
 
  private:
+  struct Free {
+    void operator()(double* p) const;
+  };
   Index n_ = 0, m_ = 0, b_ = 0;
-  std::unique_ptr<double[]> data_;
+  std::unique_ptr<double, Free> data_;
 };
 
-/// The block Cholesky factorisation A = L L^T of a symmetric positive definite
-/// BlockBandedMatrix; L is lower block-banded with A's bandwidth and is kept in
-/// A's storage (diagonal blocks lower triangular).
+/// The block LDL^T factorisation A = L D L^T of a symmetric positive definite
+/// BlockBandedMatrix: L unit lower block-banded with A's bandwidth, D block
+/// diagonal (m x m SPD blocks). It is square-root free, so that the serial
+/// dependence of block row t on row t - 1 is one small inverse. The factor
+/// lives in A's storage: the off-diagonal slots hold L_i,i-d, the diagonal
+/// slot of row i holds D_i^-1.
 ///
-/// A pivot p_j of the scalar Cholesky recursion is accepted when
-/// p_j > tolerance * A_jj: a smaller one means that A is singular to working
-/// precision (for eq. 24, that the windows and precisions do not determine
-/// some position, e.g. delta windows without a static window).
+/// A pivot p_j of the scalar recursion (the pivots of each D_i) is accepted
+/// when p_j > tolerance * A_jj: a smaller one means that A is not positive
+/// definite or singular to working precision (for eq. 24, that the windows and
+/// precisions do not determine some position, e.g. delta windows without a
+/// static window).
 class BlockBandedCholesky {
  public:
   /// Relative pivot tolerance used by default.
@@ -76,34 +84,40 @@ class BlockBandedCholesky {
   /// Factor `a` (consumed) in O(n b^2 m^3) time. Check info() before use.
   explicit BlockBandedCholesky(BlockBandedMatrix a, double tolerance = kDefaultTolerance);
 
-  /// Factor block rows [begin, end) of `a` in place, given that rows < begin
-  /// hold L already and rows >= begin hold A. Returns the first block row whose
-  /// pivot fails the tolerance, or -1. Lets a caller interleave assembly and
-  /// factorisation block by block (cache-friendly for long trajectories).
+  /// Factor block rows [begin, end) of `a` in place (to the storage form
+  /// above), given that rows < begin hold the factor already and rows >= begin
+  /// hold A. Returns the first block row whose pivot fails the tolerance, or
+  /// -1. Lets a caller interleave assembly and factorisation row by row.
   static Index factor_rows(BlockBandedMatrix& a, Index begin, Index end,
                            double tolerance = kDefaultTolerance);
-  /// Forward substitution L y = r for block rows [begin, end) of r (n x m
+  /// Forward substitution L z = r for block rows [begin, end) of r (n x m
   /// row-major, in place), given rows < begin of r already solved.
   static void forward_rows(const BlockBandedMatrix& l, Index begin, Index end, double* r);
-  /// Adopt an already factored L (e.g. from factor_rows over all rows).
+  /// Adopt an already factored matrix (e.g. from factor_rows over all rows).
   static BlockBandedCholesky from_factor(BlockBandedMatrix l);
 
   /// -1 on success, else the block row where factorisation stopped.
   Index info() const { return info_; }
-  /// The factor L.
+  /// The factor in its storage form.
   const BlockBandedMatrix& factor() const { return l_; }
+  /// L (unit lower) as a dense (n m) x (n m) matrix; for tests and small problems.
+  RowMatrixXd lower_dense() const;
+  /// The blocks D_i as an (n m) x m block column; for tests.
+  RowMatrixXd diagonal_blocks() const;
 
   /// Solve A x = r in place; r has n*m entries (an n x m row-major array).
   void solve_in_place(double* r) const;
-  /// Solve L y = r in place.
-  void solve_lower_in_place(double* r) const;
-  /// Solve L^T x = y in place. With y ~ N(0, I), x ~ N(0, A^-1).
-  void solve_upper_in_place(double* y) const;
+  /// The second half of a solve: x = L^-T D^-1 z in place, for z = L^-1 r
+  /// from forward_rows.
+  void back_substitute_in_place(double* z) const;
+  /// x = L^-T C z in place, with C the lower Cholesky factor of each D_i^-1:
+  /// z ~ N(0, I) gives x ~ N(0, A^-1).
+  void color_in_place(double* z) const;
 
   /// The n diagonal m x m blocks of A^-1 as an (n m) x m block column, by the
-  /// selected-inverse recursion of Takahashi et al. on L: with S = A^-1,
-  /// S L = L^-T gives, for j = i + b .. i,
-  ///   S_ji = (delta_ji L_ii^-T - sum_{k=i+1}^{i+b} S_jk L_ki) L_ii^-1,
+  /// selected-inverse recursion of Takahashi et al. on the factor: with
+  /// S = A^-1, S L = L^-T D^-1 gives, for j = i + b .. i,
+  ///   S_ji = delta_ji D_i^-1 - sum_{k=i+1}^{i+b} S_jk L_ki,
   /// which needs only S's band. O(n b^2 m^3) time, O(b^2 m^2) extra memory.
   RowMatrixXd inverse_diagonal_blocks() const;
 

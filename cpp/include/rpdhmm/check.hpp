@@ -37,22 +37,21 @@ Index first_non_finite(const Eigen::DenseBase<Derived>& a) {
 
 /// Throw std::invalid_argument unless `cond`; `expected` and `got` are stream
 /// expressions, e.g. RPDHMM_CHECK_ARG(x.cols() == m, "generate", "x", "m = " << m, x.cols()).
-#define RPDHMM_CHECK_ARG(cond, function, argument, expected, got)                  \
-  do {                                                                             \
-    if (!(cond)) {                                                                 \
-      std::ostringstream rpdhmm_expected_, rpdhmm_got_;                            \
-      rpdhmm_expected_ << expected;                                                \
-      rpdhmm_got_ << got;                                                          \
-      ::rpdhmm::detail::throw_invalid_argument(function, argument,                 \
-                                               rpdhmm_expected_.str(),             \
-                                               rpdhmm_got_.str());                 \
-    }                                                                              \
+#define RPDHMM_CHECK_ARG(cond, function, argument, expected, got)                          \
+  do {                                                                                     \
+    if (!(cond)) {                                                                         \
+      std::ostringstream rpdhmm_expected_, rpdhmm_got_;                                    \
+      rpdhmm_expected_ << expected;                                                        \
+      rpdhmm_got_ << got;                                                                  \
+      ::rpdhmm::detail::throw_invalid_argument(function, argument, rpdhmm_expected_.str(), \
+                                               rpdhmm_got_.str());                         \
+    }                                                                                      \
   } while (0)
 
 /// Check that every entry of a matrix expression is finite.
-#define RPDHMM_CHECK_FINITE(mat, function, argument)                               \
-  do {                                                                             \
-    const ::rpdhmm::Index rpdhmm_bad_ = ::rpdhmm::detail::first_non_finite(mat);   \
-    RPDHMM_CHECK_ARG(rpdhmm_bad_ < 0, function, argument, "finite values",         \
-                     "a NaN or infinite value in row " << rpdhmm_bad_);            \
+#define RPDHMM_CHECK_FINITE(mat, function, argument)                             \
+  do {                                                                           \
+    const ::rpdhmm::Index rpdhmm_bad_ = ::rpdhmm::detail::first_non_finite(mat); \
+    RPDHMM_CHECK_ARG(rpdhmm_bad_ < 0, function, argument, "finite values",       \
+                     "a NaN or infinite value in row " << rpdhmm_bad_);          \
   } while (0)

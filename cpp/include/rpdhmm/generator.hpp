@@ -12,7 +12,7 @@
 //
 // W^T P W has m x m blocks and block bandwidth 2L'. It is assembled in band
 // storage (never as a dense or T m x T m matrix) and factored by the block
-// Cholesky of banded.hpp, interleaved block row by block row with the
+// LDL^T (Cholesky) factorisation of banded.hpp, interleaved block row by block row with the
 // assembly: O(T L'^2 K^2 m^3) time and O(T L' m^2) memory. The same factor
 // gives the trajectory covariance (W^T P W)^-1 (its diagonal blocks) and
 // samples x ~ N(x_hat, (W^T P W)^-1).
@@ -117,9 +117,9 @@ class TrajectorySystem {
   /// factor. O(T L'^2 m^3).
   RowMatrixXd covariance_blocks() const { return chol_.inverse_diagonal_blocks(); }
 
-  /// n trajectories drawn from N(x_hat, (W^T P W)^-1) as x_hat + L^-T z with
-  /// z ~ N(0, I): an (n T) x m array, draw k in rows [k T, (k+1) T).
-  /// Deterministic for a given seed on every platform: std::mt19937_64 and a
+  /// n trajectories drawn from N(x_hat, (W^T P W)^-1) as x_hat + L^-T C z
+  /// with W^T P W = L D L^T, C C^T = D^-1 blockwise and z ~ N(0, I): an (n T) x m array, draw k in
+  /// rows [k T, (k+1) T). Deterministic for a given seed on every platform: std::mt19937_64 and a
   /// Box-Muller transform of 53-bit uniforms. O(n T L' m^2).
   RowMatrixXd sample(Index n, std::uint64_t seed) const;
 
