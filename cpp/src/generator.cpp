@@ -55,25 +55,33 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                        << ") block column)",
                      "shape " << shape_str(precisions.rows(), precisions.cols()));
     std::vector<double> work(static_cast<size_t>(Km * Km));
+    const Index stride = precisions.outerStride();
     for (Index s = 0; s < S; ++s) {
-      const auto blk = precisions.middleRows(s * Km, Km);
+      const double* blk = precisions.data() + s * Km * stride;  // row i at blk + i * stride
       double scale = 0.0;
+      bool finite = true;
       for (Index i = 0; i < Km; ++i)
         for (Index j = 0; j < Km; ++j) {
-          const double v = blk(i, j);
-          RPDHMM_CHECK_ARG(
-              std::isfinite(v), function, a_prec, "finite values",
-              "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+          const double v = blk[i * stride + j];
+          finite = finite && std::isfinite(v);
           scale = std::max(scale, std::abs(v));
           work[static_cast<size_t>(i * Km + j)] = v;
         }
+      if (!finite) {
+        for (Index i = 0; i < Km; ++i)
+          for (Index j = 0; j < Km; ++j)
+            RPDHMM_CHECK_ARG(
+                std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
+                "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+      }
       for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < i; ++j)
-          RPDHMM_CHECK_ARG(std::abs(blk(i, j) - blk(j, i)) <= 1e-10 * scale, function, a_prec,
+        for (Index j = 0; j < i; ++j) {
+          const double vij = blk[i * stride + j], vji = blk[j * stride + i];
+          RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
                            "symmetric blocks",
-                           "block " << s << " with entries (" << i << ", " << j
-                                    << ") = " << blk(i, j) << " and (" << j << ", " << i
-                                    << ") = " << blk(j, i));
+                           "block " << s << " with entries (" << i << ", " << j << ") = " << vij
+                                    << " and (" << j << ", " << i << ") = " << vji);
+        }
       RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
                        "positive definite blocks (precisions are inverse covariances)",
                        "block " << s << ", which is not positive definite");
@@ -150,6 +158,17 @@ class Assembler {
         coef_[static_cast<size_t>(a * K_ + k)] = w.coefficient(k, a - lp_);
     pairs_ = span_ * (span_ + 1) / 2;
     size_ = pairs_ * m_ * m_ + span_ * m_;
+    nz_.resize(static_cast<size_t>(span_));
+    for (Index a = 0; a < span_; ++a)
+      for (Index k = 0; k < K_; ++k)
+        if (coef(a, k) != 0.0) nz_[static_cast<size_t>(a)].push_back({k, coef(a, k)});
+    for (Index a = 0; a < span_; ++a)
+      for (Index c = 0; c <= a; ++c) {
+        std::vector<Term> terms;
+        for (Index k = 0; k < K_; ++k)
+          if (coef(a, k) * coef(c, k) != 0.0) terms.push_back({k, coef(a, k) * coef(c, k)});
+        pair_terms_.push_back(std::move(terms));
+      }
     q_.resize(static_cast<size_t>(span_ * m_ * Km_));
     pmu_.resize(static_cast<size_t>(Km_));
   }
@@ -158,66 +177,61 @@ class Assembler {
   Index contribution_size() const { return size_; }
 
   // The blocks of Gaussian s for the pairs (a, c <= a) in order, then the
-  // right-hand sides h_a.
+  // right-hand sides h_a. M is the compile-time m (or Eigen::Dynamic); only the
+  // non-zero window coefficients are visited.
+  template <int M>
   void contribution(Index s, double* out) {
-    double* h = out + pairs_ * m_ * m_;
+    const Index m = M == Eigen::Dynamic ? m_ : M, mm = m * m, Km = Km_;
+    double* h = out + pairs_ * mm;
     const double* mu = g_.mean(s);
     if (g_.form == PrecisionForm::kDiagonal) {
       const double* p = g_.precision_row(s, 0);
       double* o = out;
+      for (Index pr = 0; pr < pairs_; ++pr, o += mm) {
+        for (Index i = 0; i < mm; ++i) o[i] = 0.0;
+        for (const Term& term : pair_terms_[static_cast<size_t>(pr)])
+          for (Index j = 0; j < m; ++j) o[j * m + j] += term.f * p[term.k * m + j];
+      }
       for (Index a = 0; a < span_; ++a)
-        for (Index c = 0; c <= a; ++c, o += m_ * m_) {
-          std::fill(o, o + m_ * m_, 0.0);
-          for (Index k = 0; k < K_; ++k) {
-            const double f = coef(a, k) * coef(c, k);
-            if (f == 0.0) continue;
-            for (Index j = 0; j < m_; ++j) o[j * m_ + j] += f * p[k * m_ + j];
-          }
-        }
-      for (Index a = 0; a < span_; ++a)
-        for (Index j = 0; j < m_; ++j) {
+        for (Index j = 0; j < m; ++j) {
           double v = 0.0;
-          for (Index k = 0; k < K_; ++k) v += coef(a, k) * p[k * m_ + j] * mu[k * m_ + j];
-          h[a * m_ + j] = v;
+          for (const Term& term : nz_[static_cast<size_t>(a)])
+            v += term.f * p[term.k * m + j] * mu[term.k * m + j];
+          h[a * m + j] = v;
         }
       return;
     }
     // Full precision: P mu, then Q_a = A_a^T P (m x Km), then Q_a A_c.
-    for (Index r = 0; r < Km_; ++r) {
-      const double* pr = g_.precision_row(s, r);
+    for (Index r = 0; r < Km; ++r) {
+      const double* prow = g_.precision_row(s, r);
       double v = 0.0;
-      for (Index j = 0; j < Km_; ++j) v += pr[j] * mu[j];
+      for (Index j = 0; j < Km; ++j) v += prow[j] * mu[j];
       pmu_[static_cast<size_t>(r)] = v;
     }
-    std::fill(q_.begin(), q_.end(), 0.0);
     for (Index a = 0; a < span_; ++a) {
-      double* qa = q_.data() + a * m_ * Km_;
-      for (Index k = 0; k < K_; ++k) {
-        const double f = coef(a, k);
-        if (f == 0.0) continue;
-        for (Index j = 0; j < m_; ++j) {
-          const double* pr = g_.precision_row(s, k * m_ + j);
-          double* qrow = qa + j * Km_;
-          for (Index col = 0; col < Km_; ++col) qrow[col] += f * pr[col];
+      double* qa = q_.data() + a * m * Km;
+      for (Index i = 0; i < m * Km; ++i) qa[i] = 0.0;
+      for (const Term& term : nz_[static_cast<size_t>(a)])
+        for (Index j = 0; j < m; ++j) {
+          const double* prow = g_.precision_row(s, term.k * m + j);
+          double* qrow = qa + j * Km;
+          for (Index col = 0; col < Km; ++col) qrow[col] += term.f * prow[col];
         }
-      }
-      for (Index j = 0; j < m_; ++j) {
+      for (Index j = 0; j < m; ++j) {
         double v = 0.0;
-        for (Index k = 0; k < K_; ++k) v += coef(a, k) * pmu_[static_cast<size_t>(k * m_ + j)];
-        h[a * m_ + j] = v;
+        for (const Term& term : nz_[static_cast<size_t>(a)])
+          v += term.f * pmu_[static_cast<size_t>(term.k * m + j)];
+        h[a * m + j] = v;
       }
     }
     double* o = out;
     for (Index a = 0; a < span_; ++a) {
-      const double* qa = q_.data() + a * m_ * Km_;
-      for (Index c = 0; c <= a; ++c, o += m_ * m_) {
-        std::fill(o, o + m_ * m_, 0.0);
-        for (Index k = 0; k < K_; ++k) {
-          const double f = coef(c, k);
-          if (f == 0.0) continue;
-          for (Index i = 0; i < m_; ++i)
-            for (Index j = 0; j < m_; ++j) o[i * m_ + j] += f * qa[i * Km_ + k * m_ + j];
-        }
+      const double* qa = q_.data() + a * m * Km;
+      for (Index c = 0; c <= a; ++c, o += mm) {
+        for (Index i = 0; i < mm; ++i) o[i] = 0.0;
+        for (const Term& term : nz_[static_cast<size_t>(c)])
+          for (Index i = 0; i < m; ++i)
+            for (Index j = 0; j < m; ++j) o[i * m + j] += term.f * qa[i * Km + term.k * m + j];
       }
     }
   }
@@ -233,8 +247,15 @@ class Assembler {
  private:
   double coef(Index a, Index k) const { return coef_[static_cast<size_t>(a * K_ + k)]; }
 
+  // A non-zero window coefficient (or product of two) and its window k.
+  struct Term {
+    Index k;
+    double f;
+  };
+
   const detail::GaussianView& g_;
   Index m_, K_, Km_, lp_, span_, pairs_ = 0, size_ = 0;
+  std::vector<std::vector<Term>> nz_, pair_terms_;
   std::vector<double> coef_, q_, pmu_;
 };
 
@@ -266,7 +287,7 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   const bool per_state = g.state_index != nullptr;
   std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
   if (per_state)
-    for (Index s = 0; s < g.sources; ++s) as.contribution(s, store.data() + s * csize);
+    for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
   auto source = [&](Index i) -> const double* {
     return store.data() + (per_state ? g.state_index[i] : i % (b + 1)) * csize;
   };
@@ -299,7 +320,7 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
     Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
   };
   for (Index t = 0; t < T; ++t) {
-    if (!per_state && t < F) as.contribution(t, store.data() + (t % (b + 1)) * csize);
+    if (!per_state && t < F) as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
     const Index amin = std::max<Index>(0, t - F + 1);
     bool steady = false;
     if constexpr (B != Eigen::Dynamic) {

@@ -1,0 +1,209 @@
+"""Trajectory generation (eq. 24): rpdhmm against scipy and nnmnkwii.
+
+The problem is the one the model layer poses: N = 18 HMM states with full
+(rotated) 3m x 3m precisions, equal durations, the paper's windows, T positions.
+Each row times one call, building included:
+
+- rpdhmm full, state-indexed: ``mlpg_states`` on the 18 state Gaussians and
+  the (F,) state index (the generator's real input; the target).
+- rpdhmm full / diagonal, per frame: ``mlpg`` on per-frame arrays (expanded
+  from the states beforehand, not timed).
+- scipy: the same full-covariance system built with NumPy from the same
+  state-indexed input (per-state window products gathered per frame and
+  written into LAPACK band storage) and solved by
+  ``scipy.linalg.solveh_banded``.
+- nnmnkwii ``paramgen.mlpg`` (its vendored bandmat): diagonal covariances only,
+  one static dimension at a time; given per-frame means and variances. It
+  defines features at all T frames (windows cut at the edges), so it solves a
+  problem of the same size and structure, not the same numbers.
+"""
+
+from __future__ import annotations
+
+import functools
+import statistics
+import threading
+import time
+
+import numpy as np
+import rpdhmm
+import scipy.linalg
+
+WINDOWS = ((1.0,), (-0.5, 0.0, 0.5), (0.25, -0.5, 0.25))
+N_STATES = 18
+
+try:
+    from nnmnkwii import paramgen as _nnmnkwii_paramgen
+
+    NNMNKWII_ERROR = None
+except Exception as err:  # not installed or failed to build
+    _nnmnkwii_paramgen = None
+    NNMNKWII_ERROR = f"{type(err).__name__}: {err}"
+
+
+def _problem(m: int, T: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    km = 3 * m
+    a = rng.normal(size=(N_STATES, km, km))
+    prec = a @ np.swapaxes(a, 1, 2) / km + 0.3 * np.eye(km)
+    means = rng.normal(size=(N_STATES, km))
+    F = T - 2
+    q = np.minimum(np.arange(F) * N_STATES // F, N_STATES - 1).astype(np.int64)
+    return means, prec, q
+
+
+def scipy_mlpg_states(means, prec, q, m):
+    """Eq. 24 with NumPy assembly and scipy.linalg.solveh_banded (lower band)."""
+    K, Lp = 3, 1
+    F = q.size
+    T = F + 2 * Lp
+    span = 2 * Lp + 1
+    coef = np.zeros((span, K))  # coef[a, k] = w^(k)(a - L')
+    for k, w in enumerate(WINDOWS):
+        L = (len(w) - 1) // 2
+        for tau in range(-L, L + 1):
+            coef[tau + Lp, k] = w[tau + L]
+    P = prec.reshape(-1, K, m, K, m)
+    # Per state: G[a, c] = sum_{k,l} c_a[k] c_c[l] P^{kl}, h[a] = sum_k c_a[k] (P mu)^k.
+    G = np.einsum("ak,cl,skilj->sacij", coef, coef, P)
+    pmu = np.einsum("sij,sj->si", prec, means).reshape(-1, K, m)
+    H = np.einsum("ak,ski->sai", coef, pmu)
+    n = T * m
+    bw = span * m - 1  # scalar lower bandwidth
+    ab = np.zeros((bw + 1, n))
+    b = np.zeros(n)
+    Gq = G[q]  # (F, span, span, m, m)
+    Hq = H[q]  # (F, span, m)
+    frames = np.arange(F)
+    for a in range(span):
+        for i in range(m):
+            b[(frames + a) * m + i] += Hq[:, a, i]
+        for c in range(a + 1):
+            for i in range(m):
+                for j in range(m):
+                    row = (frames + a) * m + i
+                    col = (frames + c) * m + j
+                    if a == c and j > i:
+                        continue
+                    ab[row - col, col] += Gq[:, a, c, i, j]
+    return scipy.linalg.solveh_banded(ab, b, lower=True).reshape(T, m)
+
+
+def _nnmnkwii_windows():
+    return [(0, 0, np.array(WINDOWS[0])), (1, 1, np.array(WINDOWS[1])),
+            (1, 1, np.array(WINDOWS[2]))]
+
+
+def _median_time(fn, budget: float, min_repeats: int, max_repeats: int) -> float:
+    times = []
+    start = time.perf_counter()
+    while len(times) < max_repeats:
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+        if len(times) >= min_repeats and time.perf_counter() - start > budget:
+            break
+    return statistics.median(times)
+
+
+def _fmt_ns(seconds: float, frames: int) -> str:
+    return f"{seconds / frames * 1e9:,.0f}"
+
+
+def _threads_section(quick: bool) -> str:
+    """Two threads calling mlpg_states at once: the GIL is released in the kernel."""
+    m, T = 2, 200_000 if quick else 1_000_000
+    means, prec, q = _problem(m, T)
+    fn = lambda: rpdhmm.mlpg_states(means, prec, q)  # noqa: E731
+    fn()
+    seq = _median_time(lambda: (fn(), fn()), 1.0, 3, 7)
+
+    def both():
+        ts = [threading.Thread(target=fn) for _ in range(2)]
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+
+    par = _median_time(both, 1.0, 3, 7)
+    return (f"GIL release: two `mlpg_states` calls (m = 2, T = {T:,}) one after the other "
+            f"took {seq * 1e3:.1f} ms, on two threads at once {par * 1e3:.1f} ms "
+            f"(speed-up {seq / par:.2f}x on {__import__('os').cpu_count()} logical cores, "
+            "shared with other work).")
+
+
+def run(quick: bool) -> str:
+    sizes = [100, 10_000, 100_000] if quick else [100, 1_000, 10_000, 100_000, 1_000_000]
+    budget = 0.2 if quick else 1.0
+    rows = []
+    checks = []
+    target = None
+    for m in (2, 3):
+        for T in sizes:
+            means, prec, q = _problem(m, T)
+            diag = np.ascontiguousarray(np.einsum("sii->si", prec))
+            fm, fp, fd = means[q], prec[q], diag[q]
+            reps = (3, 50) if T <= 10_000 else (3, 10)
+            t_states = _median_time(functools.partial(rpdhmm.mlpg_states, means, prec, q), budget,
+                                    *reps)
+            t_frames = _median_time(functools.partial(rpdhmm.mlpg, fm, fp), budget, *reps)
+            t_diag = _median_time(functools.partial(rpdhmm.mlpg, fm, fd), budget, *reps)
+            t_scipy = _median_time(functools.partial(scipy_mlpg_states, means, prec, q, m), budget,
+                                   3, 10)
+            x = rpdhmm.mlpg_states(means, prec, q)
+            xs = scipy_mlpg_states(means, prec, q, m)
+            checks.append(np.max(np.abs(x - xs)) / np.max(np.abs(xs)))
+            if _nnmnkwii_paramgen is not None:
+                var = 1.0 / np.concatenate([fd[:1], fd, fd[-1:]])
+                mu_n = np.concatenate([fm[:1], fm, fm[-1:]])
+                wins = _nnmnkwii_windows()
+                t_nn = _median_time(functools.partial(_nnmnkwii_paramgen.mlpg, mu_n, var, wins),
+                                    budget, 3, 10)
+            else:
+                t_nn = float("nan")
+            rows.append((T, m, t_states, t_frames, t_diag, t_scipy, t_nn))
+            if m == 2 and T == 1_000_000:
+                target = (t_states, t_scipy, t_nn)
+            print(f"  m={m} T={T}: states {t_states * 1e3:.2f} ms, scipy {t_scipy * 1e3:.2f} ms, "
+                  f"nnmnkwii {t_nn * 1e3:.2f} ms", flush=True)
+
+    out = [
+        "## Trajectory generation (eq. 24)",
+        "",
+        __doc__.split("\n\n", 1)[1].strip(),
+        "",
+        "Time per call in ns per frame (T positions), and the peers' time divided by "
+        "rpdhmm's state-indexed full-covariance time (> 1: rpdhmm is faster).",
+        "",
+        "| T | m | rpdhmm full, states | rpdhmm full, frames | rpdhmm diagonal, frames "
+        "| scipy solveh_banded (full) | nnmnkwii (diagonal) | scipy / rpdhmm | "
+        "nnmnkwii / rpdhmm |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for T, m, ts, tf, td, tsc, tnn in rows:
+        nn = _fmt_ns(tnn, T) if np.isfinite(tnn) else "n/a"
+        nn_ratio = f"{tnn / ts:.1f}x" if np.isfinite(tnn) else "n/a"
+        out.append(f"| {T:,} | {m} | {_fmt_ns(ts, T)} | {_fmt_ns(tf, T)} | {_fmt_ns(td, T)} | "
+                   f"{_fmt_ns(tsc, T)} | {nn} | {tsc / ts:.1f}x | {nn_ratio} |")
+    out.append("")
+    out.append(f"rpdhmm and the scipy path agree to {max(checks):.1e} (max relative difference "
+               "over all sizes).")
+    if NNMNKWII_ERROR:
+        out.append(f"nnmnkwii could not be imported ({NNMNKWII_ERROR}); its column is n/a.")
+    out.append("")
+    if target is not None:
+        ts, tsc, tnn = target
+        ns = ts / 1_000_000 * 1e9
+        lines = [
+            "Targets (full covariance, m = 2, T = 1e6, state-indexed input, building included):",
+            "",
+            f"- <= 60 ns per frame on one core: {ns:.0f} ns ({'met' if ns <= 60 else 'not met'})",
+            f"- >= 3x faster than the scipy path: {tsc / ts:.1f}x "
+            f"({'met' if tsc / ts >= 3 else 'not met'})",
+        ]
+        if np.isfinite(tnn):
+            lines.append(f"- no slower than nnmnkwii's diagonal-only path: {tnn / ts:.1f}x "
+                         f"({'met' if tnn >= ts else 'not met'})")
+        out += [*lines, ""]
+    out.append(_threads_section(quick))
+    return "\n".join(out)
