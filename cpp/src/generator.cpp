@@ -6,6 +6,7 @@
 #include <random>
 #include <vector>
 
+#include "banded_kernels.hpp"
 #include "rpdhmm/check.hpp"
 
 namespace rpdhmm {
@@ -54,25 +55,33 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                        << ") block column)",
                      "shape " << shape_str(precisions.rows(), precisions.cols()));
     std::vector<double> work(static_cast<size_t>(Km * Km));
+    const Index stride = precisions.outerStride();
     for (Index s = 0; s < S; ++s) {
-      const auto blk = precisions.middleRows(s * Km, Km);
+      const double* blk = precisions.data() + s * Km * stride;  // row i at blk + i * stride
       double scale = 0.0;
+      bool finite = true;
       for (Index i = 0; i < Km; ++i)
         for (Index j = 0; j < Km; ++j) {
-          const double v = blk(i, j);
-          RPDHMM_CHECK_ARG(
-              std::isfinite(v), function, a_prec, "finite values",
-              "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+          const double v = blk[i * stride + j];
+          finite = finite && std::isfinite(v);
           scale = std::max(scale, std::abs(v));
           work[static_cast<size_t>(i * Km + j)] = v;
         }
+      if (!finite) {
+        for (Index i = 0; i < Km; ++i)
+          for (Index j = 0; j < Km; ++j)
+            RPDHMM_CHECK_ARG(
+                std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
+                "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+      }
       for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < i; ++j)
-          RPDHMM_CHECK_ARG(std::abs(blk(i, j) - blk(j, i)) <= 1e-10 * scale, function, a_prec,
+        for (Index j = 0; j < i; ++j) {
+          const double vij = blk[i * stride + j], vji = blk[j * stride + i];
+          RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
                            "symmetric blocks",
-                           "block " << s << " with entries (" << i << ", " << j
-                                    << ") = " << blk(i, j) << " and (" << j << ", " << i
-                                    << ") = " << blk(j, i));
+                           "block " << s << " with entries (" << i << ", " << j << ") = " << vij
+                                    << " and (" << j << ", " << i << ") = " << vji);
+        }
       RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
                        "positive definite blocks (precisions are inverse covariances)",
                        "block " << s << ", which is not positive definite");
@@ -129,11 +138,6 @@ void throw_singular(const char* function, const GaussianView& g, Index position)
 
 namespace {
 
-template <int M>
-using Block = Eigen::Matrix<double, M, M, Eigen::RowMajor>;
-template <int M>
-using Vec = Eigen::Matrix<double, M, 1>;
-
 // Assembles W^T P W and W^T P mu (eq. 24) in band storage. Feature frame i
 // touches positions i + a, a = 0..2L'; its window matrices are A_a = c_a (x) I_m
 // with c_a[k] = w^(k)(a - L'), so its block (i + a, i + c) is
@@ -154,6 +158,17 @@ class Assembler {
         coef_[static_cast<size_t>(a * K_ + k)] = w.coefficient(k, a - lp_);
     pairs_ = span_ * (span_ + 1) / 2;
     size_ = pairs_ * m_ * m_ + span_ * m_;
+    nz_.resize(static_cast<size_t>(span_));
+    for (Index a = 0; a < span_; ++a)
+      for (Index k = 0; k < K_; ++k)
+        if (coef(a, k) != 0.0) nz_[static_cast<size_t>(a)].push_back({k, coef(a, k)});
+    for (Index a = 0; a < span_; ++a)
+      for (Index c = 0; c <= a; ++c) {
+        std::vector<Term> terms;
+        for (Index k = 0; k < K_; ++k)
+          if (coef(a, k) * coef(c, k) != 0.0) terms.push_back({k, coef(a, k) * coef(c, k)});
+        pair_terms_.push_back(std::move(terms));
+      }
     q_.resize(static_cast<size_t>(span_ * m_ * Km_));
     pmu_.resize(static_cast<size_t>(Km_));
   }
@@ -162,153 +177,175 @@ class Assembler {
   Index contribution_size() const { return size_; }
 
   // The blocks of Gaussian s for the pairs (a, c <= a) in order, then the
-  // right-hand sides h_a.
+  // right-hand sides h_a. M is the compile-time m (or Eigen::Dynamic); only the
+  // non-zero window coefficients are visited.
+  template <int M>
   void contribution(Index s, double* out) {
-    double* h = out + pairs_ * m_ * m_;
+    const Index m = M == Eigen::Dynamic ? m_ : M, mm = m * m, Km = Km_;
+    double* h = out + pairs_ * mm;
     const double* mu = g_.mean(s);
     if (g_.form == PrecisionForm::kDiagonal) {
       const double* p = g_.precision_row(s, 0);
       double* o = out;
+      for (Index pr = 0; pr < pairs_; ++pr, o += mm) {
+        for (Index i = 0; i < mm; ++i) o[i] = 0.0;
+        for (const Term& term : pair_terms_[static_cast<size_t>(pr)])
+          for (Index j = 0; j < m; ++j) o[j * m + j] += term.f * p[term.k * m + j];
+      }
       for (Index a = 0; a < span_; ++a)
-        for (Index c = 0; c <= a; ++c, o += m_ * m_) {
-          std::fill(o, o + m_ * m_, 0.0);
-          for (Index k = 0; k < K_; ++k) {
-            const double f = coef(a, k) * coef(c, k);
-            if (f == 0.0) continue;
-            for (Index j = 0; j < m_; ++j) o[j * m_ + j] += f * p[k * m_ + j];
-          }
-        }
-      for (Index a = 0; a < span_; ++a)
-        for (Index j = 0; j < m_; ++j) {
+        for (Index j = 0; j < m; ++j) {
           double v = 0.0;
-          for (Index k = 0; k < K_; ++k) v += coef(a, k) * p[k * m_ + j] * mu[k * m_ + j];
-          h[a * m_ + j] = v;
+          for (const Term& term : nz_[static_cast<size_t>(a)])
+            v += term.f * p[term.k * m + j] * mu[term.k * m + j];
+          h[a * m + j] = v;
         }
       return;
     }
     // Full precision: P mu, then Q_a = A_a^T P (m x Km), then Q_a A_c.
-    for (Index r = 0; r < Km_; ++r) {
-      const double* pr = g_.precision_row(s, r);
+    for (Index r = 0; r < Km; ++r) {
+      const double* prow = g_.precision_row(s, r);
       double v = 0.0;
-      for (Index j = 0; j < Km_; ++j) v += pr[j] * mu[j];
+      for (Index j = 0; j < Km; ++j) v += prow[j] * mu[j];
       pmu_[static_cast<size_t>(r)] = v;
     }
-    std::fill(q_.begin(), q_.end(), 0.0);
     for (Index a = 0; a < span_; ++a) {
-      double* qa = q_.data() + a * m_ * Km_;
-      for (Index k = 0; k < K_; ++k) {
-        const double f = coef(a, k);
-        if (f == 0.0) continue;
-        for (Index j = 0; j < m_; ++j) {
-          const double* pr = g_.precision_row(s, k * m_ + j);
-          double* qrow = qa + j * Km_;
-          for (Index col = 0; col < Km_; ++col) qrow[col] += f * pr[col];
+      double* qa = q_.data() + a * m * Km;
+      for (Index i = 0; i < m * Km; ++i) qa[i] = 0.0;
+      for (const Term& term : nz_[static_cast<size_t>(a)])
+        for (Index j = 0; j < m; ++j) {
+          const double* prow = g_.precision_row(s, term.k * m + j);
+          double* qrow = qa + j * Km;
+          for (Index col = 0; col < Km; ++col) qrow[col] += term.f * prow[col];
         }
-      }
-      for (Index j = 0; j < m_; ++j) {
+      for (Index j = 0; j < m; ++j) {
         double v = 0.0;
-        for (Index k = 0; k < K_; ++k) v += coef(a, k) * pmu_[static_cast<size_t>(k * m_ + j)];
-        h[a * m_ + j] = v;
+        for (const Term& term : nz_[static_cast<size_t>(a)])
+          v += term.f * pmu_[static_cast<size_t>(term.k * m + j)];
+        h[a * m + j] = v;
       }
     }
     double* o = out;
     for (Index a = 0; a < span_; ++a) {
-      const double* qa = q_.data() + a * m_ * Km_;
-      for (Index c = 0; c <= a; ++c, o += m_ * m_) {
-        std::fill(o, o + m_ * m_, 0.0);
-        for (Index k = 0; k < K_; ++k) {
-          const double f = coef(c, k);
-          if (f == 0.0) continue;
-          for (Index i = 0; i < m_; ++i)
-            for (Index j = 0; j < m_; ++j) o[i * m_ + j] += f * qa[i * Km_ + k * m_ + j];
-        }
+      const double* qa = q_.data() + a * m * Km;
+      for (Index c = 0; c <= a; ++c, o += mm) {
+        for (Index i = 0; i < mm; ++i) o[i] = 0.0;
+        for (const Term& term : nz_[static_cast<size_t>(c)])
+          for (Index i = 0; i < m; ++i)
+            for (Index j = 0; j < m; ++j) o[i * m + j] += term.f * qa[i * Km + term.k * m + j];
       }
     }
   }
 
-  // Add a contribution at feature frame i.
-  template <int M>
-  void add(const double* contrib, Index i, BlockBandedMatrix& band, double* rhs) const {
-    const Index m = m_;
-    const double* o = contrib;
-    for (Index a = 0; a < span_; ++a)
-      for (Index c = 0; c <= a; ++c, o += m * m)
-        Eigen::Map<Block<M>>(band.block(i + a, a - c), m, m) += Eigen::Map<const Block<M>>(o, m, m);
-    const double* h = contrib + pairs_ * m * m;
-    for (Index a = 0; a < span_; ++a)
-      Eigen::Map<Vec<M>>(rhs + (i + a) * m, m) += Eigen::Map<const Vec<M>>(h + a * m, m);
+  // Block (a, c <= a) and right-hand side h_a of a contribution.
+  const double* pair_block(const double* contrib, Index a, Index c) const {
+    return contrib + (a * (a + 1) / 2 + c) * m_ * m_;
+  }
+  const double* rhs(const double* contrib, Index a) const {
+    return contrib + (pairs_ * m_ + a) * m_;
   }
 
  private:
   double coef(Index a, Index k) const { return coef_[static_cast<size_t>(a * K_ + k)]; }
 
+  // A non-zero window coefficient (or product of two) and its window k.
+  struct Term {
+    Index k;
+    double f;
+  };
+
   const detail::GaussianView& g_;
   Index m_, K_, Km_, lp_, span_, pairs_ = 0, size_ = 0;
+  std::vector<std::vector<Term>> nz_, pair_terms_;
   std::vector<double> coef_, q_, pmu_;
 };
 
-// Assemble, factor and forward-solve in chunks of feature frames, so that each
-// block row is factored while still in cache; then back-substitute.
-template <int M>
-void assemble_and_solve(const char* function, const DeltaWindows& w, const detail::GaussianView& g,
-                        BlockBandedMatrix& band, RowMatrixXd& x) {
+// Spans 2L' + 1 up to this size gather through a stack array.
+constexpr Index kMaxUnrolledSpan = 8;
+
+// Assemble, factor and forward-solve block row by block row. Row t gathers
+// its blocks from the feature frames that touch it,
+//   A_t,t-d = sum_{a=d}^{2L'} [frame t-a](a, a-d),   r_t = sum_a [frame t-a] h_a,
+// and is factored while in cache: the band is written once, never zeroed or
+// scattered into. Per-frame contributions live in a ring of 2L'+1 slots.
+template <int M, int B>
+void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
+                              const detail::GaussianView& g, BlockBandedMatrix& band,
+                              RowMatrixXd& x) {
+  using kernels::Block;
+  using kernels::BlockMap;
+  using kernels::CBlockMap;
+  using kernels::CVecMap;
+  using kernels::Layout;
+  using kernels::Vec;
   Assembler as(w, g);
-  const Index m = g.dim, b = as.bandwidth(), F = g.frames, T = F + b;
+  const Index m = M == Eigen::Dynamic ? g.dim : M;
+  const Index b = B == Eigen::Dynamic ? as.bandwidth() : B;
+  const Index F = g.frames, T = F + b, csize = as.contribution_size();
   band = BlockBandedMatrix(T, m, b, false);
   x.resize(T, m);
-  const Index row_size = (b + 1) * m * m;
-  Index zeroed = 0;
-  auto zero_until = [&](Index end) {
-    if (end <= zeroed) return;
-    std::memset(band.block(zeroed, 0), 0,
-                sizeof(double) * static_cast<size_t>((end - zeroed) * row_size));
-    std::memset(x.data() + zeroed * m, 0, sizeof(double) * static_cast<size_t>((end - zeroed) * m));
-    zeroed = end;
+
+  const bool per_state = g.state_index != nullptr;
+  std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
+  if (per_state)
+    for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
+  auto source = [&](Index i) -> const double* {
+    return store.data() + (per_state ? g.state_index[i] : i % (b + 1)) * csize;
   };
 
-  const Index csize = as.contribution_size();
-  std::vector<double> contrib;
-  const bool per_state = g.state_index != nullptr;
-  if (per_state) {
-    contrib.resize(static_cast<size_t>(g.sources * csize));
-    for (Index s = 0; s < g.sources; ++s) as.contribution(s, contrib.data() + s * csize);
-  } else {
-    contrib.resize(static_cast<size_t>(csize));
-  }
-
-  constexpr Index kChunk = 256;
-  Index factored = 0;
-  for (Index i0 = 0; i0 < F; i0 += kChunk) {
-    const Index i1 = std::min(F, i0 + kChunk);
-    zero_until(std::min(T, i1 + b));
-    for (Index i = i0; i < i1; ++i) {
-      const double* c;
-      if (per_state) {
-        c = contrib.data() + g.state_index[i] * csize;
-      } else {
-        as.contribution(i, contrib.data());
-        c = contrib.data();
-      }
-      as.add<M>(c, i, band, x.data());
+  // Gather row t from the frames t - a, a in [amin, amax]; `amax` is a
+  // std::integral_constant in the steady state (all 2L' + 1 frames present and
+  // a compile-time bandwidth), so that the loops unroll.
+  const Layout lay{(b + 1) * m * m, m * m};
+  auto gather = [&](Index t, Index amin, auto amax) {
+    const double* src[kMaxUnrolledSpan];
+    const double* const* srcp = src;
+    std::vector<const double*> src_dynamic;
+    if (Index(amax) < kMaxUnrolledSpan) {
+      for (Index a = amin; a <= Index(amax); ++a) src[a] = source(t - a);
+    } else {
+      src_dynamic.resize(static_cast<size_t>(Index(amax) + 1));
+      for (Index a = amin; a <= Index(amax); ++a)
+        src_dynamic[static_cast<size_t>(a)] = source(t - a);
+      srcp = src_dynamic.data();
     }
-    // Block row t receives its last term from feature frame t.
-    const Index done = i1 == F ? T : i1;
-    const Index bad = BlockBandedCholesky::factor_rows(band, factored, done);
-    if (bad >= 0) detail::throw_singular(function, g, bad);
-    BlockBandedCholesky::forward_rows(band, factored, done, x.data());
-    factored = done;
+    double* row = band.block(0, 0) + t * lay.row;
+    for (Index d = 0; d <= Index(amax); ++d) {
+      Block<M> acc = Block<M>::Zero(m, m);
+      for (Index a = std::max(d, amin); a <= Index(amax); ++a)
+        acc += CBlockMap<M>(as.pair_block(srcp[a], a, a - d), m, m);
+      BlockMap<M>(row + d * lay.sq, m, m) = acc;
+    }
+    Vec<M> r = Vec<M>::Zero(m);
+    for (Index a = amin; a <= Index(amax); ++a) r += CVecMap<M>(as.rhs(srcp[a], a), m);
+    Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
+  };
+  for (Index t = 0; t < T; ++t) {
+    if (!per_state && t < F) as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
+    const Index amin = std::max<Index>(0, t - F + 1);
+    bool steady = false;
+    if constexpr (B != Eigen::Dynamic) {
+      if (t >= B && amin == 0) {
+        gather(t, 0, std::integral_constant<Index, B>{});
+        steady = true;
+      }
+    }
+    if (!steady) gather(t, amin, std::min(b, t));
+    if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance))
+      detail::throw_singular(function, g, t);
+    kernels::forward_row<M, B>(band, t, x.data());
   }
 }
 
-struct AssembleAndSolve {
+struct AssembleAndFactor {
   const char* function;
   const DeltaWindows& w;
   const detail::GaussianView& g;
   BlockBandedMatrix& band;
   RowMatrixXd& x;
-  template <int M>
-  void run() const {
-    assemble_and_solve<M>(function, w, g, band, x);
+  template <int M, int B>
+  int run() const {
+    assemble_and_factor_impl<M, B>(function, w, g, band, x);
+    return 0;
   }
 };
 
@@ -319,25 +356,34 @@ double uniform_open(std::mt19937_64& gen) {
 
 }  // namespace
 
+namespace {
+
+// Assemble and factor eq. 24 and forward-solve its right-hand side: `band`
+// receives the factor, `x` the solution of L y = W^T P mu.
+void assemble_and_factor(const char* function, const DeltaWindows& windows,
+                         const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x) {
+  kernels::dispatch(g.dim, 2 * windows.max_half_width(),
+                    AssembleAndFactor{function, windows, g, band, x});
+}
+
+// x_hat of eq. 24; the factor is released on return.
+RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
+                         const detail::GaussianView& g) {
+  BlockBandedMatrix band;
+  RowMatrixXd x;
+  assemble_and_factor(function, windows, g, band, x);
+  BlockBandedCholesky::from_factor(std::move(band)).back_substitute_in_place(x.data());
+  return x;
+}
+
+}  // namespace
+
 TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& windows,
                                    const detail::GaussianView& g) {
   BlockBandedMatrix band;
-  const AssembleAndSolve job{function, windows, g, band, mean_};
-  switch (g.dim) {
-    case 1:
-      job.run<1>();
-      break;
-    case 2:
-      job.run<2>();
-      break;
-    case 3:
-      job.run<3>();
-      break;
-    default:
-      job.run<Eigen::Dynamic>();
-  }
+  assemble_and_factor(function, windows, g, band, mean_);
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
-  chol_.solve_upper_in_place(mean_.data());
+  chol_.back_substitute_in_place(mean_.data());
 }
 
 TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,
@@ -368,7 +414,7 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
     if (i + 1 < size) z[i + 1] = r * std::sin(theta);
   }
   for (Index k = 0; k < n; ++k) {
-    chol_.solve_upper_in_place(out.data() + k * T * m);
+    chol_.color_in_place(out.data() + k * T * m);
     out.middleRows(k * T, T) += mean_;
   }
   return out;
@@ -376,13 +422,16 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
 
 RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means, const MatrixCRef& precisions,
                  PrecisionForm form) {
-  return TrajectorySystem(windows, means, precisions, form).mean();
+  return solve_system("mlpg", windows,
+                      detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr));
 }
 
 RowMatrixXd mlpg_states(const DeltaWindows& windows, const MatrixCRef& state_means,
                         const MatrixCRef& state_precisions, PrecisionForm form,
                         const IndexVectorCRef& state_index) {
-  return TrajectorySystem(windows, state_means, state_precisions, form, state_index).mean();
+  return solve_system("mlpg_states", windows,
+                      detail::check_gaussians("mlpg_states", windows, state_means, state_precisions,
+                                              form, &state_index));
 }
 
 }  // namespace rpdhmm
