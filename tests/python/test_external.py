@@ -292,7 +292,8 @@ def test_given_frame_peers_ignore_the_distractors(all_sets):
 @pytest.mark.shared_data
 def test_baseline_table_has_rows_columns_and_slots(data_dir):
     text = baseline_table(
-        data_dir, peers={"mean": MeanMethod}, names=("reach_target",), include_demonstrator=False
+        data_dir, peers={"mean": MeanMethod}, estimators={}, names=("reach_target",),
+        include_demonstrator=False,
     )
     lines = text.splitlines()
     assert lines[0].startswith("| data set / verb | L | mean | rpdhmm D (easy / hard)")
