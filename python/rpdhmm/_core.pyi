@@ -1,0 +1,230 @@
+"""
+rpdhmm compiled kernels (private: use the rpdhmm package).
+"""
+from __future__ import annotations
+import collections.abc
+import numpy
+import numpy.typing
+import typing
+__all__: list[str] = ['DeltaWindows', 'Frame', 'TrajectorySystem', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_check_params', 'hmm_feature_variances', 'hmm_fit_em', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
+class DeltaWindows:
+    """
+    An ordered list of odd-length delta windows (paper eq. 4-6).
+    """
+    @staticmethod
+    def standard() -> DeltaWindows:
+        """
+        The paper's windows (1), (-1/2, 0, 1/2), (1/4, -1/2, 1/4) (eq. 5-6).
+        """
+    def __getstate__(self) -> tuple[list[list[float]]]:
+        ...
+    def __init__(self, windows: collections.abc.Sequence[collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex]]) -> None:
+        """
+        Windows as lists of coefficients from tau = -L(k) to L(k); each of odd length.
+        """
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, arg0: tuple) -> None:
+        ...
+    def features(self, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        Features xi = W x of a (T, m) trajectory: (T - 2L', K*m), row i is frame L' + i.
+        """
+    def half_width(self, k: typing.SupportsInt | typing.SupportsIndex) -> int:
+        """
+        L(k) of window k.
+        """
+    def num_feature_frames(self, T: typing.SupportsInt | typing.SupportsIndex) -> int:
+        """
+        F = T - 2L': frames where every window fits.
+        """
+    def transpose_apply(self, g: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        W^T g for a (T - 2L', K*m) array; returns (T, m).
+        """
+    @property
+    def count(self) -> int:
+        """
+        Number of windows K.
+        """
+    @property
+    def max_half_width(self) -> int:
+        """
+        L' = max_k L(k) (eq. 21).
+        """
+    @property
+    def windows(self) -> list[list[float]]:
+        """
+        The windows' coefficients.
+        """
+class TrajectorySystem:
+    """
+    The system W^T P W x = W^T P mu of eq. 24, assembled and factored once (block-banded Cholesky).
+    """
+    @staticmethod
+    def from_frames(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> TrajectorySystem:
+        """
+        Per-frame input: means (F, K m); precisions (F, K m, K m), or (F, K m) with diagonal=True.
+        """
+    @staticmethod
+    def from_states(windows: DeltaWindows, state_means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_index: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], diagonal: bool) -> TrajectorySystem:
+        """
+        State-indexed input: state means (N, K m), precisions (N, K m, K m) or (N, K m), and the state of each feature frame (F,).
+        """
+    def covariance_blocks(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Diagonal m x m blocks of (W^T P W)^-1, (T, m, m).
+        """
+    def sample(self, n: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        n draws from N(x_hat, (W^T P W)^-1), (n, T, m); deterministic per seed.
+        """
+    @property
+    def dim(self) -> int:
+        """
+        m.
+        """
+    @property
+    def mean(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        x_hat, the solution of eq. 24, (T, m).
+        """
+    @property
+    def num_positions(self) -> int:
+        """
+        T = F + 2L'.
+        """
+class Frame:
+    """
+    An intrinsic coordinate system (paper Sec. III-B): p' = R^T (p - origin).
+    """
+    def __getstate__(self) -> tuple[str, typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], bool, str]:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, arg0: tuple) -> None:
+        ...
+    @property
+    def R(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        (m, m) orthogonal matrix; column j is intrinsic axis j in world coordinates.
+        """
+    @property
+    def dim(self) -> int:
+        """
+        m, the number of coordinates.
+        """
+    @property
+    def origin(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        The origin o in world coordinates.
+        """
+    @property
+    def type(self) -> str:
+        """
+        'C1', 'C2', 'C3' or 'C4'.
+        """
+    @property
+    def valid(self) -> bool:
+        """
+        False for a degenerate candidate (see why).
+        """
+    @property
+    def why(self) -> str:
+        """
+        Why the candidate is degenerate, or ''.
+        """
+def candidate_features(type: str, features: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], windows: DeltaWindows) -> tuple[numpy.ndarray, numpy.typing.NDArray[numpy.bool], list[str]]:
+    """
+    Intrinsic features in every candidate frame: ((C, F, K*m), valid (C,), why [C]).
+    """
+def candidate_frames(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> list[Frame]:
+    """
+    One frame per row of candidates (C, m).
+    """
+def cholmod_mlpg(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    Eq. 24 with per-frame input by CHOLMOD; returns (T, m).
+    """
+def cholmod_mlpg_states(windows: DeltaWindows, state_means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_index: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    Eq. 24 with state-indexed input by CHOLMOD; returns (T, m).
+    """
+def features_to_intrinsic(frame: Frame, features: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], windows: DeltaWindows) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+    """
+    (F, K*m) features, world -> intrinsic: R^T (xi^(k) - c_k o).
+    """
+def features_to_world(frame: Frame, features: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], windows: DeltaWindows) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+    """
+    (F, K*m) features, intrinsic -> world: R xi'^(k) + c_k o.
+    """
+def generation_input(frame: Frame, means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], durations: typing.Annotated[numpy.typing.NDArray[numpy.int64], "[m, 1]"], x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], windows: DeltaWindows, anchoring: str, pin: str, eps: typing.SupportsFloat | typing.SupportsIndex) -> dict:
+    """
+    model_to_world followed by pin_start (eq. 9, 12-15).
+    """
+def hmm_apply_covariance_floor(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, variances: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], floor: typing.SupportsFloat | typing.SupportsIndex) -> typing.Any:
+    """
+    The covariances with the relative floor applied.
+    """
+def hmm_check_params(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, function: str) -> None:
+    """
+    Raise ValueError (naming `function`) unless the parameters form a valid model.
+    """
+def hmm_feature_variances(X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    """
+    Per-feature variances of X (the covariance floor's reference).
+    """
+def hmm_fit_em(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_iter: typing.SupportsInt | typing.SupportsIndex, tol: typing.SupportsFloat | typing.SupportsIndex, covar_floor: typing.SupportsFloat | typing.SupportsIndex, n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> dict:
+    """
+    Baum-Welch from the given parameters; returns a dict of the fitted arrays, log_likelihoods (after 0..n_iter M-steps), n_iter and converged.
+    """
+def hmm_log_likelihoods(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: str = 'scaled') -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    """
+    Forward log-likelihood of every sequence (paths end in state N with end_in_last_state).
+    """
+def hmm_min_sequence_length(n_states: typing.SupportsInt | typing.SupportsIndex, allow_skip: bool, end_in_last_state: bool) -> int:
+    """
+    Shortest sequence the topology can score.
+    """
+def hmm_posteriors(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: str = 'scaled') -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+    """
+    (posteriors (T, N), per-sequence log-likelihoods).
+    """
+def hmm_uniform_segmentation(X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_states: typing.SupportsInt | typing.SupportsIndex, covariance_type: str, allow_skip: bool, end_in_last_state: bool, covar_floor: typing.SupportsFloat | typing.SupportsIndex) -> dict:
+    """
+    Initial parameters by uniform temporal segmentation, as a dict of arrays.
+    """
+def hmm_viterbi(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> tuple[numpy.typing.NDArray[numpy.int64], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], numpy.typing.NDArray[numpy.int64]]:
+    """
+    (states (T,), per-sequence Viterbi log-likelihoods, durations (L, N)).
+    """
+def make_frame(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> Frame:
+    """
+    The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty.
+    """
+def mlpg(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    Eq. 24 with per-frame input, banded Cholesky; returns (T, m).
+    """
+def mlpg_states(windows: DeltaWindows, state_means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_index: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
+    """
+    Eq. 24 with state-indexed input, banded Cholesky; returns (T, m).
+    """
+def model_to_world(frame: Frame, means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], windows: DeltaWindows, anchoring: str, x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], numpy.typing.NDArray[numpy.float64]]:
+    """
+    Model means (N, K*m) and covariances (N, K*m, K*m) to the world (eq. 12-14).
+    """
+def pin_start(means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], durations: typing.Annotated[numpy.typing.NDArray[numpy.int64], "[m, 1]"], x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], windows: DeltaWindows, pin: str, eps: typing.SupportsFloat | typing.SupportsIndex) -> dict:
+    """
+    State sequence (eq. 9) and start pin (eq. 15) of world state parameters.
+    """
+def to_intrinsic(frame: Frame, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+    """
+    (T, m) positions, world -> intrinsic: (p - o)^T R.
+    """
+def to_world(frame: Frame, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+    """
+    (T, m) positions, intrinsic -> world: p'^T R^T + o^T.
+    """
+__version__: str = '0.1.0'
+has_cholmod: bool = True
