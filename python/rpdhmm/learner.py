@@ -107,6 +107,8 @@ class LearnerConfig:
     search_tol: float = 1e-3
     #: Maximum rounds of the reference coordinate ascent per start.
     max_ascent: int = 10
+    #: How many of the best distinct ascents get the leave-one-out polish.
+    polish_starts: int = 2
     #: Charge log |O_R| nats per estimated reference (SPEC §4).
     description_length: bool = True
 
@@ -278,21 +280,27 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             refs = [_fixed_reference_name(kind)] * len(prepared)
             per = total / n_frames
             return TypeScore(kind, per, per, refs)
-        ascended: list[tuple[list[int], Any]] = []
+        ascended: list[tuple[float, list[int], Any]] = []
         for start in _starts(prepared):
             r = [s if cand[l][1][s] else _first_valid(cand[l][1]) for l, s in enumerate(start)]
-            params = None
+            params, total = None, -math.inf
             for _ in range(cfg.max_ascent):
                 params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=params, search=True)
-                new_r, _ = _repick(params, cand)
+                new_r, total = _repick(params, cand)
                 if new_r == r:
                     break
                 r = new_r
-            if all(r != a for a, _ in ascended):
-                ascended.append((r, params))
+            if all(r != a for _, a, _ in ascended):
+                ascended.append((total, r, params))
+        # Polish the most likely ascents only; the rest rarely win.
+        ascended.sort(key=lambda a: -a[0])
         best: tuple[float, list[int]] | None = None
-        for r0, model0 in ascended:
+        polished: list[list[int]] = []
+        for _, r0, model0 in ascended[: cfg.polish_starts]:
             r = _polish(r0, cand, cfg, model0)
+            if r in polished:
+                continue
+            polished.append(r)
             params = _hmm_fit(_at(cand, r), cfg.search_states, cfg)
             total = float(np.sum(_hmm_scores(params, _at(cand, r))))
             if best is None or total > best[0]:
