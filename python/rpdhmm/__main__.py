@@ -1,0 +1,5 @@
+"""``python -m rpdhmm``: the command line (:mod:`rpdhmm.cli`)."""
+
+from .cli import main
+
+raise SystemExit(main())

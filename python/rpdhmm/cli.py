@@ -1,0 +1,738 @@
+"""The ``rpdhmm`` command line.
+
+Subcommands (each has ``--help``)::
+
+    rpdhmm demo [--out DIR] [--seed S]          the paper's experiment and its report
+    rpdhmm simulate [--seed S] -o DIR           the demonstrator's TA-9 and RA-5 as files
+    rpdhmm train DATASET -o MODEL               learn every verb of a dataset
+    rpdhmm generate MODEL --scene ... --verb ... --trajector ... [--reference ...]
+    rpdhmm recognize MODEL --scene ... --trajectory traj.csv
+    rpdhmm evaluate MODEL DATASET               D per verb and verb recognition
+    rpdhmm inspect MODEL                        what a model file holds
+    rpdhmm execute MODEL --scene ... --verb ... --trajector ... [--robot pa10]
+
+Long work shows a progress bar on stderr when stderr is a terminal (not
+with ``--quiet``). Bad input (a missing or malformed file, an unknown verb or
+object) ends with exit status 2 and one line on stderr,
+``rpdhmm <subcommand>: error: <message>``; set ``RPDHMM_DEBUG=1`` to see
+the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from . import __version__
+from .data import DataError
+
+__all__ = ["ProgressBar", "main"]
+
+
+# ----------------------------------------------------------------------------- progress
+
+
+class ProgressBar:
+    """A one-line progress bar on ``stream`` (default stderr).
+
+    Drawn only when ``enabled`` (default: the stream is a terminal); at most
+    ten redraws a second. ``update(done, total, message)`` sets the stage,
+    ``detail(text)`` a note after it (e.g. jobs finished), ``close()`` ends
+    the line.
+    """
+
+    def __init__(self, label: str, stream: TextIO | None = None, enabled: bool | None = None,
+                 width: int = 24) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        if enabled is None:
+            isatty = getattr(self.stream, "isatty", None)
+            enabled = bool(isatty and isatty())
+        self.enabled = enabled
+        self.label, self.width = label, width
+        self.done, self.total, self.message, self.note = 0, 0, "", ""
+        self._t0 = time.monotonic()
+        self._last = -1.0
+        self._drawn = False
+        self._lock = threading.Lock()
+
+    def update(self, done: int, total: int, message: str = "") -> None:
+        with self._lock:
+            self.done, self.total, self.message = int(done), int(total), message
+            self._draw(force=True)
+
+    def detail(self, text: str) -> None:
+        with self._lock:
+            self.note = text
+            self._draw(force=False)
+
+    def render(self) -> str:
+        """The bar's current text (without the carriage return)."""
+        frac = self.done / self.total if self.total > 0 else 0.0
+        frac = min(max(frac, 0.0), 1.0)
+        filled = int(round(frac * self.width))
+        bar = "#" * filled + "-" * (self.width - filled)
+        parts = [f"{self.label} [{bar}] {self.done}/{self.total}"]
+        if self.message:
+            parts.append(self.message)
+        if self.note:
+            parts.append(f"({self.note})")
+        parts.append(f"{time.monotonic() - self._t0:.0f} s")
+        return " ".join(parts)
+
+    def _draw(self, force: bool) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self._last < 0.1:
+            return
+        self._last = now
+        try:
+            columns = os.get_terminal_size(self.stream.fileno()).columns
+        except (OSError, ValueError, AttributeError):
+            columns = 100
+        text = self.render()[: max(10, columns - 1)]
+        self.stream.write("\r" + text.ljust(max(10, columns - 1)))
+        self.stream.flush()
+        self._drawn = True
+
+    def close(self) -> None:
+        with self._lock:
+            if self.enabled and self._drawn:
+                self.stream.write("\n")
+                self.stream.flush()
+            self._drawn = False
+
+
+class _CountingExecutor(Executor):
+    """Wraps an executor and reports jobs finished / submitted to ``on_change``."""
+
+    def __init__(self, inner: Any, on_change: Callable[[int, int], None]) -> None:
+        self.inner = inner
+        self.on_change = on_change
+        self.submitted = 0
+        self.finished = 0
+        self._lock = threading.Lock()
+
+    def submit(self, fn, /, *args, **kwargs):
+        with self._lock:
+            self.submitted += 1
+        fut = self.inner.submit(fn, *args, **kwargs)
+        fut.add_done_callback(self._done)
+        return fut
+
+    def _done(self, _fut) -> None:
+        with self._lock:
+            self.finished += 1
+            done, total = self.finished, self.submitted
+        self.on_change(done, total)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self.inner.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+def _executor(serial: bool, bar: ProgressBar) -> _CountingExecutor:
+    from .learner import _default_executor, _Serial
+
+    inner = _Serial() if serial else _default_executor()
+    return _CountingExecutor(inner, lambda d, t: bar.detail(f"jobs {d}/{t}"))
+
+
+def _bar(args: argparse.Namespace, label: str) -> ProgressBar:
+    return ProgressBar(f"rpdhmm {label}", enabled=False if args.quiet else None)
+
+
+# ----------------------------------------------------------------------------- argument types
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers such as 6,10,14,18, got {text!r}") from None
+    if not values or any(v < 1 for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers >= 1, got {text!r}")
+    return values
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    v = _nonnegative_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return v
+
+
+# ----------------------------------------------------------------------------- output helpers
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    cells = [[str(c) for c in header]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _ranges(indices: Sequence[int]) -> str:
+    """0,1,2,5,7,8 -> '0-2, 5, 7-8'."""
+    out: list[str] = []
+    idx = sorted(int(i) for i in indices)
+    i = 0
+    while i < len(idx):
+        j = i
+        while j + 1 < len(idx) and idx[j + 1] == idx[j] + 1:
+            j += 1
+        out.append(str(idx[i]) if i == j else f"{idx[i]}-{idx[j]}")
+        i = j + 1
+    return ", ".join(out)
+
+
+def _f(x: float, digits: int = 2) -> str:
+    return f"{x:.{digits}f}" if math.isfinite(x) else "n/a"
+
+
+def _load_model(path: str):
+    from .model import Model
+
+    return Model.load(path)
+
+
+def _generate(args: argparse.Namespace, model, scene):
+    if args.verb not in model:
+        raise ValueError(f"unknown verb {args.verb!r}; the model has {sorted(model)}")
+    if args.trajector not in scene.objects:
+        raise ValueError(f"unknown trajector {args.trajector!r}; the scene's objects are "
+                         f"{list(scene.objects)}")
+    vm = model[args.verb]
+    reference = args.reference
+    if reference is not None and reference not in scene.objects and reference not in (
+            "x0", "center"):
+        raise ValueError(f"unknown reference {reference!r}; the scene's objects are "
+                         f"{list(scene.objects)} (or 'center', 'x0')")
+    if reference is None and vm.type in ("C1", "C2"):
+        raise ValueError(f"verb {args.verb!r} has type {vm.type} and refers to a landmark: give "
+                         "--reference ID (an object id, or 'center'"
+                         + (", or 'x0' for the trajector's own position)" if vm.type == "C1"
+                            else ")"))
+    return model.generate(scene, args.verb, args.trajector, reference,
+                          anchoring=args.anchoring, pin=args.pin,
+                          samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None))
+
+
+# ----------------------------------------------------------------------------- subcommands
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from .learner import LearnerConfig
+    from .report import run_demo
+
+    config = LearnerConfig(state_counts=tuple(args.states)) if args.states else None
+    bar = _bar(args, "demo")
+    ex = _executor(args.serial, bar)
+    try:
+        demo = run_demo(args.out, seed=args.seed, sizes=args.sizes, config=config, executor=ex,
+                        progress=bar.update, robot=not args.no_robot)
+    finally:
+        ex.shutdown()
+        bar.close()
+    s = demo.summary
+    res = demo.results
+    from .demonstrator import NATURAL_FRAME
+
+    same = sum(res.table2[v] == NATURAL_FRAME[v] for v in res.table2)
+    rob = s["robot"]
+    print(f"rpdhmm demo: seed {res.seed}, TA-{min(res.sizes)} .. TA-{max(res.sizes)}, RA-5")
+    print(f"  Table II: {same}/{len(res.table2)} verbs get the paper's type")
+    print(f"  references right: {res.reference_counts[0]}/{res.reference_counts[1]}; "
+          f"recognition on RA-5: {100 * res.recognition_accuracy:.1f} %")
+    Lmax = max(res.sizes)
+    D = [res.D[v][Lmax] for v in res.D if Lmax in res.D[v]]
+    print(f"  mean D at L = {Lmax}: {_f(float(np.mean(D)) if D else math.nan)} px")
+    if rob.get("available"):
+        print(f"  robot: IK {rob['converged']}/{rob['waypoints']} waypoints, velocity scale "
+              f"x{rob['velocity_scale_factor']:.2f}")
+    else:
+        print(f"  robot: not run ({rob.get('reason')})")
+    print(f"  wrote {demo.files['markdown']}, {demo.files['html']}, {demo.files['json']} and "
+          f"{len(demo.figures)} figures in {demo.seconds:.1f} s")
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .data import save_scene
+    from .demonstrator import make_experiment
+
+    exp = make_experiment(args.seed)
+    out = Path(args.output)
+    scenes = out / "scenes"
+    if scenes.exists() and not args.force:
+        raise FileExistsError(f"{scenes} exists (use --force to overwrite)")
+    exp.save(out, overwrite=args.force)
+    scenes.mkdir(parents=True, exist_ok=True)
+    lines = ["id,verb,trajector,reference,scene"]
+    for req in exp.requests:
+        name = f"{req.id}.json"
+        save_scene(scenes / name, req.scene)
+        lines.append(f"{req.id},{req.verb},{req.trajector},{req.reference or ''},"
+                     f"scenes/{name}")
+    (out / "requests.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print(f"rpdhmm simulate: seed {exp.seed}")
+    print(f"  {out / 'TA-9'}: {len(exp.ta9)} demonstrations (TA-L = the first L per verb), "
+          "with ground_truth.json")
+    print(f"  {out / 'RA-5'}: {len(exp.test)} demonstrations, with ground_truth.json")
+    print(f"  {scenes}: the {len(exp.requests)} RA-5 start scenes; {out / 'requests.csv'}: "
+          "their verb, trajector and true landmark")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from .data import load_dataset, load_ground_truth
+    from .learner import LearnerConfig, learn
+    from .model import Model
+
+    demos = load_dataset(args.dataset)
+    try:
+        truth = load_ground_truth(args.dataset, demos)
+    except FileNotFoundError:
+        truth = {}
+    config = LearnerConfig(state_counts=tuple(args.states))
+    bar = _bar(args, "train")
+    bar.update(0, 1, f"learning {len({d.verb for d in demos})} verbs from {len(demos)} "
+                     "demonstrations")
+    ex = _executor(args.serial, bar)
+    t0 = time.perf_counter()
+    try:
+        models, reports = learn(demos, config=config, executor=ex)
+        bar.update(1, 1, "done")
+    finally:
+        ex.shutdown()
+        bar.close()
+    wall = time.perf_counter() - t0
+    Model(models).save(args.output)
+    rows = []
+    for v, r in reports.items():
+        refs = ", ".join(f"{i}:{ref}" for i, ref in zip(r.demonstration_ids, r.references))
+        row = [v, r.n_demonstrations, r.chosen_type, r.n_states, f"{r.seconds:.2f}"]
+        if truth:
+            known = [(i, ref) for i, ref in zip(r.demonstration_ids, r.references) if i in truth]
+            right = sum(truth[i].reference == ref for i, ref in known)
+            row.append(f"{right}/{len(known)}" if known else "-")
+        rows.append(row + [refs])
+    header = ["verb", "demos", "type", "states", "seconds"]
+    if truth:
+        header.append("refs right")
+    print(_table(header + ["references (demonstration:reference)"], rows))
+    print(f"rpdhmm train: {len(models)} verbs from {len(demos)} demonstrations in {wall:.1f} s; "
+          f"wrote {args.output}")
+    return 0
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from .data import load_scene, write_trajectory_csv
+
+    model = _load_model(args.model)
+    scene = load_scene(args.scene)
+    g = _generate(args, model, scene)
+    x = g.trajectory
+    info = sys.stdout if args.output else sys.stderr
+    if args.output:
+        out = Path(args.output)
+        write_trajectory_csv(out, x)
+        for k, s in enumerate(g.samples, start=1):
+            write_trajectory_csv(out.with_name(f"{out.stem}_sample{k}{out.suffix or '.csv'}"), s)
+    else:
+        sys.stdout.write("x,y\n" if x.shape[1] == 2 else "x,y,z\n")
+        for row in x:
+            sys.stdout.write(",".join(repr(float(v)) for v in row) + "\n")
+    if args.plot:
+        from . import figures
+
+        figures.save(figures.generated_trajectory(scene, g, args.trajector, g.reference),
+                     args.plot)
+    sd_end = float(np.sqrt(np.trace(g.covariance[-1])))
+    print(f"rpdhmm generate: {args.verb} ({model[args.verb].type}) of {args.trajector}"
+          f" relative to {g.reference or '-'}: {len(x)} frames from "
+          f"({', '.join(_f(v, 1) for v in x[0])}) to ({', '.join(_f(v, 1) for v in x[-1])}), "
+          f"end 1-σ {sd_end:.2f} px", file=info)
+    wrote = [p for p in (args.output, args.plot) if p]
+    if g.samples.shape[0] and args.output:
+        wrote.append(f"{len(g.samples)} samples beside {args.output}")
+    if wrote:
+        print(f"  wrote {', '.join(wrote)}", file=info)
+    return 0
+
+
+def _cmd_recognize(args: argparse.Namespace) -> int:
+    from .data import load_scene, read_trajectory_csv
+
+    model = _load_model(args.model)
+    scene = load_scene(args.scene)
+    x = read_trajectory_csv(args.trajectory, m=scene.m)
+    trajector = args.trajector
+    note = ""
+    if trajector is None:
+        ids = list(scene.objects)
+        d = [float(np.linalg.norm(scene.objects[i] - x[0])) for i in ids]
+        trajector = ids[int(np.argmin(d))]
+        note = " (the object nearest the first position)"
+    elif trajector not in scene.objects:
+        raise ValueError(f"unknown trajector {trajector!r}; the scene's objects are "
+                         f"{list(scene.objects)}")
+    ranked = model.recognize(scene, x, trajector)
+    if not ranked:
+        raise ValueError("no (verb, reference) pair could score the trajectory")
+    rows = [[i + 1, r.verb, r.reference, _f(r.loglik_per_frame, 3)]
+            for i, r in enumerate(ranked[: args.top])]
+    print(f"rpdhmm recognize: trajector {trajector}{note}, {len(x)} frames; best: "
+          f"{ranked[0].verb} relative to {ranked[0].reference}")
+    print(_table(["rank", "verb", "reference", "loglik/frame"], rows))
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from .data import load_dataset, load_ground_truth
+    from .evaluation import generation_error
+    from .experiment import request_reference
+
+    model = _load_model(args.model)
+    demos = load_dataset(args.dataset)
+    try:
+        truth = load_ground_truth(args.dataset, demos)
+    except FileNotFoundError:
+        truth = {}
+    known = [d for d in demos if d.verb in model]
+    skipped = len(demos) - len(known)
+    if not known:
+        raise ValueError(f"{args.dataset}: no demonstration of the model's verbs "
+                         f"{sorted(model)}")
+    bar = _bar(args, "evaluate")
+    per: dict[str, dict[str, Any]] = {}
+    try:
+        for i, d in enumerate(known):
+            bar.update(i, len(known), d.id or "")
+            gt = truth.get(d.id) if d.id is not None else None
+            if gt is not None:
+                ref = gt.reference if gt.reference != "x0" else None
+                ref = request_reference(model, d.verb, ref)
+                source = "ground truth"
+            else:
+                scores = model[d.verb].score_references(d.scene, d.trajector, d.trajectory)
+                if not scores:
+                    raise ValueError(f"demonstration {d.id!r}: no reference candidate scores")
+                ref = max(scores, key=lambda k: scores[k])
+                source = "recognised"
+            g = model.generate(d.scene, d.verb, d.trajector, ref)
+            D = generation_error(d.trajectory, g.trajectory)
+            best = model.recognize(d.scene, d.trajectory, d.trajector)[0]
+            p = per.setdefault(d.verb, {"D": [], "right": 0, "n": 0, "sources": set()})
+            p["D"].append(D)
+            p["n"] += 1
+            p["right"] += best.verb == d.verb
+            p["sources"].add(source)
+        bar.update(len(known), len(known), "done")
+    finally:
+        bar.close()
+    rows = []
+    for v, p in per.items():
+        rows.append([v, model[v].type, p["n"], _f(float(np.mean(p["D"]))),
+                     f"{p['right']}/{p['n']}", " + ".join(sorted(p["sources"]))])
+    n = sum(p["n"] for p in per.values())
+    right = sum(p["right"] for p in per.values())
+    print(_table(["verb", "type", "demos", "D [px]", "recognised", "references from"], rows))
+    mean_D = float(np.mean([np.mean(p["D"]) for p in per.values()]))
+    print(f"rpdhmm evaluate: {n} demonstrations, mean D over verbs {_f(mean_D)} px, "
+          f"verb recognition {right}/{n} ({100.0 * right / n:.1f} %)"
+          + (f"; {skipped} demonstrations of other verbs skipped" if skipped else ""))
+    if args.json:
+        doc = {"D": {v: float(np.mean(p["D"])) for v, p in per.items()},
+               "D_per_demonstration": {v: [float(x) for x in p["D"]] for v, p in per.items()},
+               "recognition_accuracy": right / n, "recognised": right, "demonstrations": n,
+               "skipped": skipped, "references": {v: sorted(p["sources"])
+                                                  for v, p in per.items()}}
+        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    model = _load_model(args.model)
+    doc = json.loads(Path(args.model).read_text(encoding="utf-8"))
+    print(f"{args.model}: format {doc.get('format')} version {doc.get('version')}, written by "
+          f"rpdhmm {doc.get('rpdhmm', 'unknown')}; {len(model)} verbs")
+    rows = []
+    for v in model:
+        vm = model[v]
+        d = vm.durations
+        half = max((len(w) - 1) // 2 for w in vm.windows)
+        tr = vm.training
+        rows.append([v, vm.type, vm.n_states, int(d.sum()) + 2 * half,
+                     " ".join(str(int(x)) for x in d), tr.get("n_demonstrations", "-")])
+    print(_table(["verb", "type", "states", "frames", "durations (frames per state)",
+                  "demos"], rows))
+    for v in model:
+        tr = model[v].training
+        ids, refs = tr.get("demonstration_ids") or [], tr.get("references") or []
+        if refs:
+            pairs = ", ".join(f"{i}:{r}" if i is not None else str(r) for i, r in
+                              zip(ids or [None] * len(refs), refs))
+            print(f"  {v}: training references {pairs}")
+        cv = tr.get("cv_scores") or {}
+        if cv:
+            print(f"  {v}: held-out loglik/frame by state count "
+                  + ", ".join(f"{n}: {_f(s, 3) if s is not None else 'n/a'}"
+                              for n, s in cv.items()))
+    windows = {tuple(model[v].windows) for v in model}
+    for w in windows:
+        print("delta windows: " + "; ".join("(" + ", ".join(f"{c:g}" for c in win) + ")"
+                                            for win in w))
+    return 0
+
+
+def _cmd_execute(args: argparse.Namespace) -> int:
+    try:
+        from . import robot
+    except ImportError as err:
+        raise _ToolMissing(str(err)) from None
+    from .data import load_scene
+
+    model = _load_model(args.model)
+    scene = load_scene(args.scene)
+    g = _generate(args, model, scene)
+    try:
+        arm = robot.load_robot(args.robot)
+    except ImportError as err:
+        raise _ToolMissing(str(err)) from None
+    cal = robot.load_calibration(args.calibration) if args.calibration \
+        else robot.default_calibration()
+    bar = _bar(args, "execute")
+    bar.update(0, 1, f"inverse kinematics along {len(g.trajectory)} waypoints")
+    try:
+        jt = robot.plan_trajectory(arm, g.trajectory, cal)
+        bar.update(1, 1, "done")
+    finally:
+        bar.close()
+    conv = jt.converged
+    counts = {s.value: sum(1 for x in jt.status if x is s) for s in robot.IKStatus}
+    print(f"rpdhmm execute: {args.verb} of {args.trajector} relative to {g.reference or '-'} "
+          f"on the {jt.robot_name} ({len(jt.joint_names)} joints)")
+    print(f"  waypoints: {len(jt.status)}; " + ", ".join(f"{k}: {n}" for k, n in counts.items()
+                                                          if n))
+    if not conv.all():
+        print(f"  not converged at waypoints {_ranges(np.flatnonzero(~conv))}")
+    print(f"  worst residual: position {jt.position_error.max() * 1e3:.3g} mm, orientation "
+          f"{math.degrees(jt.orientation_error.max()):.3g} deg; inside joint limits: "
+          f"{'yes' if jt.within_limits else 'no'}")
+    nominal = (len(jt.times) - 1) / robot.DEFAULT_FPS
+    print(f"  velocity: peak |qdot|/limit {jt.peak_velocity_ratio:.3f} at 30 frame/s; time "
+          f"scale x{jt.time_scale:.3f} ({nominal:.2f} s -> {jt.times[-1]:.2f} s)")
+    wrote = []
+    if args.output:
+        robot.save_trajectory_csv(jt, args.output)
+        wrote.append(args.output)
+    if args.npz:
+        robot.save_trajectory_npz(jt, args.npz)
+        wrote.append(args.npz)
+    if args.plot:
+        from . import figures
+
+        for name, fn in (("joints", robot.plot_joints), ("tool_path", robot.plot_tool_path)):
+            path = f"{args.plot}_{name}.png"
+            figures.save(fn(jt), path)
+            wrote.append(path)
+    if wrote:
+        print(f"  wrote {', '.join(wrote)}")
+    if not conv.all():
+        print(f"rpdhmm execute: warning: IK did not converge at {int((~conv).sum())} of "
+              f"{len(conv)} waypoints", file=sys.stderr)
+    return 0
+
+
+class _ToolMissing(Exception):
+    """An optional dependency of a subcommand is not installed."""
+
+
+# ----------------------------------------------------------------------------- parser
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line: ``prog: error: message``."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _scene_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", metavar="MODEL", help="model file written by 'rpdhmm train'")
+    p.add_argument("--scene", required=True, metavar="SCENE.json",
+                   help="scene file (docs/dataset_format.md; 'rpdhmm simulate' writes some)")
+    p.add_argument("--verb", required=True, help="the verb to perform")
+    p.add_argument("--trajector", required=True, metavar="ID", help="id of the object to move")
+    p.add_argument("--reference", metavar="ID",
+                   help="landmark object id (needed by C1/C2 verbs; 'center' is allowed)")
+    p.add_argument("--anchoring", choices=("origin", "paper"), default="origin",
+                   help="where the model's translation is anchored (default origin; "
+                        "paper: eq. 12)")
+    p.add_argument("--pin", choices=("frame", "state"), default="frame",
+                   help="start pin: first frame (default) or the whole first state (eq. 15)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    ap = _Parser(prog="rpdhmm", description="Reference-point-dependent trajectory HMMs "
+                 "(Sugiura, Iwahashi, Kashioka, IROS 2011): learn object-manipulation verbs "
+                 "from demonstrations and generate trajectories for new scenes.",
+                 epilog="Bad input exits with status 2 and one line on stderr; "
+                        "RPDHMM_DEBUG=1 shows the traceback.")
+    ap.add_argument("--version", action="version", version=f"rpdhmm {__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="SUBCOMMAND", parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser("demo", parents=[common], help="the paper's experiment and its report",
+                       description="The main job: learn the seven verbs from TA-2 ... TA-9 of "
+                       "the embedded demonstrator, evaluate on RA-5 and write DIR/report.md, "
+                       "DIR/report.html, DIR/results.json and the figures (Fig. 5-9, robot).")
+    p.add_argument("--out", default="out/demo", metavar="DIR",
+                   help="output directory (default out/demo)")
+    p.add_argument("--seed", type=_nonnegative_int, default=0, help="demonstrator seed "
+                   "(default 0)")
+    p.add_argument("--serial", action="store_true",
+                   help="run the learning jobs in this process (default: a process pool)")
+    p.add_argument("--sizes", type=_int_list, default=list(range(2, 10)), help=argparse.SUPPRESS)
+    p.add_argument("--states", type=_int_list, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--no-robot", action="store_true", help=argparse.SUPPRESS)
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("simulate", parents=[common], help="write the demonstrator's data sets",
+                       description="Write the embedded demonstrator's TA-9 and RA-5 (Table I) "
+                       "as datasets with ground truth (DIR/TA-9, DIR/RA-5), the RA-5 start "
+                       "scenes (DIR/scenes/*.json) and DIR/requests.csv (verb, trajector and "
+                       "true landmark of each).")
+    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed (default 0)")
+    p.add_argument("--force", action="store_true", help="overwrite existing data sets")
+    p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("train", parents=[common], help="learn every verb of a dataset",
+                       description="Learn every verb of DATASET (type, references and state "
+                       "count, eq. 8-9) and write the model file; prints the learning report.")
+    p.add_argument("dataset", metavar="DATASET", help="dataset directory (manifest.json)")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
+    p.add_argument("--states", type=_int_list, default=[6, 10, 14, 18], metavar="N,N,...",
+                   help="candidate state counts (default 6,10,14,18)")
+    p.add_argument("--serial", action="store_true",
+                   help="run the jobs in this process (default: a process pool)")
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("generate", parents=[common], help="generate a trajectory",
+                       description="Generate the maximum-likelihood trajectory of VERB for the "
+                       "trajector in a scene (eq. 24). Without -o the CSV goes to stdout.")
+    _scene_args(p)
+    p.add_argument("-o", "--output", metavar="traj.csv", help="trajectory CSV to write")
+    p.add_argument("--plot", metavar="traj.png", help="plot the trajectory and its samples")
+    p.add_argument("--samples", type=_nonnegative_int, default=0, metavar="K",
+                   help="also draw K trajectories from the distribution (written beside -o "
+                        "as NAME_sample1.csv ...)")
+    p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the samples")
+    p.set_defaults(func=_cmd_generate)
+
+    p = sub.add_parser("recognize", parents=[common], help="rank (verb, reference) pairs",
+                       description="Rank (verb, reference) pairs for an observed trajectory "
+                       "by log-likelihood per frame.")
+    p.add_argument("model", metavar="MODEL", help="model file")
+    p.add_argument("--scene", required=True, metavar="SCENE.json", help="scene file")
+    p.add_argument("--trajectory", required=True, metavar="traj.csv", help="trajectory CSV")
+    p.add_argument("--trajector", metavar="ID",
+                   help="moved object (default: the one nearest the first position)")
+    p.add_argument("--top", type=_positive_int, default=5, metavar="K",
+                   help="show the K best pairs (default 5)")
+    p.set_defaults(func=_cmd_recognize)
+
+    p = sub.add_parser("evaluate", parents=[common], help="D per verb and verb recognition",
+                       description="Generation error D (eq. 16) per verb against DATASET's "
+                       "demonstrations, generating with their ground-truth references when "
+                       "the dataset has ground_truth.json (else the best-scoring reference), "
+                       "and verb recognition accuracy with the scene given.")
+    p.add_argument("model", metavar="MODEL", help="model file")
+    p.add_argument("dataset", metavar="DATASET", help="dataset directory")
+    p.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("inspect", parents=[common], help="what a model file holds",
+                       description="Verbs, types, state counts, durations, training references "
+                       "and the file's version.")
+    p.add_argument("model", metavar="MODEL", help="model file")
+    p.set_defaults(func=_cmd_inspect)
+
+    p = sub.add_parser("execute", parents=[common], help="generate, then IK on a robot arm",
+                       description="Generate a trajectory, map it to the robot with the "
+                       "calibration, solve IK along it and check the joint speeds (needs "
+                       "Pinocchio).")
+    _scene_args(p)
+    p.add_argument("--robot", choices=("pa10", "panda", "ur5"), default="pa10",
+                   help="arm (default pa10; panda/ur5 need example-robot-data)")
+    p.add_argument("--calibration", metavar="FILE",
+                   help="image-to-robot calibration JSON (default: the built-in PA-10 one)")
+    p.add_argument("-o", "--output", metavar="joints.csv", help="joint trajectory CSV")
+    p.add_argument("--npz", metavar="joints.npz", help="everything as .npz")
+    p.add_argument("--plot", metavar="PREFIX",
+                   help="write PREFIX_joints.png and PREFIX_tool_path.png")
+    p.set_defaults(func=_cmd_execute)
+    return ap
+
+
+def _message(err: BaseException) -> str:
+    if isinstance(err, OSError) and err.strerror and err.filename:
+        text = f"{err.filename}: {err.strerror}"
+    else:
+        text = str(err) or type(err).__name__
+    return " ".join(text.split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    prog = f"rpdhmm {args.command}"
+    debug = bool(os.environ.get("RPDHMM_DEBUG"))
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except _ToolMissing as err:
+        if debug:
+            raise
+        print(f"{prog}: error: {_message(err)}", file=sys.stderr)
+        return 2
+    except (DataError, ValueError, TypeError, OSError) as err:
+        # ModelFormatError and DataError are ValueErrors.
+        if debug:
+            raise
+        print(f"{prog}: error: {_message(err)}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

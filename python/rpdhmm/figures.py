@@ -1,0 +1,419 @@
+"""The paper's figures (Fig. 5-9) and a plot of one generated trajectory.
+
+Every function builds and returns a :class:`matplotlib.figure.Figure` through
+the object-oriented API (rendered with Agg, pyplot's global state is never
+touched); ``save(fig, path)`` writes it as PNG. Image-plane plots use the
+camera's 320 x 240 plane with y pointing up and equal axis scales.
+
+- :func:`output_densities` -- Fig. 5: the mean and 1-σ ellipse of every
+  state's Gaussian over position, Δ and Δ² in the intrinsic frame, darker
+  for later states.
+- :func:`type_scores` -- Fig. 6: average log-likelihood per frame of each
+  intrinsic coordinate system per verb, raw and penalised.
+- :func:`training_sizes` -- Fig. 7: one verb generated in one scene from
+  models trained on different numbers of demonstrations, beside the
+  demonstrator's own trajectory.
+- :func:`combinations` -- Fig. 8: several (verb, trajector, landmark)
+  requests in one scene.
+- :func:`error_vs_size` -- Fig. 9: generation error D against L per verb.
+- :func:`generated_trajectory` -- one generated trajectory with its samples
+  and 1-σ ellipses (``rpdhmm generate --plot``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .data import Scene
+from .model import Generated, VerbModel
+
+__all__ = [
+    "IMAGE_SIZE",
+    "PAPER_ORDER",
+    "combinations",
+    "error_vs_size",
+    "generated_trajectory",
+    "output_densities",
+    "save",
+    "training_sizes",
+    "type_scores",
+]
+
+#: The image plane drawn by the trajectory plots, pixels (y up).
+IMAGE_SIZE = (320.0, 240.0)
+#: The verbs in the order of the paper's Fig. 6, (a) ... (g).
+PAPER_ORDER = ("place-on", "jump-over", "move-closer", "move-away", "raise", "put-down", "rotate")
+_TYPES = ("C1", "C2", "C3", "C4")
+_DELTA_NAMES = ("position", "Δ (velocity)", "Δ² (acceleration)")
+_DELTA_UNITS = ("px", "px/frame", "px/frame²")
+
+
+def _figure(**kw):
+    from matplotlib.figure import Figure
+
+    return Figure(**kw)
+
+
+def save(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Write ``fig`` as PNG (or the format of the suffix); returns the path."""
+    path = Path(path)
+    fig.savefig(path, dpi=dpi)
+    return path
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def ellipse_1sigma(cov: np.ndarray) -> tuple[float, float, float]:
+    """(width, height, angle in degrees) of the 1-σ ellipse of a 2x2 covariance:
+    the axes are twice the standard deviations along the eigenvectors."""
+    cov = np.asarray(cov, dtype=float)
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    vals = np.clip(vals, 0.0, None)
+    angle = math.degrees(math.atan2(vecs[1, 1], vecs[0, 1]))
+    return 2.0 * math.sqrt(vals[1]), 2.0 * math.sqrt(vals[0]), angle
+
+
+def _add_ellipse(ax, mean, cov, **kw) -> None:
+    from matplotlib.patches import Ellipse
+
+    w, h, ang = ellipse_1sigma(cov)
+    ax.add_patch(Ellipse(tuple(mean), w, h, angle=ang, **kw))
+
+
+def _image_axes(ax, title: str | None = None, points: Sequence[np.ndarray] = ()) -> None:
+    """The 320 x 240 image plane (y up, equal scales), widened to show
+    ``points`` that leave it; the image border is drawn when it is widened."""
+    from matplotlib.patches import Rectangle
+
+    lo = np.zeros(2)
+    hi = np.array(IMAGE_SIZE)
+    pts = [np.asarray(p, dtype=float).reshape(-1, 2) for p in points if np.size(p)]
+    if pts:
+        allp = np.vstack(pts)
+        lo = np.minimum(lo, allp.min(axis=0) - 8.0)
+        hi = np.maximum(hi, allp.max(axis=0) + 8.0)
+    widened = bool(np.any(lo < 0) or np.any(hi > np.array(IMAGE_SIZE)))
+    if widened:
+        ax.add_patch(Rectangle((0.0, 0.0), *IMAGE_SIZE, fill=False, ec="0.45", ls="--", lw=1.0,
+                               label="image border", zorder=1))
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [px]")
+    ax.set_ylabel("y [px] (up)")
+    ax.grid(alpha=0.25)
+    if title:
+        ax.set_title(title, fontsize=10)
+
+
+def draw_scene(ax, scene: Scene, roles: Mapping[str, str] | None = None) -> None:
+    """Objects of ``scene`` as labelled squares; ``roles`` maps an object id to
+    a role ("trajector", "landmark") shown in its label and colour."""
+    roles = roles or {}
+    colours = {"trajector": "#d62728", "landmark": "#1f77b4"}
+    for name, pos in scene.objects.items():
+        role = roles.get(name)
+        ax.plot(pos[0], pos[1], "s", ms=11, mfc=colours.get(role, "#bbbbbb"), mec="black",
+                mew=0.8, zorder=5)
+        label = f"{name} ({role})" if role else name
+        ax.annotate(label, (pos[0], pos[1]), xytext=(0, -13), textcoords="offset points",
+                    ha="center", va="top", fontsize=7.5, zorder=6,
+                    bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
+
+
+def draw_generated(ax, g: Generated, colour: str, label: str, *, ellipses: int = 0,
+                   samples: bool = True, lw: float = 2.0) -> None:
+    """A generated trajectory: samples (thin), ``ellipses`` 1-σ position
+    ellipses spread along it, the mean (thick) and its end point."""
+    x = g.trajectory
+    if samples:
+        for s in g.samples:
+            ax.plot(s[:, 0], s[:, 1], "-", color=colour, lw=0.6, alpha=0.35, zorder=2)
+    if ellipses > 0:
+        for t in np.unique(np.linspace(0, len(x) - 1, ellipses).round().astype(int)):
+            _add_ellipse(ax, x[t], g.covariance[t], fc=colour, ec=colour, alpha=0.15, lw=0.5,
+                         zorder=2)
+    ax.plot(x[:, 0], x[:, 1], "-", color=colour, lw=lw, label=label, zorder=3)
+    ax.plot(x[-1, 0], x[-1, 1], "o", color=colour, ms=5, zorder=4)
+
+
+# ----------------------------------------------------------------------------- Fig. 5
+
+
+def output_densities(model: VerbModel, title: str | None = None):
+    """Fig. 5: per-state output densities of ``model`` in its intrinsic frame.
+
+    One panel per delta order k = 0, 1, 2 (position, Δ, Δ²): the mean of
+    every state and its 1-σ ellipse (the marginal over that block), the
+    colour darker along the left-to-right state order. Only m = 2.
+    """
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    means = np.asarray(model.hmm.means_, dtype=float)
+    covars = np.asarray(model._full_covars(), dtype=float)
+    m, K, N = model.dim, len(model.windows), model.n_states
+    if m != 2:
+        raise ValueError(f"rpdhmm.figures.output_densities: argument 'model': expected a 2-D "
+                         f"model, got m = {m}")
+    base = colormaps["Blues"]
+
+    def shade(i: int):
+        return base(0.3 + 0.7 * i / max(1, N - 1))
+
+    cmap = ListedColormap([shade(i) for i in range(N)])
+    norm = BoundaryNorm(np.arange(0.5, N + 1.5), N)
+
+    fig = _figure(figsize=(4.1 * K + 0.8, 4.4), layout="constrained")
+    axes = fig.subplots(1, K, squeeze=False)[0]
+    for k, ax in enumerate(axes):
+        sl = slice(k * m, (k + 1) * m)
+        for i in range(N):
+            _add_ellipse(ax, means[i, sl], covars[i][sl, sl], fc=shade(i), ec="black", lw=0.4,
+                         alpha=0.45)
+        ax.plot(means[:, sl][:, 0], means[:, sl][:, 1], "-", color="0.35", lw=0.8)
+        ax.scatter(means[:, sl][:, 0], means[:, sl][:, 1], c=[shade(i) for i in range(N)],
+                   edgecolors="black", linewidths=0.5, s=22, zorder=3)
+        name = _DELTA_NAMES[k] if k < len(_DELTA_NAMES) else f"Δ^{k}"
+        unit = _DELTA_UNITS[k] if k < len(_DELTA_UNITS) else "px"
+        ax.set_title(f"k = {k}: {name}", fontsize=10)
+        ax.set_xlabel(f"{model.type} x [{unit}]")
+        ax.set_ylabel(f"{model.type} y [{unit}]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.autoscale_view()
+        ax.grid(alpha=0.25)
+    cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=list(axes), shrink=0.8,
+                      pad=0.01, ticks=range(1, N + 1))
+    cb.set_label("state (left to right)")
+    fig.suptitle(title or f"Output densities of {model.verb!r} ({N} states, {model.type} "
+                 "frame): mean and 1-σ ellipse per state")
+    return fig
+
+
+# ----------------------------------------------------------------------------- Fig. 6
+
+
+def type_scores(scores: Mapping[str, Mapping[str, Any]], chosen: Mapping[str, str],
+                title: str | None = None):
+    """Fig. 6: average log-likelihood per frame of each frame type, per verb.
+
+    ``scores``: verb -> type -> an object with ``loglik_per_frame``,
+    ``penalised_per_frame``, ``reduces_to`` and ``error`` (a
+    :class:`rpdhmm.learner.TypeScore`); ``chosen``: verb -> chosen type.
+    Bars: raw (light) and penalised (dark); a type equivalent to a simpler
+    one is hatched and labelled, a type that could not be fitted is "n/a".
+    """
+    verbs = list(scores)
+    ncols = 4
+    nrows = max(1, -(-len(verbs) // ncols))
+    fig = _figure(figsize=(13, 3.3 * nrows + 0.6), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    for idx in range(nrows * ncols):
+        ax = axes[idx // ncols][idx % ncols]
+        if idx >= len(verbs):
+            ax.set_visible(False)
+            continue
+        verb = verbs[idx]
+        per = scores[verb]
+        types = [t for t in _TYPES if t in per]
+        raw = np.array([_finite(per[t].loglik_per_frame) for t in types])
+        pen = np.array([_finite(per[t].penalised_per_frame) for t in types])
+        finite = np.concatenate([raw[np.isfinite(raw)], pen[np.isfinite(pen)]])
+        lo, hi = (finite.min(), finite.max()) if finite.size else (-1.0, 0.0)
+        span = max(hi - lo, 0.05)
+        floor = lo - 0.6 * span
+        top = hi + 0.4 * span
+        x = np.arange(len(types))
+        for j, t in enumerate(types):
+            s = per[t]
+            hatch = "//" if s.reduces_to else None
+            if np.isfinite(raw[j]):
+                ax.bar(x[j] - 0.2, raw[j] - floor, 0.38, bottom=floor, color="#9ecae1",
+                       edgecolor="black", lw=0.5, hatch=hatch,
+                       label="raw" if j == 0 else None)
+                ax.bar(x[j] + 0.2, pen[j] - floor, 0.38, bottom=floor, color="#3182bd",
+                       edgecolor="black", lw=0.5, hatch=hatch,
+                       label="penalised (references' description length)" if j == 0 else None)
+            else:
+                ax.text(x[j], floor + 0.1 * span, "n/a", ha="center", fontsize=8)
+            bar_top = np.nanmax([raw[j], pen[j]]) if np.isfinite(raw[j]) else floor
+            label_y = bar_top + 0.04 * span
+            if s.reduces_to:
+                ax.text(x[j], label_y, f"≡{s.reduces_to}", ha="center", va="bottom",
+                        fontsize=8)
+                label_y += 0.12 * span
+            if t == chosen.get(verb):
+                ax.text(x[j], label_y, "chosen", ha="center", va="bottom", fontsize=8,
+                        fontweight="bold", color="#b30000")
+        ax.set_xticks(x, types)
+        ax.set_ylim(floor, top)
+        ax.set_title(f"({chr(ord('a') + idx)}) {verb}", fontsize=10)
+        ax.set_xlabel("intrinsic coordinate system")
+        ax.set_ylabel("log-likelihood / frame [nats]")
+        ax.grid(axis="y", alpha=0.3)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    if len(verbs) < nrows * ncols:
+        spare = axes[-1][-1]
+        spare.set_visible(True)
+        spare.axis("off")
+        spare.legend(handles, labels, loc="center", fontsize=9,
+                     title="bars (hatched: equivalent to a simpler type)", title_fontsize=8)
+    else:
+        fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize=9)
+    fig.suptitle(title or "Average log-likelihood of the intrinsic coordinate systems")
+    return fig
+
+
+def _finite(v: Any) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return math.nan
+    return f if math.isfinite(f) else math.nan
+
+
+# ----------------------------------------------------------------------------- Fig. 7
+
+
+def training_sizes(scene: Scene, trajector: str, landmark: str | None,
+                   demonstrated: np.ndarray, generated: Mapping[int, Generated],
+                   types: Mapping[int, str] | None = None, verb: str = "place-on",
+                   title: str | None = None):
+    """Fig. 7: ``verb`` generated in ``scene`` by models trained on L
+    demonstrations per verb (``generated``: L -> trajectory; ``types``: L ->
+    the model's frame type, shown in the legend), beside the demonstrator's
+    trajectory in the same scene."""
+    from matplotlib import colormaps
+
+    fig = _figure(figsize=(7.6, 6.0), layout="constrained")
+    ax = fig.subplots()
+    roles = {trajector: "trajector"}
+    if landmark:
+        roles[landmark] = "landmark"
+    draw_scene(ax, scene, roles)
+    demo = np.asarray(demonstrated)
+    ax.plot(demo[:, 0], demo[:, 1], "-", color="black", lw=2.6, label="demonstrator", zorder=3)
+    ax.plot(demo[-1, 0], demo[-1, 1], "o", color="black", ms=6, zorder=4)
+    cmap = colormaps["plasma"]
+    Ls = sorted(generated)
+    types = types or {}
+    for i, L in enumerate(Ls):
+        colour = cmap(0.05 + 0.8 * i / max(1, len(Ls) - 1))
+        label = f"TA-{L}" + (f" ({types[L]})" if L in types else "")
+        draw_generated(ax, generated[L], colour, label, samples=False, lw=1.8)
+    _image_axes(ax, points=[generated[L].trajectory for L in Ls] + [demo])
+    ax.legend(loc="upper right", fontsize=9, title="trajectory (model's frame type)",
+              title_fontsize=8)
+    ax.set_title(title or f"{verb!r}: {trajector} onto {landmark}, models trained on "
+                 f"TA-{', TA-'.join(str(L) for L in Ls)}", fontsize=10)
+    return fig
+
+
+# ----------------------------------------------------------------------------- Fig. 8
+
+
+def combinations(scene: Scene, requests: Sequence[tuple[str, str, str | None]],
+                 generated: Sequence[Generated], title: str | None = None):
+    """Fig. 8: one panel per (verb, trajector, landmark) request in ``scene``
+    with its trajectory, 1-σ ellipses and samples, and a last panel with all
+    of them."""
+    from matplotlib import colormaps
+
+    n = len(requests)
+    ncols = 3
+    nrows = -(-(n + 1) // ncols)
+    fig = _figure(figsize=(13.5, 3.9 * nrows + 0.5), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    colours = [colormaps["tab10"](i % 10) for i in range(n)]
+    tags = [f"({chr(ord('a') + i)})" for i in range(n)]
+    for i, ((verb, traj, lm), g) in enumerate(zip(requests, generated)):
+        ax = axes[i // ncols][i % ncols]
+        roles = {traj: "trajector"}
+        if lm:
+            roles[lm] = "landmark"
+        draw_scene(ax, scene, roles)
+        draw_generated(ax, g, colours[i], verb, ellipses=8)
+        _image_axes(ax, f"{tags[i]} [{verb}, {traj}, {lm or '-'}]",
+                    points=[x.trajectory for x in generated])
+    ax = axes[n // ncols][n % ncols]
+    draw_scene(ax, scene)
+    for i, ((verb, traj, lm), g) in enumerate(zip(requests, generated)):
+        draw_generated(ax, g, colours[i], f"{tags[i]} {verb}", samples=False, lw=1.6)
+    _image_axes(ax, "all requests", points=[x.trajectory for x in generated])
+    ax.legend(loc="upper left", fontsize=7.5)
+    for j in range(n + 1, nrows * ncols):
+        axes[j // ncols][j % ncols].set_visible(False)
+    fig.suptitle(title or "Generated trajectories for several [verb, trajector, landmark] "
+                 "(thin: samples from the trajectory distribution; shaded: 1-σ)")
+    return fig
+
+
+# ----------------------------------------------------------------------------- Fig. 9
+
+
+def error_vs_size(D: Mapping[str, Mapping[int, float]], title: str | None = None):
+    """Fig. 9: generation error D (eq. 16) against the training-set size L;
+    with more than three sizes a second panel zooms on the sizes after the
+    first two."""
+    markers = "osD^v<>p"
+    allL = sorted({int(L) for per in D.values() for L in per})
+    zoom = len(allL) > 3
+    zoom_from = allL[2] if zoom else (allL[0] if allL else 0)
+    fig = _figure(figsize=(12.0, 4.8) if zoom else (7.2, 4.8), layout="constrained")
+    axes = fig.subplots(1, 2 if zoom else 1, squeeze=False)[0]
+    for panel, ax in enumerate(axes):
+        top = 0.0
+        for i, (verb, per) in enumerate(D.items()):
+            Ls = sorted(int(L) for L in per if panel == 0 or int(L) >= zoom_from)
+            ys = [per[L] for L in Ls]
+            top = max([top] + [y for y in ys if math.isfinite(y)])
+            ax.plot(Ls, ys, "-", marker=markers[i % len(markers)], ms=5, label=verb)
+        ax.set_xticks([L for L in allL if panel == 0 or L >= zoom_from])
+        ax.set_xlabel("training samples per verb L (TA-L)")
+        ax.set_ylabel("generation error D [px] on RA-5")
+        ax.set_ylim(0.0, 1.08 * top if top > 0 else 1.0)
+        ax.grid(alpha=0.3)
+        if zoom:
+            ax.set_title("all training-set sizes" if panel == 0 else f"L ≥ {zoom_from} (zoom)",
+                         fontsize=10)
+    axes[0].legend(fontsize=8, ncols=2)
+    fig.suptitle(title or "Generation error against the number of training samples")
+    return fig
+
+
+# ----------------------------------------------------------------------------- one trajectory
+
+
+def generated_trajectory(scene: Scene, g: Generated, trajector: str,
+                         reference: str | None = None, title: str | None = None):
+    """One generated trajectory in its scene, with samples and 1-σ ellipses.
+
+    The view is the 320 x 240 image plane, widened when the trajectory or
+    the objects leave it; only m = 2.
+    """
+    if g.trajectory.shape[1] != 2:
+        raise ValueError("rpdhmm.figures.generated_trajectory: argument 'g': expected a "
+                         f"2-D trajectory, got m = {g.trajectory.shape[1]}")
+    fig = _figure(figsize=(7.2, 5.8), layout="constrained")
+    ax = fig.subplots()
+    roles = {trajector: "trajector"}
+    if reference and reference in scene.objects and reference != trajector:
+        roles[reference] = "landmark"
+    draw_scene(ax, scene, roles)
+    label = g.verb or "generated"
+    draw_generated(ax, g, "#2ca02c", f"{label} (mean)", ellipses=10)
+    if len(g.samples):
+        ax.plot([], [], "-", color="#2ca02c", lw=0.6, alpha=0.5,
+                label=f"{len(g.samples)} samples")
+    _image_axes(ax, points=[g.trajectory, *g.samples, *scene.objects.values()])
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title or f"{label}: {trajector}" + (f" / {reference}" if reference else "")
+                 + f" ({len(g.trajectory)} frames; shaded: 1-σ)", fontsize=10)
+    return fig

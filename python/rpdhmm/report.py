@@ -1,0 +1,731 @@
+"""The main job's report: the paper's whole experiment on the embedded demonstrator.
+
+:func:`run_demo` learns every verb from TA-2 ... TA-9, evaluates on RA-5
+(:func:`rpdhmm.experiment.run_experiment`), draws the paper's figures from the
+models it learned (:mod:`rpdhmm.figures`; nothing is trained twice), executes
+one generated trajectory on the PA-10 (:mod:`rpdhmm.robot`, when Pinocchio is
+installed) and writes into one directory
+
+- ``report.md`` and ``report.html`` (the same document; the HTML is
+  self-contained apart from the PNG figures beside it),
+- ``results.json``, the same numbers for programs (:func:`results_dict`),
+- ``fig5_*.png`` ... ``fig9_*.png`` and ``robot_*.png``.
+
+The document is a list of blocks (:class:`Heading`, :class:`Paragraph`,
+:class:`Table`, :class:`Image`, :class:`Bullets`) rendered by
+:func:`to_markdown` and :func:`to_html`.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import re
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__, figures
+from .data import Scene
+from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Experiment, make_experiment
+from .evaluation import generation_error
+from .experiment import ExperimentResults, request_reference, run_experiment
+from .learner import LearnerConfig
+from .model import Generated, Model
+
+__all__ = [
+    "FIG7_SIZES",
+    "FIG8_REQUESTS",
+    "FIG8_SCENE",
+    "Bullets",
+    "Demo",
+    "Heading",
+    "Image",
+    "Paragraph",
+    "Table",
+    "execute_on_robot",
+    "fmt",
+    "results_dict",
+    "run_demo",
+    "to_html",
+    "to_markdown",
+]
+
+#: Training-set sizes whose place-on trajectories Fig. 7 shows (the paper's).
+FIG7_SIZES = (2, 4, 6, 8)
+#: The scene of Fig. 8: four objects at different image heights, laid out
+#: like the paper's so that its five requests make sense (obj3 between obj1
+#: and obj2, so that jumping over either lands on opposite sides).
+FIG8_SCENE = Scene({"obj1": [90.0, 70.0], "obj2": [245.0, 60.0], "obj3": [170.0, 95.0],
+                    "obj4": [235.0, 140.0]})
+#: The paper's Fig. 8 requests: (a) [jump-over, 3, 2], (b) [jump-over, 3, 1],
+#: (c) [move-closer, 4, 1], (d) [move-closer, 1, 3], (e) [rotate, 1].
+FIG8_REQUESTS: tuple[tuple[str, str, str | None], ...] = (
+    ("jump-over", "obj3", "obj2"),
+    ("jump-over", "obj3", "obj1"),
+    ("move-closer", "obj4", "obj1"),
+    ("move-closer", "obj1", "obj3"),
+    ("rotate", "obj1", None),
+)
+#: What the paper reports, quoted for comparison (Sec. V-VI).
+PAPER_STATES = {v: (10 if v == "put-down" else 18) for v in VERBS}
+PAPER_LEARN_SECONDS = 9.8
+PAPER_RECOGNITION = 0.90
+PAPER_FINAL_VARIANCE = {2: 26.6, 4: 23.5, 6: 5.41, 8: 7.44}
+_VARIANTS = ("origin/frame", "origin/state", "paper/frame", "paper/state")
+
+Progress = Callable[[int, int, str], None]
+
+
+# ----------------------------------------------------------------------------- document
+
+
+@dataclass
+class Heading:
+    text: str
+    level: int = 2
+
+
+@dataclass
+class Paragraph:
+    text: str
+
+
+@dataclass
+class Bullets:
+    items: list[str]
+
+
+@dataclass
+class Table:
+    header: list[str]
+    rows: list[list[str]]
+    caption: str = ""
+
+
+@dataclass
+class Image:
+    path: str  # relative to the report
+    alt: str
+    caption: str
+
+
+Block = Any
+
+
+def to_markdown(blocks: Sequence[Block]) -> str:
+    """The document as Markdown (GitHub flavour: pipe tables)."""
+    out: list[str] = []
+    for b in blocks:
+        if isinstance(b, Heading):
+            out += ["#" * b.level + " " + b.text, ""]
+        elif isinstance(b, Paragraph):
+            out += [b.text, ""]
+        elif isinstance(b, Bullets):
+            out += [f"- {item}" for item in b.items] + [""]
+        elif isinstance(b, Table):
+            if b.caption:
+                out += [b.caption, ""]
+            out.append("| " + " | ".join(b.header) + " |")
+            out.append("|" + "---|" * len(b.header))
+            out += ["| " + " | ".join(row) + " |" for row in b.rows]
+            out.append("")
+        elif isinstance(b, Image):
+            out += [f"![{b.alt}]({b.path})", "", b.caption, ""]
+        else:
+            raise TypeError(f"rpdhmm.report.to_markdown: unknown block {type(b).__name__}")
+    return "\n".join(out).rstrip() + "\n"
+
+
+_INLINE = re.compile(r"`([^`]+)`|\*\*([^*]+)\*\*")
+
+
+def _inline_html(text: str) -> str:
+    """Escape ``text`` and turn the inline Markdown this report uses (`code`,
+    **bold**) into HTML."""
+    parts, pos = [], 0
+    for m in _INLINE.finditer(text):
+        parts.append(html.escape(text[pos:m.start()]))
+        if m.group(1) is not None:
+            parts.append(f"<code>{html.escape(m.group(1))}</code>")
+        else:
+            parts.append(f"<strong>{html.escape(m.group(2))}</strong>")
+        pos = m.end()
+    parts.append(html.escape(text[pos:]))
+    return "".join(parts)
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 62rem; margin: 2rem auto;
+       padding: 0 1rem; line-height: 1.45; color: #222; }
+table { border-collapse: collapse; margin: 0.5rem 0 1.2rem; font-size: 0.92rem; }
+th, td { border: 1px solid #ccc; padding: 0.25rem 0.6rem; text-align: left; }
+th { background: #f0f3f7; }
+code { background: #f4f4f4; padding: 0 0.2rem; border-radius: 3px; }
+figure { margin: 1rem 0 1.6rem; }
+figure img { max-width: 100%; border: 1px solid #ddd; }
+figcaption { font-size: 0.9rem; color: #444; margin-top: 0.3rem; }
+"""
+
+
+def to_html(blocks: Sequence[Block], title: str) -> str:
+    """The document as one HTML page (inline style; images referenced by path)."""
+    out = ["<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+           f"<title>{html.escape(title)}</title>", f"<style>{_CSS}</style>", "</head>",
+           "<body>"]
+    for b in blocks:
+        if isinstance(b, Heading):
+            out.append(f"<h{b.level}>{_inline_html(b.text)}</h{b.level}>")
+        elif isinstance(b, Paragraph):
+            out.append(f"<p>{_inline_html(b.text)}</p>")
+        elif isinstance(b, Bullets):
+            out.append("<ul>" + "".join(f"<li>{_inline_html(i)}</li>" for i in b.items)
+                       + "</ul>")
+        elif isinstance(b, Table):
+            if b.caption:
+                out.append(f"<p>{_inline_html(b.caption)}</p>")
+            head = "".join(f"<th>{_inline_html(h)}</th>" for h in b.header)
+            body = "".join("<tr>" + "".join(f"<td>{_inline_html(c)}</td>" for c in row)
+                           + "</tr>" for row in b.rows)
+            out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif isinstance(b, Image):
+            out.append(f'<figure><img src="{html.escape(b.path)}" alt="{html.escape(b.alt)}">'
+                       f"<figcaption>{_inline_html(b.caption)}</figcaption></figure>")
+        else:
+            raise TypeError(f"rpdhmm.report.to_html: unknown block {type(b).__name__}")
+    out += ["</body>", "</html>"]
+    return "\n".join(out) + "\n"
+
+
+def fmt(value: float, digits: int = 2) -> str:
+    """A number as the report prints it (``n/a`` for NaN and infinities)."""
+    v = float(value)
+    return f"{v:.{digits}f}" if math.isfinite(v) else "n/a"
+
+
+def _pct(value: float) -> str:
+    return f"{100.0 * value:.1f} %" if math.isfinite(value) else "n/a"
+
+
+# ----------------------------------------------------------------------------- robot
+
+
+def execute_on_robot(points: np.ndarray, out_dir: Path | None = None,
+                     prefix: str = "robot") -> dict[str, Any]:
+    """Execute an image-plane trajectory on the PA-10: default calibration,
+    IK along the trajectory, velocity check and time scaling
+    (:func:`rpdhmm.robot.plan_trajectory`).
+
+    Returns a summary (``available`` False with the ``reason`` when Pinocchio
+    is missing) and writes ``<prefix>_joints.png`` and ``<prefix>_tool_path.png``
+    into ``out_dir`` when given.
+    """
+    try:
+        from . import robot
+    except ImportError as err:
+        return {"available": False, "reason": str(err)}
+    arm = robot.load_robot("pa10")
+    cal = robot.default_calibration()
+    jt = robot.plan_trajectory(arm, points, cal)
+    converged = jt.converged
+    summary: dict[str, Any] = {
+        "available": True,
+        "robot": jt.robot_name,
+        "waypoints": len(jt.status),
+        "converged": int(converged.sum()),
+        "ik_success_rate": float(converged.mean()),
+        "status_counts": {s.value: int(sum(1 for x in jt.status if x is s))
+                          for s in robot.IKStatus if any(x is s for x in jt.status)},
+        "worst_position_residual_m": float(np.max(jt.position_error)),
+        "worst_orientation_residual_rad": float(np.max(jt.orientation_error)),
+        "velocity_scale_factor": float(jt.time_scale),
+        "peak_velocity_ratio": float(jt.peak_velocity_ratio),
+        "duration_s": float(jt.times[-1]) if len(jt.times) else 0.0,
+        "nominal_duration_s": float((len(jt.times) - 1) / robot.DEFAULT_FPS),
+        "within_limits": bool(jt.within_limits),
+        "calibration": cal.to_dict(),
+    }
+    if out_dir is not None:
+        figs = {"joints": f"{prefix}_joints.png", "tool_path": f"{prefix}_tool_path.png"}
+        figures.save(robot.plot_joints(jt), out_dir / figs["joints"])
+        figures.save(robot.plot_tool_path(jt), out_dir / figs["tool_path"])
+        summary["figures"] = figs
+    return summary
+
+
+# ----------------------------------------------------------------------------- the demo
+
+
+@dataclass
+class Demo:
+    """What :func:`run_demo` computed and wrote."""
+
+    out_dir: Path
+    results: ExperimentResults
+    experiment: Experiment
+    summary: dict[str, Any]
+    blocks: list[Block]
+    figures: dict[str, Path]
+    seconds: float
+    files: dict[str, Path] = field(default_factory=dict)
+
+
+def _fig7_demo(exp: Experiment, verb: str = "place-on"):
+    """The RA-5 demonstration of ``verb`` that Fig. 7 uses: the first one with
+    at least three objects (the paper's scene has three), else the first."""
+    pairs = [(d, r) for d, r in zip(exp.test, exp.requests) if d.verb == verb]
+    for d, r in pairs:
+        if len(d.scene.objects) >= 3:
+            return d, r
+    return pairs[0]
+
+
+def _final_variance(model: Model, verb: str, axis: int = 1) -> float:
+    """Variance of position coordinate ``axis`` (1: vertical) in the last state."""
+    vm = model[verb]
+    return float(vm._full_covars()[-1][axis, axis])
+
+
+def results_dict(res: ExperimentResults, **extra: Any) -> dict[str, Any]:
+    """The experiment's numbers as JSON-ready data (``results.json``).
+
+    ``table2`` verb -> chosen type, ``states`` verb -> chosen state count,
+    ``reference_accuracy``, ``recognition_accuracy``, ``D`` verb -> {L: D},
+    ``D_anchoring`` verb -> {"origin", "paper"} at the largest L with the
+    default pin, ``D_variants`` (all four), ``learn_seconds``, ``seed``,
+    ``version``, plus ``extra``.
+    """
+    Lmax = max(res.sizes)
+    doc = {
+        "version": __version__,
+        "seed": res.seed,
+        "sizes": list(res.sizes),
+        "table2": res.table2,
+        "states": res.states,
+        "reference_accuracy": _num(res.reference_accuracy),
+        "reference_counts": list(res.reference_counts),
+        "recognition_accuracy": _num(res.recognition_accuracy),
+        "recognition": {k: {"verb": t, "recognised": p, "reference": r}
+                        for k, (t, p, r) in res.recognition.items()},
+        "D": {v: {str(L): _num(d) for L, d in sorted(per.items())} for v, per in res.D.items()},
+        "D_anchoring": {v: {"origin": _num(d["origin/frame"]), "paper": _num(d["paper/frame"])}
+                        for v, d in res.D_variants.items()},
+        "D_variants": {v: {k: _num(x) for k, x in d.items()} for v, d in res.D_variants.items()},
+        "learn_seconds": {v: float(s) for v, s in res.learn_seconds.items()},
+        "type_scores": {
+            v: {t: {"raw": _num(s.loglik_per_frame), "penalised": _num(s.penalised_per_frame),
+                    "reduces_to": s.reduces_to, "error": s.error}
+                for t, s in r.type_scores.items()}
+            for v, r in res.reports[Lmax].items()
+        },
+        "cv_scores": {v: {str(n): _num(s) for n, s in r.cv_scores.items()}
+                      for v, r in res.reports[Lmax].items()},
+        "experiment_seconds": float(res.total_seconds),
+    }
+    doc.update(extra)
+    return doc
+
+
+def _num(x: Any) -> float | None:
+    v = float(x)
+    return v if math.isfinite(v) else None
+
+
+def _render(kind: str, path: str, kwargs: dict[str, Any]) -> str:
+    """Draw one figure of :mod:`rpdhmm.figures` and write it to ``path`` (a
+    job for a process pool: a scene travels as a plain dict)."""
+    fn = {"fig5": figures.output_densities, "fig6": figures.type_scores,
+          "fig7": figures.training_sizes, "fig8": figures.combinations,
+          "fig9": figures.error_vs_size}[kind]
+    kwargs = dict(kwargs)
+    if "scene" in kwargs:
+        kwargs["scene"] = Scene(**kwargs["scene"])
+    figures.save(fn(**kwargs), path)
+    return path
+
+
+def _robot_job(points: np.ndarray, out_dir: str) -> dict[str, Any]:
+    return execute_on_robot(points, Path(out_dir))
+
+
+def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
+             config: LearnerConfig | None = None, executor: Any = None,
+             progress: Progress | None = None, robot: bool = True) -> Demo:
+    """Run the paper's experiment and write the report into ``out_dir``.
+
+    ``sizes``: the training sets TA-L (default 2 ... 9); ``config`` and
+    ``executor`` as for :func:`rpdhmm.learn` (``None``: one process pool for
+    the whole demo, ``"serial"``: this process); the figures and the robot
+    run on the same executor. ``progress(done, total, message)`` is called as
+    the work advances; ``robot=False`` leaves out the robot section's
+    computation (the section then says so).
+    """
+    from .learner import _default_executor, _Serial
+
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    sizes = sorted({int(L) for L in sizes})
+    if not sizes or sizes[0] < 1 or sizes[-1] > 9:
+        raise ValueError(f"rpdhmm.run_demo: argument 'sizes': expected training-set sizes from "
+                         f"1 to 9, got {list(sizes)}")
+    out.mkdir(parents=True, exist_ok=True)
+    own = executor is None
+    ex = _default_executor() if own else (_Serial() if executor == "serial" else executor)
+    try:
+        return _run_demo(out, seed, sizes, config, ex, progress, robot, t0)
+    finally:
+        if own:
+            ex.shutdown()
+
+
+def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | None, ex: Any,
+              progress: Progress | None, robot: bool, t0: float) -> Demo:
+    n_exp = len(sizes) + 2
+    total = n_exp + 3
+
+    def tick(done: int, message: str) -> None:
+        if progress:
+            progress(done, total, message)
+
+    exp = make_experiment(seed)
+    res = run_experiment(seed=seed, sizes=sizes, config=config, executor=ex, experiment=exp,
+                         progress=(lambda d, _t, msg: tick(d, msg)) if progress else None)
+    Lmax = sizes[-1]
+    model = res.models[Lmax]
+    reports = res.reports[Lmax]
+    tick(n_exp, "figures and robot")
+
+    # Fig. 7: place-on from TA-2/4/6/8 in one RA-5 scene.
+    demo7, req7 = _fig7_demo(exp)
+    fig7_sizes = [L for L in FIG7_SIZES if L in res.models] or list(sizes)
+    gen7 = {L: res.models[L].generate(req7.scene, "place-on", req7.trajector,
+                                      request_reference(res.models[L], "place-on",
+                                                        req7.reference))
+            for L in fig7_sizes}
+    fig7 = {
+        "demonstration": demo7.id,
+        "trajector": req7.trajector,
+        "landmark": req7.reference,
+        "by_L": {str(L): {
+            "D": generation_error(demo7.trajectory, g.trajectory),
+            "end_distance": float(np.linalg.norm(g.trajectory[-1] - demo7.trajectory[-1])),
+            "final_state_vertical_variance": _final_variance(res.models[L], "place-on"),
+            "type": res.models[L]["place-on"].type,
+        } for L, g in gen7.items()},
+    }
+    # Fig. 8: the paper's five requests in one scene.
+    gen8 = [model.generate(FIG8_SCENE, v, t, request_reference(model, v, r), samples=5,
+                           seed=seed + i) for i, (v, t, r) in enumerate(FIG8_REQUESTS)]
+    order = [v for v in figures.PAPER_ORDER if v in reports]
+    names = {
+        "fig5": "fig5_output_densities_place_on.png",
+        "fig6": "fig6_type_scores.png",
+        "fig7": "fig7_training_sizes_place_on.png",
+        "fig8": "fig8_combinations.png",
+        "fig9": "fig9_error_vs_size.png",
+    }
+    payloads: dict[str, dict[str, Any]] = {
+        "fig5": {"model": model["place-on"]},
+        "fig6": {"scores": {v: reports[v].type_scores for v in order},
+                 "chosen": {v: reports[v].chosen_type for v in order},
+                 "title": "Average log-likelihood per frame of the intrinsic coordinate "
+                          f"systems (TA-{Lmax})"},
+        "fig7": {"scene": req7.scene.to_dict(), "trajector": req7.trajector,
+                 "landmark": req7.reference, "demonstrated": np.array(demo7.trajectory),
+                 "generated": gen7, "types": {L: res.models[L]["place-on"].type for L in gen7},
+                 "title": f"'place-on' in RA-5 scene {demo7.id}: {req7.trajector} onto "
+                          f"{req7.reference}"},
+        "fig8": {"scene": FIG8_SCENE.to_dict(), "requests": FIG8_REQUESTS, "generated": gen8},
+        "fig9": {"D": {v: res.D[v] for v in VERBS if res.D.get(v)}},
+    }
+    jobs = {k: ex.submit(_render, k, str(out / names[k]), payloads[k]) for k in names}
+    robot_job = None
+    if robot:
+        # The robot executes the TA-Lmax place-on in the scene of Fig. 7.
+        g_robot = gen7[Lmax] if Lmax in gen7 else model.generate(
+            req7.scene, "place-on", req7.trajector,
+            request_reference(model, "place-on", req7.reference))
+        robot_job = ex.submit(_robot_job, np.array(g_robot.trajectory), str(out))
+    figs: dict[str, Path] = {k: Path(jobs[k].result()) for k in names}
+    tick(n_exp + 1, "robot (IK on the PA-10)")
+    rob = robot_job.result() if robot_job is not None else {
+        "available": False, "reason": "skipped (robot=False)"}
+    for key, name in rob.get("figures", {}).items():
+        figs[f"robot_{key}"] = out / name
+    tick(n_exp + 2, "writing the report")
+    summary = results_dict(res, fig7=fig7, robot=rob,
+                           reference_by_verb=_reference_table(res, exp))
+    blocks = _document(res, exp, summary, figs, out)
+    seconds = time.perf_counter() - t0
+    summary["demo_seconds"] = seconds
+    blocks.append(Paragraph(f"Wall time of the whole demo (experiment, figures, robot, "
+                            f"report): {seconds:.1f} s."))
+    files = {
+        "markdown": out / "report.md",
+        "html": out / "report.html",
+        "json": out / "results.json",
+    }
+    files["markdown"].write_text(to_markdown(blocks), encoding="utf-8")
+    files["html"].write_text(to_html(blocks, _TITLE), encoding="utf-8")
+    files["json"].write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n",
+                             encoding="utf-8")
+    tick(total, "done")
+    return Demo(out, res, exp, summary, blocks, figs, seconds, files)
+
+
+_TITLE = "rpdhmm: the paper's experiment on the embedded demonstrator"
+
+
+def _calibration_text(rob: Mapping[str, Any]) -> str:
+    cal = rob.get("calibration", {})
+    if cal.get("kind") != "plane":
+        return "a 4x4 transform"
+    w, h = cal["image_size_px"]
+    k = cal["scale_m_per_px"]
+    return (f"{w:g} x {h:g} px onto {w * k:.2f} m x {h * k:.2f} m, {cal['origin_m'][2]:.2f} m "
+            "above the base")
+
+
+def _reference_table(res: ExperimentResults, exp: Experiment) -> dict[str, dict[str, int]]:
+    """verb -> {"right", "total"}: chosen references of the TA-Lmax demonstrations
+    against the truth (landmark verbs only)."""
+    Lmax = max(res.sizes)
+    out = {}
+    for v, r in res.reports[Lmax].items():
+        if NATURAL_FRAME.get(v) not in ("C1", "C2"):
+            continue
+        pairs = list(zip(r.demonstration_ids, r.references))
+        out[v] = {"right": sum(exp.truth[i].reference == ref for i, ref in pairs),
+                  "total": len(pairs)}
+    return out
+
+
+def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
+              figs: Mapping[str, Path], out: Path) -> list[Block]:
+    Lmax, Lmin = max(res.sizes), min(res.sizes)
+    reports = res.reports[Lmax]
+    verbs = [v for v in VERBS if v in reports]
+    rel = {k: p.relative_to(out).as_posix() for k, p in figs.items()}
+    b: list[Block] = [
+        Heading(_TITLE, 1),
+        Paragraph(f"rpdhmm {__version__}, demonstrator seed {res.seed}. Reproduces the "
+                  "experiment of Sugiura, Iwahashi and Kashioka, *Motion Generation by "
+                  "Reference-Point-Dependent Trajectory HMMs* (IROS 2011), Sec. V-VI, with "
+                  "the embedded demonstrator (`rpdhmm.demonstrator`) standing in for the "
+                  f"paper's Subject A: learn seven verbs from TA-{Lmin} ... TA-{Lmax}, "
+                  "evaluate on RA-5. Every number below is computed by this run; the "
+                  "paper's values are quoted beside them where it gives them. The same "
+                  "numbers are in `results.json`."),
+    ]
+
+    # Table I
+    rows = []
+    for spec in TABLE_I:
+        if spec.name.startswith("TA-"):
+            L = int(spec.name[3:])
+            if L not in res.sizes:
+                continue
+            demos = exp.training(L)
+        else:
+            demos = list(exp.test)
+        n_obj = np.mean([len(d.scene.objects) for d in demos])
+        frames = np.mean([d.T for d in demos])
+        rows.append([spec.name, f"{spec.subject} (demonstrator)", str(spec.n_labels),
+                     str(spec.n_per_label), str(len(demos)), f"{n_obj:.1f}", f"{frames:.0f}"])
+    b += [Heading("Table I: training and test sets"),
+          Table(["data set", "subject", "# motion labels", "# trajectories per label",
+                 "trajectories", "objects per scene", "mean frames"], rows),
+          Paragraph("TA-L is the first L demonstrations of every verb of TA-9 (so TA-2 is "
+                    "part of TA-3 and so on); RA-5 holds five new placements per verb. The "
+                    "paper's TA-9 has 3.1 objects per scene on average.")]
+
+    # Table II and state counts
+    by_type = {t: [v for v in verbs if reports[v].chosen_type == t] for t in ("C1", "C2", "C3",
+                                                                             "C4")}
+    paper_by_type = {t: [v for v in VERBS if NATURAL_FRAME[v] == t] for t in by_type}
+    refs = s["reference_by_verb"]
+    rows2 = [[t, ", ".join(by_type[t]) or "N.A.", ", ".join(paper_by_type[t]) or "N.A."]
+             for t in by_type]
+    rows3 = []
+    for v in verbs:
+        r = reports[v]
+        ok = "yes" if r.chosen_type == NATURAL_FRAME[v] else "**no**"
+        rr = f"{refs[v]['right']}/{refs[v]['total']}" if v in refs else "- (C3)"
+        rows3.append([v, r.chosen_type, NATURAL_FRAME[v], ok, str(r.n_states),
+                      str(PAPER_STATES[v]), rr, fmt(r.seconds)])
+    n_match = sum(reports[v].chosen_type == NATURAL_FRAME[v] for v in verbs)
+    counts = sorted({n for v in verbs for n in reports[v].cv_scores})
+    rows_cv = [[v] + [fmt(reports[v].cv_scores.get(n, math.nan), 3)
+                      + (" *" if n == reports[v].n_states else "") for n in counts]
+               for v in verbs]
+    b += [Heading(f"Table II: selected type of intrinsic coordinate system (TA-{Lmax})"),
+          Table(["type", "motion labels (this run)", "motion labels (paper)"], rows2),
+          Paragraph(f"{n_match} of {len(verbs)} verbs get the paper's type."),
+          Heading("Chosen type, state count, references and learning time per verb", 3),
+          Table(["verb", "chosen type", "paper", "same", "states", "paper states",
+                 "references right", "learn s"], rows3),
+          Paragraph("State counts are chosen from {" + ", ".join(str(n) for n in counts)
+                    + "} by leave-one-out cross-validation (held-out log-likelihood per "
+                    "frame below; * = chosen). The paper found 18 states for every verb but "
+                    "put-down (10). \"references right\": the learner's reference of each "
+                    f"TA-{Lmax} demonstration against the demonstrator's true landmark."),
+          Table(["verb"] + [f"N = {n}" for n in counts], rows_cv)]
+
+    # Fig. 5
+    vm = res.models[Lmax]["place-on"]
+    cov = vm._full_covars()
+    first_var = float(np.trace(cov[0][:2, :2]))
+    last_var = float(np.trace(cov[-1][:2, :2]))
+    b += [Heading("Fig. 5: output densities of 'place-on'"),
+          Image(rel["fig5"], "Fig. 5",
+                f"Output densities of the TA-{Lmax} 'place-on' HMM ({vm.n_states} states, "
+                f"{vm.type} frame) for the k = 0, 1, 2-th delta parameters: mean and 1-σ "
+                "ellipse of every state, darker for later states."),
+          Paragraph(f"Total position variance of the first state {fmt(first_var)} px², of the "
+                    f"last {fmt(last_var)} px²: as in the paper, the motion starts anywhere "
+                    "and converges to one point (resting on the landmark).")]
+
+    # Fig. 6
+    rows6 = []
+    for v in verbs:
+        ts = reports[v].type_scores
+        cells = []
+        for t in ("C1", "C2", "C3", "C4"):
+            sc = ts.get(t)
+            if sc is None:
+                cells.append("-")
+                continue
+            c = f"{fmt(sc.loglik_per_frame, 3)} / {fmt(sc.penalised_per_frame, 3)}"
+            if sc.reduces_to:
+                c += f" (≡{sc.reduces_to})"
+            if t == reports[v].chosen_type:
+                c = f"**{c}**"
+            cells.append(c)
+        rows6.append([v] + cells)
+    b += [Heading("Fig. 6: log-likelihood of the intrinsic coordinate systems"),
+          Image(rel["fig6"], "Fig. 6",
+                f"Average log-likelihood per frame of each type per verb (TA-{Lmax}), raw and "
+                "after charging each estimated reference log |O_R| nats; hatched: the "
+                "solution reduces to a simpler type (all references x0 or the centre)."),
+          Table(["verb", "C1 raw / penalised", "C2", "C3", "C4"], rows6,
+                caption="Nats per frame (bold: chosen)."),
+          ]
+
+    # Fig. 7
+    f7 = s["fig7"]
+    rows7 = [[f"TA-{L}", d["type"], fmt(d["D"]), fmt(d["end_distance"]),
+              fmt(d["final_state_vertical_variance"]),
+              fmt(PAPER_FINAL_VARIANCE[int(L)]) if int(L) in PAPER_FINAL_VARIANCE else "-"]
+             for L, d in f7["by_L"].items()]
+    b += [Heading("Fig. 7: 'place-on' generated from models trained on more samples"),
+          Image(rel["fig7"], "Fig. 7",
+                f"'place-on' of {f7['trajector']} onto {f7['landmark']} in the scene of RA-5 "
+                f"demonstration {f7['demonstration']}, generated by the models of "
+                + ", ".join(f"TA-{L}" for L in f7["by_L"]) + ", beside the demonstrator's "
+                "own trajectory (black)."),
+          Table(["model", "type", "D [px]", "end point off by [px]",
+                 "last state vertical variance [px²]", "paper's variance"], rows7)]
+
+    # Fig. 8
+    b += [Heading("Fig. 8: several [verb, trajector, landmark] in one scene"),
+          Image(rel["fig8"], "Fig. 8",
+                "Trajectories generated by the TA-%d models for the paper's five requests "
+                "(a) [jump-over, obj3, obj2], (b) [jump-over, obj3, obj1], (c) [move-closer, "
+                "obj4, obj1], (d) [move-closer, obj1, obj3], (e) [rotate, obj1], with 1-σ "
+                "ellipses and five samples each. (a) and (b) come from the same HMM and end "
+                "on opposite sides." % Lmax)]
+
+    # Fig. 9
+    rows9 = [[v] + [fmt(res.D[v].get(L, math.nan)) for L in res.sizes] for v in verbs]
+    b += [Heading("Fig. 9: generation error D against the number of training samples"),
+          Image(rel["fig9"], "Fig. 9",
+                "Generation error D (eq. 16, px, mean over the five RA-5 trajectories of each "
+                "verb) against L, generating with the true trajector and landmark."),
+          Table(["verb"] + [f"L={L}" for L in res.sizes], rows9,
+                caption="D [px] on RA-5 by training-set size L (origin anchoring, frame pin):")]
+
+    # recognition and references
+    right, total = res.reference_counts
+    misses = [f"{k}: {t} recognised as {p} (reference {r})"
+              for k, (t, p, r) in res.recognition.items() if t != p]
+    b += [Heading("References and recognition"),
+          Bullets([
+              f"References of the C1/C2 training demonstrations with L ≥ 4 that are the true "
+              f"landmark: {right}/{total} ({_pct(res.reference_accuracy)}).",
+              f"Verb recognition on RA-5 with the scene given (TA-{Lmax} models, best of all "
+              f"(verb, reference) pairs): {_pct(res.recognition_accuracy)} "
+              f"(paper: {_pct(PAPER_RECOGNITION)}, its ref. [9]).",
+          ] + ([f"Misrecognised: {'; '.join(misses)}."] if misses else []))]
+
+    # learning time
+    mean_s = float(np.mean(list(res.learn_seconds.values()))) if res.learn_seconds else math.nan
+    b += [Heading(f"Learning time per verb (TA-{Lmax})"),
+          Table(["verb", "seconds"], [[v, fmt(res.learn_seconds[v])] for v in verbs]
+                + [["mean", fmt(mean_s)]]),
+          Paragraph(f"Seconds of computation spent on each verb's jobs (reference search per "
+                    f"type, cross-validation folds, refit), whichever process ran them. The "
+                    f"paper reports {PAPER_LEARN_SECONDS} s per verb on a quad-core 2.66 GHz "
+                    f"computer. The whole experiment (all {len(res.sizes)} training sets, "
+                    f"D, variants, recognition) took {fmt(res.total_seconds, 1)} s of wall "
+                    "time.")]
+
+    # anchoring
+    rows_a = []
+    for v in verbs:
+        d = res.D_variants[v]
+        best = min(_VARIANTS, key=lambda k: d[k])
+        rows_a.append([v, reports[v].chosen_type] + [fmt(d[k]) for k in _VARIANTS] + [best])
+    b += [Heading(f"Anchoring and start pin (TA-{Lmax}, D in px on RA-5)"),
+          Table(["verb", "type"] + list(_VARIANTS) + ["best"], rows_a),
+          Paragraph("`origin`: the model's translation is anchored at the frame's origin "
+                    "(the reference for C1/C2, the start for C3); `paper`: eq. 12's form, "
+                    "relative to state 1's mean and the trajector's position, exact only "
+                    "for C3. `frame`: only the first feature frame is pinned to the "
+                    "trajector's position; `state`: the whole first state (eq. 15). "
+                    "The default is origin/frame; `results.json` has all four as "
+                    "`D_variants` and origin vs paper (frame pin) as `D_anchoring`.")]
+
+    # robot
+    rob = s["robot"]
+    b.append(Heading("Robot: one generated 'place-on' on the PA-10"))
+    if rob.get("available"):
+        sc = rob["status_counts"]
+        b += [Paragraph(f"The TA-{Lmax} model's 'place-on' in the scene of Fig. 7, mapped to the "
+                        f"table by the default calibration ({_calibration_text(rob)}), "
+                        "inverse kinematics along it with the gripper pointing down "
+                        "(`rpdhmm.robot.plan_trajectory`), joint speeds checked against the "
+                        "limits at 30 frame/s."),
+              Table(["quantity", "value"], [
+                  ["waypoints", str(rob["waypoints"])],
+                  ["IK success rate", f"{rob['converged']}/{rob['waypoints']} "
+                                      f"({_pct(rob['ik_success_rate'])})"],
+                  ["status counts", ", ".join(f"{k}: {n}" for k, n in sc.items())],
+                  ["worst position residual", f"{rob['worst_position_residual_m'] * 1e3:.3g} mm"],
+                  ["worst orientation residual",
+                   f"{math.degrees(rob['worst_orientation_residual_rad']):.3g} deg"],
+                  ["peak joint speed / limit at 30 frame/s", fmt(rob["peak_velocity_ratio"], 3)],
+                  ["velocity scale factor (time stretch)", fmt(rob["velocity_scale_factor"], 3)],
+                  ["duration (nominal → executed)", f"{fmt(rob['nominal_duration_s'])} s → "
+                                                    f"{fmt(rob['duration_s'])} s"],
+                  ["inside the joint limits", "yes" if rob["within_limits"] else "no"],
+              ]),
+              Image(rel["robot_joints"], "PA-10 joints",
+                    "Joint angles over time with their limits (dashed)."),
+              Image(rel["robot_tool_path"], "PA-10 tool path",
+                    "Tool path (forward kinematics of the IK solution) against the target "
+                    "path, top and side view, and the IK residual per waypoint.")]
+    else:
+        b.append(Paragraph(f"Not run: {rob.get('reason', 'unavailable')}. Install the robot "
+                           "extra (`pip install \"rpdhmm[robot]\"`, Pinocchio) to execute the "
+                           "trajectory on the PA-10."))
+
+    b += [Heading("Reproduce"),
+          Paragraph(f"`rpdhmm demo --out DIR --seed {res.seed}` (this report); the data as "
+                    f"files: `rpdhmm simulate --seed {res.seed} -o data`, then `rpdhmm train "
+                    "data/TA-9 -o verbs.json` and `rpdhmm evaluate verbs.json data/RA-5`.")]
+    return b
