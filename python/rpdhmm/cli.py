@@ -68,8 +68,9 @@ class ProgressBar:
 
     def update(self, done: int, total: int, message: str = "") -> None:
         with self._lock:
+            force = message != self.message or done >= total
             self.done, self.total, self.message = int(done), int(total), message
-            self._draw(force=True)
+            self._draw(force=force)
 
     def detail(self, text: str) -> None:
         with self._lock:
@@ -80,7 +81,7 @@ class ProgressBar:
         """The bar's current text (without the carriage return)."""
         frac = self.done / self.total if self.total > 0 else 0.0
         frac = min(max(frac, 0.0), 1.0)
-        filled = int(round(frac * self.width))
+        filled = round(frac * self.width)
         bar = "#" * filled + "-" * (self.width - filled)
         parts = [f"{self.label} [{bar}] {self.done}/{self.total}"]
         if self.message:
@@ -100,6 +101,8 @@ class ProgressBar:
         try:
             columns = os.get_terminal_size(self.stream.fileno()).columns
         except (OSError, ValueError, AttributeError):
+            columns = 0
+        if columns < 20:  # unknown (0 under some pseudo-terminals) or tiny
             columns = 100
         text = self.render()[: max(10, columns - 1)]
         self.stream.write("\r" + text.ljust(max(10, columns - 1)))
@@ -141,11 +144,11 @@ class _CountingExecutor(Executor):
         self.inner.shutdown(wait=wait, cancel_futures=cancel_futures)
 
 
-def _executor(serial: bool, bar: ProgressBar) -> _CountingExecutor:
+def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingExecutor:
     from .learner import _default_executor, _Serial
 
     inner = _Serial() if serial else _default_executor()
-    return _CountingExecutor(inner, lambda d, t: bar.detail(f"jobs {d}/{t}"))
+    return _CountingExecutor(inner, on_change)
 
 
 def _bar(args: argparse.Namespace, label: str) -> ProgressBar:
@@ -250,7 +253,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     config = LearnerConfig(state_counts=tuple(args.states)) if args.states else None
     bar = _bar(args, "demo")
-    ex = _executor(args.serial, bar)
+    ex = _executor(args.serial, lambda d, t: bar.detail(f"jobs {d}/{t}"))
     try:
         demo = run_demo(args.out, seed=args.seed, sizes=args.sizes, config=config, executor=ex,
                         progress=bar.update, robot=not args.no_robot)
@@ -308,7 +311,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from .data import load_dataset, load_ground_truth
+    from .data import load_dataset, load_ground_truth, take_per_verb
     from .learner import LearnerConfig, learn
     from .model import Model
 
@@ -317,15 +320,22 @@ def _cmd_train(args: argparse.Namespace) -> int:
         truth = load_ground_truth(args.dataset, demos)
     except FileNotFoundError:
         truth = {}
+    if args.take is not None:
+        demos = take_per_verb(demos, args.take)
     config = LearnerConfig(state_counts=tuple(args.states))
+    per_verb: dict[str, int] = {}
+    for d in demos:
+        per_verb[d.verb] = per_verb.get(d.verb, 0) + 1
+    # Jobs of the learner: one per (verb, type), per (verb, state count, fold), per verb.
+    expected = sum(len(config.types) + (n * len(config.state_counts) if n > 1 else 0) + 1
+                   for n in per_verb.values())
+    message = f"learning {len(per_verb)} verbs from {len(demos)} demonstrations"
     bar = _bar(args, "train")
-    bar.update(0, 1, f"learning {len({d.verb for d in demos})} verbs from {len(demos)} "
-                     "demonstrations")
-    ex = _executor(args.serial, bar)
+    bar.update(0, expected, message)
+    ex = _executor(args.serial, lambda d, t: bar.update(d, max(expected, t), message))
     t0 = time.perf_counter()
     try:
         models, reports = learn(demos, config=config, executor=ex)
-        bar.update(1, 1, "done")
     finally:
         ex.shutdown()
         bar.close()
@@ -333,17 +343,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
     Model(models).save(args.output)
     rows = []
     for v, r in reports.items():
-        refs = ", ".join(f"{i}:{ref}" for i, ref in zip(r.demonstration_ids, r.references))
+        refs = " ".join(r.references)
         row = [v, r.n_demonstrations, r.chosen_type, r.n_states, f"{r.seconds:.2f}"]
         if truth:
             known = [(i, ref) for i, ref in zip(r.demonstration_ids, r.references) if i in truth]
             right = sum(truth[i].reference == ref for i, ref in known)
             row.append(f"{right}/{len(known)}" if known else "-")
-        rows.append(row + [refs])
+        rows.append([*row, refs])
     header = ["verb", "demos", "type", "states", "seconds"]
     if truth:
         header.append("refs right")
-    print(_table(header + ["references (demonstration:reference)"], rows))
+    print(_table([*header, "references (in demonstration order)"], rows))
     print(f"rpdhmm train: {len(models)} verbs from {len(demos)} demonstrations in {wall:.1f} s; "
           f"wrote {args.output}")
     return 0
@@ -641,6 +651,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
     p.add_argument("--states", type=_int_list, default=[6, 10, 14, 18], metavar="N,N,...",
                    help="candidate state counts (default 6,10,14,18)")
+    p.add_argument("--take", type=_positive_int, metavar="L",
+                   help="use only the first L demonstrations of every verb (TA-L from TA-9)")
     p.add_argument("--serial", action="store_true",
                    help="run the jobs in this process (default: a process pool)")
     p.set_defaults(func=_cmd_train)

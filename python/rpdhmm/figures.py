@@ -344,7 +344,7 @@ def combinations(scene: Scene, requests: Sequence[tuple[str, str, str | None]],
                     points=[x.trajectory for x in generated])
     ax = axes[n // ncols][n % ncols]
     draw_scene(ax, scene)
-    for i, ((verb, traj, lm), g) in enumerate(zip(requests, generated)):
+    for i, ((verb, _, _), g) in enumerate(zip(requests, generated)):
         draw_generated(ax, g, colours[i], f"{tags[i]} {verb}", samples=False, lw=1.6)
     _image_axes(ax, "all requests", points=[x.trajectory for x in generated])
     ax.legend(loc="upper left", fontsize=7.5)
@@ -414,6 +414,7 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
                 label=f"{len(g.samples)} samples")
     _image_axes(ax, points=[g.trajectory, *g.samples, *scene.objects.values()])
     ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(title or f"{label}: {trajector}" + (f" / {reference}" if reference else "")
+    ax.set_title(title or f"{label}: trajector {trajector}"
+                 + (f", reference {reference}" if reference else "")
                  + f" ({len(g.trajectory)} frames; shaded: 1-σ)", fontsize=10)
     return fig

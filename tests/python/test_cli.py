@@ -1,0 +1,485 @@
+"""The rpdhmm command line: every subcommand end to end, its failure paths,
+the progress bar.
+
+Most runs call :func:`rpdhmm.cli.main` in this process; a few go through
+``python -m rpdhmm`` in a subprocess to check the real exit status and
+stderr. The model is learned once (TA-4 of the simulated data, state counts
+6 and 10) and compared with the API on the same data.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rpdhmm
+from rpdhmm import cli
+from rpdhmm.experiment import run_experiment
+from rpdhmm.learner import LearnerConfig
+
+SEED = 0
+TAKE = 4
+STATES = (6, 10)
+SUBCOMMANDS = ("demo", "simulate", "train", "generate", "recognize", "evaluate", "inspect",
+               "execute")
+
+
+def _has_pinocchio() -> bool:
+    try:
+        import pinocchio  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def run(argv, capsys) -> tuple[int, str, str]:
+    """main(argv) in this process: (exit status, stdout, stderr)."""
+    try:
+        code = cli.main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse (--help, usage errors)
+        code = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def run_process(argv, cwd=None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "rpdhmm", *map(str, argv)], cwd=cwd,
+                          capture_output=True, text=True, env=env, timeout=300)
+
+
+def assert_one_line_error(code: int, err: str, sub: str) -> None:
+    assert code == 2, err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"rpdhmm {sub}: error: "), err
+
+
+# ----------------------------------------------------------------------------- fixtures
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("cli")
+
+
+@pytest.fixture(scope="module")
+def data(work) -> Path:
+    root = work / "data"
+    code = cli.main(["simulate", "-o", str(root), "--seed", str(SEED), "-q"])
+    assert code == 0
+    return root
+
+
+@pytest.fixture(scope="module")
+def model_path(work, data) -> Path:
+    path = work / "verbs.json"
+    code = cli.main(["train", str(data / "TA-9"), "-o", str(path), "--take", str(TAKE),
+                     "--states", ",".join(map(str, STATES)), "--serial", "-q"])
+    assert code == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def api():
+    return run_experiment(seed=SEED, sizes=(TAKE,), config=LearnerConfig(state_counts=STATES),
+                          executor="serial")
+
+
+@pytest.fixture(scope="module")
+def request_place_on(data) -> dict:
+    """The first RA-5 place-on request from requests.csv."""
+    lines = (data / "requests.csv").read_text(encoding="utf-8").splitlines()
+    header = lines[0].split(",")
+    rows = [dict(zip(header, ln.split(","))) for ln in lines[1:]]
+    row = next(r for r in rows if r["verb"] == "place-on")
+    row["scene"] = str(data / row["scene"])
+    return row
+
+
+# ----------------------------------------------------------------------------- help
+
+
+@pytest.mark.parametrize("sub", SUBCOMMANDS)
+def test_every_subcommand_has_help(sub, capsys):
+    code, out, _ = run([sub, "--help"], capsys)
+    assert code == 0
+    assert out.startswith(f"usage: rpdhmm {sub}")
+    assert "--quiet" in out
+
+
+def test_top_level_help_lists_the_subcommands(capsys):
+    code, out, _ = run(["--help"], capsys)
+    assert code == 0
+    for sub in SUBCOMMANDS:
+        assert sub in out
+    code, out, _ = run(["--version"], capsys)
+    assert code == 0 and rpdhmm.__version__ in out
+
+
+# ----------------------------------------------------------------------------- simulate
+
+
+def test_simulate_writes_the_documented_datasets(data):
+    exp = rpdhmm.make_experiment(SEED)
+    ta9 = rpdhmm.load_dataset(data / "TA-9")
+    ra5 = rpdhmm.load_dataset(data / "RA-5")
+    assert [d.id for d in ta9] == [d.id for d in exp.ta9]
+    assert [d.id for d in ra5] == [d.id for d in exp.test]
+    for a, b in zip(ra5, exp.test):
+        np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    truth = rpdhmm.load_ground_truth(data / "RA-5")
+    assert truth == {k: v for k, v in exp.truth.items() if k.startswith("RA-")}
+    scene = rpdhmm.load_scene(data / "scenes" / f"{exp.requests[0].id}.json")
+    assert scene == exp.requests[0].scene
+
+
+def test_simulate_refuses_to_overwrite(data, capsys):
+    code, _, err = run(["simulate", "-o", data], capsys)
+    assert_one_line_error(code, err, "simulate")
+    assert "--force" in err
+
+
+# ----------------------------------------------------------------------------- train, inspect
+
+
+def test_train_learns_what_the_api_learns(model_path, api):
+    model = rpdhmm.Model.load(model_path)
+    assert {v: model[v].type for v in model} == api.table2
+    assert {v: model[v].n_states for v in model} == api.states
+    for v in model:
+        np.testing.assert_array_equal(model[v].hmm.means_, api.models[TAKE][v].hmm.means_)
+        assert model[v].training["references"] == api.reports[TAKE][v].references
+
+
+def test_train_prints_the_learning_report(work, data, capsys):
+    code, out, err = run(["train", data / "TA-9", "-o", work / "small.json", "--take", 2,
+                          "--states", 6, "--serial", "-q"], capsys)
+    assert code == 0 and err == ""
+    lines = out.splitlines()
+    assert lines[0].split()[:6] == ["verb", "demos", "type", "states", "seconds", "refs"]
+    for verb in rpdhmm.VERBS:
+        row = next(ln for ln in lines if ln.startswith(verb + " "))
+        cells = row.split()
+        assert cells[1] == "2" and cells[2] in ("C1", "C2", "C3", "C4") and cells[3] == "6"
+        assert float(cells[4]) > 0
+    assert "wrote" in lines[-1] and (work / "small.json").is_file()
+
+
+def test_inspect_shows_verbs_types_states_and_version(model_path, api, capsys):
+    code, out, _ = run(["inspect", model_path], capsys)
+    assert code == 0
+    assert "format rpdhmm-model version 1" in out and f"rpdhmm {rpdhmm.__version__}" in out
+    model = rpdhmm.Model.load(model_path)
+    for v in model:
+        vm = model[v]
+        durations = " ".join(str(int(d)) for d in vm.durations)
+        assert any(ln.split()[:3] == [v, vm.type, str(vm.n_states)] and durations in ln
+                   for ln in out.splitlines()), v
+        assert f"{v}: training references" in out
+    refs = api.reports[TAKE]["place-on"]
+    assert ", ".join(f"{i}:{r}" for i, r in zip(refs.demonstration_ids, refs.references)) in out
+
+
+# ----------------------------------------------------------------------------- generate
+
+
+def test_generate_writes_the_model_trajectory(work, model_path, request_place_on, capsys):
+    r = request_place_on
+    out_csv, out_png = work / "traj.csv", work / "traj.png"
+    code, out, err = run(["generate", model_path, "--scene", r["scene"], "--verb", "place-on",
+                          "--trajector", r["trajector"], "--reference", r["reference"],
+                          "-o", out_csv, "--plot", out_png, "--samples", 2, "--seed", 7],
+                         capsys)
+    assert code == 0, err
+    assert "rpdhmm generate: place-on" in out and "wrote" in out
+    model = rpdhmm.Model.load(model_path)
+    scene = rpdhmm.load_scene(r["scene"])
+    g = model.generate(scene, "place-on", r["trajector"], r["reference"], samples=2, seed=7)
+    np.testing.assert_array_equal(rpdhmm.read_trajectory_csv(out_csv), g.trajectory)
+    for k in (1, 2):
+        np.testing.assert_array_equal(
+            rpdhmm.read_trajectory_csv(work / f"traj_sample{k}.csv"), g.samples[k - 1])
+    assert out_png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_generate_without_output_writes_csv_to_stdout(work, model_path, request_place_on,
+                                                      capsys):
+    r = request_place_on
+    code, out, err = run(["generate", model_path, "--scene", r["scene"], "--verb", "place-on",
+                          "--trajector", r["trajector"], "--reference", r["reference"],
+                          "--anchoring", "paper", "--pin", "state"], capsys)
+    assert code == 0
+    path = work / "stdout.csv"
+    path.write_text(out, encoding="utf-8")
+    model = rpdhmm.Model.load(model_path)
+    g = model.generate(rpdhmm.load_scene(r["scene"]), "place-on", r["trajector"],
+                       r["reference"], anchoring="paper", pin="state")
+    np.testing.assert_array_equal(rpdhmm.read_trajectory_csv(path), g.trajectory)
+    assert "rpdhmm generate: place-on" in err  # the summary goes to stderr
+
+
+def test_generate_c3_verb_needs_no_reference(model_path, request_place_on, capsys):
+    r = request_place_on
+    code, out, _ = run(["generate", model_path, "--scene", r["scene"], "--verb", "raise",
+                        "--trajector", r["trajector"]], capsys)
+    assert code == 0 and out.startswith("x,y\n")
+
+
+# ----------------------------------------------------------------------------- recognize, evaluate
+
+
+def test_recognize_ranks_the_generating_pair_first(work, model_path, request_place_on, capsys):
+    r = request_place_on
+    traj = work / "recognize.csv"
+    model = rpdhmm.Model.load(model_path)
+    scene = rpdhmm.load_scene(r["scene"])
+    rpdhmm.write_trajectory_csv(traj, model.generate(scene, "place-on", r["trajector"],
+                                                     r["reference"]).trajectory)
+    code, out, _ = run(["recognize", model_path, "--scene", r["scene"], "--trajectory", traj,
+                        "--top", 3], capsys)
+    assert code == 0
+    assert f"best: place-on relative to {r['reference']}" in out
+    assert f"trajector {r['trajector']} (the object nearest" in out
+    rows = [ln.split() for ln in out.splitlines()[3:]]
+    assert len(rows) == 3 and rows[0][:3] == ["1", "place-on", r["reference"]]
+    scores = [float(row[3]) for row in rows]
+    assert scores == sorted(scores, reverse=True)
+
+
+def test_evaluate_matches_the_experiment(work, model_path, data, api, capsys):
+    out_json = work / "evaluate.json"
+    code, out, _ = run(["evaluate", model_path, data / "RA-5", "--json", out_json], capsys)
+    assert code == 0
+    doc = json.loads(out_json.read_text(encoding="utf-8"))
+    for verb, d in doc["D"].items():
+        assert d == pytest.approx(api.D[verb][TAKE], rel=1e-12), verb
+        assert f"{d:.2f}" in out
+    assert doc["recognition_accuracy"] == pytest.approx(api.recognition_accuracy)
+    assert doc["references"] == {v: ["ground truth"] for v in rpdhmm.VERBS}
+    assert f"verb recognition {doc['recognised']}/{doc['demonstrations']}" in out
+
+
+def test_evaluate_without_ground_truth_uses_the_best_reference(work, model_path, data,
+                                                               capsys):
+    demos = rpdhmm.load_dataset(data / "RA-5")
+    plain = work / "RA-5-plain"
+    rpdhmm.save_dataset(plain, demos)
+    code, out, _ = run(["evaluate", model_path, plain, "--json", work / "plain.json"], capsys)
+    assert code == 0 and "recognised" in out
+    doc = json.loads((work / "plain.json").read_text(encoding="utf-8"))
+    assert doc["references"] == {v: ["recognised"] for v in rpdhmm.VERBS}
+    assert all(np.isfinite(d) and d >= 0 for d in doc["D"].values())
+
+
+# ----------------------------------------------------------------------------- execute
+
+
+@pytest.mark.skipif(not _has_pinocchio(), reason="needs Pinocchio")
+def test_execute_plans_the_joint_trajectory(work, model_path, request_place_on, capsys):
+    from rpdhmm import robot
+
+    r = request_place_on
+    prefix = work / "arm"
+    code, out, err = run(["execute", model_path, "--scene", r["scene"], "--verb", "place-on",
+                          "--trajector", r["trajector"], "--reference", r["reference"],
+                          "-o", work / "joints.csv", "--npz", work / "joints.npz",
+                          "--plot", prefix], capsys)
+    assert code == 0, err
+    assert "waypoints:" in out and "converged" in out and "time scale x" in out
+    _times, q, names = robot.load_trajectory_csv(work / "joints.csv")
+    jt = robot.load_trajectory_npz(work / "joints.npz")
+    np.testing.assert_array_equal(q, jt.q)
+    assert len(names) == 7 and q.shape[0] == len(jt.status)
+    assert f"waypoints: {len(jt.status)}; converged: {int(jt.converged.sum())}" in out
+    for name in ("joints", "tool_path"):
+        assert Path(f"{prefix}_{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_execute_without_pinocchio_is_one_line(model_path, request_place_on, capsys,
+                                               monkeypatch):
+    monkeypatch.setitem(sys.modules, "rpdhmm.robot", None)
+    monkeypatch.delattr(rpdhmm, "robot", raising=False)
+    r = request_place_on
+    code, _, err = run(["execute", model_path, "--scene", r["scene"], "--verb", "place-on",
+                        "--trajector", r["trajector"], "--reference", r["reference"]], capsys)
+    assert_one_line_error(code, err, "execute")
+
+
+# ----------------------------------------------------------------------------- failure paths
+
+
+@pytest.fixture(scope="module")
+def bad_files(work) -> dict[str, Path]:
+    d = work / "bad"
+    d.mkdir()
+    (d / "broken.json").write_text("{not json", encoding="utf-8")
+    (d / "scene_wrong.json").write_text('{"format": "rpdhmm-scene", "version": 1, '
+                                        '"objects": {"a": [1, "x"]}}', encoding="utf-8")
+    (d / "traj.csv").write_text("x,y\n1,2\n3,oops\n", encoding="utf-8")
+    (d / "calib.json").write_text('{"format": "rpdhmm.calibration"}', encoding="utf-8")
+    ds = d / "dataset"
+    ds.mkdir()
+    (ds / "manifest.json").write_text('{"format": "rpdhmm-dataset", "version": 1, '
+                                      '"demonstrations": [{"id": "a"}]}', encoding="utf-8")
+    return {"dir": d}
+
+
+def _failure_cases(model, data, request, traj, bad):
+    d = bad["dir"]
+    scene = request["scene"]
+    gen = ["generate", model, "--scene", scene, "--verb", "place-on", "--trajector",
+           request["trajector"], "--reference", request["reference"]]
+    return [
+        ("generate", ["generate", d / "missing.json", *gen[2:]]),
+        ("generate", ["generate", d / "broken.json", *gen[2:]]),
+        ("generate", ["generate", model, "--scene", d / "broken.json", *gen[4:]]),
+        ("generate", ["generate", model, "--scene", d / "scene_wrong.json", *gen[4:]]),
+        ("generate", ["generate", model, "--scene", d / "missing.json", *gen[4:]]),
+        ("generate", [*gen[:5], "fly-away", *gen[6:]]),
+        ("generate", [*gen[:7], "ghost", *gen[8:]]),
+        ("generate", [*gen[:9], "ghost"]),
+        ("generate", gen[:8]),  # a C1 verb without its reference
+        ("generate", [*gen, "--samples", "-3"]),
+        ("generate", gen[:4]),  # missing required options
+        ("recognize", ["recognize", model, "--scene", scene, "--trajectory",
+                       d / "none.csv"]),
+        ("recognize", ["recognize", model, "--scene", scene, "--trajectory", d / "traj.csv"]),
+        ("recognize", ["recognize", model, "--scene", scene, "--trajectory", traj,
+                       "--trajector", "ghost"]),
+        ("recognize", ["recognize", d / "broken.json", "--scene", scene, "--trajectory", traj]),
+        ("train", ["train", d / "nowhere", "-o", d / "m.json"]),
+        ("train", ["train", d / "dataset", "-o", d / "m.json"]),
+        ("train", ["train", data / "TA-9", "-o", d / "m.json", "--states", "6,x"]),
+        ("evaluate", ["evaluate", model, d / "nowhere"]),
+        ("evaluate", ["evaluate", d / "broken.json", data / "RA-5"]),
+        ("inspect", ["inspect", d / "broken.json"]),
+        ("inspect", ["inspect", d / "missing.json"]),
+        ("execute", ["execute", *gen[1:5], "fly-away", *gen[6:]]),
+        ("execute", ["execute", *gen[1:], "--calibration", d / "calib.json"]),
+        ("execute", ["execute", *gen[1:], "--robot", "r2d2"]),
+        ("demo", ["demo", "--out", d / "demo", "--sizes", "0,12", "--serial"]),
+    ]
+
+
+def test_bad_input_gives_one_line_and_status_2(model_path, data, request_place_on, bad_files,
+                                               capsys):
+    traj = bad_files["dir"] / "good.csv"
+    rpdhmm.write_trajectory_csv(traj, np.array([[10.0, 20.0]] * 40))
+    cases = _failure_cases(model_path, data, request_place_on, traj, bad_files)
+    for sub, argv in cases:
+        if sub == "execute" and not _has_pinocchio():
+            continue
+        code, _, err = run(argv, capsys)
+        assert_one_line_error(code, err, sub)
+
+
+def test_bad_input_in_a_real_process(model_path, request_place_on, bad_files):
+    d = bad_files["dir"]
+    r = request_place_on
+    for sub, argv in [
+        ("generate", ["generate", model_path, "--scene", r["scene"], "--verb", "ghost-verb",
+                      "--trajector", r["trajector"], "--reference", r["reference"]]),
+        ("inspect", ["inspect", d / "broken.json"]),
+        ("train", ["train", d / "nowhere", "-o", d / "m.json"]),
+    ]:
+        proc = run_process(argv)
+        assert_one_line_error(proc.returncode, proc.stderr, sub)
+        assert proc.stdout == ""
+
+
+def test_unexpected_errors_keep_their_traceback(monkeypatch):
+    def boom(args):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(cli, "_cmd_inspect", boom)
+    with pytest.raises(RuntimeError, match="a bug"):
+        cli.main(["inspect", "whatever.json"])
+
+
+def test_debug_variable_shows_the_traceback(monkeypatch, bad_files):
+    monkeypatch.setenv("RPDHMM_DEBUG", "1")
+    with pytest.raises(ValueError):
+        cli.main(["inspect", str(bad_files["dir"] / "broken.json")])
+
+
+# ----------------------------------------------------------------------------- real processes
+
+
+def test_a_whole_session_in_real_processes(work, data, model_path, request_place_on):
+    r = request_place_on
+    traj = work / "process.csv"
+    proc = run_process(["generate", model_path, "--scene", r["scene"], "--verb", "place-on",
+                        "--trajector", r["trajector"], "--reference", r["reference"],
+                        "-o", traj])
+    assert proc.returncode == 0 and proc.stderr == ""
+    proc = run_process(["recognize", model_path, "--scene", r["scene"], "--trajectory", traj])
+    assert proc.returncode == 0 and "best: place-on" in proc.stdout
+    proc = run_process(["inspect", model_path])
+    assert proc.returncode == 0 and "place-on" in proc.stdout
+
+
+def test_console_script_entry_point_is_declared():
+    pyproject = Path(__file__).resolve().parents[2] / "pyproject.toml"
+    if not pyproject.is_file():
+        pytest.skip("not run from the source tree")
+    text = pyproject.read_text(encoding="utf-8")
+    section = text.split("[project.scripts]", 1)[1].split("\n[", 1)[0]
+    assert 'rpdhmm = "rpdhmm.cli:main"' in section
+    assert callable(cli.main)
+
+
+# ----------------------------------------------------------------------------- progress bar
+
+
+class _Tty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_bar_draws_on_a_terminal_only():
+    tty = _Tty()
+    bar = cli.ProgressBar("rpdhmm x", stream=tty)
+    assert bar.enabled
+    bar.update(1, 4, "stage one")
+    bar.detail("jobs 3/10")
+    bar.update(4, 4, "done")
+    bar.close()
+    text = tty.getvalue()
+    assert text.startswith("\r") and text.endswith("\n")
+    assert "[######------------------] 1/4 stage one" in text
+    assert "[########################] 4/4 done" in text
+    plain = io.StringIO()
+    bar = cli.ProgressBar("rpdhmm x", stream=plain)
+    assert not bar.enabled
+    bar.update(1, 2, "x")
+    bar.close()
+    assert plain.getvalue() == ""
+    quiet = cli.ProgressBar("rpdhmm x", stream=_Tty(), enabled=False)
+    quiet.update(1, 2, "x")
+    quiet.close()
+    assert quiet.stream.getvalue() == ""
+
+
+def test_quiet_disables_the_bar():
+    args = cli.build_parser().parse_args(["inspect", "m.json", "--quiet"])
+    assert cli._bar(args, "inspect").enabled is False
+
+
+def test_counting_executor_reports_jobs():
+    from rpdhmm.learner import _Serial
+
+    seen = []
+    ex = cli._CountingExecutor(_Serial(), lambda d, t: seen.append((d, t)))
+    futures = [ex.submit(pow, 2, k) for k in range(3)]
+    assert [f.result() for f in futures] == [1, 2, 4]
+    assert seen == [(1, 1), (2, 2), (3, 3)]
+    ex.shutdown()

@@ -1,0 +1,305 @@
+"""The main job's report (rpdhmm demo): its numbers, its HTML, its figures.
+
+One real ``python -m rpdhmm demo`` run on a small configuration (TA-2 and
+TA-4, state counts 6 and 10) is shared by the module; its ``results.json``
+and ``report.md`` are compared with :func:`rpdhmm.experiment.run_experiment`
+on the same seed, sizes and configuration.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rpdhmm
+from rpdhmm import figures, report
+from rpdhmm.experiment import run_experiment
+from rpdhmm.learner import LearnerConfig
+
+SEED = 3
+SIZES = (2, 4)
+STATES = (6, 10)
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _has_pinocchio() -> bool:
+    try:
+        import pinocchio  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    env = dict(os.environ, MPLBACKEND="Agg")
+    proc = subprocess.run(
+        [sys.executable, "-m", "rpdhmm", "demo", "--out", str(out), "--seed", str(SEED),
+         "--sizes", ",".join(map(str, SIZES)), "--states", ",".join(map(str, STATES))],
+        capture_output=True, text=True, env=env, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr == ""  # not a terminal: no progress bar
+    assert "report.md" in proc.stdout
+    return out
+
+
+@pytest.fixture(scope="module")
+def api():
+    return run_experiment(seed=SEED, sizes=SIZES, config=LearnerConfig(state_counts=STATES),
+                          executor="serial")
+
+
+@pytest.fixture(scope="module")
+def results(demo_dir) -> dict:
+    return json.loads((demo_dir / "results.json").read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def markdown(demo_dir) -> str:
+    return (demo_dir / "report.md").read_text(encoding="utf-8")
+
+
+# ----------------------------------------------------------------------------- the numbers
+
+
+def test_results_json_equals_the_api(results, api):
+    Lmax = max(SIZES)
+    assert results["seed"] == SEED and results["version"] == rpdhmm.__version__
+    assert results["sizes"] == list(SIZES)
+    assert results["table2"] == api.table2
+    assert results["states"] == api.states
+    assert results["reference_accuracy"] == pytest.approx(api.reference_accuracy, abs=0)
+    assert results["reference_counts"] == list(api.reference_counts)
+    assert results["reference_counts"][1] > 0  # L = 4 counts
+    assert results["recognition_accuracy"] == pytest.approx(api.recognition_accuracy, abs=0)
+    assert set(results["D"]) == set(api.D)
+    for verb, per in api.D.items():
+        assert set(results["D"][verb]) == {str(L) for L in per}
+        for L, d in per.items():
+            assert results["D"][verb][str(L)] == pytest.approx(d, rel=1e-12), (verb, L)
+    for verb, d in api.D_variants.items():
+        assert results["D_variants"][verb] == pytest.approx(d, rel=1e-12)
+        assert results["D_anchoring"][verb] == pytest.approx(
+            {"origin": d["origin/frame"], "paper": d["paper/frame"]}, rel=1e-12)
+        # the default (origin anchoring, frame pin) is what D holds
+        assert results["D_anchoring"][verb]["origin"] == pytest.approx(
+            results["D"][verb][str(Lmax)], rel=1e-12)
+    assert set(results["learn_seconds"]) == set(api.learn_seconds)
+    assert all(s > 0 for s in results["learn_seconds"].values())
+    for verb, rep in api.reports[Lmax].items():
+        for t, s in rep.type_scores.items():
+            assert results["type_scores"][verb][t]["raw"] == pytest.approx(s.loglik_per_frame)
+
+
+def test_report_md_carries_the_numbers(markdown, results, api):
+    Lmax = max(SIZES)
+    fmt = report.fmt
+    for verb, per in api.D.items():
+        row = f"| {verb} | " + " | ".join(fmt(per[L]) for L in api.sizes) + " |"
+        assert row in markdown, row
+    for verb, r in api.reports[Lmax].items():
+        assert re.search(rf"\| {re.escape(verb)} \| {r.chosen_type} \| "
+                         rf"{rpdhmm.NATURAL_FRAME[verb]} \| (yes|\*\*no\*\*) \| {r.n_states} \|",
+                         markdown), verb
+        d = api.D_variants[verb]
+        assert (f"| {verb} | {r.chosen_type} | " + " | ".join(
+            fmt(d[k]) for k in ("origin/frame", "origin/state", "paper/frame", "paper/state"))
+            in markdown)
+        assert f"| {verb} | {fmt(results['learn_seconds'][verb])} |" in markdown
+    right, total = api.reference_counts
+    assert f"{right}/{total}" in markdown
+    assert f"{100 * api.recognition_accuracy:.1f} %" in markdown
+    for heading in ("Table I", "Table II", "Fig. 5", "Fig. 6", "Fig. 7", "Fig. 8", "Fig. 9",
+                    "Learning time per verb", "Anchoring and start pin", "Robot"):
+        assert f"## {heading}" in markdown, heading
+
+
+def test_table_i_counts_come_from_the_data(markdown):
+    exp = rpdhmm.make_experiment(SEED)
+    for L in SIZES:
+        demos = exp.training(L)
+        objs = np.mean([len(d.scene.objects) for d in demos])
+        assert f"| TA-{L} | A (demonstrator) | 7 | {L} | {len(demos)} | {objs:.1f} |" in markdown
+    assert "| RA-5 | A (demonstrator) | 7 | 5 | 35 |" in markdown
+    assert "| TA-3 |" not in markdown  # only the sizes that were run
+
+
+def test_fig7_numbers_are_the_models(results, api):
+    f7 = results["fig7"]
+    exp = rpdhmm.make_experiment(SEED)
+    demo = next(d for d in exp.test if d.id == f7["demonstration"])
+    assert demo.verb == "place-on" and demo.trajector == f7["trajector"]
+    assert set(f7["by_L"]) == {str(L) for L in SIZES if L in report.FIG7_SIZES}
+    for L, d in f7["by_L"].items():
+        model = api.models[int(L)]
+        g = model.generate(demo.scene, "place-on", f7["trajector"],
+                           report.request_reference(model, "place-on", f7["landmark"]))
+        assert d["D"] == pytest.approx(rpdhmm.generation_error(demo.trajectory, g.trajectory))
+        assert d["final_state_vertical_variance"] == pytest.approx(
+            float(model["place-on"].hmm.covars_[-1][1, 1]))
+
+
+def test_robot_section(results, markdown):
+    rob = results["robot"]
+    if _has_pinocchio():
+        assert rob["available"] is True
+        assert 0.0 <= rob["ik_success_rate"] <= 1.0
+        assert rob["converged"] == round(rob["ik_success_rate"] * rob["waypoints"])
+        assert rob["velocity_scale_factor"] >= 1.0
+        assert rob["worst_position_residual_m"] >= 0.0
+        assert f"{rob['converged']}/{rob['waypoints']}" in markdown
+        assert "velocity scale factor" in markdown
+    else:
+        assert rob["available"] is False
+        assert "Not run" in markdown
+
+
+def test_robot_section_says_so_without_pinocchio(monkeypatch):
+    monkeypatch.setitem(sys.modules, "rpdhmm.robot", None)
+    monkeypatch.delattr(rpdhmm, "robot", raising=False)
+    summary = report.execute_on_robot(np.zeros((5, 2)))
+    assert summary["available"] is False and summary["reason"]
+
+
+# ----------------------------------------------------------------------------- the HTML
+
+
+def test_html_is_the_same_document_and_self_contained(demo_dir, markdown):
+    page = (demo_dir / "report.html").read_text(encoding="utf-8")
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    assert "<style>" in page and "<link" not in page and "<script" not in page
+    assert not re.search(r'(src|href)="https?:', page)
+    images = re.findall(r'<img src="([^"]+)"', page)
+    assert images == re.findall(r"!\[[^\]]*\]\(([^)]+)\)", markdown)
+    assert len(images) >= 5
+    for name in images:
+        assert (demo_dir / name).is_file(), name
+    assert page.count("<table>") == markdown.count("\n|---|") + markdown.startswith("|---|")
+    for line in markdown.splitlines():
+        if line.startswith("| ") and "**" not in line and "`" not in line:
+            for cell in line.strip("|").split(" | "):
+                cell = cell.strip()
+                if cell:
+                    assert f"<td>{_html(cell)}</td>" in page or f"<th>{_html(cell)}</th>" in page
+
+
+def _html(text: str) -> str:
+    import html
+
+    return html.escape(text)
+
+
+def test_inline_markup_is_escaped_and_converted():
+    page = report.to_html([report.Paragraph("a <b> & `x<y` **z**"),
+                           report.Table(["h"], [["`c`"]]), report.Bullets(["**b**"])], "t<")
+    assert "<p>a &lt;b&gt; &amp; <code>x&lt;y</code> <strong>z</strong></p>" in page
+    assert "<td><code>c</code></td>" in page and "<li><strong>b</strong></li>" in page
+    assert "<title>t&lt;</title>" in page
+    md = report.to_markdown([report.Heading("H", 2), report.Table(["a", "b"], [["1", "2"]])])
+    assert md == "## H\n\n| a | b |\n|---|---|\n| 1 | 2 |\n"
+
+
+# ----------------------------------------------------------------------------- the figures
+
+
+def _png_content(path: Path) -> tuple[float, int]:
+    from matplotlib import image
+
+    assert path.read_bytes()[:8] == PNG_MAGIC, path
+    img = image.imread(str(path))
+    rgb = (np.asarray(img)[..., :3] * 255).round().astype(np.uint32)
+    non_white = float(np.mean(np.any(rgb < 245, axis=-1)))
+    colours = len(np.unique((rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]))
+    return non_white, colours
+
+
+def test_demo_figures_are_pngs_with_content(demo_dir):
+    names = sorted(p.name for p in demo_dir.glob("*.png"))
+    expected = {"fig5_output_densities_place_on.png", "fig6_type_scores.png",
+                "fig7_training_sizes_place_on.png", "fig8_combinations.png",
+                "fig9_error_vs_size.png"}
+    if _has_pinocchio():
+        expected |= {"robot_joints.png", "robot_tool_path.png"}
+    assert expected == set(names)
+    for name in names:
+        non_white, colours = _png_content(demo_dir / name)
+        assert non_white > 0.04, (name, non_white)
+        assert colours > 100, (name, colours)
+
+
+def _check_axes(fig, image_plane: bool = False) -> None:
+    axes = [ax for ax in fig.axes if ax.get_visible() and ax.axison and ax.get_label()
+            != "<colorbar>"]
+    assert axes
+    for ax in axes:
+        assert ax.get_xlabel() and ax.get_ylabel(), ax.get_title()
+        if image_plane:
+            assert ax.get_aspect() == 1.0
+            x0, x1 = ax.get_xlim()
+            y0, y1 = ax.get_ylim()
+            assert x0 <= 0 and x1 >= 320 and y0 <= 0 and y1 >= 240  # y up: y0 < y1
+
+
+def test_figure_functions_label_every_axis(api, tmp_path):
+    Lmax = max(SIZES)
+    model = api.models[Lmax]
+    fig = figures.output_densities(model["place-on"])
+    _check_axes(fig)
+    assert [a.get_label() == "<colorbar>" for a in fig.axes] == [False] * 3 + [True]
+    reports = api.reports[Lmax]
+    fig = figures.type_scores({v: r.type_scores for v, r in reports.items()},
+                              {v: r.chosen_type for v, r in reports.items()})
+    _check_axes(fig)
+    assert sum(1 for a in fig.axes if a.get_visible() and a.axison) == 7
+    exp = rpdhmm.make_experiment(SEED)
+    demo, req = next((d, r) for d, r in zip(exp.test, exp.requests) if d.verb == "place-on")
+    gen = {L: api.models[L].generate(req.scene, "place-on", req.trajector,
+                                     report.request_reference(api.models[L], "place-on",
+                                                              req.reference))
+           for L in SIZES}
+    _check_axes(figures.training_sizes(req.scene, req.trajector, req.reference,
+                                       demo.trajectory, gen), image_plane=True)
+    gen8 = [model.generate(report.FIG8_SCENE, v, t, report.request_reference(model, v, r),
+                           samples=2, seed=1) for v, t, r in report.FIG8_REQUESTS]
+    fig = figures.combinations(report.FIG8_SCENE, report.FIG8_REQUESTS, gen8)
+    _check_axes(fig, image_plane=True)
+    assert sum(1 for a in fig.axes if a.get_visible()) == len(report.FIG8_REQUESTS) + 1
+    _check_axes(figures.error_vs_size(api.D))
+    fig = figures.generated_trajectory(report.FIG8_SCENE, gen8[0], "obj3", "obj2")
+    _check_axes(fig, image_plane=True)
+    path = figures.save(fig, tmp_path / "one.png")
+    non_white, colours = _png_content(path)
+    assert non_white > 0.04 and colours > 100
+
+
+def test_fig8_jumps_over_either_landmark_to_opposite_sides(api):
+    model = api.models[max(SIZES)]
+    (a, b) = (model.generate(report.FIG8_SCENE, v, t, r) for v, t, r in report.FIG8_REQUESTS[:2])
+    start = report.FIG8_SCENE["obj3"][0]
+    assert a.trajectory[-1, 0] > start > b.trajectory[-1, 0]
+
+
+def test_ellipse_of_a_covariance():
+    w, h, ang = figures.ellipse_1sigma(np.diag([9.0, 4.0]))
+    assert (w, h) == pytest.approx((6.0, 4.0)) and math.isclose(abs(ang) % 180, 0, abs_tol=1e-9)
+    c, s = math.cos(0.5), math.sin(0.5)
+    R = np.array([[c, -s], [s, c]])
+    w, h, ang = figures.ellipse_1sigma(R @ np.diag([16.0, 1.0]) @ R.T)
+    assert (w, h) == pytest.approx((8.0, 2.0))
+    assert math.radians(ang) % math.pi == pytest.approx(0.5)
+
+
+def test_run_demo_refuses_bad_sizes(tmp_path):
+    with pytest.raises(ValueError, match="sizes"):
+        report.run_demo(tmp_path, sizes=[0, 12], executor="serial")
