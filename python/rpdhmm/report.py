@@ -514,8 +514,8 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
     b: list[Block] = [
         Heading(_TITLE, 1),
         Paragraph(f"rpdhmm {__version__}, demonstrator seed {res.seed}. Reproduces the "
-                  "experiment of Sugiura, Iwahashi and Kashioka, *Motion Generation by "
-                  "Reference-Point-Dependent Trajectory HMMs* (IROS 2011), Sec. V-VI, with "
+                  "experiment of Sugiura, Iwahashi and Kashioka, \"Motion Generation by "
+                  "Reference-Point-Dependent Trajectory HMMs\" (IROS 2011), Sec. V-VI, with "
                   "the embedded demonstrator (`rpdhmm.demonstrator`) standing in for the "
                   f"paper's Subject A: learn seven verbs from TA-{Lmin} ... TA-{Lmax}, "
                   "evaluate on RA-5. Every number below is computed by this run; the "
