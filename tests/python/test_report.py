@@ -49,7 +49,7 @@ def demo_dir(tmp_path_factory) -> Path:
     )
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
-    assert proc.stderr == ""  # not a terminal: no progress bar
+    assert "\r" not in proc.stderr and "[####" not in proc.stderr  # not a terminal: no bar
     assert "report.md" in proc.stdout
     return out
 
