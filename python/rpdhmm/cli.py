@@ -4,12 +4,16 @@ Subcommands (each has ``--help``)::
 
     rpdhmm demo [--out DIR] [--seed S]          the paper's experiment and its report
     rpdhmm simulate [--seed S] -o DIR           the demonstrator's TA-9 and RA-5 as files
-    rpdhmm train DATASET -o MODEL               learn every verb of a dataset
-    rpdhmm generate MODEL --scene ... --verb ... --trajector ... [--reference ...]
-    rpdhmm recognize MODEL --scene ... --trajectory traj.csv
-    rpdhmm evaluate MODEL DATASET               D per verb and verb recognition
+    rpdhmm train DATASET -o MODEL [--states 6,10,14,18] [--take L] [--serial]
+    rpdhmm generate MODEL --scene S.json --verb V --trajector ID [--reference ID]
+                    [-o traj.csv] [--plot traj.png] [--samples K]
+                    [--anchoring origin|paper] [--pin frame|state]
+    rpdhmm recognize MODEL --scene S.json --trajectory traj.csv [--trajector ID] [--top K]
+    rpdhmm evaluate MODEL DATASET [--json FILE] D per verb and verb recognition
     rpdhmm inspect MODEL                        what a model file holds
-    rpdhmm execute MODEL --scene ... --verb ... --trajector ... [--robot pa10]
+    rpdhmm execute MODEL --scene ... --verb ... --trajector ... [--reference ...]
+                   [--robot pa10|panda|ur5] [--calibration FILE] [-o joints.csv]
+                   [--npz joints.npz] [--plot PREFIX]
 
 Long work shows a progress bar on stderr when stderr is a terminal (not
 with ``--quiet``). Bad input (a missing or malformed file, an unknown verb or
