@@ -149,9 +149,9 @@ class _CountingExecutor(Executor):
 
 
 def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingExecutor:
-    from .learner import _default_executor, _Serial
+    from .learner import default_executor, SerialExecutor
 
-    inner = _Serial() if serial else _default_executor()
+    inner = SerialExecutor() if serial else default_executor()
     return _CountingExecutor(inner, on_change)
 
 

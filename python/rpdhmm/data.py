@@ -276,6 +276,11 @@ class Scene:
         object.__setattr__(self, "objects", MappingProxyType(objects))
         object.__setattr__(self, "center", center)
 
+    def __reduce__(self):
+        # The read-only mapping does not pickle; rebuild from plain data (and
+        # validate again), so scenes travel to process pools and dask workers.
+        return (Scene, ({k: v.copy() for k, v in self.objects.items()}, self.center.copy()))
+
     @property
     def m(self) -> int:
         """Dimension of the positions (2 or 3)."""

@@ -65,8 +65,10 @@ from .delta import STANDARD_WINDOWS, as_windows
 __all__ = [
     "FRAME_TYPES",
     "LearnerConfig",
+    "SerialExecutor",
     "TypeScore",
     "VerbReport",
+    "default_executor",
     "fit_verb",
     "learn",
 ]
@@ -418,7 +420,9 @@ def _timed(fn, *args):
     return out, time.perf_counter() - t
 
 
-def _default_executor() -> Executor:
+def default_executor() -> Executor:
+    """The learner's default: a process pool with one worker per core (at most
+    8), each worker's numeric libraries limited to one thread."""
     return ProcessPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 8)),
                                initializer=_limit_threads)
 
@@ -434,7 +438,7 @@ def _limit_threads() -> None:
         pass
 
 
-class _Serial(Executor):
+class SerialExecutor(Executor):
     """Runs every job at once in the calling thread."""
 
     def submit(self, fn, /, *args, **kwargs):
@@ -495,7 +499,7 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
                  f"several for verb {verb!r}")
 
     own = executor is None
-    ex: Executor = _default_executor() if own else (_Serial() if executor == "serial" else executor)
+    ex: Executor = default_executor() if own else (SerialExecutor() if executor == "serial" else executor)
     try:
         return _learn(by_verb, cfg, ex, VerbModel)
     finally:

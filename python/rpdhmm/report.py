@@ -367,7 +367,7 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     the work advances; ``robot=False`` leaves out the robot section's
     computation (the section then says so).
     """
-    from .learner import _default_executor, _Serial
+    from .learner import default_executor, SerialExecutor
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -377,7 +377,7 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
                          f"1 to 9, got {list(sizes)}")
     out.mkdir(parents=True, exist_ok=True)
     own = executor is None
-    ex = _default_executor() if own else (_Serial() if executor == "serial" else executor)
+    ex = default_executor() if own else (SerialExecutor() if executor == "serial" else executor)
     try:
         return _run_demo(out, seed, sizes, config, ex, progress, robot, t0)
     finally:

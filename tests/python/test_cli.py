@@ -475,10 +475,10 @@ def test_quiet_disables_the_bar():
 
 
 def test_counting_executor_reports_jobs():
-    from rpdhmm.learner import _Serial
+    from rpdhmm.learner import SerialExecutor
 
     seen = []
-    ex = cli._CountingExecutor(_Serial(), lambda d, t: seen.append((d, t)))
+    ex = cli._CountingExecutor(SerialExecutor(), lambda d, t: seen.append((d, t)))
     futures = [ex.submit(pow, 2, k) for k in range(3)]
     assert [f.result() for f in futures] == [1, 2, 4]
     assert seen == [(1, 1), (2, 2), (3, 3)]

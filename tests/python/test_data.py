@@ -475,3 +475,14 @@ def test_scene_file_errors(tmp_path):
     assert_names(err, "s.json", "center")
     with pytest.raises(FileNotFoundError, match="nope.json"):
         load_scene(tmp_path / "nope.json")
+
+
+def test_scenes_and_demonstrations_pickle():
+    import pickle
+
+    from rpdhmm import make_experiment
+
+    demo = make_experiment(0).ta9[0]
+    again = pickle.loads(pickle.dumps(demo))
+    assert again == demo and again.scene == demo.scene
+    assert list(again.scene.objects) == list(demo.scene.objects)
