@@ -1490,12 +1490,16 @@ def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
         ax.set_ylabel(f"{traj.joint_names[j]} [deg]")
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
+        margin = deg(min(traj.q[:, j].min() - traj.lower[j], traj.upper[j] - traj.q[:, j].max()))
+        limits = (
+            f"limits ±{deg(traj.upper[j]):.0f}°"
+            if np.isclose(traj.lower[j], -traj.upper[j])
+            else f"limits [{deg(traj.lower[j]):.0f}°, {deg(traj.upper[j]):.0f}°]"
+        )
         ax.text(
             0.01,
             0.95,
-            f"limits ±{deg(traj.upper[j]):.0f}°"
-            if np.isclose(traj.lower[j], -traj.upper[j])
-            else f"limits [{deg(traj.lower[j]):.0f}°, {deg(traj.upper[j]):.0f}°]",
+            f"{limits}; closest approach {margin:.0f}° away",
             transform=ax.transAxes,
             va="top",
             fontsize=8,
