@@ -75,7 +75,9 @@ target_compile_features(rpdhmm PUBLIC cxx_std_17)
 target_compile_options(rpdhmm PRIVATE ${_rpdhmm_warnings})
 target_compile_definitions(rpdhmm PRIVATE RPDHMM_VERSION_STRING="${PROJECT_VERSION}")
 if(RPDHMM_NATIVE)
-  target_compile_options(rpdhmm PRIVATE -march=native)
+  # PUBLIC: every translation unit that sees Eigen types of this library must
+  # agree on the vector width (Eigen's alignment), so users compile with it too.
+  target_compile_options(rpdhmm PUBLIC -march=native)
 endif()
 set_target_properties(rpdhmm PROPERTIES EXPORT_NAME rpdhmm VERSION ${PROJECT_VERSION})
 find_package(Threads REQUIRED)

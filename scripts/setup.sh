@@ -30,6 +30,11 @@ fi
 VPIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 "${VPIP[@]}" install --upgrade pip
 "${VPIP[@]}" install "scikit-build-core>=0.10" "pybind11>=2.12" ninja "cmake>=3.18"
-echo "setup: building and installing rpdhmm into .venv"
-"${VPIP[@]}" install --no-build-isolation -Cbuild-dir=build/python ".[test,robot,robots,bench,dev]"
+# The project's own environment is built for this machine's CPU
+# (RPDHMM_NATIVE=0 for a portable build); a plain `pip install .` is portable.
+NATIVE="${RPDHMM_NATIVE:-1}"
+[ "$NATIVE" = "1" ] && NATIVE=ON || NATIVE=OFF
+echo "setup: building and installing rpdhmm into .venv (native CPU code: $NATIVE)"
+"${VPIP[@]}" install --no-build-isolation -Cbuild-dir=build/python \
+  -Ccmake.define.RPDHMM_NATIVE="$NATIVE" ".[test,robot,robots,bench,dev]"
 echo "setup: done ($(.venv/bin/python -c 'import rpdhmm; print("rpdhmm", rpdhmm.__version__)'))"
