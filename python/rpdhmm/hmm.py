@@ -335,7 +335,8 @@ class LeftToRightHMM:
         return int(_core.hmm_min_sequence_length(n, skip, end))
 
     # ------------------------------------------------------------ fitting
-    def fit(self, X: Any, lengths: Any = None, init: Any = None) -> LeftToRightHMM:
+    def fit(self, X: Any, lengths: Any = None, init: Any = None, *,
+            durations: bool = True) -> LeftToRightHMM:
         """Baum-Welch on the sequences of ``X`` (eq. 8 in a fixed frame).
 
         ``init``: initial parameters, a fitted :class:`LeftToRightHMM` or a
@@ -343,6 +344,8 @@ class LeftToRightHMM:
         Without it, the current parameters with ``warm_start`` on a fitted
         model, else uniform temporal segmentation (every sequence needs at
         least ``n_states`` frames). The floor is applied after every M-step.
+        ``durations=False`` skips the Viterbi pass that sets ``durations_``
+        (for fits that are only scored).
         """
         fn = "LeftToRightHMM.fit"
         n, ctype, skip, end = self._settings(fn)
@@ -366,8 +369,11 @@ class LeftToRightHMM:
             n_iter=int(out["n_iter"]),
             converged=bool(out["converged"]),
         )
-        _, _, durations = _core.hmm_viterbi(*self._model_args(fn), X, lengths, threads)
-        self.durations_ = durations.mean(axis=0)
+        if durations:
+            _, _, d = _core.hmm_viterbi(*self._model_args(fn), X, lengths, threads)
+            self.durations_ = d.mean(axis=0)
+        elif hasattr(self, "durations_"):
+            del self.durations_
         return self
 
     # ------------------------------------------------------------ scoring

@@ -228,7 +228,8 @@ def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
         allow_skip=cfg.allow_skip, n_iter=cfg.search_n_iter if search else cfg.n_iter,
         tol=cfg.search_tol if search else cfg.tol, covar_floor=cfg.covar_floor, n_threads=1,
     )
-    return model.fit(np.concatenate(sequences), [len(x) for x in sequences], init=init)
+    return model.fit(np.concatenate(sequences), [len(x) for x in sequences], init=init,
+                     durations=not search)
 
 
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:

@@ -339,3 +339,14 @@ def test_bad_models_and_scoring_input_are_refused(rng):
         LeftToRightHMM(3).score(X)
     skip = _random_model(rng, 4, 2, "full", True)
     assert np.isfinite(skip.score(X[:3]))  # 1 -> 3 -> 4
+
+
+def test_fit_without_durations_skips_only_the_viterbi_pass():
+    rng = np.random.default_rng(3)
+    X = np.cumsum(rng.normal(size=(120, 2)), axis=0)
+    a = LeftToRightHMM(4, n_iter=5).fit(X, [60, 60])
+    b = LeftToRightHMM(4, n_iter=5).fit(X, [60, 60], durations=False)
+    np.testing.assert_array_equal(a.means_, b.means_)
+    assert hasattr(a, "durations_") and not hasattr(b, "durations_")
+    with pytest.raises(AttributeError, match="durations_"):
+        b.generation_durations()
