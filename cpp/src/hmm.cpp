@@ -127,6 +127,10 @@ Sequences check_sequences(const MatrixCRef& X, const IndexVectorCRef& lengths, I
     RPDHMM_CHECK_ARG(T >= min_length, function, "lengths",
                      "sequences of at least " << min_length << " frames (" << why << ")",
                      T << " frames in sequence " << l);
+    // Checked before adding: a sum that overflowed could wrap around to len(X).
+    RPDHMM_CHECK_ARG(T <= X.rows() - total, function, "lengths",
+                     "lengths that sum to len(X) = " << X.rows(),
+                     "sequence " << l << " of " << T << " frames starting at frame " << total);
     total += T;
     s.offsets[static_cast<size_t>(l) + 1] = total;
     s.max_length = std::max(s.max_length, T);

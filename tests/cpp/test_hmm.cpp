@@ -385,6 +385,12 @@ TEST(Hmm, BadInputIsRejectedWithClearMessages) {
   o.covar_floor = -1.0;
   EXPECT_NE(message_of([&] { rpdhmm::fit_em(p, X, lengths_of({10}), o); }).find("covar_floor"),
             std::string::npos);
+  // Lengths whose int64 sum wraps around to len(X) = 10 are refused, not read
+  // past the end of X.
+  const Index big = Index{1} << 62;
+  const std::string wrap = ll(p, X, lengths_of({big, big, big, big + 10}));
+  EXPECT_NE(wrap.find("sum to len(X) = 10"), std::string::npos) << wrap;
+  EXPECT_NE(wrap.find("sequence 0 of"), std::string::npos) << wrap;
   // A skip model scores shorter sequences: 1 -> 3 -> 4 in 3 frames.
   q = random_model(4, 2, CovarianceType::kFull, true, true, gen);
   EXPECT_EQ(ll(q, X, lengths_of({7, 3})), "no exception");
