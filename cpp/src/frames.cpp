@@ -10,6 +10,10 @@
 namespace rpdhmm {
 namespace {
 
+// Upper bound on the generation state sequence (2^40 frames, 8 TiB of state
+// indices): far beyond any memory, and it keeps F + 2L' from overflowing.
+constexpr Index kMaxFeatureFrames = Index{1} << 40;
+
 // Window sums c_k = sum_tau w^(k)(tau): how much of a translation reaches block k.
 VectorXd window_sums(const DeltaWindows& windows) {
   VectorXd c(windows.count());
@@ -392,6 +396,11 @@ GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
     RPDHMM_CHECK_ARG(durations(s) >= 1, "pin_start", "durations",
                      "durations >= 1 (every state visited, eq. 9)",
                      durations(s) << " for state " << s);
+    // Checked before adding: an overflowing sum would wrap around and the
+    // state sequence below would be written past its end.
+    RPDHMM_CHECK_ARG(durations(s) <= kMaxFeatureFrames - F, "pin_start", "durations",
+                     "a total duration of at most " << kMaxFeatureFrames << " frames",
+                     durations(s) << " for state " << s << " after " << F << " frames");
     F += durations(s);
   }
   if (pin != StartPin::None) {

@@ -292,6 +292,13 @@ TEST(Frames, BadInputIsRefusedWithTheArgumentsName) {
   EXPECT_TRUE(
       has(message_of([&] { rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::Frame, 1e-4); }),
           "argument 'durations'"));
+  // Durations whose sum overflows int64 (and would wrap around to a small
+  // state sequence written past its end) are refused.
+  const Index big = std::numeric_limits<Index>::max() - 1;
+  dur << big, 3;
+  EXPECT_TRUE(
+      has(message_of([&] { rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::Frame, 1e-4); }),
+          "a total duration of at most"));
   dur << 2, 2;
   EXPECT_TRUE(
       has(message_of([&] { rpdhmm::pin_start(means, covars, dur, xt, w, StartPin::Frame, 0.0); }),
