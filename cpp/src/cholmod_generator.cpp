@@ -166,7 +166,9 @@ RowMatrixXd solve(const char* function, const DeltaWindows& w, const detail::Gau
                    "windows and precisions that make W^T P W (eq. 24) positive definite",
                    "a singular system (reciprocal condition estimate " << rcond << ")");
   Dense x{c.checked(cholmod_l_solve(CHOLMOD_A, L.p, b.p, c.get()), "solve"), c};
-  return Eigen::Map<const RowMatrixXd>(static_cast<const double*>(x.p->x), T, m);
+  RowMatrixXd out = Eigen::Map<const RowMatrixXd>(static_cast<const double*>(x.p->x), T, m);
+  detail::check_solution(function, g, out);
+  return out;
 }
 
 }  // namespace

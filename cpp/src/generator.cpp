@@ -134,6 +134,14 @@ void throw_singular(const char* function, const GaussianView& g, Index position)
       "a singular system (position " << position << " is not determined to working precision)");
 }
 
+void check_solution(const char* function, const GaussianView& g, const RowMatrixXd& x) {
+  const Index bad = first_non_finite(x);
+  RPDHMM_CHECK_ARG(bad < 0, function, g.state_index ? "state_means" : "means",
+                   "means and precisions whose products P mu (eq. 24) and solution stay "
+                   "within the range of a double (about 1e308)",
+                   "an overflow to inf or NaN at position " << bad);
+}
+
 }  // namespace detail
 
 namespace {
@@ -373,6 +381,7 @@ RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
   RowMatrixXd x;
   assemble_and_factor(function, windows, g, band, x);
   BlockBandedCholesky::from_factor(std::move(band)).back_substitute_in_place(x.data());
+  detail::check_solution(function, g, x);
   return x;
 }
 
@@ -384,6 +393,7 @@ TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& win
   assemble_and_factor(function, windows, g, band, mean_);
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
   chol_.back_substitute_in_place(mean_.data());
+  detail::check_solution(function, g, mean_);
 }
 
 TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,

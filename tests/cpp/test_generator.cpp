@@ -253,6 +253,28 @@ TEST(Generator, SingularSystemIsReported) {
   }
 }
 
+TEST(Generator, OverflowToInfOrNanIsReportedNotReturned) {
+  // Finite input whose products P mu leave the double range: the solution
+  // would be inf/NaN. Both the function and the system refuse it.
+  const auto w = DeltaWindows::standard();
+  const RowMatrixXd means = RowMatrixXd::Constant(30, 6, 1.5e308);
+  const RowMatrixXd prec = RowMatrixXd::Constant(30, 6, 4.0);
+  const auto diag = PrecisionForm::kDiagonal;
+  const std::string msg = message_of([&] { rpdhmm::mlpg(w, means, prec, diag); });
+  EXPECT_NE(msg.find("rpdhmm.mlpg: argument 'means'"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("overflow"), std::string::npos) << msg;
+  EXPECT_NE(message_of([&] { (void)TrajectorySystem(w, means, prec, diag); }).find("overflow"),
+            std::string::npos);
+  const RowMatrixXd big_prec = RowMatrixXd::Constant(30, 6, 1e10);
+  EXPECT_NE(message_of([&] { rpdhmm::mlpg(w, means / 1.5e8, big_prec, diag); }).find("overflow"),
+            std::string::npos);
+  // Large but representable input is solved: the generator is linear in the means.
+  const RowMatrixXd x = rpdhmm::mlpg(w, means / 1.5e8, prec, diag);
+  const RowMatrixXd x1 = rpdhmm::mlpg(w, RowMatrixXd::Constant(30, 6, 1.0), prec, diag);
+  EXPECT_TRUE(x.allFinite());
+  EXPECT_TRUE((x / 1e300).isApprox(x1, 1e-12));
+}
+
 TEST(Generator, BadInputNamesTheArgument) {
   const DeltaWindows w = DeltaWindows::standard();
   std::mt19937_64 gen(8);

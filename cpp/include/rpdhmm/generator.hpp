@@ -80,6 +80,11 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
 /// The error raised when W^T P W is not positive definite to working precision.
 [[noreturn]] void throw_singular(const char* function, const GaussianView& g, Index position);
 
+/// Throws std::invalid_argument (naming the means) unless every entry of the
+/// solution `x` is finite: finite input whose products P mu or whose solution
+/// leave the double range is refused instead of returning inf or NaN.
+void check_solution(const char* function, const GaussianView& g, const RowMatrixXd& x);
+
 }  // namespace detail
 
 /// The linear system of eq. 24 for one state sequence, assembled and factored
