@@ -48,6 +48,8 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_write_text
+
 __all__ = [
     "DATASET_FORMAT",
     "DATASET_VERSION",
@@ -606,21 +608,7 @@ def take_per_verb(demos: Iterable[Demonstration], n: int) -> list[Demonstration]
 
 def _atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_text(path, text)
 
 
 class _JsonObject(dict):

@@ -49,6 +49,7 @@ from typing import Any, Union
 import numpy as np
 
 from . import _core
+from ._io import atomic_write
 from ._validation import as_array, check_positive_int, fail
 
 __all__ = ["FORMAT_VERSION", "EMResult", "LeftToRightHMM"]
@@ -439,7 +440,8 @@ class LeftToRightHMM:
 
     # ------------------------------------------------------------ persistence
     def save(self, path: PathType) -> None:
-        """Write the model to an ``.npz`` file (format version :data:`FORMAT_VERSION`)."""
+        """Write the model to an ``.npz`` file (format version :data:`FORMAT_VERSION`),
+        atomically: a temporary file, then a rename. ``path`` is used as given."""
         self._check_fitted("LeftToRightHMM.save")
         arrays = {
             "format": np.array(_FORMAT_NAME),

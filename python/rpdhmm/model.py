@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_write_text
 from ._validation import as_trajectory, fail
 from .data import Scene
 from .delta import as_windows
@@ -333,15 +334,7 @@ class Model:
     def save(self, path: str | os.PathLike) -> None:
         """Write the model as JSON (atomically: a temporary file, then a rename).
         Floats are written at full precision, so load(save(m)) is exact."""
-        path = Path(path)
-        text = json.dumps(self.to_dict(), allow_nan=False)
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        try:
-            tmp.write_text(text, encoding="utf-8")
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        atomic_write_text(path, json.dumps(self.to_dict(), allow_nan=False))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Model:

@@ -51,6 +51,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without pin
     raise ImportError("rpdhmm.robot needs Pinocchio: pip install pin") from exc
 
 from rpdhmm import robots as _robots
+from rpdhmm._io import atomic_write, atomic_write_text
 
 __all__ = [
     "ROBOT_NAMES",
@@ -638,7 +639,7 @@ def save_calibration(calibration: Calibration, path: str | Path) -> None:
     """Write a calibration as JSON (format in :class:`Calibration`)."""
     if not isinstance(calibration, Calibration):
         raise TypeError(f"calibration: expected a Calibration, got {_describe(calibration)}")
-    Path(path).write_text(json.dumps(calibration.to_dict(), indent=2) + "\n", encoding="utf-8")
+    atomic_write_text(path, json.dumps(calibration.to_dict(), indent=2) + "\n")
 
 
 def load_calibration(path: str | Path) -> Calibration:
@@ -1369,7 +1370,8 @@ def save_trajectory_csv(traj: JointTrajectory, path: str | Path) -> None:
     traj = _check_traj(traj)
     header = ",".join(("time", *tuple(traj.joint_names)))
     table = np.column_stack([traj.times, traj.q])
-    np.savetxt(Path(path), table, delimiter=",", header=header, comments="", fmt="%.17g")
+    with atomic_write(path, "w", encoding="utf-8", newline="\n") as fh:
+        np.savetxt(fh, table, delimiter=",", header=header, comments="", fmt="%.17g")
 
 
 def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
@@ -1404,18 +1406,24 @@ _NPZ_ARRAYS = (
 
 
 def save_trajectory_npz(traj: JointTrajectory, path: str | Path) -> None:
-    """Write every field of a :class:`JointTrajectory` to an ``.npz`` file."""
+    """Write every field of a :class:`JointTrajectory` to an ``.npz`` file
+    (atomically; ``.npz`` is appended to a name without it, as ``np.savez`` does)."""
     traj = _check_traj(traj)
     arrays = {k: np.asarray(getattr(traj, k)) for k in _NPZ_ARRAYS}
-    np.savez(
-        Path(path),
-        robot_name=np.array(traj.robot_name),
-        joint_names=np.array(traj.joint_names),
-        status=np.array([s.value for s in traj.status]),
-        time_scale=np.array(traj.time_scale),
-        peak_velocity_ratio=np.array(traj.peak_velocity_ratio),
-        **arrays,
-    )
+    # np.savez's own rule for a file name: ".npz" is appended when missing.
+    path = Path(path)
+    if not path.name.endswith(".npz"):
+        path = path.with_name(path.name + ".npz")
+    with atomic_write(path) as fh:
+        np.savez(
+            fh,
+            robot_name=np.array(traj.robot_name),
+            joint_names=np.array(traj.joint_names),
+            status=np.array([s.value for s in traj.status]),
+            time_scale=np.array(traj.time_scale),
+            peak_velocity_ratio=np.array(traj.peak_velocity_ratio),
+            **arrays,
+        )
 
 
 def load_trajectory_npz(path: str | Path) -> JointTrajectory:
@@ -1446,6 +1454,14 @@ def load_trajectory_npz(path: str | Path) -> JointTrajectory:
             peak_velocity_ratio=float(f["peak_velocity_ratio"]),
             **{k: np.array(f[k]) for k in _NPZ_ARRAYS},
         )
+
+
+def _save_figure(fig, path: str | Path) -> None:
+    # Atomic like every writer; the format comes from the suffix as in savefig.
+    path = Path(path)
+    fmt = path.suffix[1:].lower() or None
+    with atomic_write(path) as fh:
+        fig.savefig(fh, dpi=110, format=fmt)
 
 
 def _figure(**kw):
@@ -1509,7 +1525,7 @@ def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
         f"{traj.peak_velocity_ratio:.2f} at the nominal rate)"
     )
     if path is not None:
-        fig.savefig(Path(path), dpi=110)
+        _save_figure(fig, path)
     return fig
 
 
@@ -1557,5 +1573,5 @@ def plot_tool_path(traj: JointTrajectory, path: str | Path | None = None):
         f"waypoints converged, max residual {traj.position_error.max() * 1e3:.2g} mm)"
     )
     if path is not None:
-        fig.savefig(Path(path), dpi=110)
+        _save_figure(fig, path)
     return fig
