@@ -190,6 +190,9 @@ class LeftToRightHMM:
         be passed by keyword. ``durations_`` is not set (it needs data).
         """
         means_arr = as_array(means, "LeftToRightHMM.from_params", "means", ndim=2)
+        if means_arr.shape[0] < 1 or means_arr.shape[1] < 1:
+            fail("LeftToRightHMM.from_params", "means", "an (N, D) array with N >= 1 states "
+                 "and D >= 1", f"shape {means_arr.shape}")
         model = cls(n_states=int(means_arr.shape[0]), **params)
         model._set_arrays(model._check_init(
             {"means": means_arr, "covars": covars, "transmat": transmat},
@@ -242,7 +245,8 @@ class LeftToRightHMM:
         else:
             raw = np.asarray(lengths)
             if raw.dtype == object or raw.dtype.kind not in "iu":
-                if raw.dtype.kind == "f" and raw.size and np.all(raw == np.round(raw)):
+                if (raw.dtype.kind == "f" and raw.size and np.all(np.isfinite(raw))
+                        and np.all(raw == np.round(raw))):
                     raw = raw.astype(np.int64)
                 else:
                     fail(function, "lengths", "an array of integer sequence lengths",
@@ -254,6 +258,12 @@ class LeftToRightHMM:
             if lengths.min() < 1:
                 bad = int(np.argmin(lengths))
                 fail(function, "lengths", "positive lengths",
+                     f"length {lengths[bad]} for sequence {bad}")
+            # Each length is at most len(X) first, so the int64 sum cannot
+            # overflow and wrap around to len(X).
+            if lengths.max() > X.shape[0]:
+                bad = int(np.argmax(lengths))
+                fail(function, "lengths", f"lengths that sum to len(X) = {X.shape[0]}",
                      f"length {lengths[bad]} for sequence {bad}")
             total = int(lengths.sum())
             if total != X.shape[0]:
@@ -458,36 +468,93 @@ class LeftToRightHMM:
             arrays["em_log_likelihoods"] = self.em_result_.log_likelihoods
             arrays["em_n_iter"] = np.array(self.em_result_.n_iter)
             arrays["em_converged"] = np.array(self.em_result_.converged)
-        with open(path, "wb") as f:
+        with atomic_write(path) as f:
             np.savez(f, **arrays)
 
     @classmethod
     def load(cls, path: PathType) -> LeftToRightHMM:
-        """Read a model written by :meth:`save`; refuses other or newer formats."""
+        """Read a model written by :meth:`save`; refuses other or newer formats.
+
+        A file that is not such a model (another format, a newer version, a
+        truncated or corrupted file, missing or malformed arrays) raises
+        ``ValueError`` naming the problem; a missing file ``FileNotFoundError``.
+        """
         fn = "LeftToRightHMM.load"
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-        name = str(data["format"]) if "format" in data else None
+        want = f"a file written by LeftToRightHMM.save (format {_FORMAT_NAME!r})"
+        data = _read_npz(path, fn, want)
+        name = _npz_text(data, "format") if "format" in data else None
         if name != _FORMAT_NAME:
-            fail(fn, "path", f"a file written by LeftToRightHMM.save (format {_FORMAT_NAME!r})",
-                 f"format {name!r}")
-        version = int(data["format_version"])
+            fail(fn, "path", want, f"format {name!r}")
+        missing = [k for k in _NPZ_REQUIRED if k not in data]
+        if missing:
+            fail(fn, "path", f"the arrays {', '.join(_NPZ_REQUIRED)}",
+                 f"a file without {', '.join(missing)}")
+        version = _npz_int(data, "format_version", fn)
         if version > FORMAT_VERSION or version < 1:
             fail(fn, "path", f"format version 1 to {FORMAT_VERSION}",
                  f"version {version} (written by a newer rpdhmm: upgrade to read it)")
-        model = cls(**json.loads(str(data["params"])))
+        try:
+            params = json.loads(_npz_text(data, "params", fn))
+            if not isinstance(params, dict):
+                raise TypeError(f"a JSON {type(params).__name__}")
+            model = cls(**params)
+        except (ValueError, TypeError, RecursionError) as err:
+            fail(fn, "params", "the JSON object of constructor parameters", f"{err}"[:200])
+        means = as_array(data["means"], fn, "means", ndim=2)
         model._set_arrays(model._check_init(
-            {"means": data["means"], "covars": data["covars"], "transmat": data["transmat"],
-             "startprob": data["startprob"]}, fn, int(data["means"].shape[1])))
+            {"means": means, "covars": data["covars"], "transmat": data["transmat"],
+             "startprob": data["startprob"]}, fn, int(means.shape[1])))
         if "durations" in data:
-            model.durations_ = data["durations"]
+            durations = as_array(data["durations"], fn, "durations", ndim=1)
+            if durations.shape != (means.shape[0],) or np.any(durations < 0):
+                fail(fn, "durations", f"{means.shape[0]} durations >= 0 (one per state)",
+                     np.array2string(durations, threshold=8))
+            model.durations_ = durations
         if "em_log_likelihoods" in data:
             model.em_result_ = EMResult(
-                log_likelihoods=data["em_log_likelihoods"],
-                n_iter=int(data["em_n_iter"]),
-                converged=bool(data["em_converged"]),
+                log_likelihoods=as_array(data["em_log_likelihoods"], fn, "em_log_likelihoods",
+                                         ndim=1, finite=False),
+                n_iter=_npz_int(data, "em_n_iter", fn),
+                converged=bool(_npz_int(data, "em_converged", fn)),
             )
         return model
+
+
+_NPZ_REQUIRED = ("format_version", "params", "startprob", "transmat", "means", "covars")
+
+
+def _read_npz(path: PathType, function: str, want: str) -> dict[str, np.ndarray]:
+    """Every array of an .npz file, read now; an unreadable file is a ValueError."""
+    import zipfile
+    import zlib
+
+    try:
+        archive = np.load(path, allow_pickle=False)
+        if isinstance(archive, np.lib.npyio.NpzFile):
+            with archive as f:
+                return {k: f[k] for k in f.files}
+    except FileNotFoundError:
+        raise
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error, ValueError) as err:
+        fail(function, "path", want,
+             f"a file that cannot be read as one ({type(err).__name__}: {err})"[:300])
+    fail(function, "path", want, "a .npy array, not an .npz archive")
+
+
+def _npz_text(data: Mapping[str, np.ndarray], key: str, function: str = "") -> str:
+    a = data[key]
+    if a.shape != () or a.dtype.kind != "U":
+        if function:
+            fail(function, key, "a text scalar", f"an array of dtype {a.dtype} and shape {a.shape}")
+        return repr(a)[:80]
+    return str(a)
+
+
+def _npz_int(data: Mapping[str, np.ndarray], key: str, function: str) -> int:
+    a = data[key]
+    if a.shape != () or a.dtype.kind not in "iub":
+        fail(function, key, "an integer scalar", f"an array of dtype {a.dtype} and shape {a.shape}")
+    return int(a)
 
 
 def _band(transmat: np.ndarray) -> np.ndarray:

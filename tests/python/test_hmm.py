@@ -339,3 +339,89 @@ def test_bad_models_and_scoring_input_are_refused(rng):
         LeftToRightHMM(3).score(X)
     skip = _random_model(rng, 4, 2, "full", True)
     assert np.isfinite(skip.score(X[:3]))  # 1 -> 3 -> 4
+
+
+def test_lengths_whose_sum_overflows_are_refused(rng):
+    # (2^62, 2^62, 2^62, 2^62 + 10) sums to 10 in int64: it used to pass the
+    # check, and the kernels then read far past the end of X (a segfault).
+    model = _random_model(rng, 2, 2, "full", False)
+    X = rng.normal(size=(10, 2))
+    big = 2**62
+    with pytest.raises(ValueError, match=r"'lengths': expected lengths that sum to len\(X\) = 10"):
+        model.score(X, [big, big, big, big + 10])
+    with pytest.raises(TypeError, match="'lengths'"):
+        model.score(X, [np.inf, 5.0])
+
+
+def test_kernel_refuses_lengths_whose_sum_overflows(tmp_path):
+    """The compiled kernel checks too (in a subprocess: a regression would crash)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import numpy as np, rpdhmm\n"
+        "from rpdhmm import _core\n"
+        "m = rpdhmm.LeftToRightHMM.from_params(np.zeros((2, 2)), np.stack([np.eye(2)] * 2),\n"
+        "                                      [[0.5, 0.5], [0.0, 1.0]])\n"
+        "big = 2**62\n"
+        "try:\n"
+        "    _core.hmm_log_likelihoods(*m._model_args('t'), np.zeros((10, 2)),\n"
+        "                              np.array([big, big, big, big + 10]), 1, 'scaled')\n"
+        "except ValueError as e:\n"
+        "    print('refused:', e)\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert "refused:" in proc.stdout and "sum to len(X) = 10" in proc.stdout
+
+
+def test_from_params_names_empty_means():
+    with pytest.raises(ValueError, match=r"'means': expected an \(N, D\) array with N >= 1"):
+        LeftToRightHMM.from_params(np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros((0, 0)))
+
+
+@pytest.mark.parametrize(
+    ("damage", "words"),
+    [
+        (lambda b: b[: len(b) // 2], "cannot be read"),
+        (lambda b: b[:10], "cannot be read"),
+        (lambda b: b"", "cannot be read"),
+        (lambda b: b"not an archive\n", "cannot be read"),
+        (lambda b: b[:200] + bytes(x ^ 0xA5 for x in b[200:260]) + b[260:], "'path'"),
+    ],
+    ids=["half", "10-bytes", "empty", "text", "corrupted"],
+)
+def test_load_refuses_damaged_files(rng, tmp_path, damage, words):
+    X, lengths = _trajectories(rng, 2)
+    path = tmp_path / "m.npz"
+    LeftToRightHMM(3, n_iter=2).fit(X, lengths).save(path)
+    path.write_bytes(damage(path.read_bytes()))
+    with pytest.raises(ValueError, match=words) as info:
+        LeftToRightHMM.load(path)
+    assert str(info.value).startswith("rpdhmm.LeftToRightHMM.load:")
+
+
+def test_load_refuses_missing_and_malformed_arrays(rng, tmp_path):
+    X, lengths = _trajectories(rng, 2)
+    path = tmp_path / "m.npz"
+    LeftToRightHMM(3, n_iter=2).fit(X, lengths).save(path)
+    good = dict(np.load(path))
+    for key in ("format_version", "params", "means", "covars", "transmat", "startprob"):
+        arrays = {k: v for k, v in good.items() if k != key}
+        np.savez(tmp_path / "x.npz", **arrays)
+        with pytest.raises(ValueError, match=f"without {key}"):
+            LeftToRightHMM.load(tmp_path / "x.npz")
+    for key, value, words in [("params", np.array("[1, 2]"), "'params'"),
+                              ("params", np.array("{bad"), "'params'"),
+                              ("format_version", np.array("1"), "'format_version'"),
+                              ("durations", np.array([1.0, np.nan, 2.0]), "'durations'"),
+                              ("durations", np.ones(5), "'durations'"),
+                              ("em_n_iter", np.array("x"), "'em_n_iter'")]:
+        np.savez(tmp_path / "x.npz", **dict(good, **{key: value}))
+        with pytest.raises(ValueError, match=words):
+            LeftToRightHMM.load(tmp_path / "x.npz")
+    np.save(tmp_path / "a.npy", np.zeros(3))
+    with pytest.raises(ValueError, match=r"\.npy array"):
+        LeftToRightHMM.load(tmp_path / "a.npy")
+    with pytest.raises(FileNotFoundError):
+        LeftToRightHMM.load(tmp_path / "none.npz")
