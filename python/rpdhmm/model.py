@@ -228,10 +228,10 @@ class VerbModel:
             windows = tuple(tuple(float(c) for c in w) for w in d["windows"])
             as_windows(windows)
             verb, kind = str(d["verb"]), str(d["type"])
-        except (KeyError, TypeError) as err:
+        except (KeyError, TypeError, AttributeError) as err:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: missing or malformed field "
                                    f"{err}") from None
-        except ValueError as err:
+        except (ValueError, OverflowError) as err:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: {err}") from None
         if kind not in ("C1", "C2", "C3", "C4"):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'type': expected one of "
@@ -239,7 +239,19 @@ class VerbModel:
         if hmm.durations_.shape != (hmm.means_.shape[0],):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'durations': expected "
                                    f"{hmm.means_.shape[0]} values, got {hmm.durations_.shape}")
-        return cls(verb, kind, hmm, windows, dict(d.get("training", {})))
+        if not np.all(np.isfinite(hmm.durations_) & (hmm.durations_ >= 0)):
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'durations': expected "
+                                   f"finite durations >= 0, got {hmm.durations_.tolist()}"[:300])
+        D, K = hmm.means_.shape[1], len(windows)
+        if D % K or D // K not in (2, 3):
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'windows': expected K "
+                                   f"windows with D = K m (m = 2 or 3) for means of D = {D}, "
+                                   f"got K = {K}")
+        training = d.get("training", {})
+        if not isinstance(training, Mapping):
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'training': expected an "
+                                   f"object, got {type(training).__name__}")
+        return cls(verb, kind, hmm, windows, dict(training))
 
 
 def _jsonable(obj: Any) -> Any:
@@ -342,10 +354,21 @@ class Model:
         raises :class:`ModelFormatError` naming the file and the problem."""
         path = Path(path)
         try:
-            doc = json.loads(path.read_text(encoding="utf-8"))
+            text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise ModelFormatError(f"rpdhmm.load_model: {path}: no such file") from None
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        except IsADirectoryError:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: a directory, not a model "
+                                   "file") from None
+        except UnicodeDecodeError as err:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: not a JSON model file "
+                                   f"({err})") from None
+        try:
+            doc = json.loads(text)
+        except RecursionError:
+            raise ModelFormatError(f"rpdhmm.load_model: {path}: not a model file (JSON nested "
+                                   "too deeply to read)") from None
+        except ValueError as err:  # JSONDecodeError, and integers too long to convert
             raise ModelFormatError(f"rpdhmm.load_model: {path}: not a JSON model file "
                                    f"({err})") from None
         if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
