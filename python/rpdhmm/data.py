@@ -201,7 +201,10 @@ def _as_vector(
     for item in items:
         if isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
             raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
-    arr = np.array(items, dtype=np.float64)
+    try:
+        arr = np.array(items, dtype=np.float64)
+    except OverflowError:  # an integer beyond the float range (JSON allows any length)
+        raise _fail(owner, field_name, expected, value, demonstration=demonstration) from None
     if arr.ndim != 1 or (m is not None and arr.shape[0] != m) or (m is None and arr.shape[0] not in _AXIS_COUNTS):
         raise _fail(owner, field_name, expected, f"{arr.shape[0]} numbers {_short(items)}",
                     demonstration=demonstration, got_is_text=True)
@@ -633,6 +636,8 @@ def _read_json(path: Path, what: str) -> Any:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: no {what} file here") from None
+    except IsADirectoryError:
+        raise DataError(f"{path}: expected a {what} file, got a directory", file=str(path)) from None
     except UnicodeDecodeError as exc:
         raise DataError(f"{path}: expected UTF-8 text, got undecodable bytes ({exc})", file=str(path)) from None
     try:
@@ -643,6 +648,11 @@ def _read_json(path: Path, what: str) -> Any:
             f"{path}: line {exc.lineno} column {exc.colno}: expected valid JSON, got an error: {exc.msg}",
             file=str(path),
         ) from None
+    except RecursionError:
+        raise DataError(f"{path}: expected a {what} file, got JSON nested too deeply to read",
+                        file=str(path)) from None
+    except ValueError as exc:  # an integer literal too long to convert
+        raise DataError(f"{path}: expected valid JSON numbers, got an error: {exc}", file=str(path)) from None
 
 
 def _json_dumps(obj: Any, indent: int = 0) -> str:
@@ -721,6 +731,8 @@ def read_trajectory_csv(
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: {demo_part}trajectory file not found") from None
+    except IsADirectoryError:
+        raise err("trajectory", "expected a CSV file, got a directory") from None
     except UnicodeDecodeError as exc:
         raise err("trajectory", f"expected UTF-8 text, got undecodable bytes ({exc})") from None
     lines = [(i + 1, ln.strip()) for i, ln in enumerate(text.splitlines()) if ln.strip()]

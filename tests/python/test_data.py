@@ -475,3 +475,38 @@ def test_scene_file_errors(tmp_path):
     assert_names(err, "s.json", "center")
     with pytest.raises(FileNotFoundError, match="nope.json"):
         load_scene(tmp_path / "nope.json")
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ('{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [1%s, 2]}}' % ("0" * 400),
+         "field 'objects.a': expected a position"),
+        ('{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [%s, 2]}}' % ("1" * 5000),
+         "expected valid JSON numbers"),
+        ("[" * 100000 + "]" * 100000, "nested too deeply"),
+    ],
+    ids=["int-beyond-float", "5000-digit-int", "deep-nesting"],
+)
+def test_scene_loader_refuses_what_json_allows(tmp_path, text, words):
+    # Integers beyond the float range raised OverflowError, 5000-digit ones a
+    # bare ValueError without the file, deep nesting RecursionError.
+    path = tmp_path / "scene.json"
+    path.write_text(text)
+    with pytest.raises(DataError) as info:
+        load_scene(path)
+    assert words in str(info.value) and str(path) in str(info.value)
+
+
+def test_directories_in_place_of_files_are_data_errors(tmp_path):
+    root = tmp_path / "ds"
+    save_dataset(root, [make_demo("d0")])
+    manifest = json.loads((root / "manifest.json").read_text())
+    manifest["demonstrations"][0]["trajectory"] = "trajectories"
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(DataError, match="expected a CSV file, got a directory"):
+        load_dataset(root)
+    other = tmp_path / "other"
+    (other / "manifest.json").mkdir(parents=True)
+    with pytest.raises(DataError, match="got a directory"):
+        load_dataset(other)
