@@ -1,0 +1,1369 @@
+"""The bad-input suite: every public entry point and both file formats against
+NaN and inf, empty input, wrong shapes and dtypes, non-contiguous and
+Fortran-ordered arrays, too-short sequences, enormous values, damaged files.
+
+Each case is a function of a :class:`Context` (a scratch directory and a few
+valid objects) registered with a category and an expectation:
+
+* ``raises``: the call raises the documented exception type (ValueError,
+  TypeError or a subclass such as DataError / ModelFormatError) and its
+  message contains every given fragment (the argument, field or file it is
+  about);
+* ``same``: a call on an unusual array layout (Fortran order, strides,
+  negative strides, read-only, byte-swapped, another dtype) returns exactly
+  what the call on the C-ordered float64 copy returns;
+* ``works``: the call completes and its check function (finite output,
+  expected value) holds.
+
+Run it as a program to execute the cases in this process and print one JSON
+line per case; ``tests/python/test_bad_input.py`` runs it per category in a
+subprocess (so a crash or a hang is caught and named) and also runs every case
+in-process as its own pytest test::
+
+    python tests/python/badinput.py --category model-file
+    python tests/python/badinput.py --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import faulthandler
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import rpdhmm
+from rpdhmm import data as rdata
+from rpdhmm import frames as rframes
+
+CATEGORIES = {
+    "api-values": "NaN, inf, empty and wrong-shape arrays at every array argument of the API",
+    "api-dtypes": "bool, complex, string, object, ragged and None arguments",
+    "api-layout": "Fortran order, strided, negative strides, read-only, byte-swapped, int and "
+    "float32 arrays: same result as C-ordered float64",
+    "api-edges": "sequences too short for the state count, one-frame trajectories, zero-variance "
+    "data, enormous values, overflowing lengths and durations",
+    "objects": "Scene, Demonstration, GenerationRequest, GroundTruth and Model arguments",
+    "dataset-file": "dataset manifest, trajectory CSV, scene and ground-truth files: missing "
+    "fields, unknown versions, duplicates, truncated and corrupted files",
+    "model-file": "model JSON files: missing fields, unknown versions, truncated and corrupted "
+    "files, bad parameters",
+    "hmm-file": "LeftToRightHMM .npz files: missing arrays, unknown versions, truncated and "
+    "corrupted files",
+    "writers": "every writer with a failure injected while it writes (disk full at the flush, "
+    "a failing rename): the old file stays whole and no temporary file is left",
+}
+
+
+# --------------------------------------------------------------------------- registry
+
+
+@dataclass
+class Case:
+    category: str
+    name: str
+    fn: Callable[[Context], Any]
+    kind: str  # "raises", "same" or "works"
+    exc: tuple[type, ...] = (ValueError, TypeError)
+    words: tuple[str, ...] = ()
+    check: Callable[[Any], bool] | None = None
+    #: would take the interpreter down without the fix: run only in a subprocess
+    crash_prone: bool = False
+
+    @property
+    def id(self) -> str:
+        return f"{self.category}:{self.name}"
+
+
+CASES: list[Case] = []
+
+
+def raises(category: str, name: str, fn, exc=(ValueError, TypeError), words=(), *,
+           crash_prone: bool = False) -> None:
+    exc = exc if isinstance(exc, tuple) else (exc,)
+    words = (words,) if isinstance(words, str) else tuple(words)
+    CASES.append(Case(category, name, fn, "raises", exc, words, crash_prone=crash_prone))
+
+
+def same(category: str, name: str, fn) -> None:
+    """``fn(ctx, convert)`` is called with ``convert`` the identity and the
+    layout under test; the results must be equal, element for element."""
+    CASES.append(Case(category, name, fn, "same"))
+
+
+def works(category: str, name: str, fn, check) -> None:
+    CASES.append(Case(category, name, fn, "works", check=check))
+
+
+class Context:
+    """Valid inputs shared by the cases (built once per process) and a scratch
+    directory per case."""
+
+    def __init__(self) -> None:
+        rng = np.random.default_rng(20110925)
+        self.rng = rng
+        s = np.linspace(0.0, 1.0, 40)
+        self.traj = np.stack([100 + 80 * s + 3 * np.sin(7 * s), 50 + 60 * np.sin(np.pi * s)], 1)
+        self.traj += 0.2 * rng.normal(size=self.traj.shape)
+        self.X = rpdhmm.features(self.traj)  # (38, 6)
+        self.lengths = np.array([20, 18])
+        self.hmm = rpdhmm.LeftToRightHMM(3, n_iter=5).fit(self.X, self.lengths)
+        self.hmm_diag = rpdhmm.LeftToRightHMM(3, "diag", n_iter=5).fit(self.X, self.lengths)
+        F = 30
+        self.means = rng.normal(size=(F, 6))
+        a = rng.normal(size=(F, 6, 6)) * 0.3
+        self.covs = a @ a.transpose(0, 2, 1) + 0.5 * np.eye(6)
+        self.precs = rpdhmm.precisions_from_covariances(self.covs)
+        self.diag_precs = rng.uniform(0.5, 2.0, size=(F, 6))
+        self.state_means = self.hmm.means_
+        self.state_precs = rpdhmm.precisions_from_covariances(self.hmm.covars_)
+        self.state_index = np.repeat(np.arange(3), [10, 10, 10])
+        self.frame = rpdhmm.make_frame("C2", [120.0, 60.0], [40.0, 30.0])
+        self.durations = np.array([5, 6, 7])
+        self.scene = rpdhmm.Scene({"cup": [250.0, 60.0], "box": [110.0, 75.0]})
+        verb = rpdhmm.VerbModel("raise", "C1", self.hmm, rpdhmm.STANDARD_WINDOWS)
+        self.model = rpdhmm.Model([verb])
+        self.demo = rpdhmm.Demonstration("raise", "cup", self.traj,
+                                         rpdhmm.Scene({"box": [110.0, 75.0]}), id="d1")
+        self._tmp = tempfile.TemporaryDirectory(prefix="rpdhmm-badinput-")
+        self._count = 0
+
+    def scratch(self) -> Path:
+        self._count += 1
+        path = Path(self._tmp.name) / f"case{self._count}"
+        path.mkdir()
+        return path
+
+    def close(self) -> None:
+        self._tmp.cleanup()
+
+
+# --------------------------------------------------------------------------- the API's array arguments
+#
+# Each entry: a function name, a builder of its good arguments from the context
+# (a dict), and the call. Every array argument is then corrupted in turn.
+
+
+def _api_entries():
+    H = lambda c: c.hmm  # noqa: E731
+    return [
+        ("features", lambda c: {"x": c.traj}, lambda c, a: rpdhmm.features(a["x"])),
+        ("mlpg", lambda c: {"means": c.means, "precisions": c.precs},
+         lambda c, a: rpdhmm.mlpg(a["means"], a["precisions"])),
+        ("mlpg-diagonal", lambda c: {"means": c.means, "precisions": c.diag_precs},
+         lambda c, a: rpdhmm.mlpg(a["means"], a["precisions"])),
+        ("mlpg_states", lambda c: {"state_means": c.state_means,
+                                   "state_precisions": c.state_precs},
+         lambda c, a: rpdhmm.mlpg_states(a["state_means"], a["state_precisions"],
+                                         c.state_index)),
+        ("TrajectoryDistribution.from_frames",
+         lambda c: {"means": c.means, "precisions": c.precs},
+         lambda c, a: rpdhmm.TrajectoryDistribution.from_frames(
+             a["means"], a["precisions"]).covariance_blocks()),
+        ("precisions_from_covariances", lambda c: {"covariances": c.covs},
+         lambda c, a: rpdhmm.precisions_from_covariances(a["covariances"])),
+        ("LeftToRightHMM.fit", lambda c: {"X": c.X},
+         lambda c, a: rpdhmm.LeftToRightHMM(3, n_iter=3).fit(a["X"], c.lengths).means_),
+        ("LeftToRightHMM.fit-diag", lambda c: {"X": c.X},
+         lambda c, a: rpdhmm.LeftToRightHMM(3, "diag", n_iter=3).fit(a["X"], c.lengths).means_),
+        ("LeftToRightHMM.score_sequences", lambda c: {"X": c.X},
+         lambda c, a: H(c).score_sequences(a["X"], c.lengths)),
+        ("LeftToRightHMM.predict_proba", lambda c: {"X": c.X},
+         lambda c, a: H(c).predict_proba(a["X"], c.lengths)),
+        ("LeftToRightHMM.decode", lambda c: {"X": c.X},
+         lambda c, a: H(c).decode(a["X"], c.lengths)[1]),
+        ("LeftToRightHMM.from_params",
+         lambda c: {"means": c.hmm.means_, "covars": c.hmm.covars_,
+                    "transmat": c.hmm.transmat_},
+         lambda c, a: rpdhmm.LeftToRightHMM.from_params(a["means"], a["covars"], a["transmat"])
+         .score(c.X, c.lengths)),
+        ("make_frame", lambda c: {"x_first": np.array([120.0, 60.0]),
+                                  "x_ref": np.array([40.0, 30.0])},
+         lambda c, a: rpdhmm.make_frame("C2", a["x_first"], a["x_ref"]).R),
+        ("to_intrinsic", lambda c: {"x": c.traj}, lambda c, a: rpdhmm.to_intrinsic(a["x"], c.frame)),
+        ("to_world", lambda c: {"x": c.traj}, lambda c, a: rpdhmm.to_world(a["x"], c.frame)),
+        ("features_to_intrinsic", lambda c: {"features": c.X},
+         lambda c, a: rframes.features_to_intrinsic(a["features"], c.frame)),
+        ("candidate_features",
+         lambda c: {"features": c.X, "candidates": np.array([[40.0, 30.0], [160.0, 120.0]])},
+         lambda c, a: rpdhmm.candidate_features(a["features"], "C2", c.traj[0], a["candidates"],
+                                                [160.0, 120.0]).features),
+        ("model_to_world", lambda c: {"means": c.hmm.means_, "covars": c.hmm.covars_},
+         lambda c, a: rpdhmm.model_to_world(a["means"], a["covars"], c.frame)[1]),
+        ("generation_input", lambda c: {"means": c.hmm.means_, "covars": c.hmm.covars_,
+                                        "x_traj": np.array([120.0, 60.0])},
+         lambda c, a: rpdhmm.generation_input(a["means"], a["covars"], c.durations, "C2",
+                                              a["x_traj"], x_ref=[40.0, 30.0]).precisions),
+        ("Model.recognize", lambda c: {"trajectory": c.traj},
+         lambda c, a: [r.loglik_per_frame for r in
+                       c.model.recognize(c.scene, a["trajectory"], trajector="cup")]),
+        ("generation_error", lambda c: {"demonstrated": c.traj, "generated": c.traj[::-1] + 1},
+         lambda c, a: rpdhmm.generation_error(a["demonstrated"], a["generated"])),
+        ("resample", lambda c: {"x": c.traj}, lambda c, a: rpdhmm.resample(a["x"], 17)),
+    ]
+
+
+def _with(args: dict, name: str, value) -> dict:
+    out = dict(args)
+    out[name] = value
+    return out
+
+
+def _nan_at(a, v):
+    a = np.array(a, dtype=float)
+    a.flat[a.size // 2] = v
+    return a
+
+
+def _register_api() -> None:
+    for fname, build, call in _api_entries():
+        for arg in _ARG_NAMES[fname]:
+            def mk(transform, _b=build, _c=call, _arg=arg):
+                return lambda c: _c(c, _with(_b(c), _arg, transform(_b(c)[_arg])))
+
+            def bad_value(label, transform, _fname=fname, _arg=arg):
+                key = (_fname, _arg, label)
+                name = f"{_fname}/{_arg}/{label}"
+                if key in _VALID_SHAPES:  # a legitimate input after all: it must work
+                    works("api-values", name, mk(transform), _VALID_SHAPES[key])
+                else:
+                    raises("api-values", name, mk(transform), ValueError,
+                           _WORDS.get(key, (_arg,)))
+
+            for label, v in (("nan", np.nan), ("inf", np.inf), ("-inf", -np.inf)):
+                raises("api-values", f"{fname}/{arg}/{label}",
+                       mk(lambda a, v=v: _nan_at(a, v)), ValueError, (arg, "finite"))
+            bad_value("empty", lambda a: np.empty((0,) + np.shape(a)[1:]))
+            bad_value("extra-dimension", lambda a: np.asarray(a)[None])
+            if np.ndim(build(_CTX_PEEK)[arg]) > 1:
+                bad_value("missing-dimension", lambda a: np.asarray(a)[0])
+                bad_value("wrong-width", lambda a: np.asarray(a)[..., :-1])
+            bad_value("scalar", lambda a: 3.0)
+            for label, conv in (
+                ("bool", lambda a: np.asarray(a) > 0),
+                ("complex", lambda a: np.asarray(a) + 0j),
+                ("str", lambda a: np.asarray(a).astype(str)),
+                ("object", lambda a: np.asarray(a).astype(object)),
+                ("text", lambda a: "1.0, 2.0"),
+            ):
+                raises("api-dtypes", f"{fname}/{arg}/{label}", mk(conv), TypeError, arg)
+            # None is "absent" for optional points (a ValueError when the frame needs
+            # it) and the wrong type elsewhere
+            raises("api-dtypes", f"{fname}/{arg}/None", mk(lambda a: None),
+                   ValueError if arg in ("x_ref", "center") else TypeError, arg)
+            raises("api-dtypes", f"{fname}/{arg}/ragged",
+                   mk(lambda a: [[1.0, 2.0], [3.0]]), (TypeError, ValueError), arg)
+            for label, conv in _LAYOUTS:
+                def layout_case(c, convert, _b=build, _c=call, _arg=arg, _conv=conv):
+                    args = _b(c)
+                    return _c(c, _with(args, _arg, convert(args[_arg], _conv)))
+                same("api-layout", f"{fname}/{arg}/{label}", layout_case)
+
+
+def _shape_is(*shape):
+    return lambda v: np.shape(v) == shape
+
+
+#: corruptions that are valid input for that argument: they must then work
+_VALID_SHAPES = {
+    ("features", "x", "wrong-width"): _shape_is(38, 3),  # m = 1
+    ("resample", "x", "wrong-width"): _shape_is(17, 1),
+    ("LeftToRightHMM.fit", "X", "wrong-width"): _shape_is(3, 5),  # D = 5
+    ("LeftToRightHMM.fit-diag", "X", "wrong-width"): _shape_is(3, 5),
+    ("precisions_from_covariances", "covariances", "empty"): _shape_is(0, 6, 6),
+    ("to_intrinsic", "x", "empty"): _shape_is(0, 2),  # no points
+    ("to_world", "x", "empty"): _shape_is(0, 2),
+    ("to_intrinsic", "x", "missing-dimension"): _shape_is(2),  # one point
+    ("to_world", "x", "missing-dimension"): _shape_is(2),
+}
+#: fragments the message must contain where the argument's own name is not the
+#: point (the mismatch is reported at the argument that disagrees)
+_WORDS = {
+    ("LeftToRightHMM.from_params", "means", "wrong-width"): ("covars", "shape (3, 5, 5)"),
+    ("generation_error", "demonstrated", "wrong-width"): ("generated", "(T, 1)"),
+}
+
+
+def _fortran(a):
+    return np.asfortranarray(a)
+
+
+def _strided(a):
+    a = np.asarray(a)
+    big = np.zeros(a.shape[:-1] + (2 * a.shape[-1],), dtype=a.dtype) if a.ndim else a
+    if a.ndim == 0:
+        return a
+    big[..., ::2] = a
+    out = big[..., ::2]
+    assert not out.flags.c_contiguous or a.shape[-1] <= 1
+    return out
+
+
+def _row_strided(a):
+    a = np.asarray(a)
+    if a.ndim == 0:
+        return a
+    big = np.zeros((2 * a.shape[0],) + a.shape[1:], dtype=a.dtype)
+    big[::2] = a
+    return big[::2]
+
+
+def _reversed(a):
+    a = np.asarray(a)
+    if a.ndim == 0:
+        return a
+    return np.ascontiguousarray(a[::-1])[::-1]  # negative strides, same values
+
+
+def _readonly(a):
+    a = np.array(a)
+    a.setflags(write=False)
+    return a
+
+
+def _byteswapped(a):
+    a = np.asarray(a, dtype=np.float64)
+    return a.astype(a.dtype.newbyteorder(">" if sys.byteorder == "little" else "<"))
+
+
+def _float32(a):
+    # values a float32 represents exactly, so that the result must equal the
+    # float64 one bit for bit
+    return np.asarray(a, dtype=np.float32)
+
+
+_LAYOUTS = [
+    ("fortran", _fortran),
+    ("column-strided", _strided),
+    ("row-strided", _row_strided),
+    ("negative-strides", _reversed),
+    ("read-only", _readonly),
+    ("big-endian", _byteswapped),
+    ("float32", _float32),
+]
+
+#: argument names of each entry, in order (kept in sync with _api_entries by
+#: the check in _register_api)
+_ARG_NAMES: dict[str, tuple[str, ...]] = {}
+_CTX_PEEK: Any = None
+
+
+# --------------------------------------------------------------------------- edges
+
+
+def _register_edges() -> None:
+    E = "api-edges"
+    raises(E, "fit/sequence-shorter-than-states",
+           lambda c: rpdhmm.LeftToRightHMM(10).fit(c.X, [30, 8]), ValueError,
+           ("lengths", "at least 10 frames", "8 frames in sequence 1"))
+    raises(E, "score/sequence-shorter-than-states",
+           lambda c: c.hmm.score(c.X[:2]), ValueError, ("lengths", "at least 3 frames"))
+    raises(E, "fit/lengths-sum-overflow",
+           lambda c: c.hmm.score(c.X, [2**62, 2**62, 2**62, 2**62 + 38]), ValueError,
+           ("lengths", "sum to len(X) = 38"), crash_prone=True)
+    raises(E, "kernel/lengths-sum-overflow",
+           lambda c: rpdhmm._core.hmm_log_likelihoods(
+               *c.hmm._model_args("x"), c.X, np.array([2**62, 2**62, 2**62, 2**62 + 38]), 1,
+               "scaled"),
+           ValueError, ("lengths", "sum to len(X) = 38"), crash_prone=True)
+    raises(E, "fit/lengths-huge", lambda c: c.hmm.score(c.X, [2**63 - 1]), ValueError, "lengths")
+    raises(E, "fit/lengths-negative", lambda c: c.hmm.score(c.X, [40, -2]), ValueError,
+           "positive lengths")
+    raises(E, "fit/lengths-inf", lambda c: c.hmm.score(c.X, [np.inf, 10.0]), TypeError, "lengths")
+    raises(E, "fit/lengths-nan", lambda c: c.hmm.score(c.X, [np.nan, 10.0]), TypeError, "lengths")
+    raises(E, "fit/lengths-too-many", lambda c: c.hmm.score(c.X, [1] * 39), ValueError, "lengths")
+    raises(E, "fit/zero-variance",
+           lambda c: rpdhmm.LeftToRightHMM(3).fit(np.ones((30, 6))), ValueError,
+           "feature that varies")
+    works(E, "fit/one-constant-feature",
+          lambda c: rpdhmm.LeftToRightHMM(3, n_iter=5).fit(
+              np.column_stack([c.X[:, :5], np.full(38, 2.0)]), c.lengths).score(
+              np.column_stack([c.X[:, :5], np.full(38, 2.0)]), c.lengths),
+          lambda v: np.isfinite(v))
+    raises(E, "features/one-frame", lambda c: rpdhmm.features(c.traj[:1]), ValueError,
+           ("'x'", "at least 3 frames"))
+    raises(E, "features/two-frames", lambda c: rpdhmm.features(c.traj[:2]), ValueError,
+           "at least 3 frames")
+    raises(E, "recognize/one-frame",
+           lambda c: c.model.recognize(c.scene, c.traj[:1], trajector="cup"), ValueError,
+           "trajectory")
+    works(E, "generation_error/one-frame-demonstration",
+          lambda c: rpdhmm.generation_error(c.traj[:1], c.traj), lambda v: np.isfinite(v))
+    works(E, "resample/one-frame", lambda c: rpdhmm.resample(c.traj[:1], 5),
+          lambda v: v.shape == (5, 2))
+    works(E, "Demonstration/one-frame",
+          lambda c: rpdhmm.Demonstration("raise", "cup", c.traj[:1],
+                                         rpdhmm.Scene({"box": [1.0, 2.0]}), id="x").T,
+          lambda v: v == 1)
+    raises(E, "learn/one-frame-demonstration",
+           lambda c: rpdhmm.learn([rpdhmm.Demonstration("raise", "cup", c.traj[:1],
+                                                        rpdhmm.Scene({"box": [1.0, 2.0]}),
+                                                        id="x")],
+                                  executor="serial"),
+           ValueError, ("frames",))
+    raises(E, "learn/motionless-demonstrations",
+           lambda c: rpdhmm.learn([rpdhmm.Demonstration(
+               "raise", "cup", np.tile([[5.0, 7.0]], (40, 1)), rpdhmm.Scene({"box": [1.0, 2.0]}),
+               id=f"x{i}") for i in range(2)], executor="serial"),
+           ValueError, ("feature that varies",))
+    raises(E, "precisions_from_covariances/zero-variance",
+           lambda c: rpdhmm.precisions_from_covariances(np.zeros((3, 6))), ValueError,
+           "variances > 0")
+    raises(E, "precisions_from_covariances/singular",
+           lambda c: rpdhmm.precisions_from_covariances(np.ones((2, 6, 6))), ValueError,
+           "positive definite")
+    raises(E, "mlpg/zero-precision",
+           lambda c: rpdhmm.mlpg(c.means, np.zeros((30, 6))), ValueError, "precisions")
+    raises(E, "mlpg/no-static-window",
+           lambda c: rpdhmm.mlpg(c.means[:, 2:], c.diag_precs[:, 2:],
+                                 windows=[[-0.5, 0.0, 0.5], [0.25, -0.5, 0.25]]), ValueError, "")
+    raises(E, "mlpg/1e300-precision",
+           lambda c: rpdhmm.mlpg(c.means, np.full((30, 6), 1e300)), ValueError, "precisions")
+    works(E, "mlpg/1e300-means",
+          lambda c: rpdhmm.mlpg(np.full((30, 6), 1e300), c.diag_precs), lambda v: _finite(v))
+    raises(E, "mlpg/1e308-means-overflow",
+           lambda c: rpdhmm.mlpg(np.full((30, 6), 1.5e308), np.full((30, 6), 4.0)), ValueError,
+           "means")
+    raises(E, "mlpg_states/state-index-out-of-range",
+           lambda c: rpdhmm.mlpg_states(c.state_means, c.state_precs, [0, 1, 3]), ValueError,
+           "state_index")
+    raises(E, "mlpg_states/state-index-float",
+           lambda c: rpdhmm.mlpg_states(c.state_means, c.state_precs, [0.0, 1.0]), TypeError,
+           "state_index")
+    raises(E, "features/1e300-overflows-to-inf",
+           lambda c: rpdhmm.LeftToRightHMM(3).fit(rpdhmm.features(c.traj * 1e300)), ValueError,
+           "")
+    works(E, "features/coordinates-in-millions",
+          lambda c: rpdhmm.features(c.traj + 5e6), lambda v: _finite(v))
+    works(E, "hmm/coordinates-in-millions",
+          lambda c: rpdhmm.LeftToRightHMM(3, n_iter=5).fit(c.X + 5e6, c.lengths).score(
+              c.X + 5e6, c.lengths), lambda v: np.isfinite(v))
+    raises(E, "pin_start/durations-sum-overflow",
+           lambda c: rpdhmm.pin_start(c.hmm.means_, c.hmm.covars_, [2**63 - 2, 3, 1],
+                                      [0.0, 0.0]), ValueError, "durations", crash_prone=True)
+    raises(E, "pin_start/durations-zero",
+           lambda c: rpdhmm.pin_start(c.hmm.means_, c.hmm.covars_, [2, 0, 1], [0.0, 0.0]),
+           ValueError, "durations")
+    raises(E, "pin_start/durations-fraction",
+           lambda c: rpdhmm.pin_start(c.hmm.means_, c.hmm.covars_, [2, 1.5, 1], [0.0, 0.0]),
+           ValueError, "durations")
+    raises(E, "pin_start/eps-zero",
+           lambda c: rpdhmm.pin_start(c.hmm.means_, c.hmm.covars_, [2, 2, 1], [0.0, 0.0],
+                                      eps=0.0), ValueError, "eps")
+    raises(E, "pin_start/eps-nan",
+           lambda c: rpdhmm.pin_start(c.hmm.means_, c.hmm.covars_, [2, 2, 1], [0.0, 0.0],
+                                      eps=float("nan")), ValueError, "eps")
+    raises(E, "make_frame/C2-reference-at-start",
+           lambda c: rpdhmm.generation_input(c.hmm.means_, c.hmm.covars_, c.durations, "C2",
+                                             [1.0, 2.0], x_ref=[1.0, 2.0]), ValueError,
+           ("x_ref", "degenerate"))
+    raises(E, "make_frame/four-coordinates",
+           lambda c: rpdhmm.make_frame("C3", [1.0, 2.0, 3.0, 4.0]), ValueError, "x_first")
+    raises(E, "make_frame/unknown-type", lambda c: rpdhmm.make_frame("C5", [1.0, 2.0]),
+           ValueError, "type")
+    raises(E, "sample/negative-n",
+           lambda c: rpdhmm.TrajectoryDistribution.from_frames(c.means, c.precs).sample(-1),
+           ValueError, "'n'")
+    raises(E, "sample/seed-too-large",
+           lambda c: rpdhmm.TrajectoryDistribution.from_frames(c.means, c.precs).sample(
+               1, seed=2**64), ValueError, "seed")
+    raises(E, "hmm/n_states-huge",
+           lambda c: rpdhmm.LeftToRightHMM(10**12).fit(c.X), ValueError, "lengths")
+    raises(E, "hmm/n_iter-huge",
+           lambda c: rpdhmm.LeftToRightHMM(3, n_iter=10**30).fit(c.X), (ValueError, TypeError),
+           "")
+    raises(E, "hmm/n_threads-huge",
+           lambda c: rpdhmm.LeftToRightHMM(3, n_threads=10**30).fit(c.X), (ValueError, TypeError),
+           "")
+    raises(E, "DeltaWindows/even-window",
+           lambda c: rpdhmm.DeltaWindows([[1.0], [0.5, 0.5]]), ValueError, "odd")
+    raises(E, "DeltaWindows/nan-coefficient",
+           lambda c: rpdhmm.DeltaWindows([[1.0], [np.nan, 0.0, 0.5]]), ValueError, "finite")
+    raises(E, "DeltaWindows/empty", lambda c: rpdhmm.DeltaWindows([]), ValueError, "window")
+
+
+def _finite(v) -> bool:
+    return bool(np.all(np.isfinite(v)))
+
+
+# --------------------------------------------------------------------------- objects
+
+
+def _register_objects() -> None:
+    O = "objects"  # noqa: E741
+    Scene, Demo = rpdhmm.Scene, rpdhmm.Demonstration
+    DE, DT = rdata.DataError, rdata.DataTypeError
+    raises(O, "Scene/nan-position", lambda c: Scene({"a": [np.nan, 1.0]}), DE, "objects.a")
+    raises(O, "Scene/inf-center", lambda c: Scene({"a": [1.0, 1.0]}, [np.inf, 0.0]), DE, "center")
+    raises(O, "Scene/empty", lambda c: Scene({}), DE, "at least one object")
+    raises(O, "Scene/four-coordinates", lambda c: Scene({"a": [1.0, 2.0, 3.0, 4.0]}), DE,
+           "objects.a")
+    raises(O, "Scene/mixed-dimensions", lambda c: Scene({"a": [1.0, 2.0], "b": [1.0, 2, 3]}), DE,
+           "objects.b")
+    raises(O, "Scene/reserved-name", lambda c: Scene({"center": [1.0, 2.0]}), DE, "reserved")
+    raises(O, "Scene/not-a-mapping", lambda c: Scene([("a", [1.0, 2.0])]), DT, "objects")
+    raises(O, "Scene/string-position", lambda c: Scene({"a": "12"}), DT, "objects.a")
+    raises(O, "Scene/bool-position", lambda c: Scene({"a": [True, 1.0]}), DT, "objects.a")
+    raises(O, "Scene/huge-int-position", lambda c: Scene({"a": [10**400, 1]}), DE, "objects.a")
+    raises(O, "Scene/3d-without-center", lambda c: Scene({"a": [1.0, 2.0, 3.0]}), DE, "center")
+    raises(O, "Scene/empty-id", lambda c: Scene({"": [1.0, 2.0]}), DE, "objects")
+    raises(O, "Demonstration/nan-trajectory",
+           lambda c: Demo("raise", "cup", _nan_at(c.traj, np.nan), Scene({"b": [1.0, 2.0]})), DE,
+           ("trajectory", "frame"))
+    raises(O, "Demonstration/empty-trajectory",
+           lambda c: Demo("raise", "cup", np.empty((0, 2)), Scene({"b": [1.0, 2.0]})), DE,
+           "trajectory")
+    raises(O, "Demonstration/wrong-m",
+           lambda c: Demo("raise", "cup", np.zeros((5, 3)), Scene({"b": [1.0, 2.0]})), DE,
+           "trajectory")
+    raises(O, "Demonstration/bool-trajectory",
+           lambda c: Demo("raise", "cup", np.zeros((5, 2), bool), Scene({"b": [1.0, 2.0]})), DT,
+           "trajectory")
+    raises(O, "Demonstration/trajector-not-at-x0",
+           lambda c: Demo("raise", "cup", c.traj, Scene({"cup": [0.0, 0.0]})), DE, "objects.cup")
+    raises(O, "Demonstration/scene-not-a-Scene",
+           lambda c: Demo("raise", "cup", c.traj, {"b": [1.0, 2.0]}), DT, "scene")
+    raises(O, "Demonstration/empty-verb",
+           lambda c: Demo("", "cup", c.traj, Scene({"b": [1.0, 2.0]})), DE, "verb")
+    same(O, "Demonstration/fortran-trajectory",
+         lambda c, convert: Demo("raise", "cup", convert(c.traj, _fortran),
+                                 Scene({"b": [1.0, 2.0]})).trajectory)
+    raises(O, "GenerationRequest/unknown-trajector",
+           lambda c: rdata.GenerationRequest("raise", c.scene, "ball"), DE, "trajector")
+    raises(O, "GenerationRequest/unknown-reference",
+           lambda c: rdata.GenerationRequest("raise", c.scene, "cup", "ball"), DE, "reference")
+    raises(O, "GroundTruth/unknown-type", lambda c: rdata.GroundTruth("C7", "box"), DE, "type")
+    raises(O, "GroundTruth/C3-with-object", lambda c: rdata.GroundTruth("C3", "box"), DE,
+           "reference")
+    raises(O, "save_dataset/duplicate-ids",
+           lambda c: rpdhmm.save_dataset(c.scratch() / "d", [c.demo, c.demo]), DE,
+           ("demos[1].id", "unique ids"))
+    raises(O, "save_dataset/no-id",
+           lambda c: rpdhmm.save_dataset(c.scratch() / "d", [Demo("raise", "cup", c.traj,
+                                                                   Scene({"b": [1.0, 2.0]}))]),
+           DE, "id")
+    raises(O, "save_dataset/not-demonstrations",
+           lambda c: rpdhmm.save_dataset(c.scratch() / "d", [1, 2]), DT, "demos[0]")
+    raises(O, "write_trajectory_csv/nan",
+           lambda c: rpdhmm.write_trajectory_csv(c.scratch() / "t.csv", _nan_at(c.traj, np.nan)),
+           DE, "trajectory")
+    raises(O, "Model/duplicate-verbs", lambda c: rpdhmm.Model([c.model["raise"]] * 2), ValueError,
+           "one model per verb")
+    raises(O, "Model/not-a-VerbModel", lambda c: rpdhmm.Model([1]), TypeError, "VerbModel")
+    raises(O, "Model.generate/unknown-verb",
+           lambda c: c.model.generate(c.scene, "jump", "cup", "box"), ValueError, "verb")
+    raises(O, "Model.generate/unknown-trajector",
+           lambda c: c.model.generate(c.scene, "raise", "ball", "box"), ValueError, "trajector")
+    raises(O, "Model.generate/unknown-reference",
+           lambda c: c.model.generate(c.scene, "raise", "cup", "ball"), ValueError, "reference")
+    raises(O, "Model.generate/missing-reference",
+           lambda c: c.model.generate(c.scene, "raise", "cup"), ValueError, "reference")
+    raises(O, "Model.generate/scene-not-a-Scene",
+           lambda c: c.model.generate({"cup": [1.0, 2.0]}, "raise", "cup", "box"), TypeError,
+           "scene")
+    raises(O, "Model.generate/3d-scene",
+           lambda c: c.model.generate(Scene({"cup": [1.0, 2, 3], "box": [4.0, 5, 6]},
+                                            [0.0, 0, 0]), "raise", "cup", "box"), ValueError,
+           "dimension")
+    raises(O, "Model.generate/negative-samples",
+           lambda c: c.model.generate(c.scene, "raise", "cup", "box", samples=-1), ValueError,
+           "'n'")
+    raises(O, "Model.generate/bad-anchoring",
+           lambda c: c.model.generate(c.scene, "raise", "cup", "box", anchoring="left"),
+           ValueError, "anchoring")
+    works(O, "Model.generate/coordinates-in-millions",
+          lambda c: c.model.generate(Scene({"cup": [2.5e6, 6e5], "box": [1.1e6, 7.5e5]},
+                                           [1.6e6, 1.2e6]), "raise", "cup", "box").trajectory,
+          lambda v: _finite(v))
+    raises(O, "Model.recognize/wrong-m",
+           lambda c: c.model.recognize(c.scene, np.zeros((40, 3))), ValueError, "trajectory")
+    raises(O, "learn/empty", lambda c: rpdhmm.learn([], executor="serial"), ValueError,
+           "demonstrations")
+    raises(O, "learn/not-demonstrations", lambda c: rpdhmm.learn([1, 2], executor="serial"),
+           TypeError, "demonstrations")
+    raises(O, "learn/mixed-dimensions",
+           lambda c: rpdhmm.learn([c.demo, Demo("raise", "cup", np.c_[c.traj, c.traj[:, 0]],
+                                                Scene({"b": [1.0, 2, 3]}, [0.0, 0, 0]), id="d2")],
+                                  executor="serial"), ValueError, "")
+
+
+# --------------------------------------------------------------------------- dataset files
+
+
+def _dataset(c: Context) -> Path:
+    root = c.scratch() / "ds"
+    demos = [c.demo, rpdhmm.Demonstration("raise", "cup", c.traj[::-1].copy(),
+                                          rpdhmm.Scene({"box": [10.0, 20.0]}), id="d2")]
+    rpdhmm.save_dataset(root, demos)
+    return root
+
+
+class Text(str):
+    """What an edit returns to replace the whole file by this text."""
+
+
+def _edit_manifest(fn):
+    """A case that loads a saved dataset after ``fn(doc)`` edited its manifest
+    in place (or returned a :class:`Text` to write instead)."""
+    def run(c):
+        root = _dataset(c)
+        path = root / "manifest.json"
+        doc = json.loads(path.read_text())
+        out = fn(doc)
+        path.write_text(out if isinstance(out, Text) else json.dumps(doc))
+        return rpdhmm.load_dataset(root)
+    return run
+
+
+def _edit_csv(text: str, name: str = "d1"):
+    def run(c):
+        root = _dataset(c)
+        (root / "trajectories" / f"{name}.csv").write_bytes(
+            text.encode() if isinstance(text, str) else text)
+        return rpdhmm.load_dataset(root)
+    return run
+
+
+def _edit_bytes(fn, loader):
+    def run(c):
+        root = _dataset(c)
+        path = root / "manifest.json"
+        path.write_bytes(fn(path.read_bytes()))
+        return loader(root)
+    return run
+
+
+def _register_dataset_files() -> None:
+    D = "dataset-file"
+    DE = rdata.DataError
+    demo0 = lambda d: d["demonstrations"][0]  # noqa: E731
+    for key in ("id", "verb", "trajector", "objects", "trajectory"):
+        raises(D, f"manifest/missing-{key}",
+               _edit_manifest(lambda d, k=key: demo0(d).pop(k)), DE,
+               ("manifest.json", repr(key) if key != "id" else "id"))
+    for key in ("format", "version", "demonstrations"):
+        raises(D, f"manifest/missing-top-{key}", _edit_manifest(lambda d, k=key: d.pop(k)), DE,
+               ("manifest.json", key))
+    for label, v in (("2", 2), ("0", 0), ("string", "1"), ("true", True), ("float", 1.0),
+                     ("null", None)):
+        raises(D, f"manifest/version-{label}",
+               _edit_manifest(lambda d, v=v: d.update(version=v)), DE, ("manifest.json",
+                                                                       "'version'"))
+    raises(D, "manifest/wrong-format",
+           _edit_manifest(lambda d: d.update(format="rpdhmm-model")), DE, "'format'")
+    raises(D, "manifest/unknown-top-field", _edit_manifest(lambda d: d.update(extra=1)), DE,
+           "'extra'")
+    raises(D, "manifest/unknown-demo-field",
+           _edit_manifest(lambda d: demo0(d).update(speed=1)), DE, "'speed'")
+    raises(D, "manifest/duplicate-ids",
+           _edit_manifest(lambda d: d["demonstrations"][1].update(id="d1")), DE,
+           ("'id'", "unique ids"))
+    raises(D, "manifest/duplicate-object-ids",
+           _edit_manifest(lambda d: Text(json.dumps(d).replace(
+               '"box": [110.0, 75.0]', '"box": [110.0, 75.0], "box": [1.0, 2.0]', 1))), DE,
+           ("objects.box", "twice"))
+    raises(D, "manifest/duplicate-key",
+           _edit_manifest(lambda d: Text(json.dumps(d).replace('"verb": "raise"',
+                                                          '"verb": "raise", "verb": "x"', 1))),
+           DE, ("'verb'", "twice"))
+    raises(D, "manifest/demonstrations-not-a-list",
+           _edit_manifest(lambda d: d.update(demonstrations={"a": 1})), DE, "'demonstrations'")
+    raises(D, "manifest/demonstration-not-an-object",
+           _edit_manifest(lambda d: d.update(demonstrations=[1])), DE, "#0")
+    raises(D, "manifest/nan-position",
+           _edit_manifest(lambda d: Text(json.dumps(d).replace("110.0", "NaN", 1))), DE,
+           ("manifest.json", "objects.box"))
+    raises(D, "manifest/infinity-position",
+           _edit_manifest(lambda d: Text(json.dumps(d).replace("110.0", "-Infinity", 1))), DE,
+           "objects.box")
+    raises(D, "manifest/huge-int-position",
+           _edit_manifest(lambda d: Text(json.dumps(d).replace("110.0", "1" + "0" * 400, 1))), DE,
+           ("manifest.json", "objects.box"))
+    raises(D, "manifest/5000-digit-int",
+           _edit_manifest(lambda d: Text(json.dumps(d).replace("110.0", "1" * 5000, 1))), DE,
+           "manifest.json")
+    raises(D, "manifest/1e400-position",
+           _edit_manifest(lambda d: Text(json.dumps(d).replace("110.0", "1e400", 1))), DE,
+           "objects.box")
+    raises(D, "manifest/deep-nesting",
+           _edit_manifest(lambda d: Text("[" * 100000 + "]" * 100000)), DE, ("manifest.json", "deep"))
+    raises(D, "manifest/string-position",
+           _edit_manifest(lambda d: demo0(d)["objects"].update(box="110,75")), DE, "objects.box")
+    raises(D, "manifest/reserved-object-id",
+           _edit_manifest(lambda d: demo0(d)["objects"].update(x0=[1.0, 2.0])), DE, "reserved")
+    raises(D, "manifest/trajector-moved",
+           _edit_manifest(lambda d: demo0(d)["objects"].update(cup=[0.0, 0.0])), DE,
+           "objects.cup")
+    raises(D, "manifest/path-traversal",
+           _edit_manifest(lambda d: demo0(d).update(trajectory="../d1.csv")), DE, "'trajectory'")
+    raises(D, "manifest/absolute-path",
+           _edit_manifest(lambda d: demo0(d).update(trajectory="/etc/passwd")), DE,
+           "'trajectory'")
+    raises(D, "manifest/missing-csv",
+           _edit_manifest(lambda d: demo0(d).update(trajectory="trajectories/none.csv")), DE,
+           ("'trajectory'", "does not exist"))
+    raises(D, "manifest/csv-is-a-directory",
+           _edit_manifest(lambda d: demo0(d).update(trajectory="trajectories")), DE,
+           ("trajectory", "directory"))
+    raises(D, "manifest/3d-center-for-2d",
+           _edit_manifest(lambda d: demo0(d).update(center=[1.0, 2.0, 3.0])), DE, "center")
+    raises(D, "manifest/empty-file", _edit_bytes(lambda b: b"", rpdhmm.load_dataset), DE,
+           ("manifest.json", "JSON"))
+    raises(D, "manifest/not-utf8", _edit_bytes(lambda b: b"\xff\xfe" + b, rpdhmm.load_dataset),
+           DE, ("manifest.json", "UTF-8"))
+    raises(D, "manifest/top-level-list", _edit_bytes(lambda b: b"[]", rpdhmm.load_dataset), DE,
+           "top level")
+    for frac in (0.1, 0.5, 0.9, 0.99):
+        raises(D, f"manifest/truncated-{int(frac * 100)}%",
+               _edit_bytes(lambda b, f=frac: b[: int(len(b) * f)], rpdhmm.load_dataset), DE,
+               ("manifest.json", "JSON"))
+    for pos in (0.2, 0.6):
+        raises(D, f"manifest/corrupted-byte-{int(pos * 100)}%",
+               _edit_bytes(lambda b, p=pos: b[: int(len(b) * p)] + b"\x00\xc3" +
+                           b[int(len(b) * p) + 2:], rpdhmm.load_dataset), DE, "manifest.json")
+    raises(D, "dataset/not-a-directory", lambda c: rpdhmm.load_dataset(c.scratch() / "nothing"),
+           FileNotFoundError, "not a dataset directory")
+    raises(D, "dataset/no-manifest", lambda c: rpdhmm.load_dataset(c.scratch()),
+           FileNotFoundError, "manifest.json")
+    raises(D, "dataset/manifest-is-a-directory",
+           lambda c: (lambda r: ((r / "manifest.json").mkdir(), rpdhmm.load_dataset(r)))(
+               c.scratch()), DE, ("manifest.json", "directory"))
+    # trajectory CSV
+    csv_cases = {
+        "empty": ("", "empty file"),
+        "header-only": ("x,y\n", "at least one frame"),
+        "wrong-header": ("a,b\n1,2\n", "header"),
+        "3d-header-in-2d-scene": ("x,y,z\n1,2,3\n", "header"),
+        "missing-column": ("x,y\n110,75\n1\n", "line 3"),
+        "extra-column": ("x,y\n110,75\n1,2,3\n", "line 3"),
+        "text-cell": ("x,y\n110,75\nabc,2\n", "line 3"),
+        "nan-cell": ("x,y\n110,75\nnan,2\n", "line 3"),
+        "inf-cell": ("x,y\n110,75\ninf,2\n", "line 3"),
+        "1e400-cell": ("x,y\n110,75\n1e400,2\n", "finite"),
+        "hex-cell": ("x,y\n110,75\n0x10,2\n", "line 3"),
+        "truncated-row": ("x,y\n110,75\n1,", "line 3"),
+        "binary-junk": (b"x,y\n\x00\x01\x02\xff\n", "trajectory"),
+        "not-utf8": (b"\xff\xfex,y\n1,2\n", "UTF-8"),
+        "semicolons": ("x;y\n1;2\n", "header"),
+    }
+    for label, (text, word) in csv_cases.items():
+        raises(D, f"csv/{label}", _edit_csv(text), DE, ("d1.csv", word))
+    raises(D, "csv/first-row-not-the-trajector", _edit_csv("x,y\n1,2\n3,4\n"), DE, "objects.cup")
+    works(D, "csv/bom-blank-lines-crlf", _bom_dataset,
+          lambda v: v[0].T == 40 and v[0].trajectory[0, 0] == v[0].scene["cup"][0])
+    works(D, "csv/one-frame", _one_frame_dataset, lambda v: v[0].T == 1)
+    works(D, "csv/coordinates-in-millions", _million_dataset,
+          lambda v: v[0].trajectory[0, 0] == 2.5e6)
+    # scene files
+    raises(D, "scene/missing-objects",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 1}'), DE,
+           ("scene.json", "'objects'"))
+    raises(D, "scene/version-2",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 2, "objects": {}}'),
+           DE, "'version'")
+    raises(D, "scene/empty-objects",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 1, "objects": {}}'),
+           DE, "at least one object")
+    raises(D, "scene/duplicate-object",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 1, "objects": '
+                                    '{"a": [1, 2], "a": [3, 4]}}'), DE, "objects.a")
+    raises(D, "scene/truncated",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 1, "objects": {"a": '),
+           DE, ("scene.json", "JSON"))
+    raises(D, "scene/huge-int",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 1, "objects": '
+                                    '{"a": [1%s, 2]}}' % ("0" * 400)), DE, "objects.a")
+    raises(D, "scene/deep-nesting", lambda c: _scene_file(c, "[" * 50000 + "]" * 50000), DE,
+           "deep")
+    # ground truth
+    raises(D, "ground_truth/unknown-id",
+           lambda c: _truth_file(c, {"zz": {"type": "C1", "reference": "box"}}), DE, "'zz'")
+    raises(D, "ground_truth/bad-reference",
+           lambda c: _truth_file(c, {"d1": {"type": "C1", "reference": "lamp"}}), DE,
+           "reference")
+    raises(D, "ground_truth/missing-type",
+           lambda c: _truth_file(c, {"d1": {"reference": "box"}}), DE, "'type'")
+    raises(D, "ground_truth/version-9",
+           lambda c: _truth_file(c, {}, version=9), DE, "'version'")
+
+
+def _scene_file(c: Context, text: str):
+    path = c.scratch() / "scene.json"
+    path.write_text(text)
+    return rpdhmm.load_scene(path)
+
+
+def _truth_file(c: Context, entries: dict, version: int = 1):
+    root = _dataset(c)
+    (root / "ground_truth.json").write_text(json.dumps(
+        {"format": "rpdhmm-ground-truth", "version": version, "demonstrations": entries}))
+    return rpdhmm.load_ground_truth(root)
+
+
+def _bom_dataset(c: Context):
+    root = _dataset(c)
+    path = root / "trajectories" / "d1.csv"
+    lines = path.read_text().splitlines()
+    path.write_bytes(("\ufeff" + lines[0] + "\r\n\r\n" + "\r\n".join(lines[1:]) + "\r\n\n")
+                     .encode("utf-8"))
+    return rpdhmm.load_dataset(root)
+
+
+def _one_frame_dataset(c: Context):
+    root = c.scratch() / "ds"
+    rpdhmm.save_dataset(root, [rpdhmm.Demonstration("raise", "cup", [[1.0, 2.0]],
+                                                    rpdhmm.Scene({"box": [3.0, 4.0]}), id="a")])
+    return rpdhmm.load_dataset(root)
+
+
+def _million_dataset(c: Context):
+    root = c.scratch() / "ds"
+    rpdhmm.save_dataset(root, [rpdhmm.Demonstration(
+        "raise", "cup", c.traj * 1e4 + [2.5e6 - c.traj[0, 0] * 1e4, 0.0],
+        rpdhmm.Scene({"box": [3e6, 4e6]}, [1e6, 1e6]), id="a")])
+    return rpdhmm.load_dataset(root)
+
+
+# --------------------------------------------------------------------------- model files
+
+
+def _model_doc(c: Context) -> dict:
+    return c.model.to_dict()
+
+
+def _model_case(edit):
+    def run(c):
+        path = c.scratch() / "model.json"
+        doc = _model_doc(c)
+        out = edit(doc)
+        path.write_text(out if isinstance(out, Text) else json.dumps(doc))
+        return rpdhmm.Model.load(path)
+    return run
+
+
+def _model_bytes(edit):
+    def run(c):
+        path = c.scratch() / "model.json"
+        c.model.save(path)
+        path.write_bytes(edit(path.read_bytes()))
+        return rpdhmm.Model.load(path)
+    return run
+
+
+def _register_model_files() -> None:
+    M = "model-file"
+    MF = rpdhmm.ModelFormatError
+    V = lambda d: d["verbs"][0]  # noqa: E731
+    Hm = lambda d: d["verbs"][0]["hmm"]  # noqa: E731
+    for key in ("format", "version", "verbs"):
+        raises(M, f"missing-{key}", _model_case(lambda d, k=key: d.pop(k)), MF,
+               ("model.json", f"'{key}'"))
+    for key in ("verb", "type", "windows", "hmm"):
+        raises(M, f"verb/missing-{key}", _model_case(lambda d, k=key: V(d).pop(k)), MF,
+               ("model.json", "verbs[0]", key))
+    for key in ("params", "means", "covars", "transmat", "durations"):
+        raises(M, f"hmm/missing-{key}", _model_case(lambda d, k=key: Hm(d).pop(k)), MF,
+               ("model.json", "verbs[0]", key))
+    for label, v in (("2", 2), ("0", 0), ("string", "1"), ("true", True), ("float", 1.5),
+                     ("null", None)):
+        raises(M, f"version-{label}", _model_case(lambda d, v=v: d.update(version=v)), MF,
+               ("model.json", "'version'"))
+    raises(M, "newer-version-says-upgrade", _model_case(lambda d: d.update(version=7)), MF,
+           "upgrade rpdhmm")
+    raises(M, "wrong-format", _model_case(lambda d: d.update(format="rpdhmm-dataset")), MF,
+           "'format'")
+    raises(M, "verbs-empty", _model_case(lambda d: d.update(verbs=[])), MF, "'verbs'")
+    raises(M, "verbs-not-objects", _model_case(lambda d: d.update(verbs=[1])), MF, "verbs[0]")
+    raises(M, "duplicate-verbs", _model_case(lambda d: d["verbs"].append(V(d))), MF,
+           "one model per verb")
+    raises(M, "unknown-type", _model_case(lambda d: V(d).update(type="C9")), MF, "'type'")
+    raises(M, "means-nan", _model_case(lambda d: Hm(d)["means"][0].__setitem__(0, math.nan)),
+           MF, ("verbs[0]", "means", "finite"))
+    raises(M, "covars-infinity",
+           _model_case(lambda d: Hm(d)["covars"][0][0].__setitem__(0, math.inf)), MF,
+           ("verbs[0]", "covars", "finite"))
+    raises(M, "means-wrong-shape", _model_case(lambda d: Hm(d).update(means=Hm(d)["means"][:2])),
+           MF, "verbs[0]")
+    raises(M, "means-ragged", _model_case(lambda d: Hm(d)["means"][0].pop()), MF, "verbs[0]")
+    raises(M, "means-strings", _model_case(lambda d: Hm(d).update(means=[["a"]])), MF,
+           "verbs[0]")
+    raises(M, "means-huge-int", _model_case(lambda d: Text(json.dumps(d).replace(
+        json.dumps(Hm(d)["means"][0][0]), "1" + "0" * 400, 1))), MF, "verbs[0]")
+    raises(M, "covars-not-positive-definite",
+           _model_case(lambda d: Hm(d).update(covars=(-np.asarray(Hm(d)["covars"])).tolist())),
+           MF, ("verbs[0]", "positive definite"))
+    raises(M, "covars-asymmetric",
+           _model_case(lambda d: Hm(d)["covars"][0][0].__setitem__(1, 5.0)), MF,
+           ("verbs[0]", "symmetric"))
+    raises(M, "transmat-rows-not-stochastic",
+           _model_case(lambda d: Hm(d)["transmat"][0].__setitem__(0, 2.0)), MF,
+           ("verbs[0]", "sum to 1"))
+    raises(M, "transmat-backward-transition",
+           _model_case(lambda d: Hm(d)["transmat"][1].__setitem__(0, 0.1)), MF,
+           ("verbs[0]", "transmat"))
+    raises(M, "durations-wrong-length",
+           _model_case(lambda d: Hm(d).update(durations=[1.0])), MF, ("verbs[0]", "durations"))
+    raises(M, "durations-negative",
+           _model_case(lambda d: Hm(d).update(durations=[-3.0] * 3)), MF,
+           ("verbs[0]", "durations"))
+    raises(M, "durations-nan", _model_case(lambda d: Hm(d).update(durations=[math.nan] * 3)),
+           MF, ("verbs[0]", "durations"))
+    raises(M, "durations-sum-overflow",
+           lambda c: _generate_from(c, lambda d: Hm(d).update(durations=[4.6e18, 4.6e18, 4.6e18])),
+           (rpdhmm.ModelFormatError, ValueError), "durations", crash_prone=True)
+    raises(M, "params-not-an-object", _model_case(lambda d: Hm(d).update(params=[1, 2])), MF,
+           "verbs[0]")
+    raises(M, "params-unknown-key", _model_case(lambda d: Hm(d)["params"].update(speed=2)), MF,
+           "verbs[0]")
+    raises(M, "params-bad-covariance-type",
+           _model_case(lambda d: Hm(d)["params"].update(covariance_type="tied")), MF,
+           ("verbs[0]", "covariance_type"))
+    raises(M, "training-not-an-object", _model_case(lambda d: V(d).update(training=[1, 2])), MF,
+           ("verbs[0]", "training"))
+    raises(M, "windows-even", _model_case(lambda d: V(d).update(windows=[[1.0], [0.5, 0.5]])), MF,
+           ("verbs[0]", "odd"))
+    raises(M, "windows-not-numbers", _model_case(lambda d: V(d).update(windows=[["a"]])), MF,
+           "verbs[0]")
+    raises(M, "windows-do-not-match-means",
+           _model_case(lambda d: V(d).update(windows=[[1.0], [-0.5, 0.0, 0.5], [0.25, -0.5, 0.25], [1.0]])), MF,
+           "verbs[0]")
+    raises(M, "hmm-not-an-object", _model_case(lambda d: V(d).update(hmm="x")), MF, "verbs[0]")
+    raises(M, "deep-nesting", _model_case(lambda d: Text("[" * 100000 + "]" * 100000)), MF,
+           ("model.json", "deep"))
+    raises(M, "5000-digit-int", _model_case(lambda d: Text(json.dumps(d).replace(
+        '"version": 1', '"version": ' + "1" * 5000, 1))), MF, "model.json")
+    raises(M, "top-level-list", _model_case(lambda d: Text("[1, 2]")), MF, "'format'")
+    raises(M, "empty-file", _model_bytes(lambda b: b""), MF, ("model.json", "JSON"))
+    raises(M, "not-utf8", _model_bytes(lambda b: b"\xff" + b), MF, "model.json")
+    raises(M, "binary-junk", _model_bytes(lambda b: bytes(range(256)) * 4), MF, "model.json")
+    for frac in (0.05, 0.3, 0.6, 0.95, 0.999):
+        raises(M, f"truncated-{frac * 100:g}%", _model_bytes(lambda b, f=frac: b[: int(len(b) * f)]),
+               MF, ("model.json", "JSON"))
+    for pos in (0.1, 0.5, 0.9):
+        raises(M, f"corrupted-bytes-{int(pos * 100)}%",
+               _model_bytes(lambda b, p=pos: b[: int(len(b) * p)] + b"\xff\x00}" +
+                            b[int(len(b) * p) + 3:]), MF, "model.json")
+    raises(M, "missing-file", lambda c: rpdhmm.Model.load(c.scratch() / "none.json"), MF,
+           "no such file")
+    raises(M, "a-directory", lambda c: rpdhmm.Model.load(c.scratch()), MF, "directory")
+
+
+def _generate_from(c: Context, edit):
+    path = c.scratch() / "model.json"
+    doc = _model_doc(c)
+    edit(doc)
+    path.write_text(json.dumps(doc))
+    model = rpdhmm.Model.load(path)
+    return model.generate(c.scene, "raise", "cup", "box")
+
+
+# --------------------------------------------------------------------------- HMM .npz files
+
+
+def _npz_case(edit):
+    def run(c):
+        path = c.scratch() / "hmm.npz"
+        c.hmm.save(path)
+        arrays = dict(np.load(path))
+        out = edit(arrays)
+        if isinstance(out, bytes):
+            path.write_bytes(out)
+        else:
+            with open(path, "wb") as fh:
+                np.savez(fh, **arrays)
+        return rpdhmm.LeftToRightHMM.load(path)
+    return run
+
+
+def _npz_bytes(edit):
+    def run(c):
+        path = c.scratch() / "hmm.npz"
+        c.hmm.save(path)
+        path.write_bytes(edit(path.read_bytes()))
+        return rpdhmm.LeftToRightHMM.load(path)
+    return run
+
+
+def _register_hmm_files() -> None:
+    N = "hmm-file"
+    for key in ("format_version", "params", "startprob", "transmat", "means", "covars"):
+        raises(N, f"missing-{key}", _npz_case(lambda a, k=key: a.pop(k)), ValueError,
+               ("LeftToRightHMM.load", key))
+    raises(N, "missing-format", _npz_case(lambda a: a.pop("format")), ValueError, "format")
+    raises(N, "wrong-format", _npz_case(lambda a: a.update(format=np.array("other"))), ValueError,
+           "format")
+    raises(N, "newer-version", _npz_case(lambda a: a.update(format_version=np.array(2))),
+           ValueError, "newer rpdhmm")
+    raises(N, "version-0", _npz_case(lambda a: a.update(format_version=np.array(0))), ValueError,
+           "version")
+    raises(N, "version-text", _npz_case(lambda a: a.update(format_version=np.array("1"))),
+           ValueError, "format_version")
+    raises(N, "version-array", _npz_case(lambda a: a.update(format_version=np.array([1, 1]))),
+           ValueError, "format_version")
+    raises(N, "params-not-json", _npz_case(lambda a: a.update(params=np.array("{n_states"))),
+           ValueError, "params")
+    raises(N, "params-a-list", _npz_case(lambda a: a.update(params=np.array("[1, 2]"))),
+           ValueError, "params")
+    raises(N, "params-unknown-key",
+           _npz_case(lambda a: a.update(params=np.array('{"speed": 1}'))), ValueError, "params")
+    raises(N, "params-number", _npz_case(lambda a: a.update(params=np.array(3.0))), ValueError,
+           "params")
+    raises(N, "means-nan", _npz_case(lambda a: a.update(means=_nan_at(a["means"], np.nan))),
+           ValueError, ("means", "finite"))
+    raises(N, "means-wrong-shape", _npz_case(lambda a: a.update(means=a["means"][:2])),
+           ValueError, "means")
+    raises(N, "covars-wrong-shape", _npz_case(lambda a: a.update(covars=a["covars"][..., :2])),
+           ValueError, "covars")
+    raises(N, "covars-not-positive-definite",
+           _npz_case(lambda a: a.update(covars=-a["covars"])), ValueError, "positive definite")
+    raises(N, "transmat-backward",
+           _npz_case(lambda a: a["transmat"].__setitem__((1, 0), 0.2)), ValueError, "transmat")
+    raises(N, "startprob-not-state-1",
+           _npz_case(lambda a: a.update(startprob=np.array([0.0, 1.0, 0.0]))), ValueError,
+           "startprob")
+    raises(N, "durations-wrong-shape", _npz_case(lambda a: a.update(durations=np.ones(7))),
+           ValueError, "durations")
+    raises(N, "durations-nan",
+           _npz_case(lambda a: a.update(durations=_nan_at(a["durations"], np.nan))), ValueError,
+           "durations")
+    raises(N, "em-n-iter-text", _npz_case(lambda a: a.update(em_n_iter=np.array("many"))),
+           ValueError, "em_n_iter")
+    raises(N, "object-array", _npz_case(lambda a: a.update(means=np.array([None], dtype=object))),
+           ValueError, "path")
+    raises(N, "empty-file", _npz_bytes(lambda b: b""), ValueError, "path")
+    raises(N, "text-file", _npz_bytes(lambda b: b"means = [1, 2]\n"), ValueError, "path")
+    raises(N, "npy-not-npz", lambda c: _npy_file(c), ValueError, ".npy")
+    raises(N, "json-model-file", _json_as_npz, ValueError, "path")
+    for frac in (0.1, 0.5, 0.9, 0.99):
+        raises(N, f"truncated-{int(frac * 100)}%", _npz_bytes(lambda b, f=frac: b[: int(len(b) * f)]),
+               ValueError, "path")
+    for pos in (0.3, 0.5, 0.7, 0.95):
+        raises(N, f"corrupted-bytes-{int(pos * 100)}%",
+               _npz_bytes(lambda b, p=pos: b[: int(len(b) * p)] + bytes(
+                   (x ^ 0xA5) for x in b[int(len(b) * p): int(len(b) * p) + 16]) +
+                   b[int(len(b) * p) + 16:]), ValueError, "path")
+    raises(N, "missing-file", lambda c: rpdhmm.LeftToRightHMM.load(c.scratch() / "none.npz"),
+           FileNotFoundError, "none.npz")
+    raises(N, "a-directory", lambda c: rpdhmm.LeftToRightHMM.load(c.scratch()), ValueError, "path")
+
+
+def _json_as_npz(c: Context):
+    path = c.scratch() / "m.npz"
+    c.model.save(path)
+    return rpdhmm.LeftToRightHMM.load(path)
+
+
+def _npy_file(c: Context):
+    path = c.scratch() / "hmm.npz"
+    with open(path, "wb") as fh:
+        np.save(fh, np.zeros(3))
+    return rpdhmm.LeftToRightHMM.load(path)
+
+
+# --------------------------------------------------------------------------- writers
+
+
+class _Injected(OSError):
+    pass
+
+
+def _interrupted_write(c: Context, make_old, write, target_name: str, hook: str) -> dict:
+    """Write ``target_name`` once (``make_old``), then again with ``hook``
+    ("fsync": the data never reaches the disk; "replace"/"rename": the final
+    rename fails) raising. Returns what a reader would find afterwards."""
+    d = c.scratch()
+    target = d / target_name
+    make_old(target)
+    before = _snapshot(target)
+    seen_during = []
+    real = {"fsync": os.fsync, "replace": os.replace, "rename": os.rename}[hook]
+
+    def failing(*args, **kwargs):
+        seen_during.append(_snapshot(target))  # what a reader sees mid-write
+        raise _Injected(28, "No space left on device (injected)")
+
+    setattr(os, hook, failing)
+    try:
+        write(target)
+        raised = None
+    except _Injected as err:
+        raised = err
+    finally:
+        setattr(os, hook, real)
+    return {"raised": raised is not None, "hook_called": bool(seen_during),
+            "unchanged": _snapshot(target) == before and all(s == before for s in seen_during),
+            "leftovers": sorted(p.name for p in d.iterdir() if p.name != target.name)}
+
+
+def _snapshot(path: Path):
+    if path.is_dir():
+        return tuple(sorted((str(p.relative_to(path)), p.read_bytes())
+                            for p in path.rglob("*") if p.is_file()))
+    return path.read_bytes() if path.exists() else None
+
+
+def _atomic_ok(v: dict) -> bool:
+    return v["raised"] and v["hook_called"] and v["unchanged"] and not v["leftovers"]
+
+
+def _joint_trajectory():
+    from rpdhmm import robot
+
+    T, nq = 4, 7
+    return robot.JointTrajectory(
+        robot_name="pa10", joint_names=tuple(f"j{i}" for i in range(nq)),
+        times=np.arange(T) / 30.0, q=np.zeros((T, nq)), targets=np.zeros((T, 3)),
+        tool_positions=np.zeros((T, 3)), status=(robot.IKStatus.CONVERGED,) * T,
+        position_error=np.zeros(T), orientation_error=np.zeros(T),
+        iterations=np.ones(T, dtype=int), lower=-np.ones(nq), upper=np.ones(nq),
+        velocity_limits=np.ones(nq), time_scale=1.0, peak_velocity_ratio=0.5)
+
+
+def _register_writers() -> None:
+    W = "writers"
+
+    def file_writers(c):
+        other = rpdhmm.Model([rpdhmm.VerbModel("lift", "C3", c.hmm_diag,
+                                               rpdhmm.STANDARD_WINDOWS)])
+        out = {
+            "Model.save": (lambda t: c.model.save(t), lambda t: other.save(t), "m.json"),
+            "LeftToRightHMM.save": (lambda t: c.hmm.save(t), lambda t: c.hmm_diag.save(t),
+                                    "h.npz"),
+            "save_scene": (lambda t: rpdhmm.save_scene(t, c.scene),
+                           lambda t: rpdhmm.save_scene(t, rpdhmm.Scene({"a": [1.0, 2.0]})),
+                           "s.json"),
+            "write_trajectory_csv": (lambda t: rpdhmm.write_trajectory_csv(t, c.traj),
+                                     lambda t: rpdhmm.write_trajectory_csv(t, c.traj[:3]),
+                                     "t.csv"),
+        }
+        return out
+
+    def robot_writers():
+        from rpdhmm import robot
+
+        jt = _joint_trajectory()
+        jt2 = dataclasses_replace(jt, time_scale=2.0)
+        cal = robot.default_calibration()
+        return {
+            "robot.save_calibration": (lambda t: robot.save_calibration(cal, t),
+                                       lambda t: robot.save_calibration(
+                                           robot.Calibration(scale=0.002), t), "cal.json"),
+            "robot.save_trajectory_csv": (lambda t: robot.save_trajectory_csv(jt, t),
+                                          lambda t: robot.save_trajectory_csv(jt2, t), "q.csv"),
+            "robot.save_trajectory_npz": (lambda t: robot.save_trajectory_npz(jt, t),
+                                          lambda t: robot.save_trajectory_npz(jt2, t), "q.npz"),
+            # plot_tool_path saves through the same helper; one figure is enough
+            # (rendering takes seconds)
+            "robot.plot_joints": (lambda t: robot.plot_joints(jt, t),
+                                  lambda t: robot.plot_joints(jt2, t), "joints.png"),
+        }
+
+    names = ["Model.save", "LeftToRightHMM.save", "save_scene", "write_trajectory_csv"]
+    for name in names:
+        for hook in ("fsync", "replace"):
+            works(W, f"{name}/{hook}-fails",
+                  lambda c, n=name, h=hook: _interrupted_write(c, *file_writers(c)[n], hook=h),
+                  _atomic_ok)
+    for name in ("robot.save_calibration", "robot.save_trajectory_csv",
+                 "robot.save_trajectory_npz", "robot.plot_joints"):
+        for hook in ("fsync",) if name == "robot.plot_joints" else ("fsync", "replace"):
+            works(W, f"{name}/{hook}-fails",
+                  lambda c, n=name, h=hook: _interrupted_write(c, *robot_writers()[n], hook=h),
+                  _atomic_ok)
+
+    def truth_writer(c, hook):
+        def old(t):
+            root = _dataset(c)
+            return root
+        root = _dataset(c)
+        gt = {"d1": rdata.GroundTruth("C1", "box")}
+        gt2 = {"d1": rdata.GroundTruth("C4", "center")}
+        rpdhmm.save_ground_truth(root, gt)
+        target = root / "ground_truth.json"
+        before = target.read_bytes()
+        real = getattr(os, hook)
+        setattr(os, hook, lambda *a, **k: (_ for _ in ()).throw(_Injected(28, "injected")))
+        try:
+            rpdhmm.save_ground_truth(root, gt2)
+            raised = False
+        except _Injected:
+            raised = True
+        finally:
+            setattr(os, hook, real)
+        left = sorted(p.name for p in root.iterdir()
+                      if p.name not in ("manifest.json", "trajectories", "ground_truth.json"))
+        return {"raised": raised, "hook_called": raised, "unchanged": target.read_bytes() == before,
+                "leftovers": left}
+
+    for hook in ("fsync", "replace"):
+        works(W, f"save_ground_truth/{hook}-fails", lambda c, h=hook: truth_writer(c, h),
+              _atomic_ok)
+
+    def dataset_writer(c):
+        def old(t):
+            rpdhmm.save_dataset(t, [c.demo])
+
+        def new(t):
+            rpdhmm.save_dataset(t, [c.demo, rpdhmm.Demonstration(
+                "raise", "cup", c.traj[:5], rpdhmm.Scene({"box": [1.0, 2.0]}), id="d2")],
+                overwrite=True)
+        return _interrupted_write(c, old, new, "ds", hook="rename")
+
+    works(W, "save_dataset/rename-fails", dataset_writer, _atomic_ok)
+
+
+def dataclasses_replace(obj, **changes):
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _register_all() -> None:
+    global _CTX_PEEK
+    if CASES:
+        return
+
+    class _Peek:
+        """Enough of a Context to read the argument names and ranks."""
+
+    peek = _Peek()
+    peek.traj = np.zeros((40, 2))
+    peek.X = np.zeros((38, 6))
+    peek.means = np.zeros((30, 6))
+    peek.precs = peek.covs = np.zeros((30, 6, 6))
+    peek.diag_precs = np.zeros((30, 6))
+    peek.state_means = np.zeros((3, 6))
+    peek.state_precs = np.zeros((3, 6, 6))
+
+    class _H:
+        means_ = np.zeros((3, 6))
+        covars_ = np.zeros((3, 6, 6))
+        transmat_ = np.zeros((3, 3))
+
+    peek.hmm = _H()
+    _CTX_PEEK = peek
+    for fname, build, _ in _api_entries():
+        _ARG_NAMES[fname] = tuple(build(peek))
+    _register_api()
+    _register_edges()
+    _register_objects()
+    _register_dataset_files()
+    _register_model_files()
+    _register_hmm_files()
+    _register_writers()
+    names = [c.id for c in CASES]
+    dups = {n for n in names if names.count(n) > 1}
+    assert not dups, f"duplicate case names: {sorted(dups)}"
+
+
+def all_cases() -> list[Case]:
+    _register_all()
+    return list(CASES)
+
+
+def _convert(a, how):
+    return a if how is None else how(a)
+
+
+def run_case(case: Case, ctx: Context) -> tuple[str, str]:
+    """("ok" or a failure kind, detail) for one case."""
+    try:
+        if case.kind == "same":
+            ref = case.fn(ctx, lambda a, how: np.array(_convert(a, how), dtype=np.float64)
+                          if how is _float32 else np.ascontiguousarray(a, dtype=np.float64))
+            got = case.fn(ctx, _convert)
+            if _equal(ref, got):
+                return "ok", "same result as C-ordered float64"
+            return "different-result", f"got {_summary(got)}, expected {_summary(ref)}"
+        result = case.fn(ctx)
+    except case.exc as err:
+        if case.kind != "raises":
+            return "unexpected-exception", f"{type(err).__name__}: {err}"[:400]
+        msg = str(err)
+        missing = [w for w in case.words if w not in msg]
+        if missing:
+            return "message-lacks", f"{type(err).__name__}: {msg[:300]} (lacks {missing})"
+        return "ok", f"{type(err).__name__}: {msg[:160]}"
+    except Exception as err:  # the wrong exception type
+        if case.kind == "raises":
+            return "wrong-exception", (f"{type(err).__name__}: {err}"[:300] + "\n"
+                                       + "".join(traceback.format_exc(limit=-3))[-600:])
+        return "unexpected-exception", f"{type(err).__name__}: {err}"[:400]
+    if case.kind == "raises":
+        return "no-exception", f"returned {_summary(result)}"
+    if case.check is not None and not case.check(result):
+        return "check-failed", f"returned {_summary(result)}"
+    return "ok", f"works: {_summary(result)}"
+
+
+def _equal(a, b) -> bool:
+    if isinstance(a, (list, tuple)):
+        return (isinstance(b, (list, tuple)) and len(a) == len(b)
+                and all(_equal(x, y) for x, y in zip(a, b)))
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
+
+
+def _summary(v) -> str:
+    if isinstance(v, np.ndarray):
+        return f"array {v.shape} {v.dtype}"
+    return repr(v)[:120]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--category", action="append", choices=sorted(CATEGORIES))
+    p.add_argument("--list", action="store_true", help="list the cases and exit")
+    p.add_argument("--timeout", type=float, default=60.0,
+                   help="seconds one case may take before the process dumps its stack and exits")
+    p.add_argument("--crash-demo", action="store_true",
+                   help="run one case that dereferences a null pointer (tests the runner)")
+    p.add_argument("--hang-demo", action="store_true",
+                   help="run one case that never returns (tests the timeout)")
+    args = p.parse_args(argv)
+    cases = [c for c in all_cases() if not args.category or c.category in args.category]
+    if args.crash_demo:
+        import ctypes
+
+        cases = [Case("demo", "null-pointer", lambda c: ctypes.string_at(0), "raises")]
+    if args.hang_demo:
+        cases = [Case("demo", "sleep", lambda c: time.sleep(3600), "raises")]
+    if args.list:
+        for c in cases:
+            print(c.id)
+        return 0
+    ctx = Context()
+    bad = 0
+    try:
+        for c in cases:
+            # Announced first: if the process dies, the parent knows which case did it.
+            print(json.dumps({"start": c.id}), flush=True)
+            faulthandler.dump_traceback_later(args.timeout, exit=True)
+            t0 = time.perf_counter()
+            status, detail = run_case(c, ctx)
+            faulthandler.cancel_dump_traceback_later()
+            bad += status != "ok"
+            print(json.dumps({"case": c.id, "category": c.category, "kind": c.kind,
+                              "status": status, "detail": detail,
+                              "seconds": round(time.perf_counter() - t0, 4)}), flush=True)
+    finally:
+        ctx.close()
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    faulthandler.enable()
+    sys.exit(main())
