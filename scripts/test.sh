@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Run every test of rpdhmm: set up (scripts/setup.sh), build and run the C++
-# tests with ctest, then the Python tests with pytest.
+# tests with ctest, again under AddressSanitizer and UndefinedBehaviorSanitizer
+# (scripts/sanitize.sh, its own build directory), then the Python tests with
+# pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -14,6 +16,9 @@ cmake -S . -B build/cpp -G Ninja -DCMAKE_BUILD_TYPE=Release -DRPDHMM_BUILD_TESTS
 rm -f build-cpp-configure.log
 cmake --build build/cpp -j "$JOBS"
 ctest --test-dir build/cpp --output-on-failure -j "$JOBS"
+
+echo "== C++ tests under AddressSanitizer and UndefinedBehaviorSanitizer (ctest)"
+bash scripts/sanitize.sh build/cpp-sanitize
 
 echo "== Python tests (pytest)"
 set +e

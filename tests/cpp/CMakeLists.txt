@@ -22,6 +22,11 @@ endif()
 
 # The installed package works for an outside project: install this build into
 # a fresh prefix, then configure, build and run tests/packaging against it.
+# Not in a sanitizer build: the consumer is built without the sanitizers and
+# cannot link the instrumented static library (scripts/sanitize.sh).
+if(RPDHMM_SANITIZE)
+  return()
+endif()
 add_test(NAME packaging.find_package_consumer
   COMMAND ${CMAKE_COMMAND}
     -DRPDHMM_BUILD_DIR=${PROJECT_BINARY_DIR}
