@@ -32,7 +32,8 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb", **open_kwargs: Any) 
     ends without an exception, delete it otherwise. ``mode`` is "wb" or "w"
     (then ``open_kwargs`` such as ``encoding`` apply)."""
     if mode not in ("w", "wb"):
-        raise ValueError(f"rpdhmm.atomic_write: argument 'mode': expected 'w' or 'wb', got {mode!r}")
+        raise ValueError(
+            f"rpdhmm.atomic_write: argument 'mode': expected 'w' or 'wb', got {mode!r}")
     target = Path(path)
     tmp = _temporary_name(target)
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)

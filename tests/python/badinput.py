@@ -36,7 +36,7 @@ import tempfile
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -148,7 +148,7 @@ class Context:
         self._tmp.cleanup()
 
 
-# --------------------------------------------------------------------------- the API's array arguments
+# --------------------------------------------------------------------------- array arguments
 #
 # Each entry: a function name, a builder of its good arguments from the context
 # (a dict), and the call. Every array argument is then corrupted in turn.
@@ -190,7 +190,8 @@ def _api_entries():
         ("make_frame", lambda c: {"x_first": np.array([120.0, 60.0]),
                                   "x_ref": np.array([40.0, 30.0])},
          lambda c, a: rpdhmm.make_frame("C2", a["x_first"], a["x_ref"]).R),
-        ("to_intrinsic", lambda c: {"x": c.traj}, lambda c, a: rpdhmm.to_intrinsic(a["x"], c.frame)),
+        ("to_intrinsic", lambda c: {"x": c.traj},
+         lambda c, a: rpdhmm.to_intrinsic(a["x"], c.frame)),
         ("to_world", lambda c: {"x": c.traj}, lambda c, a: rpdhmm.to_world(a["x"], c.frame)),
         ("features_to_intrinsic", lambda c: {"features": c.X},
          lambda c, a: rframes.features_to_intrinsic(a["features"], c.frame)),
@@ -243,7 +244,7 @@ def _register_api() -> None:
             for label, v in (("nan", np.nan), ("inf", np.inf), ("-inf", -np.inf)):
                 raises("api-values", f"{fname}/{arg}/{label}",
                        mk(lambda a, v=v: _nan_at(a, v)), ValueError, (arg, "finite"))
-            bad_value("empty", lambda a: np.empty((0,) + np.shape(a)[1:]))
+            bad_value("empty", lambda a: np.empty((0, *np.shape(a)[1:])))
             bad_value("extra-dimension", lambda a: np.asarray(a)[None])
             if np.ndim(build(_CTX_PEEK)[arg]) > 1:
                 bad_value("missing-dimension", lambda a: np.asarray(a)[0])
@@ -300,7 +301,7 @@ def _fortran(a):
 
 def _strided(a):
     a = np.asarray(a)
-    big = np.zeros(a.shape[:-1] + (2 * a.shape[-1],), dtype=a.dtype) if a.ndim else a
+    big = np.zeros((*a.shape[:-1], 2 * a.shape[-1]), dtype=a.dtype) if a.ndim else a
     if a.ndim == 0:
         return a
     big[..., ::2] = a
@@ -313,7 +314,7 @@ def _row_strided(a):
     a = np.asarray(a)
     if a.ndim == 0:
         return a
-    big = np.zeros((2 * a.shape[0],) + a.shape[1:], dtype=a.dtype)
+    big = np.zeros((2 * a.shape[0], *a.shape[1:]), dtype=a.dtype)
     big[::2] = a
     return big[::2]
 
@@ -500,7 +501,7 @@ def _finite(v) -> bool:
 
 
 def _register_objects() -> None:
-    O = "objects"  # noqa: E741
+    O = "objects"
     Scene, Demo = rpdhmm.Scene, rpdhmm.Demonstration
     DE, DT = rdata.DataError, rdata.DataTypeError
     raises(O, "Scene/nan-position", lambda c: Scene({"a": [np.nan, 1.0]}), DE, "objects.a")
@@ -696,7 +697,8 @@ def _register_dataset_files() -> None:
            _edit_manifest(lambda d: Text(json.dumps(d).replace("110.0", "1e400", 1))), DE,
            "objects.box")
     raises(D, "manifest/deep-nesting",
-           _edit_manifest(lambda d: Text("[" * 100000 + "]" * 100000)), DE, ("manifest.json", "deep"))
+           _edit_manifest(lambda d: Text("[" * 100000 + "]" * 100000)), DE,
+           ("manifest.json", "deep"))
     raises(D, "manifest/string-position",
            _edit_manifest(lambda d: demo0(d)["objects"].update(box="110,75")), DE, "objects.box")
     raises(D, "manifest/reserved-object-id",
@@ -935,7 +937,8 @@ def _register_model_files() -> None:
     raises(M, "windows-not-numbers", _model_case(lambda d: V(d).update(windows=[["a"]])), MF,
            "verbs[0]")
     raises(M, "windows-do-not-match-means",
-           _model_case(lambda d: V(d).update(windows=[[1.0], [-0.5, 0.0, 0.5], [0.25, -0.5, 0.25], [1.0]])), MF,
+           _model_case(lambda d: V(d).update(windows=[[1.0], [-0.5, 0.0, 0.5],
+                                                      [0.25, -0.5, 0.25], [1.0]])), MF,
            "verbs[0]")
     raises(M, "hmm-not-an-object", _model_case(lambda d: V(d).update(hmm="x")), MF, "verbs[0]")
     raises(M, "deep-nesting", _model_case(lambda d: Text("[" * 100000 + "]" * 100000)), MF,
@@ -947,7 +950,8 @@ def _register_model_files() -> None:
     raises(M, "not-utf8", _model_bytes(lambda b: b"\xff" + b), MF, "model.json")
     raises(M, "binary-junk", _model_bytes(lambda b: bytes(range(256)) * 4), MF, "model.json")
     for frac in (0.05, 0.3, 0.6, 0.95, 0.999):
-        raises(M, f"truncated-{frac * 100:g}%", _model_bytes(lambda b, f=frac: b[: int(len(b) * f)]),
+        raises(M, f"truncated-{frac * 100:g}%",
+               _model_bytes(lambda b, f=frac: b[: int(len(b) * f)]),
                MF, ("model.json", "JSON"))
     for pos in (0.1, 0.5, 0.9):
         raises(M, f"corrupted-bytes-{int(pos * 100)}%",
@@ -1045,7 +1049,8 @@ def _register_hmm_files() -> None:
     raises(N, "npy-not-npz", lambda c: _npy_file(c), ValueError, ".npy")
     raises(N, "json-model-file", _json_as_npz, ValueError, "path")
     for frac in (0.1, 0.5, 0.9, 0.99):
-        raises(N, f"truncated-{int(frac * 100)}%", _npz_bytes(lambda b, f=frac: b[: int(len(b) * f)]),
+        raises(N, f"truncated-{int(frac * 100)}%",
+               _npz_bytes(lambda b, f=frac: b[: int(len(b) * f)]),
                ValueError, "path")
     for pos in (0.3, 0.5, 0.7, 0.95):
         raises(N, f"corrupted-bytes-{int(pos * 100)}%",

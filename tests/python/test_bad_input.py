@@ -10,9 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 import badinput
+import pytest
 
 HERE = Path(__file__).resolve().parent
 CASES = badinput.all_cases()

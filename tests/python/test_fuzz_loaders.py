@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from reliability_stats import Counter
 
 import rpdhmm
-from reliability_stats import Counter
 
 EXAMPLES = int(os.environ.get("RPDHMM_FUZZ_EXAMPLES", "150"))
 FUZZ = settings(max_examples=EXAMPLES, deadline=5000,

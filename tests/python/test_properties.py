@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from reliability_stats import Counter
 
 import rpdhmm
-from reliability_stats import Counter
 
 PROFILE = settings(max_examples=60, deadline=None, derandomize=True,
                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -63,7 +63,8 @@ def generator_problems(draw):
     means = rng.normal(size=(F, K * m)) * scale
     if full:
         a = rng.normal(size=(F, K * m, K * m))
-        prec = a @ np.swapaxes(a, 1, 2) / (K * m) + draw(st.sampled_from([1e-3, 0.3, 2.0])) * np.eye(K * m)
+        ridge = draw(st.sampled_from([1e-3, 0.3, 2.0]))
+        prec = a @ np.swapaxes(a, 1, 2) / (K * m) + ridge * np.eye(K * m)
     else:
         prec = rng.uniform(0.05, 3.0, size=(F, K * m))
     return windows, means, prec, F + 2 * Lp, m
@@ -93,7 +94,8 @@ def test_generator_equals_dense_solve(counters, problem):
     P = np.zeros((W.shape[0], W.shape[0]))
     Km = prec.shape[1]
     for i in range(prec.shape[0]):
-        P[i * Km:(i + 1) * Km, i * Km:(i + 1) * Km] = prec[i] if prec.ndim == 3 else np.diag(prec[i])
+        block = prec[i] if prec.ndim == 3 else np.diag(prec[i])
+        P[i * Km:(i + 1) * Km, i * Km:(i + 1) * Km] = block
     A = W.T @ P @ W
     b = W.T @ P @ means.ravel()
     assume(np.linalg.cond(A) < 1e10)

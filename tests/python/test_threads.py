@@ -73,7 +73,7 @@ def test_generator_from_threads(data):
 
 
 def test_frames_from_threads(data):
-    X, _, rng = data
+    _, _, rng = data
     traj = np.cumsum(rng.normal(size=(200, 2)), 0) * 5 + 100
     xi = rpdhmm.features(traj)
     cands = rng.uniform(0, 300, size=(8, 2))
