@@ -146,17 +146,20 @@ _UBSAN = re.compile(r"runtime error:")
 
 
 def run_sanitizers(build_dir: Path) -> dict:
+    fresh = not (build_dir / "CMakeCache.txt").exists()
     t0 = time.perf_counter()
     proc = subprocess.run(["bash", str(REPO / "scripts" / "sanitize.sh"), str(build_dir)],
                           capture_output=True, text=True, cwd=REPO, timeout=7200, check=False,
                           env=_env())
     text = proc.stdout + proc.stderr
-    m = re.search(r"(\d+)% tests passed, (\d+) tests failed out of (\d+)", text)
+    # "100% tests passed out of 85" or "98% tests passed, 2 tests failed out of 85"
+    m = re.search(r"(\d+)% tests passed(?:, (\d+) tests? failed)? out of (\d+)", text)
     total = int(m.group(3)) if m else 0
-    failed = int(m.group(2)) if m else None
+    failed = int(m.group(2) or 0) if m else None
     return {
         "returncode": proc.returncode,
         "seconds": round(time.perf_counter() - t0, 1),
+        "fresh": fresh,
         "tests": total,
         "failed": failed,
         "asan_reports": len(_ASAN.findall(text)),
@@ -235,6 +238,15 @@ def measure_edges() -> dict:
             row["generate"] = ("refused (singular system)" if "singular" in str(err)
                                else "refused (not positive definite)")
         out["conditions"][cond] = row
+    out["static"] = {}
+    for static in (1e-6, 1e-10, 1e-14, 1e-300):
+        prec = np.tile(np.r_[static, static, 1.0, 1.0, 1.0, 1.0], (50, 1))
+        try:
+            ok = bool(np.all(np.isfinite(rpdhmm.mlpg(np.zeros((50, 6)), prec))))
+            out["static"][static] = "generates (finite)" if ok else "NaN"
+        except ValueError as err:
+            out["static"][static] = ("refused (singular system)" if "singular" in str(err)
+                                     else "refused")
     return out
 
 
@@ -337,7 +349,7 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         "the suite yet: it is being written on another branch, and its category is to be "
         "added against `rpdhmm.cli.main(argv)` when it lands.")
     add("")
-    add("Two refusals as they read:")
+    add("Refusals as they read:")
     add("")
     for cat in ("api-values", "model-file", "dataset-file"):
         for case, msg in bad[cat]["examples"][:1]:
@@ -390,8 +402,11 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         add(f"- tests: {san['tests']}, failed: {san['failed']}")
         add(f"- AddressSanitizer / LeakSanitizer reports: {san['asan_reports']}")
         add(f"- UndefinedBehaviorSanitizer reports: {san['ubsan_reports']}")
-        add(f"- build and run: {san['seconds']:.0f} s on this machine "
-            f"({os.cpu_count()} cores, `JOBS` = {os.environ.get('JOBS', os.cpu_count())})")
+        how = "a fresh build and the run" if san["fresh"] else \
+            "reconfiguring an existing build directory, rebuilding what changed and the run"
+        add(f"- `scripts/sanitize.sh` took {san['seconds']:.0f} s on this machine "
+            f"({how}; {os.cpu_count()} cores, `JOBS` = "
+            f"{os.environ.get('JOBS', os.cpu_count())})")
         if san["tail"]:
             add("")
             add("```")
@@ -421,9 +436,10 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         "generation is limited to 2^40 frames (beyond, and for durations whose sum "
         "overflows, a ValueError).")
     offs = ", ".join(f"{o:.0e} px: {v:.1e} px" for o, v in e["offsets"].items())
+    rel = max(v / o for o, v in e["offsets"].items())
     add(f"- **Coordinates in the millions**: a learned C1 verb generated in a scene moved "
-        f"by an offset gives the trajectory moved by the offset, to ({offs}) — about "
-        "1e-13 relative, the rounding of the coordinates themselves. Inputs whose "
+        f"by an offset gives the trajectory moved by the offset, to ({offs}), at most "
+        f"{rel:.1e} of the offset: the rounding of the coordinates themselves. Inputs whose "
         "products P mu overflow the double range (means near 1e308, or 1e300 with "
         "precisions of 1e10) are refused instead of returning NaN.")
     add("- **Nearly singular covariances** (one eigenvalue 1/cond of the others):")
@@ -435,8 +451,9 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
     add("")
     add("The generator's banded Cholesky refuses a system it cannot factor to working "
         "precision (relative pivot tolerance) and names the argument; the HMM only needs "
-        "each covariance's Cholesky factor and scores as long as it exists. A static "
-        "precision 1e-10 of the delta ones still generates; 1e-14 is refused as singular.")
+        "each covariance's Cholesky factor and scores as long as it exists. A weak "
+        "static precision (position precision s, delta precisions 1, diagonal): "
+        + ", ".join(f"s = {k:.0e}: {v}" for k, v in e["static"].items()) + ".")
     add("")
     add("## What was found and fixed")
     add("")
