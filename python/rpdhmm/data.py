@@ -48,6 +48,8 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_write_text
+
 __all__ = [
     "DATASET_FORMAT",
     "DATASET_VERSION",
@@ -199,7 +201,10 @@ def _as_vector(
     for item in items:
         if isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
             raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
-    arr = np.array(items, dtype=np.float64)
+    try:
+        arr = np.array(items, dtype=np.float64)
+    except OverflowError:  # an integer beyond the float range (JSON allows any length)
+        raise _fail(owner, field_name, expected, value, demonstration=demonstration) from None
     if arr.ndim != 1 or (m is not None and arr.shape[0] != m) or (m is None and arr.shape[0] not in _AXIS_COUNTS):
         raise _fail(owner, field_name, expected, f"{arr.shape[0]} numbers {_short(items)}",
                     demonstration=demonstration, got_is_text=True)
@@ -611,21 +616,7 @@ def take_per_verb(demos: Iterable[Demonstration], n: int) -> list[Demonstration]
 
 def _atomic_write_text(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    atomic_write_text(path, text)
 
 
 class _JsonObject(dict):
@@ -650,6 +641,8 @@ def _read_json(path: Path, what: str) -> Any:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: no {what} file here") from None
+    except IsADirectoryError:
+        raise DataError(f"{path}: expected a {what} file, got a directory", file=str(path)) from None
     except UnicodeDecodeError as exc:
         raise DataError(f"{path}: expected UTF-8 text, got undecodable bytes ({exc})", file=str(path)) from None
     try:
@@ -660,6 +653,11 @@ def _read_json(path: Path, what: str) -> Any:
             f"{path}: line {exc.lineno} column {exc.colno}: expected valid JSON, got an error: {exc.msg}",
             file=str(path),
         ) from None
+    except RecursionError:
+        raise DataError(f"{path}: expected a {what} file, got JSON nested too deeply to read",
+                        file=str(path)) from None
+    except ValueError as exc:  # an integer literal too long to convert
+        raise DataError(f"{path}: expected valid JSON numbers, got an error: {exc}", file=str(path)) from None
 
 
 def _json_dumps(obj: Any, indent: int = 0) -> str:
@@ -738,6 +736,8 @@ def read_trajectory_csv(
         text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: {demo_part}trajectory file not found") from None
+    except IsADirectoryError:
+        raise err("trajectory", "expected a CSV file, got a directory") from None
     except UnicodeDecodeError as exc:
         raise err("trajectory", f"expected UTF-8 text, got undecodable bytes ({exc})") from None
     lines = [(i + 1, ln.strip()) for i, ln in enumerate(text.splitlines()) if ln.strip()]
