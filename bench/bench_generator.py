@@ -26,8 +26,9 @@ import threading
 import time
 
 import numpy as np
-import rpdhmm
 import scipy.linalg
+
+import rpdhmm
 
 WINDOWS = ((1.0,), (-0.5, 0.0, 0.5), (0.25, -0.5, 0.25))
 N_STATES = 18

@@ -44,6 +44,7 @@ except ImportError:  # running from a source checkout
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
 
 import pinocchio as pin  # noqa: E402
+
 from rpdhmm.robot import (  # noqa: E402
     default_calibration,
     gripper_down,

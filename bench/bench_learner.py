@@ -163,12 +163,12 @@ def run(quick: bool = False) -> str:
     with threadpool_limits(1):
         for verb in verbs:
             demos = by_verb[verb]
-            t_ours, (m_ours, r_ours) = _time(lambda d=demos: learn(d, executor="serial"), repeat)
+            t_ours, (_, r_ours) = _time(lambda d=demos: learn(d, executor="serial"), repeat)
             if verb not in peer_verbs:
                 rows.append((verb, t_ours, None, r_ours[verb].chosen_type, None, True))
                 continue
             with _hmmlearn_backend():
-                t_peer, (m_peer, r_peer) = _time(lambda d=demos: learn(d, executor="serial"), 1)
+                t_peer, (_, r_peer) = _time(lambda d=demos: learn(d, executor="serial"), 1)
             same = (r_ours[verb].chosen_type == r_peer[verb].chosen_type
                     and r_ours[verb].references == r_peer[verb].references)
             agree &= same

@@ -34,6 +34,7 @@ import warnings
 
 import numpy as np
 from hmmlearn.hmm import GaussianHMM
+
 from rpdhmm.demonstrator import NATURAL_FRAME, VERBS, make_experiment
 
 TYPES = ("C1", "C2", "C3", "C4")
@@ -72,8 +73,15 @@ def features(x):
 def fit(seqs, n_states):
     X = np.vstack(seqs)
     lengths = [len(s) for s in seqs]
-    model = GaussianHMM(n_states, covariance_type="full", init_params="", params="tmc",
-                        n_iter=25, tol=1e-3, implementation="scaling")
+    model = GaussianHMM(
+        n_states,
+        covariance_type="full",
+        init_params="",
+        params="tmc",
+        n_iter=25,
+        tol=1e-3,
+        implementation="scaling",
+    )
     model.startprob_ = np.eye(n_states)[0]
     A = np.zeros((n_states, n_states))
     for i in range(n_states - 1):
@@ -81,7 +89,9 @@ def fit(seqs, n_states):
     A[-1, -1] = 1.0
     model.transmat_ = A
     # Uniform temporal segmentation for the first means and covariances.
-    seg = np.concatenate([np.minimum((np.arange(n) * n_states) // n, n_states - 1) for n in lengths])
+    seg = np.concatenate(
+        [np.minimum((np.arange(n) * n_states) // n, n_states - 1) for n in lengths]
+    )
     model.means_ = np.stack([X[seg == s].mean(axis=0) for s in range(n_states)])
     model.covars_ = np.stack([np.cov(X[seg == s].T) + FLOOR for s in range(n_states)])
     model.covars_prior = np.broadcast_to(FLOOR, (n_states, 6, 6)).copy()
@@ -107,9 +117,17 @@ def polish(kind, demos, cands, refs, n_states, rounds=3):
     for _ in range(rounds):
         changed = False
         for l, (d, c) in enumerate(zip(demos, cands)):
-            others = [features(transform(kind, dd, r)) for j, (dd, r) in enumerate(zip(demos, refs)) if j != l]
+            others = [
+                features(transform(kind, dd, r))
+                for j, (dd, r) in enumerate(zip(demos, refs))
+                if j != l
+            ]
             model = fit(others, n_states)
-            s = {r: model.score(features(transform(kind, d, r))) for r in c if transform(kind, d, r) is not None}
+            s = {
+                r: model.score(features(transform(kind, d, r)))
+                for r in c
+                if transform(kind, d, r) is not None
+            }
             best = max(s, key=s.get)
             if best != refs[l]:
                 refs[l] = best
@@ -135,7 +153,11 @@ def search(kind, demos, n_states, rng, starts=3):
             model = fit(seqs, n_states)
             new = []
             for d, c in zip(demos, cands):
-                s = {r: model.score(features(transform(kind, d, r))) for r in c if transform(kind, d, r) is not None}
+                s = {
+                    r: model.score(features(transform(kind, d, r)))
+                    for r in c
+                    if transform(kind, d, r) is not None
+                }
                 new.append(max(s, key=s.get))
             if new == refs:
                 break
@@ -160,7 +182,11 @@ def main():
         rng = np.random.default_rng(seed)
         agree_true = agree_search = 0
         print(f"seed {seed}, N = {args.states} states, TA-9, average log-likelihood per frame")
-        print(f"{'verb':12s} {'set':6s} " + " ".join(f"{t:>7s}" for t in TYPES) + "  pick  (penalised C1 C2)  Table II  refs right")
+        print(
+            f"{'verb':12s} {'set':6s} "
+            + " ".join(f"{t:>7s}" for t in TYPES)
+            + "  pick  (penalised C1 C2)  Table II  refs right"
+        )
         for verb in VERBS:
             demos = [d for d in ex.ta9 if d.verb == verb]
             truth = [ex.truth[d.id].reference for d in demos]
@@ -169,7 +195,9 @@ def main():
             refs_found = {}
             for kind in ("C3", "C4"):
                 seqs = [features(transform(kind, d, None)) for d in demos]
-                raw_true[kind] = raw_search[kind] = pen_search[kind] = sum(score(fit(seqs, args.states), seqs)) / n_frames
+                raw_true[kind] = raw_search[kind] = pen_search[kind] = (
+                    sum(score(fit(seqs, args.states), seqs)) / n_frames
+                )
             for kind in ("C1", "C2"):
                 if NATURAL_FRAME[verb] in ("C1", "C2"):
                     seqs = [features(transform(kind, d, r)) for d, r in zip(demos, truth)]
@@ -192,12 +220,25 @@ def main():
             nat = NATURAL_FRAME[verb]
             agree_true += pick_true == nat
             agree_search += pick_search == nat
-            right = sum(r == t for r, t in zip(refs_found.get(nat, truth), truth)) if nat in ("C1", "C2") else "-"
-            print(f"{verb:12s} {'true':6s} " + " ".join(f"{raw_true[t]:7.2f}" for t in TYPES) + f"  {pick_true}")
-            print(f"{'':12s} {'search':6s} " + " ".join(f"{raw_search[t]:7.2f}" for t in TYPES)
-                  + f"  {pick_search}   ({pen_search['C1']:6.2f} {pen_search['C2']:6.2f})   {nat}      {right}")
-        print(f"Table II recovered: true references {agree_true}/7, reference search {agree_search}/7 "
-              f"({time.perf_counter() - t0:.1f} s)")
+            right = (
+                sum(r == t for r, t in zip(refs_found.get(nat, truth), truth))
+                if nat in ("C1", "C2")
+                else "-"
+            )
+            print(
+                f"{verb:12s} {'true':6s} "
+                + " ".join(f"{raw_true[t]:7.2f}" for t in TYPES)
+                + f"  {pick_true}"
+            )
+            print(
+                f"{'':12s} {'search':6s} "
+                + " ".join(f"{raw_search[t]:7.2f}" for t in TYPES)
+                + f"  {pick_search}   ({pen_search['C1']:6.2f} {pen_search['C2']:6.2f})   {nat}      {right}"
+            )
+        print(
+            f"Table II recovered: true references {agree_true}/7, reference search {agree_search}/7 "
+            f"({time.perf_counter() - t0:.1f} s)"
+        )
 
 
 if __name__ == "__main__":

@@ -60,8 +60,9 @@ def _compiler() -> str:
 
 def machine_header() -> str:
     import numpy
-    import rpdhmm
     import scipy
+
+    import rpdhmm
 
     try:
         load = ", ".join(f"{v:.2f}" for v in os.getloadavg())

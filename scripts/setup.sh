@@ -29,7 +29,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 VPIP=(.venv/bin/python -m pip --disable-pip-version-check -q)
 "${VPIP[@]}" install --upgrade pip
-"${VPIP[@]}" install "scikit-build-core>=0.10" "pybind11>=2.12" ninja "cmake>=3.18"
+# The build tools at the versions the committed stubs (python/rpdhmm/_core.pyi)
+# were generated with.
+"${VPIP[@]}" install "scikit-build-core>=0.10" "pybind11==3.1.0" ninja "cmake>=3.18"
 # The project's own environment is built for this machine's CPU
 # (RPDHMM_NATIVE=0 for a portable build); a plain `pip install .` is portable.
 NATIVE="${RPDHMM_NATIVE:-1}"

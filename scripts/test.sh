@@ -9,6 +9,9 @@ bash scripts/setup.sh
 export PATH="$PWD/.venv/bin:$PATH"
 JOBS="${JOBS:-$(nproc)}"
 
+echo "== lint (ruff)"
+.venv/bin/python -m ruff check python tests bench tools
+
 echo "== C++ tests (ctest)"
 cmake -S . -B build/cpp -G Ninja -DCMAKE_BUILD_TYPE=Release -DRPDHMM_BUILD_TESTS=ON \
   -DPython_EXECUTABLE="$PWD/.venv/bin/python" > build-cpp-configure.log 2>&1 \

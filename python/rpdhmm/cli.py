@@ -149,7 +149,7 @@ class _CountingExecutor(Executor):
 
 
 def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingExecutor:
-    from .learner import default_executor, SerialExecutor
+    from .learner import SerialExecutor, default_executor
 
     inner = SerialExecutor() if serial else default_executor()
     return _CountingExecutor(inner, on_change)

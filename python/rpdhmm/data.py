@@ -170,7 +170,9 @@ def _in_file(err: DataError, file: Path | str, demonstration: str | None = None)
 
 def _check_str(value: Any, owner: str, field_name: str, demonstration: str | None = None) -> str:
     if not isinstance(value, str):
-        raise _fail(owner, field_name, "a string", value, demonstration=demonstration, type_error=True)
+        raise _fail(
+            owner, field_name, "a string", value, demonstration=demonstration, type_error=True
+        )
     if not value or value != value.strip():
         raise _fail(
             owner,
@@ -193,21 +195,39 @@ def _as_vector(
     """A read-only float64 position of length m (2 or 3) with finite entries."""
     expected = f"a position of {m} finite numbers" if m else "a position of 2 or 3 finite numbers"
     if isinstance(value, (str, bytes, bool)) or value is None:
-        raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
+        raise _fail(
+            owner, field_name, expected, value, demonstration=demonstration, type_error=True
+        )
     try:
         items = list(value)
     except TypeError:
-        raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True) from None
+        raise _fail(
+            owner, field_name, expected, value, demonstration=demonstration, type_error=True
+        ) from None
     for item in items:
-        if isinstance(item, (bool, np.bool_)) or not isinstance(item, (int, float, np.integer, np.floating)):
-            raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
+        if isinstance(item, (bool, np.bool_)) or not isinstance(
+            item, (int, float, np.integer, np.floating)
+        ):
+            raise _fail(
+                owner, field_name, expected, value, demonstration=demonstration, type_error=True
+            )
     try:
         arr = np.array(items, dtype=np.float64)
     except OverflowError:  # an integer beyond the float range (JSON allows any length)
         raise _fail(owner, field_name, expected, value, demonstration=demonstration) from None
-    if arr.ndim != 1 or (m is not None and arr.shape[0] != m) or (m is None and arr.shape[0] not in _AXIS_COUNTS):
-        raise _fail(owner, field_name, expected, f"{arr.shape[0]} numbers {_short(items)}",
-                    demonstration=demonstration, got_is_text=True)
+    if (
+        arr.ndim != 1
+        or (m is not None and arr.shape[0] != m)
+        or (m is None and arr.shape[0] not in _AXIS_COUNTS)
+    ):
+        raise _fail(
+            owner,
+            field_name,
+            expected,
+            f"{arr.shape[0]} numbers {_short(items)}",
+            demonstration=demonstration,
+            got_is_text=True,
+        )
     if not np.all(np.isfinite(arr)):
         raise _fail(owner, field_name, expected, value, demonstration=demonstration)
     arr.setflags(write=False)
@@ -216,33 +236,72 @@ def _as_vector(
 
 def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | None) -> np.ndarray:
     field_name = "trajectory"
-    expected = f"a T x {m} array (T >= 1) of finite numbers" if m else "a T x m array (T >= 1, m = 2 or 3) of finite numbers"
+    expected = (
+        f"a T x {m} array (T >= 1) of finite numbers"
+        if m
+        else "a T x m array (T >= 1, m = 2 or 3) of finite numbers"
+    )
     if isinstance(value, (str, bytes)) or value is None:
-        raise _fail(owner, field_name, expected, value, demonstration=demonstration, type_error=True)
+        raise _fail(
+            owner, field_name, expected, value, demonstration=demonstration, type_error=True
+        )
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise _fail(owner, field_name, expected, f"{type(value).__name__} ({exc})",
-                    demonstration=demonstration, type_error=True, got_is_text=True) from None
-    if raw.dtype == np.bool_ or not (np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)):
-        raise _fail(owner, field_name, expected, f"an array of dtype {raw.dtype}",
-                    demonstration=demonstration, type_error=True, got_is_text=True)
-    arr = np.array(raw, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[0] < 1 or (m is not None and arr.shape[1] != m) or (
-        m is None and arr.shape[1] not in _AXIS_COUNTS
+        raise _fail(
+            owner,
+            field_name,
+            expected,
+            f"{type(value).__name__} ({exc})",
+            demonstration=demonstration,
+            type_error=True,
+            got_is_text=True,
+        ) from None
+    if raw.dtype == np.bool_ or not (
+        np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)
     ):
-        raise _fail(owner, field_name, expected, f"an array of shape {arr.shape}",
-                    demonstration=demonstration, got_is_text=True)
+        raise _fail(
+            owner,
+            field_name,
+            expected,
+            f"an array of dtype {raw.dtype}",
+            demonstration=demonstration,
+            type_error=True,
+            got_is_text=True,
+        )
+    arr = np.array(raw, dtype=np.float64)
+    if (
+        arr.ndim != 2
+        or arr.shape[0] < 1
+        or (m is not None and arr.shape[1] != m)
+        or (m is None and arr.shape[1] not in _AXIS_COUNTS)
+    ):
+        raise _fail(
+            owner,
+            field_name,
+            expected,
+            f"an array of shape {arr.shape}",
+            demonstration=demonstration,
+            got_is_text=True,
+        )
     bad = np.argwhere(~np.isfinite(arr))
     if bad.size:
         t, k = bad[0]
-        raise _fail(owner, field_name, expected, f"{float(arr[t, k])!r} at frame {t}, axis {k}",
-                    demonstration=demonstration, got_is_text=True)
+        raise _fail(
+            owner,
+            field_name,
+            expected,
+            f"{float(arr[t, k])!r} at frame {t}, axis {k}",
+            demonstration=demonstration,
+            got_is_text=True,
+        )
     arr.setflags(write=False)
     return arr
 
 
-def _check_object_id(obj_id: Any, owner: str, field_name: str, demonstration: str | None = None) -> str:
+def _check_object_id(
+    obj_id: Any, owner: str, field_name: str, demonstration: str | None = None
+) -> str:
     _check_str(obj_id, owner, field_name, demonstration)
     if obj_id in RESERVED_REFERENCES:
         raise _fail(
@@ -300,7 +359,9 @@ class Scene:
         try:
             return self.objects[obj_id]
         except KeyError:
-            raise KeyError(f"Scene has no object {obj_id!r}; objects are {list(self.objects)}") from None
+            raise KeyError(
+                f"Scene has no object {obj_id!r}; objects are {list(self.objects)}"
+            ) from None
 
     def __contains__(self, obj_id: object) -> bool:
         return obj_id in self.objects
@@ -338,11 +399,23 @@ def _scene_parts(
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Validated objects and centre of a scene; errors name ``owner`` and the field."""
     if not isinstance(objects, Mapping):
-        raise _fail(owner, "objects", "a mapping from object id to position", objects,
-                    demonstration=demonstration, type_error=True)
+        raise _fail(
+            owner,
+            "objects",
+            "a mapping from object id to position",
+            objects,
+            demonstration=demonstration,
+            type_error=True,
+        )
     if len(objects) == 0:
-        raise _fail(owner, "objects", "at least one object", "an empty mapping",
-                    demonstration=demonstration, got_is_text=True)
+        raise _fail(
+            owner,
+            "objects",
+            "at least one object",
+            "an empty mapping",
+            demonstration=demonstration,
+            got_is_text=True,
+        )
     checked: dict[str, np.ndarray] = {}
     m: int | None = None
     for obj_id, pos in objects.items():
@@ -353,8 +426,13 @@ def _scene_parts(
     assert m is not None
     if center is None:
         if m != 2:
-            raise _fail(owner, "center", f"a centre of {m} numbers for this m = {m} scene (the default (160, 120) exists only for m = 2)",
-                        None, demonstration=demonstration)
+            raise _fail(
+                owner,
+                "center",
+                f"a centre of {m} numbers for this m = {m} scene (the default (160, 120) exists only for m = 2)",
+                None,
+                demonstration=demonstration,
+            )
         center = DEFAULT_CENTER
     return checked, _as_vector(center, owner, "center", m=m, demonstration=demonstration)
 
@@ -422,7 +500,9 @@ class Demonstration:
                     demonstration=demo,
                 )
         scene = self.scene
-        if self.trajector not in scene.objects or not np.array_equal(scene.objects[self.trajector], x0):
+        if self.trajector not in scene.objects or not np.array_equal(
+            scene.objects[self.trajector], x0
+        ):
             scene = scene.replace_object(self.trajector, x0)
         object.__setattr__(self, "trajectory", traj)
         object.__setattr__(self, "scene", scene)
@@ -511,16 +591,31 @@ class GenerationRequest:
         owner = f"GenerationRequest {self.id!r}" if self.id is not None else "GenerationRequest"
         _check_str(self.verb, owner, "verb", self.id)
         if not isinstance(self.scene, Scene):
-            raise _fail(owner, "scene", "a Scene", self.scene, demonstration=self.id, type_error=True)
+            raise _fail(
+                owner, "scene", "a Scene", self.scene, demonstration=self.id, type_error=True
+            )
         _check_object_id(self.trajector, owner, "trajector", self.id)
         if self.trajector not in self.scene.objects:
-            raise _fail(owner, "trajector", f"one of the scene's objects {list(self.scene.objects)}",
-                        self.trajector, demonstration=self.id)
+            raise _fail(
+                owner,
+                "trajector",
+                f"one of the scene's objects {list(self.scene.objects)}",
+                self.trajector,
+                demonstration=self.id,
+            )
         if self.reference is not None:
             _check_str(self.reference, owner, "reference", self.id)
-            allowed = [k for k in self.scene.objects if k != self.trajector] + list(RESERVED_REFERENCES)
+            allowed = [k for k in self.scene.objects if k != self.trajector] + list(
+                RESERVED_REFERENCES
+            )
             if self.reference not in allowed:
-                raise _fail(owner, "reference", f"None or one of {allowed}", self.reference, demonstration=self.id)
+                raise _fail(
+                    owner,
+                    "reference",
+                    f"None or one of {allowed}",
+                    self.reference,
+                    demonstration=self.id,
+                )
 
     @property
     def x_traj(self) -> np.ndarray:
@@ -571,18 +666,36 @@ class GroundTruth:
     def __post_init__(self) -> None:
         owner = "GroundTruth"
         if not isinstance(self.frame_type, str) or self.frame_type not in FRAME_TYPES:
-            raise _fail(owner, "type", f"one of {FRAME_TYPES}", self.frame_type,
-                        type_error=not isinstance(self.frame_type, str))
+            raise _fail(
+                owner,
+                "type",
+                f"one of {FRAME_TYPES}",
+                self.frame_type,
+                type_error=not isinstance(self.frame_type, str),
+            )
         _check_str(self.reference, owner, "reference")
         fixed = {"C3": "x0", "C4": "center"}
         if self.frame_type in fixed and self.reference != fixed[self.frame_type]:
-            raise _fail(owner, "reference", f"{fixed[self.frame_type]!r} for type {self.frame_type}", self.reference)
+            raise _fail(
+                owner,
+                "reference",
+                f"{fixed[self.frame_type]!r} for type {self.frame_type}",
+                self.reference,
+            )
         if self.frame_type == "C1" and self.reference in RESERVED_REFERENCES:
-            raise _fail(owner, "reference", "an object id for type C1 (C1 at 'x0' is C3, at 'center' is C4)",
-                        self.reference)
+            raise _fail(
+                owner,
+                "reference",
+                "an object id for type C1 (C1 at 'x0' is C3, at 'center' is C4)",
+                self.reference,
+            )
         if self.frame_type == "C2" and self.reference == "x0":
-            raise _fail(owner, "reference", "an object id or 'center' for type C2 (C2 at 'x0' is degenerate)",
-                        self.reference)
+            raise _fail(
+                owner,
+                "reference",
+                "an object id or 'center' for type C2 (C2 at 'x0' is degenerate)",
+                self.reference,
+            )
 
     def __iter__(self) -> Iterator[str]:
         return iter((self.frame_type, self.reference))
@@ -642,9 +755,13 @@ def _read_json(path: Path, what: str) -> Any:
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: no {what} file here") from None
     except IsADirectoryError:
-        raise DataError(f"{path}: expected a {what} file, got a directory", file=str(path)) from None
+        raise DataError(
+            f"{path}: expected a {what} file, got a directory", file=str(path)
+        ) from None
     except UnicodeDecodeError as exc:
-        raise DataError(f"{path}: expected UTF-8 text, got undecodable bytes ({exc})", file=str(path)) from None
+        raise DataError(
+            f"{path}: expected UTF-8 text, got undecodable bytes ({exc})", file=str(path)
+        ) from None
     try:
         # NaN and Infinity are parsed so that validation can name the field they are in.
         return json.loads(text, object_pairs_hook=_object_pairs)
@@ -654,10 +771,13 @@ def _read_json(path: Path, what: str) -> Any:
             file=str(path),
         ) from None
     except RecursionError:
-        raise DataError(f"{path}: expected a {what} file, got JSON nested too deeply to read",
-                        file=str(path)) from None
+        raise DataError(
+            f"{path}: expected a {what} file, got JSON nested too deeply to read", file=str(path)
+        ) from None
     except ValueError as exc:  # an integer literal too long to convert
-        raise DataError(f"{path}: expected valid JSON numbers, got an error: {exc}", file=str(path)) from None
+        raise DataError(
+            f"{path}: expected valid JSON numbers, got an error: {exc}", file=str(path)
+        ) from None
 
 
 def _json_dumps(obj: Any, indent: int = 0) -> str:
@@ -679,13 +799,22 @@ def _json_dumps(obj: Any, indent: int = 0) -> str:
 
 def _check_header(doc: Any, path: Path, fmt: str, version: int, allowed: Sequence[str]) -> None:
     if not isinstance(doc, dict):
-        raise DataError(f"{path}: expected a JSON object at the top level, got {type(doc).__name__}", file=str(path))
+        raise DataError(
+            f"{path}: expected a JSON object at the top level, got {type(doc).__name__}",
+            file=str(path),
+        )
     if doc.duplicates:
-        raise DataError(f"{path}: field {doc.duplicates[0]!r}: expected each key once, got it twice",
-                        file=str(path), field=doc.duplicates[0])
+        raise DataError(
+            f"{path}: field {doc.duplicates[0]!r}: expected each key once, got it twice",
+            file=str(path),
+            field=doc.duplicates[0],
+        )
     if doc.get("format") != fmt:
-        raise DataError(f"{path}: field 'format': expected {fmt!r}, got {_short(doc.get('format'))}",
-                        file=str(path), field="format")
+        raise DataError(
+            f"{path}: field 'format': expected {fmt!r}, got {_short(doc.get('format'))}",
+            file=str(path),
+            field="format",
+        )
     ver = doc.get("version")
     if isinstance(ver, bool) or not isinstance(ver, int) or ver != version:
         raise DataError(
@@ -695,8 +824,11 @@ def _check_header(doc: Any, path: Path, fmt: str, version: int, allowed: Sequenc
         )
     unknown = [k for k in doc if k not in allowed]
     if unknown:
-        raise DataError(f"{path}: field {unknown[0]!r}: expected only the fields {list(allowed)}, got an unknown field",
-                        file=str(path), field=unknown[0])
+        raise DataError(
+            f"{path}: field {unknown[0]!r}: expected only the fields {list(allowed)}, got an unknown field",
+            file=str(path),
+            field=unknown[0],
+        )
 
 
 def write_trajectory_csv(path: str | os.PathLike, trajectory: Any) -> None:
@@ -729,8 +861,12 @@ def read_trajectory_csv(
     demo_part = f"demonstration {demonstration!r}: " if demonstration is not None else ""
 
     def err(field_name: str, message: str) -> DataError:
-        return DataError(f"{path}: {demo_part}field {field_name!r}: {message}", file=str(path),
-                         demonstration=demonstration, field=field_name)
+        return DataError(
+            f"{path}: {demo_part}field {field_name!r}: {message}",
+            file=str(path),
+            demonstration=demonstration,
+            field=field_name,
+        )
 
     try:
         text = path.read_text(encoding="utf-8-sig")
@@ -747,17 +883,25 @@ def read_trajectory_csv(
     cols = tuple(c.strip() for c in header.split(","))
     dims = {v: k for k, v in _CSV_HEADERS.items()}
     if cols not in dims:
-        raise err("trajectory", f"line {lineno}: expected the header 'x,y' or 'x,y,z', got {header!r}")
+        raise err(
+            "trajectory", f"line {lineno}: expected the header 'x,y' or 'x,y,z', got {header!r}"
+        )
     dim = dims[cols]
     if m is not None and dim != m:
-        raise err("trajectory", f"line {lineno}: expected the header {','.join(_CSV_HEADERS[m])!r} "
-                  f"(the scene has m = {m}), got {header!r}")
+        raise err(
+            "trajectory",
+            f"line {lineno}: expected the header {','.join(_CSV_HEADERS[m])!r} "
+            f"(the scene has m = {m}), got {header!r}",
+        )
     rows = []
     for lineno, line in lines[1:]:
         cells = [c.strip() for c in line.split(",")]
         if len(cells) != dim or not all(_NUMBER_RE.match(c) for c in cells):
-            raise err("trajectory", f"line {lineno}: expected {dim} comma-separated decimal numbers "
-                      f"({header}), got {line!r}")
+            raise err(
+                "trajectory",
+                f"line {lineno}: expected {dim} comma-separated decimal numbers "
+                f"({header}), got {line!r}",
+            )
         vals = [float(c) for c in cells]
         if not all(math.isfinite(v) for v in vals):
             raise err("trajectory", f"line {lineno}: expected finite numbers, got {line!r}")
@@ -787,7 +931,13 @@ def load_scene(path: str | os.PathLike) -> Scene:
     """
     path = Path(path)
     doc = _read_json(path, "scene")
-    _check_header(doc, path, SCENE_FORMAT, SCENE_VERSION, ("format", "version", "description", "objects", "center"))
+    _check_header(
+        doc,
+        path,
+        SCENE_FORMAT,
+        SCENE_VERSION,
+        ("format", "version", "description", "objects", "center"),
+    )
     objects = _objects_field(doc, path, None, "objects")
     try:
         return _scene_with_owner(objects, doc.get("center"), "scene", None)
@@ -797,17 +947,42 @@ def load_scene(path: str | os.PathLike) -> Scene:
 
 def _objects_field(entry: dict, path: Path, demo: str | None, name: str) -> dict:
     if name not in entry:
-        raise _in_file(_fail("scene" if demo is None else _demo_owner(demo), name,
-                             "a JSON object {id: [x, y(, z)]}", "no such field", demonstration=demo,
-                             got_is_text=True), path)
+        raise _in_file(
+            _fail(
+                "scene" if demo is None else _demo_owner(demo),
+                name,
+                "a JSON object {id: [x, y(, z)]}",
+                "no such field",
+                demonstration=demo,
+                got_is_text=True,
+            ),
+            path,
+        )
     objects = entry[name]
     if not isinstance(objects, dict):
-        raise _in_file(_fail("scene" if demo is None else _demo_owner(demo), name,
-                             "a JSON object {id: [x, y(, z)]}", objects, demonstration=demo), path)
+        raise _in_file(
+            _fail(
+                "scene" if demo is None else _demo_owner(demo),
+                name,
+                "a JSON object {id: [x, y(, z)]}",
+                objects,
+                demonstration=demo,
+            ),
+            path,
+        )
     if objects.duplicates:
         dup = objects.duplicates[0]
-        raise _in_file(_fail("scene" if demo is None else _demo_owner(demo), f"{name}.{dup}",
-                             "unique object ids", f"{dup!r} twice", demonstration=demo, got_is_text=True), path)
+        raise _in_file(
+            _fail(
+                "scene" if demo is None else _demo_owner(demo),
+                f"{name}.{dup}",
+                "unique object ids",
+                f"{dup!r} twice",
+                demonstration=demo,
+                got_is_text=True,
+            ),
+            path,
+        )
     return objects
 
 
@@ -838,34 +1013,66 @@ def _check_demos_for_saving(demos: Any, where: str) -> list[Demonstration]:
         if not isinstance(d, Demonstration):
             raise _fail(where, f"demos[{i}]", "a Demonstration", d, type_error=True)
         if d.id is None:
-            raise _fail(where, f"demos[{i}].id", "a demonstration id (to name it in the manifest)", None)
+            raise _fail(
+                where, f"demos[{i}].id", "a demonstration id (to name it in the manifest)", None
+            )
         if d.id in ids:
-            raise _fail(where, f"demos[{i}].id", f"unique ids, but demos[{ids[d.id]}] has the same one",
-                        d.id, demonstration=d.id)
+            raise _fail(
+                where,
+                f"demos[{i}].id",
+                f"unique ids, but demos[{ids[d.id]}] has the same one",
+                d.id,
+                demonstration=d.id,
+            )
         ids[d.id] = i
         if m is None:
             m = d.m
         elif d.m != m:
-            raise _fail(where, f"demos[{i}].trajectory", f"m = {m} like the first demonstration",
-                        f"m = {d.m}", demonstration=d.id, got_is_text=True)
+            raise _fail(
+                where,
+                f"demos[{i}].trajectory",
+                f"m = {m} like the first demonstration",
+                f"m = {d.m}",
+                demonstration=d.id,
+                got_is_text=True,
+            )
     return demos
 
 
-def _check_truth_for_saving(truth: Any, demos: Sequence[Demonstration] | None, where: str) -> dict[str, GroundTruth]:
+def _check_truth_for_saving(
+    truth: Any, demos: Sequence[Demonstration] | None, where: str
+) -> dict[str, GroundTruth]:
     if not isinstance(truth, Mapping):
-        raise _fail(where, "ground_truth", "a mapping demonstration id -> GroundTruth", truth, type_error=True)
+        raise _fail(
+            where,
+            "ground_truth",
+            "a mapping demonstration id -> GroundTruth",
+            truth,
+            type_error=True,
+        )
     by_id = {d.id: d for d in demos} if demos is not None else None
     out = {}
     for demo_id, gt in truth.items():
         if isinstance(gt, tuple) and not isinstance(gt, GroundTruth):
             gt = GroundTruth(*gt)
         if not isinstance(gt, GroundTruth):
-            raise _fail(where, f"ground_truth.{demo_id}", "a GroundTruth", gt, demonstration=demo_id,
-                        type_error=True)
+            raise _fail(
+                where,
+                f"ground_truth.{demo_id}",
+                "a GroundTruth",
+                gt,
+                demonstration=demo_id,
+                type_error=True,
+            )
         if by_id is not None:
             if demo_id not in by_id:
-                raise _fail(where, "ground_truth", "ids of the dataset's demonstrations", demo_id,
-                            demonstration=demo_id)
+                raise _fail(
+                    where,
+                    "ground_truth",
+                    "ids of the dataset's demonstrations",
+                    demo_id,
+                    demonstration=demo_id,
+                )
             _check_truth_reference(gt, by_id[demo_id], where)
         out[demo_id] = gt
     return out
@@ -874,15 +1081,22 @@ def _check_truth_for_saving(truth: Any, demos: Sequence[Demonstration] | None, w
 def _check_truth_reference(gt: GroundTruth, demo: Demonstration, where: str) -> None:
     allowed = list(demo.static_objects) + list(RESERVED_REFERENCES)
     if gt.reference not in allowed:
-        raise _fail(f"{where}: demonstration {demo.id!r}", "reference", f"one of the demonstration's reference candidates {allowed}",
-                    gt.reference, demonstration=demo.id)
+        raise _fail(
+            f"{where}: demonstration {demo.id!r}",
+            "reference",
+            f"one of the demonstration's reference candidates {allowed}",
+            gt.reference,
+            demonstration=demo.id,
+        )
 
 
 def _truth_doc(truth: Mapping[str, GroundTruth]) -> dict:
     return {
         "format": GROUND_TRUTH_FORMAT,
         "version": GROUND_TRUTH_VERSION,
-        "demonstrations": {k: {"type": g.frame_type, "reference": g.reference} for k, g in truth.items()},
+        "demonstrations": {
+            k: {"type": g.frame_type, "reference": g.reference} for k, g in truth.items()
+        },
     }
 
 
@@ -904,13 +1118,19 @@ def save_dataset(
     when ``overwrite`` is true, otherwise ``FileExistsError`` is raised.
     """
     demos = _check_demos_for_saving(demos, "save_dataset")
-    truth = _check_truth_for_saving(ground_truth, demos, "save_dataset") if ground_truth is not None else None
+    truth = (
+        _check_truth_for_saving(ground_truth, demos, "save_dataset")
+        if ground_truth is not None
+        else None
+    )
     target = Path(path_dir)
     if target.exists():
         if not target.is_dir():
             raise FileExistsError(f"{target}: exists and is not a directory")
         if any(target.iterdir()) and not overwrite:
-            raise FileExistsError(f"{target}: directory is not empty (pass overwrite=True to replace it)")
+            raise FileExistsError(
+                f"{target}: directory is not empty (pass overwrite=True to replace it)"
+            )
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
     os.mkdir(tmp)
@@ -968,7 +1188,11 @@ def _resolve_trajectory_path(root: Path, rel: Any, manifest: Path, demo: str) ->
     if not isinstance(rel, str) or not rel:
         raise _in_file(_fail(owner, "trajectory", expected, rel, demonstration=demo), manifest)
     parts = rel.replace("\\", "/").split("/")
-    if rel.startswith(("/", "\\")) or re.match(r"^[A-Za-z]:", rel) or any(p in ("", ".", "..") for p in parts):
+    if (
+        rel.startswith(("/", "\\"))
+        or re.match(r"^[A-Za-z]:", rel)
+        or any(p in ("", ".", "..") for p in parts)
+    ):
         raise _in_file(_fail(owner, "trajectory", expected, rel, demonstration=demo), manifest)
     return root.joinpath(*parts)
 
@@ -985,52 +1209,93 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: not a dataset directory")
     doc = _read_json(manifest, "dataset manifest")
-    _check_header(doc, manifest, DATASET_FORMAT, DATASET_VERSION, ("format", "version", "description", "demonstrations"))
+    _check_header(
+        doc,
+        manifest,
+        DATASET_FORMAT,
+        DATASET_VERSION,
+        ("format", "version", "description", "demonstrations"),
+    )
     entries = doc.get("demonstrations")
     if not isinstance(entries, list):
-        raise DataError(f"{manifest}: field 'demonstrations': expected a list of demonstration objects, "
-                        f"got {_short(entries)}", file=str(manifest), field="demonstrations")
+        raise DataError(
+            f"{manifest}: field 'demonstrations': expected a list of demonstration objects, "
+            f"got {_short(entries)}",
+            file=str(manifest),
+            field="demonstrations",
+        )
     demos: list[Demonstration] = []
     seen: dict[str, int] = {}
     m_first: tuple[int, str] | None = None
     for i, entry in enumerate(entries):
         label = f"#{i}"
         if not isinstance(entry, dict):
-            raise DataError(f"{manifest}: demonstration {label}: expected a JSON object, got {_short(entry)}",
-                            file=str(manifest), demonstration=label)
+            raise DataError(
+                f"{manifest}: demonstration {label}: expected a JSON object, got {_short(entry)}",
+                file=str(manifest),
+                demonstration=label,
+            )
         demo_id = entry.get("id")
         if not isinstance(demo_id, str) or not demo_id or demo_id != demo_id.strip():
-            raise DataError(f"{manifest}: demonstration {label}: field 'id': expected a non-empty string, "
-                            f"got {_short(demo_id)}", file=str(manifest), demonstration=label, field="id")
+            raise DataError(
+                f"{manifest}: demonstration {label}: field 'id': expected a non-empty string, "
+                f"got {_short(demo_id)}",
+                file=str(manifest),
+                demonstration=label,
+                field="id",
+            )
         owner = f"demonstration {demo_id!r} ({label})"
         if entry.duplicates:
             dup = entry.duplicates[0]
-            raise DataError(f"{manifest}: {owner}: field {dup!r}: expected each key once, got it twice",
-                            file=str(manifest), demonstration=demo_id, field=dup)
+            raise DataError(
+                f"{manifest}: {owner}: field {dup!r}: expected each key once, got it twice",
+                file=str(manifest),
+                demonstration=demo_id,
+                field=dup,
+            )
         if demo_id in seen:
-            raise DataError(f"{manifest}: {owner}: field 'id': expected unique ids, got the id of "
-                            f"demonstration #{seen[demo_id]} again", file=str(manifest), demonstration=demo_id,
-                            field="id")
+            raise DataError(
+                f"{manifest}: {owner}: field 'id': expected unique ids, got the id of "
+                f"demonstration #{seen[demo_id]} again",
+                file=str(manifest),
+                demonstration=demo_id,
+                field="id",
+            )
         seen[demo_id] = i
         for key in entry:
             if key not in _DEMO_FIELDS:
-                raise DataError(f"{manifest}: {owner}: field {key!r}: expected only the fields {list(_DEMO_FIELDS)}, "
-                                f"got an unknown field", file=str(manifest), demonstration=demo_id, field=key)
+                raise DataError(
+                    f"{manifest}: {owner}: field {key!r}: expected only the fields {list(_DEMO_FIELDS)}, "
+                    f"got an unknown field",
+                    file=str(manifest),
+                    demonstration=demo_id,
+                    field=key,
+                )
         for key in _DEMO_REQUIRED:
             if key not in entry:
-                raise DataError(f"{manifest}: {owner}: field {key!r}: expected it, got no such field",
-                                file=str(manifest), demonstration=demo_id, field=key)
+                raise DataError(
+                    f"{manifest}: {owner}: field {key!r}: expected it, got no such field",
+                    file=str(manifest),
+                    demonstration=demo_id,
+                    field=key,
+                )
         for key in ("verb", "trajector"):
             value = entry[key]
             if not isinstance(value, str) or not value or value != value.strip():
-                raise DataError(f"{manifest}: {owner}: field {key!r}: expected a non-empty string, got {_short(value)}",
-                                file=str(manifest), demonstration=demo_id, field=key)
+                raise DataError(
+                    f"{manifest}: {owner}: field {key!r}: expected a non-empty string, got {_short(value)}",
+                    file=str(manifest),
+                    demonstration=demo_id,
+                    field=key,
+                )
         objects = _objects_field(entry, manifest, demo_id, "objects")
         traj_in_objects = entry["trajector"] in objects
         m_scene = None
         if objects:
             try:
-                _, center = _scene_parts(objects, entry.get("center"), _demo_owner(demo_id), demo_id)
+                _, center = _scene_parts(
+                    objects, entry.get("center"), _demo_owner(demo_id), demo_id
+                )
             except DataError as exc:
                 raise _in_file(exc, manifest, demo_id) from None
             m_scene = int(center.shape[0])
@@ -1038,23 +1303,33 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
         try:
             traj = read_trajectory_csv(csv_path, m=m_scene, demonstration=demo_id)
         except FileNotFoundError:
-            raise DataError(f"{manifest}: {owner}: field 'trajectory': expected an existing CSV file, "
-                            f"got {entry['trajectory']!r} ({csv_path} does not exist)", file=str(manifest),
-                            demonstration=demo_id, field="trajectory") from None
+            raise DataError(
+                f"{manifest}: {owner}: field 'trajectory': expected an existing CSV file, "
+                f"got {entry['trajectory']!r} ({csv_path} does not exist)",
+                file=str(manifest),
+                demonstration=demo_id,
+                field="trajectory",
+            ) from None
         try:
             all_objects = dict(objects)
             if not traj_in_objects:
                 all_objects[entry["trajector"]] = traj[0].tolist()
-            scene = _scene_with_owner(all_objects, entry.get("center"), _demo_owner(demo_id), demo_id)
+            scene = _scene_with_owner(
+                all_objects, entry.get("center"), _demo_owner(demo_id), demo_id
+            )
             demo = Demonstration(entry["verb"], entry["trajector"], traj, scene, id=demo_id)
         except DataError as exc:
             raise _in_file(exc, manifest, demo_id) from None
         if m_first is None:
             m_first = (demo.m, demo_id)
         elif demo.m != m_first[0]:
-            raise DataError(f"{manifest}: {owner}: field 'objects': expected m = {m_first[0]} like demonstration "
-                            f"{m_first[1]!r}, got m = {demo.m}", file=str(manifest), demonstration=demo_id,
-                            field="objects")
+            raise DataError(
+                f"{manifest}: {owner}: field 'objects': expected m = {m_first[0]} like demonstration "
+                f"{m_first[1]!r}, got m = {demo.m}",
+                file=str(manifest),
+                demonstration=demo_id,
+                field="objects",
+            )
         demos.append(demo)
     return demos
 
@@ -1091,28 +1366,50 @@ def load_ground_truth(
     root = Path(path_dir)
     path = root / GROUND_TRUTH_NAME
     doc = _read_json(path, "ground truth")
-    _check_header(doc, path, GROUND_TRUTH_FORMAT, GROUND_TRUTH_VERSION,
-                  ("format", "version", "description", "demonstrations"))
+    _check_header(
+        doc,
+        path,
+        GROUND_TRUTH_FORMAT,
+        GROUND_TRUTH_VERSION,
+        ("format", "version", "description", "demonstrations"),
+    )
     if demos is None:
         demos = load_dataset(root)
     by_id = {d.id: d for d in demos}
     entries = doc.get("demonstrations")
     if not isinstance(entries, dict):
-        raise DataError(f"{path}: field 'demonstrations': expected a JSON object {{id: {{type, reference}}}}, "
-                        f"got {_short(entries)}", file=str(path), field="demonstrations")
+        raise DataError(
+            f"{path}: field 'demonstrations': expected a JSON object {{id: {{type, reference}}}}, "
+            f"got {_short(entries)}",
+            file=str(path),
+            field="demonstrations",
+        )
     if entries.duplicates:
         dup = entries.duplicates[0]
-        raise DataError(f"{path}: demonstration {dup!r}: expected each id once, got it twice",
-                        file=str(path), demonstration=dup, field="demonstrations")
+        raise DataError(
+            f"{path}: demonstration {dup!r}: expected each id once, got it twice",
+            file=str(path),
+            demonstration=dup,
+            field="demonstrations",
+        )
     out = {}
     for demo_id, item in entries.items():
         if demo_id not in by_id:
-            raise DataError(f"{path}: demonstration {demo_id!r}: field 'id': expected an id of the dataset's "
-                            f"demonstrations, got an unknown id", file=str(path), demonstration=demo_id, field="id")
+            raise DataError(
+                f"{path}: demonstration {demo_id!r}: field 'id': expected an id of the dataset's "
+                f"demonstrations, got an unknown id",
+                file=str(path),
+                demonstration=demo_id,
+                field="id",
+            )
         if not isinstance(item, dict) or set(item) != {"type", "reference"} or item.duplicates:
-            raise DataError(f"{path}: demonstration {demo_id!r}: field 'demonstrations.{demo_id}': expected an object "
-                            f"with exactly the fields 'type' and 'reference', got {_short(item)}",
-                            file=str(path), demonstration=demo_id, field=f"demonstrations.{demo_id}")
+            raise DataError(
+                f"{path}: demonstration {demo_id!r}: field 'demonstrations.{demo_id}': expected an object "
+                f"with exactly the fields 'type' and 'reference', got {_short(item)}",
+                file=str(path),
+                demonstration=demo_id,
+                field=f"demonstrations.{demo_id}",
+            )
         try:
             gt = GroundTruth(item["type"], item["reference"])
             _check_truth_reference(gt, by_id[demo_id], "GroundTruth")

@@ -164,9 +164,9 @@ class DataSetSpec:
 
 
 #: Table I: training sets TA-2 .. TA-9 and test set RA-5.
-TABLE_I: tuple[DataSetSpec, ...] = tuple(DataSetSpec(f"TA-{n}", "A", 7, n) for n in range(2, 10)) + (
-    DataSetSpec("RA-5", "A", 7, 5),
-)
+TABLE_I: tuple[DataSetSpec, ...] = tuple(
+    DataSetSpec(f"TA-{n}", "A", 7, n) for n in range(2, 10)
+) + (DataSetSpec("RA-5", "A", 7, 5),)
 
 
 class Sample(NamedTuple):
@@ -180,7 +180,9 @@ class Sample(NamedTuple):
 # --------------------------------------------------------------------------- geometry
 
 
-def _bezier(p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, n: int = 200) -> np.ndarray:
+def _bezier(
+    p0: np.ndarray, p1: np.ndarray, p2: np.ndarray, p3: np.ndarray, n: int = 200
+) -> np.ndarray:
     u = np.linspace(0.0, 1.0, n)[:, None]
     return (1 - u) ** 3 * p0 + 3 * (1 - u) ** 2 * u * p1 + 3 * (1 - u) * u**2 * p2 + u**3 * p3
 
@@ -244,10 +246,14 @@ class Demonstrator:
     """
 
     def __init__(self, seed: Any = 0, *, noise_px: float = 1.5) -> None:
-        if isinstance(noise_px, bool) or not isinstance(noise_px, (int, float)) or not (
-            math.isfinite(noise_px) and noise_px >= 0
+        if (
+            isinstance(noise_px, bool)
+            or not isinstance(noise_px, (int, float))
+            or not (math.isfinite(noise_px) and noise_px >= 0)
         ):
-            raise ValueError(f"Demonstrator: field 'noise_px': expected a finite number >= 0, got {noise_px!r}")
+            raise ValueError(
+                f"Demonstrator: field 'noise_px': expected a finite number >= 0, got {noise_px!r}"
+            )
         self.rng = np.random.default_rng(seed)
         self.noise_px = float(noise_px)
 
@@ -262,8 +268,10 @@ class Demonstrator:
     @staticmethod
     def _check_count(n_objects: Any, verb: str, where: str) -> None:
         low = 2 if verb in LANDMARK_VERBS else 1
-        if isinstance(n_objects, bool) or not isinstance(n_objects, (int, np.integer)) or not (
-            low <= n_objects <= 6
+        if (
+            isinstance(n_objects, bool)
+            or not isinstance(n_objects, (int, np.integer))
+            or not (low <= n_objects <= 6)
         ):
             raise ValueError(
                 f"{where}: field 'n_objects': expected an integer from {low} to 6 for {verb!r} "
@@ -272,7 +280,9 @@ class Demonstrator:
 
     # ------------------------------------------------------------------ motions
 
-    def _motion_path(self, verb: str, p: np.ndarray, lm: np.ndarray | None, rng: np.random.Generator) -> np.ndarray:
+    def _motion_path(
+        self, verb: str, p: np.ndarray, lm: np.ndarray | None, rng: np.random.Generator
+    ) -> np.ndarray:
         """A dense clean path (K x 2) from ``p`` for one draw of the person's variability."""
         if verb == "place-on":
             assert lm is not None
@@ -280,20 +290,26 @@ class Demonstrator:
             # Lift clear of both objects, carry, come down onto the landmark from above.
             lift = rng.uniform(20.0, 40.0)
             above = rng.uniform(32.0, 46.0)
-            p1 = np.array([p[0] + rng.uniform(0.05, 0.25) * (end[0] - p[0]), max(p[1], end[1]) + lift])
+            p1 = np.array(
+                [p[0] + rng.uniform(0.05, 0.25) * (end[0] - p[0]), max(p[1], end[1]) + lift]
+            )
             p2 = end + np.array([rng.normal(0.0, 3.0), above])
             return _bezier(p, p1, p2, end)
         if verb == "jump-over":
             assert lm is not None
             side = 1.0 if p[0] >= lm[0] else -1.0
             apex = lm + np.array([rng.normal(0.0, 3.0), JUMP_APEX + rng.normal(0.0, 2.5)])
-            end = lm + np.array([-side * (JUMP_LANDING + rng.normal(0.0, 2.5)), rng.normal(0.0, 2.0)])
+            end = lm + np.array(
+                [-side * (JUMP_LANDING + rng.normal(0.0, 2.5)), rng.normal(0.0, 2.0)]
+            )
             h1 = rng.uniform(0.3, 0.5) * abs(apex[0] - p[0])
             h2 = rng.uniform(0.3, 0.5) * abs(end[0] - apex[0])
             rise = rng.uniform(0.3, 0.6) * max(apex[1] - p[1], 10.0)
             fall = rng.uniform(0.3, 0.6) * (apex[1] - end[1])
             first = _bezier(p, p + np.array([0.0, rise]), apex + np.array([side * h1, 0.0]), apex)
-            second = _bezier(apex, apex - np.array([side * h2, 0.0]), end + np.array([0.0, fall]), end)
+            second = _bezier(
+                apex, apex - np.array([side * h2, 0.0]), end + np.array([0.0, fall]), end
+            )
             return np.vstack([first, second[1:]])
         if verb in ("move-closer", "move-away"):
             assert lm is not None
@@ -310,13 +326,17 @@ class Demonstrator:
             s = np.linspace(0.0, 1.0, 200)[:, None]
             line = p + s * (end - p)
             normal = np.array([-(end - p)[1], (end - p)[0]]) / max(np.linalg.norm(end - p), 1e-9)
-            bump = np.sin(np.pi * s) * (rng.uniform(2.0, 10.0) * np.array([0.0, 1.0]) + rng.normal(0.0, 3.0) * normal)
+            bump = np.sin(np.pi * s) * (
+                rng.uniform(2.0, 10.0) * np.array([0.0, 1.0]) + rng.normal(0.0, 3.0) * normal
+            )
             return line + bump
         if verb in ("raise", "put-down"):
             if verb == "raise":
                 end = p + np.array([rng.normal(0.0, 3.0), RAISE_HEIGHT + rng.normal(0.0, 2.5)])
             else:
-                end = p + np.array([rng.normal(0.0, 3.0), -(PUT_DOWN_HEIGHT + rng.normal(0.0, 2.5))])
+                end = p + np.array(
+                    [rng.normal(0.0, 3.0), -(PUT_DOWN_HEIGHT + rng.normal(0.0, 2.5))]
+                )
             dy = end[1] - p[1]
             bow = rng.normal(0.0, 3.0)
             p1 = p + np.array([bow, dy * rng.uniform(0.25, 0.4)])
@@ -342,12 +362,16 @@ class Demonstrator:
         base = 1.35 if verb == "rotate" else 0.85
         seconds = base + 0.0045 * length + rng.normal(0.0, 0.12)
         n0, n1 = (int(k) for k in rng.integers(0, 4, size=2))
-        moving = int(np.clip(round(seconds * FRAME_RATE), _MIN_FRAMES - n0 - n1, _MAX_FRAMES - n0 - n1))
+        moving = int(
+            np.clip(round(seconds * FRAME_RATE), _MIN_FRAMES - n0 - n1, _MAX_FRAMES - n0 - n1)
+        )
         tau = np.linspace(0.0, 1.0, moving) ** rng.uniform(0.85, 1.15)
         s = _min_jerk(tau) * length
         cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
         frames = np.stack([np.interp(s, cum, path[:, k]) for k in range(2)], axis=1)
-        return np.vstack([np.repeat(frames[:1], n0, axis=0), frames, np.repeat(frames[-1:], n1, axis=0)])
+        return np.vstack(
+            [np.repeat(frames[:1], n0, axis=0), frames, np.repeat(frames[-1:], n1, axis=0)]
+        )
 
     def _draw(
         self, verb: str, p: np.ndarray, lm: np.ndarray | None, rng: np.random.Generator
@@ -388,9 +412,13 @@ class Demonstrator:
         if not isinstance(scene, Scene):
             raise TypeError(f"{where}: field 'scene': expected a Scene, got {type(scene).__name__}")
         if scene.m != 2:
-            raise ValueError(f"{where}: field 'scene': expected a 2-D scene (the image plane), got m = {scene.m}")
+            raise ValueError(
+                f"{where}: field 'scene': expected a 2-D scene (the image plane), got m = {scene.m}"
+            )
         if trajector not in scene.objects:
-            raise ValueError(f"{where}: field 'trajector': expected one of {list(scene.objects)}, got {trajector!r}")
+            raise ValueError(
+                f"{where}: field 'trajector': expected one of {list(scene.objects)}, got {trajector!r}"
+            )
         if verb in LANDMARK_VERBS:
             others = [k for k in scene.objects if k != trajector]
             if landmark not in others:
@@ -400,8 +428,10 @@ class Demonstrator:
                 )
             lm = scene.objects[landmark]
             if np.linalg.norm(scene.objects[trajector] - lm) < 1.0:
-                raise ValueError(f"{where}: field 'landmark': expected an object apart from the trajector, "
-                                 f"got {landmark!r} at the trajector's position")
+                raise ValueError(
+                    f"{where}: field 'landmark': expected an object apart from the trajector, "
+                    f"got {landmark!r} at the trajector's position"
+                )
         else:
             if landmark is not None:
                 raise ValueError(
@@ -414,7 +444,9 @@ class Demonstrator:
             drawn = self._draw(verb, p, lm, self.rng)
             if drawn is not None:
                 frames = drawn[1]
-                return Demonstration(verb, trajector, frames, scene.replace_object(trajector, frames[0]), id=id)
+                return Demonstration(
+                    verb, trajector, frames, scene.replace_object(trajector, frames[0]), id=id
+                )
         raise ValueError(
             f"{where}: verb {verb!r}, trajector {trajector!r}, landmark {landmark!r}: expected a placement "
             f"that leaves room for the motion inside the {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} image, "
@@ -491,7 +523,9 @@ class Demonstrator:
             else:
                 alpha = rng.uniform(-math.radians(50.0), math.radians(50.0))
                 u = np.array([sgn * math.cos(alpha), math.sin(alpha)])
-                dist = rng.uniform(70.0, 160.0) if verb == "move-closer" else rng.uniform(35.0, 70.0)
+                dist = (
+                    rng.uniform(70.0, 160.0) if verb == "move-closer" else rng.uniform(35.0, 70.0)
+                )
                 p = lm + dist * u
                 if verb == "move-away" and _room_along(lm, u, _BORDER + 6.0) < dist + 90.0:
                     return None
@@ -544,11 +578,17 @@ class Demonstrator:
                 # Near the middle of the path.
                 mid = path[int(rng.uniform(0.3, 0.7) * (len(path) - 1))]
                 ang = rng.uniform(0.0, 2.0 * math.pi)
-                q = mid + rng.uniform(_PATH_GAP + 4.0, 50.0) * np.array([math.cos(ang), math.sin(ang)])
+                q = mid + rng.uniform(_PATH_GAP + 4.0, 50.0) * np.array(
+                    [math.cos(ang), math.sin(ang)]
+                )
                 q[1] = min(max(q[1], y_lo), y_hi)
             elif kind == 1 and attempt < _ATTEMPTS // 2:
                 # On the other side of the trajector from the landmark.
-                away = (1.0 if p[0] >= lm[0] else -1.0) if lm is not None else float(rng.choice([-1, 1]))
+                away = (
+                    (1.0 if p[0] >= lm[0] else -1.0)
+                    if lm is not None
+                    else float(rng.choice([-1, 1]))
+                )
                 q = p + np.array([away * rng.uniform(35.0, 110.0), rng.uniform(-40.0, 40.0)])
             else:
                 q = np.array([rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)])
@@ -607,7 +647,9 @@ class Experiment:
     def training(self, n: int) -> list[Demonstration]:
         """TA-n: the first ``n`` (1..9) demonstrations of every verb of TA-9."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 9:
-            raise ValueError(f"Experiment.training: field 'n': expected an integer from 1 to 9, got {n!r}")
+            raise ValueError(
+                f"Experiment.training: field 'n': expected an integer from 1 to 9, got {n!r}"
+            )
         return take_per_verb(self.ta9, int(n))
 
     def by_verb(self, demos: Iterable[Demonstration]) -> dict[str, list[Demonstration]]:
@@ -652,7 +694,12 @@ def make_experiment(seed: int = 0, *, noise_px: float = 1.5) -> Experiment:
                 counts = list(rng.permutation(_TA_COUNTS))
                 sides = list(rng.permutation([1] * 5 + [-1] * 4) * rng.choice([-1, 1]))
             else:
-                counts = [int(c) for c in rng.choice(list(_COUNT_PROBS), size=count, p=list(_COUNT_PROBS.values()))]
+                counts = [
+                    int(c)
+                    for c in rng.choice(
+                        list(_COUNT_PROBS), size=count, p=list(_COUNT_PROBS.values())
+                    )
+                ]
                 sides = list(rng.permutation([1, 1, -1, -1, int(rng.choice([-1, 1]))]))
             for i in range(count):
                 demo_id = f"{prefix}-{verb}-" + fmt.format(i + 1)

@@ -164,7 +164,7 @@ def format_results(res: ExperimentResults) -> str:
     Lmax = max(res.sizes)
     lines = [f"Demonstrator seed {res.seed}; training sets TA-{min(res.sizes)} .. TA-{Lmax}, "
              f"test set RA-5.", ""]
-    lines += ["| verb | chosen type (TA-%d) | paper (Table II) | states | learn s |" % Lmax,
+    lines += [f"| verb | chosen type (TA-{Lmax}) | paper (Table II) | states | learn s |",
               "|---|---|---|---|---|"]
     for v in VERBS:
         r = res.reports[Lmax].get(v)

@@ -90,7 +90,8 @@ class RpdhmmMethod:
 
         verbs = {d.verb for d in demos}
         if len(verbs) != 1:
-            fail("RpdhmmMethod.fit", "demos", "demonstrations of one verb", f"verbs {sorted(verbs)}")
+            fail("RpdhmmMethod.fit", "demos", "demonstrations of one verb",
+                 f"verbs {sorted(verbs)}")
         models, reports = learn(list(demos), config=self.config, executor="serial")
         (verb,) = verbs
         self._model, self._report = models[verb], reports[verb]

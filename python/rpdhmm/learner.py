@@ -500,7 +500,10 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
                  f"several for verb {verb!r}")
 
     own = executor is None
-    ex: Executor = default_executor() if own else (SerialExecutor() if executor == "serial" else executor)
+    if own:
+        ex: Executor = default_executor()
+    else:
+        ex = SerialExecutor() if executor == "serial" else executor
     try:
         return _learn(by_verb, cfg, ex, VerbModel)
     finally:

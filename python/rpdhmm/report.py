@@ -367,7 +367,7 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     the work advances; ``robot=False`` leaves out the robot section's
     computation (the section then says so).
     """
-    from .learner import default_executor, SerialExecutor
+    from .learner import SerialExecutor, default_executor
 
     t0 = time.perf_counter()
     out = Path(out_dir)

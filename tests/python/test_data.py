@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from rpdhmm import data
 from rpdhmm.data import (
     DataError,
@@ -29,13 +30,25 @@ from rpdhmm.data import (
     write_trajectory_csv,
 )
 
-AWKWARD = [0.1 + 0.2, -0.0, 1e-300, 5e-324, 1.7976931348623157e308, -123456.789012345678, 1 / 3, 2.0**-40]
+AWKWARD = [
+    0.1 + 0.2,
+    -0.0,
+    1e-300,
+    5e-324,
+    1.7976931348623157e308,
+    -123456.789012345678,
+    1 / 3,
+    2.0**-40,
+]
 
 
 def make_demo(demo_id="d1", verb="place-on", m=2, T=5, seed=0, extra=None):
     rng = np.random.default_rng(seed)
     traj = rng.normal(100.0, 30.0, size=(T, m))
-    objects = {"box": rng.normal(100.0, 30.0, size=m).tolist(), "cup": rng.normal(100.0, 30.0, size=m).tolist()}
+    objects = {
+        "box": rng.normal(100.0, 30.0, size=m).tolist(),
+        "cup": rng.normal(100.0, 30.0, size=m).tolist(),
+    }
     if extra:
         objects.update(extra)
     center = None if m == 2 else [160.0, 120.0, 0.0]
@@ -54,9 +67,21 @@ def good_dataset(root: Path):
     (root / "traj" / "a.csv").write_text("x,y\n10,20\n11,22.5\n12,25\n")
     (root / "traj" / "b.csv").write_text("x,y\n50,60\n49,61\n")
     entries = [
-        {"id": "a", "verb": "raise", "trajector": "t", "objects": {"t": [10, 20], "l": [80, 40]},
-         "center": [160, 120], "trajectory": "traj/a.csv"},
-        {"id": "b", "verb": "raise", "trajector": "t", "objects": {"l": [30, 40]}, "trajectory": "traj/b.csv"},
+        {
+            "id": "a",
+            "verb": "raise",
+            "trajector": "t",
+            "objects": {"t": [10, 20], "l": [80, 40]},
+            "center": [160, 120],
+            "trajectory": "traj/a.csv",
+        },
+        {
+            "id": "b",
+            "verb": "raise",
+            "trajector": "t",
+            "objects": {"l": [30, 40]},
+            "trajectory": "traj/b.csv",
+        },
     ]
     write_manifest(root, entries)
     return entries
@@ -109,7 +134,11 @@ def test_demonstration_trajector_convention():
     [
         (dict(objects={}), DataError, ["Scene", "objects", "at least one"]),
         (dict(objects=[1, 2]), DataTypeError, ["Scene", "objects", "mapping"]),
-        (dict(objects={"a": [1, 2], "b": [1, 2, 3]}), DataError, ["Scene", "objects.b", "2 finite numbers"]),
+        (
+            dict(objects={"a": [1, 2], "b": [1, 2, 3]}),
+            DataError,
+            ["Scene", "objects.b", "2 finite numbers"],
+        ),
         (dict(objects={"a": "12"}), DataTypeError, ["Scene", "objects.a"]),
         (dict(objects={"a": [1, float("nan")]}), DataError, ["Scene", "objects.a", "finite"]),
         (dict(objects={"a": [True, 2]}), DataTypeError, ["Scene", "objects.a"]),
@@ -136,8 +165,11 @@ def test_scene_errors(kwargs, exc, parts):
         (dict(trajectory=np.zeros(3)), DataError, ["'d7'", "trajectory", "shape (3,)"]),
         (dict(trajectory="abc"), DataTypeError, ["'d7'", "trajectory"]),
         (dict(trajectory=np.array([["a", "b"]])), DataTypeError, ["'d7'", "trajectory", "dtype"]),
-        (dict(trajectory=np.array([[1.0, 2.0], [np.inf, 0.0]])), DataError,
-         ["'d7'", "trajectory", "inf at frame 1, axis 0"]),
+        (
+            dict(trajectory=np.array([[1.0, 2.0], [np.inf, 0.0]])),
+            DataError,
+            ["'d7'", "trajectory", "inf at frame 1, axis 0"],
+        ),
         (dict(verb=""), DataError, ["'d7'", "verb"]),
         (dict(verb=5), DataTypeError, ["'d7'", "verb"]),
         (dict(trajector="center"), DataError, ["'d7'", "trajector", "reserved"]),
@@ -147,7 +179,9 @@ def test_scene_errors(kwargs, exc, parts):
     ],
 )
 def test_demonstration_errors(change, exc, parts):
-    kwargs = dict(verb="raise", trajector="t", trajectory=np.ones((3, 2)), scene=Scene({"l": [5, 5]}), id="d7")
+    kwargs = dict(
+        verb="raise", trajector="t", trajectory=np.ones((3, 2)), scene=Scene({"l": [5, 5]}), id="d7"
+    )
     kwargs.update(change)
     with pytest.raises(exc) as err:
         Demonstration(**kwargs)
@@ -170,8 +204,14 @@ def test_generation_request_and_ground_truth():
         GenerationRequest("place-on", s, "nope", id="r2")
     assert_names(err, "'r2'", "trajector")
     assert tuple(GroundTruth("C1", "l")) == ("C1", "l")
-    for args, field in [(("C5", "l"), "type"), (("C3", "l"), "reference"), (("C4", "x0"), "reference"),
-                        (("C1", "x0"), "reference"), (("C2", "x0"), "reference"), (("C1", ""), "reference")]:
+    for args, field in [
+        (("C5", "l"), "type"),
+        (("C3", "l"), "reference"),
+        (("C4", "x0"), "reference"),
+        (("C1", "x0"), "reference"),
+        (("C2", "x0"), "reference"),
+        (("C1", ""), "reference"),
+    ]:
         with pytest.raises(DataError) as err:
             GroundTruth(*args)
         assert_names(err, "GroundTruth", field)
@@ -193,8 +233,15 @@ def test_take_per_verb():
 def test_dataset_round_trip_exact(tmp_path, m):
     demos = [make_demo(f"d{i}", m=m, T=3 + i, seed=i) for i in range(4)]
     awk = np.array(AWKWARD[: 2 * m]).reshape(2, m)
-    demos.append(Demonstration("rotate", "toy", awk, Scene({"o": AWKWARD[-m:]}, None if m == 2 else AWKWARD[:m]),
-                               id="weird id/with slash"))
+    demos.append(
+        Demonstration(
+            "rotate",
+            "toy",
+            awk,
+            Scene({"o": AWKWARD[-m:]}, None if m == 2 else AWKWARD[:m]),
+            id="weird id/with slash",
+        )
+    )
     truth = {"d0": GroundTruth("C1", "box"), "d1": GroundTruth("C3", "x0")}
     save_dataset(tmp_path / "ds", demos, ground_truth=truth)
     back = load_dataset(tmp_path / "ds")
@@ -207,8 +254,13 @@ def test_dataset_round_trip_exact(tmp_path, m):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.lists(st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=2, max_size=2),
-                min_size=1, max_size=6))
+@given(
+    st.lists(
+        st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=2, max_size=2),
+        min_size=1,
+        max_size=6,
+    )
+)
 def test_csv_round_trip_property(tmp_path_factory, rows):
     path = tmp_path_factory.mktemp("csv") / "t.csv"
     write_trajectory_csv(path, rows)
@@ -221,7 +273,9 @@ def test_scene_round_trip(tmp_path):
     save_scene(tmp_path / "s.json", s)
     back = load_scene(tmp_path / "s.json")
     assert back == s and back.ids == ("b", "a")
-    (tmp_path / "h.json").write_text('{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [1, 2]}}')
+    (tmp_path / "h.json").write_text(
+        '{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [1, 2]}}'
+    )
     np.testing.assert_array_equal(load_scene(tmp_path / "h.json").center, [160, 120])
 
 
@@ -242,7 +296,7 @@ def test_docs_example_loads(tmp_path):
         _, _, body = blocks[i].partition("\n")
         first, _, rest = body.partition("\n")
         if first.startswith("# file: "):
-            files[first[len("# file: "):].strip()] = rest
+            files[first[len("# file: ") :].strip()] = rest
     assert {"manifest.json", "trajectories/lift-1.csv", "ground_truth.json"} <= set(files)
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
@@ -309,7 +363,9 @@ def test_save_input_errors(tmp_path):
     with pytest.raises(DataTypeError, match=r"demos\[0\]"):
         save_dataset(tmp_path / "a", ["not a demo"])
     with pytest.raises(DataError) as err:
-        save_dataset(tmp_path / "a", [make_demo("x")], ground_truth={"x": GroundTruth("C1", "nope")})
+        save_dataset(
+            tmp_path / "a", [make_demo("x")], ground_truth={"x": GroundTruth("C1", "nope")}
+        )
     assert_names(err, "'x'", "reference", "box")
     with pytest.raises(DataError) as err:
         save_dataset(tmp_path / "a", [make_demo("x")], ground_truth={"zz": GroundTruth("C3", "x0")})
@@ -370,12 +426,23 @@ def test_manifest_errors_name_file_demo_field(tmp_path, case):
     [
         ("{not json", ["line 1", "valid JSON"]),
         ('{"format": "other", "version": 1, "demonstrations": []}', ["'format'", "rpdhmm-dataset"]),
-        ('{"format": "rpdhmm-dataset", "version": 2, "demonstrations": []}', ["'version'", "expected 1"]),
-        ('{"format": "rpdhmm-dataset", "version": 1, "demonstrations": {}}', ["'demonstrations'", "list"]),
-        ('{"format": "rpdhmm-dataset", "version": 1, "demonstrations": [], "windows": [1]}', ["'windows'", "unknown"]),
-        ('[1, 2]', ["top level"]),
-        ('{"format": "rpdhmm-dataset", "format": "rpdhmm-dataset", "version": 1, "demonstrations": []}',
-         ["'format'", "twice"]),
+        (
+            '{"format": "rpdhmm-dataset", "version": 2, "demonstrations": []}',
+            ["'version'", "expected 1"],
+        ),
+        (
+            '{"format": "rpdhmm-dataset", "version": 1, "demonstrations": {}}',
+            ["'demonstrations'", "list"],
+        ),
+        (
+            '{"format": "rpdhmm-dataset", "version": 1, "demonstrations": [], "windows": [1]}',
+            ["'windows'", "unknown"],
+        ),
+        ("[1, 2]", ["top level"]),
+        (
+            '{"format": "rpdhmm-dataset", "format": "rpdhmm-dataset", "version": 1, "demonstrations": []}',
+            ["'format'", "twice"],
+        ),
     ],
 )
 def test_manifest_file_level_errors(tmp_path, text, parts):
@@ -388,11 +455,15 @@ def test_manifest_file_level_errors(tmp_path, text, parts):
 def test_duplicate_keys_in_demo_and_objects(tmp_path):
     good_dataset(tmp_path)
     text = (tmp_path / "manifest.json").read_text()
-    (tmp_path / "manifest.json").write_text(text.replace('"l": [80, 40]', '"l": [80, 40], "l": [81, 40]'))
+    (tmp_path / "manifest.json").write_text(
+        text.replace('"l": [80, 40]', '"l": [80, 40], "l": [81, 40]')
+    )
     with pytest.raises(DataError) as err:
         load_dataset(tmp_path)
     assert_names(err, "manifest.json", "'a'", "objects.l", "unique")
-    (tmp_path / "manifest.json").write_text(text.replace('"verb": "raise",', '"verb": "raise", "verb": "lift",', 1))
+    (tmp_path / "manifest.json").write_text(
+        text.replace('"verb": "raise",', '"verb": "raise", "verb": "lift",', 1)
+    )
     with pytest.raises(DataError) as err:
         load_dataset(tmp_path)
     assert_names(err, "manifest.json", "'a'", "'verb'", "twice")
@@ -473,7 +544,7 @@ def test_scene_file_errors(tmp_path):
     with pytest.raises(DataError) as err:
         load_scene(p)
     assert_names(err, "s.json", "center")
-    with pytest.raises(FileNotFoundError, match="nope.json"):
+    with pytest.raises(FileNotFoundError, match=r"nope\.json"):
         load_scene(tmp_path / "nope.json")
 
 
@@ -491,10 +562,14 @@ def test_scenes_and_demonstrations_pickle():
 @pytest.mark.parametrize(
     ("text", "words"),
     [
-        ('{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [1%s, 2]}}' % ("0" * 400),
-         "field 'objects.a': expected a position"),
-        ('{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [%s, 2]}}' % ("1" * 5000),
-         "expected valid JSON numbers"),
+        (
+            '{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [1%s, 2]}}' % ("0" * 400),
+            "field 'objects.a': expected a position",
+        ),
+        (
+            '{"format": "rpdhmm-scene", "version": 1, "objects": {"a": [%s, 2]}}' % ("1" * 5000),
+            "expected valid JSON numbers",
+        ),
         ("[" * 100000 + "]" * 100000, "nested too deeply"),
     ],
     ids=["int-beyond-float", "5000-digit-int", "deep-nesting"],

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+
 from rpdhmm.data import GroundTruth, load_dataset, load_ground_truth
 from rpdhmm.demonstrator import (
     CLOSER_DISTANCE,
@@ -84,9 +85,16 @@ def test_frame_helper_matches_reference_vectors():
     if not path.exists():
         pytest.skip("shared reference vectors not present")
     v = np.load(path)
-    demo = Demonstration("v", "t", v["traj"], Scene({"a": [200.0, 50.0], "b": [40.0, 70.0]}, v["center"]))
-    for key, kind, ref in [("C1_200", "C1", "a"), ("C1_40", "C1", "b"), ("C2_200", "C2", "a"),
-                           ("C3_none", "C3", None), ("C4_none", "C4", None)]:
+    demo = Demonstration(
+        "v", "t", v["traj"], Scene({"a": [200.0, 50.0], "b": [40.0, 70.0]}, v["center"])
+    )
+    for key, kind, ref in [
+        ("C1_200", "C1", "a"),
+        ("C1_40", "C1", "b"),
+        ("C2_200", "C2", "a"),
+        ("C3_none", "C3", None),
+        ("C4_none", "C4", None),
+    ]:
         R, o = frame(kind, demo, ref)
         np.testing.assert_allclose(R, v[f"{key}_R"], atol=1e-12)
         np.testing.assert_allclose(o, v[f"{key}_o"], atol=1e-12)
@@ -113,9 +121,13 @@ def searched_spread(kind, demos):
         refs = [c[start % len(c)] for c in cands]
         for _ in range(10):
             changed = False
-            for i, d in enumerate(demos):
+            for i, _ in enumerate(demos):
+
                 def cost(r, i=i, refs=refs):
-                    return spread([in_frame(kind, dd, r if j == i else refs[j]) for j, dd in enumerate(demos)])
+                    return spread(
+                        [in_frame(kind, dd, r if j == i else refs[j]) for j, dd in enumerate(demos)]
+                    )
+
                 pick = min(cands[i], key=cost)
                 if pick != refs[i]:
                     refs[i], changed = pick, True
@@ -129,10 +141,23 @@ def searched_spread(kind, demos):
 
 
 def test_tables():
-    assert VERBS == ("jump-over", "move-away", "move-closer", "place-on", "put-down", "raise", "rotate")
+    assert VERBS == (
+        "jump-over",
+        "move-away",
+        "move-closer",
+        "place-on",
+        "put-down",
+        "raise",
+        "rotate",
+    )
     assert dict(NATURAL_FRAME) == {
-        "jump-over": "C1", "place-on": "C1", "move-away": "C2", "move-closer": "C2",
-        "put-down": "C3", "raise": "C3", "rotate": "C3",
+        "jump-over": "C1",
+        "place-on": "C1",
+        "move-away": "C2",
+        "move-closer": "C2",
+        "put-down": "C3",
+        "raise": "C3",
+        "rotate": "C3",
     }
     assert [(r.name, r.n_labels, r.n_per_label) for r in TABLE_I] == (
         [(f"TA-{n}", 7, n) for n in range(2, 10)] + [("RA-5", 7, 5)]
@@ -161,7 +186,9 @@ def test_sets_and_subsets(experiments):
         assert all(len(per_verb[v]) == n for v in VERBS)
         assert [d.id for d in previous] == [d.id for d in ta if d.id in {p.id for p in previous}]
         assert {d.id for d in previous} <= {d.id for d in ta}
-        assert all(d.id == f"TA-{d.verb}-{i + 1:02d}" for v in VERBS for i, d in enumerate(per_verb[v]))
+        assert all(
+            d.id == f"TA-{d.verb}-{i + 1:02d}" for v in VERBS for i, d in enumerate(per_verb[v])
+        )
         previous = ta
     train_scenes = [d.scene for d in ex.ta9]
     assert not any(t.scene == s for t in ex.test for s in train_scenes)  # new placements
@@ -179,7 +206,12 @@ def test_truth_and_requests(experiments):
             else:
                 assert gt.reference == "x0"
         for d, r in zip(ex.test, ex.requests):
-            assert r.id == d.id and r.verb == d.verb and r.trajector == d.trajector and r.scene == d.scene
+            assert (
+                r.id == d.id
+                and r.verb == d.verb
+                and r.trajector == d.trajector
+                and r.scene == d.scene
+            )
             assert r.reference == (ex.truth[d.id].reference if d.verb in LANDMARK_VERBS else None)
 
 
@@ -189,13 +221,18 @@ def test_scene_sizes_and_sides(experiments):
         assert set(counts) <= {2, 3, 4}
         assert np.mean(counts) == pytest.approx(28 / 9)
         for verb in LANDMARK_VERBS:
-            sides = [np.sign(d.x0[0] - d.static_objects[ex.truth[d.id].reference][0])
-                     for d in ex.ta9 if d.verb == verb]
+            sides = [
+                np.sign(d.x0[0] - d.static_objects[ex.truth[d.id].reference][0])
+                for d in ex.ta9
+                if d.verb == verb
+            ]
             assert sides.count(1.0) >= 4 and sides.count(-1.0) >= 4
         for d in all_demos(ex):
             pos = list(d.static_objects.values())
             for i in range(len(pos)):
-                assert DESK[0][0] <= pos[i][0] <= DESK[0][1] and DESK[1][0] <= pos[i][1] <= DESK[1][1]
+                assert (
+                    DESK[0][0] <= pos[i][0] <= DESK[0][1] and DESK[1][0] <= pos[i][1] <= DESK[1][1]
+                )
                 for j in range(i):
                     assert np.linalg.norm(pos[i] - pos[j]) >= 28.0 - 1e-9
 
@@ -209,7 +246,7 @@ def test_distractors_near_the_path(experiments):
             if not distractors:
                 continue
             total += 1
-            mid = d.trajectory[len(d.trajectory) // 4: 3 * len(d.trajectory) // 4]
+            mid = d.trajectory[len(d.trajectory) // 4 : 3 * len(d.trajectory) // 4]
             gaps = [np.min(np.linalg.norm(mid - p, axis=1)) for p in distractors]
             near += min(gaps) < 60.0
     assert near >= 0.6 * total
@@ -243,7 +280,7 @@ def test_bell_shaped_speed(many):
             assert v[0] < 0.1 * v.max() and v[-1] < 0.1 * v.max()
             # Rises to the peak and falls after it (allowing for the path's curvature).
             assert np.all(np.diff(v[: peak - 3]) > -0.15 * v.max())
-            assert np.all(np.diff(v[peak + 3:]) < 0.15 * v.max())
+            assert np.all(np.diff(v[peak + 3 :]) < 0.15 * v.max())
 
 
 def test_measurement_noise_is_a_few_pixels(many):
@@ -295,18 +332,29 @@ def test_move_closer_fixed_distance(many):
         ends = np.array([end_in("C2", s) for s in group["move-closer"]])
         dist = np.linalg.norm(ends, axis=1)
         assert abs(dist.mean() - CLOSER_DISTANCE) < 2.0 and dist.std() < 3.0
-        assert np.all(np.abs(np.degrees(np.arctan2(ends[:, 1], ends[:, 0]))) < 12.0)  # along the line
-        starts = np.array([np.linalg.norm(s.demonstration.x0 - s.request.reference_point) for s in group["move-closer"]])
+        assert np.all(
+            np.abs(np.degrees(np.arctan2(ends[:, 1], ends[:, 0]))) < 12.0
+        )  # along the line
+        starts = np.array(
+            [
+                np.linalg.norm(s.demonstration.x0 - s.request.reference_point)
+                for s in group["move-closer"]
+            ]
+        )
         assert starts.std() > 15.0  # so a fixed fraction would not fit
-        angles = [np.degrees(np.arctan2(*(s.demonstration.x0 - s.request.reference_point)[::-1]))
-                  for s in group["move-closer"]]
+        angles = [
+            np.degrees(np.arctan2(*(s.demonstration.x0 - s.request.reference_point)[::-1]))
+            for s in group["move-closer"]
+        ]
         assert np.std(np.abs(np.abs(angles) - 90)) > 10.0  # the joining line takes many directions
 
 
 def test_move_away_varied_distance(many):
     for group in many:
         ends = np.array([end_in("C2", s) for s in group["move-away"]])
-        starts = np.array([in_frame("C2", s.demonstration, s.truth.reference)[0, 0] for s in group["move-away"]])
+        starts = np.array(
+            [in_frame("C2", s.demonstration, s.truth.reference)[0, 0] for s in group["move-away"]]
+        )
         dist = np.linalg.norm(ends, axis=1)
         assert np.all(dist > starts + 35.0)
         assert dist.std() > 20.0
@@ -344,8 +392,10 @@ def proxy_table(ex):
     for verb in VERBS:
         demos = [d for d in ex.ta9 if d.verb == verb]
         refs = [ex.truth[d.id].reference for d in demos]
-        row = {"C3": spread([in_frame("C3", d, None) for d in demos]),
-               "C4": spread([in_frame("C4", d, None) for d in demos])}
+        row = {
+            "C3": spread([in_frame("C3", d, None) for d in demos]),
+            "C4": spread([in_frame("C4", d, None) for d in demos]),
+        }
         for kind in ("C1", "C2"):
             if verb in LANDMARK_VERBS:
                 row[kind] = spread([in_frame(kind, d, r) for d, r in zip(demos, refs)])
@@ -360,8 +410,11 @@ def test_natural_frame_has_lowest_spread(experiments, seed):
     rows = proxy_table(experiments[seed])
     print(f"\nseed {seed}: across-demo position variance (px^2), TA-9")
     for verb, row in rows.items():
-        print(f"  {verb:12s} " + " ".join(f"{k} {row[k]:8.1f}" for k in ("C1", "C2", "C3", "C4"))
-              + f"   Table II {NATURAL_FRAME[verb]}")
+        print(
+            f"  {verb:12s} "
+            + " ".join(f"{k} {row[k]:8.1f}" for k in ("C1", "C2", "C3", "C4"))
+            + f"   Table II {NATURAL_FRAME[verb]}"
+        )
     for verb, row in rows.items():
         nat = NATURAL_FRAME[verb]
         others = [v for k, v in row.items() if k != nat]

@@ -6,9 +6,10 @@ import re
 
 import numpy as np
 import pytest
-import rpdhmm
 import scipy.linalg
 import scipy.sparse as sp
+
+import rpdhmm
 from rpdhmm import _core
 from rpdhmm.delta import STANDARD_WINDOWS
 

@@ -3,6 +3,7 @@ import pickle
 
 import numpy as np
 import pytest
+
 from rpdhmm import LeftToRightHMM
 from rpdhmm.hmm import FORMAT_VERSION
 

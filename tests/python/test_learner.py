@@ -157,7 +157,7 @@ def test_dask_client_works_as_executor(experiment):
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster, \
             distributed.Client(cluster) as client:
-        models, reports = learn(demos, cfg, executor=client)
+        models, _ = learn(demos, cfg, executor=client)
     ref, _ = learn(demos, cfg, executor="serial")
     np.testing.assert_array_equal(models["raise"].hmm.means_, ref["raise"].hmm.means_)
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from rpdhmm.robot import (
     Calibration,
     IKOptions,
