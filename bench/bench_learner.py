@@ -63,7 +63,12 @@ def _hmmlearn_backend():
         def score_sequences(self, X, lengths):
             out, start = [], 0
             for T in lengths:
-                out.append(self.m.score(X[start:start + T]))
+                try:
+                    out.append(self.m.score(X[start:start + T]))
+                except ValueError:  # hmmlearn's scaled pass underflowed: its log pass
+                    self.m.implementation = "log"
+                    out.append(self.m.score(X[start:start + T]))
+                    self.m.implementation = "scaling"
                 start += T
             return np.array(out)
 
@@ -84,7 +89,12 @@ def _hmmlearn_backend():
             m.startprob_, m.transmat_, m.means_, m.covars_ = start, trans, means, covars
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            m.fit(X, lengths)
+            try:
+                m.fit(X, lengths)
+            except ValueError:  # scaled pass underflowed: what a user would retry with
+                m.implementation = "log"
+                m.fit(X, lengths)
+                m.implementation = "scaling"
         return Fitted(m)
 
     def scores(model, sequences):
