@@ -345,9 +345,10 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         add(f"Failing categories: {failed}.")
         add("")
     add("Crash-prone cases are the ones that took the interpreter down before the fixes "
-        "below; they run only in the subprocess. The CLI (`rpdhmm.cli`) is not part of "
-        "the suite yet: it is being written on another branch, and its category is to be "
-        "added against `rpdhmm.cli.main(argv)` when it lands.")
+        "below; they run only in the subprocess. The command line (`rpdhmm.cli`) is not a "
+        "category of this suite yet; its failure paths (missing files, malformed JSON, "
+        "unknown verbs and objects: a one-line message and exit status 2) are tested in "
+        "`tests/python/test_cli.py`.")
     add("")
     add("Refusals as they read:")
     add("")
