@@ -72,7 +72,7 @@ def _hmmlearn_backend():
                 start += T
             return np.array(out)
 
-    def fit(sequences, n_states, cfg, init=None, search=False):
+    def fit(sequences, n_states, cfg, init=None, search=False, durations=None):
         X = np.concatenate(sequences)
         lengths = [len(s) for s in sequences]
         m = GaussianHMM(n_states, "full", n_iter=cfg.search_n_iter if search else cfg.n_iter,

@@ -939,6 +939,33 @@ void apply_covariance_floor(HmmParams& p, const VectorXd& variances, double floo
   }
 }
 
+namespace {
+
+// The M-step of fit_em on statistics gathered about p's current means.
+void m_step(HmmParams& p, const Stats& total, const VectorXd& variances, double floor) {
+  const Index N = p.n_states(), D = p.dim();
+  const bool full = p.covariance_type == CovarianceType::kFull;
+  for (Index i = 0; i < N; ++i) {
+    const double occ = total.occupancy[i];
+    if (!(occ >= kMinOccupancy)) continue;
+    const Eigen::RowVectorXd dm = total.first.row(i) / occ;
+    p.means.row(i) += dm;
+    if (full) {
+      Eigen::MatrixXd c = total.second.middleRows(i * D, D) / occ - dm.transpose() * dm;
+      p.covars.middleRows(i * D, D) = 0.5 * (c + c.transpose());
+    } else {
+      p.covars.row(i) = total.second.row(i) / occ - dm.array().square().matrix();
+    }
+  }
+  for (Index i = 0; i + 1 < N; ++i) {
+    const double s = total.trans.row(i).sum();
+    if (s > 0.0) p.transitions.row(i) = total.trans.row(i) / s;
+  }
+  apply_covariance_floor(p, variances, floor);
+}
+
+}  // namespace
+
 HmmParams uniform_segmentation(const MatrixCRef& X, const IndexVectorCRef& lengths, Index n_states,
                                CovarianceType covariance_type, bool allow_skip,
                                bool end_in_last_state, double covar_floor) {
@@ -968,14 +995,17 @@ HmmParams uniform_segmentation(const MatrixCRef& X, const IndexVectorCRef& lengt
   p.end_in_last_state = end_in_last_state;
   p.means = sum.array().colwise() / count.array();
   p.covars.setZero(full ? N * D : N, D);
+  std::vector<double> dev(static_cast<size_t>(D));
   for (Index l = 0; l < L; ++l)
     for (Index t = 0, T = seq.length(l); t < T; ++t) {
       const Index i = state_of(t, T);
-      const Eigen::RowVectorXd d = X.row(seq.offsets[l] + t) - p.means.row(i);
-      if (full)
-        p.covars.middleRows(i * D, D) += d.transpose() * d;
-      else
-        p.covars.row(i) += d.array().square().matrix();
+      for (Index a = 0; a < D; ++a) dev[a] = X(seq.offsets[l] + t, a) - p.means(i, a);
+      if (full) {
+        for (Index a = 0; a < D; ++a)
+          for (Index b = 0; b < D; ++b) p.covars(i * D + a, b) += dev[a] * dev[b];
+      } else {
+        for (Index a = 0; a < D; ++a) p.covars(i, a) += dev[a] * dev[a];
+      }
     }
   for (Index i = 0; i < N; ++i) {
     if (full)
@@ -1046,26 +1076,88 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
     // M-step on the statistics reduced in block order.
     total.reset(N, D, full);
     for (const Stats& b : blocks) total.add(b);
-    for (Index i = 0; i < N; ++i) {
-      const double occ = total.occupancy[i];
-      if (!(occ >= kMinOccupancy)) continue;
-      const Eigen::RowVectorXd dm = total.first.row(i) / occ;
-      p.means.row(i) += dm;
-      if (full) {
-        Eigen::MatrixXd c = total.second.middleRows(i * D, D) / occ - dm.transpose() * dm;
-        p.covars.middleRows(i * D, D) = 0.5 * (c + c.transpose());
-      } else {
-        p.covars.row(i) = total.second.row(i) / occ - dm.array().square().matrix();
-      }
-    }
-    for (Index i = 0; i + 1 < N; ++i) {
-      const double s = total.trans.row(i).sum();
-      if (s > 0.0) p.transitions.row(i) = total.trans.row(i) / s;
-    }
-    apply_covariance_floor(p, variances, options.covar_floor);
+    m_step(p, total, variances, options.covar_floor);
     r.n_iter = it + 1;
   }
   return r;
+}
+
+std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
+                                    const IndexVectorCRef& lengths, const EmOptions& options) {
+  const char* fn = "leave_one_out";
+  check_em_options(options);
+  check_param_values(model, fn);
+  const Sequences seq = check_model_sequences(model, X, lengths, fn);
+  const Index L = seq.count(), N = model.n_states(), D = model.dim();
+  RPDHMM_CHECK_ARG(L >= 2, fn, "lengths", "at least 2 sequences (one is left out)",
+                   L << " sequence");
+  const bool full = model.covariance_type == CovarianceType::kFull;
+  // One E-step under `model`, keeping the statistics of every sequence.
+  const Prepared m = prepare(model, fn);
+  std::vector<Worker> workers = make_workers(m, resolve_threads(options.n_threads, L));
+  std::vector<Stats> stats(static_cast<size_t>(L));
+  VectorXd ll(L);
+  const Index stride = X.outerStride();
+  parallel_for(L, static_cast<int>(workers.size()), [&](Index l, int w) {
+    stats[l].reset(N, D, full);
+    ll[l] = workers[w].estep(X.data() + seq.offsets[l] * stride, stride, seq.length(l),
+                             ForwardAlgorithm::kScaled, &stats[l], nullptr);
+  });
+  for (Index l = 0; l < L; ++l)
+    RPDHMM_CHECK_ARG(ll[l] > kNegInf, fn, "X", "sequences with an admissible state path",
+                     "sequence " << l << " with probability 0 under the model");
+  Stats total;
+  total.reset(N, D, full);
+  for (const Stats& s : stats) total.add(s);
+  // Per-sequence feature sums about the overall mean give every fold's
+  // feature variances (the floor's scale) without another pass over X.
+  const Eigen::RowVectorXd centre = X.colwise().mean();
+  RowMatrixXd s1(L, D), s2(L, D);
+  for (Index l = 0; l < L; ++l) {
+    const auto rows = X.middleRows(seq.offsets[l], seq.length(l)).rowwise() - centre;
+    s1.row(l) = rows.colwise().sum();
+    s2.row(l) = rows.array().square().colwise().sum().matrix();
+  }
+  const Eigen::RowVectorXd S1 = s1.colwise().sum(), S2 = s2.colwise().sum();
+
+  std::vector<EmResult> out(static_cast<size_t>(L));
+  for (Index l = 0; l < L; ++l) {
+    EmResult& r = out[static_cast<size_t>(l)];
+    r.params = model;
+    Stats fold = total;
+    fold.occupancy -= stats[l].occupancy;
+    fold.first -= stats[l].first;
+    fold.second -= stats[l].second;
+    fold.trans -= stats[l].trans;
+    fold.occupancy = fold.occupancy.cwiseMax(0.0);  // rounding of the differences
+    fold.trans = fold.trans.cwiseMax(0.0);
+    VectorXd variances = VectorXd::Ones(D);
+    if (options.covar_floor > 0.0) {
+      const double n = static_cast<double>(X.rows() - seq.length(l));
+      const Eigen::RowVectorXd mean = (S1 - s1.row(l)) / n;
+      VectorXd v = ((S2 - s2.row(l)) / n - mean.array().square().matrix()).transpose();
+      const double vmax = v.maxCoeff();
+      RPDHMM_CHECK_ARG(vmax > 0.0, fn, "X", "at least one feature that varies without each sequence",
+                       "every feature constant over all sequences but " << l);
+      variances = v.cwiseMax(1e-10 * vmax);
+    }
+    m_step(r.params, fold, variances, options.covar_floor);
+    r.n_iter = 1;
+    if (options.n_iter > 0) {
+      RowMatrixXd others(X.rows() - seq.length(l), D);
+      IndexVector others_len(L - 1);
+      for (Index j = 0, row = 0, k = 0; j < L; ++j) {
+        if (j == l) continue;
+        others.middleRows(row, seq.length(j)) = X.middleRows(seq.offsets[j], seq.length(j));
+        row += seq.length(j);
+        others_len[k++] = seq.length(j);
+      }
+      EmResult refined = fit_em(r.params, others, others_len, options);
+      refined.n_iter += 1;
+      r = std::move(refined);
+    }
+  }
+  return out;
 }
 
 }  // namespace rpdhmm

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['DeltaWindows', 'Frame', 'TrajectorySystem', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_check_params', 'hmm_feature_variances', 'hmm_fit_em', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
+__all__: list[str] = ['DeltaWindows', 'Frame', 'TrajectorySystem', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_check_params', 'hmm_feature_variances', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
 class DeltaWindows:
     """
     An ordered list of odd-length delta windows (paper eq. 4-6).
@@ -177,6 +177,10 @@ def hmm_feature_variances(X: typing.Annotated[numpy.typing.ArrayLike, numpy.floa
 def hmm_fit_em(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_iter: typing.SupportsInt | typing.SupportsIndex, tol: typing.SupportsFloat | typing.SupportsIndex, covar_floor: typing.SupportsFloat | typing.SupportsIndex, n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> dict:
     """
     Baum-Welch from the given parameters; returns a dict of the fitted arrays, log_likelihoods (after 0..n_iter M-steps), n_iter and converged.
+    """
+def hmm_leave_one_out(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_iter: typing.SupportsInt | typing.SupportsIndex, tol: typing.SupportsFloat | typing.SupportsIndex, covar_floor: typing.SupportsFloat | typing.SupportsIndex, n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> list:
+    """
+    Approximate leave-one-out models: for each sequence, the M-step of the other sequences' statistics under the given model, then n_iter EM iterations on them; a list of dicts as hmm_fit_em returns.
     """
 def hmm_log_likelihoods(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: str = 'scaled') -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
     """

@@ -9,6 +9,7 @@ what came, in the same form as the compiled kernels::
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -51,7 +52,9 @@ def as_array(
         if arr.ndim not in dims:
             want = " or ".join(f"{d}-D" for d in dims)
             fail(function, argument, f"a {want} array", f"shape {arr.shape}")
-    if finite and arr.size and not np.all(np.isfinite(arr)):
+    # A finite sum means every value is finite (NaN and inf propagate); only
+    # when it is not (or overflows) is the array searched.
+    if finite and arr.size and not math.isfinite(arr.sum()) and not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))[0]
         fail(function, argument, "finite values",
              f"{arr[tuple(bad)]} at index {tuple(int(i) for i in bad)}")

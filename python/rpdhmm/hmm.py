@@ -387,6 +387,47 @@ class LeftToRightHMM:
             del self.durations_
         return self
 
+    def leave_one_out(self, X: Any, lengths: Any = None, *, n_iter: int = 0,
+                      tol: float | None = None) -> list[LeftToRightHMM]:
+        """Approximate leave-one-out models, one per sequence of ``X``.
+
+        Model l is this model with sequence l's contribution removed: one
+        E-step under this model gives every sequence's sufficient statistics,
+        and the M-step on those of the *other* sequences (the covariance floor
+        scaled by their feature variances) gives a model that has not seen
+        sequence l; ``n_iter`` further EM iterations on the other sequences
+        (stopping at ``tol`` nats per frame, default: this model's ``tol``)
+        refine it. When this model was fitted on all the sequences, that is
+        a cheap stand-in for refitting on every L-1 of them: one E-step and L
+        M-steps instead of L fits. Each result has ``em_result_`` (of its
+        refinement) but no ``durations_``.
+        """
+        fn = "LeftToRightHMM.leave_one_out"
+        args = self._model_args(fn)
+        _, tol_default, floor = self._em_settings(fn)
+        n_iter = check_positive_int(n_iter, fn, "n_iter", minimum=0)
+        tol = tol_default if tol is None else tol
+        if isinstance(tol, (bool, np.bool_)) or not isinstance(
+                tol, (int, float, np.integer, np.floating)) or np.isnan(tol) or tol == np.inf:
+            fail(fn, "tol", "a number (or -inf to run all iterations)", _describe(tol))
+        X, lengths = self._sequences(X, lengths, fn, self.means_.shape[1], self._min_length())
+        if lengths.size < 2:
+            fail(fn, "lengths", "at least 2 sequences (one is left out)",
+                 f"{lengths.size} sequence")
+        outs = _core.hmm_leave_one_out(*args, X, lengths, n_iter, float(tol), floor,
+                                       self._threads(fn))
+        models = []
+        for out in outs:
+            model = LeftToRightHMM(**self.get_params())
+            model._set_arrays(out)
+            model.em_result_ = EMResult(
+                log_likelihoods=np.asarray(out["log_likelihoods"], dtype=np.float64),
+                n_iter=int(out["n_iter"]),
+                converged=bool(out["converged"]),
+            )
+            models.append(model)
+        return models
+
     # ------------------------------------------------------------ scoring
     def score_sequences(self, X: Any, lengths: Any = None, algorithm: str = "forward"
                         ) -> np.ndarray:

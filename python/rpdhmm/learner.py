@@ -13,8 +13,22 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    (per demonstration: the object nearest the end point; nearest the path;
    nearest the start), fit λ for the current references, re-pick every
    ``r_l`` as the candidate whose intrinsic trajectory λ scores best, and
-   repeat until no ``r_l`` changes. The start with the highest likelihood
-   is kept. The search uses ``search_states`` states.
+   repeat until no ``r_l`` changes (an ascent that reaches references an
+   earlier one fitted stops: it would retrace it). The ``polish_starts``
+   most likely ascents are polished by leave-one-out: every ``r_l`` is
+   re-picked under a model that has not seen demonstration l (with
+   ``polish_loo="fast"`` the model of all with l's sufficient statistics
+   removed, :meth:`rpdhmm.hmm.LeftToRightHMM.leave_one_out`), until none
+   changes; the polished start with the highest likelihood is kept. The
+   search uses ``search_states`` states.
+
+   "Scores best" is the HMM log-likelihood plus, with ``end_point`` (the
+   default), the log-density of the trajectory's last position under a
+   Gaussian of the training demonstrations' last positions in their frames.
+   The HMM spreads the end over its last state, whose covariance also holds
+   the motion within it; the last frame alone says more sharply where
+   demonstrations end relative to the reference, which separates a target
+   from a distractor next to it.
 2. **Type.** Types are compared by average log-likelihood per frame. Two
    rules keep the comparison honest (SPEC §4):
 
@@ -31,7 +45,11 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
 3. **State count** by leave-one-out cross-validation over ``state_counts``
    ({6, 10, 14, 18} as in the paper): train on L-1 demonstrations with their
    chosen references, score the held-out one at its best reference, average
-   per frame. With L = 1 the smallest count is used. The folds of the chosen
+   per frame (the HMM's score; the best reference as in step 1). Every fold
+   is fitted from uniform segmentation (``cv_loo="exact"``): removing the
+   held-out statistics from a model of all (``"fast"``) keeps that model's
+   state layout and flatters large counts. With L = 1 the smallest count is
+   used. The folds of the chosen
    count have re-picked every demonstration's reference under a model that
    has not seen it: those become the final references (a last leave-one-out
    polish at the chosen count, for free).
@@ -111,8 +129,21 @@ class LearnerConfig:
     max_ascent: int = 10
     #: How many of the best distinct ascents get the leave-one-out polish.
     polish_starts: int = 2
+    #: Leave-one-out models of the reference polish (step 1) and of the
+    #: state-count selection (step 3): "fast" removes the held-out
+    #: demonstration's sufficient statistics from a model of all of them
+    #: (:meth:`rpdhmm.hmm.LeftToRightHMM.leave_one_out`) and refines with
+    #: ``loo_refine`` EM iterations on the others; "exact" refits every fold
+    #: (for the state count from uniform segmentation). The fast folds keep
+    #: the state layout of the model of all demonstrations, which flatters
+    #: large state counts, so the state count is selected exactly by default.
+    polish_loo: str = "fast"
+    cv_loo: str = "exact"
+    loo_refine: int = 0
     #: Charge log |O_R| nats per estimated reference (SPEC §4).
     description_length: bool = True
+    #: Score references with the end-point model too (see :class:`_EndPoint`).
+    end_point: bool = True
 
     def __post_init__(self) -> None:
         counts = tuple(self.state_counts)
@@ -131,6 +162,12 @@ class LearnerConfig:
                  repr(self.covariance_type))
         if not (self.covar_floor >= 0 and math.isfinite(self.covar_floor)):
             fail("LearnerConfig", "covar_floor", "a finite number >= 0", repr(self.covar_floor))
+        for name in ("polish_loo", "cv_loo"):
+            if getattr(self, name) not in ("fast", "exact"):
+                fail("LearnerConfig", name, "'fast' or 'exact'", repr(getattr(self, name)))
+        if (isinstance(self.loo_refine, bool) or not isinstance(self.loo_refine, (int, np.integer))
+                or self.loo_refine < 0):
+            fail("LearnerConfig", "loo_refine", "an integer >= 0", repr(self.loo_refine))
         as_windows(self.windows)
 
 
@@ -217,10 +254,56 @@ def _fixed_reference_name(kind: str) -> str:
     return X0 if kind == "C3" else CENTER
 
 
+@dataclass
+class _EndPoint:
+    """A Gaussian of the last position of the training sequences.
+
+    The HMM spreads a trajectory's end over its last state, whose covariance
+    also holds the motion within that state; how consistently demonstrations
+    end relative to the reference is sharper in the last frame alone. With
+    ``end_point`` the learner picks references by the HMM log-likelihood
+    plus this density of the last position (a product of the two models);
+    the scores it reports and compares types by stay the HMM's.
+    """
+
+    m: int
+    mean: np.ndarray
+    inv: np.ndarray
+    log_norm: float
+
+    @classmethod
+    def fit(cls, sequences: Sequence[np.ndarray], m: int, floor: float) -> _EndPoint:
+        ends = np.array([x[-1, :m] for x in sequences])
+        mean = ends.mean(axis=0)
+        cov = (ends - mean).T @ (ends - mean) / len(ends)
+        # Floor relative to the positions' spread over all frames (as the HMM's).
+        spread = np.concatenate([x[:, :m] for x in sequences]).var(axis=0)
+        cov = cov + np.diag(np.maximum(floor, 1e-6) * np.maximum(spread, 1e-12))
+        _, logdet = np.linalg.slogdet(cov)
+        return cls(m, mean, np.linalg.inv(cov), -0.5 * (m * math.log(2 * math.pi) + logdet))
+
+    def log_density(self, x: np.ndarray) -> float:
+        d = x[-1, : self.m] - self.mean
+        return float(self.log_norm - 0.5 * d @ self.inv @ d)
+
+
+def _with_end(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig):
+    if cfg.end_point:
+        m = sequences[0].shape[1] // len(cfg.windows)
+        model.end_point_ = _EndPoint.fit(sequences, m, cfg.covar_floor)
+    return model
+
+
+def _end_term(model, x: np.ndarray) -> float:
+    end = getattr(model, "end_point_", None)
+    return 0.0 if end is None else end.log_density(x)
+
+
 def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
-             init: Any = None, search: bool = False):
+             init: Any = None, search: bool = False, durations: bool | None = None):
     """EM on ``sequences``: from uniform segmentation, or from ``init`` (a
-    fitted model of nearly the same data: the search's warm starts)."""
+    fitted model of nearly the same data: the search's warm starts). Search
+    fits use the looser settings and skip the durations unless asked."""
     from .hmm import LeftToRightHMM
 
     model = LeftToRightHMM(
@@ -228,12 +311,21 @@ def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
         allow_skip=cfg.allow_skip, n_iter=cfg.search_n_iter if search else cfg.n_iter,
         tol=cfg.search_tol if search else cfg.tol, covar_floor=cfg.covar_floor, n_threads=1,
     )
-    return model.fit(np.concatenate(sequences), [len(x) for x in sequences], init=init,
-                     durations=not search)
+    model.fit(np.concatenate(sequences), [len(x) for x in sequences], init=init,
+              durations=not search if durations is None else durations)
+    return _with_end(model, sequences, cfg)
 
 
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
     return model.score_sequences(np.concatenate(sequences), [len(x) for x in sequences])
+
+
+def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> list:
+    """The fast leave-one-out models of ``sequences`` from ``model`` (fitted on all)."""
+    folds = model.leave_one_out(np.concatenate(sequences), [len(x) for x in sequences],
+                                n_iter=cfg.loo_refine, tol=cfg.search_tol)
+    return [_with_end(f, [x for j, x in enumerate(sequences) if j != l], cfg)
+            for l, f in enumerate(folds)]
 
 
 def _min_frames(n_states: int, cfg: LearnerConfig) -> int:
@@ -278,22 +370,32 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             seqs = [c[0][0] for c in cand]
             if not all(c[1][0] for c in cand):
                 raise ValueError("a demonstration has no valid frame of this type")
-            params = _hmm_fit(seqs, cfg.search_states, cfg)
+            params = _hmm_fit(seqs, cfg.search_states, cfg, durations=False)
             total = float(np.sum(_hmm_scores(params, seqs)))
             refs = [_fixed_reference_name(kind)] * len(prepared)
             per = total / n_frames
             return TypeScore(kind, per, per, refs)
         ascended: list[tuple[float, list[int], Any]] = []
+        # References an earlier ascent has fitted a model at: an ascent that
+        # reaches one of them would retrace that ascent, so it stops there.
+        visited: set[tuple[int, ...]] = set()
         for start in _starts(prepared):
             r = [s if cand[l][1][s] else _first_valid(cand[l][1]) for l, s in enumerate(start)]
             params, total = None, -math.inf
+            seen_before = False
+            path: list[tuple[int, ...]] = []
             for _ in range(cfg.max_ascent):
+                if tuple(r) in visited:
+                    seen_before = True
+                    break
+                path.append(tuple(r))
                 params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=params, search=True)
                 new_r, total = _repick(params, cand)
                 if new_r == r:
                     break
                 r = new_r
-            if all(r != a for _, a, _ in ascended):
+            visited.update(path)
+            if not seen_before and all(r != a for _, a, _ in ascended):
                 ascended.append((total, r, params))
         # Polish the most likely ascents only; the rest rarely win.
         ascended.sort(key=lambda a: -a[0])
@@ -304,7 +406,7 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             if r in polished:
                 continue
             polished.append(r)
-            params = _hmm_fit(_at(cand, r), cfg.search_states, cfg)
+            params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, durations=False)
             total = float(np.sum(_hmm_scores(params, _at(cand, r))))
             if best is None or total > best[0]:
                 best = (total, r)
@@ -341,6 +443,15 @@ def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None) -> list[i
     if L < 2:
         return r
     r = list(r)
+    if cfg.polish_loo == "fast":
+        for _ in range(cfg.max_ascent):
+            model = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=model, search=True)
+            folds = _loo_models(model, _at(cand, r), cfg)
+            new = [_repick(folds[l], [cand[l]])[0][0] for l in range(L)]
+            if new == r:
+                break
+            r = new
+        return r
     for _ in range(cfg.max_ascent):
         changed = False
         for l in range(L):
@@ -370,7 +481,7 @@ def _repick(params, cand) -> tuple[list[int], float]:
             if ok:
                 flat.append(f)
                 owner.append((l, c))
-    scores = _hmm_scores(params, flat)
+    scores = _hmm_scores(params, flat) + np.array([_end_term(params, f) for f in flat])
     best = [(-math.inf, -1)] * len(cand)
     for (l, c), s in zip(owner, scores):
         if s > best[l][0]:
@@ -378,21 +489,49 @@ def _repick(params, cand) -> tuple[list[int], float]:
     return [c for _, c in best], float(sum(s for s, _ in best))
 
 
-def _fold_score(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
-                held_out: int, cfg: LearnerConfig) -> tuple[float, int, str]:
-    """Step 3, one fold: the held-out demonstration's log-likelihood at its
-    best reference under a model of the others, its frames, and that reference."""
-    train = [
-        _sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared) if l != held_out
-    ]
-    params = _hmm_fit(train, n_states, cfg, search=True)
-    p = prepared[held_out]
+@dataclass
+class _HeldOut:
+    """A demonstration as the state-count folds score it: its intrinsic
+    features in every valid candidate frame and those candidates' names."""
+
+    features: list[np.ndarray]
+    names: list[str]
+    n_frames: int
+
+
+def _held_out(kind: str, p: _Prepared, cfg: LearnerConfig) -> _HeldOut:
     feats, valid = _candidate_features(kind, p, cfg.windows)
     keep = [c for c, ok in enumerate(valid) if ok]
-    scores = _hmm_scores(params, [feats[c] for c in keep])
-    best = int(np.argmax(scores))
-    name = p.names[keep[best]] if _ESTIMATES_REFERENCE[kind] else _fixed_reference_name(kind)
-    return float(scores[best]), p.n_frames, name
+    names = [p.names[c] if _ESTIMATES_REFERENCE[kind] else _fixed_reference_name(kind)
+             for c in keep]
+    return _HeldOut([feats[c] for c in keep], names, p.n_frames)
+
+
+def _held_out_score(h: _HeldOut, params) -> tuple[float, int, str]:
+    """The held-out demonstration's log-likelihood at its best reference, its
+    frames, and that reference."""
+    scores = _hmm_scores(params, h.features)
+    best = int(np.argmax(scores + np.array([_end_term(params, f) for f in h.features])))
+    return float(scores[best]), h.n_frames, h.names[best]
+
+
+def _fold_score(train: list[np.ndarray], held: _HeldOut, held_out: int, n_states: int,
+                cfg: LearnerConfig) -> tuple[float, int, str]:
+    """Step 3, one fold: a model of every demonstration but ``held_out`` (the
+    sequences ``train`` at their chosen references), from uniform
+    segmentation, scored on the held-out one (:func:`_held_out_score`)."""
+    params = _hmm_fit([x for l, x in enumerate(train) if l != held_out], n_states, cfg,
+                      search=True)
+    return _held_out_score(held, params)
+
+
+def _fold_scores_fast(train: list[np.ndarray], held: list[_HeldOut], n_states: int,
+                      cfg: LearnerConfig) -> list[tuple[float, int, str]]:
+    """Step 3 for one state count, every fold at once (``cv_loo="fast"``): a model
+    of all demonstrations from uniform segmentation, its leave-one-out models,
+    and each held-out demonstration scored as in :func:`_fold_score`."""
+    folds = _loo_models(_hmm_fit(train, n_states, cfg, search=True), train, cfg)
+    return [_held_out_score(h, folds[l]) for l, h in enumerate(held)]
 
 
 def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig) -> np.ndarray:
@@ -542,12 +681,18 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         if L < 2:
             continue
         refs = type_scores[v][chosen[v]].references
+        t0 = time.perf_counter()
+        train = [_sequence_at(chosen[v], p, refs[l], cfg) for l, p in enumerate(prepared[v])]
+        held = [_held_out(chosen[v], p, cfg) for p in prepared[v]]
+        seconds[v] += time.perf_counter() - t0
         for n in cfg.state_counts:
             if n > short[v] and not cfg.allow_skip:
                 continue
+            if cfg.cv_loo == "fast":
+                cv_jobs[(v, n, None)] = ex.submit(_timed, _fold_scores_fast, train, held, n, cfg)
+                continue
             for l in range(L):
-                cv_jobs[(v, n, l)] = ex.submit(_timed, _fold_score, chosen[v], prepared[v], refs,
-                                               n, l, cfg)
+                cv_jobs[(v, n, l)] = ex.submit(_timed, _fold_score, train, held[l], l, n, cfg)
     cv_scores: dict[str, dict[int, float]] = {v: {} for v in by_verb}
     cv_refs: dict[tuple[str, int], list[str]] = {}
     for v in by_verb:
@@ -555,7 +700,10 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             keys = [key for key in cv_jobs if key[0] == v and key[1] == n]
             if not keys:
                 continue
-            parts = [collect(cv_jobs[key], v) for key in keys]
+            parts = []
+            for key in keys:
+                out = collect(cv_jobs[key], v)
+                parts.extend(out if key[2] is None else [out])
             cv_scores[v][n] = sum(s for s, _, _ in parts) / sum(f for _, f, _ in parts)
             cv_refs[(v, n)] = [r for _, _, r in parts]
     n_states = {

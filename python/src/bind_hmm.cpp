@@ -232,6 +232,41 @@ void bind_hmm(py::module_& m) {
       py::arg("covar_floor"), py::arg("n_threads") = 1,
       "Baum-Welch from the given parameters; returns a dict of the fitted arrays, "
       "log_likelihoods (after 0..n_iter M-steps), n_iter and converged.");
+
+  m.def(
+      "hmm_leave_one_out",
+      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
+         const std::string& type, bool skip, bool end, const DoubleArray& X,
+         const IndexArray& lengths, int n_iter, double tol, double covar_floor, int n_threads) {
+        const char* fn = "leave_one_out";
+        const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
+        const auto x = matrix_of(X, fn, "X");
+        const auto len = lengths_of(lengths, fn);
+        EmOptions o;
+        o.n_iter = n_iter;
+        o.tol = tol;
+        o.covar_floor = covar_floor;
+        o.n_threads = n_threads;
+        std::vector<EmResult> rs;
+        {
+          py::gil_scoped_release release;
+          rs = leave_one_out(p, x, len, o);
+        }
+        py::list out;
+        for (const EmResult& r : rs) {
+          py::dict d = params_dict(r.params);
+          d["log_likelihoods"] = py::cast(r.log_likelihoods);
+          d["n_iter"] = r.n_iter;
+          d["converged"] = r.converged;
+          out.append(d);
+        }
+        return out;
+      },
+      RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_iter"), py::arg("tol"),
+      py::arg("covar_floor"), py::arg("n_threads") = 1,
+      "Approximate leave-one-out models: for each sequence, the M-step of the other "
+      "sequences' statistics under the given model, then n_iter EM iterations on them; "
+      "a list of dicts as hmm_fit_em returns.");
 }
 
 }  // namespace python

@@ -395,3 +395,68 @@ TEST(Hmm, BadInputIsRejectedWithClearMessages) {
   q = random_model(4, 2, CovarianceType::kFull, true, true, gen);
   EXPECT_EQ(ll(q, X, lengths_of({7, 3})), "no exception");
 }
+
+// Leave-one-out model l is one M-step on the other sequences from the model
+// of all of them: exactly fit_em from that model on the others, n_iter + 1
+// M-steps, whatever the topology and covariance type.
+TEST(Hmm, LeaveOneOutEqualsEmOnTheOthersFromTheFullModel) {
+  std::mt19937 gen(21);
+  const std::vector<Index> lens = {30, 41, 25, 36};
+  Index total = 0;
+  for (Index l : lens) total += l;
+  const Index D = 3;
+  RowMatrixXd X(total, D);
+  std::normal_distribution<double> n(0.0, 0.2);
+  for (Index row = 0, k = 0; k < static_cast<Index>(lens.size()); ++k)
+    for (Index t = 0; t < lens[k]; ++t, ++row) {
+      const double s = static_cast<double>(t) / lens[k];
+      X.row(row) << 5.0 * s + n(gen), std::cos(2 * s) + n(gen), 100.0 + n(gen);
+    }
+  IndexVector len(static_cast<Index>(lens.size()));
+  for (size_t i = 0; i < lens.size(); ++i) len[static_cast<Index>(i)] = lens[i];
+  for (const auto type : {CovarianceType::kFull, CovarianceType::kDiagonal})
+    for (const bool skip : {false, true})
+      for (const int refine : {0, 2}) {
+        rpdhmm::EmOptions o;
+        o.n_iter = 10;
+        const HmmParams full =
+            rpdhmm::fit_em(rpdhmm::uniform_segmentation(X, len, 4, type, skip, true, 1e-3), X,
+                           len, o)
+                .params;
+        o.n_iter = refine;
+        o.tol = -std::numeric_limits<double>::infinity();
+        const auto loo = rpdhmm::leave_one_out(full, X, len, o);
+        ASSERT_EQ(loo.size(), lens.size());
+        for (Index l = 0; l < len.size(); ++l) {
+          RowMatrixXd others(total - len[l], D);
+          IndexVector others_len(len.size() - 1);
+          for (Index j = 0, row = 0, k = 0, off = 0; j < len.size(); off += len[j], ++j) {
+            if (j == l) continue;
+            others.middleRows(row, len[j]) = X.middleRows(off, len[j]);
+            row += len[j];
+            others_len[k++] = len[j];
+          }
+          rpdhmm::EmOptions e = o;
+          e.n_iter = refine + 1;
+          const auto direct = rpdhmm::fit_em(full, others, others_len, e);
+          const auto& p = loo[static_cast<size_t>(l)];
+          EXPECT_EQ(p.n_iter, refine + 1);
+          EXPECT_LE((p.params.means - direct.params.means).cwiseAbs().maxCoeff(), 1e-8);
+          EXPECT_LE((p.params.covars - direct.params.covars).cwiseAbs().maxCoeff(), 1e-8);
+          EXPECT_LE((p.params.transitions - direct.params.transitions).cwiseAbs().maxCoeff(),
+                    1e-10);
+        }
+      }
+  // One sequence leaves nothing to train on.
+  const auto one = lengths_of({total});
+  rpdhmm::EmOptions o;
+  const HmmParams p = rpdhmm::uniform_segmentation(X, one, 3, CovarianceType::kFull, false,
+                                                   true, 1e-3);
+  try {
+    rpdhmm::leave_one_out(p, X, one, o);
+    FAIL() << "one sequence was accepted";
+  } catch (const std::invalid_argument& err) {
+    EXPECT_NE(std::string(err.what()).find("at least 2 sequences"), std::string::npos)
+        << err.what();
+  }
+}

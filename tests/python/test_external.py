@@ -311,3 +311,30 @@ def test_baseline_table_has_rows_columns_and_slots(data_dir):
     cells = [c.strip() for c in row.strip("|").split("|")]
     easy_acc, hard_acc = (float(v.rstrip(" %")) for v in cells[4].split(" / "))
     assert easy_acc == 100.0 and hard_acc < easy_acc  # the near distractor fools "nearest the end"
+
+
+@pytest.fixture(scope="module")
+def learned_references(all_sets):
+    """(right, total) of the learner's references, learning every set whole."""
+    from rpdhmm.learner import learn
+
+    out = {}
+    for key, es in all_sets.items():
+        _, reports = learn(list(es.demonstrations), executor="serial")
+        (report,) = reports.values()
+        truth = es.references()
+        out[key] = (sum(a == b for a, b in zip(report.references, truth)), len(truth))
+    return out
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize("placement", ["easy", "hard"])
+def test_learner_finds_the_target_in_95_percent_of_demonstrations(learned_references,
+                                                                 placement):
+    per_set = {n: learned_references[(n, placement)] for n in DATA_SETS}
+    right = sum(r for r, _ in per_set.values())
+    total = sum(t for _, t in per_set.values())
+    assert right / total >= 0.95, per_set
+    # klTPGMM's frames are unambiguous: every reference is found.
+    for name in ("kltpgmm_dch", "kltpgmm_izq"):
+        assert per_set[name][0] == per_set[name][1], per_set

@@ -237,6 +237,50 @@ def test_warm_start_and_init_continue_em(rng):
     np.testing.assert_allclose(again.covars_, full.covars_, rtol=1e-10, atol=1e-12)
 
 
+def test_leave_one_out_is_the_m_step_of_the_other_sequences(rng):
+    """Model l equals a numpy M-step on the others' posteriors under the full model."""
+    X, lengths = _trajectories(rng, 5)
+    full = LeftToRightHMM(4, n_iter=20, covar_floor=0.0).fit(X, lengths)
+    folds = full.leave_one_out(X, lengths)
+    assert len(folds) == 5
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    for l, fold in enumerate(folds):
+        keep = np.concatenate([np.arange(starts[j], starts[j + 1]) for j in range(5) if j != l])
+        Xo, lo = X[keep], np.delete(lengths, l)
+        gamma = full.predict_proba(Xo, lo)
+        occ = gamma.sum(axis=0)
+        means = gamma.T @ Xo / occ[:, None]
+        np.testing.assert_allclose(fold.means_, means, rtol=1e-8, atol=1e-8)
+        for i in range(4):
+            d = Xo - means[i]
+            np.testing.assert_allclose(fold.covars_[i], (gamma[:, i, None] * d).T @ d / occ[i],
+                                       rtol=1e-7, atol=1e-9)
+        # Without skips every path leaves states 1..N-1 exactly once per sequence.
+        stay = (occ[:-1] - len(lo)) / occ[:-1]
+        np.testing.assert_allclose(np.diag(fold.transmat_)[:-1], stay, rtol=1e-9)
+        assert fold.em_result_.n_iter == 1 and not hasattr(fold, "durations_")
+    # Refinement: n_iter more EM iterations on the others, as fit() from the full model.
+    refined = full.leave_one_out(X, lengths, n_iter=3, tol=-np.inf)[2]
+    keep = np.concatenate([np.arange(starts[j], starts[j + 1]) for j in range(5) if j != 2])
+    direct = LeftToRightHMM(4, n_iter=4, tol=-np.inf, covar_floor=0.0).fit(
+        X[keep], np.delete(lengths, 2), init=full)
+    np.testing.assert_allclose(refined.means_, direct.means_, rtol=1e-8, atol=1e-8)
+    assert refined.em_result_.n_iter == 4
+
+
+def test_leave_one_out_refuses_one_sequence_and_bad_options(rng):
+    X, lengths = _trajectories(rng, 3)
+    model = LeftToRightHMM(3, n_iter=3).fit(X, lengths)
+    with pytest.raises(ValueError, match="at least 2 sequences"):
+        model.leave_one_out(X[: lengths[0]])
+    with pytest.raises(ValueError, match="n_iter"):
+        model.leave_one_out(X, lengths, n_iter=-1)
+    with pytest.raises(ValueError, match="tol"):
+        model.leave_one_out(X, lengths, tol=float("nan"))
+    with pytest.raises(AttributeError, match="not fitted"):
+        LeftToRightHMM(3).leave_one_out(X, lengths)
+
+
 def test_sklearn_clone_and_params():
     base = pytest.importorskip("sklearn.base")
     model = LeftToRightHMM(14, "diag", allow_skip=True, n_iter=7, covar_floor=1e-2)

@@ -171,3 +171,39 @@ def test_bad_learner_input():
         LearnerConfig(state_counts=())
     with pytest.raises(ValueError, match="types"):
         LearnerConfig(types=("C9",))
+    with pytest.raises(ValueError, match=r"polish_loo.*'fast' or 'exact'"):
+        LearnerConfig(polish_loo="approximate")
+    with pytest.raises(ValueError, match="cv_loo"):
+        LearnerConfig(cv_loo=None)
+    with pytest.raises(ValueError, match=r"loo_refine.*integer >= 0"):
+        LearnerConfig(loo_refine=-1)
+
+
+def test_fast_and_exact_leave_one_out_make_the_same_decisions(experiment):
+    demos = [d for d in experiment.training(9) if d.verb in ("jump-over", "move-away")]
+    _, fast = learn(demos, LearnerConfig(), executor="serial")
+    _, exact = learn(demos, LearnerConfig(polish_loo="exact"), executor="serial")
+    for verb in fast:
+        assert fast[verb].chosen_type == exact[verb].chosen_type
+        assert fast[verb].references == exact[verb].references
+        assert fast[verb].n_states == exact[verb].n_states
+
+
+def test_end_point_model_is_the_gaussian_of_the_last_positions():
+    """The end-point term is the log-density of the last position under the
+    Gaussian of the training sequences' last positions."""
+    from rpdhmm.learner import _EndPoint
+
+    rng = np.random.default_rng(0)
+    seqs = [rng.normal(size=(20, 6)) + np.r_[k, 0, 0, 0, 0, 0] for k in range(5)]
+    end = _EndPoint.fit(seqs, 2, 1e-3)
+    ends = np.array([x[-1, :2] for x in seqs])
+    np.testing.assert_allclose(end.mean, ends.mean(axis=0))
+    x = seqs[0]
+    d = x[-1, :2] - end.mean
+    cov = np.linalg.inv(end.inv)
+    want = -0.5 * (2 * np.log(2 * np.pi) + np.linalg.slogdet(cov)[1] + d @ end.inv @ d)
+    assert end.log_density(x) == pytest.approx(want)
+    # The floor keeps the covariance positive definite even for identical ends.
+    same = [np.vstack([rng.normal(size=(19, 6)), np.zeros((1, 6))]) for _ in range(3)]
+    assert np.isfinite(_EndPoint.fit(same, 2, 1e-3).log_density(same[0]))

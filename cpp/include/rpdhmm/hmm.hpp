@@ -175,4 +175,18 @@ struct EmResult {
 EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVectorCRef& lengths,
                 const EmOptions& options = EmOptions());
 
+/// Approximate leave-one-out models from sufficient statistics. One E-step
+/// under `model` gives every sequence's statistics; for each sequence l, the
+/// M-step on the statistics of the *other* sequences (those of l removed, the
+/// floor scaled by the others' feature variances) gives a model that has not
+/// seen l, which `options.n_iter` EM iterations on the other sequences then
+/// refine (0: none; `options.tol` stops them early). Result l is that model;
+/// its `n_iter` counts the first M-step, its `log_likelihoods` are those of
+/// the refinement (on the other sequences; empty without one).
+/// Needs at least 2 sequences. It replaces L fits from scratch by one E-step
+/// and L M-steps when `model` was fitted on all L sequences.
+std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
+                                    const IndexVectorCRef& lengths,
+                                    const EmOptions& options = EmOptions());
+
 }  // namespace rpdhmm
