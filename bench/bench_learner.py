@@ -95,7 +95,7 @@ def _hmmlearn_backend():
                 m.implementation = "log"
                 m.fit(X, lengths)
                 m.implementation = "scaling"
-        return Fitted(m)
+        return learner._with_end(Fitted(m), sequences, cfg)
 
     def scores(model, sequences):
         return model.score_sequences(np.concatenate(sequences), [len(s) for s in sequences])
@@ -158,7 +158,12 @@ def run(quick: bool = False) -> str:
     from threadpoolctl import threadpool_limits
 
     import rpdhmm
-    from rpdhmm.learner import learn
+    from rpdhmm.learner import LearnerConfig, learn
+
+    # hmmlearn has no way to remove one sequence's statistics from a model:
+    # the peer refits every leave-one-out fold, as rpdhmm does with
+    # polish_loo="exact" (timed too, for a like-for-like ratio).
+    exact = LearnerConfig(polish_loo="exact")
 
     exp = rpdhmm.make_experiment(0)
     ta9 = exp.training(9)
@@ -168,23 +173,34 @@ def run(quick: bool = False) -> str:
     peer_verbs = set(verbs[:3])
     repeat = 1 if quick else 3
     rows = []
-    tot = {"serial": 0.0, "peer": 0.0}
+    tot = {"serial": 0.0, "exact": 0.0, "peer": 0.0, "serial_peer_verbs": 0.0,
+           "exact_peer_verbs": 0.0}
     agree = True
     with threadpool_limits(1):
         for verb in verbs:
             demos = by_verb[verb]
             t_ours, (_, r_ours) = _time(lambda d=demos: learn(d, executor="serial"), repeat)
+            t_exact, (_, r_exact) = _time(
+                lambda d=demos: learn(d, exact, executor="serial"), repeat)
+            tot["serial"] += t_ours
+            tot["exact"] += t_exact
+            same_exact = (r_ours[verb].chosen_type == r_exact[verb].chosen_type
+                          and r_ours[verb].references == r_exact[verb].references)
+            agree &= same_exact
             if verb not in peer_verbs:
-                rows.append((verb, t_ours, None, r_ours[verb].chosen_type, None, True))
+                rows.append((verb, t_ours, t_exact, None, r_ours[verb].chosen_type, None,
+                             same_exact))
                 continue
             with _hmmlearn_backend():
-                t_peer, (_, r_peer) = _time(lambda d=demos: learn(d, executor="serial"), 1)
-            same = (r_ours[verb].chosen_type == r_peer[verb].chosen_type
-                    and r_ours[verb].references == r_peer[verb].references)
+                t_peer, (_, r_peer) = _time(
+                    lambda d=demos: learn(d, exact, executor="serial"), 1)
+            same = same_exact and (r_ours[verb].chosen_type == r_peer[verb].chosen_type
+                                   and r_ours[verb].references == r_peer[verb].references)
             agree &= same
-            tot["serial_peer_verbs"] = tot.get("serial_peer_verbs", 0.0) + t_ours
+            tot["serial_peer_verbs"] += t_ours
+            tot["exact_peer_verbs"] += t_exact
             tot["peer"] += t_peer
-            rows.append((verb, t_ours, t_peer, r_ours[verb].chosen_type,
+            rows.append((verb, t_ours, t_exact, t_peer, r_ours[verb].chosen_type,
                          r_peer[verb].chosen_type, same))
         demos = [d for d in ta9 if d.verb in verbs]
         t_pool, _ = _time(lambda: learn(demos), repeat)
@@ -193,31 +209,35 @@ def run(quick: bool = False) -> str:
         "refit)",
         "",
         "Peer: the same pipeline with hmmlearn 'scaling' GaussianHMM fits and numpy frames, "
-        "one process, BLAS pinned to 1 thread. rpdhmm 'serial' is one process; 'pool' is the "
-        "default executor (one process per core) learning all verbs at once.",
+        "one process, BLAS pinned to 1 thread; it refits every leave-one-out fold "
+        "(`polish_loo=\"exact\"`). rpdhmm 'serial' is one process with the default "
+        "configuration (the reference polish removes the held-out statistics from a model of "
+        "all), 'exact' the same with `polish_loo=\"exact\"`; 'pool' is the default executor "
+        "(one process per core) learning all verbs at once.",
         "",
-        "| verb | rpdhmm serial (s) | hmmlearn pipeline (s) | ratio | type (rpdhmm / peer) |",
-        "|---|---|---|---|---|",
+        "| verb | rpdhmm serial (s) | rpdhmm exact (s) | hmmlearn pipeline (s) | ratio | "
+        "ratio to exact | type (rpdhmm / peer) |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for verb, a, b, ka, kb, same in rows:
-        tot["serial"] += a
+    for verb, a, e, b, ka, kb, same in rows:
         if b is None:
-            lines.append(f"| {verb} | {a:.3f} | not run | | {ka} / - |")
+            lines.append(f"| {verb} | {a:.3f} | {e:.3f} | not run | | | {ka} / - "
+                         f"{'' if same else '(exact decides otherwise)'}|")
             continue
-        lines.append(f"| {verb} | {a:.3f} | {b:.2f} | {b / a:.0f}x | {ka} / {kb}"
-                     f"{'' if same else ' (decisions differ)'} |")
+        lines.append(f"| {verb} | {a:.3f} | {e:.3f} | {b:.2f} | {b / a:.0f}x | {b / e:.0f}x | "
+                     f"{ka} / {kb}{'' if same else ' (decisions differ)'} |")
     n = len(verbs)
-    ours_p = tot["serial_peer_verbs"]
+    ours_p, exact_p = tot["serial_peer_verbs"], tot["exact_peer_verbs"]
     lines += [
-        f"| {len(peer_verbs)} verbs run by both (sum) | {ours_p:.2f} | {tot['peer']:.1f} | "
-        f"{tot['peer'] / ours_p:.0f}x | |",
-        f"| all {n} verbs, rpdhmm (sum) | {tot['serial']:.2f} | | | |",
+        f"| {len(peer_verbs)} verbs run by both (sum) | {ours_p:.2f} | {exact_p:.2f} | "
+        f"{tot['peer']:.1f} | {tot['peer'] / ours_p:.0f}x | {tot['peer'] / exact_p:.0f}x | |",
+        f"| all {n} verbs, rpdhmm (sum) | {tot['serial']:.2f} | {tot['exact']:.2f} | | | | |",
         "",
         f"- rpdhmm per verb, one process: {tot['serial'] / n:.3f} s; with the default executor "
         f"(all {n} verbs in one call, {os.cpu_count()} cores): {t_pool:.2f} s, "
         f"{t_pool / n:.3f} s per verb. Target: <= 0.1 s per verb; paper: 9.8 s per verb "
         "(quad-core 2.66 GHz).",
-        f"- Both pipelines made the same decisions (types, references): "
+        f"- All three made the same decisions (types, references): "
         f"{'yes' if agree else 'not everywhere: hmmlearn floors covariances only at '}"
         f"{'' if agree else 'initialisation and lets paths end in any state'}.",
         f"- Best of {repeat} runs for rpdhmm, 1 run for the peer.",

@@ -32,6 +32,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -225,19 +226,32 @@ def _generation_reference(mode: str, model: Any, demo: Demonstration, truth, fn:
     return None
 
 
+def _loo_fold(method: Any, demos: list[Demonstration], l: int, truth: Mapping[str, Any],
+              reference_at_generation: str, fn: str):
+    """One fold of :func:`leave_one_out`: (D, chosen references, hits, method name)."""
+    held = demos[l]
+    train = demos[:l] + demos[l + 1 :]
+    model, chosen, h = _fit(method, train, truth, fn)
+    ref = _generation_reference(reference_at_generation, model, held, truth, fn)
+    return _generate(model, held, ref, fn), chosen, h, _method_name(model)
+
+
 def leave_one_out(
     demos: Sequence[Demonstration],
     truth: Mapping[str, Any],
     method: Any,
     *,
     reference_at_generation: str = "true",
+    executor: Any = None,
 ) -> EvaluationResult:
     """For every demonstration l: fit ``method`` on the others, generate for
     l's scene and trajector, and measure D (eq. 16) against l's trajectory.
 
     ``truth`` maps demonstration ids to :class:`GroundTruth` (or reference
     names).  See the module docstring for ``method`` and
-    ``reference_at_generation`` (``"true"`` or ``"none"``).
+    ``reference_at_generation`` (``"true"`` or ``"none"``). ``executor``: a
+    :class:`concurrent.futures.Executor` to run the folds on (``method`` and
+    ``truth`` must then pickle); ``None`` runs them here, one after another.
     """
     fn = "leave_one_out"
     demos = _check_demos(demos, fn, "demos", 2)
@@ -251,17 +265,21 @@ def leave_one_out(
     start = time.perf_counter()
     errors, chosen_all = [], []
     hits = total = 0
-    name = None
-    for l, held in enumerate(demos):
-        train = demos[:l] + demos[l + 1 :]
-        model, chosen, h = _fit(method, train, truth, fn)
-        name = _method_name(model)
+    if executor is None:
+        folds = [_loo_fold(method, demos, l, truth, reference_at_generation, fn)
+                 for l in range(len(demos))]
+    else:
+        truth = dict(truth)
+        futures = [executor.submit(_loo_fold, method, demos, l, truth, reference_at_generation,
+                                   fn) for l in range(len(demos))]
+        folds = [f.result() for f in futures]
+    name = folds[-1][3]
+    for error, chosen, h, _ in folds:
         if chosen is not None:
             chosen_all.append(chosen)
             hits += h
             total += len(chosen)
-        ref = _generation_reference(reference_at_generation, model, held, truth, fn)
-        errors.append(_generate(model, held, ref, fn))
+        errors.append(error)
     return EvaluationResult(
         str(name),
         tuple(d.id for d in demos),
@@ -396,6 +414,7 @@ def baseline_table(
     estimators: Mapping[str, Any] | None = None,
     names: Sequence[str] = DATA_SETS,
     include_demonstrator: bool = True,
+    executor: Any = None,
 ) -> str:
     """The baseline table as markdown: rows = external data set (leave-one-out)
     and demonstrator verb (TA-9 -> RA-5), columns = the given-frame ``peers``
@@ -404,7 +423,8 @@ def baseline_table(
     D and the fraction of training demonstrations whose chosen reference is
     the true one, for the easy and the hard placement.  Without estimators
     an empty ``rpdhmm`` slot is printed.  External data sets are skipped when
-    ``data_dir`` is None.
+    ``data_dir`` is None.  ``executor`` runs the leave-one-out folds
+    (:func:`leave_one_out`).
     """
     start = time.perf_counter()
     peers = dict(DEFAULT_PEERS if peers is None else peers)
@@ -436,12 +456,14 @@ def baseline_table(
             demos = list(easy.demonstrations)
             row = [name, str(len(demos))]
             for method in usable.values():
-                row.append(_cell(leave_one_out(demos, easy.truth, method).mean))
+                row.append(_cell(leave_one_out(demos, easy.truth, method,
+                                               executor=executor).mean))
             for e in slot_names:
                 if e in est:
                     row += est_cells(
                         [
-                            leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e])
+                            leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e],
+                                          executor=executor)
                             for p in PLACEMENTS
                         ]
                     )
@@ -502,15 +524,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="external data sets to run",
     )
     parser.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
+    parser.add_argument(
+        "--jobs", type=int, default=1,
+        help="processes for the leave-one-out folds (default 1: all in this process)",
+    )
     args = parser.parse_args(argv)
+    if args.jobs < 1:
+        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
     data = args.data if args.data is not None else default_data_dir()
     if data is not None and not Path(data).is_dir():
         parser.error(f"--data {data}: not a directory")
-    print(
-        baseline_table(
-            data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator
+    executor = None
+    if args.jobs > 1:
+        from .learner import _limit_threads
+
+        executor = ProcessPoolExecutor(max_workers=args.jobs, initializer=_limit_threads)
+    try:
+        table = baseline_table(
+            data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator,
+            executor=executor,
         )
-    )
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    print(table)
     return 0
 
 
