@@ -108,9 +108,25 @@ def _float_array(name: str, value: Any) -> np.ndarray:
         raise TypeError(f"{name}: expected an array of numbers, got {_describe(value)}")
     try:
         arr = np.asarray(value, dtype=float)
+    except OverflowError:
+        raise ValueError(
+            f"{name}: expected finite values, got an integer beyond the float range"
+        ) from None
     except (TypeError, ValueError) as exc:
         raise TypeError(f"{name}: expected an array of numbers, got {_describe(value)}") from exc
     return arr
+
+
+def _finite_float(name: str, value: Any, expected: str) -> float:
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ValueError(
+            f"{name}: expected {expected}, got an integer beyond the float range"
+        ) from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: expected {expected}, got {value!r}")
+    return v
 
 
 def _check_finite(name: str, arr: np.ndarray) -> None:
@@ -158,17 +174,17 @@ def _rotation(name: str, value: Any) -> np.ndarray:
 def _positive(name: str, value: Any, *, integer: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name}: expected a positive number, got {_describe(value)}")
+    if _finite_float(name, value, "a positive finite number") <= 0:
+        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
     if integer and int(value) != value:
         raise TypeError(f"{name}: expected a positive integer, got {value!r}")
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
     return float(value)
 
 
 def _nonnegative(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name}: expected a number >= 0, got {_describe(value)}")
-    if not math.isfinite(value) or value < 0:
+    if _finite_float(name, value, "a finite number >= 0") < 0:
         raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
     return float(value)
 
@@ -625,7 +641,7 @@ class Calibration:
                     y_axis=tuple(doc["image_y_axis"]),
                     image_size=tuple(size),
                 )
-            return cls(transform=np.asarray(doc["matrix"], dtype=float), image_size=tuple(size))
+            return cls(transform=_float_array("matrix", doc["matrix"]), image_size=tuple(size))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{where}: {exc}") from exc
 
@@ -646,11 +662,25 @@ def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration JSON file; ValueError says what is wrong with it."""
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{path}: expected a JSON calibration file, got bytes that are not UTF-8 ({exc})"
+        ) from None
+    try:
+        doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ValueError(
             f"{path}: expected a JSON calibration file, got invalid JSON ({exc})"
         ) from exc
+    except RecursionError:
+        raise ValueError(
+            f"{path}: expected a JSON calibration file, got JSON nested too deeply to read"
+        ) from None
+    except ValueError as exc:  # integers longer than Python converts
+        raise ValueError(
+            f"{path}: expected a JSON calibration file, got an integer too long to read ({exc})"
+        ) from None
     return Calibration.from_dict(doc, where=str(path))
 
 

@@ -439,6 +439,44 @@ def test_calibration_not_json(tmp_path):
         load_calibration(path)
 
 
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (b"[" * 100000 + b"]" * 100000, "nested too deeply"),
+        (b"\xff\xfe{}", "not UTF-8"),
+        (b'{"format": "rpdhmm.calibration", "version": ' + b"1" * 5000 + b"}", "digits"),
+    ],
+    ids=["deep-nesting", "not-utf8", "5000-digit-int"],
+)
+def test_damaged_calibration_files_are_a_value_error_naming_the_file(tmp_path, content, match):
+    """These raised RecursionError, or a ValueError without the file's name."""
+    path = tmp_path / "cal.json"
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=match) as info:
+        load_calibration(path)
+    assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("field", ["scale_m_per_px", "origin_m", "image_size_px", "matrix"])
+def test_calibration_integers_beyond_float_range_name_the_field(tmp_path, field):
+    """400-digit integers raised OverflowError from the float conversion."""
+    path = tmp_path / "cal.json"
+    huge = 10**400
+    if field == "matrix":
+        doc = {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
+               "matrix": [[huge, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}
+    else:
+        save_calibration(default_calibration(), path)
+        doc = json.loads(path.read_text())
+        doc[field] = huge if field == "scale_m_per_px" else [huge] * len(doc[field])
+    path.write_text(json.dumps(doc))
+    name = {"scale_m_per_px": "scale", "origin_m": "origin", "image_size_px": "image_size",
+            "matrix": "matrix"}[field]
+    with pytest.raises(ValueError, match=f"{name}: .*beyond the float range") as info:
+        load_calibration(path)
+    assert str(path) in str(info.value)
+
+
 # --------------------------------------------------------------------------
 # bad inputs
 # --------------------------------------------------------------------------
