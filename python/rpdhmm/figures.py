@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import atomic_write
 from .data import Scene
 from .model import Generated, VerbModel
 
@@ -60,9 +61,11 @@ def _figure(**kw):
 
 
 def save(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` as PNG (or the format of the suffix); returns the path."""
+    """Write ``fig`` as PNG (or the format of the suffix), atomically like every
+    writer of the package; returns the path."""
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    with atomic_write(path) as fh:
+        fig.savefig(fh, dpi=dpi, format=path.suffix[1:].lower() or None)
     return path
 
 
