@@ -19,7 +19,10 @@ Long work shows a progress bar on stderr when stderr is a terminal (not
 with ``--quiet``). Bad input (a missing or malformed file, an unknown verb or
 object) ends with exit status 2 and one line on stderr,
 ``rpdhmm <subcommand>: error: <message>``; set ``RPDHMM_DEBUG=1`` to see
-the traceback instead.
+the traceback instead. Output paths are checked before any work is done (an
+existing directory, a missing parent directory, an input file, the same file
+for two options are refused), and files are written atomically, so a refused
+or failed run leaves no output behind.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from . import __version__
+from ._io import atomic_write_text
 from .data import DataError
 
 __all__ = ["ProgressBar", "main"]
@@ -162,33 +166,54 @@ def _bar(args: argparse.Namespace, label: str) -> ProgressBar:
 # ----------------------------------------------------------------------------- argument types
 
 
+def _shown(text: str, limit: int = 40) -> str:
+    """``text`` quoted for a message, cut to ``limit`` characters."""
+    return repr(text) if len(text) <= limit else f"{text[:limit]!r}... ({len(text)} characters)"
+
+
 def _int_list(text: str) -> list[int]:
     try:
         values = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers such as 6,10,14,18, got {text!r}") from None
+            f"expected comma-separated integers such as 6,10,14,18, got {_shown(text)}") from None
     if not values or any(v < 1 for v in values):
         raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers >= 1, got {text!r}")
+            f"expected comma-separated integers >= 1, got {_shown(text)}")
     return values
 
 
-def _nonnegative_int(text: str) -> int:
+def _int_in(text: str, low: int, high: int | None, high_text: str | None = None) -> int:
+    expected = (f"an integer >= {low}" if high is None
+                else f"an integer from {low} to {high_text or high}")
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {_shown(text)}") from None
+    if v < low or (high is not None and v > high):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {_shown(text)}")
     return v
+
+
+def _nonnegative_int(text: str) -> int:
+    return _int_in(text, 0, None)
 
 
 def _positive_int(text: str) -> int:
-    v = _nonnegative_int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return v
+    return _int_in(text, 1, None)
+
+
+#: most trajectories ``generate --samples`` draws (each is a file beside -o)
+MAX_SAMPLES = 1000
+
+
+def _sample_count(text: str) -> int:
+    return _int_in(text, 0, MAX_SAMPLES)
+
+
+def _seed64(text: str) -> int:
+    """A seed of the generator's sampler: 0 <= seed < 2**64."""
+    return _int_in(text, 0, 2**64 - 1, "2**64 - 1")
 
 
 # ----------------------------------------------------------------------------- output helpers
@@ -218,6 +243,78 @@ def _ranges(indices: Sequence[int]) -> str:
 
 def _f(x: float, digits: int = 2) -> str:
     return f"{x:.{digits}f}" if math.isfinite(x) else "n/a"
+
+
+def _first_existing(path: Path) -> Path:
+    """``path`` or its nearest ancestor that exists."""
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _check_directory(option: str, path: Path, what: str) -> None:
+    """The directory ``path`` can be written to (or created, with its parents)."""
+    base = _first_existing(path)
+    if not base.is_dir():
+        raise ValueError(f"argument {option}: {what}: expected a directory, got the file "
+                         f"{base}")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise ValueError(f"argument {option}: {what}: the directory {base} is not writable")
+
+
+def _same_path(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _check_outputs(outputs: Sequence[tuple[str, Any]],
+                   inputs: Sequence[tuple[str, Any]] = ()) -> None:
+    """Refuse, before any work is done, output files that cannot be written:
+    a directory, a file in a directory that does not exist, a file that is
+    also one of the inputs or is written by two options. ``outputs`` and
+    ``inputs`` are (option, path) pairs; a path of None is left out."""
+    seen: list[tuple[str, Path]] = []
+    for option, path in outputs:
+        if path is None:
+            continue
+        p = Path(path)
+        if p.is_dir():
+            raise ValueError(f"argument {option}: expected a file to write, got the directory "
+                             f"{p}")
+        parent = p.parent
+        if not parent.is_dir():
+            base = _first_existing(parent)
+            if base.is_dir():
+                raise ValueError(f"argument {option}: {p}: the directory {parent} does not "
+                                 "exist (create it first)")
+        _check_directory(option, parent, str(p))
+        for in_option, q in inputs:
+            if q is not None and _same_path(p, Path(q)):
+                raise ValueError(f"argument {option}: {p} is also the input {in_option}; "
+                                 "write the output to another file")
+        for other, q in seen:
+            if _same_path(p, q):
+                raise ValueError(f"arguments {other} and {option} both write {p}")
+        seen.append((option, p))
+
+
+def _check_output_directory(option: str, path: Any) -> Path:
+    """An output directory: it is one or can be made (with its parents)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"argument {option}: expected a directory, got the file {p}")
+    _check_directory(option, p, str(p))
+    return p
+
+
+def _dataset_files(path: Any) -> list[tuple[str, Path]]:
+    """The files of a dataset directory that no output may replace."""
+    from .data import GROUND_TRUTH_NAME, MANIFEST_NAME
+
+    return [("DATASET", Path(path) / MANIFEST_NAME), ("DATASET", Path(path) / GROUND_TRUTH_NAME)]
 
 
 def _load_model(path: str):
@@ -255,6 +352,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from .learner import LearnerConfig
     from .report import run_demo
 
+    _check_output_directory("--out", args.out)
     config = LearnerConfig(state_counts=tuple(args.states)) if args.states else None
     bar = _bar(args, "demo")
     ex = _executor(args.serial, lambda d, t: bar.detail(f"jobs {d}/{t}"))
@@ -291,11 +389,21 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from .data import save_scene
     from .demonstrator import make_experiment
 
-    exp = make_experiment(args.seed)
-    out = Path(args.output)
+    out = _check_output_directory("-o/--output", args.output)
     scenes = out / "scenes"
-    if scenes.exists() and not args.force:
-        raise FileExistsError(f"{scenes} exists (use --force to overwrite)")
+    # Every target is checked before the first is written, so that a refusal
+    # leaves nothing behind.
+    for target in (out / "TA-9", out / "RA-5", scenes):
+        if target.exists() and not target.is_dir():
+            raise ValueError(f"argument -o/--output: {target}: expected a directory, got a file")
+        if not args.force and target.is_dir() and any(target.iterdir()):
+            raise FileExistsError(f"{target} exists (use --force to overwrite)")
+    requests = out / "requests.csv"
+    if requests.is_dir():
+        raise ValueError(f"argument -o/--output: {requests}: expected a file, got a directory")
+    if requests.exists() and not args.force:
+        raise FileExistsError(f"{requests} exists (use --force to overwrite)")
+    exp = make_experiment(args.seed)
     exp.save(out, overwrite=args.force)
     scenes.mkdir(parents=True, exist_ok=True)
     lines = ["id,verb,trajector,reference,scene"]
@@ -304,7 +412,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         save_scene(scenes / name, req.scene)
         lines.append(f"{req.id},{req.verb},{req.trajector},{req.reference or ''},"
                      f"scenes/{name}")
-    (out / "requests.csv").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    atomic_write_text(requests, "\n".join(lines) + "\n")
     print(f"rpdhmm simulate: seed {exp.seed}")
     print(f"  {out / 'TA-9'}: {len(exp.ta9)} demonstrations (TA-L = the first L per verb), "
           "with ground_truth.json")
@@ -319,6 +427,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from .learner import LearnerConfig, learn
     from .model import Model
 
+    _check_outputs([("-o/--output", args.output)], _dataset_files(args.dataset))
     demos = load_dataset(args.dataset)
     try:
         truth = load_ground_truth(args.dataset, demos)
@@ -366,16 +475,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_generate(args: argparse.Namespace) -> int:
     from .data import load_scene, write_trajectory_csv
 
+    samples = [("--samples", _sample_path(args.output, k)) for k in range(1, args.samples + 1)
+               ] if args.output else []
+    _check_outputs([("-o/--output", args.output), *samples, ("--plot", args.plot)],
+                   [("MODEL", args.model), ("--scene", args.scene)])
     model = _load_model(args.model)
     scene = load_scene(args.scene)
     g = _generate(args, model, scene)
     x = g.trajectory
     info = sys.stdout if args.output else sys.stderr
     if args.output:
-        out = Path(args.output)
-        write_trajectory_csv(out, x)
+        write_trajectory_csv(args.output, x)
         for k, s in enumerate(g.samples, start=1):
-            write_trajectory_csv(out.with_name(f"{out.stem}_sample{k}{out.suffix or '.csv'}"), s)
+            write_trajectory_csv(_sample_path(args.output, k), s)
     else:
         sys.stdout.write("x,y\n" if x.shape[1] == 2 else "x,y,z\n")
         for row in x:
@@ -396,6 +508,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if wrote:
         print(f"  wrote {', '.join(wrote)}", file=info)
     return 0
+
+
+def _sample_path(output: str, k: int) -> Path:
+    out = Path(output)
+    return out.with_name(f"{out.stem}_sample{k}{out.suffix or '.csv'}")
 
 
 def _cmd_recognize(args: argparse.Namespace) -> int:
@@ -427,9 +544,9 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import load_dataset, load_ground_truth
-    from .evaluation import generation_error
-    from .experiment import request_reference
 
+    _check_outputs([("--json", args.json)], [("MODEL", args.model),
+                                             *_dataset_files(args.dataset)])
     model = _load_model(args.model)
     demos = load_dataset(args.dataset)
     try:
@@ -446,20 +563,11 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     try:
         for i, d in enumerate(known):
             bar.update(i, len(known), d.id or "")
-            gt = truth.get(d.id) if d.id is not None else None
-            if gt is not None:
-                ref = gt.reference if gt.reference != "x0" else None
-                ref = request_reference(model, d.verb, ref)
-                source = "ground truth"
-            else:
-                scores = model[d.verb].score_references(d.scene, d.trajector, d.trajectory)
-                if not scores:
-                    raise ValueError(f"demonstration {d.id!r}: no reference candidate scores")
-                ref = max(scores, key=lambda k: scores[k])
-                source = "recognised"
-            g = model.generate(d.scene, d.verb, d.trajector, ref)
-            D = generation_error(d.trajectory, g.trajectory)
-            best = model.recognize(d.scene, d.trajectory, d.trajector)[0]
+            try:
+                source, D, best = _evaluate_one(model, d, truth)
+            except (ValueError, TypeError) as err:  # say which demonstration it was
+                raise ValueError(f"{args.dataset}: demonstration {d.id!r}: "
+                                 f"{_message(err)}") from err
             p = per.setdefault(d.verb, {"D": [], "right": 0, "n": 0, "sources": set()})
             p["D"].append(D)
             p["n"] += 1
@@ -485,8 +593,30 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                "recognition_accuracy": right / n, "recognised": right, "demonstrations": n,
                "skipped": skipped, "references": {v: sorted(p["sources"])
                                                   for v, p in per.items()}}
-        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        atomic_write_text(args.json, json.dumps(doc, indent=2) + "\n")
     return 0
+
+
+def _evaluate_one(model, d, truth):
+    """(where the reference came from, D, best recognition) for one demonstration."""
+    from .evaluation import generation_error
+    from .experiment import request_reference
+
+    gt = truth.get(d.id) if d.id is not None else None
+    if gt is not None:
+        ref = gt.reference if gt.reference != "x0" else None
+        ref = request_reference(model, d.verb, ref)
+        source = "ground truth"
+    else:
+        scores = model[d.verb].score_references(d.scene, d.trajector, d.trajectory)
+        if not scores:
+            raise ValueError("no reference candidate scores")
+        ref = max(scores, key=lambda k: scores[k])
+        source = "recognised"
+    g = model.generate(d.scene, d.verb, d.trajector, ref)
+    D = generation_error(d.trajectory, g.trajectory)
+    best = model.recognize(d.scene, d.trajectory, d.trajector)[0]
+    return source, D, best
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
@@ -530,6 +660,11 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         raise _ToolMissing(str(err)) from None
     from .data import load_scene
 
+    plots = [f"{args.plot}_{name}.png" for name in ("joints", "tool_path")] if args.plot else []
+    _check_outputs([("-o/--output", args.output), ("--npz", args.npz),
+                    *(("--plot", p) for p in plots)],
+                   [("MODEL", args.model), ("--scene", args.scene),
+                    ("--calibration", args.calibration)])
     model = _load_model(args.model)
     scene = load_scene(args.scene)
     g = _generate(args, model, scene)
@@ -592,6 +727,11 @@ class _ToolMissing(Exception):
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line: ``prog: error: message``."""
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        #: the subcommands' parsers by name (filled by :func:`build_parser`)
+        self.subcommands: dict[str, argparse.ArgumentParser] = {}
+
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
@@ -611,7 +751,7 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
                    help="start pin: first frame (default) or the whole first state (eq. 15)")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> _Parser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     ap = _Parser(prog="rpdhmm", description="Reference-point-dependent trajectory HMMs "
@@ -667,10 +807,11 @@ def build_parser() -> argparse.ArgumentParser:
     _scene_args(p)
     p.add_argument("-o", "--output", metavar="traj.csv", help="trajectory CSV to write")
     p.add_argument("--plot", metavar="traj.png", help="plot the trajectory and its samples")
-    p.add_argument("--samples", type=_nonnegative_int, default=0, metavar="K",
+    p.add_argument("--samples", type=_sample_count, default=0, metavar="K",
                    help="also draw K trajectories from the distribution (written beside -o "
-                        "as NAME_sample1.csv ...)")
-    p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed of the samples")
+                        f"as NAME_sample1.csv ...; at most {MAX_SAMPLES})")
+    p.add_argument("--seed", type=_seed64, default=0,
+                   help="seed of the samples (0 to 2**64 - 1, default 0)")
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("recognize", parents=[common], help="rank (verb, reference) pairs",
@@ -715,6 +856,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PREFIX",
                    help="write PREFIX_joints.png and PREFIX_tool_path.png")
     p.set_defaults(func=_cmd_execute)
+    ap.subcommands = dict(sub.choices)
     return ap
 
 
@@ -729,7 +871,10 @@ def _message(err: BaseException) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # reported by the subcommand's parser, so that its name is in the message
+        parser.subcommands.get(args.command, parser).error(
+            f"unrecognized arguments: {' '.join(extra)}")
     prog = f"rpdhmm {args.command}"
     debug = bool(os.environ.get("RPDHMM_DEBUG"))
     try:
@@ -741,6 +886,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         print(f"{prog}: error: {_message(err)}", file=sys.stderr)
+        return 2
+    except MemoryError as err:  # a request too large for this machine
+        if debug:
+            raise
+        print(f"{prog}: error: not enough memory for this request ({_message(err)})",
+              file=sys.stderr)
         return 2
     except (DataError, ValueError, TypeError, OSError) as err:
         # ModelFormatError and DataError are ValueErrors.

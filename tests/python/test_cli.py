@@ -411,6 +411,141 @@ def test_debug_variable_shows_the_traceback(monkeypatch, bad_files):
         cli.main(["inspect", str(bad_files["dir"] / "broken.json")])
 
 
+def _files(root: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(root)): f.read_bytes() for f in sorted(root.rglob("*"))
+            if f.is_file()}
+
+
+def test_outputs_are_checked_before_the_work(work, model_path, data, request_place_on, capsys):
+    """An output in a missing directory, a directory, an input or written twice
+    was found only when the file was written: after the learning (train),
+    after the results were printed (evaluate, execute, generate --plot), and
+    the message named the writer's temporary file."""
+    d = work / "outputs"
+    d.mkdir()
+    (d / "old.json").write_text("{}", encoding="utf-8")
+    r = request_place_on
+    gen = ["generate", model_path, "--scene", r["scene"], "--verb", "place-on", "--trajector",
+           r["trajector"], "--reference", r["reference"]]
+    cases = [
+        ("train", ["train", data / "TA-9", "-o", d / "no" / "m.json"], "does not exist"),
+        ("train", ["train", data / "TA-9", "-o", d], "got the directory"),
+        ("train", ["train", data / "TA-9", "-o", data / "TA-9" / "manifest.json"],
+         "input DATASET"),
+        ("generate", [*gen, "-o", d / "no" / "t.csv"], "-o/--output"),
+        ("generate", [*gen, "--plot", d / "no" / "t.png"], "--plot"),
+        ("generate", [*gen, "-o", model_path], "input MODEL"),
+        ("generate", [*gen, "-o", r["scene"]], "input --scene"),
+        ("generate", [*gen, "-o", d / "t.csv", "--plot", d / "t.csv"], "both write"),
+        ("generate", [*gen, "-o", d / "t.csv", "--samples", 2, "--plot", d / "t_sample2.csv"],
+         "both write"),
+        ("evaluate", ["evaluate", model_path, data / "RA-5", "--json", d / "no" / "e.json"],
+         "--json"),
+        ("evaluate", ["evaluate", model_path, data / "RA-5", "--json", model_path],
+         "input MODEL"),
+        ("simulate", ["simulate", "-o", d / "old.json"], "expected a directory"),
+        ("simulate", ["simulate", "-o", d / "old.json" / "sim"], "expected a directory"),
+        ("demo", ["demo", "--out", d / "old.json", "--serial"], "expected a directory"),
+    ]
+    if _has_pinocchio():
+        cases += [
+            ("execute", ["execute", *gen[1:], "-o", d / "no" / "q.csv"], "-o/--output"),
+            ("execute", ["execute", *gen[1:], "--plot", d / "no" / "p"], "--plot"),
+            ("execute", ["execute", *gen[1:], "-o", d / "q.npz", "--npz", d / "q.npz"],
+             "both write"),
+        ]
+    before = _files(work)
+    for sub, argv, words in cases:
+        code, out, err = run(argv, capsys)
+        assert_one_line_error(code, err, sub)
+        assert words in err, err
+        assert ".tmp" not in err, err
+        assert out == "", f"{argv}: {out}"
+    assert _files(work) == before
+
+
+def test_simulate_checks_every_target_before_writing(work, capsys):
+    """simulate wrote TA-9 before it found RA-5 in the way (and told the user
+    to pass overwrite=True, the API's name for --force)."""
+    out = work / "sim-in-the-way"
+    (out / "RA-5").mkdir(parents=True)
+    (out / "RA-5" / "mine.txt").write_text("keep", encoding="utf-8")
+    code, _, err = run(["simulate", "-o", out, "-q"], capsys)
+    assert_one_line_error(code, err, "simulate")
+    assert "RA-5" in err and "--force" in err and "overwrite=True" not in err
+    assert sorted(p.name for p in out.iterdir()) == ["RA-5"]
+    (out / "requests.csv").mkdir()
+    code, _, err = run(["simulate", "-o", out, "--force", "-q"], capsys)
+    assert_one_line_error(code, err, "simulate")
+    assert "requests.csv" in err
+    assert sorted(p.name for p in out.iterdir()) == ["RA-5", "requests.csv"]
+    assert (out / "RA-5" / "mine.txt").read_text(encoding="utf-8") == "keep"
+
+
+def test_unknown_options_are_reported_by_the_subcommand(model_path, capsys):
+    code, _, err = run(["inspect", model_path, "--frobnicate"], capsys)
+    assert_one_line_error(code, err, "inspect")
+    assert "unrecognized arguments: --frobnicate" in err
+    code, _, err = run(["bogus"], capsys)
+    assert code == 2 and err.startswith("rpdhmm: error: argument SUBCOMMAND")
+
+
+@pytest.mark.parametrize(("option", "value", "words"), [
+    ("--samples", "1000000000000", "from 0 to 1000"),
+    ("--samples", "100000000000000000000", "from 0 to 1000"),
+    ("--seed", str(2**64), "from 0 to 2**64 - 1"),
+    ("--seed", "1" * 5000, "(5000 characters)"),
+])
+def test_generate_numbers_out_of_range(model_path, request_place_on, capsys, option, value,
+                                       words):
+    """--samples 10**12 ended in a MemoryError traceback, 10**20 in a pybind11
+    signature dump; --seed 2**64 was refused by the sampler, without the option."""
+    r = request_place_on
+    code, out, err = run(["generate", model_path, "--scene", r["scene"], "--verb", "place-on",
+                          "--trajector", r["trajector"], "--reference", r["reference"],
+                          option, value], capsys)
+    assert_one_line_error(code, err, "generate")
+    assert f"argument {option}" in err and words in err and len(err) < 300
+    assert out == ""
+
+
+def test_out_of_memory_is_one_line(monkeypatch, capsys):
+    def huge(args):
+        raise MemoryError("std::bad_alloc")
+
+    monkeypatch.setattr(cli, "_cmd_inspect", huge)
+    code, _, err = run(["inspect", "whatever.json"], capsys)
+    assert_one_line_error(code, err, "inspect")
+    assert "not enough memory" in err
+
+
+def test_evaluate_names_the_demonstration_that_fails(work, model_path, capsys):
+    """A demonstration too short to recognise was reported without its id."""
+    ds = work / "short-demo"
+    scene = rpdhmm.Scene({"box": [110.0, 75.0], "cup": [250.0, 60.0]})
+    rpdhmm.save_dataset(ds, [rpdhmm.Demonstration("place-on", "cup", [[250.0, 60.0]], scene,
+                                                  id="one-frame")])
+    code, out, err = run(["evaluate", model_path, ds], capsys)
+    assert_one_line_error(code, err, "evaluate")
+    assert "demonstration 'one-frame'" in err and "trajectory" in err
+    assert out == ""
+
+
+def test_evaluate_json_is_written_atomically(work, model_path, data, monkeypatch, capsys):
+    target = work / "eval.json"
+    target.write_text("old", encoding="utf-8")
+
+    def fail(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", fail)
+    code, _, err = run(["evaluate", model_path, data / "RA-5", "--json", target, "-q"], capsys)
+    monkeypatch.undo()
+    assert_one_line_error(code, err, "evaluate")
+    assert target.read_text(encoding="utf-8") == "old"
+    assert [p.name for p in work.iterdir() if p.name.startswith(".eval.json")] == []
+
+
 # ----------------------------------------------------------------------------- real processes
 
 
