@@ -429,6 +429,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     _check_outputs([("-o/--output", args.output)], _dataset_files(args.dataset))
     demos = load_dataset(args.dataset)
+    if not demos:
+        raise ValueError(f"{args.dataset}: expected at least one demonstration to learn from, "
+                         "got none")
     try:
         truth = load_ground_truth(args.dataset, demos)
     except FileNotFoundError:
