@@ -13,7 +13,11 @@ valid objects) registered with a category and an expectation:
   negative strides, read-only, byte-swapped, another dtype) returns exactly
   what the call on the C-ordered float64 copy returns;
 * ``works``: the call completes and its check function (finite output,
-  expected value) holds.
+  expected value) holds;
+* ``exits``: the command line (``rpdhmm.cli.main(argv)``) exits with status 2
+  and one line on stderr, ``rpdhmm <subcommand>: error: <message>``, whose
+  message contains every given fragment, with no traceback, nothing on
+  stdout and no file created, changed or removed.
 
 Run it as a program to execute the cases in this process and print one JSON
 line per case; ``tests/python/test_bad_input.py`` runs it per category in a
@@ -27,10 +31,14 @@ in-process as its own pytest test::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import faulthandler
+import io
 import json
 import math
 import os
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -62,6 +70,10 @@ CATEGORIES = {
     "corrupted files",
     "writers": "every writer with a failure injected while it writes (disk full at the flush, "
     "a failing rename): the old file stays whole and no temporary file is left",
+    "cli": "the rpdhmm command line, every subcommand: missing, damaged and mistyped files, "
+    "unknown verbs and objects, malformed numbers, missing and unknown arguments, outputs that "
+    "cannot be written or would replace an input: exit status 2, one line naming the problem, "
+    "no traceback, no file left behind",
 }
 
 
@@ -73,7 +85,7 @@ class Case:
     category: str
     name: str
     fn: Callable[[Context], Any]
-    kind: str  # "raises", "same" or "works"
+    kind: str  # "raises", "same", "works" or "exits"
     exc: tuple[type, ...] = (ValueError, TypeError)
     words: tuple[str, ...] = ()
     check: Callable[[Any], bool] | None = None
@@ -137,6 +149,13 @@ class Context:
                                          rpdhmm.Scene({"box": [110.0, 75.0]}), id="d1")
         self._tmp = tempfile.TemporaryDirectory(prefix="rpdhmm-badinput-")
         self._count = 0
+        self._cli: dict[str, Path] | None = None
+
+    def cli_inputs(self) -> dict[str, Path]:
+        """Valid input files of the command line, written once (see _cli_inputs)."""
+        if self._cli is None:
+            self._cli = _cli_inputs(self, Path(self._tmp.name) / "cli-inputs")
+        return self._cli
 
     def scratch(self) -> Path:
         self._count += 1
@@ -1233,6 +1252,554 @@ def dataclasses_replace(obj, **changes):
     return dataclasses.replace(obj, **changes)
 
 
+# --------------------------------------------------------------------------- command line
+#
+# argv items are strings, formatted with the input files ("{model}", "{scene}",
+# "{traj}", "{ds}", "{cal}") and the case's own empty directory "{out}", or
+# callables f(ctx, out) that write a file for the case and return its path.
+# Everything under the inputs and under {out} is compared before and after the
+# run: a refused command must leave no file behind.
+
+SUBCOMMANDS = ("demo", "simulate", "train", "generate", "recognize", "evaluate", "inspect",
+               "execute")
+
+
+def _cli_inputs(c: Context, root: Path) -> dict[str, Path]:
+    """A model of three verbs (raise C1, place-on C2, rotate C3: the context's
+    HMM, no learning), a scene, a trajectory, a two-demonstration dataset with
+    ground truth and a calibration file."""
+    root.mkdir()
+    model = rpdhmm.Model([rpdhmm.VerbModel(v, t, c.hmm, rpdhmm.STANDARD_WINDOWS)
+                          for v, t in (("raise", "C1"), ("place-on", "C2"), ("rotate", "C3"))])
+    paths = {"model": root / "model.json", "scene": root / "scene.json",
+             "traj": root / "traj.csv", "ds": root / "ds", "cal": root / "calibration.json"}
+    model.save(paths["model"])
+    rpdhmm.save_scene(paths["scene"], c.scene)
+    rpdhmm.write_trajectory_csv(paths["traj"], c.traj)
+    demos = [c.demo, rpdhmm.Demonstration("raise", "cup", c.traj[::-1].copy(),
+                                          rpdhmm.Scene({"box": [10.0, 20.0]}), id="d2")]
+    rpdhmm.save_dataset(paths["ds"], demos, ground_truth={
+        "d1": rdata.GroundTruth("C1", "box"), "d2": rdata.GroundTruth("C1", "box")})
+    # the built-in PA-10 calibration, written without importing the robot module
+    paths["cal"].write_text(json.dumps(
+        {"format": "rpdhmm.calibration", "version": 1, "kind": "plane",
+         "scale_m_per_px": 0.0015, "origin_m": [0.42, 0.24, 0.1],
+         "image_x_axis": [0.0, -1.0, 0.0], "image_y_axis": [1.0, 0.0, 0.0],
+         "image_size_px": [320.0, 240.0]}), encoding="utf-8")
+    return paths
+
+
+@dataclass
+class CliRun:
+    """What one run of the command line did."""
+
+    argv: list[str]
+    code: int | None
+    stdout: str
+    stderr: str
+    #: files created, changed or removed under the inputs and the case's directory
+    changed: list[str]
+    #: the exception that escaped main(), if one did
+    escaped: BaseException | None = None
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    if not root.exists():
+        return {}
+    return {str(p.relative_to(root)): (p.read_bytes() if p.is_file() else None)
+            for p in root.rglob("*")}
+
+
+def _changes(before: dict, after: dict) -> list[str]:
+    return sorted(k for k in before.keys() | after.keys() if before.get(k, 0) != after.get(k, 0))
+
+
+def _resolve_argv(c: Context, argv, out: Path) -> list[str]:
+    names = {k: str(v) for k, v in c.cli_inputs().items()}
+    names["out"] = str(out)
+    return [str(a(c, out)) if callable(a) else str(a).format(**names) for a in argv]
+
+
+@contextlib.contextmanager
+def _no_debug_variable():
+    """RPDHMM_DEBUG=1 would turn the one-line errors into tracebacks."""
+    saved = os.environ.pop("RPDHMM_DEBUG", None)
+    try:
+        yield
+    finally:
+        if saved is not None:
+            os.environ["RPDHMM_DEBUG"] = saved
+
+
+def _run_cli(c: Context, argv, *, process: bool = False) -> CliRun:
+    """rpdhmm argv, in this process (main(argv), stdout and stderr captured)
+    or through ``python -m rpdhmm``."""
+    from rpdhmm import cli
+
+    out = c.scratch()
+    args = _resolve_argv(c, argv, out)
+    watched = (out, Path(c._tmp.name) / "cli-inputs")
+    before = [_tree(w) for w in watched]
+    escaped = None
+    with _no_debug_variable():
+        if process:
+            proc = subprocess.run([sys.executable, "-m", "rpdhmm", *args], capture_output=True,
+                                  text=True, timeout=120, cwd=out, env=dict(os.environ),
+                                  check=False)
+            code, stdout, stderr = proc.returncode, proc.stdout, proc.stderr
+        else:
+            o, e = io.StringIO(), io.StringIO()
+            with contextlib.redirect_stdout(o), contextlib.redirect_stderr(e):
+                try:
+                    code = cli.main(args)
+                except SystemExit as exc:  # argparse: usage errors, --help
+                    code = exc.code if isinstance(exc.code, int) or exc.code is None else 1
+                except Exception as exc:  # what the interpreter would print, and status 1
+                    escaped, code = exc, 1
+                    traceback.print_exc(file=e)
+            stdout, stderr = o.getvalue(), e.getvalue()
+    changed = [f"{w.name}/{k}" for w, b in zip(watched, before) for k in _changes(b, _tree(w))]
+    return CliRun(args, code, stdout, stderr, changed, escaped)
+
+
+def _robot_available() -> bool:
+    try:
+        import rpdhmm.robot  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def cli_fails(name: str, argv, words=(), *, prog: str | None = None, needs_robot: bool = False,
+              process: bool = False) -> None:
+    """Register a ``cli`` case: ``rpdhmm argv`` must exit with status 2 and
+    one line ``<prog>: error: ...`` on stderr containing every fragment of
+    ``words``, print nothing on stdout and leave every file as it was.
+    ``prog`` defaults to "rpdhmm <the subcommand in argv>". Cases that get past
+    the argument parser of ``execute`` (``needs_robot``) expect the one-line
+    "needs Pinocchio" message instead where the robot module cannot be
+    imported."""
+    words = (words,) if isinstance(words, str) else tuple(words)
+    if prog is None:
+        sub = next((a for a in argv if isinstance(a, str) and a in SUBCOMMANDS), None)
+        prog = f"rpdhmm {sub}" if sub else "rpdhmm"
+
+    def run(c: Context) -> tuple[CliRun, str, tuple[str, ...]]:
+        want = ("Pinocchio",) if needs_robot and not _robot_available() else words
+        return _run_cli(c, argv, process=process), prog, want
+
+    CASES.append(Case("cli", name, run, "exits", words=words))
+
+
+def cli_works(name: str, argv, check) -> None:
+    """Register a ``cli`` case that must succeed: status 0 and ``check(run)``."""
+    works("cli", name, lambda c: _run_cli(c, argv),
+          lambda r: r.code == 0 and "Traceback" not in r.stderr and check(r))
+
+
+def _judge_exit(run: CliRun, prog: str, words: tuple[str, ...]) -> tuple[str, str]:
+    err = run.stderr
+    lines = err.strip().splitlines()
+    shown = " ".join(err.split())[-400:]
+    if run.escaped is not None:
+        return "traceback", f"{type(run.escaped).__name__} escaped main(): {shown}"
+    if "Traceback" in err:
+        return "traceback", shown
+    if run.code != 2:
+        return "wrong-exit-status", f"status {run.code}: {shown}"
+    if len(lines) != 1 or not lines[0].startswith(f"{prog}: error: "):
+        return "not-one-line", f"expected one line '{prog}: error: ...', got {err[-400:]!r}"
+    missing = [w for w in words if w not in err]
+    if missing:
+        return "message-lacks", f"{shown[:300]} (lacks {missing})"
+    if run.stdout:
+        return "printed-output", f"stdout: {run.stdout[:200]!r}; {shown}"
+    if run.changed:
+        return "left-files", f"{run.changed[:5]}; {shown}"
+    return "ok", f"exit 2: {lines[0][:300]}"
+
+
+def _write(name: str, content):
+    """An argv item: the file ``name`` in the case's directory with ``content``
+    (text, bytes, or a function of the context's input paths returning either)."""
+    def make(c: Context, out: Path) -> Path:
+        path = out / name
+        data = content(c.cli_inputs()) if callable(content) else content
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(data, bytes):
+            path.write_bytes(data)
+        else:
+            path.write_text(data, encoding="utf-8")
+        return path
+    return make
+
+
+def _mkdir(name: str, files: dict[str, str] | None = None):
+    """An argv item: the directory ``name`` in the case's directory, with files."""
+    def make(c: Context, out: Path) -> Path:
+        path = out / name
+        path.mkdir(parents=True, exist_ok=True)
+        for rel, text in (files or {}).items():
+            (path / rel).parent.mkdir(parents=True, exist_ok=True)
+            (path / rel).write_text(text, encoding="utf-8")
+        return path
+    return make
+
+
+def _copy_dataset(edit_manifest=None, edit_bytes=None, csv: str | bytes | None = None,
+                  truth: str | None = None):
+    """An argv item: a copy of the input dataset with its manifest edited
+    (``edit_manifest(doc)`` in place, or ``edit_bytes(b)``), d1.csv or
+    ground_truth.json replaced ("" removes it)."""
+    def make(c: Context, out: Path) -> Path:
+        path = out / "ds"
+        shutil.copytree(c.cli_inputs()["ds"], path)
+        manifest = path / "manifest.json"
+        if edit_manifest is not None:
+            doc = json.loads(manifest.read_text(encoding="utf-8"))
+            edit_manifest(doc)
+            manifest.write_text(json.dumps(doc), encoding="utf-8")
+        if edit_bytes is not None:
+            manifest.write_bytes(edit_bytes(manifest.read_bytes()))
+        if csv is not None:
+            target = path / "trajectories" / "d1.csv"
+            target.write_bytes(csv.encode() if isinstance(csv, str) else csv)
+        if truth == "":
+            (path / "ground_truth.json").unlink()
+        elif truth is not None:
+            (path / "ground_truth.json").write_text(truth, encoding="utf-8")
+        return path
+    return make
+
+
+def _cli_model_bytes(edit):
+    return _write("model.json", lambda i: edit(i["model"].read_bytes()))
+
+
+def _cli_model_doc(edit):
+    def text(i):
+        doc = json.loads(i["model"].read_text(encoding="utf-8"))
+        edit(doc)
+        return json.dumps(doc)
+    return _write("model.json", text)
+
+
+def _scene_text(text: str):
+    return _write("scene.json", text)
+
+
+def _cal(edit=None, text=None):
+    def content(i):
+        if text is not None:
+            return text
+        doc = json.loads(i["cal"].read_text(encoding="utf-8"))
+        edit(doc)
+        return json.dumps(doc)
+    return _write("cal.json", content)
+
+
+def _opt(argv: list, option: str, value) -> list:
+    """argv with ``option``'s value replaced (or the option added)."""
+    out = list(argv)
+    if option in out:
+        out[out.index(option) + 1] = value
+    else:
+        out += [option, value]
+    return out
+
+
+def _drop(argv: list, option: str) -> list:
+    out = list(argv)
+    i = out.index(option)
+    return out[:i] + out[i + 2:]
+
+
+def _half(b: bytes) -> bytes:
+    return b[: len(b) // 2]
+
+
+def _flip(b: bytes, at: float = 0.5) -> bytes:
+    i = int(len(b) * at)
+    return b[:i] + bytes(x ^ 0xA5 for x in b[i:i + 16]) + b[i + 16:]
+
+
+_SCENE_HEAD = '{"format": "rpdhmm-scene", "version": 1, "objects": '
+
+
+def _register_cli() -> None:
+    GEN = ["generate", "{model}", "--scene", "{scene}", "--verb", "raise", "--trajector", "cup",
+           "--reference", "box"]
+    REC = ["recognize", "{model}", "--scene", "{scene}", "--trajectory", "{traj}"]
+    TRAIN = ["train", "{ds}", "-o", "{out}/m.json", "--states", "2", "--serial", "-q"]
+    EVAL = ["evaluate", "{model}", "{ds}", "-q"]
+    EXE = ["execute", *GEN[1:]]
+    SIM = ["simulate", "-o", "{out}/sim", "-q"]
+    DEMO = ["demo", "--out", "{out}/demo", "--serial", "--no-robot", "-q"]
+    F = cli_fails
+
+    # the inputs are valid: each subcommand works on them
+    cli_works("works/generate", GEN, lambda r: r.stdout.startswith("x,y\n"))
+    cli_works("works/generate-C1-reference-is-the-trajector",
+              _opt(GEN, "--reference", "cup"), lambda r: "relative to x0" in r.stderr)
+    cli_works("works/recognize", REC, lambda r: "best:" in r.stdout)
+    cli_works("works/inspect", ["inspect", "{model}"], lambda r: "3 verbs" in r.stdout)
+    cli_works("works/evaluate", EVAL, lambda r: "2 demonstrations" in r.stdout)
+    cli_works("works/train", TRAIN, lambda r: Path(r.argv[3]).is_file())
+    cli_works("works/help", ["generate", "--help"], lambda r: "usage: rpdhmm generate" in r.stdout)
+
+    # model files
+    F("inspect/model-truncated", ["inspect", _cli_model_bytes(_half)], ("model.json", "JSON"))
+    for sub, argv in (("generate", GEN), ("recognize", REC), ("evaluate", EVAL),
+                      ("inspect", ["inspect", "{model}"])):
+        at = argv.index("{model}")
+        F(f"{sub}/model-missing", [*argv[:at], "{out}/none.json", *argv[at + 1:]], "none.json")
+    F("execute/model-missing", [*EXE[:1], "{out}/none.json", *EXE[2:]], "none.json",
+      needs_robot=True)
+    F("generate/model-truncated", [GEN[0], _cli_model_bytes(_half), *GEN[2:]],
+      ("model.json", "JSON"))
+    F("inspect/model-corrupted", ["inspect", _cli_model_bytes(_flip)], "model.json")
+    F("inspect/model-empty", ["inspect", _write("model.json", b"")], ("model.json", "JSON"))
+    F("inspect/model-not-utf8", ["inspect", _cli_model_bytes(lambda b: b"\xff\xfe" + b)],
+      "model.json")
+    F("inspect/model-version-2", ["inspect", _cli_model_doc(lambda d: d.update(version=2))],
+      ("model.json", "'version'"))
+    F("inspect/model-newer-version", ["inspect", _cli_model_doc(lambda d: d.update(version=7))],
+      ("model.json", "upgrade rpdhmm"))
+    F("inspect/model-version-text", ["inspect", _cli_model_doc(lambda d: d.update(version="1"))],
+      ("model.json", "'version'"))
+    F("inspect/model-is-a-scene", ["inspect", "{scene}"], ("scene.json", "'format'"))
+    F("inspect/model-is-a-directory", ["inspect", "{out}"], "directory")
+    F("recognize/model-means-nan",
+      [REC[0], _cli_model_doc(lambda d: d["verbs"][0]["hmm"]["means"][0].__setitem__(0, math.nan)),
+       *REC[2:]], ("model.json", "means", "finite"))
+
+    # the command line itself
+    F("no-arguments", [], ("SUBCOMMAND", "required"))
+    F("unknown-subcommand", ["frobnicate"], ("'frobnicate'", "invalid choice"))
+    F("unknown-option-before-the-subcommand", ["--frob", "inspect", "{model}"],
+      ("unrecognized arguments: --frob",))
+    for sub, argv in (("demo", DEMO), ("simulate", SIM), ("train", TRAIN), ("generate", GEN),
+                      ("recognize", REC), ("evaluate", EVAL), ("inspect", ["inspect", "{model}"]),
+                      ("execute", EXE)):
+        F(f"{sub}/unknown-option", [*argv, "--bogus"], ("unrecognized arguments: --bogus",))
+    F("inspect/extra-argument", ["inspect", "{model}", "more.json"],
+      ("unrecognized arguments: more.json",))
+
+    # missing required arguments and values
+    F("inspect/missing-model", ["inspect"], ("MODEL", "required"))
+    for opt in ("--scene", "--verb", "--trajector"):
+        F(f"generate/missing-{opt[2:]}", _drop(GEN, opt), (opt, "required"))
+    F("generate/missing-model", GEN[:1] + GEN[2:], ("MODEL", "required"))
+    F("generate/option-without-value", [*GEN, "--seed"], ("--seed", "expected one argument"))
+    F("recognize/missing-trajectory", _drop(REC, "--trajectory"), ("--trajectory", "required"))
+    F("train/missing-output", _drop(TRAIN, "-o"), ("-o/--output", "required"))
+    F("train/missing-dataset", ["train", "-o", "{out}/m.json"], ("DATASET", "required"))
+    F("evaluate/missing-dataset", ["evaluate", "{model}"], ("DATASET", "required"))
+    F("simulate/missing-output", ["simulate"], ("-o/--output", "required"))
+    F("execute/missing-verb", _drop(EXE, "--verb"), ("--verb", "required"))
+
+    # malformed numbers and choices
+    for label, v in (("nan", "nan"), ("inf", "inf"), ("negative", "-1"), ("fraction", "1.5"),
+                     ("text", "ten"), ("exponent", "1e3"), ("empty", ""),
+                     ("huge", "1000000000000")):
+        F(f"generate/samples-{label}", [*GEN, "--samples", v], ("argument --samples",))
+    for label, v in (("negative", "-1"), ("nan", "nan"), ("2**64", str(2**64)), ("text", "x")):
+        F(f"generate/seed-{label}", [*GEN, "--seed", v], ("argument --seed",))
+    F("generate/seed-5000-digits", [*GEN, "--seed", "7" * 5000],
+      ("argument --seed", "5000 characters"))
+    for label, v in (("zero", "0"), ("negative", "-6"), ("text", "6,x"), ("nan", "nan"),
+                     ("inf", "inf"), ("empty", ""), ("float", "6.5")):
+        F(f"train/states-{label}", _opt(TRAIN, "--states", v), ("argument --states",))
+    for label, v in (("zero", "0"), ("negative", "-1"), ("nan", "nan"), ("text", "two")):
+        F(f"train/take-{label}", [*TRAIN, "--take", v], ("argument --take",))
+    for label, v in (("zero", "0"), ("negative", "-5"), ("inf", "inf")):
+        F(f"recognize/top-{label}", [*REC, "--top", v], ("argument --top",))
+    for label, v in (("negative", "-1"), ("nan", "nan"), ("fraction", "0.5")):
+        F(f"simulate/seed-{label}", [*SIM, "--seed", v], ("argument --seed",))
+    F("demo/seed-negative", [*DEMO, "--seed", "-3"], ("argument --seed",))
+    F("demo/sizes-zero", [*DEMO, "--sizes", "0"], ("argument --sizes",))
+    F("demo/sizes-beyond-TA-9", [*DEMO, "--sizes", "2,12"], ("sizes", "from 1 to 9"))
+    F("generate/unknown-anchoring", [*GEN, "--anchoring", "left"],
+      ("argument --anchoring", "'left'"))
+    F("generate/unknown-pin", [*GEN, "--pin", "none"], ("argument --pin", "'none'"))
+    F("execute/unknown-robot", [*EXE, "--robot", "r2d2"], ("argument --robot", "'r2d2'"))
+
+    # verbs and objects
+    F("generate/unknown-verb", _opt(GEN, "--verb", "fly"), ("'fly'", "verb"))
+    F("generate/empty-verb", _opt(GEN, "--verb", ""), ("''", "verb"))
+    F("generate/unknown-trajector", _opt(GEN, "--trajector", "ghost"), ("'ghost'", "trajector"))
+    F("generate/unknown-reference", _opt(GEN, "--reference", "ghost"), ("'ghost'", "reference"))
+    F("generate/C1-without-reference", _drop(GEN, "--reference"), ("--reference", "C1"))
+    F("generate/C2-reference-is-the-trajector",
+      _opt(_opt(GEN, "--verb", "place-on"), "--reference", "cup"), ("reference", "trajector"))
+    F("generate/C2-reference-x0", _opt(_opt(GEN, "--verb", "place-on"), "--reference", "x0"),
+      ("reference", "'x0'"))
+    F("recognize/unknown-trajector", [*REC, "--trajector", "ghost"], ("'ghost'", "trajector"))
+    F("execute/unknown-verb", _opt(EXE, "--verb", "fly"), ("'fly'", "verb"), needs_robot=True)
+    F("execute/unknown-trajector", _opt(EXE, "--trajector", "ghost"), ("'ghost'", "trajector"),
+      needs_robot=True)
+
+    # scene and trajectory files
+    def with_scene(argv, item):
+        return _opt(argv, "--scene", item)
+    F("generate/scene-missing", with_scene(GEN, "{out}/none.json"), "none.json")
+    F("generate/scene-is-a-directory", with_scene(GEN, "{out}"), "directory")
+    F("generate/scene-truncated", with_scene(GEN, _scene_text(_SCENE_HEAD + '{"cup": [1')),
+      ("scene.json", "JSON"))
+    for label, pos in (("nan", "[NaN, 60]"), ("infinity", "[Infinity, 60]"),
+                       ("text", '"250,60"'), ("1e400", "[1e400, 60]"),
+                       ("four-coordinates", "[1, 2, 3, 4]")):
+        F(f"generate/scene-position-{label}",
+          with_scene(GEN, _scene_text(_SCENE_HEAD + '{"cup": ' + pos + ', "box": [110, 75]}}')),
+          ("scene.json", "objects.cup"))
+    F("generate/scene-without-objects", with_scene(GEN, _scene_text(_SCENE_HEAD + "{}}")),
+      ("scene.json", "at least one object"))
+    F("generate/scene-3d-for-a-2d-model",
+      with_scene(GEN, _scene_text(_SCENE_HEAD + '{"cup": [1, 2, 3], "box": [4, 5, 6]}, '
+                                                '"center": [0, 0, 0]}')), ("scene", "dimension"))
+    F("recognize/scene-missing", with_scene(REC, "{out}/none.json"), "none.json")
+
+    def with_traj(text):
+        return _opt(REC, "--trajectory", _write("t.csv", text))
+    F("recognize/trajectory-missing", _opt(REC, "--trajectory", "{out}/none.csv"), "none.csv")
+    F("recognize/trajectory-is-a-directory", _opt(REC, "--trajectory", "{out}"),
+      ("trajectory", "directory"))
+    for label, text in (("empty", ""), ("header-only", "x,y\n"),
+                        ("nan-cell", "x,y\n250,60\nnan,61\n"),
+                        ("inf-cell", "x,y\n250,60\ninf,61\n"),
+                        ("text-cell", "x,y\n250,60\nabc,61\n"),
+                        ("3d-in-a-2d-scene", "x,y,z\n250,60,0\n251,61,0\n"),
+                        ("not-utf8", b"\xff\xfex,y\n1,2\n"),
+                        ("truncated-row", "x,y\n250,60\n251,")):
+        F(f"recognize/trajectory-{label}", with_traj(text), ("t.csv", "trajectory"))
+    F("recognize/trajectory-one-frame", with_traj("x,y\n250,60\n"),
+      ("trajectory", "at least 5 frames"))
+
+    # dataset directories
+    def train_on(item):
+        return [TRAIN[0], item, *TRAIN[2:]]
+
+    def evaluate_on(item):
+        return [*EVAL[:2], item, *EVAL[3:]]
+    F("train/dataset-missing", train_on("{out}/nowhere"), ("nowhere", "not a dataset directory"))
+    F("train/dataset-is-a-file", train_on("{model}"), ("model.json", "not a dataset directory"))
+    F("train/dataset-without-manifest", train_on(_mkdir("empty")), "manifest.json")
+    F("train/manifest-truncated", train_on(_copy_dataset(edit_bytes=_half)),
+      ("manifest.json", "JSON"))
+    F("train/manifest-corrupted", train_on(_copy_dataset(edit_bytes=lambda b: _flip(b, 0.3))),
+      "manifest.json")
+    F("train/manifest-version-2", train_on(_copy_dataset(lambda d: d.update(version=2))),
+      ("manifest.json", "'version'"))
+    F("train/manifest-missing-verb",
+      train_on(_copy_dataset(lambda d: d["demonstrations"][0].pop("verb"))),
+      ("manifest.json", "'verb'"))
+    F("train/manifest-no-demonstrations",
+      train_on(_copy_dataset(lambda d: d.update(demonstrations=[]), truth="")),
+      ("ds", "at least one demonstration"))
+    F("train/csv-missing",
+      train_on(_copy_dataset(lambda d: d["demonstrations"][0].update(
+          trajectory="trajectories/none.csv"))), ("'trajectory'", "does not exist"))
+    F("train/csv-nan-cell", train_on(_copy_dataset(csv="x,y\n110,75\nnan,2\n")),
+      ("d1.csv", "line 3"))
+    # (the trajector left out of the manifest's objects: it is then at the first row)
+    one_frame = _copy_dataset(lambda d: d["demonstrations"][0]["objects"].pop("cup"),
+                              csv="x,y\n250,60\n")
+    F("train/one-frame-demonstration", train_on(one_frame), ("frames", "'d1'"))
+    F("evaluate/dataset-missing", evaluate_on("{out}/nowhere"), "nowhere")
+    F("evaluate/manifest-truncated", evaluate_on(_copy_dataset(edit_bytes=_half)),
+      ("manifest.json", "JSON"))
+    F("evaluate/no-demonstration-of-the-model's-verbs",
+      evaluate_on(_copy_dataset(lambda d: [e.update(verb="jump-over")
+                                           for e in d["demonstrations"]])),
+      ("no demonstration", "raise"))
+    F("evaluate/ground-truth-unknown-id",
+      evaluate_on(_copy_dataset(truth='{"format": "rpdhmm-ground-truth", "version": 1, '
+                                      '"demonstrations": {"zz": {"type": "C1", '
+                                      '"reference": "box"}}}')), ("ground_truth.json", "'zz'"))
+    F("evaluate/demonstration-too-short", evaluate_on(one_frame),
+      ("demonstration 'd1'", "trajectory"))
+
+    # calibration files
+    def with_cal(item):
+        return [*EXE, "--calibration", item]
+    F("execute/calibration-missing", with_cal("{out}/none.json"), "none.json", needs_robot=True)
+    F("execute/calibration-is-a-directory", with_cal("{out}"), "directory", needs_robot=True)
+    for label, item, words in (
+        ("truncated", _cal(text='{"format": "rpdhmm.calibration", "vers'), ("cal.json", "JSON")),
+        ("deep-nesting", _cal(text="[" * 100000 + "]" * 100000), ("cal.json", "nested")),
+        ("not-utf8", _write("cal.json", b"\xff\xfe{}"), ("cal.json", "UTF-8")),
+        ("5000-digit-int", _cal(text='{"version": ' + "1" * 5000 + "}"), ("cal.json", "digits")),
+        ("scale-1e400-int", _cal(lambda d: d.update(scale_m_per_px=10**400)),
+         ("cal.json", "scale")),
+        ("scale-nan", _cal(lambda d: d.update(scale_m_per_px=math.nan)), ("cal.json", "scale")),
+        ("scale-negative", _cal(lambda d: d.update(scale_m_per_px=-1.0)), ("cal.json", "scale")),
+        ("wrong-format", _cal(lambda d: d.update(format="rpdhmm-model")), ("cal.json", "format")),
+        ("unknown-kind", _cal(lambda d: d.update(kind="cube")), ("cal.json", "kind")),
+    ):
+        F(f"execute/calibration-{label}", with_cal(item), words, needs_robot=True)
+
+    # outputs
+    F("generate/output-directory-missing", [*GEN, "-o", "{out}/no/t.csv"],
+      ("-o/--output", "does not exist"))
+    F("generate/output-is-a-directory", [*GEN, "-o", "{out}"], ("-o/--output", "directory"))
+    F("generate/output-under-a-file",
+      [*GEN, "-o", lambda c, out: _write("f.txt", "x")(c, out) / "t.csv"],
+      ("-o/--output", "f.txt"))
+    F("generate/output-is-the-model", [*GEN, "-o", "{model}"], ("-o/--output", "input MODEL"))
+    F("generate/output-is-the-scene", [*GEN, "-o", "{scene}"], ("-o/--output", "input --scene"))
+    F("generate/plot-directory-missing", [*GEN, "--plot", "{out}/no/t.png"],
+      ("--plot", "does not exist"))
+    F("generate/output-and-plot-the-same-file", [*GEN, "-o", "{out}/t.csv", "--plot",
+                                                  "{out}/t.csv"], ("--plot", "both write"))
+    F("generate/plot-is-a-sample-file", [*GEN, "-o", "{out}/t.csv", "--samples", "2", "--plot",
+                                         "{out}/t_sample2.csv"], ("--plot", "both write"))
+    F("train/output-directory-missing", _opt(TRAIN, "-o", "{out}/no/m.json"),
+      ("-o/--output", "does not exist"))
+    F("train/output-is-a-directory", _opt(TRAIN, "-o", "{out}"), ("-o/--output", "directory"))
+    F("train/output-is-the-manifest", _opt(TRAIN, "-o", "{ds}/manifest.json"),
+      ("-o/--output", "input DATASET"))
+    F("train/output-is-the-ground-truth", _opt(TRAIN, "-o", "{ds}/ground_truth.json"),
+      ("-o/--output", "input DATASET"))
+    F("evaluate/json-directory-missing", [*EVAL, "--json", "{out}/no/e.json"],
+      ("--json", "does not exist"))
+    F("evaluate/json-is-a-directory", [*EVAL, "--json", "{out}"], ("--json", "directory"))
+    F("evaluate/json-is-the-model", [*EVAL, "--json", "{model}"], ("--json", "input MODEL"))
+    F("execute/output-directory-missing", [*EXE, "-o", "{out}/no/q.csv"],
+      ("-o/--output", "does not exist"), needs_robot=True)
+    F("execute/npz-is-the-output", [*EXE, "-o", "{out}/q.csv", "--npz", "{out}/q.csv"],
+      ("--npz", "both write"), needs_robot=True)
+    F("execute/plot-directory-missing", [*EXE, "--plot", "{out}/no/p"],
+      ("--plot", "does not exist"), needs_robot=True)
+    F("execute/output-is-the-calibration",
+      [*EXE, "--calibration", "{cal}", "-o", "{cal}"], ("-o/--output", "input --calibration"),
+      needs_robot=True)
+    F("simulate/output-is-a-file", _opt(SIM, "-o", _write("f.txt", "x")),
+      ("-o/--output", "expected a directory"))
+    F("simulate/output-under-a-file",
+      _opt(SIM, "-o", lambda c, out: _write("f.txt", "x")(c, out) / "sim"),
+      ("-o/--output", "f.txt"))
+    F("simulate/TA-9-exists", _opt(SIM, "-o", _mkdir("sim", {"TA-9/mine.txt": "keep"})),
+      ("TA-9", "--force"))
+    F("simulate/RA-5-exists-nothing-written",
+      _opt(SIM, "-o", _mkdir("sim", {"RA-5/mine.txt": "keep"})), ("RA-5", "--force"))
+    F("simulate/requests-exists", _opt(SIM, "-o", _mkdir("sim", {"requests.csv": "mine"})),
+      ("requests.csv", "--force"))
+    F("simulate/requests-is-a-directory-with-force",
+      [*_opt(SIM, "-o", _mkdir("sim", {"requests.csv/x": "mine"})), "--force"],
+      ("requests.csv", "directory"))
+    F("simulate/TA-9-is-a-file-with-force",
+      [*_opt(SIM, "-o", _mkdir("sim", {"TA-9": "mine"})), "--force"],
+      ("TA-9", "expected a directory"))
+    F("demo/out-is-a-file", _opt(DEMO, "--out", _write("f.txt", "x")),
+      ("--out", "expected a directory"))
+
+    # through a real interpreter: the status and stderr a shell sees
+    F("process/unknown-subcommand", ["frobnicate"], ("'frobnicate'", "invalid choice"),
+      process=True)
+    F("process/model-truncated", ["inspect", _cli_model_bytes(_half)], ("model.json", "JSON"),
+      process=True)
+
+
 # --------------------------------------------------------------------------- running
 
 
@@ -1269,6 +1836,7 @@ def _register_all() -> None:
     _register_model_files()
     _register_hmm_files()
     _register_writers()
+    _register_cli()
     names = [c.id for c in CASES]
     dups = {n for n in names if names.count(n) > 1}
     assert not dups, f"duplicate case names: {sorted(dups)}"
@@ -1286,6 +1854,8 @@ def _convert(a, how):
 def run_case(case: Case, ctx: Context) -> tuple[str, str]:
     """("ok" or a failure kind, detail) for one case."""
     try:
+        if case.kind == "exits":
+            return _judge_exit(*case.fn(ctx))
         if case.kind == "same":
             ref = case.fn(ctx, lambda a, how: np.array(_convert(a, how), dtype=np.float64)
                           if how is _float32 else np.ascontiguousarray(a, dtype=np.float64))
