@@ -89,7 +89,7 @@ def _examples(rows: list[dict]) -> list[tuple[str, str]]:
     """A few refusals, to show what the messages look like."""
     picked = []
     for r in rows:
-        if r["kind"] == "raises" and r["status"] == "ok" and len(picked) < 2:
+        if r["kind"] in ("raises", "exits") and r["status"] == "ok" and len(picked) < 2:
             msg = re.sub(r"/tmp/[^ ]*?/case\d+/", "<dir>/", r["detail"])
             picked.append((r["case"], msg))
     return picked
@@ -105,6 +105,7 @@ SUITES = {
     "bad-input (pytest)": "test_bad_input.py",
     "atomic writes": "test_atomic_writes.py",
     "model file": "test_model_file.py",
+    "command line": "test_cli.py",
 }
 
 
@@ -327,15 +328,19 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         "`python tests/python/badinput.py --category model-file` runs one category by "
         "hand. A case passes when it raises the documented exception with a message "
         "containing the argument, field or file it is about (`raises`), returns exactly "
-        "the C-ordered result (`same`), or works and passes its check (`works`).")
+        "the C-ordered result (`same`), works and passes its check (`works`), or, for "
+        "the command line, exits with status 2 and one line on stderr that names the "
+        "problem, with no traceback, nothing on stdout and no file created, changed or "
+        "removed (`exits`).")
     add("")
-    add("| category | what | cases | raises / same / works | pass | crashes | hangs | "
+    add("| category | what | cases | raises / same / works / exits | pass | crashes | hangs | "
         "crash-prone before the fixes | time |")
     add("|---|---|---:|---|---:|---:|---:|---:|---:|")
     for cat, v in bad.items():
         k = v["kinds"]
         add(f"| `{cat}` | {v['what']} | {v['cases']} | {k.get('raises', 0)} / "
-            f"{k.get('same', 0)} / {k.get('works', 0)} | {v['ok']} | {v['crashes']} | "
+            f"{k.get('same', 0)} / {k.get('works', 0)} / {k.get('exits', 0)} | {v['ok']} | "
+            f"{v['crashes']} | "
             f"{v['hangs']} | {v['crash_prone']} | {_fmt_s(v['seconds'])} |")
     add(f"| **total** | | **{total_cases}** | | **{bad_ok}** | **{crashes}** | **{hangs}** | "
         f"**{sum(v['crash_prone'] for v in bad.values())}** | |")
@@ -345,14 +350,17 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         add(f"Failing categories: {failed}.")
         add("")
     add("Crash-prone cases are the ones that took the interpreter down before the fixes "
-        "below; they run only in the subprocess. The command line (`rpdhmm.cli`) is not a "
-        "category of this suite yet; its failure paths (missing files, malformed JSON, "
-        "unknown verbs and objects: a one-line message and exit status 2) are tested in "
-        "`tests/python/test_cli.py`.")
+        "below; they run only in the subprocess. The `cli` category calls "
+        "`rpdhmm.cli.main(argv)` in the process (two cases go through `python -m rpdhmm`) "
+        "on small input files written once: a model of three verbs built from one HMM "
+        "(no learning), a scene, a trajectory, a two-demonstration dataset and a "
+        "calibration; a few `works` cases show that every subcommand runs on them. "
+        "`tests/python/test_cli.py` runs the subcommands end to end on the simulated "
+        "data.")
     add("")
     add("Refusals as they read:")
     add("")
-    for cat in ("api-values", "model-file", "dataset-file"):
+    for cat in ("api-values", "model-file", "dataset-file", "cli"):
         for case, msg in bad[cat]["examples"][:1]:
             add(f"- `{case}`: `{msg}`")
     add("")
@@ -494,6 +502,22 @@ FINDINGS = [
     "Dataset and scene loaders: OverflowError (integers beyond the float range), a bare "
     "ValueError (integers over 4300 digits), RecursionError (deep nesting) and "
     "IsADirectoryError; all are DataError naming the file and field now.",
+    "Command line, outputs: a file in a missing directory, a directory, an input file (the "
+    "model, the scene, a dataset's manifest) or one file for two options was found only "
+    "at the write, after `train` had learned and `evaluate`/`execute` had printed their "
+    "results, and the message named the writer's temporary file; `simulate` wrote TA-9 "
+    "before it found RA-5 in the way and said to pass `overwrite=True`. All are refused "
+    "before the work now; `requests.csv`, `evaluate --json` and the figures "
+    "(`figures.save`) are written atomically.",
+    "Command line, numbers: `generate --samples 10**12` ended in a MemoryError traceback, "
+    "10**20 in a pybind11 signature dump; at most 1000 now, and `--seed` is checked "
+    "against the sampler's range as an argument. Unknown options were reported as "
+    "`rpdhmm: error:` rather than by the subcommand; `evaluate` did not say which "
+    "demonstration failed, `train` on an empty dataset not which dataset.",
+    "Calibration files (`execute --calibration`): RecursionError (deep nesting) and "
+    "OverflowError (integers beyond the float range) escaped as tracebacks; undecodable "
+    "bytes and over-long integers were reported without the file. All are ValueError "
+    "naming the file and field now.",
 ]
 
 
