@@ -8,6 +8,7 @@ Subcommands (each has ``--help``)::
     rpdhmm generate MODEL --scene S.json --verb V --trajector ID [--reference ID]
                     [-o traj.csv] [--plot traj.png] [--samples K]
                     [--anchoring origin|paper] [--pin frame|state]
+                    [--start-frame on|off]
     rpdhmm recognize MODEL --scene S.json --trajectory traj.csv [--trajector ID] [--top K]
     rpdhmm evaluate MODEL DATASET [--json FILE] D per verb and verb recognition
     rpdhmm inspect MODEL                        what a model file holds
@@ -342,6 +343,7 @@ def _generate(args: argparse.Namespace, model, scene):
                             else ")"))
     return model.generate(scene, args.verb, args.trajector, reference,
                           anchoring=args.anchoring, pin=args.pin,
+                          start_frame=args.start_frame == "on",
                           samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None))
 
 
@@ -752,6 +754,9 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
                         "paper: eq. 12)")
     p.add_argument("--pin", choices=("frame", "state"), default="frame",
                    help="start pin: first frame (default) or the whole first state (eq. 15)")
+    p.add_argument("--start-frame", choices=("on", "off"), default="on",
+                   help="multiply every state by its learned position relative to the start "
+                        "(default on; off: the paper's plain generation)")
 
 
 def build_parser() -> _Parser:

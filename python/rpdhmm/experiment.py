@@ -9,8 +9,10 @@ Learn every verb from TA-2 ... TA-9 (Table I), then on the test set RA-5
 - the chosen type per verb (Table II) and state count, the reference chosen
   for each training demonstration against the truth, learning time per verb;
 - verb recognition on RA-5 with the scene given (the paper reports 90 %);
-- the two anchorings (SPEC §6.2) and the two start pins (SPEC §6.3) at
-  L = 9.
+- the two anchorings (SPEC §6.2), the two start pins (SPEC §6.3) and the
+  start frame on and off (:meth:`rpdhmm.model.VerbModel.generate`) at L = 9;
+  anchoring "origin", pin "state" and no start frame is the paper's plain
+  generation.
 
 ``python -m rpdhmm.experiment`` prints the tables.
 """
@@ -130,6 +132,9 @@ def run_experiment(seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
             f"{a}/{p}": _mean_D(models[Lmax], exp, v, anchoring=a, pin=p)
             for a in ("origin", "paper") for p in ("frame", "state")
         }
+        for p in ("frame", "state"):
+            variants[v][f"origin/{p}/no start frame"] = _mean_D(
+                models[Lmax], exp, v, anchoring="origin", pin=p, start_frame=False)
     right = total = 0
     for L in sizes:
         if L < 4:
@@ -179,8 +184,10 @@ def format_results(res: ExperimentResults) -> str:
         if v in res.D:
             lines.append(f"| {v} | " + " | ".join(
                 f"{res.D[v].get(L, math.nan):.2f}" for L in res.sizes) + " |")
-    keys = ["origin/frame", "origin/state", "paper/frame", "paper/state"]
-    lines += ["", f"Anchoring (SPEC §6.2) and start pin (§6.3) at L = {Lmax}, D in px:", "",
+    keys = ["origin/frame", "origin/state", "paper/frame", "paper/state",
+            "origin/frame/no start frame", "origin/state/no start frame"]
+    lines += ["", f"Anchoring (SPEC §6.2), start pin (§6.3) and start frame at L = {Lmax}, D in "
+              "px (the last column: the paper's plain generation):", "",
               "| verb | " + " | ".join(keys) + " | best |", "|---|" + "---|" * (len(keys) + 1)]
     for v, d in res.D_variants.items():
         best = min(keys, key=lambda k: d[k])

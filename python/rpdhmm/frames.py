@@ -72,6 +72,7 @@ __all__ = [
     "pin_start",
     "to_intrinsic",
     "to_world",
+    "with_start_frame",
 ]
 
 
@@ -429,6 +430,55 @@ def pin_start(
     d = _durations(durations, mu.shape[0], "pin_start")
     e = _positive(eps, "pin_start", "eps") if p != "none" else 1.0
     return _generation(_core.pin_start(mu, cv, d, xt, w, p, e), None)
+
+
+def with_start_frame(means, covars, start_means, start_covars, x_start) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """Each state's Gaussian times its position Gaussian relative to the start.
+
+    ``means`` (N, K·m) and ``covars`` (N, K·m, K·m) are the model in the
+    intrinsic frame; ``start_means`` (N, m) and ``start_covars`` (N, m, m) the
+    positions of every state relative to the trajector's first position in
+    that frame (learned from the training demonstrations); ``x_start`` (m,) the
+    trajector's current position in the frame. State i becomes the product
+    ``N(μ_i, Σ_i) · N_pos(x_start + μ'_i, Σ'_i)``: precisions add on the position
+    block, ``Λ = Σ_i⁻¹ + Pᵀ Σ'_i⁻¹ P``, ``μ = Λ⁻¹ (Σ_i⁻¹ μ_i + Pᵀ Σ'_i⁻¹ (x_start + μ'_i))``.
+    Where the demonstrations agree relative to the landmark (the end of
+    place-on) the first factor decides; where they agree relative to their
+    start (the lift-off), the second, as a task-parameterised GMM weighs its
+    frames. Returns the new ``(means, covars)``.
+    """
+    fn = "with_start_frame"
+    mu = as_array(means, fn, "means", ndim=2)
+    cv = as_array(covars, fn, "covars", ndim=3)
+    n, dim = mu.shape
+    x = as_array(x_start, fn, "x_start", ndim=1)
+    m = x.shape[0]
+    sm = as_array(start_means, fn, "start_means", ndim=2)
+    sc = as_array(start_covars, fn, "start_covars", ndim=3)
+    if cv.shape != (n, dim, dim):
+        fail(fn, "covars", f"shape ({n}, {dim}, {dim})", f"shape {cv.shape}")
+    if dim % m or dim < m:
+        fail(fn, "x_start", f"a position whose dimension divides {dim}", f"shape {x.shape}")
+    if sm.shape != (n, m) or sc.shape != (n, m, m):
+        fail(fn, "start_means", f"shapes ({n}, {m}) and ({n}, {m}, {m}) (start_covars)",
+             f"{sm.shape} and {sc.shape}")
+    out_mu = np.empty_like(mu)
+    out_cv = np.empty_like(cv)
+    for i in range(n):
+        try:
+            lam = np.linalg.inv(cv[i])
+            lam_s = np.linalg.inv(sc[i])
+        except np.linalg.LinAlgError:
+            fail(fn, "covars", "positive definite covariances", f"a singular one in state {i}")
+        eta = lam @ mu[i]
+        lam[:m, :m] += lam_s
+        eta[:m] += lam_s @ (x + sm[i])
+        lam = 0.5 * (lam + lam.T)
+        out_cv[i] = np.linalg.inv(lam)
+        out_cv[i] = 0.5 * (out_cv[i] + out_cv[i].T)
+        out_mu[i] = out_cv[i] @ eta
+    return out_mu, out_cv
 
 
 def generation_input(

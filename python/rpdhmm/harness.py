@@ -72,17 +72,19 @@ class RpdhmmMethod:
     the type and every reference (eq. 8); at generation it gets the request's
     reference like the peers (the paper's request names the landmark).
 
-    ``config``: a :class:`rpdhmm.learner.LearnerConfig`; ``anchoring`` and
-    ``pin`` as for :meth:`rpdhmm.model.VerbModel.generate`.
+    ``config``: a :class:`rpdhmm.learner.LearnerConfig`; ``anchoring``,
+    ``pin`` and ``start_frame`` as for :meth:`rpdhmm.model.VerbModel.generate`.
     """
 
     name = "rpdhmm"
     estimates_references = True
 
-    def __init__(self, config: Any = None, *, anchoring: str = "origin", pin: str = "frame"):
+    def __init__(self, config: Any = None, *, anchoring: str = "origin", pin: str = "frame",
+                 start_frame: bool = True):
         self.config = config
         self.anchoring = anchoring
         self.pin = pin
+        self.start_frame = start_frame
         self._model = None
         self._report = None
 
@@ -111,7 +113,7 @@ class RpdhmmMethod:
         if reference is None or reference not in scene.objects:
             reference = REFERENCE_FREE_FALLBACK.get(self._model.type, reference)
         out = self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
-                                   pin=self.pin)
+                                   pin=self.pin, start_frame=self.start_frame)
         return out.trajectory
 
 
@@ -398,11 +400,12 @@ def _pct(value: float | None) -> str:
 
 
 #: The methods that estimate references themselves: rpdhmm as built (start
-#: pinned on the first frame) and the paper's plain method (whole first state
-#: pinned, eq. 15).
+#: pinned on the first frame, states multiplied by their start-relative
+#: positions) and the paper's plain method (whole first state pinned, eq. 15,
+#: no start frame).
 DEFAULT_ESTIMATORS: Mapping[str, Callable[[], Any]] = {
     "rpdhmm": RpdhmmMethod,
-    "rpdhmm plain": functools.partial(RpdhmmMethod, pin="state"),
+    "rpdhmm plain": functools.partial(RpdhmmMethod, pin="state", start_frame=False),
 }
 
 

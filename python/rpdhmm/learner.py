@@ -546,8 +546,42 @@ def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig) -> np.nd
 
 def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
            cfg: LearnerConfig):
+    """Step 4: the HMM on all demonstrations, and each state's positions
+    relative to the start (:func:`_start_frame`)."""
     seqs = [_sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared)]
-    return _hmm_fit(seqs, n_states, cfg)
+    hmm = _hmm_fit(seqs, n_states, cfg)
+    hmm.__dict__.pop("end_point_", None)  # the search's, not part of the model
+    return hmm, _start_frame(kind, prepared, refs, seqs, hmm, cfg)
+
+
+def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
+                 seqs: list[np.ndarray], hmm, cfg: LearnerConfig):
+    """Per state, the mean and covariance of the positions relative to the
+    trajector's first position, in the verb's frame, weighted by the state
+    posteriors of the fitted HMM; the covariance floored like the HMM's
+    (``covar_floor`` times those relative positions' variance). None for C3,
+    whose frame already starts there."""
+    from .frames import make_frame, to_intrinsic
+
+    if kind == "C3":
+        return None
+    m = seqs[0].shape[1] // len(cfg.windows)
+    rel = []
+    for l, p in enumerate(prepared):
+        ref = p.positions[p.names.index(refs[l])]
+        frame = make_frame(kind, p.x0, ref if kind in ("C1", "C2") else None, p.center)
+        rel.append(seqs[l][:, :m] - to_intrinsic(p.x0, frame))
+    gamma = hmm.predict_proba(np.concatenate(seqs), [len(x) for x in seqs])
+    R = np.concatenate(rel)
+    occ = np.maximum(gamma.sum(axis=0), 1e-300)
+    means = gamma.T @ R / occ[:, None]
+    floor = np.diag(max(cfg.covar_floor, 1e-9) * np.maximum(R.var(axis=0), 1e-12))
+    covars = np.empty((len(occ), m, m))
+    for i in range(len(occ)):
+        d = R - means[i]
+        c = (gamma[:, i, None] * d).T @ d / occ[i]
+        covars[i] = 0.5 * (c + c.T) + floor
+    return means, covars
 
 
 # ----------------------------------------------------------------------------- orchestration
@@ -725,7 +759,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     }
     models, reports = {}, {}
     for v in by_verb:
-        hmm = collect(refit_jobs[v], v)
+        hmm, start = collect(refit_jobs[v], v)
         refs = final_refs[v]
         reports[v] = VerbReport(
             verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
@@ -735,7 +769,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         )
         models[v] = VerbModel(
             verb=v, type=chosen[v], hmm=hmm, windows=tuple(tuple(w) for w in cfg.windows),
-            training=report_dict(reports[v]),
+            training=report_dict(reports[v]), start_frame=start,
         )
     return models, reports
 

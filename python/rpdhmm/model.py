@@ -44,7 +44,7 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "rpdhmm-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
 _REFERENCE_FREE = {"C3": "x0", "C4": "center"}
 
 
@@ -88,6 +88,10 @@ class VerbModel:
     windows: tuple[tuple[float, ...], ...]
     #: what the learner found: references of the training demonstrations, scores, ...
     training: dict[str, Any] = field(default_factory=dict)
+    #: per state, the positions relative to the trajector's start in the
+    #: intrinsic frame: ``(means (N, m), covariances (N, m, m))``, or None
+    #: (C3, whose frame starts there, and models from version-1 files)
+    start_frame: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def n_states(self) -> int:
@@ -129,8 +133,8 @@ class VerbModel:
         return np.asarray(scene.objects[reference], dtype=float), reference
 
     def generate(self, scene: Scene, trajector: str, reference: str | None = None, *,
-                 anchoring: str = "origin", pin: str = "frame", eps: float = 1e-4,
-                 samples: int = 0, seed: int | None = None) -> Generated:
+                 anchoring: str = "origin", pin: str = "frame", start_frame: bool = True,
+                 eps: float = 1e-4, samples: int = 0, seed: int | None = None) -> Generated:
         """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
 
         ``reference``: the landmark's object id for C1 and C2 (the other
@@ -138,9 +142,13 @@ class VerbModel:
         trajector's own position); ignored for C3 and C4. ``anchoring`` "origin"
         (default) or "paper" (eq. 12); ``pin`` "frame" (default), "state" (the
         paper's eq. 15) or "none"; ``eps`` the pinned position variance.
-        ``samples`` trajectories are drawn from the trajectory distribution.
+        ``start_frame`` (default True): multiply every state by its learned
+        position Gaussian relative to the start (:func:`rpdhmm.frames.with_start_frame`;
+        no effect for C3 or without :attr:`start_frame`); False is the paper's
+        plain generation. ``samples`` trajectories are drawn from the
+        trajectory distribution.
         """
-        from .frames import generation_input
+        from .frames import generation_input, make_frame, to_intrinsic, with_start_frame
         from .generator import TrajectoryDistribution
 
         fn = "generate"
@@ -152,10 +160,20 @@ class VerbModel:
         if scene.m != self.dim:
             fail(fn, "scene", f"positions of dimension {self.dim} (the model's)",
                  f"dimension {scene.m}")
+        if not isinstance(start_frame, (bool, np.bool_)):
+            fail(fn, "start_frame", "True or False", repr(start_frame), TypeError)
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
+        means, covars = self.hmm.means_, self._full_covars()
+        if start_frame and self.start_frame is not None and self.type != "C3":
+            frame = make_frame(self.type, x_traj, x_ref, scene.center)
+            if not frame.valid:
+                fail(fn, "reference", f"a reference that defines a {self.type} frame",
+                     f"{ref_name!r}, a degenerate one ({frame.why})")
+            means, covars = with_start_frame(means, covars, *self.start_frame,
+                                             to_intrinsic(x_traj, frame))
         gi = generation_input(
-            self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
+            means, covars, self.durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
             windows=self.windows,
         )
@@ -211,6 +229,10 @@ class VerbModel:
                 "durations": np.asarray(h.durations_).tolist(),
             },
             "training": _jsonable(self.training),
+            **({} if self.start_frame is None else {"start_frame": {
+                "means": np.asarray(self.start_frame[0]).tolist(),
+                "covars": np.asarray(self.start_frame[1]).tolist(),
+            }}),
         }
 
     @classmethod
@@ -251,7 +273,36 @@ class VerbModel:
         if not isinstance(training, Mapping):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'training': expected an "
                                    f"object, got {type(training).__name__}")
-        return cls(verb, kind, hmm, windows, dict(training))
+        return cls(verb, kind, hmm, windows, dict(training),
+                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], D // K, where))
+
+
+def _start_frame_of(doc: Any, n: int, m: int, where: str):
+    """The optional ``start_frame`` field of a verb: checked means and covariances."""
+    if doc is None:
+        return None
+    bad = f"rpdhmm.load_model: {where}: field 'start_frame': expected "
+    if not isinstance(doc, Mapping) or "means" not in doc or "covars" not in doc:
+        raise ModelFormatError(bad + "an object with 'means' and 'covars'")
+    try:
+        means = np.asarray(doc["means"], dtype=float)
+        covars = np.asarray(doc["covars"], dtype=float)
+    except (TypeError, ValueError, OverflowError) as err:
+        raise ModelFormatError(bad + f"arrays of numbers ({err})"[:300]) from None
+    if means.shape != (n, m) or covars.shape != (n, m, m):
+        raise ModelFormatError(bad + f"means of shape ({n}, {m}) and covars of shape "
+                               f"({n}, {m}, {m}), got {means.shape} and {covars.shape}")
+    if not (np.all(np.isfinite(means)) and np.all(np.isfinite(covars))):
+        raise ModelFormatError(bad + "finite values")
+    for i, c in enumerate(covars):
+        if not np.allclose(c, c.T, rtol=1e-9, atol=1e-12):
+            raise ModelFormatError(bad + f"symmetric covariances, state {i} is not")
+        try:
+            np.linalg.cholesky(c)
+        except np.linalg.LinAlgError:
+            raise ModelFormatError(bad + f"positive definite covariances, state {i} is "
+                                   "not") from None
+    return means, covars
 
 
 def _jsonable(obj: Any) -> Any:

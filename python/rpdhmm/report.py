@@ -79,7 +79,8 @@ PAPER_STATES = {v: (10 if v == "put-down" else 18) for v in VERBS}
 PAPER_LEARN_SECONDS = 9.8
 PAPER_RECOGNITION = 0.90
 PAPER_FINAL_VARIANCE = {2: 26.6, 4: 23.5, 6: 5.41, 8: 7.44}
-_VARIANTS = ("origin/frame", "origin/state", "paper/frame", "paper/state")
+_VARIANTS = ("origin/frame", "origin/state", "paper/frame", "paper/state",
+             "origin/frame/no start frame", "origin/state/no start frame")
 
 Progress = Callable[[int, int, str], None]
 
@@ -299,7 +300,7 @@ def results_dict(res: ExperimentResults, **extra: Any) -> dict[str, Any]:
     ``table2`` verb -> chosen type, ``states`` verb -> chosen state count,
     ``reference_accuracy``, ``recognition_accuracy``, ``D`` verb -> {L: D},
     ``D_anchoring`` verb -> {"origin", "paper"} at the largest L with the
-    default pin, ``D_variants`` (all four), ``learn_seconds``, ``seed``,
+    default pin, ``D_variants`` (every variant), ``learn_seconds, ``seed``,
     ``version``, plus ``extra``.
     """
     Lmax = max(res.sizes)
@@ -685,15 +686,18 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
         d = res.D_variants[v]
         best = min(_VARIANTS, key=lambda k: d[k])
         rows_a.append([v, reports[v].chosen_type] + [fmt(d[k]) for k in _VARIANTS] + [best])
-    b += [Heading(f"Anchoring and start pin (TA-{Lmax}, D in px on RA-5)"),
+    b += [Heading(f"Anchoring, start pin and start frame (TA-{Lmax}, D in px on RA-5)"),
           Table(["verb", "type", *list(_VARIANTS), "best"], rows_a),
           Paragraph("`origin`: the model's translation is anchored at the frame's origin "
                     "(the reference for C1/C2, the start for C3); `paper`: eq. 12's form, "
                     "relative to state 1's mean and the trajector's position, exact only "
                     "for C3. `frame`: only the first feature frame is pinned to the "
                     "trajector's position; `state`: the whole first state (eq. 15). "
-                    "The default is origin/frame; `results.json` has all four as "
-                    "`D_variants` and origin vs paper (frame pin) as `D_anchoring`.")]
+                    "`no start frame`: the states are not multiplied by their learned "
+                    "positions relative to the start; origin/state/no start frame is the "
+                    "paper's plain generation. The default is origin/frame with the start "
+                    "frame; `results.json` has every variant as `D_variants` and origin vs "
+                    "paper (frame pin) as `D_anchoring`.")]
 
     # robot
     rob = s["robot"]

@@ -895,8 +895,10 @@ def _register_model_files() -> None:
     for key in ("params", "means", "covars", "transmat", "durations"):
         raises(M, f"hmm/missing-{key}", _model_case(lambda d, k=key: Hm(d).pop(k)), MF,
                ("model.json", "verbs[0]", key))
-    for label, v in (("2", 2), ("0", 0), ("string", "1"), ("true", True), ("float", 1.5),
-                     ("null", None)):
+    from rpdhmm.model import MODEL_VERSION
+
+    for label, v in (("next", MODEL_VERSION + 1), ("0", 0), ("string", "1"), ("true", True),
+                     ("float", 1.5), ("null", None)):
         raises(M, f"version-{label}", _model_case(lambda d, v=v: d.update(version=v)), MF,
                ("model.json", "'version'"))
     raises(M, "newer-version-says-upgrade", _model_case(lambda d: d.update(version=7)), MF,
@@ -963,7 +965,35 @@ def _register_model_files() -> None:
     raises(M, "deep-nesting", _model_case(lambda d: Text("[" * 100000 + "]" * 100000)), MF,
            ("model.json", "deep"))
     raises(M, "5000-digit-int", _model_case(lambda d: Text(json.dumps(d).replace(
-        '"version": 1', '"version": ' + "1" * 5000, 1))), MF, "model.json")
+        f'"version": {d["version"]}', '"version": ' + "1" * 5000, 1))), MF, "model.json")
+
+    def start_frame(doc, value):
+        V(doc)["start_frame"] = value
+
+    def start_frame_edit(edit):
+        def run(doc):
+            sf = V(doc).setdefault("start_frame", {"means": [[0.0, 0.0]] * len(Hm(doc)["means"]),
+                                                   "covars": [[[1.0, 0.0], [0.0, 1.0]]]
+                                                   * len(Hm(doc)["means"])})
+            edit(sf)
+        return run
+
+    raises(M, "start-frame/not-an-object", _model_case(lambda d: start_frame(d, [1, 2])), MF,
+           ("model.json", "'start_frame'"))
+    raises(M, "start-frame/missing-covars",
+           _model_case(start_frame_edit(lambda sf: sf.pop("covars"))), MF, "'start_frame'")
+    raises(M, "start-frame/wrong-shape",
+           _model_case(start_frame_edit(lambda sf: sf.update(means=[[0.0, 0.0, 0.0]]))), MF,
+           ("'start_frame'", "shape"))
+    raises(M, "start-frame/nan",
+           _model_case(start_frame_edit(lambda sf: sf["means"].__setitem__(0, [math.nan, 0]))),
+           MF, ("'start_frame'", "finite"))
+    raises(M, "start-frame/not-positive-definite",
+           _model_case(start_frame_edit(
+               lambda sf: sf["covars"].__setitem__(0, [[1.0, 2.0], [2.0, 1.0]]))), MF,
+           ("'start_frame'", "positive definite"))
+    raises(M, "start-frame/text",
+           _model_case(start_frame_edit(lambda sf: sf.update(means="x"))), MF, "'start_frame'")
     raises(M, "top-level-list", _model_case(lambda d: Text("[1, 2]")), MF, "'format'")
     raises(M, "empty-file", _model_bytes(lambda b: b""), MF, ("model.json", "JSON"))
     raises(M, "not-utf8", _model_bytes(lambda b: b"\xff" + b), MF, "model.json")
@@ -1561,7 +1591,7 @@ def _register_cli() -> None:
     F("inspect/model-empty", ["inspect", _write("model.json", b"")], ("model.json", "JSON"))
     F("inspect/model-not-utf8", ["inspect", _cli_model_bytes(lambda b: b"\xff\xfe" + b)],
       "model.json")
-    F("inspect/model-version-2", ["inspect", _cli_model_doc(lambda d: d.update(version=2))],
+    F("inspect/model-version-3", ["inspect", _cli_model_doc(lambda d: d.update(version=3))],
       ("model.json", "'version'"))
     F("inspect/model-newer-version", ["inspect", _cli_model_doc(lambda d: d.update(version=7))],
       ("model.json", "upgrade rpdhmm"))

@@ -177,7 +177,8 @@ def test_train_prints_the_learning_report(work, data, capsys):
 def test_inspect_shows_verbs_types_states_and_version(model_path, api, capsys):
     code, out, _ = run(["inspect", model_path], capsys)
     assert code == 0
-    assert "format rpdhmm-model version 1" in out and f"rpdhmm {rpdhmm.__version__}" in out
+    assert (f"format rpdhmm-model version {rpdhmm.model.MODEL_VERSION}" in out
+            and f"rpdhmm {rpdhmm.__version__}" in out)
     model = rpdhmm.Model.load(model_path)
     for v in model:
         vm = model[v]

@@ -468,3 +468,33 @@ def test_covariances_must_be_symmetric_positive_definite():
     nan[0, 3, 3] = np.nan
     with pytest.raises(ValueError, match=r"argument 'covars'.*finite"):
         fr.pin_start(means, nan, durations, [0.0, 0.0])
+
+
+def test_with_start_frame_is_the_product_of_the_two_gaussians():
+    """log N(x; μ, Σ) - log N(x; μ_i, Σ_i) - log N(x_pos; x_start + μ'_i, Σ'_i) is
+    the same for every x: the result is the normalised product."""
+    from scipy.stats import multivariate_normal as mvn
+
+    from rpdhmm.frames import with_start_frame
+
+    rng = np.random.default_rng(5)
+    n, m = 3, 2
+    dim = 3 * m
+    a = rng.normal(size=(n, dim, dim))
+    covars = a @ a.transpose(0, 2, 1) + 0.5 * np.eye(dim)
+    means = rng.normal(size=(n, dim))
+    b = rng.normal(size=(n, m, m))
+    s_covars = b @ b.transpose(0, 2, 1) + 0.3 * np.eye(m)
+    s_means = rng.normal(size=(n, m))
+    x_start = np.array([3.0, -1.0])
+    mu, cv = with_start_frame(means, covars, s_means, s_covars, x_start)
+    for i in range(n):
+        xs = rng.normal(size=(5, dim))
+        diff = (mvn(mu[i], cv[i]).logpdf(xs) - mvn(means[i], covars[i]).logpdf(xs)
+                - mvn(x_start + s_means[i], s_covars[i]).logpdf(xs[:, :m]))
+        np.testing.assert_allclose(diff, diff[0], atol=1e-9)
+        np.testing.assert_allclose(cv[i], cv[i].T)
+    with pytest.raises(ValueError, match="start_means"):
+        with_start_frame(means, covars, s_means[:2], s_covars, x_start)
+    with pytest.raises(ValueError, match="x_start"):
+        with_start_frame(means, covars, s_means, s_covars, np.ones(4))

@@ -44,7 +44,8 @@ def test_recognition_on_ra5(results):
 
 def test_every_variant_is_measured(results):
     for verb, d in results.D_variants.items():
-        assert set(d) == {"origin/frame", "origin/state", "paper/frame", "paper/state"}
+        assert set(d) == {"origin/frame", "origin/state", "paper/frame", "paper/state",
+                          "origin/frame/no start frame", "origin/state/no start frame"}
         assert all(math.isfinite(v) and v >= 0 for v in d.values()), verb
     text = format_results(results)
     assert "| place-on |" in text and "L=9" in text
@@ -81,6 +82,32 @@ def test_model_file_round_trips_exactly(results, tmp_path):
         np.testing.assert_array_equal(a.hmm.covars_, b.hmm.covars_)
         np.testing.assert_array_equal(a.hmm.transmat_, b.hmm.transmat_)
         np.testing.assert_array_equal(a.durations, b.durations)
+        assert (a.start_frame is None) == (b.start_frame is None) == (a.type == "C3")
+        if a.start_frame is not None:
+            np.testing.assert_array_equal(a.start_frame[0], b.start_frame[0])
+            np.testing.assert_array_equal(a.start_frame[1], b.start_frame[1])
+
+
+def test_version_1_model_files_load_and_generate_without_a_start_frame(results, experiment,
+                                                                       tmp_path):
+    import json
+
+    model = results.models[9]
+    path = tmp_path / "model.json"
+    model.save(path)
+    doc = json.loads(path.read_text())
+    doc["version"] = 1
+    for v in doc["verbs"]:
+        v.pop("start_frame", None)
+    path.write_text(json.dumps(doc))
+    old = rpdhmm.Model.load(path)
+    req = next(r for r in experiment.requests if r.verb == "place-on")
+    plain = model.generate(req.scene, "place-on", req.trajector, req.reference,
+                           start_frame=False).trajectory
+    np.testing.assert_allclose(
+        old.generate(req.scene, "place-on", req.trajector, req.reference).trajectory, plain)
+    with pytest.raises(TypeError, match="start_frame"):
+        model.generate(req.scene, "place-on", req.trajector, req.reference, start_frame="yes")
 
 
 def test_newer_or_foreign_model_files_are_refused(tmp_path):

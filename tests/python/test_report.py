@@ -114,14 +114,13 @@ def test_report_md_carries_the_numbers(markdown, results, api):
                          markdown), verb
         d = api.D_variants[verb]
         assert (f"| {verb} | {r.chosen_type} | " + " | ".join(
-            fmt(d[k]) for k in ("origin/frame", "origin/state", "paper/frame", "paper/state"))
-            in markdown)
+            fmt(d[k]) for k in report._VARIANTS) in markdown)
         assert f"| {verb} | {fmt(results['learn_seconds'][verb])} |" in markdown
     right, total = api.reference_counts
     assert f"{right}/{total}" in markdown
     assert f"{100 * api.recognition_accuracy:.1f} %" in markdown
     for heading in ("Table I", "Table II", "Fig. 5", "Fig. 6", "Fig. 7", "Fig. 8", "Fig. 9",
-                    "Learning time per verb", "Anchoring and start pin", "Robot"):
+                    "Learning time per verb", "Anchoring, start pin and start frame", "Robot"):
         assert f"## {heading}" in markdown, heading
 
 
