@@ -301,3 +301,19 @@ def test_dmp_starts_at_the_trajector_and_ends_at_the_mean_goal(experiment):
         [f.R.T @ (dd.trajectory[-1] - f.origin) for f, dd in zip(ends, demos)], axis=0
     )
     assert np.linalg.norm(out[-1] - (frame.R @ goal_local + frame.origin)) < 3.0
+
+
+def test_leave_one_out_on_an_executor_equals_the_serial_run(experiment):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from rpdhmm.baselines import MeanMethod
+    from rpdhmm.harness import RpdhmmMethod, leave_one_out
+
+    demos = [d for d in experiment.ta9 if d.verb == "move-closer"][:4]
+    for method in (MeanMethod, RpdhmmMethod()):
+        serial = leave_one_out(demos, experiment.truth, method)
+        with ThreadPoolExecutor(2) as ex:
+            pooled = leave_one_out(demos, experiment.truth, method, executor=ex)
+        np.testing.assert_array_equal(serial.errors, pooled.errors)
+        assert serial.chosen == pooled.chosen
+        assert serial.reference_accuracy == pooled.reference_accuracy
