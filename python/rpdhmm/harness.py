@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import copy
 import functools
+import math
 import os
 import sys
 import time
@@ -395,6 +396,15 @@ def _cell(value: float | None, fmt: str = "{:.2f}") -> str:
     return "—" if value is None else fmt.format(value)
 
 
+def _versus(ours: float | None, peers: Sequence[float]) -> str:
+    """How far ``ours`` is below (-) or above (+) the best of ``peers``, in %."""
+    finite = [p for p in peers if p is not None and math.isfinite(p)]
+    if ours is None or not math.isfinite(ours) or not finite:
+        return "—"
+    best = min(finite)
+    return f"{100.0 * (ours - best) / best:+.1f} %"
+
+
 def _pct(value: float | None) -> str:
     return "—" if value is None else f"{100.0 * value:.1f} %"
 
@@ -445,6 +455,7 @@ def baseline_table(
     header = ["data set / verb", "L", *usable]
     for e in slot_names:
         header += [f"{e} D (easy / hard)", f"{e} true ref. (easy / hard)"]
+    header.append(f"{slot_names[0]} D vs best peer")
     rows = []
 
     def est_cells(results: Sequence[EvaluationResult | None]) -> list[str]:
@@ -458,21 +469,22 @@ def baseline_table(
             easy = sets["easy"]
             demos = list(easy.demonstrations)
             row = [name, str(len(demos))]
-            for method in usable.values():
-                row.append(_cell(leave_one_out(demos, easy.truth, method,
-                                               executor=executor).mean))
+            peer_d = [leave_one_out(demos, easy.truth, method, executor=executor).mean
+                      for method in usable.values()]
+            row += [_cell(d) for d in peer_d]
+            first = None
             for e in slot_names:
                 if e in est:
-                    row += est_cells(
-                        [
-                            leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e],
-                                          executor=executor)
-                            for p in PLACEMENTS
-                        ]
-                    )
+                    results = [
+                        leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e],
+                                      executor=executor)
+                        for p in PLACEMENTS
+                    ]
+                    first = results[0].mean if first is None else first
+                    row += est_cells(results)
                 else:
                     row += ["—", "—"]
-            rows.append(row)
+            rows.append(row + [_versus(first, peer_d)])
     else:
         notes.append(
             "external data sets not run: no data folder (pass --data or set RPDHMM_SHARED)"
@@ -483,14 +495,16 @@ def baseline_table(
         per_est = {e: demonstrator_experiment(m, experiment=exp) for e, m in est.items()}
         for verb in VERBS:
             row = [f"demonstrator {verb}", str(len(exp.by_verb(exp.training(9))[verb]))]
-            row += [_cell(per_peer[col][verb].mean) for col in usable]
+            peer_d = [per_peer[col][verb].mean for col in usable]
+            row += [_cell(d) for d in peer_d]
             for e in slot_names:
                 if e in per_est:
                     r = per_est[e][verb]
                     row += [_cell(r.mean), _pct(r.reference_accuracy)]
                 else:
                     row += ["—", "—"]
-            rows.append(row)
+            first = per_est[slot_names[0]][verb].mean if slot_names[0] in per_est else None
+            rows.append(row + [_versus(first, peer_d)])
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     notes.insert(
@@ -499,7 +513,8 @@ def baseline_table(
         "sets: leave-one-out (L = demonstrations), peers given the true reference (start frame + "
         "reference frame, C2 axes) on the easy placement (distractors do not enter a given-frame "
         "peer). Demonstrator: TA-9 -> RA-5 per verb, true landmark ('x0' for C3 verbs). "
-        f"Seed {seed}; {time.perf_counter() - start:.1f} s.",
+        f"Seed {seed}; {time.perf_counter() - start:.1f} s. The last column: "
+        f"{slot_names[0]}'s D (easy placement) relative to the best peer of the row.",
     )
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 

@@ -311,6 +311,9 @@ def test_baseline_table_has_rows_columns_and_slots(data_dir):
     cells = [c.strip() for c in row.strip("|").split("|")]
     easy_acc, hard_acc = (float(v.rstrip(" %")) for v in cells[4].split(" / "))
     assert easy_acc == 100.0 and hard_acc < easy_acc  # the near distractor fools "nearest the end"
+    # The last column: the estimator's easy D relative to the best peer.
+    ours, mean = float(cells[3].split(" / ")[0]), float(cells[2])
+    assert cells[5] == f"{100 * (ours - mean) / mean:+.1f} %"
 
 
 @pytest.fixture(scope="module")
