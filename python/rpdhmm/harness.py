@@ -56,6 +56,8 @@ __all__ = [
     "external_leave_one_out",
     "leave_one_out",
     "main",
+    "reference_counts",
+    "reference_table",
     "train_and_test",
 ]
 
@@ -519,6 +521,41 @@ def baseline_table(
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 
 
+def reference_counts(
+    data_dir: str | Path, *, seed: int = 0, names: Sequence[str] = DATA_SETS,
+    config: Any = None, executor: Any = "serial",
+) -> dict[tuple[str, str], tuple[int, int]]:
+    """(set, placement) -> (right, total): the references the learner finds
+    when it learns each whole external data set (every demonstration)."""
+    from .learner import learn
+
+    out = {}
+    for name in names:
+        for placement in PLACEMENTS:
+            es = load_external(name, data_dir, placement=placement, seed=seed)
+            _, reports = learn(list(es.demonstrations), config=config, executor=executor)
+            (report,) = reports.values()
+            truth = es.references()
+            out[(name, placement)] = (sum(a == b for a, b in zip(report.references, truth)),
+                                      len(truth))
+    return out
+
+
+def reference_table(counts: Mapping[tuple[str, str], tuple[int, int]]) -> str:
+    """:func:`reference_counts` as markdown, with the totals per placement."""
+    names = list(dict.fromkeys(n for n, _ in counts))
+    lines = ["| data set | " + " | ".join(f"true ref. {p}" for p in PLACEMENTS) + " |",
+             "|---|" + "---|" * len(PLACEMENTS)]
+    for n in names:
+        lines.append(f"| {n} | " + " | ".join(
+            f"{counts[(n, p)][0]}/{counts[(n, p)][1]}" for p in PLACEMENTS) + " |")
+    tot = {p: [sum(counts[(n, p)][k] for n in names) for k in (0, 1)] for p in PLACEMENTS}
+    lines.append("| all | " + " | ".join(
+        f"{tot[p][0]}/{tot[p][1]} ({100.0 * tot[p][0] / tot[p][1]:.1f} %)" for p in PLACEMENTS)
+        + " |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print :func:`baseline_table` (``python -m rpdhmm.baselines``)."""
     parser = argparse.ArgumentParser(
@@ -546,12 +583,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--jobs", type=int, default=1,
         help="processes for the leave-one-out folds (default 1: all in this process)",
     )
+    parser.add_argument(
+        "--references", action="store_true",
+        help="instead: the references the learner finds learning each whole external data set",
+    )
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
     data = args.data if args.data is not None else default_data_dir()
     if data is not None and not Path(data).is_dir():
         parser.error(f"--data {data}: not a directory")
+    if args.references:
+        if data is None:
+            parser.error("--references needs the external data sets (--data DIR)")
+        print(reference_table(reference_counts(data, seed=args.seed, names=args.sets)))
+        return 0
     executor = None
     if args.jobs > 1:
         from .learner import _limit_threads

@@ -317,17 +317,11 @@ def test_baseline_table_has_rows_columns_and_slots(data_dir):
 
 
 @pytest.fixture(scope="module")
-def learned_references(all_sets):
+def learned_references(data_dir):
     """(right, total) of the learner's references, learning every set whole."""
-    from rpdhmm.learner import learn
+    from rpdhmm.harness import reference_counts
 
-    out = {}
-    for key, es in all_sets.items():
-        _, reports = learn(list(es.demonstrations), executor="serial")
-        (report,) = reports.values()
-        truth = es.references()
-        out[key] = (sum(a == b for a, b in zip(report.references, truth)), len(truth))
-    return out
+    return reference_counts(data_dir)
 
 
 @pytest.mark.shared_data
@@ -341,3 +335,14 @@ def test_learner_finds_the_target_in_95_percent_of_demonstrations(learned_refere
     # klTPGMM's frames are unambiguous: every reference is found.
     for name in ("kltpgmm_dch", "kltpgmm_izq"):
         assert per_set[name][0] == per_set[name][1], per_set
+
+
+@pytest.mark.shared_data
+def test_reference_table_prints_every_set_and_the_totals(learned_references):
+    from rpdhmm.harness import reference_table
+
+    text = reference_table(learned_references)
+    for name in DATA_SETS:
+        (e, te), (h, th) = learned_references[(name, "easy")], learned_references[(name, "hard")]
+        assert f"| {name} | {e}/{te} | {h}/{th} |" in text
+    assert text.splitlines()[-1].startswith("| all | ")
