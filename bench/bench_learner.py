@@ -72,6 +72,9 @@ def _hmmlearn_backend():
                 start += T
             return np.array(out)
 
+        def predict_proba(self, X, lengths):  # for the refit's start-frame statistics
+            return self.m.predict_proba(X, lengths)
+
     def fit(sequences, n_states, cfg, init=None, search=False, durations=None):
         X = np.concatenate(sequences)
         lengths = [len(s) for s in sequences]
