@@ -174,7 +174,7 @@ def run(quick: bool = False) -> str:
     verbs = list(by_verb)[:2] if quick else list(by_verb)
     # The peer takes about a minute per verb: it runs on the first three.
     peer_verbs = set(verbs[:3])
-    repeat = 1 if quick else 3
+    repeat = 1 if quick else 5
     rows = []
     tot = {"serial": 0.0, "exact": 0.0, "peer": 0.0, "serial_peer_verbs": 0.0,
            "exact_peer_verbs": 0.0}
