@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "random_matrix.hpp"
 #include "rpdhmm/cholmod_generator.hpp"
 #include "rpdhmm/generator.hpp"
 
@@ -16,12 +17,7 @@ using IndexVector = Eigen::Matrix<Index, Eigen::Dynamic, 1>;
 
 namespace {
 
-RowMatrixXd random_matrix(std::mt19937_64& gen, Index rows, Index cols) {
-  std::normal_distribution<double> n;
-  RowMatrixXd a(rows, cols);
-  for (Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
-  return a;
-}
+using rpdhmm_test::random_matrix;
 
 // `count` SPD blocks of size d as a (count*d) x d block column.
 RowMatrixXd random_spd_stack(std::mt19937_64& gen, Index count, Index d) {

@@ -1,3 +1,4 @@
+#include "random_matrix.hpp"
 #include "rpdhmm/frames.hpp"
 
 #include <gtest/gtest.h>
@@ -20,6 +21,8 @@ using rpdhmm::VectorXd;
 
 namespace {
 
+using rpdhmm_test::random_matrix;
+
 VectorXd vec(std::initializer_list<double> v) {
   VectorXd out(static_cast<Index>(v.size()));
   Index i = 0;
@@ -29,16 +32,9 @@ VectorXd vec(std::initializer_list<double> v) {
 
 const VectorXd kNone;
 
-RowMatrixXd random_matrix(Index rows, Index cols, std::mt19937& gen, double scale = 1.0) {
-  std::normal_distribution<double> n(0.0, scale);
-  RowMatrixXd a(rows, cols);
-  for (Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
-  return a;
-}
-
 // A random symmetric positive-definite D x D matrix.
 RowMatrixXd random_spd(Index D, std::mt19937& gen) {
-  const RowMatrixXd A = random_matrix(D, D, gen);
+  const RowMatrixXd A = random_matrix(gen, D, D);
   return A * A.transpose() + RowMatrixXd::Identity(D, D);
 }
 
@@ -102,7 +98,7 @@ TEST(Frames, C2IsARotationWhoseFirstAxisPointsAtTheStart2D) {
 TEST(Frames, C2In3DUsesTheVerticalAsSecondAxis) {
   std::mt19937 gen(3);
   for (int trial = 0; trial < 20; ++trial) {
-    const VectorXd x1 = random_matrix(3, 1, gen, 5.0), xr = random_matrix(3, 1, gen, 5.0);
+    const VectorXd x1 = random_matrix(gen, 3, 1, 5.0), xr = random_matrix(gen, 3, 1, 5.0);
     const Frame f = rpdhmm::make_frame(FrameType::C2, x1, xr, kNone);
     ASSERT_TRUE(f.valid) << f.why;
     EXPECT_NEAR(f.R.determinant(), 1.0, 1e-12);
@@ -134,9 +130,9 @@ TEST(Frames, DegenerateC2CandidatesAreReportedNotThrown) {
 TEST(Frames, WorldIntrinsicWorldIsTheIdentity) {
   std::mt19937 gen(11);
   for (Index m : {2, 3}) {
-    const VectorXd x1 = random_matrix(m, 1, gen, 50.0), xr = random_matrix(m, 1, gen, 50.0),
-                   c = random_matrix(m, 1, gen, 50.0);
-    const RowMatrixXd x = random_matrix(17, m, gen, 30.0);
+    const VectorXd x1 = random_matrix(gen, m, 1, 50.0), xr = random_matrix(gen, m, 1, 50.0),
+                   c = random_matrix(gen, m, 1, 50.0);
+    const RowMatrixXd x = random_matrix(gen, 17, m, 30.0);
     for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4}) {
       const Frame f = rpdhmm::make_frame(t, x1, xr, c);
       ASSERT_TRUE(f.valid);
@@ -151,8 +147,8 @@ TEST(Frames, FeatureTransformEqualsFeaturesOfTheTransformedTrajectory) {
   // Includes a window that does not sum to zero, so translation reaches it too.
   const DeltaWindows w({{1.0}, {-0.5, 0.0, 0.5}, {0.25, -0.5, 0.25}, {0.25, 0.5, 0.25}});
   for (Index m : {2, 3}) {
-    const RowMatrixXd x = random_matrix(12, m, gen, 20.0);
-    const VectorXd xr = random_matrix(m, 1, gen, 20.0);
+    const RowMatrixXd x = random_matrix(gen, 12, m, 20.0);
+    const VectorXd xr = random_matrix(gen, m, 1, 20.0);
     const Frame f = rpdhmm::make_frame(FrameType::C2, x.row(0).transpose(), xr, kNone);
     const RowMatrixXd expect = w.features(rpdhmm::to_intrinsic(f, x));
     const RowMatrixXd got = rpdhmm::features_to_intrinsic(f, w.features(x), w);
@@ -165,8 +161,8 @@ TEST(Frames, FeatureTransformEqualsFeaturesOfTheTransformedTrajectory) {
 TEST(Frames, CandidateFeaturesMatchOneFrameAtATime) {
   std::mt19937 gen(8);
   const auto w = DeltaWindows::standard();
-  const RowMatrixXd x = random_matrix(9, 2, gen, 20.0);
-  RowMatrixXd cands = random_matrix(4, 2, gen, 20.0);
+  const RowMatrixXd x = random_matrix(gen, 9, 2, 20.0);
+  RowMatrixXd cands = random_matrix(gen, 4, 2, 20.0);
   cands.row(2) = x.row(0);  // degenerate for C2
   const VectorXd center = vec({160, 120});
   const RowMatrixXd xi = w.features(x);
@@ -191,7 +187,7 @@ TEST(Frames, ModelToWorldRotatesEveryBlockAndAnchors) {
   std::mt19937 gen(13);
   const auto w = DeltaWindows::standard();
   const Index m = 3, D = 9, N = 4;
-  const RowMatrixXd means = random_matrix(N, D, gen, 10.0);
+  const RowMatrixXd means = random_matrix(gen, N, D, 10.0);
   RowMatrixXd covars(N * D, D);
   for (Index s = 0; s < N; ++s) covars.middleRows(s * D, D) = random_spd(D, gen);
   const VectorXd x1 = vec({1, 2, 3}), xr = vec({4, -1, 2});
@@ -218,7 +214,7 @@ TEST(Frames, PinStartFrameAndState) {
   std::mt19937 gen(17);
   const auto w = DeltaWindows::standard();
   const Index D = 6, N = 3;
-  const RowMatrixXd means = random_matrix(N, D, gen, 10.0);
+  const RowMatrixXd means = random_matrix(gen, N, D, 10.0);
   RowMatrixXd covars(N * D, D);
   for (Index s = 0; s < N; ++s) covars.middleRows(s * D, D) = random_spd(D, gen);
   Eigen::Matrix<Index, Eigen::Dynamic, 1> dur(3);

@@ -4,6 +4,7 @@
 #include <random>
 #include <string>
 
+#include "random_matrix.hpp"
 #include "rpdhmm/banded.hpp"
 #include "rpdhmm/generator.hpp"
 
@@ -18,12 +19,7 @@ using IndexVector = Eigen::Matrix<Index, Eigen::Dynamic, 1>;
 
 namespace {
 
-RowMatrixXd random_matrix(std::mt19937_64& gen, Index rows, Index cols) {
-  std::normal_distribution<double> n;
-  RowMatrixXd a(rows, cols);
-  for (Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
-  return a;
-}
+using rpdhmm_test::random_matrix;
 
 // d x d SPD with eigenvalues roughly in [0.5, 5].
 RowMatrixXd random_spd(std::mt19937_64& gen, Index d) {

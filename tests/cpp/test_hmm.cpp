@@ -1,3 +1,4 @@
+#include "random_matrix.hpp"
 #include "rpdhmm/hmm.hpp"
 
 #include <gtest/gtest.h>
@@ -22,14 +23,9 @@ using rpdhmm::VectorXd;
 
 namespace {
 
-const double kNegInf = -std::numeric_limits<double>::infinity();
+using rpdhmm_test::random_matrix;
 
-RowMatrixXd random_matrix(Index rows, Index cols, std::mt19937& gen, double scale = 1.0) {
-  std::normal_distribution<double> n(0.0, scale);
-  RowMatrixXd a(rows, cols);
-  for (Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
-  return a;
-}
+const double kNegInf = -std::numeric_limits<double>::infinity();
 
 HmmParams random_model(Index N, Index D, CovarianceType type, bool skip, bool end,
                        std::mt19937& gen) {
@@ -38,15 +34,15 @@ HmmParams random_model(Index N, Index D, CovarianceType type, bool skip, bool en
   p.covariance_type = type;
   p.allow_skip = skip;
   p.end_in_last_state = end;
-  p.means = random_matrix(N, D, gen);
+  p.means = random_matrix(gen, N, D);
   if (type == CovarianceType::kFull) {
     p.covars.resize(N * D, D);
     for (Index i = 0; i < N; ++i) {
-      const RowMatrixXd a = random_matrix(D, D, gen, 0.5);
+      const RowMatrixXd a = random_matrix(gen, D, D, 0.5);
       p.covars.middleRows(i * D, D) = a * a.transpose() + 0.3 * RowMatrixXd::Identity(D, D);
     }
   } else {
-    p.covars = (random_matrix(N, D, gen, 0.5).array().square() + 0.3).matrix();
+    p.covars = (random_matrix(gen, N, D, 0.5).array().square() + 0.3).matrix();
   }
   p.transitions.setZero(N, 3);
   for (Index i = 0; i < N; ++i) {
@@ -150,7 +146,7 @@ TEST(Hmm, ForwardAndViterbiEqualBruteForce) {
           for (Index T = rpdhmm::min_sequence_length(N, skip, end); T <= 7; T += 2) {
             const Index D = 2 + (N % 2);
             const HmmParams p = random_model(N, D, type, skip, end, gen);
-            const RowMatrixXd X = random_matrix(T, D, gen);
+            const RowMatrixXd X = random_matrix(gen, T, D);
             double sum = 0, best = 0;
             std::vector<Index> path;
             brute_force(p, X, &sum, &best, &path);
@@ -175,7 +171,7 @@ TEST(Hmm, ScaledFallsBackToLogSpaceOnOutliers) {
   std::mt19937 gen(5);
   HmmParams p = random_model(6, 3, CovarianceType::kFull, false, true, gen);
   for (Index i = 0; i < 6; ++i) p.means(i, 0) = 10.0 * i;
-  RowMatrixXd X = random_matrix(60, 3, gen);
+  RowMatrixXd X = random_matrix(gen, 60, 3);
   for (Index t = 0; t < 60; ++t) X(t, 0) += 10.0 * (t / 10);
   X(30, 0) = 1e4;  // every state explains this frame with a density far below 1e-250
   X(31, 1) = -3e3;
@@ -262,7 +258,7 @@ TEST(Hmm, EighteenStatesFromTwoSequencesStayPositiveDefinite) {
   std::mt19937 gen(9);
   const Index D = 6;
   const IndexVector len = lengths_of({30, 34});
-  const RowMatrixXd X = random_matrix(64, D, gen);
+  const RowMatrixXd X = random_matrix(gen, 64, D);
   const HmmParams init =
       rpdhmm::uniform_segmentation(X, len, 18, CovarianceType::kFull, false, true, 1e-3);
   const auto r = rpdhmm::fit_em(init, X, len);
@@ -307,7 +303,7 @@ TEST(Hmm, EmptyStatesKeepTheirParameters) {
   // State 1 has self-loop 1: states 2 and 3 are never reached without an end constraint.
   HmmParams p = random_model(3, 2, CovarianceType::kFull, false, false, gen);
   p.transitions.row(0) << 1.0, 0.0, 0.0;
-  const RowMatrixXd X = random_matrix(20, 2, gen);
+  const RowMatrixXd X = random_matrix(gen, 20, 2);
   rpdhmm::EmOptions o;
   o.n_iter = 3;
   o.covar_floor = 0.0;
@@ -341,7 +337,7 @@ TEST(Hmm, LongSequenceHasFiniteLikelihood) {
   std::mt19937 gen(2);
   const HmmParams p = random_model(10, 6, CovarianceType::kFull, false, true, gen);
   const Index T = 200000;
-  const RowMatrixXd X = random_matrix(T, 6, gen);
+  const RowMatrixXd X = random_matrix(gen, T, 6);
   const VectorXd ll = rpdhmm::log_likelihoods(p, X, lengths_of({T}));
   EXPECT_TRUE(std::isfinite(ll[0]));
   EXPECT_LT(ll[0], 0.0);
@@ -350,7 +346,7 @@ TEST(Hmm, LongSequenceHasFiniteLikelihood) {
 TEST(Hmm, BadInputIsRejectedWithClearMessages) {
   std::mt19937 gen(4);
   const HmmParams p = random_model(4, 2, CovarianceType::kFull, false, true, gen);
-  const RowMatrixXd X = random_matrix(10, 2, gen);
+  const RowMatrixXd X = random_matrix(gen, 10, 2);
   auto ll = [&](const HmmParams& q, const RowMatrixXd& x, const IndexVector& len) {
     return message_of([&] { rpdhmm::log_likelihoods(q, x, len); });
   };
@@ -358,7 +354,7 @@ TEST(Hmm, BadInputIsRejectedWithClearMessages) {
   EXPECT_NE(ll(p, X, lengths_of({7, 3})).find("3 frames in sequence 1"), std::string::npos);
   EXPECT_NE(ll(p, X, lengths_of({5, 4})).find("sum to len(X) = 10"), std::string::npos);
   EXPECT_NE(ll(p, X, lengths_of({})).find("argument 'lengths'"), std::string::npos);
-  EXPECT_NE(ll(p, random_matrix(10, 3, gen), lengths_of({10})).find("D = 2"), std::string::npos);
+  EXPECT_NE(ll(p, random_matrix(gen, 10, 3), lengths_of({10})).find("D = 2"), std::string::npos);
   RowMatrixXd Xn = X;
   Xn(6, 1) = std::nan("");
   EXPECT_NE(ll(p, Xn, lengths_of({10})).find("row 6"), std::string::npos);

@@ -1,0 +1,20 @@
+// Random test matrices shared by the C++ tests.
+#pragma once
+
+#include <random>
+
+#include "rpdhmm/fwd.hpp"
+
+namespace rpdhmm_test {
+
+/// A rows x cols matrix of independent N(0, scale^2) draws from `gen`, row by row.
+template <class Generator>
+rpdhmm::RowMatrixXd random_matrix(Generator& gen, rpdhmm::Index rows, rpdhmm::Index cols,
+                                  double scale = 1.0) {
+  std::normal_distribution<double> n(0.0, scale);
+  rpdhmm::RowMatrixXd a(rows, cols);
+  for (rpdhmm::Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
+  return a;
+}
+
+}  // namespace rpdhmm_test
