@@ -243,7 +243,10 @@ def run(quick: bool = False) -> str:
         f"- All three made the same decisions (types, references): "
         f"{'yes' if agree else 'not everywhere: hmmlearn floors covariances only at '}"
         f"{'' if agree else 'initialisation and lets paths end in any state'}.",
-        f"- Best of {repeat} runs for rpdhmm, 1 run for the peer.",
+        f"- Best of {repeat} runs for rpdhmm, 1 run for the peer. Load average at the end: "
+        + " ".join(f"{x:.2f}" for x in os.getloadavg())
+        + "; on a shared virtual machine the same run varies by up to 1.7x between minutes, "
+        "the peer's time with it.",
     ]
     text = "\n".join(lines)
     print(text)
