@@ -206,7 +206,12 @@ def run(quick: bool = False) -> str:
             rows.append((verb, t_ours, t_exact, t_peer, r_ours[verb].chosen_type,
                          r_peer[verb].chosen_type, same))
         demos = [d for d in ta9 if d.verb in verbs]
-        t_pool, _ = _time(lambda: learn(demos), repeat)
+        pool_runs = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            learn(demos)
+            pool_runs.append(time.perf_counter() - t0)
+        t_pool, pool_worst = min(pool_runs), max(pool_runs)
     lines = [
         "### Learning one verb from TA-9 (types, references, state count by leave-one-out, "
         "refit)",
@@ -243,10 +248,9 @@ def run(quick: bool = False) -> str:
         f"- All three made the same decisions (types, references): "
         f"{'yes' if agree else 'not everywhere: hmmlearn floors covariances only at '}"
         f"{'' if agree else 'initialisation and lets paths end in any state'}.",
-        f"- Best of {repeat} runs for rpdhmm, 1 run for the peer. Load average at the end: "
-        + " ".join(f"{x:.2f}" for x in os.getloadavg())
-        + "; on a shared virtual machine the same run varies by up to 1.7x between minutes, "
-        "the peer's time with it.",
+        f"- Best of {repeat} runs for rpdhmm, 1 run for the peer; the slowest of the "
+        f"{repeat} default-executor runs took {pool_worst:.2f} s. Load average at the end: "
+        + " ".join(f"{x:.2f}" for x in os.getloadavg()) + ".",
     ]
     text = "\n".join(lines)
     print(text)
