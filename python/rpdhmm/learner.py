@@ -402,11 +402,14 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
         best: tuple[float, list[int]] | None = None
         polished: list[list[int]] = []
         for _, r0, model0 in ascended[: cfg.polish_starts]:
-            r = _polish(r0, cand, cfg, model0)
+            r, model_r = _polish(r0, cand, cfg, model0)
             if r in polished:
                 continue
             polished.append(r)
-            params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, durations=False)
+            # The strict fit that scores the type (Fig. 6) continues from the
+            # polish's model at these references when there is one.
+            params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=model_r,
+                              durations=False)
             total = float(np.sum(_hmm_scores(params, _at(cand, r))))
             if best is None or total > best[0]:
                 best = (total, r)
@@ -429,7 +432,8 @@ def _at(cand, r: Sequence[int]) -> list[np.ndarray]:
     return [cand[l][0][r[l]] for l in range(len(cand))]
 
 
-def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None) -> list[int]:
+def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None
+            ) -> tuple[list[int], Any]:
     """Leave-one-out re-picking: each demonstration's reference is re-chosen
     under a model fitted on the *other* demonstrations, until none changes.
 
@@ -437,11 +441,13 @@ def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None) -> list[i
     fitted with it, explains well enough; a model that has not seen the
     demonstration cannot be bent toward its wrong reference. The fits start
     from ``model`` (fitted on all demonstrations, when given), which EM then
-    moves away from the left-out one.
+    moves away from the left-out one. Returns the references and, with
+    ``polish_loo="fast"``, the model of all demonstrations fitted at them
+    (else None).
     """
     L = len(cand)
     if L < 2:
-        return r
+        return r, None
     r = list(r)
     if cfg.polish_loo == "fast":
         for _ in range(cfg.max_ascent):
@@ -449,9 +455,9 @@ def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None) -> list[i
             folds = _loo_models(model, _at(cand, r), cfg)
             new = [_repick(folds[l], [cand[l]])[0][0] for l in range(L)]
             if new == r:
-                break
+                return r, model
             r = new
-        return r
+        return r, None
     for _ in range(cfg.max_ascent):
         changed = False
         for l in range(L):
@@ -463,7 +469,7 @@ def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None) -> list[i
                 changed = True
         if not changed:
             break
-    return r
+    return r, None
 
 
 def _first_valid(valid: Sequence[bool]) -> int:
