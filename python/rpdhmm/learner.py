@@ -125,6 +125,8 @@ class LearnerConfig:
     #: seen the held-out demonstration.
     search_n_iter: int = 15
     search_tol: float = 1e-3
+    #: EM iterations of the state-count folds (step 3); None: ``search_n_iter``.
+    cv_n_iter: int | None = None
     #: Maximum rounds of the reference coordinate ascent per start.
     max_ascent: int = 10
     #: How many of the best distinct ascents get the leave-one-out polish.
@@ -162,6 +164,10 @@ class LearnerConfig:
                  repr(self.covariance_type))
         if not (self.covar_floor >= 0 and math.isfinite(self.covar_floor)):
             fail("LearnerConfig", "covar_floor", "a finite number >= 0", repr(self.covar_floor))
+        k = self.cv_n_iter
+        if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer))
+                              or k < 1):
+            fail("LearnerConfig", "cv_n_iter", "None or an integer >= 1", repr(self.cv_n_iter))
         for name in ("polish_loo", "cv_loo"):
             if getattr(self, name) not in ("fast", "exact"):
                 fail("LearnerConfig", name, "'fast' or 'exact'", repr(getattr(self, name)))
@@ -300,7 +306,8 @@ def _end_term(model, x: np.ndarray) -> float:
 
 
 def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
-             init: Any = None, search: bool = False, durations: bool | None = None):
+             init: Any = None, search: bool = False, durations: bool | None = None,
+             n_iter: int | None = None):
     """EM on ``sequences``: from uniform segmentation, or from ``init`` (a
     fitted model of nearly the same data: the search's warm starts). Search
     fits use the looser settings and skip the durations unless asked."""
@@ -308,7 +315,8 @@ def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
 
     model = LeftToRightHMM(
         n_states, "full" if cfg.covariance_type == "full" else "diag",
-        allow_skip=cfg.allow_skip, n_iter=cfg.search_n_iter if search else cfg.n_iter,
+        allow_skip=cfg.allow_skip,
+        n_iter=n_iter if n_iter is not None else cfg.search_n_iter if search else cfg.n_iter,
         tol=cfg.search_tol if search else cfg.tol, covar_floor=cfg.covar_floor, n_threads=1,
     )
     model.fit(np.concatenate(sequences), [len(x) for x in sequences], init=init,
@@ -527,7 +535,7 @@ def _fold_score(train: list[np.ndarray], held: _HeldOut, held_out: int, n_states
     sequences ``train`` at their chosen references), from uniform
     segmentation, scored on the held-out one (:func:`_held_out_score`)."""
     params = _hmm_fit([x for l, x in enumerate(train) if l != held_out], n_states, cfg,
-                      search=True)
+                      search=True, n_iter=cfg.cv_n_iter)
     return _held_out_score(held, params)
 
 

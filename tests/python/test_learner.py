@@ -204,6 +204,8 @@ def test_bad_learner_input():
         LearnerConfig(cv_loo=None)
     with pytest.raises(ValueError, match=r"loo_refine.*integer >= 0"):
         LearnerConfig(loo_refine=-1)
+    with pytest.raises(ValueError, match=r"cv_n_iter.*None or an integer >= 1"):
+        LearnerConfig(cv_n_iter=0)
 
 
 def test_fast_and_exact_leave_one_out_make_the_same_decisions(experiment):
