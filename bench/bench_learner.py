@@ -75,10 +75,12 @@ def _hmmlearn_backend():
         def predict_proba(self, X, lengths):  # for the refit's start-frame statistics
             return self.m.predict_proba(X, lengths)
 
-    def fit(sequences, n_states, cfg, init=None, search=False, durations=None):
+    def fit(sequences, n_states, cfg, init=None, search=False, durations=None, n_iter=None):
         X = np.concatenate(sequences)
         lengths = [len(s) for s in sequences]
-        m = GaussianHMM(n_states, "full", n_iter=cfg.search_n_iter if search else cfg.n_iter,
+        if n_iter is None:
+            n_iter = cfg.search_n_iter if search else cfg.n_iter
+        m = GaussianHMM(n_states, "full", n_iter=n_iter,
                         tol=(cfg.search_tol if search else cfg.tol) * len(X),
                         init_params="", params="stmc", implementation="scaling",
                         min_covar=1e-6)
