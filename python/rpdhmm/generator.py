@@ -35,6 +35,7 @@ static one, or fewer feature frames than the windows need) raises
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Any, Optional, Union
 
@@ -257,6 +258,11 @@ class TrajectoryDistribution:
         every platform; ``None`` draws a fresh seed.
         """
         n = check_positive_int(n, "sample", "n", minimum=0)
+        per_draw = 8 * self.num_positions * self.dim  # bytes of one (T, m) float64 trajectory
+        most = _physical_memory() // max(per_draw, 1)
+        if n > most:
+            fail("sample", "n", f"at most {most} trajectories (n x {self.num_positions} x "
+                 f"{self.dim} float64 values must fit in this machine's memory)", str(n)[:40])
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1, np.uint64)[0])
         elif isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
@@ -268,6 +274,14 @@ class TrajectoryDistribution:
     def __repr__(self) -> str:
         return (f"TrajectoryDistribution(num_positions={self.num_positions}, dim={self.dim}, "
                 f"windows={self._windows!r})")
+
+
+def _physical_memory() -> int:
+    """Bytes of physical memory (a generous fallback where it is not known)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return 2**40
 
 
 def precisions_from_covariances(covariances: Any) -> np.ndarray:

@@ -205,6 +205,14 @@ def test_samples_are_deterministic_per_seed(rng):
     assert not dist.mean.flags.writeable
 
 
+def test_more_samples_than_memory_holds_are_refused(rng):
+    means, prec = rng.normal(size=(10, 6)), random_spd(rng, 10, 6)
+    dist = rpdhmm.TrajectoryDistribution.from_frames(means, prec)
+    for n in (10**12, 2**63, 10**30):
+        with pytest.raises(ValueError, match=r"sample: .*'n'.*at most \d+ trajectories"):
+            dist.sample(n, seed=0)
+
+
 def test_precisions_from_covariances(rng):
     c = random_spd(rng, 5, 4)
     np.testing.assert_allclose(rpdhmm.precisions_from_covariances(c), np.linalg.inv(c),
