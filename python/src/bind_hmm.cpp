@@ -67,6 +67,24 @@ py::dict params_dict(const HmmParams& p) {
   return d;
 }
 
+EmOptions em_options(int n_iter, double tol, double covar_floor, int n_threads) {
+  EmOptions o;
+  o.n_iter = n_iter;
+  o.tol = tol;
+  o.covar_floor = covar_floor;
+  o.n_threads = n_threads;
+  return o;
+}
+
+// The fitted arrays, log_likelihoods, n_iter and converged of one EM result.
+py::dict em_result_dict(const EmResult& r) {
+  py::dict d = params_dict(r.params);
+  d["log_likelihoods"] = py::cast(r.log_likelihoods);
+  d["n_iter"] = r.n_iter;
+  d["converged"] = r.converged;
+  return d;
+}
+
 py::array_t<std::int64_t> index_array(const IndexVector& v) {
   py::array_t<std::int64_t> out(v.size());
   std::copy(v.data(), v.data() + v.size(), out.mutable_data());
@@ -212,21 +230,13 @@ void bind_hmm(py::module_& m) {
         const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
         const auto x = matrix_of(X, fn, "X");
         const auto len = lengths_of(lengths, fn);
-        EmOptions o;
-        o.n_iter = n_iter;
-        o.tol = tol;
-        o.covar_floor = covar_floor;
-        o.n_threads = n_threads;
+        const EmOptions o = em_options(n_iter, tol, covar_floor, n_threads);
         EmResult r;
         {
           py::gil_scoped_release release;
           r = fit_em(p, x, len, o);
         }
-        py::dict d = params_dict(r.params);
-        d["log_likelihoods"] = py::cast(r.log_likelihoods);
-        d["n_iter"] = r.n_iter;
-        d["converged"] = r.converged;
-        return d;
+        return em_result_dict(r);
       },
       RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_iter"), py::arg("tol"),
       py::arg("covar_floor"), py::arg("n_threads") = 1,
@@ -242,24 +252,14 @@ void bind_hmm(py::module_& m) {
         const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
         const auto x = matrix_of(X, fn, "X");
         const auto len = lengths_of(lengths, fn);
-        EmOptions o;
-        o.n_iter = n_iter;
-        o.tol = tol;
-        o.covar_floor = covar_floor;
-        o.n_threads = n_threads;
+        const EmOptions o = em_options(n_iter, tol, covar_floor, n_threads);
         std::vector<EmResult> rs;
         {
           py::gil_scoped_release release;
           rs = leave_one_out(p, x, len, o);
         }
         py::list out;
-        for (const EmResult& r : rs) {
-          py::dict d = params_dict(r.params);
-          d["log_likelihoods"] = py::cast(r.log_likelihoods);
-          d["n_iter"] = r.n_iter;
-          d["converged"] = r.converged;
-          out.append(d);
-        }
+        for (const EmResult& r : rs) out.append(em_result_dict(r));
         return out;
       },
       RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_iter"), py::arg("tol"),
