@@ -493,6 +493,7 @@ def generation_input(
     pin: str = "frame",
     eps: float = 1e-4,
     windows: Windows = None,
+    start_frame: tuple[Any, Any] | None = None,
 ) -> GenerationInput:
     """The generator's input for a model trained in intrinsic coordinates.
 
@@ -500,9 +501,11 @@ def generation_input(
     model (state durations of eq. 9, each >= 1); the scene gives the trajector's
     current position ``x_traj``, the reference ``x_ref`` (C1, C2) and the
     workspace centre ``center`` (C4). Builds ``make_frame(type, x_traj, x_ref,
-    center)``, moves the model to the world (:func:`model_to_world`, eq. 12-14)
-    and pins the start (:func:`pin_start`, eq. 15). A degenerate frame raises
-    ``ValueError``.
+    center)``; with ``start_frame`` ``(start_means, start_covars)`` multiplies
+    every state by its position relative to the start (:func:`with_start_frame`,
+    at ``x_traj`` in that frame); moves the model to the world
+    (:func:`model_to_world`, eq. 12-14) and pins the start (:func:`pin_start`,
+    eq. 15). A degenerate frame raises ``ValueError``.
     """
     t = _frame_type(type, "generation_input")
     a = _choice(anchoring, ANCHORINGS, "generation_input", "anchoring")
@@ -514,6 +517,8 @@ def generation_input(
         fail("generation_input", "x_ref", f"a reference that defines a {t.value} frame",
              f"a degenerate one ({frame.why})")
     mu, cv = _model(means, covars, xt.shape[0], w, "generation_input")
+    if start_frame is not None:
+        mu, cv = with_start_frame(mu, cv, *start_frame, _core.to_intrinsic(frame, xt[None])[0])
     d = _durations(durations, mu.shape[0], "generation_input")
     e = _positive(eps, "generation_input", "eps") if p != "none" else 1.0
     return _generation(_core.generation_input(frame, mu, cv, d, xt, w, a, p, e), frame)

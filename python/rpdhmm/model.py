@@ -144,11 +144,11 @@ class VerbModel:
         paper's eq. 15) or "none"; ``eps`` the pinned position variance.
         ``start_frame`` (default True): multiply every state by its learned
         position Gaussian relative to the start (:func:`rpdhmm.frames.with_start_frame`;
-        no effect for C3 or without :attr:`start_frame`); False is the paper's
+        no effect without :attr:`start_frame`, which C3 verbs do not have); False is the paper's
         plain generation. ``samples`` trajectories are drawn from the
         trajectory distribution.
         """
-        from .frames import generation_input, make_frame, to_intrinsic, with_start_frame
+        from .frames import generation_input
         from .generator import TrajectoryDistribution
 
         fn = "generate"
@@ -164,18 +164,10 @@ class VerbModel:
             fail(fn, "start_frame", "True or False", repr(start_frame), TypeError)
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
-        means, covars = self.hmm.means_, self._full_covars()
-        if start_frame and self.start_frame is not None and self.type != "C3":
-            frame = make_frame(self.type, x_traj, x_ref, scene.center)
-            if not frame.valid:
-                fail(fn, "reference", f"a reference that defines a {self.type} frame",
-                     f"{ref_name!r}, a degenerate one ({frame.why})")
-            means, covars = with_start_frame(means, covars, *self.start_frame,
-                                             to_intrinsic(x_traj, frame))
         gi = generation_input(
-            means, covars, self.durations, self.type, x_traj,
+            self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
-            windows=self.windows,
+            windows=self.windows, start_frame=self.start_frame if start_frame else None,
         )
         dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
                                                   self.windows)
