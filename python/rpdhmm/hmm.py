@@ -93,6 +93,16 @@ def _describe(value: Any) -> str:
     return f"{type(value).__name__} {value!r}"[:200]
 
 
+def _check_tol(tol: Any, function: str) -> float:
+    """An EM tolerance in nats per frame: a real number, -inf allowed, not NaN or +inf."""
+    if isinstance(tol, (bool, np.bool_)) or not isinstance(
+            tol, (int, float, np.integer, np.floating)):
+        fail(function, "tol", "a real number", _describe(tol), TypeError)
+    if np.isnan(tol) or tol == np.inf:
+        fail(function, "tol", "a number (or -inf to run all iterations)", str(tol))
+    return float(tol)
+
+
 class LeftToRightHMM:
     """Left-to-right Gaussian HMM trained by EM (paper eq. 8), see the module doc.
 
@@ -222,16 +232,14 @@ class LeftToRightHMM:
 
     def _em_settings(self, function: str) -> tuple[int, float, float]:
         n_iter = check_positive_int(self.n_iter, function, "n_iter", minimum=0)
-        tol, floor = self.tol, self.covar_floor
-        for name, value in (("tol", tol), ("covar_floor", floor)):
-            if isinstance(value, (bool, np.bool_)) or not isinstance(
-                    value, (int, float, np.integer, np.floating)):
-                fail(function, name, "a real number", _describe(value), TypeError)
-        if np.isnan(tol) or tol == np.inf:
-            fail(function, "tol", "a number (or -inf to run all iterations)", str(tol))
+        tol = _check_tol(self.tol, function)
+        floor = self.covar_floor
+        if isinstance(floor, (bool, np.bool_)) or not isinstance(
+                floor, (int, float, np.integer, np.floating)):
+            fail(function, "covar_floor", "a real number", _describe(floor), TypeError)
         if not np.isfinite(floor) or floor < 0:
             fail(function, "covar_floor", "a finite number >= 0", str(floor))
-        return n_iter, float(tol), float(floor)
+        return n_iter, tol, float(floor)
 
     def _sequences(self, X: Any, lengths: Any, function: str, dim: int | None,
                    min_length: int) -> tuple[np.ndarray, np.ndarray]:
@@ -406,10 +414,7 @@ class LeftToRightHMM:
         args = self._model_args(fn)
         _, tol_default, floor = self._em_settings(fn)
         n_iter = check_positive_int(n_iter, fn, "n_iter", minimum=0)
-        tol = tol_default if tol is None else tol
-        if isinstance(tol, (bool, np.bool_)) or not isinstance(
-                tol, (int, float, np.integer, np.floating)) or np.isnan(tol) or tol == np.inf:
-            fail(fn, "tol", "a number (or -inf to run all iterations)", _describe(tol))
+        tol = tol_default if tol is None else _check_tol(tol, fn)
         X, lengths = self._sequences(X, lengths, fn, self.means_.shape[1], self._min_length())
         if lengths.size < 2:
             fail(fn, "lengths", "at least 2 sequences (one is left out)",
