@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "random_matrix.hpp"
+#include "test_support.hpp"
 #include "rpdhmm/cholmod_generator.hpp"
 #include "rpdhmm/generator.hpp"
 

@@ -1,4 +1,4 @@
-#include "random_matrix.hpp"
+#include "test_support.hpp"
 #include "rpdhmm/frames.hpp"
 
 #include <gtest/gtest.h>
@@ -21,6 +21,7 @@ using rpdhmm::VectorXd;
 
 namespace {
 
+using rpdhmm_test::message_of;
 using rpdhmm_test::random_matrix;
 
 VectorXd vec(std::initializer_list<double> v) {
@@ -36,15 +37,6 @@ const VectorXd kNone;
 RowMatrixXd random_spd(Index D, std::mt19937& gen) {
   const RowMatrixXd A = random_matrix(gen, D, D);
   return A * A.transpose() + RowMatrixXd::Identity(D, D);
-}
-
-std::string message_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "no exception";
 }
 
 }  // namespace

@@ -4,7 +4,7 @@
 #include <random>
 #include <string>
 
-#include "random_matrix.hpp"
+#include "test_support.hpp"
 #include "rpdhmm/banded.hpp"
 #include "rpdhmm/generator.hpp"
 
@@ -19,6 +19,7 @@ using IndexVector = Eigen::Matrix<Index, Eigen::Dynamic, 1>;
 
 namespace {
 
+using rpdhmm_test::message_of;
 using rpdhmm_test::random_matrix;
 
 // d x d SPD with eigenvalues roughly in [0.5, 5].
@@ -87,16 +88,6 @@ RowMatrixXd dense_solution(const DeltaWindows& w, const Problem& p, Index T, Ind
 
 double rel_err(const RowMatrixXd& a, const RowMatrixXd& b) {
   return (a - b).norm() / std::max(1e-300, b.norm());
-}
-
-template <typename F>
-std::string message_of(F&& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "(no exception)";
 }
 
 }  // namespace

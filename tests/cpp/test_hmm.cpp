@@ -1,4 +1,4 @@
-#include "random_matrix.hpp"
+#include "test_support.hpp"
 #include "rpdhmm/hmm.hpp"
 
 #include <gtest/gtest.h>
@@ -23,6 +23,7 @@ using rpdhmm::VectorXd;
 
 namespace {
 
+using rpdhmm_test::message_of;
 using rpdhmm_test::random_matrix;
 
 const double kNegInf = -std::numeric_limits<double>::infinity();
@@ -115,15 +116,6 @@ IndexVector lengths_of(std::initializer_list<Index> l) {
   Index k = 0;
   for (Index x : l) v[k++] = x;
   return v;
-}
-
-std::string message_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "no exception";
 }
 
 }  // namespace
@@ -448,11 +440,6 @@ TEST(Hmm, LeaveOneOutEqualsEmOnTheOthersFromTheFullModel) {
   rpdhmm::EmOptions o;
   const HmmParams p = rpdhmm::uniform_segmentation(X, one, 3, CovarianceType::kFull, false,
                                                    true, 1e-3);
-  try {
-    rpdhmm::leave_one_out(p, X, one, o);
-    FAIL() << "one sequence was accepted";
-  } catch (const std::invalid_argument& err) {
-    EXPECT_NE(std::string(err.what()).find("at least 2 sequences"), std::string::npos)
-        << err.what();
-  }
+  const std::string msg = message_of([&] { rpdhmm::leave_one_out(p, X, one, o); });
+  EXPECT_NE(msg.find("at least 2 sequences"), std::string::npos) << msg;
 }

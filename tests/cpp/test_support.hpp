@@ -1,7 +1,10 @@
-// Random test matrices shared by the C++ tests.
+// Helpers shared by the C++ tests: random matrices and error messages.
 #pragma once
 
+#include <functional>
 #include <random>
+#include <stdexcept>
+#include <string>
 
 #include "rpdhmm/fwd.hpp"
 
@@ -15,6 +18,16 @@ rpdhmm::RowMatrixXd random_matrix(Generator& gen, rpdhmm::Index rows, rpdhmm::In
   rpdhmm::RowMatrixXd a(rows, cols);
   for (rpdhmm::Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
   return a;
+}
+
+/// The message of the std::invalid_argument `f` throws, or "no exception".
+inline std::string message_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "no exception";
 }
 
 }  // namespace rpdhmm_test
