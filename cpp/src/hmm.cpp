@@ -33,6 +33,9 @@ constexpr Index kChunk = 128;
 constexpr Index kStateBlock = 4;
 // Sequences are reduced in at most this many fixed blocks (independent of threads).
 constexpr Index kMaxBlocks = 64;
+// A multiple of the number of doubles in every SIMD packet Eigen uses (2 for
+// SSE2, 4 for AVX, 8 for AVX-512): the exp buffer is padded to it.
+constexpr Index kExpPacket = 8;
 
 const char* topology_name(bool allow_skip) { return allow_skip ? "with skips" : "without skips"; }
 
@@ -364,6 +367,7 @@ class Worker {
     beta_.assign(static_cast<size_t>(m.N) + 2, 0.0);
     tmp_.assign(static_cast<size_t>(m.N) + 2, 0.0);
     gamma_.assign(static_cast<size_t>(m.N), 0.0);
+    exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
     scratch_.reset(m.N, m.D, m.full);
   }
 
@@ -507,8 +511,16 @@ class Worker {
     *log_offset = mx;
     for (Index j = 0; j < lo; ++j) e[j] = 0.0;
     for (Index j = hi + 1; j < N; ++j) e[j] = 0.0;
-    Eigen::Map<Eigen::ArrayXd> ev(e + lo, hi - lo + 1);
-    ev = (ev - mx).exp();  // Eigen's vectorised exp
+    // Eigen's vectorised exp, on a copy at the start of an aligned buffer whose
+    // length is a multiple of every packet size: every element then goes
+    // through the packet exp. Applied to e + lo in place, Eigen would peel
+    // elements up to the first vector-aligned address with the scalar std::exp
+    // (which rounds differently), and which elements those are would depend on
+    // where the heap put e_, so results would change from run to run with AVX.
+    const Index n = hi - lo + 1;
+    exp_work_.head(n) = Eigen::Map<const Eigen::ArrayXd>(e + lo, n) - mx;
+    exp_work_ = exp_work_.exp();
+    std::copy(exp_work_.data(), exp_work_.data() + n, e + lo);
     double c = 0.0;
     for (Index j = lo; j <= hi; ++j) c += (cur[j] *= e[j]);
     if (!(c >= kMinScale) || !std::isfinite(c)) return 0.0;
@@ -699,6 +711,7 @@ class Worker {
   std::vector<double> z_;
   std::vector<double> e_, a_, inv_c_, chunk_e_, row_a_, row_b_, beta_, tmp_, gamma_;
   std::vector<uint8_t> back_;
+  Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
   Stats scratch_;
 };
 
