@@ -1,33 +1,34 @@
 #!/usr/bin/env bash
-# Run every test of rpdhmm: set up (scripts/setup.sh), build and run the C++
-# tests with ctest, again under AddressSanitizer and UndefinedBehaviorSanitizer
-# (scripts/sanitize.sh, its own build directory), then the Python tests with
-# pytest.
+# Run every test of rpdhmm: set up (scripts/setup.sh test), run the C++ tests
+# with ctest in the build setup.sh made (the one pytest imports), again under
+# AddressSanitizer and UndefinedBehaviorSanitizer (scripts/sanitize.sh, its own
+# build directory, with a bounded fuzz run), then the Python tests with pytest.
+# Arguments are passed to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh
+start=$SECONDS
+stage() { echo "== $1 (at $((SECONDS - start)) s)"; }
+
+stage "set-up (scripts/setup.sh test)"
+bash scripts/setup.sh test
 export PATH="$PWD/.venv/bin:$PATH"
 JOBS="${JOBS:-$(nproc)}"
 
-echo "== lint (ruff)"
+stage "lint (ruff)"
 .venv/bin/python -m ruff check python tests bench tools
 
-echo "== C++ tests (ctest)"
-cmake -S . -B build/cpp -G Ninja -DCMAKE_BUILD_TYPE=Release -DRPDHMM_BUILD_TESTS=ON \
-  -DPython_EXECUTABLE="$PWD/.venv/bin/python" > build-cpp-configure.log 2>&1 \
-  || { cat build-cpp-configure.log; exit 1; }
-rm -f build-cpp-configure.log
-cmake --build build/cpp -j "$JOBS"
-ctest --test-dir build/cpp --output-on-failure -j "$JOBS"
+stage "C++ tests (ctest, in build/python: the build the Python package uses)"
+ctest --test-dir build/python --output-on-failure -j "$JOBS"
 
-echo "== C++ tests under AddressSanitizer and UndefinedBehaviorSanitizer (ctest)"
+stage "C++ tests under AddressSanitizer and UndefinedBehaviorSanitizer (ctest)"
 bash scripts/sanitize.sh build/cpp-sanitize
 
-echo "== Python tests (pytest)"
+stage "Python tests (pytest)"
 set +e
 .venv/bin/python -m pytest "$@"
 rc=$?
 set -e
+echo "== done in $((SECONDS - start)) s"
 if [ $rc -eq 5 ]; then
   echo "pytest collected no tests: that is a failure here"
   exit 1

@@ -59,6 +59,15 @@ from .model import Generated, Model, ModelFormatError, Recognition, VerbModel
 __version__: str = _core.__version__
 
 
+def build_info() -> dict:
+    """How the compiled kernels were built: ``version``, ``native`` (compiled
+    for the build machine's CPU, as ``scripts/setup.sh`` does), ``simd``
+    (Eigen's instruction sets), ``fma``, ``eigen`` (its version), ``cholmod``.
+    Results are bit-identical run to run and thread to thread in every build;
+    builds with different instruction sets may differ in the last bits."""
+    return dict(_core.build_info())
+
+
 def __getattr__(name: str):
     if name == "robot":  # needs Pinocchio: imported on first use
         import importlib
@@ -95,6 +104,7 @@ __all__ = [
     "VerbModel",
     "VerbReport",
     "__version__",
+    "build_info",
     "candidate_features",
     "features",
     "generation_error",

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['DeltaWindows', 'Frame', 'TrajectorySystem', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_check_params', 'hmm_feature_variances', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
+__all__: list[str] = ['DeltaWindows', 'Frame', 'TrajectorySystem', 'build_info', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_check_params', 'hmm_feature_variances', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
 class DeltaWindows:
     """
     An ordered list of odd-length delta windows (paper eq. 4-6).
@@ -134,6 +134,10 @@ class Frame:
         """
         Why the candidate is degenerate, or ''.
         """
+def build_info() -> dict:
+    """
+    How the compiled kernels were built: version, native (compiled for the build machine's CPU), simd (Eigen's instruction sets), fma, eigen (its version), cholmod.
+    """
 def candidate_features(type: str, features: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], windows: DeltaWindows) -> tuple[numpy.ndarray, numpy.typing.NDArray[numpy.bool], list[str]]:
     """
     Intrinsic features in every candidate frame: ((C, F, K*m), valid (C,), why [C]).

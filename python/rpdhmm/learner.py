@@ -807,7 +807,6 @@ def report_dict(report: VerbReport) -> dict[str, Any]:
         },
         "cv_scores": {str(n): v for n, v in report.cv_scores.items()},
         "n_states": report.n_states,
-        "seconds": report.seconds,
     }
 
 

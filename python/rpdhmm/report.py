@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__, figures
+from ._io import atomic_write_text
 from .data import Scene
 from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Experiment, make_experiment
 from .evaluation import generation_error
@@ -300,8 +301,8 @@ def results_dict(res: ExperimentResults, **extra: Any) -> dict[str, Any]:
     ``table2`` verb -> chosen type, ``states`` verb -> chosen state count,
     ``reference_accuracy``, ``recognition_accuracy``, ``D`` verb -> {L: D},
     ``D_anchoring`` verb -> {"origin", "paper"} at the largest L with the
-    default pin, ``D_variants`` (every variant), ``learn_seconds, ``seed``,
-    ``version``, plus ``extra``.
+    default pin, ``D_variants`` (every variant), ``seed``, ``version``, plus
+    ``extra``. Wall-clock times are in :func:`timings_dict`.
     """
     Lmax = max(res.sizes)
     doc = {
@@ -319,7 +320,6 @@ def results_dict(res: ExperimentResults, **extra: Any) -> dict[str, Any]:
         "D_anchoring": {v: {"origin": _num(d["origin/frame"]), "paper": _num(d["paper/frame"])}
                         for v, d in res.D_variants.items()},
         "D_variants": {v: {k: _num(x) for k, x in d.items()} for v, d in res.D_variants.items()},
-        "learn_seconds": {v: float(s) for v, s in res.learn_seconds.items()},
         "type_scores": {
             v: {t: {"raw": _num(s.loglik_per_frame), "penalised": _num(s.penalised_per_frame),
                     "reduces_to": s.reduces_to, "error": s.error}
@@ -328,6 +328,20 @@ def results_dict(res: ExperimentResults, **extra: Any) -> dict[str, Any]:
         },
         "cv_scores": {v: {str(n): _num(s) for n, s in r.cv_scores.items()}
                       for v, r in res.reports[Lmax].items()},
+    }
+    doc.update(extra)
+    return doc
+
+
+def timings_dict(res: ExperimentResults, **extra: Any) -> dict[str, Any]:
+    """The experiment's wall-clock times (``timings.json``), kept apart from
+    ``results.json`` so that the same seed writes the same results file:
+    ``learn_seconds`` verb -> seconds at the largest L, ``experiment_seconds``,
+    plus ``extra``."""
+    doc = {
+        "version": __version__,
+        "seed": res.seed,
+        "learn_seconds": {v: float(s) for v, s in res.learn_seconds.items()},
         "experiment_seconds": float(res.total_seconds),
     }
     doc.update(extra)
@@ -466,18 +480,19 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
                            reference_by_verb=_reference_table(res, exp))
     blocks = _document(res, exp, summary, figs, out)
     seconds = time.perf_counter() - t0
-    summary["demo_seconds"] = seconds
     blocks.append(Paragraph(f"Wall time of the whole demo (experiment, figures, robot, "
                             f"report): {seconds:.1f} s."))
     files = {
         "markdown": out / "report.md",
         "html": out / "report.html",
         "json": out / "results.json",
+        "timings": out / "timings.json",
     }
-    files["markdown"].write_text(to_markdown(blocks), encoding="utf-8")
-    files["html"].write_text(to_html(blocks, _TITLE), encoding="utf-8")
-    files["json"].write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n",
-                             encoding="utf-8")
+    atomic_write_text(files["markdown"], to_markdown(blocks))
+    atomic_write_text(files["html"], to_html(blocks, _TITLE))
+    atomic_write_text(files["json"], json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    timings = timings_dict(res, demo_seconds=seconds)
+    atomic_write_text(files["timings"], json.dumps(timings, indent=2, allow_nan=False) + "\n")
     tick(total, "done")
     return Demo(out, res, exp, summary, blocks, figs, seconds, files)
 

@@ -41,17 +41,21 @@ def _has_pinocchio() -> bool:
 @pytest.fixture(scope="module")
 def demo_dir(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("demo")
-    env = dict(os.environ, MPLBACKEND="Agg")
-    proc = subprocess.run(
-        [sys.executable, "-m", "rpdhmm", "demo", "--out", str(out), "--seed", str(SEED),
-         "--sizes", ",".join(map(str, SIZES)), "--states", ",".join(map(str, STATES))],
-        capture_output=True, text=True, env=env, timeout=300,
-    )
+    proc = _run_demo(out)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "\r" not in proc.stderr and "[####" not in proc.stderr  # not a terminal: no bar
     assert "report.md" in proc.stdout
     return out
+
+
+def _run_demo(out: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run(
+        [sys.executable, "-m", "rpdhmm", "demo", "--out", str(out), "--seed", str(SEED),
+         "--sizes", ",".join(map(str, SIZES)), "--states", ",".join(map(str, STATES))],
+        capture_output=True, text=True, env=env, timeout=300,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -63,6 +67,11 @@ def api():
 @pytest.fixture(scope="module")
 def results(demo_dir) -> dict:
     return json.loads((demo_dir / "results.json").read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def timings(demo_dir) -> dict:
+    return json.loads((demo_dir / "timings.json").read_text(encoding="utf-8"))
 
 
 @pytest.fixture(scope="module")
@@ -95,14 +104,27 @@ def test_results_json_equals_the_api(results, api):
         # the default (origin anchoring, frame pin) is what D holds
         assert results["D_anchoring"][verb]["origin"] == pytest.approx(
             results["D"][verb][str(Lmax)], rel=1e-12)
-    assert set(results["learn_seconds"]) == set(api.learn_seconds)
-    assert all(s > 0 for s in results["learn_seconds"].values())
     for verb, rep in api.reports[Lmax].items():
         for t, s in rep.type_scores.items():
             assert results["type_scores"][verb][t]["raw"] == pytest.approx(s.loglik_per_frame)
 
 
-def test_report_md_carries_the_numbers(markdown, results, api):
+def test_timings_json_holds_the_wall_clock_times(results, timings, api):
+    assert set(timings["learn_seconds"]) == set(api.learn_seconds)
+    assert all(s > 0 for s in timings["learn_seconds"].values())
+    assert timings["demo_seconds"] >= timings["experiment_seconds"] > 0
+    assert timings["seed"] == results["seed"] == SEED
+    # results.json holds no wall-clock time, so that it is the same every run
+    assert not [k for k in results if "seconds" in k]
+
+
+def test_a_second_run_writes_the_same_results_json(demo_dir, tmp_path):
+    proc = _run_demo(tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "results.json").read_bytes() == (demo_dir / "results.json").read_bytes()
+
+
+def test_report_md_carries_the_numbers(markdown, results, timings, api):
     Lmax = max(SIZES)
     fmt = report.fmt
     for verb, per in api.D.items():
@@ -115,7 +137,7 @@ def test_report_md_carries_the_numbers(markdown, results, api):
         d = api.D_variants[verb]
         assert (f"| {verb} | {r.chosen_type} | " + " | ".join(
             fmt(d[k]) for k in report._VARIANTS) in markdown)
-        assert f"| {verb} | {fmt(results['learn_seconds'][verb])} |" in markdown
+        assert f"| {verb} | {fmt(timings['learn_seconds'][verb])} |" in markdown
     right, total = api.reference_counts
     assert f"{right}/{total}" in markdown
     assert f"{100 * api.recognition_accuracy:.1f} %" in markdown
@@ -166,7 +188,8 @@ def test_robot_section(results, markdown):
 
 def test_robot_section_says_so_without_pinocchio(monkeypatch):
     monkeypatch.setitem(sys.modules, "rpdhmm.robot", None)
-    monkeypatch.delattr(rpdhmm, "robot", raising=False)
+    if "robot" in vars(rpdhmm):  # not getattr: that would import it lazily
+        monkeypatch.delattr(rpdhmm, "robot")
     summary = report.execute_on_robot(np.zeros((5, 2)))
     assert summary["available"] is False and summary["reason"]
 
