@@ -2,7 +2,7 @@
 # Run every test of rpdhmm: set up (scripts/setup.sh test), run the C++ tests
 # with ctest in the build setup.sh made (the one pytest imports), again under
 # AddressSanitizer and UndefinedBehaviorSanitizer (scripts/sanitize.sh, its own
-# build directory, with a bounded fuzz run), then the Python tests with pytest.
+# build directory), then the Python tests with pytest.
 # Arguments are passed to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -28,7 +28,6 @@ set +e
 .venv/bin/python -m pytest "$@"
 rc=$?
 set -e
-echo "== done in $((SECONDS - start)) s"
 if [ $rc -eq 5 ]; then
   echo "pytest collected no tests: that is a failure here"
   exit 1

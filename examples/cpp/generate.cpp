@@ -2,9 +2,9 @@
 // move the model to a new scene (eq. 12-14), pin the start (eq. 15) and
 // generate the maximum-likelihood trajectory with its uncertainty (eq. 24).
 //
-// Build against an installed rpdhmm:
-//   find_package(rpdhmm REQUIRED)
-//   target_link_libraries(generate PRIVATE rpdhmm::rpdhmm)
+// Build against an installed rpdhmm with examples/cpp/CMakeLists.txt:
+//   cmake -S examples/cpp -B build/example -DCMAKE_PREFIX_PATH=/usr/local
+//   cmake --build build/example && build/example/generate
 #include <rpdhmm/rpdhmm.hpp>
 
 #include <cmath>

@@ -351,6 +351,7 @@ def _generate(args: argparse.Namespace, model, scene):
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    _require("matplotlib", "drawing the report's figures")
     from .learner import LearnerConfig
     from .report import run_demo
 
@@ -478,6 +479,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
+    if args.plot:
+        _require("matplotlib", "drawing --plot")
     from .data import load_scene, write_trajectory_csv
 
     samples = [("--samples", _sample_path(args.output, k)) for k in range(1, args.samples + 1)
@@ -663,6 +666,8 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         from . import robot
     except ImportError as err:
         raise _ToolMissing(str(err)) from None
+    if args.plot:
+        _require("matplotlib", "drawing --plot")
     from .data import load_scene
 
     plots = [f"{args.plot}_{name}.png" for name in ("joints", "tool_path")] if args.plot else []
@@ -724,6 +729,23 @@ def _cmd_execute(args: argparse.Namespace) -> int:
 
 class _ToolMissing(Exception):
     """An optional dependency of a subcommand is not installed."""
+
+
+#: The extra of pyproject.toml that installs each optional module.
+_EXTRA_OF = {"matplotlib": "plot", "pinocchio": "robot"}
+
+
+def _require(module: str, what: str) -> None:
+    """Refuse, before any work is done, a request that needs an optional module
+    that is not installed, naming the extra that installs it."""
+    import importlib
+
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        extra = _EXTRA_OF[module]
+        raise _ToolMissing(f"{what} needs {module}, which is not installed: "
+                           f'pip install "rpdhmm[{extra}]"') from None
 
 
 # ----------------------------------------------------------------------------- parser

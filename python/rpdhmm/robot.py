@@ -48,7 +48,8 @@ except ImportError:  # pragma: no cover - scipy is optional
 try:
     import pinocchio as pin
 except ImportError as exc:  # pragma: no cover - exercised only without pin
-    raise ImportError("rpdhmm.robot needs Pinocchio: pip install pin") from exc
+    raise ImportError('rpdhmm.robot needs Pinocchio, which is not installed: '
+                      'pip install "rpdhmm[robot]"') from exc
 
 from rpdhmm import robots as _robots
 from rpdhmm._io import atomic_write, atomic_write_text

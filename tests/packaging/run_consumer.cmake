@@ -22,6 +22,11 @@ run(${CMAKE_COMMAND} --build "${WORK_DIR}/build" --config ${CONFIG})
 find_program(consumer NAMES consumer PATHS "${WORK_DIR}/build" "${WORK_DIR}/build/${CONFIG}"
              NO_DEFAULT_PATH REQUIRED)
 run("${consumer}")
-find_program(example NAMES generate PATHS "${WORK_DIR}/build" "${WORK_DIR}/build/${CONFIG}"
+
+# The README's C++ example, as the README builds it (examples/cpp/CMakeLists.txt).
+run(${CMAKE_COMMAND} -S "${EXAMPLE_SOURCE_DIR}" -B "${WORK_DIR}/example" -G "${CMAKE_GENERATOR}"
+    -DCMAKE_BUILD_TYPE=${CONFIG} "-DCMAKE_PREFIX_PATH=${prefix}")
+run(${CMAKE_COMMAND} --build "${WORK_DIR}/example" --config ${CONFIG})
+find_program(example NAMES generate PATHS "${WORK_DIR}/example" "${WORK_DIR}/example/${CONFIG}"
              NO_DEFAULT_PATH REQUIRED)
 run("${example}")

@@ -228,6 +228,43 @@ def test_generate_without_output_writes_csv_to_stdout(work, model_path, request_
     assert "rpdhmm generate: place-on" in err  # the summary goes to stderr
 
 
+def _run_without(module: str, argv) -> subprocess.CompletedProcess:
+    """The CLI in a process where ``module`` cannot be imported."""
+    code = (f"import sys; sys.modules[{module!r}] = None\n"
+            "from rpdhmm.cli import main\nsys.exit(main(sys.argv[1:]))")
+    return subprocess.run([sys.executable, "-c", code, *map(str, argv)], capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.mark.parametrize("sub", ["demo", "generate", "execute"])
+def test_drawing_without_matplotlib_is_refused_before_any_work(sub, work, model_path,
+                                                                request_place_on):
+    r = request_place_on
+    out = work / f"nomatplotlib-{sub}"
+    gen = [model_path, "--scene", r["scene"], "--verb", "place-on", "--trajector",
+           r["trajector"], "--reference", r["reference"]]
+    argv = {"demo": ["demo", "--out", out],
+            "generate": ["generate", *gen, "-o", f"{out}.csv", "--plot", f"{out}.png"],
+            "execute": ["execute", *gen, "-o", f"{out}.csv", "--plot", out]}[sub]
+    proc = _run_without("matplotlib", argv)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith(f"rpdhmm {sub}: error: drawing ")
+    assert 'needs matplotlib, which is not installed: pip install "rpdhmm[plot]"' in proc.stderr
+    assert not [p for p in work.iterdir() if p.name.startswith(f"nomatplotlib-{sub}")]
+
+
+def test_generate_without_matplotlib_still_writes_csv(work, model_path, request_place_on):
+    r = request_place_on
+    out = work / "nomatplotlib-ok.csv"
+    proc = _run_without("matplotlib", [
+        "generate", model_path, "--scene", r["scene"], "--verb", "place-on", "--trajector",
+        r["trajector"], "--reference", r["reference"], "-o", out])
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_text(encoding="utf-8").startswith("x,y\n")
+
+
 def test_generate_c3_verb_needs_no_reference(model_path, request_place_on, capsys):
     r = request_place_on
     code, out, _ = run(["generate", model_path, "--scene", r["scene"], "--verb", "raise",
