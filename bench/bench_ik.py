@@ -24,14 +24,15 @@ Peers, run in the same process on the same targets:
   a ``PostureTask`` toward the rest posture, the configuration limits of the
   model (``ConfigurationLimit``) and a ``VelocityLimit``, each step a QP
   solved by daqp through qpsolvers (pink's examples pick daqp when it is
-  installed: a dual active-set solver for small dense QPs, the fastest of
-  daqp, proxqp and quadprog here, and proxqp at its default tolerance steps
-  past the limits). Its gains are set to rpdhmm's (see ``_PinkIK``) and it is
-  stopped by rpdhmm's rule (same tolerances, iteration cap and stall test)
-  with the same restarts. Three variants: the posture task always on (as
-  pink's examples), switched off below rpdhmm's posture threshold (rpdhmm's
-  schedule), and no posture task. Skipped, with a printed line, when
-  pin-pink or daqp is not installed.
+  installed: a dual active-set solver for small dense QPs, MIT-licensed, as
+  fast as quadprog (GPL) on these QPs, about 4 times faster than proxqp, which
+  at its default tolerance steps past the limits). Its gains are set to
+  rpdhmm's (see ``_PinkIK``) and it is stopped by rpdhmm's rule (same
+  tolerances, iteration cap and stall test) with the same restarts. Three
+  variants: the posture task always on (as pink's examples), switched off
+  below rpdhmm's posture threshold (rpdhmm's schedule), and no posture task.
+  Skipped, with a printed line, when pin-pink (>= 4.4) or daqp is not
+  installed.
 * on the PA-10, the damped least-squares loop of Pinocchio's
   inverse-kinematics example (examples/inverse-kinematics.py,
   ``v = -J^T (J J^T + 1e-12 I)^-1 e`` on the SE(3) log error, integrated with
@@ -40,7 +41,9 @@ Peers, run in the same process on the same targets:
 
 BLAS/OpenMP threads are pinned to 1 (environment before numpy is imported,
 and threadpoolctl when available). Times are wall-clock medians over repeats
-(min in brackets); the machine's load average is printed with the results.
+(min in brackets) and medians of the process's CPU time, which a loaded
+machine inflates less; the machine's load average is printed with the
+results.
 
     python bench/bench_ik.py [--quick]
 """
