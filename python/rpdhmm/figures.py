@@ -17,7 +17,12 @@ camera's 320 x 240 plane with y pointing up and equal axis scales.
   requests in one scene.
 - :func:`error_vs_size` -- Fig. 9: generation error D against L per verb.
 - :func:`generated_trajectory` -- one generated trajectory with its samples
-  and 1-σ ellipses (``rpdhmm generate --plot``).
+  and 1-σ band (``rpdhmm generate --plot``).
+- :func:`frame_types` -- the four intrinsic coordinate systems C1-C4 in one
+  scene (docs/frames.md).
+
+A legend lists only what is drawn, and a title names only what is visible:
+the tests check every legend entry against the drawn artists.
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ __all__ = [
     "PAPER_ORDER",
     "combinations",
     "error_vs_size",
+    "frame_types",
     "generated_trajectory",
     "output_densities",
     "save",
@@ -52,6 +58,9 @@ PAPER_ORDER = ("place-on", "jump-over", "move-closer", "move-away", "raise", "pu
 _TYPES = ("C1", "C2", "C3", "C4")
 _DELTA_NAMES = ("position", "Δ (velocity)", "Δ² (acceleration)")
 _DELTA_UNITS = ("px", "px/frame", "px/frame²")
+#: Where each frame type has its origin (docs/frames.md).
+_ORIGINS = {"C1": "the reference", "C2": "the reference", "C3": "the start x(0)",
+            "C4": "the workspace centre"}
 
 
 def _figure(**kw):
@@ -130,18 +139,64 @@ def draw_scene(ax, scene: Scene, roles: Mapping[str, str] | None = None) -> None
                     bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
 
 
+def _tint(colour, amount: float = 0.55):
+    """``colour`` mixed with white: an opaque light shade, so that overlapping
+    parts of a band do not darken."""
+    from matplotlib.colors import to_rgb
+
+    rgb = np.asarray(to_rgb(colour))
+    return tuple(rgb + (1.0 - rgb) * amount)
+
+
+def draw_band(ax, x: np.ndarray, cov: np.ndarray, colour, label: str | None = None):
+    """The 1-σ band of a trajectory: the union of the 1-σ ellipses of every
+    frame's position covariance, one opaque light patch under the trajectory.
+    Its label (default) gives the largest standard deviation, so a band
+    narrower than the line is still read right. Returns the patch."""
+    from matplotlib.patches import Ellipse, PathPatch
+    from matplotlib.path import Path as MplPath
+
+    x = np.asarray(x, dtype=float)
+    cov = np.asarray(cov, dtype=float)
+    paths = []
+    for t in range(len(x)):
+        w, h, ang = ellipse_1sigma(cov[t])
+        e = Ellipse(tuple(x[t]), w, h, angle=ang)
+        paths.append(e.get_patch_transform().transform_path(e.get_path()))
+    sigma = _largest_sigma(cov)
+    if label is None:
+        label = f"1-σ band (largest σ {sigma:.1f} px)"
+    patch = PathPatch(MplPath.make_compound_path(*paths), fc=_tint(colour), ec="none",
+                      lw=0, zorder=1.6, label=label)
+    ax.add_patch(patch)
+    return patch
+
+
+def _largest_sigma(cov: np.ndarray) -> float:
+    """The largest standard deviation of a (T, m, m) stack of covariances."""
+    cov = np.asarray(cov, dtype=float)
+    if not cov.size:
+        return 0.0
+    vals = np.linalg.eigvalsh(0.5 * (cov + np.swapaxes(cov, -1, -2)))
+    return float(np.sqrt(max(vals.max(), 0.0)))
+
+
 def draw_generated(ax, g: Generated, colour: str, label: str, *, ellipses: int = 0,
-                   samples: bool = True, lw: float = 2.0) -> None:
-    """A generated trajectory: samples (thin), ``ellipses`` 1-σ position
-    ellipses spread along it, the mean (thick) and its end point."""
+                   samples: bool = True, lw: float = 2.0, band: bool = False,
+                   samples_label: str | None = None) -> None:
+    """A generated trajectory: with ``band`` its 1-σ band, samples (thin; the
+    first one carries ``samples_label``), ``ellipses`` 1-σ position ellipse
+    outlines spread along it, the mean (thick) and its end point."""
     x = g.trajectory
+    if band:
+        draw_band(ax, x, g.covariance, colour)
     if samples:
-        for s in g.samples:
-            ax.plot(s[:, 0], s[:, 1], "-", color=colour, lw=0.6, alpha=0.35, zorder=2)
+        for i, s in enumerate(g.samples):
+            ax.plot(s[:, 0], s[:, 1], "-", color=colour, lw=0.6, alpha=0.6, zorder=2,
+                    label=samples_label if i == 0 and samples_label else None)
     if ellipses > 0:
         for t in np.unique(np.linspace(0, len(x) - 1, ellipses).round().astype(int)):
-            _add_ellipse(ax, x[t], g.covariance[t], fc=colour, ec=colour, alpha=0.15, lw=0.5,
-                         zorder=2)
+            _add_ellipse(ax, x[t], g.covariance[t], fill=False, ec=colour, lw=0.8, zorder=2)
     ax.plot(x[:, 0], x[:, 1], "-", color=colour, lw=lw, label=label, zorder=3)
     ax.plot(x[-1, 0], x[-1, 1], "o", color=colour, ms=5, zorder=4)
 
@@ -189,6 +244,10 @@ def output_densities(model: VerbModel, title: str | None = None):
         ax.set_title(f"k = {k}: {name}", fontsize=10)
         ax.set_xlabel(f"{model.type} x [{unit}]")
         ax.set_ylabel(f"{model.type} y [{unit}]")
+        if k == 0:
+            ax.plot(0.0, 0.0, "+", color="#b30000", ms=12, mew=2, zorder=4,
+                    label=f"origin: {_ORIGINS.get(model.type, 'the frame origin')}")
+            ax.legend(loc="best", fontsize=8)
         ax.set_aspect("equal", adjustable="datalim")
         ax.autoscale_view()
         ax.grid(alpha=0.25)
@@ -210,14 +269,35 @@ def type_scores(scores: Mapping[str, Mapping[str, Any]], chosen: Mapping[str, st
     ``scores``: verb -> type -> an object with ``loglik_per_frame``,
     ``penalised_per_frame``, ``reduces_to`` and ``error`` (a
     :class:`rpdhmm.learner.TypeScore`); ``chosen``: verb -> chosen type.
-    Bars: raw (light) and penalised (dark); a type equivalent to a simpler
-    one is hatched and labelled, a type that could not be fitted is "n/a".
+    Bars: raw (light, plain) and penalised (dark, hatched), so the two read
+    apart when the penalty is too small to change the height; the legend
+    gives the largest penalty. A type equivalent to a simpler one is faded
+    and labelled "≡C3" (it is not a candidate of its own); a type that could
+    not be fitted is "n/a". The legend lists only what is drawn.
     """
     verbs = list(scores)
     ncols = 4
     nrows = max(1, -(-len(verbs) // ncols))
     fig = _figure(figsize=(13, 3.3 * nrows + 0.6), layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False)
+    penalty = max([_finite(s.loglik_per_frame) - _finite(s.penalised_per_frame)
+                   for per in scores.values() for s in per.values()
+                   if math.isfinite(_finite(s.loglik_per_frame) - _finite(s.penalised_per_frame))]
+                  or [0.0])
+    pen_label = (f"penalised: log|O_R| nats charged per estimated reference (C1, C2; "
+                 f"here at most {penalty:.3f} nats/frame)")
+    eq_label = "equivalent to a simpler type (faded, ≡ names it)"
+    spare_legend = len(verbs) < nrows * ncols  # a free panel holds the legend
+    if spare_legend:
+        pen_label, eq_label = _wrap(pen_label, 34), _wrap(eq_label, 34)
+    labelled: set[str] = set()
+
+    def once(label: str) -> str | None:
+        if label in labelled:
+            return None
+        labelled.add(label)
+        return label
+
     for idx in range(nrows * ncols):
         ax = axes[idx // ncols][idx % ncols]
         if idx >= len(verbs):
@@ -236,14 +316,15 @@ def type_scores(scores: Mapping[str, Mapping[str, Any]], chosen: Mapping[str, st
         x = np.arange(len(types))
         for j, t in enumerate(types):
             s = per[t]
-            hatch = "//" if s.reduces_to else None
             if np.isfinite(raw[j]):
+                alpha = 0.35 if s.reduces_to else None
+                raw_label = once(eq_label) if s.reduces_to else once("raw")
+                pen_bar_label = None if s.reduces_to else once(pen_label)
                 ax.bar(x[j] - 0.2, raw[j] - floor, 0.38, bottom=floor, color="#9ecae1",
-                       edgecolor="black", lw=0.5, hatch=hatch,
-                       label="raw" if j == 0 else None)
-                ax.bar(x[j] + 0.2, pen[j] - floor, 0.38, bottom=floor, color="#3182bd",
-                       edgecolor="black", lw=0.5, hatch=hatch,
-                       label="penalised (references' description length)" if j == 0 else None)
+                       edgecolor="black", lw=0.5, alpha=alpha, label=raw_label)
+                ax.bar(x[j] + 0.2, (pen[j] if np.isfinite(pen[j]) else raw[j]) - floor, 0.38,
+                       bottom=floor, color="#3182bd", edgecolor="black", lw=0.5, hatch="///",
+                       alpha=alpha, label=pen_bar_label)
             else:
                 ax.text(x[j], floor + 0.1 * span, "n/a", ha="center", fontsize=8)
             bar_top = np.nanmax([raw[j], pen[j]]) if np.isfinite(raw[j]) else floor
@@ -256,22 +337,34 @@ def type_scores(scores: Mapping[str, Mapping[str, Any]], chosen: Mapping[str, st
                 ax.text(x[j], label_y, "chosen", ha="center", va="bottom", fontsize=8,
                         fontweight="bold", color="#b30000")
         ax.set_xticks(x, types)
+        ax.set_xlim(-0.6, len(types) - 0.4)  # room for a type without bars ("n/a")
         ax.set_ylim(floor, top)
         ax.set_title(f"({chr(ord('a') + idx)}) {verb}", fontsize=10)
         ax.set_xlabel("intrinsic coordinate system")
         ax.set_ylabel("log-likelihood / frame [nats]")
         ax.grid(axis="y", alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    if len(verbs) < nrows * ncols:
+    found: dict[str, Any] = {}
+    for row in axes:
+        for ax in row:
+            for h, lb in zip(*ax.get_legend_handles_labels()):
+                found.setdefault(lb, h)
+    order = [lb for lb in ("raw", pen_label, eq_label) if lb in found]
+    handles = [found[lb] for lb in order]
+    if spare_legend:
         spare = axes[-1][-1]
         spare.set_visible(True)
         spare.axis("off")
-        spare.legend(handles, labels, loc="center", fontsize=9,
-                     title="bars (hatched: equivalent to a simpler type)", title_fontsize=8)
+        spare.legend(handles, order, loc="center", fontsize=8.5)
     else:
-        fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize=9)
+        fig.legend(handles, order, loc="outside lower center", ncols=len(order), fontsize=9)
     fig.suptitle(title or "Average log-likelihood of the intrinsic coordinate systems")
     return fig
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def _finite(v: Any) -> float:
@@ -325,8 +418,8 @@ def training_sizes(scene: Scene, trajector: str, landmark: str | None,
 def combinations(scene: Scene, requests: Sequence[tuple[str, str, str | None]],
                  generated: Sequence[Generated], title: str | None = None):
     """Fig. 8: one panel per (verb, trajector, landmark) request in ``scene``
-    with its trajectory, 1-σ ellipses and samples, and a last panel with all
-    of them."""
+    with its trajectory, 1-σ band (its largest σ in the panel's title) and
+    samples, and a last panel with all of them."""
     from matplotlib import colormaps
 
     n = len(requests)
@@ -342,8 +435,9 @@ def combinations(scene: Scene, requests: Sequence[tuple[str, str, str | None]],
         if lm:
             roles[lm] = "landmark"
         draw_scene(ax, scene, roles)
-        draw_generated(ax, g, colours[i], verb, ellipses=8)
-        _image_axes(ax, f"{tags[i]} [{verb}, {traj}, {lm or '-'}]",
+        draw_generated(ax, g, colours[i], verb, band=True, lw=1.0)
+        _image_axes(ax, f"{tags[i]} [{verb}, {traj}, {lm or '-'}]; largest σ "
+                    f"{_largest_sigma(g.covariance):.1f} px",
                     points=[x.trajectory for x in generated])
     ax = axes[n // ncols][n % ncols]
     draw_scene(ax, scene)
@@ -354,7 +448,8 @@ def combinations(scene: Scene, requests: Sequence[tuple[str, str, str | None]],
     for j in range(n + 1, nrows * ncols):
         axes[j // ncols][j % ncols].set_visible(False)
     fig.suptitle(title or "Generated trajectories for several [verb, trajector, landmark] "
-                 "(thin: samples from the trajectory distribution; shaded: 1-σ)")
+                 "(light band: 1-σ of each position, narrow where σ is small; thin lines: "
+                 "samples)")
     return fig
 
 
@@ -396,7 +491,7 @@ def error_vs_size(D: Mapping[str, Mapping[int, float]], title: str | None = None
 
 def generated_trajectory(scene: Scene, g: Generated, trajector: str,
                          reference: str | None = None, title: str | None = None):
-    """One generated trajectory in its scene, with samples and 1-σ ellipses.
+    """One generated trajectory in its scene, with samples and its 1-σ band.
 
     The view is the 320 x 240 image plane, widened when the trajectory or
     the objects leave it; only m = 2.
@@ -411,13 +506,115 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
         roles[reference] = "landmark"
     draw_scene(ax, scene, roles)
     label = g.verb or "generated"
-    draw_generated(ax, g, "#2ca02c", f"{label} (mean)", ellipses=10)
-    if len(g.samples):
-        ax.plot([], [], "-", color="#2ca02c", lw=0.6, alpha=0.5,
-                label=f"{len(g.samples)} samples")
+    draw_generated(ax, g, "#2ca02c", f"{label} (mean)", band=True, lw=1.2,
+                   samples_label=f"{len(g.samples)} samples" if len(g.samples) else None)
     _image_axes(ax, points=[g.trajectory, *g.samples, *scene.objects.values()])
-    ax.legend(loc="upper right", fontsize=8)
+    handles, labels = ax.get_legend_handles_labels()
+    order = sorted(range(len(labels)), key=lambda i: (not labels[i].endswith("(mean)"),
+                                                       "samples" in labels[i]))
+    ax.legend([handles[i] for i in order], [labels[i] for i in order], loc="upper right",
+              fontsize=8)
     ax.set_title(title or f"{label}: trajector {trajector}"
                  + (f", reference {reference}" if reference else "")
-                 + f" ({len(g.trajectory)} frames; shaded: 1-σ)", fontsize=10)
+                 + f" ({len(g.trajectory)} frames)", fontsize=10)
+    return fig
+
+
+# ----------------------------------------------------------------------------- frames C1-C4
+
+_FRAME_TITLES = {
+    "C1": "C1: origin at the reference ({ref}), camera axes;\n"
+          "x mirrored when the start lies at smaller x (det −1)",
+    "C2": "C2: origin at the reference ({ref});\n"
+          "x toward the start, y turned +90° from it (det +1)",
+    "C3": "C3: origin at the trajector's start,\ncamera axes",
+    "C4": "C4: origin at the workspace centre,\ncamera axes",
+}
+
+
+def frame_types(scene: Scene | None = None, trajector: str = "cup", reference: str = "box",
+                other_start: Sequence[float] | None = (255.0, 40.0),
+                point: Sequence[float] = (40.0, 30.0), axis_length: float = 40.0,
+                title: str | None = None):
+    """The four intrinsic coordinate systems (Sec. III-B) in one scene.
+
+    One panel per type: the frame built by :func:`rpdhmm.make_frame` from the
+    trajector's start and ``reference`` (its origin and axes x′, y′ as
+    arrows), and where the intrinsic point ``point`` lies in the world -- the
+    place a verb learned in that frame would send the trajector. With
+    ``other_start`` the same is drawn dashed for the trajector starting
+    there instead: C1 mirrors, C2 turns, C3 moves along, C4 stays. The
+    default scene has the cup left of the box and the other start right of
+    it. Only m = 2.
+    """
+    from .frames import make_frame, to_world
+
+    if scene is None:
+        scene = Scene({trajector: [80.0, 140.0], reference: [190.0, 70.0]})
+    for name, value in (("trajector", trajector), ("reference", reference)):
+        if value not in scene.objects:
+            raise ValueError(f"rpdhmm.figures.frame_types: argument {name!r}: expected an "
+                             f"object of the scene {list(scene.objects)}, got {value!r}")
+    if scene.m != 2:
+        raise ValueError("rpdhmm.figures.frame_types: argument 'scene': expected a 2-D "
+                         f"scene, got m = {scene.m}")
+    p = np.asarray(point, dtype=float)
+    starts = [("start", np.asarray(scene[trajector], dtype=float), "-", "#d62728")]
+    if other_start is not None:
+        starts.append(("other", np.asarray(other_start, dtype=float), "--", "white"))
+    ref = np.asarray(scene[reference], dtype=float)
+    centre = np.asarray(scene.center, dtype=float)
+    others = {k: v for k, v in scene.objects.items() if k != trajector}
+    axis_colours = ("#e6550d", "#31a354")
+
+    fig = _figure(figsize=(11.0, 8.8), layout="constrained")
+    axes = fig.subplots(2, 2).ravel()
+    first = True
+    for ax, kind in zip(axes, _TYPES):
+        rest = Scene(others, scene.center) if others else None
+        if rest is not None:
+            draw_scene(ax, rest, {reference: "landmark"} if kind in ("C1", "C2") else {})
+        points = [centre, ref]
+        for tag, x1, ls, face in starts:
+            frame = make_frame(kind, x1, ref, centre)
+            origin = np.asarray(frame.origin, dtype=float)
+            mine = tag == "start"
+            ax.plot(*x1, "s", ms=11, mfc=face, mec="#d62728", mew=1.2, zorder=6,
+                    label=(f"{trajector}: start, its frame solid" if mine
+                           else f"{trajector}: another start, its frame dashed")
+                    if first else None)
+            if mine:
+                ax.annotate(trajector, tuple(x1), xytext=(0, -13), textcoords="offset points",
+                            ha="center", va="top", fontsize=7.5, zorder=6)
+            for axis in (0, 1):
+                direction = np.asarray(frame.R)[:, axis]
+                tip = origin + axis_length * direction
+                ax.annotate("", xy=tuple(tip), xytext=tuple(origin), zorder=7,
+                            arrowprops=dict(arrowstyle="-|>", color=axis_colours[axis],
+                                            lw=2.0 if mine else 1.4, ls=ls,
+                                            shrinkA=0, shrinkB=0,
+                                            alpha=1.0 if mine else 0.8),
+                            ).set_gid(f"{kind} {tag} axis {axis}")
+                name_at = origin + (axis_length + 9.0) * direction
+                ax.text(*name_at, "x′" if axis == 0 else "y′", ha="center", va="center",
+                        fontsize=9, color=axis_colours[axis],
+                        fontweight="bold" if mine else "normal", zorder=7)
+                points += [tip, name_at]
+            world = to_world(p, frame)
+            ax.plot(*world, "*", ms=14, mfc="#6a3d9a" if mine else "white", mec="#6a3d9a",
+                    mew=1.2, zorder=8,
+                    label=(f"p′ = ({p[0]:g}, {p[1]:g}) in the frame, in the world" if mine
+                           else "p′ for the other start") if first else None)
+            ax.plot(*zip(origin, world), ":", color="#6a3d9a", lw=1.0, zorder=4)
+            points += [x1, world, origin]
+        ax.plot(*centre, "x", color="0.3", ms=9, mew=2, zorder=5,
+                label="workspace centre" if first else None)
+        _image_axes(ax, _FRAME_TITLES[kind].format(ref=reference), points=points)
+        first = False
+    handles, labels = axes[0].get_legend_handles_labels()
+    order = sorted(range(len(labels)), key=lambda i: ("p′" in labels[i], "centre" in labels[i]))
+    fig.legend([handles[i] for i in order], [labels[i] for i in order],
+               loc="outside lower center", ncols=3, fontsize=9)
+    fig.suptitle(title or "The intrinsic coordinate systems C1-C4 in one scene: each frame "
+                 "puts the same intrinsic point p′ elsewhere", fontsize=11)
     return fig

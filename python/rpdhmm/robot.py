@@ -1506,8 +1506,11 @@ def _figure(**kw):
 def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
     """Joint angles over time, one panel per joint, with the position limits.
 
-    Non-converged waypoints are marked. Returns the matplotlib Figure and
-    writes it to ``path`` when given (format from the suffix, e.g. .png).
+    Each panel spans the angles reached; a limit is drawn (dashed) when it
+    lies within that view, and every panel states its limits and how close
+    the joint came to them. Non-converged waypoints are marked. The legend
+    lists only what is drawn. Returns the matplotlib Figure and writes it to
+    ``path`` when given (format from the suffix, e.g. .png).
     """
     traj = _check_traj(traj)
     nq = len(traj.joint_names)
@@ -1517,23 +1520,30 @@ def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
     bad = ~traj.converged
     deg = np.rad2deg
+    entries: dict[str, Any] = {}
     for j in range(nrows * ncols):
         ax = axes[j // ncols][j % ncols]
         if j >= nq:
             ax.set_visible(False)
             continue
-        ax.plot(traj.times, deg(traj.q[:, j]), color="C0", label="joint angle")
-        ax.axhline(deg(traj.lower[j]), color="C3", ls="--", lw=1, label="limits")
-        ax.axhline(deg(traj.upper[j]), color="C3", ls="--", lw=1)
-        if bad.any():
-            ax.plot(traj.times[bad], deg(traj.q[bad, j]), "x", color="C3", label="IK not converged")
+        (line,) = ax.plot(traj.times, deg(traj.q[:, j]), color="C0", label="joint angle")
+        entries.setdefault("joint angle", line)
         span = deg(traj.upper[j] - traj.lower[j])
         lo_v, hi_v = deg(traj.q[:, j].min()), deg(traj.q[:, j].max())
         pad = max(0.1 * (hi_v - lo_v), 0.02 * span, 1.0)
-        ax.set_ylim(
-            max(deg(traj.lower[j]), lo_v) - pad - 0.05 * span,
-            min(deg(traj.upper[j]), hi_v) + pad + 0.05 * span,
-        )
+        view = (max(deg(traj.lower[j]), lo_v) - pad - 0.05 * span,
+                min(deg(traj.upper[j]), hi_v) + pad + 0.05 * span)
+        ax.set_ylim(*view)
+        for limit in (deg(traj.lower[j]), deg(traj.upper[j])):
+            if view[0] <= limit <= view[1]:
+                shown = "limits" not in entries
+                hline = ax.axhline(limit, color="C3", ls="--", lw=1,
+                                   label="limits" if shown else "_limit")
+                entries.setdefault("limits", hline)
+        if bad.any():
+            (marks,) = ax.plot(traj.times[bad], deg(traj.q[bad, j]), "x", color="C3",
+                               label="IK not converged")
+            entries.setdefault("IK not converged", marks)
         ax.set_ylabel(f"{traj.joint_names[j]} [deg]")
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
@@ -1552,8 +1562,15 @@ def plot_joints(traj: JointTrajectory, path: str | Path | None = None):
             fontsize=8,
             color="C3",
         )
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=9)
+    # With sharex only the last row numbers the time axis; a column that ends
+    # a row earlier numbers it on its own last panel.
+    for c in range(ncols):
+        col = [axes[r][c] for r in range(nrows) if r * ncols + c < nq]
+        if col:
+            col[-1].xaxis.set_tick_params(labelbottom=True)
+    order = [k for k in ("joint angle", "limits", "IK not converged") if k in entries]
+    fig.legend([entries[k] for k in order], order, loc="outside lower center",
+               ncols=len(order), fontsize=9)
     fig.suptitle(
         f"{traj.robot_name}: joint trajectory ({len(traj.times)} waypoints, "
         f"time scale x{traj.time_scale:.2f}, peak |qdot|/limit "
@@ -1590,7 +1607,7 @@ def plot_tool_path(traj: JointTrajectory, path: str | Path | None = None):
         ax.grid(alpha=0.3)
     ax_top.legend(fontsize=8, loc="best")
     err_mm = np.maximum(traj.position_error * 1e3, 1e-12)
-    ax_err.semilogy(traj.times, err_mm, color="C0", label="position residual")
+    ax_err.semilogy(traj.times, err_mm, color="C0", label="position residual [mm]")
     ax_err.semilogy(
         traj.times,
         np.maximum(np.rad2deg(traj.orientation_error), 1e-12),

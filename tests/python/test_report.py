@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import figure_checks
 import numpy as np
 import pytest
 
@@ -28,6 +29,7 @@ SEED = 3
 SIZES = (2, 4)
 STATES = (6, 10)
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _has_pinocchio() -> bool:
@@ -325,3 +327,154 @@ def test_ellipse_of_a_covariance():
 def test_run_demo_refuses_bad_sizes(tmp_path):
     with pytest.raises(ValueError, match="sizes"):
         report.run_demo(tmp_path, sizes=[0, 12], executor="serial")
+
+
+# --------------------------------------------------------------------------
+# figures show what their legends and titles say
+# --------------------------------------------------------------------------
+
+
+def _all_figures(api) -> dict:
+    """Every figure of rpdhmm.figures, drawn from the small experiment."""
+    Lmax = max(SIZES)
+    model = api.models[Lmax]
+    reports = api.reports[Lmax]
+    exp = rpdhmm.make_experiment(SEED)
+    demo, req = next((d, r) for d, r in zip(exp.test, exp.requests) if d.verb == "place-on")
+    gen = {L: api.models[L].generate(req.scene, "place-on", req.trajector,
+                                     report.request_reference(api.models[L], "place-on",
+                                                              req.reference))
+           for L in SIZES}
+    gen8 = [model.generate(report.FIG8_SCENE, v, t, report.request_reference(model, v, r),
+                           samples=2, seed=1) for v, t, r in report.FIG8_REQUESTS]
+    return {
+        "fig5": figures.output_densities(model["place-on"]),
+        "fig6": figures.type_scores({v: r.type_scores for v, r in reports.items()},
+                                    {v: r.chosen_type for v, r in reports.items()}),
+        "fig7": figures.training_sizes(req.scene, req.trajector, req.reference,
+                                       demo.trajectory, gen),
+        "fig8": figures.combinations(report.FIG8_SCENE, report.FIG8_REQUESTS, gen8),
+        "fig9": figures.error_vs_size(api.D),
+        "generated": figures.generated_trajectory(report.FIG8_SCENE, gen8[0], "obj3", "obj2"),
+        "frames": figures.frame_types(),
+    }
+
+
+def test_every_legend_entry_is_drawn(api):
+    for name, fig in _all_figures(api).items():
+        assert figure_checks.untrue_legend_entries(fig) == [], name
+
+
+def _type_scores(reduces: bool):
+    from rpdhmm.learner import TypeScore
+
+    per = {"C1": TypeScore("C1", -9.0, -9.03, ["box"] * 3, reduces_to="C3" if reduces else None),
+           "C2": TypeScore("C2", -10.0, -10.03, ["box"] * 3),
+           "C3": TypeScore("C3", -9.5, -9.5, ["x0"] * 3),
+           "C4": TypeScore("C4", -12.0, -12.0, ["center"] * 3)}
+    return {"place-on": per, "raise": dict(per)}, {"place-on": "C2", "raise": "C3"}
+
+
+def _bar_pairs(ax):
+    """(raw, penalised) bar pairs of one Fig. 6 panel, in type order."""
+    bars = sorted((p for c in ax.containers for p in c), key=lambda p: p.get_x())
+    assert len(bars) % 2 == 0
+    return list(zip(bars[::2], bars[1::2]))
+
+
+def test_fig6_penalised_bars_differ_from_raw_ones_and_the_legend_is_true(api):
+    reports = api.reports[max(SIZES)]
+    for scores, chosen in (
+        ({v: r.type_scores for v, r in reports.items()},
+         {v: r.chosen_type for v, r in reports.items()}),
+        _type_scores(False),
+        _type_scores(True),
+    ):
+        fig = figure_checks.render(figures.type_scores(scores, chosen))
+        assert figure_checks.untrue_legend_entries(fig) == []
+        panels = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
+        assert len(panels) == len(scores)
+        for ax, per in zip(panels, scores.values()):
+            pairs = _bar_pairs(ax)
+            assert len(pairs) == len(per)
+            for (raw, pen), s in zip(pairs, per.values()):
+                # the two bars of a type look different even when their heights agree
+                assert pen.get_hatch() and raw.get_hatch() != pen.get_hatch()
+                # a type equivalent to a simpler one is drawn faded, the others are not
+                assert ((raw.get_alpha() or 1.0) < 1.0) == bool(s.reduces_to)
+        text = figure_checks.legend_texts(fig).lower()
+        reduces = any(s.reduces_to for per in scores.values() for s in per.values())
+        # the legend speaks of hatching and equivalent types only for what is drawn
+        assert ("equivalent" in text) == reduces, text
+        assert "hatch" not in text or any(
+            p.get_hatch() for ax in panels for pair in _bar_pairs(ax) for p in pair)
+        pen_entry = next(lb for lb in figure_checks.legend_labels(fig)
+                         if lb.startswith("penalised"))
+        (entry, _), = figure_checks.labelled_artists(fig, pen_entry)
+        assert all(p.get_hatch() for p in entry)
+
+
+def _band(ax):
+    return [a for a in (*ax.patches, *ax.collections) if a.get_label().startswith("1-σ band")]
+
+
+def test_trajectory_figures_draw_the_1sigma_band_they_announce(api):
+    figs = _all_figures(api)
+    for name in ("fig8", "generated"):
+        fig = figure_checks.render(figs[name])
+        panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_title() != "all requests"]
+        assert panels
+        for ax in panels:
+            bands = _band(ax)
+            assert len(bands) == 1, (name, ax.get_title())
+            assert figure_checks.is_drawn(bands[0], ax)
+            face = bands[0].get_facecolor()
+            assert np.asarray(face).reshape(-1, 4)[:, 3].min() > 0
+        assert "shaded" not in figure_checks.titles(fig)
+
+
+def test_the_band_spans_one_standard_deviation_across_the_path():
+    T, sigma = 40, 4.0
+    x = np.column_stack([np.linspace(60.0, 260.0, T), np.full(T, 120.0)])
+    g = rpdhmm.Generated(x, np.tile(np.eye(2) * sigma**2, (T, 1, 1)), np.empty((0, T, 2)),
+                         verb="slide")
+    scene = rpdhmm.Scene({"cup": x[0], "box": [160.0, 60.0]})
+    fig = figure_checks.render(figures.generated_trajectory(scene, g, "cup"))
+    ax = fig.axes[0]
+    (band,) = _band(ax)
+    ext = band.get_window_extent().transformed(ax.transData.inverted())
+    assert ext.y0 == pytest.approx(120.0 - sigma, abs=0.05)
+    assert ext.y1 == pytest.approx(120.0 + sigma, abs=0.05)
+    assert ext.x0 == pytest.approx(60.0 - sigma, abs=0.05)
+    assert "4.0 px" in band.get_label()
+
+
+def test_fig5_marks_the_frame_origin(api):
+    model = api.models[max(SIZES)]["place-on"]
+    fig = figure_checks.render(figures.output_densities(model))
+    labels = figure_checks.legend_labels(fig)
+    assert any(lb.startswith("origin") for lb in labels), labels
+    assert figure_checks.untrue_legend_entries(fig) == []
+
+
+def test_frame_types_figure_draws_the_library_frames():
+    scene = rpdhmm.Scene({"cup": [80.0, 140.0], "box": [190.0, 70.0]})
+    other = np.array([255.0, 40.0])
+    fig = figure_checks.render(figures.frame_types(scene, "cup", "box", other_start=other))
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title().split(":")[0] for ax in panels] == ["C1", "C2", "C3", "C4"]
+    for ax, kind in zip(panels, ("C1", "C2", "C3", "C4")):
+        arrows = {t.get_gid(): t for t in ax.texts if t.get_gid()}
+        for start, x1 in (("start", scene["cup"]), ("other", other)):
+            frame = rpdhmm.make_frame(kind, x1, scene["box"], scene.center)
+            for axis in (0, 1):
+                arrow = arrows[f"{kind} {start} axis {axis}"]
+                origin, tip = np.asarray(arrow.xyann), np.asarray(arrow.xy)
+                np.testing.assert_allclose(origin, frame.origin, atol=1e-9)
+                direction = (tip - origin) / np.linalg.norm(tip - origin)
+                np.testing.assert_allclose(direction, frame.R[:, axis], atol=1e-9)
+    # C1 mirrors x for the start left of the box, not for the one on its right
+    c1 = {t.get_gid(): t for t in panels[0].texts if t.get_gid()}
+    assert c1["C1 start axis 0"].xy[0] < scene["box"][0] < c1["C1 other axis 0"].xy[0]
+    assert figure_checks.untrue_legend_entries(fig) == []
+

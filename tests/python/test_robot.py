@@ -8,6 +8,7 @@ import json
 import math
 from pathlib import Path
 
+import figure_checks
 import numpy as np
 import pytest
 
@@ -572,6 +573,47 @@ def test_plots_render_with_labelled_axes(tmp_path, arc_traj):
         for ax in fig.axes:
             if ax.get_visible():
                 assert ax.get_xlabel() and ax.get_ylabel(), (name, ax)
+
+
+def test_joint_plot_legend_lists_only_what_is_drawn(arc_traj):
+    fig = plot_joints(arc_traj)
+    assert figure_checks.untrue_legend_entries(fig) == []
+
+
+def test_joint_plot_draws_the_limits_a_joint_comes_near(arc_traj):
+    import dataclasses
+
+    lower = arc_traj.lower.copy()
+    upper = arc_traj.upper.copy()
+    j = 3  # E1: put its upper limit 4 degrees above the largest angle reached
+    upper[j] = arc_traj.q[:, j].max() + math.radians(4.0)
+    near = dataclasses.replace(arc_traj, lower=lower, upper=upper)
+    fig = figure_checks.render(plot_joints(near))
+    assert "limits" in figure_checks.legend_labels(fig)
+    assert figure_checks.untrue_legend_entries(fig) == []
+    ax = [a for a in fig.axes if a.get_visible()][j]
+    drawn = [ln for ln in ax.lines if ln.get_color() == "C3" and figure_checks.is_drawn(ln, ax)]
+    assert [ln.get_ydata()[0] for ln in drawn] == [pytest.approx(math.degrees(upper[j]))]
+
+
+def test_joint_plot_numbers_the_time_axis_of_every_column(arc_traj):
+    fig = figure_checks.render(plot_joints(arc_traj))
+    axes = [a for a in fig.axes if a.get_visible()]
+    columns: dict[float, list] = {}
+    for ax in axes:
+        columns.setdefault(round(ax.get_position().x0, 3), []).append(ax)
+    assert len(columns) == 2
+    for col in columns.values():
+        bottom = min(col, key=lambda a: a.get_position().y0)
+        labels = [t for t in bottom.get_xticklabels() if t.get_visible() and t.get_text()]
+        assert labels and bottom.get_xlabel() == "time [s]"
+
+
+def test_tool_path_plot_names_the_units_of_its_legend(arc_traj):
+    fig = plot_tool_path(arc_traj)
+    assert figure_checks.untrue_legend_entries(fig) == []
+    labels = figure_checks.legend_labels(fig)
+    assert "position residual [mm]" in labels
 
 
 # --------------------------------------------------------------------------
