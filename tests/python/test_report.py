@@ -478,3 +478,13 @@ def test_frame_types_figure_draws_the_library_frames():
     assert c1["C1 start axis 0"].xy[0] < scene["box"][0] < c1["C1 other axis 0"].xy[0]
     assert figure_checks.untrue_legend_entries(fig) == []
 
+
+def test_frame_figure_tool_writes_a_small_png(tmp_path):
+    out = tmp_path / "frames.png"
+    proc = subprocess.run([sys.executable, str(REPO / "tools" / "frame_figure.py"), "-o",
+                           str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_bytes()[:8] == PNG_MAGIC
+    assert out.stat().st_size < 200_000
+    committed = REPO / "docs" / "frames.png"
+    assert committed.read_bytes()[:8] == PNG_MAGIC and committed.stat().st_size < 200_000
