@@ -383,7 +383,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
               f"x{rob['velocity_scale_factor']:.2f}")
     else:
         print(f"  robot: not run ({rob.get('reason')})")
-    print(f"  wrote {demo.files['markdown']}, {demo.files['html']}, {demo.files['json']} and "
+    print(f"  wrote {demo.files['markdown']}, {demo.files['html']}, {demo.files['json']}, "
+          f"{demo.files['timings']} and "
           f"{len(demo.figures)} figures in {demo.seconds:.1f} s")
     return 0
 
