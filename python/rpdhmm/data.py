@@ -34,12 +34,13 @@ what was found.  The parts are also available as attributes.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import re
-import secrets
 import shutil
+import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _io
 from ._io import atomic_write_text
 
 __all__ = [
@@ -1116,6 +1118,16 @@ def save_dataset(
     next to ``path_dir`` and then renamed into place, so ``path_dir`` is never
     half-written.  An existing non-empty ``path_dir`` is replaced entirely
     when ``overwrite`` is true, otherwise ``FileExistsError`` is raised.
+
+    The replacement is safe against a kill at any point: the new directory
+    and the old one swap names in one step (``renameat2(RENAME_EXCHANGE)``);
+    where the system cannot do that, the old directory is renamed to a hidden
+    ``.<name>.<hex>.old`` before the new one takes its name, and the next
+    :func:`save_dataset` or :func:`load_dataset` of ``path_dir`` renames a
+    leftover ``.old`` back when ``path_dir`` is missing.  A ``path_dir`` that
+    is a symbolic link is written through (the directory it names is
+    replaced, the link stays).  A failed save leaves nothing new behind,
+    not even the parent directories it created.
     """
     demos = _check_demos_for_saving(demos, "save_dataset")
     truth = (
@@ -1123,17 +1135,24 @@ def save_dataset(
         if ground_truth is not None
         else None
     )
-    target = Path(path_dir)
+    given = Path(path_dir)
+    target = Path(os.path.realpath(given)) if os.path.islink(given) else given
+    _recover_replacement(target, clean=True)
     if target.exists():
         if not target.is_dir():
-            raise FileExistsError(f"{target}: exists and is not a directory")
+            raise FileExistsError(f"{given}: exists and is not a directory")
         if any(target.iterdir()) and not overwrite:
             raise FileExistsError(
-                f"{target}: directory is not empty (pass overwrite=True to replace it)"
+                f"{given}: directory is not empty (pass overwrite=True to replace it)"
             )
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.parent / f".{target.name}.{secrets.token_hex(6)}.tmp"
-    os.mkdir(tmp)
+    tmp = _io.temporary_name(target)
+    created = _missing_parents(target.parent)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.mkdir(tmp)
+    except OSError as err:
+        _remove_empty(created)
+        raise _in_dataset(err, given, tmp) from None
     try:
         (tmp / TRAJECTORY_DIR).mkdir()
         used: set[str] = set()
@@ -1160,19 +1179,130 @@ def save_dataset(
             with open(tmp / GROUND_TRUTH_NAME, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(_json_dumps(_truth_doc(truth)) + "\n")
         _swap_directory(tmp, target)
-    except BaseException:
+    except BaseException as err:
         shutil.rmtree(tmp, ignore_errors=True)
+        _remove_empty(created)
+        if isinstance(err, OSError):
+            raise _in_dataset(err, given, tmp) from None
         raise
-    return target / MANIFEST_NAME
+    return given / MANIFEST_NAME
+
+
+def _missing_parents(directory: Path) -> list[Path]:
+    """``directory`` and its ancestors that do not exist, deepest first: what
+    a save creates and a failed save removes again."""
+    missing = []
+    p = directory
+    while not os.path.lexists(p) and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    return missing
+
+
+def _remove_empty(directories: list[Path]) -> None:
+    for d in directories:  # deepest first
+        try:
+            os.rmdir(d)
+        except OSError:
+            break
+
+
+def _in_dataset(err: OSError, given: Path, tmp: Path) -> OSError:
+    """``err`` naming the dataset the caller asked for instead of the
+    temporary directory (a file in it keeps its place: <dataset>/trajectories/...),
+    and naming the dataset when it names no file (a full disk)."""
+    if err.errno is None:
+        return err
+    prefix = os.fspath(tmp)
+    name = None if err.filename is None else os.fspath(err.filename)
+    if name is None or name == prefix:
+        where = os.fspath(given)
+    elif name.startswith(prefix + os.sep):
+        where = os.fspath(given) + name[len(prefix):]
+    else:
+        return err
+    try:
+        new = type(err)(err.errno, err.strerror, where)
+    except TypeError:  # a subclass with its own constructor
+        return err
+    new.__traceback__ = err.__traceback__
+    return new
+
+
+_REPLACEMENT_PATTERN = r"^\.{name}\.[0-9a-f]{{12}}\.{kind}$"
+
+
+def _leftovers(target: Path, kind: str) -> list[Path]:
+    """The hidden ``.<name>.<hex>.<kind>`` directories (not links) beside ``target``."""
+    pattern = re.compile(_REPLACEMENT_PATTERN.format(name=re.escape(target.name), kind=kind))
+    try:
+        names = os.listdir(target.parent)
+    except OSError:
+        return []
+    out = []
+    for n in names:
+        p = target.parent / n
+        if pattern.match(n) and p.is_dir() and not p.is_symlink():
+            out.append(p)
+    return out
+
+
+def _recover_replacement(target: Path, *, clean: bool = False) -> Path | None:
+    """Undo a replacement of the dataset ``target`` that was killed between
+    its two renames: when ``target`` is missing, the newest leftover
+    ``.<name>.<hex>.old`` (the complete previous dataset) takes its name back.
+    With ``clean``, leftovers that are no longer needed are removed: ``.old``
+    directories when ``target`` exists, and ``.tmp`` directories of killed
+    saves older than :data:`rpdhmm._io.STALE_SECONDS`. Returns the directory
+    restored, if one was; errors are ignored (the caller reports what is
+    missing)."""
+    olds = _leftovers(target, "old")
+    restored = None
+    if olds and not os.path.lexists(target):
+        def changed(p: Path) -> float:
+            try:
+                return p.stat().st_ctime
+            except OSError:
+                return -math.inf
+        newest = max(olds, key=changed)
+        try:
+            os.rename(newest, target)
+            restored = newest
+            olds.remove(newest)
+        except OSError:
+            return None
+    if clean and os.path.lexists(target):
+        for p in olds:
+            shutil.rmtree(p, ignore_errors=True)
+        now = time.time()
+        uid = os.geteuid() if hasattr(os, "geteuid") else None
+        for p in _leftovers(target, "tmp"):
+            try:
+                stats = [p.stat()]
+                with contextlib.suppress(OSError):
+                    stats.append((p / TRAJECTORY_DIR).stat())
+            except OSError:
+                continue
+            if (uid is None or stats[0].st_uid == uid) and all(
+                    now - s.st_mtime > _io.STALE_SECONDS for s in stats):
+                shutil.rmtree(p, ignore_errors=True)
+    return restored
 
 
 def _swap_directory(tmp: Path, target: Path) -> None:
-    if target.exists() and not any(target.iterdir()):
+    """Give the complete directory ``tmp`` the name ``target``; whatever was
+    at ``target`` is removed. At every instant ``target`` holds the old or
+    the new dataset (see :func:`save_dataset`)."""
+    if target.is_dir() and not any(target.iterdir()):
         target.rmdir()
-    if not target.exists():
+    if not os.path.lexists(target):
         os.rename(tmp, target)
         return
-    backup = target.parent / f".{target.name}.{secrets.token_hex(6)}.old"
+    if _io.exchange(tmp, target):
+        # ``tmp`` now holds the old dataset.
+        shutil.rmtree(tmp, ignore_errors=True)
+        return
+    backup = _io.temporary_name(target, ".old")
     os.rename(target, backup)
     try:
         os.rename(tmp, target)
@@ -1206,6 +1336,7 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
     """
     root = Path(path_dir)
     manifest = root / MANIFEST_NAME
+    _recover_replacement(root)  # a replacement by save_dataset killed between its renames
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: not a dataset directory")
     doc = _read_json(manifest, "dataset manifest")

@@ -386,10 +386,15 @@ class Model:
             "verbs": [v.to_dict() for v in self.verbs.values()],
         }
 
+    def to_json(self) -> str:
+        """The text :meth:`save` writes (``rpdhmm train -o -`` prints it)."""
+        return json.dumps(self.to_dict(), allow_nan=False)
+
     def save(self, path: str | os.PathLike) -> None:
-        """Write the model as JSON (atomically: a temporary file, then a rename).
+        """Write the model as JSON (atomically: a temporary file, then a rename;
+        see :func:`rpdhmm._io.atomic_write` for links, devices and FIFOs).
         Floats are written at full precision, so load(save(m)) is exact."""
-        atomic_write_text(path, json.dumps(self.to_dict(), allow_nan=False))
+        atomic_write_text(path, self.to_json())
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Model:

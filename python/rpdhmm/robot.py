@@ -33,6 +33,8 @@ import enum
 import importlib.metadata
 import json
 import math
+import os
+import stat
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -1399,10 +1401,17 @@ def _check_traj(traj: Any) -> JointTrajectory:
 def save_trajectory_csv(traj: JointTrajectory, path: str | Path) -> None:
     """Write ``time`` and one column per joint (header = joint names), %.17g."""
     traj = _check_traj(traj)
+    with atomic_write(path, "w", encoding="utf-8", newline="\n") as fh:
+        _write_trajectory_csv_to(fh, traj)
+
+
+def _write_trajectory_csv_to(fh, traj: JointTrajectory) -> None:
+    """Write what :func:`save_trajectory_csv` writes to the open text file
+    ``fh`` (``rpdhmm execute -o -`` writes standard output)."""
+    traj = _check_traj(traj)
     header = ",".join(("time", *tuple(traj.joint_names)))
     table = np.column_stack([traj.times, traj.q])
-    with atomic_write(path, "w", encoding="utf-8", newline="\n") as fh:
-        np.savetxt(fh, table, delimiter=",", header=header, comments="", fmt="%.17g")
+    np.savetxt(fh, table, delimiter=",", header=header, comments="", fmt="%.17g")
 
 
 def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
@@ -1436,14 +1445,17 @@ _NPZ_ARRAYS = (
 )
 
 
-def save_trajectory_npz(traj: JointTrajectory, path: str | Path) -> None:
+def save_trajectory_npz(traj: JointTrajectory, path: str | Path, *,
+                        add_suffix: bool = True) -> None:
     """Write every field of a :class:`JointTrajectory` to an ``.npz`` file
-    (atomically; ``.npz`` is appended to a name without it, as ``np.savez`` does)."""
+    (atomically; ``.npz`` is appended to a name without it, as ``np.savez``
+    does, unless ``add_suffix`` is false or ``path`` is an existing device or
+    FIFO, which is written in place)."""
     traj = _check_traj(traj)
     arrays = {k: np.asarray(getattr(traj, k)) for k in _NPZ_ARRAYS}
     # np.savez's own rule for a file name: ".npz" is appended when missing.
     path = Path(path)
-    if not path.name.endswith(".npz"):
+    if add_suffix and not path.name.endswith(".npz") and not _is_special(path):
         path = path.with_name(path.name + ".npz")
     with atomic_write(path) as fh:
         np.savez(
@@ -1455,6 +1467,14 @@ def save_trajectory_npz(traj: JointTrajectory, path: str | Path) -> None:
             peak_velocity_ratio=np.array(traj.peak_velocity_ratio),
             **arrays,
         )
+
+
+def _is_special(path: Path) -> bool:
+    """``path`` exists and is not a regular file (a device, a FIFO)."""
+    try:
+        return not stat.S_ISREG(os.stat(path).st_mode)
+    except OSError:
+        return False
 
 
 def load_trajectory_npz(path: str | Path) -> JointTrajectory:
