@@ -22,16 +22,28 @@ object) ends with exit status 2 and one line on stderr,
 ``rpdhmm <subcommand>: error: <message>``; set ``RPDHMM_DEBUG=1`` to see
 the traceback instead. Output paths are checked before any work is done (an
 existing directory, a missing parent directory, an input file, the same file
-for two options are refused), and files are written atomically, so a refused
-or failed run leaves no output behind.
+for two options, a figure format matplotlib lacks are refused), and files are
+written atomically, so a refused or failed run leaves no output behind.
+
+Outputs follow one policy (``_OUTPUTS``, printed by ``--help``): a file is
+replaced like ``cp`` and ``gcc -o`` do, keeping its permissions, through a
+symbolic link; a device or a FIFO is written in place; ``-`` is standard
+output for the text outputs; only a directory that would be replaced whole
+(``simulate``'s data sets) needs ``--force``. A standard output closed by its
+reader ends the run quietly with status 141; characters the output encoding
+lacks are written as backslash escapes.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import math
 import os
+import shutil
+import stat
 import sys
 import threading
 import time
@@ -43,7 +55,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from . import __version__
-from ._io import atomic_write_text
+from ._io import atomic_write_text, output_target
 from .data import DataError
 
 __all__ = ["ProgressBar", "main"]
@@ -271,27 +283,77 @@ def _same_path(a: Path, b: Path) -> bool:
         return os.path.realpath(a) == os.path.realpath(b)
 
 
+#: An output path that means standard output.
+STDOUT = "-"
+
+#: Why an output option cannot be standard output.
+_NOT_TO_STDOUT = {"--plot": "a figure is binary", "--npz": "an .npz archive is binary"}
+
+
+def _is_dash(path: Any) -> bool:
+    return path is not None and os.fspath(path) == STDOUT
+
+
+def _is_standard_output(path: Any) -> bool:
+    """``path`` is '-' or the file standard output already goes to (such as
+    /dev/stdout, or the file of a shell's ``>``): the output is then written
+    to standard output itself, after whatever was printed before."""
+    if path is None:
+        return False
+    if _is_dash(path):
+        return True
+    try:
+        here = os.fstat(sys.stdout.fileno())
+        there = os.stat(path)
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+        return False
+    return (here.st_dev, here.st_ino) == (there.st_dev, there.st_ino)
+
+
 def _check_outputs(outputs: Sequence[tuple[str, Any]],
-                   inputs: Sequence[tuple[str, Any]] = ()) -> None:
+                   inputs: Sequence[tuple[str, Any]] = (), *,
+                   stdout: Sequence[str] = ()) -> None:
     """Refuse, before any work is done, output files that cannot be written:
-    a directory, a file in a directory that does not exist, a file that is
-    also one of the inputs or is written by two options. ``outputs`` and
-    ``inputs`` are (option, path) pairs; a path of None is left out."""
+    a directory, a socket, a file in a directory that does not exist or is not
+    writable, a file that is not writable, a file that is also one of the
+    inputs or is written by two options, '-' for an option that cannot write
+    standard output (``stdout`` lists the ones that can). ``outputs`` and
+    ``inputs`` are (option, path) pairs; a path of None is left out. A
+    character device (/dev/null) or a FIFO is written in place; an existing
+    file is replaced, through a symbolic link."""
     seen: list[tuple[str, Path]] = []
+    dash: str | None = None
     for option, path in outputs:
         if path is None:
             continue
+        if _is_dash(path):
+            if option not in stdout:
+                why = _NOT_TO_STDOUT.get(option, "it takes a file name")
+                raise ValueError(f"argument {option}: '-' (standard output) is not supported "
+                                 f"for {option} ({why}); give a file name")
+            if dash is not None:
+                raise ValueError(f"arguments {dash} and {option} both write standard output")
+            dash = option
+            continue
         p = Path(path)
-        if p.is_dir():
+        try:
+            kind, final, st = output_target(p)
+        except IsADirectoryError:
             raise ValueError(f"argument {option}: expected a file to write, got the directory "
-                             f"{p}")
-        parent = p.parent
-        if not parent.is_dir():
-            base = _first_existing(parent)
-            if base.is_dir():
-                raise ValueError(f"argument {option}: {p}: the directory {parent} does not "
-                                 "exist (create it first)")
-        _check_directory(option, parent, str(p))
+                             f"{p}") from None
+        except OSError as err:
+            raise ValueError(f"argument {option}: {_message(err)}") from None
+        if kind == "stream":  # written in place
+            if st is not None and stat.S_ISCHR(st.st_mode):
+                continue  # /dev/null and terminals may take several outputs
+        else:
+            parent = final.parent
+            if not parent.is_dir():
+                base = _first_existing(parent)
+                if base.is_dir():
+                    raise ValueError(f"argument {option}: {p}: the directory {parent} does not "
+                                     "exist (create it first)")
+            _check_directory(option, parent, str(p))
         for in_option, q in inputs:
             if q is not None and _same_path(p, Path(q)):
                 raise ValueError(f"argument {option}: {p} is also the input {in_option}; "
@@ -304,11 +366,39 @@ def _check_outputs(outputs: Sequence[tuple[str, Any]],
 
 def _check_output_directory(option: str, path: Any) -> Path:
     """An output directory: it is one or can be made (with its parents)."""
+    if _is_dash(path):
+        raise ValueError(f"argument {option}: '-' (standard output) is not supported for "
+                         f"{option} (it names a directory); give a directory")
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ValueError(f"argument {option}: expected a directory, got the file {p}")
     _check_directory(option, p, str(p))
     return p
+
+
+def _check_figure_format(option: str, path: Any) -> None:
+    """The figure format of ``path``'s suffix is one matplotlib writes (no
+    suffix: PNG), checked before the work rather than at the write."""
+    suffix = Path(path).suffix[1:].lower()
+    if not suffix:
+        return
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    known = sorted(FigureCanvasBase.get_supported_filetypes())
+    if suffix not in known:
+        raise ValueError(f"argument {option}: {path}: expected a figure file name ending in "
+                         f"one of {', '.join('.' + k for k in known)} (or no suffix: PNG), "
+                         f"got {Path(path).suffix!r}")
+
+
+def _write_text_output(path: Any, text: str) -> None:
+    """``text`` to standard output (see :func:`_is_standard_output`) or,
+    atomically, to the file ``path``."""
+    if _is_standard_output(path):
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    else:
+        atomic_write_text(path, text)
 
 
 def _dataset_files(path: Any) -> list[tuple[str, Path]]:
@@ -394,28 +484,57 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     out = _check_output_directory("-o/--output", args.output)
     scenes = out / "scenes"
+    requests = out / "requests.csv"
+    datasets = (out / "TA-9", out / "RA-5")
     # Every target is checked before the first is written, so that a refusal
-    # leaves nothing behind.
-    for target in (out / "TA-9", out / "RA-5", scenes):
+    # leaves nothing behind. A dataset is replaced whole (every file in it is
+    # deleted), so an existing one needs --force; the files (requests.csv,
+    # scenes/*.json) are replaced like any output file.
+    for target in (*datasets, scenes):
         if target.exists() and not target.is_dir():
             raise ValueError(f"argument -o/--output: {target}: expected a directory, got a file")
+    for target in datasets:
         if not args.force and target.is_dir() and any(target.iterdir()):
-            raise FileExistsError(f"{target} exists (use --force to overwrite)")
-    requests = out / "requests.csv"
+            raise FileExistsError(f"{target} exists (use --force to replace it and every file "
+                                  "in it)")
     if requests.is_dir():
         raise ValueError(f"argument -o/--output: {requests}: expected a file, got a directory")
-    if requests.exists() and not args.force:
-        raise FileExistsError(f"{requests} exists (use --force to overwrite)")
+    if os.path.lexists(requests):
+        try:
+            output_target(requests)
+        except OSError as err:
+            raise ValueError(f"argument -o/--output: {_message(err)}") from None
     exp = make_experiment(args.seed)
-    exp.save(out, overwrite=args.force)
-    scenes.mkdir(parents=True, exist_ok=True)
-    lines = ["id,verb,trajector,reference,scene"]
-    for req in exp.requests:
-        name = f"{req.id}.json"
-        save_scene(scenes / name, req.scene)
-        lines.append(f"{req.id},{req.verb},{req.trajector},{req.reference or ''},"
-                     f"scenes/{name}")
-    atomic_write_text(requests, "\n".join(lines) + "\n")
+    # What this run makes new is removed again when it fails (a full disk).
+    new = [p for p in (*datasets, scenes, requests) if not os.path.lexists(p)]
+    made = []
+    p = out
+    while not os.path.lexists(p) and p != p.parent:
+        made.append(p)
+        p = p.parent
+    try:
+        exp.save(out, overwrite=args.force)
+        scenes.mkdir(parents=True, exist_ok=True)
+        lines = ["id,verb,trajector,reference,scene"]
+        for req in exp.requests:
+            name = f"{req.id}.json"
+            save_scene(scenes / name, req.scene)
+            lines.append(f"{req.id},{req.verb},{req.trajector},{req.reference or ''},"
+                         f"scenes/{name}")
+        atomic_write_text(requests, "\n".join(lines) + "\n")
+    except BaseException:
+        for q in new:
+            if q.is_dir() and not q.is_symlink():
+                shutil.rmtree(q, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    q.unlink()
+        for d in made:  # deepest first
+            try:
+                d.rmdir()
+            except OSError:
+                break
+        raise
     print(f"rpdhmm simulate: seed {exp.seed}")
     print(f"  {out / 'TA-9'}: {len(exp.ta9)} demonstrations (TA-L = the first L per verb), "
           "with ground_truth.json")
@@ -430,7 +549,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     from .learner import LearnerConfig, learn
     from .model import Model
 
-    _check_outputs([("-o/--output", args.output)], _dataset_files(args.dataset))
+    _check_outputs([("-o/--output", args.output)], _dataset_files(args.dataset),
+                   stdout=["-o/--output"])
+    report = sys.stderr if _is_standard_output(args.output) else sys.stdout
     demos = load_dataset(args.dataset)
     if not demos:
         raise ValueError(f"{args.dataset}: expected at least one demonstration to learn from, "
@@ -459,7 +580,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         ex.shutdown()
         bar.close()
     wall = time.perf_counter() - t0
-    Model(models).save(args.output)
+    model = Model(models)
+    if _is_standard_output(args.output):
+        _write_text_output(args.output, model.to_json())
+    else:
+        model.save(args.output)
     rows = []
     for v, r in reports.items():
         refs = " ".join(r.references)
@@ -472,34 +597,41 @@ def _cmd_train(args: argparse.Namespace) -> int:
     header = ["verb", "demos", "type", "states", "seconds"]
     if truth:
         header.append("refs right")
-    print(_table([*header, "references (in demonstration order)"], rows))
+    print(_table([*header, "references (in demonstration order)"], rows), file=report)
+    wrote = "standard output" if _is_dash(args.output) else args.output
     print(f"rpdhmm train: {len(models)} verbs from {len(demos)} demonstrations in {wall:.1f} s; "
-          f"wrote {args.output}")
+          f"wrote {wrote}", file=report)
     return 0
 
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     if args.plot:
         _require("matplotlib", "drawing --plot")
-    from .data import load_scene, write_trajectory_csv
+    from .data import _trajectory_csv_text, load_scene, write_trajectory_csv
 
+    to_file = args.output is not None and not _is_dash(args.output)
+    if args.samples and not to_file and not args.plot:
+        raise ValueError("argument --samples: the samples are written beside -o FILE "
+                         "(NAME_sample1.csv ...) and drawn by --plot; give -o FILE or --plot")
     samples = [("--samples", _sample_path(args.output, k)) for k in range(1, args.samples + 1)
-               ] if args.output else []
+               ] if to_file else []
     _check_outputs([("-o/--output", args.output), *samples, ("--plot", args.plot)],
-                   [("MODEL", args.model), ("--scene", args.scene)])
+                   [("MODEL", args.model), ("--scene", args.scene)], stdout=["-o/--output"])
+    if args.plot:
+        _check_figure_format("--plot", args.plot)
+    to_stdout = args.output is None or _is_standard_output(args.output)
     model = _load_model(args.model)
     scene = load_scene(args.scene)
     g = _generate(args, model, scene)
     x = g.trajectory
-    info = sys.stdout if args.output else sys.stderr
-    if args.output:
+    info = sys.stderr if to_stdout else sys.stdout
+    if to_stdout:
+        _write_text_output(STDOUT, _trajectory_csv_text(np.asarray(x, dtype=float)))
+    else:
         write_trajectory_csv(args.output, x)
+    if to_file:
         for k, s in enumerate(g.samples, start=1):
             write_trajectory_csv(_sample_path(args.output, k), s)
-    else:
-        sys.stdout.write("x,y\n" if x.shape[1] == 2 else "x,y,z\n")
-        for row in x:
-            sys.stdout.write(",".join(repr(float(v)) for v in row) + "\n")
     if args.plot:
         from . import figures
 
@@ -510,8 +642,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
           f" relative to {g.reference or '-'}: {len(x)} frames from "
           f"({', '.join(_f(v, 1) for v in x[0])}) to ({', '.join(_f(v, 1) for v in x[-1])}), "
           f"end 1-σ {sd_end:.2f} px", file=info)
-    wrote = [p for p in (args.output, args.plot) if p]
-    if g.samples.shape[0] and args.output:
+    wrote = [p for p in (args.output if to_file else None, args.plot) if p]
+    if g.samples.shape[0] and to_file:
         wrote.append(f"{len(g.samples)} samples beside {args.output}")
     if wrote:
         print(f"  wrote {', '.join(wrote)}", file=info)
@@ -554,7 +686,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import load_dataset, load_ground_truth
 
     _check_outputs([("--json", args.json)], [("MODEL", args.model),
-                                             *_dataset_files(args.dataset)])
+                                             *_dataset_files(args.dataset)], stdout=["--json"])
+    report = sys.stderr if _is_standard_output(args.json) else sys.stdout
     model = _load_model(args.model)
     demos = load_dataset(args.dataset)
     try:
@@ -590,18 +723,20 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                      f"{p['right']}/{p['n']}", " + ".join(sorted(p["sources"]))])
     n = sum(p["n"] for p in per.values())
     right = sum(p["right"] for p in per.values())
-    print(_table(["verb", "type", "demos", "D [px]", "recognised", "references from"], rows))
+    print(_table(["verb", "type", "demos", "D [px]", "recognised", "references from"], rows),
+          file=report)
     mean_D = float(np.mean([np.mean(p["D"]) for p in per.values()]))
     print(f"rpdhmm evaluate: {n} demonstrations, mean D over verbs {_f(mean_D)} px, "
           f"verb recognition {right}/{n} ({100.0 * right / n:.1f} %)"
-          + (f"; {skipped} demonstrations of other verbs skipped" if skipped else ""))
+          + (f"; {skipped} demonstrations of other verbs skipped" if skipped else ""),
+          file=report)
     if args.json:
         doc = {"D": {v: float(np.mean(p["D"])) for v, p in per.items()},
                "D_per_demonstration": {v: [float(x) for x in p["D"]] for v, p in per.items()},
                "recognition_accuracy": right / n, "recognised": right, "demonstrations": n,
                "skipped": skipped, "references": {v: sorted(p["sources"])
                                                   for v, p in per.items()}}
-        atomic_write_text(args.json, json.dumps(doc, indent=2) + "\n")
+        _write_text_output(args.json, json.dumps(doc, indent=2) + "\n")
     return 0
 
 
@@ -670,11 +805,16 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         _require("matplotlib", "drawing --plot")
     from .data import load_scene
 
+    if _is_dash(args.plot):
+        raise ValueError("argument --plot: '-' (standard output) is not supported for --plot "
+                         "(it is the PREFIX of two figure files); give a prefix")
     plots = [f"{args.plot}_{name}.png" for name in ("joints", "tool_path")] if args.plot else []
     _check_outputs([("-o/--output", args.output), ("--npz", args.npz),
                     *(("--plot", p) for p in plots)],
                    [("MODEL", args.model), ("--scene", args.scene),
-                    ("--calibration", args.calibration)])
+                    ("--calibration", args.calibration)], stdout=["-o/--output"])
+    to_stdout = _is_standard_output(args.output)
+    out = sys.stderr if to_stdout else sys.stdout
     model = _load_model(args.model)
     scene = load_scene(args.scene)
     g = _generate(args, model, scene)
@@ -694,23 +834,26 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     conv = jt.converged
     counts = {s.value: sum(1 for x in jt.status if x is s) for s in robot.IKStatus}
     print(f"rpdhmm execute: {args.verb} of {args.trajector} relative to {g.reference or '-'} "
-          f"on the {jt.robot_name} ({len(jt.joint_names)} joints)")
+          f"on the {jt.robot_name} ({len(jt.joint_names)} joints)", file=out)
     print(f"  waypoints: {len(jt.status)}; " + ", ".join(f"{k}: {n}" for k, n in counts.items()
-                                                          if n))
+                                                          if n), file=out)
     if not conv.all():
-        print(f"  not converged at waypoints {_ranges(np.flatnonzero(~conv))}")
+        print(f"  not converged at waypoints {_ranges(np.flatnonzero(~conv))}", file=out)
     print(f"  worst residual: position {jt.position_error.max() * 1e3:.3g} mm, orientation "
           f"{math.degrees(jt.orientation_error.max()):.3g} deg; inside joint limits: "
-          f"{'yes' if jt.within_limits else 'no'}")
+          f"{'yes' if jt.within_limits else 'no'}", file=out)
     nominal = (len(jt.times) - 1) / robot.DEFAULT_FPS
     print(f"  velocity: peak |qdot|/limit {jt.peak_velocity_ratio:.3f} at 30 frame/s; time "
-          f"scale x{jt.time_scale:.3f} ({nominal:.2f} s -> {jt.times[-1]:.2f} s)")
+          f"scale x{jt.time_scale:.3f} ({nominal:.2f} s -> {jt.times[-1]:.2f} s)", file=out)
     wrote = []
-    if args.output:
+    if to_stdout:
+        robot._write_trajectory_csv_to(sys.stdout, jt)
+        sys.stdout.flush()
+    elif args.output:
         robot.save_trajectory_csv(jt, args.output)
         wrote.append(args.output)
     if args.npz:
-        robot.save_trajectory_npz(jt, args.npz)
+        robot.save_trajectory_npz(jt, args.npz, add_suffix=False)  # the name given, as -o
         wrote.append(args.npz)
     if args.plot:
         from . import figures
@@ -720,7 +863,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
             figures.save(fn(jt), path)
             wrote.append(path)
     if wrote:
-        print(f"  wrote {', '.join(wrote)}")
+        print(f"  wrote {', '.join(wrote)}", file=out)
     if not conv.all():
         print(f"rpdhmm execute: warning: IK did not converge at {int((~conv).sum())} of "
               f"{len(conv)} waypoints", file=sys.stderr)
@@ -762,6 +905,17 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
+    def _print_message(self, message: str, file: Any = None) -> None:
+        # argparse ignores a failed write; a closed pipe must end the run as
+        # it does elsewhere (main(): quietly, status 141).
+        if message:
+            try:
+                (file or sys.stderr).write(message)
+            except BrokenPipeError:
+                raise
+            except (AttributeError, OSError):
+                pass
+
 
 def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("model", metavar="MODEL", help="model file written by 'rpdhmm train'")
@@ -781,14 +935,32 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
                         "(default on; off: the paper's plain generation)")
 
 
+_OUTPUTS = """\
+Outputs: a file named by an option is replaced when it exists, as cp, gcc -o
+or a shell's > do: atomically (a temporary file renamed over it), keeping its
+permissions; a symbolic link is written through (the file it points to is
+replaced, the link stays); a character device (/dev/null) or a FIFO is written
+in place. '-' is standard output for the text outputs (generate -o, train -o,
+evaluate --json, execute -o), not for figures, .npz files or directories. Only
+a directory that would be replaced whole needs --force (simulate's data sets:
+every file in them is deleted). Every output is checked before the work starts.
+"""
+
+_EPILOG = """\
+Bad input exits with status 2 and one line on stderr; RPDHMM_DEBUG=1 shows the
+traceback. A standard output closed by its reader (| head) ends the run
+quietly with status 141 (128 + SIGPIPE, as for other tools).
+
+""" + _OUTPUTS
+
+
 def build_parser() -> _Parser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     ap = _Parser(prog="rpdhmm", description="Reference-point-dependent trajectory HMMs "
                  "(Sugiura, Iwahashi, Kashioka, IROS 2011): learn object-manipulation verbs "
                  "from demonstrations and generate trajectories for new scenes.",
-                 epilog="Bad input exits with status 2 and one line on stderr; "
-                        "RPDHMM_DEBUG=1 shows the traceback.")
+                 epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="version", version=f"rpdhmm {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="SUBCOMMAND", parser_class=_Parser)
     sub.required = True
@@ -798,7 +970,8 @@ def build_parser() -> _Parser:
                        "the embedded demonstrator, evaluate on RA-5 and write DIR/report.md, "
                        "DIR/report.html, DIR/results.json and the figures (Fig. 5-9, robot).")
     p.add_argument("--out", default="out/demo", metavar="DIR",
-                   help="output directory (default out/demo)")
+                   help="output directory (default out/demo); the report's files in it are "
+                        "replaced")
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="demonstrator seed "
                    "(default 0)")
     p.add_argument("--serial", action="store_true",
@@ -813,16 +986,21 @@ def build_parser() -> _Parser:
                        "as datasets with ground truth (DIR/TA-9, DIR/RA-5), the RA-5 start "
                        "scenes (DIR/scenes/*.json) and DIR/requests.csv (verb, trajector and "
                        "true landmark of each).")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    p.add_argument("-o", "--output", required=True, metavar="DIR",
+                   help="output directory (requests.csv and scenes/*.json in it are replaced)")
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed (default 0)")
-    p.add_argument("--force", action="store_true", help="overwrite existing data sets")
+    p.add_argument("--force", action="store_true",
+                   help="replace existing DIR/TA-9 and DIR/RA-5 data sets (every file in them "
+                        "is deleted; without --force an existing one is refused)")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("train", parents=[common], help="learn every verb of a dataset",
                        description="Learn every verb of DATASET (type, references and state "
                        "count, eq. 8-9) and write the model file; prints the learning report.")
     p.add_argument("dataset", metavar="DATASET", help="dataset directory (manifest.json)")
-    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL",
+                   help="model file to write (replaced if it exists; '-': standard output, "
+                        "the report then goes to stderr)")
     p.add_argument("--states", type=_int_list, default=[6, 10, 14, 18], metavar="N,N,...",
                    help="candidate state counts (default 6,10,14,18)")
     p.add_argument("--take", type=_positive_int, metavar="L",
@@ -835,8 +1013,12 @@ def build_parser() -> _Parser:
                        description="Generate the maximum-likelihood trajectory of VERB for the "
                        "trajector in a scene (eq. 24). Without -o the CSV goes to stdout.")
     _scene_args(p)
-    p.add_argument("-o", "--output", metavar="traj.csv", help="trajectory CSV to write")
-    p.add_argument("--plot", metavar="traj.png", help="plot the trajectory and its samples")
+    p.add_argument("-o", "--output", metavar="traj.csv",
+                   help="trajectory CSV to write (replaced if it exists; '-' or none: "
+                        "standard output)")
+    p.add_argument("--plot", metavar="traj.png",
+                   help="plot the trajectory and its samples; the format comes from the "
+                        "suffix (.png, .pdf, .svg, ...; none: PNG); replaced if it exists")
     p.add_argument("--samples", type=_sample_count, default=0, metavar="K",
                    help="also draw K trajectories from the distribution (written beside -o "
                         f"as NAME_sample1.csv ...; at most {MAX_SAMPLES})")
@@ -863,7 +1045,9 @@ def build_parser() -> _Parser:
                        "and verb recognition accuracy with the scene given.")
     p.add_argument("model", metavar="MODEL", help="model file")
     p.add_argument("dataset", metavar="DATASET", help="dataset directory")
-    p.add_argument("--json", metavar="FILE", help="also write the numbers as JSON")
+    p.add_argument("--json", metavar="FILE",
+                   help="also write the numbers as JSON (replaced if it exists; '-': standard "
+                        "output, the table then goes to stderr)")
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("inspect", parents=[common], help="what a model file holds",
@@ -881,12 +1065,20 @@ def build_parser() -> _Parser:
                    help="arm (default pa10; panda/ur5 need example-robot-data)")
     p.add_argument("--calibration", metavar="FILE",
                    help="image-to-robot calibration JSON (default: the built-in PA-10 one)")
-    p.add_argument("-o", "--output", metavar="joints.csv", help="joint trajectory CSV")
-    p.add_argument("--npz", metavar="joints.npz", help="everything as .npz")
+    p.add_argument("-o", "--output", metavar="joints.csv",
+                   help="joint trajectory CSV (replaced if it exists; '-': standard output, "
+                        "the summary then goes to stderr)")
+    p.add_argument("--npz", metavar="joints.npz",
+                   help="everything as .npz, under exactly this name (replaced if it "
+                        "exists)")
     p.add_argument("--plot", metavar="PREFIX",
-                   help="write PREFIX_joints.png and PREFIX_tool_path.png")
+                   help="write PREFIX_joints.png and PREFIX_tool_path.png (replaced if they "
+                        "exist)")
     p.set_defaults(func=_cmd_execute)
     ap.subcommands = dict(sub.choices)
+    for name in ("demo", "simulate", "train", "generate", "evaluate", "execute"):
+        ap.subcommands[name].epilog = _OUTPUTS
+        ap.subcommands[name].formatter_class = argparse.RawDescriptionHelpFormatter
     return ap
 
 
@@ -899,7 +1091,79 @@ def _message(err: BaseException) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    Standard output and standard error never fail on a character their
+    encoding lacks (it is written as a backslash escape, e.g. under
+    ``PYTHONIOENCODING=ascii``), and a standard output closed by its reader
+    (``rpdhmm recognize ... | head -1``) ends the run quietly with status 141,
+    128 + SIGPIPE, what a shell reports for other tools stopped that way."""
+    restore = _tolerant_streams()
+    try:
+        try:
+            code = _main(argv)
+        except SystemExit:  # argparse: --help, --version, usage errors
+            _flush(sys.stdout)
+            raise
+        _flush(sys.stdout)
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return 141
+    finally:
+        restore()
+
+
+def _flush(stream: Any) -> None:
+    # Flushed here, so that a closed pipe is found inside main() and not at
+    # the interpreter's exit ("Exception ignored ... BrokenPipeError").
+    flush = getattr(stream, "flush", None)
+    if flush is not None:
+        flush()
+
+
+def _silence_stdout() -> None:
+    """Standard output goes to /dev/null from now on: the interpreter's final
+    flush of what is still buffered must not fail again."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, ValueError, OSError, io.UnsupportedOperation):
+        return
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+        os.close(devnull)
+
+
+def _tolerant_streams() -> Callable[[], None]:
+    """Make stdout and stderr write characters their encoding lacks as
+    backslash escapes; returns the function that restores them."""
+    saved = []
+    for stream in (sys.stdout, sys.stderr):
+        errors = getattr(stream, "errors", None)
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is None or errors not in ("strict", None):
+            continue
+        try:
+            reconfigure(errors="backslashreplace")
+        except (OSError, ValueError, TypeError):
+            continue
+        saved.append((stream, errors))
+
+    def restore() -> None:
+        for stream, errors in saved:
+            with contextlib.suppress(OSError, ValueError, TypeError):
+                stream.reconfigure(errors=errors or "strict")
+    return restore
+
+
+def _say(text: str) -> None:
+    """One line on stderr; a stderr that cannot be written is left alone."""
+    with contextlib.suppress(OSError, ValueError):
+        print(text, file=sys.stderr)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args, extra = parser.parse_known_args(argv)
     if extra:  # reported by the subcommand's parser, so that its name is in the message
@@ -908,26 +1172,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     prog = f"rpdhmm {args.command}"
     debug = bool(os.environ.get("RPDHMM_DEBUG"))
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        _flush(sys.stdout)
+        return code
     except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
+        _say(f"{prog}: interrupted")
         return 130
+    except BrokenPipeError:
+        raise
     except _ToolMissing as err:
         if debug:
             raise
-        print(f"{prog}: error: {_message(err)}", file=sys.stderr)
+        _say(f"{prog}: error: {_message(err)}")
         return 2
     except MemoryError as err:  # a request too large for this machine
         if debug:
             raise
-        print(f"{prog}: error: not enough memory for this request ({_message(err)})",
-              file=sys.stderr)
+        _say(f"{prog}: error: not enough memory for this request ({_message(err)})")
         return 2
     except (DataError, ValueError, TypeError, OSError) as err:
         # ModelFormatError and DataError are ValueErrors.
         if debug:
             raise
-        print(f"{prog}: error: {_message(err)}", file=sys.stderr)
+        _say(f"{prog}: error: {_message(err)}")
         return 2
 
 

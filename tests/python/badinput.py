@@ -38,6 +38,7 @@ import json
 import math
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -51,6 +52,7 @@ from typing import Any
 import numpy as np
 
 import rpdhmm
+from rpdhmm import _io as rio
 from rpdhmm import data as rdata
 from rpdhmm import frames as rframes
 
@@ -70,6 +72,8 @@ CATEGORIES = {
     "corrupted files",
     "writers": "every writer with a failure injected while it writes (disk full at the flush, "
     "a failing rename): the old file stays whole and no temporary file is left",
+    "special-files": "special files and symlinks as outputs and inputs: FIFOs, device nodes, "
+    "symlinks, `-`, modes kept",
     "cli": "the rpdhmm command line, every subcommand: missing, damaged and mistyped files, "
     "unknown verbs and objects, malformed numbers, missing and unknown arguments, outputs that "
     "cannot be written or would replace an input: exit status 2, one line naming the problem, "
@@ -1134,26 +1138,28 @@ class _Injected(OSError):
 def _interrupted_write(c: Context, make_old, write, target_name: str, hook: str) -> dict:
     """Write ``target_name`` once (``make_old``), then again with ``hook``
     ("fsync": the data never reaches the disk; "replace"/"rename": the final
-    rename fails) raising. Returns what a reader would find afterwards."""
+    rename fails; "exchange": the atomic swap of two directories fails)
+    raising. Returns what a reader would find afterwards."""
     d = c.scratch()
     target = d / target_name
     make_old(target)
     before = _snapshot(target)
     seen_during = []
-    real = {"fsync": os.fsync, "replace": os.replace, "rename": os.rename}[hook]
+    owner = rio if hook == "exchange" else os
+    real = getattr(owner, hook)
 
     def failing(*args, **kwargs):
         seen_during.append(_snapshot(target))  # what a reader sees mid-write
         raise _Injected(28, "No space left on device (injected)")
 
-    setattr(os, hook, failing)
+    setattr(owner, hook, failing)
     try:
         write(target)
         raised = None
     except _Injected as err:
         raised = err
     finally:
-        setattr(os, hook, real)
+        setattr(owner, hook, real)
     return {"raised": raised is not None, "hook_called": bool(seen_during),
             "unchanged": _snapshot(target) == before and all(s == before for s in seen_during),
             "leftovers": sorted(p.name for p in d.iterdir() if p.name != target.name)}
@@ -1263,7 +1269,7 @@ def _register_writers() -> None:
         works(W, f"save_ground_truth/{hook}-fails", lambda c, h=hook: truth_writer(c, h),
               _atomic_ok)
 
-    def dataset_writer(c):
+    def dataset_writer(c, hook="rename"):
         def old(t):
             rpdhmm.save_dataset(t, [c.demo])
 
@@ -1271,9 +1277,17 @@ def _register_writers() -> None:
             rpdhmm.save_dataset(t, [c.demo, rpdhmm.Demonstration(
                 "raise", "cup", c.traj[:5], rpdhmm.Scene({"box": [1.0, 2.0]}), id="d2")],
                 overwrite=True)
-        return _interrupted_write(c, old, new, "ds", hook="rename")
+        if hook != "rename":
+            return _interrupted_write(c, old, new, "ds", hook=hook)
+        # the two renames of a system without renameat2(RENAME_EXCHANGE)
+        saved, rio._renameat2 = rio._renameat2, False
+        try:
+            return _interrupted_write(c, old, new, "ds", hook=hook)
+        finally:
+            rio._renameat2 = saved
 
     works(W, "save_dataset/rename-fails", dataset_writer, _atomic_ok)
+    works(W, "save_dataset/exchange-fails", lambda c: dataset_writer(c, "exchange"), _atomic_ok)
 
 
 def dataclasses_replace(obj, **changes):
@@ -1812,8 +1826,12 @@ def _register_cli() -> None:
       ("TA-9", "--force"))
     F("simulate/RA-5-exists-nothing-written",
       _opt(SIM, "-o", _mkdir("sim", {"RA-5/mine.txt": "keep"})), ("RA-5", "--force"))
-    F("simulate/requests-exists", _opt(SIM, "-o", _mkdir("sim", {"requests.csv": "mine"})),
-      ("requests.csv", "--force"))
+    # one policy for every output: a file is replaced (requests.csv needed --force before);
+    # only a data set, replaced whole, does
+    cli_works("simulate/requests-exists-is-replaced",
+              _opt(SIM, "-o", _mkdir("sim", {"requests.csv": "mine"})),
+              lambda r: Path(r.argv[2], "requests.csv").read_text(
+                  encoding="utf-8").startswith("id,verb,"))
     F("simulate/requests-is-a-directory-with-force",
       [*_opt(SIM, "-o", _mkdir("sim", {"requests.csv/x": "mine"})), "--force"],
       ("requests.csv", "directory"))
@@ -1828,6 +1846,337 @@ def _register_cli() -> None:
       process=True)
     F("process/model-truncated", ["inspect", _cli_model_bytes(_half)], ("model.json", "JSON"),
       process=True)
+
+
+# --------------------------------------------------------------------------- special outputs
+#
+# Outputs that are not plain new files: '-', a symbolic link, a FIFO, a device
+# node, a socket, a file with its own permissions. What users of other Unix
+# tools expect: '-' is standard output (text outputs only), a link is written
+# through, a FIFO or a device is written in place, a replaced file keeps its
+# mode.
+
+
+class _FifoReader:
+    """A FIFO ``name`` in the case's directory and a thread that reads it to
+    the end (what the writer sent is ``data`` after ``join``)."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.data: bytes | None = None
+        self.path: Path | None = None
+        self._thread = None
+
+    def __call__(self, c: Context, out: Path) -> Path:
+        import threading
+
+        self.path = out / self.name
+        os.mkfifo(self.path)
+
+        def read() -> None:
+            with open(self.path, "rb") as fh:  # waits for the writer
+                self.data = fh.read()
+        self._thread = threading.Thread(target=read, daemon=True)
+        self._thread.start()
+        return self.path
+
+    def join(self) -> bytes | None:
+        if self._thread is not None:
+            self._thread.join(timeout=30)
+        return self.data
+
+
+def _device(name: str):
+    """An argv item: a character device like /dev/null (1, 3) named ``name``
+    in the case's directory (a link to /dev/null where mknod is not allowed)."""
+    def make(c: Context, out: Path) -> Path:
+        path = out / name
+        try:
+            os.mknod(path, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        except (PermissionError, AttributeError):
+            os.symlink(os.devnull, path)
+        return path
+    return make
+
+
+def _link(name: str, to: str):
+    """An argv item: a symbolic link ``name`` -> ``to`` in the case's directory."""
+    def make(c: Context, out: Path) -> Path:
+        os.symlink(to, out / name)
+        return out / name
+    return make
+
+
+def _with_mode(name: str, mode: int, content: str = "old\n"):
+    def make(c: Context, out: Path) -> Path:
+        path = _write(name, content)(c, out)
+        os.chmod(path, mode)
+        return path
+    return make
+
+
+def _socket_file(name: str):
+    def make(c: Context, out: Path) -> Path:
+        import socket
+
+        path = out / name
+        sock = socket.socket(socket.AF_UNIX)
+        sock.bind(str(path))
+        sock.close()
+        return path
+    return make
+
+
+def _safe(check):
+    """``check``, False where it raises (an output that is not what it should be)."""
+    def run(v) -> bool:
+        try:
+            return bool(check(v))
+        except Exception:
+            return False
+    return run
+
+
+def _mode(path) -> int:
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+def _run_cli_elsewhere(c: Context, argv) -> CliRun:
+    """_run_cli with a scratch directory as the working directory; the run
+    records whether a file named '-' was left there (``dash_file``)."""
+    here = os.getcwd()
+    os.chdir(c.scratch())
+    try:
+        run = _run_cli(c, argv)
+        run.dash_file = os.path.lexists("-")  # type: ignore[attr-defined]
+    finally:
+        os.chdir(here)
+    return run
+
+
+def _no_dash_file(run: CliRun) -> bool:
+    """'-' was standard output, not a file named '-'."""
+    return not run.dash_file  # type: ignore[attr-defined]
+
+
+def _special_library_cases(S: str) -> None:
+    def fifo_write(c: Context, write, name: str):
+        reader = _FifoReader(name)
+        path = reader(c, c.scratch())
+        write(path)
+        data = reader.join()
+        plain = path.parent / ("plain-" + name)
+        write(plain)
+        expected = plain.read_bytes()
+        if name.endswith(".npz") and data is not None:
+            # a zip written to a pipe (no seeking) differs in bytes, not in content
+            got = path.parent / ("got-" + name)
+            got.write_bytes(data)
+            with np.load(got) as a, np.load(plain) as b:
+                same = sorted(a.files) == sorted(b.files) and all(
+                    np.array_equal(a[k], b[k]) for k in a.files)
+            got.unlink()
+            data = expected if same else data
+        return {"still_fifo": stat.S_ISFIFO(os.lstat(path).st_mode), "data": data,
+                "expected": expected,
+                "leftovers": sorted(p.name for p in path.parent.iterdir()
+                                    if p.name not in (name, plain.name))}
+
+    def fifo_ok(v):
+        return v["still_fifo"] and v["data"] == v["expected"] and not v["leftovers"]
+
+    writers = {
+        "Model.save": (lambda c: c.model.save, "m.json"),
+        "LeftToRightHMM.save": (lambda c: c.hmm.save, "h.npz"),
+        "save_scene": (lambda c: (lambda t: rpdhmm.save_scene(t, c.scene)), "s.json"),
+        "write_trajectory_csv": (lambda c: (lambda t: rpdhmm.write_trajectory_csv(t, c.traj)),
+                                 "t.csv"),
+    }
+    for name, (make, target) in writers.items():
+        works(S, f"{name}/fifo-written-in-place",
+              lambda c, m=make, t=target: fifo_write(c, m(c), t), _safe(fifo_ok))
+
+    def through_link(c: Context, write, name: str, dangling: bool):
+        d = c.scratch()
+        real = d / "real" / name
+        real.parent.mkdir()
+        if not dangling:
+            real.write_bytes(b"old")
+        link = d / name
+        link.symlink_to(real)
+        write(link)
+        return {"link": link.is_symlink() and os.readlink(link) == str(real),
+                "written": real.is_file() and real.read_bytes() != b"old",
+                "leftovers": sorted(p.name for d2 in (d, real.parent) for p in d2.iterdir()
+                                    if p.name not in (name, "real"))}
+
+    def link_ok(v):
+        return v["link"] and v["written"] and not v["leftovers"]
+
+    for name, (make, target) in writers.items():
+        works(S, f"{name}/symlink-written-through",
+              lambda c, m=make, t=target: through_link(c, m(c), t, False), _safe(link_ok))
+    works(S, "Model.save/dangling-symlink-creates-its-target",
+          lambda c: through_link(c, c.model.save, "m.json", True), _safe(link_ok))
+
+    def keeps_mode(c: Context, write, name: str, mode: int):
+        path = c.scratch() / name
+        path.write_bytes(b"old")
+        os.chmod(path, mode)
+        write(path)
+        return {"mode": oct(_mode(path)), "want": oct(mode), "written": path.read_bytes() != b"old"}
+
+    for name, (make, target) in writers.items():
+        works(S, f"{name}/keeps-mode-0600", lambda c, m=make, t=target: keeps_mode(
+            c, m(c), t, 0o600), _safe(lambda v: v["mode"] == v["want"] and v["written"]))
+    works(S, "write_trajectory_csv/keeps-mode-0751", lambda c: keeps_mode(
+        c, lambda t: rpdhmm.write_trajectory_csv(t, c.traj), "t.csv", 0o751),
+        _safe(lambda v: v["mode"] == v["want"] and v["written"]))
+
+    def device_write(c: Context, write):
+        d = c.scratch()
+        path = _device("null")(c, d)
+        before = os.lstat(path)
+        write(path)
+        after = os.lstat(path)
+        return {"same_node": (before.st_ino, before.st_mode) == (after.st_ino, after.st_mode),
+                "leftovers": sorted(p.name for p in d.iterdir() if p.name != "null")}
+
+    for name, (make, _target) in writers.items():
+        works(S, f"{name}/device-written-in-place", lambda c, m=make: device_write(c, m(c)),
+              _safe(lambda v: v["same_node"] and not v["leftovers"]))
+
+    def refused(c: Context, write, make_target):
+        d = c.scratch()
+        path = make_target(c, d)
+        try:
+            write(path)
+        except OSError as err:
+            return {"error": str(err), "path": str(path)}
+        return {"error": None, "path": str(path)}
+
+    def names_the_path(v):
+        return v["error"] is not None and v["path"] in v["error"] and ".tmp" not in v["error"]
+
+    works(S, "Model.save/directory-refused-naming-it",
+          lambda c: refused(c, c.model.save, _mkdir("m.json")), _safe(names_the_path))
+    works(S, "Model.save/socket-refused-naming-it",
+          lambda c: refused(c, c.model.save, _socket_file("m.sock")), _safe(names_the_path))
+    works(S, "write_trajectory_csv/symlink-loop-refused-naming-it",
+          lambda c: refused(c, lambda t: rpdhmm.write_trajectory_csv(t, c.traj),
+                            _link("loop.csv", "loop.csv")), _safe(names_the_path))
+
+    def dataset_through_link(c: Context):
+        d = c.scratch()
+        real = d / "real-ds"
+        rpdhmm.save_dataset(real, [c.demo])
+        link = d / "ds"
+        link.symlink_to(real)
+        rpdhmm.save_dataset(link, [c.demo, rpdhmm.Demonstration(
+            "raise", "cup", c.traj[:5], rpdhmm.Scene({"box": [1.0, 2.0]}), id="d2")],
+            overwrite=True)
+        return {"link": link.is_symlink(), "ids": [x.id for x in rpdhmm.load_dataset(real)],
+                "entries": sorted(p.name for p in d.iterdir())}
+
+    works(S, "save_dataset/symlink-written-through", dataset_through_link,
+          _safe(lambda v: v["link"] and v["ids"] == ["d1", "d2"]
+                and v["entries"] == ["ds", "real-ds"]))
+
+
+def _register_special_outputs() -> None:
+    S = "special-files"
+    GEN = ["generate", "{model}", "--scene", "{scene}", "--verb", "raise", "--trajector", "cup",
+           "--reference", "box"]
+    TRAIN = ["train", "{ds}", "-o", "{out}/m.json", "--states", "2", "--serial", "-q"]
+    EVAL = ["evaluate", "{model}", "{ds}", "-q"]
+    EXE = ["execute", *GEN[1:]]
+
+    def exits(name, argv, words, needs_robot=False):
+        """A cli_fails case of this category, run in a scratch working
+        directory (a '-' taken for a file name must not land here)."""
+        words = (words,) if isinstance(words, str) else tuple(words)
+        sub = next(a for a in argv if isinstance(a, str) and a in SUBCOMMANDS)
+
+        def run(c: Context):
+            want = ("Pinocchio",) if needs_robot and not _robot_available() else words
+            return _run_cli_elsewhere(c, argv), f"rpdhmm {sub}", want
+        CASES.append(Case(S, name, run, "exits", words=words))
+
+    def cli_ok(name, argv, check):
+        works(S, name, lambda c: _run_cli_elsewhere(c, argv),
+              _safe(lambda r: r.code == 0 and "Traceback" not in r.stderr and check(r)))
+
+    # '-' is standard output for the text outputs
+    cli_ok("generate/output-dash-is-stdout", [*GEN, "-o", "-"],
+           lambda r: r.stdout.startswith("x,y\n") and "rpdhmm generate:" in r.stderr
+           and _no_dash_file(r))
+    cli_ok("train/output-dash-is-stdout", [*TRAIN[:3], "-", *TRAIN[4:]],
+           lambda r: json.loads(r.stdout)["format"] == "rpdhmm-model"
+           and "rpdhmm train:" in r.stderr and _no_dash_file(r))
+    cli_ok("evaluate/json-dash-is-stdout", [*EVAL, "--json", "-"],
+           lambda r: json.loads(r.stdout)["demonstrations"] == 2
+           and "rpdhmm evaluate:" in r.stderr and _no_dash_file(r))
+    exits("generate/plot-dash-refused", [*GEN, "--plot", "-"],
+          ("--plot", "'-' (standard output) is not supported", "binary"))
+    exits("generate/output-and-plot-dash", [*GEN, "-o", "-", "--plot", "-"], ("--plot", "'-'"))
+    exits("generate/samples-with-output-dash", [*GEN, "-o", "-", "--samples", "2"],
+          ("--samples", "-o FILE"))
+    exits("simulate/output-dash-refused", ["simulate", "-o", "-", "-q"],
+          ("-o/--output", "'-'", "directory"))
+    exits("demo/out-dash-refused", ["demo", "--out", "-", "--serial", "--no-robot", "-q"],
+          ("--out", "'-'", "directory"))
+    exits("execute/npz-dash-refused", [*EXE, "--npz", "-"], ("--npz", "'-'", "binary"),
+          needs_robot=True)
+    exits("execute/plot-dash-refused", [*EXE, "--plot", "-"], ("--plot", "'-'", "PREFIX"),
+          needs_robot=True)
+
+    # FIFOs and device nodes are written in place, never replaced
+    fifo = _FifoReader("t.csv")
+    cli_ok("generate/output-fifo-written-in-place", [*GEN, "-o", fifo],
+           lambda r: fifo.join() is not None and fifo.join().startswith(b"x,y\n")
+           and stat.S_ISFIFO(os.lstat(fifo.path).st_mode))
+    cli_ok("generate/output-device-written-in-place", [*GEN, "-o", _device("null")],
+           lambda r: not Path(r.argv[-1]).is_file() and "wrote" in r.stdout)
+    cli_ok("generate/output-and-plot-the-same-device",
+           [*GEN, "-o", _device("null"), "--plot", lambda c, out: out / "null"],
+           lambda r: not Path(r.argv[-1]).is_file())
+    exits("generate/output-socket-refused", [*GEN, "-o", _socket_file("t.sock")],
+          ("-o/--output", "t.sock", "socket"))
+
+    # symbolic links are written through
+    def link_kept(r, name="t.csv", real="real.csv"):
+        d = Path(r.argv[-1]).parent
+        return ((d / name).is_symlink() and (d / real).is_file()
+                and (d / real).read_text(encoding="utf-8").startswith("x,y\n"))
+    cli_ok("generate/output-symlink-written-through",
+           [*GEN, "-o", lambda c, out: (_write("real.csv", "old")(c, out),
+                                        _link("t.csv", "real.csv")(c, out))[1]], link_kept)
+    cli_ok("generate/output-dangling-symlink-creates-its-target",
+           [*GEN, "-o", _link("t.csv", "real.csv")], link_kept)
+    exits("generate/output-symlink-to-the-model",
+          [*GEN, "-o", lambda c, out: _link("m.json", str(c.cli_inputs()["model"]))(c, out)],
+          ("-o/--output", "input MODEL"))
+    exits("generate/output-symlink-to-a-directory", [*GEN, "-o", _link("t.csv", ".")],
+          ("-o/--output", "directory"))
+    exits("generate/output-symlink-into-a-missing-directory",
+          [*GEN, "-o", _link("t.csv", "no/real.csv")], ("-o/--output", "does not exist"))
+    exits("generate/output-symlink-loop", [*GEN, "-o", _link("t.csv", "t.csv")],
+          ("-o/--output", "t.csv", "symbolic links"))
+
+    # a replaced file keeps its permissions
+    cli_ok("generate/output-keeps-mode-0600", [*GEN, "-o", _with_mode("p.csv", 0o600)],
+           lambda r: _mode(r.argv[-1]) == 0o600
+           and Path(r.argv[-1]).read_text(encoding="utf-8").startswith("x,y\n"))
+    cli_ok("train/output-keeps-mode-0640", _opt(TRAIN, "-o", _with_mode("m.json", 0o640)),
+           lambda r: _mode(r.argv[3]) == 0o640
+           and rpdhmm.Model.load(r.argv[3]) is not None)
+
+    _special_library_cases(S)
+
+    # every output is checked before the work, the figure format too
+    cli_fails("generate/plot-unknown-format-nothing-written",
+              [*GEN, "-o", "{out}/t.csv", "--plot", "{out}/t.xyz"],
+              ("--plot", "t.xyz", ".png", "'.xyz'"))
 
 
 # --------------------------------------------------------------------------- running
@@ -1867,6 +2216,7 @@ def _register_all() -> None:
     _register_hmm_files()
     _register_writers()
     _register_cli()
+    _register_special_outputs()
     names = [c.id for c in CASES]
     dups = {n for n in names if names.count(n) > 1}
     assert not dups, f"duplicate case names: {sorted(dups)}"

@@ -5,7 +5,6 @@ category runs the same check for every writer, including the robot's."""
 
 from __future__ import annotations
 
-import contextlib
 import errno
 import os
 import signal
@@ -253,26 +252,6 @@ def test_errors_name_the_callers_file_not_the_temporary_one(hmms, tmp_path, monk
     assert ".tmp" not in str(err.value)
     monkeypatch.undo()
     assert list(tmp_path.iterdir()) == []
-
-
-@pytest.fixture
-def full_disk(tmp_path):
-    """A 64 KiB tmpfs (root only), filled up but for a few blocks."""
-    if not _root():
-        pytest.skip("mounting a tmpfs needs root")
-    mnt = tmp_path / "full"
-    mnt.mkdir()
-    proc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mnt)],
-                          capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs: {proc.stderr.strip()}")
-    try:
-        with contextlib.suppress(OSError), open(mnt / "ballast", "wb", buffering=0) as fh:
-            while True:
-                fh.write(b"\0" * 4096)
-        yield mnt
-    finally:
-        subprocess.run(["umount", str(mnt)], check=False)
 
 
 def test_a_full_disk_is_reported_with_the_file_name(full_disk):

@@ -477,6 +477,8 @@ def test_outputs_are_checked_before_the_work(work, model_path, data, request_pla
         ("generate", [*gen, "-o", d / "t.csv", "--plot", d / "t.csv"], "both write"),
         ("generate", [*gen, "-o", d / "t.csv", "--samples", 2, "--plot", d / "t_sample2.csv"],
          "both write"),
+        # the figure format was found by matplotlib after t.csv was written
+        ("generate", [*gen, "-o", d / "t.csv", "--plot", d / "t.xyz"], "'.xyz'"),
         ("evaluate", ["evaluate", model_path, data / "RA-5", "--json", d / "no" / "e.json"],
          "--json"),
         ("evaluate", ["evaluate", model_path, data / "RA-5", "--json", model_path],
@@ -598,6 +600,141 @@ def test_a_whole_session_in_real_processes(work, data, model_path, request_place
     assert proc.returncode == 0 and "best: place-on" in proc.stdout
     proc = run_process(["inspect", model_path])
     assert proc.returncode == 0 and "place-on" in proc.stdout
+
+
+def _gen_args(model_path, r) -> list:
+    return ["generate", model_path, "--scene", r["scene"], "--verb", "place-on", "--trajector",
+            r["trajector"], "--reference", r["reference"]]
+
+
+def test_a_closed_stdout_pipe_ends_quietly(work, model_path, request_place_on):
+    """`rpdhmm recognize ... | head -1` ended in "error: Broken pipe", status 2.
+    Now: nothing on stderr (no message, no "Exception ignored"), status 141
+    (128 + SIGPIPE, what a shell shows for other tools stopped that way)."""
+    r = request_place_on
+    traj = work / "pipe.csv"
+    rpdhmm.write_trajectory_csv(traj, rpdhmm.Model.load(model_path).generate(
+        rpdhmm.load_scene(r["scene"]), "place-on", r["trajector"], r["reference"]).trajectory)
+    env = dict(os.environ, MPLBACKEND="Agg")
+    for argv in (["recognize", model_path, "--scene", r["scene"], "--trajectory", traj],
+                 [*_gen_args(model_path, r), "-o", "-"],
+                 ["generate", "--help"]):
+        read, write = os.pipe()
+        os.close(read)  # the reader is gone before the first line is written
+        proc = subprocess.run([sys.executable, "-m", "rpdhmm", *map(str, argv)], stdout=write,
+                              stderr=subprocess.PIPE, text=True, env=env, timeout=300,
+                              check=False)
+        os.close(write)
+        assert proc.returncode == 141, (argv, proc.returncode, proc.stderr)
+        assert proc.stderr == "", (argv, proc.stderr)
+
+
+def test_output_in_an_encoding_without_sigma_does_not_fail(work, model_path, request_place_on):
+    """Under PYTHONIOENCODING=ascii, `generate -o` wrote the file, then exited 2
+    on the "σ" of its summary."""
+    out = work / "ascii.csv"
+    env = dict(os.environ, PYTHONIOENCODING="ascii", MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, "-m", "rpdhmm", *map(str, _gen_args(
+        model_path, request_place_on)), "-o", out], capture_output=True, env=env, timeout=300,
+        check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == b""
+    assert b"end 1-\\u03c3" in proc.stdout
+    assert out.read_text(encoding="utf-8").startswith("x,y\n")
+    proc = subprocess.run([sys.executable, "-m", "rpdhmm", *map(str, _gen_args(
+        model_path, request_place_on))], capture_output=True, env=env, timeout=300, check=False)
+    assert proc.returncode == 0 and proc.stdout.startswith(b"x,y\n")
+    assert b"end 1-\\u03c3" in proc.stderr
+
+
+def test_dash_is_standard_output_for_the_text_outputs(work, model_path, data, request_place_on,
+                                                      capsys, monkeypatch):
+    """`-o -` wrote a file named '-'."""
+    monkeypatch.chdir(work)
+    gen = _gen_args(model_path, request_place_on)
+    code, out, err = run([*gen, "-o", "-"], capsys)
+    assert code == 0 and out.startswith("x,y\n") and "rpdhmm generate: place-on" in err
+    code, out, err = run(["evaluate", model_path, data / "RA-5", "--json", "-", "-q"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["demonstrations"] == 35 and "rpdhmm evaluate:" in err
+    if _has_pinocchio():
+        code, out, err = run(["execute", *gen[1:], "-o", "-", "-q"], capsys)
+        assert code == 0, err
+        assert out.startswith("time,") and "rpdhmm execute:" in err
+    assert not os.path.lexists(work / "-")
+
+
+def test_an_output_that_is_standard_output_gets_the_data_and_the_summary_goes_to_stderr(
+        work, model_path, request_place_on):
+    """-o /dev/stdout (here: a link to it, as in the issue's reproducer) got
+    the CSV and the summary mixed."""
+    link = work / "stdout-link"
+    link.symlink_to("/dev/stdout")
+    with open(work / "captured.txt", "w", encoding="utf-8") as fh:
+        proc = subprocess.run([sys.executable, "-m", "rpdhmm", *map(str, _gen_args(
+            model_path, request_place_on)), "-o", link], stdout=fh, stderr=subprocess.PIPE,
+            text=True, env=dict(os.environ, MPLBACKEND="Agg"), timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert link.is_symlink()
+    text = (work / "captured.txt").read_text(encoding="utf-8")
+    assert text.startswith("x,y\n") and "rpdhmm generate" not in text
+    assert "rpdhmm generate: place-on" in proc.stderr
+
+
+def test_one_policy_for_every_output(work, model_path, data, request_place_on, capsys):
+    """train -o replaced a model while simulate refused requests.csv without
+    --force. Now every output file is replaced (keeping its mode), and only a
+    data set, which is replaced whole, needs --force."""
+    gen = _gen_args(model_path, request_place_on)
+    old = work / "policy.csv"
+    old.write_text("old\n", encoding="utf-8")
+    os.chmod(old, 0o640)
+    code, _, err = run([*gen, "-o", old], capsys)
+    assert code == 0, err
+    assert old.read_text(encoding="utf-8").startswith("x,y\n")
+    assert os.stat(old).st_mode & 0o777 == 0o640
+    sim = work / "policy-sim"
+    sim.mkdir()
+    (sim / "requests.csv").write_text("mine\n", encoding="utf-8")
+    (sim / "scenes").mkdir()
+    (sim / "scenes" / "mine.json").write_text("{}", encoding="utf-8")
+    code, _, err = run(["simulate", "-o", sim, "-q"], capsys)
+    assert code == 0, err
+    assert (sim / "requests.csv").read_text(encoding="utf-8").startswith("id,verb,")
+    assert (sim / "scenes" / "mine.json").read_text(encoding="utf-8") == "{}"  # not deleted
+    code, _, err = run(["simulate", "-o", sim, "-q"], capsys)
+    assert_one_line_error(code, err, "simulate")
+    assert "TA-9" in err and "--force" in err
+    parser = cli.build_parser()
+    helps = {sub: parser.subcommands[sub].format_help() for sub in
+             ("train", "generate", "evaluate", "execute", "simulate", "demo")}
+    for sub in ("train", "generate", "evaluate", "execute"):
+        assert "replaced if it exists" in helps[sub], sub
+    for sub, text in helps.items():
+        assert "Only\na directory that would be replaced whole needs --force" in text, sub
+    assert "every file in them" in helps["simulate"]
+
+
+def test_simulate_that_fails_leaves_nothing_new(work, monkeypatch, capsys):
+    """A failed simulate (here the last file cannot be written) left the
+    datasets and an empty folder behind."""
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    out = work / "fails" / "sim"
+    monkeypatch.setattr(cli, "atomic_write_text", full)
+    code, _, err = run(["simulate", "-o", out, "-q"], capsys)
+    monkeypatch.undo()
+    assert_one_line_error(code, err, "simulate")
+    assert not (work / "fails").exists()
+
+
+def test_simulate_on_a_full_disk_leaves_nothing_new(full_disk, capsys):
+    code, _, err = run(["simulate", "-o", full_disk / "sim", "-q"], capsys)
+    assert_one_line_error(code, err, "simulate")
+    assert "No space left on device" in err and str(full_disk / "sim") in err
+    assert ".tmp" not in err
+    assert sorted(p.name for p in full_disk.iterdir()) == ["ballast"]
 
 
 def test_console_script_entry_point_is_declared():
