@@ -317,6 +317,22 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         "`LeftToRightHMM.save`, `save_dataset`, `save_scene`, `save_ground_truth`, "
         "`write_trajectory_csv`, `robot.save_calibration`, `robot.save_trajectory_csv`, "
         "`robot.save_trajectory_npz`, `robot.plot_joints` / `plot_tool_path` (figures).")
+    add("- What the target is decides how it is written, as with other Unix tools: a "
+        "replaced file keeps its permission bits (and owner and group where allowed); a "
+        "symbolic link is written through (the file it points to is replaced or created, "
+        "the link stays); a character device or a FIFO is written in place, never renamed "
+        "over; a directory, a socket, a block device and an existing file that is not "
+        "writable are refused. Errors name the file the caller gave, never the temporary "
+        "file. A directory of `save_dataset` is swapped in one step "
+        "(`renameat2(RENAME_EXCHANGE)`; elsewhere two renames, and the next load or save "
+        "restores a leftover `.old`), so a kill at any point leaves the old data set or the "
+        "new one. Hidden temporary files of killed writers are removed by the next write "
+        "into the directory once they are an hour old.")
+    add("- Command line: `-` is standard output for the text outputs (`generate -o`, "
+        "`train -o`, `evaluate --json`, `execute -o`) and refused for figures, `.npz` "
+        "files and directories; every output file is replaced, only `simulate`'s data "
+        "sets need `--force`; a closed standard output ends the run quietly with status "
+        "141; output never fails on the terminal's encoding.")
     add("- Kernels release the GIL and keep no shared state: calls from several threads "
         "give the results of serial calls, bit for bit.")
     add("")
@@ -514,6 +530,14 @@ FINDINGS = [
     "against the sampler's range as an argument. Unknown options were reported as "
     "`rpdhmm: error:` rather than by the subcommand; `evaluate` did not say which "
     "demonstration failed, `train` on an empty dataset not which dataset.",
+    "Writers and special files: `-o` naming a device node, a FIFO or a symbolic link "
+    "replaced it by a regular file (as root, `-o /dev/null` replaced the system's node), "
+    "`-o -` wrote a file named `-`, a replaced 0600 file became 0644, `Model.save(dir)` "
+    "named the temporary file and a full disk no file; `save_dataset(overwrite=True)` "
+    "killed between its two renames left the data set missing; `generate --plot t.xyz` "
+    "wrote the CSV before the figure format failed; `simulate` on a full disk left an "
+    "empty folder; `| head -1` ended in \"error: Broken pipe\" and an ASCII terminal in an "
+    "encoding error after the file was written.",
     "Calibration files (`execute --calibration`): RecursionError (deep nesting) and "
     "OverflowError (integers beyond the float range) escaped as tracebacks; undecodable "
     "bytes and over-long integers were reported without the file. All are ValueError "
