@@ -310,6 +310,14 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
     add("- Arrays in any layout (Fortran order, strides, negative strides, read-only, "
         "byte-swapped, integer or float32 dtype) give exactly the result of the C-ordered "
         "float64 array: they are converted on entry.")
+    add("- Loaders read regular files only, of at most `rpdhmm.limits.MAX_INPUT_BYTES`: a "
+        "FIFO, a device, a socket or a directory is refused without waiting or reading, "
+        "and a symbolic link that leads out of a dataset is refused. A key written twice "
+        "in any JSON object is refused with its path; numbers in CSV files and arguments "
+        "are ASCII digits only. Generation length, sampled positions, `resample` sizes and "
+        "the coordinates learning accepts are bounded by the documented limits of "
+        "`rpdhmm.limits`, checked before anything is allocated "
+        "([docs/dataset_format.md](dataset_format.md)).")
     add("- Every writer writes a temporary file in the target's directory, flushes it to "
         "disk and renames it over the target (`save_dataset` does the same with a "
         "directory): a reader sees the old file or the new one, never half of one, and a "

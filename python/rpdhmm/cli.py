@@ -172,12 +172,29 @@ def _shown(text: str, limit: int = 40) -> str:
     return repr(text) if len(text) <= limit else f"{text[:limit]!r}... ({len(text)} characters)"
 
 
+def _ascii_int(text: str) -> int:
+    """``int(text)`` for the digits 0-9 only: ``int`` also reads Arabic-Indic,
+    full-width and other Unicode digits, and underscores."""
+    from ._inputs import parse_int
+
+    return parse_int(text)
+
+
+def _digits_note(text: str) -> str:
+    """Why a number that looks right was refused: it has digits outside 0-9."""
+    other = next((ch for ch in text if ch.isdigit() and not ch.isascii()), None)
+    if other is None:
+        return ""
+    return f" (write the digits 0-9; {other!r} is U+{ord(other):04X})"
+
+
 def _int_list(text: str) -> list[int]:
     try:
-        values = [int(v) for v in text.split(",") if v.strip()]
+        values = [_ascii_int(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"expected comma-separated integers such as 6,10,14,18, got {_shown(text)}") from None
+            f"expected comma-separated integers such as 6,10,14,18, got {_shown(text)}"
+            f"{_digits_note(text)}") from None
     if not values or any(v < 1 for v in values):
         raise argparse.ArgumentTypeError(
             f"expected comma-separated integers >= 1, got {_shown(text)}")
@@ -188,9 +205,10 @@ def _int_in(text: str, low: int, high: int | None, high_text: str | None = None)
     expected = (f"an integer >= {low}" if high is None
                 else f"an integer from {low} to {high_text or high}")
     try:
-        v = int(text)
+        v = _ascii_int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected {expected}, got {_shown(text)}") from None
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {_shown(text)}"
+                                         f"{_digits_note(text)}") from None
     if v < low or (high is not None and v > high):
         raise argparse.ArgumentTypeError(f"expected {expected}, got {_shown(text)}")
     return v
@@ -533,7 +551,8 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     note = ""
     if trajector is None:
         ids = list(scene.objects)
-        d = [float(np.linalg.norm(scene.objects[i] - x[0])) for i in ids]
+        with np.errstate(over="ignore", invalid="ignore"):  # huge positions: refused below
+            d = [float(np.linalg.norm(scene.objects[i] - x[0])) for i in ids]
         trajector = ids[int(np.argmin(d))]
         note = " (the object nearest the first position)"
     elif trajector not in scene.objects:
@@ -628,18 +647,26 @@ def _evaluate_one(model, d, truth):
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    model = _load_model(args.model)
-    doc = json.loads(Path(args.model).read_text(encoding="utf-8"))
+    from . import limits
+    from .model import _generated_frames, _load_model_file
+
+    model, doc = _load_model_file(args.model)  # the file is read once
     print(f"{args.model}: format {doc.get('format')} version {doc.get('version')}, written by "
-          f"rpdhmm {doc.get('rpdhmm', 'unknown')}; {len(model)} verbs")
+          f"rpdhmm {str(doc.get('rpdhmm', 'unknown'))[:40]}; {len(model)} verbs")
+
+    def count(x: float) -> str:  # a duration or a frame count, huge ones short
+        return str(int(x)) if x < 1e15 else f"{x:.3g}"
+
     rows = []
     for v in model:
         vm = model[v]
-        d = vm.durations
-        half = max((len(w) - 1) // 2 for w in vm.windows)
+        d = np.floor(np.asarray(vm.hmm.durations_, dtype=float) + 0.5)
+        frames = _generated_frames(vm.hmm.durations_, vm.windows)
+        shown = count(frames) + (f" (over the limit {limits.MAX_GENERATED_FRAMES})"
+                                 if frames > limits.MAX_GENERATED_FRAMES else "")
         tr = vm.training
-        rows.append([v, vm.type, vm.n_states, int(d.sum()) + 2 * half,
-                     " ".join(str(int(x)) for x in d), tr.get("n_demonstrations", "-")])
+        rows.append([v, vm.type, vm.n_states, shown, " ".join(count(x) for x in d),
+                     tr.get("n_demonstrations", "-")])
     print(_table(["verb", "type", "states", "frames", "durations (frames per state)",
                   "demos"], rows))
     for v in model:

@@ -48,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from ._inputs import InputFileError, inside, read_text
 from ._io import atomic_write_text
 
 __all__ = [
@@ -100,7 +101,8 @@ _AXIS_COUNTS = (2, 3)
 # The trajector's scene position may differ from x(0) by rounding only.
 _X0_ATOL = 1e-6
 _X0_RTOL = 1e-9
-_NUMBER_RE = re.compile(r"^[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?$")
+# ASCII digits only: float() also reads Arabic-Indic, full-width and other digits.
+_NUMBER_RE = re.compile(r"^[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _SAFE_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 
 
@@ -751,13 +753,15 @@ def _object_pairs(pairs: list[tuple[str, Any]]) -> _JsonObject:
 
 def _read_json(path: Path, what: str) -> Any:
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, what)
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: no {what} file here") from None
     except IsADirectoryError:
         raise DataError(
             f"{path}: expected a {what} file, got a directory", file=str(path)
         ) from None
+    except InputFileError as exc:  # a FIFO, a device, a file beyond the size limit
+        raise DataError(str(exc), file=str(path)) from None
     except UnicodeDecodeError as exc:
         raise DataError(
             f"{path}: expected UTF-8 text, got undecodable bytes ({exc})", file=str(path)
@@ -778,6 +782,23 @@ def _read_json(path: Path, what: str) -> Any:
         raise DataError(
             f"{path}: expected valid JSON numbers, got an error: {exc}", file=str(path)
         ) from None
+
+
+def _nested_duplicate(node: Any, here: str) -> str | None:
+    """The dotted path of the first key written twice in ``node``, or None."""
+    if isinstance(node, _JsonObject):
+        if node.duplicates:
+            return f"{here}.{node.duplicates[0]}"
+        items = ((f"{here}.{k}", v) for k, v in node.items())
+    elif isinstance(node, list):
+        items = ((f"{here}[{i}]", v) for i, v in enumerate(node))
+    else:
+        return None
+    for sub, value in items:
+        found = _nested_duplicate(value, sub)
+        if found is not None:
+            return found
+    return None
 
 
 def _json_dumps(obj: Any, indent: int = 0) -> str:
@@ -821,6 +842,13 @@ def _check_header(doc: Any, path: Path, fmt: str, version: int, allowed: Sequenc
             f"{path}: field 'version': expected {version} (the version this library reads), got {_short(ver)}",
             file=str(path),
             field="version",
+        )
+    dup = _nested_duplicate(doc.get("description"), "description")
+    if dup is not None:  # free text, but not a silently resolved conflict
+        raise DataError(
+            f"{path}: field {dup!r}: expected each key once, got it twice",
+            file=str(path),
+            field=dup,
         )
     unknown = [k for k in doc if k not in allowed]
     if unknown:
@@ -869,11 +897,13 @@ def read_trajectory_csv(
         )
 
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        text = read_text(path, "trajectory CSV", encoding="utf-8-sig")
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: {demo_part}trajectory file not found") from None
     except IsADirectoryError:
         raise err("trajectory", "expected a CSV file, got a directory") from None
+    except InputFileError as exc:  # a FIFO, a device, a file beyond the size limit
+        raise err("trajectory", f"expected {exc.expected}, got {exc.got}") from None
     except UnicodeDecodeError as exc:
         raise err("trajectory", f"expected UTF-8 text, got undecodable bytes ({exc})") from None
     lines = [(i + 1, ln.strip()) for i, ln in enumerate(text.splitlines()) if ln.strip()]
@@ -897,10 +927,13 @@ def read_trajectory_csv(
     for lineno, line in lines[1:]:
         cells = [c.strip() for c in line.split(",")]
         if len(cells) != dim or not all(_NUMBER_RE.match(c) for c in cells):
+            other = [ch for ch in line if ch.isdigit() and not ch.isascii()]
             raise err(
                 "trajectory",
                 f"line {lineno}: expected {dim} comma-separated decimal numbers "
-                f"({header}), got {line!r}",
+                f"({header}) in the digits 0-9, got {_short(line)}"
+                + (f" (with the non-ASCII digit {other[0]!r}, U+{ord(other[0]):04X})"
+                   if other else ""),
             )
         vals = [float(c) for c in cells]
         if not all(math.isfinite(v) for v in vals):
@@ -1194,7 +1227,28 @@ def _resolve_trajectory_path(root: Path, rel: Any, manifest: Path, demo: str) ->
         or any(p in ("", ".", "..") for p in parts)
     ):
         raise _in_file(_fail(owner, "trajectory", expected, rel, demonstration=demo), manifest)
-    return root.joinpath(*parts)
+    path = root.joinpath(*parts)
+    ok, real = inside(root, path)
+    if not ok:  # a symbolic link (the file or a directory on the way) leads out
+        raise _in_file(
+            _fail(owner, "trajectory", expected,
+                  f"{rel!r}, which a symbolic link leads out of the dataset to {real}",
+                  demonstration=demo, got_is_text=True),
+            manifest,
+        )
+    return path
+
+
+def _check_inside(root: Path, path: Path, what: str) -> None:
+    """Refuse a dataset file that a symbolic link leads out of the dataset."""
+    if os.path.lexists(path):
+        ok, real = inside(root, path)
+        if not ok:
+            raise DataError(
+                f"{path}: expected the {what} file inside the dataset directory {root}, got a "
+                f"symbolic link out of it to {real}",
+                file=str(path),
+            )
 
 
 def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
@@ -1208,6 +1262,7 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
     manifest = root / MANIFEST_NAME
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: not a dataset directory")
+    _check_inside(root, manifest, "dataset manifest")
     doc = _read_json(manifest, "dataset manifest")
     _check_header(
         doc,
@@ -1365,6 +1420,7 @@ def load_ground_truth(
     """
     root = Path(path_dir)
     path = root / GROUND_TRUTH_NAME
+    _check_inside(root, path, "ground truth")
     doc = _read_json(path, "ground truth")
     _check_header(
         doc,
@@ -1402,7 +1458,16 @@ def load_ground_truth(
                 demonstration=demo_id,
                 field="id",
             )
-        if not isinstance(item, dict) or set(item) != {"type", "reference"} or item.duplicates:
+        if isinstance(item, _JsonObject) and item.duplicates:
+            dup = item.duplicates[0]
+            raise DataError(
+                f"{path}: demonstration {demo_id!r}: field 'demonstrations.{demo_id}.{dup}': "
+                f"expected each key once, got {dup!r} twice",
+                file=str(path),
+                demonstration=demo_id,
+                field=f"demonstrations.{demo_id}.{dup}",
+            )
+        if not isinstance(item, dict) or set(item) != {"type", "reference"}:
             raise DataError(
                 f"{path}: demonstration {demo_id!r}: field 'demonstrations.{demo_id}': expected an object "
                 f"with exactly the fields 'type' and 'reference', got {_short(item)}",

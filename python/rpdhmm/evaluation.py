@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import limits
 from ._validation import as_trajectory, fail
 
 __all__ = ["generation_error", "resample"]
@@ -17,10 +18,20 @@ __all__ = ["generation_error", "resample"]
 
 def resample(x: np.ndarray, n_frames: int) -> np.ndarray:
     """Resample a (T, m) trajectory to ``n_frames`` frames by linear
-    interpolation on normalised time ``t / (T - 1)``."""
+    interpolation on normalised time ``t / (T - 1)``.
+
+    The result holds at most :data:`rpdhmm.limits.MAX_ARRAY_ELEMENTS` numbers
+    (``n_frames * m``); a larger request is refused before anything is
+    allocated."""
     x = as_trajectory(x, "resample", "x")
     if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
         fail("resample", "n_frames", "an integer >= 1", repr(n_frames))
+    m = x.shape[1]
+    if int(n_frames) * m > limits.MAX_ARRAY_ELEMENTS:
+        fail("resample", "n_frames",
+             f"at most {limits.MAX_ARRAY_ELEMENTS // m} frames for m = {m} (what fits in "
+             f"rpdhmm.limits.MAX_ARRAY_ELEMENTS = {limits.MAX_ARRAY_ELEMENTS} numbers, "
+             f"{limits.MAX_ARRAY_ELEMENTS * 8 // 2**20} MiB)", str(n_frames))
     T = x.shape[0]
     if T == n_frames:
         return x.copy()

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ._inputs import int_argument
 from .demonstrator import NATURAL_FRAME, VERBS, Experiment, make_experiment
 from .evaluation import generation_error
 from .learner import LearnerConfig, VerbReport, learn
@@ -205,7 +206,7 @@ def format_results(res: ExperimentResults) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rpdhmm.experiment", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seed", type=int, default=0, help="demonstrator seed (default 0)")
+    ap.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
     ap.add_argument("--serial", action="store_true", help="run the jobs in this process")
     args = ap.parse_args(argv)
     res = run_experiment(seed=args.seed, executor="serial" if args.serial else None)

@@ -40,6 +40,7 @@ from typing import Any
 
 import numpy as np
 
+from ._inputs import int_argument
 from ._validation import _describe, fail
 from .baselines import DMPMethod, MeanMethod, MissingDependencyError, TPGMMMethod
 from .data import Demonstration, GroundTruth
@@ -569,7 +570,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="folder with the external data sets (default: $RPDHMM_SHARED/data or ../shared/data)",
     )
     parser.add_argument(
-        "--seed", type=int, default=0, help="distractor and demonstrator seed (default 0)"
+        "--seed", type=int_argument, default=0, help="distractor and demonstrator seed (default 0)"
     )
     parser.add_argument(
         "--sets",
@@ -580,7 +581,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
     parser.add_argument(
-        "--jobs", type=int, default=1,
+        "--jobs", type=int_argument, default=1,
         help="processes for the leave-one-out folds (default 1: all in this process)",
     )
     parser.add_argument(

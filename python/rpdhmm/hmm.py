@@ -49,6 +49,7 @@ from typing import Any, Union
 import numpy as np
 
 from . import _core
+from ._inputs import InputFileError, loads_json, read_npz
 from ._io import atomic_write
 from ._validation import as_array, check_positive_int, fail
 
@@ -467,7 +468,9 @@ class LeftToRightHMM:
         return _core.hmm_posteriors(*args, X, lengths, self._threads(fn))[0]
 
     def decode(self, X: Any, lengths: Any = None) -> tuple[float, np.ndarray]:
-        """Viterbi: (total log-probability of the best paths, 0-based states)."""
+        """Viterbi: (total log-probability of the best paths, 0-based states);
+        the states of a sequence without an admissible path are -1 and the
+        total is then -inf (see :meth:`predict`)."""
         fn = "LeftToRightHMM.decode"
         args = self._model_args(fn)
         X, lengths = self._sequences(X, lengths, fn, self.means_.shape[1], self._min_length())
@@ -475,7 +478,17 @@ class LeftToRightHMM:
         return float(np.sum(ll)), states
 
     def predict(self, X: Any, lengths: Any = None) -> np.ndarray:
-        """Viterbi states (0-based), one per frame."""
+        """Viterbi states (0-based), one per frame.
+
+        A sequence that has no admissible path, i.e. whose Viterbi
+        log-probability (:meth:`score_sequences` with ``algorithm="viterbi"``)
+        is ``-inf``, gets the state ``-1`` at every one of its frames; the other
+        sequences are unaffected. That happens when every path to the end has
+        probability 0: with ``end_in_last_state`` a transition matrix whose
+        zeros keep state N out of reach in the sequence's frames (a state that
+        never leaves, as :meth:`from_params` allows), or frames so far from
+        every state that their log-density is ``-inf``. :meth:`decode` returns
+        the same states."""
         return self.decode(X, lengths)[1]
 
     def viterbi_durations(self, X: Any, lengths: Any = None) -> np.ndarray:
@@ -546,7 +559,7 @@ class LeftToRightHMM:
             fail(fn, "path", f"format version 1 to {FORMAT_VERSION}",
                  f"version {version} (written by a newer rpdhmm: upgrade to read it)")
         try:
-            params = json.loads(_npz_text(data, "params", fn))
+            params = loads_json(_npz_text(data, "params", fn))
             if not isinstance(params, dict):
                 raise TypeError(f"a JSON {type(params).__name__}")
             model = cls(**params)
@@ -576,17 +589,22 @@ _NPZ_REQUIRED = ("format_version", "params", "startprob", "transmat", "means", "
 
 
 def _read_npz(path: PathType, function: str, want: str) -> dict[str, np.ndarray]:
-    """Every array of an .npz file, read now; an unreadable file is a ValueError."""
+    """Every array of an .npz file, read now; an unreadable file is a ValueError.
+
+    The file must be regular and within :data:`rpdhmm.limits.MAX_INPUT_BYTES`,
+    and every array's header must fit in the bytes the archive holds for it
+    (checked before numpy allocates the array)."""
     import zipfile
     import zlib
 
     try:
-        archive = np.load(path, allow_pickle=False)
-        if isinstance(archive, np.lib.npyio.NpzFile):
-            with archive as f:
-                return {k: f[k] for k in f.files}
+        archive = read_npz(path, "HMM .npz")
+        if isinstance(archive, dict):
+            return archive
     except FileNotFoundError:
         raise
+    except InputFileError as err:
+        fail(function, "path", err.expected, f"{err.got} ({path})"[:300])
     except (OSError, EOFError, zipfile.BadZipFile, zlib.error, ValueError) as err:
         fail(function, "path", want,
              f"a file that cannot be read as one ({type(err).__name__}: {err})"[:300])

@@ -678,6 +678,7 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
         if not isinstance(d, Demonstration):
             fail("learn", "demonstrations", "Demonstration objects",
                  f"{type(d).__name__} at position {i}", TypeError)
+    _check_magnitudes(demos)
     by_verb: dict[str, list[Demonstration]] = {}
     for d in demos:
         by_verb.setdefault(d.verb, []).append(d)
@@ -696,6 +697,23 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
     finally:
         if own:
             ex.shutdown()
+
+
+def _check_magnitudes(demos: Sequence[Demonstration]) -> None:
+    """Refuse, before any work, positions beyond rpdhmm.limits.MAX_COORDINATE:
+    the model learned from them could never generate (see rpdhmm.limits)."""
+    from . import limits
+
+    for i, d in enumerate(demos):
+        name = f"demonstration {d.id!r}" if d.id is not None else f"demonstration #{i}"
+        parts = [("trajectory", d.trajectory),
+                 *((f"object {k!r}", v) for k, v in d.scene.objects.items()),
+                 ("center", d.center)]
+        for part, values in parts:
+            beyond = limits._beyond_coordinate_bound(values)
+            if beyond is not None:
+                fail("learn", "demonstrations", limits._coordinate_bound_text(),
+                     f"{beyond} in the {part} of {name}")
 
 
 def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):

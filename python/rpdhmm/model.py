@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from . import limits
+from ._inputs import DuplicateKeyError, InputFileError, loads_json, read_text
 from ._io import atomic_write_text
 from ._validation import as_trajectory, fail
 from .data import Scene
@@ -163,6 +165,7 @@ class VerbModel:
         if not isinstance(start_frame, (bool, np.bool_)):
             fail(fn, "start_frame", "True or False", repr(start_frame), TypeError)
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
+        self._check_generation_size(samples, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
         gi = generation_input(
             self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
@@ -174,6 +177,24 @@ class VerbModel:
         draws = dist.sample(samples, seed if samples else 0)
         return Generated(np.array(dist.mean), dist.covariance_blocks(), draws, self.verb,
                          ref_name)
+
+    def _check_generation_size(self, samples: Any, function: str) -> None:
+        """Refuse, before any allocation, a trajectory longer than
+        :data:`rpdhmm.limits.MAX_GENERATED_FRAMES` or more sampled positions
+        than :data:`rpdhmm.limits.MAX_SAMPLED_FRAMES`."""
+        durations = getattr(self.hmm, "durations_", None)
+        if durations is None:  # generation_durations() says what is missing
+            return
+        frames = _generated_frames(durations, self.windows)
+        if frames > limits.MAX_GENERATED_FRAMES:
+            fail(function, "durations", f"a model whose durations generate at most "
+                 f"{limits.MAX_GENERATED_FRAMES} frames (rpdhmm.limits.MAX_GENERATED_FRAMES)",
+                 f"{frames:.6g} frames (verb {self.verb!r})")
+        if (isinstance(samples, (int, np.integer)) and not isinstance(samples, bool)
+                and samples * frames > limits.MAX_SAMPLED_FRAMES):
+            fail(function, "samples", f"at most {int(limits.MAX_SAMPLED_FRAMES // frames)} "
+                 f"samples of this verb's {frames:.0f} frames (rpdhmm.limits.MAX_SAMPLED_FRAMES "
+                 f"= {limits.MAX_SAMPLED_FRAMES} positions)", str(samples))
 
     def candidates(self, scene: Scene, trajector: str) -> dict[str, np.ndarray]:
         """Reference candidates of eq. 7 in ``scene`` for this verb's type."""
@@ -265,8 +286,71 @@ class VerbModel:
         if not isinstance(training, Mapping):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'training': expected an "
                                    f"object, got {type(training).__name__}")
+        _check_training(training, where)
         return cls(verb, kind, hmm, windows, dict(training),
                    _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], D // K, where))
+
+
+def _generated_frames(durations: np.ndarray, windows) -> float:
+    """Frames generation makes from ``durations`` (eq. 9, rounded half up) and
+    the windows' margins; a float, so that huge durations cannot overflow."""
+    half = max((len(w) - 1) // 2 for w in windows)
+    return float(np.sum(np.floor(np.asarray(durations, dtype=float) + 0.5))) + 2 * half
+
+
+def _is_number(v: Any) -> bool:
+    """A JSON number that converts to a float (an integer of 400 digits does not)."""
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        float(v)
+    except OverflowError:
+        return False
+    return True
+
+
+#: The fields of the learner's report (``VerbModel.training``) that
+#: ``rpdhmm inspect`` shows: in a file, each must have this form.
+_TRAINING_FIELDS: dict[str, tuple[str, Any]] = {
+    "n_demonstrations": ("an integer >= 0",
+                         lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0),
+    "references": ("a list of reference names (strings)",
+                   lambda v: isinstance(v, list) and all(isinstance(r, str) for r in v)),
+    "demonstration_ids": ("a list of demonstration ids (strings or null)",
+                          lambda v: isinstance(v, list)
+                          and all(r is None or isinstance(r, str) for r in v)),
+    "cv_scores": ("an object {state count: number or null}",
+                  lambda v: isinstance(v, Mapping)
+                  and all(s is None or _is_number(s) for s in v.values())),
+}
+
+
+def _check_training(training: Mapping[str, Any], where: str) -> None:
+    """The shown fields of a verb's learner report have their form (the
+    report's other fields are kept as they are)."""
+    bad = f"rpdhmm.load_model: {where}: field 'training."
+    for name, (expected, ok) in _TRAINING_FIELDS.items():
+        if name in training and not ok(training[name]):
+            raise ModelFormatError(f"{bad}{name}': expected {expected}, got "
+                                   f"{_describe_json(training[name])}")
+    refs, ids = training.get("references"), training.get("demonstration_ids")
+    if refs and ids and len(refs) != len(ids):
+        raise ModelFormatError(f"{bad}demonstration_ids': expected one id per reference "
+                               f"({len(refs)}), got {len(ids)}")
+
+
+def _describe_json(value: Any) -> str:
+    """A JSON value for a message: its kind and its start."""
+    if value is None:
+        return "null"
+    kind = ("an object" if isinstance(value, Mapping) else "a list" if isinstance(value, list)
+            else "a string" if isinstance(value, str) else "a boolean"
+            if isinstance(value, bool) else "a number")
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return f"{kind} {text[:60]}" + ("..." if len(text) > 60 else "")
 
 
 def _start_frame_of(doc: Any, n: int, m: int, where: str):
@@ -357,6 +441,12 @@ class Model:
         if not isinstance(scene, Scene):
             fail(fn, "scene", "a rpdhmm.Scene", type(scene).__name__, TypeError)
         x = as_trajectory(trajectory, fn, "trajectory", m=scene.m)
+        for argument, name, values in (("trajectory", "", x), *(
+                ("scene", f" (object {k!r})", v) for k, v in scene.objects.items()),
+                ("scene", " (center)", scene.center)):
+            beyond = limits._beyond_coordinate_bound(values)
+            if beyond is not None:
+                fail(fn, argument, limits._coordinate_bound_text(), beyond + name)
         if trajector is None:
             ids = list(scene.objects)
             if not ids:
@@ -394,26 +484,15 @@ class Model:
     @classmethod
     def load(cls, path: str | os.PathLike) -> Model:
         """Read a model file; another format, a newer version or a damaged file
-        raises :class:`ModelFormatError` naming the file and the problem."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ModelFormatError(f"rpdhmm.load_model: {path}: no such file") from None
-        except IsADirectoryError:
-            raise ModelFormatError(f"rpdhmm.load_model: {path}: a directory, not a model "
-                                   "file") from None
-        except UnicodeDecodeError as err:
-            raise ModelFormatError(f"rpdhmm.load_model: {path}: not a JSON model file "
-                                   f"({err})") from None
-        try:
-            doc = json.loads(text)
-        except RecursionError:
-            raise ModelFormatError(f"rpdhmm.load_model: {path}: not a model file (JSON nested "
-                                   "too deeply to read)") from None
-        except ValueError as err:  # JSONDecodeError, and integers too long to convert
-            raise ModelFormatError(f"rpdhmm.load_model: {path}: not a JSON model file "
-                                   f"({err})") from None
+        raises :class:`ModelFormatError` naming the file and the problem.
+
+        The path must be a regular file (or a symbolic link to one) of at most
+        :data:`rpdhmm.limits.MAX_INPUT_BYTES`; a key written twice in any JSON
+        object is refused (it would otherwise silently take the last value)."""
+        return _load_model_file(path)[0]
+
+    @classmethod
+    def _from_document(cls, doc: Any, path: Path) -> Model:
         if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
             raise ModelFormatError(f"rpdhmm.load_model: {path}: field 'format': expected "
                                    f"{MODEL_FORMAT!r}, got {_field(doc, 'format')}")
@@ -440,6 +519,34 @@ class Model:
             return cls(models)
         except ValueError as err:
             raise ModelFormatError(f"rpdhmm.load_model: {path}: {err}") from None
+
+
+def _load_model_file(path: str | os.PathLike) -> tuple[Model, dict]:
+    """The model in the file ``path`` and the file's JSON document."""
+    path = Path(path)
+    try:
+        text = read_text(path, "model")
+    except FileNotFoundError:
+        raise ModelFormatError(f"rpdhmm.load_model: {path}: no such file") from None
+    except IsADirectoryError:
+        raise ModelFormatError(f"rpdhmm.load_model: {path}: a directory, not a model "
+                               "file") from None
+    except InputFileError as err:  # a FIFO, a device, a file beyond the size limit
+        raise ModelFormatError(f"rpdhmm.load_model: {err}") from None
+    except UnicodeDecodeError as err:
+        raise ModelFormatError(f"rpdhmm.load_model: {path}: not a JSON model file "
+                               f"({err})") from None
+    try:
+        doc = loads_json(text)
+    except DuplicateKeyError as err:
+        raise ModelFormatError(f"rpdhmm.load_model: {path}: {err}") from None
+    except RecursionError:
+        raise ModelFormatError(f"rpdhmm.load_model: {path}: not a model file (JSON nested "
+                               "too deeply to read)") from None
+    except ValueError as err:  # JSONDecodeError, and integers too long to convert
+        raise ModelFormatError(f"rpdhmm.load_model: {path}: not a JSON model file "
+                               f"({err})") from None
+    return Model._from_document(doc, path), doc
 
 
 def _field(doc: Any, name: str) -> str:

@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import importlib.metadata
+import io
 import json
 import math
 from collections.abc import Sequence
@@ -52,6 +53,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without pin
                       'pip install "rpdhmm[robot]"') from exc
 
 from rpdhmm import robots as _robots
+from rpdhmm._inputs import DuplicateKeyError, InputFileError, loads_json, read_npz, read_text
 from rpdhmm._io import atomic_write, atomic_write_text
 
 __all__ = [
@@ -508,38 +510,15 @@ class Calibration:
     image_size: tuple[float, float] = (320.0, 240.0)
 
     def __post_init__(self) -> None:
-        size = _vector("image_size", self.image_size, 2)
-        if np.any(size <= 0):
-            raise ValueError(f"image_size: expected two positive numbers, got {size.tolist()}")
+        size = _calibration_size(self.image_size, _PYTHON_NAMES)
         object.__setattr__(self, "image_size", (float(size[0]), float(size[1])))
         if self.transform is not None:
-            m = _float_array("transform", self.transform)
-            if m.shape != (4, 4):
-                raise ValueError(
-                    f"transform: expected a 4x4 homogeneous matrix, got shape {m.shape}"
-                )
-            _check_finite("transform", m)
-            if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
-                raise ValueError(f"transform: expected last row [0, 0, 0, 1], got {m[3].tolist()}")
-            if abs(np.linalg.det(m[:3, :3])) < 1e-15:
-                raise ValueError(
-                    "transform: expected an invertible 3x3 linear part, got a singular one"
-                )
-            m = m.copy()
+            m = _calibration_transform(self.transform, _PYTHON_NAMES)
             m.setflags(write=False)
             object.__setattr__(self, "transform", m)
             return
-        scale = _positive("scale", self.scale)
-        origin = _vector("origin", self.origin, 3)
-        xa = _vector("x_axis", self.x_axis, 3)
-        ya = _vector("y_axis", self.y_axis, 3)
-        for nm, a in (("x_axis", xa), ("y_axis", ya)):
-            if abs(np.linalg.norm(a) - 1.0) > 1e-6:
-                raise ValueError(f"{nm}: expected a unit vector, got norm {np.linalg.norm(a):.6g}")
-        if abs(float(xa @ ya)) > 1e-6:
-            raise ValueError(
-                f"x_axis, y_axis: expected orthogonal axes, got dot product {float(xa @ ya):.3g}"
-            )
+        scale, origin, xa, ya = _calibration_plane(self.scale, self.origin, self.x_axis,
+                                                   self.y_axis, _PYTHON_NAMES)
         object.__setattr__(self, "scale", scale)
         object.__setattr__(self, "origin", tuple(float(v) for v in origin))
         object.__setattr__(self, "x_axis", tuple(float(v) for v in xa))
@@ -634,7 +613,12 @@ class Calibration:
             raise ValueError(f"{where}: unexpected keys {unknown}; allowed are {sorted(allowed)}")
         size = doc.get("image_size_px", (320.0, 240.0))
         try:
+            # Checked under the file's own key names first, so that an error
+            # says "scale_m_per_px", not the attribute's name "scale".
+            _calibration_size(size, _JSON_NAMES)
             if kind == "plane":
+                _calibration_plane(doc["scale_m_per_px"], doc["origin_m"], doc["image_x_axis"],
+                                   doc["image_y_axis"], _JSON_NAMES)
                 return cls(
                     scale=doc["scale_m_per_px"],
                     origin=tuple(doc["origin_m"]),
@@ -642,9 +626,54 @@ class Calibration:
                     y_axis=tuple(doc["image_y_axis"]),
                     image_size=tuple(size),
                 )
+            _calibration_transform(doc["matrix"], _JSON_NAMES)
             return cls(transform=_float_array("matrix", doc["matrix"]), image_size=tuple(size))
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{where}: {exc}") from exc
+
+
+#: What errors call each field: the attribute names of :class:`Calibration`
+#: and, for files, the keys of its JSON form.
+_PYTHON_NAMES = {"scale": "scale", "origin": "origin", "x_axis": "x_axis", "y_axis": "y_axis",
+                 "image_size": "image_size", "transform": "transform"}
+_JSON_NAMES = {"scale": "scale_m_per_px", "origin": "origin_m", "x_axis": "image_x_axis",
+               "y_axis": "image_y_axis", "image_size": "image_size_px", "transform": "matrix"}
+
+
+def _calibration_size(value: Any, names: dict[str, str]) -> np.ndarray:
+    name = names["image_size"]
+    size = _vector(name, value, 2)
+    if np.any(size <= 0):
+        raise ValueError(f"{name}: expected two positive numbers, got {size.tolist()}")
+    return size
+
+
+def _calibration_transform(value: Any, names: dict[str, str]) -> np.ndarray:
+    name = names["transform"]
+    m = _float_array(name, value)
+    if m.shape != (4, 4):
+        raise ValueError(f"{name}: expected a 4x4 homogeneous matrix, got shape {m.shape}")
+    _check_finite(name, m)
+    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-12):
+        raise ValueError(f"{name}: expected last row [0, 0, 0, 1], got {m[3].tolist()}")
+    if abs(np.linalg.det(m[:3, :3])) < 1e-15:
+        raise ValueError(f"{name}: expected an invertible 3x3 linear part, got a singular one")
+    return m.copy()
+
+
+def _calibration_plane(scale: Any, origin: Any, x_axis: Any, y_axis: Any,
+                       names: dict[str, str]) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    scale = _positive(names["scale"], scale)
+    origin = _vector(names["origin"], origin, 3)
+    xa = _vector(names["x_axis"], x_axis, 3)
+    ya = _vector(names["y_axis"], y_axis, 3)
+    for nm, a in ((names["x_axis"], xa), (names["y_axis"], ya)):
+        if abs(np.linalg.norm(a) - 1.0) > 1e-6:
+            raise ValueError(f"{nm}: expected a unit vector, got norm {np.linalg.norm(a):.6g}")
+    if abs(float(xa @ ya)) > 1e-6:
+        raise ValueError(f"{names['x_axis']}, {names['y_axis']}: expected orthogonal axes, got "
+                         f"dot product {float(xa @ ya):.3g}")
+    return scale, origin, xa, ya
 
 
 def default_calibration() -> Calibration:
@@ -660,16 +689,23 @@ def save_calibration(calibration: Calibration, path: str | Path) -> None:
 
 
 def load_calibration(path: str | Path) -> Calibration:
-    """Read a calibration JSON file; ValueError says what is wrong with it."""
+    """Read a calibration JSON file; ValueError says what is wrong with it.
+
+    The path must be a regular file (or a symbolic link to one) of at most
+    :data:`rpdhmm.limits.MAX_INPUT_BYTES`; a key written twice is refused."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text(path, "calibration")
+    except IsADirectoryError:
+        raise ValueError(f"{path}: expected a JSON calibration file, got a directory") from None
     except UnicodeDecodeError as exc:
         raise ValueError(
             f"{path}: expected a JSON calibration file, got bytes that are not UTF-8 ({exc})"
         ) from None
     try:
-        doc = json.loads(text)
+        doc = loads_json(text)
+    except DuplicateKeyError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     except json.JSONDecodeError as exc:
         raise ValueError(
             f"{path}: expected a JSON calibration file, got invalid JSON ({exc})"
@@ -1406,14 +1442,24 @@ def save_trajectory_csv(traj: JointTrajectory, path: str | Path) -> None:
 
 
 def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    """Read a CSV written by :func:`save_trajectory_csv`: ``(times, q, joint_names)``."""
+    """Read a CSV written by :func:`save_trajectory_csv`: ``(times, q, joint_names)``.
+
+    The path must be a regular file of at most :data:`rpdhmm.limits.MAX_INPUT_BYTES`."""
     path = Path(path)
-    with path.open(encoding="utf-8") as fh:
-        header = fh.readline().strip().split(",")
-    if len(header) < 2 or header[0] != "time":
-        raise ValueError(f"{path}: expected a header 'time,<joint>,...', got {','.join(header)!r}")
     try:
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        text = read_text(path, "joint trajectory CSV")
+    except IsADirectoryError:
+        raise ValueError(f"{path}: expected a joint trajectory CSV file, got a directory") \
+            from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: expected a UTF-8 CSV file, got undecodable bytes ({exc})") \
+            from None
+    header = text.split("\n", 1)[0].strip().split(",")
+    if len(header) < 2 or header[0] != "time":
+        raise ValueError(f"{path}: expected a header 'time,<joint>,...', got "
+                         f"{','.join(header)[:80]!r}")
+    try:
+        table = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2)
     except ValueError as exc:
         raise ValueError(f"{path}: expected {len(header)} numeric columns per row ({exc})") from exc
     if table.shape[1] != len(header):
@@ -1458,33 +1504,48 @@ def save_trajectory_npz(traj: JointTrajectory, path: str | Path) -> None:
 
 
 def load_trajectory_npz(path: str | Path) -> JointTrajectory:
-    """Read a file written by :func:`save_trajectory_npz`."""
+    """Read a file written by :func:`save_trajectory_npz`.
+
+    The path must be a regular file of at most :data:`rpdhmm.limits.MAX_INPUT_BYTES`,
+    and every array's header must fit in the archive (checked before reading it)."""
+    import zipfile
+    import zlib
+
     path = Path(path)
-    with np.load(path, allow_pickle=False) as f:
-        need = set(_NPZ_ARRAYS) | {
-            "robot_name",
-            "joint_names",
-            "status",
-            "time_scale",
-            "peak_velocity_ratio",
-        }
-        missing = sorted(need - set(f.files))
-        if missing:
-            raise ValueError(
-                f"{path}: expected a trajectory .npz with {sorted(need)}, missing {missing}"
-            )
-        try:
-            status = tuple(IKStatus(str(s)) for s in f["status"])
-        except ValueError as exc:
-            raise ValueError(f"{path}: unknown IK status ({exc})") from exc
-        return JointTrajectory(
-            robot_name=str(f["robot_name"]),
-            joint_names=tuple(str(n) for n in f["joint_names"]),
-            status=status,
-            time_scale=float(f["time_scale"]),
-            peak_velocity_ratio=float(f["peak_velocity_ratio"]),
-            **{k: np.array(f[k]) for k in _NPZ_ARRAYS},
+    try:
+        f = read_npz(path, "joint trajectory .npz")
+    except (FileNotFoundError, InputFileError):
+        raise
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error, ValueError) as exc:
+        raise ValueError(f"{path}: expected a trajectory .npz written by save_trajectory_npz, "
+                         f"got a file that cannot be read as one ({type(exc).__name__}: "
+                         f"{exc})"[:300]) from None
+    if not isinstance(f, dict):
+        raise ValueError(f"{path}: expected a trajectory .npz archive, got a .npy array")
+    need = set(_NPZ_ARRAYS) | {
+        "robot_name",
+        "joint_names",
+        "status",
+        "time_scale",
+        "peak_velocity_ratio",
+    }
+    missing = sorted(need - set(f))
+    if missing:
+        raise ValueError(
+            f"{path}: expected a trajectory .npz with {sorted(need)}, missing {missing}"
         )
+    try:
+        status = tuple(IKStatus(str(s)) for s in f["status"])
+    except ValueError as exc:
+        raise ValueError(f"{path}: unknown IK status ({exc})") from exc
+    return JointTrajectory(
+        robot_name=str(f["robot_name"]),
+        joint_names=tuple(str(n) for n in f["joint_names"]),
+        status=status,
+        time_scale=float(f["time_scale"]),
+        peak_velocity_ratio=float(f["peak_velocity_ratio"]),
+        **{k: np.array(f[k]) for k in _NPZ_ARRAYS},
+    )
 
 
 def _save_figure(fig, path: str | Path) -> None:
