@@ -41,6 +41,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -74,6 +75,13 @@ CATEGORIES = {
     "unknown verbs and objects, malformed numbers, missing and unknown arguments, outputs that "
     "cannot be written or would replace an input: exit status 2, one line naming the problem, "
     "no traceback, no file left behind",
+    "special-files": "special files and symlinks as outputs and inputs: FIFOs, device nodes, "
+    "symlinks, `-`, modes kept",
+    "unicode-digits": "non-ASCII digits in numbers of files and arguments",
+    "duplicate-keys": "duplicate keys in every JSON file",
+    "resource-bounds": "files, lengths and durations beyond the documented limits: refused "
+    "before allocating",
+    "magnitudes": "overflowing magnitudes: coordinates near the float range",
 }
 
 
@@ -1830,6 +1838,812 @@ def _register_cli() -> None:
       process=True)
 
 
+# --------------------------------------------------------------------------- special inputs
+#
+# Every loader meets a FIFO, a device node, a socket, a directory and symbolic
+# links in and out of a dataset. A FIFO case cannot hang even where a loader
+# (wrongly) opens it: _fifo's helper thread opens and closes the write end now
+# and then, so a blocked reader sees an empty file and the case fails instead.
+# Cases that would read /dev/zero run the loader in a child interpreter with a
+# memory limit and a timeout (_in_child).
+
+
+def _fifo(path: Path) -> Path:
+    """A FIFO at ``path`` that nothing writes to; see the comment above."""
+    os.mkfifo(path)
+
+    def unblock() -> None:
+        for _ in range(40):
+            time.sleep(0.25)
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError:  # no reader (ENXIO), or the case's directory is gone
+                continue
+            os.close(fd)
+
+    threading.Thread(target=unblock, daemon=True).start()
+    return path
+
+
+def _socket_file(path: Path) -> Path:
+    """A Unix socket bound at ``path`` (the socket itself is closed again)."""
+    import socket
+
+    with socket.socket(socket.AF_UNIX) as s:
+        s.bind(str(path))
+    return path
+
+
+class _ChildFailure(RuntimeError):
+    """The call in the child interpreter hung, ran out of memory or raised an
+    exception the case does not expect."""
+
+
+_CHILD = r"""
+import json, resource, sys
+spec = json.loads(sys.argv[1])
+resource.setrlimit(resource.RLIMIT_AS, (spec["memory"], spec["memory"]))
+import importlib
+fn = importlib.import_module(spec["module"])
+for part in spec["function"].split("."):
+    fn = getattr(fn, part)
+try:
+    fn(*spec["args"])
+    out = {"returned": True}
+except BaseException as err:
+    out = {"type": type(err).__name__, "mro": [k.__name__ for k in type(err).__mro__],
+           "message": str(err)[:2000]}
+print(json.dumps(out))
+"""
+
+
+def _in_child(module: str, function: str, *args: str, seconds: float = 60.0,
+              memory: int = 2**30):
+    """``module.function(*args)`` in a fresh interpreter limited to ``memory``
+    bytes of address space and ``seconds``: its exception is raised here again
+    (DataError, ModelFormatError, ValueError or TypeError), anything else
+    (a hang, MemoryError, a crash) as :class:`_ChildFailure`."""
+    here = str(Path(__file__).resolve().parent)
+    package = str(Path(rpdhmm.__file__).resolve().parent.parent)
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join([package, here, os.environ.get("PYTHONPATH", "")]))
+    spec = {"module": module, "function": function, "args": list(args), "memory": memory}
+    try:
+        proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(spec)],
+                              capture_output=True, text=True, timeout=seconds, env=env,
+                              check=False)
+    except subprocess.TimeoutExpired:
+        raise _ChildFailure(f"{function} did not return within {seconds:g} s") from None
+    try:
+        out = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (IndexError, ValueError):
+        raise _ChildFailure(f"{function}: the child exited with status {proc.returncode}: "
+                            f"{proc.stderr[-300:]}") from None
+    if out.get("returned"):
+        return "returned"
+    known = {"ModelFormatError": rpdhmm.ModelFormatError, "DataError": rdata.DataError,
+             "ValueError": ValueError, "TypeError": TypeError}
+    for name in out["mro"]:
+        if name in known:
+            raise known[name](out["message"])
+    raise _ChildFailure(f"{out['type']} in the child: {out['message'][:300]}")
+
+
+def _dataset_with(edit):
+    """A case: load the context's dataset after ``edit(root, c)`` changed it."""
+    def run(c):
+        root = _dataset(c)
+        rpdhmm.save_ground_truth(root, {"d1": rdata.GroundTruth("C1", "box")})
+        edit(root, c)
+        return rpdhmm.load_dataset(root)
+    return run
+
+
+def _truth_with(edit):
+    def run(c):
+        root = _dataset(c)
+        rpdhmm.save_ground_truth(root, {"d1": rdata.GroundTruth("C1", "box")})
+        edit(root, c)
+        return rpdhmm.load_ground_truth(root)
+    return run
+
+
+def _replace_by(path: Path, make) -> None:
+    path.unlink()
+    make(path)
+
+
+def _outside(c: Context, path: Path, text: str | None = None) -> None:
+    """Replace ``path`` by a symbolic link to a copy outside the dataset."""
+    other = c.scratch() / path.name
+    other.write_bytes(path.read_bytes() if text is None else text.encode())
+    path.unlink()
+    path.symlink_to(other)
+
+
+def _loader_of(kind: str):
+    """(file name, writer of a valid file, loader) of each single-file loader."""
+    from rpdhmm import robot
+
+    return {
+        "scene": ("scene.json", lambda c, p: rpdhmm.save_scene(p, c.scene), rpdhmm.load_scene),
+        "model": ("model.json", lambda c, p: c.model.save(p), rpdhmm.Model.load),
+        "hmm-npz": ("hmm.npz", lambda c, p: c.hmm.save(p), rpdhmm.LeftToRightHMM.load),
+        "calibration": ("cal.json", lambda c, p: robot.save_calibration(
+            robot.default_calibration(), p), robot.load_calibration),
+        "joint-csv": ("q.csv", lambda c, p: robot.save_trajectory_csv(_joint_trajectory(), p),
+                      robot.load_trajectory_csv),
+        "joint-npz": ("q.npz", lambda c, p: robot.save_trajectory_npz(_joint_trajectory(), p),
+                      robot.load_trajectory_npz),
+    }[kind]
+
+
+_LOADER_EXC = {"scene": rdata.DataError, "model": rpdhmm.ModelFormatError}
+
+
+def _single_file(kind: str, make):
+    """A case: the loader of ``kind`` on ``make(path)`` in a scratch directory."""
+    def run(c):
+        name, _, load = _loader_of(kind)
+        path = c.scratch() / name
+        return load(make(path))
+    return run
+
+
+def _valid_then(kind: str, edit):
+    """A case: a valid file of ``kind``, then ``edit(path, c)``, then its loader."""
+    def run(c):
+        name, write, load = _loader_of(kind)
+        path = c.scratch() / name
+        write(c, path)
+        edit(path, c)
+        return load(path)
+    return run
+
+
+def _link_to(target: str):
+    def make(path: Path) -> Path:
+        path.symlink_to(target)
+        return path
+    return make
+
+
+def _category_cli(category: str, name: str, argv, words=(), *, needs_robot: bool = False):
+    """A command-line case (see :func:`cli_fails`) in another category."""
+    cli_fails(name, argv, words, needs_robot=needs_robot)
+    CASES[-1].category = category
+
+
+def _fifo_item(name: str):
+    """An argv item: a FIFO ``name`` in the case's directory."""
+    def make(c: Context, out: Path) -> Path:
+        return _fifo(out / name)
+    return make
+
+
+def _dataset_item(edit):
+    """An argv item: a copy of the command line's dataset after ``edit(root)``."""
+    def make(c: Context, out: Path) -> Path:
+        path = out / "ds"
+        shutil.copytree(c.cli_inputs()["ds"], path)
+        edit(path)
+        return path
+    return make
+
+
+def _register_special_inputs() -> None:
+    S = "special-files"
+    DE = rdata.DataError
+    MF = rpdhmm.ModelFormatError
+    # FIFOs: refused without waiting for a writer
+    raises(S, "manifest-is-a-fifo",
+           _dataset_with(lambda r, c: _replace_by(r / "manifest.json", _fifo)), DE,
+           ("manifest.json", "FIFO"))
+    raises(S, "trajectory-csv-is-a-fifo",
+           _dataset_with(lambda r, c: _replace_by(r / "trajectories" / "d1.csv", _fifo)), DE,
+           ("d1.csv", "'trajectory'", "FIFO"))
+    raises(S, "ground-truth-is-a-fifo",
+           _truth_with(lambda r, c: _replace_by(r / "ground_truth.json", _fifo)), DE,
+           ("ground_truth.json", "FIFO"))
+    for kind in ("scene", "model", "hmm-npz", "calibration", "joint-csv", "joint-npz"):
+        name = _loader_of(kind)[0]
+        raises(S, f"{kind}-is-a-fifo", _single_file(kind, _fifo),
+               _LOADER_EXC.get(kind, ValueError), (name, "FIFO"))
+        raises(S, f"{kind}-is-a-socket", _single_file(kind, _socket_file),
+               _LOADER_EXC.get(kind, ValueError), (name, "socket"))
+    # device nodes, directly and through symbolic links
+    raises(S, "scene-is-dev-null", lambda c: rpdhmm.load_scene("/dev/null"), DE,
+           ("/dev/null", "character device"))
+    raises(S, "model-is-dev-null", lambda c: rpdhmm.Model.load("/dev/null"), MF,
+           ("/dev/null", "character device"))
+    raises(S, "scene-is-a-link-to-dev-zero",
+           lambda c: _in_child("rpdhmm", "load_scene",
+                               str(_link_to("/dev/zero")(c.scratch() / "scene.json"))),
+           DE, ("scene.json", "character device"))
+    raises(S, "model-is-a-link-to-dev-zero",
+           lambda c: _in_child("rpdhmm", "Model.load",
+                               str(_link_to("/dev/zero")(c.scratch() / "model.json"))),
+           MF, ("model.json", "character device"))
+    raises(S, "trajectory-csv-is-a-link-to-dev-zero",
+           lambda c: _in_child("rpdhmm", "load_dataset", str(_zero_dataset(c))),
+           DE, ("'trajectory'", "symbolic link", "/dev/zero"))
+    # symbolic links that lead out of the dataset
+    raises(S, "trajectory-csv-links-out-of-the-dataset",
+           _dataset_with(lambda r, c: _outside(c, r / "trajectories" / "d1.csv")), DE,
+           ("manifest.json", "'trajectory'", "symbolic link", "out of the dataset"))
+    raises(S, "trajectories-directory-links-out-of-the-dataset",
+           _dataset_with(lambda r, c: _link_directory_out(c, r / "trajectories")), DE,
+           ("'trajectory'", "symbolic link", "out of the dataset"))
+    raises(S, "manifest-links-out-of-the-dataset",
+           _dataset_with(lambda r, c: _outside(c, r / "manifest.json")), DE,
+           ("manifest.json", "symbolic link", "out of it"))
+    raises(S, "ground-truth-links-out-of-the-dataset",
+           _truth_with(lambda r, c: _outside(c, r / "ground_truth.json")), DE,
+           ("ground_truth.json", "symbolic link", "out of it"))
+    raises(S, "trajectory-csv-is-a-dangling-link-out",
+           _dataset_with(lambda r, c: _replace_by(r / "trajectories" / "d1.csv",
+                                                  _link_to("/nonexistent/d1.csv"))), DE,
+           ("'trajectory'", "symbolic link"))
+    # what stays allowed: links inside the dataset, a dataset that is a link,
+    # files named on the command line that are links to regular files
+    works(S, "trajectory-csv-links-inside-the-dataset",
+          _dataset_with(lambda r, c: _link_inside(r)), lambda v: v[0].T == 40 and v[1].T == 40)
+    works(S, "dataset-directory-is-a-link", _linked_dataset, lambda v: len(v) == 2)
+    for kind in ("scene", "model", "hmm-npz", "calibration"):
+        works(S, f"{kind}-is-a-link-to-a-regular-file",
+              _valid_then(kind, lambda p, c: _outside(c, p)), lambda v: v is not None)
+    # directories where a file is expected
+    for kind in ("calibration", "joint-csv", "joint-npz"):
+        raises(S, f"{kind}-is-a-directory", _single_file(kind, lambda p: (p.mkdir(), p)[1]),
+               ValueError, (_loader_of(kind)[0], "directory"))
+    # the command line
+    GEN = ["generate", "{model}", "--scene", "{scene}", "--verb", "raise", "--trajector", "cup",
+           "--reference", "box"]
+    REC = ["recognize", "{model}", "--scene", "{scene}", "--trajectory", "{traj}"]
+    _category_cli(S, "cli/generate-scene-is-a-fifo", _opt(GEN, "--scene", _fifo_item("s.json")),
+                  ("s.json", "FIFO"))
+    _category_cli(S, "cli/generate-model-is-a-fifo", [GEN[0], _fifo_item("m.json"), *GEN[2:]],
+                  ("m.json", "FIFO"))
+    _category_cli(S, "cli/inspect-model-is-a-fifo", ["inspect", _fifo_item("m.json")],
+                  ("m.json", "FIFO"))
+    _category_cli(S, "cli/recognize-trajectory-is-a-fifo",
+                  _opt(REC, "--trajectory", _fifo_item("t.csv")), ("t.csv", "FIFO"))
+    _category_cli(S, "cli/train-csv-is-a-fifo",
+                  ["train", _dataset_item(lambda r: _replace_by(r / "trajectories" / "d1.csv",
+                                                                _fifo)),
+                   "-o", "{out}/m.json", "--serial", "-q"], ("d1.csv", "FIFO"))
+    _category_cli(S, "cli/evaluate-ground-truth-is-a-fifo",
+                  ["evaluate", "{model}",
+                   _dataset_item(lambda r: _replace_by(r / "ground_truth.json", _fifo)), "-q"],
+                  ("ground_truth.json", "FIFO"))
+    _category_cli(S, "cli/execute-calibration-is-a-fifo",
+                  ["execute", *GEN[1:], "--calibration", _fifo_item("cal.json")],
+                  ("cal.json", "FIFO"), needs_robot=True)
+    _category_cli(S, "cli/train-csv-links-out-of-the-dataset",
+                  ["train", _dataset_item(_link_csv_to_etc), "-o", "{out}/m.json", "--serial",
+                   "-q"], ("'trajectory'", "symbolic link"))
+
+
+def _zero_dataset(c: Context) -> Path:
+    root = _dataset(c)
+    _replace_by(root / "trajectories" / "d1.csv", _link_to("/dev/zero"))
+    return root
+
+
+def _link_directory_out(c: Context, directory: Path) -> None:
+    other = c.scratch() / "elsewhere"
+    shutil.copytree(directory, other)
+    shutil.rmtree(directory)
+    directory.symlink_to(other, target_is_directory=True)
+
+
+def _link_inside(root: Path) -> None:
+    """d2.csv becomes a link to a copy of it elsewhere inside the dataset."""
+    (root / "copies").mkdir()
+    shutil.copy(root / "trajectories" / "d2.csv", root / "copies" / "d2.csv")
+    (root / "trajectories" / "d2.csv").unlink()
+    (root / "trajectories" / "d2.csv").symlink_to(Path("..") / "copies" / "d2.csv")
+
+
+def _linked_dataset(c: Context):
+    root = _dataset(c)
+    link = c.scratch() / "link"
+    link.symlink_to(root, target_is_directory=True)
+    return rpdhmm.load_dataset(link)
+
+
+def _link_csv_to_etc(root: Path) -> None:
+    _replace_by(root / "trajectories" / "d1.csv", _link_to("/etc/hostname"))
+
+
+# --------------------------------------------------------------------------- unicode digits
+
+#: Digits that Python's int(), float() and the regular expression \d read as
+#: 0-9, by script (the CSV reader and the command line accept 0-9 only).
+_OTHER_DIGITS = {
+    "arabic-indic": "\u0661\u0662",
+    "extended-arabic-indic": "\u06f1\u06f2",
+    "full-width": "\uff11\uff12",
+    "devanagari": "\u0967\u0968",
+    "bengali": "\u09e7\u09e8",
+    "thai": "\u0e51\u0e52",
+    "mathematical-bold": "\U0001d7cf\U0001d7d0",
+}
+
+
+def _register_unicode_digits() -> None:
+    U = "unicode-digits"
+    DE = rdata.DataError
+    for script, digits in _OTHER_DIGITS.items():
+        raises(U, f"csv/{script}-cell", _edit_csv(f"x,y\n110,75\n{digits},2\n"), DE,
+               ("d1.csv", "line 3", "0-9"))
+    raises(U, "csv/mixed-ascii-and-arabic-indic", _edit_csv("x,y\n110,75\n1\u0662,2\n"), DE,
+           ("d1.csv", "line 3", "U+0662"))
+    raises(U, "csv/arabic-indic-exponent", _edit_csv("x,y\n110,75\n1e\u0662,2\n"), DE,
+           ("d1.csv", "line 3"))
+    raises(U, "csv/arabic-indic-fraction", _edit_csv("x,y\n110,75\n1.\u0665,2\n"), DE,
+           ("d1.csv", "line 3"))
+    raises(U, "csv/full-width-first-row", _edit_csv("x,y\n\uff11\uff11\uff10,75\n1,2\n"), DE,
+           ("d1.csv", "line 2"))
+    raises(U, "read_trajectory_csv/full-width",
+           lambda c: rpdhmm.read_trajectory_csv(_written(c, "t.csv", "x,y\n\uff11,\uff12\n")),
+           DE, ("t.csv", "line 2", "0-9"))
+    works(U, "csv/ascii-digits-still-read",
+          _dataset_with(lambda r, c: (r / "trajectories" / "d1.csv").write_text(
+              _first_row(c) + "+1.5e2,-.25\n")),
+          lambda v: v[0].trajectory[1].tolist() == [150.0, -0.25])
+    raises(U, "scene/arabic-indic-json-number",
+           lambda c: _scene_file(c, _SCENE_HEAD + '{"a": [\u0661, 2]}}'), DE, "scene.json")
+    raises(U, "joint-csv/arabic-indic", lambda c: _joint_csv(c, "time,j1\n0,\u0661\n"),
+           ValueError, "q.csv")
+    # the command line: every integer option
+    TRAIN = ["train", "{ds}", "-o", "{out}/m.json", "--serial", "-q"]
+    GEN = ["generate", "{model}", "--scene", "{scene}", "--verb", "raise", "--trajector", "cup",
+           "--reference", "box"]
+    REC = ["recognize", "{model}", "--scene", "{scene}", "--trajectory", "{traj}"]
+    cases = (
+        ("train/states-full-width", [*TRAIN, "--states", "\uff16"], "--states"),
+        ("train/states-arabic-indic-in-a-list", [*TRAIN, "--states", "6,\u0661\u0660"],
+         "--states"),
+        ("train/take-full-width", [*TRAIN, "--take", "\uff13"], "--take"),
+        ("train/take-devanagari", [*TRAIN, "--take", "\u0969"], "--take"),
+        ("simulate/seed-arabic-indic", ["simulate", "-o", "{out}/sim", "--seed", "\u0663"],
+         "--seed"),
+        ("generate/samples-full-width", [*GEN, "--samples", "\uff12"], "--samples"),
+        ("generate/seed-thai", [*GEN, "--seed", "\u0e51"], "--seed"),
+        ("recognize/top-arabic-indic", [*REC, "--top", "\u0663"], "--top"),
+    )
+    for name, argv, option in cases:
+        _category_cli(U, f"cli/{name}", argv, (option, "0-9"))
+    _category_cli(U, "cli/train-states-underscore", [*TRAIN, "--states", "1_0"], "--states")
+
+
+def _first_row(c: Context) -> str:
+    """The header and first row of d1.csv: the trajector's position x(0)."""
+    return "x,y\n" + ",".join(repr(float(v)) for v in c.traj[0]) + "\n"
+
+
+def _written(c: Context, name: str, text: str) -> Path:
+    path = c.scratch() / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _joint_csv(c: Context, text: str):
+    from rpdhmm import robot
+
+    return robot.load_trajectory_csv(_written(c, "q.csv", text))
+
+
+# --------------------------------------------------------------------------- duplicate keys
+
+
+def _dup(text: str, first: str, again: str) -> str:
+    """``text`` with ``again`` written right after the first ``first``."""
+    assert first in text, first
+    return text.replace(first, f"{first}, {again}", 1)
+
+
+def _model_text(edit):
+    """A case: the context's model file with its JSON text edited, loaded."""
+    def run(c):
+        path = c.scratch() / "model.json"
+        c.model.save(path)
+        path.write_text(edit(path.read_text(encoding="utf-8")), encoding="utf-8")
+        return rpdhmm.Model.load(path)
+    return run
+
+
+def _register_duplicate_keys() -> None:
+    K = "duplicate-keys"
+    DE = rdata.DataError
+    MF = rpdhmm.ModelFormatError
+    # model files: every level
+    raises(K, "model/top-level-verbs", _model_text(
+        lambda t: _dup(t, '"version": 2', '"verbs": []')), MF,
+        ("model.json", "'verbs'", "twice"))
+    raises(K, "model/top-level-format", _model_text(
+        lambda t: _dup(t, '"format": "rpdhmm-model"', '"format": "rpdhmm-model"')), MF,
+        ("model.json", "'format'", "twice"))
+    raises(K, "model/verb-type", _model_text(
+        lambda t: _dup(t, '"type": "C1"', '"type": "C3"')), MF,
+        ("model.json", "verbs[0].type", "twice"))
+    raises(K, "model/verb-name", _model_text(
+        lambda t: _dup(t, '"verb": "raise"', '"verb": "lower"')), MF,
+        ("model.json", "verbs[0].verb", "twice"))
+    raises(K, "model/hmm-params", _model_text(
+        lambda t: _dup(t, '"covariance_type": "full"', '"covariance_type": "diag"')), MF,
+        ("model.json", "verbs[0].hmm.params.covariance_type", "twice"))
+    raises(K, "model/hmm-durations", _model_text(
+        lambda t: t.replace('"durations": [', '"durations": [1, 2, 3], "durations": [', 1)), MF,
+        ("model.json", "durations", "twice"))
+    raises(K, "model/training", _model_text(
+        lambda t: t.replace('"training": {', '"training": {}, "training": {', 1)), MF,
+        ("model.json", "training", "twice"))
+    raises(K, "model/hmm-means", _model_text(
+        lambda t: t.replace('"hmm": {', '"hmm": {"means": [], ', 1)), MF,
+        ("model.json", "verbs[0].hmm.means", "twice"))
+    # the dataset's files
+    raises(K, "manifest/description-object",
+           _edit_manifest(lambda d: Text(json.dumps(d)[:-1] + ', "description": '
+                                         '{"by": "me", "by": "you"}}')), DE,
+           ("manifest.json", "description.by", "twice"))
+    raises(K, "manifest/top-level-demonstrations",
+           _edit_manifest(lambda d: Text(_dup(json.dumps(d), '"version": 1',
+                                              '"demonstrations": []'))), DE,
+           ("manifest.json", "'demonstrations'", "twice"))
+    raises(K, "manifest/center",
+           _edit_manifest(lambda d: Text(_dup(json.dumps(d), '"center": [160.0, 120.0]',
+                                              '"center": [0.0, 0.0]'))), DE,
+           ("manifest.json", "'center'", "twice"))
+    raises(K, "scene/objects",
+           lambda c: _scene_file(c, _SCENE_HEAD + '{"a": [1, 2]}, "objects": {"b": [3, 4]}}'),
+           DE, ("scene.json", "'objects'", "twice"))
+    raises(K, "scene/center",
+           lambda c: _scene_file(c, _SCENE_HEAD + '{"a": [1, 2]}, "center": [1, 2], '
+                                                  '"center": [3, 4]}'),
+           DE, ("scene.json", "'center'", "twice"))
+    raises(K, "scene/format",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "format": "rpdhmm-scene", '
+                                    '"version": 1, "objects": {"a": [1, 2]}}'),
+           DE, ("scene.json", "'format'", "twice"))
+    raises(K, "ground-truth/entry-type",
+           lambda c: _truth_text(c, '{"d1": {"type": "C1", "type": "C3", "reference": "box"}}'),
+           DE, ("ground_truth.json", "'type'", "twice"))
+    raises(K, "ground-truth/demonstration-id",
+           lambda c: _truth_text(c, '{"d1": {"type": "C1", "reference": "box"}, '
+                                    '"d1": {"type": "C3", "reference": "x0"}}'),
+           DE, ("ground_truth.json", "'d1'", "twice"))
+    # calibration and HMM .npz parameters
+    raises(K, "calibration/scale", lambda c: _calibration_text(c, lambda t: _dup(
+        t, '"scale_m_per_px": 0.0015', '"scale_m_per_px": 0.002')), ValueError,
+        ("cal.json", "scale_m_per_px", "twice"))
+    raises(K, "calibration/kind", lambda c: _calibration_text(c, lambda t: _dup(
+        t, '"kind": "plane"', '"kind": "transform"')), ValueError, ("cal.json", "kind", "twice"))
+    raises(K, "hmm-npz/params", _npz_case(lambda a: a.update(params=np.array(
+        _dup(str(a["params"]), '"n_states": 3', '"n_states": 2')))), ValueError,
+        ("params", "n_states", "twice"))
+    # the command line
+    _category_cli(K, "cli/inspect-verb-type-twice",
+                  ["inspect", _write("model.json", lambda i: _dup(
+                      i["model"].read_text(encoding="utf-8"), '"type": "C1"', '"type": "C3"'))],
+                  ("model.json", "verbs[0].type", "twice"))
+    _category_cli(K, "cli/execute-calibration-key-twice",
+                  ["execute", "{model}", "--scene", "{scene}", "--verb", "raise", "--trajector",
+                   "cup", "--reference", "box", "--calibration", _write("cal.json", lambda i: _dup(
+                       i["cal"].read_text(encoding="utf-8"), '"kind": "plane"',
+                       '"kind": "plane"'))],
+                  ("cal.json", "kind", "twice"), needs_robot=True)
+
+
+def _truth_text(c: Context, entries: str):
+    root = _dataset(c)
+    (root / "ground_truth.json").write_text(
+        '{"format": "rpdhmm-ground-truth", "version": 1, "demonstrations": ' + entries + "}")
+    return rpdhmm.load_ground_truth(root)
+
+
+def _calibration_text(c: Context, edit):
+    from rpdhmm import robot
+
+    path = c.scratch() / "cal.json"
+    path.write_text(edit(json.dumps(robot.default_calibration().to_dict())), encoding="utf-8")
+    return robot.load_calibration(path)
+
+
+# --------------------------------------------------------------------------- resource bounds
+
+
+def _sparse(path: Path, size: int) -> Path:
+    """``path`` as a file of ``size`` bytes that takes no disk space (a hole)."""
+    with open(path, "ab") as fh:
+        fh.truncate(size)
+    return path
+
+
+def _over_limit(path: Path) -> Path:
+    from rpdhmm import limits
+
+    return _sparse(path, limits.MAX_INPUT_BYTES + 1)
+
+
+def _npz_header(path: Path, arrays: dict[str, tuple[tuple[int, ...], str]]) -> Path:
+    """An .npz whose arrays have only headers (shape, dtype) and 16 bytes of data."""
+    import zipfile
+
+    with zipfile.ZipFile(path, "w") as zf:
+        for name, (shape, dtype) in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array_header_1_0(
+                buf, {"descr": np.dtype(dtype).str, "fortran_order": False, "shape": shape})
+            zf.writestr(f"{name}.npy", buf.getvalue() + bytes(16))
+    return path
+
+
+def _npz_bomb(path: Path) -> Path:
+    """An .npz of one array of zeros whose uncompressed size passes the limit;
+    written in 1 MiB pieces, a few hundred KiB on disk."""
+    import zipfile
+
+    from rpdhmm import limits
+
+    n = (limits.MAX_INPUT_BYTES + 2**20) // 8
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        with zf.open("means.npy", "w", force_zip64=True) as fh:
+            np.lib.format.write_array_header_1_0(
+                fh, {"descr": "<f8", "fortran_order": False, "shape": (n,)})
+            chunk = bytes(2**20)
+            left = n * 8
+            while left:
+                fh.write(chunk[: min(left, len(chunk))])
+                left -= min(left, len(chunk))
+    return path
+
+
+def _long_verb(c: Context, durations) -> rpdhmm.VerbModel:
+    import copy
+
+    hmm = copy.deepcopy(c.hmm)
+    hmm.durations_ = np.asarray(durations, dtype=float)
+    return rpdhmm.VerbModel("raise", "C1", hmm, rpdhmm.STANDARD_WINDOWS)
+
+
+def _long_model_file(c: Context, durations) -> Path:
+    path = c.scratch() / "model.json"
+    rpdhmm.Model([_long_verb(c, durations)]).save(path)
+    return path
+
+
+def generate_from_file(path: str) -> None:
+    """Load a model file and generate its verb "raise" in a fixed scene (for
+    :func:`_in_child`)."""
+    scene = rpdhmm.Scene({"cup": [250.0, 60.0], "box": [110.0, 75.0]})
+    rpdhmm.Model.load(path).generate(scene, "raise", "cup", "box")
+
+
+def _register_resource_bounds() -> None:
+    R = "resource-bounds"
+    DE = rdata.DataError
+    L = "MAX_INPUT_BYTES"
+    # files beyond the size limit: refused from their size, before reading
+    raises(R, "manifest-beyond-the-size-limit",
+           _dataset_with(lambda r, c: _over_limit(r / "manifest.json")), DE,
+           ("manifest.json", "64 MiB", L))
+    raises(R, "trajectory-csv-beyond-the-size-limit",
+           _dataset_with(lambda r, c: _over_limit(r / "trajectories" / "d1.csv")), DE,
+           ("d1.csv", "'trajectory'", L))
+    raises(R, "ground-truth-beyond-the-size-limit",
+           _truth_with(lambda r, c: _over_limit(r / "ground_truth.json")), DE,
+           ("ground_truth.json", L))
+    for kind in ("scene", "model", "hmm-npz", "calibration", "joint-csv", "joint-npz"):
+        raises(R, f"{kind}-beyond-the-size-limit", _single_file(kind, _over_limit),
+               _LOADER_EXC.get(kind, ValueError), (_loader_of(kind)[0], L))
+    works(R, "trajectory-csv-of-100000-frames",
+          _dataset_with(lambda r, c: (r / "trajectories" / "d1.csv").write_text(
+              _first_row(c) + "".join(f"{110 + i % 7},75\n" for i in range(10**5 - 1)))),
+          lambda v: v[0].T == 10**5)
+    # .npz headers that declare more than the archive holds: no allocation
+    raises(R, "hmm-npz-header-declares-10^12-means",
+           _single_file("hmm-npz", lambda p: _npz_header(p, {"means": ((10**12,), "<f8")})),
+           ValueError, ("LeftToRightHMM.load", "'means'", "shape (1000000000000,)"))
+    raises(R, "hmm-npz-header-declares-2^40-by-6-covars",
+           _single_file("hmm-npz", lambda p: _npz_header(p, {"covars": ((2**40, 6), "<f8")})),
+           ValueError, ("'covars'", "fit"))
+    raises(R, "hmm-npz-uncompressed-beyond-the-size-limit", _single_file("hmm-npz", _npz_bomb),
+           ValueError, ("hmm.npz", "uncompressed", L))
+    raises(R, "joint-npz-header-declares-10^12-times",
+           _single_file("joint-npz", lambda p: _npz_header(p, {"times": ((10**12,), "<f8")})),
+           ValueError, ("q.npz", "'times'", "fit"))
+    raises(R, "hmm-npy-header-declares-10^12",
+           _single_file("hmm-npz", lambda p: (p.write_bytes(_npy_header_only((10**12,))), p)[1]),
+           ValueError, ("LeftToRightHMM.load", ".npy"))
+    # resample: sizes checked before allocating
+    raises(R, "resample-to-10^12-frames", lambda c: rpdhmm.resample(c.traj, 10**12), ValueError,
+           ("resample", "'n_frames'", "MAX_ARRAY_ELEMENTS", "at most 67108864 frames"))
+    raises(R, "resample-to-2^62-frames", lambda c: rpdhmm.resample(c.traj, 2**62), ValueError,
+           ("'n_frames'", "MAX_ARRAY_ELEMENTS"))
+    raises(R, "resample-one-frame-to-10^12", lambda c: rpdhmm.resample(c.traj[:1], 10**12),
+           ValueError, "'n_frames'")
+    works(R, "resample-to-a-million-frames", lambda c: rpdhmm.resample(c.traj, 10**6).shape,
+          lambda v: v == (10**6, 2))
+    # generation: the length and the sampled positions are bounded
+    G = "MAX_GENERATED_FRAMES"
+    raises(R, "generate-durations-beyond-the-frame-limit",
+           lambda c: rpdhmm.Model([_long_verb(c, [70_000] * 3)]).generate(
+               c.scene, "raise", "cup", "box"), ValueError, ("generate", "durations", G))
+    raises(R, "generate-durations-1e7-from-a-file",
+           lambda c: _in_child("badinput", "generate_from_file",
+                               str(_long_model_file(c, [1e7] * 3))),
+           ValueError, ("generate", "durations", G, "3e+07 frames"))
+    raises(R, "generate-durations-1e300",
+           lambda c: rpdhmm.Model([_long_verb(c, [1e300, 1.0, 1.0])]).generate(
+               c.scene, "raise", "cup", "box"), ValueError, ("durations", G))
+    works(R, "model-with-long-durations-still-loads",
+          lambda c: rpdhmm.Model.load(_long_model_file(c, [1e7] * 3))["raise"].n_states,
+          lambda v: v == 3)
+    works(R, "generate-just-below-the-frame-limit",
+          lambda c: rpdhmm.Model([_long_verb(c, [33_000] * 3)]).generate(
+              c.scene, "raise", "cup", "box").trajectory.shape, lambda v: v == (99_002, 2))
+    raises(R, "generate-samples-beyond-the-position-limit",
+           lambda c: c.model.generate(c.scene, "raise", "cup", "box", samples=500_000),
+           ValueError, ("samples", "MAX_SAMPLED_FRAMES"))
+    GEN = ["generate", _write("model.json", lambda i: _long_model_text(i, [70_000] * 3)),
+           "--scene", "{scene}", "--verb", "raise", "--trajector", "cup", "--reference", "box"]
+    _category_cli(R, "cli/generate-durations-beyond-the-frame-limit", GEN, ("durations", G))
+    _category_cli(R, "cli/generate-1000-samples-of-12000-frames",
+                  [GEN[0], _write("model.json", lambda i: _long_model_text(i, [4_000] * 3)),
+                   *GEN[2:], "--samples", "1000"], ("samples", "MAX_SAMPLED_FRAMES"))
+    _category_cli(R, "cli/recognize-trajectory-beyond-the-size-limit",
+                  ["recognize", "{model}", "--scene", "{scene}", "--trajectory",
+                   lambda c, out: _over_limit(out / "t.csv")], ("t.csv", L))
+    _category_cli(R, "cli/train-manifest-beyond-the-size-limit",
+                  ["train", _dataset_item(lambda r: _over_limit(r / "manifest.json")), "-o",
+                   "{out}/m.json", "--serial", "-q"], ("manifest.json", L))
+
+
+def _npy_header_only(shape) -> bytes:
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        buf, {"descr": "<f8", "fortran_order": False, "shape": shape})
+    return buf.getvalue() + bytes(16)
+
+
+def _long_model_text(inputs: dict[str, Path], durations) -> str:
+    doc = json.loads(inputs["model"].read_text(encoding="utf-8"))
+    for verb in doc["verbs"]:
+        verb["hmm"]["durations"] = list(durations)
+    return json.dumps(doc)
+
+
+# --------------------------------------------------------------------------- magnitudes
+
+
+def _scaled_demos(c: Context, scale: float = 1.0, offset: float = 0.0, part: str = "all"):
+    """The context's two demonstrations with positions ``x * scale + offset``
+    (``part``: "all", "object" for the static object only, "center")."""
+    out = []
+    for i, traj in enumerate((c.traj, c.traj[::-1].copy())):
+        box = np.array([110.0, 75.0])
+        center = np.array([160.0, 120.0])
+        if part == "all":
+            traj, box, center = (v * scale + offset for v in (traj, box, center))
+        elif part == "object":
+            box = box * scale + offset
+        elif part == "center":
+            center = center * scale + offset
+        out.append(rpdhmm.Demonstration("raise", "cup", traj, rpdhmm.Scene({"box": box}, center),
+                                        id=f"d{i + 1}"))
+    return out
+
+
+def _learn(demos):
+    return rpdhmm.learn(demos, config=rpdhmm.LearnerConfig(state_counts=(3,)),
+                        executor="serial")
+
+
+def _learn_and_generate(c: Context, offset: float):
+    models, _ = _learn(_scaled_demos(c, offset=offset))
+    d = _scaled_demos(c, offset=offset)[0]
+    vm = models["raise"]
+    ref = "box" if vm.type in ("C1", "C2") else None
+    return rpdhmm.Model([vm]).generate(d.scene, "raise", "cup", ref).trajectory - offset
+
+
+def _register_magnitudes() -> None:
+    G = "magnitudes"
+    B = "MAX_COORDINATE"
+    for label, scale in (("1e80", 1e80), ("1e300", 1e300), ("-1e80", -1e80),
+                         ("just-beyond-the-bound", 1.1e13)):
+        raises(G, f"learn/coordinates-{label}", lambda c, s=scale: _learn(_scaled_demos(c, s)),
+               ValueError, ("learn", "demonstrations", B, "trajectory of demonstration 'd1'"))
+    raises(G, "learn/offset-1e80", lambda c: _learn(_scaled_demos(c, offset=1e80)), ValueError,
+           ("learn", B, "1e+80"))
+    raises(G, "learn/static-object-at-1e80",
+           lambda c: _learn(_scaled_demos(c, 1e80, part="object")), ValueError,
+           ("learn", B, "object 'box' of demonstration 'd1'"))
+    raises(G, "learn/center-at-1e300",
+           lambda c: _learn(_scaled_demos(c, 1e300, part="center")), ValueError,
+           ("learn", B, "center of demonstration 'd1'"))
+    raises(G, "learn/near-the-float-maximum",
+           lambda c: _learn(_scaled_demos(c, 1.7e308 / 300.0)), ValueError, ("learn", B))
+    works(G, "learn/offset-1e12-learns-and-generates",
+          lambda c: _learn_and_generate(c, 1e12), lambda v: _finite(v) and v.shape[1] == 2)
+    works(G, "Demonstration/holds-1e300",
+          lambda c: _scaled_demos(c, 1e300)[0].trajectory, lambda v: _finite(v))
+    works(G, "dataset/round-trip-at-1e300",
+          lambda c: _saved_and_loaded(c, _scaled_demos(c, 1e300)),
+          lambda v: np.array_equal(v[0], v[1]))
+    raises(G, "recognize/trajectory-at-1e300",
+           lambda c: c.model.recognize(c.scene, c.traj * 1e300, trajector="cup"), ValueError,
+           ("recognize", "'trajectory'", B))
+    raises(G, "recognize/trajectory-at-1e80",
+           lambda c: c.model.recognize(c.scene, c.traj + 1e80, trajector="cup"), ValueError,
+           ("recognize", "'trajectory'", B))
+    raises(G, "recognize/scene-object-at-1e80",
+           lambda c: c.model.recognize(rpdhmm.Scene({"cup": [250.0, 60.0], "box": [1e80, 0.0]}),
+                                       c.traj, trajector="cup"), ValueError,
+           ("recognize", "'scene'", "object 'box'", B))
+    _category_cli(G, "cli/train-on-an-object-at-1e80",
+                  ["train", _dataset_item(_far_object), "-o", "{out}/m.json", "--serial", "-q"],
+                  ("learn", B, "object 'box'"))
+    _category_cli(G, "cli/recognize-a-trajectory-at-1e300",
+                  ["recognize", "{model}", "--scene", "{scene}", "--trajectory",
+                   _write("t.csv", lambda i: "x,y\n" + "".join(
+                       f"{x!r},{x / 2!r}\n" for x in np.linspace(1e300, 2e300, 40).tolist()))],
+                  ("'trajectory'", B))
+
+
+def _far_object(root: Path) -> None:
+    path = root / "manifest.json"
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    doc["demonstrations"][0]["objects"]["box"] = [1e80, 75.0]
+    path.write_text(json.dumps(doc), encoding="utf-8")
+
+
+def _saved_and_loaded(c: Context, demos):
+    root = c.scratch() / "ds"
+    rpdhmm.save_dataset(root, demos)
+    return demos[0].trajectory, rpdhmm.load_dataset(root)[0].trajectory
+
+
+# --------------------------------------------------------------------------- inspect
+
+
+def _register_cli_inspect_training() -> None:
+    """``rpdhmm inspect`` on model files whose learner report (``training``)
+    has fields of the wrong type: refused when the model is loaded."""
+    def with_training(**fields):
+        def text(i):
+            doc = json.loads(i["model"].read_text(encoding="utf-8"))
+            doc["verbs"][0]["training"] = fields
+            return json.dumps(doc)
+        return ["inspect", _write("model.json", text)]
+
+    for label, fields, words in (
+        ("cv-scores-list", {"cv_scores": [1, 2]}, "training.cv_scores"),
+        ("cv-scores-string", {"cv_scores": "6: -3.2"}, "training.cv_scores"),
+        ("cv-score-a-string", {"cv_scores": {"6": "-3.2"}}, "training.cv_scores"),
+        ("cv-score-an-object", {"cv_scores": {"6": {"a": 1}}}, "training.cv_scores"),
+        ("cv-score-400-digits", {"cv_scores": {"6": 10**400}}, "training.cv_scores"),
+        ("cv-score-true", {"cv_scores": {"6": True}}, "training.cv_scores"),
+        ("references-string", {"references": "box box"}, "training.references"),
+        ("references-numbers", {"references": [1, 2]}, "training.references"),
+        ("references-object", {"references": {"a": "box"}}, "training.references"),
+        ("demonstration-ids-number", {"references": ["box"], "demonstration_ids": 3},
+         "training.demonstration_ids"),
+        ("demonstration-ids-too-few", {"references": ["box", "box"], "demonstration_ids": ["a"]},
+         "training.demonstration_ids"),
+        ("n-demonstrations-list", {"n_demonstrations": [1]}, "training.n_demonstrations"),
+        ("n-demonstrations-negative", {"n_demonstrations": -1}, "training.n_demonstrations"),
+        ("n-demonstrations-true", {"n_demonstrations": True}, "training.n_demonstrations"),
+    ):
+        cli_fails(f"inspect/training-{label}", with_training(**fields),
+                  ("model.json", "verbs[0]", words))
+    cli_works("works/inspect-training-of-other-fields",
+              with_training(notes={"free": ["any", 1]}, cv_scores={"6": None, "10": -3}),
+              lambda r: "6: n/a" in r.stdout and "10: -3.000" in r.stdout)
+
+
 # --------------------------------------------------------------------------- running
 
 
@@ -1867,6 +2681,12 @@ def _register_all() -> None:
     _register_hmm_files()
     _register_writers()
     _register_cli()
+    _register_cli_inspect_training()
+    _register_special_inputs()
+    _register_unicode_digits()
+    _register_duplicate_keys()
+    _register_resource_bounds()
+    _register_magnitudes()
     names = [c.id for c in CASES]
     dups = {n for n in names if names.count(n) > 1}
     assert not dups, f"duplicate case names: {sorted(dups)}"
