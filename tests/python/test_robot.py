@@ -459,7 +459,8 @@ def test_damaged_calibration_files_are_a_value_error_naming_the_file(tmp_path, c
 
 @pytest.mark.parametrize("field", ["scale_m_per_px", "origin_m", "image_size_px", "matrix"])
 def test_calibration_integers_beyond_float_range_name_the_field(tmp_path, field):
-    """400-digit integers raised OverflowError from the float conversion."""
+    """400-digit integers raised OverflowError from the float conversion. The
+    message names the field as the JSON file spells it."""
     path = tmp_path / "cal.json"
     huge = 10**400
     if field == "matrix":
@@ -470,9 +471,7 @@ def test_calibration_integers_beyond_float_range_name_the_field(tmp_path, field)
         doc = json.loads(path.read_text())
         doc[field] = huge if field == "scale_m_per_px" else [huge] * len(doc[field])
     path.write_text(json.dumps(doc))
-    name = {"scale_m_per_px": "scale", "origin_m": "origin", "image_size_px": "image_size",
-            "matrix": "matrix"}[field]
-    with pytest.raises(ValueError, match=f"{name}: .*beyond the float range") as info:
+    with pytest.raises(ValueError, match=f"{field}: .*beyond the float range") as info:
         load_calibration(path)
     assert str(path) in str(info.value)
 
