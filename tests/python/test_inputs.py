@@ -126,11 +126,15 @@ def test_parse_int_reads_ascii_integers(text, value):
     assert _inputs.parse_int(text) == value
 
 
+# The unknown option after the number ends a run that (wrongly) accepted it
+# at once, instead of running the whole experiment.
+
+
 @pytest.mark.parametrize("module", ["rpdhmm.experiment", "rpdhmm.baselines"])
 def test_module_command_lines_refuse_non_ascii_seeds(module, capsys):
     main = __import__(module, fromlist=["main"]).main
     with pytest.raises(SystemExit) as info:
-        main(["--seed", "\u0663"])
+        main(["--seed", "\u0663", "--no-such-option"])
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "--seed" in err and "digits 0-9" in err and "Traceback" not in err
@@ -140,8 +144,9 @@ def test_harness_jobs_refuse_full_width_digits(capsys):
     from rpdhmm.harness import main
 
     with pytest.raises(SystemExit) as info:
-        main(["--jobs", "\uff12"])
-    assert info.value.code == 2 and "--jobs" in capsys.readouterr().err
+        main(["--jobs", "\uff12", "--no-such-option"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "--jobs" in err and "digits 0-9" in err
 
 
 def test_csv_error_names_the_non_ascii_digit(tmp_path):
