@@ -2210,7 +2210,7 @@ def _fifo(path: Path) -> Path:
     return path
 
 
-def _socket_file(path: Path) -> Path:
+def _socket_at(path: Path) -> Path:
     """A Unix socket bound at ``path`` (the socket itself is closed again)."""
     import socket
 
@@ -2394,7 +2394,7 @@ def _register_special_inputs() -> None:
         name = _loader_of(kind)[0]
         raises(S, f"{kind}-is-a-fifo", _single_file(kind, _fifo),
                _LOADER_EXC.get(kind, ValueError), (name, "FIFO"))
-        raises(S, f"{kind}-is-a-socket", _single_file(kind, _socket_file),
+        raises(S, f"{kind}-is-a-socket", _single_file(kind, _socket_at),
                _LOADER_EXC.get(kind, ValueError), (name, "socket"))
     # device nodes, directly and through symbolic links
     raises(S, "scene-is-dev-null", lambda c: rpdhmm.load_scene("/dev/null"), DE,
@@ -2837,7 +2837,8 @@ def _register_resource_bounds() -> None:
     _category_cli(R, "cli/generate-durations-beyond-the-frame-limit", GEN, ("durations", G))
     _category_cli(R, "cli/generate-1000-samples-of-12000-frames",
                   [GEN[0], _write("model.json", lambda i: _long_model_text(i, [4_000] * 3)),
-                   *GEN[2:], "--samples", "1000"], ("samples", "MAX_SAMPLED_FRAMES"))
+                   *GEN[2:], "--samples", "1000", "-o", "{out}/t.csv"],
+                  ("samples", "MAX_SAMPLED_FRAMES"))
     _category_cli(R, "cli/recognize-trajectory-beyond-the-size-limit",
                   ["recognize", "{model}", "--scene", "{scene}", "--trajectory",
                    lambda c, out: _over_limit(out / "t.csv")], ("t.csv", L))
