@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "rpdhmm/check.hpp"
+#include "spd.hpp"
 
 namespace rpdhmm {
 namespace {
@@ -180,7 +181,7 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
 // Positive-definite check and inverse of one (symmetric) covariance block.
 RowMatrixXd spd_inverse(const RowMatrixXd& S, Index s, const char* function, const char* argument) {
   const Eigen::LLT<RowMatrixXd> llt(S);
-  RPDHMM_CHECK_ARG(llt.info() == Eigen::Success, function, argument,
+  RPDHMM_CHECK_ARG(detail::positive_definite(llt, S), function, argument,
                    "positive-definite covariances", "block " << s << " not positive definite");
   RowMatrixXd P = llt.solve(RowMatrixXd::Identity(S.rows(), S.cols()));
   return 0.5 * (P + P.transpose());

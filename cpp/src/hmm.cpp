@@ -12,6 +12,7 @@
 #include <thread>
 
 #include "rpdhmm/check.hpp"
+#include "spd.hpp"
 
 namespace rpdhmm {
 namespace {
@@ -214,13 +215,10 @@ Prepared prepare(const HmmParams& p, const char* function) {
     Eigen::MatrixXd w;
     double log_det = 0.0;
     if (m.full) {
-      llt.compute(p.covars.middleRows(i * D, D));
-      bool ok = llt.info() == Eigen::Success;
-      if (ok) {
-        const Eigen::VectorXd diag = llt.matrixLLT().diagonal();
-        ok = (diag.array() > 0.0).all() && diag.allFinite();
-        if (ok) log_det = 2.0 * diag.array().log().sum();
-      }
+      const auto S = p.covars.middleRows(i * D, D);
+      llt.compute(S);
+      const bool ok = detail::positive_definite(llt, S);
+      if (ok) log_det = 2.0 * llt.matrixLLT().diagonal().array().log().sum();
       RPDHMM_CHECK_ARG(
           ok, function, "covars", "symmetric positive definite covariances",
           "a covariance that is not positive definite for state "

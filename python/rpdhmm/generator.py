@@ -55,6 +55,9 @@ __all__ = [
 Windows = Optional[Union[DeltaWindows, Sequence[Sequence[float]]]]
 
 _SOLVERS = ("banded", "cholmod")
+#: A Cholesky pivot below this fraction of its diagonal entry: singular to
+#: working precision (the same test as the compiled kernels').
+SPD_PIVOT_TOLERANCE = 1e-12
 
 
 def _check_means(means: Any, function: str, argument: str, windows: DeltaWindows, count: str):
@@ -317,6 +320,15 @@ def precisions_from_covariances(covariances: Any) -> np.ndarray:
                 fail(function, "covariances", "positive definite blocks",
                      f"block {s}, which is not positive definite")
         raise
+    # The kernels' test (cpp/src/spd.hpp): every pivot above 1e-12 of its
+    # diagonal entry, so that a block singular to working precision is refused
+    # whatever its last bits are.
+    pivots = np.diagonal(chol, axis1=1, axis2=2) ** 2
+    weak = ~(pivots > SPD_PIVOT_TOLERANCE * np.diagonal(c, axis1=1, axis2=2))
+    if np.any(weak):
+        s = int(np.argwhere(weak.any(axis=1))[0][0])
+        fail(function, "covariances", "positive definite blocks",
+             f"block {s}, which is not positive definite to working precision")
     eye = np.broadcast_to(np.eye(c.shape[1]), c.shape)
     linv = np.linalg.solve(chol, eye)
     p = np.swapaxes(linv, 1, 2) @ linv

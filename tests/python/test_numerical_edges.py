@@ -80,8 +80,14 @@ def test_nearly_singular_covariances_are_inverted_or_refused(cond):
         assert np.all(np.isfinite(x)) and cond < 1e10
 
 
-def test_singular_covariances_are_refused_everywhere():
+@pytest.mark.parametrize("ulps", [0, 1, 2, 3, 5])
+def test_singular_covariances_are_refused_everywhere(ulps):
+    # Singular to working precision whatever its last bits are (numpy versions
+    # round the QR of _covariance differently): Cholesky alone accepted some.
     c = _covariance(1e17)
+    bump = np.zeros_like(c)
+    bump[0, 0] = bump[1, 1] = ulps * np.spacing(1.0)
+    c = c + bump
     with pytest.raises(ValueError, match="positive definite"):
         rpdhmm.precisions_from_covariances(c[None])
     with pytest.raises(ValueError, match="positive definite"):
