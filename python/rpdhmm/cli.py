@@ -24,17 +24,24 @@ the traceback instead. Output paths are checked before any work is done (an
 existing directory, a missing parent directory, an input file, the same file
 for two options are refused), and files are written atomically, so a refused
 or failed run leaves no output behind.
+
+Requests that can be done only in part are done with a warning, one line
+``rpdhmm <subcommand>: warning: <message>`` on stderr (``train``: state counts
+that a verb's demonstrations are too short for are not tried, a verb with a
+single demonstration); ``--take 1`` is refused.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
@@ -153,6 +160,7 @@ class _CountingExecutor(Executor):
         self.inner.shutdown(wait=wait, cancel_futures=cancel_futures)
 
 
+
 def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingExecutor:
     from .learner import SerialExecutor, default_executor
 
@@ -206,6 +214,32 @@ def _positive_int(text: str) -> int:
 
 #: most trajectories ``generate --samples`` draws (each is a file beside -o)
 MAX_SAMPLES = 1000
+
+
+#: most states ``train --states`` accepts (a verb's shortest demonstration
+#: bounds them further: at most one state per feature frame)
+MAX_STATES = 1000
+
+
+def _state_counts(text: str) -> list[int]:
+    values = _int_list(text)
+    if any(v > MAX_STATES for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected state counts from 1 to {MAX_STATES}, got {_shown(text)}")
+    return values
+
+
+def _take_count(text: str) -> int:
+    """``train --take L``: L >= 2, as the paper's training sets TA-2 ... TA-9."""
+    try:
+        return _int_in(text, 2, None)
+    except argparse.ArgumentTypeError:
+        if text.strip() != "1":
+            raise
+    raise argparse.ArgumentTypeError(
+        "expected an integer >= 2, got '1': from one demonstration per verb the state count "
+        "cannot be cross-validated and the type and references rest on a single example (the "
+        "paper's training sets start at TA-2)")
 
 
 def _sample_count(text: str) -> int:
@@ -823,10 +857,16 @@ def build_parser() -> _Parser:
                        "count, eq. 8-9) and write the model file; prints the learning report.")
     p.add_argument("dataset", metavar="DATASET", help="dataset directory (manifest.json)")
     p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
-    p.add_argument("--states", type=_int_list, default=[6, 10, 14, 18], metavar="N,N,...",
-                   help="candidate state counts (default 6,10,14,18)")
-    p.add_argument("--take", type=_positive_int, metavar="L",
-                   help="use only the first L demonstrations of every verb (TA-L from TA-9)")
+    p.add_argument("--states", type=_state_counts, default=[6, 10, 14, 18], metavar="N,N,...",
+                   help="candidate state counts, chosen among by leave-one-out (default "
+                        f"6,10,14,18; each from 1 to {MAX_STATES}, and counts above the "
+                        "feature frames of a verb's shortest demonstration, its frames minus "
+                        "2, are not tried for it: a warning names them, and none left is an "
+                        "error)")
+    p.add_argument("--take", type=_take_count, metavar="L",
+                   help="use only the first L demonstrations of every verb (TA-L from TA-9; "
+                        "L >= 2: one demonstration leaves nothing to cross-validate; a verb "
+                        "with a single demonstration in DATASET is learned with a warning)")
     p.add_argument("--serial", action="store_true",
                    help="run the jobs in this process (default: a process pool)")
     p.set_defaults(func=_cmd_train)
@@ -890,6 +930,26 @@ def build_parser() -> _Parser:
     return ap
 
 
+@contextlib.contextmanager
+def _warnings_on_stderr(prog: str):
+    """The package's warnings (e.g. :class:`rpdhmm.learner.LearningWarning`)
+    as one line each on stderr, ``<prog>: warning: <message>``, every time
+    (also when an earlier call in this process gave the same one)."""
+    with warnings.catch_warnings():
+        show = warnings.showwarning
+        warnings.simplefilter("always", UserWarning)
+
+        def one_line(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, UserWarning) and category.__module__.startswith("rpdhmm"):
+                text = " ".join(str(message).split())
+                print(f"{prog}: warning: {text}", file=sys.stderr)
+            else:
+                show(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = one_line
+        yield
+
+
 def _message(err: BaseException) -> str:
     if isinstance(err, OSError) and err.strerror and err.filename:
         text = f"{err.filename}: {err.strerror}"
@@ -908,7 +968,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     prog = f"rpdhmm {args.command}"
     debug = bool(os.environ.get("RPDHMM_DEBUG"))
     try:
-        return int(args.func(args) or 0)
+        with _warnings_on_stderr(prog):
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130

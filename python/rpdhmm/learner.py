@@ -20,7 +20,8 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    ``polish_loo="fast"`` the model of all with l's sufficient statistics
    removed, :meth:`rpdhmm.hmm.LeftToRightHMM.leave_one_out`), until none
    changes; the polished start with the highest likelihood is kept. The
-   search uses ``search_states`` states.
+   search uses ``search_states`` states, or as many as the verb's shortest
+   demonstration allows when that is fewer (with a :class:`LearningWarning`).
 
    "Scores best" is the HMM log-likelihood plus, with ``end_point`` (the
    default), the log-density of the trajectory's last position under a
@@ -48,8 +49,16 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    per frame (the HMM's score; the best reference as in step 1). Every fold
    is fitted from uniform segmentation (``cv_loo="exact"``): removing the
    held-out statistics from a model of all (``"fast"``) keeps that model's
-   state layout and flatters large counts. With L = 1 the smallest count is
-   used. The folds of the chosen
+   state layout and flatters large counts. A left-to-right model of N
+   states spends at least one feature frame in each state, so a count larger
+   than the verb's shortest demonstration allows (:func:`max_states`) is not
+   tried, with a :class:`LearningWarning` naming it; when none of
+   ``state_counts`` fits, the request is refused. With L = 1 nothing can be
+   cross-validated and the smallest count is used; a verb with a single
+   demonstration is learned (C3 and C4 need no reference) but warned about
+   (:class:`LearningWarning`): its references and its type rest on one
+   example and can be wrong, and the paper's training sets start at L = 2.
+   The folds of the chosen
    count have re-picked every demonstration's reference under a model that
    has not seen it: those become the final references (a last leave-one-out
    polish at the chosen count, for free).
@@ -69,6 +78,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -83,12 +93,14 @@ from .delta import STANDARD_WINDOWS, as_windows
 __all__ = [
     "FRAME_TYPES",
     "LearnerConfig",
+    "LearningWarning",
     "SerialExecutor",
     "TypeScore",
     "VerbReport",
     "default_executor",
     "fit_verb",
     "learn",
+    "max_states",
 ]
 
 #: The intrinsic coordinate system types (Sec. III-B), in tie-break order.
@@ -96,6 +108,13 @@ FRAME_TYPES = ("C3", "C4", "C1", "C2")
 _ESTIMATES_REFERENCE = {"C1": True, "C2": True, "C3": False, "C4": False}
 #: Reference names for the two non-object candidates of eq. 7.
 X0, CENTER = "x0", "center"
+
+
+class LearningWarning(UserWarning):
+    """The learner did less than it was asked: state counts that the
+    demonstrations are too short for were not tried, or a verb has a single
+    demonstration (nothing to cross-validate, references and type from one
+    example)."""
 
 
 @dataclass(frozen=True)
@@ -339,6 +358,51 @@ def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> l
 def _min_frames(n_states: int, cfg: LearnerConfig) -> int:
     """Shortest sequence an N-state left-to-right model can end in state N on."""
     return n_states if not cfg.allow_skip else 1 + n_states // 2
+
+
+def max_states(n_frames: int, allow_skip: bool = False) -> int:
+    """The most states a left-to-right HMM can have and still end in its last
+    state on a sequence of ``n_frames`` feature frames: every state takes at
+    least one frame (``n_frames``), or, when one state may be skipped, at least
+    every other state does (``2 n_frames - 1``). A trajectory of T frames has
+    T - 2 feature frames with the standard delta windows."""
+    n = int(n_frames)
+    return max(0, n if not allow_skip else 2 * n - 1)
+
+
+def _state_plan(verb: str, prepared: Sequence[_Prepared], cfg: LearnerConfig
+                ) -> tuple[int, list[int]]:
+    """For one verb: the state count of the reference search and the
+    candidate counts that its shortest demonstration allows. Counts that do
+    not fit are left out with a :class:`LearningWarning`; none fitting is
+    refused (a ValueError naming the counts asked for)."""
+    shortest = min(prepared, key=lambda p: p.n_frames)
+    frames = shortest.n_frames
+    limit = max_states(frames, cfg.allow_skip)
+    edge = 2 * as_windows(cfg.windows).max_half_width
+    why = (f"its shortest demonstration, {shortest.id!r}, has {frames + edge} frames, "
+           f"{frames} feature frames after the delta windows, and a left-to-right model "
+           f"spends at least one feature frame in {'every other' if cfg.allow_skip else 'each'} "
+           "state")
+    usable = [n for n in cfg.state_counts if n <= limit]
+    if not usable:
+        fail("learn", "config.state_counts",
+             f"at most {limit} states for verb {verb!r} ({why})",
+             ", ".join(map(str, cfg.state_counts)))
+    notes = []
+    search = cfg.search_states
+    if search > limit:
+        search = limit
+        notes.append(f"the reference search uses {limit} states instead of "
+                     f"{cfg.search_states}")
+    left_out = [n for n in cfg.state_counts if n > limit]
+    if left_out:
+        notes.append(f"state count{'s' if len(left_out) > 1 else ''} "
+                     f"{', '.join(map(str, left_out))} not tried")
+    if notes:
+        warnings.warn(f"rpdhmm.learn: verb {verb!r}: {'; '.join(notes)}: at most {limit} "
+                      f"states fit ({why})", LearningWarning, stacklevel=4)
+    return search, usable
 
 
 def _starts(prepared: Sequence[_Prepared]) -> list[list[int]]:
@@ -707,17 +771,24 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         return out
 
     prepared = {v: [_prepare(d, cfg.windows) for d in ds] for v, ds in by_verb.items()}
-    short = {
-        v: min(p.n_frames for p in ps) for v, ps in prepared.items()
-    }
-    for v, n in short.items():
-        if n < _min_frames(cfg.search_states, cfg):
-            fail("learn", "demonstrations",
-                 f"at least {_min_frames(cfg.search_states, cfg)} feature frames per trajectory "
-                 f"for {cfg.search_states} states", f"{n} in a demonstration of {v!r}")
+    # Every verb's state counts are checked before the first job starts.
+    plans = {}
+    for v, ps in prepared.items():
+        plans[v] = _state_plan(v, ps, cfg)
+    counts = {v: plan[1] for v, plan in plans.items()}
+    search_cfg = {v: cfg if plan[0] == cfg.search_states else replace(cfg, search_states=plan[0])
+                  for v, plan in plans.items()}
+    single = sorted(v for v, ps in prepared.items() if len(ps) < 2)
+    if single:
+        warnings.warn(
+            f"rpdhmm.learn: {len(single)} verb{'s' if len(single) > 1 else ''} with a single "
+            f"demonstration ({', '.join(map(repr, single))}): the state count cannot be "
+            "cross-validated (the smallest candidate is used), and the type and reference are "
+            "chosen from one example and may well be wrong; learn from 2 or more demonstrations "
+            "per verb", LearningWarning, stacklevel=3)
     # Step 1-2: one job per (verb, type).
     type_jobs = {
-        (v, k): ex.submit(_timed, _search_type, k, prepared[v], cfg)
+        (v, k): ex.submit(_timed, _search_type, k, prepared[v], search_cfg[v])
         for v in by_verb for k in cfg.types
     }
     type_scores = {v: {k: collect(type_jobs[(v, k)], v) for k in cfg.types} for v in by_verb}
@@ -733,9 +804,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         train = [_sequence_at(chosen[v], p, refs[l], cfg) for l, p in enumerate(prepared[v])]
         held = [_held_out(chosen[v], p, cfg) for p in prepared[v]]
         seconds[v] += time.perf_counter() - t0
-        for n in cfg.state_counts:
-            if n > short[v] and not cfg.allow_skip:
-                continue
+        for n in counts[v]:
             if cfg.cv_loo == "fast":
                 cv_jobs[(v, n, None)] = ex.submit(_timed, _fold_scores_fast, train, held, n, cfg)
                 continue
@@ -756,8 +825,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             cv_refs[(v, n)] = [r for _, _, r in parts]
     n_states = {
         v: (max(cv_scores[v], key=lambda n: (cv_scores[v][n], -n)) if cv_scores[v]
-            else min(n for n in cfg.state_counts if n <= short[v]) if any(
-                n <= short[v] for n in cfg.state_counts) else cfg.search_states)
+            else min(counts[v]))
         for v in by_verb
     }
     # The folds of the chosen count re-picked every held-out reference under a

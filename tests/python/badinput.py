@@ -73,7 +73,8 @@ CATEGORIES = {
     "cli": "the rpdhmm command line, every subcommand: missing, damaged and mistyped files, "
     "unknown verbs and objects, malformed numbers, missing and unknown arguments, outputs that "
     "cannot be written or would replace an input: exit status 2, one line naming the problem, "
-    "no traceback, no file left behind",
+    "no traceback, no file left behind; degenerate requests: refused with the reason, or done "
+    "with a one-line warning",
 }
 
 
@@ -1830,6 +1831,48 @@ def _register_cli() -> None:
       process=True)
 
 
+def _short_dataset(rows: int):
+    """An argv item: the input dataset with d1.csv cut to its first ``rows`` frames."""
+    def make(c: Context, out: Path) -> Path:
+        path = _copy_dataset()(c, out)
+        csv = path / "trajectories" / "d1.csv"
+        lines = csv.read_text(encoding="utf-8").splitlines()
+        csv.write_text("\n".join(lines[: rows + 1]) + "\n", encoding="utf-8")
+        return path
+    return make
+
+
+def _register_cli_degenerate() -> None:
+    """Degenerate requests: refused with the reason, or done with a warning
+    that says what was not done and why (category ``cli``)."""
+    TRAIN = ["train", "{ds}", "-o", "{out}/m.json", "--serial", "-q"]
+    F = cli_fails
+
+    def warned(*words):
+        return lambda r: (Path(r.argv[3]).is_file() and "rpdhmm train: warning: " in r.stderr
+                          and all(w in r.stderr for w in words))
+
+    # state counts: an upper bound, and what the demonstrations allow (40 frames: 38 feature
+    # frames; the model of the inputs has 3 states per verb)
+    F("train/states-above-the-bound", [*TRAIN, "--states", "1000000"],
+      ("argument --states", "'1000000'", "from 1 to 1000"))
+    F("train/states-longer-than-every-demonstration", [*TRAIN, "--states", "39,40"],
+      ("state_counts", "at most 38 states", "'raise'", "'d1'", "40 frames", "got 39, 40"))
+    F("train/states-longer-than-an-8-frame-demonstration",
+      [TRAIN[0], _short_dataset(8), *TRAIN[2:], "--states", "7"],
+      ("at most 6 states", "'d1'", "8 frames", "got 7"))
+    cli_works("works/train-states-3-on-an-8-frame-demonstration",
+              [TRAIN[0], _short_dataset(8), *TRAIN[2:], "--states", "3"],
+              warned("'raise'", "reference search uses 6 states instead of 10", "'d1'"))
+    cli_works("works/train-states-partly-too-long", [*TRAIN, "--states", "2,39,50"],
+              warned("state counts 39, 50 not tried", "at most 38"))
+    # one demonstration per verb
+    F("train/take-1", [*TRAIN, "--take", "1"], ("argument --take", "'1'", "cross-validated"))
+    cli_works("works/train-a-verb-with-one-demonstration",
+              [TRAIN[0], _copy_dataset(lambda d: d["demonstrations"].pop(), truth=""),
+               *TRAIN[2:], "--states", "2"], warned("single demonstration", "'raise'"))
+
+
 # --------------------------------------------------------------------------- running
 
 
@@ -1867,6 +1910,7 @@ def _register_all() -> None:
     _register_hmm_files()
     _register_writers()
     _register_cli()
+    _register_cli_degenerate()
     names = [c.id for c in CASES]
     dups = {n for n in names if names.count(n) > 1}
     assert not dups, f"duplicate case names: {sorted(dups)}"

@@ -1,6 +1,7 @@
 """Acceptance of the method on the embedded demonstrator (fixed seed)."""
 
 import math
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -8,7 +9,7 @@ import pytest
 
 import rpdhmm
 from rpdhmm.experiment import format_results, run_experiment
-from rpdhmm.learner import LearnerConfig, learn
+from rpdhmm.learner import LearnerConfig, LearningWarning, learn, max_states
 
 SEED = 0
 
@@ -236,3 +237,60 @@ def test_end_point_model_is_the_gaussian_of_the_last_positions():
     # The floor keeps the covariance positive definite even for identical ends.
     same = [np.vstack([rng.normal(size=(19, 6)), np.zeros((1, 6))]) for _ in range(3)]
     assert np.isfinite(_EndPoint.fit(same, 2, 1e-3).log_density(same[0]))
+
+
+# ----------------------------------------------------------------------------- degenerate requests
+
+
+def _short_demos(frames: int, n: int = 3, verb: str = "raise") -> list:
+    """``n`` noisy demonstrations of ``frames`` frames each (ids d0, d1, ...)."""
+    rng = np.random.default_rng(3)
+    s = np.linspace(0.0, 1.0, frames)
+    demos = []
+    for i in range(n):
+        x = np.stack([100 + 80 * s, 50 + 30 * np.sin(np.pi * s)], 1)
+        x += rng.normal(size=x.shape)
+        demos.append(rpdhmm.Demonstration(verb, "cup", x, rpdhmm.Scene({"box": [110.0, 75.0]}),
+                                          id=f"d{i}"))
+    return demos
+
+
+def test_state_counts_longer_than_the_shortest_demonstration_are_refused():
+    """8 frames are 6 feature frames: a left-to-right model of more states
+    cannot end in its last state on them. The refusal names the counts asked
+    for and the limit (it used to fall back to 10 states without a word)."""
+    demos = _short_demos(8)
+    with pytest.raises(ValueError, match=r"state_counts.*at most 6 states for verb 'raise'"
+                       r".*'d0', has 8 frames, 6 feature frames.*got 7, 1000000"):
+        learn(demos, LearnerConfig(state_counts=(7, 1000000)), executor="serial")
+    with pytest.raises(ValueError, match=r"at most 45 states.*got 1000000"):
+        learn(_short_demos(47), LearnerConfig(state_counts=(1000000,)), executor="serial")
+
+
+def test_state_counts_that_fit_are_used_and_the_others_named():
+    demos = _short_demos(8)
+    # the reference search's 10 states do not fit 6 feature frames: it uses 6
+    with pytest.warns(LearningWarning, match=r"'raise': the reference search uses 6 states "
+                      r"instead of 10: at most 6 states fit \(its shortest demonstration, 'd0'"):
+        _, reports = learn(demos, LearnerConfig(state_counts=(3,)), executor="serial")
+    assert reports["raise"].n_states == 3
+    with pytest.warns(LearningWarning, match=r"state counts 7, 9 not tried: at most 6"):
+        _, reports = learn(demos, LearnerConfig(state_counts=(2, 7, 9), search_states=4),
+                           executor="serial")
+    assert set(reports["raise"].cv_scores) == {2} and reports["raise"].n_states == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # counts that fit: no warning
+        learn(demos, LearnerConfig(state_counts=(2, 3), search_states=4), executor="serial")
+
+
+def test_max_states_is_one_per_feature_frame():
+    assert [max_states(f) for f in (0, 1, 6, 38)] == [0, 1, 6, 38]
+    assert [max_states(f, allow_skip=True) for f in (1, 6)] == [1, 11]
+
+
+def test_a_verb_with_one_demonstration_is_learned_with_a_warning():
+    with pytest.warns(LearningWarning, match=r"1 verb with a single demonstration \('raise'\): "
+                      r"the state count cannot be cross-validated"):
+        _, reports = learn(_short_demos(20, n=1), LearnerConfig(state_counts=(4, 6)),
+                           executor="serial")
+    assert reports["raise"].n_states == 4 and reports["raise"].cv_scores == {}
