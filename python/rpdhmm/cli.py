@@ -804,7 +804,8 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--verb", required=True, help="the verb to perform")
     p.add_argument("--trajector", required=True, metavar="ID", help="id of the object to move")
     p.add_argument("--reference", metavar="ID",
-                   help="landmark object id (needed by C1/C2 verbs; 'center' is allowed)")
+                   help="landmark object id, not the trajector (needed by C1/C2 verbs; "
+                        "'center' is allowed, and for C1 'x0', the trajector's own start)")
     p.add_argument("--anchoring", choices=("origin", "paper"), default="origin",
                    help="where the model's translation is anchored (default origin; "
                         "paper: eq. 12)")
@@ -886,10 +887,14 @@ def build_parser() -> _Parser:
 
     p = sub.add_parser("recognize", parents=[common], help="rank (verb, reference) pairs",
                        description="Rank (verb, reference) pairs for an observed trajectory "
-                       "by log-likelihood per frame.")
+                       "by log-likelihood per frame. Every verb scores the trajectory, so it "
+                       "needs at least as many frames as the model's largest state count plus "
+                       "2 (the delta windows' ends): 12 frames for a 10-state verb ('rpdhmm "
+                       "inspect MODEL' shows the state counts).")
     p.add_argument("model", metavar="MODEL", help="model file")
     p.add_argument("--scene", required=True, metavar="SCENE.json", help="scene file")
-    p.add_argument("--trajectory", required=True, metavar="traj.csv", help="trajectory CSV")
+    p.add_argument("--trajectory", required=True, metavar="traj.csv",
+                   help="trajectory CSV (at least the largest state count + 2 frames)")
     p.add_argument("--trajector", metavar="ID",
                    help="moved object (default: the one nearest the first position)")
     p.add_argument("--top", type=_positive_int, default=5, metavar="K",

@@ -113,8 +113,23 @@ class VerbModel:
             return np.stack([np.diag(v) for v in c])
         return c
 
+    @property
+    def min_frames(self) -> int:
+        """The fewest frames a trajectory needs to be scored by this verb: one
+        feature frame per state of the left-to-right model, plus the frames the
+        delta windows take at the two ends (2 with the standard windows), so
+        12 for 10 states."""
+        return 2 * as_windows(self.windows).max_half_width + max(1, self.n_states)
+
     def _reference_point(self, scene: Scene, trajector: str, reference: str | None,
                          function: str) -> tuple[np.ndarray | None, str | None]:
+        if reference is not None and reference == trajector:
+            hint = {"C1": "; for a C1 verb 'x0' is the trajector's own start position",
+                    "C2": "; a C2 frame needs a reference away from the trajector",
+                    }.get(self.type, f"; verb {self.verb!r} has type {self.type} and needs no "
+                                     "reference: leave it out")
+            fail(function, "reference", "a landmark other than the trajector (another object or "
+                 f"'center'{hint})", f"{reference!r}, the trajector itself")
         if self.type in _REFERENCE_FREE:
             return None, _REFERENCE_FREE[self.type]
         if reference is None:
@@ -122,7 +137,7 @@ class VerbModel:
                  f"{self.type} and refers to a landmark)", "None")
         if reference == "center":
             return np.asarray(scene.center, dtype=float), reference
-        if reference in ("x0", trajector):
+        if reference == "x0":
             if self.type == "C2":
                 fail(function, "reference", "an object other than the trajector",
                      f"{reference!r} (a C2 frame needs a reference away from the trajector)")
@@ -132,6 +147,11 @@ class VerbModel:
                  repr(reference))
         return np.asarray(scene.objects[reference], dtype=float), reference
 
+    def _why_min(self) -> str:
+        edge = self.min_frames - max(1, self.n_states)
+        return (f"verb {self.verb!r} has {self.n_states} states: a trajectory spends at least "
+                f"one feature frame in each, and the delta windows take {edge} more")
+
     def generate(self, scene: Scene, trajector: str, reference: str | None = None, *,
                  anchoring: str = "origin", pin: str = "frame", start_frame: bool = True,
                  eps: float = 1e-4, samples: int = 0, seed: int | None = None) -> Generated:
@@ -139,7 +159,8 @@ class VerbModel:
 
         ``reference``: the landmark's object id for C1 and C2 (the other
         candidates of eq. 7 are ``"center"`` and, for C1, ``"x0"``, the
-        trajector's own position); ignored for C3 and C4. ``anchoring`` "origin"
+        trajector's own position); ignored for C3 and C4. The trajector's own id
+        is refused (for C1 that position is ``"x0"``). ``anchoring`` "origin"
         (default) or "paper" (eq. 12); ``pin`` "frame" (default), "state" (the
         paper's eq. 15) or "none"; ``eps`` the pinned position variance.
         ``start_frame`` (default True): multiply every state by its learned
@@ -192,8 +213,10 @@ class VerbModel:
         from .frames import candidate_features
 
         w = as_windows(self.windows)
-        x = as_trajectory(trajectory, "recognize", "trajectory", m=self.dim,
-                          min_frames=2 * w.max_half_width + max(1, self.n_states))
+        x = as_trajectory(trajectory, "recognize", "trajectory", m=self.dim)
+        if x.shape[0] < self.min_frames:
+            fail("recognize", "trajectory",
+                 f"at least {self.min_frames} frames ({self._why_min()})", f"{x.shape[0]} frames")
         cands = self.candidates(scene, trajector)
         names = list(cands)
         xi = w.features(x)
@@ -351,12 +374,19 @@ class Model:
         """(verb, reference) pairs ranked by log-likelihood per frame, best first.
 
         ``trajector``: the moved object's id; by default the scene object
-        nearest the trajectory's first position.
+        nearest the trajectory's first position. The trajectory needs at least
+        :attr:`VerbModel.min_frames` frames of the verb with the most states
+        (12 for 10 states with the standard delta windows).
         """
         fn = "recognize"
         if not isinstance(scene, Scene):
             fail(fn, "scene", "a rpdhmm.Scene", type(scene).__name__, TypeError)
         x = as_trajectory(trajectory, fn, "trajectory", m=scene.m)
+        # Every verb scores every trajectory: the longest model sets the minimum.
+        longest = max(self.verbs.values(), key=lambda vm: vm.min_frames)
+        if x.shape[0] < longest.min_frames:
+            fail(fn, "trajectory", f"at least {longest.min_frames} frames "
+                 f"({longest._why_min()})", f"{x.shape[0]} frames")
         if trajector is None:
             ids = list(scene.objects)
             if not ids:

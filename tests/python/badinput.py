@@ -1570,8 +1570,8 @@ def _register_cli() -> None:
 
     # the inputs are valid: each subcommand works on them
     cli_works("works/generate", GEN, lambda r: r.stdout.startswith("x,y\n"))
-    cli_works("works/generate-C1-reference-is-the-trajector",
-              _opt(GEN, "--reference", "cup"), lambda r: "relative to x0" in r.stderr)
+    cli_works("works/generate-C1-reference-x0",
+              _opt(GEN, "--reference", "x0"), lambda r: "relative to x0" in r.stderr)
     cli_works("works/recognize", REC, lambda r: "best:" in r.stdout)
     cli_works("works/inspect", ["inspect", "{model}"], lambda r: "3 verbs" in r.stdout)
     cli_works("works/evaluate", EVAL, lambda r: "2 demonstrations" in r.stdout)
@@ -1845,7 +1845,10 @@ def _short_dataset(rows: int):
 def _register_cli_degenerate() -> None:
     """Degenerate requests: refused with the reason, or done with a warning
     that says what was not done and why (category ``cli``)."""
+    GEN = ["generate", "{model}", "--scene", "{scene}", "--verb", "raise", "--trajector", "cup",
+           "--reference", "box"]
     TRAIN = ["train", "{ds}", "-o", "{out}/m.json", "--serial", "-q"]
+    REC = ["recognize", "{model}", "--scene", "{scene}", "--trajectory", "{traj}"]
     F = cli_fails
 
     def warned(*words):
@@ -1871,6 +1874,21 @@ def _register_cli_degenerate() -> None:
     cli_works("works/train-a-verb-with-one-demonstration",
               [TRAIN[0], _copy_dataset(lambda d: d["demonstrations"].pop(), truth=""),
                *TRAIN[2:], "--states", "2"], warned("single demonstration", "'raise'"))
+
+    # the trajector as its own reference
+    F("generate/C1-reference-is-the-trajector", _opt(GEN, "--reference", "cup"),
+      ("reference", "'cup', the trajector itself", "'x0'"))
+    F("generate/C3-reference-is-the-trajector",
+      _opt(_opt(GEN, "--verb", "rotate"), "--reference", "cup"),
+      ("reference", "the trajector itself", "C3", "leave it out"))
+    F("execute/C1-reference-is-the-trajector", ["execute", *_opt(GEN, "--reference", "cup")[1:]],
+      ("reference", "the trajector itself", "'x0'"), needs_robot=True)
+    # recognition needs a frame per state and the delta windows' ends
+    F("recognize/trajectory-shorter-than-the-states",
+      _opt(REC, "--trajectory", _write("t.csv", "x,y\n250,60\n251,61\n252,62\n253,63\n")),
+      ("trajectory", "at least 5 frames", "3 states", "got 4 frames"))
+    cli_works("works/recognize-help-gives-the-minimum-length", ["recognize", "--help"],
+              lambda r: "state count plus 2" in " ".join(r.stdout.split()))
 
 
 # --------------------------------------------------------------------------- running

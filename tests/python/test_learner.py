@@ -294,3 +294,33 @@ def test_a_verb_with_one_demonstration_is_learned_with_a_warning():
         _, reports = learn(_short_demos(20, n=1), LearnerConfig(state_counts=(4, 6)),
                            executor="serial")
     assert reports["raise"].n_states == 4 and reports["raise"].cv_scores == {}
+
+
+def test_the_trajector_is_not_its_own_reference(results, experiment):
+    model = results.models[9]
+    req = next(r for r in experiment.requests if r.verb == "place-on")
+    hints = {"C1": "'x0' is the trajector's own start position",
+             "C2": "a C2 frame needs a reference away from the trajector",
+             "C3": "needs no reference: leave it out", "C4": "needs no reference: leave it out"}
+    seen = set()
+    for verb in model:
+        kind = model[verb].type
+        with pytest.raises(ValueError, match=rf"argument 'reference'.*{hints[kind]}.*got "
+                           rf"'{req.trajector}', the trajector itself"):
+            model.generate(req.scene, verb, req.trajector, req.trajector)
+        seen.add(kind)
+    assert {"C1", "C2", "C3"} <= seen
+    c1 = next(v for v in model if model[v].type == "C1")
+    assert model.generate(req.scene, c1, req.trajector, "x0").reference == "x0"
+
+
+def test_recognition_says_how_many_frames_it_needs(results, experiment):
+    model = results.models[9]
+    demo = next(d for d in experiment.test if d.verb == "jump-over")
+    most = max(model[v].n_states for v in model)
+    need = most + 2
+    assert max(model[v].min_frames for v in model) == need
+    with pytest.raises(ValueError, match=rf"at least {need} frames \(verb '[a-z-]+' has {most} "
+                       rf"states: .*delta windows take 2 more\), got {need - 1} frames"):
+        model.recognize(demo.scene, demo.trajectory[: need - 1], demo.trajector)
+    assert model.recognize(demo.scene, demo.trajectory[:need], demo.trajector)
