@@ -358,6 +358,14 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         "`tests/python/test_cli.py` runs the subcommands end to end on the simulated "
         "data.")
     add("")
+    add("The `signals` category starts `rpdhmm train` and `rpdhmm demo` (with the process "
+        "pool and in one process) and two scripts of the library's pool in their own "
+        "session, waits until they work, sends SIGINT (to the command or its process "
+        "group, as Ctrl-C does), SIGTERM or SIGKILL, and checks within bounded times that "
+        "the command ended as documented (130 \"interrupted\", 143 \"terminated\", no "
+        "traceback), that no process of its session survives (workers of a killed parent "
+        "end by the parent-death signal or their watchdog) and that it wrote no file.")
+    add("")
     add("Refusals as they read:")
     add("")
     for cat in ("api-values", "model-file", "dataset-file", "cli"):

@@ -28,7 +28,11 @@ or failed run leaves no output behind.
 Requests that can be done only in part are done with a warning, one line
 ``rpdhmm <subcommand>: warning: <message>`` on stderr (``train``: state counts
 that a verb's demonstrations are too short for are not tried, a verb with a
-single demonstration); ``--take 1`` is refused.
+single demonstration); ``--take 1`` is refused. Ctrl-C (SIGINT) ends a command
+with status 130 ("interrupted"), SIGTERM with status 143 ("terminated"): the
+jobs still running are stopped and the process pool's workers killed, and no
+output is left half-written. The workers also end when the command is killed
+outright (SIGKILL; :class:`rpdhmm.learner.WorkerPool`).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ import contextlib
 import json
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -159,6 +164,12 @@ class _CountingExecutor(Executor):
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         self.inner.shutdown(wait=wait, cancel_futures=cancel_futures)
 
+    def kill_workers(self) -> None:
+        """Stop at once: the inner executor's queued jobs cancelled, its workers
+        killed (:func:`rpdhmm.learner.kill_workers`)."""
+        from .learner import kill_workers
+
+        kill_workers(self.inner)
 
 
 def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingExecutor:
@@ -396,6 +407,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     try:
         demo = run_demo(args.out, seed=args.seed, sizes=args.sizes, config=config, executor=ex,
                         progress=bar.update, robot=not args.no_robot)
+    except BaseException:  # interrupted, terminated or failed: stop the jobs still running
+        ex.kill_workers()
+        raise
     finally:
         ex.shutdown()
         bar.close()
@@ -489,6 +503,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         models, reports = learn(demos, config=config, executor=ex)
+    except BaseException:  # interrupted, terminated or failed: stop the jobs still running
+        ex.kill_workers()
+        raise
     finally:
         ex.shutdown()
         bar.close()
@@ -935,6 +952,32 @@ def build_parser() -> _Parser:
     return ap
 
 
+class _Terminated(BaseException):
+    """SIGTERM arrived: end like an interrupt (not an Exception, so that no
+    ``except Exception`` on the way swallows it)."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
+@contextlib.contextmanager
+def _terminate_on_sigterm():
+    """Within the block SIGTERM raises :class:`_Terminated` in the main thread,
+    so that a terminated command ends as an interrupted one does: the jobs
+    still running are stopped and their workers killed, no output is left
+    half-written, exit status 143. (Outside the main thread, where signal
+    handlers cannot be set, nothing changes.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 @contextlib.contextmanager
 def _warnings_on_stderr(prog: str):
     """The package's warnings (e.g. :class:`rpdhmm.learner.LearningWarning`)
@@ -973,11 +1016,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     prog = f"rpdhmm {args.command}"
     debug = bool(os.environ.get("RPDHMM_DEBUG"))
     try:
-        with _warnings_on_stderr(prog):
+        with _terminate_on_sigterm(), _warnings_on_stderr(prog):
             return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print(f"{prog}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except _ToolMissing as err:
         if debug:
             raise

@@ -33,7 +33,6 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -600,14 +599,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     executor = None
     if args.jobs > 1:
-        from .learner import _limit_threads
+        from .learner import default_executor
 
-        executor = ProcessPoolExecutor(max_workers=args.jobs, initializer=_limit_threads)
+        executor = default_executor(args.jobs)
     try:
         table = baseline_table(
             data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator,
             executor=executor,
         )
+    except BaseException:
+        if executor is not None:  # interrupted or failed: stop the workers now
+            executor.kill_workers()
+        raise
     finally:
         if executor is not None:
             executor.shutdown()

@@ -70,13 +70,20 @@ Every (verb, type) search and every (verb, state count, fold) fit is an
 independent job submitted to a :class:`concurrent.futures.Executor`
 (anything with ``submit(fn, *args)`` returning futures with ``result()``, so
 a ``dask.distributed.Client`` works too). The default is a process pool
-with one worker per core, each worker's kernels single-threaded.
+with one worker per core, each worker's kernels single-threaded
+(:func:`default_executor`); its workers end with the process that made it,
+even when that process is killed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import multiprocessing
 import os
+import signal
+import sys
+import threading
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -97,8 +104,10 @@ __all__ = [
     "SerialExecutor",
     "TypeScore",
     "VerbReport",
+    "WorkerPool",
     "default_executor",
     "fit_verb",
+    "kill_workers",
     "learn",
     "max_states",
 ]
@@ -672,11 +681,145 @@ def _timed(fn, *args):
     return out, time.perf_counter() - t
 
 
-def default_executor() -> Executor:
-    """The learner's default: a process pool with one worker per core (at most
-    8), each worker's numeric libraries limited to one thread."""
-    return ProcessPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 8)),
-                               initializer=_limit_threads)
+def default_executor(max_workers: int | None = None) -> WorkerPool:
+    """The learner's default: a :class:`WorkerPool` with ``max_workers``
+    workers (default one per core, at most 8), each worker's numeric
+    libraries limited to one thread."""
+    if max_workers is None:
+        max_workers = max(1, min(os.cpu_count() or 1, 8))
+    return WorkerPool(max_workers)
+
+
+#: prctl(2) option that sets the signal a process gets when its parent dies
+_PR_SET_PDEATHSIG = 1
+#: seconds between two looks of a worker's watchdog at its parent
+_WATCHDOG_PERIOD = 0.5
+
+
+class WorkerPool(ProcessPoolExecutor):
+    """A process pool whose workers never outlive the process that made it.
+
+    A worker ends when that process ends, however it ends: on Linux the kernel
+    kills it (the parent-death signal, ``prctl(PR_SET_PDEATHSIG, SIGKILL)``,
+    set when the worker was forked by the main thread), and on every system a
+    watchdog thread in the worker exits when its parent process is no longer
+    the one that started it (it looks twice a second). Without this a parent
+    killed by SIGTERM or SIGKILL leaves its workers waiting for work forever.
+
+    Workers ignore SIGINT and SIGTERM: a Ctrl-C or a ``kill`` of the process
+    group reaches the process that made the pool, which decides, and workers
+    that died first would turn the interruption into a broken pool (and print
+    their tracebacks). :meth:`kill_workers` stops a pool at once (an
+    interrupted or failed run): the jobs not started are cancelled and the
+    workers are killed; leaving a ``with`` block by an exception does the
+    same. The workers' numeric libraries use one thread.
+    """
+
+    def __init__(self, max_workers: int | None = None) -> None:
+        context = multiprocessing.get_context()
+        super().__init__(max_workers=max_workers, mp_context=context,
+                         initializer=_worker_start,
+                         initargs=(os.getpid(), threading.main_thread().ident,
+                                   context.get_start_method()))
+
+    def submit(self, fn, /, *args, **kwargs):
+        # submit() starts the workers: SIGINT and SIGTERM stay blocked until a
+        # new worker's initializer ignores them, so that none reaches it between.
+        with _interruptions_blocked():
+            return super().submit(fn, *args, **kwargs)
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self.kill_workers()
+        return super().__exit__(exc_type, exc, tb)
+
+    def kill_workers(self) -> None:
+        """Cancel the jobs that have not started, kill the workers (the jobs
+        they run are lost) and wait (a few seconds at most) until they are
+        gone. The pool cannot be used afterwards."""
+        processes = list((getattr(self, "_processes", None) or {}).values())
+        manager = getattr(self, "_executor_manager_thread", None)
+        self.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            try:
+                proc.kill()
+            except (OSError, ValueError):  # already gone, or closed
+                pass
+        for proc in processes:
+            try:
+                proc.join(timeout=5.0)
+            except (OSError, ValueError, AssertionError):
+                pass
+        # The pool's manager thread notices the dead workers and closes its
+        # pipes; wait for it, or the interpreter's exit hook of
+        # concurrent.futures may write to a pipe it is closing (a traceback).
+        if manager is not None and manager is not threading.current_thread():
+            manager.join(timeout=10.0)
+
+
+def kill_workers(executor: Any) -> None:
+    """Stop ``executor`` at once if it can be (:meth:`WorkerPool.kill_workers`,
+    or the same method of another executor); other executors are left alone."""
+    stop = getattr(executor, "kill_workers", None)
+    if callable(stop):
+        stop()
+
+
+_INTERRUPTIONS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _interruptions_blocked():
+    """SIGINT and SIGTERM blocked in this thread within the block (POSIX);
+    blocked signals wait, and the mask is inherited by a forked or spawned
+    child."""
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None:
+        yield
+        return
+    old = mask(signal.SIG_BLOCK, _INTERRUPTIONS)
+    try:
+        yield
+    finally:
+        mask(signal.SIG_SETMASK, old)
+
+
+def _worker_start(parent: int, parent_main_thread: int | None, start_method: str) -> None:
+    """Initializer of a :class:`WorkerPool` worker (runs in the worker)."""
+    # Interruptions are the parent's to handle (see WorkerPool). Fork copies the
+    # parent's handlers, so this also keeps a worker from turning the parent's
+    # SIGTERM handler into an error of its job and living on.
+    for sig in _INTERRUPTIONS:
+        signal.signal(sig, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _INTERRUPTIONS)
+    _limit_threads()
+    # Under the forkserver the worker's parent is the server, which ends with
+    # the process that made the pool; otherwise it is that process.
+    expected = os.getppid() if start_method == "forkserver" else parent
+    # The parent-death signal follows the *thread* that forked: set it only
+    # when that was the main thread of the parent (its ident is kept by fork).
+    if (sys.platform.startswith("linux") and start_method == "fork"
+            and threading.get_ident() == parent_main_thread):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    # The parent may have died before the signal was set: then go now.
+    if os.getppid() != expected:
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(expected,), name="rpdhmm-watchdog",
+                     daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(_WATCHDOG_PERIOD)
+        if os.getppid() != parent:
+            os._exit(1)
 
 
 def _limit_threads() -> None:
@@ -757,6 +900,10 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
         ex = SerialExecutor() if executor == "serial" else executor
     try:
         return _learn(by_verb, cfg, ex, VerbModel)
+    except BaseException:
+        if own:  # interrupted or failed: the jobs still queued are not needed
+            kill_workers(ex)
+        raise
     finally:
         if own:
             ex.shutdown()

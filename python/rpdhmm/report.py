@@ -382,7 +382,7 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     the work advances; ``robot=False`` leaves out the robot section's
     computation (the section then says so).
     """
-    from .learner import SerialExecutor, default_executor
+    from .learner import SerialExecutor, default_executor, kill_workers
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -395,6 +395,10 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     ex = default_executor() if own else (SerialExecutor() if executor == "serial" else executor)
     try:
         return _run_demo(out, seed, sizes, config, ex, progress, robot, t0)
+    except BaseException:
+        if own:  # interrupted or failed: the jobs still queued are not needed
+            kill_workers(ex)
+        raise
     finally:
         if own:
             ex.shutdown()

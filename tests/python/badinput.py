@@ -38,6 +38,7 @@ import json
 import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -75,6 +76,8 @@ CATEGORIES = {
     "cannot be written or would replace an input: exit status 2, one line naming the problem, "
     "no traceback, no file left behind; degenerate requests: refused with the reason, or done "
     "with a one-line warning",
+    "signals": "SIGINT, SIGTERM and SIGKILL of running commands: no orphaned workers, no partial "
+    "outputs",
 }
 
 
@@ -1874,7 +1877,6 @@ def _register_cli_degenerate() -> None:
     cli_works("works/train-a-verb-with-one-demonstration",
               [TRAIN[0], _copy_dataset(lambda d: d["demonstrations"].pop(), truth=""),
                *TRAIN[2:], "--states", "2"], warned("single demonstration", "'raise'"))
-
     # the trajector as its own reference
     F("generate/C1-reference-is-the-trajector", _opt(GEN, "--reference", "cup"),
       ("reference", "'cup', the trajector itself", "'x0'"))
@@ -1889,6 +1891,223 @@ def _register_cli_degenerate() -> None:
       ("trajectory", "at least 5 frames", "3 states", "got 4 frames"))
     cli_works("works/recognize-help-gives-the-minimum-length", ["recognize", "--help"],
               lambda r: "state count plus 2" in " ".join(r.stdout.split()))
+
+
+# --------------------------------------------------------------------------- signals
+#
+# Each case starts a command in its own session (python -m rpdhmm), waits until
+# it is working (with a process pool: its workers started; in one process: past
+# a second of CPU time, the imports take a quarter), sends the signal and checks,
+# within bounded times, that the command ended as documented (SIGINT: status
+# 130, "interrupted"; SIGTERM: 143, "terminated"; no traceback), that none of
+# the processes it started survives, and that it wrote no file.
+
+# (together below the 60 s the runner gives a case)
+_START_WAIT = 25.0  # seconds a command may take to start working
+_END_WAIT = 15.0  # seconds it may take to end after the signal
+_ORPHAN_WAIT = 10.0  # seconds its workers may take to end after it
+
+
+def _proc_stat(pid: int) -> list[str] | None:
+    """Fields 3.. of /proc/PID/stat (state, ppid, ...), or None when gone."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return text[text.rindex(")") + 2:].split()
+
+
+def _session(sid: int) -> list[int]:
+    """The live processes of session ``sid`` (the command runs in its own, so
+    these are it and everything it started, also once they are orphans)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            st = _proc_stat(int(entry.name))
+            if st is not None and st[0] != "Z" and int(st[3]) == sid:
+                found.append(int(entry.name))
+    return found
+
+
+def _die_with_this_process() -> None:
+    """(In the command's process, before it starts.) If the runner dies, a
+    stopped case must not leave its command running: SIGKILL it then."""
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+
+
+def _cpu_seconds(pid: int) -> float:
+    st = _proc_stat(pid)
+    return 0.0 if st is None else (int(st[11]) + int(st[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _signal_inputs(c: Context) -> dict[str, Path]:
+    """A dataset that takes many seconds to learn: the demonstrator's TA-9 of
+    seeds 0 and 1 (18 demonstrations per verb), written once per context."""
+    cached = getattr(c, "_signal_inputs", None)
+    if cached is None:
+        from rpdhmm.demonstrator import make_experiment
+
+        root = Path(c._tmp.name) / "signal-inputs"
+        demos = [*make_experiment(0).ta9,
+                 *(dataclasses_replace(d, id=f"{d.id}-b") for d in make_experiment(1).ta9)]
+        rpdhmm.save_dataset(root / "TA-18", demos)
+        cached = c._signal_inputs = {"ds": root / "TA-18"}
+    return cached
+
+
+#: many state counts, so that learning lasts long after the workers start
+_MANY_STATES = ",".join(str(n) for n in range(4, 29, 2))
+
+
+def _signalled(c: Context, argv: list[str], sig: int, *, group: bool, pool: bool) -> dict:
+    """Run ``rpdhmm argv``, signal it once it works, and report what it left."""
+    if not Path("/proc/self/stat").exists():
+        return {"not_applicable": "no /proc on this system"}
+    inputs = _signal_inputs(c)
+    out = c.scratch()
+    logs = c.scratch()
+    args = [a.format(ds=inputs["ds"], out=out) for a in argv]
+    command = [sys.executable, *args] if args[0] == "-c" else [sys.executable, "-m", "rpdhmm",
+                                                               *args]
+    env = {k: v for k, v in os.environ.items() if k != "RPDHMM_DEBUG"}
+    with open(logs / "stdout", "wb") as so, open(logs / "stderr", "wb") as se:
+        proc = subprocess.Popen(command, stdout=so, stderr=se,
+                                stdin=subprocess.DEVNULL, cwd=logs, env=env,
+                                start_new_session=True, preexec_fn=_die_with_this_process)
+    result: dict[str, Any] = {"argv": args, "signal": signal_name(sig)}
+    try:
+        deadline = time.monotonic() + _START_WAIT
+        while proc.poll() is None and time.monotonic() < deadline:
+            others = [q for q in _session(proc.pid) if q != proc.pid]
+            if others if pool else _cpu_seconds(proc.pid) > 1.0:
+                break
+            time.sleep(0.02)
+        if proc.poll() is not None:
+            result["ended_before_the_signal"] = proc.returncode
+            return result
+        result["workers"] = len(others)
+        if group:
+            os.killpg(proc.pid, sig)
+        else:
+            os.kill(proc.pid, sig)
+        try:
+            result["code"] = proc.wait(timeout=_END_WAIT)
+        except subprocess.TimeoutExpired:
+            result["code"] = "still running"
+        deadline = time.monotonic() + _ORPHAN_WAIT
+        while _session(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        result["survivors"] = _session(proc.pid)
+    finally:
+        # never leave a process behind, whatever went wrong
+        if proc.poll() is None or _session(proc.pid):
+            with contextlib.suppress(OSError):
+                os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    result["stderr"] = (logs / "stderr").read_text(encoding="utf-8", errors="replace")
+    result["files"] = sorted(str(q.relative_to(out)) for q in out.rglob("*") if q.is_file())
+    return result
+
+
+def signal_name(sig: int) -> str:
+    return signal.Signals(sig).name
+
+
+def _signal_ok(r: dict) -> bool:
+    """The command ended by the signal as documented, and left nothing behind."""
+    if "not_applicable" in r:
+        return True
+    if "ended_before_the_signal" in r or r.get("survivors") or r.get("files"):
+        return False
+    if "Traceback" in r["stderr"]:
+        return False
+    lines = r["stderr"].strip().splitlines()
+    code, line = r["expect"]
+    return r["code"] == code and (line is None or (bool(lines) and lines[-1] == line))
+
+
+def _signal_case(name: str, argv: list[str], sig: int, *, group: bool = False,
+                 pool: bool = True, expect: tuple[int, str | None] | None = None) -> None:
+    """Register a ``signals`` case: ``rpdhmm argv`` (or ``python -c SCRIPT`` when
+    argv[0] is "-c") signalled with ``sig`` ends with the status and last
+    stderr line ``expect`` (by default what the command line documents)."""
+    if expect is None:
+        prog = f"rpdhmm {argv[0]}"
+        expect = {signal.SIGINT: (130, f"{prog}: interrupted"),
+                  signal.SIGTERM: (143, f"{prog}: terminated"),
+                  signal.SIGKILL: (-signal.SIGKILL, None)}[sig]
+
+    def run(c: Context) -> dict:
+        r = {**_signalled(c, argv, sig, group=group, pool=pool), "expect": expect}
+        if "stderr" in r:
+            r["stderr"] = r["stderr"][-600:]
+        # the telling fields first: a failure's detail shows the start of this
+        order = ("not_applicable", "signal", "expect", "code", "ended_before_the_signal",
+                 "survivors", "files", "stderr", "workers", "argv")
+        return {k: r[k] for k in order if k in r}
+
+    works("signals", name, run, _signal_ok)
+
+
+def _register_signals() -> None:
+    TRAIN = ["train", "{ds}", "-o", "{out}/m.json", "--states", _MANY_STATES, "-q"]
+    DEMO = ["demo", "--out", "{out}/demo", "--no-robot", "-q"]
+    INT, TERM, KILL = signal.SIGINT, signal.SIGTERM, signal.SIGKILL
+    # the process pool: its workers must end with the command
+    _signal_case("train/SIGINT-to-the-process-group", TRAIN, INT, group=True)
+    _signal_case("train/SIGINT", TRAIN, INT)
+    _signal_case("train/SIGTERM", TRAIN, TERM)
+    _signal_case("train/SIGTERM-to-the-process-group", TRAIN, TERM, group=True)
+    _signal_case("train/SIGKILL", TRAIN, KILL)
+    _signal_case("demo/SIGINT-to-the-process-group", DEMO, INT, group=True)
+    _signal_case("demo/SIGTERM", DEMO, TERM)
+    _signal_case("demo/SIGKILL", DEMO, KILL)
+    # in one process
+    for sig in (INT, TERM, KILL):
+        _signal_case(f"train-serial/{signal_name(sig)}", [*TRAIN, "--serial"], sig, pool=False)
+    # the library's pool without the command line: a script killed while its
+    # jobs run (the pool made by the main thread, or by another one), and a
+    # learn() whose script ends on SIGTERM
+    _signal_case("api/default_executor-parent-SIGKILL", ["-c", _POOL_SCRIPT, "main"], KILL)
+    _signal_case("api/default_executor-from-a-thread-parent-SIGKILL",
+                 ["-c", _POOL_SCRIPT, "thread"], KILL)
+    _signal_case("api/learn-SIGTERM", ["-c", _LEARN_SCRIPT, "{ds}"], TERM, expect=(143, None))
+
+
+_POOL_SCRIPT = """
+import signal, sys, threading, time
+from rpdhmm.learner import default_executor
+
+def submit():
+    ex = default_executor(2)
+    return ex, [ex.submit(time.sleep, 60) for _ in range(4)]
+
+box = []
+if sys.argv[1] == "thread":
+    thread = threading.Thread(target=lambda: (box.append(submit()), time.sleep(120)),
+                              daemon=True)
+    thread.start()
+    while not box and thread.is_alive():
+        time.sleep(0.01)
+else:
+    box.append(submit())
+time.sleep(120)
+"""
+_LEARN_SCRIPT = """
+import signal, sys
+from rpdhmm import learn, load_dataset
+from rpdhmm.learner import LearnerConfig
+
+def stop(*args):
+    raise SystemExit(143)
+
+demos = load_dataset(sys.argv[1])
+signal.signal(signal.SIGTERM, stop)
+learn(demos, LearnerConfig(state_counts=tuple(range(4, 29, 2))))
+"""
 
 
 # --------------------------------------------------------------------------- running
@@ -1929,6 +2148,7 @@ def _register_all() -> None:
     _register_writers()
     _register_cli()
     _register_cli_degenerate()
+    _register_signals()
     names = [c.id for c in CASES]
     dups = {n for n in names if names.count(n) > 1}
     assert not dups, f"duplicate case names: {sorted(dups)}"

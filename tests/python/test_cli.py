@@ -12,8 +12,10 @@ from __future__ import annotations
 import io
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -656,3 +658,51 @@ def test_counting_executor_reports_jobs():
     assert [f.result() for f in futures] == [1, 2, 4]
     assert seen == [(1, 1), (2, 2), (3, 3)]
     ex.shutdown()
+
+
+# ----------------------------------------------------------------------------- signals
+# (the commands killed in a real process: the "signals" category of badinput.py)
+
+
+def test_sigterm_ends_a_command_as_an_interrupt_does(monkeypatch, capsys):
+    """SIGTERM during a command: status 143, one line "terminated", and the
+    handler that was there before is back afterwards."""
+    def unhandled(signum, frame):  # what the test sees if main() does not handle it
+        raise RuntimeError("SIGTERM reached the test's own handler")
+
+    def busy(args):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(30)  # the handler interrupts this at once
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_inspect", busy)
+    previous = signal.signal(signal.SIGTERM, unhandled)
+    try:
+        t0 = time.monotonic()
+        code, out, err = run(["inspect", "m.json"], capsys)
+        assert time.monotonic() - t0 < 20
+        assert signal.getsignal(signal.SIGTERM) is unhandled
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert (code, out, err) == (143, "", "rpdhmm inspect: terminated\n")
+
+
+def test_an_interrupted_training_kills_its_workers(monkeypatch, capsys, data, work):
+    """The pool is stopped, not drained, when the learner is interrupted: the
+    jobs still queued are not run (the command ends at once)."""
+    from rpdhmm import learner
+
+    workers = []
+
+    def interrupted(demos, config=None, executor=None):
+        executor.submit(time.sleep, 60)
+        workers.extend(executor.inner._processes.values())
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(learner, "learn", interrupted)
+    t0 = time.monotonic()
+    code, _, err = run(["train", data / "TA-9", "-o", work / "never.json", "-q"], capsys)
+    assert time.monotonic() - t0 < 20
+    assert (code, err) == (130, "rpdhmm train: interrupted\n")
+    assert workers and all(w.exitcode is not None for w in workers)
+    assert not (work / "never.json").exists()

@@ -1,6 +1,8 @@
 """Acceptance of the method on the embedded demonstrator (fixed seed)."""
 
 import math
+import signal
+import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
 
@@ -9,7 +11,7 @@ import pytest
 
 import rpdhmm
 from rpdhmm.experiment import format_results, run_experiment
-from rpdhmm.learner import LearnerConfig, LearningWarning, learn, max_states
+from rpdhmm.learner import LearnerConfig, LearningWarning, default_executor, learn, max_states
 
 SEED = 0
 
@@ -324,3 +326,34 @@ def test_recognition_says_how_many_frames_it_needs(results, experiment):
                        rf"states: .*delta windows take 2 more\), got {need - 1} frames"):
         model.recognize(demo.scene, demo.trajectory[: need - 1], demo.trajector)
     assert model.recognize(demo.scene, demo.trajectory[:need], demo.trajector)
+
+
+# ----------------------------------------------------------------------------- the process pool
+
+
+def test_pool_workers_leave_interruptions_to_their_parent():
+    with default_executor(1) as ex:
+        got = [ex.submit(signal.getsignal, s).result(timeout=60)
+               for s in (signal.SIGINT, signal.SIGTERM)]
+    assert got == [signal.SIG_IGN, signal.SIG_IGN]
+
+
+def test_kill_workers_stops_running_jobs_at_once():
+    ex = default_executor(2)
+    jobs = [ex.submit(time.sleep, 60) for _ in range(4)]
+    workers = list(ex._processes.values())
+    assert workers
+    t0 = time.monotonic()
+    ex.kill_workers()
+    ex.shutdown()
+    assert time.monotonic() - t0 < 20
+    assert all(w.exitcode is not None for w in workers)
+    assert all(j.done() for j in jobs)
+
+
+def test_leaving_a_pool_by_an_exception_kills_its_workers():
+    t0 = time.monotonic()
+    with pytest.raises(KeyError), default_executor(1) as ex:
+        ex.submit(time.sleep, 60)
+        raise KeyError("stop")
+    assert time.monotonic() - t0 < 20
