@@ -32,6 +32,15 @@ output for the text outputs; only a directory that would be replaced whole
 (``simulate``'s data sets) needs ``--force``. A standard output closed by its
 reader ends the run quietly with status 141; characters the output encoding
 lacks are written as backslash escapes.
+
+Requests that can be done only in part are done with a warning, one line
+``rpdhmm <subcommand>: warning: <message>`` on stderr (``train``: state counts
+that a verb's demonstrations are too short for are not tried, a verb with a
+single demonstration); ``--take 1`` is refused. Ctrl-C (SIGINT) ends a command
+with status 130 ("interrupted"), SIGTERM with status 143 ("terminated"): the
+jobs still running are stopped and the process pool's workers killed, and no
+output is left half-written. The workers also end when the command is killed
+outright (SIGKILL; :class:`rpdhmm.learner.WorkerPool`).
 """
 
 from __future__ import annotations
@@ -43,10 +52,12 @@ import json
 import math
 import os
 import shutil
+import signal
 import stat
 import sys
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from pathlib import Path
@@ -164,6 +175,13 @@ class _CountingExecutor(Executor):
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         self.inner.shutdown(wait=wait, cancel_futures=cancel_futures)
 
+    def kill_workers(self) -> None:
+        """Stop at once: the inner executor's queued jobs cancelled, its workers
+        killed (:func:`rpdhmm.learner.kill_workers`)."""
+        from .learner import kill_workers
+
+        kill_workers(self.inner)
+
 
 def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingExecutor:
     from .learner import SerialExecutor, default_executor
@@ -236,6 +254,32 @@ def _positive_int(text: str) -> int:
 
 #: most trajectories ``generate --samples`` draws (each is a file beside -o)
 MAX_SAMPLES = 1000
+
+
+#: most states ``train --states`` accepts (a verb's shortest demonstration
+#: bounds them further: at most one state per feature frame)
+MAX_STATES = 1000
+
+
+def _state_counts(text: str) -> list[int]:
+    values = _int_list(text)
+    if any(v > MAX_STATES for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected state counts from 1 to {MAX_STATES}, got {_shown(text)}")
+    return values
+
+
+def _take_count(text: str) -> int:
+    """``train --take L``: L >= 2, as the paper's training sets TA-2 ... TA-9."""
+    try:
+        return _int_in(text, 2, None)
+    except argparse.ArgumentTypeError:
+        if text.strip() != "1":
+            raise
+    raise argparse.ArgumentTypeError(
+        "expected an integer >= 2, got '1': from one demonstration per verb the state count "
+        "cannot be cross-validated and the type and references rest on a single example (the "
+        "paper's training sets start at TA-2)")
 
 
 def _sample_count(text: str) -> int:
@@ -470,6 +514,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     try:
         demo = run_demo(args.out, seed=args.seed, sizes=args.sizes, config=config, executor=ex,
                         progress=bar.update, robot=not args.no_robot)
+    except BaseException:  # interrupted, terminated or failed: stop the jobs still running
+        ex.kill_workers()
+        raise
     finally:
         ex.shutdown()
         bar.close()
@@ -595,6 +642,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     try:
         models, reports = learn(demos, config=config, executor=ex)
+    except BaseException:  # interrupted, terminated or failed: stop the jobs still running
+        ex.kill_workers()
+        raise
     finally:
         ex.shutdown()
         bar.close()
@@ -952,7 +1002,8 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--verb", required=True, help="the verb to perform")
     p.add_argument("--trajector", required=True, metavar="ID", help="id of the object to move")
     p.add_argument("--reference", metavar="ID",
-                   help="landmark object id (needed by C1/C2 verbs; 'center' is allowed)")
+                   help="landmark object id, not the trajector (needed by C1/C2 verbs; "
+                        "'center' is allowed, and for C1 'x0', the trajector's own start)")
     p.add_argument("--anchoring", choices=("origin", "paper"), default="origin",
                    help="where the model's translation is anchored (default origin; "
                         "paper: eq. 12)")
@@ -1029,10 +1080,16 @@ def build_parser() -> _Parser:
     p.add_argument("-o", "--output", required=True, metavar="MODEL",
                    help="model file to write (replaced if it exists; '-': standard output, "
                         "the report then goes to stderr)")
-    p.add_argument("--states", type=_int_list, default=[6, 10, 14, 18], metavar="N,N,...",
-                   help="candidate state counts (default 6,10,14,18)")
-    p.add_argument("--take", type=_positive_int, metavar="L",
-                   help="use only the first L demonstrations of every verb (TA-L from TA-9)")
+    p.add_argument("--states", type=_state_counts, default=[6, 10, 14, 18], metavar="N,N,...",
+                   help="candidate state counts, chosen among by leave-one-out (default "
+                        f"6,10,14,18; each from 1 to {MAX_STATES}, and counts above the "
+                        "feature frames of a verb's shortest demonstration, its frames minus "
+                        "2, are not tried for it: a warning names them, and none left is an "
+                        "error)")
+    p.add_argument("--take", type=_take_count, metavar="L",
+                   help="use only the first L demonstrations of every verb (TA-L from TA-9; "
+                        "L >= 2: one demonstration leaves nothing to cross-validate; a verb "
+                        "with a single demonstration in DATASET is learned with a warning)")
     p.add_argument("--serial", action="store_true",
                    help="run the jobs in this process (default: a process pool)")
     p.set_defaults(func=_cmd_train)
@@ -1056,10 +1113,14 @@ def build_parser() -> _Parser:
 
     p = sub.add_parser("recognize", parents=[common], help="rank (verb, reference) pairs",
                        description="Rank (verb, reference) pairs for an observed trajectory "
-                       "by log-likelihood per frame.")
+                       "by log-likelihood per frame. Every verb scores the trajectory, so it "
+                       "needs at least as many frames as the model's largest state count plus "
+                       "2 (the delta windows' ends): 12 frames for a 10-state verb ('rpdhmm "
+                       "inspect MODEL' shows the state counts).")
     p.add_argument("model", metavar="MODEL", help="model file")
     p.add_argument("--scene", required=True, metavar="SCENE.json", help="scene file")
-    p.add_argument("--trajectory", required=True, metavar="traj.csv", help="trajectory CSV")
+    p.add_argument("--trajectory", required=True, metavar="traj.csv",
+                   help="trajectory CSV (at least the largest state count + 2 frames)")
     p.add_argument("--trajector", metavar="ID",
                    help="moved object (default: the one nearest the first position)")
     p.add_argument("--top", type=_positive_int, default=5, metavar="K",
@@ -1108,6 +1169,52 @@ def build_parser() -> _Parser:
         ap.subcommands[name].epilog = _OUTPUTS
         ap.subcommands[name].formatter_class = argparse.RawDescriptionHelpFormatter
     return ap
+
+
+class _Terminated(BaseException):
+    """SIGTERM arrived: end like an interrupt (not an Exception, so that no
+    ``except Exception`` on the way swallows it)."""
+
+
+def _raise_terminated(signum: int, frame: Any) -> None:
+    raise _Terminated
+
+
+@contextlib.contextmanager
+def _terminate_on_sigterm():
+    """Within the block SIGTERM raises :class:`_Terminated` in the main thread,
+    so that a terminated command ends as an interrupted one does: the jobs
+    still running are stopped and their workers killed, no output is left
+    half-written, exit status 143. (Outside the main thread, where signal
+    handlers cannot be set, nothing changes.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def _warnings_on_stderr(prog: str):
+    """The package's warnings (e.g. :class:`rpdhmm.learner.LearningWarning`)
+    as one line each on stderr, ``<prog>: warning: <message>``, every time
+    (also when an earlier call in this process gave the same one)."""
+    with warnings.catch_warnings():
+        show = warnings.showwarning
+        warnings.simplefilter("always", UserWarning)
+
+        def one_line(message, category, filename, lineno, file=None, line=None):
+            if issubclass(category, UserWarning) and category.__module__.startswith("rpdhmm"):
+                text = " ".join(str(message).split())
+                print(f"{prog}: warning: {text}", file=sys.stderr)
+            else:
+                show(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = one_line
+        yield
 
 
 def _message(err: BaseException) -> str:
@@ -1200,14 +1307,18 @@ def _main(argv: Sequence[str] | None) -> int:
     prog = f"rpdhmm {args.command}"
     debug = bool(os.environ.get("RPDHMM_DEBUG"))
     try:
-        code = int(args.func(args) or 0)
-        _flush(sys.stdout)
-        return code
+        with _terminate_on_sigterm(), _warnings_on_stderr(prog):
+            code = int(args.func(args) or 0)
+            _flush(sys.stdout)
+            return code
     except KeyboardInterrupt:
         _say(f"{prog}: interrupted")
         return 130
     except BrokenPipeError:
         raise
+    except _Terminated:
+        _say(f"{prog}: terminated")
+        return 128 + signal.SIGTERM
     except _ToolMissing as err:
         if debug:
             raise

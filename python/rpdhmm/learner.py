@@ -20,7 +20,8 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    ``polish_loo="fast"`` the model of all with l's sufficient statistics
    removed, :meth:`rpdhmm.hmm.LeftToRightHMM.leave_one_out`), until none
    changes; the polished start with the highest likelihood is kept. The
-   search uses ``search_states`` states.
+   search uses ``search_states`` states, or as many as the verb's shortest
+   demonstration allows when that is fewer (with a :class:`LearningWarning`).
 
    "Scores best" is the HMM log-likelihood plus, with ``end_point`` (the
    default), the log-density of the trajectory's last position under a
@@ -48,8 +49,16 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    per frame (the HMM's score; the best reference as in step 1). Every fold
    is fitted from uniform segmentation (``cv_loo="exact"``): removing the
    held-out statistics from a model of all (``"fast"``) keeps that model's
-   state layout and flatters large counts. With L = 1 the smallest count is
-   used. The folds of the chosen
+   state layout and flatters large counts. A left-to-right model of N
+   states spends at least one feature frame in each state, so a count larger
+   than the verb's shortest demonstration allows (:func:`max_states`) is not
+   tried, with a :class:`LearningWarning` naming it; when none of
+   ``state_counts`` fits, the request is refused. With L = 1 nothing can be
+   cross-validated and the smallest count is used; a verb with a single
+   demonstration is learned (C3 and C4 need no reference) but warned about
+   (:class:`LearningWarning`): its references and its type rest on one
+   example and can be wrong, and the paper's training sets start at L = 2.
+   The folds of the chosen
    count have re-picked every demonstration's reference under a model that
    has not seen it: those become the final references (a last leave-one-out
    polish at the chosen count, for free).
@@ -61,14 +70,22 @@ Every (verb, type) search and every (verb, state count, fold) fit is an
 independent job submitted to a :class:`concurrent.futures.Executor`
 (anything with ``submit(fn, *args)`` returning futures with ``result()``, so
 a ``dask.distributed.Client`` works too). The default is a process pool
-with one worker per core, each worker's kernels single-threaded.
+with one worker per core, each worker's kernels single-threaded
+(:func:`default_executor`); its workers end with the process that made it,
+even when that process is killed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import multiprocessing
 import os
+import signal
+import sys
+import threading
 import time
+import warnings
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -83,12 +100,16 @@ from .delta import STANDARD_WINDOWS, as_windows
 __all__ = [
     "FRAME_TYPES",
     "LearnerConfig",
+    "LearningWarning",
     "SerialExecutor",
     "TypeScore",
     "VerbReport",
+    "WorkerPool",
     "default_executor",
     "fit_verb",
+    "kill_workers",
     "learn",
+    "max_states",
 ]
 
 #: The intrinsic coordinate system types (Sec. III-B), in tie-break order.
@@ -96,6 +117,13 @@ FRAME_TYPES = ("C3", "C4", "C1", "C2")
 _ESTIMATES_REFERENCE = {"C1": True, "C2": True, "C3": False, "C4": False}
 #: Reference names for the two non-object candidates of eq. 7.
 X0, CENTER = "x0", "center"
+
+
+class LearningWarning(UserWarning):
+    """The learner did less than it was asked: state counts that the
+    demonstrations are too short for were not tried, or a verb has a single
+    demonstration (nothing to cross-validate, references and type from one
+    example)."""
 
 
 @dataclass(frozen=True)
@@ -339,6 +367,51 @@ def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> l
 def _min_frames(n_states: int, cfg: LearnerConfig) -> int:
     """Shortest sequence an N-state left-to-right model can end in state N on."""
     return n_states if not cfg.allow_skip else 1 + n_states // 2
+
+
+def max_states(n_frames: int, allow_skip: bool = False) -> int:
+    """The most states a left-to-right HMM can have and still end in its last
+    state on a sequence of ``n_frames`` feature frames: every state takes at
+    least one frame (``n_frames``), or, when one state may be skipped, at least
+    every other state does (``2 n_frames - 1``). A trajectory of T frames has
+    T - 2 feature frames with the standard delta windows."""
+    n = int(n_frames)
+    return max(0, n if not allow_skip else 2 * n - 1)
+
+
+def _state_plan(verb: str, prepared: Sequence[_Prepared], cfg: LearnerConfig
+                ) -> tuple[int, list[int]]:
+    """For one verb: the state count of the reference search and the
+    candidate counts that its shortest demonstration allows. Counts that do
+    not fit are left out with a :class:`LearningWarning`; none fitting is
+    refused (a ValueError naming the counts asked for)."""
+    shortest = min(prepared, key=lambda p: p.n_frames)
+    frames = shortest.n_frames
+    limit = max_states(frames, cfg.allow_skip)
+    edge = 2 * as_windows(cfg.windows).max_half_width
+    why = (f"its shortest demonstration, {shortest.id!r}, has {frames + edge} frames, "
+           f"{frames} feature frames after the delta windows, and a left-to-right model "
+           f"spends at least one feature frame in {'every other' if cfg.allow_skip else 'each'} "
+           "state")
+    usable = [n for n in cfg.state_counts if n <= limit]
+    if not usable:
+        fail("learn", "config.state_counts",
+             f"at most {limit} states for verb {verb!r} ({why})",
+             ", ".join(map(str, cfg.state_counts)))
+    notes = []
+    search = cfg.search_states
+    if search > limit:
+        search = limit
+        notes.append(f"the reference search uses {limit} states instead of "
+                     f"{cfg.search_states}")
+    left_out = [n for n in cfg.state_counts if n > limit]
+    if left_out:
+        notes.append(f"state count{'s' if len(left_out) > 1 else ''} "
+                     f"{', '.join(map(str, left_out))} not tried")
+    if notes:
+        warnings.warn(f"rpdhmm.learn: verb {verb!r}: {'; '.join(notes)}: at most {limit} "
+                      f"states fit ({why})", LearningWarning, stacklevel=4)
+    return search, usable
 
 
 def _starts(prepared: Sequence[_Prepared]) -> list[list[int]]:
@@ -608,11 +681,145 @@ def _timed(fn, *args):
     return out, time.perf_counter() - t
 
 
-def default_executor() -> Executor:
-    """The learner's default: a process pool with one worker per core (at most
-    8), each worker's numeric libraries limited to one thread."""
-    return ProcessPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, 8)),
-                               initializer=_limit_threads)
+def default_executor(max_workers: int | None = None) -> WorkerPool:
+    """The learner's default: a :class:`WorkerPool` with ``max_workers``
+    workers (default one per core, at most 8), each worker's numeric
+    libraries limited to one thread."""
+    if max_workers is None:
+        max_workers = max(1, min(os.cpu_count() or 1, 8))
+    return WorkerPool(max_workers)
+
+
+#: prctl(2) option that sets the signal a process gets when its parent dies
+_PR_SET_PDEATHSIG = 1
+#: seconds between two looks of a worker's watchdog at its parent
+_WATCHDOG_PERIOD = 0.5
+
+
+class WorkerPool(ProcessPoolExecutor):
+    """A process pool whose workers never outlive the process that made it.
+
+    A worker ends when that process ends, however it ends: on Linux the kernel
+    kills it (the parent-death signal, ``prctl(PR_SET_PDEATHSIG, SIGKILL)``,
+    set when the worker was forked by the main thread), and on every system a
+    watchdog thread in the worker exits when its parent process is no longer
+    the one that started it (it looks twice a second). Without this a parent
+    killed by SIGTERM or SIGKILL leaves its workers waiting for work forever.
+
+    Workers ignore SIGINT and SIGTERM: a Ctrl-C or a ``kill`` of the process
+    group reaches the process that made the pool, which decides, and workers
+    that died first would turn the interruption into a broken pool (and print
+    their tracebacks). :meth:`kill_workers` stops a pool at once (an
+    interrupted or failed run): the jobs not started are cancelled and the
+    workers are killed; leaving a ``with`` block by an exception does the
+    same. The workers' numeric libraries use one thread.
+    """
+
+    def __init__(self, max_workers: int | None = None) -> None:
+        context = multiprocessing.get_context()
+        super().__init__(max_workers=max_workers, mp_context=context,
+                         initializer=_worker_start,
+                         initargs=(os.getpid(), threading.main_thread().ident,
+                                   context.get_start_method()))
+
+    def submit(self, fn, /, *args, **kwargs):
+        # submit() starts the workers: SIGINT and SIGTERM stay blocked until a
+        # new worker's initializer ignores them, so that none reaches it between.
+        with _interruptions_blocked():
+            return super().submit(fn, *args, **kwargs)
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self.kill_workers()
+        return super().__exit__(exc_type, exc, tb)
+
+    def kill_workers(self) -> None:
+        """Cancel the jobs that have not started, kill the workers (the jobs
+        they run are lost) and wait (a few seconds at most) until they are
+        gone. The pool cannot be used afterwards."""
+        processes = list((getattr(self, "_processes", None) or {}).values())
+        manager = getattr(self, "_executor_manager_thread", None)
+        self.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            try:
+                proc.kill()
+            except (OSError, ValueError):  # already gone, or closed
+                pass
+        for proc in processes:
+            try:
+                proc.join(timeout=5.0)
+            except (OSError, ValueError, AssertionError):
+                pass
+        # The pool's manager thread notices the dead workers and closes its
+        # pipes; wait for it, or the interpreter's exit hook of
+        # concurrent.futures may write to a pipe it is closing (a traceback).
+        if manager is not None and manager is not threading.current_thread():
+            manager.join(timeout=10.0)
+
+
+def kill_workers(executor: Any) -> None:
+    """Stop ``executor`` at once if it can be (:meth:`WorkerPool.kill_workers`,
+    or the same method of another executor); other executors are left alone."""
+    stop = getattr(executor, "kill_workers", None)
+    if callable(stop):
+        stop()
+
+
+_INTERRUPTIONS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _interruptions_blocked():
+    """SIGINT and SIGTERM blocked in this thread within the block (POSIX);
+    blocked signals wait, and the mask is inherited by a forked or spawned
+    child."""
+    mask = getattr(signal, "pthread_sigmask", None)
+    if mask is None:
+        yield
+        return
+    old = mask(signal.SIG_BLOCK, _INTERRUPTIONS)
+    try:
+        yield
+    finally:
+        mask(signal.SIG_SETMASK, old)
+
+
+def _worker_start(parent: int, parent_main_thread: int | None, start_method: str) -> None:
+    """Initializer of a :class:`WorkerPool` worker (runs in the worker)."""
+    # Interruptions are the parent's to handle (see WorkerPool). Fork copies the
+    # parent's handlers, so this also keeps a worker from turning the parent's
+    # SIGTERM handler into an error of its job and living on.
+    for sig in _INTERRUPTIONS:
+        signal.signal(sig, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _INTERRUPTIONS)
+    _limit_threads()
+    # Under the forkserver the worker's parent is the server, which ends with
+    # the process that made the pool; otherwise it is that process.
+    expected = os.getppid() if start_method == "forkserver" else parent
+    # The parent-death signal follows the *thread* that forked: set it only
+    # when that was the main thread of the parent (its ident is kept by fork).
+    if (sys.platform.startswith("linux") and start_method == "fork"
+            and threading.get_ident() == parent_main_thread):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    # The parent may have died before the signal was set: then go now.
+    if os.getppid() != expected:
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(expected,), name="rpdhmm-watchdog",
+                     daemon=True).start()
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(_WATCHDOG_PERIOD)
+        if os.getppid() != parent:
+            os._exit(1)
 
 
 def _limit_threads() -> None:
@@ -694,6 +901,10 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
         ex = SerialExecutor() if executor == "serial" else executor
     try:
         return _learn(by_verb, cfg, ex, VerbModel)
+    except BaseException:
+        if own:  # interrupted or failed: the jobs still queued are not needed
+            kill_workers(ex)
+        raise
     finally:
         if own:
             ex.shutdown()
@@ -725,17 +936,24 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         return out
 
     prepared = {v: [_prepare(d, cfg.windows) for d in ds] for v, ds in by_verb.items()}
-    short = {
-        v: min(p.n_frames for p in ps) for v, ps in prepared.items()
-    }
-    for v, n in short.items():
-        if n < _min_frames(cfg.search_states, cfg):
-            fail("learn", "demonstrations",
-                 f"at least {_min_frames(cfg.search_states, cfg)} feature frames per trajectory "
-                 f"for {cfg.search_states} states", f"{n} in a demonstration of {v!r}")
+    # Every verb's state counts are checked before the first job starts.
+    plans = {}
+    for v, ps in prepared.items():
+        plans[v] = _state_plan(v, ps, cfg)
+    counts = {v: plan[1] for v, plan in plans.items()}
+    search_cfg = {v: cfg if plan[0] == cfg.search_states else replace(cfg, search_states=plan[0])
+                  for v, plan in plans.items()}
+    single = sorted(v for v, ps in prepared.items() if len(ps) < 2)
+    if single:
+        warnings.warn(
+            f"rpdhmm.learn: {len(single)} verb{'s' if len(single) > 1 else ''} with a single "
+            f"demonstration ({', '.join(map(repr, single))}): the state count cannot be "
+            "cross-validated (the smallest candidate is used), and the type and reference are "
+            "chosen from one example and may well be wrong; learn from 2 or more demonstrations "
+            "per verb", LearningWarning, stacklevel=3)
     # Step 1-2: one job per (verb, type).
     type_jobs = {
-        (v, k): ex.submit(_timed, _search_type, k, prepared[v], cfg)
+        (v, k): ex.submit(_timed, _search_type, k, prepared[v], search_cfg[v])
         for v in by_verb for k in cfg.types
     }
     type_scores = {v: {k: collect(type_jobs[(v, k)], v) for k in cfg.types} for v in by_verb}
@@ -751,9 +969,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         train = [_sequence_at(chosen[v], p, refs[l], cfg) for l, p in enumerate(prepared[v])]
         held = [_held_out(chosen[v], p, cfg) for p in prepared[v]]
         seconds[v] += time.perf_counter() - t0
-        for n in cfg.state_counts:
-            if n > short[v] and not cfg.allow_skip:
-                continue
+        for n in counts[v]:
             if cfg.cv_loo == "fast":
                 cv_jobs[(v, n, None)] = ex.submit(_timed, _fold_scores_fast, train, held, n, cfg)
                 continue
@@ -774,8 +990,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             cv_refs[(v, n)] = [r for _, _, r in parts]
     n_states = {
         v: (max(cv_scores[v], key=lambda n: (cv_scores[v][n], -n)) if cv_scores[v]
-            else min(n for n in cfg.state_counts if n <= short[v]) if any(
-                n <= short[v] for n in cfg.state_counts) else cfg.search_states)
+            else min(counts[v]))
         for v in by_verb
     }
     # The folds of the chosen count re-picked every held-out reference under a
