@@ -140,13 +140,19 @@ def _hmmlearn_backend():
     import rpdhmm.frames as frames
 
     logging.getLogger("hmmlearn").setLevel(logging.ERROR)
-    saved = (learner._hmm_fit, learner._hmm_scores, frames.candidate_features)
-    learner._hmm_fit, learner._hmm_scores = fit, scores
+    def comparison_fit(sequences, n_states, cfg, floor, init=None):
+        # hmmlearn has one scalar floor (min_covar): the type-scoring fit uses it too.
+        return fit(sequences, n_states, cfg, init=init, durations=False)
+
+    saved = (learner._hmm_fit, learner._comparison_fit, learner._hmm_scores,
+             frames.candidate_features)
+    learner._hmm_fit, learner._comparison_fit, learner._hmm_scores = fit, comparison_fit, scores
     frames.candidate_features = candidate_features
     try:
         yield
     finally:
-        learner._hmm_fit, learner._hmm_scores, frames.candidate_features = saved
+        (learner._hmm_fit, learner._comparison_fit, learner._hmm_scores,
+         frames.candidate_features) = saved
 
 
 def _time(fn, repeat):

@@ -29,9 +29,20 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    the motion within it; the last frame alone says more sharply where
    demonstrations end relative to the reference, which separates a target
    from a distractor next to it.
-2. **Type.** Types are compared by average log-likelihood per frame. Two
-   rules keep the comparison honest (SPEC §4):
+2. **Type.** Types are compared by average log-likelihood per frame, each
+   of an HMM fitted at the type's references. Three rules keep the
+   comparison honest (SPEC §4):
 
+   - *one floor*: these fits share a covariance floor (see
+     :func:`_comparison_floor`) that is the same in every frame, a fraction
+     ``covar_floor`` of the demonstrations' own spread, plus, where the
+     origin is the trajectory's first sample ``x(0)``, the floor of that
+     sample. The fitting floor of :mod:`rpdhmm.hmm` is relative to each
+     feature's variance in the frame: where it binds (everywhere on
+     noise-free demonstrations) a frame would win by the floor it gets, and
+     C3 would tie with a landmark at a fixed offset from the start, which
+     noise sets apart only because ``x(0)`` carries it into every C3
+     position;
    - *equivalence*: C1 with every reference at ``x(0)`` *is* C3 (the flip
      never fires), and a C1/C2 solution whose references are all ``x(0)`` or
      all ``x_center`` reduces to the simpler type; it is reported as that
@@ -182,7 +193,8 @@ class TypeScore:
     """The outcome of the reference search for one frame type (Fig. 6)."""
 
     type: str
-    #: Average log-likelihood per frame (raw).
+    #: Average log-likelihood per frame (raw), of an HMM with ``search_states``
+    #: states fitted at ``references`` under the floor common to all types.
     loglik_per_frame: float
     #: The same after the description-length charge of the references.
     penalised_per_frame: float
@@ -224,6 +236,12 @@ class _Prepared:
     center: np.ndarray
     names: list[str]  # candidate names: static objects..., "x0", "center"
     positions: np.ndarray  # C x m
+    #: Squared deviations of the features from their mean over this
+    #: demonstration, summed over its frames (K*m), and the same for its
+    #: positions (m): the spreads the comparison floor is made of.
+    feature_scatter: np.ndarray
+    position_scatter: np.ndarray
+    n_positions: int
 
     @property
     def n_frames(self) -> int:
@@ -239,8 +257,13 @@ def _prepare(demo: Demonstration, windows) -> _Prepared:
         fail("learn", "demonstrations",
              f"trajectories of at least {2 * w.max_half_width + 1} frames",
              f"{demo.T} frames in demonstration {demo.id!r}")
-    return _Prepared(demo.id, w.features(demo.trajectory), demo.x0.copy(), demo.center.copy(),
-                     names, positions)
+    feats = w.features(demo.trajectory)
+    return _Prepared(demo.id, feats, demo.x0.copy(), demo.center.copy(), names, positions,
+                     _scatter(feats), _scatter(demo.trajectory), demo.T)
+
+
+def _scatter(x: np.ndarray) -> np.ndarray:
+    return ((x - x.mean(axis=0)) ** 2).sum(axis=0)
 
 
 def _candidate_features(kind: str, p: _Prepared, windows) -> tuple[list[np.ndarray], list[bool]]:
@@ -336,6 +359,87 @@ def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> l
             for l, f in enumerate(folds)]
 
 
+def _comparison_floor(prepared: Sequence[_Prepared], cfg: LearnerConfig,
+                      x0_share: float) -> np.ndarray:
+    """The covariance floor under which every frame type is scored (step 2):
+    per feature, the variance a state covariance may not go below.
+
+    It is ``covar_floor`` times each feature block's spread within the
+    demonstrations (the squared deviation from each demonstration's own mean,
+    pooled over the demonstrations and averaged over the m axes). A rigid
+    transform of a demonstration, which is what every frame is, leaves that
+    spread unchanged, so the floor is the same for every type and reference:
+    their models are constrained alike and their likelihoods stay comparable.
+    (The fitting floor of :mod:`rpdhmm.hmm` is relative to each feature's
+    variance *in the frame*; once demonstrations are consistent enough for
+    it to bind, as noise-free ones are, a frame would win by where it puts
+    its floor: rotated axes or a smaller spread give a smaller one.)
+
+    A frame whose origin is the trajectory's own first sample x(0) (C3, and
+    C1 at x(0)) measures every position against a sample of the same
+    trajectory: block k of such a feature holds ``c_k x(0)`` (``c_k`` the sum
+    of window k), so it also gets ``c_k²`` times the floor of one position.
+    ``x0_share`` is the fraction of demonstrations whose origin is x(0). With
+    noise this needs no floor: the first sample's noise is in every position
+    of such a frame, which is what sets C3 apart from a landmark at a fixed
+    offset from the start; noise-free demonstrations leave only the floor to
+    say it.
+    """
+    K, m = len(cfg.windows), int(prepared[0].x0.shape[0])
+    frames = sum(p.n_frames for p in prepared)
+    spread = (sum(p.feature_scatter for p in prepared) / frames).reshape(K, m).mean(axis=1)
+    position = float(np.mean(sum(p.position_scatter for p in prepared)
+                             / sum(p.n_positions for p in prepared)))
+    if spread.max() <= 0.0:
+        raise ValueError("every demonstration stands still (no feature varies)")
+    spread = np.maximum(spread, 1e-10 * spread.max())
+    sums = np.array([float(np.sum(w)) for w in as_windows(cfg.windows).windows])
+    floor = cfg.covar_floor * (spread + x0_share * sums**2 * position)
+    return np.repeat(floor, m)
+
+
+def _comparison_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
+                    floor: np.ndarray, init: Any = None):
+    """EM on ``sequences`` as the final fit (``n_iter``, ``tol``), with ``floor``
+    (:func:`_comparison_floor`) applied after every M-step instead of the HMM's
+    relative floor; from uniform segmentation or from ``init``."""
+    from . import _core
+    from .hmm import LeftToRightHMM, _band
+
+    if cfg.covar_floor == 0:
+        return _hmm_fit(sequences, n_states, cfg, init=init, durations=False)
+    ctype = "full" if cfg.covariance_type == "full" else "diag"
+    X = np.ascontiguousarray(np.concatenate(sequences))
+    lengths = np.array([len(x) for x in sequences], dtype=np.int64)
+    topology = (ctype, cfg.allow_skip, True)
+    if init is None:
+        start = _core.hmm_uniform_segmentation(X, lengths, n_states, *topology, _PD_GUARD)
+        means, covars, band = start["means"], start["covars"], start["transitions"]
+    else:
+        means, covars, band = init.means_, init.covars_, _band(init.transmat_)
+    covars = _core.hmm_apply_covariance_floor(means, covars, band, *topology, floor, 1.0)
+    previous = -math.inf
+    for _ in range(cfg.n_iter):
+        out = _core.hmm_fit_em(means, covars, band, *topology, X, lengths, 1, -math.inf,
+                               _PD_GUARD, 1)
+        current = float(out["log_likelihoods"][0])  # of (means, covars, band)
+        if current - previous < cfg.tol * len(X):
+            break
+        previous = current
+        means, band = out["means"], out["transitions"]
+        covars = _core.hmm_apply_covariance_floor(means, out["covars"], band, *topology, floor,
+                                                  1.0)
+    model = LeftToRightHMM(n_states, ctype, allow_skip=cfg.allow_skip, n_iter=cfg.n_iter,
+                           tol=cfg.tol, covar_floor=cfg.covar_floor, n_threads=1)
+    model._set_arrays({"means": means, "covars": covars, "transitions": band})
+    return model
+
+
+#: Relative floor of the M-steps of :func:`_comparison_fit` before its own
+#: floor is applied: it only keeps the covariances positive definite.
+_PD_GUARD = 1e-12
+
+
 def _min_frames(n_states: int, cfg: LearnerConfig) -> int:
     """Shortest sequence an N-state left-to-right model can end in state N on."""
     return n_states if not cfg.allow_skip else 1 + n_states // 2
@@ -378,7 +482,8 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             seqs = [c[0][0] for c in cand]
             if not all(c[1][0] for c in cand):
                 raise ValueError("a demonstration has no valid frame of this type")
-            params = _hmm_fit(seqs, cfg.search_states, cfg, durations=False)
+            floor = _comparison_floor(prepared, cfg, 1.0 if kind == "C3" else 0.0)
+            params = _comparison_fit(seqs, cfg.search_states, cfg, floor)
             total = float(np.sum(_hmm_scores(params, seqs)))
             refs = [_fixed_reference_name(kind)] * len(prepared)
             per = total / n_frames
@@ -414,10 +519,12 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             if r in polished:
                 continue
             polished.append(r)
-            # The strict fit that scores the type (Fig. 6) continues from the
-            # polish's model at these references when there is one.
-            params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=model_r,
-                              durations=False)
+            # The strict fit that scores the type (Fig. 6), under the floor
+            # common to all types, continues from the polish's model at these
+            # references when there is one.
+            share = sum(prepared[l].names[c] == X0 for l, c in enumerate(r)) / len(r)
+            params = _comparison_fit(_at(cand, r), cfg.search_states, cfg,
+                                     _comparison_floor(prepared, cfg, share), init=model_r)
             total = float(np.sum(_hmm_scores(params, _at(cand, r))))
             if best is None or total > best[0]:
                 best = (total, r)

@@ -236,3 +236,104 @@ def test_end_point_model_is_the_gaussian_of_the_last_positions():
     # The floor keeps the covariance positive definite even for identical ends.
     same = [np.vstack([rng.normal(size=(19, 6)), np.zeros((1, 6))]) for _ in range(3)]
     assert np.isfinite(_EndPoint.fit(same, 2, 1e-3).log_density(same[0]))
+
+
+# ------------------------------------------------------------------ noise-free demonstrations
+
+_BOXES = ((150.0, 80.0), (120.0, 70.0), (200.0, 90.0), (110.0, 60.0), (90.0, 100.0))
+#: Starts relative to the box that vary, all on its right.
+_VARIED_STARTS = ((70.0, -20.0), (100.0, 10.0), (60.0, 30.0), (120.0, -10.0), (90.0, 40.0))
+
+
+def _put_on_the_box(shape="arc", n=5, starts=None, distractor=False, noise=0.0, seed=0):
+    """``n`` exact "put on the box" demonstrations: the cup moves in 60 frames
+    (minimum-jerk timing, a straight line or an arc 40 px high) from its start
+    to rest on top of the box, ``box + (0, 24)``. The box is somewhere else in
+    every scene; ``starts`` are the starts relative to the box (default: the
+    same one, so every demonstration has the same shape relative to the box).
+    ``distractor`` adds a ball beside the box, ``noise`` white noise in px."""
+    rng = np.random.default_rng(seed)
+    tau = np.linspace(0.0, 1.0, 60)
+    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+    demos = []
+    for i in range(n):
+        box = np.array(_BOXES[i])
+        start = box + (starts[i] if starts is not None else (80.0, 0.0))
+        x = start + s[:, None] * (box + (0.0, 24.0) - start)
+        if shape == "arc":
+            x[:, 1] += 40.0 * np.sin(np.pi * s)
+        x = x + rng.normal(scale=noise, size=x.shape) if noise else x
+        objects = {"box": box}
+        if distractor:
+            objects["ball"] = box + (-60.0 if i % 2 else 55.0, 8.0)
+        demos.append(rpdhmm.Demonstration("put-on", "cup", x, rpdhmm.Scene(objects),
+                                          id=f"put-on-{i}"))
+    return demos
+
+
+@pytest.mark.parametrize("case", [
+    dict(shape="arc", n=5),
+    dict(shape="line", n=3, distractor=True),
+    dict(shape="arc", n=5, starts=_VARIED_STARTS),
+], ids=["arc-5-same-shape", "line-3-distractor-same-shape", "arc-5-varied-starts"])
+def test_noise_free_demonstrations_are_learned_relative_to_the_box(case):
+    """Exact demonstrations ending on the box are C1 with the box as reference.
+
+    With the same shape relative to the box in every scene, C1 at the box and
+    C3 fit equally well up to the covariance floor, which binds everywhere on
+    noise-free data; only x(0) being a sample of the trajectory (its noise is
+    in every C3 position) tells them apart, and 0.3 px of noise was enough to
+    give C1. The types are now scored under one floor that counts x(0) as a
+    sample; before, C3 won by the description length of the references."""
+    demos = _put_on_the_box(**case)
+    _, reports = learn(demos, executor="serial")
+    rep = reports["put-on"]
+    assert rep.chosen_type == "C1", {k: s.penalised_per_frame for k, s in rep.type_scores.items()}
+    assert rep.references == ["box"] * len(demos)
+
+
+def test_noisy_put_on_the_box_is_still_learned_relative_to_the_box():
+    _, reports = learn(_put_on_the_box("arc", 5, noise=0.3), executor="serial")
+    assert reports["put-on"].chosen_type == "C1"
+    assert reports["put-on"].references == ["box"] * 5
+
+
+def test_frames_that_differ_by_a_fixed_rigid_motion_score_alike():
+    """With the start at a fixed offset (80, -20) from the box, C2 at the box
+    is C1 at the box turned by a fixed angle: the same data, so the same
+    score. A floor relative to each axis's variance in the frame scored the
+    turned axes differently."""
+    demos = _put_on_the_box("line", 5, starts=[(80.0, -20.0)] * 5)
+    _, reports = learn(demos, LearnerConfig(types=("C1", "C2")), executor="serial")
+    scores = reports["put-on"].type_scores
+    assert scores["C2"].references == scores["C1"].references == ["box"] * 5
+    assert scores["C2"].loglik_per_frame == pytest.approx(scores["C1"].loglik_per_frame,
+                                                          abs=1e-3)
+
+
+def test_comparison_floor_is_the_same_in_every_frame():
+    """The floor the types are scored under depends on the demonstrations, not
+    on the frame: rotating, mirroring and moving each demonstration leaves it
+    unchanged, and an origin at x(0) adds the floor of one position to the
+    static block only (the delta windows sum to 0)."""
+    from rpdhmm.learner import _comparison_floor, _prepare
+
+    cfg = LearnerConfig()
+    demos = _put_on_the_box("arc", 3, starts=_VARIED_STARTS)
+    moved = []
+    for k, d in enumerate(demos):
+        a = 0.7 * (k + 1)
+        R = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) @ np.diag([(-1) ** k, 1])
+        shift = np.array([10.0 * k, -5.0])
+        moved.append(rpdhmm.Demonstration(
+            d.verb, d.trajector, d.trajectory @ R.T + shift,
+            rpdhmm.Scene({"box": R @ d.scene["box"] + shift}), id=d.id))
+    prepared = [_prepare(d, cfg.windows) for d in demos]
+    floor = _comparison_floor(prepared, cfg, 0.0)
+    np.testing.assert_allclose(_comparison_floor([_prepare(d, cfg.windows) for d in moved],
+                                                 cfg, 0.0), floor, rtol=1e-9)
+    at_x0 = _comparison_floor(prepared, cfg, 1.0)
+    positions = np.concatenate([d.trajectory - d.trajectory.mean(axis=0) for d in demos])
+    np.testing.assert_allclose(at_x0[:2] - floor[:2], cfg.covar_floor * np.mean(positions**2))
+    np.testing.assert_array_equal(at_x0[2:], floor[2:])
+    assert np.all(floor[:2] == floor[0]) and np.all(floor[2:4] == floor[2])
