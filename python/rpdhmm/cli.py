@@ -345,6 +345,16 @@ def _same_path(a: Path, b: Path) -> bool:
         return os.path.realpath(a) == os.path.realpath(b)
 
 
+def _path_key(p: Path) -> tuple:
+    """What _same_path compares, as a key: the file's identity where it exists,
+    else its resolved path."""
+    try:
+        st = os.stat(p)
+    except OSError:
+        return ("path", os.path.realpath(p))
+    return ("file", st.st_dev, st.st_ino)
+
+
 #: An output path that means standard output.
 STDOUT = "-"
 
@@ -383,7 +393,7 @@ def _check_outputs(outputs: Sequence[tuple[str, Any]],
     ``inputs`` are (option, path) pairs; a path of None is left out. A
     character device (/dev/null) or a FIFO is written in place; an existing
     file is replaced, through a symbolic link."""
-    seen: list[tuple[str, Path]] = []
+    seen: dict[tuple, str] = {}  # _path_key -> option (generate --samples: 1000 files)
     dash: str | None = None
     for option, path in outputs:
         if path is None:
@@ -420,10 +430,10 @@ def _check_outputs(outputs: Sequence[tuple[str, Any]],
             if q is not None and _same_path(p, Path(q)):
                 raise ValueError(f"argument {option}: {p} is also the input {in_option}; "
                                  "write the output to another file")
-        for other, q in seen:
-            if _same_path(p, q):
-                raise ValueError(f"arguments {other} and {option} both write {p}")
-        seen.append((option, p))
+        key = _path_key(p)
+        if key in seen:
+            raise ValueError(f"arguments {seen[key]} and {option} both write {p}")
+        seen[key] = option
 
 
 def _check_output_directory(option: str, path: Any) -> Path:
