@@ -165,7 +165,7 @@ template <int M, int B>
 RPDHMM_KERNEL bool factor_row(BlockBandedMatrix& a, Index t, double tol) {
   const Index m = block_size<M>(a);
   const Layout s = layout<M, B>(a);
-  double* base = a.block(0, 0);
+  double* base = a.data();
   if constexpr (B != Eigen::Dynamic) {
     if (t >= B) return factor_row_n<M>(base, s, m, t, std::integral_constant<Index, B>{}, tol);
   }
@@ -187,7 +187,7 @@ template <int M, int B>
 RPDHMM_KERNEL void forward_row(const BlockBandedMatrix& l, Index t, double* r) {
   const Index m = block_size<M>(l);
   const Layout s = layout<M, B>(l);
-  const double* base = l.block(0, 0);
+  const double* base = l.data();
   if constexpr (B != Eigen::Dynamic) {
     if (t >= B) return forward_row_n<M>(base, s, m, t, std::integral_constant<Index, B>{}, r);
   }
@@ -221,7 +221,7 @@ template <int M, int B, bool Sample>
 RPDHMM_KERNEL void backward(const BlockBandedMatrix& l, double* y) {
   const Index n = l.blocks(), m = block_size<M>(l), b = bandwidth<B>(l);
   const Layout s = layout<M, B>(l);
-  const double* base = l.block(0, 0);
+  const double* base = l.data();
   Index t = n - 1;
   for (; t >= 0 && t > n - 1 - b; --t) backward_row_n<M, Sample>(base, s, m, t, n - 1 - t, y);
   if constexpr (B != Eigen::Dynamic) {

@@ -23,6 +23,30 @@ void throw_invalid_argument(const char* function, const char* argument, const st
   throw std::invalid_argument(msg);
 }
 
+Index checked_product(const char* function, const char* argument,
+                      std::initializer_list<Index> counts) {
+  Index product = 1;
+  bool negative = false, overflow = false;
+  for (Index c : counts) {
+    if (c < 0) negative = true;
+    if (!negative && !overflow && __builtin_mul_overflow(product, c, &product)) overflow = true;
+  }
+  if (negative || overflow) {
+    std::ostringstream got;
+    const char* sep = "";
+    for (Index c : counts) {
+      got << sep << c;
+      sep = " x ";
+    }
+    throw_invalid_argument(function, argument,
+                           negative ? "non-negative sizes"
+                                    : "sizes whose product fits in a 64-bit index (at most "
+                                      "9223372036854775807 elements)",
+                           negative ? "sizes " + got.str() : got.str() + ", which overflows");
+  }
+  return product;
+}
+
 std::string shape_str(Index rows, Index cols) {
   std::ostringstream s;
   s << "(" << rows << ", " << cols << ")";

@@ -4,6 +4,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "rpdhmm/check.hpp"
 
@@ -90,32 +91,39 @@ void add_entry(cholmod_triplet* t, SuiteSparse_long i, SuiteSparse_long j, doubl
 
 RowMatrixXd solve(const char* function, const DeltaWindows& w, const detail::GaussianView& g) {
   const Index F = g.frames, m = g.dim, K = w.count(), Km = g.features, lp = w.max_half_width();
-  const Index T = F + 2 * lp, rows = F * Km, cols = T * m;
+  const bool full = g.form == PrecisionForm::kFull;
+  const char* arg = g.state_index ? "state_means" : "means";
+  // The non-zero window coefficients (k, tau, w^(k)(tau)), in the order W is built.
+  struct Coefficient {
+    Index k, tau;
+    double v;
+  };
+  std::vector<Coefficient> coefs;
+  for (Index k = 0; k < K; ++k)
+    for (Index tau = -w.half_width(k); tau <= w.half_width(k); ++tau)
+      if (w.coefficient(k, tau) != 0.0) coefs.push_back({k, tau, w.coefficient(k, tau)});
+  // Every size CHOLMOD is asked for, counted once before anything is allocated.
+  const Index T = F + 2 * lp;
+  const Index rows = detail::checked_product(function, arg, {F, Km});
+  const Index cols = detail::checked_product(function, arg, {T, m});
+  const Index wnnz =
+      detail::checked_product(function, arg, {static_cast<Index>(coefs.size()), F, m});
+  const Index pnnz = detail::checked_product(function, arg, {rows, full ? Km : 1});
   Common c(function);
 
   // W: row i*Km + k*m + j, column (i + L' + tau)*m + j, value w^(k)(tau) (eq. 22).
-  Index wnnz = 0;
-  for (Index k = 0; k < K; ++k)
-    for (Index tau = -w.half_width(k); tau <= w.half_width(k); ++tau)
-      if (w.coefficient(k, tau) != 0.0) wnnz += F * m;
   Triplet wt{c.checked(cholmod_l_allocate_triplet(rows, cols, wnnz, 0, CHOLMOD_REAL, c.get()),
                        "allocate_triplet"),
              c};
   for (Index i = 0; i < F; ++i)
-    for (Index k = 0; k < K; ++k)
-      for (Index tau = -w.half_width(k); tau <= w.half_width(k); ++tau) {
-        const double v = w.coefficient(k, tau);
-        if (v == 0.0) continue;
-        for (Index j = 0; j < m; ++j)
-          add_entry(wt.p, i * Km + k * m + j, (i + lp + tau) * m + j, v);
-      }
+    for (const Coefficient& e : coefs)
+      for (Index j = 0; j < m; ++j)
+        add_entry(wt.p, i * Km + e.k * m + j, (i + lp + e.tau) * m + j, e.v);
   Sparse W{c.checked(cholmod_l_triplet_to_sparse(wt.p, wt.p->nnz, c.get()), "triplet_to_sparse"),
            c};
 
   // P: block diagonal, every entry stored (unsymmetric storage for the product).
-  const bool full = g.form == PrecisionForm::kFull;
-  Triplet pt{c.checked(cholmod_l_allocate_triplet(rows, rows, F * (full ? Km * Km : Km), 0,
-                                                  CHOLMOD_REAL, c.get()),
+  Triplet pt{c.checked(cholmod_l_allocate_triplet(rows, rows, pnnz, 0, CHOLMOD_REAL, c.get()),
                        "allocate_triplet"),
              c};
   Dense mu{

@@ -26,6 +26,17 @@ DeltaWindows::DeltaWindows(std::vector<std::vector<double>> windows)
   }
 }
 
+const std::vector<double>& DeltaWindows::window(Index k) const {
+  RPDHMM_CHECK_ARG(k >= 0 && k < count(), "DeltaWindows.window", "k",
+                   "a window index in [0, " << count() << ")", k);
+  return windows_[static_cast<size_t>(k)];
+}
+
+Index DeltaWindows::num_feature_frames(Index T) const {
+  RPDHMM_CHECK_ARG(T >= 0, "num_feature_frames", "T", "a number of positions >= 0", T);
+  return T - 2 * max_half_width_;
+}
+
 double DeltaWindows::coefficient(Index k, Index tau) const {
   const Index L = half_width(k);
   if (tau < -L || tau > L) return 0.0;
@@ -41,6 +52,7 @@ RowMatrixXd DeltaWindows::features(const MatrixCRef& x) const {
                    "at least " << 2 * max_half_width_ + 1 << " frames (the windows' span)",
                    T << " frames");
   RPDHMM_CHECK_FINITE(x, "features", "x");
+  detail::checked_product("features", "x", {F, K, m});
   RowMatrixXd xi = RowMatrixXd::Zero(F, K * m);
   const Index Lp = max_half_width_;
   for (Index k = 0; k < K; ++k) {
@@ -61,6 +73,7 @@ RowMatrixXd DeltaWindows::transpose_apply(const MatrixCRef& g) const {
                    "a multiple of K = " << K << " columns", g.cols() << " columns");
   const Index F = g.rows(), m = g.cols() / K, Lp = max_half_width_;
   RPDHMM_CHECK_ARG(F >= 1, "transpose_apply", "g", "at least one feature frame", "0 rows");
+  RPDHMM_CHECK_FINITE(g, "transpose_apply", "g");
   RowMatrixXd y = RowMatrixXd::Zero(F + 2 * Lp, m);
   for (Index k = 0; k < K; ++k) {
     const Index L = half_width(k);

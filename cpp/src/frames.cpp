@@ -4,6 +4,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "rpdhmm/check.hpp"
 
@@ -38,7 +39,29 @@ void check_point(const VectorCRef& p, Index m, const char* function, const char*
                      "a NaN or infinite value at index " << i);
 }
 
+bool is_frame_type(FrameType type) {
+  return type == FrameType::C1 || type == FrameType::C2 || type == FrameType::C3 ||
+         type == FrameType::C4;
+}
+
+void check_type(FrameType type, const char* function) {
+  RPDHMM_CHECK_ARG(is_frame_type(type), function, "type", "FrameType C1, C2, C3 or C4",
+                   "the value " << static_cast<int>(type));
+}
+
+// Largest |R^T R - I| entry accepted for the R of a frame: a rotation or
+// reflection built in double precision is orthogonal to about 1e-15.
+constexpr double kOrthogonalityTolerance = 1e-9;
+
+// Whether R is finite and orthogonal to kOrthogonalityTolerance.
+bool is_orthogonal(const RowMatrixXd& R) {
+  if (!R.allFinite()) return false;
+  const RowMatrixXd e = R.transpose() * R - RowMatrixXd::Identity(R.cols(), R.cols());
+  return e.cwiseAbs().maxCoeff() <= kOrthogonalityTolerance;
+}
+
 void check_frame(const Frame& frame, const char* function) {
+  check_type(frame.type, function);
   const Index m = frame.R.rows();
   RPDHMM_CHECK_ARG((m == 2 || m == 3) && frame.R.cols() == m && frame.origin.size() == m, function,
                    "frame", "a frame with a 2x2 or 3x3 R and a matching origin",
@@ -47,6 +70,14 @@ void check_frame(const Frame& frame, const char* function) {
   RPDHMM_CHECK_ARG(
       frame.valid, function, "frame", "a valid frame",
       "a degenerate " << frame_type_name(frame.type) << " candidate (" << frame.why << ")");
+  RPDHMM_CHECK_ARG(frame.origin.allFinite(), function, "frame", "a frame with a finite origin",
+                   "an origin with a NaN or infinite coordinate");
+  RPDHMM_CHECK_ARG(is_orthogonal(frame.R), function, "frame",
+                   "a frame whose R is finite and orthogonal (|R^T R - I| <= "
+                       << kOrthogonalityTolerance << ")",
+                   "R = [" << frame.R.format(Eigen::IOFormat(Eigen::StreamPrecision,
+                                                             Eigen::DontAlignCols, ", ", "; "))
+                           << "]");
 }
 
 // Number of delta orders K of a (rows x K*m) feature matrix, checked.
@@ -105,6 +136,7 @@ void apply_to_intrinsic(const Frame& frame, const MatrixCRef& in, const VectorXd
 
 void check_type_arguments(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
                           const VectorCRef& center, const char* function) {
+  check_type(type, function);
   const Index m = x_first.size();
   RPDHMM_CHECK_ARG(m == 2 || m == 3, function, "x_first", "a point with 2 or 3 coordinates",
                    m << " coordinates");
@@ -133,6 +165,22 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
       const double scale = std::max(x_first.cwiseAbs().maxCoeff(), x_ref.cwiseAbs().maxCoeff());
       const double tol = kDegenerateTolerance * scale;
       const double dist = d.norm();
+      // The first axis is d / |d|: |d|^2 must neither overflow (|d| = inf and
+      // R = 0) nor underflow (|d| imprecise or 0 although the points differ).
+      if (!std::isfinite(dist)) {
+        f.valid = false;
+        f.why = "the distance from the reference to the trajector's first position overflows "
+                "the double range (|x_first - x_ref|^2 > 1.8e308), so the first axis cannot be "
+                "normalised";
+        break;
+      }
+      if (d.squaredNorm() < std::numeric_limits<double>::min() && d.cwiseAbs().maxCoeff() > tol) {
+        f.valid = false;
+        f.why = "the distance from the reference to the trajector's first position underflows "
+                "the double range (|x_first - x_ref|^2 < 2.2e-308), so the first axis cannot be "
+                "normalised";
+        break;
+      }
       if (!(dist > tol)) {
         f.valid = false;
         f.why = "the reference coincides with the trajector's first position";
@@ -165,6 +213,13 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
           f.R(i, 2) = e3(i);
         }
       }
+      // Whatever the rounding did, a valid frame has an orthogonal R.
+      if (!is_orthogonal(f.R)) {
+        f.valid = false;
+        f.why = "the axes from the reference to the trajector's first position cannot be "
+                "normalised in floating point (R is not orthogonal)";
+        f.R = RowMatrixXd::Identity(m, m);
+      }
       break;
     }
     case FrameType::C3:
@@ -182,8 +237,12 @@ RowMatrixXd spd_inverse(const RowMatrixXd& S, Index s, const char* function, con
   const Eigen::LLT<RowMatrixXd> llt(S);
   RPDHMM_CHECK_ARG(llt.info() == Eigen::Success, function, argument,
                    "positive-definite covariances", "block " << s << " not positive definite");
-  RowMatrixXd P = llt.solve(RowMatrixXd::Identity(S.rows(), S.cols()));
-  return 0.5 * (P + P.transpose());
+  const RowMatrixXd inv = llt.solve(RowMatrixXd::Identity(S.rows(), S.cols()));
+  RowMatrixXd P = 0.5 * (inv + inv.transpose());
+  RPDHMM_CHECK_ARG(P.allFinite(), function, argument,
+                   "covariances whose inverses (the precisions) stay within the range of a double",
+                   "block " << s << ", whose inverse overflows to inf or NaN");
+  return P;
 }
 
 void check_model(const MatrixCRef& means, const MatrixCRef& covars, Index m,
@@ -191,6 +250,7 @@ void check_model(const MatrixCRef& means, const MatrixCRef& covars, Index m,
   feature_orders(means, m, windows, function, "means");
   const Index N = means.rows(), D = means.cols();
   RPDHMM_CHECK_ARG(N >= 1, function, "means", "at least one state", "0 rows");
+  detail::checked_product(function, "covars", {N + 1, D, D});  // N + 1 with a pinned state
   RPDHMM_CHECK_ARG(covars.cols() == D && covars.rows() == N * D, function, "covars",
                    N << " blocks of " << D << "x" << D << " (one per state of 'means')",
                    "a block column of shape " << detail::shape_str(covars.rows(), covars.cols()));
@@ -217,6 +277,7 @@ const char* frame_type_name(FrameType type) {
     case FrameType::C4:
       return "C4";
   }
+  check_type(type, "frame_type_name");
   return "unknown";
 }
 
@@ -229,6 +290,7 @@ FrameType parse_frame_type(const std::string& name) {
 }
 
 bool frame_needs_reference(FrameType type) {
+  check_type(type, "frame_needs_reference");
   return type == FrameType::C1 || type == FrameType::C2;
 }
 
@@ -238,21 +300,33 @@ Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_
   return build_frame(type, x_first, x_ref, center);
 }
 
-std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
-                                    const MatrixCRef& candidates, const VectorCRef& center) {
+namespace {
+
+// candidate_frames, its errors naming `function`.
+std::vector<Frame> frames_of(FrameType type, const VectorCRef& x_first,
+                             const MatrixCRef& candidates, const VectorCRef& center,
+                             const char* function) {
+  check_type(type, function);
   const Index m = x_first.size();
-  RPDHMM_CHECK_ARG(candidates.cols() == m && candidates.rows() >= 1, "candidate_frames",
-                   "candidates", "a (C, " << m << ") array of reference points with C >= 1",
+  RPDHMM_CHECK_ARG(candidates.cols() == m && candidates.rows() >= 1, function, "candidates",
+                   "a (C, " << m << ") array of reference points with C >= 1",
                    "shape " << detail::shape_str(candidates.rows(), candidates.cols()));
-  RPDHMM_CHECK_FINITE(candidates, "candidate_frames", "candidates");
+  RPDHMM_CHECK_FINITE(candidates, function, "candidates");
   std::vector<Frame> frames;
   frames.reserve(static_cast<size_t>(candidates.rows()));
   for (Index c = 0; c < candidates.rows(); ++c) {
     const VectorXd ref = candidates.row(c).transpose();
-    check_type_arguments(type, x_first, ref, center, "candidate_frames");
+    check_type_arguments(type, x_first, ref, center, function);
     frames.push_back(build_frame(type, x_first, ref, center));
   }
   return frames;
+}
+
+}  // namespace
+
+std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
+                                    const MatrixCRef& candidates, const VectorCRef& center) {
+  return frames_of(type, x_first, candidates, center, "candidate_frames");
 }
 
 RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points) {
@@ -295,7 +369,8 @@ RowMatrixXd features_to_world(const Frame& frame, const MatrixCRef& features,
 CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_features,
                                      const VectorCRef& x_first, const MatrixCRef& candidates,
                                      const VectorCRef& center, const DeltaWindows& windows) {
-  const std::vector<Frame> frames = candidate_frames(type, x_first, candidates, center);
+  const std::vector<Frame> frames =
+      frames_of(type, x_first, candidates, center, "candidate_features");
   const Index m = x_first.size();
   feature_orders(world_features, m, windows, "candidate_features", "features");
   const Index F = world_features.rows(), D = world_features.cols();
@@ -304,6 +379,7 @@ CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_fea
   const VectorXd c = window_sums(windows);
   CandidateFeatures out;
   const Index C = static_cast<Index>(frames.size());
+  detail::checked_product("candidate_features", "candidates", {C, F, D});
   out.features.resize(C * F, D);
   out.valid.resize(static_cast<size_t>(C));
   out.why.resize(static_cast<size_t>(C));
@@ -319,7 +395,24 @@ CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_fea
   return out;
 }
 
-const char* anchoring_name(Anchoring a) { return a == Anchoring::Origin ? "origin" : "paper"; }
+namespace {
+
+void check_anchoring(Anchoring a, const char* function) {
+  RPDHMM_CHECK_ARG(a == Anchoring::Origin || a == Anchoring::Paper, function, "anchoring",
+                   "Anchoring::Origin or Anchoring::Paper", "the value " << static_cast<int>(a));
+}
+
+void check_start_pin(StartPin p, const char* function) {
+  RPDHMM_CHECK_ARG(p == StartPin::Frame || p == StartPin::State || p == StartPin::None, function,
+                   "pin", "StartPin::Frame, State or None", "the value " << static_cast<int>(p));
+}
+
+}  // namespace
+
+const char* anchoring_name(Anchoring a) {
+  check_anchoring(a, "anchoring_name");
+  return a == Anchoring::Origin ? "origin" : "paper";
+}
 
 Anchoring parse_anchoring(const std::string& name) {
   if (name == "origin") return Anchoring::Origin;
@@ -337,6 +430,7 @@ const char* start_pin_name(StartPin p) {
     case StartPin::None:
       return "none";
   }
+  check_start_pin(p, "start_pin_name");
   return "unknown";
 }
 
@@ -351,6 +445,7 @@ WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const Mat
                           const DeltaWindows& windows, Anchoring anchoring,
                           const VectorCRef& x_traj) {
   check_frame(frame, "model_to_world");
+  check_anchoring(anchoring, "model_to_world");
   const Index m = frame.dim();
   check_model(means, covars, m, windows, "model_to_world");
   const Index N = means.rows(), K = windows.count(), D = K * m;
@@ -383,6 +478,7 @@ WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const Mat
 GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
                           const IndexVectorCRef& durations, const VectorCRef& x_traj,
                           const DeltaWindows& windows, StartPin pin, double eps) {
+  check_start_pin(pin, "pin_start");
   const Index m = x_traj.size();
   RPDHMM_CHECK_ARG(m == 2 || m == 3, "pin_start", "x_traj", "a point with 2 or 3 coordinates",
                    m << " coordinates");
@@ -446,6 +542,8 @@ GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
                                  const VectorCRef& x_traj, const DeltaWindows& windows,
                                  Anchoring anchoring, StartPin pin, double eps) {
   check_frame(frame, "generation_input");
+  check_anchoring(anchoring, "generation_input");
+  check_start_pin(pin, "generation_input");
   check_point(x_traj, frame.dim(), "generation_input", "x_traj");
   const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
   return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);

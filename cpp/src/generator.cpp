@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -36,6 +37,9 @@ bool cholesky_succeeds(double* a, Index n) {
 GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                              const MatrixCRef& means, const MatrixCRef& precisions,
                              PrecisionForm form, const IndexVectorCRef* state_index) {
+  RPDHMM_CHECK_ARG(form == PrecisionForm::kFull || form == PrecisionForm::kDiagonal, function,
+                   "form", "PrecisionForm::kFull or PrecisionForm::kDiagonal",
+                   "the value " << static_cast<int>(form));
   const bool per_state = state_index != nullptr;
   const char* a_means = per_state ? "state_means" : "means";
   const char* a_prec = per_state ? "state_precisions" : "precisions";
@@ -50,6 +54,8 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
   RPDHMM_CHECK_FINITE(means, function, a_means);
 
   if (form == PrecisionForm::kFull) {
+    // S * Km * Km: the size of the block column asked for, checked before it is compared.
+    checked_product(function, a_prec, {S, Km, Km});
     RPDHMM_CHECK_ARG(precisions.rows() == S * Km && precisions.cols() == Km, function, a_prec,
                      S << " blocks of " << Km << " x " << Km << " (a (" << S * Km << ", " << Km
                        << ") block column)",
@@ -316,7 +322,7 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
         src_dynamic[static_cast<size_t>(a)] = source(t - a);
       srcp = src_dynamic.data();
     }
-    double* row = band.block(0, 0) + t * lay.row;
+    double* row = band.data() + t * lay.row;
     for (Index d = 0; d <= Index(amax); ++d) {
       Block<M> acc = Block<M>::Zero(m, m);
       for (Index a = std::max(d, amin); a <= Index(amax); ++a)
@@ -370,6 +376,16 @@ namespace {
 // receives the factor, `x` the solution of L y = W^T P mu.
 void assemble_and_factor(const char* function, const DeltaWindows& windows,
                          const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x) {
+  // The work arrays of the assembly (see Assembler) and the band: their sizes
+  // are counted once here, so that no product below can overflow.
+  const char* arg = g.state_index ? "state_means" : "means";
+  const Index span = 2 * windows.max_half_width() + 1, m = g.dim;
+  const Index pairs = detail::checked_product(function, arg, {span, span + 1}) / 2;
+  // pairs m^2 + span m doubles per contribution, bounded by (pairs + span) m^2.
+  const Index csize = detail::checked_product(function, arg, {pairs + span, m, m});
+  detail::checked_product(function, arg, {g.state_index ? g.sources : span, csize});
+  detail::checked_product(function, arg, {span, m, g.features});
+  detail::checked_product(function, arg, {g.frames + span, m});
   kernels::dispatch(g.dim, 2 * windows.max_half_width(),
                     AssembleAndFactor{function, windows, g, band, x});
 }
@@ -409,13 +425,29 @@ TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef
                        detail::check_gaussians("mlpg_states", windows, state_means,
                                                state_precisions, form, &state_index)) {}
 
+RowMatrixXd TrajectorySystem::covariance_blocks() const {
+  RowMatrixXd blocks = chol_.inverse_diagonal_blocks();
+  const Index bad = detail::first_non_finite(blocks);
+  RPDHMM_CHECK_ARG(bad < 0, "covariance_blocks", "precisions",
+                   "precisions whose inverse (W^T P W)^-1 stays within the range of a double",
+                   "a covariance that overflows to inf or NaN at position "
+                       << (bad < 0 ? 0 : bad / std::max<Index>(dim(), 1)));
+  return blocks;
+}
+
 RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
   RPDHMM_CHECK_ARG(n >= 0, "sample", "n", "a number of draws >= 0", n);
   const Index T = num_positions(), m = dim();
+  // n * T * m doubles, and their bytes, must be countable before they are allocated.
+  constexpr Index kMaxDoubles = std::numeric_limits<Index>::max() / Index(sizeof(double));
+  const Index size = detail::checked_product("sample", "n", {n, T, m});
+  RPDHMM_CHECK_ARG(size <= kMaxDoubles, "sample", "n",
+                   "at most " << kMaxDoubles << " doubles in all (n T m)",
+                   n << " draws of " << T << " x " << m);
+  if (T == 0) return RowMatrixXd(0, m);  // an empty system: every draw is empty
   RowMatrixXd out(n * T, m);
   std::mt19937_64 gen(seed);
   double* z = out.data();
-  const Index size = out.size();
   constexpr double kTwoPi = 6.283185307179586476925286766559;
   for (Index i = 0; i < size; i += 2) {
     const double r = std::sqrt(-2.0 * std::log(uniform_open(gen)));
@@ -427,6 +459,11 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
     chol_.color_in_place(out.data() + k * T * m);
     out.middleRows(k * T, T) += mean_;
   }
+  const Index bad = detail::first_non_finite(out);
+  RPDHMM_CHECK_ARG(bad < 0, "sample", "precisions",
+                   "precisions whose inverse (W^T P W)^-1 keeps the draws within the range of "
+                   "a double",
+                   "a draw that overflows to inf or NaN in draw " << (bad < 0 ? 0 : bad / T));
   return out;
 }
 

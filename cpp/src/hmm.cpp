@@ -230,14 +230,19 @@ Prepared prepare(const HmmParams& p, const char* function) {
     } else {
       const Eigen::RowVectorXd var = p.covars.row(i);
       RPDHMM_CHECK_ARG(
-          (var.array() > 0.0).all(), function, "covars", "positive variances",
-          "a variance <= 0 for state "
+          (var.array() > 0.0).all() && var.allFinite(), function, "covars",
+          "finite positive variances",
+          "a variance <= 0 or not finite for state "
               << i
               << (function == std::string("fit_em") ? " after an M-step (raise covar_floor)" : ""));
       w = var.array().rsqrt().matrix().asDiagonal();
       log_det = var.array().log().sum();
     }
     const Eigen::VectorXd wmu = w * p.means.row(i).transpose();
+    RPDHMM_CHECK_ARG(w.allFinite() && wmu.allFinite(), function, "covars",
+                     "covariances whose whitening Sigma^-1/2 of the means stays within the range "
+                     "of a double (about 1e308)",
+                     "state " << i << ", whose whitened mean overflows");
     for (Index k = 0; k < D; ++k) {
       const Index blk = i / kStateBlock, u = i % kStateBlock;
       m.bias[(blk * D + k) * kStateBlock + u] = wmu[k];
@@ -264,6 +269,42 @@ Prepared prepare(const HmmParams& p, const char* function) {
     m.lskip[i] = safe_log(m.skip[i]);
   }
   return m;
+}
+
+// Largest |x_d| of every feature d of X (finite, at least one frame).
+VectorXd feature_magnitudes(const MatrixCRef& X) {
+  return X.cwiseAbs().colwise().maxCoeff().transpose();
+}
+
+// The emission kernel computes z = W_i x - W_i mu_i term by term; refuse
+// frames for which a partial sum could overflow (it would then meet inf -
+// inf): |W_i mu_i|_k + sum_l |W_i(k, l)| max|x_l| must stay below half the
+// double range. O(N D^2), once per call; `xmax` from feature_magnitudes.
+void check_emission_range(const Prepared& m, const VectorXd& xmax, const char* function) {
+  constexpr double kLimit = 0.5 * std::numeric_limits<double>::max();
+  constexpr Index B = kStateBlock;
+  const Index D = m.D;
+  for (Index i = 0; i < m.N; ++i) {
+    const Index blk = i / B, u = i % B;
+    for (Index k = 0; k < D; ++k) {
+      double bound = std::abs(m.bias[(blk * D + k) * B + u]);
+      for (Index l = m.full ? 0 : k; l <= k; ++l)
+        bound += std::abs(m.wt[((blk * D + k) * D + l) * B + u]) * xmax[l];
+      RPDHMM_CHECK_ARG(bound < kLimit, function, "X",
+                       "frames the model can score: the whitened deviations Sigma_i^-1/2 (x - "
+                       "mu_i) within the range of a double (about 1e308)",
+                       "frames of magnitude up to " << xmax.maxCoeff() << ", too large for state "
+                                                    << i);
+    }
+  }
+}
+
+// Log-likelihoods are numbers or -inf (no admissible path), never NaN.
+void check_log_likelihoods(const VectorXd& ll, const char* function) {
+  for (Index l = 0; l < ll.size(); ++l)
+    RPDHMM_CHECK_ARG(!std::isnan(ll[l]), function, "X",
+                     "frames whose log-densities stay within the range of a double",
+                     "a NaN log-likelihood for sequence " << l);
 }
 
 // gamma-weighted statistics of one frame, with fixed sizes for the common D.
@@ -774,6 +815,8 @@ void check_em_options(const EmOptions& o) {
                    "a finite number >= 0", o.covar_floor);
 }
 
+void check_gaussian_params(const HmmParams& p, const char* function);
+
 void check_floor_args(const HmmParams& p, const VectorXd& variances, double floor) {
   RPDHMM_CHECK_ARG(variances.size() == p.dim(), "apply_covariance_floor", "variances",
                    p.dim() << " feature variances", variances.size());
@@ -787,13 +830,20 @@ void check_floor_args(const HmmParams& p, const VectorXd& variances, double floo
 }  // namespace
 
 Index min_sequence_length(Index n_states, bool allow_skip, bool end_in_last_state) {
+  RPDHMM_CHECK_ARG(n_states >= 1, "min_sequence_length", "n_states", "an integer >= 1", n_states);
   if (!end_in_last_state || n_states <= 1) return 1;
   return allow_skip ? 1 + n_states / 2 : n_states;  // 1 + ceil((N-1)/2) = 1 + floor(N/2)
 }
 
 namespace {
-void check_param_values(const HmmParams& p, const char* function) {
+// The shapes of means and covars, the covariance type and finite values:
+// what every function that reads the state Gaussians needs.
+void check_gaussian_params(const HmmParams& p, const char* function) {
   const Index N = p.means.rows(), D = p.means.cols();
+  RPDHMM_CHECK_ARG(p.covariance_type == CovarianceType::kFull ||
+                       p.covariance_type == CovarianceType::kDiagonal,
+                   function, "covariance_type", "CovarianceType::kFull or kDiagonal",
+                   "the value " << static_cast<int>(p.covariance_type));
   RPDHMM_CHECK_ARG(N >= 1, function, "means", "at least one state (n_states >= 1)",
                    "shape " << detail::shape_str(N, D));
   RPDHMM_CHECK_ARG(D >= 1, function, "means", "an (N, D) array with D >= 1",
@@ -801,6 +851,8 @@ void check_param_values(const HmmParams& p, const char* function) {
   RPDHMM_CHECK_FINITE(p.means, function, "means");
   const bool full = p.covariance_type == CovarianceType::kFull;
   if (full) {
+    // N * D * D entries (the whitening factors of prepare() too), counted first.
+    detail::checked_product(function, "covars", {N, D, D});
     RPDHMM_CHECK_ARG(p.covars.rows() == N * D && p.covars.cols() == D, function, "covars",
                      N << " blocks of " << D << "x" << D,
                      "shape " << detail::shape_str(p.covars.rows(), p.covars.cols()));
@@ -810,6 +862,12 @@ void check_param_values(const HmmParams& p, const char* function) {
                      "shape " << detail::shape_str(p.covars.rows(), p.covars.cols()));
   }
   RPDHMM_CHECK_FINITE(p.covars, function, "covars");
+}
+
+void check_param_values(const HmmParams& p, const char* function) {
+  check_gaussian_params(p, function);
+  const Index N = p.means.rows(), D = p.means.cols();
+  const bool full = p.covariance_type == CovarianceType::kFull;
   if (full) {
     for (Index i = 0; i < N; ++i) {
       const auto c = p.covars.middleRows(i * D, D);
@@ -840,6 +898,8 @@ void check_param_values(const HmmParams& p, const char* function) {
 }  // namespace
 
 void check_params(const HmmParams& p, const char* function) {
+  RPDHMM_CHECK_ARG(function != nullptr, "check_params", "function",
+                   "the name of the calling function", "a null pointer");
   check_param_values(p, function);
   prepare(p, function);  // positive definiteness
 }
@@ -850,9 +910,11 @@ VectorXd log_likelihoods(const HmmParams& params, const MatrixCRef& X,
   check_param_values(params, "log_likelihoods");
   const Sequences seq = check_model_sequences(params, X, lengths, "log_likelihoods");
   const Prepared m = prepare(params, "log_likelihoods");
+  check_emission_range(m, feature_magnitudes(X), "log_likelihoods");
   std::vector<Worker> workers = make_workers(m, workers_for(n_threads, seq.count()));
   VectorXd ll;
   run_estep(m, X, seq, workers, algorithm, /*forward_only=*/true, nullptr, ll);
+  check_log_likelihoods(ll, "log_likelihoods");
   return ll;
 }
 
@@ -861,7 +923,9 @@ Posteriors posteriors(const HmmParams& params, const MatrixCRef& X, const IndexV
   check_param_values(params, "posteriors");
   const Sequences seq = check_model_sequences(params, X, lengths, "posteriors");
   const Prepared m = prepare(params, "posteriors");
+  check_emission_range(m, feature_magnitudes(X), "posteriors");
   const Index L = seq.count();
+  detail::checked_product("posteriors", "X", {X.rows(), m.N});
   Posteriors out;
   out.posteriors.setZero(X.rows(), m.N);
   out.log_likelihoods.resize(L);
@@ -874,6 +938,7 @@ Posteriors posteriors(const HmmParams& params, const MatrixCRef& X, const IndexV
         workers[w].estep(X.data() + seq.offsets[l] * stride, stride, T, algorithm, nullptr,
                          out.posteriors.data() + seq.offsets[l] * m.N);
   });
+  check_log_likelihoods(out.log_likelihoods, "posteriors");
   for (Index l = 0; l < L; ++l)
     RPDHMM_CHECK_ARG(out.log_likelihoods[l] > kNegInf, "posteriors", "X",
                      "sequences with an admissible state path",
@@ -886,7 +951,11 @@ Alignment viterbi(const HmmParams& params, const MatrixCRef& X, const IndexVecto
   check_param_values(params, "viterbi");
   const Sequences seq = check_model_sequences(params, X, lengths, "viterbi");
   const Prepared m = prepare(params, "viterbi");
+  check_emission_range(m, feature_magnitudes(X), "viterbi");
   const Index L = seq.count();
+  // Back-pointers of the longest sequence (T x N) and the durations (L x N).
+  detail::checked_product("viterbi", "lengths", {seq.max_length, m.N});
+  detail::checked_product("viterbi", "lengths", {L, m.N});
   Alignment out;
   out.states.resize(X.rows());
   out.log_likelihoods.resize(L);
@@ -901,6 +970,7 @@ Alignment viterbi(const HmmParams& params, const MatrixCRef& X, const IndexVecto
     for (Index t = 0; t < T; ++t)
       if (out.states[o + t] >= 0) ++out.durations(l, out.states[o + t]);
   });
+  check_log_likelihoods(out.log_likelihoods, "viterbi");
   return out;
 }
 
@@ -908,6 +978,8 @@ VectorXd average_durations(const RowMatrixXi& durations) {
   RPDHMM_CHECK_ARG(durations.rows() >= 1 && durations.cols() >= 1, "average_durations", "durations",
                    "a (sequences, N) array with at least one row",
                    "shape " << detail::shape_str(durations.rows(), durations.cols()));
+  RPDHMM_CHECK_ARG((durations.array() >= 0).all(), "average_durations", "durations",
+                   "frame counts >= 0", "a negative entry");
   return durations.cast<double>().colwise().mean().transpose();
 }
 
@@ -921,11 +993,17 @@ VectorXd feature_variances(const MatrixCRef& X) {
   const double vmax = v.maxCoeff();
   RPDHMM_CHECK_ARG(vmax > 0.0, "feature_variances", "X", "at least one feature that varies",
                    "every feature constant over all " << X.rows() << " frames");
+  RPDHMM_CHECK_ARG(std::isfinite(vmax), "feature_variances", "X",
+                   "features whose variance stays within the range of a double (about 1e308)",
+                   "a variance that overflows to inf");
   v = v.cwiseMax(1e-10 * vmax);
   return v;
 }
 
-void apply_covariance_floor(HmmParams& p, const VectorXd& variances, double floor) {
+namespace {
+
+// The covariance floor on parameters of a known good shape (see apply_covariance_floor).
+void floor_covariances(HmmParams& p, const VectorXd& variances, double floor) {
   check_floor_args(p, variances, floor);
   if (floor == 0.0) return;
   const Index N = p.n_states(), D = p.dim();
@@ -952,10 +1030,39 @@ void apply_covariance_floor(HmmParams& p, const VectorXd& variances, double floo
   }
 }
 
+}  // namespace
+
+void apply_covariance_floor(HmmParams& p, const VectorXd& variances, double floor) {
+  check_gaussian_params(p, "apply_covariance_floor");
+  HmmParams floored = p;
+  floor_covariances(floored, variances, floor);
+  // Covariances scaled by variances far from their size can overflow.
+  RPDHMM_CHECK_ARG(floored.covars.allFinite(), "apply_covariance_floor", "variances",
+                   "variances on the scale of the covariances (their ratios and products stay "
+                   "within the range of a double)",
+                   "a floored covariance that overflows to inf or NaN");
+  p.covars = std::move(floored.covars);
+}
+
 namespace {
 
-// The M-step of fit_em on statistics gathered about p's current means.
-void m_step(HmmParams& p, const Stats& total, const VectorXd& variances, double floor) {
+// Means and covariances estimated from data (uniform segmentation, an
+// M-step) must be finite: sums of squares of finite data can overflow.
+void check_statistics(const HmmParams& p, const char* function) {
+  RPDHMM_CHECK_ARG(p.means.allFinite() && p.covars.allFinite(), function, "X",
+                   "frames whose sums and sums of squares stay within the range of a double "
+                   "(about 1e308)",
+                   "state means or covariances that overflow to inf or NaN");
+}
+
+}  // namespace
+
+namespace {
+
+// The M-step of fit_em on statistics gathered about p's current means; the
+// estimates must be finite before they are floored.
+void m_step(HmmParams& p, const Stats& total, const VectorXd& variances, double floor,
+            const char* function) {
   const Index N = p.n_states(), D = p.dim();
   const bool full = p.covariance_type == CovarianceType::kFull;
   for (Index i = 0; i < N; ++i) {
@@ -974,7 +1081,8 @@ void m_step(HmmParams& p, const Stats& total, const VectorXd& variances, double 
     const double s = total.trans.row(i).sum();
     if (s > 0.0) p.transitions.row(i) = total.trans.row(i) / s;
   }
-  apply_covariance_floor(p, variances, floor);
+  check_statistics(p, function);
+  floor_covariances(p, variances, floor);
 }
 
 }  // namespace
@@ -984,6 +1092,10 @@ HmmParams uniform_segmentation(const MatrixCRef& X, const IndexVectorCRef& lengt
                                bool end_in_last_state, double covar_floor) {
   const char* fn = "uniform_segmentation";
   RPDHMM_CHECK_ARG(n_states >= 1, fn, "n_states", "an integer >= 1", n_states);
+  RPDHMM_CHECK_ARG(covariance_type == CovarianceType::kFull ||
+                       covariance_type == CovarianceType::kDiagonal,
+                   fn, "covariance_type", "CovarianceType::kFull or kDiagonal",
+                   "the value " << static_cast<int>(covariance_type));
   RPDHMM_CHECK_ARG(std::isfinite(covar_floor) && covar_floor >= 0.0, fn, "covar_floor",
                    "a finite number >= 0", covar_floor);
   RPDHMM_CHECK_ARG(X.cols() >= 1, fn, "X", "a (T, D) array with D >= 1",
@@ -993,6 +1105,9 @@ HmmParams uniform_segmentation(const MatrixCRef& X, const IndexVectorCRef& lengt
   const Sequences seq = check_sequences(X, lengths, X.cols(), n_states, fn, why.str().c_str());
   const Index N = n_states, D = X.cols(), L = seq.count();
   const bool full = covariance_type == CovarianceType::kFull;
+  // t N < T N for the state of a frame, and the N D^2 covariances, counted first.
+  detail::checked_product(fn, "n_states", {seq.max_length, N});
+  detail::checked_product(fn, "n_states", {N, D, full ? D : 1});
   auto state_of = [&](Index t, Index T) { return t * N / T; };
   VectorXd count = VectorXd::Zero(N);
   RowMatrixXd sum = RowMatrixXd::Zero(N, D);
@@ -1042,7 +1157,11 @@ HmmParams uniform_segmentation(const MatrixCRef& X, const IndexVectorCRef& lengt
       p.transitions(i, 1) = rest;
     }
   }
-  if (covar_floor > 0.0) apply_covariance_floor(p, feature_variances(X), covar_floor);
+  check_statistics(p, fn);
+  if (covar_floor > 0.0) {
+    floor_covariances(p, feature_variances(X), covar_floor);
+    check_statistics(p, fn);
+  }
   return p;
 }
 
@@ -1063,12 +1182,15 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
   std::vector<Stats> blocks;
   Stats total;
   VectorXd ll;
+  const VectorXd xmax = feature_magnitudes(X);
   Prepared m = prepare(p, "fit_em");
   std::vector<Worker> workers = make_workers(m, workers_for(options.n_threads, seq.count()));
   for (int it = 0;; ++it) {
     if (it > 0) m = prepare(p, "fit_em");
+    check_emission_range(m, xmax, "fit_em");
     const bool last = it == options.n_iter;
     run_estep(m, X, seq, workers, ForwardAlgorithm::kScaled, last, &blocks, ll);
+    check_log_likelihoods(ll, "fit_em");
     double sum = 0.0;
     for (Index l = 0; l < ll.size(); ++l) {
       RPDHMM_CHECK_ARG(
@@ -1076,6 +1198,9 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
           "sequence " << l << " with probability 0 under the model of iteration " << it);
       sum += ll[l];
     }
+    RPDHMM_CHECK_ARG(std::isfinite(sum), "fit_em", "X",
+                     "sequences whose total log-likelihood stays within the range of a double",
+                     sum << " at iteration " << it);
     r.log_likelihoods.push_back(sum);
     if (it > 0) {
       const double gain = (sum - r.log_likelihoods[static_cast<size_t>(it) - 1]) / n_frames;
@@ -1089,7 +1214,7 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
     // M-step on the statistics reduced in block order.
     total.reset(N, D, full);
     for (const Stats& b : blocks) total.add(b);
-    m_step(p, total, variances, options.covar_floor);
+    m_step(p, total, variances, options.covar_floor, "fit_em");
     r.n_iter = it + 1;
   }
   return r;
@@ -1107,6 +1232,7 @@ std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
   const bool full = model.covariance_type == CovarianceType::kFull;
   // One E-step under `model`, keeping the statistics of every sequence.
   const Prepared m = prepare(model, fn);
+  check_emission_range(m, feature_magnitudes(X), fn);
   std::vector<Worker> workers = make_workers(m, resolve_threads(options.n_threads, L));
   std::vector<Stats> stats(static_cast<size_t>(L));
   VectorXd ll(L);
@@ -1116,6 +1242,7 @@ std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
     ll[l] = workers[w].estep(X.data() + seq.offsets[l] * stride, stride, seq.length(l),
                              ForwardAlgorithm::kScaled, &stats[l], nullptr);
   });
+  check_log_likelihoods(ll, fn);
   for (Index l = 0; l < L; ++l)
     RPDHMM_CHECK_ARG(ll[l] > kNegInf, fn, "X", "sequences with an admissible state path",
                      "sequence " << l << " with probability 0 under the model");
@@ -1154,7 +1281,8 @@ std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
                        "every feature constant over all sequences but " << l);
       variances = v.cwiseMax(1e-10 * vmax);
     }
-    m_step(r.params, fold, variances, options.covar_floor);
+    m_step(r.params, fold, variances, options.covar_floor, fn);
+    check_statistics(r.params, fn);
     r.n_iter = 1;
     if (options.n_iter > 0) {
       RowMatrixXd others(X.rows() - seq.length(l), D);

@@ -3,6 +3,7 @@ include(GoogleTest)
 
 # One executable per header area; each file is listed here by its owner.
 set(RPDHMM_CPP_TESTS
+  test_api_contracts
   test_delta
   test_frames
   test_generator
@@ -13,6 +14,14 @@ foreach(name IN LISTS RPDHMM_CPP_TESTS)
   target_link_libraries(${name} PRIVATE rpdhmm::rpdhmm GTest::gtest GTest::gtest_main)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endforeach()
+
+# The contract tests drive the CHOLMOD generator too when it is built.
+if(TARGET rpdhmm_cholmod)
+  foreach(name test_api_contracts)
+    target_link_libraries(${name} PRIVATE rpdhmm::cholmod)
+    target_compile_definitions(${name} PRIVATE RPDHMM_TEST_CHOLMOD=1)
+  endforeach()
+endif()
 
 if(TARGET rpdhmm_cholmod AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/test_cholmod.cpp)
   add_executable(test_cholmod test_cholmod.cpp)

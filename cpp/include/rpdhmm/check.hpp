@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cmath>
+#include <initializer_list>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -22,6 +23,13 @@ namespace detail {
 
 /// "(3, 4)"-style text for a shape.
 std::string shape_str(Index rows, Index cols);
+
+/// The product of non-negative counts (rows, columns, blocks, draws), or
+/// std::invalid_argument naming `function` and `argument` when a count is
+/// negative or the product does not fit in an Index (2^63 - 1): sizes are
+/// multiplied through this before anything is allocated or indexed with them.
+Index checked_product(const char* function, const char* argument,
+                      std::initializer_list<Index> counts);
 
 /// Index of the first non-finite entry of a matrix, or -1.
 template <typename Derived>

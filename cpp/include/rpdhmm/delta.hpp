@@ -31,23 +31,25 @@ class DeltaWindows {
 
   /// Number of windows K (so a feature frame has K*m entries).
   Index count() const { return static_cast<Index>(windows_.size()); }
-  /// Coefficients of window k, from tau = -L(k) to L(k).
-  const std::vector<double>& window(Index k) const { return windows_.at(static_cast<size_t>(k)); }
-  /// L(k): half width of window k.
+  /// Coefficients of window k, from tau = -L(k) to L(k); 0 <= k < count(),
+  /// else std::invalid_argument.
+  const std::vector<double>& window(Index k) const;
+  /// L(k): half width of window k (0 <= k < count()).
   Index half_width(Index k) const { return (static_cast<Index>(window(k).size()) - 1) / 2; }
   /// L' = max_k L(k) (eq. 21).
   Index max_half_width() const { return max_half_width_; }
-  /// F = T - 2L', the number of frames with features (may be <= 0).
-  Index num_feature_frames(Index T) const { return T - 2 * max_half_width_; }
-  /// Coefficient w^(k)(tau), zero outside the window.
+  /// F = T - 2L', the number of frames with features (may be <= 0), for a
+  /// number of positions T >= 0 (else std::invalid_argument).
+  Index num_feature_frames(Index T) const;
+  /// Coefficient w^(k)(tau), zero outside the window (0 <= k < count()).
   double coefficient(Index k, Index tau) const;
 
   /// Features xi = W x of a T x m trajectory: an F x (K*m) matrix whose row i
   /// is frame t = L' + i and whose columns [k*m, (k+1)*m) hold Delta^(k) x_t.
   RowMatrixXd features(const MatrixCRef& x) const;
 
-  /// The adjoint: W^T g for an F x (K*m) matrix g, returned as T x m with
-  /// T = F + 2L'.
+  /// The adjoint: W^T g for an F x (K*m) matrix g of finite values, F >= 1,
+  /// returned as T x m with T = F + 2L'.
   RowMatrixXd transpose_apply(const MatrixCRef& g) const;
 
  private:

@@ -17,16 +17,21 @@
 //       m = 3: the world vertical is the third axis z (x, y horizontal, as
 //       for a table seen from above with z up); e2 is z made orthogonal to
 //       e1, e2 = (z - (z.e1) e1) / |...|, and e3 = e1 x e2 so det R = +1.
-//       Degenerate when x_r = x_1, and in 3-D also when x_1 - x_r is
-//       vertical (e2 undefined).
+//       Degenerate when x_r = x_1, in 3-D also when x_1 - x_r is vertical
+//       (e2 undefined), and when |x_1 - x_r|^2 overflows or underflows the
+//       double range, so that e1 cannot be normalised (|x_1 - x_r| beyond
+//       about 1.3e154 or, for points that differ, below about 1.5e-154).
 //   C3  o = x_1; camera axes (R = I).
 //   C4  o = x_center; camera axes (R = I).
 //
 // A degenerate candidate is not an error: make_frame returns a Frame with
 // valid = false and the reason in `why` (R = I and o = x_r, so nothing is NaN);
-// transforms refuse an invalid frame with std::invalid_argument. A point counts
-// as coinciding when the distance is at most kDegenerateTolerance times the
-// larger coordinate magnitude of the two points.
+// transforms refuse an invalid frame, and one whose R is not finite and
+// orthogonal or whose origin is not finite (a frame put together by hand or
+// from a pickle), with std::invalid_argument. A point counts as coinciding
+// when the distance is at most kDegenerateTolerance times the larger
+// coordinate magnitude of the two points. Every function checks its
+// arguments, enum values included, and throws std::invalid_argument.
 //
 // Feature vectors xi_t = [Delta^(0) x_t, ..., Delta^(K-1) x_t] (K blocks of m,
 // see delta.hpp) transform as xi'^(k) = R^T (xi^(k) - c_k o) with

@@ -72,7 +72,8 @@ struct GaussianView {
 /// 'state_precisions', 'state_index'). Throws std::invalid_argument naming
 /// `function` and the argument on a wrong shape, a non-finite value, a
 /// precision that is not symmetric positive definite (full: Cholesky per
-/// block; diagonal: every entry > 0), an empty input or an index out of range.
+/// block; diagonal: every entry > 0), an empty input, an index out of range,
+/// a `form` that is not a PrecisionForm or sizes whose product overflows.
 GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                              const MatrixCRef& means, const MatrixCRef& precisions,
                              PrecisionForm form, const IndexVectorCRef* state_index);
@@ -119,13 +120,17 @@ class TrajectorySystem {
 
   /// The T diagonal m x m blocks of the trajectory covariance (W^T P W)^-1
   /// as a (T m) x m block column, by the selected inverse of the banded
-  /// factor. O(T L'^2 m^3).
-  RowMatrixXd covariance_blocks() const { return chol_.inverse_diagonal_blocks(); }
+  /// factor. O(T L'^2 m^3). Throws std::invalid_argument when a covariance
+  /// leaves the double range (precisions too small).
+  RowMatrixXd covariance_blocks() const;
 
   /// n trajectories drawn from N(x_hat, (W^T P W)^-1) as x_hat + L^-T C z
   /// with W^T P W = L D L^T, C C^T = D^-1 blockwise and z ~ N(0, I): an (n T) x m array, draw k in
   /// rows [k T, (k+1) T). Deterministic for a given seed on every platform: std::mt19937_64 and a
-  /// Box-Muller transform of 53-bit uniforms. O(n T L' m^2).
+  /// Box-Muller transform of 53-bit uniforms. O(n T L' m^2). Needs n >= 0 and
+  /// n T m within an Index (std::invalid_argument); std::bad_alloc when the
+  /// draws do not fit in memory; std::invalid_argument when a draw leaves the
+  /// double range.
   RowMatrixXd sample(Index n, std::uint64_t seed) const;
 
   /// The block Cholesky factor of W^T P W.

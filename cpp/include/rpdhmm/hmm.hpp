@@ -73,12 +73,14 @@ struct HmmParams {
 
 /// Shortest sequence the topology can score: N frames without skips,
 /// 1 + ceil((N-1)/2) with skips, 1 when paths may end in any state.
+/// Needs n_states >= 1.
 Index min_sequence_length(Index n_states, bool allow_skip, bool end_in_last_state);
 
 /// Throws std::invalid_argument (naming `function`) unless `params` is a
 /// valid model: consistent shapes, finite values, symmetric positive definite
 /// covariances, transition rows that are probability vectors (within 1e-6)
-/// with zeros outside the topology.
+/// with zeros outside the topology, a CovarianceType value, sizes whose
+/// product fits in an Index. `function` must not be null.
 void check_params(const HmmParams& params, const char* function);
 
 /// Per-sequence log-likelihoods log P(X_l | lambda) by the forward algorithm
@@ -113,12 +115,13 @@ struct Alignment {
 Alignment viterbi(const HmmParams& params, const MatrixCRef& X, const IndexVectorCRef& lengths,
                   int n_threads = 1);
 
-/// d_i of eq. 9: the mean over sequences of the Viterbi durations of state i.
+/// d_i of eq. 9: the mean over sequences of the Viterbi durations of state i
+/// (durations: at least one row and one column, entries >= 0).
 VectorXd average_durations(const RowMatrixXi& durations);
 
 /// Per-feature variances of all frames of X, the reference of the covariance
 /// floor. A feature that does not vary gets 1e-10 times the largest variance;
-/// throws if no feature varies.
+/// throws if no feature varies or a variance overflows the double range.
 VectorXd feature_variances(const MatrixCRef& X);
 
 /// The covariance floor, relative to each feature's global variance v:
@@ -127,7 +130,11 @@ VectorXd feature_variances(const MatrixCRef& X);
 /// the bound is left bit-for-bit unchanged; for diagonal covariances the rule
 /// is Sigma_i(d,d) = max(Sigma_i(d,d), floor * v(d)). It is the constrained
 /// maximiser of the M-step, so EM with the floor still never decreases the
-/// likelihood. `floor` = 0 leaves the covariances unchanged.
+/// likelihood. `floor` = 0 leaves the covariances unchanged. Throws
+/// std::invalid_argument unless `params` has N >= 1 states of dimension
+/// D >= 1 (means N x D) with finite covariances of the matching shape
+/// (N*D x D or N x D), `variances` D finite values > 0 and `floor` finite >= 0;
+/// transitions are not read.
 void apply_covariance_floor(HmmParams& params, const VectorXd& variances, double floor);
 
 /// Initial parameters by uniform temporal segmentation: frame t of a
