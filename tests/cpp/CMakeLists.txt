@@ -6,6 +6,7 @@ set(RPDHMM_CPP_TESTS
   test_api_contracts
   test_delta
   test_frames
+  test_fuzz
   test_generator
   test_hmm
 )
@@ -15,9 +16,9 @@ foreach(name IN LISTS RPDHMM_CPP_TESTS)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endforeach()
 
-# The contract tests drive the CHOLMOD generator too when it is built.
+# The contract and fuzz tests drive the CHOLMOD generator too when it is built.
 if(TARGET rpdhmm_cholmod)
-  foreach(name test_api_contracts)
+  foreach(name test_api_contracts test_fuzz)
     target_link_libraries(${name} PRIVATE rpdhmm::cholmod)
     target_compile_definitions(${name} PRIVATE RPDHMM_TEST_CHOLMOD=1)
   endforeach()
