@@ -23,10 +23,13 @@ C4    x_center     camera axes
 ====  ===========  ==========================================================
 
 A C2 candidate with ``x_r = x_1`` (or, in 3-D, with ``x_1 - x_r`` vertical)
-defines no frame: :func:`make_frame` returns a :class:`Frame` with
-``valid=False`` and the reason in ``why`` instead of raising, so a learner can
-skip it; the transforms refuse such a frame. Two points coincide when their
-distance is at most 1e-9 times their larger coordinate magnitude.
+defines no frame, nor does one whose axis cannot be normalised in floating
+point (``|x_1 - x_r|²`` overflows or underflows the double range: a distance
+beyond about 1.3e154, or below about 1.5e-154 between points that differ):
+:func:`make_frame` returns a :class:`Frame` with ``valid=False`` and the reason
+in ``why`` instead of raising, so a learner can skip it; the transforms refuse
+such a frame. Two points coincide when their distance is at most 1e-9 times
+their larger coordinate magnitude.
 
 On a feature vector ``ξ = [x, Δ¹x, Δ²x]`` the transform is ``(I_K ⊗ Rᵀ)`` after
 subtracting ``o`` from the static block only; in general block k loses
@@ -215,7 +218,9 @@ def make_frame(type: str, x_first, x_ref=None, center=None) -> Frame:
     ``x_first`` is the trajector's first position (``x(0)`` in training,
     ``x_traj`` in generation); ``x_ref`` the reference point (needed by C1 and
     C2); ``center`` the workspace centre (needed by C4). m = 2 or 3. A
-    degenerate C2 candidate gives ``valid=False`` and a reason in ``why``.
+    degenerate C2 candidate (the reference at the start, vertically above it
+    in 3-D, or an axis that cannot be normalised in floating point) gives
+    ``valid=False`` and a reason in ``why``.
     """
     t = _frame_type(type, "make_frame")
     x1, ref, c = _scene(t, x_first, x_ref, center, "make_frame")

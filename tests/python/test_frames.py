@@ -183,6 +183,51 @@ def test_degenerate_candidates_are_reported():
     assert fr.make_frame("C1", [3.0, 4.0], [3.0, 4.0]).valid
 
 
+@pytest.mark.parametrize("x1, xr, word", [
+    ([0.0, 0.0], [1e200, 0.0], "overflows"),
+    ([-1e160, 5.0], [1e160, 5.0], "overflows"),
+    ([0.0, 0.0, 0.0], [1e200, 0.0, 0.0], "overflows"),
+    ([1e-160, 1e-160], [0.0, 0.0], "underflows"),
+    ([0.0, 0.0, 0.0], [3e-170, 2e-170, 0.0], "underflows"),
+])
+def test_c2_axis_that_cannot_be_normalised_is_invalid(x1, xr, word):
+    """A first axis whose squared length leaves the double range (R was 0, or
+    not orthogonal, and marked valid) defines no frame: recognition leaves the
+    candidate out and generation refuses it, naming the reason."""
+    f = fr.make_frame("C2", x1, xr)
+    assert not f.valid
+    assert word in f.why and "normalised" in f.why, f.why
+    np.testing.assert_array_equal(f.R, np.eye(len(x1)))
+    near = np.array(x1, dtype=float)
+    near[0] += max(1.0, 1e-6 * np.abs(near).max())  # a reference whose axis normalises
+    valid, why = fr.candidate_validity("C2", x1, [xr, near])
+    np.testing.assert_array_equal(valid, [False, True])
+    assert word in why[0]
+    feats = np.zeros((4, 3 * len(x1)))
+    cf = fr.candidate_features(feats, "C2", x1, [xr])
+    assert not cf.valid[0] and word in cf.why[0]
+    means, covars, durations = random_model(np.random.default_rng(2), 3, len(x1))
+    with pytest.raises(ValueError, match=rf"argument 'x_ref'.*{word}.*normalised"):
+        fr.generation_input(means, covars, durations, "C2", x1, xr)
+    with pytest.raises(ValueError, match="argument 'frame': expected a valid frame"):
+        fr.to_intrinsic(np.zeros((2, len(x1))), f)
+
+
+def test_a_frame_whose_r_is_not_orthogonal_is_refused():
+    """A Frame rebuilt from a pickle with R = 0 (what the overflow above gave)
+    or NaN in R is refused by every transform."""
+    means, covars, _ = random_model(np.random.default_rng(3), 2, 2)
+    for R in (np.zeros((2, 2)), np.array([[np.nan, 0.0], [0.0, 1.0]]), 2.0 * np.eye(2)):
+        f = fr.Frame.__new__(fr.Frame)
+        f.__setstate__(("C2", R, np.zeros(2), True, ""))
+        for call, args in ((fr.to_intrinsic, (np.zeros((3, 2)), f)),
+                           (fr.to_world, (np.zeros((3, 2)), f)),
+                           (fr.features_to_intrinsic, (np.zeros((3, 6)), f)),
+                           (fr.model_to_world, (means, covars, f))):
+            with pytest.raises(ValueError, match=r"argument 'frame'.*orthogonal"):
+                call(*args)
+
+
 @pytest.mark.parametrize("m", [2, 3])
 @pytest.mark.parametrize("type_", TYPES)
 def test_world_intrinsic_world_is_the_identity(rng, m, type_):
