@@ -70,6 +70,8 @@ CATEGORIES = {
     "corrupted files",
     "writers": "every writer with a failure injected while it writes (disk full at the flush, "
     "a failing rename): the old file stays whole and no temporary file is left",
+    "cpp-api": "the exported C++ API's contracts through the bindings: wrong shapes, sizes and "
+    "overflowing counts",
     "cli": "the rpdhmm command line, every subcommand: missing, damaged and mistyped files, "
     "unknown verbs and objects, malformed numbers, missing and unknown arguments, outputs that "
     "cannot be written or would replace an input: exit status 2, one line naming the problem, "
@@ -514,6 +516,176 @@ def _register_edges() -> None:
 
 def _finite(v) -> bool:
     return bool(np.all(np.isfinite(v)))
+
+
+# --------------------------------------------------------------------------- C++ API
+#
+# The compiled kernels called directly (rpdhmm._core), past the Python layer's
+# own checks: each must refuse what its C++ contract does not accept with a
+# ValueError (std::invalid_argument) or TypeError (a pybind11 conversion),
+# never read out of bounds or crash. Cases marked crash_prone aborted,
+# segfaulted or read out of bounds before the C++ checks.
+
+
+def _band(n: int) -> np.ndarray:
+    """Banded left-to-right transitions (n, 3) [stay, next, skip]."""
+    t = np.tile([0.5, 0.5, 0.0], (n, 1))
+    t[-1] = [1.0, 0.0, 0.0]
+    return t
+
+
+def _floor_args(n_means: int, n_covars: int, d: int = 6, kind: str = "full"):
+    """hmm_apply_covariance_floor's arguments before the variances and floor:
+    n_means states of dimension d against n_covars covariances."""
+    covars = (np.tile(np.eye(d), (n_covars, 1, 1)) if kind == "full"
+              else np.ones((n_covars, d)))
+    return (np.zeros((n_means, d)), covars, _band(max(n_means, 1)), kind, False, True)
+
+
+def _crafted_frame(R, origin=(0.0, 0.0), valid: bool = True):
+    """A Frame as a pickle would rebuild it, with any R."""
+    f = rframes.Frame.__new__(rframes.Frame)
+    f.__setstate__(("C2", np.asarray(R, dtype=float), np.asarray(origin, dtype=float), valid, ""))
+    return f
+
+
+def _system(c: Context):
+    return rpdhmm._core.TrajectorySystem.from_frames(rpdhmm._core.DeltaWindows.standard(),
+                                                     c.means, c.precs, False)
+
+
+def _register_cpp_api() -> None:
+    C = "cpp-api"
+    core = rpdhmm._core
+    floor = core.hmm_apply_covariance_floor
+    ones = np.ones(6)
+    # apply_covariance_floor: the shapes of issue 12 (abort, segfault, reads out of bounds).
+    raises(C, "apply_covariance_floor/5-means-4-covariances",
+           lambda c: floor(*_floor_args(5, 4), ones, 1e-3), ValueError,
+           ("apply_covariance_floor", "'covars'", "5 blocks of 6x6"), crash_prone=True)
+    for n in (1, 3, 5):
+        raises(C, f"apply_covariance_floor/4-means-{n}-covariances",
+               lambda c, n=n: floor(*_floor_args(4, n), ones, 1e-3), ValueError,
+               ("'covars'", "4 blocks of 6x6"), crash_prone=True)
+        raises(C, f"apply_covariance_floor/diag-4-means-{n}-variances",
+               lambda c, n=n: floor(*_floor_args(4, n, kind="diag"), ones, 1e-3), ValueError,
+               ("'covars'", "N = 4"), crash_prone=True)
+    raises(C, "apply_covariance_floor/0-states",
+           lambda c: floor(*_floor_args(0, 0), ones, 1e-3), ValueError,
+           ("'means'", "at least one state"))
+    raises(C, "apply_covariance_floor/0-features",
+           lambda c: floor(np.zeros((4, 0)), np.zeros((4, 6, 6)), _band(4), "full", False, True,
+                           np.ones(0), 1e-3), ValueError, ("'means'", "D >= 1"),
+           crash_prone=True)
+    raises(C, "apply_covariance_floor/0-d-variances",
+           lambda c: floor(*_floor_args(4, 4), np.array(1.0), 1e-3), (TypeError, ValueError),
+           "variances")
+    raises(C, "apply_covariance_floor/5-variances-for-6-features",
+           lambda c: floor(*_floor_args(4, 4), np.ones(5), 1e-3), ValueError,
+           ("'variances'", "6 feature variances"))
+    raises(C, "apply_covariance_floor/nan-covariance",
+           lambda c: floor(np.zeros((2, 6)), np.stack([np.eye(6), np.full((6, 6), np.nan)]),
+                           _band(2), "full", False, True, ones, 1e-3), ValueError,
+           ("'covars'", "finite"))
+    raises(C, "apply_covariance_floor/overflowing-scale",
+           lambda c: floor(*_floor_args(4, 4, kind="diag"), np.full(6, 1e308), 10.0),
+           ValueError, ("'variances'", "overflows"))
+    raises(C, "apply_covariance_floor/overflowing-scale-full",
+           lambda c: floor(*_floor_args(4, 4), np.full(6, 1e308), 10.0), ValueError,
+           ("'variances'", "overflows"))
+    # TrajectorySystem.sample: n * T * m overflows (segfault before).
+    for n in (2**63 - 1, 2**62, 2**61):
+        raises(C, f"TrajectorySystem.sample/n={n}", lambda c, n=n: _system(c).sample(n, 0),
+               ValueError, ("sample", "'n'"), crash_prone=True)
+    raises(C, "TrajectorySystem.sample/n-too-large-for-an-index",
+           lambda c: _system(c).sample(2**63, 0), TypeError, "")
+    # DeltaWindows: indices and counts.
+    for k in (-1, 3, 2**63 - 1):
+        raises(C, f"DeltaWindows.half_width/k={k}",
+               lambda c, k=k: core.DeltaWindows.standard().half_width(k), ValueError, "'k'")
+    raises(C, "DeltaWindows.num_feature_frames/negative",
+           lambda c: core.DeltaWindows.standard().num_feature_frames(-1), ValueError, "'T'")
+    raises(C, "DeltaWindows.features/no-columns",
+           lambda c: core.DeltaWindows.standard().features(np.zeros((10, 0))), ValueError, "'x'")
+    raises(C, "DeltaWindows.transpose_apply/nan",
+           lambda c: core.DeltaWindows.standard().transpose_apply(np.full((4, 6), np.nan)),
+           ValueError, ("'g'", "finite"))
+    # The HMM kernels: the floor's shapes everywhere else, topology and scale.
+    for fname, call in (
+        ("check_params", lambda a, c: core.hmm_check_params(*a, "check_params")),
+        ("log_likelihoods", lambda a, c: core.hmm_log_likelihoods(*a, c.X, c.lengths)),
+        ("posteriors", lambda a, c: core.hmm_posteriors(*a, c.X, c.lengths)),
+        ("viterbi", lambda a, c: core.hmm_viterbi(*a, c.X, c.lengths)),
+        ("fit_em", lambda a, c: core.hmm_fit_em(*a, c.X, c.lengths, 2, 1e-4, 1e-3)),
+        ("leave_one_out", lambda a, c: core.hmm_leave_one_out(*a, c.X, c.lengths, 0, 1e-4,
+                                                               1e-3)),
+    ):
+        raises(C, f"hmm_{fname}/5-means-4-covariances",
+               lambda c, call=call: call(_floor_args(5, 4), c), ValueError, "'covars'")
+        raises(C, f"hmm_{fname}/transitions-for-3-of-4-states",
+               lambda c, call=call: call(_floor_args(4, 4)[:2] + (_band(3),)
+                                         + _floor_args(4, 4)[3:], c),
+               ValueError, "'transitions'")
+    raises(C, "hmm_min_sequence_length/0-states",
+           lambda c: core.hmm_min_sequence_length(0, False, True), ValueError, "n_states")
+    raises(C, "hmm_viterbi/denormal-variance-huge-mean",
+           lambda c: core.hmm_viterbi(np.full((3, 6), 1e150), np.full((3, 6), 5e-324), _band(3),
+                                      "diag", False, True, c.X, c.lengths), ValueError,
+           ("'covars'", "whitening"))
+    raises(C, "hmm_log_likelihoods/frames-beyond-the-models-range",
+           lambda c: core.hmm_log_likelihoods(np.zeros((3, 6)), np.full((3, 6), 1e-4), _band(3),
+                                              "diag", False, True, c.X * 1e306, c.lengths),
+           ValueError, ("'X'", "score"))
+    raises(C, "hmm_uniform_segmentation/sums-of-squares-overflow",
+           lambda c: core.hmm_uniform_segmentation(c.X * 1e153, c.lengths, 3, "full", False,
+                                                   True, 0.0), ValueError, ("'X'", "overflow"))
+    raises(C, "hmm_feature_variances/variance-overflows",
+           lambda c: core.hmm_feature_variances(c.X * 1e300), ValueError,
+           ("'X'", "variance"))
+    raises(C, "hmm_leave_one_out/one-sequence",
+           lambda c: core.hmm_leave_one_out(*c.hmm._model_args("x"), c.X, [38], 0, 1e-4, 1e-3),
+           ValueError, ("'lengths'", "at least 2 sequences"))
+    # The generator kernels.
+    raises(C, "mlpg/one-precision-block-short",
+           lambda c: core.mlpg(core.DeltaWindows.standard(), c.means, c.precs[:-1], False),
+           ValueError, ("'precisions'", "30 blocks"))
+    raises(C, "mlpg_states/state-index-past-the-states",
+           lambda c: core.mlpg_states(core.DeltaWindows.standard(), c.state_means, c.state_precs,
+                                      np.array([0, 1, 2, 3]), False), ValueError, "state_index")
+    raises(C, "TrajectorySystem.from_states/state-index-negative",
+           lambda c: core.TrajectorySystem.from_states(
+               core.DeltaWindows.standard(), c.state_means, c.state_precs, np.array([0, -1, 2]),
+               False), ValueError, "state_index")
+    # Frames: item 7 of issue 12 and frames rebuilt with a broken R.
+    works(C, "make_frame/C2-axis-overflows-is-invalid",
+          lambda c: core.make_frame("C2", np.zeros(2), np.array([1e200, 0.0]), np.empty(0)),
+          lambda f: not f.valid and "overflows" in f.why and bool(np.all(f.R == np.eye(2))))
+    works(C, "make_frame/C2-axis-underflows-is-invalid",
+          lambda c: core.make_frame("C2", np.array([1e-160, 1e-160]), np.zeros(2), np.empty(0)),
+          lambda f: not f.valid and "underflows" in f.why)
+    raises(C, "generation_input/C2-axis-overflows",
+           lambda c: rpdhmm.generation_input(c.hmm.means_, c.hmm.covars_, c.durations, "C2",
+                                             [0.0, 0.0], x_ref=[1e200, 0.0]), ValueError,
+           ("x_ref", "normalised"))
+    for label, R in (("R-zero", np.zeros((2, 2))), ("R-nan", [[np.nan, 0.0], [0.0, 1.0]]),
+                     ("R-scaled", 2.0 * np.eye(2))):
+        raises(C, f"to_intrinsic/crafted-frame-{label}",
+               lambda c, R=R: core.to_intrinsic(_crafted_frame(R), c.traj), ValueError,
+               ("'frame'", "orthogonal"))
+    raises(C, "model_to_world/crafted-frame-nan-origin",
+           lambda c: core.model_to_world(_crafted_frame(np.eye(2), [np.nan, 0.0]),
+                                         c.hmm.means_, c.hmm.covars_,
+                                         core.DeltaWindows.standard(), "origin", np.empty(0)),
+           ValueError, ("'frame'", "origin"))
+    raises(C, "pin_start/covariance-whose-inverse-overflows",
+           lambda c: core.pin_start(c.hmm.means_, np.stack([np.eye(6) * 5e-324] * 3),
+                                    c.durations, np.zeros(2), core.DeltaWindows.standard(),
+                                    "none", 1.0), ValueError, ("'covars'", "inverse"))
+    raises(C, "pin_start/durations-sum-overflows",
+           lambda c: core.pin_start(c.hmm.means_, c.hmm.covars_,
+                                    np.array([2**62, 2**62, 2**62]), np.zeros(2),
+                                    core.DeltaWindows.standard(), "frame", 1e-4), ValueError,
+           "durations")
 
 
 # --------------------------------------------------------------------------- objects
@@ -1866,6 +2038,7 @@ def _register_all() -> None:
     _register_model_files()
     _register_hmm_files()
     _register_writers()
+    _register_cpp_api()
     _register_cli()
     names = [c.id for c in CASES]
     dups = {n for n in names if names.count(n) > 1}
