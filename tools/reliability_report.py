@@ -157,9 +157,11 @@ def run_sanitizers(build_dir: Path) -> dict:
     m = re.search(r"(\d+)% tests passed(?:, (\d+) tests? failed)? out of (\d+)", text)
     total = int(m.group(3)) if m else 0
     failed = int(m.group(2) or 0) if m else None
+    seconds = round(time.perf_counter() - t0, 1)
     return {
         "returncode": proc.returncode,
-        "seconds": round(time.perf_counter() - t0, 1),
+        "seconds": seconds,
+        "fuzz": run_cpp_fuzz(build_dir) if proc.returncode == 0 else [],
         "fresh": fresh,
         "tests": total,
         "failed": failed,
@@ -167,6 +169,26 @@ def run_sanitizers(build_dir: Path) -> dict:
         "ubsan_reports": len(_UBSAN.findall(text)),
         "tail": "" if proc.returncode == 0 else text[-3000:],
     }
+
+
+_FUZZ = re.compile(r"fuzz (\w+): (\d+) inputs, (\d+) calls \((\d+) returned, (\d+) refused\) "
+                   r"in ([\d.]+) s, seed (\d+)")
+
+
+def run_cpp_fuzz(build_dir: Path) -> list[dict]:
+    """The seeded C++ fuzz driver (tests/cpp/test_fuzz.cpp) of the sanitizer
+    build, run once more to read what it reports per target (ctest keeps the
+    output of passing tests to itself)."""
+    exe = build_dir / "tests" / "cpp" / "test_fuzz"
+    if not exe.exists():
+        return []
+    proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=600, check=False,
+                          env=_env())
+    return [{"target": m.group(1), "inputs": int(m.group(2)), "calls": int(m.group(3)),
+             "returned": int(m.group(4)), "refused": int(m.group(5)),
+             "seconds": float(m.group(6)), "seed": int(m.group(7)),
+             "passed": proc.returncode == 0}
+            for m in _FUZZ.finditer(proc.stdout + proc.stderr)]
 
 
 # --------------------------------------------------------------------------- 4. numerical edges
@@ -448,6 +470,23 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         add(f"- `scripts/sanitize.sh` took {san['seconds']:.0f} s on this machine "
             f"({how}; {os.cpu_count()} cores, `JOBS` = "
             f"{os.environ.get('JOBS', os.cpu_count())})")
+        if san.get("fuzz"):
+            add("")
+            add("`tests/cpp/test_fuzz.cpp` is a seeded random driver of the exported generator, "
+                "HMM and frame entry points: valid and invalid shapes, NaN, infinities, huge "
+                "and denormal values, random windows and topologies. Every call must return "
+                "finite output (or a documented -inf log-likelihood) or throw "
+                "`std::invalid_argument`. It runs in both ctest stages, bounded by "
+                "`RPDHMM_FUZZ_SECONDS` (default 20 s for the three targets) and "
+                "`RPDHMM_FUZZ_ITERATIONS`; `RPDHMM_FUZZ_SEED` picks another seed. In the "
+                "sanitizer build:")
+            add("")
+            add("| target | inputs | calls | returned | refused | time | seed | passed |")
+            add("|---|---:|---:|---:|---:|---:|---:|---|")
+            for f in san["fuzz"]:
+                add(f"| {f['target']} | {f['inputs']} | {f['calls']} | {f['returned']} | "
+                    f"{f['refused']} | {f['seconds']:.1f} s | {f['seed']} | "
+                    f"{'yes' if f['passed'] else '**no**'} |")
         if san["tail"]:
             add("")
             add("```")
