@@ -3268,6 +3268,12 @@ def _die_with_this_process() -> None:
 
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    # The command starts as from a terminal: SIGINT and SIGTERM at their default
+    # disposition and not blocked, whatever the test runner's own state is (an
+    # ignored or blocked signal is inherited across exec).
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, (signal.SIGINT, signal.SIGTERM))
 
 
 def _cpu_seconds(pid: int) -> float:
