@@ -275,6 +275,18 @@ def _check_axes(fig, image_plane: bool = False) -> None:
             assert x0 <= 0 and x1 >= 320 and y0 <= 0 and y1 >= 240  # y up: y0 < y1
 
 
+def _fig7_place_on(api):
+    """Fig. 7's RA-5 place-on demonstration, its request and the trajectory
+    generated for it at every training-set size."""
+    exp = rpdhmm.make_experiment(SEED)
+    demo, req = next((d, r) for d, r in zip(exp.test, exp.requests) if d.verb == "place-on")
+    gen = {L: api.models[L].generate(req.scene, "place-on", req.trajector,
+                                     report.request_reference(api.models[L], "place-on",
+                                                              req.reference))
+           for L in SIZES}
+    return demo, req, gen
+
+
 def test_figure_functions_label_every_axis(api, tmp_path):
     Lmax = max(SIZES)
     model = api.models[Lmax]
@@ -286,12 +298,7 @@ def test_figure_functions_label_every_axis(api, tmp_path):
                               {v: r.chosen_type for v, r in reports.items()})
     _check_axes(fig)
     assert sum(1 for a in fig.axes if a.get_visible() and a.axison) == 7
-    exp = rpdhmm.make_experiment(SEED)
-    demo, req = next((d, r) for d, r in zip(exp.test, exp.requests) if d.verb == "place-on")
-    gen = {L: api.models[L].generate(req.scene, "place-on", req.trajector,
-                                     report.request_reference(api.models[L], "place-on",
-                                                              req.reference))
-           for L in SIZES}
+    demo, req, gen = _fig7_place_on(api)
     _check_axes(figures.training_sizes(req.scene, req.trajector, req.reference,
                                        demo.trajectory, gen), image_plane=True)
     gen8 = [model.generate(report.FIG8_SCENE, v, t, report.request_reference(model, v, r),
@@ -339,12 +346,7 @@ def _all_figures(api) -> dict:
     Lmax = max(SIZES)
     model = api.models[Lmax]
     reports = api.reports[Lmax]
-    exp = rpdhmm.make_experiment(SEED)
-    demo, req = next((d, r) for d, r in zip(exp.test, exp.requests) if d.verb == "place-on")
-    gen = {L: api.models[L].generate(req.scene, "place-on", req.trajector,
-                                     report.request_reference(api.models[L], "place-on",
-                                                              req.reference))
-           for L in SIZES}
+    demo, req, gen = _fig7_place_on(api)
     gen8 = [model.generate(report.FIG8_SCENE, v, t, report.request_reference(model, v, r),
                            samples=2, seed=1) for v, t, r in report.FIG8_REQUESTS]
     return {
