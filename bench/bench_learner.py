@@ -168,7 +168,7 @@ def _time(fn, repeat):
 def run(quick: bool = False) -> str:
     from threadpoolctl import threadpool_limits
 
-    import rpdhmm
+    from rpdhmm.experiments.demonstrator import make_experiment
     from rpdhmm.learner import LearnerConfig, learn
 
     # hmmlearn has no way to remove one sequence's statistics from a model:
@@ -176,7 +176,7 @@ def run(quick: bool = False) -> str:
     # polish_loo="exact" (timed too, for a like-for-like ratio).
     exact = LearnerConfig(polish_loo="exact")
 
-    exp = rpdhmm.make_experiment(0)
+    exp = make_experiment(0)
     ta9 = exp.training(9)
     by_verb = exp.by_verb(ta9)
     verbs = list(by_verb)[:2] if quick else list(by_verb)

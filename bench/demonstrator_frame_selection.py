@@ -35,7 +35,7 @@ import warnings
 import numpy as np
 from hmmlearn.hmm import GaussianHMM
 
-from rpdhmm.demonstrator import NATURAL_FRAME, VERBS, make_experiment
+from rpdhmm.experiments.demonstrator import NATURAL_FRAME, VERBS, make_experiment
 
 TYPES = ("C1", "C2", "C3", "C4")
 W1 = np.array([-0.5, 0.0, 0.5])

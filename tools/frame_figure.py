@@ -3,7 +3,7 @@
     python tools/frame_figure.py                # writes docs/frames.png
     python tools/frame_figure.py -o frames.png  # somewhere else
 
-The picture is :func:`rpdhmm.figures.frame_types` for its default scene (a
+The picture is :func:`rpdhmm.plotting.frame_types` for its default scene (a
 cup left of a box, another start on the box's right), drawn with the
 library's own frames (:func:`rpdhmm.make_frame`); docs/frames.md explains it.
 """
@@ -24,9 +24,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="resolution (default 90; the PNG stays < 200 KB)")
     args = ap.parse_args(argv)
 
-    from rpdhmm import figures
+    from rpdhmm import plotting
 
-    path = figures.save(figures.frame_types(), args.output, dpi=args.dpi)
+    path = plotting.save(plotting.frame_types(), args.output, dpi=args.dpi)
     print(f"wrote {path} ({path.stat().st_size // 1024} KB)")
     return 0
 

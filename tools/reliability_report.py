@@ -198,6 +198,7 @@ def measure_edges() -> dict:
     import numpy as np
 
     import rpdhmm
+    from rpdhmm.experiments.demonstrator import make_experiment
 
     out = {}
     F = 1_000_000
@@ -218,7 +219,7 @@ def measure_edges() -> dict:
     out["million_score_s"] = time.perf_counter() - t0
     out["million_score_finite"] = bool(np.isfinite(ll[0]))
 
-    experiment = rpdhmm.make_experiment(seed=0)
+    experiment = make_experiment(seed=0)
     demos = [d for d in experiment.training(3) if d.verb == "place-on"]
     models, _ = rpdhmm.learn(demos, config=rpdhmm.LearnerConfig(state_counts=(6,),
                                                                 search_states=6),
@@ -579,7 +580,7 @@ FINDINGS = [
     "results, and the message named the writer's temporary file; `simulate` wrote TA-9 "
     "before it found RA-5 in the way and said to pass `overwrite=True`. All are refused "
     "before the work now; `requests.csv`, `evaluate --json` and the figures "
-    "(`figures.save`) are written atomically.",
+    "(`plotting.save`) are written atomically.",
     "Command line, numbers: `generate --samples 10**12` ended in a MemoryError traceback, "
     "10**20 in a pybind11 signature dump; at most 1000 now, and `--seed` is checked "
     "against the sampler's range as an argument. Unknown options were reported as "

@@ -17,7 +17,7 @@ needs Pinocchio).
 
 from __future__ import annotations
 
-from . import _core
+from . import _core, _moved
 from .data import (
     DataError,
     DataTypeError,
@@ -36,7 +36,6 @@ from .data import (
     write_trajectory_csv,
 )
 from .delta import STANDARD_WINDOWS, DeltaWindows, features
-from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Demonstrator, Experiment, make_experiment
 from .evaluation import generation_error, resample
 from .frames import (
     FRAME_TYPES,
@@ -68,26 +67,24 @@ def build_info() -> dict:
     return dict(_core.build_info())
 
 
-def __getattr__(name: str):
-    if name == "robot":  # needs Pinocchio: imported on first use
-        import importlib
+_moved.install()
 
-        return importlib.import_module(".robot", __name__)
-    raise AttributeError(f"module 'rpdhmm' has no attribute {name!r}")
+
+def __getattr__(name: str):
+    import importlib
+
+    if name in ("robot", "plotting", "experiments"):  # imported on first use
+        return importlib.import_module(f".{name}", __name__)
+    return _moved.attribute(name)
 
 
 __all__ = [
     "FRAME_TYPES",
-    "NATURAL_FRAME",
     "STANDARD_WINDOWS",
-    "TABLE_I",
-    "VERBS",
     "DataError",
     "DataTypeError",
     "DeltaWindows",
     "Demonstration",
-    "Demonstrator",
-    "Experiment",
     "Frame",
     "FrameType",
     "Generated",
@@ -113,7 +110,6 @@ __all__ = [
     "load_dataset",
     "load_ground_truth",
     "load_scene",
-    "make_experiment",
     "make_frame",
     "mlpg",
     "mlpg_states",

@@ -514,8 +514,8 @@ def _generate(args: argparse.Namespace, model, scene):
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     _require("matplotlib", "drawing the report's figures")
+    from .experiments.report import run_demo
     from .learner import LearnerConfig
-    from .report import run_demo
 
     _check_output_directory("--out", args.out)
     config = LearnerConfig(state_counts=tuple(args.states)) if args.states else None
@@ -532,7 +532,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         bar.close()
     s = demo.summary
     res = demo.results
-    from .demonstrator import NATURAL_FRAME
+    from .experiments.demonstrator import NATURAL_FRAME
 
     same = sum(res.table2[v] == NATURAL_FRAME[v] for v in res.table2)
     rob = s["robot"]
@@ -556,7 +556,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from .data import save_scene
-    from .demonstrator import make_experiment
+    from .experiments.demonstrator import make_experiment
 
     out = _check_output_directory("-o/--output", args.output)
     scenes = out / "scenes"
@@ -712,9 +712,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         for k, s in enumerate(g.samples, start=1):
             write_trajectory_csv(_sample_path(args.output, k), s)
     if args.plot:
-        from . import figures
+        from . import plotting
 
-        figures.save(figures.generated_trajectory(scene, g, args.trajector, g.reference),
+        plotting.save(plotting.generated_trajectory(scene, g, args.trajector, g.reference),
                      args.plot)
     sd_end = float(np.sqrt(np.trace(g.covariance[-1])))
     print(f"rpdhmm generate: {args.verb} ({model[args.verb].type}) of {args.trajector}"
@@ -823,7 +823,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _evaluate_one(model, d, truth):
     """(where the reference came from, D, best recognition) for one demonstration."""
     from .evaluation import generation_error
-    from .experiment import request_reference
+    from .experiments.paper import request_reference
 
     gt = truth.get(d.id) if d.id is not None else None
     if gt is not None:
@@ -944,11 +944,11 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         robot.save_trajectory_npz(jt, args.npz, add_suffix=False)  # the name given, as -o
         wrote.append(args.npz)
     if args.plot:
-        from . import figures
+        from . import plotting
 
         for name, fn in (("joints", robot.plot_joints), ("tool_path", robot.plot_tool_path)):
             path = f"{args.plot}_{name}.png"
-            figures.save(fn(jt), path)
+            plotting.save(fn(jt), path)
             wrote.append(path)
     if wrote:
         print(f"  wrote {', '.join(wrote)}", file=out)

@@ -3286,7 +3286,7 @@ def _signal_inputs(c: Context) -> dict[str, Path]:
     seeds 0 and 1 (18 demonstrations per verb), written once per context."""
     cached = getattr(c, "_signal_inputs", None)
     if cached is None:
-        from rpdhmm.demonstrator import make_experiment
+        from rpdhmm.experiments.demonstrator import make_experiment
 
         root = Path(c._tmp.name) / "signal-inputs"
         demos = [*make_experiment(0).ta9,

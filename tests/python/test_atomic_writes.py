@@ -102,12 +102,12 @@ def test_robot_writers_are_atomic(tmp_path, monkeypatch):
 
 
 def test_figures_are_written_atomically(tmp_path, monkeypatch):
-    """figures.save (the report's figures, ``rpdhmm generate --plot`` and
+    """plotting.save (the report's figures, ``rpdhmm generate --plot`` and
     ``rpdhmm execute --plot``) wrote straight into the target."""
     pytest.importorskip("matplotlib")
     from matplotlib.figure import Figure
 
-    from rpdhmm import figures
+    from rpdhmm import plotting
 
     fig = Figure()
     fig.add_subplot().plot([0, 1], [1, 0])
@@ -115,13 +115,13 @@ def test_figures_are_written_atomically(tmp_path, monkeypatch):
     path.write_bytes(b"old")
     monkeypatch.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(OSError(28, "full")))
     with pytest.raises(OSError, match="full"):
-        figures.save(fig, path)
+        plotting.save(fig, path)
     monkeypatch.undo()
     assert path.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["f.png"]
-    assert figures.save(fig, path) == path
+    assert plotting.save(fig, path) == path
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    figures.save(fig, tmp_path / "f.svg")
+    plotting.save(fig, tmp_path / "f.svg")
     assert b"<svg" in (tmp_path / "f.svg").read_bytes()[:400]
 
 

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from scipy.stats import multivariate_normal
 
-from rpdhmm.baselines import (
+from rpdhmm.data import Demonstration, Scene
+from rpdhmm.evaluation import generation_error
+from rpdhmm.experiments.baselines import (
     TPGMM,
     DMPMethod,
     GivenFrameMethod,
@@ -20,9 +22,7 @@ from rpdhmm.baselines import (
     product_of_gaussians,
     reference_position,
 )
-from rpdhmm.data import Demonstration, Scene
-from rpdhmm.demonstrator import make_experiment
-from rpdhmm.evaluation import generation_error
+from rpdhmm.experiments.demonstrator import make_experiment
 
 
 def _spd(rng, d):
@@ -306,8 +306,8 @@ def test_dmp_starts_at_the_trajector_and_ends_at_the_mean_goal(experiment):
 def test_leave_one_out_on_an_executor_equals_the_serial_run(experiment):
     from concurrent.futures import ThreadPoolExecutor
 
-    from rpdhmm.baselines import MeanMethod
-    from rpdhmm.harness import RpdhmmMethod, leave_one_out
+    from rpdhmm.experiments.baselines import MeanMethod
+    from rpdhmm.experiments.harness import RpdhmmMethod, leave_one_out
 
     demos = [d for d in experiment.ta9 if d.verb == "move-closer"][:4]
     for method in (MeanMethod, RpdhmmMethod()):

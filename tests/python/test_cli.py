@@ -23,7 +23,8 @@ import pytest
 
 import rpdhmm
 from rpdhmm import cli
-from rpdhmm.experiment import run_experiment
+from rpdhmm.experiments.demonstrator import VERBS, make_experiment
+from rpdhmm.experiments.paper import run_experiment
 from rpdhmm.learner import LearnerConfig
 
 SEED = 0
@@ -131,7 +132,7 @@ def test_top_level_help_lists_the_subcommands(capsys):
 
 
 def test_simulate_writes_the_documented_datasets(data):
-    exp = rpdhmm.make_experiment(SEED)
+    exp = make_experiment(SEED)
     ta9 = rpdhmm.load_dataset(data / "TA-9")
     ra5 = rpdhmm.load_dataset(data / "RA-5")
     assert [d.id for d in ta9] == [d.id for d in exp.ta9]
@@ -168,7 +169,7 @@ def test_train_prints_the_learning_report(work, data, capsys):
     assert code == 0 and err == ""
     lines = out.splitlines()
     assert lines[0].split()[:6] == ["verb", "demos", "type", "states", "seconds", "refs"]
-    for verb in rpdhmm.VERBS:
+    for verb in VERBS:
         row = next(ln for ln in lines if ln.startswith(verb + " "))
         cells = row.split()
         assert cells[1] == "2" and cells[2] in ("C1", "C2", "C3", "C4") and cells[3] == "6"
@@ -304,7 +305,7 @@ def test_evaluate_matches_the_experiment(work, model_path, data, api, capsys):
         assert d == pytest.approx(api.D[verb][TAKE], rel=1e-12), verb
         assert f"{d:.2f}" in out
     assert doc["recognition_accuracy"] == pytest.approx(api.recognition_accuracy)
-    assert doc["references"] == {v: ["ground truth"] for v in rpdhmm.VERBS}
+    assert doc["references"] == {v: ["ground truth"] for v in VERBS}
     assert f"verb recognition {doc['recognised']}/{doc['demonstrations']}" in out
 
 
@@ -316,7 +317,7 @@ def test_evaluate_without_ground_truth_uses_the_best_reference(work, model_path,
     code, out, _ = run(["evaluate", model_path, plain, "--json", work / "plain.json"], capsys)
     assert code == 0 and "recognised" in out
     doc = json.loads((work / "plain.json").read_text(encoding="utf-8"))
-    assert doc["references"] == {v: ["recognised"] for v in rpdhmm.VERBS}
+    assert doc["references"] == {v: ["recognised"] for v in VERBS}
     assert all(np.isfinite(d) and d >= 0 for d in doc["D"].values())
 
 

@@ -551,7 +551,7 @@ def test_scene_file_errors(tmp_path):
 def test_scenes_and_demonstrations_pickle():
     import pickle
 
-    from rpdhmm import make_experiment
+    from rpdhmm.experiments.demonstrator import make_experiment
 
     demo = make_experiment(0).ta9[0]
     again = pickle.loads(pickle.dumps(demo))

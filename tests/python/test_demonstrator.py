@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rpdhmm.data import GroundTruth, load_dataset, load_ground_truth
-from rpdhmm.demonstrator import (
+from rpdhmm.experiments.demonstrator import (
     CLOSER_DISTANCE,
     DESK,
     JUMP_APEX,

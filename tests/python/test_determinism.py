@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import rpdhmm
+from rpdhmm.experiments.demonstrator import make_experiment
 
 
 def test_build_info_names_the_build():
@@ -65,7 +66,7 @@ def test_hmm_results_do_not_depend_on_n_threads(n_threads):
 
 
 def _learn_bytes(executor):
-    experiment = rpdhmm.make_experiment(seed=0)
+    experiment = make_experiment(seed=0)
     demos = [d for d in experiment.training(3) if d.verb in ("raise", "place-on", "move-closer")]
     config = rpdhmm.LearnerConfig(state_counts=(4, 6), search_states=4)
     models, _ = rpdhmm.learn(demos, config=config, executor=executor)

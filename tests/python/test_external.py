@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rpdhmm.baselines import MeanMethod, TPGMMMethod
 from rpdhmm.data import Demonstration, GroundTruth
-from rpdhmm.demonstrator import IMAGE_SIZE, make_experiment
 from rpdhmm.evaluation import generation_error
-from rpdhmm.external import (
+from rpdhmm.experiments.baselines import MeanMethod, TPGMMMethod
+from rpdhmm.experiments.demonstrator import IMAGE_SIZE, make_experiment
+from rpdhmm.experiments.external import (
     DATA_SETS,
     EASY_CLEARANCE,
     MARGIN,
@@ -26,7 +26,7 @@ from rpdhmm.external import (
     make_scenes,
     read_raw,
 )
-from rpdhmm.harness import (
+from rpdhmm.experiments.harness import (
     baseline_table,
     demonstrator_experiment,
     leave_one_out,
@@ -319,7 +319,7 @@ def test_baseline_table_has_rows_columns_and_slots(data_dir):
 @pytest.fixture(scope="module")
 def learned_references(data_dir):
     """(right, total) of the learner's references, learning every set whole."""
-    from rpdhmm.harness import reference_counts
+    from rpdhmm.experiments.harness import reference_counts
 
     return reference_counts(data_dir)
 
@@ -339,7 +339,7 @@ def test_learner_finds_the_target_in_95_percent_of_demonstrations(learned_refere
 
 @pytest.mark.shared_data
 def test_reference_table_prints_every_set_and_the_totals(learned_references):
-    from rpdhmm.harness import reference_table
+    from rpdhmm.experiments.harness import reference_table
 
     text = reference_table(learned_references)
     for name in DATA_SETS:

@@ -130,21 +130,22 @@ def test_parse_int_reads_ascii_integers(text, value):
 # at once, instead of running the whole experiment.
 
 
-@pytest.mark.parametrize("module", ["rpdhmm.experiment", "rpdhmm.baselines"])
-def test_module_command_lines_refuse_non_ascii_seeds(module, capsys):
-    main = __import__(module, fromlist=["main"]).main
+@pytest.mark.parametrize("command", ["paper", "baselines"])
+def test_module_command_lines_refuse_non_ascii_seeds(command, capsys):
+    from rpdhmm.experiments.__main__ import main
+
     with pytest.raises(SystemExit) as info:
-        main(["--seed", "\u0663", "--no-such-option"])
+        main([command, "--seed", "\u0663", "--no-such-option"])
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert "--seed" in err and "digits 0-9" in err and "Traceback" not in err
 
 
 def test_harness_jobs_refuse_full_width_digits(capsys):
-    from rpdhmm.harness import main
+    from rpdhmm.experiments.__main__ import main
 
     with pytest.raises(SystemExit) as info:
-        main(["--jobs", "\uff12", "--no-such-option"])
+        main(["baselines", "--jobs", "\uff12", "--no-such-option"])
     err = capsys.readouterr().err
     assert info.value.code == 2 and "--jobs" in err and "digits 0-9" in err
 

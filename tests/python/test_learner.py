@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import rpdhmm
-from rpdhmm.experiment import format_results, run_experiment
+from rpdhmm.experiments.demonstrator import NATURAL_FRAME, make_experiment
+from rpdhmm.experiments.paper import format_results, run_experiment
 from rpdhmm.learner import LearnerConfig, LearningWarning, default_executor, learn, max_states
 
 SEED = 0
@@ -18,7 +19,7 @@ SEED = 0
 
 @pytest.fixture(scope="module")
 def experiment():
-    return rpdhmm.make_experiment(SEED)
+    return make_experiment(SEED)
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def results(experiment):
 
 
 def test_table_ii_is_recovered_on_ta9(results):
-    assert results.table2 == dict(rpdhmm.NATURAL_FRAME)
+    assert results.table2 == dict(NATURAL_FRAME)
 
 
 def test_references_of_landmark_verbs_are_found(results):

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import rpdhmm
+from rpdhmm.experiments.demonstrator import make_experiment
 
 
 def test_a_million_frames_generate_and_score():
@@ -32,7 +33,7 @@ def test_a_million_frames_generate_and_score():
 
 @pytest.fixture(scope="module")
 def place_on():
-    experiment = rpdhmm.make_experiment(seed=0)
+    experiment = make_experiment(seed=0)
     demos = [d for d in experiment.training(3) if d.verb == "place-on"]
     config = rpdhmm.LearnerConfig(state_counts=(6,), search_states=6)
     models, _ = rpdhmm.learn(demos, config=config, executor="serial")

@@ -2,7 +2,7 @@
 
 One real ``python -m rpdhmm demo`` run on a small configuration (TA-2 and
 TA-4, state counts 6 and 10) is shared by the module; its ``results.json``
-and ``report.md`` are compared with :func:`rpdhmm.experiment.run_experiment`
+and ``report.md`` are compared with :func:`rpdhmm.experiments.paper.run_experiment`
 on the same seed, sizes and configuration.
 """
 
@@ -21,8 +21,10 @@ import numpy as np
 import pytest
 
 import rpdhmm
-from rpdhmm import figures, report
-from rpdhmm.experiment import run_experiment
+from rpdhmm import plotting
+from rpdhmm.experiments import figures, report
+from rpdhmm.experiments.demonstrator import NATURAL_FRAME, make_experiment
+from rpdhmm.experiments.paper import run_experiment
 from rpdhmm.learner import LearnerConfig
 
 SEED = 3
@@ -134,7 +136,7 @@ def test_report_md_carries_the_numbers(markdown, results, timings, api):
         assert row in markdown, row
     for verb, r in api.reports[Lmax].items():
         assert re.search(rf"\| {re.escape(verb)} \| {r.chosen_type} \| "
-                         rf"{rpdhmm.NATURAL_FRAME[verb]} \| (yes|\*\*no\*\*) \| {r.n_states} \|",
+                         rf"{NATURAL_FRAME[verb]} \| (yes|\*\*no\*\*) \| {r.n_states} \|",
                          markdown), verb
         d = api.D_variants[verb]
         assert (f"| {verb} | {r.chosen_type} | " + " | ".join(
@@ -149,7 +151,7 @@ def test_report_md_carries_the_numbers(markdown, results, timings, api):
 
 
 def test_table_i_counts_come_from_the_data(markdown):
-    exp = rpdhmm.make_experiment(SEED)
+    exp = make_experiment(SEED)
     for L in SIZES:
         demos = exp.training(L)
         objs = np.mean([len(d.scene.objects) for d in demos])
@@ -160,7 +162,7 @@ def test_table_i_counts_come_from_the_data(markdown):
 
 def test_fig7_numbers_are_the_models(results, api):
     f7 = results["fig7"]
-    exp = rpdhmm.make_experiment(SEED)
+    exp = make_experiment(SEED)
     demo = next(d for d in exp.test if d.id == f7["demonstration"])
     assert demo.verb == "place-on" and demo.trajector == f7["trajector"]
     assert set(f7["by_L"]) == {str(L) for L in SIZES if L in report.FIG7_SIZES}
@@ -278,7 +280,7 @@ def _check_axes(fig, image_plane: bool = False) -> None:
 def _fig7_place_on(api):
     """Fig. 7's RA-5 place-on demonstration, its request and the trajectory
     generated for it at every training-set size."""
-    exp = rpdhmm.make_experiment(SEED)
+    exp = make_experiment(SEED)
     demo, req = next((d, r) for d, r in zip(exp.test, exp.requests) if d.verb == "place-on")
     gen = {L: api.models[L].generate(req.scene, "place-on", req.trajector,
                                      report.request_reference(api.models[L], "place-on",
@@ -290,11 +292,11 @@ def _fig7_place_on(api):
 def test_figure_functions_label_every_axis(api, tmp_path):
     Lmax = max(SIZES)
     model = api.models[Lmax]
-    fig = figures.output_densities(model["place-on"])
+    fig = plotting.output_densities(model["place-on"])
     _check_axes(fig)
     assert [a.get_label() == "<colorbar>" for a in fig.axes] == [False] * 3 + [True]
     reports = api.reports[Lmax]
-    fig = figures.type_scores({v: r.type_scores for v, r in reports.items()},
+    fig = plotting.type_scores({v: r.type_scores for v, r in reports.items()},
                               {v: r.chosen_type for v, r in reports.items()})
     _check_axes(fig)
     assert sum(1 for a in fig.axes if a.get_visible() and a.axison) == 7
@@ -307,9 +309,9 @@ def test_figure_functions_label_every_axis(api, tmp_path):
     _check_axes(fig, image_plane=True)
     assert sum(1 for a in fig.axes if a.get_visible()) == len(report.FIG8_REQUESTS) + 1
     _check_axes(figures.error_vs_size(api.D))
-    fig = figures.generated_trajectory(report.FIG8_SCENE, gen8[0], "obj3", "obj2")
+    fig = plotting.generated_trajectory(report.FIG8_SCENE, gen8[0], "obj3", "obj2")
     _check_axes(fig, image_plane=True)
-    path = figures.save(fig, tmp_path / "one.png")
+    path = plotting.save(fig, tmp_path / "one.png")
     non_white, colours = _png_content(path)
     assert non_white > 0.04 and colours > 100
 
@@ -322,11 +324,11 @@ def test_fig8_jumps_over_either_landmark_to_opposite_sides(api):
 
 
 def test_ellipse_of_a_covariance():
-    w, h, ang = figures.ellipse_1sigma(np.diag([9.0, 4.0]))
+    w, h, ang = plotting.ellipse_1sigma(np.diag([9.0, 4.0]))
     assert (w, h) == pytest.approx((6.0, 4.0)) and math.isclose(abs(ang) % 180, 0, abs_tol=1e-9)
     c, s = math.cos(0.5), math.sin(0.5)
     R = np.array([[c, -s], [s, c]])
-    w, h, ang = figures.ellipse_1sigma(R @ np.diag([16.0, 1.0]) @ R.T)
+    w, h, ang = plotting.ellipse_1sigma(R @ np.diag([16.0, 1.0]) @ R.T)
     assert (w, h) == pytest.approx((8.0, 2.0))
     assert math.radians(ang) % math.pi == pytest.approx(0.5)
 
@@ -342,7 +344,7 @@ def test_run_demo_refuses_bad_sizes(tmp_path):
 
 
 def _all_figures(api) -> dict:
-    """Every figure of rpdhmm.figures, drawn from the small experiment."""
+    """Every figure of rpdhmm.experiments.figures, drawn from the small experiment."""
     Lmax = max(SIZES)
     model = api.models[Lmax]
     reports = api.reports[Lmax]
@@ -350,15 +352,15 @@ def _all_figures(api) -> dict:
     gen8 = [model.generate(report.FIG8_SCENE, v, t, report.request_reference(model, v, r),
                            samples=2, seed=1) for v, t, r in report.FIG8_REQUESTS]
     return {
-        "fig5": figures.output_densities(model["place-on"]),
-        "fig6": figures.type_scores({v: r.type_scores for v, r in reports.items()},
+        "fig5": plotting.output_densities(model["place-on"]),
+        "fig6": plotting.type_scores({v: r.type_scores for v, r in reports.items()},
                                     {v: r.chosen_type for v, r in reports.items()}),
         "fig7": figures.training_sizes(req.scene, req.trajector, req.reference,
                                        demo.trajectory, gen),
         "fig8": figures.combinations(report.FIG8_SCENE, report.FIG8_REQUESTS, gen8),
         "fig9": figures.error_vs_size(api.D),
-        "generated": figures.generated_trajectory(report.FIG8_SCENE, gen8[0], "obj3", "obj2"),
-        "frames": figures.frame_types(),
+        "generated": plotting.generated_trajectory(report.FIG8_SCENE, gen8[0], "obj3", "obj2"),
+        "frames": plotting.frame_types(),
     }
 
 
@@ -392,7 +394,7 @@ def test_fig6_penalised_bars_differ_from_raw_ones_and_the_legend_is_true(api):
         _type_scores(False),
         _type_scores(True),
     ):
-        fig = figure_checks.render(figures.type_scores(scores, chosen))
+        fig = figure_checks.render(plotting.type_scores(scores, chosen))
         assert figure_checks.untrue_legend_entries(fig) == []
         panels = [ax for ax in fig.axes if ax.get_visible() and ax.axison]
         assert len(panels) == len(scores)
@@ -441,7 +443,7 @@ def test_the_band_spans_one_standard_deviation_across_the_path():
     g = rpdhmm.Generated(x, np.tile(np.eye(2) * sigma**2, (T, 1, 1)), np.empty((0, T, 2)),
                          verb="slide")
     scene = rpdhmm.Scene({"cup": x[0], "box": [160.0, 60.0]})
-    fig = figure_checks.render(figures.generated_trajectory(scene, g, "cup"))
+    fig = figure_checks.render(plotting.generated_trajectory(scene, g, "cup"))
     ax = fig.axes[0]
     (band,) = _band(ax)
     ext = band.get_window_extent().transformed(ax.transData.inverted())
@@ -453,7 +455,7 @@ def test_the_band_spans_one_standard_deviation_across_the_path():
 
 def test_fig5_marks_the_frame_origin(api):
     model = api.models[max(SIZES)]["place-on"]
-    fig = figure_checks.render(figures.output_densities(model))
+    fig = figure_checks.render(plotting.output_densities(model))
     labels = figure_checks.legend_labels(fig)
     assert any(lb.startswith("origin") for lb in labels), labels
     assert figure_checks.untrue_legend_entries(fig) == []
@@ -462,7 +464,7 @@ def test_fig5_marks_the_frame_origin(api):
 def test_frame_types_figure_draws_the_library_frames():
     scene = rpdhmm.Scene({"cup": [80.0, 140.0], "box": [190.0, 70.0]})
     other = np.array([255.0, 40.0])
-    fig = figure_checks.render(figures.frame_types(scene, "cup", "box", other_start=other))
+    fig = figure_checks.render(plotting.frame_types(scene, "cup", "box", other_start=other))
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert [ax.get_title().split(":")[0] for ax in panels] == ["C1", "C2", "C3", "C4"]
     for ax, kind in zip(panels, ("C1", "C2", "C3", "C4")):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import rpdhmm
+from rpdhmm.experiments.demonstrator import make_experiment
 
 THREADS = 4
 ROUNDS = 3
@@ -92,7 +93,7 @@ def test_frames_from_threads(data):
 
 
 def test_learner_on_a_thread_pool_equals_serial():
-    experiment = rpdhmm.make_experiment(seed=0)
+    experiment = make_experiment(seed=0)
     demos = [d for d in experiment.training(3) if d.verb in ("raise", "place-on")]
     config = rpdhmm.LearnerConfig(state_counts=(4, 6), search_states=4)
     serial, _ = rpdhmm.learn(demos, config=config, executor="serial")

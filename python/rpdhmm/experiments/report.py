@@ -1,8 +1,8 @@
 """The main job's report: the paper's whole experiment on the embedded demonstrator.
 
 :func:`run_demo` learns every verb from TA-2 ... TA-9, evaluates on RA-5
-(:func:`rpdhmm.experiment.run_experiment`), draws the paper's figures from the
-models it learned (:mod:`rpdhmm.figures`; nothing is trained twice), executes
+(:func:`rpdhmm.experiments.paper.run_experiment`), draws the paper's figures from the
+models it learned (:mod:`rpdhmm.experiments.figures`; nothing is trained twice), executes
 one generated trajectory on the PA-10 (:mod:`rpdhmm.robot`, when Pinocchio is
 installed) and writes into one directory
 
@@ -30,14 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__, figures
-from ._io import atomic_write_text
-from .data import Scene
+from .. import __version__
+from .._io import atomic_write_text
+from ..data import Scene
+from ..evaluation import generation_error
+from ..learner import LearnerConfig
+from ..model import Model
+from . import figures
 from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Experiment, make_experiment
-from .evaluation import generation_error
-from .experiment import ExperimentResults, request_reference, run_experiment
-from .learner import LearnerConfig
-from .model import Model
+from .paper import ExperimentResults, request_reference, run_experiment
 
 __all__ = [
     "FIG7_SIZES",
@@ -142,7 +143,8 @@ def to_markdown(blocks: Sequence[Block]) -> str:
         elif isinstance(b, Image):
             out += [f"![{b.alt}]({b.path})", "", b.caption, ""]
         else:
-            raise TypeError(f"rpdhmm.report.to_markdown: unknown block {type(b).__name__}")
+            raise TypeError("rpdhmm.experiments.report.to_markdown: unknown block "
+                            f"{type(b).__name__}")
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -201,7 +203,7 @@ def to_html(blocks: Sequence[Block], title: str) -> str:
             out.append(f'<figure><img src="{html.escape(b.path)}" alt="{html.escape(b.alt)}">'
                        f"<figcaption>{_inline_html(b.caption)}</figcaption></figure>")
         else:
-            raise TypeError(f"rpdhmm.report.to_html: unknown block {type(b).__name__}")
+            raise TypeError(f"rpdhmm.experiments.report.to_html: unknown block {type(b).__name__}")
     out += ["</body>", "</html>"]
     return "\n".join(out) + "\n"
 
@@ -230,7 +232,7 @@ def execute_on_robot(points: np.ndarray, out_dir: Path | None = None,
     into ``out_dir`` when given.
     """
     try:
-        from . import robot
+        from .. import robot
     except ImportError as err:
         return {"available": False, "reason": str(err)}
     arm = robot.load_robot("pa10")
@@ -354,7 +356,7 @@ def _num(x: Any) -> float | None:
 
 
 def _render(kind: str, path: str, kwargs: dict[str, Any]) -> str:
-    """Draw one figure of :mod:`rpdhmm.figures` and write it to ``path`` (a
+    """Draw one figure of :mod:`rpdhmm.experiments.figures` and write it to ``path`` (a
     job for a process pool: a scene travels as a plain dict)."""
     fn = {"fig5": figures.output_densities, "fig6": figures.type_scores,
           "fig7": figures.training_sizes, "fig8": figures.combinations,
@@ -382,7 +384,7 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     the work advances; ``robot=False`` leaves out the robot section's
     computation (the section then says so).
     """
-    from .learner import SerialExecutor, default_executor, kill_workers
+    from ..learner import SerialExecutor, default_executor, kill_workers
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -539,7 +541,8 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
         Paragraph(f"rpdhmm {__version__}, demonstrator seed {res.seed}. Reproduces the "
                   "experiment of Sugiura, Iwahashi and Kashioka, \"Motion Generation by "
                   "Reference-Point-Dependent Trajectory HMMs\" (IROS 2011), Sec. V-VI, with "
-                  "the embedded demonstrator (`rpdhmm.demonstrator`) standing in for the "
+                  "the embedded demonstrator (`rpdhmm.experiments.demonstrator`) standing in "
+                  "for the "
                   f"paper's Subject A: learn seven verbs from TA-{Lmin} ... TA-{Lmax}, "
                   "evaluate on RA-5. Every number below is computed by this run; the "
                   "paper's values are quoted beside them where it gives them. The same "

@@ -74,11 +74,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from ._validation import fail
-from .data import DEFAULT_CENTER, Demonstration, GroundTruth, Scene
+from .._validation import fail
+from ..data import DEFAULT_CENTER, Demonstration, GroundTruth, Scene
+from ..evaluation import resample
+from ..frames import make_frame, to_intrinsic
 from .demonstrator import IMAGE_SIZE
-from .evaluation import resample
-from .frames import make_frame, to_intrinsic
 
 __all__ = [
     "DATA_SETS",

@@ -72,7 +72,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .data import (
+from ..data import (
     DEFAULT_CENTER,
     Demonstration,
     GenerationRequest,
@@ -417,7 +417,8 @@ class Demonstrator:
             )
         if trajector not in scene.objects:
             raise ValueError(
-                f"{where}: field 'trajector': expected one of {list(scene.objects)}, got {trajector!r}"
+                f"{where}: field 'trajector': expected one of {list(scene.objects)}, "
+                f"got {trajector!r}"
             )
         if verb in LANDMARK_VERBS:
             others = [k for k in scene.objects if k != trajector]
@@ -435,7 +436,8 @@ class Demonstrator:
         else:
             if landmark is not None:
                 raise ValueError(
-                    f"{where}: field 'landmark': expected None for {verb!r} ({NATURAL_FRAME[verb]}, "
+                    f"{where}: field 'landmark': expected None for {verb!r} "
+                    f"({NATURAL_FRAME[verb]}, "
                     f"relative to the trajector's start), got {landmark!r}"
                 )
             lm = None
@@ -448,7 +450,8 @@ class Demonstrator:
                     verb, trajector, frames, scene.replace_object(trajector, frames[0]), id=id
                 )
         raise ValueError(
-            f"{where}: verb {verb!r}, trajector {trajector!r}, landmark {landmark!r}: expected a placement "
+            f"{where}: verb {verb!r}, trajector {trajector!r}, landmark {landmark!r}: "
+            "expected a placement "
             f"that leaves room for the motion inside the {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} image, "
             f"got none in {_ATTEMPTS} attempts"
         )
@@ -477,7 +480,8 @@ class Demonstrator:
                 break
         else:
             raise ValueError(
-                f"{where}: field 'n_objects': expected a number of objects that fits on the desk for "
+                f"{where}: field 'n_objects': expected a number of objects that fits on the "
+                "desk for "
                 f"{verb!r}, got {n_objects} (no placement found in {_ATTEMPTS} attempts)"
             )
         p, lm, distractors = placed

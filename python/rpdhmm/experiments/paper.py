@@ -14,12 +14,11 @@ Learn every verb from TA-2 ... TA-9 (Table I), then on the test set RA-5
   anchoring "origin", pin "state" and no start frame is the paper's plain
   generation.
 
-``python -m rpdhmm.experiment`` prints the tables.
+``python -m rpdhmm.experiments paper`` prints the tables.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from collections.abc import Sequence
@@ -28,11 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from ._inputs import int_argument
+from ..evaluation import generation_error
+from ..learner import LearnerConfig, VerbReport, learn
+from ..model import Model
 from .demonstrator import NATURAL_FRAME, VERBS, Experiment, make_experiment
-from .evaluation import generation_error
-from .learner import LearnerConfig, VerbReport, learn
-from .model import Model
 
 __all__ = ["ExperimentResults", "format_results", "run_experiment"]
 
@@ -201,18 +199,3 @@ def format_results(res: ExperimentResults) -> str:
               f"{100 * res.recognition_accuracy:.1f} %.",
               f"Total time: {res.total_seconds:.1f} s."]
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m rpdhmm.experiment", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
-    ap.add_argument("--serial", action="store_true", help="run the jobs in this process")
-    args = ap.parse_args(argv)
-    res = run_experiment(seed=args.seed, executor="serial" if args.serial else None)
-    print(format_results(res))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

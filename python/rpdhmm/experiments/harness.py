@@ -1,7 +1,7 @@
 """Evaluation harness: leave-one-out on external data sets, the demonstrator's
 experiment, and the baseline table.
 
-Any method with the interface of :class:`rpdhmm.baselines.GivenFrameMethod`
+Any method with the interface of :class:`rpdhmm.experiments.baselines.GivenFrameMethod`
 plugs in:
 
 * ``fit(demos, references)`` -- one verb's demonstrations and, for a
@@ -25,12 +25,10 @@ generated trajectory to the held-out one's length.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import functools
 import math
 import os
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -39,12 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from ._inputs import int_argument
-from ._validation import _describe, fail
+from .._validation import _describe, fail
+from ..data import Demonstration, GroundTruth
+from ..evaluation import generation_error
 from .baselines import DMPMethod, MeanMethod, MissingDependencyError, TPGMMMethod
-from .data import Demonstration, GroundTruth
 from .demonstrator import VERBS, Experiment, make_experiment
-from .evaluation import generation_error
 from .external import DATA_SETS, PLACEMENTS, load_external
 
 __all__ = [
@@ -55,7 +52,6 @@ __all__ = [
     "demonstrator_experiment",
     "external_leave_one_out",
     "leave_one_out",
-    "main",
     "reference_counts",
     "reference_table",
     "train_and_test",
@@ -92,7 +88,7 @@ class RpdhmmMethod:
         self._report = None
 
     def fit(self, demos: Sequence[Demonstration], references: Sequence[str] | None = None):
-        from .learner import learn
+        from ..learner import learn
 
         verbs = {d.verb for d in demos}
         if len(verbs) != 1:
@@ -109,7 +105,7 @@ class RpdhmmMethod:
         return list(self._report.references)
 
     def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
-        from .experiment import REFERENCE_FREE_FALLBACK
+        from .paper import REFERENCE_FREE_FALLBACK
 
         if self._model is None:
             fail("RpdhmmMethod.generate", "self", "a fitted method", "an unfitted one")
@@ -368,7 +364,7 @@ def external_leave_one_out(
     reference_at_generation: str = "true",
 ) -> dict[str, EvaluationResult]:
     """Leave-one-out on every external data set of ``names``
-    (:func:`rpdhmm.external.load_external`)."""
+    (:func:`rpdhmm.experiments.external.load_external`)."""
     out = {}
     for name in names:
         es = load_external(name, data_dir, placement=placement, seed=seed)
@@ -527,7 +523,7 @@ def reference_counts(
 ) -> dict[tuple[str, str], tuple[int, int]]:
     """(set, placement) -> (right, total): the references the learner finds
     when it learns each whole external data set (every demonstration)."""
-    from .learner import learn
+    from ..learner import learn
 
     out = {}
     for name in names:
@@ -554,70 +550,3 @@ def reference_table(counts: Mapping[tuple[str, str], tuple[int, int]]) -> str:
         f"{tot[p][0]}/{tot[p][1]} ({100.0 * tot[p][0] / tot[p][1]:.1f} %)" for p in PLACEMENTS)
         + " |")
     return "\n".join(lines) + "\n"
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Print :func:`baseline_table` (``python -m rpdhmm.baselines``)."""
-    parser = argparse.ArgumentParser(
-        prog="python -m rpdhmm.baselines",
-        description="Print the given-frame baseline table (markdown).",
-    )
-    parser.add_argument(
-        "--data",
-        type=Path,
-        default=None,
-        help="folder with the external data sets (default: $RPDHMM_SHARED/data or ../shared/data)",
-    )
-    parser.add_argument(
-        "--seed", type=int_argument, default=0, help="distractor and demonstrator seed (default 0)"
-    )
-    parser.add_argument(
-        "--sets",
-        nargs="+",
-        choices=DATA_SETS,
-        default=list(DATA_SETS),
-        help="external data sets to run",
-    )
-    parser.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
-    parser.add_argument(
-        "--jobs", type=int_argument, default=1,
-        help="processes for the leave-one-out folds (default 1: all in this process)",
-    )
-    parser.add_argument(
-        "--references", action="store_true",
-        help="instead: the references the learner finds learning each whole external data set",
-    )
-    args = parser.parse_args(argv)
-    if args.jobs < 1:
-        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
-    data = args.data if args.data is not None else default_data_dir()
-    if data is not None and not Path(data).is_dir():
-        parser.error(f"--data {data}: not a directory")
-    if args.references:
-        if data is None:
-            parser.error("--references needs the external data sets (--data DIR)")
-        print(reference_table(reference_counts(data, seed=args.seed, names=args.sets)))
-        return 0
-    executor = None
-    if args.jobs > 1:
-        from .learner import default_executor
-
-        executor = default_executor(args.jobs)
-    try:
-        table = baseline_table(
-            data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator,
-            executor=executor,
-        )
-    except BaseException:
-        if executor is not None:  # interrupted or failed: stop the workers now
-            executor.kill_workers()
-        raise
-    finally:
-        if executor is not None:
-            executor.shutdown()
-    print(table)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

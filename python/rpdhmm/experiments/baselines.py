@@ -2,7 +2,7 @@
 
 Each peer is told which object a demonstration refers to (the *true*
 reference); rpdhmm has to find it.  They serve as baselines in the
-leave-one-out evaluation of :mod:`rpdhmm.harness`.
+leave-one-out evaluation of :mod:`rpdhmm.experiments.harness`.
 
 * :class:`TPGMM` -- task-parameterised Gaussian mixture model with Gaussian
   mixture regression (Calinon, "A tutorial on task-parameterized movement
@@ -52,16 +52,15 @@ the time row of ``A`` equal to 1 and of ``b`` equal to 0).  A component
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from ._validation import _describe, as_array, as_trajectory, check_positive_int, fail
-from .data import Demonstration, Scene
-from .evaluation import resample
-from .frames import Frame, make_frame, to_intrinsic, to_world
+from .._validation import _describe, as_array, as_trajectory, check_positive_int, fail
+from ..data import Demonstration, Scene
+from ..evaluation import resample
+from ..frames import Frame, make_frame, to_intrinsic, to_world
 
 __all__ = [
     "REFERENCE_TYPES",
@@ -717,15 +716,3 @@ class DMPMethod(_GivenFrame):
         t, y = self.dmp_.open_loop()
         y = np.asarray(y)[np.asarray(t) <= 1.0 + 0.5 / (self.n_samples_ - 1)]
         return to_world(resample(y, n), ref)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m rpdhmm.baselines``: print the baseline table (see
-    :func:`rpdhmm.harness.main`)."""
-    from .harness import main as harness_main
-
-    return harness_main(argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,100 @@
+"""``python -m rpdhmm.experiments``: the paper's experiment and the baseline table."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .._inputs import int_argument
+
+
+def _paper(args: argparse.Namespace) -> int:
+    from .paper import format_results, run_experiment
+
+    res = run_experiment(seed=args.seed, executor="serial" if args.serial else None)
+    print(format_results(res))
+    return 0
+
+
+def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from .harness import baseline_table, default_data_dir, reference_counts, reference_table
+
+    if args.jobs < 1:
+        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    data = args.data if args.data is not None else default_data_dir()
+    if data is not None and not Path(data).is_dir():
+        parser.error(f"--data {data}: not a directory")
+    if args.references:
+        if data is None:
+            parser.error("--references needs the external data sets (--data DIR)")
+        print(reference_table(reference_counts(data, seed=args.seed, names=args.sets)))
+        return 0
+    executor = None
+    if args.jobs > 1:
+        from ..learner import default_executor
+
+        executor = default_executor(args.jobs)
+    try:
+        table = baseline_table(
+            data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator,
+            executor=executor,
+        )
+    except BaseException:
+        if executor is not None:  # interrupted or failed: stop the workers now
+            executor.kill_workers()
+        raise
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    print(table)
+    return 0
+
+
+def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
+    from .external import DATA_SETS
+
+    parser = argparse.ArgumentParser(
+        prog="python -m rpdhmm.experiments",
+        description="The paper's experiment on the embedded demonstrator, and the comparison "
+                    "with the peers given the true frame.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{paper,baselines}")
+    paper = sub.add_parser(
+        "paper", help="Table II, the references, D against L and recognition (Sec. V-VI)",
+        description="Learn every verb from TA-2 ... TA-9 of the embedded demonstrator and print "
+                    "Table II, the references, D against L, recognition and the generation "
+                    "variants at L = 9.")
+    paper.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
+    paper.add_argument("--serial", action="store_true", help="run the jobs in this process")
+    base = sub.add_parser(
+        "baselines", help="the given-frame baseline table (markdown)",
+        description="Print the given-frame baseline table (markdown): leave-one-out on the "
+                    "external data sets and train/test on the demonstrator.")
+    base.add_argument(
+        "--data", type=Path, default=None,
+        help="folder with the external data sets (default: $RPDHMM_SHARED/data or ../shared/data)")
+    base.add_argument("--seed", type=int_argument, default=0,
+                      help="distractor and demonstrator seed (default 0)")
+    base.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
+                      help="external data sets to run")
+    base.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
+    base.add_argument("--jobs", type=int_argument, default=1,
+                      help="processes for the leave-one-out folds (default 1: all in this process)")
+    base.add_argument("--references", action="store_true",
+                      help="instead: the references the learner finds learning each whole "
+                           "external data set")
+    return parser, base
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser, base = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "paper":
+        return _paper(args)
+    return _baselines(args, base)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
