@@ -29,26 +29,16 @@ iteration on one core at N = 10.
 
 from __future__ import annotations
 
+import argparse
 import os
+import platform
+import time
+import warnings
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import _setup  # noqa: F401  (one BLAS thread, the source checkout when not installed)
+import numpy as np
 
-import argparse  # noqa: E402
-import platform  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-import warnings  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-try:
-    import rpdhmm  # noqa: F401
-except ImportError:  # running from a source checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
-
-from rpdhmm import LeftToRightHMM, features  # noqa: E402
+from rpdhmm import LeftToRightHMM, features
 
 SEED = 20110925
 TARGET_RATIO = 20.0

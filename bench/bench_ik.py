@@ -50,30 +50,19 @@ results.
 
 from __future__ import annotations
 
+import argparse
+import contextlib
+import importlib.metadata
 import os
+import platform
+import time
+from dataclasses import dataclass
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+import _setup  # noqa: F401  (one BLAS thread, the source checkout when not installed)
+import numpy as np
+import pinocchio as pin
 
-import argparse  # noqa: E402
-import contextlib  # noqa: E402
-import importlib.metadata  # noqa: E402
-import platform  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-try:
-    import rpdhmm.robot  # noqa: F401
-except ImportError:  # running from a source checkout
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "python"))
-
-import pinocchio as pin  # noqa: E402
-
-from rpdhmm.robot import (  # noqa: E402
+from rpdhmm.robot import (
     IKOptions,
     RobotDataMissingError,
     default_calibration,

@@ -54,14 +54,7 @@ def run_bad_input() -> dict:
         proc = subprocess.run(
             [sys.executable, str(TESTS / "badinput.py"), "--category", category, "--timeout",
              "60"], capture_output=True, text=True, env=_env(), timeout=1200, check=False)
-        rows, running = [], ""
-        for line in proc.stdout.splitlines():
-            item = json.loads(line)
-            if "start" in item:
-                running = item["start"]
-            else:
-                rows.append(item)
-                running = ""
+        rows, running = badinput.read_output(proc.stdout)
         statuses = collections.Counter(r["status"] for r in rows)
         kinds = collections.Counter(r["kind"] for r in rows)
         expected = sum(c.category == category for c in badinput.all_cases())

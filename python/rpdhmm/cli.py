@@ -65,7 +65,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from . import __version__
+from ._core import __version__
 from ._io import atomic_write_text, output_target
 from .data import DataError
 

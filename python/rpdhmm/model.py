@@ -497,7 +497,7 @@ class Model:
 
     # ------------------------------------------------------------------ files
     def to_dict(self) -> dict[str, Any]:
-        from . import __version__
+        from ._core import __version__
 
         return {
             "format": MODEL_FORMAT,

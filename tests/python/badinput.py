@@ -1058,13 +1058,20 @@ def _model_case(edit):
     return run
 
 
-def _model_bytes(edit):
+def _edited_bytes(name: str, saved: Callable[[Context], Any], load: Callable[[Path], Any],
+                  edit: Callable[[bytes], bytes]):
+    """A case: ``saved(c)`` written to the scratch file ``name``, its bytes edited
+    by ``edit``, then loaded by ``load``."""
     def run(c):
-        path = c.scratch() / "model.json"
-        c.model.save(path)
+        path = c.scratch() / name
+        saved(c).save(path)
         path.write_bytes(edit(path.read_bytes()))
-        return rpdhmm.Model.load(path)
+        return load(path)
     return run
+
+
+def _model_bytes(edit):
+    return _edited_bytes("model.json", lambda c: c.model, rpdhmm.Model.load, edit)
 
 
 def _register_model_files() -> None:
@@ -1225,12 +1232,7 @@ def _npz_case(edit):
 
 
 def _npz_bytes(edit):
-    def run(c):
-        path = c.scratch() / "hmm.npz"
-        c.hmm.save(path)
-        path.write_bytes(edit(path.read_bytes()))
-        return rpdhmm.LeftToRightHMM.load(path)
-    return run
+    return _edited_bytes("hmm.npz", lambda c: c.hmm, rpdhmm.LeftToRightHMM.load, edit)
 
 
 def _register_hmm_files() -> None:
@@ -3554,6 +3556,20 @@ def _summary(v) -> str:
     if isinstance(v, np.ndarray):
         return f"array {v.shape} {v.dtype}"
     return repr(v)[:120]
+
+
+def read_output(stdout: str) -> tuple[list[dict], str]:
+    """The result rows :func:`main` printed, and the case that was running when
+    the output ended ("" when none was: every announced case reported)."""
+    rows, running = [], ""
+    for line in stdout.splitlines():
+        item = json.loads(line)
+        if "start" in item:
+            running = item["start"]
+        else:
+            rows.append(item)
+            running = ""
+    return rows, running
 
 
 def main(argv: list[str] | None = None) -> int:

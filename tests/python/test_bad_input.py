@@ -4,7 +4,6 @@ the interpreter or hangs (a crash is named by the case that was running)."""
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -39,14 +38,7 @@ def run_category(category: str | None, *extra: str, timeout: float = 300.0):
         args += ["--category", category]
     proc = subprocess.run(args, capture_output=True, text=True, timeout=timeout, env=env,
                           check=False)
-    rows, last = [], ""
-    for line in proc.stdout.splitlines():
-        item = json.loads(line)
-        if "start" in item:
-            last = item["start"]
-        else:
-            rows.append(item)
-            last = ""
+    rows, last = badinput.read_output(proc.stdout)
     return proc.returncode, rows, last, proc.stderr
 
 

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .._core import __version__
 from .._io import atomic_write_text
 from ..data import Scene
 from ..evaluation import generation_error
