@@ -1,4 +1,4 @@
-"""Modules and names that moved in 0.4, kept importable for one release.
+"""Modules and names that moved, kept importable for one release.
 
 ``rpdhmm.demonstrator``, ``rpdhmm.experiment``, ``rpdhmm.harness``,
 ``rpdhmm.baselines``, ``rpdhmm.external``, ``rpdhmm.report`` and
@@ -51,7 +51,7 @@ def _outside_frames() -> int:
 
 
 def _warn(old: str, new: str) -> None:
-    warnings.warn(f"{old} moved to {new} in rpdhmm 0.4; the old name goes in the next release",
+    warnings.warn(f"{old} moved to {new}; the old name goes in the next release",
                   DeprecationWarning, stacklevel=_outside_frames())
 
 
