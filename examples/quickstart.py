@@ -4,9 +4,10 @@ Run: python examples/quickstart.py
 """
 
 import rpdhmm
+from rpdhmm.experiments.demonstrator import make_experiment
 
 # The paper's data sets, simulated: TA-9 has nine demonstrations per verb.
-experiment = rpdhmm.make_experiment(seed=0)
+experiment = make_experiment(seed=0)
 models, reports = rpdhmm.learn(experiment.training(9))
 model = rpdhmm.Model(models)
 for verb, report in reports.items():
