@@ -25,6 +25,7 @@ the drawn artists.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -144,7 +145,8 @@ def _tint(colour, amount: float = 0.55):
     return tuple(rgb + (1.0 - rgb) * amount)
 
 
-def draw_band(ax, x: np.ndarray, cov: np.ndarray, colour, label: str | None = None):
+def draw_band(ax, x: np.ndarray, cov: np.ndarray, colour, label: str | None = None,
+              unit: str = "px"):
     """The 1-σ band of a trajectory: the union of the 1-σ ellipses of every
     frame's position covariance, one opaque light patch under the trajectory.
     Its label (default) gives the largest standard deviation, so a band
@@ -161,7 +163,9 @@ def draw_band(ax, x: np.ndarray, cov: np.ndarray, colour, label: str | None = No
         paths.append(e.get_patch_transform().transform_path(e.get_path()))
     sigma = _largest_sigma(cov)
     if label is None:
-        label = f"1-σ band (largest σ {sigma:.1f} px)"
+        # pixels read well with one decimal; other units (3-D data) with 3 digits
+        label = (f"1-σ band (largest σ {sigma:.1f} {unit})" if unit
+                 else f"1-σ band (largest σ {sigma:.3g})")
     patch = PathPatch(MplPath.make_compound_path(*paths), fc=_tint(colour), ec="none",
                       lw=0, zorder=1.6, label=label)
     ax.add_patch(patch)
@@ -179,13 +183,13 @@ def _largest_sigma(cov: np.ndarray) -> float:
 
 def draw_generated(ax, g: Generated, colour: str, label: str, *, ellipses: int = 0,
                    samples: bool = True, lw: float = 2.0, band: bool = False,
-                   samples_label: str | None = None) -> None:
+                   samples_label: str | None = None, unit: str = "px") -> None:
     """A generated trajectory: with ``band`` its 1-σ band, samples (thin; the
     first one carries ``samples_label``), ``ellipses`` 1-σ position ellipse
     outlines spread along it, the mean (thick) and its end point."""
     x = g.trajectory
     if band:
-        draw_band(ax, x, g.covariance, colour)
+        draw_band(ax, x, g.covariance, colour, unit=unit)
     if samples:
         for i, s in enumerate(g.samples):
             ax.plot(s[:, 0], s[:, 1], "-", color=colour, lw=0.6, alpha=0.6, zorder=2,
@@ -378,30 +382,87 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
                          reference: str | None = None, title: str | None = None):
     """One generated trajectory in its scene, with samples and its 1-σ band.
 
-    The view is the 320 x 240 image plane, widened when the trajectory or
-    the objects leave it; only m = 2.
+    m = 2: the view is the 320 x 240 image plane, widened when the trajectory
+    or the objects leave it. m = 3: three orthographic views of the world
+    (top x-y, front x-z and side y-z, z up), each with the objects, the
+    samples and the band of the position covariance projected on its plane.
     """
-    if g.trajectory.shape[1] != 2:
+    m = g.trajectory.shape[1]
+    if m not in (2, 3):
         raise ValueError("rpdhmm.plotting.generated_trajectory: argument 'g': expected a "
-                         f"2-D trajectory, got m = {g.trajectory.shape[1]}")
-    fig = _figure(figsize=(7.2, 5.8), layout="constrained")
-    ax = fig.subplots()
+                         f"2-D or 3-D trajectory, got m = {m}")
+    if scene.m != m:
+        raise ValueError("rpdhmm.plotting.generated_trajectory: argument 'scene': expected a "
+                         f"{m}-D scene like the trajectory, got m = {scene.m}")
     roles = {trajector: "trajector"}
     if reference and reference in scene.objects and reference != trajector:
         roles[reference] = "landmark"
-    draw_scene(ax, scene, roles)
     label = g.verb or "generated"
+    samples_label = f"{len(g.samples)} samples" if len(g.samples) else None
+    heading = (f"{label}: trajector {trajector}" + (f", reference {reference}" if reference else "")
+               + f" ({len(g.trajectory)} frames)")
+    if m == 3:
+        return _generated_views(scene, g, roles, label, samples_label, title or heading)
+    fig = _figure(figsize=(7.2, 5.8), layout="constrained")
+    ax = fig.subplots()
+    draw_scene(ax, scene, roles)
     draw_generated(ax, g, "#2ca02c", f"{label} (mean)", band=True, lw=1.2,
-                   samples_label=f"{len(g.samples)} samples" if len(g.samples) else None)
+                   samples_label=samples_label)
     _image_axes(ax, points=[g.trajectory, *g.samples, *scene.objects.values()])
+    _mean_first_legend(ax, loc="upper right")
+    ax.set_title(title or heading, fontsize=10)
+    return fig
+
+
+def _mean_first_legend(ax, **kw) -> None:
     handles, labels = ax.get_legend_handles_labels()
     order = sorted(range(len(labels)), key=lambda i: (not labels[i].endswith("(mean)"),
                                                        "samples" in labels[i]))
-    ax.legend([handles[i] for i in order], [labels[i] for i in order], loc="upper right",
-              fontsize=8)
-    ax.set_title(title or f"{label}: trajector {trajector}"
-                 + (f", reference {reference}" if reference else "")
-                 + f" ({len(g.trajectory)} frames)", fontsize=10)
+    ax.legend([handles[i] for i in order], [labels[i] for i in order], fontsize=8, **kw)
+
+
+#: the orthographic views of a 3-D result: (title, world axes drawn as x and y)
+VIEWS_3D = (("top view (x, y)", (0, 1)), ("front view (x, z)", (0, 2)),
+            ("side view (y, z)", (1, 2)))
+_AXIS_NAMES = ("x", "y", "z (up)")
+
+
+def _projected(g: Generated, axes: tuple[int, int]) -> Generated:
+    ix = np.array(axes)
+    return dataclasses.replace(
+        g, trajectory=g.trajectory[:, ix], covariance=g.covariance[:, ix][:, :, ix],
+        samples=g.samples[..., ix] if len(g.samples) else g.samples)
+
+
+def _plane_axes(ax, axes: tuple[int, int], title: str, points: Sequence[np.ndarray]) -> None:
+    """Equal scales, padded to show ``points`` (already projected)."""
+    pts = np.vstack([np.asarray(p, dtype=float).reshape(-1, 2) for p in points if np.size(p)])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    pad = 0.08 * max(float(np.max(hi - lo)), 1e-9)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(_AXIS_NAMES[axes[0]])
+    ax.set_ylabel(_AXIS_NAMES[axes[1]])
+    ax.grid(alpha=0.25)
+    ax.set_title(title, fontsize=10)
+
+
+def _generated_views(scene: Scene, g: Generated, roles: Mapping[str, str], label: str,
+                     samples_label: str | None, title: str):
+    fig = _figure(figsize=(14.0, 5.0), layout="constrained")
+    panels = fig.subplots(1, 3)
+    for ax, (name, axes) in zip(panels, VIEWS_3D):
+        ix = list(axes)
+        flat = Scene({k: np.asarray(v)[ix] for k, v in scene.objects.items()},
+                     np.asarray(scene.center)[ix])
+        view = _projected(g, axes)
+        draw_scene(ax, flat, roles)
+        draw_generated(ax, view, "#2ca02c", f"{label} (mean)", band=True, lw=1.2,
+                       samples_label=samples_label, unit="")
+        _plane_axes(ax, axes, name, [view.trajectory, *view.samples, *flat.objects.values()])
+    _mean_first_legend(panels[0], loc="best")
+    fig.suptitle(title, fontsize=11)
     return fig
 
 
