@@ -12,9 +12,9 @@ import rpdhmm
 from rpdhmm import plotting
 
 pytest.importorskip("matplotlib")
-import figure_checks  # noqa: E402
+import figure_checks
 
-from rpdhmm.experiments.demonstrator import make_experiment  # noqa: E402
+from rpdhmm.experiments.demonstrator import make_experiment
 
 
 def _band(ax):
@@ -105,7 +105,7 @@ def test_a_3d_model_generates_and_plots_from_the_command_line(tmp_path, capsys):
     code = cli.main(["generate", str(tmp_path / "m.json"), "--scene", str(tmp_path / "scene.json"),
                      "--verb", "place-on", "--trajector", test.trajector, "--reference",
                      landmark, "-o", str(tmp_path / "t.csv"), "--plot", str(tmp_path / "t.png")])
-    out, err = capsys.readouterr()
+    _, err = capsys.readouterr()
     assert code == 0, err
     assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     if os.environ.get("RPDHMM_KEEP_FIGURES"):
