@@ -935,7 +935,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
           f"scale x{jt.time_scale:.3f} ({nominal:.2f} s -> {jt.times[-1]:.2f} s)", file=out)
     wrote = []
     if to_stdout:
-        robot._write_trajectory_csv_to(sys.stdout, jt)
+        robot.trajectory._write_trajectory_csv_to(sys.stdout, jt)
         sys.stdout.flush()
     elif args.output:
         robot.save_trajectory_csv(jt, args.output)
@@ -946,7 +946,8 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     if args.plot:
         from . import plotting
 
-        for name, fn in (("joints", robot.plot_joints), ("tool_path", robot.plot_tool_path)):
+        for name, fn in (("joints", plotting.plot_joints),
+                         ("tool_path", plotting.plot_tool_path)):
             path = f"{args.plot}_{name}.png"
             plotting.save(fn(jt), path)
             wrote.append(path)

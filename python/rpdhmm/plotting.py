@@ -16,6 +16,9 @@ scales, widened when the drawing leaves it.
   and 1-σ band (``rpdhmm generate --plot``).
 - :func:`frame_types` -- the four intrinsic coordinate systems C1-C4 in one
   scene (docs/frames.md).
+- :func:`plot_joints`, :func:`plot_tool_path` -- a robot's joint trajectory
+  (:class:`rpdhmm.robot.JointTrajectory`, ``rpdhmm execute --plot``): the
+  joints over time with their limits, and the tool path against the target.
 
 The paper's experiment adds its own figures (Fig. 7-9) in
 :mod:`rpdhmm.experiments.figures`. A legend lists only what is drawn, and a
@@ -26,6 +29,7 @@ the drawn artists.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -33,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ._io import atomic_write
+from ._validation import _describe, fail
 from .data import Scene
 from .model import Generated, VerbModel
 
@@ -45,6 +50,8 @@ __all__ = [
     "frame_types",
     "generated_trajectory",
     "output_densities",
+    "plot_joints",
+    "plot_tool_path",
     "save",
     "type_scores",
 ]
@@ -502,4 +509,147 @@ def frame_types(scene: Scene | None = None, trajector: str = "cup", reference: s
                loc="outside lower center", ncols=3, fontsize=9)
     fig.suptitle(title or "The intrinsic coordinate systems C1-C4 in one scene: each frame "
                  "puts the same intrinsic point p′ elsewhere", fontsize=11)
+    return fig
+
+
+# ----------------------------------------------------------------------------- the robot
+
+
+def _joint_trajectory(traj: Any, function: str):
+    """``traj`` when it is a :class:`rpdhmm.robot.JointTrajectory`, else TypeError.
+
+    Checked without importing the robot: when :mod:`rpdhmm.robot.trajectory`
+    has not been imported, no JointTrajectory exists."""
+    module = sys.modules.get("rpdhmm.robot.trajectory")
+    if module is None or not isinstance(traj, module.JointTrajectory):
+        fail(function, "traj", "a JointTrajectory (rpdhmm.robot.plan_trajectory)",
+             _describe(traj), TypeError)
+    return traj
+
+
+def plot_joints(traj: Any, path: str | Path | None = None):
+    """The joint angles of a :class:`rpdhmm.robot.JointTrajectory` over time,
+    one panel per joint, with the position limits.
+
+    Each panel spans the angles reached; a limit is drawn (dashed) when it
+    lies within that view, and every panel states its limits and how close
+    the joint came to them. Non-converged waypoints are marked. The legend
+    lists only what is drawn. Returns the matplotlib Figure and writes it to
+    ``path`` when given (format from the suffix, e.g. .png).
+    """
+    traj = _joint_trajectory(traj, "plotting.plot_joints")
+    nq = len(traj.joint_names)
+    ncols = 2 if nq > 3 else 1
+    nrows = -(-nq // ncols)
+    fig = _figure(figsize=(10, 1.9 * nrows + 0.8), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=True)
+    bad = ~traj.converged
+    deg = np.rad2deg
+    entries: dict[str, Any] = {}
+    for j in range(nrows * ncols):
+        ax = axes[j // ncols][j % ncols]
+        if j >= nq:
+            ax.set_visible(False)
+            continue
+        (line,) = ax.plot(traj.times, deg(traj.q[:, j]), color="C0", label="joint angle")
+        entries.setdefault("joint angle", line)
+        span = deg(traj.upper[j] - traj.lower[j])
+        lo_v, hi_v = deg(traj.q[:, j].min()), deg(traj.q[:, j].max())
+        pad = max(0.1 * (hi_v - lo_v), 0.02 * span, 1.0)
+        view = (max(deg(traj.lower[j]), lo_v) - pad - 0.05 * span,
+                min(deg(traj.upper[j]), hi_v) + pad + 0.05 * span)
+        ax.set_ylim(*view)
+        for limit in (deg(traj.lower[j]), deg(traj.upper[j])):
+            if view[0] <= limit <= view[1]:
+                shown = "limits" not in entries
+                hline = ax.axhline(limit, color="C3", ls="--", lw=1,
+                                   label="limits" if shown else "_limit")
+                entries.setdefault("limits", hline)
+        if bad.any():
+            (marks,) = ax.plot(traj.times[bad], deg(traj.q[bad, j]), "x", color="C3",
+                               label="IK not converged")
+            entries.setdefault("IK not converged", marks)
+        ax.set_ylabel(f"{traj.joint_names[j]} [deg]")
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+        margin = deg(min(traj.q[:, j].min() - traj.lower[j], traj.upper[j] - traj.q[:, j].max()))
+        limits = (
+            f"limits ±{deg(traj.upper[j]):.0f}°"
+            if np.isclose(traj.lower[j], -traj.upper[j])
+            else f"limits [{deg(traj.lower[j]):.0f}°, {deg(traj.upper[j]):.0f}°]"
+        )
+        ax.text(
+            0.01,
+            0.95,
+            f"{limits}; closest approach {margin:.0f}° away",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=8,
+            color="C3",
+        )
+    # With sharex only the last row numbers the time axis; a column that ends
+    # a row earlier numbers it on its own last panel.
+    for c in range(ncols):
+        col = [axes[r][c] for r in range(nrows) if r * ncols + c < nq]
+        if col:
+            col[-1].xaxis.set_tick_params(labelbottom=True)
+    order = [k for k in ("joint angle", "limits", "IK not converged") if k in entries]
+    fig.legend([entries[k] for k in order], order, loc="outside lower center",
+               ncols=len(order), fontsize=9)
+    fig.suptitle(
+        f"{traj.robot_name}: joint trajectory ({len(traj.times)} waypoints, "
+        f"time scale x{traj.time_scale:.2f}, peak |qdot|/limit "
+        f"{traj.peak_velocity_ratio:.2f} at the nominal rate)"
+    )
+    if path is not None:
+        save(fig, path)
+    return fig
+
+
+def plot_tool_path(traj: Any, path: str | Path | None = None):
+    """The tool path of a :class:`rpdhmm.robot.JointTrajectory` against its
+    target path: top view, side view, residual.
+
+    Returns the matplotlib Figure and writes it to ``path`` when given.
+    """
+    traj = _joint_trajectory(traj, "plotting.plot_tool_path")
+    fig = _figure(figsize=(13, 4.2), layout="constrained")
+    ax_top, ax_side, ax_err = fig.subplots(1, 3)
+    tg, tp = traj.targets, traj.tool_positions
+    bad = ~traj.converged
+    for ax, (i, j), title in (
+        (ax_top, (0, 1), "top view"),
+        (ax_side, (0, 2), "side view"),
+    ):
+        ax.plot(tg[:, i], tg[:, j], "-", color="C1", lw=3, alpha=0.5, label="target path")
+        ax.plot(tp[:, i], tp[:, j], "-", color="C0", lw=1.2, label="tool path (FK of IK)")
+        ax.plot(tg[0, i], tg[0, j], "o", color="C2", label="start")
+        if bad.any():
+            ax.plot(tg[bad, i], tg[bad, j], "x", color="C3", label="IK not converged")
+        ax.set_xlabel("x [m] (forward)")
+        ax.set_ylabel("y [m] (left)" if j == 1 else "z [m] (up)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    ax_top.legend(fontsize=8, loc="best")
+    err_mm = np.maximum(traj.position_error * 1e3, 1e-12)
+    ax_err.semilogy(traj.times, err_mm, color="C0", label="position residual [mm]")
+    ax_err.semilogy(
+        traj.times,
+        np.maximum(np.rad2deg(traj.orientation_error), 1e-12),
+        color="C4",
+        label="orientation residual [deg]",
+    )
+    ax_err.axhline(1.0, color="C3", ls="--", lw=1, label="1 mm")
+    ax_err.set_xlabel("time [s]")
+    ax_err.set_ylabel("residual [mm] / [deg]")
+    ax_err.set_title("IK residual per waypoint")
+    ax_err.grid(alpha=0.3, which="both")
+    ax_err.legend(fontsize=8)
+    fig.suptitle(
+        f"{traj.robot_name}: tool path vs target ({int(traj.converged.sum())}/{len(traj.status)} "
+        f"waypoints converged, max residual {traj.position_error.max() * 1e3:.2g} mm)"
+    )
+    if path is not None:
+        save(fig, path)
     return fig

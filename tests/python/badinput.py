@@ -1391,7 +1391,7 @@ def _register_writers() -> None:
         return out
 
     def robot_writers():
-        from rpdhmm import robot
+        from rpdhmm import plotting, robot
 
         jt = _joint_trajectory()
         jt2 = dataclasses_replace(jt, time_scale=2.0)
@@ -1404,10 +1404,10 @@ def _register_writers() -> None:
                                           lambda t: robot.save_trajectory_csv(jt2, t), "q.csv"),
             "robot.save_trajectory_npz": (lambda t: robot.save_trajectory_npz(jt, t),
                                           lambda t: robot.save_trajectory_npz(jt2, t), "q.npz"),
-            # plot_tool_path saves through the same helper; one figure is enough
-            # (rendering takes seconds)
-            "robot.plot_joints": (lambda t: robot.plot_joints(jt, t),
-                                  lambda t: robot.plot_joints(jt2, t), "joints.png"),
+            # plot_tool_path saves through the same helper (plotting.save); one
+            # figure is enough (rendering takes seconds)
+            "plotting.plot_joints": (lambda t: plotting.plot_joints(jt, t),
+                                     lambda t: plotting.plot_joints(jt2, t), "joints.png"),
         }
 
     names = ["Model.save", "LeftToRightHMM.save", "save_scene", "write_trajectory_csv"]
@@ -1417,8 +1417,8 @@ def _register_writers() -> None:
                   lambda c, n=name, h=hook: _interrupted_write(c, *file_writers(c)[n], hook=h),
                   _atomic_ok)
     for name in ("robot.save_calibration", "robot.save_trajectory_csv",
-                 "robot.save_trajectory_npz", "robot.plot_joints"):
-        for hook in ("fsync",) if name == "robot.plot_joints" else ("fsync", "replace"):
+                 "robot.save_trajectory_npz", "plotting.plot_joints"):
+        for hook in ("fsync",) if name == "plotting.plot_joints" else ("fsync", "replace"):
             works(W, f"{name}/{hook}-fails",
                   lambda c, n=name, h=hook: _interrupted_write(c, *robot_writers()[n], hook=h),
                   _atomic_ok)

@@ -3,15 +3,22 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import importlib.metadata
 import json
 import math
+import os
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import figure_checks
 import numpy as np
 import pytest
 
+import rpdhmm.robot
+from rpdhmm.plotting import plot_joints, plot_tool_path
 from rpdhmm.robot import (
     Calibration,
     IKOptions,
@@ -28,8 +35,6 @@ from rpdhmm.robot import (
     load_trajectory_csv,
     load_trajectory_npz,
     plan_trajectory,
-    plot_joints,
-    plot_tool_path,
     save_calibration,
     save_trajectory_csv,
     save_trajectory_npz,
@@ -472,7 +477,8 @@ def test_calibration_integers_beyond_float_range_name_the_field(tmp_path, field)
         doc = json.loads(path.read_text())
         doc[field] = huge if field == "scale_m_per_px" else [huge] * len(doc[field])
     path.write_text(json.dumps(doc))
-    with pytest.raises(ValueError, match=f"{field}: .*beyond the float range") as info:
+    with pytest.raises(ValueError, match=f"field '{field}': expected .*, got an integer beyond "
+                       "the float range") as info:
         load_calibration(path)
     assert str(path) in str(info.value)
 
@@ -483,40 +489,151 @@ def test_calibration_integers_beyond_float_range_name_the_field(tmp_path, field)
 
 
 def test_bad_inputs_raise_with_expected_and_got(pa10):
-    with pytest.raises(ValueError, match=r"expected one of .*got 'kuka'"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.load_robot: argument 'name': "
+                       r"expected one of .*got 'kuka'$"):
         load_robot("kuka")
-    with pytest.raises(TypeError, match="expected one of"):
+    with pytest.raises(TypeError, match=r"^rpdhmm\.robot\.load_robot: argument 'name': "
+                       r"expected one of .*, got int 7$"):
         load_robot(7)
-    with pytest.raises(ValueError, match="velocity_limits"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.load_robot: argument "
+                       r"'velocity_limits': expected a number or shape \(7,\), got shape \(2,\)$"):
         load_robot("pa10", velocity_limits=[1.0, 2.0])
-    with pytest.raises(ValueError, match="rest"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.load_robot: argument 'rest': "
+                       r"expected a posture inside the joint limits"):
         load_robot("pa10", rest=np.full(7, 10.0))
-    with pytest.raises(ValueError, match=r"expected shape \(3,\), got shape \(2,\)"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik: argument 'position': "
+                       r"expected shape \(3,\), got shape \(2,\)$"):
         solve_ik(pa10, [0.5, 0.0])
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik: argument 'position': "
+                       r"expected finite values, got nan at index \(1,\)$"):
         solve_ik(pa10, [0.5, np.nan, 0.2])
-    with pytest.raises(TypeError, match="array of numbers"):
+    with pytest.raises(TypeError, match=r"^rpdhmm\.robot\.solve_ik: argument 'position': "
+                       r"expected an array of real numbers, got str 'here'$"):
         solve_ik(pa10, "here")
-    with pytest.raises(ValueError, match="rotation"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik: argument 'orientation': "
+                       r"expected a rotation matrix .*, got \|R\^T R - I\|max = 3, det = 0$"):
         solve_ik(pa10, [0.5, 0.0, 0.2], orientation=np.ones((3, 3)))
-    with pytest.raises(ValueError, match="orientation"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik: argument 'orientation': "
+                       r"expected 'down', None .*, got 'up'$"):
         solve_ik(pa10, [0.5, 0.0, 0.2], orientation="up")
-    with pytest.raises(ValueError, match=r"q0: expected shape \(7,\)"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik: argument 'q0': "
+                       r"expected shape \(7,\), got shape \(6,\)$"):
         solve_ik(pa10, [0.5, 0.0, 0.2], q0=np.zeros(6))
-    with pytest.raises(TypeError, match="Robot"):
+    with pytest.raises(TypeError, match=r"^rpdhmm\.robot\.solve_ik: argument 'robot': "
+                       r"expected a Robot from load_robot, got str 'pa10'$"):
         solve_ik("pa10", [0.5, 0.0, 0.2])
-    with pytest.raises(ValueError, match=r"\(T, 2\) or \(T, 3\)"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.plan_trajectory: argument 'points': "
+                       r"expected shape \(T, 2\) or \(T, 3\) with T >= 1, got shape \(10, 4\)$"):
         plan_trajectory(pa10, np.zeros((10, 4)))
-    with pytest.raises(ValueError, match=r"\(T, 3\)"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik_trajectory: argument "
+                       r"'positions': expected shape \(T, 3\) with T >= 1, got shape \(3,\)$"):
         solve_ik_trajectory(pa10, np.zeros(3))
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.check_velocity: argument 'q': "
+                       r"expected finite values, got nan at index \(0, 0\)$"):
         check_velocity(np.full((3, 7), np.nan), pa10.velocity_limits)
-    with pytest.raises(ValueError, match="fps"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.check_velocity: argument 'fps': "
+                       r"expected a positive finite number, got 0$"):
         check_velocity(np.zeros((3, 7)), pa10.velocity_limits, fps=0)
-    with pytest.raises(ValueError, match="max_iterations"):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.IKOptions: argument 'max_iterations': "
+                       r"expected a positive finite number, got 0$"):
         IKOptions(max_iterations=0)
-    with pytest.raises(TypeError, match="JointTrajectory"):
+    with pytest.raises(TypeError, match=r"^rpdhmm\.robot\.save_trajectory_csv: argument 'traj': "
+                       r"expected a JointTrajectory, got an array of dtype float64 and shape "
+                       r"\(3, 7\)$"):
         save_trajectory_csv(np.zeros((3, 7)), "x.csv")
+
+
+def test_plan_trajectory_names_its_own_arguments_before_solving(pa10, monkeypatch):
+    """The errors of the settings plan_trajectory passes on name it and its
+    argument (``velocity_margin``, not check_velocity's ``margin``), and come
+    before any inverse kinematics is solved."""
+    from rpdhmm.robot import ik
+
+    def no_ik(*args, **kwargs):
+        raise AssertionError("IK was solved before the arguments were checked")
+
+    monkeypatch.setattr(ik, "_ik_attempt", no_ik)
+    points = np.zeros((3, 2))
+    for kwargs, exc, match in (
+        ({"velocity_margin": 2}, ValueError, r"argument 'velocity_margin': expected a value in "
+         r"\(0, 1\], got 2\.0$"),
+        ({"fps": -1.0}, ValueError, r"argument 'fps': expected a positive finite number, got "
+         r"-1\.0$"),
+        ({"q_start": np.zeros(3)}, ValueError, r"argument 'q_start': expected shape \(7,\), got "
+         r"shape \(3,\)$"),
+        ({"orientation": "up"}, ValueError, r"argument 'orientation': expected 'down'"),
+        ({"options": {}}, TypeError, r"argument 'options': expected IKOptions, got dict \{\}$"),
+        ({"calibration": "cal.json"}, TypeError, r"argument 'calibration': expected a "
+         r"Calibration, got str 'cal\.json'$"),
+    ):
+        with pytest.raises(exc, match=r"^rpdhmm\.robot\.plan_trajectory: " + match):
+            plan_trajectory(pa10, points, **kwargs)
+    with pytest.raises(TypeError, match=r"^rpdhmm\.robot\.plan_trajectory: argument 'robot': "
+                       r"expected a Robot from load_robot, got str 'pa10'$"):
+        plan_trajectory("pa10", points)
+
+
+def test_argument_errors_name_the_function_called(pa10):
+    for fn, exc, match in (
+        (lambda: pa10.tool_pose([1.0, 2.0]), ValueError,
+         r"^rpdhmm\.robot\.Robot\.tool_pose: argument 'q': expected shape \(7,\), got shape "
+         r"\(2,\)$"),
+        (lambda: check_workspace(pa10, restarts=-1), ValueError,
+         r"^rpdhmm\.robot\.check_workspace: argument 'restarts': expected an integer >= 0, got "
+         r"-1$"),
+        (lambda: check_workspace("pa10"), TypeError,
+         r"^rpdhmm\.robot\.check_workspace: argument 'robot': expected a Robot"),
+        (lambda: gripper_down("x"), TypeError,
+         r"^rpdhmm\.robot\.gripper_down: argument 'yaw': expected a number \[rad\], got str "
+         r"'x'$"),
+        (lambda: Calibration(scale=-1), ValueError,
+         r"^rpdhmm\.robot\.Calibration: argument 'scale': expected a positive finite number, "
+         r"got -1$"),
+        (lambda: Calibration(x_axis=(1, 0, 0), y_axis=(1, 0, 0)), ValueError,
+         r"^rpdhmm\.robot\.Calibration: argument 'x_axis': expected an axis orthogonal to "
+         r"'y_axis', got dot product 1$"),
+        (lambda: default_calibration().to_robot(np.zeros((2, 4))), ValueError,
+         r"^rpdhmm\.robot\.Calibration\.to_robot: argument 'points': expected shape"),
+        (lambda: solve_ik(pa10, [10**400, 0, 0]), ValueError,
+         r"^rpdhmm\.robot\.solve_ik: argument 'position': expected finite values, got an "
+         r"integer beyond the float range$"),
+        (lambda: solve_ik(pa10, [True, False, True]), TypeError,
+         r"^rpdhmm\.robot\.solve_ik: argument 'position': expected an array of real numbers, "
+         r"got an array of dtype bool"),
+        (lambda: load_robot("pa10", velocity_limits=-1.0), ValueError,
+         r"^rpdhmm\.robot\.load_robot: argument 'velocity_limits': expected positive values, "
+         r"got \[-1\.0, "),
+        (lambda: load_robot("pa10", velocity_limits=np.array([2.0])), ValueError,
+         r"^rpdhmm\.robot\.load_robot: argument 'velocity_limits': expected a number or shape "
+         r"\(7,\), got shape \(1,\)$"),
+    ):
+        with pytest.raises(exc, match=match):
+            fn()
+
+
+def test_integers_beyond_int64_are_numbers(pa10):
+    """numpy holds them as objects; they are positions all the same."""
+    res = solve_ik(pa10, [10**20, 0, 0])
+    assert res.status is IKStatus.OUT_OF_REACH
+
+
+def test_calibration_file_errors_name_the_file_and_field(tmp_path):
+    path = tmp_path / "cal.json"
+    for key, value, match in (
+        ("origin_m", [0, "a", 0], r"expected an array of real numbers, got list \[0, 'a', 0\]$"),
+        ("origin_m", 5, r"expected shape \(3,\), got shape \(\)$"),
+        ("image_x_axis", [2, 0, 0], r"expected a unit vector, got norm 2$"),
+        ("image_size_px", [320, 0], r"expected two positive numbers, got \[320\.0, 0\.0\]$"),
+    ):
+        doc = default_calibration().to_dict()
+        doc[key] = value
+        path.write_text(json.dumps(doc))
+        with pytest.raises(ValueError, match=rf"^{re.escape(str(path))}: field '{key}': {match}"):
+            load_calibration(path)
+    path.write_text(json.dumps(dict(default_calibration().to_dict(), origin_m=[0, math.nan, 0])))
+    with pytest.raises(ValueError, match=r"field 'origin_m': expected finite values, got nan at "
+                       r"index \(1,\)$"):
+        load_calibration(path)
 
 
 # --------------------------------------------------------------------------
@@ -547,19 +664,14 @@ def test_npz_round_trip(tmp_path, arc_traj):
     path = tmp_path / "traj.npz"
     save_trajectory_npz(arc_traj, path)
     back = load_trajectory_npz(path)
-    for f in (
-        "times",
-        "q",
-        "targets",
-        "tool_positions",
-        "position_error",
-        "orientation_error",
-        "iterations",
-        "lower",
-        "upper",
-        "velocity_limits",
-    ):
-        np.testing.assert_array_equal(getattr(back, f), getattr(arc_traj, f))
+    arrays = [f.name for f in dataclasses.fields(JointTrajectory)
+              if isinstance(getattr(arc_traj, f.name), np.ndarray)]
+    assert len(arrays) == 10
+    for f in dataclasses.fields(JointTrajectory):  # every field comes back
+        if f.name in arrays:
+            np.testing.assert_array_equal(getattr(back, f.name), getattr(arc_traj, f.name))
+        else:
+            assert getattr(back, f.name) == getattr(arc_traj, f.name), f.name
     assert back.status == arc_traj.status
     assert back.joint_names == arc_traj.joint_names and back.robot_name == "pa10"
     assert back.time_scale == arc_traj.time_scale
@@ -613,6 +725,51 @@ def test_tool_path_plot_names_the_units_of_its_legend(arc_traj):
     assert figure_checks.untrue_legend_entries(fig) == []
     labels = figure_checks.legend_labels(fig)
     assert "position residual [mm]" in labels
+
+
+def test_plots_refuse_what_is_not_a_joint_trajectory():
+    for fn in (plot_joints, plot_tool_path):
+        with pytest.raises(TypeError, match=rf"^rpdhmm\.plotting\.{fn.__name__}: argument "
+                           r"'traj': expected a JointTrajectory .*, got int 3$"):
+            fn(3)
+
+
+@pytest.mark.parametrize("name", ["plot_joints", "plot_tool_path"])
+def test_old_plot_names_warn_and_give_the_plotting_functions(name):
+    import rpdhmm.plotting
+
+    with pytest.warns(DeprecationWarning, match=rf"rpdhmm\.robot\.{name} moved to "
+                      rf"rpdhmm\.plotting\.{name}") as record:
+        old = getattr(rpdhmm.robot, name)
+    assert old is getattr(rpdhmm.plotting, name)
+    assert record[0].filename == __file__  # the warning names the caller's line
+    assert name not in rpdhmm.robot.__all__ and name in rpdhmm.plotting.__all__
+    with pytest.raises(AttributeError, match="no attribute 'plot_nothing'"):
+        rpdhmm.robot.plot_nothing  # noqa: B018
+
+
+def test_robot_names_stay_importable_from_the_package():
+    assert rpdhmm.robot.__all__ == [
+        "ROBOT_NAMES", "Calibration", "IKOptions", "IKResult", "IKStatus", "JointTrajectory",
+        "Robot", "RobotDataMissingError", "TrajectoryIK", "VelocityCheck", "check_velocity",
+        "check_workspace", "default_calibration", "gripper_down", "load_calibration",
+        "load_robot", "load_trajectory_csv", "load_trajectory_npz", "plan_trajectory",
+        "save_calibration", "save_trajectory_csv", "save_trajectory_npz", "solve_ik",
+        "solve_ik_trajectory"]
+    for name in rpdhmm.robot.__all__:
+        assert getattr(rpdhmm.robot, name) is not None
+    assert rpdhmm.robot.DEFAULT_FPS == 30.0
+
+
+def test_importing_the_robot_imports_neither_plotting_nor_matplotlib():
+    code = ("import sys, rpdhmm.robot; "
+            "print(sorted(m for m in ('rpdhmm.plotting', 'matplotlib') if m in sys.modules))")
+    env = dict(os.environ)  # the rpdhmm under test
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(Path(rpdhmm.robot.__file__).parents[2]), env.get("PYTHONPATH", "")])
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=120, check=True).stdout
+    assert out.strip() == "[]"
 
 
 # --------------------------------------------------------------------------

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
+from .. import __version__, plotting
 from .._io import atomic_write_text
 from ..data import Scene
 from ..evaluation import generation_error
@@ -258,8 +258,8 @@ def execute_on_robot(points: np.ndarray, out_dir: Path | None = None,
     }
     if out_dir is not None:
         figs = {"joints": f"{prefix}_joints.png", "tool_path": f"{prefix}_tool_path.png"}
-        figures.save(robot.plot_joints(jt), out_dir / figs["joints"])
-        figures.save(robot.plot_tool_path(jt), out_dir / figs["tool_path"])
+        figures.save(plotting.plot_joints(jt), out_dir / figs["joints"])
+        figures.save(plotting.plot_tool_path(jt), out_dir / figs["tool_path"])
         summary["figures"] = figs
     return summary
 
