@@ -347,7 +347,8 @@ def render(bad: dict, suites: dict, stats: list[dict], san: dict | None, edges: 
         "failed write leaves no temporary file. Writers: `Model.save`, "
         "`LeftToRightHMM.save`, `save_dataset`, `save_scene`, `save_ground_truth`, "
         "`write_trajectory_csv`, `robot.save_calibration`, `robot.save_trajectory_csv`, "
-        "`robot.save_trajectory_npz`, `robot.plot_joints` / `plot_tool_path` (figures).")
+        "`robot.save_trajectory_npz`, `plotting.save` (every figure, e.g. "
+        "`plotting.plot_joints` / `plot_tool_path`).")
     add("- What the target is decides how it is written, as with other Unix tools: a "
         "replaced file keeps its permission bits (and owner and group where allowed); a "
         "symbolic link is written through (the file it points to is replaced or created, "
