@@ -224,14 +224,16 @@ _PLANE = {"format": "rpdhmm.calibration", "version": 1, "kind": "plane",
 
 
 @pytest.mark.parametrize(("field", "value", "names"), [
-    ("scale_m_per_px", -1.0, "scale_m_per_px"),
-    ("scale_m_per_px", "1", "scale_m_per_px"),
-    ("origin_m", [0.0, 1.0], "origin_m"),
-    ("origin_m", 1.0, "origin_m"),
-    ("image_x_axis", [0.0, -2.0, 0.0], "image_x_axis"),
-    ("image_y_axis", [0.0, -1.0, 0.0], "image_x_axis, image_y_axis"),
-    ("image_size_px", [320.0, -1.0], "image_size_px"),
-    ("matrix", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1]], "matrix"),
+    ("scale_m_per_px", -1.0, "field 'scale_m_per_px': expected"),
+    ("scale_m_per_px", "1", "field 'scale_m_per_px': expected"),
+    ("origin_m", [0.0, 1.0], "field 'origin_m': expected"),
+    ("origin_m", 1.0, "field 'origin_m': expected"),
+    ("image_x_axis", [0.0, -2.0, 0.0], "field 'image_x_axis': expected"),
+    ("image_y_axis", [0.0, -1.0, 0.0],
+     "field 'image_x_axis': expected an axis orthogonal to 'image_y_axis'"),
+    ("image_size_px", [320.0, -1.0], "field 'image_size_px': expected"),
+    ("matrix", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 0, 0], [0, 0, 0, 1]],
+     "field 'matrix': expected"),
 ])
 def test_calibration_errors_use_the_json_names(tmp_path, field, value, names):
     pytest.importorskip("pinocchio")
@@ -245,4 +247,4 @@ def test_calibration_errors_use_the_json_names(tmp_path, field, value, names):
     path.write_text(json.dumps(doc), encoding="utf-8")
     with pytest.raises((ValueError, TypeError)) as info:
         robot.load_calibration(path)
-    assert str(info.value).startswith(f"{path}: {names}: expected"), str(info.value)
+    assert str(info.value).startswith(f"{path}: {names}"), str(info.value)
