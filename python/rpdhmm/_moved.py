@@ -16,6 +16,7 @@ import importlib.abc
 import importlib.util
 import sys
 import warnings
+from typing import Any
 
 #: old module -> the module that now holds it
 MODULES = {
@@ -34,25 +35,48 @@ NAMES = {name: "rpdhmm.experiments.demonstrator"
                       "make_experiment")}
 
 
-def _outside_frames() -> int:
-    """The stack level of the first frame outside the import machinery and
-    this package's face, so that the warning names the user's line."""
-    here = (__file__, __file__.replace("_moved.py", "__init__.py"), importlib.__file__)
-    frame, level = sys._getframe(1), 1
+#: the modules whose frames stand between a user's line and the warning
+_FORWARDERS = ("rpdhmm", "rpdhmm._moved", "rpdhmm.robot", "importlib")
+
+
+def _user_frame() -> tuple[int, Any]:
+    """The stack level (for :func:`warnings.warn`, counted from the caller of
+    :func:`_warn`) of the first frame outside the import machinery and the
+    forwarding modules, and that frame: the warning names the user's line."""
+    frame, level = sys._getframe(2), 1
     while frame is not None:
         name = frame.f_code.co_filename
         if "importlib" in name and "_bootstrap" in name:
             frame = frame.f_back  # warnings.warn does not count these either
-        elif name in here:
+        elif frame.f_globals.get("__name__") in _FORWARDERS:
             frame, level = frame.f_back, level + 1
         else:
             break
-    return level
+    return level, frame
 
 
 def _warn(old: str, new: str) -> None:
+    level, _ = _user_frame()
     warnings.warn(f"{old} moved to {new}; the old name goes in the next release",
-                  DeprecationWarning, stacklevel=_outside_frames())
+                  DeprecationWarning, stacklevel=level + 1)
+
+
+def _probing() -> bool:
+    """True when ``from module import name`` only asks whether the name exists
+    (the import machinery asks, then takes it): the warning comes once, when
+    the name is taken."""
+    frame = sys._getframe(1)
+    while frame is not None and frame.f_globals.get("__name__") in _FORWARDERS:
+        frame = frame.f_back
+    return frame is not None and frame.f_code.co_name == "_handle_fromlist"
+
+
+def forward(old_module: str, name: str, new_module: str) -> Any:
+    """``new_module.name``, asked for as ``old_module.name``: with the
+    warning, unless the import machinery is only probing for it."""
+    if not _probing():
+        _warn(f"{old_module}.{name}", f"{new_module}.{name}")
+    return getattr(importlib.import_module(new_module), name)
 
 
 class _AliasLoader(importlib.abc.Loader):
@@ -92,8 +116,7 @@ def attribute(name: str):
     """The moved object for ``rpdhmm.<name>``, with the warning; AttributeError
     for a name that never was there."""
     if name in NAMES:
-        _warn(f"rpdhmm.{name}", f"{NAMES[name]}.{name}")
-        return getattr(importlib.import_module(NAMES[name]), name)
+        return forward("rpdhmm", name, NAMES[name])
     old = f"rpdhmm.{name}"
     if old in MODULES:
         return importlib.import_module(old)

@@ -204,3 +204,20 @@ def test_the_demonstrators_names_on_the_package_face_warn(name):
 def test_an_unknown_name_is_still_an_attribute_error():
     with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         rpdhmm.no_such_name  # noqa: B018
+
+
+@pytest.mark.parametrize("statement", ["from rpdhmm import TABLE_I",
+                                       "from rpdhmm.robot import plot_joints",
+                                       "import rpdhmm.robot as r; r.plot_tool_path",
+                                       "from rpdhmm import harness"])
+def test_a_moved_name_warns_once_at_the_users_line(statement):
+    if "robot" in statement:
+        pytest.importorskip("pinocchio")
+    code = ("import warnings\n"
+            "with warnings.catch_warnings(record=True) as w:\n"
+            "    warnings.simplefilter('always')\n"
+            f"    {statement}\n"
+            "print([(x.category.__name__, x.filename, x.lineno) for x in w])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[('DeprecationWarning', '<string>', 4)]"

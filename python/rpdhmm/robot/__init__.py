@@ -35,8 +35,6 @@ does not import matplotlib.
 
 from __future__ import annotations
 
-import warnings
-
 from .arm import ROBOT_NAMES, Robot, RobotDataMissingError, load_robot
 from .calibration import Calibration, default_calibration, load_calibration, save_calibration
 from .ik import (
@@ -94,9 +92,7 @@ _MOVED_TO_PLOTTING = ("plot_joints", "plot_tool_path")
 
 def __getattr__(name: str):
     if name in _MOVED_TO_PLOTTING:
-        warnings.warn(f"rpdhmm.robot.{name} moved to rpdhmm.plotting.{name}; the old name goes "
-                      "in the next release", DeprecationWarning, stacklevel=2)
-        from .. import plotting
+        from .._moved import forward
 
-        return getattr(plotting, name)
+        return forward("rpdhmm.robot", name, "rpdhmm.plotting")
     raise AttributeError(f"module 'rpdhmm.robot' has no attribute {name!r}")
