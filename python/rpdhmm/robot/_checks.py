@@ -27,6 +27,7 @@ __all__ = [
     "float_array",
     "limits",
     "nonnegative",
+    "orientations",
     "points",
     "positive",
     "reject",
@@ -188,3 +189,36 @@ def limits(value: Any, where: Where, argument: str, nq: int) -> np.ndarray:
     if np.any(arr <= 0):
         reject(where, argument, "positive values", str(arr.tolist()))
     return arr
+
+
+def orientations(value: Any, where: str, argument: str, t_len: int) -> np.ndarray:
+    """A 3x3 rotation (returned as by :func:`rotation`) or one orientation per
+    waypoint: (T, 4) unit quaternions (w, x, y, z) or (T, 3, 3) rotation
+    matrices, ``T == t_len``, returned as (T, 3, 3) re-orthonormalised
+    rotations. A quaternion and the matrix :func:`rpdhmm.orientation.to_matrix`
+    makes of it give the same bits; so do ``q`` and ``-q``."""
+    from .. import orientation as quat
+
+    arr = float_array(value, where, argument)
+    if arr.shape == (3, 3):
+        return rotation(value, where, argument)
+    if not (arr.ndim == 2 and arr.shape[1] == 4) and not (arr.ndim == 3
+                                                          and arr.shape[1:] == (3, 3)):
+        reject(where, argument, "a 3x3 rotation, (T, 4) unit quaternions (w, x, y, z) or "
+               "(T, 3, 3) rotation matrices", f"shape {arr.shape}")
+    if arr.shape[0] != t_len:
+        reject(where, argument, f"one orientation per waypoint ({t_len})",
+               f"{arr.shape[0]} (shape {arr.shape})")
+    finite(arr, where, argument)
+    if arr.ndim == 2:
+        arr = quat.to_matrix(quat.as_quaternions(arr, where, argument))
+    err = np.abs(np.einsum("tji,tjk->tik", arr, arr) - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(arr)
+    bad = (err > 1e-6) | (det < 0.0)
+    if bad.any():
+        t = int(np.argmax(bad))
+        reject(where, argument, "rotation matrices (R^T R = I within 1e-6, det +1)",
+               f"|R^T R - I|max = {err[t]:.3g}, det = {det[t]:.6g} at waypoint {t}")
+    # re-orthonormalised as a single rotation is (tolerances below 1e-6 rad)
+    u, _, vt = np.linalg.svd(arr)
+    return u @ vt

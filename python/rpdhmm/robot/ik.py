@@ -1,7 +1,7 @@
 """Inverse kinematics with Pinocchio: one tool pose or a whole tool path.
 
-The tool position plus a fixed tool orientation (gripper pointing down by
-default) is solved by damped least squares with error-scaled
+The tool position plus a tool orientation (gripper pointing down by
+default; along a path fixed or one per waypoint) is solved by damped least squares with error-scaled
 (Levenberg-Marquardt) damping and a step cap, joint limits enforced at every
 iterate, a null-space pull toward a rest posture, warm starts along a
 trajectory and an explicit per-waypoint :class:`IKStatus`
@@ -24,6 +24,7 @@ try:  # LAPACK's Cholesky solve without numpy.linalg's per-call overhead
 except ImportError:  # pragma: no cover - scipy is optional
     _dposv = None
 
+from .. import orientation as quat
 from . import _checks as check
 from .arm import _TWO_PI, Robot
 from .calibration import Calibration, default_calibration
@@ -144,15 +145,27 @@ def _check_robot(robot: Any, function: str) -> Robot:
     return robot
 
 
-def _resolve_orientation(orientation: Any, function: str) -> np.ndarray | None:
+#: what ``orientation`` may be along a path (:func:`solve_ik_trajectory`)
+_PATH_ORIENTATIONS = ("'down', None (position only), a 3x3 rotation, or one per waypoint: "
+                      "(T, 4) unit quaternions (w, x, y, z) or (T, 3, 3) rotations")
+
+
+def _resolve_orientation(orientation: Any, function: str,
+                         t_len: int | None = None) -> np.ndarray | None:
+    """The target rotation: None (position only), a (3, 3) matrix or, when
+    ``t_len`` is given (a path of that many waypoints), also a (T, 3, 3)
+    sequence (:func:`rpdhmm.robot._checks.orientations`)."""
     if orientation is None:
         return None
     if isinstance(orientation, str):
         if orientation != "down":
-            check.reject(function, "orientation",
-                         "'down', None (position only) or a 3x3 rotation", repr(orientation))
+            expected = ("'down', None (position only) or a 3x3 rotation" if t_len is None
+                        else _PATH_ORIENTATIONS)
+            check.reject(function, "orientation", expected, repr(orientation))
         return gripper_down()
-    return check.rotation(orientation, function, "orientation")
+    if t_len is None:
+        return check.rotation(orientation, function, "orientation")
+    return check.orientations(orientation, function, "orientation", t_len)
 
 
 def _settings(
@@ -162,11 +175,13 @@ def _settings(
     options: Any,
     restarts: tuple[str, Any] | None,
     start: tuple[str, Any],
+    t_len: int | None = None,
 ) -> tuple[np.ndarray | None, IKOptions, int, np.ndarray]:
     """The checked settings of an IK call: the target rotation (None: position
-    only), the options, the restart count (``(name, value)``; 0 when None) and
-    the start configuration (``(name, value)``; ``robot.rest`` when None)."""
-    r_target = _resolve_orientation(orientation, function)
+    only; with ``t_len``, a path's length, also a (T, 3, 3) sequence), the
+    options, the restart count (``(name, value)``; 0 when None) and the start
+    configuration (``(name, value)``; ``robot.rest`` when None)."""
+    r_target = _resolve_orientation(orientation, function, t_len)
     opt = IKOptions() if options is None else options
     if not isinstance(opt, IKOptions):
         check.reject(function, "options", "IKOptions", check.describe(opt), TypeError)
@@ -476,6 +491,10 @@ class TrajectoryIK(_PerWaypoint):
         orientation_error: (T,) tool orientation residual [rad].
         iterations: (T,) iterations used (summed over attempts).
         targets: (T, 3) target tool positions [m].
+        target_orientations: (T, 4) target tool orientations, unit
+            quaternions (w, x, y, z) with w >= 0 in the base frame, when the
+            orientation was given per waypoint; None when it was fixed or
+            position only.
     """
 
     q: np.ndarray
@@ -484,6 +503,7 @@ class TrajectoryIK(_PerWaypoint):
     orientation_error: np.ndarray
     iterations: np.ndarray
     targets: np.ndarray
+    target_orientations: np.ndarray | None = None
 
     @property
     def failed_waypoints(self) -> np.ndarray:
@@ -515,22 +535,30 @@ def solve_ik_trajectory(
 
     Args:
         positions: (T, 3) tool positions [m] in the base frame.
-        orientation: as in :func:`solve_ik` (fixed along the path).
+        orientation: as in :func:`solve_ik` (fixed along the path), or one
+            tool orientation per waypoint in the base frame: (T, 4) unit
+            quaternions (w, x, y, z; ``q`` and ``-q`` are the same) or
+            (T, 3, 3) rotation matrices. Each waypoint then tracks its own
+            position and orientation; ``orientation_error`` is per waypoint
+            either way.
     """
     function = "robot.solve_ik_trajectory"
     _check_robot(robot, function)
     targets = check.points(positions, function, "positions", (3,))
     r_target, opt, start_restarts, q_init = _settings(
         function, robot, orientation, options, ("start_restarts", start_restarts),
-        ("q_start", q_start))
+        ("q_start", q_start), len(targets))
     return _solve_path(robot, targets, r_target, q_init, opt, start_restarts, seed)
 
 
 def _solve_path(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
                 q_start: np.ndarray, opt: IKOptions, start_restarts: int,
-                seed: int | None) -> TrajectoryIK:
-    """:func:`solve_ik_trajectory` on checked arguments."""
+                seed: int | None, function: str = "robot.solve_ik_trajectory") -> TrajectoryIK:
+    """:func:`solve_ik_trajectory` on checked arguments (``r_target``: None,
+    one (3, 3) rotation, or (T, 3, 3), one per waypoint)."""
     t_len = len(targets)
+    per_waypoint = r_target is not None and r_target.ndim == 3
+    r_first = r_target[0] if per_waypoint else r_target
     qs = np.empty((t_len, robot.nq))
     status: list[IKStatus] = []
     pos_err = np.empty(t_len)
@@ -538,7 +566,7 @@ def _solve_path(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
     iters = np.zeros(t_len, dtype=int)
     far = np.linalg.norm(targets - robot.base_point, axis=1) > robot.reach * (1.0 + 1e-9)
 
-    first = _solve_one(robot, targets[0], r_target, q_start, opt, start_restarts, seed)
+    first = _solve_one(robot, targets[0], r_first, q_start, opt, start_restarts, seed)
     qs[0] = first.q
     status.append(first.status)
     pos_err[0], rot_err[0], iters[0] = (
@@ -549,16 +577,17 @@ def _solve_path(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
     prev = _Eval(robot, first.q)
     last_good = prev if first.converged else None
     for t in range(1, t_len):
+        r_t = r_target[t] if per_waypoint else r_target
         if far[t]:
-            res = _out_of_reach_result(robot, targets[t], r_target, prev.q)
+            res = _out_of_reach_result(robot, targets[t], r_t, prev.q)
             qs[t] = res.q
             status.append(res.status)
             pos_err[t], rot_err[t] = res.position_error, res.orientation_error
             continue
-        att = _ik_attempt(robot, targets[t], r_target, prev, opt, allow_wrap=False)
+        att = _ik_attempt(robot, targets[t], r_t, prev, opt, allow_wrap=False)
         total_it = att[4]
         if att[0] is not IKStatus.CONVERGED and last_good is not None and last_good is not prev:
-            cand = _ik_attempt(robot, targets[t], r_target, last_good, opt, allow_wrap=False)
+            cand = _ik_attempt(robot, targets[t], r_t, last_good, opt, allow_wrap=False)
             total_it += cand[4]
             if _better(cand, att, opt):
                 att = cand
@@ -569,7 +598,8 @@ def _solve_path(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
         prev = ev
         if st is IKStatus.CONVERGED:
             last_good = ev
-    return TrajectoryIK(qs, tuple(status), pos_err, rot_err, iters, targets)
+    quats = quat.from_matrix(r_target, function) if per_waypoint else None
+    return TrajectoryIK(qs, tuple(status), pos_err, rot_err, iters, targets, quats)
 
 
 def check_workspace(

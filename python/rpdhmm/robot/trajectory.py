@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import orientation as quat
 from .._inputs import InputFileError, read_npz, read_text
 from .._io import atomic_write
 from . import _checks as check
@@ -47,6 +48,13 @@ class JointTrajectory(_PerWaypoint):
         lower, upper, velocity_limits: the robot's limits.
         time_scale: the slow-down factor from :func:`check_velocity` (1: none).
         peak_velocity_ratio: max |qdot| / limit at the nominal frame rate.
+        target_orientations: (T, 4) target tool orientations in the base
+            frame, unit quaternions (w, x, y, z), w >= 0, when the orientation
+            was given per waypoint (the data's orientations mapped by the
+            calibration, times ``tool_offset``); ``tool_orientations`` the
+            reached ones (forward kinematics of ``q``, in the hemisphere of
+            the target). Both None when the orientation was fixed or
+            position only.
     """
 
     robot_name: str
@@ -64,6 +72,8 @@ class JointTrajectory(_PerWaypoint):
     velocity_limits: np.ndarray
     time_scale: float
     peak_velocity_ratio: float
+    target_orientations: np.ndarray | None = None
+    tool_orientations: np.ndarray | None = None
 
     @property
     def within_limits(self) -> bool:
@@ -81,6 +91,7 @@ def plan_trajectory(
     *,
     fps: float = DEFAULT_FPS,
     orientation: Any = "down",
+    tool_offset: Any = None,
     q_start: Any = None,
     options: IKOptions | None = None,
     velocity_margin: float = 1.0,
@@ -92,19 +103,51 @@ def plan_trajectory(
     ``calibration`` (default :func:`default_calibration`), solved with
     :func:`solve_ik_trajectory` and timed with :func:`check_velocity`.
     Unreachable waypoints are flagged in ``status``; nothing is dropped.
+
+    ``orientation`` is the tool's: fixed in the base frame (``"down"``,
+    ``None`` for position only, or a 3x3 rotation), or a generated pose's
+    orientation per waypoint, (T, 4) unit quaternions (w, x, y, z) or (T, 3,
+    3) rotations, in the same world as ``points``. A sequence is turned into
+    the base frame by the calibration's rotation
+    (:meth:`Calibration.rotation`; scale and origin move positions only) and
+    composed with ``tool_offset`` (a 3x3 rotation, default identity: the
+    tool's axes in the held object's axes), so the tool target at waypoint t
+    is ``C R_t tool_offset``; IK then tracks position and orientation at
+    every waypoint. An orientation sequence needs 3-D points: an
+    image-plane trajectory has no orientation in space.
     """
     function = "robot.plan_trajectory"
     cal = default_calibration() if calibration is None else calibration
     if not isinstance(cal, Calibration):
         check.reject(function, "calibration", "a Calibration", check.describe(cal), TypeError)
-    targets = cal.to_robot(check.points(points, function, "points", (2, 3)))
+    data = check.points(points, function, "points", (2, 3))
+    targets = cal.to_robot(data)
     _check_robot(robot, function)
     r_target, opt, _, q_init = _settings(function, robot, orientation, options, None,
-                                         ("q_start", q_start))
+                                         ("q_start", q_start), len(targets))
+    per_waypoint = r_target is not None and r_target.ndim == 3
+    if per_waypoint and data.shape[1] == 2:
+        check.reject(function, "orientation", "a fixed orientation ('down', None or a 3x3 "
+                     "rotation) with 2-D points (an image-plane trajectory has no orientation "
+                     "in space; give (T, 3) points)",
+                     f"one per waypoint with points of shape {data.shape}")
+    if tool_offset is not None:
+        if not per_waypoint:
+            check.reject(function, "tool_offset", "None with a fixed orientation (it places a "
+                         "per-waypoint orientation in the gripper)", "a rotation")
+        offset = check.rotation(tool_offset, function, "tool_offset")
     fps, velocity_margin = _rate(fps, velocity_margin, function, "velocity_margin")
-    ik = _solve_path(robot, targets, r_target, q_init, opt, 16, 0)
+    if per_waypoint:
+        r_target = cal.rotation(function) @ r_target
+        if tool_offset is not None:
+            r_target = r_target @ offset
+    ik = _solve_path(robot, targets, r_target, q_init, opt, 16, 0, function)
     timing = check_velocity(ik.q, robot.velocity_limits, fps=fps, margin=velocity_margin)
     tool = np.array([robot.tool_position(q) for q in ik.q])
+    reached = None
+    if per_waypoint:
+        rot = np.array([robot.tool_pose(q)[:3, :3] for q in ik.q])
+        reached = quat.align_hemisphere(quat.from_matrix(rot, function), ik.target_orientations)
     return JointTrajectory(
         robot_name=robot.name,
         joint_names=robot.joint_names,
@@ -121,6 +164,8 @@ def plan_trajectory(
         velocity_limits=robot.velocity_limits.copy(),
         time_scale=timing.factor,
         peak_velocity_ratio=timing.peak_ratio,
+        target_orientations=ik.target_orientations,
+        tool_orientations=reached,
     )
 
 
@@ -130,8 +175,14 @@ def _check_traj(traj: Any, function: str) -> JointTrajectory:
     return traj
 
 
+#: the CSV columns of :attr:`JointTrajectory.target_orientations`
+_CSV_ORIENTATION = ("target_qw", "target_qx", "target_qy", "target_qz")
+
+
 def save_trajectory_csv(traj: JointTrajectory, path: str | Path) -> None:
-    """Write ``time`` and one column per joint (header = joint names), %.17g."""
+    """Write ``time`` and one column per joint (header = joint names), %.17g;
+    a trajectory with target orientations adds the columns ``target_qw,
+    target_qx, target_qy, target_qz`` (unit quaternion, base frame)."""
     traj = _check_traj(traj, "robot.save_trajectory_csv")
     with atomic_write(path, "w", encoding="utf-8", newline="\n") as fh:
         _write_trajectory_csv_to(fh, traj)
@@ -141,13 +192,21 @@ def _write_trajectory_csv_to(fh, traj: JointTrajectory) -> None:
     """Write what :func:`save_trajectory_csv` writes to the open text file
     ``fh`` (``rpdhmm execute -o -`` writes standard output)."""
     traj = _check_traj(traj, "robot.save_trajectory_csv")
-    header = ",".join(("time", *tuple(traj.joint_names)))
-    table = np.column_stack([traj.times, traj.q])
+    columns = ("time", *tuple(traj.joint_names))
+    arrays = [traj.times, traj.q]
+    if traj.target_orientations is not None:
+        columns += _CSV_ORIENTATION
+        arrays.append(traj.target_orientations)
+    header = ",".join(columns)
+    table = np.column_stack(arrays)
     np.savetxt(fh, table, delimiter=",", header=header, comments="", fmt="%.17g")
 
 
-def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    """Read a CSV written by :func:`save_trajectory_csv`: ``(times, q, joint_names)``.
+def load_trajectory_csv(path: str | Path, *, orientations: bool = False) -> tuple:
+    """Read a CSV written by :func:`save_trajectory_csv`: ``(times, q, joint_names)``,
+    and with ``orientations`` also the (T, 4) target orientations (None when
+    the file has no ``target_q*`` columns): ``(times, q, joint_names,
+    target_orientations)``.
 
     The path must be a regular file of at most :data:`rpdhmm.limits.MAX_INPUT_BYTES`."""
     path = Path(path)
@@ -170,8 +229,28 @@ def load_trajectory_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, tuple
     if table.shape[1] != len(header):
         raise ValueError(f"{path}: expected {len(header)} columns, got {table.shape[1]}")
     check.finite(table, check.InFile(path), None)
-    return table[:, 0].copy(), table[:, 1:].copy(), tuple(header[1:])
+    n_joint = len(header)
+    quats = None
+    if tuple(header[-4:]) == _CSV_ORIENTATION:
+        n_joint -= 4
+        quats = table[:, n_joint:].copy()
+        if len(header) < 6:
+            raise ValueError(f"{path}: expected joint columns before {list(_CSV_ORIENTATION)}, "
+                             "got none")
+        norm = np.linalg.norm(quats, axis=1)
+        if np.abs(norm - 1.0).max() > 1e-6:
+            i = int(np.argmax(np.abs(norm - 1.0)))
+            raise ValueError(f"{path}: columns {list(_CSV_ORIENTATION)}: expected unit "
+                             f"quaternions, got |q| = {norm[i]:.9g} in row {i + 1}")
+    out = (table[:, 0].copy(), table[:, 1:n_joint].copy(), tuple(header[1:n_joint]))
+    return (*out, quats) if orientations else out
 
+
+#: the version of the .npz layout; version 1 (no ``format_version`` entry)
+#: had no orientation arrays and is still read
+_NPZ_VERSION = 2
+#: arrays a version-2 file has when the trajectory has them
+_NPZ_OPTIONAL = ("target_orientations", "tool_orientations")
 
 _NPZ_ARRAYS = (
     "times",
@@ -195,6 +274,8 @@ def save_trajectory_npz(traj: JointTrajectory, path: str | Path, *,
     FIFO, which is written in place)."""
     traj = _check_traj(traj, "robot.save_trajectory_npz")
     arrays = {k: np.asarray(getattr(traj, k)) for k in _NPZ_ARRAYS}
+    arrays.update({k: np.asarray(getattr(traj, k)) for k in _NPZ_OPTIONAL
+                   if getattr(traj, k) is not None})
     # np.savez's own rule for a file name: ".npz" is appended when missing.
     path = Path(path)
     if add_suffix and not path.name.endswith(".npz") and not _is_special(path):
@@ -207,6 +288,7 @@ def save_trajectory_npz(traj: JointTrajectory, path: str | Path, *,
             status=np.array([s.value for s in traj.status]),
             time_scale=np.array(traj.time_scale),
             peak_velocity_ratio=np.array(traj.peak_velocity_ratio),
+            format_version=np.array(_NPZ_VERSION),
             **arrays,
         )
 
@@ -250,6 +332,14 @@ def load_trajectory_npz(path: str | Path) -> JointTrajectory:
         raise ValueError(
             f"{path}: expected a trajectory .npz with {sorted(need)}, missing {missing}"
         )
+    version = int(f["format_version"]) if "format_version" in f else 1
+    if version not in (1, _NPZ_VERSION):
+        raise ValueError(f"{path}: expected format_version 1 or {_NPZ_VERSION}, got {version}")
+    optional = {k: np.array(f[k]) if k in f else None for k in _NPZ_OPTIONAL}
+    for k, v in optional.items():
+        if v is not None and v.shape != (len(f["times"]), 4):
+            raise ValueError(f"{path}: expected {k} of shape ({len(f['times'])}, 4), got "
+                             f"shape {v.shape}")
     try:
         status = tuple(IKStatus(str(s)) for s in f["status"])
     except ValueError as exc:
@@ -261,4 +351,5 @@ def load_trajectory_npz(path: str | Path) -> JointTrajectory:
         time_scale=float(f["time_scale"]),
         peak_velocity_ratio=float(f["peak_velocity_ratio"]),
         **{k: np.array(f[k]) for k in _NPZ_ARRAYS},
+        **optional,
     )
