@@ -671,13 +671,19 @@ def plot_tool_path(traj: Any, path: str | Path | None = None):
     """The tool path of a :class:`rpdhmm.robot.JointTrajectory` against its
     target path: top view, side view, residual.
 
-    Returns the matplotlib Figure and writes it to ``path`` when given.
+    When the trajectory tracked an orientation per waypoint
+    (``target_orientations``), the top and side views also draw the reached
+    tool axes (x, y, z; forward kinematics) as short triads at a few
+    waypoints, projected onto the view's plane, and the title gives the
+    largest orientation residual too. Returns the matplotlib Figure and
+    writes it to ``path`` when given.
     """
     traj = _joint_trajectory(traj, "plotting.plot_tool_path")
     fig = _figure(figsize=(13, 4.2), layout="constrained")
     ax_top, ax_side, ax_err = fig.subplots(1, 3)
     tg, tp = traj.targets, traj.tool_positions
     bad = ~traj.converged
+    triads = _triad_waypoints(traj)
     for ax, (i, j), title in (
         (ax_top, (0, 1), "top view"),
         (ax_side, (0, 2), "side view"),
@@ -687,6 +693,8 @@ def plot_tool_path(traj: Any, path: str | Path | None = None):
         ax.plot(tg[0, i], tg[0, j], "o", color="C2", label="start")
         if bad.any():
             ax.plot(tg[bad, i], tg[bad, j], "x", color="C3", label="IK not converged")
+        if triads is not None:
+            _draw_triads(ax, tp, triads, (i, j), labelled=ax is ax_top)
         ax.set_xlabel("x [m] (forward)")
         ax.set_ylabel("y [m] (left)" if j == 1 else "z [m] (up)")
         ax.set_aspect("equal", adjustable="datalim")
@@ -707,10 +715,51 @@ def plot_tool_path(traj: Any, path: str | Path | None = None):
     ax_err.set_title("IK residual per waypoint")
     ax_err.grid(alpha=0.3, which="both")
     ax_err.legend(fontsize=8)
+    residual = f"max residual {traj.position_error.max() * 1e3:.2g} mm"
+    if triads is not None:
+        residual += f", {np.rad2deg(traj.orientation_error.max()):.2g}°"
     fig.suptitle(
         f"{traj.robot_name}: tool path vs target ({int(traj.converged.sum())}/{len(traj.status)} "
-        f"waypoints converged, max residual {traj.position_error.max() * 1e3:.2g} mm)"
+        f"waypoints converged, {residual})"
     )
     if path is not None:
         save(fig, path)
     return fig
+
+
+#: the tool axes of :func:`plot_tool_path`'s triads, and how many it draws
+_TRIAD_COLOURS = (("x", "#d62728"), ("y", "#2ca02c"), ("z", "#1f3fbf"))
+_TRIADS = 6
+
+
+def _triad_waypoints(traj: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(indices, rotations)`` of the waypoints whose reached tool axes
+    :func:`plot_tool_path` draws, or None when the trajectory tracked no
+    orientation per waypoint."""
+    reached = getattr(traj, "tool_orientations", None)
+    if getattr(traj, "target_orientations", None) is None or reached is None:
+        return None
+    from .orientation import to_matrix
+
+    idx = np.unique(np.linspace(0, len(reached) - 1, min(_TRIADS, len(reached))).round()
+                    .astype(int))
+    return idx, to_matrix(reached[idx])
+
+
+def _draw_triads(ax, tool: np.ndarray, triads: tuple[np.ndarray, np.ndarray],
+                 axes: tuple[int, int], labelled: bool) -> None:
+    """The tool axes at ``triads`` as segments from the tool position,
+    projected onto the view's ``axes``; 1/8 of the path's extent long."""
+    idx, rot = triads
+    extent = float(np.ptp(tool[:, list(axes)], axis=0).max()) if len(tool) > 1 else 0.0
+    length = 0.125 * extent if extent > 0 else 0.05
+    i, j = axes
+    for k, (name, colour) in enumerate(_TRIAD_COLOURS):
+        xs, ys = [], []
+        for n, t in enumerate(idx):
+            end = tool[t] + length * rot[n][:, k]
+            xs += [tool[t, i], end[i], np.nan]
+            ys += [tool[t, j], end[j], np.nan]
+        label = (f"tool {name} axis (reached, {len(idx)} waypoints)" if labelled
+                 else "_nolegend_")
+        ax.plot(xs, ys, "-", color=colour, lw=1.5, label=label)
