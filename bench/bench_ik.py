@@ -6,6 +6,11 @@ Panda and the UR5 when ``example-robot-data`` is installed):
 * a warm-started 100-waypoint trajectory (a place-on arc of 100 frames
   mapped with the default calibration): time per trajectory and per
   waypoint, target <= 10 ms per 100 waypoints on the PA-10;
+* a 100-waypoint pose path (position and orientation per waypoint, from
+  the arm's rest pose: 0.10 m forward, 0.12 m sideways and back, 0.06 m up,
+  tilting 60 degrees about a horizontal axis as in pouring and turning 45
+  degrees about the vertical, smooth start and stop), warm-started: time per
+  waypoint and convergence, beside the gripper-down arc;
 * single poses from the rest posture (FK of seeded random in-limit
   configurations, position + that pose's orientation): time per solve,
   first-attempt and with-restart success.
@@ -123,6 +128,19 @@ def _arc(frames: int) -> np.ndarray:
     pts = start + (end - start) * s[:, None]
     pts[:, 1] += 120.0 * np.sin(np.pi * s)
     return pts
+
+
+def _pose_path(robot, frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (T, 3) and tool rotations (T, 3, 3) of the pose-path case."""
+    from rpdhmm import orientation as quat
+
+    s = np.linspace(0.0, 1.0, frames)
+    s = 0.5 - 0.5 * np.cos(np.pi * s)
+    rest = robot.tool_pose(robot.rest)
+    xyz = rest[:3, 3] + np.c_[0.10 * s, 0.12 * np.sin(np.pi * s), 0.06 * s]
+    turn = quat.multiply(quat.exp_map(np.deg2rad(45.0) * s[:, None] * [0.0, 0.0, 1.0]),
+                         quat.exp_map(np.deg2rad(60.0) * s[:, None] * [1.0, 0.0, 0.0]))
+    return xyz, quat.to_matrix(turn) @ rest[:3, :3]
 
 
 def _peer_dls(
@@ -357,12 +375,16 @@ def _pink_peers(robot):
     return []
 
 
-def _trajectory_table(robot, targets_xyz, rot, repeats, peer_repeats, with_example, peers):
-    targets = [pin.SE3(rot, p) for p in targets_xyz]
-    first = solve_ik_trajectory(robot, targets_xyz)
+def _trajectory_table(robot, targets_xyz, rot, repeats, peer_repeats, with_example, peers,
+                      case: str = "warm-started trajectory"):
+    """``rot``: the fixed gripper-down rotation (3, 3) or one per waypoint (T, 3, 3)."""
+    per_waypoint = rot.ndim == 3
+    orientation = rot if per_waypoint else "down"
+    targets = [pin.SE3(rot[t] if per_waypoint else rot, p) for t, p in enumerate(targets_xyz)]
+    first = solve_ik_trajectory(robot, targets_xyz, orientation)
     q_first = first.q[0]
     med, mn, cpu, ik = _time(
-        lambda: solve_ik_trajectory(robot, targets_xyz, q_start=q_first), repeats
+        lambda: solve_ik_trajectory(robot, targets_xyz, orientation, q_start=q_first), repeats
     )
     rows = [("rpdhmm `solve_ik_trajectory`", med, mn, cpu, ik.q, ik.converged, ik.iterations)]
 
@@ -388,7 +410,7 @@ def _trajectory_table(robot, targets_xyz, rot, repeats, peer_repeats, with_examp
 
     n = len(targets)
     lines = [
-        f"| {n}-waypoint warm-started trajectory | wall ms | CPU ms | µs per waypoint (CPU) | "
+        f"| {n}-waypoint {case} | wall ms | CPU ms | µs per waypoint (CPU) | "
         "converged | joint-limit violations | position error mm, median / max | "
         "orientation error deg, median / max | iterations per waypoint | "
         "largest joint step deg |",
@@ -507,7 +529,7 @@ def _run(quick: bool) -> str:
     except OSError:
         load = ""
     lines = [
-        "## Inverse kinematics (gripper down)",
+        "## Inverse kinematics (gripper down; a pose path)",
         "",
         f"{_versions()}, BLAS threads 1{load}. {'Quick run. ' if quick else ''}"
         "Wall time: median over repeats (min); CPU time: median process time, which a "
@@ -565,6 +587,16 @@ def _run(quick: bool) -> str:
                 "CPU time per trajectory relative to rpdhmm: " + "; ".join(traj_ratios) + ".",
                 "",
             ]
+        pose_xyz, pose_rot = _pose_path(robot, 100)
+        pose_lines, pose_ours, pose_ratios = _trajectory_table(
+            robot, pose_xyz, pose_rot, repeats, peer_repeats, False, peers,
+            "pose path (60° tilt, 45° yaw)")
+        lines += [*pose_lines, ""]
+        if not pose_ours[5].all():
+            lines += ["rpdhmm did not converge on every waypoint of the pose path.", ""]
+        if pose_ratios:
+            lines += ["CPU time per pose path relative to rpdhmm: " + "; ".join(pose_ratios)
+                      + ".", ""]
         lines += single_lines + [""]
         if single_ratios:
             lines += [
