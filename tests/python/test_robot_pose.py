@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.metadata
 
 import figure_checks
 import numpy as np
 import pytest
+from test_robot import needs_erd
 
 from rpdhmm import orientation as quat
 from rpdhmm.plotting import plot_tool_path
@@ -24,19 +24,6 @@ from rpdhmm.robot import (
     solve_ik_trajectory,
 )
 
-
-def _have_example_robot_data() -> bool:
-    try:
-        importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return False
-    return True
-
-
-needs_erd = pytest.mark.skipif(
-    not _have_example_robot_data(),
-    reason="example-robot-data not installed (pip install example-robot-data)",
-)
 ROBOTS = ["pa10", pytest.param("panda", marks=needs_erd), pytest.param("ur5", marks=needs_erd)]
 
 
@@ -80,6 +67,16 @@ def pose_path(robot, frames: int = 90, tilt_deg: float = 60.0, yaw_deg: float = 
     offset = c.T @ rest[:3, :3]
     expected = c @ quat.to_matrix(q) @ offset
     return points, q, offset, expected
+
+
+def assert_same_bits(a: JointTrajectory, b: JointTrajectory) -> None:
+    """Every field of ``a`` and ``b`` equal, arrays bit for bit."""
+    for f in dataclasses.fields(JointTrajectory):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.tobytes() == y.tobytes(), f.name
+        else:
+            assert x == y, f.name
 
 
 def geodesic(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -128,13 +125,8 @@ def test_quaternions_matrices_and_their_negatives_give_the_same_bits(tracked):
     flipped = q.copy()
     flipped[::3] *= -1.0
     negated = plan_trajectory(robot, points, CAL, orientation=flipped, tool_offset=offset)
-    for other in (as_matrices, negated):
-        for f in dataclasses.fields(JointTrajectory):
-            a, b = getattr(traj, f.name), getattr(other, f.name)
-            if isinstance(a, np.ndarray):
-                assert a.tobytes() == b.tobytes(), f.name
-            else:
-                assert a == b, f.name
+    assert_same_bits(traj, as_matrices)
+    assert_same_bits(traj, negated)
 
 
 def test_a_sequence_of_one_rotation_is_the_fixed_rotation_bit_for_bit():
@@ -185,13 +177,7 @@ def test_pose_trajectory_files_round_trip(tmp_path, tracked):
     *_, quats = load_trajectory_csv(tmp_path / "t.csv", orientations=True)
     assert quats.tobytes() == traj.target_orientations.tobytes()
     save_trajectory_npz(traj, tmp_path / "t.npz")
-    back = load_trajectory_npz(tmp_path / "t.npz")
-    for f in dataclasses.fields(JointTrajectory):
-        a, b = getattr(traj, f.name), getattr(back, f.name)
-        if isinstance(a, np.ndarray):
-            assert a.tobytes() == b.tobytes(), f.name
-        else:
-            assert a == b, f.name
+    assert_same_bits(traj, load_trajectory_npz(tmp_path / "t.npz"))
 
 
 def test_old_trajectory_files_still_load(tmp_path):
