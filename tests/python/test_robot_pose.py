@@ -167,6 +167,24 @@ def test_the_calibration_rotates_orientations_and_the_offset_composes():
     np.testing.assert_allclose(quat.to_matrix(traj.target_orientations), expected, atol=1e-12)
 
 
+def test_calibration_rotation_refuses_what_is_no_similarity():
+    for change, match in (
+        (lambda m: m.__setitem__((0, 1), m[0, 1] + 0.0005), r"expected a similarity transform "
+         r"\(scale times a rotation, R\^T R = I within 1e-6\) to map orientations, got "
+         r"\|R\^T R - I\|max = 0\.603 after dividing out the scale$"),
+        (lambda m: m.__setitem__((slice(0, 3), 2), 2 * m[:3, 2]), r"expected a similarity "),
+        (lambda m: m.__setitem__((slice(0, 3), 0), -m[:3, 0]), r"expected a transform without a "
+         r"mirror \(det > 0\) to map orientations, got det -1e-09$"),
+    ):
+        m = DATA_TO_BASE.copy()
+        change(m)
+        with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.Calibration\.rotation: argument "
+                           r"'transform': " + match):
+            Calibration(transform=m).rotation()
+    # a uniform scale is divided out: the rotation comes back orthonormal
+    np.testing.assert_allclose(CAL.rotation() @ CAL.rotation().T, np.eye(3), atol=1e-15)
+
+
 def test_pose_trajectory_files_round_trip(tmp_path, tracked):
     traj = tracked[-1]
     save_trajectory_csv(traj, tmp_path / "t.csv")

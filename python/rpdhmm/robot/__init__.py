@@ -15,8 +15,9 @@ one module a step:
    homogeneous transform for 3-D data; stored as JSON
    (:func:`load_calibration`, :func:`save_calibration`).
 3. :mod:`~rpdhmm.robot.ik` -- :func:`solve_ik` / :func:`solve_ik_trajectory`:
-   inverse kinematics with Pinocchio: tool position plus a fixed tool
-   orientation (gripper pointing down by default), damped least squares with
+   inverse kinematics with Pinocchio: tool position plus a tool orientation
+   (gripper pointing down by default; along a path fixed or one per
+   waypoint, for a generated 3-D pose), damped least squares with
    error-scaled (Levenberg-Marquardt) damping and a step cap, joint limits
    enforced at every iterate, a null-space pull toward a rest posture, warm
    starts along a trajectory and an explicit per-waypoint :class:`IKStatus`.
@@ -24,7 +25,7 @@ one module a step:
    of the 30 frame/s trajectory against the velocity limits, with a uniform
    slow-down when they exceed.
 5. :mod:`~rpdhmm.robot.trajectory` -- :func:`plan_trajectory`: all of the
-   above for one image trajectory, returning a :class:`JointTrajectory` that
+   above for one image trajectory or 3-D pose path, returning a :class:`JointTrajectory` that
    saves to CSV / NPZ; :func:`rpdhmm.plotting.plot_joints` and
    :func:`rpdhmm.plotting.plot_tool_path` draw it.
 

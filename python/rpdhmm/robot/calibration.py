@@ -109,7 +109,7 @@ class Calibration:
         m[:3, 3] = self.origin
         return m
 
-    def rotation(self, function: str = "robot.Calibration.rotation") -> np.ndarray:
+    def rotation(self) -> np.ndarray:
         """The rotation the map applies to orientations, (3, 3).
 
         Orientations given in the data's frame are turned into the base frame
@@ -118,21 +118,24 @@ class Calibration:
         ``s R`` with ``s > 0`` and ``R`` a proper rotation (a plane is one by
         construction: ``R = [x_axis, y_axis, x_axis x y_axis]``). A
         transform that shears, scales unevenly or mirrors is refused
-        (ValueError naming ``calibration``), since it has no rotation to
-        give.
+        (ValueError naming ``transform``), since it has no rotation to give.
         """
+        return self._rotation("robot.Calibration.rotation", "transform")
+
+    def _rotation(self, function: str, argument: str) -> np.ndarray:
+        """:meth:`rotation`, its errors naming ``argument`` of ``function``."""
         if self.transform is None:
             xa, ya = np.array(self.x_axis), np.array(self.y_axis)
             return np.column_stack([xa, ya, np.cross(xa, ya)])
         linear = np.asarray(self.transform, dtype=float)[:3, :3]
         det = float(np.linalg.det(linear))
         if det <= 0.0:
-            check.reject(function, "calibration", "a transform without a mirror (det > 0) to map "
+            check.reject(function, argument, "a transform without a mirror (det > 0) to map "
                          "orientations", f"det {det:.6g}")
         r = linear / np.cbrt(det)
         err = float(np.abs(r.T @ r - np.eye(3)).max())
         if err > 1e-6:
-            check.reject(function, "calibration", "a similarity transform (scale times a "
+            check.reject(function, argument, "a similarity transform (scale times a "
                          "rotation, R^T R = I within 1e-6) to map orientations",
                          f"|R^T R - I|max = {err:.3g} after dividing out the scale")
         u, _, vt = np.linalg.svd(r)

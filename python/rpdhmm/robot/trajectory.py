@@ -138,7 +138,7 @@ def plan_trajectory(
         offset = check.rotation(tool_offset, function, "tool_offset")
     fps, velocity_margin = _rate(fps, velocity_margin, function, "velocity_margin")
     if per_waypoint:
-        r_target = cal.rotation(function) @ r_target
+        r_target = cal._rotation(function, "calibration") @ r_target
         if tool_offset is not None:
             r_target = r_target @ offset
     ik = _solve_path(robot, targets, r_target, q_init, opt, 16, 0, function)
