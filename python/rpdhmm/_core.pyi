@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['DeltaWindows', 'Frame', 'TrajectorySystem', 'build_info', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_check_params', 'hmm_feature_variances', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
+__all__: list[str] = ['Alignment', 'CovarianceType', 'DeltaWindows', 'EmOptions', 'EmResult', 'ForwardAlgorithm', 'Frame', 'HmmParams', 'Posteriors', 'TrajectorySystem', 'build_info', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
 class DeltaWindows:
     """
     An ordered list of odd-length delta windows (paper eq. 4-6).
@@ -94,6 +94,247 @@ class TrajectorySystem:
         """
         T = F + 2L'.
         """
+class CovarianceType:
+    """
+    Shape of the state covariances.
+    
+    Members:
+    
+      full : Sigma_i is a full D x D matrix.
+    
+      diag : Sigma_i is diagonal.
+    """
+    __members__: typing.ClassVar[dict[str, CovarianceType]]
+    diag: typing.ClassVar[CovarianceType]
+    full: typing.ClassVar[CovarianceType]
+    @typing.overload
+    def __eq__(self, other: CovarianceType) -> bool:
+        ...
+    @typing.overload
+    def __eq__(self, other: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> int:
+        ...
+    def __hash__(self) -> int:
+        ...
+    def __index__(self) -> int:
+        ...
+    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __int__(self) -> int:
+        ...
+    @typing.overload
+    def __ne__(self, other: CovarianceType) -> bool:
+        ...
+    @typing.overload
+    def __ne__(self, other: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __str__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> int:
+        ...
+class ForwardAlgorithm:
+    """
+    How forward-backward is computed.
+    
+    Members:
+    
+      scaled : Scaled recursion, recomputed in log space where it loses precision.
+    
+      log : Log space throughout (slower, reference).
+    """
+    __members__: typing.ClassVar[dict[str, ForwardAlgorithm]]
+    log: typing.ClassVar[ForwardAlgorithm]
+    scaled: typing.ClassVar[ForwardAlgorithm]
+    @typing.overload
+    def __eq__(self, other: ForwardAlgorithm) -> bool:
+        ...
+    @typing.overload
+    def __eq__(self, other: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> int:
+        ...
+    def __hash__(self) -> int:
+        ...
+    def __index__(self) -> int:
+        ...
+    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __int__(self) -> int:
+        ...
+    @typing.overload
+    def __ne__(self, other: ForwardAlgorithm) -> bool:
+        ...
+    @typing.overload
+    def __ne__(self, other: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __str__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> int:
+        ...
+class HmmParams:
+    """
+    The parameters of a left-to-right Gaussian HMM (eq. 8): means (N, D), covars (N, D, D) or (N, D) diagonals, transitions (N, 3) [stay, next, skip] and the topology. Shapes are checked here, values by the kernels (or check()).
+    """
+    def __init__(self, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: CovarianceType = ..., allow_skip: bool = False, end_in_last_state: bool = True) -> None:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def check(self, function: str) -> None:
+        """
+        Raise ValueError (naming `function`) unless the parameters form a valid model.
+        """
+    @property
+    def allow_skip(self) -> bool:
+        """
+        Whether a(i,i+2) may be non-zero.
+        """
+    @property
+    def covariance_type(self) -> CovarianceType:
+        ...
+    @property
+    def covars(self) -> typing.Any:
+        """
+        (N, D, D) for 'full', (N, D) variances for 'diag'.
+        """
+    @property
+    def dim(self) -> int:
+        """
+        D.
+        """
+    @property
+    def end_in_last_state(self) -> bool:
+        """
+        Whether paths must end in state N.
+        """
+    @property
+    def means(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        (N, D); row i is mu_i.
+        """
+    @property
+    def n_states(self) -> int:
+        """
+        N.
+        """
+    @property
+    def transitions(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        (N, 3): a(i,i), a(i,i+1), a(i,i+2).
+        """
+class EmOptions:
+    """
+    Options of Baum-Welch.
+    """
+    def __init__(self, n_iter: typing.SupportsInt | typing.SupportsIndex = 100, tol: typing.SupportsFloat | typing.SupportsIndex = 0.0001, covar_floor: typing.SupportsFloat | typing.SupportsIndex = 0.001, n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> None:
+        ...
+    def __repr__(self) -> str:
+        ...
+    @property
+    def covar_floor(self) -> float:
+        """
+        Relative covariance floor, applied after every M-step.
+        """
+    @covar_floor.setter
+    def covar_floor(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def n_iter(self) -> int:
+        """
+        Maximum number of M-steps.
+        """
+    @n_iter.setter
+    def n_iter(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def n_threads(self) -> int:
+        """
+        Threads over sequences; <= 0 uses every core.
+        """
+    @n_threads.setter
+    def n_threads(self, arg0: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def tol(self) -> float:
+        """
+        Stop when the log-likelihood improves by less than tol nats per frame.
+        """
+    @tol.setter
+    def tol(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+class EmResult:
+    """
+    The outcome of Baum-Welch: convergence is a value, not an exception.
+    """
+    @property
+    def converged(self) -> bool:
+        """
+        Whether the tolerance was met before n_iter M-steps.
+        """
+    @property
+    def log_likelihoods(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        Total log-likelihood after k M-steps (k = 0: the initial model).
+        """
+    @property
+    def n_iter(self) -> int:
+        """
+        M-steps performed.
+        """
+    @property
+    def params(self) -> HmmParams:
+        """
+        The fitted parameters.
+        """
+class Posteriors:
+    """
+    State posteriors and per-sequence log-likelihoods.
+    """
+    @property
+    def log_likelihoods(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        One per sequence.
+        """
+    @property
+    def posteriors(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        (T, N); each row sums to one.
+        """
+class Alignment:
+    """
+    The Viterbi path of every sequence.
+    """
+    @property
+    def durations(self) -> numpy.typing.NDArray[numpy.int64]:
+        """
+        (L, N): frames spent in each state.
+        """
+    @property
+    def log_likelihoods(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        log P(X_l, q*_l | lambda), one per sequence.
+        """
+    @property
+    def states(self) -> numpy.typing.NDArray[numpy.int64]:
+        """
+        (T,) 0-based states, -1 for a sequence without an admissible path.
+        """
 class Frame:
     """
     An intrinsic coordinate system (paper Sec. III-B): p' = R^T (p - origin).
@@ -166,27 +407,19 @@ def generation_input(frame: Frame, means: typing.Annotated[numpy.typing.NDArray[
     """
     model_to_world followed by pin_start (eq. 9, 12-15).
     """
-def hmm_apply_covariance_floor(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, variances: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], floor: typing.SupportsFloat | typing.SupportsIndex) -> typing.Any:
+def hmm_apply_covariance_floor(params: HmmParams, variances: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], floor: typing.SupportsFloat | typing.SupportsIndex) -> HmmParams:
     """
-    The covariances with the relative floor applied.
+    A copy of the parameters with the relative covariance floor applied.
     """
-def hmm_check_params(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, function: str) -> None:
+def hmm_fit_em(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], options: EmOptions) -> EmResult:
     """
-    Raise ValueError (naming `function`) unless the parameters form a valid model.
+    Baum-Welch from the given parameters.
     """
-def hmm_feature_variances(X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+def hmm_leave_one_out(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], options: EmOptions) -> list[EmResult]:
     """
-    Per-feature variances of X (the covariance floor's reference).
+    Approximate leave-one-out models: for each sequence, the M-step of the other sequences' statistics under the given model, then options.n_iter EM iterations on them; one EmResult per sequence.
     """
-def hmm_fit_em(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_iter: typing.SupportsInt | typing.SupportsIndex, tol: typing.SupportsFloat | typing.SupportsIndex, covar_floor: typing.SupportsFloat | typing.SupportsIndex, n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> dict:
-    """
-    Baum-Welch from the given parameters; returns a dict of the fitted arrays, log_likelihoods (after 0..n_iter M-steps), n_iter and converged.
-    """
-def hmm_leave_one_out(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_iter: typing.SupportsInt | typing.SupportsIndex, tol: typing.SupportsFloat | typing.SupportsIndex, covar_floor: typing.SupportsFloat | typing.SupportsIndex, n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> list:
-    """
-    Approximate leave-one-out models: for each sequence, the M-step of the other sequences' statistics under the given model, then n_iter EM iterations on them; a list of dicts as hmm_fit_em returns.
-    """
-def hmm_log_likelihoods(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: str = 'scaled') -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+def hmm_log_likelihoods(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: ForwardAlgorithm = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
     """
     Forward log-likelihood of every sequence (paths end in state N with end_in_last_state).
     """
@@ -194,17 +427,17 @@ def hmm_min_sequence_length(n_states: typing.SupportsInt | typing.SupportsIndex,
     """
     Shortest sequence the topology can score.
     """
-def hmm_posteriors(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: str = 'scaled') -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+def hmm_posteriors(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: ForwardAlgorithm = ...) -> Posteriors:
     """
-    (posteriors (T, N), per-sequence log-likelihoods).
+    Forward-backward posteriors of every frame and per-sequence log-likelihoods.
     """
-def hmm_uniform_segmentation(X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_states: typing.SupportsInt | typing.SupportsIndex, covariance_type: str, allow_skip: bool, end_in_last_state: bool, covar_floor: typing.SupportsFloat | typing.SupportsIndex) -> dict:
+def hmm_uniform_segmentation(X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_states: typing.SupportsInt | typing.SupportsIndex, covariance_type: CovarianceType, allow_skip: bool, end_in_last_state: bool, covar_floor: typing.SupportsFloat | typing.SupportsIndex) -> HmmParams:
     """
-    Initial parameters by uniform temporal segmentation, as a dict of arrays.
+    Initial parameters by uniform temporal segmentation.
     """
-def hmm_viterbi(means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], transitions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], covariance_type: str, allow_skip: bool, end_in_last_state: bool, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> tuple[numpy.typing.NDArray[numpy.int64], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], numpy.typing.NDArray[numpy.int64]]:
+def hmm_viterbi(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> Alignment:
     """
-    (states (T,), per-sequence Viterbi log-likelihoods, durations (L, N)).
+    Viterbi alignment of every sequence: states, log-likelihoods, durations.
     """
 def make_frame(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> Frame:
     """

@@ -287,7 +287,8 @@ class LeftToRightHMM:
                  f"{lengths[bad]} frames in sequence {bad}")
         return X, lengths
 
-    def _check_init(self, init: Any, function: str, dim: int) -> dict[str, np.ndarray]:
+    def _check_init(self, init: Any, function: str, dim: int,
+                    kernel_check: bool = True) -> dict[str, np.ndarray]:
         n, ctype, skip, end = self._settings(function)
         if isinstance(init, LeftToRightHMM):
             init._check_fitted(function)
@@ -324,7 +325,8 @@ class LeftToRightHMM:
                 fail(function, "startprob", "(1, 0, ..., 0): paths start in state 1",
                      np.array2string(start, threshold=8))
         arrays = {"means": means, "covars": covars, "transmat": transmat}
-        _core.hmm_check_params(means, covars, _band(transmat), ctype, skip, end, function)
+        if kernel_check:  # fit() leaves the values to the EM kernel, which checks them
+            _params(means, covars, transmat, ctype, skip, end).check(function)
         return arrays
 
     def _check_fitted(self, function: str) -> None:
@@ -333,7 +335,10 @@ class LeftToRightHMM:
                 f"rpdhmm.{function}: this LeftToRightHMM is not fitted yet; call fit() or "
                 "build it with LeftToRightHMM.from_params()")
 
-    def _set_arrays(self, arrays: Mapping[str, np.ndarray]) -> None:
+    def _set_arrays(self, arrays: Mapping[str, np.ndarray] | _core.HmmParams) -> None:
+        if isinstance(arrays, _core.HmmParams):
+            arrays = {"means": arrays.means, "covars": arrays.covars,
+                      "transitions": arrays.transitions}
         n = arrays["means"].shape[0]
         self.startprob_ = np.zeros(n)
         self.startprob_[0] = 1.0
@@ -345,10 +350,20 @@ class LeftToRightHMM:
             self.transmat_ = np.array(arrays["transmat"], dtype=np.float64)
         self.n_features_in_ = int(self.means_.shape[1])
 
-    def _model_args(self, function: str) -> tuple[Any, ...]:
+    def _set_result(self, result: _core.EmResult) -> None:
+        self._set_arrays(result.params)
+        self.em_result_ = EMResult(
+            log_likelihoods=np.asarray(result.log_likelihoods, dtype=np.float64),
+            n_iter=int(result.n_iter),
+            converged=bool(result.converged),
+        )
+
+    def _model_args(self, function: str) -> tuple[_core.HmmParams]:
+        """The fitted model as the kernels take it: a 1-tuple with its
+        :class:`rpdhmm._core.HmmParams` (to unpack into a kernel call)."""
         self._check_fitted(function)
         _, ctype, skip, end = self._settings(function)
-        return (self.means_, self.covars_, _band(self.transmat_), ctype, skip, end)
+        return (_params(self.means_, self.covars_, self.transmat_, ctype, skip, end),)
 
     def _min_length(self) -> int:
         n, _, skip, end = self._settings("LeftToRightHMM")
@@ -376,21 +391,16 @@ class LeftToRightHMM:
         X0 = as_array(X, fn, "X", ndim=2)
         if init is None:
             X, lengths = self._sequences(X0, lengths, fn, None, n)
-            arrays = _core.hmm_uniform_segmentation(X, lengths, n, ctype, skip, end, floor)
+            start = _core.hmm_uniform_segmentation(X, lengths, n, _COVARIANCE_ENUM[ctype], skip,
+                                                   end, floor)
         else:
-            arrays = self._check_init(init, fn, X0.shape[1])
+            a = self._check_init(init, fn, X0.shape[1], kernel_check=False)
             X, lengths = self._sequences(X0, lengths, fn, X0.shape[1], self._min_length())
-            arrays = dict(arrays, transitions=_band(arrays["transmat"]))
-        out = _core.hmm_fit_em(arrays["means"], arrays["covars"], arrays["transitions"], ctype,
-                               skip, end, X, lengths, n_iter, tol, floor, threads)
-        self._set_arrays(out)
-        self.em_result_ = EMResult(
-            log_likelihoods=np.asarray(out["log_likelihoods"], dtype=np.float64),
-            n_iter=int(out["n_iter"]),
-            converged=bool(out["converged"]),
-        )
+            start = _params(a["means"], a["covars"], a["transmat"], ctype, skip, end)
+        options = _core.EmOptions(n_iter=n_iter, tol=tol, covar_floor=floor, n_threads=threads)
+        self._set_result(_core.hmm_fit_em(start, X, lengths, options))
         if durations:
-            _, _, d = _core.hmm_viterbi(*self._model_args(fn), X, lengths, threads)
+            d = _core.hmm_viterbi(*self._model_args(fn), X, lengths, threads).durations
             self.durations_ = d.mean(axis=0)
         elif hasattr(self, "durations_"):
             del self.durations_
@@ -420,17 +430,12 @@ class LeftToRightHMM:
         if lengths.size < 2:
             fail(fn, "lengths", "at least 2 sequences (one is left out)",
                  f"{lengths.size} sequence")
-        outs = _core.hmm_leave_one_out(*args, X, lengths, n_iter, float(tol), floor,
-                                       self._threads(fn))
+        options = _core.EmOptions(n_iter=n_iter, tol=float(tol), covar_floor=floor,
+                                  n_threads=self._threads(fn))
         models = []
-        for out in outs:
+        for out in _core.hmm_leave_one_out(*args, X, lengths, options):
             model = LeftToRightHMM(**self.get_params())
-            model._set_arrays(out)
-            model.em_result_ = EMResult(
-                log_likelihoods=np.asarray(out["log_likelihoods"], dtype=np.float64),
-                n_iter=int(out["n_iter"]),
-                converged=bool(out["converged"]),
-            )
+            model._set_result(out)
             models.append(model)
         return models
 
@@ -449,11 +454,13 @@ class LeftToRightHMM:
         X, lengths = self._sequences(X, lengths, fn, self.means_.shape[1], self._min_length())
         threads = self._threads(fn)
         if algorithm == "forward":
-            return _core.hmm_log_likelihoods(*args, X, lengths, threads, "scaled")
+            return _core.hmm_log_likelihoods(*args, X, lengths, threads,
+                                             _core.ForwardAlgorithm.scaled)
         if algorithm == "forward-log":
-            return _core.hmm_log_likelihoods(*args, X, lengths, threads, "log")
+            return _core.hmm_log_likelihoods(*args, X, lengths, threads,
+                                             _core.ForwardAlgorithm.log)
         if algorithm == "viterbi":
-            return _core.hmm_viterbi(*args, X, lengths, threads)[1]
+            return _core.hmm_viterbi(*args, X, lengths, threads).log_likelihoods
         fail(fn, "algorithm", "'forward', 'forward-log' or 'viterbi'", _describe(algorithm))
 
     def score(self, X: Any, lengths: Any = None) -> float:
@@ -465,7 +472,7 @@ class LeftToRightHMM:
         fn = "LeftToRightHMM.predict_proba"
         args = self._model_args(fn)
         X, lengths = self._sequences(X, lengths, fn, self.means_.shape[1], self._min_length())
-        return _core.hmm_posteriors(*args, X, lengths, self._threads(fn))[0]
+        return _core.hmm_posteriors(*args, X, lengths, self._threads(fn)).posteriors
 
     def decode(self, X: Any, lengths: Any = None) -> tuple[float, np.ndarray]:
         """Viterbi: (total log-probability of the best paths, 0-based states);
@@ -474,8 +481,8 @@ class LeftToRightHMM:
         fn = "LeftToRightHMM.decode"
         args = self._model_args(fn)
         X, lengths = self._sequences(X, lengths, fn, self.means_.shape[1], self._min_length())
-        states, ll, _ = _core.hmm_viterbi(*args, X, lengths, self._threads(fn))
-        return float(np.sum(ll)), states
+        a = _core.hmm_viterbi(*args, X, lengths, self._threads(fn))
+        return float(np.sum(a.log_likelihoods)), a.states
 
     def predict(self, X: Any, lengths: Any = None) -> np.ndarray:
         """Viterbi states (0-based), one per frame.
@@ -496,7 +503,7 @@ class LeftToRightHMM:
         fn = "LeftToRightHMM.viterbi_durations"
         args = self._model_args(fn)
         X, lengths = self._sequences(X, lengths, fn, self.means_.shape[1], self._min_length())
-        return _core.hmm_viterbi(*args, X, lengths, self._threads(fn))[2]
+        return _core.hmm_viterbi(*args, X, lengths, self._threads(fn)).durations
 
     # ------------------------------------------------------------ generation (eq. 9)
     def generation_durations(self) -> np.ndarray:
@@ -625,6 +632,17 @@ def _npz_int(data: Mapping[str, np.ndarray], key: str, function: str) -> int:
     if a.shape != () or a.dtype.kind not in "iub":
         fail(function, key, "an integer scalar", f"an array of dtype {a.dtype} and shape {a.shape}")
     return int(a)
+
+
+#: The kernels' covariance types by this module's names.
+_COVARIANCE_ENUM = {"full": _core.CovarianceType.full, "diag": _core.CovarianceType.diag}
+
+
+def _params(means: np.ndarray, covars: np.ndarray, transmat: np.ndarray, covariance_type: str,
+            allow_skip: bool, end_in_last_state: bool) -> _core.HmmParams:
+    """The model as the kernels take it (the (N, N) ``transmat`` as its band)."""
+    return _core.HmmParams(means, covars, _band(transmat), _COVARIANCE_ENUM[covariance_type],
+                           allow_skip, end_in_last_state)
 
 
 def _band(transmat: np.ndarray) -> np.ndarray:

@@ -432,34 +432,32 @@ def _comparison_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: Learner
     (:func:`_comparison_floor`) applied after every M-step instead of the HMM's
     relative floor; from uniform segmentation or from ``init``."""
     from . import _core
-    from .hmm import LeftToRightHMM, _band
+    from .hmm import _COVARIANCE_ENUM, LeftToRightHMM, _params
 
     if cfg.covar_floor == 0:
         return _hmm_fit(sequences, n_states, cfg, init=init, durations=False)
     ctype = "full" if cfg.covariance_type == "full" else "diag"
     X = np.ascontiguousarray(np.concatenate(sequences))
     lengths = np.array([len(x) for x in sequences], dtype=np.int64)
-    topology = (ctype, cfg.allow_skip, True)
     if init is None:
-        start = _core.hmm_uniform_segmentation(X, lengths, n_states, *topology, _PD_GUARD)
-        means, covars, band = start["means"], start["covars"], start["transitions"]
+        params = _core.hmm_uniform_segmentation(X, lengths, n_states, _COVARIANCE_ENUM[ctype],
+                                                cfg.allow_skip, True, _PD_GUARD)
     else:
-        means, covars, band = init.means_, init.covars_, _band(init.transmat_)
-    covars = _core.hmm_apply_covariance_floor(means, covars, band, *topology, floor, 1.0)
+        params = _params(init.means_, init.covars_, init.transmat_, ctype, cfg.allow_skip, True)
+    params = _core.hmm_apply_covariance_floor(params, floor, 1.0)
+    # One M-step at a time, the comparison floor after each.
+    one_step = _core.EmOptions(n_iter=1, tol=-math.inf, covar_floor=_PD_GUARD, n_threads=1)
     previous = -math.inf
     for _ in range(cfg.n_iter):
-        out = _core.hmm_fit_em(means, covars, band, *topology, X, lengths, 1, -math.inf,
-                               _PD_GUARD, 1)
-        current = float(out["log_likelihoods"][0])  # of (means, covars, band)
+        out = _core.hmm_fit_em(params, X, lengths, one_step)
+        current = float(out.log_likelihoods[0])  # of params
         if current - previous < cfg.tol * len(X):
             break
         previous = current
-        means, band = out["means"], out["transitions"]
-        covars = _core.hmm_apply_covariance_floor(means, out["covars"], band, *topology, floor,
-                                                  1.0)
+        params = _core.hmm_apply_covariance_floor(out.params, floor, 1.0)
     model = LeftToRightHMM(n_states, ctype, allow_skip=cfg.allow_skip, n_iter=cfg.n_iter,
                            tol=cfg.tol, covar_floor=cfg.covar_floor, n_threads=1)
-    model._set_arrays({"means": means, "covars": covars, "transitions": band})
+    model._set_arrays(params)
     return model
 
 

@@ -1,5 +1,7 @@
-// Bindings for rpdhmm/hmm.hpp. Model parameters cross as plain arrays:
-// means (N, D), covars (N, D, D) or (N, D), transitions (N, 3).
+// Bindings for rpdhmm/hmm.hpp. The model crosses as one HmmParams object
+// (means (N, D), covars (N, D, D) or (N, D), transitions (N, 3) and the
+// topology), Baum-Welch's settings as EmOptions and its outcome as EmResult;
+// the covariance type and the forward algorithm are enums.
 #include "rpdhmm/hmm.hpp"
 
 #include "bindings.hpp"
@@ -10,20 +12,6 @@ namespace python {
 namespace {
 
 using IndexArray = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
-
-CovarianceType covariance_type_of(const std::string& s, const char* function) {
-  if (s == "full") return CovarianceType::kFull;
-  if (s == "diag") return CovarianceType::kDiagonal;
-  RPDHMM_CHECK_ARG(false, function, "covariance_type", "'full' or 'diag'", "'" << s << "'");
-  return CovarianceType::kFull;
-}
-
-ForwardAlgorithm algorithm_of(const std::string& s, const char* function) {
-  if (s == "scaled") return ForwardAlgorithm::kScaled;
-  if (s == "log") return ForwardAlgorithm::kLog;
-  RPDHMM_CHECK_ARG(false, function, "algorithm", "'scaled' or 'log'", "'" << s << "'");
-  return ForwardAlgorithm::kScaled;
-}
 
 Eigen::Map<const RowMatrixXd> matrix_of(const DoubleArray& a, const char* function,
                                         const char* argument) {
@@ -38,51 +26,15 @@ Eigen::Map<const IndexVector> lengths_of(const IndexArray& a, const char* functi
   return Eigen::Map<const IndexVector>(reinterpret_cast<const Index*>(a.data()), a.shape(0));
 }
 
-HmmParams params_of(const DoubleArray& means, const DoubleArray& covars,
-                    const DoubleArray& transitions, const std::string& covariance_type,
-                    bool allow_skip, bool end_in_last_state, const char* function) {
-  HmmParams p;
-  p.covariance_type = covariance_type_of(covariance_type, function);
-  p.allow_skip = allow_skip;
-  p.end_in_last_state = end_in_last_state;
-  p.means = matrix_of(means, function, "means");
-  if (p.covariance_type == CovarianceType::kFull)
-    p.covars = block_stack(covars, function, "covars");
-  else
-    p.covars = matrix_of(covars, function, "covars");
-  p.transitions = matrix_of(transitions, function, "transitions");
-  return p;
+// (N, D, D) for full covariances, (N, D) for diagonal ones, into the kernels' layout.
+RowMatrixXd covars_of(const DoubleArray& covars, CovarianceType type, const char* function) {
+  if (type == CovarianceType::kFull) return block_stack(covars, function, "covars");
+  return matrix_of(covars, function, "covars");
 }
 
 py::object covars_array(const HmmParams& p) {
   if (p.covariance_type == CovarianceType::kFull) return to_block_array(p.covars, p.dim());
   return py::cast(p.covars);
-}
-
-py::dict params_dict(const HmmParams& p) {
-  py::dict d;
-  d["means"] = py::cast(p.means);
-  d["covars"] = covars_array(p);
-  d["transitions"] = py::cast(p.transitions);
-  return d;
-}
-
-EmOptions em_options(int n_iter, double tol, double covar_floor, int n_threads) {
-  EmOptions o;
-  o.n_iter = n_iter;
-  o.tol = tol;
-  o.covar_floor = covar_floor;
-  o.n_threads = n_threads;
-  return o;
-}
-
-// The fitted arrays, log_likelihoods, n_iter and converged of one EM result.
-py::dict em_result_dict(const EmResult& r) {
-  py::dict d = params_dict(r.params);
-  d["log_likelihoods"] = py::cast(r.log_likelihoods);
-  d["n_iter"] = r.n_iter;
-  d["converged"] = r.converged;
-  return d;
 }
 
 py::array_t<std::int64_t> index_array(const IndexVector& v) {
@@ -97,176 +49,213 @@ py::array_t<std::int64_t> index_matrix(const RowMatrixXi& m) {
   return out;
 }
 
-#define RPDHMM_PARAM_ARGS                                                                  \
-  py::arg("means"), py::arg("covars"), py::arg("transitions"), py::arg("covariance_type"), \
-      py::arg("allow_skip"), py::arg("end_in_last_state")
+// The sequences of one kernel call: X (T, D) and its lengths.
+struct SequencesArg {
+  Eigen::Map<const RowMatrixXd> X;
+  Eigen::Map<const IndexVector> lengths;
+};
+
+SequencesArg sequences_of(const DoubleArray& X, const IndexArray& lengths, const char* function) {
+  return {matrix_of(X, function, "X"), lengths_of(lengths, function)};
+}
 
 }  // namespace
 
 void bind_hmm(py::module_& m) {
-  m.def(
-      "hmm_min_sequence_length",
-      [](Index n_states, bool allow_skip, bool end_in_last_state) {
-        return min_sequence_length(n_states, allow_skip, end_in_last_state);
-      },
-      py::arg("n_states"), py::arg("allow_skip"), py::arg("end_in_last_state"),
-      "Shortest sequence the topology can score.");
+  py::enum_<CovarianceType>(m, "CovarianceType", "Shape of the state covariances.")
+      .value("full", CovarianceType::kFull, "Sigma_i is a full D x D matrix.")
+      .value("diag", CovarianceType::kDiagonal, "Sigma_i is diagonal.");
 
-  m.def(
-      "hmm_check_params",
-      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
-         const std::string& type, bool skip, bool end, const std::string& function) {
-        const HmmParams p =
-            params_of(means, covars, transitions, type, skip, end, function.c_str());
-        check_params(p, function.c_str());
-      },
-      RPDHMM_PARAM_ARGS, py::arg("function"),
-      "Raise ValueError (naming `function`) unless the parameters form a valid model.");
+  py::enum_<ForwardAlgorithm>(m, "ForwardAlgorithm", "How forward-backward is computed.")
+      .value("scaled", ForwardAlgorithm::kScaled,
+             "Scaled recursion, recomputed in log space where it loses precision.")
+      .value("log", ForwardAlgorithm::kLog, "Log space throughout (slower, reference).");
+
+  py::class_<HmmParams>(m, "HmmParams",
+                        "The parameters of a left-to-right Gaussian HMM (eq. 8): means (N, D), "
+                        "covars (N, D, D) or (N, D) diagonals, transitions (N, 3) "
+                        "[stay, next, skip] and the topology. Shapes are checked here, values "
+                        "by the kernels (or check()).")
+      .def(py::init([](const DoubleArray& means, const DoubleArray& covars,
+                       const DoubleArray& transitions, CovarianceType covariance_type,
+                       bool allow_skip, bool end_in_last_state) {
+             HmmParams p;
+             p.covariance_type = covariance_type;
+             p.allow_skip = allow_skip;
+             p.end_in_last_state = end_in_last_state;
+             p.means = matrix_of(means, "HmmParams", "means");
+             p.covars = covars_of(covars, covariance_type, "HmmParams");
+             p.transitions = matrix_of(transitions, "HmmParams", "transitions");
+             return p;
+           }),
+           py::arg("means"), py::arg("covars"), py::arg("transitions"),
+           py::arg_v("covariance_type", CovarianceType::kFull, "CovarianceType.full"), py::arg("allow_skip") = false,
+           py::arg("end_in_last_state") = true)
+      .def_property_readonly(
+          "means", [](const HmmParams& p) { return p.means; }, "(N, D); row i is mu_i.")
+      .def_property_readonly("covars", &covars_array,
+                             "(N, D, D) for 'full', (N, D) variances for 'diag'.")
+      .def_property_readonly(
+          "transitions", [](const HmmParams& p) { return p.transitions; },
+          "(N, 3): a(i,i), a(i,i+1), a(i,i+2).")
+      .def_readonly("covariance_type", &HmmParams::covariance_type)
+      .def_readonly("allow_skip", &HmmParams::allow_skip, "Whether a(i,i+2) may be non-zero.")
+      .def_readonly("end_in_last_state", &HmmParams::end_in_last_state,
+                    "Whether paths must end in state N.")
+      .def_property_readonly("n_states", &HmmParams::n_states, "N.")
+      .def_property_readonly("dim", &HmmParams::dim, "D.")
+      .def(
+          "check", [](const HmmParams& p, const std::string& function) {
+            check_params(p, function.c_str());
+          },
+          py::arg("function"),
+          "Raise ValueError (naming `function`) unless the parameters form a valid model.")
+      .def("__repr__", [](const HmmParams& p) {
+        return "HmmParams(n_states=" + std::to_string(p.n_states()) +
+               ", dim=" + std::to_string(p.dim()) + ", covariance_type=" +
+               (p.covariance_type == CovarianceType::kFull ? "full" : "diag") +
+               ", allow_skip=" + (p.allow_skip ? "True" : "False") +
+               ", end_in_last_state=" + (p.end_in_last_state ? "True" : "False") + ")";
+      });
+
+  py::class_<EmOptions>(m, "EmOptions", "Options of Baum-Welch.")
+      .def(py::init([](int n_iter, double tol, double covar_floor, int n_threads) {
+             EmOptions o;
+             o.n_iter = n_iter;
+             o.tol = tol;
+             o.covar_floor = covar_floor;
+             o.n_threads = n_threads;
+             return o;
+           }),
+           py::arg("n_iter") = EmOptions().n_iter, py::arg("tol") = EmOptions().tol,
+           py::arg("covar_floor") = EmOptions().covar_floor,
+           py::arg("n_threads") = EmOptions().n_threads)
+      .def_readwrite("n_iter", &EmOptions::n_iter, "Maximum number of M-steps.")
+      .def_readwrite("tol", &EmOptions::tol,
+                     "Stop when the log-likelihood improves by less than tol nats per frame.")
+      .def_readwrite("covar_floor", &EmOptions::covar_floor,
+                     "Relative covariance floor, applied after every M-step.")
+      .def_readwrite("n_threads", &EmOptions::n_threads,
+                     "Threads over sequences; <= 0 uses every core.")
+      .def("__repr__", [](const EmOptions& o) {
+        return "EmOptions(n_iter=" + std::to_string(o.n_iter) +
+               ", tol=" + py::repr(py::float_(o.tol)).cast<std::string>() +
+               ", covar_floor=" + py::repr(py::float_(o.covar_floor)).cast<std::string>() +
+               ", n_threads=" + std::to_string(o.n_threads) + ")";
+      });
+
+  py::class_<EmResult>(m, "EmResult",
+                       "The outcome of Baum-Welch: convergence is a value, not an exception.")
+      .def_readonly("params", &EmResult::params, "The fitted parameters.")
+      .def_property_readonly(
+          "log_likelihoods",
+          [](const EmResult& r) {
+            return VectorXd(Eigen::Map<const VectorXd>(r.log_likelihoods.data(),
+                                                       static_cast<Index>(r.log_likelihoods.size())));
+          },
+          "Total log-likelihood after k M-steps (k = 0: the initial model).")
+      .def_readonly("n_iter", &EmResult::n_iter, "M-steps performed.")
+      .def_readonly("converged", &EmResult::converged,
+                    "Whether the tolerance was met before n_iter M-steps.");
+
+  py::class_<Posteriors>(m, "Posteriors", "State posteriors and per-sequence log-likelihoods.")
+      .def_readonly("posteriors", &Posteriors::posteriors, "(T, N); each row sums to one.")
+      .def_readonly("log_likelihoods", &Posteriors::log_likelihoods, "One per sequence.");
+
+  py::class_<Alignment>(m, "Alignment", "The Viterbi path of every sequence.")
+      .def_property_readonly(
+          "states", [](const Alignment& a) { return index_array(a.states); },
+          "(T,) 0-based states, -1 for a sequence without an admissible path.")
+      .def_readonly("log_likelihoods", &Alignment::log_likelihoods,
+                    "log P(X_l, q*_l | lambda), one per sequence.")
+      .def_property_readonly(
+          "durations", [](const Alignment& a) { return index_matrix(a.durations); },
+          "(L, N): frames spent in each state.");
+
+  m.def("hmm_min_sequence_length", &min_sequence_length, py::arg("n_states"),
+        py::arg("allow_skip"), py::arg("end_in_last_state"),
+        "Shortest sequence the topology can score.");
 
   m.def(
       "hmm_log_likelihoods",
-      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
-         const std::string& type, bool skip, bool end, const DoubleArray& X,
-         const IndexArray& lengths, int n_threads, const std::string& algorithm) {
-        const char* fn = "log_likelihoods";
-        const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
-        const auto x = matrix_of(X, fn, "X");
-        const auto len = lengths_of(lengths, fn);
-        const ForwardAlgorithm alg = algorithm_of(algorithm, fn);
-        VectorXd ll;
-        {
-          py::gil_scoped_release release;
-          ll = log_likelihoods(p, x, len, n_threads, alg);
-        }
-        return ll;
+      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths, int n_threads,
+         ForwardAlgorithm algorithm) {
+        const SequencesArg s = sequences_of(X, lengths, "log_likelihoods");
+        py::gil_scoped_release release;
+        return log_likelihoods(p, s.X, s.lengths, n_threads, algorithm);
       },
-      RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
-      py::arg("algorithm") = "scaled",
+      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
+      py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),
       "Forward log-likelihood of every sequence (paths end in state N with end_in_last_state).");
 
   m.def(
       "hmm_posteriors",
-      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
-         const std::string& type, bool skip, bool end, const DoubleArray& X,
-         const IndexArray& lengths, int n_threads, const std::string& algorithm) {
-        const char* fn = "posteriors";
-        const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
-        const auto x = matrix_of(X, fn, "X");
-        const auto len = lengths_of(lengths, fn);
-        const ForwardAlgorithm alg = algorithm_of(algorithm, fn);
-        Posteriors r;
-        {
-          py::gil_scoped_release release;
-          r = posteriors(p, x, len, n_threads, alg);
-        }
-        return py::make_tuple(r.posteriors, r.log_likelihoods);
+      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths, int n_threads,
+         ForwardAlgorithm algorithm) {
+        const SequencesArg s = sequences_of(X, lengths, "posteriors");
+        py::gil_scoped_release release;
+        return posteriors(p, s.X, s.lengths, n_threads, algorithm);
       },
-      RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
-      py::arg("algorithm") = "scaled", "(posteriors (T, N), per-sequence log-likelihoods).");
+      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
+      py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),
+      "Forward-backward posteriors of every frame and per-sequence log-likelihoods.");
 
   m.def(
       "hmm_viterbi",
-      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
-         const std::string& type, bool skip, bool end, const DoubleArray& X,
-         const IndexArray& lengths, int n_threads) {
-        const char* fn = "viterbi";
-        const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
-        const auto x = matrix_of(X, fn, "X");
-        const auto len = lengths_of(lengths, fn);
-        Alignment a;
-        {
-          py::gil_scoped_release release;
-          a = viterbi(p, x, len, n_threads);
-        }
-        return py::make_tuple(index_array(a.states), a.log_likelihoods, index_matrix(a.durations));
+      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths, int n_threads) {
+        const SequencesArg s = sequences_of(X, lengths, "viterbi");
+        py::gil_scoped_release release;
+        return viterbi(p, s.X, s.lengths, n_threads);
       },
-      RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
-      "(states (T,), per-sequence Viterbi log-likelihoods, durations (L, N)).");
+      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
+      "Viterbi alignment of every sequence: states, log-likelihoods, durations.");
 
   m.def(
       "hmm_uniform_segmentation",
-      [](const DoubleArray& X, const IndexArray& lengths, Index n_states, const std::string& type,
-         bool skip, bool end, double covar_floor) {
-        const char* fn = "uniform_segmentation";
-        const auto x = matrix_of(X, fn, "X");
-        const auto len = lengths_of(lengths, fn);
-        const CovarianceType t = covariance_type_of(type, fn);
-        HmmParams p;
-        {
-          py::gil_scoped_release release;
-          p = uniform_segmentation(x, len, n_states, t, skip, end, covar_floor);
-        }
-        return params_dict(p);
+      [](const DoubleArray& X, const IndexArray& lengths, Index n_states,
+         CovarianceType covariance_type, bool allow_skip, bool end_in_last_state,
+         double covar_floor) {
+        const SequencesArg s = sequences_of(X, lengths, "uniform_segmentation");
+        py::gil_scoped_release release;
+        return uniform_segmentation(s.X, s.lengths, n_states, covariance_type, allow_skip,
+                                    end_in_last_state, covar_floor);
       },
       py::arg("X"), py::arg("lengths"), py::arg("n_states"), py::arg("covariance_type"),
       py::arg("allow_skip"), py::arg("end_in_last_state"), py::arg("covar_floor"),
-      "Initial parameters by uniform temporal segmentation, as a dict of arrays.");
-
-  m.def(
-      "hmm_feature_variances",
-      [](const DoubleArray& X) {
-        return feature_variances(matrix_of(X, "feature_variances", "X"));
-      },
-      py::arg("X"), "Per-feature variances of X (the covariance floor's reference).");
+      "Initial parameters by uniform temporal segmentation.");
 
   m.def(
       "hmm_apply_covariance_floor",
-      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
-         const std::string& type, bool skip, bool end, const VectorXd& variances, double floor) {
-        HmmParams p =
-            params_of(means, covars, transitions, type, skip, end, "apply_covariance_floor");
+      [](HmmParams p, const VectorXd& variances, double floor) {
         apply_covariance_floor(p, variances, floor);
-        return covars_array(p);
+        return p;
       },
-      RPDHMM_PARAM_ARGS, py::arg("variances"), py::arg("floor"),
-      "The covariances with the relative floor applied.");
+      py::arg("params"), py::arg("variances"), py::arg("floor"),
+      "A copy of the parameters with the relative covariance floor applied.");
 
   m.def(
       "hmm_fit_em",
-      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
-         const std::string& type, bool skip, bool end, const DoubleArray& X,
-         const IndexArray& lengths, int n_iter, double tol, double covar_floor, int n_threads) {
-        const char* fn = "fit_em";
-        const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
-        const auto x = matrix_of(X, fn, "X");
-        const auto len = lengths_of(lengths, fn);
-        const EmOptions o = em_options(n_iter, tol, covar_floor, n_threads);
-        EmResult r;
-        {
-          py::gil_scoped_release release;
-          r = fit_em(p, x, len, o);
-        }
-        return em_result_dict(r);
+      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths,
+         const EmOptions& options) {
+        const SequencesArg s = sequences_of(X, lengths, "fit_em");
+        py::gil_scoped_release release;
+        return fit_em(p, s.X, s.lengths, options);
       },
-      RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_iter"), py::arg("tol"),
-      py::arg("covar_floor"), py::arg("n_threads") = 1,
-      "Baum-Welch from the given parameters; returns a dict of the fitted arrays, "
-      "log_likelihoods (after 0..n_iter M-steps), n_iter and converged.");
+      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("options"),
+      "Baum-Welch from the given parameters.");
 
   m.def(
       "hmm_leave_one_out",
-      [](const DoubleArray& means, const DoubleArray& covars, const DoubleArray& transitions,
-         const std::string& type, bool skip, bool end, const DoubleArray& X,
-         const IndexArray& lengths, int n_iter, double tol, double covar_floor, int n_threads) {
-        const char* fn = "leave_one_out";
-        const HmmParams p = params_of(means, covars, transitions, type, skip, end, fn);
-        const auto x = matrix_of(X, fn, "X");
-        const auto len = lengths_of(lengths, fn);
-        const EmOptions o = em_options(n_iter, tol, covar_floor, n_threads);
-        std::vector<EmResult> rs;
-        {
-          py::gil_scoped_release release;
-          rs = leave_one_out(p, x, len, o);
-        }
-        py::list out;
-        for (const EmResult& r : rs) out.append(em_result_dict(r));
-        return out;
+      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths,
+         const EmOptions& options) {
+        const SequencesArg s = sequences_of(X, lengths, "leave_one_out");
+        py::gil_scoped_release release;
+        return leave_one_out(p, s.X, s.lengths, options);
       },
-      RPDHMM_PARAM_ARGS, py::arg("X"), py::arg("lengths"), py::arg("n_iter"), py::arg("tol"),
-      py::arg("covar_floor"), py::arg("n_threads") = 1,
+      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("options"),
       "Approximate leave-one-out models: for each sequence, the M-step of the other "
-      "sequences' statistics under the given model, then n_iter EM iterations on them; "
-      "a list of dicts as hmm_fit_em returns.");
+      "sequences' statistics under the given model, then options.n_iter EM iterations on "
+      "them; one EmResult per sequence.");
 }
 
 }  // namespace python

@@ -410,7 +410,7 @@ def _register_edges() -> None:
     raises(E, "kernel/lengths-sum-overflow",
            lambda c: rpdhmm._core.hmm_log_likelihoods(
                *c.hmm._model_args("x"), c.X, np.array([2**62, 2**62, 2**62, 2**62 + 38]), 1,
-               "scaled"),
+               rpdhmm._core.ForwardAlgorithm.scaled),
            ValueError, ("lengths", "sum to len(X) = 38"), crash_prone=True)
     raises(E, "fit/lengths-huge", lambda c: c.hmm.score(c.X, [2**63 - 1]), ValueError, "lengths")
     raises(E, "fit/lengths-negative", lambda c: c.hmm.score(c.X, [40, -2]), ValueError,
@@ -556,6 +556,18 @@ def _floor_args(n_means: int, n_covars: int, d: int = 6, kind: str = "full"):
     return (np.zeros((n_means, d)), covars, _band(max(n_means, 1)), kind, False, True)
 
 
+def _params(means, covars, transitions, kind: str, allow_skip: bool, end_in_last_state: bool):
+    """The kernels' HmmParams of loose arrays (``kind`` 'full' or 'diag')."""
+    core = rpdhmm._core
+    return core.HmmParams(means, covars, transitions, getattr(core.CovarianceType, kind),
+                          allow_skip, end_in_last_state)
+
+
+def _floor(*args):
+    """hmm_apply_covariance_floor on _floor_args-style loose arguments."""
+    return rpdhmm._core.hmm_apply_covariance_floor(_params(*args[:6]), *args[6:])
+
+
 def _crafted_frame(R, origin=(0.0, 0.0), valid: bool = True):
     """A Frame as a pickle would rebuild it, with any R."""
     f = rframes.Frame.__new__(rframes.Frame)
@@ -571,7 +583,7 @@ def _system(c: Context):
 def _register_cpp_api() -> None:
     C = "cpp-api"
     core = rpdhmm._core
-    floor = core.hmm_apply_covariance_floor
+    floor = _floor
     ones = np.ones(6)
     # apply_covariance_floor: the shapes of issue 12 (abort, segfault, reads out of bounds).
     raises(C, "apply_covariance_floor/5-means-4-covariances",
@@ -626,13 +638,14 @@ def _register_cpp_api() -> None:
            ValueError, ("'g'", "finite"))
     # The HMM kernels: the floor's shapes everywhere else, topology and scale.
     for fname, call in (
-        ("check_params", lambda a, c: core.hmm_check_params(*a, "check_params")),
-        ("log_likelihoods", lambda a, c: core.hmm_log_likelihoods(*a, c.X, c.lengths)),
-        ("posteriors", lambda a, c: core.hmm_posteriors(*a, c.X, c.lengths)),
-        ("viterbi", lambda a, c: core.hmm_viterbi(*a, c.X, c.lengths)),
-        ("fit_em", lambda a, c: core.hmm_fit_em(*a, c.X, c.lengths, 2, 1e-4, 1e-3)),
-        ("leave_one_out", lambda a, c: core.hmm_leave_one_out(*a, c.X, c.lengths, 0, 1e-4,
-                                                               1e-3)),
+        ("check_params", lambda a, c: _params(*a).check("check_params")),
+        ("log_likelihoods", lambda a, c: core.hmm_log_likelihoods(_params(*a), c.X, c.lengths)),
+        ("posteriors", lambda a, c: core.hmm_posteriors(_params(*a), c.X, c.lengths)),
+        ("viterbi", lambda a, c: core.hmm_viterbi(_params(*a), c.X, c.lengths)),
+        ("fit_em", lambda a, c: core.hmm_fit_em(_params(*a), c.X, c.lengths,
+                                                core.EmOptions(2, 1e-4, 1e-3))),
+        ("leave_one_out", lambda a, c: core.hmm_leave_one_out(_params(*a), c.X, c.lengths,
+                                                               core.EmOptions(0, 1e-4, 1e-3))),
     ):
         raises(C, f"hmm_{fname}/5-means-4-covariances",
                lambda c, call=call: call(_floor_args(5, 4), c), ValueError, "'covars'")
@@ -643,21 +656,27 @@ def _register_cpp_api() -> None:
     raises(C, "hmm_min_sequence_length/0-states",
            lambda c: core.hmm_min_sequence_length(0, False, True), ValueError, "n_states")
     raises(C, "hmm_viterbi/denormal-variance-huge-mean",
-           lambda c: core.hmm_viterbi(np.full((3, 6), 1e150), np.full((3, 6), 5e-324), _band(3),
-                                      "diag", False, True, c.X, c.lengths), ValueError,
+           lambda c: core.hmm_viterbi(_params(np.full((3, 6), 1e150), np.full((3, 6), 5e-324),
+                                              _band(3), "diag", False, True), c.X, c.lengths),
+           ValueError,
            ("'covars'", "whitening"))
     raises(C, "hmm_log_likelihoods/frames-beyond-the-models-range",
-           lambda c: core.hmm_log_likelihoods(np.zeros((3, 6)), np.full((3, 6), 1e-4), _band(3),
-                                              "diag", False, True, c.X * 1e306, c.lengths),
+           lambda c: core.hmm_log_likelihoods(_params(np.zeros((3, 6)), np.full((3, 6), 1e-4),
+                                                      _band(3), "diag", False, True),
+                                              c.X * 1e306, c.lengths),
            ValueError, ("'X'", "score"))
     raises(C, "hmm_uniform_segmentation/sums-of-squares-overflow",
-           lambda c: core.hmm_uniform_segmentation(c.X * 1e153, c.lengths, 3, "full", False,
-                                                   True, 0.0), ValueError, ("'X'", "overflow"))
+           lambda c: core.hmm_uniform_segmentation(c.X * 1e153, c.lengths, 3,
+                                                   core.CovarianceType.full, False, True, 0.0),
+           ValueError, ("'X'", "overflow"))
+    # The floor's reference, the features' variances, as fit_em computes it.
     raises(C, "hmm_feature_variances/variance-overflows",
-           lambda c: core.hmm_feature_variances(c.X * 1e300), ValueError,
-           ("'X'", "variance"))
+           lambda c: core.hmm_fit_em(*c.hmm._model_args("x"), c.X * 1e300, c.lengths,
+                                     core.EmOptions(2, 1e-4, 1e-3)), ValueError,
+           ("feature_variances", "'X'", "variance"))
     raises(C, "hmm_leave_one_out/one-sequence",
-           lambda c: core.hmm_leave_one_out(*c.hmm._model_args("x"), c.X, [38], 0, 1e-4, 1e-3),
+           lambda c: core.hmm_leave_one_out(*c.hmm._model_args("x"), c.X, [38],
+                                            core.EmOptions(0, 1e-4, 1e-3)),
            ValueError, ("'lengths'", "at least 2 sequences"))
     # The generator kernels.
     raises(C, "mlpg/one-precision-block-short",

@@ -422,7 +422,8 @@ def test_kernel_refuses_lengths_whose_sum_overflows(tmp_path):
         "big = 2**62\n"
         "try:\n"
         "    _core.hmm_log_likelihoods(*m._model_args('t'), np.zeros((10, 2)),\n"
-        "                              np.array([big, big, big, big + 10]), 1, 'scaled')\n"
+        "                              np.array([big, big, big, big + 10]), 1,\n"
+        "                              _core.ForwardAlgorithm.scaled)\n"
         "except ValueError as e:\n"
         "    print('refused:', e)\n")
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
