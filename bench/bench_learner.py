@@ -19,7 +19,6 @@ Run: ``python bench/bench_learner.py [--quick]`` or through ``bench/run.py``.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import sys
 import time
@@ -30,13 +29,13 @@ import numpy as np
 NAME = "learner"
 
 
-@contextlib.contextmanager
 def _hmmlearn_backend():
-    """Swap the learner's HMM fits, scores and frame transforms for hmmlearn
-    and numpy, keeping every decision of the pipeline the same."""
+    """The learner's HMM fits, scores and frame transforms by hmmlearn and
+    numpy (an :class:`rpdhmm.learner.HmmBackend`); every decision of the
+    pipeline stays the learner's."""
     from hmmlearn.hmm import GaussianHMM
 
-    import rpdhmm.learner as learner
+    from rpdhmm.learner import HmmBackend
 
     def init_params(X, lengths, n):
         D = X.shape[1]
@@ -100,7 +99,7 @@ def _hmmlearn_backend():
                 m.implementation = "log"
                 m.fit(X, lengths)
                 m.implementation = "scaling"
-        return learner._with_end(Fitted(m), sequences, cfg)
+        return Fitted(m)
 
     def scores(model, sequences):
         return model.score_sequences(np.concatenate(sequences), [len(s) for s in sequences])
@@ -137,22 +136,14 @@ def _hmmlearn_backend():
 
     import logging
 
-    import rpdhmm.frames as frames
-
     logging.getLogger("hmmlearn").setLevel(logging.ERROR)
+
     def comparison_fit(sequences, n_states, cfg, floor, init=None):
         # hmmlearn has one scalar floor (min_covar): the type-scoring fit uses it too.
         return fit(sequences, n_states, cfg, init=init, durations=False)
 
-    saved = (learner._hmm_fit, learner._comparison_fit, learner._hmm_scores,
-             frames.candidate_features)
-    learner._hmm_fit, learner._comparison_fit, learner._hmm_scores = fit, comparison_fit, scores
-    frames.candidate_features = candidate_features
-    try:
-        yield
-    finally:
-        (learner._hmm_fit, learner._comparison_fit, learner._hmm_scores,
-         frames.candidate_features) = saved
+    return HmmBackend(fit=fit, comparison_fit=comparison_fit, scores=scores,
+                      candidate_features=candidate_features)
 
 
 def _time(fn, repeat):
@@ -175,6 +166,7 @@ def run(quick: bool = False) -> str:
     # the peer refits every leave-one-out fold, as rpdhmm does with
     # polish_loo="exact" (timed too, for a like-for-like ratio).
     exact = LearnerConfig(polish_loo="exact")
+    peer = LearnerConfig(polish_loo="exact", backend=_hmmlearn_backend())
 
     exp = make_experiment(0)
     ta9 = exp.training(9)
@@ -202,9 +194,7 @@ def run(quick: bool = False) -> str:
                 rows.append((verb, t_ours, t_exact, None, r_ours[verb].chosen_type, None,
                              same_exact))
                 continue
-            with _hmmlearn_backend():
-                t_peer, (_, r_peer) = _time(
-                    lambda d=demos: learn(d, exact, executor="serial"), 1)
+            t_peer, (_, r_peer) = _time(lambda d=demos: learn(d, peer, executor="serial"), 1)
             same = same_exact and (r_ours[verb].chosen_type == r_peer[verb].chosen_type
                                    and r_ours[verb].references == r_peer[verb].references)
             agree &= same

@@ -110,6 +110,8 @@ from .delta import STANDARD_WINDOWS, as_windows
 
 __all__ = [
     "FRAME_TYPES",
+    "RPDHMM_BACKEND",
+    "HmmBackend",
     "LearnerConfig",
     "LearningWarning",
     "SerialExecutor",
@@ -185,6 +187,9 @@ class LearnerConfig:
     description_length: bool = True
     #: Score references with the end-point model too (see :class:`_EndPoint`).
     end_point: bool = True
+    #: The HMM the learner fits and scores, and the frame transform it scores
+    #: in (:class:`HmmBackend`); None: rpdhmm's own (:data:`RPDHMM_BACKEND`).
+    backend: HmmBackend | None = None
 
     def __post_init__(self) -> None:
         counts = tuple(self.state_counts)
@@ -214,6 +219,9 @@ class LearnerConfig:
                 or self.loo_refine < 0):
             fail("LearnerConfig", "loo_refine", "an integer >= 0", repr(self.loo_refine))
         as_windows(self.windows)
+        if self.backend is not None and not isinstance(self.backend, HmmBackend):
+            fail("LearnerConfig", "backend", "None or an rpdhmm.learner.HmmBackend",
+                 type(self.backend).__name__, TypeError)
 
 
 @dataclass
@@ -294,11 +302,11 @@ def _scatter(x: np.ndarray) -> np.ndarray:
     return ((x - x.mean(axis=0)) ** 2).sum(axis=0)
 
 
-def _candidate_features(kind: str, p: _Prepared, windows) -> tuple[list[np.ndarray], list[bool]]:
+def _candidate_features(kind: str, p: _Prepared, cfg: LearnerConfig
+                        ) -> tuple[list[np.ndarray], list[bool]]:
     """Intrinsic features of ``p`` in the frame of every candidate (C1/C2), or
     the single frame of C3/C4 (a list of one)."""
-    from .frames import candidate_features
-
+    candidate_features, windows = _backend(cfg).candidate_features, cfg.windows
     if not _ESTIMATES_REFERENCE[kind]:
         ref = p.x0 if kind == "C3" else p.center
         cf = candidate_features(p.features, kind, p.x0, ref[None, :], p.center, windows)
@@ -361,7 +369,8 @@ def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
              n_iter: int | None = None):
     """EM on ``sequences``: from uniform segmentation, or from ``init`` (a
     fitted model of nearly the same data: the search's warm starts). Search
-    fits use the looser settings and skip the durations unless asked."""
+    fits use the looser settings and skip the durations unless asked. The
+    default :attr:`HmmBackend.fit`."""
     from .hmm import LeftToRightHMM
 
     model = LeftToRightHMM(
@@ -372,7 +381,12 @@ def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
     )
     model.fit(np.concatenate(sequences), [len(x) for x in sequences], init=init,
               durations=not search if durations is None else durations)
-    return _with_end(model, sequences, cfg)
+    return model
+
+
+def _fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig, **kwargs: Any):
+    """The backend's fit with the end-point model the reference scores add."""
+    return _with_end(_backend(cfg).fit(sequences, n_states, cfg, **kwargs), sequences, cfg)
 
 
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
@@ -466,6 +480,52 @@ def _comparison_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: Learner
 _PD_GUARD = 1e-12
 
 
+def _frames_candidate_features(*args: Any, **kwargs: Any):
+    """:func:`rpdhmm.frames.candidate_features` (imported when first used)."""
+    from .frames import candidate_features
+
+    return candidate_features(*args, **kwargs)
+
+
+@dataclass(frozen=True)
+class HmmBackend:
+    """The HMM the learner fits and scores, and the frame transform it scores
+    in: the seam for another HMM implementation (``LearnerConfig.backend``).
+
+    Every decision of the learner (references, type, state count) stays its
+    own; a backend only answers these calls, with the contracts of rpdhmm's
+    defaults (:data:`RPDHMM_BACKEND`):
+
+    ``fit(sequences, n_states, cfg, init=None, search=False, durations=None, n_iter=None)``
+        EM on a list of (T_l, D) feature sequences with ``cfg``'s settings
+        (the search's looser ones with ``search``), from uniform segmentation
+        or from ``init``, a model this backend fitted. The model needs
+        ``score_sequences(X, lengths)``, ``predict_proba(X, lengths)`` (for
+        the start frame of a verb that has one) and, for
+        ``polish_loo``/``cv_loo="fast"``, ``leave_one_out``; the verb's
+        :class:`~rpdhmm.model.VerbModel` holds the model of the final fit.
+    ``comparison_fit(sequences, n_states, cfg, floor, init=None)``
+        The fit that scores a type, with the per-feature variance ``floor``.
+    ``scores(model, sequences)``
+        The (L,) log-likelihoods of the sequences.
+    ``candidate_features(features, type, x_first, candidates, center, windows)``
+        As :func:`rpdhmm.frames.candidate_features`.
+    """
+
+    fit: Any = _hmm_fit
+    comparison_fit: Any = _comparison_fit
+    scores: Any = _hmm_scores
+    candidate_features: Any = _frames_candidate_features
+
+
+#: The learner's own backend: rpdhmm's LeftToRightHMM and frames.
+RPDHMM_BACKEND = HmmBackend()
+
+
+def _backend(cfg: LearnerConfig) -> HmmBackend:
+    return RPDHMM_BACKEND if cfg.backend is None else cfg.backend
+
+
 def _min_frames(n_states: int, cfg: LearnerConfig) -> int:
     """Shortest sequence an N-state left-to-right model can end in state N on."""
     return n_states if not cfg.allow_skip else 1 + n_states // 2
@@ -548,14 +608,14 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
     """Step 1 for one type: the best references and their likelihood."""
     n_frames = sum(p.n_frames for p in prepared)
     try:
-        cand = [_candidate_features(kind, p, cfg.windows) for p in prepared]
+        cand = [_candidate_features(kind, p, cfg) for p in prepared]
         if not _ESTIMATES_REFERENCE[kind]:
             seqs = [c[0][0] for c in cand]
             if not all(c[1][0] for c in cand):
                 raise ValueError("a demonstration has no valid frame of this type")
             floor = _comparison_floor(prepared, cfg, 1.0 if kind == "C3" else 0.0)
-            params = _comparison_fit(seqs, cfg.search_states, cfg, floor)
-            total = float(np.sum(_hmm_scores(params, seqs)))
+            params = _backend(cfg).comparison_fit(seqs, cfg.search_states, cfg, floor)
+            total = float(np.sum(_backend(cfg).scores(params, seqs)))
             refs = [_fixed_reference_name(kind)] * len(prepared)
             per = total / n_frames
             return TypeScore(kind, per, per, refs)
@@ -573,8 +633,8 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
                     seen_before = True
                     break
                 path.append(tuple(r))
-                params = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=params, search=True)
-                new_r, total = _repick(params, cand)
+                params = _fit(_at(cand, r), cfg.search_states, cfg, init=params, search=True)
+                new_r, total = _repick(params, cand, cfg)
                 if new_r == r:
                     break
                 r = new_r
@@ -594,9 +654,9 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             # common to all types, continues from the polish's model at these
             # references when there is one.
             share = sum(prepared[l].names[c] == X0 for l, c in enumerate(r)) / len(r)
-            params = _comparison_fit(_at(cand, r), cfg.search_states, cfg,
+            params = _backend(cfg).comparison_fit(_at(cand, r), cfg.search_states, cfg,
                                      _comparison_floor(prepared, cfg, share), init=model_r)
-            total = float(np.sum(_hmm_scores(params, _at(cand, r))))
+            total = float(np.sum(_backend(cfg).scores(params, _at(cand, r))))
             if best is None or total > best[0]:
                 best = (total, r)
         assert best is not None
@@ -637,9 +697,9 @@ def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None
     r = list(r)
     if cfg.polish_loo == "fast":
         for _ in range(cfg.max_ascent):
-            model = _hmm_fit(_at(cand, r), cfg.search_states, cfg, init=model, search=True)
+            model = _fit(_at(cand, r), cfg.search_states, cfg, init=model, search=True)
             folds = _loo_models(model, _at(cand, r), cfg)
-            new = [_repick(folds[l], [cand[l]])[0][0] for l in range(L)]
+            new = [_repick(folds[l], [cand[l]], cfg)[0][0] for l in range(L)]
             if new == r:
                 return r, model
             r = new
@@ -648,8 +708,8 @@ def _polish(r: list[int], cand, cfg: LearnerConfig, model: Any = None
         changed = False
         for l in range(L):
             others = [cand[j][0][r[j]] for j in range(L) if j != l]
-            params = _hmm_fit(others, cfg.search_states, cfg, init=model, search=True)
-            new, _ = _repick(params, [cand[l]])
+            params = _fit(others, cfg.search_states, cfg, init=model, search=True)
+            new, _ = _repick(params, [cand[l]], cfg)
             if new[0] != r[l]:
                 r[l] = new[0]
                 changed = True
@@ -665,7 +725,7 @@ def _first_valid(valid: Sequence[bool]) -> int:
     raise ValueError("a demonstration has no valid reference candidate")
 
 
-def _repick(params, cand) -> tuple[list[int], float]:
+def _repick(params, cand, cfg: LearnerConfig) -> tuple[list[int], float]:
     """Every demonstration's best candidate under ``params`` and the total."""
     flat, owner = [], []
     for l, (feats, valid) in enumerate(cand):
@@ -673,7 +733,7 @@ def _repick(params, cand) -> tuple[list[int], float]:
             if ok:
                 flat.append(f)
                 owner.append((l, c))
-    scores = _hmm_scores(params, flat) + np.array([_end_term(params, f) for f in flat])
+    scores = _backend(cfg).scores(params, flat) + np.array([_end_term(params, f) for f in flat])
     best = [(-math.inf, -1)] * len(cand)
     for (l, c), s in zip(owner, scores):
         if s > best[l][0]:
@@ -692,17 +752,17 @@ class _HeldOut:
 
 
 def _held_out(kind: str, p: _Prepared, cfg: LearnerConfig) -> _HeldOut:
-    feats, valid = _candidate_features(kind, p, cfg.windows)
+    feats, valid = _candidate_features(kind, p, cfg)
     keep = [c for c, ok in enumerate(valid) if ok]
     names = [p.names[c] if _ESTIMATES_REFERENCE[kind] else _fixed_reference_name(kind)
              for c in keep]
     return _HeldOut([feats[c] for c in keep], names, p.n_frames)
 
 
-def _held_out_score(h: _HeldOut, params) -> tuple[float, int, str]:
+def _held_out_score(h: _HeldOut, params, cfg: LearnerConfig) -> tuple[float, int, str]:
     """The held-out demonstration's log-likelihood at its best reference, its
     frames, and that reference."""
-    scores = _hmm_scores(params, h.features)
+    scores = _backend(cfg).scores(params, h.features)
     best = int(np.argmax(scores + np.array([_end_term(params, f) for f in h.features])))
     return float(scores[best]), h.n_frames, h.names[best]
 
@@ -712,9 +772,9 @@ def _fold_score(train: list[np.ndarray], held: _HeldOut, held_out: int, n_states
     """Step 3, one fold: a model of every demonstration but ``held_out`` (the
     sequences ``train`` at their chosen references), from uniform
     segmentation, scored on the held-out one (:func:`_held_out_score`)."""
-    params = _hmm_fit([x for l, x in enumerate(train) if l != held_out], n_states, cfg,
+    params = _fit([x for l, x in enumerate(train) if l != held_out], n_states, cfg,
                       search=True, n_iter=cfg.cv_n_iter)
-    return _held_out_score(held, params)
+    return _held_out_score(held, params, cfg)
 
 
 def _fold_scores_fast(train: list[np.ndarray], held: list[_HeldOut], n_states: int,
@@ -722,15 +782,14 @@ def _fold_scores_fast(train: list[np.ndarray], held: list[_HeldOut], n_states: i
     """Step 3 for one state count, every fold at once (``cv_loo="fast"``): a model
     of all demonstrations from uniform segmentation, its leave-one-out models,
     and each held-out demonstration scored as in :func:`_fold_score`."""
-    folds = _loo_models(_hmm_fit(train, n_states, cfg, search=True), train, cfg)
-    return [_held_out_score(h, folds[l]) for l, h in enumerate(held)]
+    folds = _loo_models(_fit(train, n_states, cfg, search=True), train, cfg)
+    return [_held_out_score(h, folds[l], cfg) for l, h in enumerate(held)]
 
 
 def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig) -> np.ndarray:
-    from .frames import candidate_features
-
     point = p.positions[p.names.index(ref)]
-    cf = candidate_features(p.features, kind, p.x0, point[None, :], p.center, cfg.windows)
+    cf = _backend(cfg).candidate_features(p.features, kind, p.x0, point[None, :], p.center,
+                                          cfg.windows)
     if not cf.valid[0]:
         raise ValueError(f"reference {ref!r} defines no {kind} frame for demonstration {p.id!r}")
     return cf.features[0]
@@ -741,7 +800,7 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
     """Step 4: the HMM on all demonstrations, and each state's positions
     relative to the start (:func:`_start_frame`)."""
     seqs = [_sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared)]
-    hmm = _hmm_fit(seqs, n_states, cfg)
+    hmm = _fit(seqs, n_states, cfg)
     hmm.__dict__.pop("end_point_", None)  # the search's, not part of the model
     return hmm, _start_frame(kind, prepared, refs, seqs, hmm, cfg)
 
@@ -964,7 +1023,13 @@ def _choose(scores: Mapping[str, TypeScore]) -> str:
 
 def fit_verb(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
              executor: Executor | str | None = "serial"):
-    """Learn one verb from its demonstrations (all of the same verb)."""
+    """Learn one verb from its demonstrations (all of the same verb).
+
+    Deprecated (removed in the next release): use :func:`learn`, whose
+    dicts hold the one verb."""
+    warnings.warn("rpdhmm.learner.fit_verb is deprecated and will be removed: use "
+                  "rpdhmm.learn(demos, config, executor) and take the verb's entry",
+                  DeprecationWarning, stacklevel=2)
     models, reports = learn(demos, config=config, executor=executor)
     (verb,) = models
     return models[verb], reports[verb]
@@ -1149,6 +1214,10 @@ def report_dict(report: VerbReport) -> dict[str, Any]:
 
 
 def with_config(config: LearnerConfig, **changes: Any) -> LearnerConfig:
-    """A copy of ``config`` with some fields changed (validated again)."""
+    """A copy of ``config`` with some fields changed (validated again).
+
+    Deprecated (removed in the next release): use ``dataclasses.replace``."""
+    warnings.warn("rpdhmm.learner.with_config is deprecated and will be removed: use "
+                  "dataclasses.replace(config, **changes)", DeprecationWarning, stacklevel=2)
     return replace(config, **changes)
 

@@ -459,3 +459,54 @@ def test_comparison_floor_is_the_same_in_every_frame():
     np.testing.assert_allclose(at_x0[:2] - floor[:2], cfg.covar_floor * np.mean(positions**2))
     np.testing.assert_array_equal(at_x0[2:], floor[2:])
     assert np.all(floor[:2] == floor[0]) and np.all(floor[2:4] == floor[2])
+
+
+def _counting_backend(counts):
+    """rpdhmm's own backend, every call counted."""
+    from rpdhmm.learner import RPDHMM_BACKEND, HmmBackend
+
+    def counted(name):
+        def call(*args, **kwargs):
+            counts[name] = counts.get(name, 0) + 1
+            return getattr(RPDHMM_BACKEND, name)(*args, **kwargs)
+        return call
+
+    return HmmBackend(**{name: counted(name) for name in
+                         ("fit", "comparison_fit", "scores", "candidate_features")})
+
+
+def test_the_learner_fits_and_scores_through_its_backend(experiment):
+    """A backend that forwards to rpdhmm's own is asked for every fit, score and
+    frame transform, and the learner decides exactly as without it."""
+    demos = [d for d in experiment.training(3) if d.verb in ("place-on", "raise")]
+    counts: dict[str, int] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", LearningWarning)
+        models, reports = learn(demos, executor="serial")
+        seam_models, seam_reports = learn(
+            demos, LearnerConfig(backend=_counting_backend(counts)), executor="serial")
+    assert set(counts) == {"fit", "comparison_fit", "scores", "candidate_features"}
+    assert all(n > 0 for n in counts.values())
+    for verb in models:
+        assert seam_reports[verb].chosen_type == reports[verb].chosen_type
+        assert seam_reports[verb].references == reports[verb].references
+        assert seam_reports[verb].n_states == reports[verb].n_states
+        np.testing.assert_array_equal(seam_models[verb].hmm.means_, models[verb].hmm.means_)
+
+
+def test_a_backend_must_be_an_hmm_backend():
+    with pytest.raises(TypeError, match=r"'backend': expected None or an rpdhmm.learner"
+                                        r".HmmBackend, got dict"):
+        LearnerConfig(backend={"fit": None})
+
+
+def test_fit_verb_and_with_config_are_deprecated(experiment):
+    from rpdhmm.learner import fit_verb, with_config
+
+    demos = [d for d in experiment.training(2) if d.verb == "raise"]
+    with pytest.warns(DeprecationWarning, match="fit_verb is deprecated"):
+        model, report = fit_verb(demos, LearnerConfig(state_counts=(6,)))
+    assert model.verb == report.verb == "raise"
+    with pytest.warns(DeprecationWarning, match="with_config is deprecated"):
+        cfg = with_config(LearnerConfig(), search_states=6)
+    assert cfg.search_states == 6
