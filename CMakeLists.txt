@@ -64,6 +64,8 @@ add_library(rpdhmm
   cpp/src/banded.cpp
   cpp/src/generator.cpp
   cpp/src/hmm.cpp
+  cpp/src/hmm_em.cpp
+  cpp/src/hmm_kernels.cpp
   cpp/src/frames.cpp
 )
 add_library(rpdhmm::rpdhmm ALIAS rpdhmm)

@@ -89,8 +89,8 @@ void bind_hmm(py::module_& m) {
              return p;
            }),
            py::arg("means"), py::arg("covars"), py::arg("transitions"),
-           py::arg_v("covariance_type", CovarianceType::kFull, "CovarianceType.full"), py::arg("allow_skip") = false,
-           py::arg("end_in_last_state") = true)
+           py::arg_v("covariance_type", CovarianceType::kFull, "CovarianceType.full"),
+           py::arg("allow_skip") = false, py::arg("end_in_last_state") = true)
       .def_property_readonly(
           "means", [](const HmmParams& p) { return p.means; }, "(N, D); row i is mu_i.")
       .def_property_readonly("covars", &covars_array,
@@ -105,7 +105,8 @@ void bind_hmm(py::module_& m) {
       .def_property_readonly("n_states", &HmmParams::n_states, "N.")
       .def_property_readonly("dim", &HmmParams::dim, "D.")
       .def(
-          "check", [](const HmmParams& p, const std::string& function) {
+          "check",
+          [](const HmmParams& p, const std::string& function) {
             check_params(p, function.c_str());
           },
           py::arg("function"),
@@ -150,8 +151,8 @@ void bind_hmm(py::module_& m) {
       .def_property_readonly(
           "log_likelihoods",
           [](const EmResult& r) {
-            return VectorXd(Eigen::Map<const VectorXd>(r.log_likelihoods.data(),
-                                                       static_cast<Index>(r.log_likelihoods.size())));
+            return VectorXd(Eigen::Map<const VectorXd>(
+                r.log_likelihoods.data(), static_cast<Index>(r.log_likelihoods.size())));
           },
           "Total log-likelihood after k M-steps (k = 0: the initial model).")
       .def_readonly("n_iter", &EmResult::n_iter, "M-steps performed.")
@@ -172,9 +173,8 @@ void bind_hmm(py::module_& m) {
           "durations", [](const Alignment& a) { return index_matrix(a.durations); },
           "(L, N): frames spent in each state.");
 
-  m.def("hmm_min_sequence_length", &min_sequence_length, py::arg("n_states"),
-        py::arg("allow_skip"), py::arg("end_in_last_state"),
-        "Shortest sequence the topology can score.");
+  m.def("hmm_min_sequence_length", &min_sequence_length, py::arg("n_states"), py::arg("allow_skip"),
+        py::arg("end_in_last_state"), "Shortest sequence the topology can score.");
 
   m.def(
       "hmm_log_likelihoods",

@@ -4,6 +4,7 @@ include(GoogleTest)
 # One executable per header area; each file is listed here by its owner.
 set(RPDHMM_CPP_TESTS
   test_api_contracts
+  test_banded
   test_delta
   test_frames
   test_fuzz

@@ -5,11 +5,8 @@
 #include <string>
 
 #include "test_support.hpp"
-#include "rpdhmm/banded.hpp"
 #include "rpdhmm/generator.hpp"
 
-using rpdhmm::BlockBandedCholesky;
-using rpdhmm::BlockBandedMatrix;
 using rpdhmm::DeltaWindows;
 using rpdhmm::Index;
 using rpdhmm::PrecisionForm;
@@ -21,26 +18,8 @@ namespace {
 
 using rpdhmm_test::message_of;
 using rpdhmm_test::random_matrix;
-
-// d x d SPD with eigenvalues roughly in [0.5, 5].
-RowMatrixXd random_spd(std::mt19937_64& gen, Index d) {
-  const RowMatrixXd a = random_matrix(gen, d, d);
-  return (a * a.transpose() / static_cast<double>(d) + 0.5 * RowMatrixXd::Identity(d, d)).eval();
-}
-
-// A random SPD block-banded matrix (diagonally dominant by blocks).
-RowMatrixXd random_banded_spd(std::mt19937_64& gen, Index n, Index m, Index b) {
-  RowMatrixXd a = RowMatrixXd::Zero(n * m, n * m);
-  for (Index i = 0; i < n; ++i)
-    for (Index d = 1; d <= std::min(b, i); ++d) {
-      const RowMatrixXd blk = 0.3 * random_matrix(gen, m, m);
-      a.block(i * m, (i - d) * m, m, m) = blk;
-      a.block((i - d) * m, i * m, m, m) = blk.transpose();
-    }
-  for (Index i = 0; i < n; ++i)
-    a.block(i * m, i * m, m, m) += random_spd(gen, m) + 2.0 * b * RowMatrixXd::Identity(m, m);
-  return a;
-}
+using rpdhmm_test::random_spd;
+using rpdhmm_test::rel_err;
 
 // The dense W of eq. 22, (F K m) x (T m), built column by column from features().
 RowMatrixXd dense_w(const DeltaWindows& w, Index T, Index m) {
@@ -86,57 +65,7 @@ RowMatrixXd dense_solution(const DeltaWindows& w, const Problem& p, Index T, Ind
   return Eigen::Map<const RowMatrixXd>(x.data(), T, m);
 }
 
-double rel_err(const RowMatrixXd& a, const RowMatrixXd& b) {
-  return (a - b).norm() / std::max(1e-300, b.norm());
-}
-
 }  // namespace
-
-TEST(Banded, CholeskySolveAndInverseMatchDense) {
-  std::mt19937_64 gen(1);
-  for (Index m : {1, 2, 3, 4})
-    for (Index b : {0, 1, 2, 4})
-      for (Index n : {1, 2, 5, 17}) {
-        const RowMatrixXd A = random_banded_spd(gen, n, m, b);
-        const BlockBandedMatrix band = BlockBandedMatrix::from_dense(A, m, b);
-        ASSERT_LT(rel_err(band.to_dense(), A), 1e-15);
-        const BlockBandedCholesky chol(band);
-        ASSERT_EQ(chol.info(), -1) << "m=" << m << " b=" << b << " n=" << n;
-        const RowMatrixXd r = random_matrix(gen, n, m);
-        RowMatrixXd x = r;
-        chol.solve_in_place(x.data());
-        const Eigen::VectorXd xd =
-            A.llt().solve(Eigen::Map<const Eigen::VectorXd>(r.data(), r.size()));
-        EXPECT_LT((Eigen::Map<const Eigen::VectorXd>(x.data(), x.size()) - xd).norm(),
-                  1e-12 * xd.norm())
-            << "m=" << m << " b=" << b << " n=" << n;
-        const RowMatrixXd inv = A.inverse();
-        const RowMatrixXd blocks = chol.inverse_diagonal_blocks();
-        for (Index i = 0; i < n; ++i)
-          EXPECT_LT(rel_err(blocks.middleRows(i * m, m), inv.block(i * m, i * m, m, m)), 1e-12)
-              << "m=" << m << " b=" << b << " n=" << n << " block " << i;
-        // L D L^T reproduces A.
-        const RowMatrixXd L = chol.lower_dense(), Dblocks = chol.diagonal_blocks();
-        RowMatrixXd D = RowMatrixXd::Zero(n * m, n * m);
-        for (Index i = 0; i < n; ++i) D.block(i * m, i * m, m, m) = Dblocks.middleRows(i * m, m);
-        EXPECT_LT(rel_err(L * D * L.transpose(), A), 1e-13);
-      }
-}
-
-TEST(Banded, ReportsTheFirstRowThatIsNotPositiveDefinite) {
-  RowMatrixXd A(3, 3);
-  A << 2, -1, 0, -1, 2, -1, 0, -1, -5;
-  const BlockBandedCholesky chol(BlockBandedMatrix::from_dense(A, 1, 1));
-  EXPECT_EQ(chol.info(), 2);
-  // A singular path Laplacian: the last pivot vanishes.
-  RowMatrixXd Lap = RowMatrixXd::Zero(6, 6);
-  for (Index i = 0; i < 5; ++i) {
-    Lap(i, i) += 1;
-    Lap(i + 1, i + 1) += 1;
-    Lap(i, i + 1) = Lap(i + 1, i) = -1;
-  }
-  EXPECT_EQ(BlockBandedCholesky(BlockBandedMatrix::from_dense(Lap, 1, 1)).info(), 5);
-}
 
 class GeneratorVsDense : public ::testing::TestWithParam<std::tuple<int, int, bool, bool>> {};
 

@@ -1,6 +1,7 @@
 // Helpers shared by the C++ tests: random matrices and error messages.
 #pragma once
 
+#include <algorithm>
 #include <functional>
 #include <random>
 #include <stdexcept>
@@ -18,6 +19,20 @@ rpdhmm::RowMatrixXd random_matrix(Generator& gen, rpdhmm::Index rows, rpdhmm::In
   rpdhmm::RowMatrixXd a(rows, cols);
   for (rpdhmm::Index i = 0; i < a.size(); ++i) a.data()[i] = n(gen);
   return a;
+}
+
+/// A d x d symmetric positive definite matrix with eigenvalues roughly in [0.5, 5].
+template <class Generator>
+rpdhmm::RowMatrixXd random_spd(Generator& gen, rpdhmm::Index d) {
+  const rpdhmm::RowMatrixXd a = random_matrix(gen, d, d);
+  return (a * a.transpose() / static_cast<double>(d) +
+          0.5 * rpdhmm::RowMatrixXd::Identity(d, d))
+      .eval();
+}
+
+/// |a - b| / |b| in the Frobenius norm.
+inline double rel_err(const rpdhmm::RowMatrixXd& a, const rpdhmm::RowMatrixXd& b) {
+  return (a - b).norm() / std::max(1e-300, b.norm());
 }
 
 /// The message of the std::invalid_argument `f` throws, or "no exception".
