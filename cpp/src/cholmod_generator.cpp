@@ -57,27 +57,17 @@ class Common {
   cholmod_common c_;
 };
 
-// Owners of CHOLMOD objects.
-struct Sparse {
-  cholmod_sparse* p = nullptr;
+// Owners of CHOLMOD objects: `free` releases p with the common.
+template <class T, int (*free)(T**, cholmod_common*)>
+struct Owner {
+  T* p = nullptr;
   Common& c;
-  ~Sparse() { cholmod_l_free_sparse(&p, c.get()); }
+  ~Owner() { free(&p, c.get()); }
 };
-struct Dense {
-  cholmod_dense* p = nullptr;
-  Common& c;
-  ~Dense() { cholmod_l_free_dense(&p, c.get()); }
-};
-struct Triplet {
-  cholmod_triplet* p = nullptr;
-  Common& c;
-  ~Triplet() { cholmod_l_free_triplet(&p, c.get()); }
-};
-struct Factor {
-  cholmod_factor* p = nullptr;
-  Common& c;
-  ~Factor() { cholmod_l_free_factor(&p, c.get()); }
-};
+using Sparse = Owner<cholmod_sparse, &cholmod_l_free_sparse>;
+using Dense = Owner<cholmod_dense, &cholmod_l_free_dense>;
+using Triplet = Owner<cholmod_triplet, &cholmod_l_free_triplet>;
+using Factor = Owner<cholmod_factor, &cholmod_l_free_factor>;
 
 void add_entry(cholmod_triplet* t, SuiteSparse_long i, SuiteSparse_long j, double v) {
   auto* ri = static_cast<SuiteSparse_long*>(t->i);

@@ -5,6 +5,23 @@
 #include "rpdhmm/check.hpp"
 
 namespace rpdhmm {
+namespace {
+
+// body(k, tau, c) for every non-zero coefficient c = w^(k)(tau), window by
+// window and tau from -L(k) to L(k): the order of every sum over the taps.
+template <class Body>
+void for_each_tap(const DeltaWindows& windows, const Body& body) {
+  for (Index k = 0; k < windows.count(); ++k) {
+    const Index L = windows.half_width(k);
+    const auto& w = windows.window(k);
+    for (Index tau = -L; tau <= L; ++tau) {
+      const double c = w[static_cast<size_t>(tau + L)];
+      if (c != 0.0) body(k, tau, c);
+    }
+  }
+}
+
+}  // namespace
 
 DeltaWindows DeltaWindows::standard() {
   return DeltaWindows({{1.0}, {-0.5, 0.0, 0.5}, {0.25, -0.5, 0.25}});
@@ -55,15 +72,9 @@ RowMatrixXd DeltaWindows::features(const MatrixCRef& x) const {
   detail::checked_product("features", "x", {F, K, m});
   RowMatrixXd xi = RowMatrixXd::Zero(F, K * m);
   const Index Lp = max_half_width_;
-  for (Index k = 0; k < K; ++k) {
-    const Index L = half_width(k);
-    const auto& w = window(k);
-    for (Index tau = -L; tau <= L; ++tau) {
-      const double c = w[static_cast<size_t>(tau + L)];
-      if (c == 0.0) continue;
-      xi.middleCols(k * m, m).noalias() += c * x.middleRows(Lp + tau, F);
-    }
-  }
+  for_each_tap(*this, [&](Index k, Index tau, double c) {
+    xi.middleCols(k * m, m).noalias() += c * x.middleRows(Lp + tau, F);
+  });
   return xi;
 }
 
@@ -75,15 +86,9 @@ RowMatrixXd DeltaWindows::transpose_apply(const MatrixCRef& g) const {
   RPDHMM_CHECK_ARG(F >= 1, "transpose_apply", "g", "at least one feature frame", "0 rows");
   RPDHMM_CHECK_FINITE(g, "transpose_apply", "g");
   RowMatrixXd y = RowMatrixXd::Zero(F + 2 * Lp, m);
-  for (Index k = 0; k < K; ++k) {
-    const Index L = half_width(k);
-    const auto& w = window(k);
-    for (Index tau = -L; tau <= L; ++tau) {
-      const double c = w[static_cast<size_t>(tau + L)];
-      if (c == 0.0) continue;
-      y.middleRows(Lp + tau, F).noalias() += c * g.middleCols(k * m, m);
-    }
-  }
+  for_each_tap(*this, [&](Index k, Index tau, double c) {
+    y.middleRows(Lp + tau, F).noalias() += c * g.middleCols(k * m, m);
+  });
   return y;
 }
 

@@ -3,8 +3,10 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 #include "rpdhmm/check.hpp"
 #include "spd.hpp"
@@ -15,6 +17,39 @@ namespace {
 // Upper bound on the generation state sequence (2^40 frames, 8 TiB of state
 // indices): far beyond any memory, and it keeps F + 2L' from overflowing.
 constexpr Index kMaxFeatureFrames = Index{1} << 40;
+
+// The names of an enum's values, in the order parse_name tries them.
+template <class E, size_t N>
+using NameTable = std::array<std::pair<E, const char*>, N>;
+
+constexpr NameTable<FrameType, 4> kFrameTypeNames{{{FrameType::C1, "C1"},
+                                                   {FrameType::C2, "C2"},
+                                                   {FrameType::C3, "C3"},
+                                                   {FrameType::C4, "C4"}}};
+constexpr NameTable<StartPin, 3> kStartPinNames{
+    {{StartPin::Frame, "frame"}, {StartPin::State, "state"}, {StartPin::None, "none"}}};
+
+// The name of `value`; for a value outside the enum, check(value, function)
+// throws std::invalid_argument.
+template <class E, size_t N>
+const char* name_or_refuse(const NameTable<E, N>& table, E value,
+                           void (*check)(E, const char*), const char* function) {
+  for (const auto& entry : table)
+    if (entry.first == value) return entry.second;
+  check(value, function);
+  return "unknown";
+}
+
+// The value called `name`; std::invalid_argument (naming function and
+// argument, `expected`) for another name.
+template <class E, size_t N>
+E parse_name(const NameTable<E, N>& table, const std::string& name, const char* function,
+             const char* argument, const char* expected) {
+  for (const auto& entry : table)
+    if (name == entry.second) return entry.first;
+  RPDHMM_CHECK_ARG(false, function, argument, expected, "'" << name << "'");
+  return table[0].first;
+}
 
 // Window sums c_k = sum_tau w^(k)(tau): how much of a translation reaches block k.
 VectorXd window_sums(const DeltaWindows& windows) {
@@ -268,26 +303,11 @@ void check_model(const MatrixCRef& means, const MatrixCRef& covars, Index m,
 }  // namespace
 
 const char* frame_type_name(FrameType type) {
-  switch (type) {
-    case FrameType::C1:
-      return "C1";
-    case FrameType::C2:
-      return "C2";
-    case FrameType::C3:
-      return "C3";
-    case FrameType::C4:
-      return "C4";
-  }
-  check_type(type, "frame_type_name");
-  return "unknown";
+  return name_or_refuse(kFrameTypeNames, type, &check_type, "frame_type_name");
 }
 
 FrameType parse_frame_type(const std::string& name) {
-  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4})
-    if (name == frame_type_name(t)) return t;
-  RPDHMM_CHECK_ARG(false, "make_frame", "type", "one of 'C1', 'C2', 'C3', 'C4'",
-                   "'" << name << "'");
-  return FrameType::C3;
+  return parse_name(kFrameTypeNames, name, "make_frame", "type", "one of 'C1', 'C2', 'C3', 'C4'");
 }
 
 bool frame_needs_reference(FrameType type) {
@@ -330,22 +350,28 @@ std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
   return frames_of(type, x_first, candidates, center, "candidate_frames");
 }
 
-RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points) {
-  check_frame(frame, "to_intrinsic");
+namespace {
+
+// A usable frame and (T, m) finite positions `x` for it.
+void check_points(const Frame& frame, const MatrixCRef& points, const char* function) {
+  check_frame(frame, function);
   const Index m = frame.dim();
-  RPDHMM_CHECK_ARG(points.cols() == m, "to_intrinsic", "x", "a (T, " << m << ") array",
+  RPDHMM_CHECK_ARG(points.cols() == m, function, "x", "a (T, " << m << ") array",
                    "shape " << detail::shape_str(points.rows(), points.cols()));
-  RPDHMM_CHECK_FINITE(points, "to_intrinsic", "x");
-  return affine_features(points, frame.R, frame.origin, VectorXd::Zero(m), VectorXd::Ones(1));
+  RPDHMM_CHECK_FINITE(points, function, "x");
+}
+
+}  // namespace
+
+RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points) {
+  check_points(frame, points, "to_intrinsic");
+  return affine_features(points, frame.R, frame.origin, VectorXd::Zero(frame.dim()),
+                         VectorXd::Ones(1));
 }
 
 RowMatrixXd to_world(const Frame& frame, const MatrixCRef& points) {
-  check_frame(frame, "to_world");
-  const Index m = frame.dim();
-  RPDHMM_CHECK_ARG(points.cols() == m, "to_world", "x", "a (T, " << m << ") array",
-                   "shape " << detail::shape_str(points.rows(), points.cols()));
-  RPDHMM_CHECK_FINITE(points, "to_world", "x");
-  return affine_features(points, frame.R.transpose(), VectorXd::Zero(m), frame.origin,
+  check_points(frame, points, "to_world");
+  return affine_features(points, frame.R.transpose(), VectorXd::Zero(frame.dim()), frame.origin,
                          VectorXd::Ones(1));
 }
 
@@ -423,23 +449,11 @@ Anchoring parse_anchoring(const std::string& name) {
 }
 
 const char* start_pin_name(StartPin p) {
-  switch (p) {
-    case StartPin::Frame:
-      return "frame";
-    case StartPin::State:
-      return "state";
-    case StartPin::None:
-      return "none";
-  }
-  check_start_pin(p, "start_pin_name");
-  return "unknown";
+  return name_or_refuse(kStartPinNames, p, &check_start_pin, "start_pin_name");
 }
 
 StartPin parse_start_pin(const std::string& name) {
-  for (StartPin p : {StartPin::Frame, StartPin::State, StartPin::None})
-    if (name == start_pin_name(p)) return p;
-  RPDHMM_CHECK_ARG(false, "pin_start", "pin", "'frame', 'state' or 'none'", "'" << name << "'");
-  return StartPin::None;
+  return parse_name(kStartPinNames, name, "pin_start", "pin", "'frame', 'state' or 'none'");
 }
 
 WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const MatrixCRef& covars,

@@ -3,6 +3,7 @@ rpdhmm compiled kernels (private: use the rpdhmm package).
 """
 from __future__ import annotations
 import collections.abc
+import enum
 import numpy
 import numpy.typing
 import typing
@@ -94,99 +95,23 @@ class TrajectorySystem:
         """
         T = F + 2L'.
         """
-class CovarianceType:
+class CovarianceType(enum.Enum):
     """
     Shape of the state covariances.
-    
-    Members:
-    
-      full : Sigma_i is a full D x D matrix.
-    
-      diag : Sigma_i is diagonal.
     """
-    __members__: typing.ClassVar[dict[str, CovarianceType]]
     diag: typing.ClassVar[CovarianceType]
     full: typing.ClassVar[CovarianceType]
-    @typing.overload
-    def __eq__(self, other: CovarianceType) -> bool:
+    @classmethod
+    def __new__(cls, value):
         ...
-    @typing.overload
-    def __eq__(self, other: typing.Any) -> bool:
-        ...
-    def __getstate__(self) -> int:
-        ...
-    def __hash__(self) -> int:
-        ...
-    def __index__(self) -> int:
-        ...
-    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __int__(self) -> int:
-        ...
-    @typing.overload
-    def __ne__(self, other: CovarianceType) -> bool:
-        ...
-    @typing.overload
-    def __ne__(self, other: typing.Any) -> bool:
-        ...
-    def __repr__(self) -> str:
-        ...
-    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __str__(self) -> str:
-        ...
-    @property
-    def name(self) -> str:
-        ...
-    @property
-    def value(self) -> int:
-        ...
-class ForwardAlgorithm:
+class ForwardAlgorithm(enum.Enum):
     """
     How forward-backward is computed.
-    
-    Members:
-    
-      scaled : Scaled recursion, recomputed in log space where it loses precision.
-    
-      log : Log space throughout (slower, reference).
     """
-    __members__: typing.ClassVar[dict[str, ForwardAlgorithm]]
     log: typing.ClassVar[ForwardAlgorithm]
     scaled: typing.ClassVar[ForwardAlgorithm]
-    @typing.overload
-    def __eq__(self, other: ForwardAlgorithm) -> bool:
-        ...
-    @typing.overload
-    def __eq__(self, other: typing.Any) -> bool:
-        ...
-    def __getstate__(self) -> int:
-        ...
-    def __hash__(self) -> int:
-        ...
-    def __index__(self) -> int:
-        ...
-    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __int__(self) -> int:
-        ...
-    @typing.overload
-    def __ne__(self, other: ForwardAlgorithm) -> bool:
-        ...
-    @typing.overload
-    def __ne__(self, other: typing.Any) -> bool:
-        ...
-    def __repr__(self) -> str:
-        ...
-    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
-    def __str__(self) -> str:
-        ...
-    @property
-    def name(self) -> str:
-        ...
-    @property
-    def value(self) -> int:
+    @classmethod
+    def __new__(cls, value):
         ...
 class HmmParams:
     """

@@ -20,6 +20,12 @@ py::dict generation_dict(GenerationInput&& g) {
   return out;
 }
 
+// f(type, args...) with the type given by its name ("C1" .. "C4").
+template <class Result, class... Args>
+auto by_type_name(Result (*f)(FrameType, Args...)) {
+  return [f](const std::string& type, Args... args) { return f(parse_frame_type(type), args...); };
+}
+
 }  // namespace
 
 void bind_frames(py::module_& m) {
@@ -65,23 +71,11 @@ void bind_frames(py::module_& m) {
             return f;
           }));
 
-  m.def(
-      "make_frame",
-      [](const std::string& type, const VectorCRef& x_first, const VectorCRef& x_ref,
-         const VectorCRef& center) {
-        return make_frame(parse_frame_type(type), x_first, x_ref, center);
-      },
-      py::arg("type"), py::arg("x_first"), py::arg("x_ref"), py::arg("center"),
-      "The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty.");
-
-  m.def(
-      "candidate_frames",
-      [](const std::string& type, const VectorCRef& x_first, const MatrixCRef& candidates,
-         const VectorCRef& center) {
-        return candidate_frames(parse_frame_type(type), x_first, candidates, center);
-      },
-      py::arg("type"), py::arg("x_first"), py::arg("candidates"), py::arg("center"),
-      "One frame per row of candidates (C, m).");
+  m.def("make_frame", by_type_name(&make_frame), py::arg("type"), py::arg("x_first"),
+        py::arg("x_ref"), py::arg("center"),
+        "The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty.");
+  m.def("candidate_frames", by_type_name(&candidate_frames), py::arg("type"), py::arg("x_first"),
+        py::arg("candidates"), py::arg("center"), "One frame per row of candidates (C, m).");
 
   m.def("to_intrinsic", &to_intrinsic, py::arg("frame"), py::arg("x"),
         "(T, m) positions, world -> intrinsic: (p - o)^T R.");

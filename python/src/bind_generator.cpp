@@ -73,6 +73,51 @@ TrajectorySystem system_from_states(const DeltaWindows& w, const DoubleArray& me
   return TrajectorySystem(w, mu, p, form_of(diagonal), q);
 }
 
+using Solver = RowMatrixXd (*)(const DeltaWindows&, const MatrixCRef&, const MatrixCRef&,
+                               PrecisionForm);
+using StateSolver = RowMatrixXd (*)(const DeltaWindows&, const MatrixCRef&, const MatrixCRef&,
+                                    PrecisionForm, const IndexVectorCRef&);
+
+// `name`(windows, means, precisions, diagonal): a one-shot solver of eq. 24
+// on per-frame input (the banded one or CHOLMOD's).
+void def_solver(py::module_& m, const char* name, Solver solve, const char* doc) {
+  m.def(
+      name,
+      [name, solve](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
+                    bool diagonal) {
+        const auto mu = matrix_of(means, name, "means");
+        const auto p = precisions_of(precisions, diagonal, name, "precisions");
+        RowMatrixXd x;
+        {
+          py::gil_scoped_release release;
+          x = solve(w, mu, p, form_of(diagonal));
+        }
+        return trajectory(std::move(x));
+      },
+      py::arg("windows"), py::arg("means"), py::arg("precisions"), py::arg("diagonal"), doc);
+}
+
+// `name`(windows, state_means, state_precisions, state_index, diagonal): the
+// same on state-indexed input.
+void def_state_solver(py::module_& m, const char* name, StateSolver solve, const char* doc) {
+  m.def(
+      name,
+      [name, solve](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
+                    const IndexArray& index, bool diagonal) {
+        const auto mu = matrix_of(means, name, "state_means");
+        const auto p = precisions_of(precisions, diagonal, name, "state_precisions");
+        const auto q = index_of(index, name);
+        RowMatrixXd x;
+        {
+          py::gil_scoped_release release;
+          x = solve(w, mu, p, form_of(diagonal), q);
+        }
+        return trajectory(std::move(x));
+      },
+      py::arg("windows"), py::arg("state_means"), py::arg("state_precisions"),
+      py::arg("state_index"), py::arg("diagonal"), doc);
+}
+
 }  // namespace
 
 void bind_generator(py::module_& m) {
@@ -124,73 +169,14 @@ void bind_generator(py::module_& m) {
           py::arg("n"), py::arg("seed"),
           "n draws from N(x_hat, (W^T P W)^-1), (n, T, m); deterministic per seed.");
 
-  m.def(
-      "mlpg",
-      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
-         bool diagonal) {
-        const auto mu = matrix_of(means, "mlpg", "means");
-        const auto p = precisions_of(precisions, diagonal, "mlpg", "precisions");
-        RowMatrixXd x;
-        {
-          py::gil_scoped_release release;
-          x = mlpg(w, mu, p, form_of(diagonal));
-        }
-        return trajectory(std::move(x));
-      },
-      py::arg("windows"), py::arg("means"), py::arg("precisions"), py::arg("diagonal"),
-      "Eq. 24 with per-frame input, banded Cholesky; returns (T, m).");
-  m.def(
-      "mlpg_states",
-      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
-         const IndexArray& index, bool diagonal) {
-        const auto mu = matrix_of(means, "mlpg_states", "state_means");
-        const auto p = precisions_of(precisions, diagonal, "mlpg_states", "state_precisions");
-        const auto q = index_of(index, "mlpg_states");
-        RowMatrixXd x;
-        {
-          py::gil_scoped_release release;
-          x = mlpg_states(w, mu, p, form_of(diagonal), q);
-        }
-        return trajectory(std::move(x));
-      },
-      py::arg("windows"), py::arg("state_means"), py::arg("state_precisions"),
-      py::arg("state_index"), py::arg("diagonal"),
-      "Eq. 24 with state-indexed input, banded Cholesky; returns (T, m).");
-
+  def_solver(m, "mlpg", &mlpg, "Eq. 24 with per-frame input, banded Cholesky; returns (T, m).");
+  def_state_solver(m, "mlpg_states", &mlpg_states,
+                   "Eq. 24 with state-indexed input, banded Cholesky; returns (T, m).");
 #ifdef RPDHMM_HAS_CHOLMOD
-  m.def(
-      "cholmod_mlpg",
-      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
-         bool diagonal) {
-        const auto mu = matrix_of(means, "cholmod_mlpg", "means");
-        const auto p = precisions_of(precisions, diagonal, "cholmod_mlpg", "precisions");
-        RowMatrixXd x;
-        {
-          py::gil_scoped_release release;
-          x = cholmod_mlpg(w, mu, p, form_of(diagonal));
-        }
-        return trajectory(std::move(x));
-      },
-      py::arg("windows"), py::arg("means"), py::arg("precisions"), py::arg("diagonal"),
-      "Eq. 24 with per-frame input by CHOLMOD; returns (T, m).");
-  m.def(
-      "cholmod_mlpg_states",
-      [](const DeltaWindows& w, const DoubleArray& means, const DoubleArray& precisions,
-         const IndexArray& index, bool diagonal) {
-        const auto mu = matrix_of(means, "cholmod_mlpg_states", "state_means");
-        const auto p =
-            precisions_of(precisions, diagonal, "cholmod_mlpg_states", "state_precisions");
-        const auto q = index_of(index, "cholmod_mlpg_states");
-        RowMatrixXd x;
-        {
-          py::gil_scoped_release release;
-          x = cholmod_mlpg_states(w, mu, p, form_of(diagonal), q);
-        }
-        return trajectory(std::move(x));
-      },
-      py::arg("windows"), py::arg("state_means"), py::arg("state_precisions"),
-      py::arg("state_index"), py::arg("diagonal"),
-      "Eq. 24 with state-indexed input by CHOLMOD; returns (T, m).");
+  def_solver(m, "cholmod_mlpg", &cholmod_mlpg,
+             "Eq. 24 with per-frame input by CHOLMOD; returns (T, m).");
+  def_state_solver(m, "cholmod_mlpg_states", &cholmod_mlpg_states,
+                   "Eq. 24 with state-indexed input by CHOLMOD; returns (T, m).");
 #endif
 }
 

@@ -4,7 +4,12 @@
 // the covariance type and the forward algorithm are enums.
 #include "rpdhmm/hmm.hpp"
 
+#include <initializer_list>
+
 #include "bindings.hpp"
+#if PYBIND11_VERSION_MAJOR >= 3
+#include <pybind11/native_enum.h>
+#endif
 
 namespace rpdhmm {
 namespace python {
@@ -59,17 +64,52 @@ SequencesArg sequences_of(const DoubleArray& X, const IndexArray& lengths, const
   return {matrix_of(X, function, "X"), lengths_of(lengths, function)};
 }
 
+// A C++ enum as a Python enum.Enum (pybind11 >= 3; a pybind11 enum before).
+template <class E>
+struct EnumValue {
+  const char* name;
+  E value;
+  const char* doc;
+};
+
+template <class E>
+void def_enum(py::module_& m, const char* name, const char* doc,
+              std::initializer_list<EnumValue<E>> values) {
+#if PYBIND11_VERSION_MAJOR >= 3
+  py::native_enum<E> e(m, name, "enum.Enum", doc);
+  for (const EnumValue<E>& v : values) e.value(v.name, v.value, v.doc);
+  e.finalize();
+#else
+  py::enum_<E> e(m, name, doc);
+  for (const EnumValue<E>& v : values) e.value(v.name, v.value, v.doc);
+#endif
+}
+
+// A kernel on the sequences of X, kernel(params, X, lengths, extra...), as
+// a binding: X and lengths checked and mapped with the GIL held, the kernel
+// run without it.
+template <class Result, class... Extra>
+auto on_sequences(const char* function, Result (*kernel)(const HmmParams&, const MatrixCRef&,
+                                                         const IndexVectorCRef&, Extra...)) {
+  return [function, kernel](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths,
+                            Extra... extra) {
+    const SequencesArg s = sequences_of(X, lengths, function);
+    py::gil_scoped_release release;
+    return kernel(p, s.X, s.lengths, extra...);
+  };
+}
+
 }  // namespace
 
 void bind_hmm(py::module_& m) {
-  py::enum_<CovarianceType>(m, "CovarianceType", "Shape of the state covariances.")
-      .value("full", CovarianceType::kFull, "Sigma_i is a full D x D matrix.")
-      .value("diag", CovarianceType::kDiagonal, "Sigma_i is diagonal.");
-
-  py::enum_<ForwardAlgorithm>(m, "ForwardAlgorithm", "How forward-backward is computed.")
-      .value("scaled", ForwardAlgorithm::kScaled,
-             "Scaled recursion, recomputed in log space where it loses precision.")
-      .value("log", ForwardAlgorithm::kLog, "Log space throughout (slower, reference).");
+  def_enum<CovarianceType>(m, "CovarianceType", "Shape of the state covariances.",
+                           {{"full", CovarianceType::kFull, "Sigma_i is a full D x D matrix."},
+                            {"diag", CovarianceType::kDiagonal, "Sigma_i is diagonal."}});
+  def_enum<ForwardAlgorithm>(
+      m, "ForwardAlgorithm", "How forward-backward is computed.",
+      {{"scaled", ForwardAlgorithm::kScaled,
+        "Scaled recursion, recomputed in log space where it loses precision."},
+       {"log", ForwardAlgorithm::kLog, "Log space throughout (slower, reference)."}});
 
   py::class_<HmmParams>(m, "HmmParams",
                         "The parameters of a left-to-right Gaussian HMM (eq. 8): means (N, D), "
@@ -176,39 +216,18 @@ void bind_hmm(py::module_& m) {
   m.def("hmm_min_sequence_length", &min_sequence_length, py::arg("n_states"), py::arg("allow_skip"),
         py::arg("end_in_last_state"), "Shortest sequence the topology can score.");
 
-  m.def(
-      "hmm_log_likelihoods",
-      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths, int n_threads,
-         ForwardAlgorithm algorithm) {
-        const SequencesArg s = sequences_of(X, lengths, "log_likelihoods");
-        py::gil_scoped_release release;
-        return log_likelihoods(p, s.X, s.lengths, n_threads, algorithm);
-      },
-      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
-      py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),
-      "Forward log-likelihood of every sequence (paths end in state N with end_in_last_state).");
-
-  m.def(
-      "hmm_posteriors",
-      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths, int n_threads,
-         ForwardAlgorithm algorithm) {
-        const SequencesArg s = sequences_of(X, lengths, "posteriors");
-        py::gil_scoped_release release;
-        return posteriors(p, s.X, s.lengths, n_threads, algorithm);
-      },
-      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
-      py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),
-      "Forward-backward posteriors of every frame and per-sequence log-likelihoods.");
-
-  m.def(
-      "hmm_viterbi",
-      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths, int n_threads) {
-        const SequencesArg s = sequences_of(X, lengths, "viterbi");
-        py::gil_scoped_release release;
-        return viterbi(p, s.X, s.lengths, n_threads);
-      },
-      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
-      "Viterbi alignment of every sequence: states, log-likelihoods, durations.");
+  m.def("hmm_log_likelihoods", on_sequences("log_likelihoods", &log_likelihoods), py::arg("params"),
+        py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
+        py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),
+        "Forward log-likelihood of every sequence (paths end in state N with "
+        "end_in_last_state).");
+  m.def("hmm_posteriors", on_sequences("posteriors", &posteriors), py::arg("params"), py::arg("X"),
+        py::arg("lengths"), py::arg("n_threads") = 1,
+        py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),
+        "Forward-backward posteriors of every frame and per-sequence log-likelihoods.");
+  m.def("hmm_viterbi", on_sequences("viterbi", &viterbi), py::arg("params"), py::arg("X"),
+        py::arg("lengths"), py::arg("n_threads") = 1,
+        "Viterbi alignment of every sequence: states, log-likelihoods, durations.");
 
   m.def(
       "hmm_uniform_segmentation",
@@ -233,29 +252,13 @@ void bind_hmm(py::module_& m) {
       py::arg("params"), py::arg("variances"), py::arg("floor"),
       "A copy of the parameters with the relative covariance floor applied.");
 
-  m.def(
-      "hmm_fit_em",
-      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths,
-         const EmOptions& options) {
-        const SequencesArg s = sequences_of(X, lengths, "fit_em");
-        py::gil_scoped_release release;
-        return fit_em(p, s.X, s.lengths, options);
-      },
-      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("options"),
-      "Baum-Welch from the given parameters.");
-
-  m.def(
-      "hmm_leave_one_out",
-      [](const HmmParams& p, const DoubleArray& X, const IndexArray& lengths,
-         const EmOptions& options) {
-        const SequencesArg s = sequences_of(X, lengths, "leave_one_out");
-        py::gil_scoped_release release;
-        return leave_one_out(p, s.X, s.lengths, options);
-      },
-      py::arg("params"), py::arg("X"), py::arg("lengths"), py::arg("options"),
-      "Approximate leave-one-out models: for each sequence, the M-step of the other "
-      "sequences' statistics under the given model, then options.n_iter EM iterations on "
-      "them; one EmResult per sequence.");
+  m.def("hmm_fit_em", on_sequences("fit_em", &fit_em), py::arg("params"), py::arg("X"),
+        py::arg("lengths"), py::arg("options"), "Baum-Welch from the given parameters.");
+  m.def("hmm_leave_one_out", on_sequences("leave_one_out", &leave_one_out), py::arg("params"),
+        py::arg("X"), py::arg("lengths"), py::arg("options"),
+        "Approximate leave-one-out models: for each sequence, the M-step of the other "
+        "sequences' statistics under the given model, then options.n_iter EM iterations on "
+        "them; one EmResult per sequence.");
 }
 
 }  // namespace python

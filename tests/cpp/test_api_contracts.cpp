@@ -614,6 +614,8 @@ TEST(ApiContracts, HmmOptionsAndScalars) {
   EXPECT_REFUSED(rpdhmm::uniform_segmentation(RowMatrixXd(20, 0), len, 3, full, false, true, 0.0),
                  us, "X");
 
+#pragma GCC diagnostic push  // average_durations is deprecated, its tests stay until it goes
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
   const char* ad = "average_durations";
   EXPECT_REFUSED(rpdhmm::average_durations(RowMatrixXi(0, 3)), ad, "durations");
   EXPECT_REFUSED(rpdhmm::average_durations(RowMatrixXi(2, 0)), ad, "durations");
@@ -621,6 +623,7 @@ TEST(ApiContracts, HmmOptionsAndScalars) {
   EXPECT_EQ(rpdhmm::average_durations(d)(1), 4.0);
   d(1, 2) = -1;
   EXPECT_REFUSED(rpdhmm::average_durations(d), ad, "durations");
+#pragma GCC diagnostic pop
 
   const char* fv = "feature_variances";
   EXPECT_REFUSED(rpdhmm::feature_variances(RowMatrixXd(0, 3)), fv, "X");

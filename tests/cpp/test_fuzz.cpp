@@ -335,7 +335,10 @@ TEST(Fuzz, Hmm) {
         for (Index t = 0; t < a.states.size(); ++t)
           if (a.states(t) < -1 || a.states(t) >= N)
             ADD_FAILURE() << "viterbi returned state " << a.states(t);
+#pragma GCC diagnostic push  // average_durations is deprecated, its tests stay until it goes
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
         rpdhmm::average_durations(a.durations);
+#pragma GCC diagnostic pop
       });
     } else if (what == 3) {
       const Index n = fz.coin(0.9) ? fz.size(1, 5) : fz.count(5);

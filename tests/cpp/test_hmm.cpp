@@ -319,10 +319,13 @@ TEST(Hmm, DurationsFromViterbi) {
   const auto al = rpdhmm::viterbi(p, X, lengths_of({6, 6}));
   EXPECT_EQ(al.durations.row(0), (rpdhmm::RowMatrixXi(1, 3) << 3, 2, 1).finished());
   EXPECT_EQ(al.durations.row(1), (rpdhmm::RowMatrixXi(1, 3) << 2, 3, 1).finished());
+#pragma GCC diagnostic push  // average_durations is deprecated, its tests stay until it goes
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
   const VectorXd d = rpdhmm::average_durations(al.durations);
   EXPECT_DOUBLE_EQ(d[0], 2.5);
   EXPECT_DOUBLE_EQ(d[1], 2.5);
   EXPECT_DOUBLE_EQ(d[2], 1.0);
+#pragma GCC diagnostic pop
 }
 
 TEST(Hmm, LongSequenceHasFiniteLikelihood) {

@@ -14,12 +14,14 @@ using Index = Eigen::Index;
 
 using RowMatrixXd = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using VectorXd = Eigen::VectorXd;
-using VectorXi = Eigen::Matrix<int, Eigen::Dynamic, 1>;
+/// Deprecated, removed in the next release (no function takes it).
+using VectorXi [[deprecated("use Eigen::VectorXi")]] = Eigen::Matrix<int, Eigen::Dynamic, 1>;
 
 /// Read-only view of a row-major matrix (a T x m trajectory, a stack of blocks).
 using MatrixCRef = Eigen::Ref<const RowMatrixXd>;
-/// Writable view of a row-major matrix.
-using MatrixRef = Eigen::Ref<RowMatrixXd>;
+/// Writable view of a row-major matrix. Deprecated, removed in the next
+/// release (no function takes it).
+using MatrixRef [[deprecated("use Eigen::Ref<RowMatrixXd>")]] = Eigen::Ref<RowMatrixXd>;
 /// Read-only view of a vector.
 using VectorCRef = Eigen::Ref<const VectorXd>;
 /// Read-only view of an int vector (state indices, sequence lengths).

@@ -116,8 +116,10 @@ Alignment viterbi(const HmmParams& params, const MatrixCRef& X, const IndexVecto
                   int n_threads = 1);
 
 /// d_i of eq. 9: the mean over sequences of the Viterbi durations of state i
-/// (durations: at least one row and one column, entries >= 0).
-VectorXd average_durations(const RowMatrixXi& durations);
+/// (durations: at least one row and one column, entries >= 0). Deprecated,
+/// removed in the next release: the column means of Alignment::durations.
+[[deprecated("the column means of Alignment::durations")]] VectorXd average_durations(
+    const RowMatrixXi& durations);
 
 /// Per-feature variances of all frames of X, the reference of the covariance
 /// floor. A feature that does not vary gets 1e-10 times the largest variance;
