@@ -2,6 +2,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -552,15 +553,77 @@ GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
   return out;
 }
 
+StateGaussians with_start_frame(const MatrixCRef& means, const MatrixCRef& covars,
+                                const StartFrame& start, const VectorCRef& x_start,
+                                const char* function) {
+  const Index N = means.rows(), D = means.cols(), m = x_start.size();
+  RPDHMM_CHECK_ARG(N >= 1 && D >= 1, function, "means", "(N, D) state means with N, D >= 1",
+                   "shape " << detail::shape_str(N, D));
+  RPDHMM_CHECK_FINITE(means, function, "means");
+  RPDHMM_CHECK_ARG(covars.rows() == N * D && covars.cols() == D, function, "covars",
+                   "shape (" << N << ", " << D << ", " << D << ")",
+                   "a block column of shape " << detail::shape_str(covars.rows(), covars.cols()));
+  RPDHMM_CHECK_FINITE(covars, function, "covars");
+  RPDHMM_CHECK_ARG(m >= 1 && m <= D && D % m == 0, function, "x_start",
+                   "a position whose dimension divides " << D, m << " coordinates");
+  check_point(x_start, m, function, "x_start");
+  RPDHMM_CHECK_ARG(start.means.rows() == N && start.means.cols() == m &&
+                       start.covars.rows() == N * m && start.covars.cols() == m,
+                   function, "start_means",
+                   "shapes (" << N << ", " << m << ") and (" << N << ", " << m << ", " << m
+                              << ") (start_covars)",
+                   detail::shape_str(start.means.rows(), start.means.cols())
+                       << " and a block column of "
+                       << detail::shape_str(start.covars.rows(), start.covars.cols()));
+  RPDHMM_CHECK_FINITE(start.means, function, "start_means");
+  RPDHMM_CHECK_FINITE(start.covars, function, "start_covars");
+  StateGaussians out;
+  out.means.resize(N, D);
+  out.covars.resize(N * D, D);
+  Eigen::LLT<RowMatrixXd> llt(D), llt_s(m);
+  for (Index i = 0; i < N; ++i) {
+    const auto S = covars.middleRows(i * D, D);
+    const auto S_s = start.covars.middleRows(i * m, m);
+    RPDHMM_CHECK_ARG(detail::positive_definite(llt.compute(S), S), function, "covars",
+                     "positive definite covariances", "a singular one in state " << i);
+    RPDHMM_CHECK_ARG(detail::positive_definite(llt_s.compute(S_s), S_s), function,
+                     "start_covars", "positive definite covariances",
+                     "a singular one in state " << i);
+    RowMatrixXd lam = Eigen::PartialPivLU<RowMatrixXd>(S).inverse();
+    const RowMatrixXd lam_s = Eigen::PartialPivLU<RowMatrixXd>(S_s).inverse();
+    VectorXd eta = lam * means.row(i).transpose();
+    lam.topLeftCorner(m, m) += lam_s;
+    eta.head(m) += lam_s * (x_start + start.means.row(i).transpose());
+    lam = (0.5 * (lam + lam.transpose())).eval();
+    RowMatrixXd cv = Eigen::PartialPivLU<RowMatrixXd>(lam).inverse();
+    cv = (0.5 * (cv + cv.transpose())).eval();
+    out.means.row(i) = (cv * eta).transpose();
+    out.covars.middleRows(i * D, D) = cv;
+  }
+  RPDHMM_CHECK_ARG(out.means.allFinite() && out.covars.allFinite(), function, "covars",
+                   "covariances whose product with the start frame stays within the range of a "
+                   "double",
+                   "a product that overflows to inf or NaN");
+  return out;
+}
+
 GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
                                  const MatrixCRef& covars, const IndexVectorCRef& durations,
                                  const VectorCRef& x_traj, const DeltaWindows& windows,
-                                 Anchoring anchoring, StartPin pin, double eps) {
+                                 Anchoring anchoring, StartPin pin, double eps,
+                                 const StartFrame& start_frame) {
   check_frame(frame, "generation_input");
   check_anchoring(anchoring, "generation_input");
   check_start_pin(pin, "generation_input");
   check_point(x_traj, frame.dim(), "generation_input", "x_traj");
-  const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
+  if (start_frame.empty()) {
+    const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
+    return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
+  }
+  const RowMatrixXd x_start = to_intrinsic(frame, x_traj.transpose());
+  const StateGaussians s = with_start_frame(means, covars, start_frame,
+                                            x_start.row(0).transpose(), "generation_input");
+  const WorldModel w = model_to_world(frame, s.means, s.covars, windows, anchoring, x_traj);
   return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
 }
 

@@ -7,7 +7,7 @@ import enum
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Alignment', 'CovarianceType', 'DeltaWindows', 'EmOptions', 'EmResult', 'ForwardAlgorithm', 'Frame', 'HmmParams', 'Posteriors', 'TrajectorySystem', 'build_info', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world']
+__all__: list[str] = ['Alignment', 'CovarianceType', 'DeltaWindows', 'EmOptions', 'EmResult', 'ForwardAlgorithm', 'Frame', 'HmmParams', 'Posteriors', 'TrajectorySystem', 'build_info', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world', 'with_start_frame']
 class DeltaWindows:
     """
     An ordered list of odd-length delta windows (paper eq. 4-6).
@@ -328,9 +328,9 @@ def features_to_world(frame: Frame, features: typing.Annotated[numpy.typing.NDAr
     """
     (F, K*m) features, intrinsic -> world: R xi'^(k) + c_k o.
     """
-def generation_input(frame: Frame, means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], durations: typing.Annotated[numpy.typing.NDArray[numpy.int64], "[m, 1]"], x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], windows: DeltaWindows, anchoring: str, pin: str, eps: typing.SupportsFloat | typing.SupportsIndex) -> dict:
+def generation_input(type: str, x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], durations: typing.Annotated[numpy.typing.NDArray[numpy.int64], "[m, 1]"], windows: DeltaWindows, anchoring: str, pin: str, eps: typing.SupportsFloat | typing.SupportsIndex, start_means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"] | None = None, start_covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] | None = None) -> dict:
     """
-    model_to_world followed by pin_start (eq. 9, 12-15).
+    The generator's input in one call: make_frame(type, x_traj, x_ref, center) (unused points empty), with_start_frame (with start_means (N, m) and start_covars (N, m, m)), model_to_world and pin_start (eq. 9, 12-15); a dict with the frame.
     """
 def hmm_apply_covariance_floor(params: HmmParams, variances: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], floor: typing.SupportsFloat | typing.SupportsIndex) -> HmmParams:
     """
@@ -391,6 +391,10 @@ def to_intrinsic(frame: Frame, x: typing.Annotated[numpy.typing.NDArray[numpy.fl
 def to_world(frame: Frame, x: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"]) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
     """
     (T, m) positions, intrinsic -> world: p'^T R^T + o^T.
+    """
+def with_start_frame(means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], start_means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], start_covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], x_start: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], numpy.typing.NDArray[numpy.float64]]:
+    """
+    Each state's Gaussian times its position Gaussian relative to the start: (means (N, D), covars (N, D, D)).
     """
 __version__: str = '0.1.0'
 has_cholmod: bool = True

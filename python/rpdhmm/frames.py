@@ -456,34 +456,10 @@ def with_start_frame(means, covars, start_means, start_covars, x_start) -> tuple
     fn = "with_start_frame"
     mu = as_array(means, fn, "means", ndim=2)
     cv = as_array(covars, fn, "covars", ndim=3)
-    n, dim = mu.shape
     x = as_array(x_start, fn, "x_start", ndim=1)
-    m = x.shape[0]
     sm = as_array(start_means, fn, "start_means", ndim=2)
     sc = as_array(start_covars, fn, "start_covars", ndim=3)
-    if cv.shape != (n, dim, dim):
-        fail(fn, "covars", f"shape ({n}, {dim}, {dim})", f"shape {cv.shape}")
-    if dim % m or dim < m:
-        fail(fn, "x_start", f"a position whose dimension divides {dim}", f"shape {x.shape}")
-    if sm.shape != (n, m) or sc.shape != (n, m, m):
-        fail(fn, "start_means", f"shapes ({n}, {m}) and ({n}, {m}, {m}) (start_covars)",
-             f"{sm.shape} and {sc.shape}")
-    out_mu = np.empty_like(mu)
-    out_cv = np.empty_like(cv)
-    for i in range(n):
-        try:
-            lam = np.linalg.inv(cv[i])
-            lam_s = np.linalg.inv(sc[i])
-        except np.linalg.LinAlgError:
-            fail(fn, "covars", "positive definite covariances", f"a singular one in state {i}")
-        eta = lam @ mu[i]
-        lam[:m, :m] += lam_s
-        eta[:m] += lam_s @ (x + sm[i])
-        lam = 0.5 * (lam + lam.T)
-        out_cv[i] = np.linalg.inv(lam)
-        out_cv[i] = 0.5 * (out_cv[i] + out_cv[i].T)
-        out_mu[i] = out_cv[i] @ eta
-    return out_mu, out_cv
+    return _core.with_start_frame(mu, cv, sm, sc, x)
 
 
 def generation_input(
@@ -517,13 +493,13 @@ def generation_input(
     p = _choice(pin, START_PINS, "generation_input", "pin")
     w = as_windows(windows)
     xt, ref, c = _scene(t, x_traj, x_ref, center, "generation_input", "x_traj")
-    frame = _core.make_frame(t.value, xt, ref, c)
-    if not frame.valid:
-        fail("generation_input", "x_ref", f"a reference that defines a {t.value} frame",
-             f"a degenerate one ({frame.why})")
     mu, cv = _model(means, covars, xt.shape[0], w, "generation_input")
-    if start_frame is not None:
-        mu, cv = with_start_frame(mu, cv, *start_frame, _core.to_intrinsic(frame, xt[None])[0])
     d = _durations(durations, mu.shape[0], "generation_input")
     e = _positive(eps, "generation_input", "eps") if p != "none" else 1.0
-    return _generation(_core.generation_input(frame, mu, cv, d, xt, w, a, p, e), frame)
+    sm = sc = None
+    if start_frame is not None:
+        sm = as_array(start_frame[0], "generation_input", "start_means", ndim=2)
+        sc = as_array(start_frame[1], "generation_input", "start_covars", ndim=3)
+    # One call: the frame, the start-frame product, the move to the world and the pin.
+    out = _core.generation_input(t.value, xt, ref, c, mu, cv, d, w, a, p, e, sm, sc)
+    return _generation(out, out["frame"])

@@ -2,6 +2,8 @@
 // names ("C1", "origin", "frame"); absent points as empty arrays.
 #include "rpdhmm/frames.hpp"
 
+#include <optional>
+
 #include "bindings.hpp"
 
 namespace rpdhmm {
@@ -24,6 +26,21 @@ py::dict generation_dict(GenerationInput&& g) {
 template <class Result, class... Args>
 auto by_type_name(Result (*f)(FrameType, Args...)) {
   return [f](const std::string& type, Args... args) { return f(parse_frame_type(type), args...); };
+}
+
+// The start frame of generation_input / with_start_frame: both arrays or neither.
+StartFrame start_frame_of(const std::optional<MatrixCRef>& means,
+                          const std::optional<DoubleArray>& covars, const char* function) {
+  StartFrame s;
+  RPDHMM_CHECK_ARG(means.has_value() == covars.has_value(), function, "start_means",
+                   "start_means and start_covars together (or neither)",
+                   (means ? "no start_covars" : "no start_means"));
+  if (!means) return s;
+  RPDHMM_CHECK_ARG(means->rows() >= 1, function, "start_means", "one row per state",
+                   "shape " << detail::shape_str(means->rows(), means->cols()));
+  s.means = *means;
+  s.covars = block_stack(*covars, function, "start_covars", means->cols());
+  return s;
 }
 
 }  // namespace
@@ -146,22 +163,60 @@ void bind_frames(py::module_& m) {
 
   m.def(
       "generation_input",
-      [](const Frame& frame, const MatrixCRef& means, const DoubleArray& covars,
-         const IndexVectorCRef& durations, const VectorCRef& x_traj, const DeltaWindows& windows,
-         const std::string& anchoring, const std::string& pin, double eps) {
+      [](const std::string& type, const VectorCRef& x_traj, const VectorCRef& x_ref,
+         const VectorCRef& center, const MatrixCRef& means, const DoubleArray& covars,
+         const IndexVectorCRef& durations, const DeltaWindows& windows,
+         const std::string& anchoring, const std::string& pin, double eps,
+         const std::optional<MatrixCRef>& start_means,
+         const std::optional<DoubleArray>& start_covars) {
+        const char* fn = "generation_input";
+        const FrameType t = parse_frame_type(type);
         const Anchoring a = parse_anchoring(anchoring);
         const StartPin p = parse_start_pin(pin);
-        const auto S = block_stack(covars, "generation_input", "covars", means.cols());
+        const auto S = block_stack(covars, fn, "covars", means.cols());
+        const StartFrame start = start_frame_of(start_means, start_covars, fn);
+        Frame frame;
         GenerationInput g;
         {
           py::gil_scoped_release release;
-          g = generation_input(frame, means, S, durations, x_traj, windows, a, p, eps);
+          frame = make_frame(t, x_traj, x_ref, center);
+          if (frame.valid)
+            g = generation_input(frame, means, S, durations, x_traj, windows, a, p, eps, start);
         }
-        return generation_dict(std::move(g));
+        RPDHMM_CHECK_ARG(frame.valid, fn, "x_ref",
+                         "a reference that defines a " << type << " frame",
+                         "a degenerate one (" << frame.why << ")");
+        py::dict out = generation_dict(std::move(g));
+        out["frame"] = std::move(frame);
+        return out;
       },
-      py::arg("frame"), py::arg("means"), py::arg("covars"), py::arg("durations"),
-      py::arg("x_traj"), py::arg("windows"), py::arg("anchoring"), py::arg("pin"), py::arg("eps"),
-      "model_to_world followed by pin_start (eq. 9, 12-15).");
+      py::arg("type"), py::arg("x_traj"), py::arg("x_ref"), py::arg("center"), py::arg("means"),
+      py::arg("covars"), py::arg("durations"), py::arg("windows"), py::arg("anchoring"),
+      py::arg("pin"), py::arg("eps"), py::arg("start_means") = py::none(),
+      py::arg("start_covars") = py::none(),
+      "The generator's input in one call: make_frame(type, x_traj, x_ref, center) (unused "
+      "points empty), with_start_frame (with start_means (N, m) and start_covars (N, m, m)), "
+      "model_to_world and pin_start (eq. 9, 12-15); a dict with the frame.");
+
+  m.def(
+      "with_start_frame",
+      [](const MatrixCRef& means, const DoubleArray& covars, const MatrixCRef& start_means,
+         const DoubleArray& start_covars, const VectorCRef& x_start) {
+        const char* fn = "with_start_frame";
+        const auto S = block_stack(covars, fn, "covars", means.cols());
+        const StartFrame start = start_frame_of(start_means, start_covars, fn);
+        StateGaussians g;
+        {
+          py::gil_scoped_release release;
+          g = with_start_frame(means, S, start, x_start, fn);
+        }
+        const Index D = g.means.cols();
+        return py::make_tuple(std::move(g.means), to_block_array(g.covars, D));
+      },
+      py::arg("means"), py::arg("covars"), py::arg("start_means"), py::arg("start_covars"),
+      py::arg("x_start"),
+      "Each state's Gaussian times its position Gaussian relative to the start: "
+      "(means (N, D), covars (N, D, D)).");
 }
 
 }  // namespace python

@@ -309,3 +309,68 @@ TEST(Frames, BadInputIsRefusedWithTheArgumentsName) {
       has(message_of([&] { rpdhmm::model_to_world(f, means, covars, w, Anchoring::Paper, kNone); }),
           "argument 'x_traj'"));
 }
+
+TEST(Frames, StartFrameMultipliesEveryStateByItsPositionGaussian) {
+  // State i of the product: precision Sigma_i^-1 + P^T Sigma'_i^-1 P and mean
+  // Lambda^-1 (Sigma_i^-1 mu_i + P^T Sigma'_i^-1 (x_start + mu'_i)), P the
+  // position block; checked against a dense computation.
+  std::mt19937_64 gen(11);
+  const Index N = 3, m = 2, D = 3 * m;
+  RowMatrixXd means = random_matrix(gen, N, D), covars(N * D, D);
+  rpdhmm::StartFrame start;
+  start.means = random_matrix(gen, N, m);
+  start.covars.resize(N * m, m);
+  for (Index i = 0; i < N; ++i) {
+    covars.middleRows(i * D, D) = rpdhmm_test::random_spd(gen, D);
+    start.covars.middleRows(i * m, m) = rpdhmm_test::random_spd(gen, m);
+  }
+  const VectorXd x_start = (VectorXd(2) << 3.0, -1.0).finished();
+  const rpdhmm::StateGaussians out = rpdhmm::with_start_frame(means, covars, start, x_start);
+  for (Index i = 0; i < N; ++i) {
+    RowMatrixXd P = RowMatrixXd::Zero(m, D);
+    P.leftCols(m).setIdentity();
+    const RowMatrixXd lam_s = RowMatrixXd(start.covars.middleRows(i * m, m)).inverse();
+    const RowMatrixXd lam =
+        RowMatrixXd(covars.middleRows(i * D, D)).inverse() + P.transpose() * lam_s * P;
+    const VectorXd eta =
+        RowMatrixXd(covars.middleRows(i * D, D)).inverse() * means.row(i).transpose() +
+        P.transpose() * lam_s * (x_start + start.means.row(i).transpose());
+    const RowMatrixXd cov = lam.inverse();
+    EXPECT_LT(rpdhmm_test::rel_err(out.covars.middleRows(i * D, D), cov), 1e-12) << i;
+    EXPECT_LT(rpdhmm_test::rel_err(out.means.row(i), (cov * eta).transpose()), 1e-12) << i;
+  }
+  // generation_input with the start frame is the product at x_traj's intrinsic
+  // position, then generation_input without it.
+  const Frame f = rpdhmm::make_frame(FrameType::C2, (VectorXd(2) << 4.0, 1.0).finished(),
+                                     (VectorXd(2) << 1.0, 2.0).finished(), VectorXd());
+  const VectorXd x_traj = (VectorXd(2) << 4.0, 1.0).finished();
+  const DeltaWindows w = DeltaWindows::standard();
+  const Eigen::Matrix<Index, Eigen::Dynamic, 1> durations =
+      Eigen::Matrix<Index, Eigen::Dynamic, 1>::Constant(N, 2);
+  const auto with = rpdhmm::generation_input(f, means, covars, durations, x_traj, w,
+                                             Anchoring::Origin, StartPin::Frame, 1e-4, start);
+  const VectorXd x0 = rpdhmm::to_intrinsic(f, x_traj.transpose()).row(0).transpose();
+  const rpdhmm::StateGaussians product = rpdhmm::with_start_frame(means, covars, start, x0);
+  const auto then = rpdhmm::generation_input(f, product.means, product.covars, durations, x_traj, w,
+                                             Anchoring::Origin, StartPin::Frame, 1e-4);
+  EXPECT_EQ(with.means, then.means);
+  EXPECT_EQ(with.precisions, then.precisions);
+  EXPECT_EQ(with.state_index, then.state_index);
+  // Refusals name the argument.
+  rpdhmm::StartFrame short_start = start;
+  short_start.means = start.means.topRows(2);
+  EXPECT_NE(message_of([&] {
+              rpdhmm::with_start_frame(means, covars, short_start, x_start);
+            }).find("'start_means'"),
+            std::string::npos);
+  rpdhmm::StartFrame singular = start;
+  singular.covars.topRows(m).setZero();
+  EXPECT_NE(message_of([&] {
+              rpdhmm::with_start_frame(means, covars, singular, x_start);
+            }).find("'start_covars': expected positive definite"),
+            std::string::npos);
+  EXPECT_NE(message_of([&] {
+              rpdhmm::with_start_frame(means, covars, start, VectorXd::Ones(4));
+            }).find("'x_start'"),
+            std::string::npos);
+}

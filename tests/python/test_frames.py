@@ -515,6 +515,18 @@ def test_covariances_must_be_symmetric_positive_definite():
         fr.pin_start(means, nan, durations, [0.0, 0.0])
 
 
+def _start_frame_model(rng, n: int, m: int):
+    """(means, covars, start_means, start_covars) of n states over the standard
+    windows' 3m features, drawn from ``rng``."""
+    dim = 3 * m
+    a = rng.normal(size=(n, dim, dim))
+    covars = a @ a.transpose(0, 2, 1) + 0.5 * np.eye(dim)
+    means = rng.normal(size=(n, dim))
+    b = rng.normal(size=(n, m, m))
+    s_covars = b @ b.transpose(0, 2, 1) + 0.3 * np.eye(m)
+    return means, covars, rng.normal(size=(n, m)), s_covars
+
+
 def test_with_start_frame_is_the_product_of_the_two_gaussians():
     """log N(x; μ, Σ) - log N(x; μ_i, Σ_i) - log N(x_pos; x_start + μ'_i, Σ'_i) is
     the same for every x: the result is the normalised product."""
@@ -523,14 +535,8 @@ def test_with_start_frame_is_the_product_of_the_two_gaussians():
     from rpdhmm.frames import with_start_frame
 
     rng = np.random.default_rng(5)
-    n, m = 3, 2
-    dim = 3 * m
-    a = rng.normal(size=(n, dim, dim))
-    covars = a @ a.transpose(0, 2, 1) + 0.5 * np.eye(dim)
-    means = rng.normal(size=(n, dim))
-    b = rng.normal(size=(n, m, m))
-    s_covars = b @ b.transpose(0, 2, 1) + 0.3 * np.eye(m)
-    s_means = rng.normal(size=(n, m))
+    n, m, dim = 3, 2, 6
+    means, covars, s_means, s_covars = _start_frame_model(rng, n, m)
     x_start = np.array([3.0, -1.0])
     mu, cv = with_start_frame(means, covars, s_means, s_covars, x_start)
     for i in range(n):
@@ -543,3 +549,31 @@ def test_with_start_frame_is_the_product_of_the_two_gaussians():
         with_start_frame(means, covars, s_means[:2], s_covars, x_start)
     with pytest.raises(ValueError, match="x_start"):
         with_start_frame(means, covars, s_means, s_covars, np.ones(4))
+    with pytest.raises(ValueError, match=r"'start_covars': expected positive definite"):
+        with_start_frame(means, covars, s_means, np.zeros((n, m, m)), x_start)
+
+
+def test_generation_input_with_a_start_frame_is_one_call_into_the_kernels(monkeypatch):
+    """The frame, the start-frame product, the move to the world and the pin are
+    one crossing, and give what the steps give one at a time."""
+    from rpdhmm import _core
+    from rpdhmm.frames import with_start_frame
+
+    means, covars, *start = _start_frame_model(np.random.default_rng(6), 3, 2)
+    x_traj, x_ref = np.array([4.0, 1.0]), np.array([1.0, 2.0])
+    calls = []
+    for name in ("make_frame", "to_intrinsic", "with_start_frame", "generation_input"):
+        real = getattr(_core, name)
+        monkeypatch.setattr(_core, name, lambda *a, _f=real, _n=name, **k: (calls.append(_n),
+                                                                           _f(*a, **k))[1])
+    gi = fr.generation_input(means, covars, [2, 3, 2], "C2", x_traj, x_ref=x_ref,
+                             start_frame=tuple(start))
+    assert calls == ["generation_input"]
+    monkeypatch.undo()
+    frame = fr.make_frame("C2", x_traj, x_ref)
+    mu, cv = with_start_frame(means, covars, *start, fr.to_intrinsic(x_traj, frame))
+    steps = fr.generation_input(mu, cv, [2, 3, 2], "C2", x_traj, x_ref=x_ref)
+    np.testing.assert_array_equal(gi.means, steps.means)
+    np.testing.assert_array_equal(gi.precisions, steps.precisions)
+    np.testing.assert_array_equal(gi.state_index, steps.state_index)
+    np.testing.assert_array_equal(gi.frame.R, frame.R)

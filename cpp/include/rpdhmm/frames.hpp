@@ -167,6 +167,36 @@ WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const Mat
                           const DeltaWindows& windows, Anchoring anchoring,
                           const VectorCRef& x_traj);
 
+/// Per state, the positions relative to the trajector's first position in
+/// the intrinsic frame, learned from the training demonstrations: the start
+/// frame of a model. Empty (no rows) when the model has none.
+struct StartFrame {
+  RowMatrixXd means;   ///< N x m
+  RowMatrixXd covars;  ///< (N*m) x m block column of symmetric positive definite blocks
+  bool empty() const { return means.size() == 0 && covars.size() == 0; }
+};
+
+/// State means and full covariances of a model (N x D, (N*D) x D block column).
+struct StateGaussians {
+  RowMatrixXd means;
+  RowMatrixXd covars;
+};
+
+/// Each state's Gaussian times its position Gaussian relative to the start:
+/// state i becomes N(mu_i, Sigma_i) * N_pos(x_start + mu'_i, Sigma'_i), with
+/// precisions adding on the position block, Lambda = Sigma_i^-1 + P^T Sigma'_i^-1 P,
+/// mu = Lambda^-1 (Sigma_i^-1 mu_i + P^T Sigma'_i^-1 (x_start + mu'_i)). `means`
+/// (N x D) and `covars` ((N*D) x D) are the model in the intrinsic frame,
+/// `start` its start frame (N x m, (N*m) x m) and `x_start` (m) the trajector's
+/// position in that frame; m must divide D. Where the demonstrations agree
+/// relative to the landmark the first factor decides, where they agree
+/// relative to their start the second, as a task-parameterised GMM weighs its
+/// frames. Throws std::invalid_argument naming `function` on inconsistent
+/// shapes, non-finite values or a singular covariance.
+StateGaussians with_start_frame(const MatrixCRef& means, const MatrixCRef& covars,
+                                const StartFrame& start, const VectorCRef& x_start,
+                                const char* function = "with_start_frame");
+
 /// What the trajectory generator takes (eq. 9, 24): state parameters, state
 /// precisions and, for every feature frame, the state it is drawn from.
 struct GenerationInput {
@@ -191,12 +221,14 @@ GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
                           const IndexVectorCRef& durations, const VectorCRef& x_traj,
                           const DeltaWindows& windows, StartPin pin, double eps);
 
-/// model_to_world followed by pin_start: the generator's input for a model
-/// trained in intrinsic coordinates, in the scene of `frame` (built with
-/// make_frame from x_first = x_traj).
+/// The generator's input for a model trained in intrinsic coordinates, in the
+/// scene of `frame` (built with make_frame from x_first = x_traj): with a
+/// non-empty `start_frame`, with_start_frame at x_traj's intrinsic position,
+/// then model_to_world and pin_start.
 GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
                                  const MatrixCRef& covars, const IndexVectorCRef& durations,
                                  const VectorCRef& x_traj, const DeltaWindows& windows,
-                                 Anchoring anchoring, StartPin pin, double eps);
+                                 Anchoring anchoring, StartPin pin, double eps,
+                                 const StartFrame& start_frame = StartFrame());
 
 }  // namespace rpdhmm
