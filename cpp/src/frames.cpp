@@ -2,9 +2,12 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 #include "rpdhmm/check.hpp"
 #include "spd.hpp"
@@ -15,6 +18,39 @@ namespace {
 // Upper bound on the generation state sequence (2^40 frames, 8 TiB of state
 // indices): far beyond any memory, and it keeps F + 2L' from overflowing.
 constexpr Index kMaxFeatureFrames = Index{1} << 40;
+
+// The names of an enum's values, in the order parse_name tries them.
+template <class E, size_t N>
+using NameTable = std::array<std::pair<E, const char*>, N>;
+
+constexpr NameTable<FrameType, 4> kFrameTypeNames{{{FrameType::C1, "C1"},
+                                                   {FrameType::C2, "C2"},
+                                                   {FrameType::C3, "C3"},
+                                                   {FrameType::C4, "C4"}}};
+constexpr NameTable<StartPin, 3> kStartPinNames{
+    {{StartPin::Frame, "frame"}, {StartPin::State, "state"}, {StartPin::None, "none"}}};
+
+// The name of `value`; for a value outside the enum, check(value, function)
+// throws std::invalid_argument.
+template <class E, size_t N>
+const char* name_or_refuse(const NameTable<E, N>& table, E value,
+                           void (*check)(E, const char*), const char* function) {
+  for (const auto& entry : table)
+    if (entry.first == value) return entry.second;
+  check(value, function);
+  return "unknown";
+}
+
+// The value called `name`; std::invalid_argument (naming function and
+// argument, `expected`) for another name.
+template <class E, size_t N>
+E parse_name(const NameTable<E, N>& table, const std::string& name, const char* function,
+             const char* argument, const char* expected) {
+  for (const auto& entry : table)
+    if (name == entry.second) return entry.first;
+  RPDHMM_CHECK_ARG(false, function, argument, expected, "'" << name << "'");
+  return table[0].first;
+}
 
 // Window sums c_k = sum_tau w^(k)(tau): how much of a translation reaches block k.
 VectorXd window_sums(const DeltaWindows& windows) {
@@ -268,26 +304,11 @@ void check_model(const MatrixCRef& means, const MatrixCRef& covars, Index m,
 }  // namespace
 
 const char* frame_type_name(FrameType type) {
-  switch (type) {
-    case FrameType::C1:
-      return "C1";
-    case FrameType::C2:
-      return "C2";
-    case FrameType::C3:
-      return "C3";
-    case FrameType::C4:
-      return "C4";
-  }
-  check_type(type, "frame_type_name");
-  return "unknown";
+  return name_or_refuse(kFrameTypeNames, type, &check_type, "frame_type_name");
 }
 
 FrameType parse_frame_type(const std::string& name) {
-  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4})
-    if (name == frame_type_name(t)) return t;
-  RPDHMM_CHECK_ARG(false, "make_frame", "type", "one of 'C1', 'C2', 'C3', 'C4'",
-                   "'" << name << "'");
-  return FrameType::C3;
+  return parse_name(kFrameTypeNames, name, "make_frame", "type", "one of 'C1', 'C2', 'C3', 'C4'");
 }
 
 bool frame_needs_reference(FrameType type) {
@@ -330,22 +351,28 @@ std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
   return frames_of(type, x_first, candidates, center, "candidate_frames");
 }
 
-RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points) {
-  check_frame(frame, "to_intrinsic");
+namespace {
+
+// A usable frame and (T, m) finite positions `x` for it.
+void check_points(const Frame& frame, const MatrixCRef& points, const char* function) {
+  check_frame(frame, function);
   const Index m = frame.dim();
-  RPDHMM_CHECK_ARG(points.cols() == m, "to_intrinsic", "x", "a (T, " << m << ") array",
+  RPDHMM_CHECK_ARG(points.cols() == m, function, "x", "a (T, " << m << ") array",
                    "shape " << detail::shape_str(points.rows(), points.cols()));
-  RPDHMM_CHECK_FINITE(points, "to_intrinsic", "x");
-  return affine_features(points, frame.R, frame.origin, VectorXd::Zero(m), VectorXd::Ones(1));
+  RPDHMM_CHECK_FINITE(points, function, "x");
+}
+
+}  // namespace
+
+RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points) {
+  check_points(frame, points, "to_intrinsic");
+  return affine_features(points, frame.R, frame.origin, VectorXd::Zero(frame.dim()),
+                         VectorXd::Ones(1));
 }
 
 RowMatrixXd to_world(const Frame& frame, const MatrixCRef& points) {
-  check_frame(frame, "to_world");
-  const Index m = frame.dim();
-  RPDHMM_CHECK_ARG(points.cols() == m, "to_world", "x", "a (T, " << m << ") array",
-                   "shape " << detail::shape_str(points.rows(), points.cols()));
-  RPDHMM_CHECK_FINITE(points, "to_world", "x");
-  return affine_features(points, frame.R.transpose(), VectorXd::Zero(m), frame.origin,
+  check_points(frame, points, "to_world");
+  return affine_features(points, frame.R.transpose(), VectorXd::Zero(frame.dim()), frame.origin,
                          VectorXd::Ones(1));
 }
 
@@ -423,23 +450,11 @@ Anchoring parse_anchoring(const std::string& name) {
 }
 
 const char* start_pin_name(StartPin p) {
-  switch (p) {
-    case StartPin::Frame:
-      return "frame";
-    case StartPin::State:
-      return "state";
-    case StartPin::None:
-      return "none";
-  }
-  check_start_pin(p, "start_pin_name");
-  return "unknown";
+  return name_or_refuse(kStartPinNames, p, &check_start_pin, "start_pin_name");
 }
 
 StartPin parse_start_pin(const std::string& name) {
-  for (StartPin p : {StartPin::Frame, StartPin::State, StartPin::None})
-    if (name == start_pin_name(p)) return p;
-  RPDHMM_CHECK_ARG(false, "pin_start", "pin", "'frame', 'state' or 'none'", "'" << name << "'");
-  return StartPin::None;
+  return parse_name(kStartPinNames, name, "pin_start", "pin", "'frame', 'state' or 'none'");
 }
 
 WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const MatrixCRef& covars,
@@ -538,15 +553,77 @@ GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
   return out;
 }
 
+StateGaussians with_start_frame(const MatrixCRef& means, const MatrixCRef& covars,
+                                const StartFrame& start, const VectorCRef& x_start,
+                                const char* function) {
+  const Index N = means.rows(), D = means.cols(), m = x_start.size();
+  RPDHMM_CHECK_ARG(N >= 1 && D >= 1, function, "means", "(N, D) state means with N, D >= 1",
+                   "shape " << detail::shape_str(N, D));
+  RPDHMM_CHECK_FINITE(means, function, "means");
+  RPDHMM_CHECK_ARG(covars.rows() == N * D && covars.cols() == D, function, "covars",
+                   "shape (" << N << ", " << D << ", " << D << ")",
+                   "a block column of shape " << detail::shape_str(covars.rows(), covars.cols()));
+  RPDHMM_CHECK_FINITE(covars, function, "covars");
+  RPDHMM_CHECK_ARG(m >= 1 && m <= D && D % m == 0, function, "x_start",
+                   "a position whose dimension divides " << D, m << " coordinates");
+  check_point(x_start, m, function, "x_start");
+  RPDHMM_CHECK_ARG(start.means.rows() == N && start.means.cols() == m &&
+                       start.covars.rows() == N * m && start.covars.cols() == m,
+                   function, "start_means",
+                   "shapes (" << N << ", " << m << ") and (" << N << ", " << m << ", " << m
+                              << ") (start_covars)",
+                   detail::shape_str(start.means.rows(), start.means.cols())
+                       << " and a block column of "
+                       << detail::shape_str(start.covars.rows(), start.covars.cols()));
+  RPDHMM_CHECK_FINITE(start.means, function, "start_means");
+  RPDHMM_CHECK_FINITE(start.covars, function, "start_covars");
+  StateGaussians out;
+  out.means.resize(N, D);
+  out.covars.resize(N * D, D);
+  Eigen::LLT<RowMatrixXd> llt(D), llt_s(m);
+  for (Index i = 0; i < N; ++i) {
+    const auto S = covars.middleRows(i * D, D);
+    const auto S_s = start.covars.middleRows(i * m, m);
+    RPDHMM_CHECK_ARG(detail::positive_definite(llt.compute(S), S), function, "covars",
+                     "positive definite covariances", "a singular one in state " << i);
+    RPDHMM_CHECK_ARG(detail::positive_definite(llt_s.compute(S_s), S_s), function,
+                     "start_covars", "positive definite covariances",
+                     "a singular one in state " << i);
+    RowMatrixXd lam = Eigen::PartialPivLU<RowMatrixXd>(S).inverse();
+    const RowMatrixXd lam_s = Eigen::PartialPivLU<RowMatrixXd>(S_s).inverse();
+    VectorXd eta = lam * means.row(i).transpose();
+    lam.topLeftCorner(m, m) += lam_s;
+    eta.head(m) += lam_s * (x_start + start.means.row(i).transpose());
+    lam = (0.5 * (lam + lam.transpose())).eval();
+    RowMatrixXd cv = Eigen::PartialPivLU<RowMatrixXd>(lam).inverse();
+    cv = (0.5 * (cv + cv.transpose())).eval();
+    out.means.row(i) = (cv * eta).transpose();
+    out.covars.middleRows(i * D, D) = cv;
+  }
+  RPDHMM_CHECK_ARG(out.means.allFinite() && out.covars.allFinite(), function, "covars",
+                   "covariances whose product with the start frame stays within the range of a "
+                   "double",
+                   "a product that overflows to inf or NaN");
+  return out;
+}
+
 GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
                                  const MatrixCRef& covars, const IndexVectorCRef& durations,
                                  const VectorCRef& x_traj, const DeltaWindows& windows,
-                                 Anchoring anchoring, StartPin pin, double eps) {
+                                 Anchoring anchoring, StartPin pin, double eps,
+                                 const StartFrame& start_frame) {
   check_frame(frame, "generation_input");
   check_anchoring(anchoring, "generation_input");
   check_start_pin(pin, "generation_input");
   check_point(x_traj, frame.dim(), "generation_input", "x_traj");
-  const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
+  if (start_frame.empty()) {
+    const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
+    return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
+  }
+  const RowMatrixXd x_start = to_intrinsic(frame, x_traj.transpose());
+  const StateGaussians s = with_start_frame(means, covars, start_frame,
+                                            x_start.row(0).transpose(), "generation_input");
+  const WorldModel w = model_to_world(frame, s.means, s.covars, windows, anchoring, x_traj);
   return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
 }
 
