@@ -41,6 +41,13 @@ trajector's current position, moves the model to the world
 eq. 15) and expands the states along their durations (eq. 9). Its result holds
 the state means, covariances, precisions and the state of every feature frame,
 ready for the trajectory generator (eq. 24).
+
+The reference vocabulary lives here too: the reference-point candidates of
+eq. 7 are the scene's objects other than the trajector plus the two reserved
+names ``"x0"`` (the trajector's start) and ``"center"`` (the workspace centre);
+:class:`FrameType` says which types stand at an estimated landmark and which
+at a fixed candidate, and :func:`resolve_reference` turns a request's
+reference into the one a verb of a given type generates with.
 """
 
 from __future__ import annotations
@@ -58,8 +65,11 @@ from .delta import DeltaWindows, as_windows
 
 __all__ = [
     "ANCHORINGS",
+    "CENTER",
     "FRAME_TYPES",
+    "RESERVED_REFERENCES",
     "START_PINS",
+    "X0",
     "CandidateFeatures",
     "Frame",
     "FrameType",
@@ -73,6 +83,7 @@ __all__ = [
     "make_frame",
     "model_to_world",
     "pin_start",
+    "resolve_reference",
     "to_intrinsic",
     "to_world",
     "with_start_frame",
@@ -92,12 +103,40 @@ class FrameType(str, Enum):
 
     @property
     def needs_reference(self) -> bool:
-        """Whether a reference point is estimated (C1, C2) or fixed (C3, C4)."""
+        """Whether the frame stands at a landmark, a reference point that is
+        estimated (C1, C2), or at a fixed candidate (C3, C4)."""
         return self in (FrameType.C1, FrameType.C2)
+
+    @property
+    def fixed_reference(self) -> str | None:
+        """The candidate the frame always stands at: ``"x0"`` for C3 (the
+        trajector's start), ``"center"`` for C4; None for C1 and C2."""
+        return {FrameType.C3: X0, FrameType.C4: CENTER}.get(self)
+
+    @property
+    def accepts_start(self) -> bool:
+        """Whether ``"x0"`` is a usable reference: not for C2, whose axis points
+        from the reference toward the start (C1 at ``"x0"`` is C3)."""
+        return self is not FrameType.C2
+
+    @property
+    def default_reference(self) -> str:
+        """The candidate that is not an object for a request naming no landmark:
+        the fixed one for C3 and C4, ``"x0"`` for C1, ``"center"`` for C2."""
+        fixed = self.fixed_reference
+        if fixed is not None:
+            return fixed
+        return X0 if self.accepts_start else CENTER
 
 
 #: Type names accepted wherever a frame type is asked for.
 FRAME_TYPES: tuple[str, ...] = tuple(t.value for t in FrameType)
+#: The reference candidate at the trajector's start position x(0) (eq. 7).
+X0 = "x0"
+#: The reference candidate at the workspace centre x_center (eq. 7).
+CENTER = "center"
+#: Names of the two reference-point candidates that are not objects (eq. 7).
+RESERVED_REFERENCES: tuple[str, ...] = (X0, CENTER)
 #: Where the translation goes in :func:`model_to_world` (SPEC §6.2).
 ANCHORINGS: tuple[str, ...] = ("origin", "paper")
 #: Which feature frames :func:`pin_start` holds at the start (eq. 15).
@@ -119,6 +158,60 @@ def _frame_type(value: Any, function: str) -> FrameType:
     if value not in FRAME_TYPES:
         fail(function, "type", "one of 'C1', 'C2', 'C3', 'C4'", repr(value))
     return FrameType(value)
+
+
+def resolve_reference(type: str, scene: Any, trajector: str | None,
+                      reference: str | None = None, *, fallback: bool = False,
+                      verb: str | None = None, function: str = "resolve_reference",
+                      ) -> tuple[str, np.ndarray | None]:
+    """The reference a verb whose frame has ``type`` generates with (eq. 7, 10-11).
+
+    Returns ``(name, x_ref)``: the candidate's name and, for C1 and C2, the
+    landmark's position (what :func:`make_frame` takes as ``x_ref``). C3 and
+    C4 stand at their :attr:`FrameType.fixed_reference` whatever is asked for
+    (``x_ref`` None). ``reference`` is None, an object id of ``scene`` other
+    than ``trajector``, ``"x0"`` (not for C2) or ``"center"``; a name that is
+    none of these is refused for every type, the trajector's own id too (for
+    C1 that position is ``"x0"``), and None is refused for C1 and C2 unless
+    ``fallback``: then a request that names no landmark, or ``"x0"`` for C2,
+    gets :attr:`FrameType.default_reference` (the paper's experiment asks so
+    for a verb without a landmark whose model learned C1 or C2). ``scene``
+    None resolves the name only (no position, no scene check). ``verb`` is
+    named in the errors, which are the library's ``ValueError`` of
+    ``function``.
+    """
+    kind = _frame_type(type, function)
+    about = f"verb {verb!r} has type {kind.value}" if verb is not None else f"type {kind.value}"
+    if reference is not None and reference == trajector:
+        hint = {FrameType.C1: "; for a C1 verb 'x0' is the trajector's own start position",
+                FrameType.C2: "; a C2 frame needs a reference away from the trajector",
+                }.get(kind, f"; {about} and needs no reference: leave it out")
+        fail(function, "reference", "a landmark other than the trajector (another object or "
+             f"'center'{hint})", f"{reference!r}, the trajector itself")
+    if scene is not None:
+        if trajector not in scene.objects:
+            fail(function, "trajector", f"one of the scene's objects {list(scene.objects)}",
+                 repr(trajector))
+        if reference is not None and not (isinstance(reference, str) and (
+                reference in RESERVED_REFERENCES or reference in scene.objects)):
+            fail(function, "reference", f"one of the scene's objects {list(scene.objects)} "
+                 f"or {CENTER!r}, {X0!r}", repr(reference))
+    if kind.fixed_reference is not None:
+        return kind.fixed_reference, None
+    if fallback and (reference is None or (reference == X0 and not kind.accepts_start)):
+        reference = kind.default_reference
+    if reference is None:
+        fail(function, "reference", f"a reference object id ({about} and refers to a "
+             "landmark)", "None")
+    if reference == X0 and not kind.accepts_start:
+        fail(function, "reference", "an object other than the trajector",
+             f"{reference!r} (a C2 frame needs a reference away from the trajector)")
+    if scene is None:
+        return reference, None
+    if reference == CENTER:
+        return reference, np.asarray(scene.center, dtype=float)
+    point = scene.objects[trajector if reference == X0 else reference]
+    return reference, np.asarray(point, dtype=float)
 
 
 def _choice(value: Any, choices: tuple[str, ...], function: str, argument: str) -> str:
