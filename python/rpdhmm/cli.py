@@ -686,7 +686,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_generate(args: argparse.Namespace) -> int:
     if args.plot:
         _require("matplotlib", "drawing --plot")
-    from .data import _trajectory_csv_text, load_scene, write_trajectory_csv
+    from .data import load_scene, write_trajectory_csv
+    from .data.files import _trajectory_csv_text
 
     to_file = args.output is not None and not _is_dash(args.output)
     if args.samples and not to_file and not args.plot:

@@ -11,7 +11,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rpdhmm import data
 from rpdhmm.data import (
     DataError,
     DataTypeError,
@@ -29,6 +28,7 @@ from rpdhmm.data import (
     take_per_verb,
     write_trajectory_csv,
 )
+from rpdhmm.data import files as data_files
 
 AWKWARD = [
     0.1 + 0.2,
@@ -331,7 +331,7 @@ def test_failed_save_leaves_old_dataset(tmp_path, monkeypatch):
             raise OSError("disk full")
         return "x,y\n1.0,2.0\n"
 
-    monkeypatch.setattr(data, "_trajectory_csv_text", exploding)
+    monkeypatch.setattr(data_files, "_trajectory_csv_text", exploding)
     with pytest.raises(OSError, match="disk full"):
         save_dataset(tmp_path / "ds", [make_demo("e0"), make_demo("e1")], overwrite=True)
     assert [d.id for d in load_dataset(tmp_path / "ds")] == ["d0"]
@@ -345,7 +345,7 @@ def test_failed_atomic_write_keeps_old_file(tmp_path, monkeypatch):
     def broken_replace(src, dst):
         raise OSError("replace failed")
 
-    monkeypatch.setattr(data.os, "replace", broken_replace)
+    monkeypatch.setattr(data_files.os, "replace", broken_replace)
     with pytest.raises(OSError, match="replace failed"):
         save_scene(tmp_path / "s.json", Scene({"b": [3, 4]}))
     monkeypatch.undo()
