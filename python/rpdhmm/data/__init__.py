@@ -35,63 +35,9 @@ what was found.  The parts are also available as attributes.
 
 from __future__ import annotations
 
-from .files import (
-    DATASET_FORMAT,
-    DATASET_VERSION,
-    GROUND_TRUTH_FORMAT,
-    GROUND_TRUTH_VERSION,
-    SCENE_FORMAT,
-    SCENE_VERSION,
-    load_dataset,
-    load_ground_truth,
-    load_scene,
-    read_trajectory_csv,
-    save_dataset,
-    save_ground_truth,
-    save_scene,
-    write_trajectory_csv,
-)
+from . import files, types
+from .files import *  # noqa: F403
+from .files import GROUND_TRUTH_NAME, MANIFEST_NAME, TRAJECTORY_DIR  # noqa: F401 (public)
+from .types import *  # noqa: F403
 
-# The file names of a dataset directory, public but not in ``__all__``.
-from .files import GROUND_TRUTH_NAME as GROUND_TRUTH_NAME
-from .files import MANIFEST_NAME as MANIFEST_NAME
-from .files import TRAJECTORY_DIR as TRAJECTORY_DIR
-from .types import (
-    DEFAULT_CENTER,
-    FRAME_TYPES,
-    RESERVED_REFERENCES,
-    DataError,
-    DataTypeError,
-    Demonstration,
-    GenerationRequest,
-    GroundTruth,
-    Scene,
-    take_per_verb,
-)
-
-__all__ = [
-    "DATASET_FORMAT",
-    "DATASET_VERSION",
-    "DEFAULT_CENTER",
-    "FRAME_TYPES",
-    "GROUND_TRUTH_FORMAT",
-    "GROUND_TRUTH_VERSION",
-    "RESERVED_REFERENCES",
-    "SCENE_FORMAT",
-    "SCENE_VERSION",
-    "DataError",
-    "DataTypeError",
-    "Demonstration",
-    "GenerationRequest",
-    "GroundTruth",
-    "Scene",
-    "load_dataset",
-    "load_ground_truth",
-    "load_scene",
-    "read_trajectory_csv",
-    "save_dataset",
-    "save_ground_truth",
-    "save_scene",
-    "take_per_verb",
-    "write_trajectory_csv",
-]
+__all__ = [*types.__all__, *files.__all__]

@@ -47,12 +47,9 @@ __all__ = [
     "DATASET_FORMAT",
     "DATASET_VERSION",
     "GROUND_TRUTH_FORMAT",
-    "GROUND_TRUTH_NAME",
     "GROUND_TRUTH_VERSION",
-    "MANIFEST_NAME",
     "SCENE_FORMAT",
     "SCENE_VERSION",
-    "TRAJECTORY_DIR",
     "load_dataset",
     "load_ground_truth",
     "load_scene",
@@ -84,6 +81,13 @@ _SAFE_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 # --------------------------------------------------------------------------- low-level IO
 
 
+def _file_error(
+    path: Path | str, message: str, *, field: str | None = None, demonstration: str | None = None
+) -> DataError:
+    """A :class:`DataError` about the file ``path``, whose name starts the message."""
+    return DataError(f"{path}: {message}", file=str(path), demonstration=demonstration, field=field)
+
+
 def _in_file(err: DataError, file: Path | str, demonstration: str | None = None) -> DataError:
     """The same error, with the file name in front (always a ValueError)."""
     demo = err.demonstration if err.demonstration is not None else demonstration
@@ -91,7 +95,6 @@ def _in_file(err: DataError, file: Path | str, demonstration: str | None = None)
     if demo is not None and f"{demo!r}" not in str(err):
         prefix += f"demonstration {demo!r}: "
     return DataError(prefix + str(err), file=str(file), demonstration=demo, field=err.field)
-
 
 
 class _JsonObject(dict):
@@ -117,31 +120,25 @@ def _read_json(path: Path, what: str) -> Any:
     except FileNotFoundError:
         raise FileNotFoundError(f"{path}: no {what} file here") from None
     except IsADirectoryError:
-        raise DataError(
-            f"{path}: expected a {what} file, got a directory", file=str(path)
-        ) from None
+        raise _file_error(path, f"expected a {what} file, got a directory") from None
     except InputFileError as exc:  # a FIFO, a device, a file beyond the size limit
         raise DataError(str(exc), file=str(path)) from None
     except UnicodeDecodeError as exc:
-        raise DataError(
-            f"{path}: expected UTF-8 text, got undecodable bytes ({exc})", file=str(path)
-        ) from None
+        raise _file_error(path, f"expected UTF-8 text, got undecodable bytes ({exc})") from None
     try:
         # NaN and Infinity are parsed so that validation can name the field they are in.
         return json.loads(text, object_pairs_hook=_object_pairs)
     except json.JSONDecodeError as exc:
-        raise DataError(
-            f"{path}: line {exc.lineno} column {exc.colno}: expected valid JSON, got an error: {exc.msg}",
-            file=str(path),
+        raise _file_error(
+            path,
+            f"line {exc.lineno} column {exc.colno}: expected valid JSON, got an error: {exc.msg}",
         ) from None
     except RecursionError:
-        raise DataError(
-            f"{path}: expected a {what} file, got JSON nested too deeply to read", file=str(path)
+        raise _file_error(
+            path, f"expected a {what} file, got JSON nested too deeply to read"
         ) from None
     except ValueError as exc:  # an integer literal too long to convert
-        raise DataError(
-            f"{path}: expected valid JSON numbers, got an error: {exc}", file=str(path)
-        ) from None
+        raise _file_error(path, f"expected valid JSON numbers, got an error: {exc}") from None
 
 
 def _nested_duplicate(node: Any, here: str) -> str | None:
@@ -180,43 +177,51 @@ def _json_dumps(obj: Any, indent: int = 0) -> str:
 
 def _check_header(doc: Any, path: Path, fmt: str, version: int, allowed: Sequence[str]) -> None:
     if not isinstance(doc, dict):
-        raise DataError(
-            f"{path}: expected a JSON object at the top level, got {type(doc).__name__}",
-            file=str(path),
+        raise _file_error(
+            path, f"expected a JSON object at the top level, got {type(doc).__name__}"
         )
     if doc.duplicates:
-        raise DataError(
-            f"{path}: field {doc.duplicates[0]!r}: expected each key once, got it twice",
-            file=str(path),
+        raise _file_error(
+            path,
+            f"field {doc.duplicates[0]!r}: expected each key once, got it twice",
             field=doc.duplicates[0],
         )
     if doc.get("format") != fmt:
-        raise DataError(
-            f"{path}: field 'format': expected {fmt!r}, got {_short(doc.get('format'))}",
-            file=str(path),
+        raise _file_error(
+            path,
+            f"field 'format': expected {fmt!r}, got {_short(doc.get('format'))}",
             field="format",
         )
     ver = doc.get("version")
     if isinstance(ver, bool) or not isinstance(ver, int) or ver != version:
-        raise DataError(
-            f"{path}: field 'version': expected {version} (the version this library reads), got {_short(ver)}",
-            file=str(path),
+        raise _file_error(
+            path,
+            f"field 'version': expected {version} (the version this library reads), got {_short(ver)}",
             field="version",
         )
     dup = _nested_duplicate(doc.get("description"), "description")
     if dup is not None:  # free text, but not a silently resolved conflict
-        raise DataError(
-            f"{path}: field {dup!r}: expected each key once, got it twice",
-            file=str(path),
-            field=dup,
-        )
+        raise _file_error(path, f"field {dup!r}: expected each key once, got it twice", field=dup)
     unknown = [k for k in doc if k not in allowed]
     if unknown:
-        raise DataError(
-            f"{path}: field {unknown[0]!r}: expected only the fields {list(allowed)}, got an unknown field",
-            file=str(path),
+        raise _file_error(
+            path,
+            f"field {unknown[0]!r}: expected only the fields {list(allowed)}, got an unknown field",
             field=unknown[0],
         )
+
+
+def _read_document(
+    path: Path, what: str, fmt: str, version: int, fields: Sequence[str], root: Path | None = None
+) -> dict:
+    """The JSON document ``path`` with a valid header (``format``, ``version``,
+    an optional ``description``) and no fields other than ``fields``; inside
+    the dataset directory ``root`` when given."""
+    if root is not None:
+        _check_inside(root, path, what)
+    doc = _read_json(path, what)
+    _check_header(doc, path, fmt, version, ("format", "version", "description", *fields))
+    return doc
 
 
 def write_trajectory_csv(path: str | os.PathLike, trajectory: Any) -> None:
@@ -249,11 +254,11 @@ def read_trajectory_csv(
     demo_part = f"demonstration {demonstration!r}: " if demonstration is not None else ""
 
     def err(field_name: str, message: str) -> DataError:
-        return DataError(
-            f"{path}: {demo_part}field {field_name!r}: {message}",
-            file=str(path),
-            demonstration=demonstration,
+        return _file_error(
+            path,
+            f"{demo_part}field {field_name!r}: {message}",
             field=field_name,
+            demonstration=demonstration,
         )
 
     try:
@@ -292,8 +297,11 @@ def read_trajectory_csv(
                 "trajectory",
                 f"line {lineno}: expected {dim} comma-separated decimal numbers "
                 f"({header}) in the digits 0-9, got {_short(line)}"
-                + (f" (with the non-ASCII digit {other[0]!r}, U+{ord(other[0]):04X})"
-                   if other else ""),
+                + (
+                    f" (with the non-ASCII digit {other[0]!r}, U+{ord(other[0]):04X})"
+                    if other
+                    else ""
+                ),
             )
         vals = [float(c) for c in cells]
         if not all(math.isfinite(v) for v in vals):
@@ -323,14 +331,7 @@ def load_scene(path: str | os.PathLike) -> Scene:
     ``center`` may be omitted for m = 2 (image centre (160, 120)).
     """
     path = Path(path)
-    doc = _read_json(path, "scene")
-    _check_header(
-        doc,
-        path,
-        SCENE_FORMAT,
-        SCENE_VERSION,
-        ("format", "version", "description", "objects", "center"),
-    )
+    doc = _read_document(path, "scene", SCENE_FORMAT, SCENE_VERSION, ("objects", "center"))
     objects = _objects_field(doc, path, None, "objects")
     try:
         return _scene_with_owner(objects, doc.get("center"), "scene", None)
@@ -609,7 +610,7 @@ def _in_dataset(err: OSError, given: Path, tmp: Path) -> OSError:
     if name is None or name == prefix:
         where = os.fspath(given)
     elif name.startswith(prefix + os.sep):
-        where = os.fspath(given) + name[len(prefix):]
+        where = os.fspath(given) + name[len(prefix) :]
     else:
         return err
     try:
@@ -650,11 +651,13 @@ def _recover_replacement(target: Path, *, clean: bool = False) -> Path | None:
     olds = _leftovers(target, "old")
     restored = None
     if olds and not os.path.lexists(target):
+
         def changed(p: Path) -> float:
             try:
                 return p.stat().st_ctime
             except OSError:
                 return -math.inf
+
         newest = max(olds, key=changed)
         try:
             os.rename(newest, target)
@@ -675,7 +678,8 @@ def _recover_replacement(target: Path, *, clean: bool = False) -> Path | None:
             except OSError:
                 continue
             if (uid is None or stats[0].st_uid == uid) and all(
-                    now - s.st_mtime > _io.STALE_SECONDS for s in stats):
+                now - s.st_mtime > _io.STALE_SECONDS for s in stats
+            ):
                 shutil.rmtree(p, ignore_errors=True)
     return restored
 
@@ -719,9 +723,14 @@ def _resolve_trajectory_path(root: Path, rel: Any, manifest: Path, demo: str) ->
     ok, real = inside(root, path)
     if not ok:  # a symbolic link (the file or a directory on the way) leads out
         raise _in_file(
-            _fail(owner, "trajectory", expected,
-                  f"{rel!r}, which a symbolic link leads out of the dataset to {real}",
-                  demonstration=demo, got_is_text=True),
+            _fail(
+                owner,
+                "trajectory",
+                expected,
+                f"{rel!r}, which a symbolic link leads out of the dataset to {real}",
+                demonstration=demo,
+                got_is_text=True,
+            ),
             manifest,
         )
     return path
@@ -732,10 +741,10 @@ def _check_inside(root: Path, path: Path, what: str) -> None:
     if os.path.lexists(path):
         ok, real = inside(root, path)
         if not ok:
-            raise DataError(
-                f"{path}: expected the {what} file inside the dataset directory {root}, got a "
+            raise _file_error(
+                path,
+                f"expected the {what} file inside the dataset directory {root}, got a "
                 f"symbolic link out of it to {real}",
-                file=str(path),
             )
 
 
@@ -751,21 +760,14 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
     _recover_replacement(root)  # a replacement by save_dataset killed between its renames
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: not a dataset directory")
-    _check_inside(root, manifest, "dataset manifest")
-    doc = _read_json(manifest, "dataset manifest")
-    _check_header(
-        doc,
-        manifest,
-        DATASET_FORMAT,
-        DATASET_VERSION,
-        ("format", "version", "description", "demonstrations"),
-    )
+    doc = _read_document(manifest, "dataset manifest", DATASET_FORMAT, DATASET_VERSION,
+                         ("demonstrations",), root=root)
     entries = doc.get("demonstrations")
     if not isinstance(entries, list):
-        raise DataError(
-            f"{manifest}: field 'demonstrations': expected a list of demonstration objects, "
+        raise _file_error(
+            manifest,
+            "field 'demonstrations': expected a list of demonstration objects, "
             f"got {_short(entries)}",
-            file=str(manifest),
             field="demonstrations",
         )
     demos: list[Demonstration] = []
@@ -774,63 +776,63 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
     for i, entry in enumerate(entries):
         label = f"#{i}"
         if not isinstance(entry, dict):
-            raise DataError(
-                f"{manifest}: demonstration {label}: expected a JSON object, got {_short(entry)}",
-                file=str(manifest),
+            raise _file_error(
+                manifest,
+                f"demonstration {label}: expected a JSON object, got {_short(entry)}",
                 demonstration=label,
             )
         demo_id = entry.get("id")
         if not isinstance(demo_id, str) or not demo_id or demo_id != demo_id.strip():
-            raise DataError(
-                f"{manifest}: demonstration {label}: field 'id': expected a non-empty string, "
+            raise _file_error(
+                manifest,
+                f"demonstration {label}: field 'id': expected a non-empty string, "
                 f"got {_short(demo_id)}",
-                file=str(manifest),
-                demonstration=label,
                 field="id",
+                demonstration=label,
             )
         owner = f"demonstration {demo_id!r} ({label})"
         if entry.duplicates:
             dup = entry.duplicates[0]
-            raise DataError(
-                f"{manifest}: {owner}: field {dup!r}: expected each key once, got it twice",
-                file=str(manifest),
-                demonstration=demo_id,
+            raise _file_error(
+                manifest,
+                f"{owner}: field {dup!r}: expected each key once, got it twice",
                 field=dup,
+                demonstration=demo_id,
             )
         if demo_id in seen:
-            raise DataError(
-                f"{manifest}: {owner}: field 'id': expected unique ids, got the id of "
+            raise _file_error(
+                manifest,
+                f"{owner}: field 'id': expected unique ids, got the id of "
                 f"demonstration #{seen[demo_id]} again",
-                file=str(manifest),
-                demonstration=demo_id,
                 field="id",
+                demonstration=demo_id,
             )
         seen[demo_id] = i
         for key in entry:
             if key not in _DEMO_FIELDS:
-                raise DataError(
-                    f"{manifest}: {owner}: field {key!r}: expected only the fields {list(_DEMO_FIELDS)}, "
+                raise _file_error(
+                    manifest,
+                    f"{owner}: field {key!r}: expected only the fields {list(_DEMO_FIELDS)}, "
                     f"got an unknown field",
-                    file=str(manifest),
-                    demonstration=demo_id,
                     field=key,
+                    demonstration=demo_id,
                 )
         for key in _DEMO_REQUIRED:
             if key not in entry:
-                raise DataError(
-                    f"{manifest}: {owner}: field {key!r}: expected it, got no such field",
-                    file=str(manifest),
-                    demonstration=demo_id,
+                raise _file_error(
+                    manifest,
+                    f"{owner}: field {key!r}: expected it, got no such field",
                     field=key,
+                    demonstration=demo_id,
                 )
         for key in ("verb", "trajector"):
             value = entry[key]
             if not isinstance(value, str) or not value or value != value.strip():
-                raise DataError(
-                    f"{manifest}: {owner}: field {key!r}: expected a non-empty string, got {_short(value)}",
-                    file=str(manifest),
-                    demonstration=demo_id,
+                raise _file_error(
+                    manifest,
+                    f"{owner}: field {key!r}: expected a non-empty string, got {_short(value)}",
                     field=key,
+                    demonstration=demo_id,
                 )
         objects = _objects_field(entry, manifest, demo_id, "objects")
         traj_in_objects = entry["trajector"] in objects
@@ -847,12 +849,12 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
         try:
             traj = read_trajectory_csv(csv_path, m=m_scene, demonstration=demo_id)
         except FileNotFoundError:
-            raise DataError(
-                f"{manifest}: {owner}: field 'trajectory': expected an existing CSV file, "
+            raise _file_error(
+                manifest,
+                f"{owner}: field 'trajectory': expected an existing CSV file, "
                 f"got {entry['trajectory']!r} ({csv_path} does not exist)",
-                file=str(manifest),
-                demonstration=demo_id,
                 field="trajectory",
+                demonstration=demo_id,
             ) from None
         try:
             all_objects = dict(objects)
@@ -867,12 +869,12 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
         if m_first is None:
             m_first = (demo.m, demo_id)
         elif demo.m != m_first[0]:
-            raise DataError(
-                f"{manifest}: {owner}: field 'objects': expected m = {m_first[0]} like demonstration "
+            raise _file_error(
+                manifest,
+                f"{owner}: field 'objects': expected m = {m_first[0]} like demonstration "
                 f"{m_first[1]!r}, got m = {demo.m}",
-                file=str(manifest),
-                demonstration=demo_id,
                 field="objects",
+                demonstration=demo_id,
             )
         demos.append(demo)
     return demos
@@ -909,60 +911,53 @@ def load_ground_truth(
     """
     root = Path(path_dir)
     path = root / GROUND_TRUTH_NAME
-    _check_inside(root, path, "ground truth")
-    doc = _read_json(path, "ground truth")
-    _check_header(
-        doc,
-        path,
-        GROUND_TRUTH_FORMAT,
-        GROUND_TRUTH_VERSION,
-        ("format", "version", "description", "demonstrations"),
-    )
+    doc = _read_document(path, "ground truth", GROUND_TRUTH_FORMAT, GROUND_TRUTH_VERSION,
+                         ("demonstrations",), root=root)
     if demos is None:
         demos = load_dataset(root)
     by_id = {d.id: d for d in demos}
     entries = doc.get("demonstrations")
     if not isinstance(entries, dict):
-        raise DataError(
-            f"{path}: field 'demonstrations': expected a JSON object {{id: {{type, reference}}}}, "
+        raise _file_error(
+            path,
+            f"field 'demonstrations': expected a JSON object {{id: {{type, reference}}}}, "
             f"got {_short(entries)}",
-            file=str(path),
             field="demonstrations",
         )
     if entries.duplicates:
         dup = entries.duplicates[0]
-        raise DataError(
-            f"{path}: demonstration {dup!r}: expected each id once, got it twice",
-            file=str(path),
-            demonstration=dup,
+        raise _file_error(
+            path,
+            f"demonstration {dup!r}: expected each id once, got it twice",
             field="demonstrations",
+            demonstration=dup,
         )
     out = {}
     for demo_id, item in entries.items():
         if demo_id not in by_id:
-            raise DataError(
-                f"{path}: demonstration {demo_id!r}: field 'id': expected an id of the dataset's "
+            raise _file_error(
+                path,
+                f"demonstration {demo_id!r}: field 'id': expected an id of the dataset's "
                 f"demonstrations, got an unknown id",
-                file=str(path),
-                demonstration=demo_id,
                 field="id",
+                demonstration=demo_id,
             )
         if isinstance(item, _JsonObject) and item.duplicates:
             dup = item.duplicates[0]
-            raise DataError(
-                f"{path}: demonstration {demo_id!r}: field 'demonstrations.{demo_id}.{dup}': "
+            raise _file_error(
+                path,
+                f"demonstration {demo_id!r}: field 'demonstrations.{demo_id}.{dup}': "
                 f"expected each key once, got {dup!r} twice",
-                file=str(path),
-                demonstration=demo_id,
                 field=f"demonstrations.{demo_id}.{dup}",
+                demonstration=demo_id,
             )
         if not isinstance(item, dict) or set(item) != {"type", "reference"}:
-            raise DataError(
-                f"{path}: demonstration {demo_id!r}: field 'demonstrations.{demo_id}': expected an object "
+            raise _file_error(
+                path,
+                f"demonstration {demo_id!r}: field 'demonstrations.{demo_id}': expected an object "
                 f"with exactly the fields 'type' and 'reference', got {_short(item)}",
-                file=str(path),
-                demonstration=demo_id,
                 field=f"demonstrations.{demo_id}",
+                demonstration=demo_id,
             )
         try:
             gt = GroundTruth(item["type"], item["reference"])

@@ -21,6 +21,7 @@ The files these objects are read from and written to are
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -132,42 +133,30 @@ def _as_vector(
 ) -> np.ndarray:
     """A read-only float64 position of length m (2 or 3) with finite entries."""
     expected = f"a position of {m} finite numbers" if m else "a position of 2 or 3 finite numbers"
+    bad = functools.partial(_fail, owner, field_name, expected, demonstration=demonstration)
     if isinstance(value, (str, bytes, bool)) or value is None:
-        raise _fail(
-            owner, field_name, expected, value, demonstration=demonstration, type_error=True
-        )
+        raise bad(value, type_error=True)
     try:
         items = list(value)
     except TypeError:
-        raise _fail(
-            owner, field_name, expected, value, demonstration=demonstration, type_error=True
-        ) from None
+        raise bad(value, type_error=True) from None
     for item in items:
         if isinstance(item, (bool, np.bool_)) or not isinstance(
             item, (int, float, np.integer, np.floating)
         ):
-            raise _fail(
-                owner, field_name, expected, value, demonstration=demonstration, type_error=True
-            )
+            raise bad(value, type_error=True)
     try:
         arr = np.array(items, dtype=np.float64)
     except OverflowError:  # an integer beyond the float range (JSON allows any length)
-        raise _fail(owner, field_name, expected, value, demonstration=demonstration) from None
+        raise bad(value) from None
     if (
         arr.ndim != 1
         or (m is not None and arr.shape[0] != m)
         or (m is None and arr.shape[0] not in _AXIS_COUNTS)
     ):
-        raise _fail(
-            owner,
-            field_name,
-            expected,
-            f"{arr.shape[0]} numbers {_short(items)}",
-            demonstration=demonstration,
-            got_is_text=True,
-        )
+        raise bad(f"{arr.shape[0]} numbers {_short(items)}", got_is_text=True)
     if not np.all(np.isfinite(arr)):
-        raise _fail(owner, field_name, expected, value, demonstration=demonstration)
+        raise bad(value)
     arr.setflags(write=False)
     return arr
 
@@ -179,34 +168,17 @@ def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | N
         if m
         else "a T x m array (T >= 1, m = 2 or 3) of finite numbers"
     )
+    bad = functools.partial(_fail, owner, field_name, expected, demonstration=demonstration)
     if isinstance(value, (str, bytes)) or value is None:
-        raise _fail(
-            owner, field_name, expected, value, demonstration=demonstration, type_error=True
-        )
+        raise bad(value, type_error=True)
     try:
         raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise _fail(
-            owner,
-            field_name,
-            expected,
-            f"{type(value).__name__} ({exc})",
-            demonstration=demonstration,
-            type_error=True,
-            got_is_text=True,
-        ) from None
+        raise bad(f"{type(value).__name__} ({exc})", type_error=True, got_is_text=True) from None
     if raw.dtype == np.bool_ or not (
         np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)
     ):
-        raise _fail(
-            owner,
-            field_name,
-            expected,
-            f"an array of dtype {raw.dtype}",
-            demonstration=demonstration,
-            type_error=True,
-            got_is_text=True,
-        )
+        raise bad(f"an array of dtype {raw.dtype}", type_error=True, got_is_text=True)
     arr = np.array(raw, dtype=np.float64)
     if (
         arr.ndim != 2
@@ -214,25 +186,11 @@ def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | N
         or (m is not None and arr.shape[1] != m)
         or (m is None and arr.shape[1] not in _AXIS_COUNTS)
     ):
-        raise _fail(
-            owner,
-            field_name,
-            expected,
-            f"an array of shape {arr.shape}",
-            demonstration=demonstration,
-            got_is_text=True,
-        )
-    bad = np.argwhere(~np.isfinite(arr))
-    if bad.size:
-        t, k = bad[0]
-        raise _fail(
-            owner,
-            field_name,
-            expected,
-            f"{float(arr[t, k])!r} at frame {t}, axis {k}",
-            demonstration=demonstration,
-            got_is_text=True,
-        )
+        raise bad(f"an array of shape {arr.shape}", got_is_text=True)
+    not_finite = np.argwhere(~np.isfinite(arr))
+    if not_finite.size:
+        t, k = not_finite[0]
+        raise bad(f"{float(arr[t, k])!r} at frame {t}, axis {k}", got_is_text=True)
     arr.setflags(write=False)
     return arr
 
