@@ -59,139 +59,17 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any
 
 import numpy as np
 
 from . import __version__
 from ._io import atomic_write_text, output_target
+from ._progress import ProgressBar, _bar, _executor
 from .data import DataError
 
 __all__ = ["ProgressBar", "main"]
-
-
-# ----------------------------------------------------------------------------- progress
-
-
-class ProgressBar:
-    """A one-line progress bar on ``stream`` (default stderr).
-
-    Drawn only when ``enabled`` (default: the stream is a terminal); at most
-    ten redraws a second. ``update(done, total, message)`` sets the stage,
-    ``detail(text)`` a note after it (e.g. jobs finished), ``close()`` ends
-    the line.
-    """
-
-    def __init__(self, label: str, stream: TextIO | None = None, enabled: bool | None = None,
-                 width: int = 24) -> None:
-        self.stream = stream if stream is not None else sys.stderr
-        if enabled is None:
-            isatty = getattr(self.stream, "isatty", None)
-            enabled = bool(isatty and isatty())
-        self.enabled = enabled
-        self.label, self.width = label, width
-        self.done, self.total, self.message, self.note = 0, 0, "", ""
-        self._t0 = time.monotonic()
-        self._last = -1.0
-        self._drawn = False
-        self._lock = threading.Lock()
-
-    def update(self, done: int, total: int, message: str = "") -> None:
-        with self._lock:
-            force = message != self.message or done >= total
-            self.done, self.total, self.message = int(done), int(total), message
-            self._draw(force=force)
-
-    def detail(self, text: str) -> None:
-        with self._lock:
-            self.note = text
-            self._draw(force=False)
-
-    def render(self) -> str:
-        """The bar's current text (without the carriage return)."""
-        frac = self.done / self.total if self.total > 0 else 0.0
-        frac = min(max(frac, 0.0), 1.0)
-        filled = round(frac * self.width)
-        bar = "#" * filled + "-" * (self.width - filled)
-        parts = [f"{self.label} [{bar}] {self.done}/{self.total}"]
-        if self.message:
-            parts.append(self.message)
-        if self.note:
-            parts.append(f"({self.note})")
-        parts.append(f"{time.monotonic() - self._t0:.0f} s")
-        return " ".join(parts)
-
-    def _draw(self, force: bool) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if not force and now - self._last < 0.1:
-            return
-        self._last = now
-        try:
-            columns = os.get_terminal_size(self.stream.fileno()).columns
-        except (OSError, ValueError, AttributeError):
-            columns = 0
-        if columns < 20:  # unknown (0 under some pseudo-terminals) or tiny
-            columns = 100
-        text = self.render()[: max(10, columns - 1)]
-        self.stream.write("\r" + text.ljust(max(10, columns - 1)))
-        self.stream.flush()
-        self._drawn = True
-
-    def close(self) -> None:
-        with self._lock:
-            if self.enabled and self._drawn:
-                self.stream.write("\n")
-                self.stream.flush()
-            self._drawn = False
-
-
-class _CountingExecutor(Executor):
-    """Wraps an executor and reports jobs finished / submitted to ``on_change``."""
-
-    def __init__(self, inner: Any, on_change: Callable[[int, int], None]) -> None:
-        self.inner = inner
-        self.on_change = on_change
-        self.submitted = 0
-        self.finished = 0
-        self._lock = threading.Lock()
-
-    def submit(self, fn, /, *args, **kwargs):
-        with self._lock:
-            self.submitted += 1
-        fut = self.inner.submit(fn, *args, **kwargs)
-        fut.add_done_callback(self._done)
-        return fut
-
-    def _done(self, _fut) -> None:
-        with self._lock:
-            self.finished += 1
-            done, total = self.finished, self.submitted
-        self.on_change(done, total)
-
-    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        self.inner.shutdown(wait=wait, cancel_futures=cancel_futures)
-
-    def kill_workers(self) -> None:
-        """Stop at once: the inner executor's queued jobs cancelled, its workers
-        killed (:func:`rpdhmm.learner.kill_workers`)."""
-        from .learner import kill_workers
-
-        kill_workers(self.inner)
-
-
-def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingExecutor:
-    from .learner import SerialExecutor, default_executor
-
-    inner = SerialExecutor() if serial else default_executor()
-    return _CountingExecutor(inner, on_change)
-
-
-def _bar(args: argparse.Namespace, label: str) -> ProgressBar:
-    return ProgressBar(f"rpdhmm {label}", enabled=False if args.quiet else None)
 
 
 # ----------------------------------------------------------------------------- argument types
@@ -492,17 +370,18 @@ def _generate(args: argparse.Namespace, model, scene):
     if args.trajector not in scene.objects:
         raise ValueError(f"unknown trajector {args.trajector!r}; the scene's objects are "
                          f"{list(scene.objects)}")
+    from .frames import FrameType, resolve_reference
+
     vm = model[args.verb]
     reference = args.reference
-    if reference is not None and reference not in scene.objects and reference not in (
-            "x0", "center"):
-        raise ValueError(f"unknown reference {reference!r}; the scene's objects are "
-                         f"{list(scene.objects)} (or 'center', 'x0')")
-    if reference is None and vm.type in ("C1", "C2"):
+    kind = FrameType(vm.type)
+    if reference is None and kind.needs_reference:
         raise ValueError(f"verb {args.verb!r} has type {vm.type} and refers to a landmark: give "
                          "--reference ID (an object id, or 'center'"
-                         + (", or 'x0' for the trajector's own position)" if vm.type == "C1"
+                         + (", or 'x0' for the trajector's own position)" if kind.accepts_start
                             else ")"))
+    resolve_reference(kind, scene, args.trajector, reference, verb=args.verb,
+                      function="generate")
     return model.generate(scene, args.verb, args.trajector, reference,
                           anchoring=args.anchoring, pin=args.pin,
                           start_frame=args.start_frame == "on",
@@ -824,12 +703,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _evaluate_one(model, d, truth):
     """(where the reference came from, D, best recognition) for one demonstration."""
     from .evaluation import generation_error
-    from .experiments.paper import request_reference
+    from .frames import resolve_reference
 
     gt = truth.get(d.id) if d.id is not None else None
     if gt is not None:
-        ref = gt.reference if gt.reference != "x0" else None
-        ref = request_reference(model, d.verb, ref)
+        # the model's type may differ from the truth's: a reference it cannot
+        # use ("x0" for C2) becomes the candidate it can
+        ref, _ = resolve_reference(model[d.verb].type, d.scene, d.trajector, gt.reference,
+                                   fallback=True, verb=d.verb, function="evaluate")
         source = "ground truth"
     else:
         scores = model[d.verb].score_references(d.scene, d.trajector, d.trajectory)
@@ -1006,8 +887,12 @@ class _Parser(argparse.ArgumentParser):
                 pass
 
 
+def _model_arg(p: argparse.ArgumentParser, help: str = "model file") -> None:
+    p.add_argument("model", metavar="MODEL", help=help)
+
+
 def _scene_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("model", metavar="MODEL", help="model file written by 'rpdhmm train'")
+    _model_arg(p, "model file written by 'rpdhmm train'")
     p.add_argument("--scene", required=True, metavar="SCENE.json",
                    help="scene file (docs/dataset_format.md; 'rpdhmm simulate' writes some)")
     p.add_argument("--verb", required=True, help="the verb to perform")
@@ -1055,10 +940,17 @@ def build_parser() -> _Parser:
     sub = ap.add_subparsers(dest="command", metavar="SUBCOMMAND", parser_class=_Parser)
     sub.required = True
 
-    p = sub.add_parser("demo", parents=[common], help="the paper's experiment and its report",
-                       description="The main job: learn the seven verbs from TA-2 ... TA-9 of "
-                       "the embedded demonstrator, evaluate on RA-5 and write DIR/report.md, "
-                       "DIR/report.html, DIR/results.json and the figures (Fig. 5-9, robot).")
+    def command(name: str, func: Callable[[argparse.Namespace], int], **kwargs: Any
+                ) -> argparse.ArgumentParser:
+        """A subcommand's parser, with the common options, that runs ``func``."""
+        p = sub.add_parser(name, parents=[common], **kwargs)
+        p.set_defaults(func=func)
+        return p
+
+    p = command("demo", _cmd_demo, help="the paper's experiment and its report",
+                description="The main job: learn the seven verbs from TA-2 ... TA-9 of "
+                "the embedded demonstrator, evaluate on RA-5 and write DIR/report.md, "
+                "DIR/report.html, DIR/results.json and the figures (Fig. 5-9, robot).")
     p.add_argument("--out", default="out/demo", metavar="DIR",
                    help="output directory (default out/demo); the report's files in it are "
                         "replaced")
@@ -1069,24 +961,22 @@ def build_parser() -> _Parser:
     p.add_argument("--sizes", type=_int_list, default=list(range(2, 10)), help=argparse.SUPPRESS)
     p.add_argument("--states", type=_int_list, default=None, help=argparse.SUPPRESS)
     p.add_argument("--no-robot", action="store_true", help=argparse.SUPPRESS)
-    p.set_defaults(func=_cmd_demo)
 
-    p = sub.add_parser("simulate", parents=[common], help="write the demonstrator's data sets",
-                       description="Write the embedded demonstrator's TA-9 and RA-5 (Table I) "
-                       "as datasets with ground truth (DIR/TA-9, DIR/RA-5), the RA-5 start "
-                       "scenes (DIR/scenes/*.json) and DIR/requests.csv (verb, trajector and "
-                       "true landmark of each).")
+    p = command("simulate", _cmd_simulate, help="write the demonstrator's data sets",
+                description="Write the embedded demonstrator's TA-9 and RA-5 (Table I) "
+                "as datasets with ground truth (DIR/TA-9, DIR/RA-5), the RA-5 start "
+                "scenes (DIR/scenes/*.json) and DIR/requests.csv (verb, trajector and "
+                "true landmark of each).")
     p.add_argument("-o", "--output", required=True, metavar="DIR",
                    help="output directory (requests.csv and scenes/*.json in it are replaced)")
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="seed (default 0)")
     p.add_argument("--force", action="store_true",
                    help="replace existing DIR/TA-9 and DIR/RA-5 data sets (every file in them "
                         "is deleted; without --force an existing one is refused)")
-    p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser("train", parents=[common], help="learn every verb of a dataset",
-                       description="Learn every verb of DATASET (type, references and state "
-                       "count, eq. 8-9) and write the model file; prints the learning report.")
+    p = command("train", _cmd_train, help="learn every verb of a dataset",
+                description="Learn every verb of DATASET (type, references and state "
+                "count, eq. 8-9) and write the model file; prints the learning report.")
     p.add_argument("dataset", metavar="DATASET", help="dataset directory (manifest.json)")
     p.add_argument("-o", "--output", required=True, metavar="MODEL",
                    help="model file to write (replaced if it exists; '-': standard output, "
@@ -1103,11 +993,10 @@ def build_parser() -> _Parser:
                         "with a single demonstration in DATASET is learned with a warning)")
     p.add_argument("--serial", action="store_true",
                    help="run the jobs in this process (default: a process pool)")
-    p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser("generate", parents=[common], help="generate a trajectory",
-                       description="Generate the maximum-likelihood trajectory of VERB for the "
-                       "trajector in a scene (eq. 24). Without -o the CSV goes to stdout.")
+    p = command("generate", _cmd_generate, help="generate a trajectory",
+                description="Generate the maximum-likelihood trajectory of VERB for the "
+                "trajector in a scene (eq. 24). Without -o the CSV goes to stdout.")
     _scene_args(p)
     p.add_argument("-o", "--output", metavar="traj.csv",
                    help="trajectory CSV to write (replaced if it exists; '-' or none: "
@@ -1120,15 +1009,14 @@ def build_parser() -> _Parser:
                         f"as NAME_sample1.csv ...; at most {MAX_SAMPLES})")
     p.add_argument("--seed", type=_seed64, default=0,
                    help="seed of the samples (0 to 2**64 - 1, default 0)")
-    p.set_defaults(func=_cmd_generate)
 
-    p = sub.add_parser("recognize", parents=[common], help="rank (verb, reference) pairs",
-                       description="Rank (verb, reference) pairs for an observed trajectory "
-                       "by log-likelihood per frame. Every verb scores the trajectory, so it "
-                       "needs at least as many frames as the model's largest state count plus "
-                       "2 (the delta windows' ends): 12 frames for a 10-state verb ('rpdhmm "
-                       "inspect MODEL' shows the state counts).")
-    p.add_argument("model", metavar="MODEL", help="model file")
+    p = command("recognize", _cmd_recognize, help="rank (verb, reference) pairs",
+                description="Rank (verb, reference) pairs for an observed trajectory "
+                "by log-likelihood per frame. Every verb scores the trajectory, so it "
+                "needs at least as many frames as the model's largest state count plus "
+                "2 (the delta windows' ends): 12 frames for a 10-state verb ('rpdhmm "
+                "inspect MODEL' shows the state counts).")
+    _model_arg(p)
     p.add_argument("--scene", required=True, metavar="SCENE.json", help="scene file")
     p.add_argument("--trajectory", required=True, metavar="traj.csv",
                    help="trajectory CSV (at least the largest state count + 2 frames)")
@@ -1136,30 +1024,27 @@ def build_parser() -> _Parser:
                    help="moved object (default: the one nearest the first position)")
     p.add_argument("--top", type=_positive_int, default=5, metavar="K",
                    help="show the K best pairs (default 5)")
-    p.set_defaults(func=_cmd_recognize)
 
-    p = sub.add_parser("evaluate", parents=[common], help="D per verb and verb recognition",
-                       description="Generation error D (eq. 16) per verb against DATASET's "
-                       "demonstrations, generating with their ground-truth references when "
-                       "the dataset has ground_truth.json (else the best-scoring reference), "
-                       "and verb recognition accuracy with the scene given.")
-    p.add_argument("model", metavar="MODEL", help="model file")
+    p = command("evaluate", _cmd_evaluate, help="D per verb and verb recognition",
+                description="Generation error D (eq. 16) per verb against DATASET's "
+                "demonstrations, generating with their ground-truth references when "
+                "the dataset has ground_truth.json (else the best-scoring reference), "
+                "and verb recognition accuracy with the scene given.")
+    _model_arg(p)
     p.add_argument("dataset", metavar="DATASET", help="dataset directory")
     p.add_argument("--json", metavar="FILE",
                    help="also write the numbers as JSON (replaced if it exists; '-': standard "
                         "output, the table then goes to stderr)")
-    p.set_defaults(func=_cmd_evaluate)
 
-    p = sub.add_parser("inspect", parents=[common], help="what a model file holds",
-                       description="Verbs, types, state counts, durations, training references "
-                       "and the file's version.")
-    p.add_argument("model", metavar="MODEL", help="model file")
-    p.set_defaults(func=_cmd_inspect)
+    p = command("inspect", _cmd_inspect, help="what a model file holds",
+                description="Verbs, types, state counts, durations, training references "
+                "and the file's version.")
+    _model_arg(p)
 
-    p = sub.add_parser("execute", parents=[common], help="generate, then IK on a robot arm",
-                       description="Generate a trajectory, map it to the robot with the "
-                       "calibration, solve IK along it and check the joint speeds (needs "
-                       "Pinocchio).")
+    p = command("execute", _cmd_execute, help="generate, then IK on a robot arm",
+                description="Generate a trajectory, map it to the robot with the "
+                "calibration, solve IK along it and check the joint speeds (needs "
+                "Pinocchio).")
     _scene_args(p)
     p.add_argument("--robot", choices=("pa10", "panda", "ur5"), default="pa10",
                    help="arm (default pa10; panda/ur5 need example-robot-data)")
@@ -1174,7 +1059,6 @@ def build_parser() -> _Parser:
     p.add_argument("--plot", metavar="PREFIX",
                    help="write PREFIX_joints.png and PREFIX_tool_path.png (replaced if they "
                         "exist)")
-    p.set_defaults(func=_cmd_execute)
     ap.subcommands = dict(sub.choices)
     for name in ("demo", "simulate", "train", "generate", "evaluate", "execute"):
         ap.subcommands[name].epilog = _OUTPUTS

@@ -9,7 +9,6 @@ stderr. The model is learned once (TA-4 of the simulated data, state counts
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import signal
@@ -748,54 +747,6 @@ def test_console_script_entry_point_is_declared():
     section = text.split("[project.scripts]", 1)[1].split("\n[", 1)[0]
     assert 'rpdhmm = "rpdhmm.cli:main"' in section
     assert callable(cli.main)
-
-
-# ----------------------------------------------------------------------------- progress bar
-
-
-class _Tty(io.StringIO):
-    def isatty(self) -> bool:
-        return True
-
-
-def test_progress_bar_draws_on_a_terminal_only():
-    tty = _Tty()
-    bar = cli.ProgressBar("rpdhmm x", stream=tty)
-    assert bar.enabled
-    bar.update(1, 4, "stage one")
-    bar.detail("jobs 3/10")
-    bar.update(4, 4, "done")
-    bar.close()
-    text = tty.getvalue()
-    assert text.startswith("\r") and text.endswith("\n")
-    assert "[######------------------] 1/4 stage one" in text
-    assert "[########################] 4/4 done" in text
-    plain = io.StringIO()
-    bar = cli.ProgressBar("rpdhmm x", stream=plain)
-    assert not bar.enabled
-    bar.update(1, 2, "x")
-    bar.close()
-    assert plain.getvalue() == ""
-    quiet = cli.ProgressBar("rpdhmm x", stream=_Tty(), enabled=False)
-    quiet.update(1, 2, "x")
-    quiet.close()
-    assert quiet.stream.getvalue() == ""
-
-
-def test_quiet_disables_the_bar():
-    args = cli.build_parser().parse_args(["inspect", "m.json", "--quiet"])
-    assert cli._bar(args, "inspect").enabled is False
-
-
-def test_counting_executor_reports_jobs():
-    from rpdhmm.learner import SerialExecutor
-
-    seen = []
-    ex = cli._CountingExecutor(SerialExecutor(), lambda d, t: seen.append((d, t)))
-    futures = [ex.submit(pow, 2, k) for k in range(3)]
-    assert [f.result() for f in futures] == [1, 2, 4]
-    assert seen == [(1, 1), (2, 2), (3, 3)]
-    ex.shutdown()
 
 
 # ----------------------------------------------------------------------------- signals
