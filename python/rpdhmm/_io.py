@@ -44,6 +44,8 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from ._validation import fail
+
 __all__ = ["STALE_SECONDS", "atomic_write", "atomic_write_text", "exchange", "output_target",
            "remove_stale", "temporary_name"]
 
@@ -177,8 +179,7 @@ def atomic_write(path: str | os.PathLike, mode: str = "wb", **open_kwargs: Any) 
     character device or a FIFO directly. ``mode`` is "wb" or "w" (then
     ``open_kwargs`` such as ``encoding`` apply)."""
     if mode not in ("w", "wb"):
-        raise ValueError(
-            f"rpdhmm.atomic_write: argument 'mode': expected 'w' or 'wb', got {mode!r}")
+        fail("atomic_write", "mode", "'w' or 'wb'", repr(mode))
     given = Path(path)
     kind, final, st = output_target(given)
     if kind == "stream":

@@ -107,6 +107,8 @@ import numpy as np
 from ._validation import fail
 from .data import Demonstration
 from .delta import STANDARD_WINDOWS, as_windows
+from .frames import CENTER, X0, FrameType
+from .frames import FRAME_TYPES as _TYPE_NAMES
 
 __all__ = [
     "FRAME_TYPES",
@@ -123,11 +125,10 @@ __all__ = [
     "max_states",
 ]
 
-#: The intrinsic coordinate system types (Sec. III-B), in tie-break order.
-FRAME_TYPES = ("C3", "C4", "C1", "C2")
-_ESTIMATES_REFERENCE = {"C1": True, "C2": True, "C3": False, "C4": False}
-#: Reference names for the two non-object candidates of eq. 7.
-X0, CENTER = "x0", "center"
+#: The intrinsic coordinate system types (Sec. III-B), in tie-break order:
+#: those at a fixed candidate (fewer estimated parameters) first.
+FRAME_TYPES = tuple(t.value for t in sorted(FrameType, key=lambda t: t.needs_reference))
+_ESTIMATES_REFERENCE = {t.value: t.needs_reference for t in FrameType}
 
 
 class LearningWarning(UserWarning):
@@ -146,7 +147,7 @@ class LearnerConfig:
     #: State count used while searching references and types.
     search_states: int = 10
     #: Types to consider.
-    types: tuple[str, ...] = ("C1", "C2", "C3", "C4")
+    types: tuple[str, ...] = _TYPE_NAMES
     #: Delta windows (eq. 4-6).
     windows: tuple[tuple[float, ...], ...] = STANDARD_WINDOWS
     #: "full" or "diagonal" state covariances.
@@ -196,7 +197,7 @@ class LearnerConfig:
         object.__setattr__(self, "state_counts", tuple(int(n) for n in counts))
         bad = [t for t in self.types if t not in _ESTIMATES_REFERENCE]
         if bad or not self.types:
-            fail("LearnerConfig", "types", "a non-empty subset of ('C1', 'C2', 'C3', 'C4')",
+            fail("LearnerConfig", "types", f"a non-empty subset of {_TYPE_NAMES}",
                  repr(self.types))
         if self.covariance_type not in ("full", "diagonal"):
             fail("LearnerConfig", "covariance_type", "'full' or 'diagonal'",
@@ -308,7 +309,7 @@ def _candidate_features(kind: str, p: _Prepared, windows) -> tuple[list[np.ndarr
 
 
 def _fixed_reference_name(kind: str) -> str:
-    return X0 if kind == "C3" else CENTER
+    return FrameType(kind).fixed_reference  # type: ignore[return-value]
 
 
 @dataclass
@@ -763,7 +764,7 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
     rel = []
     for l, p in enumerate(prepared):
         ref = p.positions[p.names.index(refs[l])]
-        frame = make_frame(kind, p.x0, ref if kind in ("C1", "C2") else None, p.center)
+        frame = make_frame(kind, p.x0, ref if _ESTIMATES_REFERENCE[kind] else None, p.center)
         rel.append(seqs[l][:, :m] - to_intrinsic(p.x0, frame))
     gamma = hmm.predict_proba(np.concatenate(seqs), [len(x) for x in seqs])
     R = np.concatenate(rel)

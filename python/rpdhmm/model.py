@@ -34,6 +34,7 @@ from ._io import atomic_write_text
 from ._validation import as_trajectory, fail
 from .data import Scene
 from .delta import as_windows
+from .frames import CENTER, FRAME_TYPES, X0, FrameType, resolve_reference
 
 __all__ = [
     "MODEL_FORMAT",
@@ -47,7 +48,6 @@ __all__ = [
 
 MODEL_FORMAT = "rpdhmm-model"
 MODEL_VERSION = 2
-_REFERENCE_FREE = {"C3": "x0", "C4": "center"}
 
 
 class ModelFormatError(ValueError):
@@ -125,29 +125,10 @@ class VerbModel:
 
     def _reference_point(self, scene: Scene, trajector: str, reference: str | None,
                          function: str) -> tuple[np.ndarray | None, str | None]:
-        if reference is not None and reference == trajector:
-            hint = {"C1": "; for a C1 verb 'x0' is the trajector's own start position",
-                    "C2": "; a C2 frame needs a reference away from the trajector",
-                    }.get(self.type, f"; verb {self.verb!r} has type {self.type} and needs no "
-                                     "reference: leave it out")
-            fail(function, "reference", "a landmark other than the trajector (another object or "
-                 f"'center'{hint})", f"{reference!r}, the trajector itself")
-        if self.type in _REFERENCE_FREE:
-            return None, _REFERENCE_FREE[self.type]
-        if reference is None:
-            fail(function, "reference", f"a reference object id (verb {self.verb!r} has type "
-                 f"{self.type} and refers to a landmark)", "None")
-        if reference == "center":
-            return np.asarray(scene.center, dtype=float), reference
-        if reference == "x0":
-            if self.type == "C2":
-                fail(function, "reference", "an object other than the trajector",
-                     f"{reference!r} (a C2 frame needs a reference away from the trajector)")
-            return np.asarray(scene.objects[trajector], dtype=float), "x0"
-        if reference not in scene.objects:
-            fail(function, "reference", f"one of the scene's objects {list(scene.objects)}",
-                 repr(reference))
-        return np.asarray(scene.objects[reference], dtype=float), reference
+        """``(x_ref, name)`` of :func:`rpdhmm.frames.resolve_reference`."""
+        name, x_ref = resolve_reference(self.type, scene, trajector, reference,
+                                        verb=self.verb, function=function)
+        return x_ref, name
 
     def _why_min(self) -> str:
         edge = self.min_frames - max(1, self.n_states)
@@ -219,12 +200,12 @@ class VerbModel:
 
     def candidates(self, scene: Scene, trajector: str) -> dict[str, np.ndarray]:
         """Reference candidates of eq. 7 in ``scene`` for this verb's type."""
-        if self.type in _REFERENCE_FREE:
-            name = _REFERENCE_FREE[self.type]
-            point = scene.objects[trajector] if name == "x0" else scene.center
+        name = FrameType(self.type).fixed_reference
+        if name is not None:
+            point = scene.objects[trajector] if name == X0 else scene.center
             return {name: np.asarray(point, dtype=float)}
         out = {k: np.asarray(v, dtype=float) for k, v in scene.objects.items() if k != trajector}
-        out["center"] = np.asarray(scene.center, dtype=float)
+        out[CENTER] = np.asarray(scene.center, dtype=float)
         return out
 
     def score_references(self, scene: Scene, trajector: str,
@@ -291,7 +272,7 @@ class VerbModel:
                                    f"{err}") from None
         except (ValueError, OverflowError) as err:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: {err}") from None
-        if kind not in ("C1", "C2", "C3", "C4"):
+        if kind not in FRAME_TYPES:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'type': expected one of "
                                    f"C1..C4, got {kind!r}")
         if hmm.durations_.shape != (hmm.means_.shape[0],):

@@ -33,7 +33,9 @@ from typing import Any
 import numpy as np
 
 from ._io import atomic_write
+from ._validation import fail
 from .data import Scene
+from .frames import FRAME_TYPES, FrameType
 from .model import Generated, VerbModel
 
 __all__ = [
@@ -51,7 +53,6 @@ __all__ = [
 
 #: The image plane drawn by the trajectory plots, pixels (y up).
 IMAGE_SIZE = (320.0, 240.0)
-_TYPES = ("C1", "C2", "C3", "C4")
 _DELTA_NAMES = ("position", "Δ (velocity)", "Δ² (acceleration)")
 _DELTA_UNITS = ("px", "px/frame", "px/frame²")
 #: Where each frame type has its origin (docs/frames.md).
@@ -215,8 +216,7 @@ def output_densities(model: VerbModel, title: str | None = None):
     covars = np.asarray(model._full_covars(), dtype=float)
     m, K, N = model.dim, len(model.windows), model.n_states
     if m != 2:
-        raise ValueError(f"rpdhmm.plotting.output_densities: argument 'model': expected a 2-D "
-                         f"model, got m = {m}")
+        fail("plotting.output_densities", "model", "a 2-D model", f"m = {m}")
     base = colormaps["Blues"]
 
     def shade(i: int):
@@ -301,7 +301,7 @@ def type_scores(scores: Mapping[str, Mapping[str, Any]], chosen: Mapping[str, st
             continue
         verb = verbs[idx]
         per = scores[verb]
-        types = [t for t in _TYPES if t in per]
+        types = [t for t in FRAME_TYPES if t in per]
         raw = np.array([_finite(per[t].loglik_per_frame) for t in types])
         pen = np.array([_finite(per[t].penalised_per_frame) for t in types])
         finite = np.concatenate([raw[np.isfinite(raw)], pen[np.isfinite(pen)]])
@@ -382,8 +382,8 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
     the objects leave it; only m = 2.
     """
     if g.trajectory.shape[1] != 2:
-        raise ValueError("rpdhmm.plotting.generated_trajectory: argument 'g': expected a "
-                         f"2-D trajectory, got m = {g.trajectory.shape[1]}")
+        fail("plotting.generated_trajectory", "g", "a 2-D trajectory",
+             f"m = {g.trajectory.shape[1]}")
     fig = _figure(figsize=(7.2, 5.8), layout="constrained")
     ax = fig.subplots()
     roles = {trajector: "trajector"}
@@ -438,11 +438,10 @@ def frame_types(scene: Scene | None = None, trajector: str = "cup", reference: s
         scene = Scene({trajector: [80.0, 140.0], reference: [190.0, 70.0]})
     for name, value in (("trajector", trajector), ("reference", reference)):
         if value not in scene.objects:
-            raise ValueError(f"rpdhmm.plotting.frame_types: argument {name!r}: expected an "
-                             f"object of the scene {list(scene.objects)}, got {value!r}")
+            fail("plotting.frame_types", name, f"an object of the scene {list(scene.objects)}",
+                 repr(value))
     if scene.m != 2:
-        raise ValueError("rpdhmm.plotting.frame_types: argument 'scene': expected a 2-D "
-                         f"scene, got m = {scene.m}")
+        fail("plotting.frame_types", "scene", "a 2-D scene", f"m = {scene.m}")
     p = np.asarray(point, dtype=float)
     starts = [("start", np.asarray(scene[trajector], dtype=float), "-", "#d62728")]
     if other_start is not None:
@@ -455,10 +454,10 @@ def frame_types(scene: Scene | None = None, trajector: str = "cup", reference: s
     fig = _figure(figsize=(11.0, 8.8), layout="constrained")
     axes = fig.subplots(2, 2).ravel()
     first = True
-    for ax, kind in zip(axes, _TYPES):
+    for ax, kind in zip(axes, FRAME_TYPES):
         rest = Scene(others, scene.center) if others else None
         if rest is not None:
-            draw_scene(ax, rest, {reference: "landmark"} if kind in ("C1", "C2") else {})
+            draw_scene(ax, rest, {reference: "landmark"} if FrameType(kind).needs_reference else {})
         points = [centre, ref]
         for tag, x1, ls, face in starts:
             frame = make_frame(kind, x1, ref, centre)

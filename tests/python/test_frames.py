@@ -128,6 +128,75 @@ def test_frame_types_and_constants():
     np.testing.assert_array_equal(f.origin, [160.0, 120.0])
 
 
+def test_each_frame_type_knows_its_reference():
+    T = fr.FrameType
+    assert [t.needs_reference for t in T] == [True, True, False, False]
+    assert [t.fixed_reference for t in T] == [None, None, "x0", "center"]
+    assert [t.accepts_start for t in T] == [True, False, True, True]
+    assert [t.default_reference for t in T] == ["x0", "center", "x0", "center"]
+    assert fr.RESERVED_REFERENCES == (fr.X0, fr.CENTER) == ("x0", "center")
+    # the vocabulary has one home: the data model and the learner use it
+    assert rpdhmm.data.FRAME_TYPES is fr.FRAME_TYPES
+    assert rpdhmm.data.RESERVED_REFERENCES is fr.RESERVED_REFERENCES
+    assert rpdhmm.learner.FRAME_TYPES == ("C3", "C4", "C1", "C2")
+
+
+_SCENE = rpdhmm.Scene({"cup": [10.0, 20.0], "box": [100.0, 50.0]}, [160.0, 120.0])
+
+
+@pytest.mark.parametrize("type_, reference, name, x_ref", [
+    ("C1", "box", "box", [100.0, 50.0]),
+    ("C1", "x0", "x0", [10.0, 20.0]),
+    ("C1", "center", "center", [160.0, 120.0]),
+    ("C2", "box", "box", [100.0, 50.0]),
+    ("C2", "center", "center", [160.0, 120.0]),
+    ("C3", None, "x0", None),
+    ("C3", "box", "x0", None),
+    ("C4", "x0", "center", None),
+])
+def test_resolve_reference(type_, reference, name, x_ref):
+    got_name, got_ref = fr.resolve_reference(type_, _SCENE, "cup", reference)
+    assert got_name == name
+    if x_ref is None:
+        assert got_ref is None
+    else:
+        np.testing.assert_array_equal(got_ref, x_ref)
+
+
+@pytest.mark.parametrize("type_, reference, name", [
+    ("C1", None, "x0"), ("C2", None, "center"), ("C2", "x0", "center"), ("C1", "x0", "x0"),
+    ("C2", "box", "box"), ("C3", None, "x0"), ("C4", None, "center"),
+])
+def test_resolve_reference_fallback(type_, reference, name):
+    assert fr.resolve_reference(type_, _SCENE, "cup", reference, fallback=True)[0] == name
+    # without a scene: the name only
+    assert fr.resolve_reference(type_, None, None, reference, fallback=True) == (name, None)
+
+
+@pytest.mark.parametrize("type_, reference, words", [
+    ("C1", None, r"a reference object id \(verb 'v' has type C1 and refers to a landmark\), "
+                 r"got None"),
+    ("C2", "x0", r"a C2 frame needs a reference away from the trajector"),
+    ("C1", "cup", r"'x0' is the trajector's own start position\), got 'cup', the trajector"),
+    ("C3", "cup", r"verb 'v' has type C3 and needs no reference: leave it out"),
+    ("C1", "ghost", r"one of the scene's objects \['cup', 'box'\] or 'center', 'x0', "
+                    r"got 'ghost'"),
+    ("C4", "ghost", r"got 'ghost'"),
+    ("C1", ["box"], r"got \['box'\]"),
+])
+def test_resolve_reference_refuses(type_, reference, words):
+    with pytest.raises(ValueError, match=r"^rpdhmm\.f: argument 'reference': expected .*" + words):
+        fr.resolve_reference(type_, _SCENE, "cup", reference, verb="v", function="f")
+
+
+def test_resolve_reference_refuses_a_bad_type_or_trajector():
+    with pytest.raises(ValueError, match=r"argument 'type': expected one of 'C1', 'C2'"):
+        fr.resolve_reference("C5", _SCENE, "cup", "box")
+    with pytest.raises(ValueError, match=r"argument 'trajector': expected one of the scene's "
+                       r"objects \['cup', 'box'\], got 'mug'"):
+        fr.resolve_reference("C1", _SCENE, "mug", "box")
+
+
 def test_c1_flip_on_and_off():
     x1 = np.array([100.0, 60.0])
     on = fr.make_frame("C1", x1, [200.0, 50.0])

@@ -60,7 +60,7 @@ import numpy as np
 from .._validation import _describe, as_array, as_trajectory, check_positive_int, fail
 from ..data import Demonstration, Scene
 from ..evaluation import resample
-from ..frames import Frame, make_frame, to_intrinsic, to_world
+from ..frames import CENTER, RESERVED_REFERENCES, X0, Frame, make_frame, to_intrinsic, to_world
 
 __all__ = [
     "REFERENCE_TYPES",
@@ -432,12 +432,12 @@ def reference_position(
         fail(fn, "scene", "a Scene", _describe(scene), TypeError)
     if not isinstance(trajector, str) or trajector not in scene.objects:
         fail(fn, "trajector", f"one of the scene's objects {list(scene.objects)}", repr(trajector))
-    if reference == "x0":
+    if reference == X0:
         return np.asarray(scene[trajector])
-    if reference == "center":
+    if reference == CENTER:
         return np.asarray(scene.center)
     if not isinstance(reference, str) or reference not in scene.objects or reference == trajector:
-        allowed = [k for k in scene.objects if k != trajector] + ["x0", "center"]
+        allowed = [k for k in scene.objects if k != trajector] + list(RESERVED_REFERENCES)
         fail(fn, "reference", f"one of {allowed}", repr(reference))
     return np.asarray(scene[reference])
 

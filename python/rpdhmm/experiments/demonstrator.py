@@ -72,6 +72,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from .._validation import fail
 from ..data import (
     DEFAULT_CENTER,
     Demonstration,
@@ -81,6 +82,7 @@ from ..data import (
     save_dataset,
     take_per_verb,
 )
+from ..frames import X0, FrameType
 
 __all__ = [
     "CLOSER_DISTANCE",
@@ -119,7 +121,7 @@ NATURAL_FRAME: Mapping[str, str] = MappingProxyType(
     }
 )
 #: Verbs that refer to a landmark (frames C1 and C2).
-LANDMARK_VERBS = frozenset(v for v in VERBS if NATURAL_FRAME[v] in ("C1", "C2"))
+LANDMARK_VERBS = frozenset(v for v in VERBS if FrameType(NATURAL_FRAME[v]).needs_reference)
 
 #: Camera image (width, height) in pixels; y points up.
 IMAGE_SIZE = (320, 240)
@@ -251,9 +253,7 @@ class Demonstrator:
             or not isinstance(noise_px, (int, float))
             or not (math.isfinite(noise_px) and noise_px >= 0)
         ):
-            raise ValueError(
-                f"Demonstrator: field 'noise_px': expected a finite number >= 0, got {noise_px!r}"
-            )
+            fail("Demonstrator", "noise_px", "a finite number >= 0", repr(noise_px))
         self.rng = np.random.default_rng(seed)
         self.noise_px = float(noise_px)
 
@@ -262,7 +262,7 @@ class Demonstrator:
     @staticmethod
     def _check_verb(verb: Any, where: str) -> str:
         if verb not in VERBS:
-            raise ValueError(f"{where}: field 'verb': expected one of {VERBS}, got {verb!r}")
+            fail(where, "verb", f"one of {VERBS}", repr(verb))
         return verb
 
     @staticmethod
@@ -273,10 +273,8 @@ class Demonstrator:
             or not isinstance(n_objects, (int, np.integer))
             or not (low <= n_objects <= 6)
         ):
-            raise ValueError(
-                f"{where}: field 'n_objects': expected an integer from {low} to 6 for {verb!r} "
-                f"(trajector included), got {n_objects!r}"
-            )
+            fail(where, "n_objects", f"an integer from {low} to 6 for {verb!r} (trajector "
+                 "included)", repr(n_objects))
 
     # ------------------------------------------------------------------ motions
 
@@ -410,36 +408,24 @@ class Demonstrator:
         where = "Demonstrator.demonstrate"
         self._check_verb(verb, where)
         if not isinstance(scene, Scene):
-            raise TypeError(f"{where}: field 'scene': expected a Scene, got {type(scene).__name__}")
+            fail(where, "scene", "a Scene", type(scene).__name__, TypeError)
         if scene.m != 2:
-            raise ValueError(
-                f"{where}: field 'scene': expected a 2-D scene (the image plane), got m = {scene.m}"
-            )
+            fail(where, "scene", "a 2-D scene (the image plane)", f"m = {scene.m}")
         if trajector not in scene.objects:
-            raise ValueError(
-                f"{where}: field 'trajector': expected one of {list(scene.objects)}, "
-                f"got {trajector!r}"
-            )
+            fail(where, "trajector", f"one of {list(scene.objects)}", repr(trajector))
         if verb in LANDMARK_VERBS:
             others = [k for k in scene.objects if k != trajector]
             if landmark not in others:
-                raise ValueError(
-                    f"{where}: field 'landmark': expected one of {others} for {verb!r} "
-                    f"({NATURAL_FRAME[verb]}, needs a landmark), got {landmark!r}"
-                )
+                fail(where, "landmark", f"one of {others} for {verb!r} ({NATURAL_FRAME[verb]}, "
+                     "needs a landmark)", repr(landmark))
             lm = scene.objects[landmark]
             if np.linalg.norm(scene.objects[trajector] - lm) < 1.0:
-                raise ValueError(
-                    f"{where}: field 'landmark': expected an object apart from the trajector, "
-                    f"got {landmark!r} at the trajector's position"
-                )
+                fail(where, "landmark", "an object apart from the trajector",
+                     f"{landmark!r} at the trajector's position")
         else:
             if landmark is not None:
-                raise ValueError(
-                    f"{where}: field 'landmark': expected None for {verb!r} "
-                    f"({NATURAL_FRAME[verb]}, "
-                    f"relative to the trajector's start), got {landmark!r}"
-                )
+                fail(where, "landmark", f"None for {verb!r} ({NATURAL_FRAME[verb]}, relative to "
+                     "the trajector's start)", repr(landmark))
             lm = None
         p = np.array(scene.objects[trajector], dtype=float)
         for _ in range(_ATTEMPTS):
@@ -449,12 +435,9 @@ class Demonstrator:
                 return Demonstration(
                     verb, trajector, frames, scene.replace_object(trajector, frames[0]), id=id
                 )
-        raise ValueError(
-            f"{where}: verb {verb!r}, trajector {trajector!r}, landmark {landmark!r}: "
-            "expected a placement "
-            f"that leaves room for the motion inside the {IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} image, "
-            f"got none in {_ATTEMPTS} attempts"
-        )
+        fail(where, "scene", f"a placement of trajector {trajector!r} and landmark {landmark!r} "
+             f"that leaves room for the motion of {verb!r} inside the "
+             f"{IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} image", f"none in {_ATTEMPTS} attempts")
 
     def scene(
         self, verb: str, n_objects: int | None = None, *, side: int | None = None
@@ -473,17 +456,14 @@ class Demonstrator:
             n_objects = int(rng.choice(list(_COUNT_PROBS), p=list(_COUNT_PROBS.values())))
         self._check_count(n_objects, verb, where)
         if side is not None and side not in (1, -1):
-            raise ValueError(f"{where}: field 'side': expected +1, -1 or None, got {side!r}")
+            fail(where, "side", "+1, -1 or None", repr(side))
         for _ in range(_ATTEMPTS):
             placed = self._place(verb, n_objects, side, rng)
             if placed is not None:
                 break
         else:
-            raise ValueError(
-                f"{where}: field 'n_objects': expected a number of objects that fits on the "
-                "desk for "
-                f"{verb!r}, got {n_objects} (no placement found in {_ATTEMPTS} attempts)"
-            )
+            fail(where, "n_objects", f"a number of objects that fits on the desk for {verb!r}",
+                 f"{n_objects} (no placement found in {_ATTEMPTS} attempts)")
         p, lm, distractors = placed
         names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
         objects: dict[str, np.ndarray] = {}
@@ -506,7 +486,7 @@ class Demonstrator:
         scene, traj, lm = self.scene(verb, n_objects, side=side)
         demo = self.demonstrate(verb, scene, traj, lm, id=id)
         frame = NATURAL_FRAME[verb]
-        truth = GroundTruth(frame, lm if lm is not None else "x0")
+        truth = GroundTruth(frame, lm if lm is not None else X0)
         request = GenerationRequest(verb, demo.scene, traj, lm, id=id)
         return Sample(demo, truth, request)
 
@@ -651,9 +631,7 @@ class Experiment:
     def training(self, n: int) -> list[Demonstration]:
         """TA-n: the first ``n`` (1..9) demonstrations of every verb of TA-9."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 9:
-            raise ValueError(
-                f"Experiment.training: field 'n': expected an integer from 1 to 9, got {n!r}"
-            )
+            fail("Experiment.training", "n", "an integer from 1 to 9", repr(n))
         return take_per_verb(self.ta9, int(n))
 
     def by_verb(self, demos: Iterable[Demonstration]) -> dict[str, list[Demonstration]]:
@@ -685,7 +663,7 @@ def make_experiment(seed: int = 0, *, noise_px: float = 1.5) -> Experiment:
     Demonstration ids: ``TA-<verb>-01 .. 09``, ``RA-<verb>-1 .. 5``.
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"make_experiment: field 'seed': expected an integer >= 0, got {seed!r}")
+        fail("make_experiment", "seed", "an integer >= 0", repr(seed))
     ta9: list[Demonstration] = []
     test: list[Demonstration] = []
     requests: list[GenerationRequest] = []

@@ -40,6 +40,7 @@ import numpy as np
 from .._validation import _describe, fail
 from ..data import Demonstration, GroundTruth
 from ..evaluation import generation_error
+from ..frames import resolve_reference
 from .baselines import DMPMethod, MeanMethod, MissingDependencyError, TPGMMMethod
 from .demonstrator import VERBS, Experiment, make_experiment
 from .external import DATA_SETS, PLACEMENTS, load_external
@@ -105,12 +106,11 @@ class RpdhmmMethod:
         return list(self._report.references)
 
     def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
-        from .paper import REFERENCE_FREE_FALLBACK
-
         if self._model is None:
             fail("RpdhmmMethod.generate", "self", "a fitted method", "an unfitted one")
-        if reference is None or reference not in scene.objects:
-            reference = REFERENCE_FREE_FALLBACK.get(self._model.type, reference)
+        reference, _ = resolve_reference(self._model.type, scene, trajector, reference,
+                                         fallback=True, verb=self._model.verb,
+                                         function="RpdhmmMethod.generate")
         out = self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
                                    pin=self.pin, start_frame=self.start_frame)
         return out.trajectory

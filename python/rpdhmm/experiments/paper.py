@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from ..evaluation import generation_error
+from ..frames import FrameType, resolve_reference
 from ..learner import LearnerConfig, VerbReport, learn
 from ..model import Model
 from .demonstrator import NATURAL_FRAME, VERBS, Experiment, make_experiment
@@ -35,10 +36,10 @@ from .demonstrator import NATURAL_FRAME, VERBS, Experiment, make_experiment
 __all__ = ["ExperimentResults", "format_results", "run_experiment"]
 
 #: Verbs that refer to a landmark (their reference is estimated).
-LANDMARK_TYPES = ("C1", "C2")
+LANDMARK_TYPES = tuple(t.value for t in FrameType if t.needs_reference)
 #: For a request without a landmark: the non-object candidate of eq. 7 a
-#: C1 or C2 model can still use.
-REFERENCE_FREE_FALLBACK = {"C1": "x0", "C2": "center"}
+#: C1 or C2 model can still use (:attr:`rpdhmm.frames.FrameType.default_reference`).
+REFERENCE_FREE_FALLBACK = {t: FrameType(t).default_reference for t in LANDMARK_TYPES}
 
 
 @dataclass
@@ -76,14 +77,14 @@ class ExperimentResults:
         return {v: r.n_states for v, r in self.reports[max(self.sizes)].items()}
 
 
-def request_reference(model: Model, verb: str, reference: str | None) -> str | None:
+def request_reference(model: Model, verb: str, reference: str | None) -> str:
     """The reference to generate with: the request's landmark; for a request
     without one (a C3 verb) whose model nevertheless learned C1 or C2 (small L),
     the non-object candidate of eq. 7 that type can use (x(0) for C1, the
-    centre for C2)."""
-    if reference is not None:
-        return reference
-    return REFERENCE_FREE_FALLBACK.get(model[verb].type)
+    centre for C2); for a model of type C3 or C4 its fixed candidate
+    (:func:`rpdhmm.frames.resolve_reference` with ``fallback``)."""
+    return resolve_reference(model[verb].type, None, None, reference, fallback=True,
+                             verb=verb, function="request_reference")[0]
 
 
 def _mean_D(model: Model, exp: Experiment, verb: str, **kwargs: Any) -> float:
@@ -91,7 +92,8 @@ def _mean_D(model: Model, exp: Experiment, verb: str, **kwargs: Any) -> float:
     for demo, req in zip(exp.test, exp.requests):
         if demo.verb != verb:
             continue
-        ref = request_reference(model, verb, req.reference)
+        ref, _ = resolve_reference(model[verb].type, req.scene, req.trajector, req.reference,
+                                   fallback=True, verb=verb, function="run_experiment")
         g = model.generate(req.scene, verb, req.trajector, ref, **kwargs)
         errs.append(generation_error(demo.trajectory, g.trajectory))
     return float(np.mean(errs)) if errs else math.nan

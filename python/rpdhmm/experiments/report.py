@@ -32,13 +32,15 @@ import numpy as np
 
 from .. import __version__
 from .._io import atomic_write_text
+from .._validation import fail
 from ..data import Scene
 from ..evaluation import generation_error
+from ..frames import FRAME_TYPES
 from ..learner import LearnerConfig
 from ..model import Model
 from . import figures
 from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Experiment, make_experiment
-from .paper import ExperimentResults, request_reference, run_experiment
+from .paper import LANDMARK_TYPES, ExperimentResults, request_reference, run_experiment
 
 __all__ = [
     "FIG7_SIZES",
@@ -143,8 +145,8 @@ def to_markdown(blocks: Sequence[Block]) -> str:
         elif isinstance(b, Image):
             out += [f"![{b.alt}]({b.path})", "", b.caption, ""]
         else:
-            raise TypeError("rpdhmm.experiments.report.to_markdown: unknown block "
-                            f"{type(b).__name__}")
+            fail("experiments.report.to_markdown", "blocks", "Heading, Paragraph, Bullets, "
+                 "Table or Image blocks", f"an unknown block {type(b).__name__}", TypeError)
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -203,7 +205,8 @@ def to_html(blocks: Sequence[Block], title: str) -> str:
             out.append(f'<figure><img src="{html.escape(b.path)}" alt="{html.escape(b.alt)}">'
                        f"<figcaption>{_inline_html(b.caption)}</figcaption></figure>")
         else:
-            raise TypeError(f"rpdhmm.experiments.report.to_html: unknown block {type(b).__name__}")
+            fail("experiments.report.to_html", "blocks", "Heading, Paragraph, Bullets, Table "
+                 "or Image blocks", f"an unknown block {type(b).__name__}", TypeError)
     out += ["</body>", "</html>"]
     return "\n".join(out) + "\n"
 
@@ -390,8 +393,7 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     out = Path(out_dir)
     sizes = sorted({int(L) for L in sizes})
     if not sizes or sizes[0] < 1 or sizes[-1] > 9:
-        raise ValueError(f"rpdhmm.run_demo: argument 'sizes': expected training-set sizes from "
-                         f"1 to 9, got {list(sizes)}")
+        fail("run_demo", "sizes", "training-set sizes from 1 to 9", str(list(sizes)))
     out.mkdir(parents=True, exist_ok=True)
     own = executor is None
     ex = default_executor() if own else (SerialExecutor() if executor == "serial" else executor)
@@ -522,7 +524,7 @@ def _reference_table(res: ExperimentResults, exp: Experiment) -> dict[str, dict[
     Lmax = max(res.sizes)
     out = {}
     for v, r in res.reports[Lmax].items():
-        if NATURAL_FRAME.get(v) not in ("C1", "C2"):
+        if NATURAL_FRAME.get(v) not in LANDMARK_TYPES:
             continue
         pairs = list(zip(r.demonstration_ids, r.references))
         out[v] = {"right": sum(exp.truth[i].reference == ref for i, ref in pairs),
@@ -571,8 +573,7 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
                     "paper's TA-9 has 3.1 objects per scene on average.")]
 
     # Table II and state counts
-    by_type = {t: [v for v in verbs if reports[v].chosen_type == t] for t in ("C1", "C2", "C3",
-                                                                             "C4")}
+    by_type = {t: [v for v in verbs if reports[v].chosen_type == t] for t in FRAME_TYPES}
     paper_by_type = {t: [v for v in VERBS if NATURAL_FRAME[v] == t] for t in by_type}
     refs = s["reference_by_verb"]
     rows2 = [[t, ", ".join(by_type[t]) or "N.A.", ", ".join(paper_by_type[t]) or "N.A."]
@@ -621,7 +622,7 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
     for v in verbs:
         ts = reports[v].type_scores
         cells = []
-        for t in ("C1", "C2", "C3", "C4"):
+        for t in FRAME_TYPES:
             sc = ts.get(t)
             if sc is None:
                 cells.append("-")
