@@ -8,11 +8,12 @@ bar shows while ``rpdhmm demo``, ``train``, ``evaluate`` and ``execute`` run.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor
 from typing import Any, TextIO
 
@@ -132,6 +133,23 @@ def _executor(serial: bool, on_change: Callable[[int, int], None]) -> _CountingE
 
     inner = SerialExecutor() if serial else default_executor()
     return _CountingExecutor(inner, on_change)
+
+
+@contextlib.contextmanager
+def _jobs(serial: bool, on_change: Callable[[int, int], None],
+          bar: ProgressBar) -> Iterator[_CountingExecutor]:
+    """A counting executor (:func:`_executor`) for the block. A block left by
+    an exception (interrupted, terminated or failed) first stops the jobs
+    still running; then the executor is shut down and ``bar`` closed."""
+    ex = _executor(serial, on_change)
+    try:
+        yield ex
+    except BaseException:
+        ex.kill_workers()
+        raise
+    finally:
+        ex.shutdown()
+        bar.close()
 
 
 def _bar(args: argparse.Namespace, label: str) -> ProgressBar:

@@ -66,7 +66,7 @@ import numpy as np
 
 from . import __version__
 from ._io import atomic_write_text, output_target
-from ._progress import ProgressBar, _bar, _executor
+from ._progress import ProgressBar, _bar, _jobs
 from .data import DataError
 
 __all__ = ["ProgressBar", "main"]
@@ -399,16 +399,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     _check_output_directory("--out", args.out)
     config = LearnerConfig(state_counts=tuple(args.states)) if args.states else None
     bar = _bar(args, "demo")
-    ex = _executor(args.serial, lambda d, t: bar.detail(f"jobs {d}/{t}"))
-    try:
+    with _jobs(args.serial, lambda d, t: bar.detail(f"jobs {d}/{t}"), bar) as ex:
         demo = run_demo(args.out, seed=args.seed, sizes=args.sizes, config=config, executor=ex,
                         progress=bar.update, robot=not args.no_robot)
-    except BaseException:  # interrupted, terminated or failed: stop the jobs still running
-        ex.kill_workers()
-        raise
-    finally:
-        ex.shutdown()
-        bar.close()
     s = demo.summary
     res = demo.results
     from .experiments.demonstrator import NATURAL_FRAME
@@ -527,16 +520,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
     message = f"learning {len(per_verb)} verbs from {len(demos)} demonstrations"
     bar = _bar(args, "train")
     bar.update(0, expected, message)
-    ex = _executor(args.serial, lambda d, t: bar.update(d, max(expected, t), message))
-    t0 = time.perf_counter()
-    try:
+    with _jobs(args.serial, lambda d, t: bar.update(d, max(expected, t), message), bar) as ex:
+        t0 = time.perf_counter()
         models, reports = learn(demos, config=config, executor=ex)
-    except BaseException:  # interrupted, terminated or failed: stop the jobs still running
-        ex.kill_workers()
-        raise
-    finally:
-        ex.shutdown()
-        bar.close()
     wall = time.perf_counter() - t0
     model = Model(models)
     if _is_standard_output(args.output):
@@ -887,6 +873,12 @@ class _Parser(argparse.ArgumentParser):
                 pass
 
 
+def _stdout_help(what: str, printed: str) -> str:
+    """Help of an output that may be standard output, where ``printed`` then goes."""
+    return (f"{what} (replaced if it exists; '-': standard output, the {printed} then goes to "
+            "stderr)")
+
+
 def _model_arg(p: argparse.ArgumentParser, help: str = "model file") -> None:
     p.add_argument("model", metavar="MODEL", help=help)
 
@@ -979,8 +971,7 @@ def build_parser() -> _Parser:
                 "count, eq. 8-9) and write the model file; prints the learning report.")
     p.add_argument("dataset", metavar="DATASET", help="dataset directory (manifest.json)")
     p.add_argument("-o", "--output", required=True, metavar="MODEL",
-                   help="model file to write (replaced if it exists; '-': standard output, "
-                        "the report then goes to stderr)")
+                   help=_stdout_help("model file to write", "report"))
     p.add_argument("--states", type=_state_counts, default=[6, 10, 14, 18], metavar="N,N,...",
                    help="candidate state counts, chosen among by leave-one-out (default "
                         f"6,10,14,18; each from 1 to {MAX_STATES}, and counts above the "
@@ -1033,8 +1024,7 @@ def build_parser() -> _Parser:
     _model_arg(p)
     p.add_argument("dataset", metavar="DATASET", help="dataset directory")
     p.add_argument("--json", metavar="FILE",
-                   help="also write the numbers as JSON (replaced if it exists; '-': standard "
-                        "output, the table then goes to stderr)")
+                   help=_stdout_help("also write the numbers as JSON", "table"))
 
     p = command("inspect", _cmd_inspect, help="what a model file holds",
                 description="Verbs, types, state counts, durations, training references "
@@ -1051,8 +1041,7 @@ def build_parser() -> _Parser:
     p.add_argument("--calibration", metavar="FILE",
                    help="image-to-robot calibration JSON (default: the built-in PA-10 one)")
     p.add_argument("-o", "--output", metavar="joints.csv",
-                   help="joint trajectory CSV (replaced if it exists; '-': standard output, "
-                        "the summary then goes to stderr)")
+                   help=_stdout_help("joint trajectory CSV", "summary"))
     p.add_argument("--npz", metavar="joints.npz",
                    help="everything as .npz, under exactly this name (replaced if it "
                         "exists)")

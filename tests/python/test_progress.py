@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import io
 
+import pytest
+
 from rpdhmm import _progress, cli
 
 
@@ -55,3 +57,18 @@ def test_counting_executor_reports_jobs():
 def test_the_cli_shows_the_same_bar():
     assert cli.ProgressBar is _progress.ProgressBar
     assert "ProgressBar" in cli.__all__
+
+
+def test_jobs_stop_the_workers_of_a_block_left_by_an_exception(monkeypatch):
+    killed, closed = [], []
+    monkeypatch.setattr(_progress._CountingExecutor, "kill_workers",
+                        lambda self: killed.append(1))
+    bar = _progress.ProgressBar("rpdhmm x", stream=io.StringIO())
+    monkeypatch.setattr(bar, "close", lambda: closed.append(1))
+    seen = []
+    with _progress._jobs(True, lambda d, t: seen.append((d, t)), bar) as ex:
+        assert ex.submit(pow, 2, 3).result() == 8
+    assert seen == [(1, 1)] and killed == [] and closed == [1]
+    with pytest.raises(KeyboardInterrupt), _progress._jobs(True, lambda d, t: None, bar):
+        raise KeyboardInterrupt
+    assert killed == [1] and closed == [1, 1]

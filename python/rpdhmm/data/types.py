@@ -21,6 +21,7 @@ The files these objects are read from and written to are
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -208,6 +209,15 @@ def _check_object_id(
             demonstration=demonstration,
         )
     return obj_id
+
+
+def _same_fields(a: Any, b: Any) -> bool:
+    """Whether two dataclasses of one type have equal fields, arrays by value."""
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if not (np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y):
+            return False
+    return True
 
 
 # --------------------------------------------------------------------------- Scene
@@ -451,13 +461,7 @@ class Demonstration:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Demonstration):
             return NotImplemented
-        return (
-            self.id == other.id
-            and self.verb == other.verb
-            and self.trajector == other.trajector
-            and np.array_equal(self.trajectory, other.trajectory)
-            and self.scene == other.scene
-        )
+        return _same_fields(self, other)
 
     __hash__ = None  # type: ignore[assignment]
 
@@ -532,13 +536,7 @@ class GenerationRequest:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, GenerationRequest):
             return NotImplemented
-        return (
-            self.verb == other.verb
-            and self.scene == other.scene
-            and self.trajector == other.trajector
-            and self.reference == other.reference
-            and self.id == other.id
-        )
+        return _same_fields(self, other)
 
     __hash__ = None  # type: ignore[assignment]
 
