@@ -142,10 +142,11 @@ class VerbModel:
 
         ``reference``: the landmark's object id for C1 and C2 (the other
         candidates of eq. 7 are ``"center"`` and, for C1, ``"x0"``, the
-        trajector's own position); ignored for C3 and C4. The trajector's own id
-        is refused (for C1 that position is ``"x0"``). ``anchoring`` "origin"
-        (default) or "paper" (eq. 12); ``pin`` "frame" (default), "state" (the
-        paper's eq. 15) or "none"; ``eps`` the pinned position variance.
+        trajector's own position); not used by C3 and C4, but even there a name
+        must be one of the scene's candidates (:func:`rpdhmm.frames.resolve_reference`).
+        The trajector's own id is refused (for C1 that position is ``"x0"``).
+        ``anchoring`` "origin" (default) or "paper" (eq. 12); ``pin`` "frame"
+        (default), "state" (the paper's eq. 15) or "none"; ``eps`` the pinned position variance.
         ``start_frame`` (default True): multiply every state by its learned
         position Gaussian relative to the start (:func:`rpdhmm.frames.with_start_frame`;
         no effect without :attr:`start_frame`, which C3 verbs do not have); False is the paper's
