@@ -325,7 +325,7 @@ def test_failed_save_leaves_old_dataset(tmp_path, monkeypatch):
     save_dataset(tmp_path / "ds", [make_demo("d0")])
     calls = []
 
-    def exploding(traj):
+    def exploding(traj, orientation=None):
         calls.append(1)
         if len(calls) == 2:
             raise OSError("disk full")

@@ -31,10 +31,12 @@ from .._inputs import InputFileError, inside, read_text
 from .._io import atomic_write_text
 from .types import (
     RESERVED_REFERENCES,
+    UNIT_QUATERNION_TOLERANCE,
     DataError,
     Demonstration,
     GroundTruth,
     Scene,
+    _as_orientations,
     _as_trajectory,
     _demo_owner,
     _fail,
@@ -53,6 +55,7 @@ __all__ = [
     "load_dataset",
     "load_ground_truth",
     "load_scene",
+    "read_pose_csv",
     "read_trajectory_csv",
     "save_dataset",
     "save_ground_truth",
@@ -73,6 +76,9 @@ TRAJECTORY_DIR = "trajectories"
 
 #: CSV headers for m = 2 and m = 3.
 _CSV_HEADERS = {2: ("x", "y"), 3: ("x", "y", "z")}
+#: the orientation columns after x, y, z: a unit quaternion, scalar first
+_ORIENTATION_COLUMNS = ("qw", "qx", "qy", "qz")
+_POSE_HEADER = _CSV_HEADERS[3] + _ORIENTATION_COLUMNS
 # ASCII digits only: float() also reads Arabic-Indic, full-width and other digits.
 _NUMBER_RE = re.compile(r"^[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _SAFE_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
@@ -224,19 +230,30 @@ def _read_document(
     return doc
 
 
-def write_trajectory_csv(path: str | os.PathLike, trajectory: Any) -> None:
-    """Write a T x m trajectory as CSV (header ``x,y`` or ``x,y,z``), atomically.
+def write_trajectory_csv(path: str | os.PathLike, trajectory: Any,
+                         orientation: Any = None) -> None:
+    """Write a T x m trajectory as CSV (header ``x,y`` or ``x,y,z``), atomically;
+    with ``orientation`` (T x 4 unit quaternions, m = 3) the header is
+    ``x,y,z,qw,qx,qy,qz``.
 
-    Values are written with ``repr`` precision, so :func:`read_trajectory_csv`
-    returns exactly the same array.
+    Values are written with ``repr`` precision, so :func:`read_pose_csv` (and
+    :func:`read_trajectory_csv` for the positions) returns exactly the same
+    arrays.
     """
     path = Path(path)
     traj = _as_trajectory(trajectory, f"{path}", None, None)
-    atomic_write_text(path, _trajectory_csv_text(traj))
+    if orientation is not None:
+        orientation = _as_orientations(orientation, f"{path}", traj.shape, None)
+    atomic_write_text(path, _trajectory_csv_text(traj, orientation))
 
 
-def _trajectory_csv_text(traj: np.ndarray) -> str:
-    lines = [",".join(_CSV_HEADERS[traj.shape[1]])]
+def _trajectory_csv_text(traj: np.ndarray, orientation: np.ndarray | None = None) -> str:
+    if orientation is not None:
+        traj = np.hstack([traj, orientation])
+        header = _POSE_HEADER
+    else:
+        header = _CSV_HEADERS[traj.shape[1]]
+    lines = [",".join(header)]
     lines.extend(",".join(repr(float(v)) for v in row) for row in traj)
     return "\n".join(lines) + "\n"
 
@@ -248,8 +265,20 @@ def read_trajectory_csv(
 
     Blank lines are skipped, a UTF-8 byte-order mark is accepted.  Numbers are
     plain decimals (``12``, ``-3.5``, ``1e-05``).  ``m`` requires a dimension;
-    ``demonstration`` is named in errors.  Returns a read-only T x m array.
+    ``demonstration`` is named in errors.  Returns a read-only T x m array: of
+    a pose file (``x,y,z,qw,qx,qy,qz``) the positions; :func:`read_pose_csv`
+    gives the orientations too.
     """
+    return read_pose_csv(path, m=m, demonstration=demonstration)[0]
+
+
+def read_pose_csv(
+    path: str | os.PathLike, *, m: int | None = None, demonstration: str | None = None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Read a trajectory CSV with or without orientations: ``(positions,
+    orientations)``, the orientations a read-only T x 4 array of unit
+    quaternions (renormalised) for the header ``x,y,z,qw,qx,qy,qz``, else
+    None. Otherwise as :func:`read_trajectory_csv`."""
     path = Path(path)
     demo_part = f"demonstration {demonstration!r}: " if demonstration is not None else ""
 
@@ -277,25 +306,30 @@ def read_trajectory_csv(
     lineno, header = lines[0]
     cols = tuple(c.strip() for c in header.split(","))
     dims = {v: k for k, v in _CSV_HEADERS.items()}
-    if cols not in dims:
+    pose = cols == _POSE_HEADER
+    if cols not in dims and not pose:
         raise err(
-            "trajectory", f"line {lineno}: expected the header 'x,y' or 'x,y,z', got {header!r}"
+            "trajectory",
+            f"line {lineno}: expected the header 'x,y', 'x,y,z' or 'x,y,z,qw,qx,qy,qz', "
+            f"got {header!r}",
         )
-    dim = dims[cols]
+    dim = 3 if pose else dims[cols]
     if m is not None and dim != m:
         raise err(
             "trajectory",
             f"line {lineno}: expected the header {','.join(_CSV_HEADERS[m])!r} "
             f"(the scene has m = {m}), got {header!r}",
         )
-    rows = []
+    rows: list[list[float]] = []
+    rows_lines: list[int] = []
+    width = len(cols)
     for lineno, line in lines[1:]:
         cells = [c.strip() for c in line.split(",")]
-        if len(cells) != dim or not all(_NUMBER_RE.match(c) for c in cells):
+        if len(cells) != width or not all(_NUMBER_RE.match(c) for c in cells):
             other = [ch for ch in line if ch.isdigit() and not ch.isascii()]
             raise err(
                 "trajectory",
-                f"line {lineno}: expected {dim} comma-separated decimal numbers "
+                f"line {lineno}: expected {width} comma-separated decimal numbers "
                 f"({header}) in the digits 0-9, got {_short(line)}"
                 + (
                     f" (with the non-ASCII digit {other[0]!r}, U+{ord(other[0]):04X})"
@@ -307,11 +341,25 @@ def read_trajectory_csv(
         if not all(math.isfinite(v) for v in vals):
             raise err("trajectory", f"line {lineno}: expected finite numbers, got {line!r}")
         rows.append(vals)
+        rows_lines.append(lineno)
     if not rows:
         raise err("trajectory", "expected at least one frame after the header, got none")
     arr = np.array(rows, dtype=np.float64)
-    arr.setflags(write=False)
-    return arr
+    positions = np.ascontiguousarray(arr[:, :dim])
+    positions.setflags(write=False)
+    if not pose:
+        return positions, None
+    q = arr[:, dim:]
+    norm = np.linalg.norm(q, axis=1)
+    off = np.abs(norm - 1.0)
+    if off.max() > UNIT_QUATERNION_TOLERANCE:
+        bad = int(np.argmax(off))
+        raise err("trajectory", f"line {rows_lines[bad]}: expected a unit quaternion "
+                  f"qw,qx,qy,qz (|q| within {UNIT_QUATERNION_TOLERANCE:g} of 1), "
+                  f"got |q| = {norm[bad]:.9g}")
+    q = q / norm[:, None]
+    q.setflags(write=False)
+    return positions, q
 
 
 # --------------------------------------------------------------------------- scene files
@@ -552,7 +600,7 @@ def save_dataset(
         for i, d in enumerate(demos):
             rel = _trajectory_name(i, d.id, used)  # type: ignore[arg-type]
             with open(tmp / rel, "w", encoding="utf-8", newline="\n") as fh:
-                fh.write(_trajectory_csv_text(d.trajectory))
+                fh.write(_trajectory_csv_text(d.trajectory, d.orientation))
             scene = d.scene.to_dict()
             entries.append(
                 {
@@ -847,7 +895,7 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
             m_scene = int(center.shape[0])
         csv_path = _resolve_trajectory_path(root, entry["trajectory"], manifest, demo_id)
         try:
-            traj = read_trajectory_csv(csv_path, m=m_scene, demonstration=demo_id)
+            traj, orientation = read_pose_csv(csv_path, m=m_scene, demonstration=demo_id)
         except FileNotFoundError:
             raise _file_error(
                 manifest,
@@ -863,7 +911,8 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
             scene = _scene_with_owner(
                 all_objects, entry.get("center"), _demo_owner(demo_id), demo_id
             )
-            demo = Demonstration(entry["verb"], entry["trajector"], traj, scene, id=demo_id)
+            demo = Demonstration(entry["verb"], entry["trajector"], traj, scene, id=demo_id,
+                                 orientation=orientation)
         except DataError as exc:
             raise _in_file(exc, manifest, demo_id) from None
         if m_first is None:

@@ -196,6 +196,48 @@ def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | N
     return arr
 
 
+#: how far |q| of a given orientation may be from 1
+UNIT_QUATERNION_TOLERANCE = 1e-6
+
+
+def _as_orientations(value: Any, owner: str, shape: tuple[int, int],
+                     demonstration: str | None) -> np.ndarray:
+    """A T x 4 read-only array of unit quaternions for a T x 3 trajectory."""
+    T, m = shape
+    bad = functools.partial(_fail, owner, "orientation",
+                            f"a {T} x 4 array of unit quaternions (qw, qx, qy, qz), one per "
+                            "frame of the trajectory", demonstration=demonstration)
+    if m != 3:
+        raise _fail(owner, "orientation", "no orientation for a 2-D trajectory (orientations "
+                    "need m = 3)", f"an orientation with m = {m}", demonstration=demonstration,
+                    got_is_text=True)
+    if isinstance(value, (str, bytes)):
+        raise bad(value, type_error=True)
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise bad(f"{type(value).__name__} ({exc})", type_error=True, got_is_text=True) from None
+    if raw.dtype == np.bool_ or not (
+        np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)
+    ):
+        raise bad(f"an array of dtype {raw.dtype}", type_error=True, got_is_text=True)
+    q = np.array(raw, dtype=np.float64)
+    if q.shape != (T, 4):
+        raise bad(f"an array of shape {q.shape}", got_is_text=True)
+    not_finite = np.argwhere(~np.isfinite(q))
+    if not_finite.size:
+        t, k = not_finite[0]
+        raise bad(f"{float(q[t, k])!r} at frame {t}, component {k}", got_is_text=True)
+    norm = np.linalg.norm(q, axis=1)
+    off = np.abs(norm - 1.0)
+    if off.max() > UNIT_QUATERNION_TOLERANCE:
+        t = int(np.argmax(off))
+        raise bad(f"|q| = {norm[t]:.9g} at frame {t}", got_is_text=True)
+    q /= norm[:, None]
+    q.setflags(write=False)
+    return q
+
+
 def _check_object_id(
     obj_id: Any, owner: str, field_name: str, demonstration: str | None = None
 ) -> str:
@@ -215,7 +257,8 @@ def _same_fields(a: Any, b: Any) -> bool:
     """Whether two dataclasses of one type have equal fields, arrays by value."""
     for f in dataclasses.fields(a):
         x, y = getattr(a, f.name), getattr(b, f.name)
-        if not (np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y):
+        arrays = isinstance(x, np.ndarray) or isinstance(y, np.ndarray)
+        if not (np.array_equal(x, y) if arrays else x == y):
             return False
     return True
 
@@ -376,6 +419,11 @@ class Demonstration:
         exactly.  The other objects are the static objects ``O_S``.
     id:
         Name of the demonstration (needed to save it in a dataset).
+    orientation:
+        Optional, for m = 3: the trajector's orientation at every frame, a
+        T x 4 array of unit quaternions ``(qw, qx, qy, qz)``, scalar first
+        (|q| within 1e-6 of 1; stored renormalised, read-only). ``q`` and
+        ``-q`` are the same rotation; either may come.
     """
 
     verb: str
@@ -383,6 +431,7 @@ class Demonstration:
     trajectory: np.ndarray
     scene: Scene
     id: str | None = None
+    orientation: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.id is not None:
@@ -412,6 +461,9 @@ class Demonstration:
             scene = scene.replace_object(self.trajector, x0)
         object.__setattr__(self, "trajectory", traj)
         object.__setattr__(self, "scene", scene)
+        if self.orientation is not None:
+            object.__setattr__(self, "orientation",
+                               _as_orientations(self.orientation, owner, traj.shape, demo))
 
     @property
     def T(self) -> int:
