@@ -74,7 +74,7 @@ _moved.install()
 def __getattr__(name: str):
     import importlib
 
-    if name in ("robot", "plotting", "experiments"):  # imported on first use
+    if name in ("robot", "plotting", "experiments", "orientation"):  # imported on first use
         return importlib.import_module(f".{name}", __name__)
     return _moved.attribute(name)
 
