@@ -224,25 +224,22 @@ def _frame_rotation(frame: Any, function: str) -> tuple[np.ndarray, bool]:
     return R, bool(np.linalg.det(R) < 0.0)
 
 
+def _rotated(q: Any, frame: Any, function: str, to_frame: bool) -> np.ndarray:
+    q = as_quaternions(q, function)
+    R, mirrored = _frame_rotation(frame, function)
+    out = np.einsum("ji,...jk->...ik" if to_frame else "ij,...jk->...ik", R, to_matrix(q))
+    if mirrored:
+        out = out @ _MIRROR
+    return from_matrix(out, function)
+
+
 def orientation_to_frame(q: Any, frame: Any) -> np.ndarray:
     """World orientations (..., 4) -> orientations relative to ``frame``:
     ``R_rel = Rᵀ R_q``, or ``Rᵀ R_q M`` for a mirrored frame (module docstring)."""
-    fn = "orientation_to_frame"
-    q = as_quaternions(q, fn)
-    R, mirrored = _frame_rotation(frame, fn)
-    rel = np.einsum("ji,...jk->...ik", R, to_matrix(q))
-    if mirrored:
-        rel = rel @ _MIRROR
-    return from_matrix(rel, fn)
+    return _rotated(q, frame, "orientation_to_frame", to_frame=True)
 
 
 def orientation_to_world(q: Any, frame: Any) -> np.ndarray:
     """The inverse of :func:`orientation_to_frame`: ``R_q = R R_rel`` (times
     ``M`` for a mirrored frame)."""
-    fn = "orientation_to_world"
-    q = as_quaternions(q, fn)
-    R, mirrored = _frame_rotation(frame, fn)
-    world = np.einsum("ij,...jk->...ik", R, to_matrix(q))
-    if mirrored:
-        world = world @ _MIRROR
-    return from_matrix(world, fn)
+    return _rotated(q, frame, "orientation_to_world", to_frame=False)

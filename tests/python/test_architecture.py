@@ -159,15 +159,11 @@ def test_every_module_imports_on_its_own(name):
     assert out.returncode == 0, out.stderr[-2000:]
 
 
-MOVED = {
-    "rpdhmm.demonstrator": "rpdhmm.experiments.demonstrator",
-    "rpdhmm.experiment": "rpdhmm.experiments.paper",
-    "rpdhmm.harness": "rpdhmm.experiments.harness",
-    "rpdhmm.baselines": "rpdhmm.experiments.baselines",
-    "rpdhmm.external": "rpdhmm.experiments.external",
-    "rpdhmm.report": "rpdhmm.experiments.report",
-    "rpdhmm.figures": "rpdhmm.experiments.figures",
-}
+# the old flat modules and where each went (the experiment run is now "paper")
+MOVED = {f"rpdhmm.{old}": f"rpdhmm.experiments.{old if new is None else new}"
+         for old, new in [("demonstrator", None), ("experiment", "paper"), ("harness", None),
+                          ("baselines", None), ("external", None), ("report", None),
+                          ("figures", None)]}
 
 
 @pytest.mark.parametrize("old", sorted(MOVED))

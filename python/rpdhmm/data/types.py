@@ -162,14 +162,9 @@ def _as_vector(
     return arr
 
 
-def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | None) -> np.ndarray:
-    field_name = "trajectory"
-    expected = (
-        f"a T x {m} array (T >= 1) of finite numbers"
-        if m
-        else "a T x m array (T >= 1, m = 2 or 3) of finite numbers"
-    )
-    bad = functools.partial(_fail, owner, field_name, expected, demonstration=demonstration)
+def _real_array(value: Any, bad: Any) -> np.ndarray:
+    """``value`` as a new float64 array; strings, None, bools and other
+    non-numbers are refused through ``bad`` (a partial of :func:`_fail`)."""
     if isinstance(value, (str, bytes)) or value is None:
         raise bad(value, type_error=True)
     try:
@@ -180,7 +175,18 @@ def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | N
         np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)
     ):
         raise bad(f"an array of dtype {raw.dtype}", type_error=True, got_is_text=True)
-    arr = np.array(raw, dtype=np.float64)
+    return np.array(raw, dtype=np.float64)
+
+
+def _as_trajectory(value: Any, owner: str, m: int | None, demonstration: str | None) -> np.ndarray:
+    field_name = "trajectory"
+    expected = (
+        f"a T x {m} array (T >= 1) of finite numbers"
+        if m
+        else "a T x m array (T >= 1, m = 2 or 3) of finite numbers"
+    )
+    bad = functools.partial(_fail, owner, field_name, expected, demonstration=demonstration)
+    arr = _real_array(value, bad)
     if (
         arr.ndim != 2
         or arr.shape[0] < 1
@@ -211,17 +217,7 @@ def _as_orientations(value: Any, owner: str, shape: tuple[int, int],
         raise _fail(owner, "orientation", "no orientation for a 2-D trajectory (orientations "
                     "need m = 3)", f"an orientation with m = {m}", demonstration=demonstration,
                     got_is_text=True)
-    if isinstance(value, (str, bytes)):
-        raise bad(value, type_error=True)
-    try:
-        raw = np.asarray(value)
-    except (TypeError, ValueError) as exc:
-        raise bad(f"{type(value).__name__} ({exc})", type_error=True, got_is_text=True) from None
-    if raw.dtype == np.bool_ or not (
-        np.issubdtype(raw.dtype, np.integer) or np.issubdtype(raw.dtype, np.floating)
-    ):
-        raise bad(f"an array of dtype {raw.dtype}", type_error=True, got_is_text=True)
-    q = np.array(raw, dtype=np.float64)
+    q = _real_array(value, bad)
     if q.shape != (T, 4):
         raise bad(f"an array of shape {q.shape}", got_is_text=True)
     not_finite = np.argwhere(~np.isfinite(q))
