@@ -19,7 +19,13 @@ def _paper(args: argparse.Namespace) -> int:
 
 
 def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from .harness import baseline_table, default_data_dir, reference_counts, reference_table
+    from .harness import (
+        ROBOTTASKS,
+        baseline_table,
+        default_data_dir,
+        reference_counts,
+        reference_table,
+    )
 
     if args.jobs < 1:
         parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
@@ -29,7 +35,11 @@ def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     if args.references:
         if data is None:
             parser.error("--references needs the external data sets (--data DIR)")
-        print(reference_table(reference_counts(data, seed=args.seed, names=args.sets)))
+        names = [n for n in args.sets if n != ROBOTTASKS]
+        if not names:
+            parser.error(f"--references: expected a 2-D external data set in --sets, got "
+                         f"{' '.join(args.sets)}")
+        print(reference_table(reference_counts(data, seed=args.seed, names=names)))
         return 0
     executor = None
     if args.jobs > 1:
@@ -54,6 +64,9 @@ def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
 
 def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     from .external import DATA_SETS
+    from .harness import ROBOTTASKS
+
+    sets = (*DATA_SETS, ROBOTTASKS)
 
     parser = argparse.ArgumentParser(
         prog="python -m rpdhmm.experiments",
@@ -77,8 +90,9 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         help="folder with the external data sets (default: $RPDHMM_SHARED/data or ../shared/data)")
     base.add_argument("--seed", type=int_argument, default=0,
                       help="distractor and demonstrator seed (default 0)")
-    base.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
-                      help="external data sets to run")
+    base.add_argument("--sets", nargs="+", choices=sets, default=list(sets),
+                      help=f"external data sets to run ({ROBOTTASKS}: the 3-D pose table of "
+                           "the clfd RoboTasks tasks)")
     base.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
     base.add_argument("--jobs", type=int_argument, default=1,
                       help="processes for the leave-one-out folds (default 1: all in this process)")

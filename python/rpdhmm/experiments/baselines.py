@@ -11,6 +11,10 @@ leave-one-out evaluation of :mod:`rpdhmm.experiments.harness`.
 * :class:`TPGMMMethod`, :class:`DMPMethod`, :class:`MeanMethod` -- the peers
   behind one interface (:class:`GivenFrameMethod`): ``fit(demos,
   references)`` then ``generate(scene, trajector, reference, n_frames)``.
+  All three work for m = 2 and m = 3.
+* :class:`CartesianDMPMethod` -- ``movement_primitives.dmp.CartesianDMP``
+  (position and orientation, m = 3) in the reference frame; besides
+  ``generate`` it has ``generate_pose`` for a pose path.
 
 Frames given to the peers
 -------------------------
@@ -65,10 +69,12 @@ from ..frames import Frame, make_frame, to_intrinsic, to_world
 __all__ = [
     "REFERENCE_TYPES",
     "TPGMM",
+    "CartesianDMPMethod",
     "DMPMethod",
     "GivenFrameMethod",
     "MeanMethod",
     "MissingDependencyError",
+    "Pose",
     "TPGMMMethod",
     "gmr",
     "peer_frames",
@@ -475,6 +481,15 @@ def time_normalised_mean(
 # --------------------------------------------------------------------------- the common interface
 
 
+class Pose:
+    """A generated pose path: ``trajectory`` (T, m) positions and
+    ``orientation`` (T, 4) unit quaternions, or ``None`` (positions only)."""
+
+    def __init__(self, trajectory: Any, orientation: Any = None) -> None:
+        self.trajectory = np.asarray(trajectory, dtype=float)
+        self.orientation = None if orientation is None else np.asarray(orientation, dtype=float)
+
+
 @runtime_checkable
 class GivenFrameMethod(Protocol):
     """What the leave-one-out harness needs from a method.
@@ -716,3 +731,139 @@ class DMPMethod(_GivenFrame):
         t, y = self.dmp_.open_loop()
         y = np.asarray(y)[np.asarray(t) <= 1.0 + 0.5 / (self.n_samples_ - 1)]
         return to_world(resample(y, n), ref)
+
+
+def _import_cartesian_dmp():
+    try:
+        from movement_primitives.dmp import CartesianDMP
+    except ImportError as err:
+        raise MissingDependencyError(
+            "CartesianDMPMethod needs movement_primitives and pytransform3d: "
+            f"pip install movement_primitives pytransform3d ({err})"
+        ) from err
+    return CartesianDMP
+
+
+def _continuous(q: np.ndarray) -> np.ndarray:
+    """Quaternions (T, 4) with signs flipped so that neighbours have a
+    non-negative dot product (the double cover made continuous in time)."""
+    out = np.array(q, dtype=float)
+    for t in range(1, len(out)):
+        if float(np.dot(out[t], out[t - 1])) < 0.0:
+            out[t] = -out[t]
+    return out
+
+
+class CartesianDMPMethod(_GivenFrame):
+    """A Cartesian DMP (``movement_primitives.dmp.CartesianDMP``: position
+    and unit quaternion) learned on the time-normalised mean pose of the
+    demonstrations in the reference frame (m = 3 only).
+
+    Positions as :class:`DMPMethod`; orientations are taken relative to the
+    reference frame (:func:`rpdhmm.orientation.orientation_to_frame`),
+    averaged per normalised time step (Karcher mean) and made continuous in
+    sign.  For a new scene the DMP starts at the trajector's position and the
+    given start orientation and ends at the training demonstrations' mean goal
+    pose, all in the new reference frame, and is moved back to the world.
+
+    The orientations come from ``Demonstration.orientation`` when every
+    demonstration has one, else from :meth:`fit_orientations` (one (T, 4)
+    array per demonstration, called after :meth:`fit`).  ``n_weights`` per
+    dimension (default 50).  Needs ``pip install movement_primitives
+    pytransform3d`` (:class:`MissingDependencyError` otherwise).
+    """
+
+    name = "CartesianDMP"
+
+    def __init__(self, n_weights: int = 50, *, reference_type: str = "C2") -> None:
+        super().__init__(reference_type)
+        self.n_weights = check_positive_int(n_weights, "CartesianDMPMethod", "n_weights")
+        _import_cartesian_dmp()
+
+    def fit(self, demos: Sequence[Demonstration],
+            references: Sequence[str] | None) -> CartesianDMPMethod:
+        demos, points = self._check_fit(demos, references)
+        if demos[0].m != 3:
+            fail(self._fn("fit"), "demos", "m = 3 demonstrations (a pose in 3-D)",
+                 f"m = {demos[0].m}")
+        self._frames = [peer_frames(d.x0, p, self.reference_type)[1]
+                        for d, p in zip(demos, points)]
+        self._lengths = [d.T for d in demos]
+        self.mean_ = time_normalised_mean(self._local_trajectories(demos, points, 1))
+        self.dim_ = 3
+        self.__dict__.pop("dmp_", None)
+        quats = [getattr(d, "orientation", None) for d in demos]
+        if all(q is not None for q in quats):
+            self.fit_orientations(quats)
+        return self
+
+    def fit_orientations(self, orientations: Sequence[Any]) -> CartesianDMPMethod:
+        """Learn the orientation part from one (T_n, 4) quaternion array per
+        training demonstration (in the order given to :meth:`fit`)."""
+        from ..orientation import as_quaternions, karcher_mean, orientation_to_frame
+
+        fn = self._fn("fit_orientations")
+        if not hasattr(self, "_frames"):
+            fail(fn, "self", "a fitted CartesianDMPMethod (call fit first)", "an unfitted one")
+        if isinstance(orientations, (str, bytes)) or not isinstance(orientations, Sequence) \
+                or len(orientations) != len(self._frames):
+            fail(fn, "orientations", f"{len(self._frames)} quaternion arrays (one per "
+                 "demonstration)", _describe(orientations))
+        n = self.mean_.shape[0]
+        local = []
+        for k, (q, frame, T) in enumerate(zip(orientations, self._frames, self._lengths)):
+            q = as_quaternions(q, fn, f"orientations[{k}]")
+            if q.shape != (T, 4):
+                fail(fn, f"orientations[{k}]", f"shape ({T}, 4) like its trajectory",
+                     f"shape {q.shape}")
+            rel = _continuous(orientation_to_frame(q, frame))
+            idx = np.rint(np.linspace(0.0, T - 1, n)).astype(int)
+            local.append(rel[idx])
+        stack = np.array(local)  # (N, n, 4)
+        mean_q = _continuous(np.array([karcher_mean(stack[:, t]) for t in range(n)]))
+        CartesianDMP = _import_cartesian_dmp()
+        t = np.linspace(0.0, 1.0, n)
+        dmp = CartesianDMP(execution_time=1.0, dt=1.0 / (n - 1),
+                           n_weights_per_dim=self.n_weights)
+        dmp.imitate(t, np.hstack([self.mean_, mean_q]))
+        self.dmp_ = dmp
+        self.start_orientation_ = mean_q[0].copy()
+        self.goal_ = np.concatenate([self.mean_[-1], mean_q[-1]])
+        self.n_samples_ = n
+        return self
+
+    def generate_pose(self, scene: Scene, trajector: str, reference: str | None, n_frames: int,
+                      start_orientation: Any = None):
+        """The pose path for a new scene: an object with ``trajectory``
+        (n_frames, 3) and ``orientation`` (n_frames, 4).  ``start_orientation``
+        is the trajector's current orientation (world); ``None`` starts from
+        the training demonstrations' mean start orientation."""
+        from ..orientation import as_quaternions, orientation_to_frame, orientation_to_world
+
+        fn = self._fn("generate_pose")
+        x_first, (_, ref), n = self._scene_frames(scene, trajector, reference, n_frames)
+        if not hasattr(self, "dmp_"):
+            fail(fn, "self", "orientations to learn from (Demonstration.orientation or "
+                 "fit_orientations)", "none")
+        if start_orientation is None:
+            q0 = self.start_orientation_
+        else:
+            q0 = orientation_to_frame(as_quaternions(start_orientation, fn, "start_orientation"),
+                                      ref)
+            if float(np.dot(q0, self.start_orientation_)) < 0.0:
+                q0 = -q0
+        self.dmp_.configure(start_y=np.concatenate([to_intrinsic(x_first, ref), q0]),
+                            goal_y=self.goal_)
+        t, y = self.dmp_.open_loop()
+        y = np.asarray(y)[np.asarray(t) <= 1.0 + 0.5 / (self.n_samples_ - 1)]
+        idx = np.linspace(0.0, len(y) - 1, n)
+        pos = resample(y[:, :3], n)
+        quat = y[np.rint(idx).astype(int), 3:]
+        quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+        return Pose(to_world(pos, ref), orientation_to_world(quat, ref))
+
+    def generate(
+        self, scene: Scene, trajector: str, reference: str | None, n_frames: int
+    ) -> np.ndarray:
+        return self.generate_pose(scene, trajector, reference, n_frames).trajectory
+

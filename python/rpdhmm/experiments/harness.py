@@ -40,18 +40,28 @@ import numpy as np
 from .._validation import _describe, fail
 from ..data import Demonstration, GroundTruth
 from ..evaluation import generation_error
-from .baselines import DMPMethod, MeanMethod, MissingDependencyError, TPGMMMethod
+from .baselines import (
+    CartesianDMPMethod,
+    DMPMethod,
+    MeanMethod,
+    MissingDependencyError,
+    Pose,
+    TPGMMMethod,
+)
 from .demonstrator import VERBS, Experiment, make_experiment
 from .external import DATA_SETS, PLACEMENTS, load_external
 
 __all__ = [
     "DEFAULT_PEERS",
+    "DEFAULT_POSE_PEERS",
+    "ROBOTTASKS",
     "EvaluationResult",
     "baseline_table",
     "default_data_dir",
     "demonstrator_experiment",
     "external_leave_one_out",
     "leave_one_out",
+    "pose_table",
     "reference_counts",
     "reference_table",
     "train_and_test",
@@ -63,6 +73,14 @@ DEFAULT_PEERS: Mapping[str, Callable[[], Any]] = {
     "DMP": DMPMethod,
     "mean": MeanMethod,
 }
+#: The given-frame peers of the 3-D pose table (RoboTasks).
+DEFAULT_POSE_PEERS: Mapping[str, Callable[[], Any]] = {
+    "TP-GMM": TPGMMMethod,
+    "CartesianDMP": CartesianDMPMethod,
+    "mean": MeanMethod,
+}
+#: The name that selects the clfd RoboTasks rows in :func:`baseline_table`.
+ROBOTTASKS = "robottasks"
 _GENERATION_REFERENCES = ("true", "none")
 
 
@@ -104,16 +122,27 @@ class RpdhmmMethod:
             fail("RpdhmmMethod.chosen_references", "self", "a fitted method", "an unfitted one")
         return list(self._report.references)
 
-    def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
+    def _generated(self, scene, trajector: str, reference: str | None, fn: str):
         from .paper import REFERENCE_FREE_FALLBACK
 
         if self._model is None:
-            fail("RpdhmmMethod.generate", "self", "a fitted method", "an unfitted one")
+            fail(fn, "self", "a fitted method", "an unfitted one")
         if reference is None or reference not in scene.objects:
             reference = REFERENCE_FREE_FALLBACK.get(self._model.type, reference)
-        out = self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
-                                   pin=self.pin, start_frame=self.start_frame)
-        return out.trajectory
+        return self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
+                                    pin=self.pin, start_frame=self.start_frame)
+
+    def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
+        return self._generated(scene, trajector, reference, "RpdhmmMethod.generate").trajectory
+
+    def generate_pose(self, scene, trajector: str, reference: str | None, n_frames: int,
+                      start_orientation=None) -> Pose:
+        """The generated pose path: the positions and, when the model's
+        generation result carries one, its ``orientation`` (T, 4); else
+        ``None``.  ``start_orientation`` is the trajector's current orientation;
+        the model does not use it yet."""
+        out = self._generated(scene, trajector, reference, "RpdhmmMethod.generate_pose")
+        return Pose(out.trajectory, getattr(out, "orientation", None))
 
 
 @dataclass(frozen=True)
@@ -145,6 +174,7 @@ def _new_method(method: Any) -> Any:
         if not callable(method):
             fail(
                 "leave_one_out",
+    "pose_table",
                 "method",
                 "a method class, a factory or an unfitted method",
                 _describe(method),
@@ -417,6 +447,19 @@ DEFAULT_ESTIMATORS: Mapping[str, Callable[[], Any]] = {
 }
 
 
+def _usable(peers: Mapping[str, Any], notes: list[str]) -> dict[str, Any]:
+    """The peers whose dependencies are installed; a note for each other."""
+    usable = {}
+    for col, method in peers.items():
+        try:
+            _new_method(method)
+        except MissingDependencyError as err:
+            notes.append(f"{col} not run: {err}")
+            continue
+        usable[col] = method
+    return usable
+
+
 def baseline_table(
     data_dir: str | Path | None = None,
     *,
@@ -434,20 +477,14 @@ def baseline_table(
     D and the fraction of training demonstrations whose chosen reference is
     the true one, for the easy and the hard placement.  Without estimators
     an empty ``rpdhmm`` slot is printed.  External data sets are skipped when
-    ``data_dir`` is None.  ``executor`` runs the leave-one-out folds
+    ``data_dir`` is None.  The name :data:`ROBOTTASKS` in ``names`` adds the
+    3-D pose table of the clfd RoboTasks tasks below (:func:`pose_table`, with
+    the same estimators).  ``executor`` runs the leave-one-out folds
     (:func:`leave_one_out`).
     """
     start = time.perf_counter()
-    peers = dict(DEFAULT_PEERS if peers is None else peers)
-    notes = []
-    usable = {}
-    for col, method in peers.items():
-        try:
-            _new_method(method)
-        except MissingDependencyError as err:
-            notes.append(f"{col} not run: {err}")
-            continue
-        usable[col] = method
+    notes: list[str] = []
+    usable = _usable(DEFAULT_PEERS if peers is None else peers, notes)
     est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
     slot_names = list(est) if est else ["rpdhmm"]
     header = ["data set / verb", "L", *usable]
@@ -461,6 +498,8 @@ def baseline_table(
         acc = " / ".join(_pct(r.reference_accuracy if r else None) for r in results)
         return [ds, acc]
 
+    pose = ROBOTTASKS in names
+    names = [n for n in names if n != ROBOTTASKS]
     if data_dir is not None:
         for name in names:
             sets = {p: load_external(name, data_dir, placement=p, seed=seed) for p in PLACEMENTS}
@@ -513,6 +552,96 @@ def baseline_table(
         "peer). Demonstrator: TA-9 -> RA-5 per verb, true landmark ('x0' for C3 verbs). "
         f"Seed {seed}; {time.perf_counter() - start:.1f} s. The last column: "
         f"{slot_names[0]}'s D (easy placement) relative to the best peer of the row.",
+    )
+    text = "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    if not pose:
+        return text
+    if data_dir is None:
+        return text + f"- {ROBOTTASKS} not run: no data folder\n"
+    table3d = pose_table(data_dir, seed=seed, estimators=est, executor=executor)
+    return table3d if not rows else text + "\n" + table3d
+
+
+def _pose_cells(results: Sequence[Any], what: str, fmt: Callable[[Any], str]) -> str:
+    return " / ".join(fmt(getattr(r, what)) for r in results)
+
+
+def pose_table(
+    data_dir: str | Path,
+    *,
+    seed: int = 0,
+    peers: Mapping[str, Any] | None = None,
+    estimators: Mapping[str, Any] | None = None,
+    tasks: Sequence[str] | None = None,
+    executor: Any = None,
+) -> str:
+    """The 3-D pose table as markdown: rows = clfd RoboTasks task
+    (:mod:`rpdhmm.experiments.robottasks`, leave-one-out), columns = the
+    given-frame ``peers`` (default :data:`DEFAULT_POSE_PEERS`; mean position
+    error D in mm, and the mean orientation error θ in degrees for a peer that
+    generates orientation) and, for every method of ``estimators`` (default
+    :data:`DEFAULT_ESTIMATORS`), D, θ ("—" while it generates positions only)
+    and the share of training demonstrations whose chosen reference is the
+    true one, for the easy and the hard placement.  The last columns: the
+    first estimator's D and θ (easy) relative to the best peer of the row."""
+    from .robottasks import TASKS, load_robottask, pose_leave_one_out
+
+    start = time.perf_counter()
+    notes: list[str] = []
+    usable = _usable(DEFAULT_POSE_PEERS if peers is None else peers, notes)
+    est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
+    tasks = list(TASKS if tasks is None else tasks)
+    peer_res: dict[str, dict[str, Any]] = {}
+    est_res: dict[str, dict[str, list[Any]]] = {}
+    sizes = {}
+    for task in tasks:
+        sets = {p: load_robottask(task, data_dir, placement=p, seed=seed) for p in PLACEMENTS}
+        sizes[task] = len(sets["easy"])
+        peer_res[task] = {col: pose_leave_one_out(sets["easy"], m, executor=executor)
+                          for col, m in usable.items()}
+        est_res[task] = {e: [pose_leave_one_out(sets[p], m, executor=executor)
+                             for p in PLACEMENTS] for e, m in est.items()}
+    oriented = [col for col in usable
+                if any(peer_res[t][col].orientation is not None for t in tasks)]
+    header = ["task", "L"]
+    for col in usable:
+        header.append(f"{col} D")
+        if col in oriented:
+            header.append(f"{col} θ")
+    for e in est:
+        header += [f"{e} D (easy / hard)", f"{e} θ (easy / hard)",
+                   f"{e} true ref. (easy / hard)"]
+    first = next(iter(est), None)
+    if first is not None:
+        header += [f"{first} D vs best peer", f"{first} θ vs best peer"]
+    rows = []
+    for task in tasks:
+        row = [task, str(sizes[task])]
+        for col in usable:
+            r = peer_res[task][col]
+            row.append(_cell(r.position))
+            if col in oriented:
+                row.append(_cell(r.orientation))
+        for e in est:
+            rs = est_res[task][e]
+            row += [_pose_cells(rs, "position", _cell), _pose_cells(rs, "orientation", _cell),
+                    _pose_cells(rs, "reference_accuracy", _pct)]
+        if first is not None:
+            ours = est_res[task][first][0]
+            row += [_versus(ours.position, [r.position for r in peer_res[task].values()]),
+                    _versus(ours.orientation,
+                            [r.orientation for r in peer_res[task].values()])]
+        rows.append(row)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    notes.insert(
+        0,
+        "clfd RoboTasks, 3-D: leave-one-out over the L demonstrations of each task (112 frames, "
+        "mm). D = position error (eq. 16 in 3-D), mm; θ = mean geodesic orientation error, "
+        "degrees; both the mean over held-out demonstrations. Peers given the true reference "
+        "(start frame + reference frame, C2 axes; CartesianDMP also the start orientation) on "
+        "the easy placement. — : the method generates no orientation. "
+        f"Seed {seed}; {time.perf_counter() - start:.1f} s.",
     )
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 

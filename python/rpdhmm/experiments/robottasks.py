@@ -1,0 +1,467 @@
+"""The clfd RoboTasks data set made into 3-D rpdhmm scenes, and its
+leave-one-out evaluation with position and orientation.
+
+RoboTasks (Auddy et al., "Continual Learning from Demonstration of Robotics
+Skills"; MIT licence) holds 4 tasks (:data:`TASKS`) of 9 kinesthetic
+demonstrations on a Franka Panda, 1000 samples each, columns
+``px py pz qw qx qy qz`` (end-effector position, then a unit quaternion,
+scalar first).  It is read from a folder outside the repository
+(``clfd_robottasks/<task>.npy`` under the data folder, as the 2-D sets of
+:mod:`rpdhmm.experiments.external`).  Every demonstration becomes a
+:class:`rpdhmm.data.Demonstration` with m = 3: the end effector is the
+trajector (id :data:`TRAJECTOR`), the end pose's position is the object
+``"target"``, and distractors are added, so that a learner has to find which
+object the motion refers to.  The quaternions are kept beside it
+(:attr:`RoboTaskSet.orientations`), for the orientation error.
+
+Sampling and units
+------------------
+* Every :data:`STRIDE`-th sample is kept (samples 0, 9, ..., 999): 112 frames
+  per demonstration, both ends exact, the recorded values unchanged (no
+  interpolation, so the quaternions stay unit and recorded).  112 frames is of
+  the order of the paper's trajectories and of the 2-D external sets
+  (72-219), and keeps a learning fold to seconds.
+* The recorded positions (about -58 .. 68) are read as centimetres in the
+  robot's base frame (x 33-68 in front of the base, z 15-56 above it, paths of
+  55-105: a table-top workspace of the Panda) and scaled by :data:`SCALE` to
+  millimetres, so every error is in mm.  z is up, the world vertical of the C2
+  frame (:mod:`rpdhmm.frames`).
+
+Placing the task
+----------------
+In the recording every demonstration of a task ends on the same point (the
+object stood still), so a landmark at a fixed world position would be
+indistinguishable from the workspace centre (C4) or from the start.  Each
+demonstration is therefore placed as if its objects stood elsewhere on the
+table: the whole demonstration (positions and orientations) is turned about
+the vertical through its end point by a yaw uniform in
+± :data:`YAW_RANGE` degrees and shifted horizontally by up to
+:data:`SHIFT_RANGE` mm in x and y, deterministic per
+``(seed, task, demonstration)``.  A rigid motion keeps the demonstration a
+real one; only its placement changes.
+
+Scenes
+------
+* The workspace centre (``x_center`` of eq. 7) is the centre of the bounding
+  box of every trajectory of the placed task.
+* ``"easy"``: 2 or 3 distractors uniformly in the bounding box of the scene's
+  trajectory grown by :data:`BOX_MARGIN` mm on every side, each at least
+  :data:`EASY_CLEARANCE` mm from every trajectory point, from the target and
+  from the other distractors.
+* ``"hard"``: the easy scene plus one distractor at :data:`NEAR_RADIUS`
+  (30-70 mm) from the target in a uniformly random 3-D direction, at least
+  :data:`NEAR_PATH_GAP` mm from every trajectory point.
+* Deterministic per ``(seed, task, demonstration)``; the object order is
+  shuffled.
+
+Ground truth
+------------
+The reference is ``"target"``; its type is :data:`NATURAL_FRAME`, the frame at
+the target in which the time-normalised demonstrations spread least
+(:func:`rpdhmm.experiments.external.frame_spread`, measured on the data): C2,
+whose first axis points from the target to the start and whose second is the
+vertical, follows the task's yaw, which the camera axes of C1 do not.
+
+Evaluation
+----------
+:func:`pose_leave_one_out`: fit on 8 demonstrations, generate for the held-out
+scene, measure the position error D (eq. 16 in 3-D, mm) and, for a method that
+generates orientation, the mean geodesic angle to the held-out orientations
+(degrees, :func:`rpdhmm.orientation.angle_between`, after resampling on
+normalised time).  A method's ``generate`` may return an array of positions or
+an object with ``trajectory`` and, optionally, ``orientation`` (T, 4); a
+method with ``generate_pose(scene, trajector, reference, n_frames,
+start_orientation)`` gets the held-out demonstration's first orientation, as it
+gets the trajector's first position from the scene.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from .._validation import fail
+from ..data import Demonstration, GroundTruth, Scene
+from ..evaluation import generation_error
+from ..orientation import angle_between, as_quaternions, exp_map, inverse, log_map, multiply
+from .baselines import Pose
+from .external import PLACEMENTS
+
+__all__ = [
+    "BOX_MARGIN",
+    "DATA_FOLDER",
+    "EASY_CLEARANCE",
+    "NATURAL_FRAME",
+    "NEAR_PATH_GAP",
+    "NEAR_RADIUS",
+    "SCALE",
+    "SHIFT_RANGE",
+    "STRIDE",
+    "TARGET",
+    "TASKS",
+    "TRAJECTOR",
+    "YAW_RANGE",
+    "Pose",
+    "PoseResult",
+    "RoboTaskSet",
+    "load_robottask",
+    "make_robottask",
+    "orientation_error",
+    "place_distractors_3d",
+    "pose_leave_one_out",
+    "read_robottask",
+    "resample_orientations",
+]
+
+#: The four tasks, in the data set's order.
+TASKS = ("openbox", "bottle2shelf", "platestandingtolying", "pouring")
+#: The folder under the data folder.
+DATA_FOLDER = "clfd_robottasks"
+#: The ids of the target object and of the trajector in every scene.
+TARGET = "target"
+TRAJECTOR = "hand"
+#: Every STRIDE-th recorded sample is kept (module docstring).
+STRIDE = 9
+#: Recorded unit (cm) to mm.
+SCALE = 10.0
+#: Largest yaw of a placed task, degrees; largest horizontal shift, mm.
+YAW_RANGE = 90.0
+SHIFT_RANGE = 150.0
+#: The distractor box grows the trajectory's bounding box by this, mm.
+BOX_MARGIN = 100.0
+#: Easy distractors keep this far from the path, the target and each other, mm.
+EASY_CLEARANCE = 80.0
+#: Range of the hard distractor's distance from the target, mm.
+NEAR_RADIUS = (30.0, 70.0)
+#: The hard distractor keeps this far from every trajectory point, mm.
+NEAR_PATH_GAP = 20.0
+_NEAR_OBJECT_GAP = 40.0
+_ATTEMPTS = 5000
+#: Intrinsic-frame type of the ground truth per task (module docstring).
+NATURAL_FRAME: Mapping[str, str] = MappingProxyType({t: "C2" for t in TASKS})
+_TASK_CODES = {name: 100 + k for k, name in enumerate(TASKS)}
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_robottask(name: str, data_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Task ``name``'s recorded positions (9, 1000, 3, cm) and quaternions
+    (9, 1000, 4), from ``data_dir/clfd_robottasks/<name>.npy``."""
+    if name not in TASKS:
+        fail("read_robottask", "name", f"one of {TASKS}", repr(name))
+    root = Path(data_dir)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: not a directory (expected the shared data folder)")
+    path = root / DATA_FOLDER / f"{name}.npy"
+    arr = np.load(path)
+    if arr.ndim != 3 or arr.shape[2] != 7 or arr.shape[1] < 2:
+        raise ValueError(f"{path}: expected an array (demos, samples, 7), got shape {arr.shape}")
+    return np.array(arr[..., :3], dtype=float), np.array(arr[..., 3:], dtype=float)
+
+
+# --------------------------------------------------------------------------- placing
+
+
+def _yaw_matrix(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _place_task(positions: np.ndarray, quats: np.ndarray, rng: np.random.Generator):
+    """Turn a demonstration about the vertical through its end and shift it
+    (module docstring); returns positions, quaternions, yaw (rad), shift."""
+    yaw = math.radians(rng.uniform(-YAW_RANGE, YAW_RANGE))
+    shift = np.array([rng.uniform(-SHIFT_RANGE, SHIFT_RANGE),
+                      rng.uniform(-SHIFT_RANGE, SHIFT_RANGE), 0.0])
+    end = positions[-1]
+    pos = (positions - end) @ _yaw_matrix(yaw).T + end + shift
+    q_yaw = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    return pos, multiply(q_yaw, quats), yaw, shift
+
+
+def _min_dist(p: np.ndarray, points: np.ndarray) -> float:
+    if len(points) == 0:
+        return math.inf
+    return float(np.min(np.linalg.norm(points - p, axis=1)))
+
+
+def place_distractors_3d(
+    trajectory: np.ndarray,
+    target: np.ndarray,
+    placement: str,
+    easy_rng: np.random.Generator,
+    near_rng: np.random.Generator,
+) -> list[np.ndarray]:
+    """Distractor positions (mm) for one 3-D scene (module docstring).
+
+    The easy distractors come from ``easy_rng`` alone and the hard one from
+    ``near_rng``, so a hard scene is its easy scene plus one object.  Raises
+    ``RuntimeError`` when no placement is found.
+    """
+    if placement not in PLACEMENTS:
+        fail("place_distractors_3d", "placement", f"one of {PLACEMENTS}", repr(placement))
+    traj = np.asarray(trajectory, dtype=float)
+    tgt = np.asarray(target, dtype=float)
+    lo = traj.min(axis=0) - BOX_MARGIN
+    hi = traj.max(axis=0) + BOX_MARGIN
+    count = int(easy_rng.integers(2, 4))
+    placed: list[np.ndarray] = []
+    for _ in range(_ATTEMPTS):
+        if len(placed) == count:
+            break
+        q = easy_rng.uniform(lo, hi)
+        if (
+            _min_dist(q, traj) >= EASY_CLEARANCE
+            and np.linalg.norm(q - tgt) >= EASY_CLEARANCE
+            and _min_dist(q, np.array(placed).reshape(-1, 3)) >= EASY_CLEARANCE
+        ):
+            placed.append(q)
+    if len(placed) < count:
+        raise RuntimeError(
+            f"place_distractors_3d: found room for {len(placed)} of {count} easy distractors"
+        )
+    if placement == "easy":
+        return placed
+    r_lo, r_hi = NEAR_RADIUS
+    for _ in range(_ATTEMPTS):
+        direction = near_rng.normal(size=3)
+        direction /= max(float(np.linalg.norm(direction)), 1e-12)
+        q = tgt + near_rng.uniform(r_lo, r_hi) * direction
+        if _min_dist(q, traj) >= NEAR_PATH_GAP and _min_dist(q, np.array(placed)) >= \
+                _NEAR_OBJECT_GAP:
+            return [*placed, q]
+    raise RuntimeError("place_distractors_3d: found no room for the distractor near the target")
+
+
+# --------------------------------------------------------------------------- scenes
+
+
+@dataclass(frozen=True, eq=False)
+class RoboTaskSet:
+    """One RoboTasks task made into 3-D scenes.
+
+    ``demonstrations`` in recorded order (ids ``<task>-NN``, m = 3, mm),
+    ``orientations`` their quaternions (T, 4) by id, ``truth`` their
+    :class:`GroundTruth` (reference ``"target"``, type ``NATURAL_FRAME``),
+    ``yaws`` (radians) and ``shifts`` (mm) how each was placed
+    (module docstring).
+    """
+
+    name: str
+    placement: str
+    seed: int
+    demonstrations: tuple[Demonstration, ...]
+    orientations: Mapping[str, np.ndarray]
+    truth: Mapping[str, GroundTruth]
+    yaws: tuple[float, ...]
+    shifts: tuple[tuple[float, float, float], ...]
+
+    def references(self) -> list[str]:
+        """The true reference of every demonstration, in order."""
+        return [self.truth[d.id].reference for d in self.demonstrations]  # type: ignore[index]
+
+    def __len__(self) -> int:
+        return len(self.demonstrations)
+
+
+def make_robottask(
+    name: str,
+    positions: Any,
+    quaternions: Any,
+    *,
+    placement: str = "easy",
+    seed: int = 0,
+) -> RoboTaskSet:
+    """Subsample, scale and place task ``name``'s recorded ``positions``
+    (N, S, 3, cm) and ``quaternions`` (N, S, 4), and add distractors
+    (module docstring)."""
+    fn = "make_robottask"
+    if name not in TASKS:
+        fail(fn, "name", f"one of {TASKS}", repr(name))
+    if placement not in PLACEMENTS:
+        fail(fn, "placement", f"one of {PLACEMENTS}", repr(placement))
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        fail(fn, "seed", "an integer >= 0", repr(seed))
+    pos = np.asarray(positions, dtype=float)
+    quat = np.asarray(quaternions, dtype=float)
+    if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[0] < 1 or pos.shape[1] < 2:
+        fail(fn, "positions", "an (N >= 1, samples >= 2, 3) array", f"shape {pos.shape}")
+    if quat.shape != pos.shape[:2] + (4,):
+        fail(fn, "quaternions", f"shape {pos.shape[:2] + (4,)} (one per position)",
+             f"shape {quat.shape}")
+    keep = np.arange(0, pos.shape[1], STRIDE)
+    if keep[-1] != pos.shape[1] - 1:
+        keep = np.append(keep, pos.shape[1] - 1)
+    placed = []
+    for k in range(pos.shape[0]):
+        seq = np.random.SeedSequence([int(seed), _TASK_CODES[name], k])
+        place_seq, easy_seq, near_seq, order_seq = seq.spawn(4)
+        p, q, yaw, shift = _place_task(SCALE * pos[k, keep], quat[k, keep],
+                                       np.random.default_rng(place_seq))
+        placed.append((p, q, yaw, shift, easy_seq, near_seq, order_seq))
+    every = np.vstack([p for p, *_ in placed])
+    center = ((every.min(axis=0) + every.max(axis=0)) / 2.0).tolist()
+    demos, orientations, truth = [], {}, {}
+    for k, (p, q, _, _, easy_seq, near_seq, order_seq) in enumerate(placed):
+        target = p[-1].copy()
+        distractors = place_distractors_3d(p, target, placement, np.random.default_rng(easy_seq),
+                                           np.random.default_rng(near_seq))
+        objects = [(TARGET, target)] + [(f"obj{i + 1}", d) for i, d in enumerate(distractors)]
+        order = np.random.default_rng(order_seq).permutation(len(objects))
+        scene_objects = {objects[i][0]: objects[i][1].tolist() for i in order}
+        scene_objects[TRAJECTOR] = p[0].tolist()
+        demo_id = f"{name}-{k + 1:02d}"
+        demos.append(Demonstration(name, TRAJECTOR, p, Scene(scene_objects, center), id=demo_id))
+        orientations[demo_id] = q
+        truth[demo_id] = GroundTruth(NATURAL_FRAME[name], TARGET)
+    return RoboTaskSet(
+        name, placement, int(seed), tuple(demos), MappingProxyType(orientations),
+        MappingProxyType(truth), tuple(float(y) for _, _, y, *_ in placed),
+        tuple(tuple(float(v) for v in s) for _, _, _, s, *_ in placed),  # type: ignore[misc]
+    )
+
+
+def load_robottask(
+    name: str, data_dir: str | Path, *, placement: str = "easy", seed: int = 0
+) -> RoboTaskSet:
+    """Read task ``name`` (:data:`TASKS`) from ``data_dir`` (the folder holding
+    ``clfd_robottasks``) and make it into scenes."""
+    pos, quat = read_robottask(name, data_dir)
+    return make_robottask(name, pos, quat, placement=placement, seed=seed)
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def resample_orientations(q: Any, n_frames: int) -> np.ndarray:
+    """(T, 4) unit quaternions resampled to ``n_frames`` on normalised time
+    ``t / (T - 1)``, by slerp between neighbouring samples (the orientation's
+    counterpart of :func:`rpdhmm.evaluation.resample`)."""
+    fn = "resample_orientations"
+    q = as_quaternions(q, fn, "q")
+    if q.ndim != 2 or len(q) < 1:
+        fail(fn, "q", "a (T >= 1, 4) array", f"shape {q.shape}")
+    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
+        fail(fn, "n_frames", "an integer >= 1", repr(n_frames))
+    T = len(q)
+    if T == n_frames:
+        return q.copy()
+    if T == 1:
+        return np.repeat(q, n_frames, axis=0)
+    s = np.linspace(0.0, 1.0, n_frames) * (T - 1)
+    i = np.minimum(np.floor(s).astype(int), T - 2)
+    f = (s - i)[:, None]
+    step = log_map(multiply(inverse(q[i]), q[i + 1]))  # the shorter arc, angle in [0, pi]
+    return multiply(q[i], exp_map(f * step))
+
+
+def orientation_error(demonstrated: Any, generated: Any) -> float:
+    """The mean geodesic angle (degrees) between demonstrated orientations
+    (T, 4) and generated ones (resampled to T by slerp on normalised time)."""
+    demo = as_quaternions(demonstrated, "orientation_error", "demonstrated")
+    gen = resample_orientations(generated, demo.shape[0])
+    return float(np.degrees(np.mean(angle_between(demo, gen))))
+
+
+@dataclass(frozen=True)
+class PoseResult:
+    """The errors of one method on one task, leave-one-out.
+
+    ``position_errors[k]`` is D (eq. 16, mm) of held-out demonstration
+    ``ids[k]``; ``orientation_errors`` the mean geodesic angles (degrees), or
+    ``None`` when the method generates no orientation; ``reference_accuracy``
+    the share of training demonstrations (over all folds) whose chosen
+    reference is the true one, ``None`` for a given-frame peer.
+    """
+
+    method: str
+    ids: tuple[str, ...]
+    position_errors: np.ndarray
+    orientation_errors: np.ndarray | None
+    reference_accuracy: float | None
+    seconds: float
+
+    @property
+    def position(self) -> float:
+        """The mean position error, mm."""
+        return float(np.mean(self.position_errors))
+
+    @property
+    def orientation(self) -> float | None:
+        """The mean orientation error, degrees, or ``None``."""
+        if self.orientation_errors is None:
+            return None
+        return float(np.mean(self.orientation_errors))
+
+
+def _generate_pose(model: Any, demo: Demonstration, reference: str, start: np.ndarray) -> Pose:
+    if hasattr(model, "generate_pose"):
+        out = model.generate_pose(demo.scene, demo.trajector, reference, demo.T, start)
+    else:
+        out = model.generate(demo.scene, demo.trajector, reference, demo.T)
+    traj = getattr(out, "trajectory", out)
+    return Pose(traj, getattr(out, "orientation", None))
+
+
+def _pose_fold(method: Any, demos: list[Demonstration], truth: Mapping[str, Any],
+               orientations: Mapping[str, np.ndarray], l: int):
+    """One fold of :func:`pose_leave_one_out`: (D, angle or None, chosen
+    references or None, hits, method name)."""
+    from .harness import _fit, _method_name, _truth_reference
+
+    fn = "pose_leave_one_out"
+    held = demos[l]
+    train = demos[:l] + demos[l + 1:]
+    model, chosen, hits = _fit(method, train, truth, fn)
+    if hasattr(model, "fit_orientations"):
+        model.fit_orientations([orientations[d.id] for d in train])  # type: ignore[index]
+    quats = orientations[held.id]  # type: ignore[index]
+    pose = _generate_pose(model, held, _truth_reference(truth, held, fn), quats[0])
+    if pose.trajectory.ndim != 2 or pose.trajectory.shape[1] != 3:
+        fail(fn, "method", "generate() returning a (n_frames, 3) trajectory",
+             f"shape {pose.trajectory.shape}")
+    d = generation_error(held.trajectory, pose.trajectory)
+    theta = None if pose.orientation is None else orientation_error(quats, pose.orientation)
+    return d, theta, chosen, hits, _method_name(model)
+
+
+def pose_leave_one_out(task: RoboTaskSet, method: Any, *, executor: Any = None) -> PoseResult:
+    """For every demonstration of ``task``: fit ``method`` on the others,
+    generate for its scene (true reference, first orientation) and measure the
+    position and orientation errors (module docstring).  ``method`` as for
+    :func:`rpdhmm.experiments.harness.leave_one_out`; a method with
+    ``fit_orientations(quaternions)`` gets the training orientations after
+    ``fit``.  ``executor`` runs the folds (``None``: here, in order)."""
+    if not isinstance(task, RoboTaskSet):
+        fail("pose_leave_one_out", "task", "a RoboTaskSet", type(task).__name__, TypeError)
+    start = time.perf_counter()
+    demos = list(task.demonstrations)
+    truth, orientations = dict(task.truth), dict(task.orientations)
+    if executor is None:
+        folds = [_pose_fold(method, demos, truth, orientations, l) for l in range(len(demos))]
+    else:
+        futures = [executor.submit(_pose_fold, method, demos, truth, orientations, l)
+                   for l in range(len(demos))]
+        folds = [f.result() for f in futures]
+    hits = total = 0
+    for _, _, chosen, h, _ in folds:
+        if chosen is not None:
+            hits += h
+            total += len(chosen)
+    thetas = [f[1] for f in folds]
+    return PoseResult(
+        folds[-1][4],
+        tuple(d.id for d in demos),
+        np.array([f[0] for f in folds]),
+        None if any(t is None for t in thetas) else np.array(thetas),
+        hits / total if total else None,
+        time.perf_counter() - start,
+    )
