@@ -50,17 +50,20 @@ from .baselines import (
 )
 from .demonstrator import VERBS, Experiment, make_experiment
 from .external import DATA_SETS, PLACEMENTS, load_external
+from .robottasks import TASKS, RoboTaskSet, load_robottask, orientation_error
 
 __all__ = [
     "DEFAULT_PEERS",
     "DEFAULT_POSE_PEERS",
     "ROBOTTASKS",
     "EvaluationResult",
+    "PoseResult",
     "baseline_table",
     "default_data_dir",
     "demonstrator_experiment",
     "external_leave_one_out",
     "leave_one_out",
+    "pose_leave_one_out",
     "pose_table",
     "reference_counts",
     "reference_table",
@@ -174,6 +177,7 @@ def _new_method(method: Any) -> Any:
         if not callable(method):
             fail(
                 "leave_one_out",
+    "pose_leave_one_out",
     "pose_table",
                 "method",
                 "a method class, a factory or an unfitted method",
@@ -407,6 +411,104 @@ def external_leave_one_out(
     return out
 
 
+# --------------------------------------------------------------------------- 3-D poses
+
+
+@dataclass(frozen=True)
+class PoseResult:
+    """The errors of one method on one task, leave-one-out.
+
+    ``position_errors[k]`` is D (eq. 16, mm) of held-out demonstration
+    ``ids[k]``; ``orientation_errors`` the mean geodesic angles (degrees), or
+    ``None`` when the method generates no orientation; ``reference_accuracy``
+    the share of training demonstrations (over all folds) whose chosen
+    reference is the true one, ``None`` for a given-frame peer.
+    """
+
+    method: str
+    ids: tuple[str, ...]
+    position_errors: np.ndarray
+    orientation_errors: np.ndarray | None
+    reference_accuracy: float | None
+    seconds: float
+
+    @property
+    def position(self) -> float:
+        """The mean position error, mm."""
+        return float(np.mean(self.position_errors))
+
+    @property
+    def orientation(self) -> float | None:
+        """The mean orientation error, degrees, or ``None``."""
+        if self.orientation_errors is None:
+            return None
+        return float(np.mean(self.orientation_errors))
+
+
+def _generate_pose(model: Any, demo: Demonstration, reference: str, start: np.ndarray) -> Pose:
+    if hasattr(model, "generate_pose"):
+        out = model.generate_pose(demo.scene, demo.trajector, reference, demo.T, start)
+    else:
+        out = model.generate(demo.scene, demo.trajector, reference, demo.T)
+    traj = getattr(out, "trajectory", out)
+    return Pose(traj, getattr(out, "orientation", None))
+
+
+def _pose_fold(method: Any, demos: list[Demonstration], truth: Mapping[str, Any],
+               orientations: Mapping[str, np.ndarray], l: int):
+    """One fold of :func:`pose_leave_one_out`: (D, angle or None, chosen
+    references or None, hits, method name)."""
+    fn = "pose_leave_one_out"
+    held = demos[l]
+    train = demos[:l] + demos[l + 1:]
+    model, chosen, hits = _fit(method, train, truth, fn)
+    if hasattr(model, "fit_orientations"):
+        model.fit_orientations([orientations[d.id] for d in train])  # type: ignore[index]
+    quats = orientations[held.id]  # type: ignore[index]
+    pose = _generate_pose(model, held, _truth_reference(truth, held, fn), quats[0])
+    if pose.trajectory.ndim != 2 or pose.trajectory.shape[1] != 3:
+        fail(fn, "method", "generate() returning a (n_frames, 3) trajectory",
+             f"shape {pose.trajectory.shape}")
+    d = generation_error(held.trajectory, pose.trajectory)
+    theta = None if pose.orientation is None else orientation_error(quats, pose.orientation)
+    return d, theta, chosen, hits, _method_name(model)
+
+
+def pose_leave_one_out(task: RoboTaskSet, method: Any, *, executor: Any = None) -> PoseResult:
+    """For every demonstration of ``task``: fit ``method`` on the others,
+    generate for its scene (true reference, first orientation) and measure the
+    position and orientation errors (module docstring).  ``method`` as for
+    :func:`leave_one_out`; a method with
+    ``fit_orientations(quaternions)`` gets the training orientations after
+    ``fit``.  ``executor`` runs the folds (``None``: here, in order).  The
+    errors: :mod:`rpdhmm.experiments.robottasks` (Evaluation)."""
+    if not isinstance(task, RoboTaskSet):
+        fail("pose_leave_one_out", "task", "a RoboTaskSet", type(task).__name__, TypeError)
+    start = time.perf_counter()
+    demos = list(task.demonstrations)
+    truth, orientations = dict(task.truth), dict(task.orientations)
+    if executor is None:
+        folds = [_pose_fold(method, demos, truth, orientations, l) for l in range(len(demos))]
+    else:
+        futures = [executor.submit(_pose_fold, method, demos, truth, orientations, l)
+                   for l in range(len(demos))]
+        folds = [f.result() for f in futures]
+    hits = total = 0
+    for _, _, chosen, h, _ in folds:
+        if chosen is not None:
+            hits += h
+            total += len(chosen)
+    thetas = [f[1] for f in folds]
+    return PoseResult(
+        folds[-1][4],
+        tuple(d.id for d in demos),
+        np.array([f[0] for f in folds]),
+        None if any(t is None for t in thetas) else np.array(thetas),
+        hits / total if total else None,
+        time.perf_counter() - start,
+    )
+
+
 # --------------------------------------------------------------------------- the table
 
 
@@ -469,6 +571,7 @@ def baseline_table(
     names: Sequence[str] = DATA_SETS,
     include_demonstrator: bool = True,
     executor: Any = None,
+    pose_peers: Mapping[str, Any] | None = None,
 ) -> str:
     """The baseline table as markdown: rows = external data set (leave-one-out)
     and demonstrator verb (TA-9 -> RA-5), columns = the given-frame ``peers``
@@ -479,7 +582,8 @@ def baseline_table(
     an empty ``rpdhmm`` slot is printed.  External data sets are skipped when
     ``data_dir`` is None.  The name :data:`ROBOTTASKS` in ``names`` adds the
     3-D pose table of the clfd RoboTasks tasks below (:func:`pose_table`, with
-    the same estimators).  ``executor`` runs the leave-one-out folds
+    the same estimators and the peers ``pose_peers``, default
+    :data:`DEFAULT_POSE_PEERS`).  ``executor`` runs the leave-one-out folds
     (:func:`leave_one_out`).
     """
     start = time.perf_counter()
@@ -558,7 +662,8 @@ def baseline_table(
         return text
     if data_dir is None:
         return text + f"- {ROBOTTASKS} not run: no data folder\n"
-    table3d = pose_table(data_dir, seed=seed, estimators=est, executor=executor)
+    table3d = pose_table(data_dir, seed=seed, peers=pose_peers, estimators=est,
+                         executor=executor)
     return table3d if not rows else text + "\n" + table3d
 
 
@@ -584,8 +689,6 @@ def pose_table(
     and the share of training demonstrations whose chosen reference is the
     true one, for the easy and the hard placement.  The last columns: the
     first estimator's D and θ (easy) relative to the best peer of the row."""
-    from .robottasks import TASKS, load_robottask, pose_leave_one_out
-
     start = time.perf_counter()
     notes: list[str] = []
     usable = _usable(DEFAULT_POSE_PEERS if peers is None else peers, notes)

@@ -64,21 +64,21 @@ vertical, follows the task's yaw, which the camera axes of C1 do not.
 
 Evaluation
 ----------
-:func:`pose_leave_one_out`: fit on 8 demonstrations, generate for the held-out
-scene, measure the position error D (eq. 16 in 3-D, mm) and, for a method that
-generates orientation, the mean geodesic angle to the held-out orientations
-(degrees, :func:`rpdhmm.orientation.angle_between`, after resampling on
-normalised time).  A method's ``generate`` may return an array of positions or
-an object with ``trajectory`` and, optionally, ``orientation`` (T, 4); a
-method with ``generate_pose(scene, trajector, reference, n_frames,
-start_orientation)`` gets the held-out demonstration's first orientation, as it
-gets the trajector's first position from the scene.
+:func:`rpdhmm.experiments.harness.pose_leave_one_out`: fit on 8
+demonstrations, generate for the held-out scene, measure the position error D
+(eq. 16 in 3-D, mm) and, for a method that generates orientation, the mean
+geodesic angle to the held-out orientations (degrees,
+:func:`orientation_error`: :func:`rpdhmm.orientation.angle_between` after
+resampling on normalised time by slerp).  A method's ``generate`` may return an
+array of positions or an object with ``trajectory`` and, optionally,
+``orientation`` (T, 4); a method with ``generate_pose(scene, trajector,
+reference, n_frames, start_orientation)`` gets the held-out demonstration's
+first orientation, as it gets the trajector's first position from the scene.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,9 +89,7 @@ import numpy as np
 
 from .._validation import fail
 from ..data import Demonstration, GroundTruth, Scene
-from ..evaluation import generation_error
 from ..orientation import angle_between, as_quaternions, exp_map, inverse, log_map, multiply
-from .baselines import Pose
 from .external import PLACEMENTS
 
 __all__ = [
@@ -108,14 +106,11 @@ __all__ = [
     "TASKS",
     "TRAJECTOR",
     "YAW_RANGE",
-    "Pose",
-    "PoseResult",
     "RoboTaskSet",
     "load_robottask",
     "make_robottask",
     "orientation_error",
     "place_distractors_3d",
-    "pose_leave_one_out",
     "read_robottask",
     "resample_orientations",
 ]
@@ -369,99 +364,3 @@ def orientation_error(demonstrated: Any, generated: Any) -> float:
     demo = as_quaternions(demonstrated, "orientation_error", "demonstrated")
     gen = resample_orientations(generated, demo.shape[0])
     return float(np.degrees(np.mean(angle_between(demo, gen))))
-
-
-@dataclass(frozen=True)
-class PoseResult:
-    """The errors of one method on one task, leave-one-out.
-
-    ``position_errors[k]`` is D (eq. 16, mm) of held-out demonstration
-    ``ids[k]``; ``orientation_errors`` the mean geodesic angles (degrees), or
-    ``None`` when the method generates no orientation; ``reference_accuracy``
-    the share of training demonstrations (over all folds) whose chosen
-    reference is the true one, ``None`` for a given-frame peer.
-    """
-
-    method: str
-    ids: tuple[str, ...]
-    position_errors: np.ndarray
-    orientation_errors: np.ndarray | None
-    reference_accuracy: float | None
-    seconds: float
-
-    @property
-    def position(self) -> float:
-        """The mean position error, mm."""
-        return float(np.mean(self.position_errors))
-
-    @property
-    def orientation(self) -> float | None:
-        """The mean orientation error, degrees, or ``None``."""
-        if self.orientation_errors is None:
-            return None
-        return float(np.mean(self.orientation_errors))
-
-
-def _generate_pose(model: Any, demo: Demonstration, reference: str, start: np.ndarray) -> Pose:
-    if hasattr(model, "generate_pose"):
-        out = model.generate_pose(demo.scene, demo.trajector, reference, demo.T, start)
-    else:
-        out = model.generate(demo.scene, demo.trajector, reference, demo.T)
-    traj = getattr(out, "trajectory", out)
-    return Pose(traj, getattr(out, "orientation", None))
-
-
-def _pose_fold(method: Any, demos: list[Demonstration], truth: Mapping[str, Any],
-               orientations: Mapping[str, np.ndarray], l: int):
-    """One fold of :func:`pose_leave_one_out`: (D, angle or None, chosen
-    references or None, hits, method name)."""
-    from .harness import _fit, _method_name, _truth_reference
-
-    fn = "pose_leave_one_out"
-    held = demos[l]
-    train = demos[:l] + demos[l + 1:]
-    model, chosen, hits = _fit(method, train, truth, fn)
-    if hasattr(model, "fit_orientations"):
-        model.fit_orientations([orientations[d.id] for d in train])  # type: ignore[index]
-    quats = orientations[held.id]  # type: ignore[index]
-    pose = _generate_pose(model, held, _truth_reference(truth, held, fn), quats[0])
-    if pose.trajectory.ndim != 2 or pose.trajectory.shape[1] != 3:
-        fail(fn, "method", "generate() returning a (n_frames, 3) trajectory",
-             f"shape {pose.trajectory.shape}")
-    d = generation_error(held.trajectory, pose.trajectory)
-    theta = None if pose.orientation is None else orientation_error(quats, pose.orientation)
-    return d, theta, chosen, hits, _method_name(model)
-
-
-def pose_leave_one_out(task: RoboTaskSet, method: Any, *, executor: Any = None) -> PoseResult:
-    """For every demonstration of ``task``: fit ``method`` on the others,
-    generate for its scene (true reference, first orientation) and measure the
-    position and orientation errors (module docstring).  ``method`` as for
-    :func:`rpdhmm.experiments.harness.leave_one_out`; a method with
-    ``fit_orientations(quaternions)`` gets the training orientations after
-    ``fit``.  ``executor`` runs the folds (``None``: here, in order)."""
-    if not isinstance(task, RoboTaskSet):
-        fail("pose_leave_one_out", "task", "a RoboTaskSet", type(task).__name__, TypeError)
-    start = time.perf_counter()
-    demos = list(task.demonstrations)
-    truth, orientations = dict(task.truth), dict(task.orientations)
-    if executor is None:
-        folds = [_pose_fold(method, demos, truth, orientations, l) for l in range(len(demos))]
-    else:
-        futures = [executor.submit(_pose_fold, method, demos, truth, orientations, l)
-                   for l in range(len(demos))]
-        folds = [f.result() for f in futures]
-    hits = total = 0
-    for _, _, chosen, h, _ in folds:
-        if chosen is not None:
-            hits += h
-            total += len(chosen)
-    thetas = [f[1] for f in folds]
-    return PoseResult(
-        folds[-1][4],
-        tuple(d.id for d in demos),
-        np.array([f[0] for f in folds]),
-        None if any(t is None for t in thetas) else np.array(thetas),
-        hits / total if total else None,
-        time.perf_counter() - start,
-    )
