@@ -442,3 +442,14 @@ def test_the_baselines_command_offers_the_tasks_and_refuses_them_for_references(
     err = capsys.readouterr().err
     assert info.value.code == 2
     assert "--references: expected a 2-D external data set in --sets, got robottasks" in err
+
+
+def test_cartesian_dmp_missing_dependency_names_the_peer(monkeypatch):
+    import sys
+
+    from rpdhmm.experiments.baselines import MissingDependencyError
+
+    monkeypatch.setitem(sys.modules, "movement_primitives.dmp", None)
+    with pytest.raises(MissingDependencyError, match=r"^CartesianDMPMethod needs "
+                                                     r"movement_primitives"):
+        CartesianDMPMethod()

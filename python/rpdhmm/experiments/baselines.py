@@ -56,6 +56,7 @@ the time row of ``A`` equal to 1 and of ``b`` equal to 0).  A component
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -673,15 +674,17 @@ class MeanMethod(_GivenFrame):
         return to_world(resample(self.mean_, n), ref)
 
 
-def _import_dmp():
+def _import_dmp(name: str = "DMP", method: str = "DMPMethod"):
+    """``movement_primitives.dmp.<name>``, or :class:`MissingDependencyError`
+    naming the peer ``method`` that needs it."""
     try:
-        from movement_primitives.dmp import DMP
+        dmp = importlib.import_module("movement_primitives.dmp")
     except ImportError as err:
         raise MissingDependencyError(
-            "DMPMethod needs movement_primitives and pytransform3d: "
+            f"{method} needs movement_primitives and pytransform3d: "
             f"pip install movement_primitives pytransform3d ({err})"
         ) from err
-    return DMP
+    return getattr(dmp, name)
 
 
 class DMPMethod(_GivenFrame):
@@ -733,17 +736,6 @@ class DMPMethod(_GivenFrame):
         return to_world(resample(y, n), ref)
 
 
-def _import_cartesian_dmp():
-    try:
-        from movement_primitives.dmp import CartesianDMP
-    except ImportError as err:
-        raise MissingDependencyError(
-            "CartesianDMPMethod needs movement_primitives and pytransform3d: "
-            f"pip install movement_primitives pytransform3d ({err})"
-        ) from err
-    return CartesianDMP
-
-
 def _continuous(q: np.ndarray) -> np.ndarray:
     """Quaternions (T, 4) with signs flipped so that neighbours have a
     non-negative dot product (the double cover made continuous in time)."""
@@ -778,7 +770,7 @@ class CartesianDMPMethod(_GivenFrame):
     def __init__(self, n_weights: int = 50, *, reference_type: str = "C2") -> None:
         super().__init__(reference_type)
         self.n_weights = check_positive_int(n_weights, "CartesianDMPMethod", "n_weights")
-        _import_cartesian_dmp()
+        _import_dmp("CartesianDMP", "CartesianDMPMethod")
 
     def fit(self, demos: Sequence[Demonstration],
             references: Sequence[str] | None) -> CartesianDMPMethod:
@@ -821,7 +813,7 @@ class CartesianDMPMethod(_GivenFrame):
             local.append(rel[idx])
         stack = np.array(local)  # (N, n, 4)
         mean_q = _continuous(np.array([karcher_mean(stack[:, t]) for t in range(n)]))
-        CartesianDMP = _import_cartesian_dmp()
+        CartesianDMP = _import_dmp("CartesianDMP", "CartesianDMPMethod")
         t = np.linspace(0.0, 1.0, n)
         dmp = CartesianDMP(execution_time=1.0, dt=1.0 / (n - 1),
                            n_weights_per_dim=self.n_weights)

@@ -252,6 +252,27 @@ def _min_dist(p: np.ndarray, points: np.ndarray) -> float:
     return float(np.min(np.linalg.norm(points - p, axis=1)))
 
 
+def _easy_distractors(draw, count: int, traj: np.ndarray, tgt: np.ndarray, clearance: float,
+                      fn: str) -> list[np.ndarray]:
+    """``count`` points from ``draw()`` (rejection sampling), each at least
+    ``clearance`` from every point of ``traj``, from ``tgt`` and from the
+    others (m = 2 or 3).  Raises ``RuntimeError`` naming ``fn`` when there is no room."""
+    placed: list[np.ndarray] = []
+    for _ in range(_ATTEMPTS):
+        if len(placed) == count:
+            break
+        q = draw()
+        if (
+            _min_dist(q, traj) >= clearance
+            and np.linalg.norm(q - tgt) >= clearance
+            and _min_dist(q, np.array(placed).reshape(-1, traj.shape[1])) >= clearance
+        ):
+            placed.append(q)
+    if len(placed) < count:
+        raise RuntimeError(f"{fn}: found room for {len(placed)} of {count} easy distractors")
+    return placed
+
+
 def place_distractors(
     trajectory: np.ndarray,
     target: np.ndarray,
@@ -270,27 +291,17 @@ def place_distractors(
     traj = np.asarray(trajectory, dtype=float)
     tgt = np.asarray(target, dtype=float)
     w, h = IMAGE_SIZE
-    count = int(easy_rng.integers(2, 4))
-    placed: list[np.ndarray] = []
-    for _ in range(_ATTEMPTS):
-        if len(placed) == count:
-            break
-        q = np.array(
+
+    def draw() -> np.ndarray:
+        return np.array(
             [
                 easy_rng.uniform(OBJECT_BORDER, w - OBJECT_BORDER),
                 easy_rng.uniform(OBJECT_BORDER, h - OBJECT_BORDER),
             ]
         )
-        if (
-            _min_dist(q, traj) >= EASY_CLEARANCE
-            and np.linalg.norm(q - tgt) >= EASY_CLEARANCE
-            and _min_dist(q, np.array(placed).reshape(-1, 2)) >= EASY_CLEARANCE
-        ):
-            placed.append(q)
-    if len(placed) < count:
-        raise RuntimeError(
-            f"place_distractors: found room for {len(placed)} of {count} easy distractors"
-        )
+
+    placed = _easy_distractors(draw, int(easy_rng.integers(2, 4)), traj, tgt, EASY_CLEARANCE,
+                               "place_distractors")
     if placement == "easy":
         return placed
     lo, hi = NEAR_RADIUS

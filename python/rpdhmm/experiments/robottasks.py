@@ -90,7 +90,7 @@ import numpy as np
 from .._validation import fail
 from ..data import Demonstration, GroundTruth, Scene
 from ..orientation import angle_between, as_quaternions, exp_map, inverse, log_map, multiply
-from .external import PLACEMENTS
+from .external import PLACEMENTS, _easy_distractors, _min_dist
 
 __all__ = [
     "BOX_MARGIN",
@@ -182,12 +182,6 @@ def _place_task(positions: np.ndarray, quats: np.ndarray, rng: np.random.Generat
     return pos, multiply(q_yaw, quats), yaw, shift
 
 
-def _min_dist(p: np.ndarray, points: np.ndarray) -> float:
-    if len(points) == 0:
-        return math.inf
-    return float(np.min(np.linalg.norm(points - p, axis=1)))
-
-
 def place_distractors_3d(
     trajectory: np.ndarray,
     target: np.ndarray,
@@ -195,12 +189,9 @@ def place_distractors_3d(
     easy_rng: np.random.Generator,
     near_rng: np.random.Generator,
 ) -> list[np.ndarray]:
-    """Distractor positions (mm) for one 3-D scene (module docstring).
-
-    The easy distractors come from ``easy_rng`` alone and the hard one from
-    ``near_rng``, so a hard scene is its easy scene plus one object.  Raises
-    ``RuntimeError`` when no placement is found.
-    """
+    """Distractor positions (mm) for one 3-D scene (module docstring), as
+    :func:`rpdhmm.experiments.external.place_distractors` places them in 2-D:
+    the easy ones from ``easy_rng``, the hard one from ``near_rng``."""
     if placement not in PLACEMENTS:
         fail("place_distractors_3d", "placement", f"one of {PLACEMENTS}", repr(placement))
     traj = np.asarray(trajectory, dtype=float)
@@ -208,21 +199,8 @@ def place_distractors_3d(
     lo = traj.min(axis=0) - BOX_MARGIN
     hi = traj.max(axis=0) + BOX_MARGIN
     count = int(easy_rng.integers(2, 4))
-    placed: list[np.ndarray] = []
-    for _ in range(_ATTEMPTS):
-        if len(placed) == count:
-            break
-        q = easy_rng.uniform(lo, hi)
-        if (
-            _min_dist(q, traj) >= EASY_CLEARANCE
-            and np.linalg.norm(q - tgt) >= EASY_CLEARANCE
-            and _min_dist(q, np.array(placed).reshape(-1, 3)) >= EASY_CLEARANCE
-        ):
-            placed.append(q)
-    if len(placed) < count:
-        raise RuntimeError(
-            f"place_distractors_3d: found room for {len(placed)} of {count} easy distractors"
-        )
+    placed = _easy_distractors(lambda: easy_rng.uniform(lo, hi), count, traj, tgt,
+                               EASY_CLEARANCE, "place_distractors_3d")
     if placement == "easy":
         return placed
     r_lo, r_hi = NEAR_RADIUS
