@@ -11,10 +11,13 @@ other user would.
   :mod:`rpdhmm.plotting`).
 - :mod:`.report` -- the demo report (``rpdhmm demo``): the experiment, its
   figures and the arm, in Markdown and HTML.
-- :mod:`.baselines` -- the peers given the true frame: TP-GMM, DMP, the mean.
+- :mod:`.baselines` -- the peers given the true frame: TP-GMM, DMP, the mean,
+  the Cartesian DMP (3-D poses).
 - :mod:`.external` -- the external demonstration data sets made into scenes.
+- :mod:`.robottasks` -- the clfd RoboTasks tasks made into 3-D scenes, with
+  their orientations.
 - :mod:`.harness` -- leave-one-out on them and on the demonstrator; the
-  baseline table.
+  baseline table and the 3-D pose table.
 
 ``python -m rpdhmm.experiments paper`` prints the experiment's tables and
 ``python -m rpdhmm.experiments baselines`` the comparison with the peers.
