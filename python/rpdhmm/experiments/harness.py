@@ -41,18 +41,31 @@ from .._validation import _describe, fail
 from ..data import Demonstration, GroundTruth
 from ..evaluation import generation_error
 from ..frames import resolve_reference
-from .baselines import DMPMethod, MeanMethod, MissingDependencyError, TPGMMMethod
+from .baselines import (
+    CartesianDMPMethod,
+    DMPMethod,
+    MeanMethod,
+    MissingDependencyError,
+    Pose,
+    TPGMMMethod,
+)
 from .demonstrator import VERBS, Experiment, make_experiment
 from .external import DATA_SETS, PLACEMENTS, load_external
+from .robottasks import TASKS, RoboTaskSet, load_robottask, orientation_error
 
 __all__ = [
     "DEFAULT_PEERS",
+    "DEFAULT_POSE_PEERS",
+    "ROBOTTASKS",
     "EvaluationResult",
+    "PoseResult",
     "baseline_table",
     "default_data_dir",
     "demonstrator_experiment",
     "external_leave_one_out",
     "leave_one_out",
+    "pose_leave_one_out",
+    "pose_table",
     "reference_counts",
     "reference_table",
     "train_and_test",
@@ -64,6 +77,14 @@ DEFAULT_PEERS: Mapping[str, Callable[[], Any]] = {
     "DMP": DMPMethod,
     "mean": MeanMethod,
 }
+#: The given-frame peers of the 3-D pose table (RoboTasks).
+DEFAULT_POSE_PEERS: Mapping[str, Callable[[], Any]] = {
+    "TP-GMM": TPGMMMethod,
+    "CartesianDMP": CartesianDMPMethod,
+    "mean": MeanMethod,
+}
+#: The name that selects the clfd RoboTasks rows in :func:`baseline_table`.
+ROBOTTASKS = "robottasks"
 _GENERATION_REFERENCES = ("true", "none")
 
 
@@ -105,15 +126,25 @@ class RpdhmmMethod:
             fail("RpdhmmMethod.chosen_references", "self", "a fitted method", "an unfitted one")
         return list(self._report.references)
 
-    def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
+    def _generated(self, scene, trajector: str, reference: str | None, fn: str):
         if self._model is None:
-            fail("RpdhmmMethod.generate", "self", "a fitted method", "an unfitted one")
+            fail(fn, "self", "a fitted method", "an unfitted one")
         reference, _ = resolve_reference(self._model.type, scene, trajector, reference,
-                                         fallback=True, verb=self._model.verb,
-                                         function="RpdhmmMethod.generate")
-        out = self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
-                                   pin=self.pin, start_frame=self.start_frame)
-        return out.trajectory
+                                         fallback=True, verb=self._model.verb, function=fn)
+        return self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
+                                    pin=self.pin, start_frame=self.start_frame)
+
+    def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
+        return self._generated(scene, trajector, reference, "RpdhmmMethod.generate").trajectory
+
+    def generate_pose(self, scene, trajector: str, reference: str | None, n_frames: int,
+                      start_orientation=None) -> Pose:
+        """The generated pose path: the positions and, when the model's
+        generation result carries one, its ``orientation`` (T, 4); else
+        ``None``.  ``start_orientation`` is the trajector's current orientation;
+        the model does not use it yet."""
+        out = self._generated(scene, trajector, reference, "RpdhmmMethod.generate_pose")
+        return Pose(out.trajectory, getattr(out, "orientation", None))
 
 
 @dataclass(frozen=True)
@@ -145,6 +176,8 @@ def _new_method(method: Any) -> Any:
         if not callable(method):
             fail(
                 "leave_one_out",
+    "pose_leave_one_out",
+    "pose_table",
                 "method",
                 "a method class, a factory or an unfitted method",
                 _describe(method),
@@ -377,6 +410,104 @@ def external_leave_one_out(
     return out
 
 
+# --------------------------------------------------------------------------- 3-D poses
+
+
+@dataclass(frozen=True)
+class PoseResult:
+    """The errors of one method on one task, leave-one-out.
+
+    ``position_errors[k]`` is D (eq. 16, mm) of held-out demonstration
+    ``ids[k]``; ``orientation_errors`` the mean geodesic angles (degrees), or
+    ``None`` when the method generates no orientation; ``reference_accuracy``
+    the share of training demonstrations (over all folds) whose chosen
+    reference is the true one, ``None`` for a given-frame peer.
+    """
+
+    method: str
+    ids: tuple[str, ...]
+    position_errors: np.ndarray
+    orientation_errors: np.ndarray | None
+    reference_accuracy: float | None
+    seconds: float
+
+    @property
+    def position(self) -> float:
+        """The mean position error, mm."""
+        return float(np.mean(self.position_errors))
+
+    @property
+    def orientation(self) -> float | None:
+        """The mean orientation error, degrees, or ``None``."""
+        if self.orientation_errors is None:
+            return None
+        return float(np.mean(self.orientation_errors))
+
+
+def _generate_pose(model: Any, demo: Demonstration, reference: str, start: np.ndarray) -> Pose:
+    if hasattr(model, "generate_pose"):
+        out = model.generate_pose(demo.scene, demo.trajector, reference, demo.T, start)
+    else:
+        out = model.generate(demo.scene, demo.trajector, reference, demo.T)
+    traj = getattr(out, "trajectory", out)
+    return Pose(traj, getattr(out, "orientation", None))
+
+
+def _pose_fold(method: Any, demos: list[Demonstration], truth: Mapping[str, Any],
+               orientations: Mapping[str, np.ndarray], l: int):
+    """One fold of :func:`pose_leave_one_out`: (D, angle or None, chosen
+    references or None, hits, method name)."""
+    fn = "pose_leave_one_out"
+    held = demos[l]
+    train = demos[:l] + demos[l + 1:]
+    model, chosen, hits = _fit(method, train, truth, fn)
+    if hasattr(model, "fit_orientations"):
+        model.fit_orientations([orientations[d.id] for d in train])  # type: ignore[index]
+    quats = orientations[held.id]  # type: ignore[index]
+    pose = _generate_pose(model, held, _truth_reference(truth, held, fn), quats[0])
+    if pose.trajectory.ndim != 2 or pose.trajectory.shape[1] != 3:
+        fail(fn, "method", "generate() returning a (n_frames, 3) trajectory",
+             f"shape {pose.trajectory.shape}")
+    d = generation_error(held.trajectory, pose.trajectory)
+    theta = None if pose.orientation is None else orientation_error(quats, pose.orientation)
+    return d, theta, chosen, hits, _method_name(model)
+
+
+def pose_leave_one_out(task: RoboTaskSet, method: Any, *, executor: Any = None) -> PoseResult:
+    """For every demonstration of ``task``: fit ``method`` on the others,
+    generate for its scene (true reference, first orientation) and measure the
+    position and orientation errors (module docstring).  ``method`` as for
+    :func:`leave_one_out`; a method with
+    ``fit_orientations(quaternions)`` gets the training orientations after
+    ``fit``.  ``executor`` runs the folds (``None``: here, in order).  The
+    errors: :mod:`rpdhmm.experiments.robottasks` (Evaluation)."""
+    if not isinstance(task, RoboTaskSet):
+        fail("pose_leave_one_out", "task", "a RoboTaskSet", type(task).__name__, TypeError)
+    start = time.perf_counter()
+    demos = list(task.demonstrations)
+    truth, orientations = dict(task.truth), dict(task.orientations)
+    if executor is None:
+        folds = [_pose_fold(method, demos, truth, orientations, l) for l in range(len(demos))]
+    else:
+        futures = [executor.submit(_pose_fold, method, demos, truth, orientations, l)
+                   for l in range(len(demos))]
+        folds = [f.result() for f in futures]
+    hits = total = 0
+    for _, _, chosen, h, _ in folds:
+        if chosen is not None:
+            hits += h
+            total += len(chosen)
+    thetas = [f[1] for f in folds]
+    return PoseResult(
+        folds[-1][4],
+        tuple(d.id for d in demos),
+        np.array([f[0] for f in folds]),
+        None if any(t is None for t in thetas) else np.array(thetas),
+        hits / total if total else None,
+        time.perf_counter() - start,
+    )
+
+
 # --------------------------------------------------------------------------- the table
 
 
@@ -417,6 +548,19 @@ DEFAULT_ESTIMATORS: Mapping[str, Callable[[], Any]] = {
 }
 
 
+def _usable(peers: Mapping[str, Any], notes: list[str]) -> dict[str, Any]:
+    """The peers whose dependencies are installed; a note for each other."""
+    usable = {}
+    for col, method in peers.items():
+        try:
+            _new_method(method)
+        except MissingDependencyError as err:
+            notes.append(f"{col} not run: {err}")
+            continue
+        usable[col] = method
+    return usable
+
+
 def baseline_table(
     data_dir: str | Path | None = None,
     *,
@@ -426,6 +570,7 @@ def baseline_table(
     names: Sequence[str] = DATA_SETS,
     include_demonstrator: bool = True,
     executor: Any = None,
+    pose_peers: Mapping[str, Any] | None = None,
 ) -> str:
     """The baseline table as markdown: rows = external data set (leave-one-out)
     and demonstrator verb (TA-9 -> RA-5), columns = the given-frame ``peers``
@@ -434,20 +579,15 @@ def baseline_table(
     D and the fraction of training demonstrations whose chosen reference is
     the true one, for the easy and the hard placement.  Without estimators
     an empty ``rpdhmm`` slot is printed.  External data sets are skipped when
-    ``data_dir`` is None.  ``executor`` runs the leave-one-out folds
+    ``data_dir`` is None.  The name :data:`ROBOTTASKS` in ``names`` adds the
+    3-D pose table of the clfd RoboTasks tasks below (:func:`pose_table`, with
+    the same estimators and the peers ``pose_peers``, default
+    :data:`DEFAULT_POSE_PEERS`).  ``executor`` runs the leave-one-out folds
     (:func:`leave_one_out`).
     """
     start = time.perf_counter()
-    peers = dict(DEFAULT_PEERS if peers is None else peers)
-    notes = []
-    usable = {}
-    for col, method in peers.items():
-        try:
-            _new_method(method)
-        except MissingDependencyError as err:
-            notes.append(f"{col} not run: {err}")
-            continue
-        usable[col] = method
+    notes: list[str] = []
+    usable = _usable(DEFAULT_PEERS if peers is None else peers, notes)
     est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
     slot_names = list(est) if est else ["rpdhmm"]
     header = ["data set / verb", "L", *usable]
@@ -461,6 +601,8 @@ def baseline_table(
         acc = " / ".join(_pct(r.reference_accuracy if r else None) for r in results)
         return [ds, acc]
 
+    pose = ROBOTTASKS in names
+    names = [n for n in names if n != ROBOTTASKS]
     if data_dir is not None:
         for name in names:
             sets = {p: load_external(name, data_dir, placement=p, seed=seed) for p in PLACEMENTS}
@@ -513,6 +655,95 @@ def baseline_table(
         "peer). Demonstrator: TA-9 -> RA-5 per verb, true landmark ('x0' for C3 verbs). "
         f"Seed {seed}; {time.perf_counter() - start:.1f} s. The last column: "
         f"{slot_names[0]}'s D (easy placement) relative to the best peer of the row.",
+    )
+    text = "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    if not pose:
+        return text
+    if data_dir is None:
+        return text + f"- {ROBOTTASKS} not run: no data folder\n"
+    table3d = pose_table(data_dir, seed=seed, peers=pose_peers, estimators=est,
+                         executor=executor)
+    return table3d if not rows else text + "\n" + table3d
+
+
+def _pose_cells(results: Sequence[Any], what: str, fmt: Callable[[Any], str]) -> str:
+    return " / ".join(fmt(getattr(r, what)) for r in results)
+
+
+def pose_table(
+    data_dir: str | Path,
+    *,
+    seed: int = 0,
+    peers: Mapping[str, Any] | None = None,
+    estimators: Mapping[str, Any] | None = None,
+    tasks: Sequence[str] | None = None,
+    executor: Any = None,
+) -> str:
+    """The 3-D pose table as markdown: rows = clfd RoboTasks task
+    (:mod:`rpdhmm.experiments.robottasks`, leave-one-out), columns = the
+    given-frame ``peers`` (default :data:`DEFAULT_POSE_PEERS`; mean position
+    error D in mm, and the mean orientation error θ in degrees for a peer that
+    generates orientation) and, for every method of ``estimators`` (default
+    :data:`DEFAULT_ESTIMATORS`), D, θ ("—" while it generates positions only)
+    and the share of training demonstrations whose chosen reference is the
+    true one, for the easy and the hard placement.  The last columns: the
+    first estimator's D and θ (easy) relative to the best peer of the row."""
+    start = time.perf_counter()
+    notes: list[str] = []
+    usable = _usable(DEFAULT_POSE_PEERS if peers is None else peers, notes)
+    est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
+    tasks = list(TASKS if tasks is None else tasks)
+    peer_res: dict[str, dict[str, Any]] = {}
+    est_res: dict[str, dict[str, list[Any]]] = {}
+    sizes = {}
+    for task in tasks:
+        sets = {p: load_robottask(task, data_dir, placement=p, seed=seed) for p in PLACEMENTS}
+        sizes[task] = len(sets["easy"])
+        peer_res[task] = {col: pose_leave_one_out(sets["easy"], m, executor=executor)
+                          for col, m in usable.items()}
+        est_res[task] = {e: [pose_leave_one_out(sets[p], m, executor=executor)
+                             for p in PLACEMENTS] for e, m in est.items()}
+    oriented = [col for col in usable
+                if any(peer_res[t][col].orientation is not None for t in tasks)]
+    header = ["task", "L"]
+    for col in usable:
+        header.append(f"{col} D")
+        if col in oriented:
+            header.append(f"{col} θ")
+    for e in est:
+        header += [f"{e} D (easy / hard)", f"{e} θ (easy / hard)",
+                   f"{e} true ref. (easy / hard)"]
+    first = next(iter(est), None)
+    if first is not None:
+        header += [f"{first} D vs best peer", f"{first} θ vs best peer"]
+    rows = []
+    for task in tasks:
+        row = [task, str(sizes[task])]
+        for col in usable:
+            r = peer_res[task][col]
+            row.append(_cell(r.position))
+            if col in oriented:
+                row.append(_cell(r.orientation))
+        for e in est:
+            rs = est_res[task][e]
+            row += [_pose_cells(rs, "position", _cell), _pose_cells(rs, "orientation", _cell),
+                    _pose_cells(rs, "reference_accuracy", _pct)]
+        if first is not None:
+            ours = est_res[task][first][0]
+            row += [_versus(ours.position, [r.position for r in peer_res[task].values()]),
+                    _versus(ours.orientation,
+                            [r.orientation for r in peer_res[task].values()])]
+        rows.append(row)
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    notes.insert(
+        0,
+        "clfd RoboTasks, 3-D: leave-one-out over the L demonstrations of each task (112 frames, "
+        "mm). D = position error (eq. 16 in 3-D), mm; θ = mean geodesic orientation error, "
+        "degrees; both the mean over held-out demonstrations. Peers given the true reference "
+        "(start frame + reference frame, C2 axes; CartesianDMP also the start orientation) on "
+        "the easy placement. — : the method generates no orientation. "
+        f"Seed {seed}; {time.perf_counter() - start:.1f} s.",
     )
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 
