@@ -457,11 +457,33 @@ StartPin parse_start_pin(const std::string& name) {
   return parse_name(kStartPinNames, name, "pin_start", "pin", "'frame', 'state' or 'none'");
 }
 
-WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const MatrixCRef& covars,
-                          const DeltaWindows& windows, Anchoring anchoring,
-                          const VectorCRef& x_traj) {
-  check_frame(frame, "model_to_world");
-  check_anchoring(anchoring, "model_to_world");
+namespace {
+
+// The static dimension of a model in `frame`: m, or m + kOrientationDims for
+// a 3-D frame whose model has K * (3 + 3) columns (a pose verb).
+Index static_dim(const Frame& frame, Index columns, const DeltaWindows& windows) {
+  const Index m = frame.dim(), K = windows.count();
+  if (m == 3 && columns == K * (m + kOrientationDims)) return m + kOrientationDims;
+  return m;
+}
+
+// The frame acting on [x, v]: R on the position, the identity on the
+// orientation's tangent coordinates (already relative to the frame), the
+// origin on the position only.
+Frame pose_frame(const Frame& frame) {
+  const Index m = frame.dim(), d = m + kOrientationDims;
+  Frame f = frame;
+  f.R = RowMatrixXd::Identity(d, d);
+  f.R.topLeftCorner(m, m) = frame.R;
+  f.origin = VectorXd::Zero(d);
+  f.origin.head(m) = frame.origin;
+  return f;
+}
+
+// model_to_world of a checked frame of any dimension (pose_frame included).
+WorldModel move_to_world(const Frame& frame, const MatrixCRef& means, const MatrixCRef& covars,
+                         const DeltaWindows& windows, Anchoring anchoring,
+                         const VectorCRef& x_traj) {
   const Index m = frame.dim();
   check_model(means, covars, m, windows, "model_to_world");
   const Index N = means.rows(), K = windows.count(), D = K * m;
@@ -491,12 +513,26 @@ WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const Mat
   return out;
 }
 
+}  // namespace
+
+WorldModel model_to_world(const Frame& frame, const MatrixCRef& means, const MatrixCRef& covars,
+                          const DeltaWindows& windows, Anchoring anchoring,
+                          const VectorCRef& x_traj) {
+  check_frame(frame, "model_to_world");
+  check_anchoring(anchoring, "model_to_world");
+  if (static_dim(frame, means.cols(), windows) != frame.dim())
+    return move_to_world(pose_frame(frame), means, covars, windows, anchoring, x_traj);
+  return move_to_world(frame, means, covars, windows, anchoring, x_traj);
+}
+
 GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
                           const IndexVectorCRef& durations, const VectorCRef& x_traj,
                           const DeltaWindows& windows, StartPin pin, double eps) {
   check_start_pin(pin, "pin_start");
   const Index m = x_traj.size();
-  RPDHMM_CHECK_ARG(m == 2 || m == 3, "pin_start", "x_traj", "a point with 2 or 3 coordinates",
+  RPDHMM_CHECK_ARG(m == 2 || m == 3 || m == 3 + kOrientationDims, "pin_start", "x_traj",
+                   "a point with 2 or 3 coordinates (or 6: a 3-D position and an orientation's "
+                   "tangent coordinates)",
                    m << " coordinates");
   check_point(x_traj, m, "pin_start", "x_traj");
   check_model(means, covars, m, windows, "pin_start");
@@ -615,12 +651,14 @@ GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
   check_frame(frame, "generation_input");
   check_anchoring(anchoring, "generation_input");
   check_start_pin(pin, "generation_input");
-  check_point(x_traj, frame.dim(), "generation_input", "x_traj");
+  const Index m = frame.dim();
+  const Index ms = x_traj.size() == m + kOrientationDims && m == 3 ? x_traj.size() : m;
+  check_point(x_traj, ms, "generation_input", "x_traj");
   if (start_frame.empty()) {
     const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
     return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
   }
-  const RowMatrixXd x_start = to_intrinsic(frame, x_traj.transpose());
+  const RowMatrixXd x_start = to_intrinsic(frame, x_traj.head(m).transpose());
   const StateGaussians s = with_start_frame(means, covars, start_frame,
                                             x_start.row(0).transpose(), "generation_input");
   const WorldModel w = model_to_world(frame, s.means, s.covars, windows, anchoring, x_traj);

@@ -76,13 +76,17 @@ __all__ = [
     "GenerationInput",
     "candidate_features",
     "candidate_frames",
+    "candidate_orientations",
+    "candidate_pose_features",
     "candidate_validity",
     "features_to_intrinsic",
     "features_to_world",
     "generation_input",
     "make_frame",
     "model_to_world",
+    "orientation_features",
     "pin_start",
+    "pose_features",
     "resolve_reference",
     "to_intrinsic",
     "to_world",
@@ -420,6 +424,72 @@ def candidate_features(
     return CandidateFeatures(out, valid, list(why))
 
 
+def candidate_orientations(orientation, type: str, x_first, candidates, center=None
+                           ) -> tuple[list[np.ndarray | None], np.ndarray]:
+    """A trajectory's orientations (T, 4) relative to the frame of every
+    candidate reference (:func:`rpdhmm.orientation.orientation_to_frame`):
+    ``([q_rel (T, 4) or None for an invalid candidate], valid (C,))``. For C3
+    and C4 every frame has the world's axes and ``q_rel = q``."""
+    from .orientation import as_quaternions, orientation_to_frame
+
+    fn = "candidate_orientations"
+    q = as_quaternions(orientation, fn, "orientation")
+    if q.ndim != 2:
+        fail(fn, "orientation", "a (T, 4) array of unit quaternions", f"shape {q.shape}")
+    frames = candidate_frames(type, x_first, candidates, center)
+    if frames and frames[0].dim != 3:
+        fail(fn, "x_first", "a 3-D position (orientations need m = 3)",
+             f"{frames[0].dim} coordinates")
+    rel = [orientation_to_frame(q, f) if f.valid else None for f in frames]
+    return rel, np.array([f.valid for f in frames], dtype=bool)
+
+
+def orientation_features(relative, tangent_point, windows: Windows = None) -> np.ndarray:
+    """Delta features (F, K·3) of orientations relative to a frame (T, 4), in
+    the tangent space about ``tangent_point``: ``v = Log(μ⁻¹ q_rel)`` (each
+    ``q_rel`` in μ's hemisphere) and the same windows as the positions."""
+    from .orientation import as_quaternions, to_tangent
+
+    fn = "orientation_features"
+    w = as_windows(windows)
+    mu = as_quaternions(tangent_point, fn, "tangent_point")
+    if mu.shape != (4,):
+        fail(fn, "tangent_point", "one unit quaternion (4,)", f"shape {mu.shape}")
+    return w.features(to_tangent(as_quaternions(relative, fn, "relative"), mu))
+
+
+def pose_features(position_features, orientation_features, windows: Windows = None
+                  ) -> np.ndarray:
+    """A pose verb's features (F, K·6): block k is ``[Δᵏx, Δᵏv]``, the
+    position's (F, K·3) beside the orientation's tangent features (F, K·3)."""
+    w = as_windows(windows)
+    x = _features(position_features, 3, w, "pose_features", "position_features")
+    v = _features(orientation_features, 3, w, "pose_features", "orientation_features")
+    if v.shape[0] != x.shape[0]:
+        fail("pose_features", "orientation_features", f"{x.shape[0]} feature frames (as the "
+             "positions')", f"{v.shape[0]}")
+    F, K = x.shape[0], w.count
+    return np.concatenate([x.reshape(F, K, 3), v.reshape(F, K, 3)], axis=2).reshape(F, K * 6)
+
+
+def candidate_pose_features(features, orientation, type: str, x_first, candidates,
+                            tangent_point, center=None, windows: Windows = None
+                            ) -> CandidateFeatures:
+    """:func:`candidate_features` of a pose trajectory: in every candidate
+    frame the position features beside the orientation's tangent features
+    about ``tangent_point`` (:func:`pose_features`), (C, F, K·6)."""
+    w = as_windows(windows)
+    cf = candidate_features(features, type, x_first, candidates, center, w)
+    rel, _ = candidate_orientations(orientation, type, x_first, candidates, center)
+    C, F = cf.features.shape[:2]
+    out = np.zeros((C, F, w.count * 6))
+    for c in range(C):
+        if cf.valid[c]:
+            out[c] = pose_features(cf.features[c], orientation_features(rel[c], tangent_point, w),
+                                   w)
+    return CandidateFeatures(out, cf.valid, cf.why)
+
+
 def model_to_world(
     means,
     covars,
@@ -568,6 +638,8 @@ def generation_input(
     eps: float = 1e-4,
     windows: Windows = None,
     start_frame: tuple[Any, Any] | None = None,
+    orientation=None,
+    tangent_point=None,
 ) -> GenerationInput:
     """The generator's input for a model trained in intrinsic coordinates.
 
@@ -580,13 +652,36 @@ def generation_input(
     at ``x_traj`` in that frame); moves the model to the world
     (:func:`model_to_world`, eq. 12-14) and pins the start (:func:`pin_start`,
     eq. 15). A degenerate frame raises ``ValueError``.
+
+    A pose verb (SPEC §9) gives the trajector's current ``orientation`` (a unit
+    quaternion) and the verb's ``tangent_point`` μ: its model's static vector
+    is [x, v] (means (N, K·6)), the frame acts on x and passes v through, and
+    the start pins x_traj and ``v = Log(μ⁻¹ q_rel)`` of the orientation
+    relative to the frame.
     """
-    t = _frame_type(type, "generation_input")
-    a = _choice(anchoring, ANCHORINGS, "generation_input", "anchoring")
-    p = _choice(pin, START_PINS, "generation_input", "pin")
+    fn = "generation_input"
+    t = _frame_type(type, fn)
+    a = _choice(anchoring, ANCHORINGS, fn, "anchoring")
+    p = _choice(pin, START_PINS, fn, "pin")
     w = as_windows(windows)
-    xt, ref, c = _scene(t, x_traj, x_ref, center, "generation_input", "x_traj")
-    mu, cv = _model(means, covars, xt.shape[0], w, "generation_input")
+    xt, ref, c = _scene(t, x_traj, x_ref, center, fn, "x_traj")
+    if (orientation is None) != (tangent_point is None):
+        fail(fn, "orientation" if orientation is None else "tangent_point",
+             "both 'orientation' and 'tangent_point' for a pose verb, or neither", "only one")
+    if orientation is not None:
+        from .orientation import as_quaternions, orientation_to_frame, to_tangent
+
+        q = as_quaternions(orientation, fn, "orientation")
+        mu_t = as_quaternions(tangent_point, fn, "tangent_point")
+        for name, value in (("orientation", q), ("tangent_point", mu_t)):
+            if value.shape != (4,):
+                fail(fn, name, "one unit quaternion (4,)", f"shape {value.shape}")
+        if xt.shape[0] != 3:
+            fail(fn, "x_traj", "a 3-D position for a pose verb", f"{xt.shape[0]} coordinates")
+        frame = _core.make_frame(t.value, xt, ref, c)
+        if frame.valid:  # else the call below says why
+            xt = np.concatenate([xt, to_tangent(orientation_to_frame(q, frame), mu_t)])
+    mu, cv = _model(means, covars, xt.shape[0], w, fn)
     d = _durations(durations, mu.shape[0], "generation_input")
     e = _positive(eps, "generation_input", "eps") if p != "none" else 1.0
     sm = sc = None

@@ -77,6 +77,18 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    averaged over the demonstrations give the generation state sequence
    (eq. 9).
 
+**Pose verbs** (SPEC §9, docs/orientation.md): when a verb's demonstrations
+carry orientations, the static vector is ``[x, v]``, ``v = Log(μ⁻¹ q_rel)``
+the orientation relative to each candidate's frame in the tangent space about
+the verb's tangent point μ, and every step above runs on those 6-D static
+vectors (18-D features). μ is a Karcher mean: in step 1, of the relative
+orientations in *every* candidate frame of every demonstration (one μ per
+type, so that all the candidates a type compares are scored in the same
+coordinates); from step 3 on, of the relative orientations at the chosen
+references (those of step 1 for the folds, the final ones for the refit),
+and the refit's μ is the model's. A verb whose demonstrations mix with and
+without orientation is refused.
+
 Every (verb, type) search and every (verb, state count, fold) fit is an
 independent job submitted to a :class:`concurrent.futures.Executor`
 (anything with ``submit(fn, *args)`` returning futures with ``result()``, so
@@ -279,6 +291,10 @@ class _Prepared:
     feature_scatter: np.ndarray
     position_scatter: np.ndarray
     n_positions: int
+    #: the orientations (T x 4) of a pose demonstration, else None, and the
+    #: scatter (K*3) of their tangent features about their own Karcher mean
+    orientation: np.ndarray | None = None
+    orientation_scatter: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -295,25 +311,68 @@ def _prepare(demo: Demonstration, windows) -> _Prepared:
              f"trajectories of at least {2 * w.max_half_width + 1} frames",
              f"{demo.T} frames in demonstration {demo.id!r}")
     feats = w.features(demo.trajectory)
+    q = scatter = None
+    if demo.orientation is not None:
+        from .orientation import karcher_mean, to_tangent
+
+        q = np.array(demo.orientation, dtype=float)
+        scatter = _scatter(w.features(to_tangent(q, karcher_mean(q))))
     return _Prepared(demo.id, feats, demo.x0.copy(), demo.center.copy(), names, positions,
-                     _scatter(feats), _scatter(demo.trajectory), demo.T)
+                     _scatter(feats), _scatter(demo.trajectory), demo.T, q, scatter)
 
 
 def _scatter(x: np.ndarray) -> np.ndarray:
     return ((x - x.mean(axis=0)) ** 2).sum(axis=0)
 
 
-def _candidate_features(kind: str, p: _Prepared, cfg: LearnerConfig
+def _candidate_points(kind: str, p: _Prepared) -> np.ndarray:
+    """The reference points a type's frames stand at: every candidate (C1/C2),
+    or the single one of C3/C4."""
+    if not _ESTIMATES_REFERENCE[kind]:
+        return (p.x0 if kind == "C3" else p.center)[None, :]
+    return p.positions
+
+
+def _candidate_features(kind: str, p: _Prepared, cfg: LearnerConfig, tangent: Any = None
                         ) -> tuple[list[np.ndarray], list[bool]]:
     """Intrinsic features of ``p`` in the frame of every candidate (C1/C2), or
-    the single frame of C3/C4 (a list of one)."""
+    the single frame of C3/C4 (a list of one); a pose demonstration's with its
+    orientation's tangent features about ``tangent`` beside them."""
     candidate_features, windows = _backend(cfg).candidate_features, cfg.windows
-    if not _ESTIMATES_REFERENCE[kind]:
-        ref = p.x0 if kind == "C3" else p.center
-        cf = candidate_features(p.features, kind, p.x0, ref[None, :], p.center, windows)
-        return [cf.features[0]], [bool(cf.valid[0])]
-    cf = candidate_features(p.features, kind, p.x0, p.positions, p.center, windows)
-    return list(cf.features), [bool(v) for v in cf.valid]
+    points = _candidate_points(kind, p)
+    cf = candidate_features(p.features, kind, p.x0, points, p.center, windows)
+    feats = list(cf.features)
+    if p.orientation is not None:
+        from .frames import candidate_orientations, orientation_features, pose_features
+
+        rel, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center)
+        feats = [pose_features(f, orientation_features(r, tangent, windows), windows)
+                 if ok else np.zeros((len(f), 2 * f.shape[1]))
+                 for f, r, ok in zip(feats, rel, cf.valid)]
+    return feats, [bool(v) for v in cf.valid]
+
+
+def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str] | None = None
+                   ) -> np.ndarray | None:
+    """A pose verb's tangent point for ``kind``: the Karcher mean of the
+    orientations relative to the frames at ``refs`` (one per demonstration),
+    or, with ``refs`` None, in every valid candidate frame of every
+    demonstration. None for a position verb."""
+    from .frames import candidate_orientations
+    from .orientation import karcher_mean
+
+    if prepared[0].orientation is None:
+        return None
+    rel = []
+    for l, p in enumerate(prepared):
+        points = _candidate_points(kind, p)
+        if refs is not None and _ESTIMATES_REFERENCE[kind]:
+            points = points[[p.names.index(refs[l])]]
+        qs, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center)
+        rel.extend(q for q in qs if q is not None)
+    if not rel:
+        raise ValueError("a demonstration has no valid frame of this type")
+    return karcher_mean(np.concatenate(rel))
 
 
 def _fixed_reference_name(kind: str) -> str:
@@ -438,7 +497,16 @@ def _comparison_floor(prepared: Sequence[_Prepared], cfg: LearnerConfig,
     spread = np.maximum(spread, 1e-10 * spread.max())
     sums = np.array([float(np.sum(w)) for w in as_windows(cfg.windows).windows])
     floor = cfg.covar_floor * (spread + x0_share * sums**2 * position)
-    return np.repeat(floor, m)
+    if prepared[0].orientation_scatter is None:
+        return np.repeat(floor, m)
+    # A pose verb: the orientation's tangent features get the same rule in
+    # their own unit (radians), from the world's spread, which the rotation of
+    # a frame leaves unchanged up to the curvature of the tangent space; the
+    # trajectory's first sample is no origin of theirs.
+    turn = (sum(p.orientation_scatter for p in prepared) / frames).reshape(K, 3).mean(axis=1)
+    turn = cfg.covar_floor * np.maximum(turn, 1e-10 * max(turn.max(), 1e-12))
+    return np.concatenate([np.repeat(floor, m).reshape(K, m), np.repeat(turn, 3).reshape(K, 3)],
+                          axis=1).ravel()
 
 
 def _comparison_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
@@ -609,7 +677,8 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
     """Step 1 for one type: the best references and their likelihood."""
     n_frames = sum(p.n_frames for p in prepared)
     try:
-        cand = [_candidate_features(kind, p, cfg) for p in prepared]
+        tangent = _tangent_point(kind, prepared)
+        cand = [_candidate_features(kind, p, cfg, tangent) for p in prepared]
         if not _ESTIMATES_REFERENCE[kind]:
             seqs = [c[0][0] for c in cand]
             if not all(c[1][0] for c in cand):
@@ -752,8 +821,8 @@ class _HeldOut:
     n_frames: int
 
 
-def _held_out(kind: str, p: _Prepared, cfg: LearnerConfig) -> _HeldOut:
-    feats, valid = _candidate_features(kind, p, cfg)
+def _held_out(kind: str, p: _Prepared, cfg: LearnerConfig, tangent: Any = None) -> _HeldOut:
+    feats, valid = _candidate_features(kind, p, cfg, tangent)
     keep = [c for c, ok in enumerate(valid) if ok]
     names = [p.names[c] if _ESTIMATES_REFERENCE[kind] else _fixed_reference_name(kind)
              for c in keep]
@@ -787,23 +856,32 @@ def _fold_scores_fast(train: list[np.ndarray], held: list[_HeldOut], n_states: i
     return [_held_out_score(h, folds[l], cfg) for l, h in enumerate(held)]
 
 
-def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig) -> np.ndarray:
+def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig,
+                 tangent: Any = None) -> np.ndarray:
     point = p.positions[p.names.index(ref)]
     cf = _backend(cfg).candidate_features(p.features, kind, p.x0, point[None, :], p.center,
                                           cfg.windows)
     if not cf.valid[0]:
         raise ValueError(f"reference {ref!r} defines no {kind} frame for demonstration {p.id!r}")
-    return cf.features[0]
+    if p.orientation is None:
+        return cf.features[0]
+    from .frames import candidate_orientations, orientation_features, pose_features
+
+    rel, _ = candidate_orientations(p.orientation, kind, p.x0, point[None, :], p.center)
+    return pose_features(cf.features[0], orientation_features(rel[0], tangent, cfg.windows),
+                         cfg.windows)
 
 
 def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
            cfg: LearnerConfig):
-    """Step 4: the HMM on all demonstrations, and each state's positions
-    relative to the start (:func:`_start_frame`)."""
-    seqs = [_sequence_at(kind, p, refs[l], cfg) for l, p in enumerate(prepared)]
+    """Step 4: the HMM on all demonstrations, each state's positions relative
+    to the start (:func:`_start_frame`) and, for a pose verb, the tangent point
+    at the final references (else None)."""
+    tangent = _tangent_point(kind, prepared, refs)
+    seqs = [_sequence_at(kind, p, refs[l], cfg, tangent) for l, p in enumerate(prepared)]
     hmm = _fit(seqs, n_states, cfg)
     hmm.__dict__.pop("end_point_", None)  # the search's, not part of the model
-    return hmm, _start_frame(kind, prepared, refs, seqs, hmm, cfg)
+    return hmm, _start_frame(kind, prepared, refs, seqs, hmm, cfg), tangent
 
 
 def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
@@ -817,7 +895,7 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
 
     if kind == "C3":
         return None
-    m = seqs[0].shape[1] // len(cfg.windows)
+    m = int(prepared[0].x0.shape[0])  # the position's (a pose verb's v has none)
     rel = []
     for l, p in enumerate(prepared):
         ref = p.positions[p.names.index(refs[l])]
@@ -1064,6 +1142,12 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
         if len({d.m for d in ds}) != 1:
             fail("learn", "demonstrations", "one dimension m per verb",
                  f"several for verb {verb!r}")
+        with_q = [d.id for d in ds if d.orientation is not None]
+        if with_q and len(with_q) != len(ds):
+            without = [d.id for d in ds if d.orientation is None]
+            fail("learn", "demonstrations", "every demonstration of a verb with an orientation "
+                 "or none", f"verb {verb!r} with orientations in {len(with_q)} and without in "
+                 f"{len(without)} (e.g. {without[0]!r})")
 
     own = executor is None
     if own:
@@ -1137,8 +1221,10 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             continue
         refs = type_scores[v][chosen[v]].references
         t0 = time.perf_counter()
-        train = [_sequence_at(chosen[v], p, refs[l], cfg) for l, p in enumerate(prepared[v])]
-        held = [_held_out(chosen[v], p, cfg) for p in prepared[v]]
+        tangent = _tangent_point(chosen[v], prepared[v], refs)
+        train = [_sequence_at(chosen[v], p, refs[l], cfg, tangent)
+                 for l, p in enumerate(prepared[v])]
+        held = [_held_out(chosen[v], p, cfg, tangent) for p in prepared[v]]
         seconds[v] += time.perf_counter() - t0
         for n in counts[v]:
             if cfg.cv_loo == "fast":
@@ -1177,7 +1263,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     }
     models, reports = {}, {}
     for v in by_verb:
-        hmm, start = collect(refit_jobs[v], v)
+        hmm, start, tangent = collect(refit_jobs[v], v)
         refs = final_refs[v]
         reports[v] = VerbReport(
             verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
@@ -1187,7 +1273,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         )
         models[v] = VerbModel(
             verb=v, type=chosen[v], hmm=hmm, windows=tuple(tuple(w) for w in cfg.windows),
-            training=report_dict(reports[v]), start_frame=start,
+            training=report_dict(reports[v]), start_frame=start, tangent_point=tangent,
         )
     return models, reports
 

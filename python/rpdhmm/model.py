@@ -66,6 +66,11 @@ class Generated:
     samples: np.ndarray
     verb: str = ""
     reference: str | None = None
+    #: (T, 4) unit quaternions (w, x, y, z) of a pose verb, ``q = frame ∘ μ Exp(v)``
+    #: of the generated tangent coordinates v (SPEC §9); None for a position verb
+    orientation: np.ndarray | None = None
+    #: (K, T, 4) the orientations of the drawn samples; None for a position verb
+    orientation_samples: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -94,14 +99,25 @@ class VerbModel:
     #: intrinsic frame: ``(means (N, m), covariances (N, m, m))``, or None
     #: (C3, whose frame starts there, and models from version-1 files)
     start_frame: tuple[np.ndarray, np.ndarray] | None = None
+    #: a pose verb's tangent point μ (4,), a unit quaternion: its static vector
+    #: is [x, v], v = Log(μ⁻¹ q_rel) the orientation relative to the verb's
+    #: frame (SPEC §9, docs/orientation.md); None for a position verb
+    tangent_point: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:
         return int(self.hmm.means_.shape[0])
 
     @property
+    def has_orientation(self) -> bool:
+        """Whether this is a pose verb (position and orientation, m = 3)."""
+        return self.tangent_point is not None
+
+    @property
     def dim(self) -> int:
-        """m, the dimension of a position."""
+        """m, the dimension of a position (3 for a pose verb)."""
+        if self.tangent_point is not None:
+            return 3
         return int(self.hmm.means_.shape[1]) // len(self.windows)
 
     @property
@@ -135,9 +151,31 @@ class VerbModel:
         return (f"verb {self.verb!r} has {self.n_states} states: a trajectory spends at least "
                 f"one feature frame in each, and the delta windows take {edge} more")
 
+    def _check_orientation(self, orientation: Any, function: str, argument: str,
+                           frames: int | None = None) -> np.ndarray | None:
+        """``orientation`` as unit quaternions for a pose verb ((4,), or (T, 4)
+        with ``frames``); refused for a position verb, required for a pose verb."""
+        from .orientation import as_quaternions
+
+        if not self.has_orientation:
+            if orientation is not None:
+                fail(function, argument, f"no orientation (verb {self.verb!r} was learned "
+                     "from positions only)", "an orientation")
+            return None
+        shape = (4,) if frames is None else (frames, 4)
+        if orientation is None:
+            fail(function, argument, f"the trajector's orientation, a unit quaternion "
+                 f"(w, x, y, z) of shape {shape} (verb {self.verb!r} has orientation)", "None")
+        q = as_quaternions(orientation, function, argument)
+        if q.shape != shape:
+            fail(function, argument, f"a unit quaternion (w, x, y, z) of shape {shape}",
+                 f"shape {q.shape}")
+        return q
+
     def generate(self, scene: Scene, trajector: str, reference: str | None = None, *,
                  anchoring: str = "origin", pin: str = "frame", start_frame: bool = True,
-                 eps: float = 1e-4, samples: int = 0, seed: int | None = None) -> Generated:
+                 eps: float = 1e-4, samples: int = 0, seed: int | None = None,
+                 orientation: Any = None) -> Generated:
         """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
 
         ``reference``: the landmark's object id for C1 and C2 (the other
@@ -152,6 +190,12 @@ class VerbModel:
         no effect without :attr:`start_frame`, which C3 verbs do not have); False is the paper's
         plain generation. ``samples`` trajectories are drawn from the
         trajectory distribution.
+
+        ``orientation``: for a pose verb (:attr:`has_orientation`), the
+        trajector's current orientation, a unit quaternion (w, x, y, z), required;
+        the start's tangent coordinates are pinned beside its position (with
+        the same ``eps``, in rad²) and :attr:`Generated.orientation` holds the
+        generated orientations. A position verb refuses one.
         """
         from .frames import generation_input
         from .generator import TrajectoryDistribution
@@ -167,19 +211,35 @@ class VerbModel:
                  f"dimension {scene.m}")
         if not isinstance(start_frame, (bool, np.bool_)):
             fail(fn, "start_frame", "True or False", repr(start_frame), TypeError)
+        q_start = self._check_orientation(orientation, fn, "orientation")
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
         self._check_generation_size(samples, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
+        pose = {} if q_start is None else {"orientation": q_start,
+                                           "tangent_point": self.tangent_point}
         gi = generation_input(
             self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
             windows=self.windows, start_frame=self.start_frame if start_frame else None,
+            **pose,
         )
         dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
                                                   self.windows)
         draws = dist.sample(samples, seed if samples else 0)
-        return Generated(np.array(dist.mean), dist.covariance_blocks(), draws, self.verb,
-                         ref_name)
+        if q_start is None:
+            return Generated(np.array(dist.mean), dist.covariance_blocks(), draws, self.verb,
+                             ref_name)
+        from .orientation import from_tangent, orientation_to_world
+
+        mean = np.array(dist.mean)
+        mu = self.tangent_point
+
+        def world(v: np.ndarray) -> np.ndarray:
+            return orientation_to_world(from_tangent(v, mu), gi.frame)
+
+        return Generated(mean[:, :3], dist.covariance_blocks()[:, :3, :3], draws[..., :3],
+                         self.verb, ref_name, world(mean[:, 3:]),
+                         world(draws[..., 3:]) if len(draws) else np.zeros((0, len(mean), 4)))
 
     def _check_generation_size(self, samples: Any, function: str) -> None:
         """Refuse, before any allocation, a trajectory longer than
@@ -209,22 +269,28 @@ class VerbModel:
         out[CENTER] = np.asarray(scene.center, dtype=float)
         return out
 
-    def score_references(self, scene: Scene, trajector: str,
-                         trajectory: np.ndarray) -> dict[str, float]:
+    def score_references(self, scene: Scene, trajector: str, trajectory: np.ndarray,
+                         orientation: Any = None) -> dict[str, float]:
         """Log-likelihood per feature frame of ``trajectory`` in the frame of each
-        reference candidate (invalid candidates are left out)."""
-        from .frames import candidate_features
+        reference candidate (invalid candidates are left out). A pose verb
+        needs the observed ``orientation`` (T, 4) too; a position verb refuses it."""
+        from .frames import candidate_features, candidate_pose_features
 
         w = as_windows(self.windows)
         x = as_trajectory(trajectory, "recognize", "trajectory", m=self.dim)
+        q = self._check_orientation(orientation, "recognize", "orientation", x.shape[0])
         if x.shape[0] < self.min_frames:
             fail("recognize", "trajectory",
                  f"at least {self.min_frames} frames ({self._why_min()})", f"{x.shape[0]} frames")
         cands = self.candidates(scene, trajector)
         names = list(cands)
         xi = w.features(x)
-        cf = candidate_features(xi, self.type, x[0], np.array([cands[n] for n in names]),
-                                scene.center, w)
+        points = np.array([cands[n] for n in names])
+        if q is None:
+            cf = candidate_features(xi, self.type, x[0], points, scene.center, w)
+        else:
+            cf = candidate_pose_features(xi, q, self.type, x[0], points, self.tangent_point,
+                                         scene.center, w)
         keep = [i for i, ok in enumerate(cf.valid) if ok]
         if not keep:
             return {}
@@ -250,6 +316,9 @@ class VerbModel:
             **({} if self.start_frame is None else {"start_frame": {
                 "means": np.asarray(self.start_frame[0]).tolist(),
                 "covars": np.asarray(self.start_frame[1]).tolist(),
+            }}),
+            **({} if self.tangent_point is None else {"orientation": {
+                "tangent_point": np.asarray(self.tangent_point).tolist(),
             }}),
         }
 
@@ -283,7 +352,12 @@ class VerbModel:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'durations': expected "
                                    f"finite durations >= 0, got {hmm.durations_.tolist()}"[:300])
         D, K = hmm.means_.shape[1], len(windows)
-        if D % K or D // K not in (2, 3):
+        tangent = _tangent_point_of(d.get("orientation"), where)
+        if tangent is not None and D != 6 * K:
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation': expected "
+                                   f"a pose verb's means of D = 6 K = {6 * K} (K = {K} windows "
+                                   f"of [x, v]), got D = {D}")
+        if tangent is None and (D % K or D // K not in (2, 3)):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'windows': expected K "
                                    f"windows with D = K m (m = 2 or 3) for means of D = {D}, "
                                    f"got K = {K}")
@@ -292,8 +366,9 @@ class VerbModel:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'training': expected an "
                                    f"object, got {type(training).__name__}")
         _check_training(training, where)
+        m = 3 if tangent is not None else D // K
         return cls(verb, kind, hmm, windows, dict(training),
-                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], D // K, where))
+                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], m, where), tangent)
 
 
 def _generated_frames(durations: np.ndarray, windows) -> float:
@@ -386,6 +461,26 @@ def _start_frame_of(doc: Any, n: int, m: int, where: str):
     return means, covars
 
 
+def _tangent_point_of(doc: Any, where: str) -> np.ndarray | None:
+    """The optional ``orientation`` field of a pose verb: its tangent point, a
+    unit quaternion (w, x, y, z)."""
+    if doc is None:
+        return None
+    bad = f"rpdhmm.load_model: {where}: field 'orientation.tangent_point': expected "
+    if not isinstance(doc, Mapping) or "tangent_point" not in doc:
+        raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation': expected an "
+                               f"object with 'tangent_point', got {_describe_json(doc)}")
+    try:
+        mu = np.asarray(doc["tangent_point"], dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelFormatError(bad + "4 numbers, got "
+                               f"{_describe_json(doc['tangent_point'])}") from None
+    if mu.shape != (4,) or not np.all(np.isfinite(mu)) or abs(np.linalg.norm(mu) - 1) > 1e-6:
+        raise ModelFormatError(bad + "a unit quaternion (w, x, y, z), got "
+                               f"{_describe_json(doc['tangent_point'])}")
+    return mu / np.linalg.norm(mu)
+
+
 def _jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
@@ -436,17 +531,30 @@ class Model:
         return self.verbs[verb].generate(scene, trajector, reference, **kwargs)
 
     def recognize(self, scene: Scene, trajectory: np.ndarray,
-                  trajector: str | None = None) -> list[Recognition]:
+                  trajector: str | None = None, orientation: Any = None) -> list[Recognition]:
         """(verb, reference) pairs ranked by log-likelihood per frame, best first.
 
         ``trajector``: the moved object's id; by default the scene object
         nearest the trajectory's first position. The trajectory needs at least
         :attr:`VerbModel.min_frames` frames of the verb with the most states
-        (12 for 10 states with the standard delta windows).
+        (12 for 10 states with the standard delta windows). ``orientation``
+        (T, 4): the observed orientations, for a model of pose verbs only
+        (every verb is scored on the same features, so a model that mixes
+        pose and position verbs cannot rank them and is refused).
         """
         fn = "recognize"
         if not isinstance(scene, Scene):
             fail(fn, "scene", "a rpdhmm.Scene", type(scene).__name__, TypeError)
+        pose = sorted(v for v, vm in self.verbs.items() if vm.has_orientation)
+        if pose and len(pose) != len(self.verbs):
+            fail(fn, "model", "verbs that all have orientation or none (their scores are "
+                 "compared)", f"pose verbs {pose} beside position verbs")
+        if pose and orientation is None:
+            fail(fn, "orientation", f"the observed orientations (T, 4) (the model's verbs "
+                 f"{pose} have orientation)", "None")
+        if not pose and orientation is not None:
+            fail(fn, "orientation", "no orientation (the model's verbs were learned from "
+                 "positions only)", "an orientation")
         x = as_trajectory(trajectory, fn, "trajectory", m=scene.m)
         for argument, name, values in (("trajectory", "", x), *(
                 ("scene", f" (object {k!r})", v) for k, v in scene.objects.items()),
@@ -471,7 +579,7 @@ class Model:
         scene = scene.replace_object(trajector, x[0])
         out = []
         for name, vm in self.verbs.items():
-            for ref, s in vm.score_references(scene, trajector, x).items():
+            for ref, s in vm.score_references(scene, trajector, x, orientation).items():
                 out.append(Recognition(name, ref, s))
         out.sort(key=lambda r: -r.loglik_per_frame if math.isfinite(r.loglik_per_frame)
                  else math.inf)

@@ -38,6 +38,7 @@ __all__ = [
     "as_quaternions",
     "exp_map",
     "from_matrix",
+    "from_tangent",
     "inverse",
     "karcher_mean",
     "log_map",
@@ -46,6 +47,7 @@ __all__ = [
     "orientation_to_world",
     "tangent_spread",
     "to_matrix",
+    "to_tangent",
 ]
 
 #: |q| may differ from 1 by this much in the input before it is refused
@@ -158,6 +160,20 @@ def karcher_mean(q: Any, *, max_iter: int = 50, tol: float = 1e-13,
         if np.linalg.norm(step) < tol:
             break
     return mu if mu[0] >= 0.0 else -mu
+
+
+def to_tangent(q: Any, mu: Any) -> np.ndarray:
+    """Unit quaternions (..., 4) -> rotation vectors ``v = Log(mu⁻¹ q)`` (..., 3)
+    about the tangent point ``mu``, each ``q`` put in ``mu``'s hemisphere first."""
+    mu = np.asarray(mu, dtype=float)
+    return log_map(multiply(inverse(mu), align_hemisphere(q, mu)))
+
+
+def from_tangent(v: Any, mu: Any) -> np.ndarray:
+    """The inverse of :func:`to_tangent`: ``q = mu Exp(v)``, unit quaternions
+    (..., 4) in ``mu``'s hemisphere."""
+    q = multiply(np.asarray(mu, dtype=float), exp_map(v))
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def tangent_spread(q: Any, mu: Any) -> float:

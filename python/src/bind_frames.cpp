@@ -179,7 +179,9 @@ void bind_frames(py::module_& m) {
         GenerationInput g;
         {
           py::gil_scoped_release release;
-          frame = make_frame(t, x_traj, x_ref, center);
+          // A pose verb's x_traj is [x, v]: the frame is the position's.
+          const Index mp = x_traj.size() == 3 + kOrientationDims ? 3 : x_traj.size();
+          frame = make_frame(t, x_traj.head(mp), x_ref, center);
           if (frame.valid)
             g = generation_input(frame, means, S, durations, x_traj, windows, a, p, eps, start);
         }

@@ -374,3 +374,68 @@ TEST(Frames, StartFrameMultipliesEveryStateByItsPositionGaussian) {
             }).find("'x_start'"),
             std::string::npos);
 }
+
+TEST(Frames, PoseModelMovesThePositionAndPassesTheOrientationThrough) {
+  // A pose verb's static vector is [x, v] (6): the frame's R acts on x in every
+  // delta block, the origin on the static x, and v is left as it is; the pin
+  // holds all 6 entries of the first frame. Checked against dense matrices.
+  std::mt19937 gen(29);
+  const auto w = DeltaWindows::standard();
+  const Index m = 3, ms = 6, D = 18, N = 4;
+  const RowMatrixXd means = random_matrix(gen, N, D, 10.0);
+  RowMatrixXd covars(N * D, D);
+  for (Index s = 0; s < N; ++s) covars.middleRows(s * D, D) = random_spd(D, gen);
+  const VectorXd x1 = vec({1, 2, 3}), xr = vec({4, -1, 2});
+  const VectorXd x_traj = vec({1, 2, 3, 0.1, -0.2, 0.3});
+  for (const FrameType type : {FrameType::C1, FrameType::C2, FrameType::C3}) {
+    const Frame f = rpdhmm::make_frame(type, x1, xr, kNone);
+    RowMatrixXd Rp = RowMatrixXd::Identity(ms, ms);
+    Rp.topLeftCorner(m, m) = f.R;
+    RowMatrixXd B = RowMatrixXd::Zero(D, D);
+    for (Index k = 0; k < 3; ++k) B.block(k * ms, k * ms, ms, ms) = Rp;
+    const auto world = rpdhmm::model_to_world(f, means, covars, w, Anchoring::Origin, kNone);
+    for (Index s = 0; s < N; ++s) {
+      VectorXd mu = B * means.row(s).transpose();
+      mu.head(m) += f.origin;
+      EXPECT_LT((world.means.row(s).transpose() - mu).cwiseAbs().maxCoeff(), 1e-12);
+      const RowMatrixXd S = B * covars.middleRows(s * D, D) * B.transpose();
+      EXPECT_LT((world.covars.middleRows(s * D, D) - S).cwiseAbs().maxCoeff(), 1e-12);
+      // the orientation's own blocks are untouched
+      for (Index k = 0; k < 3; ++k)
+        EXPECT_EQ(world.means.row(s).segment(k * ms + m, 3), means.row(s).segment(k * ms + m, 3));
+    }
+    Eigen::Matrix<Index, Eigen::Dynamic, 1> dur(N);
+    dur << 2, 3, 1, 2;
+    const auto gi = rpdhmm::generation_input(f, means, covars, dur, x_traj, w, Anchoring::Origin,
+                                             StartPin::Frame, 1e-4);
+    const auto pinned = rpdhmm::pin_start(world.means, world.covars, dur, x_traj, w,
+                                          StartPin::Frame, 1e-4);
+    EXPECT_EQ(gi.means, pinned.means);
+    EXPECT_EQ(gi.precisions, pinned.precisions);
+    ASSERT_EQ(gi.means.rows(), N + 1);
+    EXPECT_EQ(gi.means.row(N).head(ms), x_traj.transpose());
+    const RowMatrixXd P = gi.covars.middleRows(N * D, D);
+    EXPECT_TRUE(P.topLeftCorner(ms, ms).isApprox(1e-4 * RowMatrixXd::Identity(ms, ms)));
+    EXPECT_TRUE(P.topRightCorner(ms, D - ms).isZero(0.0));
+  }
+  // With a start frame the position product acts on x only (a 3-D start frame).
+  rpdhmm::StartFrame start;
+  start.means = random_matrix(gen, N, m);
+  start.covars.resize(N * m, m);
+  for (Index i = 0; i < N; ++i) start.covars.middleRows(i * m, m) = random_spd(m, gen);
+  const Frame f = rpdhmm::make_frame(FrameType::C2, x1, xr, kNone);
+  Eigen::Matrix<Index, Eigen::Dynamic, 1> dur = Eigen::Matrix<Index, Eigen::Dynamic, 1>::Constant(N, 2);
+  const auto with = rpdhmm::generation_input(f, means, covars, dur, x_traj, w, Anchoring::Origin,
+                                             StartPin::Frame, 1e-4, start);
+  const VectorXd x0 = rpdhmm::to_intrinsic(f, x1.transpose()).row(0).transpose();
+  const auto product = rpdhmm::with_start_frame(means, covars, start, x0);
+  const auto then = rpdhmm::generation_input(f, product.means, product.covars, dur, x_traj, w,
+                                             Anchoring::Origin, StartPin::Frame, 1e-4);
+  EXPECT_EQ(with.means, then.means);
+  // A 5-entry x_traj is neither a position nor a pose.
+  EXPECT_NE(message_of([&] {
+              rpdhmm::generation_input(f, means, covars, dur, vec({1, 2, 3, 4, 5}), w,
+                                       Anchoring::Origin, StartPin::Frame, 1e-4);
+            }).find("'x_traj'"),
+            std::string::npos);
+}

@@ -40,6 +40,14 @@
 // static block only and the transform is (I_K (x) R^T) on what remains.
 // Because every R is orthogonal the transforms preserve volume, so
 // log-likelihoods in different frames are comparable (Sec. III-B).
+//
+// Pose verbs (SPEC 9): in 3-D a model's static vector may be [x, v] (6
+// entries), x the position and v the orientation's tangent coordinates
+// relative to the frame (kOrientationDims = 3; see rpdhmm.orientation). The
+// frame acts on the position of every delta block (R, and the origin on the
+// static block) and v passes through unchanged: model_to_world and
+// generation_input recognise such a model by its K * 6 columns and such an
+// x_traj by its 6 entries, and pin_start pins all 6 (x_traj and the start's v).
 #pragma once
 
 #include <string>
@@ -60,6 +68,10 @@ FrameType parse_frame_type(const std::string& name);
 /// Whether the type has an estimated reference point (C1, C2); C3 and C4 do
 /// not (their origins are x_1 and x_center).
 bool frame_needs_reference(FrameType type);
+
+/// Tangent coordinates of an orientation beside a 3-D position in a pose
+/// verb's static vector [x, v].
+constexpr Index kOrientationDims = 3;
 
 /// Relative distance below which two points coincide for make_frame.
 constexpr double kDegenerateTolerance = 1e-9;
@@ -224,7 +236,9 @@ GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
 /// The generator's input for a model trained in intrinsic coordinates, in the
 /// scene of `frame` (built with make_frame from x_first = x_traj): with a
 /// non-empty `start_frame`, with_start_frame at x_traj's intrinsic position,
-/// then model_to_world and pin_start.
+/// then model_to_world and pin_start. For a pose verb (3-D frame, means of
+/// K * 6 columns) x_traj is [x, v] (6 entries): the frame is built from x and
+/// the start frame acts on x only.
 GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
                                  const MatrixCRef& covars, const IndexVectorCRef& durations,
                                  const VectorCRef& x_traj, const DeltaWindows& windows,
