@@ -147,6 +147,21 @@ def _state_counts(text: str) -> list[int]:
     return values
 
 
+def _quaternion(text: str) -> list[float]:
+    """``generate --orientation qw,qx,qy,qz``: four finite numbers (the library
+    checks that they make a unit quaternion)."""
+    parts = text.split(",")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = []
+    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected a unit quaternion qw,qx,qy,qz (four numbers, scalar first), got "
+            f"{_shown(text)}")
+    return values
+
+
 def _take_count(text: str) -> int:
     """``train --take L``: L >= 2, as the paper's training sets TA-2 ... TA-9."""
     try:
@@ -382,10 +397,15 @@ def _generate(args: argparse.Namespace, model, scene):
                             else ")"))
     resolve_reference(kind, scene, args.trajector, reference, verb=args.verb,
                       function="generate")
+    orientation = getattr(args, "orientation", None)
+    if vm.has_orientation and orientation is None:
+        raise ValueError(f"verb {args.verb!r} has orientation: give the trajector's current "
+                         "one as --orientation qw,qx,qy,qz")
     return model.generate(scene, args.verb, args.trajector, reference,
                           anchoring=args.anchoring, pin=args.pin,
                           start_frame=args.start_frame == "on",
-                          samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None))
+                          samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None),
+                          orientation=orientation)
 
 
 # ----------------------------------------------------------------------------- subcommands
@@ -570,13 +590,16 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     g = _generate(args, model, scene)
     x = g.trajectory
     info = sys.stderr if to_stdout else sys.stdout
+    # a pose verb writes the pose CSV x,y,z,qw,qx,qy,qz
     if to_stdout:
-        _write_text_output(STDOUT, _trajectory_csv_text(np.asarray(x, dtype=float)))
+        _write_text_output(STDOUT, _trajectory_csv_text(np.asarray(x, dtype=float),
+                                                        g.orientation))
     else:
-        write_trajectory_csv(args.output, x)
+        write_trajectory_csv(args.output, x, g.orientation)
     if to_file:
         for k, s in enumerate(g.samples, start=1):
-            write_trajectory_csv(_sample_path(args.output, k), s)
+            write_trajectory_csv(_sample_path(args.output, k), s,
+                                 None if g.orientation is None else g.orientation_samples[k - 1])
     if args.plot:
         from . import plotting
 
@@ -692,6 +715,8 @@ def _evaluate_one(model, d, truth):
     from .frames import resolve_reference
 
     gt = truth.get(d.id) if d.id is not None else None
+    # a pose verb scores and generates with the demonstration's orientations
+    q = d.orientation if model[d.verb].has_orientation else None
     if gt is not None:
         # the model's type may differ from the truth's: a reference it cannot
         # use ("x0" for C2) becomes the candidate it can
@@ -699,14 +724,15 @@ def _evaluate_one(model, d, truth):
                                    fallback=True, verb=d.verb, function="evaluate")
         source = "ground truth"
     else:
-        scores = model[d.verb].score_references(d.scene, d.trajector, d.trajectory)
+        scores = model[d.verb].score_references(d.scene, d.trajector, d.trajectory, q)
         if not scores:
             raise ValueError("no reference candidate scores")
         ref = max(scores, key=lambda k: scores[k])
         source = "recognised"
-    g = model.generate(d.scene, d.verb, d.trajector, ref)
+    g = model.generate(d.scene, d.verb, d.trajector, ref,
+                       orientation=None if q is None else q[0])
     D = generation_error(d.trajectory, g.trajectory)
-    best = model.recognize(d.scene, d.trajectory, d.trajector)[0]
+    best = model.recognize(d.scene, d.trajectory, d.trajector, orientation=q)[0]
     return source, D, best
 
 
@@ -1001,6 +1027,10 @@ def build_parser() -> _Parser:
                         f"as NAME_sample1.csv ...; at most {MAX_SAMPLES})")
     p.add_argument("--seed", type=_seed64, default=0,
                    help="seed of the samples (0 to 2**64 - 1, default 0)")
+    p.add_argument("--orientation", type=_quaternion, metavar="qw,qx,qy,qz",
+                   help="the trajector's current orientation, a unit quaternion (scalar "
+                        "first); needed by a verb learned with orientations, whose CSV is "
+                        "then x,y,z,qw,qx,qy,qz")
 
     p = command("recognize", _cmd_recognize, help="rank (verb, reference) pairs",
                 description="Rank (verb, reference) pairs for an observed trajectory "

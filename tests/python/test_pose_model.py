@@ -267,3 +267,51 @@ def test_bad_inputs_give_one_line_errors(learned):
                        r"no orientation"):
         rpdhmm.Model([slide]).recognize(scene, pdemos[0].trajectory, "cup",
                                         orientation=pdemos[0].orientation)
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def _cli(argv, capsys):
+    from rpdhmm import cli
+
+    try:
+        code = cli.main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code if isinstance(exc.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _one_line_error(code, err, text):
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err
+    assert lines[0].startswith("rpdhmm generate: error: ") and text in lines[0], err
+
+
+def test_cli_generate_writes_the_pose_csv(learned, tmp_path, capsys):
+    from rpdhmm.data import read_pose_csv, save_scene
+
+    _, vm, _ = learned
+    model_path, scene_path, out = tmp_path / "m.json", tmp_path / "s.json", tmp_path / "g.csv"
+    rpdhmm.Model([vm]).save(model_path)
+    scene = _scene(np.random.default_rng(31))
+    save_scene(scene_path, scene)
+    q0 = _start_orientation(np.random.default_rng(32))
+    base = ["generate", model_path, "--scene", scene_path, "--verb", "pour", "--trajector", "cup",
+            "--reference", "bowl"]
+    code, _, err = _cli([*base, "--orientation", ",".join(repr(float(v)) for v in q0), "-o", out],
+                        capsys)
+    assert code == 0, err
+    assert out.read_text().splitlines()[0] == "x,y,z,qw,qx,qy,qz"
+    x, q = read_pose_csv(out, m=3)
+    g = vm.generate(scene, "cup", "bowl", orientation=q0)
+    assert np.allclose(x, g.trajectory, atol=1e-9)
+    assert np.max(np.degrees(ori.angle_between(q, g.orientation))) < 1e-6
+    code, _, err = _cli([*base, "-o", out], capsys)
+    _one_line_error(code, err, "verb 'pour' has orientation: give the trajector's current one "
+                    "as --orientation qw,qx,qy,qz")
+    code, _, err = _cli([*base, "--orientation", "1,0,0", "-o", out], capsys)
+    _one_line_error(code, err, "argument --orientation: expected a unit quaternion qw,qx,qy,qz")
+    code, _, err = _cli([*base, "--orientation", "2,0,0,0", "-o", out], capsys)
+    _one_line_error(code, err, "argument 'orientation': expected unit quaternions")
