@@ -30,8 +30,13 @@ def _rot(axis, angle):
 #: the cup upright with its x axis along the frame's first axis (C2 in 3-D:
 #: e1 horizontal toward the start, e2 the vertical, e3 = e1 x e2): R_q = R U
 UPRIGHT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
-#: the end: tilted 90° about the cup's own y axis, its top toward the bowl
-END_REL = ori.from_matrix(UPRIGHT @ _rot([0, 1, 0], -math.pi / 2))
+def _end_rel(tilt_deg=90.0):
+    """The end relative to the frame: tilted about the cup's own y axis, its top
+    toward the bowl."""
+    return ori.from_matrix(UPRIGHT @ _rot([0, 1, 0], -math.radians(tilt_deg)))
+
+
+END_REL = _end_rel()
 
 
 def _scene(rng):
@@ -59,17 +64,19 @@ def _smooth(s):
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
-def pour(rng, demo_id, noise=True):
+def pour(rng, demo_id, noise=True, tilt_deg=90.0, dwell=1.0):
+    """A 'pour' demonstration; ``dwell`` < 1 makes the motion spend more of its
+    time near the end."""
     scene = _scene(rng)
     x0, bowl = scene.objects["cup"], scene.objects["bowl"]
     frame = make_frame("C2", x0, bowl)
     T = int(rng.integers(55, 70))
-    s = _smooth(np.linspace(0.0, 1.0, T))
+    s = _smooth(np.linspace(0.0, 1.0, T)) ** dwell
     e1 = np.asarray(frame.R)[:, 0]
     end = bowl + 0.10 * e1 + np.array([0.0, 0.0, 0.15])
     x = x0 + s[:, None] * (end - x0) + (0.08 * np.sin(math.pi * s))[:, None] * [0, 0, 1]
     q0 = _start_orientation(rng)
-    q1 = ori.orientation_to_world(END_REL, frame)
+    q1 = ori.orientation_to_world(_end_rel(tilt_deg), frame)
     v = ori.log_map(ori.multiply(ori.inverse(q0), ori.align_hemisphere(q1, q0)))
     q = ori.multiply(q0, ori.exp_map(s[:, None] * v))
     if noise:
@@ -157,6 +164,28 @@ def test_a_smaller_eps_pins_the_start_orientation_tighter(learned):
     tight = vm.generate(scene, "cup", "bowl", orientation=q0, eps=1e-8)
     off = [math.degrees(float(ori.angle_between(g.orientation[1], q0))) for g in (loose, tight)]
     assert off[1] < 0.05 and off[1] < off[0]
+
+
+def test_near_the_tangent_limit_a_170_degree_tilt_is_still_learned():
+    # the motion dwells near its end, so the tangent point lies near the end
+    # and the starts reach about 115° from it, near the ~120° limit
+    rng = np.random.default_rng(8)
+    demos = [pour(rng, f"deep-{i}", tilt_deg=170.0, dwell=0.4) for i in range(7)]
+    models, reports = learn(demos, CFG, executor="serial")
+    vm = models["pour"]
+    assert reports["pour"].chosen_type == "C2" and set(reports["pour"].references) == {"bowl"}
+    rel = np.concatenate([ori.orientation_to_frame(d.orientation, make_frame(
+        "C2", d.x0, d.scene.objects["bowl"])) for d in demos])
+    spread = math.degrees(ori.tangent_spread(rel, vm.tangent_point))
+    assert 110.0 < spread < 125.0, spread
+    for _ in range(3):
+        scene, q0, g = _generate(vm, rng)
+        frame = make_frame("C2", scene.objects["cup"], scene.objects["bowl"])
+        end = math.degrees(float(ori.angle_between(ori.orientation_to_frame(
+            g.orientation[-1], frame), _end_rel(170.0))))
+        assert end < 6.0, end
+        step = np.degrees(ori.angle_between(g.orientation[1:], g.orientation[:-1]))
+        assert step.max() < 10.0 and np.abs(np.diff(step[1:])).max() < 2.0
 
 
 def test_samples_carry_orientations(learned):
