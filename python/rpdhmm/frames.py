@@ -42,6 +42,13 @@ eq. 15) and expands the states along their durations (eq. 9). Its result holds
 the state means, covariances, precisions and the state of every feature frame,
 ready for the trajectory generator (eq. 24).
 
+A pose verb (SPEC §9, docs/orientation.md) adds its orientation to the
+static vector, ``[x, v]`` with ``v`` the tangent coordinates of the
+orientation relative to the frame: :func:`candidate_orientations`,
+:func:`orientation_features`, :func:`pose_features` and
+:func:`candidate_pose_features` build its features; in generation the frame
+acts on ``x`` and ``v`` passes through.
+
 The reference vocabulary lives here too: the reference-point candidates of
 eq. 7 are the scene's objects other than the trajector plus the two reserved
 names ``"x0"`` (the trajector's start) and ``"center"`` (the workspace centre);
@@ -679,8 +686,9 @@ def generation_input(
         if xt.shape[0] != 3:
             fail(fn, "x_traj", "a 3-D position for a pose verb", f"{xt.shape[0]} coordinates")
         frame = _core.make_frame(t.value, xt, ref, c)
-        if frame.valid:  # else the call below says why
-            xt = np.concatenate([xt, to_tangent(orientation_to_frame(q, frame), mu_t)])
+        # a degenerate frame has no relative orientation: the call below says why
+        v = to_tangent(orientation_to_frame(q, frame), mu_t) if frame.valid else np.zeros(3)
+        xt = np.concatenate([xt, v])
     mu, cv = _model(means, covars, xt.shape[0], w, fn)
     d = _durations(durations, mu.shape[0], "generation_input")
     e = _positive(eps, "generation_input", "eps") if p != "none" else 1.0

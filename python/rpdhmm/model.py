@@ -10,6 +10,12 @@ the trajector's current position and the reference, move the HMM to the world
 (eq. 12-14; ``anchoring``), pin the start (eq. 15; ``pin``), expand the states
 along the durations and solve eq. 24 (:mod:`rpdhmm.generator`).
 
+A pose verb (:attr:`VerbModel.has_orientation`, SPEC §9) was learned from
+demonstrations with orientations: its static vector is ``[x, v]``, ``v`` the
+orientation relative to the frame in the tangent space about
+:attr:`VerbModel.tangent_point`; generation takes the trajector's current
+orientation and returns the generated ones (:attr:`Generated.orientation`).
+
 Recognition: for every verb and every reference candidate of the scene, the
 observed trajectory is put into that candidate's frame and scored by the
 verb's HMM; pairs are ranked by log-likelihood per frame (the paper's

@@ -179,7 +179,7 @@ def test_near_the_tangent_limit_a_170_degree_tilt_is_still_learned():
     spread = math.degrees(ori.tangent_spread(rel, vm.tangent_point))
     assert 110.0 < spread < 125.0, spread
     for _ in range(3):
-        scene, q0, g = _generate(vm, rng)
+        scene, _, g = _generate(vm, rng)
         frame = make_frame("C2", scene.objects["cup"], scene.objects["bowl"])
         end = math.degrees(float(ori.angle_between(ori.orientation_to_frame(
             g.orientation[-1], frame), _end_rel(170.0))))
@@ -344,3 +344,11 @@ def test_cli_generate_writes_the_pose_csv(learned, tmp_path, capsys):
     _one_line_error(code, err, "argument --orientation: expected a unit quaternion qw,qx,qy,qz")
     code, _, err = _cli([*base, "--orientation", "2,0,0,0", "-o", out], capsys)
     _one_line_error(code, err, "argument 'orientation': expected unit quaternions")
+
+
+def test_a_degenerate_frame_is_named_for_a_pose_verb(learned):
+    _, vm, _ = learned
+    scene = rpdhmm.Scene({"cup": [0.0, 0.0, 0.0], "bowl": [0.0, 0.0, 0.3]}, center=np.zeros(3))
+    with pytest.raises(ValueError, match=r"^rpdhmm\.generation_input: argument 'x_ref': "
+                       r"expected a reference that defines a C2 frame, got a degenerate one"):
+        vm.generate(scene, "cup", "bowl", orientation=[1.0, 0.0, 0.0, 0.0])
