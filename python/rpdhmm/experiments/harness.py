@@ -126,13 +126,15 @@ class RpdhmmMethod:
             fail("RpdhmmMethod.chosen_references", "self", "a fitted method", "an unfitted one")
         return list(self._report.references)
 
-    def _generated(self, scene, trajector: str, reference: str | None, fn: str):
+    def _generated(self, scene, trajector: str, reference: str | None, fn: str,
+                   orientation=None):
         if self._model is None:
             fail(fn, "self", "a fitted method", "an unfitted one")
         reference, _ = resolve_reference(self._model.type, scene, trajector, reference,
                                          fallback=True, verb=self._model.verb, function=fn)
         return self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
-                                    pin=self.pin, start_frame=self.start_frame)
+                                    pin=self.pin, start_frame=self.start_frame,
+                                    orientation=orientation)
 
     def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
         return self._generated(scene, trajector, reference, "RpdhmmMethod.generate").trajectory
@@ -141,9 +143,12 @@ class RpdhmmMethod:
                       start_orientation=None) -> Pose:
         """The generated pose path: the positions and, when the model's
         generation result carries one, its ``orientation`` (T, 4); else
-        ``None``.  ``start_orientation`` is the trajector's current orientation;
-        the model does not use it yet."""
-        out = self._generated(scene, trajector, reference, "RpdhmmMethod.generate_pose")
+        ``None``.  ``start_orientation`` is the trajector's current orientation,
+        which a pose verb (learned from demonstrations with orientations)
+        starts from."""
+        pose_verb = self._model is not None and self._model.has_orientation
+        out = self._generated(scene, trajector, reference, "RpdhmmMethod.generate_pose",
+                              start_orientation if pose_verb else None)
         return Pose(out.trajectory, getattr(out, "orientation", None))
 
 

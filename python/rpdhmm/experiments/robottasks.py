@@ -292,7 +292,8 @@ def make_robottask(
         scene_objects = {objects[i][0]: objects[i][1].tolist() for i in order}
         scene_objects[TRAJECTOR] = p[0].tolist()
         demo_id = f"{name}-{k + 1:02d}"
-        demos.append(Demonstration(name, TRAJECTOR, p, Scene(scene_objects, center), id=demo_id))
+        demos.append(Demonstration(name, TRAJECTOR, p, Scene(scene_objects, center), id=demo_id,
+                                   orientation=q))
         orientations[demo_id] = q
         truth[demo_id] = GroundTruth(NATURAL_FRAME[name], TARGET)
     return RoboTaskSet(
