@@ -72,6 +72,18 @@ def test_the_pose_csv_round_trips_exactly(tmp_path):
     assert rpdhmm.read_pose_csv(tmp_path / "plain.csv")[1] is None
 
 
+def test_normalising_is_idempotent_so_files_keep_the_bits(tmp_path):
+    rng = np.random.default_rng(5)
+    raw = rng.normal(size=(500, 4))
+    d = _pose_demo(T=500)
+    once = rpdhmm.Demonstration("pour", "cup", d.trajectory, d.scene, orientation=raw
+                                / np.linalg.norm(raw, axis=1, keepdims=True)).orientation
+    twice = rpdhmm.Demonstration("pour", "cup", d.trajectory, d.scene, orientation=once)
+    np.testing.assert_array_equal(twice.orientation, once)
+    rpdhmm.write_trajectory_csv(tmp_path / "p.csv", d.trajectory, once)
+    np.testing.assert_array_equal(rpdhmm.read_pose_csv(tmp_path / "p.csv")[1], once)
+
+
 def test_a_dataset_keeps_the_orientations(tmp_path):
     demos = [_pose_demo(demo_id=f"pour-{i}", seed=i) for i in range(3)]
     rpdhmm.save_dataset(tmp_path / "set", demos)

@@ -307,30 +307,38 @@ def test_pose_leave_one_out_uses_a_generated_orientation_when_there_is_one(synth
         pose_leave_one_out(list(es.demonstrations), MeanMethod)
 
 
-def test_rpdhmm_method_passes_on_an_orientation_once_its_model_generates_one(synthetic_sets):
+def test_rpdhmm_method_passes_on_the_orientation_of_a_pose_verb(synthetic_sets):
     class Result:
         def __init__(self, traj, orientation=None):
             self.trajectory = traj
-            if orientation is not None:
-                self.orientation = orientation
+            self.orientation = orientation
 
     class Model:
         type = "C2"
+        verb = "task"
 
         def __init__(self, orientation):
             self.orientation = orientation
+            self.has_orientation = orientation is not None
+            self.given = "not called"
 
-        def generate(self, scene, trajector, reference, **kwargs):
+        def generate(self, scene, trajector, reference, orientation=None, **kwargs):
+            self.given = orientation
             return Result(np.zeros((5, 3)), self.orientation)
 
     _, _, sets = synthetic_sets
     scene = sets["easy"].demonstrations[0].scene
+    start = np.array([0.0, 0.0, 1.0, 0.0])
     method = RpdhmmMethod()
     method._model = Model(None)
-    assert method.generate_pose(scene, TRAJECTOR, TARGET, 5).orientation is None
+    # a position verb gets no start orientation and gives none
+    assert method.generate_pose(scene, TRAJECTOR, TARGET, 5, start).orientation is None
+    assert method._model.given is None
     q = np.tile([0.0, 1.0, 0.0, 0.0], (5, 1))
     method._model = Model(q)
-    np.testing.assert_array_equal(method.generate_pose(scene, TRAJECTOR, TARGET, 5).orientation, q)
+    np.testing.assert_array_equal(
+        method.generate_pose(scene, TRAJECTOR, TARGET, 5, start).orientation, q)
+    np.testing.assert_array_equal(method._model.given, start)  # a pose verb starts from it
     np.testing.assert_array_equal(method.generate(scene, TRAJECTOR, TARGET, 5), np.zeros((5, 3)))
 
 
@@ -340,7 +348,8 @@ def test_rpdhmm_finds_the_end_landmark_on_a_synthetic_task(synthetic_sets):
     # product's first block is not positive definite (the real tasks below use
     # the defaults).
     res = pose_leave_one_out(sets["hard"], lambda: RpdhmmMethod(start_frame=False))
-    assert res.reference_accuracy == 1.0 and res.orientation is None
+    # the demonstrations carry orientations: a pose verb, its orientation generated
+    assert res.reference_accuracy == 1.0 and 0.0 < res.orientation < 20.0
     assert np.all(np.isfinite(res.position_errors))
 
 
@@ -401,7 +410,7 @@ def test_one_fold_finds_the_end_pose_landmark_and_the_peer_generates_orientation
     es = tasks[(name, "easy")]
     demos, truth, quats = list(es.demonstrations), dict(es.truth), dict(es.orientations)
     d, theta, chosen, hits, method = _pose_fold(RpdhmmMethod, demos, truth, quats, 0)
-    assert method == "rpdhmm" and theta is None
+    assert method == "rpdhmm" and 0.0 < theta < 20.0
     assert len(chosen) == 8 and hits / len(chosen) >= 0.95, chosen
     assert 0.0 < d < 100.0
     d_peer, theta_peer, chosen_peer, _, _ = _pose_fold(CartesianDMPMethod, demos, truth, quats, 0)
@@ -419,9 +428,12 @@ def test_pose_table_prints_the_task_rows(data_dir):
     cells = [c.strip() for c in lines[2].strip("|").split("|")]
     assert cells[:2] == ["pouring", "9"]
     assert float(cells[2]) > 0 and float(cells[3]) > 0 and 0 < float(cells[4]) < 20
-    assert cells[6] == "— / —" and cells[7] == "100.0 % / 100.0 %" and cells[9] == "—"
+    assert cells[7] == "100.0 % / 100.0 %"
     ours, best = float(cells[5].split(" / ")[0]), min(float(cells[2]), float(cells[3]))
     assert cells[8] == f"{100 * (ours - best) / best:+.1f} %"
+    theta = float(cells[6].split(" / ")[0])
+    peer = float(cells[4])
+    assert 0 < theta < 20 and cells[9] == f"{100 * (theta - peer) / peer:+.1f} %"
     # through baseline_table: the 3-D rows alone when nothing 2-D is asked for
     text = baseline_table(data_dir, peers={"mean": MeanMethod}, estimators={},
                           names=("robottasks",), include_demonstrator=False,

@@ -43,6 +43,7 @@ from .types import (
     _scene_parts,
     _scene_with_owner,
     _short,
+    _unit_rows,
 )
 
 __all__ = [
@@ -357,7 +358,7 @@ def read_pose_csv(
         raise err("trajectory", f"line {rows_lines[bad]}: expected a unit quaternion "
                   f"qw,qx,qy,qz (|q| within {UNIT_QUATERNION_TOLERANCE:g} of 1), "
                   f"got |q| = {norm[bad]:.9g}")
-    q = q / norm[:, None]
+    q = _unit_rows(q, norm)
     q.setflags(write=False)
     return positions, q
 

@@ -229,9 +229,17 @@ def _as_orientations(value: Any, owner: str, shape: tuple[int, int],
     if off.max() > UNIT_QUATERNION_TOLERANCE:
         t = int(np.argmax(off))
         raise bad(f"|q| = {norm[t]:.9g} at frame {t}", got_is_text=True)
-    q /= norm[:, None]
+    q = _unit_rows(q, norm)
     q.setflags(write=False)
     return q
+
+
+def _unit_rows(q: np.ndarray, norm: np.ndarray) -> np.ndarray:
+    """``q`` with each row divided by its ``norm``, except rows already unit
+    to rounding (within 4 ulps of 1), which stay as they are: normalising is
+    idempotent, so a saved and reloaded orientation keeps its bits."""
+    keep = np.abs(norm - 1.0) <= 4 * np.finfo(float).eps
+    return np.where(keep[:, None], q, q / norm[:, None])
 
 
 def _check_object_id(
