@@ -68,7 +68,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -247,6 +247,12 @@ class Demonstrator:
         the noise is correlated from frame to frame (AR(1), coefficient 0.85).
     """
 
+    #: The verbs it performs, the frame each carries its invariant in, and those of them
+    #: that refer to a landmark.
+    verbs: ClassVar[tuple[str, ...]] = VERBS
+    natural_frame: ClassVar[Mapping[str, str]] = NATURAL_FRAME
+    landmark_verbs: ClassVar[frozenset[str]] = LANDMARK_VERBS
+
     def __init__(self, seed: Any = 0, *, noise_px: float = 1.5) -> None:
         if (
             isinstance(noise_px, bool)
@@ -259,15 +265,15 @@ class Demonstrator:
 
     # ------------------------------------------------------------------ checks
 
-    @staticmethod
-    def _check_verb(verb: Any, where: str) -> str:
-        if verb not in VERBS:
-            fail(where, "verb", f"one of {VERBS}", repr(verb))
+    @classmethod
+    def _check_verb(cls, verb: Any, where: str) -> str:
+        if verb not in cls.verbs:
+            fail(where, "verb", f"one of {cls.verbs}", repr(verb))
         return verb
 
-    @staticmethod
-    def _check_count(n_objects: Any, verb: str, where: str) -> None:
-        low = 2 if verb in LANDMARK_VERBS else 1
+    @classmethod
+    def _check_count(cls, n_objects: Any, verb: str, where: str) -> None:
+        low = 2 if verb in cls.landmark_verbs else 1
         if (
             isinstance(n_objects, bool)
             or not isinstance(n_objects, (int, np.integer))
@@ -275,6 +281,33 @@ class Demonstrator:
         ):
             fail(where, "n_objects", f"an integer from {low} to 6 for {verb!r} (trajector "
                  "included)", repr(n_objects))
+
+    @classmethod
+    def _check_roles(cls, verb: Any, scene: Any, trajector: Any, landmark: Any, where: str,
+                     m: int, what: str) -> np.ndarray | None:
+        """Check the arguments of :meth:`demonstrate`; the landmark's position or None."""
+        cls._check_verb(verb, where)
+        if not isinstance(scene, Scene):
+            fail(where, "scene", "a Scene", type(scene).__name__, TypeError)
+        if scene.m != m:
+            fail(where, "scene", what, f"m = {scene.m}")
+        if trajector not in scene.objects:
+            fail(where, "trajector", f"one of {list(scene.objects)}", repr(trajector))
+        frame = cls.natural_frame[verb]
+        if verb in cls.landmark_verbs:
+            others = [k for k in scene.objects if k != trajector]
+            if landmark not in others:
+                fail(where, "landmark", f"one of {others} for {verb!r} ({frame}, "
+                     "needs a landmark)", repr(landmark))
+            lm = scene.objects[landmark]
+            if np.linalg.norm(scene.objects[trajector] - lm) < 1.0:
+                fail(where, "landmark", "an object apart from the trajector",
+                     f"{landmark!r} at the trajector's position")
+            return lm
+        if landmark is not None:
+            fail(where, "landmark", f"None for {verb!r} ({frame}, relative to "
+                 "the trajector's start)", repr(landmark))
+        return None
 
     # ------------------------------------------------------------------ motions
 
@@ -356,20 +389,8 @@ class Demonstrator:
 
     def _timing(self, verb: str, path: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Frames along ``path``: still frames, minimum-jerk speed, still frames."""
-        length = _path_length(path)
         base = 1.35 if verb == "rotate" else 0.85
-        seconds = base + 0.0045 * length + rng.normal(0.0, 0.12)
-        n0, n1 = (int(k) for k in rng.integers(0, 4, size=2))
-        moving = int(
-            np.clip(round(seconds * FRAME_RATE), _MIN_FRAMES - n0 - n1, _MAX_FRAMES - n0 - n1)
-        )
-        tau = np.linspace(0.0, 1.0, moving) ** rng.uniform(0.85, 1.15)
-        s = _min_jerk(tau) * length
-        cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-        frames = np.stack([np.interp(s, cum, path[:, k]) for k in range(2)], axis=1)
-        return np.vstack(
-            [np.repeat(frames[:1], n0, axis=0), frames, np.repeat(frames[-1:], n1, axis=0)]
-        )
+        return _timed(path, base, 0.0045, rng)[0]
 
     def _draw(
         self, verb: str, p: np.ndarray, lm: np.ndarray | None, rng: np.random.Generator
@@ -406,27 +427,8 @@ class Demonstrator:
         the image.
         """
         where = "Demonstrator.demonstrate"
-        self._check_verb(verb, where)
-        if not isinstance(scene, Scene):
-            fail(where, "scene", "a Scene", type(scene).__name__, TypeError)
-        if scene.m != 2:
-            fail(where, "scene", "a 2-D scene (the image plane)", f"m = {scene.m}")
-        if trajector not in scene.objects:
-            fail(where, "trajector", f"one of {list(scene.objects)}", repr(trajector))
-        if verb in LANDMARK_VERBS:
-            others = [k for k in scene.objects if k != trajector]
-            if landmark not in others:
-                fail(where, "landmark", f"one of {others} for {verb!r} ({NATURAL_FRAME[verb]}, "
-                     "needs a landmark)", repr(landmark))
-            lm = scene.objects[landmark]
-            if np.linalg.norm(scene.objects[trajector] - lm) < 1.0:
-                fail(where, "landmark", "an object apart from the trajector",
-                     f"{landmark!r} at the trajector's position")
-        else:
-            if landmark is not None:
-                fail(where, "landmark", f"None for {verb!r} ({NATURAL_FRAME[verb]}, relative to "
-                     "the trajector's start)", repr(landmark))
-            lm = None
+        lm = self._check_roles(verb, scene, trajector, landmark, where, 2,
+                               "a 2-D scene (the image plane)")
         p = np.array(scene.objects[trajector], dtype=float)
         for _ in range(_ATTEMPTS):
             drawn = self._draw(verb, p, lm, self.rng)
@@ -485,7 +487,7 @@ class Demonstrator:
         """A new scene and a demonstration in it, with its truth and generation request."""
         scene, traj, lm = self.scene(verb, n_objects, side=side)
         demo = self.demonstrate(verb, scene, traj, lm, id=id)
-        frame = NATURAL_FRAME[verb]
+        frame = self.natural_frame[verb]
         truth = GroundTruth(frame, lm if lm is not None else X0)
         request = GenerationRequest(verb, demo.scene, traj, lm, id=id)
         return Sample(demo, truth, request)
@@ -581,6 +583,34 @@ class Demonstrator:
         return None
 
 
+def _timed(
+    path: np.ndarray,
+    base: float,
+    per_unit: float,
+    rng: np.random.Generator,
+    frames_range: tuple[int, int] = (_MIN_FRAMES, _MAX_FRAMES),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frames along ``path`` (K x m, any m) as a person moves: a few still frames,
+    minimum-jerk speed with its peak moved a little early or late, a few still
+    frames.  The moving part lasts ``base + per_unit * length`` seconds (plus
+    0.12 s of spread), clipped so the whole takes ``frames_range`` frames.
+    Returns the frames and, per frame, the fraction of the path's length done."""
+    length = _path_length(path)
+    seconds = base + per_unit * length + rng.normal(0.0, 0.12)
+    n0, n1 = (int(k) for k in rng.integers(0, 4, size=2))
+    lo, hi = frames_range
+    moving = int(np.clip(round(seconds * FRAME_RATE), lo - n0 - n1, hi - n0 - n1))
+    tau = np.linspace(0.0, 1.0, moving) ** rng.uniform(0.85, 1.15)
+    s = _min_jerk(tau) * length
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    frames = np.stack([np.interp(s, cum, path[:, k]) for k in range(path.shape[1])], axis=1)
+    done = _min_jerk(tau)
+    return (
+        np.vstack([np.repeat(frames[:1], n0, axis=0), frames, np.repeat(frames[-1:], n1, axis=0)]),
+        np.concatenate([np.zeros(n0), done, np.ones(n1)]),
+    )
+
+
 def _tracking_noise(shape: tuple[int, ...], sigma: float, rng: np.random.Generator) -> np.ndarray:
     """Stationary AR(1) noise, correlation ``_NOISE_CORRELATION`` between frames, std ``sigma``."""
     rho = _NOISE_CORRELATION
@@ -628,6 +658,9 @@ class Experiment:
     requests: tuple[GenerationRequest, ...]
     truth: Mapping[str, GroundTruth]
 
+    #: The verbs of the experiment, in the order of its data sets.
+    verbs: ClassVar[tuple[str, ...]] = VERBS
+
     def training(self, n: int) -> list[Demonstration]:
         """TA-n: the first ``n`` (1..9) demonstrations of every verb of TA-9."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 9:
@@ -635,8 +668,8 @@ class Experiment:
         return take_per_verb(self.ta9, int(n))
 
     def by_verb(self, demos: Iterable[Demonstration]) -> dict[str, list[Demonstration]]:
-        """Group demonstrations by verb, in :data:`VERBS` order."""
-        out: dict[str, list[Demonstration]] = {v: [] for v in VERBS}
+        """Group demonstrations by verb, in :attr:`verbs` order."""
+        out: dict[str, list[Demonstration]] = {v: [] for v in self.verbs}
         for d in demos:
             out.setdefault(d.verb, []).append(d)
         return out
@@ -664,14 +697,37 @@ def make_experiment(seed: int = 0, *, noise_px: float = 1.5) -> Experiment:
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         fail("make_experiment", "seed", "an integer >= 0", repr(seed))
+    ta9, test, requests, truth = _draw_sets(
+        int(seed), VERBS, lambda rng: Demonstrator(rng, noise_px=noise_px)
+    )
+    return Experiment(int(seed), ta9, test, requests, truth)
+
+
+def _draw_sets(
+    seed: int, verbs: Sequence[str], person: Any, salt: Sequence[int] = ()
+) -> tuple[
+    tuple[Demonstration, ...],
+    tuple[Demonstration, ...],
+    tuple[GenerationRequest, ...],
+    Mapping[str, GroundTruth],
+]:
+    """TA-9 and RA-5 of ``verbs`` as :func:`make_experiment` draws them.
+
+    ``person(rng)`` makes the demonstrator of one (set, verb) pair from its
+    own random stream (seeded by ``[seed, set, verb index, *salt]``); it has
+    ``sample(verb, n_objects, side=, id=)``.  Returns TA-9, RA-5, the
+    requests of RA-5 and the ground truth of both.
+    """
     ta9: list[Demonstration] = []
     test: list[Demonstration] = []
     requests: list[GenerationRequest] = []
     truth: dict[str, GroundTruth] = {}
     for set_code, (prefix, count, fmt) in enumerate((("TA", 9, "{:02d}"), ("RA", 5, "{:d}"))):
-        for v_index, verb in enumerate(VERBS):
-            rng = np.random.default_rng(np.random.SeedSequence([int(seed), set_code, v_index]))
-            person = Demonstrator(rng, noise_px=noise_px)
+        for v_index, verb in enumerate(verbs):
+            rng = np.random.default_rng(
+                np.random.SeedSequence([int(seed), set_code, v_index, *salt])
+            )
+            demonstrator = person(rng)
             if prefix == "TA":
                 counts = list(rng.permutation(_TA_COUNTS))
                 sides = list(rng.permutation([1] * 5 + [-1] * 4) * rng.choice([-1, 1]))
@@ -685,11 +741,11 @@ def make_experiment(seed: int = 0, *, noise_px: float = 1.5) -> Experiment:
                 sides = list(rng.permutation([1, 1, -1, -1, int(rng.choice([-1, 1]))]))
             for i in range(count):
                 demo_id = f"{prefix}-{verb}-" + fmt.format(i + 1)
-                smp = person.sample(verb, int(counts[i]), side=int(sides[i]), id=demo_id)
+                smp = demonstrator.sample(verb, int(counts[i]), side=int(sides[i]), id=demo_id)
                 truth[demo_id] = smp.truth
                 if prefix == "TA":
                     ta9.append(smp.demonstration)
                 else:
                     test.append(smp.demonstration)
                     requests.append(smp.request)
-    return Experiment(int(seed), tuple(ta9), tuple(test), tuple(requests), MappingProxyType(truth))
+    return tuple(ta9), tuple(test), tuple(requests), MappingProxyType(truth)
