@@ -33,17 +33,19 @@ between the objects, whatever its direction:
 
 ``place-on`` (C1)
     Lift, carry, and set down on top of the landmark, ``landmark + (0, 0,
-    ON_TOP_OFFSET)``: the hand comes in for the last part from the person's
-    side and from above (``PLACE_APPROACH``: 70 mm toward the person, 75 mm
-    up; one's hand stays between one's eyes and the object set down), the
-    carry arcs out across the table (``ARC_BULGE``, +y, as a hand swung
-    about the shoulder does).  The start is 200-450 mm to the left or right
-    of the landmark and up to 120 mm nearer or farther.
+    ON_TOP_OFFSET)``: the lifted object is drawn toward the body while it is
+    carried (``ARC_BULGE``, -y: one carries a load close), and the hand
+    comes in for the last part from the person's side and from above
+    (``PLACE_APPROACH``: 90 mm toward the person, 75 mm up).  The start is
+    200-450 mm to the left or right of the landmark and up to 60 mm nearer
+    or farther.  The end alone is the same in C1 and C2; the carry's bulge
+    and the approach are fixed in the world and flip sides in C2.
 ``jump-over`` (C1)
     Rises, passes ``JUMP_APEX`` above the landmark's centre and lands on the
     table ``JUMP_LANDING`` beyond it along world x, level with it in depth,
-    whatever the start's depth (up to 100 mm off); the arcs bulge out
-    across the table as place-on's.
+    whatever the start's depth (up to 100 mm off: in C2 the landing would
+    swing with the start's direction); its arcs are drawn toward the body
+    as place-on's.
 ``move-closer`` (C2)
     Slides over the table toward the landmark along the line that joins them
     (from any direction within 60° of the table's long axis) and stops
@@ -63,23 +65,29 @@ between the objects, whatever its direction:
     set down where it was: its orientation turns while its centre stays
     within ``ROTATE_RADIUS`` of the start.
 ``pour`` (C2)
-    A cup is carried to above a container, ``POUR_OFFSET`` (60 mm toward the
-    side it came from, 150 mm above the container's centre), tilted
-    ``POUR_TILT`` (90°) about the horizontal axis across the line from the
-    container to its start, so that its mouth turns toward the container,
-    held while it pours, then tilted back upright and held there (it is not
-    put back).  The pouring pose and the tilt axis are fixed relative to
-    the line between cup and container, which may point in any direction
-    within 60° of the table's long axis: C2.
+    A jug stands with its spout (its x axis) turned toward a container
+    (about 10° off), 200-400 mm from it in any direction within 60° of the
+    table's long axis.  It is carried to above the container,
+    ``POUR_OFFSET`` (60 mm toward the side it came from, 150 mm above the
+    container's centre), tilted ``POUR_TILT`` (90°) about the horizontal
+    axis across the line from the container to its start, so that its
+    spout turns down into the container, held for about half a second
+    while it pours, then tilted back upright and held there (it is not put
+    back).  The pouring position, the tilt axis and the jug's heading are
+    fixed relative to the line between jug and container: C2, for the
+    position and for the orientation.
 
 Orientations: an object rests roughly square with the table's edges (its
-yaw about 10° off, tilt about 1°); while it is carried it sways by a few
-degrees and comes to rest upright.  Only ``rotate`` and ``pour`` turn it on
-purpose.
+yaw about 10° off, tilt about 1°; pour's jug faces the container); while it
+is carried it sways by a few degrees and comes to rest upright, turned by
+about 2° at most.  Only ``rotate`` and ``pour`` turn it on purpose; the
+other verbs keep the world orientation an object had, so their orientation
+is not fixed relative to C2's axes (move-closer's and move-away's object is
+slid, not turned).
 
 Human variability and noise as in the 2-D demonstrator: minimum-jerk speed
 with its peak a little early or late, a few still frames at each end, 1 to
-3 s per motion (pour: to 4.3 s), end points and heights spread by a few
+3 s per motion (pour, with its tilt: 3 to 5.3 s), end points and heights spread by a few
 millimetres; the tracker adds AR(1) noise (correlation 0.85) of ``noise_mm``
 (default 2 mm) to the positions and a rotation of ``noise_deg`` (default
 0.5°) per axis to the orientations.
@@ -200,7 +208,6 @@ POUR_OFFSET = (60.0, 150.0)
 #: pour: the tilt toward the container, degrees.
 POUR_TILT = 90.0
 
-_POUR_FRAMES = (60, 130)  # the carry, the tilt, the pour and the return upright: 2-4.3 s
 _SECONDS_PER_MM = 0.0018  # a motion takes 0.85 s plus this per mm of path
 _MARGIN = OBJECT_RADIUS + 20.0  # an object's centre keeps this far from the table's edges
 _OBJECT_GAP = 2 * OBJECT_RADIUS + 30.0  # between object centres
@@ -404,7 +411,7 @@ class Demonstrator3D(Demonstrator):
         if verb != "rotate":
             return sway + settle
         angle = math.radians(ROTATE_ANGLE + rng.normal(0.0, 6.0))
-        return sway * 0.5 + _smoothstep((done - 0.15) / 0.7)[:, None] * (angle * _Z)
+        return sway * 0.5 + _smoothstep((done - 0.1) / 0.8)[:, None] * (angle * _Z)
 
     @staticmethod
     def _pour(
@@ -414,8 +421,9 @@ class Demonstrator3D(Demonstrator):
         u = _unit(_horizontal(frames[-1] - lm))
         axis = np.cross(u, _Z)  # a positive turn about u x z tips the cup's top toward -u
         tilt = math.radians(POUR_TILT + rng.normal(0.0, 6.0))
-        rise, hold, back = (int(k) for k in (rng.integers(12, 19), rng.integers(12, 25),
-                                              rng.integers(12, 19)))
+        # about a second to tilt, half a second of pouring, a second back
+        rise, hold, back = (int(k) for k in (rng.integers(24, 34), rng.integers(12, 25),
+                                              rng.integers(24, 34)))
         overlap = int(rng.integers(3, 8))  # the tilt begins before the cup arrives
         n_move = len(frames)
         total = n_move + rise + hold + back - overlap
@@ -447,6 +455,8 @@ class Demonstrator3D(Demonstrator):
         else:
             base = 1.35 if verb == "rotate" else 0.85
             frames, done = _timed(path, base, _SECONDS_PER_MM, rng, (_MIN_FRAMES, _MAX_FRAMES))
+            if verb == "rotate":  # the turn, not the short path, sets the pace
+                done = np.linspace(0.0, 1.0, len(frames))
             turn = self._turn(verb, done, rng)
         q = multiply(exp_map(turn), q0)
         if self.noise_mm > 0:
@@ -487,7 +497,7 @@ class Demonstrator3D(Demonstrator):
         p = np.array(scene.objects[trajector], dtype=float)
         rng = self.rng
         if start_orientation is None:
-            q0 = self._resting(rng)
+            q0 = self._resting(verb, p, lm, rng)
         else:
             from ..orientation import as_quaternions
 
@@ -507,9 +517,15 @@ class Demonstrator3D(Demonstrator):
              f"none in {_ATTEMPTS} attempts")
 
     @staticmethod
-    def _resting(rng: np.random.Generator) -> np.ndarray:
-        """The orientation of an object set on the table by hand: about square with it."""
-        yaw = _yaw(rng.normal(0.0, math.radians(10.0)))
+    def _resting(verb: str, p: np.ndarray, lm: np.ndarray | None,
+                 rng: np.random.Generator) -> np.ndarray:
+        """The orientation of an object set on the table by hand: about square with the
+        table; the jug of ``pour`` with its spout (its x axis) toward the container."""
+        heading = 0.0
+        if verb == "pour":
+            assert lm is not None
+            heading = math.atan2(lm[1] - p[1], lm[0] - p[0])
+        yaw = _yaw(heading + rng.normal(0.0, math.radians(10.0)))
         tilt = exp_map(np.array([*rng.normal(0.0, math.radians(1.0), size=2), 0.0]))
         return multiply(yaw, tilt)
 
@@ -574,7 +590,7 @@ class Demonstrator3D(Demonstrator):
             p = anywhere()
         if not _on_table(p):
             return None
-        drawn = self._draw(verb, p, lm, self._resting(rng), rng)
+        drawn = self._draw(verb, p, lm, self._resting(verb, p, lm, rng), rng)
         if drawn is None:
             return None
         path = drawn[0]
