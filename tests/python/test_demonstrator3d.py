@@ -385,3 +385,29 @@ def test_table_ii_and_references_learned_from_ta9(experiments):
     assert all(math.isfinite(v) and 0 < v < 60.0 for v in res.D.values()), res.D
     text = format_results3d(res)
     assert "Table II: 7/7 of the seven verbs." in text and "| pour | C2 | C2 |" in text
+
+
+def test_saved_and_loaded_with_orientations_and_truth(experiments, tmp_path):
+    from rpdhmm.data import load_dataset, load_ground_truth
+
+    ex = experiments[0]
+    ex.save(tmp_path / "exp")
+    for name, demos in (("TA-9", ex.ta9), ("RA-5", ex.test)):
+        loaded = load_dataset(tmp_path / "exp" / name)
+        assert [d.id for d in loaded] == [d.id for d in demos]
+        for a, b in zip(loaded, demos):
+            assert np.array_equal(a.trajectory, b.trajectory) and a.scene == b.scene
+            # the loader renormalises the quaternions once more: the last bit may move
+            assert np.abs(a.orientation - b.orientation).max() <= 4e-16
+    truth = load_ground_truth(tmp_path / "exp" / "TA-9")
+    assert truth == {d.id: ex.truth[d.id] for d in ex.ta9}
+
+
+def test_the_paper_experiment_runs_on_it(experiments):
+    """rpdhmm.experiments.paper.run_experiment takes the 3-D experiment as it is."""
+    from rpdhmm.experiments.paper import run_experiment
+
+    res = run_experiment(experiment=experiments[1], sizes=[9], executor="serial")
+    assert res.table2 == dict(NATURAL_FRAME3D)
+    assert res.reference_counts[0] == res.reference_counts[1] == 9 * len(LANDMARK_VERBS3D)
+    assert res.recognition_accuracy >= 0.9

@@ -5,6 +5,8 @@ other user would.
 
 - :mod:`.demonstrator` -- the embedded stand-in for the paper's subject: the
   seven verbs of Table I drawn in random scenes, TA-L and RA-5.
+- :mod:`.demonstrator3d` -- its 3-D counterpart: the seven verbs and pour on
+  a table (mm), with orientations.
 - :mod:`.paper` -- the paper's experiment (Sec. V-VI): Table II, the
   references, D against L (Fig. 9), recognition.
 - :mod:`.figures` -- the paper's Fig. 7-9 (Fig. 5 and 6 are the library's
