@@ -70,19 +70,17 @@ def landmark_of(ex, demo):
 
 def frame3d(kind, demo, ref):
     """(R, o) of frame ``kind`` in 3-D (SPEC §4, §9); p' = Rᵀ (p - o)."""
-    x0 = demo.x0
-    if kind == "C3":
-        return np.eye(3), x0
-    if kind == "C4":
-        return np.eye(3), demo.center
+    fixed = {"C3": demo.x0, "C4": demo.center}
+    if kind in fixed:
+        return np.eye(3), fixed[kind]
     o = demo.reference_point(ref)
-    if kind == "C1":
-        return (np.diag([-1.0, 1.0, 1.0]) if x0[0] - o[0] < 0 else np.eye(3)), o
-    e1 = (x0 - o) / np.linalg.norm(x0 - o)
-    z = np.array([0.0, 0.0, 1.0])
-    e2 = z - (z @ e1) * e1
+    start = demo.x0 - o
+    if kind == "C1":  # world axes, x mirrored for a start at negative x
+        return np.diag([-1.0 if start[0] < 0 else 1.0, 1.0, 1.0]), o
+    e1 = start / np.linalg.norm(start)
+    e2 = np.array([0.0, 0.0, 1.0]) - e1[2] * e1  # the vertical made orthogonal to e1
     e2 /= np.linalg.norm(e2)
-    return np.stack([e1, e2, np.cross(e1, e2)], axis=1), o
+    return np.column_stack([e1, e2, np.cross(e1, e2)]), o
 
 
 def resampled(x, n=40):

@@ -252,6 +252,10 @@ class Demonstrator:
     verbs: ClassVar[tuple[str, ...]] = VERBS
     natural_frame: ClassVar[Mapping[str, str]] = NATURAL_FRAME
     landmark_verbs: ClassVar[frozenset[str]] = LANDMARK_VERBS
+    #: Its name in messages, where the objects rest, and the scenes' x_center.
+    _name: ClassVar[str] = "Demonstrator"
+    _surface: ClassVar[str] = "desk"
+    _center: ClassVar[Any] = DEFAULT_CENTER
 
     def __init__(self, seed: Any = 0, *, noise_px: float = 1.5) -> None:
         if (
@@ -451,7 +455,7 @@ class Demonstrator:
         -1: to the left; default random; ignored by the C3 verbs).  Object
         ids are ``obj1 .. objN`` in random order.
         """
-        where = "Demonstrator.scene"
+        where = f"{self._name}.scene"
         self._check_verb(verb, where)
         rng = self.rng
         if n_objects is None:
@@ -464,7 +468,8 @@ class Demonstrator:
             if placed is not None:
                 break
         else:
-            fail(where, "n_objects", f"a number of objects that fits on the desk for {verb!r}",
+            fail(where, "n_objects",
+                 f"a number of objects that fits on the {self._surface} for {verb!r}",
                  f"{n_objects} (no placement found in {_ATTEMPTS} attempts)")
         p, lm, distractors = placed
         names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
@@ -474,7 +479,7 @@ class Demonstrator:
         for name, pos in sorted(zip(names, positions), key=lambda t: int(t[0][3:])):
             objects[name] = pos
         lm_id = names[1] if lm is not None else None
-        return Scene(objects, DEFAULT_CENTER), traj_id, lm_id
+        return Scene(objects, self._center), traj_id, lm_id
 
     def sample(
         self,
@@ -531,14 +536,10 @@ class Demonstrator:
         taken = [p] + ([lm] if lm is not None else [])
         if verb == "put-down":
             taken.append(path[-1])  # the resting place stays free
-        distractors: list[np.ndarray] = []
-        for k in range(n_objects - len(taken) + (1 if verb == "put-down" else 0)):
-            q = self._distractor(k, verb, p, lm, path, taken, rng)
-            if q is None:
-                return None
-            distractors.append(q)
-            taken.append(q)
-        return p, lm, distractors
+        distractors = _distractors(
+            n_objects - len(taken) + (1 if verb == "put-down" else 0),
+            lambda k: self._distractor(k, verb, p, lm, path, taken, rng), taken)
+        return None if distractors is None else (p, lm, distractors)
 
     def _distractor(
         self,
@@ -609,6 +610,21 @@ def _timed(
         np.vstack([np.repeat(frames[:1], n0, axis=0), frames, np.repeat(frames[-1:], n1, axis=0)]),
         np.concatenate([np.zeros(n0), done, np.ones(n1)]),
     )
+
+
+def _distractors(
+    count: int, draw: Any, taken: list[np.ndarray]
+) -> list[np.ndarray] | None:
+    """``count`` distractors, the k-th from ``draw(k)`` (None: no room), each added to
+    ``taken`` as it comes; None when one finds no room."""
+    out: list[np.ndarray] = []
+    for k in range(count):
+        q = draw(k)
+        if q is None:
+            return None
+        out.append(q)
+        taken.append(q)
+    return out
 
 
 def _tracking_noise(shape: tuple[int, ...], sigma: float, rng: np.random.Generator) -> np.ndarray:

@@ -128,6 +128,7 @@ from .demonstrator import (
     Demonstrator,
     Experiment,
     _bezier,
+    _distractors,
     _draw_sets,
     _min_jerk,
     _rot,
@@ -304,9 +305,9 @@ class Demonstrator3D(Demonstrator):
         AR(1) as the positions).
     """
 
-    verbs: ClassVar[tuple[str, ...]] = VERBS3D
-    natural_frame: ClassVar[Mapping[str, str]] = NATURAL_FRAME3D
-    landmark_verbs: ClassVar[frozenset[str]] = LANDMARK_VERBS3D
+    # the verbs, their frames, the name in messages, the surface and x_center (see the base)
+    verbs, natural_frame, landmark_verbs = VERBS3D, NATURAL_FRAME3D, LANDMARK_VERBS3D
+    _name, _surface, _center = "Demonstrator3D", "table", TABLE_CENTER
 
     def __init__(self, seed: Any = 0, *, noise_mm: float = 2.0, noise_deg: float = 0.5) -> None:
         for name, value in (("noise_mm", noise_mm), ("noise_deg", noise_deg)):
@@ -471,16 +472,8 @@ class Demonstrator3D(Demonstrator):
 
     # ------------------------------------------------------------------ public API
 
-    def demonstrate(
-        self,
-        verb: str,
-        scene: Scene,
-        trajector: str,
-        landmark: str | None = None,
-        *,
-        id: str | None = None,
-        start_orientation: Any = None,
-    ) -> Demonstration:
+    def demonstrate(self, verb: str, scene: Scene, trajector: str, landmark: str | None = None,
+                    *, id: str | None = None, start_orientation: Any = None) -> Demonstration:
         """Perform ``verb`` on ``trajector`` (relative to ``landmark``) in the 3-D ``scene``.
 
         ``landmark`` is required for the C1/C2 verbs and must be ``None`` for
@@ -529,34 +522,6 @@ class Demonstrator3D(Demonstrator):
         tilt = exp_map(np.array([*rng.normal(0.0, math.radians(1.0), size=2), 0.0]))
         return multiply(yaw, tilt)
 
-    def scene(
-        self, verb: str, n_objects: int | None = None, *, side: int | None = None
-    ) -> tuple[Scene, str, str | None]:
-        """A scene on the table suited to ``verb``: ``(scene, trajector id, landmark id or
-        None)``, as :meth:`Demonstrator.scene` (``side`` +1: the trajector starts at larger
-        x than the landmark, -1: at smaller x)."""
-        where = "Demonstrator3D.scene"
-        self._check_verb(verb, where)
-        rng = self.rng
-        if n_objects is None:
-            n_objects = int(rng.choice([2, 3, 4], p=[0.2, 0.5, 0.3]))
-        self._check_count(n_objects, verb, where)
-        if side is not None and side not in (1, -1):
-            fail(where, "side", "+1, -1 or None", repr(side))
-        for _ in range(_ATTEMPTS):
-            placed = self._place(verb, n_objects, side, rng)
-            if placed is not None:
-                break
-        else:
-            fail(where, "n_objects", f"a number of objects that fits on the table for {verb!r}",
-                 f"{n_objects} (no placement found in {_ATTEMPTS} attempts)")
-        p, lm, distractors = placed
-        names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
-        positions = [p] + ([lm] if lm is not None else []) + distractors
-        objects = dict(sorted(zip(names, positions), key=lambda t: int(t[0][3:])))
-        return (Scene(objects, np.array(TABLE_CENTER)), names[0],
-                names[1] if lm is not None else None)
-
     # ------------------------------------------------------------------ placement
 
     def _place(
@@ -597,14 +562,10 @@ class Demonstrator3D(Demonstrator):
         taken = [p] + ([lm] if lm is not None else [])
         if verb in ("put-down", "jump-over", "move-closer", "move-away"):
             taken.append(path[-1])  # where it comes to rest on the table stays free
-        distractors: list[np.ndarray] = []
-        for k in range(n_objects - (2 if lm is not None else 1)):
-            q = self._distractor(k, p, lm, path, taken, anywhere, rng)
-            if q is None:
-                return None
-            distractors.append(q)
-            taken.append(q)
-        return p, lm, distractors
+        distractors = _distractors(
+            n_objects - (2 if lm is not None else 1),
+            lambda k: self._distractor(k, p, lm, path, taken, anywhere, rng), taken)
+        return None if distractors is None else (p, lm, distractors)
 
     def _distractor(
         self,
