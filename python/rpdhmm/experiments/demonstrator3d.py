@@ -79,8 +79,8 @@ between the objects, whatever its direction:
 
 Orientations: an object rests roughly square with the table's edges (its
 yaw about 10° off, tilt about 1°; pour's jug faces the container); while it
-is carried it sways by a few degrees and comes to rest upright, turned by
-about 2° at most.  Only ``rotate`` and ``pour`` turn it on purpose; the
+is carried it sways by a few degrees and comes to rest upright, its yaw
+changed by a degree or two.  Only ``rotate`` and ``pour`` turn it on purpose; the
 other verbs keep the world orientation an object had, so their orientation
 is not fixed relative to C2's axes (move-closer's and move-away's object is
 slid, not turned).
