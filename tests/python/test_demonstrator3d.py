@@ -405,7 +405,7 @@ def test_the_paper_experiment_runs_on_it(experiments):
     """rpdhmm.experiments.paper.run_experiment takes the 3-D experiment as it is."""
     from rpdhmm.experiments.paper import run_experiment
 
-    res = run_experiment(experiment=experiments[1], sizes=[9], executor="serial")
+    res = run_experiment(experiment=experiments[1].positions(), sizes=[9], executor="serial")
     assert res.table2 == dict(NATURAL_FRAME3D)
     assert res.reference_counts[0] == res.reference_counts[1] == 9 * len(LANDMARK_VERBS3D)
     assert res.recognition_accuracy >= 0.9

@@ -18,6 +18,14 @@ def _paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _demonstrator3d(args: argparse.Namespace) -> int:
+    from .demonstrator3d import format_results3d, run_demonstrator3d
+
+    print(format_results3d(run_demonstrator3d(args.seed, args.L,
+                                              executor="serial" if args.serial else None)))
+    return 0
+
+
 def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from .harness import (
         ROBOTTASKS,
@@ -73,7 +81,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         description="The paper's experiment on the embedded demonstrator, and the comparison "
                     "with the peers given the true frame.",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{paper,baselines}")
+    sub = parser.add_subparsers(dest="command", required=True,
+                                metavar="{paper,demonstrator3d,baselines}")
     paper = sub.add_parser(
         "paper", help="Table II, the references, D against L and recognition (Sec. V-VI)",
         description="Learn every verb from TA-2 ... TA-9 of the embedded demonstrator and print "
@@ -81,6 +90,14 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                     "variants at L = 9.")
     paper.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
     paper.add_argument("--serial", action="store_true", help="run the jobs in this process")
+    d3 = sub.add_parser(
+        "demonstrator3d", help="Table II, the references and D of the 3-D demonstrator",
+        description="Learn TA-L of the 3-D demonstrator (positions, mm) and print Table II, "
+                    "the references of the C1/C2 demonstrations and D on RA-5.")
+    d3.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
+    d3.add_argument("--L", type=int_argument, default=9, choices=range(2, 10), metavar="L",
+                    help="training demonstrations per verb, 2-9 (default 9)")
+    d3.add_argument("--serial", action="store_true", help="run the jobs in this process")
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "
@@ -107,6 +124,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "paper":
         return _paper(args)
+    if args.command == "demonstrator3d":
+        return _demonstrator3d(args)
     return _baselines(args, base)
 
 

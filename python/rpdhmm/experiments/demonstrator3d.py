@@ -101,12 +101,13 @@ object.
 Determinism: every result is a function of the seed; randomness comes from
 ``numpy.random.Generator`` objects only.
 
-``python -m rpdhmm.experiments.demonstrator3d`` learns TA-9 (positions) and
+``python -m rpdhmm.experiments demonstrator3d`` learns TA-9 (positions) and
 prints Table II, the references found and D on RA-5 (:func:`run_demonstrator3d`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -228,6 +229,16 @@ class Experiment3D(Experiment):
     """
 
     verbs: ClassVar[tuple[str, ...]] = VERBS3D
+
+    def positions(self) -> Experiment3D:
+        """The same experiment without the orientations: every verb is then
+        learned from its positions alone (a position verb; with them, a pose
+        verb, docs/orientation.md)."""
+        def strip(demos):
+            return tuple(dataclasses.replace(d, orientation=None) for d in demos)
+
+        return Experiment3D(self.seed, strip(self.ta9), strip(self.test), self.requests,
+                            self.truth)
 
 
 # --------------------------------------------------------------------------- geometry
@@ -648,15 +659,17 @@ class Results3D:
 
 def run_demonstrator3d(seed: int = 0, L: int = 9, *, config: Any = None, executor: Any = None,
                        experiment: Experiment3D | None = None) -> Results3D:
-    """Learn TA-``L`` of the 3-D demonstrator (positions) with :func:`rpdhmm.learn` and
-    measure Table II, the references of the C1/C2 training demonstrations and D on RA-5
-    generating with the true references; ``executor`` as for :func:`rpdhmm.learn`."""
+    """Learn TA-``L`` of the 3-D demonstrator from its positions
+    (:meth:`Experiment3D.positions`) with :func:`rpdhmm.learn` and measure
+    Table II, the references of the C1/C2 training demonstrations and D on
+    RA-5 generating with the true references; ``executor`` as for
+    :func:`rpdhmm.learn`."""
     from ..learner import learn
     from ..model import Model
     from .paper import _mean_D
 
     t0 = time.perf_counter()
-    exp = experiment if experiment is not None else make_experiment3d(seed)
+    exp = (experiment if experiment is not None else make_experiment3d(seed)).positions()
     models, reports = learn(exp.training(L), config=config, executor=executor)
     model = Model(models)
     D = {v: _mean_D(model, exp, v) for v in exp.verbs if v in model}
@@ -689,17 +702,3 @@ def format_results3d(res: Results3D) -> str:
               f"References of C1/C2 training demonstrations right: {right}/{total}.",
               f"Time: {res.seconds:.1f} s."]
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m rpdhmm.experiments.demonstrator3d [seed]``: print :func:`format_results3d`."""
-    import sys
-
-    args = list(sys.argv[1:] if argv is None else argv)
-    seed = int(args[0]) if args else 0
-    print(format_results3d(run_demonstrator3d(seed)))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
