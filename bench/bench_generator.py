@@ -2,6 +2,9 @@
 
 The problem is the one the model layer poses: N = 18 HMM states with full
 (rotated) 3m x 3m precisions, equal durations, the paper's windows, T positions.
+m = 2 is the image plane, m = 3 a 3-D position, m = 6 a 3-D pose (position
+and orientation tangent vector, docs/orientation.md), solved by the same
+banded system with 6 x 6 blocks.
 Each row times one call, building included:
 
 - rpdhmm full, state-indexed: ``mlpg_states`` on the 18 state Gaussians and
@@ -139,7 +142,7 @@ def run(quick: bool) -> str:
     rows = []
     checks = []
     target = None
-    for m in (2, 3):
+    for m in (2, 3, 6):
         for T in sizes:
             means, prec, q = _problem(m, T)
             diag = np.ascontiguousarray(np.einsum("sii->si", prec))
