@@ -379,6 +379,12 @@ def _load_model(path: str):
     return Model.load(path)
 
 
+def _orientation_arg(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--orientation", type=_quaternion, metavar="qw,qx,qy,qz",
+                   help="the trajector's current orientation, a unit quaternion (scalar "
+                        f"first); needed by a verb learned with orientations, {what}")
+
+
 def _generate(args: argparse.Namespace, model, scene):
     if args.verb not in model:
         raise ValueError(f"unknown verb {args.verb!r}; the model has {sorted(model)}")
@@ -809,7 +815,10 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     bar = _bar(args, "execute")
     bar.update(0, 1, f"inverse kinematics along {len(g.trajectory)} waypoints")
     try:
-        jt = robot.plan_trajectory(arm, g.trajectory, cal)
+        # a pose verb's tool follows its generated orientations; else the tool points down
+        jt = robot.plan_trajectory(arm, g.trajectory, cal,
+                                   orientation="down" if g.orientation is None
+                                   else g.orientation)
         bar.update(1, 1, "done")
     finally:
         bar.close()
@@ -1027,10 +1036,7 @@ def build_parser() -> _Parser:
                         f"as NAME_sample1.csv ...; at most {MAX_SAMPLES})")
     p.add_argument("--seed", type=_seed64, default=0,
                    help="seed of the samples (0 to 2**64 - 1, default 0)")
-    p.add_argument("--orientation", type=_quaternion, metavar="qw,qx,qy,qz",
-                   help="the trajector's current orientation, a unit quaternion (scalar "
-                        "first); needed by a verb learned with orientations, whose CSV is "
-                        "then x,y,z,qw,qx,qy,qz")
+    _orientation_arg(p, "whose CSV is then x,y,z,qw,qx,qy,qz")
 
     p = command("recognize", _cmd_recognize, help="rank (verb, reference) pairs",
                 description="Rank (verb, reference) pairs for an observed trajectory "
@@ -1069,6 +1075,8 @@ def build_parser() -> _Parser:
     _scene_args(p)
     p.add_argument("--robot", choices=("pa10", "panda", "ur5"), default="pa10",
                    help="arm (default pa10; panda/ur5 need example-robot-data)")
+    _orientation_arg(p, "whose generated orientations the tool then follows (through the "
+                        "calibration's rotation)")
     p.add_argument("--calibration", metavar="FILE",
                    help="image-to-robot calibration JSON (default: the built-in PA-10 one)")
     p.add_argument("-o", "--output", metavar="joints.csv",

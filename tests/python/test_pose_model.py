@@ -352,3 +352,41 @@ def test_a_degenerate_frame_is_named_for_a_pose_verb(learned):
     with pytest.raises(ValueError, match=r"^rpdhmm\.generation_input: argument 'x_ref': "
                        r"expected a reference that defines a C2 frame, got a degenerate one"):
         vm.generate(scene, "cup", "bowl", orientation=[1.0, 0.0, 0.0, 0.0])
+
+
+def test_cli_execute_follows_the_generated_orientation(learned, tmp_path, capsys):
+    pytest.importorskip("pinocchio")
+    import json
+
+    from rpdhmm import robot
+    from rpdhmm.data import save_scene
+
+    _, vm, _ = learned
+    model_path, scene_path = tmp_path / "m.json", tmp_path / "s.json"
+    rpdhmm.Model([vm]).save(model_path)
+    scene = _scene(np.random.default_rng(41))
+    save_scene(scene_path, scene)
+    q0 = _start_orientation(np.random.default_rng(42))
+    # the table's origin 0.5 m in front of the arm, 0.15 m up, turned 90° about the
+    # vertical; data in metres
+    C = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    cal = tmp_path / "cal.json"
+    cal.write_text(json.dumps({"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
+                               "matrix": [[*C[0], 0.5], [*C[1], 0.0], [*C[2], 0.15],
+                                          [0, 0, 0, 1]], "image_size_px": [320, 240]}))
+    out = tmp_path / "q.csv"
+    code, text, err = _cli(["execute", model_path, "--scene", scene_path, "--verb", "pour",
+                            "--trajector", "cup", "--reference", "bowl", "--orientation",
+                            ",".join(repr(float(v)) for v in q0), "--robot", "panda",
+                            "--calibration", cal, "-o", out, "--quiet"], capsys)
+    assert code == 0, err
+    assert "not converged" not in text and "inside joint limits: yes" in text, text
+    _, _, _, quats = robot.load_trajectory_csv(out, orientations=True)
+    g = vm.generate(scene, "cup", "bowl", orientation=q0)
+    # the tool's targets are the generated orientations turned by the calibration
+    want = ori.from_matrix(C @ ori.to_matrix(g.orientation))
+    np.testing.assert_allclose(ori.align_hemisphere(quats, want), want, atol=1e-12)
+    code, _, err = _cli(["execute", model_path, "--scene", scene_path, "--verb", "pour",
+                         "--trajector", "cup", "--reference", "bowl", "--robot", "panda",
+                         "--calibration", cal, "-o", out], capsys)
+    assert code == 2 and "give the trajector's current one as --orientation" in err
