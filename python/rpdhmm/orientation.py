@@ -212,18 +212,19 @@ def from_matrix(R: Any, function: str = "orientation.from_matrix") -> np.ndarray
     cand = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
                      1 - m00 - m11 + m22], axis=-1)
     pick = np.argmax(cand, axis=-1)
-    out = np.empty((len(flat), 4))
-    for n, (k, M) in enumerate(zip(pick, flat)):
-        r = 0.5 * np.sqrt(max(cand[n, k], 0.0))
-        s = 0.25 / r
-        if k == 0:
-            out[n] = [r, (M[2, 1] - M[1, 2]) * s, (M[0, 2] - M[2, 0]) * s, (M[1, 0] - M[0, 1]) * s]
-        elif k == 1:
-            out[n] = [(M[2, 1] - M[1, 2]) * s, r, (M[0, 1] + M[1, 0]) * s, (M[0, 2] + M[2, 0]) * s]
-        elif k == 2:
-            out[n] = [(M[0, 2] - M[2, 0]) * s, (M[0, 1] + M[1, 0]) * s, r, (M[1, 2] + M[2, 1]) * s]
-        else:
-            out[n] = [(M[1, 0] - M[0, 1]) * s, (M[0, 2] + M[2, 0]) * s, (M[1, 2] + M[2, 1]) * s, r]
+    r = 0.5 * np.sqrt(np.maximum(cand[np.arange(len(flat)), pick], 0.0))
+    s = 0.25 / r
+    M = flat
+    d21, d02, d10 = ((M[:, 2, 1] - M[:, 1, 2]) * s, (M[:, 0, 2] - M[:, 2, 0]) * s,
+                     (M[:, 1, 0] - M[:, 0, 1]) * s)
+    a01, a02, a12 = ((M[:, 0, 1] + M[:, 1, 0]) * s, (M[:, 0, 2] + M[:, 2, 0]) * s,
+                     (M[:, 1, 2] + M[:, 2, 1]) * s)
+    # the four branches, each row taking the one of its largest component
+    branches = np.stack([np.stack([r, d21, d02, d10], axis=-1),
+                         np.stack([d21, r, a01, a02], axis=-1),
+                         np.stack([d02, a01, r, a12], axis=-1),
+                         np.stack([d10, a02, a12, r], axis=-1)])
+    out = branches[pick, np.arange(len(flat))]
     out = np.where(out[:, :1] < 0.0, -out, out)
     out /= np.linalg.norm(out, axis=-1, keepdims=True)
     return out.reshape(R.shape[:-2] + (4,))
