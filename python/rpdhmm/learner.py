@@ -884,6 +884,10 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
     return hmm, _start_frame(kind, prepared, refs, seqs, hmm, cfg), tangent
 
 
+#: the start frame's variance along any axis is at least this share of its largest
+_START_FRAME_RELATIVE_FLOOR = 1e-6
+
+
 def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
                  seqs: list[np.ndarray], hmm, cfg: LearnerConfig):
     """Per state, the mean and covariance of the positions relative to the
@@ -905,7 +909,12 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
     R = np.concatenate(rel)
     occ = np.maximum(gamma.sum(axis=0), 1e-300)
     means = gamma.T @ R / occ[:, None]
-    floor = np.diag(max(cfg.covar_floor, 1e-9) * np.maximum(R.var(axis=0), 1e-12))
+    # an axis along which the relative positions never vary (a motion in a plane) is
+    # floored relative to the largest spread, not to its own zero: the start frame's
+    # product with a state must stay a well-conditioned Gaussian
+    var = R.var(axis=0)
+    floor = np.diag(max(cfg.covar_floor, 1e-9)
+                    * np.maximum(var, max(_START_FRAME_RELATIVE_FLOOR * var.max(), 1e-12)))
     covars = np.empty((len(occ), m, m))
     for i in range(len(occ)):
         d = R - means[i]

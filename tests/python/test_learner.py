@@ -510,3 +510,23 @@ def test_fit_verb_and_with_config_are_deprecated(experiment):
     with pytest.warns(DeprecationWarning, match="with_config is deprecated"):
         cfg = with_config(LearnerConfig(), search_states=6)
     assert cfg.search_states == 6
+
+
+def test_a_motion_in_a_plane_still_generates_with_the_start_frame():
+    """Relative to the start, a C2 verb's positions never leave the plane z = 0:
+    the start frame's variance along z is floored relative to its largest, so
+    its product with a state stays positive definite (it failed to generate)."""
+    rng = np.random.default_rng(4)
+    demos = []
+    for k in range(6):
+        start = np.array([rng.uniform(-50, 50), rng.uniform(-50, 50), 0.0])
+        box = start + rng.uniform(150, 250) * np.array([math.cos(k), math.sin(k), 0.0])
+        s = np.linspace(0.0, 1.0, 40)[:, None]
+        path = start + (s * s * (3 - 2 * s)) * (box - start) * 0.8  # stops short of the box
+        scene = rpdhmm.Scene({"cup": start, "box": box}, [0.0, 0.0, 0.0])
+        demos.append(rpdhmm.Demonstration("approach", "cup", path, scene, id=f"a{k}"))
+    models, _ = rpdhmm.learn(demos, executor="serial")
+    vm = models["approach"]
+    assert vm.type == "C2" and vm.start_frame is not None
+    g = vm.generate(demos[0].scene, "cup", "box")
+    assert np.all(np.isfinite(g.trajectory)) and np.allclose(g.trajectory[:, 2], 0.0, atol=1e-6)

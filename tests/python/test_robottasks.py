@@ -344,10 +344,9 @@ def test_rpdhmm_method_passes_on_the_orientation_of_a_pose_verb(synthetic_sets):
 
 def test_rpdhmm_finds_the_end_landmark_on_a_synthetic_task(synthetic_sets):
     _, _, sets = synthetic_sets
-    # Without the start frame: on this nearly noise-free task the start-frame
-    # product's first block is not positive definite (the real tasks below use
-    # the defaults).
-    res = pose_leave_one_out(sets["hard"], lambda: RpdhmmMethod(start_frame=False))
+    # the defaults, start frame included: the synthetic motion never leaves a
+    # plane in the start frame, an axis of zero spread the start frame floors
+    res = pose_leave_one_out(sets["hard"], RpdhmmMethod)
     # the demonstrations carry orientations: a pose verb, its orientation generated
     assert res.reference_accuracy == 1.0 and 0.0 < res.orientation < 20.0
     assert np.all(np.isfinite(res.position_errors))
