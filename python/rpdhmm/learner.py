@@ -100,6 +100,7 @@ even when that process is killed.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import math
 import multiprocessing
@@ -137,6 +138,7 @@ __all__ = [
     "kill_workers",
     "learn",
     "max_states",
+    "result_of",
 ]
 
 #: The intrinsic coordinate system types (Sec. III-B), in tie-break order:
@@ -1191,11 +1193,27 @@ def _check_magnitudes(demos: Sequence[Demonstration]) -> None:
                      f"{beyond} in the {part} of {name}")
 
 
+#: seconds between two looks of the main thread at a job it waits for
+_WAKE_SECONDS = 0.1
+
+
+def result_of(future: Any) -> Any:
+    """``future.result()``, waiting in steps of 0.1 s for a
+    :class:`concurrent.futures.Future`: a SIGINT or SIGTERM that the kernel
+    gives to another thread of the process (the pool's own threads do not all
+    block them) is then handled by the main thread at once, not when the job
+    ends. Any other future (dask's) is waited for as it waits."""
+    if isinstance(future, concurrent.futures.Future):
+        while not future.done():
+            concurrent.futures.wait([future], timeout=_WAKE_SECONDS)
+    return future.result()
+
+
 def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     seconds = {v: 0.0 for v in by_verb}
 
     def collect(fut, v):
-        out, dt = fut.result()
+        out, dt = result_of(fut)
         seconds[v] += dt
         return out
 

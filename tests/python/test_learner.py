@@ -530,3 +530,45 @@ def test_a_motion_in_a_plane_still_generates_with_the_start_frame():
     assert vm.type == "C2" and vm.start_frame is not None
     g = vm.generate(demos[0].scene, "cup", "box")
     assert np.all(np.isfinite(g.trajectory)) and np.allclose(g.trajectory[:, 2], 0.0, atol=1e-6)
+
+
+_WAKE_SCRIPT = """
+import concurrent.futures, signal, sys, threading, time
+from rpdhmm.learner import result_of
+
+class Stop(Exception):
+    pass
+
+def stop(signum, frame):
+    raise Stop
+
+signal.signal(signal.SIGUSR1, stop)
+future = concurrent.futures.Future()  # a job that does not end
+
+def other_thread():
+    time.sleep(0.3)
+    # the kernel may give a process-directed signal to any thread that does not
+    # block it: here to this one, not to the main thread
+    signal.pthread_kill(threading.get_ident(), signal.SIGUSR1)
+
+threading.Thread(target=other_thread, daemon=True).start()
+t0 = time.monotonic()
+try:
+    result_of(future)
+except Stop:
+    print(f"stopped after {time.monotonic() - t0:.2f} s")
+"""
+
+
+def test_waiting_for_a_job_handles_a_signal_another_thread_received():
+    """The main thread waited for a job in one uninterruptible lock acquire: a
+    SIGTERM that the kernel gave to one of the pool's threads was handled only
+    when the job ended (``rpdhmm train`` then ran on after SIGTERM)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", _WAKE_SCRIPT], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("stopped after"), out.stdout
+    assert float(out.stdout.split()[2]) < 2.0

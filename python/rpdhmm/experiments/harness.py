@@ -41,6 +41,7 @@ from .._validation import _describe, fail
 from ..data import Demonstration, GroundTruth
 from ..evaluation import generation_error
 from ..frames import resolve_reference
+from ..learner import result_of
 from .baselines import (
     CartesianDMPMethod,
     DMPMethod,
@@ -311,7 +312,7 @@ def leave_one_out(
         truth = dict(truth)
         futures = [executor.submit(_loo_fold, method, demos, l, truth, reference_at_generation,
                                    fn) for l in range(len(demos))]
-        folds = [f.result() for f in futures]
+        folds = [result_of(f) for f in futures]
     name = folds[-1][3]
     for error, chosen, h, _ in folds:
         if chosen is not None:
@@ -496,7 +497,7 @@ def pose_leave_one_out(task: RoboTaskSet, method: Any, *, executor: Any = None) 
     else:
         futures = [executor.submit(_pose_fold, method, demos, truth, orientations, l)
                    for l in range(len(demos))]
-        folds = [f.result() for f in futures]
+        folds = [result_of(f) for f in futures]
     hits = total = 0
     for _, _, chosen, h, _ in folds:
         if chosen is not None:

@@ -37,7 +37,7 @@ from .._validation import fail
 from ..data import Scene
 from ..evaluation import generation_error
 from ..frames import FRAME_TYPES
-from ..learner import LearnerConfig
+from ..learner import LearnerConfig, result_of
 from ..model import Model
 from . import figures
 from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Experiment, make_experiment
@@ -478,9 +478,9 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
             req7.scene, "place-on", req7.trajector,
             request_reference(model, "place-on", req7.reference))
         robot_job = ex.submit(_robot_job, np.array(g_robot.trajectory), str(out))
-    figs: dict[str, Path] = {k: Path(jobs[k].result()) for k in names}
+    figs: dict[str, Path] = {k: Path(result_of(jobs[k])) for k in names}
     tick(n_exp + 1, "robot (IK on the PA-10)")
-    rob = robot_job.result() if robot_job is not None else {
+    rob = result_of(robot_job) if robot_job is not None else {
         "available": False, "reason": "skipped (robot=False)"}
     for key, name in rob.get("figures", {}).items():
         figs[f"robot_{key}"] = out / name
