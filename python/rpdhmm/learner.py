@@ -110,7 +110,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Any
@@ -139,6 +139,7 @@ __all__ = [
     "learn",
     "max_states",
     "result_of",
+    "running",
 ]
 
 #: The intrinsic coordinate system types (Sec. III-B), in tie-break order:
@@ -1160,20 +1161,8 @@ def learn(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
                  "or none", f"verb {verb!r} with orientations in {len(with_q)} and without in "
                  f"{len(without)} (e.g. {without[0]!r})")
 
-    own = executor is None
-    if own:
-        ex: Executor = default_executor()
-    else:
-        ex = SerialExecutor() if executor == "serial" else executor
-    try:
+    with running(executor) as ex:
         return _learn(by_verb, cfg, ex, VerbModel)
-    except BaseException:
-        if own:  # interrupted or failed: the jobs still queued are not needed
-            kill_workers(ex)
-        raise
-    finally:
-        if own:
-            ex.shutdown()
 
 
 def _check_magnitudes(demos: Sequence[Demonstration]) -> None:
@@ -1191,6 +1180,27 @@ def _check_magnitudes(demos: Sequence[Demonstration]) -> None:
             if beyond is not None:
                 fail("learn", "demonstrations", limits._coordinate_bound_text(),
                      f"{beyond} in the {part} of {name}")
+
+
+@contextlib.contextmanager
+def running(executor: Executor | str | None = None) -> Iterator[Executor]:
+    """The executor a call runs its jobs on, as ``learn`` takes it: ``None``
+    makes a :func:`default_executor` owned by the block (left by an exception
+    or an interruption, its queued jobs are dropped and its workers killed;
+    shut down at the end), ``"serial"`` a :class:`SerialExecutor`, anything
+    else is the caller's and is used as it is."""
+    own = executor is None
+    ex: Executor = default_executor() if own else (
+        SerialExecutor() if executor == "serial" else executor)  # type: ignore[assignment]
+    try:
+        yield ex
+    except BaseException:
+        if own:  # interrupted or failed: the jobs still queued are not needed
+            kill_workers(ex)
+        raise
+    finally:
+        if own:
+            ex.shutdown()
 
 
 #: seconds between two looks of the main thread at a job it waits for

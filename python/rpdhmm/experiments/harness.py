@@ -276,6 +276,11 @@ def _loo_fold(method: Any, demos: list[Demonstration], l: int, truth: Mapping[st
     return _generate(model, held, ref, fn), chosen, h, _method_name(model)
 
 
+def _check_generation_reference(fn: str, value: Any) -> None:
+    if value not in _GENERATION_REFERENCES:
+        fail(fn, "reference_at_generation", f"one of {_GENERATION_REFERENCES}", repr(value))
+
+
 def leave_one_out(
     demos: Sequence[Demonstration],
     truth: Mapping[str, Any],
@@ -295,13 +300,7 @@ def leave_one_out(
     """
     fn = "leave_one_out"
     demos = _check_demos(demos, fn, "demos", 2)
-    if reference_at_generation not in _GENERATION_REFERENCES:
-        fail(
-            fn,
-            "reference_at_generation",
-            f"one of {_GENERATION_REFERENCES}",
-            repr(reference_at_generation),
-        )
+    _check_generation_reference(fn, reference_at_generation)
     start = time.perf_counter()
     errors, chosen_all = [], []
     hits = total = 0
@@ -343,13 +342,7 @@ def train_and_test(
     fn = "train_and_test"
     train = _check_demos(train, fn, "train", 1)
     test = _check_demos(test, fn, "test", 1)
-    if reference_at_generation not in _GENERATION_REFERENCES:
-        fail(
-            fn,
-            "reference_at_generation",
-            f"one of {_GENERATION_REFERENCES}",
-            repr(reference_at_generation),
-        )
+    _check_generation_reference(fn, reference_at_generation)
     start = time.perf_counter()
     model, chosen, hits = _fit(method, train, truth, fn)
     errors = [

@@ -388,7 +388,7 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     the work advances; ``robot=False`` leaves out the robot section's
     computation (the section then says so).
     """
-    from ..learner import SerialExecutor, default_executor, kill_workers
+    from ..learner import running
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -396,17 +396,8 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     if not sizes or sizes[0] < 1 or sizes[-1] > 9:
         fail("run_demo", "sizes", "training-set sizes from 1 to 9", str(list(sizes)))
     out.mkdir(parents=True, exist_ok=True)
-    own = executor is None
-    ex = default_executor() if own else (SerialExecutor() if executor == "serial" else executor)
-    try:
+    with running(executor) as ex:
         return _run_demo(out, seed, sizes, config, ex, progress, robot, t0)
-    except BaseException:
-        if own:  # interrupted or failed: the jobs still queued are not needed
-            kill_workers(ex)
-        raise
-    finally:
-        if own:
-            ex.shutdown()
 
 
 def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | None, ex: Any,
