@@ -74,6 +74,7 @@ __all__ = [
     "ANCHORINGS",
     "CENTER",
     "FRAME_TYPES",
+    "ORIENTATION_RELATIVE_TO",
     "RESERVED_REFERENCES",
     "START_PINS",
     "X0",
@@ -431,23 +432,39 @@ def candidate_features(
     return CandidateFeatures(out, valid, list(why))
 
 
-def candidate_orientations(orientation, type: str, x_first, candidates, center=None
+#: What a pose verb's orientation is taken relative to (docs/orientation.md):
+#: the frame's axes, or the frame's axes and the trajector's start orientation
+#: (the turn since the start).
+ORIENTATION_RELATIVE_TO = ("frame", "start")
+
+
+def _relative_to(value: Any, function: str, argument: str = "relative_to") -> str:
+    if not isinstance(value, str) or value not in ORIENTATION_RELATIVE_TO:
+        fail(function, argument, f"one of {list(ORIENTATION_RELATIVE_TO)}", repr(value))
+    return value
+
+
+def candidate_orientations(orientation, type: str, x_first, candidates, center=None,
+                           relative_to: str = "frame"
                            ) -> tuple[list[np.ndarray | None], np.ndarray]:
     """A trajectory's orientations (T, 4) relative to the frame of every
     candidate reference (:func:`rpdhmm.orientation.orientation_to_frame`):
     ``([q_rel (T, 4) or None for an invalid candidate], valid (C,))``. For C3
-    and C4 every frame has the world's axes and ``q_rel = q``."""
+    and C4 every frame has the world's axes and ``q_rel = q``. With
+    ``relative_to="start"`` each is the turn since the trajectory's first
+    orientation, in the frame's axes (``q_rel[0]`` is the identity)."""
     from .orientation import as_quaternions, orientation_to_frame
 
     fn = "candidate_orientations"
     q = as_quaternions(orientation, fn, "orientation")
     if q.ndim != 2:
         fail(fn, "orientation", "a (T, 4) array of unit quaternions", f"shape {q.shape}")
+    start = q[0] if _relative_to(relative_to, fn) == "start" and len(q) else None
     frames = candidate_frames(type, x_first, candidates, center)
     if frames and frames[0].dim != 3:
         fail(fn, "x_first", "a 3-D position (orientations need m = 3)",
              f"{frames[0].dim} coordinates")
-    rel = [orientation_to_frame(q, f) if f.valid else None for f in frames]
+    rel = [orientation_to_frame(q, f, start) if f.valid else None for f in frames]
     return rel, np.array([f.valid for f in frames], dtype=bool)
 
 
@@ -480,14 +497,17 @@ def pose_features(position_features, orientation_features, windows: Windows = No
 
 
 def candidate_pose_features(features, orientation, type: str, x_first, candidates,
-                            tangent_point, center=None, windows: Windows = None
-                            ) -> CandidateFeatures:
+                            tangent_point, center=None, windows: Windows = None,
+                            relative_to: str = "frame") -> CandidateFeatures:
     """:func:`candidate_features` of a pose trajectory: in every candidate
     frame the position features beside the orientation's tangent features
-    about ``tangent_point`` (:func:`pose_features`), (C, F, K·6)."""
+    about ``tangent_point`` (:func:`pose_features`), (C, F, K·6); the
+    orientation relative to the frame, or to the frame and the start
+    (``relative_to``, :func:`candidate_orientations`)."""
     w = as_windows(windows)
     cf = candidate_features(features, type, x_first, candidates, center, w)
-    rel, _ = candidate_orientations(orientation, type, x_first, candidates, center)
+    rel, _ = candidate_orientations(orientation, type, x_first, candidates, center,
+                                    relative_to)
     C, F = cf.features.shape[:2]
     out = np.zeros((C, F, w.count * 6))
     for c in range(C):
@@ -647,6 +667,7 @@ def generation_input(
     start_frame: tuple[Any, Any] | None = None,
     orientation=None,
     tangent_point=None,
+    orientation_relative_to: str = "frame",
 ) -> GenerationInput:
     """The generator's input for a model trained in intrinsic coordinates.
 
@@ -664,7 +685,9 @@ def generation_input(
     quaternion) and the verb's ``tangent_point`` μ: its model's static vector
     is [x, v] (means (N, K·6)), the frame acts on x and passes v through, and
     the start pins x_traj and ``v = Log(μ⁻¹ q_rel)`` of the orientation
-    relative to the frame.
+    relative to the frame (``orientation_relative_to="frame"``), or of the
+    identity for a verb whose orientation is the turn since the start
+    (``"start"``).
     """
     fn = "generation_input"
     t = _frame_type(type, fn)
@@ -687,7 +710,10 @@ def generation_input(
             fail(fn, "x_traj", "a 3-D position for a pose verb", f"{xt.shape[0]} coordinates")
         frame = _core.make_frame(t.value, xt, ref, c)
         # a degenerate frame has no relative orientation: the call below says why
-        v = to_tangent(orientation_to_frame(q, frame), mu_t) if frame.valid else np.zeros(3)
+        start = q if _relative_to(orientation_relative_to, fn,
+                                  "orientation_relative_to") == "start" else None
+        v = (to_tangent(orientation_to_frame(q, frame, start), mu_t) if frame.valid
+             else np.zeros(3))
         xt = np.concatenate([xt, v])
     mu, cv = _model(means, covars, xt.shape[0], w, fn)
     d = _durations(durations, mu.shape[0], "generation_input")

@@ -120,7 +120,7 @@ import numpy as np
 from ._validation import fail
 from .data import Demonstration
 from .delta import STANDARD_WINDOWS, as_windows
-from .frames import CENTER, X0, FrameType
+from .frames import CENTER, ORIENTATION_RELATIVE_TO, X0, FrameType
 from .frames import FRAME_TYPES as _TYPE_NAMES
 
 __all__ = [
@@ -206,6 +206,11 @@ class LearnerConfig:
     #: The HMM the learner fits and scores, and the frame transform it scores
     #: in (:class:`HmmBackend`); None: rpdhmm's own (:data:`RPDHMM_BACKEND`).
     backend: HmmBackend | None = None
+    #: What a pose verb's orientation is learned relative to
+    #: (docs/orientation.md): "frame" (the frame's axes), "start" (the turn
+    #: since the trajector's start orientation, in the frame's axes) or "auto"
+    #: (each type is searched both ways and keeps the more likely).
+    orientation_relative_to: str = "auto"
 
     def __post_init__(self) -> None:
         counts = tuple(self.state_counts)
@@ -234,6 +239,10 @@ class LearnerConfig:
         if (isinstance(self.loo_refine, bool) or not isinstance(self.loo_refine, (int, np.integer))
                 or self.loo_refine < 0):
             fail("LearnerConfig", "loo_refine", "an integer >= 0", repr(self.loo_refine))
+        if self.orientation_relative_to not in ("auto", *ORIENTATION_RELATIVE_TO):
+            fail("LearnerConfig", "orientation_relative_to",
+                 f"one of {['auto', *ORIENTATION_RELATIVE_TO]}",
+                 repr(self.orientation_relative_to))
         as_windows(self.windows)
         if self.backend is not None and not isinstance(self.backend, HmmBackend):
             fail("LearnerConfig", "backend", "None or an rpdhmm.learner.HmmBackend",
@@ -256,6 +265,10 @@ class TypeScore:
     reduces_to: str | None = None
     #: Why the type could not be fitted, or None.
     error: str | None = None
+    #: A pose verb's orientation coordinates at this solution ("frame" or
+    #: "start", :attr:`LearnerConfig.orientation_relative_to`); None for a
+    #: position verb.
+    orientation_relative_to: str | None = None
 
 
 @dataclass
@@ -328,6 +341,22 @@ def _scatter(x: np.ndarray) -> np.ndarray:
     return ((x - x.mean(axis=0)) ** 2).sum(axis=0)
 
 
+@dataclass(frozen=True)
+class _Tangent:
+    """A pose verb's orientation coordinates: the tangent point μ and what the
+    orientation is relative to ("frame" or "start")."""
+
+    point: np.ndarray
+    relative_to: str
+
+
+def _relative(kind: str, p: _Prepared, points: np.ndarray, tangent: _Tangent):
+    from .frames import candidate_orientations
+
+    return candidate_orientations(p.orientation, kind, p.x0, points, p.center,
+                                  tangent.relative_to)[0]
+
+
 def _candidate_points(kind: str, p: _Prepared) -> np.ndarray:
     """The reference points a type's frames stand at: every candidate (C1/C2),
     or the single one of C3/C4."""
@@ -346,36 +375,36 @@ def _candidate_features(kind: str, p: _Prepared, cfg: LearnerConfig, tangent: An
     cf = candidate_features(p.features, kind, p.x0, points, p.center, windows)
     feats = list(cf.features)
     if p.orientation is not None:
-        from .frames import candidate_orientations, orientation_features, pose_features
+        from .frames import orientation_features, pose_features
 
-        rel, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center)
-        feats = [pose_features(f, orientation_features(r, tangent, windows), windows)
+        rel = _relative(kind, p, points, tangent)
+        feats = [pose_features(f, orientation_features(r, tangent.point, windows), windows)
                  if ok else np.zeros((len(f), 2 * f.shape[1]))
                  for f, r, ok in zip(feats, rel, cf.valid)]
     return feats, [bool(v) for v in cf.valid]
 
 
-def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str] | None = None
-                   ) -> np.ndarray | None:
-    """A pose verb's tangent point for ``kind``: the Karcher mean of the
-    orientations relative to the frames at ``refs`` (one per demonstration),
-    or, with ``refs`` None, in every valid candidate frame of every
-    demonstration. None for a position verb."""
-    from .frames import candidate_orientations
+def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str] | None = None,
+                   relative_to: str | None = "frame") -> _Tangent | None:
+    """A pose verb's orientation coordinates for ``kind``: the tangent point is
+    the Karcher mean of the orientations relative to the frames at ``refs``
+    (one per demonstration), or, with ``refs`` None, in every valid candidate
+    frame of every demonstration; relative to the frame alone or to the frame
+    and the start (``relative_to``). None for a position verb."""
     from .orientation import karcher_mean
 
     if prepared[0].orientation is None:
         return None
+    how = _Tangent(np.array([1.0, 0.0, 0.0, 0.0]), relative_to or "frame")
     rel = []
     for l, p in enumerate(prepared):
         points = _candidate_points(kind, p)
         if refs is not None and _ESTIMATES_REFERENCE[kind]:
             points = points[[p.names.index(refs[l])]]
-        qs, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center)
-        rel.extend(q for q in qs if q is not None)
+        rel.extend(q for q in _relative(kind, p, points, how) if q is not None)
     if not rel:
         raise ValueError("a demonstration has no valid frame of this type")
-    return karcher_mean(np.concatenate(rel))
+    return _Tangent(karcher_mean(np.concatenate(rel)), how.relative_to)
 
 
 def _fixed_reference_name(kind: str) -> str:
@@ -676,11 +705,13 @@ def _starts(prepared: Sequence[_Prepared]) -> list[list[int]]:
     return unique
 
 
-def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> TypeScore:
-    """Step 1 for one type: the best references and their likelihood."""
+def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig,
+                 relative_to: str | None = None) -> TypeScore:
+    """Step 1 for one type: the best references and their likelihood (a pose
+    verb's orientation relative to ``relative_to``, "frame" or "start")."""
     n_frames = sum(p.n_frames for p in prepared)
     try:
-        tangent = _tangent_point(kind, prepared)
+        tangent = _tangent_point(kind, prepared, relative_to=relative_to)
         cand = [_candidate_features(kind, p, cfg, tangent) for p in prepared]
         if not _ESTIMATES_REFERENCE[kind]:
             seqs = [c[0][0] for c in cand]
@@ -691,7 +722,7 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
             total = float(np.sum(_backend(cfg).scores(params, seqs)))
             refs = [_fixed_reference_name(kind)] * len(prepared)
             per = total / n_frames
-            return TypeScore(kind, per, per, refs)
+            return TypeScore(kind, per, per, refs, orientation_relative_to=relative_to)
         ascended: list[tuple[float, list[int], Any]] = []
         # References an earlier ascent has fitted a model at: an ascent that
         # reaches one of them would retrace that ascent, so it stops there.
@@ -736,14 +767,16 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig) -> Ty
         total, r = best
         refs = [prepared[l].names[r[l]] for l in range(len(prepared))]
         penalty = sum(math.log(len(p.names)) for p in prepared) if cfg.description_length else 0.0
-        score = TypeScore(kind, total / n_frames, (total - penalty) / n_frames, refs)
+        score = TypeScore(kind, total / n_frames, (total - penalty) / n_frames, refs,
+                          orientation_relative_to=relative_to)
         if all(x == X0 for x in refs):
             score.reduces_to = "C3"
         elif all(x == CENTER for x in refs):
             score.reduces_to = "C4"
         return score
     except ValueError as err:
-        return TypeScore(kind, -math.inf, -math.inf, [], error=str(err))
+        return TypeScore(kind, -math.inf, -math.inf, [], error=str(err),
+                         orientation_relative_to=relative_to)
 
 
 def _at(cand, r: Sequence[int]) -> list[np.ndarray]:
@@ -868,19 +901,19 @@ def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig,
         raise ValueError(f"reference {ref!r} defines no {kind} frame for demonstration {p.id!r}")
     if p.orientation is None:
         return cf.features[0]
-    from .frames import candidate_orientations, orientation_features, pose_features
+    from .frames import orientation_features, pose_features
 
-    rel, _ = candidate_orientations(p.orientation, kind, p.x0, point[None, :], p.center)
-    return pose_features(cf.features[0], orientation_features(rel[0], tangent, cfg.windows),
-                         cfg.windows)
+    rel = _relative(kind, p, point[None, :], tangent)
+    return pose_features(cf.features[0],
+                         orientation_features(rel[0], tangent.point, cfg.windows), cfg.windows)
 
 
 def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
-           cfg: LearnerConfig):
+           cfg: LearnerConfig, relative_to: str | None = None):
     """Step 4: the HMM on all demonstrations, each state's positions relative
-    to the start (:func:`_start_frame`) and, for a pose verb, the tangent point
-    at the final references (else None)."""
-    tangent = _tangent_point(kind, prepared, refs)
+    to the start (:func:`_start_frame`) and, for a pose verb, its orientation
+    coordinates at the final references (:class:`_Tangent`, else None)."""
+    tangent = _tangent_point(kind, prepared, refs, relative_to)
     seqs = [_sequence_at(kind, p, refs[l], cfg, tangent) for l, p in enumerate(prepared)]
     hmm = _fit(seqs, n_states, cfg)
     hmm.__dict__.pop("end_point_", None)  # the search's, not part of the model
@@ -1102,6 +1135,24 @@ class SerialExecutor(Executor):
         return fut
 
 
+def _orientation_modes(prepared: Sequence[_Prepared], cfg: LearnerConfig
+                       ) -> tuple[str | None, ...]:
+    """The orientation coordinates step 1 searches a verb in: none for a
+    position verb, both for a pose verb under "auto", else the configured."""
+    if prepared[0].orientation is None:
+        return (None,)
+    if cfg.orientation_relative_to == "auto":
+        return ORIENTATION_RELATIVE_TO
+    return (cfg.orientation_relative_to,)
+
+
+def _best_mode(scores: Sequence[TypeScore]) -> TypeScore:
+    """A type's solution in the orientation coordinates that score it best
+    (the first, "frame", on a tie)."""
+    return max(scores, key=lambda s: round(s.penalised_per_frame, 9)
+               if math.isfinite(s.penalised_per_frame) else -math.inf)
+
+
 def _choose(scores: Mapping[str, TypeScore]) -> str:
     order = {k: i for i, k in enumerate(FRAME_TYPES)}
     usable = [s for s in scores.values() if s.reduces_to is None and s.error is None]
@@ -1243,12 +1294,15 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             "cross-validated (the smallest candidate is used), and the type and reference are "
             "chosen from one example and may well be wrong; learn from 2 or more demonstrations "
             "per verb", LearningWarning, stacklevel=3)
-    # Step 1-2: one job per (verb, type).
+    # Step 1-2: one job per (verb, type), and per orientation coordinates of a
+    # pose verb.
+    modes = {v: _orientation_modes(ps, cfg) for v, ps in prepared.items()}
     type_jobs = {
-        (v, k): ex.submit(_timed, _search_type, k, prepared[v], search_cfg[v])
-        for v in by_verb for k in cfg.types
+        (v, k, o): ex.submit(_timed, _search_type, k, prepared[v], search_cfg[v], o)
+        for v in by_verb for k in cfg.types for o in modes[v]
     }
-    type_scores = {v: {k: collect(type_jobs[(v, k)], v) for k in cfg.types} for v in by_verb}
+    type_scores = {v: {k: _best_mode([collect(type_jobs[(v, k, o)], v) for o in modes[v]])
+                       for k in cfg.types} for v in by_verb}
     chosen = {v: _choose(type_scores[v]) for v in by_verb}
     # Step 3: one job per (verb, state count, fold).
     cv_jobs = {}
@@ -1258,7 +1312,8 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             continue
         refs = type_scores[v][chosen[v]].references
         t0 = time.perf_counter()
-        tangent = _tangent_point(chosen[v], prepared[v], refs)
+        tangent = _tangent_point(chosen[v], prepared[v], refs,
+                                 type_scores[v][chosen[v]].orientation_relative_to)
         train = [_sequence_at(chosen[v], p, refs[l], cfg, tangent)
                  for l, p in enumerate(prepared[v])]
         held = [_held_out(chosen[v], p, cfg, tangent) for p in prepared[v]]
@@ -1295,7 +1350,8 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     }
     # Step 4: refit on all.
     refit_jobs = {
-        v: ex.submit(_timed, _refit, chosen[v], prepared[v], final_refs[v], n_states[v], cfg)
+        v: ex.submit(_timed, _refit, chosen[v], prepared[v], final_refs[v], n_states[v], cfg,
+                     type_scores[v][chosen[v]].orientation_relative_to)
         for v in by_verb
     }
     models, reports = {}, {}
@@ -1310,7 +1366,9 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         )
         models[v] = VerbModel(
             verb=v, type=chosen[v], hmm=hmm, windows=tuple(tuple(w) for w in cfg.windows),
-            training=report_dict(reports[v]), start_frame=start, tangent_point=tangent,
+            training=report_dict(reports[v]), start_frame=start,
+            tangent_point=None if tangent is None else tangent.point,
+            orientation_relative_to="frame" if tangent is None else tangent.relative_to,
         )
     return models, reports
 
@@ -1329,6 +1387,8 @@ def report_dict(report: VerbReport) -> dict[str, Any]:
                 "references": list(s.references),
                 "reduces_to": s.reduces_to,
                 "error": s.error,
+                **({} if s.orientation_relative_to is None
+                   else {"orientation_relative_to": s.orientation_relative_to}),
             }
             for k, s in report.type_scores.items()
         },

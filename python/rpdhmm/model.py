@@ -109,6 +109,10 @@ class VerbModel:
     #: is [x, v], v = Log(μ⁻¹ q_rel) the orientation relative to the verb's
     #: frame (SPEC §9, docs/orientation.md); None for a position verb
     tangent_point: np.ndarray | None = None
+    #: what a pose verb's orientation is relative to: "frame" (the frame's
+    #: axes) or "start" (the turn since the trajector's start orientation, in
+    #: the frame's axes; docs/orientation.md); unused for a position verb
+    orientation_relative_to: str = "frame"
 
     @property
     def n_states(self) -> int:
@@ -221,8 +225,9 @@ class VerbModel:
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
         self._check_generation_size(samples, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
-        pose = {} if q_start is None else {"orientation": q_start,
-                                           "tangent_point": self.tangent_point}
+        pose = {} if q_start is None else {
+            "orientation": q_start, "tangent_point": self.tangent_point,
+            "orientation_relative_to": self.orientation_relative_to}
         gi = generation_input(
             self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
@@ -240,8 +245,10 @@ class VerbModel:
         mean = np.array(dist.mean)
         mu = self.tangent_point
 
+        start = q_start if self.orientation_relative_to == "start" else None
+
         def world(v: np.ndarray) -> np.ndarray:
-            return orientation_to_world(from_tangent(v, mu), gi.frame)
+            return orientation_to_world(from_tangent(v, mu), gi.frame, start)
 
         return Generated(mean[:, :3], dist.covariance_blocks()[:, :3, :3], draws[..., :3],
                          self.verb, ref_name, world(mean[:, 3:]),
@@ -296,7 +303,7 @@ class VerbModel:
             cf = candidate_features(xi, self.type, x[0], points, scene.center, w)
         else:
             cf = candidate_pose_features(xi, q, self.type, x[0], points, self.tangent_point,
-                                         scene.center, w)
+                                         scene.center, w, self.orientation_relative_to)
         keep = [i for i, ok in enumerate(cf.valid) if ok]
         if not keep:
             return {}
@@ -325,6 +332,7 @@ class VerbModel:
             }}),
             **({} if self.tangent_point is None else {"orientation": {
                 "tangent_point": np.asarray(self.tangent_point).tolist(),
+                "relative_to": self.orientation_relative_to,
             }}),
         }
 
@@ -358,7 +366,7 @@ class VerbModel:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'durations': expected "
                                    f"finite durations >= 0, got {hmm.durations_.tolist()}"[:300])
         D, K = hmm.means_.shape[1], len(windows)
-        tangent = _tangent_point_of(d.get("orientation"), where)
+        tangent, relative_to = _tangent_point_of(d.get("orientation"), where)
         if tangent is not None and D != 6 * K:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation': expected "
                                    f"a pose verb's means of D = 6 K = {6 * K} (K = {K} windows "
@@ -374,7 +382,8 @@ class VerbModel:
         _check_training(training, where)
         m = 3 if tangent is not None else D // K
         return cls(verb, kind, hmm, windows, dict(training),
-                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], m, where), tangent)
+                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], m, where), tangent,
+                   relative_to)
 
 
 def _generated_frames(durations: np.ndarray, windows) -> float:
@@ -467,11 +476,14 @@ def _start_frame_of(doc: Any, n: int, m: int, where: str):
     return means, covars
 
 
-def _tangent_point_of(doc: Any, where: str) -> np.ndarray | None:
+def _tangent_point_of(doc: Any, where: str) -> tuple[np.ndarray | None, str]:
     """The optional ``orientation`` field of a pose verb: its tangent point, a
-    unit quaternion (w, x, y, z)."""
+    unit quaternion (w, x, y, z), and what the orientation is relative to
+    (``relative_to``, "frame" when absent: files written before it existed)."""
+    from .frames import ORIENTATION_RELATIVE_TO
+
     if doc is None:
-        return None
+        return None, "frame"
     bad = f"rpdhmm.load_model: {where}: field 'orientation.tangent_point': expected "
     if not isinstance(doc, Mapping) or "tangent_point" not in doc:
         raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation': expected an "
@@ -484,7 +496,12 @@ def _tangent_point_of(doc: Any, where: str) -> np.ndarray | None:
     if mu.shape != (4,) or not np.all(np.isfinite(mu)) or abs(np.linalg.norm(mu) - 1) > 1e-6:
         raise ModelFormatError(bad + "a unit quaternion (w, x, y, z), got "
                                f"{_describe_json(doc['tangent_point'])}")
-    return mu / np.linalg.norm(mu)
+    relative_to = doc.get("relative_to", "frame")
+    if not isinstance(relative_to, str) or relative_to not in ORIENTATION_RELATIVE_TO:
+        raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation.relative_to': "
+                               f"expected one of {list(ORIENTATION_RELATIVE_TO)}, got "
+                               f"{_describe_json(relative_to)}")
+    return mu / np.linalg.norm(mu), relative_to
 
 
 def _jsonable(obj: Any) -> Any:

@@ -22,6 +22,9 @@ Orientations relative to a frame (:class:`rpdhmm.Frame`, rotation ``R``)
 are ``R_rel = Rᵀ R_q``; for a mirrored frame (``det R = -1``, as C1 with
 its x axis flipped) ``R_rel = Rᵀ R_q M`` with ``M = diag(-1, 1, 1)``, a
 proper rotation, so that mirrored demonstrations stay consistent (SPEC §9).
+Relative to the frame *and the start* (a verb that carries its object without
+turning it to a goal, docs/orientation.md), ``R_rel = Rᵀ (R_q R_startᵀ) R``:
+the turn since the start, in the frame's axes.
 """
 
 from __future__ import annotations
@@ -241,22 +244,40 @@ def _frame_rotation(frame: Any, function: str) -> tuple[np.ndarray, bool]:
     return R, bool(np.linalg.det(R) < 0.0)
 
 
-def _rotated(q: Any, frame: Any, function: str, to_frame: bool) -> np.ndarray:
+def _rotated(q: Any, frame: Any, function: str, to_frame: bool, start: Any = None
+             ) -> np.ndarray:
     q = as_quaternions(q, function)
     R, mirrored = _frame_rotation(frame, function)
-    out = np.einsum("ji,...jk->...ik" if to_frame else "ij,...jk->...ik", R, to_matrix(q))
+    Q = to_matrix(q)
+    if start is not None:
+        s = as_quaternions(start, function, "start")
+        if s.shape != (4,):
+            fail(function, "start", "one unit quaternion (4,)", f"shape {s.shape}")
+        S = to_matrix(s)
+        # the turn since the start in the world, Δ = R_q R_startᵀ, seen in the
+        # frame's axes: Rᵀ Δ R (a proper rotation for a mirrored frame too)
+        out = (np.einsum("ji,...jk,lk,lm->...im", R, Q, S, R) if to_frame
+               else np.einsum("ij,...jk,lk,lm->...im", R, Q, R, S))
+        return from_matrix(out, function)
+    out = np.einsum("ji,...jk->...ik" if to_frame else "ij,...jk->...ik", R, Q)
     if mirrored:
         out = out @ _MIRROR
     return from_matrix(out, function)
 
 
-def orientation_to_frame(q: Any, frame: Any) -> np.ndarray:
+def orientation_to_frame(q: Any, frame: Any, start: Any = None) -> np.ndarray:
     """World orientations (..., 4) -> orientations relative to ``frame``:
-    ``R_rel = Rᵀ R_q``, or ``Rᵀ R_q M`` for a mirrored frame (module docstring)."""
-    return _rotated(q, frame, "orientation_to_frame", to_frame=True)
+    ``R_rel = Rᵀ R_q``, or ``Rᵀ R_q M`` for a mirrored frame (module docstring).
+
+    With ``start`` (one unit quaternion, the trajector's orientation at the
+    start) the result is the turn since the start seen in the frame's axes,
+    ``R_rel = Rᵀ (R_q R_startᵀ) R``: the identity at the start whatever the
+    object's orientation then, and a turn about the frame's vertical stays
+    one about its vertical (for a mirrored frame, the mirrored turn)."""
+    return _rotated(q, frame, "orientation_to_frame", to_frame=True, start=start)
 
 
-def orientation_to_world(q: Any, frame: Any) -> np.ndarray:
+def orientation_to_world(q: Any, frame: Any, start: Any = None) -> np.ndarray:
     """The inverse of :func:`orientation_to_frame`: ``R_q = R R_rel`` (times
-    ``M`` for a mirrored frame)."""
-    return _rotated(q, frame, "orientation_to_world", to_frame=False)
+    ``M`` for a mirrored frame); with ``start``, ``R_q = R R_rel Rᵀ R_start``."""
+    return _rotated(q, frame, "orientation_to_world", to_frame=False, start=start)

@@ -409,3 +409,62 @@ def test_the_paper_experiment_runs_on_it(experiments):
     assert res.table2 == dict(NATURAL_FRAME3D)
     assert res.reference_counts[0] == res.reference_counts[1] == 9 * len(LANDMARK_VERBS3D)
     assert res.recognition_accuracy >= 0.9
+
+
+# --------------------------------------------------------------------------- learned as poses
+
+
+@pytest.fixture(scope="module")
+def poses(experiments):
+    """TA-9 of seed 0 learned with its orientations (pose verbs)."""
+    from rpdhmm.learner import learn
+
+    exp = experiments[0]
+    models, reports = learn(exp.training(9))
+    return exp, models, reports
+
+
+def test_learned_with_orientations_table_ii_and_the_references_come_out(poses):
+    exp, models, reports = poses
+    assert all(models[v].has_orientation for v in VERBS3D)
+    assert {v: r.chosen_type for v, r in reports.items()} == dict(NATURAL_FRAME3D)
+    right = sum(exp.truth[d].reference == ref for v in LANDMARK_VERBS3D
+                for d, ref in zip(reports[v].demonstration_ids, reports[v].references))
+    assert right == 9 * len(LANDMARK_VERBS3D)
+    # every verb but rotate and pour carries its object without turning it to
+    # a goal: its orientation is the turn since the start
+    for v in VERBS3D:
+        assert models[v].orientation_relative_to == "start", v
+
+
+def test_move_away_needs_the_orientation_relative_to_its_start(experiments):
+    """Relative to C2's axes alone, the object's orientation (kept from the world)
+    splits by the side it leaves toward, beyond the tangent space's reach: the
+    type search then prefers C3. Relative to the start it is still."""
+    from rpdhmm.learner import LearnerConfig, learn
+
+    demos = [d for d in experiments[0].training(9) if d.verb == "move-away"]
+    _, by_frame = learn(demos, LearnerConfig(orientation_relative_to="frame"), executor="serial")
+    _, auto = learn(demos, executor="serial")
+    assert by_frame["move-away"].chosen_type == "C3"
+    assert auto["move-away"].chosen_type == "C2"
+    scores = auto["move-away"].type_scores["C2"]
+    assert scores.orientation_relative_to == "start"
+    assert scores.penalised_per_frame > by_frame["move-away"].type_scores["C2"].penalised_per_frame
+
+
+def test_rotate_generates_a_quarter_turn_from_any_start_orientation(poses):
+    exp, models, _ = poses
+    vm = models["rotate"]
+    req = next(r for d, r in zip(exp.test, exp.requests) if d.verb == "rotate")
+    for yaw in (0.0, 37.0, -120.0, 175.0):
+        q0 = multiply(np.array([math.cos(math.radians(yaw) / 2), 0.0, 0.0,
+                                math.sin(math.radians(yaw) / 2)]),
+                      np.array([0.9995, 0.02, -0.01, 0.0]) / np.linalg.norm([0.9995, 0.02, -0.01]))
+        g = vm.generate(req.scene, req.trajector, orientation=q0)
+        q = g.orientation
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        assert math.degrees(angle_between(q[0], q0)) < 1.0
+        turn = log_map(multiply(q[-1], inverse(q0)))  # the turn in the world
+        assert abs(math.degrees(turn[2]) - ROTATE_ANGLE) < 10.0, (yaw, turn)
+        assert math.degrees(np.linalg.norm(turn[:2])) < 5.0

@@ -143,6 +143,40 @@ def test_mirrored_demonstrations_give_the_same_relative_orientation():
                                mirrored, atol=1e-14)
 
 
+def test_relative_to_the_start_is_the_turn_since_it_in_the_frames_axes():
+    # the object starts at any orientation and turns 30° about the world's z:
+    # in a turned C2 frame (z stays its second axis y') the turn is 30° about y';
+    # in a mirrored C1 frame it is the mirror image, -30° about z
+    identity = np.array([1.0, 0, 0, 0])
+    turn = ori.exp_map([0.0, 0.0, math.radians(30.0)])
+    start = ori.exp_map([0.3, -0.2, 1.1])
+    q = np.stack([start, ori.multiply(turn, start)])
+    c2 = _frame("C2", [0.0, 2.0, 0.0])
+    rel = ori.orientation_to_frame(q, c2, start)
+    np.testing.assert_allclose(ori.align_hemisphere(rel[0], identity), identity, atol=1e-15)
+    np.testing.assert_allclose(ori.log_map(rel[1]), [0.0, math.radians(30.0), 0.0], atol=1e-15)
+    left = _frame("C1", [-1.0, 0.5, 0.2])
+    assert np.linalg.det(left.R) < 0
+    np.testing.assert_allclose(ori.log_map(ori.orientation_to_frame(q, left, start)[1]),
+                               [0.0, 0.0, -math.radians(30.0)], atol=1e-15)
+    # C3 keeps the world's axes: the turn itself, whatever the start
+    c3 = _frame("C3", [1.0, 2.0, 0.5])
+    np.testing.assert_allclose(ori.log_map(ori.orientation_to_frame(q, c3, start)[1]),
+                               [0.0, 0.0, math.radians(30.0)], atol=1e-15)
+
+
+@pytest.mark.parametrize("kind", ["C1", "C2", "C3", "C4"])
+def test_frame_round_trip_relative_to_the_start(kind):
+    q = _random_quaternions(50)
+    for start in ([1.0, 2.0, 0.5], [-1.0, -2.0, 0.3]):
+        frame = _frame(kind, start, ref=(0.3, -0.4, 0.1))
+        rel = ori.orientation_to_frame(q, frame, q[7])
+        back = ori.orientation_to_world(rel, frame, q[7])
+        np.testing.assert_allclose(ori.align_hemisphere(back, q), q, atol=1e-14)
+    with pytest.raises(ValueError, match=r"argument 'start': expected one unit quaternion"):
+        ori.orientation_to_frame(q, frame, q[:2])
+
+
 @pytest.mark.parametrize("kind", ["C1", "C2", "C3", "C4"])
 def test_frame_round_trip(kind):
     q = _random_quaternions(50)

@@ -254,6 +254,42 @@ def test_model_file_round_trip_with_orientation(learned, tmp_path):
         rpdhmm.Model.load(bad)
 
 
+def test_the_model_file_keeps_what_the_orientation_is_relative_to(learned, tmp_path):
+    import json
+
+    _, vm, _ = learned
+    path = tmp_path / "pour.json"
+    rpdhmm.Model([vm]).save(path)
+    doc = json.loads(path.read_text())
+    (verb,) = doc["verbs"] if isinstance(doc["verbs"], list) else doc["verbs"].values()
+    assert verb["orientation"]["relative_to"] == vm.orientation_relative_to
+    scene = _scene(np.random.default_rng(13))
+    q0 = _start_orientation(np.random.default_rng(14))
+    want = vm.generate(scene, "cup", "bowl", orientation=q0).orientation
+    for relative_to in ("frame", "start"):
+        verb["orientation"]["relative_to"] = relative_to
+        path.write_text(json.dumps(doc))
+        back = rpdhmm.Model.load(path)["pour"]
+        assert back.orientation_relative_to == relative_to
+        got = back.generate(scene, "cup", "bowl", orientation=q0).orientation
+        # the field is read: the same coordinates give the same orientations,
+        # the others a different path
+        assert np.array_equal(got, want) == (relative_to == vm.orientation_relative_to)
+    # a file written before the field existed: relative to the frame
+    del verb["orientation"]["relative_to"]
+    path.write_text(json.dumps(doc))
+    assert rpdhmm.Model.load(path)["pour"].orientation_relative_to == "frame"
+    verb["orientation"]["relative_to"] = "object"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(rpdhmm.model.ModelFormatError,
+                       match=r"field 'orientation.relative_to': expected one of "
+                             r"\['frame', 'start'\], got a string \"object\""):
+        rpdhmm.Model.load(path)
+    with pytest.raises(ValueError, match=r"LearnerConfig: argument 'orientation_relative_to': "
+                                         r"expected one of \['auto', 'frame', 'start'\]"):
+        LearnerConfig(orientation_relative_to="world")
+
+
 def _position_verb():
     rng = np.random.default_rng(4)
     demos = [pour(rng, f"p-{i}") for i in range(4)]
