@@ -232,7 +232,7 @@ RPDHMM_KERNEL void backward(const BlockBandedMatrix& l, double* y) {
 }
 
 /// Call f.template run<M, B>() for the block size m and bandwidth b, with
-/// compile-time sizes for m <= 3 and b = 2.
+/// compile-time sizes for m <= 3 and m = 6 (a pose) at b = 2.
 template <typename F>
 auto dispatch(Index m, Index b, F&& f) {
   if (b == 2) {
@@ -243,6 +243,8 @@ auto dispatch(Index m, Index b, F&& f) {
         return f.template run<2, 2>();
       case 3:
         return f.template run<3, 2>();
+      case 6:  // a 3-D pose: [x, v]
+        return f.template run<6, 2>();
       default:
         return f.template run<Eigen::Dynamic, 2>();
     }

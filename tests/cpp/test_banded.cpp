@@ -44,7 +44,7 @@ RowMatrixXd dense_solve(const RowMatrixXd& A, const RowMatrixXd& r) {
 
 TEST(Banded, CholeskySolveAndInverseMatchDense) {
   std::mt19937_64 gen(1);
-  for (Index m : {1, 2, 3, 4})
+  for (Index m : {1, 2, 3, 4, 6})  // 6 at b = 2: the compiled pose kernel
     for (Index b : {0, 1, 2, 4})
       for (Index n : {1, 2, 5, 17}) {
         const RowMatrixXd A = random_banded_spd(gen, n, m, b);

@@ -71,7 +71,7 @@ def dense_reference(windows, means, precisions, T, m):
     return x.reshape(T, m), np.linalg.inv(A)
 
 
-@pytest.mark.parametrize("m", [1, 2, 3])
+@pytest.mark.parametrize("m", [1, 2, 3, 6])  # 6: a 3-D pose [x, v], its own compiled kernel
 @pytest.mark.parametrize("T", [3, 4, 17, 100, 500])
 @pytest.mark.parametrize("full", [True, False], ids=["full", "diagonal"])
 @pytest.mark.parametrize("indexed", [False, True], ids=["frames", "states"])
