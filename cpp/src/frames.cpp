@@ -658,9 +658,14 @@ GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
     const WorldModel w = model_to_world(frame, means, covars, windows, anchoring, x_traj);
     return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
   }
-  const RowMatrixXd x_start = to_intrinsic(frame, x_traj.head(m).transpose());
-  const StateGaussians s = with_start_frame(means, covars, start_frame,
-                                            x_start.row(0).transpose(), "generation_input");
+  VectorXd x_start = to_intrinsic(frame, x_traj.head(m).transpose()).row(0).transpose();
+  if (ms != m && start_frame.means.cols() == ms) {
+    // a pose verb's start frame of [x, v]: the start's v passes through as in the model
+    x_start.conservativeResize(ms);
+    x_start.tail(ms - m) = x_traj.tail(ms - m);
+  }
+  const StateGaussians s =
+      with_start_frame(means, covars, start_frame, x_start, "generation_input");
   const WorldModel w = model_to_world(frame, s.means, s.covars, windows, anchoring, x_traj);
   return pin_start(w.means, w.covars, durations, x_traj, windows, pin, eps);
 }

@@ -348,6 +348,9 @@ class _Tangent:
 
     point: np.ndarray
     relative_to: str
+    #: the tangent point of the orientations relative to the start, which the
+    #: start frame of a verb learned relative to the frame holds (else None)
+    start_point: np.ndarray | None = None
 
 
 def _relative(kind: str, p: _Prepared, points: np.ndarray, tangent: _Tangent):
@@ -917,7 +920,10 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
     seqs = [_sequence_at(kind, p, refs[l], cfg, tangent) for l, p in enumerate(prepared)]
     hmm = _fit(seqs, n_states, cfg)
     hmm.__dict__.pop("end_point_", None)  # the search's, not part of the model
-    return hmm, _start_frame(kind, prepared, refs, seqs, hmm, cfg), tangent
+    start, start_point = _start_frame(kind, prepared, refs, seqs, hmm, cfg, tangent)
+    if start_point is not None:
+        tangent = replace(tangent, start_point=start_point)
+    return hmm, start, tangent
 
 
 #: the start frame's variance along any axis is at least this share of its largest
@@ -925,38 +931,67 @@ _START_FRAME_RELATIVE_FLOOR = 1e-6
 
 
 def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
-                 seqs: list[np.ndarray], hmm, cfg: LearnerConfig):
+                 seqs: list[np.ndarray], hmm, cfg: LearnerConfig, tangent: _Tangent | None = None):
     """Per state, the mean and covariance of the positions relative to the
     trajector's first position, in the verb's frame, weighted by the state
     posteriors of the fitted HMM; the covariance floored like the HMM's
     (``covar_floor`` times those relative positions' variance). None for C3,
-    whose frame already starts there."""
-    from .frames import make_frame, to_intrinsic
+    whose frame already starts there. Returns ``(start frame or None, tangent
+    point or None)``.
+
+    A pose verb learned relative to the frame gets the orientation relative
+    to the start beside the position (a 6-D start frame), in tangent
+    coordinates about their own Karcher mean (the returned tangent point).
+    Generation multiplies each state by it as by the position relative to
+    the start, so the orientation follows the start's early on and the
+    frame's where the demonstrations agree there (docs/orientation.md). A
+    verb learned relative to the start has that already; the frame-relative
+    orientation is not added to its start frame (tried: on the 3-D
+    demonstrator, whose objects keep their world yaw, it moved D and the
+    orientation error up)."""
+    from .frames import make_frame, orientation_features, to_intrinsic
+    from .orientation import karcher_mean
 
     if kind == "C3":
-        return None
+        return None, None
     m = int(prepared[0].x0.shape[0])  # the position's (a pose verb's v has none)
     rel = []
     for l, p in enumerate(prepared):
         ref = p.positions[p.names.index(refs[l])]
         frame = make_frame(kind, p.x0, ref if _ESTIMATES_REFERENCE[kind] else None, p.center)
         rel.append(seqs[l][:, :m] - to_intrinsic(p.x0, frame))
+    parts = [m]
+    start_point = None
+    if tangent is not None and tangent.relative_to == "frame":
+        since = _Tangent(tangent.point, "start")
+        turns = [_relative(kind, p, p.positions[[p.names.index(refs[l])]], since)[0]
+                 for l, p in enumerate(prepared)]
+        start_point = karcher_mean(np.concatenate(turns))
+        rel = [np.hstack([r, orientation_features(q, start_point, cfg.windows)[:, :3]])
+               for r, q in zip(rel, turns)]
+        parts.append(3)
     gamma = hmm.predict_proba(np.concatenate(seqs), [len(x) for x in seqs])
     R = np.concatenate(rel)
     occ = np.maximum(gamma.sum(axis=0), 1e-300)
     means = gamma.T @ R / occ[:, None]
     # an axis along which the relative positions never vary (a motion in a plane) is
     # floored relative to the largest spread, not to its own zero: the start frame's
-    # product with a state must stay a well-conditioned Gaussian
+    # product with a state must stay a well-conditioned Gaussian (the position and the
+    # orientation each relative to their own, in their own units)
     var = R.var(axis=0)
-    floor = np.diag(max(cfg.covar_floor, 1e-9)
-                    * np.maximum(var, max(_START_FRAME_RELATIVE_FLOOR * var.max(), 1e-12)))
+    floors, at = [], 0
+    for n in parts:
+        v = var[at:at + n]
+        floors.append(np.maximum(v, max(_START_FRAME_RELATIVE_FLOOR * v.max(), 1e-12)))
+        at += n
+    floor = np.diag(max(cfg.covar_floor, 1e-9) * np.concatenate(floors))
+    m = R.shape[1]
     covars = np.empty((len(occ), m, m))
     for i in range(len(occ)):
         d = R - means[i]
         c = (gamma[:, i, None] * d).T @ d / occ[i]
         covars[i] = 0.5 * (c + c.T) + floor
-    return means, covars
+    return (means, covars), start_point
 
 
 # ----------------------------------------------------------------------------- orchestration
@@ -1369,6 +1404,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             training=report_dict(reports[v]), start_frame=start,
             tangent_point=None if tangent is None else tangent.point,
             orientation_relative_to="frame" if tangent is None else tangent.relative_to,
+            start_tangent_point=None if tangent is None else tangent.start_point,
         )
     return models, reports
 

@@ -113,6 +113,11 @@ class VerbModel:
     #: axes) or "start" (the turn since the trajector's start orientation, in
     #: the frame's axes; docs/orientation.md); unused for a position verb
     orientation_relative_to: str = "frame"
+    #: for a pose verb learned relative to the frame, the tangent point of its
+    #: orientations relative to the start: :attr:`start_frame` then holds that
+    #: orientation beside the position, (N, 6) and (N, 6, 6), in the tangent
+    #: space about it (the model's code maps either way round); else None
+    start_tangent_point: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:
@@ -231,7 +236,9 @@ class VerbModel:
         gi = generation_input(
             self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
-            windows=self.windows, start_frame=self.start_frame if start_frame else None,
+            windows=self.windows,
+            start_frame=self._start_frame_at(x_traj, x_ref, scene.center, q_start)
+            if start_frame else None,
             **pose,
         )
         dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
@@ -253,6 +260,48 @@ class VerbModel:
         return Generated(mean[:, :3], dist.covariance_blocks()[:, :3, :3], draws[..., :3],
                          self.verb, ref_name, world(mean[:, 3:]),
                          world(draws[..., 3:]) if len(draws) else np.zeros((0, len(mean), 4)))
+
+    def _start_frame_at(self, x_traj: np.ndarray, x_ref: Any, center: Any, q_start: Any):
+        """The start frame for a generation: as learned, or, for a pose verb
+        with an orientation part in its start frame (:attr:`start_tangent_point`),
+        that part mapped for this start to the model's tangent coordinates
+        (linearised about each state's mean: the covariance by the map's
+        Jacobian)."""
+        if self.start_frame is None or self.start_tangent_point is None or q_start is None:
+            return self.start_frame
+        from .frames import make_frame
+        from .orientation import (
+            from_tangent,
+            orientation_to_frame,
+            orientation_to_world,
+            to_tangent,
+        )
+
+        frame = make_frame(self.type, x_traj, x_ref, center)
+        if not frame.valid:  # generation_input says why
+            return self.start_frame[0][:, :3], self.start_frame[1][:, :3, :3]
+        mu, mu_s = self.tangent_point, self.start_tangent_point
+        # the part is in the other coordinates: relative to the start if the
+        # model's are relative to the frame, and the other way round
+        model_start = q_start if self.orientation_relative_to == "start" else None
+        part_start = None if model_start is not None else q_start
+
+        def model_coordinates(w: np.ndarray) -> np.ndarray:
+            world = orientation_to_world(from_tangent(w, mu_s), frame, part_start)
+            return to_tangent(orientation_to_frame(world, frame, model_start), mu)
+
+        sm, sc = (np.asarray(a, dtype=float) for a in self.start_frame)
+        w = sm[:, 3:]
+        h = 1e-6
+        J = np.stack([(model_coordinates(w + h * e) - model_coordinates(w - h * e)) / (2 * h)
+                      for e in np.eye(3)], axis=2)  # (N, 3, 3): d v / d w
+        v0 = to_tangent(orientation_to_frame(q_start, frame, model_start), mu)
+        means = np.hstack([sm[:, :3], model_coordinates(w) - v0])
+        A = np.zeros((len(sm), 6, 6))
+        A[:, :3, :3] = np.eye(3)
+        A[:, 3:, 3:] = J
+        covars = A @ sc @ A.transpose(0, 2, 1)
+        return means, 0.5 * (covars + covars.transpose(0, 2, 1))
 
     def _check_generation_size(self, samples: Any, function: str) -> None:
         """Refuse, before any allocation, a trajectory longer than
@@ -333,6 +382,8 @@ class VerbModel:
             **({} if self.tangent_point is None else {"orientation": {
                 "tangent_point": np.asarray(self.tangent_point).tolist(),
                 "relative_to": self.orientation_relative_to,
+                **({} if self.start_tangent_point is None else {
+                    "start_tangent_point": np.asarray(self.start_tangent_point).tolist()}),
             }}),
         }
 
@@ -366,7 +417,7 @@ class VerbModel:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'durations': expected "
                                    f"finite durations >= 0, got {hmm.durations_.tolist()}"[:300])
         D, K = hmm.means_.shape[1], len(windows)
-        tangent, relative_to = _tangent_point_of(d.get("orientation"), where)
+        tangent, relative_to, start_tangent = _tangent_point_of(d.get("orientation"), where)
         if tangent is not None and D != 6 * K:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation': expected "
                                    f"a pose verb's means of D = 6 K = {6 * K} (K = {K} windows "
@@ -382,8 +433,9 @@ class VerbModel:
         _check_training(training, where)
         m = 3 if tangent is not None else D // K
         return cls(verb, kind, hmm, windows, dict(training),
-                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], m, where), tangent,
-                   relative_to)
+                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0],
+                                   m + (3 if start_tangent is not None else 0), where),
+                   tangent, relative_to, start_tangent)
 
 
 def _generated_frames(durations: np.ndarray, windows) -> float:
@@ -476,32 +528,40 @@ def _start_frame_of(doc: Any, n: int, m: int, where: str):
     return means, covars
 
 
-def _tangent_point_of(doc: Any, where: str) -> tuple[np.ndarray | None, str]:
+def _tangent_point_of(doc: Any, where: str
+                      ) -> tuple[np.ndarray | None, str, np.ndarray | None]:
     """The optional ``orientation`` field of a pose verb: its tangent point, a
-    unit quaternion (w, x, y, z), and what the orientation is relative to
-    (``relative_to``, "frame" when absent: files written before it existed)."""
+    unit quaternion (w, x, y, z), what the orientation is relative to
+    (``relative_to``, "frame" when absent: files written before it existed),
+    and the start frame's tangent point (``start_tangent_point``, optional)."""
     from .frames import ORIENTATION_RELATIVE_TO
 
     if doc is None:
-        return None, "frame"
-    bad = f"rpdhmm.load_model: {where}: field 'orientation.tangent_point': expected "
+        return None, "frame", None
     if not isinstance(doc, Mapping) or "tangent_point" not in doc:
         raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation': expected an "
                                f"object with 'tangent_point', got {_describe_json(doc)}")
-    try:
-        mu = np.asarray(doc["tangent_point"], dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        raise ModelFormatError(bad + "4 numbers, got "
-                               f"{_describe_json(doc['tangent_point'])}") from None
-    if mu.shape != (4,) or not np.all(np.isfinite(mu)) or abs(np.linalg.norm(mu) - 1) > 1e-6:
-        raise ModelFormatError(bad + "a unit quaternion (w, x, y, z), got "
-                               f"{_describe_json(doc['tangent_point'])}")
+    field = f"rpdhmm.load_model: {where}: field 'orientation.%s': expected "
+    mu = _unit_quaternion_field(doc["tangent_point"], field % "tangent_point")
     relative_to = doc.get("relative_to", "frame")
     if not isinstance(relative_to, str) or relative_to not in ORIENTATION_RELATIVE_TO:
         raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'orientation.relative_to': "
                                f"expected one of {list(ORIENTATION_RELATIVE_TO)}, got "
                                f"{_describe_json(relative_to)}")
-    return mu / np.linalg.norm(mu), relative_to
+    start = None
+    if "start_tangent_point" in doc:
+        start = _unit_quaternion_field(doc["start_tangent_point"], field % "start_tangent_point")
+    return mu, relative_to, start
+
+
+def _unit_quaternion_field(value: Any, bad: str) -> np.ndarray:
+    try:
+        q = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ModelFormatError(bad + f"4 numbers, got {_describe_json(value)}") from None
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1) > 1e-6:
+        raise ModelFormatError(bad + f"a unit quaternion (w, x, y, z), got {_describe_json(value)}")
+    return q / np.linalg.norm(q)
 
 
 def _jsonable(obj: Any) -> Any:

@@ -290,6 +290,39 @@ def test_the_model_file_keeps_what_the_orientation_is_relative_to(learned, tmp_p
         LearnerConfig(orientation_relative_to="world")
 
 
+def test_the_start_frame_carries_the_orientation_relative_to_the_start(learned):
+    """Learned relative to the frame, pour's start frame holds the turn since the
+    start beside the position (6-D): generation then leaves the cup's own start
+    orientation gradually, as the position leaves its start, and the whole
+    orientation error on new pours is lower than with the position-only start frame."""
+    import dataclasses
+
+    from rpdhmm.experiments.robottasks import orientation_error
+
+    _, vm, _ = learned
+    assert vm.orientation_relative_to == "frame"
+    N = vm.n_states
+    assert vm.start_frame[0].shape == (N, 6) and vm.start_frame[1].shape == (N, 6, 6)
+    assert vm.start_tangent_point.shape == (4,)
+    positions_only = dataclasses.replace(
+        vm, start_frame=(vm.start_frame[0][:, :3], vm.start_frame[1][:, :3, :3]),
+        start_tangent_point=None)
+    rng = np.random.default_rng(99)
+    with_turn, without = [], []
+    for i in range(8):
+        d = pour(rng, f"new-{i}")
+        q0 = d.orientation[0]
+        a = vm.generate(d.scene, "cup", "bowl", orientation=q0)
+        b = positions_only.generate(d.scene, "cup", "bowl", orientation=q0)
+        np.testing.assert_array_equal(a.trajectory.shape, b.trajectory.shape)
+        with_turn.append(orientation_error(d.orientation, a.orientation))
+        without.append(orientation_error(d.orientation, b.orientation))
+    assert np.mean(with_turn) < 0.85 * np.mean(without), (np.mean(with_turn), np.mean(without))
+    # without a start frame (the paper's plain generation) nothing of it is used
+    plain = vm.generate(d.scene, "cup", "bowl", orientation=q0, start_frame=False)
+    assert np.isfinite(plain.orientation).all()
+
+
 def _position_verb():
     rng = np.random.default_rng(4)
     demos = [pour(rng, f"p-{i}") for i in range(4)]

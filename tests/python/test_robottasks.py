@@ -428,11 +428,18 @@ def test_pose_table_prints_the_task_rows(data_dir):
     assert cells[:2] == ["pouring", "9"]
     assert float(cells[2]) > 0 and float(cells[3]) > 0 and 0 < float(cells[4]) < 20
     assert cells[7] == "100.0 % / 100.0 %"
+    def percent(cell):
+        assert cell.endswith(" %") and cell[0] in "+-"
+        return float(cell[:-2])
+
+    # the table's ratios are of the unrounded errors: recomputed from the
+    # printed (2-decimal) cells they agree to the printed 0.1 % and rounding
     ours, best = float(cells[5].split(" / ")[0]), min(float(cells[2]), float(cells[3]))
-    assert cells[8] == f"{100 * (ours - best) / best:+.1f} %"
+    assert abs(percent(cells[8]) - 100 * (ours - best) / best) <= 0.05 + 100 * 0.01 / best
     theta = float(cells[6].split(" / ")[0])
     peer = float(cells[4])
-    assert 0 < theta < 20 and cells[9] == f"{100 * (theta - peer) / peer:+.1f} %"
+    assert 0 < theta < 20
+    assert abs(percent(cells[9]) - 100 * (theta - peer) / peer) <= 0.05 + 100 * 0.01 / peer
     # through baseline_table: the 3-D rows alone when nothing 2-D is asked for
     text = baseline_table(data_dir, peers={"mean": MeanMethod}, estimators={},
                           names=("robottasks",), include_demonstrator=False,

@@ -237,8 +237,10 @@ GenerationInput pin_start(const MatrixCRef& means, const MatrixCRef& covars,
 /// scene of `frame` (built with make_frame from x_first = x_traj): with a
 /// non-empty `start_frame`, with_start_frame at x_traj's intrinsic position,
 /// then model_to_world and pin_start. For a pose verb (3-D frame, means of
-/// K * 6 columns) x_traj is [x, v] (6 entries): the frame is built from x and
-/// the start frame acts on x only.
+/// K * 6 columns) x_traj is [x, v] (6 entries): the frame is built from x; a
+/// start frame of 3 columns acts on x only, one of 6 on [x, v] at
+/// [x_traj's intrinsic position, v] (its orientation part in the model's
+/// tangent coordinates, as the caller maps it for this start).
 GenerationInput generation_input(const Frame& frame, const MatrixCRef& means,
                                  const MatrixCRef& covars, const IndexVectorCRef& durations,
                                  const VectorCRef& x_traj, const DeltaWindows& windows,
