@@ -7,6 +7,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <string>
 #include <utility>
 
 #include "rpdhmm/check.hpp"
@@ -171,6 +172,20 @@ void apply_to_intrinsic(const Frame& frame, const MatrixCRef& in, const VectorXd
     affine_blocks<3>(in, frame.R, frame.origin, zero, c, out);
 }
 
+// A heading is NaN (none) or finite, and finite only in 3-D. `argument` names
+// it in the error ("heading", or "headings" with the candidate's index).
+void check_heading(double heading, Index m, const char* function, const char* argument,
+                   Index candidate = -1) {
+  if (std::isnan(heading)) return;
+  const std::string which = candidate >= 0 ? " for candidate " + std::to_string(candidate) : "";
+  RPDHMM_CHECK_ARG(std::isfinite(heading), function, argument,
+                   "a finite yaw angle in radians, or NaN for none", heading << which);
+  RPDHMM_CHECK_ARG(m == 3, function, argument,
+                   "NaN (no heading) for a 2-D frame (a heading turns the axes about the "
+                   "vertical z, which needs m = 3)",
+                   heading << which << " with m = " << m);
+}
+
 void check_type_arguments(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
                           const VectorCRef& center, const char* function) {
   check_type(type, function);
@@ -182,9 +197,22 @@ void check_type_arguments(FrameType type, const VectorCRef& x_first, const Vecto
   if (type == FrameType::C4) check_point(center, m, function, "center");
 }
 
+// C1's axes turned by a heading psi about z, x flipped when the start lies at
+// negative x in those axes: Rz(psi) or Rz(psi) diag(-1, 1, 1).
+void turn_c1(Frame& f, const VectorCRef& x_first, const VectorCRef& x_ref, double heading) {
+  const double c = std::cos(heading), s = std::sin(heading);
+  f.R(0, 0) = c;
+  f.R(0, 1) = -s;
+  f.R(1, 0) = s;
+  f.R(1, 1) = c;
+  // The first coordinate of Rz(psi)^T (x_first - x_ref); strictly negative flips.
+  const double along = c * (x_first(0) - x_ref(0)) + s * (x_first(1) - x_ref(1));
+  if (along < 0.0) f.R.col(0) = -f.R.col(0);
+}
+
 // The frame of a checked candidate.
 Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
-                  const VectorCRef& center) {
+                  const VectorCRef& center, double heading) {
   const Index m = x_first.size();
   Frame f;
   f.type = type;
@@ -192,6 +220,10 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
   switch (type) {
     case FrameType::C1: {
       f.origin = x_ref;
+      if (!std::isnan(heading)) {
+        turn_c1(f, x_first, x_ref, heading);
+        break;
+      }
       // Strictly negative: a start exactly above the reference is not flipped.
       if (x_first(0) - x_ref(0) < 0.0) f.R(0, 0) = -1.0;
       break;
@@ -317,9 +349,10 @@ bool frame_needs_reference(FrameType type) {
 }
 
 Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
-                 const VectorCRef& center) {
+                 const VectorCRef& center, double heading) {
   check_type_arguments(type, x_first, x_ref, center, "make_frame");
-  return build_frame(type, x_first, x_ref, center);
+  check_heading(heading, x_first.size(), "make_frame", "heading");
+  return build_frame(type, x_first, x_ref, center, heading);
 }
 
 namespace {
@@ -327,19 +360,25 @@ namespace {
 // candidate_frames, its errors naming `function`.
 std::vector<Frame> frames_of(FrameType type, const VectorCRef& x_first,
                              const MatrixCRef& candidates, const VectorCRef& center,
-                             const char* function) {
+                             const VectorCRef& headings, const char* function) {
   check_type(type, function);
   const Index m = x_first.size();
   RPDHMM_CHECK_ARG(candidates.cols() == m && candidates.rows() >= 1, function, "candidates",
                    "a (C, " << m << ") array of reference points with C >= 1",
                    "shape " << detail::shape_str(candidates.rows(), candidates.cols()));
   RPDHMM_CHECK_FINITE(candidates, function, "candidates");
+  const Index C = candidates.rows();
+  RPDHMM_CHECK_ARG(headings.size() == 0 || headings.size() == C, function, "headings",
+                   "no headings or " << C << " (one per candidate, NaN for none)",
+                   headings.size() << " entries");
   std::vector<Frame> frames;
-  frames.reserve(static_cast<size_t>(candidates.rows()));
-  for (Index c = 0; c < candidates.rows(); ++c) {
+  frames.reserve(static_cast<size_t>(C));
+  for (Index c = 0; c < C; ++c) {
     const VectorXd ref = candidates.row(c).transpose();
     check_type_arguments(type, x_first, ref, center, function);
-    frames.push_back(build_frame(type, x_first, ref, center));
+    const double heading = headings.size() ? headings(c) : kNoHeading;
+    check_heading(heading, m, function, "headings", c);
+    frames.push_back(build_frame(type, x_first, ref, center, heading));
   }
   return frames;
 }
@@ -347,8 +386,9 @@ std::vector<Frame> frames_of(FrameType type, const VectorCRef& x_first,
 }  // namespace
 
 std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
-                                    const MatrixCRef& candidates, const VectorCRef& center) {
-  return frames_of(type, x_first, candidates, center, "candidate_frames");
+                                    const MatrixCRef& candidates, const VectorCRef& center,
+                                    const VectorCRef& headings) {
+  return frames_of(type, x_first, candidates, center, headings, "candidate_frames");
 }
 
 namespace {
@@ -396,9 +436,10 @@ RowMatrixXd features_to_world(const Frame& frame, const MatrixCRef& features,
 
 CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_features,
                                      const VectorCRef& x_first, const MatrixCRef& candidates,
-                                     const VectorCRef& center, const DeltaWindows& windows) {
+                                     const VectorCRef& center, const DeltaWindows& windows,
+                                     const VectorCRef& headings) {
   const std::vector<Frame> frames =
-      frames_of(type, x_first, candidates, center, "candidate_features");
+      frames_of(type, x_first, candidates, center, headings, "candidate_features");
   const Index m = x_first.size();
   feature_orders(world_features, m, windows, "candidate_features", "features");
   const Index F = world_features.rows(), D = world_features.cols();

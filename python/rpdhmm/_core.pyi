@@ -304,13 +304,13 @@ def build_info() -> dict:
     """
     How the compiled kernels were built: version, native (compiled for the build machine's CPU), simd (Eigen's instruction sets), fma, eigen (its version), cholmod.
     """
-def candidate_features(type: str, features: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], windows: DeltaWindows) -> tuple[numpy.ndarray, numpy.typing.NDArray[numpy.bool], list[str]]:
+def candidate_features(type: str, features: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], windows: DeltaWindows, headings: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"] = ...) -> tuple[numpy.ndarray, numpy.typing.NDArray[numpy.bool], list[str]]:
     """
-    Intrinsic features in every candidate frame: ((C, F, K*m), valid (C,), why [C]).
+    Intrinsic features in every candidate frame: ((C, F, K*m), valid (C,), why [C]); headings empty or (C,), NaN for none.
     """
-def candidate_frames(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> list[Frame]:
+def candidate_frames(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], headings: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"] = ...) -> list[Frame]:
     """
-    One frame per row of candidates (C, m).
+    One frame per row of candidates (C, m); headings empty or (C,), NaN for none.
     """
 def cholmod_mlpg(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
     """
@@ -328,9 +328,9 @@ def features_to_world(frame: Frame, features: typing.Annotated[numpy.typing.NDAr
     """
     (F, K*m) features, intrinsic -> world: R xi'^(k) + c_k o.
     """
-def generation_input(type: str, x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], durations: typing.Annotated[numpy.typing.NDArray[numpy.int64], "[m, 1]"], windows: DeltaWindows, anchoring: str, pin: str, eps: typing.SupportsFloat | typing.SupportsIndex, start_means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"] | None = None, start_covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] | None = None) -> dict:
+def generation_input(type: str, x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], durations: typing.Annotated[numpy.typing.NDArray[numpy.int64], "[m, 1]"], windows: DeltaWindows, anchoring: str, pin: str, eps: typing.SupportsFloat | typing.SupportsIndex, start_means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"] | None = None, start_covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] | None = None, heading: typing.SupportsFloat | typing.SupportsIndex = ...) -> dict:
     """
-    The generator's input in one call: make_frame(type, x_traj, x_ref, center) (unused points empty), with_start_frame (with start_means (N, m) and start_covars (N, m, m)), model_to_world and pin_start (eq. 9, 12-15); a dict with the frame.
+    The generator's input in one call: make_frame(type, x_traj, x_ref, center, heading) (unused points empty), with_start_frame (with start_means (N, m) and start_covars (N, m, m)), model_to_world and pin_start (eq. 9, 12-15); a dict with the frame.
     """
 def hmm_apply_covariance_floor(params: HmmParams, variances: typing.Annotated[numpy.typing.ArrayLike, numpy.float64, "[m, 1]"], floor: typing.SupportsFloat | typing.SupportsIndex) -> HmmParams:
     """
@@ -364,9 +364,9 @@ def hmm_viterbi(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, n
     """
     Viterbi alignment of every sequence: states, log-likelihoods, durations.
     """
-def make_frame(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]) -> Frame:
+def make_frame(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], heading: typing.SupportsFloat | typing.SupportsIndex = ...) -> Frame:
     """
-    The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty.
+    The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty. heading: the reference's yaw for C1 in 3-D (radians), NaN for none.
     """
 def mlpg(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
     """

@@ -22,6 +22,15 @@ C3    x_1          camera axes
 C4    x_center     camera axes
 ====  ===========  ==========================================================
 
+A reference object with an orientation (m = 3, :attr:`rpdhmm.Scene.orientations`)
+gives C1 its *heading* ψ, the yaw of the object's x axis about the vertical
+(:func:`object_heading`): C1's axes are then ``Rz(ψ)`` instead of the camera's
+(z stays vertical), and the x flip applies in those axes, ``R = Rz(ψ)`` or
+``Rz(ψ) diag(-1, 1, 1)`` (docs/frames.md). ``heading`` / ``headings`` of
+:func:`make_frame`, :func:`candidate_frames` and :func:`candidate_features`
+take ψ in radians, None or NaN for none; without one C1 is the table's, bit
+for bit. C2, C3 and C4 ignore a heading.
+
 A C2 candidate with ``x_r = x_1`` (or, in 3-D, with ``x_1 - x_r`` vertical)
 defines no frame, nor does one whose axis cannot be normalised in floating
 point (``|x_1 - x_r|²`` overflows or underflows the double range: a distance
@@ -59,6 +68,7 @@ reference into the one a verb of a given type generates with.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -91,6 +101,7 @@ __all__ = [
     "generation_input",
     "make_frame",
     "model_to_world",
+    "object_heading",
     "orientation_features",
     "pin_start",
     "pose_features",
@@ -316,7 +327,51 @@ def _durations(value: Any, n: int, function: str) -> np.ndarray:
     return d
 
 
-def make_frame(type: str, x_first, x_ref=None, center=None) -> Frame:
+#: below this horizontal length of an object's (unit) x axis its heading is
+#: taken from its y axis
+_VERTICAL_AXIS = 1e-9
+
+
+def object_heading(orientation) -> float | np.ndarray:
+    """The heading ψ (radians, in (-π, π]) of an object with orientation
+    ``orientation``, a unit quaternion (qw, qx, qy, qz) or an (..., 4) array
+    of them: the yaw of the object's x axis projected on the horizontal plane,
+    ``atan2(x_y, x_x)``. An object whose x axis is vertical (horizontal length
+    below 1e-9) takes the heading of its y axis turned back by 90°,
+    ``atan2(-y_x, y_y)``. Only the yaw matters: objects on a table turn about
+    the vertical, and the frame keeps the world's vertical (docs/frames.md)."""
+    from .orientation import as_quaternions
+
+    q = as_quaternions(orientation, "object_heading", "orientation")
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    ax, ay = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z)  # the x axis' horizontal part
+    bx, by = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)  # the y axis'
+    psi = np.where(np.hypot(ax, ay) > _VERTICAL_AXIS, np.arctan2(ay, ax), np.arctan2(-bx, by))
+    return float(psi) if psi.ndim == 0 else psi
+
+
+def _heading(value: Any, function: str) -> float:
+    """``heading`` for the compiled module: NaN for None."""
+    if value is None:
+        return math.nan
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)):
+        fail(function, "heading", "a yaw angle in radians (a real number) or None",
+             _describe(value), TypeError)
+    return float(value)
+
+
+def _headings(value: Any, n: int, function: str) -> np.ndarray:
+    """``headings`` for the compiled module: empty for None, else (C,)."""
+    if value is None:
+        return _NONE
+    h = as_array(value, function, "headings", ndim=1, finite=False)
+    if h.shape[0] != n:
+        fail(function, "headings", f"{n} headings (one per candidate, NaN for none)",
+             f"shape {h.shape}")
+    return h
+
+
+def make_frame(type: str, x_first, x_ref=None, center=None, heading=None) -> Frame:
     """The intrinsic coordinate system of ``type`` (Sec. III-B).
 
     ``x_first`` is the trajector's first position (``x(0)`` in training,
@@ -324,21 +379,27 @@ def make_frame(type: str, x_first, x_ref=None, center=None) -> Frame:
     C2); ``center`` the workspace centre (needed by C4). m = 2 or 3. A
     degenerate C2 candidate (the reference at the start, vertically above it
     in 3-D, or an axis that cannot be normalised in floating point) gives
-    ``valid=False`` and a reason in ``why``.
+    ``valid=False`` and a reason in ``why``. ``heading``: the reference
+    object's heading ψ (radians, :func:`object_heading`) for a 3-D C1 frame,
+    whose axes become ``Rz(ψ)`` (x flipped in them toward the start); None
+    (or NaN) for none; ignored by C2, C3 and C4.
     """
     t = _frame_type(type, "make_frame")
     x1, ref, c = _scene(t, x_first, x_ref, center, "make_frame")
-    return _core.make_frame(t.value, x1, ref, c)
+    return _core.make_frame(t.value, x1, ref, c, _heading(heading, "make_frame"))
 
 
-def candidate_frames(type: str, x_first, candidates, center=None) -> list[Frame]:
+def candidate_frames(type: str, x_first, candidates, center=None, headings=None) -> list[Frame]:
     """One frame per row of ``candidates`` (C, m), the reference points O_R of
-    eq. 7; degenerate ones have ``valid=False``."""
+    eq. 7; degenerate ones have ``valid=False``. ``headings``: None, or (C,)
+    the heading of each candidate (NaN where it has none), as for
+    :func:`make_frame`."""
     t = _frame_type(type, "candidate_frames")
     x1 = _point(x_first, "candidate_frames", "x_first")
     cands = _candidates(candidates, x1.shape[0], "candidate_frames")
     c = _center(t, center, x1.shape[0], "candidate_frames")
-    return _core.candidate_frames(t.value, x1, cands, c)
+    h = _headings(headings, cands.shape[0], "candidate_frames")
+    return _core.candidate_frames(t.value, x1, cands, c, h)
 
 
 def _candidates(value: Any, m: int, function: str) -> np.ndarray:
@@ -411,14 +472,17 @@ class CandidateFeatures:
 
 
 def candidate_features(
-    features, type: str, x_first, candidates, center=None, windows: Windows = None
+    features, type: str, x_first, candidates, center=None, windows: Windows = None,
+    headings=None,
 ) -> CandidateFeatures:
     """Intrinsic features of a trajectory for every candidate reference.
 
     ``features`` are the world features (F, K·m) of the trajectory, computed
     once (:func:`rpdhmm.features`); ``candidates`` (C, m) the reference points
-    (eq. 7); ``x_first`` the trajector's first position. For C3 and C4 the
-    references do not enter and every block is the same. Runs without the GIL.
+    (eq. 7); ``x_first`` the trajector's first position; ``headings`` None or
+    the candidates' headings (C,) as for :func:`candidate_frames`. For C3 and
+    C4 the references do not enter and every block is the same. Runs without
+    the GIL.
     """
     t = _frame_type(type, "candidate_features")
     w = as_windows(windows)
@@ -427,23 +491,26 @@ def candidate_features(
     xi = _features(features, m, w, "candidate_features")
     cands = _candidates(candidates, m, "candidate_features")
     c = _center(t, center, m, "candidate_features")
-    out, valid, why = _core.candidate_features(t.value, xi, x1, cands, c, w)
+    h = _headings(headings, cands.shape[0], "candidate_features")
+    out, valid, why = _core.candidate_features(t.value, xi, x1, cands, c, w, h)
     return CandidateFeatures(out, valid, list(why))
 
 
-def candidate_orientations(orientation, type: str, x_first, candidates, center=None
-                           ) -> tuple[list[np.ndarray | None], np.ndarray]:
+def candidate_orientations(orientation, type: str, x_first, candidates, center=None,
+                           headings=None) -> tuple[list[np.ndarray | None], np.ndarray]:
     """A trajectory's orientations (T, 4) relative to the frame of every
     candidate reference (:func:`rpdhmm.orientation.orientation_to_frame`):
     ``([q_rel (T, 4) or None for an invalid candidate], valid (C,))``. For C3
-    and C4 every frame has the world's axes and ``q_rel = q``."""
+    and C4 every frame has the world's axes and ``q_rel = q``; a C1 frame at a
+    candidate with a heading (``headings`` as for :func:`candidate_frames`)
+    has the object's, so ``q_rel`` is relative to the object's heading."""
     from .orientation import as_quaternions, orientation_to_frame
 
     fn = "candidate_orientations"
     q = as_quaternions(orientation, fn, "orientation")
     if q.ndim != 2:
         fail(fn, "orientation", "a (T, 4) array of unit quaternions", f"shape {q.shape}")
-    frames = candidate_frames(type, x_first, candidates, center)
+    frames = candidate_frames(type, x_first, candidates, center, headings)
     if frames and frames[0].dim != 3:
         fail(fn, "x_first", "a 3-D position (orientations need m = 3)",
              f"{frames[0].dim} coordinates")
@@ -480,14 +547,14 @@ def pose_features(position_features, orientation_features, windows: Windows = No
 
 
 def candidate_pose_features(features, orientation, type: str, x_first, candidates,
-                            tangent_point, center=None, windows: Windows = None
-                            ) -> CandidateFeatures:
+                            tangent_point, center=None, windows: Windows = None,
+                            headings=None) -> CandidateFeatures:
     """:func:`candidate_features` of a pose trajectory: in every candidate
     frame the position features beside the orientation's tangent features
     about ``tangent_point`` (:func:`pose_features`), (C, F, K·6)."""
     w = as_windows(windows)
-    cf = candidate_features(features, type, x_first, candidates, center, w)
-    rel, _ = candidate_orientations(orientation, type, x_first, candidates, center)
+    cf = candidate_features(features, type, x_first, candidates, center, w, headings)
+    rel, _ = candidate_orientations(orientation, type, x_first, candidates, center, headings)
     C, F = cf.features.shape[:2]
     out = np.zeros((C, F, w.count * 6))
     for c in range(C):
@@ -647,6 +714,7 @@ def generation_input(
     start_frame: tuple[Any, Any] | None = None,
     orientation=None,
     tangent_point=None,
+    heading=None,
 ) -> GenerationInput:
     """The generator's input for a model trained in intrinsic coordinates.
 
@@ -665,6 +733,9 @@ def generation_input(
     is [x, v] (means (N, K·6)), the frame acts on x and passes v through, and
     the start pins x_traj and ``v = Log(μ⁻¹ q_rel)`` of the orientation
     relative to the frame.
+
+    ``heading``: the reference object's heading for a 3-D C1 verb learned
+    with object orientations (:func:`make_frame`); None for none.
     """
     fn = "generation_input"
     t = _frame_type(type, fn)
@@ -672,6 +743,7 @@ def generation_input(
     p = _choice(pin, START_PINS, fn, "pin")
     w = as_windows(windows)
     xt, ref, c = _scene(t, x_traj, x_ref, center, fn, "x_traj")
+    psi = _heading(heading, fn)
     if (orientation is None) != (tangent_point is None):
         fail(fn, "orientation" if orientation is None else "tangent_point",
              "both 'orientation' and 'tangent_point' for a pose verb, or neither", "only one")
@@ -685,7 +757,7 @@ def generation_input(
                 fail(fn, name, "one unit quaternion (4,)", f"shape {value.shape}")
         if xt.shape[0] != 3:
             fail(fn, "x_traj", "a 3-D position for a pose verb", f"{xt.shape[0]} coordinates")
-        frame = _core.make_frame(t.value, xt, ref, c)
+        frame = _core.make_frame(t.value, xt, ref, c, psi)
         # a degenerate frame has no relative orientation: the call below says why
         v = to_tangent(orientation_to_frame(q, frame), mu_t) if frame.valid else np.zeros(3)
         xt = np.concatenate([xt, v])
@@ -697,5 +769,5 @@ def generation_input(
         sm = as_array(start_frame[0], "generation_input", "start_means", ndim=2)
         sc = as_array(start_frame[1], "generation_input", "start_covars", ndim=3)
     # One call: the frame, the start-frame product, the move to the world and the pin.
-    out = _core.generation_input(t.value, xt, ref, c, mu, cv, d, w, a, p, e, sm, sc)
+    out = _core.generation_input(t.value, xt, ref, c, mu, cv, d, w, a, p, e, sm, sc, psi)
     return _generation(out, out["frame"])

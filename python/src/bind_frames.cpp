@@ -89,10 +89,12 @@ void bind_frames(py::module_& m) {
           }));
 
   m.def("make_frame", by_type_name(&make_frame), py::arg("type"), py::arg("x_first"),
-        py::arg("x_ref"), py::arg("center"),
-        "The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty.");
+        py::arg("x_ref"), py::arg("center"), py::arg("heading") = kNoHeading,
+        "The frame of a type for x_first, x_ref (C1, C2) and center (C4); unused points empty. "
+        "heading: the reference's yaw for C1 in 3-D (radians), NaN for none.");
   m.def("candidate_frames", by_type_name(&candidate_frames), py::arg("type"), py::arg("x_first"),
-        py::arg("candidates"), py::arg("center"), "One frame per row of candidates (C, m).");
+        py::arg("candidates"), py::arg("center"), py::arg("headings") = VectorXd(),
+        "One frame per row of candidates (C, m); headings empty or (C,), NaN for none.");
 
   m.def("to_intrinsic", &to_intrinsic, py::arg("frame"), py::arg("x"),
         "(T, m) positions, world -> intrinsic: (p - o)^T R.");
@@ -106,12 +108,13 @@ void bind_frames(py::module_& m) {
   m.def(
       "candidate_features",
       [](const std::string& type, const MatrixCRef& features, const VectorCRef& x_first,
-         const MatrixCRef& candidates, const VectorCRef& center, const DeltaWindows& windows) {
+         const MatrixCRef& candidates, const VectorCRef& center, const DeltaWindows& windows,
+         const VectorCRef& headings) {
         const FrameType t = parse_frame_type(type);
         CandidateFeatures cf;
         {
           py::gil_scoped_release release;
-          cf = candidate_features(t, features, x_first, candidates, center, windows);
+          cf = candidate_features(t, features, x_first, candidates, center, windows, headings);
         }
         const Index C = candidates.rows(), F = features.rows(), D = features.cols();
         // Moving the Eigen result hands its buffer to NumPy without a copy.
@@ -122,8 +125,9 @@ void bind_frames(py::module_& m) {
         return py::make_tuple(out, valid, cf.why);
       },
       py::arg("type"), py::arg("features"), py::arg("x_first"), py::arg("candidates"),
-      py::arg("center"), py::arg("windows"),
-      "Intrinsic features in every candidate frame: ((C, F, K*m), valid (C,), why [C]).");
+      py::arg("center"), py::arg("windows"), py::arg("headings") = VectorXd(),
+      "Intrinsic features in every candidate frame: ((C, F, K*m), valid (C,), why [C]); "
+      "headings empty or (C,), NaN for none.");
 
   m.def(
       "model_to_world",
@@ -168,7 +172,7 @@ void bind_frames(py::module_& m) {
          const IndexVectorCRef& durations, const DeltaWindows& windows,
          const std::string& anchoring, const std::string& pin, double eps,
          const std::optional<MatrixCRef>& start_means,
-         const std::optional<DoubleArray>& start_covars) {
+         const std::optional<DoubleArray>& start_covars, double heading) {
         const char* fn = "generation_input";
         const FrameType t = parse_frame_type(type);
         const Anchoring a = parse_anchoring(anchoring);
@@ -181,7 +185,7 @@ void bind_frames(py::module_& m) {
           py::gil_scoped_release release;
           // A pose verb's x_traj is [x, v]: the frame is the position's.
           const Index mp = x_traj.size() == 3 + kOrientationDims ? 3 : x_traj.size();
-          frame = make_frame(t, x_traj.head(mp), x_ref, center);
+          frame = make_frame(t, x_traj.head(mp), x_ref, center, heading);
           if (frame.valid)
             g = generation_input(frame, means, S, durations, x_traj, windows, a, p, eps, start);
         }
@@ -195,10 +199,10 @@ void bind_frames(py::module_& m) {
       py::arg("type"), py::arg("x_traj"), py::arg("x_ref"), py::arg("center"), py::arg("means"),
       py::arg("covars"), py::arg("durations"), py::arg("windows"), py::arg("anchoring"),
       py::arg("pin"), py::arg("eps"), py::arg("start_means") = py::none(),
-      py::arg("start_covars") = py::none(),
-      "The generator's input in one call: make_frame(type, x_traj, x_ref, center) (unused "
-      "points empty), with_start_frame (with start_means (N, m) and start_covars (N, m, m)), "
-      "model_to_world and pin_start (eq. 9, 12-15); a dict with the frame.");
+      py::arg("start_covars") = py::none(), py::arg("heading") = kNoHeading,
+      "The generator's input in one call: make_frame(type, x_traj, x_ref, center, heading) "
+      "(unused points empty), with_start_frame (with start_means (N, m) and start_covars "
+      "(N, m, m)), model_to_world and pin_start (eq. 9, 12-15); a dict with the frame.");
 
   m.def(
       "with_start_frame",

@@ -76,6 +76,131 @@ TEST(Frames, C1FlipsOnlyWhenTheStartIsOnTheNegativeSide) {
   EXPECT_EQ(f3.R(2, 2), 1.0);
 }
 
+// Rz(psi) written out by hand for the angles of the heading tests.
+RowMatrixXd rz(double cos_psi, double sin_psi) {
+  RowMatrixXd R(3, 3);
+  R << cos_psi, -sin_psi, 0, sin_psi, cos_psi, 0, 0, 0, 1;
+  return R;
+}
+
+TEST(Frames, C1WithAHeadingTurnsItsAxesAboutTheVertical) {
+  const double pi = std::acos(-1.0), h = std::sqrt(3.0) / 2;
+  const VectorXd xr = vec({1, 2, 0.5});
+  // psi = 30 degrees: x' = (cos 30, sin 30, 0), y' = (-sin 30, cos 30, 0), z' = z.
+  const RowMatrixXd r30 = rz(h, 0.5);
+  // The start in front of the object (+x' side, to its left, above it): no flip.
+  const VectorXd front = xr + r30 * vec({2, 1, 0.3});
+  const Frame f = rpdhmm::make_frame(FrameType::C1, front, xr, kNone, pi / 6);
+  ASSERT_TRUE(f.valid);
+  EXPECT_LT((f.R - r30).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_EQ(f.origin, xr);
+  EXPECT_NEAR(f.R.determinant(), 1.0, 1e-15);
+  const RowMatrixXd p = rpdhmm::to_intrinsic(f, front.transpose());
+  EXPECT_LT((p - RowMatrixXd(vec({2, 1, 0.3}).transpose())).cwiseAbs().maxCoeff(), 1e-14);
+  // Behind it (-x' side): x' flips, R = Rz(30) diag(-1, 1, 1), det -1, and the
+  // start lies at +x' again.
+  const VectorXd behind = xr + r30 * vec({-2, 1, 0.3});
+  const Frame b = rpdhmm::make_frame(FrameType::C1, behind, xr, kNone, pi / 6);
+  RowMatrixXd r30_flipped(3, 3);
+  r30_flipped << -h, -0.5, 0, -0.5, h, 0, 0, 0, 1;
+  EXPECT_LT((b.R - r30_flipped).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_NEAR(b.R.determinant(), -1.0, 1e-15);
+  const RowMatrixXd pb = rpdhmm::to_intrinsic(b, behind.transpose());
+  EXPECT_LT((pb - RowMatrixXd(vec({2, 1, 0.3}).transpose())).cwiseAbs().maxCoeff(), 1e-14);
+  // The flip is decided in the turned axes: this start lies at smaller world x
+  // than the object, so the world's C1 flips, but in front of an object that
+  // faces +y (psi = 90 degrees), so the turned one does not.
+  const VectorXd west = xr + vec({-1, 0.5, 0});
+  const Frame w90 = rpdhmm::make_frame(FrameType::C1, west, xr, kNone, pi / 2);
+  EXPECT_LT((w90.R - rz(0, 1)).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_EQ(rpdhmm::make_frame(FrameType::C1, west, xr, kNone).R(0, 0), -1.0);
+  const VectorXd south = xr + vec({1, -0.5, 0});
+  const Frame s90 = rpdhmm::make_frame(FrameType::C1, south, xr, kNone, pi / 2);
+  RowMatrixXd r90_flipped(3, 3);
+  r90_flipped << 0, -1, 0, -1, 0, 0, 0, 0, 1;
+  EXPECT_LT((s90.R - r90_flipped).cwiseAbs().maxCoeff(), 1e-15);
+  EXPECT_NEAR(s90.R.determinant(), -1.0, 1e-15);
+  const RowMatrixXd ps = rpdhmm::to_intrinsic(s90, south.transpose());
+  EXPECT_LT((ps - RowMatrixXd(vec({0.5, -1, 0}).transpose())).cwiseAbs().maxCoeff(), 1e-15);
+  // A start exactly on the object's y' z' plane is not flipped (strictly negative).
+  const Frame on = rpdhmm::make_frame(FrameType::C1, xr + vec({0, 0, 1}), xr, kNone, pi / 6);
+  EXPECT_LT((on.R - r30).cwiseAbs().maxCoeff(), 1e-15);
+}
+
+TEST(Frames, NoHeadingIsTheWorldFrameBitForBitAndOnlyC1Turns) {
+  std::mt19937 gen(17);
+  for (Index m : {2, 3}) {
+    for (int trial = 0; trial < 10; ++trial) {
+      const VectorXd x1 = random_matrix(gen, m, 1, 50.0), xr = random_matrix(gen, m, 1, 50.0),
+                     c = random_matrix(gen, m, 1, 50.0);
+      for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4}) {
+        const Frame plain = rpdhmm::make_frame(t, x1, xr, c);
+        const Frame none = rpdhmm::make_frame(t, x1, xr, c, rpdhmm::kNoHeading);
+        EXPECT_EQ(none.R, plain.R);
+        EXPECT_EQ(none.origin, plain.origin);
+        if (m == 3 && t != FrameType::C1) {
+          const Frame ignored = rpdhmm::make_frame(t, x1, xr, c, 0.7);
+          EXPECT_EQ(ignored.R, plain.R) << rpdhmm::frame_type_name(t);
+          EXPECT_EQ(ignored.origin, plain.origin);
+        }
+      }
+    }
+  }
+}
+
+TEST(Frames, CandidateHeadingsMatchOneFrameAtATime) {
+  std::mt19937 gen(19);
+  const auto w = DeltaWindows::standard();
+  const RowMatrixXd x = random_matrix(gen, 9, 3, 20.0);
+  const RowMatrixXd cands = random_matrix(gen, 4, 3, 20.0);
+  const VectorXd headings = vec({0.3, std::numeric_limits<double>::quiet_NaN(), -2.5, 4.0});
+  const VectorXd x1 = x.row(0).transpose(), center = vec({0, 0, 0});
+  const RowMatrixXd xi = w.features(x);
+  const auto frames = rpdhmm::candidate_frames(FrameType::C1, x1, cands, center, headings);
+  const auto cf = rpdhmm::candidate_features(FrameType::C1, xi, x1, cands, center, w, headings);
+  const auto plain = rpdhmm::candidate_features(FrameType::C1, xi, x1, cands, center, w);
+  for (Index c = 0; c < 4; ++c) {
+    const Frame f = rpdhmm::make_frame(FrameType::C1, x1, cands.row(c).transpose(), center,
+                                       headings(c));
+    EXPECT_EQ(frames[static_cast<size_t>(c)].R, f.R);
+    const RowMatrixXd one = rpdhmm::features_to_intrinsic(f, xi, w);
+    EXPECT_EQ(cf.features.middleRows(c * xi.rows(), xi.rows()), one);
+  }
+  // The candidate without a heading is the world's C1, bit for bit.
+  EXPECT_EQ(cf.features.middleRows(xi.rows(), xi.rows()),
+            plain.features.middleRows(xi.rows(), xi.rows()));
+  EXPECT_NE(cf.features.topRows(xi.rows()), plain.features.topRows(xi.rows()));
+}
+
+TEST(Frames, BadHeadingsAreRefusedWithTheArgumentsName) {
+  const double inf = std::numeric_limits<double>::infinity();
+  auto has = [](const std::string& msg, const char* what) {
+    return msg.find(what) != std::string::npos;
+  };
+  const std::string two_d =
+      message_of([] { rpdhmm::make_frame(FrameType::C1, vec({1, 2}), vec({0, 0}), kNone, 0.5); });
+  EXPECT_TRUE(has(two_d, "argument 'heading'") && has(two_d, "2-D")) << two_d;
+  const std::string infinite = message_of(
+      [&] { rpdhmm::make_frame(FrameType::C1, vec({1, 2, 3}), vec({0, 0, 0}), kNone, inf); });
+  EXPECT_TRUE(has(infinite, "argument 'heading'") && has(infinite, "finite")) << infinite;
+  const RowMatrixXd cands = RowMatrixXd::Ones(3, 3);
+  const std::string count = message_of([&] {
+    rpdhmm::candidate_frames(FrameType::C1, vec({1, 2, 3}), cands, kNone, vec({0, 1}));
+  });
+  EXPECT_TRUE(has(count, "argument 'headings'") && has(count, "2 entries")) << count;
+  const std::string which = message_of([&] {
+    rpdhmm::candidate_frames(FrameType::C1, vec({1, 2, 3}), cands, kNone, vec({0, inf, 1}));
+  });
+  EXPECT_TRUE(has(which, "argument 'headings'") && has(which, "candidate 1")) << which;
+  const auto w = DeltaWindows::standard();
+  const RowMatrixXd x = RowMatrixXd::Ones(5, 2);
+  const std::string flat = message_of([&] {
+    rpdhmm::candidate_features(FrameType::C2, w.features(x), vec({1, 1}), RowMatrixXd::Zero(1, 2),
+                               kNone, w, vec({0.1}));
+  });
+  EXPECT_TRUE(has(flat, "candidate_features") && has(flat, "argument 'headings'")) << flat;
+}
+
 TEST(Frames, C2IsARotationWhoseFirstAxisPointsAtTheStart2D) {
   const VectorXd x1 = vec({100, 60}), xr = vec({200, 50});
   const Frame f = rpdhmm::make_frame(FrameType::C2, x1, xr, kNone);

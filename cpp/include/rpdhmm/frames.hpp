@@ -12,6 +12,12 @@
 //   C1  o = x_r; camera axes, except that the first (x) axis is inverted when
 //       the first coordinate of x_1 - x_r is negative, so that every sample
 //       starts on the +x side. R = diag(-1, 1[, 1]) or I (det -1 or +1).
+//       m = 3 with a heading psi (the yaw of the reference object's x axis
+//       about the vertical z, radians; SPEC 9): the axes are Rz(psi) instead
+//       of the world's, and the flip applies in them: R = Rz(psi) diag(-1, 1, 1)
+//       when the first coordinate of Rz(psi)^T (x_1 - x_r) is negative, else
+//       Rz(psi). No heading (NaN, the default) is the world's axes above,
+//       bit for bit.
 //   C2  o = x_r; first axis e1 = (x_1 - x_r) / |x_1 - x_r|.
 //       m = 2: e2 = e1 turned by +90 degrees, (-e1_y, e1_x); det R = +1.
 //       m = 3: the world vertical is the third axis z (x, y horizontal, as
@@ -23,6 +29,9 @@
 //       about 1.3e154 or, for points that differ, below about 1.5e-154).
 //   C3  o = x_1; camera axes (R = I).
 //   C4  o = x_center; camera axes (R = I).
+//
+// C2, C3 and C4 ignore a heading. A heading must be NaN (none) or finite, and
+// finite only for m = 3: a 2-D frame has no vertical to turn about.
 //
 // A degenerate candidate is not an error: make_frame returns a Frame with
 // valid = false and the reason in `why` (R = I and o = x_r, so nothing is NaN);
@@ -50,6 +59,7 @@
 // x_traj by its 6 entries, and pin_start pins all 6 (x_traj and the start's v).
 #pragma once
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -76,6 +86,9 @@ constexpr Index kOrientationDims = 3;
 /// Relative distance below which two points coincide for make_frame.
 constexpr double kDegenerateTolerance = 1e-9;
 
+/// A reference without a heading (make_frame's default): C1 keeps the world's axes.
+constexpr double kNoHeading = std::numeric_limits<double>::quiet_NaN();
+
 /// One intrinsic coordinate system: p' = R^T (p - origin).
 struct Frame {
   FrameType type = FrameType::C3;
@@ -96,13 +109,17 @@ struct Frame {
 /// centre `center` (C4; ignored by the others). An argument that is not needed
 /// may be empty (size 0). m = x_first.size() must be 2 or 3; throws
 /// std::invalid_argument for a wrong size or a non-finite entry. A degenerate
-/// C2 candidate gives valid = false, never an exception.
+/// C2 candidate gives valid = false, never an exception. `heading`: the
+/// reference object's yaw for C1 in 3-D (see above), kNoHeading for none.
 Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
-                 const VectorCRef& center);
+                 const VectorCRef& center, double heading = kNoHeading);
 
 /// The frames of `type` for every row of `candidates` (C x m), as make_frame.
+/// `headings`: empty (no candidate has one) or C entries, the heading of each
+/// candidate, NaN where it has none.
 std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,
-                                    const MatrixCRef& candidates, const VectorCRef& center);
+                                    const MatrixCRef& candidates, const VectorCRef& center,
+                                    const VectorCRef& headings = VectorXd());
 
 /// Positions (T x m) from world to intrinsic coordinates: rows p^T -> (p - o)^T R.
 RowMatrixXd to_intrinsic(const Frame& frame, const MatrixCRef& points);
@@ -124,6 +141,7 @@ RowMatrixXd features_to_world(const Frame& frame, const MatrixCRef& features,
 /// candidate c; rows of an invalid candidate are zero and valid[c] is false.
 /// For C3 and C4 every block is the same frame's features. This is the learner's
 /// inner loop (eq. 8 scores each demonstration in every candidate frame).
+/// `headings` as for candidate_frames.
 struct CandidateFeatures {
   RowMatrixXd features;
   std::vector<bool> valid;
@@ -131,7 +149,8 @@ struct CandidateFeatures {
 };
 CandidateFeatures candidate_features(FrameType type, const MatrixCRef& world_features,
                                      const VectorCRef& x_first, const MatrixCRef& candidates,
-                                     const VectorCRef& center, const DeltaWindows& windows);
+                                     const VectorCRef& center, const DeltaWindows& windows,
+                                     const VectorCRef& headings = VectorXd());
 
 /// Where the translation of a model goes when it is moved to the world
 /// (SPEC 6.2).
