@@ -367,7 +367,8 @@ def read_pose_csv(
 
 
 def save_scene(path: str | os.PathLike, scene: Scene) -> None:
-    """Write a scene as JSON (``{"format": "rpdhmm-scene", "version": 1, "objects", "center"}``)."""
+    """Write a scene as JSON (``{"format": "rpdhmm-scene", "version": 1, "objects", "center"}``,
+    and ``"orientations"`` when the scene has any)."""
     if not isinstance(scene, Scene):
         raise _fail("save_scene", "scene", "a Scene", scene, type_error=True)
     doc = {"format": SCENE_FORMAT, "version": SCENE_VERSION, **scene.to_dict()}
@@ -377,24 +378,37 @@ def save_scene(path: str | os.PathLike, scene: Scene) -> None:
 def load_scene(path: str | os.PathLike) -> Scene:
     """Read a scene JSON file written by :func:`save_scene` or by hand.
 
-    ``center`` may be omitted for m = 2 (image centre (160, 120)).
+    ``center`` may be omitted for m = 2 (image centre (160, 120)); the
+    optional ``orientations`` (m = 3) maps object ids to unit quaternions.
     """
     path = Path(path)
-    doc = _read_document(path, "scene", SCENE_FORMAT, SCENE_VERSION, ("objects", "center"))
+    doc = _read_document(path, "scene", SCENE_FORMAT, SCENE_VERSION,
+                         ("objects", "center", "orientations"))
     objects = _objects_field(doc, path, None, "objects")
+    orientations = _objects_field(doc, path, None, "orientations", _ORIENTATIONS_TEXT,
+                                  required=False)
     try:
-        return _scene_with_owner(objects, doc.get("center"), "scene", None)
+        return _scene_with_owner(objects, doc.get("center"), "scene", None, orientations)
     except DataError as exc:
         raise _in_file(exc, path) from None
 
 
-def _objects_field(entry: dict, path: Path, demo: str | None, name: str) -> dict:
+_OBJECTS_TEXT = "a JSON object {id: [x, y(, z)]}"
+_ORIENTATIONS_TEXT = "a JSON object {id: [qw, qx, qy, qz]}"
+
+
+def _objects_field(entry: dict, path: Path, demo: str | None, name: str,
+                   expected: str = _OBJECTS_TEXT, required: bool = True) -> dict | None:
+    """The JSON object of field ``name`` keyed by object id (``objects``, or
+    ``orientations``, which may be missing when not ``required``: None)."""
     if name not in entry:
+        if not required:
+            return None
         raise _in_file(
             _fail(
                 "scene" if demo is None else _demo_owner(demo),
                 name,
-                "a JSON object {id: [x, y(, z)]}",
+                expected,
                 "no such field",
                 demonstration=demo,
                 got_is_text=True,
@@ -407,7 +421,7 @@ def _objects_field(entry: dict, path: Path, demo: str | None, name: str) -> dict
             _fail(
                 "scene" if demo is None else _demo_owner(demo),
                 name,
-                "a JSON object {id: [x, y(, z)]}",
+                expected,
                 objects,
                 demonstration=demo,
             ),
@@ -431,7 +445,7 @@ def _objects_field(entry: dict, path: Path, demo: str | None, name: str) -> dict
 
 # --------------------------------------------------------------------------- datasets
 
-_DEMO_FIELDS = ("id", "verb", "trajector", "objects", "center", "trajectory")
+_DEMO_FIELDS = ("id", "verb", "trajector", "objects", "center", "orientations", "trajectory")
 _DEMO_REQUIRED = ("id", "verb", "trajector", "objects", "trajectory")
 
 
@@ -603,16 +617,16 @@ def save_dataset(
             with open(tmp / rel, "w", encoding="utf-8", newline="\n") as fh:
                 fh.write(_trajectory_csv_text(d.trajectory, d.orientation))
             scene = d.scene.to_dict()
-            entries.append(
-                {
-                    "id": d.id,
-                    "verb": d.verb,
-                    "trajector": d.trajector,
-                    "objects": scene["objects"],
-                    "center": scene["center"],
-                    "trajectory": rel,
-                }
-            )
+            entry = {
+                "id": d.id,
+                "verb": d.verb,
+                "trajector": d.trajector,
+                "objects": scene["objects"],
+                "center": scene["center"],
+            }
+            if "orientations" in scene:
+                entry["orientations"] = scene["orientations"]
+            entries.append({**entry, "trajectory": rel})
         manifest = {"format": DATASET_FORMAT, "version": DATASET_VERSION, "demonstrations": entries}
         with open(tmp / MANIFEST_NAME, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(_json_dumps(manifest) + "\n")
@@ -884,6 +898,8 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
                     demonstration=demo_id,
                 )
         objects = _objects_field(entry, manifest, demo_id, "objects")
+        orientations = _objects_field(entry, manifest, demo_id, "orientations",
+                                      _ORIENTATIONS_TEXT, required=False)
         traj_in_objects = entry["trajector"] in objects
         m_scene = None
         if objects:
@@ -910,7 +926,7 @@ def load_dataset(path_dir: str | os.PathLike) -> list[Demonstration]:
             if not traj_in_objects:
                 all_objects[entry["trajector"]] = traj[0].tolist()
             scene = _scene_with_owner(
-                all_objects, entry.get("center"), _demo_owner(demo_id), demo_id
+                all_objects, entry.get("center"), _demo_owner(demo_id), demo_id, orientations
             )
             demo = Demonstration(entry["verb"], entry["trajector"], traj, scene, id=demo_id,
                                  orientation=orientation)

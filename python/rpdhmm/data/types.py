@@ -3,7 +3,8 @@
 The objects of the paper's Sec. III (Sugiura, Iwahashi, Kashioka, IROS 2011):
 
 * :class:`Scene` -- named objects with positions ``x in R^m`` (m = 2: image
-  pixels, y up; m = 3 works too) and the workspace centre ``x_center``.
+  pixels, y up; m = 3 works too), the workspace centre ``x_center`` and, for
+  m = 3, optionally some objects' orientations (unit quaternions).
 * :class:`Demonstration` -- one training sample ``V = (Xi, O_S)`` of eq. 1:
   the verb (motion label), the trajector id, its trajectory
   ``x_1 .. x_T`` (a T x m array) and the scene at the start.
@@ -234,6 +235,26 @@ def _as_orientations(value: Any, owner: str, shape: tuple[int, int],
     return q
 
 
+def _as_quaternion(value: Any, owner: str, field_name: str,
+                   demonstration: str | None) -> np.ndarray:
+    """One read-only unit quaternion (qw, qx, qy, qz), renormalised as
+    :func:`_as_orientations` does."""
+    bad = functools.partial(_fail, owner, field_name, "a unit quaternion (qw, qx, qy, qz) of 4 "
+                            "finite numbers", demonstration=demonstration)
+    q = _real_array(value, bad)
+    if q.shape != (4,):
+        raise bad(f"an array of shape {q.shape}", got_is_text=True)
+    if not np.all(np.isfinite(q)):
+        raise bad(q.tolist())
+    norm = np.linalg.norm(q)
+    if abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE:
+        raise bad(f"|q| = {norm:.9g} (|q| must be 1 within {UNIT_QUATERNION_TOLERANCE:g})",
+                  got_is_text=True)
+    q = _unit_rows(q[None, :], np.array([norm]))[0]
+    q.setflags(write=False)
+    return q
+
+
 def _unit_rows(q: np.ndarray, norm: np.ndarray) -> np.ndarray:
     """``q`` with each row divided by its ``norm``, except rows already unit
     to rounding (within 4 ulps of 1), which stay as they are: normalising is
@@ -283,20 +304,32 @@ class Scene:
     center:
         ``x_center`` of eq. 7.  Defaults to the image centre (160, 120) when
         m = 2; must be given when m = 3.
+    orientations:
+        Optional, for m = 3 only: mapping object id (any of ``objects``, any
+        subset) to the object's orientation, a unit quaternion
+        ``(qw, qx, qy, qz)``, scalar first (|q| within 1e-6 of 1; stored
+        renormalised, read-only).  A C1 frame at an object with an
+        orientation turns with the object's heading (its yaw about the
+        vertical, :func:`rpdhmm.frames.object_heading`; docs/frames.md).
+        Kept as an empty read-only mapping when not given.
     """
 
     objects: Mapping[str, np.ndarray]
     center: np.ndarray | None = None
+    orientations: Mapping[str, np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         objects, center = _scene_parts(self.objects, self.center, "Scene", None)
+        orientations = _scene_orientations(self.orientations, objects, "Scene", None)
         object.__setattr__(self, "objects", MappingProxyType(objects))
         object.__setattr__(self, "center", center)
+        object.__setattr__(self, "orientations", MappingProxyType(orientations))
 
     def __reduce__(self):
         # The read-only mapping does not pickle; rebuild from plain data (and
         # validate again), so scenes travel to process pools and dask workers.
-        return (Scene, ({k: v.copy() for k, v in self.objects.items()}, self.center.copy()))
+        return (Scene, ({k: v.copy() for k, v in self.objects.items()}, self.center.copy(),
+                        {k: q.copy() for k, q in self.orientations.items()} or None))
 
     @property
     def m(self) -> int:
@@ -329,22 +362,38 @@ class Scene:
             set(self.objects) == set(other.objects)
             and all(np.array_equal(self.objects[k], other.objects[k]) for k in self.objects)
             and np.array_equal(self.center, other.center)  # type: ignore[arg-type]
+            and set(self.orientations) == set(other.orientations)  # type: ignore[arg-type]
+            and all(np.array_equal(q, other.orientations[k])  # type: ignore[index]
+                    for k, q in self.orientations.items())  # type: ignore[union-attr]
         )
 
     __hash__ = None  # type: ignore[assignment]
 
     def replace_object(self, obj_id: str, position: Any) -> Scene:
-        """A copy with one object (existing or new) at ``position``."""
+        """A copy with one object (existing or new) at ``position``; every
+        orientation is kept."""
         objects = dict(self.objects)
         objects[obj_id] = position
-        return Scene(objects, self.center)
+        return Scene(objects, self.center, dict(self.orientations) or None)  # type: ignore[arg-type]
+
+    def orientation(self, obj_id: str) -> np.ndarray | None:
+        """The orientation of object ``obj_id`` (a unit quaternion (4,)), or
+        None when the scene gives it none."""
+        self[obj_id]  # an unknown id is a KeyError naming the objects
+        return self.orientations.get(obj_id)  # type: ignore[union-attr]
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready ``{"objects": {id: [..]}, "center": [..]}`` with exact floats."""
-        return {
+        """JSON-ready ``{"objects": {id: [..]}, "center": [..]}`` with exact
+        floats, and ``"orientations": {id: [qw, qx, qy, qz]}`` when the scene
+        has any."""
+        out: dict[str, Any] = {
             "objects": {k: [float(v) for v in p] for k, p in self.objects.items()},
             "center": [float(v) for v in self.center],  # type: ignore[union-attr]
         }
+        if self.orientations:
+            out["orientations"] = {k: [float(v) for v in q]
+                                   for k, q in self.orientations.items()}  # type: ignore[union-attr]
+        return out
 
 
 def _scene_parts(
@@ -390,9 +439,38 @@ def _scene_parts(
     return checked, _as_vector(center, owner, "center", m=m, demonstration=demonstration)
 
 
-def _scene_with_owner(objects: Any, center: Any, owner: str, demonstration: str | None) -> Scene:
+def _scene_orientations(orientations: Any, objects: Mapping[str, np.ndarray], owner: str,
+                        demonstration: str | None) -> dict[str, np.ndarray]:
+    """Validated object orientations of a scene (m = 3, ids among ``objects``);
+    errors name ``owner`` and the field ``orientations[.id]``."""
+    if orientations is None:
+        return {}
+    if not isinstance(orientations, Mapping):
+        raise _fail(owner, "orientations", "a mapping from object id to a unit quaternion "
+                    "(qw, qx, qy, qz)", orientations, demonstration=demonstration,
+                    type_error=True)
+    if not orientations:
+        return {}
+    m = len(next(iter(objects.values())))
+    if m != 3:
+        raise _fail(owner, "orientations", "no object orientations in a 2-D scene (they need "
+                    "m = 3)", f"orientations for {list(orientations)} with m = {m}",
+                    demonstration=demonstration, got_is_text=True)
+    checked: dict[str, np.ndarray] = {}
+    for obj_id, q in orientations.items():
+        if not isinstance(obj_id, str) or obj_id not in objects:
+            raise _fail(owner, f"orientations.{obj_id}",
+                        f"the id of one of the scene's objects {list(objects)}", obj_id,
+                        demonstration=demonstration)
+        checked[obj_id] = _as_quaternion(q, owner, f"orientations.{obj_id}", demonstration)
+    return checked
+
+
+def _scene_with_owner(objects: Any, center: Any, owner: str, demonstration: str | None,
+                      orientations: Any = None) -> Scene:
     objects, center = _scene_parts(objects, center, owner, demonstration)
-    return Scene(objects, center)
+    return Scene(objects, center, _scene_orientations(orientations, objects, owner,
+                                                      demonstration) or None)
 
 
 # --------------------------------------------------------------------------- Demonstration
@@ -500,6 +578,18 @@ class Demonstration:
         cands[X0] = self.x0
         cands[CENTER] = self.center
         return cands
+
+    def reference_orientations(self) -> dict[str, np.ndarray | None]:
+        """The orientation of every candidate of :meth:`reference_candidates`,
+        by the same names and in the same order: the scene's orientation of a
+        static object (a unit quaternion (4,)), None for an object without
+        one and for ``"x0"`` and ``"center"``, which are points."""
+        out: dict[str, np.ndarray | None] = {
+            k: self.scene.orientations.get(k)  # type: ignore[union-attr]
+            for k in self.static_objects}
+        out[X0] = None
+        out[CENTER] = None
+        return out
 
     def reference_point(self, reference: str) -> np.ndarray:
         """Position of a candidate of :meth:`reference_candidates` by name."""
