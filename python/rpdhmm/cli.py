@@ -772,6 +772,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
             pairs = ", ".join(f"{i}:{r}" if i is not None else str(r) for i, r in
                               zip(ids or [None] * len(refs), refs))
             print(f"  {v}: training references {pairs}")
+        if model[v].object_heading:
+            print(f"  {v}: the frame turns with the reference object's heading where the scene "
+                  "gives its orientation")
         cv = tr.get("cv_scores") or {}
         if cv:
             print(f"  {v}: held-out loglik/frame by state count "

@@ -89,6 +89,12 @@ references (those of step 1 for the folds, the final ones for the refit),
 and the refit's μ is the model's. A verb whose demonstrations mix with and
 without orientation is refused.
 
+**Object headings** (docs/frames.md): where a demonstration's scene gives a
+candidate object's orientation, C1 at that candidate has the object's heading
+(:func:`rpdhmm.frames.object_heading`), in every step above; the other
+candidates, and every scene without orientations, keep the world's C1. A C1
+verb learned so records it (:attr:`rpdhmm.model.VerbModel.object_heading`).
+
 Every (verb, type) search and every (verb, state count, fold) fit is an
 independent job submitted to a :class:`concurrent.futures.Executor`
 (anything with ``submit(fn, *args)`` returning futures with ``result()``, so
@@ -298,6 +304,10 @@ class _Prepared:
     #: scatter (K*3) of their tangent features about their own Karcher mean
     orientation: np.ndarray | None = None
     orientation_scatter: np.ndarray | None = None
+    #: the heading (C,) of every candidate whose scene gives an orientation
+    #: (NaN for the others), or None when none does: C1 at such a candidate
+    #: turns with the object (rpdhmm.frames.object_heading)
+    headings: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -321,7 +331,29 @@ def _prepare(demo: Demonstration, windows) -> _Prepared:
         q = np.array(demo.orientation, dtype=float)
         scatter = _scatter(w.features(to_tangent(q, karcher_mean(q))))
     return _Prepared(demo.id, feats, demo.x0.copy(), demo.center.copy(), names, positions,
-                     _scatter(feats), _scatter(demo.trajectory), demo.T, q, scatter)
+                     _scatter(feats), _scatter(demo.trajectory), demo.T, q, scatter,
+                     _candidate_headings(demo))
+
+
+def _candidate_headings(demo: Demonstration) -> np.ndarray | None:
+    """The heading of every reference candidate of ``demo`` (NaN where the
+    scene gives no orientation), or None when it gives none at all."""
+    orientations = demo.reference_orientations()
+    if all(q is None for q in orientations.values()):
+        return None
+    from .frames import object_heading
+
+    return np.array([math.nan if q is None else object_heading(q)
+                     for q in orientations.values()])
+
+
+def _heading_args(kind: str, p: _Prepared, index: int | None = None) -> dict[str, Any]:
+    """``headings=`` of the frame functions for ``p``'s candidates (only the
+    one at ``index`` when given): only C1 turns with an object's heading, and
+    a demonstration whose scene gives no orientation passes none."""
+    if kind != "C1" or p.headings is None:
+        return {}
+    return {"headings": p.headings if index is None else p.headings[[index]]}
 
 
 def _scatter(x: np.ndarray) -> np.ndarray:
@@ -342,13 +374,13 @@ def _candidate_features(kind: str, p: _Prepared, cfg: LearnerConfig, tangent: An
     the single frame of C3/C4 (a list of one); a pose demonstration's with its
     orientation's tangent features about ``tangent`` beside them."""
     candidate_features, windows = _backend(cfg).candidate_features, cfg.windows
-    points = _candidate_points(kind, p)
-    cf = candidate_features(p.features, kind, p.x0, points, p.center, windows)
+    points, turn = _candidate_points(kind, p), _heading_args(kind, p)
+    cf = candidate_features(p.features, kind, p.x0, points, p.center, windows, **turn)
     feats = list(cf.features)
     if p.orientation is not None:
         from .frames import candidate_orientations, orientation_features, pose_features
 
-        rel, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center)
+        rel, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center, **turn)
         feats = [pose_features(f, orientation_features(r, tangent, windows), windows)
                  if ok else np.zeros((len(f), 2 * f.shape[1]))
                  for f, r, ok in zip(feats, rel, cf.valid)]
@@ -368,10 +400,11 @@ def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str]
         return None
     rel = []
     for l, p in enumerate(prepared):
-        points = _candidate_points(kind, p)
+        points, turn = _candidate_points(kind, p), _heading_args(kind, p)
         if refs is not None and _ESTIMATES_REFERENCE[kind]:
-            points = points[[p.names.index(refs[l])]]
-        qs, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center)
+            c = p.names.index(refs[l])
+            points, turn = points[[c]], _heading_args(kind, p, c)
+        qs, _ = candidate_orientations(p.orientation, kind, p.x0, points, p.center, **turn)
         rel.extend(q for q in qs if q is not None)
     if not rel:
         raise ValueError("a demonstration has no valid frame of this type")
@@ -581,7 +614,8 @@ class HmmBackend:
     ``scores(model, sequences)``
         The (L,) log-likelihoods of the sequences.
     ``candidate_features(features, type, x_first, candidates, center, windows)``
-        As :func:`rpdhmm.frames.candidate_features`.
+        As :func:`rpdhmm.frames.candidate_features`; with ``headings=`` too
+        for C1 in a scene that gives object orientations (only then).
     """
 
     fit: Any = _hmm_fit
@@ -861,16 +895,17 @@ def _fold_scores_fast(train: list[np.ndarray], held: list[_HeldOut], n_states: i
 
 def _sequence_at(kind: str, p: _Prepared, ref: str, cfg: LearnerConfig,
                  tangent: Any = None) -> np.ndarray:
-    point = p.positions[p.names.index(ref)]
+    c = p.names.index(ref)
+    point, turn = p.positions[c], _heading_args(kind, p, c)
     cf = _backend(cfg).candidate_features(p.features, kind, p.x0, point[None, :], p.center,
-                                          cfg.windows)
+                                          cfg.windows, **turn)
     if not cf.valid[0]:
         raise ValueError(f"reference {ref!r} defines no {kind} frame for demonstration {p.id!r}")
     if p.orientation is None:
         return cf.features[0]
     from .frames import candidate_orientations, orientation_features, pose_features
 
-    rel, _ = candidate_orientations(p.orientation, kind, p.x0, point[None, :], p.center)
+    rel, _ = candidate_orientations(p.orientation, kind, p.x0, point[None, :], p.center, **turn)
     return pose_features(cf.features[0], orientation_features(rel[0], tangent, cfg.windows),
                          cfg.windows)
 
@@ -905,8 +940,10 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
     m = int(prepared[0].x0.shape[0])  # the position's (a pose verb's v has none)
     rel = []
     for l, p in enumerate(prepared):
-        ref = p.positions[p.names.index(refs[l])]
-        frame = make_frame(kind, p.x0, ref if _ESTIMATES_REFERENCE[kind] else None, p.center)
+        c = p.names.index(refs[l])
+        turn = _heading_args(kind, p, c)
+        frame = make_frame(kind, p.x0, p.positions[c] if _ESTIMATES_REFERENCE[kind] else None,
+                           p.center, turn["headings"][0] if turn else None)
         rel.append(seqs[l][:, :m] - to_intrinsic(p.x0, frame))
     gamma = hmm.predict_proba(np.concatenate(seqs), [len(x) for x in seqs])
     R = np.concatenate(rel)
@@ -1311,6 +1348,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         models[v] = VerbModel(
             verb=v, type=chosen[v], hmm=hmm, windows=tuple(tuple(w) for w in cfg.windows),
             training=report_dict(reports[v]), start_frame=start, tangent_point=tangent,
+            object_heading=any(_heading_args(chosen[v], p) for p in prepared[v]),
         )
     return models, reports
 

@@ -109,6 +109,11 @@ class VerbModel:
     #: is [x, v], v = Log(μ⁻¹ q_rel) the orientation relative to the verb's
     #: frame (SPEC §9, docs/orientation.md); None for a position verb
     tangent_point: np.ndarray | None = None
+    #: whether the verb's C1 frame turns with the reference object's heading
+    #: where the scene gives the object's orientation (docs/frames.md): True
+    #: for a C1 verb learned from scenes with object orientations; a verb
+    #: learned without them keeps the world's axes whatever a scene gives
+    object_heading: bool = False
 
     @property
     def n_states(self) -> int:
@@ -151,6 +156,19 @@ class VerbModel:
         name, x_ref = resolve_reference(self.type, scene, trajector, reference,
                                         verb=self.verb, function=function)
         return x_ref, name
+
+    def _heading(self, scene: Scene, reference: str | None) -> float | None:
+        """The heading the verb's frame takes at ``reference`` in ``scene``:
+        the object's (:func:`rpdhmm.frames.object_heading`) for a verb that
+        follows headings and an object with an orientation, else None."""
+        if not self.object_heading or reference is None:
+            return None
+        q = scene.orientations.get(reference)  # type: ignore[union-attr]
+        if q is None:
+            return None
+        from .frames import object_heading
+
+        return object_heading(q)  # type: ignore[return-value]
 
     def _why_min(self) -> str:
         edge = self.min_frames - max(1, self.n_states)
@@ -202,6 +220,10 @@ class VerbModel:
         the start's tangent coordinates are pinned beside its position (with
         the same ``eps``, in rad²) and :attr:`Generated.orientation` holds the
         generated orientations. A position verb refuses one.
+
+        A verb learned with object orientations (:attr:`object_heading`)
+        turns its C1 frame with the reference's heading where ``scene``
+        gives the reference's orientation (docs/frames.md).
         """
         from .frames import generation_input
         from .generator import TrajectoryDistribution
@@ -227,7 +249,7 @@ class VerbModel:
             self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
             windows=self.windows, start_frame=self.start_frame if start_frame else None,
-            **pose,
+            heading=self._heading(scene, ref_name), **pose,
         )
         dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
                                                   self.windows)
@@ -292,11 +314,14 @@ class VerbModel:
         names = list(cands)
         xi = w.features(x)
         points = np.array([cands[n] for n in names])
+        turn = [self._heading(scene, n) for n in names]
+        headings = (None if all(h is None for h in turn)
+                    else np.array([math.nan if h is None else h for h in turn]))
         if q is None:
-            cf = candidate_features(xi, self.type, x[0], points, scene.center, w)
+            cf = candidate_features(xi, self.type, x[0], points, scene.center, w, headings)
         else:
             cf = candidate_pose_features(xi, q, self.type, x[0], points, self.tangent_point,
-                                         scene.center, w)
+                                         scene.center, w, headings)
         keep = [i for i, ok in enumerate(cf.valid) if ok]
         if not keep:
             return {}
@@ -326,6 +351,7 @@ class VerbModel:
             **({} if self.tangent_point is None else {"orientation": {
                 "tangent_point": np.asarray(self.tangent_point).tolist(),
             }}),
+            **({"object_heading": True} if self.object_heading else {}),
         }
 
     @classmethod
@@ -373,8 +399,14 @@ class VerbModel:
                                    f"object, got {type(training).__name__}")
         _check_training(training, where)
         m = 3 if tangent is not None else D // K
+        heading = d.get("object_heading", False)
+        if not isinstance(heading, bool) or (heading and (kind != "C1" or m != 3)):
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'object_heading': "
+                                   "expected true or false (true only for a 3-D C1 verb), got "
+                                   f"{_describe_json(heading)} for a {m}-D {kind} verb")
         return cls(verb, kind, hmm, windows, dict(training),
-                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], m, where), tangent)
+                   _start_frame_of(d.get("start_frame"), hmm.means_.shape[0], m, where), tangent,
+                   heading)
 
 
 def _generated_frames(durations: np.ndarray, windows) -> float:

@@ -619,6 +619,23 @@ def _register_cpp_api() -> None:
     raises(C, "apply_covariance_floor/overflowing-scale-full",
            lambda c: floor(*_floor_args(4, 4), np.full(6, 1e308), 10.0), ValueError,
            ("'variances'", "overflows"))
+    # Headings of C1 frames: finite or NaN, 3-D only, one per candidate.
+    raises(C, "make_frame/infinite-heading",
+           lambda c: core.make_frame("C1", np.ones(3), np.zeros(3), np.zeros(0), math.inf),
+           ValueError, ("make_frame", "'heading'", "finite"))
+    raises(C, "make_frame/heading-in-2d",
+           lambda c: core.make_frame("C1", np.ones(2), np.zeros(2), np.zeros(0), 1.0),
+           ValueError, ("make_frame", "'heading'", "m = 2"))
+    raises(C, "candidate_frames/too-many-headings",
+           lambda c: core.candidate_frames("C1", np.ones(3), np.zeros((2, 3)), np.zeros(0),
+                                           np.zeros(3)), ValueError,
+           ("candidate_frames", "'headings'", "3 entries"))
+    raises(C, "candidate_features/infinite-heading",
+           lambda c: core.candidate_features("C1", np.zeros((3, 9)), np.ones(3),
+                                             np.zeros((2, 3)), np.zeros(0),
+                                             core.DeltaWindows.standard(),
+                                             np.array([0.0, -math.inf])), ValueError,
+           ("candidate_features", "'headings'", "candidate 1"))
     # TrajectorySystem.sample: n * T * m overflows (segfault before).
     for n in (2**63 - 1, 2**62, 2**61):
         raises(C, f"TrajectorySystem.sample/n={n}", lambda c, n=n: _system(c).sample(n, 0),
@@ -742,6 +759,41 @@ def _register_objects() -> None:
     raises(O, "Scene/huge-int-position", lambda c: Scene({"a": [10**400, 1]}), DE, "objects.a")
     raises(O, "Scene/3d-without-center", lambda c: Scene({"a": [1.0, 2.0, 3.0]}), DE, "center")
     raises(O, "Scene/empty-id", lambda c: Scene({"": [1.0, 2.0]}), DE, "objects")
+    # object orientations (m = 3 only, ids of the scene, unit quaternions)
+    s3 = {"a": [1.0, 2.0, 3.0]}
+    raises(O, "Scene/orientations-in-2d", lambda c: Scene({"a": [1.0, 2.0]}, None,
+                                                          {"a": [1.0, 0, 0, 0]}), DE,
+           ("field 'orientations'", "2-D scene"))
+    raises(O, "Scene/orientations-unknown-id",
+           lambda c: Scene(s3, [0.0, 0, 0], {"b": [1.0, 0, 0, 0]}), DE,
+           ("orientations.b", "one of the scene's objects"))
+    raises(O, "Scene/orientations-not-unit",
+           lambda c: Scene(s3, [0.0, 0, 0], {"a": [1.0, 0, 0, 0.01]}), DE,
+           ("orientations.a", "|q| = 1.0000"))
+    raises(O, "Scene/orientations-three-numbers",
+           lambda c: Scene(s3, [0.0, 0, 0], {"a": [1.0, 0, 0]}), DE,
+           ("orientations.a", "shape (3,)"))
+    raises(O, "Scene/orientations-nan",
+           lambda c: Scene(s3, [0.0, 0, 0], {"a": [np.nan, 0, 0, 1.0]}), DE, "orientations.a")
+    raises(O, "Scene/orientations-string",
+           lambda c: Scene(s3, [0.0, 0, 0], {"a": "1,0,0,0"}), DT, "orientations.a")
+    raises(O, "Scene/orientations-not-a-mapping",
+           lambda c: Scene(s3, [0.0, 0, 0], [("a", [1.0, 0, 0, 0])]), DT,
+           ("field 'orientations'", "a mapping"))
+    raises(O, "make_frame/heading-string",
+           lambda c: rpdhmm.make_frame("C1", [1.0, 2, 3], [0.0, 0, 0], heading="north"),
+           TypeError, ("make_frame", "'heading'"))
+    raises(O, "make_frame/heading-2d",
+           lambda c: rpdhmm.make_frame("C1", [1.0, 2], [0.0, 0], heading=0.5), ValueError,
+           ("make_frame", "'heading'", "2-D frame"))
+    raises(O, "candidate_features/headings-wrong-count",
+           lambda c: rpdhmm.candidate_features(rpdhmm.features(np.c_[c.traj, c.traj[:, 0]]),
+                                               "C1", [0.0, 0, 0], np.zeros((2, 3)), None,
+                                               headings=[0.5]), ValueError,
+           ("candidate_features", "'headings'", "2 headings"))
+    raises(O, "object_heading/not-unit",
+           lambda c: rframes.object_heading([1.0, 1.0, 0, 0]), ValueError,
+           ("object_heading", "'orientation'"))
     raises(O, "Demonstration/nan-trajectory",
            lambda c: Demo("raise", "cup", _nan_at(c.traj, np.nan), Scene({"b": [1.0, 2.0]})), DE,
            ("trajectory", "frame"))
@@ -1011,6 +1063,28 @@ def _register_dataset_files() -> None:
                                     '{"a": [1%s, 2]}}' % ("0" * 400)), DE, "objects.a")
     raises(D, "scene/deep-nesting", lambda c: _scene_file(c, "[" * 50000 + "]" * 50000), DE,
            "deep")
+    # object orientations of a 3-D scene file
+    head3 = ('{"format": "rpdhmm-scene", "version": 1, "center": [0, 0, 0], '
+             '"objects": {"a": [1, 2, 3]}, "orientations": ')
+    for label, text, words in (
+        ("orientation-not-unit", '{"a": [2, 0, 0, 0]}', ("orientations.a", "|q| = 2")),
+        ("orientation-of-an-unknown-object", '{"b": [1, 0, 0, 0]}', ("orientations.b",)),
+        ("orientations-a-list", '[[1, 0, 0, 0]]', ("'orientations'", "{id: [qw, qx, qy, qz]}")),
+        ("orientation-twice", '{"a": [1, 0, 0, 0], "a": [0, 1, 0, 0]}',
+         ("orientations.a", "twice")),
+    ):
+        raises(D, f"scene/{label}", lambda c, t=text: _scene_file(c, head3 + t + "}"), DE,
+               ("scene.json", *words))
+    raises(D, "scene/orientations-in-2d",
+           lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 1, "objects": '
+                                 '{"a": [1, 2]}, "orientations": {"a": [1, 0, 0, 0]}}'), DE,
+           ("scene.json", "'orientations'", "2-D scene"))
+    raises(D, "manifest/orientations-in-2d",
+           _edit_manifest(lambda d: demo0(d).update(orientations={"box": [1, 0, 0, 0]})), DE,
+           ("manifest.json", "'d1'", "'orientations'", "2-D scene"))
+    raises(D, "manifest/orientations-not-an-object",
+           _edit_manifest(lambda d: demo0(d).update(orientations=[1, 0, 0, 0])), DE,
+           ("manifest.json", "'orientations'"))
     # ground truth
     raises(D, "ground_truth/unknown-id",
            lambda c: _truth_file(c, {"zz": {"type": "C1", "reference": "box"}}), DE, "'zz'")
@@ -1122,6 +1196,11 @@ def _register_model_files() -> None:
     raises(M, "duplicate-verbs", _model_case(lambda d: d["verbs"].append(V(d))), MF,
            "one model per verb")
     raises(M, "unknown-type", _model_case(lambda d: V(d).update(type="C9")), MF, "'type'")
+    raises(M, "object-heading-a-number", _model_case(lambda d: V(d).update(object_heading=1)),
+           MF, ("verbs[0]", "'object_heading'", "true or false"))
+    raises(M, "object-heading-for-a-2d-verb",
+           _model_case(lambda d: V(d).update(object_heading=True)), MF,
+           ("verbs[0]", "'object_heading'", "2-D C1 verb"))
     raises(M, "means-nan", _model_case(lambda d: Hm(d)["means"][0].__setitem__(0, math.nan)),
            MF, ("verbs[0]", "means", "finite"))
     raises(M, "covars-infinity",
@@ -1816,6 +1895,12 @@ def _register_cli() -> None:
       ("model.json", "'version'"))
     F("inspect/model-is-a-scene", ["inspect", "{scene}"], ("scene.json", "'format'"))
     F("inspect/model-is-a-directory", ["inspect", "{out}"], "directory")
+    F("generate/scene-orientation-not-unit",
+      [GEN[0], "{model}", "--scene", _write("scene.json", '{"format": "rpdhmm-scene", '
+                                            '"version": 1, "objects": {"cup": [1, 2, 0], '
+                                            '"box": [3, 4, 0]}, "center": [0, 0, 0], '
+                                            '"orientations": {"box": [0.5, 0, 0, 0]}}'),
+       *GEN[4:]], ("scene.json", "orientations.box", "|q| = 0.5"))
     F("recognize/model-means-nan",
       [REC[0], _cli_model_doc(lambda d: d["verbs"][0]["hmm"]["means"][0].__setitem__(0, math.nan)),
        *REC[2:]], ("model.json", "means", "finite"))
