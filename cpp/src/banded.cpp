@@ -23,10 +23,14 @@ using namespace kernels;  // NOLINT(build/namespaces): the kernels of this file
 
 // Storage of `count` doubles; large blocks are 2 MiB aligned and, on Linux,
 // backed by transparent huge pages (a million-frame band then takes a few
-// hundred page faults instead of tens of thousands).
+// hundred page faults instead of tens of thousands). Every block is at least
+// 64-byte aligned: Eigen's vectorised products over blocks of a run-time size
+// split their sums where the data reaches a packet boundary, so a base address
+// that varied with the heap's state would make the last bits vary from call to
+// call; with a fixed alignment they are a function of the input alone.
 double* allocate(Index count) {
   const size_t bytes = sizeof(double) * static_cast<size_t>(std::max<Index>(count, 1));
-  constexpr size_t kHuge = size_t(2) << 20;
+  constexpr size_t kHuge = size_t(2) << 20, kAlign = 64;
   void* p = nullptr;
   if (bytes >= 4 * kHuge) {
     p = std::aligned_alloc(kHuge, (bytes + kHuge - 1) / kHuge * kHuge);
@@ -34,7 +38,7 @@ double* allocate(Index count) {
     if (p) madvise(p, bytes, MADV_HUGEPAGE);
 #endif
   } else {
-    p = std::malloc(bytes);
+    p = std::aligned_alloc(kAlign, (bytes + kAlign - 1) / kAlign * kAlign);
   }
   if (!p) throw std::bad_alloc();
   return static_cast<double*>(p);

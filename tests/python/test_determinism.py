@@ -59,6 +59,31 @@ def test_hmm_results_do_not_depend_on_the_heap():
         assert _hmm_bits(np.array(X, copy=True), lengths) == want
 
 
+@pytest.mark.parametrize("m, windows", [
+    (4, None), (5, None),  # blocks of a run-time size
+    (6, None),  # a pose [x, v]: its compiled kernel
+    (6, ((1.0,), (-0.2, -0.1, 0.0, 0.1, 0.2), (1.0, -2.0, 1.0))),  # and a run-time bandwidth
+], ids=["m4", "m5", "pose", "pose-long-window"])
+def test_generation_does_not_depend_on_the_heap(m, windows):
+    # The banded factor's blocks were at whatever address malloc gave; for a block
+    # size known only at run time Eigen's vectorised products split their sums at
+    # an address-dependent place, and most calls differed in the last bits.
+    w = rpdhmm.delta.as_windows(windows)
+    rng = np.random.default_rng(m)
+    K, T = w.count, 60  # a band below malloc's mmap threshold: any 16-byte address
+    F = T - 2 * w.max_half_width
+    N = 12
+    means = rng.normal(size=(N, K * m))
+    a = rng.normal(size=(N, K * m, K * m))
+    prec = a @ a.transpose(0, 2, 1) + K * m * np.eye(K * m)
+    q = np.minimum(np.arange(F) * N // F, N - 1).astype(np.int64)
+    want = rpdhmm.mlpg_states(means, prec, q, windows).tobytes()
+    keep = []
+    for size in rng.integers(1, 4096, size=24):
+        keep.append(np.empty(int(size)))
+        assert rpdhmm.mlpg_states(means.copy(), prec.copy(), q.copy(), windows).tobytes() == want
+
+
 @pytest.mark.parametrize("n_threads", [2, 3, -1])
 def test_hmm_results_do_not_depend_on_n_threads(n_threads):
     X, lengths = _hmm_data()
