@@ -676,6 +676,8 @@ class Experiment:
 
     #: The verbs of the experiment, in the order of its data sets.
     verbs: ClassVar[tuple[str, ...]] = VERBS
+    #: verb -> the frame it carries its invariant in (Table II).
+    natural_frame: ClassVar[Mapping[str, str]] = NATURAL_FRAME
 
     def training(self, n: int) -> list[Demonstration]:
         """TA-n: the first ``n`` (1..9) demonstrations of every verb of TA-9."""

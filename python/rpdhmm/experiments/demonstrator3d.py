@@ -229,6 +229,7 @@ class Experiment3D(Experiment):
     """
 
     verbs: ClassVar[tuple[str, ...]] = VERBS3D
+    natural_frame: ClassVar[Mapping[str, str]] = NATURAL_FRAME3D
 
     def positions(self) -> Experiment3D:
         """The same experiment without the orientations: every verb is then

@@ -21,16 +21,17 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from ..data import Demonstration
 from ..evaluation import generation_error
 from ..frames import FrameType, resolve_reference
 from ..learner import LearnerConfig, VerbReport, learn
-from ..model import Model
+from ..model import Generated, Model
 from .demonstrator import NATURAL_FRAME, VERBS, Experiment, make_experiment
 
 __all__ = ["ExperimentResults", "format_results", "run_experiment"]
@@ -87,15 +88,25 @@ def request_reference(model: Model, verb: str, reference: str | None) -> str:
                              verb=verb, function="request_reference")[0]
 
 
-def _mean_D(model: Model, exp: Experiment, verb: str, **kwargs: Any) -> float:
-    errs = []
+def _test_generations(model: Model, exp: Experiment, verb: str,
+                      **kwargs: Any) -> Iterator[tuple[Demonstration, Generated]]:
+    """(test demonstration, trajectory generated for its request) for every RA-5
+    demonstration of ``verb``, with the true trajector and landmark; a pose verb
+    starts from the demonstration's first orientation (the trajector's current one,
+    as the scene gives its position)."""
+    pose = model[verb].has_orientation
     for demo, req in zip(exp.test, exp.requests):
         if demo.verb != verb:
             continue
         ref, _ = resolve_reference(model[verb].type, req.scene, req.trajector, req.reference,
                                    fallback=True, verb=verb, function="run_experiment")
-        g = model.generate(req.scene, verb, req.trajector, ref, **kwargs)
-        errs.append(generation_error(demo.trajectory, g.trajectory))
+        start = {"orientation": demo.orientation[0]} if pose else {}
+        yield demo, model.generate(req.scene, verb, req.trajector, ref, **start, **kwargs)
+
+
+def _mean_D(model: Model, exp: Experiment, verb: str, **kwargs: Any) -> float:
+    errs = [generation_error(demo.trajectory, g.trajectory)
+            for demo, g in _test_generations(model, exp, verb, **kwargs)]
     return float(np.mean(errs)) if errs else math.nan
 
 
@@ -112,21 +123,21 @@ def run_experiment(seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
     sizes = sorted(int(L) for L in sizes)
     reports: dict[int, dict[str, VerbReport]] = {}
     models: dict[int, Model] = {}
-    D: dict[str, dict[int, float]] = {v: {} for v in VERBS}
+    D: dict[str, dict[int, float]] = {v: {} for v in exp.verbs}
     steps = len(sizes) + 2
     for i, L in enumerate(sizes):
         if progress:
             progress(i, steps, f"learning TA-{L}")
         m, r = learn(exp.training(L), config=config, executor=executor)
         reports[L], models[L] = r, Model(m)
-        for v in VERBS:
+        for v in exp.verbs:
             if v in models[L]:
                 D[v][L] = _mean_D(models[L], exp, v)
     Lmax = sizes[-1]
     if progress:
         progress(len(sizes), steps, "anchoring and pin variants")
     variants = {}
-    for v in VERBS:
+    for v in exp.verbs:
         if v not in models[Lmax]:
             continue
         variants[v] = {
@@ -141,7 +152,8 @@ def run_experiment(seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
         if L < 4:
             continue
         for v, r in reports[L].items():
-            if r.chosen_type not in LANDMARK_TYPES and NATURAL_FRAME.get(v) not in LANDMARK_TYPES:
+            if (r.chosen_type not in LANDMARK_TYPES
+                    and exp.natural_frame.get(v) not in LANDMARK_TYPES):
                 continue
             for demo_id, ref in zip(r.demonstration_ids, r.references):
                 total += 1
@@ -149,8 +161,11 @@ def run_experiment(seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
     if progress:
         progress(len(sizes) + 1, steps, "recognition")
     recognition = {}
+    # a model of pose verbs scores the observed orientations too
+    pose = any(vm.has_orientation for vm in models[Lmax].verbs.values())
     for demo in exp.test:
-        ranked = models[Lmax].recognize(demo.scene, demo.trajectory, demo.trajector)
+        ranked = models[Lmax].recognize(demo.scene, demo.trajectory, demo.trajector,
+                                        orientation=demo.orientation if pose else None)
         recognition[demo.id] = (demo.verb, ranked[0].verb, ranked[0].reference)
     rec_acc = sum(t == p for t, p, _ in recognition.values()) / max(1, len(recognition))
     if progress:
