@@ -10,6 +10,9 @@ paper's Fig. 5 and Fig. 6 for any model): each function returns a
 - :func:`combinations` -- Fig. 8: several (verb, trajector, landmark)
   requests in one scene.
 - :func:`error_vs_size` -- Fig. 9: generation error D against L per verb.
+- :func:`pose_views` -- a generated 3-D trajectory beside a demonstration in
+  three orthographic views with the objects, and how far each has turned
+  from its start orientation (the 3-D report, :mod:`rpdhmm.experiments.report3d`).
 """
 
 from __future__ import annotations
@@ -21,10 +24,14 @@ import numpy as np
 
 from ..data import Scene
 from ..model import Generated
+from ..orientation import angle_between
 from ..plotting import (
+    VIEWS_3D,
     _figure,
     _image_axes,
     _largest_sigma,
+    _projected,
+    draw_band,
     draw_generated,
     draw_scene,
     frame_types,
@@ -33,6 +40,7 @@ from ..plotting import (
     save,
     type_scores,
 )
+from .robottasks import resample_orientations
 
 __all__ = [
     "PAPER_ORDER",
@@ -41,6 +49,7 @@ __all__ = [
     "frame_types",
     "generated_trajectory",
     "output_densities",
+    "pose_views",
     "save",
     "training_sizes",
     "type_scores",
@@ -130,10 +139,12 @@ def combinations(scene: Scene, requests: Sequence[tuple[str, str, str | None]],
 # ----------------------------------------------------------------------------- Fig. 9
 
 
-def error_vs_size(D: Mapping[str, Mapping[int, float]], title: str | None = None):
+def error_vs_size(D: Mapping[str, Mapping[int, float]], title: str | None = None,
+                  ylabel: str = "generation error D [px] on RA-5"):
     """Fig. 9: generation error D (eq. 16) against the training-set size L;
     with more than three sizes a second panel zooms on the sizes after the
-    first two."""
+    first two. ``ylabel`` names the error and its unit (another error per
+    verb and L, such as an orientation error in degrees, draws the same)."""
     markers = "osD^v<>p"
     allL = sorted({int(L) for per in D.values() for L in per})
     zoom = len(allL) > 3
@@ -149,7 +160,7 @@ def error_vs_size(D: Mapping[str, Mapping[int, float]], title: str | None = None
             ax.plot(Ls, ys, "-", marker=markers[i % len(markers)], ms=5, label=verb)
         ax.set_xticks([L for L in allL if panel == 0 or L >= zoom_from])
         ax.set_xlabel("training samples per verb L (TA-L)")
-        ax.set_ylabel("generation error D [px] on RA-5")
+        ax.set_ylabel(ylabel)
         ax.set_ylim(0.0, 1.08 * top if top > 0 else 1.0)
         ax.grid(alpha=0.3)
         if zoom:
@@ -157,4 +168,164 @@ def error_vs_size(D: Mapping[str, Mapping[int, float]], title: str | None = None
                          fontsize=10)
     axes[0].legend(fontsize=8, ncols=2)
     fig.suptitle(title or "Generation error against the number of training samples")
+    return fig
+
+
+# ----------------------------------------------------------------------------- 3-D poses
+
+_ROLE_COLOURS = {"trajector": "#d62728", "landmark": "#1f77b4"}
+#: the panel's size in points in :func:`pose_views` (for placing the objects' labels)
+_VIEW_POINTS = (380.0, 268.0)
+
+
+def _view_limits(ax, points: Sequence[np.ndarray]) -> float:
+    """Equal scales showing ``points`` (projected) with a margin, the limits widened
+    in one direction to the panel's shape (so that matplotlib need not move them);
+    returns the data units per point of the panel."""
+    pts = np.vstack([np.asarray(p, dtype=float).reshape(-1, 2) for p in points if np.size(p)])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    span = np.maximum(hi - lo, 1e-9) * 1.16
+    per_point = float(max(span[0] / _VIEW_POINTS[0], span[1] / _VIEW_POINTS[1]))
+    half = 0.5 * per_point * np.array(_VIEW_POINTS)
+    mid = 0.5 * (lo + hi)
+    ax.set_xlim(mid[0] - half[0], mid[0] + half[0])
+    ax.set_ylim(mid[1] - half[1], mid[1] + half[1])
+    ax.set_aspect("equal", adjustable="box")
+    return per_point
+
+
+def _draw_objects(ax, scene: Scene, roles: Mapping[str, str], axes: tuple[int, int],
+                  size: tuple[float, float]) -> list[np.ndarray]:
+    """The objects of a 3-D ``scene`` at their size (``size``: footprint radius and
+    height, the position their centre): a disc seen from above, a box from the front
+    or the side; returns the corners drawn (for the view's limits)."""
+    from matplotlib.patches import Circle, Rectangle
+
+    r, h = size
+    corners = []
+    for name, pos in scene.objects.items():
+        colour = _ROLE_COLOURS.get(roles.get(name), "#bbbbbb")
+        u, v = float(pos[axes[0]]), float(pos[axes[1]])
+        if axes[1] != 2:
+            ax.add_patch(Circle((u, v), r, fc=colour, ec="black", lw=0.8, alpha=0.45, zorder=1.5))
+            corners += [np.array([u - r, v - r]), np.array([u + r, v + r])]
+        else:
+            ax.add_patch(Rectangle((u - r, v - h / 2), 2 * r, h, fc=colour, ec="black", lw=0.8,
+                                   alpha=0.45, zorder=1.5))
+            corners += [np.array([u - r, v - h / 2]), np.array([u + r, v + h / 2])]
+    return corners
+
+
+_LABEL_SIZE = 7.5  # points
+
+
+def _object_labels(scene: Scene, roles: Mapping[str, str], axes: tuple[int, int],
+                   size: tuple[float, float], per_point: float
+                   ) -> list[tuple[str, float, float, int]]:
+    """Where each object's name (and role) goes: ``(label, u, v, line)``, under the
+    object at ``(u, v)``, ``line`` lines lower when it would run into a label already
+    placed at its height (``per_point``: data units per point of the panel)."""
+    r, h = size
+    placed: list[tuple[float, float, int, float]] = []  # (left, right, line, bottom)
+    out = []
+    for name, pos in sorted(scene.objects.items(), key=lambda kv: float(kv[1][axes[0]])):
+        role = roles.get(name)
+        label = f"{name} ({role})" if role else name
+        u, v = float(pos[axes[0]]), float(pos[axes[1]])
+        bottom = v - (r if axes[1] != 2 else h / 2)
+        half = 0.5 * (0.58 * _LABEL_SIZE * len(label) + 6.0) * per_point
+        line = 0
+        while any(k == line and left < u + half and u - half < right
+                  and abs(bottom - b) < 4 * _LABEL_SIZE * per_point
+                  for left, right, k, b in placed):
+            line += 1
+        placed.append((u - half, u + half, line, bottom))
+        out.append((label, u, bottom, line))
+    return out
+
+
+def pose_views(scene: Scene, trajector: str, landmark: str | None, demonstrated: np.ndarray,
+               generated: Generated, *, demonstrated_orientation: np.ndarray | None = None,
+               object_size: tuple[float, float] = (40.0, 100.0), table_z: float | None = 0.0,
+               fps: float = 30.0, unit: str = "mm", verb: str | None = None,
+               demonstration: str | None = None, title: str | None = None):
+    """A generated 3-D trajectory beside a demonstration of the same request.
+
+    Three orthographic views (top x-y, front x-z, side y-z; z up, equal
+    scales) with the objects at their size (``object_size``: footprint
+    radius and height, positions at their centres; the trajector at its
+    start), the table top at ``table_z``, the demonstration (black), the
+    generated mean (green) and its 1-σ band. For a pose verb (``generated``
+    has orientations and ``demonstrated_orientation`` is given) a fourth
+    panel shows, against time at ``fps``, the angle each has turned from its
+    own start orientation and the geodesic angle between them (the generated
+    orientations resampled to the demonstration's frames, as the orientation
+    error is measured); otherwise that panel is left out.
+    """
+    demo = np.asarray(demonstrated, dtype=float)
+    roles = {trajector: "trajector"}
+    if landmark and landmark in scene.objects and landmark != trajector:
+        roles[landmark] = "landmark"
+    pose = generated.orientation is not None and demonstrated_orientation is not None
+    fig = _figure(figsize=(11.5, 9.4), layout="constrained")
+    panels = fig.subplots(2, 2).ravel()
+    green = "#2ca02c"
+    for ax, (name, axes) in zip(panels, VIEWS_3D):
+        ix = list(axes)
+        corners = _draw_objects(ax, scene, roles, axes, object_size)
+        if table_z is not None and axes[1] == 2:
+            ax.axhline(table_z, color="0.35", lw=1.2, zorder=1.2, label="table top")
+        view = _projected(generated, axes)
+        draw_band(ax, view.trajectory, view.covariance, green,
+                  label="1-σ band of the generated positions")
+        draw_generated(ax, view, green, "generated (mean)", samples=False, lw=1.8)
+        ax.plot(demo[:, ix[0]], demo[:, ix[1]], "-", color="black", lw=1.8,
+                label="demonstration", zorder=3.5)
+        ax.plot(demo[-1, ix[0]], demo[-1, ix[1]], "o", color="black", ms=5, zorder=4)
+        ax.plot(demo[0, ix[0]], demo[0, ix[1]], "s", mfc="white", mec="black", ms=6,
+                zorder=4.5, label="start")
+        # the limits leave room for the labels under the objects
+        shown = [view.trajectory, demo[:, ix], *corners]
+        per_point = _view_limits(ax, shown)
+        labels = _object_labels(scene, roles, axes, object_size, per_point)
+        room = [np.array([u, v - (4 + 11 * (line + 1)) * per_point])
+                for _, u, v, line in labels]
+        per_point = _view_limits(ax, shown + room)
+        labels = _object_labels(scene, roles, axes, object_size, per_point)
+        for label, u, v, line in labels:
+            ax.annotate(label, (u, v), xytext=(0, -3 - 10 * line), textcoords="offset points",
+                        ha="center", va="top", fontsize=_LABEL_SIZE, zorder=6,
+                        bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
+        ax.set_xlabel(f"{'xyz'[axes[0]]} [{unit}]")
+        ax.set_ylabel(f"{'xyz'[axes[1]]} [{unit}]" + (" (up)" if axes[1] == 2 else ""))
+        ax.grid(alpha=0.25)
+        ax.set_title(name, fontsize=10)
+    ax = panels[3]
+    if pose:
+        q_demo = np.asarray(demonstrated_orientation, dtype=float)
+        q_gen = np.asarray(generated.orientation, dtype=float)
+        t_demo = np.arange(len(q_demo)) / fps
+        ax.plot(t_demo, np.degrees(angle_between(q_demo[0], q_demo)), "-", color="black",
+                lw=1.8, label="demonstration: turned from its start")
+        ax.plot(np.arange(len(q_gen)) / fps, np.degrees(angle_between(q_gen[0], q_gen)), "-",
+                color=green, lw=1.8, label="generated: turned from its start")
+        between = np.degrees(angle_between(q_demo, resample_orientations(q_gen, len(q_demo))))
+        ax.plot(t_demo, between, "--", color="#9467bd", lw=1.4,
+                label=f"between them, at the demonstration's frames (mean {between.mean():.1f}°)")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("geodesic angle [deg]")
+        top = max(float(np.max(ax.get_ylim())), 1.0)
+        ax.set_ylim(0.0, 1.45 * top)  # room for the legend above the curves
+        ax.grid(alpha=0.25)
+        ax.legend(fontsize=8, loc="upper left")
+        ax.set_title("orientation", fontsize=10)
+    else:
+        ax.set_visible(False)
+    handles, labels = panels[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=9)
+    what = f"'{verb}'" if verb else "generated"
+    fig.suptitle(title or (f"{what} of {trajector}" + (f" relative to {landmark}" if landmark
+                                                      else "")
+                           + (f": demonstration {demonstration} and generated" if demonstration
+                              else ": demonstration and generated")), fontsize=11)
     return fig

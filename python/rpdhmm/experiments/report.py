@@ -18,6 +18,7 @@ The document is a list of blocks (:class:`Heading`, :class:`Paragraph`,
 
 from __future__ import annotations
 
+import functools
 import html
 import json
 import math
@@ -226,10 +227,19 @@ def _pct(value: float) -> str:
 
 
 def execute_on_robot(points: np.ndarray, out_dir: Path | None = None,
-                     prefix: str = "robot") -> dict[str, Any]:
-    """Execute an image-plane trajectory on the PA-10: default calibration,
-    IK along the trajectory, velocity check and time scaling
+                     prefix: str = "robot", *, orientation: np.ndarray | None = None,
+                     calibration: Any = None, tool_offset: np.ndarray | None = None
+                     ) -> dict[str, Any]:
+    """Execute a generated trajectory on the PA-10: calibration (default: the
+    image-plane one), IK along the trajectory, velocity check and time scaling
     (:func:`rpdhmm.robot.plan_trajectory`).
+
+    Without ``orientation`` the gripper points down at every waypoint; with
+    one (T x 4 unit quaternions, a pose verb's generated orientations, 3-D
+    ``points``) the tool follows it, held as ``tool_offset`` says (the tool's
+    rotation in the object's axes) through ``calibration``'s rotation.
+    ``calibration``: a :class:`rpdhmm.robot.Calibration` or a 4 x 4 matrix (a
+    transform calibration, data to robot base).
 
     Returns a summary (``available`` False with the ``reason`` when Pinocchio
     is missing) and writes ``<prefix>_joints.png`` and ``<prefix>_tool_path.png``
@@ -240,8 +250,17 @@ def execute_on_robot(points: np.ndarray, out_dir: Path | None = None,
     except ImportError as err:
         return {"available": False, "reason": str(err)}
     arm = robot.load_robot("pa10")
-    cal = robot.default_calibration()
-    jt = robot.plan_trajectory(arm, points, cal)
+    if calibration is None:
+        cal = robot.default_calibration()
+    elif isinstance(calibration, robot.Calibration):
+        cal = calibration
+    else:
+        cal = robot.Calibration(transform=np.asarray(calibration, dtype=float))
+    if orientation is None:
+        jt = robot.plan_trajectory(arm, points, cal)
+    else:
+        jt = robot.plan_trajectory(arm, points, cal, orientation=orientation,
+                                   tool_offset=tool_offset)
     converged = jt.converged
     summary: dict[str, Any] = {
         "available": True,
@@ -364,7 +383,7 @@ def _render(kind: str, path: str, kwargs: dict[str, Any]) -> str:
     job for a process pool: a scene travels as a plain dict)."""
     fn = {"fig5": figures.output_densities, "fig6": figures.type_scores,
           "fig7": figures.training_sizes, "fig8": figures.combinations,
-          "fig9": figures.error_vs_size}[kind]
+          "fig9": figures.error_vs_size, "pose_views": figures.pose_views}[kind]
     kwargs = dict(kwargs)
     if "scene" in kwargs:
         kwargs["scene"] = Scene(**kwargs["scene"])
@@ -372,8 +391,8 @@ def _render(kind: str, path: str, kwargs: dict[str, Any]) -> str:
     return path
 
 
-def _robot_job(points: np.ndarray, out_dir: str) -> dict[str, Any]:
-    return execute_on_robot(points, Path(out_dir))
+def _robot_job(points: np.ndarray, out_dir: str, **kwargs: Any) -> dict[str, Any]:
+    return execute_on_robot(points, Path(out_dir), **kwargs)
 
 
 def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
@@ -388,20 +407,32 @@ def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(ra
     the work advances; ``robot=False`` leaves out the robot section's
     computation (the section then says so).
     """
+    return _run_report("run_demo", out_dir, seed, sizes, config, executor, progress,
+                       make_experiment, functools.partial(_paper_figures, robot=robot), _TITLE)
+
+
+#: What a report draws once its experiment has run: ``draw(out, results, experiment,
+#: executor, step)`` -> ``(summary, blocks, figures)``; ``step(k, message)`` reports
+#: the k-th of its three steps (1: the figures are drawn, 2: the robot has run).
+Draw = Callable[[Path, ExperimentResults, Experiment, Any, Callable[[int, str], None]],
+                tuple[dict[str, Any], list[Block], dict[str, Path]]]
+
+
+def _run_report(function: str, out_dir: str | Path, seed: int, sizes: Sequence[int],
+               config: LearnerConfig | None, executor: Any, progress: Progress | None,
+               make: Callable[[int], Experiment], draw: Draw, title: str) -> Demo:
+    """The frame of a demo report (:func:`run_demo`, and
+    :func:`rpdhmm.experiments.report3d.run_demo3d` for the 3-D demonstrator): check
+    ``sizes`` (errors name ``function``), make the experiment of ``seed``
+    (``make``), run it (:func:`rpdhmm.experiments.paper.run_experiment`) and
+    ``draw`` its figures and document on one executor, then write the report
+    (:func:`_write_report`) with the wall time of the whole."""
     from ..learner import running
 
     t0 = time.perf_counter()
     out = Path(out_dir)
-    sizes = sorted({int(L) for L in sizes})
-    if not sizes or sizes[0] < 1 or sizes[-1] > 9:
-        fail("run_demo", "sizes", "training-set sizes from 1 to 9", str(list(sizes)))
+    sizes = _training_sizes(sizes, function)
     out.mkdir(parents=True, exist_ok=True)
-    with running(executor) as ex:
-        return _run_demo(out, seed, sizes, config, ex, progress, robot, t0)
-
-
-def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | None, ex: Any,
-              progress: Progress | None, robot: bool, t0: float) -> Demo:
     n_exp = len(sizes) + 2
     total = n_exp + 3
 
@@ -409,13 +440,51 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
         if progress:
             progress(done, total, message)
 
-    exp = make_experiment(seed)
-    res = run_experiment(seed=seed, sizes=sizes, config=config, executor=ex, experiment=exp,
-                         progress=(lambda d, _t, msg: tick(d, msg)) if progress else None)
+    with running(executor) as ex:
+        exp = make(seed)
+        res = run_experiment(seed=seed, sizes=sizes, config=config, executor=ex, experiment=exp,
+                             progress=(lambda d, _t, msg: tick(d, msg)) if progress else None)
+        summary, blocks, figs = draw(out, res, exp, ex, lambda k, msg: tick(n_exp + k, msg))
+    seconds = time.perf_counter() - t0
+    blocks.append(Paragraph(f"Wall time of the whole demo (experiment, figures, robot, "
+                            f"report): {seconds:.1f} s."))
+    files = _write_report(out, blocks, title, summary, timings_dict(res, demo_seconds=seconds))
+    tick(total, "done")
+    return Demo(out, res, exp, summary, blocks, figs, seconds, files)
+
+
+def _training_sizes(sizes: Sequence[int], function: str) -> list[int]:
+    """The training-set sizes L of a demo, sorted and without repeats (1 to 9)."""
+    sizes = sorted({int(L) for L in sizes})
+    if not sizes or sizes[0] < 1 or sizes[-1] > 9:
+        fail(function, "sizes", "training-set sizes from 1 to 9", str(list(sizes)))
+    return sizes
+
+
+def _collect_figures(out: Path, jobs: Mapping[str, Any], names: Mapping[str, str],
+                    robot_job: Any, step: Callable[[int, str], None], robot_step: str,
+                    skipped: str) -> tuple[dict[str, Path], dict[str, Any]]:
+    """Wait for the figure ``jobs`` (key -> future of the path of ``names[key]``) and
+    the robot's (or say ``skipped`` when there is none): the figures by key, the
+    robot's among them as ``robot_<figure>``, and the robot's summary."""
+    figs: dict[str, Path] = {k: Path(result_of(jobs[k])) for k in names}
+    step(1, robot_step)
+    rob = result_of(robot_job) if robot_job is not None else {
+        "available": False, "reason": skipped}
+    for key, name in rob.get("figures", {}).items():
+        figs[f"robot_{key}"] = out / name
+    step(2, "writing the report")
+    return figs, rob
+
+
+def _paper_figures(out: Path, res: ExperimentResults, exp: Experiment, ex: Any,
+                   step: Callable[[int, str], None], robot: bool
+                   ) -> tuple[dict[str, Any], list[Block], dict[str, Path]]:
+    sizes = res.sizes
     Lmax = sizes[-1]
     model = res.models[Lmax]
     reports = res.reports[Lmax]
-    tick(n_exp, "figures and robot")
+    step(0, "figures and robot")
 
     # Fig. 7: place-on from TA-2/4/6/8 in one RA-5 scene.
     demo7, req7 = _fig7_demo(exp)
@@ -437,7 +506,7 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
     }
     # Fig. 8: the paper's five requests in one scene.
     gen8 = [model.generate(FIG8_SCENE, v, t, request_reference(model, v, r),
-                           samples=FIG8_SAMPLES, seed=seed + i)
+                           samples=FIG8_SAMPLES, seed=res.seed + i)
             for i, (v, t, r) in enumerate(FIG8_REQUESTS)]
     order = [v for v in figures.PAPER_ORDER if v in reports]
     names = {
@@ -469,19 +538,22 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
             req7.scene, "place-on", req7.trajector,
             request_reference(model, "place-on", req7.reference))
         robot_job = ex.submit(_robot_job, np.array(g_robot.trajectory), str(out))
-    figs: dict[str, Path] = {k: Path(result_of(jobs[k])) for k in names}
-    tick(n_exp + 1, "robot (IK on the PA-10)")
-    rob = result_of(robot_job) if robot_job is not None else {
-        "available": False, "reason": "skipped (robot=False)"}
-    for key, name in rob.get("figures", {}).items():
-        figs[f"robot_{key}"] = out / name
-    tick(n_exp + 2, "writing the report")
+    figs, rob = _collect_figures(out, jobs, names, robot_job, step, "robot (IK on the PA-10)",
+                                "skipped (robot=False)")
     summary = results_dict(res, fig7=fig7, robot=rob,
                            reference_by_verb=_reference_table(res, exp))
-    blocks = _document(res, exp, summary, figs, out)
-    seconds = time.perf_counter() - t0
-    blocks.append(Paragraph(f"Wall time of the whole demo (experiment, figures, robot, "
-                            f"report): {seconds:.1f} s."))
+    return summary, _document(res, exp, summary, figs, out), figs
+
+
+_TITLE = "rpdhmm: the paper's experiment on the embedded demonstrator"
+
+
+def _write_report(out: Path, blocks: Sequence[Block], title: str, results: Mapping[str, Any],
+                 timings: Mapping[str, Any]) -> dict[str, Path]:
+    """Write the report's four files into ``out``: ``report.md``, ``report.html``
+    (the same document), ``results.json`` (``results``) and ``timings.json``
+    (``timings``, the wall-clock times kept apart so that a seed always writes the
+    same results file); returns them by kind."""
     files = {
         "markdown": out / "report.md",
         "html": out / "report.html",
@@ -489,15 +561,10 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
         "timings": out / "timings.json",
     }
     atomic_write_text(files["markdown"], to_markdown(blocks))
-    atomic_write_text(files["html"], to_html(blocks, _TITLE))
-    atomic_write_text(files["json"], json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    timings = timings_dict(res, demo_seconds=seconds)
+    atomic_write_text(files["html"], to_html(blocks, title))
+    atomic_write_text(files["json"], json.dumps(results, indent=2, allow_nan=False) + "\n")
     atomic_write_text(files["timings"], json.dumps(timings, indent=2, allow_nan=False) + "\n")
-    tick(total, "done")
-    return Demo(out, res, exp, summary, blocks, figs, seconds, files)
-
-
-_TITLE = "rpdhmm: the paper's experiment on the embedded demonstrator"
+    return files
 
 
 def _calibration_text(rob: Mapping[str, Any]) -> str:
@@ -512,11 +579,11 @@ def _calibration_text(rob: Mapping[str, Any]) -> str:
 
 def _reference_table(res: ExperimentResults, exp: Experiment) -> dict[str, dict[str, int]]:
     """verb -> {"right", "total"}: chosen references of the TA-Lmax demonstrations
-    against the truth (landmark verbs only)."""
+    against the truth (verbs whose natural frame has a landmark only)."""
     Lmax = max(res.sizes)
     out = {}
     for v, r in res.reports[Lmax].items():
-        if NATURAL_FRAME.get(v) not in LANDMARK_TYPES:
+        if exp.natural_frame.get(v) not in LANDMARK_TYPES:
             continue
         pairs = list(zip(r.demonstration_ids, r.references))
         out[v] = {"right": sum(exp.truth[i].reference == ref for i, ref in pairs),
@@ -524,12 +591,112 @@ def _reference_table(res: ExperimentResults, exp: Experiment) -> dict[str, dict[
     return out
 
 
+def _cv_rows(reports: Mapping[str, Any], verbs: Sequence[str]
+             ) -> tuple[list[int], list[list[str]]]:
+    """The state counts tried and, per verb, the held-out log-likelihood per frame of
+    each (* = chosen)."""
+    counts = sorted({n for v in verbs for n in reports[v].cv_scores})
+    rows = [[v] + [fmt(reports[v].cv_scores.get(n, math.nan), 3)
+                   + (" *" if n == reports[v].n_states else "") for n in counts]
+            for v in verbs]
+    return counts, rows
+
+
+def _type_score_rows(reports: Mapping[str, Any], verbs: Sequence[str]) -> list[list[str]]:
+    """Per verb, raw / penalised nats per frame of every type (bold: chosen)."""
+    rows = []
+    for v in verbs:
+        ts = reports[v].type_scores
+        cells = []
+        for t in FRAME_TYPES:
+            sc = ts.get(t)
+            if sc is None:
+                cells.append("-")
+                continue
+            c = f"{fmt(sc.loglik_per_frame, 3)} / {fmt(sc.penalised_per_frame, 3)}"
+            if sc.reduces_to:
+                c += f" (≡{sc.reduces_to})"
+            if t == reports[v].chosen_type:
+                c = f"**{c}**"
+            cells.append(c)
+        rows.append([v, *cells])
+    return rows
+
+
+def _variant_rows(res: ExperimentResults, verbs: Sequence[str]) -> list[list[str]]:
+    """Per verb, D of every anchoring, pin and start-frame variant and the best."""
+    reports = res.reports[max(res.sizes)]
+    rows = []
+    for v in verbs:
+        d = res.D_variants[v]
+        best = min(_VARIANTS, key=lambda k: d[k])
+        rows.append([v, reports[v].chosen_type] + [fmt(d[k]) for k in _VARIANTS] + [best])
+    return rows
+
+
+def _learning_time(res: ExperimentResults, verbs: Sequence[str]) -> list[Block]:
+    """The section on learning time per verb at the largest L."""
+    mean_s = float(np.mean(list(res.learn_seconds.values()))) if res.learn_seconds else math.nan
+    return [Heading(f"Learning time per verb (TA-{max(res.sizes)})"),
+            Table(["verb", "seconds"], [[v, fmt(res.learn_seconds[v])] for v in verbs]
+                  + [["mean", fmt(mean_s)]]),
+            Paragraph(f"Seconds of computation spent on each verb's jobs (reference search per "
+                      f"type, cross-validation folds, refit), whichever process ran them. The "
+                      f"paper reports {PAPER_LEARN_SECONDS} s per verb on a quad-core 2.66 GHz "
+                      f"computer. The whole experiment (all {len(res.sizes)} training sets, "
+                      f"D, variants, recognition) took {fmt(res.total_seconds, 1)} s of wall "
+                      "time.")]
+
+
+def _robot_rows(rob: Mapping[str, Any]) -> list[list[str]]:
+    """The robot section's table: IK, residuals, speeds and limits."""
+    sc = rob["status_counts"]
+    return [
+        ["waypoints", str(rob["waypoints"])],
+        ["IK success rate", f"{rob['converged']}/{rob['waypoints']} "
+                            f"({_pct(rob['ik_success_rate'])})"],
+        ["status counts", ", ".join(f"{k}: {n}" for k, n in sc.items())],
+        ["worst position residual", f"{rob['worst_position_residual_m'] * 1e3:.3g} mm"],
+        ["worst orientation residual",
+         f"{math.degrees(rob['worst_orientation_residual_rad']):.3g} deg"],
+        ["peak joint speed / limit at 30 frame/s", fmt(rob["peak_velocity_ratio"], 3)],
+        ["velocity scale factor (time stretch)", fmt(rob["velocity_scale_factor"], 3)],
+        ["duration (nominal → executed)", f"{fmt(rob['nominal_duration_s'])} s → "
+                                          f"{fmt(rob['duration_s'])} s"],
+        ["inside the joint limits", "yes" if rob["within_limits"] else "no"],
+    ]
+
+
+def _robot_section(heading: str, rob: Mapping[str, Any], rel: Mapping[str, str],
+                   description: str, tool_path: str) -> list[Block]:
+    """The robot section: what was executed (``description``), the numbers and the two
+    figures (``tool_path`` captions the tool path's); or, when the robot did not run,
+    why and how to run it."""
+    if not rob.get("available"):
+        return [Heading(heading),
+                Paragraph(f"Not run: {rob.get('reason', 'unavailable')}. Install the robot "
+                          "extra (`pip install \"rpdhmm[robot]\"`, Pinocchio) to execute the "
+                          "trajectory on the PA-10.")]
+    return [Heading(heading), Paragraph(description),
+            Table(["quantity", "value"], _robot_rows(rob)),
+            Image(rel["robot_joints"], "PA-10 joints",
+                  "Joint angles over time with their limits (dashed)."),
+            Image(rel["robot_tool_path"], "PA-10 tool path", tool_path)]
+
+
+def _context(res: ExperimentResults, figs: Mapping[str, Path], out: Path,
+             order: Sequence[str]) -> tuple[int, int, dict[str, Any], list[str], dict[str, str]]:
+    """What the sections of a report use: the largest and smallest L, the reports at
+    the largest, its verbs in ``order`` and the figures' paths relative to ``out``."""
+    Lmax = max(res.sizes)
+    reports = res.reports[Lmax]
+    return (Lmax, min(res.sizes), reports, [v for v in order if v in reports],
+            {k: p.relative_to(out).as_posix() for k, p in figs.items()})
+
+
 def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
               figs: Mapping[str, Path], out: Path) -> list[Block]:
-    Lmax, Lmin = max(res.sizes), min(res.sizes)
-    reports = res.reports[Lmax]
-    verbs = [v for v in VERBS if v in reports]
-    rel = {k: p.relative_to(out).as_posix() for k, p in figs.items()}
+    Lmax, Lmin, reports, verbs, rel = _context(res, figs, out, VERBS)
     b: list[Block] = [
         Heading(_TITLE, 1),
         Paragraph(f"rpdhmm {__version__}, demonstrator seed {res.seed}. Reproduces the "
@@ -578,10 +745,7 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
         rows3.append([v, r.chosen_type, NATURAL_FRAME[v], ok, str(r.n_states),
                       str(PAPER_STATES[v]), rr, fmt(r.seconds)])
     n_match = sum(reports[v].chosen_type == NATURAL_FRAME[v] for v in verbs)
-    counts = sorted({n for v in verbs for n in reports[v].cv_scores})
-    rows_cv = [[v] + [fmt(reports[v].cv_scores.get(n, math.nan), 3)
-                      + (" *" if n == reports[v].n_states else "") for n in counts]
-               for v in verbs]
+    counts, rows_cv = _cv_rows(reports, verbs)
     b += [Heading(f"Table II: selected type of intrinsic coordinate system (TA-{Lmax})"),
           Table(["type", "motion labels (this run)", "motion labels (paper)"], rows2),
           Paragraph(f"{n_match} of {len(verbs)} verbs get the paper's type."),
@@ -610,22 +774,7 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
                     "and converges to one point (resting on the landmark).")]
 
     # Fig. 6
-    rows6 = []
-    for v in verbs:
-        ts = reports[v].type_scores
-        cells = []
-        for t in FRAME_TYPES:
-            sc = ts.get(t)
-            if sc is None:
-                cells.append("-")
-                continue
-            c = f"{fmt(sc.loglik_per_frame, 3)} / {fmt(sc.penalised_per_frame, 3)}"
-            if sc.reduces_to:
-                c += f" (≡{sc.reduces_to})"
-            if t == reports[v].chosen_type:
-                c = f"**{c}**"
-            cells.append(c)
-        rows6.append([v, *cells])
+    rows6 = _type_score_rows(reports, verbs)
     b += [Heading("Fig. 6: log-likelihood of the intrinsic coordinate systems"),
           Image(rel["fig6"], "Fig. 6",
                 f"Average log-likelihood per frame of each type per verb (TA-{Lmax}), raw and "
@@ -683,24 +832,10 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
               f"(paper: {_pct(PAPER_RECOGNITION)}, its ref. [9]).",
           ] + ([f"Misrecognised: {'; '.join(misses)}."] if misses else []))]
 
-    # learning time
-    mean_s = float(np.mean(list(res.learn_seconds.values()))) if res.learn_seconds else math.nan
-    b += [Heading(f"Learning time per verb (TA-{Lmax})"),
-          Table(["verb", "seconds"], [[v, fmt(res.learn_seconds[v])] for v in verbs]
-                + [["mean", fmt(mean_s)]]),
-          Paragraph(f"Seconds of computation spent on each verb's jobs (reference search per "
-                    f"type, cross-validation folds, refit), whichever process ran them. The "
-                    f"paper reports {PAPER_LEARN_SECONDS} s per verb on a quad-core 2.66 GHz "
-                    f"computer. The whole experiment (all {len(res.sizes)} training sets, "
-                    f"D, variants, recognition) took {fmt(res.total_seconds, 1)} s of wall "
-                    "time.")]
+    b += _learning_time(res, verbs)
 
     # anchoring
-    rows_a = []
-    for v in verbs:
-        d = res.D_variants[v]
-        best = min(_VARIANTS, key=lambda k: d[k])
-        rows_a.append([v, reports[v].chosen_type] + [fmt(d[k]) for k in _VARIANTS] + [best])
+    rows_a = _variant_rows(res, verbs)
     b += [Heading(f"Anchoring, start pin and start frame (TA-{Lmax}, D in px on RA-5)"),
           Table(["verb", "type", *list(_VARIANTS), "best"], rows_a),
           Paragraph("`origin`: the model's translation is anchored at the frame's origin "
@@ -716,37 +851,15 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
 
     # robot
     rob = s["robot"]
-    b.append(Heading("Robot: one generated 'place-on' on the PA-10"))
-    if rob.get("available"):
-        sc = rob["status_counts"]
-        b += [Paragraph(f"The TA-{Lmax} model's 'place-on' in the scene of Fig. 7, mapped to the "
-                        f"table by the default calibration ({_calibration_text(rob)}), "
-                        "inverse kinematics along it with the gripper pointing down "
-                        "(`rpdhmm.robot.plan_trajectory`), joint speeds checked against the "
-                        "limits at 30 frame/s."),
-              Table(["quantity", "value"], [
-                  ["waypoints", str(rob["waypoints"])],
-                  ["IK success rate", f"{rob['converged']}/{rob['waypoints']} "
-                                      f"({_pct(rob['ik_success_rate'])})"],
-                  ["status counts", ", ".join(f"{k}: {n}" for k, n in sc.items())],
-                  ["worst position residual", f"{rob['worst_position_residual_m'] * 1e3:.3g} mm"],
-                  ["worst orientation residual",
-                   f"{math.degrees(rob['worst_orientation_residual_rad']):.3g} deg"],
-                  ["peak joint speed / limit at 30 frame/s", fmt(rob["peak_velocity_ratio"], 3)],
-                  ["velocity scale factor (time stretch)", fmt(rob["velocity_scale_factor"], 3)],
-                  ["duration (nominal → executed)", f"{fmt(rob['nominal_duration_s'])} s → "
-                                                    f"{fmt(rob['duration_s'])} s"],
-                  ["inside the joint limits", "yes" if rob["within_limits"] else "no"],
-              ]),
-              Image(rel["robot_joints"], "PA-10 joints",
-                    "Joint angles over time with their limits (dashed)."),
-              Image(rel["robot_tool_path"], "PA-10 tool path",
-                    "Tool path (forward kinematics of the IK solution) against the target "
-                    "path, top and side view, and the IK residual per waypoint.")]
-    else:
-        b.append(Paragraph(f"Not run: {rob.get('reason', 'unavailable')}. Install the robot "
-                           "extra (`pip install \"rpdhmm[robot]\"`, Pinocchio) to execute the "
-                           "trajectory on the PA-10."))
+    b += _robot_section(
+        "Robot: one generated 'place-on' on the PA-10", rob, rel,
+        f"The TA-{Lmax} model's 'place-on' in the scene of Fig. 7, mapped to the "
+        f"table by the default calibration ({_calibration_text(rob)}), "
+        "inverse kinematics along it with the gripper pointing down "
+        "(`rpdhmm.robot.plan_trajectory`), joint speeds checked against the "
+        "limits at 30 frame/s.",
+        "Tool path (forward kinematics of the IK solution) against the target "
+        "path, top and side view, and the IK residual per waypoint.")
 
     b += [Heading("Reproduce"),
           Paragraph(f"`rpdhmm demo --out DIR --seed {res.seed}` (this report); the data as "
