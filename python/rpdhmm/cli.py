@@ -422,18 +422,22 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from .experiments.report import run_demo
     from .learner import LearnerConfig
 
+    if args.out is None:
+        args.out = "out/demo3d" if args.three_d else "out/demo"
     _check_output_directory("--out", args.out)
     config = LearnerConfig(state_counts=tuple(args.states)) if args.states else None
+    if args.three_d:
+        from .experiments.report3d import run_demo3d as run_demo
     bar = _bar(args, "demo")
     with _jobs(args.serial, lambda d, t: bar.detail(f"jobs {d}/{t}"), bar) as ex:
         demo = run_demo(args.out, seed=args.seed, sizes=args.sizes, config=config, executor=ex,
                         progress=bar.update, robot=not args.no_robot)
-    s = demo.summary
+    if args.three_d:
+        return _demo3d_summary(demo)
     res = demo.results
     from .experiments.demonstrator import NATURAL_FRAME
 
     same = sum(res.table2[v] == NATURAL_FRAME[v] for v in res.table2)
-    rob = s["robot"]
     print(f"rpdhmm demo: seed {res.seed}, TA-{min(res.sizes)} .. TA-{max(res.sizes)}, RA-5")
     print(f"  Table II: {same}/{len(res.table2)} verbs get the paper's type")
     print(f"  references right: {res.reference_counts[0]}/{res.reference_counts[1]}; "
@@ -441,14 +445,52 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     Lmax = max(res.sizes)
     D = [res.D[v][Lmax] for v in res.D if Lmax in res.D[v]]
     print(f"  mean D at L = {Lmax}: {_f(float(np.mean(D)) if D else math.nan)} px")
-    if rob.get("available"):
-        print(f"  robot: IK {rob['converged']}/{rob['waypoints']} waypoints, velocity scale "
-              f"x{rob['velocity_scale_factor']:.2f}")
-    else:
-        print(f"  robot: not run ({rob.get('reason')})")
+    _demo_footer(demo, lambda rob: f"IK {rob['converged']}/{rob['waypoints']} waypoints, "
+                                   f"velocity scale x{rob['velocity_scale_factor']:.2f}")
+    return 0
+
+
+def _demo_footer(demo: Any, robot: Callable[[dict[str, Any]], str]) -> None:
+    """The last lines of ``rpdhmm demo``: the robot (``robot(summary)`` when it ran)
+    and the files written."""
+    rob = demo.summary["robot"]
+    print(f"  robot: {robot(rob)}" if rob.get("available")
+          else f"  robot: not run ({rob.get('reason')})")
     print(f"  wrote {demo.files['markdown']}, {demo.files['html']}, {demo.files['json']}, "
           f"{demo.files['timings']} and "
           f"{len(demo.figures)} figures in {demo.seconds:.1f} s")
+
+
+def _demo3d_summary(demo: Any) -> int:
+    """What ``rpdhmm demo --3d`` prints of the 3-D report it wrote."""
+    from .experiments.demonstrator import VERBS
+    from .experiments.demonstrator3d import NATURAL_FRAME3D
+    from .experiments.report3d import ROBOT_VERB
+
+    s = demo.summary
+    res = demo.results
+    Lmax = max(res.sizes)
+    seven = [v for v in VERBS if v in res.table2]
+    same = sum(res.table2[v] == NATURAL_FRAME3D[v] for v in seven)
+    pour = (f"; pour: {res.table2['pour']} (natural {NATURAL_FRAME3D['pour']})"
+            if "pour" in res.table2 else "")
+    at = s["reference_at_largest"]
+    print(f"rpdhmm demo --3d: seed {res.seed}, TA-{min(res.sizes)} .. TA-{Lmax}, RA-5 "
+          f"({len(res.table2)} pose verbs, mm)")
+    print(f"  Table II: {same}/{len(seven)} verbs get their natural type{pour}")
+    print(f"  references right (TA-{Lmax}): {at['right']}/{at['total']}; recognition on RA-5: "
+          f"{100 * res.recognition_accuracy:.1f} %")
+    D = [res.D[v][Lmax] for v in res.D if Lmax in res.D[v]]
+    theta = [x[str(Lmax)] for x in s["orientation_error"].values()
+             if x.get(str(Lmax)) is not None]
+    print(f"  mean D at L = {Lmax}: {_f(float(np.mean(D)) if D else math.nan)} mm; mean "
+          f"orientation error: {_f(float(np.mean(theta)) if theta else math.nan)} deg")
+    _demo_footer(demo, lambda rob: (
+        f"{ROBOT_VERB} with its orientation on the {rob['robot']}, IK "
+        f"{rob['converged']}/{rob['waypoints']} waypoints, max tracking error "
+        f"{rob['worst_position_residual_m'] * 1e3:.2g} mm and "
+        f"{math.degrees(rob['worst_orientation_residual_rad']):.2g} deg, velocity scale "
+        f"x{rob['velocity_scale_factor']:.2f}"))
     return 0
 
 
@@ -978,10 +1020,17 @@ def build_parser() -> _Parser:
     p = command("demo", _cmd_demo, help="the paper's experiment and its report",
                 description="The main job: learn the seven verbs from TA-2 ... TA-9 of "
                 "the embedded demonstrator, evaluate on RA-5 and write DIR/report.md, "
-                "DIR/report.html, DIR/results.json and the figures (Fig. 5-9, robot).")
-    p.add_argument("--out", default="out/demo", metavar="DIR",
-                   help="output directory (default out/demo); the report's files in it are "
-                        "replaced")
+                "DIR/report.html, DIR/results.json and the figures (Fig. 5-9, robot). "
+                "With --3d the same in 3-D: the eight pose verbs (position and "
+                "orientation) of the 3-D demonstrator.")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output directory (default out/demo, with --3d out/demo3d); the "
+                        "report's files in it are replaced")
+    p.add_argument("--3d", dest="three_d", action="store_true",
+                   help="the 3-D demonstrator: Table I's seven verbs and pour on a table, "
+                        "learned with their orientations; its report has Table II, the "
+                        "references, D [mm], the orientation error [deg], figures in three "
+                        "views and the PA-10 pouring with the generated orientation")
     p.add_argument("--seed", type=_nonnegative_int, default=0, help="demonstrator seed "
                    "(default 0)")
     p.add_argument("--serial", action="store_true",
