@@ -1224,11 +1224,34 @@ def _orientation_modes(prepared: Sequence[_Prepared], cfg: LearnerConfig
     return (cfg.orientation_relative_to,)
 
 
-def _best_mode(scores: Sequence[TypeScore]) -> TypeScore:
-    """A type's solution in the orientation coordinates that score it best
-    (the first, "frame", on a tie)."""
-    return max(scores, key=lambda s: round(s.penalised_per_frame, 9)
-               if math.isfinite(s.penalised_per_frame) else -math.inf)
+def _best_mode(scores: Sequence[TypeScore], kind: str, prepared: Sequence[_Prepared]
+               ) -> TypeScore:
+    """A type's solution in the orientation coordinates its demonstrations
+    *end* closest together in (:func:`_end_spread` at each solution's
+    references; "frame" on a tie). Not the more likely one: the likelihood
+    counts a tight start as much as a tight end, but generation is given the
+    start, and what it must get right is where the orientation ends."""
+    usable = [s for s in scores if s.error is None and s.references]
+    if len(usable) < 2:
+        return usable[0] if usable else scores[0]
+    return min(usable, key=lambda s: _end_spread(kind, prepared, s.references,
+                                                 s.orientation_relative_to or "frame"))
+
+
+def _end_spread(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str],
+                relative_to: str) -> float:
+    """The mean squared angle (rad²) of the demonstrations' last orientations
+    from their Karcher mean, relative to the frames at ``refs`` in the
+    coordinates ``relative_to``."""
+    from .orientation import angle_between, karcher_mean
+
+    how = _Tangent(np.array([1.0, 0.0, 0.0, 0.0]), relative_to)
+    ends = []
+    for l, p in enumerate(prepared):
+        c = p.names.index(refs[l])
+        ends.append(_relative(kind, p, p.positions[[c]], how, _heading_args(kind, p, c))[0][-1])
+    ends = np.array(ends)
+    return float(np.mean(angle_between(ends, karcher_mean(ends)) ** 2))
 
 
 def _choose(scores: Mapping[str, TypeScore]) -> str:
@@ -1379,7 +1402,8 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         (v, k, o): ex.submit(_timed, _search_type, k, prepared[v], search_cfg[v], o)
         for v in by_verb for k in cfg.types for o in modes[v]
     }
-    type_scores = {v: {k: _best_mode([collect(type_jobs[(v, k, o)], v) for o in modes[v]])
+    type_scores = {v: {k: _best_mode([collect(type_jobs[(v, k, o)], v) for o in modes[v]],
+                                     k, prepared[v])
                        for k in cfg.types} for v in by_verb}
     chosen = {v: _choose(type_scores[v]) for v in by_verb}
     # Step 3: one job per (verb, state count, fold).

@@ -9,7 +9,6 @@ holds that end fixed.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import math
 import pickle
@@ -300,12 +299,13 @@ def test_a_pose_verb_learns_its_orientation_relative_to_the_shelf():
                                     orientation=q)
 
     # the start yaw spans the whole circle: relative to the start the end turn
-    # does too, and "auto" (which scores the start's tight turn as much as the
-    # end's) would pick it; the verb's orientation is the shelf's, so say so
-    cfg = dataclasses.replace(CFG, orientation_relative_to="frame")
-    models, reports = learn([demo(i) for i in range(8)], cfg, executor="serial")
+    # does too, so the learner must keep the orientation relative to the frame
+    # (the likelier coordinates are the start's, tight where generation is given)
+    models, reports = learn([demo(i) for i in range(8)], CFG, executor="serial")
     vm = models["put-in-front-of"]
     assert reports["put-in-front-of"].chosen_type == "C1" and vm.object_heading
+    assert vm.orientation_relative_to == "frame"
+    assert reports["put-in-front-of"].type_scores["C1"].orientation_relative_to == "frame"
     scene = _scene(rng, 1.9, cup_angle=-0.5)
     g = vm.generate(scene, "cup", "shelf", orientation=_yaw(0.2))
     assert np.linalg.norm(g.trajectory[-1] - _end(scene)) < 5.0
