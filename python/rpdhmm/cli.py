@@ -13,7 +13,7 @@ Subcommands (each has ``--help``)::
     rpdhmm evaluate MODEL DATASET [--json FILE] D per verb and verb recognition
     rpdhmm inspect MODEL                        what a model file holds
     rpdhmm execute MODEL --scene ... --verb ... --trajector ... [--reference ...]
-                   [--robot pa10|panda|ur5] [--calibration FILE] [-o joints.csv]
+                   [--robot pa10|panda|ur5] [--calibration FILE|front|table] [-o joints.csv]
                    [--npz joints.npz] [--plot PREFIX]
 
 Long work shows a progress bar on stderr when stderr is a terminal (not
@@ -810,8 +810,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         arm = robot.load_robot(args.robot)
     except ImportError as err:
         raise _ToolMissing(str(err)) from None
-    cal = robot.load_calibration(args.calibration) if args.calibration \
-        else robot.default_calibration()
+    cal = _calibration(robot, args.calibration)
     bar = _bar(args, "execute")
     bar.update(0, 1, f"inverse kinematics along {len(g.trajectory)} waypoints")
     try:
@@ -860,6 +859,16 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         print(f"rpdhmm execute: warning: IK did not converge at {int((~conv).sum())} of "
               f"{len(conv)} waypoints", file=sys.stderr)
     return 0
+
+
+def _calibration(robot: Any, value: str | None):
+    """``--calibration``: a built-in name (``front``, ``table``), a JSON file, or
+    None (the default of the data's dimension, chosen by plan_trajectory)."""
+    if value is None:
+        return None
+    if value in robot.CALIBRATION_NAMES:
+        return robot.named_calibration(value)
+    return robot.load_calibration(value)
 
 
 class _ToolMissing(Exception):
@@ -1077,8 +1086,10 @@ def build_parser() -> _Parser:
                    help="arm (default pa10; panda/ur5 need example-robot-data)")
     _orientation_arg(p, "whose generated orientations the tool then follows (through the "
                         "calibration's rotation)")
-    p.add_argument("--calibration", metavar="FILE",
-                   help="image-to-robot calibration JSON (default: the built-in PA-10 one)")
+    p.add_argument("--calibration", metavar="FILE|front|table",
+                   help="image-to-robot calibration: a JSON file or a built-in name; front "
+                        "(the default for images: the image stands up in front of the arm, "
+                        "y up) or table (the image as a table top; 3-D data default to it)")
     p.add_argument("-o", "--output", metavar="joints.csv",
                    help=_stdout_help("joint trajectory CSV", "summary"))
     p.add_argument("--npz", metavar="joints.npz",

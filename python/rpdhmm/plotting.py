@@ -666,7 +666,15 @@ def plot_joints(traj: Any, path: str | Path | None = None):
 
 def plot_tool_path(traj: Any, path: str | Path | None = None):
     """The tool path of a :class:`rpdhmm.robot.JointTrajectory` against its
-    target path: top view, side view, residual.
+    target path in the two views the motion lives in, and the residual.
+
+    The first view is the base frame's coordinate plane closest to the
+    path's principal plane (the plane of its two largest principal axes):
+    the front view (y-z, seen from behind the arm) for a path in the
+    vertical image plane, where lifts and arcs show, the top view (x-y) for
+    one on a table, the side view (x-z) for one in the arm's sagittal
+    plane. The second is the other view that shows the most of the path
+    (ties: top, side, front).
 
     When the trajectory tracked an orientation per waypoint
     (``target_orientations``), the top and side views also draw the reached
@@ -681,10 +689,7 @@ def plot_tool_path(traj: Any, path: str | Path | None = None):
     tg, tp = traj.targets, traj.tool_positions
     bad = ~traj.converged
     triads = _triad_waypoints(traj)
-    for ax, (i, j), title in (
-        (ax_top, (0, 1), "top view"),
-        (ax_side, (0, 2), "side view"),
-    ):
+    for ax, (i, j), title in zip((ax_top, ax_side), *zip(*_tool_path_views(tg))):
         ax.plot(tg[:, i], tg[:, j], "-", color="C1", lw=3, alpha=0.5, label="target path")
         ax.plot(tp[:, i], tp[:, j], "-", color="C0", lw=1.2, label="tool path (FK of IK)")
         ax.plot(tg[0, i], tg[0, j], "o", color="C2", label="start")
@@ -692,8 +697,10 @@ def plot_tool_path(traj: Any, path: str | Path | None = None):
             ax.plot(tg[bad, i], tg[bad, j], "x", color="C3", label="IK not converged")
         if triads is not None:
             _draw_triads(ax, tp, triads, (i, j), labelled=ax is ax_top)
-        ax.set_xlabel("x [m] (forward)")
-        ax.set_ylabel("y [m] (left)" if j == 1 else "z [m] (up)")
+        ax.set_xlabel(_AXIS_LABELS[i])
+        ax.set_ylabel(_AXIS_LABELS[j])
+        if i == 1:  # the front view, seen from behind the arm: the robot's left on the left
+            ax.invert_xaxis()
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(title)
         ax.grid(alpha=0.3)
@@ -722,6 +729,34 @@ def plot_tool_path(traj: Any, path: str | Path | None = None):
     if path is not None:
         save(fig, path)
     return fig
+
+
+#: the base frame's axes as the tool-path views label them
+_AXIS_LABELS = ("x [m] (forward)", "y [m] (left)", "z [m] (up)")
+#: the views of :func:`plot_tool_path`: (horizontal axis, vertical axis), title
+_VIEWS = (((0, 1), "top view"), ((0, 2), "side view"), ((1, 2), "front view"))
+
+
+def _tool_path_views(path: np.ndarray) -> list[tuple[tuple[int, int], str]]:
+    """The two views :func:`plot_tool_path` draws for a (T, 3) path: first the
+    coordinate plane whose normal is closest to the normal of the path's
+    principal plane (smallest principal axis), then the other view that
+    keeps the most of the path's spread. A path with no spread at all (a
+    single point) gets the top and side views."""
+    p = np.asarray(path, dtype=float)
+    centred = p - p.mean(axis=0)
+    spread = (centred**2).sum(axis=0)
+    if len(p) < 2 or not np.any(spread > 0):
+        return [_VIEWS[0], _VIEWS[1]]
+    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
+    if len(sv) == 3 and sv[1] > 1e-9 * sv[0]:
+        dropped = int(np.argmax(np.abs(vt[-1])))  # 0: front view, 1: side view, 2: top view
+    else:  # a straight line: every plane through it holds it; drop the least-spread axis
+        dropped = int(np.argmin(spread))
+    first = next(v for v in _VIEWS if dropped not in v[0])
+    rest = [v for v in _VIEWS if v is not first]
+    second = max(rest, key=lambda v: float(spread[list(v[0])].sum()))
+    return [first, second]
 
 
 #: the tool axes of :func:`plot_tool_path`'s triads, and how many it draws

@@ -344,6 +344,30 @@ def test_execute_plans_the_joint_trajectory(work, model_path, request_place_on, 
         assert Path(f"{prefix}_{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.skipif(not _has_pinocchio(), reason="needs Pinocchio")
+def test_execute_takes_a_named_calibration(work, model_path, request_place_on, capsys):
+    """--calibration front (the default) or table (the image as a table top):
+    the targets are the image trajectory through that map."""
+    from rpdhmm import robot
+
+    r = request_place_on
+    gen = ["execute", model_path, "--scene", r["scene"], "--verb", "place-on",
+           "--trajector", r["trajector"], "--reference", r["reference"]]
+    runs = {}
+    for name in ("front", "table", None):
+        npz = work / f"cal_{name}.npz"
+        extra = ["--calibration", name] if name else []
+        code, _out, err = run([*gen, *extra, "--npz", npz], capsys)
+        assert code == 0, err
+        runs[name] = robot.load_trajectory_npz(npz)
+    assert runs[None].targets.tobytes() == runs["front"].targets.tobytes()
+    # the same image points: the table's targets lie at one height, the front's in one x
+    assert np.ptp(runs["table"].targets[:, 2]) == 0.0 and np.ptp(runs["front"].targets[:, 0]) == 0
+    img_front = robot.named_calibration("front").to_image(runs["front"].targets)
+    img_table = robot.named_calibration("table").to_image(runs["table"].targets)
+    np.testing.assert_allclose(img_front, img_table, atol=1e-9)
+
+
 def test_execute_without_pinocchio_is_one_line(model_path, request_place_on, capsys,
                                                monkeypatch):
     monkeypatch.setitem(sys.modules, "rpdhmm.robot", None)

@@ -34,12 +34,14 @@ from rpdhmm.robot import (
     load_robot,
     load_trajectory_csv,
     load_trajectory_npz,
+    named_calibration,
     plan_trajectory,
     save_calibration,
     save_trajectory_csv,
     save_trajectory_npz,
     solve_ik,
     solve_ik_trajectory,
+    table_calibration,
 )
 
 SEED = 20110925  # IROS 2011 opening day
@@ -201,8 +203,10 @@ def test_ik_is_deterministic_and_prefers_rest(pa10):
     assert np.abs(a.q - pa10.rest).max() < np.deg2rad(45)
 
 
-def test_default_workspace_reachable_gripper_down(pa10):
-    results = check_workspace(pa10)
+@pytest.mark.parametrize("make", [default_calibration, table_calibration])
+def test_default_workspace_reachable_gripper_down(pa10, make):
+    cal = make()
+    results = check_workspace(pa10, cal)
     assert len(results) == 5
     for res in results:
         assert res.status is IKStatus.CONVERGED
@@ -210,7 +214,6 @@ def test_default_workspace_reachable_gripper_down(pa10):
     # well inside: with the gripper down the wrist centre sits 0.07 m above
     # the target; shoulder-wrist distance 0.45 + 0.48 at full stretch and
     # sqrt(0.45^2 + 0.48^2 + 2 0.45 0.48 cos 137 deg) at the elbow's limit
-    cal = default_calibration()
     w, h = cal.image_size
     edge = cal.to_robot([[0, 0], [w, 0], [w, h], [0, h], [w / 2, 0], [w / 2, h]])
     wrist = edge + [0.0, 0.0, 0.07]
@@ -218,6 +221,10 @@ def test_default_workspace_reachable_gripper_down(pa10):
     fold = math.sqrt(0.45**2 + 0.48**2 + 2 * 0.45 * 0.48 * math.cos(np.deg2rad(137 - 14)))
     assert dist.max() <= 0.93 - 0.10
     assert dist.min() >= fold
+    if make is default_calibration:  # docs/robot.md: 0.60-0.68 m from the shoulder
+        assert 0.599 <= dist.min() and dist.max() <= 0.68
+    # also with a 0.10 m tool (the simulated world's gripper)
+    assert all(r.converged for r in check_workspace(load_robot("pa10", tool_offset=0.1), cal))
 
 
 def test_unreachable_targets_are_flagged(pa10):
@@ -326,7 +333,31 @@ def test_fast_trajectory_is_slowed_down(pa10):
 
 
 def test_default_calibration_geometry():
+    """The default stands the image up in front of the arm: image x to the
+    robot's right, image y up (SPEC §9), 0.60 m in front of the base."""
     cal = default_calibration()
+    corners = cal.workspace_corners()
+    np.testing.assert_allclose(
+        corners,
+        [[0.6, 0.24, 0.05], [0.6, -0.24, 0.05], [0.6, -0.24, 0.41], [0.6, 0.24, 0.41]],
+        atol=1e-12,
+    )
+    np.testing.assert_allclose(cal.to_robot([[160.0, 120.0]])[0], [0.6, 0.0, 0.23], atol=1e-12)
+    # raise lifts: +52 px in the image is +78 mm up
+    lift = cal.to_robot([[100.0, 152.0]])[0] - cal.to_robot([[100.0, 100.0]])[0]
+    np.testing.assert_allclose(lift, [0.0, 0.0, 0.078], atol=1e-12)
+    assert cal.matrix.tobytes() == Calibration().matrix.tobytes()
+    assert cal.matrix.tobytes() == named_calibration("front").matrix.tobytes()
+    pts = np.array([[10.0, 20.0], [300.0, 7.0]])
+    np.testing.assert_allclose(cal.to_image(cal.to_robot(pts))[:, :2], pts, atol=1e-9)
+    # a third data coordinate points out of the image, toward the robot
+    np.testing.assert_allclose(cal.to_robot([[0.0, 0.0, 100.0]])[0], [0.45, 0.24, 0.05],
+                               atol=1e-12)
+
+
+def test_table_calibration_geometry():
+    """The old horizontal map, kept by name: the image as a table top."""
+    cal = table_calibration()
     corners = cal.workspace_corners()
     np.testing.assert_allclose(
         corners,
@@ -334,10 +365,38 @@ def test_default_calibration_geometry():
         atol=1e-12,
     )
     assert cal.plane_height == pytest.approx(0.1)
+    assert cal.matrix.tobytes() == named_calibration("table").matrix.tobytes()
     pts = np.array([[10.0, 20.0], [300.0, 7.0]])
     np.testing.assert_allclose(cal.to_image(cal.to_robot(pts))[:, :2], pts, atol=1e-9)
     # 3-D data: the third coordinate goes up (x_axis cross y_axis)
     np.testing.assert_allclose(cal.to_robot([[0.0, 0.0, 100.0]])[0], [0.42, 0.24, 0.25], atol=1e-12)
+    # and 3-D data keep this map by default, so that their vertical stays up
+    assert default_calibration(3).matrix.tobytes() == cal.matrix.tobytes()
+    assert default_calibration(2).matrix.tobytes() == default_calibration().matrix.tobytes()
+
+
+def test_plan_trajectory_maps_by_the_data_dimension(pa10):
+    pts2 = np.array([[60.0, 50.0], [70.0, 60.0], [80.0, 70.0]])
+    pts3 = np.column_stack([pts2, [10.0, 20.0, 30.0]])
+    t2 = plan_trajectory(pa10, pts2)
+    t3 = plan_trajectory(pa10, pts3)
+    assert t2.targets.tobytes() == default_calibration().to_robot(pts2).tobytes()
+    assert t3.targets.tobytes() == table_calibration().to_robot(pts3).tobytes()
+    same = plan_trajectory(pa10, pts3, table_calibration())
+    assert same.q.tobytes() == t3.q.tobytes()
+
+
+def test_named_calibrations_and_their_errors():
+    assert rpdhmm.robot.CALIBRATION_NAMES == ("front", "table")
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.named_calibration: argument 'name': "
+                       r"expected one of \('front', 'table'\), got 'desk'$"):
+        named_calibration("desk")
+    with pytest.raises(TypeError, match=r"^rpdhmm\.robot\.named_calibration: argument 'name': "
+                       r"expected one of \('front', 'table'\), got int 3$"):
+        named_calibration(3)
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.default_calibration: argument "
+                       r"'dims': expected 2 \(image data\) or 3 \(3-D data\), got 4$"):
+        default_calibration(4)
 
 
 def test_calibration_json_round_trip(tmp_path):
@@ -720,6 +779,23 @@ def test_joint_plot_numbers_the_time_axis_of_every_column(arc_traj):
         assert labels and bottom.get_xlabel() == "time [s]"
 
 
+def test_tool_path_plot_shows_the_plane_the_motion_lives_in(pa10, arc_traj):
+    """The first view is the path's principal plane: the front view for the
+    default (vertical) image plane, where place-on's arc shows; the top view
+    for the same image trajectory on the table."""
+    fig = plot_tool_path(arc_traj)
+    front, second = fig.axes[:2]
+    assert front.get_title() == "front view" and second.get_title() == "top view"
+    assert front.get_xlabel() == "y [m] (left)" and front.get_ylabel() == "z [m] (up)"
+    assert front.xaxis_inverted()  # seen from behind the arm: its left on the left
+    _xs, zs = front.get_lines()[0].get_data()
+    np.testing.assert_array_equal(zs, arc_traj.targets[:, 2])  # the arc's height is drawn
+    assert np.ptp(zs) > 0.05
+    table = plan_trajectory(pa10, place_on_arc(75), table_calibration())
+    titles = [ax.get_title() for ax in plot_tool_path(table).axes[:2]]
+    assert titles[0] == "top view"
+
+
 def test_tool_path_plot_names_the_units_of_its_legend(arc_traj):
     fig = plot_tool_path(arc_traj)
     assert figure_checks.untrue_legend_entries(fig) == []
@@ -750,12 +826,13 @@ def test_old_plot_names_warn_and_give_the_plotting_functions(name):
 
 def test_robot_names_stay_importable_from_the_package():
     assert rpdhmm.robot.__all__ == [
-        "ROBOT_NAMES", "Calibration", "IKOptions", "IKResult", "IKStatus", "JointTrajectory",
-        "Robot", "RobotDataMissingError", "TrajectoryIK", "VelocityCheck", "check_velocity",
-        "check_workspace", "default_calibration", "gripper_down", "load_calibration",
-        "load_robot", "load_trajectory_csv", "load_trajectory_npz", "plan_trajectory",
-        "save_calibration", "save_trajectory_csv", "save_trajectory_npz", "solve_ik",
-        "solve_ik_trajectory"]
+        "CALIBRATION_NAMES", "ROBOT_NAMES", "Calibration", "IKOptions", "IKResult",
+        "IKStatus", "JointTrajectory", "Robot", "RobotDataMissingError", "TrajectoryIK",
+        "VelocityCheck", "check_velocity", "check_workspace", "default_calibration",
+        "gripper_down", "load_calibration", "load_robot", "load_trajectory_csv",
+        "load_trajectory_npz", "named_calibration", "plan_trajectory", "save_calibration",
+        "save_trajectory_csv", "save_trajectory_npz", "solve_ik", "solve_ik_trajectory",
+        "table_calibration"]
     for name in rpdhmm.robot.__all__:
         assert getattr(rpdhmm.robot, name) is not None
     assert rpdhmm.robot.DEFAULT_FPS == 30.0

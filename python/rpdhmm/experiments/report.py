@@ -506,6 +506,9 @@ def _calibration_text(rob: Mapping[str, Any]) -> str:
         return "a 4x4 transform"
     w, h = cal["image_size_px"]
     k = cal["scale_m_per_px"]
+    if abs(cal["image_y_axis"][2]) > 0.5:  # image y up: a vertical plane facing the arm
+        return (f"{w:g} x {h:g} px onto a vertical plane of {w * k:.2f} m x {h * k:.2f} m, "
+                f"{cal['origin_m'][0]:.2f} m in front of the base, image y up")
     return (f"{w:g} x {h:g} px onto {w * k:.2f} m x {h * k:.2f} m, {cal['origin_m'][2]:.2f} m "
             "above the base")
 
@@ -720,7 +723,7 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
     if rob.get("available"):
         sc = rob["status_counts"]
         b += [Paragraph(f"The TA-{Lmax} model's 'place-on' in the scene of Fig. 7, mapped to the "
-                        f"table by the default calibration ({_calibration_text(rob)}), "
+                        f"robot by the default calibration ({_calibration_text(rob)}), "
                         "inverse kinematics along it with the gripper pointing down "
                         "(`rpdhmm.robot.plan_trajectory`), joint speeds checked against the "
                         "limits at 30 frame/s."),
@@ -742,7 +745,9 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
                     "Joint angles over time with their limits (dashed)."),
               Image(rel["robot_tool_path"], "PA-10 tool path",
                     "Tool path (forward kinematics of the IK solution) against the target "
-                    "path, top and side view, and the IK residual per waypoint.")]
+                    "path in the two views the path lives in (first the plane of the motion: "
+                    "the front view for the vertical image plane), and the IK residual per "
+                    "waypoint.")]
     else:
         b.append(Paragraph(f"Not run: {rob.get('reason', 'unavailable')}. Install the robot "
                            "extra (`pip install \"rpdhmm[robot]\"`, Pinocchio) to execute the "

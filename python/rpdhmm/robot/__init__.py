@@ -13,7 +13,9 @@ one module a step:
    from image coordinates (pixels, y up, SPEC §1) to metres in the robot base
    frame: a plane (scale, origin, axes, plane height) or a full 4x4
    homogeneous transform for 3-D data; stored as JSON
-   (:func:`load_calibration`, :func:`save_calibration`).
+   (:func:`load_calibration`, :func:`save_calibration`). The default stands
+   the image up in front of the arm (image y up); :func:`table_calibration`
+   lays it on a table.
 3. :mod:`~rpdhmm.robot.ik` -- :func:`solve_ik` / :func:`solve_ik_trajectory`:
    inverse kinematics with Pinocchio: tool position plus a tool orientation
    (gripper pointing down by default; along a path fixed or one per
@@ -37,7 +39,15 @@ does not import matplotlib.
 from __future__ import annotations
 
 from .arm import ROBOT_NAMES, Robot, RobotDataMissingError, load_robot
-from .calibration import Calibration, default_calibration, load_calibration, save_calibration
+from .calibration import (
+    CALIBRATION_NAMES,
+    Calibration,
+    default_calibration,
+    load_calibration,
+    named_calibration,
+    save_calibration,
+    table_calibration,
+)
 from .ik import (
     IKOptions,
     IKResult,
@@ -60,6 +70,7 @@ from .trajectory import (
 )
 
 __all__ = [
+    "CALIBRATION_NAMES",
     "ROBOT_NAMES",
     "Calibration",
     "IKOptions",
@@ -78,12 +89,14 @@ __all__ = [
     "load_robot",
     "load_trajectory_csv",
     "load_trajectory_npz",
+    "named_calibration",
     "plan_trajectory",
     "save_calibration",
     "save_trajectory_csv",
     "save_trajectory_npz",
     "solve_ik",
     "solve_ik_trajectory",
+    "table_calibration",
 ]
 
 #: The robot's plots, now in :mod:`rpdhmm.plotting`; the old names work, with a

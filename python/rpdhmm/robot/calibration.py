@@ -20,7 +20,15 @@ from .._inputs import DuplicateKeyError, loads_json, read_text
 from .._io import atomic_write_text
 from . import _checks as check
 
-__all__ = ["Calibration", "default_calibration", "load_calibration", "save_calibration"]
+__all__ = [
+    "CALIBRATION_NAMES",
+    "Calibration",
+    "default_calibration",
+    "load_calibration",
+    "named_calibration",
+    "save_calibration",
+    "table_calibration",
+]
 
 _CALIBRATION_FORMAT = "rpdhmm.calibration"
 _CALIBRATION_VERSION = 1
@@ -45,19 +53,24 @@ class Calibration:
     * **transform**: ``robot = transform @ [x, y, z, 1]`` with a 4x4
       homogeneous (affine) matrix; 2-D data use ``z = 0``.
 
-    The default (:func:`default_calibration`) puts the 320 x 240 image on a
-    0.48 m x 0.36 m table region 0.10 m above the PA-10's base, from 0.42 m to
-    0.78 m in front of it and centred left-right; image +y points away from
-    the robot and image +x to the robot's right (-y). Every corner is
-    reachable with the gripper pointing down (``check_workspace``), with the
-    wrist centre at least 0.10 m inside full stretch and the elbow at least
-    14 degrees from its fold limit (``docs/robot.md``).
+    The default (:func:`default_calibration`, the field defaults) stands the
+    320 x 240 image up as a vertical plane 0.60 m in front of the PA-10's base,
+    facing it, as the paper's camera sees the desk: image +x goes to the
+    robot's right (-y), image +y straight up, so "raise" lifts and
+    "jump-over" passes over the landmark. The image covers 0.48 m x 0.36 m
+    (1.5 mm per pixel), centred left-right, from 0.05 m to 0.41 m above the
+    base; the image centre lands at (0.60, 0, 0.23), next to where the rest
+    posture puts the tool. Every corner is reachable with the gripper
+    pointing down (``check_workspace``), the wrist centre 0.60-0.68 m from
+    the shoulder (full stretch 0.93 m, the elbow's fold limit 0.34 m;
+    ``docs/robot.md``). The old horizontal map, the image as a table top, is
+    :func:`table_calibration`.
 
     JSON (``save_calibration``)::
 
         {"format": "rpdhmm.calibration", "version": 1, "kind": "plane",
-         "scale_m_per_px": 0.0015, "origin_m": [0.42, 0.24, 0.1],
-         "image_x_axis": [0, -1, 0], "image_y_axis": [1, 0, 0],
+         "scale_m_per_px": 0.0015, "origin_m": [0.6, 0.24, 0.05],
+         "image_x_axis": [0, -1, 0], "image_y_axis": [0, 0, 1],
          "image_size_px": [320, 240]}
         {"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
          "matrix": [[...], [...], [...], [0, 0, 0, 1]],
@@ -65,9 +78,9 @@ class Calibration:
     """
 
     scale: float = 0.0015
-    origin: tuple[float, float, float] = (0.42, 0.24, 0.10)
+    origin: tuple[float, float, float] = (0.60, 0.24, 0.05)
     x_axis: tuple[float, float, float] = (0.0, -1.0, 0.0)
-    y_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    y_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
     transform: np.ndarray | None = None
     image_size: tuple[float, float] = (320.0, 240.0)
 
@@ -268,9 +281,50 @@ def _calibration_plane(scale: Any, origin: Any, x_axis: Any, y_axis: Any, where:
     return scale, origin, xa, ya
 
 
-def default_calibration() -> Calibration:
-    """The default image-to-PA-10 calibration (see :class:`Calibration`)."""
-    return Calibration()
+def default_calibration(dims: int = 2) -> Calibration:
+    """The default calibration of data with ``dims`` coordinates.
+
+    Image data (``dims=2``): the vertical image plane in front of the PA-10
+    (see :class:`Calibration`; ``Calibration()`` is the same map). 3-D data
+    (``dims=3``) keep :func:`table_calibration`, whose third axis points up,
+    so that a 3-D world with z up keeps its vertical (in the vertical image
+    plane the third data axis would point at the robot); give 3-D data in
+    their own units a ``Calibration(transform=...)``.
+    """
+    if isinstance(dims, bool) or dims not in (2, 3):
+        check.reject("robot.default_calibration", "dims", "2 (image data) or 3 (3-D data)",
+                     repr(dims))
+    return Calibration() if dims == 2 else table_calibration()
+
+
+def table_calibration() -> Calibration:
+    """The image as a table top: the horizontal map (named ``"table"``).
+
+    The 320 x 240 image on a 0.48 m x 0.36 m region of a table 0.10 m above
+    the PA-10's base, 0.42-0.78 m in front of it and centred left-right;
+    image +y points away from the robot and image +x to its right. Every
+    corner is reachable with the gripper pointing down (``docs/robot.md``).
+    A third data coordinate points up. Image "up" becomes "away from the
+    robot" here, so "raise" slides over the table instead of lifting; the
+    vertical plane (:func:`default_calibration`) is the paper's camera.
+    """
+    return Calibration(origin=(0.42, 0.24, 0.10), y_axis=(1.0, 0.0, 0.0))
+
+
+#: The calibrations :func:`named_calibration` knows: ``"front"`` the default
+#: vertical image plane, ``"table"`` the image as a table top.
+CALIBRATION_NAMES = ("front", "table")
+
+
+def named_calibration(name: str) -> Calibration:
+    """A built-in calibration by name (:data:`CALIBRATION_NAMES`)."""
+    if not isinstance(name, str):
+        check.reject("robot.named_calibration", "name", f"one of {CALIBRATION_NAMES}",
+                     check.describe(name), TypeError)
+    if name not in CALIBRATION_NAMES:
+        check.reject("robot.named_calibration", "name", f"one of {CALIBRATION_NAMES}",
+                     repr(name))
+    return Calibration() if name == "front" else table_calibration()
 
 
 def save_calibration(calibration: Calibration, path: str | Path) -> None:

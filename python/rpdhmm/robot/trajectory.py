@@ -100,7 +100,9 @@ def plan_trajectory(
 
     ``points`` is a generated trajectory x_1..x_T (SPEC §6, shape (T, 2) in
     pixels or (T, 3)) sampled at ``fps``; it is mapped to the robot with
-    ``calibration`` (default :func:`default_calibration`), solved with
+    ``calibration`` (default :func:`default_calibration` of the points'
+    dimension: the vertical image plane for (T, 2), the table map, third
+    axis up, for (T, 3)), solved with
     :func:`solve_ik_trajectory` and timed with :func:`check_velocity`.
     Unreachable waypoints are flagged in ``status``; nothing is dropped.
 
@@ -117,10 +119,10 @@ def plan_trajectory(
     image-plane trajectory has no orientation in space.
     """
     function = "robot.plan_trajectory"
-    cal = default_calibration() if calibration is None else calibration
+    data = check.points(points, function, "points", (2, 3))
+    cal = default_calibration(data.shape[1]) if calibration is None else calibration
     if not isinstance(cal, Calibration):
         check.reject(function, "calibration", "a Calibration", check.describe(cal), TypeError)
-    data = check.points(points, function, "points", (2, 3))
     targets = cal.to_robot(data)
     _check_robot(robot, function)
     r_target, opt, _, q_init = _settings(function, robot, orientation, options, None,
