@@ -96,6 +96,43 @@ def place_on_arc(frames: int = 75) -> np.ndarray:
 # --------------------------------------------------------------------------
 
 
+def test_pa10_urdf_geometry_covers_the_arm(pa10):
+    """The URDF's visual and collision shapes (cylinders along the published
+    segments, spheres at the joints) load in Pinocchio, the same for both,
+    and in the rest posture every segment of the kinematic chain lies inside
+    the union of the collision shapes."""
+    import pinocchio as pin
+
+    from rpdhmm import robots
+
+    text = robots.urdf_text(robots.PA10_URDF)
+    geoms = {kind: pin.buildGeomFromUrdfString(pa10.model, text, kind)
+             for kind in (pin.GeometryType.COLLISION, pin.GeometryType.VISUAL)}
+    col, vis = geoms[pin.GeometryType.COLLISION], geoms[pin.GeometryType.VISUAL]
+    assert col.ngeoms == vis.ngeoms == 8
+    for a, b in zip(col.geometryObjects, vis.geometryObjects):
+        assert a.parentJoint == b.parentJoint
+        np.testing.assert_array_equal(a.placement.homogeneous, b.placement.homogeneous)
+    data = pa10.model.createData()
+    gdata = pin.GeometryData(col)
+    pin.updateGeometryPlacements(pa10.model, data, col, gdata, pa10.rest)
+    # points along the chain base -> S2 -> E1 -> W1 -> flange
+    pin.forwardKinematics(pa10.model, data, pa10.rest)
+    chain = [np.zeros(3)] + [np.array(data.oMi[j].translation) for j in (2, 4, 6, 7)]
+    points = [a + (b - a) * u for a, b in zip(chain, chain[1:]) for u in np.linspace(0, 1, 25)]
+
+    def inside(p, obj, placement) -> bool:
+        local = placement.inverse().act(p)
+        g = obj.geometry
+        if type(g).__name__ == "Sphere":
+            return bool(np.linalg.norm(local) <= g.radius + 1e-9)
+        return bool(np.hypot(local[0], local[1]) <= g.radius + 1e-9
+                    and abs(local[2]) <= g.halfLength + 1e-9)
+
+    for p in points:
+        assert any(inside(p, o, gdata.oMg[i]) for i, o in enumerate(col.geometryObjects)), p
+
+
 def test_pa10_fk_equals_modified_dh_product(pa10):
     rng = np.random.default_rng(SEED)
     qs = [np.zeros(7)] + [pa10.random_configuration(rng) for _ in range(300)]

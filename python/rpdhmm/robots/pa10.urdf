@@ -24,9 +24,30 @@
   this value for a particular controller.
   Effort values are placeholders required by the URDF format; no dynamics are
   modelled (no inertial elements).
+
+  Geometry (visual = collision): cylinders along each segment of the published
+  lengths and spheres at the joints, radii chosen by rpdhmm to enclose a PA-10
+  of these proportions (no public source gives the arm's link radii; see
+  docs/robot.md): base column r 0.09 m from 0 to 0.25 m and the turning
+  shoulder column r 0.08 m up to S1/S2 (0.317 m); shoulder sphere r 0.085 m
+  and upper arm r 0.06 m over its 0.450 m; elbow sphere r 0.07 m and forearm
+  r 0.05 m over its 0.480 m; wrist sphere r 0.055 m and wrist r 0.045 m over its
+  0.070 m to the flange. Links without a shape (link3, link5, link7, tool0)
+  are covered by their neighbours' shapes (each turns about its own axis).
 -->
 <robot name="pa10">
-  <link name="base_link"/>
+  <material name="pa10_white"><color rgba="0.92 0.92 0.90 1"/></material>
+  <link name="base_link">
+    <visual>
+      <origin xyz="0 0 0.125" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.09" length="0.25"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0.125" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.09" length="0.25"/></geometry>
+    </collision>
+  </link>
 
   <joint name="S1" type="revolute">
     <parent link="base_link"/>
@@ -35,7 +56,17 @@
     <axis xyz="0 0 1"/>
     <limit lower="-3.0892327760299634" upper="3.0892327760299634" velocity="3.141592653589793" effort="100"/>
   </joint>
-  <link name="link1"/>
+  <link name="link1">
+    <visual>
+      <origin xyz="0 0 -0.0335" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.067"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 -0.0335" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.067"/></geometry>
+    </collision>
+  </link>
 
   <joint name="S2" type="revolute">
     <parent link="link1"/>
@@ -44,7 +75,26 @@
     <axis xyz="0 1 0"/>
     <limit lower="-1.6406094968746698" upper="1.6406094968746698" velocity="3.141592653589793" effort="100"/>
   </joint>
-  <link name="link2"/>
+  <link name="link2">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.085"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0.225" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.45"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0.225" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.45"/></geometry>
+    </collision>
+  </link>
 
   <joint name="S3" type="revolute">
     <parent link="link2"/>
@@ -62,7 +112,26 @@
     <axis xyz="0 1 0"/>
     <limit lower="-2.3911010752322315" upper="2.3911010752322315" velocity="3.141592653589793" effort="100"/>
   </joint>
-  <link name="link4"/>
+  <link name="link4">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.07"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0.24" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.48"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0.24" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.48"/></geometry>
+    </collision>
+  </link>
 
   <joint name="E2" type="revolute">
     <parent link="link4"/>
@@ -80,7 +149,26 @@
     <axis xyz="0 1 0"/>
     <limit lower="-2.8797932657906435" upper="2.8797932657906435" velocity="3.141592653589793" effort="100"/>
   </joint>
-  <link name="link6"/>
+  <link name="link6">
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.055"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.055"/></geometry>
+    </collision>
+    <visual>
+      <origin xyz="0 0 0.035" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+      <material name="pa10_white"/>
+    </visual>
+    <collision>
+      <origin xyz="0 0 0.035" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.07"/></geometry>
+    </collision>
+  </link>
 
   <joint name="W2" type="revolute">
     <parent link="link6"/>
