@@ -138,14 +138,30 @@ def test_import_rpdhmm_loads_neither_the_experiments_nor_the_robot():
     assert out.stdout.strip() == "[]"
 
 
+def test_the_robot_and_the_report_do_not_load_the_simulator():
+    """MuJoCo is the [sim] extra's: importing rpdhmm, rpdhmm.robot, its world
+    and measures, the report or the command line never loads it."""
+    pytest.importorskip("pinocchio")
+    code = ("import sys, rpdhmm, rpdhmm.robot, rpdhmm.robot.world, rpdhmm.cli, "
+            "rpdhmm.experiments.report, rpdhmm.experiments.execution; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            "('mujoco', 'imageio', 'imageio_ffmpeg') or m == 'rpdhmm.robot.sim'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONWARNINGS": "error"})
+    assert out.stdout.strip() == "[]"
+
+
 def _optional_missing(name: str) -> str | None:
-    needs = {"rpdhmm.robot": "pinocchio", "rpdhmm.experiments.baselines": None}
+    needs = {"rpdhmm.robot.sim": "mujoco", "rpdhmm.robot": "pinocchio",
+             "rpdhmm.experiments.baselines": None}
     for prefix, module in needs.items():
         if module and (name == prefix or name.startswith(prefix + ".")):
             import importlib.util
 
             if importlib.util.find_spec(module) is None:
                 return module
+            if prefix == "rpdhmm.robot.sim" and importlib.util.find_spec("pinocchio") is None:
+                return "pinocchio"
     return None
 
 
