@@ -55,7 +55,9 @@ __all__ = [
 #: demonstrator's own end spread being a few pixels (its RA-5 ends lie within
 #: 7 px of these targets).
 END_TOLERANCE_PX = 12.0
-#: move-away adds 40-130 px to the start's distance (the demonstrator's range).
+#: move-away adds 40-130 px to the start's distance (the demonstrator's range);
+#: its end may lie twice :data:`END_TOLERANCE_PX` off the line (the demonstrator's
+#: RA-5 move-aways end up to 22 px off it).
 MOVE_AWAY_RANGE = (40.0, 130.0)
 
 
@@ -79,7 +81,9 @@ def _goals() -> dict[str, Any]:
         "move-closer": around((CLOSER_DISTANCE, 0.0), frame="C2",
                               description=f"{CLOSER_DISTANCE:g} px from the landmark, "
                                           "on the line to the start"),
-        "move-away": VerbGoal("C2", (0.5 * (lo + hi), 0.0), (lo - tol, -tol), (hi + tol, tol),
+        # its end distance varies widely, and so does its line: twice the tolerance across
+        "move-away": VerbGoal("C2", (0.5 * (lo + hi), 0.0), (lo - tol, -2 * tol),
+                              (hi + tol, 2 * tol),
                               relative_to_start=True,
                               description=f"{lo:g}-{hi:g} px farther along the line"),
         "raise": around((0.0, RAISE_HEIGHT), frame="C3",

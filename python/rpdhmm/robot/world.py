@@ -58,6 +58,7 @@ __all__ = [
     "build_world",
     "check_execution",
     "distances",
+    "goal_coordinates",
     "goal_target",
     "gripper_boxes",
     "tool_orientation",
@@ -191,10 +192,14 @@ def _frame(goal: VerbGoal, scene: Any, trajector: str, landmark: str | None):
     return frames.make_frame(goal.frame, x1, ref, np.asarray(scene.center, dtype=float))
 
 
-def _goal_coordinates(goal: VerbGoal, scene: Any, trajector: str, landmark: str | None,
-                      end: np.ndarray) -> np.ndarray:
+def goal_coordinates(goal: VerbGoal, scene: Any, trajector: str, landmark: str | None,
+                     end: Any) -> np.ndarray:
+    """An end point (data coordinates) in the goal's frame, relative to the
+    start's frame coordinates with ``relative_to_start``: what
+    :func:`check_execution` compares with ``goal.low`` .. ``goal.high``."""
     from .. import frames
 
+    end = np.asarray(end, dtype=float)
     frame = _frame(goal, scene, trajector, landmark)
     e = frames.to_intrinsic(end[None], frame)[0]
     if goal.relative_to_start:
@@ -451,7 +456,7 @@ def check_execution(robot: Robot, traj: Any, world: World, goal: VerbGoal, scene
     end_robot = np.asarray(traj.tool_positions[-1], dtype=float)
     end = cal.to_image(end_robot[None])[0][:2]
     target = goal_target(goal, scene, world.trajector, world.landmark)
-    coords = _goal_coordinates(goal, scene, world.trajector, world.landmark, end)
+    coords = goal_coordinates(goal, scene, world.trajector, world.landmark, end)
     in_goal = bool(np.all(coords >= np.asarray(goal.low) - 1e-9)
                    and np.all(coords <= np.asarray(goal.high) + 1e-9))
     end_error = float(np.linalg.norm(end - target))
