@@ -41,14 +41,19 @@ from .paper import request_reference
 
 __all__ = [
     "END_TOLERANCE_PX",
+    "INSTALL_SIM",
     "MOVE_AWAY_RANGE",
     "VERB_GOALS",
     "Execution",
     "execute_request",
     "render_executions",
+    "run_section",
     "sim_available",
     "success_table",
 ]
+
+#: How to get the simulated part of the demo.
+INSTALL_SIM = 'pip install "rpdhmm[sim]"'
 
 #: How far [px] the end may be off the verb's target on each axis of its
 #: frame: half an object (12 px, 18 mm in the default calibration), the
@@ -136,10 +141,11 @@ class Execution:
     seconds: float
 
 
-def execute_request(model: Model, request: Any, *, robot: Any = None,
-                    calibration: Any = None) -> Execution:
-    """Generate ``request`` with ``model``, plan it on the PA-10 with the
-    gripper, build its world and measure it against :data:`VERB_GOALS`."""
+def execute_request(model: Model | None, request: Any, *, robot: Any = None,
+                    calibration: Any = None, points: Any = None) -> Execution:
+    """Generate ``request`` with ``model`` (or take ``points``, e.g. the
+    demonstrated trajectory), plan it on the PA-10 with the gripper, build
+    its world and measure it against :data:`VERB_GOALS`."""
     from .. import robot as rb
     from ..robot import world as rw
 
@@ -149,9 +155,11 @@ def execute_request(model: Model, request: Any, *, robot: Any = None,
     arm = robot if robot is not None else rb.load_robot("pa10", tool_offset=rw.GRIPPER_LENGTH)
     cal = calibration if calibration is not None else rb.default_calibration()
     landmark = request.reference if request.reference in request.scene.objects else None
-    g = model.generate(request.scene, verb, request.trajector,
-                       request_reference(model, verb, request.reference))
-    points = np.array(g.trajectory)
+    if points is None:
+        g = model.generate(request.scene, verb, request.trajector,
+                           request_reference(model, verb, request.reference))
+        points = np.array(g.trajectory)
+    points = np.asarray(points, dtype=float)
     traj = rb.plan_trajectory(arm, points, cal, orientation=rw.tool_orientation(cal))
     end_support = None
     if goal.ends_on == "support":
@@ -184,7 +192,7 @@ def success_table(model: Model, exp: Experiment,
             "within_velocity_limits": bool(c.within_velocity_limits),
             "peak_velocity_ratio": c.peak_velocity_ratio,
             "ik_converged": int(e.traj.converged.sum()), "waypoints": len(e.traj.status),
-            "reasons": list(c.reasons), "seconds": e.seconds,
+            "reasons": list(c.reasons),
         })
     by_verb = {}
     for v in VERBS:
@@ -211,8 +219,8 @@ def _mm(v: float) -> float | None:
 
 def sim_available() -> tuple[bool, str]:
     """Whether the simulated world can run here (MuJoCo installed), and why not."""
-    try:
-        import mujoco  # noqa: F401
+    try:  # through rpdhmm.robot.sim, which picks the offscreen GL platform first
+        from ..robot import sim  # noqa: F401
     except ImportError as err:
         return False, f"MuJoCo is not installed ({err})"
     return True, ""
@@ -254,6 +262,8 @@ def render_executions(executions: Sequence[Execution], out_dir: Path, *,
         out["video"] = path.name
         out["video_frames"] = n
         out["video_seconds"] = time.perf_counter() - t1
+    for s, _traj, _label in clips:
+        s.close()
     return out
 
 
@@ -261,3 +271,43 @@ def _tool_offset() -> float:
     from ..robot.world import GRIPPER_LENGTH
 
     return GRIPPER_LENGTH
+
+
+def run_section(model: Model, exp: Experiment, out_dir: str | Path, *,
+                render: bool = True) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The demo report's simulated part: every RA-5 request generated,
+    executed and measured (:func:`success_table`), the demonstrated
+    trajectories measured the same way (what the scenes' layouts allow), and
+    with ``render`` the keyframe strips and the video.
+
+    Returns ``(results, timings)``: the JSON-ready numbers (the same for
+    the same seed) and the seconds spent (per executed verb, frames per
+    second). Without MuJoCo ``results`` is ``{"available": False, "reason",
+    "install"}``: the report then says in one line how to get it.
+    """
+    ok, why = sim_available()
+    if not ok:
+        return {"available": False, "reason": why, "install": INSTALL_SIM}, {}
+    out = Path(out_dir)
+    t0 = time.perf_counter()
+    runs = [execute_request(model, r) for r in exp.requests]
+    t_exec = time.perf_counter() - t0
+    shown = [execute_request(None, r, points=d.trajectory)
+             for d, r in zip(exp.test, exp.requests)]
+    table = success_table(model, exp, runs)
+    demonstrated = success_table(model, exp, shown)
+    for v, row in table["by_verb"].items():
+        d = demonstrated["by_verb"][v]
+        row["demonstrated_succeeded"] = d["succeeded"]
+        row["demonstrated_failures"] = d["failures"]
+    results: dict[str, Any] = {"available": True, **table,
+                               "demonstrated_succeeded": demonstrated["succeeded"]}
+    timings: dict[str, Any] = {"seconds_per_executed_verb": t_exec / max(len(runs), 1)}
+    if render:
+        pics = render_executions(runs, out)
+        results.update(strips=pics["strips"], video=pics.get("video"))
+        n = pics["strip_frames"] + pics.get("video_frames", 0)
+        secs = pics["strip_seconds"] + pics.get("video_seconds", 0.0)
+        timings.update(frames_rendered=n, render_seconds=secs,
+                       frames_per_second=n / secs if secs > 0 else None)
+    return results, timings

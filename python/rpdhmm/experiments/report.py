@@ -53,6 +53,7 @@ __all__ = [
     "Image",
     "Paragraph",
     "Table",
+    "Video",
     "execute_on_robot",
     "fmt",
     "results_dict",
@@ -123,6 +124,13 @@ class Image:
     caption: str
 
 
+@dataclass
+class Video:
+    path: str  # relative to the report
+    alt: str
+    caption: str
+
+
 Block = Any
 
 
@@ -145,6 +153,8 @@ def to_markdown(blocks: Sequence[Block]) -> str:
             out.append("")
         elif isinstance(b, Image):
             out += [f"![{b.alt}]({b.path})", "", b.caption, ""]
+        elif isinstance(b, Video):
+            out += [f"[{b.alt} (video)]({b.path})", "", b.caption, ""]
         else:
             fail("experiments.report.to_markdown", "blocks", "Heading, Paragraph, Bullets, "
                  "Table or Image blocks", f"an unknown block {type(b).__name__}", TypeError)
@@ -177,7 +187,7 @@ th, td { border: 1px solid #ccc; padding: 0.25rem 0.6rem; text-align: left; }
 th { background: #f0f3f7; }
 code { background: #f4f4f4; padding: 0 0.2rem; border-radius: 3px; }
 figure { margin: 1rem 0 1.6rem; }
-figure img { max-width: 100%; border: 1px solid #ddd; }
+figure img, figure video { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9rem; color: #444; margin-top: 0.3rem; }
 """
 
@@ -204,6 +214,10 @@ def to_html(blocks: Sequence[Block], title: str) -> str:
             out.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
         elif isinstance(b, Image):
             out.append(f'<figure><img src="{html.escape(b.path)}" alt="{html.escape(b.alt)}">'
+                       f"<figcaption>{_inline_html(b.caption)}</figcaption></figure>")
+        elif isinstance(b, Video):
+            out.append(f'<figure><video src="{html.escape(b.path)}" controls loop muted '
+                       f'playsinline title="{html.escape(b.alt)}"></video>'
                        f"<figcaption>{_inline_html(b.caption)}</figcaption></figure>")
         else:
             fail("experiments.report.to_html", "blocks", "Heading, Paragraph, Bullets, Table "
@@ -376,6 +390,15 @@ def _robot_job(points: np.ndarray, out_dir: str) -> dict[str, Any]:
     return execute_on_robot(points, Path(out_dir))
 
 
+def _sim_job(model: Model, seed: int, out_dir: str) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The simulated part (:func:`rpdhmm.experiments.execution.run_section`)."""
+    try:
+        from . import execution
+    except ImportError as err:  # no Pinocchio: the robot section says so already
+        return {"available": False, "reason": str(err), "install": 'pip install "rpdhmm[sim]"'}, {}
+    return execution.run_section(model, make_experiment(seed), out_dir)
+
+
 def run_demo(out_dir: str | Path, seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
              config: LearnerConfig | None = None, executor: Any = None,
              progress: Progress | None = None, robot: bool = True) -> Demo:
@@ -462,22 +485,27 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
         "fig9": {"D": {v: res.D[v] for v in VERBS if res.D.get(v)}},
     }
     jobs = {k: ex.submit(_render, k, str(out / names[k]), payloads[k]) for k in names}
-    robot_job = None
+    robot_job = sim_job = None
     if robot:
         # The robot executes the TA-Lmax place-on in the scene of Fig. 7.
         g_robot = gen7[Lmax] if Lmax in gen7 else model.generate(
             req7.scene, "place-on", req7.trajector,
             request_reference(model, "place-on", req7.reference))
         robot_job = ex.submit(_robot_job, np.array(g_robot.trajectory), str(out))
+        sim_job = ex.submit(_sim_job, model, seed, str(out))
     figs: dict[str, Path] = {k: Path(result_of(jobs[k])) for k in names}
     tick(n_exp + 1, "robot (IK on the PA-10)")
     rob = result_of(robot_job) if robot_job is not None else {
         "available": False, "reason": "skipped (robot=False)"}
     for key, name in rob.get("figures", {}).items():
         figs[f"robot_{key}"] = out / name
+    sim, sim_times = result_of(sim_job) if sim_job is not None else (
+        {"available": False, "reason": "skipped (robot=False)"}, {})
+    for verb, name in (sim.get("strips") or {}).items():
+        figs[f"robot_strip_{verb}"] = out / name
     tick(n_exp + 2, "writing the report")
     summary = results_dict(res, fig7=fig7, robot=rob,
-                           reference_by_verb=_reference_table(res, exp))
+                           reference_by_verb=_reference_table(res, exp), simulation=sim)
     blocks = _document(res, exp, summary, figs, out)
     seconds = time.perf_counter() - t0
     blocks.append(Paragraph(f"Wall time of the whole demo (experiment, figures, robot, "
@@ -491,7 +519,7 @@ def _run_demo(out: Path, seed: int, sizes: list[int], config: LearnerConfig | No
     atomic_write_text(files["markdown"], to_markdown(blocks))
     atomic_write_text(files["html"], to_html(blocks, _TITLE))
     atomic_write_text(files["json"], json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    timings = timings_dict(res, demo_seconds=seconds)
+    timings = timings_dict(res, demo_seconds=seconds, simulation=sim_times)
     atomic_write_text(files["timings"], json.dumps(timings, indent=2, allow_nan=False) + "\n")
     tick(total, "done")
     return Demo(out, res, exp, summary, blocks, figs, seconds, files)
@@ -753,8 +781,68 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
                            "extra (`pip install \"rpdhmm[robot]\"`, Pinocchio) to execute the "
                            "trajectory on the PA-10."))
 
+    b += _simulation_blocks(s.get("simulation", {}), rel)
+
     b += [Heading("Reproduce"),
           Paragraph(f"`rpdhmm demo --out DIR --seed {res.seed}` (this report); the data as "
                     f"files: `rpdhmm simulate --seed {res.seed} -o data`, then `rpdhmm train "
                     "data/TA-9 -o verbs.json` and `rpdhmm evaluate verbs.json data/RA-5`.")]
+    return b
+
+
+def _simulation_blocks(sim: Mapping[str, Any], rel: Mapping[str, str]) -> list[Block]:
+    """The simulated part: the success table per verb over RA-5, the failures
+    and why, a keyframe strip per verb and the video (or one line saying
+    how to get them)."""
+    b: list[Block] = [Heading("Robot: every RA-5 request executed in a simulated world")]
+    if not sim.get("available"):
+        install = sim.get("install")
+        b.append(Paragraph(f"Not run: {sim.get('reason', 'unavailable')}."
+                           + (f" `{install}` adds the simulated world (MuJoCo): success per "
+                              "verb, keyframe strips and a video." if install else "")))
+        return b
+    tol = sim["tolerance_px"]
+    b.append(Paragraph(
+        "Each RA-5 request is generated by the TA-9 model (true trajector and landmark), "
+        "mapped by the default calibration (the image as a vertical plane in front of the "
+        "arm), solved by IK with the tool point at the held object's centre (a simple "
+        "gripper approaching the plane from the robot's side) and executed by kinematic "
+        "playback at its timing among the scene's objects, 24 px (36 mm) cubes on shelves "
+        "(`rpdhmm.robot.world`, `rpdhmm.robot.sim`). A verb succeeds when its end lies within "
+        f"{tol:g} px of its target on each axis of the verb's own frame (move-away: 40-130 px "
+        "farther along the line, twice the tolerance across it), nothing but the landmark is "
+        "touched by the arm, the gripper or the carried object, and the joints stay within "
+        "their position and velocity limits. \"demonstrated\": the demonstrator's own "
+        "trajectory measured the same way, which tells a scene laid out tighter than the "
+        "objects' size from a generated path that strays."))
+    rows = []
+    for v, r in sim["by_verb"].items():
+        clear = r["min_clearance_mm"]
+        rows.append([v, r["frame"], r["goal"], f"{r['succeeded']}/{r['total']}",
+                     f"{r['demonstrated_succeeded']}/{r['total']}",
+                     fmt(r["mean_end_error_px"], 1), fmt(r["worst_end_error_px"], 1),
+                     "-" if clear is None else fmt(clear, 1)])
+    b.append(Table(["verb", "frame", "target", "succeeded", "demonstrated", "mean end error "
+                    "[px]", "worst [px]", "min clearance [mm]"], rows,
+                   caption=f"Success over RA-5: {sim['succeeded']}/{sim['total']} generated, "
+                           f"{sim['demonstrated_succeeded']}/{sim['total']} demonstrated."))
+    fails = [f"{k}: {'; '.join(why)}" for r in sim["by_verb"].values()
+             for k, why in r["failures"].items()]
+    if fails:
+        b += [Paragraph("What failed and why (waypoints at 30 frame/s from the start):"),
+              Bullets(fails)]
+    else:
+        b.append(Paragraph("Every verb succeeded on every RA-5 placement."))
+    for v in sim.get("strips") or {}:
+        key = f"robot_strip_{v}"
+        if key in rel:
+            b.append(Image(rel[key], f"{v} on the PA-10",
+                           f"'{v}' (the first RA-5 request): six keyframes evenly spaced in "
+                           "time, rendered offscreen (like the paper's Fig. 10)."))
+    if sim.get("video"):
+        caption = ("The first RA-5 request of every verb, one after the other, at its "
+                   "executed timing.")
+        b.append(Video(sim["video"], "the PA-10 executing every verb", caption)
+                 if sim["video"].endswith(".mp4") else
+                 Image(sim["video"], "the PA-10 executing every verb", caption))
     return b
