@@ -14,7 +14,7 @@ Subcommands (each has ``--help``)::
     rpdhmm inspect MODEL                        what a model file holds
     rpdhmm execute MODEL --scene ... --verb ... --trajector ... [--reference ...]
                    [--robot pa10|panda|ur5] [--calibration FILE|front|table] [-o joints.csv]
-                   [--npz joints.npz] [--plot PREFIX]
+                   [--npz joints.npz] [--plot PREFIX] [--sim [--video out.mp4]]
 
 Long work shows a progress bar on stderr when stderr is a terminal (not
 with ``--quiet``). Bad input (a missing or malformed file, an unknown verb or
@@ -446,10 +446,21 @@ def _cmd_demo(args: argparse.Namespace) -> int:
               f"x{rob['velocity_scale_factor']:.2f}")
     else:
         print(f"  robot: not run ({rob.get('reason')})")
+    _print_simulation(s.get("simulation", {}))
     print(f"  wrote {demo.files['markdown']}, {demo.files['html']}, {demo.files['json']}, "
           f"{demo.files['timings']} and "
           f"{len(demo.figures)} figures in {demo.seconds:.1f} s")
     return 0
+
+
+def _print_simulation(sim: dict) -> None:
+    """The demo's line on the simulated world: its success table, or how to get it."""
+    if sim.get("available"):
+        per = ", ".join(f"{v} {r['succeeded']}/{r['total']}" for v, r in sim["by_verb"].items())
+        print(f"  simulated world: {sim['succeeded']}/{sim['total']} RA-5 executions succeed "
+              f"({per}); demonstrated {sim['demonstrated_succeeded']}/{sim['total']}")
+    elif sim.get("install"):
+        print(f"  simulated world: not run ({sim.get('reason')}); {sim['install']} adds it")
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -797,8 +808,19 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         raise ValueError("argument --plot: '-' (standard output) is not supported for --plot "
                          "(it is the PREFIX of two figure files); give a prefix")
     plots = [f"{args.plot}_{name}.png" for name in ("joints", "tool_path")] if args.plot else []
+    if args.video and not args.sim:
+        raise ValueError("argument --video: expected together with --sim (the video is of "
+                         "the simulated world)")
+    if args.sim:
+        from .experiments.execution import VERB_GOALS
+
+        if args.verb not in VERB_GOALS:
+            raise ValueError(f"argument --sim: expected one of the verbs whose goal is known "
+                             f"({', '.join(VERB_GOALS)}), got {args.verb!r}")
+        if args.plot:
+            plots.append(f"{args.plot}_strip.png")
     _check_outputs([("-o/--output", args.output), ("--npz", args.npz),
-                    *(("--plot", p) for p in plots)],
+                    *(("--plot", p) for p in plots), ("--video", args.video)],
                    [("MODEL", args.model), ("--scene", args.scene),
                     ("--calibration", args.calibration)], stdout=["-o/--output"])
     to_stdout = _is_standard_output(args.output)
@@ -853,12 +875,54 @@ def _cmd_execute(args: argparse.Namespace) -> int:
             path = f"{args.plot}_{name}.png"
             plotting.save(fn(jt), path)
             wrote.append(path)
+    if args.sim:
+        wrote += _execute_sim(args, scene, g, out)
     if wrote:
         print(f"  wrote {', '.join(wrote)}", file=out)
     if not conv.all():
         print(f"rpdhmm execute: warning: IK did not converge at {int((~conv).sum())} of "
               f"{len(conv)} waypoints", file=sys.stderr)
     return 0
+
+
+def _execute_sim(args: argparse.Namespace, scene: Any, g: Any, out: Any) -> list[str]:
+    """``execute --sim``: the request in the simulated world (MuJoCo), with the
+    gripper's tool point at the held object; its success measured when the
+    verb is one of the demonstrator's; a keyframe strip (with --plot) and a
+    video (--video)."""
+    from .experiments import execution
+
+    ok, why = execution.sim_available()
+    if not ok:
+        raise _ToolMissing(f"--sim needs MuJoCo: {why}; install it with "
+                           f"{execution.INSTALL_SIM}")
+    if scene.m != 2 or args.robot != "pa10":
+        raise ValueError("argument --sim: expected a 2-D scene on the pa10, got a "
+                         f"{scene.m}-D scene on the {args.robot}")
+    from .data import GenerationRequest
+    from .robot import sim
+
+    req = GenerationRequest(args.verb, scene, args.trajector, g.reference)
+    e = execution.execute_request(None, req, points=g.trajectory)
+    c = e.check
+    clear = "-" if not c.clearance else f"{1e3 * c.min_clearance:.1f} mm"
+    print(f"  simulated world: {'success' if c.success else 'FAILED'}; end {c.end_error:.1f} px "
+          f"off the target ({execution.VERB_GOALS[args.verb].description}), IK "
+          f"{int(e.traj.converged.sum())}/{len(e.traj.status)} with the gripper, min clearance "
+          f"{clear}", file=out)
+    for why in c.reasons:
+        print(f"    {why}", file=out)
+    world = sim.SimWorld(e.world)
+    wrote = []
+    if args.plot:
+        path = f"{args.plot}_strip.png"
+        sim.keyframe_strip(world, e.traj, path, title=f"{args.verb}: {args.trajector}")
+        wrote.append(path)
+    if args.video:
+        path, _n = sim.write_video([(world, e.traj, args.verb)], args.video)
+        wrote.append(str(path))
+    world.close()
+    return wrote
 
 
 def _calibration(robot: Any, value: str | None):
@@ -1097,7 +1161,14 @@ def build_parser() -> _Parser:
                         "exists)")
     p.add_argument("--plot", metavar="PREFIX",
                    help="write PREFIX_joints.png and PREFIX_tool_path.png (replaced if they "
-                        "exist)")
+                        "exist); with --sim also PREFIX_strip.png")
+    p.add_argument("--sim", action="store_true",
+                   help="also execute it in the simulated world (MuJoCo, pip install "
+                        "'rpdhmm[sim]'): the gripper holds the trajector among the scene's "
+                        "objects; prints the verb's success measures")
+    p.add_argument("--video", metavar="out.mp4",
+                   help="with --sim: write a video of the execution (MP4, or GIF without "
+                        "ffmpeg)")
     ap.subcommands = dict(sub.choices)
     for name in ("demo", "simulate", "train", "generate", "evaluate", "execute"):
         ap.subcommands[name].epilog = _OUTPUTS

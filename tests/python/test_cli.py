@@ -368,6 +368,31 @@ def test_execute_takes_a_named_calibration(work, model_path, request_place_on, c
     np.testing.assert_allclose(img_front, img_table, atol=1e-9)
 
 
+@pytest.mark.skipif(not _has_pinocchio(), reason="needs Pinocchio")
+def test_execute_sim_measures_the_verb_and_writes_strip_and_video(work, model_path,
+                                                                  request_place_on, capsys):
+    pytest.importorskip("rpdhmm.robot.sim", exc_type=ImportError)
+    r = request_place_on
+    gen = ["execute", model_path, "--scene", r["scene"], "--verb", "place-on",
+           "--trajector", r["trajector"], "--reference", r["reference"]]
+    code, out, err = run([*gen, "--sim", "--plot", work / "sim", "--video", work / "sim.mp4"],
+                         capsys)
+    assert code == 0, err
+    assert "simulated world: " in out and "off the target (resting on top of the landmark)" in out
+    assert Path(f"{work / 'sim'}_strip.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert any(work.glob("sim.*")) and "sim_strip.png" in out
+
+
+@pytest.mark.skipif(not _has_pinocchio(), reason="needs Pinocchio")
+def test_execute_video_needs_sim(work, model_path, request_place_on, capsys):
+    r = request_place_on
+    code, _out, err = run(["execute", model_path, "--scene", r["scene"], "--verb", "place-on",
+                           "--trajector", r["trajector"], "--reference", r["reference"],
+                           "--video", work / "v.mp4"], capsys)
+    assert_one_line_error(code, err, "execute")
+    assert "argument --video: expected together with --sim" in err
+
+
 def test_execute_without_pinocchio_is_one_line(model_path, request_place_on, capsys,
                                                monkeypatch):
     monkeypatch.setitem(sys.modules, "rpdhmm.robot", None)
