@@ -23,7 +23,7 @@ import pytest
 import rpdhmm
 from rpdhmm import plotting
 from rpdhmm.experiments import figures, report
-from rpdhmm.experiments.demonstrator import NATURAL_FRAME, make_experiment
+from rpdhmm.experiments.demonstrator import NATURAL_FRAME, VERBS, make_experiment
 from rpdhmm.experiments.paper import run_experiment
 from rpdhmm.learner import LearnerConfig
 
@@ -257,6 +257,13 @@ def test_demo_figures_are_pngs_with_content(demo_dir):
                 "fig9_error_vs_size.png"}
     if _has_pinocchio():
         expected |= {"robot_joints.png", "robot_tool_path.png"}
+        try:
+            import rpdhmm.robot.sim  # noqa: F401
+        except ImportError:
+            pass
+        else:  # the [sim] extra: a keyframe strip per verb, and the video
+            expected |= {f"robot_strip_{v.replace('-', '_')}.png" for v in VERBS}
+            assert (demo_dir / "robot_sim.mp4").exists() or (demo_dir / "robot_sim.gif").exists()
     assert expected == set(names)
     for name in names:
         non_white, colours = _png_content(demo_dir / name)
