@@ -13,8 +13,8 @@ Subcommands (each has ``--help``)::
     rpdhmm evaluate MODEL DATASET [--json FILE] D per verb and verb recognition
     rpdhmm inspect MODEL                        what a model file holds
     rpdhmm execute MODEL --scene ... --verb ... --trajector ... [--reference ...]
-                   [--robot pa10|panda|ur5] [--calibration FILE] [-o joints.csv]
-                   [--npz joints.npz] [--plot PREFIX]
+                   [--robot pa10|panda|ur5] [--calibration FILE|front|table] [-o joints.csv]
+                   [--npz joints.npz] [--plot PREFIX] [--sim [--video out.mp4]]
 
 Long work shows a progress bar on stderr when stderr is a terminal (not
 with ``--quiet``). Bad input (a missing or malformed file, an unknown verb or
@@ -456,6 +456,7 @@ def _demo_footer(demo: Any, robot: Callable[[dict[str, Any]], str]) -> None:
     rob = demo.summary["robot"]
     print(f"  robot: {robot(rob)}" if rob.get("available")
           else f"  robot: not run ({rob.get('reason')})")
+    _print_simulation(demo.summary.get("simulation", {}))
     print(f"  wrote {demo.files['markdown']}, {demo.files['html']}, {demo.files['json']}, "
           f"{demo.files['timings']} and "
           f"{len(demo.figures)} figures in {demo.seconds:.1f} s")
@@ -492,6 +493,16 @@ def _demo3d_summary(demo: Any) -> int:
         f"{math.degrees(rob['worst_orientation_residual_rad']):.2g} deg, velocity scale "
         f"x{rob['velocity_scale_factor']:.2f}"))
     return 0
+
+
+def _print_simulation(sim: dict) -> None:
+    """The demo's line on the simulated world: its success table, or how to get it."""
+    if sim.get("available"):
+        per = ", ".join(f"{v} {r['succeeded']}/{r['total']}" for v, r in sim["by_verb"].items())
+        print(f"  simulated world: {sim['succeeded']}/{sim['total']} RA-5 executions succeed "
+              f"({per}); demonstrated {sim['demonstrated_succeeded']}/{sim['total']}")
+    elif sim.get("install"):
+        print(f"  simulated world: not run ({sim.get('reason')}); {sim['install']} adds it")
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -842,8 +853,19 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         raise ValueError("argument --plot: '-' (standard output) is not supported for --plot "
                          "(it is the PREFIX of two figure files); give a prefix")
     plots = [f"{args.plot}_{name}.png" for name in ("joints", "tool_path")] if args.plot else []
+    if args.video and not args.sim:
+        raise ValueError("argument --video: expected together with --sim (the video is of "
+                         "the simulated world)")
+    if args.sim:
+        from .experiments.execution import VERB_GOALS
+
+        if args.verb not in VERB_GOALS:
+            raise ValueError(f"argument --sim: expected one of the verbs whose goal is known "
+                             f"({', '.join(VERB_GOALS)}), got {args.verb!r}")
+        if args.plot:
+            plots.append(f"{args.plot}_strip.png")
     _check_outputs([("-o/--output", args.output), ("--npz", args.npz),
-                    *(("--plot", p) for p in plots)],
+                    *(("--plot", p) for p in plots), ("--video", args.video)],
                    [("MODEL", args.model), ("--scene", args.scene),
                     ("--calibration", args.calibration)], stdout=["-o/--output"])
     to_stdout = _is_standard_output(args.output)
@@ -855,8 +877,7 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         arm = robot.load_robot(args.robot)
     except ImportError as err:
         raise _ToolMissing(str(err)) from None
-    cal = robot.load_calibration(args.calibration) if args.calibration \
-        else robot.default_calibration()
+    cal = _calibration(robot, args.calibration)
     bar = _bar(args, "execute")
     bar.update(0, 1, f"inverse kinematics along {len(g.trajectory)} waypoints")
     try:
@@ -899,12 +920,64 @@ def _cmd_execute(args: argparse.Namespace) -> int:
             path = f"{args.plot}_{name}.png"
             plotting.save(fn(jt), path)
             wrote.append(path)
+    if args.sim:
+        wrote += _execute_sim(args, scene, g, out)
     if wrote:
         print(f"  wrote {', '.join(wrote)}", file=out)
     if not conv.all():
         print(f"rpdhmm execute: warning: IK did not converge at {int((~conv).sum())} of "
               f"{len(conv)} waypoints", file=sys.stderr)
     return 0
+
+
+def _execute_sim(args: argparse.Namespace, scene: Any, g: Any, out: Any) -> list[str]:
+    """``execute --sim``: the request in the simulated world (MuJoCo), with the
+    gripper's tool point at the held object; its success measured when the
+    verb is one of the demonstrator's; a keyframe strip (with --plot) and a
+    video (--video)."""
+    from .experiments import execution
+
+    ok, why = execution.sim_available()
+    if not ok:
+        raise _ToolMissing(f"--sim needs MuJoCo: {why}; install it with "
+                           f"{execution.INSTALL_SIM}")
+    if scene.m != 2 or args.robot != "pa10":
+        raise ValueError("argument --sim: expected a 2-D scene on the pa10, got a "
+                         f"{scene.m}-D scene on the {args.robot}")
+    from .data import GenerationRequest
+    from .robot import sim
+
+    req = GenerationRequest(args.verb, scene, args.trajector, g.reference)
+    e = execution.execute_request(None, req, points=g.trajectory)
+    c = e.check
+    clear = "-" if not c.clearance else f"{1e3 * c.min_clearance:.1f} mm"
+    print(f"  simulated world: {'success' if c.success else 'FAILED'}; end {c.end_error:.1f} px "
+          f"off the target ({execution.VERB_GOALS[args.verb].description}), IK "
+          f"{int(e.traj.converged.sum())}/{len(e.traj.status)} with the gripper, min clearance "
+          f"{clear}", file=out)
+    for why in c.reasons:
+        print(f"    {why}", file=out)
+    world = sim.SimWorld(e.world)
+    wrote = []
+    if args.plot:
+        path = f"{args.plot}_strip.png"
+        sim.keyframe_strip(world, e.traj, path, title=f"{args.verb}: {args.trajector}")
+        wrote.append(path)
+    if args.video:
+        path, _n = sim.write_video([(world, e.traj, args.verb)], args.video)
+        wrote.append(str(path))
+    world.close()
+    return wrote
+
+
+def _calibration(robot: Any, value: str | None):
+    """``--calibration``: a built-in name (``front``, ``table``), a JSON file, or
+    None (the default of the data's dimension, chosen by plan_trajectory)."""
+    if value is None:
+        return None
+    if value in robot.CALIBRATION_NAMES:
+        return robot.named_calibration(value)
+    return robot.load_calibration(value)
 
 
 class _ToolMissing(Exception):
@@ -1129,8 +1202,10 @@ def build_parser() -> _Parser:
                    help="arm (default pa10; panda/ur5 need example-robot-data)")
     _orientation_arg(p, "whose generated orientations the tool then follows (through the "
                         "calibration's rotation)")
-    p.add_argument("--calibration", metavar="FILE",
-                   help="image-to-robot calibration JSON (default: the built-in PA-10 one)")
+    p.add_argument("--calibration", metavar="FILE|front|table",
+                   help="image-to-robot calibration: a JSON file or a built-in name; front "
+                        "(the default for images: the image stands up in front of the arm, "
+                        "y up) or table (the image as a table top; 3-D data default to it)")
     p.add_argument("-o", "--output", metavar="joints.csv",
                    help=_stdout_help("joint trajectory CSV", "summary"))
     p.add_argument("--npz", metavar="joints.npz",
@@ -1138,7 +1213,14 @@ def build_parser() -> _Parser:
                         "exists)")
     p.add_argument("--plot", metavar="PREFIX",
                    help="write PREFIX_joints.png and PREFIX_tool_path.png (replaced if they "
-                        "exist)")
+                        "exist); with --sim also PREFIX_strip.png")
+    p.add_argument("--sim", action="store_true",
+                   help="also execute it in the simulated world (MuJoCo, pip install "
+                        "'rpdhmm[sim]'): the gripper holds the trajector among the scene's "
+                        "objects; prints the verb's success measures")
+    p.add_argument("--video", metavar="out.mp4",
+                   help="with --sim: write a video of the execution (MP4, or GIF without "
+                        "ffmpeg)")
     ap.subcommands = dict(sub.choices)
     for name in ("demo", "simulate", "train", "generate", "evaluate", "execute"):
         ap.subcommands[name].epilog = _OUTPUTS

@@ -211,7 +211,7 @@ def _pose_figures(out: Path, res: ExperimentResults, exp: Experiment3D, ex: Any,
         examples={v: {k: (_num(x) if isinstance(x, float) else x) for k, x in e.items()}
                   for v, e in examples.items()},
         robot=rob)
-    return summary, _document(res, exp, summary, figs, out), figs
+    return summary, _document(res, exp, summary, figs, out), figs, {}
 
 
 # ----------------------------------------------------------------------------- the document
