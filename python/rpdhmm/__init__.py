@@ -37,7 +37,7 @@ from .data import (
     write_trajectory_csv,
 )
 from .delta import STANDARD_WINDOWS, DeltaWindows, features
-from .evaluation import generation_error, resample
+from .evaluation import generation_error, orientation_error, resample, resample_orientations
 from .frames import (
     FRAME_TYPES,
     Frame,
@@ -115,11 +115,13 @@ __all__ = [
     "mlpg",
     "mlpg_states",
     "model_to_world",
+    "orientation_error",
     "pin_start",
     "precisions_from_covariances",
     "read_pose_csv",
     "read_trajectory_csv",
     "resample",
+    "resample_orientations",
     "save_dataset",
     "save_ground_truth",
     "save_scene",

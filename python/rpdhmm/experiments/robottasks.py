@@ -89,7 +89,8 @@ import numpy as np
 
 from .._validation import fail
 from ..data import Demonstration, GroundTruth, Scene
-from ..orientation import angle_between, as_quaternions, exp_map, inverse, log_map, multiply
+from ..evaluation import orientation_error, resample_orientations
+from ..orientation import multiply
 from .external import PLACEMENTS, _easy_distractors, _min_dist
 
 __all__ = [
@@ -315,31 +316,5 @@ def load_robottask(
 # --------------------------------------------------------------------------- evaluation
 
 
-def resample_orientations(q: Any, n_frames: int) -> np.ndarray:
-    """(T, 4) unit quaternions resampled to ``n_frames`` on normalised time
-    ``t / (T - 1)``, by slerp between neighbouring samples (the orientation's
-    counterpart of :func:`rpdhmm.evaluation.resample`)."""
-    fn = "resample_orientations"
-    q = as_quaternions(q, fn, "q")
-    if q.ndim != 2 or len(q) < 1:
-        fail(fn, "q", "a (T >= 1, 4) array", f"shape {q.shape}")
-    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
-        fail(fn, "n_frames", "an integer >= 1", repr(n_frames))
-    T = len(q)
-    if T == n_frames:
-        return q.copy()
-    if T == 1:
-        return np.repeat(q, n_frames, axis=0)
-    s = np.linspace(0.0, 1.0, n_frames) * (T - 1)
-    i = np.minimum(np.floor(s).astype(int), T - 2)
-    f = (s - i)[:, None]
-    step = log_map(multiply(inverse(q[i]), q[i + 1]))  # the shorter arc, angle in [0, pi]
-    return multiply(q[i], exp_map(f * step))
-
-
-def orientation_error(demonstrated: Any, generated: Any) -> float:
-    """The mean geodesic angle (degrees) between demonstrated orientations
-    (T, 4) and generated ones (resampled to T by slerp on normalised time)."""
-    demo = as_quaternions(demonstrated, "orientation_error", "demonstrated")
-    gen = resample_orientations(generated, demo.shape[0])
-    return float(np.degrees(np.mean(angle_between(demo, gen))))
+# resample_orientations and orientation_error are the library's
+# (rpdhmm.evaluation), imported above and kept importable from here.
