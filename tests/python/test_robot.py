@@ -133,6 +133,58 @@ def test_tool_offset_adds_tcp_frame(pa10):
     )
 
 
+def test_tool_offset_may_be_a_pose_in_the_flange_frame(pa10):
+    """(x, y, z) [m] or (x, y, z, qw, qx, qy, qz): the tool's pose in the robot's
+    tool frame, so that tool pose = flange pose @ offset."""
+    half = math.sqrt(0.5)
+    offset = np.eye(4)
+    offset[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # 90° about z
+    offset[:3, 3] = [0.01, -0.02, 0.15]
+    tcp = load_robot("pa10", tool_offset=[0.01, -0.02, 0.15, half, 0.0, 0.0, half])
+    moved = load_robot("pa10", tool_offset=(0.01, -0.02, 0.15))
+    assert tcp.tool_frame == moved.tool_frame == "tcp"
+    rng = np.random.default_rng(SEED)
+    for q in rng.uniform(pa10.lower, pa10.upper, size=(5, 7)):
+        flange = pa10.tool_pose(q)
+        np.testing.assert_allclose(tcp.tool_pose(q), flange @ offset, atol=1e-12)
+        np.testing.assert_allclose(moved.tool_pose(q)[:3, :3], flange[:3, :3], atol=1e-15)
+        np.testing.assert_allclose(moved.tool_position(q), flange[:3, :3] @ [0.01, -0.02, 0.15]
+                                   + flange[:3, 3], atol=1e-12)
+    # along z only: the distance form, bit for bit
+    q = rng.uniform(pa10.lower, pa10.upper)
+    assert (load_robot("pa10", tool_offset=[0, 0, 0.2]).tool_pose(q).tobytes()
+            == load_robot("pa10", tool_offset=0.2).tool_pose(q).tobytes())
+    # zero and the identity add no frame
+    for none in (0.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]):
+        assert load_robot("pa10", tool_offset=none).tool_frame == "tool0"
+    # IK then solves for the tool: its pose reaches the target
+    target = pa10.tool_pose(pa10.rest) @ offset
+    res = solve_ik(tcp, target[:3, 3], target[:3, :3])
+    assert res.converged
+    np.testing.assert_allclose(tcp.tool_pose(res.q), target, atol=1e-6)
+
+
+def test_tool_offset_refuses_what_is_no_pose():
+    P = r"^rpdhmm\.robot\.load_robot: argument 'tool_offset': expected "
+    with pytest.raises(ValueError, match=P + r"a distance \[m\] >= 0 along the tool's z axis, "
+                       r"or the tool's pose in the robot's tool frame: \(x, y, z\) \[m\] or "
+                       r"\(x, y, z, qw, qx, qy, qz\), got shape \(4,\)$"):
+        load_robot("pa10", tool_offset=[0.0, 0.0, 0.1, 1.0])
+    with pytest.raises(ValueError, match=P + r"finite values, got nan at index \(1,\)$"):
+        load_robot("pa10", tool_offset=[0.0, np.nan, 0.1])
+    with pytest.raises(ValueError, match=P + r"a unit quaternion \(qw, qx, qy, qz\) after x, y, "
+                       r"z \(\|q\| within 1e-06 of 1\), got \|q\| = 2$"):
+        load_robot("pa10", tool_offset=[0.0, 0.0, 0.1, 2.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match=P + r"a unit quaternion .*got \|q\| = 0$"):
+        load_robot("pa10", tool_offset=[0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match=P + r"a finite number >= 0, got -0.1$"):
+        load_robot("pa10", tool_offset=-0.1)
+    with pytest.raises(TypeError, match=P + r"a number >= 0, got str"):
+        load_robot("pa10", tool_offset="0,0,0.1")
+    with pytest.raises(TypeError, match=P + r"an array of real numbers"):
+        load_robot("pa10", tool_offset=[0.0, 0.0, "x"])
+
+
 def test_kdl_fixture_matches_urdf(pa10):
     """The committed fixture of tests/kdl must be FK of the shipped URDF."""
     path = REPO / "tests" / "kdl" / "pa10_fk_fixture.csv"

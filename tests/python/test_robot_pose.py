@@ -13,6 +13,7 @@ from rpdhmm import orientation as quat
 from rpdhmm.plotting import plot_tool_path
 from rpdhmm.robot import (
     Calibration,
+    IKStatus,
     JointTrajectory,
     gripper_down,
     load_robot,
@@ -317,3 +318,57 @@ def test_solve_ik_trajectory_takes_orientations_in_the_base_frame():
     with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik_trajectory: argument "
                        r"'orientation': expected one orientation per waypoint \(20\), got 19 "):
         solve_ik_trajectory(robot, base, expected[:19])
+
+
+def _joint_path(robot, seed: int, frames: int = 40):
+    """A path every waypoint of which the arm reaches continuously: the tool poses
+    (forward kinematics) of a smooth joint motion inside the limits."""
+    rng = np.random.default_rng(seed)
+    qa = robot.random_configuration(rng, margin=0.3)
+    qb = np.clip(qa + rng.uniform(-0.8, 0.8, robot.nq), robot.lower + 0.05, robot.upper - 0.05)
+    w = 0.5 - 0.5 * np.cos(np.linspace(0.0, np.pi, frames))
+    poses = np.array([robot.tool_pose(qa + s * (qb - qa)) for s in w])
+    return poses[:, :3, 3], poses[:, :3, :3]
+
+
+def test_a_path_the_first_pass_loses_is_tracked_by_another_pass():
+    """The warm start keeps the branch of waypoint 0's solution (found from the
+    rest posture); on this pose path that branch runs into a joint limit where
+    the path's own branch does not: the further passes find it."""
+    robot = load_robot("pa10")
+    points, rotations = _joint_path(robot, 22)
+    first = solve_ik_trajectory(robot, points, rotations, path_restarts=0)
+    assert not first.all_converged  # each pose is reachable, the first pass's branch is not
+    assert IKStatus.OUT_OF_REACH not in first.status
+    traj = solve_ik_trajectory(robot, points, rotations)
+    assert traj.all_converged, traj.status
+    assert np.all(traj.q >= robot.lower) and np.all(traj.q <= robot.upper)
+    fk = np.array([robot.tool_pose(q) for q in traj.q])
+    assert np.linalg.norm(fk[:, :3, 3] - points, axis=1).max() < 1e-6
+    assert np.rad2deg(geodesic(fk[:, :3, :3], rotations)).max() < 1e-4
+    # a continuous joint path (no jump between waypoints), and every pass counted
+    assert np.abs(np.diff(traj.q, axis=0)).max() < 0.05
+    assert np.all(traj.iterations >= first.iterations)
+    # the same through plan_trajectory (identity calibration, metres)
+    plan = plan_trajectory(robot, points, Calibration(transform=np.eye(4)),
+                           orientation=quat.from_matrix(rotations))
+    assert plan.all_converged
+    # deterministic
+    again = solve_ik_trajectory(robot, points, rotations)
+    assert again.q.tobytes() == traj.q.tobytes()
+
+
+def test_a_path_that_converges_is_solved_in_one_pass():
+    robot = load_robot("pa10")
+    points, q, offset, _ = pose_path(robot, frames=30)
+    rotations = CAL.rotation() @ quat.to_matrix(q) @ offset
+    targets = CAL.to_robot(points)
+    one = solve_ik_trajectory(robot, targets, rotations, path_restarts=0)
+    assert one.all_converged
+    default = solve_ik_trajectory(robot, targets, rotations)
+    for a, b in ((one.q, default.q), (one.iterations, default.iterations),
+                 (one.position_error, default.position_error)):
+        assert a.tobytes() == b.tobytes()
+    with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.solve_ik_trajectory: argument "
+                       r"'path_restarts': expected an integer >= 0, got -1$"):
+        solve_ik_trajectory(robot, targets, rotations, path_restarts=-1)

@@ -217,12 +217,45 @@ def _make_robot(
     )
 
 
+#: what ``load_robot``'s ``tool_offset`` may be
+_TOOL_OFFSET = ("a distance [m] >= 0 along the tool's z axis, or the tool's pose in the robot's "
+                "tool frame: (x, y, z) [m] or (x, y, z, qw, qx, qy, qz)")
+
+
+def _tool_offset(value: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """``load_robot``'s ``tool_offset`` as (rotation, translation) of the tool
+    in the robot's tool frame; None for no offset (zero, or the identity)."""
+    from .. import orientation as quat
+
+    if np.ndim(value) == 0:
+        if isinstance(value, np.ndarray):
+            value = value.item()
+        length = check.nonnegative(value, _LOAD, "tool_offset")
+        if length == 0:
+            return None
+        return np.eye(3), np.array([0.0, 0.0, length])
+    arr = check.float_array(value, _LOAD, "tool_offset")
+    if arr.shape not in ((3,), (7,)):
+        check.reject(_LOAD, "tool_offset", _TOOL_OFFSET, f"shape {arr.shape}")
+    check.finite(arr, _LOAD, "tool_offset")
+    rotation = np.eye(3)
+    if arr.shape == (7,):
+        norm = float(np.linalg.norm(arr[3:]))
+        if abs(norm - 1.0) > quat.UNIT_TOLERANCE:
+            check.reject(_LOAD, "tool_offset", "a unit quaternion (qw, qx, qy, qz) after x, y, z "
+                         f"(|q| within {quat.UNIT_TOLERANCE:g} of 1)", f"|q| = {norm:.9g}")
+        rotation = quat.to_matrix(arr[3:] / norm)
+    if not arr[:3].any() and np.array_equal(rotation, np.eye(3)):
+        return None
+    return rotation, arr[:3].copy()
+
+
 def load_robot(
     name: str = "pa10",
     *,
     velocity_limits: Any = None,
     rest: Any = None,
-    tool_offset: float = 0.0,
+    tool_offset: Any = 0.0,
 ) -> Robot:
     """Load an arm for inverse kinematics.
 
@@ -234,9 +267,18 @@ def load_robot(
             joint; default the URDF's (PA-10: 180 deg/s, the Choreonoid/OpenHRP
             model's value).
         rest: rest posture for the IK null-space pull (default per robot).
-        tool_offset: distance [m] from the robot's tool frame to a tool
-            centre point along the tool z axis (e.g. a gripper's length). When
-            non-zero, a frame ``"tcp"`` is added and used as the tool frame.
+        tool_offset: where the tool is on the arm: a distance [m] from the
+            robot's tool frame to a tool centre point along the tool z axis
+            (e.g. a gripper's length), or the tool's pose in the robot's tool
+            frame (flange to tool, in the flange's axes): ``(x, y, z)`` [m] or
+            ``(x, y, z, qw, qx, qy, qz)``, a translation and a unit
+            quaternion, scalar first (:mod:`rpdhmm.orientation`). When it is
+            not zero (the identity), a frame ``"tcp"`` with that placement is
+            added and used as the tool frame: every IK target, position and
+            orientation, is then the tool's, and ``tool_pose`` is the flange's
+            pose times the offset. The robot's own tool frame is the flange
+            ``tool0`` on the PA-10 and the UR5, ``panda_hand_tcp`` on the
+            Panda.
 
     Raises:
         TypeError / ValueError: unknown name or bad arguments.
@@ -248,7 +290,7 @@ def load_robot(
     key = name.strip().lower()
     if key not in ROBOT_NAMES:
         check.reject(_LOAD, "name", f"one of {ROBOT_NAMES}", repr(name))
-    tool_offset = check.nonnegative(tool_offset, _LOAD, "tool_offset")
+    offset = _tool_offset(tool_offset)
 
     if key == "pa10":
         model = pin.buildModelFromXML(_robots.urdf_text(_robots.PA10_URDF))
@@ -262,9 +304,9 @@ def load_robot(
             locked = [model.getJointId(j) for j in ("panda_finger_joint1", "panda_finger_joint2")]
             model = pin.buildReducedModel(model, locked, pin.neutral(model))
 
-    if tool_offset > 0:
+    if offset is not None:
         base = model.frames[model.getFrameId(tool)]
-        placement = base.placement * pin.SE3(np.eye(3), np.array([0.0, 0.0, tool_offset]))
+        placement = base.placement * pin.SE3(*offset)
         model.addFrame(
             pin.Frame(
                 "tcp", base.parentJoint, model.getFrameId(tool), placement, pin.FrameType.OP_FRAME

@@ -489,7 +489,7 @@ class TrajectoryIK(_PerWaypoint):
         status: per-waypoint :class:`IKStatus`.
         position_error: (T,) tool position residual [m].
         orientation_error: (T,) tool orientation residual [rad].
-        iterations: (T,) iterations used (summed over attempts).
+        iterations: (T,) iterations used (summed over attempts and passes).
         targets: (T, 3) target tool positions [m].
         target_orientations: (T, 4) target tool orientations, unit
             quaternions (w, x, y, z) with w >= 0 in the base frame, when the
@@ -511,6 +511,11 @@ class TrajectoryIK(_PerWaypoint):
         return np.flatnonzero(~self.converged)
 
 
+#: extra passes along a path whose first pass leaves reachable waypoints
+#: unconverged (the default of :func:`solve_ik_trajectory`'s ``path_restarts``)
+_PATH_RESTARTS = 4
+
+
 def solve_ik_trajectory(
     robot: Robot,
     positions: Any,
@@ -520,6 +525,7 @@ def solve_ik_trajectory(
     options: IKOptions | None = None,
     start_restarts: int = 16,
     seed: int | None = 0,
+    path_restarts: int = _PATH_RESTARTS,
 ) -> TrajectoryIK:
     """IK for every waypoint of a tool path, warm-started along the path.
 
@@ -532,6 +538,19 @@ def solve_ik_trajectory(
     flagged in ``status``. After waypoint 0 no joint may wrap by 2 pi (a full
     turn between two frames): joints at a limit stay there and the waypoints
     that would need more are reported.
+
+    A redundant arm reaches most poses in several ways, and the warm start
+    keeps the branch of waypoint 0's solution; along a path that turns the
+    tool far (a pose path), that branch may run into a joint limit where
+    another would not. So when waypoints are left unconverged that are not
+    provably out of reach (:attr:`IKStatus.OUT_OF_REACH`), up to
+    ``path_restarts`` more passes are made: the path tracked backward from
+    its last waypoint, then forward from random in-limit configurations
+    (seeded by ``seed``); the pass with the fewest unconverged waypoints is
+    returned (the first on a tie; ``iterations`` sums every pass), unless it
+    moves a joint farther between two waypoints than the first pass does or
+    than ``options.max_step``. A path that converges at every waypoint is
+    solved in one pass; ``path_restarts=0`` keeps the first pass always.
 
     Args:
         positions: (T, 3) tool positions [m] in the base frame.
@@ -548,14 +567,73 @@ def solve_ik_trajectory(
     r_target, opt, start_restarts, q_init = _settings(
         function, robot, orientation, options, ("start_restarts", start_restarts),
         ("q_start", q_start), len(targets))
-    return _solve_path(robot, targets, r_target, q_init, opt, start_restarts, seed)
+    path_restarts = check.count(path_restarts, function, "path_restarts")
+    return _solve_path(robot, targets, r_target, q_init, opt, start_restarts, seed, function,
+                       path_restarts)
 
 
 def _solve_path(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
                 q_start: np.ndarray, opt: IKOptions, start_restarts: int,
-                seed: int | None, function: str = "robot.solve_ik_trajectory") -> TrajectoryIK:
+                seed: int | None, function: str = "robot.solve_ik_trajectory",
+                path_restarts: int = _PATH_RESTARTS) -> TrajectoryIK:
     """:func:`solve_ik_trajectory` on checked arguments (``r_target``: None,
-    one (3, 3) rotation, or (T, 3, 3), one per waypoint)."""
+    one (3, 3) rotation, or (T, 3, 3), one per waypoint).
+
+    The path is tracked forward from ``q_start``. When that leaves waypoints
+    unconverged that are not provably out of reach, the warm start has
+    usually carried the arm into a branch of its redundancy that runs into a
+    joint limit further on (every pose reachable on its own, the path not):
+    up to ``path_restarts`` further passes are made, the first tracking the
+    path backward from its last waypoint, the others forward from random
+    in-limit configurations, and the pass with the fewest unconverged
+    waypoints is kept (the first on a tie), provided that no joint steps
+    farther between two waypoints than in the first pass or than
+    ``opt.max_step``. A path that converges at every waypoint is solved once,
+    as before."""
+    per_waypoint = r_target is not None and r_target.ndim == 3
+    far = np.linalg.norm(targets - robot.base_point, axis=1) > robot.reach * (1.0 + 1e-9)
+    best = _track(robot, targets, r_target, q_start, opt, start_restarts, seed, far)
+    n_far = int(far.sum())
+    iters = best[4].copy()
+    # a further pass must not bring a larger joint step between two waypoints
+    # than the first has (or than one solver step, opt.max_step)
+    max_jump = max(_largest_step(best[0]), opt.max_step)
+    rng = None
+    for k in range(path_restarts):
+        if _unconverged(best) <= n_far:
+            break
+        if k == 0:  # backward: the last waypoint first, its solution tracked to waypoint 0
+            rev = _track(robot, targets[::-1], r_target[::-1] if per_waypoint else r_target,
+                         q_start, opt, start_restarts, seed, far[::-1])
+            cand = tuple(a[::-1] for a in rev)
+        else:
+            if rng is None:
+                rng = np.random.default_rng(None if seed is None else [seed, 1])
+            cand = _track(robot, targets, r_target, robot.random_configuration(rng), opt,
+                          start_restarts, seed, far)
+        iters += cand[4]
+        if _unconverged(cand) < _unconverged(best) and _largest_step(cand[0]) <= max_jump:
+            best = cand
+    qs, status, pos_err, rot_err, _ = best
+    quats = quat.from_matrix(r_target, function) if per_waypoint else None
+    return TrajectoryIK(qs, tuple(status), pos_err, rot_err, iters, targets, quats)
+
+
+def _unconverged(path: tuple) -> int:
+    return sum(s is not IKStatus.CONVERGED for s in path[1])
+
+
+def _largest_step(q: np.ndarray) -> float:
+    """The largest change of a joint between two waypoints [rad]."""
+    return float(np.abs(np.diff(q, axis=0)).max()) if len(q) > 1 else 0.0
+
+
+def _track(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
+           q_start: np.ndarray, opt: IKOptions, start_restarts: int, seed: int | None,
+           far: np.ndarray) -> tuple:
+    """One pass along the path, warm-started from waypoint to waypoint:
+    (q, status, position errors, orientation errors, iterations), arrays of T
+    rows (``far``: the waypoints provably out of reach)."""
     t_len = len(targets)
     per_waypoint = r_target is not None and r_target.ndim == 3
     r_first = r_target[0] if per_waypoint else r_target
@@ -564,7 +642,6 @@ def _solve_path(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
     pos_err = np.empty(t_len)
     rot_err = np.empty(t_len)
     iters = np.zeros(t_len, dtype=int)
-    far = np.linalg.norm(targets - robot.base_point, axis=1) > robot.reach * (1.0 + 1e-9)
 
     first = _solve_one(robot, targets[0], r_first, q_start, opt, start_restarts, seed)
     qs[0] = first.q
@@ -598,8 +675,7 @@ def _solve_path(robot: Robot, targets: np.ndarray, r_target: np.ndarray | None,
         prev = ev
         if st is IKStatus.CONVERGED:
             last_good = ev
-    quats = quat.from_matrix(r_target, function) if per_waypoint else None
-    return TrajectoryIK(qs, tuple(status), pos_err, rot_err, iters, targets, quats)
+    return qs, np.array(status, dtype=object), pos_err, rot_err, iters
 
 
 def check_workspace(
