@@ -10,11 +10,13 @@ Subcommands (each has ``--help``)::
                     [--anchoring origin|paper] [--pin frame|state]
                     [--start-frame on|off]
     rpdhmm recognize MODEL --scene S.json --trajectory traj.csv [--trajector ID] [--top K]
-    rpdhmm evaluate MODEL DATASET [--json FILE] D per verb and verb recognition
+    rpdhmm evaluate MODEL DATASET [--json FILE] D (and a pose verb's orientation
+                                                error) per verb, recognition
     rpdhmm inspect MODEL                        what a model file holds
     rpdhmm execute MODEL --scene ... --verb ... --trajector ... [--reference ...]
-                   [--robot pa10|panda|ur5] [--calibration FILE] [-o joints.csv]
-                   [--npz joints.npz] [--plot PREFIX]
+                   [--robot pa10|panda|ur5] [--orientation qw,qx,qy,qz]
+                   [--tool-offset x,y,z[,qw,qx,qy,qz]] [--calibration FILE]
+                   [-o joints.csv] [--npz joints.npz] [--plot PREFIX]
 
 Long work shows a progress bar on stderr when stderr is a terminal (not
 with ``--quiet``). Bad input (a missing or malformed file, an unknown verb or
@@ -147,18 +149,50 @@ def _state_counts(text: str) -> list[int]:
     return values
 
 
+def _numbers(text: str) -> list[float]:
+    """Comma-separated finite decimal numbers in the digits 0-9 (``float``
+    also reads other scripts' digits, underscores, 'nan' and 'inf'); an empty
+    list for anything else."""
+    from .data.files import _NUMBER_RE
+
+    parts = [v.strip(" \t") for v in text.split(",")]
+    if not all(_NUMBER_RE.match(v) for v in parts):
+        return []
+    values = [float(v) for v in parts]
+    return values if all(math.isfinite(v) for v in values) else []
+
+
 def _quaternion(text: str) -> list[float]:
     """``generate --orientation qw,qx,qy,qz``: four finite numbers (the library
     checks that they make a unit quaternion)."""
-    parts = text.split(",")
-    try:
-        values = [float(v) for v in parts]
-    except ValueError:
-        values = []
-    if len(values) != 4 or not all(math.isfinite(v) for v in values):
+    values = _numbers(text)
+    if len(values) != 4:
         raise argparse.ArgumentTypeError(
             f"expected a unit quaternion qw,qx,qy,qz (four numbers, scalar first), got "
-            f"{_shown(text)}")
+            f"{_shown(text)}{_digits_note(text)}")
+    return values
+
+
+def _tool_offset(text: str) -> list[float]:
+    """``execute --tool-offset x,y,z[,qw,qx,qy,qz]``: the tool's pose in the
+    arm's tool frame, three or seven finite numbers, the last four a unit
+    quaternion (what :func:`rpdhmm.robot.load_robot` takes as ``tool_offset``;
+    checked here so that the message names the option)."""
+    from .orientation import UNIT_TOLERANCE
+
+    values = _numbers(text)
+    if len(values) not in (3, 7):
+        raise argparse.ArgumentTypeError(
+            "expected the tool's offset from the arm's tool frame, x,y,z in metres, optionally "
+            f"followed by a unit quaternion qw,qx,qy,qz (three or seven numbers), got "
+            f"{_shown(text)}{_digits_note(text)}")
+    if len(values) == 7:
+        norm = math.sqrt(sum(v * v for v in values[3:]))
+        if abs(norm - 1.0) > UNIT_TOLERANCE:
+            raise argparse.ArgumentTypeError(
+                f"expected a unit quaternion qw,qx,qy,qz after x,y,z (|q| within "
+                f"{UNIT_TOLERANCE:g} of 1: write enough digits, e.g. 0.70710678), got "
+                f"|q| = {norm:.9g} in {_shown(text)}")
     return values
 
 
@@ -680,44 +714,63 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         for i, d in enumerate(known):
             bar.update(i, len(known), d.id or "")
             try:
-                source, D, best = _evaluate_one(model, d, truth)
+                source, D, theta, best = _evaluate_one(model, d, truth)
             except (ValueError, TypeError) as err:  # say which demonstration it was
                 raise ValueError(f"{args.dataset}: demonstration {d.id!r}: "
                                  f"{_message(err)}") from err
-            p = per.setdefault(d.verb, {"D": [], "right": 0, "n": 0, "sources": set()})
+            p = per.setdefault(d.verb, {"D": [], "theta": [], "right": 0, "n": 0,
+                                        "sources": set()})
             p["D"].append(D)
+            if theta is not None:
+                p["theta"].append(theta)
             p["n"] += 1
             p["right"] += best.verb == d.verb
             p["sources"].add(source)
         bar.update(len(known), len(known), "done")
     finally:
         bar.close()
+    # pose verbs add the orientation error (SPEC §9) beside D; without one
+    # the output is what it was
+    theta = {v: float(np.mean(p["theta"])) for v, p in per.items() if p["theta"]}
     rows = []
     for v, p in per.items():
-        rows.append([v, model[v].type, p["n"], _f(float(np.mean(p["D"]))),
-                     f"{p['right']}/{p['n']}", " + ".join(sorted(p["sources"]))])
+        row = [v, model[v].type, p["n"], _f(float(np.mean(p["D"])))]
+        if theta:
+            row.append(_f(theta[v]) if v in theta else "-")
+        rows.append([*row, f"{p['right']}/{p['n']}", " + ".join(sorted(p["sources"]))])
     n = sum(p["n"] for p in per.values())
     right = sum(p["right"] for p in per.values())
-    print(_table(["verb", "type", "demos", "D [px]", "recognised", "references from"], rows),
-          file=report)
+    header = ["verb", "type", "demos", "D [px]", *(["orientation [deg]"] if theta else []),
+              "recognised", "references from"]
+    print(_table(header, rows), file=report)
     mean_D = float(np.mean([np.mean(p["D"]) for p in per.values()]))
+    mean_theta = float(np.mean(list(theta.values()))) if theta else None
     print(f"rpdhmm evaluate: {n} demonstrations, mean D over verbs {_f(mean_D)} px, "
-          f"verb recognition {right}/{n} ({100.0 * right / n:.1f} %)"
+          + (f"mean orientation error over pose verbs {_f(mean_theta)} deg, " if theta else "")
+          + f"verb recognition {right}/{n} ({100.0 * right / n:.1f} %)"
           + (f"; {skipped} demonstrations of other verbs skipped" if skipped else ""),
           file=report)
     if args.json:
         doc = {"D": {v: float(np.mean(p["D"])) for v, p in per.items()},
-               "D_per_demonstration": {v: [float(x) for x in p["D"]] for v, p in per.items()},
-               "recognition_accuracy": right / n, "recognised": right, "demonstrations": n,
-               "skipped": skipped, "references": {v: sorted(p["sources"])
-                                                  for v, p in per.items()}}
+               "D_per_demonstration": {v: [float(x) for x in p["D"]] for v, p in per.items()}}
+        if theta:
+            doc.update({"orientation_error": theta,
+                        "orientation_error_per_demonstration": {
+                            v: [float(x) for x in p["theta"]] for v, p in per.items()
+                            if p["theta"]},
+                        "mean_orientation_error": mean_theta})
+        doc.update({"recognition_accuracy": right / n, "recognised": right, "demonstrations": n,
+                    "skipped": skipped, "references": {v: sorted(p["sources"])
+                                                       for v, p in per.items()}})
         _write_text_output(args.json, json.dumps(doc, indent=2) + "\n")
     return 0
 
 
 def _evaluate_one(model, d, truth):
-    """(where the reference came from, D, best recognition) for one demonstration."""
-    from .evaluation import generation_error
+    """(where the reference came from, D, the orientation error in degrees of
+    a pose verb (None for a position verb), best recognition) for one
+    demonstration."""
+    from .evaluation import generation_error, orientation_error
     from .frames import resolve_reference
 
     gt = truth.get(d.id) if d.id is not None else None
@@ -738,8 +791,9 @@ def _evaluate_one(model, d, truth):
     g = model.generate(d.scene, d.verb, d.trajector, ref,
                        orientation=None if q is None else q[0])
     D = generation_error(d.trajectory, g.trajectory)
+    theta = None if q is None else orientation_error(q, g.orientation)
     best = model.recognize(d.scene, d.trajectory, d.trajector, orientation=q)[0]
-    return source, D, best
+    return source, D, theta, best
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
@@ -807,7 +861,8 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     g = _generate(args, model, scene)
     try:
-        arm = robot.load_robot(args.robot)
+        arm = robot.load_robot(args.robot) if args.tool_offset is None \
+            else robot.load_robot(args.robot, tool_offset=args.tool_offset)
     except ImportError as err:
         raise _ToolMissing(str(err)) from None
     cal = robot.load_calibration(args.calibration) if args.calibration \
@@ -824,8 +879,12 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         bar.close()
     conv = jt.converged
     counts = {s.value: sum(1 for x in jt.status if x is s) for s in robot.IKStatus}
+    offset = "" if args.tool_offset is None else (
+        f", tool offset ({', '.join(f'{v:g}' for v in args.tool_offset[:3])}) m"
+        + (f" turned by ({', '.join(f'{v:g}' for v in args.tool_offset[3:])})"
+           if len(args.tool_offset) == 7 else ""))
     print(f"rpdhmm execute: {args.verb} of {args.trajector} relative to {g.reference or '-'} "
-          f"on the {jt.robot_name} ({len(jt.joint_names)} joints)", file=out)
+          f"on the {jt.robot_name} ({len(jt.joint_names)} joints){offset}", file=out)
     print(f"  waypoints: {len(jt.status)}; " + ", ".join(f"{k}: {n}" for k, n in counts.items()
                                                           if n), file=out)
     if not conv.all():
@@ -857,9 +916,28 @@ def _cmd_execute(args: argparse.Namespace) -> int:
     if wrote:
         print(f"  wrote {', '.join(wrote)}", file=out)
     if not conv.all():
-        print(f"rpdhmm execute: warning: IK did not converge at {int((~conv).sum())} of "
-              f"{len(conv)} waypoints", file=sys.stderr)
+        print(f"rpdhmm execute: warning: {_unconverged_advice(jt, robot.IKStatus)}",
+              file=sys.stderr)
     return 0
+
+
+def _unconverged_advice(jt, status) -> str:
+    """The warning for a joint trajectory with unconverged waypoints: how many,
+    why that usually is, and what to try."""
+    conv = jt.converged
+    far = sum(1 for s in jt.status if s is status.OUT_OF_REACH)
+    text = (f"IK did not converge at {int((~conv).sum())} of {len(conv)} waypoints"
+            + (f" ({far} beyond the arm's reach)" if far else "") + f": the {jt.robot_name} ")
+    if jt.target_orientations is not None:
+        text += ("cannot take those tool poses (positions too near its base or too far for its "
+                 "joint limits, or orientations its wrist cannot take there); try --tool-offset "
+                 "to say how the tool holds the object (without it the tool frame is the "
+                 "object's, so an upright object points the tool's z axis up), ")
+    else:
+        text += ("cannot reach those positions with the tool pointing down; try --tool-offset "
+                 "(a longer tool reaches farther and lower), ")
+    return text + ("a --calibration that puts the scene nearer the middle of the arm's "
+                   "workspace, or another --robot")
 
 
 class _ToolMissing(Exception):
@@ -1057,7 +1135,13 @@ def build_parser() -> _Parser:
                 description="Generation error D (eq. 16) per verb against DATASET's "
                 "demonstrations, generating with their ground-truth references when "
                 "the dataset has ground_truth.json (else the best-scoring reference), "
-                "and verb recognition accuracy with the scene given.")
+                "and verb recognition accuracy with the scene given. A pose verb (learned "
+                "with orientations) also gets its orientation error: the mean geodesic "
+                "angle 2 acos |<q, q^>| in degrees between the demonstration's "
+                "orientations and the generated ones resampled to its frames (as D "
+                "resamples positions), per verb and as the mean over pose verbs, in the "
+                "table and in --json (orientation_error, "
+                "orientation_error_per_demonstration, mean_orientation_error).")
     _model_arg(p)
     p.add_argument("dataset", metavar="DATASET", help="dataset directory")
     p.add_argument("--json", metavar="FILE",
@@ -1077,6 +1161,15 @@ def build_parser() -> _Parser:
                    help="arm (default pa10; panda/ur5 need example-robot-data)")
     _orientation_arg(p, "whose generated orientations the tool then follows (through the "
                         "calibration's rotation)")
+    p.add_argument("--tool-offset", type=_tool_offset, metavar="x,y,z[,qw,qx,qy,qz]",
+                   help="where the tool (the held object) is on the arm: its pose in the arm's "
+                        "tool frame (flange to tool, in the flange's axes), x, y, z in metres "
+                        "and optionally a unit quaternion, scalar first (default: none, the "
+                        "arm's own tool frame: tool0, the flange, on the pa10 and the ur5, "
+                        "panda_hand_tcp on the panda). The generated positions, and a pose "
+                        "verb's orientations, are then the tool's, and a position verb points "
+                        "the tool's z axis down. A value that starts with '-' is written "
+                        "--tool-offset=-0.05,0,0.1")
     p.add_argument("--calibration", metavar="FILE",
                    help="image-to-robot calibration JSON (default: the built-in PA-10 one)")
     p.add_argument("-o", "--output", metavar="joints.csv",

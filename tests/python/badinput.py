@@ -246,7 +246,20 @@ def _api_entries():
         ("generation_error", lambda c: {"demonstrated": c.traj, "generated": c.traj[::-1] + 1},
          lambda c, a: rpdhmm.generation_error(a["demonstrated"], a["generated"])),
         ("resample", lambda c: {"x": c.traj}, lambda c, a: rpdhmm.resample(a["x"], 17)),
+        ("orientation_error", lambda c: {"demonstrated": _QUATS[0], "generated": _QUATS[1]},
+         lambda c, a: rpdhmm.orientation_error(a["demonstrated"], a["generated"])),
+        ("resample_orientations", lambda c: {"q": _QUATS[1]},
+         lambda c, a: rpdhmm.resample_orientations(a["q"], 17)),
     ]
+
+
+def _unit_quaternions(n: int, seed: int) -> np.ndarray:
+    q = np.random.default_rng(seed).normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+#: orientations (unit quaternions, scalar first) of 12 and 9 frames
+_QUATS = (_unit_quaternions(12, 1), _unit_quaternions(9, 2))
 
 
 def _with(args: dict, name: str, value) -> dict:
@@ -437,6 +450,20 @@ def _register_edges() -> None:
           lambda c: rpdhmm.generation_error(c.traj[:1], c.traj), lambda v: np.isfinite(v))
     works(E, "resample/one-frame", lambda c: rpdhmm.resample(c.traj[:1], 5),
           lambda v: v.shape == (5, 2))
+    works(E, "orientation_error/one-frame-each",
+          lambda c: rpdhmm.orientation_error(_QUATS[0][:1], _QUATS[1][:1]),
+          lambda v: 0.0 <= v <= 180.0)
+    works(E, "orientation_error/one-generated-frame",
+          lambda c: rpdhmm.orientation_error(_QUATS[0], _QUATS[1][:1]),
+          lambda v: 0.0 <= v <= 180.0)
+    works(E, "orientation_error/q-against-minus-q",
+          lambda c: rpdhmm.orientation_error(_QUATS[0], -_QUATS[0]), lambda v: v == 0.0)
+    raises(E, "orientation_error/not-unit", lambda c: rpdhmm.orientation_error(
+        _QUATS[0], 1.01 * _QUATS[1]), ValueError, ("'generated'", "unit quaternions", "|q| ="))
+    raises(E, "orientation_error/zero-quaternion", lambda c: rpdhmm.orientation_error(
+        np.zeros((3, 4)), _QUATS[1]), ValueError, ("'demonstrated'", "unit quaternions"))
+    works(E, "resample_orientations/one-frame",
+          lambda c: rpdhmm.resample_orientations(_QUATS[1][:1], 5), lambda v: v.shape == (5, 4))
     works(E, "Demonstration/one-frame",
           lambda c: rpdhmm.Demonstration("raise", "cup", c.traj[:1],
                                          rpdhmm.Scene({"box": [1.0, 2.0]}), id="x").T,
@@ -1870,6 +1897,24 @@ def _register_cli() -> None:
       ("argument --anchoring", "'left'"))
     F("generate/unknown-pin", [*GEN, "--pin", "none"], ("argument --pin", "'none'"))
     F("execute/unknown-robot", [*EXE, "--robot", "r2d2"], ("argument --robot", "'r2d2'"))
+    # --tool-offset x,y,z[,qw,qx,qy,qz]: three or seven finite numbers, a unit quaternion
+    COUNT = ("argument --tool-offset", "x,y,z in metres", "three or seven numbers")
+    for label, v in (("two-numbers", "0,0.1"), ("four-numbers", "0,0,0.1,1"),
+                     ("six-numbers", "0,0,0.1,1,0,0"), ("eight-numbers", "0,0,0.1,1,0,0,0,0"),
+                     ("nan", "0,nan,0.1"), ("inf", "0,0,inf"), ("-inf", "0,0,0.1,-inf,0,0,0"),
+                     ("text", "0,0,ten"), ("empty", ""), ("empty-item", "0,,0.1"),
+                     ("underscore", "0,0,1_0"), ("semicolons", "0;0;0.1"),
+                     ("1e400", "0,0,1e400")):
+        F(f"execute/tool-offset-{label}", [*EXE, "--tool-offset", v], COUNT)
+    UNIT = ("argument --tool-offset", "unit quaternion qw,qx,qy,qz after x,y,z", "within 1e-06")
+    for label, v, norm in (("quaternion-norm-2", "0,0,0.1,2,0,0,0", "|q| = 2 "),
+                           ("quaternion-zero", "0,0,0.1,0,0,0,0", "|q| = 0 "),
+                           ("quaternion-four-digits", "0,0,0.1,0.7071,0,0.7071,0",
+                            "|q| = 0.99999041"),
+                           ("quaternion-nearly-unit", "0,0,0,1.00001,0,0,0", "|q| = 1.00001")):
+        F(f"execute/tool-offset-{label}", [*EXE, "--tool-offset", v], (*UNIT, norm))
+    F("execute/tool-offset-without-value", [*EXE, "--tool-offset"],
+      ("--tool-offset", "expected one argument"))
 
     # verbs and objects
     F("generate/unknown-verb", _opt(GEN, "--verb", "fly"), ("'fly'", "verb"))
@@ -2754,6 +2799,12 @@ def _register_unicode_digits() -> None:
         ("generate/samples-full-width", [*GEN, "--samples", "\uff12"], "--samples"),
         ("generate/seed-thai", [*GEN, "--seed", "\u0e51"], "--seed"),
         ("recognize/top-arabic-indic", [*REC, "--top", "\u0663"], "--top"),
+        ("generate/orientation-arabic-indic", [*GEN, "--orientation", "\u0661,0,0,0"],
+         "--orientation"),
+        ("execute/tool-offset-arabic-indic", ["execute", *GEN[1:], "--tool-offset",
+                                              "0,0,\u0661"], "--tool-offset"),
+        ("execute/tool-offset-full-width", ["execute", *GEN[1:], "--tool-offset",
+                                            "0,0,0.1,\uff11,0,0,0"], "--tool-offset"),
     )
     for name, argv, option in cases:
         _category_cli(U, f"cli/{name}", argv, (option, "0-9"))
@@ -3008,6 +3059,9 @@ def _register_resource_bounds() -> None:
            ValueError, "'n_frames'")
     works(R, "resample-to-a-million-frames", lambda c: rpdhmm.resample(c.traj, 10**6).shape,
           lambda v: v == (10**6, 2))
+    raises(R, "resample_orientations-to-10^12-frames",
+           lambda c: rpdhmm.resample_orientations(_QUATS[1], 10**12), ValueError,
+           ("resample_orientations", "'n_frames'", "MAX_ARRAY_ELEMENTS", "m = 4"))
     # generation: the length and the sampled positions are bounded
     G = "MAX_GENERATED_FRAMES"
     raises(R, "generate-durations-beyond-the-frame-limit",

@@ -306,6 +306,12 @@ def test_evaluate_matches_the_experiment(work, model_path, data, api, capsys):
     assert doc["recognition_accuracy"] == pytest.approx(api.recognition_accuracy)
     assert doc["references"] == {v: ["ground truth"] for v in VERBS}
     assert f"verb recognition {doc['recognised']}/{doc['demonstrations']}" in out
+    # position verbs: no orientation error, the table and the file as they were
+    assert list(doc) == ["D", "D_per_demonstration", "recognition_accuracy", "recognised",
+                         "demonstrations", "skipped", "references"]
+    assert out.splitlines()[0].split() == ["verb", "type", "demos", "D", "[px]", "recognised",
+                                           "references", "from"]
+    assert "orientation" not in out
 
 
 def test_evaluate_without_ground_truth_uses_the_best_reference(work, model_path, data,
@@ -342,6 +348,83 @@ def test_execute_plans_the_joint_trajectory(work, model_path, request_place_on, 
     assert f"waypoints: {len(jt.status)}; converged: {int(jt.converged.sum())}" in out
     for name in ("joints", "tool_path"):
         assert Path(f"{prefix}_{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.skipif(not _has_pinocchio(), reason="needs Pinocchio")
+def test_execute_tool_offset_moves_the_tool_point_onto_the_path(work, model_path,
+                                                                request_place_on, capsys):
+    """A position verb with --tool-offset: the tool point (the flange's pose
+    times the offset) follows the generated path, pointing down; the flange
+    is the offset away."""
+    from rpdhmm import robot
+
+    r = request_place_on
+    base = ["execute", model_path, "--scene", r["scene"], "--verb", "place-on", "--trajector",
+            r["trajector"], "--reference", r["reference"], "-q"]
+    code, plain, err = run([*base, "--npz", work / "plain.npz"], capsys)
+    assert code == 0, err
+    code, out, err = run([*base, "--tool-offset", "0.02,0,0.12", "--npz", work / "tcp.npz"],
+                         capsys)
+    assert code == 0, err
+    assert "on the pa10 (7 joints), tool offset (0.02, 0, 0.12) m\n" in out
+    # without the option the summary is what it was
+    assert "tool offset" not in plain
+    assert plain.splitlines()[0] == out.splitlines()[0].split(", tool offset")[0]
+    jt = robot.load_trajectory_npz(work / "tcp.npz")
+    assert jt.all_converged
+    flange = robot.load_robot("pa10")
+    poses = np.array([flange.tool_pose(q) for q in jt.q])
+    tool = poses[:, :3, 3] + poses[:, :3, :3] @ np.array([0.02, 0.0, 0.12])
+    assert np.linalg.norm(tool - jt.targets, axis=1).max() < 1e-6
+    np.testing.assert_allclose(jt.targets, robot.load_trajectory_npz(work / "plain.npz").targets)
+    # the tool points down, so the flange is 0.12 m above the path; the tool is
+    # 0.02 m along its x axis, which points toward the robot, so the flange is
+    # 0.02 m farther out
+    np.testing.assert_allclose(poses[:, :3, 3] - jt.targets,
+                               np.tile([0.02, 0.0, 0.12], (len(jt.q), 1)), atol=1e-6)
+
+
+def test_execute_tool_offset_is_parsed_as_the_library_takes_it():
+    from rpdhmm import cli
+
+    base = ["execute", "m.json", "--scene", "s.json", "--verb", "v", "--trajector", "a"]
+    parser = cli.build_parser()
+    assert parser.parse_args(base).tool_offset is None
+    # a value that starts with a minus sign is given with '='
+    assert parser.parse_args([*base, "--tool-offset=-0.05,0,0.1"]).tool_offset == [-0.05, 0, 0.1]
+    assert parser.parse_args([*base, "--tool-offset", " 0, 0 ,1e-1,1,0,0,0"]).tool_offset == \
+        [0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0]
+    half = "0.7071067811865476"
+    assert parser.parse_args([*base, "--tool-offset", f"0,0,0,{half},0,0,{half}"]).tool_offset \
+        == [0.0, 0.0, 0.0, float(half), 0.0, 0.0, float(half)]
+
+
+def test_execute_says_what_to_try_when_ik_does_not_converge():
+    """The warning for unconverged waypoints names what to change."""
+    from types import SimpleNamespace
+
+    from rpdhmm import cli
+
+    class Status:
+        CONVERGED, STALLED, OUT_OF_REACH = "converged", "stalled", "out_of_reach"
+
+    status = [Status.CONVERGED] * 3 + [Status.STALLED, Status.OUT_OF_REACH]
+    jt = SimpleNamespace(converged=np.array([s == Status.CONVERGED for s in status]),
+                         status=status, robot_name="ur5", target_orientations=None)
+    text = cli._unconverged_advice(jt, Status)
+    assert text.startswith("IK did not converge at 2 of 5 waypoints (1 beyond the arm's reach): "
+                           "the ur5 cannot reach those positions with the tool pointing down; "
+                           "try --tool-offset")
+    assert text.endswith("a --calibration that puts the scene nearer the middle of the arm's "
+                         "workspace, or another --robot")
+    pose = SimpleNamespace(**{**vars(jt), "target_orientations": np.zeros((5, 4)),
+                              "status": status[:4],
+                              "converged": jt.converged[:4]})
+    text = cli._unconverged_advice(pose, Status)
+    assert text.startswith("IK did not converge at 1 of 4 waypoints: the ur5 cannot take those "
+                           "tool poses")
+    assert "try --tool-offset to say how the tool holds the object (without it the tool frame "\
+           "is the object's, so an upright object points the tool's z axis up)" in text
 
 
 def test_execute_without_pinocchio_is_one_line(model_path, request_place_on, capsys,

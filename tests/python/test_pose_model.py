@@ -390,3 +390,125 @@ def test_cli_execute_follows_the_generated_orientation(learned, tmp_path, capsys
                          "--trajector", "cup", "--reference", "bowl", "--robot", "panda",
                          "--calibration", cal, "-o", out], capsys)
     assert code == 2 and "give the trajector's current one as --orientation" in err
+
+
+def _execute_inputs(learned, tmp_path, seed):
+    """A pose model, a scene and a start orientation drawn with ``seed``, and the
+    calibration of the test above (its rotation C): the paths and C."""
+    import json
+
+    from rpdhmm.data import save_scene
+
+    _, vm, _ = learned
+    model_path, scene_path = tmp_path / "m.json", tmp_path / "s.json"
+    rpdhmm.Model([vm]).save(model_path)
+    scene = _scene(np.random.default_rng(seed))
+    save_scene(scene_path, scene)
+    q0 = _start_orientation(np.random.default_rng(seed + 1))
+    C = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    cal = tmp_path / "cal.json"
+    cal.write_text(json.dumps({"format": "rpdhmm.calibration", "version": 1, "kind": "transform",
+                               "matrix": [[*C[0], 0.5], [*C[1], 0.0], [*C[2], 0.15],
+                                          [0, 0, 0, 1]], "image_size_px": [320, 240]}))
+    argv = ["execute", model_path, "--scene", scene_path, "--verb", "pour", "--trajector", "cup",
+            "--reference", "bowl", "--orientation", ",".join(repr(float(v)) for v in q0),
+            "--calibration", cal, "--quiet"]
+    return argv, scene, q0, C
+
+
+@pytest.mark.parametrize("arm", ["pa10", "panda"])
+def test_cli_execute_tool_offset_puts_the_tool_on_the_generated_pose(arm, learned, tmp_path,
+                                                                     capsys):
+    """With --tool-offset the tool, the flange's pose times the offset (flange to
+    tool, in the flange's axes), follows the generated poses."""
+    pytest.importorskip("pinocchio")
+    if arm == "panda":
+        import importlib.metadata
+
+        try:
+            importlib.metadata.distribution("example-robot-data")
+        except importlib.metadata.PackageNotFoundError:
+            pytest.skip("example-robot-data not installed")
+    from rpdhmm import robot
+
+    _, vm, _ = learned
+    argv, scene, q0, C = _execute_inputs(learned, tmp_path, 43)
+    # the tool 0.1 m along the flange's z axis, turned -90° about its y axis: an
+    # upright object then has the flange's z axis horizontal (a side grasp)
+    offset = [0.0, 0.0, 0.1, math.sqrt(0.5), 0.0, -math.sqrt(0.5), 0.0]
+    out = tmp_path / "q.npz"
+    code, text, err = _cli([*argv, "--robot", arm, "--tool-offset", ",".join(map(str, offset)),
+                            "--npz", out], capsys)
+    assert code == 0, err
+    assert "tool offset (0, 0, 0.1) m turned by (0.707107, 0, -0.707107, 0)" in text, text
+    jt = robot.load_trajectory_npz(out)
+    g = vm.generate(scene, "cup", "bowl", orientation=q0)
+    cal = robot.load_calibration(tmp_path / "cal.json")
+    want_p = cal.to_robot(g.trajectory)
+    want_r = C @ ori.to_matrix(g.orientation)
+    conv = jt.converged
+    assert conv.sum() > 0.9 * len(conv), jt.status
+    # the flange's pose (forward kinematics of the arm without the offset) times
+    # the offset
+    flange = robot.load_robot(arm)
+    T_off = np.eye(4)
+    T_off[:3, :3] = ori.to_matrix(np.array(offset[3:]))
+    T_off[:3, 3] = offset[:3]
+    tool = np.array([flange.tool_pose(q) @ T_off for q in jt.q])
+    pos_err = np.linalg.norm(tool[:, :3, 3] - want_p, axis=1)
+    rot_err = np.degrees(ori.angle_between(ori.from_matrix(tool[:, :3, :3]),
+                                           ori.from_matrix(want_r)))
+    assert pos_err[conv].max() < 1e-6 and rot_err[conv].max() < 1e-4
+    # the flange itself is 0.1 m off the path: the offset was applied
+    flange_err = np.linalg.norm(tool[:, :3, 3] - np.array([flange.tool_pose(q)[:3, 3]
+                                                          for q in jt.q]), axis=1)
+    np.testing.assert_allclose(flange_err, 0.1, atol=1e-12)
+
+
+def test_cli_evaluate_reports_the_orientation_error_of_a_pose_verb(learned, tmp_path, capsys):
+    import json
+
+    from rpdhmm.evaluation import generation_error, orientation_error
+
+    _, vm, _ = learned
+    model_path, ds = tmp_path / "m.json", tmp_path / "ds"
+    rpdhmm.Model([vm]).save(model_path)
+    rng = np.random.default_rng(77)
+    tests = [pour(rng, f"t{i}") for i in range(3)]
+    rpdhmm.save_dataset(ds, tests, ground_truth={d.id: rpdhmm.GroundTruth("C2", "bowl")
+                                                 for d in tests})
+    code, text, err = _cli(["evaluate", model_path, ds, "--json", tmp_path / "e.json", "-q"],
+                           capsys)
+    assert code == 0, err
+    doc = json.loads((tmp_path / "e.json").read_text(encoding="utf-8"))
+    want, want_D = [], []
+    for d in rpdhmm.load_dataset(ds):  # what evaluate read
+        g = vm.generate(d.scene, "cup", "bowl", orientation=d.orientation[0])
+        want.append(orientation_error(d.orientation, g.orientation))
+        want_D.append(generation_error(d.trajectory, g.trajectory))
+    assert doc["D_per_demonstration"] == {"pour": pytest.approx(want_D, rel=1e-12)}
+    assert doc["orientation_error_per_demonstration"] == {"pour": pytest.approx(want, rel=1e-12)}
+    assert doc["orientation_error"] == {"pour": pytest.approx(np.mean(want), rel=1e-15)}
+    assert doc["mean_orientation_error"] == pytest.approx(np.mean(want), rel=1e-15)
+    assert 0.0 < np.mean(want) < 10.0  # the verb is learned: a few degrees off
+    lines = text.splitlines()
+    assert lines[0].split()[:6] == ["verb", "type", "demos", "D", "[px]", "orientation"]
+    assert lines[2].split()[4] == f"{np.mean(want):.2f}"
+    assert f"mean orientation error over pose verbs {np.mean(want):.2f} deg" in lines[-1]
+
+
+def test_cli_execute_says_what_to_try_for_poses_the_arm_cannot_take(learned, tmp_path, capsys):
+    """This placement's pour ends 0.1-0.2 m in front of the PA-10's base, where
+    its elbow limit keeps the wrist out: IK cannot converge there, and the
+    warning says what to try."""
+    pytest.importorskip("pinocchio")
+    argv, *_ = _execute_inputs(learned, tmp_path, 50)
+    code, text, err = _cli([*argv, "--robot", "pa10"], capsys)
+    assert code == 0, err
+    assert "not converged at waypoints" in text
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        "rpdhmm execute: warning: IK did not converge at "), err
+    for advice in ("cannot take those tool poses", "try --tool-offset", "--calibration",
+                   "another --robot"):
+        assert advice in lines[0], err
