@@ -23,7 +23,7 @@ Table II is compared with the demonstrator's natural frames
 what it finds. D is eq. 16 in 3-D (mm); the orientation error is the mean
 geodesic angle ``2 acos |<q, q̂>|`` (degrees, SPEC §9) between the held-out
 demonstration's orientations and the generated ones resampled to its frames
-(:func:`rpdhmm.experiments.robottasks.orientation_error`).
+(:func:`rpdhmm.evaluation.orientation_error`).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from .._core import __version__
-from ..evaluation import generation_error
+from ..evaluation import generation_error, orientation_error
 from ..frames import FRAME_TYPES
 from ..learner import LearnerConfig
 from ..orientation import angle_between
@@ -77,7 +77,6 @@ from .report import (
     fmt,
     results_dict,
 )
-from .robottasks import orientation_error
 
 __all__ = ["ROBOT_VERB", "TOOL_IN_OBJECT", "run_demo3d", "table_to_robot"]
 
