@@ -381,8 +381,13 @@ def test_table_ii_and_references_learned_from_ta9(experiments):
     right, total = res.reference_counts
     assert total == 9 * len(LANDMARK_VERBS3D) and right >= 0.95 * total
     assert all(math.isfinite(v) and 0 < v < 60.0 for v in res.D.values()), res.D
+    # learned with the orientations: every verb has its orientation error
+    assert set(res.theta) == set(VERBS3D)
+    assert all(0 < t < 15.0 for t in res.theta.values()), res.theta
     text = format_results3d(res)
     assert "Table II: 7/7 of the seven verbs." in text and "| pour | C2 | C2 |" in text
+    assert "(positions and orientations, mm)" in text and "θ on RA-5, deg" in text
+    assert f"| {res.theta['pour']:.2f} | start |" in text
 
 
 def test_saved_and_loaded_with_orientations_and_truth(experiments, tmp_path):

@@ -22,7 +22,8 @@ def _demonstrator3d(args: argparse.Namespace) -> int:
     from .demonstrator3d import format_results3d, run_demonstrator3d
 
     print(format_results3d(run_demonstrator3d(args.seed, args.L,
-                                              executor="serial" if args.serial else None)))
+                                              executor="serial" if args.serial else None,
+                                              positions=args.positions)))
     return 0
 
 
@@ -91,13 +92,16 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     paper.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
     paper.add_argument("--serial", action="store_true", help="run the jobs in this process")
     d3 = sub.add_parser(
-        "demonstrator3d", help="Table II, the references and D of the 3-D demonstrator",
-        description="Learn TA-L of the 3-D demonstrator (positions, mm) and print Table II, "
-                    "the references of the C1/C2 demonstrations and D on RA-5.")
+        "demonstrator3d", help="Table II, the references, D and θ of the 3-D demonstrator",
+        description="Learn TA-L of the 3-D demonstrator (positions in mm and orientations) "
+                    "and print Table II, the references of the C1/C2 demonstrations, and D "
+                    "and the orientation error θ on RA-5.")
     d3.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
     d3.add_argument("--L", type=int_argument, default=9, choices=range(2, 10), metavar="L",
                     help="training demonstrations per verb, 2-9 (default 9)")
     d3.add_argument("--serial", action="store_true", help="run the jobs in this process")
+    d3.add_argument("--positions", action="store_true",
+                    help="learn from the positions alone (position verbs)")
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "

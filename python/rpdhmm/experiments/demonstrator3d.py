@@ -101,8 +101,10 @@ object.
 Determinism: every result is a function of the seed; randomness comes from
 ``numpy.random.Generator`` objects only.
 
-``python -m rpdhmm.experiments demonstrator3d`` learns TA-9 (positions) and
-prints Table II, the references found and D on RA-5 (:func:`run_demonstrator3d`).
+``python -m rpdhmm.experiments demonstrator3d`` learns TA-9 with its
+orientations and prints Table II, the references found, and D and the
+orientation error on RA-5 (:func:`run_demonstrator3d`; ``--positions``: from
+the positions alone). ``rpdhmm demo --3d`` writes the whole report.
 """
 
 from __future__ import annotations
@@ -651,6 +653,9 @@ class Results3D:
     #: (right, total) references of the training demonstrations of the C1/C2 verbs
     reference_counts: tuple[int, int]
     seconds: float
+    #: verb -> mean orientation error over RA-5 (degrees, SPEC §9) of a pose verb;
+    #: empty when learned from positions
+    theta: dict[str, float] = dataclasses.field(default_factory=dict)
 
     @property
     def table2(self) -> dict[str, str]:
@@ -659,21 +664,29 @@ class Results3D:
 
 
 def run_demonstrator3d(seed: int = 0, L: int = 9, *, config: Any = None, executor: Any = None,
-                       experiment: Experiment3D | None = None) -> Results3D:
-    """Learn TA-``L`` of the 3-D demonstrator from its positions
-    (:meth:`Experiment3D.positions`) with :func:`rpdhmm.learn` and measure
-    Table II, the references of the C1/C2 training demonstrations and D on
-    RA-5 generating with the true references; ``executor`` as for
-    :func:`rpdhmm.learn`."""
+                       experiment: Experiment3D | None = None,
+                       positions: bool = False) -> Results3D:
+    """Learn TA-``L`` of the 3-D demonstrator with :func:`rpdhmm.learn`, with
+    its orientations (pose verbs), or from its positions alone
+    (``positions=True``, :meth:`Experiment3D.positions`), and measure Table
+    II, the references of the C1/C2 training demonstrations, and D and (pose
+    verbs) the orientation error on RA-5 generating with the true references;
+    ``executor`` as for :func:`rpdhmm.learn`."""
+    from ..evaluation import orientation_error
     from ..learner import learn
     from ..model import Model
-    from .paper import _mean_D
+    from .paper import _mean_D, _test_generations
 
     t0 = time.perf_counter()
-    exp = (experiment if experiment is not None else make_experiment3d(seed)).positions()
+    exp = experiment if experiment is not None else make_experiment3d(seed)
+    if positions:
+        exp = exp.positions()
     models, reports = learn(exp.training(L), config=config, executor=executor)
     model = Model(models)
     D = {v: _mean_D(model, exp, v) for v in exp.verbs if v in model}
+    theta = {v: float(np.mean([orientation_error(d.orientation, g.orientation)
+                               for d, g in _test_generations(model, exp, v)]))
+             for v in exp.verbs if v in model and model[v].has_orientation}
     right = total = 0
     for v, r in reports.items():
         if v not in LANDMARK_VERBS3D:
@@ -682,20 +695,27 @@ def run_demonstrator3d(seed: int = 0, L: int = 9, *, config: Any = None, executo
             total += 1
             right += exp.truth[demo_id].reference == ref
     return Results3D(exp.seed, int(L), dict(reports), D, (right, total),
-                     time.perf_counter() - t0)
+                     time.perf_counter() - t0, theta)
 
 
 def format_results3d(res: Results3D) -> str:
     """The results as Markdown."""
-    lines = [f"3-D demonstrator seed {res.seed}, TA-{res.L} (positions, mm); RA-5.", "",
-             "| verb | chosen type | natural (Table II) | states | D on RA-5, mm |",
-             "|---|---|---|---|---|"]
+    pose = bool(res.theta)
+    what = "positions and orientations" if pose else "positions"
+    lines = [f"3-D demonstrator seed {res.seed}, TA-{res.L} ({what}, mm); RA-5.", "",
+             "| verb | chosen type | natural (Table II) | states | D on RA-5, mm |"
+             + (" θ on RA-5, deg | orientation relative to |" if pose else ""),
+             "|---|---|---|---|---|" + ("---|---|" if pose else "")]
     for v in VERBS3D:
         r = res.reports.get(v)
         if r is None:
             continue
-        lines.append(f"| {v} | {r.chosen_type} | {NATURAL_FRAME3D[v]} | {r.n_states} | "
-                     f"{res.D.get(v, math.nan):.1f} |")
+        row = (f"| {v} | {r.chosen_type} | {NATURAL_FRAME3D[v]} | {r.n_states} | "
+               f"{res.D.get(v, math.nan):.1f} |")
+        if pose:
+            row += (f" {res.theta.get(v, math.nan):.2f} | "
+                    f"{r.type_scores[r.chosen_type].orientation_relative_to} |")
+        lines.append(row)
     seven = sum(res.reports[v].chosen_type == NATURAL_FRAME3D[v] for v in VERBS
                 if v in res.reports)
     right, total = res.reference_counts
