@@ -7,6 +7,8 @@
 #include <random>
 #include <vector>
 
+#include <Eigen/Cholesky>
+
 #include "banded_kernels.hpp"
 #include "rpdhmm/check.hpp"
 
@@ -273,6 +275,225 @@ class Assembler {
   std::vector<double> coef_, q_, pmu_;
 };
 
+// The conditions of a system of T positions, resolved against the windows:
+// the fixed entries (equalities on a window with one non-zero coefficient)
+// per position, the Gaussian terms with their supports, and the equalities
+// left for the KKT correction. apply_row() adds the Gaussian terms to block
+// row t and eliminates the fixed entries from it (see Conditions).
+class ConditionPlan {
+ public:
+  ConditionPlan(const char* function, const DeltaWindows& w, const Conditions& c, Index T,
+                Index m)
+      : w_(w), m_(m) {
+    const char* arg = "conditions";
+    const Index K = w.count();
+    auto check_window = [&](Index t, Index k, const char* what, size_t n) {
+      RPDHMM_CHECK_ARG(k >= 0 && k < K, function, arg,
+                       what << " " << n << " on a window in [0, " << K << ")", "window " << k);
+      RPDHMM_CHECK_ARG(t >= 0 && t < T, function, arg,
+                       what << " " << n << " at a position in [0, " << T << ")",
+                       "position " << t);
+      const Index L = w.half_width(k);
+      RPDHMM_CHECK_ARG(t - L >= 0 && t + L < T, function, arg,
+                       what << " " << n << " on window " << k << " (half width " << L
+                            << ") at a position in [" << L << ", " << T - L << ")",
+                       "position " << t);
+    };
+    // fixed entries, keyed by flat index t m + i
+    std::vector<std::pair<Index, double>> fixed;
+    for (size_t n = 0; n < c.equalities.size(); ++n) {
+      const Conditions::Equality& e = c.equalities[n];
+      check_window(e.position, e.window, "equality", n);
+      RPDHMM_CHECK_ARG(e.coordinate >= 0 && e.coordinate < m, function, arg,
+                       "equality " << n << " on a coordinate in [0, " << m << ")",
+                       "coordinate " << e.coordinate);
+      RPDHMM_CHECK_ARG(std::isfinite(e.value), function, arg,
+                       "equality " << n << " with a finite value", e.value);
+      const Index L = w.half_width(e.window);
+      Index nonzero = 0, tau0 = 0;
+      for (Index tau = -L; tau <= L; ++tau)
+        if (w.coefficient(e.window, tau) != 0.0) ++nonzero, tau0 = tau;
+      if (nonzero == 1) {
+        const double v = e.value / w.coefficient(e.window, tau0);
+        RPDHMM_CHECK_ARG(std::isfinite(v), function, arg,
+                         "equality " << n << " whose fixed value is finite", v);
+        fixed.push_back({(e.position + tau0) * m + e.coordinate, v});
+      } else {
+        kkt_.push_back(e);
+      }
+    }
+    std::stable_sort(fixed.begin(), fixed.end(),
+                     [](const auto& a, const auto& b) { return a.first < b.first; });
+    for (size_t n = 0; n < fixed.size(); ++n) {
+      if (n > 0 && fixed[n].first == fixed[n - 1].first) {
+        RPDHMM_CHECK_ARG(fixed[n].second == fixed[n - 1].second, function, arg,
+                         "equalities that fix each entry to one value",
+                         "position " << fixed[n].first / m << ", coordinate "
+                                     << fixed[n].first % m << " fixed to both "
+                                     << fixed[n - 1].second << " and " << fixed[n].second);
+        continue;
+      }
+      const Index t = fixed[n].first / m;
+      if (rows_.empty() || rows_.back().t != t) {
+        rows_.push_back({t, std::vector<char>(static_cast<size_t>(m), 0),
+                         std::vector<double>(static_cast<size_t>(m), 0.0)});
+      }
+      rows_.back().fixed[static_cast<size_t>(fixed[n].first % m)] = 1;
+      rows_.back().value[static_cast<size_t>(fixed[n].first % m)] = fixed[n].second;
+    }
+    for (size_t n = 0; n < c.gaussians.size(); ++n) {
+      const Conditions::Gaussian& g = c.gaussians[n];
+      check_window(g.position, g.window, "Gaussian", n);
+      RPDHMM_CHECK_ARG(g.mean.size() == m, function, arg,
+                       "Gaussian " << n << " with a mean of " << m << " entries",
+                       g.mean.size() << " entries");
+      RPDHMM_CHECK_ARG(g.precision.rows() == m && g.precision.cols() == m, function, arg,
+                       "Gaussian " << n << " with an " << m << " x " << m << " precision",
+                       "shape " << detail::shape_str(g.precision.rows(), g.precision.cols()));
+      RPDHMM_CHECK_ARG(g.mean.allFinite() && g.precision.allFinite(), function, arg,
+                       "Gaussian " << n << " with a finite mean and precision",
+                       "a NaN or infinite value");
+      const double scale = g.precision.cwiseAbs().maxCoeff();
+      RPDHMM_CHECK_ARG((g.precision - g.precision.transpose()).cwiseAbs().maxCoeff() <=
+                           1e-10 * scale,
+                       function, arg, "Gaussian " << n << " with a symmetric precision",
+                       "an asymmetric one");
+      // pivoted LDL^T: semi-definite when no pivot is below -tolerance
+      const Eigen::LDLT<Eigen::MatrixXd> ldlt(g.precision);
+      const double pmin = m > 0 ? ldlt.vectorD().minCoeff() : 0.0;
+      RPDHMM_CHECK_ARG(ldlt.info() == Eigen::Success && pmin >= -1e-12 * scale, function, arg,
+                       "Gaussian " << n << " with a positive semi-definite precision",
+                       "a precision with a negative pivot " << pmin);
+      const Index L = w.half_width(g.window);
+      Soft s;
+      s.lo = g.position - L;
+      s.hi = g.position + L;
+      s.center = g.position;
+      s.window = g.window;
+      s.p = RowMatrixXd(g.precision);
+      s.pv = g.precision * g.mean;
+      soft_.push_back(std::move(s));
+    }
+    std::stable_sort(soft_.begin(), soft_.end(),
+                     [](const Soft& a, const Soft& b) { return a.lo < b.lo; });
+  }
+
+  // The fixed entries as flat indices t m + i, in order.
+  std::vector<Index> fixed_indices() const {
+    std::vector<Index> out;
+    for (const Row& r : rows_)
+      for (Index i = 0; i < m_; ++i)
+        if (r.fixed[static_cast<size_t>(i)]) out.push_back(r.t * m_ + i);
+    return out;
+  }
+  double fixed_value(Index flat) const {
+    const Row* r = row_at(flat / m_);
+    return r ? r->value[static_cast<size_t>(flat % m_)] : 0.0;
+  }
+  bool is_fixed(Index flat) const {
+    const Row* r = row_at(flat / m_);
+    return r && r->fixed[static_cast<size_t>(flat % m_)];
+  }
+  const std::vector<Conditions::Equality>& kkt() const { return kkt_; }
+
+  // Block row t (blocks (t, t - d), d = 0..b, at row + d m^2, row-major) and
+  // its right-hand side r + t m, with the right-hand sides of rows t - b .. t
+  // still unsolved: add the Gaussian terms that touch row t, then eliminate
+  // the fixed entries of rows t - b .. t from it.
+  void apply_row(Index t, Index b, double* row, double* r) {
+    const Index m = m_, mm = m * m;
+    // Gaussian terms whose support holds t
+    while (soft_first_ < soft_.size() && soft_[soft_first_].hi < t) ++soft_first_;
+    for (size_t n = soft_first_; n < soft_.size() && soft_[n].lo <= t; ++n) {
+      const Soft& s = soft_[n];
+      if (s.hi < t) continue;
+      const double wa = w_.coefficient(s.window, t - s.center);
+      if (wa == 0.0) continue;
+      for (Index d = 0; d <= b && t - d >= s.lo; ++d) {
+        const double wc = w_.coefficient(s.window, t - d - s.center);
+        if (wc == 0.0) continue;
+        double* blk = row + d * mm;
+        for (Index i = 0; i < mm; ++i) blk[i] += wa * wc * s.p.data()[i];
+      }
+      for (Index i = 0; i < m; ++i) r[t * m + i] += wa * s.pv[i];
+    }
+    // fixed entries of rows t - b .. t
+    while (rows_first_ < rows_.size() && rows_[rows_first_].t < t - b) ++rows_first_;
+    const Row* rt = row_at(t);
+    for (size_t n = rows_first_; n < rows_.size() && rows_[n].t <= t; ++n) {
+      const Row& ru = rows_[n];
+      const Index d = t - ru.t;
+      double* blk = row + d * mm;
+      // free rows of t take the fixed columns of u to the right-hand side
+      for (Index j = 0; j < m; ++j) {
+        if (!ru.fixed[static_cast<size_t>(j)]) continue;
+        const double c = ru.value[static_cast<size_t>(j)];
+        for (Index i = 0; i < m; ++i)
+          if (!(rt && rt->fixed[static_cast<size_t>(i)])) r[t * m + i] -= blk[i * m + j] * c;
+      }
+    }
+    if (rt != nullptr) {
+      // free entries of rows u < t take the fixed entries of row t (blocks
+      // (t, u) = (u, t)^T, row i of block (t, u) is column (t, i) of row u)
+      for (Index d = 1; d <= b && t - d >= 0; ++d) {
+        const double* blk = row + d * mm;
+        const Index u = t - d;
+        const Row* ru = row_at(u);
+        for (Index i = 0; i < m; ++i) {
+          if (!rt->fixed[static_cast<size_t>(i)]) continue;
+          const double c = rt->value[static_cast<size_t>(i)];
+          for (Index j = 0; j < m; ++j)
+            if (!(ru && ru->fixed[static_cast<size_t>(j)])) r[u * m + j] -= blk[i * m + j] * c;
+        }
+      }
+    }
+    // zero the fixed rows and columns; the diagonal of a fixed entry is 1
+    for (size_t n = rows_first_; n < rows_.size() && rows_[n].t <= t; ++n) {
+      const Row& ru = rows_[n];
+      double* blk = row + (t - ru.t) * mm;
+      for (Index j = 0; j < m; ++j)
+        if (ru.fixed[static_cast<size_t>(j)])
+          for (Index i = 0; i < m; ++i) blk[i * m + j] = 0.0;
+    }
+    if (rt != nullptr) {
+      for (Index d = 0; d <= b && t - d >= 0; ++d) {
+        double* blk = row + d * mm;
+        for (Index i = 0; i < m; ++i)
+          if (rt->fixed[static_cast<size_t>(i)])
+            for (Index j = 0; j < m; ++j) blk[i * m + j] = 0.0;
+      }
+      for (Index i = 0; i < m; ++i)
+        if (rt->fixed[static_cast<size_t>(i)]) {
+          row[i * m + i] = 1.0;
+          r[t * m + i] = rt->value[static_cast<size_t>(i)];
+        }
+    }
+  }
+
+ private:
+  struct Row {
+    Index t;
+    std::vector<char> fixed;
+    std::vector<double> value;
+  };
+  struct Soft {
+    Index lo = 0, hi = 0, center = 0, window = 0;
+    RowMatrixXd p;
+    Eigen::VectorXd pv;
+  };
+  const Row* row_at(Index t) const {
+    auto it = std::lower_bound(rows_.begin(), rows_.end(), t,
+                               [](const Row& r, Index v) { return r.t < v; });
+    return it != rows_.end() && it->t == t ? &*it : nullptr;
+  }
+  const DeltaWindows& w_;
+  Index m_;
+  std::vector<Row> rows_;
+  std::vector<Soft> soft_;
+  std::vector<Conditions::Equality> kkt_;
+  size_t rows_first_ = 0, soft_first_ = 0;
+};
+
 // Spans 2L' + 1 up to this size gather through a stack array.
 constexpr Index kMaxUnrolledSpan = 8;
 
@@ -284,7 +505,7 @@ constexpr Index kMaxUnrolledSpan = 8;
 template <int M, int B>
 void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
                               const detail::GaussianView& g, BlockBandedMatrix& band,
-                              RowMatrixXd& x) {
+                              RowMatrixXd& x, ConditionPlan* plan) {
   using kernels::Block;
   using kernels::BlockMap;
   using kernels::CBlockMap;
@@ -344,10 +565,14 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
       }
     }
     if (!steady) gather(t, amin, std::min(b, t));
+    if (plan != nullptr) plan->apply_row(t, b, band.data() + t * lay.row, x.data());
     if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance))
       detail::throw_singular(function, g, t);
-    kernels::forward_row<M, B>(band, t, x.data());
+    // conditions change the right-hand sides of earlier rows: solve after
+    if (plan == nullptr) kernels::forward_row<M, B>(band, t, x.data());
   }
+  if (plan != nullptr)
+    for (Index t = 0; t < T; ++t) kernels::forward_row<M, B>(band, t, x.data());
 }
 
 struct AssembleAndFactor {
@@ -356,9 +581,10 @@ struct AssembleAndFactor {
   const detail::GaussianView& g;
   BlockBandedMatrix& band;
   RowMatrixXd& x;
+  ConditionPlan* plan;
   template <int M, int B>
   int run() const {
-    assemble_and_factor_impl<M, B>(function, w, g, band, x);
+    assemble_and_factor_impl<M, B>(function, w, g, band, x, plan);
     return 0;
   }
 };
@@ -375,7 +601,8 @@ namespace {
 // Assemble and factor eq. 24 and forward-solve its right-hand side: `band`
 // receives the factor, `x` the solution of L y = W^T P mu.
 void assemble_and_factor(const char* function, const DeltaWindows& windows,
-                         const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x) {
+                         const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x,
+                         ConditionPlan* plan = nullptr) {
   // The work arrays of the assembly (see Assembler) and the band: their sizes
   // are counted once here, so that no product below can overflow.
   const char* arg = g.state_index ? "state_means" : "means";
@@ -387,7 +614,7 @@ void assemble_and_factor(const char* function, const DeltaWindows& windows,
   detail::checked_product(function, arg, {span, m, g.features});
   detail::checked_product(function, arg, {g.frames + span, m});
   kernels::dispatch(g.dim, 2 * windows.max_half_width(),
-                    AssembleAndFactor{function, windows, g, band, x});
+                    AssembleAndFactor{function, windows, g, band, x, plan});
 }
 
 // x_hat of eq. 24; the factor is released on return.
@@ -404,29 +631,132 @@ RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
 }  // namespace
 
 TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& windows,
-                                   const detail::GaussianView& g) {
+                                   const detail::GaussianView& g, const Conditions* conditions) {
   BlockBandedMatrix band;
-  assemble_and_factor(function, windows, g, band, mean_);
+  if (conditions == nullptr || conditions->empty()) {
+    assemble_and_factor(function, windows, g, band, mean_);
+    chol_ = BlockBandedCholesky::from_factor(std::move(band));
+    chol_.back_substitute_in_place(mean_.data());
+    detail::check_solution(function, g, mean_);
+    return;
+  }
+  const Index m = g.dim, T = g.frames + 2 * windows.max_half_width();
+  ConditionPlan plan(function, windows, *conditions, T, m);
+  assemble_and_factor(function, windows, g, band, mean_, &plan);
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
   chol_.back_substitute_in_place(mean_.data());
+  fixed_ = plan.fixed_indices();
+  for (Index f : fixed_) mean_.data()[f] = plan.fixed_value(f);  // exact, not 1 +- eps times
+  // Equalities on windows with several coefficients: the KKT correction.
+  const std::vector<Conditions::Equality>& eqs = plan.kkt();
+  const Index r = static_cast<Index>(eqs.size());
+  if (r > 0) {
+    Eigen::VectorXd d(r);
+    kkt_rows_.resize(static_cast<size_t>(r));
+    kkt_g_ = RowMatrixXd::Zero(T * m, r);
+    RowMatrixXd e(T, m);
+    for (Index n = 0; n < r; ++n) {
+      const Conditions::Equality& q = eqs[static_cast<size_t>(n)];
+      const Index L = windows.half_width(q.window);
+      double v = q.value;
+      for (Index tau = -L; tau <= L; ++tau) {
+        const double c = windows.coefficient(q.window, tau);
+        const Index flat = (q.position + tau) * m + q.coordinate;
+        if (c == 0.0) continue;
+        if (plan.is_fixed(flat)) {
+          v -= c * plan.fixed_value(flat);
+        } else {
+          kkt_rows_[static_cast<size_t>(n)].push_back({flat, c});
+        }
+      }
+      d[n] = v;
+      e.setZero();
+      for (const auto& [flat, c] : kkt_rows_[static_cast<size_t>(n)]) e.data()[flat] = c;
+      chol_.solve_in_place(e.data());
+      for (Index f : fixed_) e.data()[f] = 0.0;
+      for (Index i = 0; i < T * m; ++i) kkt_g_(i, n) = e.data()[i];
+    }
+    Eigen::MatrixXd M(r, r);
+    for (Index a = 0; a < r; ++a)
+      for (Index c = 0; c < r; ++c) {
+        double v = 0.0;
+        for (const auto& [flat, coef] : kkt_rows_[static_cast<size_t>(a)])
+          v += coef * kkt_g_(flat, c);
+        M(a, c) = v;
+      }
+    M = 0.5 * (M + M.transpose());
+    Eigen::LLT<Eigen::MatrixXd> llt(M);
+    bool ok = llt.info() == Eigen::Success;
+    const double scale = r > 0 ? M.diagonal().cwiseAbs().maxCoeff() : 0.0;
+    if (ok)
+      for (Index a = 0; a < r; ++a) {
+        const double l = llt.matrixL()(a, a);
+        ok = ok && l * l > 1e-10 * scale;
+      }
+    RPDHMM_CHECK_ARG(ok, function, "conditions",
+                     "independent equalities (no equality on a window whose positions the "
+                     "others already fix)",
+                     r << " equalities on windows other than the static one that are not "
+                          "independent of each other and of the fixed positions");
+    kkt_l_ = llt.matrixL();
+    Eigen::VectorXd resid(r);
+    for (Index a = 0; a < r; ++a) {
+      double v = 0.0;
+      for (const auto& [flat, coef] : kkt_rows_[static_cast<size_t>(a)])
+        v += coef * mean_.data()[flat];
+      resid[a] = d[a] - v;
+    }
+    const Eigen::VectorXd lambda = llt.solve(resid);
+    Eigen::Map<Eigen::VectorXd>(mean_.data(), T * m) += kkt_g_ * lambda;
+  }
   detail::check_solution(function, g, mean_);
 }
 
 TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,
                                    const MatrixCRef& precisions, PrecisionForm form)
     : TrajectorySystem("mlpg", windows,
-                       detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr)) {
-}
+                       detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr),
+                       nullptr) {}
+
+TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,
+                                   const MatrixCRef& precisions, PrecisionForm form,
+                                   const Conditions& conditions)
+    : TrajectorySystem("mlpg", windows,
+                       detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr),
+                       &conditions) {}
 
 TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& state_means,
                                    const MatrixCRef& state_precisions, PrecisionForm form,
                                    const IndexVectorCRef& state_index)
     : TrajectorySystem("mlpg_states", windows,
                        detail::check_gaussians("mlpg_states", windows, state_means,
-                                               state_precisions, form, &state_index)) {}
+                                               state_precisions, form, &state_index),
+                       nullptr) {}
+
+TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& state_means,
+                                   const MatrixCRef& state_precisions, PrecisionForm form,
+                                   const IndexVectorCRef& state_index,
+                                   const Conditions& conditions)
+    : TrajectorySystem("mlpg_states", windows,
+                       detail::check_gaussians("mlpg_states", windows, state_means,
+                                               state_precisions, form, &state_index),
+                       &conditions) {}
 
 RowMatrixXd TrajectorySystem::covariance_blocks() const {
   RowMatrixXd blocks = chol_.inverse_diagonal_blocks();
+  const Index m = dim();
+  for (Index f : fixed_) {  // a fixed entry has no variance and no covariance
+    const Index t = f / m, i = f % m;
+    blocks.row(t * m + i).setZero();
+    blocks.block(t * m, i, m, 1).setZero();
+  }
+  if (kkt_g_.cols() > 0) {  // minus G_t M^-1 G_t^T
+    for (Index t = 0; t < num_positions(); ++t) {
+      const Eigen::MatrixXd y =
+          kkt_l_.triangularView<Eigen::Lower>().solve(kkt_g_.middleRows(t * m, m).transpose());
+      blocks.middleRows(t * m, m) -= y.transpose() * y;
+    }
+  }
   const Index bad = detail::first_non_finite(blocks);
   RPDHMM_CHECK_ARG(bad < 0, "covariance_blocks", "precisions",
                    "precisions whose inverse (W^T P W)^-1 stays within the range of a double",
@@ -456,7 +786,22 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
     if (i + 1 < size) z[i + 1] = r * std::sin(theta);
   }
   for (Index k = 0; k < n; ++k) {
-    chol_.color_in_place(out.data() + k * T * m);
+    double* draw = out.data() + k * T * m;
+    chol_.color_in_place(draw);
+    for (Index f : fixed_) draw[f] = 0.0;
+    if (kkt_g_.cols() > 0) {  // condition the draw on C x = C x_hat (Matheron's rule)
+      const Index r = kkt_g_.cols();
+      Eigen::VectorXd c(r);
+      for (Index a = 0; a < r; ++a) {
+        double v = 0.0;
+        for (const auto& [flat, coef] : kkt_rows_[static_cast<size_t>(a)]) v += coef * draw[flat];
+        c[a] = -v;
+      }
+      const Eigen::VectorXd lambda =
+          kkt_l_.transpose().triangularView<Eigen::Upper>().solve(
+              kkt_l_.triangularView<Eigen::Lower>().solve(c));
+      Eigen::Map<Eigen::VectorXd>(draw, T * m) += kkt_g_ * lambda;
+    }
     out.middleRows(k * T, T) += mean_;
   }
   const Index bad = detail::first_non_finite(out);

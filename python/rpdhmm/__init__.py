@@ -51,7 +51,13 @@ from .frames import (
     to_intrinsic,
     to_world,
 )
-from .generator import TrajectoryDistribution, mlpg, mlpg_states, precisions_from_covariances
+from .generator import (
+    TrajectoryDistribution,
+    ViaPoint,
+    mlpg,
+    mlpg_states,
+    precisions_from_covariances,
+)
 from .hmm import LeftToRightHMM
 from .learner import LearnerConfig, VerbReport, learn
 from .model import Generated, Model, ModelFormatError, Recognition, VerbModel
@@ -101,6 +107,7 @@ __all__ = [
     "TrajectoryDistribution",
     "VerbModel",
     "VerbReport",
+    "ViaPoint",
     "__version__",
     "build_info",
     "candidate_features",

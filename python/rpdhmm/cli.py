@@ -7,7 +7,7 @@ Subcommands (each has ``--help``)::
     rpdhmm train DATASET -o MODEL [--states 6,10,14,18] [--take L] [--serial]
     rpdhmm generate MODEL --scene S.json --verb V --trajector ID [--reference ID]
                     [-o traj.csv] [--plot traj.png] [--samples K]
-                    [--anchoring origin|paper] [--pin frame|state]
+                    [--anchoring origin|paper] [--pin frame|exact|state]
                     [--start-frame on|off]
     rpdhmm recognize MODEL --scene S.json --trajectory traj.csv [--trajector ID] [--top K]
     rpdhmm evaluate MODEL DATASET [--json FILE] D (and a pose verb's orientation
@@ -171,6 +171,38 @@ def _quaternion(text: str) -> list[float]:
             f"expected a unit quaternion qw,qx,qy,qz (four numbers, scalar first), got "
             f"{_shown(text)}{_digits_note(text)}")
     return values
+
+
+def _positive_float(text: str) -> float:
+    values = _numbers(text)
+    if len(values) != 1 or not values[0] > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {_shown(text)}")
+    return values[0]
+
+
+def _via(text: str) -> tuple[int, list[float]]:
+    """``--via T:X,Y[,Z]``: a frame index (negative: from the end) and a
+    position of two or three finite numbers."""
+    head, sep, tail = text.partition(":")
+    try:
+        t = int(head)
+    except ValueError:
+        t = None
+    values = _numbers(tail) if sep and t is not None else None
+    if t is None or not values or len(values) not in (2, 3):
+        raise argparse.ArgumentTypeError(
+            f"expected a via-point T:X,Y or T:X,Y,Z (a frame index, negative from the end, "
+            f"then the position), got {_shown(text)}")
+    return t, values
+
+
+def _via_points(args: argparse.Namespace) -> list:
+    from .generator import ViaPoint
+
+    sigma = getattr(args, "via_sigma", None)
+    cov = None if sigma is None else sigma**2
+    return [ViaPoint(t, x, covariance=cov, frame=getattr(args, "via_frame", "world"))
+            for t, x in (getattr(args, "via", None) or [])]
 
 
 def _tool_offset(text: str) -> list[float]:
@@ -445,7 +477,7 @@ def _generate(args: argparse.Namespace, model, scene):
                           anchoring=args.anchoring, pin=args.pin,
                           start_frame=args.start_frame == "on",
                           samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None),
-                          orientation=orientation)
+                          orientation=orientation, via=_via_points(args))
 
 
 # ----------------------------------------------------------------------------- subcommands
@@ -1127,11 +1159,22 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--anchoring", choices=("origin", "paper"), default="origin",
                    help="where the model's translation is anchored (default origin; "
                         "paper: eq. 12)")
-    p.add_argument("--pin", choices=("frame", "state"), default="frame",
-                   help="start pin: first frame (default) or the whole first state (eq. 15)")
+    p.add_argument("--pin", choices=("frame", "exact", "state"), default="frame",
+                   help="start: the first feature frame pinned (default), exact (the first "
+                        "frame on the trajector, at rest), or the whole first state (eq. 15)")
     p.add_argument("--start-frame", choices=("on", "off"), default="on",
                    help="multiply every state by its learned position relative to the start "
                         "(default on; off: the paper's plain generation)")
+    p.add_argument("--via", type=_via, action="append", metavar="T:X,Y[,Z]",
+                   help="pass through position X,Y[,Z] at frame T (negative: from the end, written "
+                        "--via=-1:X,Y; "
+                        "'rpdhmm inspect' shows a verb's frames); repeat for more")
+    p.add_argument("--via-sigma", type=_positive_float, metavar="S",
+                   help="make the via-points soft, with standard deviation S per coordinate "
+                        "(default: exact)")
+    p.add_argument("--via-frame", choices=("world", "verb"), default="world",
+                   help="the via-points' coordinates: the world (default) or the verb's "
+                        "intrinsic frame")
 
 
 _OUTPUTS = """\

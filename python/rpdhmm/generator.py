@@ -28,6 +28,14 @@ Conventions of every function here:
 - ``windows``: a :class:`~rpdhmm.DeltaWindows` or a list of odd-length windows;
   ``None`` means the paper's (eq. 5-6).
 
+Conditions (docs/constraints.md): :class:`ViaPoint` puts a position and/or a
+velocity at a frame, hard (exact) or soft (with a covariance). Hard positions
+are eliminated from the banded system (exact, at the cost of the
+unconstrained solve); hard velocities are met by a Lagrange correction (one
+banded solve each); soft ones add a Gaussian term. The whole trajectory
+distribution is conditioned: :attr:`TrajectoryDistribution.mean`, its
+covariance blocks and its samples.
+
 A system that does not determine every position (e.g. delta windows without a
 static one, or fewer feature frames than the windows need) raises
 ``ValueError`` instead of returning NaN.
@@ -35,6 +43,8 @@ static one, or fewer feature frames than the windows need) raises
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 from collections.abc import Sequence
 from typing import Any, Optional, Union
@@ -47,6 +57,7 @@ from .delta import DeltaWindows, as_windows
 
 __all__ = [
     "TrajectoryDistribution",
+    "ViaPoint",
     "mlpg",
     "mlpg_states",
     "precisions_from_covariances",
@@ -190,6 +201,154 @@ def mlpg_states(state_means: Any, state_precisions: Any, state_index: Any,
     return _core.mlpg_states(w, mu, p, q, diagonal)
 
 
+@dataclasses.dataclass(frozen=True)
+class ViaPoint:
+    """A condition on the generated trajectory at one frame.
+
+    ``time``: the frame index, 0 .. T-1; negative counts from the end (-1 is
+    the last frame). ``position``: where the trajectory is at that frame;
+    ``velocity``: its velocity there, per frame, as the velocity window
+    (window 1, ``Δ¹x``) measures it; either may be ``None``, not both.
+    ``covariance`` / ``velocity_covariance``: ``None`` for a hard (exact)
+    condition, else a symmetric positive definite matrix (or a scalar
+    variance, the same for every coordinate) for a soft one. ``frame``:
+    ``"world"`` (default), or ``"verb"``, the verb's intrinsic frame, which
+    :meth:`rpdhmm.VerbModel.generate` maps to the world (for a
+    :class:`TrajectoryDistribution` there is no frame, and "verb" is refused).
+
+    A vector of d coordinates addresses the first d coordinates of a
+    position: a pose verb's via-points give its position (three), its
+    orientation is left free.
+    """
+
+    time: int
+    position: Any = None
+    velocity: Any = None
+    covariance: Any = None
+    velocity_covariance: Any = None
+    frame: str = "world"
+
+    def __post_init__(self):
+        fn = "ViaPoint"
+        if isinstance(self.time, (bool, np.bool_)) or not isinstance(self.time,
+                                                                     (int, np.integer)):
+            fail(fn, "time", "an integer frame index (negative: from the end)",
+                 repr(self.time), TypeError)
+        object.__setattr__(self, "time", int(self.time))
+        if self.frame not in VIA_FRAMES:
+            fail(fn, "frame", f"one of {list(VIA_FRAMES)}", repr(self.frame))
+        if self.position is None and self.velocity is None:
+            fail(fn, "position", "a position, a velocity or both", "neither")
+        for name, cov_name in (("position", "covariance"), ("velocity", "velocity_covariance")):
+            v = getattr(self, name)
+            if v is None:
+                if getattr(self, cov_name) is not None:
+                    fail(fn, cov_name, f"None (there is no {name})", "a covariance")
+                continue
+            a = as_array(v, fn, name, ndim=1)
+            if not (1 <= a.shape[0] <= 6):
+                fail(fn, name, "a vector of 1 to 6 coordinates", f"shape {a.shape}")
+            a = a.copy()
+            a.flags.writeable = False
+            object.__setattr__(self, name, a)
+            c = getattr(self, cov_name)
+            if c is not None:
+                c = _via_covariance(c, a.shape[0], cov_name)
+                object.__setattr__(self, cov_name, c)
+                p = np.linalg.inv(c)
+                object.__setattr__(self, f"_{name}_precision", 0.5 * (p + p.T))
+
+
+#: The frames a :class:`ViaPoint` may be given in.
+VIA_FRAMES = ("world", "verb")
+
+
+def _via_covariance(c: Any, d: int, argument: str) -> np.ndarray:
+    fn = "ViaPoint"
+    if isinstance(c, (int, float, np.integer, np.floating)) and not isinstance(c, bool):
+        if not (math.isfinite(float(c)) and float(c) > 0):
+            fail(fn, argument, "a variance > 0 or a positive definite matrix", repr(c))
+        out = float(c) * np.eye(d)
+    else:
+        out = as_array(c, fn, argument, ndim=2)
+        if out.shape != (d, d):
+            fail(fn, argument, f"a ({d}, {d}) covariance", f"shape {out.shape}")
+        if not np.allclose(out, out.T, rtol=0, atol=1e-12 * max(np.abs(out).max(), 1e-300)):
+            fail(fn, argument, "a symmetric covariance", "an asymmetric matrix")
+        if np.linalg.eigvalsh(out).min() <= 0:
+            fail(fn, argument, "a positive definite covariance", "a matrix that is not")
+        out = out.copy()
+    out.flags.writeable = False
+    return out
+
+
+def _via_list(via: Any, function: str) -> list[ViaPoint]:
+    if via is None:
+        return []
+    if isinstance(via, ViaPoint):
+        return [via]
+    try:
+        items = list(via)
+    except TypeError:
+        fail(function, "via", "a ViaPoint or a list of them", type(via).__name__, TypeError)
+    for i, v in enumerate(items):
+        if not isinstance(v, ViaPoint):
+            fail(function, "via", "a list of rpdhmm.ViaPoint", f"{type(v).__name__} at {i}",
+                 TypeError)
+    return items
+
+
+def conditions_arrays(via: Sequence[ViaPoint], T: int, m: int, windows: DeltaWindows,
+                      function: str) -> dict[str, Any]:
+    """The compiled conditions (keyword arguments of ``_core.TrajectorySystem``)
+    for via-points in the trajectory's coordinates: a vector of d <= m
+    entries addresses coordinates 0 .. d-1 of a position."""
+    eq_i, eq_v, g_i, g_mu, g_p = [], [], [], [], []
+    half = [windows.half_width(k) for k in range(min(2, windows.count))]
+    for n, v in enumerate(via):
+        t = v.time + T if v.time < 0 else v.time
+        if not 0 <= t < T:
+            fail(function, "via", f"frame indices in [-{T}, {T}) (the trajectory has "
+                 f"{T} frames)", f"time {v.time} in via-point {n}")
+        for k, vec, cov in ((0, v.position, v.covariance), (1, v.velocity, v.velocity_covariance)):
+            if vec is None:
+                continue
+            if k >= windows.count:
+                fail(function, "via", "windows with a velocity window (window 1) for a "
+                     "velocity", f"{windows.count} window(s)")
+            d_all = vec.shape[0]
+            if d_all > m:
+                what = "position" if k == 0 else "velocity"
+                fail(function, "via", f"a {what} of at most {m} coordinates (the "
+                     f"trajectory's dimension)", f"{d_all} in via-point {n}")
+            L = half[k]
+            if not L <= t < T - L:
+                fail(function, "via", f"a velocity at a frame in [{L}, {T - L}) (the velocity "
+                     f"window needs the frames around it)", f"time {v.time} in via-point {n}")
+            if cov is None:
+                eq_i += [(t, k, i) for i in range(d_all)]
+                eq_v += vec.tolist()
+            else:
+                g_i.append((t, k))
+                g_mu.append(vec)
+                g_p.append(getattr(v, "_position_precision" if k == 0 else
+                                   "_velocity_precision"))
+    out: dict[str, Any] = {}
+    if eq_i:
+        out["eq_index"] = np.asarray(eq_i, dtype=np.int64)
+        out["eq_value"] = np.asarray(eq_v, dtype=float)
+    if g_i:
+        mu = np.zeros((len(g_i), m))
+        prec = np.zeros((len(g_i), m, m))
+        for n, (vec, p) in enumerate(zip(g_mu, g_p)):
+            mu[n, :len(vec)] = vec
+            prec[n, :len(vec), :len(vec)] = p
+        out["g_index"] = np.asarray(g_i, dtype=np.int64)
+        out["g_mean"] = mu
+        out["g_precision"] = prec
+    return out
+
+
 class TrajectoryDistribution:
     """The Gaussian over trajectories ``N(x̂, (Wᵀ P W)⁻¹)`` of eq. 24.
 
@@ -210,20 +369,26 @@ class TrajectoryDistribution:
         self._mean.flags.writeable = False
 
     @classmethod
-    def from_frames(cls, means: Any, precisions: Any,
-                    windows: Windows = None) -> TrajectoryDistribution:
-        """From per-frame means (F, K·m) and precisions (F, K·m, K·m) or (F, K·m)."""
+    def from_frames(cls, means: Any, precisions: Any, windows: Windows = None, *,
+                    via: Any = None) -> TrajectoryDistribution:
+        """From per-frame means (F, K·m) and precisions (F, K·m, K·m) or (F, K·m);
+        ``via``: :class:`ViaPoint` conditions (in the trajectory's coordinates)."""
         w, mu, p, diagonal = _frames_input(means, precisions, windows, "mlpg")
-        return cls(_core.TrajectorySystem.from_frames(w, mu, p, diagonal), w)
+        cond = _conditions(via, mu.shape[0] + 2 * w.max_half_width, mu.shape[1] // w.count,
+                           w, "mlpg")
+        return cls(_core.TrajectorySystem.from_frames(w, mu, p, diagonal, **cond), w)
 
     @classmethod
     def from_states(cls, state_means: Any, state_precisions: Any, state_index: Any,
-                    windows: Windows = None) -> TrajectoryDistribution:
+                    windows: Windows = None, *, via: Any = None) -> TrajectoryDistribution:
         """From N state means (N, K·m), precisions (N, K·m, K·m) or (N, K·m) and the
-        state of every feature frame (F,)."""
+        state of every feature frame (F,); ``via``: :class:`ViaPoint` conditions
+        (in the trajectory's coordinates)."""
         w, mu, p, q, diagonal = _states_input(state_means, state_precisions, state_index,
                                               windows, "mlpg_states")
-        return cls(_core.TrajectorySystem.from_states(w, mu, p, q, diagonal), w)
+        cond = _conditions(via, q.shape[0] + 2 * w.max_half_width, mu.shape[1] // w.count,
+                           w, "mlpg_states")
+        return cls(_core.TrajectorySystem.from_states(w, mu, p, q, diagonal, **cond), w)
 
     @property
     def mean(self) -> np.ndarray:
@@ -277,6 +442,16 @@ class TrajectoryDistribution:
     def __repr__(self) -> str:
         return (f"TrajectoryDistribution(num_positions={self.num_positions}, dim={self.dim}, "
                 f"windows={self._windows!r})")
+
+
+def _conditions(via: Any, T: int, m: int, w: DeltaWindows, function: str) -> dict[str, Any]:
+    items = _via_list(via, function)
+    for n, v in enumerate(items):
+        if v.frame != "world":
+            fail(function, "via", "via-points in the trajectory's coordinates (frame "
+                 "'world'; 'verb' is for VerbModel.generate)", f"frame {v.frame!r} in "
+                 f"via-point {n}")
+    return conditions_arrays(items, T, m, w, function)
 
 
 def _physical_memory() -> int:

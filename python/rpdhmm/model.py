@@ -40,7 +40,7 @@ from ._io import atomic_write_text
 from ._validation import as_trajectory, fail
 from .data import Scene
 from .delta import as_windows
-from .frames import CENTER, FRAME_TYPES, X0, FrameType, resolve_reference
+from .frames import CENTER, FRAME_TYPES, START_PINS, X0, FrameType, resolve_reference
 
 __all__ = [
     "MODEL_FORMAT",
@@ -87,6 +87,11 @@ class Recognition:
     reference: str
     #: forward log-likelihood per feature frame
     loglik_per_frame: float
+
+
+#: ``pin`` of :meth:`VerbModel.generate`: "exact" (the first frame on the
+#: trajector, at rest) or one of :data:`rpdhmm.frames.START_PINS` (eq. 15).
+GENERATION_PINS: tuple[str, ...] = ("exact", *START_PINS)
 
 
 @dataclass
@@ -208,7 +213,8 @@ class VerbModel:
     def generate(self, scene: Scene, trajector: str, reference: str | None = None, *,
                  anchoring: str = "origin", pin: str = "frame", start_frame: bool = True,
                  eps: float = 1e-4, samples: int = 0, seed: int | None = None,
-                 orientation: Any = None) -> Generated:
+                 orientation: Any = None, via: Any = None,
+                 start_velocity: Any = None) -> Generated:
         """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
 
         ``reference``: the landmark's object id for C1 and C2 (the other
@@ -217,7 +223,9 @@ class VerbModel:
         must be one of the scene's candidates (:func:`rpdhmm.frames.resolve_reference`).
         The trajector's own id is refused (for C1 that position is ``"x0"``).
         ``anchoring`` "origin" (default) or "paper" (eq. 12); ``pin`` "frame"
-        (default), "state" (the paper's eq. 15) or "none"; ``eps`` the pinned position variance.
+        (default: feature frame 0 held at the start with variance ``eps``),
+        "exact" (below), "state" (the paper's eq. 15) or "none"; ``eps`` the
+        pinned position variance.
         ``start_frame`` (default True): multiply every state by its learned
         position Gaussian relative to the start (:func:`rpdhmm.frames.with_start_frame`;
         no effect without :attr:`start_frame`, which C3 verbs do not have); False is the paper's
@@ -233,6 +241,16 @@ class VerbModel:
         A verb learned with object orientations (:attr:`object_heading`)
         turns its C1 frame with the reference's heading where ``scene``
         gives the reference's orientation (docs/frames.md).
+
+        ``pin="exact"``: the first frame is the trajector's position exactly
+        and the first step is ``start_velocity`` (per frame, default zero):
+        frames 0 and 1 are fixed, on top of the "frame" pin (a pose verb's
+        orientation too, at its start orientation and at rest).
+        ``via``: :class:`rpdhmm.ViaPoint` conditions (positions and
+        velocities at frames, hard or soft, in the world or in the verb's
+        frame; docs/constraints.md); the mean, covariance and samples are
+        conditioned on them. The number of frames is fixed by the durations:
+        :attr:`num_frames`.
         """
         from .frames import generation_input
         from .generator import TrajectoryDistribution
@@ -249,6 +267,19 @@ class VerbModel:
         if not isinstance(start_frame, (bool, np.bool_)):
             fail(fn, "start_frame", "True or False", repr(start_frame), TypeError)
         q_start = self._check_orientation(orientation, fn, "orientation")
+        if pin not in GENERATION_PINS:
+            fail(fn, "pin", f"one of {list(GENERATION_PINS)}", repr(pin))
+        from .generator import _via_list
+        via = _via_list(via, fn)
+        if start_velocity is not None and pin != "exact":
+            fail(fn, "start_velocity", "None (a start velocity needs pin='exact')",
+                 "a velocity")
+        if start_velocity is not None:
+            from ._validation import as_array
+            start_velocity = as_array(start_velocity, fn, "start_velocity", ndim=1)
+            if start_velocity.shape != (scene.m,):
+                fail(fn, "start_velocity", f"a velocity of shape ({scene.m},)",
+                     f"shape {start_velocity.shape}")
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
         self._check_generation_size(samples, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
@@ -257,15 +288,25 @@ class VerbModel:
             "orientation_relative_to": self.orientation_relative_to}
         gi = generation_input(
             self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
-            x_ref=x_ref, center=scene.center, anchoring=anchoring, pin=pin, eps=eps,
-            windows=self.windows,
+            x_ref=x_ref, center=scene.center, anchoring=anchoring,
+            pin="frame" if pin == "exact" else pin, eps=eps, windows=self.windows,
             start_frame=self._start_frame_at(x_traj, x_ref, scene.center, q_start,
                                              self._heading(scene, ref_name))
             if start_frame else None,
             heading=self._heading(scene, ref_name), **pose,
         )
-        dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
-                                                  self.windows)
+        conditions = self._conditions(via, pin, x_traj, start_velocity, q_start, gi, fn)
+        try:
+            dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
+                                                      self.windows, via=conditions)
+        except ValueError as e:
+            text = str(e)
+            if "argument 'conditions'" not in text:
+                raise
+            fail(fn, "via", "via-points that the trajectory can meet together",
+                 text.split("got ", 1)[-1] + " (" + text.split("expected ", 1)[-1].split(
+                     ", got")[0] + ")")
+
         draws = dist.sample(samples, seed if samples else 0)
         if q_start is None:
             return Generated(np.array(dist.mean), dist.covariance_blocks(), draws, self.verb,
@@ -283,6 +324,62 @@ class VerbModel:
         return Generated(mean[:, :3], dist.covariance_blocks()[:, :3, :3], draws[..., :3],
                          self.verb, ref_name, world(mean[:, 3:]),
                          world(draws[..., 3:]) if len(draws) else np.zeros((0, len(mean), 4)))
+
+    @property
+    def num_frames(self) -> int:
+        """T, the number of frames this verb generates (the durations' sum plus
+        2L'); a :class:`rpdhmm.ViaPoint`'s ``time`` is an index into them."""
+        return int(np.sum(self.durations)) + 2 * as_windows(self.windows).max_half_width
+
+    def _conditions(self, via: list, pin: str, x_traj: np.ndarray, start_velocity: Any,
+                    q_start: Any, gi: Any, fn: str) -> list:
+        """The via-points in the generated coordinates (world positions, a
+        pose verb's tangent coordinates after them), with the exact start."""
+        from .generator import ViaPoint
+
+        m = x_traj.shape[0]
+        frame = gi.frame
+        out = []
+        for n, v in enumerate(via):
+            if v.frame == "world":
+                out.append(v)
+                continue
+            if frame is None or not frame.valid:
+                fail(fn, "via", "a frame to map via-points in the verb's frame from",
+                     f"an invalid frame ({getattr(frame, 'why', '')})")
+            R, o = np.asarray(frame.R), np.asarray(frame.origin)
+            for name, vec in (("position", v.position), ("velocity", v.velocity)):
+                if vec is not None and vec.shape[0] != m:
+                    fail(fn, "via", f"a {name} of {m} coordinates in the verb's frame",
+                         f"{vec.shape[0]} in via-point {n}")
+            out.append(ViaPoint(
+                v.time,
+                None if v.position is None else R @ v.position + o,
+                None if v.velocity is None else R @ v.velocity,
+                None if v.covariance is None else R @ v.covariance @ R.T,
+                None if v.velocity_covariance is None else R @ v.velocity_covariance @ R.T))
+        if pin == "exact":
+            for n, v in enumerate(via):
+                t = v.time + self.num_frames if v.time < 0 else v.time
+                if v.position is not None and t in (0, 1):
+                    fail(fn, "via", "no position at frames 0 and 1 (pin='exact' puts the "
+                         "start there; pin='frame' leaves them free)",
+                         f"time {v.time} in via-point {n}")
+            step = np.zeros(m) if start_velocity is None else start_velocity
+            x0, x1 = x_traj, x_traj + step
+            if q_start is not None:
+                from .orientation import orientation_to_frame, to_tangent
+
+                start = q_start if self.orientation_relative_to == "start" else None
+                v0 = to_tangent(orientation_to_frame(q_start, frame, start), self.tangent_point)
+                x0, x1 = np.concatenate([x0, v0]), np.concatenate([x1, v0])
+            out = [*out, ViaPoint(0, x0), ViaPoint(1, x1)]
+        from .generator import conditions_arrays
+
+        # checked here, so that errors name generate and the user's via-point
+        w = as_windows(self.windows)
+        conditions_arrays(out, self.num_frames, np.asarray(gi.means).shape[1] // w.count, w, fn)
+        return out
 
     def _start_frame_at(self, x_traj: np.ndarray, x_ref: Any, center: Any, q_start: Any,
                         heading: float | None = None):

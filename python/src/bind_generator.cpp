@@ -55,22 +55,78 @@ py::array_t<double> trajectory(RowMatrixXd&& x) {
   return adopt(std::move(x), {T, m});
 }
 
+// Conditions from arrays: equalities (n, 3) [position, window, coordinate]
+// with their values (n,); Gaussians (g, 2) [position, window] with means
+// (g, m) and precisions (g, m, m). None for no conditions.
+Conditions conditions_of(const py::object& eq_index, const py::object& eq_value,
+                         const py::object& g_index, const py::object& g_mean,
+                         const py::object& g_precision, const char* function) {
+  Conditions c;
+  if (!eq_index.is_none()) {
+    const auto idx = eq_index.cast<IndexArray>();
+    const auto val = eq_value.cast<DoubleArray>();
+    RPDHMM_CHECK_ARG(idx.ndim() == 2 && idx.shape(1) == 3 && val.ndim() == 1 &&
+                         val.shape(0) == idx.shape(0),
+                     function, "conditions",
+                     "equalities as an (n, 3) index [position, window, coordinate] and (n,) "
+                     "values",
+                     "shapes " << shape_of(idx) << " and " << shape_of(val));
+    for (py::ssize_t n = 0; n < idx.shape(0); ++n)
+      c.equalities.push_back({idx.at(n, 0), idx.at(n, 1), idx.at(n, 2), val.at(n)});
+  }
+  if (!g_index.is_none()) {
+    const auto idx = g_index.cast<IndexArray>();
+    const auto mu = g_mean.cast<DoubleArray>();
+    const auto p = g_precision.cast<DoubleArray>();
+    RPDHMM_CHECK_ARG(idx.ndim() == 2 && idx.shape(1) == 2 && mu.ndim() == 2 &&
+                         mu.shape(0) == idx.shape(0) && p.ndim() == 3 &&
+                         p.shape(0) == idx.shape(0) && p.shape(1) == mu.shape(1) &&
+                         p.shape(2) == mu.shape(1),
+                     function, "conditions",
+                     "Gaussians as an (n, 2) index [position, window], (n, m) means and "
+                     "(n, m, m) precisions",
+                     "shapes " << shape_of(idx) << ", " << shape_of(mu) << " and "
+                               << shape_of(p));
+    const Index m = mu.ndim() == 2 ? mu.shape(1) : 0;
+    for (py::ssize_t n = 0; n < idx.shape(0); ++n) {
+      Conditions::Gaussian g;
+      g.position = idx.at(n, 0);
+      g.window = idx.at(n, 1);
+      g.mean = Eigen::Map<const Eigen::VectorXd>(mu.data() + n * m, m);
+      g.precision =
+          Eigen::Map<const RowMatrixXd>(p.data() + n * m * m, m, m);
+      c.gaussians.push_back(std::move(g));
+    }
+  }
+  return c;
+}
+
 TrajectorySystem system_from_frames(const DeltaWindows& w, const DoubleArray& means,
-                                    const DoubleArray& precisions, bool diagonal) {
+                                    const DoubleArray& precisions, bool diagonal,
+                                    const py::object& eq_index, const py::object& eq_value,
+                                    const py::object& g_index, const py::object& g_mean,
+                                    const py::object& g_precision) {
   const auto mu = matrix_of(means, "mlpg", "means");
   const auto p = precisions_of(precisions, diagonal, "mlpg", "precisions");
+  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, "mlpg");
   py::gil_scoped_release release;
-  return TrajectorySystem(w, mu, p, form_of(diagonal));
+  if (c.empty()) return TrajectorySystem(w, mu, p, form_of(diagonal));
+  return TrajectorySystem(w, mu, p, form_of(diagonal), c);
 }
 
 TrajectorySystem system_from_states(const DeltaWindows& w, const DoubleArray& means,
                                     const DoubleArray& precisions, const IndexArray& index,
-                                    bool diagonal) {
+                                    bool diagonal, const py::object& eq_index,
+                                    const py::object& eq_value, const py::object& g_index,
+                                    const py::object& g_mean, const py::object& g_precision) {
   const auto mu = matrix_of(means, "mlpg_states", "state_means");
   const auto p = precisions_of(precisions, diagonal, "mlpg_states", "state_precisions");
   const auto q = index_of(index, "mlpg_states");
+  const Conditions c =
+      conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, "mlpg_states");
   py::gil_scoped_release release;
-  return TrajectorySystem(w, mu, p, form_of(diagonal), q);
+  if (c.empty()) return TrajectorySystem(w, mu, p, form_of(diagonal), q);
+  return TrajectorySystem(w, mu, p, form_of(diagonal), q, c);
 }
 
 using Solver = RowMatrixXd (*)(const DeltaWindows&, const MatrixCRef&, const MatrixCRef&,
@@ -126,13 +182,21 @@ void bind_generator(py::module_& m) {
       "The system W^T P W x = W^T P mu of eq. 24, assembled and factored once "
       "(block-banded Cholesky).")
       .def_static("from_frames", &system_from_frames, py::arg("windows"), py::arg("means"),
-                  py::arg("precisions"), py::arg("diagonal"),
+                  py::arg("precisions"), py::arg("diagonal"), py::arg("eq_index") = py::none(),
+                  py::arg("eq_value") = py::none(), py::arg("g_index") = py::none(),
+                  py::arg("g_mean") = py::none(), py::arg("g_precision") = py::none(),
                   "Per-frame input: means (F, K m); precisions (F, K m, K m), or (F, K m) "
-                  "with diagonal=True.")
+                  "with diagonal=True. Conditions: equalities eq_index (n, 3) [position, "
+                  "window, coordinate] with eq_value (n,); Gaussians g_index (g, 2) "
+                  "[position, window] with g_mean (g, m) and g_precision (g, m, m).")
       .def_static("from_states", &system_from_states, py::arg("windows"), py::arg("state_means"),
                   py::arg("state_precisions"), py::arg("state_index"), py::arg("diagonal"),
+                  py::arg("eq_index") = py::none(), py::arg("eq_value") = py::none(),
+                  py::arg("g_index") = py::none(), py::arg("g_mean") = py::none(),
+                  py::arg("g_precision") = py::none(),
                   "State-indexed input: state means (N, K m), precisions (N, K m, K m) or "
-                  "(N, K m), and the state of each feature frame (F,).")
+                  "(N, K m), and the state of each feature frame (F,). Conditions as for "
+                  "from_frames.")
       .def_property_readonly("num_positions", &TrajectorySystem::num_positions, "T = F + 2L'.")
       .def_property_readonly("dim", &TrajectorySystem::dim, "m.")
       .def_property_readonly(

@@ -239,3 +239,98 @@ TEST(Generator, BadInputNamesTheArgument) {
   const TrajectorySystem sys(w, p.means, p.precisions, full);
   expect(message_of([&] { sys.sample(-1, 0); }), "n", ">= 0");
 }
+
+// Conditions (docs/constraints.md) against the dense KKT solve
+// [[A + soft, C^T], [C, 0]] [x; lambda] = [b + soft; d] and the conditioned
+// covariance S - S C^T (C S C^T)^-1 C S, S = (A + soft)^-1.
+TEST(Generator, ConditionsMatchTheDenseKktSolve) {
+  std::mt19937_64 gen(7);
+  const DeltaWindows w = DeltaWindows::standard();
+  for (Index m : {1, 2, 3, 6}) {
+    const Index T = 20, F = T - 2, Km = 3 * m;
+    const Problem p = random_problem(gen, F, Km, PrecisionForm::kFull);
+    rpdhmm::Conditions c;
+    c.equalities.push_back({0, 0, 0, 0.5});       // a position coordinate
+    c.equalities.push_back({9, 0, m - 1, -1.0});  // another
+    c.equalities.push_back({14, 1, 0, 0.25});     // a velocity: the KKT correction
+    rpdhmm::Conditions::Gaussian g;
+    g.position = 5;
+    g.window = 1;
+    g.mean = Eigen::VectorXd::Constant(m, 0.3);
+    g.precision = Eigen::MatrixXd::Identity(m, m) * 2.0;
+    g.precision(0, 0) = 0.0;  // semi-definite: coordinate 0 is left free
+    c.gaussians.push_back(g);
+    const TrajectorySystem sys(w, p.means, p.precisions, PrecisionForm::kFull, c);
+
+    const RowMatrixXd W = dense_w(w, T, m);
+    RowMatrixXd A = W.transpose() * p.dense_p * W;
+    const Eigen::VectorXd mu = Eigen::Map<const Eigen::VectorXd>(p.means.data(), p.means.size());
+    Eigen::VectorXd b = W.transpose() * p.dense_p * mu;
+    auto row = [&](Index t, Index k, Index i) {
+      Eigen::RowVectorXd r = Eigen::RowVectorXd::Zero(T * m);
+      for (Index tau = -1; tau <= 1; ++tau) r[(t + tau) * m + i] = w.coefficient(k, tau);
+      return r;
+    };
+    RowMatrixXd H(m, T * m);
+    for (Index i = 0; i < m; ++i) H.row(i) = row(5, 1, i);
+    A += H.transpose() * g.precision * H;
+    b += H.transpose() * g.precision * g.mean;
+    RowMatrixXd C(3, T * m);
+    C.row(0) = row(0, 0, 0);
+    C.row(1) = row(9, 0, m - 1);
+    C.row(2) = row(14, 1, 0);
+    const Eigen::Vector3d d(0.5, -1.0, 0.25);
+    const RowMatrixXd S = A.inverse();
+    const RowMatrixXd G = S * C.transpose();
+    const RowMatrixXd M = C * G;
+    Eigen::VectorXd x = S * b;
+    x += G * M.ldlt().solve(d - C * x);
+    const RowMatrixXd Sc = S - G * M.ldlt().solve(G.transpose());
+
+    const Eigen::Map<const Eigen::VectorXd> got(sys.mean().data(), T * m);
+    EXPECT_LT((got - x).cwiseAbs().maxCoeff(), 1e-9 * x.cwiseAbs().maxCoeff()) << "m = " << m;
+    EXPECT_EQ(sys.mean()(0, 0), 0.5);
+    EXPECT_EQ(sys.mean()(9, m - 1), -1.0);
+    const RowMatrixXd blocks = sys.covariance_blocks();
+    double err = 0.0;
+    for (Index t = 0; t < T; ++t)
+      err = std::max(err, (blocks.middleRows(t * m, m) - Sc.block(t * m, t * m, m, m))
+                              .cwiseAbs()
+                              .maxCoeff());
+    EXPECT_LT(err, 1e-10 * Sc.cwiseAbs().maxCoeff()) << "m = " << m;
+    const RowMatrixXd draws = sys.sample(3, 1);
+    for (Index k = 0; k < 3; ++k) {
+      EXPECT_EQ(draws(k * T + 0, 0), 0.5);
+      EXPECT_NEAR((draws(k * T + 15, 0) - draws(k * T + 13, 0)) / 2, 0.25, 1e-12);
+    }
+  }
+}
+
+TEST(Generator, ConditionsAreChecked) {
+  std::mt19937_64 gen(8);
+  const DeltaWindows w = DeltaWindows::standard();
+  const Index T = 12, m = 2, F = T - 2, Km = 3 * m;
+  const Problem p = random_problem(gen, F, Km, PrecisionForm::kFull);
+  auto error = [&](const rpdhmm::Conditions& c) {
+    return message_of([&] { TrajectorySystem(w, p.means, p.precisions, PrecisionForm::kFull, c); });
+  };
+  rpdhmm::Conditions c;
+  c.equalities.push_back({12, 0, 0, 1.0});
+  EXPECT_NE(error(c).find("at a position in [0, 12)"), std::string::npos) << error(c);
+  c.equalities = {{0, 1, 0, 1.0}};
+  EXPECT_NE(error(c).find("at a position in [1, 11)"), std::string::npos) << error(c);
+  c.equalities = {{3, 0, 2, 1.0}};
+  EXPECT_NE(error(c).find("on a coordinate in [0, 2)"), std::string::npos) << error(c);
+  c.equalities = {{3, 0, 0, 1.0}, {3, 0, 0, 2.0}};
+  EXPECT_NE(error(c).find("fix each entry to one value"), std::string::npos) << error(c);
+  c.equalities = {{4, 0, 0, 1.0}, {6, 0, 0, 2.0}, {5, 1, 0, 0.5}};
+  EXPECT_NE(error(c).find("independent equalities"), std::string::npos) << error(c);
+  c.equalities.clear();
+  rpdhmm::Conditions::Gaussian g;
+  g.position = 3;
+  g.mean = Eigen::VectorXd::Zero(m);
+  g.precision = Eigen::MatrixXd::Identity(m, m);
+  g.precision(1, 1) = -1.0;
+  c.gaussians = {g};
+  EXPECT_NE(error(c).find("positive semi-definite"), std::string::npos) << error(c);
+}

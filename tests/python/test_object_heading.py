@@ -317,9 +317,12 @@ def test_a_pose_verb_learns_its_orientation_relative_to_the_shelf():
 
 
 def _h(*arrays):
+    """A hash of the values rounded to 8 significant digits: the native build
+    differs in the last bits between CPUs (FMA, vector width), not in these."""
     d = hashlib.sha256()
     for a in arrays:
-        d.update(np.ascontiguousarray(np.asarray(a, dtype=float)).tobytes())
+        a = np.asarray(a, dtype=float).ravel()
+        d.update(",".join(f"{v:.7e}" for v in (a + 0.0)).encode())
     return d.hexdigest()[:16]
 
 
@@ -373,33 +376,34 @@ def _bits():
     return out
 
 
-#: _bits() computed before object orientations existed
+#: _bits() as computed before object orientations existed (the values, to 8
+#: significant digits)
 BITS_BEFORE = {
-    "features-2d-C1": "8f6d3124f5b47274",
-    "features-2d-C2": "fbba4dc62753fff2",
-    "features-2d-C3": "c64395f32e7d3d7d",
-    "features-2d-C4": "f941322155eb5180",
-    "features-3d-C1": "0ab94e44b8949f5a",
-    "features-3d-C2": "b5d45d211cf00f5a",
-    "features-3d-C3": "fb4e8d16ce251a33",
-    "features-3d-C4": "735f57e50f6e7849",
-    "frames-2d-C1": "8f598c916ba954ea",
-    "frames-2d-C2": "bd2f930ddc0cd4b2",
-    "frames-2d-C3": "17123f58b66698b1",
-    "frames-2d-C4": "bad7c2a298f85090",
-    "frames-3d-C1": "22398ffb9cbca0c3",
-    "frames-3d-C2": "12746264c20e03e3",
-    "frames-3d-C3": "78253b445f4378fe",
-    "frames-3d-C4": "e282ce4052e546c6",
-    "generated": "0a2950fd96f742cc",
-    "generated-C1": "bf686a391c7b0485",
+    "features-2d-C1": "810a95e61f3a0cd7",
+    "features-2d-C2": "54cdcbc95dd1b845",
+    "features-2d-C3": "adc5c6ba74a505b3",
+    "features-2d-C4": "2c386ddc320f3f7d",
+    "features-3d-C1": "abfc2753b479c587",
+    "features-3d-C2": "bcfba5c8cb3c4b6e",
+    "features-3d-C3": "0ea34177b7848f31",
+    "features-3d-C4": "a2bdf6f982a16adc",
+    "frames-2d-C1": "e9faaf9482ecfcbd",
+    "frames-2d-C2": "736988f278d319e5",
+    "frames-2d-C3": "72b2f235acff937f",
+    "frames-2d-C4": "6c16ba229f253083",
+    "frames-3d-C1": "2125307138a0429b",
+    "frames-3d-C2": "6863e219751029a5",
+    "frames-3d-C3": "0f5167a3ae24f0c8",
+    "frames-3d-C4": "2b60f3e98323dc8f",
+    "generated": "ed5641e158ce0285",
+    "generated-C1": "ead2ed0f0b62d758",
     "learned-type": "C2:ball,box,box,box,box,box",
-    "pose-C1": "0653eecb5c106236",
-    "pose-C2": "854cab135c1ae19d",
-    "pose-C3": "1ae2461e6249c71b",
-    "pose-C4": "98278a633ce901b2",
-    "recognize": "b4752575257e6ac0",
-    "recognize-C1": "e89591c69c905612",
+    "pose-C1": "0d28556cb65c18bd",
+    "pose-C2": "88a9f70f54a3cd6b",
+    "pose-C3": "a07226ddda8d95fd",
+    "pose-C4": "4b131e336354bed3",
+    "recognize": "4e7fb96069858fad",
+    "recognize-C1": "7eeda85d8329d374",
 }
 
 

@@ -23,6 +23,7 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "rpdhmm/banded.hpp"
 #include "rpdhmm/delta.hpp"
@@ -88,6 +89,47 @@ void check_solution(const char* function, const GaussianView& g, const RowMatrix
 
 }  // namespace detail
 
+/// Conditions on a generated trajectory (docs/constraints.md): hard
+/// equalities and soft Gaussian terms on the windows of DeltaWindows applied
+/// at a position (window 0, the static window, is the position itself).
+///
+/// - An Equality says (W^(k) x)_t[i] = value: window k at position t,
+///   coordinate i. On a window with one non-zero coefficient (the static
+///   window) it fixes that entry of x and is eliminated from the banded system
+///   (its block row and column become the identity, the right-hand side moves
+///   its known value to the neighbours): exact, and at the cost of the
+///   unconstrained solve. On any other window (a velocity, say) it is met
+///   after the solve by the Lagrange (KKT) correction
+///   x += A^-1 C^T (C A^-1 C^T)^-1 (d - C x): one banded solve per such row.
+/// - A Gaussian adds the term N(W^(k) x at t; mean, precision^-1) to the
+///   likelihood of eq. 24: precision is m x m, symmetric positive
+///   semi-definite (zero rows leave coordinates free), so that a soft
+///   via-point on some coordinates only is a precision with a zero block.
+///
+/// The trajectory distribution is conditioned with the mean: covariance
+/// blocks and samples are those of N(x_hat, A^-1) conditioned on the
+/// equalities (zero at fixed entries), with the Gaussian terms as
+/// observations. A window's support (t - L_k .. t + L_k) must lie within
+/// [0, T).
+struct Conditions {
+  struct Equality {
+    Index position = 0;    ///< t, in [0, T)
+    Index window = 0;      ///< k, in [0, K)
+    Index coordinate = 0;  ///< i, in [0, m)
+    double value = 0.0;
+  };
+  struct Gaussian {
+    Index position = 0;
+    Index window = 0;
+    Eigen::VectorXd mean;       ///< m entries
+    Eigen::MatrixXd precision;  ///< m x m, symmetric positive semi-definite
+  };
+  std::vector<Equality> equalities;
+  std::vector<Gaussian> gaussians;
+
+  bool empty() const { return equalities.empty() && gaussians.empty(); }
+};
+
 /// The linear system of eq. 24 for one state sequence, assembled and factored
 /// once (O(T K^2 L'^2 m^3) time, O(T L' m^2) memory); mean(), covariance_blocks()
 /// and sample() then reuse the factor.
@@ -109,6 +151,23 @@ class TrajectorySystem {
   TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& state_means,
                    const MatrixCRef& state_precisions, PrecisionForm form,
                    const IndexVectorCRef& state_index);
+
+  /// State-indexed input as above, with `conditions` (see Conditions); an
+  /// empty set of conditions gives the same system bit for bit. Throws
+  /// std::invalid_argument (argument 'conditions') on a position, window or
+  /// coordinate out of range, a window whose support leaves [0, T), a
+  /// non-finite value, a precision that is not symmetric positive
+  /// semi-definite, two equalities that fix one entry to different values,
+  /// or equalities that are not independent (e.g. a velocity at t whose
+  /// positions are all fixed).
+  TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& state_means,
+                   const MatrixCRef& state_precisions, PrecisionForm form,
+                   const IndexVectorCRef& state_index, const Conditions& conditions);
+
+  /// The same on per-frame input.
+  TrajectorySystem(const DeltaWindows& windows, const MatrixCRef& means,
+                   const MatrixCRef& precisions, PrecisionForm form,
+                   const Conditions& conditions);
 
   /// T = F + 2L', the number of positions.
   Index num_positions() const { return mean_.rows(); }
@@ -138,9 +197,16 @@ class TrajectorySystem {
 
  private:
   TrajectorySystem(const char* function, const DeltaWindows& windows,
-                   const detail::GaussianView& g);
+                   const detail::GaussianView& g, const Conditions* conditions);
   BlockBandedCholesky chol_;
   RowMatrixXd mean_;
+  // Conditioned systems: the flat indices t m + i of the fixed entries, and
+  // for the equalities met by the KKT correction G = A^-1 C^T ((T m) x r)
+  // and the Cholesky factor of C A^-1 C^T (r x r, lower).
+  std::vector<Index> fixed_;
+  RowMatrixXd kkt_g_;
+  Eigen::MatrixXd kkt_l_;
+  std::vector<std::vector<std::pair<Index, double>>> kkt_rows_;  // C's rows: (flat, coef)
 };
 
 /// One-shot eq. 24 with per-frame input (see TrajectorySystem): x_hat, T x m.

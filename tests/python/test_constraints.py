@@ -1,0 +1,302 @@
+"""Generation under conditions (docs/constraints.md) against independent answers:
+hard via-points against a dense equality-constrained (KKT) solve, soft ones and
+the conditioned distribution against dense Gaussian conditioning, and the
+exact start of VerbModel.generate."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from test_generator import LONG_WINDOWS, random_precisions, sparse_w
+
+import rpdhmm
+from rpdhmm import ViaPoint
+from rpdhmm.delta import STANDARD_WINDOWS, as_windows
+
+
+def dense_problem(windows, means, precisions, T, m):
+    W = sparse_w(windows, T, m)
+    blocks = precisions if precisions.ndim == 3 else [np.diag(p) for p in precisions]
+    P = sp.block_diag(blocks, format="csr")
+    return (W.T @ P @ W).toarray(), W.T @ (P @ means.ravel())
+
+
+def window_row(windows, t, k, i, T, m):
+    """The functional (W^(k) x)_t[i] as a row over the T m entries of x."""
+    win = windows[k]
+    L = (len(win) - 1) // 2
+    r = np.zeros(T * m)
+    for tau, c in zip(range(-L, L + 1), win):
+        r[(t + tau) * m + i] += c
+    return r
+
+
+def dense_conditioned(windows, means, precisions, T, m, via):
+    """Mean and covariance of N(x̂, A⁻¹) with the soft terms as observations and
+    conditioned on the hard ones, by dense linear algebra."""
+    A, b = dense_problem(windows, means, precisions, T, m)
+    C, d = [], []
+    for v in via:
+        t = v.time % T
+        for k, vec, cov in ((0, v.position, v.covariance), (1, v.velocity,
+                                                            v.velocity_covariance)):
+            if vec is None:
+                continue
+            n = len(vec)
+            H = np.stack([window_row(windows, t, k, i, T, m) for i in range(n)])
+            if cov is None:
+                C.extend(H)
+                d.extend(vec)
+            else:
+                Pv = np.linalg.inv(cov)
+                A = A + H.T @ Pv @ H
+                b = b + H.T @ Pv @ vec
+    S = np.linalg.inv(A)
+    x = S @ b
+    if C:
+        C, d = np.array(C), np.array(d)
+        G = S @ C.T
+        M = C @ G
+        x = x + G @ np.linalg.solve(M, d - C @ x)
+        S = S - G @ np.linalg.solve(M, G.T)
+    return x.reshape(T, m), S
+
+
+def blocks_of(S, T, m):
+    return np.stack([S[t * m:(t + 1) * m, t * m:(t + 1) * m] for t in range(T)])
+
+
+def state_problem(rng, T, m, full, windows=STANDARD_WINDOWS, N=4):
+    w = as_windows(windows)
+    K, F = w.count, T - 2 * w.max_half_width
+    mu = rng.normal(size=(N, K * m)) * 3
+    p = random_precisions(rng, N, K * m, full)
+    q = np.sort(rng.integers(0, N, size=F))
+    return mu, p, q
+
+
+VIA_SETS = {
+    "hard positions": lambda T, m, rng: [ViaPoint(0, rng.normal(size=m)),
+                                         ViaPoint(T // 2, rng.normal(size=m)),
+                                         ViaPoint(-1, rng.normal(size=m))],
+    "hard partial": lambda T, m, rng: [ViaPoint(3, rng.normal(size=max(1, m - 1)))],
+    "hard velocity": lambda T, m, rng: [ViaPoint(T // 3, velocity=rng.normal(size=m)),
+                                        ViaPoint(T - 4, rng.normal(size=m),
+                                                 velocity=np.zeros(m))],
+    "soft": lambda T, m, rng: [ViaPoint(T // 2, rng.normal(size=m), covariance=0.5),
+                               ViaPoint(5, velocity=rng.normal(size=m),
+                                        velocity_covariance=np.eye(m) * 0.1)],
+    "mixed": lambda T, m, rng: [ViaPoint(1, rng.normal(size=m)),
+                                ViaPoint(T // 2, rng.normal(size=m), covariance=2.0,
+                                         velocity=rng.normal(size=m)),
+                                ViaPoint(-3, velocity=rng.normal(size=m),
+                                         velocity_covariance=0.3)],
+}
+
+
+@pytest.mark.parametrize("kind", list(VIA_SETS))
+@pytest.mark.parametrize("m", [1, 2, 3, 6])
+@pytest.mark.parametrize("full", [True, False], ids=["full", "diagonal"])
+@pytest.mark.parametrize("indexed", [True, False], ids=["states", "frames"])
+def test_conditioned_mean_and_covariance_equal_dense(kind, m, full, indexed, rng):
+    T = 24
+    mu, p, q = state_problem(rng, T, m, full)
+    via = VIA_SETS[kind](T, m, rng)
+    if indexed:
+        dist = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via)
+    else:
+        dist = rpdhmm.TrajectoryDistribution.from_frames(mu[q], p[q], via=via)
+    x_ref, S_ref = dense_conditioned(STANDARD_WINDOWS, mu[q], p[q], T, m, via)
+    scale = np.abs(x_ref).max()
+    np.testing.assert_allclose(dist.mean, x_ref, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(dist.covariance_blocks(), blocks_of(S_ref, T, m), rtol=0,
+                               atol=1e-10 * np.abs(S_ref).max())
+    # hard conditions hold to rounding (positions exactly: they are eliminated)
+    for v in via:
+        if v.position is not None and v.covariance is None:
+            n = len(v.position)
+            assert np.array_equal(dist.mean[v.time, :n], v.position)
+        if v.velocity is not None and v.velocity_covariance is None:
+            t = v.time % T
+            vel = (dist.mean[t + 1] - dist.mean[t - 1]) / 2
+            np.testing.assert_allclose(vel, v.velocity, rtol=0, atol=1e-9 * scale)
+
+
+def test_long_windows(rng):
+    T, m = 40, 2
+    mu, p, q = state_problem(rng, T, m, True, LONG_WINDOWS)
+    via = [ViaPoint(0, [1.0, 2.0]), ViaPoint(20, [0.5, -1.0], velocity=[0.1, 0.0]),
+           ViaPoint(30, [3.0, 3.0], covariance=0.2)]
+    dist = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, LONG_WINDOWS, via=via)
+    x_ref, S_ref = dense_conditioned(LONG_WINDOWS, mu[q], p[q], T, m, via)
+    np.testing.assert_allclose(dist.mean, x_ref, rtol=0, atol=1e-9 * np.abs(x_ref).max())
+    np.testing.assert_allclose(dist.covariance_blocks(), blocks_of(S_ref, T, m), rtol=0,
+                               atol=1e-10 * np.abs(S_ref).max())
+
+
+def test_samples_meet_the_hard_conditions_and_follow_the_conditioned_law(rng):
+    T, m = 16, 2
+    mu, p, q = state_problem(rng, T, m, True)
+    via = [ViaPoint(0, [0.3, -0.2]), ViaPoint(6, [1.5, 0.0]), ViaPoint(9, velocity=[0.7, 0.0]),
+           ViaPoint(12, [0.0, 1.0], covariance=0.5)]
+    dist = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via)
+    draws = dist.sample(20000, seed=3)
+    assert np.array_equal(draws[:, 0], np.broadcast_to([0.3, -0.2], (20000, 2)))
+    assert np.all(draws[:, 6] == [1.5, 0.0])
+    np.testing.assert_allclose((draws[:, 10, 0] - draws[:, 8, 0]) / 2, 0.7, rtol=0, atol=1e-12)
+    x_ref, S_ref = dense_conditioned(STANDARD_WINDOWS, mu[q], p[q], T, m, via)
+    emp = np.cov(draws.reshape(len(draws), -1).T)
+    sd = np.sqrt(np.diag(S_ref))
+    assert np.abs(draws.mean(0) - x_ref).max() < 5 * sd.max() / np.sqrt(len(draws))
+    assert np.abs(emp - S_ref).max() < 0.05 * np.abs(S_ref).max()
+    # deterministic per seed
+    assert np.array_equal(draws[:5], dist.sample(20000, seed=3)[:5])
+
+
+def test_no_conditions_is_the_plain_system_bit_for_bit(rng):
+    T, m = 50, 3
+    mu, p, q = state_problem(rng, T, m, True)
+    plain = rpdhmm.TrajectoryDistribution.from_states(mu, p, q)
+    for via in (None, []):
+        other = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via)
+        assert np.array_equal(plain.mean, other.mean)
+        assert np.array_equal(plain.covariance_blocks(), other.covariance_blocks())
+        assert np.array_equal(plain.sample(3, seed=1), other.sample(3, seed=1))
+
+
+def test_conditioning_is_deterministic_and_long_trajectories_stay_exact(rng):
+    T, m = 20_000, 2
+    mu, p, q = state_problem(rng, T, m, True)
+    via = [ViaPoint(t, [float(t), -float(t)]) for t in range(0, T, 2000)]
+    a = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via)
+    b = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via)
+    assert np.array_equal(a.mean, b.mean)
+    for v in via:
+        assert np.array_equal(a.mean[v.time], v.position)
+
+
+@pytest.mark.parametrize("via, match", [
+    ([ViaPoint(24, [0.0, 0.0])], r"frame indices in \[-24, 24\)"),
+    ([ViaPoint(0, velocity=[0.0, 0.0])], r"velocity at a frame in \[1, 23\)"),
+    ([ViaPoint(3, [0.0, 0.0, 0.0])], "at most 2 coordinates"),
+    ([ViaPoint(3, [0.0, 0.0]), ViaPoint(3, [1.0, 0.0])], "fix each entry to one value"),
+    ([ViaPoint(4, [0.0, 0.0]), ViaPoint(6, [1.0, 0.0]), ViaPoint(5, velocity=[1.0, 0.0])],
+     "independent equalities"),
+    ([ViaPoint(3, [0.0, 0.0], frame="verb")], "frame 'world'"),
+    (3, "a ViaPoint or a list"),
+    (["x"], "a list of rpdhmm.ViaPoint"),
+])
+def test_bad_conditions_are_refused(via, match, rng):
+    mu, p, q = state_problem(rng, 24, 2, True)
+    with pytest.raises((ValueError, TypeError), match=match):
+        rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(time=1.0, position=[0.0]), "integer frame index"),
+    (dict(time=True, position=[0.0]), "integer frame index"),
+    (dict(time=1), "a position, a velocity or both"),
+    (dict(time=1, position=[0.0], covariance=0.0), "variance > 0"),
+    (dict(time=1, position=[0.0, 1.0], covariance=[[1.0, 2.0], [2.0, 1.0]]), "positive definite"),
+    (dict(time=1, position=[0.0, 1.0], covariance=np.eye(3)), r"\(2, 2\) covariance"),
+    (dict(time=1, velocity=[0.0], covariance=1.0), "there is no position"),
+    (dict(time=1, position=[np.inf]), "finite"),
+    (dict(time=1, position=np.zeros(7)), "1 to 6 coordinates"),
+    (dict(time=1, position=[0.0], frame="robot"), r"one of \['world', 'verb'\]"),
+])
+def test_bad_via_points_are_refused(kwargs, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        ViaPoint(**kwargs)
+
+
+# ---------------------------------------------------------------- VerbModel.generate
+
+
+@pytest.fixture(scope="module")
+def jump_over():
+    from rpdhmm.experiments import demonstrator
+
+    exp = demonstrator.make_experiment(0)
+    models, _ = rpdhmm.learn([d for d in exp.training(5) if d.verb in ("jump-over",
+                                                                         "move-away")],
+                             executor="serial")
+    reqs = {d.verb: r for d, r in zip(exp.test, exp.requests)}
+    return models, reqs
+
+
+def test_generation_starts_exactly_on_the_trajector_at_rest(jump_over):
+    models, reqs = jump_over
+    for verb in ("jump-over", "move-away"):
+        vm, req = models[verb], reqs[verb]
+        ref = req.reference if vm.type in ("C1", "C2") else None
+        x0 = np.asarray(req.scene.objects[req.trajector])
+        g = vm.generate(req.scene, req.trajector, ref, pin="exact")
+        assert np.array_equal(g.trajectory[0], x0) and np.array_equal(g.trajectory[1], x0)
+        assert np.all(g.covariance[:2] == 0)
+        old = vm.generate(req.scene, req.trajector, ref)  # the default, pin="frame"
+        assert not np.array_equal(old.trajectory[0], x0)
+        v = np.array([1.5, -0.5])
+        g = vm.generate(req.scene, req.trajector, ref, pin="exact", start_velocity=v)
+        assert np.array_equal(g.trajectory[1], x0 + v)
+
+
+def test_via_points_in_the_world_and_in_the_verbs_frame(jump_over):
+    models, reqs = jump_over
+    vm, req = models["jump-over"], reqs["jump-over"]
+    T = vm.num_frames
+    free = vm.generate(req.scene, req.trajector, req.reference)
+    assert free.trajectory.shape[0] == T
+    target = free.trajectory[T // 2] + [0.0, 25.0]
+    g = vm.generate(req.scene, req.trajector, req.reference, samples=4, seed=0,
+                    via=[ViaPoint(T // 2, target)])
+    assert np.array_equal(g.trajectory[T // 2], target)
+    assert np.all(g.samples[:, T // 2] == target)
+    # a soft via-point pulls less the larger its variance
+    pulls = [np.linalg.norm(vm.generate(req.scene, req.trajector, req.reference,
+                                        via=[ViaPoint(T // 2, target, covariance=c)])
+                            .trajectory[T // 2] - free.trajectory[T // 2]) for c in (0.1, 10.0)]
+    assert 25.0 > pulls[0] > pulls[1] > 0
+    # the verb's frame: its origin is the landmark (C1/C2)
+    g = vm.generate(req.scene, req.trajector, req.reference,
+                    via=[ViaPoint(-1, [0.0, 0.0], frame="verb")])
+    np.testing.assert_allclose(g.trajectory[-1], req.scene.objects[req.reference], atol=1e-9)
+
+
+def test_generate_names_what_is_wrong(jump_over):
+    models, reqs = jump_over
+    vm, req = models["jump-over"], reqs["jump-over"]
+    args = (req.scene, req.trajector, req.reference)
+    with pytest.raises(ValueError, match="no position at frames 0 and 1"):
+        vm.generate(*args, pin="exact", via=[ViaPoint(0, [0.0, 0.0])])
+    g = vm.generate(*args, via=[ViaPoint(0, [0.0, 0.0])])
+    assert np.array_equal(g.trajectory[0], [0.0, 0.0])
+    with pytest.raises(ValueError, match="start velocity needs pin='exact'"):
+        vm.generate(*args, pin="frame", start_velocity=[0.0, 0.0])
+    with pytest.raises(ValueError, match=r"shape \(2,\)"):
+        vm.generate(*args, pin="exact", start_velocity=[0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="can meet together"):
+        vm.generate(*args, via=[ViaPoint(4, [0.0, 0.0]), ViaPoint(6, [1.0, 0.0]),
+                                ViaPoint(5, velocity=[1.0, 0.0])])
+    with pytest.raises(ValueError, match=r"one of \['exact', 'frame', 'state', 'none'\]"):
+        vm.generate(*args, pin="first")
+
+
+def test_pose_verb_via_points_address_the_position():
+    from rpdhmm.experiments.demonstrator3d import make_experiment3d
+
+    exp = make_experiment3d(0)
+    models, _ = rpdhmm.learn([d for d in exp.training(4) if d.verb == "raise"],
+                             executor="serial")
+    vm = models["raise"]
+    demo, req = next((d, r) for d, r in zip(exp.test, exp.requests) if d.verb == "raise")
+    q0 = demo.orientation[0]
+    ref, _ = rpdhmm.frames.resolve_reference(vm.type, req.scene, req.trajector, req.reference,
+                                             fallback=True, verb="raise")
+    g = vm.generate(req.scene, req.trajector, ref, orientation=q0, pin="exact")
+    assert np.array_equal(g.trajectory[0], req.scene.objects[req.trajector])
+    np.testing.assert_allclose(np.abs(g.orientation[0] @ q0), 1.0, atol=1e-12)
+    T = vm.num_frames
+    target = g.trajectory[T // 2] + [0.0, 0.0, 40.0]
+    h = vm.generate(req.scene, req.trajector, ref, orientation=q0,
+                    via=[ViaPoint(T // 2, target)])
+    assert np.array_equal(h.trajectory[T // 2], target)
+    np.testing.assert_allclose(np.linalg.norm(h.orientation, axis=1), 1.0, atol=1e-12)
