@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <Eigen/Cholesky>
+#include <Eigen/QR>
 
 #include "banded_kernels.hpp"
 #include "rpdhmm/check.hpp"
@@ -336,7 +337,8 @@ class ConditionPlan {
       const Index t = fixed[n].first / m;
       if (rows_.empty() || rows_.back().t != t) {
         rows_.push_back({t, std::vector<char>(static_cast<size_t>(m), 0),
-                         std::vector<double>(static_cast<size_t>(m), 0.0)});
+                         std::vector<double>(static_cast<size_t>(m), 0.0), RowMatrixXd(),
+                         RowMatrixXd(), Eigen::VectorXd()});
       }
       rows_.back().fixed[static_cast<size_t>(fixed[n].first % m)] = 1;
       rows_.back().value[static_cast<size_t>(fixed[n].first % m)] = fixed[n].second;
@@ -376,6 +378,111 @@ class ConditionPlan {
     }
     std::stable_sort(soft_.begin(), soft_.end(),
                      [](const Soft& a, const Soft& b) { return a.lo < b.lo; });
+    for (size_t n = 0; n < c.linear.size(); ++n) {
+      const Conditions::Linear& l = c.linear[n];
+      RPDHMM_CHECK_ARG(l.position >= 0 && l.position < T, function, arg,
+                       "linear condition " << n << " at a position in [0, " << T << ")",
+                       "position " << l.position);
+      RPDHMM_CHECK_ARG(l.coefficients.size() == m, function, arg,
+                       "linear condition " << n << " with " << m << " coefficients",
+                       l.coefficients.size() << " coefficients");
+      RPDHMM_CHECK_ARG(l.coefficients.allFinite() && std::isfinite(l.value), function, arg,
+                       "linear condition " << n << " with finite coefficients and value",
+                       "a NaN or infinite value");
+      RPDHMM_CHECK_ARG(l.coefficients.cwiseAbs().maxCoeff() > 0.0, function, arg,
+                       "linear condition " << n << " with a coefficient other than 0",
+                       "all zero");
+      if (l.curvature.size() > 0) {
+        RPDHMM_CHECK_ARG(l.curvature.rows() == m && l.curvature.cols() == m &&
+                             l.curvature.allFinite() &&
+                             (l.curvature - l.curvature.transpose()).cwiseAbs().maxCoeff() <=
+                                 1e-10 * l.curvature.cwiseAbs().maxCoeff(),
+                         function, arg,
+                         "linear condition " << n << " with a finite symmetric " << m << " x "
+                                             << m << " curvature",
+                         "shape " << detail::shape_str(l.curvature.rows(), l.curvature.cols())
+                                  << " or values that are not");
+        RPDHMM_CHECK_ARG(l.center.size() == m && l.center.allFinite(), function, arg,
+                         "linear condition " << n << " with a finite centre of " << m
+                                             << " entries beside its curvature",
+                         l.center.size() << " entries or values that are not finite");
+      }
+    }
+    // Positions with linear conditions: with the fixed coordinates there, a
+    // set of k <= m independent rows A^T x_t = v. With A = Q R (Householder),
+    // y = Q^T x_t has its first k entries fixed to R^-T v and is eliminated
+    // like a fixed coordinate: the block row and column of t are turned by Q.
+    std::vector<size_t> order(c.linear.size());
+    for (size_t n = 0; n < order.size(); ++n) order[n] = n;
+    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+      return c.linear[a].position < c.linear[b].position;
+    });
+    std::vector<Row> turned;
+    for (size_t s0 = 0; s0 < order.size();) {
+      const Index t = c.linear[order[s0]].position;
+      size_t s1 = s0;
+      while (s1 < order.size() && c.linear[order[s1]].position == t) ++s1;
+      std::vector<Eigen::VectorXd> cols;
+      std::vector<double> vals;
+      if (const Row* r = row_at(t)) {
+        for (Index i = 0; i < m; ++i)
+          if (r->fixed[static_cast<size_t>(i)]) {
+            cols.push_back(Eigen::VectorXd::Unit(m, i));
+            vals.push_back(r->value[static_cast<size_t>(i)]);
+          }
+      }
+      for (size_t s = s0; s < s1; ++s) {
+        cols.push_back(c.linear[order[s]].coefficients);
+        vals.push_back(c.linear[order[s]].value);
+      }
+      const Index k = static_cast<Index>(cols.size());
+      RPDHMM_CHECK_ARG(k <= m, function, arg,
+                       "at most " << m << " conditions on one position",
+                       k << " at position " << t);
+      Eigen::MatrixXd A(m, k);
+      for (Index j = 0; j < k; ++j) A.col(j) = cols[static_cast<size_t>(j)];
+      const Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
+      const Eigen::MatrixXd R = qr.matrixQR().topRows(k).triangularView<Eigen::Upper>();
+      double rmax = 0.0;
+      for (Index j = 0; j < k; ++j) rmax = std::max(rmax, std::abs(R(j, j)));
+      bool independent = true;
+      for (Index j = 0; j < k; ++j) independent = independent && std::abs(R(j, j)) > 1e-10 * rmax;
+      RPDHMM_CHECK_ARG(independent, function, arg,
+                       "independent conditions on each position",
+                       "conditions on position " << t << " that are not independent");
+      const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(vals.data(), k);
+      const Eigen::VectorXd y = R.transpose().triangularView<Eigen::Lower>().solve(v);
+      Row r{t, std::vector<char>(static_cast<size_t>(m), 0),
+            std::vector<double>(static_cast<size_t>(m), 0.0),
+            RowMatrixXd(qr.householderQ() * Eigen::MatrixXd::Identity(m, m)), RowMatrixXd(),
+            Eigen::VectorXd()};
+      for (size_t s = s0; s < s1; ++s) {
+        const Eigen::MatrixXd& h = c.linear[order[s]].curvature;
+        if (h.size() == 0) continue;
+        if (r.curvature.size() == 0) {
+          r.curvature = RowMatrixXd::Zero(m, m);
+          r.curvature_rhs = Eigen::VectorXd::Zero(m);
+        }
+        r.curvature += h;
+        r.curvature_rhs += h * c.linear[order[s]].center;
+      }
+      for (Index j = 0; j < k; ++j) {
+        r.fixed[static_cast<size_t>(j)] = 1;
+        r.value[static_cast<size_t>(j)] = y[j];
+      }
+      turned.push_back(std::move(r));
+      s0 = s1;
+    }
+    if (!turned.empty()) {
+      for (Row& r : rows_) {
+        bool replaced = false;
+        for (const Row& u : turned) replaced = replaced || u.t == r.t;
+        if (!replaced) turned.push_back(std::move(r));
+      }
+      std::stable_sort(turned.begin(), turned.end(),
+                       [](const Row& a, const Row& b) { return a.t < b.t; });
+      rows_ = std::move(turned);
+    }
   }
 
   // The fixed entries as flat indices t m + i, in order.
@@ -395,6 +502,13 @@ class ConditionPlan {
     return r && r->fixed[static_cast<size_t>(flat % m_)];
   }
   const std::vector<Conditions::Equality>& kkt() const { return kkt_; }
+  // The turned positions and their Q (x_t = Q y_t).
+  std::vector<std::pair<Index, RowMatrixXd>> turns() const {
+    std::vector<std::pair<Index, RowMatrixXd>> out;
+    for (const Row& r : rows_)
+      if (r.q.size() > 0) out.push_back({r.t, r.q});
+    return out;
+  }
 
   // Block row t (blocks (t, t - d), d = 0..b, at row + d m^2, row-major) and
   // its right-hand side r + t m, with the right-hand sides of rows t - b .. t
@@ -420,6 +534,28 @@ class ConditionPlan {
     // fixed entries of rows t - b .. t
     while (rows_first_ < rows_.size() && rows_[rows_first_].t < t - b) ++rows_first_;
     const Row* rt = row_at(t);
+    // turned rows: block (t, u) becomes Q_t^T B Q_u, r_t becomes Q_t^T r_t
+    for (size_t n = rows_first_; n < rows_.size() && rows_[n].t <= t; ++n) {
+      const Row& ru = rows_[n];
+      if (ru.q.size() == 0 || ru.t == t) continue;
+      Eigen::Map<RowMatrixXd> blk(row + (t - ru.t) * mm, m, m);
+      blk = (blk * ru.q).eval();
+    }
+    if (rt != nullptr && rt->curvature.size() > 0) {
+      Eigen::Map<RowMatrixXd> diag(row, m, m);
+      diag += rt->curvature;
+      Eigen::Map<Eigen::VectorXd>(r + t * m, m) += rt->curvature_rhs;
+    }
+    if (rt != nullptr && rt->q.size() > 0) {
+      for (Index d = 0; d <= b && t - d >= 0; ++d) {
+        Eigen::Map<RowMatrixXd> blk(row + d * mm, m, m);
+        blk = (rt->q.transpose() * blk).eval();
+      }
+      Eigen::Map<RowMatrixXd> diag(row, m, m);
+      diag = (diag * rt->q).eval();
+      Eigen::Map<Eigen::VectorXd> rv(r + t * m, m);
+      rv = (rt->q.transpose() * rv).eval();
+    }
     for (size_t n = rows_first_; n < rows_.size() && rows_[n].t <= t; ++n) {
       const Row& ru = rows_[n];
       const Index d = t - ru.t;
@@ -475,6 +611,9 @@ class ConditionPlan {
     Index t;
     std::vector<char> fixed;
     std::vector<double> value;
+    RowMatrixXd q;  // m x m orthogonal, or empty: the row's entries are y = q^T x
+    RowMatrixXd curvature;  // added to block (t, t) before turning, or empty
+    Eigen::VectorXd curvature_rhs;  // added to r_t with it
   };
   struct Soft {
     Index lo = 0, hi = 0, center = 0, window = 0;
@@ -646,8 +785,11 @@ TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& win
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
   chol_.back_substitute_in_place(mean_.data());
   fixed_ = plan.fixed_indices();
+  turns_ = plan.turns();
   for (Index f : fixed_) mean_.data()[f] = plan.fixed_value(f);  // exact, not 1 +- eps times
-  // Equalities on windows with several coefficients: the KKT correction.
+  to_world(mean_.data());
+  // Equalities on windows with several coefficients: the KKT correction. The
+  // rows keep their entries at fixed positions: G is zero there.
   const std::vector<Conditions::Equality>& eqs = plan.kkt();
   const Index r = static_cast<Index>(eqs.size());
   if (r > 0) {
@@ -658,22 +800,20 @@ TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& win
     for (Index n = 0; n < r; ++n) {
       const Conditions::Equality& q = eqs[static_cast<size_t>(n)];
       const Index L = windows.half_width(q.window);
-      double v = q.value;
       for (Index tau = -L; tau <= L; ++tau) {
         const double c = windows.coefficient(q.window, tau);
-        const Index flat = (q.position + tau) * m + q.coordinate;
-        if (c == 0.0) continue;
-        if (plan.is_fixed(flat)) {
-          v -= c * plan.fixed_value(flat);
-        } else {
-          kkt_rows_[static_cast<size_t>(n)].push_back({flat, c});
-        }
+        if (c != 0.0)
+          kkt_rows_[static_cast<size_t>(n)].push_back({(q.position + tau) * m + q.coordinate, c});
       }
+      const double v = q.value;
       d[n] = v;
       e.setZero();
       for (const auto& [flat, c] : kkt_rows_[static_cast<size_t>(n)]) e.data()[flat] = c;
+      to_turned(e.data());
+      for (Index f : fixed_) e.data()[f] = 0.0;
       chol_.solve_in_place(e.data());
       for (Index f : fixed_) e.data()[f] = 0.0;
+      to_world(e.data());
       for (Index i = 0; i < T * m; ++i) kkt_g_(i, n) = e.data()[i];
     }
     Eigen::MatrixXd M(r, r);
@@ -706,8 +846,8 @@ TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& win
         v += coef * mean_.data()[flat];
       resid[a] = d[a] - v;
     }
-    const Eigen::VectorXd lambda = llt.solve(resid);
-    Eigen::Map<Eigen::VectorXd>(mean_.data(), T * m) += kkt_g_ * lambda;
+    multipliers_ = llt.solve(resid);
+    Eigen::Map<Eigen::VectorXd>(mean_.data(), T * m) += kkt_g_ * multipliers_;
   }
   detail::check_solution(function, g, mean_);
 }
@@ -742,6 +882,22 @@ TrajectorySystem::TrajectorySystem(const DeltaWindows& windows, const MatrixCRef
                                                state_precisions, form, &state_index),
                        &conditions) {}
 
+void TrajectorySystem::to_world(double* x) const {
+  const Index m = dim();
+  for (const auto& [t, q] : turns_) {
+    Eigen::Map<Eigen::VectorXd> v(x + t * m, m);
+    v = (q * v).eval();
+  }
+}
+
+void TrajectorySystem::to_turned(double* x) const {
+  const Index m = dim();
+  for (const auto& [t, q] : turns_) {
+    Eigen::Map<Eigen::VectorXd> v(x + t * m, m);
+    v = (q.transpose() * v).eval();
+  }
+}
+
 RowMatrixXd TrajectorySystem::covariance_blocks() const {
   RowMatrixXd blocks = chol_.inverse_diagonal_blocks();
   const Index m = dim();
@@ -750,6 +906,8 @@ RowMatrixXd TrajectorySystem::covariance_blocks() const {
     blocks.row(t * m + i).setZero();
     blocks.block(t * m, i, m, 1).setZero();
   }
+  for (const auto& [t, q] : turns_)  // Cov x_t = Q Cov y_t Q^T
+    blocks.middleRows(t * m, m) = q * blocks.middleRows(t * m, m) * q.transpose();
   if (kkt_g_.cols() > 0) {  // minus G_t M^-1 G_t^T
     for (Index t = 0; t < num_positions(); ++t) {
       const Eigen::MatrixXd y =
@@ -789,6 +947,7 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
     double* draw = out.data() + k * T * m;
     chol_.color_in_place(draw);
     for (Index f : fixed_) draw[f] = 0.0;
+    to_world(draw);
     if (kkt_g_.cols() > 0) {  // condition the draw on C x = C x_hat (Matheron's rule)
       const Index r = kkt_g_.cols();
       Eigen::VectorXd c(r);

@@ -52,6 +52,7 @@ from .frames import (
     to_world,
 )
 from .generator import (
+    Obstacle,
     TrajectoryDistribution,
     ViaPoint,
     mlpg,
@@ -102,6 +103,7 @@ __all__ = [
     "LeftToRightHMM",
     "Model",
     "ModelFormatError",
+    "Obstacle",
     "Recognition",
     "Scene",
     "TrajectoryDistribution",

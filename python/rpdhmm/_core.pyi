@@ -63,12 +63,12 @@ class TrajectorySystem:
     The system W^T P W x = W^T P mu of eq. 24, assembled and factored once (block-banded Cholesky).
     """
     @staticmethod
-    def from_frames(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool, eq_index: typing.Any = None, eq_value: typing.Any = None, g_index: typing.Any = None, g_mean: typing.Any = None, g_precision: typing.Any = None) -> TrajectorySystem:
+    def from_frames(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool, eq_index: typing.Any = None, eq_value: typing.Any = None, g_index: typing.Any = None, g_mean: typing.Any = None, g_precision: typing.Any = None, lin_position: typing.Any = None, lin_coef: typing.Any = None, lin_value: typing.Any = None, lin_curvature: typing.Any = None, lin_center: typing.Any = None) -> TrajectorySystem:
         """
-        Per-frame input: means (F, K m); precisions (F, K m, K m), or (F, K m) with diagonal=True. Conditions: equalities eq_index (n, 3) [position, window, coordinate] with eq_value (n,); Gaussians g_index (g, 2) [position, window] with g_mean (g, m) and g_precision (g, m, m).
+        Per-frame input: means (F, K m); precisions (F, K m, K m), or (F, K m) with diagonal=True. Conditions: equalities eq_index (n, 3) [position, window, coordinate] with eq_value (n,); Gaussians g_index (g, 2) [position, window] with g_mean (g, m) and g_precision (g, m, m); linear conditions coef . x_t = value: lin_position (n,), lin_coef (n, m), lin_value (n,); optional lin_curvature (n, m, m) H and lin_center (n, m) c: the term 1/2 (x_t - c)^T H (x_t - c).
         """
     @staticmethod
-    def from_states(windows: DeltaWindows, state_means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_index: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], diagonal: bool, eq_index: typing.Any = None, eq_value: typing.Any = None, g_index: typing.Any = None, g_mean: typing.Any = None, g_precision: typing.Any = None) -> TrajectorySystem:
+    def from_states(windows: DeltaWindows, state_means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_index: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], diagonal: bool, eq_index: typing.Any = None, eq_value: typing.Any = None, g_index: typing.Any = None, g_mean: typing.Any = None, g_precision: typing.Any = None, lin_position: typing.Any = None, lin_coef: typing.Any = None, lin_value: typing.Any = None, lin_curvature: typing.Any = None, lin_center: typing.Any = None) -> TrajectorySystem:
         """
         State-indexed input: state means (N, K m), precisions (N, K m, K m) or (N, K m), and the state of each feature frame (F,). Conditions as for from_frames.
         """
@@ -89,6 +89,11 @@ class TrajectorySystem:
     def mean(self) -> numpy.typing.NDArray[numpy.float64]:
         """
         x_hat, the solution of eq. 24, (T, m).
+        """
+    @property
+    def multipliers(self) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Lagrange multipliers of the conditions met by the KKT correction (the equalities on non-static windows, then the linear conditions).
         """
     @property
     def num_positions(self) -> int:

@@ -477,7 +477,8 @@ def _generate(args: argparse.Namespace, model, scene):
                           anchoring=args.anchoring, pin=args.pin,
                           start_frame=args.start_frame == "on",
                           samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None),
-                          orientation=orientation, via=_via_points(args))
+                          orientation=orientation, via=_via_points(args),
+                          clearance=getattr(args, "clearance", None))
 
 
 # ----------------------------------------------------------------------------- subcommands
@@ -1172,6 +1173,9 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--via-sigma", type=_positive_float, metavar="S",
                    help="make the via-points soft, with standard deviation S per coordinate "
                         "(default: exact)")
+    p.add_argument("--clearance", type=_positive_float, metavar="R",
+                   help="keep every frame at least R from the scene's other objects (all but "
+                        "the trajector and the reference)")
     p.add_argument("--via-frame", choices=("world", "verb"), default="world",
                    help="the via-points' coordinates: the world (default) or the verb's "
                         "intrinsic frame")

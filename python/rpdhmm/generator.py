@@ -44,6 +44,7 @@ static one, or fewer feature frames than the windows need) raises
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 from collections.abc import Sequence
@@ -56,6 +57,7 @@ from ._validation import as_array, check_positive_int, fail
 from .delta import DeltaWindows, as_windows
 
 __all__ = [
+    "Obstacle",
     "TrajectoryDistribution",
     "ViaPoint",
     "mlpg",
@@ -349,6 +351,185 @@ def conditions_arrays(via: Sequence[ViaPoint], T: int, m: int, windows: DeltaWin
     return out
 
 
+@dataclasses.dataclass(frozen=True)
+class Obstacle:
+    """A ball the generated trajectory keeps out of: ``center`` (d coordinates,
+    the first d of a position: a pose verb's obstacles are in its position
+    space) and ``radius`` > 0; ``name`` for messages."""
+
+    center: Any
+    radius: float
+    name: str = ""
+
+    def __post_init__(self):
+        fn = "Obstacle"
+        c = as_array(self.center, fn, "center", ndim=1)
+        if not 1 <= c.shape[0] <= 6:
+            fail(fn, "center", "a point of 1 to 6 coordinates", f"shape {c.shape}")
+        c = c.copy()
+        c.flags.writeable = False
+        object.__setattr__(self, "center", c)
+        r = self.radius
+        if (isinstance(r, (bool, np.bool_)) or not isinstance(r, (int, float, np.integer,
+                                                                   np.floating))
+                or not (math.isfinite(float(r)) and float(r) > 0)):
+            fail(fn, "radius", "a finite radius > 0", repr(r))
+        object.__setattr__(self, "radius", float(r))
+
+
+#: Most active-set rounds of a generation with obstacles.
+MAX_CLEARANCE_ROUNDS = 100
+
+
+def _obstacle_list(obstacles: Any, function: str, m: int) -> list[Obstacle]:
+    if obstacles is None:
+        return []
+    if isinstance(obstacles, Obstacle):
+        return [obstacles]
+    try:
+        items = list(obstacles)
+    except TypeError:
+        fail(function, "obstacles", "an Obstacle or a list of them", type(obstacles).__name__,
+             TypeError)
+    for i, o in enumerate(items):
+        if not isinstance(o, Obstacle):
+            fail(function, "obstacles", "a list of rpdhmm.Obstacle", f"{type(o).__name__} at {i}",
+                 TypeError)
+        if o.center.shape[0] > m:
+            fail(function, "obstacles", f"obstacle centres of at most {m} coordinates",
+                 f"{o.center.shape[0]} in obstacle {i}")
+    return items
+
+
+def _gradient(x, w, mu, p, q, diagonal, cond):
+    """A x - b of eq. 24 with the soft conditions: Wᵀ P (W x - μ) + Hᵀ Pv (H x - y)."""
+    xi = w.features(np.ascontiguousarray(x))
+    r = xi - (mu[q] if q is not None else mu)
+    if diagonal:
+        r = r * (p[q] if q is not None else p)
+    elif q is None:
+        r = np.einsum("fij,fj->fi", p, r)
+    else:
+        out = np.empty_like(r)
+        for s in np.unique(q):
+            idx = q == s
+            out[idx] = r[idx] @ p[s].T
+        r = out
+    g = w.transpose_apply(np.ascontiguousarray(r))
+    if "g_index" in cond:
+        for (t, k), y, pv in zip(cond["g_index"], cond["g_mean"], cond["g_precision"]):
+            win = w.windows[k]
+            L = (len(win) - 1) // 2
+            h = sum(c * x[t + tau] for tau, c in zip(range(-L, L + 1), win))
+            for tau, c in zip(range(-L, L + 1), win):
+                g[t + tau] += c * (pv @ (h - y))
+    return g
+
+
+def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
+    """The active-set loop of SPEC-style clearance (docs/constraints.md): the
+    most likely trajectory under the conditions ``cond`` with every free frame
+    at least each obstacle's radius from its centre."""
+    fixed = set()
+    for t, k, _ in cond.get("eq_index", np.zeros((0, 3), np.int64)):
+        if k == 0:
+            fixed.add(int(t))
+    sys = make(None)
+    x = np.array(sys.mean)
+    scale = max(1.0, float(np.abs(x).max()))
+    active: dict[tuple[int, int], bool] = {}
+    lam: dict[tuple[int, int], float] = {}
+    rounds = 0
+    for rounds in range(1, MAX_CLEARANCE_ROUNDS + 1):
+        added = False
+        for j, ob in enumerate(obstacles):
+            d = ob.center.shape[0]
+            dist = np.linalg.norm(x[:, :d] - ob.center, axis=1)
+            for t in np.flatnonzero(dist < ob.radius * (1 - 1e-12)):
+                t = int(t)
+                if t in fixed:
+                    what = f"obstacle {ob.name!r}" if ob.name else f"obstacle {j}"
+                    fail(function, "obstacles", "obstacles clear of the fixed frames (the "
+                         "start and the via-points)", f"frame {t} at {dist[t]:.6g} from "
+                         f"{what} of radius {ob.radius:g}")
+                if (j, t) not in active:
+                    active[(j, t)] = True
+                    added = True
+        # the half-spaces tangent to each ball at the current frame positions,
+        # with the ball's curvature weighted by the multiplier (an SQP step)
+        keys = sorted(active)
+        n_act = len(keys)
+        coef = np.zeros((n_act, m))
+        value = np.zeros(n_act)
+        curv = np.zeros((n_act, m, m))
+        jj = np.array([j for j, _ in keys], dtype=np.int64)
+        times = np.array([t for _, t in keys], dtype=np.int64)
+        lam_now = np.array([lam.get(k, 0.0) for k in keys])
+        for j, ob in enumerate(obstacles):
+            sel = np.flatnonzero(jj == j)
+            if not len(sel):
+                continue
+            d = ob.center.shape[0]
+            ts = times[sel]
+            v = x[ts, :d] - ob.center
+            rho = np.linalg.norm(v, axis=1)
+            flat = rho < 1e-12 * scale
+            for i in np.flatnonzero(flat):  # on the centre: leave across the path
+                t = ts[i]
+                step = x[min(t + 1, T - 1), :d] - x[max(t - 1, 0), :d]
+                u = np.array([-step[1], step[0], *step[2:]]) if d > 1 else np.ones(1)
+                v[i] = u if np.any(u) else np.eye(d)[0]
+            nrm = v / np.linalg.norm(v, axis=1)[:, None]
+            coef[sel, :d] = nrm
+            value[sel] = ob.radius + nrm @ ob.center
+            wgt = np.where((lam_now[sel] > 0) & ~flat, lam_now[sel] / np.where(flat, 1, rho), 0)
+            tangent = np.eye(d) - nrm[:, :, None] * nrm[:, None, :]
+            curv[sel, :d, :d] = -wgt[:, None, None] * tangent
+        if keys:
+            try:
+                sys = make((times, coef, value, curv, x[times]))
+            except ValueError:  # the curvature left the system indefinite: without it
+                sys = make((times, coef, value, None, None))
+        else:
+            sys = make(None)
+        x_new = np.array(sys.mean)
+        moved = float(np.abs(x_new - x).max())
+        x = x_new
+        dropped = False
+        lam = {}
+        if keys:
+            # multipliers: (A x - b)_t = sum over the conditions at t of lambda a
+            g = _gradient(x, w, mu, p, q, diagonal, cond)
+            uniq, counts = np.unique(times, return_counts=True)
+            single = np.isin(times, uniq[counts == 1])
+            lv = np.einsum("ni,ni->n", coef, g[times])  # unit normals
+            lam = {k: float(v) for k, v, one in zip(keys, lv, single) if one}
+            for t in uniq[counts > 1]:
+                rows = np.flatnonzero(times == t)
+                sol = np.linalg.lstsq(coef[rows].T, g[t], rcond=None)[0]
+                for r, v in zip(rows, sol):
+                    lam[keys[r]] = float(v)
+            if not added:
+                big = max(1.0, max(abs(v) for v in lam.values()))
+                for k in [k for k, v in lam.items() if v < -1e-9 * big]:
+                    del active[k]
+                    dropped = True
+        if not added and not dropped and moved <= 1e-10 * scale:
+            break
+    else:
+        fail(function, "obstacles", f"obstacles the trajectory can keep clear of within "
+             f"{MAX_CLEARANCE_ROUNDS} rounds", "no convergence (the obstacles may leave no "
+             "room between the fixed frames)")
+    for j, ob in enumerate(obstacles):
+        d = ob.center.shape[0]
+        dist = np.linalg.norm(x[:, :d] - ob.center, axis=1)
+        free = np.array([t not in fixed for t in range(T)])
+        if np.any(dist[free] < ob.radius - 1e-6 * max(1.0, ob.radius)):
+            fail(function, "obstacles", "obstacles the trajectory can keep clear of",
+                 f"frames within the radius of obstacle {j} after {rounds} rounds")
+    return sys, rounds
+
+
 class TrajectoryDistribution:
     """The Gaussian over trajectories ``N(x̂, (Wᵀ P W)⁻¹)`` of eq. 24.
 
@@ -378,17 +559,31 @@ class TrajectoryDistribution:
                            w, "mlpg")
         return cls(_core.TrajectorySystem.from_frames(w, mu, p, diagonal, **cond), w)
 
+    #: active-set rounds the obstacles took (0 without obstacles)
+    clearance_rounds: int = 0
+
     @classmethod
     def from_states(cls, state_means: Any, state_precisions: Any, state_index: Any,
-                    windows: Windows = None, *, via: Any = None) -> TrajectoryDistribution:
+                    windows: Windows = None, *, via: Any = None,
+                    obstacles: Any = None) -> TrajectoryDistribution:
         """From N state means (N, K·m), precisions (N, K·m, K·m) or (N, K·m) and the
         state of every feature frame (F,); ``via``: :class:`ViaPoint` conditions
-        (in the trajectory's coordinates)."""
+        (in the trajectory's coordinates); ``obstacles``: :class:`Obstacle` balls
+        every frame not fixed by ``via`` keeps out of (docs/constraints.md)."""
+        fn = "mlpg_states"
         w, mu, p, q, diagonal = _states_input(state_means, state_precisions, state_index,
-                                              windows, "mlpg_states")
-        cond = _conditions(via, q.shape[0] + 2 * w.max_half_width, mu.shape[1] // w.count,
-                           w, "mlpg_states")
-        return cls(_core.TrajectorySystem.from_states(w, mu, p, q, diagonal, **cond), w)
+                                              windows, fn)
+        T, m = q.shape[0] + 2 * w.max_half_width, mu.shape[1] // w.count
+        cond = _conditions(via, T, m, w, fn)
+        obs = _obstacle_list(obstacles, fn, m)
+        make = functools.partial(_make_system, _core.TrajectorySystem.from_states,
+                                 (w, mu, p, q, diagonal), cond)
+        if not obs:
+            return cls(make(None), w)
+        sys, rounds = _keep_clear(make, cond, obs, T, m, w, mu, p, q, diagonal, fn)
+        out = cls(sys, w)
+        out.clearance_rounds = rounds
+        return out
 
     @property
     def mean(self) -> np.ndarray:
@@ -442,6 +637,13 @@ class TrajectoryDistribution:
     def __repr__(self) -> str:
         return (f"TrajectoryDistribution(num_positions={self.num_positions}, dim={self.dim}, "
                 f"windows={self._windows!r})")
+
+
+def _make_system(build, args, cond, lin):
+    if lin is None:
+        return build(*args, **cond)
+    extra = {} if lin[3] is None else {"lin_curvature": lin[3], "lin_center": lin[4]}
+    return build(*args, **cond, lin_position=lin[0], lin_coef=lin[1], lin_value=lin[2], **extra)
 
 
 def _conditions(via: Any, T: int, m: int, w: DeltaWindows, function: str) -> dict[str, Any]:

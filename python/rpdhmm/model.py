@@ -89,6 +89,36 @@ class Recognition:
     loglik_per_frame: float
 
 
+def _obstacles(scene: Scene, trajector: str, reference: str, clearance: Any,
+               fn: str) -> list:
+    """The scene's objects other than the trajector and the reference as
+    obstacles of ``clearance`` (a radius, or {object id: radius})."""
+    from .generator import Obstacle
+
+    if clearance is None:
+        return []
+    others = [k for k in scene.objects if k not in (trajector, reference)]
+    if isinstance(clearance, Mapping):
+        for k in clearance:
+            if k not in scene.objects:
+                fail(fn, "clearance", f"object ids of the scene {list(scene.objects)}",
+                     repr(k))
+            if k in (trajector, reference):
+                fail(fn, "clearance", "radii for objects other than the trajector and the "
+                     "reference", repr(k))
+        radii = dict(clearance)
+    else:
+        radii = {k: clearance for k in others}
+    out = []
+    for k, r in radii.items():
+        try:
+            out.append(Obstacle(scene.objects[k], r, name=k))
+        except (TypeError, ValueError):
+            fail(fn, "clearance", "a radius > 0 (or a mapping {object id: radius > 0})",
+                 f"{r!r} for {k!r}")
+    return out
+
+
 #: ``pin`` of :meth:`VerbModel.generate`: "exact" (the first frame on the
 #: trajector, at rest) or one of :data:`rpdhmm.frames.START_PINS` (eq. 15).
 GENERATION_PINS: tuple[str, ...] = ("exact", *START_PINS)
@@ -214,7 +244,7 @@ class VerbModel:
                  anchoring: str = "origin", pin: str = "frame", start_frame: bool = True,
                  eps: float = 1e-4, samples: int = 0, seed: int | None = None,
                  orientation: Any = None, via: Any = None,
-                 start_velocity: Any = None) -> Generated:
+                 start_velocity: Any = None, clearance: Any = None) -> Generated:
         """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
 
         ``reference``: the landmark's object id for C1 and C2 (the other
@@ -251,6 +281,14 @@ class VerbModel:
         frame; docs/constraints.md); the mean, covariance and samples are
         conditioned on them. The number of frames is fixed by the durations:
         :attr:`num_frames`.
+
+        ``clearance``: keep the trajectory's positions away from the scene's
+        other objects (all but the trajector and the reference): a radius for
+        every one of them, or a mapping {object id: radius} for some. The
+        result is the most likely trajectory under the model, the start and
+        ``via`` whose every free frame keeps that distance (an active set of
+        tangent half-spaces, docs/constraints.md); its covariance and samples
+        are conditioned on the active ones.
         """
         from .frames import generation_input
         from .generator import TrajectoryDistribution
@@ -296,11 +334,16 @@ class VerbModel:
             heading=self._heading(scene, ref_name), **pose,
         )
         conditions = self._conditions(via, pin, x_traj, start_velocity, q_start, gi, fn)
+        obstacles = _obstacles(scene, trajector, ref_name, clearance, fn)
         try:
             dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
-                                                      self.windows, via=conditions)
+                                                      self.windows, via=conditions,
+                                                      obstacles=obstacles)
         except ValueError as e:
             text = str(e)
+            if "argument 'obstacles'" in text:
+                fail(fn, "clearance", text.split("expected ", 1)[-1].split(", got")[0],
+                     text.split(", got ", 1)[-1])
             if "argument 'conditions'" not in text:
                 raise
             fail(fn, "via", "via-points that the trajectory can meet together",

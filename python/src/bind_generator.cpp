@@ -60,8 +60,45 @@ py::array_t<double> trajectory(RowMatrixXd&& x) {
 // (g, m) and precisions (g, m, m). None for no conditions.
 Conditions conditions_of(const py::object& eq_index, const py::object& eq_value,
                          const py::object& g_index, const py::object& g_mean,
-                         const py::object& g_precision, const char* function) {
+                         const py::object& g_precision, const py::object& lin_position,
+                         const py::object& lin_coef, const py::object& lin_value,
+                         const py::object& lin_curvature, const py::object& lin_center,
+                         const char* function) {
   Conditions c;
+  if (!lin_position.is_none()) {
+    const auto pos = lin_position.cast<IndexArray>();
+    const auto coef = lin_coef.cast<DoubleArray>();
+    const auto val = lin_value.cast<DoubleArray>();
+    RPDHMM_CHECK_ARG(pos.ndim() == 1 && coef.ndim() == 2 && coef.shape(0) == pos.shape(0) &&
+                         val.ndim() == 1 && val.shape(0) == pos.shape(0),
+                     function, "conditions",
+                     "linear conditions as (n,) positions, (n, m) coefficients and (n,) values",
+                     "shapes " << shape_of(pos) << ", " << shape_of(coef) << " and "
+                               << shape_of(val));
+    const Index m = coef.shape(1);
+    DoubleArray curv, cen;
+    if (!lin_curvature.is_none()) {
+      curv = lin_curvature.cast<DoubleArray>();
+      cen = lin_center.cast<DoubleArray>();
+      RPDHMM_CHECK_ARG(curv.ndim() == 3 && curv.shape(0) == pos.shape(0) &&
+                           curv.shape(1) == m && curv.shape(2) == m && cen.ndim() == 2 &&
+                           cen.shape(0) == pos.shape(0) && cen.shape(1) == m,
+                       function, "conditions",
+                       "linear curvatures as an (n, m, m) array with (n, m) centres",
+                       "shapes " << shape_of(curv) << " and " << shape_of(cen));
+    }
+    for (py::ssize_t n = 0; n < pos.shape(0); ++n) {
+      Conditions::Linear l;
+      l.position = pos.at(n);
+      l.coefficients = Eigen::Map<const Eigen::VectorXd>(coef.data() + n * m, m);
+      l.value = val.at(n);
+      if (!lin_curvature.is_none()) {
+        l.curvature = Eigen::Map<const RowMatrixXd>(curv.data() + n * m * m, m, m);
+        l.center = Eigen::Map<const Eigen::VectorXd>(cen.data() + n * m, m);
+      }
+      c.linear.push_back(std::move(l));
+    }
+  }
   if (!eq_index.is_none()) {
     const auto idx = eq_index.cast<IndexArray>();
     const auto val = eq_value.cast<DoubleArray>();
@@ -105,10 +142,15 @@ TrajectorySystem system_from_frames(const DeltaWindows& w, const DoubleArray& me
                                     const DoubleArray& precisions, bool diagonal,
                                     const py::object& eq_index, const py::object& eq_value,
                                     const py::object& g_index, const py::object& g_mean,
-                                    const py::object& g_precision) {
+                                    const py::object& g_precision,
+                                    const py::object& lin_position, const py::object& lin_coef,
+                                    const py::object& lin_value,
+                                    const py::object& lin_curvature,
+                                    const py::object& lin_center) {
   const auto mu = matrix_of(means, "mlpg", "means");
   const auto p = precisions_of(precisions, diagonal, "mlpg", "precisions");
-  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, "mlpg");
+  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, lin_position,
+                                     lin_coef, lin_value, lin_curvature, lin_center, "mlpg");
   py::gil_scoped_release release;
   if (c.empty()) return TrajectorySystem(w, mu, p, form_of(diagonal));
   return TrajectorySystem(w, mu, p, form_of(diagonal), c);
@@ -118,12 +160,17 @@ TrajectorySystem system_from_states(const DeltaWindows& w, const DoubleArray& me
                                     const DoubleArray& precisions, const IndexArray& index,
                                     bool diagonal, const py::object& eq_index,
                                     const py::object& eq_value, const py::object& g_index,
-                                    const py::object& g_mean, const py::object& g_precision) {
+                                    const py::object& g_mean, const py::object& g_precision,
+                                    const py::object& lin_position, const py::object& lin_coef,
+                                    const py::object& lin_value,
+                                    const py::object& lin_curvature,
+                                    const py::object& lin_center) {
   const auto mu = matrix_of(means, "mlpg_states", "state_means");
   const auto p = precisions_of(precisions, diagonal, "mlpg_states", "state_precisions");
   const auto q = index_of(index, "mlpg_states");
   const Conditions c =
-      conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, "mlpg_states");
+      conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, lin_position, lin_coef,
+                    lin_value, lin_curvature, lin_center, "mlpg_states");
   py::gil_scoped_release release;
   if (c.empty()) return TrajectorySystem(w, mu, p, form_of(diagonal), q);
   return TrajectorySystem(w, mu, p, form_of(diagonal), q, c);
@@ -185,20 +232,38 @@ void bind_generator(py::module_& m) {
                   py::arg("precisions"), py::arg("diagonal"), py::arg("eq_index") = py::none(),
                   py::arg("eq_value") = py::none(), py::arg("g_index") = py::none(),
                   py::arg("g_mean") = py::none(), py::arg("g_precision") = py::none(),
+                  py::arg("lin_position") = py::none(), py::arg("lin_coef") = py::none(),
+                  py::arg("lin_value") = py::none(), py::arg("lin_curvature") = py::none(),
+                  py::arg("lin_center") = py::none(),
                   "Per-frame input: means (F, K m); precisions (F, K m, K m), or (F, K m) "
                   "with diagonal=True. Conditions: equalities eq_index (n, 3) [position, "
                   "window, coordinate] with eq_value (n,); Gaussians g_index (g, 2) "
-                  "[position, window] with g_mean (g, m) and g_precision (g, m, m).")
+                  "[position, window] with g_mean (g, m) and g_precision (g, m, m); linear "
+                  "conditions coef . x_t = value: lin_position (n,), lin_coef (n, m), "
+                  "lin_value (n,); optional lin_curvature (n, m, m) H and lin_center (n, m) c: "
+                  "the term 1/2 (x_t - c)^T H (x_t - c).")
       .def_static("from_states", &system_from_states, py::arg("windows"), py::arg("state_means"),
                   py::arg("state_precisions"), py::arg("state_index"), py::arg("diagonal"),
                   py::arg("eq_index") = py::none(), py::arg("eq_value") = py::none(),
                   py::arg("g_index") = py::none(), py::arg("g_mean") = py::none(),
-                  py::arg("g_precision") = py::none(),
+                  py::arg("g_precision") = py::none(), py::arg("lin_position") = py::none(),
+                  py::arg("lin_coef") = py::none(), py::arg("lin_value") = py::none(),
+                  py::arg("lin_curvature") = py::none(), py::arg("lin_center") = py::none(),
                   "State-indexed input: state means (N, K m), precisions (N, K m, K m) or "
                   "(N, K m), and the state of each feature frame (F,). Conditions as for "
                   "from_frames.")
       .def_property_readonly("num_positions", &TrajectorySystem::num_positions, "T = F + 2L'.")
       .def_property_readonly("dim", &TrajectorySystem::dim, "m.")
+      .def_property_readonly(
+          "multipliers",
+          [](const TrajectorySystem& s) {
+            py::array_t<double> out(s.multipliers().size());
+            std::copy(s.multipliers().data(), s.multipliers().data() + s.multipliers().size(),
+                      out.mutable_data());
+            return out;
+          },
+          "Lagrange multipliers of the conditions met by the KKT correction (the "
+          "equalities on non-static windows, then the linear conditions).")
       .def_property_readonly(
           "mean",
           [](const TrajectorySystem& s) {

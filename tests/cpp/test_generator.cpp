@@ -268,7 +268,8 @@ TEST(Generator, ConditionsMatchTheDenseKktSolve) {
     Eigen::VectorXd b = W.transpose() * p.dense_p * mu;
     auto row = [&](Index t, Index k, Index i) {
       Eigen::RowVectorXd r = Eigen::RowVectorXd::Zero(T * m);
-      for (Index tau = -1; tau <= 1; ++tau) r[(t + tau) * m + i] = w.coefficient(k, tau);
+      for (Index tau = -1; tau <= 1; ++tau)
+        if (w.coefficient(k, tau) != 0.0) r[(t + tau) * m + i] = w.coefficient(k, tau);
       return r;
     };
     RowMatrixXd H(m, T * m);

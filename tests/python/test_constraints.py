@@ -300,3 +300,116 @@ def test_pose_verb_via_points_address_the_position():
                     via=[ViaPoint(T // 2, target)])
     assert np.array_equal(h.trajectory[T // 2], target)
     np.testing.assert_allclose(np.linalg.norm(h.orientation, axis=1), 1.0, atol=1e-12)
+
+
+# ---------------------------------------------------------------- clearance
+
+
+def dense_clearance(windows, means, precisions, T, m, via, obstacles, x_init):
+    """The same problem by scipy's SLSQP on the dense objective, with every
+    frame's distance to every obstacle as a constraint."""
+    from scipy.optimize import minimize
+
+    A, b = dense_problem(windows, means, precisions, T, m)
+    cons = []
+    for ob in obstacles:
+        d = len(ob.center)
+        for t in range(T):
+            cons.append({"type": "ineq", "fun": lambda z, t=t, ob=ob, d=d:
+                         np.sum((z.reshape(T, m)[t, :d] - ob.center) ** 2) - ob.radius ** 2})
+    for v in via:
+        cons.append({"type": "eq", "fun": lambda z, v=v: z.reshape(T, m)[v.time % T]
+                     - v.position})
+    res = minimize(lambda z: 0.5 * z @ A @ z - b @ z, x_init.ravel(), jac=lambda z: A @ z - b,
+                   constraints=cons, method="SLSQP", options={"ftol": 1e-12, "maxiter": 1000})
+    assert res.success, res.message
+    return res.x.reshape(T, m), lambda z: 0.5 * z.ravel() @ A @ z.ravel() - b @ z.ravel()
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_clearance_equals_a_dense_solve(seed):
+    rng = np.random.default_rng(seed)
+    T, m = 40, 2
+    mu, p, q = state_problem(rng, T, m, True)
+    via = [ViaPoint(0, [0.0, 0.0])]
+    free = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via).mean
+    obstacles = [rpdhmm.Obstacle(free[20] + rng.normal(0, 0.1, 2), 1.0),
+                 rpdhmm.Obstacle(free[30] + rng.normal(0, 0.3, 2), 0.5)]
+    dist = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, via=via, obstacles=obstacles)
+    x = dist.mean
+    for ob in obstacles:
+        assert np.linalg.norm(x - ob.center, axis=1).min() >= ob.radius - 1e-9
+    assert np.array_equal(x[0], [0.0, 0.0])
+    ref, f = dense_clearance(STANDARD_WINDOWS, mu[q], p[q], T, m, via, obstacles, free)
+    assert f(x) <= f(ref) + 1e-9 * abs(f(ref))  # at least as likely as scipy's
+    np.testing.assert_allclose(x, ref, atol=1e-4 * np.abs(ref).max())
+    assert 1 <= dist.clearance_rounds < 30
+
+
+def test_clearance_changes_nothing_when_no_obstacle_is_in_the_way(rng):
+    T, m = 40, 2
+    mu, p, q = state_problem(rng, T, m, True)
+    free = rpdhmm.TrajectoryDistribution.from_states(mu, p, q)
+    far = rpdhmm.Obstacle(free.mean.max(0) + 100.0, 1.0)
+    dist = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, obstacles=[far])
+    assert np.array_equal(dist.mean, free.mean)
+    assert np.array_equal(dist.covariance_blocks(), free.covariance_blocks())
+    assert dist.clearance_rounds == 1
+
+
+def test_linear_conditions_equal_the_dense_kkt_solve(rng):
+    from rpdhmm import _core
+
+    T, m = 20, 3
+    mu, p, q = state_problem(rng, T, m, True)
+    w = as_windows(None)
+    pos = np.array([3, 7, 7, 9], dtype=np.int64)
+    coef = rng.normal(size=(4, m))
+    val = rng.normal(size=4)
+    sys_ = _core.TrajectorySystem.from_states(w, mu, p, q, False, np.array([[9, 0, 1]]),
+                                              np.array([0.5]), lin_position=pos,
+                                              lin_coef=coef, lin_value=val)
+    A, b = dense_problem(STANDARD_WINDOWS, mu[q], p[q], T, m)
+    C = np.zeros((5, T * m))
+    for n, (t, a) in enumerate(zip(pos, coef)):
+        C[n, t * m:(t + 1) * m] = a
+    C[4, 9 * m + 1] = 1.0
+    d = np.r_[val, 0.5]
+    K = np.block([[A, C.T], [C, np.zeros((5, 5))]])
+    x = np.linalg.solve(K, np.r_[b, d])[:T * m].reshape(T, m)
+    np.testing.assert_allclose(sys_.mean, x, atol=1e-9 * np.abs(x).max())
+    S = np.linalg.inv(A)
+    G = S @ C.T
+    Sc = S - G @ np.linalg.solve(C @ G, G.T)
+    np.testing.assert_allclose(sys_.covariance_blocks(), blocks_of(Sc, T, m), atol=1e-10)
+    draws = sys_.sample(4, 1)
+    np.testing.assert_allclose(np.einsum("ni,kni->kn", coef, draws[:, pos]), np.tile(val, (4, 1)),
+                               atol=1e-12)
+
+
+def test_generate_keeps_clear_of_the_other_objects(jump_over):
+    models, reqs = jump_over
+    vm, req = models["jump-over"], reqs["jump-over"]
+    free = vm.generate(req.scene, req.trajector, req.reference)
+    T = len(free.trajectory)
+    # a new object on the unconstrained path, half way
+    blocker = free.trajectory[T // 2]
+    scene = req.scene.replace_object("blocker", blocker) if hasattr(req.scene, "replace_object") \
+        else None
+    objects = dict(req.scene.objects)
+    objects["blocker"] = blocker
+    scene = rpdhmm.Scene(objects, center=req.scene.center)
+    g = vm.generate(scene, req.trajector, req.reference, clearance={"blocker": 15.0})
+    assert np.linalg.norm(g.trajectory - blocker, axis=1).min() >= 15.0 - 1e-6
+    assert np.abs(g.trajectory - free.trajectory).max() > 1.0
+    with pytest.raises(ValueError, match="object ids of the scene"):
+        vm.generate(scene, req.trajector, req.reference, clearance={"nope": 1.0})
+    with pytest.raises(ValueError, match="other than the trajector and the reference"):
+        vm.generate(scene, req.trajector, req.reference, clearance={req.reference: 1.0})
+    with pytest.raises(ValueError, match="a radius > 0"):
+        vm.generate(scene, req.trajector, req.reference, clearance=-1.0)
+    near = dict(objects)
+    near["blocker"] = np.asarray(objects[req.trajector]) + [3.0, 0.0]
+    with pytest.raises(ValueError, match="clear of the fixed frames"):
+        vm.generate(rpdhmm.Scene(near, center=req.scene.center), req.trajector, req.reference,
+                    pin="exact", clearance={"blocker": 10.0})

@@ -23,6 +23,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "rpdhmm/banded.hpp"
@@ -124,10 +125,30 @@ struct Conditions {
     Eigen::VectorXd mean;       ///< m entries
     Eigen::MatrixXd precision;  ///< m x m, symmetric positive semi-definite
   };
+  /// A linear condition on one position: coefficients . x_t = value (m
+  /// coefficients, not all zero). The conditions on a position (with its
+  /// fixed coordinates) are turned into fixed entries of y = Q^T x_t (Q from
+  /// a QR factorisation) and eliminated like them: exact, at the cost of the
+  /// unconstrained solve. Half-spaces of an active set (clearance from an
+  /// obstacle) are linear conditions.
+  struct Linear {
+    Index position = 0;
+    Eigen::VectorXd coefficients;
+    double value = 0.0;
+    /// Optional: the term 1/2 (x_t - center)^T curvature (x_t - center)
+    /// added to the objective (curvature m x m symmetric, center m entries):
+    /// the second-order term of a curved condition linearised at `center` (a
+    /// sequential quadratic programming step; e.g. -lambda/rho (I - n n^T)
+    /// for a ball of radius rho). The system must stay positive definite.
+    /// Empty: none.
+    Eigen::MatrixXd curvature;
+    Eigen::VectorXd center;
+  };
   std::vector<Equality> equalities;
   std::vector<Gaussian> gaussians;
+  std::vector<Linear> linear;
 
-  bool empty() const { return equalities.empty() && gaussians.empty(); }
+  bool empty() const { return equalities.empty() && gaussians.empty() && linear.empty(); }
 };
 
 /// The linear system of eq. 24 for one state sequence, assembled and factored
@@ -192,20 +213,30 @@ class TrajectorySystem {
   /// double range.
   RowMatrixXd sample(Index n, std::uint64_t seed) const;
 
+  /// The Lagrange multipliers lambda of the equalities met by the KKT
+  /// correction (x = x_unc + A^-1 C^T lambda): those on windows with several
+  /// coefficients, in their order.
+  const Eigen::VectorXd& multipliers() const { return multipliers_; }
+
   /// The block Cholesky factor of W^T P W.
   const BlockBandedCholesky& cholesky() const { return chol_; }
 
  private:
   TrajectorySystem(const char* function, const DeltaWindows& windows,
                    const detail::GaussianView& g, const Conditions* conditions);
+  void to_world(double* x) const;   // y -> x at the turned positions (n T m buffer of one draw)
+  void to_turned(double* x) const;  // x -> y
   BlockBandedCholesky chol_;
   RowMatrixXd mean_;
   // Conditioned systems: the flat indices t m + i of the fixed entries, and
   // for the equalities met by the KKT correction G = A^-1 C^T ((T m) x r)
   // and the Cholesky factor of C A^-1 C^T (r x r, lower).
+  // x_t = Q y_t at positions with linear conditions (the system is solved in y)
+  std::vector<std::pair<Index, RowMatrixXd>> turns_;
   std::vector<Index> fixed_;
   RowMatrixXd kkt_g_;
   Eigen::MatrixXd kkt_l_;
+  Eigen::VectorXd multipliers_;
   std::vector<std::vector<std::pair<Index, double>>> kkt_rows_;  // C's rows: (flat, coef)
 };
 
