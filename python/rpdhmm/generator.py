@@ -440,7 +440,8 @@ def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
     active: dict[tuple[int, int], bool] = {}
     lam: dict[tuple[int, int], float] = {}
     rounds = 0
-    for rounds in range(1, MAX_CLEARANCE_ROUNDS + 1):
+    for _ in range(MAX_CLEARANCE_ROUNDS):
+        rounds += 1
         added = False
         for j, ob in enumerate(obstacles):
             d = ob.center.shape[0]
