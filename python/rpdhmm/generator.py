@@ -565,17 +565,21 @@ class TrajectoryDistribution:
 
     @classmethod
     def from_states(cls, state_means: Any, state_precisions: Any, state_index: Any,
-                    windows: Windows = None, *, via: Any = None,
-                    obstacles: Any = None) -> TrajectoryDistribution:
+                    windows: Windows = None, *, via: Any = None, obstacles: Any = None,
+                    prefix: Any = None) -> TrajectoryDistribution:
         """From N state means (N, K·m), precisions (N, K·m, K·m) or (N, K·m) and the
         state of every feature frame (F,); ``via``: :class:`ViaPoint` conditions
         (in the trajectory's coordinates); ``obstacles``: :class:`Obstacle` balls
-        every frame not fixed by ``via`` keeps out of (docs/constraints.md)."""
+        every frame not fixed by ``via`` keeps out of; ``prefix`` (k, d): the
+        first d coordinates of frames 0 .. k-1 fixed, the part of a motion
+        already executed (re-planning; docs/constraints.md)."""
         fn = "mlpg_states"
         w, mu, p, q, diagonal = _states_input(state_means, state_precisions, state_index,
                                               windows, fn)
         T, m = q.shape[0] + 2 * w.max_half_width, mu.shape[1] // w.count
         cond = _conditions(via, T, m, w, fn)
+        if prefix is not None:
+            cond = _with_prefix(cond, prefix, T, m, fn)
         obs = _obstacle_list(obstacles, fn, m)
         make = functools.partial(_make_system, _core.TrajectorySystem.from_states,
                                  (w, mu, p, q, diagonal), cond)
@@ -655,6 +659,34 @@ def _conditions(via: Any, T: int, m: int, w: DeltaWindows, function: str) -> dic
                  "'world'; 'verb' is for VerbModel.generate)", f"frame {v.frame!r} in "
                  f"via-point {n}")
     return conditions_arrays(items, T, m, w, function)
+
+
+def _with_prefix(cond: dict[str, Any], prefix: Any, T: int, m: int,
+                 function: str) -> dict[str, Any]:
+    """``cond`` with the first d coordinates of frames 0 .. k-1 fixed to
+    ``prefix`` (k, d)."""
+    x = as_array(prefix, function, "prefix", ndim=2)
+    k, d = x.shape
+    if not (1 <= k <= T and 1 <= d <= m):
+        fail(function, "prefix", f"(k, d) positions with 1 <= k <= {T} and 1 <= d <= {m}",
+             f"shape {x.shape}")
+    idx = np.empty((k * d, 3), dtype=np.int64)
+    idx[:, 0] = np.repeat(np.arange(k), d)
+    idx[:, 1] = 0
+    idx[:, 2] = np.tile(np.arange(d), k)
+    out = dict(cond)
+    if "eq_index" in cond:
+        fixed = {(int(t), int(i)) for t, kk, i in cond["eq_index"] if kk == 0}
+        clash = [(t, i) for t, i in fixed if t < k and i < d]
+        if clash:
+            fail(function, "prefix", "via-points after the executed prefix",
+                 f"a position at frame {clash[0][0]}, which the prefix fixes")
+        out["eq_index"] = np.vstack([cond["eq_index"], idx])
+        out["eq_value"] = np.concatenate([cond["eq_value"], x.ravel()])
+    else:
+        out["eq_index"] = idx
+        out["eq_value"] = x.ravel().copy()
+    return out
 
 
 def _physical_memory() -> int:

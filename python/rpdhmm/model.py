@@ -244,7 +244,8 @@ class VerbModel:
                  anchoring: str = "origin", pin: str = "frame", start_frame: bool = True,
                  eps: float = 1e-4, samples: int = 0, seed: int | None = None,
                  orientation: Any = None, via: Any = None,
-                 start_velocity: Any = None, clearance: Any = None) -> Generated:
+                 start_velocity: Any = None, clearance: Any = None,
+                 _prefix: Any = None) -> Generated:
         """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
 
         ``reference``: the landmark's object id for C1 and C2 (the other
@@ -338,9 +339,12 @@ class VerbModel:
         try:
             dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
                                                       self.windows, via=conditions,
-                                                      obstacles=obstacles)
+                                                      obstacles=obstacles, prefix=_prefix)
         except ValueError as e:
             text = str(e)
+            if "argument 'prefix'" in text:
+                fail(fn, "executed", text.split("expected ", 1)[-1].split(", got")[0],
+                     text.split(", got ", 1)[-1])
             if "argument 'obstacles'" in text:
                 fail(fn, "clearance", text.split("expected ", 1)[-1].split(", got")[0],
                      text.split(", got ", 1)[-1])
@@ -367,6 +371,44 @@ class VerbModel:
         return Generated(mean[:, :3], dist.covariance_blocks()[:, :3, :3], draws[..., :3],
                          self.verb, ref_name, world(mean[:, 3:]),
                          world(draws[..., 3:]) if len(draws) else np.zeros((0, len(mean), 4)))
+
+    def replan(self, scene: Scene, trajector: str, reference: str | None = None, *,
+               executed: Any = None, time: int | None = None, position: Any = None,
+               velocity: Any = None, **kwargs: Any) -> Generated:
+        """The rest of a motion under way, for a scene that has changed
+        (docs/constraints.md).
+
+        ``scene``: where the objects are now, with the trajector where the
+        motion started (the frame is built from that start, as in
+        :meth:`generate`). Either ``executed`` (k, m): the positions of frames
+        0 .. k-1 as executed, all fixed; or ``time``, ``position`` and
+        optionally ``velocity`` (per frame): the current state at frame
+        ``time``. The trajectory returned has all :attr:`num_frames` frames:
+        the executed ones as given, the rest joining them smoothly and
+        following the scene as it is now. Other keyword arguments as for
+        :meth:`generate` (``via`` after the executed frames, ``clearance``,
+        ``orientation`` ...); ``pin`` defaults to "frame" (the executed frames
+        hold the start)."""
+        from ._validation import as_array
+        from .generator import ViaPoint, _via_list
+
+        fn = "replan"
+        kwargs.setdefault("pin", "frame")
+        if executed is not None:
+            if time is not None or position is not None or velocity is not None:
+                fail(fn, "executed", "either executed or time/position/velocity",
+                     "both")
+            x = as_array(executed, fn, "executed", ndim=2)
+            if x.shape[1] != scene.m:
+                fail(fn, "executed", f"positions of {scene.m} coordinates",
+                     f"shape {x.shape}")
+            return self.generate(scene, trajector, reference, _prefix=x, **kwargs)
+        if time is None or position is None:
+            fail(fn, "time", "the current frame index and position (or executed)",
+                 "neither" if time is None and position is None else "only one")
+        now = ViaPoint(time, position, velocity=velocity)
+        via = [*_via_list(kwargs.pop("via", None), fn), now]
+        return self.generate(scene, trajector, reference, via=via, **kwargs)
 
     @property
     def num_frames(self) -> int:

@@ -335,3 +335,33 @@ TEST(Generator, ConditionsAreChecked) {
   c.gaussians = {g};
   EXPECT_NE(error(c).find("positive semi-definite"), std::string::npos) << error(c);
 }
+
+// Re-planning: conditioned on its own executed prefix (and on a position and
+// velocity of its own mean), the mean does not move; conditioned on another
+// prefix, the prefix is exact.
+TEST(Generator, ReplanningFromAnExecutedPrefix) {
+  std::mt19937_64 gen(9);
+  const DeltaWindows w = DeltaWindows::standard();
+  const Index T = 100, m = 2, F = T - 2, Km = 3 * m;
+  const Problem p = random_problem(gen, F, Km, PrecisionForm::kFull);
+  const TrajectorySystem plain(w, p.means, p.precisions, PrecisionForm::kFull);
+  rpdhmm::Conditions prefix;
+  for (Index t = 0; t < 40; ++t)
+    for (Index i = 0; i < m; ++i) prefix.equalities.push_back({t, 0, i, plain.mean()(t, i)});
+  const TrajectorySystem same(w, p.means, p.precisions, PrecisionForm::kFull, prefix);
+  EXPECT_LT((same.mean() - plain.mean()).cwiseAbs().maxCoeff(),
+            1e-9 * plain.mean().cwiseAbs().maxCoeff());
+  rpdhmm::Conditions state;  // position and velocity at frame 40
+  for (Index i = 0; i < m; ++i) {
+    state.equalities.push_back({40, 0, i, plain.mean()(40, i)});
+    state.equalities.push_back(
+        {40, 1, i, 0.5 * (plain.mean()(41, i) - plain.mean()(39, i))});
+  }
+  const TrajectorySystem now(w, p.means, p.precisions, PrecisionForm::kFull, state);
+  EXPECT_LT((now.mean() - plain.mean()).cwiseAbs().maxCoeff(),
+            1e-9 * plain.mean().cwiseAbs().maxCoeff());
+  for (auto& e : prefix.equalities) e.value += 1.0;  // the arm is elsewhere
+  const TrajectorySystem moved(w, p.means, p.precisions, PrecisionForm::kFull, prefix);
+  for (Index t = 0; t < 40; ++t)
+    for (Index i = 0; i < m; ++i) EXPECT_EQ(moved.mean()(t, i), plain.mean()(t, i) + 1.0);
+}

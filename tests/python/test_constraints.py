@@ -413,3 +413,36 @@ def test_generate_keeps_clear_of_the_other_objects(jump_over):
     with pytest.raises(ValueError, match="clear of the fixed frames"):
         vm.generate(rpdhmm.Scene(near, center=req.scene.center), req.trajector, req.reference,
                     pin="exact", clearance={"blocker": 10.0})
+
+
+def test_replan_keeps_the_executed_part_and_follows_the_moved_landmark(jump_over):
+    models, reqs = jump_over
+    vm, req = models["jump-over"], reqs["jump-over"]
+    g = vm.generate(req.scene, req.trajector, req.reference)
+    k = 20
+    # unchanged scene: re-planning from its own executed part changes nothing
+    same = vm.replan(req.scene, req.trajector, req.reference, executed=g.trajectory[:k])
+    np.testing.assert_allclose(same.trajectory, g.trajectory, atol=1e-9)
+    objects = dict(req.scene.objects)
+    objects[req.reference] = np.asarray(objects[req.reference]) + [30.0, 10.0]
+    moved = rpdhmm.Scene(objects, center=req.scene.center)
+    h = vm.replan(moved, req.trajector, req.reference, executed=g.trajectory[:k])
+    assert np.array_equal(h.trajectory[:k], g.trajectory[:k])
+    fresh = vm.generate(moved, req.trajector, req.reference)
+    assert (np.linalg.norm(h.trajectory[-1] - fresh.trajectory[-1])
+            < 0.2 * np.linalg.norm(g.trajectory[-1] - fresh.trajectory[-1]))
+    # from the current state alone
+    v = (g.trajectory[k + 1] - g.trajectory[k - 1]) / 2
+    s = vm.replan(moved, req.trajector, req.reference, time=k, position=g.trajectory[k],
+                  velocity=v)
+    assert np.array_equal(s.trajectory[k], g.trajectory[k])
+    np.testing.assert_allclose((s.trajectory[k + 1] - s.trajectory[k - 1]) / 2, v, atol=1e-9)
+    with pytest.raises(ValueError, match="either executed or time"):
+        vm.replan(moved, req.trajector, req.reference, executed=g.trajectory[:k], time=3)
+    with pytest.raises(ValueError, match="current frame index and position"):
+        vm.replan(moved, req.trajector, req.reference, time=3)
+    with pytest.raises(ValueError, match="positions of 2 coordinates"):
+        vm.replan(moved, req.trajector, req.reference, executed=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="via-points after the executed prefix"):
+        vm.replan(moved, req.trajector, req.reference, executed=g.trajectory[:k],
+                  via=[ViaPoint(5, [0.0, 0.0])])
