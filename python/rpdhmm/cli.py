@@ -451,7 +451,7 @@ def _orientation_arg(p: argparse.ArgumentParser, what: str) -> None:
                         f"first); needed by a verb learned with orientations, {what}")
 
 
-def _generate(args: argparse.Namespace, model, scene):
+def _generate(args: argparse.Namespace, model, scene, conditions: bool = True):
     if args.verb not in model:
         raise ValueError(f"unknown verb {args.verb!r}; the model has {sorted(model)}")
     if args.trajector not in scene.objects:
@@ -477,8 +477,9 @@ def _generate(args: argparse.Namespace, model, scene):
                           anchoring=args.anchoring, pin=args.pin,
                           start_frame=args.start_frame == "on",
                           samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None),
-                          orientation=orientation, via=_via_points(args),
-                          clearance=getattr(args, "clearance", None))
+                          orientation=orientation,
+                          via=_via_points(args) if conditions else None,
+                          clearance=getattr(args, "clearance", None) if conditions else None)
 
 
 # ----------------------------------------------------------------------------- subcommands
@@ -729,8 +730,18 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if args.plot:
         from . import plotting
 
-        plotting.save(plotting.generated_trajectory(scene, g, args.trajector, g.reference),
-                     args.plot)
+        extra = {}
+        via, clearance = _via_points(args), getattr(args, "clearance", None)
+        if (via or clearance) and x.shape[1] == 2:
+            from .model import _obstacles
+
+            free = _generate(args, model, scene, conditions=False)
+            world = [v for v in via if v.frame == "world"]
+            extra = {"free": free, "via": world,
+                     "obstacles": _obstacles(scene, args.trajector, g.reference, clearance,
+                                             "generate")}
+        plotting.save(plotting.generated_trajectory(scene, g, args.trajector, g.reference,
+                                                    **extra), args.plot)
     sd_end = float(np.sqrt(np.trace(g.covariance[-1])))
     print(f"rpdhmm generate: {args.verb} ({model[args.verb].type}) of {args.trajector}"
           f" relative to {g.reference or '-'}: {len(x)} frames from "

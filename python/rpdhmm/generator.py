@@ -378,7 +378,12 @@ class Obstacle:
 
 
 #: Most active-set rounds of a generation with obstacles.
-MAX_CLEARANCE_ROUNDS = 100
+MAX_CLEARANCE_ROUNDS = 200
+#: How far the tangent points are extrapolated along the last move.
+MOMENTUM = 2.0
+#: The rounds stop when no frame moved more than this (relative to the
+#: trajectory's largest coordinate).
+CLEARANCE_TOLERANCE = 1e-9
 
 
 def _obstacle_list(obstacles: Any, function: str, m: int) -> list[Obstacle]:
@@ -402,19 +407,18 @@ def _obstacle_list(obstacles: Any, function: str, m: int) -> list[Obstacle]:
 
 
 def _gradient(x, w, mu, p, q, diagonal, cond):
-    """A x - b of eq. 24 with the soft conditions: Wᵀ P (W x - μ) + Hᵀ Pv (H x - y)."""
+    """A x - b of eq. 24 with the soft conditions, Wᵀ P (W x - μ) + Hᵀ Pv (H x - y)."""
     xi = w.features(np.ascontiguousarray(x))
-    r = xi - (mu[q] if q is not None else mu)
+    e = xi - (mu[q] if q is not None else mu)
     if diagonal:
-        r = r * (p[q] if q is not None else p)
+        r = e * (p[q] if q is not None else p)
     elif q is None:
-        r = np.einsum("fij,fj->fi", p, r)
+        r = np.einsum("fij,fj->fi", p, e)
     else:
-        out = np.empty_like(r)
+        r = np.empty_like(e)
         for s in np.unique(q):
             idx = q == s
-            out[idx] = r[idx] @ p[s].T
-        r = out
+            r[idx] = e[idx] @ p[s].T
     g = w.transpose_apply(np.ascontiguousarray(r))
     if "g_index" in cond:
         for (t, k), y, pv in zip(cond["g_index"], cond["g_mean"], cond["g_precision"]):
@@ -426,10 +430,57 @@ def _gradient(x, w, mu, p, q, diagonal, cond):
     return g
 
 
+def _normals(x, keys, obstacles, T, m, scale):
+    """Unit normals n (len(keys), m) from each obstacle's centre to its held
+    frames, the values r + n · c of their tangent half-spaces, the distances
+    and the frames."""
+    jj = np.array([j for j, _ in keys], dtype=np.int64)
+    times = np.array([t for _, t in keys], dtype=np.int64)
+    coef = np.zeros((len(keys), m))
+    value = np.zeros(len(keys))
+    rho = np.zeros(len(keys))
+    for j, ob in enumerate(obstacles):
+        sel = np.flatnonzero(jj == j)
+        if not len(sel):
+            continue
+        d = ob.center.shape[0]
+        ts = times[sel]
+        v = x[ts, :d] - ob.center
+        dist = np.linalg.norm(v, axis=1)
+        for i in np.flatnonzero(dist < 1e-12 * scale):  # on the centre: leave across the path
+            t = ts[i]
+            step = x[min(t + 1, T - 1), :d] - x[max(t - 1, 0), :d]
+            u = np.array([-step[1], step[0], *step[2:]]) if d > 1 else np.ones(1)
+            v[i] = u if np.any(u) else np.eye(d)[0]
+        coef[sel, :d] = v / np.linalg.norm(v, axis=1)[:, None]
+        value[sel] = ob.radius + coef[sel, :d] @ ob.center
+        rho[sel] = dist
+    return coef, value, rho, times
+
+
+def _multipliers(x, coef, times, w, mu, p, q, diagonal, cond):
+    """λ with (A x - b)_t = Σ λ n over the conditions held at frame t."""
+    g = _gradient(x, w, mu, p, q, diagonal, cond)
+    lam = np.einsum("ni,ni->n", coef, g[times])  # unit normals
+    uniq, counts = np.unique(times, return_counts=True)
+    for t in uniq[counts > 1]:
+        rows = np.flatnonzero(times == t)
+        lam[rows] = np.linalg.lstsq(coef[rows].T, g[t], rcond=None)[0]
+    return lam
+
+
 def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
-    """The active-set loop of SPEC-style clearance (docs/constraints.md): the
-    most likely trajectory under the conditions ``cond`` with every free frame
-    at least each obstacle's radius from its centre."""
+    """The most likely trajectory under the conditions ``cond`` whose every
+    free frame keeps each obstacle's radius (docs/constraints.md).
+
+    An active set of held frames: for a given set, the frames are held on
+    their balls' surfaces by sequential quadratic programming, each step one
+    banded solve with the tangent conditions n · (x_t - c) = r (eliminated in
+    turned coordinates) and the balls' curvature weighted by the multipliers
+    (Newton steps; plain tangent steps where a Newton step would leave the
+    system indefinite or diverge). Then frames that entered a ball are
+    added, and a held frame whose multiplier says the trajectory would
+    rather leave the surface is released, until neither happens."""
     fixed = set()
     for t, k, _ in cond.get("eq_index", np.zeros((0, 3), np.int64)):
         if k == 0:
@@ -437,12 +488,12 @@ def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
     sys = make(None)
     x = np.array(sys.mean)
     scale = max(1.0, float(np.abs(x).max()))
-    active: dict[tuple[int, int], bool] = {}
-    lam: dict[tuple[int, int], float] = {}
+    active: set[tuple[int, int]] = set()
+    warm: dict[tuple[int, int], float] = {}
     rounds = 0
-    for _ in range(MAX_CLEARANCE_ROUNDS):
-        rounds += 1
-        added = False
+
+    def violations(x):
+        out = []
         for j, ob in enumerate(obstacles):
             d = ob.center.shape[0]
             dist = np.linalg.norm(x[:, :d] - ob.center, axis=1)
@@ -454,73 +505,60 @@ def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
                          "start and the via-points)", f"frame {t} at {dist[t]:.6g} from "
                          f"{what} of radius {ob.radius:g}")
                 if (j, t) not in active:
-                    active[(j, t)] = True
-                    added = True
-        # the half-spaces tangent to each ball at the current frame positions,
-        # with the ball's curvature weighted by the multiplier (an SQP step)
-        keys = sorted(active)
-        n_act = len(keys)
-        coef = np.zeros((n_act, m))
-        value = np.zeros(n_act)
-        curv = np.zeros((n_act, m, m))
-        jj = np.array([j for j, _ in keys], dtype=np.int64)
-        times = np.array([t for _, t in keys], dtype=np.int64)
-        lam_now = np.array([lam.get(k, 0.0) for k in keys])
-        for j, ob in enumerate(obstacles):
-            sel = np.flatnonzero(jj == j)
-            if not len(sel):
-                continue
-            d = ob.center.shape[0]
-            ts = times[sel]
-            v = x[ts, :d] - ob.center
-            rho = np.linalg.norm(v, axis=1)
-            flat = rho < 1e-12 * scale
-            for i in np.flatnonzero(flat):  # on the centre: leave across the path
-                t = ts[i]
-                step = x[min(t + 1, T - 1), :d] - x[max(t - 1, 0), :d]
-                u = np.array([-step[1], step[0], *step[2:]]) if d > 1 else np.ones(1)
-                v[i] = u if np.any(u) else np.eye(d)[0]
-            nrm = v / np.linalg.norm(v, axis=1)[:, None]
-            coef[sel, :d] = nrm
-            value[sel] = ob.radius + nrm @ ob.center
-            wgt = np.where((lam_now[sel] > 0) & ~flat, lam_now[sel] / np.where(flat, 1, rho), 0)
-            tangent = np.eye(d) - nrm[:, :, None] * nrm[:, None, :]
-            curv[sel, :d, :d] = -wgt[:, None, None] * tangent
-        if keys:
-            try:
-                sys = make((times, coef, value, curv, x[times]))
-            except ValueError:  # the curvature left the system indefinite: without it
-                sys = make((times, coef, value, None, None))
-        else:
-            sys = make(None)
-        x_new = np.array(sys.mean)
-        moved = float(np.abs(x_new - x).max())
-        x = x_new
-        dropped = False
-        lam = {}
-        if keys:
-            # multipliers: (A x - b)_t = sum over the conditions at t of lambda a
-            g = _gradient(x, w, mu, p, q, diagonal, cond)
-            uniq, counts = np.unique(times, return_counts=True)
-            single = np.isin(times, uniq[counts == 1])
-            lv = np.einsum("ni,ni->n", coef, g[times])  # unit normals
-            lam = {k: float(v) for k, v, one in zip(keys, lv, single) if one}
-            for t in uniq[counts > 1]:
-                rows = np.flatnonzero(times == t)
-                sol = np.linalg.lstsq(coef[rows].T, g[t], rcond=None)[0]
-                for r, v in zip(rows, sol):
-                    lam[keys[r]] = float(v)
-            if not added:
-                big = max(1.0, max(abs(v) for v in lam.values()))
-                for k in [k for k, v in lam.items() if v < -1e-9 * big]:
-                    del active[k]
-                    dropped = True
-        if not added and not dropped and moved <= 1e-10 * scale:
+                    out.append((j, t))
+        return out
+
+    for _ in range(MAX_CLEARANCE_ROUNDS):
+        active.update(violations(x))
+        if not active:
             break
+        keys = sorted(active)
+        # hold the set: SQP steps until the trajectory stops moving (the
+        # multipliers of frames held before carry over)
+        lam = (np.array([warm.get(k, 0.0) for k in keys]) if warm else None)
+        newton = True
+        last, growing = math.inf, 0
+        for _ in range(MAX_CLEARANCE_ROUNDS):
+            rounds += 1
+            coef, value, rho, times = _normals(x, keys, obstacles, T, m, scale)
+            cand = None
+            if newton and lam is not None:
+                curv = np.zeros((len(keys), m, m))
+                for n, (j, _) in enumerate(keys):
+                    d = obstacles[j].center.shape[0]
+                    if rho[n] > 0:
+                        nd = coef[n, :d]
+                        curv[n, :d, :d] = -lam[n] / rho[n] * (np.eye(d) - np.outer(nd, nd))
+                try:
+                    cand = make((times, coef, value, curv, x[times]))
+                except ValueError:  # indefinite: a tangent step instead
+                    cand = None
+            sys = cand if cand is not None else make((times, coef, value, None, None))
+            x_new = np.array(sys.mean)
+            moved = float(np.abs(x_new - x).max())
+            growing = growing + 1 if cand is not None and moved > last else 0
+            if growing >= 3:  # Newton steps that keep growing: tangent ones from here
+                newton = False
+            last = moved
+            x = x_new
+            coef, value, rho, times = _normals(x, keys, obstacles, T, m, scale)
+            lam = _multipliers(x, coef, times, w, mu, p, q, diagonal, cond)
+            if moved <= CLEARANCE_TOLERANCE * scale:
+                break
+        # then change the set: frames that entered a ball, or the most
+        # negative multiplier
+        if violations(x):
+            warm = dict(zip(keys, lam))
+            continue
+        worst = int(np.argmin(lam))
+        if lam[worst] >= -1e-9 * max(1.0, float(np.abs(lam).max())):
+            break
+        active.discard(keys[worst])
+        warm = {k: lv for k, lv in zip(keys, lam) if k in active}
     else:
         fail(function, "obstacles", f"obstacles the trajectory can keep clear of within "
-             f"{MAX_CLEARANCE_ROUNDS} rounds", "no convergence (the obstacles may leave no "
-             "room between the fixed frames)")
+             f"{MAX_CLEARANCE_ROUNDS} changes of the held frames", "no convergence (the "
+             "obstacles may leave no room between the fixed frames)")
     for j, ob in enumerate(obstacles):
         d = ob.center.shape[0]
         dist = np.linalg.norm(x[:, :d] - ob.center, axis=1)

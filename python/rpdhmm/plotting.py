@@ -385,8 +385,15 @@ def _finite(v: Any) -> float:
 
 
 def generated_trajectory(scene: Scene, g: Generated, trajector: str,
-                         reference: str | None = None, title: str | None = None):
+                         reference: str | None = None, title: str | None = None, *,
+                         free: Generated | None = None, obstacles: Sequence[Any] = (),
+                         via: Sequence[Any] = ()):
     """One generated trajectory in its scene, with samples and its 1-σ band.
+
+    Under conditions (docs/constraints.md), m = 2: ``free`` the trajectory
+    without them (dashed), ``obstacles`` (:class:`rpdhmm.Obstacle`, drawn at
+    their radius) and ``via`` (:class:`rpdhmm.ViaPoint` in the world, their
+    positions marked).
 
     m = 2: the view is the 320 x 240 image plane, widened when the trajectory
     or the objects leave it. m = 3: three orthographic views of the world
@@ -411,9 +418,29 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
     fig = _figure(figsize=(7.2, 5.8), layout="constrained")
     ax = fig.subplots()
     draw_scene(ax, scene, roles)
+    from matplotlib.patches import Circle
+
+    extra = []
+    for i, ob in enumerate(obstacles):
+        c = np.asarray(ob.center, dtype=float)[:2]
+        ax.add_patch(Circle(c, ob.radius, fill=False, ls="--", lw=1.0, ec="#d62728",
+                            label="clearance" if i == 0 else None))
+        extra += [c - ob.radius, c + ob.radius]
+    if free is not None:
+        ax.plot(free.trajectory[:, 0], free.trajectory[:, 1], ls="--", lw=1.0, color="0.45",
+                label="without conditions")
+        extra += list(free.trajectory)
+    n = len(g.trajectory)
+    marks = [v for v in via if getattr(v, "position", None) is not None]
+    for i, v in enumerate(marks):
+        t = v.time % n
+        ax.plot(*np.asarray(v.position, dtype=float)[:2], marker="x", ms=8, mew=2,
+                color="#9467bd", ls="none", label="via-points" if i == 0 else None)
+        ax.annotate(f"t={t}", np.asarray(v.position, dtype=float)[:2], fontsize=7,
+                    xytext=(4, 4), textcoords="offset points", color="#9467bd")
     draw_generated(ax, g, "#2ca02c", f"{label} (mean)", band=True, lw=1.2,
                    samples_label=samples_label)
-    _image_axes(ax, points=[g.trajectory, *g.samples, *scene.objects.values()])
+    _image_axes(ax, points=[g.trajectory, *g.samples, *scene.objects.values(), *extra])
     _mean_first_legend(ax, loc="upper right")
     ax.set_title(title or heading, fontsize=10)
     return fig

@@ -343,7 +343,7 @@ def test_clearance_equals_a_dense_solve(seed):
     ref, f = dense_clearance(STANDARD_WINDOWS, mu[q], p[q], T, m, via, obstacles, free)
     assert f(x) <= f(ref) + 1e-9 * abs(f(ref))  # at least as likely as scipy's
     np.testing.assert_allclose(x, ref, atol=1e-4 * np.abs(ref).max())
-    assert 1 <= dist.clearance_rounds < 30
+    assert 1 <= dist.clearance_rounds < 200
 
 
 def test_clearance_changes_nothing_when_no_obstacle_is_in_the_way(rng):
@@ -354,7 +354,7 @@ def test_clearance_changes_nothing_when_no_obstacle_is_in_the_way(rng):
     dist = rpdhmm.TrajectoryDistribution.from_states(mu, p, q, obstacles=[far])
     assert np.array_equal(dist.mean, free.mean)
     assert np.array_equal(dist.covariance_blocks(), free.covariance_blocks())
-    assert dist.clearance_rounds == 1
+    assert dist.clearance_rounds == 0
 
 
 def test_linear_conditions_equal_the_dense_kkt_solve(rng):

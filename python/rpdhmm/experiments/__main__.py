@@ -27,6 +27,14 @@ def _demonstrator3d(args: argparse.Namespace) -> int:
     return 0
 
 
+def _constraints(args: argparse.Namespace) -> int:
+    from .constraints import format_constraints, run_constraints
+
+    print(format_constraints(run_constraints(args.seed, args.radius,
+                                             executor="serial" if args.serial else None)))
+    return 0
+
+
 def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from .harness import (
         ROBOTTASKS,
@@ -102,6 +110,15 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     d3.add_argument("--serial", action="store_true", help="run the jobs in this process")
     d3.add_argument("--positions", action="store_true",
                     help="learn from the positions alone (position verbs)")
+    con = sub.add_parser(
+        "constraints", help="clearance on the demonstrator's RA-5 scenes",
+        description="Generate every RA-5 request of the demonstrator free, with clearance "
+                    "from the other objects, and with a new object on the free path; print "
+                    "whether clearance holds and D (docs/constraints.md).")
+    con.add_argument("--seed", type=int_argument, default=0, help="demonstrator seed (default 0)")
+    con.add_argument("--radius", type=float, default=12.0,
+                     help="clearance radius, px (default 12)")
+    con.add_argument("--serial", action="store_true", help="run the jobs in this process")
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "
@@ -128,6 +145,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "paper":
         return _paper(args)
+    if args.command == "constraints":
+        return _constraints(args)
     if args.command == "demonstrator3d":
         return _demonstrator3d(args)
     return _baselines(args, base)
