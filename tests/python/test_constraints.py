@@ -446,3 +446,32 @@ def test_replan_keeps_the_executed_part_and_follows_the_moved_landmark(jump_over
     with pytest.raises(ValueError, match="via-points after the executed prefix"):
         vm.replan(moved, req.trajector, req.reference, executed=g.trajectory[:k],
                   via=[ViaPoint(5, [0.0, 0.0])])
+
+
+def test_linear_conditions_with_a_curvature_term_equal_the_dense_solve(rng):
+    from rpdhmm import _core
+
+    T, m = 16, 2
+    mu, p, q = state_problem(rng, T, m, True)
+    w = as_windows(None)
+    pos = np.array([5, 9], dtype=np.int64)
+    coef = np.array([[0.6, 0.8], [1.0, 0.0]])
+    val = np.array([0.3, -0.7])
+    H = np.array([[[0.5, 0.1], [0.1, -0.2]], [[-0.3, 0.0], [0.0, -0.3]]])
+    c = rng.normal(size=(2, m))
+    sys_ = _core.TrajectorySystem.from_states(w, mu, p, q, False, lin_position=pos,
+                                              lin_coef=coef, lin_value=val, lin_curvature=H,
+                                              lin_center=c)
+    A, b = dense_problem(STANDARD_WINDOWS, mu[q], p[q], T, m)
+    C = np.zeros((2, T * m))
+    for n, t in enumerate(pos):
+        A[t * m:(t + 1) * m, t * m:(t + 1) * m] += H[n]
+        b[t * m:(t + 1) * m] += H[n] @ c[n]
+        C[n, t * m:(t + 1) * m] = coef[n]
+    K = np.block([[A, C.T], [C, np.zeros((2, 2))]])
+    x = np.linalg.solve(K, np.r_[b, val])[:T * m].reshape(T, m)
+    np.testing.assert_allclose(sys_.mean, x, atol=1e-9 * np.abs(x).max())
+    with pytest.raises(ValueError, match=r"with \(n, m\) centres, got shapes"):
+        _core.TrajectorySystem.from_states(w, mu, p, q, False, lin_position=pos, lin_coef=coef,
+                                           lin_value=val, lin_curvature=H,
+                                           lin_center=np.zeros((2, 3)))
