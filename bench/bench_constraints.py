@@ -18,6 +18,13 @@ the paper's windows). Each row times one call, building included:
 - ProMP (movement_primitives): conditioning a learned ProMP on one via-point
   and its mean trajectory, per via-point, at T = 100 (its weights do not grow
   with T: 10 basis functions per dimension).
+
+Clearance: one obstacle (radius 1, in the problem's units) on the
+unconstrained path half way, ``from_states(obstacles=[...])`` with the start
+fixed; the held frames and rounds are reported. Re-planning: the first half
+of the unconstrained trajectory as the executed prefix (``prefix=``), with
+the end moved; through ``_core`` (the C++ solve of the conditioned system)
+and through ``TrajectoryDistribution.from_states`` (Python).
 """
 
 from __future__ import annotations
@@ -115,6 +122,38 @@ def run(quick: bool) -> str:
         checks.append(float(np.max(np.abs(x - xk)) / np.max(np.abs(xk))))
         rows.append((T, t_free, t_hard, t_soft, t_vel, t_kkt))
     promp, promp_err = _promp_row(budget)
+    clear_rows = []
+    for T in ([100, 1_000] if quick else [100, 1_000]):
+        means, prec, q = _problem(m, T)
+        start = [rpdhmm.ViaPoint(0, np.zeros(m))]
+        mk = rpdhmm.TrajectoryDistribution.from_states
+        free = mk(means, prec, q, via=start).mean
+        ob = [rpdhmm.Obstacle(free[T // 2] + 0.1, 1.0)]
+        t_free = _median_time(functools.partial(mk, means, prec, q, via=start), budget, 3, 50)
+        t_clear = _median_time(functools.partial(mk, means, prec, q, via=start, obstacles=ob),
+                               budget, 3, 20)
+        d = mk(means, prec, q, via=start, obstacles=ob)
+        dist = float(np.linalg.norm(d.mean - ob[0].center, axis=1).min())
+        held = int(np.sum(np.abs(np.linalg.norm(d.mean - ob[0].center, axis=1) - 1.0) < 1e-9))
+        clear_rows.append((T, t_free, t_clear, d.clearance_rounds, held, dist))
+    replan_rows = []
+    from rpdhmm import _core
+    from rpdhmm.delta import as_windows
+    w = as_windows(None)
+    for T in (100, 1_000):
+        means, prec, q = _problem(m, T)
+        free = rpdhmm.TrajectoryDistribution.from_states(means, prec, q).mean
+        prefix = free[: T // 2]
+        idx = np.stack([np.repeat(np.arange(T // 2), m), np.zeros(T // 2 * m, np.int64),
+                        np.tile(np.arange(m), T // 2)], axis=1).astype(np.int64)
+        val = prefix.ravel().copy()
+        t_core = _median_time(functools.partial(_core.TrajectorySystem.from_states, w, means,
+                                                prec, q, False, idx, val), budget, 5, 200)
+        t_py = _median_time(functools.partial(rpdhmm.TrajectoryDistribution.from_states, means,
+                                              prec, q, prefix=prefix), budget, 5, 200)
+        t_plain = _median_time(functools.partial(_core.TrajectorySystem.from_states, w, means,
+                                                 prec, q, False), budget, 5, 200)
+        replan_rows.append((T, t_plain, t_core, t_py))
 
     lines = [
         "## Generation under conditions (via-points)",
@@ -140,4 +179,16 @@ def run(quick: bool) -> str:
                      f"whole distribution at T = 100: {rows[0][2] * 1e3:.3f} ms.")
     else:
         lines.append(f"- ProMP not run: {promp_err}.")
+    lines += ["", "Clearance from one obstacle on the path (radius 1; the start fixed):", "",
+              "| T | unconstrained | with clearance | ratio | rounds | frames held | "
+              "smallest distance |", "|---|---|---|---|---|---|---|"]
+    for T, f, c, r, h, dmin in clear_rows:
+        lines.append(f"| {T:,} | {f * 1e3:.3f} ms | {c * 1e3:.3f} ms | {c / f:.0f}x | {r} | {h} | "
+                     f"{dmin:.12f} |")
+    lines += ["", "Re-planning with the first half executed (prefix fixed):", "",
+              "| T | plain solve (C++) | with the prefix (C++, _core) | ratio | "
+              "from_states(prefix=) (Python) |", "|---|---|---|---|---|"]
+    for T, pl, co, py in replan_rows:
+        lines.append(f"| {T:,} | {pl * 1e3:.3f} ms | {co * 1e3:.3f} ms | {co / pl:.2f}x | "
+                     f"{py * 1e3:.3f} ms |")
     return "\n".join(lines)

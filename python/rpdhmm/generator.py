@@ -415,10 +415,7 @@ def _gradient(x, w, mu, p, q, diagonal, cond):
     elif q is None:
         r = np.einsum("fij,fj->fi", p, e)
     else:
-        r = np.empty_like(e)
-        for s in np.unique(q):
-            idx = q == s
-            r[idx] = e[idx] @ p[s].T
+        r = np.einsum("fij,fj->fi", p[q], e)
     g = w.transpose_apply(np.ascontiguousarray(r))
     if "g_index" in cond:
         for (t, k), y, pv in zip(cond["g_index"], cond["g_mean"], cond["g_precision"]):
@@ -523,12 +520,12 @@ def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
             coef, value, rho, times = _normals(x, keys, obstacles, T, m, scale)
             cand = None
             if newton and lam is not None:
-                curv = np.zeros((len(keys), m, m))
-                for n, (j, _) in enumerate(keys):
-                    d = obstacles[j].center.shape[0]
-                    if rho[n] > 0:
-                        nd = coef[n, :d]
-                        curv[n, :d, :d] = -lam[n] / rho[n] * (np.eye(d) - np.outer(nd, nd))
+                # -λ/ρ (I - n nᵀ) on each obstacle's coordinates (n is zero beyond them)
+                dims = np.array([obstacles[j].center.shape[0] for j, _ in keys])
+                eye = (np.arange(m)[None, :] < dims[:, None]).astype(float)
+                wgt = np.divide(-lam, rho, out=np.zeros_like(rho), where=rho > 0)
+                curv = wgt[:, None, None] * (eye[:, :, None] * np.eye(m)[None]
+                                             - coef[:, :, None] * coef[:, None, :])
                 try:
                     cand = make((times, coef, value, curv, x[times]))
                 except ValueError:  # indefinite: a tangent step instead
