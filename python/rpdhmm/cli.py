@@ -7,7 +7,7 @@ Subcommands (each has ``--help``)::
     rpdhmm train DATASET -o MODEL [--states 6,10,14,18] [--take L] [--serial]
     rpdhmm generate MODEL --scene S.json --verb V --trajector ID [--reference ID]
                     [-o traj.csv] [--plot traj.png] [--samples K]
-                    [--anchoring origin|paper] [--pin frame|exact|state]
+                    [--anchoring origin|paper] [--pin exact|frame|state]
                     [--start-frame on|off]
     rpdhmm recognize MODEL --scene S.json --trajectory traj.csv [--trajector ID] [--top K]
     rpdhmm evaluate MODEL DATASET [--json FILE] D (and a pose verb's orientation
@@ -1171,9 +1171,9 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--anchoring", choices=("origin", "paper"), default="origin",
                    help="where the model's translation is anchored (default origin; "
                         "paper: eq. 12)")
-    p.add_argument("--pin", choices=("frame", "exact", "state"), default="frame",
-                   help="start: the first feature frame pinned (default), exact (the first "
-                        "frame on the trajector, at rest), or the whole first state (eq. 15)")
+    p.add_argument("--pin", choices=("exact", "frame", "state"), default="exact",
+                   help="start: exact (default: the first frame on the trajector, at rest), "
+                        "the first feature frame pinned, or the whole first state (eq. 15)")
     p.add_argument("--start-frame", choices=("on", "off"), default="on",
                    help="multiply every state by its learned position relative to the start "
                         "(default on; off: the paper's plain generation)")

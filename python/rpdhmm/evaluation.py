@@ -11,6 +11,12 @@ resampled to the demonstration's T frames on normalised time, by slerp (the
 geodesic counterpart of the linear interpolation), and the mean geodesic angle
 ``2 acos |<q_t, q̂_t>|`` per frame is returned in degrees (``q`` and ``-q``
 are the same rotation and are 0° apart).
+
+The start hook (:func:`start_hook`) measures how a generated trajectory
+leaves its start: the largest distance of its first frames from the ray
+that leads from the start to where it is once it has covered a fraction of
+its largest distance from the start (a motion that first goes the wrong way
+and then turns shows it as a hook).
 """
 
 from __future__ import annotations
@@ -20,7 +26,8 @@ import numpy as np
 from . import limits
 from ._validation import as_array, as_trajectory, fail
 
-__all__ = ["generation_error", "orientation_error", "resample", "resample_orientations"]
+__all__ = ["generation_error", "orientation_error", "resample", "resample_orientations",
+           "start_hook"]
 
 
 def resample(x: np.ndarray, n_frames: int) -> np.ndarray:
@@ -49,6 +56,33 @@ def generation_error(demonstrated: np.ndarray, generated: np.ndarray) -> float:
     gen = as_trajectory(generated, "generation_error", "generated", m=demo.shape[1])
     gen = resample(gen, demo.shape[0])
     return float(np.mean(np.linalg.norm(demo - gen, axis=1)))
+
+
+def start_hook(x: np.ndarray, start: np.ndarray | None = None, reach: float = 0.1) -> float:
+    """The largest deviation from the start direction over the first frames.
+
+    ``start``: the trajector's position (default: the first frame). The start
+    direction u points from ``start`` to the first frame that is at least
+    ``reach`` (0 < reach <= 1) of the trajectory's largest distance from it;
+    over the frames up to there, the deviation of a frame is its distance
+    from the ray ``start + s u, s >= 0`` (the whole distance to ``start`` for
+    a frame behind it)."""
+    fn = "start_hook"
+    x = as_trajectory(x, fn, "x")
+    x0 = x[0] if start is None else as_array(start, fn, "start", ndim=1)
+    if x0.shape != (x.shape[1],):
+        fail(fn, "start", f"a point of shape ({x.shape[1]},)", f"shape {x0.shape}")
+    if not (isinstance(reach, (int, float)) and 0 < reach <= 1):
+        fail(fn, "reach", "a fraction in (0, 1]", repr(reach))
+    rel = x - x0
+    d = np.linalg.norm(rel, axis=1)
+    if d.max() == 0:
+        return 0.0
+    k = int(np.argmax(d >= reach * d.max()))
+    u = rel[k] / d[k]
+    s = rel[:k + 1] @ u
+    perp = np.linalg.norm(rel[:k + 1] - np.outer(s, u), axis=1)
+    return float(np.max(np.where(s < 0, d[:k + 1], perp)))
 
 
 def _check_frames(function: str, n_frames: object, m: int) -> None:

@@ -241,7 +241,7 @@ class VerbModel:
         return q
 
     def generate(self, scene: Scene, trajector: str, reference: str | None = None, *,
-                 anchoring: str = "origin", pin: str = "frame", start_frame: bool = True,
+                 anchoring: str = "origin", pin: str = "exact", start_frame: bool = True,
                  eps: float = 1e-4, samples: int = 0, seed: int | None = None,
                  orientation: Any = None, via: Any = None,
                  start_velocity: Any = None, clearance: Any = None,
@@ -253,9 +253,9 @@ class VerbModel:
         trajector's own position); not used by C3 and C4, but even there a name
         must be one of the scene's candidates (:func:`rpdhmm.frames.resolve_reference`).
         The trajector's own id is refused (for C1 that position is ``"x0"``).
-        ``anchoring`` "origin" (default) or "paper" (eq. 12); ``pin`` "frame"
-        (default: feature frame 0 held at the start with variance ``eps``),
-        "exact" (below), "state" (the paper's eq. 15) or "none"; ``eps`` the
+        ``anchoring`` "origin" (default) or "paper" (eq. 12); ``pin`` "exact"
+        (default, below), "frame" (feature frame 0 held at the start with
+        variance ``eps``), "state" (the paper's eq. 15) or "none"; ``eps`` the
         pinned position variance.
         ``start_frame`` (default True): multiply every state by its learned
         position Gaussian relative to the start (:func:`rpdhmm.frames.with_start_frame`;
@@ -273,7 +273,7 @@ class VerbModel:
         turns its C1 frame with the reference's heading where ``scene``
         gives the reference's orientation (docs/frames.md).
 
-        ``pin="exact"``: the first frame is the trajector's position exactly
+        ``pin="exact"`` (default): the first frame is the trajector's position exactly
         and the first step is ``start_velocity`` (per frame, default zero):
         frames 0 and 1 are fixed, on top of the "frame" pin (a pose verb's
         orientation too, at its start orientation and at rest).

@@ -232,7 +232,7 @@ def test_generation_starts_exactly_on_the_trajector_at_rest(jump_over):
         g = vm.generate(req.scene, req.trajector, ref, pin="exact")
         assert np.array_equal(g.trajectory[0], x0) and np.array_equal(g.trajectory[1], x0)
         assert np.all(g.covariance[:2] == 0)
-        old = vm.generate(req.scene, req.trajector, ref)  # the default, pin="frame"
+        old = vm.generate(req.scene, req.trajector, ref, pin="frame")
         assert not np.array_equal(old.trajectory[0], x0)
         v = np.array([1.5, -0.5])
         g = vm.generate(req.scene, req.trajector, ref, pin="exact", start_velocity=v)
@@ -267,7 +267,7 @@ def test_generate_names_what_is_wrong(jump_over):
     args = (req.scene, req.trajector, req.reference)
     with pytest.raises(ValueError, match="no position at frames 0 and 1"):
         vm.generate(*args, pin="exact", via=[ViaPoint(0, [0.0, 0.0])])
-    g = vm.generate(*args, via=[ViaPoint(0, [0.0, 0.0])])
+    g = vm.generate(*args, pin="frame", via=[ViaPoint(0, [0.0, 0.0])])
     assert np.array_equal(g.trajectory[0], [0.0, 0.0])
     with pytest.raises(ValueError, match="start velocity needs pin='exact'"):
         vm.generate(*args, pin="frame", start_velocity=[0.0, 0.0])
@@ -475,3 +475,36 @@ def test_linear_conditions_with_a_curvature_term_equal_the_dense_solve(rng):
         _core.TrajectorySystem.from_states(w, mu, p, q, False, lin_position=pos, lin_coef=coef,
                                            lin_value=val, lin_curvature=H,
                                            lin_center=np.zeros((2, 3)))
+
+
+def test_start_hook():
+    from rpdhmm.evaluation import start_hook
+
+    line = np.stack([np.linspace(0, 10, 11), np.zeros(11)], axis=1)
+    assert start_hook(line) == 0.0
+    # a first step the wrong way, shorter than reach x the largest distance
+    back = np.vstack([[[0.0, 0.0], [-0.5, 0.0], [-0.25, 0.0]], line[1:]])
+    assert start_hook(back) == pytest.approx(0.5)
+    side = line.copy()
+    side[1, 1] = 0.5
+    assert start_hook(side, reach=0.5) == pytest.approx(0.5)
+    assert start_hook(np.zeros((5, 2))) == 0.0
+    with pytest.raises(ValueError, match=r"a fraction in \(0, 1\]"):
+        start_hook(line, reach=0)
+    with pytest.raises(ValueError, match=r"a point of shape \(2,\)"):
+        start_hook(line, start=[0.0, 0.0, 0.0])
+
+
+def test_the_constraints_experiment_keeps_clearance_on_every_request():
+    from rpdhmm.experiments.constraints import format_constraints, run_constraints
+
+    res = run_constraints(0, 12.0, L=4, executor="serial")
+    rows = [r for rows in res.rows.values() for r in rows]
+    assert len(rows) == 35
+    assert all(r["start_error_exact"] == 0.0 for r in rows)
+    assert all(r["clearance_scene"] >= -1e-6 for r in rows)
+    assert all(r["clearance_blocked"] >= -1e-6 for r in rows if r["clearance_blocked"] is not None)
+    assert sum(r["D_blocked"] is not None for r in rows) >= 25
+    assert all(r["identical"] for r in rows if not r["active_scene"])
+    text = format_constraints(res)
+    assert "Clearance met in 35/35 requests" in text

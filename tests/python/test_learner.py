@@ -48,7 +48,8 @@ def test_recognition_on_ra5(results):
 
 def test_every_variant_is_measured(results):
     for verb, d in results.D_variants.items():
-        assert set(d) == {"origin/frame", "origin/state", "paper/frame", "paper/state",
+        assert set(d) == {"origin/exact", "origin/frame", "origin/state", "paper/exact",
+                          "paper/frame", "paper/state", "origin/exact/no start frame",
                           "origin/frame/no start frame", "origin/state/no start frame"}
         assert all(math.isfinite(v) and v >= 0 for v in d.values()), verb
     text = format_results(results)

@@ -363,13 +363,13 @@ def _bits():
     out["learned-type"] = vm.type + ":" + ",".join(reports["on"].references)
     sc = rpdhmm.Scene({"cup": [150.0, 30, 0], "box": [20.0, -10, 0], "ball": [0, 200.0, 0]},
                       center=np.zeros(3))
-    g = vm.generate(sc, "cup", "box")
+    g = vm.generate(sc, "cup", "box", pin="frame")
     out["generated"] = _h(g.trajectory, g.covariance)
     rec = rpdhmm.Model(models).recognize(sc, demos[0].trajectory, "cup")
     out["recognize"] = _h([r.loglik_per_frame for r in rec])
     c1, _ = learn(demos, LearnerConfig(state_counts=(6,), search_states=6, types=("C1",)),
                   executor="serial")
-    g = c1["on"].generate(sc, "cup", "box")
+    g = c1["on"].generate(sc, "cup", "box", pin="frame")
     out["generated-C1"] = _h(g.trajectory, g.covariance)
     out["recognize-C1"] = _h(list(c1["on"].score_references(sc, "cup", demos[1].trajectory)
                                   .values()))

@@ -160,8 +160,11 @@ def test_a_smaller_eps_pins_the_start_orientation_tighter(learned):
     _, vm, _ = learned
     rng = np.random.default_rng(21)
     scene, q0 = _scene(rng), _start_orientation(rng)
-    loose = vm.generate(scene, "cup", "bowl", orientation=q0)
-    tight = vm.generate(scene, "cup", "bowl", orientation=q0, eps=1e-8)
+    # eps is the variance of the frame pin (the exact start fixes the orientation outright)
+    loose = vm.generate(scene, "cup", "bowl", orientation=q0, pin="frame")
+    tight = vm.generate(scene, "cup", "bowl", orientation=q0, pin="frame", eps=1e-8)
+    exact = vm.generate(scene, "cup", "bowl", orientation=q0)
+    assert math.degrees(float(ori.angle_between(exact.orientation[1], q0))) < 1e-6
     off = [math.degrees(float(ori.angle_between(g.orientation[1], q0))) for g in (loose, tight)]
     assert off[1] < 0.05 and off[1] < off[0]
 
@@ -312,8 +315,9 @@ def test_the_start_frame_carries_the_orientation_relative_to_the_start(learned):
     for i in range(8):
         d = pour(rng, f"new-{i}")
         q0 = d.orientation[0]
-        a = vm.generate(d.scene, "cup", "bowl", orientation=q0)
-        b = positions_only.generate(d.scene, "cup", "bowl", orientation=q0)
+        # under the frame pin, where the start frame alone holds the early orientation
+        a = vm.generate(d.scene, "cup", "bowl", orientation=q0, pin="frame")
+        b = positions_only.generate(d.scene, "cup", "bowl", orientation=q0, pin="frame")
         np.testing.assert_array_equal(a.trajectory.shape, b.trajectory.shape)
         with_turn.append(orientation_error(d.orientation, a.orientation))
         without.append(orientation_error(d.orientation, b.orientation))

@@ -104,7 +104,7 @@ def test_results_json_equals_the_api(results, api):
     for verb, d in api.D_variants.items():
         assert results["D_variants"][verb] == pytest.approx(d, rel=1e-12)
         assert results["D_anchoring"][verb] == pytest.approx(
-            {"origin": d["origin/frame"], "paper": d["paper/frame"]}, rel=1e-12)
+            {"origin": d["origin/exact"], "paper": d["paper/exact"]}, rel=1e-12)
         # the default (origin anchoring, frame pin) is what D holds
         assert results["D_anchoring"][verb]["origin"] == pytest.approx(
             results["D"][verb][str(Lmax)], rel=1e-12)

@@ -28,10 +28,21 @@ def _demonstrator3d(args: argparse.Namespace) -> int:
 
 
 def _constraints(args: argparse.Namespace) -> int:
-    from .constraints import format_constraints, run_constraints
+    from .constraints import (
+        format_constraints,
+        format_external_constraints,
+        run_constraints,
+        run_external_constraints,
+    )
+    from .harness import default_data_dir
 
     print(format_constraints(run_constraints(args.seed, args.radius,
                                              executor="serial" if args.serial else None)))
+    data = args.data if args.data is not None else default_data_dir()
+    if data is not None:
+        print()
+        print(format_external_constraints(run_external_constraints(data, args.radius,
+                                                                   args.seed), args.radius))
     return 0
 
 
@@ -119,6 +130,9 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     con.add_argument("--radius", type=float, default=12.0,
                      help="clearance radius, px (default 12)")
     con.add_argument("--serial", action="store_true", help="run the jobs in this process")
+    con.add_argument("--data", type=Path, metavar="DIR",
+                     help="the shared data folder: also the external data sets, leave-one-out "
+                          "(default: $RPDHMM_SHARED/data or ../shared/data when present)")
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "

@@ -101,7 +101,7 @@ class RpdhmmMethod:
     name = "rpdhmm"
     estimates_references = True
 
-    def __init__(self, config: Any = None, *, anchoring: str = "origin", pin: str = "frame",
+    def __init__(self, config: Any = None, *, anchoring: str = "origin", pin: str = "exact",
                  start_frame: bool = True):
         self.config = config
         self.anchoring = anchoring

@@ -142,9 +142,9 @@ def run_experiment(seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
             continue
         variants[v] = {
             f"{a}/{p}": _mean_D(models[Lmax], exp, v, anchoring=a, pin=p)
-            for a in ("origin", "paper") for p in ("frame", "state")
+            for a in ("origin", "paper") for p in ("exact", "frame", "state")
         }
-        for p in ("frame", "state"):
+        for p in ("exact", "frame", "state"):
             variants[v][f"origin/{p}/no start frame"] = _mean_D(
                 models[Lmax], exp, v, anchoring="origin", pin=p, start_frame=False)
     right = total = 0
@@ -200,8 +200,9 @@ def format_results(res: ExperimentResults) -> str:
         if v in res.D:
             lines.append(f"| {v} | " + " | ".join(
                 f"{res.D[v].get(L, math.nan):.2f}" for L in res.sizes) + " |")
-    keys = ["origin/frame", "origin/state", "paper/frame", "paper/state",
-            "origin/frame/no start frame", "origin/state/no start frame"]
+    keys = ["origin/exact", "origin/frame", "origin/state", "paper/exact", "paper/frame",
+            "paper/state", "origin/exact/no start frame", "origin/frame/no start frame",
+            "origin/state/no start frame"]
     lines += ["", f"Anchoring (SPEC §6.2), start pin (§6.3) and start frame at L = {Lmax}, D in "
               "px (the last column: the paper's plain generation):", "",
               "| verb | " + " | ".join(keys) + " | best |", "|---|" + "---|" * (len(keys) + 1)]

@@ -86,8 +86,9 @@ PAPER_STATES = {v: (10 if v == "put-down" else 18) for v in VERBS}
 PAPER_LEARN_SECONDS = 9.8
 PAPER_RECOGNITION = 0.90
 PAPER_FINAL_VARIANCE = {2: 26.6, 4: 23.5, 6: 5.41, 8: 7.44}
-_VARIANTS = ("origin/frame", "origin/state", "paper/frame", "paper/state",
-             "origin/frame/no start frame", "origin/state/no start frame")
+_VARIANTS = ("origin/exact", "origin/frame", "origin/state", "paper/exact", "paper/frame",
+             "paper/state", "origin/exact/no start frame", "origin/frame/no start frame",
+             "origin/state/no start frame")
 
 Progress = Callable[[int, int, str], None]
 
@@ -356,7 +357,7 @@ def results_dict(res: ExperimentResults, **extra: Any) -> dict[str, Any]:
         "recognition": {k: {"verb": t, "recognised": p, "reference": r}
                         for k, (t, p, r) in res.recognition.items()},
         "D": {v: {str(L): _num(d) for L, d in sorted(per.items())} for v, per in res.D.items()},
-        "D_anchoring": {v: {"origin": _num(d["origin/frame"]), "paper": _num(d["paper/frame"])}
+        "D_anchoring": {v: {"origin": _num(d["origin/exact"]), "paper": _num(d["paper/exact"])}
                         for v, d in res.D_variants.items()},
         "D_variants": {v: {k: _num(x) for k, x in d.items()} for v, d in res.D_variants.items()},
         "type_scores": {
@@ -877,13 +878,15 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
           Paragraph("`origin`: the model's translation is anchored at the frame's origin "
                     "(the reference for C1/C2, the start for C3); `paper`: eq. 12's form, "
                     "relative to state 1's mean and the trajector's position, exact only "
-                    "for C3. `frame`: only the first feature frame is pinned to the "
-                    "trajector's position; `state`: the whole first state (eq. 15). "
+                    "for C3. `exact`: the first two frames are the trajector's position "
+                    "(it starts there, at rest; docs/constraints.md); `frame`: only the "
+                    "first feature frame is pinned to the trajector's position; `state`: "
+                    "the whole first state (eq. 15). "
                     "`no start frame`: the states are not multiplied by their learned "
                     "positions relative to the start; origin/state/no start frame is the "
-                    "paper's plain generation. The default is origin/frame with the start "
+                    "paper's plain generation. The default is origin/exact with the start "
                     "frame; `results.json` has every variant as `D_variants` and origin vs "
-                    "paper (frame pin) as `D_anchoring`.")]
+                    "paper (exact start) as `D_anchoring`.")]
 
     # robot
     rob = s["robot"]

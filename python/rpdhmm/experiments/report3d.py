@@ -357,13 +357,14 @@ def _document(res: ExperimentResults, exp: Experiment3D, s: Mapping[str, Any],
     # learning time and anchoring
     b += _learning_time(res, verbs)
     b += [Heading(f"Anchoring, start pin and start frame (TA-{Lmax}, D in mm on RA-5)"),
-          Table(["verb", "type", "origin/frame", "origin/state", "paper/frame", "paper/state",
+          Table(["verb", "type", "origin/exact", "origin/frame", "origin/state", "paper/exact",
+                 "paper/frame", "paper/state", "origin/exact/no start frame",
                  "origin/frame/no start frame", "origin/state/no start frame", "best"],
                 _variant_rows(res, verbs)),
           Paragraph("As in the 2-D report: `origin` or `paper` anchoring (SPEC §6.2), the "
-                    "first feature frame or the whole first state pinned to the start "
-                    "(§6.3), with or without the start frame; the default is origin/frame "
-                    "with the start frame.")]
+                    "start exactly on the trajector, the first feature frame or the whole "
+                    "first state pinned to the start (§6.3), with or without the start "
+                    "frame; the default is origin/exact with the start frame.")]
 
     # robot
     rob = s["robot"]
