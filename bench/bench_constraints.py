@@ -123,7 +123,7 @@ def run(quick: bool) -> str:
         rows.append((T, t_free, t_hard, t_soft, t_vel, t_kkt))
     promp, promp_err = _promp_row(budget)
     clear_rows = []
-    for T in ([100, 1_000] if quick else [100, 1_000]):
+    for T in (100, 1_000):
         means, prec, q = _problem(m, T)
         start = [rpdhmm.ViaPoint(0, np.zeros(m))]
         mk = rpdhmm.TrajectoryDistribution.from_states
