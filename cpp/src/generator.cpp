@@ -439,22 +439,39 @@ class ConditionPlan {
       RPDHMM_CHECK_ARG(k <= m, function, arg,
                        "at most " << m << " conditions on one position",
                        k << " at position " << t);
-      Eigen::MatrixXd A(m, k);
-      for (Index j = 0; j < k; ++j) A.col(j) = cols[static_cast<size_t>(j)];
-      const Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
-      const Eigen::MatrixXd R = qr.matrixQR().topRows(k).triangularView<Eigen::Upper>();
-      double rmax = 0.0;
-      for (Index j = 0; j < k; ++j) rmax = std::max(rmax, std::abs(R(j, j)));
-      bool independent = true;
-      for (Index j = 0; j < k; ++j) independent = independent && std::abs(R(j, j)) > 1e-10 * rmax;
-      RPDHMM_CHECK_ARG(independent, function, arg,
-                       "independent conditions on each position",
-                       "conditions on position " << t << " that are not independent");
-      const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(vals.data(), k);
-      const Eigen::VectorXd y = R.transpose().triangularView<Eigen::Lower>().solve(v);
+      RowMatrixXd Q(m, m);
+      Eigen::VectorXd y(k);
+      if (k == 1) {
+        // one condition a . x = v: the reflector H = I - 2 w w^T / w^T w with
+        // w = u + s e_0 (u = a / |a|, s the sign of u_0) has H e_0 = -s u
+        const Eigen::VectorXd& a = cols[0];
+        const double norm = a.norm();
+        const double sgn = a[0] >= 0.0 ? 1.0 : -1.0;
+        Eigen::VectorXd wv = a / norm;
+        wv[0] += sgn;
+        const double ww = wv.squaredNorm();
+        for (Index i = 0; i < m; ++i)
+          for (Index j = 0; j < m; ++j) Q(i, j) = (i == j ? 1.0 : 0.0) - 2.0 * wv[i] * wv[j] / ww;
+        y[0] = -sgn * vals[0] / norm;
+      } else {
+        Eigen::MatrixXd A(m, k);
+        for (Index j = 0; j < k; ++j) A.col(j) = cols[static_cast<size_t>(j)];
+        const Eigen::HouseholderQR<Eigen::MatrixXd> qr(A);
+        const Eigen::MatrixXd R = qr.matrixQR().topRows(k).triangularView<Eigen::Upper>();
+        double rmax = 0.0;
+        for (Index j = 0; j < k; ++j) rmax = std::max(rmax, std::abs(R(j, j)));
+        bool independent = true;
+        for (Index j = 0; j < k; ++j)
+          independent = independent && std::abs(R(j, j)) > 1e-10 * rmax;
+        RPDHMM_CHECK_ARG(independent, function, arg,
+                         "independent conditions on each position",
+                         "conditions on position " << t << " that are not independent");
+        const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(vals.data(), k);
+        y = R.transpose().triangularView<Eigen::Lower>().solve(v);
+        Q = qr.householderQ() * Eigen::MatrixXd::Identity(m, m);
+      }
       Row r{t, std::vector<char>(static_cast<size_t>(m), 0),
-            std::vector<double>(static_cast<size_t>(m), 0.0),
-            RowMatrixXd(qr.householderQ() * Eigen::MatrixXd::Identity(m, m)), RowMatrixXd(),
+            std::vector<double>(static_cast<size_t>(m), 0.0), std::move(Q), RowMatrixXd(),
             Eigen::VectorXd()};
       for (size_t s = s0; s < s1; ++s) {
         const Eigen::MatrixXd& h = c.linear[order[s]].curvature;
@@ -535,11 +552,31 @@ class ConditionPlan {
     while (rows_first_ < rows_.size() && rows_[rows_first_].t < t - b) ++rows_first_;
     const Row* rt = row_at(t);
     // turned rows: block (t, u) becomes Q_t^T B Q_u, r_t becomes Q_t^T r_t
+    // (small row-major products through a scratch buffer, no allocation)
+    scratch_.resize(static_cast<size_t>(mm));
+    double* tmp = scratch_.data();
+    auto right = [&](double* blk, const double* q) {  // blk = blk q
+      for (Index i = 0; i < m; ++i)
+        for (Index j = 0; j < m; ++j) {
+          double v = 0.0;
+          for (Index l = 0; l < m; ++l) v += blk[i * m + l] * q[l * m + j];
+          tmp[i * m + j] = v;
+        }
+      std::copy(tmp, tmp + mm, blk);
+    };
+    auto left_t = [&](double* blk, const double* q, Index cols) {  // blk = q^T blk
+      for (Index i = 0; i < m; ++i)
+        for (Index j = 0; j < cols; ++j) {
+          double v = 0.0;
+          for (Index l = 0; l < m; ++l) v += q[l * m + i] * blk[l * cols + j];
+          tmp[i * cols + j] = v;
+        }
+      std::copy(tmp, tmp + m * cols, blk);
+    };
     for (size_t n = rows_first_; n < rows_.size() && rows_[n].t <= t; ++n) {
       const Row& ru = rows_[n];
       if (ru.q.size() == 0 || ru.t == t) continue;
-      Eigen::Map<RowMatrixXd> blk(row + (t - ru.t) * mm, m, m);
-      blk = (blk * ru.q).eval();
+      right(row + (t - ru.t) * mm, ru.q.data());
     }
     if (rt != nullptr && rt->curvature.size() > 0) {
       Eigen::Map<RowMatrixXd> diag(row, m, m);
@@ -547,14 +584,9 @@ class ConditionPlan {
       Eigen::Map<Eigen::VectorXd>(r + t * m, m) += rt->curvature_rhs;
     }
     if (rt != nullptr && rt->q.size() > 0) {
-      for (Index d = 0; d <= b && t - d >= 0; ++d) {
-        Eigen::Map<RowMatrixXd> blk(row + d * mm, m, m);
-        blk = (rt->q.transpose() * blk).eval();
-      }
-      Eigen::Map<RowMatrixXd> diag(row, m, m);
-      diag = (diag * rt->q).eval();
-      Eigen::Map<Eigen::VectorXd> rv(r + t * m, m);
-      rv = (rt->q.transpose() * rv).eval();
+      for (Index d = 0; d <= b && t - d >= 0; ++d) left_t(row + d * mm, rt->q.data(), m);
+      right(row, rt->q.data());
+      left_t(r + t * m, rt->q.data(), 1);
     }
     for (size_t n = rows_first_; n < rows_.size() && rows_[n].t <= t; ++n) {
       const Row& ru = rows_[n];
@@ -630,6 +662,7 @@ class ConditionPlan {
   std::vector<Row> rows_;
   std::vector<Soft> soft_;
   std::vector<Conditions::Equality> kkt_;
+  std::vector<double> scratch_;
   size_t rows_first_ = 0, soft_first_ = 0;
 };
 

@@ -412,10 +412,8 @@ def _gradient(x, w, mu, p, q, diagonal, cond):
     e = xi - (mu[q] if q is not None else mu)
     if diagonal:
         r = e * (p[q] if q is not None else p)
-    elif q is None:
+    else:  # p: the per-frame precisions (F, K m, K m), gathered once by the caller
         r = np.einsum("fij,fj->fi", p, e)
-    else:
-        r = np.einsum("fij,fj->fi", p[q], e)
     g = w.transpose_apply(np.ascontiguousarray(r))
     if "g_index" in cond:
         for (t, k), y, pv in zip(cond["g_index"], cond["g_mean"], cond["g_precision"]):
@@ -478,6 +476,8 @@ def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
     system indefinite or diverge). Then frames that entered a ball are
     added, and a held frame whose multiplier says the trajectory would
     rather leave the surface is released, until neither happens."""
+    if not diagonal and q is not None:
+        p = np.ascontiguousarray(p[q])  # per frame, once
     fixed = set()
     for t, k, _ in cond.get("eq_index", np.zeros((0, 3), np.int64)):
         if k == 0:
@@ -538,7 +538,7 @@ def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
                 newton = False
             last = moved
             x = x_new
-            coef, value, rho, times = _normals(x, keys, obstacles, T, m, scale)
+            # the multipliers of the conditions just met (their normals)
             lam = _multipliers(x, coef, times, w, mu, p, q, diagonal, cond)
             if moved <= CLEARANCE_TOLERANCE * scale:
                 break
