@@ -962,7 +962,30 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
     start, start_point = _start_frame(kind, prepared, refs, seqs, hmm, cfg, tangent)
     if start_point is not None:
         tangent = replace(tangent, start_point=start_point)
-    return hmm, start, tangent
+    return hmm, start, tangent, _start_step(kind, prepared, refs, cfg)
+
+
+def _start_step(kind: str, prepared: list[_Prepared], refs: list[str],
+                cfg: LearnerConfig) -> np.ndarray:
+    """The demonstrations' mean first step per frame in the verb's frame at
+    their references: the exact start's second frame
+    (:meth:`rpdhmm.VerbModel.generate`, docs/constraints.md). The first
+    feature frame's static part is frame L' (1 for the paper's windows); the
+    step is (x_L' - x_0) / L'."""
+    from .delta import as_windows
+    from .frames import make_frame
+
+    lp = as_windows(cfg.windows).max_half_width
+    m = int(prepared[0].x0.shape[0])
+    steps = []
+    for l, p in enumerate(prepared):
+        c = p.names.index(refs[l])
+        turn = _heading_args(kind, p, c)
+        frame = make_frame(kind, p.x0, p.positions[c] if _ESTIMATES_REFERENCE[kind] else None,
+                           p.center, turn["headings"][0] if turn else None)
+        R = np.asarray(frame.R) if frame.valid else np.eye(m)
+        steps.append(R.T @ (p.features[0, :m] - p.x0) / lp)
+    return np.mean(steps, axis=0)
 
 
 #: the start frame's variance along any axis is at least this share of its largest
@@ -1458,7 +1481,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     }
     models, reports = {}, {}
     for v in by_verb:
-        hmm, start, tangent = collect(refit_jobs[v], v)
+        hmm, start, tangent, step = collect(refit_jobs[v], v)
         refs = final_refs[v]
         reports[v] = VerbReport(
             verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
@@ -1473,6 +1496,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             orientation_relative_to="frame" if tangent is None else tangent.relative_to,
             start_tangent_point=None if tangent is None else tangent.start_point,
             object_heading=any(_heading_args(chosen[v], p) for p in prepared[v]),
+            start_step=step,
         )
     return models, reports
 

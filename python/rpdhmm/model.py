@@ -158,6 +158,10 @@ class VerbModel:
     #: for a C1 verb learned from scenes with object orientations; a verb
     #: learned without them keeps the world's axes whatever a scene gives
     object_heading: bool = False
+    #: the demonstrations' mean first step (frame 1 minus frame 0) in the
+    #: verb's frame, (m,): the exact start's second frame (docs/constraints.md);
+    #: None for models from files without it (the exact start is then at rest)
+    start_step: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:
@@ -273,10 +277,12 @@ class VerbModel:
         turns its C1 frame with the reference's heading where ``scene``
         gives the reference's orientation (docs/frames.md).
 
-        ``pin="exact"`` (default): the first frame is the trajector's position exactly
-        and the first step is ``start_velocity`` (per frame, default zero):
-        frames 0 and 1 are fixed, on top of the "frame" pin (a pose verb's
-        orientation too, at its start orientation and at rest).
+        ``pin="exact"`` (default): the first frame is the trajector's position
+        exactly (a pose verb's orientation too) and the first step is
+        ``start_velocity`` (per frame), or by default the demonstrations' mean
+        first step in the verb's frame (:attr:`start_step`; at rest for models
+        without one): frames 0 and 1 are fixed, and the rest follows the
+        model without the "frame" pin.
         ``via``: :class:`rpdhmm.ViaPoint` conditions (positions and
         velocities at frames, hard or soft, in the world or in the verb's
         frame; docs/constraints.md); the mean, covariance and samples are
@@ -328,7 +334,7 @@ class VerbModel:
         gi = generation_input(
             self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring,
-            pin="frame" if pin == "exact" else pin, eps=eps, windows=self.windows,
+            pin="none" if pin == "exact" else pin, eps=eps, windows=self.windows,
             start_frame=self._start_frame_at(x_traj, x_ref, scene.center, q_start,
                                              self._heading(scene, ref_name))
             if start_frame else None,
@@ -450,15 +456,22 @@ class VerbModel:
                     fail(fn, "via", "no position at frames 0 and 1 (pin='exact' puts the "
                          "start there; pin='frame' leaves them free)",
                          f"time {v.time} in via-point {n}")
-            step = np.zeros(m) if start_velocity is None else start_velocity
-            x0, x1 = x_traj, x_traj + step
+            # frame 0 on the trajector; frame 1 one step on: the step given, else
+            # the demonstrations' first step turned into this frame, else at rest
+            if start_velocity is not None:
+                step = start_velocity
+            elif self.start_step is not None and frame is not None and frame.valid:
+                step = np.asarray(frame.R) @ self.start_step
+            else:
+                step = np.zeros(m)
+            x0 = x_traj
             if q_start is not None:
                 from .orientation import orientation_to_frame, to_tangent
 
                 start = q_start if self.orientation_relative_to == "start" else None
                 v0 = to_tangent(orientation_to_frame(q_start, frame, start), self.tangent_point)
-                x0, x1 = np.concatenate([x0, v0]), np.concatenate([x1, v0])
-            out = [*out, ViaPoint(0, x0), ViaPoint(1, x1)]
+                x0 = np.concatenate([x0, v0])
+            out = [*out, ViaPoint(0, x0), ViaPoint(1, x_traj + step)]
         from .generator import conditions_arrays
 
         # checked here, so that errors name generate and the user's via-point
@@ -596,6 +609,8 @@ class VerbModel:
                     "start_tangent_point": np.asarray(self.start_tangent_point).tolist()}),
             }}),
             **({"object_heading": True} if self.object_heading else {}),
+            **({} if self.start_step is None else {
+                "start_step": np.asarray(self.start_step, dtype=float).tolist()}),
         }
 
     @classmethod
@@ -648,10 +663,18 @@ class VerbModel:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'object_heading': "
                                    "expected true or false (true only for a 3-D C1 verb), got "
                                    f"{_describe_json(heading)} for a {m}-D {kind} verb")
+        step = d.get("start_step")
+        if step is not None:
+            if (not isinstance(step, list) or len(step) != m
+                    or not all(_is_number(v) and math.isfinite(float(v)) for v in step)):
+                raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'start_step': "
+                                       f"expected {m} finite numbers, got "
+                                       f"{_describe_json(step)}"[:300])
+            step = np.asarray(step, dtype=float)
         return cls(verb, kind, hmm, windows, dict(training),
                    _start_frame_of(d.get("start_frame"), hmm.means_.shape[0],
                                    m + (3 if start_tangent is not None else 0), where),
-                   tangent, relative_to, start_tangent, heading)
+                   tangent, relative_to, start_tangent, heading, step)
 
 
 def _generated_frames(durations: np.ndarray, windows) -> float:

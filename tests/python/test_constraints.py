@@ -223,15 +223,37 @@ def jump_over():
     return models, reqs
 
 
-def test_generation_starts_exactly_on_the_trajector_at_rest(jump_over):
+def test_start_step_is_the_demonstrations_mean_first_step(jump_over):
+    models, _ = jump_over
+    vm = models["move-away"]
+    assert vm.start_step.shape == (2,) and np.all(np.isfinite(vm.start_step))
+    d = vm.to_dict()
+    assert d["start_step"] == vm.start_step.tolist()
+    back = rpdhmm.VerbModel.from_dict(d)
+    assert np.array_equal(back.start_step, vm.start_step)
+    del d["start_step"]
+    assert rpdhmm.VerbModel.from_dict(d).start_step is None  # older files: at rest
+    d["start_step"] = [1.0, "x"]
+    with pytest.raises(rpdhmm.ModelFormatError, match="field 'start_step': expected 2 finite"):
+        rpdhmm.VerbModel.from_dict(d)
+
+
+def test_generation_starts_exactly_on_the_trajector(jump_over):
     models, reqs = jump_over
     for verb in ("jump-over", "move-away"):
         vm, req = models[verb], reqs[verb]
         ref = req.reference if vm.type in ("C1", "C2") else None
         x0 = np.asarray(req.scene.objects[req.trajector])
         g = vm.generate(req.scene, req.trajector, ref, pin="exact")
-        assert np.array_equal(g.trajectory[0], x0) and np.array_equal(g.trajectory[1], x0)
+        assert np.array_equal(g.trajectory[0], x0)
+        # the second frame: one learned first step on, in this request's frame
+        frame = rpdhmm.frames.make_frame(vm.type, x0, req.scene.objects.get(ref),
+                                         req.scene.center)
+        np.testing.assert_allclose(g.trajectory[1], x0 + np.asarray(frame.R) @ vm.start_step,
+                                   atol=1e-12)
         assert np.all(g.covariance[:2] == 0)
+        rest = vm.generate(req.scene, req.trajector, ref, start_velocity=[0.0, 0.0])
+        assert np.array_equal(rest.trajectory[1], x0)
         old = vm.generate(req.scene, req.trajector, ref, pin="frame")
         assert not np.array_equal(old.trajectory[0], x0)
         v = np.array([1.5, -0.5])

@@ -164,7 +164,7 @@ def test_a_smaller_eps_pins_the_start_orientation_tighter(learned):
     loose = vm.generate(scene, "cup", "bowl", orientation=q0, pin="frame")
     tight = vm.generate(scene, "cup", "bowl", orientation=q0, pin="frame", eps=1e-8)
     exact = vm.generate(scene, "cup", "bowl", orientation=q0)
-    assert math.degrees(float(ori.angle_between(exact.orientation[1], q0))) < 1e-6
+    assert math.degrees(float(ori.angle_between(exact.orientation[0], q0))) < 1e-6
     off = [math.degrees(float(ori.angle_between(g.orientation[1], q0))) for g in (loose, tight)]
     assert off[1] < 0.05 and off[1] < off[0]
 
