@@ -22,3 +22,9 @@ print("place-on:", len(out.trajectory), "frames from", out.trajectory[0].round(1
 # Which verb and landmark explain a trajectory?
 best = model.recognize(scene, out.trajectory, trajector="cup")[0]
 print(f"recognised as {best.verb!r} with reference {best.reference!r}")
+
+# The same under conditions: through a point at frame 30, and 15 px clear of the ball.
+out = model.generate(scene, "place-on", trajector="cup", reference="box",
+                     via=[rpdhmm.ViaPoint(30, [200.0, 120.0])], clearance={"ball": 15.0})
+clear = min(float(((p - scene.objects["ball"]) ** 2).sum() ** 0.5) for p in out.trajectory)
+print(f"via frame 30 at {out.trajectory[30].round(1)}, {clear:.1f} px from the ball")

@@ -14,3 +14,4 @@ def test_quickstart_runs_and_places_the_cup_on_the_box():
                          capture_output=True, text=True, timeout=600).stdout
     assert "place-on     frame C1" in out
     assert "recognised as 'place-on' with reference 'box'" in out
+    assert "via frame 30 at [200. 120.]" in out
