@@ -3396,7 +3396,10 @@ def _register_cli_degenerate() -> None:
 
 # (together below the 60 s the runner gives a case)
 _START_WAIT = 25.0  # seconds a command may take to start working
-_END_WAIT = 15.0  # seconds it may take to end after the signal
+# seconds it may take to end after the signal: WorkerPool.kill_workers waits
+# at most 5 s for each worker (2 on a 2-core machine) and 10 s for the pool's
+# manager thread, 20 s in all
+_END_WAIT = 22.0
 _ORPHAN_WAIT = 10.0  # seconds its workers may take to end after it
 
 
