@@ -284,20 +284,27 @@ def _via_covariance(c: Any, d: int, argument: str) -> np.ndarray:
     return out
 
 
-def _via_list(via: Any, function: str) -> list[ViaPoint]:
-    if via is None:
+def _items(value: Any, cls: type, function: str, argument: str) -> list:
+    """``value`` as a list of ``cls``: None (none), one, or an iterable of them."""
+    if value is None:
         return []
-    if isinstance(via, ViaPoint):
-        return [via]
+    if isinstance(value, cls):
+        return [value]
     try:
-        items = list(via)
+        items = list(value)
     except TypeError:
-        fail(function, "via", "a ViaPoint or a list of them", type(via).__name__, TypeError)
+        article = "an" if cls.__name__[0] in "AEIOU" else "a"
+        fail(function, argument, f"{article} {cls.__name__} or a list of them",
+             type(value).__name__, TypeError)
     for i, v in enumerate(items):
-        if not isinstance(v, ViaPoint):
-            fail(function, "via", "a list of rpdhmm.ViaPoint", f"{type(v).__name__} at {i}",
-                 TypeError)
+        if not isinstance(v, cls):
+            fail(function, argument, f"a list of rpdhmm.{cls.__name__}",
+                 f"{type(v).__name__} at {i}", TypeError)
     return items
+
+
+def _via_list(via: Any, function: str) -> list[ViaPoint]:
+    return _items(via, ViaPoint, function, "via")
 
 
 def conditions_arrays(via: Sequence[ViaPoint], T: int, m: int, windows: DeltaWindows,
@@ -387,19 +394,8 @@ CLEARANCE_TOLERANCE = 1e-9
 
 
 def _obstacle_list(obstacles: Any, function: str, m: int) -> list[Obstacle]:
-    if obstacles is None:
-        return []
-    if isinstance(obstacles, Obstacle):
-        return [obstacles]
-    try:
-        items = list(obstacles)
-    except TypeError:
-        fail(function, "obstacles", "an Obstacle or a list of them", type(obstacles).__name__,
-             TypeError)
+    items = _items(obstacles, Obstacle, function, "obstacles")
     for i, o in enumerate(items):
-        if not isinstance(o, Obstacle):
-            fail(function, "obstacles", "a list of rpdhmm.Obstacle", f"{type(o).__name__} at {i}",
-                 TypeError)
         if o.center.shape[0] > m:
             fail(function, "obstacles", f"obstacle centres of at most {m} coordinates",
                  f"{o.center.shape[0]} in obstacle {i}")

@@ -973,19 +973,29 @@ def _start_step(kind: str, prepared: list[_Prepared], refs: list[str],
     feature frame's static part is frame L' (1 for the paper's windows); the
     step is (x_L' - x_0) / L'."""
     from .delta import as_windows
-    from .frames import make_frame
 
     lp = as_windows(cfg.windows).max_half_width
     m = int(prepared[0].x0.shape[0])
     steps = []
-    for l, p in enumerate(prepared):
-        c = p.names.index(refs[l])
-        turn = _heading_args(kind, p, c)
-        frame = make_frame(kind, p.x0, p.positions[c] if _ESTIMATES_REFERENCE[kind] else None,
-                           p.center, turn["headings"][0] if turn else None)
+    for p, frame in zip(prepared, _demo_frames(kind, prepared, refs)):
         R = np.asarray(frame.R) if frame.valid else np.eye(m)
         steps.append(R.T @ (p.features[0, :m] - p.x0) / lp)
     return np.mean(steps, axis=0)
+
+
+def _demo_frames(kind: str, prepared: list[_Prepared], refs: list[str]) -> list:
+    """Each demonstration's frame of type ``kind`` at its reference (turned
+    with the reference's heading where its scene gives one)."""
+    from .frames import make_frame
+
+    frames = []
+    for l, p in enumerate(prepared):
+        c = p.names.index(refs[l])
+        turn = _heading_args(kind, p, c)
+        frames.append(make_frame(kind, p.x0,
+                                 p.positions[c] if _ESTIMATES_REFERENCE[kind] else None,
+                                 p.center, turn["headings"][0] if turn else None))
+    return frames
 
 
 #: the start frame's variance along any axis is at least this share of its largest
@@ -1011,19 +1021,14 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
     orientation is not added to its start frame (tried: on the 3-D
     demonstrator, whose objects keep their world yaw, it moved D and the
     orientation error up)."""
-    from .frames import make_frame, orientation_features, to_intrinsic
+    from .frames import orientation_features, to_intrinsic
     from .orientation import karcher_mean
 
     if kind == "C3":
         return None, None
     m = int(prepared[0].x0.shape[0])  # the position's (a pose verb's v has none)
-    rel = []
-    for l, p in enumerate(prepared):
-        c = p.names.index(refs[l])
-        turn = _heading_args(kind, p, c)
-        frame = make_frame(kind, p.x0, p.positions[c] if _ESTIMATES_REFERENCE[kind] else None,
-                           p.center, turn["headings"][0] if turn else None)
-        rel.append(seqs[l][:, :m] - to_intrinsic(p.x0, frame))
+    rel = [seq[:, :m] - to_intrinsic(p.x0, frame)
+           for seq, p, frame in zip(seqs, prepared, _demo_frames(kind, prepared, refs))]
     parts = [m]
     start_point = None
     if tangent is not None and tangent.relative_to == "frame":

@@ -530,3 +530,24 @@ def test_the_constraints_experiment_keeps_clearance_on_every_request():
     assert all(r["identical"] for r in rows if not r["active_scene"])
     text = format_constraints(res)
     assert "Clearance met in 35/35 requests" in text
+
+
+def test_multipliers_of_the_velocity_equalities_equal_the_dense_ones(rng):
+    from rpdhmm import _core
+
+    T, m = 20, 2
+    mu, p, q = state_problem(rng, T, m, True)
+    w = as_windows(None)
+    idx = np.array([[6, 1, 0], [12, 1, 1]], dtype=np.int64)
+    val = np.array([0.4, -0.3])
+    sys_ = _core.TrajectorySystem.from_states(w, mu, p, q, False, idx, val)
+    A, b = dense_problem(STANDARD_WINDOWS, mu[q], p[q], T, m)
+    C = np.stack([window_row(STANDARD_WINDOWS, 6, 1, 0, T, m),
+                  window_row(STANDARD_WINDOWS, 12, 1, 1, T, m)])
+    x = np.linalg.solve(A, b)
+    G = np.linalg.solve(A, C.T)
+    lam = np.linalg.solve(C @ G, val - C @ x)
+    np.testing.assert_allclose(sys_.multipliers, lam, rtol=1e-9, atol=1e-12)
+    # stationarity: A x - b = Cᵀ λ
+    np.testing.assert_allclose(A @ np.asarray(sys_.mean).ravel() - b, C.T @ lam, atol=1e-9)
+    assert _core.TrajectorySystem.from_states(w, mu, p, q, False).multipliers.shape == (0,)
