@@ -63,6 +63,7 @@ add_library(rpdhmm
   cpp/src/delta.cpp
   cpp/src/banded.cpp
   cpp/src/generator.cpp
+  cpp/src/clearance.cpp
   cpp/src/hmm.cpp
   cpp/src/hmm_em.cpp
   cpp/src/hmm_kernels.cpp

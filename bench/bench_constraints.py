@@ -22,9 +22,10 @@ the paper's windows). Each row times one call, building included:
 Clearance: one obstacle (radius 1, in the problem's units) on the
 unconstrained path half way, ``from_states(obstacles=[...])`` with the start
 fixed; the held frames and rounds are reported. Re-planning: the first half
-of the unconstrained trajectory as the executed prefix (``prefix=``), with
-the end moved; through ``_core`` (the C++ solve of the conditioned system)
-and through ``TrajectoryDistribution.from_states`` (Python).
+of the unconstrained trajectory as the executed prefix (``prefix=``), alone
+and with an obstacle on the rest of the path; through ``_core`` (the C++
+solve of the conditioned system, C++ ``TrajectorySystem::keep_clear``) and
+through ``TrajectoryDistribution.from_states`` (Python).
 """
 
 from __future__ import annotations
@@ -153,7 +154,21 @@ def run(quick: bool) -> str:
                                               prec, q, prefix=prefix), budget, 5, 200)
         t_plain = _median_time(functools.partial(_core.TrajectorySystem.from_states, w, means,
                                                  prec, q, False), budget, 5, 200)
-        replan_rows.append((T, t_plain, t_core, t_py))
+        # with an obstacle on the rest of the path (the landmark moved: the end
+        # shifted), C++ keep_clear through _core and from_states (Python)
+        # (radius 1, or less where the executed frames come nearer)
+        c = free[3 * T // 4] + 0.1
+        ob = rpdhmm.Obstacle(c, min(1.0, 0.9 * float(np.linalg.norm(prefix - c, axis=1).min())))
+        centre, dims, radii = c[None, :], np.array([m], np.int64), np.array([ob.radius])
+        t_core_ob = _median_time(functools.partial(
+            _core.TrajectorySystem.keep_clear_states, w, means, prec, q, False, centre, dims,
+            radii, idx, val), budget, 3, 50)
+        t_py_ob = _median_time(functools.partial(
+            rpdhmm.TrajectoryDistribution.from_states, means, prec, q, prefix=prefix,
+            obstacles=[ob]), budget, 3, 50)
+        held = len(rpdhmm.TrajectoryDistribution.from_states(
+            means, prec, q, prefix=prefix, obstacles=[ob]).clearance_held)
+        replan_rows.append((T, t_plain, t_core, t_py, t_core_ob, t_py_ob, ob.radius, held))
 
     lines = [
         "## Generation under conditions (via-points)",
@@ -185,10 +200,16 @@ def run(quick: bool) -> str:
     for T, f, c, r, h, dmin in clear_rows:
         lines.append(f"| {T:,} | {f * 1e3:.3f} ms | {c * 1e3:.3f} ms | {c / f:.0f}x | {r} | {h} | "
                      f"{dmin:.12f} |")
-    lines += ["", "Re-planning with the first half executed (prefix fixed):", "",
+    lines += ["", "Re-planning with the first half executed (prefix fixed), then also "
+              "with an obstacle on the rest of the path (radius 1, or 0.9 of its distance to the "
+              "executed frames; targets at T = 100: "
+              "<= 0.2 ms with the prefix, <= 2 ms with the obstacle):", "",
               "| T | plain solve (C++) | with the prefix (C++, _core) | ratio | "
-              "from_states(prefix=) (Python) |", "|---|---|---|---|---|"]
-    for T, pl, co, py in replan_rows:
+              "from_states(prefix=) (Python) | prefix + obstacle (C++, _core) | "
+              "prefix + obstacle (Python) | radius | frames held |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for T, pl, co, py, cob, pyob, rad, held in replan_rows:
         lines.append(f"| {T:,} | {pl * 1e3:.3f} ms | {co * 1e3:.3f} ms | {co / pl:.2f}x | "
-                     f"{py * 1e3:.3f} ms |")
+                     f"{py * 1e3:.3f} ms | {cob * 1e3:.3f} ms | {pyob * 1e3:.3f} ms | "
+                     f"{rad:.3f} | {held} |")
     return "\n".join(lines)

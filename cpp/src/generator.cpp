@@ -502,21 +502,15 @@ class ConditionPlan {
     }
   }
 
-  // The fixed entries as flat indices t m + i, in order.
-  std::vector<Index> fixed_indices() const {
-    std::vector<Index> out;
+  // The fixed entries as flat indices t m + i, in order, with their values
+  // (in the turned coordinates y at turned positions).
+  std::vector<std::pair<Index, double>> fixed_entries() const {
+    std::vector<std::pair<Index, double>> out;
     for (const Row& r : rows_)
       for (Index i = 0; i < m_; ++i)
-        if (r.fixed[static_cast<size_t>(i)]) out.push_back(r.t * m_ + i);
+        if (r.fixed[static_cast<size_t>(i)])
+          out.push_back({r.t * m_ + i, r.value[static_cast<size_t>(i)]});
     return out;
-  }
-  double fixed_value(Index flat) const {
-    const Row* r = row_at(flat / m_);
-    return r ? r->value[static_cast<size_t>(flat % m_)] : 0.0;
-  }
-  bool is_fixed(Index flat) const {
-    const Row* r = row_at(flat / m_);
-    return r && r->fixed[static_cast<size_t>(flat % m_)];
   }
   const std::vector<Conditions::Equality>& kkt() const { return kkt_; }
   // The turned positions and their Q (x_t = Q y_t).
@@ -550,7 +544,13 @@ class ConditionPlan {
     }
     // fixed entries of rows t - b .. t
     while (rows_first_ < rows_.size() && rows_[rows_first_].t < t - b) ++rows_first_;
-    const Row* rt = row_at(t);
+    // the rows of positions t - b .. t, found from rows_first_ (at most b + 1)
+    auto near = [&](Index u) -> const Row* {
+      for (size_t n = rows_first_; n < rows_.size() && rows_[n].t <= t; ++n)
+        if (rows_[n].t == u) return &rows_[n];
+      return nullptr;
+    };
+    const Row* rt = near(t);
     // turned rows: block (t, u) becomes Q_t^T B Q_u, r_t becomes Q_t^T r_t
     // (small row-major products through a scratch buffer, no allocation)
     scratch_.resize(static_cast<size_t>(mm));
@@ -606,7 +606,7 @@ class ConditionPlan {
       for (Index d = 1; d <= b && t - d >= 0; ++d) {
         const double* blk = row + d * mm;
         const Index u = t - d;
-        const Row* ru = row_at(u);
+        const Row* ru = near(u);
         for (Index i = 0; i < m; ++i) {
           if (!rt->fixed[static_cast<size_t>(i)]) continue;
           const double c = rt->value[static_cast<size_t>(i)];
@@ -817,9 +817,13 @@ TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& win
   assemble_and_factor(function, windows, g, band, mean_, &plan);
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
   chol_.back_substitute_in_place(mean_.data());
-  fixed_ = plan.fixed_indices();
+  const std::vector<std::pair<Index, double>> fixed = plan.fixed_entries();
+  fixed_.reserve(fixed.size());
+  for (const auto& [f, v] : fixed) {
+    fixed_.push_back(f);
+    mean_.data()[f] = v;  // exact, not 1 +- eps times
+  }
   turns_ = plan.turns();
-  for (Index f : fixed_) mean_.data()[f] = plan.fixed_value(f);  // exact, not 1 +- eps times
   to_world(mean_.data());
   // Equalities on windows with several coefficients: the KKT correction. The
   // rows keep their entries at fixed positions: G is zero there.

@@ -44,9 +44,9 @@ static one, or fewer feature frames than the windows need) raises
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import os
+import re
 from collections.abc import Sequence
 from typing import Any, Optional, Union
 
@@ -312,7 +312,9 @@ def conditions_arrays(via: Sequence[ViaPoint], T: int, m: int, windows: DeltaWin
     """The compiled conditions (keyword arguments of ``_core.TrajectorySystem``)
     for via-points in the trajectory's coordinates: a vector of d <= m
     entries addresses coordinates 0 .. d-1 of a position."""
-    eq_i, eq_v, g_i, g_mu, g_p = [], [], [], [], []
+    eq_i: list[int] = []  # flat [position, window, coordinate] triples
+    eq_v: list[float] = []
+    soft = []
     half = [windows.half_width(k) for k in range(min(2, windows.count))]
     for n, v in enumerate(via):
         t = v.time + T if v.time < 0 else v.time
@@ -325,34 +327,34 @@ def conditions_arrays(via: Sequence[ViaPoint], T: int, m: int, windows: DeltaWin
             if k >= windows.count:
                 fail(function, "via", "windows with a velocity window (window 1) for a "
                      "velocity", f"{windows.count} window(s)")
-            d_all = vec.shape[0]
-            if d_all > m:
+            d = vec.shape[0]
+            if d > m:
                 what = "position" if k == 0 else "velocity"
                 fail(function, "via", f"a {what} of at most {m} coordinates (the "
-                     f"trajectory's dimension)", f"{d_all} in via-point {n}")
+                     f"trajectory's dimension)", f"{d} in via-point {n}")
             L = half[k]
             if not L <= t < T - L:
                 fail(function, "via", f"a velocity at a frame in [{L}, {T - L}) (the velocity "
                      f"window needs the frames around it)", f"time {v.time} in via-point {n}")
             if cov is None:
-                eq_i += [(t, k, i) for i in range(d_all)]
+                for i in range(d):
+                    eq_i += (t, k, i)
                 eq_v += vec.tolist()
             else:
-                g_i.append((t, k))
-                g_mu.append(vec)
-                g_p.append(getattr(v, "_position_precision" if k == 0 else
-                                   "_velocity_precision"))
+                soft.append((t, k, vec, getattr(v, "_position_precision" if k == 0 else
+                                                "_velocity_precision")))
     out: dict[str, Any] = {}
-    if eq_i:
-        out["eq_index"] = np.asarray(eq_i, dtype=np.int64)
-        out["eq_value"] = np.asarray(eq_v, dtype=float)
-    if g_i:
-        mu = np.zeros((len(g_i), m))
-        prec = np.zeros((len(g_i), m, m))
-        for n, (vec, p) in enumerate(zip(g_mu, g_p)):
-            mu[n, :len(vec)] = vec
-            prec[n, :len(vec), :len(vec)] = p
-        out["g_index"] = np.asarray(g_i, dtype=np.int64)
+    if eq_i:  # flat lists convert to arrays faster than lists of tuples
+        out["eq_index"] = np.array(eq_i, dtype=np.int64).reshape(-1, 3)
+        out["eq_value"] = np.array(eq_v)
+    if soft:
+        mu = np.zeros((len(soft), m))
+        prec = np.zeros((len(soft), m, m))
+        for n, (_, _, vec, p) in enumerate(soft):
+            d = len(vec)
+            mu[n, :d] = vec
+            prec[n, :d, :d] = p
+        out["g_index"] = np.array([(t, k) for t, k, _, _ in soft], dtype=np.int64)
         out["g_mean"] = mu
         out["g_precision"] = prec
     return out
@@ -384,12 +386,11 @@ class Obstacle:
         object.__setattr__(self, "radius", float(r))
 
 
-#: Most active-set rounds of a generation with obstacles.
+#: Most changes of the held set (and most steps while one set is held) of a
+#: generation with obstacles.
 MAX_CLEARANCE_ROUNDS = 200
-#: How far the tangent points are extrapolated along the last move.
-MOMENTUM = 2.0
-#: The rounds stop when no frame moved more than this (relative to the
-#: trajectory's largest coordinate).
+#: A held set is kept until no frame moved more than this in a step
+#: (relative to the trajectory's largest coordinate).
 CLEARANCE_TOLERANCE = 1e-9
 
 
@@ -402,164 +403,25 @@ def _obstacle_list(obstacles: Any, function: str, m: int) -> list[Obstacle]:
     return items
 
 
-def _gradient(x, w, mu, p, q, diagonal, cond):
-    """A x - b of eq. 24 with the soft conditions, Wᵀ P (W x - μ) + Hᵀ Pv (H x - y)."""
-    xi = w.features(np.ascontiguousarray(x))
-    e = xi - (mu[q] if q is not None else mu)
-    if diagonal:
-        r = e * (p[q] if q is not None else p)
-    else:  # p: the per-frame precisions (F, K m, K m), gathered once by the caller
-        r = np.einsum("fij,fj->fi", p, e)
-    g = w.transpose_apply(np.ascontiguousarray(r))
-    if "g_index" in cond:
-        for (t, k), y, pv in zip(cond["g_index"], cond["g_mean"], cond["g_precision"]):
-            win = w.windows[k]
-            L = (len(win) - 1) // 2
-            h = sum(c * x[t + tau] for tau, c in zip(range(-L, L + 1), win))
-            for tau, c in zip(range(-L, L + 1), win):
-                g[t + tau] += c * (pv @ (h - y))
-    return g
-
-
-def _normals(x, keys, obstacles, T, m, scale):
-    """Unit normals n (len(keys), m) from each obstacle's centre to its held
-    frames, the values r + n · c of their tangent half-spaces, the distances
-    and the frames."""
-    jj = np.array([j for j, _ in keys], dtype=np.int64)
-    times = np.array([t for _, t in keys], dtype=np.int64)
-    coef = np.zeros((len(keys), m))
-    value = np.zeros(len(keys))
-    rho = np.zeros(len(keys))
+def _keep_clear(keep, args, cond, obstacles, m):
+    """C++ ``TrajectorySystem::keep_clear`` (docs/constraints.md) on ``args``
+    with the conditions ``cond``: the system, its rounds and held frames.
+    Messages name an obstacle by its name where it has one."""
+    centers = np.zeros((len(obstacles), m))
+    dims = np.empty(len(obstacles), dtype=np.int64)
     for j, ob in enumerate(obstacles):
-        sel = np.flatnonzero(jj == j)
-        if not len(sel):
-            continue
-        d = ob.center.shape[0]
-        ts = times[sel]
-        v = x[ts, :d] - ob.center
-        dist = np.linalg.norm(v, axis=1)
-        for i in np.flatnonzero(dist < 1e-12 * scale):  # on the centre: leave across the path
-            t = ts[i]
-            step = x[min(t + 1, T - 1), :d] - x[max(t - 1, 0), :d]
-            u = np.array([-step[1], step[0], *step[2:]]) if d > 1 else np.ones(1)
-            v[i] = u if np.any(u) else np.eye(d)[0]
-        coef[sel, :d] = v / np.linalg.norm(v, axis=1)[:, None]
-        value[sel] = ob.radius + coef[sel, :d] @ ob.center
-        rho[sel] = dist
-    return coef, value, rho, times
+        dims[j] = ob.center.shape[0]
+        centers[j, :dims[j]] = ob.center
+    radii = np.array([ob.radius for ob in obstacles])
+    try:
+        return keep(*args, centers, dims, radii, **cond, max_rounds=MAX_CLEARANCE_ROUNDS,
+                    tolerance=CLEARANCE_TOLERANCE)
+    except ValueError as err:
+        def named(match):
+            ob = obstacles[int(match.group(1))]
+            return f"obstacle {ob.name!r}" if ob.name else match.group(0)
 
-
-def _multipliers(x, coef, times, w, mu, p, q, diagonal, cond):
-    """λ with (A x - b)_t = Σ λ n over the conditions held at frame t."""
-    g = _gradient(x, w, mu, p, q, diagonal, cond)
-    lam = np.einsum("ni,ni->n", coef, g[times])  # unit normals
-    uniq, counts = np.unique(times, return_counts=True)
-    for t in uniq[counts > 1]:
-        rows = np.flatnonzero(times == t)
-        lam[rows] = np.linalg.lstsq(coef[rows].T, g[t], rcond=None)[0]
-    return lam
-
-
-def _keep_clear(make, cond, obstacles, T, m, w, mu, p, q, diagonal, function):
-    """The most likely trajectory under the conditions ``cond`` whose every
-    free frame keeps each obstacle's radius (docs/constraints.md).
-
-    An active set of held frames: for a given set, the frames are held on
-    their balls' surfaces by sequential quadratic programming, each step one
-    banded solve with the tangent conditions n · (x_t - c) = r (eliminated in
-    turned coordinates) and the balls' curvature weighted by the multipliers
-    (Newton steps; plain tangent steps where a Newton step would leave the
-    system indefinite or diverge). Then frames that entered a ball are
-    added, and a held frame whose multiplier says the trajectory would
-    rather leave the surface is released, until neither happens."""
-    if not diagonal and q is not None:
-        p = np.ascontiguousarray(p[q])  # per frame, once
-    fixed = set()
-    for t, k, _ in cond.get("eq_index", np.zeros((0, 3), np.int64)):
-        if k == 0:
-            fixed.add(int(t))
-    sys = make(None)
-    x = np.array(sys.mean)
-    scale = max(1.0, float(np.abs(x).max()))
-    active: set[tuple[int, int]] = set()
-    warm: dict[tuple[int, int], float] = {}
-    rounds = 0
-
-    def violations(x):
-        out = []
-        for j, ob in enumerate(obstacles):
-            d = ob.center.shape[0]
-            dist = np.linalg.norm(x[:, :d] - ob.center, axis=1)
-            for t in np.flatnonzero(dist < ob.radius * (1 - 1e-12)):
-                t = int(t)
-                if t in fixed:
-                    what = f"obstacle {ob.name!r}" if ob.name else f"obstacle {j}"
-                    fail(function, "obstacles", "obstacles clear of the fixed frames (the "
-                         "start and the via-points)", f"frame {t} at {dist[t]:.6g} from "
-                         f"{what} of radius {ob.radius:g}")
-                if (j, t) not in active:
-                    out.append((j, t))
-        return out
-
-    for _ in range(MAX_CLEARANCE_ROUNDS):
-        active.update(violations(x))
-        if not active:
-            break
-        keys = sorted(active)
-        # hold the set: SQP steps until the trajectory stops moving (the
-        # multipliers of frames held before carry over)
-        lam = (np.array([warm.get(k, 0.0) for k in keys]) if warm else None)
-        newton = True
-        last, growing = math.inf, 0
-        for _ in range(MAX_CLEARANCE_ROUNDS):
-            rounds += 1
-            coef, value, rho, times = _normals(x, keys, obstacles, T, m, scale)
-            cand = None
-            if newton and lam is not None:
-                # -λ/ρ (I - n nᵀ) on each obstacle's coordinates (n is zero beyond them)
-                dims = np.array([obstacles[j].center.shape[0] for j, _ in keys])
-                eye = (np.arange(m)[None, :] < dims[:, None]).astype(float)
-                wgt = np.divide(-lam, rho, out=np.zeros_like(rho), where=rho > 0)
-                curv = wgt[:, None, None] * (eye[:, :, None] * np.eye(m)[None]
-                                             - coef[:, :, None] * coef[:, None, :])
-                try:
-                    cand = make((times, coef, value, curv, x[times]))
-                except ValueError:  # indefinite: a tangent step instead
-                    cand = None
-            sys = cand if cand is not None else make((times, coef, value, None, None))
-            x_new = np.array(sys.mean)
-            moved = float(np.abs(x_new - x).max())
-            growing = growing + 1 if cand is not None and moved > last else 0
-            if growing >= 3:  # Newton steps that keep growing: tangent ones from here
-                newton = False
-            last = moved
-            x = x_new
-            # the multipliers of the conditions just met (their normals)
-            lam = _multipliers(x, coef, times, w, mu, p, q, diagonal, cond)
-            if moved <= CLEARANCE_TOLERANCE * scale:
-                break
-        # then change the set: frames that entered a ball, or the most
-        # negative multiplier
-        if violations(x):
-            warm = dict(zip(keys, lam))
-            continue
-        worst = int(np.argmin(lam))
-        if lam[worst] >= -1e-9 * max(1.0, float(np.abs(lam).max())):
-            break
-        active.discard(keys[worst])
-        warm = {k: lv for k, lv in zip(keys, lam) if k in active}
-    else:
-        fail(function, "obstacles", f"obstacles the trajectory can keep clear of within "
-             f"{MAX_CLEARANCE_ROUNDS} changes of the held frames", "no convergence (the "
-             "obstacles may leave no room between the fixed frames)")
-    for j, ob in enumerate(obstacles):
-        d = ob.center.shape[0]
-        dist = np.linalg.norm(x[:, :d] - ob.center, axis=1)
-        free = np.array([t not in fixed for t in range(T)])
-        if np.any(dist[free] < ob.radius - 1e-6 * max(1.0, ob.radius)):
-            fail(function, "obstacles", "obstacles the trajectory can keep clear of",
-                 f"frames within the radius of obstacle {j} after {rounds} rounds")
-    return sys, rounds
+        raise ValueError(re.sub(r"obstacle (\d+)", named, str(err))) from None
 
 
 class TrajectoryDistribution:
@@ -583,16 +445,33 @@ class TrajectoryDistribution:
 
     @classmethod
     def from_frames(cls, means: Any, precisions: Any, windows: Windows = None, *,
-                    via: Any = None) -> TrajectoryDistribution:
+                    via: Any = None, obstacles: Any = None) -> TrajectoryDistribution:
         """From per-frame means (F, K·m) and precisions (F, K·m, K·m) or (F, K·m);
-        ``via``: :class:`ViaPoint` conditions (in the trajectory's coordinates)."""
-        w, mu, p, diagonal = _frames_input(means, precisions, windows, "mlpg")
-        cond = _conditions(via, mu.shape[0] + 2 * w.max_half_width, mu.shape[1] // w.count,
-                           w, "mlpg")
-        return cls(_core.TrajectorySystem.from_frames(w, mu, p, diagonal, **cond), w)
+        ``via``: :class:`ViaPoint` conditions (in the trajectory's coordinates);
+        ``obstacles``: :class:`Obstacle` balls, as for :meth:`from_states`."""
+        fn = "mlpg"
+        w, mu, p, diagonal = _frames_input(means, precisions, windows, fn)
+        m = mu.shape[1] // w.count
+        cond = _conditions(via, mu.shape[0] + 2 * w.max_half_width, m, w, fn)
+        obs = _obstacle_list(obstacles, fn, m)
+        if not obs:
+            return cls(_core.TrajectorySystem.from_frames(w, mu, p, diagonal, **cond), w)
+        return cls._cleared(_core.TrajectorySystem.keep_clear_frames, (w, mu, p, diagonal),
+                            cond, obs, m, w)
 
-    #: active-set rounds the obstacles took (0 without obstacles)
+    #: banded solves the obstacles took (0 without obstacles)
     clearance_rounds: int = 0
+    #: (h, 2) [obstacle, frame]: the frames held on an obstacle's surface
+    clearance_held: np.ndarray = np.zeros((0, 2), dtype=np.int64)
+
+    @classmethod
+    def _cleared(cls, keep, args, cond, obs, m, w) -> TrajectoryDistribution:
+        sys, rounds, held = _keep_clear(keep, args, cond, obs, m)
+        out = cls(sys, w)
+        out.clearance_rounds = int(rounds)
+        held.flags.writeable = False
+        out.clearance_held = held
+        return out
 
     @classmethod
     def from_states(cls, state_means: Any, state_precisions: Any, state_index: Any,
@@ -612,14 +491,10 @@ class TrajectoryDistribution:
         if prefix is not None:
             cond = _with_prefix(cond, prefix, T, m, fn)
         obs = _obstacle_list(obstacles, fn, m)
-        make = functools.partial(_make_system, _core.TrajectorySystem.from_states,
-                                 (w, mu, p, q, diagonal), cond)
         if not obs:
-            return cls(make(None), w)
-        sys, rounds = _keep_clear(make, cond, obs, T, m, w, mu, p, q, diagonal, fn)
-        out = cls(sys, w)
-        out.clearance_rounds = rounds
-        return out
+            return cls(_core.TrajectorySystem.from_states(w, mu, p, q, diagonal, **cond), w)
+        return cls._cleared(_core.TrajectorySystem.keep_clear_states, (w, mu, p, q, diagonal),
+                            cond, obs, m, w)
 
     @property
     def mean(self) -> np.ndarray:
@@ -673,13 +548,6 @@ class TrajectoryDistribution:
     def __repr__(self) -> str:
         return (f"TrajectoryDistribution(num_positions={self.num_positions}, dim={self.dim}, "
                 f"windows={self._windows!r})")
-
-
-def _make_system(build, args, cond, lin):
-    if lin is None:
-        return build(*args, **cond)
-    extra = {} if lin[3] is None else {"lin_curvature": lin[3], "lin_center": lin[4]}
-    return build(*args, **cond, lin_position=lin[0], lin_coef=lin[1], lin_value=lin[2], **extra)
 
 
 def _conditions(via: Any, T: int, m: int, w: DeltaWindows, function: str) -> dict[str, Any]:

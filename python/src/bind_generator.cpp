@@ -176,6 +176,90 @@ TrajectorySystem system_from_states(const DeltaWindows& w, const DoubleArray& me
   return TrajectorySystem(w, mu, p, form_of(diagonal), q, c);
 }
 
+// Obstacles from arrays: centres (n, m) of which the first dims[j] entries
+// count, radii (n,).
+std::vector<Obstacle> obstacles_of(const DoubleArray& centers, const IndexArray& dims,
+                                   const DoubleArray& radii, const char* function) {
+  RPDHMM_CHECK_ARG(centers.ndim() == 2 && dims.ndim() == 1 && radii.ndim() == 1 &&
+                       dims.shape(0) == centers.shape(0) && radii.shape(0) == centers.shape(0),
+                   function, "obstacles",
+                   "obstacles as (n, m) centres, (n,) numbers of coordinates and (n,) radii",
+                   "shapes " << shape_of(centers) << ", " << shape_of(dims) << " and "
+                             << shape_of(radii));
+  const Index n = centers.shape(0), m = centers.shape(1);
+  std::vector<Obstacle> out(static_cast<size_t>(n));
+  for (Index j = 0; j < n; ++j) {
+    const Index d = dims.at(j);
+    RPDHMM_CHECK_ARG(d >= 1 && d <= m, function, "obstacles",
+                     "obstacle centres of 1 to " << m << " coordinates",
+                     d << " in obstacle " << j);
+    out[static_cast<size_t>(j)].center =
+        Eigen::Map<const Eigen::VectorXd>(centers.data() + j * m, d);
+    out[static_cast<size_t>(j)].radius = radii.at(j);
+  }
+  return out;
+}
+
+py::tuple clearance_result(TrajectorySystem&& sys, const ClearanceReport& rep) {
+  py::array_t<Index> held({static_cast<py::ssize_t>(rep.held.size()), py::ssize_t{2}});
+  for (size_t a = 0; a < rep.held.size(); ++a) {
+    held.mutable_at(a, 0) = rep.held[a].first;
+    held.mutable_at(a, 1) = rep.held[a].second;
+  }
+  return py::make_tuple(std::move(sys), rep.rounds, held);
+}
+
+py::tuple clear_from_states(const DeltaWindows& w, const DoubleArray& means,
+                            const DoubleArray& precisions, const IndexArray& index, bool diagonal,
+                            const DoubleArray& centers, const IndexArray& dims,
+                            const DoubleArray& radii, const py::object& eq_index,
+                            const py::object& eq_value, const py::object& g_index,
+                            const py::object& g_mean, const py::object& g_precision,
+                            int max_rounds, double tolerance) {
+  const char* fn = "mlpg_states";
+  const auto mu = matrix_of(means, fn, "state_means");
+  const auto p = precisions_of(precisions, diagonal, fn, "state_precisions");
+  const auto q = index_of(index, fn);
+  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, py::none(),
+                                     py::none(), py::none(), py::none(), py::none(), fn);
+  const std::vector<Obstacle> obs = obstacles_of(centers, dims, radii, fn);
+  ClearanceReport rep;
+  ClearanceOptions opt;
+  opt.max_rounds = max_rounds;
+  opt.tolerance = tolerance;
+  TrajectorySystem sys;
+  {
+    py::gil_scoped_release release;
+    sys = TrajectorySystem::keep_clear(w, mu, p, form_of(diagonal), q, c, obs, &rep, opt);
+  }
+  return clearance_result(std::move(sys), rep);
+}
+
+py::tuple clear_from_frames(const DeltaWindows& w, const DoubleArray& means,
+                            const DoubleArray& precisions, bool diagonal,
+                            const DoubleArray& centers, const IndexArray& dims,
+                            const DoubleArray& radii, const py::object& eq_index,
+                            const py::object& eq_value, const py::object& g_index,
+                            const py::object& g_mean, const py::object& g_precision,
+                            int max_rounds, double tolerance) {
+  const char* fn = "mlpg";
+  const auto mu = matrix_of(means, fn, "means");
+  const auto p = precisions_of(precisions, diagonal, fn, "precisions");
+  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, py::none(),
+                                     py::none(), py::none(), py::none(), py::none(), fn);
+  const std::vector<Obstacle> obs = obstacles_of(centers, dims, radii, fn);
+  ClearanceReport rep;
+  ClearanceOptions opt;
+  opt.max_rounds = max_rounds;
+  opt.tolerance = tolerance;
+  TrajectorySystem sys;
+  {
+    py::gil_scoped_release release;
+    sys = TrajectorySystem::keep_clear(w, mu, p, form_of(diagonal), c, obs, &rep, opt);
+  }
+  return clearance_result(std::move(sys), rep);
+}
+
 using Solver = RowMatrixXd (*)(const DeltaWindows&, const MatrixCRef&, const MatrixCRef&,
                                PrecisionForm);
 using StateSolver = RowMatrixXd (*)(const DeltaWindows&, const MatrixCRef&, const MatrixCRef&,
@@ -252,6 +336,27 @@ void bind_generator(py::module_& m) {
                   "State-indexed input: state means (N, K m), precisions (N, K m, K m) or "
                   "(N, K m), and the state of each feature frame (F,). Conditions as for "
                   "from_frames.")
+      .def_static("keep_clear_states", &clear_from_states, py::arg("windows"),
+                  py::arg("state_means"), py::arg("state_precisions"), py::arg("state_index"),
+                  py::arg("diagonal"), py::arg("obstacle_center"), py::arg("obstacle_dim"),
+                  py::arg("obstacle_radius"), py::arg("eq_index") = py::none(),
+                  py::arg("eq_value") = py::none(), py::arg("g_index") = py::none(),
+                  py::arg("g_mean") = py::none(), py::arg("g_precision") = py::none(),
+                  py::arg("max_rounds") = ClearanceOptions().max_rounds,
+                  py::arg("tolerance") = ClearanceOptions().tolerance,
+                  "TrajectorySystem::keep_clear on state-indexed input: obstacles as "
+                  "obstacle_center (n, m) of which the first obstacle_dim[j] entries count and "
+                  "obstacle_radius (n,); conditions as for from_states. Returns (system, "
+                  "rounds, held (h, 2) [obstacle, position]).")
+      .def_static("keep_clear_frames", &clear_from_frames, py::arg("windows"), py::arg("means"),
+                  py::arg("precisions"), py::arg("diagonal"), py::arg("obstacle_center"),
+                  py::arg("obstacle_dim"), py::arg("obstacle_radius"),
+                  py::arg("eq_index") = py::none(), py::arg("eq_value") = py::none(),
+                  py::arg("g_index") = py::none(), py::arg("g_mean") = py::none(),
+                  py::arg("g_precision") = py::none(),
+                  py::arg("max_rounds") = ClearanceOptions().max_rounds,
+                  py::arg("tolerance") = ClearanceOptions().tolerance,
+                  "keep_clear_states on per-frame input.")
       .def_property_readonly("num_positions", &TrajectorySystem::num_positions, "T = F + 2L'.")
       .def_property_readonly("dim", &TrajectorySystem::dim, "m.")
       .def_property_readonly(
@@ -263,7 +368,7 @@ void bind_generator(py::module_& m) {
             return out;
           },
           "Lagrange multipliers of the conditions met by the KKT correction (the "
-          "equalities on non-static windows, then the linear conditions).")
+          "equalities on non-static windows, in their order; eliminated conditions have none).")
       .def_property_readonly(
           "mean",
           [](const TrajectorySystem& s) {

@@ -365,3 +365,107 @@ TEST(Generator, ReplanningFromAnExecutedPrefix) {
   for (Index t = 0; t < 40; ++t)
     for (Index i = 0; i < m; ++i) EXPECT_EQ(moved.mean()(t, i), plain.mean()(t, i) + 1.0);
 }
+
+// Clearance (TrajectorySystem::keep_clear) against the first-order optimality
+// conditions of the problem, checked densely: every free position keeps each
+// radius, every held one is on its ball, and A x - b (dense, eq. 24) is
+// sum lambda_j n_j with lambda_j >= 0 at the held positions and zero at every
+// other free one.
+TEST(Generator, ClearanceMeetsTheOptimalityConditions) {
+  const DeltaWindows w = DeltaWindows::standard();
+  for (const PrecisionForm form : {PrecisionForm::kFull, PrecisionForm::kDiagonal}) {
+    for (std::uint64_t seed : {3u, 4u, 5u}) {
+      std::mt19937_64 gen(seed);
+      const Index T = 60, m = 2, F = T - 2, Km = 3 * m;
+      const Problem p = random_problem(gen, F, Km, form);
+      rpdhmm::Conditions start;
+      const TrajectorySystem plain(w, p.means, p.precisions, form);
+      for (Index i = 0; i < m; ++i) start.equalities.push_back({0, 0, i, plain.mean()(0, i)});
+      const TrajectorySystem free(w, p.means, p.precisions, form, start);
+      const double size = free.mean().cwiseAbs().maxCoeff();
+      std::vector<rpdhmm::Obstacle> obs(2);
+      obs[0].center = free.mean().row(20).transpose() + 0.05 * size * Eigen::VectorXd::Ones(m);
+      obs[0].radius = 0.2 * size;
+      obs[1].center = free.mean().row(40).transpose();
+      obs[1].center[0] -= 0.03 * size;
+      obs[1].radius = 0.1 * size;
+      rpdhmm::ClearanceReport rep;
+      const TrajectorySystem sys = TrajectorySystem::keep_clear(w, p.means, p.precisions, form,
+                                                                start, obs, &rep);
+      ASSERT_FALSE(rep.held.empty()) << "seed " << seed;
+      EXPECT_GE(rep.rounds, 1);
+      const RowMatrixXd& x = sys.mean();
+      for (Index i = 0; i < m; ++i) EXPECT_EQ(x(0, i), plain.mean()(0, i));
+      std::vector<char> held(static_cast<size_t>(T), 0);
+      for (const auto& [j, t] : rep.held) {
+        held[static_cast<size_t>(t)] = 1;
+        const rpdhmm::Obstacle& ob = obs[static_cast<size_t>(j)];
+        EXPECT_NEAR((x.row(t).transpose() - ob.center).norm(), ob.radius, 1e-9 * size);
+      }
+      for (const rpdhmm::Obstacle& ob : obs)
+        for (Index t = 1; t < T; ++t)
+          EXPECT_GE((x.row(t).transpose() - ob.center).norm(), ob.radius * (1 - 1e-9));
+      const RowMatrixXd W = dense_w(w, T, m);
+      const Eigen::Map<const Eigen::VectorXd> mu(p.means.data(), F * Km);
+      const Eigen::Map<const Eigen::VectorXd> xv(x.data(), T * m);
+      const Eigen::VectorXd g = W.transpose() * p.dense_p * (W * xv - mu);
+      const double gscale = g.cwiseAbs().maxCoeff();
+      for (Index t = 1; t < T; ++t) {
+        const Eigen::VectorXd gt = g.segment(t * m, m);
+        if (!held[static_cast<size_t>(t)]) {
+          EXPECT_LT(gt.cwiseAbs().maxCoeff(), 1e-7 * gscale) << "free position " << t;
+          continue;
+        }
+        Eigen::MatrixXd N(m, 0);
+        for (const auto& [j, u] : rep.held)
+          if (u == t) {
+            N.conservativeResize(m, N.cols() + 1);
+            const rpdhmm::Obstacle& ob = obs[static_cast<size_t>(j)];
+            N.col(N.cols() - 1) = (x.row(t).transpose() - ob.center).normalized();
+          }
+        const Eigen::VectorXd lam = N.colPivHouseholderQr().solve(gt);
+        EXPECT_LT((N * lam - gt).cwiseAbs().maxCoeff(), 1e-7 * gscale) << "held " << t;
+        EXPECT_GE(lam.minCoeff(), -1e-7 * gscale) << "held " << t;
+      }
+    }
+  }
+}
+
+TEST(Generator, ClearanceChangesNothingWhenNothingIsInTheWayAndIsChecked) {
+  std::mt19937_64 gen(12);
+  const DeltaWindows w = DeltaWindows::standard();
+  const Index T = 50, m = 2, F = T - 2, Km = 3 * m;
+  const Problem p = random_problem(gen, F, Km, PrecisionForm::kFull);
+  const PrecisionForm full = PrecisionForm::kFull;
+  const TrajectorySystem plain(w, p.means, p.precisions, full);
+  std::vector<rpdhmm::Obstacle> far(1);
+  far[0].center = plain.mean().colwise().maxCoeff().transpose().array() + 100.0;
+  far[0].radius = 1.0;
+  rpdhmm::ClearanceReport rep;
+  const TrajectorySystem same =
+      TrajectorySystem::keep_clear(w, p.means, p.precisions, full, {}, far, &rep);
+  EXPECT_EQ(rep.rounds, 0);
+  EXPECT_TRUE(rep.held.empty());
+  EXPECT_EQ((same.mean() - plain.mean()).cwiseAbs().maxCoeff(), 0.0);
+
+  auto bad = [&](std::vector<rpdhmm::Obstacle> obs, const rpdhmm::Conditions& c) {
+    return message_of([&] { TrajectorySystem::keep_clear(w, p.means, p.precisions, full, c, obs); });
+  };
+  rpdhmm::Obstacle wide{Eigen::VectorXd::Zero(3), 1.0};
+  EXPECT_NE(bad({wide}, {}).find("obstacle centres of 1 to 2 coordinates, got 3 in obstacle 0"),
+            std::string::npos);
+  rpdhmm::Obstacle flat{Eigen::VectorXd::Zero(2), 0.0};
+  EXPECT_NE(bad({flat}, {}).find("a finite radius > 0, got 0 in obstacle 0"), std::string::npos);
+  rpdhmm::Obstacle nan{Eigen::VectorXd::Constant(2, std::nan("")), 1.0};
+  EXPECT_NE(bad({nan}, {}).find("finite obstacle centres"), std::string::npos);
+  rpdhmm::Conditions start;  // the start fixed inside an obstacle
+  for (Index i = 0; i < m; ++i) start.equalities.push_back({0, 0, i, plain.mean()(0, i)});
+  rpdhmm::Obstacle on_start{plain.mean().row(0).transpose(), 0.5};
+  EXPECT_NE(bad({on_start}, start).find("obstacles clear of the fixed frames"), std::string::npos);
+  rpdhmm::ClearanceOptions opt;
+  opt.max_rounds = 0;
+  EXPECT_NE(message_of([&] {
+              TrajectorySystem::keep_clear(w, p.means, p.precisions, full, {}, far, nullptr, opt);
+            }).find("max_rounds >= 1"),
+            std::string::npos);
+}

@@ -151,6 +151,31 @@ struct Conditions {
   bool empty() const { return equalities.empty() && gaussians.empty() && linear.empty(); }
 };
 
+/// A ball a generated trajectory keeps out of (TrajectorySystem::keep_clear):
+/// `center` addresses the first center.size() <= m coordinates of a position
+/// (a pose trajectory's obstacles live in its position space), `radius` > 0.
+struct Obstacle {
+  Eigen::VectorXd center;
+  double radius = 0.0;
+};
+
+/// Limits of TrajectorySystem::keep_clear.
+struct ClearanceOptions {
+  /// Most changes of the held set, and most steps while one set is held.
+  int max_rounds = 200;
+  /// A set is held until no position moved more than this in a step
+  /// (relative to the trajectory's largest coordinate, at least 1).
+  double tolerance = 1e-9;
+};
+
+/// What TrajectorySystem::keep_clear did.
+struct ClearanceReport {
+  /// Banded solves in all (steps over all held sets).
+  int rounds = 0;
+  /// The frames held on a ball's surface at the end: (obstacle, position), sorted.
+  std::vector<std::pair<Index, Index>> held;
+};
+
 /// The linear system of eq. 24 for one state sequence, assembled and factored
 /// once (O(T K^2 L'^2 m^3) time, O(T L' m^2) memory); mean(), covariance_blocks()
 /// and sample() then reuse the factor.
@@ -190,6 +215,44 @@ class TrajectorySystem {
                    const MatrixCRef& precisions, PrecisionForm form,
                    const Conditions& conditions);
 
+  /// The most likely trajectory under `conditions` whose every position not
+  /// fixed by them (a position with a fixed coordinate: the start, hard
+  /// via-points) keeps at least each obstacle's radius from its centre
+  /// (docs/constraints.md). An active set of held positions: for a given
+  /// set, each held position is kept on its ball's tangent half-space
+  /// n . (x_t - c) = r (a Conditions::Linear, eliminated in the band) and
+  /// moved by sequential quadratic programming (Newton steps with the balls'
+  /// curvature weighted by the multipliers; tangent steps where a Newton
+  /// step leaves the system indefinite or keeps growing); then positions
+  /// that entered a ball are added, or the held one whose multiplier is most
+  /// negative is released, until neither happens. Every step is one banded
+  /// solve; every iterate keeps the clearance at its held positions. The
+  /// result is a local optimum (a path may pass a ball on either side); the
+  /// system's covariance blocks and samples are those of the distribution
+  /// conditioned on the held half-spaces. With no obstacle in the way it is
+  /// the system with `conditions` alone, bit for bit.
+  ///
+  /// Throws std::invalid_argument (argument 'obstacles') on an obstacle with
+  /// more than m coordinates, a radius that is not finite and > 0, a centre
+  /// that is not finite, a fixed position inside an obstacle, or no
+  /// convergence within options.max_rounds; and as the constructors do on
+  /// the Gaussians and conditions.
+  static TrajectorySystem keep_clear(const DeltaWindows& windows, const MatrixCRef& state_means,
+                                     const MatrixCRef& state_precisions, PrecisionForm form,
+                                     const IndexVectorCRef& state_index,
+                                     const Conditions& conditions,
+                                     const std::vector<Obstacle>& obstacles,
+                                     ClearanceReport* report = nullptr,
+                                     const ClearanceOptions& options = {});
+
+  /// The same on per-frame input.
+  static TrajectorySystem keep_clear(const DeltaWindows& windows, const MatrixCRef& means,
+                                     const MatrixCRef& precisions, PrecisionForm form,
+                                     const Conditions& conditions,
+                                     const std::vector<Obstacle>& obstacles,
+                                     ClearanceReport* report = nullptr,
+                                     const ClearanceOptions& options = {});
+
   /// T = F + 2L', the number of positions.
   Index num_positions() const { return mean_.rows(); }
   /// m, the dimension of a position.
@@ -215,7 +278,8 @@ class TrajectorySystem {
 
   /// The Lagrange multipliers lambda of the equalities met by the KKT
   /// correction (x = x_unc + A^-1 C^T lambda): those on windows with several
-  /// coefficients, in their order.
+  /// coefficients, in their order (the linear conditions are eliminated and
+  /// have none here).
   const Eigen::VectorXd& multipliers() const { return multipliers_; }
 
   /// The block Cholesky factor of W^T P W.
@@ -224,6 +288,17 @@ class TrajectorySystem {
  private:
   TrajectorySystem(const char* function, const DeltaWindows& windows,
                    const detail::GaussianView& g, const Conditions* conditions);
+  static TrajectorySystem keep_clear_impl(const char* function, const DeltaWindows& windows,
+                                          const detail::GaussianView& g,
+                                          const Conditions& conditions,
+                                          const std::vector<Obstacle>& obstacles,
+                                          ClearanceReport* report,
+                                          const ClearanceOptions& options);
+  // A x - b of eq. 24 with the Gaussian conditions at the mean x, minus
+  // C^T lambda of the KKT equalities, at `positions` (T x m; the rows of
+  // other positions hold partial sums).
+  RowMatrixXd residual(const DeltaWindows& windows, const detail::GaussianView& g,
+                       const Conditions& conditions, const std::vector<Index>& positions) const;
   void to_world(double* x) const;   // y -> x at the turned positions (n T m buffer of one draw)
   void to_turned(double* x) const;  // x -> y
   BlockBandedCholesky chol_;
