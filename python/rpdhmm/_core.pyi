@@ -72,6 +72,16 @@ class TrajectorySystem:
         """
         State-indexed input: state means (N, K m), precisions (N, K m, K m) or (N, K m), and the state of each feature frame (F,). Conditions as for from_frames.
         """
+    @staticmethod
+    def keep_clear_frames(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool, obstacle_center: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], obstacle_dim: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], obstacle_radius: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], eq_index: typing.Any = None, eq_value: typing.Any = None, g_index: typing.Any = None, g_mean: typing.Any = None, g_precision: typing.Any = None, max_rounds: typing.SupportsInt | typing.SupportsIndex = 200, tolerance: typing.SupportsFloat | typing.SupportsIndex = 1e-09) -> tuple:
+        """
+        keep_clear_states on per-frame input.
+        """
+    @staticmethod
+    def keep_clear_states(windows: DeltaWindows, state_means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], state_index: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], diagonal: bool, obstacle_center: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], obstacle_dim: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], obstacle_radius: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], eq_index: typing.Any = None, eq_value: typing.Any = None, g_index: typing.Any = None, g_mean: typing.Any = None, g_precision: typing.Any = None, max_rounds: typing.SupportsInt | typing.SupportsIndex = 200, tolerance: typing.SupportsFloat | typing.SupportsIndex = 1e-09) -> tuple:
+        """
+        TrajectorySystem::keep_clear on state-indexed input: obstacles as obstacle_center (n, m) of which the first obstacle_dim[j] entries count and obstacle_radius (n,); conditions as for from_states. Returns (system, rounds, held (h, 2) [obstacle, position]).
+        """
     def covariance_blocks(self) -> numpy.typing.NDArray[numpy.float64]:
         """
         Diagonal m x m blocks of (W^T P W)^-1, (T, m, m).
@@ -93,7 +103,7 @@ class TrajectorySystem:
     @property
     def multipliers(self) -> numpy.typing.NDArray[numpy.float64]:
         """
-        Lagrange multipliers of the conditions met by the KKT correction (the equalities on non-static windows, then the linear conditions).
+        Lagrange multipliers of the conditions met by the KKT correction (the equalities on non-static windows, in their order; eliminated conditions have none).
         """
     @property
     def num_positions(self) -> int:
