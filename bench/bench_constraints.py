@@ -38,6 +38,9 @@ import scipy.sparse.linalg as spla
 from bench_generator import _median_time, _problem
 
 import rpdhmm
+from rpdhmm import _core
+from rpdhmm.delta import as_windows
+from rpdhmm.generator import conditions_arrays
 
 WINDOWS = ((1.0,), (-0.5, 0.0, 0.5), (0.25, -0.5, 0.25))
 
@@ -105,6 +108,7 @@ def run(quick: bool) -> str:
     m = 2
     rng = np.random.default_rng(0)
     rows, checks = [], []
+    w = as_windows(None)
     for T in sizes:
         means, prec, q = _problem(m, T)
         hard, soft = _via(T, m, 10, False, rng), _via(T, m, 10, True, rng)
@@ -121,7 +125,13 @@ def run(quick: bool) -> str:
         x = mk(means, prec, q, via=hard).mean
         xk = kkt()[:T * m].reshape(T, m)
         checks.append(float(np.max(np.abs(x - xk)) / np.max(np.abs(xk))))
-        rows.append((T, t_free, t_hard, t_soft, t_vel, t_kkt))
+        # the same two through the C++ API (_core), the conditions compiled once
+        cond = conditions_arrays(hard, T, m, w, "bench")
+        core = _core.TrajectorySystem.from_states
+        c_free = _median_time(functools.partial(core, w, means, prec, q, False), budget, *reps)
+        c_hard = _median_time(functools.partial(core, w, means, prec, q, False, **cond), budget,
+                              *reps)
+        rows.append((T, t_free, t_hard, t_soft, t_vel, t_kkt, c_free, c_hard))
     promp, promp_err = _promp_row(budget)
     clear_rows = []
     for T in (100, 1_000):
@@ -138,9 +148,6 @@ def run(quick: bool) -> str:
         held = int(np.sum(np.abs(np.linalg.norm(d.mean - ob[0].center, axis=1) - 1.0) < 1e-9))
         clear_rows.append((T, t_free, t_clear, d.clearance_rounds, held, dist))
     replan_rows = []
-    from rpdhmm import _core
-    from rpdhmm.delta import as_windows
-    w = as_windows(None)
     for T in (100, 1_000):
         means, prec, q = _problem(m, T)
         free = rpdhmm.TrajectoryDistribution.from_states(means, prec, q).mean
@@ -175,16 +182,20 @@ def run(quick: bool) -> str:
         "",
         "m = 2, 18 states with full precisions, the paper's windows; ms per call "
         "(median). Ratios: to the unconstrained solve of the same run (target: hard "
-        "via-points <= 2x at every T) and to the sparse KKT solve (scipy SuperLU).",
+        "via-points <= 2x at every T) and to the sparse KKT solve (scipy SuperLU). "
+        "The first columns are Python calls (TrajectoryDistribution.from_states, the "
+        "ViaPoints compiled in each call); the last three the C++ solve alone (_core, the "
+        "conditions compiled once).",
         "",
         "| T | unconstrained | 10 hard via-points | ratio | 10 soft | ratio | 1 hard velocity "
-        "| ratio | sparse KKT, 10 hard | rpdhmm vs KKT |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| ratio | sparse KKT, 10 hard | rpdhmm vs KKT | C++: unconstrained | C++: 10 hard | "
+        "ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for T, f, h, s, v, k in rows:
+    for T, f, h, s, v, k, cf, ch in rows:
         lines.append(f"| {T:,} | {f * 1e3:.3f} | {h * 1e3:.3f} | {h / f:.2f}x | {s * 1e3:.3f} | "
                      f"{s / f:.2f}x | {v * 1e3:.3f} | {v / f:.2f}x | {k * 1e3:.3f} | "
-                     f"{k / h:.1f}x faster |")
+                     f"{k / h:.1f}x faster | {cf * 1e3:.3f} | {ch * 1e3:.3f} | {ch / cf:.2f}x |")
     lines += ["", f"- The hard via-point mean agrees with the sparse KKT solve to "
               f"{max(checks):.1e} (relative, largest over T)."]
     if promp is not None:
