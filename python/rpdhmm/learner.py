@@ -29,7 +29,13 @@ and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
    The HMM spreads the end over its last state, whose covariance also holds
    the motion within it; the last frame alone says more sharply where
    demonstrations end relative to the reference, which separates a target
-   from a distractor next to it.
+   from a distractor next to it. The end weighs as much as a state does
+   (``end_point_weight="state"``: K T_l / N times its log-density). At one
+   frame's weight, the HMM's gain from a distractor that shifts a whole
+   trajectory a little (the early frames, far from any object, are as
+   likely either way and the shift can fit their spread) outweighs the end:
+   on the external sets' hard placement that picked the distractor in about
+   a fifth of the demonstrations (``python -m rpdhmm.experiments references``).
 2. **Type.** Types are compared by average log-likelihood per frame, each
    of an HMM fitted at the type's references. Three rules keep the
    comparison honest (SPEC §4):
@@ -209,6 +215,12 @@ class LearnerConfig:
     description_length: bool = True
     #: Score references with the end-point model too (see :class:`_EndPoint`).
     end_point: bool = True
+    #: How much the end-point term weighs against the HMM log-likelihood:
+    #: "state" (default), as much as the last state's share of the sequence
+    #: does in the HMM, K T_l / N (T_l / N frames of K windows each, against
+    #: the end's one position); or a number w > 0, w times one log-density
+    #: (1.0: one frame's worth, the weight before "state").
+    end_point_weight: float | str = "state"
     #: The HMM the learner fits and scores, and the frame transform it scores
     #: in (:class:`HmmBackend`); None: rpdhmm's own (:data:`RPDHMM_BACKEND`).
     backend: HmmBackend | None = None
@@ -249,6 +261,11 @@ class LearnerConfig:
             fail("LearnerConfig", "orientation_relative_to",
                  f"one of {['auto', *ORIENTATION_RELATIVE_TO]}",
                  repr(self.orientation_relative_to))
+        w = self.end_point_weight
+        if not (w == "state" or (isinstance(w, (int, float, np.integer, np.floating))
+                                 and not isinstance(w, bool) and math.isfinite(w) and w > 0)):
+            fail("LearnerConfig", "end_point_weight", "'state' or a finite number > 0",
+                 repr(w))
         as_windows(self.windows)
         if self.backend is not None and not isinstance(self.backend, HmmBackend):
             fail("LearnerConfig", "backend", "None or an rpdhmm.learner.HmmBackend",
@@ -491,9 +508,16 @@ def _with_end(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig):
     return model
 
 
-def _end_term(model, x: np.ndarray) -> float:
+def _end_term(model, x: np.ndarray, cfg: LearnerConfig) -> float:
+    """The end-point term of sequence ``x`` (T_l frames) under ``model``,
+    weighted by ``cfg.end_point_weight``."""
     end = getattr(model, "end_point_", None)
-    return 0.0 if end is None else end.log_density(x)
+    if end is None:
+        return 0.0
+    w = cfg.end_point_weight
+    if w == "state":
+        w = len(cfg.windows) * len(x) / model.means_.shape[0]
+    return float(w) * end.log_density(x)
 
 
 def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
@@ -880,7 +904,8 @@ def _repick(params, cand, cfg: LearnerConfig) -> tuple[list[int], float]:
             if ok:
                 flat.append(f)
                 owner.append((l, c))
-    scores = _backend(cfg).scores(params, flat) + np.array([_end_term(params, f) for f in flat])
+    scores = _backend(cfg).scores(params, flat) + np.array([_end_term(params, f, cfg)
+                                                            for f in flat])
     best = [(-math.inf, -1)] * len(cand)
     for (l, c), s in zip(owner, scores):
         if s > best[l][0]:
@@ -910,7 +935,7 @@ def _held_out_score(h: _HeldOut, params, cfg: LearnerConfig) -> tuple[float, int
     """The held-out demonstration's log-likelihood at its best reference, its
     frames, and that reference."""
     scores = _backend(cfg).scores(params, h.features)
-    best = int(np.argmax(scores + np.array([_end_term(params, f) for f in h.features])))
+    best = int(np.argmax(scores + np.array([_end_term(params, f, cfg) for f in h.features])))
     return float(scores[best]), h.n_frames, h.names[best]
 
 

@@ -346,3 +346,38 @@ def test_reference_table_prints_every_set_and_the_totals(learned_references):
         (e, te), (h, th) = learned_references[(name, "easy")], learned_references[(name, "hard")]
         assert f"| {name} | {e}/{te} | {h}/{th} |" in text
     assert text.splitlines()[-1].startswith("| all | ")
+
+
+@pytest.mark.shared_data
+def test_the_end_weighing_as_a_state_finds_the_target_where_one_frame_did_not(data_dir):
+    """tp_hmm_reg, hard placement, seed 5: with the end point at one frame's
+    weight the learner takes the distractor next to the target in 3 of 8
+    demonstrations (a whole-trajectory shift fits the early frames' spread);
+    weighing as a state, it finds every target."""
+    from rpdhmm.learner import LearnerConfig, learn
+
+    es = load_external("tp_hmm_reg", data_dir, placement="hard", seed=5)
+    truth = es.references()
+
+    def right(cfg):
+        _, reports = learn(list(es.demonstrations), config=cfg, executor="serial")
+        (rep,) = reports.values()
+        return sum(a == b for a, b in zip(rep.references, truth))
+
+    assert right(LearnerConfig(end_point_weight=1.0)) <= len(truth) - 3
+    assert right(LearnerConfig()) == len(truth)
+
+
+@pytest.mark.shared_data
+def test_reference_experiment_counts_every_method(data_dir):
+    from rpdhmm.experiments.references import METHODS, format_references, run_references
+
+    res = run_references(data_dir, seeds=1, names=("reach_target",))
+    assert set(res.counts) == {("reach_target", "easy"), ("reach_target", "hard")}
+    for row in res.counts.values():
+        assert set(row) == set(METHODS)
+        assert all(t == 9 and 0 <= r <= 9 for r, t in row.values())
+    # the near distractor fools "nearest the end" on the hard placement only
+    assert res.counts[("reach_target", "easy")]["nearest the end"] == (9, 9)
+    text = format_references(res)
+    assert "| reach_target | hard |" in text and "end-offset bound" in text

@@ -573,3 +573,26 @@ def test_waiting_for_a_job_handles_a_signal_another_thread_received():
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("stopped after"), out.stdout
     assert float(out.stdout.split()[2]) < 2.0
+
+
+def test_end_point_weight_is_a_state_by_default_and_checked():
+    """end_point_weight="state" weighs the end's log-density K T_l / N times;
+    a number w weighs it w times; anything else is refused."""
+    from rpdhmm.learner import _end_term, _EndPoint
+
+    rng = np.random.default_rng(1)
+    seqs = [rng.normal(size=(30, 6)) for _ in range(4)]
+
+    class Model:
+        means_ = np.zeros((5, 6))
+        end_point_ = _EndPoint.fit(seqs, 2, 1e-3)
+
+    x = seqs[0]
+    one = Model.end_point_.log_density(x)
+    assert LearnerConfig().end_point_weight == "state"
+    assert _end_term(Model(), x, LearnerConfig()) == pytest.approx(3 * 30 / 5 * one)
+    assert _end_term(Model(), x, LearnerConfig(end_point_weight=1.0)) == pytest.approx(one)
+    assert _end_term(Model(), x, LearnerConfig(end_point_weight=2)) == pytest.approx(2 * one)
+    for bad in (0, -1.0, float("nan"), float("inf"), True, "frame", None):
+        with pytest.raises(ValueError, match=r"end_point_weight.*'state' or a finite number > 0"):
+            LearnerConfig(end_point_weight=bad)

@@ -46,6 +46,36 @@ def _constraints(args: argparse.Namespace) -> int:
     return 0
 
 
+def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from .harness import default_data_dir
+    from .references import format_references, run_references
+
+    if args.jobs < 1:
+        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    if args.seeds < 1:
+        parser.error(f"--seeds: expected an integer >= 1, got {args.seeds}")
+    data = args.data if args.data is not None else default_data_dir()
+    if data is None or not Path(data).is_dir():
+        parser.error(f"--data: expected the folder of the external data sets, got "
+                     f"{data if data is not None else 'none (no ../shared/data here)'}")
+    executor = None
+    if args.jobs > 1:
+        from ..learner import default_executor
+
+        executor = default_executor(args.jobs)
+    try:
+        res = run_references(data, args.seeds, args.sets, executor=executor)
+    except BaseException:
+        if executor is not None:
+            executor.kill_workers()
+        raise
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    print(format_references(res))
+    return 0
+
+
 def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from .harness import (
         ROBOTTASKS,
@@ -102,7 +132,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                     "with the peers given the true frame.",
     )
     sub = parser.add_subparsers(dest="command", required=True,
-                                metavar="{paper,demonstrator3d,baselines}")
+                                metavar="{paper,demonstrator3d,constraints,references,baselines}")
     paper = sub.add_parser(
         "paper", help="Table II, the references, D against L and recognition (Sec. V-VI)",
         description="Learn every verb from TA-2 ... TA-9 of the embedded demonstrator and print "
@@ -133,6 +163,21 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     con.add_argument("--data", type=Path, metavar="DIR",
                      help="the shared data folder: also the external data sets, leave-one-out "
                           "(default: $RPDHMM_SHARED/data or ../shared/data when present)")
+    ref = sub.add_parser(
+        "references", help="reference accuracy among distractors over many placements",
+        description="Learn every 2-D external data set whole for seeds 0 .. S-1 (new "
+                    "distractor placements) and print how often the learner finds the target, "
+                    "beside what the end alone can tell (rpdhmm.experiments.references).")
+    ref.add_argument("--data", type=Path, default=None,
+                     help="folder with the external data sets (default: $RPDHMM_SHARED/data "
+                          "or ../shared/data)")
+    ref.add_argument("--seeds", type=int_argument, default=10,
+                     help="placements per set and placement (default 10)")
+    ref.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
+                     help="external data sets to run")
+    ref.add_argument("--jobs", type=int_argument, default=1,
+                     help="processes (default 1: all in this process)")
+    ref.set_defaults(subparser=ref)
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "
@@ -163,6 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _constraints(args)
     if args.command == "demonstrator3d":
         return _demonstrator3d(args)
+    if args.command == "references":
+        return _references(args, args.subparser)
     return _baselines(args, base)
 
 
