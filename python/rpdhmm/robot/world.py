@@ -57,6 +57,7 @@ __all__ = [
     "World",
     "build_world",
     "check_execution",
+    "clearance_radius",
     "distances",
     "goal_coordinates",
     "goal_target",
@@ -318,6 +319,62 @@ def gripper_boxes(half: np.ndarray, tool_offset: float = GRIPPER_LENGTH
         out.append((name, np.array([sign * (side + 0.004), 0.0, fingers_top + fingers_len / 2]),
                     np.array([0.004, 0.012, fingers_len / 2])))
     return out
+
+
+def clearance_radius(calibration: Calibration | None = None, *,
+                     object_size_px: float = OBJECT_SIZE_PX,
+                     tool_offset: float = GRIPPER_LENGTH,
+                     contact_distance: float = CONTACT_DISTANCE) -> float:
+    """The distance [px] between the held object's centre and another
+    object's centre beyond which :func:`check_execution` finds no contact
+    with that object, whatever the direction.
+
+    Built from the boxes themselves (:func:`build_world`,
+    :func:`gripper_boxes`, :func:`tool_orientation`): for every moving box
+    (the carried cube, the fingers, the palm) and every box of another
+    object (its cube, its support) whose extents across the image plane
+    overlap (the palm stays in front of the objects and drops out), the
+    centres' offsets in the image plane at which the two boxes come within
+    ``contact_distance`` fill a rectangle; the radius is the farthest corner
+    of those rectangles from the object's centre. A ball of this radius about
+    every other object, kept by the carried centre (``clearance=`` of
+    :meth:`rpdhmm.VerbModel.generate`), therefore rules out every contact of
+    the carried object and the gripper with it at the generated positions
+    (conservative: along the image axes less distance would do). In the
+    default calibration it is the finger (8 mm beyond the cube's side) against
+    the shelf's far corner (4 px wider than the cube and 4 px under it) plus
+    the contact distance: about 40.9 px. The arm's own links are not part of
+    it (with :func:`tool_orientation` they stay in front of the plane).
+    """
+    from ..data import Scene
+
+    function = "robot.clearance_radius"
+    cal = default_calibration() if calibration is None else calibration
+    size = check.positive(object_size_px, function, "object_size_px")
+    tool_offset = check.positive(tool_offset, function, "tool_offset")
+    eps = check.nonnegative(contact_distance, function, "contact_distance")
+    far = 10.0 * size  # the other object, well apart (only offsets count)
+    world = build_world(Scene({"held": [0.0, 0.0], "other": [far, 0.0]}), "held", None, cal,
+                        object_size_px=size)
+    xa, ya = np.array(cal.x_axis), np.array(cal.y_axis)
+    normal = np.cross(xa, ya)
+    rot = tool_orientation(cal)
+    tool_point = np.array([0.0, 0.0, tool_offset])
+    moving = [(np.zeros(3), world.carried_half)]
+    for _name, c, h in gripper_boxes(world.carried_half, tool_offset):
+        moving.append((rot @ (c - tool_point), np.abs(rot) @ h))  # about the held centre
+    centre = world.box("other").centre
+    others = [(b.centre - centre, b.half) for b in world.boxes if b.owner == "other"]
+    radius = 0.0
+    for cm, hm in moving:
+        for co, ho in others:
+            d = co - cm
+            if abs(d @ normal) > (hm + ho) @ np.abs(normal) + eps:
+                continue  # apart across the plane at every offset
+            a = abs(d @ xa) + (hm + ho) @ np.abs(xa) + eps
+            b = abs(d @ ya) + (hm + ho) @ np.abs(ya) + eps
+            radius = max(radius, math.hypot(a, b))
+    return radius / cal.scale
 
 
 # ----------------------------------------------------------------------------- distances
