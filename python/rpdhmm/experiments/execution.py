@@ -10,6 +10,13 @@ against the verb's goal, :data:`VERB_GOALS`: where the demonstrator puts the
 verb's invariant, in the verb's own frame (SPEC §7), with one tolerance,
 :data:`END_TOLERANCE_PX`, for every verb and scene.
 
+A request whose execution touched another object (neither the trajector nor
+the landmark, nor their supports) is generated again with clearance
+(:func:`execute_constrained`): every object other than the trajector and the
+landmark kept :func:`rpdhmm.robot.world.clearance_radius` away, the distance
+beyond which the world's contact check finds no contact with it, and executed
+the same way; the other requests keep their run.
+
 :func:`success_table` is the table per verb of the demo report;
 :func:`render_executions` (with the ``[sim]`` extra, MuJoCo) draws a keyframe
 strip per verb and a video.
@@ -26,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import fail
 from ..model import Model
 from .demonstrator import (
     CLOSER_DISTANCE,
@@ -44,12 +52,15 @@ __all__ = [
     "INSTALL_SIM",
     "MOVE_AWAY_RANGE",
     "VERB_GOALS",
+    "Constrained",
     "Execution",
+    "execute_constrained",
     "execute_request",
     "render_executions",
     "run_section",
     "sim_available",
     "success_table",
+    "touched_objects",
 ]
 
 #: How to get the simulated part of the demo.
@@ -139,25 +150,33 @@ class Execution:
     world: Any
     check: Any
     seconds: float
+    #: the clearance it was generated with ({object id: radius [px]}), None: none
+    clearance: dict[str, float] | None = None
 
 
 def execute_request(model: Model | None, request: Any, *, robot: Any = None,
-                    calibration: Any = None, points: Any = None) -> Execution:
+                    calibration: Any = None, points: Any = None,
+                    clearance: Mapping[str, float] | None = None) -> Execution:
     """Generate ``request`` with ``model`` (or take ``points``, e.g. the
     demonstrated trajectory), plan it on the PA-10 with the gripper, build
-    its world and measure it against :data:`VERB_GOALS`."""
+    its world and measure it against :data:`VERB_GOALS`. ``clearance``
+    ({object id: radius [px]}) is passed to :meth:`rpdhmm.Model.generate`."""
     from .. import robot as rb
     from ..robot import world as rw
 
     t0 = time.perf_counter()
     verb = request.verb
     goal = VERB_GOALS[verb]
+    if points is not None and clearance is not None:
+        fail("execute_request", "clearance", "None with 'points' (clearance is a condition "
+             "of the generation)", f"{dict(clearance)!r}")
     arm = robot if robot is not None else rb.load_robot("pa10", tool_offset=rw.GRIPPER_LENGTH)
     cal = calibration if calibration is not None else rb.default_calibration()
     landmark = request.reference if request.reference in request.scene.objects else None
     if points is None:
         g = model.generate(request.scene, verb, request.trajector,
-                           request_reference(model, verb, request.reference))
+                           request_reference(model, verb, request.reference),
+                           clearance=dict(clearance) if clearance is not None else None)
         points = np.array(g.trajectory)
     points = np.asarray(points, dtype=float)
     traj = rb.plan_trajectory(arm, points, cal, orientation=rw.tool_orientation(cal))
@@ -168,32 +187,169 @@ def execute_request(model: Model | None, request: Any, *, robot: Any = None,
                            starts_resting=goal.starts_resting, end_support_at=end_support)
     chk = rw.check_execution(arm, traj, world, goal, request.scene)
     return Execution(request.id or verb, verb, request.trajector, landmark, request.scene,
-                     points, traj, world, chk, time.perf_counter() - t0)
+                     points, traj, world, chk, time.perf_counter() - t0,
+                     dict(clearance) if clearance is not None else None)
+
+
+def touched_objects(execution: Execution) -> list[str]:
+    """The scene objects other than the trajector and the landmark that
+    ``execution`` touched (an object's cube or its support), in the order of
+    the first contact."""
+    out: list[str] = []
+    for name, _ in sorted(execution.check.contacts.items(), key=lambda kv: kv[1][0]):
+        b = execution.world.box(name)
+        if (b.kind in ("object", "support") and b.owner not in (execution.trajector,
+                                                                 execution.landmark)
+                and b.owner not in out):
+            out.append(b.owner)
+    return out
+
+
+@dataclass
+class Constrained:
+    """A request generated again with clearance (:func:`execute_constrained`).
+
+    ``touched``: the other objects the unconstrained execution touched;
+    ``radius`` [px] the clearance each kept object gets; ``clearance`` the
+    objects kept clear ({id: radius}); ``left_out`` the other objects not
+    kept clear because the fixed start (frames 0 and 1) lies within the
+    radius of them ({id: distance [px]}); ``target_within`` the kept objects
+    whose radius holds the verb's target ({id: distance [px]}: a path kept
+    clear ends on the ball's edge there, off the target); ``execution`` the
+    constrained run, or None with ``why_not`` saying why it could not be
+    generated.
+    """
+
+    touched: tuple[str, ...]
+    radius: float
+    clearance: dict[str, float]
+    left_out: dict[str, float]
+    target_within: dict[str, float]
+    execution: Execution | None
+    why_not: str | None = None
+
+
+#: Frames of a generated path fixed at the start (``pin="exact"``): the
+#: trajector's position and one learned step on (docs/constraints.md).
+_FIXED_START_FRAMES = 2
+
+
+def execute_constrained(model: Model, request: Any, free: Execution, *,
+                        radius: float | None = None, robot: Any = None,
+                        calibration: Any = None) -> Constrained | None:
+    """``request`` generated again with clearance when its unconstrained
+    execution ``free`` touched another object (:func:`touched_objects`;
+    None when it did not), executed the same way (:func:`execute_request`).
+
+    Every other object (not the trajector, not the landmark) is kept
+    ``radius`` px away, by default :func:`rpdhmm.robot.world.clearance_radius`
+    of the calibration: beyond it no contact with that object is possible
+    at the generated positions. An object whose radius holds the fixed
+    start (the first two frames) cannot be kept clear by any path from
+    there: it is left out (``left_out``), and when it is one the
+    unconstrained run touched, no constrained path is generated
+    (``why_not``); so too when the generator finds no path clear of them.
+    """
+    from .. import robot as rb
+    from ..robot import world as rw
+
+    touched = touched_objects(free)
+    if not touched:
+        return None
+    cal = calibration if calibration is not None else rb.default_calibration()
+    r = rw.clearance_radius(cal) if radius is None else float(radius)
+    if not (math.isfinite(r) and r > 0):
+        fail("execute_constrained", "radius", "a finite radius > 0 [px]", repr(radius))
+    ref = request_reference(model, request.verb, request.reference)
+    start = np.asarray(free.points[:_FIXED_START_FRAMES], dtype=float)
+    keep: dict[str, float] = {}
+    left_out: dict[str, float] = {}
+    for k, x in request.scene.objects.items():
+        if k in (request.trajector, free.landmark, ref):
+            continue
+        d = float(np.linalg.norm(start - np.asarray(x, dtype=float), axis=1).min())
+        if d < r:
+            left_out[k] = d
+        else:
+            keep[k] = r
+    target = rw.goal_target(VERB_GOALS[request.verb], request.scene, request.trajector,
+                            free.landmark)
+    near_target = {k: d for k in keep
+                   if (d := float(np.linalg.norm(target - np.asarray(request.scene.objects[k],
+                                                                      dtype=float)))) < r}
+    blocked = [k for k in touched if k in left_out]
+    if blocked:
+        why = "; ".join(f"the start lies {left_out[k]:.1f} px from {k}, within the "
+                        f"{r:.1f} px radius" for k in blocked)
+        return Constrained(tuple(touched), r, keep, left_out, near_target, None, why)
+    try:
+        e = execute_request(model, request, robot=robot, calibration=cal, clearance=keep)
+    except ValueError as err:  # the generator finds no path clear of them
+        return Constrained(tuple(touched), r, keep, left_out, near_target, None, str(err))
+    return Constrained(tuple(touched), r, keep, left_out, near_target, e)
+
+
+def _measures(e: Execution) -> dict[str, Any]:
+    """The JSON-ready measures of one execution."""
+    c = e.check
+    return {
+        "success": bool(c.success), "end_error_px": c.end_error,
+        "end_error_mm": 1e3 * c.end_error_m, "in_goal": bool(c.in_goal),
+        "contacts": {k: {"waypoint": t, "part": p} for k, (t, p) in c.contacts.items()},
+        "min_clearance_mm": _mm(c.min_clearance),
+        "clearance_mm": {k: _mm(v) for k, v in c.clearance.items()},
+        "within_position_limits": bool(c.within_position_limits),
+        "within_velocity_limits": bool(c.within_velocity_limits),
+        "peak_velocity_ratio": c.peak_velocity_ratio,
+        "ik_converged": int(e.traj.converged.sum()), "waypoints": len(e.traj.status),
+        "reasons": list(c.reasons),
+    }
+
+
+def _constrained_row(c: Constrained) -> dict[str, Any]:
+    row: dict[str, Any] = {
+        "touched": list(c.touched), "radius_px": c.radius,
+        "kept_clear": sorted(c.clearance),
+        "left_out_px": dict(sorted(c.left_out.items())),
+        "target_within_px": dict(sorted(c.target_within.items())),
+        "ran": c.execution is not None, "why_not": c.why_not,
+    }
+    if c.execution is None:
+        row.update(success=False, reasons=[f"no path with clearance: {c.why_not}"])
+    else:
+        row.update(_measures(c.execution))
+    return row
 
 
 def success_table(model: Model, exp: Experiment,
-                  executions: Sequence[Execution] | None = None) -> dict[str, Any]:
+                  executions: Sequence[Execution] | None = None,
+                  constrained: Mapping[str, Constrained | None] | None = None
+                  ) -> dict[str, Any]:
     """Every RA-5 request executed and measured: JSON-ready per request and
     per verb (``by_verb``: successes, mean and worst end error, the smallest
-    clearance, the failures and why)."""
+    clearance, the failures and why).
+
+    ``constrained`` (request id -> :func:`execute_constrained`'s result):
+    each request that has one carries ``"constrained"`` (what was kept
+    clear and the constrained run's measures, or why there is none);
+    ``success_with_clearance`` is the constrained run's success there and
+    the unconstrained one's elsewhere, counted per verb and in all as
+    ``constrained_succeeded`` (with ``constrained_needed``, the requests that
+    touched another object, ``constrained_runs``, the constrained paths
+    executed, and ``constrained_failures``)."""
     runs = list(executions) if executions is not None else [
         execute_request(model, req) for req in exp.requests]
+    extra = dict(constrained) if constrained is not None else {}
     per_request = []
     for e in runs:
-        c = e.check
-        per_request.append({
-            "id": e.id, "verb": e.verb, "trajector": e.trajector, "landmark": e.landmark,
-            "success": bool(c.success), "end_error_px": c.end_error,
-            "end_error_mm": 1e3 * c.end_error_m, "in_goal": bool(c.in_goal),
-            "contacts": {k: {"waypoint": t, "part": p} for k, (t, p) in c.contacts.items()},
-            "min_clearance_mm": _mm(c.min_clearance),
-            "clearance_mm": {k: _mm(v) for k, v in c.clearance.items()},
-            "within_position_limits": bool(c.within_position_limits),
-            "within_velocity_limits": bool(c.within_velocity_limits),
-            "peak_velocity_ratio": c.peak_velocity_ratio,
-            "ik_converged": int(e.traj.converged.sum()), "waypoints": len(e.traj.status),
-            "reasons": list(c.reasons),
-        })
+        row = {"id": e.id, "verb": e.verb, "trajector": e.trajector, "landmark": e.landmark,
+               **_measures(e)}
+        if constrained is not None:
+            c = extra.get(e.id)
+            row["constrained"] = None if c is None else _constrained_row(c)
+            row["success_with_clearance"] = (row["success"] if c is None
+                                             else row["constrained"]["success"])
+        per_request.append(row)
     by_verb = {}
     for v in VERBS:
         rows = [r for r in per_request if r["verb"] == v]
@@ -209,8 +365,25 @@ def success_table(model: Model, exp: Experiment,
             "min_clearance_mm": float(min(clear)) if clear else None,
             "failures": {r["id"]: r["reasons"] for r in rows if not r["success"]},
         }
-    return {"tolerance_px": END_TOLERANCE_PX, "requests": per_request, "by_verb": by_verb,
-            "succeeded": sum(r["success"] for r in per_request), "total": len(per_request)}
+        if constrained is not None:
+            by_verb[v].update(_with_clearance(rows))
+    out = {"tolerance_px": END_TOLERANCE_PX, "requests": per_request, "by_verb": by_verb,
+           "succeeded": sum(r["success"] for r in per_request), "total": len(per_request)}
+    if constrained is not None:
+        out.update(_with_clearance(per_request))
+    return out
+
+
+def _with_clearance(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """The counts of the runs with clearance where needed over ``rows``."""
+    cons = [r for r in rows if r["constrained"] is not None]
+    return {
+        "constrained_succeeded": sum(r["success_with_clearance"] for r in rows),
+        "constrained_needed": len(cons),
+        "constrained_runs": sum(r["constrained"]["ran"] for r in cons),
+        "constrained_failures": {r["id"]: r["constrained"]["reasons"] for r in cons
+                                 if not r["constrained"]["success"]},
+    }
 
 
 def _mm(v: float) -> float | None:
@@ -228,17 +401,23 @@ def sim_available() -> tuple[bool, str]:
 
 def render_executions(executions: Sequence[Execution], out_dir: Path, *,
                       per_verb: Mapping[str, Execution] | None = None,
+                      constrained: Mapping[str, Execution] | None = None,
                       video: str | None = "robot_sim.mp4") -> dict[str, Any]:
     """Keyframe strips (one PNG per verb, of ``per_verb`` or the first
     execution of each verb) and a video of them all, rendered offscreen with
-    MuJoCo (:mod:`rpdhmm.robot.sim`). Returns the file names and the
+    MuJoCo (:mod:`rpdhmm.robot.sim`). ``constrained`` (verb -> the same
+    request generated with clearance, :func:`execute_constrained`) adds a
+    second strip for those verbs, ``robot_strip_<verb>_clearance.png``, and
+    the video shows that run instead. Returns the file names and the
     rendering's timings."""
     from ..robot import sim
 
     chosen = dict(per_verb) if per_verb is not None else {}
     for e in executions:
         chosen.setdefault(e.verb, e)
+    cons = dict(constrained) if constrained is not None else {}
     strips: dict[str, str] = {}
+    strips_clearance: dict[str, str] = {}
     t0 = time.perf_counter()
     frames = 0
     clips = []
@@ -246,16 +425,24 @@ def render_executions(executions: Sequence[Execution], out_dir: Path, *,
         e = chosen.get(v)
         if e is None:
             continue
+        title = f"{v}: {e.trajector}" + (f" relative to {e.landmark}" if e.landmark else "")
+        stem = f"robot_strip_{v.replace('-', '_')}"
         s = sim.SimWorld(e.world, tool_offset=_tool_offset())
-        name = f"robot_strip_{v.replace('-', '_')}.png"
-        frames += sim.keyframe_strip(s, e.traj, out_dir / name,
-                                     title=f"{v}: {e.trajector}"
-                                     + (f" relative to {e.landmark}" if e.landmark else ""))
-        strips[v] = name
-        clips.append((s, e.traj, f"{v}"))
+        frames += sim.keyframe_strip(s, e.traj, out_dir / f"{stem}.png",
+                                     title=title + (", without clearance" if v in cons else ""))
+        strips[v] = f"{stem}.png"
+        c = cons.get(v)
+        if c is not None:
+            s.close()
+            s = sim.SimWorld(c.world, tool_offset=_tool_offset())
+            frames += sim.keyframe_strip(s, c.traj, out_dir / f"{stem}_clearance.png",
+                                         title=f"{title}, with clearance {_radius_text(c)}")
+            strips_clearance[v] = f"{stem}_clearance.png"
+        clips.append((s, e.traj if c is None else c.traj,
+                      f"{v}" if c is None else f"{v} (with clearance)"))
     strip_seconds = time.perf_counter() - t0
-    out: dict[str, Any] = {"strips": strips, "strip_frames": frames,
-                           "strip_seconds": strip_seconds}
+    out: dict[str, Any] = {"strips": strips, "strips_clearance": strips_clearance,
+                           "strip_frames": frames, "strip_seconds": strip_seconds}
     if video:
         t1 = time.perf_counter()
         path, n = sim.write_video(clips, out_dir / video)
@@ -267,18 +454,36 @@ def render_executions(executions: Sequence[Execution], out_dir: Path, *,
     return out
 
 
+def _radius_text(e: Execution) -> str:
+    """``"40.9 px from obj1, obj3"``: the clearance ``e`` was generated with."""
+    radii = e.clearance or {}
+    r = sorted(set(radii.values()))
+    return (" / ".join(f"{x:.1f}" for x in r) + " px from " + ", ".join(sorted(radii))
+            if radii else "none")
+
+
 def _tool_offset() -> float:
     from ..robot.world import GRIPPER_LENGTH
 
     return GRIPPER_LENGTH
 
 
+def _scale() -> float:
+    """Metres per pixel of the default calibration."""
+    from ..robot import default_calibration
+
+    return float(default_calibration().scale)
+
+
 def run_section(model: Model, exp: Experiment, out_dir: str | Path, *,
                 render: bool = True) -> tuple[dict[str, Any], dict[str, Any]]:
     """The demo report's simulated part: every RA-5 request generated,
-    executed and measured (:func:`success_table`), the demonstrated
-    trajectories measured the same way (what the scenes' layouts allow), and
-    with ``render`` the keyframe strips and the video.
+    executed and measured (:func:`success_table`), those that touched another
+    object generated again with clearance and executed the same way
+    (:func:`execute_constrained`), the demonstrated trajectories measured the
+    same way (what the scenes' layouts allow), and with ``render`` the
+    keyframe strips (a second one where the first request of a verb was run
+    with clearance) and the video.
 
     Returns ``(results, timings)``: the JSON-ready numbers (the same for
     the same seed) and the seconds spent (per executed verb, frames per
@@ -294,18 +499,34 @@ def run_section(model: Model, exp: Experiment, out_dir: str | Path, *,
     t_exec = time.perf_counter() - t0
     shown = [execute_request(None, r, points=d.trajectory)
              for d, r in zip(exp.test, exp.requests)]
-    table = success_table(model, exp, runs)
+    t1 = time.perf_counter()
+    constrained = {e.id: execute_constrained(model, r, e) for e, r in zip(runs, exp.requests)}
+    t_cons = time.perf_counter() - t1
+    table = success_table(model, exp, runs, constrained)
     demonstrated = success_table(model, exp, shown)
     for v, row in table["by_verb"].items():
         d = demonstrated["by_verb"][v]
         row["demonstrated_succeeded"] = d["succeeded"]
         row["demonstrated_failures"] = d["failures"]
+    from ..robot.world import clearance_radius
+
+    radius = clearance_radius()
     results: dict[str, Any] = {"available": True, **table,
-                               "demonstrated_succeeded": demonstrated["succeeded"]}
-    timings: dict[str, Any] = {"seconds_per_executed_verb": t_exec / max(len(runs), 1)}
+                               "demonstrated_succeeded": demonstrated["succeeded"],
+                               "clearance_radius_px": radius,
+                               "clearance_radius_mm": 1e3 * radius * _scale()}
+    n_cons = sum(c is not None and c.execution is not None for c in constrained.values())
+    timings: dict[str, Any] = {"seconds_per_executed_verb": t_exec / max(len(runs), 1),
+                               "seconds_per_constrained_run": t_cons / max(n_cons, 1)}
     if render:
-        pics = render_executions(runs, out)
-        results.update(strips=pics["strips"], video=pics.get("video"))
+        first: dict[str, Execution] = {}
+        for e in runs:
+            first.setdefault(e.verb, e)
+        used = {v: c.execution for v, e in first.items()
+                if (c := constrained.get(e.id)) is not None and c.execution is not None}
+        pics = render_executions(runs, out, per_verb=first, constrained=used)
+        results.update(strips=pics["strips"], strips_clearance=pics["strips_clearance"],
+                       video=pics.get("video"))
         n = pics["strip_frames"] + pics.get("video_frames", 0)
         secs = pics["strip_seconds"] + pics.get("video_seconds", 0.0)
         timings.update(frames_rendered=n, render_seconds=secs,
