@@ -569,6 +569,13 @@ def _print_simulation(sim: dict) -> None:
         per = ", ".join(f"{v} {r['succeeded']}/{r['total']}" for v, r in sim["by_verb"].items())
         print(f"  simulated world: {sim['succeeded']}/{sim['total']} RA-5 executions succeed "
               f"({per}); demonstrated {sim['demonstrated_succeeded']}/{sim['total']}")
+        if "constrained_succeeded" in sim:
+            per = ", ".join(f"{v} {r['constrained_succeeded']}/{r['total']}"
+                            for v, r in sim["by_verb"].items())
+            print(f"  with clearance {sim['clearance_radius_px']:.1f} px where a path touched "
+                  f"another object ({sim['constrained_needed']} did, "
+                  f"{sim['constrained_runs']} re-run): "
+                  f"{sim['constrained_succeeded']}/{sim['total']} ({per})")
     elif sim.get("install"):
         print(f"  simulated world: not run ({sim.get('reason')}); {sim['install']} adds it")
 

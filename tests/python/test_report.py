@@ -264,11 +264,49 @@ def test_demo_figures_are_pngs_with_content(demo_dir):
         else:  # the [sim] extra: a keyframe strip per verb, and the video
             expected |= {f"robot_strip_{v.replace('-', '_')}.png" for v in VERBS}
             assert (demo_dir / "robot_sim.mp4").exists() or (demo_dir / "robot_sim.gif").exists()
+            # and a second strip where a verb's first request was run with clearance
+            sim = json.loads((demo_dir / "results.json").read_text())["simulation"]
+            expected |= {f"robot_strip_{v.replace('-', '_')}_clearance.png"
+                         for v in sim["strips_clearance"]}
     assert expected == set(names)
     for name in names:
         non_white, colours = _png_content(demo_dir / name)
         assert non_white > 0.04, (name, non_white)
         assert colours > 100, (name, colours)
+
+
+def test_demo_simulation_has_the_runs_with_and_without_clearance(demo_dir):
+    """Where a generated path touched another object the results carry the
+    run with clearance beside it; elsewhere the run is the same, and the
+    report's table has both columns."""
+    pytest.importorskip("rpdhmm.robot.sim", exc_type=ImportError)
+    sim = json.loads((demo_dir / "results.json").read_text())["simulation"]
+    assert sim["available"] and sim["clearance_radius_px"] > 2 * 12.0
+    first = {}
+    for r in sim["requests"]:
+        first.setdefault(r["verb"], r)
+        c = r["constrained"]
+        if c is None:  # no contact with another object: its own run
+            assert r["success_with_clearance"] == r["success"]
+            assert r["success"] or {k.split("/")[0] for k in r["contacts"]} <= {
+                r["trajector"], r["landmark"], "board", "table"}
+            continue
+        assert not r["success"] and set(c["touched"]) <= {k.split("/")[0] for k in r["contacts"]}
+        assert r["success_with_clearance"] == c["success"]
+        assert c["ran"] == (c["why_not"] is None)
+        if c["ran"]:  # the kept objects are not touched
+            assert not {k.split("/")[0] for k in c["contacts"]} & set(c["kept_clear"])
+    assert sim["constrained_succeeded"] == sum(r["success_with_clearance"]
+                                               for r in sim["requests"])
+    assert sim["constrained_succeeded"] >= sim["succeeded"]
+    for row in sim["by_verb"].values():
+        assert row["constrained_succeeded"] >= row["succeeded"]
+    assert set(sim["strips_clearance"]) == {
+        v for v, r in first.items() if r["constrained"] is not None and r["constrained"]["ran"]}
+    md = (demo_dir / "report.md").read_text()
+    assert "| succeeded | with clearance | re-run of touching | demonstrated |" in md
+    assert (f"{sim['succeeded']}/{sim['total']} generated, {sim['constrained_succeeded']}/"
+            f"{sim['total']} with clearance") in md
 
 
 def _check_axes(fig, image_plane: bool = False) -> None:

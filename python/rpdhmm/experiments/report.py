@@ -573,6 +573,8 @@ def _paper_figures(out: Path, res: ExperimentResults, exp: Experiment, ex: Any,
         {"available": False, "reason": "skipped (robot=False)"}, {})
     for verb, name in (sim.get("strips") or {}).items():
         figs[f"robot_strip_{verb}"] = out / name
+    for verb, name in (sim.get("strips_clearance") or {}).items():
+        figs[f"robot_strip_{verb}_clearance"] = out / name
     summary = results_dict(res, fig7=fig7, robot=rob,
                            reference_by_verb=_reference_table(res, exp), simulation=sim)
     return (summary, _document(res, exp, summary, figs, out), figs,
@@ -912,9 +914,10 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
 
 
 def _simulation_blocks(sim: Mapping[str, Any], rel: Mapping[str, str]) -> list[Block]:
-    """The simulated part: the success table per verb over RA-5, the failures
-    and why, a keyframe strip per verb and the video (or one line saying
-    how to get them)."""
+    """The simulated part: the success table per verb over RA-5 (without and
+    with clearance where a path touched another object), the failures and
+    why, a keyframe strip per verb and the video (or one line saying how to
+    get them)."""
     b: list[Block] = [Heading("Robot: every RA-5 request executed in a simulated world")]
     if not sim.get("available"):
         install = sim.get("install")
@@ -936,34 +939,108 @@ def _simulation_blocks(sim: Mapping[str, Any], rel: Mapping[str, str]) -> list[B
         "their position and velocity limits. \"demonstrated\": the demonstrator's own "
         "trajectory measured the same way, which tells a scene laid out tighter than the "
         "objects' size from a generated path that strays."))
+    radius = sim.get("clearance_radius_px")
+    with_clearance = radius is not None
+    if with_clearance:
+        b.append(Paragraph(
+            "\"with clearance\": a request whose path touched another object (not the "
+            "trajector, not the landmark, nor their shelves) is generated again keeping every "
+            f"object other than those two {radius:.1f} px ({sim['clearance_radius_mm']:.1f} mm) "
+            "away (`clearance=` of `Model.generate`, docs/constraints.md) and executed the same "
+            "way; the other requests keep their run. The radius is "
+            "`rpdhmm.robot.world.clearance_radius()`: the farthest centre-to-centre offset at "
+            "which the carried cube or a finger comes within the contact distance of the "
+            "other object's cube or shelf, so a path outside it touches no other object at "
+            "its positions. An object whose radius holds the fixed start (the first two "
+            "frames) cannot be kept clear and is left out."))
     rows = []
     for v, r in sim["by_verb"].items():
         clear = r["min_clearance_mm"]
-        rows.append([v, r["frame"], r["goal"], f"{r['succeeded']}/{r['total']}",
-                     f"{r['demonstrated_succeeded']}/{r['total']}",
-                     fmt(r["mean_end_error_px"], 1), fmt(r["worst_end_error_px"], 1),
-                     "-" if clear is None else fmt(clear, 1)])
-    b.append(Table(["verb", "frame", "target", "succeeded", "demonstrated", "mean end error "
-                    "[px]", "worst [px]", "min clearance [mm]"], rows,
-                   caption=f"Success over RA-5: {sim['succeeded']}/{sim['total']} generated, "
-                           f"{sim['demonstrated_succeeded']}/{sim['total']} demonstrated."))
+        row = [v, r["frame"], r["goal"], f"{r['succeeded']}/{r['total']}"]
+        if with_clearance:
+            row += [f"{r['constrained_succeeded']}/{r['total']}",
+                    f"{r['constrained_runs']} of {r['constrained_needed']}"]
+        rows.append(row + [f"{r['demonstrated_succeeded']}/{r['total']}",
+                           fmt(r["mean_end_error_px"], 1), fmt(r["worst_end_error_px"], 1),
+                           "-" if clear is None else fmt(clear, 1)])
+    caption = f"Success over RA-5: {sim['succeeded']}/{sim['total']} generated"
+    if with_clearance:
+        caption += (f", {sim['constrained_succeeded']}/{sim['total']} with clearance where a "
+                    f"path touched another object ({sim['constrained_needed']} did, "
+                    f"{sim['constrained_runs']} could be re-run)")
+    caption += f", {sim['demonstrated_succeeded']}/{sim['total']} demonstrated. End errors " \
+        "and clearance of the paths without clearance."
+    b.append(Table(["verb", "frame", "target", "succeeded"]
+                   + (["with clearance", "re-run of touching"] if with_clearance else [])
+                   + ["demonstrated", "mean end error [px]", "worst [px]",
+                      "min clearance [mm]"], rows, caption=caption))
     fails = [f"{k}: {'; '.join(why)}" for r in sim["by_verb"].values()
              for k, why in r["failures"].items()]
     if fails:
-        b += [Paragraph("What failed and why (waypoints at 30 frame/s from the start):"),
-              Bullets(fails)]
+        b += [Paragraph("What failed without clearance and why (waypoints at 30 frame/s "
+                        "from the start):"), Bullets(fails)]
     else:
         b.append(Paragraph("Every verb succeeded on every RA-5 placement."))
+    if with_clearance:
+        b += _still_failing(sim)
+    first: dict[str, Mapping[str, Any]] = {}
+    for r in sim.get("requests", []):
+        first.setdefault(r["verb"], r)
     for v in sim.get("strips") or {}:
         key = f"robot_strip_{v}"
         if key in rel:
+            used = v in (sim.get("strips_clearance") or {})
+            c = first.get(v, {}).get("constrained")
+            note = (", without clearance" if used else
+                    ", without clearance: no path with clearance from its start"
+                    if c is not None and not c["ran"] else "")
             b.append(Image(rel[key], f"{v} on the PA-10",
-                           f"'{v}' (the first RA-5 request): six keyframes evenly spaced in "
-                           "time, rendered offscreen (like the paper's Fig. 10)."))
+                           f"'{v}' (the first RA-5 request{note}): six keyframes evenly "
+                           "spaced in time, rendered offscreen (like the paper's Fig. 10)."))
+            if used and f"{key}_clearance" in rel:
+                b.append(Image(rel[f"{key}_clearance"], f"{v} on the PA-10 with clearance",
+                               f"'{v}', the same request generated with clearance "
+                               f"{radius:.1f} px from the other objects (it touched one "
+                               "without)."))
     if sim.get("video"):
         caption = ("The first RA-5 request of every verb, one after the other, at its "
-                   "executed timing.")
+                   "executed timing"
+                   + (" (with clearance where it touched another object without)."
+                      if sim.get("strips_clearance") else "."))
         b.append(Video(sim["video"], "the PA-10 executing every verb", caption)
                  if sim["video"].endswith(".mp4") else
                  Image(sim["video"], "the PA-10 executing every verb", caption))
     return b
+
+
+def _still_failing(sim: Mapping[str, Any]) -> list[Block]:
+    """What still fails with clearance, and why: the constrained runs that
+    failed (their reasons, and a target within the radius of a kept object),
+    the requests that could not be re-run, and the failures that touched no
+    other object (not re-run)."""
+    items = []
+    for r in sim["requests"]:
+        c = r.get("constrained")
+        if c is None:
+            if not r["success"]:
+                own = f"touches {r['trajector']}/support"
+                why = "; ".join(x.replace(own, f"{own} (its own shelf)") for x in r["reasons"])
+                items.append(f"{r['id']}: not re-run, it touched no other object ({why})")
+            continue
+        if c["success"]:
+            continue
+        if not c["ran"]:
+            items.append(f"{r['id']}: no path with clearance, {c['why_not']}")
+            continue
+        own = f"touches {r['trajector']}/support"
+        why = "; ".join(x.replace(own, f"{own} (its own shelf)") for x in c["reasons"])
+        near = [f"{k} ({d:.1f} px)" for k, d in c["target_within_px"].items()]
+        if near and not c["in_goal"]:
+            why += (f" (the target lies within the radius of {', '.join(near)}: the path ends "
+                    "on its edge)")
+        items.append(f"{r['id']}: with clearance from {', '.join(c['kept_clear'])}, {why}")
+    if not items:
+        return [Paragraph("With clearance every RA-5 request succeeds.")]
+    return [Paragraph("What still fails with clearance where needed, and why (a shelf of "
+                      "the trajector's own is not another object: clearance from the others "
+                      "does not keep the fingers off it):"), Bullets(items)]
