@@ -739,7 +739,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
         extra = {}
         via, clearance = _via_points(args), getattr(args, "clearance", None)
-        if (via or clearance) and x.shape[1] == 2:
+        if via or clearance:
             from .model import _obstacles
 
             free = _generate(args, model, scene, conditions=False)

@@ -390,15 +390,18 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
                          via: Sequence[Any] = ()):
     """One generated trajectory in its scene, with samples and its 1-σ band.
 
-    Under conditions (docs/constraints.md), m = 2: ``free`` the trajectory
-    without them (dashed), ``obstacles`` (:class:`rpdhmm.Obstacle`, drawn at
-    their radius) and ``via`` (:class:`rpdhmm.ViaPoint` in the world, their
+    Under conditions (docs/constraints.md): ``free`` the trajectory without
+    them (dashed), ``obstacles`` (:class:`rpdhmm.Obstacle`, drawn at their
+    radius) and ``via`` (:class:`rpdhmm.ViaPoint` in the world, their
     positions marked).
 
     m = 2: the view is the 320 x 240 image plane, widened when the trajectory
     or the objects leave it. m = 3: three orthographic views of the world
     (top x-y, front x-z and side y-z, z up), each with the objects, the
-    samples and the band of the position covariance projected on its plane.
+    samples and the band of the position covariance projected on its plane;
+    an obstacle's ball is its circle of the same radius in every view, a
+    via-point its projected position (an obstacle or via-point with fewer
+    coordinates only in the views of the axes it has).
     """
     m = g.trajectory.shape[1]
     if m not in (2, 3):
@@ -414,7 +417,8 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
     heading = (f"{label}: trajector {trajector}" + (f", reference {reference}" if reference else "")
                + f" ({len(g.trajectory)} frames)")
     if m == 3:
-        return _generated_views(scene, g, roles, label, samples_label, title or heading)
+        return _generated_views(scene, g, roles, label, samples_label, title or heading,
+                                free=free, obstacles=obstacles, via=via)
     fig = _figure(figsize=(7.2, 5.8), layout="constrained")
     ax = fig.subplots()
     draw_scene(ax, scene, roles)
@@ -481,19 +485,65 @@ def _plane_axes(ax, axes: tuple[int, int], title: str, points: Sequence[np.ndarr
 
 
 def _generated_views(scene: Scene, g: Generated, roles: Mapping[str, str], label: str,
-                     samples_label: str | None, title: str):
+                     samples_label: str | None, title: str, *, free: Generated | None = None,
+                     obstacles: Sequence[Any] = (), via: Sequence[Any] = ()):
+    from matplotlib.patches import Circle
+
     fig = _figure(figsize=(14.0, 5.0), layout="constrained")
     panels = fig.subplots(1, 3)
+    n = len(g.trajectory)
+    marks = [v for v in via if getattr(v, "position", None) is not None]
+    labelled: set[str] = set()
+
+    def once(text: str) -> str | None:  # a legend entry the first time it is drawn
+        if text in labelled:
+            return None
+        labelled.add(text)
+        return text
+
     for ax, (name, axes) in zip(panels, VIEWS_3D):
         ix = list(axes)
         flat = Scene({k: np.asarray(v)[ix] for k, v in scene.objects.items()},
                      np.asarray(scene.center)[ix])
         view = _projected(g, axes)
         draw_scene(ax, flat, roles)
+        extra = []
+        for ob in obstacles:  # a ball's outline in an orthographic view: its great circle
+            c = np.asarray(ob.center, dtype=float)
+            if max(axes) >= len(c):
+                continue
+            ax.add_patch(Circle(c[ix], ob.radius, fill=False, ls="--", lw=1.0, ec="#d62728",
+                                label=once("clearance")))
+            extra += [c[ix] - ob.radius, c[ix] + ob.radius]
+        if free is not None:
+            ax.plot(free.trajectory[:, axes[0]], free.trajectory[:, axes[1]], ls="--", lw=1.0,
+                    color="0.45", label=once("without conditions"))
+            extra += list(free.trajectory[:, ix])
+        for v in marks:
+            pos = np.asarray(v.position, dtype=float)
+            if max(axes) >= len(pos):
+                continue
+            ax.plot(*pos[ix], marker="x", ms=8, mew=2, color="#9467bd", ls="none",
+                    label=once("via-points"))
+            ax.annotate(f"t={v.time % n}", pos[ix], fontsize=7, xytext=(4, 4),
+                        textcoords="offset points", color="#9467bd")
+            extra.append(pos[ix])
         draw_generated(ax, view, "#2ca02c", f"{label} (mean)", band=True, lw=1.2,
                        samples_label=samples_label, unit="")
-        _plane_axes(ax, axes, name, [view.trajectory, *view.samples, *flat.objects.values()])
-    _mean_first_legend(panels[0], loc="best")
+        _plane_axes(ax, axes, name,
+                    [view.trajectory, *view.samples, *flat.objects.values(), *extra])
+    # one legend, in the first view: its entries and the conditions' (drawn
+    # in a later view when the first has none of them)
+    handles, names = panels[0].get_legend_handles_labels()
+    for ax in panels[1:]:
+        for h, t in zip(*ax.get_legend_handles_labels()):
+            if t in labelled and t not in names:
+                handles.append(h)
+                names.append(t)
+    order = sorted(range(len(names)), key=lambda i: (not names[i].endswith("(mean)"),
+                                                      "samples" in names[i]))
+    panels[0].legend([handles[i] for i in order], [names[i] for i in order], fontsize=8,
+                     loc="best")
     fig.suptitle(title, fontsize=11)
     return fig
 

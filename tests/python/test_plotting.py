@@ -117,3 +117,85 @@ def test_a_3d_model_generates_and_plots_from_the_command_line(tmp_path, capsys):
     # place-on ends on top of the landmark where the demonstration ended, in its plane
     assert np.linalg.norm(traj[-1] - test.trajectory[-1]) < 8.0
     assert abs(traj[-1, 1] - test.scene[landmark][1]) < 1e-6
+
+
+def test_a_3d_trajectory_with_clearance_draws_the_obstacles_and_via_points():
+    """Under conditions the three views draw what the 2-D plot draws: each
+    obstacle's ball as its circle (the projected centre, the radius), the
+    via-points at their projected positions and the path without conditions;
+    an obstacle of two coordinates only where both axes are its own."""
+    from matplotlib.patches import Circle
+
+    g, scene, _ = _straight_3d()
+    free = rpdhmm.Generated(g.trajectory + [0.0, 0.0, -0.05], g.covariance, g.samples[:0])
+    ball = rpdhmm.Obstacle([0.3, -0.15, 0.27], 0.04, name="box")
+    post = rpdhmm.Obstacle([0.45, -0.3], 0.02, name="post")  # x, y only: a vertical post
+    via = [rpdhmm.ViaPoint(10, [0.2, -0.18, 0.31]), rpdhmm.ViaPoint(-3, velocity=[0.0] * 3)]
+    fig = figure_checks.render(plotting.generated_trajectory(
+        scene, g, "cup", "box", free=free, obstacles=[ball, post], via=via))
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    for ax, (name, (i, j)) in zip(panels, plotting.VIEWS_3D):
+        circles = [p for p in ax.patches if isinstance(p, Circle)]
+        want = [(ball.center[[i, j]], ball.radius)]
+        if j < 2:
+            want.append((post.center[[i, j]], post.radius))
+        assert len(circles) == len(want), name
+        for c, (centre, r) in zip(circles, want):
+            np.testing.assert_allclose(c.center, centre, atol=1e-12)
+            assert c.radius == r and figure_checks.is_drawn(c, ax)
+        # the via-point with a position, not the one with only a velocity
+        crosses = [line for line in ax.lines if line.get_marker() == "x"]
+        assert len(crosses) == 1
+        np.testing.assert_allclose(crosses[0].get_xydata()[0], np.asarray(via[0].position)[[i, j]])
+        (dashed,) = [line for line in ax.lines if line.get_linestyle() == "--"]
+        np.testing.assert_allclose(dashed.get_xydata(), free.trajectory[:, [i, j]])
+        # the limits take the circles in
+        lo, hi = ball.center[[i, j]] - ball.radius, ball.center[[i, j]] + ball.radius
+        assert ax.get_xlim()[0] <= lo[0] and ax.get_xlim()[1] >= hi[0]
+        assert ax.get_ylim()[0] <= lo[1] and ax.get_ylim()[1] >= hi[1]
+    labels = figure_checks.legend_labels(fig)
+    for entry in ("clearance", "without conditions", "via-points"):
+        assert labels.count(entry) == 1, labels
+    assert labels[0] == "slide (mean)"
+    assert figure_checks.untrue_legend_entries(fig) == []
+
+
+def test_generate_plots_a_3d_path_with_clearance_and_via_points(tmp_path, capsys):
+    """``generate --plot`` with --clearance and --via on a 3-D model: the
+    figure is written, and the path keeps the radius from the other objects."""
+    from rpdhmm import cli
+
+    rng = np.random.default_rng(3)
+    demos = [_lift(d, float(rng.uniform(-20, 20)))
+             for d in make_experiment(0).training(4) if d.verb == "jump-over"]
+    models, reports = rpdhmm.learn(demos, executor="serial")
+    rpdhmm.Model(models).save(tmp_path / "m.json")
+    test = demos[0]
+    landmark = reports["jump-over"].references[0]
+    free = models["jump-over"].generate(test.scene, test.trajector, landmark)
+    T = len(free.trajectory)
+    objects = dict(test.scene.objects)
+    objects["blocker"] = free.trajectory[T // 2] + [3.0, 0.0, -6.0]  # in the path's plane
+    scene = rpdhmm.Scene(objects, center=test.scene.center)
+    rpdhmm.save_scene(tmp_path / "scene.json", scene)
+    via = free.trajectory[T // 5] + [0.0, 0.0, 6.0]
+    radius = 15.0
+    code = cli.main(["generate", str(tmp_path / "m.json"), "--scene", str(tmp_path / "scene.json"),
+                     "--verb", "jump-over", "--trajector", test.trajector, "--reference",
+                     landmark, "--clearance", str(radius),
+                     "--via", f"{T // 5}:" + ",".join(repr(float(v)) for v in via),
+                     "-o", str(tmp_path / "t.csv"), "--plot", str(tmp_path / "t.png")])
+    _, err = capsys.readouterr()
+    assert code == 0, err
+    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if os.environ.get("RPDHMM_KEEP_FIGURES"):
+        import shutil
+
+        shutil.copy(tmp_path / "t.png", os.environ["RPDHMM_KEEP_FIGURES"])
+    traj = rpdhmm.read_trajectory_csv(tmp_path / "t.csv")
+    np.testing.assert_allclose(traj[T // 5], via, atol=1e-6)
+    for k, x in objects.items():
+        if k not in (test.trajector, landmark):
+            assert np.linalg.norm(traj - np.asarray(x), axis=1).min() >= radius - 1e-6, k
+    # the blocker was in the way
+    assert np.linalg.norm(free.trajectory - objects["blocker"], axis=1).min() < radius
