@@ -145,6 +145,10 @@ def test_a_path_without_contact_keeps_its_run(case):
     with pytest.raises(ValueError, match=r"^rpdhmm\.execute_request: argument 'clearance': "
                        r"expected None with 'points'"):
         ex.execute_request(None, req, points=free.points, clearance={"x": 1.0})
+    for bad in (0.0, -3.0, float("nan"), "40", True):
+        with pytest.raises(ValueError, match=r"^rpdhmm\.execute_constrained: argument "
+                           r"'radius': expected None or a finite radius > 0 \[px\], got "):
+            ex.execute_constrained(model, req, free, radius=bad)
 
 
 def test_an_object_whose_radius_holds_the_start_cannot_be_kept_clear(case):

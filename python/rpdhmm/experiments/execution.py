@@ -253,13 +253,15 @@ def execute_constrained(model: Model, request: Any, free: Execution, *,
     from .. import robot as rb
     from ..robot import world as rw
 
+    if radius is not None and (isinstance(radius, (bool, np.bool_))
+                               or not isinstance(radius, (int, float, np.integer, np.floating))
+                               or not (math.isfinite(radius) and radius > 0)):
+        fail("execute_constrained", "radius", "None or a finite radius > 0 [px]", repr(radius))
     touched = touched_objects(free)
     if not touched:
         return None
     cal = calibration if calibration is not None else rb.default_calibration()
     r = rw.clearance_radius(cal) if radius is None else float(radius)
-    if not (math.isfinite(r) and r > 0):
-        fail("execute_constrained", "radius", "a finite radius > 0 [px]", repr(radius))
     ref = request_reference(model, request.verb, request.reference)
     start = np.asarray(free.points[:_FIXED_START_FRAMES], dtype=float)
     keep: dict[str, float] = {}
