@@ -476,6 +476,7 @@ def _generate(args: argparse.Namespace, model, scene, conditions: bool = True):
     return model.generate(scene, args.verb, args.trajector, reference,
                           anchoring=args.anchoring, pin=args.pin,
                           start_frame=args.start_frame == "on",
+                          timing=getattr(args, "timing", "scene"),
                           samples=getattr(args, "samples", 0), seed=getattr(args, "seed", None),
                           orientation=orientation,
                           via=_via_points(args) if conditions else None,
@@ -664,7 +665,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         truth = {}
     if args.take is not None:
         demos = take_per_verb(demos, args.take)
-    config = LearnerConfig(state_counts=tuple(args.states))
+    config = LearnerConfig(state_counts=tuple(args.states),
+                           scene_timing=args.scene_timing == "on")
     per_verb: dict[str, int] = {}
     for d in demos:
         per_verb[d.verb] = per_verb.get(d.verb, 0) + 1
@@ -1181,6 +1183,10 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pin", choices=("exact", "frame", "state"), default="exact",
                    help="start: exact (default: the first frame on the trajector, at rest), "
                         "the first feature frame pinned, or the whole first state (eq. 15)")
+    p.add_argument("--timing", choices=("scene", "average"), default="scene",
+                   help="scene (default): the state durations follow the start-to-reference "
+                        "distance where the verb learned that (train --scene-timing on); "
+                        "average: the training average")
     p.add_argument("--start-frame", choices=("on", "off"), default="on",
                    help="multiply every state by its learned position relative to the start "
                         "(default on; off: the paper's plain generation)")
@@ -1286,6 +1292,10 @@ def build_parser() -> _Parser:
                    help="use only the first L demonstrations of every verb (TA-L from TA-9; "
                         "L >= 2: one demonstration leaves nothing to cross-validate; a verb "
                         "with a single demonstration in DATASET is learned with a warning)")
+    p.add_argument("--scene-timing", choices=("on", "off"), default="off",
+                   help="on: learn how each state's duration follows the distance from the "
+                        "start to the reference (generation then follows it: generate "
+                        "--timing); off (default): the training average")
     p.add_argument("--serial", action="store_true",
                    help="run the jobs in this process (default: a process pool)")
 

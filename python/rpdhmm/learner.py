@@ -215,6 +215,13 @@ class LearnerConfig:
     description_length: bool = True
     #: Score references with the end-point model too (see :class:`_EndPoint`).
     end_point: bool = True
+    #: Learn how each state's duration follows the scene (the distance from
+    #: the trajector's start to the reference, :func:`_scene_timing`); False
+    #: (default): the training average whatever the scene, as in the paper
+    #: (eq. 9). Off by default: it lowers D on three of the four external
+    #: data sets but raises it on the demonstrator's move-closer
+    #: (``python -m rpdhmm.experiments timing``).
+    scene_timing: bool = False
     #: How much the end-point term weighs against the HMM log-likelihood:
     #: "state" (default), as much as the last state's share of the sequence
     #: does in the HMM, K T_l / N (T_l / N frames of K windows each, against
@@ -987,7 +994,70 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
     start, start_point = _start_frame(kind, prepared, refs, seqs, hmm, cfg, tangent)
     if start_point is not None:
         tangent = replace(tangent, start_point=start_point)
-    return hmm, start, tangent, _start_step(kind, prepared, refs, cfg)
+    return (hmm, start, tangent, _start_step(kind, prepared, refs, cfg),
+            _scene_timing(kind, prepared, refs, seqs, hmm, cfg))
+
+
+#: A state's duration follows the scene's distance only where its slope is
+#: significant at this level, two-sided, over all the verb's states at once
+#: (Bonferroni: each state tested at TIMING_LEVEL / N).
+TIMING_LEVEL = 0.05
+
+
+def _t_quantile(p: float, dof: int) -> float:
+    """The p-quantile (p > 0.5) of Student's t with ``dof`` degrees of freedom,
+    by the Cornish-Fisher expansion about the normal quantile: within 1 % of
+    the exact quantile from 4 degrees of freedom on at the levels the timing
+    test uses, and within 5 % (low) at 2, the fewest it gets (4
+    demonstrations)."""
+    from statistics import NormalDist
+
+    z = NormalDist().inv_cdf(p)
+    n = float(dof)
+    return (z + (z**3 + z) / (4 * n) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * n**2)
+            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * n**3)
+            + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * n**4))
+
+
+def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
+                  seqs: list[np.ndarray], hmm, cfg: LearnerConfig
+                  ) -> tuple[np.ndarray, float] | None:
+    """How each state's duration follows the distance s from the trajector's
+    start to the reference (the scene centre for C4): per state i, the least
+    squares line d_i = d̄_i + b_i (s - s̄) through the demonstrations' Viterbi
+    durations under the final HMM, kept where its t statistic (b_i over its
+    standard error, L - 2 degrees of freedom) is significant at
+    :data:`TIMING_LEVEL` over the N states (b_i = 0 elsewhere). A verb whose
+    durations do not follow the distance keeps the average timing. Returns ``(b (N,), s̄)``, or None
+    without any such state, for C3 (its frame starts at the trajector: no
+    distance), with fewer than 4 demonstrations, or with ``scene_timing``
+    off. Generation then takes ``d_i = d̄_i + b_i (s - s̄)`` for the scene's s
+    (:meth:`rpdhmm.VerbModel.generate`, ``timing="scene"``)."""
+    L = len(prepared)
+    if not cfg.scene_timing or kind == "C3" or L < 4:
+        return None
+    s = np.array([float(np.linalg.norm(p.x0 - p.positions[p.names.index(r)]))
+                  for p, r in zip(prepared, refs)])
+    n_states = int(hmm.means_.shape[0])
+    _, path = hmm.decode(np.concatenate(seqs), [len(x) for x in seqs])
+    if np.any(path < 0):
+        return None
+    bounds = np.cumsum([0] + [len(x) for x in seqs])
+    d = np.array([np.bincount(path[a:b], minlength=n_states)
+                  for a, b in zip(bounds[:-1], bounds[1:])], dtype=float)
+    sc = s - s.mean()
+    sxx = float(sc @ sc)
+    if not sxx > 1e-12 * max(1.0, float(s.mean()) ** 2):
+        return None  # every demonstration at the same distance
+    slope = sc @ (d - d.mean(axis=0)) / sxx
+    resid = d - d.mean(axis=0) - np.outer(sc, slope)
+    se = np.sqrt(np.sum(resid**2, axis=0) / (L - 2) / sxx)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(se > 0, np.abs(slope) / se, np.where(slope != 0, np.inf, 0.0))
+    slope = np.where(t > _t_quantile(1 - TIMING_LEVEL / (2 * n_states), L - 2), slope, 0.0)
+    if not np.any(slope):
+        return None
+    return slope, float(s.mean())
 
 
 def _start_step(kind: str, prepared: list[_Prepared], refs: list[str],
@@ -1511,7 +1581,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     }
     models, reports = {}, {}
     for v in by_verb:
-        hmm, start, tangent, step = collect(refit_jobs[v], v)
+        hmm, start, tangent, step, timing = collect(refit_jobs[v], v)
         refs = final_refs[v]
         reports[v] = VerbReport(
             verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
@@ -1526,7 +1596,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
             orientation_relative_to="frame" if tangent is None else tangent.relative_to,
             start_tangent_point=None if tangent is None else tangent.start_point,
             object_heading=any(_heading_args(chosen[v], p) for p in prepared[v]),
-            start_step=step,
+            start_step=step, timing=timing,
         )
     return models, reports
 

@@ -53,7 +53,7 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "rpdhmm-model"
-MODEL_VERSION = 2
+MODEL_VERSION = 3
 
 
 class ModelFormatError(ValueError):
@@ -122,6 +122,10 @@ def _obstacles(scene: Scene, trajector: str, reference: str, clearance: Any,
 #: ``pin`` of :meth:`VerbModel.generate`: "exact" (the first frame on the
 #: trajector, at rest) or one of :data:`rpdhmm.frames.START_PINS` (eq. 15).
 GENERATION_PINS: tuple[str, ...] = ("exact", *START_PINS)
+#: ``timing`` of :meth:`VerbModel.generate`: "scene" (the state durations
+#: follow the scene's start-to-reference distance as learned,
+#: :attr:`VerbModel.timing`) or "average" (the training average, eq. 9).
+GENERATION_TIMINGS: tuple[str, ...] = ("scene", "average")
 
 
 @dataclass
@@ -162,6 +166,13 @@ class VerbModel:
     #: verb's frame, (m,): the exact start's second frame (docs/constraints.md);
     #: None for models from files without it (the exact start is then at rest)
     start_step: np.ndarray | None = None
+    #: how the state durations follow the scene: ``(slopes (N,), s̄)``, the
+    #: frames each state gains per unit of the distance s from the
+    #: trajector's start to the reference (the scene centre for C4) beyond
+    #: the demonstrations' mean distance s̄ (rpdhmm.learner._scene_timing);
+    #: None: the training average in every scene (eq. 9; C3 verbs, models
+    #: from files without it)
+    timing: tuple[np.ndarray, float] | None = None
 
     @property
     def n_states(self) -> int:
@@ -181,8 +192,58 @@ class VerbModel:
 
     @property
     def durations(self) -> np.ndarray:
-        """d_i of eq. 9 (integers), the generation state sequence's durations."""
+        """d_i of eq. 9 (integers), the generation state sequence's durations
+        with the training average timing (``timing="average"``)."""
         return self.hmm.generation_durations()
+
+    def durations_in(self, scene: Scene, trajector: str, reference: str | None = None, *,
+                     timing: str = "scene") -> np.ndarray:
+        """The durations (integers) this verb generates with for ``trajector``
+        in ``scene``: with ``timing="scene"`` (the default) each state's mean
+        duration moved by :attr:`timing` for the scene's start-to-reference
+        distance (a state keeps at least one frame), else :attr:`durations`."""
+        fn = "durations_in"
+        self._check_timing(timing, fn)
+        if not isinstance(scene, Scene):
+            fail(fn, "scene", "a rpdhmm.Scene", type(scene).__name__, TypeError)
+        if trajector not in scene.objects:
+            fail(fn, "trajector", f"one of the scene's objects {list(scene.objects)}",
+                 repr(trajector))
+        x_ref, _ = self._reference_point(scene, trajector, reference, fn)
+        return self._durations_at(np.asarray(scene.objects[trajector], dtype=float), x_ref,
+                                  scene.center, timing, fn)
+
+    def num_frames_in(self, scene: Scene, trajector: str, reference: str | None = None, *,
+                      timing: str = "scene") -> int:
+        """T of a generation for ``trajector`` in ``scene`` (:meth:`durations_in`
+        plus 2L'): a :class:`rpdhmm.ViaPoint`'s ``time`` indexes these frames."""
+        d = self.durations_in(scene, trajector, reference, timing=timing)
+        return int(np.sum(d)) + 2 * as_windows(self.windows).max_half_width
+
+    @staticmethod
+    def _check_timing(timing: Any, fn: str) -> None:
+        if timing not in GENERATION_TIMINGS:
+            fail(fn, "timing", f"one of {list(GENERATION_TIMINGS)}", repr(timing))
+
+    def _durations_at(self, x_traj: np.ndarray, x_ref: Any, center: Any, timing: str,
+                      fn: str = "generate") -> np.ndarray:
+        if timing == "average" or self.timing is None:
+            return self.durations
+        point = np.asarray(center if self.type == "C4" else x_ref, dtype=float)
+        slopes, s_bar = self.timing
+        dist = float(np.linalg.norm(x_traj[:point.shape[0]] - point))
+        mean = np.asarray(self.hmm.durations_, dtype=float)
+        d = mean + slopes * (dist - s_bar)
+        # a state the average visits keeps at least one frame
+        d = np.floor(np.where(np.floor(mean + 0.5) >= 1, np.maximum(d, 1.0),
+                              np.floor(mean + 0.5)) + 0.5)
+        frames = float(np.sum(d))
+        if not frames <= limits.MAX_GENERATED_FRAMES:
+            fail(fn, "scene", f"a start {dist:.6g} from the reference that this verb's timing "
+                 f"turns into at most {limits.MAX_GENERATED_FRAMES} frames "
+                 "(rpdhmm.limits.MAX_GENERATED_FRAMES; timing='average' keeps the training "
+                 "durations)", f"{frames:.6g} frames")
+        return d.astype(np.int64)
 
     def _full_covars(self) -> np.ndarray:
         c = np.asarray(self.hmm.covars_)
@@ -248,7 +309,7 @@ class VerbModel:
                  anchoring: str = "origin", pin: str = "exact", start_frame: bool = True,
                  eps: float = 1e-4, samples: int = 0, seed: int | None = None,
                  orientation: Any = None, via: Any = None,
-                 start_velocity: Any = None, clearance: Any = None,
+                 start_velocity: Any = None, clearance: Any = None, timing: str = "scene",
                  _prefix: Any = None) -> Generated:
         """A trajectory of this verb for ``trajector`` in ``scene`` (Sec. IV).
 
@@ -287,7 +348,12 @@ class VerbModel:
         velocities at frames, hard or soft, in the world or in the verb's
         frame; docs/constraints.md); the mean, covariance and samples are
         conditioned on them. The number of frames is fixed by the durations:
-        :attr:`num_frames`.
+        :meth:`num_frames_in` for this scene.
+
+        ``timing``: "scene" (default) lets each state's duration follow the
+        scene's start-to-reference distance as the demonstrations' did
+        (:attr:`timing`, learned; a verb without it, and C3, keep the
+        average), "average" the training average whatever the scene (eq. 9).
 
         ``clearance``: keep the trajectory's positions away from the scene's
         other objects (all but the trajector and the reference): a radius for
@@ -325,14 +391,16 @@ class VerbModel:
             if start_velocity.shape != (scene.m,):
                 fail(fn, "start_velocity", f"a velocity of shape ({scene.m},)",
                      f"shape {start_velocity.shape}")
+        self._check_timing(timing, fn)
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
-        self._check_generation_size(samples, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
+        durations = self._durations_at(x_traj, x_ref, scene.center, timing, fn)
+        self._check_generation_size(samples, fn, durations)
         pose = {} if q_start is None else {
             "orientation": q_start, "tangent_point": self.tangent_point,
             "orientation_relative_to": self.orientation_relative_to}
         gi = generation_input(
-            self.hmm.means_, self._full_covars(), self.durations, self.type, x_traj,
+            self.hmm.means_, self._full_covars(), durations, self.type, x_traj,
             x_ref=x_ref, center=scene.center, anchoring=anchoring,
             pin="none" if pin == "exact" else pin, eps=eps, windows=self.windows,
             start_frame=self._start_frame_at(x_traj, x_ref, scene.center, q_start,
@@ -340,7 +408,9 @@ class VerbModel:
             if start_frame else None,
             heading=self._heading(scene, ref_name), **pose,
         )
-        conditions = self._conditions(via, pin, x_traj, start_velocity, q_start, gi, fn)
+        n_frames = int(np.sum(durations)) + 2 * as_windows(self.windows).max_half_width
+        conditions = self._conditions(via, pin, x_traj, start_velocity, q_start, gi, n_frames,
+                                      fn)
         obstacles = _obstacles(scene, trajector, ref_name, clearance, fn)
         try:
             dist = TrajectoryDistribution.from_states(gi.means, gi.precisions, gi.state_index,
@@ -389,7 +459,8 @@ class VerbModel:
         :meth:`generate`). Either ``executed`` (k, m): the positions of frames
         0 .. k-1 as executed, all fixed; or ``time``, ``position`` and
         optionally ``velocity`` (per frame): the current state at frame
-        ``time``. The trajectory returned has all :attr:`num_frames` frames:
+        ``time``. The trajectory returned has all :meth:`num_frames_in` frames
+        (for the scene as it is now):
         the executed ones as given, the rest joining them smoothly and
         following the scene as it is now. Other keyword arguments as for
         :meth:`generate` (``via`` after the executed frames, ``clearance``,
@@ -418,12 +489,13 @@ class VerbModel:
 
     @property
     def num_frames(self) -> int:
-        """T, the number of frames this verb generates (the durations' sum plus
-        2L'); a :class:`rpdhmm.ViaPoint`'s ``time`` is an index into them."""
+        """T with the training average timing (the durations' sum plus 2L');
+        in a given scene :meth:`num_frames_in`, into whose frames a
+        :class:`rpdhmm.ViaPoint`'s ``time`` indexes."""
         return int(np.sum(self.durations)) + 2 * as_windows(self.windows).max_half_width
 
     def _conditions(self, via: list, pin: str, x_traj: np.ndarray, start_velocity: Any,
-                    q_start: Any, gi: Any, fn: str) -> list:
+                    q_start: Any, gi: Any, n_frames: int, fn: str) -> list:
         """The via-points in the generated coordinates (world positions, a
         pose verb's tangent coordinates after them), with the exact start."""
         from .generator import ViaPoint
@@ -451,7 +523,7 @@ class VerbModel:
                 None if v.velocity_covariance is None else R @ v.velocity_covariance @ R.T))
         if pin == "exact":
             for n, v in enumerate(via):
-                t = v.time + self.num_frames if v.time < 0 else v.time
+                t = v.time + n_frames if v.time < 0 else v.time
                 if v.position is not None and t in (0, 1):
                     fail(fn, "via", "no position at frames 0 and 1 (pin='exact' puts the "
                          "start there; pin='frame' leaves them free)",
@@ -476,7 +548,7 @@ class VerbModel:
 
         # checked here, so that errors name generate and the user's via-point
         w = as_windows(self.windows)
-        conditions_arrays(out, self.num_frames, np.asarray(gi.means).shape[1] // w.count, w, fn)
+        conditions_arrays(out, n_frames, np.asarray(gi.means).shape[1] // w.count, w, fn)
         return out
 
     def _start_frame_at(self, x_traj: np.ndarray, x_ref: Any, center: Any, q_start: Any,
@@ -522,11 +594,14 @@ class VerbModel:
         covars = A @ sc @ A.transpose(0, 2, 1)
         return means, 0.5 * (covars + covars.transpose(0, 2, 1))
 
-    def _check_generation_size(self, samples: Any, function: str) -> None:
+    def _check_generation_size(self, samples: Any, function: str,
+                               durations: Any = None) -> None:
         """Refuse, before any allocation, a trajectory longer than
         :data:`rpdhmm.limits.MAX_GENERATED_FRAMES` or more sampled positions
-        than :data:`rpdhmm.limits.MAX_SAMPLED_FRAMES`."""
-        durations = getattr(self.hmm, "durations_", None)
+        than :data:`rpdhmm.limits.MAX_SAMPLED_FRAMES` (``durations``: this
+        generation's, else the training average)."""
+        if durations is None:
+            durations = getattr(self.hmm, "durations_", None)
         if durations is None:  # generation_durations() says what is missing
             return
         frames = _generated_frames(durations, self.windows)
@@ -611,6 +686,9 @@ class VerbModel:
             **({"object_heading": True} if self.object_heading else {}),
             **({} if self.start_step is None else {
                 "start_step": np.asarray(self.start_step, dtype=float).tolist()}),
+            **({} if self.timing is None else {"timing": {
+                "slopes": np.asarray(self.timing[0], dtype=float).tolist(),
+                "distance": float(self.timing[1])}}),
         }
 
     @classmethod
@@ -671,10 +749,27 @@ class VerbModel:
                                        f"expected {m} finite numbers, got "
                                        f"{_describe_json(step)}"[:300])
             step = np.asarray(step, dtype=float)
+        timing = _timing_of(d.get("timing"), hmm.means_.shape[0], where)
         return cls(verb, kind, hmm, windows, dict(training),
                    _start_frame_of(d.get("start_frame"), hmm.means_.shape[0],
                                    m + (3 if start_tangent is not None else 0), where),
-                   tangent, relative_to, start_tangent, heading, step)
+                   tangent, relative_to, start_tangent, heading, step, timing)
+
+
+def _timing_of(t: Any, n_states: int, where: str) -> tuple[np.ndarray, float] | None:
+    """The optional ``timing`` field: ``{"slopes": N numbers, "distance": s̄ >= 0}``."""
+    if t is None:
+        return None
+    ok = (isinstance(t, Mapping) and set(t) == {"slopes", "distance"}
+          and isinstance(t["slopes"], list) and len(t["slopes"]) == n_states
+          and all(_is_number(v) and math.isfinite(float(v)) for v in t["slopes"])
+          and _is_number(t["distance"]) and math.isfinite(float(t["distance"]))
+          and float(t["distance"]) >= 0)
+    if not ok:
+        raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'timing': expected "
+                               f"{{\"slopes\": {n_states} finite numbers, \"distance\": a "
+                               f"finite number >= 0}}, got {_describe_json(t)}"[:300])
+    return np.asarray(t["slopes"], dtype=float), float(t["distance"])
 
 
 def _generated_frames(durations: np.ndarray, windows) -> float:

@@ -2938,7 +2938,7 @@ def _register_duplicate_keys() -> None:
     MF = rpdhmm.ModelFormatError
     # model files: every level
     raises(K, "model/top-level-verbs", _model_text(
-        lambda t: _dup(t, '"version": 2', '"verbs": []')), MF,
+        lambda t: _dup(t, f'"version": {rpdhmm.model.MODEL_VERSION}', '"verbs": []')), MF,
         ("model.json", "'verbs'", "twice"))
     raises(K, "model/top-level-format", _model_text(
         lambda t: _dup(t, '"format": "rpdhmm-model"', '"format": "rpdhmm-model"')), MF,

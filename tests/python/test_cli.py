@@ -926,3 +926,35 @@ def test_an_interrupted_training_kills_its_workers(monkeypatch, capsys, data, wo
     assert (code, err) == (130, "rpdhmm train: interrupted\n")
     assert workers and all(w.exitcode is not None for w in workers)
     assert not (work / "never.json").exists()
+
+
+def test_train_scene_timing_and_generate_timing(work, data, request_place_on, capsys):
+    """train --scene-timing on writes each verb's timing where it found one;
+    generate --timing average is the training average, scene (default)
+    follows the scene."""
+    path = work / "timed.json"
+    code, _, err = run(["train", data / "TA-9", "-o", path, "--scene-timing", "on",
+                        "--serial", "-q"], capsys)
+    assert code == 0, err
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    timed = [v["verb"] for v in doc["verbs"] if "timing" in v]
+    assert "move-closer" in timed and "put-down" not in timed  # C3 has no distance
+    r = request_place_on
+    model = rpdhmm.Model.load(path)
+    scene = rpdhmm.load_scene(r["scene"])
+    vm = model.verbs["move-closer"]
+    for timing, frames in (("scene", vm.num_frames_in(scene, r["trajector"], r["reference"])),
+                           ("average", vm.num_frames)):
+        out_csv = work / f"timed_{timing}.csv"
+        code, _, err = run(["generate", path, "--scene", r["scene"], "--verb", "move-closer",
+                            "--trajector", r["trajector"], "--reference", r["reference"],
+                            "--timing", timing, "-o", out_csv], capsys)
+        assert code == 0, err
+        got = rpdhmm.read_trajectory_csv(out_csv)
+        assert got.shape[0] == frames
+        want = model.generate(scene, "move-closer", r["trajector"], r["reference"],
+                              timing=timing)
+        np.testing.assert_array_equal(got, want.trajectory)
+    code, _, err = run(["generate", path, "--scene", r["scene"], "--verb", "move-closer",
+                        "--trajector", r["trajector"], "--timing", "fast"], capsys)
+    assert code == 2 and "--timing" in err

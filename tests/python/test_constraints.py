@@ -264,7 +264,7 @@ def test_generation_starts_exactly_on_the_trajector(jump_over):
 def test_via_points_in_the_world_and_in_the_verbs_frame(jump_over):
     models, reqs = jump_over
     vm, req = models["jump-over"], reqs["jump-over"]
-    T = vm.num_frames
+    T = vm.num_frames_in(req.scene, req.trajector, req.reference)
     free = vm.generate(req.scene, req.trajector, req.reference)
     assert free.trajectory.shape[0] == T
     target = free.trajectory[T // 2] + [0.0, 25.0]
@@ -316,7 +316,7 @@ def test_pose_verb_via_points_address_the_position():
     g = vm.generate(req.scene, req.trajector, ref, orientation=q0, pin="exact")
     assert np.array_equal(g.trajectory[0], req.scene.objects[req.trajector])
     np.testing.assert_allclose(np.abs(g.orientation[0] @ q0), 1.0, atol=1e-12)
-    T = vm.num_frames
+    T = vm.num_frames_in(req.scene, req.trajector, ref)
     target = g.trajectory[T // 2] + [0.0, 0.0, 40.0]
     h = vm.generate(req.scene, req.trajector, ref, orientation=q0,
                     via=[ViaPoint(T // 2, target)])

@@ -76,6 +76,33 @@ def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     return 0
 
 
+def _timing(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from .harness import default_data_dir
+    from .timing import format_timing, run_timing
+
+    if args.jobs < 1:
+        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    data = args.data if args.data is not None else default_data_dir()
+    if data is not None and not Path(data).is_dir():
+        parser.error(f"--data {data}: not a directory")
+    executor = None
+    if args.jobs > 1:
+        from ..learner import default_executor
+
+        executor = default_executor(args.jobs)
+    try:
+        res = run_timing(data, args.sets, executor=executor)
+    except BaseException:
+        if executor is not None:
+            executor.kill_workers()
+        raise
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    print(format_timing(res))
+    return 0
+
+
 def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from .harness import (
         ROBOTTASKS,
@@ -132,7 +159,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                     "with the peers given the true frame.",
     )
     sub = parser.add_subparsers(dest="command", required=True,
-                                metavar="{paper,demonstrator3d,constraints,references,baselines}")
+                                metavar="{paper,demonstrator3d,constraints,references,timing,baselines}")
     paper = sub.add_parser(
         "paper", help="Table II, the references, D against L and recognition (Sec. V-VI)",
         description="Learn every verb from TA-2 ... TA-9 of the embedded demonstrator and print "
@@ -178,6 +205,19 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     ref.add_argument("--jobs", type=int_argument, default=1,
                      help="processes (default 1: all in this process)")
     ref.set_defaults(subparser=ref)
+    tim = sub.add_parser(
+        "timing", help="D with the state durations following the scene, against the average",
+        description="Learn with scene_timing=True and generate with the durations following "
+                    "the scene and with the training average: leave-one-out on the external "
+                    "data sets (when present) and TA-9 -> RA-5 on the demonstrator.")
+    tim.add_argument("--data", type=Path, default=None,
+                     help="folder with the external data sets (default: $RPDHMM_SHARED/data "
+                          "or ../shared/data when present)")
+    tim.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
+                     help="external data sets to run")
+    tim.add_argument("--jobs", type=int_argument, default=1,
+                     help="processes (default 1: all in this process)")
+    tim.set_defaults(subparser=tim)
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "
@@ -210,6 +250,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _demonstrator3d(args)
     if args.command == "references":
         return _references(args, args.subparser)
+    if args.command == "timing":
+        return _timing(args, args.subparser)
     return _baselines(args, base)
 
 

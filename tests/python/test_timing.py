@@ -1,0 +1,98 @@
+"""Timing that follows the scene: LearnerConfig(scene_timing=True),
+VerbModel.timing, generate(timing=), durations_in, num_frames_in."""
+
+import json
+
+import numpy as np
+import pytest
+
+import rpdhmm
+from rpdhmm.experiments.demonstrator import make_experiment
+from rpdhmm.learner import LearnerConfig, _t_quantile
+from rpdhmm.model import MODEL_VERSION
+
+
+@pytest.fixture(scope="module")
+def move_closer():
+    exp = make_experiment(0)
+    demos = [d for d in exp.training(9) if d.verb == "move-closer"]
+    timed, _ = rpdhmm.learn(demos, config=LearnerConfig(scene_timing=True), executor="serial")
+    plain, _ = rpdhmm.learn(demos, executor="serial")
+    req = next(r for r in exp.requests if r.verb == "move-closer")
+    return timed["move-closer"], plain["move-closer"], req
+
+
+def test_t_quantile_matches_scipy():
+    st = pytest.importorskip("scipy.stats")
+    for p, dof, tol in ((0.975, 4, 1e-3), (0.975, 7, 1e-4), (1 - 0.05 / 12, 7, 1e-3),
+                        (1 - 0.05 / 36, 22, 1e-4), (1 - 0.05 / 12, 2, 5e-2)):
+        assert _t_quantile(p, dof) == pytest.approx(st.t.ppf(p, dof), rel=tol)
+
+
+def test_timing_is_learned_only_when_asked_and_the_model_is_the_same_otherwise(move_closer):
+    timed, plain, req = move_closer
+    assert plain.timing is None and LearnerConfig().scene_timing is False
+    slopes, s_bar = timed.timing
+    assert slopes.shape == (timed.n_states,) and np.any(slopes != 0) and s_bar > 0
+    np.testing.assert_array_equal(timed.hmm.means_, plain.hmm.means_)
+    # timing="average" is the model without timing, bit for bit
+    a = timed.generate(req.scene, req.trajector, req.reference, timing="average")
+    b = plain.generate(req.scene, req.trajector, req.reference)
+    np.testing.assert_array_equal(a.trajectory, b.trajectory)
+
+
+def test_durations_follow_the_distance_as_learned(move_closer):
+    timed, _, req = move_closer
+    slopes, s_bar = timed.timing
+    x = np.asarray(req.scene.objects[req.trajector], dtype=float)
+    lm = np.asarray(req.scene.objects[req.reference], dtype=float)
+    for scale in (0.5, 1.0, 1.5):
+        start = lm + (x - lm) / np.linalg.norm(x - lm) * s_bar * scale
+        scene = rpdhmm.Scene({**req.scene.objects, req.trajector: start.tolist()},
+                             req.scene.center)
+        want = np.asarray(timed.hmm.durations_) + slopes * (s_bar * scale - s_bar)
+        want = np.floor(np.maximum(want, 1.0) + 0.5).astype(int)
+        got = timed.durations_in(scene, req.trajector, req.reference)
+        np.testing.assert_array_equal(got, want)
+        T = timed.num_frames_in(scene, req.trajector, req.reference)
+        g = timed.generate(scene, req.trajector, req.reference)
+        assert g.trajectory.shape[0] == T == got.sum() + 2
+        assert timed.num_frames_in(scene, req.trajector, req.reference,
+                                   timing="average") == timed.num_frames
+
+
+def test_bad_timing_arguments_are_named(move_closer):
+    timed, _, req = move_closer
+    args = (req.scene, req.trajector, req.reference)
+    with pytest.raises(ValueError, match=r"argument 'timing': expected one of \['scene', "):
+        timed.generate(*args, timing="fast")
+    with pytest.raises(ValueError, match="argument 'timing'"):
+        timed.durations_in(*args, timing=None)
+    far = rpdhmm.Scene({**req.scene.objects, req.trajector: [1e12, 1e12]}, req.scene.center)
+    with pytest.raises(ValueError, match="argument 'scene'.*MAX_GENERATED_FRAMES"):
+        timed.generate(far, req.trajector, req.reference)
+
+
+def test_timing_is_saved_and_older_files_load_without_it(move_closer, tmp_path):
+    timed, _, req = move_closer
+    path = tmp_path / "m.json"
+    rpdhmm.Model([timed]).save(path)
+    doc = json.loads(path.read_text())
+    assert doc["version"] == MODEL_VERSION == 3
+    back = rpdhmm.Model.load(path).verbs["move-closer"]
+    np.testing.assert_array_equal(back.timing[0], timed.timing[0])
+    assert back.timing[1] == timed.timing[1]
+    # a version-2 file has no timing: the average in every scene
+    del doc["verbs"][0]["timing"]
+    doc["version"] = 2
+    path.write_text(json.dumps(doc))
+    old = rpdhmm.Model.load(path).verbs["move-closer"]
+    assert old.timing is None
+    np.testing.assert_array_equal(old.durations_in(req.scene, req.trajector, req.reference),
+                                  old.durations)
+    for bad in ({"slopes": [1.0], "distance": 3.0}, {"slopes": [0.0] * timed.n_states},
+                {"slopes": [0.0] * timed.n_states, "distance": -1.0}, [1, 2]):
+        doc["verbs"][0]["timing"] = bad
+        path.write_text(json.dumps(doc))
+        with pytest.raises(rpdhmm.ModelFormatError, match="field 'timing': expected"):
+            rpdhmm.Model.load(path)
