@@ -258,31 +258,75 @@ TrajectorySystem TrajectorySystem::keep_clear_impl(const char* function, const D
     }
   };
 
-  bool converged = false;
+  // At most m held balls per position, with independent normals (the deepest
+  // first): a frame inside balls that overlap keeps one condition per
+  // direction; the others come back as violations once it has moved.
+  auto prune = [&]() {
+    std::vector<Key> all(active.begin(), active.end());
+    const Tangents tg = tangents(x, all, obstacles, scale);
+    std::vector<size_t> order(all.size());
+    for (size_t a = 0; a < order.size(); ++a) order[a] = a;
+    auto depth = [&](size_t a) {
+      return obstacles[static_cast<size_t>(all[a].first)].radius - tg.rho[static_cast<Index>(a)];
+    };
+    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+      if (all[a].second != all[b].second) return all[a].second < all[b].second;
+      return depth(a) > depth(b);
+    });
+    for (size_t s0 = 0; s0 < order.size();) {
+      size_t s1 = s0;
+      while (s1 < order.size() && all[order[s1]].second == all[order[s0]].second) ++s1;
+      std::vector<Eigen::VectorXd> basis;  // orthonormal, of the normals kept
+      for (size_t s = s0; s < s1; ++s) {
+        Eigen::VectorXd v = tg.coef.row(static_cast<Index>(order[s])).transpose();
+        for (const Eigen::VectorXd& u : basis) v -= u.dot(v) * u;
+        if (static_cast<Index>(basis.size()) < m && v.norm() > 1e-6) {
+          basis.push_back(v.normalized());
+        } else {
+          active.erase(all[order[s]]);
+        }
+      }
+      s0 = s1;
+    }
+  };
+
+  bool converged = false, last_newton = false;
+  std::vector<Key> keys;
   for (int change = 0; change < options.max_rounds; ++change) {
     for (const Key& k : violations(x)) active.insert(k);
     if (active.empty()) {
       converged = true;
       break;
     }
-    const std::vector<Key> keys(active.begin(), active.end());
-    const Index n = static_cast<Index>(keys.size());
-    std::vector<Index> positions;
-    for (const Key& k : keys) positions.push_back(k.second);
     // hold the set: SQP steps until the trajectory stops moving (the
     // multipliers of positions held before carry over)
-    Eigen::VectorXd lam = Eigen::VectorXd::Zero(n);
+    Eigen::VectorXd lam;
     bool have_lam = !warm.empty();
-    if (have_lam) {
-      for (Index a = 0; a < n; ++a)
-        for (const auto& [k, v] : warm)
-          if (k == keys[static_cast<size_t>(a)]) lam[a] = v;
-    }
+    std::vector<Index> positions;
+    // the held keys after a prune, their positions and multipliers (by key)
+    auto take_keys = [&](const std::vector<std::pair<Key, double>>& from) {
+      keys.assign(active.begin(), active.end());
+      positions.clear();
+      for (const Key& k : keys) positions.push_back(k.second);
+      lam = Eigen::VectorXd::Zero(static_cast<Index>(keys.size()));
+      for (size_t a = 0; a < keys.size(); ++a)
+        for (const auto& [k, v] : from)
+          if (k == keys[a]) lam[static_cast<Index>(a)] = v;
+    };
+    prune();
+    take_keys(warm);
     bool newton = true;
     double last = std::numeric_limits<double>::infinity();
     int growing = 0;
     for (int step = 0; step < options.max_rounds; ++step) {
       ++rep.rounds;
+      const size_t held_before = active.size();
+      prune();  // the steps move the frames: normals at one may have become dependent
+      if (active.size() != held_before) {
+        std::vector<std::pair<Key, double>> now;
+        for (size_t a = 0; a < keys.size(); ++a) now.push_back({keys[a], lam[static_cast<Index>(a)]});
+        take_keys(now);
+      }
       const Tangents tg = tangents(x, keys, obstacles, scale);
       bool took_newton = false;
       if (newton && have_lam) {
@@ -295,8 +339,15 @@ TrajectorySystem TrajectorySystem::keep_clear_impl(const char* function, const D
       }
       if (!took_newton) {
         set_linear(keys, tg, nullptr);
-        sys = build();
+        try {
+          sys = build();
+        } catch (const std::invalid_argument& err) {
+          RPDHMM_CHECK_ARG(false, function, arg,
+                           "obstacles whose tangent conditions the frames can meet together",
+                           "conditions the banded system refuses (" << err.what() << ")");
+        }
       }
+      last_newton = took_newton;
       const double moved = (sys.mean() - x).cwiseAbs().maxCoeff();
       growing = took_newton && moved > last ? growing + 1 : 0;
       if (growing >= 3) newton = false;  // Newton steps that keep growing: tangent ones
@@ -310,6 +361,7 @@ TrajectorySystem TrajectorySystem::keep_clear_impl(const char* function, const D
     // then change the set: positions that entered a ball, or the most
     // negative multiplier
     warm.clear();
+    const Index n = static_cast<Index>(keys.size());
     if (!violations(x).empty()) {
       for (Index a = 0; a < n; ++a) warm.push_back({keys[static_cast<size_t>(a)], lam[a]});
       continue;
@@ -323,11 +375,31 @@ TrajectorySystem TrajectorySystem::keep_clear_impl(const char* function, const D
     active.erase(keys[static_cast<size_t>(worst)]);
     for (Index a = 0; a < n; ++a)
       if (a != worst) warm.push_back({keys[static_cast<size_t>(a)], lam[a]});
+    if (active.empty()) {  // the last one released: the trajectory without any
+      work.linear.resize(base_linear);
+      sys = build();
+      x = sys.mean();
+      last_newton = false;
+      keys.clear();
+      ++rep.rounds;
+    }
   }
   RPDHMM_CHECK_ARG(converged, function, arg,
                    "obstacles the trajectory can keep clear of within "
                        << options.max_rounds << " changes of the held frames",
-                   "no convergence (the obstacles may leave no room between the fixed frames)");
+                   "no convergence (the obstacles may leave no room between the fixed frames, "
+                   "or overlapping balls hold a frame between normals that never point off "
+                   "its path)");
+  if (last_newton) {
+    // the covariance and samples of the distribution conditioned on the held
+    // half-spaces, without the curvature of the last Newton step (the mean
+    // stays where the steps converged: at a fixed point the curvature term
+    // vanishes)
+    set_linear(keys, tangents(x, keys, obstacles, scale), nullptr);
+    sys = build();
+    x = sys.mean();
+    ++rep.rounds;
+  }
   for (size_t j = 0; j < obstacles.size(); ++j) {
     const Obstacle& ob = obstacles[j];
     const Index d = ob.center.size();

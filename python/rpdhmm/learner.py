@@ -268,8 +268,12 @@ class LearnerConfig:
             fail("LearnerConfig", "orientation_relative_to",
                  f"one of {['auto', *ORIENTATION_RELATIVE_TO]}",
                  repr(self.orientation_relative_to))
+        if not isinstance(self.scene_timing, (bool, np.bool_)):
+            fail("LearnerConfig", "scene_timing", "True or False", repr(self.scene_timing),
+                 TypeError)
         w = self.end_point_weight
-        if not (w == "state" or (isinstance(w, (int, float, np.integer, np.floating))
+        if not ((isinstance(w, str) and w == "state")
+                or (isinstance(w, (int, float, np.integer, np.floating))
                                  and not isinstance(w, bool) and math.isfinite(w) and w > 0)):
             fail("LearnerConfig", "end_point_weight", "'state' or a finite number > 0",
                  repr(w))
@@ -1006,17 +1010,33 @@ TIMING_LEVEL = 0.05
 
 def _t_quantile(p: float, dof: int) -> float:
     """The p-quantile (p > 0.5) of Student's t with ``dof`` degrees of freedom,
-    by the Cornish-Fisher expansion about the normal quantile: within 1 % of
-    the exact quantile from 4 degrees of freedom on at the levels the timing
-    test uses, and within 5 % (low) at 2, the fewest it gets (4
-    demonstrations)."""
+    exact for 1 and 2 degrees of freedom (closed forms) and for 3 and 4
+    (Newton steps on their closed-form distribution functions), else by the
+    Cornish-Fisher expansion about the normal quantile: within 1 % of the
+    exact quantile from 5 degrees of freedom on at the levels the timing test
+    uses (p up to 1 - 0.05 / 36)."""
     from statistics import NormalDist
 
+    if dof == 1:
+        return math.tan(math.pi * (p - 0.5))
+    if dof == 2:  # closed form
+        return (2 * p - 1) / math.sqrt(2 * p * (1 - p))
     z = NormalDist().inv_cdf(p)
     n = float(dof)
-    return (z + (z**3 + z) / (4 * n) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * n**2)
-            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * n**3)
-            + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * n**4))
+    t = (z + (z**3 + z) / (4 * n) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * n**2)
+         + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * n**3)
+         + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * n**4))
+    if dof in (3, 4):  # Newton steps on the closed-form distribution function
+        c = math.exp(math.lgamma((n + 1) / 2) - math.lgamma(n / 2)) / math.sqrt(n * math.pi)
+        for _ in range(8):
+            u = t * t / n
+            if dof == 3:
+                cdf = 0.5 + (t / (math.sqrt(3) * (1 + u)) + math.atan(t / math.sqrt(3))) / math.pi
+            else:
+                r = t / math.sqrt(4 + t * t)
+                cdf = 0.5 + 0.75 * r * (1 - r * r / 3)
+            t -= (cdf - p) / (c * (1 + u) ** (-(n + 1) / 2))
+    return t
 
 
 def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
@@ -1034,8 +1054,8 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
     off. Generation then takes ``d_i = d̄_i + b_i (s - s̄)`` for the scene's s
     (:meth:`rpdhmm.VerbModel.generate`, ``timing="scene"``)."""
     L = len(prepared)
-    if not cfg.scene_timing or kind == "C3" or L < 4:
-        return None
+    if not cfg.scene_timing or kind == "C3" or L < 4 or not hasattr(hmm, "decode"):
+        return None  # (a backend's model without Viterbi decoding: no timing)
     s = np.array([float(np.linalg.norm(p.x0 - p.positions[p.names.index(r)]))
                   for p, r in zip(prepared, refs)])
     n_states = int(hmm.means_.shape[0])

@@ -227,9 +227,10 @@ class VerbModel:
 
     def _durations_at(self, x_traj: np.ndarray, x_ref: Any, center: Any, timing: str,
                       fn: str = "generate") -> np.ndarray:
-        if timing == "average" or self.timing is None:
-            return self.durations
-        point = np.asarray(center if self.type == "C4" else x_ref, dtype=float)
+        point = center if self.type == "C4" else x_ref
+        if timing == "average" or self.timing is None or point is None:
+            return self.durations  # (C3: no reference, no distance)
+        point = np.asarray(point, dtype=float)
         slopes, s_bar = self.timing
         dist = float(np.linalg.norm(x_traj[:point.shape[0]] - point))
         mean = np.asarray(self.hmm.durations_, dtype=float)
@@ -750,6 +751,10 @@ class VerbModel:
                                        f"{_describe_json(step)}"[:300])
             step = np.asarray(step, dtype=float)
         timing = _timing_of(d.get("timing"), hmm.means_.shape[0], where)
+        if timing is not None and kind == "C3":
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'timing': expected none "
+                                   "for a C3 verb (its frame starts at the trajector: no "
+                                   "distance to follow), got one")
         return cls(verb, kind, hmm, windows, dict(training),
                    _start_frame_of(d.get("start_frame"), hmm.means_.shape[0],
                                    m + (3 if start_tangent is not None else 0), where),
@@ -1008,7 +1013,9 @@ class Model:
 
         return {
             "format": MODEL_FORMAT,
-            "version": MODEL_VERSION,
+            # version 3 only where a verb has timing: older readers keep reading the rest
+            "version": MODEL_VERSION if any(v.timing is not None for v in self.verbs.values())
+            else 2,
             "rpdhmm": __version__,
             "verbs": [v.to_dict() for v in self.verbs.values()],
         }

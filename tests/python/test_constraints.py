@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from test_generator import LONG_WINDOWS, random_precisions, sparse_w
 
 import rpdhmm
-from rpdhmm import ViaPoint
+from rpdhmm import ViaPoint, _core
 from rpdhmm.delta import STANDARD_WINDOWS, as_windows
 
 
@@ -551,3 +551,64 @@ def test_multipliers_of_the_velocity_equalities_equal_the_dense_ones(rng):
     # stationarity: A x - b = Cᵀ λ
     np.testing.assert_allclose(A @ np.asarray(sys_.mean).ravel() - b, C.T @ lam, atol=1e-9)
     assert _core.TrajectorySystem.from_states(w, mu, p, q, False).multipliers.shape == (0,)
+
+
+def _straight(F=40):
+    t = np.linspace(0, 10, F + 2)
+    mu = np.zeros((F, 6))
+    mu[:, 0] = t[1:-1]
+    mu[:, 2] = 10 / (F + 1)
+    return mu, np.full((F, 6), 10.0)
+
+
+def test_clearance_from_overlapping_balls_holds_or_names_the_obstacles():
+    """Frames inside several overlapping balls (opposite normals, more balls
+    than coordinates) keep at most m independent conditions per frame: the
+    result keeps every radius (balls centred on a straight path exactly
+    symmetrically, whose normals never point off it, end in "no
+    convergence"), and the distribution is conditioned on the
+    held tangent half-spaces alone (no curvature left from the last step)."""
+    mu, p = _straight()
+    free = rpdhmm.TrajectoryDistribution.from_frames(mu, p).mean
+    c = free[20]
+    for obs in ([rpdhmm.Obstacle(c + [0.1, 0.1], 0.5, "a"),
+                 rpdhmm.Obstacle(c + [-0.1, 0.1], 0.5, "b"),
+                 rpdhmm.Obstacle(c + [0.0, -0.12], 0.5, "c")],
+                [rpdhmm.Obstacle(c + [0.3, 0.05], 0.5), rpdhmm.Obstacle(c - [0.3, 0.0], 0.5)]):
+        d = rpdhmm.TrajectoryDistribution.from_frames(mu, p, obstacles=obs)
+        for ob in obs:
+            assert np.linalg.norm(d.mean - ob.center, axis=1).min() >= ob.radius - 1e-9
+        held = d.clearance_held
+        assert held.shape[1] == 2 and len(held) and not held.flags.writeable
+        assert max(np.bincount(held[:, 1])) <= 2  # at most m per frame
+        # the same held half-spaces as plain linear conditions give the same law
+        n = np.array([(d.mean[t] - obs[j].center) / obs[j].radius for j, t in held])
+        v = np.array([obs[j].radius + n[k] @ obs[j].center for k, (j, t) in enumerate(held)])
+        plain = _core.TrajectorySystem.from_frames(as_windows(None), mu, p, True,
+                                                   lin_position=held[:, 1].copy(),
+                                                   lin_coef=n, lin_value=v)
+        np.testing.assert_allclose(d.mean, plain.mean, atol=1e-8)
+        np.testing.assert_allclose(d.covariance_blocks(), plain.covariance_blocks(), atol=1e-8)
+
+
+def test_obstacle_errors_name_the_obstacle_and_the_argument():
+    mu, p = _straight()
+    free = rpdhmm.TrajectoryDistribution.from_frames(mu, p).mean
+    start = [rpdhmm.ViaPoint(0, free[0])]
+    with pytest.raises(ValueError, match=r"argument 'obstacles'.*obstacle 'vase'"):
+        rpdhmm.TrajectoryDistribution.from_frames(
+            mu, p, via=start, obstacles=[rpdhmm.Obstacle(free[0], 0.5, "vase")])
+    with pytest.raises(ValueError, match=r"argument 'obstacles'.*obstacle 0 of radius"):
+        rpdhmm.TrajectoryDistribution.from_frames(
+            mu, p, via=start, obstacles=[rpdhmm.Obstacle(free[0], 0.5)])
+    with pytest.raises(ValueError, match="obstacle centres of at most 2 coordinates"):
+        rpdhmm.TrajectoryDistribution.from_frames(mu, p, obstacles=[rpdhmm.Obstacle([0, 0, 0], 1)])
+    with pytest.raises(TypeError, match="a list of rpdhmm.Obstacle"):
+        rpdhmm.TrajectoryDistribution.from_frames(mu, p, obstacles=[(0.0, 1.0)])
+    w = as_windows(None)
+    with pytest.raises(ValueError, match=r"argument 'obstacles': expected obstacles as \(n, m\)"):
+        _core.TrajectorySystem.keep_clear_frames(w, mu, p, True, np.zeros((2, 2)),
+                                                 np.array([2], np.int64), np.ones(2))
+    with pytest.raises(ValueError, match="obstacle centres of 1 to 2 coordinates, got 3"):
+        _core.TrajectorySystem.keep_clear_frames(w, mu, p, True, np.zeros((1, 2)),
+                                                 np.array([3], np.int64), np.ones(1))

@@ -380,4 +380,4 @@ def test_reference_experiment_counts_every_method(data_dir):
     # the near distractor fools "nearest the end" on the hard placement only
     assert res.counts[("reach_target", "easy")]["nearest the end"] == (9, 9)
     text = format_references(res)
-    assert "| reach_target | hard |" in text and "end-offset bound" in text
+    assert "| reach_target | hard |" in text and "end-offset oracle" in text

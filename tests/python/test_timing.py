@@ -24,9 +24,19 @@ def move_closer():
 
 def test_t_quantile_matches_scipy():
     st = pytest.importorskip("scipy.stats")
-    for p, dof, tol in ((0.975, 4, 1e-3), (0.975, 7, 1e-4), (1 - 0.05 / 12, 7, 1e-3),
-                        (1 - 0.05 / 36, 22, 1e-4), (1 - 0.05 / 12, 2, 5e-2)):
-        assert _t_quantile(p, dof) == pytest.approx(st.t.ppf(p, dof), rel=tol)
+    for dof in (1, 2, 3, 4, 7, 22):
+        for n_states in (1, 6, 10, 14, 18):
+            p = 1 - 0.05 / (2 * n_states)
+            tol = 1e-9 if dof <= 4 else 1e-2
+            assert _t_quantile(p, dof) == pytest.approx(st.t.ppf(p, dof), rel=tol), (dof, p)
+
+
+def test_scene_timing_is_checked():
+    for bad in ("no", 1, None):
+        with pytest.raises(TypeError, match="scene_timing.*True or False"):
+            LearnerConfig(scene_timing=bad)
+    with pytest.raises(ValueError, match="end_point_weight"):
+        LearnerConfig(end_point_weight=np.array([1.0, 2.0]))
 
 
 def test_timing_is_learned_only_when_asked_and_the_model_is_the_same_otherwise(move_closer):
@@ -79,6 +89,10 @@ def test_timing_is_saved_and_older_files_load_without_it(move_closer, tmp_path):
     rpdhmm.Model([timed]).save(path)
     doc = json.loads(path.read_text())
     assert doc["version"] == MODEL_VERSION == 3
+    rpdhmm.Model([timed.__class__(**{**timed.__dict__, "timing": None})]).save(path)
+    assert json.loads(path.read_text())["version"] == 2  # no timing: older readers read it
+    rpdhmm.Model([timed]).save(path)
+    doc = json.loads(path.read_text())
     back = rpdhmm.Model.load(path).verbs["move-closer"]
     np.testing.assert_array_equal(back.timing[0], timed.timing[0])
     assert back.timing[1] == timed.timing[1]
@@ -90,6 +104,11 @@ def test_timing_is_saved_and_older_files_load_without_it(move_closer, tmp_path):
     assert old.timing is None
     np.testing.assert_array_equal(old.durations_in(req.scene, req.trajector, req.reference),
                                   old.durations)
+    c3 = {**doc["verbs"][0], "type": "C3", "timing": {"slopes": [0.0] * timed.n_states,
+                                                       "distance": 1.0}}
+    path.write_text(json.dumps({**doc, "version": 3, "verbs": [c3]}))
+    with pytest.raises(rpdhmm.ModelFormatError, match="field 'timing': expected none for a C3"):
+        rpdhmm.Model.load(path)
     for bad in ({"slopes": [1.0], "distance": 3.0}, {"slopes": [0.0] * timed.n_states},
                 {"slopes": [0.0] * timed.n_states, "distance": -1.0}, [1, 2]):
         doc["verbs"][0]["timing"] = bad

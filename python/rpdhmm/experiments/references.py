@@ -10,12 +10,12 @@ the truth, by:
   state, ``LearnerConfig.end_point_weight="state"``);
 - *one-frame end*: the same with the end point weighing as one frame
   (``end_point_weight=1.0``);
-- *end-offset bound*: what the end alone can tell, given the truth for the
-  others: each demonstration's candidate whose end offset (the last position
-  in the data set's natural frame at that candidate) is most likely under
-  the Gaussian of the other demonstrations' true offsets. No learner sees
-  the truth; this is how separable the target is at the end when the rest
-  is known.
+- *end-offset oracle*: what the end tells given the truth for the others:
+  each demonstration's candidate whose end offset (the last position in the
+  data set's natural frame at that candidate) is most likely under the
+  Gaussian of the other demonstrations' true offsets. No learner sees the
+  truth; this shows how separable the target is at the end when the rest is
+  known (a learner that also uses the rest of the motion may do better).
 - *nearest the end*: the candidate nearest the last position.
 
 ``python -m rpdhmm.experiments references --data DIR [--seeds S] [--jobs J]``
@@ -37,7 +37,7 @@ from .external import DATA_SETS, NATURAL_FRAME, PLACEMENTS, TARGET, load_externa
 __all__ = ["METHODS", "ReferenceResults", "format_references", "run_references"]
 
 #: The columns of the table, in order.
-METHODS = ("rpdhmm", "one-frame end", "end-offset bound", "nearest the end")
+METHODS = ("rpdhmm", "one-frame end", "end-offset oracle", "nearest the end")
 
 
 @dataclasses.dataclass
@@ -48,34 +48,31 @@ class ReferenceResults:
     seconds: float
 
 
-def _end_offsets(es, candidates: Sequence[str] | None = None) -> np.ndarray:
-    """(L, C) x m end offsets in the set's natural frame at each candidate
-    (``candidates`` None: the target only, (L, m))."""
+def _end_offsets(name: str, demos: Sequence[Any], candidates: Sequence[str]) -> np.ndarray:
+    """(L, C, m) end offsets in the set's natural frame at each candidate."""
     from ..frames import make_frame, to_intrinsic
 
-    kind = NATURAL_FRAME[es.name]
+    kind = NATURAL_FRAME[name]
     out = []
-    for d in es.demonstrations:
+    for d in demos:
         x = np.asarray(d.trajectory)
-        names = [TARGET] if candidates is None else candidates
-        row = [to_intrinsic(x[-1], make_frame(kind, x[0], np.asarray(d.scene.objects[c]),
-                                              np.asarray(d.scene.center))) for c in names]
-        out.append(row[0] if candidates is None else row)
+        out.append([to_intrinsic(x[-1], make_frame(kind, x[0], np.asarray(d.scene.objects[c]),
+                                                   np.asarray(d.scene.center)))
+                    for c in candidates])
     return np.asarray(out)
 
 
-def _end_bound(es) -> int:
-    """Right answers of the end-offset bound (module docstring)."""
-    true = _end_offsets(es)
+def _end_oracle(es) -> int:
+    """Right answers of the end-offset oracle (module docstring)."""
+    demos = list(es.demonstrations)
+    true = _end_offsets(es.name, demos, [TARGET])[:, 0]
     right = 0
-    for l, d in enumerate(es.demonstrations):
+    for l, d in enumerate(demos):
         others = np.delete(true, l, axis=0)
         mu = others.mean(axis=0)
-        cov = np.cov(others.T) + 1e-9 * np.eye(others.shape[1])
-        inv = np.linalg.inv(cov)
+        inv = np.linalg.inv(np.cov(others.T) + 1e-9 * np.eye(others.shape[1]))
         names = [c for c in d.scene.objects if c != d.trajector]
-        offs = _end_offsets(type(es)(es.name, es.placement, es.seed, (d,), es.truth,
-                                     es.workspace, es.sources), names)[0]
+        offs = _end_offsets(es.name, [d], names)[0]
         score = [-(o - mu) @ inv @ (o - mu) for o in offs]
         right += names[int(np.argmax(score))] == TARGET
     return right
@@ -102,7 +99,7 @@ def _one(data_dir: str, name: str, placement: str, seed: int) -> dict[str, tuple
         _, reports = learn(list(es.demonstrations), config=cfg, executor="serial")
         (rep,) = reports.values()
         out[method] = (sum(a == b for a, b in zip(rep.references, truth)), len(truth))
-    out["end-offset bound"] = (_end_bound(es), len(truth))
+    out["end-offset oracle"] = (_end_oracle(es), len(truth))
     out["nearest the end"] = (_nearest(es), len(truth))
     return out
 
@@ -134,6 +131,6 @@ def format_references(res: ReferenceResults) -> str:
     for (n, p), row in res.counts.items():
         cells = [f"{r}/{t} ({100.0 * r / t:.1f} %)" for r, t in (row[m] for m in METHODS)]
         lines.append(f"| {n} | {p} | " + " | ".join(cells) + " |")
-    lines += ["", f"{res.seconds:.1f} s. The end-offset bound knows the other demonstrations' "
+    lines += ["", f"{res.seconds:.1f} s. The end-offset oracle knows the other demonstrations' "
               "true references; no learner does."]
     return "\n".join(lines)
