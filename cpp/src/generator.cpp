@@ -513,6 +513,9 @@ class ConditionPlan {
     return out;
   }
   const std::vector<Conditions::Equality>& kkt() const { return kkt_; }
+  // Whether apply_row eliminates fixed entries (and so changes the
+  // right-hand sides of earlier rows); Gaussian terms alone change row t only.
+  bool eliminates() const { return !rows_.empty(); }
   // The turned positions and their Q (x_t = Q y_t).
   std::vector<std::pair<Index, RowMatrixXd>> turns() const {
     std::vector<std::pair<Index, RowMatrixXd>> out;
@@ -692,6 +695,7 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   x.resize(T, m);
 
   const bool per_state = g.state_index != nullptr;
+  const bool late_forward = plan != nullptr && plan->eliminates();
   std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
   if (per_state)
     for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
@@ -740,10 +744,10 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
     if (plan != nullptr) plan->apply_row(t, b, band.data() + t * lay.row, x.data());
     if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance))
       detail::throw_singular(function, g, t);
-    // conditions change the right-hand sides of earlier rows: solve after
-    if (plan == nullptr) kernels::forward_row<M, B>(band, t, x.data());
+    // fixed entries change the right-hand sides of earlier rows: solve after
+    if (!late_forward) kernels::forward_row<M, B>(band, t, x.data());
   }
-  if (plan != nullptr)
+  if (late_forward)
     for (Index t = 0; t < T; ++t) kernels::forward_row<M, B>(band, t, x.data());
 }
 
@@ -848,7 +852,10 @@ TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& win
       for (const auto& [flat, c] : kkt_rows_[static_cast<size_t>(n)]) e.data()[flat] = c;
       to_turned(e.data());
       for (Index f : fixed_) e.data()[f] = 0.0;
-      chol_.solve_in_place(e.data());
+      // L z = e from the row's first position on (e is zero before it)
+      const Index first = std::max<Index>(0, q.position - L);
+      BlockBandedCholesky::forward_rows(chol_.factor(), first, T, e.data());
+      chol_.back_substitute_in_place(e.data());
       for (Index f : fixed_) e.data()[f] = 0.0;
       to_world(e.data());
       for (Index i = 0; i < T * m; ++i) kkt_g_(i, n) = e.data()[i];
