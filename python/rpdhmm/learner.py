@@ -216,11 +216,12 @@ class LearnerConfig:
     #: Score references with the end-point model too (see :class:`_EndPoint`).
     end_point: bool = True
     #: Learn how each state's duration follows the scene (the distance from
-    #: the trajector's start to the reference, :func:`_scene_timing`); False
+    #: the trajector's start to the reference, :func:`_scene_timing`); a verb
+    #: whose durations do not follow it keeps the training average. False
     #: (default): the training average whatever the scene, as in the paper
-    #: (eq. 9). Off by default: it lowers D on three of the four external
-    #: data sets but raises it on the demonstrator's move-closer
-    #: (``python -m rpdhmm.experiments timing``).
+    #: (eq. 9). Off by default: it lowers D on both klTPGMM sets and changes
+    #: no other 2-D row (``python -m rpdhmm.experiments timing``), but on
+    #: the 3-D demonstrator it raises move-closer's D.
     scene_timing: bool = False
     #: How much the end-point term weighs against the HMM log-likelihood:
     #: "state" (default), as much as the last state's share of the sequence
@@ -1047,8 +1048,11 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
     squares line d_i = d̄_i + b_i (s - s̄) through the demonstrations' Viterbi
     durations under the final HMM, kept where its t statistic (b_i over its
     standard error, L - 2 degrees of freedom) is significant at
-    :data:`TIMING_LEVEL` over the N states (b_i = 0 elsewhere). A verb whose
-    durations do not follow the distance keeps the average timing. Returns ``(b (N,), s̄)``, or None
+    :data:`TIMING_LEVEL` over the N states, and stays significant with the
+    same sign without any one of the demonstrations (b_i = 0 elsewhere): a
+    single far placement must not make the slope. A verb whose durations do
+    not follow the distance keeps the average timing. Needs L >= 4 (a
+    leave-one-out fit has one degree of freedom then). Returns ``(b (N,), s̄)``, or None
     without any such state, for C3 (its frame starts at the trajector: no
     distance), with fewer than 4 demonstrations, or with ``scene_timing``
     off. Generation then takes ``d_i = d̄_i + b_i (s - s̄)`` for the scene's s
@@ -1065,16 +1069,29 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
     bounds = np.cumsum([0] + [len(x) for x in seqs])
     d = np.array([np.bincount(path[a:b], minlength=n_states)
                   for a, b in zip(bounds[:-1], bounds[1:])], dtype=float)
-    sc = s - s.mean()
-    sxx = float(sc @ sc)
-    if not sxx > 1e-12 * max(1.0, float(s.mean()) ** 2):
-        return None  # every demonstration at the same distance
-    slope = sc @ (d - d.mean(axis=0)) / sxx
-    resid = d - d.mean(axis=0) - np.outer(sc, slope)
-    se = np.sqrt(np.sum(resid**2, axis=0) / (L - 2) / sxx)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(se > 0, np.abs(slope) / se, np.where(slope != 0, np.inf, 0.0))
-    slope = np.where(t > _t_quantile(1 - TIMING_LEVEL / (2 * n_states), L - 2), slope, 0.0)
+    def fit(keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Slopes and their |t| on the demonstrations ``keep``."""
+        ss, dd = s[keep], d[keep]
+        sc = ss - ss.mean()
+        sxx = float(sc @ sc)
+        if not sxx > 1e-12 * max(1.0, float(ss.mean()) ** 2):
+            return np.zeros(n_states), np.zeros(n_states)  # one distance for all
+        b = sc @ (dd - dd.mean(axis=0)) / sxx
+        resid = dd - dd.mean(axis=0) - np.outer(sc, b)
+        se = np.sqrt(np.sum(resid**2, axis=0) / (len(ss) - 2) / sxx)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(se > 0, np.abs(b) / se, np.where(b != 0, np.inf, 0.0))
+        return b, t
+
+    level = 1 - TIMING_LEVEL / (2 * n_states)
+    slope, t = fit(np.ones(L, dtype=bool))
+    keep = t > _t_quantile(level, L - 2)
+    # and without any one demonstration (one far placement must not decide)
+    for l in range(L):
+        mask = np.arange(L) != l
+        b, tl = fit(mask)
+        keep &= (tl > _t_quantile(level, L - 3)) & (np.sign(b) == np.sign(slope))
+    slope = np.where(keep, slope, 0.0)
     if not np.any(slope):
         return None
     return slope, float(s.mean())

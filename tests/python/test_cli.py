@@ -928,33 +928,44 @@ def test_an_interrupted_training_kills_its_workers(monkeypatch, capsys, data, wo
     assert not (work / "never.json").exists()
 
 
-def test_train_scene_timing_and_generate_timing(work, data, request_place_on, capsys):
-    """train --scene-timing on writes each verb's timing where it found one;
-    generate --timing average is the training average, scene (default)
-    follows the scene."""
+def test_train_scene_timing_and_generate_timing(work, capsys):
+    """train --scene-timing on writes a verb's timing where its durations
+    follow the distance (a reach whose moving part lasts longer for longer
+    reaches); generate --timing average is the training average, scene (the
+    default) follows the scene."""
+    from test_timing import _reach
+
+    rng = np.random.default_rng(3)
+    demos = []
+    lm = np.array([160.0, 120.0])
+    for k, dist in enumerate(np.linspace(60, 200, 8)):
+        ang = rng.uniform(0, 2 * np.pi)
+        x = _reach(lm + dist * np.array([np.cos(ang), np.sin(ang)]), lm, rng)
+        scene = rpdhmm.Scene({"obj": x[0].tolist(), "lm": lm.tolist()}, [160.0, 120.0])
+        demos.append(rpdhmm.Demonstration("reach", "obj", x, scene, id=f"reach-{k}"))
+    rpdhmm.save_dataset(work / "reach", demos)
     path = work / "timed.json"
-    code, _, err = run(["train", data / "TA-9", "-o", path, "--scene-timing", "on",
-                        "--serial", "-q"], capsys)
+    code, _, err = run(["train", work / "reach", "-o", path, "--scene-timing", "on",
+                        "--states", "6", "--serial", "-q"], capsys)
     assert code == 0, err
     doc = json.loads(path.read_text(encoding="utf-8"))
-    timed = [v["verb"] for v in doc["verbs"] if "timing" in v]
-    assert "move-closer" in timed and "put-down" not in timed  # C3 has no distance
-    r = request_place_on
+    assert "timing" in doc["verbs"][0] and doc["version"] == 3
     model = rpdhmm.Model.load(path)
-    scene = rpdhmm.load_scene(r["scene"])
-    vm = model.verbs["move-closer"]
-    for timing, frames in (("scene", vm.num_frames_in(scene, r["trajector"], r["reference"])),
+    vm = model.verbs["reach"]
+    scene = rpdhmm.Scene({"obj": [310.0, 120.0], "lm": lm.tolist()}, [160.0, 120.0])
+    rpdhmm.save_scene(work / "reach_scene.json", scene)
+    for timing, frames in (("scene", vm.num_frames_in(scene, "obj", "lm")),
                            ("average", vm.num_frames)):
         out_csv = work / f"timed_{timing}.csv"
-        code, _, err = run(["generate", path, "--scene", r["scene"], "--verb", "move-closer",
-                            "--trajector", r["trajector"], "--reference", r["reference"],
+        code, _, err = run(["generate", path, "--scene", work / "reach_scene.json", "--verb",
+                            "reach", "--trajector", "obj", "--reference", "lm",
                             "--timing", timing, "-o", out_csv], capsys)
         assert code == 0, err
         got = rpdhmm.read_trajectory_csv(out_csv)
         assert got.shape[0] == frames
-        want = model.generate(scene, "move-closer", r["trajector"], r["reference"],
-                              timing=timing)
+        want = model.generate(scene, "reach", "obj", "lm", timing=timing)
         np.testing.assert_array_equal(got, want.trajectory)
-    code, _, err = run(["generate", path, "--scene", r["scene"], "--verb", "move-closer",
-                        "--trajector", r["trajector"], "--timing", "fast"], capsys)
+    assert vm.num_frames_in(scene, "obj", "lm") > vm.num_frames  # 150 px: a long reach
+    code, _, err = run(["generate", path, "--scene", work / "reach_scene.json", "--verb",
+                        "reach", "--trajector", "obj", "--timing", "fast"], capsys)
     assert code == 2 and "--timing" in err

@@ -1,25 +1,52 @@
 """Timing that follows the scene: LearnerConfig(scene_timing=True),
 VerbModel.timing, generate(timing=), durations_in, num_frames_in."""
 
+import dataclasses
 import json
+import types
 
 import numpy as np
 import pytest
 
 import rpdhmm
-from rpdhmm.experiments.demonstrator import make_experiment
 from rpdhmm.learner import LearnerConfig, _t_quantile
 from rpdhmm.model import MODEL_VERSION
 
 
+def _reach(start, goal, rng, hold=8, speed=4.0):
+    """A reach that waits ``hold`` frames, moves at ``speed`` px per frame
+    (so its duration grows with the distance) and waits again."""
+    dist = np.linalg.norm(goal - start)
+    n = max(4, int(round(dist / speed)))
+    s = 0.5 - 0.5 * np.cos(np.linspace(0, np.pi, n))
+    path = start + s[:, None] * (goal - start)
+    x = np.vstack([np.repeat(start[None], hold, 0), path, np.repeat(goal[None], hold, 0)])
+    return x + rng.normal(0, 0.3, x.shape)
+
+
 @pytest.fixture(scope="module")
 def move_closer():
-    exp = make_experiment(0)
-    demos = [d for d in exp.training(9) if d.verb == "move-closer"]
-    timed, _ = rpdhmm.learn(demos, config=LearnerConfig(scene_timing=True), executor="serial")
-    plain, _ = rpdhmm.learn(demos, executor="serial")
-    req = next(r for r in exp.requests if r.verb == "move-closer")
-    return timed["move-closer"], plain["move-closer"], req
+    """A C1 verb whose moving part lasts longer for longer reaches: 8
+    demonstrations from 60 to 200 px, and a request 150 px away."""
+    rng = np.random.default_rng(3)
+    demos = []
+    for k, dist in enumerate(np.linspace(60, 200, 8)):
+        lm = np.array([160.0, 120.0])
+        ang = rng.uniform(0, 2 * np.pi)
+        start = lm + dist * np.array([np.cos(ang), np.sin(ang)])
+        other = lm + 80 * np.array([np.cos(ang + 2), np.sin(ang + 2)])
+        x = _reach(start, lm, rng)
+        scene = rpdhmm.Scene({"obj": x[0].tolist(), "lm": lm.tolist(),
+                              "other": other.tolist()}, [160.0, 120.0])
+        demos.append(rpdhmm.Demonstration("reach", "obj", x, scene, id=f"reach-{k}"))
+    cfg = LearnerConfig(types=("C1",), state_counts=(6,))
+    timed, _ = rpdhmm.learn(demos, config=dataclasses.replace(cfg, scene_timing=True),
+                            executor="serial")
+    plain, _ = rpdhmm.learn(demos, config=cfg, executor="serial")
+    req = types.SimpleNamespace(scene=rpdhmm.Scene({"obj": [310.0, 120.0], "lm": [160.0, 120.0],
+                                                   "other": [160.0, 40.0]}, [160.0, 120.0]),
+                                trajector="obj", reference="lm")
+    return timed["reach"], plain["reach"], req
 
 
 def test_t_quantile_matches_scipy():
@@ -93,14 +120,14 @@ def test_timing_is_saved_and_older_files_load_without_it(move_closer, tmp_path):
     assert json.loads(path.read_text())["version"] == 2  # no timing: older readers read it
     rpdhmm.Model([timed]).save(path)
     doc = json.loads(path.read_text())
-    back = rpdhmm.Model.load(path).verbs["move-closer"]
+    back = rpdhmm.Model.load(path).verbs["reach"]
     np.testing.assert_array_equal(back.timing[0], timed.timing[0])
     assert back.timing[1] == timed.timing[1]
     # a version-2 file has no timing: the average in every scene
     del doc["verbs"][0]["timing"]
     doc["version"] = 2
     path.write_text(json.dumps(doc))
-    old = rpdhmm.Model.load(path).verbs["move-closer"]
+    old = rpdhmm.Model.load(path).verbs["reach"]
     assert old.timing is None
     np.testing.assert_array_equal(old.durations_in(req.scene, req.trajector, req.reference),
                                   old.durations)
