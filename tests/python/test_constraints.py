@@ -603,7 +603,7 @@ def test_obstacle_errors_name_the_obstacle_and_the_argument():
             mu, p, via=start, obstacles=[rpdhmm.Obstacle(free[0], 0.5)])
     with pytest.raises(ValueError, match="obstacle centres of at most 2 coordinates"):
         rpdhmm.TrajectoryDistribution.from_frames(mu, p, obstacles=[rpdhmm.Obstacle([0, 0, 0], 1)])
-    with pytest.raises(TypeError, match="a list of rpdhmm.Obstacle"):
+    with pytest.raises(TypeError, match=r"a list of rpdhmm\.Obstacle"):
         rpdhmm.TrajectoryDistribution.from_frames(mu, p, obstacles=[(0.0, 1.0)])
     w = as_windows(None)
     with pytest.raises(ValueError, match=r"argument 'obstacles': expected obstacles as \(n, m\)"):

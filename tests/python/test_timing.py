@@ -17,7 +17,7 @@ def _reach(start, goal, rng, hold=8, speed=4.0):
     """A reach that waits ``hold`` frames, moves at ``speed`` px per frame
     (so its duration grows with the distance) and waits again."""
     dist = np.linalg.norm(goal - start)
-    n = max(4, int(round(dist / speed)))
+    n = max(4, round(dist / speed))
     s = 0.5 - 0.5 * np.cos(np.linspace(0, np.pi, n))
     path = start + s[:, None] * (goal - start)
     x = np.vstack([np.repeat(start[None], hold, 0), path, np.repeat(goal[None], hold, 0)])
@@ -60,7 +60,7 @@ def test_t_quantile_matches_scipy():
 
 def test_scene_timing_is_checked():
     for bad in ("no", 1, None):
-        with pytest.raises(TypeError, match="scene_timing.*True or False"):
+        with pytest.raises(TypeError, match=r"scene_timing.*True or False"):
             LearnerConfig(scene_timing=bad)
     with pytest.raises(ValueError, match="end_point_weight"):
         LearnerConfig(end_point_weight=np.array([1.0, 2.0]))
@@ -106,7 +106,7 @@ def test_bad_timing_arguments_are_named(move_closer):
     with pytest.raises(ValueError, match="argument 'timing'"):
         timed.durations_in(*args, timing=None)
     far = rpdhmm.Scene({**req.scene.objects, req.trajector: [1e12, 1e12]}, req.scene.center)
-    with pytest.raises(ValueError, match="argument 'scene'.*MAX_GENERATED_FRAMES"):
+    with pytest.raises(ValueError, match=r"argument 'scene'.*MAX_GENERATED_FRAMES"):
         timed.generate(far, req.trajector, req.reference)
 
 
