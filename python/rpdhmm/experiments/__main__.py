@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from .._inputs import int_argument
 
@@ -46,6 +47,23 @@ def _constraints(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_workers(jobs: int, run: Any) -> Any:
+    """``run(executor)`` with a process pool of ``jobs`` workers (None for
+    one job): on an error or an interruption the workers are stopped at once."""
+    if jobs <= 1:
+        return run(None)
+    from ..learner import default_executor
+
+    executor = default_executor(jobs)
+    try:
+        return run(executor)
+    except BaseException:
+        executor.kill_workers()
+        raise
+    finally:
+        executor.shutdown()
+
+
 def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from .harness import default_data_dir
     from .references import format_references, run_references
@@ -58,20 +76,8 @@ def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     if data is None or not Path(data).is_dir():
         parser.error(f"--data: expected the folder of the external data sets, got "
                      f"{data if data is not None else 'none (no ../shared/data here)'}")
-    executor = None
-    if args.jobs > 1:
-        from ..learner import default_executor
-
-        executor = default_executor(args.jobs)
-    try:
-        res = run_references(data, args.seeds, args.sets, executor=executor)
-    except BaseException:
-        if executor is not None:
-            executor.kill_workers()
-        raise
-    finally:
-        if executor is not None:
-            executor.shutdown()
+    res = _with_workers(args.jobs, lambda ex: run_references(data, args.seeds, args.sets,
+                                                             executor=ex))
     print(format_references(res))
     return 0
 
@@ -84,22 +90,9 @@ def _timing(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
     data = args.data if args.data is not None else default_data_dir()
     if data is not None and not Path(data).is_dir():
-        parser.error(f"--data {data}: not a directory")
-    executor = None
-    if args.jobs > 1:
-        from ..learner import default_executor
-
-        executor = default_executor(args.jobs)
-    try:
-        res = run_timing(data, args.sets, executor=executor)
-    except BaseException:
-        if executor is not None:
-            executor.kill_workers()
-        raise
-    finally:
-        if executor is not None:
-            executor.shutdown()
-    print(format_timing(res))
+        parser.error(f"--data: expected a directory, got {data}")
+    print(format_timing(_with_workers(args.jobs,
+                                      lambda ex: run_timing(data, args.sets, executor=ex))))
     return 0
 
 
@@ -126,24 +119,9 @@ def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
                          f"{' '.join(args.sets)}")
         print(reference_table(reference_counts(data, seed=args.seed, names=names)))
         return 0
-    executor = None
-    if args.jobs > 1:
-        from ..learner import default_executor
-
-        executor = default_executor(args.jobs)
-    try:
-        table = baseline_table(
-            data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator,
-            executor=executor,
-        )
-    except BaseException:
-        if executor is not None:  # interrupted or failed: stop the workers now
-            executor.kill_workers()
-        raise
-    finally:
-        if executor is not None:
-            executor.shutdown()
-    print(table)
+    print(_with_workers(args.jobs, lambda ex: baseline_table(
+        data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator,
+        executor=ex)))
     return 0
 
 
