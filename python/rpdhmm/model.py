@@ -395,8 +395,10 @@ class VerbModel:
         self._check_timing(timing, fn)
         x_ref, ref_name = self._reference_point(scene, trajector, reference, fn)
         x_traj = np.asarray(scene.objects[trajector], dtype=float)
+        self._check_generation_size(samples, fn)  # the average, before it is rounded
         durations = self._durations_at(x_traj, x_ref, scene.center, timing, fn)
-        self._check_generation_size(samples, fn, durations)
+        if self.timing is not None:
+            self._check_generation_size(samples, fn, durations)
         pose = {} if q_start is None else {
             "orientation": q_start, "tangent_point": self.tangent_point,
             "orientation_relative_to": self.orientation_relative_to}

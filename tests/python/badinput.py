@@ -1914,7 +1914,8 @@ def _register_cli() -> None:
     F("inspect/model-empty", ["inspect", _write("model.json", b"")], ("model.json", "JSON"))
     F("inspect/model-not-utf8", ["inspect", _cli_model_bytes(lambda b: b"\xff\xfe" + b)],
       "model.json")
-    F("inspect/model-version-3", ["inspect", _cli_model_doc(lambda d: d.update(version=3))],
+    F("inspect/model-next-version",
+      ["inspect", _cli_model_doc(lambda d: d.update(version=rpdhmm.model.MODEL_VERSION + 1))],
       ("model.json", "'version'"))
     F("inspect/model-newer-version", ["inspect", _cli_model_doc(lambda d: d.update(version=7))],
       ("model.json", "upgrade rpdhmm"))
@@ -2938,7 +2939,7 @@ def _register_duplicate_keys() -> None:
     MF = rpdhmm.ModelFormatError
     # model files: every level
     raises(K, "model/top-level-verbs", _model_text(
-        lambda t: _dup(t, f'"version": {rpdhmm.model.MODEL_VERSION}', '"verbs": []')), MF,
+        lambda t: _dup(t, f'"version": {json.loads(t)["version"]}', '"verbs": []')), MF,
         ("model.json", "'verbs'", "twice"))
     raises(K, "model/top-level-format", _model_text(
         lambda t: _dup(t, '"format": "rpdhmm-model"', '"format": "rpdhmm-model"')), MF,

@@ -179,7 +179,9 @@ def test_train_prints_the_learning_report(work, data, capsys):
 def test_inspect_shows_verbs_types_states_and_version(model_path, api, capsys):
     code, out, _ = run(["inspect", model_path], capsys)
     assert code == 0
-    assert (f"format rpdhmm-model version {rpdhmm.model.MODEL_VERSION}" in out
+    written = json.loads(Path(model_path).read_text(encoding="utf-8"))["version"]
+    assert written == 2  # no verb with timing: the version older rpdhmm reads
+    assert (f"format rpdhmm-model version {written}" in out
             and f"rpdhmm {rpdhmm.__version__}" in out)
     model = rpdhmm.Model.load(model_path)
     for v in model:
