@@ -196,3 +196,18 @@ def test_the_strips_show_the_run_with_clearance(case, tmp_path):
     assert out["strip_frames"] == 12
     for name in (*out["strips"].values(), *out["strips_clearance"].values()):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sim_available_says_in_a_few_words_why_not():
+    """Without MuJoCo the reason is the one fact (the install hint comes
+    beside it, once); another import failure keeps its message."""
+    import subprocess
+    import sys
+
+    code = ("import sys; sys.modules['mujoco'] = None\n"
+            "from rpdhmm.experiments.execution import sim_available\n"
+            "print(sim_available())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "(False, 'MuJoCo is not installed')"

@@ -397,7 +397,9 @@ def sim_available() -> tuple[bool, str]:
     try:  # through rpdhmm.robot.sim, which picks the offscreen GL platform first
         from ..robot import sim  # noqa: F401
     except ImportError as err:
-        return False, f"MuJoCo is not installed ({err})"
+        if isinstance(err.__cause__, ModuleNotFoundError) or isinstance(err, ModuleNotFoundError):
+            return False, "MuJoCo is not installed"
+        return False, f"MuJoCo could not be loaded ({err})"
     return True, ""
 
 
