@@ -184,10 +184,10 @@ TrajectorySystem TrajectorySystem::keep_clear_impl(const char* function, const D
                                                    const ClearanceOptions& options) {
   const char* arg = "obstacles";
   const Index m = g.dim, T = g.frames + 2 * w.max_half_width();
-  RPDHMM_CHECK_ARG(options.max_rounds >= 1 && std::isfinite(options.tolerance) &&
-                       options.tolerance >= 0.0,
-                   function, "options", "max_rounds >= 1 and a finite tolerance >= 0",
-                   "max_rounds " << options.max_rounds << ", tolerance " << options.tolerance);
+  RPDHMM_CHECK_ARG(options.max_rounds >= 1, function, "max_rounds", "an integer >= 1",
+                   options.max_rounds);
+  RPDHMM_CHECK_ARG(std::isfinite(options.tolerance) && options.tolerance >= 0.0, function,
+                   "tolerance", "a finite number >= 0", options.tolerance);
   for (size_t j = 0; j < obstacles.size(); ++j) {
     const Obstacle& ob = obstacles[j];
     RPDHMM_CHECK_ARG(ob.center.size() >= 1 && ob.center.size() <= m, function, arg,

@@ -178,8 +178,12 @@ TrajectorySystem system_from_states(const DeltaWindows& w, const DoubleArray& me
 
 // Obstacles from arrays: centres (n, m) of which the first dims[j] entries
 // count, radii (n,).
-std::vector<Obstacle> obstacles_of(const DoubleArray& centers, const IndexArray& dims,
+std::vector<Obstacle> obstacles_of(const DoubleArray& centers, const py::array& dims_in,
                                    const DoubleArray& radii, const char* function) {
+  RPDHMM_CHECK_ARG(dims_in.dtype().kind() == 'i' || dims_in.dtype().kind() == 'u', function,
+                   "obstacles", "integer numbers of coordinates (obstacle_dim)",
+                   "an array of dtype kind '" << dims_in.dtype().kind() << "'");
+  const IndexArray dims = dims_in.cast<IndexArray>();
   RPDHMM_CHECK_ARG(centers.ndim() == 2 && dims.ndim() == 1 && radii.ndim() == 1 &&
                        dims.shape(0) == centers.shape(0) && radii.shape(0) == centers.shape(0),
                    function, "obstacles",
@@ -200,6 +204,13 @@ std::vector<Obstacle> obstacles_of(const DoubleArray& centers, const IndexArray&
   return out;
 }
 
+// max_rounds as the int of ClearanceOptions, checked here (a Python int of any size comes in).
+int rounds_of(Index max_rounds, const char* function) {
+  RPDHMM_CHECK_ARG(max_rounds >= 1 && max_rounds <= 1000000, function, "max_rounds",
+                   "an integer from 1 to 1000000", max_rounds);
+  return static_cast<int>(max_rounds);
+}
+
 py::tuple clearance_result(TrajectorySystem&& sys, const ClearanceReport& rep) {
   py::array_t<Index> held({static_cast<py::ssize_t>(rep.held.size()), py::ssize_t{2}});
   for (size_t a = 0; a < rep.held.size(); ++a) {
@@ -211,11 +222,11 @@ py::tuple clearance_result(TrajectorySystem&& sys, const ClearanceReport& rep) {
 
 py::tuple clear_from_states(const DeltaWindows& w, const DoubleArray& means,
                             const DoubleArray& precisions, const IndexArray& index, bool diagonal,
-                            const DoubleArray& centers, const IndexArray& dims,
+                            const DoubleArray& centers, const py::array& dims,
                             const DoubleArray& radii, const py::object& eq_index,
                             const py::object& eq_value, const py::object& g_index,
                             const py::object& g_mean, const py::object& g_precision,
-                            int max_rounds, double tolerance) {
+                            Index max_rounds, double tolerance) {
   const char* fn = "mlpg_states";
   const auto mu = matrix_of(means, fn, "state_means");
   const auto p = precisions_of(precisions, diagonal, fn, "state_precisions");
@@ -225,7 +236,7 @@ py::tuple clear_from_states(const DeltaWindows& w, const DoubleArray& means,
   const std::vector<Obstacle> obs = obstacles_of(centers, dims, radii, fn);
   ClearanceReport rep;
   ClearanceOptions opt;
-  opt.max_rounds = max_rounds;
+  opt.max_rounds = rounds_of(max_rounds, fn);
   opt.tolerance = tolerance;
   TrajectorySystem sys;
   {
@@ -237,11 +248,11 @@ py::tuple clear_from_states(const DeltaWindows& w, const DoubleArray& means,
 
 py::tuple clear_from_frames(const DeltaWindows& w, const DoubleArray& means,
                             const DoubleArray& precisions, bool diagonal,
-                            const DoubleArray& centers, const IndexArray& dims,
+                            const DoubleArray& centers, const py::array& dims,
                             const DoubleArray& radii, const py::object& eq_index,
                             const py::object& eq_value, const py::object& g_index,
                             const py::object& g_mean, const py::object& g_precision,
-                            int max_rounds, double tolerance) {
+                            Index max_rounds, double tolerance) {
   const char* fn = "mlpg";
   const auto mu = matrix_of(means, fn, "means");
   const auto p = precisions_of(precisions, diagonal, fn, "precisions");
@@ -250,7 +261,7 @@ py::tuple clear_from_frames(const DeltaWindows& w, const DoubleArray& means,
   const std::vector<Obstacle> obs = obstacles_of(centers, dims, radii, fn);
   ClearanceReport rep;
   ClearanceOptions opt;
-  opt.max_rounds = max_rounds;
+  opt.max_rounds = rounds_of(max_rounds, fn);
   opt.tolerance = tolerance;
   TrajectorySystem sys;
   {

@@ -466,6 +466,6 @@ TEST(Generator, ClearanceChangesNothingWhenNothingIsInTheWayAndIsChecked) {
   opt.max_rounds = 0;
   EXPECT_NE(message_of([&] {
               TrajectorySystem::keep_clear(w, p.means, p.precisions, full, {}, far, nullptr, opt);
-            }).find("max_rounds >= 1"),
+            }).find("argument 'max_rounds': expected an integer >= 1"),
             std::string::npos);
 }

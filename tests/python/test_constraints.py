@@ -612,3 +612,18 @@ def test_obstacle_errors_name_the_obstacle_and_the_argument():
     with pytest.raises(ValueError, match="obstacle centres of 1 to 2 coordinates, got 3"):
         _core.TrajectorySystem.keep_clear_frames(w, mu, p, True, np.zeros((1, 2)),
                                                  np.array([3], np.int64), np.ones(1))
+
+
+def test_keep_clear_binding_checks_its_limits():
+    mu, p = _straight()
+    w = as_windows(None)
+    args = (w, mu, p, True, np.zeros((1, 2)))
+    ok = (np.array([2], np.int64), np.ones(1))
+    for bad in (0, -1, 2**40):
+        with pytest.raises(ValueError, match=r"argument 'max_rounds': expected an integer from 1"):
+            _core.TrajectorySystem.keep_clear_frames(*args, *ok, max_rounds=bad)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match=r"argument 'tolerance': expected a finite number"):
+            _core.TrajectorySystem.keep_clear_frames(*args, *ok, tolerance=bad)
+    with pytest.raises(ValueError, match=r"integer numbers of coordinates \(obstacle_dim\)"):
+        _core.TrajectorySystem.keep_clear_frames(*args, np.array([2.7]), np.ones(1))
