@@ -211,7 +211,26 @@ int rounds_of(Index max_rounds, const char* function) {
   return static_cast<int>(max_rounds);
 }
 
-py::tuple clearance_result(TrajectorySystem&& sys, const ClearanceReport& rep) {
+// The conditions, obstacles and options of a keep_clear call, then `solve`(c,
+// obstacles, report, options) with the GIL released; (system, rounds, held).
+template <typename Solve>
+py::tuple keep_clear_call(const char* fn, const py::object& eq_index, const py::object& eq_value,
+                          const py::object& g_index, const py::object& g_mean,
+                          const py::object& g_precision, const DoubleArray& centers,
+                          const py::array& dims, const DoubleArray& radii, Index max_rounds,
+                          double tolerance, Solve solve) {
+  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, py::none(),
+                                     py::none(), py::none(), py::none(), py::none(), fn);
+  const std::vector<Obstacle> obs = obstacles_of(centers, dims, radii, fn);
+  ClearanceReport rep;
+  ClearanceOptions opt;
+  opt.max_rounds = rounds_of(max_rounds, fn);
+  opt.tolerance = tolerance;
+  TrajectorySystem sys;
+  {
+    py::gil_scoped_release release;
+    sys = solve(c, obs, &rep, opt);
+  }
   py::array_t<Index> held({static_cast<py::ssize_t>(rep.held.size()), py::ssize_t{2}});
   for (size_t a = 0; a < rep.held.size(); ++a) {
     held.mutable_at(a, 0) = rep.held[a].first;
@@ -231,19 +250,13 @@ py::tuple clear_from_states(const DeltaWindows& w, const DoubleArray& means,
   const auto mu = matrix_of(means, fn, "state_means");
   const auto p = precisions_of(precisions, diagonal, fn, "state_precisions");
   const auto q = index_of(index, fn);
-  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, py::none(),
-                                     py::none(), py::none(), py::none(), py::none(), fn);
-  const std::vector<Obstacle> obs = obstacles_of(centers, dims, radii, fn);
-  ClearanceReport rep;
-  ClearanceOptions opt;
-  opt.max_rounds = rounds_of(max_rounds, fn);
-  opt.tolerance = tolerance;
-  TrajectorySystem sys;
-  {
-    py::gil_scoped_release release;
-    sys = TrajectorySystem::keep_clear(w, mu, p, form_of(diagonal), q, c, obs, &rep, opt);
-  }
-  return clearance_result(std::move(sys), rep);
+  return keep_clear_call(fn, eq_index, eq_value, g_index, g_mean, g_precision, centers, dims,
+                         radii, max_rounds, tolerance,
+                         [&](const Conditions& c, const std::vector<Obstacle>& obs,
+                             ClearanceReport* rep, const ClearanceOptions& opt) {
+                           return TrajectorySystem::keep_clear(w, mu, p, form_of(diagonal), q, c,
+                                                               obs, rep, opt);
+                         });
 }
 
 py::tuple clear_from_frames(const DeltaWindows& w, const DoubleArray& means,
@@ -256,19 +269,13 @@ py::tuple clear_from_frames(const DeltaWindows& w, const DoubleArray& means,
   const char* fn = "mlpg";
   const auto mu = matrix_of(means, fn, "means");
   const auto p = precisions_of(precisions, diagonal, fn, "precisions");
-  const Conditions c = conditions_of(eq_index, eq_value, g_index, g_mean, g_precision, py::none(),
-                                     py::none(), py::none(), py::none(), py::none(), fn);
-  const std::vector<Obstacle> obs = obstacles_of(centers, dims, radii, fn);
-  ClearanceReport rep;
-  ClearanceOptions opt;
-  opt.max_rounds = rounds_of(max_rounds, fn);
-  opt.tolerance = tolerance;
-  TrajectorySystem sys;
-  {
-    py::gil_scoped_release release;
-    sys = TrajectorySystem::keep_clear(w, mu, p, form_of(diagonal), c, obs, &rep, opt);
-  }
-  return clearance_result(std::move(sys), rep);
+  return keep_clear_call(fn, eq_index, eq_value, g_index, g_mean, g_precision, centers, dims,
+                         radii, max_rounds, tolerance,
+                         [&](const Conditions& c, const std::vector<Obstacle>& obs,
+                             ClearanceReport* rep, const ClearanceOptions& opt) {
+                           return TrajectorySystem::keep_clear(w, mu, p, form_of(diagonal), c, obs,
+                                                               rep, opt);
+                         });
 }
 
 using Solver = RowMatrixXd (*)(const DeltaWindows&, const MatrixCRef&, const MatrixCRef&,

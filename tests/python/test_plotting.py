@@ -31,6 +31,15 @@ def _straight_3d(T: int = 30):
     return g, scene, sigma
 
 
+
+def _check_png(path):
+    """A PNG was written (kept in $RPDHMM_KEEP_FIGURES when set, to look at)."""
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if os.environ.get("RPDHMM_KEEP_FIGURES"):
+        import shutil
+
+        shutil.copy(path, os.environ["RPDHMM_KEEP_FIGURES"])
+
 def test_a_3d_trajectory_is_drawn_in_three_orthographic_views():
     g, scene, sigma = _straight_3d()
     fig = figure_checks.render(plotting.generated_trajectory(scene, g, "cup", "box"))
@@ -107,11 +116,7 @@ def test_a_3d_model_generates_and_plots_from_the_command_line(tmp_path, capsys):
                      landmark, "-o", str(tmp_path / "t.csv"), "--plot", str(tmp_path / "t.png")])
     _, err = capsys.readouterr()
     assert code == 0, err
-    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    if os.environ.get("RPDHMM_KEEP_FIGURES"):
-        import shutil
-
-        shutil.copy(tmp_path / "t.png", os.environ["RPDHMM_KEEP_FIGURES"])
+    _check_png(tmp_path / "t.png")
     traj = rpdhmm.read_trajectory_csv(tmp_path / "t.csv")
     assert traj.shape[1] == 3
     # place-on ends on top of the landmark where the demonstration ended, in its plane
@@ -187,11 +192,7 @@ def test_generate_plots_a_3d_path_with_clearance_and_via_points(tmp_path, capsys
                      "-o", str(tmp_path / "t.csv"), "--plot", str(tmp_path / "t.png")])
     _, err = capsys.readouterr()
     assert code == 0, err
-    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    if os.environ.get("RPDHMM_KEEP_FIGURES"):
-        import shutil
-
-        shutil.copy(tmp_path / "t.png", os.environ["RPDHMM_KEEP_FIGURES"])
+    _check_png(tmp_path / "t.png")
     traj = rpdhmm.read_trajectory_csv(tmp_path / "t.csv")
     np.testing.assert_allclose(traj[T // 5], via, atol=1e-6)
     for k, x in objects.items():

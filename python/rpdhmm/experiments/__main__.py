@@ -64,18 +64,29 @@ def _with_workers(jobs: int, run: Any) -> Any:
         executor.shutdown()
 
 
-def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+def _data_dir(args: argparse.Namespace, parser: argparse.ArgumentParser, *,
+              required: bool) -> Path | None:
+    """--jobs checked and the external data folder: --data, else the default
+    (None when there is none and it is not ``required``)."""
     from .harness import default_data_dir
-    from .references import format_references, run_references
 
     if args.jobs < 1:
         parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    data = args.data if args.data is not None else default_data_dir()
+    if data is None and required:
+        parser.error("--data: expected the folder of the external data sets, got none "
+                     "(no ../shared/data here)")
+    if data is not None and not Path(data).is_dir():
+        parser.error(f"--data: expected the folder of the external data sets, got {data}")
+    return data
+
+
+def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from .references import format_references, run_references
+
     if args.seeds < 1:
         parser.error(f"--seeds: expected an integer >= 1, got {args.seeds}")
-    data = args.data if args.data is not None else default_data_dir()
-    if data is None or not Path(data).is_dir():
-        parser.error(f"--data: expected the folder of the external data sets, got "
-                     f"{data if data is not None else 'none (no ../shared/data here)'}")
+    data = _data_dir(args, parser, required=True)
     res = _with_workers(args.jobs, lambda ex: run_references(data, args.seeds, args.sets,
                                                              executor=ex))
     print(format_references(res))
@@ -83,14 +94,9 @@ def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 
 
 def _timing(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from .harness import default_data_dir
     from .timing import format_timing, run_timing
 
-    if args.jobs < 1:
-        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
-    data = args.data if args.data is not None else default_data_dir()
-    if data is not None and not Path(data).is_dir():
-        parser.error(f"--data: expected a directory, got {data}")
+    data = _data_dir(args, parser, required=False)
     print(format_timing(_with_workers(args.jobs,
                                       lambda ex: run_timing(data, args.sets, executor=ex))))
     return 0
@@ -123,6 +129,18 @@ def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
         data, seed=args.seed, names=args.sets, include_demonstrator=not args.no_demonstrator,
         executor=ex)))
     return 0
+
+
+def _external_arguments(p: argparse.ArgumentParser, sets: Sequence[str]) -> None:
+    """--data, --sets and --jobs of a command over the external data sets."""
+    p.add_argument("--data", type=Path, default=None,
+                   help="folder with the external data sets (default: $RPDHMM_SHARED/data or "
+                        "../shared/data when present)")
+    p.add_argument("--sets", nargs="+", choices=sets, default=list(sets),
+                   help="external data sets to run")
+    p.add_argument("--jobs", type=int_argument, default=1,
+                   help="processes (default 1: all in this process)")
+    p.set_defaults(subparser=p)
 
 
 def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
@@ -173,29 +191,15 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         description="Learn every 2-D external data set whole for seeds 0 .. S-1 (new "
                     "distractor placements) and print how often the learner finds the target, "
                     "beside what the end alone can tell (rpdhmm.experiments.references).")
-    ref.add_argument("--data", type=Path, default=None,
-                     help="folder with the external data sets (default: $RPDHMM_SHARED/data "
-                          "or ../shared/data)")
     ref.add_argument("--seeds", type=int_argument, default=10,
                      help="placements per set and placement (default 10)")
-    ref.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
-                     help="external data sets to run")
-    ref.add_argument("--jobs", type=int_argument, default=1,
-                     help="processes (default 1: all in this process)")
-    ref.set_defaults(subparser=ref)
+    _external_arguments(ref, DATA_SETS)
     tim = sub.add_parser(
         "timing", help="D with the state durations following the scene, against the average",
         description="Learn with scene_timing=True and generate with the durations following "
                     "the scene and with the training average: leave-one-out on the external "
                     "data sets (when present) and TA-9 -> RA-5 on the demonstrator.")
-    tim.add_argument("--data", type=Path, default=None,
-                     help="folder with the external data sets (default: $RPDHMM_SHARED/data "
-                          "or ../shared/data when present)")
-    tim.add_argument("--sets", nargs="+", choices=DATA_SETS, default=list(DATA_SETS),
-                     help="external data sets to run")
-    tim.add_argument("--jobs", type=int_argument, default=1,
-                     help="processes (default 1: all in this process)")
-    tim.set_defaults(subparser=tim)
+    _external_arguments(tim, DATA_SETS)
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "
