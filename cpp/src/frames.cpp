@@ -24,10 +24,11 @@ constexpr Index kMaxFeatureFrames = Index{1} << 40;
 template <class E, size_t N>
 using NameTable = std::array<std::pair<E, const char*>, N>;
 
-constexpr NameTable<FrameType, 4> kFrameTypeNames{{{FrameType::C1, "C1"},
+constexpr NameTable<FrameType, 5> kFrameTypeNames{{{FrameType::C1, "C1"},
                                                    {FrameType::C2, "C2"},
                                                    {FrameType::C3, "C3"},
-                                                   {FrameType::C4, "C4"}}};
+                                                   {FrameType::C4, "C4"},
+                                                   {FrameType::C5, "C5"}}};
 constexpr NameTable<StartPin, 3> kStartPinNames{
     {{StartPin::Frame, "frame"}, {StartPin::State, "state"}, {StartPin::None, "none"}}};
 
@@ -79,11 +80,11 @@ void check_point(const VectorCRef& p, Index m, const char* function, const char*
 
 bool is_frame_type(FrameType type) {
   return type == FrameType::C1 || type == FrameType::C2 || type == FrameType::C3 ||
-         type == FrameType::C4;
+         type == FrameType::C4 || type == FrameType::C5;
 }
 
 void check_type(FrameType type, const char* function) {
-  RPDHMM_CHECK_ARG(is_frame_type(type), function, "type", "FrameType C1, C2, C3 or C4",
+  RPDHMM_CHECK_ARG(is_frame_type(type), function, "type", "FrameType C1, C2, C3, C4 or C5",
                    "the value " << static_cast<int>(type));
 }
 
@@ -193,7 +194,14 @@ void check_type_arguments(FrameType type, const VectorCRef& x_first, const Vecto
   RPDHMM_CHECK_ARG(m == 2 || m == 3, function, "x_first", "a point with 2 or 3 coordinates",
                    m << " coordinates");
   check_point(x_first, m, function, "x_first");
-  if (frame_needs_reference(type)) check_point(x_ref, m, function, "x_ref");
+  if (type == FrameType::C5) {
+    RPDHMM_CHECK_ARG(x_ref.size() == 2 * m, function, "x_ref",
+                     "the two references of a C5 frame, " << 2 * m << " entries (x_a then x_b)",
+                     x_ref.size() << " entries");
+    RPDHMM_CHECK_FINITE(x_ref, function, "x_ref");
+  } else if (frame_needs_reference(type)) {
+    check_point(x_ref, m, function, "x_ref");
+  }
   if (type == FrameType::C4) check_point(center, m, function, "center");
 }
 
@@ -208,6 +216,70 @@ void turn_c1(Frame& f, const VectorCRef& x_first, const VectorCRef& x_ref, doubl
   // The first coordinate of Rz(psi)^T (x_first - x_ref); strictly negative flips.
   const double along = c * (x_first(0) - x_ref(0)) + s * (x_first(1) - x_ref(1));
   if (along < 0.0) f.R.col(0) = -f.R.col(0);
+}
+
+// C5: o = (x_a + x_b) / 2, e1 along x_b - x_a, e2 perpendicular (2-D: e1
+// turned by +90 degrees; 3-D: the world vertical z made orthogonal to e1, and
+// e3 = e1 x e2); then every axis but the 3-D vertical one is negated where the
+// start's coordinate along it is strictly negative, so that the start lies at
+// non-negative coordinates and the frame is the same for (a, b) and (b, a).
+void build_pair_frame(Frame& f, const VectorCRef& x_first, const VectorCRef& a,
+                      const VectorCRef& b) {
+  const Index m = x_first.size();
+  f.origin = 0.5 * (a + b);
+  const VectorXd d = b - a;
+  const double scale = std::max(a.cwiseAbs().maxCoeff(), b.cwiseAbs().maxCoeff());
+  const double tol = kDegenerateTolerance * scale;
+  const double dist = d.norm();
+  if (!std::isfinite(dist) || !std::isfinite(f.origin.squaredNorm()) ||
+      (d.squaredNorm() < std::numeric_limits<double>::min() && d.cwiseAbs().maxCoeff() > tol)) {
+    f.valid = false;
+    f.why = "the distance between the two references overflows or underflows the double "
+            "range, so the first axis cannot be normalised";
+    f.origin = a;
+    return;
+  }
+  if (!(dist > tol)) {
+    f.valid = false;
+    f.why = "the two references coincide";
+    f.origin = a;
+    return;
+  }
+  const VectorXd e1 = d / dist;
+  if (m == 2) {
+    f.R(0, 0) = e1(0);
+    f.R(1, 0) = e1(1);
+    f.R(0, 1) = -e1(1);
+    f.R(1, 1) = e1(0);
+  } else {
+    if (!(std::hypot(d(0), d(1)) > tol)) {
+      f.valid = false;
+      f.why = "the two references lie on one vertical (z) line";
+      f.origin = a;
+      return;
+    }
+    const Eigen::Vector3d u = e1;
+    const Eigen::Vector3d zxe1(-u(1), u(0), 0.0);
+    const Eigen::Vector3d e2 = u.cross(zxe1).normalized();
+    const Eigen::Vector3d e3 = u.cross(e2);
+    for (Index i = 0; i < 3; ++i) {
+      f.R(i, 0) = u(i);
+      f.R(i, 1) = e2(i);
+      f.R(i, 2) = e3(i);
+    }
+  }
+  const VectorXd rel = x_first - f.origin;
+  for (Index j = 0; j < m; ++j) {
+    if (m == 3 && j == 1) continue;  // the vertical's axis keeps pointing up
+    if (f.R.col(j).dot(rel) < 0.0) f.R.col(j) = -f.R.col(j);
+  }
+  if (!is_orthogonal(f.R)) {
+    f.valid = false;
+    f.why = "the axes between the two references cannot be normalised in floating point "
+            "(R is not orthogonal)";
+    f.R = RowMatrixXd::Identity(m, m);
+    f.origin = a;
+  }
 }
 
 // The frame of a checked candidate.
@@ -297,6 +369,9 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
     case FrameType::C4:
       f.origin = center;
       break;
+    case FrameType::C5:
+      build_pair_frame(f, x_first, x_ref.head(m), x_ref.tail(m));
+      break;
   }
   return f;
 }
@@ -340,12 +415,18 @@ const char* frame_type_name(FrameType type) {
 }
 
 FrameType parse_frame_type(const std::string& name) {
-  return parse_name(kFrameTypeNames, name, "make_frame", "type", "one of 'C1', 'C2', 'C3', 'C4'");
+  return parse_name(kFrameTypeNames, name, "make_frame", "type",
+                    "one of 'C1', 'C2', 'C3', 'C4', 'C5'");
 }
 
 bool frame_needs_reference(FrameType type) {
   check_type(type, "frame_needs_reference");
-  return type == FrameType::C1 || type == FrameType::C2;
+  return type == FrameType::C1 || type == FrameType::C2 || type == FrameType::C5;
+}
+
+int frame_reference_count(FrameType type) {
+  check_type(type, "frame_reference_count");
+  return type == FrameType::C5 ? 2 : frame_needs_reference(type) ? 1 : 0;
 }
 
 Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
@@ -363,8 +444,11 @@ std::vector<Frame> frames_of(FrameType type, const VectorCRef& x_first,
                              const VectorCRef& headings, const char* function) {
   check_type(type, function);
   const Index m = x_first.size();
-  RPDHMM_CHECK_ARG(candidates.cols() == m && candidates.rows() >= 1, function, "candidates",
-                   "a (C, " << m << ") array of reference points with C >= 1",
+  const Index width = type == FrameType::C5 ? 2 * m : m;
+  RPDHMM_CHECK_ARG(candidates.cols() == width && candidates.rows() >= 1, function, "candidates",
+                   "a (C, " << width << ") array of reference "
+                            << (type == FrameType::C5 ? "pairs (x_a then x_b)" : "points")
+                            << " with C >= 1",
                    "shape " << detail::shape_str(candidates.rows(), candidates.cols()));
   RPDHMM_CHECK_FINITE(candidates, function, "candidates");
   const Index C = candidates.rows();

@@ -1,4 +1,5 @@
-"""Intrinsic coordinate systems C1-C4 (paper Sec. III-B) and moving a model to
+"""Intrinsic coordinate systems C1-C4 (paper Sec. III-B), C5 for verbs with two
+references (SPEC §11), and moving a model to
 the world for generation (Sec. IV, eq. 9, 12-15).
 
 A frame maps a world point ``p`` to ``p' = Rᵀ (p - o)``; velocities and
@@ -20,6 +21,14 @@ C2    x_r          first axis ``e1`` from x_r toward x_1. m = 2: the second
                    ``e1 × e2`` (det +1)
 C3    x_1          camera axes
 C4    x_center     camera axes
+C5    (x_a+x_b)/2  the midpoint of two references x_a, x_b ("between A and
+                   B"): first axis along ``x_b - x_a``, second as C2's (2-D:
+                   turned by +90°; 3-D: z made orthogonal, third ``e1 × e2``);
+                   then the first and second axes (3-D: first and third; the
+                   second keeps pointing up) are inverted where the start's
+                   coordinate along them is negative, so ``x_1`` lies at
+                   non-negative coordinates and ``(a, b)`` and ``(b, a)`` give
+                   the same frame (det ±1). ``x_ref`` is the pair, (2, m)
 ====  ===========  ==========================================================
 
 A reference object with an orientation (m = 3, :attr:`rpdhmm.Scene.orientations`)
@@ -106,6 +115,8 @@ __all__ = [
     "orientation_features",
     "pin_start",
     "pose_features",
+    "reference_name",
+    "reference_pair",
     "resolve_reference",
     "to_intrinsic",
     "to_world",
@@ -120,15 +131,21 @@ class FrameType(str, Enum):
     C2 = "C2"  #: frame at the reference, x axis toward the trajector's start
     C3 = "C3"  #: translated camera frame at the trajector's start
     C4 = "C4"  #: translated camera frame at the workspace centre
+    C5 = "C5"  #: frame between two references, x axis along the pair (SPEC §11)
 
     def __str__(self) -> str:
         return self.value
 
     @property
     def needs_reference(self) -> bool:
-        """Whether the frame stands at a landmark, a reference point that is
-        estimated (C1, C2), or at a fixed candidate (C3, C4)."""
-        return self in (FrameType.C1, FrameType.C2)
+        """Whether the frame stands at landmarks, references that are
+        estimated (C1, C2: one; C5: a pair), or at a fixed candidate (C3, C4)."""
+        return self.reference_count > 0
+
+    @property
+    def reference_count(self) -> int:
+        """How many references are estimated: 0 (C3, C4), 1 (C1, C2), 2 (C5)."""
+        return {FrameType.C1: 1, FrameType.C2: 1, FrameType.C5: 2}.get(self, 0)
 
     @property
     def fixed_reference(self) -> str | None:
@@ -139,21 +156,26 @@ class FrameType(str, Enum):
     @property
     def accepts_start(self) -> bool:
         """Whether ``"x0"`` is a usable reference: not for C2, whose axis points
-        from the reference toward the start (C1 at ``"x0"`` is C3)."""
-        return self is not FrameType.C2
+        from the reference toward the start (C1 at ``"x0"`` is C3), nor for C5,
+        whose references are two objects."""
+        return self not in (FrameType.C2, FrameType.C5)
 
     @property
     def default_reference(self) -> str:
         """The candidate that is not an object for a request naming no landmark:
-        the fixed one for C3 and C4, ``"x0"`` for C1, ``"center"`` for C2."""
+        the fixed one for C3 and C4, ``"x0"`` for C1, ``"center"`` for C2. C5
+        has none (its references are two objects of the scene): ValueError."""
         fixed = self.fixed_reference
         if fixed is not None:
             return fixed
+        if self is FrameType.C5:
+            raise ValueError("a C5 frame has no default reference: it needs two objects")
         return X0 if self.accepts_start else CENTER
 
 
 #: Type names accepted wherever a frame type is asked for.
 FRAME_TYPES: tuple[str, ...] = tuple(t.value for t in FrameType)
+_TYPES_WANTED = "one of " + ", ".join(repr(t) for t in FRAME_TYPES)
 #: The reference candidate at the trajector's start position x(0) (eq. 7).
 X0 = "x0"
 #: The reference candidate at the workspace centre x_center (eq. 7).
@@ -177,9 +199,9 @@ def _frame_type(value: Any, function: str) -> FrameType:
     if isinstance(value, FrameType):
         return value
     if not isinstance(value, str):
-        fail(function, "type", "one of 'C1', 'C2', 'C3', 'C4'", _describe(value), TypeError)
+        fail(function, "type", _TYPES_WANTED, _describe(value), TypeError)
     if value not in FRAME_TYPES:
-        fail(function, "type", "one of 'C1', 'C2', 'C3', 'C4'", repr(value))
+        fail(function, "type", _TYPES_WANTED, repr(value))
     return FrameType(value)
 
 
@@ -202,9 +224,15 @@ def resolve_reference(type: str, scene: Any, trajector: str | None,
     None resolves the name only (no position, no scene check). ``verb`` is
     named in the errors, which are the library's ``ValueError`` of
     ``function``.
+
+    C5 takes a pair of two different object ids of ``scene`` (a tuple or
+    list), neither the trajector, and returns ``(pair, x_ref (2, m))``; a
+    pair is refused for the other types.
     """
     kind = _frame_type(type, function)
     about = f"verb {verb!r} has type {kind.value}" if verb is not None else f"type {kind.value}"
+    if kind is FrameType.C5 or not (reference is None or isinstance(reference, str)):
+        return _resolve_pair(kind, scene, trajector, reference, about, function)
     if reference is not None and reference == trajector:
         hint = {FrameType.C1: "; for a C1 verb 'x0' is the trajector's own start position",
                 FrameType.C2: "; a C2 frame needs a reference away from the trajector",
@@ -235,6 +263,52 @@ def resolve_reference(type: str, scene: Any, trajector: str | None,
         return reference, np.asarray(scene.center, dtype=float)
     point = scene.objects[trajector if reference == X0 else reference]
     return reference, np.asarray(point, dtype=float)
+
+
+def reference_pair(reference: Any, function: str, argument: str = "reference"
+                   ) -> tuple[str, str]:
+    """A C5 reference: two distinct object ids, as a tuple (a list or tuple of
+    two strings is accepted)."""
+    want = "a pair of two different object ids (A, B), the references of a C5 verb"
+    if isinstance(reference, str) or not isinstance(reference, (tuple, list)):
+        fail(function, argument, want, _describe(reference),
+             ValueError if isinstance(reference, str) else TypeError)
+    if len(reference) != 2 or not all(isinstance(r, str) for r in reference):
+        fail(function, argument, want, repr(reference))
+    if reference[0] == reference[1]:
+        fail(function, argument, want, f"{tuple(reference)!r}, the same object twice")
+    return (reference[0], reference[1])
+
+
+def reference_name(reference: Any) -> str:
+    """A reference as it is printed: an object id, or a C5 pair as ``"A+B"``."""
+    return "+".join(reference) if isinstance(reference, tuple) else str(reference)
+
+
+def _resolve_pair(kind: FrameType, scene: Any, trajector: str | None, reference: Any,
+                  about: str, function: str) -> tuple[Any, np.ndarray | None]:
+    """:func:`resolve_reference` of a C5 verb (``reference`` a pair of object
+    ids), or the refusal of a pair for any other type."""
+    if kind is not FrameType.C5:
+        fail(function, "reference", f"one object id ({about}, one reference)",
+             repr(reference))
+    if reference is None:
+        fail(function, "reference", f"a pair of object ids (A, B) ({about} and refers to two "
+             "landmarks)", "None")
+    pair = reference_pair(reference, function)
+    if trajector in pair:
+        fail(function, "reference", "two landmarks other than the trajector",
+             f"{pair!r}, which names the trajector {trajector!r}")
+    if scene is None:
+        return pair, None
+    if trajector not in scene.objects:
+        fail(function, "trajector", f"one of the scene's objects {list(scene.objects)}",
+             repr(trajector))
+    for r in pair:
+        if r not in scene.objects:
+            fail(function, "reference", f"two of the scene's objects {list(scene.objects)}",
+                 f"{pair!r} ({r!r} is not one)")
+    return pair, np.array([scene.objects[r] for r in pair], dtype=float)
 
 
 def _choice(value: Any, choices: tuple[str, ...], function: str, argument: str) -> str:
@@ -268,11 +342,24 @@ def _scene(type_: FrameType, x_first, x_ref, center, function: str, first: str =
     m = x1.shape[0]
     if x_ref is None:
         if type_.needs_reference:
-            fail(function, "x_ref", f"a reference point for {type_.value}", "None")
+            what = ("the two reference points, shape (2, m)" if type_ is FrameType.C5
+                    else "a reference point")
+            fail(function, "x_ref", f"{what} for {type_.value}", "None")
         ref = _NONE
+    elif type_ is FrameType.C5:
+        ref = _pair(x_ref, m, function, "x_ref")
     else:
         ref = _point(x_ref, function, "x_ref", m)
     return x1, ref, _center(type_, center, m, function)
+
+
+def _pair(value: Any, m: int, function: str, argument: str) -> np.ndarray:
+    """A C5 reference: the two points (2, m), flattened to x_a then x_b."""
+    p = as_array(value, function, argument)
+    if p.shape != (2, m):
+        fail(function, argument, f"the two reference points of a C5 frame, shape (2, {m})",
+             f"shape {p.shape}")
+    return p.reshape(-1)
 
 
 def _check_frame(frame: Any, function: str) -> None:
@@ -377,10 +464,12 @@ def make_frame(type: str, x_first, x_ref=None, center=None, heading=None) -> Fra
 
     ``x_first`` is the trajector's first position (``x(0)`` in training,
     ``x_traj`` in generation); ``x_ref`` the reference point (needed by C1 and
-    C2); ``center`` the workspace centre (needed by C4). m = 2 or 3. A
+    C2), for C5 the two reference points (2, m); ``center`` the workspace
+    centre (needed by C4). m = 2 or 3. A
     degenerate C2 candidate (the reference at the start, vertically above it
     in 3-D, or an axis that cannot be normalised in floating point) gives
-    ``valid=False`` and a reason in ``why``. ``heading``: the reference
+    ``valid=False`` and a reason in ``why``, and so does a C5 pair whose
+    points coincide (or, in 3-D, lie on one vertical). ``heading``: the reference
     object's heading ψ (radians, :func:`object_heading`) for a 3-D C1 frame,
     whose axes become ``Rz(ψ)`` (x flipped in them toward the start); None
     (or NaN) for none; ignored by C2, C3 and C4.
@@ -392,18 +481,28 @@ def make_frame(type: str, x_first, x_ref=None, center=None, heading=None) -> Fra
 
 def candidate_frames(type: str, x_first, candidates, center=None, headings=None) -> list[Frame]:
     """One frame per row of ``candidates`` (C, m), the reference points O_R of
-    eq. 7; degenerate ones have ``valid=False``. ``headings``: None, or (C,)
+    eq. 7, or for C5 per pair of ``candidates`` (C, 2, m); degenerate ones
+    have ``valid=False``. ``headings``: None, or (C,)
     the heading of each candidate (NaN where it has none), as for
     :func:`make_frame`."""
     t = _frame_type(type, "candidate_frames")
     x1 = _point(x_first, "candidate_frames", "x_first")
-    cands = _candidates(candidates, x1.shape[0], "candidate_frames")
+    cands = _candidates(candidates, x1.shape[0], "candidate_frames", t)
     c = _center(t, center, x1.shape[0], "candidate_frames")
     h = _headings(headings, cands.shape[0], "candidate_frames")
     return _core.candidate_frames(t.value, x1, cands, c, h)
 
 
-def _candidates(value: Any, m: int, function: str) -> np.ndarray:
+def _candidates(value: Any, m: int, function: str, type_: FrameType | None = None
+                ) -> np.ndarray:
+    """Candidate references: (C, m) points, or (C, 2, m) pairs for C5 (returned
+    as (C, 2m), x_a then x_b)."""
+    if type_ is FrameType.C5:
+        cands = as_array(value, function, "candidates")
+        if cands.ndim != 3 or cands.shape[1:] != (2, m) or cands.shape[0] < 1:
+            fail(function, "candidates", f"a (C, 2, {m}) array of reference pairs with C >= 1 "
+                 "(C5)", f"shape {cands.shape}")
+        return cands.reshape(cands.shape[0], 2 * m)
     cands = as_array(value, function, "candidates", ndim=2)
     if cands.shape[1] != m or cands.shape[0] < 1:
         fail(function, "candidates", f"a (C, {m}) array of reference points with C >= 1",
@@ -480,8 +579,8 @@ def candidate_features(
 
     ``features`` are the world features (F, K·m) of the trajectory, computed
     once (:func:`rpdhmm.features`); ``candidates`` (C, m) the reference points
-    (eq. 7); ``x_first`` the trajector's first position; ``headings`` None or
-    the candidates' headings (C,) as for :func:`candidate_frames`. For C3 and
+    (eq. 7), (C, 2, m) the pairs for C5; ``x_first`` the trajector's first
+    position; ``headings`` None or the candidates' headings (C,) as for :func:`candidate_frames`. For C3 and
     C4 the references do not enter and every block is the same. Runs without
     the GIL.
     """
@@ -490,7 +589,7 @@ def candidate_features(
     x1 = _point(x_first, "candidate_features", "x_first")
     m = x1.shape[0]
     xi = _features(features, m, w, "candidate_features")
-    cands = _candidates(candidates, m, "candidate_features")
+    cands = _candidates(candidates, m, "candidate_features", t)
     c = _center(t, center, m, "candidate_features")
     h = _headings(headings, cands.shape[0], "candidate_features")
     out, valid, why = _core.candidate_features(t.value, xi, x1, cands, c, w, h)

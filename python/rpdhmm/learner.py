@@ -156,7 +156,7 @@ __all__ = [
 
 #: The intrinsic coordinate system types (Sec. III-B), in tie-break order:
 #: those at a fixed candidate (fewer estimated parameters) first.
-FRAME_TYPES = tuple(t.value for t in sorted(FrameType, key=lambda t: t.needs_reference))
+FRAME_TYPES = tuple(t.value for t in sorted(FrameType, key=lambda t: t.reference_count))
 _ESTIMATES_REFERENCE = {t.value: t.needs_reference for t in FrameType}
 
 
@@ -237,6 +237,11 @@ class LearnerConfig:
     #: since the trajector's start orientation, in the frame's axes) or "auto"
     #: (each type is searched both ways and keeps the more likely).
     orientation_relative_to: str = "auto"
+    #: The fewest demonstrations a two-reference type (C5) is searched with:
+    #: with 2 or 3, a pair of objects aligns the demonstrations of a
+    #: one-reference verb by chance (place-on of the demonstrator's TA-2 and
+    #: TA-3 fits C5 better than C1, on held-out demonstrations too).
+    min_pair_demonstrations: int = 4
 
     def __post_init__(self) -> None:
         counts = tuple(self.state_counts)
@@ -269,6 +274,9 @@ class LearnerConfig:
             fail("LearnerConfig", "orientation_relative_to",
                  f"one of {['auto', *ORIENTATION_RELATIVE_TO]}",
                  repr(self.orientation_relative_to))
+        k = self.min_pair_demonstrations
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 2:
+            fail("LearnerConfig", "min_pair_demonstrations", "an integer >= 2", repr(k))
         if not isinstance(self.scene_timing, (bool, np.bool_)):
             fail("LearnerConfig", "scene_timing", "True or False", repr(self.scene_timing),
                  TypeError)
@@ -294,8 +302,9 @@ class TypeScore:
     loglik_per_frame: float
     #: The same after the description-length charge of the references.
     penalised_per_frame: float
-    #: Chosen reference of every demonstration (object id, "x0" or "center").
-    references: list[str]
+    #: Chosen reference of every demonstration (object id, "x0" or "center";
+    #: for C5 a pair of object ids, a tuple).
+    references: list[Any]
     #: The simpler type this solution is equivalent to, or None.
     reduces_to: str | None = None
     #: Why the type could not be fitted, or None.
@@ -304,6 +313,13 @@ class TypeScore:
     #: "start", :attr:`LearnerConfig.orientation_relative_to`); None for a
     #: position verb.
     orientation_relative_to: str | None = None
+    #: Log-likelihood per frame of every demonstration under the model of the
+    #: others at these references (each re-picking its own, the end-point term
+    #: included): how well the solution predicts a demonstration it has not
+    #: seen. A type with more references than the best of fewer is chosen
+    #: only where this is higher too (:func:`_choose`). -inf when not
+    #: computed (one demonstration).
+    held_out_per_frame: float = -math.inf
 
 
 @dataclass
@@ -350,10 +366,37 @@ class _Prepared:
     #: (NaN for the others), or None when none does: C1 at such a candidate
     #: turns with the object (rpdhmm.frames.object_heading)
     headings: np.ndarray | None = None
+    #: |O_R|, the reference candidates of eq. 7 (static objects, x0, center):
+    #: each estimated reference is charged log |O_R| (SPEC §4, §11)
+    n_candidates: int = 0
+    #: True for the view a two-reference type (C5) searches in: ``names`` are
+    #: the unordered pairs of static objects (tuples) and ``positions`` their
+    #: points (P, 2, m)
+    pairs: bool = False
 
     @property
     def n_frames(self) -> int:
         return int(self.features.shape[0])
+
+
+def _pair_view(p: _Prepared) -> _Prepared:
+    """``p`` as a two-reference type sees it: every unordered pair of its
+    static objects, in scene order, is a candidate (the C5 frame is the same
+    for (a, b) and (b, a))."""
+    n_static = len(p.names) - 2
+    pairs = [(i, j) for i in range(n_static) for j in range(i + 1, n_static)]
+    m = p.x0.shape[0]
+    return replace(p, names=[(p.names[i], p.names[j]) for i, j in pairs],
+                   positions=np.array([[p.positions[i], p.positions[j]] for i, j in pairs],
+                                      dtype=float).reshape(len(pairs), 2, m),
+                   headings=None, pairs=True)
+
+
+def _views(kind: str, prepared: list[_Prepared]) -> list[_Prepared]:
+    """The demonstrations as the type ``kind`` searches them (pairs for C5)."""
+    if FrameType(kind).reference_count == 2:
+        return [_pair_view(p) for p in prepared]
+    return prepared
 
 
 def _prepare(demo: Demonstration, windows) -> _Prepared:
@@ -374,7 +417,7 @@ def _prepare(demo: Demonstration, windows) -> _Prepared:
         scatter = _scatter(w.features(to_tangent(q, karcher_mean(q))))
     return _Prepared(demo.id, feats, demo.x0.copy(), demo.center.copy(), names, positions,
                      _scatter(feats), _scatter(demo.trajectory), demo.T, q, scatter,
-                     _candidate_headings(demo))
+                     _candidate_headings(demo), len(names))
 
 
 def _candidate_headings(demo: Demonstration) -> np.ndarray | None:
@@ -427,7 +470,7 @@ def _relative(kind: str, p: _Prepared, points: np.ndarray, tangent: _Tangent,
 
 def _candidate_points(kind: str, p: _Prepared) -> np.ndarray:
     """The reference points a type's frames stand at: every candidate (C1/C2),
-    or the single one of C3/C4."""
+    every pair (C5, its view's (P, 2, m)), or the single one of C3/C4."""
     if not _ESTIMATES_REFERENCE[kind]:
         return (p.x0 if kind == "C3" else p.center)[None, :]
     return p.positions
@@ -755,21 +798,23 @@ def _state_plan(verb: str, prepared: Sequence[_Prepared], cfg: LearnerConfig
 
 
 def _starts(prepared: Sequence[_Prepared]) -> list[list[int]]:
-    """Deterministic starting references for C1/C2 (indices into each
-    demonstration's candidates), one list per rule: the static object nearest
+    """Deterministic starting references for C1/C2/C5 (indices into each
+    demonstration's candidates, for C5 the pairs at their midpoints), one list
+    per rule: the static object nearest
     the end point; nearest the path; nearest the start; the one the trajector
     approaches most (start distance minus end distance); the one it leaves most."""
     rules = 5
     picks: list[list[int]] = [[] for _ in range(rules)]
     for p in prepared:
-        n_static = len(p.names) - 2
+        n_static = len(p.names) if p.pairs else len(p.names) - 2
         if n_static == 0:  # no objects: x0 then centre are the only candidates
             for lst in picks:
                 lst.append(len(p.names) - 1)
             continue
         m = p.x0.shape[0]
         path = p.features[:, :m]
-        objs = p.positions[:n_static]
+        # a pair of references is where its frame stands: their midpoint
+        objs = p.positions.mean(axis=1) if p.pairs else p.positions[:n_static]
         d_end = np.linalg.norm(objs - path[-1], axis=1)
         d_path = np.min(np.linalg.norm(objs[:, None, :] - path[None, :, :], axis=2), axis=1)
         d_start = np.linalg.norm(objs - p.x0, axis=1)
@@ -788,6 +833,14 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig,
     verb's orientation relative to ``relative_to``, "frame" or "start")."""
     n_frames = sum(p.n_frames for p in prepared)
     try:
+        if prepared[0].pairs and len(prepared) < cfg.min_pair_demonstrations:
+            raise ValueError(f"{len(prepared)} demonstrations: a pair of references needs at "
+                             f"least {cfg.min_pair_demonstrations} "
+                             "(LearnerConfig.min_pair_demonstrations)")
+        few = [p.id for p in prepared if p.pairs and not p.names]
+        if few:
+            raise ValueError(f"demonstration {few[0]!r} has fewer than two static objects: "
+                             "no pair of references")
         tangent = _tangent_point(kind, prepared, relative_to=relative_to)
         cand = [_candidate_features(kind, p, cfg, tangent) for p in prepared]
         if not _ESTIMATES_REFERENCE[kind]:
@@ -799,7 +852,8 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig,
             total = float(np.sum(_backend(cfg).scores(params, seqs)))
             refs = [_fixed_reference_name(kind)] * len(prepared)
             per = total / n_frames
-            return TypeScore(kind, per, per, refs, orientation_relative_to=relative_to)
+            return TypeScore(kind, per, per, refs, orientation_relative_to=relative_to,
+                             held_out_per_frame=_held_out_total(params, cand, cfg) / n_frames)
         ascended: list[tuple[float, list[int], Any]] = []
         # References an earlier ascent has fitted a model at: an ascent that
         # reaches one of them would retrace that ascent, so it stops there.
@@ -824,7 +878,7 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig,
                 ascended.append((total, r, params))
         # Polish the most likely ascents only; the rest rarely win.
         ascended.sort(key=lambda a: -a[0])
-        best: tuple[float, list[int]] | None = None
+        best: tuple[float, list[int], Any] | None = None
         polished: list[list[int]] = []
         for _, r0, model0 in ascended[: cfg.polish_starts]:
             r, model_r = _polish(r0, cand, cfg, model0)
@@ -839,13 +893,16 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig,
                                      _comparison_floor(prepared, cfg, share), init=model_r)
             total = float(np.sum(_backend(cfg).scores(params, _at(cand, r))))
             if best is None or total > best[0]:
-                best = (total, r)
+                best = (total, r, params)
         assert best is not None
-        total, r = best
+        total, r, params = best
         refs = [prepared[l].names[r[l]] for l in range(len(prepared))]
-        penalty = sum(math.log(len(p.names)) for p in prepared) if cfg.description_length else 0.0
+        charge = FrameType(kind).reference_count
+        penalty = (sum(charge * math.log(p.n_candidates) for p in prepared)
+                   if cfg.description_length else 0.0)
         score = TypeScore(kind, total / n_frames, (total - penalty) / n_frames, refs,
-                          orientation_relative_to=relative_to)
+                          orientation_relative_to=relative_to,
+                          held_out_per_frame=_held_out_total(params, cand, cfg, r) / n_frames)
         if all(x == X0 for x in refs):
             score.reduces_to = "C3"
         elif all(x == CENTER for x in refs):
@@ -854,6 +911,21 @@ def _search_type(kind: str, prepared: list[_Prepared], cfg: LearnerConfig,
     except ValueError as err:
         return TypeScore(kind, -math.inf, -math.inf, [], error=str(err),
                          orientation_relative_to=relative_to)
+
+
+def _held_out_total(params, cand, cfg: LearnerConfig, r: Sequence[int] | None = None
+                    ) -> float:
+    """Σ_l of demonstration l's best score (log-likelihood and end-point term)
+    over its candidates under the fast leave-one-out model of the others at
+    ``r`` (:func:`_loo_models`; the single candidate of C3/C4 with ``r``
+    None): :attr:`TypeScore.held_out_per_frame` times the frames. -inf for
+    one demonstration, or for a backend's model without leave-one-out."""
+    L = len(cand)
+    if L < 2 or not hasattr(params, "leave_one_out"):
+        return -math.inf
+    r = [0] * L if r is None else r
+    folds = _loo_models(params, _at(cand, r), cfg)
+    return float(sum(_repick(folds[l], [cand[l]], cfg)[1] for l in range(L)))
 
 
 def _at(cand, r: Sequence[int]) -> list[np.ndarray]:
@@ -1040,11 +1112,18 @@ def _t_quantile(p: float, dof: int) -> float:
     return t
 
 
+def _origin(p: _Prepared, ref: Any) -> np.ndarray:
+    """Where the frame at candidate ``ref`` stands: the point, or a pair's midpoint."""
+    point = p.positions[p.names.index(ref)]
+    return point.mean(axis=0) if p.pairs else point
+
+
 def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
                   seqs: list[np.ndarray], hmm, cfg: LearnerConfig
                   ) -> tuple[np.ndarray, float] | None:
     """How each state's duration follows the distance s from the trajector's
-    start to the reference (the scene centre for C4): per state i, the least
+    start to the reference (the scene centre for C4, the pair's midpoint for
+    C5): per state i, the least
     squares line d_i = d̄_i + b_i (s - s̄) through the demonstrations' Viterbi
     durations under the final HMM, kept where its t statistic (b_i over its
     standard error, L - 2 degrees of freedom) is significant at
@@ -1060,8 +1139,7 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
     L = len(prepared)
     if not cfg.scene_timing or kind == "C3" or L < 4 or not hasattr(hmm, "decode"):
         return None  # (a backend's model without Viterbi decoding: no timing)
-    s = np.array([float(np.linalg.norm(p.x0 - p.positions[p.names.index(r)]))
-                  for p, r in zip(prepared, refs)])
+    s = np.array([float(np.linalg.norm(p.x0 - _origin(p, r))) for p, r in zip(prepared, refs)])
     n_states = int(hmm.means_.shape[0])
     _, path = hmm.decode(np.concatenate(seqs), [len(x) for x in seqs])
     if np.any(path < 0):
@@ -1415,13 +1493,30 @@ def _end_spread(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str],
 
 
 def _choose(scores: Mapping[str, TypeScore]) -> str:
+    """The type of the highest penalised likelihood (fewer references, then
+    the simpler type, on a tie; SPEC §4, §11). A type with two references
+    must beat the best type with fewer on the held-out likelihood too
+    (:attr:`TypeScore.held_out_per_frame`): a pair of references can align a
+    few demonstrations of a one-reference verb by chance (seen with 2 and 3
+    demonstrations of place-on), and such a model does not predict the one it
+    has not seen."""
     order = {k: i for i, k in enumerate(FRAME_TYPES)}
     usable = [s for s in scores.values() if s.reduces_to is None and s.error is None]
     if not usable:
         errors = "; ".join(f"{s.type}: {s.error or 'reduces to ' + str(s.reduces_to)}"
                            for s in scores.values())
         raise ValueError(f"rpdhmm.learn: no frame type could be fitted ({errors})")
-    return max(usable, key=lambda s: (round(s.penalised_per_frame, 9), -order[s.type])).type
+
+    def best(of: list[TypeScore]) -> TypeScore:
+        return max(of, key=lambda s: (round(s.penalised_per_frame, 9), -order[s.type]))
+
+    chosen = best(usable)
+    fewer = [s for s in usable if FrameType(s.type).reference_count < 2]
+    if FrameType(chosen.type).reference_count == 2 and fewer:
+        simpler = best(fewer)
+        if not chosen.held_out_per_frame > simpler.held_out_per_frame:
+            return simpler.type
+    return chosen.type
 
 
 def fit_verb(demos: Sequence[Demonstration], config: LearnerConfig | None = None,
@@ -1558,14 +1653,17 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     # Step 1-2: one job per (verb, type), and per orientation coordinates of a
     # pose verb.
     modes = {v: _orientation_modes(ps, cfg) for v, ps in prepared.items()}
+    # each type searches the demonstrations as its references see them (pairs for C5)
+    views = {v: {k: _views(k, ps) for k in cfg.types} for v, ps in prepared.items()}
     type_jobs = {
-        (v, k, o): ex.submit(_timed, _search_type, k, prepared[v], search_cfg[v], o)
+        (v, k, o): ex.submit(_timed, _search_type, k, views[v][k], search_cfg[v], o)
         for v in by_verb for k in cfg.types for o in modes[v]
     }
     type_scores = {v: {k: _best_mode([collect(type_jobs[(v, k, o)], v) for o in modes[v]],
-                                     k, prepared[v])
+                                     k, views[v][k])
                        for k in cfg.types} for v in by_verb}
     chosen = {v: _choose(type_scores[v]) for v in by_verb}
+    prepared = {v: views[v][chosen[v]] for v in by_verb}
     # Step 3: one job per (verb, state count, fold).
     cv_jobs = {}
     for v in by_verb:
@@ -1638,18 +1736,24 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     return models, reports
 
 
+def _plain_references(refs: Sequence[Any]) -> list[Any]:
+    """References as JSON has them: names, and a C5 pair as a list of two."""
+    return [list(r) if isinstance(r, tuple) else r for r in refs]
+
+
 def report_dict(report: VerbReport) -> dict[str, Any]:
     """A :class:`VerbReport` as plain data (JSON-ready)."""
     return {
         "n_demonstrations": report.n_demonstrations,
         "chosen_type": report.chosen_type,
-        "references": list(report.references),
+        "references": _plain_references(report.references),
         "demonstration_ids": list(report.demonstration_ids),
         "type_scores": {
             k: {
                 "loglik_per_frame": s.loglik_per_frame,
                 "penalised_per_frame": s.penalised_per_frame,
-                "references": list(s.references),
+                "held_out_per_frame": s.held_out_per_frame,
+                "references": _plain_references(s.references),
                 "reduces_to": s.reduces_to,
                 "error": s.error,
                 **({} if s.orientation_relative_to is None

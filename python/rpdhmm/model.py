@@ -53,7 +53,7 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "rpdhmm-model"
-MODEL_VERSION = 3
+MODEL_VERSION = 4
 
 
 class ModelFormatError(ValueError):
@@ -71,7 +71,8 @@ class Generated:
     #: (K, T, m) trajectories drawn from N(x̂, (Wᵀ P W)⁻¹); K may be 0
     samples: np.ndarray
     verb: str = ""
-    reference: str | None = None
+    #: the reference it was generated at (a C5 verb's: a pair of object ids)
+    reference: Any = None
     #: (T, 4) unit quaternions (w, x, y, z) of a pose verb, ``q = frame ∘ μ Exp(v)``
     #: of the generated tangent coordinates v (SPEC §9); None for a position verb
     orientation: np.ndarray | None = None
@@ -84,7 +85,8 @@ class Recognition:
     """One (verb, reference) hypothesis for an observed trajectory."""
 
     verb: str
-    reference: str
+    #: an object id, "x0" or "center"; for a C5 verb a pair of object ids (a tuple)
+    reference: Any
     #: forward log-likelihood per feature frame
     loglik_per_frame: float
 
@@ -97,13 +99,14 @@ def _obstacles(scene: Scene, trajector: str, reference: str, clearance: Any,
 
     if clearance is None:
         return []
-    others = [k for k in scene.objects if k not in (trajector, reference)]
+    kept = (trajector, *(reference if isinstance(reference, tuple) else (reference,)))
+    others = [k for k in scene.objects if k not in kept]
     if isinstance(clearance, Mapping):
         for k in clearance:
             if k not in scene.objects:
                 fail(fn, "clearance", f"object ids of the scene {list(scene.objects)}",
                      repr(k))
-            if k in (trajector, reference):
+            if k in kept:
                 fail(fn, "clearance", "radii for objects other than the trajector and the "
                      "reference", repr(k))
         radii = dict(clearance)
@@ -231,6 +234,8 @@ class VerbModel:
         if timing == "average" or self.timing is None or point is None:
             return self.durations  # (C3: no reference, no distance)
         point = np.asarray(point, dtype=float)
+        if point.ndim == 2:  # a C5 pair: its frame stands at the midpoint
+            point = point.mean(axis=0)
         slopes, s_bar = self.timing
         dist = float(np.linalg.norm(x_traj[:point.shape[0]] - point))
         mean = np.asarray(self.hmm.durations_, dtype=float)
@@ -316,7 +321,8 @@ class VerbModel:
 
         ``reference``: the landmark's object id for C1 and C2 (the other
         candidates of eq. 7 are ``"center"`` and, for C1, ``"x0"``, the
-        trajector's own position); not used by C3 and C4, but even there a name
+        trajector's own position); for C5 the pair of landmarks, two object
+        ids (in either order: the frame is the same); not used by C3 and C4, but even there a name
         must be one of the scene's candidates (:func:`rpdhmm.frames.resolve_reference`).
         The trajector's own id is refused (for C1 that position is ``"x0"``).
         ``anchoring`` "origin" (default) or "paper" (eq. 12); ``pin`` "exact"
@@ -618,12 +624,18 @@ class VerbModel:
                  f"samples of this verb's {frames:.0f} frames (rpdhmm.limits.MAX_SAMPLED_FRAMES "
                  f"= {limits.MAX_SAMPLED_FRAMES} positions)", str(samples))
 
-    def candidates(self, scene: Scene, trajector: str) -> dict[str, np.ndarray]:
-        """Reference candidates of eq. 7 in ``scene`` for this verb's type."""
+    def candidates(self, scene: Scene, trajector: str) -> dict[Any, np.ndarray]:
+        """Reference candidates of eq. 7 in ``scene`` for this verb's type; for
+        C5 every unordered pair of objects other than the trajector, keyed by
+        the pair (a tuple), each (2, m)."""
         name = FrameType(self.type).fixed_reference
         if name is not None:
             point = scene.objects[trajector] if name == X0 else scene.center
             return {name: np.asarray(point, dtype=float)}
+        if FrameType(self.type).reference_count == 2:
+            others = [k for k in scene.objects if k != trajector]
+            return {(a, b): np.array([scene.objects[a], scene.objects[b]], dtype=float)
+                    for i, a in enumerate(others) for b in others[i + 1:]}
         out = {k: np.asarray(v, dtype=float) for k, v in scene.objects.items() if k != trajector}
         out[CENTER] = np.asarray(scene.center, dtype=float)
         return out
@@ -642,6 +654,8 @@ class VerbModel:
             fail("recognize", "trajectory",
                  f"at least {self.min_frames} frames ({self._why_min()})", f"{x.shape[0]} frames")
         cands = self.candidates(scene, trajector)
+        if not cands:  # C5 in a scene of fewer than two other objects
+            return {}
         names = list(cands)
         xi = w.features(x)
         points = np.array([cands[n] for n in names])
@@ -662,6 +676,11 @@ class VerbModel:
         return {names[i]: float(v) / xi.shape[0] for i, v in zip(keep, ll)}
 
     # ------------------------------------------------------------------ file form
+    def _file_version(self) -> int:
+        """The model file version this verb needs: 4 for a C5 verb, 3 for one
+        with timing, else 2."""
+        return 4 if self.type == "C5" else 3 if self.timing is not None else 2
+
     def to_dict(self) -> dict[str, Any]:
         h = self.hmm
         return {
@@ -716,7 +735,7 @@ class VerbModel:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: {err}") from None
         if kind not in FRAME_TYPES:
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'type': expected one of "
-                                   f"C1..C4, got {kind!r}")
+                                   f"{', '.join(FRAME_TYPES)}, got {kind!r}")
         if hmm.durations_.shape != (hmm.means_.shape[0],):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'durations': expected "
                                    f"{hmm.means_.shape[0]} values, got {hmm.durations_.shape}")
@@ -802,8 +821,11 @@ def _is_number(v: Any) -> bool:
 _TRAINING_FIELDS: dict[str, tuple[str, Any]] = {
     "n_demonstrations": ("an integer >= 0",
                          lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0),
-    "references": ("a list of reference names (strings)",
-                   lambda v: isinstance(v, list) and all(isinstance(r, str) for r in v)),
+    "references": ("a list of reference names (strings, or pairs of two for C5)",
+                   lambda v: isinstance(v, list) and all(
+                       isinstance(r, str) or (isinstance(r, list) and len(r) == 2
+                                              and all(isinstance(x, str) for x in r))
+                       for r in v)),
     "demonstration_ids": ("a list of demonstration ids (strings or null)",
                           lambda v: isinstance(v, list)
                           and all(r is None or isinstance(r, str) for r in v)),
@@ -1015,9 +1037,8 @@ class Model:
 
         return {
             "format": MODEL_FORMAT,
-            # version 3 only where a verb has timing: older readers keep reading the rest
-            "version": MODEL_VERSION if any(v.timing is not None for v in self.verbs.values())
-            else 2,
+            # the lowest version that holds every verb: older readers keep reading the rest
+            "version": max(v._file_version() for v in self.verbs.values()),
             "rpdhmm": __version__,
             "verbs": [v.to_dict() for v in self.verbs.values()],
         }

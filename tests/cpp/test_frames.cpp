@@ -42,12 +42,16 @@ RowMatrixXd random_spd(Index D, std::mt19937& gen) {
 }  // namespace
 
 TEST(Frames, TypeNamesRoundTrip) {
-  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4})
+  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4, FrameType::C5})
     EXPECT_EQ(rpdhmm::parse_frame_type(rpdhmm::frame_type_name(t)), t);
-  EXPECT_NE(message_of([] { rpdhmm::parse_frame_type("C5"); }).find("argument 'type'"),
+  EXPECT_NE(message_of([] { rpdhmm::parse_frame_type("C6"); }).find("argument 'type'"),
             std::string::npos);
   EXPECT_TRUE(rpdhmm::frame_needs_reference(FrameType::C1));
   EXPECT_FALSE(rpdhmm::frame_needs_reference(FrameType::C4));
+  EXPECT_TRUE(rpdhmm::frame_needs_reference(FrameType::C5));
+  EXPECT_EQ(rpdhmm::frame_reference_count(FrameType::C3), 0);
+  EXPECT_EQ(rpdhmm::frame_reference_count(FrameType::C2), 1);
+  EXPECT_EQ(rpdhmm::frame_reference_count(FrameType::C5), 2);
   EXPECT_EQ(rpdhmm::parse_anchoring("paper"), Anchoring::Paper);
   EXPECT_EQ(rpdhmm::parse_start_pin("state"), StartPin::State);
   EXPECT_THROW(rpdhmm::parse_start_pin("first"), std::invalid_argument);
@@ -242,6 +246,56 @@ TEST(Frames, DegenerateC2CandidatesAreReportedNotThrown) {
   EXPECT_NE(msg.find("argument 'frame'"), std::string::npos) << msg;
   // Close but distinct points still make a frame.
   EXPECT_TRUE(rpdhmm::make_frame(FrameType::C2, vec({3, 4}), vec({3, 4 + 1e-6}), kNone).valid);
+}
+
+// C5 (SPEC 11): the origin is the midpoint, the pair lies on the first axis,
+// the start at non-negative coordinates, and the order of the pair does not matter.
+TEST(Frames, C5StandsBetweenTheTwoReferencesWhateverTheirOrder) {
+  std::mt19937 gen(11);
+  for (Index m : {2, 3}) {
+    for (int trial = 0; trial < 20; ++trial) {
+      const VectorXd x1 = random_matrix(gen, m, 1, 5.0), a = random_matrix(gen, m, 1, 5.0),
+                     b = random_matrix(gen, m, 1, 5.0);
+      VectorXd ab(2 * m), ba(2 * m);
+      ab << a, b;
+      ba << b, a;
+      const Frame f = rpdhmm::make_frame(FrameType::C5, x1, ab, kNone);
+      const Frame g = rpdhmm::make_frame(FrameType::C5, x1, ba, kNone);
+      ASSERT_TRUE(f.valid) << f.why;
+      EXPECT_TRUE((f.R.transpose() * f.R).isIdentity(1e-12));
+      EXPECT_NEAR(std::abs(f.R.determinant()), 1.0, 1e-12);
+      EXPECT_TRUE(f.origin.isApprox(0.5 * (a + b), 1e-12));
+      EXPECT_TRUE(f.R.isApprox(g.R, 1e-12));
+      EXPECT_NEAR(std::abs(f.R.col(0).dot((b - a).normalized())), 1.0, 1e-12);
+      RowMatrixXd pts(3, m);
+      pts.row(0) = x1.transpose();
+      pts.row(1) = a.transpose();
+      pts.row(2) = b.transpose();
+      const RowMatrixXd p = rpdhmm::to_intrinsic(f, pts);
+      EXPECT_GE(p(0, 0), 0.0);
+      EXPECT_GE(p(0, m == 2 ? 1 : 2), 0.0);
+      for (Index j = 1; j < m; ++j) {
+        EXPECT_NEAR(p(1, j), 0.0, 1e-9);
+        EXPECT_NEAR(p(2, j), 0.0, 1e-9);
+      }
+      if (m == 3) EXPECT_GT(f.R(2, 1), 0.0);  // the second axis keeps pointing up
+    }
+  }
+  const Frame same = rpdhmm::make_frame(FrameType::C5, vec({0, 0}), vec({1, 1, 1, 1}), kNone);
+  EXPECT_FALSE(same.valid);
+  EXPECT_NE(same.why.find("coincide"), std::string::npos);
+  const Frame up = rpdhmm::make_frame(FrameType::C5, vec({0, 0, 0}), vec({1, 1, 0, 1, 1, 2}),
+                                      kNone);
+  EXPECT_FALSE(up.valid);
+  EXPECT_NE(up.why.find("vertical"), std::string::npos);
+  const std::string msg =
+      message_of([] { rpdhmm::make_frame(FrameType::C5, vec({0, 0}), vec({1, 1}), kNone); });
+  EXPECT_NE(msg.find("argument 'x_ref'"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("4 entries (x_a then x_b)"), std::string::npos) << msg;
+  const std::string cands = message_of([] {
+    rpdhmm::candidate_frames(FrameType::C5, vec({0, 0}), RowMatrixXd::Ones(3, 2), kNone);
+  });
+  EXPECT_NE(cands.find("(C, 4) array of reference pairs"), std::string::npos) << cands;
 }
 
 TEST(Frames, WorldIntrinsicWorldIsTheIdentity) {

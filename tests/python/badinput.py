@@ -532,7 +532,7 @@ def _register_edges() -> None:
            ("x_ref", "degenerate"))
     raises(E, "make_frame/four-coordinates",
            lambda c: rpdhmm.make_frame("C3", [1.0, 2.0, 3.0, 4.0]), ValueError, "x_first")
-    raises(E, "make_frame/unknown-type", lambda c: rpdhmm.make_frame("C5", [1.0, 2.0]),
+    raises(E, "make_frame/unknown-type", lambda c: rpdhmm.make_frame("C9", [1.0, 2.0]),
            ValueError, "type")
     raises(E, "sample/negative-n",
            lambda c: rpdhmm.TrajectoryDistribution.from_frames(c.means, c.precs).sample(-1),

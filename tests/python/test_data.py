@@ -205,7 +205,7 @@ def test_generation_request_and_ground_truth():
     assert_names(err, "'r2'", "trajector")
     assert tuple(GroundTruth("C1", "l")) == ("C1", "l")
     for args, field in [
-        (("C5", "l"), "type"),
+        (("C9", "l"), "type"),
         (("C3", "l"), "reference"),
         (("C4", "x0"), "reference"),
         (("C1", "x0"), "reference"),

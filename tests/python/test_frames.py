@@ -120,7 +120,7 @@ def test_generation_c1_reference(vectors_dir):
 
 
 def test_frame_types_and_constants():
-    assert fr.FRAME_TYPES == TYPES
+    assert fr.FRAME_TYPES == (*TYPES, "C5")
     assert fr.FrameType("C2") == "C2" and str(fr.FrameType.C3) == "C3"
     assert fr.FrameType.C1.needs_reference and not fr.FrameType.C4.needs_reference
     f = fr.make_frame(fr.FrameType.C4, [1.0, 2.0], center=[160.0, 120.0])
@@ -130,15 +130,19 @@ def test_frame_types_and_constants():
 
 def test_each_frame_type_knows_its_reference():
     T = fr.FrameType
-    assert [t.needs_reference for t in T] == [True, True, False, False]
-    assert [t.fixed_reference for t in T] == [None, None, "x0", "center"]
-    assert [t.accepts_start for t in T] == [True, False, True, True]
-    assert [t.default_reference for t in T] == ["x0", "center", "x0", "center"]
+    assert [t.needs_reference for t in T] == [True, True, False, False, True]
+    assert [t.reference_count for t in T] == [1, 1, 0, 0, 2]
+    assert [t.fixed_reference for t in T] == [None, None, "x0", "center", None]
+    assert [t.accepts_start for t in T] == [True, False, True, True, False]
+    assert [t.default_reference for t in list(T)[:4]] == ["x0", "center", "x0", "center"]
+    with pytest.raises(ValueError, match="C5 frame has no default reference"):
+        _ = T.C5.default_reference
+    assert [rpdhmm._core.frame_reference_count(t.value) for t in T] == [1, 1, 0, 0, 2]
     assert fr.RESERVED_REFERENCES == (fr.X0, fr.CENTER) == ("x0", "center")
     # the vocabulary has one home: the data model and the learner use it
     assert rpdhmm.data.FRAME_TYPES is fr.FRAME_TYPES
     assert rpdhmm.data.RESERVED_REFERENCES is fr.RESERVED_REFERENCES
-    assert rpdhmm.learner.FRAME_TYPES == ("C3", "C4", "C1", "C2")
+    assert rpdhmm.learner.FRAME_TYPES == ("C3", "C4", "C1", "C2", "C5")
 
 
 _SCENE = rpdhmm.Scene({"cup": [10.0, 20.0], "box": [100.0, 50.0]}, [160.0, 120.0])
@@ -191,7 +195,7 @@ def test_resolve_reference_refuses(type_, reference, words):
 
 def test_resolve_reference_refuses_a_bad_type_or_trajector():
     with pytest.raises(ValueError, match=r"argument 'type': expected one of 'C1', 'C2'"):
-        fr.resolve_reference("C5", _SCENE, "cup", "box")
+        fr.resolve_reference("C9", _SCENE, "cup", "box")
     with pytest.raises(ValueError, match=r"argument 'trajector': expected one of the scene's "
                        r"objects \['cup', 'box'\], got 'mug'"):
         fr.resolve_reference("C1", _SCENE, "mug", "box")
@@ -514,7 +518,7 @@ def _model_args():
 @pytest.mark.parametrize(
     ("call", "exc", "argument", "words"),
     [
-        (lambda: fr.make_frame("C5", [0, 0], [1, 1]), ValueError, "type", "one of 'C1'"),
+        (lambda: fr.make_frame("C9", [0, 0], [1, 1]), ValueError, "type", "one of 'C1'"),
         (lambda: fr.make_frame(1, [0, 0], [1, 1]), TypeError, "type", "one of 'C1'"),
         (lambda: fr.make_frame("C1", [0, np.nan], [1, 1]), ValueError, "x_first", "finite"),
         (lambda: fr.make_frame("C1", [0, 0, 0, 0], [1, 1]), ValueError, "x_first",
@@ -646,3 +650,119 @@ def test_generation_input_with_a_start_frame_is_one_call_into_the_kernels(monkey
     np.testing.assert_array_equal(gi.precisions, steps.precisions)
     np.testing.assert_array_equal(gi.state_index, steps.state_index)
     np.testing.assert_array_equal(gi.frame.R, frame.R)
+
+
+# --- C5: a frame between two references (SPEC §11) ---------------------------------------
+
+
+def _pair_frame_by_hand(x1, a, b):
+    """The C5 frame from its definition, in NumPy: origin the midpoint, e1 along
+    b - a, e2 perpendicular (3-D: the vertical made orthogonal, e3 = e1 x e2),
+    the first and second (3-D: first and third) axes turned toward the start."""
+    x1, a, b = (np.asarray(v, dtype=float) for v in (x1, a, b))
+    o = (a + b) / 2
+    e1 = (b - a) / np.linalg.norm(b - a)
+    if len(x1) == 2:
+        axes = [e1, np.array([-e1[1], e1[0]])]
+        flip = (0, 1)
+    else:
+        z = np.array([0.0, 0.0, 1.0])
+        e2 = z - (z @ e1) * e1
+        e2 /= np.linalg.norm(e2)
+        axes = [e1, e2, np.cross(e1, e2)]
+        flip = (0, 2)
+    for j in flip:
+        if axes[j] @ (x1 - o) < 0:
+            axes[j] = -axes[j]
+    return o, np.stack(axes, axis=1)
+
+
+@pytest.mark.parametrize("x1, a, b", [
+    ([120.0, 150.0], [100.0, 50.0], [200.0, 80.0]),
+    ([10.0, -40.0], [100.0, 50.0], [20.0, 80.0]),
+    ([0.3, 1.0, 0.3], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.2]),
+    ([-2.0, -1.0, 5.0], [0.0, 3.0, 1.0], [4.0, -1.0, 0.0]),
+])
+def test_c5_frame_is_the_pair_frame_and_ignores_the_order(x1, a, b):
+    o, R = _pair_frame_by_hand(x1, a, b)
+    for pair in ([a, b], [b, a]):
+        f = fr.make_frame("C5", x1, pair)
+        assert f.valid and f.type == "C5"
+        np.testing.assert_allclose(f.origin, o, atol=1e-12)
+        np.testing.assert_allclose(f.R, R, atol=1e-12)
+        inner = fr.to_intrinsic(np.asarray(x1), f)
+        assert inner[0] >= 0 and inner[1 if len(x1) == 2 else 2] >= 0
+    # the midpoint is the origin and the pair lies on the first axis
+    ends = fr.to_intrinsic(np.array([a, b]), fr.make_frame("C5", x1, [a, b]))
+    np.testing.assert_allclose(ends[:, 1:], 0.0, atol=1e-12)
+    np.testing.assert_allclose(ends[0, 0], -ends[1, 0], atol=1e-12)
+
+
+def test_c5_degenerate_pairs_and_bad_shapes_are_named():
+    f = fr.make_frame("C5", [0.0, 0.0], [[1.0, 1.0], [1.0, 1.0]])
+    assert not f.valid and "coincide" in f.why
+    f = fr.make_frame("C5", [0.0, 0.0, 0.0], [[1.0, 1.0, 0.0], [1.0, 1.0, 2.0]])
+    assert not f.valid and "vertical" in f.why
+    with pytest.raises(ValueError, match=r"'x_ref': expected the two reference points of a C5 "
+                       r"frame, shape \(2, 2\), got shape \(2,\)"):
+        fr.make_frame("C5", [0.0, 0.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match=r"'x_ref': expected the two reference points, shape "
+                       r"\(2, m\) for C5, got None"):
+        fr.make_frame("C5", [0.0, 0.0])
+    with pytest.raises(ValueError, match=r"'candidates': expected a \(C, 2, 2\) array of "
+                       r"reference pairs"):
+        fr.candidate_frames("C5", [0.0, 0.0], np.ones((3, 2)))
+    frames = fr.candidate_frames("C5", [0.0, 5.0], [[[1.0, 0.0], [3.0, 0.0]],
+                                                     [[1.0, 0.0], [1.0, 0.0]]])
+    assert [f.valid for f in frames] == [True, False]
+    with pytest.raises(ValueError, match=r"'x_ref': expected the two references of a C5 "
+                       r"frame, 4 entries \(x_a then x_b\), got 2 entries"):
+        rpdhmm._core.make_frame("C5", np.zeros(2), np.ones(2), np.zeros(0))
+
+
+def test_c5_candidate_features_match_each_frame():
+    rng = np.random.default_rng(3)
+    traj = np.cumsum(rng.normal(size=(30, 2)), 0) * 4 + 100
+    xi = rpdhmm.features(traj)
+    pairs = rng.uniform(0, 300, size=(5, 2, 2))
+    cf = fr.candidate_features(xi, "C5", traj[0], pairs)
+    assert cf.features.shape == (5, len(xi), xi.shape[1]) and cf.valid.all()
+    for c in range(5):
+        f = fr.make_frame("C5", traj[0], pairs[c])
+        np.testing.assert_array_equal(cf.features[c], fr.features_to_intrinsic(xi, f))
+
+
+_PAIR_SCENE = rpdhmm.Scene({"cup": [0.0, 0.0], "box": [10.0, 0.0], "tray": [5.0, 5.0]},
+                           [0.0, 0.0])
+
+
+def test_resolve_reference_takes_a_pair_for_c5():
+    name, x_ref = fr.resolve_reference("C5", _PAIR_SCENE, "tray", ["cup", "box"])
+    assert name == ("cup", "box")
+    np.testing.assert_array_equal(x_ref, [[0.0, 0.0], [10.0, 0.0]])
+    assert fr.reference_name(name) == "cup+box" and fr.reference_name("cup") == "cup"
+
+
+@pytest.mark.parametrize("reference, exc, words", [
+    ("cup", ValueError, r"a pair of two different object ids \(A, B\), the references of a "
+                        r"C5 verb, got str 'cup'"),
+    (("cup", "cup"), ValueError, r"got \('cup', 'cup'\), the same object twice"),
+    (("cup", "tray"), ValueError, r"two landmarks other than the trajector, got \('cup', "
+                                  r"'tray'\), which names the trajector 'tray'"),
+    (("cup", "mug"), ValueError, r"two of the scene's objects \['cup', 'box', 'tray'\], got "
+                                 r"\('cup', 'mug'\) \('mug' is not one\)"),
+    (None, ValueError, r"a pair of object ids \(A, B\) \(type C5 and refers to two "
+                       r"landmarks\), got None"),
+    (("cup", "box", "tray"), ValueError, r"a pair of two different object ids"),
+    (3, TypeError, r"a pair of two different object ids"),
+])
+def test_resolve_reference_refuses_a_bad_pair(reference, exc, words):
+    with pytest.raises(exc, match=r"^rpdhmm\.resolve_reference: argument 'reference': "
+                       r"expected .*" + words):
+        fr.resolve_reference("C5", _PAIR_SCENE, "tray", reference)
+
+
+def test_a_pair_is_refused_for_a_one_reference_type():
+    with pytest.raises(ValueError, match=r"expected one object id \(type C1, one reference\), "
+                       r"got \('cup', 'box'\)"):
+        fr.resolve_reference("C1", _PAIR_SCENE, "tray", ("cup", "box"))

@@ -79,10 +79,14 @@ def test_frames_from_threads(data):
     xi = rpdhmm.features(traj)
     cands = rng.uniform(0, 300, size=(8, 2))
 
+    pairs = cands.reshape(4, 2, 2)
+
     def job(kind):
+        c = pairs if kind == "C5" else cands
+
         def run():
-            cf = rpdhmm.candidate_features(xi, kind, traj[0], cands, [160.0, 120.0])
-            frame = rpdhmm.make_frame(kind, traj[0], cands[0], [160.0, 120.0])
+            cf = rpdhmm.candidate_features(xi, kind, traj[0], c, [160.0, 120.0])
+            frame = rpdhmm.make_frame(kind, traj[0], c[0], [160.0, 120.0])
             return (cf.features, cf.valid, rpdhmm.to_intrinsic(traj, frame),
                     rpdhmm.frames.features_to_intrinsic(xi, frame))
         return run

@@ -29,6 +29,16 @@
 //       about 1.3e154 or, for points that differ, below about 1.5e-154).
 //   C3  o = x_1; camera axes (R = I).
 //   C4  o = x_center; camera axes (R = I).
+//   C5  two references x_a, x_b (x_ref holds 2m entries, x_a then x_b; a
+//       verb that refers to a pair, "place between A and B"): o = (x_a + x_b)/2,
+//       e1 = (x_b - x_a) / |x_b - x_a|. m = 2: e2 = e1 turned by +90 degrees;
+//       m = 3: e2 the world vertical z made orthogonal to e1, e3 = e1 x e2.
+//       Then e1 and e2 (m = 2), or e1 and e3 (m = 3; e2 keeps pointing up),
+//       are negated where the first position's coordinate x_1 - o along them is
+//       strictly negative: the start lies at non-negative coordinates and the
+//       frame is the same for (a, b) and (b, a) (det R = +1 or -1). Degenerate
+//       when x_a = x_b, in 3-D also when x_b - x_a is vertical, and when the
+//       distance leaves the double range.
 //
 // C2, C3 and C4 ignore a heading. A heading must be NaN (none) or finite, and
 // finite only for m = 3: a 2-D frame has no vertical to turn about.
@@ -69,15 +79,18 @@
 namespace rpdhmm {
 
 /// The paper's intrinsic coordinate system types (Sec. III-B).
-enum class FrameType { C1 = 1, C2 = 2, C3 = 3, C4 = 4 };
+/// C5 extends them to verbs with two references (SPEC 11).
+enum class FrameType { C1 = 1, C2 = 2, C3 = 3, C4 = 4, C5 = 5 };
 
-/// "C1" .. "C4".
+/// "C1" .. "C5".
 const char* frame_type_name(FrameType type);
-/// The type named "C1" .. "C4"; throws std::invalid_argument otherwise.
+/// The type named "C1" .. "C5"; throws std::invalid_argument otherwise.
 FrameType parse_frame_type(const std::string& name);
-/// Whether the type has an estimated reference point (C1, C2); C3 and C4 do
-/// not (their origins are x_1 and x_center).
+/// Whether the type has estimated references (C1, C2: one; C5: two); C3 and
+/// C4 do not (their origins are x_1 and x_center).
 bool frame_needs_reference(FrameType type);
+/// How many estimated references the type has: 0 (C3, C4), 1 (C1, C2), 2 (C5).
+int frame_reference_count(FrameType type);
 
 /// Tangent coordinates of an orientation beside a 3-D position in a pose
 /// verb's static vector [x, v].
@@ -105,7 +118,8 @@ struct Frame {
 };
 
 /// The frame of `type` for the trajector's first position `x_first`, the
-/// reference point `x_ref` (C1, C2; ignored by C3 and C4) and the workspace
+/// reference point `x_ref` (C1, C2; 2m entries, the pair, for C5; ignored by
+/// C3 and C4) and the workspace
 /// centre `center` (C4; ignored by the others). An argument that is not needed
 /// may be empty (size 0). m = x_first.size() must be 2 or 3; throws
 /// std::invalid_argument for a wrong size or a non-finite entry. A degenerate
@@ -114,7 +128,8 @@ struct Frame {
 Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
                  const VectorCRef& center, double heading = kNoHeading);
 
-/// The frames of `type` for every row of `candidates` (C x m), as make_frame.
+/// The frames of `type` for every row of `candidates` (C x m; C x 2m, the
+/// pairs, for C5), as make_frame.
 /// `headings`: empty (no candidate has one) or C entries, the heading of each
 /// candidate, NaN where it has none.
 std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,

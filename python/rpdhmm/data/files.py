@@ -537,6 +537,18 @@ def _check_truth_for_saving(
 
 def _check_truth_reference(gt: GroundTruth, demo: Demonstration, where: str) -> None:
     allowed = list(demo.static_objects) + list(RESERVED_REFERENCES)
+    if isinstance(gt.reference, tuple):
+        allowed = list(demo.static_objects)
+        bad = next((r for r in gt.reference if r not in allowed), None)
+        if bad is not None:
+            raise _fail(
+                f"{where}: demonstration {demo.id!r}",
+                "reference",
+                f"a pair of the demonstration's static objects {allowed} (C5)",
+                gt.reference,
+                demonstration=demo.id,
+            )
+        return
     if gt.reference not in allowed:
         raise _fail(
             f"{where}: demonstration {demo.id!r}",

@@ -40,7 +40,8 @@ __all__ = ["ExperimentResults", "format_results", "run_experiment"]
 LANDMARK_TYPES = tuple(t.value for t in FrameType if t.needs_reference)
 #: For a request without a landmark: the non-object candidate of eq. 7 a
 #: C1 or C2 model can still use (:attr:`rpdhmm.frames.FrameType.default_reference`).
-REFERENCE_FREE_FALLBACK = {t: FrameType(t).default_reference for t in LANDMARK_TYPES}
+REFERENCE_FREE_FALLBACK = {t: FrameType(t).default_reference for t in LANDMARK_TYPES
+                           if FrameType(t).reference_count == 1}
 
 
 @dataclass
