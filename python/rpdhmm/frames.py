@@ -580,9 +580,9 @@ def candidate_features(
     ``features`` are the world features (F, K·m) of the trajectory, computed
     once (:func:`rpdhmm.features`); ``candidates`` (C, m) the reference points
     (eq. 7), (C, 2, m) the pairs for C5; ``x_first`` the trajector's first
-    position; ``headings`` None or the candidates' headings (C,) as for :func:`candidate_frames`. For C3 and
-    C4 the references do not enter and every block is the same. Runs without
-    the GIL.
+    position; ``headings`` None or the candidates' headings (C,) as for
+    :func:`candidate_frames`. For C3 and C4 the references do not enter and
+    every block is the same. Runs without the GIL.
     """
     t = _frame_type(type, "candidate_features")
     w = as_windows(windows)
