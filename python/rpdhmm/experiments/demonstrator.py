@@ -57,6 +57,31 @@ the landmark, and (iii) anywhere on the desk; none overlaps another object or
 lies on the path.  The landmark is on the left of the trajector in about half
 of the scenes.  Every trajectory stays inside the image.
 
+Two landmarks
+-------------
+:class:`PairDemonstrator` performs two verbs that refer to a pair of
+landmarks A and B (:data:`PAIR_VERBS`), in the C5 frame
+(:data:`PAIR_NATURAL_FRAME`): origin at the midpoint of A and B, first axis
+along A -> B, second axis perpendicular, each axis's sign chosen so that the
+trajector's start has non-negative coordinates (so the frame does not depend
+on which of the two is A).
+
+``place-between`` (C5)
+    A and B 90-220 px apart; the trajector starts 50-150 px from their
+    midpoint, at least 40 px from A, from B and from the segment AB, is
+    lifted, carried in an arc and put down from above between them: the end
+    is the midpoint (a few pixels of spread).
+``pass-between`` (C5)
+    A and B 60-140 px apart; the trajector starts on one side of the line AB,
+    ``45-90`` px from the midpoint (within 10 px of the perpendicular through
+    it), slides through the gap and stops on the other side ``PASS_DISTANCE``
+    pixels from the midpoint, a small sideways bump on the way.
+
+Neither moves the trajector through A or B (its centre keeps 24 px, an
+object's width, from theirs).  Scenes have 3 to 5 objects (trajector, A, B
+and up to two distractors, 3.6 on average), placed and timed as for the
+seven verbs; :func:`make_pair_experiment` draws their TA-9 and RA-5.
+
 Determinism: every result is a function of the seed; randomness comes from
 ``numpy.random.Generator`` objects only.
 """
@@ -94,6 +119,9 @@ __all__ = [
     "LANDMARK_VERBS",
     "NATURAL_FRAME",
     "ON_TOP_OFFSET",
+    "PAIR_NATURAL_FRAME",
+    "PAIR_VERBS",
+    "PASS_DISTANCE",
     "PUT_DOWN_HEIGHT",
     "RAISE_HEIGHT",
     "ROTATE_RADIUS",
@@ -102,8 +130,11 @@ __all__ = [
     "DataSetSpec",
     "Demonstrator",
     "Experiment",
+    "PairDemonstrator",
+    "PairExperiment",
     "Sample",
     "make_experiment",
+    "make_pair_experiment",
 ]
 
 #: The seven motion labels of the experiment (Sec. V-A).
@@ -122,6 +153,12 @@ NATURAL_FRAME: Mapping[str, str] = MappingProxyType(
 )
 #: Verbs that refer to a landmark (frames C1 and C2).
 LANDMARK_VERBS = frozenset(v for v in VERBS if FrameType(NATURAL_FRAME[v]).needs_reference)
+#: The two verbs that refer to a pair of landmarks (:class:`PairDemonstrator`).
+PAIR_VERBS = ("place-between", "pass-between")
+#: Their intrinsic-frame type: C5, at the midpoint of the pair, along it.
+PAIR_NATURAL_FRAME: Mapping[str, str] = MappingProxyType(
+    {"place-between": "C5", "pass-between": "C5"}
+)
 
 #: Camera image (width, height) in pixels; y points up.
 IMAGE_SIZE = (320, 240)
@@ -143,6 +180,8 @@ RAISE_HEIGHT = 52.0
 PUT_DOWN_HEIGHT = 48.0
 #: Radius of the loop drawn by the centre of a rotated object, px.
 ROTATE_RADIUS = 8.5
+#: pass-between stops this far beyond the line through A and B, at their midpoint, px.
+PASS_DISTANCE = 45.0
 
 _MIN_FRAMES = 31  # > 1 s at 30 frames/s
 _MAX_FRAMES = 89  # < 3 s
@@ -153,6 +192,9 @@ _ATTEMPTS = 200
 _NOISE_CORRELATION = 0.85  # the tracker smooths its estimate over a few frames
 _TA_COUNTS = (2, 3, 3, 3, 3, 3, 3, 4, 4)  # 28 objects in 9 scenes: 3.1 on average
 _COUNT_PROBS = {2: 0.2, 3: 0.5, 4: 0.3}  # mean 3.1
+_PAIR_TA_COUNTS = (3, 3, 3, 3, 3, 4, 4, 4, 5)  # 32 objects in 9 scenes: 3.6 on average
+_PAIR_COUNT_PROBS = {3: 0.5, 4: 0.4, 5: 0.1}  # mean 3.6
+_PAIR_CLEARANCE = 24.0  # the moved object's centre keeps this far from A and B (~its width)
 
 
 @dataclass(frozen=True)
@@ -643,6 +685,258 @@ class _NoRoom(Exception):
     """A drawn motion would leave the image."""
 
 
+# --------------------------------------------------------------------------- two landmarks
+
+
+def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance of point ``q`` from the segment ``a b``."""
+    ab = b - a
+    t = float(np.clip(np.dot(q - a, ab) / max(float(np.dot(ab, ab)), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(q - (a + t * ab)))
+
+
+def _pair_axes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Midpoint of ``a`` and ``b``, the unit vector along ``a -> b`` and its normal."""
+    along = (b - a) / float(np.linalg.norm(b - a))
+    return 0.5 * (a + b), along, np.array([-along[1], along[0]])
+
+
+class PairDemonstrator(Demonstrator):
+    """The simulated demonstrator of :class:`Demonstrator` performing the verbs
+    of :data:`PAIR_VERBS`, which refer to a pair of landmarks (module docstring).
+
+    Parameters are those of :class:`Demonstrator`.  Its scenes, demonstrations
+    and samples name the two landmarks ``(A, B)`` where the seven verbs name
+    one landmark.
+    """
+
+    verbs: ClassVar[tuple[str, ...]] = PAIR_VERBS
+    natural_frame: ClassVar[Mapping[str, str]] = PAIR_NATURAL_FRAME
+    #: No verb of it refers to a single landmark.
+    landmark_verbs: ClassVar[frozenset[str]] = frozenset()
+    _name: ClassVar[str] = "PairDemonstrator"
+
+    # ------------------------------------------------------------------ checks
+
+    @classmethod
+    def _check_count(cls, n_objects: Any, verb: str, where: str) -> None:
+        if (
+            isinstance(n_objects, bool)
+            or not isinstance(n_objects, (int, np.integer))
+            or not (3 <= n_objects <= 6)
+        ):
+            fail(where, "n_objects", f"an integer from 3 to 6 for {verb!r} (trajector and "
+                 "the two landmarks included)", repr(n_objects))
+
+    @classmethod
+    def _check_pair(cls, verb: Any, scene: Any, trajector: Any, landmarks: Any,
+                    where: str) -> np.ndarray:
+        """Check the arguments of :meth:`demonstrate`; the landmarks' positions (2 x 2)."""
+        cls._check_verb(verb, where)
+        if not isinstance(scene, Scene):
+            fail(where, "scene", "a Scene", type(scene).__name__, TypeError)
+        if scene.m != 2:
+            fail(where, "scene", "a 2-D scene (the image plane)", f"m = {scene.m}")
+        if not isinstance(trajector, str) or trajector not in scene.objects:
+            fail(where, "trajector", f"one of {list(scene.objects)}", repr(trajector))
+        frame = cls.natural_frame[verb]
+        others = [k for k in scene.objects if k != trajector]
+        if not isinstance(landmarks, (tuple, list)):
+            fail(where, "landmarks", f"a pair (A, B) of object ids for {verb!r} ({frame}, "
+                 "needs two landmarks)", repr(landmarks), TypeError)
+        if len(landmarks) != 2:
+            fail(where, "landmarks", f"two object ids (A, B) for {verb!r} ({frame})",
+                 f"{len(landmarks)}: {list(landmarks)!r}")
+        for k in landmarks:
+            if isinstance(k, str) and k == trajector:
+                fail(where, "landmarks", "two objects other than the trajector",
+                     f"the trajector {k!r} in {list(landmarks)!r}")
+            if not isinstance(k, str) or k not in scene.objects:
+                fail(where, "landmarks", f"ids among {others}", f"{k!r} in {list(landmarks)!r}")
+        if landmarks[0] == landmarks[1]:
+            fail(where, "landmarks", "two distinct objects", repr(list(landmarks)))
+        x0 = scene.objects[trajector]
+        pair = np.stack([scene.objects[landmarks[0]], scene.objects[landmarks[1]]])
+        if np.linalg.norm(pair[1] - pair[0]) < 1.0:
+            fail(where, "landmarks", "two objects apart (their midpoint and direction make "
+                 f"the {frame} frame)", f"{list(landmarks)!r} at the same position")
+        for k, q in zip(landmarks, pair):
+            if np.linalg.norm(x0 - q) < 1.0:
+                fail(where, "landmarks", "objects apart from the trajector",
+                     f"{k!r} at the trajector's position")
+        if verb == "pass-between":
+            mid, _, normal = _pair_axes(pair[0], pair[1])
+            if abs(float(np.dot(x0 - mid, normal))) < 1.0:
+                fail(where, "trajector", f"an object off the line through {landmarks[0]!r} "
+                     f"and {landmarks[1]!r} for 'pass-between' (it passes between them to "
+                     "the other side)", f"{trajector!r} on that line")
+        return pair
+
+    # ------------------------------------------------------------------ motions
+
+    def _motion_path(
+        self, verb: str, p: np.ndarray, lm: np.ndarray | None, rng: np.random.Generator
+    ) -> np.ndarray:
+        """A dense clean path (K x 2) from ``p``; ``lm`` holds A and B (2 x 2)."""
+        assert lm is not None
+        a, b = lm
+        mid, along, normal = _pair_axes(a, b)
+        if verb == "place-between":
+            end = mid + rng.normal(0.0, 1.5, size=2)
+            # Lift clear of the three objects, carry, come down between A and B from above.
+            lift = rng.uniform(20.0, 40.0)
+            above = rng.uniform(32.0, 46.0)
+            p1 = np.array(
+                [p[0] + rng.uniform(0.05, 0.25) * (end[0] - p[0]), max(p[1], a[1], b[1]) + lift]
+            )
+            p2 = end + np.array([rng.normal(0.0, 3.0), above])
+            path = _bezier(p, p1, p2, end)
+        elif verb == "pass-between":
+            side = 1.0 if float(np.dot(p - mid, normal)) >= 0.0 else -1.0
+            end = mid - side * (PASS_DISTANCE + rng.normal(0.0, 3.0)) * normal
+            end = end + rng.normal(0.0, 2.0) * along
+            s = np.linspace(0.0, 1.0, 200)[:, None]
+            line = p + s * (end - p)
+            sideways = np.array([-(end - p)[1], (end - p)[0]]) / max(
+                np.linalg.norm(end - p), 1e-9
+            )
+            bump = np.sin(np.pi * s) * (
+                rng.uniform(1.0, 5.0) * np.array([0.0, 1.0]) + rng.normal(0.0, 3.0) * sideways
+            )
+            path = line + bump
+        else:
+            raise AssertionError(verb)
+        # The moved object goes round A and B, never through them.
+        for q in (a, b):
+            if float(np.min(np.linalg.norm(path - q, axis=1))) < _PAIR_CLEARANCE:
+                raise _NoRoom()
+        return path
+
+    # ------------------------------------------------------------------ public API
+
+    def demonstrate(  # type: ignore[override]
+        self,
+        verb: str,
+        scene: Scene,
+        trajector: str,
+        landmarks: Sequence[str],
+        *,
+        id: str | None = None,
+    ) -> Demonstration:
+        """Perform ``verb`` on ``trajector`` relative to the pair ``landmarks = (A, B)``.
+
+        ``landmarks`` are two distinct ids of objects of ``scene`` other than
+        the trajector, at different positions; the scene must be 2-D.  The
+        returned demonstration's scene has the trajector at the first
+        measured frame ``x(0)``.  Raises ``ValueError`` if the placement
+        leaves no room for the motion inside the image, no way between A and
+        B that keeps clear of them, or no free place to end.
+        """
+        where = f"{self._name}.demonstrate"
+        pair = self._check_pair(verb, scene, trajector, landmarks, where)
+        p = np.array(scene.objects[trajector], dtype=float)
+        others = [q for k, q in scene.objects.items() if k != trajector]
+        for _ in range(_ATTEMPTS):
+            drawn = self._draw(verb, p, pair, self.rng)
+            # It is put down where no other object stands.
+            if drawn is not None and all(
+                np.linalg.norm(drawn[0][-1] - q) >= _OBJECT_GAP for q in others
+            ):
+                frames = drawn[1]
+                return Demonstration(
+                    verb, trajector, frames, scene.replace_object(trajector, frames[0]), id=id
+                )
+        fail(where, "scene", f"a placement of trajector {trajector!r} and landmarks "
+             f"{list(landmarks)!r} that leaves room for the motion of {verb!r} inside the "
+             f"{IMAGE_SIZE[0]}x{IMAGE_SIZE[1]} image, {_PAIR_CLEARANCE:g} px clear of the "
+             f"landmarks and ending {_OBJECT_GAP:g} px from every other object",
+             f"none in {_ATTEMPTS} attempts")
+
+    def scene(  # type: ignore[override]
+        self, verb: str, n_objects: int | None = None
+    ) -> tuple[Scene, str, tuple[str, str]]:
+        """A scene suited to ``verb``: ``(scene, trajector id, (A id, B id))``.
+
+        ``n_objects``: 3 to 6, trajector and landmarks included (default 3,
+        4 or 5 with mean 3.6).  Object ids are ``obj1 .. objN`` in random
+        order.
+        """
+        where = f"{self._name}.scene"
+        self._check_verb(verb, where)
+        rng = self.rng
+        if n_objects is None:
+            n_objects = int(
+                rng.choice(list(_PAIR_COUNT_PROBS), p=list(_PAIR_COUNT_PROBS.values()))
+            )
+        self._check_count(n_objects, verb, where)
+        for _ in range(_ATTEMPTS):
+            placed = self._place_pair(verb, n_objects, rng)
+            if placed is not None:
+                break
+        else:
+            fail(where, "n_objects",
+                 f"a number of objects that fits on the {self._surface} for {verb!r}",
+                 f"{n_objects} (no placement found in {_ATTEMPTS} attempts)")
+        p, pair, distractors = placed
+        names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
+        positions = [p, pair[0], pair[1]] + distractors
+        objects = dict(sorted(zip(names, positions), key=lambda t: int(t[0][3:])))
+        return Scene(objects, self._center), names[0], (names[1], names[2])
+
+    def sample(  # type: ignore[override]
+        self, verb: str, n_objects: int | None = None, *, id: str | None = None
+    ) -> Sample:
+        """A new scene and a demonstration in it, with its truth (C5 at the pair)
+        and generation request."""
+        scene, traj, pair = self.scene(verb, n_objects)
+        demo = self.demonstrate(verb, scene, traj, pair, id=id)
+        truth = GroundTruth(self.natural_frame[verb], pair)  # type: ignore[arg-type]
+        request = GenerationRequest(verb, demo.scene, traj, pair, id=id)  # type: ignore[arg-type]
+        return Sample(demo, truth, request)
+
+    # ------------------------------------------------------------------ placement
+
+    def _place_pair(
+        self, verb: str, n_objects: int, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]] | None:
+        """Start, A and B (2 x 2) and the distractors of one placement, or None."""
+        (x_lo, x_hi), (y_lo, y_hi) = DESK
+        gap = rng.uniform(90.0, 220.0) if verb == "place-between" else rng.uniform(60.0, 140.0)
+        angle = rng.uniform(0.0, 2.0 * math.pi)
+        ab = gap * np.array([math.cos(angle), math.sin(angle)])
+        # A where both A and B = A + ab rest on the desk.
+        lo = np.array([x_lo, y_lo]) - np.minimum(ab, 0.0)
+        hi = np.array([x_hi, y_hi]) - np.maximum(ab, 0.0)
+        if np.any(lo > hi):
+            return None
+        a = rng.uniform(lo, hi)
+        b = a + ab
+        mid, along, normal = _pair_axes(a, b)
+        if verb == "place-between":
+            angle = rng.uniform(0.0, 2.0 * math.pi)
+            p = mid + rng.uniform(50.0, 150.0) * np.array([math.cos(angle), math.sin(angle)])
+            if min(float(np.linalg.norm(p - a)), float(np.linalg.norm(p - b)),
+                   _segment_distance(p, a, b)) < 40.0:
+                return None  # not at A or B, nor already between them
+        else:
+            side = float(rng.choice([-1, 1]))
+            p = mid + side * rng.uniform(45.0, 90.0) * normal + rng.uniform(-10.0, 10.0) * along
+        if not _on_desk(p):
+            return None
+        pair = np.stack([a, b])
+        drawn = self._draw(verb, p, pair, rng)
+        if drawn is None:
+            return None
+        path = drawn[0]
+        if not _inside(path, _BORDER + 4.0) or not _on_desk(path[-1]):
+            return None
+        taken = [p, a, b, path[-1]]  # where the trajector comes to rest stays free
+        distractors = _distractors(
+            n_objects - 3,
+            lambda k: self._distractor(k, verb, p, mid, path, taken, rng), taken)
+        return None if distractors is None else (p, pair, distractors)
+
+
 # --------------------------------------------------------------------------- the experiment
 
 
@@ -722,7 +1016,14 @@ def make_experiment(seed: int = 0, *, noise_px: float = 1.5) -> Experiment:
 
 
 def _draw_sets(
-    seed: int, verbs: Sequence[str], person: Any, salt: Sequence[int] = ()
+    seed: int,
+    verbs: Sequence[str],
+    person: Any,
+    salt: Sequence[int] = (),
+    *,
+    ta_counts: Sequence[int] = _TA_COUNTS,
+    count_probs: Mapping[int, float] = _COUNT_PROBS,
+    sides: bool = True,
 ) -> tuple[
     tuple[Demonstration, ...],
     tuple[Demonstration, ...],
@@ -733,8 +1034,11 @@ def _draw_sets(
 
     ``person(rng)`` makes the demonstrator of one (set, verb) pair from its
     own random stream (seeded by ``[seed, set, verb index, *salt]``); it has
-    ``sample(verb, n_objects, side=, id=)``.  Returns TA-9, RA-5, the
-    requests of RA-5 and the ground truth of both.
+    ``sample(verb, n_objects, side=, id=)``, or ``sample(verb, n_objects,
+    id=)`` when ``sides`` is false (no sides are then drawn).  The scenes of
+    TA-9 have the object counts ``ta_counts`` in random order, those of RA-5
+    counts drawn from ``count_probs`` (count -> probability).  Returns TA-9,
+    RA-5, the requests of RA-5 and the ground truth of both.
     """
     ta9: list[Demonstration] = []
     test: list[Demonstration] = []
@@ -746,20 +1050,24 @@ def _draw_sets(
                 np.random.SeedSequence([int(seed), set_code, v_index, *salt])
             )
             demonstrator = person(rng)
+            side_of: list[Any] = []
             if prefix == "TA":
-                counts = list(rng.permutation(_TA_COUNTS))
-                sides = list(rng.permutation([1] * 5 + [-1] * 4) * rng.choice([-1, 1]))
+                counts = list(rng.permutation(ta_counts))
+                if sides:
+                    side_of = list(rng.permutation([1] * 5 + [-1] * 4) * rng.choice([-1, 1]))
             else:
                 counts = [
                     int(c)
                     for c in rng.choice(
-                        list(_COUNT_PROBS), size=count, p=list(_COUNT_PROBS.values())
+                        list(count_probs), size=count, p=list(count_probs.values())
                     )
                 ]
-                sides = list(rng.permutation([1, 1, -1, -1, int(rng.choice([-1, 1]))]))
+                if sides:
+                    side_of = list(rng.permutation([1, 1, -1, -1, int(rng.choice([-1, 1]))]))
             for i in range(count):
                 demo_id = f"{prefix}-{verb}-" + fmt.format(i + 1)
-                smp = demonstrator.sample(verb, int(counts[i]), side=int(sides[i]), id=demo_id)
+                side = {"side": int(side_of[i])} if sides else {}
+                smp = demonstrator.sample(verb, int(counts[i]), id=demo_id, **side)
                 truth[demo_id] = smp.truth
                 if prefix == "TA":
                     ta9.append(smp.demonstration)
@@ -767,3 +1075,32 @@ def _draw_sets(
                     test.append(smp.demonstration)
                     requests.append(smp.request)
     return tuple(ta9), tuple(test), tuple(requests), MappingProxyType(truth)
+
+
+@dataclass(frozen=True, eq=False)
+class PairExperiment(Experiment):
+    """TA-9 and RA-5 of the two-landmark verbs (:func:`make_pair_experiment`).
+
+    As :class:`Experiment`, with the verbs of :data:`PAIR_VERBS`: each
+    request and ground truth names the pair ``(A, B)`` of object ids as its
+    reference, and every true type is C5.
+    """
+
+    verbs: ClassVar[tuple[str, ...]] = PAIR_VERBS
+    natural_frame: ClassVar[Mapping[str, str]] = PAIR_NATURAL_FRAME
+
+
+def make_pair_experiment(seed: int = 0, *, noise_px: float = 1.5) -> PairExperiment:
+    """Draw TA-9 and RA-5 of :data:`PAIR_VERBS` from :class:`PairDemonstrator`,
+    deterministically per ``seed``, as :func:`make_experiment` does (streams
+    of their own, so the seven verbs' data do not change).  TA-9 scenes of a
+    verb have 3 (five times), 4 (three times) or 5 objects in random order
+    (3.6 on average), RA-5 scenes 3, 4 or 5 (probabilities 0.5, 0.4, 0.1).
+    Demonstration ids: ``TA-<verb>-01 .. 09``, ``RA-<verb>-1 .. 5``.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        fail("make_pair_experiment", "seed", "an integer >= 0", repr(seed))
+    ta9, test, requests, truth = _draw_sets(
+        int(seed), PAIR_VERBS, lambda rng: PairDemonstrator(rng, noise_px=noise_px),
+        salt=(2,), ta_counts=_PAIR_TA_COUNTS, count_probs=_PAIR_COUNT_PROBS, sides=False)
+    return PairExperiment(int(seed), ta9, test, requests, truth)
