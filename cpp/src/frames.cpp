@@ -24,11 +24,12 @@ constexpr Index kMaxFeatureFrames = Index{1} << 40;
 template <class E, size_t N>
 using NameTable = std::array<std::pair<E, const char*>, N>;
 
-constexpr NameTable<FrameType, 5> kFrameTypeNames{{{FrameType::C1, "C1"},
+constexpr NameTable<FrameType, 6> kFrameTypeNames{{{FrameType::C1, "C1"},
                                                    {FrameType::C2, "C2"},
                                                    {FrameType::C3, "C3"},
                                                    {FrameType::C4, "C4"},
-                                                   {FrameType::C5, "C5"}}};
+                                                   {FrameType::C5, "C5"},
+                                                   {FrameType::C6, "C6"}}};
 constexpr NameTable<StartPin, 3> kStartPinNames{
     {{StartPin::Frame, "frame"}, {StartPin::State, "state"}, {StartPin::None, "none"}}};
 
@@ -80,11 +81,14 @@ void check_point(const VectorCRef& p, Index m, const char* function, const char*
 
 bool is_frame_type(FrameType type) {
   return type == FrameType::C1 || type == FrameType::C2 || type == FrameType::C3 ||
-         type == FrameType::C4 || type == FrameType::C5;
+         type == FrameType::C4 || type == FrameType::C5 || type == FrameType::C6;
 }
 
+// The types whose reference is a pair (C5, C6).
+bool is_pair_type(FrameType type) { return type == FrameType::C5 || type == FrameType::C6; }
+
 void check_type(FrameType type, const char* function) {
-  RPDHMM_CHECK_ARG(is_frame_type(type), function, "type", "FrameType C1, C2, C3, C4 or C5",
+  RPDHMM_CHECK_ARG(is_frame_type(type), function, "type", "FrameType C1 .. C6",
                    "the value " << static_cast<int>(type));
 }
 
@@ -194,9 +198,10 @@ void check_type_arguments(FrameType type, const VectorCRef& x_first, const Vecto
   RPDHMM_CHECK_ARG(m == 2 || m == 3, function, "x_first", "a point with 2 or 3 coordinates",
                    m << " coordinates");
   check_point(x_first, m, function, "x_first");
-  if (type == FrameType::C5) {
+  if (is_pair_type(type)) {
     RPDHMM_CHECK_ARG(x_ref.size() == 2 * m, function, "x_ref",
-                     "the two references of a C5 frame, " << 2 * m << " entries (x_a then x_b)",
+                     "the two references of a " << frame_type_name(type) << " frame, " << 2 * m
+                                                << " entries (x_a then x_b)",
                      x_ref.size() << " entries");
     RPDHMM_CHECK_FINITE(x_ref, function, "x_ref");
   } else if (frame_needs_reference(type)) {
@@ -218,7 +223,7 @@ void turn_c1(Frame& f, const VectorCRef& x_first, const VectorCRef& x_ref, doubl
   if (along < 0.0) f.R.col(0) = -f.R.col(0);
 }
 
-// C5: o = (x_a + x_b) / 2, e1 along x_b - x_a, e2 perpendicular (2-D: e1
+// C6: o = (x_a + x_b) / 2, e1 along x_b - x_a, e2 perpendicular (2-D: e1
 // turned by +90 degrees; 3-D: the world vertical z made orthogonal to e1, and
 // e3 = e1 x e2); then every axis but the 3-D vertical one is negated where the
 // start's coordinate along it is strictly negative, so that the start lies at
@@ -370,6 +375,12 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
       f.origin = center;
       break;
     case FrameType::C5:
+      // the midpoint with C1's axes: the first inverted when the start lies on its
+      // negative side (strictly), the others the world's
+      f.origin = 0.5 * (x_ref.head(m) + x_ref.tail(m));
+      if (x_first(0) - f.origin(0) < 0.0) f.R(0, 0) = -1.0;
+      break;
+    case FrameType::C6:
       build_pair_frame(f, x_first, x_ref.head(m), x_ref.tail(m));
       break;
   }
@@ -416,17 +427,17 @@ const char* frame_type_name(FrameType type) {
 
 FrameType parse_frame_type(const std::string& name) {
   return parse_name(kFrameTypeNames, name, "make_frame", "type",
-                    "one of 'C1', 'C2', 'C3', 'C4', 'C5'");
+                    "one of 'C1', 'C2', 'C3', 'C4', 'C5', 'C6'");
 }
 
 bool frame_needs_reference(FrameType type) {
   check_type(type, "frame_needs_reference");
-  return type == FrameType::C1 || type == FrameType::C2 || type == FrameType::C5;
+  return type == FrameType::C1 || type == FrameType::C2 || is_pair_type(type);
 }
 
 int frame_reference_count(FrameType type) {
   check_type(type, "frame_reference_count");
-  return type == FrameType::C5 ? 2 : frame_needs_reference(type) ? 1 : 0;
+  return is_pair_type(type) ? 2 : frame_needs_reference(type) ? 1 : 0;
 }
 
 Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
@@ -444,10 +455,10 @@ std::vector<Frame> frames_of(FrameType type, const VectorCRef& x_first,
                              const VectorCRef& headings, const char* function) {
   check_type(type, function);
   const Index m = x_first.size();
-  const Index width = type == FrameType::C5 ? 2 * m : m;
+  const Index width = is_pair_type(type) ? 2 * m : m;
   RPDHMM_CHECK_ARG(candidates.cols() == width && candidates.rows() >= 1, function, "candidates",
                    "a (C, " << width << ") array of reference "
-                            << (type == FrameType::C5 ? "pairs (x_a then x_b)" : "points")
+                            << (is_pair_type(type) ? "pairs (x_a then x_b)" : "points")
                             << " with C >= 1",
                    "shape " << detail::shape_str(candidates.rows(), candidates.cols()));
   RPDHMM_CHECK_FINITE(candidates, function, "candidates");

@@ -303,7 +303,7 @@ class Frame:
     @property
     def type(self) -> str:
         """
-        'C1', 'C2', 'C3', 'C4' or 'C5'.
+        'C1' .. 'C6'.
         """
     @property
     def valid(self) -> bool:
@@ -325,7 +325,7 @@ def candidate_features(type: str, features: typing.Annotated[numpy.typing.NDArra
     """
 def candidate_frames(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], candidates: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], headings: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"] = ...) -> list[Frame]:
     """
-    One frame per row of candidates (C, m; (C, 2m) pairs for C5); headings empty or (C,), NaN for none.
+    One frame per row of candidates (C, m; (C, 2m) pairs for C5, C6); headings empty or (C,), NaN for none.
     """
 def cholmod_mlpg(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
     """
@@ -345,7 +345,7 @@ def features_to_world(frame: Frame, features: typing.Annotated[numpy.typing.NDAr
     """
 def frame_reference_count(type: str) -> int:
     """
-    How many estimated references a type has: 0 (C3, C4), 1 (C1, C2), 2 (C5).
+    How many estimated references a type has: 0 (C3, C4), 1 (C1, C2), 2 (C5, C6).
     """
 def generation_input(type: str, x_traj: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"], covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], durations: typing.Annotated[numpy.typing.NDArray[numpy.int64], "[m, 1]"], windows: DeltaWindows, anchoring: str, pin: str, eps: typing.SupportsFloat | typing.SupportsIndex, start_means: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]", "flags.c_contiguous"] | None = None, start_covars: typing.Annotated[numpy.typing.ArrayLike, numpy.float64] | None = None, heading: typing.SupportsFloat | typing.SupportsIndex = ...) -> dict:
     """
@@ -385,7 +385,7 @@ def hmm_viterbi(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, n
     """
 def make_frame(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], heading: typing.SupportsFloat | typing.SupportsIndex = ...) -> Frame:
     """
-    The frame of a type for x_first, x_ref (C1, C2; the pair x_a then x_b, 2m entries, for C5) and center (C4); unused points empty. heading: the reference's yaw for C1 in 3-D (radians), NaN for none.
+    The frame of a type for x_first, x_ref (C1, C2; the pair x_a then x_b, 2m entries, for C5, C6) and center (C4); unused points empty. heading: the reference's yaw for C1 in 3-D (radians), NaN for none.
     """
 def mlpg(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
     """

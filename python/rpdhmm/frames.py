@@ -1,5 +1,5 @@
-"""Intrinsic coordinate systems C1-C4 (paper Sec. III-B), C5 for verbs with two
-references (SPEC §11), and moving a model to
+"""Intrinsic coordinate systems C1-C4 (paper Sec. III-B), C5 and C6 for verbs
+with two references (SPEC §11), and moving a model to
 the world for generation (Sec. IV, eq. 9, 12-15).
 
 A frame maps a world point ``p`` to ``p' = Rᵀ (p - o)``; velocities and
@@ -22,7 +22,11 @@ C2    x_r          first axis ``e1`` from x_r toward x_1. m = 2: the second
 C3    x_1          camera axes
 C4    x_center     camera axes
 C5    (x_a+x_b)/2  the midpoint of two references x_a, x_b ("between A and
-                   B"): first axis along ``x_b - x_a``, second as C2's (2-D:
+                   B"); C1's axes there: camera axes, the first inverted when
+                   the first coordinate of ``x_1 - o`` is negative. ``x_ref``
+                   is the pair, (2, m)
+C6    (x_a+x_b)/2  the same pair, axes along it: first axis along
+                   ``x_b - x_a``, second as C2's (2-D:
                    turned by +90°; 3-D: z made orthogonal, third ``e1 × e2``);
                    then the first and second axes (3-D: first and third; the
                    second keeps pointing up) are inverted where the start's
@@ -131,7 +135,8 @@ class FrameType(str, Enum):
     C2 = "C2"  #: frame at the reference, x axis toward the trajector's start
     C3 = "C3"  #: translated camera frame at the trajector's start
     C4 = "C4"  #: translated camera frame at the workspace centre
-    C5 = "C5"  #: frame between two references, x axis along the pair (SPEC §11)
+    C5 = "C5"  #: translated camera frame between two references, x flipped (SPEC §11)
+    C6 = "C6"  #: frame between two references, x axis along the pair (SPEC §11)
 
     def __str__(self) -> str:
         return self.value
@@ -139,13 +144,13 @@ class FrameType(str, Enum):
     @property
     def needs_reference(self) -> bool:
         """Whether the frame stands at landmarks, references that are
-        estimated (C1, C2: one; C5: a pair), or at a fixed candidate (C3, C4)."""
+        estimated (C1, C2: one; C5, C6: a pair), or at a fixed candidate (C3, C4)."""
         return self.reference_count > 0
 
     @property
     def reference_count(self) -> int:
-        """How many references are estimated: 0 (C3, C4), 1 (C1, C2), 2 (C5)."""
-        return {FrameType.C1: 1, FrameType.C2: 1, FrameType.C5: 2}.get(self, 0)
+        """How many references are estimated: 0 (C3, C4), 1 (C1, C2), 2 (C5, C6)."""
+        return {FrameType.C1: 1, FrameType.C2: 1, FrameType.C5: 2, FrameType.C6: 2}.get(self, 0)
 
     @property
     def fixed_reference(self) -> str | None:
@@ -156,20 +161,22 @@ class FrameType(str, Enum):
     @property
     def accepts_start(self) -> bool:
         """Whether ``"x0"`` is a usable reference: not for C2, whose axis points
-        from the reference toward the start (C1 at ``"x0"`` is C3), nor for C5,
-        whose references are two objects."""
-        return self not in (FrameType.C2, FrameType.C5)
+        from the reference toward the start (C1 at ``"x0"`` is C3), nor for C5
+        and C6, whose references are two objects."""
+        return self is not FrameType.C2 and self.reference_count < 2
 
     @property
     def default_reference(self) -> str:
         """The candidate that is not an object for a request naming no landmark:
         the fixed one for C3 and C4, ``"x0"`` for C1, ``"center"`` for C2. C5
-        has none (its references are two objects of the scene): ValueError."""
+        and C6 have none (their references are two objects of the scene):
+        ValueError."""
         fixed = self.fixed_reference
         if fixed is not None:
             return fixed
-        if self is FrameType.C5:
-            raise ValueError("a C5 frame has no default reference: it needs two objects")
+        if self.reference_count == 2:
+            raise ValueError(f"a {self.value} frame has no default reference: it needs two "
+                             "objects")
         return X0 if self.accepts_start else CENTER
 
 
@@ -225,13 +232,13 @@ def resolve_reference(type: str, scene: Any, trajector: str | None,
     named in the errors, which are the library's ``ValueError`` of
     ``function``.
 
-    C5 takes a pair of two different object ids of ``scene`` (a tuple or
+    C5 and C6 take a pair of two different object ids of ``scene`` (a tuple or
     list), neither the trajector, and returns ``(pair, x_ref (2, m))``; a
     pair is refused for the other types.
     """
     kind = _frame_type(type, function)
     about = f"verb {verb!r} has type {kind.value}" if verb is not None else f"type {kind.value}"
-    if kind is FrameType.C5 or not (reference is None or isinstance(reference, str)):
+    if kind.reference_count == 2 or not (reference is None or isinstance(reference, str)):
         return _resolve_pair(kind, scene, trajector, reference, about, function)
     if reference is not None and reference == trajector:
         hint = {FrameType.C1: "; for a C1 verb 'x0' is the trajector's own start position",
@@ -267,9 +274,9 @@ def resolve_reference(type: str, scene: Any, trajector: str | None,
 
 def reference_pair(reference: Any, function: str, argument: str = "reference"
                    ) -> tuple[str, str]:
-    """A C5 reference: two distinct object ids, as a tuple (a list or tuple of
-    two strings is accepted)."""
-    want = "a pair of two different object ids (A, B), the references of a C5 verb"
+    """A C5 or C6 reference: two distinct object ids, as a tuple (a list or
+    tuple of two strings is accepted)."""
+    want = "a pair of two different object ids (A, B), the references of a C5 or C6 verb"
     if isinstance(reference, str) or not isinstance(reference, (tuple, list)):
         fail(function, argument, want, _describe(reference),
              ValueError if isinstance(reference, str) else TypeError)
@@ -281,15 +288,15 @@ def reference_pair(reference: Any, function: str, argument: str = "reference"
 
 
 def reference_name(reference: Any) -> str:
-    """A reference as it is printed: an object id, or a C5 pair as ``"A+B"``."""
+    """A reference as it is printed: an object id, or a pair (C5, C6) as ``"A+B"``."""
     return "+".join(reference) if isinstance(reference, tuple) else str(reference)
 
 
 def _resolve_pair(kind: FrameType, scene: Any, trajector: str | None, reference: Any,
                   about: str, function: str) -> tuple[Any, np.ndarray | None]:
-    """:func:`resolve_reference` of a C5 verb (``reference`` a pair of object
-    ids), or the refusal of a pair for any other type."""
-    if kind is not FrameType.C5:
+    """:func:`resolve_reference` of a C5 or C6 verb (``reference`` a pair of
+    object ids), or the refusal of a pair for any other type."""
+    if kind.reference_count != 2:
         fail(function, "reference", f"one object id ({about}, one reference)",
              repr(reference))
     if reference is None:
@@ -342,22 +349,23 @@ def _scene(type_: FrameType, x_first, x_ref, center, function: str, first: str =
     m = x1.shape[0]
     if x_ref is None:
         if type_.needs_reference:
-            what = ("the two reference points, shape (2, m)" if type_ is FrameType.C5
+            what = ("the two reference points, shape (2, m)" if type_.reference_count == 2
                     else "a reference point")
             fail(function, "x_ref", f"{what} for {type_.value}", "None")
         ref = _NONE
-    elif type_ is FrameType.C5:
-        ref = _pair(x_ref, m, function, "x_ref")
+    elif type_.reference_count == 2:
+        ref = _pair(x_ref, m, function, "x_ref", type_)
     else:
         ref = _point(x_ref, function, "x_ref", m)
     return x1, ref, _center(type_, center, m, function)
 
 
-def _pair(value: Any, m: int, function: str, argument: str) -> np.ndarray:
-    """A C5 reference: the two points (2, m), flattened to x_a then x_b."""
+def _pair(value: Any, m: int, function: str, argument: str, type_: FrameType) -> np.ndarray:
+    """A C5 or C6 reference: the two points (2, m), flattened to x_a then x_b."""
     p = as_array(value, function, argument)
     if p.shape != (2, m):
-        fail(function, argument, f"the two reference points of a C5 frame, shape (2, {m})",
+        fail(function, argument, f"the two reference points of a {type_.value} frame, "
+             f"shape (2, {m})",
              f"shape {p.shape}")
     return p.reshape(-1)
 
@@ -464,11 +472,11 @@ def make_frame(type: str, x_first, x_ref=None, center=None, heading=None) -> Fra
 
     ``x_first`` is the trajector's first position (``x(0)`` in training,
     ``x_traj`` in generation); ``x_ref`` the reference point (needed by C1 and
-    C2), for C5 the two reference points (2, m); ``center`` the workspace
+    C2), for C5 and C6 the two reference points (2, m); ``center`` the workspace
     centre (needed by C4). m = 2 or 3. A
     degenerate C2 candidate (the reference at the start, vertically above it
     in 3-D, or an axis that cannot be normalised in floating point) gives
-    ``valid=False`` and a reason in ``why``, and so does a C5 pair whose
+    ``valid=False`` and a reason in ``why``, and so does a C6 pair whose
     points coincide (or, in 3-D, lie on one vertical). ``heading``: the reference
     object's heading ψ (radians, :func:`object_heading`) for a 3-D C1 frame,
     whose axes become ``Rz(ψ)`` (x flipped in them toward the start); None
@@ -481,7 +489,7 @@ def make_frame(type: str, x_first, x_ref=None, center=None, heading=None) -> Fra
 
 def candidate_frames(type: str, x_first, candidates, center=None, headings=None) -> list[Frame]:
     """One frame per row of ``candidates`` (C, m), the reference points O_R of
-    eq. 7, or for C5 per pair of ``candidates`` (C, 2, m); degenerate ones
+    eq. 7, or for C5 and C6 per pair of ``candidates`` (C, 2, m); degenerate ones
     have ``valid=False``. ``headings``: None, or (C,)
     the heading of each candidate (NaN where it has none), as for
     :func:`make_frame`."""
@@ -495,13 +503,13 @@ def candidate_frames(type: str, x_first, candidates, center=None, headings=None)
 
 def _candidates(value: Any, m: int, function: str, type_: FrameType | None = None
                 ) -> np.ndarray:
-    """Candidate references: (C, m) points, or (C, 2, m) pairs for C5 (returned
-    as (C, 2m), x_a then x_b)."""
-    if type_ is FrameType.C5:
+    """Candidate references: (C, m) points, or (C, 2, m) pairs for C5 and C6
+    (returned as (C, 2m), x_a then x_b)."""
+    if type_ is not None and type_.reference_count == 2:
         cands = as_array(value, function, "candidates")
         if cands.ndim != 3 or cands.shape[1:] != (2, m) or cands.shape[0] < 1:
             fail(function, "candidates", f"a (C, 2, {m}) array of reference pairs with C >= 1 "
-                 "(C5)", f"shape {cands.shape}")
+                 f"({type_.value})", f"shape {cands.shape}")
         return cands.reshape(cands.shape[0], 2 * m)
     cands = as_array(value, function, "candidates", ndim=2)
     if cands.shape[1] != m or cands.shape[0] < 1:
@@ -579,7 +587,7 @@ def candidate_features(
 
     ``features`` are the world features (F, K·m) of the trajectory, computed
     once (:func:`rpdhmm.features`); ``candidates`` (C, m) the reference points
-    (eq. 7), (C, 2, m) the pairs for C5; ``x_first`` the trajector's first
+    (eq. 7), (C, 2, m) the pairs for C5 and C6; ``x_first`` the trajector's first
     position; ``headings`` None or the candidates' headings (C,) as for
     :func:`candidate_frames`. For C3 and C4 the references do not enter and
     every block is the same. Runs without the GIL.

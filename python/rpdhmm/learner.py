@@ -237,10 +237,10 @@ class LearnerConfig:
     #: since the trajector's start orientation, in the frame's axes) or "auto"
     #: (each type is searched both ways and keeps the more likely).
     orientation_relative_to: str = "auto"
-    #: The fewest demonstrations a two-reference type (C5) is searched with:
+    #: The fewest demonstrations a two-reference type (C5, C6) is searched with:
     #: with 2 or 3, a pair of objects aligns the demonstrations of a
     #: one-reference verb by chance (place-on of the demonstrator's TA-2 and
-    #: TA-3 fits C5 better than C1, on held-out demonstrations too).
+    #: TA-3 fits a pair better than C1, on held-out demonstrations too).
     min_pair_demonstrations: int = 4
 
     def __post_init__(self) -> None:
@@ -303,7 +303,7 @@ class TypeScore:
     #: The same after the description-length charge of the references.
     penalised_per_frame: float
     #: Chosen reference of every demonstration (object id, "x0" or "center";
-    #: for C5 a pair of object ids, a tuple).
+    #: for C5 and C6 a pair of object ids, a tuple).
     references: list[Any]
     #: The simpler type this solution is equivalent to, or None.
     reduces_to: str | None = None
@@ -369,7 +369,7 @@ class _Prepared:
     #: |O_R|, the reference candidates of eq. 7 (static objects, x0, center):
     #: each estimated reference is charged log |O_R| (SPEC §4, §11)
     n_candidates: int = 0
-    #: True for the view a two-reference type (C5) searches in: ``names`` are
+    #: True for the view a two-reference type (C5, C6) searches in: ``names`` are
     #: the unordered pairs of static objects (tuples) and ``positions`` their
     #: points (P, 2, m)
     pairs: bool = False
@@ -381,7 +381,7 @@ class _Prepared:
 
 def _pair_view(p: _Prepared) -> _Prepared:
     """``p`` as a two-reference type sees it: every unordered pair of its
-    static objects, in scene order, is a candidate (the C5 frame is the same
+    static objects, in scene order, is a candidate (the C5 and C6 frames are the same
     for (a, b) and (b, a))."""
     n_static = len(p.names) - 2
     pairs = [(i, j) for i in range(n_static) for j in range(i + 1, n_static)]
@@ -393,7 +393,7 @@ def _pair_view(p: _Prepared) -> _Prepared:
 
 
 def _views(kind: str, prepared: list[_Prepared]) -> list[_Prepared]:
-    """The demonstrations as the type ``kind`` searches them (pairs for C5)."""
+    """The demonstrations as the type ``kind`` searches them (pairs for C5, C6)."""
     if FrameType(kind).reference_count == 2:
         return [_pair_view(p) for p in prepared]
     return prepared
@@ -470,7 +470,7 @@ def _relative(kind: str, p: _Prepared, points: np.ndarray, tangent: _Tangent,
 
 def _candidate_points(kind: str, p: _Prepared) -> np.ndarray:
     """The reference points a type's frames stand at: every candidate (C1/C2),
-    every pair (C5, its view's (P, 2, m)), or the single one of C3/C4."""
+    every pair (C5/C6, its view's (P, 2, m)), or the single one of C3/C4."""
     if not _ESTIMATES_REFERENCE[kind]:
         return (p.x0 if kind == "C3" else p.center)[None, :]
     return p.positions
@@ -798,8 +798,8 @@ def _state_plan(verb: str, prepared: Sequence[_Prepared], cfg: LearnerConfig
 
 
 def _starts(prepared: Sequence[_Prepared]) -> list[list[int]]:
-    """Deterministic starting references for C1/C2/C5 (indices into each
-    demonstration's candidates, for C5 the pairs at their midpoints), one list
+    """Deterministic starting references for C1/C2/C5/C6 (indices into each
+    demonstration's candidates, for C5/C6 the pairs at their midpoints), one list
     per rule: the static object nearest
     the end point; nearest the path; nearest the start; the one the trajector
     approaches most (start distance minus end distance); the one it leaves most."""
@@ -1123,7 +1123,7 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
                   ) -> tuple[np.ndarray, float] | None:
     """How each state's duration follows the distance s from the trajector's
     start to the reference (the scene centre for C4, the pair's midpoint for
-    C5): per state i, the least
+    C5, C6): per state i, the least
     squares line d_i = d̄_i + b_i (s - s̄) through the demonstrations' Viterbi
     durations under the final HMM, kept where its t statistic (b_i over its
     standard error, L - 2 degrees of freedom) is significant at
@@ -1653,7 +1653,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     # Step 1-2: one job per (verb, type), and per orientation coordinates of a
     # pose verb.
     modes = {v: _orientation_modes(ps, cfg) for v, ps in prepared.items()}
-    # each type searches the demonstrations as its references see them (pairs for C5)
+    # each type searches the demonstrations as its references see them (pairs for C5, C6)
     views = {v: {k: _views(k, ps) for k in cfg.types} for v, ps in prepared.items()}
     type_jobs = {
         (v, k, o): ex.submit(_timed, _search_type, k, views[v][k], search_cfg[v], o)
@@ -1737,7 +1737,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
 
 
 def _plain_references(refs: Sequence[Any]) -> list[Any]:
-    """References as JSON has them: names, and a C5 pair as a list of two."""
+    """References as JSON has them: names, and a pair (C5, C6) as a list of two."""
     return [list(r) if isinstance(r, tuple) else r for r in refs]
 
 

@@ -71,7 +71,7 @@ class Generated:
     #: (K, T, m) trajectories drawn from N(x̂, (Wᵀ P W)⁻¹); K may be 0
     samples: np.ndarray
     verb: str = ""
-    #: the reference it was generated at (a C5 verb's: a pair of object ids)
+    #: the reference it was generated at (a C5 or C6 verb's: a pair of object ids)
     reference: Any = None
     #: (T, 4) unit quaternions (w, x, y, z) of a pose verb, ``q = frame ∘ μ Exp(v)``
     #: of the generated tangent coordinates v (SPEC §9); None for a position verb
@@ -85,7 +85,7 @@ class Recognition:
     """One (verb, reference) hypothesis for an observed trajectory."""
 
     verb: str
-    #: an object id, "x0" or "center"; for a C5 verb a pair of object ids (a tuple)
+    #: an object id, "x0" or "center"; for a C5 or C6 verb a pair of object ids (a tuple)
     reference: Any
     #: forward log-likelihood per feature frame
     loglik_per_frame: float
@@ -234,7 +234,7 @@ class VerbModel:
         if timing == "average" or self.timing is None or point is None:
             return self.durations  # (C3: no reference, no distance)
         point = np.asarray(point, dtype=float)
-        if point.ndim == 2:  # a C5 pair: its frame stands at the midpoint
+        if point.ndim == 2:  # a pair (C5, C6): its frame stands at the midpoint
             point = point.mean(axis=0)
         slopes, s_bar = self.timing
         dist = float(np.linalg.norm(x_traj[:point.shape[0]] - point))
@@ -321,7 +321,7 @@ class VerbModel:
 
         ``reference``: the landmark's object id for C1 and C2 (the other
         candidates of eq. 7 are ``"center"`` and, for C1, ``"x0"``, the
-        trajector's own position); for C5 the pair of landmarks, two object
+        trajector's own position); for C5 and C6 the pair of landmarks, two object
         ids (in either order: the frame is the same); not used by C3 and C4, but even there a name
         must be one of the scene's candidates (:func:`rpdhmm.frames.resolve_reference`).
         The trajector's own id is refused (for C1 that position is ``"x0"``).
@@ -626,7 +626,7 @@ class VerbModel:
 
     def candidates(self, scene: Scene, trajector: str) -> dict[Any, np.ndarray]:
         """Reference candidates of eq. 7 in ``scene`` for this verb's type; for
-        C5 every unordered pair of objects other than the trajector, keyed by
+        C5 and C6 every unordered pair of objects other than the trajector, keyed by
         the pair (a tuple), each (2, m)."""
         name = FrameType(self.type).fixed_reference
         if name is not None:
@@ -654,7 +654,7 @@ class VerbModel:
             fail("recognize", "trajectory",
                  f"at least {self.min_frames} frames ({self._why_min()})", f"{x.shape[0]} frames")
         cands = self.candidates(scene, trajector)
-        if not cands:  # C5 in a scene of fewer than two other objects
+        if not cands:  # a pair type in a scene of fewer than two other objects
             return {}
         names = list(cands)
         xi = w.features(x)
@@ -677,9 +677,11 @@ class VerbModel:
 
     # ------------------------------------------------------------------ file form
     def _file_version(self) -> int:
-        """The model file version this verb needs: 4 for a C5 verb, 3 for one
-        with timing, else 2."""
-        return 4 if self.type == "C5" else 3 if self.timing is not None else 2
+        """The model file version this verb needs: 4 for a verb with two
+        references (C5, C6), 3 for one with timing, else 2."""
+        if FrameType(self.type).reference_count == 2:
+            return 4
+        return 3 if self.timing is not None else 2
 
     def to_dict(self) -> dict[str, Any]:
         h = self.hmm
@@ -821,7 +823,7 @@ def _is_number(v: Any) -> bool:
 _TRAINING_FIELDS: dict[str, tuple[str, Any]] = {
     "n_demonstrations": ("an integer >= 0",
                          lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0),
-    "references": ("a list of reference names (strings, or pairs of two for C5)",
+    "references": ("a list of reference names (strings, or pairs of two for C5 and C6)",
                    lambda v: isinstance(v, list) and all(
                        isinstance(r, str) or (isinstance(r, list) and len(r) == 2
                                               and all(isinstance(x, str) for x in r))

@@ -22,7 +22,7 @@ py::dict generation_dict(GenerationInput&& g) {
   return out;
 }
 
-// f(type, args...) with the type given by its name ("C1" .. "C5").
+// f(type, args...) with the type given by its name ("C1" .. "C6").
 template <class Result, class... Args>
 auto by_type_name(Result (*f)(FrameType, Args...)) {
   return [f](const std::string& type, Args... args) { return f(parse_frame_type(type), args...); };
@@ -50,7 +50,7 @@ void bind_frames(py::module_& m) {
                     "An intrinsic coordinate system (paper Sec. III-B): p' = R^T (p - origin).")
       .def_property_readonly(
           "type", [](const Frame& f) { return std::string(frame_type_name(f.type)); },
-          "'C1', 'C2', 'C3', 'C4' or 'C5'.")
+          "'C1' .. 'C6'.")
       .def_property_readonly(
           "R", [](const Frame& f) { return f.R; },
           "(m, m) orthogonal matrix; column j is intrinsic axis j in world coordinates.")
@@ -91,14 +91,14 @@ void bind_frames(py::module_& m) {
   m.def("make_frame", by_type_name(&make_frame), py::arg("type"), py::arg("x_first"),
         py::arg("x_ref"), py::arg("center"), py::arg("heading") = kNoHeading,
         "The frame of a type for x_first, x_ref (C1, C2; the pair x_a then x_b, 2m entries, for "
-        "C5) and center (C4); unused points empty. "
+        "C5, C6) and center (C4); unused points empty. "
         "heading: the reference's yaw for C1 in 3-D (radians), NaN for none.");
   m.def("candidate_frames", by_type_name(&candidate_frames), py::arg("type"), py::arg("x_first"),
         py::arg("candidates"), py::arg("center"), py::arg("headings") = VectorXd(),
-        "One frame per row of candidates (C, m; (C, 2m) pairs for C5); headings empty or (C,), "
+        "One frame per row of candidates (C, m; (C, 2m) pairs for C5, C6); headings empty or (C,), "
         "NaN for none.");
   m.def("frame_reference_count", by_type_name(&frame_reference_count), py::arg("type"),
-        "How many estimated references a type has: 0 (C3, C4), 1 (C1, C2), 2 (C5).");
+        "How many estimated references a type has: 0 (C3, C4), 1 (C1, C2), 2 (C5, C6).");
 
   m.def("to_intrinsic", &to_intrinsic, py::arg("frame"), py::arg("x"),
         "(T, m) positions, world -> intrinsic: (p - o)^T R.");

@@ -866,7 +866,7 @@ TEST(ApiContracts, FrameTransforms) {
 
   const char* cf = "candidate_features";
   const RowMatrixXd cands = RowMatrixXd::Ones(2, 2);
-  EXPECT_REFUSED(rpdhmm::candidate_features(static_cast<FrameType>(6), feats, vec({1, 2}), cands,
+  EXPECT_REFUSED(rpdhmm::candidate_features(static_cast<FrameType>(7), feats, vec({1, 2}), cands,
                                             kNone, w),
                  cf, "type");
   EXPECT_REFUSED(rpdhmm::candidate_features(FrameType::C2, RowMatrixXd(0, 6), vec({1, 2}), cands,

@@ -42,9 +42,10 @@ RowMatrixXd random_spd(Index D, std::mt19937& gen) {
 }  // namespace
 
 TEST(Frames, TypeNamesRoundTrip) {
-  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4, FrameType::C5})
+  for (FrameType t : {FrameType::C1, FrameType::C2, FrameType::C3, FrameType::C4, FrameType::C5,
+                      FrameType::C6})
     EXPECT_EQ(rpdhmm::parse_frame_type(rpdhmm::frame_type_name(t)), t);
-  EXPECT_NE(message_of([] { rpdhmm::parse_frame_type("C6"); }).find("argument 'type'"),
+  EXPECT_NE(message_of([] { rpdhmm::parse_frame_type("C7"); }).find("argument 'type'"),
             std::string::npos);
   EXPECT_TRUE(rpdhmm::frame_needs_reference(FrameType::C1));
   EXPECT_FALSE(rpdhmm::frame_needs_reference(FrameType::C4));
@@ -52,6 +53,7 @@ TEST(Frames, TypeNamesRoundTrip) {
   EXPECT_EQ(rpdhmm::frame_reference_count(FrameType::C3), 0);
   EXPECT_EQ(rpdhmm::frame_reference_count(FrameType::C2), 1);
   EXPECT_EQ(rpdhmm::frame_reference_count(FrameType::C5), 2);
+  EXPECT_EQ(rpdhmm::frame_reference_count(FrameType::C6), 2);
   EXPECT_EQ(rpdhmm::parse_anchoring("paper"), Anchoring::Paper);
   EXPECT_EQ(rpdhmm::parse_start_pin("state"), StartPin::State);
   EXPECT_THROW(rpdhmm::parse_start_pin("first"), std::invalid_argument);
@@ -248,10 +250,9 @@ TEST(Frames, DegenerateC2CandidatesAreReportedNotThrown) {
   EXPECT_TRUE(rpdhmm::make_frame(FrameType::C2, vec({3, 4}), vec({3, 4 + 1e-6}), kNone).valid);
 }
 
-// C5 (SPEC 11): the origin is the midpoint, the pair lies on the first axis,
-// the start at non-negative coordinates, and the order of the pair does not matter.
-TEST(Frames, C5StandsBetweenTheTwoReferencesWhateverTheirOrder) {
-  std::mt19937 gen(11);
+// C5 (SPEC 11): C1's axes at the midpoint of the pair, whatever its order.
+TEST(Frames, C5IsC1AtTheMidpointOfThePair) {
+  std::mt19937 gen(5);
   for (Index m : {2, 3}) {
     for (int trial = 0; trial < 20; ++trial) {
       const VectorXd x1 = random_matrix(gen, m, 1, 5.0), a = random_matrix(gen, m, 1, 5.0),
@@ -260,7 +261,32 @@ TEST(Frames, C5StandsBetweenTheTwoReferencesWhateverTheirOrder) {
       ab << a, b;
       ba << b, a;
       const Frame f = rpdhmm::make_frame(FrameType::C5, x1, ab, kNone);
+      const Frame c1 = rpdhmm::make_frame(FrameType::C1, x1, 0.5 * (a + b), kNone);
       const Frame g = rpdhmm::make_frame(FrameType::C5, x1, ba, kNone);
+      ASSERT_TRUE(f.valid) << f.why;
+      EXPECT_EQ(f.R, c1.R);
+      EXPECT_TRUE(f.origin.isApprox(c1.origin, 1e-15));
+      EXPECT_EQ(f.R, g.R);
+      EXPECT_GE(rpdhmm::to_intrinsic(f, x1.transpose())(0, 0), 0.0);
+    }
+  }
+  // coincident references still have a midpoint: a valid frame
+  EXPECT_TRUE(rpdhmm::make_frame(FrameType::C5, vec({0, 0}), vec({1, 1, 1, 1}), kNone).valid);
+}
+
+// C6 (SPEC 11): the origin is the midpoint, the pair lies on the first axis,
+// the start at non-negative coordinates, and the order of the pair does not matter.
+TEST(Frames, C6StandsBetweenTheTwoReferencesAlongThem) {
+  std::mt19937 gen(11);
+  for (Index m : {2, 3}) {
+    for (int trial = 0; trial < 20; ++trial) {
+      const VectorXd x1 = random_matrix(gen, m, 1, 5.0), a = random_matrix(gen, m, 1, 5.0),
+                     b = random_matrix(gen, m, 1, 5.0);
+      VectorXd ab(2 * m), ba(2 * m);
+      ab << a, b;
+      ba << b, a;
+      const Frame f = rpdhmm::make_frame(FrameType::C6, x1, ab, kNone);
+      const Frame g = rpdhmm::make_frame(FrameType::C6, x1, ba, kNone);
       ASSERT_TRUE(f.valid) << f.why;
       EXPECT_TRUE((f.R.transpose() * f.R).isIdentity(1e-12));
       EXPECT_NEAR(std::abs(f.R.determinant()), 1.0, 1e-12);
@@ -281,19 +307,19 @@ TEST(Frames, C5StandsBetweenTheTwoReferencesWhateverTheirOrder) {
       if (m == 3) EXPECT_GT(f.R(2, 1), 0.0);  // the second axis keeps pointing up
     }
   }
-  const Frame same = rpdhmm::make_frame(FrameType::C5, vec({0, 0}), vec({1, 1, 1, 1}), kNone);
+  const Frame same = rpdhmm::make_frame(FrameType::C6, vec({0, 0}), vec({1, 1, 1, 1}), kNone);
   EXPECT_FALSE(same.valid);
   EXPECT_NE(same.why.find("coincide"), std::string::npos);
-  const Frame up = rpdhmm::make_frame(FrameType::C5, vec({0, 0, 0}), vec({1, 1, 0, 1, 1, 2}),
+  const Frame up = rpdhmm::make_frame(FrameType::C6, vec({0, 0, 0}), vec({1, 1, 0, 1, 1, 2}),
                                       kNone);
   EXPECT_FALSE(up.valid);
   EXPECT_NE(up.why.find("vertical"), std::string::npos);
   const std::string msg =
-      message_of([] { rpdhmm::make_frame(FrameType::C5, vec({0, 0}), vec({1, 1}), kNone); });
+      message_of([] { rpdhmm::make_frame(FrameType::C6, vec({0, 0}), vec({1, 1}), kNone); });
   EXPECT_NE(msg.find("argument 'x_ref'"), std::string::npos) << msg;
   EXPECT_NE(msg.find("4 entries (x_a then x_b)"), std::string::npos) << msg;
   const std::string cands = message_of([] {
-    rpdhmm::candidate_frames(FrameType::C5, vec({0, 0}), RowMatrixXd::Ones(3, 2), kNone);
+    rpdhmm::candidate_frames(FrameType::C6, vec({0, 0}), RowMatrixXd::Ones(3, 2), kNone);
   });
   EXPECT_NE(cands.find("(C, 4) array of reference pairs"), std::string::npos) << cands;
 }

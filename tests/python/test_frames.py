@@ -120,7 +120,7 @@ def test_generation_c1_reference(vectors_dir):
 
 
 def test_frame_types_and_constants():
-    assert fr.FRAME_TYPES == (*TYPES, "C5")
+    assert fr.FRAME_TYPES == (*TYPES, "C5", "C6")
     assert fr.FrameType("C2") == "C2" and str(fr.FrameType.C3) == "C3"
     assert fr.FrameType.C1.needs_reference and not fr.FrameType.C4.needs_reference
     f = fr.make_frame(fr.FrameType.C4, [1.0, 2.0], center=[160.0, 120.0])
@@ -130,19 +130,20 @@ def test_frame_types_and_constants():
 
 def test_each_frame_type_knows_its_reference():
     T = fr.FrameType
-    assert [t.needs_reference for t in T] == [True, True, False, False, True]
-    assert [t.reference_count for t in T] == [1, 1, 0, 0, 2]
-    assert [t.fixed_reference for t in T] == [None, None, "x0", "center", None]
-    assert [t.accepts_start for t in T] == [True, False, True, True, False]
+    assert [t.needs_reference for t in T] == [True, True, False, False, True, True]
+    assert [t.reference_count for t in T] == [1, 1, 0, 0, 2, 2]
+    assert [t.fixed_reference for t in T] == [None, None, "x0", "center", None, None]
+    assert [t.accepts_start for t in T] == [True, False, True, True, False, False]
     assert [t.default_reference for t in list(T)[:4]] == ["x0", "center", "x0", "center"]
-    with pytest.raises(ValueError, match="C5 frame has no default reference"):
-        _ = T.C5.default_reference
-    assert [rpdhmm._core.frame_reference_count(t.value) for t in T] == [1, 1, 0, 0, 2]
+    for pair in (T.C5, T.C6):
+        with pytest.raises(ValueError, match=f"{pair.value} frame has no default reference"):
+            _ = pair.default_reference
+    assert [rpdhmm._core.frame_reference_count(t.value) for t in T] == [1, 1, 0, 0, 2, 2]
     assert fr.RESERVED_REFERENCES == (fr.X0, fr.CENTER) == ("x0", "center")
     # the vocabulary has one home: the data model and the learner use it
     assert rpdhmm.data.FRAME_TYPES is fr.FRAME_TYPES
     assert rpdhmm.data.RESERVED_REFERENCES is fr.RESERVED_REFERENCES
-    assert rpdhmm.learner.FRAME_TYPES == ("C3", "C4", "C1", "C2", "C5")
+    assert rpdhmm.learner.FRAME_TYPES == ("C3", "C4", "C1", "C2", "C5", "C6")
 
 
 _SCENE = rpdhmm.Scene({"cup": [10.0, 20.0], "box": [100.0, 50.0]}, [160.0, 120.0])
@@ -652,11 +653,24 @@ def test_generation_input_with_a_start_frame_is_one_call_into_the_kernels(monkey
     np.testing.assert_array_equal(gi.frame.R, frame.R)
 
 
-# --- C5: a frame between two references (SPEC §11) ---------------------------------------
+# --- C5 and C6: frames between two references (SPEC §11) -------------------------------
+
+
+def test_c5_is_c1_at_the_midpoint_whatever_the_order():
+    rng = np.random.default_rng(8)
+    for m in (2, 3):
+        for _ in range(10):
+            x1, a, b = rng.normal(size=(3, m)) * 50
+            f = fr.make_frame("C5", x1, [a, b])
+            c1 = fr.make_frame("C1", x1, (a + b) / 2)
+            np.testing.assert_array_equal(f.R, c1.R)
+            np.testing.assert_allclose(f.origin, (a + b) / 2, atol=1e-12)
+            np.testing.assert_array_equal(fr.make_frame("C5", x1, [b, a]).R, f.R)
+            assert fr.to_intrinsic(x1, f)[0] >= 0.0
 
 
 def _pair_frame_by_hand(x1, a, b):
-    """The C5 frame from its definition, in NumPy: origin the midpoint, e1 along
+    """The C6 frame from its definition, in NumPy: origin the midpoint, e1 along
     b - a, e2 perpendicular (3-D: the vertical made orthogonal, e3 = e1 x e2),
     the first and second (3-D: first and third) axes turned toward the start."""
     x1, a, b = (np.asarray(v, dtype=float) for v in (x1, a, b))
@@ -683,25 +697,25 @@ def _pair_frame_by_hand(x1, a, b):
     ([0.3, 1.0, 0.3], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.2]),
     ([-2.0, -1.0, 5.0], [0.0, 3.0, 1.0], [4.0, -1.0, 0.0]),
 ])
-def test_c5_frame_is_the_pair_frame_and_ignores_the_order(x1, a, b):
+def test_c6_frame_is_the_pair_frame_and_ignores_the_order(x1, a, b):
     o, R = _pair_frame_by_hand(x1, a, b)
     for pair in ([a, b], [b, a]):
-        f = fr.make_frame("C5", x1, pair)
-        assert f.valid and f.type == "C5"
+        f = fr.make_frame("C6", x1, pair)
+        assert f.valid and f.type == "C6"
         np.testing.assert_allclose(f.origin, o, atol=1e-12)
         np.testing.assert_allclose(f.R, R, atol=1e-12)
         inner = fr.to_intrinsic(np.asarray(x1), f)
         assert inner[0] >= 0 and inner[1 if len(x1) == 2 else 2] >= 0
     # the midpoint is the origin and the pair lies on the first axis
-    ends = fr.to_intrinsic(np.array([a, b]), fr.make_frame("C5", x1, [a, b]))
+    ends = fr.to_intrinsic(np.array([a, b]), fr.make_frame("C6", x1, [a, b]))
     np.testing.assert_allclose(ends[:, 1:], 0.0, atol=1e-12)
     np.testing.assert_allclose(ends[0, 0], -ends[1, 0], atol=1e-12)
 
 
-def test_c5_degenerate_pairs_and_bad_shapes_are_named():
-    f = fr.make_frame("C5", [0.0, 0.0], [[1.0, 1.0], [1.0, 1.0]])
+def test_pair_frames_degenerate_pairs_and_bad_shapes_are_named():
+    f = fr.make_frame("C6", [0.0, 0.0], [[1.0, 1.0], [1.0, 1.0]])
     assert not f.valid and "coincide" in f.why
-    f = fr.make_frame("C5", [0.0, 0.0, 0.0], [[1.0, 1.0, 0.0], [1.0, 1.0, 2.0]])
+    f = fr.make_frame("C6", [0.0, 0.0, 0.0], [[1.0, 1.0, 0.0], [1.0, 1.0, 2.0]])
     assert not f.valid and "vertical" in f.why
     with pytest.raises(ValueError, match=r"'x_ref': expected the two reference points of a C5 "
                        r"frame, shape \(2, 2\), got shape \(2,\)"):
@@ -712,7 +726,7 @@ def test_c5_degenerate_pairs_and_bad_shapes_are_named():
     with pytest.raises(ValueError, match=r"'candidates': expected a \(C, 2, 2\) array of "
                        r"reference pairs"):
         fr.candidate_frames("C5", [0.0, 0.0], np.ones((3, 2)))
-    frames = fr.candidate_frames("C5", [0.0, 5.0], [[[1.0, 0.0], [3.0, 0.0]],
+    frames = fr.candidate_frames("C6", [0.0, 5.0], [[[1.0, 0.0], [3.0, 0.0]],
                                                      [[1.0, 0.0], [1.0, 0.0]]])
     assert [f.valid for f in frames] == [True, False]
     with pytest.raises(ValueError, match=r"'x_ref': expected the two references of a C5 "
@@ -720,15 +734,16 @@ def test_c5_degenerate_pairs_and_bad_shapes_are_named():
         rpdhmm._core.make_frame("C5", np.zeros(2), np.ones(2), np.zeros(0))
 
 
-def test_c5_candidate_features_match_each_frame():
+@pytest.mark.parametrize("kind", ["C5", "C6"])
+def test_pair_candidate_features_match_each_frame(kind):
     rng = np.random.default_rng(3)
     traj = np.cumsum(rng.normal(size=(30, 2)), 0) * 4 + 100
     xi = rpdhmm.features(traj)
     pairs = rng.uniform(0, 300, size=(5, 2, 2))
-    cf = fr.candidate_features(xi, "C5", traj[0], pairs)
+    cf = fr.candidate_features(xi, kind, traj[0], pairs)
     assert cf.features.shape == (5, len(xi), xi.shape[1]) and cf.valid.all()
     for c in range(5):
-        f = fr.make_frame("C5", traj[0], pairs[c])
+        f = fr.make_frame(kind, traj[0], pairs[c])
         np.testing.assert_array_equal(cf.features[c], fr.features_to_intrinsic(xi, f))
 
 
@@ -736,8 +751,9 @@ _PAIR_SCENE = rpdhmm.Scene({"cup": [0.0, 0.0], "box": [10.0, 0.0], "tray": [5.0,
                            [0.0, 0.0])
 
 
-def test_resolve_reference_takes_a_pair_for_c5():
-    name, x_ref = fr.resolve_reference("C5", _PAIR_SCENE, "tray", ["cup", "box"])
+@pytest.mark.parametrize("kind", ["C5", "C6"])
+def test_resolve_reference_takes_a_pair(kind):
+    name, x_ref = fr.resolve_reference(kind, _PAIR_SCENE, "tray", ["cup", "box"])
     assert name == ("cup", "box")
     np.testing.assert_array_equal(x_ref, [[0.0, 0.0], [10.0, 0.0]])
     assert fr.reference_name(name) == "cup+box" and fr.reference_name("cup") == "cup"
@@ -745,7 +761,7 @@ def test_resolve_reference_takes_a_pair_for_c5():
 
 @pytest.mark.parametrize("reference, exc, words", [
     ("cup", ValueError, r"a pair of two different object ids \(A, B\), the references of a "
-                        r"C5 verb, got str 'cup'"),
+                        r"C5 or C6 verb, got str 'cup'"),
     (("cup", "cup"), ValueError, r"got \('cup', 'cup'\), the same object twice"),
     (("cup", "tray"), ValueError, r"two landmarks other than the trajector, got \('cup', "
                                   r"'tray'\), which names the trajector 'tray'"),

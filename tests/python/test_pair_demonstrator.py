@@ -1,9 +1,9 @@
 """The two-landmark verbs of the demonstrator: place-between and pass-between.
 
-Their invariant is the end point in the C5 frame (origin at the midpoint of
-the landmarks A and B, first axis along A -> B, second perpendicular, each
-sign chosen so that the start has non-negative coordinates); that frame is
-written here, apart from rpdhmm's own.  The seven verbs of the paper must
+Their invariant is the end point in a frame at the midpoint of the landmarks
+A and B; here the frame along the pair (rpdhmm's C6: first axis along
+A -> B, second perpendicular, each sign chosen so that the start has
+non-negative coordinates), written apart from rpdhmm's own.  The seven verbs of the paper must
 draw exactly the data they drew before the pair verbs came.
 """
 
@@ -36,10 +36,6 @@ from rpdhmm.experiments.demonstrator import (
 from rpdhmm.experiments.demonstrator3d import make_experiment3d
 from rpdhmm.frames import FrameType
 
-needs_c5 = pytest.mark.skipif(
-    "C5" not in FrameType.__members__,
-    reason="the C5 frame type (a pair of references) is not in rpdhmm.frames yet",
-)
 
 
 @pytest.fixture(scope="module")
@@ -57,8 +53,8 @@ def drawn():
     return out
 
 
-def c5(points, a, b, x0):
-    """``points`` (T x 2) in the C5 frame of landmarks ``a``, ``b`` and start ``x0``."""
+def along_pair(points, a, b, x0):
+    """``points`` (T x 2) in the frame along landmarks ``a``, ``b`` with start ``x0``."""
     a, b, x0 = (np.asarray(v, dtype=float) for v in (a, b, x0))
     mid = 0.5 * (a + b)
     e1 = (b - a) / np.linalg.norm(b - a)
@@ -116,7 +112,7 @@ def test_the_seven_verbs_draw_the_same_data():
 
 def test_tables():
     assert PAIR_VERBS == ("place-between", "pass-between")
-    assert dict(PAIR_NATURAL_FRAME) == {"place-between": "C5", "pass-between": "C5"}
+    assert dict(PAIR_NATURAL_FRAME) == {"place-between": "C5", "pass-between": "C6"}
     with pytest.raises(TypeError):
         PAIR_NATURAL_FRAME["raise"] = "C3"  # type: ignore[index]
     for name in ("PAIR_VERBS", "PAIR_NATURAL_FRAME", "PASS_DISTANCE", "PairDemonstrator",
@@ -174,7 +170,7 @@ def test_scenes(drawn):
                            segment_distance(p, a, b)) >= 40.0
             else:
                 assert 60.0 <= gap <= 140.0
-                x, y = c5(p[None], a, b, p)[0]
+                x, y = along_pair(p[None], a, b, p)[0]
                 assert 45.0 <= y <= 90.0 and x <= 10.0
     assert 3.3 < np.mean(counts) < 3.9
     assert {3, 4, 5} <= set(counts)
@@ -199,14 +195,14 @@ def test_inside_the_image_and_timed(drawn):
 
 
 def test_place_between_ends_at_the_midpoint(drawn):
-    ends = {"C5": [], "A": [], "B": [], "start": []}
+    ends = {"pair": [], "A": [], "B": [], "start": []}
     for _, _, pair, clean, noisy in drawn["place-between"]:
         for d in (clean, noisy):
             a, b = positions(d, pair)
             assert np.linalg.norm(d.trajectory[-1] - 0.5 * (a + b)) < 8.0
         a, b = positions(clean, pair)
         x = clean.trajectory
-        ends["C5"].append(c5(x, a, b, x[0])[-1])
+        ends["pair"].append(along_pair(x, a, b, x[0])[-1])
         ends["A"].append(x[-1] - a)
         ends["B"].append(x[-1] - b)
         ends["start"].append(x[-1] - x[0])
@@ -214,18 +210,18 @@ def test_place_between_ends_at_the_midpoint(drawn):
         assert x[:, 1].max() > max(x[0, 1], x[-1, 1]) + 5.0
         assert x[-10, 1] > x[-1, 1]
     spread = {k: float(np.linalg.norm(np.std(v, axis=0))) for k, v in ends.items()}
-    assert spread["C5"] < 3.5
-    assert np.linalg.norm(np.mean(ends["C5"], axis=0)) < 1.0
-    assert min(spread["A"], spread["B"], spread["start"]) > 10.0 * spread["C5"], spread
+    assert spread["pair"] < 3.5
+    assert np.linalg.norm(np.mean(ends["pair"], axis=0)) < 1.0
+    assert min(spread["A"], spread["B"], spread["start"]) > 10.0 * spread["pair"], spread
 
 
 def test_pass_between_crosses_the_gap(drawn):
-    ends = {"C5": [], "A": [], "B": [], "start": []}
+    ends = {"pair": [], "A": [], "B": [], "start": []}
     for _, _, pair, clean, noisy in drawn["pass-between"]:
         for d in (clean, noisy):
             a, b = positions(d, pair)
             x = d.trajectory
-            local = c5(x, a, b, x[0])
+            local = along_pair(x, a, b, x[0])
             # from one side of the line AB to the other, through the segment
             assert local[0, 1] >= 40.0 and local[-1, 1] < 0.0
             k = int(np.nonzero(np.diff(np.sign(local[:, 1])) != 0)[0][0])
@@ -235,13 +231,13 @@ def test_pass_between_crosses_the_gap(drawn):
             assert abs(local[-1, 1] + PASS_DISTANCE) < 12.0 and abs(local[-1, 0]) < 10.0
         a, b = positions(clean, pair)
         x = clean.trajectory
-        ends["C5"].append(c5(x, a, b, x[0])[-1])
+        ends["pair"].append(along_pair(x, a, b, x[0])[-1])
         ends["A"].append(x[-1] - a)
         ends["B"].append(x[-1] - b)
         ends["start"].append(x[-1] - x[0])
     spread = {k: float(np.linalg.norm(np.std(v, axis=0))) for k, v in ends.items()}
-    assert spread["C5"] < 5.0
-    assert min(spread["A"], spread["B"], spread["start"]) > 8.0 * spread["C5"], spread
+    assert spread["pair"] < 5.0
+    assert min(spread["A"], spread["B"], spread["start"]) > 8.0 * spread["pair"], spread
 
 
 def test_the_frame_does_not_depend_on_the_order_of_the_pair(drawn):
@@ -249,7 +245,7 @@ def test_the_frame_does_not_depend_on_the_order_of_the_pair(drawn):
         for _, _, pair, clean, _ in rows[:5]:
             a, b = positions(clean, pair)
             x = clean.trajectory
-            np.testing.assert_allclose(c5(x, a, b, x[0]), c5(x, b, a, x[0]), atol=1e-9)
+            np.testing.assert_allclose(along_pair(x, a, b, x[0]), along_pair(x, b, a, x[0]), atol=1e-9)
 
 
 def test_demonstrate_in_a_given_scene():
@@ -344,10 +340,9 @@ def test_data_sets_from_their_own_streams():
     assert not np.array_equal(sets(1)[0][0].trajectory[:5], ta9[0].trajectory[:5])
 
 
-# --------------------------------------------------------------------------- with the C5 type
+# --------------------------------------------------------------------------- truth and requests
 
 
-@needs_c5
 def test_sample_truth_and_request():
     from rpdhmm.data import GenerationRequest, GroundTruth
 
@@ -356,7 +351,7 @@ def test_sample_truth_and_request():
         smp = person.sample(verb, id="x")
         demo, truth, request = smp
         assert isinstance(truth, GroundTruth) and isinstance(request, GenerationRequest)
-        assert truth.frame_type == "C5" and len(tuple(truth.reference)) == 2
+        assert truth.frame_type == PAIR_NATURAL_FRAME[verb] and len(tuple(truth.reference)) == 2
         a, b = truth.reference
         assert {a, b} <= set(demo.scene.objects) and demo.trajector not in (a, b)
         assert tuple(request.reference) == (a, b)
@@ -364,7 +359,6 @@ def test_sample_truth_and_request():
         assert request.scene is demo.scene
 
 
-@needs_c5
 def test_make_pair_experiment():
     ex = make_pair_experiment(0)
     assert isinstance(ex, PairExperiment) and ex.seed == 0
@@ -374,7 +368,8 @@ def test_make_pair_experiment():
     assert [r.id for r in ex.requests] == [d.id for d in ex.test]
     for d in ex.ta9 + ex.test:
         frame_type, (a, b) = ex.truth[d.id]
-        assert frame_type == "C5" and d.trajector not in (a, b)
+        assert frame_type == PAIR_NATURAL_FRAME[d.verb] and d.trajector not in (a, b)
+        assert FrameType(frame_type).reference_count == 2
     assert len(ex.training(3)) == 6
     again = make_pair_experiment(0)
     assert list(again.ta9) == list(ex.ta9) and list(again.test) == list(ex.test)

@@ -142,7 +142,7 @@ def frame_problems(draw):
     kind = draw(st.sampled_from(rpdhmm.FRAME_TYPES))
     point = st.lists(coordinate, min_size=m, max_size=m)
     x_first, x_ref, center = draw(point), draw(point), draw(point)
-    if kind == "C5":  # two references
+    if kind in ("C5", "C6"):  # two references
         x_ref = [x_ref, draw(point)]
     T = draw(st.integers(3, 12))
     seed = draw(st.integers(0, 2**32 - 1))
@@ -156,8 +156,8 @@ def test_frame_round_trips(counters, problem):
     counters("frame round trips").tick()
     kind, x_first, x_ref, center, traj = problem
     frame = rpdhmm.make_frame(kind, x_first, x_ref, center)
-    if not frame.valid:  # a degenerate C2 or C5 candidate: refused by every transform
-        assert kind in ("C2", "C5")
+    if not frame.valid:  # a degenerate C2 or C6 candidate: refused by every transform
+        assert kind in ("C2", "C6")
         with pytest.raises(ValueError, match="degenerate"):
             rpdhmm.to_intrinsic(traj, frame)
         return

@@ -82,7 +82,7 @@ def test_frames_from_threads(data):
     pairs = cands.reshape(4, 2, 2)
 
     def job(kind):
-        c = pairs if kind == "C5" else cands
+        c = pairs if kind in ("C5", "C6") else cands
 
         def run():
             cf = rpdhmm.candidate_features(xi, kind, traj[0], c, [160.0, 120.0])

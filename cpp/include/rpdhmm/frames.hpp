@@ -30,7 +30,10 @@
 //   C3  o = x_1; camera axes (R = I).
 //   C4  o = x_center; camera axes (R = I).
 //   C5  two references x_a, x_b (x_ref holds 2m entries, x_a then x_b; a
-//       verb that refers to a pair, "place between A and B"): o = (x_a + x_b)/2,
+//       verb that refers to a pair, "place it between A and B"):
+//       o = (x_a + x_b) / 2 and C1's axes at it: camera axes, the first
+//       inverted when the first coordinate of x_1 - o is negative (strictly).
+//   C6  the same pair, axes along it: o = (x_a + x_b) / 2,
 //       e1 = (x_b - x_a) / |x_b - x_a|. m = 2: e2 = e1 turned by +90 degrees;
 //       m = 3: e2 the world vertical z made orthogonal to e1, e3 = e1 x e2.
 //       Then e1 and e2 (m = 2), or e1 and e3 (m = 3; e2 keeps pointing up),
@@ -39,6 +42,7 @@
 //       frame is the same for (a, b) and (b, a) (det R = +1 or -1). Degenerate
 //       when x_a = x_b, in 3-D also when x_b - x_a is vertical, and when the
 //       distance leaves the double range.
+//   C5 and C6 are the same for (a, b) and (b, a).
 //
 // C2, C3 and C4 ignore a heading. A heading must be NaN (none) or finite, and
 // finite only for m = 3: a 2-D frame has no vertical to turn about.
@@ -79,17 +83,17 @@
 namespace rpdhmm {
 
 /// The paper's intrinsic coordinate system types (Sec. III-B).
-/// C5 extends them to verbs with two references (SPEC 11).
-enum class FrameType { C1 = 1, C2 = 2, C3 = 3, C4 = 4, C5 = 5 };
+/// C5 and C6 extend them to verbs with two references (SPEC 11).
+enum class FrameType { C1 = 1, C2 = 2, C3 = 3, C4 = 4, C5 = 5, C6 = 6 };
 
-/// "C1" .. "C5".
+/// "C1" .. "C6".
 const char* frame_type_name(FrameType type);
-/// The type named "C1" .. "C5"; throws std::invalid_argument otherwise.
+/// The type named "C1" .. "C6"; throws std::invalid_argument otherwise.
 FrameType parse_frame_type(const std::string& name);
-/// Whether the type has estimated references (C1, C2: one; C5: two); C3 and
+/// Whether the type has estimated references (C1, C2: one; C5, C6: two); C3 and
 /// C4 do not (their origins are x_1 and x_center).
 bool frame_needs_reference(FrameType type);
-/// How many estimated references the type has: 0 (C3, C4), 1 (C1, C2), 2 (C5).
+/// How many estimated references the type has: 0 (C3, C4), 1 (C1, C2), 2 (C5, C6).
 int frame_reference_count(FrameType type);
 
 /// Tangent coordinates of an orientation beside a 3-D position in a pose
@@ -118,7 +122,7 @@ struct Frame {
 };
 
 /// The frame of `type` for the trajector's first position `x_first`, the
-/// reference point `x_ref` (C1, C2; 2m entries, the pair, for C5; ignored by
+/// reference point `x_ref` (C1, C2; 2m entries, the pair, for C5 and C6; ignored by
 /// C3 and C4) and the workspace
 /// centre `center` (C4; ignored by the others). An argument that is not needed
 /// may be empty (size 0). m = x_first.size() must be 2 or 3; throws
@@ -129,7 +133,7 @@ Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_
                  const VectorCRef& center, double heading = kNoHeading);
 
 /// The frames of `type` for every row of `candidates` (C x m; C x 2m, the
-/// pairs, for C5), as make_frame.
+/// pairs, for C5 and C6), as make_frame.
 /// `headings`: empty (no candidate has one) or C entries, the heading of each
 /// candidate, NaN where it has none.
 std::vector<Frame> candidate_frames(FrameType type, const VectorCRef& x_first,

@@ -544,7 +544,8 @@ def _check_truth_reference(gt: GroundTruth, demo: Demonstration, where: str) -> 
             raise _fail(
                 f"{where}: demonstration {demo.id!r}",
                 "reference",
-                f"a pair of the demonstration's static objects {allowed} (C5)",
+                f"a pair of the demonstration's static objects {allowed} "
+                f"({gt.frame_type})",
                 gt.reference,
                 demonstration=demo.id,
             )

@@ -280,17 +280,17 @@ def _check_object_id(
 
 def _check_pair(reference: Any, owner: str, demonstration: str | None = None
                 ) -> tuple[str, str]:
-    """A C5 reference: two different object ids, returned as a tuple."""
+    """A C5 or C6 reference: two different object ids, returned as a tuple."""
     if isinstance(reference, str) or not isinstance(reference, (tuple, list)) or (
             len(reference) != 2):
-        raise _fail(owner, "reference", "a pair of two different object ids (A, B) for C5",
-                    reference, demonstration=demonstration,
+        raise _fail(owner, "reference", "a pair of two different object ids (A, B) for C5 "
+                    "and C6", reference, demonstration=demonstration,
                     type_error=not isinstance(reference, (tuple, list, str)))
     for r in reference:
         _check_object_id(r, owner, "reference", demonstration)
     if reference[0] == reference[1]:
-        raise _fail(owner, "reference", "a pair of two different object ids (A, B) for C5",
-                    reference, demonstration=demonstration)
+        raise _fail(owner, "reference", "a pair of two different object ids (A, B) for C5 "
+                    "and C6", reference, demonstration=demonstration)
     return (reference[0], reference[1])
 
 
@@ -637,7 +637,7 @@ class GenerationRequest:
 
     ``reference`` is the id of a scene object other than the trajector, or
     ``"x0"`` (the trajector's current position), ``"center"``, or ``None``
-    when the verb's frame needs none (C3/C4); for a C5 verb a pair of two
+    when the verb's frame needs none (C3/C4); for a C5 or C6 verb a pair of two
     such objects (a tuple; a list is taken as one).  ``id`` may name the test
     demonstration the generated trajectory is to be compared with (eq. 16).
     """
@@ -671,7 +671,7 @@ class GenerationRequest:
             others = [k for k in self.scene.objects if k != self.trajector]
             for r in pair:
                 if r not in others:
-                    raise _fail(owner, "reference", f"a pair of the objects {others} (C5)",
+                    raise _fail(owner, "reference", f"a pair of the objects {others}",
                                 pair, demonstration=self.id)
             object.__setattr__(self, "reference", pair)
         elif self.reference is not None:
@@ -695,7 +695,7 @@ class GenerationRequest:
 
     @property
     def reference_point(self) -> np.ndarray | None:
-        """Position of the reference (a C5 pair's two positions, (2, m)), or None."""
+        """Position of the reference (a pair's two positions, (2, m)), or None."""
         if self.reference is None:
             return None
         if isinstance(self.reference, tuple):
@@ -740,12 +740,12 @@ class GroundTruth:
                 self.frame_type,
                 type_error=not isinstance(self.frame_type, str),
             )
-        if self.frame_type == "C5":
+        if FrameType(self.frame_type).reference_count == 2:
             object.__setattr__(self, "reference", _check_pair(self.reference, owner))
             return
         if not isinstance(self.reference, str):
             raise _fail(owner, "reference", f"one id for type {self.frame_type} (a pair is for "
-                        "C5)", self.reference, type_error=True)
+                        "C5 and C6)", self.reference, type_error=True)
         _check_str(self.reference, owner, "reference")
         fixed = FrameType(self.frame_type).fixed_reference
         if fixed is not None and self.reference != fixed:

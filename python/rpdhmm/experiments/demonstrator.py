@@ -60,18 +60,18 @@ of the scenes.  Every trajectory stays inside the image.
 Two landmarks
 -------------
 :class:`PairDemonstrator` performs two verbs that refer to a pair of
-landmarks A and B (:data:`PAIR_VERBS`), in the C5 frame
-(:data:`PAIR_NATURAL_FRAME`): origin at the midpoint of A and B, first axis
-along A -> B, second axis perpendicular, each axis's sign chosen so that the
-trajector's start has non-negative coordinates (so the frame does not depend
-on which of the two is A).
+landmarks A and B (:data:`PAIR_VERBS`), each in a frame at the midpoint of A
+and B (:data:`PAIR_NATURAL_FRAME`): C5 keeps the camera axes there (the
+first flipped toward the trajector's start, as C1), C6 turns them along
+A -> B, each axis's sign chosen so that the trajector's start has
+non-negative coordinates. Neither depends on which of the two is A.
 
-``place-between`` (C5)
+``place-between`` (C5: the lift is up in the image, whatever the pair's direction)
     A and B 90-220 px apart; the trajector starts 50-150 px from their
     midpoint, at least 40 px from A, from B and from the segment AB, is
     lifted, carried in an arc and put down from above between them: the end
     is the midpoint (a few pixels of spread).
-``pass-between`` (C5)
+``pass-between`` (C6: the path crosses the line between them)
     A and B 60-140 px apart; the trajector starts on one side of the line AB,
     ``45-90`` px from the midpoint (within 10 px of the perpendicular through
     it), slides through the gap and stops on the other side ``PASS_DISTANCE``
@@ -155,9 +155,10 @@ NATURAL_FRAME: Mapping[str, str] = MappingProxyType(
 LANDMARK_VERBS = frozenset(v for v in VERBS if FrameType(NATURAL_FRAME[v]).needs_reference)
 #: The two verbs that refer to a pair of landmarks (:class:`PairDemonstrator`).
 PAIR_VERBS = ("place-between", "pass-between")
-#: Their intrinsic-frame type: C5, at the midpoint of the pair, along it.
+#: Their intrinsic-frame type: at the midpoint of the pair, with the camera's
+#: axes (C5) or along the pair (C6).
 PAIR_NATURAL_FRAME: Mapping[str, str] = MappingProxyType(
-    {"place-between": "C5", "pass-between": "C5"}
+    {"place-between": "C5", "pass-between": "C6"}
 )
 
 #: Camera image (width, height) in pixels; y points up.
@@ -886,8 +887,8 @@ class PairDemonstrator(Demonstrator):
     def sample(  # type: ignore[override]
         self, verb: str, n_objects: int | None = None, *, id: str | None = None
     ) -> Sample:
-        """A new scene and a demonstration in it, with its truth (C5 at the pair)
-        and generation request."""
+        """A new scene and a demonstration in it, with its truth (the verb's
+        frame at the pair) and generation request."""
         scene, traj, pair = self.scene(verb, n_objects)
         demo = self.demonstrate(verb, scene, traj, pair, id=id)
         truth = GroundTruth(self.natural_frame[verb], pair)  # type: ignore[arg-type]
@@ -1083,7 +1084,7 @@ class PairExperiment(Experiment):
 
     As :class:`Experiment`, with the verbs of :data:`PAIR_VERBS`: each
     request and ground truth names the pair ``(A, B)`` of object ids as its
-    reference, and every true type is C5.
+    reference, and every true type is C5 or C6 (:data:`PAIR_NATURAL_FRAME`).
     """
 
     verbs: ClassVar[tuple[str, ...]] = PAIR_VERBS

@@ -10,6 +10,9 @@ paper's Fig. 5 and Fig. 6 for any model): each function returns a
 - :func:`combinations` -- Fig. 8: several (verb, trajector, landmark)
   requests in one scene.
 - :func:`error_vs_size` -- Fig. 9: generation error D against L per verb.
+- :func:`pair_placements` -- verbs with two references (beyond the paper):
+  each new placement with its pair, the demonstrator's trajectory and the
+  generated one.
 - :func:`pose_views` -- a generated 3-D trajectory beside a demonstration in
   three orthographic views with the objects, and how far each has turned
   from its start orientation (the 3-D report, :mod:`rpdhmm.experiments.report3d`).
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +53,7 @@ __all__ = [
     "frame_types",
     "generated_trajectory",
     "output_densities",
+    "pair_placements",
     "pose_views",
     "save",
     "training_sizes",
@@ -133,6 +138,52 @@ def combinations(scene: Scene, requests: Sequence[tuple[str, str, str | None]],
     fig.suptitle(title or "Generated trajectories for several [verb, trajector, landmark] "
                  "(light band: 1-σ of each position, narrow where σ is small; thin lines: "
                  "samples)")
+    return fig
+
+
+# ----------------------------------------------------------------------------- two references
+
+
+def pair_placements(rows: Mapping[str, Sequence[Mapping[str, Any]]], title: str | None = None):
+    """Verbs with two references in new placements: one row of panels per verb
+    (``rows``: verb -> a list of placements, each a mapping with ``scene``, ``id``,
+    ``trajector``, ``pair`` (the two landmarks), ``demonstrated`` (T, 2) and
+    ``generated`` (a :class:`~rpdhmm.model.Generated`) and ``D``): the scene with the
+    pair marked and the line between them, the demonstrator's trajectory
+    (black) and the generated one with its 1-σ band."""
+    from matplotlib import colormaps
+
+    verbs = list(rows)
+    ncols = max(len(rows[v]) for v in verbs)
+    fig = _figure(figsize=(3.3 * ncols, 3.1 * len(verbs) + 0.6), layout="constrained")
+    axes = fig.subplots(len(verbs), ncols, squeeze=False)
+    for i, verb in enumerate(verbs):
+        colour = colormaps["tab10"](i)
+        for j in range(ncols):
+            ax = axes[i][j]
+            if j >= len(rows[verb]):
+                ax.set_visible(False)
+                continue
+            p = rows[verb][j]
+            scene, pair = p["scene"], tuple(p["pair"])
+            roles = {p["trajector"]: "trajector", pair[0]: "landmark", pair[1]: "landmark"}
+            draw_scene(ax, scene, roles)
+            a, b = (np.asarray(scene.objects[k]) for k in pair)
+            ax.plot([a[0], b[0]], [a[1], b[1]], ":", color="#1f77b4", lw=1.0, zorder=2)
+            mid = (a + b) / 2
+            ax.plot(mid[0], mid[1], "+", color="#1f77b4", ms=9, mew=1.4, zorder=4)
+            demo = np.asarray(p["demonstrated"])
+            ax.plot(demo[:, 0], demo[:, 1], "-", color="black", lw=2.0, zorder=3,
+                    label="demonstrator")
+            draw_generated(ax, p["generated"], colour, "generated", band=True, samples=False,
+                           lw=1.4)
+            _image_axes(ax, f"{verb} {p['id']}: D {p['D']:.1f} px",
+                        points=[demo, p["generated"].trajectory])
+            ax.title.set_fontsize(8.5)
+            if j == 0:
+                ax.legend(loc="upper left", fontsize=7)
+    fig.suptitle(title or "Verbs with two references in new placements (+: the midpoint of "
+                 "the pair; dotted: the line between them)")
     return fig
 
 
