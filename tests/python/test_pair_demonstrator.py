@@ -37,7 +37,6 @@ from rpdhmm.experiments.demonstrator3d import make_experiment3d
 from rpdhmm.frames import FrameType
 
 
-
 @pytest.fixture(scope="module")
 def drawn():
     """verb -> 40 (scene, trajector, (A, B), noise-free demo, noisy demo)."""
@@ -245,7 +244,8 @@ def test_the_frame_does_not_depend_on_the_order_of_the_pair(drawn):
         for _, _, pair, clean, _ in rows[:5]:
             a, b = positions(clean, pair)
             x = clean.trajectory
-            np.testing.assert_allclose(along_pair(x, a, b, x[0]), along_pair(x, b, a, x[0]), atol=1e-9)
+            np.testing.assert_allclose(along_pair(x, a, b, x[0]), along_pair(x, b, a, x[0]),
+                                       atol=1e-9)
 
 
 def test_demonstrate_in_a_given_scene():
