@@ -70,6 +70,7 @@ from ._core import __version__
 from ._io import atomic_write_text, output_target
 from ._progress import ProgressBar, _bar, _jobs
 from .data import DataError
+from .frames import reference_name, same_reference
 
 __all__ = ["ProgressBar", "main"]
 
@@ -462,7 +463,16 @@ def _generate(args: argparse.Namespace, model, scene, conditions: bool = True):
     vm = model[args.verb]
     reference = args.reference
     kind = FrameType(vm.type)
-    if reference is None and kind.needs_reference:
+    if kind.reference_count == 2:
+        if reference is None:
+            raise ValueError(f"verb {args.verb!r} has type {vm.type} and refers to two "
+                             "landmarks: give --reference A,B (two object ids)")
+        parts = reference.split(",")
+        if len(parts) != 2:
+            raise ValueError(f"--reference: expected two object ids A,B for the {vm.type} verb "
+                             f"{args.verb!r}, got {reference!r}")
+        reference = (parts[0], parts[1])
+    elif reference is None and kind.needs_reference:
         raise ValueError(f"verb {args.verb!r} has type {vm.type} and refers to a landmark: give "
                          "--reference ID (an object id, or 'center'"
                          + (", or 'x0' for the trajector's own position)" if kind.accepts_start
@@ -687,11 +697,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         model.save(args.output)
     rows = []
     for v, r in reports.items():
-        refs = " ".join(r.references)
+        refs = " ".join(reference_name(x) for x in r.references)
         row = [v, r.n_demonstrations, r.chosen_type, r.n_states, f"{r.seconds:.2f}"]
         if truth:
             known = [(i, ref) for i, ref in zip(r.demonstration_ids, r.references) if i in truth]
-            right = sum(truth[i].reference == ref for i, ref in known)
+            right = sum(same_reference(truth[i].reference, ref) for i, ref in known)
             row.append(f"{right}/{len(known)}" if known else "-")
         rows.append([*row, refs])
     header = ["verb", "demos", "type", "states", "seconds"]
@@ -753,7 +763,7 @@ def _cmd_generate(args: argparse.Namespace) -> int:
                                                     **extra), args.plot)
     sd_end = float(np.sqrt(np.trace(g.covariance[-1])))
     print(f"rpdhmm generate: {args.verb} ({model[args.verb].type}) of {args.trajector}"
-          f" relative to {g.reference or '-'}: {len(x)} frames from "
+          f" relative to {reference_name(g.reference or '-')}: {len(x)} frames from "
           f"({', '.join(_f(v, 1) for v in x[0])}) to ({', '.join(_f(v, 1) for v in x[-1])}), "
           f"end 1-σ {sd_end:.2f} px", file=info)
     wrote = [p for p in (args.output if to_file else None, args.plot) if p]
@@ -789,10 +799,10 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
     ranked = model.recognize(scene, x, trajector)
     if not ranked:
         raise ValueError("no (verb, reference) pair could score the trajectory")
-    rows = [[i + 1, r.verb, r.reference, _f(r.loglik_per_frame, 3)]
+    rows = [[i + 1, r.verb, reference_name(r.reference), _f(r.loglik_per_frame, 3)]
             for i, r in enumerate(ranked[: args.top])]
     print(f"rpdhmm recognize: trajector {trajector}{note}, {len(x)} frames; best: "
-          f"{ranked[0].verb} relative to {ranked[0].reference}")
+          f"{ranked[0].verb} relative to {reference_name(ranked[0].reference)}")
     print(_table(["rank", "verb", "reference", "loglik/frame"], rows))
     return 0
 
@@ -929,8 +939,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         tr = model[v].training
         ids, refs = tr.get("demonstration_ids") or [], tr.get("references") or []
         if refs:
-            pairs = ", ".join(f"{i}:{r}" if i is not None else str(r) for i, r in
-                              zip(ids or [None] * len(refs), refs))
+            pairs = ", ".join(f"{i}:{reference_name(r)}" if i is not None
+                              else reference_name(r)
+                              for i, r in zip(ids or [None] * len(refs), refs))
             print(f"  {v}: training references {pairs}")
         if model[v].object_heading:
             print(f"  {v}: the frame turns with the reference object's heading where the scene "
@@ -1002,7 +1013,8 @@ def _cmd_execute(args: argparse.Namespace) -> int:
         f", tool offset ({', '.join(f'{v:g}' for v in args.tool_offset[:3])}) m"
         + (f" turned by ({', '.join(f'{v:g}' for v in args.tool_offset[3:])})"
            if len(args.tool_offset) == 7 else ""))
-    print(f"rpdhmm execute: {args.verb} of {args.trajector} relative to {g.reference or '-'} "
+    print(f"rpdhmm execute: {args.verb} of {args.trajector} relative to "
+          f"{reference_name(g.reference or '-')} "
           f"on the {jt.robot_name} ({len(jt.joint_names)} joints){offset}", file=out)
     print(f"  waypoints: {len(jt.status)}; " + ", ".join(f"{k}: {n}" for k, n in counts.items()
                                                           if n), file=out)
@@ -1176,7 +1188,8 @@ def _scene_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--trajector", required=True, metavar="ID", help="id of the object to move")
     p.add_argument("--reference", metavar="ID",
                    help="landmark object id, not the trajector (needed by C1/C2 verbs; "
-                        "'center' is allowed, and for C1 'x0', the trajector's own start)")
+                        "'center' is allowed, and for C1 'x0', the trajector's own start); "
+                        "for a C5/C6 verb the two landmarks as A,B")
     p.add_argument("--anchoring", choices=("origin", "paper"), default="origin",
                    help="where the model's translation is anchored (default origin; "
                         "paper: eq. 12)")

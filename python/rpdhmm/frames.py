@@ -122,6 +122,7 @@ __all__ = [
     "reference_name",
     "reference_pair",
     "resolve_reference",
+    "same_reference",
     "to_intrinsic",
     "to_world",
     "with_start_frame",
@@ -288,8 +289,20 @@ def reference_pair(reference: Any, function: str, argument: str = "reference"
 
 
 def reference_name(reference: Any) -> str:
-    """A reference as it is printed: an object id, or a pair (C5, C6) as ``"A+B"``."""
-    return "+".join(reference) if isinstance(reference, tuple) else str(reference)
+    """A reference as it is printed: an object id, or a pair (C5, C6; a tuple,
+    or a list as a model file holds it) as ``"A+B"``."""
+    if isinstance(reference, (tuple, list)):
+        return "+".join(str(r) for r in reference)
+    return str(reference)
+
+
+def same_reference(a: Any, b: Any) -> bool:
+    """Whether two references name the same: equal ids, or pairs of the same two
+    objects in either order (C5 and C6 do not depend on it)."""
+    if isinstance(a, (tuple, list)) or isinstance(b, (tuple, list)):
+        return (isinstance(a, (tuple, list)) and isinstance(b, (tuple, list))
+                and len(a) == len(b) == 2 and set(a) == set(b))
+    return a == b
 
 
 def _resolve_pair(kind: FrameType, scene: Any, trajector: str | None, reference: Any,

@@ -40,7 +40,7 @@ import numpy as np
 from ._io import atomic_write
 from ._validation import _describe, fail
 from .data import Scene
-from .frames import FRAME_TYPES, FrameType
+from .frames import FRAME_TYPES, FrameType, reference_name
 from .model import Generated, VerbModel
 
 __all__ = [
@@ -385,7 +385,7 @@ def _finite(v: Any) -> float:
 
 
 def generated_trajectory(scene: Scene, g: Generated, trajector: str,
-                         reference: str | None = None, title: str | None = None, *,
+                         reference: Any = None, title: str | None = None, *,
                          free: Generated | None = None, obstacles: Sequence[Any] = (),
                          via: Sequence[Any] = ()):
     """One generated trajectory in its scene, with samples and its 1-σ band.
@@ -410,11 +410,13 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
         fail("plotting.generated_trajectory", "scene", f"a {m}-D scene like the trajectory",
              f"m = {scene.m}")
     roles = {trajector: "trajector"}
-    if reference and reference in scene.objects and reference != trajector:
-        roles[reference] = "landmark"
+    # a C5 or C6 verb refers to a pair: both are landmarks
+    for r in (reference if isinstance(reference, (tuple, list)) else (reference,)):
+        if r and r in scene.objects and r != trajector:
+            roles[r] = "landmark"
     label = g.verb or "generated"
     samples_label = f"{len(g.samples)} samples" if len(g.samples) else None
-    heading = (f"{label}: trajector {trajector}" + (f", reference {reference}" if reference else "")
+    heading = (f"{label}: trajector {trajector}" + (f", reference {reference_name(reference)}" if reference else "")
                + f" ({len(g.trajectory)} frames)")
     if m == 3:
         return _generated_views(scene, g, roles, label, samples_label, title or heading,

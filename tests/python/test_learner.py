@@ -58,9 +58,10 @@ def test_every_variant_is_measured(results):
 
 def test_report_carries_fig6_scores(results):
     rep = results.reports[9]["place-on"]
-    assert set(rep.type_scores) == {"C1", "C2", "C3", "C4", "C5"}
+    assert set(rep.type_scores) == {"C1", "C2", "C3", "C4", "C5", "C6"}
     # TA-9 has scenes of the trajector and the landmark alone: no pair to refer to
-    assert "fewer than two static objects" in rep.type_scores["C5"].error
+    for pair in ("C5", "C6"):
+        assert "fewer than two static objects" in rep.type_scores[pair].error
     for s in rep.type_scores.values():
         assert s.penalised_per_frame <= s.loglik_per_frame + 1e-12
     assert set(rep.cv_scores) <= {6, 10, 14, 18} and rep.n_states in rep.cv_scores

@@ -28,6 +28,13 @@ def _demonstrator3d(args: argparse.Namespace) -> int:
     return 0
 
 
+def _pairs(args: argparse.Namespace) -> int:
+    from .pairs import format_pairs, run_pairs
+
+    print(format_pairs(run_pairs(args.seed, executor="serial" if args.serial else None)))
+    return 0
+
+
 def _constraints(args: argparse.Namespace) -> int:
     from .constraints import (
         format_constraints,
@@ -155,7 +162,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                     "with the peers given the true frame.",
     )
     sub = parser.add_subparsers(dest="command", required=True,
-                                metavar="{paper,demonstrator3d,constraints,references,timing,baselines}")
+                                metavar="{paper,demonstrator3d,pairs,constraints,references,"
+                                        "timing,baselines}")
     paper = sub.add_parser(
         "paper", help="Table II, the references, D against L and recognition (Sec. V-VI)",
         description="Learn every verb from TA-2 ... TA-9 of the embedded demonstrator and print "
@@ -174,6 +182,14 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     d3.add_argument("--serial", action="store_true", help="run the jobs in this process")
     d3.add_argument("--positions", action="store_true",
                     help="learn from the positions alone (position verbs)")
+    pairs = sub.add_parser(
+        "pairs", help="the demonstrator's two verbs with two references",
+        description="Learn place-between and pass-between from their TA-9 and print the "
+                    "chosen type, the references found, the state count and D on RA-5, "
+                    "beside the learner limited to one reference (rpdhmm.experiments.pairs).")
+    pairs.add_argument("--seed", type=int_argument, default=0,
+                       help="demonstrator seed (default 0)")
+    pairs.add_argument("--serial", action="store_true", help="run the jobs in this process")
     con = sub.add_parser(
         "constraints", help="clearance on the demonstrator's RA-5 scenes",
         description="Generate every RA-5 request of the demonstrator free, with clearance "
@@ -230,6 +246,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _constraints(args)
     if args.command == "demonstrator3d":
         return _demonstrator3d(args)
+    if args.command == "pairs":
+        return _pairs(args)
     if args.command == "references":
         return _references(args, args.subparser)
     if args.command == "timing":

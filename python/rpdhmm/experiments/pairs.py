@@ -27,12 +27,12 @@ import numpy as np
 
 from ..data import Demonstration, GenerationRequest
 from ..evaluation import generation_error
-from ..frames import FrameType
+from ..frames import FrameType, same_reference
 from ..learner import LearnerConfig, VerbReport, learn, with_config
 from ..model import Generated, Model
 from .demonstrator import PAIR_NATURAL_FRAME, PAIR_VERBS, make_pair_experiment
 
-__all__ = ["PairResults", "format_pairs", "run_pairs"]
+__all__ = ["PairResults", "format_pairs", "pairs_dict", "run_pairs"]
 
 #: The types a learner limited to one reference may choose (all but C5 and C6).
 ONE_REFERENCE_TYPES = tuple(t.value for t in FrameType if t.reference_count < 2)
@@ -56,10 +56,6 @@ class PairResults:
     seconds: dict[str, float]
     #: the whole run, seconds
     wall: float = 0.0
-
-
-def _same_pair(found: Any, true: Any) -> bool:
-    return isinstance(found, tuple) and set(found) == set(true)
 
 
 def _one_reference_D(model: Model, verb: str, demo: Demonstration,
@@ -87,7 +83,7 @@ def run_pairs(seed: int = 0, config: LearnerConfig | None = None,
     for verb in PAIR_VERBS:
         r = reports[verb]
         truth = [exp.truth[i].reference for i in r.demonstration_ids]  # type: ignore[index]
-        references[verb] = (sum(_same_pair(a, b) for a, b in zip(r.references, truth)),
+        references[verb] = (sum(same_reference(a, b) for a, b in zip(r.references, truth)),
                             len(truth))
         tests = [(d, q) for d, q in zip(exp.test, exp.requests) if d.verb == verb]
         generated[verb] = [(d, q, model.generate(q.scene, verb, q.trajector, q.reference))
@@ -113,6 +109,17 @@ def pair_rows(res: PairResults) -> list[list[str]]:
                      str(r.n_states), f"{res.D[v]:.2f}", f"{kind}: {d1:.2f}",
                      f"{res.seconds[v]:.2f}"])
     return rows
+
+
+def pairs_dict(res: PairResults) -> dict[str, Any]:
+    """The numbers of :func:`run_pairs` as plain data (``results.json``)."""
+    return {"seed": res.seed, "verbs": {v: {
+        "chosen_type": res.reports[v].chosen_type, "natural": PAIR_NATURAL_FRAME[v],
+        "right": res.references[v][0], "total": res.references[v][1],
+        "n_states": res.reports[v].n_states, "D": res.D[v],
+        "one_reference_type": res.one_reference[v][0],
+        "one_reference_D": res.one_reference[v][1], "seconds": res.seconds[v]}
+        for v in PAIR_VERBS}}
 
 
 PAIR_COLUMNS: Sequence[str] = ("verb", "chosen type", "demonstrator", "both references right",

@@ -37,11 +37,19 @@ from .._io import atomic_write_text
 from .._validation import fail
 from ..data import Scene
 from ..evaluation import generation_error
-from ..frames import FRAME_TYPES
+from ..frames import FRAME_TYPES, FrameType
 from ..learner import LearnerConfig, result_of
 from ..model import Model
 from . import figures
-from .demonstrator import NATURAL_FRAME, TABLE_I, VERBS, Experiment, make_experiment
+from .demonstrator import (
+    NATURAL_FRAME,
+    PAIR_NATURAL_FRAME,
+    TABLE_I,
+    VERBS,
+    Experiment,
+    make_experiment,
+)
+from .pairs import PAIR_COLUMNS, pair_rows, pairs_dict, run_pairs
 from .paper import LANDMARK_TYPES, ExperimentResults, request_reference, run_experiment
 
 __all__ = [
@@ -398,10 +406,14 @@ def _render(kind: str, path: str, kwargs: dict[str, Any]) -> str:
     job for a process pool: a scene travels as a plain dict)."""
     fn = {"fig5": figures.output_densities, "fig6": figures.type_scores,
           "fig7": figures.training_sizes, "fig8": figures.combinations,
-          "fig9": figures.error_vs_size, "pose_views": figures.pose_views}[kind]
+          "fig9": figures.error_vs_size, "pose_views": figures.pose_views,
+          "pairs": figures.pair_placements}[kind]
     kwargs = dict(kwargs)
     if "scene" in kwargs:
         kwargs["scene"] = Scene(**kwargs["scene"])
+    if "rows" in kwargs:  # the placements of pair_placements
+        kwargs["rows"] = {v: [{**p, "scene": Scene(**p["scene"])} for p in ps]
+                          for v, ps in kwargs["rows"].items()}
     figures.save(fn(**kwargs), path)
     return path
 
@@ -542,7 +554,10 @@ def _paper_figures(out: Path, res: ExperimentResults, exp: Experiment, ex: Any,
         "fig7": "fig7_training_sizes_place_on.png",
         "fig8": "fig8_combinations.png",
         "fig9": "fig9_error_vs_size.png",
+        "pairs": "pairs_two_references.png",
     }
+    # Verbs with two references (beyond the paper): their own TA-9 and RA-5.
+    pairs = run_pairs(res.seed, executor=ex)
     payloads: dict[str, dict[str, Any]] = {
         "fig5": {"model": model["place-on"]},
         "fig6": {"scores": {v: reports[v].type_scores for v in order},
@@ -556,6 +571,12 @@ def _paper_figures(out: Path, res: ExperimentResults, exp: Experiment, ex: Any,
                           f"{req7.reference}"},
         "fig8": {"scene": FIG8_SCENE.to_dict(), "requests": FIG8_REQUESTS, "generated": gen8},
         "fig9": {"D": {v: res.D[v] for v in VERBS if res.D.get(v)}},
+        "pairs": {"rows": {v: [{"scene": q.scene.to_dict(), "id": d.id, "trajector": q.trajector,
+                                "pair": list(q.reference), "demonstrated": np.array(d.trajectory),
+                                "generated": g,
+                                "D": generation_error(d.trajectory, g.trajectory)}
+                               for d, q, g in rows]
+                           for v, rows in pairs.generated.items()}},
     }
     jobs = {k: ex.submit(_render, k, str(out / names[k]), payloads[k]) for k in names}
     robot_job = sim_job = None
@@ -576,7 +597,8 @@ def _paper_figures(out: Path, res: ExperimentResults, exp: Experiment, ex: Any,
     for verb, name in (sim.get("strips_clearance") or {}).items():
         figs[f"robot_strip_{verb}_clearance"] = out / name
     summary = results_dict(res, fig7=fig7, robot=rob,
-                           reference_by_verb=_reference_table(res, exp), simulation=sim)
+                           reference_by_verb=_reference_table(res, exp), simulation=sim,
+                           pairs=pairs_dict(pairs))
     return (summary, _document(res, exp, summary, figs, out), figs,
             {"simulation": sim_times})
 
@@ -772,9 +794,14 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
 
     # Table II and state counts
     by_type = {t: [v for v in verbs if reports[v].chosen_type == t] for t in FRAME_TYPES}
+    pair_s = s["pairs"]
+    for v, row in pair_s["verbs"].items():
+        by_type[row["chosen_type"]].append(f"{v}*")
     paper_by_type = {t: [v for v in VERBS if NATURAL_FRAME[v] == t] for t in by_type}
     refs = s["reference_by_verb"]
-    rows2 = [[t, ", ".join(by_type[t]) or "N.A.", ", ".join(paper_by_type[t]) or "N.A."]
+    rows2 = [[t, ", ".join(by_type[t]) or "N.A.",
+              ", ".join(paper_by_type[t]) or ("N.A. (two references: beyond the paper)"
+                                               if FrameType(t).reference_count == 2 else "N.A.")]
              for t in by_type]
     rows3 = []
     for v in verbs:
@@ -787,7 +814,11 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
     counts, rows_cv = _cv_rows(reports, verbs)
     b += [Heading(f"Table II: selected type of intrinsic coordinate system (TA-{Lmax})"),
           Table(["type", "motion labels (this run)", "motion labels (paper)"], rows2),
-          Paragraph(f"{n_match} of {len(verbs)} verbs get the paper's type."),
+          Paragraph(f"{n_match} of {len(verbs)} verbs get the paper's type. *: the "
+                    "demonstrator's two verbs with two references (below), learned from "
+                    "their own TA-9, "
+                    + ", ".join(f"{v} {r['chosen_type']} (demonstrator: {r['natural']})"
+                                for v, r in pair_s["verbs"].items()) + "."),
           Heading("Chosen type, state count, references and learning time per verb", 3),
           Table(["verb", "chosen type", "paper", "same", "states", "paper states",
                  "references right", "learn s"], rows3),
@@ -797,6 +828,9 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
                     "put-down (10). \"references right\": the learner's reference of each "
                     f"TA-{Lmax} demonstration against the demonstrator's true landmark."),
           Table(["verb"] + [f"N = {n}" for n in counts], rows_cv)]
+
+    # two references
+    b += _pair_blocks(pair_s, rel)
 
     # Fig. 5
     vm = res.models[Lmax]["place-on"]
@@ -819,7 +853,7 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
                 f"Average log-likelihood per frame of each type per verb (TA-{Lmax}), raw and "
                 "after charging each estimated reference log |O_R| nats; hatched: the "
                 "solution reduces to a simpler type (all references x0 or the centre)."),
-          Table(["verb", "C1 raw / penalised", "C2", "C3", "C4"], rows6,
+          Table(["verb", f"{FRAME_TYPES[0]} raw / penalised", *FRAME_TYPES[1:]], rows6,
                 caption="Nats per frame (bold: chosen)."),
           ]
 
@@ -911,6 +945,36 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
                     f"files: `rpdhmm simulate --seed {res.seed} -o data`, then `rpdhmm train "
                     "data/TA-9 -o verbs.json` and `rpdhmm evaluate verbs.json data/RA-5`.")]
     return b
+
+
+def _pair_blocks(p: Mapping[str, Any], rel: Mapping[str, str]) -> list[Block]:
+    """The section of the verbs with two references (:mod:`rpdhmm.experiments.pairs`)."""
+    rows = [[v, r["chosen_type"], r["natural"], f"{r['right']}/{r['total']}", str(r["n_states"]),
+             fmt(r["D"]), f"{r['one_reference_type']}: {fmt(r['one_reference_D'])}",
+             fmt(r["seconds"])] for v, r in p["verbs"].items()]
+    return [
+        Heading("Verbs with two references (beyond the paper)"),
+        Paragraph("The demonstrator's `place-between` (put down at the midpoint of two "
+                  "landmarks, lifted up in the image on the way) and `pass-between` (slide "
+                  "through the gap between two landmarks and stop beyond it), each learned "
+                  "from its own TA-9 (3 to 5 objects per scene) with the default learner and "
+                  "generated for the five new placements of its RA-5 "
+                  f"(`python -m rpdhmm.experiments pairs --seed {p['seed']}`). The learner "
+                  "searches every unordered pair of objects for the two references, charging "
+                  "log |O_R| per reference, and takes a type with two references only where "
+                  "it beats the best type with fewer on the held-out demonstrations too. C5 "
+                  "stands at the pair's midpoint with the camera's axes, C6 at the midpoint "
+                  "along the pair (docs/frames.md). \"both references right\": the pair of "
+                  "each training demonstration against the demonstrator's, as a set (the "
+                  "frames do not depend on the order). The last D is the learner limited to "
+                  "one reference (types C1-C4), generated at the better of the pair's two "
+                  "objects: what the second reference is worth."),
+        Table(list(PAIR_COLUMNS), rows),
+        Image(rel["pairs"], "Two references",
+              "Each RA-5 placement of the two verbs: the pair (blue, dotted line between them, "
+              "+ at the midpoint), the demonstrator's trajectory (black) and the generated one "
+              "with its 1-σ band."),
+    ]
 
 
 def _simulation_blocks(sim: Mapping[str, Any], rel: Mapping[str, str]) -> list[Block]:
