@@ -416,8 +416,8 @@ def generated_trajectory(scene: Scene, g: Generated, trajector: str,
             roles[r] = "landmark"
     label = g.verb or "generated"
     samples_label = f"{len(g.samples)} samples" if len(g.samples) else None
-    heading = (f"{label}: trajector {trajector}" + (f", reference {reference_name(reference)}" if reference else "")
-               + f" ({len(g.trajectory)} frames)")
+    about = f", reference {reference_name(reference)}" if reference else ""
+    heading = f"{label}: trajector {trajector}{about} ({len(g.trajectory)} frames)"
     if m == 3:
         return _generated_views(scene, g, roles, label, samples_label, title or heading,
                                 free=free, obstacles=obstacles, via=via)

@@ -43,13 +43,12 @@ from ..model import Model
 from . import figures
 from .demonstrator import (
     NATURAL_FRAME,
-    PAIR_NATURAL_FRAME,
     TABLE_I,
     VERBS,
     Experiment,
     make_experiment,
 )
-from .pairs import PAIR_COLUMNS, pair_rows, pairs_dict, run_pairs
+from .pairs import PAIR_COLUMNS, pairs_dict, run_pairs
 from .paper import LANDMARK_TYPES, ExperimentResults, request_reference, run_experiment
 
 __all__ = [
