@@ -28,7 +28,7 @@ import numpy as np
 from ..data import Demonstration, GenerationRequest
 from ..evaluation import generation_error
 from ..frames import FrameType, same_reference
-from ..learner import LearnerConfig, VerbReport, learn, with_config
+from ..learner import LearnerConfig, VerbReport, learn
 from ..model import Generated, Model
 from .demonstrator import PAIR_NATURAL_FRAME, PAIR_VERBS, make_pair_experiment
 
@@ -76,7 +76,8 @@ def run_pairs(seed: int = 0, config: LearnerConfig | None = None,
     cfg = config or LearnerConfig()
     models, reports = learn(list(exp.ta9), config=cfg, executor=executor)
     limited = [t for t in cfg.types if t in ONE_REFERENCE_TYPES] or list(ONE_REFERENCE_TYPES)
-    one_models, one_reports = learn(list(exp.ta9), config=with_config(cfg, types=tuple(limited)),
+    one_models, one_reports = learn(list(exp.ta9),
+                                    config=dataclasses.replace(cfg, types=tuple(limited)),
                                     executor=executor)
     model, one = Model(models), Model(one_models)
     references, D, one_reference, generated = {}, {}, {}, {}
