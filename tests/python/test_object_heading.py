@@ -43,9 +43,12 @@ def _scene(rng, psi, cup_angle=None, orientations=True):
     r = rng.uniform(60, 120)
     cup = shelf + [r * math.cos(a), r * math.sin(a), rng.uniform(0, 50)]
     objects = {"cup": cup, "shelf": shelf}
-    # two distractors behind the shelf, on either side, where the cup never goes
-    for name, side in (("lamp", 2.3), ("vase", -2.3)):
-        b = psi + side + rng.uniform(-0.4, 0.4)
+    # two distractors behind the shelf, where the cup never goes, each anywhere
+    # within 80 degrees of straight behind (placed at one angle from the heading,
+    # a pair of them would carry the shelf's heading too: C6 along the shelf and a
+    # distractor is then as likely as C1 turned with the heading)
+    for name in ("lamp", "vase"):
+        b = psi + math.pi + rng.uniform(-1.4, 1.4)
         objects[name] = shelf + rng.uniform(250, 450) * np.array([math.cos(b), math.sin(b), 0.0])
     quats = {"shelf": _yaw(psi, rng.uniform(-0.3, 0.3)),
              "lamp": _yaw(rng.uniform(-math.pi, math.pi)),

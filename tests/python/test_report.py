@@ -110,7 +110,10 @@ def test_results_json_equals_the_api(results, api):
             results["D"][verb][str(Lmax)], rel=1e-12)
     for verb, rep in api.reports[Lmax].items():
         for t, s in rep.type_scores.items():
-            assert results["type_scores"][verb][t]["raw"] == pytest.approx(s.loglik_per_frame)
+            # a type that could not be fitted (-inf: no pair of objects in TA-9's
+            # two-object scenes) is null in JSON
+            want = s.loglik_per_frame if math.isfinite(s.loglik_per_frame) else None
+            assert results["type_scores"][verb][t]["raw"] == pytest.approx(want)
 
 
 def test_timings_json_holds_the_wall_clock_times(results, timings, api):
@@ -254,7 +257,7 @@ def test_demo_figures_are_pngs_with_content(demo_dir):
     names = sorted(p.name for p in demo_dir.glob("*.png"))
     expected = {"fig5_output_densities_place_on.png", "fig6_type_scores.png",
                 "fig7_training_sizes_place_on.png", "fig8_combinations.png",
-                "fig9_error_vs_size.png"}
+                "fig9_error_vs_size.png", "pairs_two_references.png"}
     if _has_pinocchio():
         expected |= {"robot_joints.png", "robot_tool_path.png"}
         try:
@@ -445,8 +448,11 @@ def test_fig6_penalised_bars_differ_from_raw_ones_and_the_legend_is_true(api):
         assert len(panels) == len(scores)
         for ax, per in zip(panels, scores.values()):
             pairs = _bar_pairs(ax)
-            assert len(pairs) == len(per)
-            for (raw, pen), s in zip(pairs, per.values()):
+            # a type that could not be fitted has no bars ("n/a")
+            fitted = [s for s in per.values() if math.isfinite(s.loglik_per_frame)]
+            assert len(pairs) == len(fitted)
+            assert sum(t.get_text() == "n/a" for t in ax.texts) == len(per) - len(fitted)
+            for (raw, pen), s in zip(pairs, fitted):
                 # the two bars of a type look different even when their heights agree
                 assert pen.get_hatch() and raw.get_hatch() != pen.get_hatch()
                 # a type equivalent to a simpler one is drawn faded, the others are not

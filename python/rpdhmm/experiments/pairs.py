@@ -113,13 +113,14 @@ def pair_rows(res: PairResults) -> list[list[str]]:
 
 
 def pairs_dict(res: PairResults) -> dict[str, Any]:
-    """The numbers of :func:`run_pairs` as plain data (``results.json``)."""
+    """The numbers of :func:`run_pairs` as plain data (``results.json``: the
+    same for a seed on every run, so without the learning times)."""
     return {"seed": res.seed, "verbs": {v: {
         "chosen_type": res.reports[v].chosen_type, "natural": PAIR_NATURAL_FRAME[v],
         "right": res.references[v][0], "total": res.references[v][1],
         "n_states": res.reports[v].n_states, "D": res.D[v],
         "one_reference_type": res.one_reference[v][0],
-        "one_reference_D": res.one_reference[v][1], "seconds": res.seconds[v]}
+        "one_reference_D": res.one_reference[v][1]}
         for v in PAIR_VERBS}}
 
 

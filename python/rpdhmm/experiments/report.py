@@ -599,7 +599,7 @@ def _paper_figures(out: Path, res: ExperimentResults, exp: Experiment, ex: Any,
                            reference_by_verb=_reference_table(res, exp), simulation=sim,
                            pairs=pairs_dict(pairs))
     return (summary, _document(res, exp, summary, figs, out), figs,
-            {"simulation": sim_times})
+            {"simulation": sim_times, "pairs_learn_seconds": pairs.seconds})
 
 
 _TITLE = "rpdhmm: the paper's experiment on the embedded demonstrator"
@@ -949,8 +949,8 @@ def _document(res: ExperimentResults, exp: Experiment, s: Mapping[str, Any],
 def _pair_blocks(p: Mapping[str, Any], rel: Mapping[str, str]) -> list[Block]:
     """The section of the verbs with two references (:mod:`rpdhmm.experiments.pairs`)."""
     rows = [[v, r["chosen_type"], r["natural"], f"{r['right']}/{r['total']}", str(r["n_states"]),
-             fmt(r["D"]), f"{r['one_reference_type']}: {fmt(r['one_reference_D'])}",
-             fmt(r["seconds"])] for v, r in p["verbs"].items()]
+             fmt(r["D"]), f"{r['one_reference_type']}: {fmt(r['one_reference_D'])}"]
+            for v, r in p["verbs"].items()]
     return [
         Heading("Verbs with two references (beyond the paper)"),
         Paragraph("The demonstrator's `place-between` (put down at the midpoint of two "
@@ -968,7 +968,7 @@ def _pair_blocks(p: Mapping[str, Any], rel: Mapping[str, str]) -> list[Block]:
                   "frames do not depend on the order). The last D is the learner limited to "
                   "one reference (types C1-C4), generated at the better of the pair's two "
                   "objects: what the second reference is worth."),
-        Table(list(PAIR_COLUMNS), rows),
+        Table(list(PAIR_COLUMNS[:-1]), rows),  # (the learning times are in timings.json)
         Image(rel["pairs"], "Two references",
               "Each RA-5 placement of the two verbs: the pair (blue, dotted line between them, "
               "+ at the midpoint), the demonstrator's trajectory (black) and the generated one "
