@@ -59,6 +59,10 @@ def _hmmlearn_backend():
         def __init__(self, m):
             self.m = m
 
+        @property
+        def means_(self):  # the end-point term weighs by the state count
+            return self.m.means_
+
         def score_sequences(self, X, lengths):
             out, start = [], 0
             for T in lengths:
@@ -166,7 +170,10 @@ def run(quick: bool = False) -> str:
     # the peer refits every leave-one-out fold, as rpdhmm does with
     # polish_loo="exact" (timed too, for a like-for-like ratio).
     exact = LearnerConfig(polish_loo="exact")
-    peer = LearnerConfig(polish_loo="exact", backend=_hmmlearn_backend())
+    # the peer's frames are the paper's four (its candidate_features above); TA-9's
+    # two-object scenes rule out rpdhmm's pair types at once
+    peer = LearnerConfig(polish_loo="exact", backend=_hmmlearn_backend(),
+                         types=("C1", "C2", "C3", "C4"))
 
     exp = make_experiment(0)
     ta9 = exp.training(9)

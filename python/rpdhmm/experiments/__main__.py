@@ -28,10 +28,17 @@ def _demonstrator3d(args: argparse.Namespace) -> int:
     return 0
 
 
-def _pairs(args: argparse.Namespace) -> int:
-    from .pairs import format_pairs, run_pairs
+def _pairs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from .pairs import format_pairs, format_pairs_over_seeds, run_pairs
 
-    print(format_pairs(run_pairs(args.seed, executor="serial" if args.serial else None)))
+    if args.seeds < 1:
+        parser.error(f"--seeds: expected an integer >= 1, got {args.seeds}")
+    executor = "serial" if args.serial else None
+    results = [run_pairs(args.seed + k, executor=executor) for k in range(args.seeds)]
+    print(format_pairs(results[0]))
+    if len(results) > 1:
+        print()
+        print(format_pairs_over_seeds(results))
     return 0
 
 
@@ -189,7 +196,11 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                     "beside the learner limited to one reference (rpdhmm.experiments.pairs).")
     pairs.add_argument("--seed", type=int_argument, default=0,
                        help="demonstrator seed (default 0)")
+    pairs.add_argument("--seeds", type=int_argument, default=1,
+                       help="demonstrator seeds from --seed on (default 1): with more, the "
+                            "references and D over all of them too")
     pairs.add_argument("--serial", action="store_true", help="run the jobs in this process")
+    pairs.set_defaults(subparser=pairs)
     con = sub.add_parser(
         "constraints", help="clearance on the demonstrator's RA-5 scenes",
         description="Generate every RA-5 request of the demonstrator free, with clearance "
@@ -247,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "demonstrator3d":
         return _demonstrator3d(args)
     if args.command == "pairs":
-        return _pairs(args)
+        return _pairs(args, args.subparser)
     if args.command == "references":
         return _references(args, args.subparser)
     if args.command == "timing":

@@ -32,7 +32,7 @@ from ..learner import LearnerConfig, VerbReport, learn
 from ..model import Generated, Model
 from .demonstrator import PAIR_NATURAL_FRAME, PAIR_VERBS, make_pair_experiment
 
-__all__ = ["PairResults", "format_pairs", "pairs_dict", "run_pairs"]
+__all__ = ["PairResults", "format_pairs", "format_pairs_over_seeds", "pairs_dict", "run_pairs"]
 
 #: The types a learner limited to one reference may choose (all but C5 and C6).
 ONE_REFERENCE_TYPES = tuple(t.value for t in FrameType if t.reference_count < 2)
@@ -110,6 +110,24 @@ def pair_rows(res: PairResults) -> list[list[str]]:
                      str(r.n_states), f"{res.D[v]:.2f}", f"{kind}: {d1:.2f}",
                      f"{res.seconds[v]:.2f}"])
     return rows
+
+
+def format_pairs_over_seeds(results: Sequence[PairResults]) -> str:
+    """Per verb over several seeds: how often the learner chose the
+    demonstrator's type, both references right over all training
+    demonstrations, and the mean D against the one-reference learner's."""
+    seeds = [r.seed for r in results]
+    lines = [f"Over demonstrator seeds {seeds[0]} .. {seeds[-1]} ({len(seeds)} seeds)"]
+    for v in PAIR_VERBS:
+        typed = sum(r.reports[v].chosen_type == PAIR_NATURAL_FRAME[v] for r in results)
+        right = sum(r.references[v][0] for r in results)
+        total = sum(r.references[v][1] for r in results)
+        D = float(np.mean([r.D[v] for r in results]))
+        one = float(np.mean([r.one_reference[v][1] for r in results]))
+        lines.append(f"  {v}: type {PAIR_NATURAL_FRAME[v]} in {typed}/{len(results)}, both "
+                     f"references right {right}/{total} ({100.0 * right / total:.1f} %), "
+                     f"mean D {D:.2f} px (one reference at most: {one:.2f} px)")
+    return "\n".join(lines)
 
 
 def pairs_dict(res: PairResults) -> dict[str, Any]:
