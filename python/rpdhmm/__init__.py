@@ -7,7 +7,7 @@ few demonstrations and generate smooth trajectories for new object placements
 The paper's concepts each live in the module named after them:
 :mod:`rpdhmm.delta` (delta windows, eq. 3-6), :mod:`rpdhmm.hmm` (the
 left-to-right HMM, eq. 8-9), :mod:`rpdhmm.frames` (intrinsic coordinate
-systems C1-C4 and the transformation to the world, eq. 12-15),
+systems C1-C4, the pair frames C5 and C6, and the transformation to the world, eq. 12-15),
 :mod:`rpdhmm.generator` (maximum-likelihood trajectory generation, eq. 24),
 :mod:`rpdhmm.learner` (type, reference and state-count selection, eq. 8),
 :mod:`rpdhmm.demonstrator` (the embedded stand-in for the paper's subject)

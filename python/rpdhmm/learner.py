@@ -6,7 +6,12 @@ For one verb with demonstrations ``V_1 .. V_L`` the learner solves eq. 8,
 
 over the frame type ``k`` (C1-C4, :mod:`rpdhmm.frames`), one reference point
 ``r_l`` per demonstration among ``O_R = O_S ∪ {x(0)} ∪ {x_center}`` (eq. 7)
-and the HMM ``λ`` (:mod:`rpdhmm.hmm`):
+and the HMM ``λ`` (:mod:`rpdhmm.hmm`). The pair types C5 and C6 (SPEC §11)
+take a pair of static objects per demonstration instead, every unordered
+pair a candidate, charged log |O_R| per reference; one is chosen only where
+it also predicts held-out demonstrations better than the best type with
+fewer references, and only from ``min_pair_demonstrations`` on
+(:func:`_choose`):
 
 1. **References, per type** (coordinate ascent). C3 and C4 have no reference
    to estimate. For C1 and C2, from each of several deterministic starts

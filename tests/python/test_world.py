@@ -143,7 +143,8 @@ def test_a_goal_relative_to_the_start_and_the_verb_frames():
 
 def test_bad_goals_and_arguments_are_refused(arm):
     with pytest.raises(ValueError, match=r"^rpdhmm\.robot\.VerbGoal: argument 'frame': "
-                       r"expected one of 'C1', 'C2', 'C3', 'C4', got 'C5'$"):
+                       r"expected one of 'C1', 'C2', 'C3', 'C4' \(a goal has one landmark\), "
+                       r"got 'C5'$"):
         rw.VerbGoal("C5", (0, 0), (0, 0), (0, 0))
     with pytest.raises(ValueError, match=r"low <= target <= high on every axis"):
         rw.VerbGoal("C1", (0, 30), (-1, 0), (1, 20))

@@ -153,7 +153,8 @@ class VerbGoal:
     def __post_init__(self) -> None:
         where = "robot.VerbGoal"
         if self.frame not in ("C1", "C2", "C3", "C4"):
-            check.reject(where, "frame", "one of 'C1', 'C2', 'C3', 'C4'", repr(self.frame))
+            check.reject(where, "frame", "one of 'C1', 'C2', 'C3', 'C4' (a goal has one "
+                         "landmark)", repr(self.frame))
         t = check.float_array(self.target, where, "target")
         lo = check.float_array(self.low, where, "low")
         hi = check.float_array(self.high, where, "high")
