@@ -223,20 +223,25 @@ void turn_c1(Frame& f, const VectorCRef& x_first, const VectorCRef& x_ref, doubl
   if (along < 0.0) f.R.col(0) = -f.R.col(0);
 }
 
-// C6: o = (x_a + x_b) / 2, e1 along x_b - x_a, e2 perpendicular (2-D: e1
-// turned by +90 degrees; 3-D: the world vertical z made orthogonal to e1, and
-// e3 = e1 x e2); then every axis but the 3-D vertical one is negated where the
-// start's coordinate along it is strictly negative, so that the start lies at
-// non-negative coordinates and the frame is the same for (a, b) and (b, a).
-void build_pair_frame(Frame& f, const VectorCRef& x_first, const VectorCRef& a,
-                      const VectorCRef& b) {
+// C6: o = (x_a + x_b) / 2, e1 along x_b - x_a (the pair in lexicographic
+// order), e2 perpendicular (2-D: e1 turned by +90 degrees; 3-D: the world
+// vertical z made orthogonal to e1, and e3 = e1 x e2); turned by 180 degrees
+// (e1 and the last axis negated) when the start lies on the negative side of
+// the last axis, so that R is a rotation and the same for (a, b) and (b, a).
+void build_pair_frame(Frame& f, const VectorCRef& x_first, const VectorCRef& first,
+                      const VectorCRef& second) {
   const Index m = x_first.size();
-  f.origin = 0.5 * (a + b);
+  // The pair in a canonical order (lexicographic in the coordinates): the frame is
+  // then the same for (a, b) and (b, a) even for a start on the line between them.
+  const bool swap = std::lexicographical_compare(second.data(), second.data() + m, first.data(),
+                                                 first.data() + m);
+  const VectorXd a = swap ? second : first, b = swap ? first : second;
+  f.origin = 0.5 * a + 0.5 * b;  // (a + b) / 2 could overflow
   const VectorXd d = b - a;
   const double scale = std::max(a.cwiseAbs().maxCoeff(), b.cwiseAbs().maxCoeff());
   const double tol = kDegenerateTolerance * scale;
   const double dist = d.norm();
-  if (!std::isfinite(dist) || !std::isfinite(f.origin.squaredNorm()) ||
+  if (!std::isfinite(dist) ||
       (d.squaredNorm() < std::numeric_limits<double>::min() && d.cwiseAbs().maxCoeff() > tol)) {
     f.valid = false;
     f.why = "the distance between the two references overflows or underflows the double "
@@ -273,10 +278,12 @@ void build_pair_frame(Frame& f, const VectorCRef& x_first, const VectorCRef& a,
       f.R(i, 2) = e3(i);
     }
   }
-  const VectorXd rel = x_first - f.origin;
-  for (Index j = 0; j < m; ++j) {
-    if (m == 3 && j == 1) continue;  // the vertical's axis keeps pointing up
-    if (f.R.col(j).dot(rel) < 0.0) f.R.col(j) = -f.R.col(j);
+  // The start on the positive side of the line: else turn the frame by 180 degrees
+  // about its normal (2-D) or its vertical (3-D), so R stays a rotation (det +1).
+  const Index side = m == 2 ? 1 : 2;
+  if (f.R.col(side).dot(x_first - f.origin) < 0.0) {
+    f.R.col(0) = -f.R.col(0);
+    f.R.col(side) = -f.R.col(side);
   }
   if (!is_orthogonal(f.R)) {
     f.valid = false;
@@ -377,7 +384,7 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
     case FrameType::C5:
       // the midpoint with C1's axes: the first inverted when the start lies on its
       // negative side (strictly), the others the world's
-      f.origin = 0.5 * (x_ref.head(m) + x_ref.tail(m));
+      f.origin = 0.5 * x_ref.head(m) + 0.5 * x_ref.tail(m);  // the sum could overflow
       if (x_first(0) - f.origin(0) < 0.0) f.R(0, 0) = -1.0;
       break;
     case FrameType::C6:

@@ -70,7 +70,7 @@ from ._core import __version__
 from ._io import atomic_write_text, output_target
 from ._progress import ProgressBar, _bar, _jobs
 from .data import DataError
-from .frames import reference_name, same_reference
+from .frames import FrameType, reference_name, same_reference
 
 __all__ = ["ProgressBar", "main"]
 
@@ -458,7 +458,7 @@ def _generate(args: argparse.Namespace, model, scene, conditions: bool = True):
     if args.trajector not in scene.objects:
         raise ValueError(f"unknown trajector {args.trajector!r}; the scene's objects are "
                          f"{list(scene.objects)}")
-    from .frames import FrameType, resolve_reference
+    from .frames import resolve_reference
 
     vm = model[args.verb]
     reference = args.reference
@@ -798,7 +798,11 @@ def _cmd_recognize(args: argparse.Namespace) -> int:
                          f"{list(scene.objects)}")
     ranked = model.recognize(scene, x, trajector)
     if not ranked:
-        raise ValueError("no (verb, reference) pair could score the trajectory")
+        pairs = [v for v in model if FrameType(model[v].type).reference_count == 2]
+        hint = (f"; verbs with two references ({', '.join(pairs)}) need two objects besides "
+                f"the trajector, and the scene has {len(scene.objects) - 1}"
+                if pairs and len(scene.objects) < 3 else "")
+        raise ValueError(f"no (verb, reference) pair could score the trajectory{hint}")
     rows = [[i + 1, r.verb, reference_name(r.reference), _f(r.loglik_per_frame, 3)]
             for i, r in enumerate(ranked[: args.top])]
     print(f"rpdhmm recognize: trajector {trajector}{note}, {len(x)} frames; best: "

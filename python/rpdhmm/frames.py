@@ -26,13 +26,13 @@ C5    (x_a+x_b)/2  the midpoint of two references x_a, x_b ("between A and
                    the first coordinate of ``x_1 - o`` is negative. ``x_ref``
                    is the pair, (2, m)
 C6    (x_a+x_b)/2  the same pair, axes along it: first axis along
-                   ``x_b - x_a``, second as C2's (2-D:
-                   turned by +90°; 3-D: z made orthogonal, third ``e1 × e2``);
-                   then the first and second axes (3-D: first and third; the
-                   second keeps pointing up) are inverted where the start's
-                   coordinate along them is negative, so ``x_1`` lies at
-                   non-negative coordinates and ``(a, b)`` and ``(b, a)`` give
-                   the same frame (det ±1). ``x_ref`` is the pair, (2, m)
+                   ``x_b - x_a`` (the pair in lexicographic order of its
+                   coordinates), second as C2's (2-D: turned by +90°; 3-D: z
+                   made orthogonal, third ``e1 × e2``); turned by 180° (the
+                   first and the last axis inverted) when the start lies on
+                   the negative side of the last axis, so ``x_1`` is on its
+                   positive side, ``R`` a rotation (det +1) and ``(a, b)`` and
+                   ``(b, a)`` give the same frame. ``x_ref`` is the pair, (2, m)
 ====  ===========  ==========================================================
 
 A reference object with an orientation (m = 3, :attr:`rpdhmm.Scene.orientations`)
@@ -42,7 +42,7 @@ gives C1 its *heading* ψ, the yaw of the object's x axis about the vertical
 ``Rz(ψ) diag(-1, 1, 1)`` (docs/frames.md). ``heading`` / ``headings`` of
 :func:`make_frame`, :func:`candidate_frames` and :func:`candidate_features`
 take ψ in radians, None or NaN for none; without one C1 is the table's, bit
-for bit. C2, C3 and C4 ignore a heading.
+for bit. C2 to C6 ignore a heading.
 
 A C2 candidate with ``x_r = x_1`` (or, in 3-D, with ``x_1 - x_r`` vertical)
 defines no frame, nor does one whose axis cannot be normalised in floating

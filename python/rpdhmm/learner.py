@@ -243,9 +243,9 @@ class LearnerConfig:
     #: (each type is searched both ways and keeps the more likely).
     orientation_relative_to: str = "auto"
     #: The fewest demonstrations a two-reference type (C5, C6) is searched with:
-    #: with 2 or 3, a pair of objects aligns the demonstrations of a
-    #: one-reference verb by chance (place-on of the demonstrator's TA-2 and
-    #: TA-3 fits a pair better than C1, on held-out demonstrations too).
+    #: with 2 or 3, a pair of objects can line up the demonstrations of a
+    #: one-reference verb by chance, and the held-out test that guards against
+    #: it (:func:`_choose`) has models of one or two demonstrations to go by.
     min_pair_demonstrations: int = 4
 
     def __post_init__(self) -> None:
@@ -735,7 +735,13 @@ class HmmBackend:
         The (L,) log-likelihoods of the sequences.
     ``candidate_features(features, type, x_first, candidates, center, windows)``
         As :func:`rpdhmm.frames.candidate_features`; with ``headings=`` too
-        for C1 in a scene that gives object orientations (only then).
+        for C1 in a scene that gives object orientations (only then), and
+        (C, 2, m) pairs for C5 and C6.
+
+    A type with two references is only chosen where it predicts held-out
+    demonstrations best (:func:`_choose`), which needs the model's
+    ``leave_one_out``: with a backend whose models have none, C5 and C6 are
+    never chosen (leave them out of ``LearnerConfig.types``).
     """
 
     fit: Any = _hmm_fit
@@ -1499,12 +1505,13 @@ def _end_spread(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str],
 
 def _choose(scores: Mapping[str, TypeScore]) -> str:
     """The type of the highest penalised likelihood (fewer references, then
-    the simpler type, on a tie; SPEC §4, §11). A type with two references
-    must beat the best type with fewer on the held-out likelihood too
-    (:attr:`TypeScore.held_out_per_frame`): a pair of references can align a
-    few demonstrations of a one-reference verb by chance (seen with 2 and 3
-    demonstrations of place-on), and such a model does not predict the one it
-    has not seen."""
+    the simpler type, on a tie; SPEC §4, §11), except that a type with two
+    references is passed over unless it also beats every type with fewer on
+    the held-out likelihood (:attr:`TypeScore.held_out_per_frame`): a pair of
+    objects can line up the few demonstrations of a one-reference verb by
+    chance, and such a model does not predict the one it has not seen. The
+    types are walked from the most likely down: the first with fewer than two
+    references, or with two that passes that test, is chosen."""
     order = {k: i for i, k in enumerate(FRAME_TYPES)}
     usable = [s for s in scores.values() if s.reduces_to is None and s.error is None]
     if not usable:
@@ -1512,16 +1519,15 @@ def _choose(scores: Mapping[str, TypeScore]) -> str:
                            for s in scores.values())
         raise ValueError(f"rpdhmm.learn: no frame type could be fitted ({errors})")
 
-    def best(of: list[TypeScore]) -> TypeScore:
-        return max(of, key=lambda s: (round(s.penalised_per_frame, 9), -order[s.type]))
-
-    chosen = best(usable)
-    fewer = [s for s in usable if FrameType(s.type).reference_count < 2]
-    if FrameType(chosen.type).reference_count == 2 and fewer:
-        simpler = best(fewer)
-        if not chosen.held_out_per_frame > simpler.held_out_per_frame:
-            return simpler.type
-    return chosen.type
+    ranked = sorted(usable, key=lambda s: (-round(s.penalised_per_frame, 9), order[s.type]))
+    fewer = [s.held_out_per_frame for s in usable if FrameType(s.type).reference_count < 2]
+    for s in ranked:
+        if FrameType(s.type).reference_count < 2 or not fewer:
+            return s.type
+        # a pair type predicts held-out demonstrations better than every type of fewer
+        if s.held_out_per_frame > max(fewer):
+            return s.type
+    return ranked[0].type
 
 
 def fit_verb(demos: Sequence[Demonstration], config: LearnerConfig | None = None,

@@ -267,9 +267,17 @@ class VerbModel:
 
     def _reference_point(self, scene: Scene, trajector: str, reference: str | None,
                          function: str) -> tuple[np.ndarray | None, str | None]:
-        """``(x_ref, name)`` of :func:`rpdhmm.frames.resolve_reference`."""
+        """``(x_ref, name)`` of :func:`rpdhmm.frames.resolve_reference`; a pair
+        that defines no frame of this verb's type is refused here, naming it."""
         name, x_ref = resolve_reference(self.type, scene, trajector, reference,
                                         verb=self.verb, function=function)
+        if x_ref is not None and FrameType(self.type).reference_count == 2:
+            from .frames import make_frame
+
+            frame = make_frame(self.type, scene.objects[trajector][:x_ref.shape[1]], x_ref)
+            if not frame.valid:
+                fail(function, "reference", f"two landmarks that define a {self.type} frame",
+                     f"{name!r}: {frame.why}")
         return x_ref, name
 
     def _heading(self, scene: Scene, reference: str | None) -> float | None:
@@ -758,7 +766,7 @@ class VerbModel:
         if not isinstance(training, Mapping):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'training': expected an "
                                    f"object, got {type(training).__name__}")
-        _check_training(training, where)
+        _check_training(training, where, kind)
         m = 3 if tangent is not None else D // K
         heading = d.get("object_heading", False)
         if not isinstance(heading, bool) or (heading and (kind != "C1" or m != 3)):
@@ -837,14 +845,23 @@ _TRAINING_FIELDS: dict[str, tuple[str, Any]] = {
 }
 
 
-def _check_training(training: Mapping[str, Any], where: str) -> None:
+def _check_training(training: Mapping[str, Any], where: str, kind: str) -> None:
     """The shown fields of a verb's learner report have their form (the
-    report's other fields are kept as they are)."""
+    report's other fields are kept as they are); the references are pairs of
+    two different ids exactly for a verb of type ``kind`` C5 or C6."""
     bad = f"rpdhmm.load_model: {where}: field 'training."
     for name, (expected, ok) in _TRAINING_FIELDS.items():
         if name in training and not ok(training[name]):
             raise ModelFormatError(f"{bad}{name}': expected {expected}, got "
                                    f"{_describe_json(training[name])}")
+    pairs = FrameType(kind).reference_count == 2
+    for r in training.get("references") or []:
+        if pairs and not (isinstance(r, list) and len(r) == 2 and r[0] != r[1]):
+            raise ModelFormatError(f"{bad}references': expected pairs of two different object "
+                                   f"ids for a {kind} verb, got {_describe_json(r)}")
+        if not pairs and not isinstance(r, str):
+            raise ModelFormatError(f"{bad}references': expected one reference name per "
+                                   f"demonstration for a {kind} verb, got {_describe_json(r)}")
     refs, ids = training.get("references"), training.get("demonstration_ids")
     if refs and ids and len(refs) != len(ids):
         raise ModelFormatError(f"{bad}demonstration_ids': expected one id per reference "
@@ -988,7 +1005,9 @@ class Model:
         (12 for 10 states with the standard delta windows). ``orientation``
         (T, 4): the observed orientations, for a model of pose verbs only
         (every verb is scored on the same features, so a model that mixes
-        pose and position verbs cannot rank them and is refused).
+        pose and position verbs cannot rank them and is refused). A verb with
+        two references (C5, C6) ranks every unordered pair of the scene's other
+        objects, so it has no hypothesis in a scene with fewer than two.
         """
         fn = "recognize"
         if not isinstance(scene, Scene):
@@ -1089,6 +1108,11 @@ class Model:
                 raise ModelFormatError(f"rpdhmm.load_model: {path}: verbs[{i}]: expected an "
                                        f"object, got {type(v).__name__}")
             models.append(VerbModel.from_dict(v, where=f"{path}: verbs[{i}]"))
+            if FrameType(models[-1].type).reference_count == 2 and version < 4:
+                raise ModelFormatError(
+                    f"rpdhmm.load_model: {path}: field 'version': expected 4 or more for a "
+                    f"verb of type {models[-1].type} (verbs[{i}], two references), got "
+                    f"{version}")
         try:
             return cls(models)
         except ValueError as err:

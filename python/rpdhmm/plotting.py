@@ -64,7 +64,8 @@ _DELTA_NAMES = ("position", "Δ (velocity)", "Δ² (acceleration)")
 _DELTA_UNITS = ("px", "px/frame", "px/frame²")
 #: Where each frame type has its origin (docs/frames.md).
 _ORIGINS = {"C1": "the reference", "C2": "the reference", "C3": "the start x(0)",
-            "C4": "the workspace centre"}
+            "C4": "the workspace centre", "C5": "the references' midpoint",
+            "C6": "the references' midpoint"}
 
 
 def _figure(**kw):

@@ -289,7 +289,7 @@ TEST(Frames, C6StandsBetweenTheTwoReferencesAlongThem) {
       const Frame g = rpdhmm::make_frame(FrameType::C6, x1, ba, kNone);
       ASSERT_TRUE(f.valid) << f.why;
       EXPECT_TRUE((f.R.transpose() * f.R).isIdentity(1e-12));
-      EXPECT_NEAR(std::abs(f.R.determinant()), 1.0, 1e-12);
+      EXPECT_NEAR(f.R.determinant(), 1.0, 1e-12);  // a rotation: no mirror
       EXPECT_TRUE(f.origin.isApprox(0.5 * (a + b), 1e-12));
       EXPECT_TRUE(f.R.isApprox(g.R, 1e-12));
       EXPECT_NEAR(std::abs(f.R.col(0).dot((b - a).normalized())), 1.0, 1e-12);
@@ -298,8 +298,7 @@ TEST(Frames, C6StandsBetweenTheTwoReferencesAlongThem) {
       pts.row(1) = a.transpose();
       pts.row(2) = b.transpose();
       const RowMatrixXd p = rpdhmm::to_intrinsic(f, pts);
-      EXPECT_GE(p(0, 0), 0.0);
-      EXPECT_GE(p(0, m == 2 ? 1 : 2), 0.0);
+      EXPECT_GE(p(0, m - 1), 0.0);  // the start on the positive side of the line
       for (Index j = 1; j < m; ++j) {
         EXPECT_NEAR(p(1, j), 0.0, 1e-9);
         EXPECT_NEAR(p(2, j), 0.0, 1e-9);
@@ -307,6 +306,17 @@ TEST(Frames, C6StandsBetweenTheTwoReferencesAlongThem) {
       if (m == 3) EXPECT_GT(f.R(2, 1), 0.0);  // the second axis keeps pointing up
     }
   }
+  // a start on the line between them or on its bisector: the same frame either way
+  for (const VectorXd& x1 : {vec({150, 100}), vec({150, 40}), vec({130, 100})}) {
+    const Frame f = rpdhmm::make_frame(FrameType::C6, x1, vec({100, 100, 200, 100}), kNone);
+    const Frame g = rpdhmm::make_frame(FrameType::C6, x1, vec({200, 100, 100, 100}), kNone);
+    EXPECT_EQ(f.R, g.R);
+    EXPECT_EQ(f.origin, g.origin);
+  }
+  // the midpoint of huge coordinates does not overflow
+  const Frame big = rpdhmm::make_frame(FrameType::C5, vec({0, 0}), vec({1.5e308, 0, 1.7e308, 0}),
+                                       kNone);
+  EXPECT_TRUE(big.origin.allFinite());
   const Frame same = rpdhmm::make_frame(FrameType::C6, vec({0, 0}), vec({1, 1, 1, 1}), kNone);
   EXPECT_FALSE(same.valid);
   EXPECT_NE(same.why.find("coincide"), std::string::npos);

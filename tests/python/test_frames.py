@@ -671,23 +671,23 @@ def test_c5_is_c1_at_the_midpoint_whatever_the_order():
 
 def _pair_frame_by_hand(x1, a, b):
     """The C6 frame from its definition, in NumPy: origin the midpoint, e1 along
-    b - a, e2 perpendicular (3-D: the vertical made orthogonal, e3 = e1 x e2),
-    the first and second (3-D: first and third) axes turned toward the start."""
+    b - a for the pair in lexicographic order, e2 perpendicular (3-D: the
+    vertical made orthogonal, e3 = e1 x e2), turned by 180 degrees (e1 and the
+    last axis negated) when the start is on the negative side of the last axis."""
     x1, a, b = (np.asarray(v, dtype=float) for v in (x1, a, b))
+    if tuple(b) < tuple(a):
+        a, b = b, a
     o = (a + b) / 2
     e1 = (b - a) / np.linalg.norm(b - a)
     if len(x1) == 2:
         axes = [e1, np.array([-e1[1], e1[0]])]
-        flip = (0, 1)
     else:
         z = np.array([0.0, 0.0, 1.0])
         e2 = z - (z @ e1) * e1
         e2 /= np.linalg.norm(e2)
         axes = [e1, e2, np.cross(e1, e2)]
-        flip = (0, 2)
-    for j in flip:
-        if axes[j] @ (x1 - o) < 0:
-            axes[j] = -axes[j]
+    if axes[-1] @ (x1 - o) < 0:
+        axes[0], axes[-1] = -axes[0], -axes[-1]
     return o, np.stack(axes, axis=1)
 
 
@@ -696,6 +696,11 @@ def _pair_frame_by_hand(x1, a, b):
     ([10.0, -40.0], [100.0, 50.0], [20.0, 80.0]),
     ([0.3, 1.0, 0.3], [1.0, 0.0, 0.0], [-1.0, 0.0, 0.2]),
     ([-2.0, -1.0, 5.0], [0.0, 3.0, 1.0], [4.0, -1.0, 0.0]),
+    # ties: on the bisector, on the line between them, right above the midpoint
+    ([150.0, 40.0], [100.0, 100.0], [200.0, 100.0]),
+    ([130.0, 100.0], [100.0, 100.0], [200.0, 100.0]),
+    ([150.0, 100.0, 80.0], [100.0, 100.0, 0.0], [200.0, 100.0, 0.0]),
+    ([150.0, 100.0, 0.0], [100.0, 100.0, 0.0], [200.0, 100.0, 0.0]),
 ])
 def test_c6_frame_is_the_pair_frame_and_ignores_the_order(x1, a, b):
     o, R = _pair_frame_by_hand(x1, a, b)
@@ -704,8 +709,9 @@ def test_c6_frame_is_the_pair_frame_and_ignores_the_order(x1, a, b):
         assert f.valid and f.type == "C6"
         np.testing.assert_allclose(f.origin, o, atol=1e-12)
         np.testing.assert_allclose(f.R, R, atol=1e-12)
+        assert np.linalg.det(f.R) == pytest.approx(1.0)
         inner = fr.to_intrinsic(np.asarray(x1), f)
-        assert inner[0] >= 0 and inner[1 if len(x1) == 2 else 2] >= 0
+        assert inner[-1] >= 0
     # the midpoint is the origin and the pair lies on the first axis
     ends = fr.to_intrinsic(np.array([a, b]), fr.make_frame("C6", x1, [a, b]))
     np.testing.assert_allclose(ends[:, 1:], 0.0, atol=1e-12)

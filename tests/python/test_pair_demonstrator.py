@@ -2,8 +2,8 @@
 
 Their invariant is the end point in a frame at the midpoint of the landmarks
 A and B; here the frame along the pair (rpdhmm's C6: first axis along
-A -> B, second perpendicular, each sign chosen so that the start has
-non-negative coordinates), written apart from rpdhmm's own.  The seven verbs of the paper must
+A -> B, second perpendicular, turned by 180 degrees when the start is on the
+negative side of the line), written apart from rpdhmm's own.  The seven verbs of the paper must
 draw exactly the data they drew before the pair verbs came.
 """
 
@@ -55,10 +55,13 @@ def drawn():
 def along_pair(points, a, b, x0):
     """``points`` (T x 2) in the frame along landmarks ``a``, ``b`` with start ``x0``."""
     a, b, x0 = (np.asarray(v, dtype=float) for v in (a, b, x0))
+    if tuple(b) < tuple(a):
+        a, b = b, a
     mid = 0.5 * (a + b)
     e1 = (b - a) / np.linalg.norm(b - a)
     axes = np.stack([e1, [-e1[1], e1[0]]])
-    axes *= np.where(axes @ (x0 - mid) < 0.0, -1.0, 1.0)[:, None]
+    if axes[1] @ (x0 - mid) < 0.0:  # turned by 180 degrees: the start on the + side
+        axes = -axes
     return (np.asarray(points, dtype=float) - mid) @ axes.T
 
 

@@ -40,12 +40,11 @@ def test_the_learner_finds_the_type_and_both_references(experiment, learned):
         truth = [experiment.truth[i].reference for i in r.demonstration_ids]
         assert all(isinstance(x, tuple) and len(x) == 2 for x in r.references)
         assert all(same_reference(a, b) for a, b in zip(r.references, truth))
-        # the pair type beats the best type of fewer references on held-out
+        # the pair type beats every type of fewer references on held-out
         # demonstrations too (the rule that lets it be chosen)
         s = r.type_scores
-        best_fewer = max((s[k] for k in ("C1", "C2", "C3", "C4")),
-                         key=lambda t: t.penalised_per_frame)
-        assert s[r.chosen_type].held_out_per_frame > best_fewer.held_out_per_frame
+        assert s[r.chosen_type].held_out_per_frame > max(
+            s[k].held_out_per_frame for k in ("C1", "C2", "C3", "C4"))
 
 
 def test_the_pair_charge_is_two_references(learned):
@@ -202,3 +201,50 @@ def test_command_line_trains_and_generates_pairs(experiment, tmp_path, capsys):
     code, out, err = _cli(["inspect", model], capsys)
     assert code == 0 and "version 4" in out, out
     assert "training references TA-place-between-01:" in out and "+" in out, out
+
+
+def test_the_held_out_rule_passes_over_a_chance_pair():
+    from rpdhmm.learner import TypeScore, _choose
+
+    def scores(**held_out_and_penalised):
+        return {k: TypeScore(k, p, p, [], held_out_per_frame=h)
+                for k, (p, h) in held_out_and_penalised.items()}
+
+    # the most likely type has two references but C3 predicts held-out demonstrations
+    # better: the most likely type with fewer references (C2) is chosen
+    assert _choose(scores(C2=(-8.0, -300.0), C3=(-9.8, -25.0), C6=(-7.8, -58.0))) == "C2"
+    # it predicts them better than every type with fewer: chosen
+    assert _choose(scores(C2=(-8.0, -300.0), C3=(-9.8, -25.0), C6=(-7.8, -20.0))) == "C6"
+    # a second pair type below the first that passes the test is chosen before C2
+    assert _choose(scores(C2=(-8.0, -30.0), C5=(-7.9, -10.0), C6=(-7.8, -58.0))) == "C5"
+    # only pair types: the most likely
+    assert _choose(scores(C5=(-7.9, -10.0), C6=(-7.8, -58.0))) == "C6"
+
+
+def test_model_files_refuse_references_that_do_not_fit_the_type(learned, tmp_path):
+    models, _ = learned
+    doc = rpdhmm.Model(models).to_dict()
+    cases = {
+        "pairs as names": (lambda d: d["verbs"][0]["training"].__setitem__(
+            "references", ["obj1"] * 9), "expected pairs of two different object ids"),
+        "a pair of one object": (lambda d: d["verbs"][0]["training"].__setitem__(
+            "references", [["obj1", "obj1"]] * 9), "expected pairs of two different"),
+        "an older version": (lambda d: d.__setitem__("version", 3),
+                             "expected 4 or more for a verb of type C5"),
+    }
+    for name, (change, words) in cases.items():
+        d = json.loads(json.dumps(doc))
+        change(d)
+        path = tmp_path / f"{name}.json"
+        path.write_text(json.dumps(d))
+        with pytest.raises(rpdhmm.model.ModelFormatError, match=words):
+            rpdhmm.Model.load(path)
+
+
+def test_a_degenerate_pair_is_refused_naming_the_reference(learned):
+    models, _ = learned
+    scene = rpdhmm.Scene({"t": [10.0, 10.0], "a": [100.0, 100.0], "b": [100.0, 100.0]})
+    with pytest.raises(ValueError, match=r"rpdhmm\.generate: argument 'reference': expected "
+                       r"two landmarks that define a C6 frame, got \('a', 'b'\): the two "
+                       r"references coincide"):
+        models["pass-between"].generate(scene, "t", ("a", "b"))

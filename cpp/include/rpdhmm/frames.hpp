@@ -34,17 +34,18 @@
 //       o = (x_a + x_b) / 2 and C1's axes at it: camera axes, the first
 //       inverted when the first coordinate of x_1 - o is negative (strictly).
 //   C6  the same pair, axes along it: o = (x_a + x_b) / 2,
-//       e1 = (x_b - x_a) / |x_b - x_a|. m = 2: e2 = e1 turned by +90 degrees;
-//       m = 3: e2 the world vertical z made orthogonal to e1, e3 = e1 x e2.
-//       Then e1 and e2 (m = 2), or e1 and e3 (m = 3; e2 keeps pointing up),
-//       are negated where the first position's coordinate x_1 - o along them is
-//       strictly negative: the start lies at non-negative coordinates and the
-//       frame is the same for (a, b) and (b, a) (det R = +1 or -1). Degenerate
-//       when x_a = x_b, in 3-D also when x_b - x_a is vertical, and when the
+//       e1 = (x_b - x_a) / |x_b - x_a| for the pair in lexicographic order of
+//       its coordinates. m = 2: e2 = e1 turned by +90 degrees; m = 3: e2 the
+//       world vertical z made orthogonal to e1, e3 = e1 x e2. When the first
+//       position lies strictly on the negative side of the last axis (e2 for
+//       m = 2, e3 for m = 3), the frame is turned by 180 degrees about its
+//       normal (m = 2) or its vertical (m = 3): e1 and that axis negated, so
+//       det R = +1 and the start's last coordinate is >= 0. Degenerate when
+//       x_a = x_b, in 3-D also when x_b - x_a is vertical, and when the
 //       distance leaves the double range.
 //   C5 and C6 are the same for (a, b) and (b, a).
 //
-// C2, C3 and C4 ignore a heading. A heading must be NaN (none) or finite, and
+// C2 to C6 ignore a heading. A heading must be NaN (none) or finite, and
 // finite only for m = 3: a 2-D frame has no vertical to turn about.
 //
 // A degenerate candidate is not an error: make_frame returns a Frame with

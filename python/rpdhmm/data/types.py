@@ -666,6 +666,9 @@ class GenerationRequest:
                 self.trajector,
                 demonstration=self.id,
             )
+        if self.reference is not None and not isinstance(self.reference, (str, tuple, list)):
+            raise _fail(owner, "reference", "None, an object id, or a pair of two object ids "
+                        "(C5, C6)", self.reference, demonstration=self.id, type_error=True)
         if self.reference is not None and not isinstance(self.reference, str):
             pair = _check_pair(self.reference, owner, self.id)
             others = [k for k in self.scene.objects if k != self.trajector]

@@ -121,7 +121,7 @@ import numpy as np
 
 from .._validation import fail
 from ..data import Demonstration, Scene
-from ..frames import FrameType
+from ..frames import FrameType, same_reference
 from ..orientation import exp_map, multiply
 from .demonstrator import (
     _MAX_FRAMES,
@@ -693,7 +693,7 @@ def run_demonstrator3d(seed: int = 0, L: int = 9, *, config: Any = None, executo
             continue
         for demo_id, ref in zip(r.demonstration_ids, r.references):
             total += 1
-            right += exp.truth[demo_id].reference == ref
+            right += same_reference(exp.truth[demo_id].reference, ref)
     return Results3D(exp.seed, int(L), dict(reports), D, (right, total),
                      time.perf_counter() - t0, theta)
 

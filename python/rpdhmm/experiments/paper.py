@@ -29,7 +29,7 @@ import numpy as np
 
 from ..data import Demonstration
 from ..evaluation import generation_error
-from ..frames import FrameType, resolve_reference
+from ..frames import FrameType, resolve_reference, same_reference
 from ..learner import LearnerConfig, VerbReport, learn
 from ..model import Generated, Model
 from .demonstrator import NATURAL_FRAME, VERBS, Experiment, make_experiment
@@ -158,7 +158,7 @@ def run_experiment(seed: int = 0, sizes: Sequence[int] = tuple(range(2, 10)),
                 continue
             for demo_id, ref in zip(r.demonstration_ids, r.references):
                 total += 1
-                right += exp.truth[demo_id].reference == ref
+                right += same_reference(exp.truth[demo_id].reference, ref)
     if progress:
         progress(len(sizes) + 1, steps, "recognition")
     recognition = {}

@@ -37,7 +37,7 @@ from .._io import atomic_write_text
 from .._validation import fail
 from ..data import Scene
 from ..evaluation import generation_error
-from ..frames import FRAME_TYPES, FrameType
+from ..frames import FRAME_TYPES, FrameType, same_reference
 from ..learner import LearnerConfig, result_of
 from ..model import Model
 from . import figures
@@ -646,7 +646,7 @@ def _reference_table(res: ExperimentResults, exp: Experiment) -> dict[str, dict[
         if exp.natural_frame.get(v) not in LANDMARK_TYPES:
             continue
         pairs = list(zip(r.demonstration_ids, r.references))
-        out[v] = {"right": sum(exp.truth[i].reference == ref for i, ref in pairs),
+        out[v] = {"right": sum(same_reference(exp.truth[i].reference, ref) for i, ref in pairs),
                   "total": len(pairs)}
     return out
 
