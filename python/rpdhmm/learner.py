@@ -556,6 +556,37 @@ class _EndPoint:
         _, logdet = np.linalg.slogdet(cov)
         return cls(m, mean, np.linalg.inv(cov), -0.5 * (m * math.log(2 * math.pi) + logdet))
 
+    @classmethod
+    def fit_folds(cls, sequences: Sequence[np.ndarray], m: int, floor: float
+                  ) -> list[_EndPoint]:
+        """:meth:`fit` on every L - 1 of ``sequences`` (fold l leaves out
+        sequence l), in time linear in the frames: the positions' spread of a
+        fold comes from the sums over all sequences less sequence l's (about
+        the mean of all, so nothing cancels), not from concatenating the
+        others again (quadratic in L). Equal to :meth:`fit` on each fold up
+        to rounding."""
+        pos = [x[:, :m] for x in sequences]
+        centre = np.concatenate(pos).mean(axis=0)
+        n = np.array([len(p) for p in pos], dtype=float)
+        s = np.array([(p - centre).sum(axis=0) for p in pos])
+        q = np.array([((p - centre) ** 2).sum(axis=0) for p in pos])
+        N, S, Q = n.sum(), s.sum(axis=0), q.sum(axis=0)
+        ends = np.array([x[-1, :m] for x in sequences])
+        out = []
+        for l in range(len(sequences)):
+            keep = np.arange(len(sequences)) != l
+            e = ends[keep]
+            mean = e.mean(axis=0)
+            cov = (e - mean).T @ (e - mean) / len(e)
+            k = N - n[l]
+            mu = (S - s[l]) / k
+            spread = np.maximum((Q - q[l]) / k - mu * mu, 0.0)
+            cov = cov + np.diag(np.maximum(floor, 1e-6) * np.maximum(spread, 1e-12))
+            _, logdet = np.linalg.slogdet(cov)
+            out.append(cls(m, mean, np.linalg.inv(cov),
+                           -0.5 * (m * math.log(2 * math.pi) + logdet)))
+        return out
+
     def log_density(self, x: np.ndarray) -> float:
         d = x[-1, : self.m] - self.mean
         return float(self.log_norm - 0.5 * d @ self.inv @ d)
@@ -613,8 +644,11 @@ def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> l
     """The fast leave-one-out models of ``sequences`` from ``model`` (fitted on all)."""
     folds = model.leave_one_out(np.concatenate(sequences), [len(x) for x in sequences],
                                 n_iter=cfg.loo_refine, tol=cfg.search_tol)
-    return [_with_end(f, [x for j, x in enumerate(sequences) if j != l], cfg)
-            for l, f in enumerate(folds)]
+    if cfg.end_point:
+        m = sequences[0].shape[1] // len(cfg.windows)
+        for f, end in zip(folds, _EndPoint.fit_folds(sequences, m, cfg.covar_floor)):
+            f.end_point_ = end
+    return folds
 
 
 def _comparison_floor(prepared: Sequence[_Prepared], cfg: LearnerConfig,
