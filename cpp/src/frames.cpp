@@ -223,6 +223,29 @@ void turn_c1(Frame& f, const VectorCRef& x_first, const VectorCRef& x_ref, doubl
   if (along < 0.0) f.R.col(0) = -f.R.col(0);
 }
 
+// R's columns from its unit first axis e1, as C2 and C6 make them: m = 2: e2 is e1
+// turned by +90 degrees; m = 3: e2 = e1 x (z x e1) / |.| = (z - (z.e1) e1) / |.|
+// (z x e1 = (-e1_y, e1_x, 0) is exact) and e3 = e1 x e2. det R = +1. In 3-D e1
+// must not be vertical (the callers check).
+void set_axes_from_first(Frame& f, const VectorXd& e1) {
+  if (e1.size() == 2) {
+    f.R(0, 0) = e1(0);
+    f.R(1, 0) = e1(1);
+    f.R(0, 1) = -e1(1);
+    f.R(1, 1) = e1(0);
+    return;
+  }
+  const Eigen::Vector3d a = e1;
+  const Eigen::Vector3d zxe1(-a(1), a(0), 0.0);
+  const Eigen::Vector3d e2 = a.cross(zxe1).normalized();
+  const Eigen::Vector3d e3 = a.cross(e2);
+  for (Index i = 0; i < 3; ++i) {
+    f.R(i, 0) = a(i);
+    f.R(i, 1) = e2(i);
+    f.R(i, 2) = e3(i);
+  }
+}
+
 // C6: o = (x_a + x_b) / 2, e1 along x_b - x_a (the pair in lexicographic
 // order), e2 perpendicular (2-D: e1 turned by +90 degrees; 3-D: the world
 // vertical z made orthogonal to e1, and e3 = e1 x e2); turned by 180 degrees
@@ -255,29 +278,13 @@ void build_pair_frame(Frame& f, const VectorCRef& x_first, const VectorCRef& fir
     f.origin = a;
     return;
   }
-  const VectorXd e1 = d / dist;
-  if (m == 2) {
-    f.R(0, 0) = e1(0);
-    f.R(1, 0) = e1(1);
-    f.R(0, 1) = -e1(1);
-    f.R(1, 1) = e1(0);
-  } else {
-    if (!(std::hypot(d(0), d(1)) > tol)) {
-      f.valid = false;
-      f.why = "the two references lie on one vertical (z) line";
-      f.origin = a;
-      return;
-    }
-    const Eigen::Vector3d u = e1;
-    const Eigen::Vector3d zxe1(-u(1), u(0), 0.0);
-    const Eigen::Vector3d e2 = u.cross(zxe1).normalized();
-    const Eigen::Vector3d e3 = u.cross(e2);
-    for (Index i = 0; i < 3; ++i) {
-      f.R(i, 0) = u(i);
-      f.R(i, 1) = e2(i);
-      f.R(i, 2) = e3(i);
-    }
+  if (m == 3 && !(std::hypot(d(0), d(1)) > tol)) {
+    f.valid = false;
+    f.why = "the two references lie on one vertical (z) line";
+    f.origin = a;
+    return;
   }
+  set_axes_from_first(f, d / dist);
   // The start on the positive side of the line: else turn the frame by 180 degrees
   // about its normal (2-D) or its vertical (3-D), so R stays a rotation (det +1).
   const Index side = m == 2 ? 1 : 2;
@@ -339,33 +346,16 @@ Frame build_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x
         f.why = "the reference coincides with the trajector's first position";
         break;
       }
-      const VectorXd e1 = d / dist;
-      if (m == 2) {
-        f.R(0, 0) = e1(0);
-        f.R(1, 0) = e1(1);
-        f.R(0, 1) = -e1(1);
-        f.R(1, 1) = e1(0);
-      } else {
-        // e2 = e1 x (z x e1) / |.| = (z - (z.e1) e1) / |.|; z x e1 = (-e1_y, e1_x, 0) is
-        // exact, so the horizontal distance decides degeneracy without cancellation.
-        const double horizontal = std::hypot(d(0), d(1));
-        if (!(horizontal > tol)) {
-          f.valid = false;
-          f.why =
-              "the reference lies on the vertical (z) line through the trajector's first "
-              "position";
-          break;
-        }
-        const Eigen::Vector3d a = e1;
-        const Eigen::Vector3d zxe1(-a(1), a(0), 0.0);
-        const Eigen::Vector3d e2 = a.cross(zxe1).normalized();
-        const Eigen::Vector3d e3 = a.cross(e2);
-        for (Index i = 0; i < 3; ++i) {
-          f.R(i, 0) = a(i);
-          f.R(i, 1) = e2(i);
-          f.R(i, 2) = e3(i);
-        }
+      // In 3-D the horizontal distance decides degeneracy without cancellation (the
+      // second axis comes from z x e1 = (-e1_y, e1_x, 0), set_axes_from_first).
+      if (m == 3 && !(std::hypot(d(0), d(1)) > tol)) {
+        f.valid = false;
+        f.why =
+            "the reference lies on the vertical (z) line through the trajector's first "
+            "position";
+        break;
       }
+      set_axes_from_first(f, d / dist);
       // Whatever the rounding did, a valid frame has an orthogonal R.
       if (!is_orthogonal(f.R)) {
         f.valid = false;

@@ -506,15 +506,8 @@ class Demonstrator:
         self._check_count(n_objects, verb, where)
         if side is not None and side not in (1, -1):
             fail(where, "side", "+1, -1 or None", repr(side))
-        for _ in range(_ATTEMPTS):
-            placed = self._place(verb, n_objects, side, rng)
-            if placed is not None:
-                break
-        else:
-            fail(where, "n_objects",
-                 f"a number of objects that fits on the {self._surface} for {verb!r}",
-                 f"{n_objects} (no placement found in {_ATTEMPTS} attempts)")
-        p, lm, distractors = placed
+        p, lm, distractors = self._placement(
+            lambda: self._place(verb, n_objects, side, rng), verb, n_objects, where)
         names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
         objects: dict[str, np.ndarray] = {}
         traj_id = names[0]
@@ -541,6 +534,17 @@ class Demonstrator:
         return Sample(demo, truth, request)
 
     # ------------------------------------------------------------------ placement
+
+    def _placement(self, place: Any, verb: str, n_objects: int, where: str) -> Any:
+        """The first of up to ``_ATTEMPTS`` draws of ``place()`` that is not None;
+        refused, naming ``n_objects``, when none fits."""
+        for _ in range(_ATTEMPTS):
+            placed = place()
+            if placed is not None:
+                return placed
+        fail(where, "n_objects",
+             f"a number of objects that fits on the {self._surface} for {verb!r}",
+             f"{n_objects} (no placement found in {_ATTEMPTS} attempts)")
 
     def _place(
         self, verb: str, n_objects: int, side: int | None, rng: np.random.Generator
@@ -870,15 +874,8 @@ class PairDemonstrator(Demonstrator):
                 rng.choice(list(_PAIR_COUNT_PROBS), p=list(_PAIR_COUNT_PROBS.values()))
             )
         self._check_count(n_objects, verb, where)
-        for _ in range(_ATTEMPTS):
-            placed = self._place_pair(verb, n_objects, rng)
-            if placed is not None:
-                break
-        else:
-            fail(where, "n_objects",
-                 f"a number of objects that fits on the {self._surface} for {verb!r}",
-                 f"{n_objects} (no placement found in {_ATTEMPTS} attempts)")
-        p, pair, distractors = placed
+        p, pair, distractors = self._placement(
+            lambda: self._place_pair(verb, n_objects, rng), verb, n_objects, where)
         names = [f"obj{k + 1}" for k in rng.permutation(n_objects)]
         positions = [p, pair[0], pair[1]] + distractors
         objects = dict(sorted(zip(names, positions), key=lambda t: int(t[0][3:])))
