@@ -524,6 +524,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     Lmax = max(res.sizes)
     D = [res.D[v][Lmax] for v in res.D if Lmax in res.D[v]]
     print(f"  mean D at L = {Lmax}: {_f(float(np.mean(D)) if D else math.nan)} px")
+    pairs = demo.summary.get("pairs", {}).get("verbs", {})
+    if pairs:
+        print("  two references: " + ", ".join(
+            f"{v} {r['chosen_type']} (references {r['right']}/{r['total']}, D {_f(r['D'])} px)"
+            for v, r in pairs.items()))
     _demo_footer(demo, lambda rob: f"IK {rob['converged']}/{rob['waypoints']} waypoints, "
                                    f"velocity scale x{rob['velocity_scale_factor']:.2f}")
     return 0
