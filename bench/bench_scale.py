@@ -100,16 +100,13 @@ def one_verb(L: int, T: int, seed: int = 0) -> list:
 
 
 def generation_problem(T: int, seed: int = 0):
-    """18 state Gaussians with full 3m x 3m precisions and the state of each
-    of the T - 2 feature frames (equal durations), as bench_generator."""
-    rng = np.random.default_rng(seed)
-    km = 3 * GEN_M
-    a = rng.normal(size=(GEN_STATES, km, km))
-    prec = a @ np.swapaxes(a, 1, 2) / km + 0.3 * np.eye(km)
-    means = rng.normal(size=(GEN_STATES, km))
-    F = T - 2
-    q = np.minimum(np.arange(F) * GEN_STATES // F, GEN_STATES - 1).astype(np.int64)
-    return means, prec, q
+    """bench_generator's problem: 18 state Gaussians with full 3m x 3m
+    precisions and the state of each of the T - 2 feature frames (equal
+    durations)."""
+    from bench_generator import N_STATES, _problem
+
+    assert N_STATES == GEN_STATES, (N_STATES, GEN_STATES)
+    return _problem(GEN_M, T, seed)
 
 
 def learner_config():
