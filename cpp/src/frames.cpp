@@ -177,18 +177,14 @@ void apply_to_intrinsic(const Frame& frame, const MatrixCRef& in, const VectorXd
     affine_blocks<3>(in, frame.R, frame.origin, zero, c, out);
 }
 
-// A heading is NaN (none) or finite, and finite only in 3-D. `argument` names
-// it in the error ("heading", or "headings" with the candidate's index).
-void check_heading(double heading, Index m, const char* function, const char* argument,
+// A heading is NaN (none) or finite. `argument` names it in the error
+// ("heading", or "headings" with the candidate's index).
+void check_heading(double heading, const char* function, const char* argument,
                    Index candidate = -1) {
   if (std::isnan(heading)) return;
   const std::string which = candidate >= 0 ? " for candidate " + std::to_string(candidate) : "";
   RPDHMM_CHECK_ARG(std::isfinite(heading), function, argument,
                    "a finite yaw angle in radians, or NaN for none", heading << which);
-  RPDHMM_CHECK_ARG(m == 3, function, argument,
-                   "NaN (no heading) for a 2-D frame (a heading turns the axes about the "
-                   "vertical z, which needs m = 3)",
-                   heading << which << " with m = " << m);
 }
 
 void check_type_arguments(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
@@ -210,8 +206,9 @@ void check_type_arguments(FrameType type, const VectorCRef& x_first, const Vecto
   if (type == FrameType::C4) check_point(center, m, function, "center");
 }
 
-// C1's axes turned by a heading psi about z, x flipped when the start lies at
-// negative x in those axes: Rz(psi) or Rz(psi) diag(-1, 1, 1).
+// C1's axes turned by a heading psi about z (in 2-D, in the plane: R(psi)), x
+// flipped when the start lies at negative x in those axes: Rz(psi) or
+// Rz(psi) diag(-1, 1[, 1]).
 void turn_c1(Frame& f, const VectorCRef& x_first, const VectorCRef& x_ref, double heading) {
   const double c = std::cos(heading), s = std::sin(heading);
   f.R(0, 0) = c;
@@ -440,7 +437,7 @@ int frame_reference_count(FrameType type) {
 Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
                  const VectorCRef& center, double heading) {
   check_type_arguments(type, x_first, x_ref, center, "make_frame");
-  check_heading(heading, x_first.size(), "make_frame", "heading");
+  check_heading(heading, "make_frame", "heading");
   return build_frame(type, x_first, x_ref, center, heading);
 }
 
@@ -469,7 +466,7 @@ std::vector<Frame> frames_of(FrameType type, const VectorCRef& x_first,
     const VectorXd ref = candidates.row(c).transpose();
     check_type_arguments(type, x_first, ref, center, function);
     const double heading = headings.size() ? headings(c) : kNoHeading;
-    check_heading(heading, m, function, "headings", c);
+    check_heading(heading, function, "headings", c);
     frames.push_back(build_frame(type, x_first, ref, center, heading));
   }
   return frames;

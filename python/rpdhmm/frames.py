@@ -113,12 +113,14 @@ __all__ = [
     "features_to_intrinsic",
     "features_to_world",
     "generation_input",
+    "heading_orientation",
     "make_frame",
     "model_to_world",
     "object_heading",
     "orientation_features",
     "pin_start",
     "pose_features",
+    "reference_heading",
     "reference_name",
     "reference_pair",
     "resolve_reference",
@@ -457,6 +459,27 @@ def object_heading(orientation) -> float | np.ndarray:
     bx, by = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z)  # the y axis'
     psi = np.where(np.hypot(ax, ay) > _VERTICAL_AXIS, np.arctan2(ay, ax), np.arctan2(-bx, by))
     return float(psi) if psi.ndim == 0 else psi
+
+
+def heading_orientation(heading: Any) -> np.ndarray:
+    """The unit quaternion ``(cos(ψ/2), 0, 0, sin(ψ/2))`` of an object turned by
+    ``heading`` ψ (radians) about the vertical z, in 2-D in the image plane:
+    :func:`object_heading` of it is ψ (wrapped to (-π, π]). ``heading``: a
+    real number or an array of them (then (..., 4))."""
+    psi = as_array(heading, "heading_orientation", "heading").reshape(np.shape(heading))
+    half = 0.5 * psi
+    zero = np.zeros_like(half)
+    return np.stack([np.cos(half), zero, zero, np.sin(half)], axis=-1)
+
+
+def reference_heading(scene: Any, reference: Any) -> float | None:
+    """The heading (radians, :func:`object_heading`) of object ``reference`` in
+    ``scene`` (a :class:`rpdhmm.data.Scene`), None where the scene gives it no
+    orientation, and for ``"x0"``, ``"center"`` and a pair of references."""
+    if not isinstance(reference, str):
+        return None
+    q = scene.orientations.get(reference)
+    return None if q is None else float(object_heading(q))
 
 
 def _heading(value: Any, function: str) -> float:

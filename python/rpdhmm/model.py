@@ -286,12 +286,9 @@ class VerbModel:
         follows headings and an object with an orientation, else None."""
         if not self.object_heading or reference is None:
             return None
-        q = scene.orientations.get(reference)  # type: ignore[union-attr]
-        if q is None:
-            return None
-        from .frames import object_heading
+        from .frames import reference_heading
 
-        return object_heading(q)  # type: ignore[return-value]
+        return reference_heading(scene, reference)
 
     def _why_min(self) -> str:
         edge = self.min_frames - max(1, self.n_states)

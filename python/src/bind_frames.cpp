@@ -92,7 +92,8 @@ void bind_frames(py::module_& m) {
         py::arg("x_ref"), py::arg("center"), py::arg("heading") = kNoHeading,
         "The frame of a type for x_first, x_ref (C1, C2; the pair x_a then x_b, 2m entries, for "
         "C5, C6) and center (C4); unused points empty. "
-        "heading: the reference's yaw for C1 in 3-D (radians), NaN for none.");
+        "heading: the reference object's heading for C1 (radians; the yaw about z in 3-D, "
+        "the angle in the image plane in 2-D), NaN for none.");
   m.def("candidate_frames", by_type_name(&candidate_frames), py::arg("type"), py::arg("x_first"),
         py::arg("candidates"), py::arg("center"), py::arg("headings") = VectorXd(),
         "One frame per row of candidates (C, m; (C, 2m) pairs for C5, C6); headings empty or (C,), "

@@ -5,6 +5,7 @@
 
 #include <Eigen/Geometry>
 #include <Eigen/LU>
+#include <cmath>
 #include <functional>
 #include <limits>
 #include <random>
@@ -178,14 +179,32 @@ TEST(Frames, CandidateHeadingsMatchOneFrameAtATime) {
   EXPECT_NE(cf.features.topRows(xi.rows()), plain.features.topRows(xi.rows()));
 }
 
+TEST(Frames, C1WithAHeadingIn2DTurnsItsAxesInThePlane) {
+  // R(psi) written out; the start on the -x side of the turned axes flips x.
+  for (const double psi : {0.0, 0.7, -2.1, 3.0}) {
+    const double c = std::cos(psi), s = std::sin(psi);
+    const VectorXd xr = vec({4, -1});
+    for (const double side : {1.0, -1.0}) {
+      // A start 3 along the turned x axis and 1 along its y axis, on `side`.
+      const VectorXd x1 = xr + vec({side * 3 * c - 1 * s, side * 3 * s + 1 * c});
+      const Frame f = rpdhmm::make_frame(FrameType::C1, x1, xr, kNone, psi);
+      ASSERT_TRUE(f.valid);
+      EXPECT_NEAR(f.R(0, 0), side * c, 1e-15);
+      EXPECT_NEAR(f.R(1, 0), side * s, 1e-15);
+      EXPECT_NEAR(f.R(0, 1), -s, 1e-15);
+      EXPECT_NEAR(f.R(1, 1), c, 1e-15);
+      const VectorXd local = f.R.transpose() * (x1 - xr);
+      EXPECT_NEAR(local(0), 3.0, 1e-13);
+      EXPECT_NEAR(local(1), 1.0, 1e-13);
+    }
+  }
+}
+
 TEST(Frames, BadHeadingsAreRefusedWithTheArgumentsName) {
   const double inf = std::numeric_limits<double>::infinity();
   auto has = [](const std::string& msg, const char* what) {
     return msg.find(what) != std::string::npos;
   };
-  const std::string two_d =
-      message_of([] { rpdhmm::make_frame(FrameType::C1, vec({1, 2}), vec({0, 0}), kNone, 0.5); });
-  EXPECT_TRUE(has(two_d, "argument 'heading'") && has(two_d, "2-D")) << two_d;
   const std::string infinite = message_of(
       [&] { rpdhmm::make_frame(FrameType::C1, vec({1, 2, 3}), vec({0, 0, 0}), kNone, inf); });
   EXPECT_TRUE(has(infinite, "argument 'heading'") && has(infinite, "finite")) << infinite;
@@ -202,9 +221,11 @@ TEST(Frames, BadHeadingsAreRefusedWithTheArgumentsName) {
   const RowMatrixXd x = RowMatrixXd::Ones(5, 2);
   const std::string flat = message_of([&] {
     rpdhmm::candidate_features(FrameType::C2, w.features(x), vec({1, 1}), RowMatrixXd::Zero(1, 2),
-                               kNone, w, vec({0.1}));
+                               kNone, w, vec({-inf}));
   });
-  EXPECT_TRUE(has(flat, "candidate_features") && has(flat, "argument 'headings'")) << flat;
+  EXPECT_TRUE(has(flat, "candidate_features") && has(flat, "argument 'headings'") &&
+              has(flat, "candidate 0"))
+      << flat;
 }
 
 TEST(Frames, C2IsARotationWhoseFirstAxisPointsAtTheStart2D) {

@@ -650,9 +650,9 @@ def _register_cpp_api() -> None:
     raises(C, "make_frame/infinite-heading",
            lambda c: core.make_frame("C1", np.ones(3), np.zeros(3), np.zeros(0), math.inf),
            ValueError, ("make_frame", "'heading'", "finite"))
-    raises(C, "make_frame/heading-in-2d",
-           lambda c: core.make_frame("C1", np.ones(2), np.zeros(2), np.zeros(0), 1.0),
-           ValueError, ("make_frame", "'heading'", "m = 2"))
+    raises(C, "make_frame/heading-in-2d-infinite",
+           lambda c: core.make_frame("C1", np.ones(2), np.zeros(2), np.zeros(0), np.inf),
+           ValueError, ("make_frame", "'heading'", "finite"))
     raises(C, "candidate_frames/too-many-headings",
            lambda c: core.candidate_frames("C1", np.ones(3), np.zeros((2, 3)), np.zeros(0),
                                            np.zeros(3)), ValueError,
@@ -788,9 +788,9 @@ def _register_objects() -> None:
     raises(O, "Scene/empty-id", lambda c: Scene({"": [1.0, 2.0]}), DE, "objects")
     # object orientations (m = 3 only, ids of the scene, unit quaternions)
     s3 = {"a": [1.0, 2.0, 3.0]}
-    raises(O, "Scene/orientations-in-2d", lambda c: Scene({"a": [1.0, 2.0]}, None,
-                                                          {"a": [1.0, 0, 0, 0]}), DE,
-           ("field 'orientations'", "2-D scene"))
+    raises(O, "Scene/orientations-in-2d-tilted", lambda c: Scene({"a": [1.0, 2.0]}, None,
+                                                                 {"a": [0.6, 0.8, 0, 0]}), DE,
+           ("field 'orientations.a'", "2-D scene", "image plane"))
     raises(O, "Scene/orientations-unknown-id",
            lambda c: Scene(s3, [0.0, 0, 0], {"b": [1.0, 0, 0, 0]}), DE,
            ("orientations.b", "one of the scene's objects"))
@@ -810,9 +810,9 @@ def _register_objects() -> None:
     raises(O, "make_frame/heading-string",
            lambda c: rpdhmm.make_frame("C1", [1.0, 2, 3], [0.0, 0, 0], heading="north"),
            TypeError, ("make_frame", "'heading'"))
-    raises(O, "make_frame/heading-2d",
-           lambda c: rpdhmm.make_frame("C1", [1.0, 2], [0.0, 0], heading=0.5), ValueError,
-           ("make_frame", "'heading'", "2-D frame"))
+    raises(O, "make_frame/heading-2d-text",
+           lambda c: rpdhmm.make_frame("C1", [1.0, 2], [0.0, 0], heading="north"), TypeError,
+           ("make_frame", "'heading'", "radians"))
     raises(O, "candidate_features/headings-wrong-count",
            lambda c: rpdhmm.candidate_features(rpdhmm.features(np.c_[c.traj, c.traj[:, 0]]),
                                                "C1", [0.0, 0, 0], np.zeros((2, 3)), None,
@@ -1102,13 +1102,13 @@ def _register_dataset_files() -> None:
     ):
         raises(D, f"scene/{label}", lambda c, t=text: _scene_file(c, head3 + t + "}"), DE,
                ("scene.json", *words))
-    raises(D, "scene/orientations-in-2d",
+    raises(D, "scene/orientations-in-2d-tilted",
            lambda c: _scene_file(c, '{"format": "rpdhmm-scene", "version": 1, "objects": '
-                                 '{"a": [1, 2]}, "orientations": {"a": [1, 0, 0, 0]}}'), DE,
-           ("scene.json", "'orientations'", "2-D scene"))
-    raises(D, "manifest/orientations-in-2d",
-           _edit_manifest(lambda d: demo0(d).update(orientations={"box": [1, 0, 0, 0]})), DE,
-           ("manifest.json", "'d1'", "'orientations'", "2-D scene"))
+                                 '{"a": [1, 2]}, "orientations": {"a": [0, 0, 1, 0]}}'), DE,
+           ("scene.json", "'orientations.a'", "2-D scene", "image plane"))
+    raises(D, "manifest/orientations-in-2d-tilted",
+           _edit_manifest(lambda d: demo0(d).update(orientations={"box": [0, 1, 0, 0]})), DE,
+           ("manifest.json", "'d1'", "'orientations.box'", "2-D scene"))
     raises(D, "manifest/orientations-not-an-object",
            _edit_manifest(lambda d: demo0(d).update(orientations=[1, 0, 0, 0])), DE,
            ("manifest.json", "'orientations'"))

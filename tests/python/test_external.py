@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rpdhmm.data import Demonstration, GroundTruth
-from rpdhmm.evaluation import generation_error
+from rpdhmm.evaluation import generation_error, resample
 from rpdhmm.experiments.baselines import MeanMethod, TPGMMMethod
 from rpdhmm.experiments.demonstrator import IMAGE_SIZE, make_experiment
 from rpdhmm.experiments.external import (
@@ -32,6 +32,7 @@ from rpdhmm.experiments.harness import (
     leave_one_out,
     train_and_test,
 )
+from rpdhmm.frames import make_frame, reference_heading, to_intrinsic
 
 SIZES = {"reach_target": 9, "tp_hmm_reg": 8, "kltpgmm_dch": 25, "kltpgmm_izq": 25}
 
@@ -275,9 +276,43 @@ def test_placements_are_deterministic_per_seed(data_dir, all_sets):
 def test_natural_frame_is_the_one_the_demonstrations_spread_least_in(all_sets):
     for name in DATA_SETS:
         es = all_sets[(name, "easy")]
+        if name == "reach_target":
+            continue  # the frame the data set records (the next test)
         demos, refs = list(es.demonstrations), es.references()
+        assert not any(d.scene.orientations for d in demos), name
         spread = {t: frame_spread(demos, refs, t) for t in ("C1", "C2")}
         assert min(spread, key=spread.get) == NATURAL_FRAME[name], (name, spread)
+
+
+def _late_spread(demos, frame_type: str) -> float:
+    """RMS distance to the mean over the last 40 % of normalised time, in the
+    frame at the target (turned with its heading for C1)."""
+    local = []
+    for d in demos:
+        frame = make_frame(frame_type, d.x0, d.reference_point(TARGET), d.center,
+                           heading=reference_heading(d.scene, TARGET))
+        local.append(resample(to_intrinsic(d.trajectory, frame), 100)[60:])
+    return float(np.mean(np.sqrt(np.array(local).var(axis=0).sum(axis=-1))))
+
+
+def test_reach_target_gives_the_target_its_recorded_heading(all_sets, data_dir):
+    raw = read_raw("reach_target", data_dir)
+    for placement in ("easy", "hard"):
+        es = all_sets[("reach_target", placement)]
+        for r, d in zip(raw, es.demonstrations):
+            # the recorded frame 1 is R(psi); the map neither turns nor flips
+            assert reference_heading(d.scene, TARGET) == pytest.approx(r.target_heading,
+                                                                        abs=1e-12)
+            others = [o for o in d.scene.objects if o not in (TARGET, TRAJECTOR)]
+            assert sorted(d.scene.orientations) == sorted(others + [TARGET])
+    easy, hard = all_sets[("reach_target", "easy")], all_sets[("reach_target", "hard")]
+    # the positions do not depend on the headings drawn beside them
+    for a, b in zip(easy.demonstrations, hard.demonstrations):
+        np.testing.assert_array_equal(a.scene[TARGET], b.scene[TARGET])
+    # the motions arrive along the target's heading: late in the motion the
+    # turned C1 frame holds them much tighter than C2
+    demos = list(easy.demonstrations)
+    assert _late_spread(demos, "C1") < 0.5 * _late_spread(demos, "C2")
 
 
 @pytest.mark.shared_data

@@ -12,12 +12,13 @@
 //   C1  o = x_r; camera axes, except that the first (x) axis is inverted when
 //       the first coordinate of x_1 - x_r is negative, so that every sample
 //       starts on the +x side. R = diag(-1, 1[, 1]) or I (det -1 or +1).
-//       m = 3 with a heading psi (the yaw of the reference object's x axis
-//       about the vertical z, radians; SPEC 9): the axes are Rz(psi) instead
-//       of the world's, and the flip applies in them: R = Rz(psi) diag(-1, 1, 1)
-//       when the first coordinate of Rz(psi)^T (x_1 - x_r) is negative, else
-//       Rz(psi). No heading (NaN, the default) is the world's axes above,
-//       bit for bit.
+//       With a heading psi (the yaw of the reference object's x axis about
+//       the vertical z in 3-D, its angle in the image plane in 2-D, radians;
+//       SPEC 9): the axes are Rz(psi) (in 2-D the plane rotation R(psi))
+//       instead of the world's, and the flip applies in them:
+//       R = Rz(psi) diag(-1, 1[, 1]) when the first coordinate of
+//       Rz(psi)^T (x_1 - x_r) is negative, else Rz(psi). No heading (NaN, the
+//       default) is the world's axes above, bit for bit.
 //   C2  o = x_r; first axis e1 = (x_1 - x_r) / |x_1 - x_r|.
 //       m = 2: e2 = e1 turned by +90 degrees, (-e1_y, e1_x); det R = +1.
 //       m = 3: the world vertical is the third axis z (x, y horizontal, as
@@ -45,8 +46,7 @@
 //       distance leaves the double range.
 //   C5 and C6 are the same for (a, b) and (b, a).
 //
-// C2 to C6 ignore a heading. A heading must be NaN (none) or finite, and
-// finite only for m = 3: a 2-D frame has no vertical to turn about.
+// C2 to C6 ignore a heading. A heading must be NaN (none) or finite.
 //
 // A degenerate candidate is not an error: make_frame returns a Frame with
 // valid = false and the reason in `why` (R = I and o = x_r, so nothing is NaN);
@@ -129,7 +129,7 @@ struct Frame {
 /// may be empty (size 0). m = x_first.size() must be 2 or 3; throws
 /// std::invalid_argument for a wrong size or a non-finite entry. A degenerate
 /// C2 candidate gives valid = false, never an exception. `heading`: the
-/// reference object's yaw for C1 in 3-D (see above), kNoHeading for none.
+/// reference object's heading for C1 (see above), kNoHeading for none.
 Frame make_frame(FrameType type, const VectorCRef& x_first, const VectorCRef& x_ref,
                  const VectorCRef& center, double heading = kNoHeading);
 

@@ -321,12 +321,15 @@ class Scene:
         ``x_center`` of eq. 7.  Defaults to the image centre (160, 120) when
         m = 2; must be given when m = 3.
     orientations:
-        Optional, for m = 3 only: mapping object id (any of ``objects``, any
-        subset) to the object's orientation, a unit quaternion
-        ``(qw, qx, qy, qz)``, scalar first (|q| within 1e-6 of 1; stored
-        renormalised, read-only).  A C1 frame at an object with an
-        orientation turns with the object's heading (its yaw about the
-        vertical, :func:`rpdhmm.frames.object_heading`; docs/frames.md).
+        Optional: mapping object id (any of ``objects``, any subset) to the
+        object's orientation, a unit quaternion ``(qw, qx, qy, qz)``, scalar
+        first (|q| within 1e-6 of 1; stored renormalised, read-only). In a
+        2-D scene it must turn in the image plane only, ``(cos(a/2), 0, 0,
+        sin(a/2))`` for the object's angle ``a`` from the image x axis
+        toward y (:func:`rpdhmm.frames.heading_orientation`).  A C1 frame at
+        an object with an orientation turns with the object's heading (its
+        yaw about the vertical, in 2-D its angle in the image;
+        :func:`rpdhmm.frames.object_heading`; docs/frames.md).
         Kept as an empty read-only mapping when not given.
     """
 
@@ -468,10 +471,6 @@ def _scene_orientations(orientations: Any, objects: Mapping[str, np.ndarray], ow
     if not orientations:
         return {}
     m = len(next(iter(objects.values())))
-    if m != 3:
-        raise _fail(owner, "orientations", "no object orientations in a 2-D scene (they need "
-                    "m = 3)", f"orientations for {list(orientations)} with m = {m}",
-                    demonstration=demonstration, got_is_text=True)
     checked: dict[str, np.ndarray] = {}
     for obj_id, q in orientations.items():
         if not isinstance(obj_id, str) or obj_id not in objects:
@@ -479,6 +478,13 @@ def _scene_orientations(orientations: Any, objects: Mapping[str, np.ndarray], ow
                         f"the id of one of the scene's objects {list(objects)}", obj_id,
                         demonstration=demonstration)
         checked[obj_id] = _as_quaternion(q, owner, f"orientations.{obj_id}", demonstration)
+        if m == 2 and max(abs(checked[obj_id][1]), abs(checked[obj_id][2])) > \
+                UNIT_QUATERNION_TOLERANCE:
+            raise _fail(owner, f"orientations.{obj_id}",
+                        "in a 2-D scene a turn in the image plane, (cos(a/2), 0, 0, sin(a/2)) "
+                        "for an angle a (qx = qy = 0)",
+                        f"{[float(v) for v in checked[obj_id]]}", demonstration=demonstration,
+                        got_is_text=True)
     return checked
 
 

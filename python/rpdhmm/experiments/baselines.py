@@ -65,7 +65,16 @@ import numpy as np
 from .._validation import _describe, as_array, as_trajectory, check_positive_int, fail
 from ..data import Demonstration, Scene
 from ..evaluation import resample
-from ..frames import CENTER, RESERVED_REFERENCES, X0, Frame, make_frame, to_intrinsic, to_world
+from ..frames import (
+    CENTER,
+    RESERVED_REFERENCES,
+    X0,
+    Frame,
+    make_frame,
+    reference_heading,
+    to_intrinsic,
+    to_world,
+)
 
 __all__ = [
     "REFERENCE_TYPES",
@@ -449,15 +458,19 @@ def reference_position(
     return np.asarray(scene[reference])
 
 
-def peer_frames(x_first: Any, x_ref: Any, reference_type: str = "C2") -> tuple[Frame, Frame]:
+def peer_frames(x_first: Any, x_ref: Any, reference_type: str = "C2",
+                heading: float | None = None) -> tuple[Frame, Frame]:
     """The peers' (start frame, reference frame) for a trajector starting at
-    ``x_first`` and a reference at ``x_ref`` (module docstring).  The
-    reference frame falls back to C3 (camera axes at ``x_first``) when the
+    ``x_first`` and a reference at ``x_ref`` (module docstring).  A reference
+    with a ``heading`` (radians, the scene's orientation of it) gives the
+    frame it carries: C1 turned with the heading, whatever ``reference_type``.
+    The reference frame falls back to C3 (camera axes at ``x_first``) when the
     reference coincides with the start."""
     if reference_type not in REFERENCE_TYPES:
         fail("peer_frames", "reference_type", f"one of {REFERENCE_TYPES}", repr(reference_type))
     start = make_frame("C3", x_first)
-    ref = make_frame(reference_type, x_first, x_ref)
+    ref = (make_frame(reference_type, x_first, x_ref) if heading is None
+           else make_frame("C1", x_first, x_ref, heading=heading))
     if not ref.valid or np.allclose(np.asarray(x_ref), np.asarray(x_first), rtol=0, atol=1e-9):
         ref = start
     return start, ref
@@ -589,6 +602,9 @@ class _GivenFrame:
                     repr(r),
                 )
             points.append(np.asarray(cands[r]))
+        #: the heading of every training demonstration's reference (None
+        #: where its scene gives it no orientation), for :func:`peer_frames`
+        self.headings_ = [reference_heading(d.scene, r) for d, r in zip(demos, references)]
         return list(demos), points
 
     def _scene_frames(self, scene: Any, trajector: Any, reference: Any, n_frames: Any):
@@ -607,12 +623,13 @@ class _GivenFrame:
         if scene.m != self.dim_:
             fail(fn, "scene", f"an m = {self.dim_} scene like the training data", f"m = {scene.m}")
         x_first = np.asarray(scene[trajector])
-        return x_first, peer_frames(x_first, x_ref, self.reference_type), n
+        heading = reference_heading(scene, reference)
+        return x_first, peer_frames(x_first, x_ref, self.reference_type, heading), n
 
     def _local_trajectories(self, demos, points, which: int) -> list[np.ndarray]:
         out = []
-        for d, p in zip(demos, points):
-            frame = peer_frames(d.x0, p, self.reference_type)[which]
+        for d, p, h in zip(demos, points, self.headings_):
+            frame = peer_frames(d.x0, p, self.reference_type, h)[which]
             out.append(to_intrinsic(d.trajectory, frame))
         return out
 
@@ -641,8 +658,8 @@ class TPGMMMethod(_GivenFrame):
     def fit(self, demos: Sequence[Demonstration], references: Sequence[str] | None) -> TPGMMMethod:
         demos, points = self._check_fit(demos, references)
         frames = [
-            [(f.R, f.origin) for f in peer_frames(d.x0, p, self.reference_type)]
-            for d, p in zip(demos, points)
+            [(f.R, f.origin) for f in peer_frames(d.x0, p, self.reference_type, h)]
+            for d, p, h in zip(demos, points, self.headings_)
         ]
         self.model.fit([d.trajectory for d in demos], frames)
         self.dim_ = demos[0].m
@@ -778,8 +795,8 @@ class CartesianDMPMethod(_GivenFrame):
         if demos[0].m != 3:
             fail(self._fn("fit"), "demos", "m = 3 demonstrations (a pose in 3-D)",
                  f"m = {demos[0].m}")
-        self._frames = [peer_frames(d.x0, p, self.reference_type)[1]
-                        for d, p in zip(demos, points)]
+        self._frames = [peer_frames(d.x0, p, self.reference_type, h)[1]
+                        for d, p, h in zip(demos, points, self.headings_)]
         self._lengths = [d.T for d in demos]
         self.mean_ = time_normalised_mean(self._local_trajectories(demos, points, 1))
         self.dim_ = 3

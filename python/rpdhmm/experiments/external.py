@@ -27,8 +27,19 @@ folders)
 The original sampling is kept: 72-92 (reach_target), 171-219 (tp_hmm_reg)
 and 200 (klTPGMM, recorded at 100 Hz) samples per demonstration, 2.4-7.3 s
 at 30 frames/s, longer than the paper's 1-3 s but of the same order, and the
-generation error D (eq. 16) resamples anyway.  The frames'
-orientations are not used: a scene holds positions only.
+generation error D (eq. 16) resamples anyway.
+
+Orientations: reach_target records its target frame turned (frame 1's ``A``
+is a rotation R(ψ), ψ from -79° to 56°), and its motions arrive along that
+heading (the last 40 % of every motion lies within a few units of the mean
+in the target's turned frame, against 7-15 in C2's). Its scenes therefore
+give the target its heading (an orientation in the image plane,
+:func:`rpdhmm.frames.heading_orientation`) and every distractor a heading
+drawn uniformly, deterministic per ``(seed, data set, demonstration)`` from a
+stream of its own (positions and object order are as without). The other
+sets record no heading (tp_hmm_reg: ``A`` the identity; klTPGMM's end
+frame: a scaled matrix, not a rotation), and their scenes hold positions
+only.
 
 Workspace map
 -------------
@@ -56,11 +67,13 @@ The object order in a scene is shuffled, so the target is not always first.
 Ground truth
 ------------
 The reference is ``"target"``.  Its type is the data set's
-:data:`NATURAL_FRAME`, chosen as the frame at the target in which the
-time-normalised demonstrations spread least (:func:`frame_spread`, measured
-on the data; C2 wins clearly for reach_target and klTPGMM, whose targets are
-approached from every direction, and C1 for tp_hmm_reg, whose end point sits
-a fixed offset above the target whichever side the motion comes from).
+:data:`NATURAL_FRAME`. For reach_target it is the frame the data set
+records, C1 turned with the target's heading (above). For the others it is
+the frame at the target in which the time-normalised demonstrations spread
+least (:func:`frame_spread`, measured on the data): C2 for klTPGMM, whose
+targets are approached from every direction, and C1 for tp_hmm_reg, whose
+end point sits a fixed offset above the target whichever side the motion
+comes from.
 """
 
 from __future__ import annotations
@@ -77,7 +90,7 @@ import numpy as np
 from .._validation import fail
 from ..data import DEFAULT_CENTER, Demonstration, GroundTruth, Scene
 from ..evaluation import resample
-from ..frames import make_frame, to_intrinsic
+from ..frames import heading_orientation, make_frame, reference_heading, to_intrinsic
 from .demonstrator import IMAGE_SIZE
 
 __all__ = [
@@ -110,7 +123,7 @@ TARGET = "target"
 TRAJECTOR = "hand"
 #: Intrinsic-frame type of the ground truth per data set (module docstring).
 NATURAL_FRAME: Mapping[str, str] = MappingProxyType(
-    {"reach_target": "C2", "tp_hmm_reg": "C1", "kltpgmm_dch": "C2", "kltpgmm_izq": "C2"}
+    {"reach_target": "C1", "tp_hmm_reg": "C1", "kltpgmm_dch": "C2", "kltpgmm_izq": "C2"}
 )
 #: The data fill the image shrunk by this many pixels on every side.
 MARGIN = 20.0
@@ -143,6 +156,9 @@ class RawDemo(NamedTuple):
     target: np.ndarray
     #: where it came from (file stem or index)
     source: str
+    #: the target's heading (radians) where the data set records the target
+    #: frame's orientation, else None
+    target_heading: float | None = None
 
 
 # --------------------------------------------------------------------------- readers
@@ -152,11 +168,13 @@ def _read_reach_target(root: Path) -> list[RawDemo]:
     path = root / "pbdlib_python_tp_demos" / "reach_target_nopickle.npz"
     with np.load(path) as z:
         n = int(z["n_demos"])
+        # Frame 1 (the target) is turned: its A is the rotation R(psi), constant in time.
         return [
             RawDemo(
                 np.array(z[f"x_{i}"], dtype=float),
                 np.array(z[f"b_{i}"][0, 1], dtype=float),
                 f"reach_target[{i}]",
+                float(math.atan2(z[f"A_{i}"][0, 1][1, 0], z[f"A_{i}"][0, 1][0, 0])),
             )
             for i in range(n)
         ]
@@ -367,9 +385,9 @@ def make_scenes(
     for k, r in enumerate(raw):
         traj = wmap(r.trajectory)
         target = wmap(r.target)
-        easy_seq, near_seq, order_seq = np.random.SeedSequence(
+        easy_seq, near_seq, order_seq, heading_seq = np.random.SeedSequence(
             [int(seed), _SET_CODES[name], k]
-        ).spawn(3)
+        ).spawn(4)
         distractors = place_distractors(
             traj,
             target,
@@ -381,10 +399,20 @@ def make_scenes(
         order = np.random.default_rng(order_seq).permutation(len(objects))
         scene_objects = {objects[i][0]: objects[i][1].tolist() for i in order}
         scene_objects[TRAJECTOR] = traj[0].tolist()
+        orientations = None
+        if r.target_heading is not None:
+            # The map neither turns nor flips, so the heading is kept; every
+            # distractor is an object turned some way too.
+            turns = np.random.default_rng(heading_seq).uniform(-math.pi, math.pi,
+                                                               len(distractors))
+            orientations = {TARGET: heading_orientation(r.target_heading)}
+            orientations.update({f"obj{i + 1}": heading_orientation(h)
+                                 for i, h in enumerate(turns)})
         demo_id = f"{name}-{k + 1:02d}"
         demos.append(
             Demonstration(
-                _VERBS[name], TRAJECTOR, traj, Scene(scene_objects, DEFAULT_CENTER), id=demo_id
+                _VERBS[name], TRAJECTOR, traj,
+                Scene(scene_objects, DEFAULT_CENTER, orientations), id=demo_id
             )
         )
         truth[demo_id] = GroundTruth(frame_type, TARGET)
@@ -417,7 +445,8 @@ def frame_spread(
     reference (used to choose :data:`NATURAL_FRAME`)."""
     local = []
     for d, r in zip(demos, references):
-        frame = make_frame(frame_type, d.x0, d.reference_point(r), d.center)
+        frame = make_frame(frame_type, d.x0, d.reference_point(r), d.center,
+                           heading=reference_heading(d.scene, r))
         local.append(resample(to_intrinsic(d.trajectory, frame), n_samples))
     arr = np.array(local)
     return float(np.mean(np.sqrt(arr.var(axis=0).sum(axis=-1))))
