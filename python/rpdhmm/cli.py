@@ -955,6 +955,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         if model[v].object_heading:
             print(f"  {v}: the frame turns with the reference object's heading where the scene "
                   "gives its orientation")
+        if model[v].start_frame_axes == "camera":
+            print(f"  {v}: the start frame is in the camera's axes (the motion leaves its start "
+                  "the same way in the image, whichever way the frame turns)")
         cv = tr.get("cv_scores") or {}
         if cv:
             print(f"  {v}: held-out loglik/frame by state count "

@@ -99,6 +99,7 @@ __all__ = [
     "FRAME_TYPES",
     "ORIENTATION_RELATIVE_TO",
     "RESERVED_REFERENCES",
+    "START_FRAME_AXES",
     "START_PINS",
     "X0",
     "CandidateFeatures",
@@ -644,6 +645,11 @@ def candidate_features(
 #: the frame's axes, or the frame's axes and the trajector's start orientation
 #: (the turn since the start).
 ORIENTATION_RELATIVE_TO = ("frame", "start")
+
+#: The axes a verb's start frame (the per-state positions relative to the
+#: trajector's start) is learned in: the verb's frame's, or the camera's (the
+#: world's; ``rpdhmm.learner.LearnerConfig.start_frame_axes``).
+START_FRAME_AXES = ("frame", "camera")
 
 
 def _relative_to(value: Any, function: str, argument: str = "relative_to") -> str:

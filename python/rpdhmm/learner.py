@@ -137,7 +137,7 @@ import numpy as np
 from ._validation import fail
 from .data import Demonstration
 from .delta import STANDARD_WINDOWS, as_windows
-from .frames import CENTER, ORIENTATION_RELATIVE_TO, X0, FrameType
+from .frames import CENTER, ORIENTATION_RELATIVE_TO, START_FRAME_AXES, X0, FrameType
 from .frames import FRAME_TYPES as _TYPE_NAMES
 
 __all__ = [
@@ -247,6 +247,13 @@ class LearnerConfig:
     #: one-reference verb by chance, and the held-out test that guards against
     #: it (:func:`_choose`) has models of one or two demonstrations to go by.
     min_pair_demonstrations: int = 4
+    #: The axes of the start frame, the per-state positions relative to the
+    #: trajector's start that generation multiplies into every state
+    #: (:func:`_start_frame`): "frame" (the verb's frame's axes), "camera" (the
+    #: world's, a frame fixed to the camera) or "auto" (default: the one in
+    #: which the states' Gaussians explain those relative positions better,
+    #: ties to "frame"). A pose verb keeps "frame".
+    start_frame_axes: str = "auto"
 
     def __post_init__(self) -> None:
         counts = tuple(self.state_counts)
@@ -282,6 +289,9 @@ class LearnerConfig:
         k = self.min_pair_demonstrations
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 2:
             fail("LearnerConfig", "min_pair_demonstrations", "an integer >= 2", repr(k))
+        if self.start_frame_axes not in ("auto", *START_FRAME_AXES):
+            fail("LearnerConfig", "start_frame_axes", f"one of {['auto', *START_FRAME_AXES]}",
+                 repr(self.start_frame_axes))
         if not isinstance(self.scene_timing, (bool, np.bool_)):
             fail("LearnerConfig", "scene_timing", "True or False", repr(self.scene_timing),
                  TypeError)
@@ -1113,10 +1123,10 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
     seqs = [_sequence_at(kind, p, refs[l], cfg, tangent) for l, p in enumerate(prepared)]
     hmm = _fit(seqs, n_states, cfg)
     hmm.__dict__.pop("end_point_", None)  # the search's, not part of the model
-    start, start_point = _start_frame(kind, prepared, refs, seqs, hmm, cfg, tangent)
+    start, start_point, axes = _start_frame(kind, prepared, refs, seqs, hmm, cfg, tangent)
     if start_point is not None:
         tangent = replace(tangent, start_point=start_point)
-    return (hmm, start, tangent, _start_step(kind, prepared, refs, cfg),
+    return (hmm, start, axes, tangent, _start_step(kind, prepared, refs, cfg),
             _scene_timing(kind, prepared, refs, seqs, hmm, cfg))
 
 
@@ -1260,30 +1270,43 @@ _START_FRAME_RELATIVE_FLOOR = 1e-6
 def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
                  seqs: list[np.ndarray], hmm, cfg: LearnerConfig, tangent: _Tangent | None = None):
     """Per state, the mean and covariance of the positions relative to the
-    trajector's first position, in the verb's frame, weighted by the state
-    posteriors of the fitted HMM; the covariance floored like the HMM's
-    (``covar_floor`` times those relative positions' variance). None for C3,
-    whose frame already starts there. Returns ``(start frame or None, tangent
-    point or None)``.
+    trajector's first position, weighted by the state posteriors of the
+    fitted HMM; the covariance floored like the HMM's (``covar_floor`` times
+    those relative positions' variance). None for C3, whose frame already
+    starts there. Returns ``(start frame or None, tangent point or None,
+    axes)``.
+
+    The axes (:attr:`LearnerConfig.start_frame_axes`): the relative positions
+    are taken in the verb's frame's axes ("frame") or in the camera's
+    ("camera", the world's axes: each demonstration's relative positions
+    turned back by its frame's R). With "auto" each gets its Gaussians and the
+    one under which the relative positions are more likely (posterior-weighted
+    log-density; the two differ by a rotation per demonstration, so no volume
+    is gained either way) is kept, "frame" on a tie. Where a reference frame
+    turns from scene to scene but the motion leaves its start the same way in
+    the image (pbdlib's reach_target: the target turned, the start fixed),
+    the camera's axes hold the early motion together; where it leaves along
+    the frame (move-away), the frame's.
 
     A pose verb learned relative to the frame gets the orientation relative
     to the start beside the position (a 6-D start frame), in tangent
-    coordinates about their own Karcher mean (the returned tangent point).
-    Generation multiplies each state by it as by the position relative to
-    the start, so the orientation follows the start's early on and the
-    frame's where the demonstrations agree there (docs/orientation.md). A
-    verb learned relative to the start has that already; the frame-relative
-    orientation is not added to its start frame (tried: on the 3-D
-    demonstrator, whose objects keep their world yaw, it moved D and the
-    orientation error up)."""
+    coordinates about their own Karcher mean (the returned tangent point), in
+    the frame's axes. Generation multiplies each state by it as by the
+    position relative to the start, so the orientation follows the start's
+    early on and the frame's where the demonstrations agree there
+    (docs/orientation.md). A verb learned relative to the start has that
+    already; the frame-relative orientation is not added to its start frame
+    (tried: on the 3-D demonstrator, whose objects keep their world yaw, it
+    moved D and the orientation error up)."""
     from .frames import orientation_features, to_intrinsic
     from .orientation import karcher_mean
 
     if kind == "C3":
-        return None, None
+        return None, None, "frame"
     m = int(prepared[0].x0.shape[0])  # the position's (a pose verb's v has none)
+    frames = _demo_frames(kind, prepared, refs)
     rel = [seq[:, :m] - to_intrinsic(p.x0, frame)
-           for seq, p, frame in zip(seqs, prepared, _demo_frames(kind, prepared, refs))]
+           for seq, p, frame in zip(seqs, prepared, frames)]
     parts = [m]
     start_point = None
     if tangent is not None and tangent.relative_to == "frame":
@@ -1297,7 +1320,23 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
                for r, q in zip(rel, turns)]
         parts.append(3)
     gamma = hmm.predict_proba(np.concatenate(seqs), [len(x) for x in seqs])
-    R = np.concatenate(rel)
+    in_frame = _state_gaussians(gamma, np.concatenate(rel), parts, cfg)
+    if tangent is not None or cfg.start_frame_axes == "frame":
+        return in_frame[:2], start_point, "frame"
+    # each demonstration's relative positions in the camera's axes: R r (rows: r Rᵀ)
+    camera = _state_gaussians(gamma, np.concatenate(
+        [r @ (np.asarray(f.R) if f.valid else np.eye(m)).T for r, f in zip(rel, frames)]),
+        parts, cfg)
+    if cfg.start_frame_axes == "camera" or camera[2] > in_frame[2]:
+        return camera[:2], start_point, "camera"
+    return in_frame[:2], start_point, "frame"
+
+
+def _state_gaussians(gamma: np.ndarray, R: np.ndarray, parts: Sequence[int], cfg: LearnerConfig
+                     ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per state, the posterior-weighted mean and floored covariance of the rows
+    of ``R`` (one per frame, ``gamma`` the (F, N) state posteriors), and the
+    posterior-weighted log-density of ``R`` under them."""
     occ = np.maximum(gamma.sum(axis=0), 1e-300)
     means = gamma.T @ R / occ[:, None]
     # an axis along which the relative positions never vary (a motion in a plane) is
@@ -1313,11 +1352,17 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
     floor = np.diag(max(cfg.covar_floor, 1e-9) * np.concatenate(floors))
     m = R.shape[1]
     covars = np.empty((len(occ), m, m))
+    loglik = 0.0
     for i in range(len(occ)):
         d = R - means[i]
         c = (gamma[:, i, None] * d).T @ d / occ[i]
         covars[i] = 0.5 * (c + c.T) + floor
-    return (means, covars), start_point
+        chol = np.linalg.cholesky(covars[i])
+        z = np.linalg.solve(chol, d.T)
+        logdet = 2.0 * np.sum(np.log(np.diag(chol)))
+        loglik += float(gamma[:, i] @ (-0.5 * (np.sum(z * z, axis=0) + logdet
+                                              + m * math.log(2.0 * math.pi))))
+    return means, covars, loglik
 
 
 # ----------------------------------------------------------------------------- orchestration
@@ -1761,7 +1806,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
     }
     models, reports = {}, {}
     for v in by_verb:
-        hmm, start, tangent, step, timing = collect(refit_jobs[v], v)
+        hmm, start, axes, tangent, step, timing = collect(refit_jobs[v], v)
         refs = final_refs[v]
         reports[v] = VerbReport(
             verb=v, n_demonstrations=len(prepared[v]), type_scores=type_scores[v],
@@ -1771,7 +1816,7 @@ def _learn(by_verb, cfg: LearnerConfig, ex, VerbModel):
         )
         models[v] = VerbModel(
             verb=v, type=chosen[v], hmm=hmm, windows=tuple(tuple(w) for w in cfg.windows),
-            training=report_dict(reports[v]), start_frame=start,
+            training=report_dict(reports[v]), start_frame=start, start_frame_axes=axes,
             tangent_point=None if tangent is None else tangent.point,
             orientation_relative_to="frame" if tangent is None else tangent.relative_to,
             start_tangent_point=None if tangent is None else tangent.start_point,

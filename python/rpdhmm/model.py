@@ -40,7 +40,15 @@ from ._io import atomic_write_text
 from ._validation import as_trajectory, fail
 from .data import Scene
 from .delta import as_windows
-from .frames import CENTER, FRAME_TYPES, START_PINS, X0, FrameType, resolve_reference
+from .frames import (
+    CENTER,
+    FRAME_TYPES,
+    START_FRAME_AXES,
+    START_PINS,
+    X0,
+    FrameType,
+    resolve_reference,
+)
 
 __all__ = [
     "MODEL_FORMAT",
@@ -53,7 +61,7 @@ __all__ = [
 ]
 
 MODEL_FORMAT = "rpdhmm-model"
-MODEL_VERSION = 4
+MODEL_VERSION = 5
 
 
 class ModelFormatError(ValueError):
@@ -176,6 +184,9 @@ class VerbModel:
     #: None: the training average in every scene (eq. 9; C3 verbs, models
     #: from files without it)
     timing: tuple[np.ndarray, float] | None = None
+    #: the axes :attr:`start_frame` is in: "frame" (the verb's frame's) or
+    #: "camera" (the world's; rotated into the frame of each generation)
+    start_frame_axes: str = "frame"
 
     @property
     def n_states(self) -> int:
@@ -572,9 +583,18 @@ class VerbModel:
         that part mapped for this start to the model's tangent coordinates
         (linearised about each state's mean: the covariance by the map's
         Jacobian)."""
+        from .frames import make_frame
+
+        if self.start_frame is not None and self.start_frame_axes == "camera":
+            # the relative positions in the camera's axes, into this frame's: Rᵀ μ, Rᵀ Σ R
+            frame = make_frame(self.type, x_traj, x_ref, center, heading)
+            if not frame.valid:  # generation_input says why
+                return self.start_frame
+            R = np.asarray(frame.R)
+            sm, sc = (np.asarray(a, dtype=float) for a in self.start_frame)
+            return sm @ R, R.T @ sc @ R
         if self.start_frame is None or self.start_tangent_point is None or q_start is None:
             return self.start_frame
-        from .frames import make_frame
         from .orientation import (
             from_tangent,
             orientation_to_frame,
@@ -682,8 +702,11 @@ class VerbModel:
 
     # ------------------------------------------------------------------ file form
     def _file_version(self) -> int:
-        """The model file version this verb needs: 4 for a verb with two
-        references (C5, C6), 3 for one with timing, else 2."""
+        """The model file version this verb needs: 5 for a start frame in the
+        camera's axes or a 2-D verb that turns with headings, 4 for a verb
+        with two references (C5, C6), 3 for one with timing, else 2."""
+        if self.start_frame_axes == "camera" or (self.object_heading and self.dim == 2):
+            return 5
         if FrameType(self.type).reference_count == 2:
             return 4
         return 3 if self.timing is not None else 2
@@ -713,6 +736,8 @@ class VerbModel:
                     "start_tangent_point": np.asarray(self.start_tangent_point).tolist()}),
             }}),
             **({"object_heading": True} if self.object_heading else {}),
+            **({} if self.start_frame_axes == "frame" else {
+                "start_frame_axes": self.start_frame_axes}),
             **({} if self.start_step is None else {
                 "start_step": np.asarray(self.start_step, dtype=float).tolist()}),
             **({} if self.timing is None else {"timing": {
@@ -766,10 +791,16 @@ class VerbModel:
         _check_training(training, where, kind)
         m = 3 if tangent is not None else D // K
         heading = d.get("object_heading", False)
-        if not isinstance(heading, bool) or (heading and (kind != "C1" or m != 3)):
+        if not isinstance(heading, bool) or (heading and kind != "C1"):
             raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'object_heading': "
-                                   "expected true or false (true only for a 3-D C1 verb), got "
+                                   "expected true or false (true only for a C1 verb), got "
                                    f"{_describe_json(heading)} for a {m}-D {kind} verb")
+        axes = d.get("start_frame_axes", "frame")
+        if axes not in START_FRAME_AXES or (axes != "frame" and d.get("start_frame") is None):
+            raise ModelFormatError(f"rpdhmm.load_model: {where}: field 'start_frame_axes': "
+                                   f"expected one of {', '.join(START_FRAME_AXES)} (not "
+                                   "'camera' without a 'start_frame'), got "
+                                   f"{_describe_json(axes)}")
         step = d.get("start_step")
         if step is not None:
             if (not isinstance(step, list) or len(step) != m
@@ -786,7 +817,7 @@ class VerbModel:
         return cls(verb, kind, hmm, windows, dict(training),
                    _start_frame_of(d.get("start_frame"), hmm.means_.shape[0],
                                    m + (3 if start_tangent is not None else 0), where),
-                   tangent, relative_to, start_tangent, heading, step, timing)
+                   tangent, relative_to, start_tangent, heading, step, timing, axes)
 
 
 def _timing_of(t: Any, n_states: int, where: str) -> tuple[np.ndarray, float] | None:
@@ -1105,6 +1136,11 @@ class Model:
                 raise ModelFormatError(f"rpdhmm.load_model: {path}: verbs[{i}]: expected an "
                                        f"object, got {type(v).__name__}")
             models.append(VerbModel.from_dict(v, where=f"{path}: verbs[{i}]"))
+            if models[-1]._file_version() == 5 and version < 5:
+                raise ModelFormatError(
+                    f"rpdhmm.load_model: {path}: field 'version': expected 5 or more for a "
+                    f"verb with a start frame in the camera's axes or a 2-D verb that turns "
+                    f"with object headings (verbs[{i}]), got {version}")
             if FrameType(models[-1].type).reference_count == 2 and version < 4:
                 raise ModelFormatError(
                     f"rpdhmm.load_model: {path}: field 'version': expected 4 or more for a "
