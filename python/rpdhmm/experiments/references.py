@@ -49,15 +49,17 @@ class ReferenceResults:
 
 
 def _end_offsets(name: str, demos: Sequence[Any], candidates: Sequence[str]) -> np.ndarray:
-    """(L, C, m) end offsets in the set's natural frame at each candidate."""
-    from ..frames import make_frame, to_intrinsic
+    """(L, C, m) end offsets in the set's natural frame at each candidate (C1
+    turned with the candidate's heading where the scene gives one)."""
+    from ..frames import make_frame, reference_heading, to_intrinsic
 
     kind = NATURAL_FRAME[name]
     out = []
     for d in demos:
         x = np.asarray(d.trajectory)
         out.append([to_intrinsic(x[-1], make_frame(kind, x[0], np.asarray(d.scene.objects[c]),
-                                                   np.asarray(d.scene.center)))
+                                                   np.asarray(d.scene.center),
+                                                   heading=reference_heading(d.scene, c)))
                     for c in candidates])
     return np.asarray(out)
 
