@@ -130,14 +130,23 @@ def _image_axes(ax, title: str | None = None, points: Sequence[np.ndarray] = ())
 
 
 def draw_scene(ax, scene: Scene, roles: Mapping[str, str] | None = None) -> None:
-    """Objects of ``scene`` as labelled squares; ``roles`` maps an object id to
-    a role ("trajector", "landmark") shown in its label and colour."""
+    """Objects of ``scene`` as labelled squares, a 2-D object with an
+    orientation with an arrow along its heading; ``roles`` maps an object id
+    to a role ("trajector", "landmark") shown in its label and colour."""
     roles = roles or {}
     colours = {"trajector": "#d62728", "landmark": "#1f77b4"}
     for name, pos in scene.objects.items():
         role = roles.get(name)
         ax.plot(pos[0], pos[1], "s", ms=11, mfc=colours.get(role, "#bbbbbb"), mec="black",
                 mew=0.8, zorder=5)
+        q = scene.orientations.get(name) if scene.m == 2 else None
+        if q is not None:  # a 2-D object's heading: an arrow along its x axis
+            from .frames import object_heading
+
+            psi = float(object_heading(q))
+            ax.annotate("", (pos[0] + 20.0 * math.cos(psi), pos[1] + 20.0 * math.sin(psi)),
+                        (pos[0], pos[1]), zorder=6,
+                        arrowprops=dict(arrowstyle="-|>", color="black", lw=1.1))
         label = f"{name} ({role})" if role else name
         ax.annotate(label, (pos[0], pos[1]), xytext=(0, -13), textcoords="offset points",
                     ha="center", va="top", fontsize=7.5, zorder=6,

@@ -116,6 +116,39 @@ def _timing(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     return 0
 
 
+def _behind(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from . import figures
+    from .behind import format_folds, format_seeds, reach_target_folds, run_seeds
+
+    if args.seeds < 1:
+        parser.error(f"--seeds: expected an integer >= 1, got {args.seeds}")
+    if args.figures is not None and args.figures.exists() and not args.figures.is_dir():
+        parser.error(f"--figures: expected a folder, got the file {args.figures}")
+    data = _data_dir(args, parser, required=False)
+    res = _with_workers(args.jobs, lambda ex: run_seeds(args.seeds, executor=ex))
+    print(format_seeds(res))
+    folds = None
+    if data is not None:
+        folds = _with_workers(args.jobs, lambda ex: reach_target_folds(data, executor=ex))
+        print()
+        print(format_folds(folds))
+    if args.figures is not None:
+        args.figures.mkdir(parents=True, exist_ok=True)
+        written = [figures.save(figures.seed_errors(
+            res.rows, f"Demonstrator, TA-9 -> RA-5, seeds 0-{args.seeds - 1}"),
+            args.figures / "behind_seeds.png")]
+        if folds is not None:
+            written.append(figures.save(figures.held_out_generations(
+                [f.panel for f in folds],
+                "reach_target, leave-one-out: the held-out demonstration, rpdhmm and TP-GMM "
+                "(given the true frame); arrows: the objects' headings"),
+                args.figures / "behind_reach_target.png"))
+        print()
+        for path in written:
+            print(f"wrote {path}")
+    return 0
+
+
 def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from .harness import (
         ROBOTTASKS,
@@ -170,7 +203,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
     )
     sub = parser.add_subparsers(dest="command", required=True,
                                 metavar="{paper,demonstrator3d,pairs,constraints,references,"
-                                        "timing,baselines}")
+                                        "timing,behind,baselines}")
     paper = sub.add_parser(
         "paper", help="Table II, the references, D against L and recognition (Sec. V-VI)",
         description="Learn every verb from TA-2 ... TA-9 of the embedded demonstrator and print "
@@ -227,6 +260,22 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                     "the scene and with the training average: leave-one-out on the external "
                     "data sets (when present) and TA-9 -> RA-5 on the demonstrator.")
     _external_arguments(tim, DATA_SETS)
+    beh = sub.add_parser(
+        "behind", help="the rows where rpdhmm stays behind a peer, and why",
+        description="The demonstrator's TA-9 -> RA-5 over many seeds (D per verb with "
+                    "standard errors, rpdhmm against the best given-frame peer) and, with "
+                    "the external data, reach_target's leave-one-out folds "
+                    "(rpdhmm.experiments.behind).")
+    beh.add_argument("--seeds", type=int_argument, default=10,
+                     help="demonstrator seeds 0 .. S-1 (default 10)")
+    beh.add_argument("--figures", type=Path, metavar="DIR",
+                     help="also write behind_seeds.png (and behind_reach_target.png) here")
+    beh.add_argument("--data", type=Path, default=None,
+                     help="folder with the external data sets (default: $RPDHMM_SHARED/data or "
+                          "../shared/data when present)")
+    beh.add_argument("--jobs", type=int_argument, default=1,
+                     help="processes (default 1: all in this process)")
+    beh.set_defaults(subparser=beh)
     base = sub.add_parser(
         "baselines", help="the given-frame baseline table (markdown)",
         description="Print the given-frame baseline table (markdown): leave-one-out on the "
@@ -263,6 +312,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _references(args, args.subparser)
     if args.command == "timing":
         return _timing(args, args.subparser)
+    if args.command == "behind":
+        return _behind(args, args.subparser)
     return _baselines(args, base)
 
 

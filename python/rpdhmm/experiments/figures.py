@@ -13,6 +13,11 @@ paper's Fig. 5 and Fig. 6 for any model): each function returns a
 - :func:`pair_placements` -- verbs with two references (beyond the paper):
   each new placement with its pair, the demonstrator's trajectory and the
   generated one.
+- :func:`held_out_generations` -- held-out demonstrations beside what
+  several methods generate for their scenes (the rows behind a peer in
+  docs/baselines.md, :mod:`rpdhmm.experiments.behind`).
+- :func:`seed_errors` -- D per verb and method over many demonstrator seeds,
+  with standard errors.
 - :func:`pose_views` -- a generated 3-D trajectory beside a demonstration in
   three orthographic views with the objects, and how far each has turned
   from its start orientation (the 3-D report, :mod:`rpdhmm.experiments.report3d`).
@@ -52,10 +57,12 @@ __all__ = [
     "error_vs_size",
     "frame_types",
     "generated_trajectory",
+    "held_out_generations",
     "output_densities",
     "pair_placements",
     "pose_views",
     "save",
+    "seed_errors",
     "training_sizes",
     "type_scores",
 ]
@@ -184,6 +191,75 @@ def pair_placements(rows: Mapping[str, Sequence[Mapping[str, Any]]], title: str 
                 ax.legend(loc="upper left", fontsize=7)
     fig.suptitle(title or "Verbs with two references in new placements (+: the midpoint of "
                  "the pair; dotted: the line between them)")
+    return fig
+
+
+# ----------------------------------------------------------------------------- behind a peer
+
+#: colours of the methods in :func:`held_out_generations` and :func:`seed_errors`
+_METHOD_COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#8c564b")
+
+
+def held_out_generations(panels: Sequence[Mapping[str, Any]], title: str | None = None,
+                         ncols: int = 3):
+    """One panel per held-out demonstration: its scene (the reference marked,
+    an object's heading as an arrow), the demonstration (black) and every
+    method's generated trajectory. ``panels``: mappings with ``scene``,
+    ``trajector``, ``reference``, ``demonstrated`` (T, 2), ``generated`` (method
+    name -> (T', 2) positions, in the legend's order), ``D`` (method name -> D in
+    px) and ``title``."""
+    if not panels:
+        raise ValueError("held_out_generations: expected at least one panel, got none")
+    ncols = min(ncols, len(panels))
+    nrows = math.ceil(len(panels) / ncols)
+    fig = _figure(figsize=(3.6 * ncols, 3.2 * nrows + 0.6), layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    for k, ax in enumerate(axes.flat):
+        if k >= len(panels):
+            ax.set_visible(False)
+            continue
+        p = panels[k]
+        draw_scene(ax, p["scene"], {p["trajector"]: "trajector", p["reference"]: "landmark"})
+        demo = np.asarray(p["demonstrated"])
+        ax.plot(demo[:, 0], demo[:, 1], "-", color="black", lw=2.0, zorder=3,
+                label="held out")
+        pts = [demo]
+        for j, (name, traj) in enumerate(p["generated"].items()):
+            traj = np.asarray(traj)
+            pts.append(traj)
+            ax.plot(traj[:, 0], traj[:, 1], "-" if j == 0 else "--",
+                    color=_METHOD_COLOURS[j % len(_METHOD_COLOURS)], lw=1.5, zorder=4,
+                    label=f"{name} (D {p['D'][name]:.1f})")
+        _image_axes(ax, p["title"], points=pts)
+        ax.title.set_fontsize(8.5)
+        ax.legend(loc="best", fontsize=6.5)
+    fig.suptitle(title or "Held-out demonstrations and the generated trajectories")
+    return fig
+
+
+def seed_errors(rows: Mapping[str, Mapping[str, Sequence[float]]], title: str | None = None):
+    """Mean D per verb (``rows``: verb -> method -> D of every test placement,
+    pooled over the seeds) with one standard error of the mean as an error
+    bar, a group of bars per verb."""
+    verbs = list(rows)
+    if not verbs:
+        raise ValueError("seed_errors: expected at least one verb, got none")
+    methods = list(rows[verbs[0]])
+    fig = _figure(figsize=(max(6.0, 1.5 * len(verbs) + 2.0), 4.4), layout="constrained")
+    ax = fig.subplots()
+    width = 0.8 / len(methods)
+    for j, method in enumerate(methods):
+        means = [float(np.mean(rows[v][method])) for v in verbs]
+        errs = [float(np.std(rows[v][method], ddof=1) / math.sqrt(len(rows[v][method])))
+                for v in verbs]
+        ax.bar(np.arange(len(verbs)) + (j - (len(methods) - 1) / 2) * width, means, width,
+               yerr=errs, capsize=2.5, color=_METHOD_COLOURS[j % len(_METHOD_COLOURS)],
+               label=method)
+    ax.set_xticks(np.arange(len(verbs)), verbs, rotation=20)
+    ax.set_ylabel("D [px], mean over the test placements (±1 s.e.)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Generation error over many demonstrator seeds", fontsize=10)
     return fig
 
 
