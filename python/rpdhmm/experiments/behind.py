@@ -150,8 +150,8 @@ def _fold(data_dir: str, k: int, placement: str, seed: int) -> FoldResult:
     vm = rp._model
     panel = {"scene": d.scene, "trajector": d.trajector, "reference": TARGET,
              "demonstrated": x, "generated": generated, "D": D,
-             "title": f"{d.id} held out: rpdhmm learns {vm.type}"
-                      f"{' turned with the heading' if vm.object_heading else ''}"}
+             "title": f"{d.id} held out: {vm.type}{' (heading)' if vm.object_heading else ''}, "
+                      f"start frame: {vm.start_frame_axes}"}
     return FoldResult(str(d.id), vm.type, vm.start_frame_axes, D, panel)
 
 
