@@ -136,13 +136,13 @@ def _behind(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         args.figures.mkdir(parents=True, exist_ok=True)
         written = [figures.save(figures.seed_errors(
             res.rows, f"Demonstrator, TA-9 -> RA-5, seeds 0-{args.seeds - 1}"),
-            args.figures / "behind_seeds.png")]
+            args.figures / "behind_seeds.png", dpi=90)]
         if folds is not None:
             written.append(figures.save(figures.held_out_generations(
                 [f.panel for f in folds],
                 "reach_target, leave-one-out: the held-out demonstration, rpdhmm and TP-GMM "
                 "(given the true frame); arrows: the objects' headings"),
-                args.figures / "behind_reach_target.png"))
+                args.figures / "behind_reach_target.png", dpi=90))
         print()
         for path in written:
             print(f"wrote {path}")
