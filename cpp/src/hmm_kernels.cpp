@@ -51,63 +51,123 @@ class LogScaleSum {
   double offsets_ = 0.0, logs_ = 0.0, product_ = 1.0;
 };
 
-template <int DS>
-void accumulate_frame(const Prepared& m, const double* x, const double* gamma, Stats& s) {
-  using Vec = Eigen::Matrix<double, DS, 1>;
-  using Mat = Eigen::Matrix<double, DS, DS, Eigen::RowMajor>;
-  const Index D = m.D;
-  const Eigen::Map<const Vec> xv(x, D);
-  Vec d(D), wd(D);
-  for (Index i = 0; i < m.N; ++i) {
-    const double w = gamma[i];
-    if (w <= kNegligiblePosterior) continue;
-    d = xv - Eigen::Map<const Vec>(m.means.data() + i * D, D);
-    wd = w * d;
-    s.occupancy[i] += w;
-    Eigen::Map<Vec>(s.first.data() + i * D, D) += wd;
-    if (m.full) {
-      Eigen::Map<Mat>(s.second.data() + i * D * D, D, D).noalias() += wd * d.transpose();
-    } else {
-      Eigen::Map<Vec>(s.second.data() + i * D, D) += wd.cwiseProduct(d);
-    }
-  }
-}
+using Packet = Eigen::Array<double, kLanes, 1>;
+using PacketMap = Eigen::Map<const Packet>;
 
-AccumulateFn accumulate_for(Index D) {
-  switch (D) {
-    case 3:
-      return &accumulate_frame<3>;
-    case 6:
-      return &accumulate_frame<6>;
-    case 9:
-      return &accumulate_frame<9>;
-    default:
-      return &accumulate_frame<Eigen::Dynamic>;
-  }
+// The lanes of p summed in order.
+inline double lane_sum(const Packet& p) {
+  double s = p[0];
+  for (Index k = 1; k < kLanes; ++k) s += p[k];
+  return s;
 }
 
 template <int DS, bool Full>
-void emissions_frame(const Prepared& m, const double* x, Index block_begin, Index block_end,
-                     double* work, double* out) {
-  using Block = Eigen::Array<double, kStateBlock, 1>;
-  using CMap = Eigen::Map<const Block>;
-  constexpr Index B = kStateBlock;
-  const Index D = DS > 0 ? DS : m.D, N = m.N;
-  for (Index blk = block_begin; blk < block_end; ++blk) {
-    const double* w = m.wt.data() + blk * D * D * B;
-    const double* bias = m.bias.data() + blk * D * B;
-    Block q = Block::Zero();
+void accumulate_state(const Prepared& m, Index i, const double* xs, Index xstride,
+                      const double* g, Index begin, Index end, Stats& s) {
+  // Lane sums of one state: occupancy, D first moments and the packed lower
+  // triangle (full) or the diagonal of the scatter; a fixed D keeps them in
+  // registers (or a fixed stack frame), a runtime D in a local vector.
+  const Index D = DS > 0 ? DS : m.D;
+  const Index P = Full ? D * (D + 1) / 2 : D;
+  Packet fixed_first[DS > 0 ? DS : 1], fixed_second[DS > 0 ? (Full ? DS * (DS + 1) / 2 : DS) : 1];
+  Packet fixed_dev[DS > 0 ? DS : 1];
+  std::vector<Packet> dyn;
+  Packet* first = fixed_first;
+  Packet* second = fixed_second;
+  Packet* dev = fixed_dev;
+  if (DS <= 0) {
+    dyn.resize(static_cast<size_t>(2 * D + P));
+    first = dyn.data();
+    dev = first + D;
+    second = dev + D;
+  }
+  const double* mu = m.means.data() + i * D;
+  Packet occ = Packet::Zero();
+  for (Index k = 0; k < D; ++k) first[k] = Packet::Zero();
+  for (Index k = 0; k < P; ++k) second[k] = Packet::Zero();
+  for (Index t = begin; t < end; t += kLanes) {
+    const Packet w = PacketMap(g + t);
+    occ += w;
+    for (Index k = 0; k < D; ++k) dev[k] = PacketMap(xs + k * xstride + t) - mu[k];
     for (Index k = 0; k < D; ++k) {
-      Block z = -CMap(bias + k * B);
-      for (Index l = Full ? 0 : k; l <= k; ++l) z += CMap(w + (k * D + l) * B) * x[l];
-      q += z.square();
+      const Packet wd = w * dev[k];
+      first[k] += wd;
+      if (Full) {
+        Packet* row = second + k * (k + 1) / 2;
+        for (Index l = 0; l <= k; ++l) row[l] += wd * dev[l];
+      } else {
+        second[k] += wd * dev[k];
+      }
     }
-    const Index i = blk * B;
-    double* o = i + B <= N ? out + i : work;
-    Eigen::Map<Block> ob(o);
-    ob = CMap(m.log_norm_padded.data() + i) - 0.5 * q;
-    if (o == work)
-      for (Index u = 0; i + u < N; ++u) out[i + u] = work[u];
+  }
+  s.occupancy[i] += lane_sum(occ);
+  for (Index k = 0; k < D; ++k) s.first(i, k) += lane_sum(first[k]);
+  if (Full) {
+    for (Index k = 0; k < D; ++k)
+      for (Index l = 0; l <= k; ++l) {
+        const double v = lane_sum(second[k * (k + 1) / 2 + l]);
+        s.second(i * D + k, l) += v;
+        if (l != k) s.second(i * D + l, k) += v;
+      }
+  } else {
+    for (Index k = 0; k < D; ++k) s.second(i, k) += lane_sum(second[k]);
+  }
+}
+
+// G packets of frames from frame t: their FMA chains are independent, so the
+// kernel runs at the FMA throughput rather than its latency.
+template <int DS, bool Full, int G>
+inline void emission_packets(const double* w, const double* bias, double ln, const double* xs,
+                             Index xstride, Index t, Index dim, double* o) {
+  const Index D = DS > 0 ? DS : dim;
+  Packet q[G], z[G];
+  for (Index g = 0; g < G; ++g) q[g] = Packet::Zero();
+#pragma GCC unroll 18
+  for (Index k = 0; k < D; ++k) {
+    const double* wk = w + k * (k + 1) / 2;
+    for (Index g = 0; g < G; ++g) z[g] = Packet::Constant(-bias[k]);
+#pragma GCC unroll 18
+    for (Index l = Full ? 0 : k; l <= k; ++l) {
+      const double wl = wk[l];
+      const double* xl = xs + l * xstride + t;
+      for (Index g = 0; g < G; ++g) z[g] += wl * PacketMap(xl + g * kLanes);
+    }
+    for (Index g = 0; g < G; ++g) q[g] += z[g].square();
+  }
+  for (Index g = 0; g < G; ++g) Eigen::Map<Packet>(o + t + g * kLanes) = ln - 0.5 * q[g];
+}
+
+template <int DS, bool Full>
+void emissions_tile(const Prepared& m, const double* xs, Index xstride, Index n, double* out,
+                    Index ostride) {
+  constexpr int G = kGroup;
+  const Index D = DS > 0 ? DS : m.D, N = m.N;
+  const Index P = D * (D + 1) / 2;
+  for (Index i = 0; i < N; ++i) {
+    const double* w = m.tri.data() + i * P;
+    const double* bias = m.bias.data() + i * D;
+    const double ln = m.log_norm[i];
+    double* o = out + i * ostride;
+    Index t = 0;
+    for (; t + G * kLanes <= n; t += G * kLanes)
+      emission_packets<DS, Full, G>(w, bias, ln, xs, xstride, t, D, o);
+    for (; t < n; t += kLanes) emission_packets<DS, Full, 1>(w, bias, ln, xs, xstride, t, D, o);
+  }
+}
+
+template <bool Full>
+AccumulateFn accumulate_for_dim(Index D) {
+  switch (D) {
+    case 3:
+      return &accumulate_state<3, Full>;
+    case 6:
+      return &accumulate_state<6, Full>;
+    case 9:
+      return &accumulate_state<9, Full>;
+    case 18:
+      return &accumulate_state<18, Full>;
+    default:
+      return &accumulate_state<0, Full>;
   }
 }
 
@@ -115,19 +175,38 @@ template <bool Full>
 EmissionFn emissions_for_dim(Index D) {
   switch (D) {
     case 3:
-      return &emissions_frame<3, Full>;
+      return &emissions_tile<3, Full>;
     case 6:
-      return &emissions_frame<6, Full>;
+      return &emissions_tile<6, Full>;
     case 9:
-      return &emissions_frame<9, Full>;
+      return &emissions_tile<9, Full>;
+    case 18:
+      return &emissions_tile<18, Full>;
     default:
-      return &emissions_frame<0, Full>;
+      return &emissions_tile<0, Full>;
   }
+}
+
+AccumulateFn accumulate_for(const Prepared& m) {
+  return m.full ? accumulate_for_dim<true>(m.D) : accumulate_for_dim<false>(m.D);
 }
 
 EmissionFn emissions_for(const Prepared& m) {
   return m.full ? emissions_for_dim<true>(m.D) : emissions_for_dim<false>(m.D);
 }
+
+// Rows [0, T) of x (row stride `stride`, D features) into dst by feature,
+// dst[d*dstride + t], with zeros in [T, padded).
+void transpose_frames(const double* x, Index stride, Index T, Index D, double* dst,
+                      Index dstride, Index padded) {
+  for (Index d = 0; d < D; ++d) {
+    double* row = dst + d * dstride;
+    for (Index t = 0; t < T; ++t) row[t] = x[t * stride + d];
+    for (Index t = T; t < padded; ++t) row[t] = 0.0;
+  }
+}
+
+Index round_up(Index n, Index k) { return (n + k - 1) / k * k; }
 
 // Fixed partition of the sequences into contiguous blocks (independent of threads).
 std::vector<Index> block_bounds(Index n_sequences) {
@@ -191,11 +270,9 @@ Prepared prepare(const HmmParams& p, const char* function) {
   m.end = p.end_in_last_state;
   m.means = p.means;
   const Index N = m.N, D = m.D;
-  const Index Np = (N + kStateBlock - 1) / kStateBlock * kStateBlock;
-  m.padded_states = Np;
-  m.wt.assign(static_cast<size_t>(D * D * Np), 0.0);
-  m.bias.assign(static_cast<size_t>(D * Np), 0.0);
-  m.log_norm_padded.assign(static_cast<size_t>(Np), 0.0);
+  const Index P = D * (D + 1) / 2;
+  m.tri.assign(static_cast<size_t>(N * P), 0.0);
+  m.bias.assign(static_cast<size_t>(N * D), 0.0);
   m.log_norm.resize(N);
   Eigen::LLT<Eigen::MatrixXd> llt(D);
   for (Index i = 0; i < N; ++i) {
@@ -229,12 +306,10 @@ Prepared prepare(const HmmParams& p, const char* function) {
                      "of a double (about 1e308)",
                      "state " << i << ", whose whitened mean overflows");
     for (Index k = 0; k < D; ++k) {
-      const Index blk = i / kStateBlock, u = i % kStateBlock;
-      m.bias[(blk * D + k) * kStateBlock + u] = wmu[k];
-      for (Index l = 0; l <= k; ++l) m.wt[((blk * D + k) * D + l) * kStateBlock + u] = w(k, l);
+      m.bias[i * D + k] = wmu[k];
+      for (Index l = 0; l <= k; ++l) m.tri[i * P + k * (k + 1) / 2 + l] = w(k, l);
     }
     m.log_norm[i] = -0.5 * (static_cast<double>(D) * kLog2Pi + log_det);
-    m.log_norm_padded[i] = m.log_norm[i];
   }
   const size_t n = static_cast<size_t>(N) + 2;
   m.stay.assign(n, 0.0);
@@ -263,14 +338,12 @@ VectorXd feature_magnitudes(const MatrixCRef& X) {
 
 void check_emission_range(const Prepared& m, const VectorXd& xmax, const char* function) {
   constexpr double kLimit = 0.5 * std::numeric_limits<double>::max();
-  constexpr Index B = kStateBlock;
-  const Index D = m.D;
+  const Index D = m.D, P = D * (D + 1) / 2;
   for (Index i = 0; i < m.N; ++i) {
-    const Index blk = i / B, u = i % B;
     for (Index k = 0; k < D; ++k) {
-      double bound = std::abs(m.bias[(blk * D + k) * B + u]);
+      double bound = std::abs(m.bias[i * D + k]);
       for (Index l = m.full ? 0 : k; l <= k; ++l)
-        bound += std::abs(m.wt[((blk * D + k) * D + l) * B + u]) * xmax[l];
+        bound += std::abs(m.tri[i * P + k * (k + 1) / 2 + l]) * xmax[l];
       RPDHMM_CHECK_ARG(
           bound < kLimit, function, "X",
           "frames the model can score: the whitened deviations Sigma_i^-1/2 (x - "
@@ -288,14 +361,19 @@ void check_log_likelihoods(const VectorXd& ll, const char* function) {
                      "a NaN log-likelihood for sequence " << l);
 }
 
-Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m.D)) {
-  z_.assign(static_cast<size_t>(m.padded_states), 0.0);
-  emit_ = emissions_for(m);
+Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emissions_for(m)) {
   beta_.assign(static_cast<size_t>(m.N) + 2, 0.0);
   tmp_.assign(static_cast<size_t>(m.N) + 2, 0.0);
   gamma_.assign(static_cast<size_t>(m.N), 0.0);
+  row_e_.assign(static_cast<size_t>(m.N), 0.0);
+  xt_.assign(static_cast<size_t>(m.D * kTile), 0.0);
+  lt_.assign(static_cast<size_t>(m.N * kTile), 0.0);
+  et_.assign(static_cast<size_t>(m.N * kTile), 0.0);
+  mt_.assign(static_cast<size_t>(kTile), 0.0);
+  at_.assign(static_cast<size_t>(kTile), 0.0);
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
   scratch_.reset(m.N, m.D, m.full);
+  span_.assign(static_cast<size_t>(m.N), {0, 0});
 }
 
 // Forward log-likelihood, in O(N) memory.
@@ -314,25 +392,21 @@ double Worker::score(const double* x, Index stride, Index T, ForwardAlgorithm al
 // log-likelihood; -inf (nothing added) when no path is admissible.
 double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm algorithm,
                      Stats* stats, double* gamma_out) {
-  const Index N = m_->N;
   ensure(T);
-  Stats* acc = stats ? &scratch_ : nullptr;
+  transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
+  const bool acc = stats != nullptr;
   if (algorithm == ForwardAlgorithm::kScaled) {
     double ll = 0.0;
-    if (forward_scaled(x, stride, T, &ll)) {
-      if (acc) acc->reset(N, m_->D, m_->full);
-      if (backward_scaled(x, stride, T, acc, gamma_out)) {
-        if (stats) stats->add(scratch_);
-        return ll;
-      }
+    if (forward_scaled(T, &ll) && backward_scaled(T, acc, gamma_out)) {
+      if (stats) accumulate(*stats);
+      return ll;
     }
   }
-  emissions(x, stride, T, e_.data());
+  log_densities(T, e_.data());
   const double ll = forward_log(T);
   if (ll == kNegInf) return ll;
-  if (acc) acc->reset(N, m_->D, m_->full);
-  backward_log(x, stride, T, ll, acc, gamma_out);
-  if (stats) stats->add(scratch_);
+  backward_log(T, ll, acc, gamma_out);
+  if (stats) accumulate(*stats);
   return ll;
 }
 
@@ -340,14 +414,13 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
 double Worker::viterbi(const double* x, Index stride, Index T, Index* states) {
   const Index N = m_->N;
   back_.resize(static_cast<size_t>(T * N));
-  chunk_e_.resize(static_cast<size_t>(kChunk * N));
   std::vector<double> delta(static_cast<size_t>(N) + 2, kNegInf), prev(delta);
-  for (Index t0 = 0; t0 < T; t0 += kChunk) {
-    const Index c = std::min(kChunk, T - t0);
-    emissions(x + t0 * stride, stride, c, chunk_e_.data());
+  for (Index t0 = 0; t0 < T; t0 += kTile) {
+    const Index c = std::min(kTile, T - t0);
+    emission_tile(x + t0 * stride, stride, c);
     for (Index k = 0; k < c; ++k) {
       const Index t = t0 + k;
-      const double* e = chunk_e_.data() + k * N;
+      const double* e = lt_.data() + k;  // state j at e[j * kTile]
       uint8_t* bp = back_.data() + t * N;
       if (t == 0) {
         std::fill(delta.begin(), delta.end(), kNegInf);
@@ -367,7 +440,7 @@ double Worker::viterbi(const double* x, Index stride, Index T, Index* states) {
           const double v = prev[j - 2] + m_->lskip[j - 2];
           if (v > best) best = v, arg = 2;
         }
-        delta[j] = best + e[j];
+        delta[j] = best + e[j * kTile];
         bp[j] = arg;
       }
     }
@@ -390,27 +463,66 @@ double Worker::viterbi(const double* x, Index stride, Index T, Index* states) {
 }
 
 void Worker::ensure(Index T) {
-  const size_t need = static_cast<size_t>(T * m_->N);
+  const Index N = m_->N, D = m_->D;
+  tp_ = round_up(T, kTile);
+  const size_t need = static_cast<size_t>(T * N);
   if (e_.size() < need) {
     e_.resize(need);
     a_.resize(need);
   }
   if (inv_c_.size() < static_cast<size_t>(T)) inv_c_.resize(static_cast<size_t>(T));
+  if (xs_.size() < static_cast<size_t>(D * tp_)) xs_.resize(static_cast<size_t>(D * tp_));
+  if (g_.size() < static_cast<size_t>(N * tp_)) g_.resize(static_cast<size_t>(N * tp_));
 }
 
-// log b_i(x_t) of every state for T frames into out (T x N).
-void Worker::emissions(const double* x, Index stride, Index T, double* out) {
-  const Index blocks = m_->padded_states / kStateBlock;
-  for (Index t = 0; t < T; ++t) emit_(*m_, x + t * stride, 0, blocks, z_.data(), out + t * m_->N);
+// log b of the c <= kTile frames of x into lt_ (state j, frame k at lt_[j*kTile + k]).
+void Worker::emission_tile(const double* x, Index stride, Index c) {
+  const Index n = round_up(c, kLanes);
+  transpose_frames(x, stride, c, m_->D, xt_.data(), kTile, n);
+  emit_(*m_, xt_.data(), kTile, n, lt_.data(), kTile);
 }
 
-// One scaled forward step for frame x: cur = (prev A) .* B / c, returning
-// the scale c (0 when it falls below kMinScale). Only the states with
-// predicted mass (prev A)_j > 0 matter: their emissions are computed, the
-// offset is the largest of their log-densities, and e receives
-// B_j = b_j(x) / e^offset for them and 0 for the others (whose value cannot
-// reach any posterior: every path into them has probability 0).
-double Worker::scaled_step(const double* prev, const double* x, double* e, double* cur,
+// log b_i(x_t) of every state for the T frames of xs_ into out (T x N).
+void Worker::log_densities(Index T, double* out) {
+  const Index N = m_->N;
+  for (Index t0 = 0; t0 < T; t0 += kTile) {
+    const Index c = std::min(kTile, T - t0);
+    emit_(*m_, xs_.data() + t0, tp_, round_up(c, kLanes), lt_.data(), kTile);
+    for (Index k = 0; k < c; ++k)
+      for (Index j = 0; j < N; ++j) out[(t0 + k) * N + j] = lt_[j * kTile + k];
+  }
+}
+
+// For the n frames of the tile lt_: the largest log-density of each frame
+// over all states (mt_), the first state that has it (at_), and
+// et_ = exp(lt_ - mt_), vectorised over frames. scaled_step uses them when
+// that state is among the frame's states with predicted mass: the values are
+// then those it would compute itself (the same packet exp of the same
+// differences).
+void Worker::scale_tile(Index n) {
+  const Index N = m_->N;
+  for (Index t = 0; t < n; t += kLanes) {
+    Packet mx = PacketMap(lt_.data() + t), at = Packet::Zero();
+    for (Index j = 1; j < N; ++j) {
+      const Packet v = PacketMap(lt_.data() + j * kTile + t);
+      at = (v > mx).select(Packet::Constant(static_cast<double>(j)), at);
+      mx = mx.max(v);
+    }
+    Eigen::Map<Packet>(mt_.data() + t) = mx;
+    Eigen::Map<Packet>(at_.data() + t) = at;
+    for (Index j = 0; j < N; ++j)
+      Eigen::Map<Packet>(et_.data() + j * kTile + t) =
+          (PacketMap(lt_.data() + j * kTile + t) - mx).exp();
+  }
+}
+
+// One scaled forward step for frame k of the tile: cur = (prev A) .* B / c,
+// returning the scale c (0 when it falls below kMinScale). Only the states
+// with predicted mass (prev A)_j > 0 matter: the offset is the largest of
+// their log-densities (lt_), and e receives B_j = b_j(x) / e^offset for them
+// and 0 for the others (whose value cannot reach any posterior: every path
+// into them has probability 0).
+double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
                            double* log_offset) {
   const Index N = m_->N;
   const double* st = m_->stay.data();
@@ -431,32 +543,46 @@ double Worker::scaled_step(const double* prev, const double* x, double* e, doubl
     hi = N - 1;
     while (!(cur[hi] > 0.0)) --hi;
   }
-  emit_(*m_, x, lo / kStateBlock, hi / kStateBlock + 1, z_.data(), e);
-  double mx = e[lo];
-  for (Index j = lo + 1; j <= hi; ++j) mx = std::max(mx, e[j]);
-  *log_offset = mx;
   for (Index j = 0; j < lo; ++j) e[j] = 0.0;
   for (Index j = hi + 1; j < N; ++j) e[j] = 0.0;
-  // Eigen's vectorised exp, on a copy at the start of an aligned buffer whose
-  // length is a multiple of every packet size: every element then goes
-  // through the packet exp. Applied to e + lo in place, Eigen would peel
-  // elements up to the first vector-aligned address with the scalar std::exp
-  // (which rounds differently), and which elements those are would depend on
-  // where the heap put e_, so results would change from run to run with AVX.
   const Index n = hi - lo + 1;
-  exp_work_.head(n) = Eigen::Map<const Eigen::ArrayXd>(e + lo, n) - mx;
-  exp_work_ = exp_work_.exp();
-  std::copy(exp_work_.data(), exp_work_.data() + n, e + lo);
-  double c = 0.0;
-  for (Index j = lo; j <= hi; ++j) c += (cur[j] *= e[j]);
+  const Index best = static_cast<Index>(at_[k]);
+  if (lo <= best && best <= hi) {
+    // The frame's best state has predicted mass: the tile's exponentials.
+    *log_offset = mt_[k];
+    const double* ex = et_.data() + k;
+    for (Index j = lo; j <= hi; ++j) e[j] = ex[j * kTile];
+  } else {
+    // Eigen's vectorised exp, on a copy at the start of an aligned buffer
+    // whose length is a multiple of every packet size: every element then
+    // goes through the packet exp (the scalar std::exp of a peeled element
+    // would round differently, and which elements are peeled would depend
+    // on where the heap put the buffer).
+    const double* lb = lt_.data() + k;
+    double* w = exp_work_.data();
+    for (Index j = 0; j < n; ++j) w[j] = lb[(lo + j) * kTile];
+    const double mx = exp_work_.head(n).maxCoeff();  // exact in any order
+    *log_offset = mx;
+    exp_work_ = (exp_work_ - mx).exp();
+    std::copy(w, w + n, e + lo);
+  }
+  // The scale: four partial sums in a fixed order (independent add chains).
+  double* cj = cur + lo;
+  const double* ej = e + lo;
+  double part[4] = {0.0, 0.0, 0.0, 0.0};
+  Index j = 0;
+  for (; j + 4 <= n; j += 4)
+    for (Index u = 0; u < 4; ++u) part[u] += (cj[j + u] *= ej[j + u]);
+  for (; j < n; ++j) part[j % 4] += (cj[j] *= ej[j]);
+  const double c = (part[0] + part[1]) + (part[2] + part[3]);
   if (!(c >= kMinScale) || !std::isfinite(c)) return 0.0;
   const double ic = 1.0 / c;
-  for (Index j = lo; j <= hi; ++j) cur[j] *= ic;
+  for (Index u = 0; u < n; ++u) cj[u] *= ic;
   return c;
 }
 
-// One log-space forward step (e is log b of the frame).
-void Worker::log_step(const double* prev, const double* e, double* cur) const {
+// One log-space forward step (state j's log b at e[j * es]).
+void Worker::log_step(const double* prev, const double* e, Index es, double* cur) const {
   const Index N = m_->N;
   if (prev == nullptr) {
     cur[0] = e[0];
@@ -467,7 +593,7 @@ void Worker::log_step(const double* prev, const double* e, double* cur) const {
     const double a = prev[j] + m_->lstay[j];
     const double b = j >= 1 ? prev[j - 1] + m_->lnext[j - 1] : kNegInf;
     const double c = j >= 2 ? prev[j - 2] + m_->lskip[j - 2] : kNegInf;
-    cur[j] = e[j] + log_sum_exp3(a, b, c);
+    cur[j] = e[j * es] + log_sum_exp3(a, b, c);
   }
 }
 
@@ -488,22 +614,21 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
 // Forward pass keeping two rows; false when the scaled recursion must be abandoned.
 bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_space, double* ll) {
   const Index N = m_->N;
-  chunk_e_.resize(static_cast<size_t>(kChunk * N));
   row_a_.assign(static_cast<size_t>(N), 0.0);
   row_b_.assign(static_cast<size_t>(N), 0.0);
   double* prev = nullptr;
   double* cur = row_a_.data();
   LogScaleSum total;
-  for (Index t0 = 0; t0 < T; t0 += kChunk) {
-    const Index c = std::min(kChunk, T - t0);
-    if (log_space) emissions(x + t0 * stride, stride, c, chunk_e_.data());
+  for (Index t0 = 0; t0 < T; t0 += kTile) {
+    const Index c = std::min(kTile, T - t0);
+    emission_tile(x + t0 * stride, stride, c);
+    if (!log_space) scale_tile(round_up(c, kLanes));
     for (Index k = 0; k < c; ++k) {
-      double* e = chunk_e_.data() + k * N;
       if (log_space) {
-        log_step(prev, e, cur);
+        log_step(prev, lt_.data() + k, kTile, cur);
       } else {
         double offset = 0.0;
-        const double s = scaled_step(prev, x + (t0 + k) * stride, e, cur, &offset);
+        const double s = scaled_step(prev, k, row_e_.data(), cur, &offset);
         if (s == 0.0) return false;
         total.add(offset, s);
       }
@@ -521,17 +646,26 @@ bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_
   return true;
 }
 
-// Scaled forward storing every alpha in a_ and the scaled emissions B in e_.
-bool Worker::forward_scaled(const double* x, Index stride, Index T, double* ll) {
+// Scaled forward over the sequence in xs_, storing every alpha in a_ and the
+// scaled emissions B in e_; the log-densities of each tile of frames are
+// computed just before the recursion reads them.
+bool Worker::forward_scaled(Index T, double* ll) {
   const Index N = m_->N;
   LogScaleSum total;
-  for (Index t = 0; t < T; ++t) {
-    double offset = 0.0;
-    const double s = scaled_step(t ? a_.data() + (t - 1) * N : nullptr, x + t * stride,
-                                 e_.data() + t * N, a_.data() + t * N, &offset);
-    if (s == 0.0) return false;
-    inv_c_[t] = 1.0 / s;
-    total.add(offset, s);
+  for (Index t0 = 0; t0 < T; t0 += kTile) {
+    const Index c = std::min(kTile, T - t0);
+    const Index n = round_up(c, kLanes);
+    emit_(*m_, xs_.data() + t0, tp_, n, lt_.data(), kTile);
+    scale_tile(n);
+    for (Index k = 0; k < c; ++k) {
+      const Index t = t0 + k;
+      double offset = 0.0;
+      const double s = scaled_step(t ? a_.data() + (t - 1) * N : nullptr, k, e_.data() + t * N,
+                                   a_.data() + t * N, &offset);
+      if (s == 0.0) return false;
+      inv_c_[t] = 1.0 / s;
+      total.add(offset, s);
+    }
   }
   const double* last = a_.data() + (T - 1) * N;
   if (m_->end && !(last[N - 1] >= kMinScale)) return false;
@@ -539,49 +673,107 @@ bool Worker::forward_scaled(const double* x, Index stride, Index T, double* ll) 
   return true;
 }
 
-bool Worker::visit(const double* x, Index stride, Index t, const double* gamma, Stats* acc,
-                   double* gamma_out) {
+// Frame t's posteriors into the state-major g_ (zero where negligible, which
+// the M-step sums leave out), widening each state's span of frames.
+void Worker::keep(Index t, const double* gamma) {
+  // The backward passes visit t = T-1, ..., 0: a state's span ends at its
+  // first visit with a non-negligible posterior and begins at its last.
+  const Index N = m_->N;
+  for (Index j = 0; j < N; ++j) {
+    const double w = gamma[j];
+    const bool kept = w > kNegligiblePosterior;
+    g_[j * tp_ + t] = kept ? w : 0.0;
+    if (kept) {
+      Span& s = span_[j];
+      if (s.end == 0) s.end = t + 1;
+      s.begin = t;
+    }
+  }
+}
+
+void Worker::start_posteriors(Index T) {
+  const Index N = m_->N;
+  for (Span& s : span_) s = {0, 0};
+  for (Index j = 0; j < N; ++j)
+    std::fill(g_.begin() + j * tp_ + T, g_.begin() + (j + 1) * tp_, 0.0);
+}
+
+// The M-step sums of the sequence (features in xs_, posteriors in g_) added to
+// stats: per state, the Gram kernel over the packets that hold its span.
+void Worker::accumulate(Stats& stats) {
+  const Index N = m_->N;
+  scratch_.reset(N, m_->D, m_->full);
+  for (Index i = 0; i < N; ++i)
+    for (Index k = 0; k < 3; ++k) scratch_.trans(i, k) = trans_[k * N + i];
+  for (Index j = 0; j < N; ++j) {
+    const Span s = span_[j];
+    if (s.begin == s.end) continue;
+    const Index begin = s.begin / kLanes * kLanes, end = round_up(s.end, kLanes);
+    acc_(*m_, j, xs_.data(), tp_, g_.data() + j * tp_, begin, end, scratch_);
+  }
+  stats.add(scratch_);
+}
+
+bool Worker::visit(Index t, const double* gamma, bool acc, double* gamma_out) {
   const Index N = m_->N;
   double sum = 0.0;
   for (Index j = 0; j < N; ++j) sum += gamma[j];
   if (!(std::abs(sum - 1.0) <= kPosteriorSumTolerance)) return false;
-  if (acc) acc_(*m_, x + t * stride, gamma, *acc);
+  if (acc) keep(t, gamma);
   if (gamma_out) std::copy(gamma, gamma + N, gamma_out + t * N);
   return true;
 }
 
-bool Worker::backward_scaled(const double* x, Index stride, Index T, Stats* acc,
-                             double* gamma_out) {
-  const Index N = m_->N;
-  double* beta = beta_.data();
-  double* tmp = tmp_.data();
-  double* g = gamma_.data();
+bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
+  const Index N = m_->N, S = N + 2;
+  double* __restrict beta = beta_.data();
+  double* __restrict tmp = tmp_.data();
+  double* __restrict g = gamma_.data();
   const double* st = m_->stay.data();
   const double* nx = m_->next.data();
   const double* sk = m_->skip.data();
   const double* last = a_.data() + (T - 1) * N;
+  if (acc) {
+    start_posteriors(T);
+    if (xi_.size() < static_cast<size_t>(T * S)) xi_.resize(static_cast<size_t>(T * S));
+  }
+  tmp[N] = tmp[N + 1] = 0.0;
   for (Index j = 0; j < N; ++j) beta[j] = m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0;
   for (Index j = 0; j < N; ++j) g[j] = last[j] * beta[j];
-  if (!visit(x, stride, T - 1, g, acc, gamma_out)) return false;
-  double* trans = acc ? acc->trans.data() : nullptr;
+  if (!visit(T - 1, g, acc, gamma_out)) return false;
   for (Index t = T - 2; t >= 0; --t) {
     const double* e = e_.data() + (t + 1) * N;
     const double ic = inv_c_[t + 1];
     for (Index j = 0; j < N; ++j) tmp[j] = e[j] * beta[j] * ic;
+    // tmp (B beta / c of frame t+1) gives the transition counts after the loop.
+    if (acc) std::copy(tmp, tmp + S, xi_.data() + (t + 1) * S);
     const double* a = a_.data() + t * N;
     for (Index i = 0; i < N; ++i) {
-      const double bs = st[i] * tmp[i];
-      const double bn = nx[i] * tmp[i + 1];
-      const double bk = sk[i] * tmp[i + 2];
-      if (trans) {
-        trans[3 * i] += a[i] * bs;
-        trans[3 * i + 1] += a[i] * bn;
-        trans[3 * i + 2] += a[i] * bk;
-      }
-      beta[i] = bs + bn + bk;
+      beta[i] = st[i] * tmp[i] + nx[i] * tmp[i + 1] + sk[i] * tmp[i + 2];
       g[i] = a[i] * beta[i];
     }
-    if (!visit(x, stride, t, g, acc, gamma_out)) return false;
+    if (!visit(t, g, acc, gamma_out)) return false;
+  }
+  if (acc) {
+    // Expected transition counts: sum over t of alpha_t(i) a(i, i+s) tmp_{t+1}(i+s).
+    trans_.assign(static_cast<size_t>(3 * N), 0.0);
+    double* __restrict ts = trans_.data();
+    double* __restrict tn = ts + N;
+    double* __restrict tk = tn + N;
+    for (Index t = 0; t + 1 < T; ++t) {
+      const double* a = a_.data() + t * N;
+      const double* x1 = xi_.data() + (t + 1) * S;
+      for (Index i = 0; i < N; ++i) {
+        ts[i] += a[i] * x1[i];
+        tn[i] += a[i] * x1[i + 1];
+        tk[i] += a[i] * x1[i + 2];
+      }
+    }
+    for (Index i = 0; i < N; ++i) {
+      ts[i] *= st[i];
+      tn[i] *= nx[i];
+      tk[i] *= sk[i];
+    }
   }
   return true;
 }
@@ -590,22 +782,23 @@ bool Worker::backward_scaled(const double* x, Index stride, Index T, Stats* acc,
 double Worker::forward_log(Index T) {
   const Index N = m_->N;
   for (Index t = 0; t < T; ++t)
-    log_step(t ? a_.data() + (t - 1) * N : nullptr, e_.data() + t * N, a_.data() + t * N);
+    log_step(t ? a_.data() + (t - 1) * N : nullptr, e_.data() + t * N, 1, a_.data() + t * N);
   return final_log_likelihood(a_.data() + (T - 1) * N, true);
 }
 
-void Worker::backward_log(const double* x, Index stride, Index T, double ll, Stats* acc,
-                          double* gamma_out) {
+void Worker::backward_log(Index T, double ll, bool acc, double* gamma_out) {
   const Index N = m_->N;
   double* lb = beta_.data();
   double* tmp = tmp_.data();
   double* g = gamma_.data();
   tmp[N] = tmp[N + 1] = kNegInf;
+  if (acc) start_posteriors(T);
   const double* la = a_.data() + (T - 1) * N;
   for (Index j = 0; j < N; ++j) lb[j] = m_->end ? (j == N - 1 ? 0.0 : kNegInf) : 0.0;
   for (Index j = 0; j < N; ++j) g[j] = std::exp(la[j] + lb[j] - ll);
-  visit_log(x, stride, T - 1, g, acc, gamma_out);
-  double* trans = acc ? acc->trans.data() : nullptr;
+  visit_log(T - 1, g, acc, gamma_out);
+  if (acc) trans_.assign(static_cast<size_t>(3 * N), 0.0);
+  double* trans = acc ? trans_.data() : nullptr;
   for (Index t = T - 2; t >= 0; --t) {
     const double* e = e_.data() + (t + 1) * N;
     for (Index j = 0; j < N; ++j) tmp[j] = e[j] + lb[j];
@@ -615,20 +808,19 @@ void Worker::backward_log(const double* x, Index stride, Index T, double ll, Sta
       const double tn = m_->lnext[i] + tmp[i + 1];
       const double tk = m_->lskip[i] + tmp[i + 2];
       if (trans) {
-        trans[3 * i] += std::exp(la[i] + ts - ll);
-        trans[3 * i + 1] += std::exp(la[i] + tn - ll);
-        trans[3 * i + 2] += std::exp(la[i] + tk - ll);
+        trans[i] += std::exp(la[i] + ts - ll);
+        trans[N + i] += std::exp(la[i] + tn - ll);
+        trans[2 * N + i] += std::exp(la[i] + tk - ll);
       }
       lb[i] = log_sum_exp3(ts, tn, tk);
       g[i] = std::exp(la[i] + lb[i] - ll);
     }
-    visit_log(x, stride, t, g, acc, gamma_out);
+    visit_log(t, g, acc, gamma_out);
   }
 }
 
-void Worker::visit_log(const double* x, Index stride, Index t, const double* gamma, Stats* acc,
-                       double* gamma_out) {
-  if (acc) acc_(*m_, x + t * stride, gamma, *acc);
+void Worker::visit_log(Index t, const double* gamma, bool acc, double* gamma_out) {
+  if (acc) keep(t, gamma);
   if (gamma_out) std::copy(gamma, gamma + m_->N, gamma_out + t * m_->N);
 }
 

@@ -26,10 +26,17 @@ constexpr double kMinOccupancy = 1e-10;
 // Frame posteriors at or below this are left out of the M-step sums (their
 // contribution is below the rounding of the sums).
 constexpr double kNegligiblePosterior = 1e-15;
-// Frames per block of emissions in the streaming passes.
-constexpr Index kChunk = 128;
-// States per register block of the emission kernel.
-constexpr Index kStateBlock = 4;
+// Frames per tile of the emission kernel (a multiple of kLanes): the tile's
+// features and log-densities stay in the L1 cache between the kernel that
+// writes them and the recursion that reads them.
+constexpr Index kTile = 64;
+// Frames per SIMD packet of the frame-vectorised kernels (Eigen's packet of
+// doubles: 8 with AVX-512, 4 with AVX, 2 with SSE2).
+constexpr Index kLanes = Eigen::internal::packet_traits<double>::size;
+// Packets of frames the emission kernel computes at once (then one at a
+// time for the rest of a tile).
+constexpr int kGroup = 4;
+static_assert(kTile % (kGroup * kLanes) == 0, "a tile holds whole groups of packets");
 // Sequences are reduced in at most this many fixed blocks (independent of threads).
 constexpr Index kMaxBlocks = 64;
 // A multiple of the number of doubles in every SIMD packet Eigen uses (2 for
@@ -80,12 +87,10 @@ struct Prepared {
   Index N = 0, D = 0;
   bool full = true, end = true;
   RowMatrixXd means;
-  // For state i = blk * kStateBlock + u: W_i(k, l), l <= k, at
-  // wt[((blk*D + k)*D + l)*kStateBlock + u] and (W_i mu_i)(k) at
-  // bias[(blk*D + k)*kStateBlock + u], so the kernel reads each block of
-  // states contiguously.
-  std::vector<double> wt, bias, log_norm_padded;
-  Index padded_states = 0;                  // N rounded up to a multiple of kStateBlock
+  // W_i(k, l), l <= k, packed by rows: tri[i*P + k*(k+1)/2 + l] with
+  // P = D(D+1)/2 (only the diagonal is nonzero for diagonal covariances),
+  // and (W_i mu_i)(k) at bias[i*D + k].
+  std::vector<double> tri, bias;
   VectorXd log_norm;                        // -0.5 (D log 2 pi + log det Sigma_i)
   std::vector<double> stay, next, skip;     // size N + 2, zero padded
   std::vector<double> lstay, lnext, lskip;  // their logs
@@ -114,16 +119,22 @@ void check_gaussian_params(const HmmParams& p, const char* function);
 // checked by prepare()).
 void check_param_values(const HmmParams& p, const char* function);
 
-// gamma-weighted statistics of one frame, with fixed sizes for the common D.
-using AccumulateFn = void (*)(const Prepared&, const double* x, const double* gamma, Stats& s);
+// The statistics of state i from the frames [begin, end) (multiples of
+// kLanes) of one sequence: features xs stored by dimension (xs[d*xstride + t])
+// and the state's posteriors g[t] (zero where negligible). Adds sum g, sum g d
+// and the weighted scatter sum g d d^T (d = x_t - mu_i; its lower triangle,
+// mirrored) to s: a Gram matrix D^T diag(g) D over the frames, one packet of
+// kLanes frames at a time. D is a compile-time constant for the common sizes.
+using AccumulateFn = void (*)(const Prepared&, Index i, const double* xs, Index xstride,
+                              const double* g, Index begin, Index end, Stats& s);
 
-// log b_i(x) = log_norm_i - |W_i x - W_i mu_i|^2 / 2 of one frame for the
-// states of blocks [block_begin, block_end) (kStateBlock states each) into
-// out[i]; W_i is lower triangular (diagonal for diagonal covariances). The
-// inner loops run over a block of states; D is a compile-time constant for
-// the common sizes. `work` holds kStateBlock doubles.
-using EmissionFn = void (*)(const Prepared&, const double* x, Index block_begin, Index block_end,
-                            double* work, double* out);
+// log b_i(x_t) = log_norm_i - |W_i x_t - W_i mu_i|^2 / 2 of every state i for
+// the frames [0, n) (n a multiple of kLanes) of xs (stored by dimension,
+// xs[d*xstride + t]) into out[i*ostride + t]; W_i is lower triangular
+// (diagonal for diagonal covariances). The inner loops run over a packet of
+// frames; D is a compile-time constant for the common sizes.
+using EmissionFn = void (*)(const Prepared&, const double* xs, Index xstride, Index n,
+                            double* out, Index ostride);
 
 // Per-thread workspace and the kernels on one sequence.
 class Worker {
@@ -146,50 +157,78 @@ class Worker {
   double viterbi(const double* x, Index stride, Index T, Index* states);
 
  private:
+  // Sizes the buffers for a sequence of T frames (tp_: T rounded up to kTile).
   void ensure(Index T);
 
-  // log b_i(x_t) of every state for T frames into out (T x N).
-  void emissions(const double* x, Index stride, Index T, double* out);
+  // log b of the c <= kTile frames of x into lt_ (state j, frame k at lt_[j*kTile + k]).
+  void emission_tile(const double* x, Index stride, Index c);
 
-  // One scaled forward step for frame x: cur = (prev A) .* B / c, returning
-  // the scale c (0 when it falls below kMinScale). Only the states with
-  // predicted mass (prev A)_j > 0 matter: their emissions are computed, the
-  // offset is the largest of their log-densities, and e receives
-  // B_j = b_j(x) / e^offset for them and 0 for the others (whose value cannot
-  // reach any posterior: every path into them has probability 0).
-  double scaled_step(const double* prev, const double* x, double* e, double* cur,
-                     double* log_offset);
+  // log b_i(x_t) of every state for the T frames of xs_ into out (T x N).
+  void log_densities(Index T, double* out);
 
-  // One log-space forward step (e is log b of the frame).
-  void log_step(const double* prev, const double* e, double* cur) const;
+  // The largest log-density of each of the tile's n frames (mt_), the first
+  // state that has it (at_) and et_ = exp(lt_ - mt_), vectorised over frames.
+  void scale_tile(Index n);
+
+  // One scaled forward step for frame k of the tile: cur = (prev A) .* B / c,
+  // returning the scale c (0 when it falls below kMinScale). Only the states
+  // with predicted mass (prev A)_j > 0 matter: the offset is the largest of
+  // their log-densities, and e receives B_j = b_j(x) / e^offset for them and
+  // 0 for the others (whose value cannot reach any posterior: every path into
+  // them has probability 0). The tile's et_ gives B when the frame's best
+  // state is among them, a per-frame exp the rest.
+  double scaled_step(const double* prev, Index k, double* e, double* cur, double* log_offset);
+
+  // One log-space forward step (state j's log b at e[j * es]).
+  void log_step(const double* prev, const double* e, Index es, double* cur) const;
 
   double final_log_likelihood(const double* last, bool log_space) const;
 
   // Forward pass keeping two rows; false when the scaled recursion must be abandoned.
   bool forward_streaming(const double* x, Index stride, Index T, bool log_space, double* ll);
 
-  // Scaled forward storing every alpha in a_ and the scaled emissions B in e_.
-  bool forward_scaled(const double* x, Index stride, Index T, double* ll);
+  // Scaled forward over the sequence in xs_, storing every alpha in a_ and
+  // the scaled emissions B in e_.
+  bool forward_scaled(Index T, double* ll);
 
-  bool visit(const double* x, Index stride, Index t, const double* gamma, Stats* acc,
-             double* gamma_out);
+  // Checks frame t's posteriors (they sum to one), keeps them for the M-step
+  // sums (acc) and copies them to gamma_out (if given).
+  bool visit(Index t, const double* gamma, bool acc, double* gamma_out);
 
-  bool backward_scaled(const double* x, Index stride, Index T, Stats* acc, double* gamma_out);
+  bool backward_scaled(Index T, bool acc, double* gamma_out);
 
   // Log-space forward storing log alpha in a_; e_ holds log b.
   double forward_log(Index T);
 
-  void backward_log(const double* x, Index stride, Index T, double ll, Stats* acc,
-                    double* gamma_out);
+  void backward_log(Index T, double ll, bool acc, double* gamma_out);
 
-  void visit_log(const double* x, Index stride, Index t, const double* gamma, Stats* acc,
-                 double* gamma_out);
+  void visit_log(Index t, const double* gamma, bool acc, double* gamma_out);
+
+  // Posteriors kept for the M-step: g_ by state (g_[j*tp_ + t], zero where
+  // negligible) and each state's span of frames with non-negligible ones.
+  struct Span {
+    Index begin, end;
+  };
+  void start_posteriors(Index T);
+  void keep(Index t, const double* gamma);
+
+  // The sequence's M-step sums (xs_, g_, trans_: expected stay, next and skip
+  // counts, N each) added to stats.
+  void accumulate(Stats& stats);
 
   const Prepared* m_;
   AccumulateFn acc_;
   EmissionFn emit_;
-  std::vector<double> z_;
-  std::vector<double> e_, a_, inv_c_, chunk_e_, row_a_, row_b_, beta_, tmp_, gamma_;
+  Index tp_ = 0;
+  std::vector<double> e_, a_, inv_c_, row_a_, row_b_, row_e_, beta_, tmp_, gamma_, trans_;
+  std::vector<double> xi_;  // B beta / c of every frame, rows of N + 2 (zero tail)
+  std::vector<double> xs_;  // the sequence by feature: xs_[d*tp_ + t], zero padded
+  std::vector<double> g_;   // posteriors by state: g_[j*tp_ + t]
+  std::vector<double> xt_;  // one tile of frames by feature: xt_[d*kTile + k]
+  std::vector<double> lt_;  // one tile of log-densities: lt_[j*kTile + k]
+  std::vector<double> et_;  // exp(lt_ - mt_), same layout
+  std::vector<double> mt_, at_;  // per frame of the tile: largest log-density, its state
+  std::vector<Span> span_;
   std::vector<uint8_t> back_;
   Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
   Stats scratch_;
