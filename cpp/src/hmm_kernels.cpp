@@ -320,6 +320,16 @@ Prepared prepare(const HmmParams& p, const char* function) {
     m.next[i] = p.transitions(i, 1);
     m.skip[i] = p.transitions(i, 2);
   }
+  m.Np = round_up(N, kStatePacket);
+  const size_t np = static_cast<size_t>(m.Np + kStatePacket);
+  for (auto* v : {&m.fstay, &m.fnext, &m.fskip, &m.bstay, &m.bnext, &m.bskip}) v->assign(np, 0.0);
+  for (Index j = 0; j < N; ++j) {
+    m.fstay[j] = m.bstay[j] = p.transitions(j, 0);
+    m.bnext[j] = p.transitions(j, 1);
+    m.bskip[j] = p.transitions(j, 2);
+    if (j >= 1) m.fnext[j] = p.transitions(j - 1, 1);
+    if (j >= 2) m.fskip[j] = p.transitions(j - 2, 2);
+  }
   m.lstay.resize(n);
   m.lnext.resize(n);
   m.lskip.resize(n);
@@ -362,17 +372,16 @@ void check_log_likelihoods(const VectorXd& ll, const char* function) {
 }
 
 Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emissions_for(m)) {
-  beta_.assign(static_cast<size_t>(m.N) + 2, 0.0);
-  tmp_.assign(static_cast<size_t>(m.N) + 2, 0.0);
-  gamma_.assign(static_cast<size_t>(m.N), 0.0);
-  row_e_.assign(static_cast<size_t>(m.N), 0.0);
+  beta_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
+  tmp_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
+  gamma_.assign(static_cast<size_t>(m.Np), 0.0);
+  row_e_.assign(static_cast<size_t>(m.Np), 0.0);
   xt_.assign(static_cast<size_t>(m.D * kTile), 0.0);
   lt_.assign(static_cast<size_t>(m.N * kTile), 0.0);
-  et_.assign(static_cast<size_t>(m.N * kTile), 0.0);
+  et_.assign(static_cast<size_t>(m.Np * kTile), 0.0);
   mt_.assign(static_cast<size_t>(kTile), 0.0);
   at_.assign(static_cast<size_t>(kTile), 0.0);
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
-  scratch_.reset(m.N, m.D, m.full);
   span_.assign(static_cast<size_t>(m.N), {0, 0});
 }
 
@@ -398,7 +407,7 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
   if (algorithm == ForwardAlgorithm::kScaled) {
     double ll = 0.0;
     if (forward_scaled(T, &ll) && backward_scaled(T, acc, gamma_out)) {
-      if (stats) accumulate(*stats);
+      if (stats) accumulate(T, *stats);
       return ll;
     }
   }
@@ -406,7 +415,7 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
   const double ll = forward_log(T);
   if (ll == kNegInf) return ll;
   backward_log(T, ll, acc, gamma_out);
-  if (stats) accumulate(*stats);
+  if (stats) accumulate(T, *stats);
   return ll;
 }
 
@@ -465,13 +474,14 @@ double Worker::viterbi(const double* x, Index stride, Index T, Index* states) {
 void Worker::ensure(Index T) {
   const Index N = m_->N, D = m_->D;
   tp_ = round_up(T, kTile);
-  const size_t need = static_cast<size_t>(T * N);
+  const size_t need = static_cast<size_t>(T * (m_->Np + kRowPad));
   if (e_.size() < need) {
     e_.resize(need);
     a_.resize(need);
   }
   if (inv_c_.size() < static_cast<size_t>(T)) inv_c_.resize(static_cast<size_t>(T));
   if (xs_.size() < static_cast<size_t>(D * tp_)) xs_.resize(static_cast<size_t>(D * tp_));
+  if (gf_.size() < static_cast<size_t>(m_->Np * T)) gf_.resize(static_cast<size_t>(m_->Np * T));
   if (g_.size() < static_cast<size_t>(N * tp_)) g_.resize(static_cast<size_t>(N * tp_));
 }
 
@@ -524,35 +534,40 @@ void Worker::scale_tile(Index n) {
 // into them has probability 0).
 double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
                            double* log_offset) {
-  const Index N = m_->N;
-  const double* st = m_->stay.data();
-  const double* nx = m_->next.data();
-  const double* sk = m_->skip.data();
+  using Q = Eigen::Array<double, kStatePacket, 1>;
+  using QMap = Eigen::Map<const Q>;
+  const Index N = m_->N, Np = m_->Np;
+  cur[-2] = cur[-1] = 0.0;  // what the next step reads before the row
   Index lo = 0, hi = 0;
   if (prev == nullptr) {
+    for (Index j = 0; j < Np; ++j) cur[j] = 0.0;
     cur[0] = 1.0;
-    for (Index j = 1; j < N; ++j) cur[j] = 0.0;
   } else {
-    cur[0] = prev[0] * st[0];
-    if (N > 1) cur[1] = prev[1] * st[1] + prev[0] * nx[0];
-    for (Index j = 2; j < N; ++j)
-      cur[j] = prev[j] * st[j] + prev[j - 1] * nx[j - 1] + prev[j - 2] * sk[j - 2];
+    // prev[-2] and prev[-1] are zeros (rows start kRowPad into their buffer).
+    const double* fs = m_->fstay.data();
+    const double* fn = m_->fnext.data();
+    const double* fk = m_->fskip.data();
+    for (Index p = 0; p < Np; p += kStatePacket)
+      Eigen::Map<Q>(cur + p) = QMap(prev + p) * QMap(fs + p) +
+                               QMap(prev + p - 1) * QMap(fn + p) +
+                               QMap(prev + p - 2) * QMap(fk + p);
     lo = 0;
     while (lo < N && !(cur[lo] > 0.0)) ++lo;
     if (lo == N) return 0.0;
     hi = N - 1;
     while (!(cur[hi] > 0.0)) --hi;
   }
-  for (Index j = 0; j < lo; ++j) e[j] = 0.0;
-  for (Index j = hi + 1; j < N; ++j) e[j] = 0.0;
   const Index n = hi - lo + 1;
   const Index best = static_cast<Index>(at_[k]);
   if (lo <= best && best <= hi) {
-    // The frame's best state has predicted mass: the tile's exponentials.
+    // The frame's best state has predicted mass: the tile's exponentials
+    // (et_ has Np rows, zero beyond N).
     *log_offset = mt_[k];
     const double* ex = et_.data() + k;
-    for (Index j = lo; j <= hi; ++j) e[j] = ex[j * kTile];
+    for (Index j = 0; j < Np; ++j) e[j] = (j >= lo && j <= hi) ? ex[j * kTile] : 0.0;
   } else {
+    for (Index j = 0; j < lo; ++j) e[j] = 0.0;
+    for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
     // Eigen's vectorised exp, on a copy at the start of an aligned buffer
     // whose length is a multiple of every packet size: every element then
     // goes through the packet exp (the scalar std::exp of a peeled element
@@ -566,18 +581,18 @@ double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
     exp_work_ = (exp_work_ - mx).exp();
     std::copy(w, w + n, e + lo);
   }
-  // The scale: four partial sums in a fixed order (independent add chains).
-  double* cj = cur + lo;
-  const double* ej = e + lo;
-  double part[4] = {0.0, 0.0, 0.0, 0.0};
-  Index j = 0;
-  for (; j + 4 <= n; j += 4)
-    for (Index u = 0; u < 4; ++u) part[u] += (cj[j + u] *= ej[j + u]);
-  for (; j < n; ++j) part[j % 4] += (cj[j] *= ej[j]);
-  const double c = (part[0] + part[1]) + (part[2] + part[3]);
+  // cur .* B over all packets (zero outside [lo, hi]); the scale as lane sums
+  // in a fixed order.
+  Q sum = Q::Zero();
+  for (Index p = 0; p < Np; p += kStatePacket) {
+    const Q v = QMap(cur + p) * QMap(e + p);
+    Eigen::Map<Q>(cur + p) = v;
+    sum += v;
+  }
+  const double c = (sum[0] + sum[1]) + (sum[2] + sum[3]);
   if (!(c >= kMinScale) || !std::isfinite(c)) return 0.0;
   const double ic = 1.0 / c;
-  for (Index u = 0; u < n; ++u) cj[u] *= ic;
+  for (Index p = 0; p < Np; p += kStatePacket) Eigen::Map<Q>(cur + p) *= ic;
   return c;
 }
 
@@ -614,10 +629,13 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
 // Forward pass keeping two rows; false when the scaled recursion must be abandoned.
 bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_space, double* ll) {
   const Index N = m_->N;
-  row_a_.assign(static_cast<size_t>(N), 0.0);
-  row_b_.assign(static_cast<size_t>(N), 0.0);
+  const size_t R = static_cast<size_t>(m_->Np + kRowPad);
+  row_a_.assign(R, 0.0);
+  row_b_.assign(R, 0.0);
+  double* const ra = row_a_.data() + (log_space ? 0 : kRowPad);
+  double* const rb = row_b_.data() + (log_space ? 0 : kRowPad);
   double* prev = nullptr;
-  double* cur = row_a_.data();
+  double* cur = ra;
   LogScaleSum total;
   for (Index t0 = 0; t0 < T; t0 += kTile) {
     const Index c = std::min(kTile, T - t0);
@@ -633,7 +651,7 @@ bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_
         total.add(offset, s);
       }
       prev = cur;
-      cur = (cur == row_a_.data()) ? row_b_.data() : row_a_.data();
+      cur = (cur == ra) ? rb : ra;
     }
   }
   const double fin = final_log_likelihood(prev, log_space);
@@ -660,64 +678,72 @@ bool Worker::forward_scaled(Index T, double* ll) {
     for (Index k = 0; k < c; ++k) {
       const Index t = t0 + k;
       double offset = 0.0;
-      const double s = scaled_step(t ? a_.data() + (t - 1) * N : nullptr, k, e_.data() + t * N,
-                                   a_.data() + t * N, &offset);
+      const double s =
+          scaled_step(t ? arow(t - 1) : nullptr, k, erow(t), arow(t), &offset);
       if (s == 0.0) return false;
       inv_c_[t] = 1.0 / s;
       total.add(offset, s);
     }
   }
-  const double* last = a_.data() + (T - 1) * N;
+  const double* last = arow(T - 1);
   if (m_->end && !(last[N - 1] >= kMinScale)) return false;
   *ll = total.value() + final_log_likelihood(last, false);
   return true;
 }
 
-// Frame t's posteriors into the state-major g_ (zero where negligible, which
-// the M-step sums leave out), widening each state's span of frames.
+// Frame t's posteriors into gf_ (frame-major, zero where negligible, which the
+// M-step sums leave out).
 void Worker::keep(Index t, const double* gamma) {
-  // The backward passes visit t = T-1, ..., 0: a state's span ends at its
-  // first visit with a non-negligible posterior and begins at its last.
-  const Index N = m_->N;
-  for (Index j = 0; j < N; ++j) {
-    const double w = gamma[j];
-    const bool kept = w > kNegligiblePosterior;
-    g_[j * tp_ + t] = kept ? w : 0.0;
-    if (kept) {
-      Span& s = span_[j];
-      if (s.end == 0) s.end = t + 1;
-      s.begin = t;
-    }
+  using Q = Eigen::Array<double, kStatePacket, 1>;
+  const Index Np = m_->Np;
+  double* row = gf_.data() + t * Np;
+  for (Index p = 0; p < Np; p += kStatePacket) {
+    const Q w = Eigen::Map<const Q>(gamma + p);
+    Eigen::Map<Q>(row + p) = (w > kNegligiblePosterior).select(w, Q::Zero());
   }
 }
 
-void Worker::start_posteriors(Index T) {
-  const Index N = m_->N;
-  for (Span& s : span_) s = {0, 0};
-  for (Index j = 0; j < N; ++j)
-    std::fill(g_.begin() + j * tp_ + T, g_.begin() + (j + 1) * tp_, 0.0);
+// Each state's span of frames with kept posteriors, and the posteriors of its
+// span (rounded out to packets of frames, zero beyond T) by state into g_.
+void Worker::finish_posteriors(Index T) {
+  const Index N = m_->N, Np = m_->Np;
+  const double* gf = gf_.data();
+  for (Index j = 0; j < N; ++j) {
+    Span& s = span_[j];
+    Index b = 0, e = T;
+    while (b < T && gf[b * Np + j] == 0.0) ++b;
+    if (b == T) {
+      s = {0, 0};
+      continue;
+    }
+    while (gf[(e - 1) * Np + j] == 0.0) --e;
+    s.begin = b / kLanes * kLanes;
+    s.end = round_up(e, kLanes);
+    double* g = g_.data() + j * tp_;
+    for (Index t = s.begin; t < s.end; ++t) g[t] = t < T ? gf[t * Np + j] : 0.0;
+  }
 }
 
 // The M-step sums of the sequence (features in xs_, posteriors in g_) added to
 // stats: per state, the Gram kernel over the packets that hold its span.
-void Worker::accumulate(Stats& stats) {
+void Worker::accumulate(Index T, Stats& stats) {
   const Index N = m_->N;
-  scratch_.reset(N, m_->D, m_->full);
+  finish_posteriors(T);
   for (Index i = 0; i < N; ++i)
-    for (Index k = 0; k < 3; ++k) scratch_.trans(i, k) = trans_[k * N + i];
+    for (Index k = 0; k < 3; ++k) stats.trans(i, k) += trans_[k * m_->Np + i];
   for (Index j = 0; j < N; ++j) {
     const Span s = span_[j];
     if (s.begin == s.end) continue;
-    const Index begin = s.begin / kLanes * kLanes, end = round_up(s.end, kLanes);
-    acc_(*m_, j, xs_.data(), tp_, g_.data() + j * tp_, begin, end, scratch_);
+    acc_(*m_, j, xs_.data(), tp_, g_.data() + j * tp_, s.begin, s.end, stats);
   }
-  stats.add(scratch_);
 }
 
 bool Worker::visit(Index t, const double* gamma, bool acc, double* gamma_out) {
+  using Q = Eigen::Array<double, kStatePacket, 1>;
   const Index N = m_->N;
-  double sum = 0.0;
-  for (Index j = 0; j < N; ++j) sum += gamma[j];
+  Q q = Q::Zero();  // gamma is zero from N to Np
+  for (Index p = 0; p < m_->Np; p += kStatePacket) q += Eigen::Map<const Q>(gamma + p);
+  const double sum = (q[0] + q[1]) + (q[2] + q[3]);
   if (!(std::abs(sum - 1.0) <= kPosteriorSumTolerance)) return false;
   if (acc) keep(t, gamma);
   if (gamma_out) std::copy(gamma, gamma + N, gamma_out + t * N);
@@ -725,55 +751,46 @@ bool Worker::visit(Index t, const double* gamma, bool acc, double* gamma_out) {
 }
 
 bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
-  const Index N = m_->N, S = N + 2;
-  double* __restrict beta = beta_.data();
-  double* __restrict tmp = tmp_.data();
-  double* __restrict g = gamma_.data();
-  const double* st = m_->stay.data();
-  const double* nx = m_->next.data();
-  const double* sk = m_->skip.data();
-  const double* last = a_.data() + (T - 1) * N;
-  if (acc) {
-    start_posteriors(T);
-    if (xi_.size() < static_cast<size_t>(T * S)) xi_.resize(static_cast<size_t>(T * S));
-  }
-  tmp[N] = tmp[N + 1] = 0.0;
-  for (Index j = 0; j < N; ++j) beta[j] = m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0;
-  for (Index j = 0; j < N; ++j) g[j] = last[j] * beta[j];
+  using Q = Eigen::Array<double, kStatePacket, 1>;
+  using QMap = Eigen::Map<const Q>;
+  const Index N = m_->N, Np = m_->Np;
+  double* beta = beta_.data();
+  double* tmp = tmp_.data();  // Np + kStatePacket, zero beyond Np
+  double* g = gamma_.data();
+  const double* st = m_->bstay.data();
+  const double* nx = m_->bnext.data();
+  const double* sk = m_->bskip.data();
+  const double* last = arow(T - 1);
+  trans_.assign(static_cast<size_t>(3 * Np), 0.0);
+  double* ts = trans_.data();
+  double* tn = ts + Np;
+  double* tk = tn + Np;
+  std::fill(tmp_.begin(), tmp_.end(), 0.0);
+  for (Index j = 0; j < Np; ++j)
+    beta[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0);
+  for (Index j = 0; j < Np; ++j) g[j] = last[j] * beta[j];
   if (!visit(T - 1, g, acc, gamma_out)) return false;
   for (Index t = T - 2; t >= 0; --t) {
-    const double* e = e_.data() + (t + 1) * N;
+    const double* e = erow(t + 1);
+    const double* a = arow(t);
     const double ic = inv_c_[t + 1];
-    for (Index j = 0; j < N; ++j) tmp[j] = e[j] * beta[j] * ic;
-    // tmp (B beta / c of frame t+1) gives the transition counts after the loop.
-    if (acc) std::copy(tmp, tmp + S, xi_.data() + (t + 1) * S);
-    const double* a = a_.data() + t * N;
-    for (Index i = 0; i < N; ++i) {
-      beta[i] = st[i] * tmp[i] + nx[i] * tmp[i + 1] + sk[i] * tmp[i + 2];
-      g[i] = a[i] * beta[i];
+    for (Index p = 0; p < Np; p += kStatePacket)
+      Eigen::Map<Q>(tmp + p) = QMap(e + p) * QMap(beta + p) * ic;
+    for (Index p = 0; p < Np; p += kStatePacket) {
+      const Q bs = QMap(st + p) * QMap(tmp + p);
+      const Q bn = QMap(nx + p) * QMap(tmp + p + 1);
+      const Q bk = QMap(sk + p) * QMap(tmp + p + 2);
+      const Q ap = QMap(a + p);
+      if (acc) {
+        Eigen::Map<Q>(ts + p) += ap * bs;
+        Eigen::Map<Q>(tn + p) += ap * bn;
+        Eigen::Map<Q>(tk + p) += ap * bk;
+      }
+      const Q b = bs + bn + bk;
+      Eigen::Map<Q>(beta + p) = b;
+      Eigen::Map<Q>(g + p) = ap * b;
     }
     if (!visit(t, g, acc, gamma_out)) return false;
-  }
-  if (acc) {
-    // Expected transition counts: sum over t of alpha_t(i) a(i, i+s) tmp_{t+1}(i+s).
-    trans_.assign(static_cast<size_t>(3 * N), 0.0);
-    double* __restrict ts = trans_.data();
-    double* __restrict tn = ts + N;
-    double* __restrict tk = tn + N;
-    for (Index t = 0; t + 1 < T; ++t) {
-      const double* a = a_.data() + t * N;
-      const double* x1 = xi_.data() + (t + 1) * S;
-      for (Index i = 0; i < N; ++i) {
-        ts[i] += a[i] * x1[i];
-        tn[i] += a[i] * x1[i + 1];
-        tk[i] += a[i] * x1[i + 2];
-      }
-    }
-    for (Index i = 0; i < N; ++i) {
-      ts[i] *= st[i];
-      tn[i] *= nx[i];
-      tk[i] *= sk[i];
-    }
   }
   return true;
 }
@@ -792,12 +809,12 @@ void Worker::backward_log(Index T, double ll, bool acc, double* gamma_out) {
   double* tmp = tmp_.data();
   double* g = gamma_.data();
   tmp[N] = tmp[N + 1] = kNegInf;
-  if (acc) start_posteriors(T);
   const double* la = a_.data() + (T - 1) * N;
   for (Index j = 0; j < N; ++j) lb[j] = m_->end ? (j == N - 1 ? 0.0 : kNegInf) : 0.0;
   for (Index j = 0; j < N; ++j) g[j] = std::exp(la[j] + lb[j] - ll);
   visit_log(T - 1, g, acc, gamma_out);
-  if (acc) trans_.assign(static_cast<size_t>(3 * N), 0.0);
+  const Index Np = m_->Np;
+  if (acc) trans_.assign(static_cast<size_t>(3 * Np), 0.0);
   double* trans = acc ? trans_.data() : nullptr;
   for (Index t = T - 2; t >= 0; --t) {
     const double* e = e_.data() + (t + 1) * N;
@@ -809,8 +826,8 @@ void Worker::backward_log(Index T, double ll, bool acc, double* gamma_out) {
       const double tk = m_->lskip[i] + tmp[i + 2];
       if (trans) {
         trans[i] += std::exp(la[i] + ts - ll);
-        trans[N + i] += std::exp(la[i] + tn - ll);
-        trans[2 * N + i] += std::exp(la[i] + tk - ll);
+        trans[Np + i] += std::exp(la[i] + tn - ll);
+        trans[2 * Np + i] += std::exp(la[i] + tk - ll);
       }
       lb[i] = log_sum_exp3(ts, tn, tk);
       g[i] = std::exp(la[i] + lb[i] - ll);

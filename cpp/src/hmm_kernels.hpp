@@ -5,6 +5,7 @@
 // and the E-step over all sequences. Defined in hmm_kernels.cpp.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <limits>
 #include <string>
@@ -32,11 +33,13 @@ constexpr double kNegligiblePosterior = 1e-15;
 constexpr Index kTile = 64;
 // Frames per SIMD packet of the frame-vectorised kernels (Eigen's packet of
 // doubles: 8 with AVX-512, 4 with AVX, 2 with SSE2).
-constexpr Index kLanes = Eigen::internal::packet_traits<double>::size;
+constexpr Index kLanes = std::min<Index>(4, Eigen::internal::packet_traits<double>::size);
 // Packets of frames the emission kernel computes at once (then one at a
 // time for the rest of a tile).
 constexpr int kGroup = 4;
 static_assert(kTile % (kGroup * kLanes) == 0, "a tile holds whole groups of packets");
+// States per packet of the scaled forward-backward recursions.
+constexpr Index kStatePacket = 4;
 // Sequences are reduced in at most this many fixed blocks (independent of threads).
 constexpr Index kMaxBlocks = 64;
 // A multiple of the number of doubles in every SIMD packet Eigen uses (2 for
@@ -93,6 +96,12 @@ struct Prepared {
   std::vector<double> tri, bias;
   VectorXd log_norm;                        // -0.5 (D log 2 pi + log det Sigma_i)
   std::vector<double> stay, next, skip;     // size N + 2, zero padded
+  // The scaled recursions run over packets of kStatePacket states: Np is N
+  // rounded up to it. Forward: cur_j = prev_j fstay_j + prev_{j-1} fnext_j +
+  // prev_{j-2} fskip_j (fnext_j = a(j-1, next), fskip_j = a(j-2, skip));
+  // backward: stay, next, skip padded to Np + kStatePacket. Zero beyond N.
+  Index Np = 0;
+  std::vector<double> fstay, fnext, fskip, bstay, bnext, bskip;
   std::vector<double> lstay, lnext, lskip;  // their logs
 };
 
@@ -204,26 +213,35 @@ class Worker {
 
   void visit_log(Index t, const double* gamma, bool acc, double* gamma_out);
 
-  // Posteriors kept for the M-step: g_ by state (g_[j*tp_ + t], zero where
-  // negligible) and each state's span of frames with non-negligible ones.
+  // Posteriors kept for the M-step: keep() writes frame t's into gf_
+  // (frame-major, zero where negligible); finish_posteriors() finds each
+  // state's span of frames with kept ones (rounded out to packets of frames)
+  // and copies them by state into g_ (g_[j*tp_ + t]).
   struct Span {
     Index begin, end;
   };
-  void start_posteriors(Index T);
   void keep(Index t, const double* gamma);
+  void finish_posteriors(Index T);
 
-  // The sequence's M-step sums (xs_, g_, trans_: expected stay, next and skip
-  // counts, N each) added to stats.
-  void accumulate(Stats& stats);
+  // The sequence's M-step sums (xs_, the kept posteriors, trans_: expected
+  // stay, next and skip counts, Np each) added to stats.
+  void accumulate(Index T, Stats& stats);
+
+  // Rows of the scaled recursion: alpha and B of frame t, Np entries after
+  // kRowPad zeros (the forward step reads prev[-2] and prev[-1]). The log
+  // path uses the same buffers as T x N.
+  static constexpr Index kRowPad = kStatePacket;
+  double* arow(Index t) { return a_.data() + t * (m_->Np + kRowPad) + kRowPad; }
+  double* erow(Index t) { return e_.data() + t * (m_->Np + kRowPad) + kRowPad; }
 
   const Prepared* m_;
   AccumulateFn acc_;
   EmissionFn emit_;
   Index tp_ = 0;
   std::vector<double> e_, a_, inv_c_, row_a_, row_b_, row_e_, beta_, tmp_, gamma_, trans_;
-  std::vector<double> xi_;  // B beta / c of every frame, rows of N + 2 (zero tail)
   std::vector<double> xs_;  // the sequence by feature: xs_[d*tp_ + t], zero padded
   std::vector<double> g_;   // posteriors by state: g_[j*tp_ + t]
+  std::vector<double> gf_;  // posteriors by frame: gf_[t*Np + j]
   std::vector<double> xt_;  // one tile of frames by feature: xt_[d*kTile + k]
   std::vector<double> lt_;  // one tile of log-densities: lt_[j*kTile + k]
   std::vector<double> et_;  // exp(lt_ - mt_), same layout
@@ -231,7 +249,6 @@ class Worker {
   std::vector<Span> span_;
   std::vector<uint8_t> back_;
   Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
-  Stats scratch_;
 };
 
 // One Worker per thread.
