@@ -343,7 +343,10 @@ Prepared prepare(const HmmParams& p, const char* function) {
 
 // Largest |x_d| of every feature d of X (finite, at least one frame).
 VectorXd feature_magnitudes(const MatrixCRef& X) {
-  return X.cwiseAbs().colwise().maxCoeff().transpose();
+  // Row by row: X is row-major, so each row is one contiguous read.
+  Eigen::RowVectorXd m = X.row(0).cwiseAbs();
+  for (Index t = 1; t < X.rows(); ++t) m = m.cwiseMax(X.row(t).cwiseAbs());
+  return m.transpose();
 }
 
 void check_emission_range(const Prepared& m, const VectorXd& xmax, const char* function) {
