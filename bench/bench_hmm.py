@@ -12,7 +12,12 @@ log-likelihoods of the fitted models must agree.
   iterations; rpdhmm's time includes its final likelihood pass and the
   Viterbi durations (eq. 9).
 * Per EM iteration at 1e3, 1e4, 1e5 frames (100-frame sequences), N = 10:
-  fit time divided by the number of iterations.
+  fit time divided by the number of iterations (rpdhmm: 20 at every length,
+  so that the fixed cost of a fit, its final likelihood pass, the Viterbi
+  durations and the checks, weighs the same at every length).
+* The EM kernel's counted flops per frame and iteration
+  (:func:`em_flops_per_frame`) against this core's measured flop bound
+  (``roofline.py``).
 
 hmmlearn runs both implementations ("scaling" and "log"); ratios are against
 the faster one. BLAS/OpenMP threads are pinned to 1 (environment before numpy
@@ -21,7 +26,7 @@ over sequences). Times are wall-clock medians over repeats; the machine's load
 average is printed with the results, since other processes share the cores.
 
 Targets: >= 20x hmmlearn's faster implementation per EM iteration at 1e5
-frames (N = 10) and on the whole 9 x 100 fit; <= 0.3 µs per frame per EM
+frames (N = 10) and on the whole 9 x 100 fit; <= 0.15 µs per frame per EM
 iteration on one core at N = 10.
 
     python bench/bench_hmm.py [--quick]
@@ -37,12 +42,44 @@ import warnings
 
 import _setup  # noqa: F401  (one BLAS thread, the source checkout when not installed)
 import numpy as np
+from roofline import dense_peak_gflops, roofline_line
 
 from rpdhmm import LeftToRightHMM, features
 
 SEED = 20110925
 TARGET_RATIO = 20.0
-TARGET_US_PER_FRAME = 0.3
+TARGET_US_PER_FRAME = 0.15
+
+
+def em_flops_per_frame(n_states: int, dim: int) -> int:
+    """Flops of one EM iteration per frame, full covariances, every state counted.
+
+    Per frame and state i (exp counted as one flop):
+
+    * emission log-density: z = W_i x - W_i mu_i with W_i = L_i^-1 lower
+      triangular (the triangular solve with the Cholesky factor), row k has
+      k + 1 multiply-adds and one subtraction: D(D + 1) + D; the squared norm
+      |z|^2: 2D; log_norm_i - |z|^2 / 2: 2.
+    * scaled forward on the left-to-right band: the predicted mass over
+      stay, next and skip (3 multiplies, 2 adds), the offset subtraction and
+      exp, the product with the emission, the scale sum, the normalisation: 10.
+    * backward: B beta / c (2), beta over the band (3 multiplies, 2 adds),
+      gamma = alpha beta (1), the three expected transition counts (3
+      multiply-adds), the posterior sum check (1): 15.
+    * M-step sums about the state's mean: the deviation d (D), gamma d (D),
+      sum gamma d (D), sum gamma (1), and the symmetric scatter sum
+      gamma d d^T, its lower triangle: D(D + 1) / 2 multiply-adds, D(D + 1).
+
+    The per-state Cholesky factors and the M-step divisions are per iteration,
+    not per frame, and are left out. The kernel skips the scatter sums of a
+    state over frames where its posterior is negligible, so it does less than
+    this count where states are far apart.
+    """
+    emission = dim * (dim + 1) + dim + 2 * dim + 2
+    forward = 10
+    backward = 15
+    m_step = 3 * dim + 1 + dim * (dim + 1)
+    return n_states * (emission + forward + backward + m_step)
 
 
 def _data(rng: np.random.Generator, n_seq: int, length=(90, 111)):
@@ -174,7 +211,7 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         Xs, ls = _data(rng, total // 100, length=(100, 101))
         init = _initial(Xs, ls, n)
         k_ref = 2 if total >= 100_000 else (3 if quick else 5)
-        k_ours = 5 if total >= 100_000 else 20
+        k_ours = 20
         reps = 1 if total >= 100_000 else max(1, repeats // 2)
         t_sc, h_sc = _median_time(reps, _fit_ref, init, k_ref, "scaling", Xs, ls)
         t_lg, _ = _median_time(reps, _fit_ref, init, k_ref, "log", Xs, ls)
@@ -192,6 +229,10 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
             f"| {per2 * 1e3:.3f} ms | {ratio:.0f}x | {us:.3f} ({us_cpu:.3f} CPU) "
             f"| {abs(ll_ours - ll_ref) / abs(ll_ref):.1e} |")
 
+    peak = dense_peak_gflops()
+    roof = roofline_line(f"EM kernel (N = {n}, D = 6, full, 1e5 frames, one thread, CPU time)",
+                         em_flops_per_frame(n, 6), us_per_frame * 1e-6, "frame per iteration",
+                         peak)
     load = ""
     if hasattr(os, "getloadavg"):
         load = ", load average " + " ".join(f"{v:.1f}" for v in os.getloadavg())
@@ -210,6 +251,7 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         f"(target >= {TARGET_RATIO:.0f}x: {ok(iter_ratio >= TARGET_RATIO)}); "
         f"{us_per_frame:.3f} µs per frame per iteration on one thread, process CPU time "
         f"(target <= {TARGET_US_PER_FRAME}: {ok(us_per_frame <= TARGET_US_PER_FRAME)}).",
+        roof,
         "- Whole 9 x 100 fit: "
         + ", ".join(f"N = {k}: {v:.0f}x" for k, v in fit_ratios.items())
         + f" (target >= {TARGET_RATIO:.0f}x: {ok(min(fit_ratios.values()) >= TARGET_RATIO)}).\n",
