@@ -31,8 +31,9 @@ constexpr double kNegligiblePosterior = 1e-15;
 // features and log-densities stay in the L1 cache between the kernel that
 // writes them and the recursion that reads them.
 constexpr Index kTile = 64;
-// Frames per SIMD packet of the frame-vectorised kernels (Eigen's packet of
-// doubles: 8 with AVX-512, 4 with AVX, 2 with SSE2).
+// Frames per SIMD packet of the frame-vectorised kernels: Eigen's packet of
+// doubles up to 4 (4 with AVX and with AVX-512, whose 256-bit packets ran
+// faster than its 512-bit ones where this was measured; 2 with SSE2).
 constexpr Index kLanes = std::min<Index>(4, Eigen::internal::packet_traits<double>::size);
 // Packets of frames the emission kernel computes at once (then one at a
 // time for the rest of a tile).
