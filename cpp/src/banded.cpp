@@ -125,6 +125,9 @@ struct InverseDiagonal {
 
 void BlockBandedMatrix::Free::operator()(double* p) const { std::free(p); }
 
+double* kernels::allocate_storage(Index count) { return allocate(count); }
+void kernels::free_storage(double* p) noexcept { std::free(p); }
+
 namespace {
 
 // Checked number of doubles of an n x n band of m x m blocks and bandwidth b.

@@ -43,12 +43,30 @@ using VecMap = Eigen::Map<Vec<M>>;
 template <int M>
 using CVecMap = Eigen::Map<const Vec<M>>;
 
-template <int M>
-Index block_size(const BlockBandedMatrix& a) {
+/// Storage for `count` doubles as BlockBandedMatrix allocates it (64-byte
+/// aligned; 2 MiB aligned and on transparent huge pages when large), released
+/// by free_storage.
+double* allocate_storage(Index count);
+void free_storage(double* p) noexcept;
+
+/// A band in BlockBandedMatrix's storage form over storage the caller owns
+/// (a work buffer reused from call to call); the kernels below take it or a
+/// BlockBandedMatrix.
+struct RawBand {
+  double* p;
+  Index n, m, b;
+  double* data() const { return p; }
+  Index blocks() const { return n; }
+  Index block_size() const { return m; }
+  Index bandwidth() const { return b; }
+};
+
+template <int M, typename Band>
+Index block_size(const Band& a) {
   return M == Eigen::Dynamic ? a.block_size() : M;
 }
-template <int B>
-Index bandwidth(const BlockBandedMatrix& a) {
+template <int B, typename Band>
+Index bandwidth(const Band& a) {
   return B == Eigen::Dynamic ? a.bandwidth() : B;
 }
 
@@ -57,8 +75,8 @@ Index bandwidth(const BlockBandedMatrix& a) {
 struct Layout {
   Index row, sq;
 };
-template <int M, int B>
-Layout layout(const BlockBandedMatrix& a) {
+template <int M, int B, typename Band>
+Layout layout(const Band& a) {
   const Index m = block_size<M>(a), b = bandwidth<B>(a);
   return {(b + 1) * m * m, m * m};
 }
@@ -158,14 +176,106 @@ RPDHMM_KERNEL bool factor_row_n(double* base, Layout s, Index m, Index t, DMax d
   return true;
 }
 
+// m = 2 and at most two sub-diagonal blocks (the paper's windows): the same
+// recursion written out on scalars. The serial chain from row to row runs
+// through D_t-1^-1 -> L_t,t-1 -> D_t -> D_t^-1; the terms that do not wait
+// for row t - 1 (those of block t - 2) are formed first, so that only the
+// last fused multiply-adds, the 2 x 2 determinant and one division are on it.
+// Blocks are row-major (b00, b01, b10, b11); D^-1 is stored whole (symmetric).
+RPDHMM_KERNEL bool factor_row_m2(double* base, Layout s, Index t, Index dmax, double tol) {
+  double* row = base + t * s.row;
+  const double a00 = row[0], a10 = row[2], a11 = row[3];
+  double d00 = a00, d10 = a10, d11 = a11;
+  double* x1 = row + s.sq;
+  double u00 = 0.0, u01 = 0.0, u10 = 0.0, u11 = 0.0;  // U_t,t-1
+  if (dmax >= 1) u00 = x1[0], u01 = x1[1], u10 = x1[2], u11 = x1[3];
+  if (dmax >= 2) {
+    double* x2 = row + 2 * s.sq;
+    const double v00 = x2[0], v01 = x2[1], v10 = x2[2], v11 = x2[3];  // U_t,t-2 = A_t,t-2
+    const double* lp = row - s.row + s.sq;                           // L_t-1,t-2
+    u00 -= v00 * lp[0] + v01 * lp[1];
+    u01 -= v00 * lp[2] + v01 * lp[3];
+    u10 -= v10 * lp[0] + v11 * lp[1];
+    u11 -= v10 * lp[2] + v11 * lp[3];
+    const double* e = row - 2 * s.row;  // D_t-2^-1
+    const double l00 = v00 * e[0] + v01 * e[2], l01 = v00 * e[1] + v01 * e[3];
+    const double l10 = v10 * e[0] + v11 * e[2], l11 = v10 * e[1] + v11 * e[3];
+    d00 -= v00 * l00 + v01 * l01;
+    d10 -= v10 * l00 + v11 * l01;
+    d11 -= v10 * l10 + v11 * l11;
+    x2[0] = l00, x2[1] = l01, x2[2] = l10, x2[3] = l11;
+  }
+  if (dmax >= 1) {
+    const double* e = row - s.row;  // D_t-1^-1
+    const double l00 = u00 * e[0] + u01 * e[2], l01 = u00 * e[1] + u01 * e[3];
+    const double l10 = u10 * e[0] + u11 * e[2], l11 = u10 * e[1] + u11 * e[3];
+    d00 -= u00 * l00 + u01 * l01;
+    d10 -= u10 * l00 + u11 * l01;
+    d11 -= u10 * l10 + u11 * l11;
+    x1[0] = l00, x1[1] = l01, x1[2] = l10, x1[3] = l11;
+  }
+  const double det = d00 * d11 - d10 * d10;  // p0 * p1
+  if (!(d00 > 0.0) || !(d00 > tol * a00) || !(det > 0.0) || !(det > tol * a11 * d00))
+    return false;
+  const double r = 1.0 / det;
+  row[0] = d11 * r;
+  row[3] = d00 * r;
+  row[1] = row[2] = -d10 * r;
+  return true;
+}
+
+RPDHMM_KERNEL void forward_row_m2(const double* base, Layout s, Index t, Index dmax, double* r) {
+  const double* row = base + t * s.row;
+  double z0 = r[2 * t], z1 = r[2 * t + 1];
+  if (dmax >= 2) {
+    const double* l = row + 2 * s.sq;
+    const double* y = r + 2 * (t - 2);
+    z0 -= l[0] * y[0] + l[1] * y[1];
+    z1 -= l[2] * y[0] + l[3] * y[1];
+  }
+  if (dmax >= 1) {
+    const double* l = row + s.sq;
+    const double* y = r + 2 * (t - 1);
+    z0 -= l[0] * y[0] + l[1] * y[1];
+    z1 -= l[2] * y[0] + l[3] * y[1];
+  }
+  r[2 * t] = z0;
+  r[2 * t + 1] = z1;
+}
+
+// Row t of x = L^-T D^-1 z: x_t = D_t^-1 z_t - L_t+1,t^T x_t+1 - L_t+2,t^T x_t+2,
+// `dmax` the rows below t in use.
+RPDHMM_KERNEL void backward_row_m2(const double* base, Layout s, Index t, Index dmax, double* y) {
+  const double* e = base + t * s.row;
+  const double z0 = y[2 * t], z1 = y[2 * t + 1];
+  double x0 = e[0] * z0 + e[1] * z1, x1 = e[2] * z0 + e[3] * z1;
+  if (dmax >= 2) {
+    const double* l = base + (t + 2) * s.row + 2 * s.sq;
+    const double* v = y + 2 * (t + 2);
+    x0 -= l[0] * v[0] + l[2] * v[1];
+    x1 -= l[1] * v[0] + l[3] * v[1];
+  }
+  if (dmax >= 1) {
+    const double* l = base + (t + 1) * s.row + s.sq;
+    const double* v = y + 2 * (t + 1);
+    x0 -= l[0] * v[0] + l[2] * v[1];
+    x1 -= l[1] * v[0] + l[3] * v[1];
+  }
+  y[2 * t] = x0;
+  y[2 * t + 1] = x1;
+}
+
 /// Factor block row t in place (rows < t hold the factor, row t holds A).
 /// False when a pivot of D_t fails p_j > tol * A_jj (A not positive definite
 /// or singular to working precision).
-template <int M, int B>
-RPDHMM_KERNEL bool factor_row(BlockBandedMatrix& a, Index t, double tol) {
+template <int M, int B, typename Band>
+RPDHMM_KERNEL bool factor_row(Band& a, Index t, double tol) {
   const Index m = block_size<M>(a);
   const Layout s = layout<M, B>(a);
   double* base = a.data();
+  if constexpr (M == 2) {
+    if (bandwidth<B>(a) <= 2) return factor_row_m2(base, s, t, std::min(bandwidth<B>(a), t), tol);
+  }
   if constexpr (B != Eigen::Dynamic) {
     if (t >= B) return factor_row_n<M>(base, s, m, t, std::integral_constant<Index, B>{}, tol);
   }
@@ -183,11 +293,14 @@ RPDHMM_KERNEL void forward_row_n(const double* base, Layout s, Index m, Index t,
 
 /// Forward substitution of block row t of L z = r (unit L; rows < t of r
 /// solved already).
-template <int M, int B>
-RPDHMM_KERNEL void forward_row(const BlockBandedMatrix& l, Index t, double* r) {
+template <int M, int B, typename Band>
+RPDHMM_KERNEL void forward_row(const Band& l, Index t, double* r) {
   const Index m = block_size<M>(l);
   const Layout s = layout<M, B>(l);
   const double* base = l.data();
+  if constexpr (M == 2) {
+    if (bandwidth<B>(l) <= 2) return forward_row_m2(base, s, t, std::min(bandwidth<B>(l), t), r);
+  }
   if constexpr (B != Eigen::Dynamic) {
     if (t >= B) return forward_row_n<M>(base, s, m, t, std::integral_constant<Index, B>{}, r);
   }
@@ -217,11 +330,19 @@ RPDHMM_KERNEL void backward_row_n(const double* base, Layout s, Index m, Index t
 /// Back substitution over all rows, in place: x = L^-T D^-1 z (Sample =
 /// false, the second half of a solve) or x = L^-T C z with C C^T = D^-1
 /// (Sample = true: z ~ N(0, I) gives x ~ N(0, A^-1)).
-template <int M, int B, bool Sample>
-RPDHMM_KERNEL void backward(const BlockBandedMatrix& l, double* y) {
+template <int M, int B, bool Sample, typename Band>
+RPDHMM_KERNEL void backward(const Band& l, double* y) {
   const Index n = l.blocks(), m = block_size<M>(l), b = bandwidth<B>(l);
   const Layout s = layout<M, B>(l);
   const double* base = l.data();
+  if constexpr (M == 2 && !Sample) {
+    if (b <= 2) {
+      Index t = n - 1;
+      for (; t >= 0 && t > n - 1 - b; --t) backward_row_m2(base, s, t, n - 1 - t, y);
+      for (; t >= 0; --t) backward_row_m2(base, s, t, b, y);
+      return;
+    }
+  }
   Index t = n - 1;
   for (; t >= 0 && t > n - 1 - b; --t) backward_row_n<M, Sample>(base, s, m, t, n - 1 - t, y);
   if constexpr (B != Eigen::Dynamic) {

@@ -2,10 +2,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 #include <random>
 #include <vector>
+
+#ifdef __linux__
+#include <sys/mman.h>
+#endif
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
@@ -679,7 +684,7 @@ constexpr Index kMaxUnrolledSpan = 8;
 // scattered into. Per-frame contributions live in a ring of 2L'+1 slots.
 template <int M, int B>
 void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
-                              const detail::GaussianView& g, BlockBandedMatrix& band,
+                              const detail::GaussianView& g, kernels::RawBand band,
                               RowMatrixXd& x, ConditionPlan* plan) {
   using kernels::Block;
   using kernels::BlockMap;
@@ -691,7 +696,6 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   const Index m = M == Eigen::Dynamic ? g.dim : M;
   const Index b = B == Eigen::Dynamic ? as.bandwidth() : B;
   const Index F = g.frames, T = F + b, csize = as.contribution_size();
-  band = BlockBandedMatrix(T, m, b, false);
   x.resize(T, m);
 
   const bool per_state = g.state_index != nullptr;
@@ -755,12 +759,23 @@ struct AssembleAndFactor {
   const char* function;
   const DeltaWindows& w;
   const detail::GaussianView& g;
-  BlockBandedMatrix& band;
+  kernels::RawBand band;
   RowMatrixXd& x;
   ConditionPlan* plan;
   template <int M, int B>
   int run() const {
     assemble_and_factor_impl<M, B>(function, w, g, band, x, plan);
+    return 0;
+  }
+};
+
+// x = L^-T D^-1 z in place (the second half of a solve) on a raw band.
+struct BackSubstitute {
+  kernels::RawBand band;
+  double* y;
+  template <int M, int B>
+  int run() const {
+    kernels::backward<M, B, false>(band, y);
     return 0;
   }
 };
@@ -774,13 +789,12 @@ double uniform_open(std::mt19937_64& gen) {
 
 namespace {
 
-// Assemble and factor eq. 24 and forward-solve its right-hand side: `band`
-// receives the factor, `x` the solution of L y = W^T P mu.
-void assemble_and_factor(const char* function, const DeltaWindows& windows,
-                         const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x,
-                         ConditionPlan* plan = nullptr) {
-  // The work arrays of the assembly (see Assembler) and the band: their sizes
-  // are counted once here, so that no product below can overflow.
+// Counts the work arrays of the assembly (see Assembler) and the band once,
+// so that no product below can overflow, and returns the band's size in
+// doubles: T = F + 2L' block rows of (2L' + 1) m^2 (the checks and message of
+// BlockBandedMatrix's constructor).
+Index band_doubles(const char* function, const DeltaWindows& windows,
+                   const detail::GaussianView& g) {
   const char* arg = g.state_index ? "state_means" : "means";
   const Index span = 2 * windows.max_half_width() + 1, m = g.dim;
   const Index pairs = detail::checked_product(function, arg, {span, span + 1}) / 2;
@@ -789,17 +803,100 @@ void assemble_and_factor(const char* function, const DeltaWindows& windows,
   detail::checked_product(function, arg, {g.state_index ? g.sources : span, csize});
   detail::checked_product(function, arg, {span, m, g.features});
   detail::checked_product(function, arg, {g.frames + span, m});
-  kernels::dispatch(g.dim, 2 * windows.max_half_width(),
-                    AssembleAndFactor{function, windows, g, band, x, plan});
+  const Index size =
+      detail::checked_product("BlockBandedMatrix", "blocks", {g.frames + span - 1, span, m, m});
+  constexpr Index kMaxDoubles = std::numeric_limits<Index>::max() / Index(sizeof(double));
+  RPDHMM_CHECK_ARG(size <= kMaxDoubles, "BlockBandedMatrix", "blocks",
+                   "a band of at most " << kMaxDoubles << " doubles", size << " doubles");
+  return size;
 }
+
+// Assemble and factor eq. 24 and forward-solve its right-hand side: `band`
+// (storage of band_doubles() doubles) receives the factor, `x` the solution
+// of L y = W^T P mu.
+void assemble_and_factor(const char* function, const DeltaWindows& windows,
+                         const detail::GaussianView& g, double* band, RowMatrixXd& x,
+                         ConditionPlan* plan = nullptr) {
+  const Index b = 2 * windows.max_half_width();
+  const kernels::RawBand raw{band, g.frames + b, g.dim, b};
+  kernels::dispatch(g.dim, b, AssembleAndFactor{function, windows, g, raw, x, plan});
+}
+
+// The band of the last one-shot solve on this thread (mlpg, mlpg_states),
+// kept for the next one: a fresh band of a long trajectory costs as much in
+// the kernel's page clearing as its whole solve. Its contents never matter
+// (every slot a solve reads it has written), so results do not depend on
+// what ran before on the thread. Large bands are handed back to the kernel's
+// reclaim (MADV_FREE) while parked, and bands over kMaxKept bytes are freed.
+class BandWorkspace {
+ public:
+  static constexpr Index kMaxKept = Index(1) << 30;
+  BandWorkspace() = default;
+  BandWorkspace(const BandWorkspace&) = delete;
+  BandWorkspace& operator=(const BandWorkspace&) = delete;
+  ~BandWorkspace() { kernels::free_storage(p_); }
+
+  double* acquire(Index count) {
+    if (count > capacity_) {
+      kernels::free_storage(p_);
+      p_ = nullptr;
+      capacity_ = 0;
+      p_ = kernels::allocate_storage(count);
+      capacity_ = count;
+    }
+    return p_;
+  }
+  void park() noexcept {
+    const Index bytes = capacity_ * Index(sizeof(double));
+    if (bytes > kMaxKept) {
+      kernels::free_storage(p_);
+      p_ = nullptr;
+      capacity_ = 0;
+      return;
+    }
+#if defined(__linux__) && defined(MADV_FREE)
+    // whole pages inside the buffer only (small buffers: none)
+    constexpr std::uintptr_t kPage = 4096;
+    const auto lo = (reinterpret_cast<std::uintptr_t>(p_) + kPage - 1) / kPage * kPage;
+    const auto hi = (reinterpret_cast<std::uintptr_t>(p_) + std::uintptr_t(bytes)) / kPage * kPage;
+    if (hi > lo + 256 * kPage) madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_FREE);
+#endif
+  }
+
+ private:
+  double* p_ = nullptr;
+  Index capacity_ = 0;
+};
+
+// The calling thread's workspace while a solve holds it (parked on exit,
+// also when the solve throws).
+class WorkspaceLease {
+ public:
+  explicit WorkspaceLease(Index count) : band_(workspace().acquire(count)) {}
+  ~WorkspaceLease() { workspace().park(); }
+  WorkspaceLease(const WorkspaceLease&) = delete;
+  WorkspaceLease& operator=(const WorkspaceLease&) = delete;
+  double* band() const { return band_; }
+
+ private:
+  static BandWorkspace& workspace() {
+    thread_local BandWorkspace w;
+    return w;
+  }
+  double* band_;
+};
 
 // x_hat of eq. 24; the factor is released on return.
 RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
                          const detail::GaussianView& g) {
-  BlockBandedMatrix band;
   RowMatrixXd x;
-  assemble_and_factor(function, windows, g, band, x);
-  BlockBandedCholesky::from_factor(std::move(band)).back_substitute_in_place(x.data());
+  {
+    const WorkspaceLease lease(band_doubles(function, windows, g));
+    assemble_and_factor(function, windows, g, lease.band(), x);
+    const Index b = 2 * windows.max_half_width();
+    const kernels::RawBand raw{lease.band(), g.frames + b, g.dim, b};
+    kernels::dispatch(g.dim, b, BackSubstitute{raw, x.data()});
+  }
   detail::check_solution(function, g, x);
   return x;
 }
@@ -808,17 +905,20 @@ RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
 
 TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& windows,
                                    const detail::GaussianView& g, const Conditions* conditions) {
+  const Index m = g.dim, T = g.frames + 2 * windows.max_half_width();
+  band_doubles(function, windows, g);  // the size checks, before any allocation
   BlockBandedMatrix band;
   if (conditions == nullptr || conditions->empty()) {
-    assemble_and_factor(function, windows, g, band, mean_);
+    band = BlockBandedMatrix(T, m, 2 * windows.max_half_width(), false);
+    assemble_and_factor(function, windows, g, band.data(), mean_);
     chol_ = BlockBandedCholesky::from_factor(std::move(band));
     chol_.back_substitute_in_place(mean_.data());
     detail::check_solution(function, g, mean_);
     return;
   }
-  const Index m = g.dim, T = g.frames + 2 * windows.max_half_width();
   ConditionPlan plan(function, windows, *conditions, T, m);
-  assemble_and_factor(function, windows, g, band, mean_, &plan);
+  band = BlockBandedMatrix(T, m, 2 * windows.max_half_width(), false);
+  assemble_and_factor(function, windows, g, band.data(), mean_, &plan);
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
   chol_.back_substitute_in_place(mean_.data());
   const std::vector<std::pair<Index, double>> fixed = plan.fixed_entries();
