@@ -40,11 +40,129 @@ bool cholesky_succeeds(double* a, Index n) {
   return true;
 }
 
+// Blocks checked at once by cholesky_succeeds_lanes.
+constexpr Index kLanes = 8;
+
+// cholesky_succeeds on kLanes matrices at once, entry (i, j) of matrix w at
+// a[(i n + j) kLanes + w]: the same operations on every lane, true when every
+// lane succeeds.
+bool cholesky_succeeds_lanes(double* a, Index n) {
+  double ok[kLanes], ljj[kLanes];
+  for (Index w = 0; w < kLanes; ++w) ok[w] = 1.0;
+  auto at = [&](Index i, Index j) { return a + (i * n + j) * kLanes; };
+  for (Index j = 0; j < n; ++j) {
+    double* ajj = at(j, j);
+    double p[kLanes];
+    for (Index w = 0; w < kLanes; ++w) p[w] = ajj[w];
+    for (Index k = 0; k < j; ++k) {
+      const double* ajk = at(j, k);
+      for (Index w = 0; w < kLanes; ++w) p[w] -= ajk[w] * ajk[w];
+    }
+    for (Index w = 0; w < kLanes; ++w) {
+      ok[w] = p[w] > 0.0 ? ok[w] : 0.0;
+      ljj[w] = std::sqrt(p[w] > 0.0 ? p[w] : 1.0);
+      ajj[w] = ljj[w];
+    }
+    for (Index i = j + 1; i < n; ++i) {
+      double v[kLanes];
+      const double* aij = at(i, j);
+      for (Index w = 0; w < kLanes; ++w) v[w] = aij[w];
+      for (Index k = 0; k < j; ++k) {
+        const double* aik = at(i, k);
+        const double* ajk = at(j, k);
+        for (Index w = 0; w < kLanes; ++w) v[w] -= aik[w] * ajk[w];
+      }
+      double* out = at(i, j);
+      for (Index w = 0; w < kLanes; ++w) out[w] = v[w] / ljj[w];
+    }
+  }
+  double all = 1.0;
+  for (Index w = 0; w < kLanes; ++w) all = all < ok[w] ? all : ok[w];
+  return all > 0.0;
+}
+
 }  // namespace
+
+void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
+                            Index end, double* lanes_buffer) {
+  const char* a_prec = g.state_index ? "state_precisions" : "precisions";
+  const Index Km = g.features, stride = g.precisions_stride;
+  const double* data = g.precisions;
+  std::vector<double> work;
+  // Block s, checked alone: throws the first failing check's error.
+  auto check_block = [&](Index s) {
+    work.resize(static_cast<size_t>(Km * Km));
+    const double* blk = data + s * Km * stride;  // row i at blk + i * stride
+    double scale = 0.0;
+    bool finite = true;
+    for (Index i = 0; i < Km; ++i)
+      for (Index j = 0; j < Km; ++j) {
+        const double v = blk[i * stride + j];
+        finite = finite && std::isfinite(v);
+        scale = std::max(scale, std::abs(v));
+        work[static_cast<size_t>(i * Km + j)] = v;
+      }
+    if (!finite) {
+      for (Index i = 0; i < Km; ++i)
+        for (Index j = 0; j < Km; ++j)
+          RPDHMM_CHECK_ARG(
+              std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
+              "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+    }
+    for (Index i = 0; i < Km; ++i)
+      for (Index j = 0; j < i; ++j) {
+        const double vij = blk[i * stride + j], vji = blk[j * stride + i];
+        RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
+                         "symmetric blocks",
+                         "block " << s << " with entries (" << i << ", " << j << ") = " << vij
+                                  << " and (" << j << ", " << i << ") = " << vji);
+      }
+    RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
+                     "positive definite blocks (precisions are inverse covariances)",
+                     "block " << s << ", which is not positive definite");
+  };
+  // The same checks on kLanes blocks at once (per-frame input has a block
+  // per frame): the Cholesky of cholesky_succeeds runs lane by lane, the
+  // same operations on each block, so that it vectorises; a group with a
+  // failing block is checked again block by block for the error.
+  double* lanes = lanes_buffer;
+  for (Index s0 = begin; s0 < end; s0 += kLanes) {
+    const Index nl = std::min<Index>(kLanes, end - s0);
+    bool good = true;
+    for (Index w = 0; w < kLanes; ++w) {
+      if (w >= nl) {  // unused lanes: the identity
+        for (Index i = 0; i < Km; ++i)
+          for (Index j = 0; j < Km; ++j)
+            lanes[((i * Km + j) * kLanes + w)] = i == j ? 1.0 : 0.0;
+        continue;
+      }
+      const double* blk = data + (s0 + w) * Km * stride;
+      double scale = 0.0;
+      bool finite = true;
+      for (Index i = 0; i < Km; ++i)
+        for (Index j = 0; j < Km; ++j) {
+          const double v = blk[i * stride + j];
+          finite = finite && std::isfinite(v);
+          scale = std::max(scale, std::abs(v));
+          lanes[((i * Km + j) * kLanes + w)] = v;
+        }
+      bool symmetric = true;
+      for (Index i = 0; i < Km; ++i)
+        for (Index j = 0; j < i; ++j)
+          symmetric = symmetric &&
+                      std::abs(blk[i * stride + j] - blk[j * stride + i]) <= 1e-10 * scale;
+      good = good && finite && symmetric;
+    }
+    if (good) good = cholesky_succeeds_lanes(lanes, Km);
+    if (!good)
+      for (Index w = 0; w < nl; ++w) check_block(s0 + w);
+  }
+}
 
 GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                              const MatrixCRef& means, const MatrixCRef& precisions,
-                             PrecisionForm form, const IndexVectorCRef* state_index) {
+                             PrecisionForm form, const IndexVectorCRef* state_index,
+                             bool defer_blocks) {
   RPDHMM_CHECK_ARG(form == PrecisionForm::kFull || form == PrecisionForm::kDiagonal, function,
                    "form", "PrecisionForm::kFull or PrecisionForm::kDiagonal",
                    "the value " << static_cast<int>(form));
@@ -68,38 +186,6 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                      S << " blocks of " << Km << " x " << Km << " (a (" << S * Km << ", " << Km
                        << ") block column)",
                      "shape " << shape_str(precisions.rows(), precisions.cols()));
-    std::vector<double> work(static_cast<size_t>(Km * Km));
-    const Index stride = precisions.outerStride();
-    for (Index s = 0; s < S; ++s) {
-      const double* blk = precisions.data() + s * Km * stride;  // row i at blk + i * stride
-      double scale = 0.0;
-      bool finite = true;
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < Km; ++j) {
-          const double v = blk[i * stride + j];
-          finite = finite && std::isfinite(v);
-          scale = std::max(scale, std::abs(v));
-          work[static_cast<size_t>(i * Km + j)] = v;
-        }
-      if (!finite) {
-        for (Index i = 0; i < Km; ++i)
-          for (Index j = 0; j < Km; ++j)
-            RPDHMM_CHECK_ARG(
-                std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
-                "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
-      }
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < i; ++j) {
-          const double vij = blk[i * stride + j], vji = blk[j * stride + i];
-          RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
-                           "symmetric blocks",
-                           "block " << s << " with entries (" << i << ", " << j << ") = " << vij
-                                    << " and (" << j << ", " << i << ") = " << vji);
-        }
-      RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
-                       "positive definite blocks (precisions are inverse covariances)",
-                       "block " << s << ", which is not positive definite");
-    }
   } else {
     RPDHMM_CHECK_ARG(precisions.rows() == S && precisions.cols() == Km, function, a_prec,
                      "a " << S << " x " << Km << " array of diagonal precisions",
@@ -135,6 +221,14 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
     g.state_index = q.data();
   } else {
     g.frames = S;
+  }
+  if (form == PrecisionForm::kFull) {
+    if (defer_blocks) {
+      g.blocks_checked = false;
+    } else {
+      std::vector<double> lanes(static_cast<size_t>(Km * Km * kLanes));
+      check_precision_blocks(function, g, 0, S, lanes.data());
+    }
   }
   return g;
 }
@@ -203,18 +297,31 @@ class Assembler {
   // non-zero window coefficients are visited.
   template <int M>
   void contribution(Index s, double* out) {
-    const Index m = M == Eigen::Dynamic ? m_ : M, mm = m * m, Km = Km_;
-    double* h = out + pairs_ * mm;
+    // the paper's windows (K = 3, L' = 1) with a fixed m: every loop below has
+    // compile-time bounds (the same operations in the same order)
+    if constexpr (M != Eigen::Dynamic) {
+      if (K_ == 3 && span_ == 3) return contribution_impl<M, 3, 3>(s, out);
+    }
+    contribution_impl<M, Eigen::Dynamic, Eigen::Dynamic>(s, out);
+  }
+
+  template <int M, int KC, int SC>
+  void contribution_impl(Index s, double* out) {
+    const Index m = M == Eigen::Dynamic ? m_ : M, mm = m * m;
+    const Index Km = (M == Eigen::Dynamic || KC == Eigen::Dynamic) ? Km_ : Index(M) * KC;
+    const Index span = SC == Eigen::Dynamic ? span_ : SC;
+    const Index pairs = span * (span + 1) / 2;
+    double* h = out + pairs * mm;
     const double* mu = g_.mean(s);
     if (g_.form == PrecisionForm::kDiagonal) {
       const double* p = g_.precision_row(s, 0);
       double* o = out;
-      for (Index pr = 0; pr < pairs_; ++pr, o += mm) {
+      for (Index pr = 0; pr < pairs; ++pr, o += mm) {
         for (Index i = 0; i < mm; ++i) o[i] = 0.0;
         for (const Term& term : pair_terms_[static_cast<size_t>(pr)])
           for (Index j = 0; j < m; ++j) o[j * m + j] += term.f * p[term.k * m + j];
       }
-      for (Index a = 0; a < span_; ++a)
+      for (Index a = 0; a < span; ++a)
         for (Index j = 0; j < m; ++j) {
           double v = 0.0;
           for (const Term& term : nz_[static_cast<size_t>(a)])
@@ -230,7 +337,7 @@ class Assembler {
       for (Index j = 0; j < Km; ++j) v += prow[j] * mu[j];
       pmu_[static_cast<size_t>(r)] = v;
     }
-    for (Index a = 0; a < span_; ++a) {
+    for (Index a = 0; a < span; ++a) {
       double* qa = q_.data() + a * m * Km;
       for (Index i = 0; i < m * Km; ++i) qa[i] = 0.0;
       for (const Term& term : nz_[static_cast<size_t>(a)])
@@ -247,7 +354,7 @@ class Assembler {
       }
     }
     double* o = out;
-    for (Index a = 0; a < span_; ++a) {
+    for (Index a = 0; a < span; ++a) {
       const double* qa = q_.data() + a * m * Km;
       for (Index c = 0; c <= a; ++c, o += mm) {
         for (Index i = 0; i < mm; ++i) o[i] = 0.0;
@@ -701,6 +808,9 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   const bool per_state = g.state_index != nullptr;
   const bool late_forward = plan != nullptr && plan->eliminates();
   std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
+  // unchecked per-frame blocks: checked kLanes frames at a time, just before use
+  std::vector<double> lanes(
+      g.blocks_checked ? 0 : static_cast<size_t>(g.features * g.features * detail::kLanes));
   if (per_state)
     for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
   auto source = [&](Index i) -> const double* {
@@ -735,7 +845,12 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
     Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
   };
   for (Index t = 0; t < T; ++t) {
-    if (!per_state && t < F) as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
+    if (!per_state && t < F) {
+      if (!g.blocks_checked && t % detail::kLanes == 0)
+        detail::check_precision_blocks(function, g, t, std::min(F, t + detail::kLanes),
+                                       lanes.data());
+      as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
+    }
     const Index amin = std::max<Index>(0, t - F + 1);
     bool steady = false;
     if constexpr (B != Eigen::Dynamic) {
@@ -746,8 +861,12 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
     }
     if (!steady) gather(t, amin, std::min(b, t));
     if (plan != nullptr) plan->apply_row(t, b, band.data() + t * lay.row, x.data());
-    if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance))
+    if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance)) {
+      // a bad block anywhere is reported before a singular system, as when
+      // every block is checked first
+      if (!g.blocks_checked) detail::check_precision_blocks(function, g, 0, F, lanes.data());
       detail::throw_singular(function, g, t);
+    }
     // fixed entries change the right-hand sides of earlier rows: solve after
     if (!late_forward) kernels::forward_row<M, B>(band, t, x.data());
   }
@@ -1117,8 +1236,10 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
 
 RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means, const MatrixCRef& precisions,
                  PrecisionForm form) {
+  // the blocks are checked frame by frame in the solve's one pass over them
   return solve_system("mlpg", windows,
-                      detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr));
+                      detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr,
+                                              /*defer_blocks=*/true));
 }
 
 RowMatrixXd mlpg_states(const DeltaWindows& windows, const MatrixCRef& state_means,

@@ -57,6 +57,10 @@ struct GaussianView {
   const double* precisions = nullptr;
   Index precisions_stride = 0;
   const Index* state_index = nullptr;  ///< null for per-frame input
+  /// False when check_gaussians left the full precision blocks to the
+  /// consumer (`defer_blocks`): it checks each block with
+  /// check_precision_blocks before its first use.
+  bool blocks_checked = true;
 
   /// The Gaussian used at feature frame i.
   Index source(Index i) const { return state_index ? state_index[i] : i; }
@@ -76,9 +80,19 @@ struct GaussianView {
 /// precision that is not symmetric positive definite (full: Cholesky per
 /// block; diagonal: every entry > 0), an empty input, an index out of range,
 /// a `form` that is not a PrecisionForm or sizes whose product overflows.
+/// With `defer_blocks`, full precision blocks are checked for shape only and
+/// `blocks_checked` is false (the one-shot per-frame solve checks each block
+/// while its frame is assembled, in one pass over the input).
 GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                              const MatrixCRef& means, const MatrixCRef& precisions,
-                             PrecisionForm form, const IndexVectorCRef* state_index);
+                             PrecisionForm form, const IndexVectorCRef* state_index,
+                             bool defer_blocks = false);
+
+/// Checks full precision blocks [begin, end) of `g` as check_gaussians does
+/// (finite, symmetric, positive definite), throwing its error for the first
+/// failing block. `work` holds at least features^2 * 8 doubles.
+void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
+                            Index end, double* work);
 
 /// The error raised when W^T P W is not positive definite to working precision.
 [[noreturn]] void throw_singular(const char* function, const GaussianView& g, Index position);
