@@ -165,6 +165,10 @@ def mlpg(means: Any, precisions: Any, windows: Windows = None, *,
     Returns
     -------
     x : array (T, m), T = F + 2L'
+
+    With the banded solver the band storage (O(T m²) doubles) is kept on the calling
+    thread for its next ``mlpg`` or ``mlpg_states`` call instead of being
+    freed (not above 1 GiB; the kernel may reclaim it while it is unused).
     """
     _check_solver(solver, "mlpg")
     w, mu, p, diagonal = _frames_input(means, precisions, windows, "mlpg")
@@ -194,6 +198,10 @@ def mlpg_states(state_means: Any, state_precisions: Any, state_index: Any,
     Returns
     -------
     x : array (T, m), T = F + 2L'
+
+    With the banded solver the band storage (O(T m²) doubles) is kept on the calling
+    thread for its next ``mlpg`` or ``mlpg_states`` call instead of being
+    freed (not above 1 GiB; the kernel may reclaim it while it is unused).
     """
     _check_solver(solver, "mlpg_states")
     w, mu, p, q, diagonal = _states_input(state_means, state_precisions, state_index, windows,
