@@ -189,9 +189,9 @@ def _first_call_ns(m: int, T: int) -> float:
     result = []
 
     def call():
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         rpdhmm.mlpg_states(means, prec, q)
-        result.append(time.perf_counter() - t0)
+        result.append(time.thread_time() - t0)
 
     th = threading.Thread(target=call)
     th.start()
@@ -204,13 +204,21 @@ def _nnmnkwii_windows():
             (1, 1, np.array(WINDOWS[2]))]
 
 
-def _median_time(fn, budget: float, min_repeats: int, max_repeats: int) -> float:
+def _median_time(fn, budget: float, min_repeats: int, max_repeats: int,
+                 clock=time.thread_time) -> float:
+    """Median time of ``fn()``: by default the calling thread's CPU time.
+
+    Every timed solver (rpdhmm, scipy with one BLAS thread, nnmnkwii) runs on
+    the calling thread, so its CPU time is its time on one core, without the
+    time it waited for a core on a shared machine (kernel time such as page
+    clearing is included).
+    """
     times = []
     start = time.perf_counter()
     while len(times) < max_repeats:
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
         if len(times) >= min_repeats and time.perf_counter() - start > budget:
             break
     return statistics.median(times)
@@ -226,7 +234,7 @@ def _threads_section(quick: bool) -> str:
     means, prec, q = _problem(m, T)
     fn = lambda: rpdhmm.mlpg_states(means, prec, q)  # noqa: E731
     fn()
-    seq = _median_time(lambda: (fn(), fn()), 1.0, 3, 7)
+    seq = _median_time(lambda: (fn(), fn()), 1.0, 3, 7, clock=time.perf_counter)
 
     def both():
         ts = [threading.Thread(target=fn) for _ in range(2)]
@@ -235,7 +243,7 @@ def _threads_section(quick: bool) -> str:
         for t in ts:
             t.join()
 
-    par = _median_time(both, 1.0, 3, 7)
+    par = _median_time(both, 1.0, 3, 7, clock=time.perf_counter)
     return (f"GIL release: two `mlpg_states` calls (m = 2, T = {T:,}) one after the other "
             f"took {seq * 1e3:.1f} ms, on two threads at once {par * 1e3:.1f} ms "
             f"(speed-up {seq / par:.2f}x on {__import__('os').cpu_count()} logical cores, "
@@ -288,7 +296,8 @@ def run(quick: bool) -> str:
         "",
         __doc__.split("\n\n", 1)[1].strip(),
         "",
-        "Time per call in ns per frame (T positions), and the peers' time divided by "
+        "Time per call in ns per frame (T positions; the median of the calling thread's CPU "
+        "time over repeated calls), and the peers' time divided by "
         "rpdhmm's state-indexed full-covariance time (> 1: rpdhmm is faster).",
         "",
         "| T | m | rpdhmm full, states | rpdhmm full, frames | frames / states "
