@@ -2,10 +2,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <limits>
 #include <random>
 #include <vector>
+
+#ifdef __linux__
+#include <sys/mman.h>
+#endif
 
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
@@ -35,11 +40,129 @@ bool cholesky_succeeds(double* a, Index n) {
   return true;
 }
 
+// Blocks checked at once by cholesky_succeeds_lanes.
+constexpr Index kLanes = 8;
+
+// cholesky_succeeds on kLanes matrices at once, entry (i, j) of matrix w at
+// a[(i n + j) kLanes + w]: the same operations on every lane, true when every
+// lane succeeds.
+bool cholesky_succeeds_lanes(double* a, Index n) {
+  double ok[kLanes], ljj[kLanes];
+  for (Index w = 0; w < kLanes; ++w) ok[w] = 1.0;
+  auto at = [&](Index i, Index j) { return a + (i * n + j) * kLanes; };
+  for (Index j = 0; j < n; ++j) {
+    double* ajj = at(j, j);
+    double p[kLanes];
+    for (Index w = 0; w < kLanes; ++w) p[w] = ajj[w];
+    for (Index k = 0; k < j; ++k) {
+      const double* ajk = at(j, k);
+      for (Index w = 0; w < kLanes; ++w) p[w] -= ajk[w] * ajk[w];
+    }
+    for (Index w = 0; w < kLanes; ++w) {
+      ok[w] = p[w] > 0.0 ? ok[w] : 0.0;
+      ljj[w] = std::sqrt(p[w] > 0.0 ? p[w] : 1.0);
+      ajj[w] = ljj[w];
+    }
+    for (Index i = j + 1; i < n; ++i) {
+      double v[kLanes];
+      const double* aij = at(i, j);
+      for (Index w = 0; w < kLanes; ++w) v[w] = aij[w];
+      for (Index k = 0; k < j; ++k) {
+        const double* aik = at(i, k);
+        const double* ajk = at(j, k);
+        for (Index w = 0; w < kLanes; ++w) v[w] -= aik[w] * ajk[w];
+      }
+      double* out = at(i, j);
+      for (Index w = 0; w < kLanes; ++w) out[w] = v[w] / ljj[w];
+    }
+  }
+  double all = 1.0;
+  for (Index w = 0; w < kLanes; ++w) all = all < ok[w] ? all : ok[w];
+  return all > 0.0;
+}
+
 }  // namespace
+
+void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
+                            Index end, double* lanes_buffer) {
+  const char* a_prec = g.state_index ? "state_precisions" : "precisions";
+  const Index Km = g.features, stride = g.precisions_stride;
+  const double* data = g.precisions;
+  std::vector<double> work;
+  // Block s, checked alone: throws the first failing check's error.
+  auto check_block = [&](Index s) {
+    work.resize(static_cast<size_t>(Km * Km));
+    const double* blk = data + s * Km * stride;  // row i at blk + i * stride
+    double scale = 0.0;
+    bool finite = true;
+    for (Index i = 0; i < Km; ++i)
+      for (Index j = 0; j < Km; ++j) {
+        const double v = blk[i * stride + j];
+        finite = finite && std::isfinite(v);
+        scale = std::max(scale, std::abs(v));
+        work[static_cast<size_t>(i * Km + j)] = v;
+      }
+    if (!finite) {
+      for (Index i = 0; i < Km; ++i)
+        for (Index j = 0; j < Km; ++j)
+          RPDHMM_CHECK_ARG(
+              std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
+              "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+    }
+    for (Index i = 0; i < Km; ++i)
+      for (Index j = 0; j < i; ++j) {
+        const double vij = blk[i * stride + j], vji = blk[j * stride + i];
+        RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
+                         "symmetric blocks",
+                         "block " << s << " with entries (" << i << ", " << j << ") = " << vij
+                                  << " and (" << j << ", " << i << ") = " << vji);
+      }
+    RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
+                     "positive definite blocks (precisions are inverse covariances)",
+                     "block " << s << ", which is not positive definite");
+  };
+  // The same checks on kLanes blocks at once (per-frame input has a block
+  // per frame): the Cholesky of cholesky_succeeds runs lane by lane, the
+  // same operations on each block, so that it vectorises; a group with a
+  // failing block is checked again block by block for the error.
+  double* lanes = lanes_buffer;
+  for (Index s0 = begin; s0 < end; s0 += kLanes) {
+    const Index nl = std::min<Index>(kLanes, end - s0);
+    bool good = true;
+    for (Index w = 0; w < kLanes; ++w) {
+      if (w >= nl) {  // unused lanes: the identity
+        for (Index i = 0; i < Km; ++i)
+          for (Index j = 0; j < Km; ++j)
+            lanes[((i * Km + j) * kLanes + w)] = i == j ? 1.0 : 0.0;
+        continue;
+      }
+      const double* blk = data + (s0 + w) * Km * stride;
+      double scale = 0.0;
+      bool finite = true;
+      for (Index i = 0; i < Km; ++i)
+        for (Index j = 0; j < Km; ++j) {
+          const double v = blk[i * stride + j];
+          finite = finite && std::isfinite(v);
+          scale = std::max(scale, std::abs(v));
+          lanes[((i * Km + j) * kLanes + w)] = v;
+        }
+      bool symmetric = true;
+      for (Index i = 0; i < Km; ++i)
+        for (Index j = 0; j < i; ++j)
+          symmetric = symmetric &&
+                      std::abs(blk[i * stride + j] - blk[j * stride + i]) <= 1e-10 * scale;
+      good = good && finite && symmetric;
+    }
+    if (good) good = cholesky_succeeds_lanes(lanes, Km);
+    if (!good)
+      for (Index w = 0; w < nl; ++w) check_block(s0 + w);
+  }
+}
 
 GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                              const MatrixCRef& means, const MatrixCRef& precisions,
-                             PrecisionForm form, const IndexVectorCRef* state_index) {
+                             PrecisionForm form, const IndexVectorCRef* state_index,
+                             bool defer_blocks) {
   RPDHMM_CHECK_ARG(form == PrecisionForm::kFull || form == PrecisionForm::kDiagonal, function,
                    "form", "PrecisionForm::kFull or PrecisionForm::kDiagonal",
                    "the value " << static_cast<int>(form));
@@ -63,38 +186,6 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                      S << " blocks of " << Km << " x " << Km << " (a (" << S * Km << ", " << Km
                        << ") block column)",
                      "shape " << shape_str(precisions.rows(), precisions.cols()));
-    std::vector<double> work(static_cast<size_t>(Km * Km));
-    const Index stride = precisions.outerStride();
-    for (Index s = 0; s < S; ++s) {
-      const double* blk = precisions.data() + s * Km * stride;  // row i at blk + i * stride
-      double scale = 0.0;
-      bool finite = true;
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < Km; ++j) {
-          const double v = blk[i * stride + j];
-          finite = finite && std::isfinite(v);
-          scale = std::max(scale, std::abs(v));
-          work[static_cast<size_t>(i * Km + j)] = v;
-        }
-      if (!finite) {
-        for (Index i = 0; i < Km; ++i)
-          for (Index j = 0; j < Km; ++j)
-            RPDHMM_CHECK_ARG(
-                std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
-                "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
-      }
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < i; ++j) {
-          const double vij = blk[i * stride + j], vji = blk[j * stride + i];
-          RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
-                           "symmetric blocks",
-                           "block " << s << " with entries (" << i << ", " << j << ") = " << vij
-                                    << " and (" << j << ", " << i << ") = " << vji);
-        }
-      RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
-                       "positive definite blocks (precisions are inverse covariances)",
-                       "block " << s << ", which is not positive definite");
-    }
   } else {
     RPDHMM_CHECK_ARG(precisions.rows() == S && precisions.cols() == Km, function, a_prec,
                      "a " << S << " x " << Km << " array of diagonal precisions",
@@ -130,6 +221,14 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
     g.state_index = q.data();
   } else {
     g.frames = S;
+  }
+  if (form == PrecisionForm::kFull) {
+    if (defer_blocks) {
+      g.blocks_checked = false;
+    } else {
+      std::vector<double> lanes(static_cast<size_t>(Km * Km * kLanes));
+      check_precision_blocks(function, g, 0, S, lanes.data());
+    }
   }
   return g;
 }
@@ -198,18 +297,31 @@ class Assembler {
   // non-zero window coefficients are visited.
   template <int M>
   void contribution(Index s, double* out) {
-    const Index m = M == Eigen::Dynamic ? m_ : M, mm = m * m, Km = Km_;
-    double* h = out + pairs_ * mm;
+    // the paper's windows (K = 3, L' = 1) with a fixed m: every loop below has
+    // compile-time bounds (the same operations in the same order)
+    if constexpr (M != Eigen::Dynamic) {
+      if (K_ == 3 && span_ == 3) return contribution_impl<M, 3, 3>(s, out);
+    }
+    contribution_impl<M, Eigen::Dynamic, Eigen::Dynamic>(s, out);
+  }
+
+  template <int M, int KC, int SC>
+  void contribution_impl(Index s, double* out) {
+    const Index m = M == Eigen::Dynamic ? m_ : M, mm = m * m;
+    const Index Km = (M == Eigen::Dynamic || KC == Eigen::Dynamic) ? Km_ : Index(M) * KC;
+    const Index span = SC == Eigen::Dynamic ? span_ : SC;
+    const Index pairs = span * (span + 1) / 2;
+    double* h = out + pairs * mm;
     const double* mu = g_.mean(s);
     if (g_.form == PrecisionForm::kDiagonal) {
       const double* p = g_.precision_row(s, 0);
       double* o = out;
-      for (Index pr = 0; pr < pairs_; ++pr, o += mm) {
+      for (Index pr = 0; pr < pairs; ++pr, o += mm) {
         for (Index i = 0; i < mm; ++i) o[i] = 0.0;
         for (const Term& term : pair_terms_[static_cast<size_t>(pr)])
           for (Index j = 0; j < m; ++j) o[j * m + j] += term.f * p[term.k * m + j];
       }
-      for (Index a = 0; a < span_; ++a)
+      for (Index a = 0; a < span; ++a)
         for (Index j = 0; j < m; ++j) {
           double v = 0.0;
           for (const Term& term : nz_[static_cast<size_t>(a)])
@@ -225,7 +337,7 @@ class Assembler {
       for (Index j = 0; j < Km; ++j) v += prow[j] * mu[j];
       pmu_[static_cast<size_t>(r)] = v;
     }
-    for (Index a = 0; a < span_; ++a) {
+    for (Index a = 0; a < span; ++a) {
       double* qa = q_.data() + a * m * Km;
       for (Index i = 0; i < m * Km; ++i) qa[i] = 0.0;
       for (const Term& term : nz_[static_cast<size_t>(a)])
@@ -242,7 +354,7 @@ class Assembler {
       }
     }
     double* o = out;
-    for (Index a = 0; a < span_; ++a) {
+    for (Index a = 0; a < span; ++a) {
       const double* qa = q_.data() + a * m * Km;
       for (Index c = 0; c <= a; ++c, o += mm) {
         for (Index i = 0; i < mm; ++i) o[i] = 0.0;
@@ -679,7 +791,7 @@ constexpr Index kMaxUnrolledSpan = 8;
 // scattered into. Per-frame contributions live in a ring of 2L'+1 slots.
 template <int M, int B>
 void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
-                              const detail::GaussianView& g, BlockBandedMatrix& band,
+                              const detail::GaussianView& g, kernels::RawBand band,
                               RowMatrixXd& x, ConditionPlan* plan) {
   using kernels::Block;
   using kernels::BlockMap;
@@ -691,12 +803,14 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   const Index m = M == Eigen::Dynamic ? g.dim : M;
   const Index b = B == Eigen::Dynamic ? as.bandwidth() : B;
   const Index F = g.frames, T = F + b, csize = as.contribution_size();
-  band = BlockBandedMatrix(T, m, b, false);
   x.resize(T, m);
 
   const bool per_state = g.state_index != nullptr;
   const bool late_forward = plan != nullptr && plan->eliminates();
   std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
+  // unchecked per-frame blocks: checked kLanes frames at a time, just before use
+  std::vector<double> lanes(
+      g.blocks_checked ? 0 : static_cast<size_t>(g.features * g.features * detail::kLanes));
   if (per_state)
     for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
   auto source = [&](Index i) -> const double* {
@@ -731,7 +845,12 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
     Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
   };
   for (Index t = 0; t < T; ++t) {
-    if (!per_state && t < F) as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
+    if (!per_state && t < F) {
+      if (!g.blocks_checked && t % detail::kLanes == 0)
+        detail::check_precision_blocks(function, g, t, std::min(F, t + detail::kLanes),
+                                       lanes.data());
+      as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
+    }
     const Index amin = std::max<Index>(0, t - F + 1);
     bool steady = false;
     if constexpr (B != Eigen::Dynamic) {
@@ -742,8 +861,12 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
     }
     if (!steady) gather(t, amin, std::min(b, t));
     if (plan != nullptr) plan->apply_row(t, b, band.data() + t * lay.row, x.data());
-    if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance))
+    if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance)) {
+      // a bad block anywhere is reported before a singular system, as when
+      // every block is checked first
+      if (!g.blocks_checked) detail::check_precision_blocks(function, g, 0, F, lanes.data());
       detail::throw_singular(function, g, t);
+    }
     // fixed entries change the right-hand sides of earlier rows: solve after
     if (!late_forward) kernels::forward_row<M, B>(band, t, x.data());
   }
@@ -755,12 +878,23 @@ struct AssembleAndFactor {
   const char* function;
   const DeltaWindows& w;
   const detail::GaussianView& g;
-  BlockBandedMatrix& band;
+  kernels::RawBand band;
   RowMatrixXd& x;
   ConditionPlan* plan;
   template <int M, int B>
   int run() const {
     assemble_and_factor_impl<M, B>(function, w, g, band, x, plan);
+    return 0;
+  }
+};
+
+// x = L^-T D^-1 z in place (the second half of a solve) on a raw band.
+struct BackSubstitute {
+  kernels::RawBand band;
+  double* y;
+  template <int M, int B>
+  int run() const {
+    kernels::backward<M, B, false>(band, y);
     return 0;
   }
 };
@@ -774,13 +908,12 @@ double uniform_open(std::mt19937_64& gen) {
 
 namespace {
 
-// Assemble and factor eq. 24 and forward-solve its right-hand side: `band`
-// receives the factor, `x` the solution of L y = W^T P mu.
-void assemble_and_factor(const char* function, const DeltaWindows& windows,
-                         const detail::GaussianView& g, BlockBandedMatrix& band, RowMatrixXd& x,
-                         ConditionPlan* plan = nullptr) {
-  // The work arrays of the assembly (see Assembler) and the band: their sizes
-  // are counted once here, so that no product below can overflow.
+// Counts the work arrays of the assembly (see Assembler) and the band once,
+// so that no product below can overflow, and returns the band's size in
+// doubles: T = F + 2L' block rows of (2L' + 1) m^2 (the checks and message of
+// BlockBandedMatrix's constructor).
+Index band_doubles(const char* function, const DeltaWindows& windows,
+                   const detail::GaussianView& g) {
   const char* arg = g.state_index ? "state_means" : "means";
   const Index span = 2 * windows.max_half_width() + 1, m = g.dim;
   const Index pairs = detail::checked_product(function, arg, {span, span + 1}) / 2;
@@ -789,17 +922,100 @@ void assemble_and_factor(const char* function, const DeltaWindows& windows,
   detail::checked_product(function, arg, {g.state_index ? g.sources : span, csize});
   detail::checked_product(function, arg, {span, m, g.features});
   detail::checked_product(function, arg, {g.frames + span, m});
-  kernels::dispatch(g.dim, 2 * windows.max_half_width(),
-                    AssembleAndFactor{function, windows, g, band, x, plan});
+  const Index size =
+      detail::checked_product("BlockBandedMatrix", "blocks", {g.frames + span - 1, span, m, m});
+  constexpr Index kMaxDoubles = std::numeric_limits<Index>::max() / Index(sizeof(double));
+  RPDHMM_CHECK_ARG(size <= kMaxDoubles, "BlockBandedMatrix", "blocks",
+                   "a band of at most " << kMaxDoubles << " doubles", size << " doubles");
+  return size;
 }
+
+// Assemble and factor eq. 24 and forward-solve its right-hand side: `band`
+// (storage of band_doubles() doubles) receives the factor, `x` the solution
+// of L y = W^T P mu.
+void assemble_and_factor(const char* function, const DeltaWindows& windows,
+                         const detail::GaussianView& g, double* band, RowMatrixXd& x,
+                         ConditionPlan* plan = nullptr) {
+  const Index b = 2 * windows.max_half_width();
+  const kernels::RawBand raw{band, g.frames + b, g.dim, b};
+  kernels::dispatch(g.dim, b, AssembleAndFactor{function, windows, g, raw, x, plan});
+}
+
+// The band of the last one-shot solve on this thread (mlpg, mlpg_states),
+// kept for the next one: a fresh band of a long trajectory costs as much in
+// the kernel's page clearing as its whole solve. Its contents never matter
+// (every slot a solve reads it has written), so results do not depend on
+// what ran before on the thread. Large bands are handed back to the kernel's
+// reclaim (MADV_FREE) while parked, and bands over kMaxKept bytes are freed.
+class BandWorkspace {
+ public:
+  static constexpr Index kMaxKept = Index(1) << 30;
+  BandWorkspace() = default;
+  BandWorkspace(const BandWorkspace&) = delete;
+  BandWorkspace& operator=(const BandWorkspace&) = delete;
+  ~BandWorkspace() { kernels::free_storage(p_); }
+
+  double* acquire(Index count) {
+    if (count > capacity_) {
+      kernels::free_storage(p_);
+      p_ = nullptr;
+      capacity_ = 0;
+      p_ = kernels::allocate_storage(count);
+      capacity_ = count;
+    }
+    return p_;
+  }
+  void park() noexcept {
+    const Index bytes = capacity_ * Index(sizeof(double));
+    if (bytes > kMaxKept) {
+      kernels::free_storage(p_);
+      p_ = nullptr;
+      capacity_ = 0;
+      return;
+    }
+#if defined(__linux__) && defined(MADV_FREE)
+    // whole pages inside the buffer only (small buffers: none)
+    constexpr std::uintptr_t kPage = 4096;
+    const auto lo = (reinterpret_cast<std::uintptr_t>(p_) + kPage - 1) / kPage * kPage;
+    const auto hi = (reinterpret_cast<std::uintptr_t>(p_) + std::uintptr_t(bytes)) / kPage * kPage;
+    if (hi > lo + 256 * kPage) madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_FREE);
+#endif
+  }
+
+ private:
+  double* p_ = nullptr;
+  Index capacity_ = 0;
+};
+
+// The calling thread's workspace while a solve holds it (parked on exit,
+// also when the solve throws).
+class WorkspaceLease {
+ public:
+  explicit WorkspaceLease(Index count) : band_(workspace().acquire(count)) {}
+  ~WorkspaceLease() { workspace().park(); }
+  WorkspaceLease(const WorkspaceLease&) = delete;
+  WorkspaceLease& operator=(const WorkspaceLease&) = delete;
+  double* band() const { return band_; }
+
+ private:
+  static BandWorkspace& workspace() {
+    thread_local BandWorkspace w;
+    return w;
+  }
+  double* band_;
+};
 
 // x_hat of eq. 24; the factor is released on return.
 RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
                          const detail::GaussianView& g) {
-  BlockBandedMatrix band;
   RowMatrixXd x;
-  assemble_and_factor(function, windows, g, band, x);
-  BlockBandedCholesky::from_factor(std::move(band)).back_substitute_in_place(x.data());
+  {
+    const WorkspaceLease lease(band_doubles(function, windows, g));
+    assemble_and_factor(function, windows, g, lease.band(), x);
+    const Index b = 2 * windows.max_half_width();
+    const kernels::RawBand raw{lease.band(), g.frames + b, g.dim, b};
+    kernels::dispatch(g.dim, b, BackSubstitute{raw, x.data()});
+  }
   detail::check_solution(function, g, x);
   return x;
 }
@@ -808,17 +1024,20 @@ RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
 
 TrajectorySystem::TrajectorySystem(const char* function, const DeltaWindows& windows,
                                    const detail::GaussianView& g, const Conditions* conditions) {
+  const Index m = g.dim, T = g.frames + 2 * windows.max_half_width();
+  band_doubles(function, windows, g);  // the size checks, before any allocation
   BlockBandedMatrix band;
   if (conditions == nullptr || conditions->empty()) {
-    assemble_and_factor(function, windows, g, band, mean_);
+    band = BlockBandedMatrix(T, m, 2 * windows.max_half_width(), false);
+    assemble_and_factor(function, windows, g, band.data(), mean_);
     chol_ = BlockBandedCholesky::from_factor(std::move(band));
     chol_.back_substitute_in_place(mean_.data());
     detail::check_solution(function, g, mean_);
     return;
   }
-  const Index m = g.dim, T = g.frames + 2 * windows.max_half_width();
   ConditionPlan plan(function, windows, *conditions, T, m);
-  assemble_and_factor(function, windows, g, band, mean_, &plan);
+  band = BlockBandedMatrix(T, m, 2 * windows.max_half_width(), false);
+  assemble_and_factor(function, windows, g, band.data(), mean_, &plan);
   chol_ = BlockBandedCholesky::from_factor(std::move(band));
   chol_.back_substitute_in_place(mean_.data());
   const std::vector<std::pair<Index, double>> fixed = plan.fixed_entries();
@@ -1017,8 +1236,10 @@ RowMatrixXd TrajectorySystem::sample(Index n, std::uint64_t seed) const {
 
 RowMatrixXd mlpg(const DeltaWindows& windows, const MatrixCRef& means, const MatrixCRef& precisions,
                  PrecisionForm form) {
+  // the blocks are checked frame by frame in the solve's one pass over them
   return solve_system("mlpg", windows,
-                      detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr));
+                      detail::check_gaussians("mlpg", windows, means, precisions, form, nullptr,
+                                              /*defer_blocks=*/true));
 }
 
 RowMatrixXd mlpg_states(const DeltaWindows& windows, const MatrixCRef& state_means,
