@@ -385,7 +385,7 @@ def hmm_viterbi(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, n
     """
 def make_frame(type: str, x_first: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], x_ref: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], center: typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"], heading: typing.SupportsFloat | typing.SupportsIndex = ...) -> Frame:
     """
-    The frame of a type for x_first, x_ref (C1, C2; the pair x_a then x_b, 2m entries, for C5, C6) and center (C4); unused points empty. heading: the reference's yaw for C1 in 3-D (radians), NaN for none.
+    The frame of a type for x_first, x_ref (C1, C2; the pair x_a then x_b, 2m entries, for C5, C6) and center (C4); unused points empty. heading: the reference object's heading for C1 (radians; the yaw about z in 3-D, the angle in the image plane in 2-D), NaN for none.
     """
 def mlpg(windows: DeltaWindows, means: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], precisions: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], diagonal: bool) -> numpy.typing.NDArray[numpy.float64]:
     """
