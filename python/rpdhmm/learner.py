@@ -119,6 +119,8 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import copy
+import hashlib
 import math
 import multiprocessing
 import os
@@ -632,8 +634,60 @@ def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
 
 
 def _fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig, **kwargs: Any):
-    """The backend's fit with the end-point model the reference scores add."""
-    return _with_end(_backend(cfg).fit(sequences, n_states, cfg, **kwargs), sequences, cfg)
+    """The backend's fit with the end-point model the reference scores add
+    (made once per :func:`shared_fits` block)."""
+    shared = getattr(_shared, "fits", None)
+    key = None if shared is None else _fit_key(sequences, n_states, cfg, kwargs)
+    if key is not None and key in shared:
+        return copy.deepcopy(shared[key])
+    model = _with_end(_backend(cfg).fit(sequences, n_states, cfg, **kwargs), sequences, cfg)
+    if key is not None:
+        shared[key] = copy.deepcopy(model)
+    return model
+
+
+#: The fits of this thread's :func:`shared_fits` block (``fits``: key -> model).
+_shared = threading.local()
+
+
+@contextlib.contextmanager
+def shared_fits() -> Iterator[None]:
+    """Within the block, a fit (EM, step 1-4) that the block has made before,
+    from the same sequences, state count, configuration and start, is not
+    made again: a copy of that model is used. EM is deterministic, so
+    nothing learned changes. For a caller that learns related data in turn in
+    one thread (``executor="serial"``): the same demonstrations in scenes
+    that differ only in their distractors repeat most fits. Blocks nest (the
+    outermost one holds the fits); the fits are dropped at its end."""
+    outer = getattr(_shared, "fits", None)
+    _shared.fits = {} if outer is None else outer
+    try:
+        yield
+    finally:
+        _shared.fits = outer
+
+
+def _fit_key(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
+             kwargs: Mapping[str, Any]) -> Any:
+    """What a fit is made from, or None when it cannot be told (a start that
+    is not a fitted HMM, a configuration that does not hash)."""
+    init = kwargs.get("init")
+    arrays = list(sequences)
+    if init is not None:
+        arrays += [getattr(init, a, None) for a in ("means_", "covars_", "transmat_")]
+        if any(a is None for a in arrays):
+            return None
+    try:
+        hash(cfg)
+    except TypeError:
+        return None
+    digest = hashlib.blake2b(digest_size=20)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        digest.update(f"{a.dtype.str}{a.shape}".encode())
+        digest.update(a.data)
+    rest = tuple(sorted((k, v) for k, v in kwargs.items() if k != "init"))
+    return digest.digest(), len(sequences), init is None, n_states, rest, cfg
 
 
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:

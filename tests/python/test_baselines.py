@@ -303,6 +303,37 @@ def test_dmp_starts_at_the_trajector_and_ends_at_the_mean_goal(experiment):
     assert np.linalg.norm(out[-1] - (frame.R @ goal_local + frame.origin)) < 3.0
 
 
+def test_estimators_that_learn_alike_share_one_fit(experiment, monkeypatch):
+    """rpdhmm and rpdhmm plain differ in generation only: one fold learns once
+    for both, and each gets what it gets alone."""
+    from rpdhmm.experiments.harness import (
+        DEFAULT_ESTIMATORS,
+        RpdhmmMethod,
+        _submit_leave_one_out,
+        leave_one_out,
+    )
+    from rpdhmm.learner import SerialExecutor
+
+    demos = [d for d in experiment.ta9 if d.verb == "move-closer"][:4]
+    methods = list(DEFAULT_ESTIMATORS.values())
+    alone = [leave_one_out(demos, experiment.truth, m) for m in methods]
+    fits = []
+    fit = RpdhmmMethod.fit
+    monkeypatch.setattr(RpdhmmMethod, "fit", lambda self, *a: fits.append(1) or fit(self, *a))
+    (together,) = _submit_leave_one_out([(demos, experiment.truth)], methods, SerialExecutor())()
+    assert len(fits) == len(demos)
+    for a, b in zip(alone, together):
+        np.testing.assert_array_equal(a.errors, b.errors)
+        assert a.chosen == b.chosen and a.method == b.method
+    assert alone[0].mean != alone[1].mean  # the generation differs
+    with pytest.raises(TypeError, match=r"RpdhmmMethod.share_fit: argument 'fitted': expected "
+                                        r"a fitted RpdhmmMethod with the same fit_key\(\)"):
+        RpdhmmMethod(pin="state").share_fit(RpdhmmMethod())
+    with pytest.raises(TypeError, match="leave_one_out: argument 'method': expected a method "
+                                        "class"):
+        leave_one_out(demos, experiment.truth, 42)
+
+
 def test_leave_one_out_on_an_executor_equals_the_serial_run(experiment):
     from concurrent.futures import ThreadPoolExecutor
 

@@ -498,6 +498,31 @@ def test_the_learner_fits_and_scores_through_its_backend(experiment):
         np.testing.assert_array_equal(seam_models[verb].hmm.means_, models[verb].hmm.means_)
 
 
+def test_shared_fits_make_each_fit_once_and_change_nothing(experiment):
+    """Within a shared_fits block a fit the block has made is not made again:
+    learning the same verb twice fits nothing the second time, and both models
+    are the ones learned outside a block; the block's fits end with it."""
+    from rpdhmm.learner import shared_fits
+
+    demos = [d for d in experiment.training(4) if d.verb == "move-closer"]
+    counts: dict[str, int] = {}
+    cfg = LearnerConfig(state_counts=(6, 10), backend=_counting_backend(counts))
+    alone, _ = learn(demos, cfg, executor="serial")
+    fits = counts["fit"]
+    counts.clear()
+    with shared_fits():
+        first, _ = learn(demos, cfg, executor="serial")
+        made = counts["fit"]
+        with shared_fits():  # nested: the outer block's fits
+            again, _ = learn(demos, cfg, executor="serial")
+    assert made <= fits and counts["fit"] == made
+    for models in (first, again):
+        assert models["move-closer"].to_dict() == alone["move-closer"].to_dict()
+    counts.clear()
+    learn(demos, cfg, executor="serial")
+    assert counts["fit"] == fits
+
+
 def test_a_backend_must_be_an_hmm_backend():
     with pytest.raises(TypeError, match=r"'backend': expected None or an rpdhmm.learner"
                                         r".HmmBackend, got dict"):

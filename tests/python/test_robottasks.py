@@ -408,11 +408,11 @@ def test_one_fold_finds_the_end_pose_landmark_and_the_peer_generates_orientation
 
     es = tasks[(name, "easy")]
     demos, truth, quats = list(es.demonstrations), dict(es.truth), dict(es.orientations)
-    d, theta, chosen, hits, method = _pose_fold(RpdhmmMethod, demos, truth, quats, 0)
+    (fold,) = _pose_fold([RpdhmmMethod, CartesianDMPMethod], [(demos, truth, quats)], 0)
+    (d, theta, chosen, hits, method), (d_peer, theta_peer, chosen_peer, _, _) = fold
     assert method == "rpdhmm" and 0.0 < theta < 20.0
     assert len(chosen) == 8 and hits / len(chosen) >= 0.95, chosen
     assert 0.0 < d < 100.0
-    d_peer, theta_peer, chosen_peer, _, _ = _pose_fold(CartesianDMPMethod, demos, truth, quats, 0)
     assert chosen_peer is None and 0.0 < d_peer < 100.0 and 0.0 < theta_peer < 20.0
 
 

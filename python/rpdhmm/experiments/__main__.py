@@ -61,10 +61,11 @@ def _constraints(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_workers(jobs: int, run: Any) -> Any:
-    """``run(executor)`` with a process pool of ``jobs`` workers (None for
-    one job): on an error or an interruption the workers are stopped at once."""
-    if jobs <= 1:
+def _with_workers(jobs: int | None, run: Any) -> Any:
+    """``run(executor)`` with a process pool of ``jobs`` workers (``None``: the
+    learner's default, one per core; the executor ``None`` for one job): on an
+    error or an interruption the workers are stopped at once."""
+    if jobs is not None and jobs <= 1:
         return run(None)
     from ..learner import default_executor
 
@@ -78,14 +79,25 @@ def _with_workers(jobs: int, run: Any) -> Any:
         executor.shutdown()
 
 
+def _check_jobs(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    if args.jobs is not None and args.jobs < 1:
+        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
+
+
+def _jobs_argument(p: argparse.ArgumentParser, what: str) -> None:
+    """--jobs: the processes of a command that runs its jobs on a pool."""
+    p.add_argument("--jobs", type=int_argument, default=None,
+                   help=f"processes for {what} (default: one per core, at most 8, as the "
+                        "learner's default executor; 1: all in this process)")
+
+
 def _data_dir(args: argparse.Namespace, parser: argparse.ArgumentParser, *,
               required: bool) -> Path | None:
     """--jobs checked and the external data folder: --data, else the default
     (None when there is none and it is not ``required``)."""
     from .harness import default_data_dir
 
-    if args.jobs < 1:
-        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    _check_jobs(args, parser)
     data = args.data if args.data is not None else default_data_dir()
     if data is None and required:
         parser.error("--data: expected the folder of the external data sets, got none "
@@ -125,8 +137,7 @@ def _baselines(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
         reference_table,
     )
 
-    if args.jobs < 1:
-        parser.error(f"--jobs: expected an integer >= 1, got {args.jobs}")
+    _check_jobs(args, parser)
     data = args.data if args.data is not None else default_data_dir()
     if data is not None and not Path(data).is_dir():
         parser.error(f"--data {data}: not a directory")
@@ -152,8 +163,7 @@ def _external_arguments(p: argparse.ArgumentParser, sets: Sequence[str]) -> None
                         "../shared/data when present)")
     p.add_argument("--sets", nargs="+", choices=sets, default=list(sets),
                    help="external data sets to run")
-    p.add_argument("--jobs", type=int_argument, default=1,
-                   help="processes (default 1: all in this process)")
+    _jobs_argument(p, "the jobs")
     p.set_defaults(subparser=p)
 
 
@@ -240,8 +250,7 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
                       help=f"external data sets to run ({ROBOTTASKS}: the 3-D pose table of "
                            "the clfd RoboTasks tasks)")
     base.add_argument("--no-demonstrator", action="store_true", help="skip the demonstrator rows")
-    base.add_argument("--jobs", type=int_argument, default=1,
-                      help="processes for the leave-one-out folds (default 1: all in this process)")
+    _jobs_argument(base, "the leave-one-out folds and the demonstrator's verbs")
     base.add_argument("--references", action="store_true",
                       help="instead: the references the learner finds learning each whole "
                            "external data set")

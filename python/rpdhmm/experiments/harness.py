@@ -41,7 +41,7 @@ from .._validation import _describe, fail
 from ..data import Demonstration, GroundTruth
 from ..evaluation import generation_error
 from ..frames import resolve_reference
-from ..learner import result_of
+from ..learner import SerialExecutor, result_of, shared_fits
 from .baselines import (
     CartesianDMPMethod,
     DMPMethod,
@@ -122,6 +122,25 @@ class RpdhmmMethod:
         self._model, self._report = models[verb], reports[verb]
         return self
 
+    def fit_key(self) -> Any:
+        """What :meth:`fit` learns from besides the demonstrations: two
+        methods with equal keys learn the same model (they differ in
+        generation only, as ``rpdhmm`` and ``rpdhmm plain`` do), so the
+        harness fits one of them and gives its fit to the other
+        (:meth:`share_fit`)."""
+        return (RpdhmmMethod, self.config)
+
+    def share_fit(self, fitted: RpdhmmMethod) -> RpdhmmMethod:
+        """Take the model and report of ``fitted``, a method with the same
+        :meth:`fit_key` fitted on the same demonstrations, instead of
+        learning them again (the model is not changed by generation)."""
+        if not isinstance(fitted, RpdhmmMethod) or fitted._model is None \
+                or fitted.fit_key() != self.fit_key():
+            fail("RpdhmmMethod.share_fit", "fitted", "a fitted RpdhmmMethod with the same "
+                 "fit_key()", _describe(fitted), TypeError)
+        self._model, self._report = fitted._model, fitted._report
+        return self
+
     def chosen_references(self) -> list[str]:
         if self._report is None:
             fail("RpdhmmMethod.chosen_references", "self", "a fitted method", "an unfitted one")
@@ -177,13 +196,11 @@ class EvaluationResult:
         return float(np.mean(self.errors))
 
 
-def _new_method(method: Any) -> Any:
+def _new_method(method: Any, fn: str = "leave_one_out") -> Any:
     if isinstance(method, type) or not hasattr(method, "fit"):
         if not callable(method):
             fail(
-                "leave_one_out",
-    "pose_leave_one_out",
-    "pose_table",
+                fn,
                 "method",
                 "a method class, a factory or an unfitted method",
                 _describe(method),
@@ -228,24 +245,40 @@ def _check_demos(demos: Any, fn: str, argument: str, minimum: int) -> list[Demon
     return demos
 
 
-def _fit(method: Any, train: list[Demonstration], truth: Mapping[str, Any], fn: str):
-    """Fit a fresh copy; returns (model, chosen references or None, hits, count)."""
-    model = _new_method(method)
+def _fit_key(model: Any) -> Any:
+    key = getattr(model, "fit_key", None)
+    return key() if callable(key) else None
+
+
+def _fit(methods: Sequence[Any], train: list[Demonstration], truth: Mapping[str, Any], fn: str):
+    """A fresh copy of every method of ``methods`` fitted on ``train``:
+    (model, chosen references or None, hits) each.  A method whose
+    ``fit_key()`` equals that of a method before it takes that method's fit
+    (``share_fit``) instead of learning the same model again."""
     true_refs = [_truth_reference(truth, d, fn) for d in train]
-    if getattr(model, "estimates_references", False):
-        model.fit(train, None)
-        chosen = tuple(str(r) for r in model.chosen_references())
-        if len(chosen) != len(train):
-            fail(
-                fn,
-                "method",
-                f"chosen_references() with {len(train)} names (one per training demonstration)",
-                f"{len(chosen)}",
-            )
-        hits = sum(c == t for c, t in zip(chosen, true_refs))
-        return model, chosen, hits
-    model.fit(train, true_refs)
-    return model, None, 0
+    out: list[tuple[Any, tuple[str, ...] | None, int]] = []
+    for method in methods:
+        model = _new_method(method, fn)
+        key = _fit_key(model)
+        twin = next((o for o in out if key is not None and _fit_key(o[0]) == key), None)
+        if twin is not None:
+            out.append((model.share_fit(twin[0]), twin[1], twin[2]))
+        elif getattr(model, "estimates_references", False):
+            model.fit(train, None)
+            chosen = tuple(str(r) for r in model.chosen_references())
+            if len(chosen) != len(train):
+                fail(
+                    fn,
+                    "method",
+                    f"chosen_references() with {len(train)} names (one per training "
+                    "demonstration)",
+                    f"{len(chosen)}",
+                )
+            out.append((model, chosen, sum(c == t for c, t in zip(chosen, true_refs))))
+        else:
+            model.fit(train, true_refs)
+            out.append((model, None, 0))
+    return out
 
 
 def _generate(model: Any, demo: Demonstration, reference: str | None, fn: str) -> float:
@@ -266,19 +299,80 @@ def _generation_reference(mode: str, model: Any, demo: Demonstration, truth, fn:
     return None
 
 
-def _loo_fold(method: Any, demos: list[Demonstration], l: int, truth: Mapping[str, Any],
+def _timed_fold(fold: Callable[..., Any], *args: Any) -> tuple[Any, float]:
+    """A job of the harness: ``fold(*args)`` with the learner's fits shared
+    within it (:func:`rpdhmm.learner.shared_fits`), and the seconds it took."""
+    start = time.perf_counter()
+    with shared_fits():
+        out = fold(*args)
+    return out, time.perf_counter() - start
+
+
+def _loo_fold(methods: Sequence[Any], cases: Sequence[tuple[list[Demonstration], dict]], l: int,
               reference_at_generation: str, fn: str):
-    """One fold of :func:`leave_one_out`: (D, chosen references, hits, method name)."""
-    held = demos[l]
-    train = demos[:l] + demos[l + 1 :]
-    model, chosen, h = _fit(method, train, truth, fn)
-    ref = _generation_reference(reference_at_generation, model, held, truth, fn)
-    return _generate(model, held, ref, fn), chosen, h, _method_name(model)
+    """Fold l of :func:`leave_one_out` for every case (demonstrations, truth)
+    and method: per case, per method, (D, chosen references, hits, method name)."""
+    out = []
+    for demos, truth in cases:
+        held = demos[l]
+        train = demos[:l] + demos[l + 1 :]
+        row = []
+        for model, chosen, h in _fit(methods, train, truth, fn):
+            ref = _generation_reference(reference_at_generation, model, held, truth, fn)
+            row.append((_generate(model, held, ref, fn), chosen, h, _method_name(model)))
+        out.append(row)
+    return out
 
 
 def _check_generation_reference(fn: str, value: Any) -> None:
     if value not in _GENERATION_REFERENCES:
         fail(fn, "reference_at_generation", f"one of {_GENERATION_REFERENCES}", repr(value))
+
+
+def _evaluation(ids: Sequence[str], folds: Sequence[tuple[float, Any, int, str]],
+                seconds: float) -> EvaluationResult:
+    """One method's :class:`EvaluationResult` from its (D, chosen, hits, name) per fit."""
+    chosen = [c for _, c, _, _ in folds if c is not None]
+    total = sum(len(c) for c in chosen)
+    return EvaluationResult(
+        str(folds[-1][3]),
+        tuple(ids),
+        np.array([f[0] for f in folds]),  # type: ignore[misc]
+        tuple(chosen) if chosen else None,
+        sum(h for _, c, h, _ in folds if c is not None) / total if total else None,
+        seconds,
+    )
+
+
+def _submit_leave_one_out(cases: Sequence[tuple[Sequence[Demonstration], Mapping[str, Any]]],
+                          methods: Sequence[Any], executor: Any, *,
+                          reference_at_generation: str = "true", fn: str = "leave_one_out"
+                          ) -> Callable[[], list[list[EvaluationResult]]]:
+    """Leave-one-out of every method on every case (demonstrations, truth;
+    all of the same length, the placements of one data set), one job per
+    fold on ``executor`` (all cases and methods of a fold in one job, so that
+    the methods and the placements share what they learn alike).  Returns
+    what waits for the jobs: the results per case, per method."""
+    _check_generation_reference(fn, reference_at_generation)
+    cases = [(_check_demos(demos, fn, "demos", 2), dict(truth)) for demos, truth in cases]
+    n = len(cases[0][0])
+    if any(len(demos) != n for demos, _ in cases):
+        fail(fn, "cases", f"cases of {n} demonstrations each", "cases of different lengths")
+    futures = [executor.submit(_timed_fold, _loo_fold, list(methods), cases, l,
+                               reference_at_generation, fn) for l in range(n)]
+
+    def results() -> list[list[EvaluationResult]]:
+        folds = [result_of(f) for f in futures]
+        seconds = sum(s for _, s in folds)
+        return [[_evaluation([d.id for d in demos], [f[c][k] for f, _ in folds], seconds)
+                 for k in range(len(methods))] for c, (demos, _) in enumerate(cases)]
+
+    return results
+
+
+def _executor(executor: Any) -> Any:
+    """The executor of the harness's jobs: ``None`` runs them here, one after another."""
+    return SerialExecutor() if executor is None else executor
 
 
 def leave_one_out(
@@ -297,36 +391,46 @@ def leave_one_out(
     ``reference_at_generation`` (``"true"`` or ``"none"``). ``executor``: a
     :class:`concurrent.futures.Executor` to run the folds on (``method`` and
     ``truth`` must then pickle); ``None`` runs them here, one after another.
+    ``seconds`` of the result: the time of the fold jobs.
     """
-    fn = "leave_one_out"
-    demos = _check_demos(demos, fn, "demos", 2)
+    (res,), = _submit_leave_one_out([(demos, truth)], [method], _executor(executor),
+                                    reference_at_generation=reference_at_generation)()
+    return res
+
+
+def _train_test_job(methods: Sequence[Any], train: list[Demonstration],
+                    test: list[Demonstration], truth: dict, reference_at_generation: str,
+                    fn: str):
+    """Fit every method once on ``train`` and measure D on every ``test``
+    demonstration: per method, (errors, chosen, hits, name)."""
+    out = []
+    for model, chosen, hits in _fit(methods, train, truth, fn):
+        errors = [_generate(model, d, _generation_reference(reference_at_generation, model, d,
+                                                            truth, fn), fn) for d in test]
+        out.append((errors, chosen, hits, _method_name(model)))
+    return out
+
+
+def _submit_train_and_test(train: Sequence[Demonstration], test: Sequence[Demonstration],
+                           truth: Mapping[str, Any], methods: Sequence[Any], executor: Any, *,
+                           reference_at_generation: str = "true", fn: str = "train_and_test"
+                           ) -> Callable[[], list[EvaluationResult]]:
+    """:func:`train_and_test` of every method of ``methods`` as one job on
+    ``executor``; returns what waits for it (the results per method)."""
+    train = _check_demos(train, fn, "train", 1)
+    test = _check_demos(test, fn, "test", 1)
     _check_generation_reference(fn, reference_at_generation)
-    start = time.perf_counter()
-    errors, chosen_all = [], []
-    hits = total = 0
-    if executor is None:
-        folds = [_loo_fold(method, demos, l, truth, reference_at_generation, fn)
-                 for l in range(len(demos))]
-    else:
-        truth = dict(truth)
-        futures = [executor.submit(_loo_fold, method, demos, l, truth, reference_at_generation,
-                                   fn) for l in range(len(demos))]
-        folds = [result_of(f) for f in futures]
-    name = folds[-1][3]
-    for error, chosen, h, _ in folds:
-        if chosen is not None:
-            chosen_all.append(chosen)
-            hits += h
-            total += len(chosen)
-        errors.append(error)
-    return EvaluationResult(
-        str(name),
-        tuple(d.id for d in demos),
-        np.array(errors),  # type: ignore[misc]
-        tuple(chosen_all) if chosen_all else None,
-        hits / total if total else None,
-        time.perf_counter() - start,
-    )
+    future = executor.submit(_timed_fold, _train_test_job, list(methods), train, test,
+                             dict(truth), reference_at_generation, fn)
+
+    def results() -> list[EvaluationResult]:
+        out, seconds = result_of(future)
+        return [EvaluationResult(name, tuple(d.id for d in test), np.array(errors),
+                                 (chosen,) if chosen is not None else None,
+                                 hits / len(chosen) if chosen is not None else None, seconds)
+                for errors, chosen, hits, name in out]
+
+    return results
 
 
 def train_and_test(
@@ -339,24 +443,33 @@ def train_and_test(
 ) -> EvaluationResult:
     """Fit ``method`` once on ``train`` and measure D on every ``test``
     demonstration (its scene, trajector and true reference)."""
-    fn = "train_and_test"
-    train = _check_demos(train, fn, "train", 1)
-    test = _check_demos(test, fn, "test", 1)
-    _check_generation_reference(fn, reference_at_generation)
-    start = time.perf_counter()
-    model, chosen, hits = _fit(method, train, truth, fn)
-    errors = [
-        _generate(model, d, _generation_reference(reference_at_generation, model, d, truth, fn), fn)
-        for d in test
-    ]
-    return EvaluationResult(
-        _method_name(model),
-        tuple(d.id for d in test),
-        np.array(errors),  # type: ignore[misc]
-        (chosen,) if chosen is not None else None,
-        hits / len(chosen) if chosen is not None else None,
-        time.perf_counter() - start,
-    )
+    (res,) = _submit_train_and_test(train, test, truth, [method], SerialExecutor(),
+                                    reference_at_generation=reference_at_generation)()
+    return res
+
+
+def _submit_demonstrator(methods: Sequence[Any], executor: Any, *,
+                         experiment: Experiment | None = None, seed: int = 0, n_train: int = 9,
+                         verbs: Sequence[str] = VERBS
+                         ) -> Callable[[], dict[str, list[EvaluationResult]]]:
+    """:func:`demonstrator_experiment` of every method of ``methods``, one job
+    per verb on ``executor``; returns what waits for them (verb -> the
+    results per method)."""
+    exp = experiment if experiment is not None else make_experiment(seed)
+    train = exp.by_verb(exp.training(n_train))
+    test = exp.by_verb(exp.test)
+    jobs = {}
+    for verb in verbs:
+        if verb not in train or not train[verb] or not test.get(verb):
+            fail(
+                "demonstrator_experiment",
+                "verbs",
+                f"verbs of the experiment {list(train)}",
+                repr(verb),
+            )
+        jobs[verb] = _submit_train_and_test(train[verb], test[verb], exp.truth, methods,
+                                            executor, fn="demonstrator_experiment")
+    return lambda: {verb: results() for verb, results in jobs.items()}
 
 
 def demonstrator_experiment(
@@ -370,20 +483,9 @@ def demonstrator_experiment(
     """The demonstrator's experiment (Sec. V-VI): per verb, train on TA-n
     (default TA-9) and generate on RA-5 with the true landmark (``"x0"`` for
     the C3 verbs).  ``experiment`` defaults to ``make_experiment(seed)``."""
-    exp = experiment if experiment is not None else make_experiment(seed)
-    train = exp.by_verb(exp.training(n_train))
-    test = exp.by_verb(exp.test)
-    out = {}
-    for verb in verbs:
-        if verb not in train or not train[verb] or not test.get(verb):
-            fail(
-                "demonstrator_experiment",
-                "verbs",
-                f"verbs of the experiment {list(train)}",
-                repr(verb),
-            )
-        out[verb] = train_and_test(train[verb], test[verb], exp.truth, method)
-    return out
+    res = _submit_demonstrator([method], SerialExecutor(), experiment=experiment, seed=seed,
+                               n_train=n_train, verbs=verbs)()
+    return {verb: r for verb, (r,) in res.items()}
 
 
 def external_leave_one_out(
@@ -452,24 +554,77 @@ def _generate_pose(model: Any, demo: Demonstration, reference: str, start: np.nd
     return Pose(traj, getattr(out, "orientation", None))
 
 
-def _pose_fold(method: Any, demos: list[Demonstration], truth: Mapping[str, Any],
-               orientations: Mapping[str, np.ndarray], l: int):
-    """One fold of :func:`pose_leave_one_out`: (D, angle or None, chosen
-    references or None, hits, method name)."""
+def _pose_fold(methods: Sequence[Any], cases: Sequence[tuple[list[Demonstration], dict, dict]],
+               l: int):
+    """Fold l of :func:`pose_leave_one_out` for every case (demonstrations,
+    truth, orientations) and method: per case, per method, (D, angle or None,
+    chosen references or None, hits, method name)."""
     fn = "pose_leave_one_out"
-    held = demos[l]
-    train = demos[:l] + demos[l + 1:]
-    model, chosen, hits = _fit(method, train, truth, fn)
-    if hasattr(model, "fit_orientations"):
-        model.fit_orientations([orientations[d.id] for d in train])  # type: ignore[index]
-    quats = orientations[held.id]  # type: ignore[index]
-    pose = _generate_pose(model, held, _truth_reference(truth, held, fn), quats[0])
-    if pose.trajectory.ndim != 2 or pose.trajectory.shape[1] != 3:
-        fail(fn, "method", "generate() returning a (n_frames, 3) trajectory",
-             f"shape {pose.trajectory.shape}")
-    d = generation_error(held.trajectory, pose.trajectory)
-    theta = None if pose.orientation is None else orientation_error(quats, pose.orientation)
-    return d, theta, chosen, hits, _method_name(model)
+    out = []
+    for demos, truth, orientations in cases:
+        held = demos[l]
+        train = demos[:l] + demos[l + 1:]
+        quats = orientations[held.id]
+        # orientations the training demonstrations carry reach a method in fit
+        carried = all(d.orientation is not None and np.array_equal(d.orientation,
+                                                                   orientations[d.id])
+                      for d in train)
+        row = []
+        for model, chosen, hits in _fit(methods, train, truth, fn):
+            if hasattr(model, "fit_orientations") and not carried:
+                model.fit_orientations([orientations[d.id] for d in train])
+            pose = _generate_pose(model, held, _truth_reference(truth, held, fn), quats[0])
+            if pose.trajectory.ndim != 2 or pose.trajectory.shape[1] != 3:
+                fail(fn, "method", "generate() returning a (n_frames, 3) trajectory",
+                     f"shape {pose.trajectory.shape}")
+            d = generation_error(held.trajectory, pose.trajectory)
+            theta = None if pose.orientation is None else orientation_error(quats,
+                                                                             pose.orientation)
+            row.append((d, theta, chosen, hits, _method_name(model)))
+        out.append(row)
+    return out
+
+
+def _pose_result(ids: Sequence[str], folds: Sequence[tuple[float, Any, Any, int, str]],
+                 seconds: float) -> PoseResult:
+    """One method's :class:`PoseResult` from its fold results."""
+    hits = sum(h for _, _, c, h, _ in folds if c is not None)
+    total = sum(len(c) for _, _, c, _, _ in folds if c is not None)
+    thetas = [f[1] for f in folds]
+    return PoseResult(
+        folds[-1][4],
+        tuple(ids),
+        np.array([f[0] for f in folds]),
+        None if any(t is None for t in thetas) else np.array(thetas),
+        hits / total if total else None,
+        seconds,
+    )
+
+
+def _submit_pose_leave_one_out(tasks: Sequence[RoboTaskSet], methods: Sequence[Any],
+                               executor: Any) -> Callable[[], list[list[PoseResult]]]:
+    """:func:`pose_leave_one_out` of every method on every task set (the
+    placements of one task), one job per fold as
+    :func:`_submit_leave_one_out`; returns what waits for the jobs (the
+    results per task set, per method)."""
+    for task in tasks:
+        if not isinstance(task, RoboTaskSet):
+            fail("pose_leave_one_out", "task", "a RoboTaskSet", type(task).__name__, TypeError)
+    cases = [(list(t.demonstrations), dict(t.truth), dict(t.orientations)) for t in tasks]
+    n = len(cases[0][0])
+    if any(len(demos) != n for demos, _, _ in cases):
+        fail("pose_leave_one_out", "tasks", f"task sets of {n} demonstrations each",
+             "task sets of different lengths")
+    futures = [executor.submit(_timed_fold, _pose_fold, list(methods), cases, l)
+               for l in range(n)]
+
+    def results() -> list[list[PoseResult]]:
+        folds = [result_of(f) for f in futures]
+        seconds = sum(s for _, s in folds)
+        return [[_pose_result([d.id for d in demos], [f[c][k] for f, _ in folds], seconds)
+                 for k in range(len(methods))] for c, (demos, _, _) in enumerate(cases)]
+
+    return results
 
 
 def pose_leave_one_out(task: RoboTaskSet, method: Any, *, executor: Any = None) -> PoseResult:
@@ -478,33 +633,12 @@ def pose_leave_one_out(task: RoboTaskSet, method: Any, *, executor: Any = None) 
     position and orientation errors (module docstring).  ``method`` as for
     :func:`leave_one_out`; a method with
     ``fit_orientations(quaternions)`` gets the training orientations after
-    ``fit``.  ``executor`` runs the folds (``None``: here, in order).  The
-    errors: :mod:`rpdhmm.experiments.robottasks` (Evaluation)."""
-    if not isinstance(task, RoboTaskSet):
-        fail("pose_leave_one_out", "task", "a RoboTaskSet", type(task).__name__, TypeError)
-    start = time.perf_counter()
-    demos = list(task.demonstrations)
-    truth, orientations = dict(task.truth), dict(task.orientations)
-    if executor is None:
-        folds = [_pose_fold(method, demos, truth, orientations, l) for l in range(len(demos))]
-    else:
-        futures = [executor.submit(_pose_fold, method, demos, truth, orientations, l)
-                   for l in range(len(demos))]
-        folds = [result_of(f) for f in futures]
-    hits = total = 0
-    for _, _, chosen, h, _ in folds:
-        if chosen is not None:
-            hits += h
-            total += len(chosen)
-    thetas = [f[1] for f in folds]
-    return PoseResult(
-        folds[-1][4],
-        tuple(d.id for d in demos),
-        np.array([f[0] for f in folds]),
-        None if any(t is None for t in thetas) else np.array(thetas),
-        hits / total if total else None,
-        time.perf_counter() - start,
-    )
+    ``fit`` unless every training demonstration carries them
+    (``Demonstration.orientation``), which ``fit`` sees.  ``executor`` runs
+    the folds (``None``: here, in order).  The errors:
+    :mod:`rpdhmm.experiments.robottasks` (Evaluation)."""
+    (res,), = _submit_pose_leave_one_out([task], [method], _executor(executor))()
+    return res
 
 
 # --------------------------------------------------------------------------- the table
@@ -581,10 +715,14 @@ def baseline_table(
     ``data_dir`` is None.  The name :data:`ROBOTTASKS` in ``names`` adds the
     3-D pose table of the clfd RoboTasks tasks below (:func:`pose_table`, with
     the same estimators and the peers ``pose_peers``, default
-    :data:`DEFAULT_POSE_PEERS`).  ``executor`` runs the leave-one-out folds
-    (:func:`leave_one_out`).
+    :data:`DEFAULT_POSE_PEERS`).  ``executor`` runs the jobs (one per
+    leave-one-out fold and per demonstrator verb, every job of both tables
+    submitted before the first result is awaited; ``None``: here, in order).
+    The first note gives the seconds until the 2-D rows were done, the 3-D
+    table's those of the whole call.
     """
     start = time.perf_counter()
+    ex = _executor(executor)
     notes: list[str] = []
     usable = _usable(DEFAULT_PEERS if peers is None else peers, notes)
     est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
@@ -593,7 +731,6 @@ def baseline_table(
     for e in slot_names:
         header += [f"{e} D (easy / hard)", f"{e} true ref. (easy / hard)"]
     header.append(f"{slot_names[0]} D vs best peer")
-    rows = []
 
     def est_cells(results: Sequence[EvaluationResult | None]) -> list[str]:
         ds = " / ".join(_cell(r.mean if r else None) for r in results)
@@ -602,47 +739,58 @@ def baseline_table(
 
     pose = ROBOTTASKS in names
     names = [n for n in names if n != ROBOTTASKS]
+    # Every job first (the estimators' before the peers' of each set), then the results.
+    jobs2d = {}
     if data_dir is not None:
         for name in names:
-            sets = {p: load_external(name, data_dir, placement=p, seed=seed) for p in PLACEMENTS}
-            easy = sets["easy"]
-            demos = list(easy.demonstrations)
-            row = [name, str(len(demos))]
-            peer_d = [leave_one_out(demos, easy.truth, method, executor=executor).mean
-                      for method in usable.values()]
-            row += [_cell(d) for d in peer_d]
-            first = None
-            for e in slot_names:
-                if e in est:
-                    results = [
-                        leave_one_out(list(sets[p].demonstrations), sets[p].truth, est[e],
-                                      executor=executor)
-                        for p in PLACEMENTS
-                    ]
-                    first = results[0].mean if first is None else first
-                    row += est_cells(results)
-                else:
-                    row += ["—", "—"]
-            rows.append(row + [_versus(first, peer_d)])
+            sets = [load_external(name, data_dir, placement=p, seed=seed) for p in PLACEMENTS]
+            cases = [(s.demonstrations, s.truth) for s in sets]
+            jobs2d[name] = (
+                len(cases[0][0]),
+                _submit_leave_one_out(cases, list(est.values()), ex) if est else None,
+                _submit_leave_one_out(cases[:1], list(usable.values()), ex) if usable else None,
+            )
     else:
         notes.append(
             "external data sets not run: no data folder (pass --data or set RPDHMM_SHARED)"
         )
     if include_demonstrator:
         exp = make_experiment(seed)
-        per_peer = {col: demonstrator_experiment(m, experiment=exp) for col, m in usable.items()}
-        per_est = {e: demonstrator_experiment(m, experiment=exp) for e, m in est.items()}
+        demo_est = _submit_demonstrator(list(est.values()), ex, experiment=exp) if est else None
+        demo_peers = (_submit_demonstrator(list(usable.values()), ex, experiment=exp)
+                      if usable else None)
+    table3d = None
+    if pose and data_dir is not None:
+        table3d = _submit_pose_table(data_dir, seed=seed, peers=pose_peers, estimators=est,
+                                     executor=ex)
+    rows = []
+    for name, (size, est_jobs, peer_jobs) in jobs2d.items():
+        row = [name, str(size)]
+        peer_d = [r.mean for r in peer_jobs()[0]] if peer_jobs else []
+        row += [_cell(d) for d in peer_d]
+        first = None
+        if est_jobs:
+            per_case = est_jobs()
+            for k in range(len(est)):
+                results = [per_case[c][k] for c in range(len(PLACEMENTS))]
+                first = results[0].mean if first is None else first
+                row += est_cells(results)
+        else:
+            row += ["—", "—"]
+        rows.append(row + [_versus(first, peer_d)])
+    if include_demonstrator:
+        per_peer = demo_peers() if demo_peers else {}
+        per_est = demo_est() if demo_est else {}
         for verb in VERBS:
             row = [f"demonstrator {verb}", str(len(exp.by_verb(exp.training(9))[verb]))]
-            peer_d = [per_peer[col][verb].mean for col in usable]
+            peer_d = [r.mean for r in per_peer.get(verb, [])]
             row += [_cell(d) for d in peer_d]
-            for e in slot_names:
-                if e in per_est:
-                    r = per_est[e][verb]
+            if per_est:
+                for r in per_est[verb]:
                     row += [_cell(r.mean), _pct(r.reference_accuracy)]
-                else:
-                    row += ["—", "—"]
-            first = per_est[slot_names[0]][verb].mean if slot_names[0] in per_est else None
+            else:
+                row += ["—", "—"]
+            first = per_est[verb][0].mean if per_est else None
             rows.append(row + [_versus(first, peer_d)])
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -658,15 +806,53 @@ def baseline_table(
     text = "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     if not pose:
         return text
-    if data_dir is None:
+    if table3d is None:
         return text + f"- {ROBOTTASKS} not run: no data folder\n"
-    table3d = pose_table(data_dir, seed=seed, peers=pose_peers, estimators=est,
-                         executor=executor)
-    return table3d if not rows else text + "\n" + table3d
+    return table3d(start) if not rows else text + "\n" + table3d(start)
 
 
 def _pose_cells(results: Sequence[Any], what: str, fmt: Callable[[Any], str]) -> str:
     return " / ".join(fmt(getattr(r, what)) for r in results)
+
+
+def _submit_pose_table(
+    data_dir: str | Path,
+    *,
+    seed: int = 0,
+    peers: Mapping[str, Any] | None = None,
+    estimators: Mapping[str, Any] | None = None,
+    tasks: Sequence[str] | None = None,
+    executor: Any,
+) -> Callable[[float], str]:
+    """:func:`pose_table`'s jobs on ``executor``; returns what waits for them
+    and prints the table, its time counted from the ``perf_counter`` time
+    it is given."""
+    notes: list[str] = []
+    usable = _usable(DEFAULT_POSE_PEERS if peers is None else peers, notes)
+    est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
+    tasks = list(TASKS if tasks is None else tasks)
+    jobs, sizes = {}, {}
+    for task in tasks:
+        sets = [load_robottask(task, data_dir, placement=p, seed=seed) for p in PLACEMENTS]
+        sizes[task] = len(sets[0])
+        jobs[task] = (_submit_pose_leave_one_out(sets, list(est.values()), executor) if est
+                      else None,
+                      _submit_pose_leave_one_out(sets[:1], list(usable.values()), executor)
+                      if usable else None)
+
+    def table(start: float) -> str:
+        peer_res: dict[str, dict[str, Any]] = {}
+        est_res: dict[str, dict[str, list[Any]]] = {}
+        for task in tasks:
+            est_jobs, peer_jobs = jobs[task]
+            per_case = est_jobs() if est_jobs else []
+            est_res[task] = {e: [per_case[c][k] for c in range(len(PLACEMENTS))]
+                             for k, e in enumerate(est)}
+            peer_res[task] = dict(zip(usable, peer_jobs()[0])) if peer_jobs else {}
+        return _format_pose_table(tasks, sizes, usable, est, peer_res, est_res, notes, seed,
+                                  time.perf_counter() - start)
+
+    return table
 
 
 def pose_table(
@@ -688,20 +874,14 @@ def pose_table(
     true one, for the easy and the hard placement.  The last columns: the
     first estimator's D and θ (easy) relative to the best peer of the row."""
     start = time.perf_counter()
-    notes: list[str] = []
-    usable = _usable(DEFAULT_POSE_PEERS if peers is None else peers, notes)
-    est = dict(DEFAULT_ESTIMATORS if estimators is None else estimators)
-    tasks = list(TASKS if tasks is None else tasks)
-    peer_res: dict[str, dict[str, Any]] = {}
-    est_res: dict[str, dict[str, list[Any]]] = {}
-    sizes = {}
-    for task in tasks:
-        sets = {p: load_robottask(task, data_dir, placement=p, seed=seed) for p in PLACEMENTS}
-        sizes[task] = len(sets["easy"])
-        peer_res[task] = {col: pose_leave_one_out(sets["easy"], m, executor=executor)
-                          for col, m in usable.items()}
-        est_res[task] = {e: [pose_leave_one_out(sets[p], m, executor=executor)
-                             for p in PLACEMENTS] for e, m in est.items()}
+    return _submit_pose_table(data_dir, seed=seed, peers=peers, estimators=estimators,
+                              tasks=tasks, executor=_executor(executor))(start)
+
+
+def _format_pose_table(tasks: Sequence[str], sizes: Mapping[str, int], usable: Mapping[str, Any],
+                       est: Mapping[str, Any], peer_res: Mapping[str, Mapping[str, Any]],
+                       est_res: Mapping[str, Mapping[str, list[Any]]], notes: list[str],
+                       seed: int, seconds: float) -> str:
     oriented = [col for col in usable
                 if any(peer_res[t][col].orientation is not None for t in tasks)]
     header = ["task", "L"]
@@ -735,15 +915,15 @@ def pose_table(
         rows.append(row)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
-    notes.insert(
-        0,
+    notes = [
         "clfd RoboTasks, 3-D: leave-one-out over the L demonstrations of each task (112 frames, "
         "mm). D = position error (eq. 16 in 3-D), mm; θ = mean geodesic orientation error, "
         "degrees; both the mean over held-out demonstrations. Peers given the true reference "
         "(start frame + reference frame, C2 axes; CartesianDMP also the start orientation) on "
         "the easy placement. — : the method generates no orientation. "
-        f"Seed {seed}; {time.perf_counter() - start:.1f} s.",
-    )
+        f"Seed {seed}; {seconds:.1f} s.",
+        *notes,
+    ]
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
 
 
