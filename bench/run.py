@@ -32,7 +32,7 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "RESULTS.md"
 
 #: Every benchmark of the project, in the order of RESULTS.md.
-BENCHMARKS = ["generator", "constraints", "hmm", "learner", "ik", "sim", "scale"]
+BENCHMARKS = ["generator", "constraints", "hmm", "learner", "ik", "sim", "scale", "baselines"]
 
 
 def _cpu_model() -> str:

@@ -180,7 +180,9 @@ class EvaluationResult:
     ``ids[k]``.  For a method that estimates references, ``chosen`` holds,
     per fit, the references it chose for its training demonstrations and
     ``reference_accuracy`` the fraction of them equal to the true reference
-    (over all fits); both are ``None`` for a given-frame peer.
+    (over all fits); both are ``None`` for a given-frame peer.  ``seconds``:
+    the time of the jobs that computed it (with the other methods and
+    placements computed in the same jobs).
     """
 
     method: str
@@ -522,7 +524,8 @@ class PoseResult:
     ``ids[k]``; ``orientation_errors`` the mean geodesic angles (degrees), or
     ``None`` when the method generates no orientation; ``reference_accuracy``
     the share of training demonstrations (over all folds) whose chosen
-    reference is the true one, ``None`` for a given-frame peer.
+    reference is the true one, ``None`` for a given-frame peer; ``seconds``
+    as for :class:`EvaluationResult`.
     """
 
     method: str
