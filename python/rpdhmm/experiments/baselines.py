@@ -220,7 +220,8 @@ def _check_frame_pair(
             f"A of shape ({mm}, {mm}) and b of shape ({mm},)",
             f"A {A.shape}, b {b.shape}",
         )
-    if not np.isfinite(np.linalg.cond(A)) or np.linalg.cond(A) > 1e12:
+    cond = np.linalg.cond(A)
+    if not np.isfinite(cond) or cond > 1e12:
         fail(fn, f"{argument}.A", "an invertible matrix", "a singular one")
     return A, b
 
