@@ -72,7 +72,7 @@ def run(quick: bool = False) -> str:
         "",
         "| wall (s) | CPU, all processes (s) | goal (s) | printed by the tables |",
         "|---:|---:|---:|---|",
-        f"| {wall:.1f} | {cpu:.1f} | {'' if quick else f'{GOAL_SECONDS:.0f}'} | "
+        f"| {wall:.1f} | {cpu:.1f} | {'— (quick)' if quick else f'{GOAL_SECONDS:.0f}'} | "
         f"{tables.format(*printed)} |",
         "",
         f"- Load average before: {load_before}; after: {_load()}.",
