@@ -801,7 +801,8 @@ def baseline_table(
         0,
         "D = generation error (eq. 16), px, mean over held-out demonstrations. External data "
         "sets: leave-one-out (L = demonstrations), peers given the true reference (start frame + "
-        "reference frame, C2 axes) on the easy placement (distractors do not enter a given-frame "
+        "reference frame, C2 axes, or C1 turned with the reference's heading where the scene "
+        "gives one: reach_target) on the easy placement (distractors do not enter a given-frame "
         "peer). Demonstrator: TA-9 -> RA-5 per verb, true landmark ('x0' for C3 verbs). "
         f"Seed {seed}; {time.perf_counter() - start:.1f} s. The last column: "
         f"{slot_names[0]}'s D (easy placement) relative to the best peer of the row.",
