@@ -128,6 +128,9 @@ class FoldResult:
     start_frame_axes: str
     #: method -> D (px)
     D: dict[str, float]
+    #: C1 and C2 -> (penalised log-likelihood per frame, held-out log-likelihood
+    #: per frame) of the learner's search (:class:`rpdhmm.learner.TypeScore`)
+    scores: dict[str, tuple[float, float]]
     #: the panel of :func:`rpdhmm.experiments.figures.held_out_generations`
     panel: dict[str, Any]
 
@@ -152,7 +155,9 @@ def _fold(data_dir: str, k: int, placement: str, seed: int) -> FoldResult:
              "demonstrated": x, "generated": generated, "D": D,
              "title": f"{d.id} held out: {vm.type}{' (heading)' if vm.object_heading else ''}, "
                       f"start frame: {vm.start_frame_axes}"}
-    return FoldResult(str(d.id), vm.type, vm.start_frame_axes, D, panel)
+    scores = {t: (float(rp._report.type_scores[t].penalised_per_frame),
+                  float(rp._report.type_scores[t].held_out_per_frame)) for t in ("C1", "C2")}
+    return FoldResult(str(d.id), vm.type, vm.start_frame_axes, D, scores, panel)
 
 
 def reach_target_folds(data_dir: str | Path, placement: str = "easy", seed: int = 0,
@@ -169,12 +174,17 @@ def reach_target_folds(data_dir: str | Path, placement: str = "easy", seed: int 
 
 def format_folds(folds: Sequence[FoldResult]) -> str:
     lines = ["reach_target, leave-one-out (easy placement, seed 0): what rpdhmm learns from "
-             "the other 8 and D (px) on the held-out one, beside TP-GMM given the true frame.",
-             "", "| held out | type | start frame axes | rpdhmm D | TP-GMM D |",
-             "|---|---|---|---|---|"]
+             "the other 8 and D (px) on the held-out one, beside TP-GMM given the true frame; "
+             "C1 and C2 scored by the learner (nats per frame): the penalised training "
+             "log-likelihood, which chooses the type, and the held-out one.",
+             "", "| held out | type | start frame axes | rpdhmm D | TP-GMM D | "
+             "penalised C1 / C2 | held-out C1 / C2 |",
+             "|---|---|---|---|---|---|---|"]
     for f in folds:
+        (p1, h1), (p2, h2) = f.scores["C1"], f.scores["C2"]
         lines.append(f"| {f.held_out} | {f.type} | {f.start_frame_axes} | "
-                     f"{f.D[RPDHMM]:.2f} | {f.D['TP-GMM']:.2f} |")
+                     f"{f.D[RPDHMM]:.2f} | {f.D['TP-GMM']:.2f} | {p1:.3f} / {p2:.3f} | "
+                     f"{h1:.3f} / {h2:.3f} |")
     mean = {m: float(np.mean([f.D[m] for f in folds])) for m in (RPDHMM, "TP-GMM")}
-    lines.append(f"| mean | | | {mean[RPDHMM]:.2f} | {mean['TP-GMM']:.2f} |")
+    lines.append(f"| mean | | | {mean[RPDHMM]:.2f} | {mean['TP-GMM']:.2f} | | |")
     return "\n".join(lines)
