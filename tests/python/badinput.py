@@ -1225,9 +1225,17 @@ def _register_model_files() -> None:
     raises(M, "unknown-type", _model_case(lambda d: V(d).update(type="C9")), MF, "'type'")
     raises(M, "object-heading-a-number", _model_case(lambda d: V(d).update(object_heading=1)),
            MF, ("verbs[0]", "'object_heading'", "true or false"))
-    raises(M, "object-heading-for-a-2d-verb",
+    raises(M, "object-heading-for-a-2d-verb-in-a-version-2-file",
            _model_case(lambda d: V(d).update(object_heading=True)), MF,
-           ("verbs[0]", "'object_heading'", "2-D C1 verb"))
+           ("'version'", "expected 5 or more", "2-D verb that turns with object headings",
+            "verbs[0]", "got 2"))
+    raises(M, "start-frame-axes-unknown",
+           _model_case(lambda d: (d.update(version=5), V(d).update(start_frame_axes="world"))),
+           MF, ("verbs[0]", "'start_frame_axes'", "frame, camera", "world"))
+    raises(M, "start-frame-axes-camera-without-a-start-frame",
+           _model_case(lambda d: (d.update(version=5), V(d).pop("start_frame", None),
+                                  V(d).update(start_frame_axes="camera"))),
+           MF, ("verbs[0]", "'start_frame_axes'", "not 'camera' without a 'start_frame'"))
     raises(M, "means-nan", _model_case(lambda d: Hm(d)["means"][0].__setitem__(0, math.nan)),
            MF, ("verbs[0]", "means", "finite"))
     raises(M, "covars-infinity",

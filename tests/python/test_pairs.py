@@ -116,7 +116,7 @@ def test_model_files_of_pair_verbs_are_version_4_and_round_trip(learned, tmp_pat
     path = tmp_path / "pairs.json"
     model.save(path)
     doc = json.loads(path.read_text())
-    assert doc["version"] == 4 == rpdhmm.model.MODEL_VERSION
+    assert doc["version"] == 4 <= rpdhmm.model.MODEL_VERSION
     refs = doc["verbs"][0]["training"]["references"]
     assert all(isinstance(r, list) and len(r) == 2 for r in refs)
     again = rpdhmm.Model.load(path)

@@ -116,7 +116,7 @@ def test_timing_is_saved_and_older_files_load_without_it(move_closer, tmp_path):
     rpdhmm.Model([timed]).save(path)
     doc = json.loads(path.read_text())
     # version 3: a verb with timing (4 is for verbs with two references)
-    assert doc["version"] == 3 and MODEL_VERSION == 4
+    assert doc["version"] == 3 < MODEL_VERSION
     rpdhmm.Model([timed.__class__(**{**timed.__dict__, "timing": None})]).save(path)
     assert json.loads(path.read_text())["version"] == 2  # no timing: older readers read it
     rpdhmm.Model([timed]).save(path)
