@@ -6,6 +6,7 @@
 #include <cstring>
 #include <limits>
 #include <random>
+#include <utility>
 #include <vector>
 
 #ifdef __linux__
@@ -81,6 +82,23 @@ bool cholesky_succeeds_lanes(double* a, Index n) {
   return all > 0.0;
 }
 
+// The Km x Km block at `blk` (rows `stride` apart) copied to `out`, entry (i, j)
+// at out[(i * Km + j) * step]: whether every entry is finite, and the largest
+// magnitude (the scale of the symmetry check).
+std::pair<bool, double> copy_block(const double* blk, Index stride, Index Km, double* out,
+                                   Index step) {
+  double scale = 0.0;
+  bool finite = true;
+  for (Index i = 0; i < Km; ++i)
+    for (Index j = 0; j < Km; ++j) {
+      const double v = blk[i * stride + j];
+      finite = finite && std::isfinite(v);
+      scale = std::max(scale, std::abs(v));
+      out[(i * Km + j) * step] = v;
+    }
+  return {finite, scale};
+}
+
 }  // namespace
 
 void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
@@ -93,15 +111,7 @@ void check_precision_blocks(const char* function, const GaussianView& g, Index b
   auto check_block = [&](Index s) {
     work.resize(static_cast<size_t>(Km * Km));
     const double* blk = data + s * Km * stride;  // row i at blk + i * stride
-    double scale = 0.0;
-    bool finite = true;
-    for (Index i = 0; i < Km; ++i)
-      for (Index j = 0; j < Km; ++j) {
-        const double v = blk[i * stride + j];
-        finite = finite && std::isfinite(v);
-        scale = std::max(scale, std::abs(v));
-        work[static_cast<size_t>(i * Km + j)] = v;
-      }
+    const auto [finite, scale] = copy_block(blk, stride, Km, work.data(), 1);
     if (!finite) {
       for (Index i = 0; i < Km; ++i)
         for (Index j = 0; j < Km; ++j)
@@ -137,15 +147,7 @@ void check_precision_blocks(const char* function, const GaussianView& g, Index b
         continue;
       }
       const double* blk = data + (s0 + w) * Km * stride;
-      double scale = 0.0;
-      bool finite = true;
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < Km; ++j) {
-          const double v = blk[i * stride + j];
-          finite = finite && std::isfinite(v);
-          scale = std::max(scale, std::abs(v));
-          lanes[((i * Km + j) * kLanes + w)] = v;
-        }
+      const auto [finite, scale] = copy_block(blk, stride, Km, lanes + w, kLanes);
       bool symmetric = true;
       for (Index i = 0; i < Km; ++i)
         for (Index j = 0; j < i; ++j)
