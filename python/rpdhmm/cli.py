@@ -681,7 +681,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.take is not None:
         demos = take_per_verb(demos, args.take)
     config = LearnerConfig(state_counts=tuple(args.states),
-                           scene_timing=args.scene_timing == "on")
+                           scene_timing=args.scene_timing == "on",
+                           start_frame_axes=args.start_frame_axes)
     per_verb: dict[str, int] = {}
     for d in demos:
         per_verb[d.verb] = per_verb.get(d.verb, 0) + 1
@@ -1321,6 +1322,10 @@ def build_parser() -> _Parser:
                    help="on: learn how each state's duration follows the distance from the "
                         "start to the reference (generation then follows it: generate "
                         "--timing); off (default): the training average")
+    p.add_argument("--start-frame-axes", choices=("auto", "frame", "camera"), default="auto",
+                   help="the axes of the positions relative to the start that generation "
+                        "multiplies into every state: the verb's frame's, the camera's, or "
+                        "auto (default): the ones they are more likely in (docs/frames.md)")
     p.add_argument("--serial", action="store_true",
                    help="run the jobs in this process (default: a process pool)")
 

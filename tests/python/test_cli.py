@@ -971,3 +971,24 @@ def test_train_scene_timing_and_generate_timing(work, capsys):
     code, _, err = run(["generate", path, "--scene", work / "reach_scene.json", "--verb",
                         "reach", "--trajector", "obj", "--timing", "fast"], capsys)
     assert code == 2 and "--timing" in err
+
+
+def test_train_start_frame_axes_and_inspect_says_so(work, capsys):
+    """train --start-frame-axes camera keeps the start frame in the camera's
+    axes (a version-5 file) and inspect says so; frame writes no field."""
+    from test_start_frame_axes import _demos
+
+    rpdhmm.save_dataset(work / "reach-along", _demos(0, 6))
+    for axes in ("camera", "frame"):
+        path = work / f"{axes}.json"
+        code, _, err = run(["train", work / "reach-along", "-o", path, "--states", "6",
+                            "--start-frame-axes", axes, "--serial", "-q"], capsys)
+        assert code == 0, err
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        assert doc["verbs"][0].get("start_frame_axes", "frame") == axes
+        code, out, err = run(["inspect", path], capsys)
+        assert code == 0, err
+        assert ("start frame is in the camera's axes" in out) == (axes == "camera"), out
+    code, _, err = run(["train", work / "reach-along", "-o", work / "x.json",
+                        "--start-frame-axes", "world"], capsys)
+    assert code == 2 and "--start-frame-axes" in err and "world" in err
