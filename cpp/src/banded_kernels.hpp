@@ -182,6 +182,18 @@ RPDHMM_KERNEL bool factor_row_n(double* base, Layout s, Index m, Index t, DMax d
 // for row t - 1 (those of block t - 2) are formed first, so that only the
 // last fused multiply-adds, the 2 x 2 determinant and one division are on it.
 // Blocks are row-major (b00, b01, b10, b11); D^-1 is stored whole (symmetric).
+// One sub-diagonal block U (u00 .. u11) of row t against the inverse pivot e
+// of its row: L = U e stored in out, and D -= U Lᵀ on the lower triangle.
+RPDHMM_KERNEL void eliminate_m2(double u00, double u01, double u10, double u11, const double* e,
+                                double& d00, double& d10, double& d11, double* out) {
+  const double l00 = u00 * e[0] + u01 * e[2], l01 = u00 * e[1] + u01 * e[3];
+  const double l10 = u10 * e[0] + u11 * e[2], l11 = u10 * e[1] + u11 * e[3];
+  d00 -= u00 * l00 + u01 * l01;
+  d10 -= u10 * l00 + u11 * l01;
+  d11 -= u10 * l10 + u11 * l11;
+  out[0] = l00, out[1] = l01, out[2] = l10, out[3] = l11;
+}
+
 RPDHMM_KERNEL bool factor_row_m2(double* base, Layout s, Index t, Index dmax, double tol) {
   double* row = base + t * s.row;
   const double a00 = row[0], a10 = row[2], a11 = row[3];
@@ -197,23 +209,9 @@ RPDHMM_KERNEL bool factor_row_m2(double* base, Layout s, Index t, Index dmax, do
     u01 -= v00 * lp[2] + v01 * lp[3];
     u10 -= v10 * lp[0] + v11 * lp[1];
     u11 -= v10 * lp[2] + v11 * lp[3];
-    const double* e = row - 2 * s.row;  // D_t-2^-1
-    const double l00 = v00 * e[0] + v01 * e[2], l01 = v00 * e[1] + v01 * e[3];
-    const double l10 = v10 * e[0] + v11 * e[2], l11 = v10 * e[1] + v11 * e[3];
-    d00 -= v00 * l00 + v01 * l01;
-    d10 -= v10 * l00 + v11 * l01;
-    d11 -= v10 * l10 + v11 * l11;
-    x2[0] = l00, x2[1] = l01, x2[2] = l10, x2[3] = l11;
+    eliminate_m2(v00, v01, v10, v11, row - 2 * s.row, d00, d10, d11, x2);  // D_t-2^-1
   }
-  if (dmax >= 1) {
-    const double* e = row - s.row;  // D_t-1^-1
-    const double l00 = u00 * e[0] + u01 * e[2], l01 = u00 * e[1] + u01 * e[3];
-    const double l10 = u10 * e[0] + u11 * e[2], l11 = u10 * e[1] + u11 * e[3];
-    d00 -= u00 * l00 + u01 * l01;
-    d10 -= u10 * l00 + u11 * l01;
-    d11 -= u10 * l10 + u11 * l11;
-    x1[0] = l00, x1[1] = l01, x1[2] = l10, x1[3] = l11;
-  }
+  if (dmax >= 1) eliminate_m2(u00, u01, u10, u11, row - s.row, d00, d10, d11, x1);  // D_t-1^-1
   const double det = d00 * d11 - d10 * d10;  // p0 * p1
   if (!(d00 > 0.0) || !(d00 > tol * a00) || !(det > 0.0) || !(det > tol * a11 * d00))
     return false;
