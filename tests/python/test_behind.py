@@ -1,5 +1,5 @@
-"""rpdhmm.experiments.behind: the demonstrator's rows over many seeds and
-reach_target's folds, with their figures."""
+"""rpdhmm.experiments.behind: the demonstrator's rows over many seeds,
+reach_target's folds and the RoboTasks folds, with their figures."""
 
 from __future__ import annotations
 
@@ -9,13 +9,22 @@ import pytest
 from rpdhmm.experiments import figures
 from rpdhmm.experiments.behind import (
     RPDHMM,
+    RoboTaskFolds,
     _fold,
     best_peer,
     format_folds,
+    format_robottasks,
     format_seeds,
+    run_robottasks,
     run_seeds,
 )
-from rpdhmm.experiments.harness import DEFAULT_PEERS, RpdhmmMethod, demonstrator_experiment
+from rpdhmm.experiments.harness import (
+    DEFAULT_PEERS,
+    DEFAULT_POSE_PEERS,
+    RpdhmmMethod,
+    demonstrator_experiment,
+    pose_leave_one_out,
+)
 
 
 @pytest.fixture(scope="module")
@@ -69,3 +78,46 @@ def test_a_reach_target_fold_and_its_figure(shared_data_dir, tmp_path):
     assert path.stat().st_size > 10_000
     with pytest.raises(ValueError, match="at least one panel"):
         figures.held_out_generations([])
+
+
+def test_format_robottasks_pairs_the_folds():
+    rows = {"openbox": {RPDHMM: [1.0, 2.0, 4.0], "TP-GMM": [2.0, 2.0, 2.0],
+                        "mean": [3.0, 5.0, 4.0]}}
+    text = format_robottasks(RoboTaskFolds(rows, 1.5))
+    assert "3 folds per task" in text and text.endswith("1.5 s.")
+    row = next(ln for ln in text.splitlines() if ln.startswith("| openbox |"))
+    # the best peer is TP-GMM (mean 2.00): differences -1, 0, +2 -> +0.33 ± 0.88
+    assert "| TP-GMM | +0.33 ± 0.88 | +0.4 |" in row
+    assert "| 2.33 ± 0.88 |" in row
+
+
+@pytest.mark.shared_data
+def test_robottask_folds_and_their_figure(shared_data_dir, tmp_path):
+    from rpdhmm.experiments.baselines import MeanMethod
+    from rpdhmm.experiments.robottasks import load_robottask
+
+    res = run_robottasks(shared_data_dir, tasks=("bottle2shelf",))
+    assert list(res.rows) == ["bottle2shelf"]
+    assert list(res.rows["bottle2shelf"]) == [RPDHMM, *DEFAULT_POSE_PEERS]
+    assert all(len(e) == 9 and np.all(np.isfinite(e)) for e in res.rows["bottle2shelf"].values())
+    # the folds are pose_leave_one_out's, in the order of the demonstrations
+    task = load_robottask("bottle2shelf", shared_data_dir, placement="easy", seed=0)
+    np.testing.assert_array_equal(res.rows["bottle2shelf"]["mean"],
+                                  pose_leave_one_out(task, MeanMethod).position_errors)
+    assert "| bottle2shelf |" in format_robottasks(res)
+    fig = figures.paired_differences(res.rows, RPDHMM, unit="mm")
+    assert fig.axes[0].get_ylabel() == "rpdhmm D − best peer D [mm]"
+    assert figures.save(fig, tmp_path / "t.png").stat().st_size > 10_000
+
+
+def test_paired_differences_marks_the_folds_and_refuses_what_it_cannot_pair():
+    rows = {"a": {RPDHMM: [1.0, 2.0, 4.0], "TP-GMM": [2.0, 2.0, 2.0], "mean": [3.0, 5.0, 4.0]}}
+    fig = figures.paired_differences(rows, RPDHMM)
+    (ax,) = fig.axes
+    dots = next(ln for ln in ax.lines if len(ln.get_ydata()) == 3)
+    np.testing.assert_allclose(dots.get_ydata(), [-1.0, 0.0, 2.0])  # against TP-GMM
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["a\nvs TP-GMM"]
+    with pytest.raises(ValueError, match="at least one row"):
+        figures.paired_differences({}, RPDHMM)
+    with pytest.raises(ValueError, match=r"row 'a': expected 'rpdhmm' and at least one other"):
+        figures.paired_differences({"a": {RPDHMM: [1.0]}}, RPDHMM)

@@ -349,6 +349,20 @@ def test_baseline_table_has_rows_columns_and_slots(data_dir):
     # The last column: the estimator's easy D relative to the best peer.
     ours, mean = float(cells[3].split(" / ")[0]), float(cells[2])
     assert cells[5] == f"{100 * (ours - mean) / mean:+.1f} %"
+    # one row: the mean over the rows is that row's
+    assert (f"- Mean over the 1 rows: nearest {ours:.2f} px, the best peer of each row "
+            f"{mean:.2f} px (") in text
+
+
+def test_row_means_averages_each_rows_best_peer():
+    from rpdhmm.experiments.harness import _row_means
+
+    note = _row_means([(10.0, [12.0, 8.0]), (4.0, [5.0, None]), (None, [1.0]),
+                       (3.0, [])], "rpdhmm", "px")
+    # rows 1 and 2 count: rpdhmm (10 + 4) / 2 = 7, best peers (8 + 5) / 2 = 6.5
+    assert note == ("Mean over the 2 rows: rpdhmm 7.00 px, the best peer of each row 6.50 px "
+                    "(+7.7 %).")
+    assert _row_means([(None, [1.0])], "rpdhmm", "px") is None
 
 
 @pytest.fixture(scope="module")

@@ -440,6 +440,7 @@ def test_pose_table_prints_the_task_rows(data_dir):
     peer = float(cells[4])
     assert 0 < theta < 20
     assert abs(percent(cells[9]) - 100 * (theta - peer) / peer) <= 0.05 + 100 * 0.01 / peer
+    assert f"- Mean over the 1 rows: rpdhmm {ours:.2f} mm, the best peer of each row " in text
     # through baseline_table: the 3-D rows alone when nothing 2-D is asked for
     text = baseline_table(data_dir, peers={"mean": MeanMethod}, estimators={},
                           names=("robottasks",), include_demonstrator=False,

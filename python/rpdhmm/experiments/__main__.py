@@ -130,7 +130,14 @@ def _timing(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 def _behind(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from . import figures
-    from .behind import format_folds, format_seeds, reach_target_folds, run_seeds
+    from .behind import (
+        format_folds,
+        format_robottasks,
+        format_seeds,
+        reach_target_folds,
+        run_robottasks,
+        run_seeds,
+    )
 
     if args.seeds < 1:
         parser.error(f"--seeds: expected an integer >= 1, got {args.seeds}")
@@ -139,11 +146,14 @@ def _behind(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     data = _data_dir(args, parser, required=False)
     res = _with_workers(args.jobs, lambda ex: run_seeds(args.seeds, executor=ex))
     print(format_seeds(res))
-    folds = None
+    folds = tasks = None
     if data is not None:
         folds = _with_workers(args.jobs, lambda ex: reach_target_folds(data, executor=ex))
         print()
         print(format_folds(folds))
+        tasks = _with_workers(args.jobs, lambda ex: run_robottasks(data, executor=ex))
+        print()
+        print(format_robottasks(tasks))
     if args.figures is not None:
         args.figures.mkdir(parents=True, exist_ok=True)
         written = [figures.save(figures.seed_errors(
@@ -155,6 +165,11 @@ def _behind(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                 "reach_target, leave-one-out: the held-out demonstration, rpdhmm and TP-GMM "
                 "(given the true frame); arrows: the objects' headings"),
                 args.figures / "behind_reach_target.png", dpi=90))
+        if tasks is not None:
+            written.append(figures.save(figures.paired_differences(
+                tasks.rows, "rpdhmm", "clfd RoboTasks, leave-one-out (seed 0): rpdhmm's D "
+                "minus the best peer's,\none dot per held-out demonstration (red: mean ± 1 "
+                "s.e.)", unit="mm"), args.figures / "behind_robottasks.png", dpi=90))
         print()
         for path in written:
             print(f"wrote {path}")
@@ -274,12 +289,13 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         "behind", help="the rows where rpdhmm stays behind a peer, and why",
         description="The demonstrator's TA-9 -> RA-5 over many seeds (D per verb with "
                     "standard errors, rpdhmm against the best given-frame peer) and, with "
-                    "the external data, reach_target's leave-one-out folds "
-                    "(rpdhmm.experiments.behind).")
+                    "the external data, reach_target's leave-one-out folds and the clfd "
+                    "RoboTasks folds (rpdhmm.experiments.behind).")
     beh.add_argument("--seeds", type=int_argument, default=10,
                      help="demonstrator seeds 0 .. S-1 (default 10)")
     beh.add_argument("--figures", type=Path, metavar="DIR",
-                     help="also write behind_seeds.png (and behind_reach_target.png) here")
+                     help="also write behind_seeds.png (and, with the external data, "
+                          "behind_reach_target.png and behind_robottasks.png) here")
     beh.add_argument("--data", type=Path, default=None,
                      help="folder with the external data sets (default: $RPDHMM_SHARED/data or "
                           "../shared/data when present)")

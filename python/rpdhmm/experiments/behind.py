@@ -14,11 +14,19 @@
   the type rpdhmm learns, its start frame's axes and its D beside TP-GMM's
   (given the true frame), on the easy placement of seed 0, and a figure of
   every fold (:func:`rpdhmm.experiments.figures.held_out_generations`).
+- **The clfd RoboTasks rows, fold by fold** (with the external data): the
+  leave-one-out D (eq. 16 in 3-D, mm) of every held-out demonstration for
+  rpdhmm and each peer of
+  :data:`rpdhmm.experiments.harness.DEFAULT_POSE_PEERS` on the easy placement
+  of seed 0 (the 3-D table's), their means and standard errors, and rpdhmm's
+  paired difference to the best peer, fold by fold (:func:`run_robottasks`).
 
 ``python -m rpdhmm.experiments behind [--data DIR] [--seeds S] [--jobs J]
-[--figures DIR]`` prints both (:func:`run_seeds`, :func:`format_seeds`,
-:func:`reach_target_folds`, :func:`format_folds`) and, with ``--figures``,
-writes ``behind_seeds.png`` and ``behind_reach_target.png`` there.
+[--figures DIR]`` prints all three (:func:`run_seeds`, :func:`format_seeds`,
+:func:`reach_target_folds`, :func:`format_folds`, :func:`run_robottasks`,
+:func:`format_robottasks`) and, with ``--figures``, writes
+``behind_seeds.png``, ``behind_reach_target.png`` and
+``behind_robottasks.png`` there.
 """
 
 from __future__ import annotations
@@ -39,8 +47,10 @@ __all__ = [
     "SeedResults",
     "best_peer",
     "format_folds",
+    "format_robottasks",
     "format_seeds",
     "reach_target_folds",
+    "run_robottasks",
     "run_seeds",
 ]
 
@@ -97,24 +107,76 @@ def best_peer(methods: Mapping[str, Sequence[float]]) -> str:
     return min(peers, key=peers.get)  # type: ignore[arg-type]
 
 
+def _paired_table(rows: Mapping[str, Mapping[str, Sequence[float]]], row: str, unit: str
+                  ) -> list[str]:
+    """Per row: every method's mean ± standard error, the best peer, and
+    rpdhmm's paired difference to it (mean ± standard error, and in standard
+    errors)."""
+    names = list(rows)
+    methods = list(rows[names[0]])
+    lines = ["| " + row + " | " + " | ".join(methods) + f" | best peer | rpdhmm − best peer "
+             f"({unit}) | in s.e. |", "|---|" + "---|" * len(methods) + "---|---|---|"]
+    for name in names:
+        cells = [f"{m:.2f} ± {s:.2f}" for m, s in (_mean_se(rows[name][k]) for k in methods)]
+        best = best_peer(rows[name])
+        diff = np.asarray(rows[name][RPDHMM]) - np.asarray(rows[name][best])
+        dm, ds = _mean_se(diff)
+        lines.append(f"| {name} | " + " | ".join(cells)
+                     + f" | {best} | {dm:+.2f} ± {ds:.2f} | {dm / ds:+.1f} |")
+    return lines
+
+
 def format_seeds(res: SeedResults) -> str:
     verbs = list(res.rows)
-    methods = list(res.rows[verbs[0]])
     n = len(res.rows[verbs[0]][RPDHMM])
     lines = [f"Demonstrator, TA-9 -> RA-5 for seeds 0-{res.seeds - 1}: {n} test placements per "
              "verb. D (px): mean ± standard error over the placements; the last columns: "
              "rpdhmm's D minus the best peer's, placement by placement (mean ± standard "
-             "error), and that difference in standard errors.", "",
-             "| verb | " + " | ".join(methods) + " | best peer | rpdhmm − best peer (px) | "
-             "in s.e. |",
-             "|---|" + "---|" * len(methods) + "---|---|---|"]
-    for v in verbs:
-        cells = [f"{m:.2f} ± {s:.2f}" for m, s in (_mean_se(res.rows[v][k]) for k in methods)]
-        best = best_peer(res.rows[v])
-        diff = np.asarray(res.rows[v][RPDHMM]) - np.asarray(res.rows[v][best])
-        dm, ds = _mean_se(diff)
-        lines.append(f"| {v} | " + " | ".join(cells)
-                     + f" | {best} | {dm:+.2f} ± {ds:.2f} | {dm / ds:+.1f} |")
+             "error), and that difference in standard errors.", ""]
+    lines += _paired_table(res.rows, "verb", "px")
+    lines += ["", f"{res.seconds:.1f} s."]
+    return "\n".join(lines)
+
+
+@dataclasses.dataclass
+class RoboTaskFolds:
+    #: task -> method -> D (mm) of every held-out demonstration, in order
+    rows: dict[str, dict[str, list[float]]]
+    seconds: float
+
+
+def run_robottasks(data_dir: str | Path, tasks: Sequence[str] | None = None,
+                   executor: Any = None) -> RoboTaskFolds:
+    """The leave-one-out D of every fold of the clfd RoboTasks ``tasks``
+    (default: all four), for rpdhmm and the pose peers (module docstring);
+    ``executor`` runs the folds."""
+    from .harness import DEFAULT_POSE_PEERS, RpdhmmMethod, _submit_pose_leave_one_out
+    from .robottasks import TASKS, load_robottask
+
+    t0 = time.perf_counter()
+    methods = {RPDHMM: RpdhmmMethod, **DEFAULT_POSE_PEERS}
+    if executor is None:
+        from ..learner import SerialExecutor
+
+        executor = SerialExecutor()
+    waits = {task: _submit_pose_leave_one_out(
+        [load_robottask(task, data_dir, placement="easy", seed=0)], list(methods.values()),
+        executor) for task in (TASKS if tasks is None else tasks)}
+    rows = {}
+    for task, wait in waits.items():
+        (results,) = wait()
+        rows[task] = {name: [float(e) for e in r.position_errors]
+                      for name, r in zip(methods, results)}
+    return RoboTaskFolds(rows, time.perf_counter() - t0)
+
+
+def format_robottasks(res: RoboTaskFolds) -> str:
+    n = len(next(iter(res.rows.values()))[RPDHMM])
+    lines = [f"clfd RoboTasks, leave-one-out (easy placement, seed 0): {n} folds per task. D "
+             "(mm): mean ± standard error over the held-out demonstrations; the last columns: "
+             "rpdhmm's D minus the best peer's, fold by fold (mean ± standard error), and that "
+             "difference in standard errors.", ""]
+    lines += _paired_table(res.rows, "task", "mm")
     lines += ["", f"{res.seconds:.1f} s."]
     return "\n".join(lines)
 

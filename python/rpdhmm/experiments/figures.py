@@ -60,6 +60,7 @@ __all__ = [
     "held_out_generations",
     "output_densities",
     "pair_placements",
+    "paired_differences",
     "pose_views",
     "save",
     "seed_errors",
@@ -237,10 +238,11 @@ def held_out_generations(panels: Sequence[Mapping[str, Any]], title: str | None 
     return fig
 
 
-def seed_errors(rows: Mapping[str, Mapping[str, Sequence[float]]], title: str | None = None):
+def seed_errors(rows: Mapping[str, Mapping[str, Sequence[float]]], title: str | None = None,
+                ylabel: str = "D [px], mean over the test placements (±1 s.e.)"):
     """Mean D per verb (``rows``: verb -> method -> D of every test placement,
-    pooled over the seeds) with one standard error of the mean as an error
-    bar, a group of bars per verb."""
+    pooled over the seeds; or task -> method -> D of every fold) with one
+    standard error of the mean as an error bar, a group of bars per row."""
     verbs = list(rows)
     if not verbs:
         raise ValueError("seed_errors: expected at least one verb, got none")
@@ -256,10 +258,44 @@ def seed_errors(rows: Mapping[str, Mapping[str, Sequence[float]]], title: str | 
                yerr=errs, capsize=2.5, color=_METHOD_COLOURS[j % len(_METHOD_COLOURS)],
                label=method)
     ax.set_xticks(np.arange(len(verbs)), verbs, rotation=20)
-    ax.set_ylabel("D [px], mean over the test placements (±1 s.e.)")
+    ax.set_ylabel(ylabel)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title or "Generation error over many demonstrator seeds", fontsize=10)
+    return fig
+
+
+def paired_differences(rows: Mapping[str, Mapping[str, Sequence[float]]], ours: str,
+                       title: str | None = None, unit: str = "px"):
+    """Per row (``rows``: row -> method -> D of every fold or test placement,
+    in the same order for every method), the differences ``ours`` minus the
+    best other method (the one of the lowest mean), one dot per fold, with
+    their mean and one standard error: a row whose bar crosses 0 is a tie."""
+    names = list(rows)
+    if not names:
+        raise ValueError("paired_differences: expected at least one row, got none")
+    fig = _figure(figsize=(max(6.0, 1.4 * len(names) + 2.0), 4.4), layout="constrained")
+    ax = fig.subplots()
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    labels = []
+    for j, name in enumerate(names):
+        methods = rows[name]
+        if ours not in methods or len(methods) < 2:
+            raise ValueError(f"paired_differences: row {name!r}: expected {ours!r} and at least "
+                             f"one other method, got {list(methods)}")
+        others = {m: float(np.mean(e)) for m, e in methods.items() if m != ours}
+        best = min(others, key=others.get)  # type: ignore[arg-type]
+        diff = np.asarray(methods[ours], dtype=float) - np.asarray(methods[best], dtype=float)
+        jitter = np.linspace(-0.15, 0.15, len(diff)) if len(diff) > 1 else np.zeros(1)
+        ax.plot(j + jitter, diff, "o", ms=4, color="0.55", alpha=0.8)
+        se = float(np.std(diff, ddof=1) / math.sqrt(len(diff))) if len(diff) > 1 else 0.0
+        ax.errorbar(j + 0.3, float(diff.mean()), yerr=se, fmt="s", color="#d62728", capsize=4)
+        labels.append(f"{name}\nvs {best}")
+    ax.set_xticks(np.arange(len(names)), labels, fontsize=8)
+    ax.set_ylabel(f"{ours} D − best peer D [{unit}]")
+    ax.grid(axis="y", alpha=0.3)
+    ax.set_title(title or f"{ours} against the best peer, fold by fold (red: mean ± 1 s.e.)",
+                 fontsize=10)
     return fig
 
 

@@ -670,6 +670,22 @@ def _versus(ours: float | None, peers: Sequence[float]) -> str:
     return f"{100.0 * (ours - best) / best:+.1f} %"
 
 
+def _row_means(pairs: Sequence[tuple[float | None, Sequence[float]]], ours: str, unit: str
+               ) -> str | None:
+    """A note on the mean over the rows of ``ours``'s D and of each row's best
+    peer's (the rows where both are finite), or None without such a row."""
+    got = []
+    for d, peers in pairs:
+        finite = [p for p in peers if p is not None and math.isfinite(p)]
+        if d is not None and math.isfinite(d) and finite:
+            got.append((d, min(finite)))
+    if not got:
+        return None
+    a, b = (float(np.mean([g[k] for g in got])) for k in (0, 1))
+    return (f"Mean over the {len(got)} rows: {ours} {a:.2f} {unit}, the best peer of each row "
+            f"{b:.2f} {unit} ({100.0 * (a - b) / b:+.1f} %).")
+
+
 def _pct(value: float | None) -> str:
     return "—" if value is None else f"{100.0 * value:.1f} %"
 
@@ -767,6 +783,7 @@ def baseline_table(
         table3d = _submit_pose_table(data_dir, seed=seed, peers=pose_peers, estimators=est,
                                      executor=ex)
     rows = []
+    versus: list[tuple[float | None, list[float]]] = []
     for name, (size, est_jobs, peer_jobs) in jobs2d.items():
         row = [name, str(size)]
         peer_d = [r.mean for r in peer_jobs()[0]] if peer_jobs else []
@@ -781,6 +798,7 @@ def baseline_table(
         else:
             row += ["—", "—"]
         rows.append(row + [_versus(first, peer_d)])
+        versus.append((first, peer_d))
     if include_demonstrator:
         per_peer = demo_peers() if demo_peers else {}
         per_est = demo_est() if demo_est else {}
@@ -795,6 +813,7 @@ def baseline_table(
                 row += ["—", "—"]
             first = per_est[verb][0].mean if per_est else None
             rows.append(row + [_versus(first, peer_d)])
+            versus.append((first, peer_d))
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     notes.insert(
@@ -807,6 +826,9 @@ def baseline_table(
         f"Seed {seed}; {time.perf_counter() - start:.1f} s. The last column: "
         f"{slot_names[0]}'s D (easy placement) relative to the best peer of the row.",
     )
+    mean_note = _row_means(versus, slot_names[0], "px")
+    if mean_note is not None:
+        notes.insert(1, mean_note)
     text = "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     if not pose:
         return text
@@ -900,6 +922,7 @@ def _format_pose_table(tasks: Sequence[str], sizes: Mapping[str, int], usable: M
     if first is not None:
         header += [f"{first} D vs best peer", f"{first} θ vs best peer"]
     rows = []
+    versus: list[tuple[float | None, list[float]]] = []
     for task in tasks:
         row = [task, str(sizes[task])]
         for col in usable:
@@ -916,6 +939,7 @@ def _format_pose_table(tasks: Sequence[str], sizes: Mapping[str, int], usable: M
             row += [_versus(ours.position, [r.position for r in peer_res[task].values()]),
                     _versus(ours.orientation,
                             [r.orientation for r in peer_res[task].values()])]
+            versus.append((ours.position, [r.position for r in peer_res[task].values()]))
         rows.append(row)
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] * len(header)) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
@@ -926,6 +950,8 @@ def _format_pose_table(tasks: Sequence[str], sizes: Mapping[str, int], usable: M
         "(start frame + reference frame, C2 axes; CartesianDMP also the start orientation) on "
         "the easy placement. — : the method generates no orientation. "
         f"Seed {seed}; {seconds:.1f} s.",
+        *([] if first is None or _row_means(versus, first, "mm") is None
+          else [_row_means(versus, first, "mm")]),
         *notes,
     ]
     return "\n".join(lines) + "\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
