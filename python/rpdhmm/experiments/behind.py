@@ -107,11 +107,11 @@ def best_peer(methods: Mapping[str, Sequence[float]]) -> str:
     return min(peers, key=peers.get)  # type: ignore[arg-type]
 
 
-def _paired_table(rows: Mapping[str, Mapping[str, Sequence[float]]], row: str, unit: str
-                  ) -> list[str]:
-    """Per row: every method's mean ± standard error, the best peer, and
-    rpdhmm's paired difference to it (mean ± standard error, and in standard
-    errors)."""
+def _paired_text(intro: str, rows: Mapping[str, Mapping[str, Sequence[float]]], row: str,
+                 unit: str, seconds: float) -> str:
+    """``intro``, then a table with, per row, every method's mean ± standard
+    error, the best peer, and rpdhmm's paired difference to it (mean ±
+    standard error, and in standard errors), then the seconds."""
     names = list(rows)
     methods = list(rows[names[0]])
     lines = ["| " + row + " | " + " | ".join(methods) + f" | best peer | rpdhmm − best peer "
@@ -123,19 +123,17 @@ def _paired_table(rows: Mapping[str, Mapping[str, Sequence[float]]], row: str, u
         dm, ds = _mean_se(diff)
         lines.append(f"| {name} | " + " | ".join(cells)
                      + f" | {best} | {dm:+.2f} ± {ds:.2f} | {dm / ds:+.1f} |")
-    return lines
+    return "\n".join([intro, "", *lines, "", f"{seconds:.1f} s."])
 
 
 def format_seeds(res: SeedResults) -> str:
     verbs = list(res.rows)
     n = len(res.rows[verbs[0]][RPDHMM])
-    lines = [f"Demonstrator, TA-9 -> RA-5 for seeds 0-{res.seeds - 1}: {n} test placements per "
-             "verb. D (px): mean ± standard error over the placements; the last columns: "
-             "rpdhmm's D minus the best peer's, placement by placement (mean ± standard "
-             "error), and that difference in standard errors.", ""]
-    lines += _paired_table(res.rows, "verb", "px")
-    lines += ["", f"{res.seconds:.1f} s."]
-    return "\n".join(lines)
+    return _paired_text(
+        f"Demonstrator, TA-9 -> RA-5 for seeds 0-{res.seeds - 1}: {n} test placements per "
+        "verb. D (px): mean ± standard error over the placements; the last columns: rpdhmm's D "
+        "minus the best peer's, placement by placement (mean ± standard error), and that "
+        "difference in standard errors.", res.rows, "verb", "px", res.seconds)
 
 
 @dataclasses.dataclass
@@ -172,13 +170,11 @@ def run_robottasks(data_dir: str | Path, tasks: Sequence[str] | None = None,
 
 def format_robottasks(res: RoboTaskFolds) -> str:
     n = len(next(iter(res.rows.values()))[RPDHMM])
-    lines = [f"clfd RoboTasks, leave-one-out (easy placement, seed 0): {n} folds per task. D "
-             "(mm): mean ± standard error over the held-out demonstrations; the last columns: "
-             "rpdhmm's D minus the best peer's, fold by fold (mean ± standard error), and that "
-             "difference in standard errors.", ""]
-    lines += _paired_table(res.rows, "task", "mm")
-    lines += ["", f"{res.seconds:.1f} s."]
-    return "\n".join(lines)
+    return _paired_text(
+        f"clfd RoboTasks, leave-one-out (easy placement, seed 0): {n} folds per task. D (mm): "
+        "mean ± standard error over the held-out demonstrations; the last columns: rpdhmm's D "
+        "minus the best peer's, fold by fold (mean ± standard error), and that difference in "
+        "standard errors.", res.rows, "task", "mm", res.seconds)
 
 
 @dataclasses.dataclass
