@@ -121,3 +121,6 @@ def test_paired_differences_marks_the_folds_and_refuses_what_it_cannot_pair():
         figures.paired_differences({}, RPDHMM)
     with pytest.raises(ValueError, match=r"row 'a': expected 'rpdhmm' and at least one other"):
         figures.paired_differences({"a": {RPDHMM: [1.0]}}, RPDHMM)
+    with pytest.raises(ValueError, match=r"row 'a': expected the same number .* got "
+                                         r"\{'rpdhmm': 2, 'mean': 1\}"):
+        figures.paired_differences({"a": {RPDHMM: [1.0, 2.0], "mean": [1.0]}}, RPDHMM)

@@ -283,6 +283,10 @@ def paired_differences(rows: Mapping[str, Mapping[str, Sequence[float]]], ours: 
         if ours not in methods or len(methods) < 2:
             raise ValueError(f"paired_differences: row {name!r}: expected {ours!r} and at least "
                              f"one other method, got {list(methods)}")
+        sizes = {m: len(e) for m, e in methods.items()}
+        if len(set(sizes.values())) != 1 or 0 in sizes.values():
+            raise ValueError(f"paired_differences: row {name!r}: expected the same number (>= 1) "
+                             f"of values for every method, got {sizes}")
         others = {m: float(np.mean(e)) for m, e in methods.items() if m != ours}
         best = min(others, key=others.get)  # type: ignore[arg-type]
         diff = np.asarray(methods[ours], dtype=float) - np.asarray(methods[best], dtype=float)
