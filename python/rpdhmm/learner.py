@@ -222,13 +222,16 @@ class LearnerConfig:
     description_length: bool = True
     #: Score references with the end-point model too (see :class:`_EndPoint`).
     end_point: bool = True
-    #: Learn how each state's duration follows the scene (the distance from
-    #: the trajector's start to the reference, :func:`_scene_timing`); a verb
-    #: whose durations do not follow it keeps the training average. False
-    #: (default): the training average whatever the scene, as in the paper
-    #: (eq. 9). Off by default: it lowers D on both klTPGMM sets and changes
-    #: no other 2-D row (``python -m rpdhmm.experiments timing``), but on
-    #: the 3-D demonstrator it raises move-closer's D.
+    #: Learn how the state durations follow the scene (the distance from the
+    #: trajector's start to the reference: the whole duration and each
+    #: state's share of it, :func:`_scene_timing`); a verb whose durations do
+    #: not follow it keeps the training average. False (default): the
+    #: training average whatever the scene, as in the paper (eq. 9). Off by
+    #: default: on the external sets' leave-one-out it lowers D on both
+    #: klTPGMM sets and changes no other row (``python -m rpdhmm.experiments
+    #: timing``), but on the demonstrator's two-reference verbs, where the
+    #: start-to-midpoint distance does not set the path's length, it raised
+    #: D where it was learned (2 verbs of 20 over seeds 0-9).
     scene_timing: bool = False
     #: How much the end-point term weighs against the HMM log-likelihood:
     #: "state" (default), as much as the last state's share of the sequence
@@ -1184,9 +1187,10 @@ def _refit(kind: str, prepared: list[_Prepared], refs: list[str], n_states: int,
             _scene_timing(kind, prepared, refs, seqs, hmm, cfg))
 
 
-#: A state's duration follows the scene's distance only where its slope is
-#: significant at this level, two-sided, over all the verb's states at once
-#: (Bonferroni: each state tested at TIMING_LEVEL / N).
+#: The durations follow the scene's distance only where a slope (of the whole
+#: duration, or of a state's share of it) is significant at this level,
+#: two-sided, over the N + 1 lines at once (Bonferroni: each tested at
+#: TIMING_LEVEL / (N + 1); :func:`_scene_timing`).
 TIMING_LEVEL = 0.05
 
 
@@ -1196,7 +1200,7 @@ def _t_quantile(p: float, dof: int) -> float:
     (Newton steps on their closed-form distribution functions), else by the
     Cornish-Fisher expansion about the normal quantile: within 1 % of the
     exact quantile from 5 degrees of freedom on at the levels the timing test
-    uses (p up to 1 - 0.05 / 36)."""
+    uses (p up to 1 - 0.05 / 38)."""
     from statistics import NormalDist
 
     if dof == 1:
@@ -1230,20 +1234,31 @@ def _origin(p: _Prepared, ref: Any) -> np.ndarray:
 def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
                   seqs: list[np.ndarray], hmm, cfg: LearnerConfig
                   ) -> tuple[np.ndarray, float] | None:
-    """How each state's duration follows the distance s from the trajector's
+    """How the state durations follow the distance s from the trajector's
     start to the reference (the scene centre for C4, the pair's midpoint for
-    C5, C6): per state i, the least
-    squares line d_i = d̄_i + b_i (s - s̄) through the demonstrations' Viterbi
-    durations under the final HMM, kept where its t statistic (b_i over its
-    standard error, L - 2 degrees of freedom) is significant at
-    :data:`TIMING_LEVEL` over the N states, and stays significant with the
-    same sign without any one of the demonstrations (b_i = 0 elsewhere): a
-    single far placement must not make the slope. A verb whose durations do
-    not follow the distance keeps the average timing. Needs L >= 4 (a
-    leave-one-out fit has one degree of freedom then). Returns ``(b (N,), s̄)``, or None
-    without any such state, for C3 (its frame starts at the trajector: no
-    distance), with fewer than 4 demonstrations, or with ``scene_timing``
-    off. Generation then takes ``d_i = d̄_i + b_i (s - s̄)`` for the scene's s
+    C5, C6), from the demonstrations' Viterbi durations d_li under the final
+    HMM, in two parts:
+
+    - the whole duration T_l = Σ_i d_li: the least squares line
+      T = T̄ + B (s - s̄);
+    - each state's share f_li = d_li / T_l: the lines f_i = f̄_i + c_i (s - s̄).
+
+    A slope is kept where its t statistic (the slope over its standard
+    error, L - 2 degrees of freedom) is significant at :data:`TIMING_LEVEL`
+    over the N + 1 lines, and stays significant with the same sign without
+    any one of the demonstrations (0 elsewhere): a single far placement must
+    not make it. The durations then move by the derivative of T f_i at s̄,
+    ``b_i = B f̄_i + T̄ c_i``: a verb whose whole duration grows with the
+    distance and whose shares do not is slowed down evenly, and a share moves
+    only where the shares themselves follow the distance. (Each state's
+    duration on its own line would move a state whose duration grows with
+    the others' only where its own test happens to pass, and shift the
+    motion within the trajectory.) A verb whose durations do not follow the
+    distance keeps the average timing. Needs L >= 4 (a leave-one-out fit has
+    one degree of freedom then). Returns ``(b (N,), s̄)``, or None without a
+    kept slope, for C3 (its frame starts at the trajector: no distance),
+    with fewer than 4 demonstrations, or with ``scene_timing`` off.
+    Generation then takes ``d_i = d̄_i + b_i (s - s̄)`` for the scene's s
     (:meth:`rpdhmm.VerbModel.generate`, ``timing="scene"``)."""
     L = len(prepared)
     if not cfg.scene_timing or kind == "C3" or L < 4 or not hasattr(hmm, "decode"):
@@ -1256,32 +1271,44 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
     bounds = np.cumsum([0] + [len(x) for x in seqs])
     d = np.array([np.bincount(path[a:b], minlength=n_states)
                   for a, b in zip(bounds[:-1], bounds[1:])], dtype=float)
+    total = d.sum(axis=1, keepdims=True)
+    shares = d / total
+    B = _distance_slopes(s, total, n_states + 1)[0]
+    c = _distance_slopes(s, shares, n_states + 1)
+    if not (B or np.any(c)):
+        return None
+    slope = B * shares.mean(axis=0) + float(total.mean()) * c
+    return slope, float(s.mean())
+
+
+def _distance_slopes(s: np.ndarray, y: np.ndarray, n_lines: int) -> np.ndarray:
+    """The least squares slopes of the columns of ``y`` (L, k) on ``s`` (L,),
+    each kept where significant at :data:`TIMING_LEVEL` over ``n_lines``
+    lines (Bonferroni) and without any one row (same sign), else 0
+    (:func:`_scene_timing`)."""
+    L, k = y.shape
+
     def fit(keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Slopes and their |t| on the demonstrations ``keep``."""
-        ss, dd = s[keep], d[keep]
+        """Slopes and their |t| on the rows ``keep``."""
+        ss, yy = s[keep], y[keep]
         sc = ss - ss.mean()
         sxx = float(sc @ sc)
         if not sxx > 1e-12 * max(1.0, float(ss.mean()) ** 2):
-            return np.zeros(n_states), np.zeros(n_states)  # one distance for all
-        b = sc @ (dd - dd.mean(axis=0)) / sxx
-        resid = dd - dd.mean(axis=0) - np.outer(sc, b)
+            return np.zeros(k), np.zeros(k)  # one distance for all
+        b = sc @ (yy - yy.mean(axis=0)) / sxx
+        resid = yy - yy.mean(axis=0) - np.outer(sc, b)
         se = np.sqrt(np.sum(resid**2, axis=0) / (len(ss) - 2) / sxx)
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.where(se > 0, np.abs(b) / se, np.where(b != 0, np.inf, 0.0))
         return b, t
 
-    level = 1 - TIMING_LEVEL / (2 * n_states)
+    level = 1 - TIMING_LEVEL / (2 * n_lines)
     slope, t = fit(np.ones(L, dtype=bool))
     keep = t > _t_quantile(level, L - 2)
-    # and without any one demonstration (one far placement must not decide)
     for l in range(L):
-        mask = np.arange(L) != l
-        b, tl = fit(mask)
+        b, tl = fit(np.arange(L) != l)
         keep &= (tl > _t_quantile(level, L - 3)) & (np.sign(b) == np.sign(slope))
-    slope = np.where(keep, slope, 0.0)
-    if not np.any(slope):
-        return None
-    return slope, float(s.mean())
+    return np.where(keep, slope, 0.0)
 
 
 def _start_step(kind: str, prepared: list[_Prepared], refs: list[str],

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import rpdhmm
-from rpdhmm.learner import LearnerConfig, _t_quantile
+from rpdhmm.learner import LearnerConfig, _distance_slopes, _t_quantile
 from rpdhmm.model import MODEL_VERSION
 
 
@@ -52,8 +52,8 @@ def move_closer():
 def test_t_quantile_matches_scipy():
     st = pytest.importorskip("scipy.stats")
     for dof in (1, 2, 3, 4, 7, 22):
-        for n_states in (1, 6, 10, 14, 18):
-            p = 1 - 0.05 / (2 * n_states)
+        for n_lines in (1, 6, 10, 14, 18, 19):  # N + 1 lines for N states
+            p = 1 - 0.05 / (2 * n_lines)
             tol = 1e-9 if dof <= 4 else 1e-2
             assert _t_quantile(p, dof) == pytest.approx(st.t.ppf(p, dof), rel=tol), (dof, p)
 
@@ -143,3 +143,64 @@ def test_timing_is_saved_and_older_files_load_without_it(move_closer, tmp_path):
         path.write_text(json.dumps(doc))
         with pytest.raises(rpdhmm.ModelFormatError, match="field 'timing': expected"):
             rpdhmm.Model.load(path)
+
+
+def test_distance_slopes_keep_what_follows_the_distance_without_any_one_demonstration():
+    rng = np.random.default_rng(0)
+    s = np.linspace(50.0, 200.0, 9)
+    follows = 10.0 + 0.1 * s + rng.normal(0, 0.2, 9)
+    noise = 10.0 + rng.normal(0, 2.0, 9)
+    one_far = np.full(9, 10.0) + rng.normal(0, 0.01, 9)
+    one_far[-1] += 50.0  # a single demonstration makes this slope
+    b = _distance_slopes(s, np.stack([follows, noise, one_far], axis=1), 3)
+    assert b[0] == pytest.approx(0.1, abs=0.01) and b[1] == 0.0 and b[2] == 0.0
+    # one distance for all: nothing to fit
+    assert np.all(_distance_slopes(np.full(9, 80.0), follows[:, None], 1) == 0.0)
+
+
+def test_an_even_slow_down_moves_every_state_by_its_share(move_closer):
+    """Durations that all grow with the distance in proportion (the shares
+    fixed) give the slopes B f̄_i of the whole duration, none of the shares."""
+    import rpdhmm.learner as learner
+
+    s = np.linspace(60.0, 200.0, 8)
+    shares = np.array([0.1, 0.2, 0.3, 0.4])
+    d = np.round(np.outer(20.0 + 0.5 * s, shares))
+    path = [np.repeat(np.arange(4), row.astype(int)) for row in d]
+
+    class Decoded:
+        means_ = np.zeros((4, 6))
+
+        def decode(self, X, lengths):
+            return 0.0, np.concatenate(path)
+
+    prepared = [types.SimpleNamespace(x0=np.array([v, 0.0]), positions=np.zeros((1, 2)),
+                                      names=["lm"], pairs=False) for v in s]
+    seqs = [np.zeros((len(p), 6)) for p in path]
+    slopes, s_bar = learner._scene_timing("C1", prepared, ["lm"] * 8, seqs, Decoded(),
+                                          LearnerConfig(scene_timing=True))
+    total = d.sum(axis=1)
+    B = np.polyfit(s, total, 1)[0]
+    np.testing.assert_allclose(slopes, B * (d / total[:, None]).mean(axis=0), rtol=1e-12)
+    assert s_bar == pytest.approx(s.mean())
+
+
+def test_the_timing_table_and_its_seeds():
+    from rpdhmm.experiments.timing import TimingResults, format_timing, run_timing
+
+    with pytest.raises(ValueError, match="seeds >= 1, got 0"):
+        run_timing(None, seeds=0)
+    res = TimingResults({"two references place-between": {"scene": 7.5, "average": 6.0,
+                                                          "learned": (2, 10)}}, 3.0, seeds=10)
+    text = format_timing(res)
+    assert "| two references place-between | 7.50 | 6.00 | +25.0 % | 2/10 |" in text
+    assert "seeds 0-9, every test placement" in text
+
+
+def test_the_timing_command_refuses_no_seeds(capsys):
+    from rpdhmm.experiments.__main__ import main
+
+    with pytest.raises(SystemExit) as info:
+        main(["timing", "--seeds", "0"])
+    assert info.value.code == 2
+    assert "--seeds: expected an integer >= 1, got 0" in capsys.readouterr().err

@@ -122,9 +122,11 @@ def _references(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 def _timing(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from .timing import format_timing, run_timing
 
+    if args.seeds < 1:
+        parser.error(f"--seeds: expected an integer >= 1, got {args.seeds}")
     data = _data_dir(args, parser, required=False)
-    print(format_timing(_with_workers(args.jobs,
-                                      lambda ex: run_timing(data, args.sets, executor=ex))))
+    print(format_timing(_with_workers(args.jobs, lambda ex: run_timing(
+        data, args.sets, executor=ex, seeds=args.seeds))))
     return 0
 
 
@@ -283,8 +285,11 @@ def build_parser() -> tuple[argparse.ArgumentParser, argparse.ArgumentParser]:
         "timing", help="D with the state durations following the scene, against the average",
         description="Learn with scene_timing=True and generate with the durations following "
                     "the scene and with the training average: leave-one-out on the external "
-                    "data sets (when present) and TA-9 -> RA-5 on the demonstrator.")
+                    "data sets (when present) and TA-9 -> RA-5 on the demonstrators (the "
+                    "seven verbs, the two with two references, the 3-D verbs).")
     _external_arguments(tim, DATA_SETS)
+    tim.add_argument("--seeds", type=int_argument, default=1,
+                     help="demonstrator seeds 0 .. S-1 (default 1)")
     beh = sub.add_parser(
         "behind", help="the rows where rpdhmm stays behind a peer, and why",
         description="The demonstrator's TA-9 -> RA-5 over many seeds (D per verb with "

@@ -95,18 +95,20 @@ class RpdhmmMethod:
     reference like the peers (the paper's request names the landmark).
 
     ``config``: a :class:`rpdhmm.learner.LearnerConfig`; ``anchoring``,
-    ``pin`` and ``start_frame`` as for :meth:`rpdhmm.model.VerbModel.generate`.
+    ``pin``, ``start_frame`` and ``timing`` as for
+    :meth:`rpdhmm.model.VerbModel.generate`.
     """
 
     name = "rpdhmm"
     estimates_references = True
 
     def __init__(self, config: Any = None, *, anchoring: str = "origin", pin: str = "exact",
-                 start_frame: bool = True):
+                 start_frame: bool = True, timing: str = "scene"):
         self.config = config
         self.anchoring = anchoring
         self.pin = pin
         self.start_frame = start_frame
+        self.timing = timing
         self._model = None
         self._report = None
 
@@ -154,7 +156,7 @@ class RpdhmmMethod:
                                          fallback=True, verb=self._model.verb, function=fn)
         return self._model.generate(scene, trajector, reference, anchoring=self.anchoring,
                                     pin=self.pin, start_frame=self.start_frame,
-                                    orientation=orientation)
+                                    timing=self.timing, orientation=orientation)
 
     def generate(self, scene, trajector: str, reference: str | None, n_frames: int):
         return self._generated(scene, trajector, reference, "RpdhmmMethod.generate").trajectory
@@ -692,11 +694,13 @@ def _pct(value: float | None) -> str:
 
 #: The methods that estimate references themselves: rpdhmm as built (start
 #: pinned on the first frame, states multiplied by their start-relative
-#: positions) and the paper's plain method (whole first state pinned, eq. 15,
-#: no start frame).
+#: positions, durations following the scene where the verb learned that) and
+#: the paper's plain method (whole first state pinned, eq. 15, no start
+#: frame, the training average durations, eq. 9).
 DEFAULT_ESTIMATORS: Mapping[str, Callable[[], Any]] = {
     "rpdhmm": RpdhmmMethod,
-    "rpdhmm plain": functools.partial(RpdhmmMethod, pin="state", start_frame=False),
+    "rpdhmm plain": functools.partial(RpdhmmMethod, pin="state", start_frame=False,
+                                      timing="average"),
 }
 
 
