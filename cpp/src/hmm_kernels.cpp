@@ -10,6 +10,11 @@
 #include <limits>
 #include <sstream>
 
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#define RPDHMM_HMM_PIPELINED 1
+#endif
+
 #include "parallel.hpp"
 #include "rpdhmm/check.hpp"
 #include "spd.hpp"
@@ -155,6 +160,17 @@ void emissions_tile(const Prepared& m, const double* xs, Index xstride, Index n,
   }
 }
 
+// emission_packets for the packet of frames [t, t + kLanes) and every state.
+template <int DS, bool Full>
+void emissions_packet(const Prepared& m, const double* xs, Index xstride, Index t, double* out,
+                      Index ostride) {
+  const Index D = DS > 0 ? DS : m.D, N = m.N;
+  const Index P = D * (D + 1) / 2;
+  for (Index i = 0; i < N; ++i)
+    emission_packets<DS, Full, 1>(m.tri.data() + i * P, m.bias.data() + i * D, m.log_norm[i], xs,
+                                  xstride, t, D, out + i * ostride);
+}
+
 template <bool Full>
 AccumulateFn accumulate_for_dim(Index D) {
   switch (D) {
@@ -185,6 +201,26 @@ EmissionFn emissions_for_dim(Index D) {
     default:
       return &emissions_tile<0, Full>;
   }
+}
+
+template <bool Full>
+EmissionPacketFn emissions_packet_for_dim(Index D) {
+  switch (D) {
+    case 3:
+      return &emissions_packet<3, Full>;
+    case 6:
+      return &emissions_packet<6, Full>;
+    case 9:
+      return &emissions_packet<9, Full>;
+    case 18:
+      return &emissions_packet<18, Full>;
+    default:
+      return &emissions_packet<0, Full>;
+  }
+}
+
+EmissionPacketFn emissions_packet_for(const Prepared& m) {
+  return m.full ? emissions_packet_for_dim<true>(m.D) : emissions_packet_for_dim<false>(m.D);
 }
 
 AccumulateFn accumulate_for(const Prepared& m) {
@@ -374,7 +410,8 @@ void check_log_likelihoods(const VectorXd& ll, const char* function) {
                      "a NaN log-likelihood for sequence " << l);
 }
 
-Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emissions_for(m)) {
+Worker::Worker(const Prepared& m)
+    : m_(&m), acc_(accumulate_for(m)), emit_(emissions_for(m)), emit_packet_(emissions_packet_for(m)) {
   beta_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   tmp_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   gamma_.assign(static_cast<size_t>(m.Np), 0.0);
@@ -386,6 +423,20 @@ Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emiss
   at_.assign(static_cast<size_t>(kTile), 0.0);
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
   span_.assign(static_cast<size_t>(m.N), {0, 0});
+  if (pipelined_packets() > 0) {
+    lt2_.assign(static_cast<size_t>(2 * m.N * kTile), 0.0);
+    eb2_.assign(static_cast<size_t>(2 * kTile * m.Np), 0.0);
+    mt2_.assign(static_cast<size_t>(2 * kTile), 0.0);
+    at2_.assign(static_cast<size_t>(2 * kTile), 0.0);
+    xt2_.assign(static_cast<size_t>(2 * m.D * kTile), 0.0);
+    last_.assign(static_cast<size_t>(m.Np), 0.0);
+  }
+}
+
+int Worker::pipelined_packets() const {
+  if (kLanes != 4 || kStatePacket != 4) return 0;
+  const Index np = m_->Np / kStatePacket;
+  return np <= kMaxPipelinedPackets ? static_cast<int>(np) : 0;
 }
 
 // Forward log-likelihood, in O(N) memory.
@@ -599,6 +650,285 @@ double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
   return c;
 }
 
+void Worker::scale_packet(const double* lt, Index k, double* eb, double* mt, double* at) {
+  // The arithmetic of scale_tile, for one packet of frames.
+  const Index N = m_->N, Np = m_->Np;
+  Packet mx = PacketMap(lt + k), best = Packet::Zero();
+  for (Index j = 1; j < N; ++j) {
+    const Packet v = PacketMap(lt + j * kTile + k);
+    best = (v > mx).select(Packet::Constant(static_cast<double>(j)), best);
+    mx = mx.max(v);
+  }
+  Eigen::Map<Packet>(mt + k) = mx;
+  Eigen::Map<Packet>(at + k) = best;
+  // Four states at a time, transposed to rows of frames.
+  for (Index g = 0; g < Np; g += 4) {
+    double ex[4][kLanes];
+    for (Index r = 0; r < 4; ++r) {
+      Eigen::Map<Packet> row(ex[r]);
+      if (g + r < N)
+        row = (PacketMap(lt + (g + r) * kTile + k) - mx).exp();
+      else
+        row = Packet::Zero();
+    }
+    for (Index f = 0; f < kLanes; ++f)
+      for (Index r = 0; r < 4; ++r) eb[(k + f) * Np + g + r] = ex[r][f];
+  }
+}
+
+double Worker::offset_emissions(const double* lt, Index lo, Index hi, double* e) {
+  // Eigen's vectorised exp, as in scaled_step.
+  const Index Np = m_->Np, n = hi - lo + 1;
+  for (Index j = 0; j < lo; ++j) e[j] = 0.0;
+  for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
+  double* w = exp_work_.data();
+  for (Index j = 0; j < n; ++j) w[j] = lt[(lo + j) * kTile];
+  const double mx = exp_work_.head(n).maxCoeff();  // exact in any order
+  exp_work_ = (exp_work_ - mx).exp();
+  std::copy(w, w + n, e + lo);
+  return mx;
+}
+
+#ifdef RPDHMM_HMM_PIPELINED
+namespace {
+
+// Rows of states in packets of four: shifted by one and two states towards
+// the end (state j receives state j - 1, j - 2; `below` is the packet before,
+// zero for the first) and towards the start (state j receives j + 1, j + 2;
+// `above` is the packet after, zero for the last).
+inline __m256d from_previous1(__m256d cur, __m256d below) {
+#ifdef __AVX512VL__
+  return _mm256_castsi256_pd(
+      _mm256_alignr_epi64(_mm256_castpd_si256(cur), _mm256_castpd_si256(below), 3));
+#else
+  return _mm256_blend_pd(_mm256_permute4x64_pd(cur, 0x93), _mm256_permute4x64_pd(below, 0x93),
+                         0x1);
+#endif
+}
+inline __m256d from_previous2(__m256d cur, __m256d below) {
+  return _mm256_permute2f128_pd(below, cur, 0x21);
+}
+inline __m256d from_next1(__m256d cur, __m256d above) {
+#ifdef __AVX512VL__
+  return _mm256_castsi256_pd(
+      _mm256_alignr_epi64(_mm256_castpd_si256(above), _mm256_castpd_si256(cur), 1));
+#else
+  return _mm256_blend_pd(_mm256_permute4x64_pd(cur, 0x39), _mm256_permute4x64_pd(above, 0x39),
+                         0x8);
+#endif
+}
+inline __m256d from_next2(__m256d cur, __m256d above) {
+  return _mm256_permute2f128_pd(cur, above, 0x21);
+}
+
+// (s[0] + s[1]) + (s[2] + s[3]).
+inline double pair_sum(__m256d s) {
+  const __m128d lo = _mm256_castpd256_pd128(s), hi = _mm256_extractf128_pd(s, 1);
+  const __m128d p = _mm_add_pd(_mm_unpacklo_pd(lo, hi), _mm_unpackhi_pd(lo, hi));
+  return _mm_cvtsd_f64(_mm_add_sd(p, _mm_unpackhi_pd(p, p)));
+}
+
+}  // namespace
+
+template <int NP, bool Store>
+bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* ll) {
+  constexpr Index Np = NP * kStatePacket;
+  const Index N = m_->N, D = m_->D;
+  __m256d fs[NP], fn[NP], fk[NP];
+  for (int q = 0; q < NP; ++q) {
+    fs[q] = _mm256_loadu_pd(m_->fstay.data() + 4 * q);
+    fn[q] = _mm256_loadu_pd(m_->fnext.data() + 4 * q);
+    fk[q] = _mm256_loadu_pd(m_->fskip.data() + 4 * q);
+  }
+  double* const lt[2] = {lt2_.data(), lt2_.data() + N * kTile};
+  double* const eb[2] = {eb2_.data(), eb2_.data() + kTile * Np};
+  double* const mt[2] = {mt2_.data(), mt2_.data() + kTile};
+  double* const at[2] = {at2_.data(), at2_.data() + kTile};
+  // The features of the tile from frame t0 (buffer b when transposed here).
+  auto features = [&](Index t0, int b, Index* fstride) -> const double* {
+    if (Store) {
+      *fstride = tp_;
+      return xs_.data() + t0;
+    }
+    const Index c = std::min(kTile, T - t0);
+    double* f = xt2_.data() + b * D * kTile;
+    transpose_frames(x + t0 * stride, stride, c, D, f, kTile, round_up(c, kLanes));
+    *fstride = kTile;
+    return f;
+  };
+  {
+    Index fst = 0;
+    const double* f = features(0, 0, &fst);
+    const Index n = round_up(std::min(kTile, T), kLanes);
+    emit_(*m_, f, fst, n, lt[0], kTile);
+    for (Index k = 0; k < n; k += kLanes) scale_packet(lt[0], k, eb[0], mt[0], at[0]);
+  }
+  const __m256d zero = _mm256_setzero_pd();
+  __m256d a[NP];
+  for (int q = 0; q < NP; ++q) a[q] = zero;
+  LogScaleSum total;
+  int b = 0;
+  for (Index t0 = 0; t0 < T; t0 += kTile, b ^= 1) {
+    const Index c = std::min(kTile, T - t0);
+    Index nfs = 0, n1 = 0;
+    const double* nf = nullptr;
+    if (t0 + kTile < T) {
+      nf = features(t0 + kTile, b ^ 1, &nfs);
+      n1 = round_up(std::min(kTile, T - t0 - kTile), kLanes);
+    }
+    const double* ltb = lt[b];
+    const double* ebb = eb[b];
+    for (Index k = 0; k < c; ++k) {
+      if (k % kLanes == 0 && k < n1) {
+        emit_packet_(*m_, nf, nfs, k, lt[b ^ 1], kTile);
+        scale_packet(lt[b ^ 1], k, eb[b ^ 1], mt[b ^ 1], at[b ^ 1]);
+      }
+      const Index t = t0 + k;
+      // The predicted mass (prev A); the first frame starts in state 0.
+      __m256d p[NP];
+      if (t == 0) {
+        p[0] = _mm256_setr_pd(1.0, 0.0, 0.0, 0.0);
+        for (int q = 1; q < NP; ++q) p[q] = zero;
+      } else {
+        for (int q = 0; q < NP; ++q) {
+          const __m256d below = q > 0 ? a[q - 1] : zero;
+          p[q] = _mm256_fmadd_pd(from_previous2(a[q], below), fk[q],
+                                 _mm256_fmadd_pd(from_previous1(a[q], below), fn[q],
+                                                 _mm256_mul_pd(a[q], fs[q])));
+        }
+      }
+      unsigned bits = 0;
+      for (int q = 0; q < NP; ++q)
+        bits |= static_cast<unsigned>(
+                    _mm256_movemask_pd(_mm256_cmp_pd(p[q], zero, _CMP_GT_OQ)))
+                << (4 * q);
+      if (bits == 0) return false;  // states >= N never have predicted mass
+      const Index lo = __builtin_ctz(bits);
+      const Index hi = 31 - __builtin_clz(bits);
+      const Index best = static_cast<Index>(at[b][k]);
+      __m256d e[NP];
+      double offset;
+      if (lo <= best && best <= hi) {
+        offset = mt[b][k];
+        for (int q = 0; q < NP; ++q) e[q] = _mm256_loadu_pd(ebb + k * Np + 4 * q);
+        if (lo > 0 || hi < N - 1) {
+          const __m256d vlo = _mm256_set1_pd(static_cast<double>(lo));
+          const __m256d vhi = _mm256_set1_pd(static_cast<double>(hi));
+          for (int q = 0; q < NP; ++q) {
+            const double j = 4.0 * q;
+            const __m256d idx = _mm256_setr_pd(j, j + 1.0, j + 2.0, j + 3.0);
+            const __m256d in = _mm256_and_pd(_mm256_cmp_pd(idx, vlo, _CMP_GE_OQ),
+                                             _mm256_cmp_pd(idx, vhi, _CMP_LE_OQ));
+            e[q] = _mm256_and_pd(e[q], in);
+          }
+        }
+      } else {
+        alignas(32) double ev[Np];
+        offset = offset_emissions(ltb + k, lo, hi, ev);
+        for (int q = 0; q < NP; ++q) e[q] = _mm256_load_pd(ev + 4 * q);
+      }
+      __m256d v[NP];
+      for (int q = 0; q < NP; ++q) v[q] = _mm256_mul_pd(p[q], e[q]);
+      __m256d sum = v[0];
+      for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, v[q]);
+      const double s = pair_sum(sum);
+      if (!(s >= kMinScale) || !std::isfinite(s)) return false;
+      const double ic = 1.0 / s;
+      const __m256d vic = _mm256_set1_pd(ic);
+      for (int q = 0; q < NP; ++q) a[q] = _mm256_mul_pd(v[q], vic);
+      if (Store) {
+        double* er = erow(t);
+        double* ar = arow(t);
+        for (int q = 0; q < NP; ++q) {
+          _mm256_storeu_pd(er + 4 * q, e[q]);
+          _mm256_storeu_pd(ar + 4 * q, a[q]);
+        }
+        inv_c_[t] = ic;
+      }
+      total.add(offset, s);
+    }
+  }
+  double* last = Store ? arow(T - 1) : last_.data();
+  if (!Store)
+    for (int q = 0; q < NP; ++q) _mm256_storeu_pd(last + 4 * q, a[q]);
+  if (m_->end && !(last[N - 1] >= kMinScale)) return false;
+  *ll = total.value() + final_log_likelihood(last, false);
+  return true;
+}
+
+template <int NP>
+bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
+  constexpr Index Np = NP * kStatePacket;
+  const Index N = m_->N;
+  __m256d st[NP], nx[NP], sk[NP], beta[NP], ts[NP], tn[NP], tk[NP];
+  const __m256d zero = _mm256_setzero_pd();
+  const __m256d negligible = _mm256_set1_pd(kNegligiblePosterior);
+  for (int q = 0; q < NP; ++q) {
+    st[q] = _mm256_loadu_pd(m_->bstay.data() + 4 * q);
+    nx[q] = _mm256_loadu_pd(m_->bnext.data() + 4 * q);
+    sk[q] = _mm256_loadu_pd(m_->bskip.data() + 4 * q);
+    ts[q] = tn[q] = tk[q] = zero;
+  }
+  const double* last = arow(T - 1);
+  trans_.assign(static_cast<size_t>(3 * Np), 0.0);
+  double* g = gamma_.data();
+  {
+    double* bt = beta_.data();
+    for (Index j = 0; j < Np; ++j)
+      bt[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0);
+    for (Index j = 0; j < Np; ++j) g[j] = last[j] * bt[j];
+    if (!visit(T - 1, g, acc, gamma_out)) return false;
+    for (int q = 0; q < NP; ++q) beta[q] = _mm256_loadu_pd(bt + 4 * q);
+  }
+  for (Index t = T - 2; t >= 0; --t) {
+    const double* e = erow(t + 1);
+    const double* a = arow(t);
+    const __m256d ic = _mm256_set1_pd(inv_c_[t + 1]);
+    __m256d tmp[NP];
+    for (int q = 0; q < NP; ++q)
+      tmp[q] = _mm256_mul_pd(_mm256_mul_pd(_mm256_loadu_pd(e + 4 * q), beta[q]), ic);
+    __m256d gs = zero, gq[NP];
+    for (int q = 0; q < NP; ++q) {
+      const __m256d above = q + 1 < NP ? tmp[q + 1] : zero;
+      const __m256d bs = _mm256_mul_pd(st[q], tmp[q]);
+      const __m256d bn = _mm256_mul_pd(nx[q], from_next1(tmp[q], above));
+      const __m256d bk = _mm256_mul_pd(sk[q], from_next2(tmp[q], above));
+      const __m256d ap = _mm256_loadu_pd(a + 4 * q);
+      if (acc) {
+        ts[q] = _mm256_fmadd_pd(ap, bs, ts[q]);
+        tn[q] = _mm256_fmadd_pd(ap, bn, tn[q]);
+        tk[q] = _mm256_fmadd_pd(ap, bk, tk[q]);
+      }
+      beta[q] = _mm256_add_pd(_mm256_add_pd(bs, bn), bk);
+      gq[q] = _mm256_mul_pd(ap, beta[q]);
+      gs = _mm256_add_pd(gs, gq[q]);
+    }
+    // visit(): the posteriors sum to one, kept for the M-step sums.
+    const double sum = pair_sum(gs);
+    if (!(std::abs(sum - 1.0) <= kPosteriorSumTolerance)) return false;
+    if (acc) {
+      double* row = gf_.data() + t * Np;
+      for (int q = 0; q < NP; ++q)
+        _mm256_storeu_pd(row + 4 * q,
+                         _mm256_and_pd(gq[q], _mm256_cmp_pd(gq[q], negligible, _CMP_GT_OQ)));
+    }
+    if (gamma_out) {
+      for (int q = 0; q < NP; ++q) _mm256_storeu_pd(g + 4 * q, gq[q]);
+      std::copy(g, g + N, gamma_out + t * N);
+    }
+  }
+  if (acc) {
+    double* tr = trans_.data();
+    for (int q = 0; q < NP; ++q) {
+      _mm256_storeu_pd(tr + 4 * q, ts[q]);
+      _mm256_storeu_pd(tr + Np + 4 * q, tn[q]);
+      _mm256_storeu_pd(tr + 2 * Np + 4 * q, tk[q]);
+    }
+  }
+  return true;
+}
+#endif  // RPDHMM_HMM_PIPELINED
+
 // One log-space forward step (state j's log b at e[j * es]).
 void Worker::log_step(const double* prev, const double* e, Index es, double* cur) const {
   const Index N = m_->N;
@@ -631,6 +961,24 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
 
 // Forward pass keeping two rows; false when the scaled recursion must be abandoned.
 bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_space, double* ll) {
+#ifdef RPDHMM_HMM_PIPELINED
+  if (!log_space) {
+    switch (pipelined_packets()) {
+      case 1:
+        return forward_pipelined<1, false>(x, stride, T, ll);
+      case 2:
+        return forward_pipelined<2, false>(x, stride, T, ll);
+      case 3:
+        return forward_pipelined<3, false>(x, stride, T, ll);
+      case 4:
+        return forward_pipelined<4, false>(x, stride, T, ll);
+      case 5:
+        return forward_pipelined<5, false>(x, stride, T, ll);
+      default:
+        break;
+    }
+  }
+#endif
   const Index N = m_->N;
   const size_t R = static_cast<size_t>(m_->Np + kRowPad);
   row_a_.assign(R, 0.0);
@@ -671,6 +1019,22 @@ bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_
 // scaled emissions B in e_; the log-densities of each tile of frames are
 // computed just before the recursion reads them.
 bool Worker::forward_scaled(Index T, double* ll) {
+#ifdef RPDHMM_HMM_PIPELINED
+  switch (pipelined_packets()) {
+    case 1:
+      return forward_pipelined<1, true>(nullptr, 0, T, ll);
+    case 2:
+      return forward_pipelined<2, true>(nullptr, 0, T, ll);
+    case 3:
+      return forward_pipelined<3, true>(nullptr, 0, T, ll);
+    case 4:
+      return forward_pipelined<4, true>(nullptr, 0, T, ll);
+    case 5:
+      return forward_pipelined<5, true>(nullptr, 0, T, ll);
+    default:
+      break;
+  }
+#endif
   const Index N = m_->N;
   LogScaleSum total;
   for (Index t0 = 0; t0 < T; t0 += kTile) {
@@ -754,6 +1118,22 @@ bool Worker::visit(Index t, const double* gamma, bool acc, double* gamma_out) {
 }
 
 bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
+#ifdef RPDHMM_HMM_PIPELINED
+  switch (pipelined_packets()) {
+    case 1:
+      return backward_pipelined<1>(T, acc, gamma_out);
+    case 2:
+      return backward_pipelined<2>(T, acc, gamma_out);
+    case 3:
+      return backward_pipelined<3>(T, acc, gamma_out);
+    case 4:
+      return backward_pipelined<4>(T, acc, gamma_out);
+    case 5:
+      return backward_pipelined<5>(T, acc, gamma_out);
+    default:
+      break;
+  }
+#endif
   using Q = Eigen::Array<double, kStatePacket, 1>;
   using QMap = Eigen::Map<const Q>;
   const Index N = m_->N, Np = m_->Np;

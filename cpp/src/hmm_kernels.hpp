@@ -146,6 +146,19 @@ using AccumulateFn = void (*)(const Prepared&, Index i, const double* xs, Index 
 using EmissionFn = void (*)(const Prepared&, const double* xs, Index xstride, Index n,
                             double* out, Index ostride);
 
+// The same for the one packet of frames [t, t + kLanes): the pipelined
+// forward recursion computes the next tile's log-densities a packet at a time
+// between its steps.
+using EmissionPacketFn = void (*)(const Prepared&, const double* xs, Index xstride, Index t,
+                                  double* out, Index ostride);
+
+// States per packet of the pipelined scaled recursions (Worker::forward_pipelined).
+#if defined(__AVX2__) && defined(__FMA__)
+constexpr Index kMaxPipelinedPackets = 5;  // N <= 20: the rows stay in registers
+#else
+constexpr Index kMaxPipelinedPackets = 0;  // no pipelined recursions
+#endif
+
 // Per-thread workspace and the kernels on one sequence.
 class Worker {
  public:
@@ -188,6 +201,33 @@ class Worker {
   // them has probability 0). The tile's et_ gives B when the frame's best
   // state is among them, a per-frame exp the rest.
   double scaled_step(const double* prev, Index k, double* e, double* cur, double* log_offset);
+
+  // The scaled forward and backward recursions with the rows of alpha and
+  // beta kept in registers (NP packets of kStatePacket states, N <= NP
+  // kStatePacket): the same arithmetic as scaled_step and backward_scaled,
+  // whose rows go through memory, where a step's loads of the previous row
+  // shifted by one and two states wait for its stores. The forward pass
+  // computes the next tile's log-densities and scaled emissions a packet of
+  // frames at a time between its steps, work that does not wait for the
+  // recursion. Store: keep every alpha and B in a_ and e_ (features in xs_),
+  // else only the last alpha (features transposed from x tile by tile).
+  template <int NP, bool Store>
+  bool forward_pipelined(const double* x, Index stride, Index T, double* ll);
+  template <int NP>
+  bool backward_pipelined(Index T, bool acc, double* gamma_out);
+
+  // scale_tile for the packet of frames [k, k + kLanes) of the tile lt (state
+  // j at lt[j*kTile + k]): mt[k..], at[k..] and the scaled emissions written
+  // by frame into eb (frame k at eb[k*Np], zero from N to Np).
+  void scale_packet(const double* lt, Index k, double* eb, double* mt, double* at);
+
+  // The scaled emissions of scaled_step when the frame's best state has no
+  // predicted mass: lt at state j's log-density (stride kTile); e receives
+  // Np entries, zero outside [lo, hi]; returns the offset.
+  double offset_emissions(const double* lt, Index lo, Index hi, double* e);
+
+  // Packets of states of the pipelined recursions for this model (0: none).
+  int pipelined_packets() const;
 
   // One log-space forward step (state j's log b at e[j * es]).
   void log_step(const double* prev, const double* e, Index es, double* cur) const;
@@ -238,6 +278,7 @@ class Worker {
   const Prepared* m_;
   AccumulateFn acc_;
   EmissionFn emit_;
+  EmissionPacketFn emit_packet_;
   Index tp_ = 0;
   std::vector<double> e_, a_, inv_c_, row_a_, row_b_, row_e_, beta_, tmp_, gamma_, trans_;
   std::vector<double> xs_;  // the sequence by feature: xs_[d*tp_ + t], zero padded
@@ -247,6 +288,10 @@ class Worker {
   std::vector<double> lt_;  // one tile of log-densities: lt_[j*kTile + k]
   std::vector<double> et_;  // exp(lt_ - mt_), same layout
   std::vector<double> mt_, at_;  // per frame of the tile: largest log-density, its state
+  // Two tiles (the one the forward recursion reads, the next one) of
+  // log-densities, scaled emissions by frame, mt_, at_ and features.
+  std::vector<double> lt2_, eb2_, mt2_, at2_, xt2_;
+  std::vector<double> last_;  // the last alpha of forward_pipelined<NP, false>
   std::vector<Span> span_;
   std::vector<uint8_t> back_;
   Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
