@@ -650,45 +650,6 @@ double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
   return c;
 }
 
-void Worker::scale_packet(const double* lt, Index k, double* eb, double* mt, double* at) {
-  // The arithmetic of scale_tile, for one packet of frames.
-  const Index N = m_->N, Np = m_->Np;
-  Packet mx = PacketMap(lt + k), best = Packet::Zero();
-  for (Index j = 1; j < N; ++j) {
-    const Packet v = PacketMap(lt + j * kTile + k);
-    best = (v > mx).select(Packet::Constant(static_cast<double>(j)), best);
-    mx = mx.max(v);
-  }
-  Eigen::Map<Packet>(mt + k) = mx;
-  Eigen::Map<Packet>(at + k) = best;
-  // Four states at a time, transposed to rows of frames.
-  for (Index g = 0; g < Np; g += 4) {
-    double ex[4][kLanes];
-    for (Index r = 0; r < 4; ++r) {
-      Eigen::Map<Packet> row(ex[r]);
-      if (g + r < N)
-        row = (PacketMap(lt + (g + r) * kTile + k) - mx).exp();
-      else
-        row = Packet::Zero();
-    }
-    for (Index f = 0; f < kLanes; ++f)
-      for (Index r = 0; r < 4; ++r) eb[(k + f) * Np + g + r] = ex[r][f];
-  }
-}
-
-double Worker::offset_emissions(const double* lt, Index lo, Index hi, double* e) {
-  // Eigen's vectorised exp, as in scaled_step.
-  const Index Np = m_->Np, n = hi - lo + 1;
-  for (Index j = 0; j < lo; ++j) e[j] = 0.0;
-  for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
-  double* w = exp_work_.data();
-  for (Index j = 0; j < n; ++j) w[j] = lt[(lo + j) * kTile];
-  const double mx = exp_work_.head(n).maxCoeff();  // exact in any order
-  exp_work_ = (exp_work_ - mx).exp();
-  std::copy(w, w + n, e + lo);
-  return mx;
-}
-
 #ifdef RPDHMM_HMM_PIPELINED
 namespace {
 
@@ -728,7 +689,90 @@ inline double pair_sum(__m256d s) {
   return _mm_cvtsd_f64(_mm_add_sd(p, _mm_unpackhi_pd(p, p)));
 }
 
+// exp(x) for x <= 0 (the scaled emissions exp(log b - offset)): x = n ln 2
+// + r with |r| <= ln 2 / 2 (Cody and Waite), the Taylor polynomial of degree
+// 13 of exp(r) (error below 2e-17 relative) times 2^n built in the exponent
+// bits. 0 below -708, where exp(x) leaves the normal range; lanes with x > 0
+// are not used. No division, unlike Eigen's exp: the pipelined forward pass
+// computes N of these per frame.
+inline __m256d exp_nonpositive(__m256d x) {
+  constexpr double kShift = 6755399441055744.0;  // 1.5 * 2^52: rounds to an integer
+  const __m256d t = _mm256_fmadd_pd(x, _mm256_set1_pd(1.4426950408889634), _mm256_set1_pd(kShift));
+  const __m256d n = _mm256_sub_pd(t, _mm256_set1_pd(kShift));
+  __m256d r = _mm256_fnmadd_pd(n, _mm256_set1_pd(6.93147180369123816490e-01), x);
+  r = _mm256_fnmadd_pd(n, _mm256_set1_pd(1.90821492927058770002e-10), r);
+  constexpr double c[14] = {1.0,
+                            1.0,
+                            1.0 / 2.0,
+                            1.0 / 6.0,
+                            1.0 / 24.0,
+                            1.0 / 120.0,
+                            1.0 / 720.0,
+                            1.0 / 5040.0,
+                            1.0 / 40320.0,
+                            1.0 / 362880.0,
+                            1.0 / 3628800.0,
+                            1.0 / 39916800.0,
+                            1.0 / 479001600.0,
+                            1.0 / 6227020800.0};
+  __m256d p = _mm256_set1_pd(c[13]);
+  for (int k = 12; k >= 0; --k) p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(c[k]));
+  // 2^n: n sits in the low bits of t's significand.
+  const __m256i e = _mm256_add_epi64(_mm256_slli_epi64(_mm256_castpd_si256(t), 52),
+                                     _mm256_set1_epi64x(0x3ff0000000000000LL));
+  const __m256d y = _mm256_mul_pd(p, _mm256_castsi256_pd(e));
+  return _mm256_and_pd(y, _mm256_cmp_pd(x, _mm256_set1_pd(-708.0), _CMP_GE_OQ));
+}
+
+// The 4 x 4 block of rows r[0..3] transposed into c[0..3].
+inline void transpose4(const __m256d* r, __m256d* c) {
+  const __m256d t0 = _mm256_unpacklo_pd(r[0], r[1]), t1 = _mm256_unpackhi_pd(r[0], r[1]);
+  const __m256d t2 = _mm256_unpacklo_pd(r[2], r[3]), t3 = _mm256_unpackhi_pd(r[2], r[3]);
+  c[0] = _mm256_permute2f128_pd(t0, t2, 0x20);
+  c[1] = _mm256_permute2f128_pd(t1, t3, 0x20);
+  c[2] = _mm256_permute2f128_pd(t0, t2, 0x31);
+  c[3] = _mm256_permute2f128_pd(t1, t3, 0x31);
+}
+
 }  // namespace
+
+void Worker::scale_packet(const double* lt, Index k, double* eb, double* mt, double* at) {
+  // The largest log-density and its first state as in scale_tile.
+  const Index N = m_->N, Np = m_->Np;
+  Packet mx = PacketMap(lt + k), best = Packet::Zero();
+  for (Index j = 1; j < N; ++j) {
+    const Packet v = PacketMap(lt + j * kTile + k);
+    best = (v > mx).select(Packet::Constant(static_cast<double>(j)), best);
+    mx = mx.max(v);
+  }
+  Eigen::Map<Packet>(mt + k) = mx;
+  Eigen::Map<Packet>(at + k) = best;
+  // Four states at a time, transposed to rows of frames.
+  const __m256d vmx = _mm256_loadu_pd(mt + k);
+  for (Index g = 0; g < Np; g += 4) {
+    __m256d ex[4], rows[4];
+    for (Index r = 0; r < 4; ++r)
+      ex[r] = g + r < N ? exp_nonpositive(_mm256_sub_pd(_mm256_loadu_pd(lt + (g + r) * kTile + k), vmx))
+                        : _mm256_setzero_pd();
+    transpose4(ex, rows);
+    for (Index f = 0; f < 4; ++f) _mm256_storeu_pd(eb + (k + f) * Np + g, rows[f]);
+  }
+}
+
+double Worker::offset_emissions(const double* lt, Index lo, Index hi, double* e) {
+  const Index Np = m_->Np, n = hi - lo + 1;
+  for (Index j = 0; j < lo; ++j) e[j] = 0.0;
+  for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
+  double* w = exp_work_.data();  // N rounded up to kExpPacket
+  for (Index j = 0; j < n; ++j) w[j] = lt[(lo + j) * kTile];
+  double mx = w[0];
+  for (Index j = 1; j < n; ++j) mx = std::max(mx, w[j]);
+  const __m256d vmx = _mm256_set1_pd(mx);
+  for (Index j = 0; j < n; j += 4)
+    _mm256_storeu_pd(w + j, exp_nonpositive(_mm256_sub_pd(_mm256_loadu_pd(w + j), vmx)));
+  std::copy(w, w + n, e + lo);
+  return mx;
+}
 
 template <int NP, bool Store>
 bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* ll) {
