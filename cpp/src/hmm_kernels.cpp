@@ -779,6 +779,7 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
   constexpr Index Np = NP * kStatePacket;
   const Index N = m_->N, D = m_->D;
   __m256d fs[NP], fn[NP], fk[NP];
+#pragma GCC unroll 8
   for (int q = 0; q < NP; ++q) {
     fs[q] = _mm256_loadu_pd(m_->fstay.data() + 4 * q);
     fn[q] = _mm256_loadu_pd(m_->fnext.data() + 4 * q);
@@ -807,9 +808,15 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
     emit_(*m_, f, fst, n, lt[0], kTile);
     for (Index k = 0; k < n; k += kLanes) scale_packet(lt[0], k, eb[0], mt[0], at[0]);
   }
+  // u: the unnormalised alpha of the previous frame, whose sum S (the scale
+  // c of that frame) is computed beside the next step's prediction: frame t
+  // is normalised by S_{t-1} instead of its own sum, which takes the sum
+  // and its reciprocal off the recursion's critical path. Row t sums to
+  // S_t = c_t; its scale factor is c'_t = S_{t-1} (c'_0 = 1).
   const __m256d zero = _mm256_setzero_pd();
-  __m256d a[NP];
-  for (int q = 0; q < NP; ++q) a[q] = zero;
+  __m256d u[NP];
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) u[q] = zero;
   LogScaleSum total;
   int b = 0;
   for (Index t0 = 0; t0 < T; t0 += kTile, b ^= 1) {
@@ -828,20 +835,29 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
         scale_packet(lt[b ^ 1], k, eb[b ^ 1], mt[b ^ 1], at[b ^ 1]);
       }
       const Index t = t0 + k;
-      // The predicted mass (prev A); the first frame starts in state 0.
+      // The predicted mass P(u) (prev A); the first frame starts in state 0.
       __m256d p[NP];
+      double scale = 1.0;  // c'_t
       if (t == 0) {
         p[0] = _mm256_setr_pd(1.0, 0.0, 0.0, 0.0);
+#pragma GCC unroll 8
         for (int q = 1; q < NP; ++q) p[q] = zero;
       } else {
+        __m256d sum = u[0];
+#pragma GCC unroll 8
+        for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, u[q]);
+        scale = pair_sum(sum);
+#pragma GCC unroll 8
         for (int q = 0; q < NP; ++q) {
-          const __m256d below = q > 0 ? a[q - 1] : zero;
-          p[q] = _mm256_fmadd_pd(from_previous2(a[q], below), fk[q],
-                                 _mm256_fmadd_pd(from_previous1(a[q], below), fn[q],
-                                                 _mm256_mul_pd(a[q], fs[q])));
+          const __m256d below = q > 0 ? u[q - 1] : zero;
+          p[q] = _mm256_fmadd_pd(from_previous2(u[q], below), fk[q],
+                                 _mm256_fmadd_pd(from_previous1(u[q], below), fn[q],
+                                                 _mm256_mul_pd(u[q], fs[q])));
         }
+        if (!(scale >= kMinScale) || !std::isfinite(scale)) return false;
       }
       unsigned bits = 0;
+#pragma GCC unroll 8
       for (int q = 0; q < NP; ++q)
         bits |= static_cast<unsigned>(
                     _mm256_movemask_pd(_mm256_cmp_pd(p[q], zero, _CMP_GT_OQ)))
@@ -854,10 +870,12 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
       double offset;
       if (lo <= best && best <= hi) {
         offset = mt[b][k];
+#pragma GCC unroll 8
         for (int q = 0; q < NP; ++q) e[q] = _mm256_loadu_pd(ebb + k * Np + 4 * q);
         if (lo > 0 || hi < N - 1) {
           const __m256d vlo = _mm256_set1_pd(static_cast<double>(lo));
           const __m256d vhi = _mm256_set1_pd(static_cast<double>(hi));
+#pragma GCC unroll 8
           for (int q = 0; q < NP; ++q) {
             const double j = 4.0 * q;
             const __m256d idx = _mm256_setr_pd(j, j + 1.0, j + 2.0, j + 3.0);
@@ -869,34 +887,40 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
       } else {
         alignas(32) double ev[Np];
         offset = offset_emissions(ltb + k, lo, hi, ev);
+#pragma GCC unroll 8
         for (int q = 0; q < NP; ++q) e[q] = _mm256_load_pd(ev + 4 * q);
       }
-      __m256d v[NP];
-      for (int q = 0; q < NP; ++q) v[q] = _mm256_mul_pd(p[q], e[q]);
-      __m256d sum = v[0];
-      for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, v[q]);
-      const double s = pair_sum(sum);
-      if (!(s >= kMinScale) || !std::isfinite(s)) return false;
-      const double ic = 1.0 / s;
-      const __m256d vic = _mm256_set1_pd(ic);
-      for (int q = 0; q < NP; ++q) a[q] = _mm256_mul_pd(v[q], vic);
+      const double r = 1.0 / scale;
+      const __m256d vr = _mm256_set1_pd(r);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) u[q] = _mm256_mul_pd(_mm256_mul_pd(p[q], e[q]), vr);
       if (Store) {
+        // B / c'_t: what the backward step multiplies beta by.
         double* er = erow(t);
         double* ar = arow(t);
+#pragma GCC unroll 8
         for (int q = 0; q < NP; ++q) {
-          _mm256_storeu_pd(er + 4 * q, e[q]);
-          _mm256_storeu_pd(ar + 4 * q, a[q]);
+          _mm256_storeu_pd(er + 4 * q, _mm256_mul_pd(e[q], vr));
+          _mm256_storeu_pd(ar + 4 * q, u[q]);
         }
-        inv_c_[t] = ic;
       }
-      total.add(offset, s);
+      total.add(offset, scale);
     }
   }
+  __m256d sum = u[0];
+#pragma GCC unroll 8
+  for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, u[q]);
+  const double s = pair_sum(sum);
+  if (!(s >= kMinScale) || !std::isfinite(s)) return false;
+  total.add(0.0, s);
+  last_inv_sum_ = 1.0 / s;
   double* last = Store ? arow(T - 1) : last_.data();
   if (!Store)
-    for (int q = 0; q < NP; ++q) _mm256_storeu_pd(last + 4 * q, a[q]);
-  if (m_->end && !(last[N - 1] >= kMinScale)) return false;
-  *ll = total.value() + final_log_likelihood(last, false);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) _mm256_storeu_pd(last + 4 * q, u[q]);
+  const double fin = last[N - 1] * last_inv_sum_;  // the last state's normalised alpha
+  if (m_->end && !(fin >= kMinScale)) return false;
+  *ll = total.value() + (m_->end ? std::log(fin) : 0.0);
   return true;
 }
 
@@ -907,31 +931,35 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
   __m256d st[NP], nx[NP], sk[NP], beta[NP], ts[NP], tn[NP], tk[NP];
   const __m256d zero = _mm256_setzero_pd();
   const __m256d negligible = _mm256_set1_pd(kNegligiblePosterior);
+#pragma GCC unroll 8
   for (int q = 0; q < NP; ++q) {
     st[q] = _mm256_loadu_pd(m_->bstay.data() + 4 * q);
     nx[q] = _mm256_loadu_pd(m_->bnext.data() + 4 * q);
     sk[q] = _mm256_loadu_pd(m_->bskip.data() + 4 * q);
     ts[q] = tn[q] = tk[q] = zero;
   }
+  // Rows of alpha sum to their frame's scale (see forward_pipelined); erow
+  // holds B / c'.
   const double* last = arow(T - 1);
   trans_.assign(static_cast<size_t>(3 * Np), 0.0);
   double* g = gamma_.data();
   {
     double* bt = beta_.data();
     for (Index j = 0; j < Np; ++j)
-      bt[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0);
+      bt[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : last_inv_sum_);
     for (Index j = 0; j < Np; ++j) g[j] = last[j] * bt[j];
     if (!visit(T - 1, g, acc, gamma_out)) return false;
+#pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) beta[q] = _mm256_loadu_pd(bt + 4 * q);
   }
   for (Index t = T - 2; t >= 0; --t) {
     const double* e = erow(t + 1);
     const double* a = arow(t);
-    const __m256d ic = _mm256_set1_pd(inv_c_[t + 1]);
     __m256d tmp[NP];
-    for (int q = 0; q < NP; ++q)
-      tmp[q] = _mm256_mul_pd(_mm256_mul_pd(_mm256_loadu_pd(e + 4 * q), beta[q]), ic);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) tmp[q] = _mm256_mul_pd(_mm256_loadu_pd(e + 4 * q), beta[q]);
     __m256d gs = zero, gq[NP];
+#pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) {
       const __m256d above = q + 1 < NP ? tmp[q + 1] : zero;
       const __m256d bs = _mm256_mul_pd(st[q], tmp[q]);
@@ -952,17 +980,20 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
     if (!(std::abs(sum - 1.0) <= kPosteriorSumTolerance)) return false;
     if (acc) {
       double* row = gf_.data() + t * Np;
+#pragma GCC unroll 8
       for (int q = 0; q < NP; ++q)
         _mm256_storeu_pd(row + 4 * q,
                          _mm256_and_pd(gq[q], _mm256_cmp_pd(gq[q], negligible, _CMP_GT_OQ)));
     }
     if (gamma_out) {
+#pragma GCC unroll 8
       for (int q = 0; q < NP; ++q) _mm256_storeu_pd(g + 4 * q, gq[q]);
       std::copy(g, g + N, gamma_out + t * N);
     }
   }
   if (acc) {
     double* tr = trans_.data();
+#pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) {
       _mm256_storeu_pd(tr + 4 * q, ts[q]);
       _mm256_storeu_pd(tr + Np + 4 * q, tn[q]);

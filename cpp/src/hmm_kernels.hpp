@@ -292,6 +292,7 @@ class Worker {
   // log-densities, scaled emissions by frame, mt_, at_ and features.
   std::vector<double> lt2_, eb2_, mt2_, at2_, xt2_;
   std::vector<double> last_;  // the last alpha of forward_pipelined<NP, false>
+  double last_inv_sum_ = 1.0;  // 1 / the sum of forward_pipelined's last alpha
   std::vector<Span> span_;
   std::vector<uint8_t> back_;
   Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
