@@ -424,13 +424,20 @@ Worker::Worker(const Prepared& m)
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
   span_.assign(static_cast<size_t>(m.N), {0, 0});
   if (pipelined_packets() > 0) {
-    lt2_.assign(static_cast<size_t>(2 * m.N * kTile), 0.0);
-    eb2_.assign(static_cast<size_t>(2 * kTile * m.Np), 0.0);
-    mt2_.assign(static_cast<size_t>(2 * kTile), 0.0);
-    at2_.assign(static_cast<size_t>(2 * kTile), 0.0);
-    xt2_.assign(static_cast<size_t>(2 * m.D * kTile), 0.0);
+    const Index rows = kPipelineRing * kLanes;
+    lt2_.assign(static_cast<size_t>(m.N * rows), 0.0);
+    eb2_.assign(static_cast<size_t>(rows * m.Np), 0.0);
+    mt2_.assign(static_cast<size_t>(rows), 0.0);
+    at2_.assign(static_cast<size_t>(rows), 0.0);
+    xt2_.assign(static_cast<size_t>(m.D * kLanes), 0.0);
     last_.assign(static_cast<size_t>(m.Np), 0.0);
   }
+}
+
+bool Worker::has_skips() const {
+  for (Index j = 0; j < m_->Np; ++j)
+    if (m_->fskip[j] != 0.0) return true;
+  return false;
 }
 
 int Worker::pipelined_packets() const {
@@ -736,35 +743,35 @@ inline void transpose4(const __m256d* r, __m256d* c) {
 
 }  // namespace
 
-void Worker::scale_packet(const double* lt, Index k, double* eb, double* mt, double* at) {
+void Worker::scale_packet(const double* lt, Index ls, double* eb, double* mt, double* at) {
   // The largest log-density and its first state as in scale_tile.
   const Index N = m_->N, Np = m_->Np;
-  Packet mx = PacketMap(lt + k), best = Packet::Zero();
+  Packet mx = PacketMap(lt), best = Packet::Zero();
   for (Index j = 1; j < N; ++j) {
-    const Packet v = PacketMap(lt + j * kTile + k);
+    const Packet v = PacketMap(lt + j * ls);
     best = (v > mx).select(Packet::Constant(static_cast<double>(j)), best);
     mx = mx.max(v);
   }
-  Eigen::Map<Packet>(mt + k) = mx;
-  Eigen::Map<Packet>(at + k) = best;
+  Eigen::Map<Packet>(mt + 0) = mx;
+  Eigen::Map<Packet>(at + 0) = best;
   // Four states at a time, transposed to rows of frames.
-  const __m256d vmx = _mm256_loadu_pd(mt + k);
+  const __m256d vmx = _mm256_loadu_pd(mt);
   for (Index g = 0; g < Np; g += 4) {
     __m256d ex[4], rows[4];
     for (Index r = 0; r < 4; ++r)
-      ex[r] = g + r < N ? exp_nonpositive(_mm256_sub_pd(_mm256_loadu_pd(lt + (g + r) * kTile + k), vmx))
+      ex[r] = g + r < N ? exp_nonpositive(_mm256_sub_pd(_mm256_loadu_pd(lt + (g + r) * ls), vmx))
                         : _mm256_setzero_pd();
     transpose4(ex, rows);
-    for (Index f = 0; f < 4; ++f) _mm256_storeu_pd(eb + (k + f) * Np + g, rows[f]);
+    for (Index f = 0; f < 4; ++f) _mm256_storeu_pd(eb + f * Np + g, rows[f]);
   }
 }
 
-double Worker::offset_emissions(const double* lt, Index lo, Index hi, double* e) {
+double Worker::offset_emissions(const double* lt, Index ls, Index lo, Index hi, double* e) {
   const Index Np = m_->Np, n = hi - lo + 1;
   for (Index j = 0; j < lo; ++j) e[j] = 0.0;
   for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
   double* w = exp_work_.data();  // N rounded up to kExpPacket
-  for (Index j = 0; j < n; ++j) w[j] = lt[(lo + j) * kTile];
+  for (Index j = 0; j < n; ++j) w[j] = lt[(lo + j) * ls];
   double mx = w[0];
   for (Index j = 1; j < n; ++j) mx = std::max(mx, w[j]);
   const __m256d vmx = _mm256_set1_pd(mx);
@@ -774,9 +781,10 @@ double Worker::offset_emissions(const double* lt, Index lo, Index hi, double* e)
   return mx;
 }
 
-template <int NP, bool Store>
+template <int NP, bool Store, bool Skip>
 bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* ll) {
   constexpr Index Np = NP * kStatePacket;
+  constexpr Index kRows = kPipelineRing * kLanes;  // frames in the ring
   const Index N = m_->N, D = m_->D;
   __m256d fs[NP], fn[NP], fk[NP];
 #pragma GCC unroll 8
@@ -785,29 +793,26 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
     fn[q] = _mm256_loadu_pd(m_->fnext.data() + 4 * q);
     fk[q] = _mm256_loadu_pd(m_->fskip.data() + 4 * q);
   }
-  double* const lt[2] = {lt2_.data(), lt2_.data() + N * kTile};
-  double* const eb[2] = {eb2_.data(), eb2_.data() + kTile * Np};
-  double* const mt[2] = {mt2_.data(), mt2_.data() + kTile};
-  double* const at[2] = {at2_.data(), at2_.data() + kTile};
-  // The features of the tile from frame t0 (buffer b when transposed here).
-  auto features = [&](Index t0, int b, Index* fstride) -> const double* {
-    if (Store) {
-      *fstride = tp_;
-      return xs_.data() + t0;
+  // Packet P of frames [4P, 4P + 4): its log-densities (slot P mod the ring,
+  // state j, frame f at lt2_[slot*N*4 + j*4 + f]), scaled emissions (frame t
+  // at eb2_[(t mod kRows)*Np]), largest log-density and its state.
+  auto packet = [&](Index P) {
+    const Index t = P * kLanes, slot = P % kPipelineRing;
+    const double* f = xs_.data() + t;
+    Index fstride = tp_;
+    if (!Store) {
+      double* xt = xt2_.data();
+      transpose_frames(x + t * stride, stride, std::min(kLanes, T - t), D, xt, kLanes, kLanes);
+      f = xt;
+      fstride = kLanes;
     }
-    const Index c = std::min(kTile, T - t0);
-    double* f = xt2_.data() + b * D * kTile;
-    transpose_frames(x + t0 * stride, stride, c, D, f, kTile, round_up(c, kLanes));
-    *fstride = kTile;
-    return f;
+    double* lt = lt2_.data() + slot * N * kLanes;
+    emit_packet_(*m_, f, fstride, 0, lt, kLanes);
+    const Index row = slot * kLanes;
+    scale_packet(lt, kLanes, eb2_.data() + row * Np, mt2_.data() + row, at2_.data() + row);
   };
-  {
-    Index fst = 0;
-    const double* f = features(0, 0, &fst);
-    const Index n = round_up(std::min(kTile, T), kLanes);
-    emit_(*m_, f, fst, n, lt[0], kTile);
-    for (Index k = 0; k < n; k += kLanes) scale_packet(lt[0], k, eb[0], mt[0], at[0]);
-  }
+  const Index packets = (T + kLanes - 1) / kLanes;
+  for (Index P = 0; P < std::min(packets, kPipelineLead); ++P) packet(P);
   // u: the unnormalised alpha of the previous frame, whose sum S (the scale
   // c of that frame) is computed beside the next step's prediction: frame t
   // is normalised by S_{t-1} instead of its own sum, which takes the sum
@@ -818,94 +823,81 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
 #pragma GCC unroll 8
   for (int q = 0; q < NP; ++q) u[q] = zero;
   LogScaleSum total;
-  int b = 0;
-  for (Index t0 = 0; t0 < T; t0 += kTile, b ^= 1) {
-    const Index c = std::min(kTile, T - t0);
-    Index nfs = 0, n1 = 0;
-    const double* nf = nullptr;
-    if (t0 + kTile < T) {
-      nf = features(t0 + kTile, b ^ 1, &nfs);
-      n1 = round_up(std::min(kTile, T - t0 - kTile), kLanes);
-    }
-    const double* ltb = lt[b];
-    const double* ebb = eb[b];
-    for (Index k = 0; k < c; ++k) {
-      if (k % kLanes == 0 && k < n1) {
-        emit_packet_(*m_, nf, nfs, k, lt[b ^ 1], kTile);
-        scale_packet(lt[b ^ 1], k, eb[b ^ 1], mt[b ^ 1], at[b ^ 1]);
+  for (Index t = 0; t < T; ++t) {
+    // The log-densities kPipelineLead packets ahead: work that does not
+    // wait for the recursion.
+    if (t % kLanes == 0 && t / kLanes + kPipelineLead < packets) packet(t / kLanes + kPipelineLead);
+    const Index row = t % kRows;
+    // The predicted mass P(u) (prev A); the first frame starts in state 0.
+    __m256d p[NP];
+    double scale = 1.0;  // c'_t
+    if (t == 0) {
+      p[0] = _mm256_setr_pd(1.0, 0.0, 0.0, 0.0);
+#pragma GCC unroll 8
+      for (int q = 1; q < NP; ++q) p[q] = zero;
+    } else {
+      __m256d sum = u[0];
+#pragma GCC unroll 8
+      for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, u[q]);
+      scale = pair_sum(sum);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) {
+        const __m256d below = q > 0 ? u[q - 1] : zero;
+        p[q] = _mm256_fmadd_pd(from_previous1(u[q], below), fn[q], _mm256_mul_pd(u[q], fs[q]));
+        if (Skip) p[q] = _mm256_fmadd_pd(from_previous2(u[q], below), fk[q], p[q]);
       }
-      const Index t = t0 + k;
-      // The predicted mass P(u) (prev A); the first frame starts in state 0.
-      __m256d p[NP];
-      double scale = 1.0;  // c'_t
-      if (t == 0) {
-        p[0] = _mm256_setr_pd(1.0, 0.0, 0.0, 0.0);
+      if (!(scale >= kMinScale) || !std::isfinite(scale)) return false;
+    }
+    unsigned bits = 0;
 #pragma GCC unroll 8
-        for (int q = 1; q < NP; ++q) p[q] = zero;
-      } else {
-        __m256d sum = u[0];
+    for (int q = 0; q < NP; ++q)
+      bits |= static_cast<unsigned>(_mm256_movemask_pd(_mm256_cmp_pd(p[q], zero, _CMP_GT_OQ)))
+              << (4 * q);
+    if (bits == 0) return false;  // states >= N never have predicted mass
+    const Index lo = __builtin_ctz(bits);
+    const Index hi = 31 - __builtin_clz(bits);
+    const Index best = static_cast<Index>(at2_[row]);
+    __m256d e[NP];
+    double offset;
+    if (lo <= best && best <= hi) {
+      offset = mt2_[row];
+      const double* eb = eb2_.data() + row * Np;
 #pragma GCC unroll 8
-        for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, u[q]);
-        scale = pair_sum(sum);
+      for (int q = 0; q < NP; ++q) e[q] = _mm256_loadu_pd(eb + 4 * q);
+      if (lo > 0 || hi < N - 1) {
+        const __m256d vlo = _mm256_set1_pd(static_cast<double>(lo));
+        const __m256d vhi = _mm256_set1_pd(static_cast<double>(hi));
 #pragma GCC unroll 8
         for (int q = 0; q < NP; ++q) {
-          const __m256d below = q > 0 ? u[q - 1] : zero;
-          p[q] = _mm256_fmadd_pd(from_previous2(u[q], below), fk[q],
-                                 _mm256_fmadd_pd(from_previous1(u[q], below), fn[q],
-                                                 _mm256_mul_pd(u[q], fs[q])));
-        }
-        if (!(scale >= kMinScale) || !std::isfinite(scale)) return false;
-      }
-      unsigned bits = 0;
-#pragma GCC unroll 8
-      for (int q = 0; q < NP; ++q)
-        bits |= static_cast<unsigned>(
-                    _mm256_movemask_pd(_mm256_cmp_pd(p[q], zero, _CMP_GT_OQ)))
-                << (4 * q);
-      if (bits == 0) return false;  // states >= N never have predicted mass
-      const Index lo = __builtin_ctz(bits);
-      const Index hi = 31 - __builtin_clz(bits);
-      const Index best = static_cast<Index>(at[b][k]);
-      __m256d e[NP];
-      double offset;
-      if (lo <= best && best <= hi) {
-        offset = mt[b][k];
-#pragma GCC unroll 8
-        for (int q = 0; q < NP; ++q) e[q] = _mm256_loadu_pd(ebb + k * Np + 4 * q);
-        if (lo > 0 || hi < N - 1) {
-          const __m256d vlo = _mm256_set1_pd(static_cast<double>(lo));
-          const __m256d vhi = _mm256_set1_pd(static_cast<double>(hi));
-#pragma GCC unroll 8
-          for (int q = 0; q < NP; ++q) {
-            const double j = 4.0 * q;
-            const __m256d idx = _mm256_setr_pd(j, j + 1.0, j + 2.0, j + 3.0);
-            const __m256d in = _mm256_and_pd(_mm256_cmp_pd(idx, vlo, _CMP_GE_OQ),
-                                             _mm256_cmp_pd(idx, vhi, _CMP_LE_OQ));
-            e[q] = _mm256_and_pd(e[q], in);
-          }
-        }
-      } else {
-        alignas(32) double ev[Np];
-        offset = offset_emissions(ltb + k, lo, hi, ev);
-#pragma GCC unroll 8
-        for (int q = 0; q < NP; ++q) e[q] = _mm256_load_pd(ev + 4 * q);
-      }
-      const double r = 1.0 / scale;
-      const __m256d vr = _mm256_set1_pd(r);
-#pragma GCC unroll 8
-      for (int q = 0; q < NP; ++q) u[q] = _mm256_mul_pd(_mm256_mul_pd(p[q], e[q]), vr);
-      if (Store) {
-        // B / c'_t: what the backward step multiplies beta by.
-        double* er = erow(t);
-        double* ar = arow(t);
-#pragma GCC unroll 8
-        for (int q = 0; q < NP; ++q) {
-          _mm256_storeu_pd(er + 4 * q, _mm256_mul_pd(e[q], vr));
-          _mm256_storeu_pd(ar + 4 * q, u[q]);
+          const double j = 4.0 * q;
+          const __m256d idx = _mm256_setr_pd(j, j + 1.0, j + 2.0, j + 3.0);
+          const __m256d in = _mm256_and_pd(_mm256_cmp_pd(idx, vlo, _CMP_GE_OQ),
+                                           _mm256_cmp_pd(idx, vhi, _CMP_LE_OQ));
+          e[q] = _mm256_and_pd(e[q], in);
         }
       }
-      total.add(offset, scale);
+    } else {
+      alignas(32) double ev[Np];
+      const double* lt = lt2_.data() + (t / kLanes % kPipelineRing) * N * kLanes + t % kLanes;
+      offset = offset_emissions(lt, kLanes, lo, hi, ev);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) e[q] = _mm256_load_pd(ev + 4 * q);
     }
+    const double r = 1.0 / scale;
+    const __m256d vr = _mm256_set1_pd(r);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) u[q] = _mm256_mul_pd(_mm256_mul_pd(p[q], e[q]), vr);
+    if (Store) {
+      // B / c'_t: what the backward step multiplies beta by.
+      double* er = erow(t);
+      double* ar = arow(t);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) {
+        _mm256_storeu_pd(er + 4 * q, _mm256_mul_pd(e[q], vr));
+        _mm256_storeu_pd(ar + 4 * q, u[q]);
+      }
+    }
+    total.add(offset, scale);
   }
   __m256d sum = u[0];
 #pragma GCC unroll 8
@@ -924,7 +916,7 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
   return true;
 }
 
-template <int NP>
+template <int NP, bool Skip>
 bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
   constexpr Index Np = NP * kStatePacket;
   const Index N = m_->N;
@@ -964,14 +956,17 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
       const __m256d above = q + 1 < NP ? tmp[q + 1] : zero;
       const __m256d bs = _mm256_mul_pd(st[q], tmp[q]);
       const __m256d bn = _mm256_mul_pd(nx[q], from_next1(tmp[q], above));
-      const __m256d bk = _mm256_mul_pd(sk[q], from_next2(tmp[q], above));
       const __m256d ap = _mm256_loadu_pd(a + 4 * q);
+      beta[q] = _mm256_add_pd(bs, bn);
       if (acc) {
         ts[q] = _mm256_fmadd_pd(ap, bs, ts[q]);
         tn[q] = _mm256_fmadd_pd(ap, bn, tn[q]);
-        tk[q] = _mm256_fmadd_pd(ap, bk, tk[q]);
       }
-      beta[q] = _mm256_add_pd(_mm256_add_pd(bs, bn), bk);
+      if (Skip) {  // without skips bk = 0: the same sums
+        const __m256d bk = _mm256_mul_pd(sk[q], from_next2(tmp[q], above));
+        if (acc) tk[q] = _mm256_fmadd_pd(ap, bk, tk[q]);
+        beta[q] = _mm256_add_pd(beta[q], bk);
+      }
       gq[q] = _mm256_mul_pd(ap, beta[q]);
       gs = _mm256_add_pd(gs, gq[q]);
     }
@@ -1038,17 +1033,23 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
 bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_space, double* ll) {
 #ifdef RPDHMM_HMM_PIPELINED
   if (!log_space) {
+    const bool skip = has_skips();
     switch (pipelined_packets()) {
       case 1:
-        return forward_pipelined<1, false>(x, stride, T, ll);
+        return skip ? forward_pipelined<1, false, true>(x, stride, T, ll)
+                    : forward_pipelined<1, false, false>(x, stride, T, ll);
       case 2:
-        return forward_pipelined<2, false>(x, stride, T, ll);
+        return skip ? forward_pipelined<2, false, true>(x, stride, T, ll)
+                    : forward_pipelined<2, false, false>(x, stride, T, ll);
       case 3:
-        return forward_pipelined<3, false>(x, stride, T, ll);
+        return skip ? forward_pipelined<3, false, true>(x, stride, T, ll)
+                    : forward_pipelined<3, false, false>(x, stride, T, ll);
       case 4:
-        return forward_pipelined<4, false>(x, stride, T, ll);
+        return skip ? forward_pipelined<4, false, true>(x, stride, T, ll)
+                    : forward_pipelined<4, false, false>(x, stride, T, ll);
       case 5:
-        return forward_pipelined<5, false>(x, stride, T, ll);
+        return skip ? forward_pipelined<5, false, true>(x, stride, T, ll)
+                    : forward_pipelined<5, false, false>(x, stride, T, ll);
       default:
         break;
     }
@@ -1095,19 +1096,27 @@ bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_
 // computed just before the recursion reads them.
 bool Worker::forward_scaled(Index T, double* ll) {
 #ifdef RPDHMM_HMM_PIPELINED
-  switch (pipelined_packets()) {
-    case 1:
-      return forward_pipelined<1, true>(nullptr, 0, T, ll);
-    case 2:
-      return forward_pipelined<2, true>(nullptr, 0, T, ll);
-    case 3:
-      return forward_pipelined<3, true>(nullptr, 0, T, ll);
-    case 4:
-      return forward_pipelined<4, true>(nullptr, 0, T, ll);
-    case 5:
-      return forward_pipelined<5, true>(nullptr, 0, T, ll);
-    default:
-      break;
+  {
+    const bool skip = has_skips();
+    switch (pipelined_packets()) {
+      case 1:
+        return skip ? forward_pipelined<1, true, true>(nullptr, 0, T, ll)
+                    : forward_pipelined<1, true, false>(nullptr, 0, T, ll);
+      case 2:
+        return skip ? forward_pipelined<2, true, true>(nullptr, 0, T, ll)
+                    : forward_pipelined<2, true, false>(nullptr, 0, T, ll);
+      case 3:
+        return skip ? forward_pipelined<3, true, true>(nullptr, 0, T, ll)
+                    : forward_pipelined<3, true, false>(nullptr, 0, T, ll);
+      case 4:
+        return skip ? forward_pipelined<4, true, true>(nullptr, 0, T, ll)
+                    : forward_pipelined<4, true, false>(nullptr, 0, T, ll);
+      case 5:
+        return skip ? forward_pipelined<5, true, true>(nullptr, 0, T, ll)
+                    : forward_pipelined<5, true, false>(nullptr, 0, T, ll);
+      default:
+        break;
+    }
   }
 #endif
   const Index N = m_->N;
@@ -1194,19 +1203,27 @@ bool Worker::visit(Index t, const double* gamma, bool acc, double* gamma_out) {
 
 bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
 #ifdef RPDHMM_HMM_PIPELINED
-  switch (pipelined_packets()) {
-    case 1:
-      return backward_pipelined<1>(T, acc, gamma_out);
-    case 2:
-      return backward_pipelined<2>(T, acc, gamma_out);
-    case 3:
-      return backward_pipelined<3>(T, acc, gamma_out);
-    case 4:
-      return backward_pipelined<4>(T, acc, gamma_out);
-    case 5:
-      return backward_pipelined<5>(T, acc, gamma_out);
-    default:
-      break;
+  {
+    const bool skip = has_skips();
+    switch (pipelined_packets()) {
+      case 1:
+        return skip ? backward_pipelined<1, true>(T, acc, gamma_out)
+                    : backward_pipelined<1, false>(T, acc, gamma_out);
+      case 2:
+        return skip ? backward_pipelined<2, true>(T, acc, gamma_out)
+                    : backward_pipelined<2, false>(T, acc, gamma_out);
+      case 3:
+        return skip ? backward_pipelined<3, true>(T, acc, gamma_out)
+                    : backward_pipelined<3, false>(T, acc, gamma_out);
+      case 4:
+        return skip ? backward_pipelined<4, true>(T, acc, gamma_out)
+                    : backward_pipelined<4, false>(T, acc, gamma_out);
+      case 5:
+        return skip ? backward_pipelined<5, true>(T, acc, gamma_out)
+                    : backward_pipelined<5, false>(T, acc, gamma_out);
+      default:
+        break;
+    }
   }
 #endif
   using Q = Eigen::Array<double, kStatePacket, 1>;
