@@ -424,6 +424,7 @@ Worker::Worker(const Prepared& m)
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
   span_.assign(static_cast<size_t>(m.N), {0, 0});
   if (pipelined_packets() > 0) {
+    span_idx_.assign(static_cast<size_t>(2 * m.N), 0);
     const Index rows = kPipelineRing * kLanes;
     lt2_.assign(static_cast<size_t>(m.N * rows), 0.0);
     eb2_.assign(static_cast<size_t>(rows * m.Np), 0.0);
@@ -464,6 +465,7 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
                      Stats* stats, double* gamma_out) {
   ensure(T);
   transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
+  spans_ready_ = false;
   const bool acc = stats != nullptr;
   if (algorithm == ForwardAlgorithm::kScaled) {
     double ll = 0.0;
@@ -944,6 +946,36 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
 #pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) beta[q] = _mm256_loadu_pd(bt + 4 * q);
   }
+  // The kept posteriors (zero where negligible) of the last kLanes frames,
+  // frame t in row t mod kLanes (zero beyond T): every packet of frames
+  // [t, t + kLanes), t a multiple of kLanes, goes transposed into g_ by
+  // state, with each state's span of packets holding kept posteriors (what
+  // finish_posteriors finds from gf_).
+  alignas(32) double rows[kLanes][Np] = {};
+  Index* span_begin = span_idx_.data();
+  Index* span_end = span_begin + N;
+  if (acc) {
+    std::fill(span_end, span_end + N, Index{0});
+    for (Index j = 0; j < Np; ++j) rows[(T - 1) % kLanes][j] = g[j] > kNegligiblePosterior ? g[j] : 0.0;
+  }
+  auto flush = [&](Index t) {
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      __m256d r[4], c[4];
+      for (int f = 0; f < 4; ++f) r[f] = _mm256_load_pd(rows[f] + 4 * q);
+      transpose4(r, c);
+      for (int k = 0; k < 4; ++k) {
+        const Index j = 4 * q + k;
+        if (j >= N) break;
+        _mm256_storeu_pd(g_.data() + j * tp_ + t, c[k]);
+        if (_mm256_movemask_pd(_mm256_cmp_pd(c[k], zero, _CMP_NEQ_UQ)) != 0) {
+          if (span_end[j] == 0) span_end[j] = t + kLanes;
+          span_begin[j] = t;
+        }
+      }
+    }
+  };
+  if (acc && (T - 1) % kLanes == 0) flush(T - 1);
   for (Index t = T - 2; t >= 0; --t) {
     const double* e = erow(t + 1);
     const double* a = arow(t);
@@ -974,11 +1006,12 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
     const double sum = pair_sum(gs);
     if (!(std::abs(sum - 1.0) <= kPosteriorSumTolerance)) return false;
     if (acc) {
-      double* row = gf_.data() + t * Np;
+      double* row = rows[t % kLanes];
 #pragma GCC unroll 8
       for (int q = 0; q < NP; ++q)
-        _mm256_storeu_pd(row + 4 * q,
-                         _mm256_and_pd(gq[q], _mm256_cmp_pd(gq[q], negligible, _CMP_GT_OQ)));
+        _mm256_store_pd(row + 4 * q,
+                        _mm256_and_pd(gq[q], _mm256_cmp_pd(gq[q], negligible, _CMP_GT_OQ)));
+      if (t % kLanes == 0) flush(t);
     }
     if (gamma_out) {
 #pragma GCC unroll 8
@@ -994,6 +1027,9 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
       _mm256_storeu_pd(tr + Np + 4 * q, tn[q]);
       _mm256_storeu_pd(tr + 2 * Np + 4 * q, tk[q]);
     }
+    for (Index j = 0; j < N; ++j)
+      span_[j] = span_end[j] == 0 ? Span{0, 0} : Span{span_begin[j], span_end[j]};
+    spans_ready_ = true;
   }
   return true;
 }
@@ -1179,7 +1215,8 @@ void Worker::finish_posteriors(Index T) {
 // stats: per state, the Gram kernel over the packets that hold its span.
 void Worker::accumulate(Index T, Stats& stats) {
   const Index N = m_->N;
-  finish_posteriors(T);
+  if (!spans_ready_) finish_posteriors(T);
+  spans_ready_ = false;
   for (Index i = 0; i < N; ++i)
     for (Index k = 0; k < 3; ++k) stats.trans(i, k) += trans_[k * m_->Np + i];
   for (Index j = 0; j < N; ++j) {
