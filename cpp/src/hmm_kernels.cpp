@@ -424,7 +424,6 @@ Worker::Worker(const Prepared& m)
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
   span_.assign(static_cast<size_t>(m.N), {0, 0});
   if (pipelined_packets() > 0) {
-    span_idx_.assign(static_cast<size_t>(2 * m.N), 0);
     const Index rows = kPipelineRing * kLanes;
     lt2_.assign(static_cast<size_t>(m.N * rows), 0.0);
     eb2_.assign(static_cast<size_t>(rows * m.Np), 0.0);
@@ -691,6 +690,23 @@ inline __m256d from_next2(__m256d cur, __m256d above) {
   return _mm256_permute2f128_pd(cur, above, 0x21);
 }
 
+// Denormal operands and results read and flushed as zero (MXCSR DAZ and FTZ)
+// while an object lives, the thread's mode restored after. Probabilities of
+// states far from the data fall below the normal range (2.2e-308) in the
+// scaled recursions, where every operation on them would take a microcode
+// assist (some hundred cycles); their contributions lie far below the
+// rounding of the sums they enter.
+class FlushDenormals {
+ public:
+  FlushDenormals() : saved_(_mm_getcsr()) { _mm_setcsr(saved_ | 0x8040u); }
+  ~FlushDenormals() { _mm_setcsr(saved_); }
+  FlushDenormals(const FlushDenormals&) = delete;
+  FlushDenormals& operator=(const FlushDenormals&) = delete;
+
+ private:
+  unsigned saved_;
+};
+
 // (s[0] + s[1]) + (s[2] + s[3]).
 inline double pair_sum(__m256d s) {
   const __m128d lo = _mm256_castpd256_pd128(s), hi = _mm256_extractf128_pd(s, 1);
@@ -748,16 +764,16 @@ inline void transpose4(const __m256d* r, __m256d* c) {
 void Worker::scale_packet(const double* lt, Index ls, double* eb, double* mt, double* at) {
   // The largest log-density and its first state as in scale_tile.
   const Index N = m_->N, Np = m_->Np;
-  Packet mx = PacketMap(lt), best = Packet::Zero();
+  __m256d vmx = _mm256_loadu_pd(lt), best = _mm256_setzero_pd();
   for (Index j = 1; j < N; ++j) {
-    const Packet v = PacketMap(lt + j * ls);
-    best = (v > mx).select(Packet::Constant(static_cast<double>(j)), best);
-    mx = mx.max(v);
+    const __m256d v = _mm256_loadu_pd(lt + j * ls);
+    best = _mm256_blendv_pd(best, _mm256_set1_pd(static_cast<double>(j)),
+                            _mm256_cmp_pd(v, vmx, _CMP_GT_OQ));
+    vmx = _mm256_max_pd(v, vmx);
   }
-  Eigen::Map<Packet>(mt + 0) = mx;
-  Eigen::Map<Packet>(at + 0) = best;
+  _mm256_storeu_pd(mt, vmx);
+  _mm256_storeu_pd(at, best);
   // Four states at a time, transposed to rows of frames.
-  const __m256d vmx = _mm256_loadu_pd(mt);
   for (Index g = 0; g < Np; g += 4) {
     __m256d ex[4], rows[4];
     for (Index r = 0; r < 4; ++r)
@@ -785,6 +801,7 @@ double Worker::offset_emissions(const double* lt, Index ls, Index lo, Index hi, 
 
 template <int NP, bool Store, bool Skip>
 bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* ll) {
+  const FlushDenormals flush_denormals;
   constexpr Index Np = NP * kStatePacket;
   constexpr Index kRows = kPipelineRing * kLanes;  // frames in the ring
   const Index N = m_->N, D = m_->D;
@@ -920,9 +937,10 @@ bool Worker::forward_pipelined(const double* x, Index stride, Index T, double* l
 
 template <int NP, bool Skip>
 bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
+  const FlushDenormals flush_denormals;
   constexpr Index Np = NP * kStatePacket;
   const Index N = m_->N;
-  __m256d st[NP], nx[NP], sk[NP], beta[NP], ts[NP], tn[NP], tk[NP];
+  __m256d st[NP], nx[NP], sk[NP], beta[NP];
   const __m256d zero = _mm256_setzero_pd();
   const __m256d negligible = _mm256_set1_pd(kNegligiblePosterior);
 #pragma GCC unroll 8
@@ -930,7 +948,6 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
     st[q] = _mm256_loadu_pd(m_->bstay.data() + 4 * q);
     nx[q] = _mm256_loadu_pd(m_->bnext.data() + 4 * q);
     sk[q] = _mm256_loadu_pd(m_->bskip.data() + 4 * q);
-    ts[q] = tn[q] = tk[q] = zero;
   }
   // Rows of alpha sum to their frame's scale (see forward_pipelined); erow
   // holds B / c'.
@@ -950,56 +967,59 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
   // frame t in row t mod kLanes (zero beyond T): every packet of frames
   // [t, t + kLanes), t a multiple of kLanes, goes transposed into g_ by
   // state, with each state's span of packets holding kept posteriors (what
-  // finish_posteriors finds from gf_).
+  // finish_posteriors finds from gf_): the lowest and one past the highest
+  // frame of those packets, by state (end 0: none yet).
   alignas(32) double rows[kLanes][Np] = {};
-  Index* span_begin = span_idx_.data();
-  Index* span_end = span_begin + N;
-  if (acc) {
-    std::fill(span_end, span_end + N, Index{0});
-    for (Index j = 0; j < Np; ++j) rows[(T - 1) % kLanes][j] = g[j] > kNegligiblePosterior ? g[j] : 0.0;
-  }
+  __m256d span_begin[NP], span_end[NP];
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) span_begin[q] = span_end[q] = zero;
+  if (acc)
+    for (Index j = 0; j < Np; ++j)
+      rows[(T - 1) % kLanes][j] = g[j] > kNegligiblePosterior ? g[j] : 0.0;
   auto flush = [&](Index t) {
+    const __m256d vt = _mm256_set1_pd(static_cast<double>(t));
+    const __m256d vend = _mm256_set1_pd(static_cast<double>(t + kLanes));
 #pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) {
       __m256d r[4], c[4];
       for (int f = 0; f < 4; ++f) r[f] = _mm256_load_pd(rows[f] + 4 * q);
+      const __m256d kept =
+          _mm256_or_pd(_mm256_or_pd(_mm256_cmp_pd(r[0], zero, _CMP_NEQ_UQ),
+                                    _mm256_cmp_pd(r[1], zero, _CMP_NEQ_UQ)),
+                       _mm256_or_pd(_mm256_cmp_pd(r[2], zero, _CMP_NEQ_UQ),
+                                    _mm256_cmp_pd(r[3], zero, _CMP_NEQ_UQ)));
+      const __m256d first = _mm256_and_pd(kept, _mm256_cmp_pd(span_end[q], zero, _CMP_EQ_OQ));
+      span_end[q] = _mm256_blendv_pd(span_end[q], vend, first);
+      span_begin[q] = _mm256_blendv_pd(span_begin[q], vt, kept);
       transpose4(r, c);
       for (int k = 0; k < 4; ++k) {
-        const Index j = 4 * q + k;
-        if (j >= N) break;
-        _mm256_storeu_pd(g_.data() + j * tp_ + t, c[k]);
-        if (_mm256_movemask_pd(_mm256_cmp_pd(c[k], zero, _CMP_NEQ_UQ)) != 0) {
-          if (span_end[j] == 0) span_end[j] = t + kLanes;
-          span_begin[j] = t;
-        }
+        if (4 * q + k >= N) break;
+        _mm256_storeu_pd(g_.data() + (4 * q + k) * tp_ + t, c[k]);
       }
     }
   };
   if (acc && (T - 1) % kLanes == 0) flush(T - 1);
   for (Index t = T - 2; t >= 0; --t) {
-    const double* e = erow(t + 1);
+    double* e = erow(t + 1);
     const double* a = arow(t);
     __m256d tmp[NP];
 #pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) tmp[q] = _mm256_mul_pd(_mm256_loadu_pd(e + 4 * q), beta[q]);
+    // B beta / c' replaces B / c' in row t + 1 (read by no later step) for
+    // the expected transition counts, summed after the recursion.
+    if (acc)
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) _mm256_storeu_pd(e + 4 * q, tmp[q]);
     __m256d gs = zero, gq[NP];
 #pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) {
       const __m256d above = q + 1 < NP ? tmp[q + 1] : zero;
       const __m256d bs = _mm256_mul_pd(st[q], tmp[q]);
       const __m256d bn = _mm256_mul_pd(nx[q], from_next1(tmp[q], above));
-      const __m256d ap = _mm256_loadu_pd(a + 4 * q);
       beta[q] = _mm256_add_pd(bs, bn);
-      if (acc) {
-        ts[q] = _mm256_fmadd_pd(ap, bs, ts[q]);
-        tn[q] = _mm256_fmadd_pd(ap, bn, tn[q]);
-      }
-      if (Skip) {  // without skips bk = 0: the same sums
-        const __m256d bk = _mm256_mul_pd(sk[q], from_next2(tmp[q], above));
-        if (acc) tk[q] = _mm256_fmadd_pd(ap, bk, tk[q]);
-        beta[q] = _mm256_add_pd(beta[q], bk);
-      }
-      gq[q] = _mm256_mul_pd(ap, beta[q]);
+      if (Skip)  // without skips bk = 0: the same sums
+        beta[q] = _mm256_add_pd(beta[q], _mm256_mul_pd(sk[q], from_next2(tmp[q], above)));
+      gq[q] = _mm256_mul_pd(_mm256_loadu_pd(a + 4 * q), beta[q]);
       gs = _mm256_add_pd(gs, gq[q]);
     }
     // visit(): the posteriors sum to one, kept for the M-step sums.
@@ -1020,6 +1040,27 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
     }
   }
   if (acc) {
+    // The expected transition counts sum_t alpha_t(i) a(i, .) B beta_t+1 / c',
+    // over t from T - 2 down to 0 as the recursion visits them.
+    __m256d ts[NP], tn[NP], tk[NP];
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) ts[q] = tn[q] = tk[q] = zero;
+    for (Index t = T - 2; t >= 0; --t) {
+      const double* bb = erow(t + 1);
+      const double* a = arow(t);
+      __m256d tmp[NP];
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) tmp[q] = _mm256_loadu_pd(bb + 4 * q);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) {
+        const __m256d above = q + 1 < NP ? tmp[q + 1] : zero;
+        const __m256d ap = _mm256_loadu_pd(a + 4 * q);
+        ts[q] = _mm256_fmadd_pd(ap, _mm256_mul_pd(st[q], tmp[q]), ts[q]);
+        tn[q] = _mm256_fmadd_pd(ap, _mm256_mul_pd(nx[q], from_next1(tmp[q], above)), tn[q]);
+        if (Skip)
+          tk[q] = _mm256_fmadd_pd(ap, _mm256_mul_pd(sk[q], from_next2(tmp[q], above)), tk[q]);
+      }
+    }
     double* tr = trans_.data();
 #pragma GCC unroll 8
     for (int q = 0; q < NP; ++q) {
@@ -1027,8 +1068,15 @@ bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
       _mm256_storeu_pd(tr + Np + 4 * q, tn[q]);
       _mm256_storeu_pd(tr + 2 * Np + 4 * q, tk[q]);
     }
+    alignas(32) double sb[Np], se[Np];
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      _mm256_store_pd(sb + 4 * q, span_begin[q]);
+      _mm256_store_pd(se + 4 * q, span_end[q]);
+    }
     for (Index j = 0; j < N; ++j)
-      span_[j] = span_end[j] == 0 ? Span{0, 0} : Span{span_begin[j], span_end[j]};
+      span_[j] = se[j] == 0.0 ? Span{0, 0}
+                              : Span{static_cast<Index>(sb[j]), static_cast<Index>(se[j])};
     spans_ready_ = true;
   }
   return true;

@@ -302,7 +302,6 @@ class Worker {
   std::vector<double> last_;  // the last alpha of forward_pipelined<NP, false>
   double last_inv_sum_ = 1.0;  // 1 / the sum of forward_pipelined's last alpha
   std::vector<Span> span_;
-  std::vector<Index> span_idx_;  // backward_pipelined's spans: N begins, N ends
   bool spans_ready_ = false;     // g_ and span_ hold the sequence's kept posteriors
   std::vector<uint8_t> back_;
   Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
