@@ -411,7 +411,10 @@ void check_log_likelihoods(const VectorXd& ll, const char* function) {
 }
 
 Worker::Worker(const Prepared& m)
-    : m_(&m), acc_(accumulate_for(m)), emit_(emissions_for(m)), emit_packet_(emissions_packet_for(m)) {
+    : m_(&m),
+      acc_(accumulate_for(m)),
+      emit_(emissions_for(m)),
+      emit_packet_(emissions_packet_for(m)) {
   beta_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   tmp_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   gamma_.assign(static_cast<size_t>(m.Np), 0.0);
