@@ -698,7 +698,9 @@ inline __m256d from_next2(__m256d cur, __m256d above) {
 // states far from the data fall below the normal range (2.2e-308) in the
 // scaled recursions, where every operation on them would take a microcode
 // assist (some hundred cycles); their contributions lie far below the
-// rounding of the sums they enter.
+// rounding of the sums they enter. (A path whose share of a frame's mass is
+// that small and that later dominates is lost by gradual underflow too, a
+// factor 2^-52 further down.)
 class FlushDenormals {
  public:
   FlushDenormals() : saved_(_mm_getcsr()) { _mm_setcsr(saved_ | 0x8040u); }
