@@ -228,10 +228,10 @@ class LearnerConfig:
     #: not follow it keeps the training average. False (default): the
     #: training average whatever the scene, as in the paper (eq. 9). Off by
     #: default: on the external sets' leave-one-out it lowers D on both
-    #: klTPGMM sets and changes no other row, but the demonstrators' motions
-    #: keep their shape whatever the distance, and where a model learned a
-    #: timing by chance (5 of 170 over seeds 0-9, within the test's 5 %), D
-    #: rose in 4 (``python -m rpdhmm.experiments timing --seeds 10``).
+    #: klTPGMM sets and changes no other row, but on the demonstrators, whose
+    #: motions slow down about evenly with the distance, 5 of 170 models
+    #: learned a timing (seeds 0-9, about the test's 5 % level) and D rose in
+    #: 4 (``python -m rpdhmm.experiments timing --seeds 10``).
     scene_timing: bool = False
     #: How much the end-point term weighs against the HMM log-likelihood:
     #: "state" (default), as much as the last state's share of the sequence
