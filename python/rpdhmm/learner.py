@@ -474,15 +474,77 @@ class _Tangent:
     start_point: np.ndarray | None = None
 
 
+#: Orientations relative to a frame (:func:`_relative`), by what they are
+#: made of: a verb's search asks for the same ones for every type, both
+#: orientation coordinates, the state-count folds and the refit, and the
+#: leave-one-out folds of one data set (run one after another in a process)
+#: share most demonstrations and frames. The values are those computed
+#: afresh, so nothing learned depends on what the cache holds.
+_RELATIVE_CACHE: dict[Any, np.ndarray] = {}
+#: the rotation matrices of a demonstration's orientations (and of its first),
+#: by the orientations' bytes
+_MATRIX_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
+#: entries a cache holds before it is emptied (each about T x 4 doubles)
+_CACHE_ENTRIES = 16384
+
+
+def _orientation_matrices(q_in: np.ndarray, key: bytes) -> tuple[np.ndarray, np.ndarray | None]:
+    """``to_matrix`` of the orientations and of the first one, normalised as
+    :func:`rpdhmm.frames.candidate_orientations` and
+    :func:`rpdhmm.orientation.orientation_to_frame` normalise them."""
+    hit = _MATRIX_CACHE.get(key)
+    if hit is not None:
+        return hit
+    from .orientation import as_quaternions, to_matrix
+
+    q = as_quaternions(q_in, "candidate_orientations", "orientation")
+    Q = to_matrix(as_quaternions(q, "orientation_to_frame"))
+    S = to_matrix(as_quaternions(q[0], "orientation_to_frame", "start")) if len(q) else None
+    if len(_MATRIX_CACHE) >= _CACHE_ENTRIES:
+        _MATRIX_CACHE.clear()
+    _MATRIX_CACHE[key] = (Q, S)
+    return Q, S
+
+
 def _relative(kind: str, p: _Prepared, points: np.ndarray, tangent: _Tangent,
               turn: Mapping[str, Any] | None = None):
     """``p``'s orientations relative to the frames at ``points`` in the
     coordinates of ``tangent`` (``turn``: the candidates' headings,
-    :func:`_heading_args`)."""
-    from .frames import candidate_orientations
+    :func:`_heading_args`): :func:`rpdhmm.frames.candidate_orientations`'s
+    list, the same values, each computed once (:data:`_RELATIVE_CACHE`;
+    read-only arrays)."""
+    from .frames import candidate_frames, candidate_orientations
+    from .orientation import _frame_relative
 
-    return candidate_orientations(p.orientation, kind, p.x0, points, p.center,
-                                  tangent.relative_to, **(turn or {}))[0]
+    q_in = p.orientation
+    start = tangent.relative_to == "start"
+    frames = candidate_frames(kind, p.x0, points, p.center, **(turn or {}))
+    if (q_in.ndim != 2 or q_in.shape[1] != 4 or not len(q_in)
+            or (frames and frames[0].dim != 3)):
+        # what the public function refuses, it refuses with its message
+        return candidate_orientations(q_in, kind, p.x0, points, p.center,
+                                      tangent.relative_to, **(turn or {}))[0]
+    key = q_in.tobytes()
+    out: list[np.ndarray | None] = []
+    matrices = None
+    for f in frames:
+        if not f.valid:
+            out.append(None)
+            continue
+        R = np.asarray(f.R, dtype=float)
+        fkey = (key, R.tobytes(), start)
+        rel = _RELATIVE_CACHE.get(fkey)
+        if rel is None:
+            if matrices is None:
+                matrices = _orientation_matrices(q_in, key)
+            Q, S = matrices
+            rel = _frame_relative(Q, R, S if start else None)
+            rel.flags.writeable = False
+            if len(_RELATIVE_CACHE) >= _CACHE_ENTRIES:
+                _RELATIVE_CACHE.clear()
+            _RELATIVE_CACHE[fkey] = rel
+        out.append(rel)
+    return out
 
 
 def _candidate_points(kind: str, p: _Prepared) -> np.ndarray:

@@ -211,6 +211,11 @@ def from_matrix(R: Any, function: str = "orientation.from_matrix") -> np.ndarray
         i = int(np.argmax(bad))
         fail(function, "R", "proper rotation matrices (RᵀR = I within 1e-6, det +1)",
              f"|RᵀR - I| = {err[i]:.3g}, det {det[i]:.6g} at index {i}")
+    return _shepperd(flat).reshape(R.shape[:-2] + (4,))
+
+
+def _shepperd(flat: np.ndarray) -> np.ndarray:
+    """:func:`from_matrix` of (n, 3, 3) matrices known to be rotations (no checks)."""
     m00, m11, m22 = flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2]
     cand = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
                      1 - m00 - m11 + m22], axis=-1)
@@ -230,7 +235,7 @@ def from_matrix(R: Any, function: str = "orientation.from_matrix") -> np.ndarray
     out = branches[pick, np.arange(len(flat))]
     out = np.where(out[:, :1] < 0.0, -out, out)
     out /= np.linalg.norm(out, axis=-1, keepdims=True)
-    return out.reshape(R.shape[:-2] + (4,))
+    return out
 
 
 def _frame_rotation(frame: Any, function: str) -> tuple[np.ndarray, bool]:
@@ -263,6 +268,20 @@ def _rotated(q: Any, frame: Any, function: str, to_frame: bool, start: Any = Non
     if mirrored:
         out = out @ _MIRROR
     return from_matrix(out, function)
+
+
+def _frame_relative(Q: np.ndarray, R: np.ndarray, S: np.ndarray | None = None) -> np.ndarray:
+    """:func:`orientation_to_frame` from checked parts: ``Q = to_matrix(q)``
+    (..., 3, 3), the frame's rotation ``R`` and ``S = to_matrix(start)`` or
+    None; the same values, without the checks of the public function."""
+    if S is not None:
+        out = np.einsum("ji,...jk,lk,lm->...im", R, Q, S, R)
+    else:
+        out = np.einsum("ji,...jk->...ik", R, Q)
+        if np.linalg.det(R) < 0.0:
+            out = out @ _MIRROR
+    out = np.ascontiguousarray(out)
+    return _shepperd(out.reshape(-1, 3, 3)).reshape(out.shape[:-2] + (4,))
 
 
 def orientation_to_frame(q: Any, frame: Any, start: Any = None) -> np.ndarray:
