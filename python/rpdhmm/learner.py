@@ -129,6 +129,7 @@ import sys
 import threading
 import time
 import warnings
+import weakref
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -428,10 +429,10 @@ def _prepare(demo: Demonstration, windows) -> _Prepared:
     feats = w.features(demo.trajectory)
     q = scatter = None
     if demo.orientation is not None:
-        from .orientation import karcher_mean, to_tangent
+        from .orientation import to_tangent
 
         q = np.array(demo.orientation, dtype=float)
-        scatter = _scatter(w.features(to_tangent(q, karcher_mean(q))))
+        scatter = _scatter(w.features(to_tangent(q, _karcher(q))))
     return _Prepared(demo.id, feats, demo.x0.copy(), demo.center.copy(), names, positions,
                      _scatter(feats), _scatter(demo.trajectory), demo.T, q, scatter,
                      _candidate_headings(demo), len(names))
@@ -486,6 +487,27 @@ _RELATIVE_CACHE: dict[Any, np.ndarray] = {}
 _MATRIX_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
 #: entries a cache holds before it is emptied (each about T x 4 doubles)
 _CACHE_ENTRIES = 16384
+
+
+#: Karcher means (:func:`_karcher`) by a digest of the orientations averaged.
+_KARCHER_CACHE: dict[Any, np.ndarray] = {}
+
+
+def _karcher(q: np.ndarray) -> np.ndarray:
+    """:func:`rpdhmm.orientation.karcher_mean` of the (N, 4) orientations
+    ``q``, computed once for the same values (the same types, placements and
+    folds average the same orientations again); a copy of the mean."""
+    from .orientation import karcher_mean
+
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    key = (q.shape, hashlib.blake2b(q.data, digest_size=20).digest())
+    mu = _KARCHER_CACHE.get(key)
+    if mu is None:
+        mu = karcher_mean(q)
+        if len(_KARCHER_CACHE) >= _CACHE_ENTRIES:
+            _KARCHER_CACHE.clear()
+        _KARCHER_CACHE[key] = mu
+    return mu.copy()
 
 
 def _orientation_matrices(q_in: np.ndarray, key: bytes) -> tuple[np.ndarray, np.ndarray | None]:
@@ -581,7 +603,6 @@ def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str]
     (one per demonstration), or, with ``refs`` None, in every valid candidate
     frame of every demonstration; relative to the frame alone or to the frame
     and the start (``relative_to``). None for a position verb."""
-    from .orientation import karcher_mean
 
     if prepared[0].orientation is None:
         return None
@@ -595,7 +616,7 @@ def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str]
         rel.extend(q for q in _relative(kind, p, points, how, turn) if q is not None)
     if not rel:
         raise ValueError("a demonstration has no valid frame of this type")
-    return _Tangent(karcher_mean(np.concatenate(rel)), how.relative_to)
+    return _Tangent(_karcher(np.concatenate(rel)), how.relative_to)
 
 
 def _fixed_reference_name(kind: str) -> str:
@@ -762,8 +783,46 @@ def _fit_key(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
     return digest.digest(), len(sequences), init is None, n_states, rest, cfg
 
 
+#: The kernels' parameters of the learner's fitted models (:func:`_hmm_scores`),
+#: with the arrays and settings they were made from.
+_KERNEL_PARAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
-    return model.score_sequences(np.concatenate(sequences), [len(x) for x in sequences])
+    """``model.score_sequences`` of the sequences. For a model of the
+    learner's own (a LeftToRightHMM on one thread) the kernel is called
+    directly, with the model's parameters converted once: the learner's
+    sequences need none of the public method's checks, and it scores every
+    model many times."""
+    from .hmm import LeftToRightHMM
+
+    X = np.concatenate(sequences)
+    lengths = [len(x) for x in sequences]
+    if type(model) is not LeftToRightHMM or model.n_threads != 1 \
+            or type(model.n_threads) is not int or X.dtype != np.float64:
+        return model.score_sequences(X, lengths)
+    from . import _core
+    from .hmm import _params
+
+    arrays = (model.means_, model.covars_, model.transmat_)
+    settings = (model.covariance_type, model.allow_skip, model.end_in_last_state,
+                model.n_states)
+    hit = _KERNEL_PARAMS.get(model)
+    if hit is None or hit[1] != settings or any(a is not b for a, b in zip(hit[0], arrays)):
+        if not isinstance(model.covariance_type, str) or model.covariance_type not in \
+                ("full", "diag") or X.shape[1] != model.means_.shape[1]:
+            return model.score_sequences(X, lengths)
+        model._settings("LeftToRightHMM.score_sequences")
+        hit = (arrays, settings, _params(*arrays, model.covariance_type,
+                                         bool(model.allow_skip),
+                                         bool(model.end_in_last_state)),
+               model._min_length())
+        _KERNEL_PARAMS[model] = hit
+    if min(lengths) < hit[3]:  # refused as the public method refuses it
+        return model.score_sequences(X, lengths)
+    return _core.hmm_log_likelihoods(hit[2], np.ascontiguousarray(X),
+                                     np.array(lengths, dtype=np.int64), 1,
+                                     _core.ForwardAlgorithm.scaled)
 
 
 def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> list:
@@ -1415,7 +1474,6 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
     (tried: on the 3-D demonstrator, whose objects keep their world yaw, it
     moved D and the orientation error up)."""
     from .frames import orientation_features, to_intrinsic
-    from .orientation import karcher_mean
 
     if kind == "C3":
         return None, None, "frame"
@@ -1431,7 +1489,7 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
         for l, p in enumerate(prepared):
             c = p.names.index(refs[l])
             turns.append(_relative(kind, p, p.positions[[c]], since, _heading_args(kind, p, c))[0])
-        start_point = karcher_mean(np.concatenate(turns))
+        start_point = _karcher(np.concatenate(turns))
         rel = [np.hstack([r, orientation_features(q, start_point, cfg.windows)[:, :3]])
                for r, q in zip(rel, turns)]
         parts.append(3)
@@ -1687,7 +1745,7 @@ def _end_spread(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str],
     """The mean squared angle (rad²) of the demonstrations' last orientations
     from their Karcher mean, relative to the frames at ``refs`` in the
     coordinates ``relative_to``."""
-    from .orientation import angle_between, karcher_mean
+    from .orientation import angle_between
 
     how = _Tangent(np.array([1.0, 0.0, 0.0, 0.0]), relative_to)
     ends = []
@@ -1695,7 +1753,7 @@ def _end_spread(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str],
         c = p.names.index(refs[l])
         ends.append(_relative(kind, p, p.positions[[c]], how, _heading_args(kind, p, c))[0][-1])
     ends = np.array(ends)
-    return float(np.mean(angle_between(ends, karcher_mean(ends)) ** 2))
+    return float(np.mean(angle_between(ends, _karcher(ends)) ** 2))
 
 
 def _choose(scores: Mapping[str, TypeScore]) -> str:
