@@ -706,6 +706,28 @@ def _end_term(model, x: np.ndarray, cfg: LearnerConfig) -> float:
     return float(w) * end.log_density(x)
 
 
+def _end_terms(model, xs: Sequence[np.ndarray], cfg: LearnerConfig) -> np.ndarray:
+    """``[_end_term(model, x, cfg) for x in xs]`` as an array (the same
+    values, without a call per sequence)."""
+    end = getattr(model, "end_point_", None)
+    if end is None or type(end) is not _EndPoint:
+        return np.array([_end_term(model, x, cfg) for x in xs])
+    w, m, mean, inv, log_norm = cfg.end_point_weight, end.m, end.mean, end.inv, end.log_norm
+    if w == "state":
+        K, N = len(cfg.windows), model.means_.shape[0]
+        out = []
+        for x in xs:
+            d = x[-1, :m] - mean
+            out.append(float(K * len(x) / N) * float(log_norm - 0.5 * d @ inv @ d))
+        return np.array(out)
+    w = float(w)
+    out = []
+    for x in xs:
+        d = x[-1, :m] - mean
+        out.append(w * float(log_norm - 0.5 * d @ inv @ d))
+    return np.array(out)
+
+
 def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
              init: Any = None, search: bool = False, durations: bool | None = None,
              n_iter: int | None = None):
@@ -1218,8 +1240,7 @@ def _repick(params, cand, cfg: LearnerConfig) -> tuple[list[int], float]:
             if ok:
                 flat.append(f)
                 owner.append((l, c))
-    scores = _backend(cfg).scores(params, flat) + np.array([_end_term(params, f, cfg)
-                                                            for f in flat])
+    scores = _backend(cfg).scores(params, flat) + _end_terms(params, flat, cfg)
     best = [(-math.inf, -1)] * len(cand)
     for (l, c), s in zip(owner, scores):
         if s > best[l][0]:
@@ -1249,7 +1270,7 @@ def _held_out_score(h: _HeldOut, params, cfg: LearnerConfig) -> tuple[float, int
     """The held-out demonstration's log-likelihood at its best reference, its
     frames, and that reference."""
     scores = _backend(cfg).scores(params, h.features)
-    best = int(np.argmax(scores + np.array([_end_term(params, f, cfg) for f in h.features])))
+    best = int(np.argmax(scores + _end_terms(params, h.features, cfg)))
     return float(scores[best]), h.n_frames, h.names[best]
 
 
