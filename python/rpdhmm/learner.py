@@ -754,11 +754,51 @@ def _fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig, **k
     shared = getattr(_shared, "fits", None)
     key = None if shared is None else _fit_key(sequences, n_states, cfg, kwargs)
     if key is not None and key in shared:
-        return copy.deepcopy(shared[key])
+        return _copy_fit(shared[key])
     model = _with_end(_backend(cfg).fit(sequences, n_states, cfg, **kwargs), sequences, cfg)
     if key is not None:
-        shared[key] = copy.deepcopy(model)
+        shared[key] = _copy_fit(model)
     return model
+
+
+#: attribute values a copy of a model may share with the original (immutable)
+_IMMUTABLE = (bool, int, float, str, type(None), np.bool_, np.integer, np.floating)
+
+
+def _copy_fit(model):
+    """``copy.deepcopy(model)``; for the learner's own models (a LeftToRightHMM
+    holding arrays, its EM result and end point) made attribute by attribute,
+    which gives the same copy in a fraction of the time."""
+    from .hmm import EMResult, LeftToRightHMM
+
+    if type(model) is not LeftToRightHMM:
+        return copy.deepcopy(model)
+
+    def array(a):
+        if type(a) is not np.ndarray or a.dtype.hasobject:
+            raise TypeError
+        return a.copy(order="K")
+
+    state = {}
+    try:
+        for k, v in model.__dict__.items():
+            if type(v) in _IMMUTABLE:
+                state[k] = v
+            elif type(v) is np.ndarray:
+                state[k] = array(v)
+            elif type(v) is EMResult and type(v.n_iter) in _IMMUTABLE \
+                    and type(v.converged) in _IMMUTABLE:
+                state[k] = EMResult(array(v.log_likelihoods), v.n_iter, v.converged)
+            elif type(v) is _EndPoint and type(v.m) in _IMMUTABLE \
+                    and type(v.log_norm) in _IMMUTABLE:
+                state[k] = _EndPoint(v.m, array(v.mean), array(v.inv), v.log_norm)
+            else:
+                raise TypeError
+    except TypeError:
+        return copy.deepcopy(model)
+    out = object.__new__(LeftToRightHMM)
+    out.__dict__.update(state)
+    return out
 
 
 #: The fits of this thread's :func:`shared_fits` block (``fits``: key -> model).
