@@ -129,6 +129,7 @@ import sys
 import threading
 import time
 import warnings
+import weakref
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, replace
@@ -431,10 +432,10 @@ def _prepare(demo: Demonstration, windows) -> _Prepared:
     feats = w.features(demo.trajectory)
     q = scatter = None
     if demo.orientation is not None:
-        from .orientation import karcher_mean, to_tangent
+        from .orientation import to_tangent
 
         q = np.array(demo.orientation, dtype=float)
-        scatter = _scatter(w.features(to_tangent(q, karcher_mean(q))))
+        scatter = _scatter(w.features(to_tangent(q, _karcher(q))))
     return _Prepared(demo.id, feats, demo.x0.copy(), demo.center.copy(), names, positions,
                      _scatter(feats), _scatter(demo.trajectory), demo.T, q, scatter,
                      _candidate_headings(demo), len(names))
@@ -477,15 +478,98 @@ class _Tangent:
     start_point: np.ndarray | None = None
 
 
+#: Orientations relative to a frame (:func:`_relative`), by what they are
+#: made of: a verb's search asks for the same ones for every type, both
+#: orientation coordinates, the state-count folds and the refit, and the
+#: leave-one-out folds of one data set (run one after another in a process)
+#: share most demonstrations and frames. The values are those computed
+#: afresh, so nothing learned depends on what the cache holds.
+_RELATIVE_CACHE: dict[Any, np.ndarray] = {}
+#: the rotation matrices of a demonstration's orientations (and of its first),
+#: by the orientations' bytes
+_MATRIX_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
+#: entries a cache holds before it is emptied (each about T x 4 doubles)
+_CACHE_ENTRIES = 16384
+
+
+#: Karcher means (:func:`_karcher`) by a digest of the orientations averaged.
+_KARCHER_CACHE: dict[Any, np.ndarray] = {}
+
+
+def _karcher(q: np.ndarray) -> np.ndarray:
+    """:func:`rpdhmm.orientation.karcher_mean` of the (N, 4) orientations
+    ``q``, computed once for the same values (the same types, placements and
+    folds average the same orientations again); a copy of the mean."""
+    from .orientation import karcher_mean
+
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    key = (q.shape, hashlib.blake2b(q.data, digest_size=20).digest())
+    mu = _KARCHER_CACHE.get(key)
+    if mu is None:
+        mu = karcher_mean(q)
+        if len(_KARCHER_CACHE) >= _CACHE_ENTRIES:
+            _KARCHER_CACHE.clear()
+        _KARCHER_CACHE[key] = mu
+    return mu.copy()
+
+
+def _orientation_matrices(q_in: np.ndarray, key: bytes) -> tuple[np.ndarray, np.ndarray | None]:
+    """``to_matrix`` of the orientations and of the first one, normalised as
+    :func:`rpdhmm.frames.candidate_orientations` and
+    :func:`rpdhmm.orientation.orientation_to_frame` normalise them."""
+    hit = _MATRIX_CACHE.get(key)
+    if hit is not None:
+        return hit
+    from .orientation import as_quaternions, to_matrix
+
+    q = as_quaternions(q_in, "candidate_orientations", "orientation")
+    Q = to_matrix(as_quaternions(q, "orientation_to_frame"))
+    S = to_matrix(as_quaternions(q[0], "orientation_to_frame", "start")) if len(q) else None
+    if len(_MATRIX_CACHE) >= _CACHE_ENTRIES:
+        _MATRIX_CACHE.clear()
+    _MATRIX_CACHE[key] = (Q, S)
+    return Q, S
+
+
 def _relative(kind: str, p: _Prepared, points: np.ndarray, tangent: _Tangent,
               turn: Mapping[str, Any] | None = None):
     """``p``'s orientations relative to the frames at ``points`` in the
     coordinates of ``tangent`` (``turn``: the candidates' headings,
-    :func:`_heading_args`)."""
-    from .frames import candidate_orientations
+    :func:`_heading_args`): :func:`rpdhmm.frames.candidate_orientations`'s
+    list, the same values, each computed once (:data:`_RELATIVE_CACHE`;
+    read-only arrays)."""
+    from .frames import candidate_frames, candidate_orientations
+    from .orientation import _frame_relative
 
-    return candidate_orientations(p.orientation, kind, p.x0, points, p.center,
-                                  tangent.relative_to, **(turn or {}))[0]
+    q_in = p.orientation
+    start = tangent.relative_to == "start"
+    frames = candidate_frames(kind, p.x0, points, p.center, **(turn or {}))
+    if (q_in.ndim != 2 or q_in.shape[1] != 4 or not len(q_in)
+            or (frames and frames[0].dim != 3)):
+        # what the public function refuses, it refuses with its message
+        return candidate_orientations(q_in, kind, p.x0, points, p.center,
+                                      tangent.relative_to, **(turn or {}))[0]
+    key = q_in.tobytes()
+    out: list[np.ndarray | None] = []
+    matrices = None
+    for f in frames:
+        if not f.valid:
+            out.append(None)
+            continue
+        R = np.asarray(f.R, dtype=float)
+        fkey = (key, R.tobytes(), start)
+        rel = _RELATIVE_CACHE.get(fkey)
+        if rel is None:
+            if matrices is None:
+                matrices = _orientation_matrices(q_in, key)
+            Q, S = matrices
+            rel = _frame_relative(Q, R, S if start else None)
+            rel.flags.writeable = False
+            if len(_RELATIVE_CACHE) >= _CACHE_ENTRIES:
+                _RELATIVE_CACHE.clear()
+            _RELATIVE_CACHE[fkey] = rel
+        out.append(rel)
+    return out
 
 
 def _candidate_points(kind: str, p: _Prepared) -> np.ndarray:
@@ -522,7 +606,6 @@ def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str]
     (one per demonstration), or, with ``refs`` None, in every valid candidate
     frame of every demonstration; relative to the frame alone or to the frame
     and the start (``relative_to``). None for a position verb."""
-    from .orientation import karcher_mean
 
     if prepared[0].orientation is None:
         return None
@@ -536,7 +619,7 @@ def _tangent_point(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str]
         rel.extend(q for q in _relative(kind, p, points, how, turn) if q is not None)
     if not rel:
         raise ValueError("a demonstration has no valid frame of this type")
-    return _Tangent(karcher_mean(np.concatenate(rel)), how.relative_to)
+    return _Tangent(_karcher(np.concatenate(rel)), how.relative_to)
 
 
 def _fixed_reference_name(kind: str) -> str:
@@ -626,6 +709,28 @@ def _end_term(model, x: np.ndarray, cfg: LearnerConfig) -> float:
     return float(w) * end.log_density(x)
 
 
+def _end_terms(model, xs: Sequence[np.ndarray], cfg: LearnerConfig) -> np.ndarray:
+    """``[_end_term(model, x, cfg) for x in xs]`` as an array (the same
+    values, without a call per sequence)."""
+    end = getattr(model, "end_point_", None)
+    if end is None or type(end) is not _EndPoint:
+        return np.array([_end_term(model, x, cfg) for x in xs])
+    w, m, mean, inv, log_norm = cfg.end_point_weight, end.m, end.mean, end.inv, end.log_norm
+    if w == "state":
+        K, N = len(cfg.windows), model.means_.shape[0]
+        out = []
+        for x in xs:
+            d = x[-1, :m] - mean
+            out.append(float(K * len(x) / N) * float(log_norm - 0.5 * d @ inv @ d))
+        return np.array(out)
+    w = float(w)
+    out = []
+    for x in xs:
+        d = x[-1, :m] - mean
+        out.append(w * float(log_norm - 0.5 * d @ inv @ d))
+    return np.array(out)
+
+
 def _hmm_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
              init: Any = None, search: bool = False, durations: bool | None = None,
              n_iter: int | None = None):
@@ -652,11 +757,51 @@ def _fit(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig, **k
     shared = getattr(_shared, "fits", None)
     key = None if shared is None else _fit_key(sequences, n_states, cfg, kwargs)
     if key is not None and key in shared:
-        return copy.deepcopy(shared[key])
+        return _copy_fit(shared[key])
     model = _with_end(_backend(cfg).fit(sequences, n_states, cfg, **kwargs), sequences, cfg)
     if key is not None:
-        shared[key] = copy.deepcopy(model)
+        shared[key] = _copy_fit(model)
     return model
+
+
+#: attribute values a copy of a model may share with the original (immutable)
+_IMMUTABLE = (bool, int, float, str, type(None), np.bool_, np.integer, np.floating)
+
+
+def _copy_fit(model):
+    """``copy.deepcopy(model)``; for the learner's own models (a LeftToRightHMM
+    holding arrays, its EM result and end point) made attribute by attribute,
+    which gives the same copy in a fraction of the time."""
+    from .hmm import EMResult, LeftToRightHMM
+
+    if type(model) is not LeftToRightHMM:
+        return copy.deepcopy(model)
+
+    def array(a):
+        if type(a) is not np.ndarray or a.dtype.hasobject:
+            raise TypeError
+        return a.copy(order="K")
+
+    state = {}
+    try:
+        for k, v in model.__dict__.items():
+            if type(v) in _IMMUTABLE:
+                state[k] = v
+            elif type(v) is np.ndarray:
+                state[k] = array(v)
+            elif type(v) is EMResult and type(v.n_iter) in _IMMUTABLE \
+                    and type(v.converged) in _IMMUTABLE:
+                state[k] = EMResult(array(v.log_likelihoods), v.n_iter, v.converged)
+            elif type(v) is _EndPoint and type(v.m) in _IMMUTABLE \
+                    and type(v.log_norm) in _IMMUTABLE:
+                state[k] = _EndPoint(v.m, array(v.mean), array(v.inv), v.log_norm)
+            else:
+                raise TypeError
+    except TypeError:
+        return copy.deepcopy(model)
+    out = object.__new__(LeftToRightHMM)
+    out.__dict__.update(state)
+    return out
 
 
 #: The fits of this thread's :func:`shared_fits` block (``fits``: key -> model).
@@ -703,8 +848,46 @@ def _fit_key(sequences: Sequence[np.ndarray], n_states: int, cfg: LearnerConfig,
     return digest.digest(), len(sequences), init is None, n_states, rest, cfg
 
 
+#: The kernels' parameters of the learner's fitted models (:func:`_hmm_scores`),
+#: with the arrays and settings they were made from.
+_KERNEL_PARAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
-    return model.score_sequences(np.concatenate(sequences), [len(x) for x in sequences])
+    """``model.score_sequences`` of the sequences. For a model of the
+    learner's own (a LeftToRightHMM on one thread) the kernel is called
+    directly, with the model's parameters converted once: the learner's
+    sequences need none of the public method's checks, and it scores every
+    model many times."""
+    from .hmm import LeftToRightHMM
+
+    X = np.concatenate(sequences)
+    lengths = [len(x) for x in sequences]
+    if type(model) is not LeftToRightHMM or model.n_threads != 1 \
+            or type(model.n_threads) is not int or X.dtype != np.float64:
+        return model.score_sequences(X, lengths)
+    from . import _core
+    from .hmm import _params
+
+    arrays = (model.means_, model.covars_, model.transmat_)
+    settings = (model.covariance_type, model.allow_skip, model.end_in_last_state,
+                model.n_states)
+    hit = _KERNEL_PARAMS.get(model)
+    if hit is None or hit[1] != settings or any(a is not b for a, b in zip(hit[0], arrays)):
+        if not isinstance(model.covariance_type, str) or model.covariance_type not in \
+                ("full", "diag") or X.shape[1] != model.means_.shape[1]:
+            return model.score_sequences(X, lengths)
+        model._settings("LeftToRightHMM.score_sequences")
+        hit = (arrays, settings, _params(*arrays, model.covariance_type,
+                                         bool(model.allow_skip),
+                                         bool(model.end_in_last_state)),
+               model._min_length())
+        _KERNEL_PARAMS[model] = hit
+    if min(lengths) < hit[3]:  # refused as the public method refuses it
+        return model.score_sequences(X, lengths)
+    return _core.hmm_log_likelihoods(hit[2], np.ascontiguousarray(X),
+                                     np.array(lengths, dtype=np.int64), 1,
+                                     _core.ForwardAlgorithm.scaled)
 
 
 def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> list:
@@ -1100,8 +1283,7 @@ def _repick(params, cand, cfg: LearnerConfig) -> tuple[list[int], float]:
             if ok:
                 flat.append(f)
                 owner.append((l, c))
-    scores = _backend(cfg).scores(params, flat) + np.array([_end_term(params, f, cfg)
-                                                            for f in flat])
+    scores = _backend(cfg).scores(params, flat) + _end_terms(params, flat, cfg)
     best = [(-math.inf, -1)] * len(cand)
     for (l, c), s in zip(owner, scores):
         if s > best[l][0]:
@@ -1131,7 +1313,7 @@ def _held_out_score(h: _HeldOut, params, cfg: LearnerConfig) -> tuple[float, int
     """The held-out demonstration's log-likelihood at its best reference, its
     frames, and that reference."""
     scores = _backend(cfg).scores(params, h.features)
-    best = int(np.argmax(scores + np.array([_end_term(params, f, cfg) for f in h.features])))
+    best = int(np.argmax(scores + _end_terms(params, h.features, cfg)))
     return float(scores[best]), h.n_frames, h.names[best]
 
 
@@ -1380,7 +1562,6 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
     (tried: on the 3-D demonstrator, whose objects keep their world yaw, it
     moved D and the orientation error up)."""
     from .frames import orientation_features, to_intrinsic
-    from .orientation import karcher_mean
 
     if kind == "C3":
         return None, None, "frame"
@@ -1396,7 +1577,7 @@ def _start_frame(kind: str, prepared: list[_Prepared], refs: list[str],
         for l, p in enumerate(prepared):
             c = p.names.index(refs[l])
             turns.append(_relative(kind, p, p.positions[[c]], since, _heading_args(kind, p, c))[0])
-        start_point = karcher_mean(np.concatenate(turns))
+        start_point = _karcher(np.concatenate(turns))
         rel = [np.hstack([r, orientation_features(q, start_point, cfg.windows)[:, :3]])
                for r, q in zip(rel, turns)]
         parts.append(3)
@@ -1652,7 +1833,7 @@ def _end_spread(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str],
     """The mean squared angle (rad²) of the demonstrations' last orientations
     from their Karcher mean, relative to the frames at ``refs`` in the
     coordinates ``relative_to``."""
-    from .orientation import angle_between, karcher_mean
+    from .orientation import angle_between
 
     how = _Tangent(np.array([1.0, 0.0, 0.0, 0.0]), relative_to)
     ends = []
@@ -1660,7 +1841,7 @@ def _end_spread(kind: str, prepared: Sequence[_Prepared], refs: Sequence[str],
         c = p.names.index(refs[l])
         ends.append(_relative(kind, p, p.positions[[c]], how, _heading_args(kind, p, c))[0][-1])
     ends = np.array(ends)
-    return float(np.mean(angle_between(ends, karcher_mean(ends)) ** 2))
+    return float(np.mean(angle_between(ends, _karcher(ends)) ** 2))
 
 
 def _choose(scores: Mapping[str, TypeScore]) -> str:
