@@ -484,16 +484,46 @@ class _Tangent:
 #: leave-one-out folds of one data set (run one after another in a process)
 #: share most demonstrations and frames. The values are those computed
 #: afresh, so nothing learned depends on what the cache holds.
-_RELATIVE_CACHE: dict[Any, np.ndarray] = {}
+class _Cache(dict):
+    """A dict of values computed afresh from their keys, emptied before it
+    would hold more than :data:`_CACHE_ENTRIES` entries or
+    :data:`_CACHE_BYTES` bytes of keys and arrays (long demonstrations must
+    not fill the memory; one fit's worth is all it needs to keep)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.nbytes = 0
+
+    def put(self, key: Any, value: Any) -> None:
+        size = _nbytes(key) + _nbytes(value)
+        if len(self) >= _CACHE_ENTRIES or self.nbytes + size > _CACHE_BYTES:
+            self.clear()
+            self.nbytes = 0
+        self[key] = value
+        self.nbytes += size
+
+
+def _nbytes(x: Any) -> int:
+    if isinstance(x, (tuple, list)):
+        return sum(_nbytes(v) for v in x)
+    if isinstance(x, np.ndarray):
+        return int(x.nbytes)
+    if isinstance(x, bytes):
+        return len(x)
+    return 64
+
+
+_RELATIVE_CACHE = _Cache()
 #: the rotation matrices of a demonstration's orientations (and of its first),
 #: by the orientations' bytes
-_MATRIX_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
-#: entries a cache holds before it is emptied (each about T x 4 doubles)
+_MATRIX_CACHE = _Cache()
+#: entries and bytes a cache holds at most before it is emptied
 _CACHE_ENTRIES = 16384
+_CACHE_BYTES = 256 * 2**20
 
 
 #: Karcher means (:func:`_karcher`) by a digest of the orientations averaged.
-_KARCHER_CACHE: dict[Any, np.ndarray] = {}
+_KARCHER_CACHE = _Cache()
 
 
 def _karcher(q: np.ndarray) -> np.ndarray:
@@ -507,9 +537,7 @@ def _karcher(q: np.ndarray) -> np.ndarray:
     mu = _KARCHER_CACHE.get(key)
     if mu is None:
         mu = karcher_mean(q)
-        if len(_KARCHER_CACHE) >= _CACHE_ENTRIES:
-            _KARCHER_CACHE.clear()
-        _KARCHER_CACHE[key] = mu
+        _KARCHER_CACHE.put(key, mu)
     return mu.copy()
 
 
@@ -525,9 +553,7 @@ def _orientation_matrices(q_in: np.ndarray, key: bytes) -> tuple[np.ndarray, np.
     q = as_quaternions(q_in, "candidate_orientations", "orientation")
     Q = to_matrix(as_quaternions(q, "orientation_to_frame"))
     S = to_matrix(as_quaternions(q[0], "orientation_to_frame", "start")) if len(q) else None
-    if len(_MATRIX_CACHE) >= _CACHE_ENTRIES:
-        _MATRIX_CACHE.clear()
-    _MATRIX_CACHE[key] = (Q, S)
+    _MATRIX_CACHE.put(key, (Q, S))
     return Q, S
 
 
@@ -565,9 +591,7 @@ def _relative(kind: str, p: _Prepared, points: np.ndarray, tangent: _Tangent,
             Q, S = matrices
             rel = _frame_relative(Q, R, S if start else None)
             rel.flags.writeable = False
-            if len(_RELATIVE_CACHE) >= _CACHE_ENTRIES:
-                _RELATIVE_CACHE.clear()
-            _RELATIVE_CACHE[fkey] = rel
+            _RELATIVE_CACHE.put(fkey, rel)
         out.append(rel)
     return out
 

@@ -1,0 +1,21 @@
+"""The learner's caches of values recomputed from their keys stay bounded."""
+
+import numpy as np
+
+from rpdhmm import learner
+
+
+def test_a_cache_empties_before_it_passes_its_byte_budget(monkeypatch):
+    monkeypatch.setattr(learner, "_CACHE_BYTES", 10_000)
+    c = learner._Cache()
+    big = np.zeros(500)  # 4,000 bytes
+    c.put(b"a", big)
+    c.put(b"b", big)
+    assert set(c) == {b"a", b"b"} and c.nbytes == 8_002
+    c.put(b"c", big)  # would pass 10,000: emptied first
+    assert set(c) == {b"c"} and c.nbytes == 4_001
+    monkeypatch.setattr(learner, "_CACHE_ENTRIES", 2)
+    c.put((b"d", b"e"), (big, None))
+    assert len(c) == 2
+    c.put(b"f", 1.0)
+    assert set(c) == {b"f"}
