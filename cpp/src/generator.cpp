@@ -46,8 +46,11 @@ constexpr Index kLanes = 8;
 
 // cholesky_succeeds on kLanes matrices at once, entry (i, j) of matrix w at
 // a[(i n + j) kLanes + w]: the same operations on every lane, true when every
-// lane succeeds.
-bool cholesky_succeeds_lanes(double* a, Index n) {
+// lane succeeds. N is n when known at compile time (the loops unroll; the
+// operations are the same), else 0.
+template <int N>
+bool cholesky_succeeds_lanes(double* a, Index n_dynamic) {
+  const Index n = N > 0 ? Index(N) : n_dynamic;
   double ok[kLanes], ljj[kLanes];
   for (Index w = 0; w < kLanes; ++w) ok[w] = 1.0;
   auto at = [&](Index i, Index j) { return a + (i * n + j) * kLanes; };
@@ -99,43 +102,43 @@ std::pair<bool, double> copy_block(const double* blk, Index stride, Index Km, do
   return {finite, scale};
 }
 
-}  // namespace
-
-void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
-                            Index end, double* lanes_buffer) {
+// Block s of `g`, checked alone: throws the first failing check's error.
+void check_block(const char* function, const GaussianView& g, Index s) {
   const char* a_prec = g.state_index ? "state_precisions" : "precisions";
   const Index Km = g.features, stride = g.precisions_stride;
-  const double* data = g.precisions;
-  std::vector<double> work;
-  // Block s, checked alone: throws the first failing check's error.
-  auto check_block = [&](Index s) {
-    work.resize(static_cast<size_t>(Km * Km));
-    const double* blk = data + s * Km * stride;  // row i at blk + i * stride
-    const auto [finite, scale] = copy_block(blk, stride, Km, work.data(), 1);
-    if (!finite) {
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < Km; ++j)
-          RPDHMM_CHECK_ARG(
-              std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
-              "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
-    }
+  std::vector<double> work(static_cast<size_t>(Km * Km));
+  const double* blk = g.precisions + s * Km * stride;  // row i at blk + i * stride
+  const auto [finite, scale] = copy_block(blk, stride, Km, work.data(), 1);
+  if (!finite) {
     for (Index i = 0; i < Km; ++i)
-      for (Index j = 0; j < i; ++j) {
-        const double vij = blk[i * stride + j], vji = blk[j * stride + i];
-        RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
-                         "symmetric blocks",
-                         "block " << s << " with entries (" << i << ", " << j << ") = " << vij
-                                  << " and (" << j << ", " << i << ") = " << vji);
-      }
-    RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
-                     "positive definite blocks (precisions are inverse covariances)",
-                     "block " << s << ", which is not positive definite");
-  };
-  // The same checks on kLanes blocks at once (per-frame input has a block
-  // per frame): the Cholesky of cholesky_succeeds runs lane by lane, the
-  // same operations on each block, so that it vectorises; a group with a
-  // failing block is checked again block by block for the error.
-  double* lanes = lanes_buffer;
+      for (Index j = 0; j < Km; ++j)
+        RPDHMM_CHECK_ARG(
+            std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
+            "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+  }
+  for (Index i = 0; i < Km; ++i)
+    for (Index j = 0; j < i; ++j) {
+      const double vij = blk[i * stride + j], vji = blk[j * stride + i];
+      RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
+                       "symmetric blocks",
+                       "block " << s << " with entries (" << i << ", " << j << ") = " << vij
+                                << " and (" << j << ", " << i << ") = " << vji);
+    }
+  RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
+                   "positive definite blocks (precisions are inverse covariances)",
+                   "block " << s << ", which is not positive definite");
+}
+
+// The checks of check_block on kLanes blocks at once (per-frame input has a
+// block per frame): the Cholesky of cholesky_succeeds runs lane by lane, the
+// same operations on each block, so that it vectorises; a group with a
+// failing block is checked again block by block for the error. KM is the
+// block size when known at compile time, else 0.
+template <int KM>
+void check_blocks_lanes(const char* function, const GaussianView& g, Index begin, Index end,
+                        double* lanes) {
+  const Index Km = KM > 0 ? Index(KM) : g.features, stride = g.precisions_stride;
+  const double* data = g.precisions;
   for (Index s0 = begin; s0 < end; s0 += kLanes) {
     const Index nl = std::min<Index>(kLanes, end - s0);
     bool good = true;
@@ -147,17 +150,41 @@ void check_precision_blocks(const char* function, const GaussianView& g, Index b
         continue;
       }
       const double* blk = data + (s0 + w) * Km * stride;
-      const auto [finite, scale] = copy_block(blk, stride, Km, lanes + w, kLanes);
+      // finite, the scale and the copy (copy_block's), without branches
+      double scale = 0.0;
+      bool finite = true;
+      for (Index i = 0; i < Km; ++i)
+        for (Index j = 0; j < Km; ++j) {
+          const double v = blk[i * stride + j];
+          finite &= std::abs(v) <= std::numeric_limits<double>::max();
+          scale = std::max(scale, std::abs(v));
+          lanes[(i * Km + j) * kLanes + w] = v;
+        }
       bool symmetric = true;
       for (Index i = 0; i < Km; ++i)
         for (Index j = 0; j < i; ++j)
-          symmetric = symmetric &&
-                      std::abs(blk[i * stride + j] - blk[j * stride + i]) <= 1e-10 * scale;
+          symmetric &= std::abs(blk[i * stride + j] - blk[j * stride + i]) <= 1e-10 * scale;
       good = good && finite && symmetric;
     }
-    if (good) good = cholesky_succeeds_lanes(lanes, Km);
+    if (good) good = cholesky_succeeds_lanes<KM>(lanes, Km);
     if (!good)
-      for (Index w = 0; w < nl; ++w) check_block(s0 + w);
+      for (Index w = 0; w < nl; ++w) check_block(function, g, s0 + w);
+  }
+}
+
+}  // namespace
+
+void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
+                            Index end, double* lanes_buffer) {
+  switch (g.features) {
+    case 6:  // m = 2 with three windows
+      return check_blocks_lanes<6>(function, g, begin, end, lanes_buffer);
+    case 9:
+      return check_blocks_lanes<9>(function, g, begin, end, lanes_buffer);
+    case 18:
+      return check_blocks_lanes<18>(function, g, begin, end, lanes_buffer);
+    default:
+      return check_blocks_lanes<0>(function, g, begin, end, lanes_buffer);
   }
 }
 
@@ -289,6 +316,78 @@ class Assembler {
       }
     q_.resize(static_cast<size_t>(span_ * m_ * Km_));
     pmu_.resize(static_cast<size_t>(Km_));
+    // the paper's window shapes: three windows over three positions, two
+    // non-zero coefficients at each offset a (contribution_frame)
+    two_terms_ = K_ == 3 && span_ == 3 && g.form == PrecisionForm::kFull;
+    for (Index a = 0; a < span_ && two_terms_; ++a) {
+      const auto& nz = nz_[static_cast<size_t>(a)];
+      two_terms_ = nz.size() == 2;
+      if (!two_terms_) break;
+      for (Index n = 0; n < 2; ++n) {
+        tk_[a][n] = nz[static_cast<size_t>(n)].k;
+        tf_[a][n] = nz[static_cast<size_t>(n)].f;
+      }
+    }
+  }
+
+  // Whether contribution_frame applies: full precisions, three windows of
+  // span 3 with two non-zero coefficients at each offset (the paper's).
+  bool two_terms() const { return two_terms_; }
+
+  // contribution() for those windows and a compile-time m, with the same
+  // operations in the same order for every entry it writes; the blocks (a, a)
+  // get their lower triangle only (the factorisation reads no other entry of
+  // a diagonal block; the slots' upper triangles stay as they are). The
+  // window products are formed straight from the precision rows: Q_a =
+  // A_a^T P has two rows of P per row, and block (a, c) two columns of Q_a.
+  template <int M>
+  void contribution_frame(Index s, double* out) const {
+    constexpr Index m = M, Km = 3 * M, mm = M * M;
+    const double* P = g_.precisions + s * Km * g_.precisions_stride;
+    const Index ps = g_.precisions_stride;
+    const double* mu = g_.mean(s);
+    double pmu[Km];
+    for (Index r = 0; r < Km; ++r) {
+      const double* prow = P + r * ps;
+      double v = 0.0;
+      for (Index j = 0; j < Km; ++j) v += prow[j] * mu[j];
+      pmu[r] = v;
+    }
+    double q[3][m * Km];
+    double* h = out + 6 * mm;
+    for (Index a = 0; a < 3; ++a) {
+      const double f0 = tf_[a][0], f1 = tf_[a][1];
+      const double* p0 = P + tk_[a][0] * m * ps;
+      const double* p1 = P + tk_[a][1] * m * ps;
+      for (Index i = 0; i < m; ++i)
+        for (Index col = 0; col < Km; ++col) {
+          double v = 0.0;
+          v += f0 * p0[i * ps + col];
+          v += f1 * p1[i * ps + col];
+          q[a][i * Km + col] = v;
+        }
+      const Index k0 = tk_[a][0] * m, k1 = tk_[a][1] * m;
+      for (Index j = 0; j < m; ++j) {
+        double v = 0.0;
+        v += f0 * pmu[k0 + j];
+        v += f1 * pmu[k1 + j];
+        h[a * m + j] = v;
+      }
+    }
+    double* o = out;
+    for (Index a = 0; a < 3; ++a)
+      for (Index c = 0; c <= a; ++c, o += mm) {
+        const double f0 = tf_[c][0], f1 = tf_[c][1];
+        const double* q0 = q[a] + tk_[c][0] * m;
+        const double* q1 = q[a] + tk_[c][1] * m;
+        for (Index i = 0; i < m; ++i)
+          for (Index j = 0; j < (c == a ? i + 1 : m); ++j) {
+            double v = 0.0;
+            v += f0 * q0[i * Km + j];
+            v += f1 * q1[i * Km + j];
+            o[i * m + j] = v;
+          }
+      }
   }
 
   Index bandwidth() const { return 2 * lp_; }
@@ -386,6 +485,9 @@ class Assembler {
 
   const detail::GaussianView& g_;
   Index m_, K_, Km_, lp_, span_, pairs_ = 0, size_ = 0;
+  bool two_terms_ = false;
+  Index tk_[3][2] = {};  // the windows k of the two terms at each offset
+  double tf_[3][2] = {};  // and their coefficients
   std::vector<std::vector<Term>> nz_, pair_terms_;
   std::vector<double> coef_, q_, pmu_;
 };
@@ -815,6 +917,9 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
       g.blocks_checked ? 0 : static_cast<size_t>(g.features * g.features * detail::kLanes));
   if (per_state)
     for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
+  // per-frame input without conditions (which read whole diagonal blocks):
+  // the window products straight from each frame's precision
+  const bool frame_products = !per_state && plan == nullptr && as.two_terms();
   auto source = [&](Index i) -> const double* {
     return store.data() + (per_state ? g.state_index[i] : i % (b + 1)) * csize;
   };
@@ -851,7 +956,15 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
       if (!g.blocks_checked && t % detail::kLanes == 0)
         detail::check_precision_blocks(function, g, t, std::min(F, t + detail::kLanes),
                                        lanes.data());
-      as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
+      double* slot = store.data() + (t % (b + 1)) * csize;
+      if constexpr (M != Eigen::Dynamic) {
+        if (frame_products)
+          as.template contribution_frame<M>(t, slot);
+        else
+          as.template contribution<M>(t, slot);
+      } else {
+        as.template contribution<M>(t, slot);
+      }
     }
     const Index amin = std::max<Index>(0, t - F + 1);
     bool steady = false;
