@@ -16,6 +16,10 @@
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
 
+#if defined(__AVX__) || defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include "banded_kernels.hpp"
 #include "rpdhmm/check.hpp"
 
@@ -44,6 +48,36 @@ bool cholesky_succeeds(double* a, Index n) {
 // Blocks checked at once by cholesky_succeeds_lanes.
 constexpr Index kLanes = 8;
 
+// One entry of kLanes matrices (a packet: the loops over the lanes vectorise).
+using Lanes = Eigen::Array<double, kLanes, 1>;
+using LanesMap = Eigen::Map<Lanes>;
+
+// Whether every lane is > 0 (false for NaN).
+bool all_positive(const Lanes& x) {
+#if defined(__AVX512F__)
+  return _mm512_cmp_pd_mask(_mm512_loadu_pd(x.data()), _mm512_setzero_pd(), _CMP_GT_OQ) == 0xFF;
+#else
+  bool all = true;
+  for (Index w = 0; w < kLanes; ++w) all &= x[w] > 0.0;
+  return all;
+#endif
+}
+
+// The correctly rounded square roots of a packet (std::sqrt lane by lane, in
+// vector instructions where there are some).
+Lanes sqrt_lanes(const Lanes& x) {
+  Lanes r;
+#if defined(__AVX512F__)
+  _mm512_storeu_pd(r.data(), _mm512_sqrt_pd(_mm512_loadu_pd(x.data())));
+#elif defined(__AVX__)
+  for (Index w = 0; w < kLanes; w += 4)
+    _mm256_storeu_pd(r.data() + w, _mm256_sqrt_pd(_mm256_loadu_pd(x.data() + w)));
+#else
+  for (Index w = 0; w < kLanes; ++w) r[w] = std::sqrt(x[w]);
+#endif
+  return r;
+}
+
 // cholesky_succeeds on kLanes matrices at once, entry (i, j) of matrix w at
 // a[(i n + j) kLanes + w]: the same operations on every lane, true when every
 // lane succeeds. N is n when known at compile time (the loops unroll; the
@@ -51,38 +85,68 @@ constexpr Index kLanes = 8;
 template <int N>
 bool cholesky_succeeds_lanes(double* a, Index n_dynamic) {
   const Index n = N > 0 ? Index(N) : n_dynamic;
-  double ok[kLanes], ljj[kLanes];
-  for (Index w = 0; w < kLanes; ++w) ok[w] = 1.0;
-  auto at = [&](Index i, Index j) { return a + (i * n + j) * kLanes; };
+  auto at = [&](Index i, Index j) { return LanesMap(a + (i * n + j) * kLanes); };
   for (Index j = 0; j < n; ++j) {
-    double* ajj = at(j, j);
-    double p[kLanes];
-    for (Index w = 0; w < kLanes; ++w) p[w] = ajj[w];
+    LanesMap ajj = at(j, j);
+    Lanes p = ajj;
     for (Index k = 0; k < j; ++k) {
-      const double* ajk = at(j, k);
-      for (Index w = 0; w < kLanes; ++w) p[w] -= ajk[w] * ajk[w];
+      const Lanes ajk = at(j, k);
+      p -= ajk * ajk;
     }
-    for (Index w = 0; w < kLanes; ++w) {
-      ok[w] = p[w] > 0.0 ? ok[w] : 0.0;
-      ljj[w] = std::sqrt(p[w] > 0.0 ? p[w] : 1.0);
-      ajj[w] = ljj[w];
-    }
+    // a lane with a pivot <= 0 fails the group (cholesky_succeeds fails there)
+    if (!all_positive(p)) return false;
+    const Lanes ljj = sqrt_lanes(p);
+    ajj = ljj;
     for (Index i = j + 1; i < n; ++i) {
-      double v[kLanes];
-      const double* aij = at(i, j);
-      for (Index w = 0; w < kLanes; ++w) v[w] = aij[w];
-      for (Index k = 0; k < j; ++k) {
-        const double* aik = at(i, k);
-        const double* ajk = at(j, k);
-        for (Index w = 0; w < kLanes; ++w) v[w] -= aik[w] * ajk[w];
-      }
-      double* out = at(i, j);
-      for (Index w = 0; w < kLanes; ++w) out[w] = v[w] / ljj[w];
+      LanesMap aij = at(i, j);
+      Lanes v = aij;
+      for (Index k = 0; k < j; ++k) v -= at(i, k) * at(j, k);
+      aij = v / ljj;
     }
   }
-  double all = 1.0;
-  for (Index w = 0; w < kLanes; ++w) all = all < ok[w] ? all : ok[w];
-  return all > 0.0;
+  return true;
+}
+
+// The n x n blocks src[w] (rows `stride` apart), w < kLanes, interleaved:
+// entry (i, j) of block w to a[(i n + j) kLanes + w]. With AVX-512, 8 x 8
+// transposes of row pieces (kLanes = 8 blocks, 8 columns at a time).
+void interleave_blocks(const double* const* src, Index stride, Index n, double* a) {
+#if defined(__AVX512F__)
+  static_assert(kLanes == 8, "one 8 x 8 transpose per row piece");
+  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+  for (Index i = 0; i < n; ++i)
+    for (Index c0 = 0; c0 < n; c0 += 8) {
+      const Index cnt = std::min<Index>(8, n - c0);
+      const __mmask8 mask = static_cast<__mmask8>((1u << cnt) - 1u);
+      __m512d r[8];
+      for (int w = 0; w < 8; ++w) r[w] = _mm512_maskz_loadu_pd(mask, src[w] + i * stride + c0);
+      // pairs of blocks, then quadruples, then halves: column k of the piece
+      const __m512d t0 = _mm512_unpacklo_pd(r[0], r[1]), t1 = _mm512_unpackhi_pd(r[0], r[1]);
+      const __m512d t2 = _mm512_unpacklo_pd(r[2], r[3]), t3 = _mm512_unpackhi_pd(r[2], r[3]);
+      const __m512d t4 = _mm512_unpacklo_pd(r[4], r[5]), t5 = _mm512_unpackhi_pd(r[4], r[5]);
+      const __m512d t6 = _mm512_unpacklo_pd(r[6], r[7]), t7 = _mm512_unpackhi_pd(r[6], r[7]);
+      const __m512d u0 = _mm512_permutex2var_pd(t0, lo, t2), u1 = _mm512_permutex2var_pd(t0, hi, t2);
+      const __m512d u2 = _mm512_permutex2var_pd(t1, lo, t3), u3 = _mm512_permutex2var_pd(t1, hi, t3);
+      const __m512d u4 = _mm512_permutex2var_pd(t4, lo, t6), u5 = _mm512_permutex2var_pd(t4, hi, t6);
+      const __m512d u6 = _mm512_permutex2var_pd(t5, lo, t7), u7 = _mm512_permutex2var_pd(t5, hi, t7);
+      __m512d col[8];
+      col[0] = _mm512_shuffle_f64x2(u0, u4, 0x44);
+      col[4] = _mm512_shuffle_f64x2(u0, u4, 0xEE);
+      col[2] = _mm512_shuffle_f64x2(u1, u5, 0x44);
+      col[6] = _mm512_shuffle_f64x2(u1, u5, 0xEE);
+      col[1] = _mm512_shuffle_f64x2(u2, u6, 0x44);
+      col[5] = _mm512_shuffle_f64x2(u2, u6, 0xEE);
+      col[3] = _mm512_shuffle_f64x2(u3, u7, 0x44);
+      col[7] = _mm512_shuffle_f64x2(u3, u7, 0xEE);
+      double* out = a + (i * n + c0) * 8;
+      for (Index k = 0; k < cnt; ++k) _mm512_storeu_pd(out + k * 8, col[k]);
+    }
+#else
+  for (Index i = 0; i < n; ++i)
+    for (Index j = 0; j < n; ++j)
+      for (Index w = 0; w < kLanes; ++w) a[(i * n + j) * kLanes + w] = src[w][i * stride + j];
+#endif
 }
 
 // The Km x Km block at `blk` (rows `stride` apart) copied to `out`, entry (i, j)
@@ -141,31 +205,33 @@ void check_blocks_lanes(const char* function, const GaussianView& g, Index begin
   const double* data = g.precisions;
   for (Index s0 = begin; s0 < end; s0 += kLanes) {
     const Index nl = std::min<Index>(kLanes, end - s0);
-    bool good = true;
-    for (Index w = 0; w < kLanes; ++w) {
-      if (w >= nl) {  // unused lanes: the identity
-        for (Index i = 0; i < Km; ++i)
-          for (Index j = 0; j < Km; ++j)
-            lanes[((i * Km + j) * kLanes + w)] = i == j ? 1.0 : 0.0;
-        continue;
-      }
-      const double* blk = data + (s0 + w) * Km * stride;
-      // finite, the scale and the copy (copy_block's), without branches
-      double scale = 0.0;
-      bool finite = true;
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < Km; ++j) {
-          const double v = blk[i * stride + j];
-          finite &= std::abs(v) <= std::numeric_limits<double>::max();
-          scale = std::max(scale, std::abs(v));
-          lanes[(i * Km + j) * kLanes + w] = v;
-        }
-      bool symmetric = true;
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < i; ++j)
-          symmetric &= std::abs(blk[i * stride + j] - blk[j * stride + i]) <= 1e-10 * scale;
-      good = good && finite && symmetric;
+    const double* src[kLanes];
+    for (Index w = 0; w < kLanes; ++w)  // unused lanes repeat the group's first block
+      src[w] = data + (s0 + (w < nl ? w : 0)) * Km * stride;
+    // the blocks two groups ahead, towards the cache (the checks are slower
+    // than the memory's stream, which alone would not run ahead of them)
+    const Index ahead = s0 + 2 * kLanes;
+    if (ahead < g.sources) {
+      const char* p0 = reinterpret_cast<const char*>(data + ahead * Km * stride);
+      const Index bytes =
+          (std::min<Index>(g.sources, ahead + kLanes) - ahead) * Km * stride * Index(sizeof(double));
+      for (Index off = 0; off < bytes; off += 64) __builtin_prefetch(p0 + off);
     }
+    interleave_blocks(src, stride, Km, lanes);
+    // copy_block's finite and scale (0 v is 0 for finite v, else NaN), and the
+    // symmetry check as a largest asymmetry: the same outcome, lane by lane
+    Lanes bad = Lanes::Zero(), scale = Lanes::Zero(), asym = Lanes::Zero();
+    for (Index e = 0; e < Km * Km; ++e) {
+      const Lanes x = LanesMap(lanes + e * kLanes);
+      bad += x * 0.0;
+      scale = scale.max(x.abs());
+    }
+    for (Index i = 0; i < Km; ++i)
+      for (Index j = 0; j < i; ++j)
+        asym = asym.max((LanesMap(lanes + (i * Km + j) * kLanes) -
+                         LanesMap(lanes + (j * Km + i) * kLanes))
+                            .abs());
+    bool good = (bad == 0.0).all() && (asym <= 1e-10 * scale).all();
     if (good) good = cholesky_succeeds_lanes<KM>(lanes, Km);
     if (!good)
       for (Index w = 0; w < nl; ++w) check_block(function, g, s0 + w);
