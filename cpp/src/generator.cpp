@@ -107,6 +107,52 @@ bool cholesky_succeeds_lanes(double* a, Index n_dynamic) {
   return true;
 }
 
+// A sufficient condition, cheaper than cholesky_succeeds_lanes, for
+// cholesky_succeeds to succeed on every lane (false: not known; the caller
+// then runs the Cholesky itself). Same layout, `a` is left as it is, `work`
+// holds n^2 kLanes doubles.
+//
+// A square-root-free LDL^T with one reciprocal per pivot, L D L^T = A + dA:
+// with H = S A S, S = diag(A)^-1/2, it is exact for H + E, where every
+// |E_ij| <= e = g/(1 - g), g = (n + 3) u (u = 2^-53; the usual inner-product
+// bound, the two roundings of l = u_ij (1/p_j) included). So H + E has the
+// positive eigenvalues of M diag(p_j / a_jj) M^T (M unit lower), their
+// product delta = prod_j p_j / a_jj, their sum n (1 + e) at most; hence
+// lambda_min(H + E) >= delta / ((n (1 + e)) / (n - 1))^(n-1) >= delta / (e' e)
+// with e' the constant e ~ 2.718 and (1 + e)^(n-1) < 1.01, and
+// lambda_min(H) >= delta / 2.75 - n e. Cholesky in floating point succeeds on
+// A when lambda_min(H) > n (n + 1) u / (1 - n (n + 1) u) (Demmel; Higham,
+// Accuracy and Stability of Numerical Algorithms, Theorem 10.7, barring
+// underflow: the diagonal is kept within [1e-100, 1e100]). delta >
+// 1e-12 n (n + 3), over a thousand times what that needs, is the condition:
+// a well-conditioned block (|delta| is its scaled determinant) passes it, an
+// ill-conditioned one takes the exact route.
+template <int N>
+bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
+  const Index n = N > 0 ? Index(N) : n_dynamic;
+  const double tau = 1e-12 * double(n) * double(n + 3);
+  // U = L D at (i, j), L at (j, i) of `work`, i > j
+  auto in = [&](Index i, Index j) { return Eigen::Map<const Lanes>(a + (i * n + j) * kLanes); };
+  auto at = [&](Index i, Index j) { return LanesMap(work + (i * n + j) * kLanes); };
+  Lanes delta = Lanes::Ones();
+  for (Index j = 0; j < n; ++j) {
+    const Lanes ajj = in(j, j);
+    if (!((ajj >= 1e-100).all() && (ajj <= 1e100).all())) return false;
+    Lanes p = ajj;
+    for (Index k = 0; k < j; ++k) p -= at(j, k) * at(k, j);
+    if (!all_positive(p)) return false;
+    const Lanes r = 1.0 / p;
+    delta *= p / ajj;
+    for (Index i = j + 1; i < n; ++i) {
+      Lanes v = in(i, j);
+      for (Index k = 0; k < j; ++k) v -= at(i, k) * at(k, j);
+      at(i, j) = v;
+      at(j, i) = v * r;
+    }
+  }
+  return (delta > tau).all();
+}
+
 // The n x n blocks src[w] (rows `stride` apart), w < kLanes, interleaved:
 // entry (i, j) of block w to a[(i n + j) kLanes + w]. With AVX-512, 8 x 8
 // transposes of row pieces (kLanes = 8 blocks, 8 columns at a time).
@@ -232,7 +278,8 @@ void check_blocks_lanes(const char* function, const GaussianView& g, Index begin
                          LanesMap(lanes + (j * Km + i) * kLanes))
                             .abs());
     bool good = (bad == 0.0).all() && (asym <= 1e-10 * scale).all();
-    if (good) good = cholesky_succeeds_lanes<KM>(lanes, Km);
+    if (good && !cholesky_certain_lanes<KM>(lanes, Km, lanes + Km * Km * kLanes))
+      good = cholesky_succeeds_lanes<KM>(lanes, Km);
     if (!good)
       for (Index w = 0; w < nl; ++w) check_block(function, g, s0 + w);
   }
@@ -321,7 +368,7 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
     if (defer_blocks) {
       g.blocks_checked = false;
     } else {
-      std::vector<double> lanes(static_cast<size_t>(Km * Km * kLanes));
+      std::vector<double> lanes(static_cast<size_t>(precision_check_work(Km)));
       check_precision_blocks(function, g, 0, S, lanes.data());
     }
   }
@@ -980,7 +1027,7 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
   // unchecked per-frame blocks: checked kLanes frames at a time, just before use
   std::vector<double> lanes(
-      g.blocks_checked ? 0 : static_cast<size_t>(g.features * g.features * detail::kLanes));
+      g.blocks_checked ? 0 : static_cast<size_t>(detail::precision_check_work(g.features)));
   if (per_state)
     for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
   // per-frame input without conditions (which read whole diagonal blocks):

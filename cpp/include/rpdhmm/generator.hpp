@@ -88,9 +88,12 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                              PrecisionForm form, const IndexVectorCRef* state_index,
                              bool defer_blocks = false);
 
+/// The doubles of work check_precision_blocks needs for blocks of `features` rows.
+inline Index precision_check_work(Index features) { return 2 * features * features * 8; }
+
 /// Checks full precision blocks [begin, end) of `g` as check_gaussians does
 /// (finite, symmetric, positive definite), throwing its error for the first
-/// failing block. `work` holds at least features^2 * 8 doubles.
+/// failing block. `work` holds at least precision_check_work(features) doubles.
 void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
                             Index end, double* work);
 
