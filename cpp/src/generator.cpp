@@ -319,15 +319,23 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                         << " windows and m >= 1",
                    "shape " << shape_str(S, Km));
   const Index m = Km / K;
-  RPDHMM_CHECK_FINITE(means, function, a_means);
+  // deferred with the blocks (per-frame full input): checked row by row in
+  // the solve, and before any other error is raised
+  const bool defer_means = defer_blocks && !per_state && form == PrecisionForm::kFull;
+  if (!defer_means) RPDHMM_CHECK_FINITE(means, function, a_means);
 
   if (form == PrecisionForm::kFull) {
-    // S * Km * Km: the size of the block column asked for, checked before it is compared.
-    checked_product(function, a_prec, {S, Km, Km});
-    RPDHMM_CHECK_ARG(precisions.rows() == S * Km && precisions.cols() == Km, function, a_prec,
-                     S << " blocks of " << Km << " x " << Km << " (a (" << S * Km << ", " << Km
-                       << ") block column)",
-                     "shape " << shape_str(precisions.rows(), precisions.cols()));
+    try {
+      // S * Km * Km: the size of the block column asked for, checked before it is compared.
+      checked_product(function, a_prec, {S, Km, Km});
+      RPDHMM_CHECK_ARG(precisions.rows() == S * Km && precisions.cols() == Km, function, a_prec,
+                       S << " blocks of " << Km << " x " << Km << " (a (" << S * Km << ", "
+                         << Km << ") block column)",
+                       "shape " << shape_str(precisions.rows(), precisions.cols()));
+    } catch (...) {
+      if (defer_means) RPDHMM_CHECK_FINITE(means, function, a_means);
+      throw;
+    }
   } else {
     RPDHMM_CHECK_ARG(precisions.rows() == S && precisions.cols() == Km, function, a_prec,
                      "a " << S << " x " << Km << " array of diagonal precisions",
@@ -364,6 +372,7 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
   } else {
     g.frames = S;
   }
+  g.means_checked = !defer_means;
   if (form == PrecisionForm::kFull) {
     if (defer_blocks) {
       g.blocks_checked = false;
@@ -373,6 +382,17 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
     }
   }
   return g;
+}
+
+void check_mean_rows(const char* function, const GaussianView& g, Index begin, Index end) {
+  const Index Km = g.features;
+  for (Index i = begin; i < end; ++i) {
+    const double* mu = g.mean(i);
+    bool finite = true;
+    for (Index j = 0; j < Km; ++j) finite &= std::abs(mu[j]) <= std::numeric_limits<double>::max();
+    RPDHMM_CHECK_ARG(finite, function, g.state_index ? "state_means" : "means", "finite values",
+                     "a NaN or infinite value in row " << i);
+  }
 }
 
 void throw_singular(const char* function, const GaussianView& g, Index position) {
@@ -1066,6 +1086,8 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   };
   for (Index t = 0; t < T; ++t) {
     if (!per_state && t < F) {
+      if (!g.means_checked && t % detail::kLanes == 0)
+        detail::check_mean_rows(function, g, t, std::min(F, t + detail::kLanes));
       if (!g.blocks_checked && t % detail::kLanes == 0)
         detail::check_precision_blocks(function, g, t, std::min(F, t + detail::kLanes),
                                        lanes.data());
@@ -1237,14 +1259,21 @@ class WorkspaceLease {
 RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
                          const detail::GaussianView& g) {
   RowMatrixXd x;
-  {
-    const WorkspaceLease lease(band_doubles(function, windows, g));
-    assemble_and_factor(function, windows, g, lease.band(), x);
-    const Index b = 2 * windows.max_half_width();
-    const kernels::RawBand raw{lease.band(), g.frames + b, g.dim, b};
-    kernels::dispatch(g.dim, b, BackSubstitute{raw, x.data()});
+  try {
+    {
+      const WorkspaceLease lease(band_doubles(function, windows, g));
+      assemble_and_factor(function, windows, g, lease.band(), x);
+      const Index b = 2 * windows.max_half_width();
+      const kernels::RawBand raw{lease.band(), g.frames + b, g.dim, b};
+      kernels::dispatch(g.dim, b, BackSubstitute{raw, x.data()});
+    }
+    detail::check_solution(function, g, x);
+  } catch (...) {
+    // means checked in the solve: a non-finite one is reported first, as
+    // when they are checked before it
+    if (!g.means_checked) detail::check_mean_rows(function, g, 0, g.frames);
+    throw;
   }
-  detail::check_solution(function, g, x);
   return x;
 }
 

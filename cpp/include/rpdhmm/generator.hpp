@@ -61,6 +61,11 @@ struct GaussianView {
   /// consumer (`defer_blocks`): it checks each block with
   /// check_precision_blocks before its first use.
   bool blocks_checked = true;
+  /// False when check_gaussians left the finite check of the means to the
+  /// consumer as well (with `defer_blocks`, full per-frame input): it checks
+  /// each row with check_mean_rows before its use, and all of them before
+  /// raising any other error.
+  bool means_checked = true;
 
   /// The Gaussian used at feature frame i.
   Index source(Index i) const { return state_index ? state_index[i] : i; }
@@ -82,7 +87,8 @@ struct GaussianView {
 /// a `form` that is not a PrecisionForm or sizes whose product overflows.
 /// With `defer_blocks`, full precision blocks are checked for shape only and
 /// `blocks_checked` is false (the one-shot per-frame solve checks each block
-/// while its frame is assembled, in one pass over the input).
+/// while its frame is assembled, in one pass over the input); on per-frame
+/// full input the finiteness of the means is deferred too (`means_checked`).
 GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                              const MatrixCRef& means, const MatrixCRef& precisions,
                              PrecisionForm form, const IndexVectorCRef* state_index,
@@ -96,6 +102,10 @@ inline Index precision_check_work(Index features) { return 2 * features * featur
 /// failing block. `work` holds at least precision_check_work(features) doubles.
 void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
                             Index end, double* work);
+
+/// Checks that rows [begin, end) of the means of `g` are finite, with
+/// check_gaussians' error for the first row that is not.
+void check_mean_rows(const char* function, const GaussianView& g, Index begin, Index end);
 
 /// The error raised when W^T P W is not positive definite to working precision.
 [[noreturn]] void throw_singular(const char* function, const GaussianView& g, Index position);
