@@ -172,10 +172,14 @@ void interleave_blocks(const double* const* src, Index stride, Index n, double* 
       const __m512d t2 = _mm512_unpacklo_pd(r[2], r[3]), t3 = _mm512_unpackhi_pd(r[2], r[3]);
       const __m512d t4 = _mm512_unpacklo_pd(r[4], r[5]), t5 = _mm512_unpackhi_pd(r[4], r[5]);
       const __m512d t6 = _mm512_unpacklo_pd(r[6], r[7]), t7 = _mm512_unpackhi_pd(r[6], r[7]);
-      const __m512d u0 = _mm512_permutex2var_pd(t0, lo, t2), u1 = _mm512_permutex2var_pd(t0, hi, t2);
-      const __m512d u2 = _mm512_permutex2var_pd(t1, lo, t3), u3 = _mm512_permutex2var_pd(t1, hi, t3);
-      const __m512d u4 = _mm512_permutex2var_pd(t4, lo, t6), u5 = _mm512_permutex2var_pd(t4, hi, t6);
-      const __m512d u6 = _mm512_permutex2var_pd(t5, lo, t7), u7 = _mm512_permutex2var_pd(t5, hi, t7);
+      const __m512d u0 = _mm512_permutex2var_pd(t0, lo, t2);
+      const __m512d u1 = _mm512_permutex2var_pd(t0, hi, t2);
+      const __m512d u2 = _mm512_permutex2var_pd(t1, lo, t3);
+      const __m512d u3 = _mm512_permutex2var_pd(t1, hi, t3);
+      const __m512d u4 = _mm512_permutex2var_pd(t4, lo, t6);
+      const __m512d u5 = _mm512_permutex2var_pd(t4, hi, t6);
+      const __m512d u6 = _mm512_permutex2var_pd(t5, lo, t7);
+      const __m512d u7 = _mm512_permutex2var_pd(t5, hi, t7);
       __m512d col[8];
       col[0] = _mm512_shuffle_f64x2(u0, u4, 0x44);
       col[4] = _mm512_shuffle_f64x2(u0, u4, 0xEE);
@@ -259,8 +263,8 @@ void check_blocks_lanes(const char* function, const GaussianView& g, Index begin
     const Index ahead = s0 + 2 * kLanes;
     if (ahead < g.sources) {
       const char* p0 = reinterpret_cast<const char*>(data + ahead * Km * stride);
-      const Index bytes =
-          (std::min<Index>(g.sources, ahead + kLanes) - ahead) * Km * stride * Index(sizeof(double));
+      const Index frames = std::min<Index>(g.sources, ahead + kLanes) - ahead;
+      const Index bytes = ((frames * Km - 1) * stride + Km) * Index(sizeof(double));
       for (Index off = 0; off < bytes; off += 64) __builtin_prefetch(p0 + off);
     }
     interleave_blocks(src, stride, Km, lanes);
