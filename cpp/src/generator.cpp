@@ -112,21 +112,22 @@ bool cholesky_succeeds_lanes(double* a, Index n_dynamic) {
 // then runs the Cholesky itself). Same layout, `a` is left as it is, `work`
 // holds n^2 kLanes doubles.
 //
-// A square-root-free LDL^T with one reciprocal per pivot, L D L^T = A + dA:
-// with H = S A S, S = diag(A)^-1/2, it is exact for H + E, where every
-// |E_ij| <= e = g/(1 - g), g = (n + 3) u (u = 2^-53; the usual inner-product
-// bound, the two roundings of l = u_ij (1/p_j) included). So H + E has the
-// positive eigenvalues of M diag(p_j / a_jj) M^T (M unit lower), their
-// product delta = prod_j p_j / a_jj, their sum n (1 + e) at most; hence
-// lambda_min(H + E) >= delta / ((n (1 + e)) / (n - 1))^(n-1) >= delta / (e' e)
-// with e' the constant e ~ 2.718 and (1 + e)^(n-1) < 1.01, and
-// lambda_min(H) >= delta / 2.75 - n e. Cholesky in floating point succeeds on
-// A when lambda_min(H) > n (n + 1) u / (1 - n (n + 1) u) (Demmel; Higham,
-// Accuracy and Stability of Numerical Algorithms, Theorem 10.7, barring
-// underflow: the diagonal is kept within [1e-100, 1e100]). delta >
-// 1e-12 n (n + 3), over a thousand times what that needs, is the condition:
-// a well-conditioned block (|delta| is its scaled determinant) passes it, an
-// ill-conditioned one takes the exact route.
+// A square-root-free LDL^T with one reciprocal per pivot, L D L^T = A + dA,
+// and a bound on the scaled determinant. With H = S A S, S = diag(A)^-1/2,
+// the computed factors are exact for H + E with every |E_ij| <= eps =
+// g / (1 - g), g = (n + 3) u (u = 2^-53: the usual inner-product bound, the
+// two roundings of l_ij = u_ij (1/p_j) included), so ||E||_2 <= n eps. H + E
+// = M diag(p_j / a_jj) M^T (M unit lower) is positive definite when every
+// p_j > 0; its eigenvalues have the product delta = prod_j p_j / a_jj and a
+// sum of at most n (1 + eps), so the smallest is at least delta over the
+// largest possible product of the other n - 1, (n (1 + eps) / (n - 1))^(n-1)
+// < 2.75 (e = 2.718... bounds (n / (n - 1))^(n-1)). Hence lambda_min(H) >=
+// delta / 2.75 - n eps. Cholesky in floating point succeeds on A when
+// lambda_min(H) > n (n + 1) u / (1 - n (n + 1) u) (Demmel; Higham, Accuracy
+// and Stability of Numerical Algorithms, Theorem 10.7, barring underflow: the
+// diagonal is kept within [1e-100, 1e100]). The condition delta > 1e-12 n
+// (n + 3) is over a thousand times what that needs: a well-conditioned block
+// passes it, an ill-conditioned one takes the exact route.
 template <int N>
 bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
   const Index n = N > 0 ? Index(N) : n_dynamic;
