@@ -16,6 +16,10 @@
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
 
+#if defined(__AVX__) || defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 #include "banded_kernels.hpp"
 #include "rpdhmm/check.hpp"
 
@@ -44,42 +48,156 @@ bool cholesky_succeeds(double* a, Index n) {
 // Blocks checked at once by cholesky_succeeds_lanes.
 constexpr Index kLanes = 8;
 
+// One entry of kLanes matrices (a packet: the loops over the lanes vectorise).
+using Lanes = Eigen::Array<double, kLanes, 1>;
+using LanesMap = Eigen::Map<Lanes>;
+
+// Whether every lane is > 0 (false for NaN).
+bool all_positive(const Lanes& x) {
+#if defined(__AVX512F__)
+  return _mm512_cmp_pd_mask(_mm512_loadu_pd(x.data()), _mm512_setzero_pd(), _CMP_GT_OQ) == 0xFF;
+#else
+  bool all = true;
+  for (Index w = 0; w < kLanes; ++w) all &= x[w] > 0.0;
+  return all;
+#endif
+}
+
+// The correctly rounded square roots of a packet (std::sqrt lane by lane, in
+// vector instructions where there are some).
+Lanes sqrt_lanes(const Lanes& x) {
+  Lanes r;
+#if defined(__AVX512F__)
+  _mm512_storeu_pd(r.data(), _mm512_sqrt_pd(_mm512_loadu_pd(x.data())));
+#elif defined(__AVX__)
+  for (Index w = 0; w < kLanes; w += 4)
+    _mm256_storeu_pd(r.data() + w, _mm256_sqrt_pd(_mm256_loadu_pd(x.data() + w)));
+#else
+  for (Index w = 0; w < kLanes; ++w) r[w] = std::sqrt(x[w]);
+#endif
+  return r;
+}
+
 // cholesky_succeeds on kLanes matrices at once, entry (i, j) of matrix w at
 // a[(i n + j) kLanes + w]: the same operations on every lane, true when every
-// lane succeeds.
-bool cholesky_succeeds_lanes(double* a, Index n) {
-  double ok[kLanes], ljj[kLanes];
-  for (Index w = 0; w < kLanes; ++w) ok[w] = 1.0;
-  auto at = [&](Index i, Index j) { return a + (i * n + j) * kLanes; };
+// lane succeeds. N is n when known at compile time (the loops unroll; the
+// operations are the same), else 0.
+template <int N>
+bool cholesky_succeeds_lanes(double* a, Index n_dynamic) {
+  const Index n = N > 0 ? Index(N) : n_dynamic;
+  auto at = [&](Index i, Index j) { return LanesMap(a + (i * n + j) * kLanes); };
   for (Index j = 0; j < n; ++j) {
-    double* ajj = at(j, j);
-    double p[kLanes];
-    for (Index w = 0; w < kLanes; ++w) p[w] = ajj[w];
+    LanesMap ajj = at(j, j);
+    Lanes p = ajj;
     for (Index k = 0; k < j; ++k) {
-      const double* ajk = at(j, k);
-      for (Index w = 0; w < kLanes; ++w) p[w] -= ajk[w] * ajk[w];
+      const Lanes ajk = at(j, k);
+      p -= ajk * ajk;
     }
-    for (Index w = 0; w < kLanes; ++w) {
-      ok[w] = p[w] > 0.0 ? ok[w] : 0.0;
-      ljj[w] = std::sqrt(p[w] > 0.0 ? p[w] : 1.0);
-      ajj[w] = ljj[w];
-    }
+    // a lane with a pivot <= 0 fails the group (cholesky_succeeds fails there)
+    if (!all_positive(p)) return false;
+    const Lanes ljj = sqrt_lanes(p);
+    ajj = ljj;
     for (Index i = j + 1; i < n; ++i) {
-      double v[kLanes];
-      const double* aij = at(i, j);
-      for (Index w = 0; w < kLanes; ++w) v[w] = aij[w];
-      for (Index k = 0; k < j; ++k) {
-        const double* aik = at(i, k);
-        const double* ajk = at(j, k);
-        for (Index w = 0; w < kLanes; ++w) v[w] -= aik[w] * ajk[w];
-      }
-      double* out = at(i, j);
-      for (Index w = 0; w < kLanes; ++w) out[w] = v[w] / ljj[w];
+      LanesMap aij = at(i, j);
+      Lanes v = aij;
+      for (Index k = 0; k < j; ++k) v -= at(i, k) * at(j, k);
+      aij = v / ljj;
     }
   }
-  double all = 1.0;
-  for (Index w = 0; w < kLanes; ++w) all = all < ok[w] ? all : ok[w];
-  return all > 0.0;
+  return true;
+}
+
+// A sufficient condition, cheaper than cholesky_succeeds_lanes, for
+// cholesky_succeeds to succeed on every lane (false: not known; the caller
+// then runs the Cholesky itself). Same layout, `a` is left as it is, `work`
+// holds n^2 kLanes doubles.
+//
+// A square-root-free LDL^T with one reciprocal per pivot, L D L^T = A + dA,
+// and a bound on the scaled determinant. With H = S A S, S = diag(A)^-1/2,
+// the computed factors are exact for H + E with every |E_ij| <= eps =
+// g / (1 - g), g = (n + 3) u (u = 2^-53: the usual inner-product bound, the
+// two roundings of l_ij = u_ij (1/p_j) included), so ||E||_2 <= n eps. H + E
+// = M diag(p_j / a_jj) M^T (M unit lower) is positive definite when every
+// p_j > 0; its eigenvalues have the product delta = prod_j p_j / a_jj and a
+// sum of at most n (1 + eps), so the smallest is at least delta over the
+// largest possible product of the other n - 1, (n (1 + eps) / (n - 1))^(n-1)
+// < 2.75 (e = 2.718... bounds (n / (n - 1))^(n-1)). Hence lambda_min(H) >=
+// delta / 2.75 - n eps. Cholesky in floating point succeeds on A when
+// lambda_min(H) > n (n + 1) u / (1 - n (n + 1) u) (Demmel; Higham, Accuracy
+// and Stability of Numerical Algorithms, Theorem 10.7, barring underflow: the
+// diagonal is kept within [1e-100, 1e100]). The condition delta > 1e-12 n
+// (n + 3) is over a thousand times what that needs: a well-conditioned block
+// passes it, an ill-conditioned one takes the exact route.
+template <int N>
+bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
+  const Index n = N > 0 ? Index(N) : n_dynamic;
+  const double tau = 1e-12 * double(n) * double(n + 3);
+  // U = L D at (i, j), L at (j, i) of `work`, i > j
+  auto in = [&](Index i, Index j) { return Eigen::Map<const Lanes>(a + (i * n + j) * kLanes); };
+  auto at = [&](Index i, Index j) { return LanesMap(work + (i * n + j) * kLanes); };
+  Lanes delta = Lanes::Ones();
+  for (Index j = 0; j < n; ++j) {
+    const Lanes ajj = in(j, j);
+    if (!((ajj >= 1e-100).all() && (ajj <= 1e100).all())) return false;
+    Lanes p = ajj;
+    for (Index k = 0; k < j; ++k) p -= at(j, k) * at(k, j);
+    if (!all_positive(p)) return false;
+    const Lanes r = 1.0 / p;
+    delta *= p / ajj;
+    for (Index i = j + 1; i < n; ++i) {
+      Lanes v = in(i, j);
+      for (Index k = 0; k < j; ++k) v -= at(i, k) * at(k, j);
+      at(i, j) = v;
+      at(j, i) = v * r;
+    }
+  }
+  return (delta > tau).all();
+}
+
+// The n x n blocks src[w] (rows `stride` apart), w < kLanes, interleaved:
+// entry (i, j) of block w to a[(i n + j) kLanes + w]. With AVX-512, 8 x 8
+// transposes of row pieces (kLanes = 8 blocks, 8 columns at a time).
+void interleave_blocks(const double* const* src, Index stride, Index n, double* a) {
+#if defined(__AVX512F__)
+  static_assert(kLanes == 8, "one 8 x 8 transpose per row piece");
+  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+  for (Index i = 0; i < n; ++i)
+    for (Index c0 = 0; c0 < n; c0 += 8) {
+      const Index cnt = std::min<Index>(8, n - c0);
+      const __mmask8 mask = static_cast<__mmask8>((1u << cnt) - 1u);
+      __m512d r[8];
+      for (int w = 0; w < 8; ++w) r[w] = _mm512_maskz_loadu_pd(mask, src[w] + i * stride + c0);
+      // pairs of blocks, then quadruples, then halves: column k of the piece
+      const __m512d t0 = _mm512_unpacklo_pd(r[0], r[1]), t1 = _mm512_unpackhi_pd(r[0], r[1]);
+      const __m512d t2 = _mm512_unpacklo_pd(r[2], r[3]), t3 = _mm512_unpackhi_pd(r[2], r[3]);
+      const __m512d t4 = _mm512_unpacklo_pd(r[4], r[5]), t5 = _mm512_unpackhi_pd(r[4], r[5]);
+      const __m512d t6 = _mm512_unpacklo_pd(r[6], r[7]), t7 = _mm512_unpackhi_pd(r[6], r[7]);
+      const __m512d u0 = _mm512_permutex2var_pd(t0, lo, t2);
+      const __m512d u1 = _mm512_permutex2var_pd(t0, hi, t2);
+      const __m512d u2 = _mm512_permutex2var_pd(t1, lo, t3);
+      const __m512d u3 = _mm512_permutex2var_pd(t1, hi, t3);
+      const __m512d u4 = _mm512_permutex2var_pd(t4, lo, t6);
+      const __m512d u5 = _mm512_permutex2var_pd(t4, hi, t6);
+      const __m512d u6 = _mm512_permutex2var_pd(t5, lo, t7);
+      const __m512d u7 = _mm512_permutex2var_pd(t5, hi, t7);
+      __m512d col[8];
+      col[0] = _mm512_shuffle_f64x2(u0, u4, 0x44);
+      col[4] = _mm512_shuffle_f64x2(u0, u4, 0xEE);
+      col[2] = _mm512_shuffle_f64x2(u1, u5, 0x44);
+      col[6] = _mm512_shuffle_f64x2(u1, u5, 0xEE);
+      col[1] = _mm512_shuffle_f64x2(u2, u6, 0x44);
+      col[5] = _mm512_shuffle_f64x2(u2, u6, 0xEE);
+      col[3] = _mm512_shuffle_f64x2(u3, u7, 0x44);
+      col[7] = _mm512_shuffle_f64x2(u3, u7, 0xEE);
+      double* out = a + (i * n + c0) * 8;
+      for (Index k = 0; k < cnt; ++k) _mm512_storeu_pd(out + k * 8, col[k]);
+    }
+#else
+  for (Index i = 0; i < n; ++i)
+    for (Index j = 0; j < n; ++j)
+      for (Index w = 0; w < kLanes; ++w) a[(i * n + j) * kLanes + w] = src[w][i * stride + j];
+#endif
 }
 
 // The Km x Km block at `blk` (rows `stride` apart) copied to `out`, entry (i, j)
@@ -99,65 +217,92 @@ std::pair<bool, double> copy_block(const double* blk, Index stride, Index Km, do
   return {finite, scale};
 }
 
+// Block s of `g`, checked alone: throws the first failing check's error.
+void check_block(const char* function, const GaussianView& g, Index s) {
+  const char* a_prec = g.state_index ? "state_precisions" : "precisions";
+  const Index Km = g.features, stride = g.precisions_stride;
+  std::vector<double> work(static_cast<size_t>(Km * Km));
+  const double* blk = g.precisions + s * Km * stride;  // row i at blk + i * stride
+  const auto [finite, scale] = copy_block(blk, stride, Km, work.data(), 1);
+  if (!finite) {
+    for (Index i = 0; i < Km; ++i)
+      for (Index j = 0; j < Km; ++j)
+        RPDHMM_CHECK_ARG(
+            std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
+            "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
+  }
+  for (Index i = 0; i < Km; ++i)
+    for (Index j = 0; j < i; ++j) {
+      const double vij = blk[i * stride + j], vji = blk[j * stride + i];
+      RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
+                       "symmetric blocks",
+                       "block " << s << " with entries (" << i << ", " << j << ") = " << vij
+                                << " and (" << j << ", " << i << ") = " << vji);
+    }
+  RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
+                   "positive definite blocks (precisions are inverse covariances)",
+                   "block " << s << ", which is not positive definite");
+}
+
+// The checks of check_block on kLanes blocks at once (per-frame input has a
+// block per frame): the Cholesky of cholesky_succeeds runs lane by lane, the
+// same operations on each block, so that it vectorises; a group with a
+// failing block is checked again block by block for the error. KM is the
+// block size when known at compile time, else 0.
+template <int KM>
+void check_blocks_lanes(const char* function, const GaussianView& g, Index begin, Index end,
+                        double* lanes) {
+  const Index Km = KM > 0 ? Index(KM) : g.features, stride = g.precisions_stride;
+  const double* data = g.precisions;
+  for (Index s0 = begin; s0 < end; s0 += kLanes) {
+    const Index nl = std::min<Index>(kLanes, end - s0);
+    const double* src[kLanes];
+    for (Index w = 0; w < kLanes; ++w)  // unused lanes repeat the group's first block
+      src[w] = data + (s0 + (w < nl ? w : 0)) * Km * stride;
+    // the blocks two groups ahead, towards the cache (the checks are slower
+    // than the memory's stream, which alone would not run ahead of them)
+    const Index ahead = s0 + 2 * kLanes;
+    if (ahead < g.sources) {
+      const char* p0 = reinterpret_cast<const char*>(data + ahead * Km * stride);
+      const Index frames = std::min<Index>(g.sources, ahead + kLanes) - ahead;
+      const Index bytes = ((frames * Km - 1) * stride + Km) * Index(sizeof(double));
+      for (Index off = 0; off < bytes; off += 64) __builtin_prefetch(p0 + off);
+    }
+    interleave_blocks(src, stride, Km, lanes);
+    // copy_block's finite and scale (0 v is 0 for finite v, else NaN), and the
+    // symmetry check as a largest asymmetry: the same outcome, lane by lane
+    Lanes bad = Lanes::Zero(), scale = Lanes::Zero(), asym = Lanes::Zero();
+    for (Index e = 0; e < Km * Km; ++e) {
+      const Lanes x = LanesMap(lanes + e * kLanes);
+      bad += x * 0.0;
+      scale = scale.max(x.abs());
+    }
+    for (Index i = 0; i < Km; ++i)
+      for (Index j = 0; j < i; ++j)
+        asym = asym.max((LanesMap(lanes + (i * Km + j) * kLanes) -
+                         LanesMap(lanes + (j * Km + i) * kLanes))
+                            .abs());
+    bool good = (bad == 0.0).all() && (asym <= 1e-10 * scale).all();
+    if (good && !cholesky_certain_lanes<KM>(lanes, Km, lanes + Km * Km * kLanes))
+      good = cholesky_succeeds_lanes<KM>(lanes, Km);
+    if (!good)
+      for (Index w = 0; w < nl; ++w) check_block(function, g, s0 + w);
+  }
+}
+
 }  // namespace
 
 void check_precision_blocks(const char* function, const GaussianView& g, Index begin,
                             Index end, double* lanes_buffer) {
-  const char* a_prec = g.state_index ? "state_precisions" : "precisions";
-  const Index Km = g.features, stride = g.precisions_stride;
-  const double* data = g.precisions;
-  std::vector<double> work;
-  // Block s, checked alone: throws the first failing check's error.
-  auto check_block = [&](Index s) {
-    work.resize(static_cast<size_t>(Km * Km));
-    const double* blk = data + s * Km * stride;  // row i at blk + i * stride
-    const auto [finite, scale] = copy_block(blk, stride, Km, work.data(), 1);
-    if (!finite) {
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < Km; ++j)
-          RPDHMM_CHECK_ARG(
-              std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
-              "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
-    }
-    for (Index i = 0; i < Km; ++i)
-      for (Index j = 0; j < i; ++j) {
-        const double vij = blk[i * stride + j], vji = blk[j * stride + i];
-        RPDHMM_CHECK_ARG(std::abs(vij - vji) <= 1e-10 * scale, function, a_prec,
-                         "symmetric blocks",
-                         "block " << s << " with entries (" << i << ", " << j << ") = " << vij
-                                  << " and (" << j << ", " << i << ") = " << vji);
-      }
-    RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
-                     "positive definite blocks (precisions are inverse covariances)",
-                     "block " << s << ", which is not positive definite");
-  };
-  // The same checks on kLanes blocks at once (per-frame input has a block
-  // per frame): the Cholesky of cholesky_succeeds runs lane by lane, the
-  // same operations on each block, so that it vectorises; a group with a
-  // failing block is checked again block by block for the error.
-  double* lanes = lanes_buffer;
-  for (Index s0 = begin; s0 < end; s0 += kLanes) {
-    const Index nl = std::min<Index>(kLanes, end - s0);
-    bool good = true;
-    for (Index w = 0; w < kLanes; ++w) {
-      if (w >= nl) {  // unused lanes: the identity
-        for (Index i = 0; i < Km; ++i)
-          for (Index j = 0; j < Km; ++j)
-            lanes[((i * Km + j) * kLanes + w)] = i == j ? 1.0 : 0.0;
-        continue;
-      }
-      const double* blk = data + (s0 + w) * Km * stride;
-      const auto [finite, scale] = copy_block(blk, stride, Km, lanes + w, kLanes);
-      bool symmetric = true;
-      for (Index i = 0; i < Km; ++i)
-        for (Index j = 0; j < i; ++j)
-          symmetric = symmetric &&
-                      std::abs(blk[i * stride + j] - blk[j * stride + i]) <= 1e-10 * scale;
-      good = good && finite && symmetric;
-    }
-    if (good) good = cholesky_succeeds_lanes(lanes, Km);
-    if (!good)
-      for (Index w = 0; w < nl; ++w) check_block(s0 + w);
+  switch (g.features) {
+    case 6:  // m = 2 with three windows
+      return check_blocks_lanes<6>(function, g, begin, end, lanes_buffer);
+    case 9:
+      return check_blocks_lanes<9>(function, g, begin, end, lanes_buffer);
+    case 18:
+      return check_blocks_lanes<18>(function, g, begin, end, lanes_buffer);
+    default:
+      return check_blocks_lanes<0>(function, g, begin, end, lanes_buffer);
   }
 }
 
@@ -179,15 +324,23 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
                         << " windows and m >= 1",
                    "shape " << shape_str(S, Km));
   const Index m = Km / K;
-  RPDHMM_CHECK_FINITE(means, function, a_means);
+  // deferred with the blocks (per-frame full input): checked row by row in
+  // the solve, and before any other error is raised
+  const bool defer_means = defer_blocks && !per_state && form == PrecisionForm::kFull;
+  if (!defer_means) RPDHMM_CHECK_FINITE(means, function, a_means);
 
   if (form == PrecisionForm::kFull) {
-    // S * Km * Km: the size of the block column asked for, checked before it is compared.
-    checked_product(function, a_prec, {S, Km, Km});
-    RPDHMM_CHECK_ARG(precisions.rows() == S * Km && precisions.cols() == Km, function, a_prec,
-                     S << " blocks of " << Km << " x " << Km << " (a (" << S * Km << ", " << Km
-                       << ") block column)",
-                     "shape " << shape_str(precisions.rows(), precisions.cols()));
+    try {
+      // S * Km * Km: the size of the block column asked for, checked before it is compared.
+      checked_product(function, a_prec, {S, Km, Km});
+      RPDHMM_CHECK_ARG(precisions.rows() == S * Km && precisions.cols() == Km, function, a_prec,
+                       S << " blocks of " << Km << " x " << Km << " (a (" << S * Km << ", "
+                         << Km << ") block column)",
+                       "shape " << shape_str(precisions.rows(), precisions.cols()));
+    } catch (...) {
+      if (defer_means) RPDHMM_CHECK_FINITE(means, function, a_means);
+      throw;
+    }
   } else {
     RPDHMM_CHECK_ARG(precisions.rows() == S && precisions.cols() == Km, function, a_prec,
                      "a " << S << " x " << Km << " array of diagonal precisions",
@@ -224,15 +377,27 @@ GaussianView check_gaussians(const char* function, const DeltaWindows& windows,
   } else {
     g.frames = S;
   }
+  g.means_checked = !defer_means;
   if (form == PrecisionForm::kFull) {
     if (defer_blocks) {
       g.blocks_checked = false;
     } else {
-      std::vector<double> lanes(static_cast<size_t>(Km * Km * kLanes));
+      std::vector<double> lanes(static_cast<size_t>(precision_check_work(Km)));
       check_precision_blocks(function, g, 0, S, lanes.data());
     }
   }
   return g;
+}
+
+void check_mean_rows(const char* function, const GaussianView& g, Index begin, Index end) {
+  const Index Km = g.features;
+  for (Index i = begin; i < end; ++i) {
+    const double* mu = g.mean(i);
+    bool finite = true;
+    for (Index j = 0; j < Km; ++j) finite &= std::abs(mu[j]) <= std::numeric_limits<double>::max();
+    RPDHMM_CHECK_ARG(finite, function, g.state_index ? "state_means" : "means", "finite values",
+                     "a NaN or infinite value in row " << i);
+  }
 }
 
 void throw_singular(const char* function, const GaussianView& g, Index position) {
@@ -289,6 +454,78 @@ class Assembler {
       }
     q_.resize(static_cast<size_t>(span_ * m_ * Km_));
     pmu_.resize(static_cast<size_t>(Km_));
+    // the paper's window shapes: three windows over three positions, two
+    // non-zero coefficients at each offset a (contribution_frame)
+    two_terms_ = K_ == 3 && span_ == 3 && g.form == PrecisionForm::kFull;
+    for (Index a = 0; a < span_ && two_terms_; ++a) {
+      const auto& nz = nz_[static_cast<size_t>(a)];
+      two_terms_ = nz.size() == 2;
+      if (!two_terms_) break;
+      for (Index n = 0; n < 2; ++n) {
+        tk_[a][n] = nz[static_cast<size_t>(n)].k;
+        tf_[a][n] = nz[static_cast<size_t>(n)].f;
+      }
+    }
+  }
+
+  // Whether contribution_frame applies: full precisions, three windows of
+  // span 3 with two non-zero coefficients at each offset (the paper's).
+  bool two_terms() const { return two_terms_; }
+
+  // contribution() for those windows and a compile-time m, with the same
+  // operations in the same order for every entry it writes; the blocks (a, a)
+  // get their lower triangle only (the factorisation reads no other entry of
+  // a diagonal block; the slots' upper triangles stay as they are). The
+  // window products are formed straight from the precision rows: Q_a =
+  // A_a^T P has two rows of P per row, and block (a, c) two columns of Q_a.
+  template <int M>
+  void contribution_frame(Index s, double* out) const {
+    constexpr Index m = M, Km = 3 * M, mm = M * M;
+    const double* P = g_.precisions + s * Km * g_.precisions_stride;
+    const Index ps = g_.precisions_stride;
+    const double* mu = g_.mean(s);
+    double pmu[Km];
+    for (Index r = 0; r < Km; ++r) {
+      const double* prow = P + r * ps;
+      double v = 0.0;
+      for (Index j = 0; j < Km; ++j) v += prow[j] * mu[j];
+      pmu[r] = v;
+    }
+    double q[3][m * Km];
+    double* h = out + 6 * mm;
+    for (Index a = 0; a < 3; ++a) {
+      const double f0 = tf_[a][0], f1 = tf_[a][1];
+      const double* p0 = P + tk_[a][0] * m * ps;
+      const double* p1 = P + tk_[a][1] * m * ps;
+      for (Index i = 0; i < m; ++i)
+        for (Index col = 0; col < Km; ++col) {
+          double v = 0.0;
+          v += f0 * p0[i * ps + col];
+          v += f1 * p1[i * ps + col];
+          q[a][i * Km + col] = v;
+        }
+      const Index k0 = tk_[a][0] * m, k1 = tk_[a][1] * m;
+      for (Index j = 0; j < m; ++j) {
+        double v = 0.0;
+        v += f0 * pmu[k0 + j];
+        v += f1 * pmu[k1 + j];
+        h[a * m + j] = v;
+      }
+    }
+    double* o = out;
+    for (Index a = 0; a < 3; ++a)
+      for (Index c = 0; c <= a; ++c, o += mm) {
+        const double f0 = tf_[c][0], f1 = tf_[c][1];
+        const double* q0 = q[a] + tk_[c][0] * m;
+        const double* q1 = q[a] + tk_[c][1] * m;
+        for (Index i = 0; i < m; ++i)
+          for (Index j = 0; j < (c == a ? i + 1 : m); ++j) {
+            double v = 0.0;
+            v += f0 * q0[i * Km + j];
+            v += f1 * q1[i * Km + j];
+            o[i * m + j] = v;
+          }
+      }
   }
 
   Index bandwidth() const { return 2 * lp_; }
@@ -386,6 +623,9 @@ class Assembler {
 
   const detail::GaussianView& g_;
   Index m_, K_, Km_, lp_, span_, pairs_ = 0, size_ = 0;
+  bool two_terms_ = false;
+  Index tk_[3][2] = {};  // the windows k of the two terms at each offset
+  double tf_[3][2] = {};  // and their coefficients
   std::vector<std::vector<Term>> nz_, pair_terms_;
   std::vector<double> coef_, q_, pmu_;
 };
@@ -812,9 +1052,12 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   std::vector<double> store(static_cast<size_t>((per_state ? g.sources : b + 1) * csize));
   // unchecked per-frame blocks: checked kLanes frames at a time, just before use
   std::vector<double> lanes(
-      g.blocks_checked ? 0 : static_cast<size_t>(g.features * g.features * detail::kLanes));
+      g.blocks_checked ? 0 : static_cast<size_t>(detail::precision_check_work(g.features)));
   if (per_state)
     for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
+  // per-frame input without conditions (which read whole diagonal blocks):
+  // the window products straight from each frame's precision
+  const bool frame_products = !per_state && plan == nullptr && as.two_terms();
   auto source = [&](Index i) -> const double* {
     return store.data() + (per_state ? g.state_index[i] : i % (b + 1)) * csize;
   };
@@ -848,10 +1091,20 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   };
   for (Index t = 0; t < T; ++t) {
     if (!per_state && t < F) {
+      if (!g.means_checked && t % detail::kLanes == 0)
+        detail::check_mean_rows(function, g, t, std::min(F, t + detail::kLanes));
       if (!g.blocks_checked && t % detail::kLanes == 0)
         detail::check_precision_blocks(function, g, t, std::min(F, t + detail::kLanes),
                                        lanes.data());
-      as.template contribution<M>(t, store.data() + (t % (b + 1)) * csize);
+      double* slot = store.data() + (t % (b + 1)) * csize;
+      if constexpr (M != Eigen::Dynamic) {
+        if (frame_products)
+          as.template contribution_frame<M>(t, slot);
+        else
+          as.template contribution<M>(t, slot);
+      } else {
+        as.template contribution<M>(t, slot);
+      }
     }
     const Index amin = std::max<Index>(0, t - F + 1);
     bool steady = false;
@@ -1011,14 +1264,21 @@ class WorkspaceLease {
 RowMatrixXd solve_system(const char* function, const DeltaWindows& windows,
                          const detail::GaussianView& g) {
   RowMatrixXd x;
-  {
-    const WorkspaceLease lease(band_doubles(function, windows, g));
-    assemble_and_factor(function, windows, g, lease.band(), x);
-    const Index b = 2 * windows.max_half_width();
-    const kernels::RawBand raw{lease.band(), g.frames + b, g.dim, b};
-    kernels::dispatch(g.dim, b, BackSubstitute{raw, x.data()});
+  try {
+    {
+      const WorkspaceLease lease(band_doubles(function, windows, g));
+      assemble_and_factor(function, windows, g, lease.band(), x);
+      const Index b = 2 * windows.max_half_width();
+      const kernels::RawBand raw{lease.band(), g.frames + b, g.dim, b};
+      kernels::dispatch(g.dim, b, BackSubstitute{raw, x.data()});
+    }
+    detail::check_solution(function, g, x);
+  } catch (...) {
+    // means checked in the solve: a non-finite one is reported first, as
+    // when they are checked before it
+    if (!g.means_checked) detail::check_mean_rows(function, g, 0, g.frames);
+    throw;
   }
-  detail::check_solution(function, g, x);
   return x;
 }
 
