@@ -897,7 +897,9 @@ def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
     settings = (model.covariance_type, model.allow_skip, model.end_in_last_state,
                 model.n_states)
     hit = _KERNEL_PARAMS.get(model)
-    if hit is None or hit[1] != settings or any(a is not b for a, b in zip(hit[0], arrays)):
+    # the same arrays with the same values (an array edited in place is new)
+    if hit is None or hit[1] != settings or any(
+            a is not b or not np.array_equal(c, b) for a, b, c in zip(hit[0], arrays, hit[4])):
         if not isinstance(model.covariance_type, str) or model.covariance_type not in \
                 ("full", "diag") or X.shape[1] != model.means_.shape[1]:
             return model.score_sequences(X, lengths)
@@ -905,7 +907,7 @@ def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
         hit = (arrays, settings, _params(*arrays, model.covariance_type,
                                          bool(model.allow_skip),
                                          bool(model.end_in_last_state)),
-               model._min_length())
+               model._min_length(), tuple(np.array(a, copy=True) for a in arrays))
         _KERNEL_PARAMS[model] = hit
     if min(lengths) < hit[3]:  # refused as the public method refuses it
         return model.score_sequences(X, lengths)
@@ -1453,9 +1455,11 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
     error, L - 2 degrees of freedom) is significant at :data:`TIMING_LEVEL`
     over the N + 1 lines, and stays significant with the same sign without
     any one of the demonstrations (0 elsewhere): a single far placement must
-    not make it. The durations then move by the derivative of T f_i at s̄,
-    ``b_i = B f̄_i + T̄ c_i``: a verb whose whole duration grows with the
-    distance and whose shares do not is slowed down evenly, and a share moves
+    not make it. The kept share slopes are moved to sum to 0, as the shares
+    sum to 1 (``c_i - f̄_i Σ_k c_k``). The durations then move by the
+    derivative of T f_i at s̄, ``b_i = B f̄_i + T̄ c_i``, which sum to B: a
+    verb whose whole duration grows with the distance and whose shares do
+    not is slowed down evenly, and a share moves
     only where the shares themselves follow the distance. (Each state's
     duration on its own line would move a state whose duration grows with
     the others' only where its own test happens to pass, and shift the
@@ -1483,7 +1487,12 @@ def _scene_timing(kind: str, prepared: list[_Prepared], refs: list[str],
     c = _distance_slopes(s, shares, n_states + 1)
     if not (B or np.any(c)):
         return None
-    slope = B * shares.mean(axis=0) + float(total.mean()) * c
+    # The shares sum to 1: the kept slopes must sum to 0, or the whole
+    # duration would follow the distance through them (what a share gains,
+    # the others give up in proportion to their mean shares).
+    f_bar = shares.mean(axis=0)
+    c = c - f_bar * float(np.sum(c))
+    slope = B * f_bar + float(total.mean()) * c
     return slope, float(s.mean())
 
 

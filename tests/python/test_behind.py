@@ -124,3 +124,10 @@ def test_paired_differences_marks_the_folds_and_refuses_what_it_cannot_pair():
     with pytest.raises(ValueError, match=r"row 'a': expected the same number .* got "
                                          r"\{'rpdhmm': 2, 'mean': 1\}"):
         figures.paired_differences({"a": {RPDHMM: [1.0, 2.0], "mean": [1.0]}}, RPDHMM)
+
+
+def test_the_paired_table_of_equal_values_has_no_ratio():
+    rows = {"a": {RPDHMM: [1.0, 2.0], "mean": [1.0, 2.0]}}
+    row = next(ln for ln in format_robottasks(RoboTaskFolds(rows, 0.1)).splitlines()
+               if ln.startswith("| a |"))
+    assert row.endswith("| mean | +0.00 ± 0.00 | — |")

@@ -19,3 +19,16 @@ def test_a_cache_empties_before_it_passes_its_byte_budget(monkeypatch):
     assert len(c) == 2
     c.put(b"f", 1.0)
     assert set(c) == {b"f"}
+
+
+def test_the_learners_scores_follow_a_model_edited_in_place():
+    from rpdhmm.hmm import LeftToRightHMM
+
+    rng = np.random.default_rng(0)
+    seqs = [np.cumsum(rng.normal(size=(40, 6)), axis=0) for _ in range(3)]
+    m = LeftToRightHMM(4, "full", n_threads=1).fit(np.concatenate(seqs), [40] * 3)
+    before = learner.RPDHMM_BACKEND.scores(m, seqs)
+    m.means_[0] += 5.0  # the same array, other values
+    after = learner.RPDHMM_BACKEND.scores(m, seqs)
+    np.testing.assert_array_equal(after, m.score_sequences(np.concatenate(seqs), [40] * 3))
+    assert not np.array_equal(before, after)

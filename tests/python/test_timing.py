@@ -204,3 +204,27 @@ def test_the_timing_command_refuses_no_seeds(capsys):
         main(["timing", "--seeds", "0"])
     assert info.value.code == 2
     assert "--seeds: expected an integer >= 1, got 0" in capsys.readouterr().err
+
+
+def test_a_share_that_follows_the_distance_leaves_the_whole_duration_alone():
+    """State 0's share grows with the distance, the whole duration does not:
+    the slopes move frames between the states and sum to 0."""
+    import rpdhmm.learner as learner
+
+    s = np.linspace(60.0, 200.0, 8)
+    first = np.round(4 + 0.1 * s)
+    d = np.stack([first, np.full(8, 30.0) - first, np.full(8, 10.0), np.full(8, 10.0)], axis=1)
+    path = [np.repeat(np.arange(4), row.astype(int)) for row in d]
+
+    class Decoded:
+        means_ = np.zeros((4, 6))
+
+        def decode(self, X, lengths):
+            return 0.0, np.concatenate(path)
+
+    prepared = [types.SimpleNamespace(x0=np.array([v, 0.0]), positions=np.zeros((1, 2)),
+                                      names=["lm"], pairs=False) for v in s]
+    slopes, _ = learner._scene_timing("C1", prepared, ["lm"] * 8,
+                                      [np.zeros((len(p), 6)) for p in path], Decoded(),
+                                      LearnerConfig(scene_timing=True))
+    assert slopes[0] > 0.05 and abs(float(np.sum(slopes))) < 1e-12

@@ -121,8 +121,9 @@ def _paired_text(intro: str, rows: Mapping[str, Mapping[str, Sequence[float]]], 
         best = best_peer(rows[name])
         diff = np.asarray(rows[name][RPDHMM]) - np.asarray(rows[name][best])
         dm, ds = _mean_se(diff)
+        ratio = f"{dm / ds:+.1f}" if ds > 0 else "—"  # (one value, or all the same)
         lines.append(f"| {name} | " + " | ".join(cells)
-                     + f" | {best} | {dm:+.2f} ± {ds:.2f} | {dm / ds:+.1f} |")
+                     + f" | {best} | {dm:+.2f} ± {ds:.2f} | {ratio} |")
     return "\n".join([intro, "", *lines, "", f"{seconds:.1f} s."])
 
 
