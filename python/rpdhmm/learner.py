@@ -231,8 +231,9 @@ class LearnerConfig:
     #: default: on the external sets' leave-one-out it lowers D on both
     #: klTPGMM sets and changes no other row, but on the demonstrators, whose
     #: motions slow down about evenly with the distance, 5 of 170 models
-    #: learned a timing (seeds 0-9, about the test's 5 % level) and D rose in
-    #: 4 (``python -m rpdhmm.experiments timing --seeds 10``).
+    #: learned a timing (seeds 0-9, about the test's 5 % level), which raised
+    #: D in 3 of them and lowered it in 2 (``python -m rpdhmm.experiments
+    #: timing --seeds 10``): nothing to gain there, a little to lose.
     scene_timing: bool = False
     #: How much the end-point term weighs against the HMM log-likelihood:
     #: "state" (default), as much as the last state's share of the sequence
