@@ -158,27 +158,32 @@ def test_distance_slopes_keep_what_follows_the_distance_without_any_one_demonstr
     assert np.all(_distance_slopes(np.full(9, 80.0), follows[:, None], 1) == 0.0)
 
 
-def test_an_even_slow_down_moves_every_state_by_its_share(move_closer):
-    """Durations that all grow with the distance in proportion (the shares
-    fixed) give the slopes B f̄_i of the whole duration, none of the shares."""
+def _timing_of_durations(s, d):
+    """``_scene_timing`` of C1 demonstrations whose starts lie ``s`` from the
+    landmark and whose Viterbi durations are the rows of ``d`` (L, N)."""
     import rpdhmm.learner as learner
 
-    s = np.linspace(60.0, 200.0, 8)
-    shares = np.array([0.1, 0.2, 0.3, 0.4])
-    d = np.round(np.outer(20.0 + 0.5 * s, shares))
-    path = [np.repeat(np.arange(4), row.astype(int)) for row in d]
+    path = [np.repeat(np.arange(d.shape[1]), row.astype(int)) for row in d]
 
     class Decoded:
-        means_ = np.zeros((4, 6))
+        means_ = np.zeros((d.shape[1], 6))
 
         def decode(self, X, lengths):
             return 0.0, np.concatenate(path)
 
     prepared = [types.SimpleNamespace(x0=np.array([v, 0.0]), positions=np.zeros((1, 2)),
                                       names=["lm"], pairs=False) for v in s]
-    seqs = [np.zeros((len(p), 6)) for p in path]
-    slopes, s_bar = learner._scene_timing("C1", prepared, ["lm"] * 8, seqs, Decoded(),
-                                          LearnerConfig(scene_timing=True))
+    return learner._scene_timing("C1", prepared, ["lm"] * len(s),
+                                 [np.zeros((len(p), 6)) for p in path], Decoded(),
+                                 LearnerConfig(scene_timing=True))
+
+
+def test_an_even_slow_down_moves_every_state_by_its_share():
+    """Durations that all grow with the distance in proportion (the shares
+    fixed) give the slopes B f̄_i of the whole duration, none of the shares."""
+    s = np.linspace(60.0, 200.0, 8)
+    d = np.round(np.outer(20.0 + 0.5 * s, [0.1, 0.2, 0.3, 0.4]))
+    slopes, s_bar = _timing_of_durations(s, d)
     total = d.sum(axis=1)
     B = np.polyfit(s, total, 1)[0]
     np.testing.assert_allclose(slopes, B * (d / total[:, None]).mean(axis=0), rtol=1e-12)
@@ -209,22 +214,8 @@ def test_the_timing_command_refuses_no_seeds(capsys):
 def test_a_share_that_follows_the_distance_leaves_the_whole_duration_alone():
     """State 0's share grows with the distance, the whole duration does not:
     the slopes move frames between the states and sum to 0."""
-    import rpdhmm.learner as learner
-
     s = np.linspace(60.0, 200.0, 8)
     first = np.round(4 + 0.1 * s)
     d = np.stack([first, np.full(8, 30.0) - first, np.full(8, 10.0), np.full(8, 10.0)], axis=1)
-    path = [np.repeat(np.arange(4), row.astype(int)) for row in d]
-
-    class Decoded:
-        means_ = np.zeros((4, 6))
-
-        def decode(self, X, lengths):
-            return 0.0, np.concatenate(path)
-
-    prepared = [types.SimpleNamespace(x0=np.array([v, 0.0]), positions=np.zeros((1, 2)),
-                                      names=["lm"], pairs=False) for v in s]
-    slopes, _ = learner._scene_timing("C1", prepared, ["lm"] * 8,
-                                      [np.zeros((len(p), 6)) for p in path], Decoded(),
-                                      LearnerConfig(scene_timing=True))
+    slopes, _ = _timing_of_durations(s, d)
     assert slopes[0] > 0.05 and abs(float(np.sum(slopes))) < 1e-12
