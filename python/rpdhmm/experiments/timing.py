@@ -111,8 +111,9 @@ def run_timing(data_dir: str | Path | None, names: Sequence[str] | None = None,
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"run_timing: expected seeds >= 1, got {seeds!r}")
     t0 = time.perf_counter()
-    submit = (executor.submit if executor is not None
-              else lambda fn, *a: _Done(fn(*a)))
+    from ..learner import SerialExecutor
+
+    submit = (executor if executor is not None else SerialExecutor()).submit
     folds = {}
     if data_dir is not None:
         for name in names if names is not None else DATA_SETS:
@@ -133,16 +134,6 @@ def run_timing(data_dir: str | Path | None, names: Sequence[str] | None = None,
     for r in rows.values():
         r["scene"], r["average"] = float(np.mean(r["scene"])), float(np.mean(r["average"]))
     return TimingResults(rows, time.perf_counter() - t0, seeds)
-
-
-class _Done:
-    """A finished job's result, as a future gives it."""
-
-    def __init__(self, value: Any) -> None:
-        self.value = value
-
-    def result(self) -> Any:
-        return self.value
 
 
 def format_timing(res: TimingResults) -> str:
