@@ -10,6 +10,11 @@
 #include <limits>
 #include <sstream>
 
+#if defined(__SSE2__) || defined(_M_X64)
+#include <xmmintrin.h>
+#define RPDHMM_HMM_MXCSR 1
+#endif
+
 #include "parallel.hpp"
 #include "rpdhmm/check.hpp"
 #include "spd.hpp"
@@ -31,6 +36,32 @@ inline double log_sum_exp3(double a, double b, double c) {
 }
 
 inline double safe_log(double p) { return p > 0.0 ? std::log(p) : kNegInf; }
+
+// Denormal operands and results read and flushed as zero (x86 MXCSR DAZ and
+// FTZ) while an object lives, the thread's mode restored after. In the
+// scaled recursions the values of states far from the data fall below the
+// normal range (2.2e-308), where every operation on them would take a
+// microcode assist of some hundred cycles. Flushing them changes nothing
+// that stands: such a value is a weak node (below kWeakValue), and the
+// backward pass bounds what it could carry (Worker::backward_scaled). On
+// other processors the guard does nothing and the values underflow
+// gradually, with the same bound.
+class FlushDenormals {
+ public:
+#ifdef RPDHMM_HMM_MXCSR
+  FlushDenormals() : saved_(_mm_getcsr()) { _mm_setcsr(saved_ | 0x8040u); }
+  ~FlushDenormals() { _mm_setcsr(saved_); }
+#else
+  FlushDenormals() = default;
+#endif
+  FlushDenormals(const FlushDenormals&) = delete;
+  FlushDenormals& operator=(const FlushDenormals&) = delete;
+
+#ifdef RPDHMM_HMM_MXCSR
+ private:
+  unsigned saved_;
+#endif
+};
 
 // Sum of per-frame log offsets and log scale factors, taking one logarithm
 // per ~1e50 of accumulated scale instead of one per frame. Scales lie in
@@ -321,6 +352,10 @@ Prepared prepare(const HmmParams& p, const char* function) {
     m.skip[i] = p.transitions(i, 2);
   }
   m.Np = round_up(N, kStatePacket);
+  for (Index i = 0; i < N; ++i) {
+    if (m.skip[i] > 0.0) m.reach = 2;
+    if (m.next[i] > 0.0) m.reach = std::max<Index>(m.reach, 1);
+  }
   const size_t np = static_cast<size_t>(m.Np + kStatePacket);
   for (auto* v : {&m.fstay, &m.fnext, &m.fskip, &m.bstay, &m.bnext, &m.bskip}) v->assign(np, 0.0);
   for (Index j = 0; j < N; ++j) {
@@ -378,7 +413,6 @@ Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emiss
   beta_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   tmp_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   gamma_.assign(static_cast<size_t>(m.Np), 0.0);
-  row_e_.assign(static_cast<size_t>(m.Np), 0.0);
   xt_.assign(static_cast<size_t>(m.D * kTile), 0.0);
   lt_.assign(static_cast<size_t>(m.N * kTile), 0.0);
   et_.assign(static_cast<size_t>(m.Np * kTile), 0.0);
@@ -386,17 +420,19 @@ Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emiss
   at_.assign(static_cast<size_t>(kTile), 0.0);
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
   span_.assign(static_cast<size_t>(m.N), {0, 0});
+  for (Index k = 0; k < kStatePacket; ++k) lane_[k] = static_cast<double>(k);
 }
 
-// Forward log-likelihood, in O(N) memory.
+// The scaled forward pass checked by a backward pass, else log space.
 double Worker::score(const double* x, Index stride, Index T, ForwardAlgorithm algorithm) {
   if (algorithm == ForwardAlgorithm::kScaled) {
+    ensure(T, /*posteriors=*/false);
+    transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
+    const FlushDenormals flush;
     double ll = 0.0;
-    if (forward_streaming(x, stride, T, /*log_space=*/false, &ll)) return ll;
+    if (forward_scaled(T, &ll) && weak_share(T) <= kMaxWeakShare) return ll;
   }
-  double ll = 0.0;
-  forward_streaming(x, stride, T, /*log_space=*/true, &ll);
-  return ll;
+  return forward_log_streaming(x, stride, T);
 }
 
 // Forward-backward. Adds the sequence's statistics to `stats` (if given)
@@ -404,10 +440,11 @@ double Worker::score(const double* x, Index stride, Index T, ForwardAlgorithm al
 // log-likelihood; -inf (nothing added) when no path is admissible.
 double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm algorithm,
                      Stats* stats, double* gamma_out) {
-  ensure(T);
-  transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
   const bool acc = stats != nullptr;
+  ensure(T, acc);
+  transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
   if (algorithm == ForwardAlgorithm::kScaled) {
+    const FlushDenormals flush;
     double ll = 0.0;
     if (forward_scaled(T, &ll) && backward_scaled(T, acc, gamma_out)) {
       if (stats) accumulate(T, *stats);
@@ -474,7 +511,7 @@ double Worker::viterbi(const double* x, Index stride, Index T, Index* states) {
   return ll;
 }
 
-void Worker::ensure(Index T) {
+void Worker::ensure(Index T, bool posteriors) {
   const Index N = m_->N, D = m_->D;
   tp_ = round_up(T, kTile);
   const size_t need = static_cast<size_t>(T * (m_->Np + kRowPad));
@@ -484,6 +521,7 @@ void Worker::ensure(Index T) {
   }
   if (inv_c_.size() < static_cast<size_t>(T)) inv_c_.resize(static_cast<size_t>(T));
   if (xs_.size() < static_cast<size_t>(D * tp_)) xs_.resize(static_cast<size_t>(D * tp_));
+  if (!posteriors) return;
   if (gf_.size() < static_cast<size_t>(m_->Np * T)) gf_.resize(static_cast<size_t>(m_->Np * T));
   if (g_.size() < static_cast<size_t>(N * tp_)) g_.resize(static_cast<size_t>(N * tp_));
 }
@@ -530,18 +568,18 @@ void Worker::scale_tile(Index n) {
 }
 
 // One scaled forward step for frame k of the tile: cur = (prev A) .* B / c,
-// returning the scale c (0 when it falls below kMinScale). Only the states
-// with predicted mass (prev A)_j > 0 matter: the offset is the largest of
-// their log-densities (lt_), and e receives B_j = b_j(x) / e^offset for them
-// and 0 for the others (whose value cannot reach any posterior: every path
-// into them has probability 0).
-double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
+// returning the scale c (0 when it falls below kMinScale). The states
+// [0, hi] are those a path can occupy whatever the values (their predicted
+// mass (prev A)_j may have underflowed to 0): the offset is the largest of
+// their log-densities (lt_), and e receives B_j = b_j(x) / e^offset for
+// them and 0 for the others (no path reaches them). The backward pass reads
+// B of every state a path can occupy, which is what bounds the weak nodes.
+double Worker::scaled_step(const double* prev, Index k, Index hi, double* e, double* cur,
                            double* log_offset) {
   using Q = Eigen::Array<double, kStatePacket, 1>;
   using QMap = Eigen::Map<const Q>;
-  const Index N = m_->N, Np = m_->Np;
+  const Index Np = m_->Np;
   cur[-2] = cur[-1] = 0.0;  // what the next step reads before the row
-  Index lo = 0, hi = 0;
   if (prev == nullptr) {
     for (Index j = 0; j < Np; ++j) cur[j] = 0.0;
     cur[0] = 1.0;
@@ -554,23 +592,17 @@ double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
       Eigen::Map<Q>(cur + p) = QMap(prev + p) * QMap(fs + p) +
                                QMap(prev + p - 1) * QMap(fn + p) +
                                QMap(prev + p - 2) * QMap(fk + p);
-    lo = 0;
-    while (lo < N && !(cur[lo] > 0.0)) ++lo;
-    if (lo == N) return 0.0;
-    hi = N - 1;
-    while (!(cur[hi] > 0.0)) --hi;
   }
-  const Index n = hi - lo + 1;
+  const Index n = hi + 1;
   const Index best = static_cast<Index>(at_[k]);
-  if (lo <= best && best <= hi) {
-    // The frame's best state has predicted mass: the tile's exponentials
-    // (et_ has Np rows, zero beyond N).
+  if (best <= hi) {
+    // The frame's best state can be occupied: the tile's exponentials (et_
+    // has Np rows, zero beyond N).
     *log_offset = mt_[k];
     const double* ex = et_.data() + k;
-    for (Index j = 0; j < Np; ++j) e[j] = (j >= lo && j <= hi) ? ex[j * kTile] : 0.0;
+    for (Index j = 0; j < Np; ++j) e[j] = j <= hi ? ex[j * kTile] : 0.0;
   } else {
-    for (Index j = 0; j < lo; ++j) e[j] = 0.0;
-    for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
+    for (Index j = n; j < Np; ++j) e[j] = 0.0;
     // Eigen's vectorised exp, on a copy at the start of an aligned buffer
     // whose length is a multiple of every packet size: every element then
     // goes through the packet exp (the scalar std::exp of a peeled element
@@ -578,20 +610,26 @@ double Worker::scaled_step(const double* prev, Index k, double* e, double* cur,
     // on where the heap put the buffer).
     const double* lb = lt_.data() + k;
     double* w = exp_work_.data();
-    for (Index j = 0; j < n; ++j) w[j] = lb[(lo + j) * kTile];
+    for (Index j = 0; j < n; ++j) w[j] = lb[j * kTile];
     const double mx = exp_work_.head(n).maxCoeff();  // exact in any order
     *log_offset = mx;
     exp_work_ = (exp_work_ - mx).exp();
-    std::copy(w, w + n, e + lo);
+    std::copy(w, w + n, e);
   }
-  // cur .* B over all packets (zero outside [lo, hi]); the scale as lane sums
+  // cur .* B over all packets (zero beyond hi); the scale as lane sums
   // in a fixed order.
+  // The lowest value of a state a path can occupy tells whether the frame
+  // has weak nodes (backward_scaled).
   Q sum = Q::Zero();
+  Q lowest = Q::Constant(std::numeric_limits<double>::infinity());
   for (Index p = 0; p < Np; p += kStatePacket) {
     const Q v = QMap(cur + p) * QMap(e + p);
     Eigen::Map<Q>(cur + p) = v;
     sum += v;
+    lowest = lowest.min((lane_ + static_cast<double>(p) <= static_cast<double>(hi))
+                            .select(v, Q::Constant(std::numeric_limits<double>::infinity())));
   }
+  step_weak_ = !(lowest.minCoeff() >= kWeakValue);
   const double c = (sum[0] + sum[1]) + (sum[2] + sum[3]);
   if (!(c >= kMinScale) || !std::isfinite(c)) return 0.0;
   const double ic = 1.0 / c;
@@ -629,42 +667,23 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
   return m_->end ? safe_log(last[N - 1]) : 0.0;  // the normalised alphas sum to one
 }
 
-// Forward pass keeping two rows; false when the scaled recursion must be abandoned.
-bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_space, double* ll) {
-  const Index N = m_->N;
+// Log-space forward pass keeping two rows.
+double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
   const size_t R = static_cast<size_t>(m_->Np + kRowPad);
   row_a_.assign(R, 0.0);
   row_b_.assign(R, 0.0);
-  double* const ra = row_a_.data() + (log_space ? 0 : kRowPad);
-  double* const rb = row_b_.data() + (log_space ? 0 : kRowPad);
   double* prev = nullptr;
-  double* cur = ra;
-  LogScaleSum total;
+  double* cur = row_a_.data();
   for (Index t0 = 0; t0 < T; t0 += kTile) {
     const Index c = std::min(kTile, T - t0);
     emission_tile(x + t0 * stride, stride, c);
-    if (!log_space) scale_tile(round_up(c, kLanes));
     for (Index k = 0; k < c; ++k) {
-      if (log_space) {
-        log_step(prev, lt_.data() + k, kTile, cur);
-      } else {
-        double offset = 0.0;
-        const double s = scaled_step(prev, k, row_e_.data(), cur, &offset);
-        if (s == 0.0) return false;
-        total.add(offset, s);
-      }
+      log_step(prev, lt_.data() + k, kTile, cur);
       prev = cur;
-      cur = (cur == ra) ? rb : ra;
+      cur = (cur == row_a_.data()) ? row_b_.data() : row_a_.data();
     }
   }
-  const double fin = final_log_likelihood(prev, log_space);
-  if (!log_space) {
-    if (m_->end && !(prev[N - 1] >= kMinScale)) return false;
-    *ll = total.value() + fin;
-  } else {
-    *ll = fin;
-  }
-  return true;
+  return final_log_likelihood(prev, true);
 }
 
 // Scaled forward over the sequence in xs_, storing every alpha in a_ and the
@@ -673,6 +692,7 @@ bool Worker::forward_streaming(const double* x, Index stride, Index T, bool log_
 bool Worker::forward_scaled(Index T, double* ll) {
   const Index N = m_->N;
   LogScaleSum total;
+  first_weak_ = T;
   for (Index t0 = 0; t0 < T; t0 += kTile) {
     const Index c = std::min(kTile, T - t0);
     const Index n = round_up(c, kLanes);
@@ -681,9 +701,10 @@ bool Worker::forward_scaled(Index T, double* ll) {
     for (Index k = 0; k < c; ++k) {
       const Index t = t0 + k;
       double offset = 0.0;
-      const double s =
-          scaled_step(t ? arow(t - 1) : nullptr, k, erow(t), arow(t), &offset);
+      const double s = scaled_step(t ? arow(t - 1) : nullptr, k, m_->reachable(t), erow(t),
+                                   arow(t), &offset);
       if (s == 0.0) return false;
+      if (step_weak_ && first_weak_ == T) first_weak_ = t;
       inv_c_[t] = 1.0 / s;
       total.add(offset, s);
     }
@@ -753,6 +774,66 @@ bool Worker::visit(Index t, const double* gamma, bool acc, double* gamma_out) {
   return true;
 }
 
+// The weak nodes. The scaled forward value of a state j at frame t is exact
+// to rounding unless the product (prev A)_j B_j, or B_j itself, fell below
+// the normal range somewhere on the way; a value v_t(j) = c_t alpha_t(j)
+// below kWeakValue is treated as possibly wrong by up to kWeakValue, in the
+// share of the likelihood of frame t's normalisation: kWeakValue / c_t. What
+// such an error could change in the likelihood is that share times the
+// node's scaled backward value beta_t(j) (its posterior per unit of alpha).
+// The backward values are exact where they matter: a B_{t+1}(k) that
+// underflowed makes the node (t+1, k) weak in turn, and every state a path
+// can occupy has its B (scaled_step). So when the sum over the weak nodes of
+// kWeakValue / c_t * beta_t(j) stays below kMaxWeakShare, the scaled result
+// stands; else (a path that lost its mass in the forward pass would have
+// come to dominate: an outlier, data far from the model) log space decides.
+// A beta that overflows makes the sum infinite, a NaN makes it fail.
+// backward_scaled's bound alone: the scaled backward values from the last
+// frame down to the first frame with a weak node, and the weak nodes' share.
+double Worker::weak_share(Index T) {
+  using Q = Eigen::Array<double, kStatePacket, 1>;
+  using QMap = Eigen::Map<const Q>;
+  const Index N = m_->N, Np = m_->Np;
+  if (first_weak_ == T) return 0.0;
+  double* beta = beta_.data();
+  double* tmp = tmp_.data();  // Np + kStatePacket, zero beyond Np
+  const double* st = m_->bstay.data();
+  const double* nx = m_->bnext.data();
+  const double* sk = m_->bskip.data();
+  const double* last = arow(T - 1);
+  Q weak = Q::Zero();
+  std::fill(tmp_.begin(), tmp_.end(), 0.0);
+  for (Index j = 0; j < Np; ++j)
+    beta[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0);
+  add_weak(T - 1, last, beta, weak);
+  for (Index t = T - 2; t >= first_weak_; --t) {
+    const double* e = erow(t + 1);
+    const double ic = inv_c_[t + 1];
+    for (Index p = 0; p < Np; p += kStatePacket)
+      Eigen::Map<Q>(tmp + p) = QMap(e + p) * QMap(beta + p) * ic;
+    for (Index p = 0; p < Np; p += kStatePacket)
+      Eigen::Map<Q>(beta + p) = QMap(st + p) * QMap(tmp + p) + QMap(nx + p) * QMap(tmp + p + 1) +
+                                QMap(sk + p) * QMap(tmp + p + 2);
+    add_weak(t, arow(t), beta, weak);
+  }
+  return (weak[0] + weak[1]) + (weak[2] + weak[3]);
+}
+
+// Adds frame t's weak nodes (alpha at a, scaled backward values at beta) to
+// the lane sums `weak` (see backward_scaled).
+void Worker::add_weak(Index t, const double* a, const double* beta,
+                      Eigen::Array<double, kStatePacket, 1>& weak) const {
+  using Q = Eigen::Array<double, kStatePacket, 1>;
+  using QMap = Eigen::Map<const Q>;
+  if (t < first_weak_) return;
+  const double thr = kWeakValue * inv_c_[t];
+  const Index hi = m_->reachable(t);
+  for (Index p = 0; p <= hi; p += kStatePacket) {
+    const auto w = (QMap(a + p) < thr) && (lane_ + static_cast<double>(p) <= static_cast<double>(hi));
+    weak += w.select(QMap(beta + p) * thr, Q::Zero());
+  }
+}
+
 bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
   using Q = Eigen::Array<double, kStatePacket, 1>;
   using QMap = Eigen::Map<const Q>;
@@ -768,11 +849,13 @@ bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
   double* ts = trans_.data();
   double* tn = ts + Np;
   double* tk = tn + Np;
+  Q weak = Q::Zero();  // the sum over the weak nodes, by lane
   std::fill(tmp_.begin(), tmp_.end(), 0.0);
   for (Index j = 0; j < Np; ++j)
     beta[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0);
   for (Index j = 0; j < Np; ++j) g[j] = last[j] * beta[j];
   if (!visit(T - 1, g, acc, gamma_out)) return false;
+  add_weak(T - 1, last, beta, weak);
   for (Index t = T - 2; t >= 0; --t) {
     const double* e = erow(t + 1);
     const double* a = arow(t);
@@ -794,8 +877,10 @@ bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
       Eigen::Map<Q>(g + p) = ap * b;
     }
     if (!visit(t, g, acc, gamma_out)) return false;
+    add_weak(t, a, beta, weak);
   }
-  return true;
+  const double share = (weak[0] + weak[1]) + (weak[2] + weak[3]);
+  return share <= kMaxWeakShare;
 }
 
 // Log-space forward storing log alpha in a_; e_ holds log b.

@@ -20,6 +20,14 @@ constexpr double kLog2Pi = 1.8378770664093454835606594728112;
 constexpr double kNegInf = -std::numeric_limits<double>::infinity();
 // Below this scale factor the scaled recursion is redone in log space.
 constexpr double kMinScale = 1e-250;
+// A state's unnormalised scaled forward value (prev A)_j B_j below this may
+// have lost precision (underflow of B_j or of the product): the node is
+// weak, and the backward pass bounds what the paths through it could carry
+// (see Worker::backward_scaled).
+constexpr double kWeakValue = 1e-280;
+// The scaled result stands when the weak nodes could carry at most this
+// share of the likelihood (about that many nats), else log space is used.
+constexpr double kMaxWeakShare = 1e-14;
 // Posteriors of a frame must sum to one within this, or log space is used.
 constexpr double kPosteriorSumTolerance = 1e-8;
 // A state with less total occupancy keeps its mean and covariance.
@@ -102,6 +110,11 @@ struct Prepared {
   // prev_{j-2} fskip_j (fnext_j = a(j-1, next), fskip_j = a(j-2, skip));
   // backward: stay, next, skip padded to Np + kStatePacket. Zero beyond N.
   Index Np = 0;
+  // States a path can advance per frame: 2 with a nonzero skip, 1 with a
+  // nonzero next, else 0. The states a path can occupy at frame t are
+  // [0, reachable(t)], whatever the values of the recursion.
+  Index reach = 0;
+  Index reachable(Index t) const { return std::min(N - 1, t * reach); }
   std::vector<double> fstay, fnext, fskip, bstay, bnext, bskip;
   std::vector<double> lstay, lnext, lskip;  // their logs
 };
@@ -154,7 +167,9 @@ class Worker {
 
   explicit Worker(const Prepared& m);
 
-  // Forward log-likelihood, in O(N) memory.
+  // Forward log-likelihood: the scaled forward pass checked by a backward
+  // pass (O(T N) memory), or log space (O(N) memory) when that check fails
+  // or `algorithm` asks for it.
   double score(const double* x, Index stride, Index T, ForwardAlgorithm algorithm);
 
   // Forward-backward. Adds the sequence's statistics to `stats` (if given)
@@ -167,8 +182,10 @@ class Worker {
   double viterbi(const double* x, Index stride, Index T, Index* states);
 
  private:
-  // Sizes the buffers for a sequence of T frames (tp_: T rounded up to kTile).
-  void ensure(Index T);
+  // Sizes the buffers for a sequence of T frames (tp_: T rounded up to
+  // kTile): the rows of the scaled recursions and, with `posteriors`, those
+  // of the M-step sums.
+  void ensure(Index T, bool posteriors);
 
   // log b of the c <= kTile frames of x into lt_ (state j, frame k at lt_[j*kTile + k]).
   void emission_tile(const double* x, Index stride, Index c);
@@ -181,21 +198,22 @@ class Worker {
   void scale_tile(Index n);
 
   // One scaled forward step for frame k of the tile: cur = (prev A) .* B / c,
-  // returning the scale c (0 when it falls below kMinScale). Only the states
-  // with predicted mass (prev A)_j > 0 matter: the offset is the largest of
-  // their log-densities, and e receives B_j = b_j(x) / e^offset for them and
-  // 0 for the others (whose value cannot reach any posterior: every path into
-  // them has probability 0). The tile's et_ gives B when the frame's best
-  // state is among them, a per-frame exp the rest.
-  double scaled_step(const double* prev, Index k, double* e, double* cur, double* log_offset);
+  // returning the scale c (0 when it falls below kMinScale). The states
+  // [0, hi] are those a path can occupy (Prepared::reachable): the offset is
+  // the largest of their log-densities, and e receives B_j = b_j(x) /
+  // e^offset for them and 0 for the others (no path reaches them). The
+  // tile's et_ gives B when the frame's best state is among them, a
+  // per-frame exp the rest.
+  double scaled_step(const double* prev, Index k, Index hi, double* e, double* cur,
+                     double* log_offset);
 
   // One log-space forward step (state j's log b at e[j * es]).
   void log_step(const double* prev, const double* e, Index es, double* cur) const;
 
   double final_log_likelihood(const double* last, bool log_space) const;
 
-  // Forward pass keeping two rows; false when the scaled recursion must be abandoned.
-  bool forward_streaming(const double* x, Index stride, Index T, bool log_space, double* ll);
+  // Log-space forward pass keeping two rows.
+  double forward_log_streaming(const double* x, Index stride, Index T);
 
   // Scaled forward over the sequence in xs_, storing every alpha in a_ and
   // the scaled emissions B in e_.
@@ -205,7 +223,18 @@ class Worker {
   // sums (acc) and copies them to gamma_out (if given).
   bool visit(Index t, const double* gamma, bool acc, double* gamma_out);
 
+  // The scaled backward pass: posteriors (visit) and, with acc, the expected
+  // transition counts. False when the scaled result cannot stand: a frame's
+  // posteriors do not sum to one, or the weak nodes of the forward pass (a
+  // value below kWeakValue before normalisation) could carry more than
+  // kMaxWeakShare of the likelihood.
   bool backward_scaled(Index T, bool acc, double* gamma_out);
+
+  // backward_scaled's bound alone (the share the weak nodes could carry),
+  // for a forward pass without posteriors.
+  double weak_share(Index T);
+  void add_weak(Index t, const double* a, const double* beta,
+                Eigen::Array<double, kStatePacket, 1>& weak) const;
 
   // Log-space forward storing log alpha in a_; e_ holds log b.
   double forward_log(Index T);
@@ -239,7 +268,7 @@ class Worker {
   AccumulateFn acc_;
   EmissionFn emit_;
   Index tp_ = 0;
-  std::vector<double> e_, a_, inv_c_, row_a_, row_b_, row_e_, beta_, tmp_, gamma_, trans_;
+  std::vector<double> e_, a_, inv_c_, row_a_, row_b_, beta_, tmp_, gamma_, trans_;
   std::vector<double> xs_;  // the sequence by feature: xs_[d*tp_ + t], zero padded
   std::vector<double> g_;   // posteriors by state: g_[j*tp_ + t]
   std::vector<double> gf_;  // posteriors by frame: gf_[t*Np + j]
@@ -249,6 +278,9 @@ class Worker {
   std::vector<double> mt_, at_;  // per frame of the tile: largest log-density, its state
   std::vector<Span> span_;
   std::vector<uint8_t> back_;
+  Eigen::Array<double, kStatePacket, 1> lane_;  // 0, 1, ..., kStatePacket - 1
+  bool step_weak_ = false;  // the last scaled_step met a weak node
+  Index first_weak_ = 0;    // forward_scaled's first frame with a weak node (T: none)
   Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
 };
 

@@ -176,7 +176,10 @@ TEST(Hmm, ScaledFallsBackToLogSpaceOnOutliers) {
   // log P ~ -2.5e7 here: exp(log alpha + log beta - log P) in log space is
   // only good to a few ulps of |log P|.
   EXPECT_LT((pa.posteriors - pb.posteriors).cwiseAbs().maxCoeff(), 1e-14 * std::abs(b[0]));
-  for (Index t = 0; t < 60; ++t) EXPECT_NEAR(pa.posteriors.row(t).sum(), 1.0, 1e-12);
+  // The paths through the outlier frames' weak nodes would dominate in the
+  // scaled recursion, so log space decides, with the same few ulps of |log P|.
+  for (Index t = 0; t < 60; ++t)
+    EXPECT_NEAR(pa.posteriors.row(t).sum(), 1.0, 1e-14 * std::abs(b[0]));
 
   // Frame 0 can only be in state 1, whose density there is ~e^-800 of state
   // 2's: the scaled recursion underflows and log space must take over.

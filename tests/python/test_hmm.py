@@ -197,6 +197,81 @@ def test_one_million_frames_have_a_finite_likelihood(rng):
     assert np.isfinite(model.score_sequences(X, algorithm="viterbi")[0])
 
 
+def _scaled_and_log(model, X, lengths):
+    """Forward scores and E-step log-likelihoods, scaled and in log space."""
+    from rpdhmm import _core
+
+    args = model._model_args("test")
+    algs = (_core.ForwardAlgorithm.scaled, _core.ForwardAlgorithm.log)
+    scores = [_core.hmm_log_likelihoods(*args, X, lengths, 1, a) for a in algs]
+    esteps = [_core.hmm_posteriors(*args, X, lengths, 1, a).log_likelihoods for a in algs]
+    return scores, esteps
+
+
+def _assert_same_as_log_space(model, X, lengths, what):
+    (s, s_log), (e, e_log) = _scaled_and_log(model, X, lengths)
+    for name, a, b in (("score", s, s_log), ("E-step", e, e_log)):
+        rel = np.abs(a - b) / np.maximum(1.0, np.abs(b))
+        assert rel.max() <= 1e-12, f"{what}: scaled {name} {a[rel.argmax()]} vs log space " \
+                                   f"{b[rel.argmax()]}"
+
+
+def test_scaled_recursion_equals_log_space_on_data_far_from_the_model():
+    """Models fitted to smooth data, scored on that data with noise up to 6x its
+    spread: paths whose scaled values underflow and that later dominate must
+    send the sequence to log space (the weak-node bound), never lose or invent
+    mass. The kernel without that bound was off on about 1 % of these
+    sequences, by up to 290 % of the log-likelihood."""
+    rng = np.random.default_rng(11)
+    fitted = 0
+    for _ in range(150):
+        n = int(rng.integers(1, 21))
+        d = int(rng.choice([1, 2, 3, 6]))
+        skip, end = bool(rng.random() < 0.5), bool(rng.random() < 0.5)
+        minlen = (1 + n // 2) if skip else n
+        lengths = rng.integers(minlen + 2, minlen + 60, 2)
+        X = rng.standard_normal((lengths.sum(), d)) + np.linspace(0, 5, lengths.sum())[:, None]
+        m = LeftToRightHMM(n_states=n, covariance_type="full", allow_skip=skip,
+                           end_in_last_state=end, n_iter=3, n_threads=1)
+        try:
+            m.fit(X, lengths)
+        except ValueError:  # too few frames per state for a covariance
+            continue
+        fitted += 1
+        for noise in (0.0, 0.5, 2.0, 6.0):
+            Y = np.ascontiguousarray(X + rng.standard_normal(X.shape) * noise)
+            _assert_same_as_log_space(m, Y, lengths, f"N={n} D={d} noise={noise}")
+    assert fitted > 100
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_scaled_recursion_equals_log_space_around_outlying_frames(seed):
+    """Two outlying frames mid-sequence, which only the last state explains
+    well: the lost paths of the states the data return to must not come back
+    with the mass of a flushed exponential (seeds 1 and 2 were 2,069 and 3,003
+    nats too high without the weak-node bound)."""
+    rng = np.random.default_rng(seed)
+    n, d = 6, 3
+    means = rng.standard_normal((n, d))
+    means[:, 0] = 10.0 * np.arange(n)
+    a = rng.standard_normal((n, d, d)) * 0.5
+    covars = a @ a.transpose(0, 2, 1) + 0.3 * np.eye(d)
+    transmat = np.zeros((n, n))
+    for i in range(n):
+        if i == n - 1:
+            transmat[i, i] = 1.0
+        else:
+            stay = rng.uniform(0.2, 0.8)
+            transmat[i, i], transmat[i, i + 1] = stay, 1.0 - stay
+    m = LeftToRightHMM.from_params(means=means, covars=covars, transmat=transmat,
+                                   covariance_type="full", end_in_last_state=True,
+                                   allow_skip=False)
+    X = rng.standard_normal((60, d))
+    X[:, 0] += 10.0 * (np.arange(60) // 10)
+    X[30, 0], X[31, 1] = 1e4, -3e3
+    _assert_same_as_log_space(m, X, np.array([60]), f"seed {seed}")
+
+
 def test_durations_are_mean_viterbi_durations(rng):
     means = np.array([[0.0], [10.0], [20.0]])
     model = LeftToRightHMM.from_params(means, np.ones((3, 1)),
