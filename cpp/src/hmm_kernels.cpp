@@ -14,6 +14,10 @@
 #include <xmmintrin.h>
 #define RPDHMM_HMM_MXCSR 1
 #endif
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#define RPDHMM_HMM_PIPELINED 1
+#endif
 
 #include "parallel.hpp"
 #include "rpdhmm/check.hpp"
@@ -186,6 +190,17 @@ void emissions_tile(const Prepared& m, const double* xs, Index xstride, Index n,
   }
 }
 
+// emission_packets for the packet of frames [t, t + kLanes) and every state.
+template <int DS, bool Full>
+void emissions_packet(const Prepared& m, const double* xs, Index xstride, Index t, double* out,
+                      Index ostride) {
+  const Index D = DS > 0 ? DS : m.D, N = m.N;
+  const Index P = D * (D + 1) / 2;
+  for (Index i = 0; i < N; ++i)
+    emission_packets<DS, Full, 1>(m.tri.data() + i * P, m.bias.data() + i * D, m.log_norm[i], xs,
+                                  xstride, t, D, out + i * ostride);
+}
+
 template <bool Full>
 AccumulateFn accumulate_for_dim(Index D) {
   switch (D) {
@@ -216,6 +231,26 @@ EmissionFn emissions_for_dim(Index D) {
     default:
       return &emissions_tile<0, Full>;
   }
+}
+
+template <bool Full>
+EmissionPacketFn emissions_packet_for_dim(Index D) {
+  switch (D) {
+    case 3:
+      return &emissions_packet<3, Full>;
+    case 6:
+      return &emissions_packet<6, Full>;
+    case 9:
+      return &emissions_packet<9, Full>;
+    case 18:
+      return &emissions_packet<18, Full>;
+    default:
+      return &emissions_packet<0, Full>;
+  }
+}
+
+EmissionPacketFn emissions_packet_for(const Prepared& m) {
+  return m.full ? emissions_packet_for_dim<true>(m.D) : emissions_packet_for_dim<false>(m.D);
 }
 
 AccumulateFn accumulate_for(const Prepared& m) {
@@ -409,7 +444,11 @@ void check_log_likelihoods(const VectorXd& ll, const char* function) {
                      "a NaN log-likelihood for sequence " << l);
 }
 
-Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emissions_for(m)) {
+Worker::Worker(const Prepared& m)
+    : m_(&m),
+      acc_(accumulate_for(m)),
+      emit_(emissions_for(m)),
+      emit_packet_(emissions_packet_for(m)) {
   beta_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   tmp_.assign(static_cast<size_t>(m.Np + kStatePacket), 0.0);
   gamma_.assign(static_cast<size_t>(m.Np), 0.0);
@@ -421,6 +460,25 @@ Worker::Worker(const Prepared& m) : m_(&m), acc_(accumulate_for(m)), emit_(emiss
   exp_work_.setZero((m.N + kExpPacket - 1) / kExpPacket * kExpPacket);
   span_.assign(static_cast<size_t>(m.N), {0, 0});
   for (Index k = 0; k < kStatePacket; ++k) lane_[k] = static_cast<double>(k);
+  if (pipelined_packets() > 0) {
+    const Index rows = kPipelineRing * kLanes;
+    lt2_.assign(static_cast<size_t>(m.N * rows), 0.0);
+    eb2_.assign(static_cast<size_t>(rows * m.Np), 0.0);
+    mt2_.assign(static_cast<size_t>(rows), 0.0);
+    at2_.assign(static_cast<size_t>(rows), 0.0);
+  }
+}
+
+bool Worker::has_skips() const {
+  for (Index j = 0; j < m_->Np; ++j)
+    if (m_->fskip[j] != 0.0) return true;
+  return false;
+}
+
+int Worker::pipelined_packets() const {
+  if (kLanes != 4 || kStatePacket != 4) return 0;
+  const Index np = m_->Np / kStatePacket;
+  return np <= kMaxPipelinedPackets ? static_cast<int>(np) : 0;
 }
 
 // The scaled forward pass checked by a backward pass, else log space.
@@ -443,6 +501,7 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
   const bool acc = stats != nullptr;
   ensure(T, acc);
   transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
+  spans_ready_ = false;
   if (algorithm == ForwardAlgorithm::kScaled) {
     const FlushDenormals flush;
     double ll = 0.0;
@@ -637,6 +696,421 @@ double Worker::scaled_step(const double* prev, Index k, Index hi, double* e, dou
   return c;
 }
 
+#ifdef RPDHMM_HMM_PIPELINED
+namespace {
+
+// Rows of states in packets of four: shifted by one and two states towards
+// the end (state j receives state j - 1, j - 2; `below` is the packet before,
+// zero for the first) and towards the start (state j receives j + 1, j + 2;
+// `above` is the packet after, zero for the last).
+inline __m256d from_previous1(__m256d cur, __m256d below) {
+#ifdef __AVX512VL__
+  return _mm256_castsi256_pd(
+      _mm256_alignr_epi64(_mm256_castpd_si256(cur), _mm256_castpd_si256(below), 3));
+#else
+  return _mm256_blend_pd(_mm256_permute4x64_pd(cur, 0x93), _mm256_permute4x64_pd(below, 0x93),
+                         0x1);
+#endif
+}
+inline __m256d from_previous2(__m256d cur, __m256d below) {
+  return _mm256_permute2f128_pd(below, cur, 0x21);
+}
+inline __m256d from_next1(__m256d cur, __m256d above) {
+#ifdef __AVX512VL__
+  return _mm256_castsi256_pd(
+      _mm256_alignr_epi64(_mm256_castpd_si256(above), _mm256_castpd_si256(cur), 1));
+#else
+  return _mm256_blend_pd(_mm256_permute4x64_pd(cur, 0x39), _mm256_permute4x64_pd(above, 0x39),
+                         0x8);
+#endif
+}
+inline __m256d from_next2(__m256d cur, __m256d above) {
+  return _mm256_permute2f128_pd(cur, above, 0x21);
+}
+
+// (s[0] + s[1]) + (s[2] + s[3]).
+inline double pair_sum(__m256d s) {
+  const __m128d lo = _mm256_castpd256_pd128(s), hi = _mm256_extractf128_pd(s, 1);
+  const __m128d p = _mm_add_pd(_mm_unpacklo_pd(lo, hi), _mm_unpackhi_pd(lo, hi));
+  return _mm_cvtsd_f64(_mm_add_sd(p, _mm_unpackhi_pd(p, p)));
+}
+
+// exp(x) for x <= 0 (the scaled emissions exp(log b - offset)): x = n ln 2
+// + r with |r| <= ln 2 / 2 (Cody and Waite), the Taylor polynomial of degree
+// 13 of exp(r) (error below 2e-17 relative) times 2^n built in the exponent
+// bits. 0 below -708, where exp(x) leaves the normal range; lanes with x > 0
+// are not used. No division, unlike Eigen's exp: the pipelined forward pass
+// computes N of these per frame.
+inline __m256d exp_nonpositive(__m256d x) {
+  constexpr double kShift = 6755399441055744.0;  // 1.5 * 2^52: rounds to an integer
+  const __m256d t = _mm256_fmadd_pd(x, _mm256_set1_pd(1.4426950408889634), _mm256_set1_pd(kShift));
+  const __m256d n = _mm256_sub_pd(t, _mm256_set1_pd(kShift));
+  __m256d r = _mm256_fnmadd_pd(n, _mm256_set1_pd(6.93147180369123816490e-01), x);
+  r = _mm256_fnmadd_pd(n, _mm256_set1_pd(1.90821492927058770002e-10), r);
+  constexpr double c[14] = {1.0,
+                            1.0,
+                            1.0 / 2.0,
+                            1.0 / 6.0,
+                            1.0 / 24.0,
+                            1.0 / 120.0,
+                            1.0 / 720.0,
+                            1.0 / 5040.0,
+                            1.0 / 40320.0,
+                            1.0 / 362880.0,
+                            1.0 / 3628800.0,
+                            1.0 / 39916800.0,
+                            1.0 / 479001600.0,
+                            1.0 / 6227020800.0};
+  __m256d p = _mm256_set1_pd(c[13]);
+  for (int k = 12; k >= 0; --k) p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(c[k]));
+  // 2^n: n sits in the low bits of t's significand.
+  const __m256i e = _mm256_add_epi64(_mm256_slli_epi64(_mm256_castpd_si256(t), 52),
+                                     _mm256_set1_epi64x(0x3ff0000000000000LL));
+  const __m256d y = _mm256_mul_pd(p, _mm256_castsi256_pd(e));
+  return _mm256_and_pd(y, _mm256_cmp_pd(x, _mm256_set1_pd(-708.0), _CMP_GE_OQ));
+}
+
+// The 4 x 4 block of rows r[0..3] transposed into c[0..3].
+inline void transpose4(const __m256d* r, __m256d* c) {
+  const __m256d t0 = _mm256_unpacklo_pd(r[0], r[1]), t1 = _mm256_unpackhi_pd(r[0], r[1]);
+  const __m256d t2 = _mm256_unpacklo_pd(r[2], r[3]), t3 = _mm256_unpackhi_pd(r[2], r[3]);
+  c[0] = _mm256_permute2f128_pd(t0, t2, 0x20);
+  c[1] = _mm256_permute2f128_pd(t1, t3, 0x20);
+  c[2] = _mm256_permute2f128_pd(t0, t2, 0x31);
+  c[3] = _mm256_permute2f128_pd(t1, t3, 0x31);
+}
+
+}  // namespace
+
+void Worker::scale_packet(const double* lt, Index ls, double* eb, double* mt, double* at) {
+  // The largest log-density and its first state as in scale_tile.
+  const Index N = m_->N, Np = m_->Np;
+  __m256d vmx = _mm256_loadu_pd(lt), best = _mm256_setzero_pd();
+  for (Index j = 1; j < N; ++j) {
+    const __m256d v = _mm256_loadu_pd(lt + j * ls);
+    best = _mm256_blendv_pd(best, _mm256_set1_pd(static_cast<double>(j)),
+                            _mm256_cmp_pd(v, vmx, _CMP_GT_OQ));
+    vmx = _mm256_max_pd(v, vmx);
+  }
+  _mm256_storeu_pd(mt, vmx);
+  _mm256_storeu_pd(at, best);
+  // Four states at a time, transposed to rows of frames.
+  for (Index g = 0; g < Np; g += 4) {
+    __m256d ex[4], rows[4];
+    for (Index r = 0; r < 4; ++r)
+      ex[r] = g + r < N ? exp_nonpositive(_mm256_sub_pd(_mm256_loadu_pd(lt + (g + r) * ls), vmx))
+                        : _mm256_setzero_pd();
+    transpose4(ex, rows);
+    for (Index f = 0; f < 4; ++f) _mm256_storeu_pd(eb + f * Np + g, rows[f]);
+  }
+}
+
+double Worker::offset_emissions(const double* lt, Index ls, Index lo, Index hi, double* e) {
+  const Index Np = m_->Np, n = hi - lo + 1;
+  for (Index j = 0; j < lo; ++j) e[j] = 0.0;
+  for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
+  double* w = exp_work_.data();  // N rounded up to kExpPacket
+  for (Index j = 0; j < n; ++j) w[j] = lt[(lo + j) * ls];
+  double mx = w[0];
+  for (Index j = 1; j < n; ++j) mx = std::max(mx, w[j]);
+  const __m256d vmx = _mm256_set1_pd(mx);
+  for (Index j = 0; j < n; j += 4)
+    _mm256_storeu_pd(w + j, exp_nonpositive(_mm256_sub_pd(_mm256_loadu_pd(w + j), vmx)));
+  std::copy(w, w + n, e + lo);
+  return mx;
+}
+
+template <int NP, bool Skip>
+bool Worker::forward_pipelined(Index T, double* ll) {
+  constexpr Index Np = NP * kStatePacket;
+  constexpr Index kRows = kPipelineRing * kLanes;  // frames in the ring
+  const Index N = m_->N;
+  __m256d fs[NP], fn[NP], fk[NP], idx[NP];
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) {
+    fs[q] = _mm256_loadu_pd(m_->fstay.data() + 4 * q);
+    fn[q] = _mm256_loadu_pd(m_->fnext.data() + 4 * q);
+    fk[q] = _mm256_loadu_pd(m_->fskip.data() + 4 * q);
+    const double j = 4.0 * q;
+    idx[q] = _mm256_setr_pd(j, j + 1.0, j + 2.0, j + 3.0);
+  }
+  // Packet P of frames [4P, 4P + 4): its log-densities (slot P mod the ring,
+  // state j, frame f at lt2_[slot*N*4 + j*4 + f]), scaled emissions (frame t
+  // at eb2_[(t mod kRows)*Np]), largest log-density and its state.
+  auto packet = [&](Index P) {
+    const Index t = P * kLanes, slot = P % kPipelineRing;
+    double* lt = lt2_.data() + slot * N * kLanes;
+    emit_packet_(*m_, xs_.data() + t, tp_, 0, lt, kLanes);
+    const Index row = slot * kLanes;
+    scale_packet(lt, kLanes, eb2_.data() + row * Np, mt2_.data() + row, at2_.data() + row);
+  };
+  const Index packets = (T + kLanes - 1) / kLanes;
+  for (Index P = 0; P < std::min(packets, kPipelineLead); ++P) packet(P);
+  // u: the unnormalised alpha of the previous frame, whose sum S (the scale
+  // c of that frame) is computed beside the next step's prediction: frame t
+  // is normalised by S_{t-1} instead of its own sum, which takes the sum
+  // and its reciprocal off the recursion's critical path. Row t sums to
+  // S_t = c_t; its scale factor is c'_t = S_{t-1} (c'_0 = 1). A state's
+  // value before the division, (prev A)_j B_j, below kWeakValue makes a
+  // weak node (backward_scaled); the states a path can occupy are
+  // [0, reachable(t)].
+  const __m256d zero = _mm256_setzero_pd();
+  const __m256d weak_value = _mm256_set1_pd(kWeakValue);
+  __m256d u[NP];
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) u[q] = zero;
+  LogScaleSum total;
+  first_weak_ = T;
+  erow_scaled_ = true;
+  for (Index t = 0; t < T; ++t) {
+    // The log-densities kPipelineLead packets ahead: work that does not
+    // wait for the recursion.
+    if (t % kLanes == 0 && t / kLanes + kPipelineLead < packets) packet(t / kLanes + kPipelineLead);
+    const Index row = t % kRows;
+    // The predicted mass P(u) (prev A); the first frame starts in state 0.
+    __m256d p[NP];
+    double scale = 1.0;  // c'_t
+    if (t == 0) {
+      p[0] = _mm256_setr_pd(1.0, 0.0, 0.0, 0.0);
+#pragma GCC unroll 8
+      for (int q = 1; q < NP; ++q) p[q] = zero;
+    } else {
+      __m256d sum = u[0];
+#pragma GCC unroll 8
+      for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, u[q]);
+      scale = pair_sum(sum);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) {
+        const __m256d below = q > 0 ? u[q - 1] : zero;
+        p[q] = _mm256_fmadd_pd(from_previous1(u[q], below), fn[q], _mm256_mul_pd(u[q], fs[q]));
+        if (Skip) p[q] = _mm256_fmadd_pd(from_previous2(u[q], below), fk[q], p[q]);
+      }
+      if (!(scale >= kMinScale) || !std::isfinite(scale)) return false;
+    }
+    const Index hi = m_->reachable(t);
+    const __m256d vhi = _mm256_set1_pd(static_cast<double>(hi));
+    const Index best = static_cast<Index>(at2_[row]);
+    __m256d e[NP];
+    double offset;
+    if (best <= hi) {
+      offset = mt2_[row];
+      const double* eb = eb2_.data() + row * Np;
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) e[q] = _mm256_loadu_pd(eb + 4 * q);
+      if (hi < N - 1) {
+#pragma GCC unroll 8
+        for (int q = 0; q < NP; ++q)
+          e[q] = _mm256_and_pd(e[q], _mm256_cmp_pd(idx[q], vhi, _CMP_LE_OQ));
+      }
+    } else {
+      alignas(32) double ev[Np];
+      const double* lt = lt2_.data() + (t / kLanes % kPipelineRing) * N * kLanes + t % kLanes;
+      offset = offset_emissions(lt, kLanes, 0, hi, ev);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) e[q] = _mm256_load_pd(ev + 4 * q);
+    }
+    const double r = 1.0 / scale;
+    const __m256d vr = _mm256_set1_pd(r);
+    __m256d weak = zero;
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      const __m256d v = _mm256_mul_pd(p[q], e[q]);
+      weak = _mm256_or_pd(weak, _mm256_and_pd(_mm256_cmp_pd(v, weak_value, _CMP_NGE_UQ),
+                                              _mm256_cmp_pd(idx[q], vhi, _CMP_LE_OQ)));
+      u[q] = _mm256_mul_pd(v, vr);
+    }
+    if (first_weak_ == T && _mm256_movemask_pd(weak) != 0) first_weak_ = t;
+    // B / c'_t: what the backward step multiplies beta by.
+    double* er = erow(t);
+    double* ar = arow(t);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      _mm256_storeu_pd(er + 4 * q, _mm256_mul_pd(e[q], vr));
+      _mm256_storeu_pd(ar + 4 * q, u[q]);
+    }
+    inv_c_[t] = r;
+    total.add(offset, scale);
+  }
+  __m256d sum = u[0];
+#pragma GCC unroll 8
+  for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, u[q]);
+  const double s = pair_sum(sum);
+  if (!(s >= kMinScale) || !std::isfinite(s)) return false;
+  total.add(0.0, s);
+  last_inv_sum_ = 1.0 / s;
+  const double* last = arow(T - 1);
+  const double fin = last[N - 1] * last_inv_sum_;  // the last state's normalised alpha
+  if (m_->end && !(fin >= kMinScale)) return false;
+  *ll = total.value() + (m_->end ? std::log(fin) : 0.0);
+  return true;
+}
+
+template <int NP, bool Skip>
+bool Worker::backward_pipelined(Index T, bool acc, double* gamma_out) {
+  constexpr Index Np = NP * kStatePacket;
+  const Index N = m_->N;
+  __m256d st[NP], nx[NP], sk[NP], beta[NP], idx[NP];
+  const __m256d zero = _mm256_setzero_pd();
+  const __m256d negligible = _mm256_set1_pd(kNegligiblePosterior);
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) {
+    st[q] = _mm256_loadu_pd(m_->bstay.data() + 4 * q);
+    nx[q] = _mm256_loadu_pd(m_->bnext.data() + 4 * q);
+    sk[q] = _mm256_loadu_pd(m_->bskip.data() + 4 * q);
+    const double j = 4.0 * q;
+    idx[q] = _mm256_setr_pd(j, j + 1.0, j + 2.0, j + 3.0);
+  }
+  // The weak nodes' share (backward_scaled), by lane: frame t's values a
+  // below kWeakValue / c'_t among the states a path can occupy, times beta.
+  __m256d weak = zero;
+  auto add_weak = [&](Index t, const double* a) {
+    if (t < first_weak_) return;
+    const __m256d thr = _mm256_set1_pd(kWeakValue * inv_c_[t]);
+    const __m256d vhi = _mm256_set1_pd(static_cast<double>(m_->reachable(t)));
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      const __m256d w = _mm256_and_pd(_mm256_cmp_pd(_mm256_loadu_pd(a + 4 * q), thr, _CMP_LT_OQ),
+                                      _mm256_cmp_pd(idx[q], vhi, _CMP_LE_OQ));
+      weak = _mm256_add_pd(weak, _mm256_and_pd(w, _mm256_mul_pd(beta[q], thr)));
+    }
+  };
+  // Rows of alpha sum to their frame's scale (see forward_pipelined); erow
+  // holds B / c'.
+  const double* last = arow(T - 1);
+  trans_.assign(static_cast<size_t>(3 * Np), 0.0);
+  double* g = gamma_.data();
+  {
+    double* bt = beta_.data();
+    for (Index j = 0; j < Np; ++j)
+      bt[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : last_inv_sum_);
+    for (Index j = 0; j < Np; ++j) g[j] = last[j] * bt[j];
+    if (!visit(T - 1, g, acc, gamma_out)) return false;
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) beta[q] = _mm256_loadu_pd(bt + 4 * q);
+  }
+  add_weak(T - 1, last);
+  // The kept posteriors (zero where negligible) of the last kLanes frames,
+  // frame t in row t mod kLanes (zero beyond T): every packet of frames
+  // [t, t + kLanes), t a multiple of kLanes, goes transposed into g_ by
+  // state, with each state's span of packets holding kept posteriors (what
+  // finish_posteriors finds from gf_): the lowest and one past the highest
+  // frame of those packets, by state (end 0: none yet).
+  alignas(32) double rows[kLanes][Np] = {};
+  __m256d span_begin[NP], span_end[NP];
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) span_begin[q] = span_end[q] = zero;
+  if (acc)
+    for (Index j = 0; j < Np; ++j)
+      rows[(T - 1) % kLanes][j] = g[j] > kNegligiblePosterior ? g[j] : 0.0;
+  auto flush = [&](Index t) {
+    const __m256d vt = _mm256_set1_pd(static_cast<double>(t));
+    const __m256d vend = _mm256_set1_pd(static_cast<double>(t + kLanes));
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      __m256d r[4], c[4];
+      for (int f = 0; f < 4; ++f) r[f] = _mm256_load_pd(rows[f] + 4 * q);
+      const __m256d kept =
+          _mm256_or_pd(_mm256_or_pd(_mm256_cmp_pd(r[0], zero, _CMP_NEQ_UQ),
+                                    _mm256_cmp_pd(r[1], zero, _CMP_NEQ_UQ)),
+                       _mm256_or_pd(_mm256_cmp_pd(r[2], zero, _CMP_NEQ_UQ),
+                                    _mm256_cmp_pd(r[3], zero, _CMP_NEQ_UQ)));
+      const __m256d first = _mm256_and_pd(kept, _mm256_cmp_pd(span_end[q], zero, _CMP_EQ_OQ));
+      span_end[q] = _mm256_blendv_pd(span_end[q], vend, first);
+      span_begin[q] = _mm256_blendv_pd(span_begin[q], vt, kept);
+      transpose4(r, c);
+      for (int k = 0; k < 4; ++k) {
+        if (4 * q + k >= N) break;
+        _mm256_storeu_pd(g_.data() + (4 * q + k) * tp_ + t, c[k]);
+      }
+    }
+  };
+  if (acc && (T - 1) % kLanes == 0) flush(T - 1);
+  for (Index t = T - 2; t >= 0; --t) {
+    double* e = erow(t + 1);
+    const double* a = arow(t);
+    __m256d tmp[NP];
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) tmp[q] = _mm256_mul_pd(_mm256_loadu_pd(e + 4 * q), beta[q]);
+    // B beta / c' replaces B / c' in row t + 1 (read by no later step) for
+    // the expected transition counts, summed after the recursion.
+    if (acc)
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) _mm256_storeu_pd(e + 4 * q, tmp[q]);
+    __m256d gs = zero, gq[NP];
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      const __m256d above = q + 1 < NP ? tmp[q + 1] : zero;
+      const __m256d bs = _mm256_mul_pd(st[q], tmp[q]);
+      const __m256d bn = _mm256_mul_pd(nx[q], from_next1(tmp[q], above));
+      beta[q] = _mm256_add_pd(bs, bn);
+      if (Skip)  // without skips bk = 0: the same sums
+        beta[q] = _mm256_add_pd(beta[q], _mm256_mul_pd(sk[q], from_next2(tmp[q], above)));
+      gq[q] = _mm256_mul_pd(_mm256_loadu_pd(a + 4 * q), beta[q]);
+      gs = _mm256_add_pd(gs, gq[q]);
+    }
+    // visit(): the posteriors sum to one, kept for the M-step sums.
+    const double sum = pair_sum(gs);
+    if (!(std::abs(sum - 1.0) <= kPosteriorSumTolerance)) return false;
+    add_weak(t, a);
+    if (acc) {
+      double* row = rows[t % kLanes];
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q)
+        _mm256_store_pd(row + 4 * q,
+                        _mm256_and_pd(gq[q], _mm256_cmp_pd(gq[q], negligible, _CMP_GT_OQ)));
+      if (t % kLanes == 0) flush(t);
+    }
+    if (gamma_out) {
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) _mm256_storeu_pd(g + 4 * q, gq[q]);
+      std::copy(g, g + N, gamma_out + t * N);
+    }
+  }
+  if (!(pair_sum(weak) <= kMaxWeakShare)) return false;
+  if (acc) {
+    // The expected transition counts sum_t alpha_t(i) a(i, .) B beta_t+1 / c',
+    // over t from T - 2 down to 0 as the recursion visits them.
+    __m256d ts[NP], tn[NP], tk[NP];
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) ts[q] = tn[q] = tk[q] = zero;
+    for (Index t = T - 2; t >= 0; --t) {
+      const double* bb = erow(t + 1);
+      const double* a = arow(t);
+      __m256d tmp[NP];
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) tmp[q] = _mm256_loadu_pd(bb + 4 * q);
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) {
+        const __m256d above = q + 1 < NP ? tmp[q + 1] : zero;
+        const __m256d ap = _mm256_loadu_pd(a + 4 * q);
+        ts[q] = _mm256_fmadd_pd(ap, _mm256_mul_pd(st[q], tmp[q]), ts[q]);
+        tn[q] = _mm256_fmadd_pd(ap, _mm256_mul_pd(nx[q], from_next1(tmp[q], above)), tn[q]);
+        if (Skip)
+          tk[q] = _mm256_fmadd_pd(ap, _mm256_mul_pd(sk[q], from_next2(tmp[q], above)), tk[q]);
+      }
+    }
+    double* tr = trans_.data();
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      _mm256_storeu_pd(tr + 4 * q, ts[q]);
+      _mm256_storeu_pd(tr + Np + 4 * q, tn[q]);
+      _mm256_storeu_pd(tr + 2 * Np + 4 * q, tk[q]);
+    }
+    alignas(32) double sb[Np], se[Np];
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      _mm256_store_pd(sb + 4 * q, span_begin[q]);
+      _mm256_store_pd(se + 4 * q, span_end[q]);
+    }
+    for (Index j = 0; j < N; ++j)
+      span_[j] = se[j] == 0.0 ? Span{0, 0}
+                              : Span{static_cast<Index>(sb[j]), static_cast<Index>(se[j])};
+    spans_ready_ = true;
+  }
+  return true;
+}
+#endif  // RPDHMM_HMM_PIPELINED
+
 // One log-space forward step (state j's log b at e[j * es]).
 void Worker::log_step(const double* prev, const double* e, Index es, double* cur) const {
   const Index N = m_->N;
@@ -690,9 +1164,35 @@ double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
 // scaled emissions B in e_; the log-densities of each tile of frames are
 // computed just before the recursion reads them.
 bool Worker::forward_scaled(Index T, double* ll) {
+#ifdef RPDHMM_HMM_PIPELINED
+  {
+    const bool skip = has_skips();
+    switch (pipelined_packets()) {
+      case 1:
+        return skip ? forward_pipelined<1, true>(T, ll)
+                    : forward_pipelined<1, false>(T, ll);
+      case 2:
+        return skip ? forward_pipelined<2, true>(T, ll)
+                    : forward_pipelined<2, false>(T, ll);
+      case 3:
+        return skip ? forward_pipelined<3, true>(T, ll)
+                    : forward_pipelined<3, false>(T, ll);
+      case 4:
+        return skip ? forward_pipelined<4, true>(T, ll)
+                    : forward_pipelined<4, false>(T, ll);
+      case 5:
+        return skip ? forward_pipelined<5, true>(T, ll)
+                    : forward_pipelined<5, false>(T, ll);
+      default:
+        break;
+    }
+  }
+#endif
   const Index N = m_->N;
   LogScaleSum total;
   first_weak_ = T;
+  erow_scaled_ = false;
+  last_inv_sum_ = 1.0;  // the normalised alphas sum to one
   for (Index t0 = 0; t0 < T; t0 += kTile) {
     const Index c = std::min(kTile, T - t0);
     const Index n = round_up(c, kLanes);
@@ -752,7 +1252,8 @@ void Worker::finish_posteriors(Index T) {
 // stats: per state, the Gram kernel over the packets that hold its span.
 void Worker::accumulate(Index T, Stats& stats) {
   const Index N = m_->N;
-  finish_posteriors(T);
+  if (!spans_ready_) finish_posteriors(T);
+  spans_ready_ = false;
   for (Index i = 0; i < N; ++i)
     for (Index k = 0; k < 3; ++k) stats.trans(i, k) += trans_[k * m_->Np + i];
   for (Index j = 0; j < N; ++j) {
@@ -804,11 +1305,11 @@ double Worker::weak_share(Index T) {
   Q weak = Q::Zero();
   std::fill(tmp_.begin(), tmp_.end(), 0.0);
   for (Index j = 0; j < Np; ++j)
-    beta[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : 1.0);
+    beta[j] = j >= N ? 0.0 : (m_->end ? (j == N - 1 ? 1.0 / last[j] : 0.0) : last_inv_sum_);
   add_weak(T - 1, last, beta, weak);
   for (Index t = T - 2; t >= first_weak_; --t) {
     const double* e = erow(t + 1);
-    const double ic = inv_c_[t + 1];
+    const double ic = erow_scaled_ ? 1.0 : inv_c_[t + 1];
     for (Index p = 0; p < Np; p += kStatePacket)
       Eigen::Map<Q>(tmp + p) = QMap(e + p) * QMap(beta + p) * ic;
     for (Index p = 0; p < Np; p += kStatePacket)
@@ -835,6 +1336,30 @@ void Worker::add_weak(Index t, const double* a, const double* beta,
 }
 
 bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
+#ifdef RPDHMM_HMM_PIPELINED
+  {
+    const bool skip = has_skips();
+    switch (pipelined_packets()) {
+      case 1:
+        return skip ? backward_pipelined<1, true>(T, acc, gamma_out)
+                    : backward_pipelined<1, false>(T, acc, gamma_out);
+      case 2:
+        return skip ? backward_pipelined<2, true>(T, acc, gamma_out)
+                    : backward_pipelined<2, false>(T, acc, gamma_out);
+      case 3:
+        return skip ? backward_pipelined<3, true>(T, acc, gamma_out)
+                    : backward_pipelined<3, false>(T, acc, gamma_out);
+      case 4:
+        return skip ? backward_pipelined<4, true>(T, acc, gamma_out)
+                    : backward_pipelined<4, false>(T, acc, gamma_out);
+      case 5:
+        return skip ? backward_pipelined<5, true>(T, acc, gamma_out)
+                    : backward_pipelined<5, false>(T, acc, gamma_out);
+      default:
+        break;
+    }
+  }
+#endif
   using Q = Eigen::Array<double, kStatePacket, 1>;
   using QMap = Eigen::Map<const Q>;
   const Index N = m_->N, Np = m_->Np;

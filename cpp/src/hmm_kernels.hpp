@@ -159,6 +159,24 @@ using AccumulateFn = void (*)(const Prepared&, Index i, const double* xs, Index 
 using EmissionFn = void (*)(const Prepared&, const double* xs, Index xstride, Index n,
                             double* out, Index ostride);
 
+// The same for the one packet of frames [t, t + kLanes): the pipelined
+// forward recursion computes the next tile's log-densities a packet at a time
+// between its steps.
+using EmissionPacketFn = void (*)(const Prepared&, const double* xs, Index xstride, Index t,
+                                  double* out, Index ostride);
+
+// States per packet of the pipelined scaled recursions (Worker::forward_pipelined).
+#if defined(__AVX2__) && defined(__FMA__)
+constexpr Index kMaxPipelinedPackets = 5;  // N <= 20: the rows stay in registers
+#else
+constexpr Index kMaxPipelinedPackets = 0;  // no pipelined recursions
+#endif
+// The pipelined forward pass computes the emissions of packet P of frames
+// before the step of frame kLanes (P - kPipelineLead), in a ring of
+// kPipelineRing > kPipelineLead packets.
+constexpr Index kPipelineLead = 2;
+constexpr Index kPipelineRing = 4;
+
 // Per-thread workspace and the kernels on one sequence.
 class Worker {
  public:
@@ -206,6 +224,36 @@ class Worker {
   // per-frame exp the rest.
   double scaled_step(const double* prev, Index k, Index hi, double* e, double* cur,
                      double* log_offset);
+
+  // The scaled forward and backward recursions with the rows of alpha and
+  // beta kept in registers (NP packets of kStatePacket states, N <= NP
+  // kStatePacket), where scaled_step and backward_scaled go through memory
+  // (a step's loads of the previous row shifted by one and two states wait
+  // for its stores). The forward pass computes the log-densities and scaled
+  // emissions kPipelineLead packets of frames ahead between its steps, work
+  // that does not wait for the recursion. Every alpha goes to a_, B / c'
+  // to e_ (features in xs_), 1 / c' to inv_c_. Skip: the model has skips
+  // (else their terms, all zero, are left out). The weak nodes and their
+  // bound are those of scaled_step and backward_scaled.
+  template <int NP, bool Skip>
+  bool forward_pipelined(Index T, double* ll);
+  template <int NP, bool Skip>
+  bool backward_pipelined(Index T, bool acc, double* gamma_out);
+
+  // scale_tile for one packet of frames, log-densities at lt (state j's at
+  // lt[j*ls]): mt[0..kLanes), at[0..kLanes) and the scaled emissions by frame
+  // into eb (frame f at eb[f*Np], zero from N to Np).
+  void scale_packet(const double* lt, Index ls, double* eb, double* mt, double* at);
+
+  // The scaled emissions of scaled_step when the frame's best state has no
+  // predicted mass: state j's log-density at lt[j*ls]; e receives Np
+  // entries, zero outside [lo, hi]; returns the offset.
+  double offset_emissions(const double* lt, Index ls, Index lo, Index hi, double* e);
+
+  // Packets of states of the pipelined recursions for this model (0: none).
+  int pipelined_packets() const;
+  // Whether the model has a nonzero skip probability.
+  bool has_skips() const;
 
   // One log-space forward step (state j's log b at e[j * es]).
   void log_step(const double* prev, const double* e, Index es, double* cur) const;
@@ -267,6 +315,7 @@ class Worker {
   const Prepared* m_;
   AccumulateFn acc_;
   EmissionFn emit_;
+  EmissionPacketFn emit_packet_;
   Index tp_ = 0;
   std::vector<double> e_, a_, inv_c_, row_a_, row_b_, beta_, tmp_, gamma_, trans_;
   std::vector<double> xs_;  // the sequence by feature: xs_[d*tp_ + t], zero padded
@@ -276,7 +325,16 @@ class Worker {
   std::vector<double> lt_;  // one tile of log-densities: lt_[j*kTile + k]
   std::vector<double> et_;  // exp(lt_ - mt_), same layout
   std::vector<double> mt_, at_;  // per frame of the tile: largest log-density, its state
+  // A ring of kPipelineRing packets of frames for forward_pipelined:
+  // log-densities, scaled emissions by frame, mt_, at_.
+  std::vector<double> lt2_, eb2_, mt2_, at2_;
+  // 1 / the sum of the last alpha (1 for forward_scaled's own recursion,
+  // whose rows are normalised; forward_pipelined's sum to their scale).
+  double last_inv_sum_ = 1.0;
+  // e_ holds B / c' (forward_pipelined) rather than B (scaled_step).
+  bool erow_scaled_ = false;
   std::vector<Span> span_;
+  bool spans_ready_ = false;     // g_ and span_ hold the sequence's kept posteriors
   std::vector<uint8_t> back_;
   Eigen::Array<double, kStatePacket, 1> lane_;  // 0, 1, ..., kStatePacket - 1
   bool step_weak_ = false;  // the last scaled_step met a weak node

@@ -203,6 +203,53 @@ TEST(Hmm, ScaledFallsBackToLogSpaceOnOutliers) {
   EXPECT_TRUE(py.posteriors.allFinite());
 }
 
+// Sequences that follow the model's states, for every N up to past the
+// largest whose recursions keep their rows in registers (20) and lengths that
+// are and are not multiples of the packets (4 frames) and tiles (64 frames):
+// the scaled recursion agrees with log space.
+TEST(Hmm, ScaledEqualsLogSpaceForAllStateCounts) {
+  std::mt19937 gen(17);
+  std::normal_distribution<double> noise(0.0, 0.3);
+  for (const auto type : {CovarianceType::kFull, CovarianceType::kDiagonal})
+    for (const bool skip : {false, true})
+      for (const bool end : {false, true})
+        for (const Index N : {1, 3, 4, 5, 8, 9, 12, 13, 16, 17, 20, 21, 24}) {
+          const Index D = 3;
+          HmmParams p = random_model(N, D, type, skip, end, gen);
+          for (Index i = 0; i < N; ++i) p.means.row(i) += RowMatrixXd::Constant(1, D, 3.0 * i);
+          std::vector<Index> lens;
+          for (const Index T : {N + 1, N + 6, 3 * N + 2, 64 + N, Index{131}})
+            lens.push_back(std::max(T, rpdhmm::min_sequence_length(N, skip, end)));
+          Index total = 0;
+          for (const Index T : lens) total += T;
+          RowMatrixXd X(total, D);
+          IndexVector len(static_cast<Index>(lens.size()));
+          for (Index l = 0, row = 0; l < len.size(); ++l) {
+            const Index T = lens[static_cast<size_t>(l)];
+            len[l] = T;
+            for (Index t = 0; t < T; ++t, ++row) {
+              const Index i = std::min(N - 1, t * N / T);
+              for (Index d = 0; d < D; ++d) X(row, d) = p.means(i, d) + noise(gen);
+            }
+          }
+          const VectorXd a = rpdhmm::log_likelihoods(p, X, len, 1, ForwardAlgorithm::kScaled);
+          const VectorXd b = rpdhmm::log_likelihoods(p, X, len, 1, ForwardAlgorithm::kLog);
+          const auto pa = rpdhmm::posteriors(p, X, len, 2, ForwardAlgorithm::kScaled);
+          const auto pb = rpdhmm::posteriors(p, X, len, 1, ForwardAlgorithm::kLog);
+          Index scaled = 0;  // sequences the scaled recursion kept (N > 1: log space rounds apart)
+          for (Index l = 0; l < len.size(); ++l) {
+            EXPECT_NEAR(a[l], b[l], 1e-12 * std::abs(b[l])) << N << " " << skip << " " << end;
+            EXPECT_NEAR(pa.log_likelihoods[l], b[l], 1e-12 * std::abs(b[l]));
+            scaled += pa.log_likelihoods[l] != b[l];
+          }
+          if (N > 1) EXPECT_GT(scaled, 0) << N << " " << skip << " " << end;
+          EXPECT_LT((pa.posteriors - pb.posteriors).cwiseAbs().maxCoeff(), 1e-9)
+              << N << " " << skip << " " << end;
+          for (Index t = 0; t < total; ++t)
+            EXPECT_NEAR(pa.posteriors.row(t).sum(), 1.0, 1e-12);
+        }
+}
+
 TEST(Hmm, EmNeverDecreasesAndIsThreadIndependent) {
   std::mt19937 gen(3);
   const Index N = 5, D = 3;
