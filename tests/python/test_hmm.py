@@ -225,7 +225,7 @@ def test_scaled_recursion_equals_log_space_on_data_far_from_the_model():
     rng = np.random.default_rng(11)
     fitted = 0
     for _ in range(150):
-        n = int(rng.integers(1, 21))
+        n = int(rng.integers(1, 25))  # above 20 states, the kernel without AVX2's recursions
         d = int(rng.choice([1, 2, 3, 6]))
         skip, end = bool(rng.random() < 0.5), bool(rng.random() < 0.5)
         minlen = (1 + n // 2) if skip else n
