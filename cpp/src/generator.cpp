@@ -27,24 +27,6 @@ namespace rpdhmm {
 namespace detail {
 namespace {
 
-// In-place scalar Cholesky of an n x n symmetric matrix (lower triangle of
-// `a`, row-major); false when a pivot is not positive.
-bool cholesky_succeeds(double* a, Index n) {
-  for (Index j = 0; j < n; ++j) {
-    double p = a[j * n + j];
-    for (Index k = 0; k < j; ++k) p -= a[j * n + k] * a[j * n + k];
-    if (!(p > 0.0)) return false;
-    const double ljj = std::sqrt(p);
-    a[j * n + j] = ljj;
-    for (Index i = j + 1; i < n; ++i) {
-      double v = a[i * n + j];
-      for (Index k = 0; k < j; ++k) v -= a[i * n + k] * a[j * n + k];
-      a[i * n + j] = v / ljj;
-    }
-  }
-  return true;
-}
-
 // Blocks checked at once by cholesky_succeeds_lanes.
 constexpr Index kLanes = 8;
 
@@ -78,10 +60,14 @@ Lanes sqrt_lanes(const Lanes& x) {
   return r;
 }
 
-// cholesky_succeeds on kLanes matrices at once, entry (i, j) of matrix w at
-// a[(i n + j) kLanes + w]: the same operations on every lane, true when every
-// lane succeeds. N is n when known at compile time (the loops unroll; the
-// operations are the same), else 0.
+// In-place Cholesky of kLanes symmetric n x n matrices at once (lower
+// triangle), entry (i, j) of matrix w at a[(i n + j) kLanes + w]: the same
+// operations on every lane, true when every lane's pivots are positive. N is
+// n when known at compile time (the loops unroll), else 0. It is the one
+// decision on a block's definiteness: check_block runs it on the block in
+// every lane, so that a block is accepted or refused whatever its
+// neighbours (a scalar loop would contract its products into FMAs
+// differently, and disagree on blocks at the edge of definiteness).
 template <int N>
 bool cholesky_succeeds_lanes(double* a, Index n_dynamic) {
   const Index n = N > 0 ? Index(N) : n_dynamic;
@@ -108,7 +94,7 @@ bool cholesky_succeeds_lanes(double* a, Index n_dynamic) {
 }
 
 // A sufficient condition, cheaper than cholesky_succeeds_lanes, for
-// cholesky_succeeds to succeed on every lane (false: not known; the caller
+// the Cholesky to succeed on every lane (false: not known; the caller
 // then runs the Cholesky itself). Same layout, `a` is left as it is, `work`
 // holds n^2 kLanes doubles.
 //
@@ -200,37 +186,26 @@ void interleave_blocks(const double* const* src, Index stride, Index n, double* 
 #endif
 }
 
-// The Km x Km block at `blk` (rows `stride` apart) copied to `out`, entry (i, j)
-// at out[(i * Km + j) * step]: whether every entry is finite, and the largest
-// magnitude (the scale of the symmetry check).
-std::pair<bool, double> copy_block(const double* blk, Index stride, Index Km, double* out,
-                                   Index step) {
+// Block s of `g`, checked alone: throws the first failing check's error.
+// KM as in cholesky_succeeds_lanes (the same instantiation as the group's).
+template <int KM>
+void check_block(const char* function, const GaussianView& g, Index s) {
+  const char* a_prec = g.state_index ? "state_precisions" : "precisions";
+  const Index Km = KM > 0 ? Index(KM) : g.features, stride = g.precisions_stride;
+  std::vector<double> work(static_cast<size_t>(Km * Km * kLanes));
+  const double* blk = g.precisions + s * Km * stride;  // row i at blk + i * stride
+  const double* src[kLanes];
+  for (Index w = 0; w < kLanes; ++w) src[w] = blk;
+  interleave_blocks(src, stride, Km, work.data());
   double scale = 0.0;
-  bool finite = true;
   for (Index i = 0; i < Km; ++i)
     for (Index j = 0; j < Km; ++j) {
       const double v = blk[i * stride + j];
-      finite = finite && std::isfinite(v);
+      RPDHMM_CHECK_ARG(std::isfinite(v), function, a_prec, "finite values",
+                       "a NaN or infinite value in block " << s << " at (" << i << ", " << j
+                                                           << ")");
       scale = std::max(scale, std::abs(v));
-      out[(i * Km + j) * step] = v;
     }
-  return {finite, scale};
-}
-
-// Block s of `g`, checked alone: throws the first failing check's error.
-void check_block(const char* function, const GaussianView& g, Index s) {
-  const char* a_prec = g.state_index ? "state_precisions" : "precisions";
-  const Index Km = g.features, stride = g.precisions_stride;
-  std::vector<double> work(static_cast<size_t>(Km * Km));
-  const double* blk = g.precisions + s * Km * stride;  // row i at blk + i * stride
-  const auto [finite, scale] = copy_block(blk, stride, Km, work.data(), 1);
-  if (!finite) {
-    for (Index i = 0; i < Km; ++i)
-      for (Index j = 0; j < Km; ++j)
-        RPDHMM_CHECK_ARG(
-            std::isfinite(blk[i * stride + j]), function, a_prec, "finite values",
-            "a NaN or infinite value in block " << s << " at (" << i << ", " << j << ")");
-  }
   for (Index i = 0; i < Km; ++i)
     for (Index j = 0; j < i; ++j) {
       const double vij = blk[i * stride + j], vji = blk[j * stride + i];
@@ -239,15 +214,15 @@ void check_block(const char* function, const GaussianView& g, Index s) {
                        "block " << s << " with entries (" << i << ", " << j << ") = " << vij
                                 << " and (" << j << ", " << i << ") = " << vji);
     }
-  RPDHMM_CHECK_ARG(cholesky_succeeds(work.data(), Km), function, a_prec,
+  RPDHMM_CHECK_ARG(cholesky_succeeds_lanes<KM>(work.data(), Km), function, a_prec,
                    "positive definite blocks (precisions are inverse covariances)",
                    "block " << s << ", which is not positive definite");
 }
 
 // The checks of check_block on kLanes blocks at once (per-frame input has a
-// block per frame): the Cholesky of cholesky_succeeds runs lane by lane, the
-// same operations on each block, so that it vectorises; a group with a
-// failing block is checked again block by block for the error. KM is the
+// block per frame): cholesky_succeeds_lanes on the group, which gives each
+// block the decision check_block gives it alone; a group with a failing
+// block is checked again block by block for the error. KM is the
 // block size when known at compile time, else 0.
 template <int KM>
 void check_blocks_lanes(const char* function, const GaussianView& g, Index begin, Index end,
@@ -269,7 +244,7 @@ void check_blocks_lanes(const char* function, const GaussianView& g, Index begin
       for (Index off = 0; off < bytes; off += 64) __builtin_prefetch(p0 + off);
     }
     interleave_blocks(src, stride, Km, lanes);
-    // copy_block's finite and scale (0 v is 0 for finite v, else NaN), and the
+    // check_block's finite and scale (0 v is 0 for finite v, else NaN), and the
     // symmetry check as a largest asymmetry: the same outcome, lane by lane
     Lanes bad = Lanes::Zero(), scale = Lanes::Zero(), asym = Lanes::Zero();
     for (Index e = 0; e < Km * Km; ++e) {
@@ -286,7 +261,7 @@ void check_blocks_lanes(const char* function, const GaussianView& g, Index begin
     if (good && !cholesky_certain_lanes<KM>(lanes, Km, lanes + Km * Km * kLanes))
       good = cholesky_succeeds_lanes<KM>(lanes, Km);
     if (!good)
-      for (Index w = 0; w < nl; ++w) check_block(function, g, s0 + w);
+      for (Index w = 0; w < nl; ++w) check_block<KM>(function, g, s0 + w);
   }
 }
 

@@ -284,6 +284,41 @@ def test_bad_per_frame_input_names_the_argument(make, exc, argument, words, rng)
         rpdhmm.TrajectoryDistribution.from_frames(means, prec)
 
 
+# A 6 x 6 precision whose scaled smallest eigenvalue is 9e-17: floating-point
+# Cholesky succeeds or fails on it depending on how its products are rounded.
+EDGE_BLOCK = np.array([
+    [2.9184379546165737, -4.151198471875187, -1.0442176613452503, 1.6652981944948668,
+     -2.0902451391646655, 0.4329072943744001],
+    [-4.151198472001063, 15.698757144496202, 0.27703449742618835, 0.7736202153741157,
+     4.108878744172662, -0.26800215582254067],
+    [-1.0442176614095877, 0.2770344976880972, 2.4940134567461443, -0.20719396984379804,
+     -0.2540729834773039, -1.0072666551529392],
+    [1.665298194693679, 0.7736202155002818, -0.2071939697744024, 2.4526542270088925,
+     -0.3329165347442781, -0.29154700951758494],
+    [-2.0902451392364276, 4.10887874413852, -0.2540729831224659, -0.3329165345068142,
+     5.702684333640287, -1.3833863297280231],
+    [0.4329072948541086, -0.268002155941291, -1.0072666553365892, -0.29154700945471484,
+     -1.3833863298072706, 0.991485342902553]])
+
+
+def test_a_block_at_the_edge_of_definiteness_is_judged_alone():
+    """Whether a block is refused does not depend on its neighbours: with a
+    refused block after it in the same group of frames, the error names the
+    edge block only if it is refused among good blocks too (one Cholesky
+    decides both; a scalar one for the error had named the edge block)."""
+    good, bad = np.eye(6), np.diag([-1.0, 1, 1, 1, 1, 1])
+    try:
+        rpdhmm.mlpg(np.zeros((8, 6)), np.stack([good] * 7 + [EDGE_BLOCK]))
+        refused_alone = False
+    except ValueError as e:
+        assert "block 7, which is not positive definite" in str(e)
+        refused_alone = True
+    with pytest.raises(ValueError, match=r"block ([01]), which is not positive definite") as info:
+        rpdhmm.mlpg(np.zeros((2, 6)), np.stack([EDGE_BLOCK, bad]))
+    named = int(str(info.value).split("block ")[1].split(",")[0])
+    assert named == (0 if refused_alone else 1)
+
+
 @pytest.mark.parametrize(
     ("q", "exc", "words"),
     [
