@@ -21,11 +21,16 @@
 // so results do not depend on the number of threads.
 //
 // Numerics. Forward-backward is Rabiner's scaled recursion with a per-frame
-// emission offset (the largest log-density of the frame): no underflow or
-// overflow on sequences of any length. A sequence on which the scaled
-// recursion loses precision (a scale factor below 1e-250, or posteriors that
-// do not sum to one within 1e-8) is recomputed in log space, which is also
-// available directly (ForwardAlgorithm::kLog).
+// emission offset (the largest log-density of the states a path can occupy):
+// no underflow or overflow on sequences of any length. A sequence on which
+// the scaled recursion may have lost precision is recomputed in log space,
+// which is also available directly (ForwardAlgorithm::kLog): a scale factor
+// below 1e-250, posteriors that do not sum to one within 1e-8, or states
+// whose scaled values fell below 1e-280 (underflowed, or flushed to zero)
+// and whose paths the backward pass finds could carry more than 1e-14 of the
+// likelihood (data far from the model: outliers, a sequence that returns to
+// earlier states). Scores (log_likelihoods) run the same backward check, so
+// they keep O(T N) values per sequence, as posteriors do.
 #pragma once
 
 #include <vector>
