@@ -248,6 +248,8 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
     if (it > 0) m = prepare(p, "fit_em");
     check_emission_range(m, xmax, "fit_em");
     const bool last = it == options.n_iter;
+    // The pass after the last M-step would only score p (EmOptions::final_estep).
+    if (last && it > 0 && !options.final_estep) break;
     run_estep(m, X, seq, workers, ForwardAlgorithm::kScaled, last, &blocks, ll);
     check_log_likelihoods(ll, "fit_em");
     double sum = 0.0;

@@ -182,7 +182,7 @@ class EmOptions:
     """
     Options of Baum-Welch.
     """
-    def __init__(self, n_iter: typing.SupportsInt | typing.SupportsIndex = 100, tol: typing.SupportsFloat | typing.SupportsIndex = 0.0001, covar_floor: typing.SupportsFloat | typing.SupportsIndex = 0.001, n_threads: typing.SupportsInt | typing.SupportsIndex = 1) -> None:
+    def __init__(self, n_iter: typing.SupportsInt | typing.SupportsIndex = 100, tol: typing.SupportsFloat | typing.SupportsIndex = 0.0001, covar_floor: typing.SupportsFloat | typing.SupportsIndex = 0.001, n_threads: typing.SupportsInt | typing.SupportsIndex = 1, *, final_estep: bool = True) -> None:
         ...
     def __repr__(self) -> str:
         ...
@@ -193,6 +193,14 @@ class EmOptions:
         """
     @covar_floor.setter
     def covar_floor(self, arg0: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def final_estep(self) -> bool:
+        """
+        Whether a run that reaches n_iter M-steps ends with the forward pass that only scores the returned parameters. False skips it: the same parameters, n_iter log-likelihoods (the last of the parameters before the last M-step), converged False. A run stopped by tol, or with n_iter = 0, is unaffected.
+        """
+    @final_estep.setter
+    def final_estep(self, value: bool) -> None:
         ...
     @property
     def n_iter(self) -> int:
@@ -230,7 +238,7 @@ class EmResult:
     @property
     def log_likelihoods(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
         """
-        Total log-likelihood after k M-steps (k = 0: the initial model).
+        Total log-likelihood after k M-steps (k = 0: the initial model); the last is that of params, except after n_iter M-steps with EmOptions.final_estep False (then n_iter entries, params not scored).
         """
     @property
     def n_iter(self) -> int:

@@ -995,8 +995,11 @@ def _comparison_fit(sequences: Sequence[np.ndarray], n_states: int, cfg: Learner
     else:
         params = _params(init.means_, init.covars_, init.transmat_, ctype, cfg.allow_skip, True)
     params = _core.hmm_apply_covariance_floor(params, floor, 1.0)
-    # One M-step at a time, the comparison floor after each.
-    one_step = _core.EmOptions(n_iter=1, tol=-math.inf, covar_floor=_PD_GUARD, n_threads=1)
+    # One M-step at a time, the comparison floor after each. Each call scores
+    # only its input (log_likelihoods[0]): the forward pass that would score
+    # the unfloored M-step result is skipped (final_estep=False).
+    one_step = _core.EmOptions(n_iter=1, tol=-math.inf, covar_floor=_PD_GUARD, n_threads=1,
+                               final_estep=False)
     previous = -math.inf
     for _ in range(cfg.n_iter):
         out = _core.hmm_fit_em(params, X, lengths, one_step)

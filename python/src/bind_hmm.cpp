@@ -159,18 +159,23 @@ void bind_hmm(py::module_& m) {
                ", end_in_last_state=" + (p.end_in_last_state ? "True" : "False") + ")";
       });
 
+  // final_estep takes a bool only (True, False or a numpy.bool_), in the
+  // constructor and the setter: 0, 1 or None are refused with a TypeError.
   py::class_<EmOptions>(m, "EmOptions", "Options of Baum-Welch.")
-      .def(py::init([](int n_iter, double tol, double covar_floor, int n_threads) {
+      .def(py::init([](int n_iter, double tol, double covar_floor, int n_threads,
+                       bool final_estep) {
              EmOptions o;
              o.n_iter = n_iter;
              o.tol = tol;
              o.covar_floor = covar_floor;
              o.n_threads = n_threads;
+             o.final_estep = final_estep;
              return o;
            }),
            py::arg("n_iter") = EmOptions().n_iter, py::arg("tol") = EmOptions().tol,
            py::arg("covar_floor") = EmOptions().covar_floor,
-           py::arg("n_threads") = EmOptions().n_threads)
+           py::arg("n_threads") = EmOptions().n_threads, py::kw_only(),
+           py::arg("final_estep").noconvert() = EmOptions().final_estep)
       .def_readwrite("n_iter", &EmOptions::n_iter, "Maximum number of M-steps.")
       .def_readwrite("tol", &EmOptions::tol,
                      "Stop when the log-likelihood improves by less than tol nats per frame.")
@@ -178,11 +183,21 @@ void bind_hmm(py::module_& m) {
                      "Relative covariance floor, applied after every M-step.")
       .def_readwrite("n_threads", &EmOptions::n_threads,
                      "Threads over sequences; <= 0 uses every core.")
+      .def_property(
+          "final_estep", [](const EmOptions& o) { return o.final_estep; },
+          py::cpp_function([](EmOptions& o, bool value) { o.final_estep = value; },
+                           py::name("final_estep"), py::arg("self"),
+                           py::arg("value").noconvert()),
+          "Whether a run that reaches n_iter M-steps ends with the forward pass that only "
+          "scores the returned parameters. False skips it: the same parameters, n_iter "
+          "log-likelihoods (the last of the parameters before the last M-step), converged "
+          "False. A run stopped by tol, or with n_iter = 0, is unaffected.")
       .def("__repr__", [](const EmOptions& o) {
         return "EmOptions(n_iter=" + std::to_string(o.n_iter) +
                ", tol=" + py::repr(py::float_(o.tol)).cast<std::string>() +
                ", covar_floor=" + py::repr(py::float_(o.covar_floor)).cast<std::string>() +
-               ", n_threads=" + std::to_string(o.n_threads) + ")";
+               ", n_threads=" + std::to_string(o.n_threads) +
+               ", final_estep=" + (o.final_estep ? "True" : "False") + ")";
       });
 
   py::class_<EmResult>(m, "EmResult",
@@ -194,7 +209,9 @@ void bind_hmm(py::module_& m) {
             return VectorXd(Eigen::Map<const VectorXd>(
                 r.log_likelihoods.data(), static_cast<Index>(r.log_likelihoods.size())));
           },
-          "Total log-likelihood after k M-steps (k = 0: the initial model).")
+          "Total log-likelihood after k M-steps (k = 0: the initial model); the last is that "
+          "of params, except after n_iter M-steps with EmOptions.final_estep False (then "
+          "n_iter entries, params not scored).")
       .def_readonly("n_iter", &EmResult::n_iter, "M-steps performed.")
       .def_readonly("converged", &EmResult::converged,
                     "Whether the tolerance was met before n_iter M-steps.");

@@ -446,3 +446,98 @@ TEST(Hmm, LeaveOneOutEqualsEmOnTheOthersFromTheFullModel) {
   const std::string msg = message_of([&] { rpdhmm::leave_one_out(p, X, one, o); });
   EXPECT_NE(msg.find("at least 2 sequences"), std::string::npos) << msg;
 }
+
+// EmOptions::final_estep = false skips only the forward pass that scores the
+// parameters after the last M-step: the same parameters, n_iter M-steps, the
+// history without its last entry, and converged false (the last tolerance
+// check is that pass's). Runs stopped by tol and n_iter = 0 are unaffected.
+TEST(Hmm, WithoutTheFinalEstepOnlyTheLastScoreIsMissing) {
+  std::mt19937 gen(31);
+  const std::vector<Index> lens = {35, 42, 28, 50};
+  Index total = 0;
+  for (Index l : lens) total += l;
+  const Index D = 2;
+  RowMatrixXd X(total, D);
+  std::normal_distribution<double> n(0.0, 0.25);
+  for (Index row = 0, k = 0; k < static_cast<Index>(lens.size()); ++k)
+    for (Index t = 0; t < lens[k]; ++t, ++row) {
+      const double s = static_cast<double>(t) / lens[k];
+      X.row(row) << std::sin(4 * s) + n(gen), 2.0 * s + n(gen);
+    }
+  IndexVector len(static_cast<Index>(lens.size()));
+  for (size_t i = 0; i < lens.size(); ++i) len[static_cast<Index>(i)] = lens[i];
+  auto same_params = [](const HmmParams& a, const HmmParams& b) {
+    return a.means == b.means && a.covars == b.covars && a.transitions == b.transitions;
+  };
+  EXPECT_TRUE(rpdhmm::EmOptions().final_estep);
+  for (const auto type : {CovarianceType::kFull, CovarianceType::kDiagonal}) {
+    const HmmParams init = rpdhmm::uniform_segmentation(X, len, 4, type, true, true, 1e-3);
+    rpdhmm::EmOptions with, without;
+    without.final_estep = false;
+    with.tol = without.tol = -std::numeric_limits<double>::infinity();
+    for (const int n_iter : {1, 4}) {
+      with.n_iter = without.n_iter = n_iter;
+      const auto a = rpdhmm::fit_em(init, X, len, with);
+      const auto b = rpdhmm::fit_em(init, X, len, without);
+      EXPECT_TRUE(same_params(a.params, b.params)) << "n_iter " << n_iter;
+      EXPECT_EQ(a.n_iter, n_iter);
+      EXPECT_EQ(b.n_iter, n_iter);
+      EXPECT_FALSE(b.converged);
+      ASSERT_EQ(a.log_likelihoods.size(), static_cast<size_t>(n_iter) + 1);
+      ASSERT_EQ(b.log_likelihoods.size(), static_cast<size_t>(n_iter));
+      for (size_t k = 0; k < b.log_likelihoods.size(); ++k)
+        EXPECT_EQ(a.log_likelihoods[k], b.log_likelihoods[k]) << "k " << k;
+      // log_likelihoods[0] is still the score of the initial model.
+      EXPECT_NEAR(b.log_likelihoods[0], rpdhmm::log_likelihoods(init, X, len).sum(),
+                  1e-10 * std::abs(b.log_likelihoods[0]));
+    }
+    // n_iter = 0: the one pass scores the initial model, skipped or not.
+    with.n_iter = without.n_iter = 0;
+    const auto a0 = rpdhmm::fit_em(init, X, len, with);
+    const auto b0 = rpdhmm::fit_em(init, X, len, without);
+    EXPECT_TRUE(same_params(b0.params, init));
+    EXPECT_EQ(b0.n_iter, 0);
+    ASSERT_EQ(b0.log_likelihoods.size(), 1u);
+    EXPECT_EQ(a0.log_likelihoods[0], b0.log_likelihoods[0]);
+    // A run stopped by tol ends on a pass that it needs: all the same.
+    with.tol = without.tol = 1e-3;
+    with.n_iter = without.n_iter = 500;
+    const auto ac = rpdhmm::fit_em(init, X, len, with);
+    const auto bc = rpdhmm::fit_em(init, X, len, without);
+    ASSERT_TRUE(ac.converged);
+    ASSERT_LT(ac.n_iter, 500);
+    EXPECT_TRUE(bc.converged);
+    EXPECT_EQ(bc.n_iter, ac.n_iter);
+    EXPECT_EQ(bc.log_likelihoods, ac.log_likelihoods);
+    EXPECT_TRUE(same_params(ac.params, bc.params));
+    // Capped at the M-step whose score met tol: only the final pass sees it.
+    with.n_iter = without.n_iter = ac.n_iter;
+    const auto at = rpdhmm::fit_em(init, X, len, with);
+    const auto bt = rpdhmm::fit_em(init, X, len, without);
+    EXPECT_TRUE(at.converged);
+    EXPECT_FALSE(bt.converged);
+    EXPECT_EQ(bt.n_iter, ac.n_iter);
+    EXPECT_EQ(bt.log_likelihoods.size(), static_cast<size_t>(ac.n_iter));
+    EXPECT_TRUE(same_params(at.params, bt.params));
+  }
+}
+
+// The returned parameters are still checked without the final pass: a
+// covariance made singular by the last M-step (covar_floor = 0) is refused.
+TEST(Hmm, WithoutTheFinalEstepASingularCovarianceIsStillRefused) {
+  std::mt19937 gen(32);
+  RowMatrixXd X = random_matrix(gen, 24, 2);
+  X.col(1).setConstant(1.0);
+  const IndexVector len = lengths_of({12, 12});
+  const HmmParams init =
+      rpdhmm::uniform_segmentation(X, len, 3, CovarianceType::kDiagonal, false, true, 1e-3);
+  for (const bool final_estep : {true, false}) {
+    rpdhmm::EmOptions o;
+    o.n_iter = 1;
+    o.covar_floor = 0.0;
+    o.final_estep = final_estep;
+    const std::string msg = message_of([&] { rpdhmm::fit_em(init, X, len, o); });
+    EXPECT_NE(msg.find("after an M-step"), std::string::npos)
+        << "final_estep " << final_estep << ": " << msg;
+  }
+}

@@ -482,3 +482,44 @@ def test_load_refuses_missing_and_malformed_arrays(rng, tmp_path):
         LeftToRightHMM.load(tmp_path / "a.npy")
     with pytest.raises(FileNotFoundError):
         LeftToRightHMM.load(tmp_path / "none.npz")
+
+
+@pytest.mark.parametrize("n_iter", [0, 1, 3])
+def test_em_without_the_final_estep(rng, n_iter):
+    """EmOptions(final_estep=False) gives the same parameters and drops only
+    the score of the returned model (the last entry of the history) when the
+    run reaches n_iter M-steps; with n_iter = 0 nothing is dropped."""
+    from rpdhmm import _core
+
+    X, lengths = _trajectories(rng, 5)
+    init = _core.hmm_uniform_segmentation(X, lengths, 4, _core.CovarianceType.full, False, True,
+                                          1e-3)
+    runs = {}
+    for final in (True, False):
+        options = _core.EmOptions(n_iter=n_iter, tol=-np.inf, final_estep=final)
+        assert options.final_estep is final and f"final_estep={final}" in repr(options)
+        runs[final] = _core.hmm_fit_em(init, X, lengths, options)
+    a, b = runs[True], runs[False]
+    for name in ("means", "covars", "transitions"):
+        np.testing.assert_array_equal(getattr(a.params, name), getattr(b.params, name))
+    assert a.n_iter == b.n_iter == n_iter and not a.converged and not b.converged
+    assert a.log_likelihoods.shape == (n_iter + 1,)
+    assert b.log_likelihoods.shape == (max(n_iter, 1),)
+    np.testing.assert_array_equal(b.log_likelihoods, a.log_likelihoods[:max(n_iter, 1)])
+    assert _core.EmOptions().final_estep is True
+
+
+@pytest.mark.parametrize("bad", [0, 1, None, "no"])
+def test_em_final_estep_takes_only_a_bool(bad):
+    from rpdhmm import _core
+
+    with pytest.raises(TypeError, match="final_estep"):
+        _core.EmOptions(n_iter=1, final_estep=bad)
+    options = _core.EmOptions()
+    with pytest.raises(TypeError, match="final_estep"):
+        options.final_estep = bad
+    assert options.final_estep is True
+    with pytest.raises(TypeError):
+        _core.EmOptions(1, 1e-4, 1e-3, 1, False)  # keyword only
+    options.final_estep = np.bool_(False)
+    assert options.final_estep is False

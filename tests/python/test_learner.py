@@ -624,3 +624,44 @@ def test_end_point_weight_is_a_state_by_default_and_checked():
     for bad in (0, -1.0, float("nan"), float("inf"), True, "frame", None):
         with pytest.raises(ValueError, match=r"end_point_weight.*'state' or a finite number > 0"):
             LearnerConfig(end_point_weight=bad)
+
+
+@pytest.mark.parametrize("covariance_type", ["full", "diagonal"])
+@pytest.mark.parametrize("tol", [1e-4, -math.inf])
+def test_comparison_fit_skips_only_the_unused_final_pass(monkeypatch, covariance_type, tol):
+    """Each one-step EM call of the comparison fit scores only its input
+    (EmOptions(final_estep=False)); the model is bit for bit the one of calls
+    that also score their M-step result (the default)."""
+    from rpdhmm import _core, features
+    from rpdhmm.learner import _comparison_fit
+
+    rng = np.random.default_rng(7)
+    sequences = []
+    for k in range(4):
+        s = np.linspace(0.0, 1.0, 40 + 5 * k)
+        curve = np.stack([np.sin(3 * s), s * s], axis=1) + 0.02 * rng.normal(size=(len(s), 2))
+        sequences.append(features(curve))
+    cfg = LearnerConfig(covariance_type=covariance_type, n_iter=8, tol=tol)
+    floor = cfg.covar_floor * np.concatenate(sequences).var(axis=0)
+    calls = []
+    fit_em, em_options = _core.hmm_fit_em, _core.EmOptions
+
+    def counting(params, X, lengths, options):
+        calls.append(options)
+        return fit_em(params, X, lengths, options)
+
+    def fit_twice():  # from uniform segmentation, then from that model
+        first = _comparison_fit(sequences, 5, cfg, floor)
+        return first, _comparison_fit(sequences, 5, cfg, floor, init=first)
+
+    monkeypatch.setattr(_core, "hmm_fit_em", counting)
+    skipping = fit_twice()
+    n_calls = len(calls)
+    assert n_calls > 4 and all(o.n_iter == 1 and o.final_estep is False for o in calls)
+    monkeypatch.setattr(_core, "EmOptions",
+                        lambda *args, final_estep=True, **kwargs: em_options(*args, **kwargs))
+    scoring = fit_twice()
+    assert len(calls) == 2 * n_calls and all(o.final_estep is True for o in calls[n_calls:])
+    for a, b in zip(skipping, scoring):
+        for name in ("means_", "covars_", "transmat_"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))

@@ -160,13 +160,26 @@ struct EmOptions {
   double covar_floor = 1e-3;
   /// Threads over sequences; <= 0 uses every core.
   int n_threads = 1;
+  /// Whether a run that reaches n_iter M-steps ends with one more forward
+  /// pass, which only scores the returned parameters (the last entry of
+  /// EmResult::log_likelihoods and the last tolerance check). false skips it:
+  /// the returned parameters are the same, log_likelihoods then has n_iter
+  /// entries, the last being that of the parameters before the last M-step,
+  /// and converged is false. A run stopped by tol, or with n_iter = 0, is
+  /// unaffected. Without that pass the returned parameters are still checked
+  /// (positive definite covariances, emission range) but not scored: that a
+  /// sequence has probability 0 under them is not detected.
+  bool final_estep = true;
 };
 
 /// The outcome of Baum-Welch: convergence is a value, not an exception.
 struct EmResult {
   HmmParams params;
   /// log_likelihoods[k]: total log-likelihood of the parameters after k
-  /// M-steps (k = 0 is the initial model); the last entry is that of `params`.
+  /// M-steps (k = 0 is the initial model, always present). The last entry is
+  /// that of `params` (n_iter + 1 entries), except after a run stopped at
+  /// EmOptions::n_iter M-steps with EmOptions::final_estep false: then there
+  /// are n_iter entries and `params` is not scored.
   std::vector<double> log_likelihoods;
   /// M-steps performed.
   int n_iter = 0;
