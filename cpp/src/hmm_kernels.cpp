@@ -53,8 +53,9 @@ inline double safe_log(double p) { return p > 0.0 ? std::log(p) : kNegInf; }
 class FlushDenormals {
  public:
 #ifdef RPDHMM_HMM_MXCSR
-  FlushDenormals() : saved_(_mm_getcsr()) { _mm_setcsr(saved_ | 0x8040u); }
-  ~FlushDenormals() { _mm_setcsr(saved_); }
+  // Only the two mode bits are restored: exception flags raised in between stay raised.
+  FlushDenormals() : saved_(_mm_getcsr() & kModes) { _mm_setcsr(_mm_getcsr() | kModes); }
+  ~FlushDenormals() { _mm_setcsr((_mm_getcsr() & ~kModes) | saved_); }
 #else
   FlushDenormals() = default;
 #endif
@@ -63,6 +64,7 @@ class FlushDenormals {
 
 #ifdef RPDHMM_HMM_MXCSR
  private:
+  static constexpr unsigned kModes = 0x8040u;  // FTZ | DAZ
   unsigned saved_;
 #endif
 };
@@ -483,7 +485,7 @@ int Worker::pipelined_packets() const {
 
 // The scaled forward pass checked by a backward pass, else log space.
 double Worker::score(const double* x, Index stride, Index T, ForwardAlgorithm algorithm) {
-  if (algorithm == ForwardAlgorithm::kScaled) {
+  if (algorithm == ForwardAlgorithm::kScaled && T * (m_->Np + kRowPad) <= kMaxScoreRowEntries) {
     ensure(T, /*posteriors=*/false);
     transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
     const FlushDenormals flush;
@@ -511,9 +513,10 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
     }
   }
   log_densities(T, e_.data());
-  const double ll = forward_log(T);
+  double last = 0.0;
+  const double ll = forward_log(T, &last);
   if (ll == kNegInf) return ll;
-  backward_log(T, ll, acc, gamma_out);
+  backward_log(T, last, acc, gamma_out);
   if (stats) accumulate(T, *stats);
   return ll;
 }
@@ -579,6 +582,7 @@ void Worker::ensure(Index T, bool posteriors) {
     a_.resize(need);
   }
   if (inv_c_.size() < static_cast<size_t>(T)) inv_c_.resize(static_cast<size_t>(T));
+  if (log_scale_.size() < static_cast<size_t>(T)) log_scale_.resize(static_cast<size_t>(T));
   if (xs_.size() < static_cast<size_t>(D * tp_)) xs_.resize(static_cast<size_t>(D * tp_));
   if (!posteriors) return;
   if (gf_.size() < static_cast<size_t>(m_->Np * T)) gf_.resize(static_cast<size_t>(m_->Np * T));
@@ -1408,15 +1412,38 @@ bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
   return share <= kMaxWeakShare;
 }
 
-// Log-space forward storing log alpha in a_; e_ holds log b.
-double Worker::forward_log(Index T) {
+// Log-space forward storing log alpha in a_, each frame's row normalised to
+// a log-sum of 0 (its log normaliser n_t in log_scale_); e_ holds log b. The
+// values stay those of one frame, whatever the magnitude of the
+// log-likelihood, so that the posteriors exp(log alpha + log beta - z) keep
+// their precision (unnormalised, log alpha and log beta each carry an
+// absolute error of about |log P| eps). Returns the log-likelihood, sum_t n_t
+// + z, and z (the last row's final term) in *last.
+double Worker::forward_log(Index T, double* last) {
   const Index N = m_->N;
-  for (Index t = 0; t < T; ++t)
-    log_step(t ? a_.data() + (t - 1) * N : nullptr, e_.data() + t * N, 1, a_.data() + t * N);
-  return final_log_likelihood(a_.data() + (T - 1) * N, true);
+  double total = 0.0;
+  for (Index t = 0; t < T; ++t) {
+    double* cur = a_.data() + t * N;
+    log_step(t ? a_.data() + (t - 1) * N : nullptr, e_.data() + t * N, 1, cur);
+    double mx = kNegInf;
+    for (Index j = 0; j < N; ++j) mx = std::max(mx, cur[j]);
+    if (mx == kNegInf) return kNegInf;  // no admissible path
+    double sum = 0.0;
+    for (Index j = 0; j < N; ++j) sum += std::exp(cur[j] - mx);
+    const double n = mx + std::log(sum);
+    for (Index j = 0; j < N; ++j) cur[j] -= n;
+    log_scale_[t] = n;
+    total += n;
+  }
+  *last = final_log_likelihood(a_.data() + (T - 1) * N, true);
+  if (*last == kNegInf) return kNegInf;
+  return total + *last;
 }
 
-void Worker::backward_log(Index T, double ll, bool acc, double* gamma_out) {
+// The log-space backward pass with the forward pass's normalisers: log beta
+// of frame t is normalised by n_{t+1}, and the posteriors are exp(log alpha +
+// log beta - z).
+void Worker::backward_log(Index T, double z, bool acc, double* gamma_out) {
   const Index N = m_->N;
   double* lb = beta_.data();
   double* tmp = tmp_.data();
@@ -1424,32 +1451,41 @@ void Worker::backward_log(Index T, double ll, bool acc, double* gamma_out) {
   tmp[N] = tmp[N + 1] = kNegInf;
   const double* la = a_.data() + (T - 1) * N;
   for (Index j = 0; j < N; ++j) lb[j] = m_->end ? (j == N - 1 ? 0.0 : kNegInf) : 0.0;
-  for (Index j = 0; j < N; ++j) g[j] = std::exp(la[j] + lb[j] - ll);
+  for (Index j = 0; j < N; ++j) g[j] = std::exp(la[j] + lb[j] - z);
   visit_log(T - 1, g, acc, gamma_out);
   const Index Np = m_->Np;
   if (acc) trans_.assign(static_cast<size_t>(3 * Np), 0.0);
   double* trans = acc ? trans_.data() : nullptr;
   for (Index t = T - 2; t >= 0; --t) {
     const double* e = e_.data() + (t + 1) * N;
-    for (Index j = 0; j < N; ++j) tmp[j] = e[j] + lb[j];
+    const double n = log_scale_[t + 1];
+    for (Index j = 0; j < N; ++j) tmp[j] = e[j] + lb[j] - n;
     la = a_.data() + t * N;
     for (Index i = 0; i < N; ++i) {
       const double ts = m_->lstay[i] + tmp[i];
       const double tn = m_->lnext[i] + tmp[i + 1];
       const double tk = m_->lskip[i] + tmp[i + 2];
       if (trans) {
-        trans[i] += std::exp(la[i] + ts - ll);
-        trans[Np + i] += std::exp(la[i] + tn - ll);
-        trans[2 * Np + i] += std::exp(la[i] + tk - ll);
+        trans[i] += std::exp(la[i] + ts - z);
+        trans[Np + i] += std::exp(la[i] + tn - z);
+        trans[2 * Np + i] += std::exp(la[i] + tk - z);
       }
       lb[i] = log_sum_exp3(ts, tn, tk);
-      g[i] = std::exp(la[i] + lb[i] - ll);
+      g[i] = std::exp(la[i] + lb[i] - z);
     }
     visit_log(t, g, acc, gamma_out);
   }
 }
 
-void Worker::visit_log(Index t, const double* gamma, bool acc, double* gamma_out) {
+// Frame t's log-space posteriors, divided by their sum: they carry the
+// absolute rounding of the frame's log-densities (about |log b| eps), which
+// far from the model can reach 1e-5 (|log b| ~ 1e11); the rows sum to one.
+void Worker::visit_log(Index t, double* gamma, bool acc, double* gamma_out) {
+  const Index N = m_->N;
+  double sum = 0.0;
+  for (Index j = 0; j < N; ++j) sum += gamma[j];
+  if (sum > 0.0 && std::isfinite(sum))
+    for (Index j = 0; j < N; ++j) gamma[j] /= sum;
   if (acc) keep(t, gamma);
   if (gamma_out) std::copy(gamma, gamma + m_->N, gamma_out + t * m_->N);
 }

@@ -28,6 +28,11 @@ constexpr double kWeakValue = 1e-280;
 // The scaled result stands when the weak nodes could carry at most this
 // share of the likelihood (about that many nats), else log space is used.
 constexpr double kMaxWeakShare = 1e-14;
+// A score keeps the rows of its scaled forward pass for the weak-node check
+// (two arrays of T (Np + 4) doubles); a longer sequence is scored in log
+// space, in O(N) memory (past a few thousand frames its scaled pass nearly
+// always has weak nodes, the states its paths left behind).
+constexpr Index kMaxScoreRowEntries = Index{1} << 22;
 // Posteriors of a frame must sum to one within this, or log space is used.
 constexpr double kPosteriorSumTolerance = 1e-8;
 // A state with less total occupancy keeps its mean and covariance.
@@ -186,8 +191,9 @@ class Worker {
   explicit Worker(const Prepared& m);
 
   // Forward log-likelihood: the scaled forward pass checked by a backward
-  // pass (O(T N) memory), or log space (O(N) memory) when that check fails
-  // or `algorithm` asks for it.
+  // pass (O(T N) memory), or log space (O(N) memory) when that check fails,
+  // the sequence is longer than kMaxScoreRowEntries allows, or `algorithm`
+  // asks for it.
   double score(const double* x, Index stride, Index T, ForwardAlgorithm algorithm);
 
   // Forward-backward. Adds the sequence's statistics to `stats` (if given)
@@ -284,12 +290,14 @@ class Worker {
   void add_weak(Index t, const double* a, const double* beta,
                 Eigen::Array<double, kStatePacket, 1>& weak) const;
 
-  // Log-space forward storing log alpha in a_; e_ holds log b.
-  double forward_log(Index T);
+  // Log-space forward storing log alpha in a_ (each frame's row normalised,
+  // its log normaliser in log_scale_); e_ holds log b. Returns the
+  // log-likelihood and the last row's final term in *last.
+  double forward_log(Index T, double* last);
 
-  void backward_log(Index T, double ll, bool acc, double* gamma_out);
+  void backward_log(Index T, double z, bool acc, double* gamma_out);
 
-  void visit_log(Index t, const double* gamma, bool acc, double* gamma_out);
+  void visit_log(Index t, double* gamma, bool acc, double* gamma_out);
 
   // Posteriors kept for the M-step: keep() writes frame t's into gf_
   // (frame-major, zero where negligible); finish_posteriors() finds each
@@ -317,7 +325,7 @@ class Worker {
   EmissionFn emit_;
   EmissionPacketFn emit_packet_;
   Index tp_ = 0;
-  std::vector<double> e_, a_, inv_c_, row_a_, row_b_, beta_, tmp_, gamma_, trans_;
+  std::vector<double> e_, a_, inv_c_, log_scale_, row_a_, row_b_, beta_, tmp_, gamma_, trans_;
   std::vector<double> xs_;  // the sequence by feature: xs_[d*tp_ + t], zero padded
   std::vector<double> g_;   // posteriors by state: g_[j*tp_ + t]
   std::vector<double> gf_;  // posteriors by frame: gf_[t*Np + j]

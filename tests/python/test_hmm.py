@@ -272,6 +272,27 @@ def test_scaled_recursion_equals_log_space_around_outlying_frames(seed):
     _assert_same_as_log_space(m, X, np.array([60]), f"seed {seed}")
 
 
+@pytest.mark.parametrize(("var", "far"), [(1e-4, 100.0), (1e-6, 1e3), (1e-6, 1e5)])
+def test_log_space_posteriors_keep_their_precision_far_from_the_model(var, far):
+    """Ten frames far from every state (log P down to -5e16) send the sequence
+    to log space; its posteriors still sum to one and stay in [0, 1] (the
+    unnormalised recursion lost |log P| eps: rows summing to 1.13)."""
+    means = np.array([[0.0], [1.0], [2.0]])
+    A = np.array([[0.9, 0.1, 0], [0, 0.9, 0.1], [0, 0, 1.0]])
+    m = LeftToRightHMM.from_params(means=means, covars=np.full((3, 1), var), transmat=A,
+                                   covariance_type="diag")
+    rng = np.random.default_rng(0)
+    X = means[np.repeat([0, 1, 2], 20)] + np.sqrt(var) * rng.normal(size=(60, 1))
+    X[30:40] = -far
+    p = m.predict_proba(X)
+    assert np.abs(p.sum(axis=1) - 1).max() <= 1e-12
+    assert p.min() >= 0 and p.max() <= 1 + 1e-15
+    # frames 30-39 are closest to state 0: the likely paths stay there from
+    # frame 0 (state 0 on frames 20-29 costs far less than state 1 on the far
+    # frames), then pass through state 1 to state 2
+    assert (p[20:40].argmax(axis=1) == 0).all() and (p[41:].argmax(axis=1) == 2).all()
+
+
 def test_durations_are_mean_viterbi_durations(rng):
     means = np.array([[0.0], [10.0], [20.0]])
     model = LeftToRightHMM.from_params(means, np.ones((3, 1)),

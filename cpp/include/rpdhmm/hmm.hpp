@@ -30,7 +30,10 @@
 // and whose paths the backward pass finds could carry more than 1e-14 of the
 // likelihood (data far from the model: outliers, a sequence that returns to
 // earlier states). Scores (log_likelihoods) run the same backward check, so
-// they keep O(T N) values per sequence, as posteriors do.
+// they keep 2 T (N' + 4) values per sequence (N' = N rounded up to a
+// multiple of 4), as posteriors do; a sequence with more than 2^22 of them
+// (T > 349,525 at N = 8) is scored in log space, in O(N) memory. The log-space recursion normalises each frame, so its
+// posteriors keep the precision of the log-densities whatever |log P|.
 #pragma once
 
 #include <vector>
