@@ -118,6 +118,28 @@ IndexVector lengths_of(std::initializer_list<Index> l) {
   return v;
 }
 
+IndexVector lengths_of(const std::vector<Index>& l) {
+  IndexVector v(static_cast<Index>(l.size()));
+  for (size_t i = 0; i < l.size(); ++i) v[static_cast<Index>(i)] = l[i];
+  return v;
+}
+
+// Sequences of the given lengths, concatenated: frame t of a sequence of T
+// frames is f(t / T, row), which fills the row of D features.
+template <class F>
+RowMatrixXd curves(const std::vector<Index>& lens, Index D, F f) {
+  Index total = 0;
+  for (Index l : lens) total += l;
+  RowMatrixXd X(total, D);
+  for (Index row = 0, k = 0; k < static_cast<Index>(lens.size()); ++k)
+    for (Index t = 0; t < lens[k]; ++t, ++row) {
+      Eigen::RowVectorXd x(D);
+      f(static_cast<double>(t) / lens[k], x);
+      X.row(row) = x;
+    }
+  return X;
+}
+
 }  // namespace
 
 TEST(Hmm, MinSequenceLength) {
@@ -442,19 +464,13 @@ TEST(Hmm, BadInputIsRejectedWithClearMessages) {
 // M-steps, whatever the topology and covariance type.
 TEST(Hmm, LeaveOneOutEqualsEmOnTheOthersFromTheFullModel) {
   std::mt19937 gen(21);
-  const std::vector<Index> lens = {30, 41, 25, 36};
-  Index total = 0;
-  for (Index l : lens) total += l;
-  const Index D = 3;
-  RowMatrixXd X(total, D);
   std::normal_distribution<double> n(0.0, 0.2);
-  for (Index row = 0, k = 0; k < static_cast<Index>(lens.size()); ++k)
-    for (Index t = 0; t < lens[k]; ++t, ++row) {
-      const double s = static_cast<double>(t) / lens[k];
-      X.row(row) << 5.0 * s + n(gen), std::cos(2 * s) + n(gen), 100.0 + n(gen);
-    }
-  IndexVector len(static_cast<Index>(lens.size()));
-  for (size_t i = 0; i < lens.size(); ++i) len[static_cast<Index>(i)] = lens[i];
+  const std::vector<Index> lens = {30, 41, 25, 36};
+  const RowMatrixXd X = curves(lens, 3, [&](double s, Eigen::Ref<Eigen::RowVectorXd> x) {
+    x << 5.0 * s + n(gen), std::cos(2 * s) + n(gen), 100.0 + n(gen);
+  });
+  const Index total = X.rows(), D = X.cols();
+  const IndexVector len = lengths_of(lens);
   for (const auto type : {CovarianceType::kFull, CovarianceType::kDiagonal})
     for (const bool skip : {false, true})
       for (const int refine : {0, 2}) {
@@ -503,19 +519,12 @@ TEST(Hmm, LeaveOneOutEqualsEmOnTheOthersFromTheFullModel) {
 // check is that pass's). Runs stopped by tol and n_iter = 0 are unaffected.
 TEST(Hmm, WithoutTheFinalEstepOnlyTheLastScoreIsMissing) {
   std::mt19937 gen(31);
-  const std::vector<Index> lens = {35, 42, 28, 50};
-  Index total = 0;
-  for (Index l : lens) total += l;
-  const Index D = 2;
-  RowMatrixXd X(total, D);
   std::normal_distribution<double> n(0.0, 0.25);
-  for (Index row = 0, k = 0; k < static_cast<Index>(lens.size()); ++k)
-    for (Index t = 0; t < lens[k]; ++t, ++row) {
-      const double s = static_cast<double>(t) / lens[k];
-      X.row(row) << std::sin(4 * s) + n(gen), 2.0 * s + n(gen);
-    }
-  IndexVector len(static_cast<Index>(lens.size()));
-  for (size_t i = 0; i < lens.size(); ++i) len[static_cast<Index>(i)] = lens[i];
+  const std::vector<Index> lens = {35, 42, 28, 50};
+  const RowMatrixXd X = curves(lens, 2, [&](double s, Eigen::Ref<Eigen::RowVectorXd> x) {
+    x << std::sin(4 * s) + n(gen), 2.0 * s + n(gen);
+  });
+  const IndexVector len = lengths_of(lens);
   auto same_params = [](const HmmParams& a, const HmmParams& b) {
     return a.means == b.means && a.covars == b.covars && a.transitions == b.transitions;
   };
