@@ -448,6 +448,9 @@ class LeftToRightHMM:
         end in state N. A sequence without an admissible path gets ``-inf``.
 
         This is the fast path for scoring many sequences in one call.
+        ``"forward"`` redoes a sequence in log space where the scaled values
+        may have lost precision (data far from the model, very long
+        sequences), so both give the same numbers to rounding.
         """
         fn = "LeftToRightHMM.score_sequences"
         args = self._model_args(fn)
