@@ -3553,10 +3553,13 @@ def _signal_case(name: str, argv: list[str], sig: int, *, group: bool = False,
     def run(c: Context) -> dict:
         r = {**_signalled(c, argv, sig, group=group, pool=pool), "expect": expect}
         if "stderr" in r:
+            lines = r["stderr"].strip().splitlines()
+            r["last_line"] = lines[-1][-200:] if lines else ""
             r["stderr"] = r["stderr"][-600:]
         # the telling fields first: a failure's detail shows the start of this
-        order = ("not_applicable", "signal", "expect", "code", "ended_before_the_signal",
-                 "survivors", "files", "stderr", "workers", "argv")
+        # (the status and stderr's last line: an exception's type and message)
+        order = ("not_applicable", "code", "last_line", "signal", "expect",
+                 "ended_before_the_signal", "survivors", "files", "stderr", "workers", "argv")
         return {k: r[k] for k in order if k in r}
 
     works("signals", name, run, _signal_ok)
