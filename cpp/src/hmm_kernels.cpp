@@ -389,10 +389,6 @@ Prepared prepare(const HmmParams& p, const char* function) {
     m.skip[i] = p.transitions(i, 2);
   }
   m.Np = round_up(N, kStatePacket);
-  for (Index i = 0; i < N; ++i) {
-    if (m.skip[i] > 0.0) m.reach = 2;
-    if (m.next[i] > 0.0) m.reach = std::max<Index>(m.reach, 1);
-  }
   const size_t np = static_cast<size_t>(m.Np + kStatePacket);
   for (auto* v : {&m.fstay, &m.fnext, &m.fskip, &m.bstay, &m.bnext, &m.bskip}) v->assign(np, 0.0);
   for (Index j = 0; j < N; ++j) {
@@ -401,6 +397,11 @@ Prepared prepare(const HmmParams& p, const char* function) {
     m.bskip[j] = p.transitions(j, 2);
     if (j >= 1) m.fnext[j] = p.transitions(j - 1, 1);
     if (j >= 2) m.fskip[j] = p.transitions(j - 2, 2);
+  }
+  // the transitions a path can take within the N states
+  for (Index j = 0; j < N; ++j) {
+    if (m.fskip[j] > 0.0) m.reach = 2;
+    if (m.fnext[j] > 0.0) m.reach = std::max<Index>(m.reach, 1);
   }
   m.lstay.resize(n);
   m.lnext.resize(n);
@@ -469,12 +470,6 @@ Worker::Worker(const Prepared& m)
     mt2_.assign(static_cast<size_t>(rows), 0.0);
     at2_.assign(static_cast<size_t>(rows), 0.0);
   }
-}
-
-bool Worker::has_skips() const {
-  for (Index j = 0; j < m_->Np; ++j)
-    if (m_->fskip[j] != 0.0) return true;
-  return false;
 }
 
 int Worker::pipelined_packets() const {
@@ -809,18 +804,17 @@ void Worker::scale_packet(const double* lt, Index ls, double* eb, double* mt, do
   }
 }
 
-double Worker::offset_emissions(const double* lt, Index ls, Index lo, Index hi, double* e) {
-  const Index Np = m_->Np, n = hi - lo + 1;
-  for (Index j = 0; j < lo; ++j) e[j] = 0.0;
-  for (Index j = hi + 1; j < Np; ++j) e[j] = 0.0;
+double Worker::offset_emissions(const double* lt, Index ls, Index hi, double* e) {
+  const Index Np = m_->Np, n = hi + 1;
+  for (Index j = n; j < Np; ++j) e[j] = 0.0;
   double* w = exp_work_.data();  // N rounded up to kExpPacket
-  for (Index j = 0; j < n; ++j) w[j] = lt[(lo + j) * ls];
+  for (Index j = 0; j < n; ++j) w[j] = lt[j * ls];
   double mx = w[0];
   for (Index j = 1; j < n; ++j) mx = std::max(mx, w[j]);
   const __m256d vmx = _mm256_set1_pd(mx);
   for (Index j = 0; j < n; j += 4)
     _mm256_storeu_pd(w + j, exp_nonpositive(_mm256_sub_pd(_mm256_loadu_pd(w + j), vmx)));
-  std::copy(w, w + n, e + lo);
+  std::copy(w, w + n, e);
   return mx;
 }
 
@@ -909,7 +903,7 @@ bool Worker::forward_pipelined(Index T, double* ll) {
     } else {
       alignas(32) double ev[Np];
       const double* lt = lt2_.data() + (t / kLanes % kPipelineRing) * N * kLanes + t % kLanes;
-      offset = offset_emissions(lt, kLanes, 0, hi, ev);
+      offset = offset_emissions(lt, kLanes, hi, ev);
 #pragma GCC unroll 8
       for (int q = 0; q < NP; ++q) e[q] = _mm256_load_pd(ev + 4 * q);
     }
@@ -1170,7 +1164,7 @@ double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
 bool Worker::forward_scaled(Index T, double* ll) {
 #ifdef RPDHMM_HMM_PIPELINED
   {
-    const bool skip = has_skips();
+    const bool skip = m_->reach == 2;
     switch (pipelined_packets()) {
       case 1:
         return skip ? forward_pipelined<1, true>(T, ll)
@@ -1342,7 +1336,7 @@ void Worker::add_weak(Index t, const double* a, const double* beta,
 bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
 #ifdef RPDHMM_HMM_PIPELINED
   {
-    const bool skip = has_skips();
+    const bool skip = m_->reach == 2;
     switch (pipelined_packets()) {
       case 1:
         return skip ? backward_pipelined<1, true>(T, acc, gamma_out)

@@ -251,15 +251,13 @@ class Worker {
   // into eb (frame f at eb[f*Np], zero from N to Np).
   void scale_packet(const double* lt, Index ls, double* eb, double* mt, double* at);
 
-  // The scaled emissions of scaled_step when the frame's best state has no
-  // predicted mass: state j's log-density at lt[j*ls]; e receives Np
-  // entries, zero outside [lo, hi]; returns the offset.
-  double offset_emissions(const double* lt, Index ls, Index lo, Index hi, double* e);
+  // The scaled emissions of scaled_step when the frame's best state lies
+  // beyond the states [0, hi] a path can occupy: state j's log-density at
+  // lt[j*ls]; e receives Np entries, zero beyond hi; returns the offset.
+  double offset_emissions(const double* lt, Index ls, Index hi, double* e);
 
   // Packets of states of the pipelined recursions for this model (0: none).
   int pipelined_packets() const;
-  // Whether the model has a nonzero skip probability.
-  bool has_skips() const;
 
   // One log-space forward step (state j's log b at e[j * es]).
   void log_step(const double* prev, const double* e, Index es, double* cur) const;
