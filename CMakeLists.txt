@@ -52,6 +52,14 @@ if(RPDHMM_WITH_CHOLMOD)
 endif()
 
 set(_rpdhmm_warnings -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
+if(RPDHMM_NATIVE AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND
+   CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12's AVX-512 intrinsics pass placeholder operands (_mm512_undefined_pd)
+  # that its uninitialised-value warnings then report, hundreds of times, in
+  # every caller (GCC bug 105593, fixed in GCC 13). The portable and sanitizer
+  # builds keep the warnings.
+  list(APPEND _rpdhmm_warnings -Wno-maybe-uninitialized -Wno-uninitialized)
+endif()
 if(RPDHMM_SANITIZE)
   add_compile_options(-fsanitize=${RPDHMM_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=${RPDHMM_SANITIZE})

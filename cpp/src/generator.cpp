@@ -45,6 +45,31 @@ bool all_positive(const Lanes& x) {
 #endif
 }
 
+// Whether a[w] <= b[w] in every lane (false for NaN).
+bool all_less_equal(const Lanes& a, const Lanes& b) {
+#if defined(__AVX512F__)
+  return _mm512_cmp_pd_mask(_mm512_loadu_pd(a.data()), _mm512_loadu_pd(b.data()), _CMP_LE_OQ) ==
+         0xFF;
+#else
+  bool all = true;
+  for (Index w = 0; w < kLanes; ++w) all &= a[w] <= b[w];
+  return all;
+#endif
+}
+
+// Whether every lane is in [lo, hi] (false for NaN).
+bool all_within(const Lanes& x, double lo, double hi) {
+#if defined(__AVX512F__)
+  const __m512d v = _mm512_loadu_pd(x.data());
+  return (_mm512_cmp_pd_mask(v, _mm512_set1_pd(lo), _CMP_GE_OQ) &
+          _mm512_cmp_pd_mask(v, _mm512_set1_pd(hi), _CMP_LE_OQ)) == 0xFF;
+#else
+  bool all = true;
+  for (Index w = 0; w < kLanes; ++w) all &= x[w] >= lo && x[w] <= hi;
+  return all;
+#endif
+}
+
 // The correctly rounded square roots of a packet (std::sqrt lane by lane, in
 // vector instructions where there are some).
 Lanes sqrt_lanes(const Lanes& x) {
@@ -121,36 +146,105 @@ bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
   // U = L D at (i, j), L at (j, i) of `work`, i > j
   auto in = [&](Index i, Index j) { return Eigen::Map<const Lanes>(a + (i * n + j) * kLanes); };
   auto at = [&](Index i, Index j) { return LanesMap(work + (i * n + j) * kLanes); };
-  Lanes delta = Lanes::Ones();
+  // delta = prod_j p_j / a_jj, three factors to a division (a product of
+  // three diagonal entries stays within [1e-300, 1e300]; the few roundings
+  // more are nothing against the margin above)
+  Lanes delta = Lanes::Ones(), num = Lanes::Ones(), den = Lanes::Ones();
+  // no branch until the end (a failed lane makes the rest garbage, which is
+  // then not looked at): one basic block, which the compiler and the core
+  // can overlap with the work around it
+  bool ok = true;
+#pragma GCC unroll 18
   for (Index j = 0; j < n; ++j) {
     const Lanes ajj = in(j, j);
-    if (!((ajj >= 1e-100).all() && (ajj <= 1e100).all())) return false;
+    ok &= all_within(ajj, 1e-100, 1e100);
     Lanes p = ajj;
+#pragma GCC unroll 18
     for (Index k = 0; k < j; ++k) p -= at(j, k) * at(k, j);
-    if (!all_positive(p)) return false;
+    ok &= all_positive(p);
     const Lanes r = 1.0 / p;
-    delta *= p / ajj;
+    num *= p;
+    den *= ajj;
+    if (j % 3 == 2 || j == n - 1) {
+      delta *= num / den;
+      num = Lanes::Ones();
+      den = Lanes::Ones();
+    }
+#pragma GCC unroll 18
     for (Index i = j + 1; i < n; ++i) {
       Lanes v = in(i, j);
+#pragma GCC unroll 18
       for (Index k = 0; k < j; ++k) v -= at(i, k) * at(k, j);
       at(i, j) = v;
       at(j, i) = v * r;
     }
   }
-  return (delta > tau).all();
+  return ok && all_positive(delta - tau);
 }
 
-// The n x n blocks src[w] (rows `stride` apart), w < kLanes, interleaved:
-// entry (i, j) of block w to a[(i n + j) kLanes + w]. With AVX-512, 8 x 8
-// transposes of row pieces (kLanes = 8 blocks, 8 columns at a time).
-void interleave_blocks(const double* const* src, Index stride, Index n, double* a) {
+// The rows x cols blocks src[w] (rows `stride` apart), w < kLanes,
+// interleaved: entry (i, j) of block w to a[(i cols + j) kLanes + w]. With
+// AVX-512, 8 x 8 transposes of row pieces (kLanes = 8 blocks, 8 columns at a
+// time).
 #if defined(__AVX512F__)
-  static_assert(kLanes == 8, "one 8 x 8 transpose per row piece");
+// The n contiguous doubles src[w], w < kLanes = 8, interleaved: src[w][e] to
+// a[e kLanes + w]. One 8 x 8 transpose per 8 entries: the loads pair the
+// halves of rows w and w + 4 (an insert, which can run beside the shuffles),
+// then two rounds of 8 shuffles.
+void interleave_rows(const double* const* src, Index n, double* a) {
   const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
   const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
-  for (Index i = 0; i < n; ++i)
-    for (Index c0 = 0; c0 < n; c0 += 8) {
-      const Index cnt = std::min<Index>(8, n - c0);
+  for (Index e0 = 0; e0 < n; e0 += 8) {
+    const Index cnt = std::min<Index>(8, n - e0);
+    const __mmask8 m0 = static_cast<__mmask8>((1u << std::min<Index>(cnt, 4)) - 1u);
+    const __mmask8 m1 = static_cast<__mmask8>((1u << std::max<Index>(cnt - 4, 0)) - 1u);
+    __m512d A[4], B[4];  // A[w]: entries 0-3 of rows w, w + 4; B[w]: entries 4-7
+    for (int w = 0; w < 4; ++w) {
+      const double* r0 = src[w] + e0;
+      const double* r1 = src[w + 4] + e0;
+      if (cnt == 8) {
+        A[w] = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(r0)),
+                                  _mm256_loadu_pd(r1), 1);
+        B[w] = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_loadu_pd(r0 + 4)),
+                                  _mm256_loadu_pd(r1 + 4), 1);
+      } else {
+        A[w] = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_maskz_loadu_pd(m0, r0)),
+                                  _mm256_maskz_loadu_pd(m0, r1), 1);
+        B[w] = _mm512_insertf64x4(_mm512_castpd256_pd512(_mm256_maskz_loadu_pd(m1, r0 + 4)),
+                                  _mm256_maskz_loadu_pd(m1, r1 + 4), 1);
+      }
+    }
+    // entry k of rows (0, 1, 4, 5) and (2, 3, 6, 7), k = 0, 1 (A) and 4, 5 (B)
+    // in L, 2, 3 and 6, 7 in H
+    const __m512d L01 = _mm512_unpacklo_pd(A[0], A[1]), H01 = _mm512_unpackhi_pd(A[0], A[1]);
+    const __m512d L23 = _mm512_unpacklo_pd(A[2], A[3]), H23 = _mm512_unpackhi_pd(A[2], A[3]);
+    const __m512d M01 = _mm512_unpacklo_pd(B[0], B[1]), N01 = _mm512_unpackhi_pd(B[0], B[1]);
+    const __m512d M23 = _mm512_unpacklo_pd(B[2], B[3]), N23 = _mm512_unpackhi_pd(B[2], B[3]);
+    __m512d col[8];
+    col[0] = _mm512_permutex2var_pd(L01, lo, L23);
+    col[2] = _mm512_permutex2var_pd(L01, hi, L23);
+    col[1] = _mm512_permutex2var_pd(H01, lo, H23);
+    col[3] = _mm512_permutex2var_pd(H01, hi, H23);
+    col[4] = _mm512_permutex2var_pd(M01, lo, M23);
+    col[6] = _mm512_permutex2var_pd(M01, hi, M23);
+    col[5] = _mm512_permutex2var_pd(N01, lo, N23);
+    col[7] = _mm512_permutex2var_pd(N01, hi, N23);
+    double* out = a + e0 * 8;
+    for (Index k = 0; k < cnt; ++k) _mm512_storeu_pd(out + k * 8, col[k]);
+  }
+}
+#endif
+
+void interleave_blocks(const double* const* src, Index stride, Index rows, Index cols,
+                       double* a) {
+#if defined(__AVX512F__)
+  static_assert(kLanes == 8, "one 8 x 8 transpose per row piece");
+  if (stride == cols || rows == 1) return interleave_rows(src, rows * cols, a);
+  const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
+  const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
+  for (Index i = 0; i < rows; ++i)
+    for (Index c0 = 0; c0 < cols; c0 += 8) {
+      const Index cnt = std::min<Index>(8, cols - c0);
       const __mmask8 mask = static_cast<__mmask8>((1u << cnt) - 1u);
       __m512d r[8];
       for (int w = 0; w < 8; ++w) r[w] = _mm512_maskz_loadu_pd(mask, src[w] + i * stride + c0);
@@ -176,13 +270,13 @@ void interleave_blocks(const double* const* src, Index stride, Index n, double* 
       col[5] = _mm512_shuffle_f64x2(u2, u6, 0xEE);
       col[3] = _mm512_shuffle_f64x2(u3, u7, 0x44);
       col[7] = _mm512_shuffle_f64x2(u3, u7, 0xEE);
-      double* out = a + (i * n + c0) * 8;
+      double* out = a + (i * cols + c0) * 8;
       for (Index k = 0; k < cnt; ++k) _mm512_storeu_pd(out + k * 8, col[k]);
     }
 #else
-  for (Index i = 0; i < n; ++i)
-    for (Index j = 0; j < n; ++j)
-      for (Index w = 0; w < kLanes; ++w) a[(i * n + j) * kLanes + w] = src[w][i * stride + j];
+  for (Index i = 0; i < rows; ++i)
+    for (Index j = 0; j < cols; ++j)
+      for (Index w = 0; w < kLanes; ++w) a[(i * cols + j) * kLanes + w] = src[w][i * stride + j];
 #endif
 }
 
@@ -196,7 +290,7 @@ void check_block(const char* function, const GaussianView& g, Index s) {
   const double* blk = g.precisions + s * Km * stride;  // row i at blk + i * stride
   const double* src[kLanes];
   for (Index w = 0; w < kLanes; ++w) src[w] = blk;
-  interleave_blocks(src, stride, Km, work.data());
+  interleave_blocks(src, stride, Km, Km, work.data());
   double scale = 0.0;
   for (Index i = 0; i < Km; ++i)
     for (Index j = 0; j < Km; ++j) {
@@ -219,50 +313,122 @@ void check_block(const char* function, const GaussianView& g, Index s) {
                    "block " << s << ", which is not positive definite");
 }
 
+// The blocks [s0, s0 + kLanes) of `g` (those past `end` repeat block s0)
+// interleaved into `lanes` as interleave_blocks does; the blocks two groups
+// ahead are fetched towards the cache (the checks are slower than the
+// memory's stream, which alone would not run ahead of them).
+template <int KM>
+void interleave_group(const GaussianView& g, Index s0, Index end, double* lanes, bool fetch) {
+  const Index Km = KM > 0 ? Index(KM) : g.features, stride = g.precisions_stride;
+  const double* data = g.precisions;
+  const Index nl = std::min<Index>(kLanes, end - s0);
+  const double* src[kLanes];
+  for (Index w = 0; w < kLanes; ++w) src[w] = data + (s0 + (w < nl ? w : 0)) * Km * stride;
+  const Index ahead = s0 + 2 * kLanes;
+  if (fetch && ahead < g.sources) {
+    const char* p0 = reinterpret_cast<const char*>(data + ahead * Km * stride);
+    const Index frames = std::min<Index>(g.sources, ahead + kLanes) - ahead;
+    const Index bytes = ((frames * Km - 1) * stride + Km) * Index(sizeof(double));
+    for (Index off = 0; off < bytes; off += 64) __builtin_prefetch(p0 + off);
+  }
+  interleave_blocks(src, stride, Km, Km, lanes);
+}
+
+// Whether the kLanes interleaved blocks in `lanes` all pass check_block's
+// checks, each decided as check_block decides it alone. `lanes` is left as
+// it is; `work` holds Km^2 kLanes doubles.
+template <int KM>
+bool blocks_pass_lanes(const double* lanes, Index Km, double* work) {
+  // check_block's finite and scale (0 v is 0 for finite v, else NaN), and the
+  // symmetry check as a largest asymmetry: the same outcome, lane by lane
+  // (in two independent chains each: a sum of zeros and a largest value do
+  // not depend on the order)
+  Lanes bad0 = Lanes::Zero(), bad1 = Lanes::Zero(), scale0 = Lanes::Zero(),
+        scale1 = Lanes::Zero(), asym0 = Lanes::Zero(), asym1 = Lanes::Zero();
+  auto at = [&](Index e) { return Eigen::Map<const Lanes>(lanes + e * kLanes); };
+  const Index entries = Km * Km;
+  Index e = 0;
+  for (; e + 1 < entries; e += 2) {
+    const Lanes x0 = at(e), x1 = at(e + 1);
+    bad0 += x0 * 0.0;
+    bad1 += x1 * 0.0;
+    scale0 = scale0.max(x0.abs());
+    scale1 = scale1.max(x1.abs());
+  }
+  if (e < entries) {
+    const Lanes x0 = at(e);
+    bad0 += x0 * 0.0;
+    scale0 = scale0.max(x0.abs());
+  }
+  for (Index i = 0; i < Km; ++i)
+    for (Index j = 0; j < i; ++j) {
+      const Lanes d = (at(i * Km + j) - at(j * Km + i)).abs();
+      if (j % 2 == 0)
+        asym0 = asym0.max(d);
+      else
+        asym1 = asym1.max(d);
+    }
+  bad0 += bad1;
+  scale0 = scale0.max(scale1);
+  asym0 = asym0.max(asym1);
+  if (!(all_within(bad0, 0.0, 0.0) && all_less_equal(asym0, 1e-10 * scale0))) return false;
+  if (cholesky_certain_lanes<KM>(lanes, Km, work)) return true;
+  std::copy(lanes, lanes + entries * kLanes, work);
+  return cholesky_succeeds_lanes<KM>(work, Km);
+}
+
 // The checks of check_block on kLanes blocks at once (per-frame input has a
-// block per frame): cholesky_succeeds_lanes on the group, which gives each
-// block the decision check_block gives it alone; a group with a failing
-// block is checked again block by block for the error. KM is the
-// block size when known at compile time, else 0.
+// block per frame): blocks_pass_lanes on the group, which gives each block
+// the decision check_block gives it alone; a group with a failing block is
+// checked again block by block for the error. KM is the block size when
+// known at compile time, else 0.
 template <int KM>
 void check_blocks_lanes(const char* function, const GaussianView& g, Index begin, Index end,
                         double* lanes) {
-  const Index Km = KM > 0 ? Index(KM) : g.features, stride = g.precisions_stride;
-  const double* data = g.precisions;
+  const Index Km = KM > 0 ? Index(KM) : g.features;
   for (Index s0 = begin; s0 < end; s0 += kLanes) {
-    const Index nl = std::min<Index>(kLanes, end - s0);
-    const double* src[kLanes];
-    for (Index w = 0; w < kLanes; ++w)  // unused lanes repeat the group's first block
-      src[w] = data + (s0 + (w < nl ? w : 0)) * Km * stride;
-    // the blocks two groups ahead, towards the cache (the checks are slower
-    // than the memory's stream, which alone would not run ahead of them)
-    const Index ahead = s0 + 2 * kLanes;
-    if (ahead < g.sources) {
-      const char* p0 = reinterpret_cast<const char*>(data + ahead * Km * stride);
-      const Index frames = std::min<Index>(g.sources, ahead + kLanes) - ahead;
-      const Index bytes = ((frames * Km - 1) * stride + Km) * Index(sizeof(double));
-      for (Index off = 0; off < bytes; off += 64) __builtin_prefetch(p0 + off);
-    }
-    interleave_blocks(src, stride, Km, lanes);
-    // check_block's finite and scale (0 v is 0 for finite v, else NaN), and the
-    // symmetry check as a largest asymmetry: the same outcome, lane by lane
-    Lanes bad = Lanes::Zero(), scale = Lanes::Zero(), asym = Lanes::Zero();
-    for (Index e = 0; e < Km * Km; ++e) {
-      const Lanes x = LanesMap(lanes + e * kLanes);
-      bad += x * 0.0;
-      scale = scale.max(x.abs());
-    }
-    for (Index i = 0; i < Km; ++i)
-      for (Index j = 0; j < i; ++j)
-        asym = asym.max((LanesMap(lanes + (i * Km + j) * kLanes) -
-                         LanesMap(lanes + (j * Km + i) * kLanes))
-                            .abs());
-    bool good = (bad == 0.0).all() && (asym <= 1e-10 * scale).all();
-    if (good && !cholesky_certain_lanes<KM>(lanes, Km, lanes + Km * Km * kLanes))
-      good = cholesky_succeeds_lanes<KM>(lanes, Km);
-    if (!good)
-      for (Index w = 0; w < nl; ++w) check_block<KM>(function, g, s0 + w);
+    interleave_group<KM>(g, s0, end, lanes, true);
+    if (!blocks_pass_lanes<KM>(lanes, Km, lanes + Km * Km * kLanes))
+      for (Index w = 0; w < std::min<Index>(kLanes, end - s0); ++w)
+        check_block<KM>(function, g, s0 + w);
   }
+}
+
+// Frame s's precision block and mean towards the cache. A frame at a time, a
+// few lines each, some frames ahead of its use: the memory's stream keeps
+// up with the solve where a group's block of lines at once stalls it.
+// (Inlined by force: as a function of its own GCC finds it free of side
+// effects, and drops its calls.)
+__attribute__((always_inline)) inline void prefetch_frame(const GaussianView& g, Index s) {
+  const Index Km = g.features, stride = g.precisions_stride;
+  const char* p = reinterpret_cast<const char*>(g.precisions + s * Km * stride);
+  const Index bytes = ((Km - 1) * stride + Km) * Index(sizeof(double));
+  for (Index off = 0; off < bytes; off += 64) __builtin_prefetch(p + off);
+  __builtin_prefetch(g.mean(s));
+}
+
+// Per-frame input, the kLanes frames [s0, s0 + kLanes) at once (those past
+// `end` repeat frame s0): their means interleaved into `mu` (entry j of
+// frame w at mu[j kLanes + w]) and their precision blocks into `prec`
+// (interleave_blocks), and checked as check_mean_rows and
+// check_precision_blocks check them, with their errors, unless `g` says they
+// were. `work` holds Km^2 kLanes doubles.
+template <int KM>
+void load_frame_group(const char* function, const GaussianView& g, Index s0, Index end,
+                      double* mu, double* prec, double* work) {
+  const Index Km = KM > 0 ? Index(KM) : g.features;
+  const Index nl = std::min<Index>(kLanes, end - s0);
+  const double* src[kLanes];
+  for (Index w = 0; w < kLanes; ++w) src[w] = g.mean(s0 + (w < nl ? w : 0));
+  interleave_blocks(src, 0, 1, Km, mu);
+  if (!g.means_checked) {
+    Lanes bad = Lanes::Zero();  // 0 for finite values, else NaN
+    for (Index j = 0; j < Km; ++j) bad += LanesMap(mu + j * kLanes) * 0.0;
+    if (!all_within(bad, 0.0, 0.0)) check_mean_rows(function, g, s0, s0 + nl);
+  }
+  interleave_group<KM>(g, s0, end, prec, false);  // fetched by prefetch_frame
+  if (!g.blocks_checked && !blocks_pass_lanes<KM>(prec, Km, work))
+    for (Index w = 0; w < nl; ++w) check_block<KM>(function, g, s0 + w);
 }
 
 }  // namespace
@@ -503,8 +669,62 @@ class Assembler {
       }
   }
 
+  // contribution_frame for detail::kLanes frames at once, in the layout of
+  // detail::interleave_blocks: P holds their precision blocks, mu their means
+  // (entry j of frame w at mu[j kLanes + w]), and out receives their
+  // contributions (entry e of frame w at out[e kLanes + w]). The same
+  // operations in the same order, lane by lane: the same values.
+  template <int M>
+  void contribution_lanes(const double* P, const double* mu, double* out) const {
+    using detail::kLanes;
+    using L = detail::Lanes;
+    constexpr Index m = M, Km = 3 * M, mm = M * M;
+    auto p = [&](Index r, Index c) { return Eigen::Map<const L>(P + (r * Km + c) * kLanes); };
+    auto o = [&](Index e) { return Eigen::Map<L>(out + e * kLanes); };
+    L pmu[Km];
+    for (Index r = 0; r < Km; ++r) {
+      L v = L::Zero();
+      for (Index j = 0; j < Km; ++j) v += p(r, j) * Eigen::Map<const L>(mu + j * kLanes);
+      pmu[r] = v;
+    }
+    L q[3][m * Km];
+    for (Index a = 0; a < 3; ++a) {
+      const double f0 = tf_[a][0], f1 = tf_[a][1];
+      const Index r0 = tk_[a][0] * m, r1 = tk_[a][1] * m;
+      for (Index i = 0; i < m; ++i)
+        for (Index col = 0; col < Km; ++col) {
+          L v = L::Zero();
+          v += f0 * p(r0 + i, col);
+          v += f1 * p(r1 + i, col);
+          q[a][i * Km + col] = v;
+        }
+      for (Index j = 0; j < m; ++j) {
+        L v = L::Zero();
+        v += f0 * pmu[r0 + j];
+        v += f1 * pmu[r1 + j];
+        o(6 * mm + a * m + j) = v;
+      }
+    }
+    Index base = 0;
+    for (Index a = 0; a < 3; ++a)
+      for (Index c = 0; c <= a; ++c, base += mm) {
+        const double f0 = tf_[c][0], f1 = tf_[c][1];
+        const Index c0 = tk_[c][0] * m, c1 = tk_[c][1] * m;
+        for (Index i = 0; i < m; ++i)
+          for (Index j = 0; j < (c == a ? i + 1 : m); ++j) {
+            L v = L::Zero();
+            v += f0 * q[a][i * Km + c0 + j];
+            v += f1 * q[a][i * Km + c1 + j];
+            o(base + i * m + j) = v;
+          }
+      }
+  }
+
   Index bandwidth() const { return 2 * lp_; }
   Index contribution_size() const { return size_; }
+  // Offsets in a contribution of block (a, c <= a) and of right-hand side h_a.
+  Index pair_offset(Index a, Index c) const { return (a * (a + 1) / 2 + c) * m_ * m_; }
+  Index rhs_offset(Index a) const { return (pairs_ * m_ + a) * m_; }
 
   // The blocks of Gaussian s for the pairs (a, c <= a) in order, then the
   // right-hand sides h_a. M is the compile-time m (or Eigen::Dynamic); only the
@@ -581,11 +801,9 @@ class Assembler {
 
   // Block (a, c <= a) and right-hand side h_a of a contribution.
   const double* pair_block(const double* contrib, Index a, Index c) const {
-    return contrib + (a * (a + 1) / 2 + c) * m_ * m_;
+    return contrib + pair_offset(a, c);
   }
-  const double* rhs(const double* contrib, Index a) const {
-    return contrib + (pairs_ * m_ + a) * m_;
-  }
+  const double* rhs(const double* contrib, Index a) const { return contrib + rhs_offset(a); }
 
  private:
   double coef(Index a, Index k) const { return coef_[static_cast<size_t>(a * K_ + k)]; }
@@ -1031,9 +1249,25 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   if (per_state)
     for (Index s = 0; s < g.sources; ++s) as.template contribution<M>(s, store.data() + s * csize);
   // per-frame input without conditions (which read whole diagonal blocks):
-  // the window products straight from each frame's precision
+  // the window products straight from each frame's precision; for m = 2, 3,
+  // kLanes frames at a time (Assembler::contribution_lanes) into a ring of
+  // two groups (row t reads frames t - b .. t, b < kLanes). The gather reads
+  // that ring kLanes doubles apart, one double at a time, which for m = 6
+  // (6 m^2 + 3 m reads a row) costs more than the lanes save; for m = 1 the
+  // scalar products are as fast.
   const bool frame_products = !per_state && plan == nullptr && as.two_terms();
+  constexpr Index kL = detail::kLanes;
+  const bool frame_lanes = M != Eigen::Dynamic && M >= 2 && M <= 3 && frame_products && b < kL;
+  // frames fetched ahead of their group (prefetch_frame)
+  constexpr Index kFetchAhead = 2 * kL;
+  std::vector<double> group_mu, group_prec, group_out;
+  if (frame_lanes) {
+    group_mu.resize(static_cast<size_t>(g.features * kL));
+    group_prec.resize(static_cast<size_t>(detail::precision_check_work(g.features)));
+    group_out.resize(static_cast<size_t>(2 * csize * kL));
+  }
   auto source = [&](Index i) -> const double* {
+    if (frame_lanes) return group_out.data() + ((i / kL) % 2) * csize * kL + i % kL;
     return store.data() + (per_state ? g.state_index[i] : i % (b + 1)) * csize;
   };
 
@@ -1041,7 +1275,9 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
   // std::integral_constant in the steady state (all 2L' + 1 frames present and
   // a compile-time bandwidth), so that the loops unroll.
   const Layout lay{(b + 1) * m * m, m * m};
-  auto gather = [&](Index t, Index amin, auto amax) {
+  // `interleaved`: std::true_type when the sources are in group_out's layout
+  // (entries kL apart)
+  auto gather = [&](Index t, Index amin, auto amax, auto interleaved) {
     const double* src[kMaxUnrolledSpan];
     const double* const* srcp = src;
     std::vector<const double*> src_dynamic;
@@ -1054,18 +1290,41 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
       srcp = src_dynamic.data();
     }
     double* row = band.data() + t * lay.row;
-    for (Index d = 0; d <= Index(amax); ++d) {
-      Block<M> acc = Block<M>::Zero(m, m);
-      for (Index a = std::max(d, amin); a <= Index(amax); ++a)
-        acc += CBlockMap<M>(as.pair_block(srcp[a], a, a - d), m, m);
-      BlockMap<M>(row + d * lay.sq, m, m) = acc;
+    if constexpr (decltype(interleaved)::value && M != Eigen::Dynamic) {
+      using SBlockMap = Eigen::Map<const Block<M>, 0, Eigen::Stride<M * kL, kL>>;
+      using SVecMap = Eigen::Map<const Vec<M>, 0, Eigen::InnerStride<kL>>;
+      for (Index d = 0; d <= Index(amax); ++d) {
+        Block<M> acc = Block<M>::Zero();
+        for (Index a = std::max(d, amin); a <= Index(amax); ++a)
+          acc += SBlockMap(srcp[a] + as.pair_offset(a, a - d) * kL);
+        BlockMap<M>(row + d * lay.sq, m, m) = acc;
+      }
+      Vec<M> r = Vec<M>::Zero();
+      for (Index a = amin; a <= Index(amax); ++a) r += SVecMap(srcp[a] + as.rhs_offset(a) * kL);
+      Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
+    } else {
+      for (Index d = 0; d <= Index(amax); ++d) {
+        Block<M> acc = Block<M>::Zero(m, m);
+        for (Index a = std::max(d, amin); a <= Index(amax); ++a)
+          acc += CBlockMap<M>(as.pair_block(srcp[a], a, a - d), m, m);
+        BlockMap<M>(row + d * lay.sq, m, m) = acc;
+      }
+      Vec<M> r = Vec<M>::Zero(m);
+      for (Index a = amin; a <= Index(amax); ++a) r += CVecMap<M>(as.rhs(srcp[a], a), m);
+      Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
     }
-    Vec<M> r = Vec<M>::Zero(m);
-    for (Index a = amin; a <= Index(amax); ++a) r += CVecMap<M>(as.rhs(srcp[a], a), m);
-    Eigen::Map<Vec<M>>(x.data() + t * m, m) = r;
   };
   for (Index t = 0; t < T; ++t) {
-    if (!per_state && t < F) {
+    if constexpr (M != Eigen::Dynamic) {
+      if (frame_lanes && t + kFetchAhead < F) detail::prefetch_frame(g, t + kFetchAhead);
+      if (frame_lanes && t < F && t % kL == 0) {
+        detail::load_frame_group<3 * M>(function, g, t, F, group_mu.data(), group_prec.data(),
+                                        group_prec.data() + g.features * g.features * kL);
+        as.template contribution_lanes<M>(group_prec.data(), group_mu.data(),
+                                          group_out.data() + ((t / kL) % 2) * csize * kL);
+      }
+    }
+    if (!per_state && t < F && !frame_lanes) {
       if (!g.means_checked && t % detail::kLanes == 0)
         detail::check_mean_rows(function, g, t, std::min(F, t + detail::kLanes));
       if (!g.blocks_checked && t % detail::kLanes == 0)
@@ -1085,11 +1344,19 @@ void assemble_and_factor_impl(const char* function, const DeltaWindows& w,
     bool steady = false;
     if constexpr (B != Eigen::Dynamic) {
       if (t >= B && amin == 0) {
-        gather(t, 0, std::integral_constant<Index, B>{});
+        if (frame_lanes)
+          gather(t, 0, std::integral_constant<Index, B>{}, std::true_type{});
+        else
+          gather(t, 0, std::integral_constant<Index, B>{}, std::false_type{});
         steady = true;
       }
     }
-    if (!steady) gather(t, amin, std::min(b, t));
+    if (!steady) {
+      if (frame_lanes)
+        gather(t, amin, std::min(b, t), std::true_type{});
+      else
+        gather(t, amin, std::min(b, t), std::false_type{});
+    }
     if (plan != nullptr) plan->apply_row(t, b, band.data() + t * lay.row, x.data());
     if (!kernels::factor_row<M, B>(band, t, BlockBandedCholesky::kDefaultTolerance)) {
       // a bad block anywhere is reported before a singular system, as when

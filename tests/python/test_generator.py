@@ -144,6 +144,30 @@ def test_state_indexed_equals_per_frame_input(rng):
                                rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("m", [1, 2, 3, 6])
+def test_per_frame_input_gives_the_state_indexed_answer_bit_for_bit(m, rng):
+    # per-frame full input is checked and multiplied out several frames at a
+    # time (m = 2, 3), the states one by one: the same operations per entry
+    N, Km = 5, 3 * m
+    a = rng.normal(size=(N, Km, Km))
+    sprec = a @ np.swapaxes(a, 1, 2) / Km + 0.3 * np.eye(Km)
+    # a state at the edge of what the quick definiteness bound accepts: its
+    # frames take the exact Cholesky, beside frames that do not
+    w, v = np.linalg.eigh(sprec[1])
+    w[0] = 1e-12 * w[-1]
+    sprec[1] = (v * w) @ v.T
+    sprec[1] = (sprec[1] + sprec[1].T) / 2
+    sm = rng.normal(size=(N, Km))
+    for F in [*range(1, 20), 57, 1000]:
+        q = rng.integers(0, N, size=F)
+        if F < 8:  # alone it leaves the few positions of a short system undetermined
+            q[q == 1] = 0
+        else:
+            q[F // 2] = 1
+        np.testing.assert_array_equal(rpdhmm.mlpg(sm[q], sprec[q]),
+                                      rpdhmm.mlpg_states(sm, sprec, q), err_msg=f"F = {F}")
+
+
 @pytest.mark.parametrize("full", [True, False], ids=["full", "diagonal"])
 def test_static_window_alone_gives_back_the_means(full, rng):
     means = rng.normal(size=(50, 3))
