@@ -1827,7 +1827,10 @@ def _limit_threads() -> None:
 
 
 class SerialExecutor(Executor):
-    """Runs every job at once in the calling thread."""
+    """Runs every job at once in the calling thread. A job's error is kept in
+    its future, as a pool keeps it; an interruption (``KeyboardInterrupt``,
+    ``SystemExit`` or another exception that is not an ``Exception``) is
+    raised by ``submit`` at once, so that the jobs after it do not run."""
 
     def submit(self, fn, /, *args, **kwargs):
         from concurrent.futures import Future
@@ -1835,7 +1838,7 @@ class SerialExecutor(Executor):
         fut: Future = Future()
         try:
             fut.set_result(fn(*args, **kwargs))
-        except BaseException as err:
+        except Exception as err:
             fut.set_exception(err)
         return fut
 

@@ -336,6 +336,51 @@ def test_recognition_says_how_many_frames_it_needs(results, experiment):
 # ----------------------------------------------------------------------------- the process pool
 
 
+def test_the_serial_executor_keeps_errors_and_raises_interruptions_at_once():
+    from rpdhmm.learner import SerialExecutor
+
+    ran = []
+
+    def job(k, exc=None):
+        ran.append(k)
+        if exc is not None:
+            raise exc
+        return k
+
+    ex = SerialExecutor()
+    failed = ex.submit(job, 0, ValueError("bad job"))
+    assert isinstance(failed.exception(), ValueError)  # kept, as a pool keeps it
+    with pytest.raises(KeyboardInterrupt):
+        ex.submit(job, 1, KeyboardInterrupt())
+    with pytest.raises(SystemExit):
+        ex.submit(job, 2, SystemExit(3))
+    assert ex.submit(job, 3).result() == 3
+    assert ran == [0, 1, 2, 3]
+
+
+def test_an_interrupted_serial_learn_runs_no_job_after_the_interruption(experiment, monkeypatch):
+    """A job that is interrupted (Ctrl-C, or SIGTERM in ``rpdhmm train``) ends
+    the serial learn there: the jobs after it were run before the interruption
+    was seen."""
+    from rpdhmm import learner
+
+    calls = []
+    real = learner.SerialExecutor.submit
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    def submit(self, fn, /, *args, **kwargs):
+        calls.append(fn)
+        return real(self, interrupted if len(calls) == 3 else fn, *args, **kwargs)
+
+    monkeypatch.setattr(learner.SerialExecutor, "submit", submit)
+    demos = [d for d in experiment.training(4) if d.verb == "move-closer"]
+    with pytest.raises(KeyboardInterrupt):
+        learn(demos, LearnerConfig(state_counts=(6,)), executor="serial")
+    assert len(calls) == 3
+
+
 def test_pool_workers_leave_interruptions_to_their_parent():
     with default_executor(1) as ex:
         got = [ex.submit(signal.getsignal, s).result(timeout=60)
