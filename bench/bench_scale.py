@@ -50,7 +50,7 @@ VERB, N_OBJECTS = "place-on", 3
 #: Frames of each demonstration in the L points; demonstrations in the T points.
 FIXED_T, FIXED_L = 60, 10
 #: A point whose predicted time exceeds this is left out (seconds).
-POINT_BUDGET = 180.0
+POINT_BUDGET = 300.0
 #: Generation problem: states, dimension, positions.
 GEN_STATES, GEN_M, GEN_T = 18, 2, 1_000_000
 #: Delta windows of the generation problem (the learner's defaults).

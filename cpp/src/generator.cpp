@@ -30,6 +30,15 @@ namespace {
 // Blocks checked at once by cholesky_succeeds_lanes.
 constexpr Index kLanes = 8;
 
+// Full unrolling of the small fixed-size loops over a packet of kLanes:
+// with AVX-512 a packet is one register (of 32); with narrower vectors it is
+// several, and the unrolled code spills and runs slower than the loop.
+#if defined(__AVX512F__)
+#define RPDHMM_UNROLL_LANES _Pragma("GCC unroll 18")
+#else
+#define RPDHMM_UNROLL_LANES
+#endif
+
 // One entry of kLanes matrices (a packet: the loops over the lanes vectorise).
 using Lanes = Eigen::Array<double, kLanes, 1>;
 using LanesMap = Eigen::Map<Lanes>;
@@ -51,9 +60,7 @@ bool all_less_equal(const Lanes& a, const Lanes& b) {
   return _mm512_cmp_pd_mask(_mm512_loadu_pd(a.data()), _mm512_loadu_pd(b.data()), _CMP_LE_OQ) ==
          0xFF;
 #else
-  bool all = true;
-  for (Index w = 0; w < kLanes; ++w) all &= a[w] <= b[w];
-  return all;
+  return (a <= b).all();
 #endif
 }
 
@@ -64,9 +71,7 @@ bool all_within(const Lanes& x, double lo, double hi) {
   return (_mm512_cmp_pd_mask(v, _mm512_set1_pd(lo), _CMP_GE_OQ) &
           _mm512_cmp_pd_mask(v, _mm512_set1_pd(hi), _CMP_LE_OQ)) == 0xFF;
 #else
-  bool all = true;
-  for (Index w = 0; w < kLanes; ++w) all &= x[w] >= lo && x[w] <= hi;
-  return all;
+  return (x >= lo).all() && (x <= hi).all();
 #endif
 }
 
@@ -154,12 +159,12 @@ bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
   // then not looked at): one basic block, which the compiler and the core
   // can overlap with the work around it
   bool ok = true;
-#pragma GCC unroll 18
+RPDHMM_UNROLL_LANES
   for (Index j = 0; j < n; ++j) {
     const Lanes ajj = in(j, j);
     ok &= all_within(ajj, 1e-100, 1e100);
     Lanes p = ajj;
-#pragma GCC unroll 18
+RPDHMM_UNROLL_LANES
     for (Index k = 0; k < j; ++k) p -= at(j, k) * at(k, j);
     ok &= all_positive(p);
     const Lanes r = 1.0 / p;
@@ -170,10 +175,10 @@ bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
       num = Lanes::Ones();
       den = Lanes::Ones();
     }
-#pragma GCC unroll 18
+RPDHMM_UNROLL_LANES
     for (Index i = j + 1; i < n; ++i) {
       Lanes v = in(i, j);
-#pragma GCC unroll 18
+RPDHMM_UNROLL_LANES
       for (Index k = 0; k < j; ++k) v -= at(i, k) * at(k, j);
       at(i, j) = v;
       at(j, i) = v * r;
@@ -182,10 +187,6 @@ bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
   return ok && all_positive(delta - tau);
 }
 
-// The rows x cols blocks src[w] (rows `stride` apart), w < kLanes,
-// interleaved: entry (i, j) of block w to a[(i cols + j) kLanes + w]. With
-// AVX-512, 8 x 8 transposes of row pieces (kLanes = 8 blocks, 8 columns at a
-// time).
 #if defined(__AVX512F__)
 // The n contiguous doubles src[w], w < kLanes = 8, interleaved: src[w][e] to
 // a[e kLanes + w]. One 8 x 8 transpose per 8 entries: the loads pair the
@@ -235,6 +236,11 @@ void interleave_rows(const double* const* src, Index n, double* a) {
 }
 #endif
 
+// The rows x cols blocks src[w] (rows `stride` apart), w < kLanes,
+// interleaved: entry (i, j) of block w to a[(i cols + j) kLanes + w]. With
+// AVX-512, 8 x 8 transposes: of the whole block when its rows are contiguous
+// (interleave_rows), else of row pieces (kLanes = 8 blocks, 8 columns at a
+// time).
 void interleave_blocks(const double* const* src, Index stride, Index rows, Index cols,
                        double* a) {
 #if defined(__AVX512F__)

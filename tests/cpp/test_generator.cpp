@@ -191,6 +191,36 @@ TEST(Generator, OverflowToInfOrNanIsReportedNotReturned) {
   EXPECT_TRUE((x / 1e300).isApprox(x1, 1e-12));
 }
 
+// Per-frame full input (checked and multiplied out eight frames at a time
+// for m = 2, 3) gives the state-indexed answer bit for bit, also from
+// strided block columns (a view into a wider array) and at every length
+// modulo the group of eight.
+TEST(Generator, PerFrameInputGivesTheStateIndexedAnswerBitForBit) {
+  const DeltaWindows w = DeltaWindows::standard();
+  std::mt19937_64 gen(21);
+  for (Index m : {1, 2, 3, 6}) {
+    const Index N = 4, Km = 3 * m;
+    const RowMatrixXd sm = random_matrix(gen, N, Km);
+    RowMatrixXd sp(N * Km, Km);
+    for (Index s = 0; s < N; ++s) sp.middleRows(s * Km, Km) = random_spd(gen, Km);
+    for (Index F : {1, 7, 8, 9, 17, 40}) {
+      Eigen::Matrix<Index, Eigen::Dynamic, 1> q(F);
+      for (Index i = 0; i < F; ++i) q[i] = Index(gen() % N);
+      RowMatrixXd fm(F, Km), fp(F * Km, Km), wide = RowMatrixXd::Zero(F * Km, Km + 3);
+      for (Index i = 0; i < F; ++i) {
+        fm.row(i) = sm.row(q[i]);
+        fp.middleRows(i * Km, Km) = sp.middleRows(q[i] * Km, Km);
+      }
+      wide.leftCols(Km) = fp;
+      const RowMatrixXd xs = rpdhmm::mlpg_states(w, sm, sp, PrecisionForm::kFull, q);
+      const RowMatrixXd xf = rpdhmm::mlpg(w, fm, fp, PrecisionForm::kFull);
+      const RowMatrixXd xw = rpdhmm::mlpg(w, fm, wide.leftCols(Km), PrecisionForm::kFull);
+      EXPECT_TRUE(xf == xs) << "m = " << m << ", F = " << F << ": " << rel_err(xf, xs);
+      EXPECT_TRUE(xw == xs) << "m = " << m << ", F = " << F << " (strided): " << rel_err(xw, xs);
+    }
+  }
+}
+
 TEST(Generator, BadInputNamesTheArgument) {
   const DeltaWindows w = DeltaWindows::standard();
   std::mt19937_64 gen(8);
