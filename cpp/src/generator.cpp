@@ -30,9 +30,10 @@ namespace {
 // Blocks checked at once by cholesky_succeeds_lanes.
 constexpr Index kLanes = 8;
 
-// Full unrolling of the small fixed-size loops over a packet of kLanes:
-// with AVX-512 a packet is one register (of 32); with narrower vectors it is
-// several, and the unrolled code spills and runs slower than the loop.
+// Unrolling of the small loops over packets of kLanes (complete where the
+// block size is known at compile time): with AVX-512 a packet is one
+// register (of 32); with narrower vectors it is several, and the unrolled
+// code spills and runs slower than the loop.
 #if defined(__AVX512F__)
 #define RPDHMM_UNROLL_LANES _Pragma("GCC unroll 18")
 #else
@@ -155,9 +156,9 @@ bool cholesky_certain_lanes(const double* a, Index n_dynamic, double* work) {
   // three diagonal entries stays within [1e-300, 1e300]; the few roundings
   // more are nothing against the margin above)
   Lanes delta = Lanes::Ones(), num = Lanes::Ones(), den = Lanes::Ones();
-  // no branch until the end (a failed lane makes the rest garbage, which is
-  // then not looked at): one basic block, which the compiler and the core
-  // can overlap with the work around it
+  // no early exit (a failed lane makes the rest garbage, which is then not
+  // looked at): with AVX-512 and a compile-time n one basic block, which the
+  // compiler and the core can overlap with the work around it
   bool ok = true;
 RPDHMM_UNROLL_LANES
   for (Index j = 0; j < n; ++j) {
@@ -187,7 +188,7 @@ RPDHMM_UNROLL_LANES
   return ok && all_positive(delta - tau);
 }
 
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) && defined(__AVX512VL__)
 // The n contiguous doubles src[w], w < kLanes = 8, interleaved: src[w][e] to
 // a[e kLanes + w]. One 8 x 8 transpose per 8 entries: the loads pair the
 // halves of rows w and w + 4 (an insert, which can run beside the shuffles),
@@ -245,7 +246,9 @@ void interleave_blocks(const double* const* src, Index stride, Index rows, Index
                        double* a) {
 #if defined(__AVX512F__)
   static_assert(kLanes == 8, "one 8 x 8 transpose per row piece");
+#if defined(__AVX512VL__)  // interleave_rows' masked 256-bit loads
   if (stride == cols || rows == 1) return interleave_rows(src, rows * cols, a);
+#endif
   const __m512i lo = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
   const __m512i hi = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
   for (Index i = 0; i < rows; ++i)
