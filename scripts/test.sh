@@ -22,6 +22,11 @@ ctest --test-dir build/python --output-on-failure -j "$JOBS"
 
 stage "C++ tests under AddressSanitizer and UndefinedBehaviorSanitizer (ctest)"
 bash scripts/sanitize.sh build/cpp-sanitize
+# On a CI machine (CI set, as CI services do) the passed sanitizer build is
+# removed: its ~0.5 GB are not needed again there, and disks there are small.
+if [ -n "${CI:-}" ]; then
+  rm -rf build/cpp-sanitize
+fi
 
 stage "Python tests (pytest)"
 set +e
