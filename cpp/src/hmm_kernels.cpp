@@ -411,6 +411,17 @@ Prepared prepare(const HmmParams& p, const char* function) {
     m.lnext[i] = safe_log(m.next[i]);
     m.lskip[i] = safe_log(m.skip[i]);
   }
+  const Index Np = m.Np;
+  m.log_into.assign(static_cast<size_t>(3 * Np), kNegInf);
+  m.log_out.assign(static_cast<size_t>(3 * Np), kNegInf);
+  for (Index j = 0; j < N; ++j) {
+    m.log_into[j] = m.lstay[j];
+    if (j >= 1) m.log_into[Np + j] = m.lnext[j - 1];
+    if (j >= 2) m.log_into[2 * Np + j] = m.lskip[j - 2];
+    m.log_out[j] = m.lstay[j];
+    m.log_out[Np + j] = m.lnext[j];
+    m.log_out[2 * Np + j] = m.lskip[j];
+  }
   return m;
 }
 
@@ -504,6 +515,13 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
     double ll = 0.0;
     if (forward_scaled(T, &ll) && backward_scaled(T, acc, gamma_out)) {
       if (stats) accumulate(T, *stats);
+      return ll;
+    }
+  }
+  {
+    double ll = 0.0;
+    if (log_space_packets(T, acc, gamma_out, &ll)) {
+      if (ll != kNegInf && stats) accumulate(T, *stats);
       return ll;
     }
   }
@@ -767,6 +785,55 @@ inline __m256d exp_nonpositive(__m256d x) {
                                      _mm256_set1_epi64x(0x3ff0000000000000LL));
   const __m256d y = _mm256_mul_pd(p, _mm256_castsi256_pd(e));
   return _mm256_and_pd(y, _mm256_cmp_pd(x, _mm256_set1_pd(-708.0), _CMP_GE_OQ));
+}
+
+// log(x) for positive normal x: x = 2^k m with m in [sqrt(1/2), sqrt(2)),
+// log m = 2 atanh(s), s = (m - 1) / (m + 1), |s| <= 0.172, by its series to
+// s^23 (the next term below 1e-18 relative), plus k ln 2 in two parts.
+inline __m256d log_positive(__m256d x) {
+  const __m256i bits = _mm256_castpd_si256(x);
+  const __m256i exponent = _mm256_srli_epi64(bits, 52);  // biased; x > 0
+  __m256d m = _mm256_castsi256_pd(
+      _mm256_or_si256(_mm256_and_si256(bits, _mm256_set1_epi64x(0x000fffffffffffffLL)),
+                      _mm256_set1_epi64x(0x3ff0000000000000LL)));  // in [1, 2)
+  // k as a double: the biased exponent in the low bits of 2^52, less 2^52 + 1023.
+  __m256d k = _mm256_sub_pd(
+      _mm256_castsi256_pd(_mm256_or_si256(exponent, _mm256_set1_epi64x(0x4330000000000000LL))),
+      _mm256_set1_pd(4503599627370496.0 + 1023.0));
+  const __m256d high = _mm256_cmp_pd(m, _mm256_set1_pd(1.4142135623730951), _CMP_GT_OQ);
+  m = _mm256_blendv_pd(m, _mm256_mul_pd(m, _mm256_set1_pd(0.5)), high);
+  k = _mm256_add_pd(k, _mm256_and_pd(high, _mm256_set1_pd(1.0)));
+  const __m256d one = _mm256_set1_pd(1.0);
+  const __m256d s = _mm256_div_pd(_mm256_sub_pd(m, one), _mm256_add_pd(m, one));
+  const __m256d s2 = _mm256_mul_pd(s, s);
+  __m256d p = _mm256_set1_pd(1.0 / 23.0);
+  for (int n = 10; n >= 0; --n) p = _mm256_fmadd_pd(p, s2, _mm256_set1_pd(1.0 / (2 * n + 1)));
+  const __m256d log_m = _mm256_mul_pd(_mm256_add_pd(s, s), p);
+  // ln 2 in two parts (fdlibm's): the first has its low 32 bits zero, so k
+  // times it is exact.
+  const __m256d hi = _mm256_mul_pd(k, _mm256_set1_pd(6.93147180369123816490e-01));
+  const __m256d lo = _mm256_fmadd_pd(k, _mm256_set1_pd(1.90821492927058770002e-10), log_m);
+  return _mm256_add_pd(hi, lo);
+}
+
+// log(e^a + e^b + e^c) lane by lane as log_sum_exp3: -inf where all three are.
+inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c) {
+  const __m256d m = _mm256_max_pd(a, _mm256_max_pd(b, c));
+  // exp_nonpositive gives 0 for -inf - m and for NaN (-inf - -inf).
+  const __m256d s = _mm256_add_pd(_mm256_add_pd(exp_nonpositive(_mm256_sub_pd(a, m)),
+                                                exp_nonpositive(_mm256_sub_pd(b, m))),
+                                  exp_nonpositive(_mm256_sub_pd(c, m)));
+  const __m256d none = _mm256_cmp_pd(m, _mm256_set1_pd(kNegInf), _CMP_EQ_OQ);
+  // s is in [1, 3] where m is finite; 1 stands in elsewhere.
+  const __m256d safe = _mm256_blendv_pd(s, _mm256_set1_pd(1.0), none);
+  return _mm256_blendv_pd(_mm256_add_pd(m, log_positive(safe)), m, none);
+}
+
+// The largest of the four lanes.
+inline double lane_max(__m256d v) {
+  const __m128d lo = _mm256_castpd256_pd128(v), hi = _mm256_extractf128_pd(v, 1);
+  const __m128d m = _mm_max_pd(lo, hi);
+  return _mm_cvtsd_f64(_mm_max_sd(m, _mm_unpackhi_pd(m, m)));
 }
 
 // The 4 x 4 block of rows r[0..3] transposed into c[0..3].
@@ -1141,6 +1208,16 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
 
 // Log-space forward pass keeping two rows.
 double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
+#ifdef RPDHMM_HMM_PIPELINED
+  switch (pipelined_packets()) {
+    case 1: return forward_log_streaming_packets<1>(x, stride, T);
+    case 2: return forward_log_streaming_packets<2>(x, stride, T);
+    case 3: return forward_log_streaming_packets<3>(x, stride, T);
+    case 4: return forward_log_streaming_packets<4>(x, stride, T);
+    case 5: return forward_log_streaming_packets<5>(x, stride, T);
+    default: break;
+  }
+#endif
   const size_t R = static_cast<size_t>(m_->Np + kRowPad);
   row_a_.assign(R, 0.0);
   row_b_.assign(R, 0.0);
@@ -1483,6 +1560,202 @@ void Worker::visit_log(Index t, double* gamma, bool acc, double* gamma_out) {
   if (acc) keep(t, gamma);
   if (gamma_out) std::copy(gamma, gamma + m_->N, gamma_out + t * m_->N);
 }
+
+#ifdef RPDHMM_HMM_PIPELINED
+// One log-space forward step on NP packets of states (log_step): v = log b +
+// log-sum-exp of the three ways into each state; prev == nullptr for the
+// first frame (state 0). prev[-2] and prev[-1] are read (a row's padding,
+// finite): their transitions are -inf.
+template <int NP>
+inline void log_step_packets(const double* prev, const double* e, const __m256d* ls,
+                             const __m256d* ln, const __m256d* lk, __m256d* v) {
+  if (prev == nullptr) {
+    v[0] = _mm256_setr_pd(e[0], kNegInf, kNegInf, kNegInf);
+#pragma GCC unroll 8
+    for (int q = 1; q < NP; ++q) v[q] = _mm256_set1_pd(kNegInf);
+    return;
+  }
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) {
+    const __m256d a = _mm256_add_pd(_mm256_loadu_pd(prev + 4 * q), ls[q]);
+    const __m256d b = _mm256_add_pd(_mm256_loadu_pd(prev + 4 * q - 1), ln[q]);
+    const __m256d c = _mm256_add_pd(_mm256_loadu_pd(prev + 4 * q - 2), lk[q]);
+    v[q] = _mm256_add_pd(_mm256_loadu_pd(e + 4 * q), log_sum_exp3(a, b, c));
+  }
+}
+
+bool Worker::log_space_packets(Index T, bool acc, double* gamma_out, double* ll) {
+  const int np = pipelined_packets();
+  if (np == 0) return false;
+  // log b by frame into erow, zero from N to Np (those states' log alpha is
+  // -inf, and stays so).
+  const Index N = m_->N, Np = m_->Np;
+  for (Index t0 = 0; t0 < T; t0 += kTile) {
+    const Index c = std::min(kTile, T - t0);
+    emit_(*m_, xs_.data() + t0, tp_, round_up(c, kLanes), lt_.data(), kTile);
+    for (Index k = 0; k < c; ++k) {
+      double* e = erow(t0 + k);
+      for (Index j = 0; j < N; ++j) e[j] = lt_[j * kTile + k];
+      for (Index j = N; j < Np; ++j) e[j] = 0.0;
+    }
+  }
+  double last = 0.0;
+  switch (np) {
+    case 1: *ll = forward_log_packets<1>(T, &last); break;
+    case 2: *ll = forward_log_packets<2>(T, &last); break;
+    case 3: *ll = forward_log_packets<3>(T, &last); break;
+    case 4: *ll = forward_log_packets<4>(T, &last); break;
+    default: *ll = forward_log_packets<5>(T, &last); break;
+  }
+  if (*ll == kNegInf) return true;
+  switch (np) {
+    case 1: backward_log_packets<1>(T, last, acc, gamma_out); break;
+    case 2: backward_log_packets<2>(T, last, acc, gamma_out); break;
+    case 3: backward_log_packets<3>(T, last, acc, gamma_out); break;
+    case 4: backward_log_packets<4>(T, last, acc, gamma_out); break;
+    default: backward_log_packets<5>(T, last, acc, gamma_out); break;
+  }
+  return true;
+}
+
+template <int NP>
+double Worker::forward_log_packets(Index T, double* last) {
+  constexpr Index Np = NP * kStatePacket;
+  const double* into = m_->log_into.data();
+  __m256d ls[NP], ln[NP], lk[NP];
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) {
+    ls[q] = _mm256_loadu_pd(into + 4 * q);
+    ln[q] = _mm256_loadu_pd(into + Np + 4 * q);
+    lk[q] = _mm256_loadu_pd(into + 2 * Np + 4 * q);
+  }
+  double total = 0.0;
+  for (Index t = 0; t < T; ++t) {
+    __m256d v[NP];
+    log_step_packets<NP>(t ? arow(t - 1) : nullptr, erow(t), ls, ln, lk, v);
+    __m256d vm = v[0];
+#pragma GCC unroll 8
+    for (int q = 1; q < NP; ++q) vm = _mm256_max_pd(vm, v[q]);
+    const double mx = lane_max(vm);
+    if (mx == kNegInf) return kNegInf;  // no admissible path
+    const __m256d vmx = _mm256_set1_pd(mx);
+    __m256d sum = exp_nonpositive(_mm256_sub_pd(v[0], vmx));
+#pragma GCC unroll 8
+    for (int q = 1; q < NP; ++q) sum = _mm256_add_pd(sum, exp_nonpositive(_mm256_sub_pd(v[q], vmx)));
+    const double n = mx + std::log(pair_sum(sum));
+    const __m256d vn = _mm256_set1_pd(n);
+    double* cur = arow(t);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) _mm256_storeu_pd(cur + 4 * q, _mm256_sub_pd(v[q], vn));
+    log_scale_[t] = n;
+    total += n;
+  }
+  *last = final_log_likelihood(arow(T - 1), true);
+  if (*last == kNegInf) return kNegInf;
+  return total + *last;
+}
+
+template <int NP>
+void Worker::backward_log_packets(Index T, double z, bool acc, double* gamma_out) {
+  constexpr Index Np = NP * kStatePacket;
+  const Index N = m_->N;
+  const double* out = m_->log_out.data();
+  __m256d ls[NP], ln[NP], lk[NP], lb[NP], ts[NP], tn[NP], tk[NP];
+  const __m256d zero = _mm256_setzero_pd(), vz = _mm256_set1_pd(z);
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) {
+    ls[q] = _mm256_loadu_pd(out + 4 * q);
+    ln[q] = _mm256_loadu_pd(out + Np + 4 * q);
+    lk[q] = _mm256_loadu_pd(out + 2 * Np + 4 * q);
+    ts[q] = tn[q] = tk[q] = zero;
+  }
+  // tmp: log b + log beta - n of the next frame, -inf beyond N.
+  alignas(32) double tmp[Np + 4];
+  for (Index j = 0; j < Np + 4; ++j) tmp[j] = kNegInf;
+  double* g = gamma_.data();
+  {
+    alignas(32) double b[Np];
+    for (Index j = 0; j < Np; ++j)
+      b[j] = j >= N ? kNegInf : (m_->end ? (j == N - 1 ? 0.0 : kNegInf) : 0.0);
+    const double* la = arow(T - 1);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      lb[q] = _mm256_load_pd(b + 4 * q);
+      _mm256_storeu_pd(g + 4 * q, exp_nonpositive(_mm256_sub_pd(
+                                      _mm256_add_pd(_mm256_loadu_pd(la + 4 * q), lb[q]), vz)));
+    }
+  }
+  visit_log(T - 1, g, acc, gamma_out);
+  for (Index t = T - 2; t >= 0; --t) {
+    const double* e = erow(t + 1);
+    const __m256d vn = _mm256_set1_pd(log_scale_[t + 1]);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q)
+      _mm256_store_pd(tmp + 4 * q,
+                      _mm256_sub_pd(_mm256_add_pd(_mm256_loadu_pd(e + 4 * q), lb[q]), vn));
+    const double* la = arow(t);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      const __m256d s = _mm256_add_pd(ls[q], _mm256_load_pd(tmp + 4 * q));
+      const __m256d n = _mm256_add_pd(ln[q], _mm256_loadu_pd(tmp + 4 * q + 1));
+      const __m256d k = _mm256_add_pd(lk[q], _mm256_loadu_pd(tmp + 4 * q + 2));
+      const __m256d a = _mm256_loadu_pd(la + 4 * q);
+      if (acc) {
+        ts[q] = _mm256_add_pd(ts[q], exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, s), vz)));
+        tn[q] = _mm256_add_pd(tn[q], exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, n), vz)));
+        tk[q] = _mm256_add_pd(tk[q], exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, k), vz)));
+      }
+      lb[q] = log_sum_exp3(s, n, k);
+      _mm256_storeu_pd(g + 4 * q, exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, lb[q]), vz)));
+    }
+    visit_log(t, g, acc, gamma_out);
+  }
+  if (acc) {
+    trans_.assign(static_cast<size_t>(3 * Np), 0.0);
+#pragma GCC unroll 8
+    for (int q = 0; q < NP; ++q) {
+      _mm256_storeu_pd(trans_.data() + 4 * q, ts[q]);
+      _mm256_storeu_pd(trans_.data() + Np + 4 * q, tn[q]);
+      _mm256_storeu_pd(trans_.data() + 2 * Np + 4 * q, tk[q]);
+    }
+  }
+}
+template <int NP>
+double Worker::forward_log_streaming_packets(const double* x, Index stride, Index T) {
+  constexpr Index Np = NP * kStatePacket;
+  const Index N = m_->N;
+  const double* into = m_->log_into.data();
+  __m256d ls[NP], ln[NP], lk[NP];
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) {
+    ls[q] = _mm256_loadu_pd(into + 4 * q);
+    ln[q] = _mm256_loadu_pd(into + Np + 4 * q);
+    lk[q] = _mm256_loadu_pd(into + 2 * Np + 4 * q);
+  }
+  // Two rows after kRowPad zeros (log_step_packets reads prev[-2], prev[-1]).
+  alignas(32) double rows[2][kRowPad + Np] = {};
+  alignas(32) double e[Np] = {};  // the frame's log b, zero beyond N
+  const double* prev = nullptr;
+  int cur = 0;
+  for (Index t0 = 0; t0 < T; t0 += kTile) {
+    const Index c = std::min(kTile, T - t0);
+    emission_tile(x + t0 * stride, stride, c);
+    for (Index k = 0; k < c; ++k) {
+      for (Index j = 0; j < N; ++j) e[j] = lt_[j * kTile + k];
+      __m256d v[NP];
+      log_step_packets<NP>(prev, e, ls, ln, lk, v);
+      double* row = rows[cur] + kRowPad;
+#pragma GCC unroll 8
+      for (int q = 0; q < NP; ++q) _mm256_store_pd(row + 4 * q, v[q]);
+      prev = row;
+      cur ^= 1;
+    }
+  }
+  return final_log_likelihood(prev, true);
+}
+#else
+bool Worker::log_space_packets(Index, bool, double*, double*) { return false; }
+#endif  // RPDHMM_HMM_PIPELINED
 
 std::vector<Worker> make_workers(const Prepared& m, int n) {
   std::vector<Worker> w;

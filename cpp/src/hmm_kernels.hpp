@@ -122,6 +122,11 @@ struct Prepared {
   Index reachable(Index t) const { return std::min(N - 1, t * reach); }
   std::vector<double> fstay, fnext, fskip, bstay, bnext, bskip;
   std::vector<double> lstay, lnext, lskip;  // their logs
+  // The logs by packet for the log-space recursions on packets of states
+  // (Worker::forward_log_packets), 3 Np each, -inf where no transition is:
+  // into state j (stay, from j - 1, from j - 2) and out of state i (stay, to
+  // i + 1, to i + 2).
+  std::vector<double> log_into, log_out;
 };
 
 // Checks that p's covariances are positive definite and precomputes the model.
@@ -294,6 +299,19 @@ class Worker {
   double forward_log(Index T, double* last);
 
   void backward_log(Index T, double z, bool acc, double* gamma_out);
+
+  // forward_log and backward_log on packets of states (NP packets, N <= NP
+  // kStatePacket) with the rows of log alpha and log b in arow and erow: the
+  // same recursion, each state's terms in the same order, with exp and log
+  // vectorised (within a few ulp of libm's). Returns false from
+  // log_space_packets when the model has no such packets.
+  bool log_space_packets(Index T, bool acc, double* gamma_out, double* ll);
+  template <int NP>
+  double forward_log_packets(Index T, double* last);
+  template <int NP>
+  void backward_log_packets(Index T, double z, bool acc, double* gamma_out);
+  template <int NP>
+  double forward_log_streaming_packets(const double* x, Index stride, Index T);
 
   void visit_log(Index t, double* gamma, bool acc, double* gamma_out);
 

@@ -168,6 +168,60 @@ def test_matches_hmmlearn_after_1_and_10_iterations(rng):
                                    rtol=1e-6)
 
 
+def _falls_back(model, X, lengths):
+    """Per sequence: whether its E-step took log space (the scaled posteriors
+    then equal log space's bit for bit)."""
+    from rpdhmm import _core
+
+    args = model._model_args("test")
+    algs = (_core.ForwardAlgorithm.scaled, _core.ForwardAlgorithm.log)
+    a, b = (np.asarray(_core.hmm_posteriors(*args, X, lengths, 1, g).posteriors) for g in algs)
+    ends = np.cumsum(lengths)
+    return [bool((a[e - n:e] == b[e - n:e]).all()) for n, e in zip(lengths, ends)]
+
+
+def test_matches_hmmlearn_where_the_e_step_falls_back_to_log_space():
+    """Long demonstrations (3,000 frames, a fraction of a pixel apart): after
+    a few iterations the scaled forward-backward no longer stands on one of
+    them, and EM takes that sequence's posteriors and transition counts from
+    log space. Those iterations agree with hmmlearn's log-space
+    implementation to rounding."""
+    hmm = pytest.importorskip("hmmlearn.hmm")
+    from rpdhmm import features
+    from rpdhmm.experiments.demonstrator import Demonstrator
+
+    person, rng = Demonstrator(0), np.random.default_rng(0)
+    xs = []
+    for i in range(4):
+        x = person.sample("place-on", 3, id=f"p{i}").demonstration.trajectory
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))])
+        u = np.linspace(0.0, s[-1], 3000)
+        y = np.column_stack([np.interp(u, s, x[:, j]) for j in range(2)])
+        y[1:] += rng.normal(scale=0.3, size=(2999, 2))
+        xs.append(features(y))
+    X, lengths = np.concatenate(xs), np.array([len(f) for f in xs])
+    n = 10
+    kw = dict(end_in_last_state=False, tol=-np.inf, covar_floor=0.0)
+    init = LeftToRightHMM(n, n_iter=0, **kw).fit(X, lengths)
+    before_last = LeftToRightHMM(n, n_iter=9, **kw).fit(X, lengths, init=init)
+    assert any(_falls_back(before_last, X, lengths))  # the 10th E-step's log space
+    ref = hmm.GaussianHMM(n, "full", n_iter=10, tol=-np.inf, init_params="", params="stmc",
+                          covars_prior=0.0, covars_weight=1.0, min_covar=0.0,
+                          implementation="log")
+    ref.startprob_ = init.startprob_.copy()
+    ref.transmat_ = init.transmat_.copy()
+    ref.means_ = init.means_.copy()
+    ref.covars_ = init.covars_.copy()
+    ref.fit(X, lengths)
+    ours = LeftToRightHMM(n, n_iter=10, **kw).fit(X, lengths, init=init)
+    np.testing.assert_allclose(ours.em_result_.log_likelihoods[:-1], ref.monitor_.history,
+                               rtol=1e-12)
+    np.testing.assert_allclose(ours.transmat_, ref.transmat_, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(ours.means_, ref.means_, rtol=1e-11, atol=1e-9)
+    np.testing.assert_allclose(ours.covars_, ref.covars_, rtol=1e-10,
+                               atol=1e-10 * np.abs(ref.covars_).max())
+
+
 def test_eighteen_states_from_two_sequences_stay_positive_definite(rng):
     X, lengths = _trajectories(rng, 2, (95, 105))
     model = LeftToRightHMM(18).fit(X, lengths)
