@@ -15,6 +15,10 @@ log-likelihoods of the fitted models must agree.
   fit time divided by the number of iterations (rpdhmm: 20 at every length,
   so that the fixed cost of a fit, its final likelihood pass, the Viterbi
   durations and the checks, weighs the same at every length).
+* Log space against the scaled recursion at 1e5 frames, N in {6, 10, 20}:
+  posteriors and scores of a fitted model with every sequence in log space
+  (what a fallback of the scaled recursion costs) and scaled, and hmmlearn's
+  log-space ``score_samples`` and ``score``.
 * The EM kernel's counted flops per frame and iteration
   (:func:`em_flops_per_frame`) against this core's measured flop bound
   (``roofline.py``).
@@ -228,6 +232,43 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         out(f"| {len(Xs)} | {per_sc * 1e3:.2f} ms | {per_lg * 1e3:.2f} ms | {per1 * 1e3:.3f} ms "
             f"| {per2 * 1e3:.3f} ms | {ratio:.0f}x | {us:.3f} ({us_cpu:.3f} CPU) "
             f"| {abs(ll_ours - ll_ref) / abs(ll_ref):.1e} |")
+
+    # --- log space against the scaled recursion ------------------------------------
+    from rpdhmm import _core
+
+    out("\n### Log space against the scaled recursion, 1e5 frames (100-frame sequences), "
+        "one thread\n")
+    out("Forward-backward posteriors and forward scores of a model fitted by 10 EM iterations, "
+        "`ForwardAlgorithm.scaled` (the default; a sequence whose scaled result cannot stand "
+        "is redone in log space) and `ForwardAlgorithm.log` (every sequence in log space: "
+        "what a fallback costs), and hmmlearn's log-space `score_samples` (posteriors) and "
+        "`score`. ns per frame.\n")
+    out("| N | posteriors, scaled | posteriors, log | log / scaled | hmmlearn log "
+        "| scores, scaled | scores, log | log / scaled | hmmlearn log | max rel. diff of "
+        "log-likelihoods, log vs scaled |")
+    out("|---|---|---|---|---|---|---|---|---|---|")
+    Xs, ls = _data(rng, 1000, length=(100, 101))
+    for n in (6, 10, 20):
+        fitted = _fit_ours(_initial(Xs, ls, n), 10, 1, Xs, ls)
+        args = fitted._model_args("bench")
+        algs = (_core.ForwardAlgorithm.scaled, _core.ForwardAlgorithm.log)
+        post = [_median_time(repeats, _core.hmm_posteriors, *args, Xs, ls, 1, a) for a in algs]
+        score = [_median_time(repeats, _core.hmm_log_likelihoods, *args, Xs, ls, 1, a)
+                 for a in algs]
+        ref = _hmmlearn(fitted, 0, "log")
+        ref.startprob_ = fitted.startprob_.copy()
+        ref.transmat_ = fitted.transmat_.copy()
+        ref.means_ = fitted.means_.copy()
+        ref.covars_ = fitted.covars_.copy()
+        t_rp, _ = _median_time(max(1, repeats // 2), ref.score_samples, Xs, ls)
+        t_rs, _ = _median_time(max(1, repeats // 2), ref.score, Xs, ls)
+        a, b = np.asarray(score[0][1]), np.asarray(score[1][1])
+        rel = float(np.max(np.abs(a - b) / np.abs(b)))
+        ns = lambda t: t / len(Xs) * 1e9  # noqa: E731
+        out(f"| {n} | {ns(post[0][0]):.0f} | {ns(post[1][0]):.0f} | "
+            f"{post[1][0] / post[0][0]:.1f}x | {ns(t_rp):.0f} | {ns(score[0][0]):.0f} | "
+            f"{ns(score[1][0]):.0f} | {score[1][0] / score[0][0]:.1f}x | {ns(t_rs):.0f} "
+            f"| {rel:.1e} |")
 
     peak = dense_peak_gflops()
     roof = roofline_line(f"EM kernel (N = {n}, D = 6, full, 1e5 frames, one thread, CPU time)",

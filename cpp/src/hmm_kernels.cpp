@@ -829,6 +829,24 @@ inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c) {
   return _mm256_blendv_pd(_mm256_add_pd(m, log_positive(safe)), m, none);
 }
 
+// log_sum_exp3 that also gives each term's share e^a / (e^a + e^b + e^c)
+// (0 where all three are -inf).
+inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c, __m256d* wa, __m256d* wb,
+                            __m256d* wc) {
+  const __m256d m = _mm256_max_pd(a, _mm256_max_pd(b, c));
+  const __m256d ea = exp_nonpositive(_mm256_sub_pd(a, m));
+  const __m256d eb = exp_nonpositive(_mm256_sub_pd(b, m));
+  const __m256d ec = exp_nonpositive(_mm256_sub_pd(c, m));
+  const __m256d s = _mm256_add_pd(_mm256_add_pd(ea, eb), ec);
+  const __m256d none = _mm256_cmp_pd(m, _mm256_set1_pd(kNegInf), _CMP_EQ_OQ);
+  const __m256d safe = _mm256_blendv_pd(s, _mm256_set1_pd(1.0), none);
+  const __m256d r = _mm256_div_pd(_mm256_set1_pd(1.0), safe);
+  *wa = _mm256_mul_pd(ea, r);
+  *wb = _mm256_mul_pd(eb, r);
+  *wc = _mm256_mul_pd(ec, r);
+  return _mm256_blendv_pd(_mm256_add_pd(m, log_positive(safe)), m, none);
+}
+
 // The largest of the four lanes.
 inline double lane_max(__m256d v) {
   const __m128d lo = _mm256_castpd256_pd128(v), hi = _mm256_extractf128_pd(v, 1);
@@ -1701,12 +1719,20 @@ void Worker::backward_log_packets(Index T, double z, bool acc, double* gamma_out
       const __m256d k = _mm256_add_pd(lk[q], _mm256_loadu_pd(tmp + 4 * q + 2));
       const __m256d a = _mm256_loadu_pd(la + 4 * q);
       if (acc) {
-        ts[q] = _mm256_add_pd(ts[q], exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, s), vz)));
-        tn[q] = _mm256_add_pd(tn[q], exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, n), vz)));
-        tk[q] = _mm256_add_pd(tk[q], exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, k), vz)));
+        // The expected transitions out of state i at frame t, exp(log alpha
+        // + s - z) for stay and likewise next and skip: the posterior times
+        // each way's share of beta.
+        __m256d ws, wn, wk;
+        lb[q] = log_sum_exp3(s, n, k, &ws, &wn, &wk);
+        const __m256d post = exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, lb[q]), vz));
+        ts[q] = _mm256_fmadd_pd(post, ws, ts[q]);
+        tn[q] = _mm256_fmadd_pd(post, wn, tn[q]);
+        tk[q] = _mm256_fmadd_pd(post, wk, tk[q]);
+        _mm256_storeu_pd(g + 4 * q, post);
+      } else {
+        lb[q] = log_sum_exp3(s, n, k);
+        _mm256_storeu_pd(g + 4 * q, exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, lb[q]), vz)));
       }
-      lb[q] = log_sum_exp3(s, n, k);
-      _mm256_storeu_pd(g + 4 * q, exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, lb[q]), vz)));
     }
     visit_log(t, g, acc, gamma_out);
   }
