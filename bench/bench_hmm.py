@@ -248,8 +248,8 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         "log-likelihoods, log vs scaled |")
     out("|---|---|---|---|---|---|---|---|---|---|")
     Xs, ls = _data(rng, 1000, length=(100, 101))
-    for n in (6, 10, 20):
-        fitted = _fit_ours(_initial(Xs, ls, n), 10, 1, Xs, ls)
+    for n_log in (6, 10, 20):
+        fitted = _fit_ours(_initial(Xs, ls, n_log), 10, 1, Xs, ls)
         args = fitted._model_args("bench")
         algs = (_core.ForwardAlgorithm.scaled, _core.ForwardAlgorithm.log)
         post = [_median_time(repeats, _core.hmm_posteriors, *args, Xs, ls, 1, a) for a in algs]
@@ -265,7 +265,7 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         a, b = np.asarray(score[0][1]), np.asarray(score[1][1])
         rel = float(np.max(np.abs(a - b) / np.abs(b)))
         ns = lambda t: t / len(Xs) * 1e9  # noqa: E731
-        out(f"| {n} | {ns(post[0][0]):.0f} | {ns(post[1][0]):.0f} | "
+        out(f"| {n_log} | {ns(post[0][0]):.0f} | {ns(post[1][0]):.0f} | "
             f"{post[1][0] / post[0][0]:.1f}x | {ns(t_rp):.0f} | {ns(score[0][0]):.0f} | "
             f"{ns(score[1][0]):.0f} | {score[1][0] / score[0][0]:.1f}x | {ns(t_rs):.0f} "
             f"| {rel:.1e} |")
