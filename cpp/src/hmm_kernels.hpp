@@ -301,10 +301,15 @@ class Worker {
   void backward_log(Index T, double z, bool acc, double* gamma_out);
 
   // forward_log and backward_log on packets of states (NP packets, N <= NP
-  // kStatePacket) with the rows of log alpha and log b in arow and erow: the
-  // same recursion, each state's terms in the same order, with exp and log
-  // vectorised (within a few ulp of libm's). Returns false from
-  // log_space_packets when the model has no such packets.
+  // kStatePacket; the builds with the pipelined recursions) with the rows of
+  // log alpha and log b in arow and erow: the same recursions, each state's
+  // terms in the same order, with exp and log vectorised (within a few ulp
+  // of libm's). The expected transitions are the posterior times each way's
+  // share of beta (three exponentials fewer per state than exp(log alpha +
+  // way - z)). log_space_packets computes the log-densities into erow and
+  // runs both; false when the model has no such packets (then forward_log
+  // and backward_log). forward_log_streaming_packets: forward_log_streaming's
+  // recursion on packets.
   bool log_space_packets(Index T, bool acc, double* gamma_out, double* ll);
   template <int NP>
   double forward_log_packets(Index T, double* last);
@@ -330,8 +335,9 @@ class Worker {
   void accumulate(Index T, Stats& stats);
 
   // Rows of the scaled recursion: alpha and B of frame t, Np entries after
-  // kRowPad zeros (the forward step reads prev[-2] and prev[-1]). The log
-  // path uses the same buffers as T x N.
+  // kRowPad zeros (the forward step reads prev[-2] and prev[-1]). The
+  // log-space recursions on packets use these rows; the other log-space path
+  // uses the same buffers as T x N.
   static constexpr Index kRowPad = kStatePacket;
   double* arow(Index t) { return a_.data() + t * (m_->Np + kRowPad) + kRowPad; }
   double* erow(Index t) { return e_.data() + t * (m_->Np + kRowPad) + kRowPad; }
