@@ -22,11 +22,16 @@ ctest --test-dir build/python --output-on-failure -j "$JOBS"
 
 stage "C++ tests under AddressSanitizer and UndefinedBehaviorSanitizer (ctest)"
 bash scripts/sanitize.sh build/cpp-sanitize
-# On a CI machine (CI set, as CI services do) the passed sanitizer build is
-# removed: its ~0.5 GB are not needed again there, and disks there are small.
-if [ -n "${CI:-}" ]; then
-  rm -rf build/cpp-sanitize
-fi
+# On a CI machine (CI set, as CI services do, and not to false or 0) the
+# passed sanitizer build is removed: its ~0.5 GB are not needed again there,
+# and disks there are small.
+case "${CI:-}" in
+  "" | 0 | false | FALSE | False) ;;
+  *)
+    du -sh build/cpp-sanitize | sed 's/^/removing the passed sanitizer build: /'
+    rm -rf build/cpp-sanitize
+    ;;
+esac
 
 stage "Python tests (pytest)"
 set +e

@@ -789,7 +789,9 @@ inline __m256d exp_nonpositive(__m256d x) {
 
 // log(x) for positive normal x: x = 2^k m with m in [sqrt(1/2), sqrt(2)),
 // log m = 2 atanh(s), s = (m - 1) / (m + 1), |s| <= 0.172, by its series to
-// s^23 (the next term below 1e-18 relative), plus k ln 2 in two parts.
+// s^23 (the series' truncation below 1e-18 relative; the roundings leave a
+// few ulp), plus k ln 2 in two parts. Meaningless for 0, negative, inf and
+// NaN lanes: the callers pass sums in [1, 3].
 inline __m256d log_positive(__m256d x) {
   const __m256i bits = _mm256_castpd_si256(x);
   const __m256i exponent = _mm256_srli_epi64(bits, 52);  // biased; x > 0
@@ -816,7 +818,10 @@ inline __m256d log_positive(__m256d x) {
   return _mm256_add_pd(hi, lo);
 }
 
-// log(e^a + e^b + e^c) lane by lane as log_sum_exp3: -inf where all three are.
+// log(e^a + e^b + e^c) lane by lane as log_sum_exp3: -inf where all three
+// are. For numbers and -inf, as the recursions' terms are (log-densities of
+// checked, finite frames and logs of probabilities); unlike the scalar
+// version it does not carry a NaN through.
 inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c) {
   const __m256d m = _mm256_max_pd(a, _mm256_max_pd(b, c));
   // exp_nonpositive gives 0 for -inf - m and for NaN (-inf - -inf).
@@ -1584,6 +1589,19 @@ void Worker::visit_log(Index t, double* gamma, bool acc, double* gamma_out) {
 // log-sum-exp of the three ways into each state; prev == nullptr for the
 // first frame (state 0). prev[-2] and prev[-1] are read (a row's padding,
 // finite): their transitions are -inf.
+// The log transitions of Prepared::log_into or log_out (stay, then next,
+// then skip, NP kStatePacket each) into registers.
+template <int NP>
+inline void load_ways(const double* w, __m256d* stay, __m256d* next, __m256d* skip) {
+  constexpr Index Np = NP * kStatePacket;
+#pragma GCC unroll 8
+  for (int q = 0; q < NP; ++q) {
+    stay[q] = _mm256_loadu_pd(w + 4 * q);
+    next[q] = _mm256_loadu_pd(w + Np + 4 * q);
+    skip[q] = _mm256_loadu_pd(w + 2 * Np + 4 * q);
+  }
+}
+
 template <int NP>
 inline void log_step_packets(const double* prev, const double* e, const __m256d* ls,
                              const __m256d* ln, const __m256d* lk, __m256d* v) {
@@ -1638,15 +1656,8 @@ bool Worker::log_space_packets(Index T, bool acc, double* gamma_out, double* ll)
 
 template <int NP>
 double Worker::forward_log_packets(Index T, double* last) {
-  constexpr Index Np = NP * kStatePacket;
-  const double* into = m_->log_into.data();
   __m256d ls[NP], ln[NP], lk[NP];
-#pragma GCC unroll 8
-  for (int q = 0; q < NP; ++q) {
-    ls[q] = _mm256_loadu_pd(into + 4 * q);
-    ln[q] = _mm256_loadu_pd(into + Np + 4 * q);
-    lk[q] = _mm256_loadu_pd(into + 2 * Np + 4 * q);
-  }
+  load_ways<NP>(m_->log_into.data(), ls, ln, lk);
   double total = 0.0;
   for (Index t = 0; t < T; ++t) {
     __m256d v[NP];
@@ -1677,16 +1688,11 @@ template <int NP>
 void Worker::backward_log_packets(Index T, double z, bool acc, double* gamma_out) {
   constexpr Index Np = NP * kStatePacket;
   const Index N = m_->N;
-  const double* out = m_->log_out.data();
   __m256d ls[NP], ln[NP], lk[NP], lb[NP], ts[NP], tn[NP], tk[NP];
   const __m256d zero = _mm256_setzero_pd(), vz = _mm256_set1_pd(z);
+  load_ways<NP>(m_->log_out.data(), ls, ln, lk);
 #pragma GCC unroll 8
-  for (int q = 0; q < NP; ++q) {
-    ls[q] = _mm256_loadu_pd(out + 4 * q);
-    ln[q] = _mm256_loadu_pd(out + Np + 4 * q);
-    lk[q] = _mm256_loadu_pd(out + 2 * Np + 4 * q);
-    ts[q] = tn[q] = tk[q] = zero;
-  }
+  for (int q = 0; q < NP; ++q) ts[q] = tn[q] = tk[q] = zero;
   // tmp: log b + log beta - n of the next frame, -inf beyond N.
   alignas(32) double tmp[Np + 4];
   for (Index j = 0; j < Np + 4; ++j) tmp[j] = kNegInf;
@@ -1750,14 +1756,8 @@ template <int NP>
 double Worker::forward_log_streaming_packets(const double* x, Index stride, Index T) {
   constexpr Index Np = NP * kStatePacket;
   const Index N = m_->N;
-  const double* into = m_->log_into.data();
   __m256d ls[NP], ln[NP], lk[NP];
-#pragma GCC unroll 8
-  for (int q = 0; q < NP; ++q) {
-    ls[q] = _mm256_loadu_pd(into + 4 * q);
-    ln[q] = _mm256_loadu_pd(into + Np + 4 * q);
-    lk[q] = _mm256_loadu_pd(into + 2 * Np + 4 * q);
-  }
+  load_ways<NP>(m_->log_into.data(), ls, ln, lk);
   // Two rows after kRowPad zeros (log_step_packets reads prev[-2], prev[-1]).
   alignas(32) double rows[2][kRowPad + Np] = {};
   alignas(32) double e[Np] = {};  // the frame's log b, zero beyond N
