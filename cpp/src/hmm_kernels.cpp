@@ -525,7 +525,7 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
       return ll;
     }
   }
-  log_densities(T, e_.data());
+  log_densities(T, e_.data(), m_->N, m_->N);
   double last = 0.0;
   const double ll = forward_log(T, &last);
   if (ll == kNegInf) return ll;
@@ -609,14 +609,18 @@ void Worker::emission_tile(const double* x, Index stride, Index c) {
   emit_(*m_, xt_.data(), kTile, n, lt_.data(), kTile);
 }
 
-// log b_i(x_t) of every state for the T frames of xs_ into out (T x N).
-void Worker::log_densities(Index T, double* out) {
+// log b_i(x_t) of every state for the T frames of xs_ into out: frame t's
+// row at out + t * stride, zero from N to `width`.
+void Worker::log_densities(Index T, double* out, Index stride, Index width) {
   const Index N = m_->N;
   for (Index t0 = 0; t0 < T; t0 += kTile) {
     const Index c = std::min(kTile, T - t0);
     emit_(*m_, xs_.data() + t0, tp_, round_up(c, kLanes), lt_.data(), kTile);
-    for (Index k = 0; k < c; ++k)
-      for (Index j = 0; j < N; ++j) out[(t0 + k) * N + j] = lt_[j * kTile + k];
+    for (Index k = 0; k < c; ++k) {
+      double* row = out + (t0 + k) * stride;
+      for (Index j = 0; j < N; ++j) row[j] = lt_[j * kTile + k];
+      for (Index j = N; j < width; ++j) row[j] = 0.0;
+    }
   }
 }
 
@@ -822,34 +826,30 @@ inline __m256d log_positive(__m256d x) {
 // are. For numbers and -inf, as the recursions' terms are (log-densities of
 // checked, finite frames and logs of probabilities); unlike the scalar
 // version it does not carry a NaN through.
-inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c) {
-  const __m256d m = _mm256_max_pd(a, _mm256_max_pd(b, c));
-  // exp_nonpositive gives 0 for -inf - m and for NaN (-inf - -inf).
-  const __m256d s = _mm256_add_pd(_mm256_add_pd(exp_nonpositive(_mm256_sub_pd(a, m)),
-                                                exp_nonpositive(_mm256_sub_pd(b, m))),
-                                  exp_nonpositive(_mm256_sub_pd(c, m)));
-  const __m256d none = _mm256_cmp_pd(m, _mm256_set1_pd(kNegInf), _CMP_EQ_OQ);
-  // s is in [1, 3] where m is finite; 1 stands in elsewhere.
-  const __m256d safe = _mm256_blendv_pd(s, _mm256_set1_pd(1.0), none);
-  return _mm256_blendv_pd(_mm256_add_pd(m, log_positive(safe)), m, none);
-}
-
-// log_sum_exp3 that also gives each term's share e^a / (e^a + e^b + e^c)
-// (0 where all three are -inf).
+// Also gives each term's share e^a / (e^a + e^b + e^c) (0 where all three
+// are -inf).
 inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c, __m256d* wa, __m256d* wb,
                             __m256d* wc) {
   const __m256d m = _mm256_max_pd(a, _mm256_max_pd(b, c));
+  // exp_nonpositive gives 0 for -inf - m and for NaN (-inf - -inf).
   const __m256d ea = exp_nonpositive(_mm256_sub_pd(a, m));
   const __m256d eb = exp_nonpositive(_mm256_sub_pd(b, m));
   const __m256d ec = exp_nonpositive(_mm256_sub_pd(c, m));
   const __m256d s = _mm256_add_pd(_mm256_add_pd(ea, eb), ec);
   const __m256d none = _mm256_cmp_pd(m, _mm256_set1_pd(kNegInf), _CMP_EQ_OQ);
+  // s is in [1, 3] where m is finite; 1 stands in elsewhere.
   const __m256d safe = _mm256_blendv_pd(s, _mm256_set1_pd(1.0), none);
   const __m256d r = _mm256_div_pd(_mm256_set1_pd(1.0), safe);
   *wa = _mm256_mul_pd(ea, r);
   *wb = _mm256_mul_pd(eb, r);
   *wc = _mm256_mul_pd(ec, r);
   return _mm256_blendv_pd(_mm256_add_pd(m, log_positive(safe)), m, none);
+}
+
+// Without the shares (their division is dead code once inlined).
+inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c) {
+  __m256d wa, wb, wc;
+  return log_sum_exp3(a, b, c, &wa, &wb, &wc);
 }
 
 // The largest of the four lanes.
@@ -1625,33 +1625,23 @@ bool Worker::log_space_packets(Index T, bool acc, double* gamma_out, double* ll)
   if (np == 0) return false;
   // log b by frame into erow, zero from N to Np (those states' log alpha is
   // -inf, and stays so).
-  const Index N = m_->N, Np = m_->Np;
-  for (Index t0 = 0; t0 < T; t0 += kTile) {
-    const Index c = std::min(kTile, T - t0);
-    emit_(*m_, xs_.data() + t0, tp_, round_up(c, kLanes), lt_.data(), kTile);
-    for (Index k = 0; k < c; ++k) {
-      double* e = erow(t0 + k);
-      for (Index j = 0; j < N; ++j) e[j] = lt_[j * kTile + k];
-      for (Index j = N; j < Np; ++j) e[j] = 0.0;
-    }
-  }
-  double last = 0.0;
+  log_densities(T, erow(0), m_->Np + kRowPad, m_->Np);
   switch (np) {
-    case 1: *ll = forward_log_packets<1>(T, &last); break;
-    case 2: *ll = forward_log_packets<2>(T, &last); break;
-    case 3: *ll = forward_log_packets<3>(T, &last); break;
-    case 4: *ll = forward_log_packets<4>(T, &last); break;
-    default: *ll = forward_log_packets<5>(T, &last); break;
-  }
-  if (*ll == kNegInf) return true;
-  switch (np) {
-    case 1: backward_log_packets<1>(T, last, acc, gamma_out); break;
-    case 2: backward_log_packets<2>(T, last, acc, gamma_out); break;
-    case 3: backward_log_packets<3>(T, last, acc, gamma_out); break;
-    case 4: backward_log_packets<4>(T, last, acc, gamma_out); break;
-    default: backward_log_packets<5>(T, last, acc, gamma_out); break;
+    case 1: *ll = log_space_run<1>(T, acc, gamma_out); break;
+    case 2: *ll = log_space_run<2>(T, acc, gamma_out); break;
+    case 3: *ll = log_space_run<3>(T, acc, gamma_out); break;
+    case 4: *ll = log_space_run<4>(T, acc, gamma_out); break;
+    default: *ll = log_space_run<5>(T, acc, gamma_out); break;
   }
   return true;
+}
+
+template <int NP>
+double Worker::log_space_run(Index T, bool acc, double* gamma_out) {
+  double last = 0.0;
+  const double ll = forward_log_packets<NP>(T, &last);
+  if (ll != kNegInf) backward_log_packets<NP>(T, last, acc, gamma_out);
+  return ll;
 }
 
 template <int NP>

@@ -219,8 +219,9 @@ class Worker {
   // log b of the c <= kTile frames of x into lt_ (state j, frame k at lt_[j*kTile + k]).
   void emission_tile(const double* x, Index stride, Index c);
 
-  // log b_i(x_t) of every state for the T frames of xs_ into out (T x N).
-  void log_densities(Index T, double* out);
+  // log b_i(x_t) of every state for the T frames of xs_ into out: frame t's
+  // row at out + t * stride, zero from N to `width` (T x N: stride = width = N).
+  void log_densities(Index T, double* out, Index stride, Index width);
 
   // The largest log-density of each of the tile's n frames (mt_), the first
   // state that has it (at_) and et_ = exp(lt_ - mt_), vectorised over frames.
@@ -311,6 +312,8 @@ class Worker {
   // and backward_log). forward_log_streaming_packets: forward_log_streaming's
   // recursion on packets.
   bool log_space_packets(Index T, bool acc, double* gamma_out, double* ll);
+  template <int NP>
+  double log_space_run(Index T, bool acc, double* gamma_out);
   template <int NP>
   double forward_log_packets(Index T, double* last);
   template <int NP>
