@@ -255,11 +255,7 @@ def _run(quick: bool, hmmlearn_version: str) -> str:
         post = [_median_time(repeats, _core.hmm_posteriors, *args, Xs, ls, 1, a) for a in algs]
         score = [_median_time(repeats, _core.hmm_log_likelihoods, *args, Xs, ls, 1, a)
                  for a in algs]
-        ref = _hmmlearn(fitted, 0, "log")
-        ref.startprob_ = fitted.startprob_.copy()
-        ref.transmat_ = fitted.transmat_.copy()
-        ref.means_ = fitted.means_.copy()
-        ref.covars_ = fitted.covars_.copy()
+        ref = _hmmlearn(fitted, 0, "log")  # the fitted model's parameters
         t_rp, _ = _median_time(max(1, repeats // 2), ref.score_samples, Xs, ls)
         t_rs, _ = _median_time(max(1, repeats // 2), ref.score, Xs, ls)
         a, b = np.asarray(score[0][1]), np.asarray(score[1][1])
