@@ -30,6 +30,7 @@ Run: ``python bench/bench_scale.py [--quick]`` or through ``bench/run.py``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import math
@@ -133,11 +134,12 @@ def _child(kind: str, args: list[int]) -> dict:
             demos = one_verb(L, T)
             out["data_bytes"] = int(sum(d.trajectory.nbytes for d in demos))
             if kind == "learn":
-                with warnings.catch_warnings():
+                with warnings.catch_warnings(), _counting_esteps() as esteps:
                     warnings.simplefilter("ignore")
                     t0 = time.perf_counter()
                     models, reports = rpdhmm.learn(demos, learner_config(), executor="serial")
                     out["seconds"] = time.perf_counter() - t0
+                out["esteps"], out["log_space_esteps"] = esteps
                 model = models[VERB]
                 out["type"] = reports[VERB].chosen_type
                 out["em_iter"] = int(model.hmm.em_result_.n_iter)
@@ -155,6 +157,39 @@ def _child(kind: str, args: list[int]) -> dict:
                 out["positions"] = int(x.shape[0])
     out["peak_rss_bytes"] = _peak_rss()
     return out
+
+
+@contextlib.contextmanager
+def _counting_esteps():
+    """Within the block, the EM fits of this process (``executor="serial"``)
+    count their sequence E-steps and those that took log space
+    (``EmResult.log_space_esteps``) into the yielded list [all, log space]."""
+    from rpdhmm import _core
+
+    counts = [0, 0]
+    fit, loo = _core.hmm_fit_em, _core.hmm_leave_one_out
+
+    def add(r, n_sequences: int, extra_passes: int) -> None:
+        counts[0] += n_sequences * (len(r.log_likelihoods) + extra_passes)
+        counts[1] += r.log_space_esteps
+
+    def counted_fit(start, X, lengths, options):
+        r = fit(start, X, lengths, options)
+        add(r, len(lengths), 0)
+        return r
+
+    def counted_loo(*args):
+        out = loo(*args)
+        lengths = args[-2]
+        for r in out:  # the shared E-step, then the fold's own fit
+            add(r, len(lengths) - 1, 1 if len(r.log_likelihoods) else 0)
+        return out
+
+    _core.hmm_fit_em, _core.hmm_leave_one_out = counted_fit, counted_loo
+    try:
+        yield counts
+    finally:
+        _core.hmm_fit_em, _core.hmm_leave_one_out = fit, loo
 
 
 def _peak_rss() -> int:
@@ -389,7 +424,9 @@ def _growth(label: str, points: list[int], make_args, frames_of
                  f"{math.log(r['seconds'] / prev[1]) / math.log(x / prev[0]):.2f}")
         rows.append(
             f"| {x:,} | {frames:,} | {r['seconds']:.2f} | {r['seconds'] / frames * 1e6:.1f} | "
-            f"{local} | {r['em_iter']} | {r['type']} | {r['data_bytes'] / 2**20:.2f} | "
+            f"{local} | {r['em_iter']} | {r['type']} | "
+            f"{100 * r['log_space_esteps'] / max(r['esteps'], 1):.1f} | "
+            f"{r['data_bytes'] / 2**20:.2f} | "
             f"{r['extra_bytes'] / 2**20:.1f} | {r['extra_bytes'] / r['data_bytes']:.0f} |")
         prev = (x, r["seconds"])
     notes = [f"- Fitted log-log slope of the time over all points: {_slope(xs, ys):.2f}; "
@@ -409,9 +446,9 @@ def _cost(quick: bool) -> list[str]:
     Ls = [10, 30, 100] if quick else [10, 30, 100, 300, 1000]
     Ts = [100, 1000] if quick else [100, 1000, 10_000, 100_000]
     head = ("| {} | frames | seconds | µs per frame | slope from the previous point | "
-            "EM iterations (final fit) | type | input (MiB) | peak RSS above baseline (MiB) | "
-            "RSS / input |")
-    sep = "|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|"
+            "EM iterations (final fit) | type | E-steps in log space (%) | input (MiB) | "
+            "peak RSS above baseline (MiB) | RSS / input |")
+    sep = "|---:|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|"
     l_rows, l_notes = _growth("L", Ls, lambda L: (L, FIXED_T), lambda L: L * FIXED_T)
     t_rows, t_notes = _growth("T", Ts, lambda T: (FIXED_L, T), lambda T: FIXED_L * T)
     return [
@@ -422,7 +459,9 @@ def _cost(quick: bool) -> list[str]:
         "(every type, coordinate ascent, leave-one-out polish) runs as by default. One "
         "process (`executor=\"serial\"`), each point in a fresh subprocess. Peak RSS: "
         "VmHWM of that subprocess minus that of one that imports rpdhmm and builds "
-        "the same demonstrations.",
+        "the same demonstrations. E-steps in log space: the share of the sequence "
+        "E-steps of every EM fit of the call (one per sequence and pass) on which the "
+        "scaled forward-backward did not stand (`EmResult.log_space_esteps`).",
         "",
         f"L demonstrations of T = {FIXED_T} frames:",
         "",

@@ -54,6 +54,7 @@ Posteriors posteriors(const HmmParams& params, const MatrixCRef& X, const IndexV
   Posteriors out;
   out.posteriors.setZero(X.rows(), m.N);
   out.log_likelihoods.resize(L);
+  out.recursions.resize(L);
   const int n_workers = resolve_threads(n_threads, L);
   std::vector<Worker> workers = make_workers(m, n_workers);
   const Index stride = X.outerStride();
@@ -62,6 +63,7 @@ Posteriors posteriors(const HmmParams& params, const MatrixCRef& X, const IndexV
     out.log_likelihoods[l] =
         workers[w].estep(X.data() + seq.offsets[l] * stride, stride, T, algorithm, nullptr,
                          out.posteriors.data() + seq.offsets[l] * m.N);
+    out.recursions[l] = static_cast<Index>(workers[w].recursion());
   });
   check_log_likelihoods(out.log_likelihoods, "posteriors");
   for (Index l = 0; l < L; ++l)

@@ -5,6 +5,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -241,6 +242,7 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
   std::vector<Stats> blocks;
   Stats total;
   VectorXd ll;
+  std::vector<Recursion> recursions;
   const VectorXd xmax = feature_magnitudes(X);
   Prepared m = prepare(p, "fit_em");
   std::vector<Worker> workers = make_workers(m, workers_for(options.n_threads, seq.count()));
@@ -250,7 +252,8 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
     const bool last = it == options.n_iter;
     // The pass after the last M-step would only score p (EmOptions::final_estep).
     if (last && it > 0 && !options.final_estep) break;
-    run_estep(m, X, seq, workers, ForwardAlgorithm::kScaled, last, &blocks, ll);
+    run_estep(m, X, seq, workers, ForwardAlgorithm::kScaled, last, &blocks, ll, &recursions);
+    r.log_space_esteps += std::count(recursions.begin(), recursions.end(), Recursion::kLog);
     check_log_likelihoods(ll, "fit_em");
     double sum = 0.0;
     for (Index l = 0; l < ll.size(); ++l) {
@@ -297,12 +300,15 @@ std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
   std::vector<Worker> workers = make_workers(m, resolve_threads(options.n_threads, L));
   std::vector<Stats> stats(static_cast<size_t>(L));
   VectorXd ll(L);
+  std::vector<Recursion> recursions(static_cast<size_t>(L));
   const Index stride = X.outerStride();
   parallel_for(L, static_cast<int>(workers.size()), [&](Index l, int w) {
     stats[l].reset(N, D, full);
     ll[l] = workers[w].estep(X.data() + seq.offsets[l] * stride, stride, seq.length(l),
                              ForwardAlgorithm::kScaled, &stats[l], nullptr);
+    recursions[static_cast<size_t>(l)] = workers[w].recursion();
   });
+  const Index in_log = std::count(recursions.begin(), recursions.end(), Recursion::kLog);
   check_log_likelihoods(ll, fn);
   for (Index l = 0; l < L; ++l)
     RPDHMM_CHECK_ARG(ll[l] > kNegInf, fn, "X", "sequences with an admissible state path",
@@ -346,6 +352,8 @@ std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
     m_step(r.params, fold, variances, options.covar_floor, fn);
     check_statistics(r.params, fn);
     r.n_iter = 1;
+    // The shared E-step's sequences of this fold.
+    r.log_space_esteps = in_log - (recursions[static_cast<size_t>(l)] == Recursion::kLog ? 1 : 0);
     if (options.n_iter > 0) {
       RowMatrixXd others(X.rows() - seq.length(l), D);
       IndexVector others_len(L - 1);
@@ -357,6 +365,7 @@ std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
       }
       EmResult refined = fit_em(r.params, others, others_len, options);
       refined.n_iter += 1;
+      refined.log_space_esteps += r.log_space_esteps;
       r = std::move(refined);
     }
   }

@@ -496,8 +496,12 @@ double Worker::score(const double* x, Index stride, Index T, ForwardAlgorithm al
     transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
     const FlushDenormals flush;
     double ll = 0.0;
-    if (forward_scaled(T, &ll) && weak_share(T) <= kMaxWeakShare) return ll;
+    if (forward_scaled(T, &ll) && weak_share(T) <= kMaxWeakShare) {
+      recursion_ = Recursion::kScaled;
+      return ll;
+    }
   }
+  recursion_ = Recursion::kLog;
   return forward_log_streaming(x, stride, T);
 }
 
@@ -510,10 +514,12 @@ double Worker::estep(const double* x, Index stride, Index T, ForwardAlgorithm al
   ensure(T, acc);
   transpose_frames(x, stride, T, m_->D, xs_.data(), tp_, tp_);
   spans_ready_ = false;
+  recursion_ = Recursion::kLog;
   if (algorithm == ForwardAlgorithm::kScaled) {
     const FlushDenormals flush;
     double ll = 0.0;
     if (forward_scaled(T, &ll) && backward_scaled(T, acc, gamma_out)) {
+      recursion_ = Recursion::kScaled;
       if (stats) accumulate(T, *stats);
       return ll;
     }
@@ -827,15 +833,18 @@ inline __m256d log_positive(__m256d x) {
 // checked, finite frames and logs of probabilities); unlike the scalar
 // version it does not carry a NaN through.
 // Also gives each term's share e^a / (e^a + e^b + e^c) (0 where all three
-// are -inf).
+// are -inf). Three = false: c is -inf in every lane (a model without
+// skips) and is not read; the results are the same bits, one exponential
+// fewer (max(b, -inf) is b, e^(-inf - m) is 0, and adding 0 is exact).
+template <bool Three = true>
 inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c, __m256d* wa, __m256d* wb,
                             __m256d* wc) {
-  const __m256d m = _mm256_max_pd(a, _mm256_max_pd(b, c));
+  const __m256d m = Three ? _mm256_max_pd(a, _mm256_max_pd(b, c)) : _mm256_max_pd(a, b);
   // exp_nonpositive gives 0 for -inf - m and for NaN (-inf - -inf).
   const __m256d ea = exp_nonpositive(_mm256_sub_pd(a, m));
   const __m256d eb = exp_nonpositive(_mm256_sub_pd(b, m));
-  const __m256d ec = exp_nonpositive(_mm256_sub_pd(c, m));
-  const __m256d s = _mm256_add_pd(_mm256_add_pd(ea, eb), ec);
+  const __m256d ec = Three ? exp_nonpositive(_mm256_sub_pd(c, m)) : _mm256_setzero_pd();
+  const __m256d s = Three ? _mm256_add_pd(_mm256_add_pd(ea, eb), ec) : _mm256_add_pd(ea, eb);
   const __m256d none = _mm256_cmp_pd(m, _mm256_set1_pd(kNegInf), _CMP_EQ_OQ);
   // s is in [1, 3] where m is finite; 1 stands in elsewhere.
   const __m256d safe = _mm256_blendv_pd(s, _mm256_set1_pd(1.0), none);
@@ -847,9 +856,10 @@ inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c, __m256d* wa, __m256
 }
 
 // Without the shares (their division is dead code once inlined).
+template <bool Three = true>
 inline __m256d log_sum_exp3(__m256d a, __m256d b, __m256d c) {
   __m256d wa, wb, wc;
-  return log_sum_exp3(a, b, c, &wa, &wb, &wc);
+  return log_sum_exp3<Three>(a, b, c, &wa, &wb, &wc);
 }
 
 // The largest of the four lanes.
@@ -1232,12 +1242,23 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
 // Log-space forward pass keeping two rows.
 double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
 #ifdef RPDHMM_HMM_PIPELINED
+  const bool skip = m_->reach == 2;  // else every skip's log is -inf
   switch (pipelined_packets()) {
-    case 1: return forward_log_streaming_packets<1>(x, stride, T);
-    case 2: return forward_log_streaming_packets<2>(x, stride, T);
-    case 3: return forward_log_streaming_packets<3>(x, stride, T);
-    case 4: return forward_log_streaming_packets<4>(x, stride, T);
-    case 5: return forward_log_streaming_packets<5>(x, stride, T);
+    case 1:
+      return skip ? forward_log_streaming_packets<1, true>(x, stride, T)
+                  : forward_log_streaming_packets<1, false>(x, stride, T);
+    case 2:
+      return skip ? forward_log_streaming_packets<2, true>(x, stride, T)
+                  : forward_log_streaming_packets<2, false>(x, stride, T);
+    case 3:
+      return skip ? forward_log_streaming_packets<3, true>(x, stride, T)
+                  : forward_log_streaming_packets<3, false>(x, stride, T);
+    case 4:
+      return skip ? forward_log_streaming_packets<4, true>(x, stride, T)
+                  : forward_log_streaming_packets<4, false>(x, stride, T);
+    case 5:
+      return skip ? forward_log_streaming_packets<5, true>(x, stride, T)
+                  : forward_log_streaming_packets<5, false>(x, stride, T);
     default: break;
   }
 #endif
@@ -1586,9 +1607,10 @@ void Worker::visit_log(Index t, double* gamma, bool acc, double* gamma_out) {
 
 #ifdef RPDHMM_HMM_PIPELINED
 // One log-space forward step on NP packets of states (log_step): v = log b +
-// log-sum-exp of the three ways into each state; prev == nullptr for the
-// first frame (state 0). prev[-2] and prev[-1] are read (a row's padding,
-// finite): their transitions are -inf.
+// log-sum-exp of the three ways into each state (two without skips: Skip
+// false, the skips' -inf terms left out); prev == nullptr for the first
+// frame (state 0). prev[-2] and prev[-1] are read (a row's padding, finite):
+// their transitions are -inf.
 // The log transitions of Prepared::log_into or log_out (stay, then next,
 // then skip, NP kStatePacket each) into registers.
 template <int NP>
@@ -1602,7 +1624,7 @@ inline void load_ways(const double* w, __m256d* stay, __m256d* next, __m256d* sk
   }
 }
 
-template <int NP>
+template <int NP, bool Skip>
 inline void log_step_packets(const double* prev, const double* e, const __m256d* ls,
                              const __m256d* ln, const __m256d* lk, __m256d* v) {
   if (prev == nullptr) {
@@ -1615,8 +1637,8 @@ inline void log_step_packets(const double* prev, const double* e, const __m256d*
   for (int q = 0; q < NP; ++q) {
     const __m256d a = _mm256_add_pd(_mm256_loadu_pd(prev + 4 * q), ls[q]);
     const __m256d b = _mm256_add_pd(_mm256_loadu_pd(prev + 4 * q - 1), ln[q]);
-    const __m256d c = _mm256_add_pd(_mm256_loadu_pd(prev + 4 * q - 2), lk[q]);
-    v[q] = _mm256_add_pd(_mm256_loadu_pd(e + 4 * q), log_sum_exp3(a, b, c));
+    const __m256d c = Skip ? _mm256_add_pd(_mm256_loadu_pd(prev + 4 * q - 2), lk[q]) : a;
+    v[q] = _mm256_add_pd(_mm256_loadu_pd(e + 4 * q), log_sum_exp3<Skip>(a, b, c));
   }
 }
 
@@ -1626,32 +1648,44 @@ bool Worker::log_space_packets(Index T, bool acc, double* gamma_out, double* ll)
   // log b by frame into erow, zero from N to Np (those states' log alpha is
   // -inf, and stays so).
   log_densities(T, erow(0), m_->Np + kRowPad, m_->Np);
+  const bool skip = m_->reach == 2;  // else every skip's log is -inf
   switch (np) {
-    case 1: *ll = log_space_run<1>(T, acc, gamma_out); break;
-    case 2: *ll = log_space_run<2>(T, acc, gamma_out); break;
-    case 3: *ll = log_space_run<3>(T, acc, gamma_out); break;
-    case 4: *ll = log_space_run<4>(T, acc, gamma_out); break;
-    default: *ll = log_space_run<5>(T, acc, gamma_out); break;
+    case 1: *ll = skip ? log_space_run<1, true>(T, acc, gamma_out)
+                 : log_space_run<1, false>(T, acc, gamma_out);
+      break;
+    case 2: *ll = skip ? log_space_run<2, true>(T, acc, gamma_out)
+                 : log_space_run<2, false>(T, acc, gamma_out);
+      break;
+    case 3: *ll = skip ? log_space_run<3, true>(T, acc, gamma_out)
+                 : log_space_run<3, false>(T, acc, gamma_out);
+      break;
+    case 4: *ll = skip ? log_space_run<4, true>(T, acc, gamma_out)
+                 : log_space_run<4, false>(T, acc, gamma_out);
+      break;
+    default:
+      *ll = skip ? log_space_run<5, true>(T, acc, gamma_out)
+                 : log_space_run<5, false>(T, acc, gamma_out);
+      break;
   }
   return true;
 }
 
-template <int NP>
+template <int NP, bool Skip>
 double Worker::log_space_run(Index T, bool acc, double* gamma_out) {
   double last = 0.0;
-  const double ll = forward_log_packets<NP>(T, &last);
-  if (ll != kNegInf) backward_log_packets<NP>(T, last, acc, gamma_out);
+  const double ll = forward_log_packets<NP, Skip>(T, &last);
+  if (ll != kNegInf) backward_log_packets<NP, Skip>(T, last, acc, gamma_out);
   return ll;
 }
 
-template <int NP>
+template <int NP, bool Skip>
 double Worker::forward_log_packets(Index T, double* last) {
   __m256d ls[NP], ln[NP], lk[NP];
   load_ways<NP>(m_->log_into.data(), ls, ln, lk);
   double total = 0.0;
   for (Index t = 0; t < T; ++t) {
     __m256d v[NP];
-    log_step_packets<NP>(t ? arow(t - 1) : nullptr, erow(t), ls, ln, lk, v);
+    log_step_packets<NP, Skip>(t ? arow(t - 1) : nullptr, erow(t), ls, ln, lk, v);
     __m256d vm = v[0];
 #pragma GCC unroll 8
     for (int q = 1; q < NP; ++q) vm = _mm256_max_pd(vm, v[q]);
@@ -1674,7 +1708,7 @@ double Worker::forward_log_packets(Index T, double* last) {
   return total + *last;
 }
 
-template <int NP>
+template <int NP, bool Skip>
 void Worker::backward_log_packets(Index T, double z, bool acc, double* gamma_out) {
   constexpr Index Np = NP * kStatePacket;
   const Index N = m_->N;
@@ -1712,21 +1746,21 @@ void Worker::backward_log_packets(Index T, double z, bool acc, double* gamma_out
     for (int q = 0; q < NP; ++q) {
       const __m256d s = _mm256_add_pd(ls[q], _mm256_load_pd(tmp + 4 * q));
       const __m256d n = _mm256_add_pd(ln[q], _mm256_loadu_pd(tmp + 4 * q + 1));
-      const __m256d k = _mm256_add_pd(lk[q], _mm256_loadu_pd(tmp + 4 * q + 2));
+      const __m256d k = Skip ? _mm256_add_pd(lk[q], _mm256_loadu_pd(tmp + 4 * q + 2)) : s;
       const __m256d a = _mm256_loadu_pd(la + 4 * q);
       if (acc) {
         // The expected transitions out of state i at frame t, exp(log alpha
         // + s - z) for stay and likewise next and skip: the posterior times
         // each way's share of beta.
         __m256d ws, wn, wk;
-        lb[q] = log_sum_exp3(s, n, k, &ws, &wn, &wk);
+        lb[q] = log_sum_exp3<Skip>(s, n, k, &ws, &wn, &wk);
         const __m256d post = exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, lb[q]), vz));
         ts[q] = _mm256_fmadd_pd(post, ws, ts[q]);
         tn[q] = _mm256_fmadd_pd(post, wn, tn[q]);
-        tk[q] = _mm256_fmadd_pd(post, wk, tk[q]);
+        if (Skip) tk[q] = _mm256_fmadd_pd(post, wk, tk[q]);  // else it stays 0
         _mm256_storeu_pd(g + 4 * q, post);
       } else {
-        lb[q] = log_sum_exp3(s, n, k);
+        lb[q] = log_sum_exp3<Skip>(s, n, k);
         _mm256_storeu_pd(g + 4 * q, exp_nonpositive(_mm256_sub_pd(_mm256_add_pd(a, lb[q]), vz)));
       }
     }
@@ -1742,7 +1776,7 @@ void Worker::backward_log_packets(Index T, double z, bool acc, double* gamma_out
     }
   }
 }
-template <int NP>
+template <int NP, bool Skip>
 double Worker::forward_log_streaming_packets(const double* x, Index stride, Index T) {
   constexpr Index Np = NP * kStatePacket;
   const Index N = m_->N;
@@ -1759,7 +1793,7 @@ double Worker::forward_log_streaming_packets(const double* x, Index stride, Inde
     for (Index k = 0; k < c; ++k) {
       for (Index j = 0; j < N; ++j) e[j] = lt_[j * kTile + k];
       __m256d v[NP];
-      log_step_packets<NP>(prev, e, ls, ln, lk, v);
+      log_step_packets<NP, Skip>(prev, e, ls, ln, lk, v);
       double* row = rows[cur] + kRowPad;
 #pragma GCC unroll 8
       for (int q = 0; q < NP; ++q) _mm256_store_pd(row + 4 * q, v[q]);
@@ -1785,9 +1819,10 @@ std::vector<Worker> make_workers(const Prepared& m, int n) {
 // statistics of each fixed block of sequences.
 void run_estep(const Prepared& m, const MatrixCRef& X, const Sequences& seq,
                std::vector<Worker>& workers, ForwardAlgorithm algorithm, bool forward_only,
-               std::vector<Stats>* blocks, VectorXd& ll) {
+               std::vector<Stats>* blocks, VectorXd& ll, std::vector<Recursion>* recursions) {
   const Index L = seq.count();
   ll.resize(L);
+  if (recursions) recursions->assign(static_cast<size_t>(L), Recursion::kScaled);
   const std::vector<Index> bounds = block_bounds(L);
   const Index n_blocks = static_cast<Index>(bounds.size()) - 1;
   for (Worker& w : workers) w.set_model(m);
@@ -1804,6 +1839,7 @@ void run_estep(const Prepared& m, const MatrixCRef& X, const Sequences& seq,
       ll[l] = forward_only ? workers[w].score(x, stride, T, algorithm)
                            : workers[w].estep(x, stride, T, algorithm,
                                               blocks ? &(*blocks)[b] : nullptr, nullptr);
+      if (recursions) (*recursions)[static_cast<size_t>(l)] = workers[w].recursion();
     }
   });
 }

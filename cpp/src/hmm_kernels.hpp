@@ -210,6 +210,9 @@ class Worker {
   // Viterbi path into states (T entries); returns its log-probability.
   double viterbi(const double* x, Index stride, Index T, Index* states);
 
+  // How the last estep or score computed its result.
+  Recursion recursion() const { return recursion_; }
+
  private:
   // Sizes the buffers for a sequence of T frames (tp_: T rounded up to
   // kTile): the rows of the scaled recursions and, with `posteriors`, those
@@ -312,13 +315,14 @@ class Worker {
   // and backward_log). forward_log_streaming_packets: forward_log_streaming's
   // recursion on packets.
   bool log_space_packets(Index T, bool acc, double* gamma_out, double* ll);
-  template <int NP>
+  // Skip: the model has skips (else their terms, all -inf, are left out).
+  template <int NP, bool Skip>
   double log_space_run(Index T, bool acc, double* gamma_out);
-  template <int NP>
+  template <int NP, bool Skip>
   double forward_log_packets(Index T, double* last);
-  template <int NP>
+  template <int NP, bool Skip>
   void backward_log_packets(Index T, double z, bool acc, double* gamma_out);
-  template <int NP>
+  template <int NP, bool Skip>
   double forward_log_streaming_packets(const double* x, Index stride, Index T);
 
   void visit_log(Index t, double* gamma, bool acc, double* gamma_out);
@@ -370,6 +374,7 @@ class Worker {
   bool spans_ready_ = false;     // g_ and span_ hold the sequence's kept posteriors
   std::vector<uint8_t> back_;
   Eigen::Array<double, kStatePacket, 1> lane_;  // 0, 1, ..., kStatePacket - 1
+  Recursion recursion_ = Recursion::kScaled;
   bool step_weak_ = false;  // the last scaled_step met a weak node
   Index first_weak_ = 0;    // forward_scaled's first frame with a weak node (T: none)
   Eigen::ArrayXd exp_work_;  // N rounded up to kExpPacket; Eigen allocates it aligned
@@ -380,10 +385,12 @@ std::vector<Worker> make_workers(const Prepared& m, int n);
 
 // One E-step over all sequences with the given workers (one per thread);
 // fills per-sequence log-likelihoods and, when `blocks` is given, the
-// statistics of each fixed block of sequences.
+// statistics of each fixed block of sequences; `recursions` (if given)
+// receives how each sequence was computed.
 void run_estep(const Prepared& m, const MatrixCRef& X, const Sequences& seq,
                std::vector<Worker>& workers, ForwardAlgorithm algorithm, bool forward_only,
-               std::vector<Stats>* blocks, VectorXd& ll);
+               std::vector<Stats>* blocks, VectorXd& ll,
+               std::vector<Recursion>* recursions = nullptr);
 
 // Threads for an E-step over n_sequences sequences (at most one per block).
 int workers_for(int n_threads, Index n_sequences);

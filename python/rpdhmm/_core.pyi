@@ -241,6 +241,11 @@ class EmResult:
         Total log-likelihood after k M-steps (k = 0: the initial model); the last is that of params, except after n_iter M-steps with EmOptions.final_estep False (then n_iter entries, params not scored).
         """
     @property
+    def log_space_esteps(self) -> int:
+        """
+        Sequence E-steps (one per sequence and pass) that took log space: the scaled recursion did not stand on them.
+        """
+    @property
     def n_iter(self) -> int:
         """
         M-steps performed.
@@ -263,6 +268,11 @@ class Posteriors:
     def posteriors(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         """
         (T, N); each row sums to one.
+        """
+    @property
+    def recursions(self) -> numpy.typing.NDArray[numpy.int64]:
+        """
+        (L,) how each sequence was computed: 0 the scaled recursion, 1 log space (asked for, or the scaled recursion did not stand on that sequence).
         """
 class Alignment:
     """

@@ -82,12 +82,17 @@ class EMResult:
     under the parameters after k M-steps (k = 0: the initial parameters); the
     last entry is that of the fitted model. ``n_iter`` M-steps were done;
     ``converged`` tells whether the gain fell below ``tol`` nats per frame
-    before ``n_iter`` was reached.
+    before ``n_iter`` was reached. ``log_space_esteps`` counts the sequence
+    E-steps (one per sequence and pass, the passes of ``log_likelihoods``)
+    on which the scaled forward-backward did not stand and log space was
+    used: long sequences, data far from the model (0 when the model was read
+    from a file written before it was saved).
     """
 
     log_likelihoods: np.ndarray
     n_iter: int
     converged: bool
+    log_space_esteps: int = 0
 
 
 def _describe(value: Any) -> str:
@@ -356,6 +361,7 @@ class LeftToRightHMM:
             log_likelihoods=np.asarray(result.log_likelihoods, dtype=np.float64),
             n_iter=int(result.n_iter),
             converged=bool(result.converged),
+            log_space_esteps=int(result.log_space_esteps),
         )
 
     def _model_args(self, function: str) -> tuple[_core.HmmParams]:
@@ -543,6 +549,7 @@ class LeftToRightHMM:
             arrays["em_log_likelihoods"] = self.em_result_.log_likelihoods
             arrays["em_n_iter"] = np.array(self.em_result_.n_iter)
             arrays["em_converged"] = np.array(self.em_result_.converged)
+            arrays["em_log_space_esteps"] = np.array(self.em_result_.log_space_esteps)
         with atomic_write(path) as f:
             np.savez(f, **arrays)
 
@@ -591,7 +598,12 @@ class LeftToRightHMM:
                                          ndim=1, finite=False),
                 n_iter=_npz_int(data, "em_n_iter", fn),
                 converged=bool(_npz_int(data, "em_converged", fn)),
+                log_space_esteps=(_npz_int(data, "em_log_space_esteps", fn)
+                                  if "em_log_space_esteps" in data else 0),
             )
+            if model.em_result_.log_space_esteps < 0:
+                fail(fn, "em_log_space_esteps", "a count >= 0",
+                     model.em_result_.log_space_esteps)
         return model
 
 

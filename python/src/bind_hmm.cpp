@@ -213,12 +213,19 @@ void bind_hmm(py::module_& m) {
           "of params, except after n_iter M-steps with EmOptions.final_estep False (then "
           "n_iter entries, params not scored).")
       .def_readonly("n_iter", &EmResult::n_iter, "M-steps performed.")
+      .def_readonly("log_space_esteps", &EmResult::log_space_esteps,
+                    "Sequence E-steps (one per sequence and pass) that took log space: the "
+                    "scaled recursion did not stand on them.")
       .def_readonly("converged", &EmResult::converged,
                     "Whether the tolerance was met before n_iter M-steps.");
 
   py::class_<Posteriors>(m, "Posteriors", "State posteriors and per-sequence log-likelihoods.")
       .def_readonly("posteriors", &Posteriors::posteriors, "(T, N); each row sums to one.")
-      .def_readonly("log_likelihoods", &Posteriors::log_likelihoods, "One per sequence.");
+      .def_readonly("log_likelihoods", &Posteriors::log_likelihoods, "One per sequence.")
+      .def_property_readonly(
+          "recursions", [](const Posteriors& p) { return index_array(p.recursions); },
+          "(L,) how each sequence was computed: 0 the scaled recursion, 1 log space (asked "
+          "for, or the scaled recursion did not stand on that sequence).");
 
   py::class_<Alignment>(m, "Alignment", "The Viterbi path of every sequence.")
       .def_property_readonly(

@@ -202,9 +202,16 @@ TEST(Hmm, ScaledFallsBackToLogSpaceOnOutliers) {
   // scaled recursion, so log space decides, with the same few ulps of |log P|.
   for (Index t = 0; t < 60; ++t)
     EXPECT_NEAR(pa.posteriors.row(t).sum(), 1.0, 1e-14 * std::abs(b[0]));
+  // Each result says how it was computed.
+  const auto in_log = static_cast<Index>(rpdhmm::Recursion::kLog);
+  ASSERT_EQ(pa.recursions.size(), 1);
+  EXPECT_EQ(pa.recursions[0], in_log);
+  EXPECT_EQ(pb.recursions[0], in_log);
 
   // Frame 0 can only be in state 1, whose density there is ~e^-800 of state
-  // 2's: the scaled recursion underflows and log space must take over.
+  // 2's: a scaled recursion offset by the largest density of all states
+  // would underflow. Its offset is that of the states a path can occupy
+  // (state 1 alone), so it stands.
   HmmParams w;
   w.covariance_type = CovarianceType::kDiagonal;
   w.means = RowMatrixXd::Zero(2, 1);
@@ -223,6 +230,7 @@ TEST(Hmm, ScaledFallsBackToLogSpaceOnOutliers) {
   EXPECT_NEAR(py.log_likelihoods[0], sum, 1e-10 * std::abs(sum));
   EXPECT_NEAR(py.posteriors(0, 0), 1.0, 1e-12);
   EXPECT_TRUE(py.posteriors.allFinite());
+  EXPECT_EQ(py.recursions[0], static_cast<Index>(rpdhmm::Recursion::kScaled));
 }
 
 // Sequences that follow the model's states, for every N up to past the
@@ -259,12 +267,21 @@ TEST(Hmm, ScaledEqualsLogSpaceForAllStateCounts) {
           const auto pa = rpdhmm::posteriors(p, X, len, 2, ForwardAlgorithm::kScaled);
           const auto pb = rpdhmm::posteriors(p, X, len, 1, ForwardAlgorithm::kLog);
           Index scaled = 0;  // sequences the scaled recursion kept (N > 1: log space rounds apart)
+          Index kept = 0;    // those it reports
           for (Index l = 0; l < len.size(); ++l) {
             EXPECT_NEAR(a[l], b[l], 1e-12 * std::abs(b[l])) << N << " " << skip << " " << end;
             EXPECT_NEAR(pa.log_likelihoods[l], b[l], 1e-12 * std::abs(b[l]));
             scaled += pa.log_likelihoods[l] != b[l];
+            EXPECT_EQ(pb.recursions[l], static_cast<Index>(rpdhmm::Recursion::kLog));
+            if (pa.recursions[l] == static_cast<Index>(rpdhmm::Recursion::kScaled)) {
+              ++kept;
+            } else {  // the same log-space computation as pb's
+              EXPECT_EQ(pa.recursions[l], static_cast<Index>(rpdhmm::Recursion::kLog));
+              EXPECT_EQ(pa.log_likelihoods[l], b[l]);
+            }
           }
           if (N > 1) EXPECT_GT(scaled, 0) << N << " " << skip << " " << end;
+          EXPECT_GE(kept, scaled) << N << " " << skip << " " << end;
           EXPECT_LT((pa.posteriors - pb.posteriors).cwiseAbs().maxCoeff(), 1e-9)
               << N << " " << skip << " " << end;
           for (Index t = 0; t < total; ++t)

@@ -1412,6 +1412,9 @@ def _register_hmm_files() -> None:
            "durations")
     raises(N, "em-n-iter-text", _npz_case(lambda a: a.update(em_n_iter=np.array("many"))),
            ValueError, "em_n_iter")
+    raises(N, "em-log-space-esteps-negative",
+           _npz_case(lambda a: a.update(em_log_space_esteps=np.array(-3))), ValueError,
+           "em_log_space_esteps")
     raises(N, "object-array", _npz_case(lambda a: a.update(means=np.array([None], dtype=object))),
            ValueError, "path")
     raises(N, "empty-file", _npz_bytes(lambda b: b""), ValueError, "path")

@@ -169,24 +169,26 @@ def test_matches_hmmlearn_after_1_and_10_iterations(rng):
 
 
 def _falls_back(model, X, lengths):
-    """Per sequence: whether its E-step took log space (the scaled posteriors
-    then equal log space's bit for bit)."""
+    """Per sequence: whether its E-step took log space, as the result reports
+    it (``Posteriors.recursions``), checked against what it computed: the
+    scaled posteriors of such a sequence equal log space's bit for bit, of
+    any other they do not."""
     from rpdhmm import _core
 
     args = model._model_args("test")
     algs = (_core.ForwardAlgorithm.scaled, _core.ForwardAlgorithm.log)
-    a, b = (np.asarray(_core.hmm_posteriors(*args, X, lengths, 1, g).posteriors) for g in algs)
+    ra, rb = (_core.hmm_posteriors(*args, X, lengths, 1, g) for g in algs)
+    a, b = np.asarray(ra.posteriors), np.asarray(rb.posteriors)
+    assert np.asarray(rb.recursions).tolist() == [1] * len(lengths)
     ends = np.cumsum(lengths)
-    return [bool((a[e - n:e] == b[e - n:e]).all()) for n, e in zip(lengths, ends)]
+    same = [bool((a[e - n:e] == b[e - n:e]).all()) for n, e in zip(lengths, ends)]
+    assert np.asarray(ra.recursions).tolist() == [int(s) for s in same]
+    return same
 
 
-def test_matches_hmmlearn_where_the_e_step_falls_back_to_log_space():
-    """Long demonstrations (3,000 frames, a fraction of a pixel apart): after
-    a few iterations the scaled forward-backward no longer stands on one of
-    them, and EM takes that sequence's posteriors and transition counts from
-    log space. Those iterations agree with hmmlearn's log-space
-    implementation to rounding."""
-    hmm = pytest.importorskip("hmmlearn.hmm")
+def _long_place_on():
+    """Four place-on demonstrations resampled to 3,000 frames, 0.3 px of
+    noise: their features and lengths."""
     from rpdhmm import features
     from rpdhmm.experiments.demonstrator import Demonstrator
 
@@ -199,7 +201,17 @@ def test_matches_hmmlearn_where_the_e_step_falls_back_to_log_space():
         y = np.column_stack([np.interp(u, s, x[:, j]) for j in range(2)])
         y[1:] += rng.normal(scale=0.3, size=(2999, 2))
         xs.append(features(y))
-    X, lengths = np.concatenate(xs), np.array([len(f) for f in xs])
+    return np.concatenate(xs), np.array([len(f) for f in xs])
+
+
+def test_matches_hmmlearn_where_the_e_step_falls_back_to_log_space():
+    """Long demonstrations (3,000 frames, a fraction of a pixel apart): after
+    a few iterations the scaled forward-backward no longer stands on one of
+    them, and EM takes that sequence's posteriors and transition counts from
+    log space. Those iterations agree with hmmlearn's log-space
+    implementation to rounding."""
+    hmm = pytest.importorskip("hmmlearn.hmm")
+    X, lengths = _long_place_on()
     n = 10
     kw = dict(end_in_last_state=False, tol=-np.inf, covar_floor=0.0)
     init = LeftToRightHMM(n, n_iter=0, **kw).fit(X, lengths)
@@ -220,6 +232,45 @@ def test_matches_hmmlearn_where_the_e_step_falls_back_to_log_space():
     np.testing.assert_allclose(ours.means_, ref.means_, rtol=1e-11, atol=1e-9)
     np.testing.assert_allclose(ours.covars_, ref.covars_, rtol=1e-10,
                                atol=1e-10 * np.abs(ref.covars_).max())
+
+
+def test_em_counts_the_sequences_it_computed_in_log_space(rng, tmp_path):
+    """EmResult.log_space_esteps: the sequence E-steps of a fit (and of each
+    leave-one-out fold) that took log space; none on short sequences close to
+    the model, some on the long demonstrations where the scaled recursion
+    does not stand."""
+    from rpdhmm import _core
+
+    def fit(X, lengths, n_iter, **kw):
+        init = LeftToRightHMM(10, n_iter=0, **kw).fit(X, lengths)
+        args = init._model_args("test")
+        options = _core.EmOptions(n_iter=n_iter, tol=-np.inf, covar_floor=0.0, n_threads=1)
+        return (_core.hmm_fit_em(*args, X, lengths, options),
+                _core.hmm_leave_one_out(*args, X, lengths, options))
+
+    kw = dict(end_in_last_state=False, tol=-np.inf, covar_floor=0.0)
+    X, lengths = _long_place_on()
+    r, folds = fit(X, lengths, 9, **kw)
+    passes = len(r.log_likelihoods)
+    assert 1 <= r.log_space_esteps <= passes * len(lengths)
+    assert sum(f.log_space_esteps for f in folds) >= 1
+    # The passes under the models after 0, 1 and 2 M-steps keep every
+    # sequence scaled; some pass of a five-step fit does not.
+    assert fit(X, lengths, 2, **kw)[0].log_space_esteps == 0
+    assert fit(X, lengths, 5, **kw)[0].log_space_esteps >= 1
+
+    # The model's em_result_ carries it, through save and load.
+    model = LeftToRightHMM(10, n_iter=9, **kw).fit(
+        X, lengths, init=LeftToRightHMM(10, n_iter=0, **kw).fit(X, lengths))
+    assert model.em_result_.log_space_esteps == r.log_space_esteps
+    path = tmp_path / "m.npz"
+    model.save(path)
+    assert LeftToRightHMM.load(path).em_result_.log_space_esteps == r.log_space_esteps
+
+    Xs, ls = _trajectories(rng, 6, (60, 90))
+    r, folds = fit(Xs, ls, 5)
+    assert r.log_space_esteps == 0
+    assert [f.log_space_esteps for f in folds] == [0] * len(ls)
 
 
 def test_eighteen_states_from_two_sequences_stay_positive_definite(rng):
@@ -623,7 +674,9 @@ def test_load_refuses_missing_and_malformed_arrays(rng, tmp_path):
                               ("format_version", np.array("1"), "'format_version'"),
                               ("durations", np.array([1.0, np.nan, 2.0]), "'durations'"),
                               ("durations", np.ones(5), "'durations'"),
-                              ("em_n_iter", np.array("x"), "'em_n_iter'")]:
+                              ("em_n_iter", np.array("x"), "'em_n_iter'"),
+                              ("em_log_space_esteps", np.array(-1), "'em_log_space_esteps'"),
+                              ("em_log_space_esteps", np.array(2.5), "'em_log_space_esteps'")]:
         np.savez(tmp_path / "x.npz", **dict(good, **{key: value}))
         with pytest.raises(ValueError, match=words):
             LeftToRightHMM.load(tmp_path / "x.npz")

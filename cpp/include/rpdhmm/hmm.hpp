@@ -34,6 +34,8 @@
 // multiple of 4), as posteriors do; a sequence with more than 2^22 of them
 // (T > 349,525 at N = 8) is scored in log space, in O(N) memory. The log-space recursion normalises each frame, so its
 // posteriors keep the precision of the log-densities whatever |log P|.
+// Posteriors::recursions and EmResult::log_space_esteps say which sequences
+// took log space.
 #pragma once
 
 #include <vector>
@@ -57,6 +59,12 @@ enum class CovarianceType {
 enum class ForwardAlgorithm {
   kScaled,  ///< Scaled recursion, recomputed in log space where it loses precision.
   kLog,     ///< Log space throughout (slower, reference).
+};
+
+/// How forward-backward computed one sequence (Posteriors::recursions).
+enum class Recursion {
+  kScaled = 0,  ///< The scaled recursion (it stood: see the file comment).
+  kLog = 1,     ///< Log space (asked for, or the scaled recursion did not stand).
 };
 
 /// The parameters of a left-to-right Gaussian HMM (eq. 8), as plain arrays.
@@ -103,6 +111,7 @@ VectorXd log_likelihoods(const HmmParams& params, const MatrixCRef& X,
 struct Posteriors {
   RowMatrixXd posteriors;    ///< sum(lengths) x N; each row sums to one.
   VectorXd log_likelihoods;  ///< one per sequence.
+  IndexVector recursions;    ///< one per sequence: its Recursion, as an integer.
 };
 
 /// Forward-backward posteriors of every frame. Throws if a sequence has no
@@ -191,6 +200,9 @@ struct EmResult {
   std::vector<double> log_likelihoods;
   /// M-steps performed.
   int n_iter = 0;
+  /// Sequence E-steps (one per sequence and pass, the passes of log_likelihoods)
+  /// that took log space: the scaled recursion did not stand on them.
+  Index log_space_esteps = 0;
   /// Whether the tolerance was met before n_iter M-steps.
   bool converged = false;
 };
