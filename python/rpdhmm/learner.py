@@ -815,8 +815,10 @@ def _copy_fit(model):
             elif type(v) is np.ndarray:
                 state[k] = array(v)
             elif type(v) is EMResult and type(v.n_iter) in _IMMUTABLE \
-                    and type(v.converged) in _IMMUTABLE:
-                state[k] = EMResult(array(v.log_likelihoods), v.n_iter, v.converged)
+                    and type(v.converged) in _IMMUTABLE \
+                    and type(v.log_space_esteps) in _IMMUTABLE:
+                state[k] = EMResult(array(v.log_likelihoods), v.n_iter, v.converged,
+                                    v.log_space_esteps)
             elif type(v) is _EndPoint and type(v.m) in _IMMUTABLE \
                     and type(v.log_norm) in _IMMUTABLE:
                 state[k] = _EndPoint(v.m, array(v.mean), array(v.inv), v.log_norm)
