@@ -123,3 +123,25 @@ def test_two_train_runs_write_the_same_model_file(tmp_path):
                        check=True, capture_output=True)
         files.append(out.read_bytes())
     assert files[0] == files[1]
+
+
+def test_the_hmm_fingerprint_of_two_processes_is_the_same_and_a_change_shows(tmp_path):
+    """tools/hmm_fingerprint.py: two saves in fresh processes compare equal bit
+    for bit (exit 0); one changed array makes compare fail (exit 1) and name it."""
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parents[2] / "tools" / "hmm_fingerprint.py"
+    run = lambda *a: subprocess.run([sys.executable, str(tool), *a],  # noqa: E731
+                                    capture_output=True, text=True, timeout=300)
+    for name in ("a.npz", "b.npz"):
+        proc = run("save", str(tmp_path / name))
+        assert proc.returncode == 0, proc.stderr
+    proc = run("compare", str(tmp_path / "a.npz"), str(tmp_path / "b.npz"))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert " 0 differ" in proc.stdout
+    arrays = dict(np.load(tmp_path / "a.npz"))
+    arrays["long-skip0-means"] = np.nextafter(arrays["long-skip0-means"], np.inf)
+    np.savez(tmp_path / "c.npz", **arrays)
+    proc = run("compare", str(tmp_path / "c.npz"), str(tmp_path / "b.npz"))
+    assert proc.returncode == 1
+    assert "1 differ" in proc.stdout and "long-skip0-means" in proc.stdout
