@@ -1239,7 +1239,8 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
   return m_->end ? safe_log(last[N - 1]) : 0.0;  // the normalised alphas sum to one
 }
 
-// Log-space forward pass keeping two rows.
+// Log-space forward pass keeping two rows, each less its maximum (the values
+// of one frame: their sums keep their precision whatever |log P|).
 double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
 #ifdef RPDHMM_HMM_PIPELINED
   const bool skip = m_->reach == 2;  // else every skip's log is -inf
@@ -1267,16 +1268,22 @@ double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
   row_b_.assign(R, 0.0);
   double* prev = nullptr;
   double* cur = row_a_.data();
+  const Index N = m_->N;
+  double total = 0.0;  // the rows' maxima, taken off them
   for (Index t0 = 0; t0 < T; t0 += kTile) {
     const Index c = std::min(kTile, T - t0);
     emission_tile(x + t0 * stride, stride, c);
     for (Index k = 0; k < c; ++k) {
       log_step(prev, lt_.data() + k, kTile, cur);
+      const double mx = *std::max_element(cur, cur + N);
+      if (mx == kNegInf) return kNegInf;  // no admissible path
+      for (Index j = 0; j < N; ++j) cur[j] -= mx;
+      total += mx;
       prev = cur;
       cur = (cur == row_a_.data()) ? row_b_.data() : row_a_.data();
     }
   }
-  return final_log_likelihood(prev, true);
+  return total + final_log_likelihood(prev, true);
 }
 
 // Scaled forward over the sequence in xs_, storing every alpha in a_ and the
@@ -1787,6 +1794,9 @@ double Worker::forward_log_streaming_packets(const double* x, Index stride, Inde
   alignas(32) double e[Np] = {};  // the frame's log b, zero beyond N
   const double* prev = nullptr;
   int cur = 0;
+  // Each row less its maximum (summed in total): the values stay those of
+  // one frame, whose sums keep their precision whatever |log P|.
+  double total = 0.0;
   for (Index t0 = 0; t0 < T; t0 += kTile) {
     const Index c = std::min(kTile, T - t0);
     emission_tile(x + t0 * stride, stride, c);
@@ -1794,14 +1804,21 @@ double Worker::forward_log_streaming_packets(const double* x, Index stride, Inde
       for (Index j = 0; j < N; ++j) e[j] = lt_[j * kTile + k];
       __m256d v[NP];
       log_step_packets<NP, Skip>(prev, e, ls, ln, lk, v);
+      __m256d vm = v[0];
+#pragma GCC unroll 8
+      for (int q = 1; q < NP; ++q) vm = _mm256_max_pd(vm, v[q]);
+      const double mx = lane_max(vm);
+      if (mx == kNegInf) return kNegInf;  // no admissible path
+      const __m256d vmx = _mm256_set1_pd(mx);
       double* row = rows[cur] + kRowPad;
 #pragma GCC unroll 8
-      for (int q = 0; q < NP; ++q) _mm256_store_pd(row + 4 * q, v[q]);
+      for (int q = 0; q < NP; ++q) _mm256_store_pd(row + 4 * q, _mm256_sub_pd(v[q], vmx));
+      total += mx;
       prev = row;
       cur ^= 1;
     }
   }
-  return final_log_likelihood(prev, true);
+  return total + final_log_likelihood(prev, true);
 }
 #else
 bool Worker::log_space_packets(Index, bool, double*, double*) { return false; }

@@ -273,7 +273,7 @@ class Worker {
 
   double final_log_likelihood(const double* last, bool log_space) const;
 
-  // Log-space forward pass keeping two rows.
+  // Log-space forward pass keeping two rows, each less its maximum.
   double forward_log_streaming(const double* x, Index stride, Index T);
 
   // Scaled forward over the sequence in xs_, storing every alpha in a_ and

@@ -266,22 +266,19 @@ TEST(Hmm, ScaledEqualsLogSpaceForAllStateCounts) {
           const VectorXd b = rpdhmm::log_likelihoods(p, X, len, 1, ForwardAlgorithm::kLog);
           const auto pa = rpdhmm::posteriors(p, X, len, 2, ForwardAlgorithm::kScaled);
           const auto pb = rpdhmm::posteriors(p, X, len, 1, ForwardAlgorithm::kLog);
-          Index scaled = 0;  // sequences the scaled recursion kept (N > 1: log space rounds apart)
-          Index kept = 0;    // those it reports
+          Index kept = 0;  // sequences the scaled recursion kept
           for (Index l = 0; l < len.size(); ++l) {
             EXPECT_NEAR(a[l], b[l], 1e-12 * std::abs(b[l])) << N << " " << skip << " " << end;
             EXPECT_NEAR(pa.log_likelihoods[l], b[l], 1e-12 * std::abs(b[l]));
-            scaled += pa.log_likelihoods[l] != b[l];
             EXPECT_EQ(pb.recursions[l], static_cast<Index>(rpdhmm::Recursion::kLog));
             if (pa.recursions[l] == static_cast<Index>(rpdhmm::Recursion::kScaled)) {
               ++kept;
             } else {  // the same log-space computation as pb's
               EXPECT_EQ(pa.recursions[l], static_cast<Index>(rpdhmm::Recursion::kLog));
-              EXPECT_EQ(pa.log_likelihoods[l], b[l]);
+              EXPECT_EQ(pa.log_likelihoods[l], pb.log_likelihoods[l]);
             }
           }
-          if (N > 1) EXPECT_GT(scaled, 0) << N << " " << skip << " " << end;
-          EXPECT_GE(kept, scaled) << N << " " << skip << " " << end;
+          EXPECT_GT(kept, 0) << N << " " << skip << " " << end;
           EXPECT_LT((pa.posteriors - pb.posteriors).cwiseAbs().maxCoeff(), 1e-9)
               << N << " " << skip << " " << end;
           for (Index t = 0; t < total; ++t)

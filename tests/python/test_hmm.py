@@ -186,20 +186,20 @@ def _falls_back(model, X, lengths):
     return same
 
 
-def _long_place_on():
-    """Four place-on demonstrations resampled to 3,000 frames, 0.3 px of
-    noise: their features and lengths."""
+def _long_place_on(frames=3000, count=4):
+    """``count`` place-on demonstrations resampled to ``frames`` frames, 0.3
+    px of noise: their features and lengths."""
     from rpdhmm import features
     from rpdhmm.experiments.demonstrator import Demonstrator
 
     person, rng = Demonstrator(0), np.random.default_rng(0)
     xs = []
-    for i in range(4):
+    for i in range(count):
         x = person.sample("place-on", 3, id=f"p{i}").demonstration.trajectory
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))])
-        u = np.linspace(0.0, s[-1], 3000)
+        u = np.linspace(0.0, s[-1], frames)
         y = np.column_stack([np.interp(u, s, x[:, j]) for j in range(2)])
-        y[1:] += rng.normal(scale=0.3, size=(2999, 2))
+        y[1:] += rng.normal(scale=0.3, size=(frames - 1, 2))
         xs.append(features(y))
     return np.concatenate(xs), np.array([len(f) for f in xs])
 
@@ -232,6 +232,53 @@ def test_matches_hmmlearn_where_the_e_step_falls_back_to_log_space():
     np.testing.assert_allclose(ours.means_, ref.means_, rtol=1e-11, atol=1e-9)
     np.testing.assert_allclose(ours.covars_, ref.covars_, rtol=1e-10,
                                atol=1e-10 * np.abs(ref.covars_).max())
+
+
+def _log_forward_extended(model, X):
+    """log P(X | model) (paths ending anywhere) by a log-space forward pass in
+    numpy's long double from the double log-densities: a reference whose
+    own rounding is far below double's."""
+    ld = np.longdouble
+    N, D = model.means_.shape
+    lb = np.empty((len(X), N))
+    for i in range(N):
+        chol = np.linalg.cholesky(model.covars_[i])
+        z = np.linalg.solve(chol, (X - model.means_[i]).T)
+        lb[:, i] = (-0.5 * (z ** 2).sum(0) - np.log(np.diag(chol)).sum()
+                    - 0.5 * D * np.log(2 * np.pi))
+    with np.errstate(divide="ignore"):
+        log_a = np.log(model.transmat_).astype(ld)
+    lb = lb.astype(ld)
+    la = np.full(N, -np.inf, dtype=ld)
+    la[0] = lb[0, 0]
+    for t in range(1, len(X)):
+        M = la[:, None] + log_a
+        mx = M.max(0)
+        live = np.isfinite(mx)
+        mx = np.where(live, mx, 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            la = np.where(live, mx + np.log(np.exp(M - mx).sum(0)), -np.inf) + lb[t]
+    mx = la.max()
+    return mx + np.log(np.exp(la - mx).sum())
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason="no extended long double")
+def test_log_space_scores_keep_their_precision_on_long_sequences():
+    """The streaming log-space score of one 30,000-frame demonstration (log P
+    about -6e4) agrees with an extended-precision reference to a few ulp, as
+    the scaled recursion and the normalised log-space forward pass do: each
+    row is taken less its maximum, so its sums do not carry |log P|."""
+    from rpdhmm import _core
+
+    X, lengths = _long_place_on(frames=30_000, count=1)
+    model = LeftToRightHMM(10, n_iter=3, end_in_last_state=False).fit(X, lengths)
+    (p,) = model._model_args("test")
+    ref = _log_forward_extended(model, X)
+    log, scaled = _core.ForwardAlgorithm.log, _core.ForwardAlgorithm.scaled
+    for ll in (_core.hmm_log_likelihoods(p, X, lengths, 1, log)[0],
+               _core.hmm_posteriors(p, X, lengths, 1, log).log_likelihoods[0],
+               _core.hmm_log_likelihoods(p, X, lengths, 1, scaled)[0]):
+        assert abs(float((ll - ref) / ref)) < 3e-14
 
 
 def test_em_counts_the_sequences_it_computed_in_log_space(rng, tmp_path):
