@@ -43,6 +43,27 @@ VectorXd log_likelihoods(const HmmParams& params, const MatrixCRef& X,
   return ll;
 }
 
+VectorXd log_likelihoods(const HmmParams& params, const std::vector<MatrixCRef>& sequences,
+                         int n_threads, ForwardAlgorithm algorithm) {
+  const char* fn = "log_likelihoods";
+  check_param_values(params, fn);
+  check_model_sequence_list(params, sequences, fn);
+  const Prepared m = prepare(params, fn);
+  VectorXd xmax = feature_magnitudes(sequences[0]);
+  for (size_t l = 1; l < sequences.size(); ++l)
+    xmax = xmax.cwiseMax(feature_magnitudes(sequences[l]));
+  check_emission_range(m, xmax, fn);
+  const Index L = static_cast<Index>(sequences.size());
+  std::vector<Worker> workers = make_workers(m, workers_for(n_threads, L));
+  VectorXd ll(L);
+  parallel_for(L, static_cast<int>(workers.size()), [&](Index l, int w) {
+    const MatrixCRef& S = sequences[static_cast<size_t>(l)];
+    ll[l] = workers[w].score(S.data(), S.outerStride(), S.rows(), algorithm);
+  });
+  check_log_likelihoods(ll, fn);
+  return ll;
+}
+
 Posteriors posteriors(const HmmParams& params, const MatrixCRef& X, const IndexVectorCRef& lengths,
                       int n_threads, ForwardAlgorithm algorithm) {
   check_param_values(params, "posteriors");

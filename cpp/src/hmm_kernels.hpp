@@ -77,6 +77,11 @@ Sequences check_sequences(const MatrixCRef& X, const IndexVectorCRef& lengths, I
 Sequences check_model_sequences(const HmmParams& p, const MatrixCRef& X,
                                 const IndexVectorCRef& lengths, const char* function);
 
+// The same checks for sequences held apart (at least one; each (T, D), T at
+// least the shortest admissible and 1, finite).
+void check_model_sequence_list(const HmmParams& p, const std::vector<MatrixCRef>& sequences,
+                               const char* function);
+
 // Sufficient statistics of one or more sequences.
 struct Stats {
   VectorXd occupancy;  // N

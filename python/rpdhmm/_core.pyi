@@ -7,7 +7,7 @@ import enum
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Alignment', 'CovarianceType', 'DeltaWindows', 'EmOptions', 'EmResult', 'ForwardAlgorithm', 'Frame', 'HmmParams', 'Posteriors', 'TrajectorySystem', 'build_info', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'frame_reference_count', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world', 'with_start_frame']
+__all__: list[str] = ['Alignment', 'CovarianceType', 'DeltaWindows', 'EmOptions', 'EmResult', 'ForwardAlgorithm', 'Frame', 'HmmParams', 'Posteriors', 'TrajectorySystem', 'build_info', 'candidate_features', 'candidate_frames', 'cholmod_mlpg', 'cholmod_mlpg_states', 'features_to_intrinsic', 'features_to_world', 'frame_reference_count', 'generation_input', 'has_cholmod', 'hmm_apply_covariance_floor', 'hmm_fit_em', 'hmm_leave_one_out', 'hmm_log_likelihoods', 'hmm_log_likelihoods_of', 'hmm_min_sequence_length', 'hmm_posteriors', 'hmm_uniform_segmentation', 'hmm_viterbi', 'make_frame', 'mlpg', 'mlpg_states', 'model_to_world', 'pin_start', 'to_intrinsic', 'to_world', 'with_start_frame']
 class DeltaWindows:
     """
     An ordered list of odd-length delta windows (paper eq. 4-6).
@@ -384,6 +384,10 @@ def hmm_leave_one_out(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayL
 def hmm_log_likelihoods(params: HmmParams, X: typing.Annotated[numpy.typing.ArrayLike, numpy.float64], lengths: typing.Annotated[numpy.typing.ArrayLike, numpy.int64], n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: ForwardAlgorithm = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
     """
     Forward log-likelihood of every sequence (paths end in state N with end_in_last_state).
+    """
+def hmm_log_likelihoods_of(params: HmmParams, sequences: collections.abc.Sequence, n_threads: typing.SupportsInt | typing.SupportsIndex = 1, algorithm: ForwardAlgorithm = ...) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+    """
+    hmm_log_likelihoods of sequences held apart (a list of (T, D) arrays): the same values, bit for bit, as for their concatenation, without making it.
     """
 def hmm_min_sequence_length(n_states: typing.SupportsInt | typing.SupportsIndex, allow_skip: bool, end_in_last_state: bool) -> int:
     """

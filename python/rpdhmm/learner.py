@@ -883,16 +883,18 @@ _KERNEL_PARAMS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
     """``model.score_sequences`` of the sequences. For a model of the
     learner's own (a LeftToRightHMM on one thread) the kernel is called
-    directly, with the model's parameters converted once: the learner's
-    sequences need none of the public method's checks, and it scores every
-    model many times."""
+    directly, on the sequences as they are (not concatenated: long
+    demonstrations in many candidate frames would make a copy of hundreds of
+    megabytes per call), with the model's parameters converted once: the
+    learner's sequences need none of the public method's checks, and it
+    scores every model many times."""
     from .hmm import LeftToRightHMM
 
-    X = np.concatenate(sequences)
     lengths = [len(x) for x in sequences]
     if type(model) is not LeftToRightHMM or model.n_threads != 1 \
-            or type(model.n_threads) is not int or X.dtype != np.float64:
-        return model.score_sequences(X, lengths)
+            or type(model.n_threads) is not int \
+            or not all(type(x) is np.ndarray and x.dtype == np.float64 for x in sequences):
+        return model.score_sequences(np.concatenate(sequences), lengths)
     from . import _core
     from .hmm import _params
 
@@ -904,8 +906,9 @@ def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
     if hit is None or hit[1] != settings or any(
             a is not b or not np.array_equal(c, b) for a, b, c in zip(hit[0], arrays, hit[4])):
         if not isinstance(model.covariance_type, str) or model.covariance_type not in \
-                ("full", "diag") or X.shape[1] != model.means_.shape[1]:
-            return model.score_sequences(X, lengths)
+                ("full", "diag") or any(x.ndim != 2 or x.shape[1] != model.means_.shape[1]
+                                        for x in sequences):
+            return model.score_sequences(np.concatenate(sequences), lengths)
         model._settings("LeftToRightHMM.score_sequences")
         hit = (arrays, settings, _params(*arrays, model.covariance_type,
                                          bool(model.allow_skip),
@@ -913,10 +916,8 @@ def _hmm_scores(model, sequences: Sequence[np.ndarray]) -> np.ndarray:
                model._min_length(), tuple(np.array(a, copy=True) for a in arrays))
         _KERNEL_PARAMS[model] = hit
     if min(lengths) < hit[3]:  # refused as the public method refuses it
-        return model.score_sequences(X, lengths)
-    return _core.hmm_log_likelihoods(hit[2], np.ascontiguousarray(X),
-                                     np.array(lengths, dtype=np.int64), 1,
-                                     _core.ForwardAlgorithm.scaled)
+        return model.score_sequences(np.concatenate(sequences), lengths)
+    return _core.hmm_log_likelihoods_of(hit[2], sequences, 1, _core.ForwardAlgorithm.scaled)
 
 
 def _loo_models(model, sequences: Sequence[np.ndarray], cfg: LearnerConfig) -> list:

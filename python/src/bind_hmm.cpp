@@ -240,6 +240,40 @@ void bind_hmm(py::module_& m) {
   m.def("hmm_min_sequence_length", &min_sequence_length, py::arg("n_states"), py::arg("allow_skip"),
         py::arg("end_in_last_state"), "Shortest sequence the topology can score.");
 
+  m.def(
+      "hmm_log_likelihoods_of",
+      [](const HmmParams& p, const py::sequence& sequences, int n_threads,
+         ForwardAlgorithm algorithm) {
+        const char* fn = "log_likelihoods";
+        // The arrays (float64, C order: a copy only where the input is not)
+        // stay alive until the kernel returns.
+        std::vector<DoubleArray> arrays;
+        arrays.reserve(sequences.size());
+        for (size_t l = 0; l < sequences.size(); ++l) {
+          const py::object item = sequences[l];
+          DoubleArray a = DoubleArray::ensure(item);
+          if (!a) {
+            PyErr_Clear();
+            RPDHMM_CHECK_ARG(false, fn, "sequences", "a list of (T, D) arrays of numbers",
+                             py::str(py::type::of(item).attr("__name__")).cast<std::string>()
+                                 << " at position " << l);
+          }
+          RPDHMM_CHECK_ARG(a.ndim() == 2, fn, "sequences", "a list of (T, D) arrays",
+                           "shape " << shape_of(a) << " at position " << l);
+          arrays.push_back(std::move(a));
+        }
+        std::vector<MatrixCRef> views;
+        views.reserve(arrays.size());
+        for (const DoubleArray& a : arrays)
+          views.emplace_back(Eigen::Map<const RowMatrixXd>(a.data(), a.shape(0), a.shape(1)));
+        py::gil_scoped_release release;
+        return VectorXd(log_likelihoods(p, views, n_threads, algorithm));
+      },
+      py::arg("params"), py::arg("sequences"), py::arg("n_threads") = 1,
+      py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),
+      "hmm_log_likelihoods of sequences held apart (a list of (T, D) arrays): the same "
+      "values, bit for bit, as for their concatenation, without making it.");
+
   m.def("hmm_log_likelihoods", on_sequences("log_likelihoods", &log_likelihoods), py::arg("params"),
         py::arg("X"), py::arg("lengths"), py::arg("n_threads") = 1,
         py::arg_v("algorithm", ForwardAlgorithm::kScaled, "ForwardAlgorithm.scaled"),

@@ -286,6 +286,50 @@ TEST(Hmm, ScaledEqualsLogSpaceForAllStateCounts) {
         }
 }
 
+// Sequences held apart score as their concatenation does, bit for bit, with
+// any row stride; a bad one is named.
+TEST(Hmm, ScoresOfSequencesHeldApartEqualThoseOfTheirConcatenation) {
+  std::mt19937 gen(23);
+  for (const bool skip : {false, true}) {
+    const HmmParams p = random_model(7, 3, CovarianceType::kFull, skip, true, gen);
+    const RowMatrixXd X = random_matrix(gen, 300, 3);
+    const IndexVector len = lengths_of({40, 95, 7, 158});
+    // Every other row of a wider matrix: the same frames at stride 6.
+    RowMatrixXd wide = RowMatrixXd::Zero(600, 3);
+    for (Index t = 0; t < 300; ++t) wide.row(2 * t) = X.row(t);
+    for (const auto alg : {ForwardAlgorithm::kScaled, ForwardAlgorithm::kLog}) {
+      const VectorXd whole = rpdhmm::log_likelihoods(p, X, len, 1, alg);
+      std::vector<rpdhmm::MatrixCRef> apart, strided;
+      for (Index l = 0, row = 0; l < len.size(); row += len[l], ++l) {
+        apart.emplace_back(X.middleRows(row, len[l]));
+        strided.emplace_back(Eigen::Map<const RowMatrixXd, 0, Eigen::OuterStride<>>(
+            wide.data() + 2 * row * 3, len[l], 3, Eigen::OuterStride<>(6)));
+      }
+      for (const int threads : {1, 3}) {
+        const VectorXd a = rpdhmm::log_likelihoods(p, apart, threads, alg);
+        ASSERT_EQ(a.size(), whole.size());
+        for (Index l = 0; l < a.size(); ++l) EXPECT_EQ(a[l], whole[l]);
+      }
+      const VectorXd s = rpdhmm::log_likelihoods(p, strided, 2, alg);
+      for (Index l = 0; l < s.size(); ++l) EXPECT_EQ(s[l], whole[l]);
+    }
+    const RowMatrixXd short_one = X.topRows(3);  // below the 7 frames a path needs
+    std::vector<rpdhmm::MatrixCRef> bad{X.topRows(40), short_one};
+    EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, bad); }).find("3 frames in sequence 1"),
+              std::string::npos);
+    RowMatrixXd nan = X.topRows(40);
+    nan(12, 1) = std::numeric_limits<double>::quiet_NaN();
+    std::vector<rpdhmm::MatrixCRef> with_nan{X.topRows(40), nan};
+    EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, with_nan); })
+                  .find("row 12 of sequence 1"),
+              std::string::npos);
+    EXPECT_NE(message_of([&] {
+                rpdhmm::log_likelihoods(p, std::vector<rpdhmm::MatrixCRef>{});
+              }).find("at least one sequence"),
+              std::string::npos);
+  }
+}
+
 TEST(Hmm, EmNeverDecreasesAndIsThreadIndependent) {
   std::mt19937 gen(3);
   const Index N = 5, D = 3;

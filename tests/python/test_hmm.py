@@ -281,6 +281,38 @@ def test_log_space_scores_keep_their_precision_on_long_sequences():
         assert abs(float((ll - ref) / ref)) < 3e-14
 
 
+def test_scores_of_sequences_held_apart_equal_those_of_their_concatenation(rng):
+    """_core.hmm_log_likelihoods_of (the learner's scoring, no concatenation):
+    the values of hmm_log_likelihoods bit for bit, for views and copies, both
+    algorithms, 3,000-frame sequences among them; every bad element named."""
+    from rpdhmm import _core
+
+    X, lengths = _trajectories(rng, 7, (40, 80))
+    long_X, long_lengths = _long_place_on(frames=3000, count=2)
+    for X, lengths, n in ((X, lengths, 5), (long_X, long_lengths, 10)):
+        model = LeftToRightHMM(n, n_iter=4, end_in_last_state=False).fit(X, lengths)
+        (p,) = model._model_args("test")
+        views = np.split(X, np.cumsum(lengths)[:-1])
+        strided = [np.repeat(v, 2, axis=0)[::2] for v in views]  # not C-contiguous
+        assert not strided[0].flags.c_contiguous
+        for alg in (_core.ForwardAlgorithm.scaled, _core.ForwardAlgorithm.log):
+            whole = _core.hmm_log_likelihoods(p, X, lengths, 1, alg)
+            for seqs, threads in ((views, 1), (strided, 2), ([v.copy() for v in views], 3)):
+                np.testing.assert_array_equal(
+                    _core.hmm_log_likelihoods_of(p, seqs, threads, alg), whole)
+    X, lengths = _trajectories(rng, 3, (40, 80))
+    (p,) = LeftToRightHMM(5).fit(X, lengths)._model_args("test")  # paths end in state 5
+    views = np.split(X, np.cumsum(lengths)[:-1])
+    for bad, words in (([], "at least one sequence"),
+                       ([views[0], views[1][:, :3]], "for sequence 1"),
+                       ([views[0][:3]], "3 frames in sequence 0"),
+                       ([views[0], np.full((50, 6), np.nan)], "row 0 of sequence 1"),
+                       ([views[0], "x"], "str at position 1"),
+                       ([views[0].ravel()], "at position 0")):
+        with pytest.raises(ValueError, match=words):
+            _core.hmm_log_likelihoods_of(p, bad)
+
+
 def test_em_counts_the_sequences_it_computed_in_log_space(rng, tmp_path):
     """EmResult.log_space_esteps: the sequence E-steps of a fit (and of each
     leave-one-out fold) that took log space; none on short sequences close to

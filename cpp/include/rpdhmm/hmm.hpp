@@ -106,6 +106,13 @@ VectorXd log_likelihoods(const HmmParams& params, const MatrixCRef& X,
                          const IndexVectorCRef& lengths, int n_threads = 1,
                          ForwardAlgorithm algorithm = ForwardAlgorithm::kScaled);
 
+/// The same for sequences held apart, each a (T_l, D) array (any row
+/// stride; each must outlive the call): the same values, bit for bit, as
+/// for their concatenation, without making it.
+VectorXd log_likelihoods(const HmmParams& params, const std::vector<MatrixCRef>& sequences,
+                         int n_threads = 1,
+                         ForwardAlgorithm algorithm = ForwardAlgorithm::kScaled);
+
 /// State posteriors gamma_t(i) = P(q_t = i | X_l, lambda) and the forward
 /// log-likelihood of each sequence.
 struct Posteriors {
