@@ -287,9 +287,9 @@ def test_scores_of_sequences_held_apart_equal_those_of_their_concatenation(rng):
     algorithms, 3,000-frame sequences among them; every bad element named."""
     from rpdhmm import _core
 
-    X, lengths = _trajectories(rng, 7, (40, 80))
-    long_X, long_lengths = _long_place_on(frames=3000, count=2)
-    for X, lengths, n in ((X, lengths, 5), (long_X, long_lengths, 10)):
+    problems = ((*_trajectories(rng, 7, (40, 80)), 5),
+                (*_long_place_on(frames=3000, count=2), 10))
+    for X, lengths, n in problems:
         model = LeftToRightHMM(n, n_iter=4, end_in_last_state=False).fit(X, lengths)
         (p,) = model._model_args("test")
         views = np.split(X, np.cumsum(lengths)[:-1])
