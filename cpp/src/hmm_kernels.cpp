@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <limits>
 #include <sstream>
+#include <type_traits>
 
 #if defined(__SSE2__) || defined(_M_X64)
 #include <xmmintrin.h>
@@ -508,6 +509,24 @@ int Worker::pipelined_packets() const {
   const Index np = m_->Np / kStatePacket;
   return np <= kMaxPipelinedPackets ? static_cast<int>(np) : 0;
 }
+
+#ifdef RPDHMM_HMM_PIPELINED
+template <class F>
+decltype(auto) Worker::with_packets(F&& f) const {
+  const bool skip = m_->reach == 2;  // else every skip's transition is 0, its log -inf
+  auto run = [&](auto np) -> decltype(auto) {
+    return skip ? f(np, std::true_type{}) : f(np, std::false_type{});
+  };
+  static_assert(kMaxPipelinedPackets == 5, "one case per packet count");
+  switch (pipelined_packets()) {
+    case 1: return run(std::integral_constant<int, 1>{});
+    case 2: return run(std::integral_constant<int, 2>{});
+    case 3: return run(std::integral_constant<int, 3>{});
+    case 4: return run(std::integral_constant<int, 4>{});
+    default: return run(std::integral_constant<int, 5>{});
+  }
+}
+#endif
 
 // The scaled forward pass checked by a backward pass, else log space.
 double Worker::score(const double* x, Index stride, Index T, ForwardAlgorithm algorithm) {
@@ -1263,25 +1282,11 @@ double Worker::final_log_likelihood(const double* last, bool log_space) const {
 // of one frame: their sums keep their precision whatever |log P|).
 double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
 #ifdef RPDHMM_HMM_PIPELINED
-  const bool skip = m_->reach == 2;  // else every skip's log is -inf
-  switch (pipelined_packets()) {
-    case 1:
-      return skip ? forward_log_streaming_packets<1, true>(x, stride, T)
-                  : forward_log_streaming_packets<1, false>(x, stride, T);
-    case 2:
-      return skip ? forward_log_streaming_packets<2, true>(x, stride, T)
-                  : forward_log_streaming_packets<2, false>(x, stride, T);
-    case 3:
-      return skip ? forward_log_streaming_packets<3, true>(x, stride, T)
-                  : forward_log_streaming_packets<3, false>(x, stride, T);
-    case 4:
-      return skip ? forward_log_streaming_packets<4, true>(x, stride, T)
-                  : forward_log_streaming_packets<4, false>(x, stride, T);
-    case 5:
-      return skip ? forward_log_streaming_packets<5, true>(x, stride, T)
-                  : forward_log_streaming_packets<5, false>(x, stride, T);
-    default: break;
-  }
+  if (pipelined_packets() > 0)
+    return with_packets([&](auto np, auto skip) {
+      return forward_log_streaming_packets<decltype(np)::value, decltype(skip)::value>(x, stride,
+                                                                                     T);
+    });
 #endif
   const size_t R = static_cast<size_t>(m_->Np + kRowPad);
   row_a_.assign(R, 0.0);
@@ -1311,28 +1316,10 @@ double Worker::forward_log_streaming(const double* x, Index stride, Index T) {
 // computed just before the recursion reads them.
 bool Worker::forward_scaled(Index T, double* ll) {
 #ifdef RPDHMM_HMM_PIPELINED
-  {
-    const bool skip = m_->reach == 2;
-    switch (pipelined_packets()) {
-      case 1:
-        return skip ? forward_pipelined<1, true>(T, ll)
-                    : forward_pipelined<1, false>(T, ll);
-      case 2:
-        return skip ? forward_pipelined<2, true>(T, ll)
-                    : forward_pipelined<2, false>(T, ll);
-      case 3:
-        return skip ? forward_pipelined<3, true>(T, ll)
-                    : forward_pipelined<3, false>(T, ll);
-      case 4:
-        return skip ? forward_pipelined<4, true>(T, ll)
-                    : forward_pipelined<4, false>(T, ll);
-      case 5:
-        return skip ? forward_pipelined<5, true>(T, ll)
-                    : forward_pipelined<5, false>(T, ll);
-      default:
-        break;
-    }
-  }
+  if (pipelined_packets() > 0)
+    return with_packets([&](auto np, auto skip) {
+      return forward_pipelined<decltype(np)::value, decltype(skip)::value>(T, ll);
+    });
 #endif
   const Index N = m_->N;
   LogScaleSum total;
@@ -1483,28 +1470,10 @@ void Worker::add_weak(Index t, const double* a, const double* beta,
 
 bool Worker::backward_scaled(Index T, bool acc, double* gamma_out) {
 #ifdef RPDHMM_HMM_PIPELINED
-  {
-    const bool skip = m_->reach == 2;
-    switch (pipelined_packets()) {
-      case 1:
-        return skip ? backward_pipelined<1, true>(T, acc, gamma_out)
-                    : backward_pipelined<1, false>(T, acc, gamma_out);
-      case 2:
-        return skip ? backward_pipelined<2, true>(T, acc, gamma_out)
-                    : backward_pipelined<2, false>(T, acc, gamma_out);
-      case 3:
-        return skip ? backward_pipelined<3, true>(T, acc, gamma_out)
-                    : backward_pipelined<3, false>(T, acc, gamma_out);
-      case 4:
-        return skip ? backward_pipelined<4, true>(T, acc, gamma_out)
-                    : backward_pipelined<4, false>(T, acc, gamma_out);
-      case 5:
-        return skip ? backward_pipelined<5, true>(T, acc, gamma_out)
-                    : backward_pipelined<5, false>(T, acc, gamma_out);
-      default:
-        break;
-    }
-  }
+  if (pipelined_packets() > 0)
+    return with_packets([&](auto np, auto skip) {
+      return backward_pipelined<decltype(np)::value, decltype(skip)::value>(T, acc, gamma_out);
+    });
 #endif
   using Q = Eigen::Array<double, kStatePacket, 1>;
   using QMap = Eigen::Map<const Q>;
@@ -1651,6 +1620,15 @@ inline void load_ways(const double* w, __m256d* stay, __m256d* next, __m256d* sk
   }
 }
 
+// The largest value of NP packets.
+template <int NP>
+inline double packets_max(const __m256d* v) {
+  __m256d m = v[0];
+#pragma GCC unroll 8
+  for (int q = 1; q < NP; ++q) m = _mm256_max_pd(m, v[q]);
+  return lane_max(m);
+}
+
 template <int NP, bool Skip>
 inline void log_step_packets(const double* prev, const double* e, const __m256d* ls,
                              const __m256d* ln, const __m256d* lk, __m256d* v) {
@@ -1670,30 +1648,13 @@ inline void log_step_packets(const double* prev, const double* e, const __m256d*
 }
 
 bool Worker::log_space_packets(Index T, bool acc, double* gamma_out, double* ll) {
-  const int np = pipelined_packets();
-  if (np == 0) return false;
+  if (pipelined_packets() == 0) return false;
   // log b by frame into erow, zero from N to Np (those states' log alpha is
   // -inf, and stays so).
   log_densities(T, erow(0), m_->Np + kRowPad, m_->Np);
-  const bool skip = m_->reach == 2;  // else every skip's log is -inf
-  switch (np) {
-    case 1: *ll = skip ? log_space_run<1, true>(T, acc, gamma_out)
-                 : log_space_run<1, false>(T, acc, gamma_out);
-      break;
-    case 2: *ll = skip ? log_space_run<2, true>(T, acc, gamma_out)
-                 : log_space_run<2, false>(T, acc, gamma_out);
-      break;
-    case 3: *ll = skip ? log_space_run<3, true>(T, acc, gamma_out)
-                 : log_space_run<3, false>(T, acc, gamma_out);
-      break;
-    case 4: *ll = skip ? log_space_run<4, true>(T, acc, gamma_out)
-                 : log_space_run<4, false>(T, acc, gamma_out);
-      break;
-    default:
-      *ll = skip ? log_space_run<5, true>(T, acc, gamma_out)
-                 : log_space_run<5, false>(T, acc, gamma_out);
-      break;
-  }
+  *ll = with_packets([&](auto np, auto skip) {
+    return log_space_run<decltype(np)::value, decltype(skip)::value>(T, acc, gamma_out);
+  });
   return true;
 }
 
@@ -1713,10 +1674,7 @@ double Worker::forward_log_packets(Index T, double* last) {
   for (Index t = 0; t < T; ++t) {
     __m256d v[NP];
     log_step_packets<NP, Skip>(t ? arow(t - 1) : nullptr, erow(t), ls, ln, lk, v);
-    __m256d vm = v[0];
-#pragma GCC unroll 8
-    for (int q = 1; q < NP; ++q) vm = _mm256_max_pd(vm, v[q]);
-    const double mx = lane_max(vm);
+    const double mx = packets_max<NP>(v);
     if (mx == kNegInf) return kNegInf;  // no admissible path
     const __m256d vmx = _mm256_set1_pd(mx);
     __m256d sum = exp_nonpositive(_mm256_sub_pd(v[0], vmx));
@@ -1824,10 +1782,7 @@ double Worker::forward_log_streaming_packets(const double* x, Index stride, Inde
       for (Index j = 0; j < N; ++j) e[j] = lt_[j * kTile + k];
       __m256d v[NP];
       log_step_packets<NP, Skip>(prev, e, ls, ln, lk, v);
-      __m256d vm = v[0];
-#pragma GCC unroll 8
-      for (int q = 1; q < NP; ++q) vm = _mm256_max_pd(vm, v[q]);
-      const double mx = lane_max(vm);
+      const double mx = packets_max<NP>(v);
       if (mx == kNegInf) return kNegInf;  // no admissible path
       const __m256d vmx = _mm256_set1_pd(mx);
       double* row = rows[cur] + kRowPad;

@@ -273,6 +273,12 @@ class Worker {
   // Packets of states of the pipelined recursions for this model (0: none).
   int pipelined_packets() const;
 
+  // f(np, skip), np a std::integral_constant<int, pipelined_packets()> (which
+  // must be positive) and skip a std::bool_constant, true when the model has
+  // skips: a packet recursion instantiated for this model.
+  template <class F>
+  decltype(auto) with_packets(F&& f) const;
+
   // One log-space forward step (state j's log b at e[j * es]).
   void log_step(const double* prev, const double* e, Index es, double* cur) const;
 
