@@ -181,8 +181,8 @@ def _counting_esteps():
     def counted_loo(*args):
         out = loo(*args)
         lengths = args[-2]
-        for r in out:  # the shared E-step, then the fold's own fit
-            add(r, len(lengths) - 1, 1 if len(r.log_likelihoods) else 0)
+        for r in out:  # the shared E-step's other sequences, then the fold's own fit
+            add(r, len(lengths) - 1, 1)
         return out
 
     _core.hmm_fit_em, _core.hmm_leave_one_out = counted_fit, counted_loo

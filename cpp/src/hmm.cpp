@@ -43,7 +43,7 @@ VectorXd log_likelihoods(const HmmParams& params, const MatrixCRef& X,
   return ll;
 }
 
-VectorXd log_likelihoods(const HmmParams& params, const std::vector<MatrixCRef>& sequences,
+VectorXd log_likelihoods(const HmmParams& params, const std::vector<SequenceView>& sequences,
                          int n_threads, ForwardAlgorithm algorithm) {
   const char* fn = "log_likelihoods";
   check_param_values(params, fn);
@@ -57,7 +57,7 @@ VectorXd log_likelihoods(const HmmParams& params, const std::vector<MatrixCRef>&
   std::vector<Worker> workers = make_workers(m, workers_for(n_threads, L));
   VectorXd ll(L);
   parallel_for(L, static_cast<int>(workers.size()), [&](Index l, int w) {
-    const MatrixCRef& S = sequences[static_cast<size_t>(l)];
+    const SequenceView& S = sequences[static_cast<size_t>(l)];
     ll[l] = workers[w].score(S.data(), S.outerStride(), S.rows(), algorithm);
   });
   check_log_likelihoods(ll, fn);

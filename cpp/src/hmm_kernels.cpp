@@ -331,19 +331,21 @@ Sequences check_model_sequences(const HmmParams& p, const MatrixCRef& X,
   return check_sequences(X, lengths, p.dim(), min_len, function, min_length_reason(p).c_str());
 }
 
-void check_model_sequence_list(const HmmParams& p, const std::vector<MatrixCRef>& sequences,
+void check_model_sequence_list(const HmmParams& p, const std::vector<SequenceView>& sequences,
                                const char* function) {
   RPDHMM_CHECK_ARG(!sequences.empty(), function, "sequences", "at least one sequence",
                    "an empty list");
   const Index min_len = min_sequence_length(p.n_states(), p.allow_skip, p.end_in_last_state);
   for (size_t l = 0; l < sequences.size(); ++l) {
-    const MatrixCRef& S = sequences[l];
+    const SequenceView& S = sequences[l];
     RPDHMM_CHECK_ARG(S.cols() == p.dim(), function, "sequences",
                      "(T, D) arrays of feature frames with D = " << p.dim(),
                      "shape " << detail::shape_str(S.rows(), S.cols()) << " for sequence " << l);
-    RPDHMM_CHECK_ARG(S.rows() >= std::max<Index>(min_len, 1), function, "sequences",
-                     "sequences of at least " << std::max<Index>(min_len, 1) << " frames ("
-                                              << min_length_reason(p) << ")",
+    RPDHMM_CHECK_ARG(S.rows() >= 1, function, "sequences", "sequences of at least one frame",
+                     "0 frames in sequence " << l);
+    RPDHMM_CHECK_ARG(S.rows() >= min_len, function, "sequences",
+                     "sequences of at least " << min_len << " frames (" << min_length_reason(p)
+                                              << ")",
                      S.rows() << " frames in sequence " << l);
     const Index bad = detail::first_non_finite(S);
     RPDHMM_CHECK_ARG(bad < 0, function, "sequences", "finite values",

@@ -79,7 +79,7 @@ Sequences check_model_sequences(const HmmParams& p, const MatrixCRef& X,
 
 // The same checks for sequences held apart (at least one; each (T, D), T at
 // least the shortest admissible and 1, finite).
-void check_model_sequence_list(const HmmParams& p, const std::vector<MatrixCRef>& sequences,
+void check_model_sequence_list(const HmmParams& p, const std::vector<SequenceView>& sequences,
                                const char* function);
 
 // Sufficient statistics of one or more sequences.

@@ -243,7 +243,7 @@ class EmResult:
     @property
     def log_space_esteps(self) -> int:
         """
-        Sequence E-steps (one per sequence and pass) that took log space: the scaled recursion did not stand on them.
+        Sequence E-steps (one per sequence and pass) that took log space: the scaled recursion did not stand on them; for a leave-one-out fold also those of the shared E-step's other sequences.
         """
     @property
     def n_iter(self) -> int:

@@ -83,10 +83,11 @@ class EMResult:
     last entry is that of the fitted model. ``n_iter`` M-steps were done;
     ``converged`` tells whether the gain fell below ``tol`` nats per frame
     before ``n_iter`` was reached. ``log_space_esteps`` counts the sequence
-    E-steps (one per sequence and pass, the passes of ``log_likelihoods``)
-    on which the scaled forward-backward did not stand and log space was
-    used: long sequences, data far from the model (0 when the model was read
-    from a file written before it was saved).
+    E-steps (one per sequence and pass, the passes of ``log_likelihoods``;
+    for a :meth:`LeftToRightHMM.leave_one_out` model also the shared E-step
+    of the other sequences) on which the scaled forward-backward did not
+    stand and log space was used: long sequences, data far from the model
+    (0 when the model was read from a file written before it was saved).
     """
 
     log_likelihoods: np.ndarray

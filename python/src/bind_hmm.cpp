@@ -215,7 +215,8 @@ void bind_hmm(py::module_& m) {
       .def_readonly("n_iter", &EmResult::n_iter, "M-steps performed.")
       .def_readonly("log_space_esteps", &EmResult::log_space_esteps,
                     "Sequence E-steps (one per sequence and pass) that took log space: the "
-                    "scaled recursion did not stand on them.")
+                    "scaled recursion did not stand on them; for a leave-one-out fold also "
+                    "those of the shared E-step's other sequences.")
       .def_readonly("converged", &EmResult::converged,
                     "Whether the tolerance was met before n_iter M-steps.");
 
@@ -245,27 +246,47 @@ void bind_hmm(py::module_& m) {
       [](const HmmParams& p, const py::sequence& sequences, int n_threads,
          ForwardAlgorithm algorithm) {
         const char* fn = "log_likelihoods";
+        RPDHMM_CHECK_ARG(!py::isinstance<py::str>(sequences) &&
+                             !py::isinstance<py::bytes>(sequences),
+                         fn, "sequences", "a list of (T, D) arrays",
+                         py::str(py::type::of(sequences).attr("__name__")).cast<std::string>());
         // The arrays (float64, C order: a copy only where the input is not)
         // stay alive until the kernel returns.
+        const py::object contiguous = py::module_::import("numpy").attr("ascontiguousarray");
         std::vector<DoubleArray> arrays;
         arrays.reserve(sequences.size());
         for (size_t l = 0; l < sequences.size(); ++l) {
           const py::object item = sequences[l];
-          DoubleArray a = DoubleArray::ensure(item);
-          if (!a) {
-            PyErr_Clear();
-            RPDHMM_CHECK_ARG(false, fn, "sequences", "a list of (T, D) arrays of numbers",
-                             py::str(py::type::of(item).attr("__name__")).cast<std::string>()
-                                 << " at position " << l);
+          if (py::isinstance<DoubleArray>(item)) {  // float64 in C order already
+            DoubleArray a = py::reinterpret_borrow<DoubleArray>(item);
+            RPDHMM_CHECK_ARG(a.ndim() == 2, fn, "sequences", "a list of (T, D) arrays",
+                             "shape " << shape_of(a) << " at position " << l);
+            arrays.push_back(std::move(a));
+            continue;
           }
-          RPDHMM_CHECK_ARG(a.ndim() == 2, fn, "sequences", "a list of (T, D) arrays",
-                           "shape " << shape_of(a) << " at position " << l);
+          py::object converted;
+          try {
+            converted = contiguous(item, py::arg("dtype") = "float64");
+          } catch (py::error_already_set& e) {
+            // Not convertible to numbers: say so; anything else (out of
+            // memory, an interrupt) goes on as it came.
+            if (!e.matches(PyExc_TypeError) && !e.matches(PyExc_ValueError)) throw;
+            std::string what = py::str(py::type::of(item).attr("__name__")).cast<std::string>();
+            if (py::hasattr(item, "dtype"))
+              what += " of dtype " + py::str(item.attr("dtype")).cast<std::string>();
+            RPDHMM_CHECK_ARG(false, fn, "sequences", "a list of (T, D) arrays of numbers",
+                             what << " at position " << l);
+          }
+          DoubleArray a = DoubleArray::ensure(converted);  // float64, C order: no copy
+          RPDHMM_CHECK_ARG(a && a.ndim() == 2, fn, "sequences", "a list of (T, D) arrays",
+                           "shape " << (a ? shape_of(a) : std::string("?")) << " at position "
+                                    << l);
           arrays.push_back(std::move(a));
         }
-        std::vector<MatrixCRef> views;
+        std::vector<SequenceView> views;
         views.reserve(arrays.size());
         for (const DoubleArray& a : arrays)
-          views.emplace_back(Eigen::Map<const RowMatrixXd>(a.data(), a.shape(0), a.shape(1)));
+          views.emplace_back(a.data(), a.shape(0), a.shape(1), Eigen::OuterStride<>(a.shape(1)));
         py::gil_scoped_release release;
         return VectorXd(log_likelihoods(p, views, n_threads, algorithm));
       },

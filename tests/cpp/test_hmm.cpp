@@ -289,6 +289,8 @@ TEST(Hmm, ScaledEqualsLogSpaceForAllStateCounts) {
 // Sequences held apart score as their concatenation does, bit for bit, with
 // any row stride; a bad one is named.
 TEST(Hmm, ScoresOfSequencesHeldApartEqualThoseOfTheirConcatenation) {
+  using rpdhmm::SequenceView;
+  using Stride = Eigen::OuterStride<>;
   std::mt19937 gen(23);
   for (const bool skip : {false, true}) {
     const HmmParams p = random_model(7, 3, CovarianceType::kFull, skip, true, gen);
@@ -299,11 +301,10 @@ TEST(Hmm, ScoresOfSequencesHeldApartEqualThoseOfTheirConcatenation) {
     for (Index t = 0; t < 300; ++t) wide.row(2 * t) = X.row(t);
     for (const auto alg : {ForwardAlgorithm::kScaled, ForwardAlgorithm::kLog}) {
       const VectorXd whole = rpdhmm::log_likelihoods(p, X, len, 1, alg);
-      std::vector<rpdhmm::MatrixCRef> apart, strided;
+      std::vector<SequenceView> apart, strided;  // grown without reserve: views copy freely
       for (Index l = 0, row = 0; l < len.size(); row += len[l], ++l) {
-        apart.emplace_back(X.middleRows(row, len[l]));
-        strided.emplace_back(Eigen::Map<const RowMatrixXd, 0, Eigen::OuterStride<>>(
-            wide.data() + 2 * row * 3, len[l], 3, Eigen::OuterStride<>(6)));
+        apart.emplace_back(X.data() + row * 3, len[l], 3, Stride(3));
+        strided.emplace_back(wide.data() + 2 * row * 3, len[l], 3, Stride(6));
       }
       for (const int threads : {1, 3}) {
         const VectorXd a = rpdhmm::log_likelihoods(p, apart, threads, alg);
@@ -313,18 +314,24 @@ TEST(Hmm, ScoresOfSequencesHeldApartEqualThoseOfTheirConcatenation) {
       const VectorXd s = rpdhmm::log_likelihoods(p, strided, 2, alg);
       for (Index l = 0; l < s.size(); ++l) EXPECT_EQ(s[l], whole[l]);
     }
-    const RowMatrixXd short_one = X.topRows(3);  // below the 7 frames a path needs
-    std::vector<rpdhmm::MatrixCRef> bad{X.topRows(40), short_one};
+    // 3 frames: fewer than a path through 7 states needs (4 with skips, 7 without).
+    std::vector<SequenceView> bad{SequenceView(X.data(), 40, 3, Stride(3)),
+                                  SequenceView(X.data(), 3, 3, Stride(3))};
     EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, bad); }).find("3 frames in sequence 1"),
               std::string::npos);
     RowMatrixXd nan = X.topRows(40);
     nan(12, 1) = std::numeric_limits<double>::quiet_NaN();
-    std::vector<rpdhmm::MatrixCRef> with_nan{X.topRows(40), nan};
+    std::vector<SequenceView> with_nan{SequenceView(X.data(), 40, 3, Stride(3)),
+                                       SequenceView(nan.data(), 40, 3, Stride(3))};
     EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, with_nan); })
                   .find("row 12 of sequence 1"),
               std::string::npos);
+    std::vector<SequenceView> empty_one{SequenceView(X.data(), 0, 3, Stride(3))};
+    EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, empty_one); })
+                  .find("expected sequences of at least one frame, got 0 frames in sequence 0"),
+              std::string::npos);
     EXPECT_NE(message_of([&] {
-                rpdhmm::log_likelihoods(p, std::vector<rpdhmm::MatrixCRef>{});
+                rpdhmm::log_likelihoods(p, std::vector<SequenceView>{});
               }).find("at least one sequence"),
               std::string::npos);
   }

@@ -265,7 +265,7 @@ def _log_forward_extended(model, X):
 @pytest.mark.skipif(np.finfo(np.longdouble).eps > 1e-18, reason="no extended long double")
 def test_log_space_scores_keep_their_precision_on_long_sequences():
     """The streaming log-space score of one 30,000-frame demonstration (log P
-    about -6e4) agrees with an extended-precision reference to a few ulp, as
+    about -6e4) agrees with an extended-precision reference to 1e-14, as
     the scaled recursion and the normalised log-space forward pass do: each
     row is taken less its maximum, so its sums do not carry |log P|."""
     from rpdhmm import _core
@@ -278,7 +278,7 @@ def test_log_space_scores_keep_their_precision_on_long_sequences():
     for ll in (_core.hmm_log_likelihoods(p, X, lengths, 1, log)[0],
                _core.hmm_posteriors(p, X, lengths, 1, log).log_likelihoods[0],
                _core.hmm_log_likelihoods(p, X, lengths, 1, scaled)[0]):
-        assert abs(float((ll - ref) / ref)) < 3e-14
+        assert abs(float((ll - ref) / ref)) < 1e-14
 
 
 def test_scores_of_sequences_held_apart_equal_those_of_their_concatenation(rng):
@@ -308,6 +308,8 @@ def test_scores_of_sequences_held_apart_equal_those_of_their_concatenation(rng):
                        ([views[0][:3]], "3 frames in sequence 0"),
                        ([views[0], np.full((50, 6), np.nan)], "row 0 of sequence 1"),
                        ([views[0], "x"], "str at position 1"),
+                       ("ab", "got str"),
+                       ([views[0], np.full((50, 6), "a")], "ndarray of dtype <U1 at position 1"),
                        ([views[0].ravel()], "at position 0")):
         with pytest.raises(ValueError, match=words):
             _core.hmm_log_likelihoods_of(p, bad)

@@ -106,10 +106,14 @@ VectorXd log_likelihoods(const HmmParams& params, const MatrixCRef& X,
                          const IndexVectorCRef& lengths, int n_threads = 1,
                          ForwardAlgorithm algorithm = ForwardAlgorithm::kScaled);
 
-/// The same for sequences held apart, each a (T_l, D) array (any row
-/// stride; each must outlive the call): the same values, bit for bit, as
-/// for their concatenation, without making it.
-VectorXd log_likelihoods(const HmmParams& params, const std::vector<MatrixCRef>& sequences,
+/// A sequence held apart: a view of (T, D) row-major frames, rows at any
+/// stride (no copy is made).
+using SequenceView = Eigen::Map<const RowMatrixXd, 0, Eigen::OuterStride<>>;
+
+/// The same for sequences held apart, each a (T_l, D) view whose data outlive
+/// the call: the same values, bit for bit, as for their concatenation,
+/// without making it.
+VectorXd log_likelihoods(const HmmParams& params, const std::vector<SequenceView>& sequences,
                          int n_threads = 1,
                          ForwardAlgorithm algorithm = ForwardAlgorithm::kScaled);
 
@@ -208,7 +212,8 @@ struct EmResult {
   /// M-steps performed.
   int n_iter = 0;
   /// Sequence E-steps (one per sequence and pass, the passes of log_likelihoods)
-  /// that took log space: the scaled recursion did not stand on them.
+  /// that took log space: the scaled recursion did not stand on them. For a
+  /// leave_one_out fold also those of the shared E-step (see there).
   Index log_space_esteps = 0;
   /// Whether the tolerance was met before n_iter M-steps.
   bool converged = false;
@@ -231,7 +236,9 @@ EmResult fit_em(const HmmParams& initial, const MatrixCRef& X, const IndexVector
 /// seen l, which `options.n_iter` EM iterations on the other sequences then
 /// refine (0: none; `options.tol` stops them early). Result l is that model;
 /// its `n_iter` counts the first M-step, its `log_likelihoods` are those of
-/// the refinement (on the other sequences; empty without one).
+/// the refinement (on the other sequences; empty without one), its
+/// `log_space_esteps` those of the shared E-step's other sequences and of the
+/// refinement.
 /// Needs at least 2 sequences. It replaces L fits from scratch by one E-step
 /// and L M-steps when `model` was fitted on all L sequences.
 std::vector<EmResult> leave_one_out(const HmmParams& model, const MatrixCRef& X,
