@@ -461,7 +461,9 @@ def _cost(quick: bool) -> list[str]:
         "VmHWM of that subprocess minus that of one that imports rpdhmm and builds "
         "the same demonstrations. E-steps in log space: the share of the sequence "
         "E-steps of every EM fit of the call (one per sequence and pass) on which the "
-        "scaled forward-backward did not stand (`EmResult.log_space_esteps`).",
+        "scaled forward-backward did not stand, as the fits count them "
+        "(`EmResult.log_space_esteps`: a leave-one-out model's shared E-step once per "
+        "fold, for the fold's other sequences).",
         "",
         f"L demonstrations of T = {FIXED_T} frames:",
         "",

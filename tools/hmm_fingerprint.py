@@ -6,7 +6,8 @@
 
 An optimisation of the HMM kernels that should not change a result is checked
 with it: posteriors, log-likelihoods and scores in both algorithms
-(`ForwardAlgorithm.scaled` and `.log`) for N = 1 to 20 states with skips and
+(`ForwardAlgorithm.scaled` and `.log`) for N = 1, 3, 6, 10, 16 and 20 states
+(every packet count of the packet recursions) with skips and
 end state on and off, five-iteration fits (also of data with outlier frames,
 whose E-steps take log space), and long demonstrations (3,000
 frames) whose E-steps take log space: fitted parameters, log-likelihood

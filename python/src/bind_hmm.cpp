@@ -260,7 +260,7 @@ void bind_hmm(py::module_& m) {
           if (py::isinstance<DoubleArray>(item)) {  // float64 in C order already
             DoubleArray a = py::reinterpret_borrow<DoubleArray>(item);
             RPDHMM_CHECK_ARG(a.ndim() == 2, fn, "sequences", "a list of (T, D) arrays",
-                             "shape " << shape_of(a) << " at position " << l);
+                             "ndarray of shape " << shape_of(a) << " at position " << l);
             arrays.push_back(std::move(a));
             continue;
           }
@@ -268,19 +268,23 @@ void bind_hmm(py::module_& m) {
           try {
             converted = contiguous(item, py::arg("dtype") = "float64");
           } catch (py::error_already_set& e) {
-            // Not convertible to numbers: say so; anything else (out of
-            // memory, an interrupt) goes on as it came.
-            if (!e.matches(PyExc_TypeError) && !e.matches(PyExc_ValueError)) throw;
+            // Not convertible to numbers: say so, with numpy's reason;
+            // anything else (out of memory, an interrupt) goes on as it came.
+            if (!e.matches(PyExc_TypeError) && !e.matches(PyExc_ValueError) &&
+                !e.matches(PyExc_OverflowError))
+              throw;
             std::string what = py::str(py::type::of(item).attr("__name__")).cast<std::string>();
             if (py::hasattr(item, "dtype"))
               what += " of dtype " + py::str(item.attr("dtype")).cast<std::string>();
+            const std::string why = py::str(e.value()).cast<std::string>().substr(0, 120);
             RPDHMM_CHECK_ARG(false, fn, "sequences", "a list of (T, D) arrays of numbers",
-                             what << " at position " << l);
+                             what << " at position " << l << " (" << why << ")");
           }
           DoubleArray a = DoubleArray::ensure(converted);  // float64, C order: no copy
           RPDHMM_CHECK_ARG(a && a.ndim() == 2, fn, "sequences", "a list of (T, D) arrays",
-                           "shape " << (a ? shape_of(a) : std::string("?")) << " at position "
-                                    << l);
+                           py::str(py::type::of(item).attr("__name__")).cast<std::string>()
+                               << " of shape " << (a ? shape_of(a) : std::string("?"))
+                               << " as an array, at position " << l);
           arrays.push_back(std::move(a));
         }
         std::vector<SequenceView> views;

@@ -296,8 +296,10 @@ TEST(Hmm, ScoresOfSequencesHeldApartEqualThoseOfTheirConcatenation) {
     const HmmParams p = random_model(7, 3, CovarianceType::kFull, skip, true, gen);
     const RowMatrixXd X = random_matrix(gen, 300, 3);
     const IndexVector len = lengths_of({40, 95, 7, 158});
-    // Every other row of a wider matrix: the same frames at stride 6.
-    RowMatrixXd wide = RowMatrixXd::Zero(600, 3);
+    // Every other row of a wider matrix: the same frames at stride 6, NaN
+    // between them (read, they would fail the check or the scores).
+    RowMatrixXd wide =
+        RowMatrixXd::Constant(600, 3, std::numeric_limits<double>::quiet_NaN());
     for (Index t = 0; t < 300; ++t) wide.row(2 * t) = X.row(t);
     for (const auto alg : {ForwardAlgorithm::kScaled, ForwardAlgorithm::kLog}) {
       const VectorXd whole = rpdhmm::log_likelihoods(p, X, len, 1, alg);
@@ -317,7 +319,16 @@ TEST(Hmm, ScoresOfSequencesHeldApartEqualThoseOfTheirConcatenation) {
     // 3 frames: fewer than a path through 7 states needs (4 with skips, 7 without).
     std::vector<SequenceView> bad{SequenceView(X.data(), 40, 3, Stride(3)),
                                   SequenceView(X.data(), 3, 3, Stride(3))};
+    EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, bad); })
+                  .find(std::string("expected sequences of at least ") + (skip ? "4" : "7") +
+                        " frames (a path through all 7 states"),
+              std::string::npos);
     EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, bad); }).find("3 frames in sequence 1"),
+              std::string::npos);
+    std::vector<SequenceView> narrow{SequenceView(X.data(), 40, 2, Stride(3))};
+    EXPECT_NE(message_of([&] { rpdhmm::log_likelihoods(p, narrow); })
+                  .find("expected (T, D) arrays of feature frames with D = 3, got shape (40, 2) "
+                        "for sequence 0"),
               std::string::npos);
     RowMatrixXd nan = X.topRows(40);
     nan(12, 1) = std::numeric_limits<double>::quiet_NaN();

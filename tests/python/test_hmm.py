@@ -303,6 +303,12 @@ def test_scores_of_sequences_held_apart_equal_those_of_their_concatenation(rng):
     X, lengths = _trajectories(rng, 3, (40, 80))
     (p,) = LeftToRightHMM(5).fit(X, lengths)._model_args("test")  # paths end in state 5
     views = np.split(X, np.cumsum(lengths)[:-1])
+    class Interrupting:  # an interrupt while converting goes on as it came
+        def __array__(self, *args, **kwargs):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _core.hmm_log_likelihoods_of(p, [views[0], Interrupting()])
     for bad, words in (([], "at least one sequence"),
                        ([views[0], views[1][:, :3]], "for sequence 1"),
                        ([views[0][:3]], "3 frames in sequence 0"),
@@ -310,7 +316,10 @@ def test_scores_of_sequences_held_apart_equal_those_of_their_concatenation(rng):
                        ([views[0], "x"], "str at position 1"),
                        ("ab", "got str"),
                        ([views[0], np.full((50, 6), "a")], "ndarray of dtype <U1 at position 1"),
-                       ([views[0].ravel()], "at position 0")):
+                       ([views[0].ravel()], r"ndarray of shape \(\d+,\) at position 0"),
+                       ([[1.0] * 6], r"list of shape \(6,\) as an array, at position 0"),
+                       ([views[0], None], "NoneType of shape"),
+                       ([np.full((50, 6), "x")], r"position 0 \(could not convert")):
         with pytest.raises(ValueError, match=words):
             _core.hmm_log_likelihoods_of(p, bad)
 
