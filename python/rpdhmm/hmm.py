@@ -87,7 +87,7 @@ class EMResult:
     for a :meth:`LeftToRightHMM.leave_one_out` model also the shared E-step
     of the other sequences) on which the scaled forward-backward did not
     stand and log space was used: long sequences, data far from the model
-    (0 when the model was read from a file written before it was saved).
+    (0 for a model read from a file that predates the count).
     """
 
     log_likelihoods: np.ndarray

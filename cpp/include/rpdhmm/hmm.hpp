@@ -211,12 +211,12 @@ struct EmResult {
   std::vector<double> log_likelihoods;
   /// M-steps performed.
   int n_iter = 0;
+  /// Whether the tolerance was met before n_iter M-steps.
+  bool converged = false;
   /// Sequence E-steps (one per sequence and pass, the passes of log_likelihoods)
   /// that took log space: the scaled recursion did not stand on them. For a
   /// leave_one_out fold also those of the shared E-step (see there).
   Index log_space_esteps = 0;
-  /// Whether the tolerance was met before n_iter M-steps.
-  bool converged = false;
 };
 
 /// Baum-Welch from `initial` (eq. 8 for a fixed frame). The M-step: pi and
