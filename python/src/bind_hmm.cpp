@@ -42,6 +42,11 @@ py::object covars_array(const HmmParams& p) {
   return py::cast(p.covars);
 }
 
+// The name of the type of o ("ndarray", "NoneType"), for messages.
+std::string type_name(const py::handle& o) {
+  return py::str(py::type::of(o).attr("__name__")).cast<std::string>();
+}
+
 py::array_t<std::int64_t> index_array(const IndexVector& v) {
   py::array_t<std::int64_t> out(v.size());
   std::copy(v.data(), v.data() + v.size(), out.mutable_data());
@@ -249,7 +254,7 @@ void bind_hmm(py::module_& m) {
         RPDHMM_CHECK_ARG(!py::isinstance<py::str>(sequences) &&
                              !py::isinstance<py::bytes>(sequences),
                          fn, "sequences", "a list of (T, D) arrays",
-                         py::str(py::type::of(sequences).attr("__name__")).cast<std::string>());
+                         type_name(sequences));
         // The arrays (float64, C order: a copy only where the input is not)
         // stay alive until the kernel returns.
         const py::object contiguous = py::module_::import("numpy").attr("ascontiguousarray");
@@ -273,7 +278,7 @@ void bind_hmm(py::module_& m) {
             if (!e.matches(PyExc_TypeError) && !e.matches(PyExc_ValueError) &&
                 !e.matches(PyExc_OverflowError))
               throw;
-            std::string what = py::str(py::type::of(item).attr("__name__")).cast<std::string>();
+            std::string what = type_name(item);
             if (py::hasattr(item, "dtype"))
               what += " of dtype " + py::str(item.attr("dtype")).cast<std::string>();
             const std::string why = py::str(e.value()).cast<std::string>().substr(0, 120);
@@ -282,7 +287,7 @@ void bind_hmm(py::module_& m) {
           }
           DoubleArray a = DoubleArray::ensure(converted);  // float64, C order: no copy
           RPDHMM_CHECK_ARG(a && a.ndim() == 2, fn, "sequences", "a list of (T, D) arrays",
-                           py::str(py::type::of(item).attr("__name__")).cast<std::string>()
+                           type_name(item)
                                << " of shape " << (a ? shape_of(a) : std::string("?"))
                                << " as an array, at position " << l);
           arrays.push_back(std::move(a));
